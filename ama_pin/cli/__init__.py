@@ -1,0 +1,72 @@
+"""The ``ama`` command line.
+
+Each subcommand lives in its own module of this package and exposes
+``register(subparsers) -> None``, which adds its parser and sets ``func`` to a callable
+``func(args) -> int``. Modules are discovered at start-up (names starting with ``_`` are helpers),
+so a new command is a new file.
+
+Exit status: 0 success, 2 bad input (:class:`~ama_pin.errors.ConfigError`), 1 a run that failed or
+was stopped for safety (:class:`~ama_pin.errors.RunFailed`), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from ama_pin import __version__
+from ama_pin.errors import ConfigError, RunFailed
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with status 2 and a one-line message naming the argument."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser with every discovered subcommand."""
+    parser = _Parser(
+        prog="ama",
+        description="Model-based trajectory tracking for an aerial manipulator arm "
+        "(PUMA-560 positioning arm under a drone) on Pinocchio.",
+    )
+    parser.add_argument("--version", action="version", version=f"ama-pin {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``ama`` command line; returns the exit status (callable in-process)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2)
+        return int(exc.code or 0)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"ama {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except RunFailed as exc:
+        print(f"ama {args.command}: run failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"ama {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

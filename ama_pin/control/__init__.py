@@ -1,0 +1,1 @@
+"""Lower layer: MPC on the manipulator dynamics, RBF compensation, computed torque."""

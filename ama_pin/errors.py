@@ -1,0 +1,57 @@
+"""The exception tree of ama-pin.
+
+Errors are sorted by what the user must do about them:
+
+- :class:`ConfigError` — bad input (a file, an argument): fix the input. CLI exit status 2.
+- :class:`RunFailed` — a run that started and was stopped (safety stop, solver failure, fault).
+  CLI exit status 1.
+"""
+
+from __future__ import annotations
+
+
+class AmaError(Exception):
+    """Base class of every error raised on purpose by ama-pin."""
+
+
+class ConfigError(AmaError, ValueError):
+    """Bad input: names the field, what was found and what was expected.
+
+    Args:
+        field: dotted path of the offending field, e.g. ``"joints[2].limits.torque_nm"``.
+        message: what is wrong and what was expected.
+        source: the file (or ``"argument"``) the field came from, if known.
+    """
+
+    def __init__(self, field: str, message: str, source: str | None = None):
+        self.field = field
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {message}")
+
+
+class WeightsMismatch(ConfigError):
+    """Shipped trained weights do not belong to the current arm description or scenario."""
+
+
+class UnreachableTarget(ConfigError):
+    """A Cartesian target lies outside the workspace (or on a singular surface)."""
+
+
+class RunFailed(AmaError, RuntimeError):
+    """A run that started was stopped before its end (the reason says why). Exit status 1."""
+
+
+class SafetyStop(RunFailed):
+    """A backend detected a fault and brought the arm to a safe stop (zero torque, disabled).
+
+    Args:
+        reason: human-readable cause, e.g. ``"motor 2 silent for 3 periods"``.
+        t_s: time of the fault since the start of the run [s], if known.
+    """
+
+    def __init__(self, reason: str, t_s: float | None = None):
+        self.reason = reason
+        self.t_s = t_s
+        at = f" at t = {t_s:.3f} s" if t_s is not None else ""
+        super().__init__(f"safety stop{at}: {reason}")

@@ -1,0 +1,1 @@
+"""The model layer: arm description → URDF → Pinocchio model; kinematics; dynamics (full and nominal)."""

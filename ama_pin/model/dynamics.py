@@ -1,0 +1,192 @@
+"""Joint-space dynamics M(q) q̈ + C(q, q̇) q̇ + G(q) = τ: one interface, two implementations.
+
+- :class:`FullDynamics` — the rigid-body model of the URDF through Pinocchio
+  (CRBA, RNEA / nonLinearEffects, computeGeneralizedGravity, computeCoriolisMatrix, ABA).
+- :class:`NominalDynamics` — the paper's simplified Lagrangian (Eq. 8): constant diagonal inertia,
+  no Coriolis/centrifugal coupling, one pendulum gravity term per joint.
+
+Controllers take either through the :class:`Dynamics` protocol.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import pinocchio as pin
+
+from ama_pin.model.description import ArmDescription
+from ama_pin.model.urdf_writer import combine_inertials
+
+
+@runtime_checkable
+class Dynamics(Protocol):
+    """Joint-space dynamics of the 3-DOF arm; q [rad], q̇ [rad/s], q̈ [rad/s²], τ [N·m]."""
+
+    name: str
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (3, 3) [kg·m²]."""
+
+    def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, q̇) q̇ + G(q) (3,) [N·m]."""
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q) (3,) [N·m]."""
+
+    def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """C(q, q̇) (3, 3) [N·m·s/rad], with Ṁ − 2C skew-symmetric."""
+
+    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ = M⁻¹ (τ − C q̇ − G) (3,) [rad/s²]."""
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """τ = M q̈ + C q̇ + G (3,) [N·m]."""
+
+
+class FullDynamics:
+    """Rigid-body dynamics of a Pinocchio model (not copied: do not change it afterwards).
+
+    Args:
+        model: a fixed-base Pinocchio model (e.g. ``Arm.model`` or ``Arm.with_payload(...)``).
+        name: label for logs.
+    """
+
+    def __init__(self, model: pin.Model, name: str = "full"):
+        self.model = model
+        self.data = model.createData()
+        self.name = name
+
+    def mass_matrix(self, q):
+        m = pin.crba(self.model, self.data, np.asarray(q, float))
+        return np.triu(m) + np.triu(m, 1).T  # CRBA fills the upper triangle
+
+    def nonlinear_effects(self, q, dq):
+        return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float),
+                                    np.asarray(dq, float)).copy()
+
+    def gravity(self, q):
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float)).copy()
+
+    def coriolis_matrix(self, q, dq):
+        return pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, float),
+                                         np.asarray(dq, float)).copy()
+
+    def forward_dynamics(self, q, dq, tau):
+        return pin.aba(self.model, self.data, np.asarray(q, float), np.asarray(dq, float),
+                       np.asarray(tau, float)).copy()
+
+    def inverse_dynamics(self, q, dq, ddq):
+        return pin.rnea(self.model, self.data, np.asarray(q, float), np.asarray(dq, float),
+                        np.asarray(ddq, float)).copy()
+
+    def kinetic_energy(self, q, dq) -> float:
+        """½ q̇ᵀ M q̇ [J]."""
+        return float(pin.computeKineticEnergy(self.model, self.data, np.asarray(q, float),
+                                              np.asarray(dq, float)))
+
+    def potential_energy(self, q) -> float:
+        """Gravitational potential energy relative to the base origin [J]."""
+        return float(pin.computePotentialEnergy(self.model, self.data, np.asarray(q, float)))
+
+
+@dataclass(frozen=True)
+class NominalParameters:
+    """Parameters of the paper's nominal model (Eq. 8), one per actuated joint.
+
+    Attributes:
+        mass_kg: m_i — mass moved by joint i and not by joint i+1 (the last one carries the
+            locked wrist) [kg].
+        radius_m: r_i — distance of that mass's centre from joint axis i [m].
+        lever_m: a_i — gravity lever of joint i [m] (0 for a vertical axis).
+        gravity_m_s2: g [m/s²].
+    """
+
+    mass_kg: tuple[float, float, float]
+    radius_m: tuple[float, float, float]
+    lever_m: tuple[float, float, float]
+    gravity_m_s2: float
+
+    @classmethod
+    def from_description(cls, desc: ArmDescription) -> "NominalParameters":
+        """Lump each actuated joint's moving body from the description (docs/assumptions.md).
+
+        Body i = the bodies fixed to link i (for the last actuated joint, also those of the
+        locked links beyond it). r_i = distance of its COM from joint axis i, which is the z axis
+        of link frame i in both conventions of the writer. Joint 1's axis is vertical in the base
+        frame, so a_1 = 0; for the others a_i = r_i.
+        """
+        n = desc.actuated_joints
+        masses, radii = [], []
+        for i in range(1, n + 1):
+            links = range(i, desc.n_joints + 1) if i == n else (i,)
+            bodies = [b for b in desc.bodies if b.link in links]
+            if i == n and desc.n_joints > n:
+                bodies = _express_in_link(desc, bodies, n)
+            mass, com, _ = combine_inertials(bodies)
+            masses.append(mass)
+            radii.append(float(np.hypot(com[0], com[1])))
+        levers = [0.0] + radii[1:]
+        return cls(tuple(masses), tuple(radii), tuple(levers), desc.gravity_m_s2)
+
+
+def _express_in_link(desc: ArmDescription, bodies, link: int):
+    """Bodies of links ≥ ``link`` moved into the frame of ``link`` at the locked wrist angles."""
+    from dataclasses import replace
+
+    from ama_pin.model.urdf_writer import joint_origins, rot_z
+
+    origins, _ = joint_origins(desc.rows, desc.convention)
+    frames = {link: np.eye(4)}
+    for j in range(link + 1, desc.n_joints + 1):
+        frames[j] = frames[j - 1] @ origins[j - 1] @ rot_z(desc.locked_joints_rad[j - 1 - desc.actuated_joints])
+    out = []
+    for b in bodies:
+        t = frames[b.link]
+        rot = t[:3, :3]
+        out.append(replace(b, com_m=tuple(t[:3, :3] @ np.asarray(b.com_m) + t[:3, 3]),
+                           inertia_kg_m2=rot @ b.inertia_kg_m2 @ rot.T, link=link))
+    return out
+
+
+class NominalDynamics:
+    """The paper's nominal model (Eq. 8, as corrected in docs/model.md).
+
+    M0 = diag(Σ_{j≥i} m_j r_j²), C0 = 0, G0_i = −m_i g a_i sin(q_i).
+
+    Args:
+        params: the lumped parameters (see :meth:`NominalParameters.from_description`).
+    """
+
+    name = "nominal"
+
+    def __init__(self, params: NominalParameters):
+        self.params = params
+        m, r = np.array(params.mass_kg), np.array(params.radius_m)
+        self._m_diag = np.cumsum((m * r**2)[::-1])[::-1]
+        self._mass = np.diag(self._m_diag)
+        self._grav = np.array(params.mass_kg) * params.gravity_m_s2 * np.array(params.lever_m)
+
+    @classmethod
+    def from_description(cls, desc: ArmDescription) -> "NominalDynamics":
+        """The nominal model of an arm description."""
+        return cls(NominalParameters.from_description(desc))
+
+    def mass_matrix(self, q):
+        return self._mass.copy()
+
+    def gravity(self, q):
+        return -self._grav * np.sin(np.asarray(q, float))
+
+    def nonlinear_effects(self, q, dq):
+        return self.gravity(q)
+
+    def coriolis_matrix(self, q, dq):
+        return np.zeros((3, 3))
+
+    def forward_dynamics(self, q, dq, tau):
+        return (np.asarray(tau, float) - self.gravity(q)) / self._m_diag
+
+    def inverse_dynamics(self, q, dq, ddq):
+        return self._m_diag * np.asarray(ddq, float) + self.gravity(q)

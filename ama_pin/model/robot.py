@@ -1,0 +1,96 @@
+"""The Pinocchio models of the arm: 6-DOF from the URDF, 3-DOF with the wrist locked."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ama_pin.model.description import ArmDescription, load_arm_description
+from ama_pin.model.kinematics import Geometry
+from ama_pin.model.urdf_writer import urdf_from_description
+
+WRIST_FRAME = "link4"  # origin of frames 4, 5, 6 = the wrist centre
+
+
+@dataclass(frozen=True)
+class Arm:
+    """The arm: its description, its URDF and the Pinocchio models built from it.
+
+    Attributes:
+        description: the validated arm description.
+        urdf: the URDF text (identical to ``urdf/ama.urdf`` for the default description).
+        model_full: 6-DOF Pinocchio model (fixed base, gravity −z).
+        model: 3-DOF model, joints 4–6 locked at ``description.locked_joints_rad``
+            (``pin.buildReducedModel``); this is the model every layer uses.
+        wrist_frame_id: frame id of the wrist centre in ``model``.
+        geometry: the PUMA link lengths (a2, a3, d3, d4) for the closed forms.
+    """
+
+    description: ArmDescription
+    urdf: str
+    model_full: pin.Model
+    model: pin.Model
+    wrist_frame_id: int
+    geometry: Geometry
+
+    @property
+    def torque_limit_nm(self) -> np.ndarray:
+        """Torque limits of the actuated joints (3,) [N·m]."""
+        return np.array(self.description.limits.torque_nm[: self.model.nv])
+
+    @property
+    def position_limits_rad(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) position limits of the actuated joints [rad]."""
+        lim, n = self.description.limits, self.model.nq
+        return np.array(lim.position_lower_rad[:n]), np.array(lim.position_upper_rad[:n])
+
+    @property
+    def velocity_limit_rad_s(self) -> np.ndarray:
+        """Velocity limits of the actuated joints (3,) [rad/s]."""
+        return np.array(self.description.limits.velocity_rad_s[: self.model.nv])
+
+    def with_payload(self, payload_kg: float, mass_scale: float = 1.0) -> pin.Model:
+        """A copy of ``model`` with link masses and inertias × ``mass_scale`` and a point mass
+        ``payload_kg`` at the wrist centre (the plant of a scenario). ``model`` is not changed."""
+        model = pin.Model(self.model)
+        for i in range(1, model.njoints):
+            model.inertias[i] = pin.Inertia(model.inertias[i].mass * mass_scale,
+                                            model.inertias[i].lever,
+                                            model.inertias[i].inertia * mass_scale)
+        if payload_kg > 0:
+            frame = model.frames[self.wrist_frame_id]
+            point = pin.Inertia(payload_kg, np.zeros(3), np.zeros((3, 3)))
+            model.appendBodyToJoint(frame.parentJoint, point, frame.placement)
+        return model
+
+
+def build_arm(description: ArmDescription) -> Arm:
+    """Build the URDF and the Pinocchio models of a description."""
+    urdf = urdf_from_description(description)
+    model_full = pin.buildModelFromXML(urdf)
+    model_full.gravity.linear[:] = (0.0, 0.0, -description.gravity_m_s2)
+    n_act = description.actuated_joints
+    q_ref = pin.neutral(model_full)
+    q_ref[n_act:] = description.locked_joints_rad
+    locked = [model_full.getJointId(f"joint{i}") for i in range(n_act + 1, description.n_joints + 1)]
+    model = pin.buildReducedModel(model_full, locked, q_ref)
+    rows = description.rows
+    geometry = Geometry(a2=rows[2].a_m, a3=rows[3].a_m, d3=rows[2].d_m, d4=rows[3].d_m)
+    return Arm(description, urdf, model_full, model, model.getFrameId(WRIST_FRAME), geometry)
+
+
+@lru_cache(maxsize=4)
+def _load_cached(path: str | None) -> Arm:
+    return build_arm(load_arm_description(path))
+
+
+def load_arm(description_path: str | Path | None = None) -> Arm:
+    """The arm of a description file (default ``urdf/ama_arm.toml``), built once and cached.
+
+    The returned models are shared: copy them (``pin.Model(m)``) before changing anything.
+    """
+    return _load_cached(str(description_path) if description_path is not None else None)

@@ -1,0 +1,1 @@
+"""Upper layer: Bézier paths, singular trajectory lines, multi-module RBF IK, joint references."""

@@ -1,0 +1,114 @@
+"""The Gaussian RBF network both layers use (paper Eq. 12–13).
+
+h_j(x) = exp(−‖x − c_j‖² / (2 b_j²)),   f(x) = Wᵀ h(x) (+ bias, optional).
+
+Inputs are scaled by a fixed affine map (``input_offset``, ``input_scale``) before the distance,
+so centres and widths live in normalised units. This module holds the network and its exact
+gradients; training procedures live with their users (``ama_pin.planning.ik_training`` for the IK
+modules, ``ama_pin.control.compensator`` for the online compensator).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class RBFNetwork:
+    """A Gaussian RBF network with a linear output layer.
+
+    Attributes:
+        centres: (m, d) centres c_j in normalised input units.
+        log_widths: (m,) log b_j (widths kept positive by construction).
+        weights: (m, n_out) output weights W (plus one bias row if ``bias``).
+        input_offset: (d,) subtracted from raw inputs.
+        input_scale: (d,) raw inputs are divided by it after the offset.
+        bias: whether the last row of ``weights`` multiplies a constant 1.
+    """
+
+    centres: np.ndarray
+    log_widths: np.ndarray
+    weights: np.ndarray
+    input_offset: np.ndarray
+    input_scale: np.ndarray
+    bias: bool = False
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_centres(self) -> int:
+        """Number of hidden neurons m."""
+        return self.centres.shape[0]
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        """Raw inputs (..., d) → normalised inputs."""
+        return (np.asarray(x, float) - self.input_offset) / self.input_scale
+
+    def hidden(self, x: np.ndarray, normalised: bool = False) -> np.ndarray:
+        """Hidden-layer outputs h (N, m) (+ a column of ones with ``bias``) for inputs (N, d)."""
+        z = np.atleast_2d(x if normalised else self.normalise(x))
+        sq = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ self.centres.T
+              + np.sum(self.centres * self.centres, axis=1)[None, :])
+        h = np.exp(-np.maximum(sq, 0.0) * (0.5 * np.exp(-2.0 * self.log_widths))[None, :])
+        if self.bias:
+            h = np.hstack([h, np.ones((h.shape[0], 1))])
+        return h
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """Network output (N, n_out) for raw inputs (N, d); a single input (d,) gives (n_out,)."""
+        x = np.asarray(x, float)
+        out = self.hidden(x) @ self.weights
+        return out[0] if x.ndim == 1 else out
+
+    def gradients(self, x: np.ndarray, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gradients of E = ½ Σ‖y − f(x)‖² / N w.r.t. (weights, centres, log_widths).
+
+        Args:
+            x: raw inputs (N, d).
+            residual: y − f(x) (N, n_out).
+
+        Returns:
+            (dE/dW, dE/dc, dE/dlog b), shaped like the attributes.
+        """
+        z = np.atleast_2d(self.normalise(x))
+        h_full = self.hidden(z, normalised=True)
+        n = z.shape[0]
+        g_w = -(h_full.T @ residual) / n
+        w = self.weights[: self.n_centres]
+        h = h_full[:, : self.n_centres]
+        # dE/dh_j = −Σ_k r_k W_jk ; dh_j/dc_j = h_j (z − c_j)/b_j² ; dh_j/dlog b_j = h_j ‖z − c_j‖²/b_j²
+        s = -(residual @ w.T) * h / n                      # (N, m)
+        inv_b2 = np.exp(-2.0 * self.log_widths)
+        g_c = (s.T @ z - s.sum(axis=0)[:, None] * self.centres) * inv_b2[:, None]
+        sq = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ self.centres.T
+              + np.sum(self.centres * self.centres, axis=1)[None, :])
+        g_lb = np.sum(s * np.maximum(sq, 0.0), axis=0) * inv_b2
+        return g_w, g_c, g_lb
+
+    def copy(self) -> "RBFNetwork":
+        """A deep copy."""
+        return RBFNetwork(self.centres.copy(), self.log_widths.copy(), self.weights.copy(),
+                          self.input_offset.copy(), self.input_scale.copy(), self.bias,
+                          dict(self.meta))
+
+    def to_arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """The parameters as named arrays (for ``np.savez``)."""
+        return {f"{prefix}centres": self.centres, f"{prefix}log_widths": self.log_widths,
+                f"{prefix}weights": self.weights, f"{prefix}input_offset": self.input_offset,
+                f"{prefix}input_scale": self.input_scale, f"{prefix}bias": np.array(self.bias)}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str = "") -> "RBFNetwork":
+        """Inverse of :meth:`to_arrays`."""
+        return cls(np.array(arrays[f"{prefix}centres"]), np.array(arrays[f"{prefix}log_widths"]),
+                   np.array(arrays[f"{prefix}weights"]), np.array(arrays[f"{prefix}input_offset"]),
+                   np.array(arrays[f"{prefix}input_scale"]), bool(arrays[f"{prefix}bias"]))
+
+
+def grid_centres(lower: np.ndarray, upper: np.ndarray, per_axis: int | list[int]) -> np.ndarray:
+    """Centres on a regular grid over the box [lower, upper] (normalised units), (Π n_i, d)."""
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    counts = [per_axis] * len(lower) if isinstance(per_axis, int) else list(per_axis)
+    axes = [np.linspace(lo, hi, n) for lo, hi, n in zip(lower, upper, counts)]
+    return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)

@@ -1,0 +1,1 @@
+"""Simulation: Pinocchio plant (with drone base motion), disturbances, scenarios, SimBackend."""

@@ -1,0 +1,1 @@
+"""Visualisation: meshcat scene and HTML export (optional import), matplotlib figures."""
