@@ -172,7 +172,7 @@ def check_number(value: Any, field: str, source: str | None = None, *, positive:
 def check_vector(value: Any, field: str, source: str | None = None, length: int | None = None, *,
                  positive: bool = False, nonnegative: bool = False) -> tuple[float, ...]:
     """``value`` as a tuple of finite floats (of ``length`` if given)."""
-    if not isinstance(value, list):
+    if not isinstance(value, (list, tuple)):  # TOML gives lists; defaults may be tuples
         raise ConfigError(field, f"expected a list of {length or 'N'} numbers, got {value!r}", source)
     if length is not None and len(value) != length:
         raise ConfigError(field, f"expected {length} numbers, got {len(value)}", source)

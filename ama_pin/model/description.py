@@ -180,6 +180,8 @@ def _read_body(table: dict, prefix: str, src: str, n_links: int) -> Body:
         shape = f.str("shape", choices=SHAPES)
         mass = f.float("mass_kg", nonnegative=True)
         color = f.vector("color", 4, (0.6, 0.6, 0.6, 1.0), nonnegative=True)
+        if any(c > 1 for c in color):
+            raise f.error("color", f"expected RGBA values in [0, 1], got {list(color)}")
         if shape == "cylinder":
             center = np.array(f.vector("center_m", 3))
             axis = _unit(f.vector("axis", 3), f, "axis")
@@ -207,7 +209,8 @@ def _read_body(table: dict, prefix: str, src: str, n_links: int) -> Body:
             inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
             radius = f.float("radius_m", 0.02, positive=True)
             visual = {"radius_m": radius}
-            check_inertia(inertia, f"{prefix}.inertia_kg_m2", src, mass)
+        check_inertia(inertia, f"{prefix}.inertia_kg_m2" if shape == "custom" else f"{prefix}.shape",
+                      src, mass, allow_thin_rod=shape == "rod")
     return Body(name, link, shape, mass, tuple(center), inertia, visual, tuple(color))
 
 
@@ -226,17 +229,26 @@ def _cylinder_inertia(mass: float, radius: float, length: float, axis: np.ndarra
     return transverse * np.eye(3) + (axial - transverse) * np.outer(axis, axis)
 
 
-def check_inertia(inertia: np.ndarray, field: str, source: str | None, mass: float) -> None:
-    """A physical inertia tensor: symmetric, positive definite, principal moments obeying the
-    triangle inequality (I_a + I_b ≥ I_c). A massless body must have zero inertia."""
+def check_inertia(inertia: np.ndarray, field: str, source: str | None, mass: float, *,
+                  allow_thin_rod: bool = False) -> None:
+    """A physical inertia tensor about the COM [kg·m²]: symmetric, positive definite, principal
+    moments obeying the triangle inequality (I1 + I2 ≥ I3). A massless body must have zero
+    inertia. ``allow_thin_rod`` accepts the one zero moment of an ideal thin rod (about its axis).
+
+    Raises:
+        ConfigError: naming ``field``.
+    """
     if mass == 0:
         if np.any(inertia != 0):
             raise ConfigError(field, "expected zero inertia for a body of zero mass", source)
         return
-    if not np.allclose(inertia, inertia.T):
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(inertia).max())):
         raise ConfigError(field, "expected a symmetric inertia tensor", source)
     moments = np.linalg.eigvalsh(inertia)
-    if moments[0] <= 0:
+    scale = max(float(moments[-1]), 1e-300)
+    if allow_thin_rod and moments[0] >= -1e-12 * scale and moments[1] > 1e-12 * scale:
+        moments[0] = max(moments[0], 0.0)
+    elif moments[0] <= 0:
         raise ConfigError(field, f"expected a positive definite inertia, principal moments {moments}", source)
     a, b, c = moments
     if a + b < c * (1 - 1e-9):
