@@ -1,0 +1,83 @@
+"""``ama bench``: the speed and accuracy targets, measured side by side in one run.
+
+Sections (each a library function returning a JSON-able dict of measured numbers):
+
+- ``ik`` — :func:`ama_pin.planning.ik_bench.benchmark_ik`: RBF IK accuracy, refinement residual,
+  batched four-branch time vs the vectorised closed form and a per-target loop.
+- ``control`` — :func:`ama_pin.sim.bench.benchmark_control`: control-step time of MPC + RBF
+  (median / p99 / max), a 5 s closed-loop run's wall time, the real-time budget ratio.
+- ``can`` — :func:`ama_pin.hardware.bench.benchmark_loop`: the fixed-rate loop over the virtual
+  CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
+
+The machine may be shared and noisy: every section reports medians, and ratios are taken between
+numbers measured in the same run.
+"""
+
+from __future__ import annotations
+
+import importlib
+import platform
+import time
+
+from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.errors import ConfigError
+
+SECTIONS = {
+    "ik": ("ama_pin.planning.ik_bench", "benchmark_ik"),
+    "control": ("ama_pin.sim.bench", "benchmark_control"),
+    "can": ("ama_pin.hardware.bench", "benchmark_loop"),
+}
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        "bench", help="measure IK, control-step and CAN-loop timings and accuracies",
+        description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", default=",".join(SECTIONS), metavar="LIST",
+                        help=f"comma-separated sections to run (default: all of {', '.join(SECTIONS)})")
+    parser.add_argument("--quick", action="store_true",
+                        help="smaller sample counts (a smoke run, not the reported numbers)")
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def _sections(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    for name in names:
+        if name not in SECTIONS:
+            raise ConfigError("--only", f"unknown section {name!r} (expected some of: "
+                              f"{', '.join(SECTIONS)})", "argument")
+    return names
+
+
+def run(args) -> int:
+    report = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or
+                          platform.machine()}}
+    for name in _sections(args.only):
+        module_name, func_name = SECTIONS[name]
+        func = getattr(importlib.import_module(module_name), func_name)
+        t0 = time.perf_counter()
+        result = func(quick=args.quick)
+        result["bench_wall_s"] = time.perf_counter() - t0
+        report[name] = result
+        if not args.json:
+            _print_section(name, result)
+    if args.json:
+        print_json(report)
+    return 0
+
+
+def _print_section(name: str, result: dict, indent: str = "  ") -> None:
+    print(f"[{name}]")
+
+    def walk(obj, prefix):
+        for key, value in obj.items():
+            if isinstance(value, dict):
+                print(f"{indent}{prefix}{key}:")
+                walk(value, prefix + "  ")
+            elif isinstance(value, float):
+                print(f"{indent}{prefix}{key}: {value:.6g}")
+            else:
+                print(f"{indent}{prefix}{key}: {value}")
+
+    walk(result, "")
