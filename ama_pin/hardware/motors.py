@@ -1,0 +1,243 @@
+"""The motors file (``urdf/motors.toml``): bus, joint ↔ motor mapping, ids, ranges, limits, safety.
+
+Read strictly with :class:`ama_pin.config.Fields`; every inconsistency (duplicate ids, a torque
+limit above the motor's range, a position limit the 16-bit position cannot represent, a joint
+mapped twice or not at all) is a :class:`~ama_pin.errors.ConfigError` raised before any bus is
+opened.
+
+Joint ↔ motor mapping (joint side: the arm's q, τ; motor side: the shaft as the motor reports it)::
+
+    q_motor = zero_offset_rad + direction · gear_ratio · q_joint
+    τ_motor = direction · τ_joint / gear_ratio
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ama_pin.config import Fields, load_toml
+from ama_pin.errors import ConfigError
+from ama_pin.hardware.mit_codec import MitRanges
+from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
+from ama_pin.model.description import URDF_DIR
+
+DEFAULT_MOTORS = URDF_DIR / "motors.toml"
+INTERFACES = ("socketcan", "virtual")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """The CAN bus: python-can interface ("socketcan" on the Pi, "virtual" in tests), channel, bit rate."""
+
+    interface: str = "socketcan"
+    channel: str = "can0"
+    bitrate: int = 1_000_000
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Run-time checks of the CAN backend.
+
+    Attributes:
+        max_temperature_c: any reported temperature above this stops the run [°C].
+        start_tolerance_rad: at configure, |q − q_start| must be below this per joint [rad].
+        stale_after_periods: a motor whose last valid reply is older than this many control
+            periods stops the run.
+        reply_timeout_periods: how long one transaction waits for the replies, in periods
+            (bounded ``recv``; real motors answer in about 0.2–0.5 ms).
+        max_position_step_rad: two consecutive replies of one joint further apart than this are
+            implausible (a corrupted frame) and stop the run [rad].
+    """
+
+    max_temperature_c: float = 80.0
+    start_tolerance_rad: float = 0.1
+    stale_after_periods: float = 2.0
+    reply_timeout_periods: float = 0.25
+    max_position_step_rad: float = 0.5
+
+
+@dataclass(frozen=True)
+class MotorConfig:
+    """One joint motor.
+
+    Attributes:
+        joint: index of the arm joint it drives (1-based, as in the paper).
+        name: label for messages.
+        profile: profile name (key of :data:`ama_pin.hardware.profiles.PROFILES`).
+        protocol: reply format, "damiao" or "katz".
+        can_id: command arbitration id (11-bit).
+        reply_id: arbitration id of its replies (Damiao master id; Katz/AK often 0).
+        ranges: MIT ranges (profile defaults unless overridden).
+        direction: +1 or −1 (motor axis vs joint axis).
+        zero_offset_rad: motor position at joint zero [rad].
+        gear_ratio: joint reduction outside the motor (≥ 1 slows the joint).
+        position_limits_rad: (lo, hi) joint limits [rad]; beyond them the run stops.
+        torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing).
+    """
+
+    joint: int
+    name: str
+    profile: str
+    protocol: str
+    can_id: int
+    reply_id: int
+    ranges: MitRanges
+    direction: int
+    zero_offset_rad: float
+    gear_ratio: float
+    position_limits_rad: tuple[float, float]
+    torque_limit_nm: float
+
+    @property
+    def reply_key(self) -> tuple[int, int]:
+        """(reply arbitration id, id in D0) that identifies this motor's replies."""
+        return self.reply_id, self.d0_id
+
+    @property
+    def d0_id(self) -> int:
+        """The motor id as it appears in D0 of a reply (Damiao: low nibble only)."""
+        return self.can_id & 0xF if self.protocol == "damiao" else self.can_id & 0xFF
+
+    def joint_to_motor_position(self, q_rad: float) -> float:
+        """Motor shaft position [rad] for joint position ``q_rad``."""
+        return self.zero_offset_rad + self.direction * self.gear_ratio * q_rad
+
+    def motor_to_joint(self, q_m: float, dq_m: float, tau_m: float) -> tuple[float, float, float]:
+        """(q [rad], q̇ [rad/s], τ [N·m]) of the joint from the motor's reply."""
+        k = self.direction * self.gear_ratio
+        return (q_m - self.zero_offset_rad) / k, dq_m / k, self.direction * self.gear_ratio * tau_m
+
+    def joint_to_motor_torque(self, tau_joint_nm: float) -> float:
+        """Motor torque [N·m] for joint torque ``tau_joint_nm``."""
+        return self.direction * tau_joint_nm / self.gear_ratio
+
+    def motor_to_joint_torque(self, tau_motor_nm: float) -> float:
+        """Joint torque [N·m] produced by motor torque ``tau_motor_nm``."""
+        return self.direction * self.gear_ratio * tau_motor_nm
+
+
+@dataclass(frozen=True)
+class MotorsConfig:
+    """The whole motors file: bus, safety, one motor per joint (sorted by joint)."""
+
+    bus: BusConfig
+    safety: SafetyConfig
+    motors: tuple[MotorConfig, ...]
+    source: str = ""
+
+    @property
+    def torque_limit_nm(self) -> np.ndarray:
+        """Per-joint torque limits (n,) [N·m]."""
+        return np.array([m.torque_limit_nm for m in self.motors])
+
+
+def _pair(f: Fields, key: str, default) -> tuple[float, float]:
+    lo, hi = f.vector(key, 2, default=list(default) if default is not None else ...)
+    if not lo < hi:
+        raise f.error(key, f"expected [lo, hi] with lo < hi, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
+    with Fields(table, prefix, source) as f:
+        joint = f.int("joint", minimum=1)
+        name = f.str("name", f"joint{joint}")
+        profile_name = f.str("profile", DEFAULT_PROFILE, choices=tuple(PROFILES))
+        profile = PROFILES[profile_name]
+        can_id = f.int("can_id", minimum=1)
+        reply_id = f.int("reply_id", minimum=0)
+        for key, value in (("can_id", can_id), ("reply_id", reply_id)):
+            if value > 0x7FF:
+                raise f.error(key, f"expected a standard 11-bit id ≤ 0x7FF, got 0x{value:X}")
+        base = profile.ranges
+        ranges = MitRanges(position_rad=_pair(f, "position_range_rad", base.position_rad),
+                           velocity_rad_s=_pair(f, "velocity_range_rad_s", base.velocity_rad_s),
+                           torque_nm=_pair(f, "torque_range_nm", base.torque_nm),
+                           kp=_pair(f, "kp_range", base.kp), kd=_pair(f, "kd_range", base.kd))
+        direction = f.int("direction", 1, minimum=-1)
+        if direction not in (-1, 1):
+            raise f.error("direction", f"expected 1 or -1, got {direction}")
+        motor = MotorConfig(
+            joint=joint, name=name, profile=profile_name, protocol=profile.protocol,
+            can_id=can_id, reply_id=reply_id, ranges=ranges, direction=direction,
+            zero_offset_rad=f.float("zero_offset_rad", 0.0),
+            gear_ratio=f.float("gear_ratio", 1.0, positive=True),
+            position_limits_rad=_pair(f, "position_limits_rad", None),
+            torque_limit_nm=f.float("torque_limit_nm", positive=True))
+        _check_motor_ranges(motor, f)
+    return motor
+
+
+def _check_motor_ranges(m: MotorConfig, f: Fields) -> None:
+    tau_max = m.torque_limit_nm / m.gear_ratio
+    lo, hi = m.ranges.torque_nm
+    if tau_max > min(-lo, hi) + 1e-12:
+        raise f.error("torque_limit_nm",
+                      f"{m.torque_limit_nm} N·m at the joint is {tau_max:g} N·m at the motor, above "
+                      f"the {m.profile} torque range [{lo:g}, {hi:g}] N·m (a packed value would wrap)")
+    p_lo, p_hi = m.ranges.position_rad
+    ends = [m.joint_to_motor_position(q) for q in m.position_limits_rad]
+    if min(ends) < p_lo or max(ends) > p_hi:
+        raise f.error("position_limits_rad",
+                      f"joint limits {list(m.position_limits_rad)} rad map to motor positions "
+                      f"[{min(ends):g}, {max(ends):g}] rad, outside the {m.profile} position range "
+                      f"[{p_lo:g}, {p_hi:g}] rad (the 16-bit position would wrap)")
+
+
+def _check_ids(motors: list[MotorConfig], n_joints: int, source: str) -> None:
+    joints = sorted(m.joint for m in motors)
+    if joints != list(range(1, n_joints + 1)):
+        raise ConfigError("motors", f"expected exactly one motor per joint 1..{n_joints}, got "
+                          f"joints {joints}", source)
+    seen: dict = {}
+    for m in motors:
+        for key, what in ((("cmd", m.can_id), "can_id"), (("reply", m.reply_key), "reply id + D0 id")):
+            if key in seen:
+                raise ConfigError(f"motors[joint {m.joint}].{what.split()[0]}",
+                                  f"duplicate {what} {key[1]} (also joint {seen[key]}): replies "
+                                  "would be credited to the wrong motor", source)
+            seen[key] = m.joint
+    command_ids = {m.can_id for m in motors}
+    for m in motors:
+        if m.reply_id in command_ids:
+            raise ConfigError(f"motors[joint {m.joint}].reply_id",
+                              f"reply id 0x{m.reply_id:X} is also a command id", source)
+
+
+def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConfig:
+    """Read and validate a motors file (default ``urdf/motors.toml``).
+
+    Raises:
+        ConfigError: any bad, missing, unknown or inconsistent field.
+    """
+    path = Path(path) if path is not None else DEFAULT_MOTORS
+    source = str(path)
+    with Fields(load_toml(path), "", source) as f:
+        with f.sub("bus", {}) as b:
+            bus = BusConfig(interface=b.str("interface", "socketcan", choices=INTERFACES),
+                            channel=b.str("channel", "can0"),
+                            bitrate=b.int("bitrate", 1_000_000, minimum=10_000))
+        with f.sub("safety", {}) as s:
+            d = SafetyConfig()
+            safety = SafetyConfig(
+                max_temperature_c=s.float("max_temperature_c", d.max_temperature_c, positive=True),
+                start_tolerance_rad=s.float("start_tolerance_rad", d.start_tolerance_rad, positive=True),
+                stale_after_periods=s.float("stale_after_periods", d.stale_after_periods, positive=True),
+                reply_timeout_periods=s.float("reply_timeout_periods", d.reply_timeout_periods,
+                                              positive=True),
+                max_position_step_rad=s.float("max_position_step_rad", d.max_position_step_rad,
+                                              positive=True))
+        if not 1.0 <= safety.stale_after_periods <= 5.0:
+            raise ConfigError("safety.stale_after_periods",
+                              f"expected 1–5 periods, got {safety.stale_after_periods}", source)
+        if safety.reply_timeout_periods >= 0.5:
+            raise ConfigError("safety.reply_timeout_periods",
+                              f"expected < 0.5 (two transactions per period), got "
+                              f"{safety.reply_timeout_periods}", source)
+        motors = [_read_motor(t, f"motors[{i}]", source) for i, t in enumerate(f.tables("motors"))]
+    _check_ids(motors, n_joints, source)
+    return MotorsConfig(bus=bus, safety=safety, motors=tuple(sorted(motors, key=lambda m: m.joint)),
+                        source=source)

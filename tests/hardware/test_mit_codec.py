@@ -1,0 +1,117 @@
+"""MIT-mode codec against the protocol's byte layout (hand-computed frames)."""
+
+import math
+
+import pytest
+
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.profiles import PROFILES
+
+DM = PROFILES["DM-J4310"].ranges
+AK = PROFILES["AK80-6"].ranges
+
+
+def test_zero_command_bytes():
+    """p = v = kp = kd = τ = 0 on DM-J4310 packs to 7F FF 7F F0 00 00 07 FF (truncation)."""
+    data = mc.encode_command(mc.MitCommand(), DM)
+    assert data == bytes.fromhex("7FFF7FF0000007FF")
+
+
+def test_known_command_bytes():
+    """p=1, v=−3, kp=50, kd=1, τ=2.5 packs to 8A 3C 73 21 99 33 39 FF (hand-computed)."""
+    cmd = mc.MitCommand(position_rad=1.0, velocity_rad_s=-3.0, kp=50.0, kd=1.0, torque_nm=2.5)
+    assert mc.encode_command(cmd, DM) == bytes.fromhex("8A3C73219933 39FF".replace(" ", ""))
+
+
+def test_zero_torque_decodes_to_minus_2_4_mnm():
+    """τ = 0 → u = 2047 → decodes to 2047·20/4095 − 10 ≈ −2.44 mN·m on a ±10 N·m range."""
+    u = mc.float_to_uint(0.0, -10.0, 10.0, 12)
+    assert u == 2047
+    back = mc.decode_command(mc.encode_command(mc.MitCommand(), DM), DM).torque_nm
+    assert back == pytest.approx(-10.0 / 4095, abs=1e-12)
+    assert back == pytest.approx(-2.442e-3, abs=1e-6)
+
+
+def test_torque_above_range_never_wraps():
+    """+10.5 N·m on ±10 N·m: the raw formula wraps to ≈ −9.5 N·m; the codec saturates at +10."""
+    raw = int((10.5 + 10.0) * 4095 / 20.0) & 0xFFF  # what an unclamped 12-bit field carries
+    assert raw * 20.0 / 4095 - 10.0 == pytest.approx(-9.507, abs=1e-3)
+    for tau, expect in ((10.5, 10.0), (1e6, 10.0), (-10.5, -10.0), (-1e6, -10.0)):
+        back = mc.decode_command(mc.encode_command(mc.MitCommand(torque_nm=tau), DM), DM)
+        assert back.torque_nm == pytest.approx(expect, abs=1e-12)
+
+
+def test_nan_refused():
+    """A NaN torque is never packed."""
+    with pytest.raises(ValueError):
+        mc.encode_command(mc.MitCommand(torque_nm=math.nan), DM)
+
+
+def test_quantisation_bound():
+    """Encode/decode error of any in-range torque is within one 12-bit step (20/4095 N·m)."""
+    step = 20.0 / 4095
+    for i in range(-100, 101):
+        tau = i * 0.0999
+        back = mc.decode_command(mc.encode_command(mc.MitCommand(torque_nm=tau), DM), DM).torque_nm
+        assert -step - 1e-12 <= back - tau <= 1e-12  # truncation rounds down
+
+
+def test_special_frames():
+    """Enter/exit/zero/clear-error are seven 0xFF then FC/FD/FE/FB."""
+    assert mc.ENTER_MOTOR_MODE.hex() == "fffffffffffffffc"
+    assert mc.EXIT_MOTOR_MODE.hex() == "fffffffffffffffd"
+    assert mc.SET_ZERO.hex() == "fffffffffffffffe"
+    assert mc.CLEAR_ERROR.hex() == "fffffffffffffffb"
+    assert mc.special_frame_kind(mc.EXIT_MOTOR_MODE) == "disable"
+    assert mc.special_frame_kind(mc.encode_command(mc.MitCommand(), DM)) is None
+    with pytest.raises(mc.FrameError):
+        mc.decode_command(mc.ENTER_MOTOR_MODE, DM)
+
+
+def test_damiao_reply_hand_built():
+    """A3 80 00 80 08 00 5A 3C: status A (over-current), id 3, p/v/τ one step above 0, 90/60 °C."""
+    r = mc.decode_reply(bytes.fromhex("A38000800800 5A3C".replace(" ", "")), DM, "damiao")
+    assert (r.status, r.motor_id) == (0xA, 3)
+    assert mc.status_name(r.status) == "over_current"
+    assert r.position_rad == pytest.approx(32768 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r.velocity_rad_s == pytest.approx(2048 * 60 / 4095 - 30, abs=1e-12)
+    assert r.torque_nm == pytest.approx(2048 * 20 / 4095 - 10, abs=1e-12)
+    assert (r.temperature_mos_c, r.temperature_rotor_c) == (90.0, 60.0)
+
+
+def test_damiao_reply_encode_bytes():
+    """Enabled motor 2 at rest, 35/40 °C encodes to 12 7F FF 7F F7 FF 23 28."""
+    r = mc.MitReply(motor_id=2, position_rad=0.0, velocity_rad_s=0.0, torque_nm=0.0, status=1,
+                    temperature_mos_c=35, temperature_rotor_c=40)
+    assert mc.encode_reply(r, DM, "damiao") == bytes.fromhex("127FFF7FF7FF2328")
+
+
+def test_damiao_status_nibbles():
+    """Every documented status code sits in D0[7:4] and keeps the id in D0[3:0]."""
+    codes = {0: "disabled", 1: "enabled", 8: "over_voltage", 9: "under_voltage", 0xA: "over_current",
+             0xB: "mos_over_temperature", 0xC: "rotor_over_temperature",
+             0xD: "lost_communication", 0xE: "overload"}
+    for code, name in codes.items():
+        data = bytes([(code << 4) | 5]) + bytes(7)
+        r = mc.decode_reply(data, DM, "damiao")
+        assert (r.status, r.motor_id, mc.status_name(r.status)) == (code, 5, name)
+
+
+def test_katz_reply_six_and_eight_bytes():
+    """Katz/AK: D0 = motor id; 6-byte frame has no temperature, 8-byte has D6 temp and D7 error."""
+    six = bytes.fromhex("057FFF7FF7FF")
+    r6 = mc.decode_reply(six, AK, "katz")
+    assert r6.motor_id == 5 and r6.temperature_mos_c is None and r6.status is None
+    assert r6.position_rad == pytest.approx(32767 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r6.velocity_rad_s == pytest.approx(2047 * 152 / 4095 - 76, abs=1e-12)
+    assert r6.torque_nm == pytest.approx(2047 * 24 / 4095 - 12, abs=1e-12)
+    r8 = mc.decode_reply(six + bytes([41, 0]), AK, "katz")
+    assert (r8.temperature_mos_c, r8.error_code) == (41.0, 0)
+
+
+def test_truncated_replies_rejected():
+    """A reply shorter than its format is a FrameError, never a silent zero reading."""
+    with pytest.raises(mc.FrameError):
+        mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
+    with pytest.raises(mc.FrameError):
+        mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")

@@ -1,0 +1,83 @@
+"""The motors file: strict reading, id and range checks before any bus is opened."""
+
+import pytest
+
+from ama_pin.errors import ConfigError
+from ama_pin.hardware.motors import DEFAULT_MOTORS, load_motors
+
+BASE = DEFAULT_MOTORS.read_text()
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "motors.toml"
+    path.write_text(text)
+    return path
+
+
+def test_default_file_reads():
+    """The shipped file maps joints 1..3 to DM-J4310 ids 1..3 replying on 0x11..0x13."""
+    cfg = load_motors()
+    assert [m.joint for m in cfg.motors] == [1, 2, 3]
+    assert [(m.can_id, m.reply_id) for m in cfg.motors] == [(1, 0x11), (2, 0x12), (3, 0x13)]
+    assert all(m.profile == "DM-J4310" and m.protocol == "damiao" for m in cfg.motors)
+    assert cfg.bus.bitrate == 1_000_000
+
+
+def test_duplicate_can_id_rejected(tmp_path):
+    """Two motors with the same command id → ConfigError naming the id."""
+    text = BASE.replace("can_id = 0x03", "can_id = 0x02")
+    with pytest.raises(ConfigError, match="duplicate can_id 2"):
+        load_motors(_write(tmp_path, text))
+
+
+def test_duplicate_reply_route_rejected(tmp_path):
+    """Two Damiao motors whose replies share reply id and D0 nibble (0x02, 0x12) → ConfigError."""
+    text = BASE.replace("can_id = 0x03\nreply_id = 0x13", "can_id = 0x12\nreply_id = 0x12")
+    with pytest.raises(ConfigError):
+        load_motors(_write(tmp_path, text))
+
+
+def test_torque_limit_above_motor_range_rejected(tmp_path):
+    """A 12 N·m joint limit on a ±10 N·m DM-J4310 → ConfigError (it would wrap)."""
+    text = BASE.replace("torque_limit_nm = 10.0", "torque_limit_nm = 12.0", 1)
+    with pytest.raises(ConfigError, match="torque range"):
+        load_motors(_write(tmp_path, text))
+
+
+def test_gear_ratio_scales_torque_check(tmp_path):
+    """With a 2:1 reduction, 18 N·m at the joint is 9 N·m at the motor: accepted."""
+    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]\n"
+                        "torque_limit_nm = 10.0",
+                        "gear_ratio = 2.0\nposition_limits_rad = [-6.0, 6.0]\n"
+                        "torque_limit_nm = 18.0", 1)
+    cfg = load_motors(_write(tmp_path, text))
+    assert cfg.motors[0].joint_to_motor_torque(18.0) == pytest.approx(9.0)
+
+
+def test_position_limits_beyond_encoder_range_rejected(tmp_path):
+    """Joint limits mapping outside the ±12.5 rad position field → ConfigError."""
+    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 3.0", 1)
+    with pytest.raises(ConfigError, match="position range"):
+        load_motors(_write(tmp_path, text))
+
+
+def test_missing_joint_and_unknown_key_rejected(tmp_path):
+    """A joint without a motor, or a misspelt key, → ConfigError."""
+    with pytest.raises(ConfigError, match="one motor per joint"):
+        load_motors(_write(tmp_path, BASE.replace("joint = 3", "joint = 2")))
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_motors(_write(tmp_path, BASE.replace("gear_ratio = 1.0", "gear_ration = 1.0", 1)))
+    with pytest.raises(ConfigError, match="11-bit"):
+        load_motors(_write(tmp_path, BASE.replace("can_id = 0x01", "can_id = 0x801")))
+
+
+def test_joint_motor_mapping_roundtrip(tmp_path):
+    """direction −1, offset 0.3, gear 2: q_m = 0.3 − 2 q; the reply maps back to q, q̇, τ."""
+    text = BASE.replace("direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n"
+                        "position_limits_rad = [-6.2832, 6.2832]",
+                        "direction = -1\nzero_offset_rad = 0.3\ngear_ratio = 2.0\n"
+                        "position_limits_rad = [-3.0, 3.0]", 1)
+    m = load_motors(_write(tmp_path, text)).motors[0]
+    assert m.joint_to_motor_position(0.5) == pytest.approx(0.3 - 1.0)
+    q, dq, tau = m.motor_to_joint(0.3 - 1.0, -2.0 * 0.7, m.joint_to_motor_torque(4.0))
+    assert (q, dq, tau) == pytest.approx((0.5, 0.7, 4.0))
