@@ -1,0 +1,105 @@
+"""SimBackend: the :class:`~ama_pin.backend.Backend` protocol on the simulated plant."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ama_pin.backend import Measurement
+from ama_pin.sim.plant import Plant
+
+
+@dataclass(frozen=True)
+class EncoderNoise:
+    """Gaussian, white encoder noise on the measured state.
+
+    Attributes:
+        q_sigma_rad: standard deviation on q [rad].
+        dq_sigma_rad_s: standard deviation on q̇ [rad/s].
+    """
+
+    q_sigma_rad: float = 0.0
+    dq_sigma_rad_s: float = 0.0
+
+
+class SimBackend:
+    """The simulated arm, stepped at the control period.
+
+    Args:
+        plant: the plant (reset by :meth:`start`).
+        dt_s: control period [s].
+        noise: encoder noise on the measurement (default: none).
+        seed: seed of the noise generator.
+        torque_limit_nm: the "motor" clamps torques to ±this (3,) [N·m] (default: the arm's).
+    """
+
+    name = "sim"
+
+    def __init__(self, plant: Plant, dt_s: float, noise: EncoderNoise | None = None,
+                 seed: int = 0, torque_limit_nm=None):
+        if dt_s <= 0:
+            raise ValueError(f"dt_s must be > 0, got {dt_s}")
+        self.plant = plant
+        self.control_period_s = float(dt_s)
+        self.noise = noise or EncoderNoise()
+        self.seed = seed
+        self.torque_limit_nm = (plant.arm.torque_limit_nm if torque_limit_nm is None
+                                else np.asarray(torque_limit_nm, float))
+        self._rng = np.random.default_rng(seed)
+        self._k = 0
+        self._stopped = True
+        self._stop_reason = ""
+        self._plant_wall_s = 0.0
+        self._tau = np.zeros(plant.n)
+
+    def _measure(self) -> Measurement:
+        q, dq = self.plant.state()
+        n = self.plant.n
+        q_meas = q + self.noise.q_sigma_rad * self._rng.standard_normal(n)
+        dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
+        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
+        return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(), truth)
+
+    def start(self, q_start_rad, tau_hold_nm) -> Measurement:
+        """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""
+        self.plant.reset(q_start_rad)
+        self._rng = np.random.default_rng(self.seed)
+        self._k = 0
+        self._tau = np.clip(np.asarray(tau_hold_nm, float), -self.torque_limit_nm,
+                            self.torque_limit_nm)
+        self._stopped = False
+        self._stop_reason = ""
+        self._plant_wall_s = 0.0
+        return self._measure()
+
+    def step(self, tau_nm) -> Measurement:
+        """Hold ``tau_nm`` (clamped to the motor limit) for one control period."""
+        if self._stopped:
+            raise RuntimeError(f"SimBackend.step after stop ({self._stop_reason or 'not started'})")
+        self._tau = np.clip(np.asarray(tau_nm, float), -self.torque_limit_nm, self.torque_limit_nm)
+        t0 = time.perf_counter()
+        self.plant.advance(self._tau, self.control_period_s)
+        self._plant_wall_s += time.perf_counter() - t0
+        self._k += 1
+        return self._measure()
+
+    def stop(self, reason: str) -> None:
+        """Zero torque; idempotent; never raises."""
+        if not self._stopped:
+            self._stopped = True
+            self._stop_reason = reason
+            self._tau = np.zeros(self.plant.n)
+
+    @property
+    def stopped(self) -> bool:
+        """Whether :meth:`stop` was called since the last :meth:`start`."""
+        return self._stopped
+
+    def stats(self) -> dict:
+        """Steps run, plant integration wall time [s], stop reason."""
+        return {"backend": self.name, "control_steps": self._k,
+                "plant_steps_per_control_step": int(np.ceil(self.control_period_s
+                                                             / self.plant.step_s - 1e-9)),
+                "plant_wall_s": self._plant_wall_s, "stop_reason": self._stop_reason}

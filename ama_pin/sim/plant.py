@@ -1,0 +1,163 @@
+"""The simulated arm: full Pinocchio dynamics of the loaded arm beneath a moving drone base.
+
+Equation of motion (floating-base model of :mod:`ama_pin.sim.drone`, base block b, arm block a)::
+
+    [M_bb M_ba] [a_b]   [h_b]   [f_b]
+    [M_ab M_aa] [q̈  ] + [h_a] = [τ + d(t) − τ_f(q̇)]
+
+The base motion is prescribed (:mod:`ama_pin.sim.base_motion`): q_b(t), v_b(t), a_b(t) are inputs,
+f_b is whatever wrench the drone exerts to follow them. The arm rows give
+
+    q̈ = M_aa⁻¹ (τ + d(t) − τ_f(q̇) − RNEA_a(q, v, [a_b; 0]))
+
+where RNEA with the base acceleration given and q̈ = 0 returns exactly M_ab a_b + h_a (gravity,
+Coriolis and the base's inertial forces on the arm). M_aa comes from CRBA on the same model.
+The state (q, q̇) is integrated by classical RK4 with step ``step_s`` (1 ms); the torque τ is held
+constant over :meth:`Plant.advance`, the wind d(t) and the base motion are evaluated at each RK4
+stage time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ama_pin.model.kinematics import wrist_position
+from ama_pin.model.robot import Arm
+from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.drone import mount_arm_on_drone
+
+
+class Plant:
+    """The loaded arm under the drone, integrated at ``step_s``.
+
+    Args:
+        arm: the arm (its nominal model is not changed).
+        payload_kg: point mass at the wrist centre [kg].
+        mass_scale: factor on every link mass and inertia.
+        friction: joint friction (default: none).
+        wind: external joint torques d(t) (default: none).
+        base_motion: prescribed drone base motion (default: static hover).
+        step_s: integration step [s].
+    """
+
+    def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
+                 friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
+                 base_motion: BaseMotion | None = None, step_s: float = 1e-3):
+        if step_s <= 0:
+            raise ValueError(f"step_s must be > 0, got {step_s}")
+        self.arm = arm
+        self.arm_model = arm.with_payload(payload_kg, mass_scale)
+        self.mounted = mount_arm_on_drone(self.arm_model)
+        self.model = self.mounted.model
+        self.data = self.model.createData()
+        self.friction = friction or JointFriction()
+        self.wind = wind
+        self.base_motion = base_motion or StaticBase()
+        self.step_s = float(step_s)
+        self.n = self.mounted.n_arm
+        self._nb = self.mounted.base_nv
+        self._zero_acc = np.zeros(self.model.nv)
+        self._qf = np.zeros(self.model.nq)
+        self._vf = np.zeros(self.model.nv)
+        self._af = np.zeros(self.model.nv)
+        self._upper = np.triu(np.ones((self.n, self.n), bool))
+        self._base_cache: dict[float, object] = {}
+        self.t_s = 0.0
+        self._q = np.zeros(self.n)
+        self._dq = np.zeros(self.n)
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self, q_rad, dq_rad_s=None) -> None:
+        """Set the arm state at t = 0 (q [rad], q̇ [rad/s], default at rest)."""
+        self._q = np.array(q_rad, dtype=float).reshape(self.n)
+        self._dq = (np.zeros(self.n) if dq_rad_s is None
+                    else np.array(dq_rad_s, dtype=float).reshape(self.n))
+        self.t_s = 0.0
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of (q [rad], q̇ [rad/s])."""
+        return self._q.copy(), self._dq.copy()
+
+    # -- dynamics -------------------------------------------------------------------------
+    def _base(self, t_s: float):
+        """The base state at ``t_s``, cached: RK4 evaluates each stage time once or twice."""
+        base = self._base_cache.get(t_s)
+        if base is None:
+            if len(self._base_cache) > 4:
+                self._base_cache.clear()
+            base = self._base_cache[t_s] = self.base_motion.at(t_s)
+        return base
+
+    def _full_state(self, t_s, q, dq):
+        """Floating-model (q, v, a) buffers with the prescribed base and the arm's q̈ = 0."""
+        base = self._base(t_s)
+        nqb, nb = self.model.nq - self.n, self._nb
+        self._qf[:nqb], self._qf[nqb:] = base.q, q
+        self._vf[:nb], self._vf[nb:] = base.v, dq
+        self._af[:nb] = base.a
+        return self._qf, self._vf, self._af
+
+    def acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
+        """q̈ [rad/s²] of the arm at time ``t_s`` with joint torque ``tau_nm`` [N·m] applied."""
+        qf, vf, af = self._full_state(t_s, q, dq)
+        bias = pin.rnea(self.model, self.data, qf, vf, af)[self._nb:]
+        m = pin.crba(self.model, self.data, qf)[self._nb:, self._nb:]
+        m = np.where(self._upper, m, m.T)  # CRBA fills the upper triangle
+        rhs = np.asarray(tau_nm, float) - bias - self.friction(dq)
+        if self.wind is not None:
+            rhs = rhs + self.wind(t_s)
+        return np.linalg.solve(m, rhs)
+
+    def _rk4(self, tau, h) -> None:
+        t, q, dq = self.t_s, self._q, self._dq
+        k1q, k1v = dq, self.acceleration(t, q, dq, tau)
+        k2q = dq + 0.5 * h * k1v
+        k2v = self.acceleration(t + 0.5 * h, q + 0.5 * h * k1q, k2q, tau)
+        k3q = dq + 0.5 * h * k2v
+        k3v = self.acceleration(t + 0.5 * h, q + 0.5 * h * k2q, k3q, tau)
+        k4q = dq + h * k3v
+        k4v = self.acceleration(t + h, q + h * k3q, k4q, tau)
+        self._q = q + h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        self._dq = dq + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        self.t_s = t + h
+
+    def advance(self, tau_nm, duration_s: float) -> None:
+        """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant.
+
+        The duration is split into whole steps of at most ``step_s`` (the last one is not
+        shortened: ``duration_s`` is divided into ceil(duration_s / step_s) equal steps).
+        """
+        if duration_s <= 0:
+            return
+        tau = np.asarray(tau_nm, float).reshape(self.n)
+        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        h = duration_s / n_steps
+        for _ in range(n_steps):
+            self._rk4(tau, h)
+
+    # -- derived quantities ---------------------------------------------------------------
+    def holding_torque(self, q_rad) -> np.ndarray:
+        """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
+        its pose of t = 0 (gravity of the loaded arm in the tilted base; friction is zero at
+        rest; wind and base acceleration are excluded) [N·m]."""
+        base = self.base_motion.at(0.0)
+        q = np.asarray(q_rad, float).reshape(self.n)
+        qf = np.concatenate([base.q, q])
+        return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
+                        self._zero_acc)[self._nb:].copy()
+
+    def wrist_position(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the arm base frame (the tracking frame) [m]."""
+        return wrist_position(self.arm, self._q)
+
+    def base_pose(self) -> np.ndarray:
+        """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
+        return self.base_motion.at(self.t_s).q.copy()
+
+    def wrist_position_world(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
+        qf, _, _ = self._full_state(self.t_s, self._q, self._dq)
+        pin.framesForwardKinematics(self.model, self.data, qf)
+        return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()

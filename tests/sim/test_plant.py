@@ -1,0 +1,146 @@
+"""The plant against independent facts: Pinocchio's fixed-base ABA, energy, gravity equivalence."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ama_pin.model.dynamics import FullDynamics
+from ama_pin.model.robot import load_arm
+from ama_pin.sim.base_motion import (ConstantAccelerationBase, StaticBase, SwayComponent,
+                                     SwayingBase)
+from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.drone import iris_urdf_path, mount_arm_on_drone
+from ama_pin.sim.plant import Plant
+
+Q = np.array([0.3, -0.5, 0.8])
+DQ = np.array([0.5, -0.2, 1.0])
+TAU = np.array([0.3, -1.0, 2.0])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm()
+
+
+def test_iris_found_through_the_installed_distribution():
+    """The iris URDF is located in the installed example-robot-data and loads as 1.5 kg + rotors."""
+    model = pin.buildModelFromUrdf(str(iris_urdf_path()))
+    assert 1.5 < sum(i.mass for i in model.inertias) < 1.6
+
+
+def test_mounted_model_hangs_the_arm_below_the_drone(arm):
+    """The floating model is free flyer (nq 7, nv 6) + 3 arm joints, arm base 7 cm below the iris."""
+    mounted = mount_arm_on_drone(arm.model)
+    assert (mounted.model.nq, mounted.model.nv) == (10, 9)
+    data = mounted.model.createData()
+    q = pin.neutral(mounted.model)
+    pin.framesForwardKinematics(mounted.model, data, q)
+    offset = data.oMf[mounted.arm_base_frame_id].translation - data.oMf[mounted.base_frame_id].translation
+    np.testing.assert_allclose(offset, [0, 0, -0.07], atol=1e-12)
+
+
+def test_fixed_base_accelerations_equal_fixed_base_aba(arm):
+    """With the base static, the floating-base plant's q̈ equals ABA of the loaded fixed-base arm."""
+    plant = Plant(arm, payload_kg=0.3, mass_scale=1.15, base_motion=StaticBase())
+    expected = pin.aba(arm.with_payload(0.3, 1.15), arm.with_payload(0.3, 1.15).createData(), Q, DQ, TAU)
+    np.testing.assert_allclose(plant.acceleration(0.0, Q, DQ, TAU), expected, rtol=1e-10, atol=1e-10)
+
+
+def test_constant_base_acceleration_acts_like_gravity_minus_a(arm):
+    """A base translating with constant acceleration a gives the fixed-base dynamics under g − a."""
+    acc = np.array([1.0, -2.0, 3.0])
+    plant = Plant(arm, 0.3, 1.15, base_motion=ConstantAccelerationBase(tuple(acc)))
+    model = arm.with_payload(0.3, 1.15)
+    model.gravity.linear[:] = np.array([0, 0, -arm.description.gravity_m_s2]) - acc
+    expected = FullDynamics(model).forward_dynamics(Q, DQ, TAU)
+    np.testing.assert_allclose(plant.acceleration(0.7, Q, DQ, TAU), expected, rtol=1e-10, atol=1e-10)
+
+
+def test_holding_torque_holds(arm):
+    """At the holding torque the plant (tilted static base, friction on) stays at rest."""
+    base = SwayingBase((SwayComponent("roll", 0.05, 0.0, np.pi / 2),
+                        SwayComponent("pitch", -0.03, 0.0, np.pi / 2)))  # constant tilt
+    plant = Plant(arm, 0.3, 1.15, JointFriction(0.05, 0.1), base_motion=base)
+    tau = plant.holding_torque(Q)
+    np.testing.assert_allclose(plant.acceleration(0.0, Q, np.zeros(3), tau), 0, atol=1e-10)
+    plant.reset(Q)
+    plant.advance(tau, 0.5)
+    q, dq = plant.state()
+    np.testing.assert_allclose(q, Q, atol=1e-9)
+    # and it differs from the level-base gravity: the tilt is really seen
+    level = FullDynamics(arm.with_payload(0.3, 1.15)).gravity(Q)
+    assert np.max(np.abs(tau - level)) > 1e-2
+
+
+def test_energy_is_conserved_without_friction_or_base_motion(arm):
+    """The passive plant (τ = 0, no friction/wind, static base) conserves T + V over 2 s (RK4)."""
+    plant = Plant(arm, 0.3, 1.15)
+    dyn = FullDynamics(arm.with_payload(0.3, 1.15))
+    plant.reset(Q, DQ)
+    e0 = dyn.kinetic_energy(Q, DQ) + dyn.potential_energy(Q)
+    plant.advance(np.zeros(3), 2.0)
+    q, dq = plant.state()
+    e1 = dyn.kinetic_energy(q, dq) + dyn.potential_energy(q)
+    assert dyn.kinetic_energy(q, dq) > 0.1  # it really swung: energy was exchanged
+    assert abs(e1 - e0) < 1e-5  # [J], RK4 at 1 ms
+
+
+def test_friction_dissipates_energy(arm):
+    """With friction on, the passive plant's energy decreases."""
+    plant = Plant(arm, 0.3, 1.15, JointFriction(0.05, 0.1))
+    dyn = FullDynamics(arm.with_payload(0.3, 1.15))
+    plant.reset(Q, DQ)
+    e0 = dyn.kinetic_energy(Q, DQ) + dyn.potential_energy(Q)
+    plant.advance(np.zeros(3), 0.5)
+    q, dq = plant.state()
+    assert dyn.kinetic_energy(q, dq) + dyn.potential_energy(q) < e0 - 1e-3
+
+
+def test_wind_enters_as_a_joint_torque(arm):
+    """The wind adds M⁻¹ d(t) to q̈ (compared with applying d(t) as a motor torque)."""
+    wind = SinusoidalTorques.seeded([0.1, 0.05], [0.5, 1.3], 3, np.random.default_rng(0))
+    plant = Plant(arm, 0.3, 1.15, wind=wind)
+    bare = Plant(arm, 0.3, 1.15)
+    t = 0.37
+    np.testing.assert_allclose(plant.acceleration(t, Q, DQ, TAU),
+                               bare.acceleration(t, Q, DQ, TAU + wind(t)), atol=1e-12)
+    assert np.all(np.abs(wind(t)) <= 0.15)
+
+
+def test_sway_velocity_and_acceleration_are_derivatives_of_the_pose():
+    """The sway's local velocity matches the finite difference of its pose, its acceleration that of v."""
+    sway = SwayingBase((SwayComponent("roll", 0.1, 0.6, 0.3), SwayComponent("pitch", 0.07, 0.9, 1.0),
+                        SwayComponent("yaw", 0.05, 0.3, 2.0), SwayComponent("y", 0.01, 0.4, 0.5)))
+    ff = pin.Model()
+    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ff")
+    t, h = 0.37, 1e-5
+    s0, sp, sm = sway.at(t), sway.at(t + h), sway.at(t - h)
+    np.testing.assert_allclose(pin.difference(ff, sm.q, sp.q) / (2 * h), s0.v, atol=1e-8)
+    np.testing.assert_allclose((sp.v - sm.v) / (2 * h), s0.a, atol=1e-6)
+
+
+def test_rk4_converges_at_fourth_order(arm):
+    """Halving the step cuts the error after 0.2 s by about 16 (RK4), against a fine solution."""
+    sway = SwayingBase((SwayComponent("roll", 0.03, 0.6, 0.3), SwayComponent("y", 0.01, 0.4, 0.5)))
+
+    def final(step):
+        plant = Plant(arm, 0.3, 1.15, base_motion=sway, step_s=step)
+        plant.reset(Q, DQ)
+        plant.advance(TAU, 0.2)
+        return plant.state()[0]
+
+    ref = final(1e-4)
+    e1, e2 = np.linalg.norm(final(4e-3) - ref), np.linalg.norm(final(2e-3) - ref)
+    assert 10 < e1 / e2 < 22
+
+
+def test_wrist_position_is_in_the_arm_base_frame(arm):
+    """wrist_position() is the fixed-base FK; the world position adds the drone's pose and mount."""
+    plant = Plant(arm, 0.3, 1.15, base_motion=SwayingBase((SwayComponent("roll", 0.1, 0.0, np.pi / 2),)))
+    plant.reset(Q)
+    p_base = plant.wrist_position()
+    pose = plant.base_pose()
+    rot = pin.Quaternion(pose[6], *pose[3:6]).toRotationMatrix()
+    expected_world = pose[:3] + rot @ (np.array([0, 0, -0.07]) + p_base)
+    np.testing.assert_allclose(plant.wrist_position_world(), expected_world, atol=1e-12)
+    assert np.linalg.norm(plant.wrist_position_world() - pose[:3] - p_base) > 1e-3
