@@ -1,0 +1,131 @@
+"""Studies Q2/Q3 and the timing target: closed-loop runs as independent, seeded sweep jobs.
+
+A run is a :class:`RunSpec`: a built-in scenario, field overrides applied with
+``dataclasses.replace`` (dotted paths into the frozen nested scenario), a controller name and a
+seed. :func:`closed_loop_job` runs it through ``ama_pin.runner.run_scenario`` and returns the
+metrics; :func:`ama_pin.sweep.run_sweep` runs many of them (serially, in processes or on Dask).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ama_pin.errors import ConfigError
+
+METRIC_KEYS = ("rms_cartesian_m", "constraint_violations", "qp_failures")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run.
+
+    Attributes:
+        scenario: built-in scenario name ("standard", "full-model", "stress") or a TOML path.
+        controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
+        seed: noise / disturbance seed.
+        overrides: ((dotted field path, value), …) of scalar fields, applied to the scenario in
+            order, e.g. (("plant.payload_kg", 0.5),). Lists become tuples.
+        wind_scale: factor on every wind amplitude of the scenario.
+        sway_scale: factor on every drone-sway amplitude of the scenario.
+        friction_scale: factor on the viscous and Coulomb friction of the scenario.
+        control_points_m: Bézier control points replacing the scenario's (None: keep).
+        tag: free label of the sweep cell (not used by the run; part of the job id).
+    """
+
+    scenario: str = "standard"
+    controller: str = "mpc+rbf"
+    seed: int = 0
+    overrides: tuple[tuple[str, Any], ...] = ()
+    wind_scale: float = 1.0
+    sway_scale: float = 1.0
+    friction_scale: float = 1.0
+    control_points_m: tuple[tuple[float, float, float], ...] | None = None
+    tag: str = ""
+
+
+def replace_path(obj: Any, path: str, value: Any) -> Any:
+    """A copy of the frozen nested dataclass ``obj`` with the field at dotted ``path`` = value."""
+    head, _, rest = path.partition(".")
+    if not dataclasses.is_dataclass(obj) or head not in {f.name for f in dataclasses.fields(obj)}:
+        names = [f.name for f in dataclasses.fields(obj)] if dataclasses.is_dataclass(obj) else []
+        raise ConfigError(path, f"no field {head!r} in {type(obj).__name__} (fields: {names})",
+                          "override")
+    if rest:
+        value = replace_path(getattr(obj, head), rest, value)
+    elif isinstance(value, list):
+        value = _tuples(value)
+    return dataclasses.replace(obj, **{head: value})
+
+
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, (list, tuple)) else value
+
+
+def build_scenario(spec: RunSpec):
+    """The scenario of a spec: the built-in one with the overrides applied."""
+    from ama_pin.sim.scenario import load_scenario
+
+    scenario = load_scenario(spec.scenario)
+    for path, value in spec.overrides:
+        scenario = replace_path(scenario, path, value)
+    friction = scenario.plant.friction
+    friction = dataclasses.replace(friction,
+                                   viscous_nm_s_rad=friction.viscous_nm_s_rad * spec.friction_scale,
+                                   coulomb_nm=friction.coulomb_nm * spec.friction_scale)
+    scenario = dataclasses.replace(
+        scenario,
+        plant=dataclasses.replace(scenario.plant, friction=friction),
+        wind=tuple(dataclasses.replace(w, amplitude_nm=w.amplitude_nm * spec.wind_scale)
+                   for w in scenario.wind),
+        sway=tuple(dataclasses.replace(s, amplitude=s.amplitude * spec.sway_scale)
+                   for s in scenario.sway))
+    if spec.control_points_m is not None:
+        scenario = replace_path(scenario, "reference.control_points_m", spec.control_points_m)
+    return scenario
+
+
+def closed_loop_job(spec: RunSpec) -> dict:
+    """Run one spec; return its metrics (JSON-able) and the run's wall time [s]."""
+    from ama_pin.runner import run_scenario
+
+    start = time.perf_counter()
+    result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed)
+    metrics = {k: v for k, v in result.metrics.items() if np.isscalar(v) or isinstance(v, (list, tuple))}
+    return {"metrics": metrics, "status": result.log.status, "n_steps": len(result.log.t_s),
+            "run_wall_s": time.perf_counter() - start}
+
+
+def reference_of(scenario):
+    """The joint reference a scenario's runs track (H2's planning API on its reference spec)."""
+    from ama_pin.planning.reference import make_joint_reference
+
+    ref = scenario.reference
+    return make_joint_reference(ref.control_points_m, ref.duration_s, scenario.control_period_s,
+                                branch=None if ref.branch == "auto" else ref.branch)
+
+
+def standard_reference():
+    """The joint reference of the standard scenario."""
+    return reference_of(build_scenario(RunSpec()))
+
+
+def cell_stats(records) -> dict:
+    """Median / 95th percentile of the Cartesian RMS, summed violations and QP failures, and
+    the failed runs, over the records of one sweep cell."""
+    ok = [r for r in records if r.ok]
+    rms = np.array([r.result["metrics"]["rms_cartesian_m"] for r in ok], float)
+    return {
+        "n_runs": len(records),
+        "n_failed": len(records) - len(ok),
+        "rms_median_m": float(np.median(rms)) if rms.size else None,
+        "rms_p95_m": float(np.percentile(rms, 95)) if rms.size else None,
+        "rms_max_m": float(np.max(rms)) if rms.size else None,
+        "constraint_violations": int(sum(r.result["metrics"]["constraint_violations"] for r in ok)),
+        "qp_failures": int(sum(r.result["metrics"]["qp_failures"] for r in ok)),
+        "failures": sorted({r.error.splitlines()[0] for r in records if not r.ok}),
+    }
