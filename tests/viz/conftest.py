@@ -1,0 +1,103 @@
+"""Shared fixtures of the viz tests: a synthetic run built from independent pieces.
+
+The reference is a cubic Bézier of the wrist centre solved for the joint angles by Newton steps on
+Pinocchio's FK (not the project's IK); the "actual" run lags it through a first-order filter; the
+drone base sways in roll. This stands in for ``ama_pin.runner.RunResult`` (same field names).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ama_pin.loop import RunLog
+from ama_pin.model.kinematics import branch_of, position_jacobian, wrist_position
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.reference import JointReference
+
+CONTROL_POINTS_M = np.array([[0.30, -0.35, -0.45], [0.45, -0.10, -0.60],
+                             [0.35, 0.25, -0.55], [0.15, 0.35, -0.40]])
+Q_START_RAD = np.array([-0.6, 0.9, 0.4])  # an LU configuration near P0
+
+
+@dataclass
+class SyntheticScenario:
+    name: str = "synthetic"
+    control_points_m: np.ndarray = field(default_factory=lambda: CONTROL_POINTS_M.copy())
+
+
+@dataclass
+class SyntheticResult:
+    scenario: SyntheticScenario
+    reference: JointReference
+    log: RunLog
+    metrics: dict
+    base_poses: np.ndarray | None
+
+
+def bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Cubic Bézier (Bernstein form) at s (N,) → (N, 3)."""
+    s = s[:, None]
+    return ((1 - s) ** 3 * points[0] + 3 * s * (1 - s) ** 2 * points[1]
+            + 3 * s**2 * (1 - s) * points[2] + s**3 * points[3])
+
+
+def solve_ik(arm, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Newton on Pinocchio's FK, warm-started sample to sample."""
+    data = arm.model.createData()
+    q, out = q0.astype(float), []
+    for p in targets:
+        for _ in range(20):
+            err = p - wrist_position(arm, q, data)
+            if np.linalg.norm(err) < 1e-12:
+                break
+            q = q + np.linalg.solve(position_jacobian(arm, q, data), err)
+        out.append(q.copy())
+    return np.array(out)
+
+
+def make_synthetic_result(duration_s: float = 2.0, dt_s: float = 0.01, sway: bool = True,
+                          lag_s: float = 0.08) -> SyntheticResult:
+    arm = load_arm()
+    t = np.arange(0.0, duration_s + dt_s / 2, dt_s)
+    s = 0.5 - 0.5 * np.cos(np.pi * t / duration_s)
+    wrist_ref = bezier(CONTROL_POINTS_M, s)
+    q_ref = solve_ik(arm, wrist_ref, Q_START_RAD)
+    dq_ref = np.gradient(q_ref, dt_s, axis=0)
+    ddq_ref = np.gradient(dq_ref, dt_s, axis=0)
+    branch = str(branch_of(arm.geometry, q_ref[0]))
+    reference = JointReference(t, q_ref, dq_ref, ddq_ref, wrist_ref, branch)
+    q = np.empty_like(q_ref)
+    q[0] = q_ref[0] + np.array([0.02, -0.02, 0.03])
+    alpha = dt_s / (lag_s + dt_s)
+    for k in range(1, len(t)):
+        q[k] = q[k - 1] + alpha * (q_ref[k] - q[k - 1])
+    dq = np.gradient(q, dt_s, axis=0)
+    data = arm.model.createData()
+    wrist = np.array([wrist_position(arm, qk, data) for qk in q])
+    tau = np.clip(np.stack([np.sin(2 * t + i) * (3 + i) for i in range(3)], axis=1), -10, 10)
+    n = len(t)
+    log = RunLog(t_s=t, q_meas_rad=q, dq_meas_rad_s=dq, q_true_rad=q, dq_true_rad_s=dq,
+                 wrist_true_m=wrist, tau_cmd_nm=tau * 1.02, tau_sent_nm=tau,
+                 qp_failed=np.zeros(n, bool), violation=np.zeros(n, bool),
+                 step_time_s=np.full(n, 1e-3))
+    base = None
+    if sway:
+        base = np.zeros((n, 7))
+        base[:, :3] = [0.0, 0.0, 1.5]
+        base[:, 0] = 0.05 * np.sin(np.pi * t / duration_s)
+        for k, tk in enumerate(t):
+            rot = pin.rpy.rpyToMatrix(0.08 * np.sin(2 * np.pi * tk / duration_s), 0.0, 0.3)
+            base[k, 3:] = pin.Quaternion(rot).coeffs()
+    err = wrist - wrist_ref
+    metrics = {"rms_cartesian_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1))))}
+    return SyntheticResult(SyntheticScenario(), reference, log, metrics, base)
+
+
+@pytest.fixture(scope="session")
+def synthetic_result() -> SyntheticResult:
+    """A 2 s synthetic run with base sway."""
+    return make_synthetic_result()
