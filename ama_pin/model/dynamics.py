@@ -55,12 +55,14 @@ class FullDynamics:
 
     def __init__(self, model: pin.Model, name: str = "full"):
         self.model = model
-        self.data = model.createData()
+        self.data = model.createData()  # created once: every method reuses it (MPC at 100 Hz)
         self.name = name
+        self._lower = np.tril_indices(model.nv, -1)
 
     def mass_matrix(self, q):
-        m = pin.crba(self.model, self.data, np.asarray(q, float))
-        return np.triu(m) + np.triu(m, 1).T  # CRBA fills the upper triangle
+        m = pin.crba(self.model, self.data, np.asarray(q, float)).copy()
+        m[self._lower] = m.T[self._lower]  # CRBA computes the upper triangle (the binding may mirror it)
+        return m
 
     def nonlinear_effects(self, q, dq):
         return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float),

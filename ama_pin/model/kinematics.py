@@ -90,14 +90,14 @@ def branch_of(geom: Geometry, q: np.ndarray) -> np.ndarray | str:
 
 def wrist_position(arm: "Arm", q: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
     """Wrist-centre position in the base frame [m] by Pinocchio FK; q (3,) [rad]."""
-    data = data if data is not None else arm.model.createData()
+    data = data if data is not None else arm.data
     pin.forwardKinematics(arm.model, data, np.asarray(q, dtype=float))
     return pin.updateFramePlacement(arm.model, data, arm.wrist_frame_id).translation.copy()
 
 
 def position_jacobian(arm: "Arm", q: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
     """3×3 Jacobian of the wrist-centre position w.r.t. q [m/rad], by Pinocchio."""
-    data = data if data is not None else arm.model.createData()
+    data = data if data is not None else arm.data
     jac = pin.computeFrameJacobian(arm.model, data, np.asarray(q, dtype=float), arm.wrist_frame_id,
                                    pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
     return jac[:3, :].copy()

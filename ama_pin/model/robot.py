@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
+from ama_pin.config import check_number
 from ama_pin.model.description import ArmDescription, load_arm_description
 from ama_pin.model.kinematics import Geometry
 from ama_pin.model.urdf_writer import urdf_from_description
@@ -37,6 +38,12 @@ class Arm:
     wrist_frame_id: int
     geometry: Geometry
 
+    @cached_property
+    def data(self) -> pin.Data:
+        """A :class:`pin.Data` of ``model``, created once: the default workspace of the kinematics
+        functions (results are copied out of it, so sharing it between callers is safe)."""
+        return self.model.createData()
+
     @property
     def torque_limit_nm(self) -> np.ndarray:
         """Torque limits of the actuated joints (3,) [N·m]."""
@@ -55,7 +62,13 @@ class Arm:
 
     def with_payload(self, payload_kg: float, mass_scale: float = 1.0) -> pin.Model:
         """A copy of ``model`` with link masses and inertias × ``mass_scale`` and a point mass
-        ``payload_kg`` at the wrist centre (the plant of a scenario). ``model`` is not changed."""
+        ``payload_kg`` at the wrist centre (the plant of a scenario). ``model`` is not changed.
+
+        Raises:
+            ConfigError: for a negative or non-finite payload, or a mass scale that is not > 0.
+        """
+        check_number(payload_kg, "payload_kg", nonnegative=True)
+        check_number(mass_scale, "mass_scale", positive=True)
         model = pin.Model(self.model)
         for i in range(1, model.njoints):
             model.inertias[i] = pin.Inertia(model.inertias[i].mass * mass_scale,
@@ -68,16 +81,27 @@ class Arm:
         return model
 
 
+def lock_joints(model_full: pin.Model, n_actuated: int, locked_rad) -> pin.Model:
+    """A new model with joints ``n_actuated + 1 …`` (named ``joint{i}``) locked at ``locked_rad``
+    (``pin.buildReducedModel``); ``model_full`` is not changed.
+
+    Args:
+        model_full: the model with every joint (one revolute DOF per joint).
+        n_actuated: number of leading joints that stay free.
+        locked_rad: angles of the locked joints [rad], in order.
+    """
+    q_ref = pin.neutral(model_full)
+    q_ref[n_actuated:] = locked_rad
+    locked = [model_full.getJointId(f"joint{i}") for i in range(n_actuated + 1, model_full.nq + 1)]
+    return pin.buildReducedModel(model_full, locked, q_ref)
+
+
 def build_arm(description: ArmDescription) -> Arm:
     """Build the URDF and the Pinocchio models of a description."""
     urdf = urdf_from_description(description)
     model_full = pin.buildModelFromXML(urdf)
     model_full.gravity.linear[:] = (0.0, 0.0, -description.gravity_m_s2)
-    n_act = description.actuated_joints
-    q_ref = pin.neutral(model_full)
-    q_ref[n_act:] = description.locked_joints_rad
-    locked = [model_full.getJointId(f"joint{i}") for i in range(n_act + 1, description.n_joints + 1)]
-    model = pin.buildReducedModel(model_full, locked, q_ref)
+    model = lock_joints(model_full, description.actuated_joints, description.locked_joints_rad)
     rows = description.rows
     geometry = Geometry(a2=rows[2].a_m, a3=rows[3].a_m, d3=rows[2].d_m, d4=rows[3].d_m)
     return Arm(description, urdf, model_full, model, model.getFrameId(WRIST_FRAME), geometry)
