@@ -36,6 +36,9 @@ class RunLog:
         info: per-step controller extras stacked (e.g. ``f0_hat_nm``).
         status: "completed" or "stopped"; reason: why it stopped.
         backend_stats: the backend's timing statistics.
+        tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
+        torque_limit_nm, slew_limit_nm: the limits the loop checked (3,) [N·m].
+        wall_s: wall time of the whole loop (start to stop) [s].
     """
 
     t_s: np.ndarray
@@ -53,17 +56,29 @@ class RunLog:
     status: str = "completed"
     reason: str = ""
     backend_stats: dict = field(default_factory=dict)
+    tau_start_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    torque_limit_nm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
+    slew_limit_nm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
+    wall_s: float = float("nan")
 
     def __len__(self) -> int:
         return len(self.t_s)
 
 
+_NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
+                "slew_limit_nm", "wall_s")
+
+
 class _Recorder:
     """Collects one row per step and stacks them into a :class:`RunLog`."""
 
-    def __init__(self):
+    def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None):
         self.rows: dict[str, list] = {}
         self.info: dict[str, list] = {}
+        self.extras = {"tau_start_nm": tau_start_nm, "torque_limit_nm": torque_limit_nm,
+                       "slew_limit_nm": slew_limit_nm}
+        self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
+        self.t0 = time.perf_counter()
 
     def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info) -> None:
         truth = meas.truth
@@ -86,7 +101,7 @@ class _Recorder:
         empty = {"t_s": (0,), "qp_failed": (0,), "violation": (0,), "step_time_s": (0,)}
         arrays = {}
         for key in RunLog.__dataclass_fields__:
-            if key in ("info", "status", "reason", "backend_stats"):
+            if key in _NOT_STACKED:
                 continue
             if key in self.rows:
                 arrays[key] = np.stack(self.rows[key])
@@ -95,7 +110,8 @@ class _Recorder:
                                        dtype=bool if key in ("qp_failed", "violation") else float)
         n = len(arrays["t_s"])
         info = {k: np.stack(v) for k, v in self.info.items() if len(v) == n}
-        return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats)
+        return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
+                      **self.extras, wall_s=time.perf_counter() - self.t0)
 
 
 def run_closed_loop(
@@ -131,7 +147,7 @@ def run_closed_loop(
     u_max = np.asarray(torque_limit_nm, float)
     du_max = np.asarray(slew_limit_nm, float)
     u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
-    rec = _Recorder()
+    rec = _Recorder(u_prev, u_max, du_max)
     try:
         meas = backend.start(reference.q_rad[0], u_prev)
         controller.reset(reference, meas, u_prev.copy())
