@@ -1,0 +1,62 @@
+"""Build a controller by name: "mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob"."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ama_pin.control.controller import Controller
+from ama_pin.control.settings import ControllerSettings
+from ama_pin.errors import ConfigError
+from ama_pin.model.dynamics import Dynamics
+
+CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+
+
+def default_settings(arm=None) -> ControllerSettings:
+    """The documented defaults, with the torque limit taken from the arm when given."""
+    settings = ControllerSettings()
+    if arm is not None:
+        limit = float(np.min(arm.torque_limit_nm))
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit))
+    return settings
+
+
+def make_controller(name: str, dynamics: Dynamics, arm=None,
+                    settings: ControllerSettings | None = None, compensator=None) -> Controller:
+    """A controller of the family.
+
+    Args:
+        name: one of :data:`CONTROLLERS`.
+        dynamics: the controller's model (e.g. the paper's nominal model).
+        arm: the arm (its torque limit is used when ``settings`` is None).
+        settings: controller settings (default: :func:`default_settings`).
+        compensator: the pre-trained RBF compensator (required by the "+rbf" controllers; it is
+            copied, so runs never share online-updated weights).
+
+    Raises:
+        ConfigError: unknown name, or a compensated controller without a compensator.
+    """
+    from ama_pin.control.estimation import UncertaintyEstimator
+    from ama_pin.control.mpc import MPCController
+
+    settings = settings or default_settings(arm)
+    if name not in CONTROLLERS:
+        raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
+                          f"{', '.join(CONTROLLERS)}", "argument")
+    if name == "mpc":
+        return MPCController(dynamics, settings, None, name)
+    if compensator is None:
+        raise ConfigError("controller", f"{name!r} needs a pre-trained compensator "
+                          "(run `ama train-comp`)", "argument")
+    comp = compensator.configured(settings.compensator)
+    observer = None
+    if name == "mpc+rbf+dob":
+        from ama_pin.control.dob import DisturbanceObserver
+        observer = DisturbanceObserver(settings.dob, settings.mpc.dt_s)
+    estimator = UncertaintyEstimator(dynamics, settings.mpc.dt_s, comp, observer)
+    if name == "ctc+rbf":
+        from ama_pin.control.ctc import CTCController
+        return CTCController(dynamics, settings, estimator, name)
+    return MPCController(dynamics, settings, estimator, name)

@@ -1,0 +1,117 @@
+"""The MPC's prediction model: the dynamics linearised about the current state and discretised.
+
+About the measured state x0 = [q0; q̇0] and the last torque u0 = u(k−1), with a known extra
+torque τ_e (the compensator's f̂0, the observer's d̂) held over the horizon:
+
+    q̈ = FD(q, q̇, u + τ_e) ≈ q̈0 + J_q δq + J_q̇ δq̇ + M⁻¹ δu,
+    δẋ = f0 + A_c δx + B_c δu,   A_c = [[0, I], [J_q, J_q̇]],  B_c = [0; M⁻¹],  f0 = [q̇0; q̈0],
+
+discretised exactly for a torque held over T (zero-order hold):
+
+    δx(k+1) = A_d δx(k) + B_d δu(k) + c_d,   A_d = e^{A_c T},  Ψ = ∫₀ᵀ e^{A_c s} ds,
+    B_d = Ψ B_c,  c_d = Ψ f0,
+
+with e^{A_c T} and Ψ from their power series (‖A_c T‖ ≪ 1 at T = 0.01 s: 5 terms leave a
+relative error below 1e-12 for the arm's gravity stiffness; the tests compare with scipy's expm). Deviations
+δx = x − x0, δu = u − u0 make u(k−1) part of the model (the fix of printed Eq. 18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
+
+_SERIES_TERMS = 5
+_FD_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """δx(k+1) = ad δx(k) + bd δu(k) + drift about (x0, u0); x = [q; q̇].
+
+    Attributes:
+        ad: (6, 6) state matrix.
+        bd: (6, 3) input matrix [per N·m].
+        drift: (6,) free motion over one period from (x0, u0) [rad, rad/s].
+        x0: (6,) the linearisation state [rad, rad/s].
+        u0: (3,) the linearisation torque u(k−1) [N·m].
+    """
+
+    ad: np.ndarray
+    bd: np.ndarray
+    drift: np.ndarray
+    x0: np.ndarray
+    u0: np.ndarray
+
+
+@dataclass(frozen=True)
+class Linearisation:
+    """q̈ ≈ ddq + ddq_dq δq + ddq_dv δq̇ + minv δτ about one point."""
+
+    ddq: np.ndarray
+    ddq_dq: np.ndarray
+    ddq_dv: np.ndarray
+    minv: np.ndarray
+
+
+def linearise(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> Linearisation:
+    """Forward dynamics and its Jacobians at (q, q̇, τ).
+
+    Pinocchio's analytical ABA derivatives for :class:`FullDynamics`, closed forms for
+    :class:`NominalDynamics`, central finite differences for any other :class:`Dynamics`.
+    """
+    if isinstance(dynamics, FullDynamics):
+        ddq_dq, ddq_dv, minv = pin.computeABADerivatives(dynamics.model, dynamics.data, q, dq, tau)
+        return Linearisation(dynamics.data.ddq.copy(), ddq_dq.copy(), ddq_dv.copy(),
+                             0.5 * (minv + minv.T))
+    if isinstance(dynamics, NominalDynamics):
+        par = dynamics.params
+        m_inv = 1.0 / np.diag(dynamics.mass_matrix(q))
+        grav = np.array(par.mass_kg) * par.gravity_m_s2 * np.array(par.lever_m)
+        # G0 = −m g a sin q  ⇒  ∂q̈/∂q = −M0⁻¹ ∂G0/∂q = diag(m g a cos q / M0)
+        return Linearisation(dynamics.forward_dynamics(q, dq, tau),
+                             np.diag(grav * np.cos(q) * m_inv), np.zeros((3, 3)), np.diag(m_inv))
+    return _linearise_fd(dynamics, q, dq, tau)
+
+
+def _linearise_fd(dynamics: Dynamics, q, dq, tau) -> Linearisation:
+    eye = np.eye(len(q)) * _FD_STEP
+    fd = dynamics.forward_dynamics
+
+    def jac(f):
+        return np.stack([(f(e) - f(-e)) / (2 * _FD_STEP) for e in eye], axis=1)
+
+    return Linearisation(fd(q, dq, tau), jac(lambda e: fd(q + e, dq, tau)),
+                         jac(lambda e: fd(q, dq + e, tau)), jac(lambda e: fd(q, dq, tau + e)))
+
+
+def discretise(lin: Linearisation, x0: np.ndarray, u0: np.ndarray, dt_s: float) -> DiscreteModel:
+    """Zero-order-hold discretisation of the linearised model over ``dt_s`` [s]."""
+    n = len(u0)
+    eye = np.eye(2 * n)
+    ac = np.zeros((2 * n, 2 * n))
+    ac[:n, n:] = np.eye(n)
+    ac[n:, :n] = lin.ddq_dq
+    ac[n:, n:] = lin.ddq_dv
+    at = ac * dt_s
+    # Ψ = T Σ_j (A T)^j / (j+1)!  (Horner), A_d = I + A_c Ψ
+    series = eye + at / (_SERIES_TERMS + 1)
+    for j in range(_SERIES_TERMS - 1, 0, -1):
+        series = eye + (at @ series) * (1.0 / (j + 1))
+    psi = series * dt_s
+    ad = np.eye(2 * n) + ac @ psi
+    bd = psi[:, n:] @ lin.minv
+    drift = psi @ np.concatenate([x0[n:], lin.ddq])
+    return DiscreteModel(ad, bd, drift, x0, u0)
+
+
+def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
+                     tau_extra: np.ndarray, dt_s: float) -> DiscreteModel:
+    """The discrete prediction model about (q, q̇, u(k−1)) with a known extra torque [N·m]."""
+    q, dq, u_prev = (np.asarray(v, float) for v in (q, dq, u_prev))
+    lin = linearise(dynamics, q, dq, u_prev + tau_extra)
+    return discretise(lin, np.concatenate([q, dq]), u_prev, dt_s)

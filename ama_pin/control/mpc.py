@@ -1,0 +1,128 @@
+"""The MPC controller (paper Eq. 17–23, incremental input, u(k−1) in the model).
+
+Each step: measured state → (optional) lumped-uncertainty estimate τ_e → prediction model
+linearised and discretised about (q, q̇, u(k−1)) with τ_e as a known torque → condensed QP over
+the blocked moves → u(k) = u(k−1) + Δu*(0). Both limits are QP constraints on every step of the
+horizon, so the torque obeys them by construction; if the QP fails, the previous torque is held
+(inside the limits) and the failure is counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ama_pin.backend import Measurement
+from ama_pin.control.controller import ControlOutput
+from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.linear_model import prediction_model
+from ama_pin.control.mpc_problem import MPCProblem
+from ama_pin.control.mpc_qp import QPWorkspace
+from ama_pin.control.settings import ControllerSettings, first_order_gain
+from ama_pin.model.dynamics import Dynamics
+from ama_pin.planning.reference import JointReference
+
+_AT_LIMIT = 1.0 - 1e-4  # |Δu| ≥ this · Δu_max counts as sitting on the slew limit
+
+
+@dataclass
+class ControlStats:
+    """Counters of one run (reset by ``reset``).
+
+    Attributes:
+        steps: control steps taken.
+        qp_failures: steps whose QP failed (safe torque held instead).
+        du_limit_joint_steps: joint-steps with |Δu| on its limit.
+        u_limit_joint_steps: joint-steps with |u| on its limit.
+        limited_steps: steps where any joint sat on either limit (the reference asked for more
+            than the actuators can give).
+    """
+
+    steps: int = 0
+    qp_failures: int = 0
+    du_limit_joint_steps: int = 0
+    u_limit_joint_steps: int = 0
+    limited_steps: int = 0
+
+    def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool) -> None:
+        """Add one step."""
+        self.steps += 1
+        self.qp_failures += int(failed)
+        self.du_limit_joint_steps += int(np.sum(du_at_limit))
+        self.u_limit_joint_steps += int(np.sum(u_at_limit))
+        self.limited_steps += int(np.any(du_at_limit) or np.any(u_at_limit))
+
+    @property
+    def slew_saturation_fraction(self) -> float:
+        """Fraction of joint-steps with |Δu| on its limit."""
+        return self.du_limit_joint_steps / max(3 * self.steps, 1)
+
+
+class MPCController:
+    """Incremental-input MPC on a :class:`Dynamics`, optionally with an uncertainty estimator.
+
+    Args:
+        dynamics: the controller's model (full Pinocchio or the paper's nominal one).
+        settings: controller settings (MPC, limits).
+        estimator: lumped-uncertainty estimate added to the model as a known torque (MPC + RBF,
+            MPC + RBF + DOB); None for plain MPC.
+        name: the controller's name in logs.
+    """
+
+    def __init__(self, dynamics: Dynamics, settings: ControllerSettings | None = None,
+                 estimator: UncertaintyEstimator | None = None, name: str = "mpc"):
+        self.settings = settings or ControllerSettings()
+        self.dynamics, self.estimator, self.name = dynamics, estimator, name
+        self.problem = MPCProblem(self.settings.mpc, self.settings.limits)
+        self.qp = QPWorkspace(self.problem.constraint_matrix, self.settings.mpc.max_iter,
+                              self.settings.mpc.eps_abs)
+        self._u_max = self.settings.limits.torque_limit_nm
+        self._du_max = self.settings.limits.slew_limit_nm
+        self._vel_gain = first_order_gain(self.settings.mpc.velocity_filter_hz,
+                                          self.settings.mpc.dt_s)
+        self.stats = ControlStats()
+        self._reference: JointReference | None = None
+
+    def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
+        """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
+        if abs(reference.dt_s - self.settings.mpc.dt_s) > 1e-9:
+            from ama_pin.errors import ConfigError
+            raise ConfigError("mpc.dt_s", f"{self.settings.mpc.dt_s} s ≠ reference period "
+                              f"{reference.dt_s} s")
+        self._reference = reference
+        self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
+        self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
+        self.stats = ControlStats()
+        if self.estimator is not None:
+            self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
+
+    def step(self, k: int, meas: Measurement) -> ControlOutput:
+        """Torque for step k from the measurement at t = k·T."""
+        q = np.asarray(meas.q_rad, float)
+        self._dq_filt += self._vel_gain * (np.asarray(meas.dq_rad_s, float) - self._dq_filt)
+        dq = self._dq_filt
+        info: dict = {}
+        tau_extra = np.zeros(3)
+        if self.estimator is not None:
+            tau_extra, info = self.estimator.update(q, dq, self._u_prev)
+        model = prediction_model(self.dynamics, q, dq, self._u_prev, tau_extra,
+                                 self.settings.mpc.dt_s)
+        pred = self.problem.condense(model)
+        q_ref, dq_ref, _ = self._reference.window(k, self.settings.mpc.prediction_steps)
+        terms = self.problem.qp_terms(pred, model.x0, np.hstack([q_ref, dq_ref]), self._u_prev)
+        sol = self.qp.solve(terms)
+        if sol.ok:
+            du = sol.x[:3] * self._du_max
+            tau = np.clip(self._u_prev + np.clip(du, -self._du_max, self._du_max),
+                          -self._u_max, self._u_max)
+        else:
+            tau = np.clip(self._u_prev, -self._u_max, self._u_max)
+        du_at = np.abs(tau - self._u_prev) >= _AT_LIMIT * self._du_max
+        u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-6)
+        self.stats.count(du_at, u_at, not sol.ok)
+        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": sol.iterations,
+                     "qp_failures": self.stats.qp_failures,
+                     "limited_steps": self.stats.limited_steps})
+        self._u_prev = tau
+        return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info)

@@ -1,0 +1,107 @@
+"""Typed settings of the controllers, with the defaults documented in docs/controllers.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LimitSettings:
+    """The actuator limits of paper Eq. 22, per joint.
+
+    Attributes:
+        torque_limit_nm: |u| ≤ this [N·m].
+        slew_limit_nm: |Δu| = |u(k) − u(k−1)| ≤ this per control step [N·m].
+    """
+
+    torque_limit_nm: float = 10.0
+    slew_limit_nm: float = 0.05
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Horizons, move blocking and weights of the MPC (paper Eq. 17–23).
+
+    Attributes:
+        dt_s: prediction period T [s] (the control period).
+        prediction_steps: Np.
+        move_blocks: lengths of the blocks of steps over which Δu is held constant; their sum is
+            the span of the free moves (≤ Np). ``(1,) * Nc`` is the paper's plain control horizon
+            Nc (Δu = 0 after Nc steps). Default: 6 blocks of 5 steps over Np = 30.
+        weight_q: Q on the joint-position error, per joint [1/rad²].
+        weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
+        weight_du: R on each Δu step, per joint [1/(N·m)²].
+        max_iter: ProxQP iteration limit (reaching it counts as a QP failure).
+        eps_abs: ProxQP absolute tolerance (on the Δu/Δu_max-scaled problem).
+        velocity_filter_hz: cut-off of the first-order filter on the measured q̇ the MPC uses
+            [Hz]; 0 disables it.
+    """
+
+    dt_s: float = 0.01
+    prediction_steps: int = 30
+    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 5, 5)
+    weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
+    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    max_iter: int = 200
+    eps_abs: float = 1.0e-7
+    velocity_filter_hz: float = 0.0
+
+
+@dataclass(frozen=True)
+class CompensatorSettings:
+    """The RBF compensator of f0 (paper Eq. 24–29) and its online law.
+
+    Attributes:
+        online_gain: normalised-gradient (NLMS) step γ of the online weight update (0 = frozen).
+        output_limit_nm: |f̂0_i| ≤ this [N·m] (the estimate is clipped).
+        weight_limit: the online law projects each weight into [−limit, limit] [N·m].
+        residual_filter_hz: cut-off of the first-order filter on the measured f0 the online law
+            learns from [Hz] (the finite-differenced acceleration is noisy).
+    """
+
+    online_gain: float = 0.02
+    output_limit_nm: float = 4.0
+    weight_limit: float = 20.0
+    residual_filter_hz: float = 8.0
+
+
+@dataclass(frozen=True)
+class DOBSettings:
+    """The disturbance observer (generalised-momentum form, first order).
+
+    Attributes:
+        bandwidth_hz: observer pole [Hz] (the estimate is a first-order lag of the true residual).
+        output_limit_nm: |d̂_i| ≤ this [N·m].
+    """
+
+    bandwidth_hz: float = 4.0
+    output_limit_nm: float = 2.0
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Everything a controller needs besides the model and the compensator weights.
+
+    Attributes:
+        limits: the actuator limits (Eq. 22).
+        mpc: MPC horizons and weights.
+        ctc_alpha_rad_s: α of the CTC law (Eq. 27): k_p = α² I, k_v = 2α I [rad/s].
+        compensator: RBF compensator settings.
+        dob: disturbance observer settings.
+    """
+
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    mpc: MPCSettings = field(default_factory=MPCSettings)
+    ctc_alpha_rad_s: float = 15.0
+    compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
+    dob: DOBSettings = field(default_factory=DOBSettings)
+
+
+def first_order_gain(cutoff_hz: float, dt_s: float) -> float:
+    """Discrete gain λ of y ← y + λ (x − y) for a first-order low-pass (1 if cutoff ≤ 0)."""
+    if cutoff_hz <= 0.0:
+        return 1.0
+    return float(1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt_s))
