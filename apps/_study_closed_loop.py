@@ -129,3 +129,99 @@ def cell_stats(records) -> dict:
         "qp_failures": int(sum(r.result["metrics"]["qp_failures"] for r in ok)),
         "failures": sorted({r.error.splitlines()[0] for r in records if not r.ok}),
     }
+
+
+def random_paths(n_paths: int, seed: int, template, box_margin_m: float = 0.1,
+                 max_step_m: float = 0.25, max_tries: int = 2000):
+    """``n_paths`` random cubic Bézier wrist paths that the planner accepts (reachable, clear of
+    the singular surfaces by its margin, one branch), seeded.
+
+    P0 is drawn uniformly in the bounding box of the template's control points grown by
+    ``box_margin_m``; each next control point is the previous one plus a uniform step in
+    [−max_step_m, max_step_m]³. A candidate is kept when ``make_joint_reference`` accepts it.
+
+    Returns:
+        (paths, n_rejected): paths as tuples of 4 (x, y, z) tuples [m].
+    """
+    from ama_pin.errors import ConfigError as _ConfigError
+
+    rng = np.random.default_rng(seed)
+    pts = np.array(template.reference.control_points_m)
+    lo, hi = pts.min(axis=0) - box_margin_m, pts.max(axis=0) + box_margin_m
+    paths, rejected = [], 0
+    for _ in range(max_tries):
+        if len(paths) == n_paths:
+            break
+        p = [rng.uniform(lo, hi)]
+        for _k in range(3):
+            p.append(p[-1] + rng.uniform(-max_step_m, max_step_m, 3))
+        candidate = tuple(tuple(round(float(c), 4) for c in point) for point in p)
+        try:
+            reference_of(replace_path(template, "reference.control_points_m", candidate))
+        except _ConfigError:  # UnreachableTarget is a ConfigError: not a valid path
+            rejected += 1
+            continue
+        paths.append(candidate)
+    if len(paths) < n_paths:
+        raise ConfigError("n_paths", f"found only {len(paths)} valid paths in {max_tries} tries",
+                          "study")
+    return paths, rejected
+
+
+def rms_values(records) -> list[float]:
+    """The Cartesian RMS [m] of the successful runs among ``records``."""
+    return [float(r.result["metrics"]["rms_cartesian_m"]) for r in records if r.ok]
+
+
+def mean_metrics(records) -> dict:
+    """Mean over the successful runs of every scalar metric, keys prefixed ``mean_``."""
+    ok = [r.result["metrics"] for r in records if r.ok]
+    if not ok:
+        return {}
+    keys = [k for k, v in ok[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    return {f"mean_{k}": float(np.mean([m[k] for m in ok if m.get(k) is not None]))
+            for k in keys if any(m.get(k) is not None for m in ok)}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_sweep(rows: list[dict], title: str, path) -> None:
+    """Median (line) and 95th percentile (dashed) Cartesian RMS against the swept value, one
+    colour per controller."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
+    for i, label in enumerate(dict.fromkeys(r["label"] for r in rows)):
+        cell = [r for r in rows if r["label"] == label and r["rms_median_m"] is not None]
+        x = [r["value"] for r in cell]
+        colour = f"C{i}"
+        ax.plot(x, [1e3 * r["rms_median_m"] for r in cell], "o-", color=colour, label=label)
+        ax.plot(x, [1e3 * r["rms_p95_m"] for r in cell], "--", color=colour, alpha=0.6)
+    ax.set_xlabel(title)
+    ax.set_ylabel("Cartesian RMS [mm] (— median, -- p95)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_distributions(values: dict[str, list[float]], title: str, path) -> None:
+    """Box plots of the Cartesian RMS per controller (one point per run)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
+    labels = list(values)
+    ax.boxplot([np.array(values[k]) * 1e3 for k in labels], showfliers=True)
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylabel("Cartesian RMS [mm]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

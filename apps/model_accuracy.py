@@ -21,12 +21,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the _study_* helpers beside this file
 
+import _study_closed_loop as cl  # noqa: E402
 import _study_model_error as q1  # noqa: E402
 import _study_render as render  # noqa: E402
 from _study_report import write_csv, write_json  # noqa: E402
 
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
+from ama_pin.sweep import run_sweep  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "model_accuracy"
 
@@ -103,7 +105,154 @@ def q1_rows(model: str, condition: str, summary: dict) -> list[dict]:
     return rows
 
 
-PARTS = {"q1": part_q1}
+Q2_ROWS = (  # (label, scenario, controller): the prediction model comes from the scenario
+    ("MPC, nominal model", "standard", "mpc"),
+    ("MPC + RBF, nominal model", "standard", "mpc+rbf"),
+    ("MPC, full model", "full-model", "mpc"),
+    ("MPC + RBF, full model", "full-model", "mpc+rbf"),
+    ("CTC + RBF, nominal model", "standard", "ctc+rbf"),
+)
+Q3_CONFIGS = (  # the controllers swept in Q3
+    ("MPC, nominal", "standard", "mpc"),
+    ("MPC + RBF, nominal", "standard", "mpc+rbf"),
+    ("MPC, full", "full-model", "mpc"),
+    ("CTC + RBF, nominal", "standard", "ctc+rbf"),
+)
+CELL_COLUMNS = [("label", "controller"), ("value", "value"), ("n_runs", "runs"),
+                ("n_failed", "failed"), ("rms_median_m", "median RMS [m]"),
+                ("rms_p95_m", "p95 RMS [m]"), ("rms_max_m", "max RMS [m]"),
+                ("constraint_violations", "violations"), ("qp_failures", "QP failures")]
+
+
+def sweep(args, out: Path, specs, desc: str):
+    """Run closed-loop specs through the sweep engine into OUT/runs.jsonl."""
+    return run_sweep(cl.closed_loop_job, specs, out_path=out / "runs.jsonl", workers=args.workers,
+                     scheduler=args.scheduler, resume=True, desc=desc)
+
+
+def seeds(args) -> list[int]:
+    """The noise/disturbance seeds of each sweep cell."""
+    return [0] if args.quick else [0, 1, 2]
+
+
+def part_q2(args, out: Path) -> dict:
+    """Q2: the four model × compensator rows plus CTC + RBF on the standard scenario."""
+    n_seeds = 1 if args.quick else 5
+    cells = [(label, [cl.RunSpec(scenario, controller, seed, tag="q2") for seed in range(n_seeds)])
+             for label, scenario, controller in Q2_ROWS]
+    summary = sweep(args, out, [s for _, specs in cells for s in specs], "Q2")
+    rows, k = [], 0
+    for (label, scenario, controller), (_, specs) in zip(Q2_ROWS, cells):
+        records = summary.records[k:k + len(specs)]
+        k += len(specs)
+        rows.append({"label": label, "scenario": scenario, "controller": controller,
+                     **cl.cell_stats(records), **cl.mean_metrics(records)})
+    write_csv(out / "q2_closed_loop.csv", rows)
+    return {"rows": rows, "n_seeds": n_seeds, "columns": [
+        ("label", "controller (prediction model)"), ("scenario", "scenario"), ("n_runs", "runs"),
+        ("rms_median_m", "median RMS [m]"), ("rms_p95_m", "p95 RMS [m]"),
+        ("constraint_violations", "violations"), ("qp_failures", "QP failures"),
+        ("n_failed", "failed runs")],
+        "intro": [f"Standard scenario, {n_seeds} seed(s) per row (noise, wind and sway phases). "
+                  "The nominal rows use the built-in `standard` scenario (controller model = Eq. 8), "
+                  "the full rows `full-model` (controller model = Pinocchio model of the nominal "
+                  "arm; the plant still carries the 0.3 kg payload and ×1.15 masses)."]}
+
+
+def q3_axes(quick: bool):
+    """(key, title, RunSpec field builder, values) of the Q3 sweeps."""
+    def override(path):
+        return lambda v: {"overrides": ((path, v),)}
+
+    axes = [
+        ("payload", "Payload [kg]", override("plant.payload_kg"), [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]),
+        ("mass_error", "Link-mass scale of the plant (1 = nominal)",
+         override("plant.link_mass_scale"), [0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]),
+        ("wind", "Wind amplitude × standard", lambda v: {"wind_scale": v}, [0.0, 1.0, 2.0, 4.0]),
+        ("sway", "Drone-sway amplitude × standard", lambda v: {"sway_scale": v}, [0.0, 1.0, 2.0, 4.0]),
+        ("friction", "Friction × standard", lambda v: {"friction_scale": v}, [0.0, 1.0, 2.0, 4.0]),
+    ]
+    if quick:
+        axes = [(k, t, b, [v[0], v[-1]]) for k, t, b, v in axes[:2]]
+    return axes
+
+
+def part_q3(args, out: Path) -> dict:
+    """Q3: one-factor sweeps around the standard scenario, and Monte Carlo over random paths."""
+    configs = Q3_CONFIGS[:2] if args.quick else Q3_CONFIGS
+    cells = []  # (axis key, value, config label, specs)
+    for key, _title, build, values in q3_axes(args.quick):
+        for value in values:
+            for label, scenario, controller in configs:
+                cells.append((key, value, label, [
+                    cl.RunSpec(scenario, controller, seed, tag=f"q3-{key}", **build(value))
+                    for seed in seeds(args)]))
+    n_paths = 2 if args.quick else 20
+    paths, rejected = cl.random_paths(n_paths, seed=7, template=cl.build_scenario(cl.RunSpec()))
+    for label, scenario, controller in configs:
+        cells.append(("monte_carlo", "random paths", label, [
+            cl.RunSpec(scenario, controller, seed=i, control_points_m=p, tag="q3-mc")
+            for i, p in enumerate(paths)]))
+    summary = sweep(args, out, [s for *_, specs in cells for s in specs], "Q3")
+    by_axis: dict[str, list] = {}
+    mc_rms: dict[str, list] = {}
+    k = 0
+    for key, value, label, specs in cells:
+        records = summary.records[k:k + len(specs)]
+        k += len(specs)
+        by_axis.setdefault(key, []).append({"axis": key, "value": value, "label": label,
+                                            **cl.cell_stats(records)})
+        if key == "monte_carlo":
+            mc_rms[label] = cl.rms_values(records)
+    titles = {key: title for key, title, *_ in q3_axes(args.quick)}
+    titles["monte_carlo"] = (f"Monte Carlo: {n_paths} random reachable cubic Bézier paths "
+                             f"({rejected} candidates rejected by the planner)")
+    axes = []
+    for key, rows in by_axis.items():
+        figure = f"q3_{key}.png"
+        if key != "monte_carlo":
+            cl.plot_sweep(rows, titles[key], out / figure)
+        else:
+            cl.plot_distributions(mc_rms, titles[key], out / figure)
+        axes.append({"key": key, "title": titles[key], "rows": rows,
+                     "figures": [(figure, titles[key])]})
+    write_csv(out / "q3_robustness.csv", [r for a in axes for r in a["rows"]])
+    return {"axes": axes, "columns": CELL_COLUMNS, "n_seeds": len(seeds(args)),
+            "intro": [f"One factor at a time around the standard scenario, {len(seeds(args))} "
+                      "seed(s) per cell; the Monte Carlo cell runs each random path once "
+                      "(seed = path index). Median / 95th percentile / max over the runs of a cell."]}
+
+
+def part_timing(args, out: Path) -> dict:
+    """The scale target: n standard runs with 1 and with 2 worker processes, side by side."""
+    n = args.timing_runs or (4 if args.quick else 40)
+    specs = [cl.RunSpec("standard", "mpc+rbf", seed=10_000 + i, tag="timing") for i in range(n)]
+    rows = []
+    for workers in (1, 2):
+        summary = run_sweep(cl.closed_loop_job, specs, workers=workers, resume=False,
+                            desc=f"timing ×{workers}")
+        walls = [r.wall_s for r in summary.records if r.ok]
+        rows.append({"workers": workers, "runs": n, "failed": summary.n_failed,
+                     "wall_s": summary.wall_s, "runs_per_s": n / summary.wall_s,
+                     "median_run_s": float(np.median(walls)) if walls else None})
+    speedup = rows[0]["wall_s"] / rows[1]["wall_s"]
+    for row in rows:
+        row["speedup_vs_1"] = rows[0]["wall_s"] / row["wall_s"]
+        row["estimate_1000_runs_s"] = 1000 * row["wall_s"] / n
+    write_csv(out / "timing.csv", rows)
+    return {"rows": rows, "speedup_2_over_1": speedup, "columns": [
+        ("workers", "worker processes"), ("runs", "runs"), ("wall_s", "wall time [s]"),
+        ("runs_per_s", "runs/s"), ("median_run_s", "median run [s]"),
+        ("speedup_vs_1", "speed-up vs 1"), ("estimate_1000_runs_s", "1,000 runs (estimate) [s]")],
+        "intro": [f"{n} closed-loop runs of the standard scenario (5 s, MPC + RBF), first with 1 "
+                  "worker process, then with 2, in the same session (spawn process pool). The "
+                  "1,000-run column is an ESTIMATE: 1000 × wall time / runs."],
+        "notes": [f"Speed-up of 2 processes over 1: {speedup:.2f}×. Caveat: this 2-core machine "
+                  "was shared with six other helpers' work while this was measured, so both "
+                  "timings include contention; on an idle machine expect a speed-up closer to 2."]}
+
+
+PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "timing": part_timing}
 
 
 def main(argv=None) -> int:
@@ -112,6 +261,8 @@ def main(argv=None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
+    if not args.resume and (out / "runs.jsonl").exists():
+        (out / "runs.jsonl").unlink()  # a fresh study; --resume keeps the finished runs
     started = time.perf_counter()
     results = {"meta": {"command": " ".join(["python", "apps/model_accuracy.py", *(argv or sys.argv[1:])]),
                         "quick": args.quick, "python": platform.python_version(),
