@@ -1,0 +1,53 @@
+"""``ama dynamics Q1 Q2 Q3 [--dq D1 D2 D3] [--model full|nominal]``: M, C q̇ + G and G."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli.fk import add_description_arg, add_joint_args, add_vector_arg, joint_angles, load_arm_arg
+from ama_pin.errors import ConfigError
+
+
+def register(subparsers) -> None:
+    """Add the ``dynamics`` subcommand."""
+    parser = subparsers.add_parser(
+        "dynamics", help="mass matrix, nonlinear effects and gravity at a state",
+        description="Joint-space dynamics M(q) q̈ + C(q, q̇) q̇ + G(q) = τ of the 3-DOF arm at "
+        "(q, q̇): the full rigid-body model (Pinocchio CRBA / nonLinearEffects / "
+        "computeGeneralizedGravity) or the paper's nominal model (Eq. 8).")
+    add_joint_args(parser)
+    add_vector_arg(parser, "--dq", ("D1", "D2", "D3"), "joint velocities [rad/s] (default 0)")
+    parser.add_argument("--model", choices=("full", "nominal"), default="full",
+                        help="full (Pinocchio, default) or nominal (paper Eq. 8)")
+    add_description_arg(parser)
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Print M, C q̇ + G and G."""
+    from ama_pin.model.dynamics import FullDynamics, NominalDynamics
+
+    arm = load_arm_arg(args)
+    q = joint_angles(args, arm)
+    dq = np.zeros(3) if args.dq is None else np.array(args.dq)
+    limit = arm.velocity_limit_rad_s
+    if np.any(np.abs(dq) > limit):
+        i = int(np.argmax(np.abs(dq) - limit))
+        raise ConfigError("--dq", f"D{i + 1} = {dq[i]:g} rad/s exceeds the velocity limit "
+                          f"{limit[i]:g} rad/s", "argument")
+    dyn = FullDynamics(arm.model) if args.model == "full" else \
+        NominalDynamics.from_description(arm.description)
+    result = {"model": args.model, "q_rad": q, "dq_rad_s": dq, "M": dyn.mass_matrix(q),
+              "nle_nm": dyn.nonlinear_effects(q, dq), "gravity_nm": dyn.gravity(q)}
+    if args.json:
+        print_json(result)
+    else:
+        print(f"model: {args.model}   q = {np.round(q, 6).tolist()} rad   dq = {np.round(dq, 6).tolist()} rad/s")
+        print("M [kg·m²] =")
+        for row in result["M"]:
+            print("  " + "  ".join(f"{v:12.6e}" for v in row))
+        print("C·dq + G [N·m] = " + "  ".join(f"{v:.6f}" for v in result["nle_nm"]))
+        print("G        [N·m] = " + "  ".join(f"{v:.6f}" for v in result["gravity_nm"]))
+    return 0
