@@ -17,16 +17,17 @@ import numpy as np
 import pinocchio as pin
 
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.sim.base_motion import HOVER_POSITION_M
+from ama_pin.sim.drone import MOUNT_XYZ_M
 
 IRIS_URDF = "iris_simple.urdf"
 IRIS_BASE_FRAME = "iris__base_link"
 ARM_BASE_FRAME = "base_link"
-# The arm base in the iris base-link frame: axes parallel (x forward, z up), 0.07 m below — the
-# same mount as the simulated plant (ama_pin/sim/drone.py, MOUNT_XYZ_M).
-MOUNT_IN_DRONE = pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.07]))
+# The arm base in the iris base-link frame: the simulated plant's mount (axes parallel, below).
+MOUNT_IN_DRONE = pin.SE3(np.eye(3), np.asarray(MOUNT_XYZ_M, float))
 # Where the drone hovers when a run has no base motion (the plant's hover position) [m]: the
 # arm's full reach (|p| ≤ 0.88 m around the arm base) stays above the viewer's ground grid.
-DEFAULT_BASE_POSE = np.array([0.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1.0])
+DEFAULT_BASE_POSE = np.array([*HOVER_POSITION_M, 0.0, 0.0, 0.0, 1.0])
 
 
 class IrisNotFound(FileNotFoundError):

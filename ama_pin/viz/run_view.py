@@ -19,8 +19,7 @@ from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
 from ama_pin.model.robot import Arm, load_arm
 
 # Where a scenario may keep the Bézier control points of its path (first match wins).
-_CONTROL_POINT_ATTRS = (("trajectory", "control_points_m"), ("path", "control_points_m"),
-                        ("control_points_m",))
+_CONTROL_POINT_ATTRS = (("reference", "control_points_m"), ("control_points_m",))
 
 
 @dataclass(frozen=True)

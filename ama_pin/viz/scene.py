@@ -288,7 +288,8 @@ def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float |
         out: where messages go (default: print to stderr).
 
     Returns:
-        ``{"url", "browser_connected", "frames", "played_s"}`` (played_s: wall time of the play).
+        ``{"url", "server_pid", "browser_connected", "frames", "played_s"}`` (played_s: wall
+        time of the play [s]).
     """
     from ama_pin.viz.meshcat_server import MeshcatServer
 
@@ -307,8 +308,9 @@ def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float |
             scene.show_sample(int(k))
         played_s = time.monotonic() - t0
         scene.visualizer.set_animation(scene.animation(fps), play=False, repetitions=1)
+        scene.show_sample(int(samples[-1]))  # loading the animation rewound the robot
         if hold_s > 0:
             say(f"run played ({played_s:.1f} s); viewer stays open {hold_s:.0f} s (Ctrl-C ends)")
             time.sleep(hold_s)
-        return {"url": server.web_url, "browser_connected": connected, "frames": len(samples),
-                "played_s": played_s}
+        return {"url": server.web_url, "server_pid": server.process.pid,
+                "browser_connected": connected, "frames": len(samples), "played_s": played_s}

@@ -24,9 +24,14 @@ Q_START_RAD = np.array([-0.6, 0.9, 0.4])  # an LU configuration near P0
 
 
 @dataclass
+class SyntheticPath:
+    control_points_m: np.ndarray = field(default_factory=lambda: CONTROL_POINTS_M.copy())
+
+
+@dataclass
 class SyntheticScenario:
     name: str = "synthetic"
-    control_points_m: np.ndarray = field(default_factory=lambda: CONTROL_POINTS_M.copy())
+    reference: SyntheticPath = field(default_factory=SyntheticPath)
 
 
 @dataclass
@@ -101,3 +106,55 @@ def make_synthetic_result(duration_s: float = 2.0, dt_s: float = 0.01, sway: boo
 def synthetic_result() -> SyntheticResult:
     """A 2 s synthetic run with base sway."""
     return make_synthetic_result()
+
+
+def _hex_addr(text: str) -> tuple[str, int]:
+    host, port = text.split(":")
+    if len(host) == 8:  # IPv4, little-endian
+        ip = ".".join(str(int(host[i:i + 2], 16)) for i in (6, 4, 2, 0))
+    else:  # IPv6: four little-endian 32-bit words
+        words = [host[i:i + 8] for i in range(0, 32, 8)]
+        raw = b"".join(bytes.fromhex(w)[::-1] for w in words)
+        ip = ":".join(raw[i:i + 2].hex() for i in range(0, 16, 2))
+    return ip, int(port, 16)
+
+
+def listening_sockets(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of the TCP sockets process ``pid`` listens on (Linux /proc)."""
+    import os
+    from pathlib import Path
+
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for table in ("tcp", "tcp6"):
+        for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
+            cols = line.split()
+            if cols[3] == "0A" and cols[9] in inodes:  # 0A = LISTEN
+                found.append(_hex_addr(cols[1]))
+    return found
+
+
+def process_alive(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie."""
+    from pathlib import Path
+
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    return "\nState:\tZ" not in status
+
+
+@pytest.fixture(scope="session")
+def proc():
+    """Process inspection helpers: ``proc.listening(pid)``, ``proc.alive(pid)``."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(listening=listening_sockets, alive=process_alive)

@@ -1,0 +1,178 @@
+"""The paper's run figures as PNG (matplotlib, Agg canvas; no pyplot, no display needed).
+
+One run (:func:`write_run_figures`) or several controllers on the same scenario
+(:func:`write_comparison_figures`):
+
+- Fig. 10 ``fig10_control_outputs``: joint torques sent (and commanded) with the ±u_max limits,
+  one row per joint, one column per controller (the paper's layout);
+- Fig. 11 ``fig11_tracking_3d``: the wrist centre in 3-D, reference vs actual;
+- Fig. 12 ``fig12_joint_angles``: θ1…θ3, reference vs actual;
+- Fig. 13 ``fig13_joint_velocities``: θ̇1…θ̇3, reference vs actual;
+- Fig. 17 ``fig17_axis_tracking``: x, y, z of the wrist centre, reference vs actual.
+
+Wrist coordinates are in the arm base frame (the frame the controller tracks in).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ama_pin.model.robot import load_arm
+from ama_pin.viz.run_view import RunView, run_view
+
+FIGURES = ("fig10_control_outputs", "fig11_tracking_3d", "fig12_joint_angles",
+           "fig13_joint_velocities", "fig17_axis_tracking")
+JOINTS = ("θ1", "θ2", "θ3")
+AXES = ("x", "y", "z")
+REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "label": "reference"}
+DPI = 120
+
+
+def _figure(rows: int, cols: int = 1, height_in: float = 2.2, width_in: float = 7.0, **kw):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in * (1 if cols == 1 else 0.62 * cols), height_in * rows),
+                 constrained_layout=True)
+    return fig, fig.subplots(rows, cols, squeeze=False, sharex=True, **kw)
+
+
+def _save(fig, path: Path) -> Path:
+    """Save a figure as PNG atomically (temporary file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=DPI)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _title(views: Mapping[str, RunView], what: str) -> str:
+    first = next(iter(views.values()))
+    scenario = first.name.split(" · ")[0]
+    return f"{what} — {scenario}, branch {first.branch}"
+
+
+def fig10_control_outputs(views: Mapping[str, RunView]):
+    """Torques per joint (rows) and controller (columns), with the ±u_max limits."""
+    fig, axes = _figure(3, len(views))
+    for col, (label, v) in enumerate(views.items()):
+        for i in range(3):
+            ax = axes[i, col]
+            ax.plot(v.t_s, v.tau_cmd_nm[:, i], color="0.6", linewidth=0.8, label="commanded")
+            ax.plot(v.t_s, v.tau_sent_nm[:, i], color="C0", linewidth=1.2, label="sent")
+            for sign in (-1, 1):
+                ax.axhline(sign * v.torque_limit_nm[i], color="C3", linestyle=":", linewidth=0.8)
+            ax.set_ylabel(f"u{i + 1} ({JOINTS[i]}) [N·m]")
+            ax.grid(alpha=0.3)
+            if i == 0:
+                ax.set_title(label)
+        axes[-1, col].set_xlabel("time [s]")
+    axes[0, 0].legend(loc="best", fontsize="small")
+    fig.suptitle(_title(views, "Fig. 10 control outputs (dotted: ±u_max)"))
+    return fig
+
+
+def _time_series(views: Mapping[str, RunView], ref_of, act_of, names, unit: str, what: str):
+    fig, axes = _figure(len(names))
+    first = next(iter(views.values()))
+    for i, name in enumerate(names):
+        ax = axes[i, 0]
+        ax.plot(first.t_s, ref_of(first)[:, i], **REFERENCE_STYLE)
+        for j, (label, v) in enumerate(views.items()):
+            ax.plot(v.t_s, act_of(v)[:, i], color=f"C{j}", linewidth=1.2, label=label)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize="small")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(_title(views, what))
+    return fig
+
+
+def fig11_tracking_3d(views: Mapping[str, RunView]):
+    """The wrist centre in 3-D: reference, its control points, and each run's trace."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.5, 5.5), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    first = next(iter(views.values()))
+    ref = first.wrist_ref_m
+    ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], **REFERENCE_STYLE)
+    if first.control_points_m is not None:
+        cp = first.control_points_m
+        ax.plot(cp[:, 0], cp[:, 1], cp[:, 2], "o:", color="C2", markersize=4,
+                linewidth=0.8, label="control points")
+    for j, (label, v) in enumerate(views.items()):
+        ax.plot(v.wrist_m[:, 0], v.wrist_m[:, 1], v.wrist_m[:, 2], color=f"C{j}",
+                linewidth=1.2, label=label)
+    ax.scatter(*ref[0], color="black", marker="^", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]", labelpad=10)
+    ax.legend(loc="best", fontsize="small")
+    ax.set_title(_title(views, "Fig. 11 wrist-centre tracking (arm base frame)"))
+    return fig
+
+
+def _builders():
+    return {
+        "fig10_control_outputs": fig10_control_outputs,
+        "fig11_tracking_3d": fig11_tracking_3d,
+        "fig12_joint_angles": lambda views: _time_series(
+            views, lambda v: v.q_ref_rad, lambda v: v.q_rad, JOINTS, "rad",
+            "Fig. 12 joint angles"),
+        "fig13_joint_velocities": lambda views: _time_series(
+            views, lambda v: v.dq_ref_rad_s, lambda v: v.dq_rad_s,
+            tuple(f"d{j}/dt" for j in JOINTS), "rad/s", "Fig. 13 joint velocities"),
+        "fig17_axis_tracking": lambda views: _time_series(
+            views, lambda v: v.wrist_ref_m, lambda v: v.wrist_m, AXES, "m",
+            "Fig. 17 wrist-centre tracking per axis (arm base frame)"),
+    }
+
+
+def _write(views: Mapping[str, RunView], out_dir: str | Path, suffix: str) -> list[Path]:
+    out = Path(out_dir)
+    return [_save(build(views), out / f"{name}{suffix}.png") for name, build in _builders().items()]
+
+
+def write_run_figures(result: Any, out_dir: str | Path) -> list[Path]:
+    """Write Figs. 10, 11, 12, 13 and 17 of one run as PNG files in ``out_dir``.
+
+    Args:
+        result: a run result (see :mod:`ama_pin.viz.run_view`).
+        out_dir: folder to write into (created if missing).
+
+    Returns:
+        The paths written, in the order of :data:`FIGURES`.
+    """
+    view = run_view(result, load_arm())
+    label = getattr(result, "controller", None) or "actual"
+    return _write({str(label): view}, out_dir, "")
+
+
+def write_comparison_figures(results: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
+    """Write Figs. 10–13 and 17 comparing several controllers on the same reference.
+
+    Args:
+        results: controller name → run result (all on the same scenario).
+        out_dir: folder to write into (created if missing).
+
+    Returns:
+        The paths written (``<figure>_comparison.png``), in the order of :data:`FIGURES`.
+
+    Raises:
+        ValueError: ``results`` is empty.
+    """
+    if not results:
+        raise ValueError("write_comparison_figures needs at least one run")
+    arm = load_arm()
+    views = {str(name): run_view(result, arm) for name, result in results.items()}
+    return _write(views, out_dir, "_comparison")
