@@ -56,7 +56,8 @@ class ControllerSpec:
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario of that name).
         start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
             "nominal-gravity" (the controller model's gravity at q0).
-        settings: overrides of the controller settings, (field, value) pairs.
+        settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
+            ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
     """
 
     model: str = "nominal"
@@ -238,12 +239,21 @@ def _read_controller(top: Fields) -> ControllerSpec:
         settings_table = f.raw("settings", {}, expected="a table")
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
-    settings = tuple(sorted((k, _freeze(v)) for k, v in settings_table.items()))
-    return ControllerSpec(model, compensator, start, settings)
+    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))))
+
+
+def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """Nested tables → (dotted key, value) pairs, lists → tuples (hashable, frozen)."""
+    out = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out += _flatten(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", _freeze(value)))
+    return out
 
 
 def _freeze(value):
-    """Lists → tuples (hashable, frozen)."""
     return tuple(_freeze(v) for v in value) if isinstance(value, list) else value
 
 

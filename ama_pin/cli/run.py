@@ -1,0 +1,210 @@
+"""``ama run``: one closed-loop run — the standard scenario in simulation by default.
+
+Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``, ``metrics.json``,
+the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``. Every file is written
+atomically (temporary file + rename): an interrupted run leaves no half-written output.
+Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import sys
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ama_pin.cli._common import add_json_flag, print_json, progress, to_jsonable
+from ama_pin.errors import ConfigError
+
+CONTROLLER_CHOICES = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+
+
+def register(subparsers) -> None:
+    """Add ``ama run``."""
+    p = subparsers.add_parser(
+        "run", help="run a scenario in closed loop (default: the standard scenario, MPC + RBF)",
+        description="Track the scenario's wrist path with a controller on the simulated plant "
+        "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
+    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                   help="built-in scenario (standard, full-model, stress) or a TOML file")
+    p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLER_CHOICES)
+    p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
+    p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
+    p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--viz", action="store_true", help="play the run live in meshcat (loopback)")
+    p.add_argument("--backend", default="sim", choices=("sim", "can"))
+    p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
+    p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--emulate", action="store_true",
+                   help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+@contextmanager
+def sigterm_as_interrupt():
+    """Within the block, SIGTERM raises KeyboardInterrupt (the loop then stops the backend)."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def timeseries_arrays(result) -> dict[str, np.ndarray]:
+    """The run's arrays (log, reference, base poses) by name, for NPZ/CSV."""
+    log, ref = result.log, result.reference
+    n = len(log)
+    arrays = {name: np.asarray(getattr(log, name)) for name in (
+        "t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
+        "tau_cmd_nm", "tau_sent_nm", "qp_failed", "violation", "step_time_s")}
+    arrays.update({"q_ref_rad": ref.q_rad[:n], "dq_ref_rad_s": ref.dq_rad_s[:n],
+                   "ddq_ref_rad_s2": ref.ddq_rad_s2[:n], "wrist_ref_m": ref.wrist_m[:n]})
+    if result.base_poses is not None:
+        arrays["base_pose_xyz_quat"] = np.asarray(result.base_poses)
+    for key, value in log.info.items():
+        value = np.asarray(value)
+        if value.dtype.kind in "biuf" and len(value) == n:
+            arrays[f"info_{key}"] = value
+    arrays["tau_start_nm"] = np.asarray(log.tau_start_nm)
+    return arrays
+
+
+def _csv_text(arrays: dict[str, np.ndarray], n: int) -> str:
+    columns, names = [], []
+    for key, value in arrays.items():
+        if value.ndim == 0 or len(value) != n or value.ndim > 2:
+            continue
+        value = value.reshape(n, -1).astype(float)
+        columns.append(value)
+        names += [key] if value.shape[1] == 1 else [f"{key}[{j}]" for j in range(value.shape[1])]
+    buf = io.StringIO()
+    np.savetxt(buf, np.hstack(columns), delimiter=",", header=",".join(names), comments="",
+               fmt="%.9g")
+    return buf.getvalue()
+
+
+def write_outputs(result, out_dir: Path, html: Path | None, figures: bool) -> tuple[dict, list[str]]:
+    """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
+    from ama_pin.model.urdf_writer import write_text_atomic
+
+    arrays = timeseries_arrays(result)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    paths = {"timeseries_npz": write_bytes_atomic(out_dir / "timeseries.npz", buf.getvalue()),
+             "timeseries_csv": write_text_atomic(out_dir / "timeseries.csv",
+                                                 _csv_text(arrays, len(result.log))),
+             "metrics_json": write_text_atomic(out_dir / "metrics.json", json.dumps(
+                 to_jsonable(result.metrics), indent=2) + "\n")}
+    notes = []
+    if figures:
+        try:
+            from ama_pin.viz.plots import write_run_figures
+        except ImportError as exc:
+            notes.append(f"figures skipped (ama_pin.viz.plots unavailable: {exc})")
+        else:
+            paths["figures"] = write_run_figures(result, out_dir)
+        try:
+            from ama_pin.viz.scene import export_run_html
+        except ImportError as exc:
+            notes.append(f"scene skipped (ama_pin.viz.scene unavailable: {exc})")
+        else:
+            paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
+    return paths, notes
+
+
+def _make_backend(args, scenario, plant):
+    if args.backend == "sim":
+        if args.emulate or args.interface or args.channel or args.motors:
+            raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
+                              "--backend can", "argument")
+        return None
+    from ama_pin.hardware.factory import make_can_backend
+
+    return make_can_backend(args.motors, args.interface, args.channel,
+                            scenario.control_period_s, args.emulate,
+                            plant if args.emulate else None)
+
+
+def _summary(metrics: dict, paths: dict, notes: list[str]) -> str:
+    lines = [f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
+             f"{metrics['backend']}: {metrics['n_steps']} steps, {metrics['wall_s']:.2f} s wall",
+             f"  Cartesian RMS      {metrics['rms_cartesian_m'] * 1e3:.3f} mm "
+             f"(x/y/z {', '.join(f'{v * 1e3:.3f}' for v in metrics['rms_axis_m'])} mm)",
+             f"  joint RMS          {', '.join(f'{v:.3g}' for v in metrics['rms_joint_rad'])} rad",
+             f"  joint-velocity RMS {', '.join(f'{v:.3g}' for v in metrics['rms_joint_vel_rad_s'])} rad/s",
+             f"  max |u|            {', '.join(f'{v:.3f}' for v in metrics['max_abs_torque_nm'])} N·m; "
+             f"max |Δu| {', '.join(f'{v:.4f}' for v in metrics['max_abs_torque_step_nm'])} N·m",
+             f"  violations {metrics['constraint_violations']}, QP failures {metrics['qp_failures']}, "
+             f"|Δu| on its limit {metrics['slew_saturation_fraction'] * 100:.1f} % of joint-steps",
+             f"  control step median {metrics['control_step_us']['median']:.0f} µs, "
+             f"p99 {metrics['control_step_us']['p99']:.0f} µs, max {metrics['control_step_us']['max']:.0f} µs"]
+    for kind, path in paths.items():
+        shown = path if not isinstance(path, list) else ", ".join(str(p) for p in path)
+        lines.append(f"  {kind}: {shown}")
+    lines += [f"  note: {n}" for n in notes]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    """Run the scenario, write the outputs, print where they are."""
+    from ama_pin.runner import run_scenario
+    from ama_pin.sim.factory import make_plant
+    from ama_pin.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.seed < 0:
+        raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
+    plant = make_plant(scenario, args.seed)
+    backend = _make_backend(args, scenario, plant)
+    with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
+                  quiet=args.json) as bar, sigterm_as_interrupt():
+        result = run_scenario(scenario, args.controller, args.seed, backend=backend,
+                              on_step=lambda k: bar.update(1), plant=plant)
+    out_dir = Path(args.out)
+    paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
+                                 not args.no_figures)
+    live = None
+    if args.viz:
+        from ama_pin.viz.scene import play_live
+        with sigterm_as_interrupt():
+            live = play_live(result)
+    if args.json:
+        print_json({**result.metrics, "outputs": {k: [str(p) for p in v] if isinstance(v, list)
+                                                  else str(v) for k, v in paths.items()},
+                    "notes": notes, **({"live": live} if live else {})})
+    else:
+        print(_summary(result.metrics, paths, notes))
+    return 0

@@ -1,0 +1,59 @@
+"""Keep OpenBLAS single-threaded during closed-loop runs.
+
+The MPC's small matrix products (≈ 100 × 100) make OpenBLAS wake its worker threads, which then
+spin and take the second core from the plant integration: on the 2-core target a 5 s run took
+2.9 s wall with the default threading and 1.0 s single-threaded (measured, docs/simulation.md).
+Environment variables are read when OpenBLAS loads — too late once numpy is imported — so this
+calls OpenBLAS's own ``*_set_num_threads`` on every OpenBLAS the process has loaded (found in
+/proc/self/maps). Where that is not possible it does nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from contextlib import contextmanager
+from functools import lru_cache
+
+_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+            "openblas_set_num_threads64_", "openblas_set_num_threads")
+_GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+            "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+@lru_cache(maxsize=1)
+def _openblas_libraries() -> tuple:
+    """(get, set) function pairs of the loaded OpenBLAS libraries."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as fh:
+            paths = sorted({line.split()[-1] for line in fh if "openblas" in line.lower()
+                            and line.split()[-1].startswith("/")})
+    except OSError:
+        return ()
+    pairs = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        get = next((getattr(lib, n) for n in _GETTERS if hasattr(lib, n)), None)
+        set_ = next((getattr(lib, n) for n in _SETTERS if hasattr(lib, n)), None)
+        if get is not None and set_ is not None:
+            get.restype = ctypes.c_int
+            pairs.append((get, set_))
+    return tuple(pairs)
+
+
+@contextmanager
+def limit_blas_threads(n_threads: int = 1):
+    """Within the block, every loaded OpenBLAS uses at most ``n_threads`` threads."""
+    import numpy  # noqa: F401  (make sure numpy's OpenBLAS is loaded before looking)
+
+    pairs = _openblas_libraries()
+    before = [get() for get, _ in pairs]
+    for _, set_ in pairs:
+        set_(ctypes.c_int(n_threads))
+    try:
+        yield
+    finally:
+        for (_, set_), n in zip(pairs, before):
+            set_(ctypes.c_int(n))
