@@ -1,0 +1,288 @@
+"""The scene in a real browser: headless Debian Chromium driven by Playwright.
+
+Skipped with the reason when Playwright or /usr/bin/chromium is missing, unless
+AMA_REQUIRE_BROWSER=1 (CI), where that is a failure. One browser for the module.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ama_pin.model.kinematics import wrist_position
+from ama_pin.model.robot import load_arm
+from ama_pin.viz.aerial_model import MOUNT_IN_DRONE
+from ama_pin.viz.scene import ROOT, export_run_html
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+# Software WebGL that renders (never --use-gl=swiftshader: blank canvas); no background traffic.
+# Playwright gives every launch a fresh temporary profile (its own --user-data-dir).
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--no-first-run", "--disable-quic"]
+FPS = 30
+LIVE_PLAYER = Path(__file__).with_name("live_player.py")
+WRIST_GEOMETRY = "link4_0"  # the wrist sphere, centred on the wrist centre (frame link4)
+
+NODE_JS = """(path) => {
+    let node = viewer.scene_tree;
+    for (const name of path) { node = node.children[name]; if (node === undefined) return null; }
+    return node;
+}"""
+MATRIX_JS = f"""(path) => {{
+    const find = {NODE_JS};
+    viewer.scene.updateMatrixWorld(true);
+    const node = find(path), root = find(["meshcat", "{ROOT}"]);
+    if (node === null) return null;
+    return {{node: Array.from(node.object.matrixWorld.elements),
+             root: Array.from(root.object.matrixWorld.elements)}};
+}}"""
+TREE_JS = """() => {
+    const names = [];
+    const walk = (node, prefix) => {
+        for (const [name, child] of Object.entries(node.children)) {
+            names.push(prefix + "/" + name);
+            walk(child, prefix + "/" + name);
+        }
+    };
+    walk(viewer.scene_tree, "");
+    return names;
+}"""
+
+
+def _missing_browser_reason() -> str | None:
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright Python package is not installed (pip install playwright)"
+    if not Path(CHROMIUM).exists():
+        return f"{CHROMIUM} not found (Debian: apt-get install chromium)"
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser():
+    reason = _missing_browser_reason()
+    if reason is not None:
+        if os.environ.get("AMA_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"AMA_REQUIRE_BROWSER=1 but {reason}")
+        pytest.skip(reason)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@pytest.fixture(scope="module")
+def exported(synthetic_result, tmp_path_factory):
+    """The exported HTML file of the synthetic run and how long the export took [s]."""
+    path = tmp_path_factory.mktemp("html") / "run.html"
+    t0 = time.perf_counter()
+    export_run_html(synthetic_result, path, fps=FPS)
+    return path, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def html_page(browser, exported):
+    """The exported file open from file://, every request it made, once the scene is loaded."""
+    path, _ = exported
+    page = browser.new_page(viewport={"width": 960, "height": 640})
+    requests = []
+    page.on("request", lambda request: requests.append(request.url))
+    page.goto(path.as_uri())
+    page.wait_for_function(f"() => window.viewer && viewer.animator.duration > 0 && "
+                           f"({NODE_JS})(['meshcat', '{ROOT}', 'robot', 'visuals', "
+                           f"'{WRIST_GEOMETRY}', '<object>']) !== null", timeout=30_000)
+    yield page, requests
+    page.close()
+
+
+def _page_pose(page, path: list[str]) -> np.ndarray:
+    """4×4 placement of a scene node in the scene root frame (= Pinocchio's world)."""
+    m = page.evaluate(MATRIX_JS, path)
+    assert m is not None, f"no node {'/'.join(path)}"
+    node = np.array(m["node"]).reshape(4, 4, order="F")
+    root = np.array(m["root"]).reshape(4, 4, order="F")
+    return np.linalg.solve(root, node)
+
+
+def _expected_wrist(result, k: int) -> np.ndarray:
+    """Wrist centre in the world: base pose ∘ mount ∘ Pinocchio FK of the 3-DOF arm."""
+    base = (pin.XYZQUATToSE3(result.base_poses[k]) if result.base_poses is not None
+            else pin.SE3.Identity())
+    return (base * MOUNT_IN_DRONE).act(wrist_position(load_arm(), result.log.q_true_rad[k]))
+
+
+def _wrist_path():
+    return ["meshcat", ROOT, "robot", "visuals", WRIST_GEOMETRY]
+
+
+def test_html_is_self_contained_and_offline(html_page, exported):
+    """Opened from file://, the page loads nothing but itself (no http/https fetch)."""
+    page, requests = html_page
+    path, export_s = exported
+    assert requests and requests[0] == path.as_uri()
+    remote = [url for url in requests if not url.startswith(("file:", "data:", "blob:"))]
+    assert remote == []
+    print(f"HTML {path.stat().st_size / 1e6:.2f} MB, export {export_s:.2f} s")
+
+
+def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, synthetic_result):
+    """The page's scene tree holds the arm links, the drone, the reference with its branch in the
+    name, the control points, the trace and the three singular surfaces."""
+    page, _ = html_page
+    names = set(page.evaluate(TREE_JS))
+    robot = f"/meshcat/{ROOT}/robot/visuals"
+    for geometry in ("base_link_0", "link2_0", "link3_0", WRIST_GEOMETRY, "iris__base_link_0"):
+        assert f"{robot}/{geometry}/<object>" in names
+    base = f"/meshcat/{ROOT}/arm_base"
+    branch = synthetic_result.reference.branch
+    assert f"{base}/reference_{branch}/path/<object>" in names
+    assert f"{base}/reference_{branch}/control_points/P3/<object>" in names
+    assert any(n.startswith(f"{base}/trace/{branch}_") and n.endswith("<object>") for n in names)
+    for surface in ("beta0_outer_sphere", "beta0_inner_sphere", "gamma0_cylinder"):
+        assert f"{base}/singular/{surface}/<object>" in names
+
+
+@pytest.mark.parametrize("frame", [0, 17, 45])
+def test_link_position_in_page_equals_pinocchio(html_page, synthetic_result, frame):
+    """Seeking the animator to frame j puts the wrist and upper-arm link where Pinocchio does."""
+    page, _ = html_page
+    page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({frame} / {FPS}); }}")
+    # frame j shows the last sample at or before t = j / fps
+    k = int(np.searchsorted(synthetic_result.log.t_s, frame / FPS + 1e-9, side="right")) - 1
+    np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
+                               _expected_wrist(synthetic_result, k), atol=1e-5)
+    # the upper-arm tube's full placement: world ∘ mount ∘ frame link2 ∘ its URDF visual origin
+    arm = load_arm()
+    data = arm.model.createData()
+    pin.framesForwardKinematics(arm.model, data, synthetic_result.log.q_true_rad[k])
+    base = pin.XYZQUATToSE3(synthetic_result.base_poses[k]) * MOUNT_IN_DRONE
+    visual = pin.SE3(pin.rpy.rpyToMatrix(0, np.pi / 2, 0), np.array([0.2159, 0, 0]))
+    expected = (base * data.oMf[arm.model.getFrameId("link2")] * visual).homogeneous
+    np.testing.assert_allclose(_page_pose(page, ["meshcat", ROOT, "robot", "visuals", "link2_0"]),
+                               expected, atol=1e-5)
+
+
+def test_animation_plays_to_its_end(html_page, synthetic_result):
+    """Played from the start, the animation stops by itself at its duration with the wrist at
+    the run's last sample."""
+    page, _ = html_page
+    duration = page.evaluate("() => viewer.animator.duration")
+    assert duration == pytest.approx(synthetic_result.log.t_s[-1], abs=1.0 / FPS)
+    page.evaluate("() => { viewer.animator.reset(); viewer.animator.play(); }")
+    page.wait_for_function("() => !viewer.animator.playing", timeout=(duration + 15) * 1000)
+    assert page.evaluate("() => viewer.animator.time") >= duration - 1.0 / FPS
+    np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
+                               _expected_wrist(synthetic_result, -1), atol=1e-5)
+
+
+def _pixel_std(png: bytes) -> float:
+    from PIL import Image
+
+    return float(np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=float).std())
+
+
+def test_screenshot_is_not_blank(html_page):
+    """The rendered canvas is not one flat colour (WebGL drew the scene)."""
+    page, _ = html_page
+    canvas = page.locator("canvas").first
+    assert _pixel_std(canvas.screenshot()) > 10.0
+
+
+def _start_live(wait: str, hold_s: float) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, str(LIVE_PLAYER), wait, str(hold_s)],
+                            stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    if "http://" not in line:
+        proc.kill()
+        proc.wait()
+        pytest.fail(f"live player printed no URL: {line!r}")
+    return proc, line.split()[-1]
+
+
+def _port_open(url: str) -> bool:
+    port = int(url.rsplit(":", 1)[1].split("/")[0])
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _server_children(parent_pid: int) -> list[int]:
+    """Pids of meshcat servers started by ``parent_pid`` (by command line, /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"ama_pin.viz.meshcat_server" in cmd and str(parent_pid).encode() in cmd:
+                found.append(int(entry.name))
+    return found
+
+
+def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, proc):
+    """The live viewer (loopback URL) shows the scene, ends with the wrist at the last sample,
+    and after the command exits its server process is gone and its port closed."""
+    player, url = _start_live("30", 2.0)
+    try:
+        assert url.startswith("http://127.0.0.1:")
+        page = browser.new_page(viewport={"width": 640, "height": 480})
+        page.goto(url)
+        page.wait_for_function("() => window.viewer && viewer.animator.duration > 0",
+                               timeout=30_000)
+        expected = _expected_wrist(synthetic_result, -1)
+        deadline = time.monotonic() + 5.0
+        while True:
+            got = _page_pose(page, _wrist_path())[:3, 3]
+            if np.allclose(got, expected, atol=1e-5) or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        np.testing.assert_allclose(got, expected, atol=1e-5)
+        names = set(page.evaluate(TREE_JS))
+        assert f"/meshcat/{ROOT}/arm_base/singular/gamma0_cylinder/<object>" in names
+        out, _ = player.communicate(timeout=20)
+        assert player.returncode == 0
+        info = json.loads(out.strip().splitlines()[-1])
+        page.close()
+    finally:
+        if player.poll() is None:
+            player.kill()
+            player.wait()
+    assert info["browser_connected"]
+    assert not proc.alive(info["server_pid"])
+    assert not _port_open(url)
+
+
+def test_live_viewer_ctrl_c_ends_the_server(proc):
+    """Ctrl-C (SIGINT) while the live viewer waits for a browser ends it and its server."""
+    player, url = _start_live("none", 0.0)
+    try:
+        servers = _server_children(player.pid)
+        assert len(servers) == 1 and _port_open(url)
+        player.send_signal(signal.SIGINT)
+        player.wait(timeout=10)
+    finally:
+        if player.poll() is None:
+            player.kill()
+            player.wait()
+    assert player.returncode != 0
+    assert not proc.alive(servers[0])
+    assert not _port_open(url)
