@@ -191,6 +191,9 @@ def run(args) -> int:
     backend = _make_backend(args, scenario, plant)
     with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
                   quiet=args.json) as bar, sigterm_as_interrupt():
+        if not args.json:
+            print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
+                  f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
         result = run_scenario(scenario, args.controller, args.seed, backend=backend,
                               on_step=lambda k: bar.update(1), plant=plant)
     out_dir = Path(args.out)

@@ -1,0 +1,69 @@
+"""``ama train-comp``: pre-train the RBF compensator on episodes with other seeds than the measured."""
+
+from __future__ import annotations
+
+from ama_pin.cli._common import add_json_flag, print_json, progress
+from ama_pin.errors import ConfigError
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """"100-109" or "100,101,105" (or a mix) → seeds; anything else → ConfigError."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                lo, hi = part.split("-", 1)
+                if int(hi) < int(lo):
+                    raise ValueError(part)
+                seeds += range(int(lo), int(hi) + 1)
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise ConfigError("--seeds", f"expected seeds like 100-109 or 100,101, got {text!r}",
+                          "argument") from None
+    return tuple(seeds)
+
+
+def register(subparsers) -> None:
+    """Add ``ama train-comp``."""
+    p = subparsers.add_parser(
+        "train-comp", help="pre-train the RBF compensator (episodes with seeds ≠ 0, 1, 2)",
+        description="Run closed-loop episodes of a built-in scenario with training seeds "
+        "(never the measured seeds 0, 1, 2), fit the RBF compensator and save "
+        "ama_pin/data/compensator_<scenario>.npz with the hash of the scenario and the arm.")
+    p.add_argument("--scenario", default="standard", help="built-in scenario (default standard)")
+    p.add_argument("--seeds", default="100-109", type=str, help="training seeds (default 100-109)")
+    p.add_argument("--rounds", type=int, default=2,
+                   help="1 = plain-MPC episodes only; r > 1 adds MPC+RBF rounds with the "
+                   "previous weights (default 2)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Train, save, report."""
+    from ama_pin.sim.training import check_training_seeds, train_compensator
+
+    seeds = check_training_seeds(parse_seeds(args.seeds))
+    with progress(total=len(seeds) * args.rounds, desc=f"train-comp {args.scenario}",
+                  quiet=args.json) as bar:
+        def on_episode(ep):
+            bar.update(1)
+            bar.set_postfix(round=ep["round"], seed=ep["seed"],
+                            rms_mm=f"{ep['rms_cartesian_m'] * 1e3:.2f}")
+
+        _, report = train_compensator(args.scenario, seeds, args.rounds, on_episode=on_episode)
+    summary = {"scenario": args.scenario, "path": str(report.path), "seeds": list(report.seeds),
+               "rounds": report.rounds, "episodes": list(report.episodes), "fit": report.fit}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"compensator for {args.scenario!r} trained on seeds {args.seeds} "
+              f"({report.rounds} round(s), {len(report.episodes)} episodes): {report.path}")
+        for key, value in report.fit.items():
+            print(f"  {key}: {value}")
+        for ep in report.episodes:
+            print(f"  round {ep['round']} seed {ep['seed']} {ep['controller']}: "
+                  f"RMS {ep['rms_cartesian_m'] * 1e3:.2f} mm")
+    return 0

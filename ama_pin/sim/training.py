@@ -1,0 +1,108 @@
+"""Pre-training of the RBF compensator from closed-loop episodes (``ama train-comp``).
+
+The paper pre-trains its RBF on (state, control) data from MPC runs. Here: episodes of the
+built-in scenario with *other* seeds than the measured ones (other wind/sway phases and noise;
+seeds 0, 1, 2 are reserved for measurement and refused), logged, then H3's
+:func:`~ama_pin.control.compensator.fit_compensator` fits the network. Optionally more rounds:
+round r > 1 runs MPC + RBF with the weights of round r − 1 (so the data cover the states near the
+reference that a poorly tracking plain MPC never visits) and refits on all episodes so far.
+The weights are saved with the hash of the scenario and of the arm description
+(:mod:`ama_pin.sim.weights`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from ama_pin.errors import ConfigError
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.sim.scenario import builtin_scenarios, load_scenario
+from ama_pin.sim.weights import compensator_meta, compensator_path
+
+MEASURED_SEEDS = (0, 1, 2)
+DEFAULT_TRAINING_SEEDS = tuple(range(100, 110))
+
+
+@dataclass(frozen=True)
+class TrainingReport:
+    """What a training produced.
+
+    Attributes:
+        path: the weights file written (None if not saved).
+        seeds: episode seeds used.
+        rounds: number of rounds.
+        episodes: per episode: round, seed, controller, Cartesian RMS [m].
+        fit: the fit's statistics (samples, centres, RMS of fit and target [N·m]).
+    """
+
+    path: object
+    seeds: tuple[int, ...]
+    rounds: int
+    episodes: tuple[dict, ...]
+    fit: dict
+
+
+def check_training_seeds(seeds) -> tuple[int, ...]:
+    """The seeds as a tuple; a measured seed (0, 1, 2) or a negative one → ConfigError."""
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise ConfigError("--seeds", "expected at least one seed", "argument")
+    bad = sorted(set(seeds) & set(MEASURED_SEEDS))
+    if bad:
+        raise ConfigError("--seeds", f"seeds {bad} are the measured seeds {MEASURED_SEEDS}: "
+                          "training on them would leak the test data", "argument")
+    if min(seeds) < 0:
+        raise ConfigError("--seeds", f"expected seeds ≥ 0, got {min(seeds)}", "argument")
+    return seeds
+
+
+def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, rounds: int = 1,
+                      save: bool = True, arm: Arm | None = None,
+                      on_episode: Callable[[dict], None] | None = None, scenario=None):
+    """Train the compensator of built-in scenario ``name``; returns (Compensator, TrainingReport).
+
+    Args:
+        name: built-in scenario whose weights these are.
+        seeds: episode seeds (never 0, 1, 2).
+        rounds: 1 = plain-MPC episodes only (the paper); more = DAgger-like refinement rounds.
+        save: write ``ama_pin/data/compensator_<name>.npz``.
+        arm: the arm (default: the package's).
+        on_episode: called after each episode with its summary (progress bars).
+        scenario: run this (e.g. shortened) scenario in place of the built-in (tests; the
+            weights' metadata still name ``name``).
+    """
+    from ama_pin.control.compensator import fit_compensator
+    from ama_pin.runner import controller_dynamics, controller_settings, run_scenario
+
+    if name not in builtin_scenarios():
+        raise ConfigError("--scenario", f"weights are trained for built-in scenarios only "
+                          f"({', '.join(builtin_scenarios())}), got {name!r}", "argument")
+    if rounds < 1:
+        raise ConfigError("--rounds", f"expected ≥ 1, got {rounds}", "argument")
+    seeds = check_training_seeds(seeds)
+    arm = arm or load_arm()
+    scenario = scenario or load_scenario(name)
+    nominal = controller_dynamics(scenario, arm)
+    settings = controller_settings(scenario, arm)
+    meta = compensator_meta(name, arm)
+    logs, refs, episodes, comp = [], [], [], None
+    for r in range(1, rounds + 1):
+        controller = "mpc" if comp is None else "mpc+rbf"
+        for seed in seeds:
+            result = run_scenario(scenario, controller, seed, arm=arm, compensator=comp,
+                                  settings=settings)
+            logs.append(result.log)
+            refs.append(result.reference)
+            episode = {"round": r, "seed": seed, "controller": controller,
+                       "rms_cartesian_m": result.metrics["rms_cartesian_m"]}
+            episodes.append(episode)
+            if on_episode is not None:
+                on_episode(episode)
+        comp = fit_compensator(logs, refs, nominal, settings=settings.compensator,
+                               meta={**meta, "training_seeds": list(seeds), "rounds": r},
+                               dt_s=scenario.control_period_s)
+    path = None
+    if save:
+        path = comp.save(compensator_path(name))
+    return comp, TrainingReport(path, seeds, rounds, tuple(episodes), dict(comp.meta.get("fit", {})))
