@@ -1,0 +1,48 @@
+"""Build a CAN backend from a motors file, optionally with the motor emulator on the same bus."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ama_pin.backend import Backend
+from ama_pin.errors import ConfigError
+from ama_pin.hardware.can_backend import CanBackend
+from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
+from ama_pin.hardware.motors import load_motors
+
+
+def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
+                     channel: str | None = None, control_period_s: float = 0.01,
+                     emulate: bool = False, plant=None, *, latency_s: float = 2e-4,
+                     faults: tuple[EmulatorFault, ...] = (), **backend_options) -> Backend:
+    """A :class:`CanBackend` for the motors in ``motors_path`` (default ``urdf/motors.toml``).
+
+    Args:
+        motors_path: the motors file; validated before any bus is opened.
+        interface: python-can interface, overriding the file's ("socketcan", "virtual").
+        channel: CAN channel, overriding the file's.
+        control_period_s: control period [s].
+        emulate: run the motor emulator on the same (virtual) channel, driven by ``plant``.
+        plant: the emulated arm (``reset``/``advance``/``state``, e.g. ``ama_pin.sim.plant.Plant``);
+            required with ``emulate``.
+        latency_s: emulator reply latency [s].
+        faults: emulator faults to inject (tests).
+        **backend_options: passed to :class:`CanBackend` (``spin_s``, ``install_sigterm``).
+
+    Raises:
+        ConfigError: a bad motors file, ``emulate`` on a real interface, or no plant to emulate.
+    """
+    config = load_motors(motors_path)
+    interface = interface or config.bus.interface
+    emulator = None
+    if emulate:
+        if interface != "virtual":
+            raise ConfigError("--emulate", f"the emulator runs on the virtual bus only, not on "
+                              f"{interface!r} (use --interface virtual)", "argument")
+        if plant is None:
+            raise ConfigError("plant", "--emulate needs a plant to drive the emulated motors",
+                              "argument")
+        emulator = MotorEmulator(config, plant, channel=channel or config.bus.channel,
+                                 interface=interface, latency_s=latency_s, faults=faults)
+    return CanBackend(config, control_period_s, interface=interface, channel=channel,
+                      emulator=emulator, **backend_options)

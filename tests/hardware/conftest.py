@@ -1,0 +1,183 @@
+"""Shared fixtures of the hardware tests: virtual-bus motors files, a frame sniffer, a PD+gravity
+controller, short references and a helper that runs the real control loop over CAN against the
+emulator driven by the simulator's plant (ama_pin.sim.plant.Plant)."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from ama_pin.control.controller import ControlOutput
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.motors import DEFAULT_MOTORS, load_motors
+from ama_pin.loop import run_closed_loop
+from ama_pin.model.dynamics import FullDynamics
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.reference import JointReference
+from ama_pin.sim.plant import Plant
+
+Q0 = np.array([0.0, -0.4, 0.6])
+_channels = itertools.count()
+
+
+def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tuple:
+    """A copy of the shipped motors file on a fresh virtual channel; returns (path, channel)."""
+    channel = f"test-can-{next(_channels)}"
+    text = DEFAULT_MOTORS.read_text()
+    text = text.replace('interface = "socketcan"', 'interface = "virtual"')
+    text = text.replace('channel = "can0"', f'channel = "{channel}"')
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    if safety:
+        text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
+    path = tmp_path / f"{channel}.toml"
+    path.write_text(text)
+    return path, channel
+
+
+class Sniffer:
+    """A listener on the virtual channel: sees every frame the backend and the emulator send."""
+
+    def __init__(self, channel):
+        import can
+
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.frames: list = []
+
+    def collect(self) -> list:
+        while (msg := self.bus.recv(timeout=0)) is not None:
+            self.frames.append(msg)
+        return self.frames
+
+    def close(self) -> None:
+        self.collect()
+        self.bus.shutdown()
+
+
+class PDGravity:
+    """τ = G(q) + Kp (q_ref − q) + Kd (q̇_ref − q̇), on the arm's rigid-body model."""
+
+    name = "pd+gravity"
+
+    def __init__(self, kp=(30.0, 40.0, 30.0), kd=(2.0, 2.5, 1.5)):
+        self.dyn = FullDynamics(load_arm().model)
+        self.kp, self.kd = np.array(kp), np.array(kd)
+
+    def reset(self, reference, meas, tau_prev_nm):
+        self.ref = reference
+
+    def step(self, k, meas):
+        q_ref, dq_ref = self.ref.q_rad[k], self.ref.dq_rad_s[k]
+        tau = (self.dyn.gravity(meas.q_rad) + self.kp * (q_ref - meas.q_rad)
+               + self.kd * (dq_ref - meas.dq_rad_s))
+        return ControlOutput(tau_nm=tau)
+
+
+class Misbehaving(PDGravity):
+    """PD+gravity that, from step ``at_step`` on, raises ``error`` or reports a failed QP."""
+
+    def __init__(self, at_step: int, error: BaseException | None = None, qp_fail: bool = False):
+        super().__init__()
+        self.at_step, self.error, self.qp_fail = at_step, error, qp_fail
+        self.onset_wall_s = None
+
+    def step(self, k, meas):
+        out = super().step(k, meas)
+        if k >= self.at_step:
+            if self.onset_wall_s is None:
+                self.onset_wall_s = time.time()
+            if self.error is not None:
+                raise self.error
+            if self.qp_fail:
+                return ControlOutput(tau_nm=out.tau_nm, qp_failed=True)
+        return out
+
+
+def sine_reference(duration_s: float, dt_s: float, amplitude_rad=(0.1, 0.15, 0.2),
+                   q0=Q0, freq_hz: float = 1.0) -> JointReference:
+    """q = q0 + A sin(2π f t): a smooth joint reference starting at rest-ish at q0."""
+    t = np.arange(int(round(duration_s / dt_s)) + 1) * dt_s
+    w = 2 * np.pi * freq_hz
+    a = np.asarray(amplitude_rad)
+    s = np.sin(w * t)[:, None] ** 2
+    ds = (2 * np.sin(w * t) * np.cos(w * t) * w)[:, None]
+    dds = (2 * w * w * np.cos(2 * w * t))[:, None]
+    return JointReference(t_s=t, q_rad=q0 + a * s, dq_rad_s=a * ds, ddq_rad_s2=a * dds,
+                          wrist_m=np.full((len(t), 3), np.nan), branch="LU")
+
+
+@dataclass
+class CanRun:
+    """What a run over the virtual bus produced."""
+
+    log: object
+    error: BaseException | None
+    frames: list
+    config: object
+    emulator: object
+    backend: object
+    period_s: float
+    extra: dict = field(default_factory=dict)
+
+    def host_frames(self) -> list:
+        ids = {m.can_id for m in self.config.motors}
+        return [f for f in self.frames if f.arbitration_id in ids]
+
+    def reply_frames(self) -> list:
+        ids = {m.reply_id for m in self.config.motors}
+        return [f for f in self.frames if f.arbitration_id in ids]
+
+
+def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s=0.01,
+                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0) -> CanRun:
+    """Run the real loop with ``controller`` over the virtual bus against the emulator."""
+    from ama_pin.hardware.factory import make_can_backend
+
+    plant = plant or Plant(load_arm())
+    controller = controller or PDGravity()
+    backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
+                               plant=plant, faults=tuple(faults))
+    sniffer = Sniffer(channel)
+    reference = sine_reference(duration_s, period_s)
+    tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])
+    log, error = None, None
+    try:
+        log = run_closed_loop(backend, controller, reference, tau_hold, np.full(3, torque_limit_nm),
+                              np.full(3, slew_limit_nm))
+    except BaseException as exc:  # the test inspects what was raised
+        error = exc
+    time.sleep(0.01)  # let the emulator's last replies reach the sniffer
+    sniffer.close()
+    return CanRun(log, error, sniffer.frames, load_motors(motors_path), backend.emulator, backend,
+                  period_s)
+
+
+@pytest.fixture
+def kit():
+    """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
+    return SimpleNamespace(Q0=Q0, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
+                           run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
+                           sine_reference=sine_reference)
+
+
+@pytest.fixture
+def motors_file(tmp_path):
+    """Factory: motors_file(replace=..., safety=...) → (path, channel)."""
+    return lambda **kw: write_motors(tmp_path, **kw)
+
+
+def decoded_host_commands(run: CanRun) -> list[tuple[object, str, object]]:
+    """(frame, kind, MitCommand or None) of every host frame, in order."""
+    by_id = {m.can_id: m for m in run.config.motors}
+    out = []
+    for f in run.host_frames():
+        kind = mc.special_frame_kind(f.data)
+        cmd = None if kind else mc.decode_command(bytes(f.data), by_id[f.arbitration_id].ranges)
+        out.append((f, kind or "command", cmd))
+    return out

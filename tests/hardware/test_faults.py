@@ -1,0 +1,205 @@
+"""Fault injection on the virtual bus: every fault ends in a safe stop within 2 control periods
+(after the fault is detectable), with a clear reason, no torque beyond the limit in any frame
+sent, and the zero-torque + disable frames last."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from ama_pin.errors import ConfigError, RunFailed, SafetyStop
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.can_backend import CanBackend
+from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
+from ama_pin.hardware.factory import make_can_backend
+from ama_pin.hardware.guard import QpFailureGuard
+from ama_pin.hardware.motors import load_motors
+
+PERIOD_S = 0.01
+FAULT_AFTER_S = 0.15
+STALE_PERIODS = 2.0
+STOP_TIMES: dict[str, float] = {}
+
+
+def assert_safe_stop(kit, run, reason: str, onset_wall_s: float, detect_periods: float = 0.0,
+                     label: str = "") -> float:
+    """The run failed for ``reason``; frames within limits; zero + disable last; stop in time.
+
+    Returns the time from the fault's onset to the last disable frame [s].
+    """
+    assert isinstance(run.error, RunFailed), f"expected RunFailed, got {run.error!r}"
+    assert re.search(reason, str(run.error)), str(run.error)
+    frames = kit.decoded_host_commands(run)
+    limits = {m.can_id: m.torque_limit_nm / m.gear_ratio for m in run.config.motors}
+    for f, kind, cmd in frames:
+        if kind == "command":
+            assert abs(cmd.torque_nm) <= limits[f.arbitration_id] + 1e-9
+            assert cmd.kp == 0.0 and cmd.kd == 0.0
+    n = len(run.config.motors)
+    tail = frames[-2 * n:]
+    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
+    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
+    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
+    kinds = [k for _, k, _ in frames]
+    assert kinds.count("enable") == n  # enabled once, never re-enabled
+    assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+    t_stop = tail[-1][0].timestamp - onset_wall_s
+    budget = (detect_periods + 2.0) * run.period_s
+    STOP_TIMES[label or reason] = t_stop
+    print(f"\n[{label or reason}] stop {t_stop * 1e3:.1f} ms after onset (budget "
+          f"{budget * 1e3:.0f} ms), {len(frames)} host frames; reason: {run.error}")
+    assert 0 <= t_stop <= budget, f"safe stop took {t_stop * 1e3:.1f} ms > {budget * 1e3:.0f} ms"
+    assert run.backend.stopped
+    return t_stop
+
+
+def _run_fault(kit, motors_file, fault: EmulatorFault, **kw):
+    path, channel = motors_file(**kw)
+    run = kit.run_over_can(path, channel, faults=(fault,), duration_s=0.5, period_s=PERIOD_S)
+    assert run.emulator.fault_onset_wall_s, "the fault never acted"
+    return run, run.emulator.fault_onset_wall_s[0]
+
+
+def test_healthy_run_completes_and_disables_last(kit, motors_file):
+    """Without faults the PD+gravity run completes, tracks, and still ends with zero + disable."""
+    path, channel = motors_file()
+    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+    assert run.error is None, repr(run.error)
+    err = run.log.q_meas_rad - kit.sine_reference(0.5, PERIOD_S).q_rad[:len(run.log)]  # near the end the reference is back near q0
+    assert np.all(np.isfinite(run.log.q_meas_rad))
+    frames = kit.decoded_host_commands(run)
+    n = len(run.config.motors)
+    assert [k for _, k, _ in frames[-n:]] == ["disable"] * n
+    stats = run.log.backend_stats
+    assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
+    assert np.max(np.abs(err)) < 0.1
+
+
+STALE_CASES = [
+    ("silent", dict(kind="silent", joint=2), r"joint 2 .*no valid reply"),
+    ("late", dict(kind="late", joint=2, latency_s=0.05), r"joint 2 .*no valid reply"),
+]
+
+
+@pytest.mark.parametrize("label,fault,reason", STALE_CASES, ids=[c[0] for c in STALE_CASES])
+def test_stale_motor_stops(kit, motors_file, label, fault, reason):
+    """A silent motor, or one whose replies come 5 periods late, stops the run once stale."""
+    run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
+    assert isinstance(run.error, SafetyStop)
+    assert_safe_stop(kit, run, reason, onset, detect_periods=STALE_PERIODS, label=label)
+
+
+IMMEDIATE_CASES = [
+    ("corrupt", dict(kind="corrupt", joint=1), r"joint 1 .*(beyond its limits|implausible)"),
+    ("truncated", dict(kind="truncate", joint=3), r"joint 3 .*malformed reply"),
+    ("duplicated", dict(kind="duplicate", joint=1), r"joint 1 .*answered twice"),
+    ("wrong_id", dict(kind="wrong_id", joint=2), r"wrong id"),
+    ("over_current", dict(kind="status", joint=1, status=0xA), r"joint 1 .*over_current"),
+    ("over_temperature", dict(kind="status", joint=2, status=0xB), r"mos_over_temperature"),
+    ("lost_comms", dict(kind="status", joint=3, status=0xD), r"joint 3 .*lost_communication"),
+    ("hot_motor", dict(kind="hot", joint=3, temperature_c=95.0), r"joint 3 .*temperature 95"),
+]
+
+
+@pytest.mark.parametrize("label,fault,reason", IMMEDIATE_CASES, ids=[c[0] for c in IMMEDIATE_CASES])
+def test_bad_reply_stops(kit, motors_file, label, fault, reason):
+    """Corrupted, truncated, duplicated, wrong-id, fault-status and hot replies stop the run."""
+    run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
+    assert isinstance(run.error, SafetyStop)
+    assert_safe_stop(kit, run, reason, onset, label=label)
+
+
+def test_joint_beyond_position_limit_stops(kit, motors_file):
+    """Joint 3 driven past a 0.7 rad limit (reference up to 0.8 rad) stops at the crossing."""
+    path, channel = motors_file(replace={
+        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n":
+        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n",
+        'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
+        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]':
+        'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
+        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [0.3, 0.7]'})
+    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+    m3 = run.config.motors[2]
+    crossings = [f.timestamp for f in run.reply_frames() if f.arbitration_id == m3.reply_id and
+                 mc.decode_reply(bytes(f.data), m3.ranges, "damiao").position_rad > 0.7]
+    assert crossings, "the joint never crossed its limit"
+    assert_safe_stop(kit, run, r"joint 3 .*beyond its limits", crossings[0], label="position_limit")
+
+
+CONTROLLER_CASES = [
+    ("qp_failure", dict(qp_fail=True), r"QP failed 3 control steps in a row", 3.0),
+    ("exception", dict(error=ZeroDivisionError("boom in control step")),
+     r"ZeroDivisionError: boom in control step", 0.0),
+    ("ctrl_c", dict(error=KeyboardInterrupt()), r"interrupted", 0.0),
+]
+
+
+@pytest.mark.parametrize("label,misbehave,reason,detect", CONTROLLER_CASES,
+                         ids=[c[0] for c in CONTROLLER_CASES])
+def test_controller_fault_stops(kit, motors_file, label, misbehave, reason, detect):
+    """A failing QP (3 in a row), an exception in the control step and Ctrl-C stop the arm."""
+    path, channel = motors_file()
+    inner = kit.Misbehaving(15, **misbehave)
+    controller = QpFailureGuard(inner, max_consecutive=3) if label == "qp_failure" else inner
+    run = kit.run_over_can(path, channel, controller=controller, duration_s=0.5, period_s=PERIOD_S)
+    assert_safe_stop(kit, run, reason, inner.onset_wall_s, detect_periods=detect, label=label)
+
+
+def test_sigterm_stops(kit, motors_file):
+    """SIGTERM during the run is turned into a safe stop (the process does not die mid-stream)."""
+
+    class Sigterm(kit.Misbehaving):
+        def step(self, k, meas):
+            if k == self.at_step:
+                self.onset_wall_s = time.time()
+                os.kill(os.getpid(), signal.SIGTERM)
+            return kit.PDGravity.step(self, k, meas)
+
+    path, channel = motors_file()
+    before = signal.getsignal(signal.SIGTERM)
+    controller = Sigterm(15)
+    run = kit.run_over_can(path, channel, controller=controller, duration_s=0.5, period_s=PERIOD_S)
+    assert_safe_stop(kit, run, r"interrupted", controller.onset_wall_s, label="sigterm")
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+
+
+def test_not_at_start_pose_never_enables(kit, motors_file):
+    """An arm 0.3 rad away from the start pose: SafetyStop at configure, no enable frame sent."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    sniffer = kit.Sniffer(channel)
+    with MotorEmulator(cfg, channel=channel) as emulator:
+        emulator.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        with pytest.raises(SafetyStop, match="move the arm to the start pose"):
+            backend.start(kit.Q0 + np.array([0.0, 0.3, 0.0]), np.zeros(3))
+        time.sleep(0.01)
+    sniffer.close()
+    kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
+    assert "enable" not in kinds and kinds[-3:] == ["disable"] * 3
+
+
+def test_missing_motor_at_configure(kit, motors_file):
+    """No motor on the bus: configure names the joint that did not answer; nothing enabled."""
+    path, channel = motors_file()
+    with pytest.raises(SafetyStop, match=r"joint 1 \(shoulder_yaw\) did not answer"):
+        CanBackend(load_motors(path), PERIOD_S).start(kit.Q0, np.zeros(3))
+
+
+@pytest.mark.parametrize("old,new,match", [
+    ("can_id = 0x03", "can_id = 0x01", "duplicate can_id"),
+    ("torque_limit_nm = 10.0", "torque_limit_nm = 10.5", "torque range"),
+])
+def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match):
+    """Duplicate ids or a torque limit above range → ConfigError and no bus on the channel."""
+    from can.interfaces import virtual
+
+    path, channel = motors_file(replace={old: new})
+    with pytest.raises(ConfigError, match=match):
+        make_can_backend(path, "virtual", channel, PERIOD_S, emulate=True, plant=object())
+    assert channel not in virtual.channels
