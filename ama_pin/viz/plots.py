@@ -122,20 +122,27 @@ def fig11_tracking_3d(views: Mapping[str, RunView]):
     return fig
 
 
+def fig12_joint_angles(views: Mapping[str, RunView]):
+    """θ1…θ3 [rad], reference vs each run."""
+    return _time_series(views, lambda v: v.q_ref_rad, lambda v: v.q_rad, JOINTS, "rad",
+                        "Fig. 12 joint angles")
+
+
+def fig13_joint_velocities(views: Mapping[str, RunView]):
+    """θ̇1…θ̇3 [rad/s], reference vs each run."""
+    return _time_series(views, lambda v: v.dq_ref_rad_s, lambda v: v.dq_rad_s,
+                        tuple(f"d{j}/dt" for j in JOINTS), "rad/s", "Fig. 13 joint velocities")
+
+
+def fig17_axis_tracking(views: Mapping[str, RunView]):
+    """x, y, z of the wrist centre [m] in the arm base frame, reference vs each run."""
+    return _time_series(views, lambda v: v.wrist_ref_m, lambda v: v.wrist_m, AXES, "m",
+                        "Fig. 17 wrist-centre tracking per axis (arm base frame)")
+
+
 def _builders():
-    return {
-        "fig10_control_outputs": fig10_control_outputs,
-        "fig11_tracking_3d": fig11_tracking_3d,
-        "fig12_joint_angles": lambda views: _time_series(
-            views, lambda v: v.q_ref_rad, lambda v: v.q_rad, JOINTS, "rad",
-            "Fig. 12 joint angles"),
-        "fig13_joint_velocities": lambda views: _time_series(
-            views, lambda v: v.dq_ref_rad_s, lambda v: v.dq_rad_s,
-            tuple(f"d{j}/dt" for j in JOINTS), "rad/s", "Fig. 13 joint velocities"),
-        "fig17_axis_tracking": lambda views: _time_series(
-            views, lambda v: v.wrist_ref_m, lambda v: v.wrist_m, AXES, "m",
-            "Fig. 17 wrist-centre tracking per axis (arm base frame)"),
-    }
+    return dict(zip(FIGURES, (fig10_control_outputs, fig11_tracking_3d, fig12_joint_angles,
+                              fig13_joint_velocities, fig17_axis_tracking)))
 
 
 def _write(views: Mapping[str, RunView], out_dir: str | Path, suffix: str) -> list[Path]:
