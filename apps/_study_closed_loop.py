@@ -101,12 +101,10 @@ def closed_loop_job(spec: RunSpec) -> dict:
 
 
 def reference_of(scenario):
-    """The joint reference a scenario's runs track (H2's planning API on its reference spec)."""
-    from ama_pin.planning.reference import make_joint_reference
+    """The joint reference a scenario's runs track (the runner's, from H2's planner)."""
+    from ama_pin.runner import make_reference
 
-    ref = scenario.reference
-    return make_joint_reference(ref.control_points_m, ref.duration_s, scenario.control_period_s,
-                                branch=None if ref.branch == "auto" else ref.branch)
+    return make_reference(scenario)
 
 
 def standard_reference():

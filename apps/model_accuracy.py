@@ -130,6 +130,35 @@ def sweep(args, out: Path, specs, desc: str):
                      scheduler=args.scheduler, resume=True, desc=desc)
 
 
+def sweep_stats(summary) -> dict:
+    """How a sweep ran (for results.json)."""
+    return {"n_jobs": len(summary.records), "n_run": summary.n_run, "n_reused": summary.n_reused,
+            "n_failed": summary.n_failed, "wall_s": summary.wall_s, "mode": summary.mode,
+            "workers": summary.workers}
+
+
+QUICK_DURATION_S = 1.0
+
+
+def run_spec(args, scenario: str, controller: str, seed: int, tag: str, overrides=(), **fields):
+    """A :class:`RunSpec`; with ``--quick`` the run lasts QUICK_DURATION_S (the same path, faster)."""
+    if args.quick:
+        overrides = (("reference.duration_s", QUICK_DURATION_S), *overrides)
+    return cl.RunSpec(scenario, controller, seed, tuple(overrides), tag=tag, **fields)
+
+
+def failure_notes(rows: list[dict]) -> list[str]:
+    """One Markdown line per distinct failure reason among the rows' runs."""
+    notes = []
+    for row in rows:
+        for reason in row.get("failures", []):
+            line = f"- failed runs of *{row['label']}*: `{reason}`"
+            if line not in notes:
+                notes.append(line)
+    return (["**Failed runs (recorded with their reason in runs.jsonl):**", "", *notes]
+            if notes else [])
+
+
 def seeds(args) -> list[int]:
     """The noise/disturbance seeds of each sweep cell."""
     return [0] if args.quick else [0, 1, 2]
@@ -138,7 +167,7 @@ def seeds(args) -> list[int]:
 def part_q2(args, out: Path) -> dict:
     """Q2: the four model × compensator rows plus CTC + RBF on the standard scenario."""
     n_seeds = 1 if args.quick else 5
-    cells = [(label, [cl.RunSpec(scenario, controller, seed, tag="q2") for seed in range(n_seeds)])
+    cells = [(label, [run_spec(args, scenario, controller, seed, "q2") for seed in range(n_seeds)])
              for label, scenario, controller in Q2_ROWS]
     summary = sweep(args, out, [s for _, specs in cells for s in specs], "Q2")
     rows, k = [], 0
@@ -148,7 +177,8 @@ def part_q2(args, out: Path) -> dict:
         rows.append({"label": label, "scenario": scenario, "controller": controller,
                      **cl.cell_stats(records), **cl.mean_metrics(records)})
     write_csv(out / "q2_closed_loop.csv", rows)
-    return {"rows": rows, "n_seeds": n_seeds, "columns": [
+    return {"rows": rows, "n_seeds": n_seeds, "sweep": sweep_stats(summary),
+            "notes": failure_notes(rows), "columns": [
         ("label", "controller (prediction model)"), ("scenario", "scenario"), ("n_runs", "runs"),
         ("rms_median_m", "median RMS [m]"), ("rms_p95_m", "p95 RMS [m]"),
         ("constraint_violations", "violations"), ("qp_failures", "QP failures"),
@@ -173,25 +203,25 @@ def q3_axes(quick: bool):
         ("friction", "Friction × standard", lambda v: {"friction_scale": v}, [0.0, 1.0, 2.0, 4.0]),
     ]
     if quick:
-        axes = [(k, t, b, [v[0], v[-1]]) for k, t, b, v in axes[:2]]
+        axes = [(k, t, b, [v[0], v[-1]]) for k, t, b, v in axes[:1]]
     return axes
 
 
 def part_q3(args, out: Path) -> dict:
     """Q3: one-factor sweeps around the standard scenario, and Monte Carlo over random paths."""
-    configs = Q3_CONFIGS[:2] if args.quick else Q3_CONFIGS
+    configs = Q3_CONFIGS[1:2] if args.quick else Q3_CONFIGS
     cells = []  # (axis key, value, config label, specs)
     for key, _title, build, values in q3_axes(args.quick):
         for value in values:
             for label, scenario, controller in configs:
                 cells.append((key, value, label, [
-                    cl.RunSpec(scenario, controller, seed, tag=f"q3-{key}", **build(value))
+                    run_spec(args, scenario, controller, seed, f"q3-{key}", **build(value))
                     for seed in seeds(args)]))
-    n_paths = 2 if args.quick else 20
+    n_paths = 1 if args.quick else 20
     paths, rejected = cl.random_paths(n_paths, seed=7, template=cl.build_scenario(cl.RunSpec()))
     for label, scenario, controller in configs:
         cells.append(("monte_carlo", "random paths", label, [
-            cl.RunSpec(scenario, controller, seed=i, control_points_m=p, tag="q3-mc")
+            run_spec(args, scenario, controller, i, "q3-mc", control_points_m=p)
             for i, p in enumerate(paths)]))
     summary = sweep(args, out, [s for *_, specs in cells for s in specs], "Q3")
     by_axis: dict[str, list] = {}
@@ -218,6 +248,8 @@ def part_q3(args, out: Path) -> dict:
                      "figures": [(figure, titles[key])]})
     write_csv(out / "q3_robustness.csv", [r for a in axes for r in a["rows"]])
     return {"axes": axes, "columns": CELL_COLUMNS, "n_seeds": len(seeds(args)),
+            "sweep": sweep_stats(summary),
+            "notes": failure_notes([r for a in axes for r in a["rows"]]),
             "intro": [f"One factor at a time around the standard scenario, {len(seeds(args))} "
                       "seed(s) per cell; the Monte Carlo cell runs each random path once "
                       "(seed = path index). Median / 95th percentile / max over the runs of a cell."]}
@@ -225,8 +257,8 @@ def part_q3(args, out: Path) -> dict:
 
 def part_timing(args, out: Path) -> dict:
     """The scale target: n standard runs with 1 and with 2 worker processes, side by side."""
-    n = args.timing_runs or (4 if args.quick else 40)
-    specs = [cl.RunSpec("standard", "mpc+rbf", seed=10_000 + i, tag="timing") for i in range(n)]
+    n = args.timing_runs or (2 if args.quick else 40)
+    specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + i, "timing") for i in range(n)]
     rows = []
     for workers in (1, 2):
         summary = run_sweep(cl.closed_loop_job, specs, workers=workers, resume=False,
