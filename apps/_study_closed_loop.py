@@ -48,15 +48,16 @@ class RunSpec:
     tag: str = ""
 
 
-def replace_path(obj: Any, path: str, value: Any) -> Any:
+def replace_path(obj: Any, path: str, value: Any, _full: str | None = None) -> Any:
     """A copy of the frozen nested dataclass ``obj`` with the field at dotted ``path`` = value."""
+    full = _full or path
     head, _, rest = path.partition(".")
     if not dataclasses.is_dataclass(obj) or head not in {f.name for f in dataclasses.fields(obj)}:
         names = [f.name for f in dataclasses.fields(obj)] if dataclasses.is_dataclass(obj) else []
-        raise ConfigError(path, f"no field {head!r} in {type(obj).__name__} (fields: {names})",
+        raise ConfigError(full, f"no field {head!r} in {type(obj).__name__} (fields: {names})",
                           "override")
     if rest:
-        value = replace_path(getattr(obj, head), rest, value)
+        value = replace_path(getattr(obj, head), rest, value, full)
     elif isinstance(value, list):
         value = _tuples(value)
     return dataclasses.replace(obj, **{head: value})
@@ -95,9 +96,17 @@ def closed_loop_job(spec: RunSpec) -> dict:
 
     start = time.perf_counter()
     result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed)
-    metrics = {k: v for k, v in result.metrics.items() if np.isscalar(v) or isinstance(v, (list, tuple))}
-    return {"metrics": metrics, "status": result.log.status, "n_steps": len(result.log.t_s),
-            "run_wall_s": time.perf_counter() - start}
+    metrics, timing = {}, {"run_wall_s": time.perf_counter() - start}
+    for key, value in result.metrics.items():
+        if np.isscalar(value) or isinstance(value, (list, tuple)):
+            (timing if _is_timing(key) else metrics)[key] = value
+    return {"metrics": metrics, "timing": timing, "status": result.log.status,
+            "n_steps": len(result.log.t_s)}
+
+
+def _is_timing(key: str) -> bool:
+    """Wall-clock measurements: they differ from run to run, the physics does not."""
+    return "wall" in key or "time" in key
 
 
 def reference_of(scenario):

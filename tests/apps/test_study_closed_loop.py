@@ -1,0 +1,49 @@
+"""Closed-loop study jobs: scenario overrides, and seeded runs equal wherever they run."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "apps"))
+
+import _study_closed_loop as cl  # noqa: E402
+
+from ama_pin.errors import ConfigError  # noqa: E402
+from ama_pin.sim.scenario import load_scenario  # noqa: E402
+from ama_pin.sweep import run_sweep  # noqa: E402
+
+
+def test_overrides_and_scales_change_only_what_they_name():
+    """Payload override and wind/sway/friction factors act on the loaded scenario's values."""
+    base = load_scenario("standard")
+    spec = cl.RunSpec(overrides=(("plant.payload_kg", 0.45),), wind_scale=2.0, sway_scale=0.0,
+                      friction_scale=3.0)
+    sc = cl.build_scenario(spec)
+    assert sc.plant.payload_kg == 0.45
+    assert sc.plant.link_mass_scale == base.plant.link_mass_scale
+    assert [w.amplitude_nm for w in sc.wind] == [2 * w.amplitude_nm for w in base.wind]
+    assert all(s.amplitude == 0.0 for s in sc.sway)
+    assert sc.plant.friction.coulomb_nm == pytest.approx(3 * base.plant.friction.coulomb_nm)
+    assert sc.reference == base.reference
+
+
+def test_unknown_override_names_the_field():
+    """An override of a field that does not exist is a ConfigError naming the path."""
+    with pytest.raises(ConfigError, match="plant.payload_g"):
+        cl.build_scenario(cl.RunSpec(overrides=(("plant.payload_g", 1.0),)))
+
+
+def test_short_closed_loop_runs_equal_serially_and_in_processes():
+    """Two 0.5-s seeded MPC runs give identical metrics serially and in 2 spawn processes."""
+    specs = [cl.RunSpec("standard", "mpc", seed, (("reference.duration_s", 0.5),))
+             for seed in (0, 1)]
+    serial = run_sweep(cl.closed_loop_job, specs, workers=0, quiet=True)
+    pooled = run_sweep(cl.closed_loop_job, specs, workers=2, quiet=True)
+    assert all(r.ok for r in serial.records + pooled.records), [r.error for r in pooled.records]
+    for a, b in zip(serial.records, pooled.records):
+        assert a.result["metrics"] == b.result["metrics"]
+        assert a.result["n_steps"] == 51
+    assert serial.records[0].result["metrics"] != serial.records[1].result["metrics"]
