@@ -1,0 +1,153 @@
+"""CanBackend on the virtual bus: frame format, reply routing (Damiao and Katz/AK), lifecycle."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from ama_pin.backend import Backend
+from ama_pin.errors import RunFailed, SafetyStop
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.can_backend import CanBackend
+from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
+from ama_pin.hardware.motors import load_motors
+
+PERIOD_S = 0.01
+
+AK_REPLACE = {f'profile = "DM-J4310"\ncan_id = 0x0{i}\nreply_id = 0x1{i}':
+              f'profile = "AK80-6"\ncan_id = 0x0{i}\nreply_id = 0x00' for i in (1, 2, 3)}
+
+
+def _katz_frame(motor_id: int, q: float, ranges) -> bytes:
+    r = mc.MitReply(motor_id=motor_id, position_rad=q, velocity_rad_s=0.0, torque_nm=0.0,
+                    error_code=0, temperature_mos_c=30)
+    return mc.encode_reply(r, ranges, "katz")
+
+
+def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
+    """Every host frame has an 11-bit id (is_extended_id False); a 25 N·m request goes out as 10."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    sniffer = kit.Sniffer(channel)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        assert isinstance(backend, Backend)
+        backend.start(kit.Q0, np.zeros(3))
+        backend.step(np.array([25.0, -25.0, 3.0]))
+        backend.stop("test")
+        time.sleep(0.01)
+    sniffer.close()
+    host = [f for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
+    assert host and all(not f.is_extended_id and f.dlc == 8 for f in host)
+    taus = {}
+    for f in host:
+        if mc.special_frame_kind(f.data) is None:
+            cmd = mc.decode_command(bytes(f.data), cfg.motors[0].ranges)
+            taus.setdefault(f.arbitration_id, []).append(cmd.torque_nm)
+    assert max(taus[1]) == pytest.approx(10.0, abs=1e-9)
+    assert min(taus[2]) == pytest.approx(-10.0, abs=1e-9)
+    assert max(taus[3]) == pytest.approx(3.0, abs=20 / 4095)
+
+
+def test_katz_replies_routed_by_d0(kit, motors_file):
+    """AK motors all reply on id 0: a run routes each reply by D0 to its own joint."""
+    path, channel = motors_file(replace=AK_REPLACE)
+    cfg = load_motors(path)
+    assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
+    run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S)
+    assert run.error is None, repr(run.error)
+    ref = kit.sine_reference(0.2, PERIOD_S).q_rad[:len(run.log)]
+    assert np.max(np.abs(run.log.q_meas_rad - ref)) < 0.1  # each joint follows its own reference
+
+
+def test_katz_unknown_d0_is_wrong_id(kit, motors_file):
+    """A reply on the shared id 0 naming motor 7 stops the run (never credited to another)."""
+    import can
+
+    path, channel = motors_file(replace=AK_REPLACE)
+    cfg = load_motors(path)
+    backend = CanBackend(cfg, PERIOD_S)
+    backend._open_bus()
+    try:
+        msg = can.Message(arbitration_id=0, is_extended_id=False,
+                          data=_katz_frame(2, 0.5, cfg.motors[1].ranges))
+        index, reply = backend._route(msg)
+        assert index == 1 and reply.position_rad == pytest.approx(0.5, abs=25 / 65535)
+        bad = can.Message(arbitration_id=0, is_extended_id=False,
+                          data=_katz_frame(7, 0.5, cfg.motors[1].ranges))
+        with pytest.raises(Exception, match="wrong id"):
+            backend._route(bad)
+        err = can.Message(arbitration_id=0, is_error_frame=True)
+        assert backend._route(err) is None and backend.counters["error_frames"] == 1
+        ext = can.Message(arbitration_id=0x12, is_extended_id=True, data=bytes(8))
+        assert backend._route(ext) is None and backend.counters["foreign_frames"] == 1
+    finally:
+        backend.stop("test")
+
+
+def test_never_restarts(kit, motors_file):
+    """A stopped backend refuses to start again (it never re-enables by itself)."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        backend.stop("done")
+        backend.stop("again")  # idempotent
+        with pytest.raises(RunFailed, match="cannot be started twice"):
+            backend.start(kit.Q0, np.zeros(3))
+        with pytest.raises(RunFailed):
+            backend.step(np.zeros(3))
+    assert backend.stats()["stop_reason"] == "done"
+
+
+def test_limp_warning(kit, motors_file, capsys):
+    """Stopping an enabled arm tells the user it goes limp."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        backend.stop("end of run")
+    assert "LIMP" in capsys.readouterr().err
+
+
+def test_fixed_rate_no_drift(kit, motors_file):
+    """50 steps at 100 Hz take 50 periods of wall time (absolute deadlines: no accumulated drift)."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        t0 = backend._t0
+        for _ in range(50):
+            backend.step(np.zeros(3))
+        elapsed = time.perf_counter() - t0
+        backend.stop("end")
+    stats = backend.stats()
+    slots = 50 + stats["skipped_deadlines"]
+    assert elapsed == pytest.approx(slots * PERIOD_S, abs=0.5 * PERIOD_S)
+    assert stats["cycles"] == 50 and stats["period_error"]["median_us"] < 0.5 * PERIOD_S * 1e6
+
+
+def test_stale_reply_never_becomes_silent_zero(kit, motors_file):
+    """A motor that misses one reply keeps its last valid reading (not 0.0) until it goes stale."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        emu.faults = (EmulatorFault("silent", joint=2),)
+        m1 = backend.step(np.zeros(3))
+        assert m1.q_rad[1] == pytest.approx(kit.Q0[1], abs=0.05)
+        with pytest.raises(SafetyStop, match="joint 2"):
+            for _ in range(5):
+                backend.step(np.zeros(3))
+    assert backend.stopped
