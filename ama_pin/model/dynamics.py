@@ -57,11 +57,15 @@ class FullDynamics:
         self.model = model
         self.data = model.createData()  # created once: every method reuses it (MPC at 100 Hz)
         self.name = name
-        self._lower = np.tril_indices(model.nv, -1)
+        # CRBA computes the upper triangle; Pinocchio ≥ 3's binding mirrors it, older ones do not.
+        probe = pin.crba(model, self.data, pin.randomConfiguration(model, -np.ones(model.nq),
+                                                                   np.ones(model.nq)))
+        self._lower = np.tril_indices(model.nv, -1) if not np.array_equal(probe, probe.T) else None
 
     def mass_matrix(self, q):
         m = pin.crba(self.model, self.data, np.asarray(q, float)).copy()
-        m[self._lower] = m.T[self._lower]  # CRBA computes the upper triangle (the binding may mirror it)
+        if self._lower is not None:
+            m[self._lower] = m.T[self._lower]
         return m
 
     def nonlinear_effects(self, q, dq):

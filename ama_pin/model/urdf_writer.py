@@ -174,16 +174,24 @@ def urdf_from_description(desc: ArmDescription) -> str:
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, then rename.
-
-    On any error the destination is left as it was.
+    """Write ``text`` (UTF-8) to ``path`` atomically: a temporary file in the same folder, then
+    rename. On any error the destination is left as it was and the temporary file is removed.
     """
+    return _write_atomic(path, text, "w")
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (see :func:`write_text_atomic`), e.g. a PNG."""
+    return _write_atomic(path, data, "wb")
+
+
+def _write_atomic(path: str | Path, content, mode: str) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, mode, **({"encoding": "utf-8"} if "b" not in mode else {})) as fh:
+            fh.write(content)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

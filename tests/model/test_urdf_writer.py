@@ -173,8 +173,8 @@ def test_write_text_atomic_leaves_the_old_file_on_error(tmp_path):
     """A failing write keeps the previous content and leaves no temporary file behind."""
     path = tmp_path / "out.urdf"
     write_text_atomic(path, "old\n")
-    with pytest.raises(TypeError):
-        write_text_atomic(path, 12345)  # type: ignore[arg-type]  # fails inside the write
+    with pytest.raises(UnicodeEncodeError):
+        write_text_atomic(path, "new\n" * 1000 + "\ud800")  # a lone surrogate fails mid-write
     assert path.read_text() == "old\n"
     assert [p.name for p in tmp_path.iterdir()] == ["out.urdf"]
 
