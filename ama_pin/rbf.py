@@ -61,18 +61,20 @@ class RBFNetwork:
         out = self.hidden(x) @ self.weights
         return out[0] if x.ndim == 1 else out
 
-    def gradients(self, x: np.ndarray, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def gradients(self, x: np.ndarray, residual: np.ndarray,
+                  h: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gradients of E = ½ Σ‖y − f(x)‖² / N w.r.t. (weights, centres, log_widths).
 
         Args:
             x: raw inputs (N, d).
             residual: y − f(x) (N, n_out).
+            h: ``hidden(x)`` if the caller has it already (saves recomputing it).
 
         Returns:
             (dE/dW, dE/dc, dE/dlog b), shaped like the attributes.
         """
         z = np.atleast_2d(self.normalise(x))
-        h_full = self.hidden(z, normalised=True)
+        h_full = self.hidden(z, normalised=True) if h is None else h
         n = z.shape[0]
         g_w = -(h_full.T @ residual) / n
         w = self.weights[: self.n_centres]
