@@ -48,6 +48,7 @@ def _save(fig, path: Path) -> Path:
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", dpi=DPI)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; figures are for sharing
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -61,6 +62,18 @@ def _title(views: Mapping[str, RunView], what: str) -> str:
     return f"{what} — {scenario}, branch {first.branch}"
 
 
+def _padded_range(values: np.ndarray, min_span: float = 0.5) -> tuple[float, float]:
+    """(low, high) of ``values`` widened by 10 % and to at least ``min_span``."""
+    low, high = float(np.min(values)), float(np.max(values))
+    mid, half = 0.5 * (low + high), max(0.55 * (high - low), 0.5 * min_span)
+    return mid - half, mid + half
+
+
+def _fmt(values: np.ndarray) -> str:
+    values = np.unique(np.asarray(values, float))
+    return f"{values[0]:g}" if len(values) == 1 else "/".join(f"{x:g}" for x in values)
+
+
 def fig10_control_outputs(views: Mapping[str, RunView]):
     """Torques per joint (rows) and controller (columns), with the ±u_max limits."""
     fig, axes = _figure(3, len(views))
@@ -71,13 +84,16 @@ def fig10_control_outputs(views: Mapping[str, RunView]):
             ax.plot(v.t_s, v.tau_sent_nm[:, i], color="C0", linewidth=1.2, label="sent")
             for sign in (-1, 1):
                 ax.axhline(sign * v.torque_limit_nm[i], color="C3", linestyle=":", linewidth=0.8)
+            ax.set_ylim(*_padded_range(np.concatenate([v.tau_cmd_nm[:, i], v.tau_sent_nm[:, i]])))
             ax.set_ylabel(f"u{i + 1} ({JOINTS[i]}) [N·m]")
             ax.grid(alpha=0.3)
             if i == 0:
                 ax.set_title(label)
         axes[-1, col].set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize="small")
-    fig.suptitle(_title(views, "Fig. 10 control outputs (dotted: ±u_max)"))
+    u_max = next(iter(views.values())).torque_limit_nm
+    fig.suptitle(_title(views, f"Fig. 10 control outputs (|u| ≤ {_fmt(u_max)} N·m, "
+                               "dotted when in view)"))
     return fig
 
 

@@ -4,7 +4,8 @@ Scene tree (meshcat paths, all under ``/meshcat/ama``)::
 
     robot/visuals/<geometry>           iris and arm, placed by Pinocchio's MeshcatVisualizer
     arm_base/                          the arm base frame (moves with the drone)
-        reference_<BR>/path            the Bézier reference of the wrist centre (line)
+        reference_<BR>/path            the Bézier reference of the wrist centre (line, and
+                                       its samples as points at .../path/samples)
         reference_<BR>/control_points/P<i>, .../polygon   its control points (spheres + polygon)
         trace/<BR>_<j>                 the actual wrist trace, one line per stretch on one branch
         singular/beta0_outer_sphere    β = 0, |p| = reach max (transparent)
@@ -42,6 +43,7 @@ CONTROL_POINT_COLOR = 0x2CA02C
 SINGULAR_COLOR = {"beta0_outer_sphere": (0x9467BD, 0.08), "beta0_inner_sphere": (0x17BECF, 0.35),
                   "gamma0_cylinder": (0xE377C2, 0.25)}
 CONTROL_POINT_RADIUS_M = 0.015
+BEAD_SIZE_M = 0.006
 CAMERA_OFFSET_M = (1.05, -1.3, 0.4)  # camera position relative to its target, world axes [m]
 
 
@@ -126,6 +128,22 @@ def _line(points_m: np.ndarray, color: int):
     return mg.Line(geometry, mg.LineBasicMaterial(color=color, linewidth=2))
 
 
+def _beads(points_m: np.ndarray, color: int):
+    """The samples as round-ish points of :data:`BEAD_SIZE_M` (WebGL lines are 1 px wide)."""
+    import meshcat.geometry as mg
+
+    rgb = np.array([(color >> 16) & 0xFF, (color >> 8) & 0xFF, color & 0xFF], np.float32) / 255
+    colors = np.repeat(rgb[:, None], len(points_m), axis=1)  # meshcat's points use vertex colours
+    geometry = mg.PointsGeometry(np.ascontiguousarray(points_m.T, dtype=np.float32), colors)
+    return mg.Points(geometry, mg.PointsMaterial(size=BEAD_SIZE_M))
+
+
+def _draw_path(vis, name: str, points_m: np.ndarray, color: int) -> None:
+    """A polyline at ``name`` with its samples as beads at ``name``/samples."""
+    vis[name].set_object(_line(points_m, color))
+    vis[f"{name}/samples"].set_object(_beads(points_m, color))
+
+
 def _branch_runs(labels: np.ndarray) -> list[tuple[str, int, int]]:
     """Contiguous stretches (label, start, stop) of equal branch labels."""
     runs, start = [], 0
@@ -140,7 +158,7 @@ def _draw_reference(vis, base: str, view: RunView, reference_m: np.ndarray):
     import meshcat.geometry as mg
 
     group = f"{base}/reference_{view.branch}"
-    vis[f"{group}/path"].set_object(_line(reference_m, REFERENCE_COLOR))
+    _draw_path(vis, f"{group}/path", reference_m, REFERENCE_COLOR)
     points, polygon = [], None
     if view.control_points_m is not None:
         material = mg.MeshLambertMaterial(color=CONTROL_POINT_COLOR)
@@ -160,7 +178,7 @@ def _draw_trace(vis, base: str, view: RunView) -> tuple[str, ...]:
         stop = min(stop + 1, len(view))  # join the stretches
         color = TRACE_COLOR if label == view.branch else OFF_BRANCH_COLOR
         name = f"{base}/trace/{label}_{j}"
-        vis[name].set_object(_line(view.wrist_m[start:stop], color))
+        _draw_path(vis, name, view.wrist_m[start:stop], color)
         names.append(name)
     return tuple(names)
 
@@ -236,7 +254,8 @@ def build_run_scene(vis, result: Any, aerial: AerialModel | None = None,
     scene.show_sample(0)
     q0 = scene.configuration(0)
     arm_base = aerial.frame_placements(q0, [aerial.arm_base_frame_id])[0]
-    _set_view(vis, arm_base.act(np.array([0.2, 0.0, -0.3])))
+    # look between the arm base and the middle of the path
+    _set_view(vis, arm_base.act(0.5 * np.mean(reference_m, axis=0)))
     return scene
 
 
@@ -263,7 +282,9 @@ def export_run_html(result: Any, path: str | Path, fps: int = ANIMATION_FPS,
         scene = build_run_scene(vis, result, control_points_m=control_points_m)
         vis.set_animation(scene.animation(fps), play=True, repetitions=1)
         html = vis.static_html()
-    return write_text_atomic(path, html)
+    written = write_text_atomic(path, html)
+    written.chmod(0o644)  # write_text_atomic's temporary file is private (mkstemp)
+    return written
 
 
 def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float | None = 60.0,

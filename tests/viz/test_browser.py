@@ -24,15 +24,13 @@ from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import load_arm
 from ama_pin.viz.aerial_model import MOUNT_IN_DRONE
 from ama_pin.viz.scene import ROOT, export_run_html
+from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-# Software WebGL that renders (never --use-gl=swiftshader: blank canvas); no background traffic.
+# Software WebGL that renders (never --use-gl=swiftshader: blank canvas), no background traffic;
 # Playwright gives every launch a fresh temporary profile (its own --user-data-dir).
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--no-first-run", "--disable-quic"]
+FLAGS = list(CHROMIUM_FLAGS)
 FPS = 30
 LIVE_PLAYER = Path(__file__).with_name("live_player.py")
 WRIST_GEOMETRY = "link4_0"  # the wrist sphere, centred on the wrist centre (frame link4)
@@ -241,7 +239,7 @@ def _server_children(parent_pid: int) -> list[int]:
 def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, proc):
     """The live viewer (loopback URL) shows the scene, ends with the wrist at the last sample,
     and after the command exits its server process is gone and its port closed."""
-    player, url = _start_live("30", 2.0)
+    player, url = _start_live("30", 0.5)
     try:
         assert url.startswith("http://127.0.0.1:")
         page = browser.new_page(viewport={"width": 640, "height": 480})
