@@ -284,7 +284,59 @@ def part_timing(args, out: Path) -> dict:
                   "timings include contention; on an idle machine expect a speed-up closer to 2."]}
 
 
-PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "timing": part_timing}
+def rbf_ik_for(branch: str, quick: bool):
+    """H2's shipped RBF IK when its weights exist for this arm, else one module trained now
+    with H2's ``train_module`` (smaller with ``--quick``); returns (RBFIK, provenance text)."""
+    from ama_pin.errors import WeightsMismatch
+    from ama_pin.planning.ik_rbf import RBFIK, load_rbf_ik
+    from ama_pin.planning.ik_training import TrainSettings, train_module
+
+    if not quick:
+        try:
+            return load_rbf_ik(), "the shipped weights (ama_pin/data/ik_weights.npz)"
+        except WeightsMismatch as exc:
+            reason = str(exc)
+    else:
+        reason = "--quick"
+    settings = (TrainSettings(n_samples=1500, n_centres=100, max_iterations=3) if quick
+                else TrainSettings(n_samples=3000, n_centres=300, max_iterations=10))
+    trained = train_module(load_arm().geometry, branch, settings)
+    ik = RBFIK({branch: trained.network}, {branch: trained.centre_rad}, settings.input_kind)
+    return ik, (f"a module trained for this study with train_module({settings}) "
+                f"(test RMS {trained.test_rms_rad:.2e} rad), because: {reason}")
+
+
+def part_q4(args, out: Path) -> dict:
+    """Q4: IK position error of the real arm vs the geometric error, three methods."""
+    import _study_ik as q4
+
+    reference = cl.standard_reference()
+    ik, provenance = rbf_ik_for(reference.branch, args.quick)
+    settings = q4.IKStudySettings()
+    if args.quick:
+        settings = q4.IKStudySettings(errors_rel=(0.0, 0.02), n_online=300, n_test=100)
+    result = q4.run_q4(load_arm().geometry, ik, reference, settings)
+    q4.plot_q4(result, out / "q4_ik_error.png", out / "q4_online_curve.png")
+    write_csv(out / "q4_ik.csv", result["rows"])
+    s = settings
+    result.update({
+        "columns": [("error_rel", "length error ε"), ("method", "IK method"),
+                    ("n_targets", "targets"), ("rms_m", "RMS position error [m]"),
+                    ("max_m", "max position error [m]")],
+        "figures": [("q4_ik_error.png", "RMS position error of the real arm vs the length error"),
+                    ("q4_online_curve.png", "online learning curves (RMS error vs updates)")],
+        "intro": [f"Branch {result['branch']} of the standard reference. The real arm's lengths "
+                  f"(a2, a3, d3, d4) are × (1 + ε·s), s = {result['signs']} (seeded). Targets: "
+                  f"the standard path's points and {s.n_test} held-out points of the task region "
+                  f"(reference configurations ± {s.joint_spread_rad} rad), ≥ {s.clearance_m} m "
+                  f"from singular surfaces. Online updates: {s.n_online} measured pairs "
+                  f"(p = FK_real(q) + N(0, {s.noise_m} m) noise) from the same region, one NLMS "
+                  f"step (γ = {s.online_gain}) each on the module's output weights. RBF IK: "
+                  f"{provenance}."]})
+    return result
+
+
+PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4, "timing": part_timing}
 
 
 def main(argv=None) -> int:
