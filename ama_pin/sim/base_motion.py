@@ -1,20 +1,18 @@
 """Prescribed motions of the drone base: pose, velocity and acceleration at any time.
 
-The plant takes the base motion as an *input* of the floating-base dynamics: at each evaluation it
-asks :meth:`BaseMotion.at` for the base configuration (xyz + quaternion xyzw, Pinocchio's
-free-flyer layout), its spatial velocity and its spatial acceleration, both in the base's local
-frame (Pinocchio's free-flyer convention: v = [Rᵀ ṗ, ω_local], a = dv/dt, so
-a_lin = Rᵀ p̈ − ω × v_lin).
+The plant takes the base motion as an *input* of the floating-base dynamics: it asks
+:meth:`BaseMotion.at_many` for the base configuration (xyz + quaternion xyzw, Pinocchio's
+free-flyer layout), its spatial velocity and its spatial acceleration at the RK4 stage times, both
+in the base's local frame (Pinocchio's free-flyer convention: v = [Rᵀ ṗ, ω_local], a = dv/dt,
+so a_lin = Rᵀ p̈ − ω × v_lin). Evaluations are vectorised over the times of one control period.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 
 AXES = ("roll", "pitch", "yaw", "x", "y", "z")
 ROTATION_AXES = AXES[:3]
@@ -23,7 +21,7 @@ HOVER_POSITION_M = (0.0, 0.0, 1.5)  # world position of the iris base link at re
 
 @dataclass(frozen=True)
 class BaseState:
-    """The base at one instant.
+    """The base at one instant (or at n instants: arrays with a leading axis of n).
 
     Attributes:
         q: configuration (7,): position [m] + quaternion xyzw, in the world.
@@ -39,37 +37,58 @@ class BaseState:
 class BaseMotion(Protocol):
     """A prescribed base trajectory."""
 
+    def at_many(self, t_s: np.ndarray) -> BaseState:
+        """The base states at the times ``t_s`` (n,) [s]: q (n, 7), v (n, 6), a (n, 6)."""
+
     def at(self, t_s: float) -> BaseState:
         """The base state at time ``t_s`` [s]."""
 
 
-def _cross(a, b) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+class _Motion:
+    """``at`` from ``at_many``."""
+
+    def at(self, t_s: float) -> BaseState:
+        s = self.at_many(np.array([float(t_s)]))
+        return BaseState(s.q[0], s.v[0], s.a[0])
 
 
-def _state_from_world(p, dp, ddp, rot, omega_local, domega_local) -> BaseState:
-    """Assemble a :class:`BaseState` from world-frame translation and local angular terms."""
-    v_lin = rot.T @ dp
-    a_lin = rot.T @ ddp - _cross(omega_local, v_lin)
-    quat = pin.Quaternion(rot).coeffs()  # xyzw
-    return BaseState(np.concatenate([p, quat]), np.concatenate([v_lin, omega_local]),
-                     np.concatenate([a_lin, domega_local]))
+def _zyx(r, p, y):
+    """Rotation matrices (n, 3, 3) R = Rz(y) Ry(p) Rx(r) and quaternions (n, 4) xyzw."""
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rot = np.stack([
+        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    hr, hp, hy = 0.5 * r, 0.5 * p, 0.5 * y
+    c1, s1, c2, s2, c3, s3 = np.cos(hr), np.sin(hr), np.cos(hp), np.sin(hp), np.cos(hy), np.sin(hy)
+    quat = np.stack([s1 * c2 * c3 - c1 * s2 * s3, c1 * s2 * c3 + s1 * c2 * s3,
+                     c1 * c2 * s3 - s1 * s2 * c3, c1 * c2 * c3 + s1 * s2 * s3], -1)
+    return rot, quat
+
+
+def _states(p, dp, ddp, rot, quat, omega, domega) -> BaseState:
+    """Local-frame free-flyer states from world translation terms (n, 3) and local ω, ω̇ (n, 3)."""
+    v_lin = np.einsum("nji,nj->ni", rot, dp)
+    a_lin = np.einsum("nji,nj->ni", rot, ddp) - np.cross(omega, v_lin)
+    return BaseState(np.hstack([p, quat]), np.hstack([v_lin, omega]), np.hstack([a_lin, domega]))
 
 
 @dataclass(frozen=True)
-class StaticBase:
+class StaticBase(_Motion):
     """The base held at a fixed pose (hover without sway)."""
 
     position_m: tuple[float, float, float] = HOVER_POSITION_M
 
-    def at(self, t_s: float) -> BaseState:
-        z = np.zeros(3)
-        return _state_from_world(np.asarray(self.position_m, float), z, z, np.eye(3), z, z)
+    def at_many(self, t_s) -> BaseState:
+        n = len(np.atleast_1d(t_s))
+        z = np.zeros((n, 3))
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        return _states(np.tile(self.position_m, (n, 1)), z, z, np.tile(np.eye(3), (n, 1, 1)),
+                       quat, z, z)
 
 
 @dataclass(frozen=True)
-class ConstantAccelerationBase:
+class ConstantAccelerationBase(_Motion):
     """Pure translation with constant world acceleration from rest (a test motion).
 
     Attributes:
@@ -80,11 +99,13 @@ class ConstantAccelerationBase:
     acceleration_m_s2: tuple[float, float, float]
     position_m: tuple[float, float, float] = HOVER_POSITION_M
 
-    def at(self, t_s: float) -> BaseState:
-        acc = np.asarray(self.acceleration_m_s2, float)
-        p = np.asarray(self.position_m, float) + 0.5 * acc * t_s**2
-        z = np.zeros(3)
-        return _state_from_world(p, acc * t_s, acc, np.eye(3), z, z)
+    def at_many(self, t_s) -> BaseState:
+        t = np.atleast_1d(np.asarray(t_s, float))[:, None]
+        acc = np.asarray(self.acceleration_m_s2, float)[None, :]
+        z = np.zeros((len(t), 3))
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+        return _states(np.asarray(self.position_m) + 0.5 * acc * t**2, acc * t,
+                       np.repeat(acc, len(t), 0), np.tile(np.eye(3), (len(t), 1, 1)), quat, z, z)
 
 
 @dataclass(frozen=True)
@@ -105,35 +126,38 @@ class SwayComponent:
 
 
 @dataclass(frozen=True)
-class SwayingBase:
+class SwayingBase(_Motion):
     """Sum of sinusoids on roll/pitch/yaw (ZYX Euler: R = Rz(yaw)·Ry(pitch)·Rx(roll)) and x/y/z
     translation about the hover position (sways of the standard scenario: roll, pitch, lateral y)."""
 
     components: tuple[SwayComponent, ...]
     position_m: tuple[float, float, float] = HOVER_POSITION_M
 
-    def _signals(self, t_s: float) -> tuple[list[float], list[float], list[float]]:
-        """Value, first and second derivative of each axis (roll … z) at ``t_s``."""
-        val, d1, d2 = [0.0] * 6, [0.0] * 6, [0.0] * 6
+    def _signals(self, t: np.ndarray) -> np.ndarray:
+        """(3, n, 6): value, first and second derivative of each axis (roll … z) at times t."""
+        out = np.zeros((3, len(t), len(AXES)))
         for c in self.components:
-            w = 2.0 * math.pi * c.frequency_hz
-            s, co = math.sin(w * t_s + c.phase_rad), math.cos(w * t_s + c.phase_rad)
+            w = 2.0 * np.pi * c.frequency_hz
+            s, co = np.sin(w * t + c.phase_rad), np.cos(w * t + c.phase_rad)
             j = AXES.index(c.axis)
-            val[j] += c.amplitude * s
-            d1[j] += c.amplitude * w * co
-            d2[j] -= c.amplitude * w * w * s
-        return val, d1, d2
+            out[0, :, j] += c.amplitude * s
+            out[1, :, j] += c.amplitude * w * co
+            out[2, :, j] -= c.amplitude * w * w * s
+        return out
 
-    def at(self, t_s: float) -> BaseState:
-        val, d1, d2 = self._signals(t_s)
-        (r, p, y), (dr, dp, dy), (ddr, ddp, ddy) = val[:3], d1[:3], d2[:3]
-        rot = pin.rpy.rpyToMatrix(r, p, y)  # Rz(y) Ry(p) Rx(r)
-        sr, cr, sp, cp = math.sin(r), math.cos(r), math.sin(p), math.cos(p)
-        omega = np.array([dr - dy * sp, dp * cr + dy * cp * sr, -dp * sr + dy * cp * cr])
-        domega = np.array([
+    def at_many(self, t_s) -> BaseState:
+        t = np.atleast_1d(np.asarray(t_s, float))
+        val, d1, d2 = self._signals(t)
+        r, p, y = val[:, 0], val[:, 1], val[:, 2]
+        dr, dp, dy = d1[:, 0], d1[:, 1], d1[:, 2]
+        ddr, ddp, ddy = d2[:, 0], d2[:, 1], d2[:, 2]
+        rot, quat = _zyx(r, p, y)
+        sr, cr, sp, cp = np.sin(r), np.cos(r), np.sin(p), np.cos(p)
+        omega = np.stack([dr - dy * sp, dp * cr + dy * cp * sr, -dp * sr + dy * cp * cr], -1)
+        domega = np.stack([
             ddr - ddy * sp - dy * dp * cp,
             ddp * cr - dp * dr * sr + ddy * cp * sr - dy * dp * sp * sr + dy * dr * cp * cr,
             -ddp * sr - dp * dr * cr + ddy * cp * cr - dy * dp * sp * cr - dy * dr * cp * sr,
-        ])
-        pos = np.asarray(self.position_m, float) + val[3:]
-        return _state_from_world(pos, np.array(d1[3:]), np.array(d2[3:]), rot, omega, domega)
+        ], -1)
+        pos = np.asarray(self.position_m, float) + val[:, 3:]
+        return _states(pos, d1[:, 3:], d2[:, 3:], rot, quat, omega, domega)

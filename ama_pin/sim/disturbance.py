@@ -34,6 +34,13 @@ class SinusoidalTorques:
         arg = 2.0 * np.pi * self.frequencies_hz[:, None] * t_s + self.phases_rad
         return self.amplitudes_nm @ np.sin(arg)
 
+    def many(self, t_s: np.ndarray) -> np.ndarray:
+        """The joint torques (m, n) at the times ``t_s`` (m,) [N·m]."""
+        t = np.asarray(t_s, float)
+        arg = (2.0 * np.pi * self.frequencies_hz[:, None, None] * t[None, :, None]
+               + self.phases_rad[:, None, :])
+        return np.einsum("k,ktn->tn", self.amplitudes_nm, np.sin(arg))
+
 
 @dataclass(frozen=True)
 class JointFriction:

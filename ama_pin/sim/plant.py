@@ -63,7 +63,7 @@ class Plant:
         self._vf = np.zeros(self.model.nv)
         self._af = np.zeros(self.model.nv)
         self._upper = np.triu(np.ones((self.n, self.n), bool))
-        self._base_cache: dict[float, object] = {}
+        self._nqb = self.model.nq - self.n
         self.t_s = 0.0
         self._q = np.zeros(self.n)
         self._dq = np.zeros(self.n)
@@ -81,61 +81,55 @@ class Plant:
         return self._q.copy(), self._dq.copy()
 
     # -- dynamics -------------------------------------------------------------------------
-    def _base(self, t_s: float):
-        """The base state at ``t_s``, cached: RK4 evaluates each stage time once or twice."""
-        base = self._base_cache.get(t_s)
-        if base is None:
-            if len(self._base_cache) > 4:
-                self._base_cache.clear()
-            base = self._base_cache[t_s] = self.base_motion.at(t_s)
-        return base
-
-    def _full_state(self, t_s, q, dq):
-        """Floating-model (q, v, a) buffers with the prescribed base and the arm's q̈ = 0."""
-        base = self._base(t_s)
-        nqb, nb = self.model.nq - self.n, self._nb
-        self._qf[:nqb], self._qf[nqb:] = base.q, q
-        self._vf[:nb], self._vf[nb:] = base.v, dq
-        self._af[:nb] = base.a
-        return self._qf, self._vf, self._af
+    def _acc(self, q, dq, tau_ext, base_q, base_v, base_a) -> np.ndarray:
+        """q̈ from the arm rows of the floating model, the base's q, v, a given."""
+        nqb, nb = self._nqb, self._nb
+        qf, vf, af = self._qf, self._vf, self._af
+        qf[:nqb], qf[nqb:] = base_q, q
+        vf[:nb], vf[nb:] = base_v, dq
+        af[:nb] = base_a
+        rhs = tau_ext - pin.rnea(self.model, self.data, qf, vf, af)[nb:] - self.friction(dq)
+        m = pin.crba(self.model, self.data, qf)[nb:, nb:]  # upper triangle filled
+        if self.n == 3:
+            return _solve_sym3(m, rhs)
+        return np.linalg.solve(np.where(self._upper, m, m.T), rhs)
 
     def acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
         """q̈ [rad/s²] of the arm at time ``t_s`` with joint torque ``tau_nm`` [N·m] applied."""
-        qf, vf, af = self._full_state(t_s, q, dq)
-        bias = pin.rnea(self.model, self.data, qf, vf, af)[self._nb:]
-        m = pin.crba(self.model, self.data, qf)[self._nb:, self._nb:]
-        m = np.where(self._upper, m, m.T)  # CRBA fills the upper triangle
-        rhs = np.asarray(tau_nm, float) - bias - self.friction(dq)
-        if self.wind is not None:
-            rhs = rhs + self.wind(t_s)
-        return np.linalg.solve(m, rhs)
-
-    def _rk4(self, tau, h) -> None:
-        t, q, dq = self.t_s, self._q, self._dq
-        k1q, k1v = dq, self.acceleration(t, q, dq, tau)
-        k2q = dq + 0.5 * h * k1v
-        k2v = self.acceleration(t + 0.5 * h, q + 0.5 * h * k1q, k2q, tau)
-        k3q = dq + 0.5 * h * k2v
-        k3v = self.acceleration(t + 0.5 * h, q + 0.5 * h * k2q, k3q, tau)
-        k4q = dq + h * k3v
-        k4v = self.acceleration(t + h, q + h * k3q, k4q, tau)
-        self._q = q + h / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
-        self._dq = dq + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        self.t_s = t + h
+        base = self.base_motion.at(t_s)
+        tau = np.asarray(tau_nm, float) + (self.wind(t_s) if self.wind is not None else 0.0)
+        return self._acc(np.asarray(q, float), np.asarray(dq, float), tau, base.q, base.v, base.a)
 
     def advance(self, tau_nm, duration_s: float) -> None:
-        """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant.
+        """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant (classical RK4).
 
-        The duration is split into whole steps of at most ``step_s`` (the last one is not
-        shortened: ``duration_s`` is divided into ceil(duration_s / step_s) equal steps).
+        The duration is divided into ceil(duration_s / step_s) equal steps h; the base motion and
+        the wind are evaluated (vectorised) at the stage times t0 + j·h/2 of the whole interval.
         """
         if duration_s <= 0:
             return
         tau = np.asarray(tau_nm, float).reshape(self.n)
         n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
         h = duration_s / n_steps
-        for _ in range(n_steps):
-            self._rk4(tau, h)
+        t0 = self.t_s
+        times = t0 + 0.5 * h * np.arange(2 * n_steps + 1)
+        base = self.base_motion.at_many(times)
+        bq, bv, ba = base.q, base.v, base.a
+        tau_ext = tau + (self.wind.many(times) if self.wind is not None else np.zeros((len(times), 1)))
+        q, dq, acc = self._q, self._dq, self._acc
+        for i in range(n_steps):
+            j0, j1, j2 = 2 * i, 2 * i + 1, 2 * i + 2
+            k1v = acc(q, dq, tau_ext[j0], bq[j0], bv[j0], ba[j0])
+            k2q = dq + 0.5 * h * k1v
+            k2v = acc(q + 0.5 * h * dq, k2q, tau_ext[j1], bq[j1], bv[j1], ba[j1])
+            k3q = dq + 0.5 * h * k2v
+            k3v = acc(q + 0.5 * h * k2q, k3q, tau_ext[j1], bq[j1], bv[j1], ba[j1])
+            k4q = dq + h * k3v
+            k4v = acc(q + h * k3q, k4q, tau_ext[j2], bq[j2], bv[j2], ba[j2])
+            q = q + h / 6.0 * (dq + 2 * k2q + 2 * k3q + k4q)
+            dq = dq + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        self._q, self._dq = q, dq
+        self.t_s = t0 + n_steps * h
 
     # -- derived quantities ---------------------------------------------------------------
     def holding_torque(self, q_rad) -> np.ndarray:
@@ -158,6 +152,21 @@ class Plant:
 
     def wrist_position_world(self) -> np.ndarray:
         """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
-        qf, _, _ = self._full_state(self.t_s, self._q, self._dq)
+        qf = np.concatenate([self.base_motion.at(self.t_s).q, self._q])
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
+
+
+def _solve_sym3(m_upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x = M⁻¹ rhs for a symmetric positive-definite 3 × 3 M given by its upper triangle.
+
+    The adjugate in plain floats: several times cheaper than ``numpy.linalg.solve`` on 3 × 3,
+    and this runs 20,000 times per simulated 5 s.
+    """
+    (a, b, c), (_, d, e), (_, _, f) = m_upper.tolist()
+    r0, r1, r2 = rhs.tolist()
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    return np.array([c00 * r0 + c01 * r1 + c02 * r2, c01 * r0 + c11 * r1 + c12 * r2,
+                     c02 * r0 + c12 * r1 + c22 * r2]) / det

@@ -144,3 +144,16 @@ def test_wrist_position_is_in_the_arm_base_frame(arm):
     expected_world = pose[:3] + rot @ (np.array([0, 0, -0.07]) + p_base)
     np.testing.assert_allclose(plant.wrist_position_world(), expected_world, atol=1e-12)
     assert np.linalg.norm(plant.wrist_position_world() - pose[:3] - p_base) > 1e-3
+
+
+def test_sway_pose_matches_pinocchio_rpy():
+    """The sway's quaternion is Pinocchio's rpyToMatrix(roll, pitch, yaw) of its angle signals."""
+    comps = (SwayComponent("roll", 0.1, 0.6, 0.3), SwayComponent("pitch", 0.07, 0.9, 1.0),
+             SwayComponent("yaw", 0.05, 0.3, 2.0))
+    sway = SwayingBase(comps)
+    for t in (0.0, 0.37, 1.9):
+        angles = [c.amplitude * np.sin(2 * np.pi * c.frequency_hz * t + c.phase_rad) for c in comps]
+        q = sway.at(t).q
+        rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+        np.testing.assert_allclose(rot, pin.rpy.rpyToMatrix(*angles), atol=1e-12)
+        np.testing.assert_allclose(q[:3], [0, 0, 1.5], atol=1e-15)
