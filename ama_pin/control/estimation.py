@@ -54,7 +54,7 @@ class UncertaintyEstimator:
     """
 
     def __init__(self, dynamics: Dynamics, dt_s: float, compensator: "Compensator | None" = None,
-                 observer: "DisturbanceObserver | None" = None, total_limit_nm: float = 6.0):
+                 observer: "DisturbanceObserver | None" = None, total_limit_nm: float = 10.0):
         self.dynamics, self.dt_s = dynamics, dt_s
         self.compensator, self.observer = compensator, observer
         self.total_limit_nm = total_limit_nm

@@ -110,8 +110,15 @@ def discretise(lin: Linearisation, x0: np.ndarray, u0: np.ndarray, dt_s: float) 
 
 
 def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
-                     tau_extra: np.ndarray, dt_s: float) -> DiscreteModel:
-    """The discrete prediction model about (q, q̇, u(k−1)) with a known extra torque [N·m]."""
+                     tau_extra: np.ndarray, dt_s: float, frozen: bool = False) -> DiscreteModel:
+    """The discrete prediction model about (q, q̇, u(k−1)) with a known extra torque [N·m].
+
+    With ``frozen``, the state Jacobians are dropped (paper Eq. 18: C q̇ + G frozen at the
+    current state, A the double integrator); M⁻¹ is kept.
+    """
     q, dq, u_prev = (np.asarray(v, float) for v in (q, dq, u_prev))
     lin = linearise(dynamics, q, dq, u_prev + tau_extra)
+    if frozen:
+        zero = np.zeros_like(lin.ddq_dq)
+        lin = Linearisation(lin.ddq, zero, zero, lin.minv)
     return discretise(lin, np.concatenate([q, dq]), u_prev, dt_s)

@@ -20,6 +20,7 @@ from ama_pin.control.linear_model import prediction_model
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import ControllerSettings, first_order_gain
+from ama_pin.errors import ConfigError
 from ama_pin.model.dynamics import Dynamics
 from ama_pin.planning.reference import JointReference
 
@@ -83,11 +84,14 @@ class MPCController:
                                           self.settings.mpc.dt_s)
         self.stats = ControlStats()
         self._reference: JointReference | None = None
+        if self.settings.mpc.linearisation not in ("jacobian", "frozen"):
+            raise ConfigError("mpc.linearisation", f"expected 'jacobian' or 'frozen', got "
+                              f"{self.settings.mpc.linearisation!r}")
+        self._frozen = self.settings.mpc.linearisation == "frozen"
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
         if abs(reference.dt_s - self.settings.mpc.dt_s) > 1e-9:
-            from ama_pin.errors import ConfigError
             raise ConfigError("mpc.dt_s", f"{self.settings.mpc.dt_s} s ≠ reference period "
                               f"{reference.dt_s} s")
         self._reference = reference
@@ -107,7 +111,7 @@ class MPCController:
         if self.estimator is not None:
             tau_extra, info = self.estimator.update(q, dq, self._u_prev)
         model = prediction_model(self.dynamics, q, dq, self._u_prev, tau_extra,
-                                 self.settings.mpc.dt_s)
+                                 self.settings.mpc.dt_s, self._frozen)
         pred = self.problem.condense(model)
         q_ref, dq_ref, _ = self._reference.window(k, self.settings.mpc.prediction_steps)
         terms = self.problem.qp_terms(pred, model.x0, np.hstack([q_ref, dq_ref]), self._u_prev)

@@ -37,6 +37,8 @@ class MPCSettings:
         eps_abs: ProxQP absolute tolerance (on the Δu/Δu_max-scaled problem).
         velocity_filter_hz: cut-off of the first-order filter on the measured q̇ the MPC uses
             [Hz]; 0 disables it.
+        linearisation: "jacobian" (∂q̈/∂q, ∂q̈/∂q̇ of the model in A) or "frozen" (the paper's
+            Eq. 18: A = double integrator, the nonlinear terms frozen at the current state).
     """
 
     dt_s: float = 0.01
@@ -48,6 +50,7 @@ class MPCSettings:
     max_iter: int = 200
     eps_abs: float = 1.0e-7
     velocity_filter_hz: float = 0.0
+    linearisation: str = "jacobian"
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,7 @@ class CompensatorSettings:
     """
 
     online_gain: float = 0.02
-    output_limit_nm: float = 4.0
+    output_limit_nm: float = 8.0
     weight_limit: float = 20.0
     residual_filter_hz: float = 8.0
 

@@ -1,0 +1,75 @@
+"""Computed-torque control with the RBF compensator (paper Eq. 27), limited like the MPC.
+
+    τ = M0 (q̈_d − k_v ė − k_p e) + C0(q, q̇) q̇ + G0 − f̂0,   e = q − q_d,
+    k_p = α² I, k_v = 2α I   (critically damped error dynamics ë + k_v ė + k_p e = 0),
+
+(the printed "C0(q, q̈)" is a typo for C0(q, q̇)). The law has no notion of the actuator limits,
+so its torque is clipped: first to the slew band u(k−1) ± Δu_max, then to ±u_max (the band always
+intersects the box because u(k−1) is inside it). Steps where a clip acted are reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.backend import Measurement
+from ama_pin.control.controller import ControlOutput
+from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.mpc import ControlStats
+from ama_pin.control.settings import ControllerSettings
+from ama_pin.model.dynamics import Dynamics
+from ama_pin.planning.reference import JointReference
+
+
+class CTCController:
+    """CTC + RBF (Eq. 27).
+
+    Args:
+        dynamics: the controller's model (M0, C0 q̇ + G0).
+        settings: α and the limits.
+        estimator: the f0 estimate (None: plain CTC on the model).
+        name: the controller's name in logs.
+    """
+
+    def __init__(self, dynamics: Dynamics, settings: ControllerSettings | None = None,
+                 estimator: UncertaintyEstimator | None = None, name: str = "ctc+rbf"):
+        self.settings = settings or ControllerSettings()
+        self.dynamics, self.estimator, self.name = dynamics, estimator, name
+        alpha = self.settings.ctc_alpha_rad_s
+        self.kp, self.kv = alpha**2, 2.0 * alpha
+        self._u_max = self.settings.limits.torque_limit_nm
+        self._du_max = self.settings.limits.slew_limit_nm
+        self.stats = ControlStats()
+
+    def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
+        """Start a run; ``tau_prev_nm`` = u(−1)."""
+        self._reference = reference
+        self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
+        self.stats = ControlStats()
+        if self.estimator is not None:
+            self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
+
+    def law(self, q, dq, q_d, dq_d, ddq_d, f0_hat) -> np.ndarray:
+        """The unconstrained Eq. 27 torque [N·m]."""
+        v = ddq_d - self.kv * (dq - dq_d) - self.kp * (q - q_d)
+        return self.dynamics.inverse_dynamics(q, dq, v) - f0_hat
+
+    def step(self, k: int, meas: Measurement) -> ControlOutput:
+        """Torque for step k."""
+        q, dq = np.asarray(meas.q_rad, float), np.asarray(meas.dq_rad_s, float)
+        info: dict = {}
+        f0_hat = np.zeros(3)
+        if self.estimator is not None:
+            f0_hat, info = self.estimator.update(q, dq, self._u_prev)
+        ref = self._reference
+        i = min(k, len(ref) - 1)
+        tau_raw = self.law(q, dq, ref.q_rad[i], ref.dq_rad_s[i], ref.ddq_rad_s2[i], f0_hat)
+        tau = np.clip(tau_raw, self._u_prev - self._du_max, self._u_prev + self._du_max)
+        tau = np.clip(tau, -self._u_max, self._u_max)
+        du_at = np.abs(tau - self._u_prev) >= self._du_max * (1.0 - 1e-9)
+        u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-9)
+        self.stats.count(du_at, u_at, False)
+        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": 0,
+                     "tau_unclipped_nm": tau_raw, "limited_steps": self.stats.limited_steps})
+        self._u_prev = tau
+        return ControlOutput(tau, info=info)
