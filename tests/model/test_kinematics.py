@@ -144,3 +144,23 @@ def test_four_ik_solutions_of_one_point_have_four_branch_labels(arm):
     for q in solutions:
         assert np.allclose(kin.wrist_position(arm, q), p, atol=1e-12)
     assert sorted(kin.branch_of(g, np.array(solutions))) == sorted(kin.BRANCHES)
+
+
+def test_branch_flags_have_a_fixed_geometric_meaning(arm):
+    """In the z-up base frame (Pinocchio placements of elbow and wrist): "D" ⇔ the elbow lies above
+    the shoulder–wrist chord in the arm plane; "R" ⇔ the wrist is in front of the shoulder along
+    x1 (the d3 offset then points to the left of the reach, seen from above). docs/model.md."""
+    import pinocchio as pin
+
+    model, data = arm.model, arm.model.createData()
+    q_all = np.random.default_rng(9).uniform(-math.pi, math.pi, (400, 3))
+    labels = kin.branch_of(arm.geometry, q_all)
+    for q, label in zip(q_all, labels):
+        pin.forwardKinematics(model, data, q)
+        elbow = data.oMi[3].translation
+        wrist = kin.wrist_position(arm, q)
+        u = np.array([math.cos(q[0]), math.sin(q[0]), 0.0])  # x1: the arm plane's horizontal axis
+        eu, ez, wu, wz = elbow @ u, elbow[2], wrist @ u, wrist[2]
+        above = (wu * ez - wz * eu) * np.sign(wu) > 0
+        assert (label[1] == "D") == above
+        assert (label[0] == "R") == (wu > 0)
