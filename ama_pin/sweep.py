@@ -23,6 +23,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import importlib
@@ -289,12 +290,32 @@ def _run_serial(ref: JobRef, jobs: Iterable[tuple[str, bytes]], on_record) -> No
         on_record(execute_job(ref, spec_bytes, jid))
 
 
+WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+"""Environment of the worker processes: one BLAS thread each (n workers on n cores, no
+oversubscription), as Dask's nanny sets for its workers — so that the local pool and a Dask
+cluster run the same numerical kernels."""
+
+
+@contextlib.contextmanager
+def _environ(values: dict[str, str]):
+    """Set environment variables (those not set already) for the duration of the block."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for key in added:
+            os.environ.pop(key, None)
+
+
 def _run_processes(ref: JobRef, jobs: list[tuple[str, bytes]], on_record, n_workers: int) -> None:
     import multiprocessing
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=context) as pool:
-        pending = {pool.submit(execute_job, ref, spec_bytes, jid): jid for jid, spec_bytes in jobs}
+        with _environ(WORKER_ENVIRON):  # children are spawned while the jobs are submitted
+            pending = {pool.submit(execute_job, ref, spec_bytes, jid): jid
+                       for jid, spec_bytes in jobs}
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)

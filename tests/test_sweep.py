@@ -110,3 +110,18 @@ def test_nested_function_is_rejected():
 
     with pytest.raises(ConfigError, match="module-level"):
         run_sweep(local, SPECS, workers=0, quiet=True)
+
+
+def blas_env_job(spec: ToySpec) -> dict:
+    """The worker's BLAS thread settings."""
+    return {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+
+
+def test_pool_workers_run_single_threaded_blas():
+    """Pool workers get one BLAS thread each (like Dask's nanny); this process is unchanged."""
+    before = dict(os.environ)
+    summary = run_sweep(blas_env_job, [ToySpec(seed=s) for s in range(3)], workers=2, quiet=True)
+    assert all(r.result == {"OMP_NUM_THREADS": before.get("OMP_NUM_THREADS", "1"),
+                            "OPENBLAS_NUM_THREADS": before.get("OPENBLAS_NUM_THREADS", "1")}
+               for r in summary.records)
+    assert dict(os.environ) == before
