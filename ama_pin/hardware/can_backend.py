@@ -7,7 +7,8 @@ control period → :meth:`stop` = deactivate (kp = kd = τ = 0, then disable, th
 the end of the run, on any fault, exception, Ctrl-C or SIGTERM. It never re-enables by itself:
 a stopped backend cannot be started again.
 
-One control cycle (period P, absolute deadlines t0 + k·P on ``time.perf_counter``)::
+One control cycle (period P, absolute deadlines t0 + k·P on ``time.perf_counter``), with two
+transactions per cycle (default up to 250 Hz)::
 
     step(τ_k):  apply  — send τ_k (clamped to the joint limit, then packed) to every motor,
                          read the replies (checked, not used as the measurement)
@@ -16,13 +17,15 @@ One control cycle (period P, absolute deadlines t0 + k·P on ``time.perf_counter
                          these replies are the measurement at t = (k+1)·P
 
 MIT-mode motors only answer a command, so polling at the deadline is what gives a measurement at
-the control instant (two transactions per cycle: 3 × 2 × (command + reply) ≈ 1.5 ms of bus time,
-15 % of a 1 Mbit/s bus at 100 Hz, 75 % at 500 Hz).
+the control instant. Two transactions cost 3 × 2 × (command + reply) ≈ 1.5–2 ms of bus time per
+cycle (15–20 % of a 1 Mbit/s bus at 100 Hz); above 250 Hz the cycle has one transaction: τ_k is
+sent at the deadline and its reply is the measurement (the torque then acts up to one period
+later than in simulation).
 
 Every reply is routed by (arbitration id, id in D0) and checked; a fault stops the arm safely and
 then raises :class:`~ama_pin.errors.SafetyStop`:
 
-- no valid reply from a motor for longer than ``stale_after_periods`` periods (silent, late);
+- no valid reply from a motor to the commands of ``stale_after_periods`` periods (silent, late);
 - a reply on a motor's reply id naming another id (wrong id), or a malformed/truncated frame;
 - two replies of one motor to one command in 3 transactions in a row (duplicated frames, two
   nodes with the same id; a single doubled reply may be a late one and only the newer is kept);
@@ -45,7 +48,7 @@ import time
 import numpy as np
 
 from ama_pin.backend import Measurement
-from ama_pin.errors import RunFailed, SafetyStop
+from ama_pin.errors import ConfigError, RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 from ama_pin.hardware.timing import LoopTiming, wait_until
@@ -93,8 +96,15 @@ class CanBackend:
         self.spin_s = spin_s
         self.install_sigterm = install_sigterm
         s = config.safety
-        self.reply_timeout_s = s.reply_timeout_periods * self.control_period_s
-        self.stale_after_s = s.stale_after_periods * self.control_period_s
+        self.transactions_per_cycle = config.loop.resolve(self.control_period_s)
+        self.reply_timeout_s = s.reply_timeout_s
+        if self.transactions_per_cycle * self.reply_timeout_s >= self.control_period_s:
+            raise ConfigError("safety.reply_timeout_s",
+                              f"{self.transactions_per_cycle} transaction(s) of "
+                              f"{self.reply_timeout_s * 1e3:g} ms do not fit in a "
+                              f"{self.control_period_s * 1e3:g} ms period", config.source)
+        self.stale_transactions = max(1, int(round(s.stale_after_periods
+                                                   * self.transactions_per_cycle)))
         self.torque_limit_nm = config.torque_limit_nm
         self.timing = LoopTiming(self.control_period_s, 0.05 * self.control_period_s)
         self.counters = {"frames_sent": 0, "frames_received": 0, "error_frames": 0,
@@ -116,6 +126,7 @@ class CanBackend:
         self._last_rx = np.zeros(len(self.motors))
         self._have_q = np.zeros(len(self.motors), bool)
         self._doubled_run = [0] * len(self.motors)
+        self._missed_run = [0] * len(self.motors)
         self._old_sigterm = None
         self.last_status: list[dict] = [{} for _ in self.motors]
 
@@ -262,17 +273,25 @@ class CanBackend:
         self._have_q[i] = True
 
     def _accept(self, replies: dict, expect_enabled: bool) -> None:
-        """Check each reply, refresh the state, then check that no motor is stale."""
+        """Check each reply, refresh the state, then check that no motor is stale.
+
+        A motor is stale when it has not answered in time to the commands of the last
+        ``stale_after_periods`` periods (counted in transactions: a host that was itself
+        descheduled sent no commands and does not make the motors stale — its stalls are
+        counted in the timing statistics instead).
+        """
+        now = time.perf_counter()
         for i, (reply, t_rx) in replies.items():
             self._check_reply(i, reply, expect_enabled)
             self._last_rx[i] = t_rx
-        now = time.perf_counter()
         for i, m in enumerate(self.motors):
-            age = now - self._last_rx[i]
-            if age > self.stale_after_s:
-                raise _Fault(f"joint {m.joint} ({m.name}, id 0x{m.can_id:X}): no valid reply for "
-                             f"{age * 1e3:.1f} ms (> {self.config.safety.stale_after_periods:g} "
-                             "periods): motor silent or replies late")
+            self._missed_run[i] = 0 if i in replies else self._missed_run[i] + 1
+            if self._missed_run[i] >= self.stale_transactions:
+                age = now - self._last_rx[i]
+                raise _Fault(f"joint {m.joint} ({m.name}, id 0x{m.can_id:X}): no valid reply to "
+                             f"{self._missed_run[i]} commands in a row "
+                             f"({self.config.safety.stale_after_periods:g} periods; last one "
+                             f"{age * 1e3:.1f} ms ago): motor silent or replies late")
 
     def _fail(self, reason: str) -> SafetyStop:
         """Make the arm safe, then return the SafetyStop to raise."""
@@ -360,12 +379,13 @@ class CanBackend:
         tau = np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm)
         self._tau_motor = np.array([m.joint_to_motor_torque(t) for m, t in zip(self.motors, tau)])
         try:
-            self._accept(self._cycle_transaction(), expect_enabled=True)  # apply
+            if self.transactions_per_cycle == 2:
+                self._accept(self._cycle_transaction(), expect_enabled=True)  # apply now
             self._k += 1
             deadline = self._next_deadline()
             woke = wait_until(deadline, self.spin_s)
             self.timing.record_tick(deadline, woke)
-            self._accept(self._cycle_transaction(), expect_enabled=True)  # sample
+            self._accept(self._cycle_transaction(), expect_enabled=True)  # sample (+ apply)
         except _Fault as exc:
             raise self._fail(str(exc)) from None
         except self._can.CanError as exc:

@@ -6,7 +6,8 @@ included), encoded with the same codec, status nibble and temperatures as the re
 arm is a plant object with ``reset(q, dq)``, ``advance(tau_nm, duration_s)`` and
 ``state() -> (q, dq)`` (e.g. :class:`ama_pin.sim.plant.Plant`), advanced in wall-clock time with
 the torques the motors apply (MIT law τ = kp·(p − p_m) + kd·(v − v_m) + τ_ff, zero when
-disabled). Motors disable themselves after ``watchdog_s`` without a frame (Damiao status 0xD).
+disabled). Until a motor is first enabled the arm rests at its start pose (held by its stand);
+after the final disable it falls limp under gravity, as the real arm does. Motors disable themselves after ``watchdog_s`` without a frame (Damiao status 0xD).
 
 Faults (:class:`EmulatorFault`) are injected per joint from a time after enable: a silent motor,
 late replies, corrupted or truncated frames, duplicated frames, a reply with the wrong id, a fault
@@ -106,7 +107,7 @@ class MotorEmulator:
     def __init__(self, config: MotorsConfig, plant=None, channel=None, interface: str = "virtual",
                  latency_s: float = 2e-4, faults: tuple[EmulatorFault, ...] = (),
                  watchdog_s: float = 0.1, min_advance_s: float = 2e-4,
-                 idle_advance_s: float = 5e-4):
+                 idle_advance_s: float = 2e-3):
         self.config = config
         self.plant = plant if plant is not None else StaticPlant(len(config.motors))
         self.channel = channel if channel is not None else config.bus.channel
@@ -216,6 +217,9 @@ class MotorEmulator:
         return tau
 
     def _advance(self, now_s: float) -> None:
+        if not any(st.enabled_at_s is not None for st in self.motors):
+            self._plant_time_s = now_s  # never enabled yet: the arm rests at its start pose
+            return
         duration = now_s - self._plant_time_s
         if duration >= self.min_advance_s:
             self.plant.advance(self._motor_torques(), duration)

@@ -38,6 +38,27 @@ class BusConfig:
 
 
 @dataclass(frozen=True)
+class LoopConfig:
+    """How one control cycle talks to the motors.
+
+    Attributes:
+        transactions_per_cycle: 2 — apply the new torque at once, then poll the state at the
+            deadline (no added delay; 2 × 3 × (command + reply) of bus time per cycle); 1 — send
+            the new torque at the deadline and use its reply as the measurement (half the bus
+            load; the torque takes effect up to one period later); 0 — automatic: 2 for periods
+            ≥ 4 ms (≤ 250 Hz), else 1.
+    """
+
+    transactions_per_cycle: int = 0
+
+    def resolve(self, control_period_s: float) -> int:
+        """The number of transactions per cycle at this control period."""
+        if self.transactions_per_cycle:
+            return self.transactions_per_cycle
+        return 2 if control_period_s >= 4e-3 - 1e-12 else 1
+
+
+@dataclass(frozen=True)
 class SafetyConfig:
     """Run-time checks of the CAN backend.
 
@@ -46,8 +67,9 @@ class SafetyConfig:
         start_tolerance_rad: at configure, |q − q_start| must be below this per joint [rad].
         stale_after_periods: a motor whose last valid reply is older than this many control
             periods stops the run.
-        reply_timeout_periods: how long one transaction waits for the replies, in periods
-            (bounded ``recv``; real motors answer in about 0.2–0.5 ms).
+        reply_timeout_s: how long one transaction waits for the replies [s] (bounded ``recv``;
+            on a 1 Mbit/s bus the third of three motors answers about 0.8–1 ms after the first
+            command).
         max_position_step_rad: two consecutive replies of one joint further apart than this are
             implausible (a corrupted frame) and stop the run [rad].
     """
@@ -55,7 +77,7 @@ class SafetyConfig:
     max_temperature_c: float = 80.0
     start_tolerance_rad: float = 0.1
     stale_after_periods: float = 2.0
-    reply_timeout_periods: float = 0.25
+    reply_timeout_s: float = 1.5e-3
     max_position_step_rad: float = 0.5
 
 
@@ -127,6 +149,7 @@ class MotorsConfig:
     safety: SafetyConfig
     motors: tuple[MotorConfig, ...]
     source: str = ""
+    loop: LoopConfig = LoopConfig()
 
     @property
     def torque_limit_nm(self) -> np.ndarray:
@@ -226,18 +249,18 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
                 max_temperature_c=s.float("max_temperature_c", d.max_temperature_c, positive=True),
                 start_tolerance_rad=s.float("start_tolerance_rad", d.start_tolerance_rad, positive=True),
                 stale_after_periods=s.float("stale_after_periods", d.stale_after_periods, positive=True),
-                reply_timeout_periods=s.float("reply_timeout_periods", d.reply_timeout_periods,
-                                              positive=True),
+                reply_timeout_s=s.float("reply_timeout_s", d.reply_timeout_s, positive=True),
                 max_position_step_rad=s.float("max_position_step_rad", d.max_position_step_rad,
                                               positive=True))
+        with f.sub("loop", {}) as lp:
+            loop = LoopConfig(transactions_per_cycle=lp.int("transactions_per_cycle", 0, minimum=0))
+        if loop.transactions_per_cycle > 2:
+            raise ConfigError("loop.transactions_per_cycle",
+                              f"expected 0 (auto), 1 or 2, got {loop.transactions_per_cycle}", source)
         if not 1.0 <= safety.stale_after_periods <= 5.0:
             raise ConfigError("safety.stale_after_periods",
                               f"expected 1–5 periods, got {safety.stale_after_periods}", source)
-        if safety.reply_timeout_periods >= 0.5:
-            raise ConfigError("safety.reply_timeout_periods",
-                              f"expected < 0.5 (two transactions per period), got "
-                              f"{safety.reply_timeout_periods}", source)
         motors = [_read_motor(t, f"motors[{i}]", source) for i, t in enumerate(f.tables("motors"))]
     _check_ids(motors, n_joints, source)
     return MotorsConfig(bus=bus, safety=safety, motors=tuple(sorted(motors, key=lambda m: m.joint)),
-                        source=source)
+                        source=source, loop=loop)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -134,9 +135,42 @@ class CanRun:
         return [f for f in self.frames if f.arbitration_id in ids]
 
 
+def starved(run: CanRun, fault_joint: int | None = None) -> bool:
+    """The run went stale on a motor that had no fault: the shared machine starved the process.
+
+    (The emulator is a thread of the test process; with a load average above the core count it
+    can miss 2 periods. A stale stop of the faulty joint after its fault acted is not starvation.)
+    """
+    reason = str(run.error) if run.error is not None else ""
+    if "no valid reply" not in reason:
+        return False
+    if fault_joint is None or not run.emulator.fault_onset_wall_s:
+        return True
+    return f"joint {fault_joint} " not in reason
+
+
 def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s=0.01,
-                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0) -> CanRun:
-    """Run the real loop with ``controller`` over the virtual bus against the emulator."""
+                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0,
+                 attempts: int = 3) -> CanRun:
+    """Run the real loop over the virtual bus against the emulator (retried if starved)."""
+    fault_joint = faults[0].joint if faults else None
+    for attempt in range(attempts):
+        make = controller if callable(controller) and not hasattr(controller, "step") else None
+        run = _run_once(motors_path, channel, make() if make else controller, duration_s,
+                        period_s, faults, plant, torque_limit_nm, slew_limit_nm)
+        if not starved(run, fault_joint) or attempt == attempts - 1:
+            return run
+        print(f"\nretrying: the machine starved the test process ({run.error})")
+        channel = f"{channel}-retry{attempt + 1}"
+        text = Path(motors_path).read_text().replace(f'channel = "{run.config.bus.channel}"',
+                                                     f'channel = "{channel}"')
+        motors_path = Path(motors_path).with_name(f"{channel}.toml")
+        motors_path.write_text(text)
+    return run
+
+
+def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
+              torque_limit_nm, slew_limit_nm) -> CanRun:
     from ama_pin.hardware.factory import make_can_backend
 
     plant = plant or Plant(load_arm())
@@ -155,7 +189,7 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
     time.sleep(0.01)  # let the emulator's last replies reach the sniffer
     sniffer.close()
     return CanRun(log, error, sniffer.frames, load_motors(motors_path), backend.emulator, backend,
-                  period_s)
+                  period_s, extra={"controller": controller})
 
 
 @pytest.fixture

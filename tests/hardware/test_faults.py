@@ -144,9 +144,14 @@ CONTROLLER_CASES = [
 def test_controller_fault_stops(kit, motors_file, label, misbehave, reason, detect):
     """A failing QP (3 in a row), an exception in the control step and Ctrl-C stop the arm."""
     path, channel = motors_file()
-    inner = kit.Misbehaving(15, **misbehave)
-    controller = QpFailureGuard(inner, max_consecutive=3) if label == "qp_failure" else inner
-    run = kit.run_over_can(path, channel, controller=controller, duration_s=0.5, period_s=PERIOD_S)
+
+    def make():
+        inner = kit.Misbehaving(15, **misbehave)
+        return QpFailureGuard(inner, max_consecutive=3) if label == "qp_failure" else inner
+
+    run = kit.run_over_can(path, channel, controller=make, duration_s=0.5, period_s=PERIOD_S)
+    controller = run.extra["controller"]
+    inner = getattr(controller, "controller", controller)
     assert_safe_stop(kit, run, reason, inner.onset_wall_s, detect_periods=detect, label=label)
 
 
@@ -162,9 +167,10 @@ def test_sigterm_stops(kit, motors_file):
 
     path, channel = motors_file()
     before = signal.getsignal(signal.SIGTERM)
-    controller = Sigterm(15)
-    run = kit.run_over_can(path, channel, controller=controller, duration_s=0.5, period_s=PERIOD_S)
-    assert_safe_stop(kit, run, r"interrupted", controller.onset_wall_s, label="sigterm")
+    run = kit.run_over_can(path, channel, controller=lambda: Sigterm(15), duration_s=0.5,
+                           period_s=PERIOD_S)
+    assert_safe_stop(kit, run, r"interrupted", run.extra["controller"].onset_wall_s,
+                     label="sigterm")
     assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
 
 
