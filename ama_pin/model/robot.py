@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from pathlib import Path
@@ -39,10 +40,18 @@ class Arm:
     geometry: Geometry
 
     @cached_property
+    def _per_thread(self) -> threading.local:
+        return threading.local()
+
+    @property
     def data(self) -> pin.Data:
-        """A :class:`pin.Data` of ``model``, created once: the default workspace of the kinematics
-        functions (results are copied out of it, so sharing it between callers is safe)."""
-        return self.model.createData()
+        """A :class:`pin.Data` of ``model``, created once per thread: the default workspace of the
+        kinematics functions (results are copied out of it, so sharing it is safe)."""
+        local = self._per_thread
+        data = getattr(local, "data", None)
+        if data is None:
+            data = local.data = self.model.createData()
+        return data
 
     @property
     def torque_limit_nm(self) -> np.ndarray:

@@ -164,3 +164,14 @@ def test_branch_flags_have_a_fixed_geometric_meaning(arm):
         above = (wu * ez - wz * eu) * np.sign(wu) > 0
         assert (label[1] == "D") == above
         assert (label[0] == "R") == (wu > 0)
+
+
+def test_default_workspace_is_one_data_per_thread(arm):
+    """arm.data is reused within a thread and distinct across threads (no shared-Data races)."""
+    import threading
+
+    seen = []
+    thread = threading.Thread(target=lambda: seen.append(arm.data))
+    thread.start()
+    thread.join()
+    assert arm.data is arm.data and seen[0] is not arm.data
