@@ -199,3 +199,14 @@ def test_cli_urdf_default_output_for_another_description(tmp_path, capsys):
     assert main(["urdf", "--description", str(desc), "--json"]) == 0
     assert (tmp_path / "arm.urdf").exists() and DEFAULT_URDF.read_bytes() == before
     assert '"joints": 6' in capsys.readouterr().out
+
+
+def test_link_inertials_equal_pinocchios_sum_of_the_bodies():
+    """Each URDF link's inertial = Σ pin.Inertia of its bodies (Pinocchio's own parallel-axis sum)."""
+    desc = load_arm_description()
+    model = pin.buildModelFromUrdf(str(DEFAULT_URDF))
+    for i in range(1, desc.n_joints + 1):
+        total = pin.Inertia.Zero()
+        for body in (b for b in desc.bodies if b.link == i):
+            total += pin.Inertia(body.mass_kg, np.asarray(body.com_m), body.inertia_kg_m2)
+        assert np.allclose(model.inertias[i].matrix(), total.matrix(), rtol=1e-12, atol=1e-15)
