@@ -287,8 +287,21 @@ def export_run_html(result: Any, path: str | Path, fps: int = ANIMATION_FPS,
     return written
 
 
+def _hold(hold_s: float | None, played_s: float, say: Callable[[str], None]) -> None:
+    """Keep the viewer open after the play; Ctrl-C here just closes it."""
+    try:
+        if hold_s is None and sys.stdin is not None and sys.stdin.isatty():
+            say(f"run played ({played_s:.1f} s); press Enter or Ctrl-C to close the viewer")
+            input()
+        elif hold_s:
+            say(f"run played ({played_s:.1f} s); viewer stays open {hold_s:.0f} s (Ctrl-C ends)")
+            time.sleep(hold_s)
+    except (KeyboardInterrupt, EOFError):
+        say("viewer closed")
+
+
 def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float | None = 60.0,
-              hold_s: float = 0.0, http_port: int | None = None, fps: int = ANIMATION_FPS,
+              hold_s: float | None = None, http_port: int | None = None, fps: int = ANIMATION_FPS,
               control_points_m=None, out: Callable[[str], None] | None = None) -> dict:
     """Serve the run's scene on 127.0.0.1 and play it in real time; stop the server on return.
 
@@ -302,7 +315,8 @@ def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float |
         realtime: pace the frames by the run's clock (False: as fast as possible).
         wait_for_browser_s: how long to wait for a browser before playing anyway [s]
             (None: forever).
-        hold_s: how long to keep the viewer open after the end of the run [s].
+        hold_s: how long to keep the viewer open after the end of the run [s]; None: until
+            Enter or Ctrl-C when stdin is a terminal, else not at all.
         http_port: port of the viewer page (None: the first free one from 7000).
         fps: frames per second of run time [1/s].
         control_points_m: (K, 3) Bézier control points [m] (default: from the scenario).
@@ -330,8 +344,6 @@ def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float |
         played_s = time.monotonic() - t0
         scene.visualizer.set_animation(scene.animation(fps), play=False, repetitions=1)
         scene.show_sample(int(samples[-1]))  # loading the animation rewound the robot
-        if hold_s > 0:
-            say(f"run played ({played_s:.1f} s); viewer stays open {hold_s:.0f} s (Ctrl-C ends)")
-            time.sleep(hold_s)
+        _hold(hold_s, played_s, say)
         return {"url": server.web_url, "server_pid": server.process.pid,
                 "browser_connected": connected, "frames": len(samples), "played_s": played_s}
