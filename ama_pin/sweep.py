@@ -292,8 +292,13 @@ def _run_serial(ref: JobRef, jobs: Iterable[tuple[str, bytes]], on_record) -> No
 
 WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 """Environment of the worker processes: one BLAS thread each (n workers on n cores, no
-oversubscription), as Dask's nanny sets for its workers — so that the local pool and a Dask
-cluster run the same numerical kernels."""
+oversubscription), as Dask's nanny sets for its workers.
+
+Note on reproducibility: a seeded job gives the same result in every mode up to round-off.
+Long floating-point computations (a closed-loop run) can differ in the last bits between two
+processes — even two of the same mode — because SIMD reductions depend on memory alignment,
+which differs from process to process; compare such results with a relative tolerance
+(~1e-12), not bit for bit."""
 
 
 @contextlib.contextmanager

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "apps"))
@@ -37,13 +38,21 @@ def test_unknown_override_names_the_field():
 
 
 def test_short_closed_loop_runs_equal_serially_and_in_processes():
-    """Two 0.5-s seeded MPC runs give identical metrics serially and in 2 spawn processes."""
+    """Two 0.5-s seeded MPC runs give the same metrics serially and in 2 spawn processes (to
+    round-off: SIMD sums depend on memory alignment, which differs between processes)."""
     specs = [cl.RunSpec("standard", "mpc", seed, (("reference.duration_s", 0.5),))
              for seed in (0, 1)]
     serial = run_sweep(cl.closed_loop_job, specs, workers=0, quiet=True)
     pooled = run_sweep(cl.closed_loop_job, specs, workers=2, quiet=True)
     assert all(r.ok for r in serial.records + pooled.records), [r.error for r in pooled.records]
     for a, b in zip(serial.records, pooled.records):
-        assert a.result["metrics"] == b.result["metrics"]
+        ma, mb = a.result["metrics"], b.result["metrics"]
+        assert ma.keys() == mb.keys()
+        for key in ma:
+            if isinstance(ma[key], str):
+                assert ma[key] == mb[key]
+            else:
+                np.testing.assert_allclose(ma[key], mb[key], rtol=1e-9, atol=1e-12, err_msg=key)
         assert a.result["n_steps"] == 51
-    assert serial.records[0].result["metrics"] != serial.records[1].result["metrics"]
+    m0, m1 = (r.result["metrics"]["rms_cartesian_m"] for r in serial.records)
+    assert abs(m0 - m1) > 1e-6 * m0  # the seed matters (noise, wind and sway phases)
