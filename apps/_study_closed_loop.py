@@ -232,3 +232,21 @@ def plot_distributions(values: dict[str, list[float]], title: str, path) -> None
     ax.grid(alpha=0.3, which="both")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_rows(rows: list[dict], path) -> None:
+    """Bars of the median Cartesian RMS per row, whiskers up to the 95th percentile."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 3.8), constrained_layout=True)
+    ok = [r for r in rows if r["rms_median_m"] is not None]
+    med = np.array([r["rms_median_m"] for r in ok]) * 1e3
+    p95 = np.array([r["rms_p95_m"] for r in ok]) * 1e3
+    ax.bar(range(len(ok)), med, color=[f"C{i}" for i in range(len(ok))])
+    ax.errorbar(range(len(ok)), med, yerr=[np.zeros_like(med), p95 - med], fmt="none", ecolor="k",
+                capsize=4)
+    ax.set_xticks(range(len(ok)), [r["label"].replace(", ", "\n") for r in ok], fontsize=8)
+    ax.set_ylabel("Cartesian RMS [mm] (bar: median, whisker: p95)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, axis="y", which="both")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -48,7 +48,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--only", default="q1,q2,q3,q4,timing",
                         help="comma-separated parts to run (default: all)")
     parser.add_argument("--timing-runs", type=int, default=None,
-                        help="runs of the 1-vs-2-worker speed-up measurement")
+                        help="runs of the 1-vs-2-worker speed-up measurement (default 40)")
+    parser.add_argument("--scale-runs", type=int, default=0,
+                        help="also run this many standard runs (e.g. 1000) with --workers and "
+                             "measure the wall time (default 0: estimate only)")
     return parser.parse_args(argv)
 
 
@@ -152,7 +155,7 @@ def failure_notes(rows: list[dict]) -> list[str]:
     notes = []
     for row in rows:
         for reason in row.get("failures", []):
-            line = f"- failed runs of *{row['label']}*: `{reason}`"
+            line = f"- failed runs of *{row['label']}*: {reason.replace('`', chr(39))}"
             if line not in notes:
                 notes.append(line)
     return (["**Failed runs (recorded with their reason in runs.jsonl):**", "", *notes]
@@ -177,10 +180,15 @@ def part_q2(args, out: Path) -> dict:
         rows.append({"label": label, "scenario": scenario, "controller": controller,
                      **cl.cell_stats(records), **cl.mean_metrics(records)})
     write_csv(out / "q2_closed_loop.csv", rows)
+    cl.plot_rows(rows, out / "q2_closed_loop.png")
     return {"rows": rows, "n_seeds": n_seeds, "sweep": sweep_stats(summary),
-            "notes": failure_notes(rows), "columns": [
+            "notes": failure_notes(rows),
+            "figures": [("q2_closed_loop.png", "Cartesian RMS per controller, standard scenario")],
+            "columns": [
         ("label", "controller (prediction model)"), ("scenario", "scenario"), ("n_runs", "runs"),
         ("rms_median_m", "median RMS [m]"), ("rms_p95_m", "p95 RMS [m]"),
+        ("mean_max_cartesian_error_m", "mean max error [m]"),
+        ("mean_slew_saturation_fraction", "Δu at limit (fraction)"),
         ("constraint_violations", "violations"), ("qp_failures", "QP failures"),
         ("n_failed", "failed runs")],
         "intro": [f"Standard scenario, {n_seeds} seed(s) per row (noise, wind and sway phases). "
@@ -258,6 +266,7 @@ def part_q3(args, out: Path) -> dict:
 def part_timing(args, out: Path) -> dict:
     """The scale target: n standard runs with 1 and with 2 worker processes, side by side."""
     n = args.timing_runs or (2 if args.quick else 40)
+    duration = QUICK_DURATION_S if args.quick else cl.build_scenario(cl.RunSpec()).reference.duration_s
     specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + i, "timing") for i in range(n)]
     rows = []
     for workers in (1, 2):
@@ -271,14 +280,29 @@ def part_timing(args, out: Path) -> dict:
     for row in rows:
         row["speedup_vs_1"] = rows[0]["wall_s"] / row["wall_s"]
         row["estimate_1000_runs_s"] = 1000 * row["wall_s"] / n
+        row["measured"] = False
+    if args.scale_runs:
+        big = [run_spec(args, "standard", "mpc+rbf", 20_000 + i, "scale")
+               for i in range(args.scale_runs)]
+        summary = run_sweep(cl.closed_loop_job, big, out_path=out / "runs_scale.jsonl",
+                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                            desc=f"{args.scale_runs} runs")
+        rows.append({"workers": summary.workers, "runs": args.scale_runs,
+                     "failed": summary.n_failed, "wall_s": summary.wall_s,
+                     "runs_per_s": summary.n_run / summary.wall_s if summary.n_run else None,
+                     "median_run_s": float(np.median([r.wall_s for r in summary.records if r.ok])),
+                     "measured": True, "reused": summary.n_reused})
     write_csv(out / "timing.csv", rows)
     return {"rows": rows, "speedup_2_over_1": speedup, "columns": [
         ("workers", "worker processes"), ("runs", "runs"), ("wall_s", "wall time [s]"),
         ("runs_per_s", "runs/s"), ("median_run_s", "median run [s]"),
-        ("speedup_vs_1", "speed-up vs 1"), ("estimate_1000_runs_s", "1,000 runs (estimate) [s]")],
-        "intro": [f"{n} closed-loop runs of the standard scenario (5 s, MPC + RBF), first with 1 "
-                  "worker process, then with 2, in the same session (spawn process pool). The "
-                  "1,000-run column is an ESTIMATE: 1000 × wall time / runs."],
+        ("speedup_vs_1", "speed-up vs 1"), ("estimate_1000_runs_s", "1,000 runs (estimate) [s]"),
+        ("measured", "measured")],
+        "intro": [f"{n} closed-loop runs of the standard scenario ({duration:g} s each, MPC + RBF), "
+                  "first with 1 worker process, then with 2, side by side in the same session "
+                  "(spawn process pool; the wall time includes starting the workers). The "
+                  "'1,000 runs' column is an ESTIMATE (1000 × wall time / runs) unless the row "
+                  "says measured."],
         "notes": [f"Speed-up of 2 processes over 1: {speedup:.2f}×. Caveat: this 2-core machine "
                   "was shared with six other helpers' work while this was measured, so both "
                   "timings include contention; on an idle machine expect a speed-up closer to 2."]}
