@@ -4,8 +4,9 @@
 
 Chromium renders WebGL in software with :data:`CHROMIUM_FLAGS` (``--enable-unsafe-swiftshader``;
 never ``--use-gl=swiftshader``, which gives a blank canvas) and makes no background network
-traffic. Playwright gives each launch a fresh temporary profile. Playwright is imported inside
-the functions only.
+traffic. Playwright gives each launch a fresh temporary profile. The executable is Debian's
+``/usr/bin/chromium`` unless the environment variable ``AMA_CHROMIUM`` names another one.
+Playwright is imported inside the functions only.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-CHROMIUM = "/usr/bin/chromium"
+CHROMIUM = os.environ.get("AMA_CHROMIUM", "/usr/bin/chromium")  # Debian's; override by env
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
                   "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run", "--disable-quic")

@@ -67,7 +67,7 @@ def _missing_browser_reason() -> str | None:
     except ImportError:
         return "the playwright Python package is not installed (pip install playwright)"
     if not Path(CHROMIUM).exists():
-        return f"{CHROMIUM} not found (Debian: apt-get install chromium)"
+        return f"{CHROMIUM} not found (Debian: apt-get install chromium; or set AMA_CHROMIUM)"
     return None
 
 

@@ -169,3 +169,53 @@ def test_server_dies_with_a_killed_parent(proc):
     while proc.alive(server_pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not proc.alive(server_pid)
+
+
+def _record(result):
+    import meshcat
+
+    window = RecordingWindow()
+    scene = build_run_scene(meshcat.Visualizer(window=window), result)
+    return scene, window.commands
+
+
+def test_trace_leaving_the_branch_is_named_and_red(synthetic_result):
+    """A stretch where the elbow flips (sign β changes: the run has β < 0, θ3 = 0 gives
+    β = d4 > 0) becomes its own trace piece, named with its branch, in the off-branch colour."""
+    import dataclasses
+
+    from ama_pin.viz.scene import OFF_BRANCH_COLOR, TRACE_COLOR
+
+    q = synthetic_result.log.q_true_rad.copy()
+    g = load_arm().geometry
+    assert np.all(g.d4 * np.cos(q[:, 2]) + g.a3 * np.sin(q[:, 2]) < 0)
+    q[80:120, 2] = 0.0
+    log = dataclasses.replace(synthetic_result.log, q_true_rad=q)
+    scene, commands = _record(dataclasses.replace(synthetic_result, log=log))
+    names = [p.rsplit("/", 1)[1] for p in scene.names.trace]
+    branch = synthetic_result.reference.branch
+    assert len(names) == 3 and names[0] == f"{branch}_0" and names[2] == f"{branch}_2"
+    assert not names[1].startswith(branch)
+    objects = _objects(commands)
+    colors = [objects[f"/meshcat/{p}"]["object"]["materials"][0]["color"] for p in scene.names.trace]
+    assert colors == [TRACE_COLOR, OFF_BRANCH_COLOR, TRACE_COLOR]
+
+
+def test_stopped_run_without_base_motion_hovers_and_ends_early(synthetic_result):
+    """A run stopped after 40 steps with no base poses: the animation ends at step 39 and the
+    arm base sits at the hover pose ∘ mount."""
+    import dataclasses
+
+    from ama_pin.viz.aerial_model import DEFAULT_BASE_POSE
+
+    log = synthetic_result.log
+    short = dataclasses.replace(log, **{f.name: getattr(log, f.name)[:40]
+                                        for f in dataclasses.fields(log)
+                                        if isinstance(getattr(log, f.name), np.ndarray)})
+    scene, _ = _record(dataclasses.replace(synthetic_result, log=short, base_poses=None))
+    animation = scene.animation(30).lower()
+    keys = _track(animation, f"/meshcat/{scene.names.arm_base}", "position")
+    assert animation_samples(scene.view, 30)[-1] == 39
+    expected = (pin.XYZQUATToSE3(DEFAULT_BASE_POSE) * MOUNT_IN_DRONE).translation
+    for key in keys:
+        np.testing.assert_allclose(key["value"], expected, atol=1e-12)
