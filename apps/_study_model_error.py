@@ -224,6 +224,7 @@ def run_q1(models: dict[str, Dynamics], nominal: Dynamics, conditions: list[Moti
         grids = {c.name: grid_error(full, nominal, c, n_grid) for c in conditions}
         result["grid"][label] = {name: summarise(g.terms, g.tau_full_nm)
                                  for name, g in grids.items()}
+        result.setdefault("gravity_shape", {})[label] = gravity_shape(full, nominal, n_grid)
         slug = _slug(label)
         short = label.split(" (")[0]
         plot_heatmaps({f"{short}, {n}": g for n, g in grids.items()},
@@ -241,6 +242,29 @@ def run_q1(models: dict[str, Dynamics], nominal: Dynamics, conditions: list[Moti
         plot_term_bars(summaries, out_dir / f"q1_terms_{slug}.png")
         result["figures"].append(f"q1_terms_{slug}.png")
     return result
+
+
+def gravity_shape(full: Dynamics, nominal: Dynamics, n_grid: int) -> list[dict]:
+    """How well the shape of Eq. 8's gravity matches: per joint, over the (θ2, θ3) grid, the
+    correlation of G0 with G_full and the least-squares scale k (G_full ≈ k·G0) with the RMS
+    of what the best scale leaves unexplained [N·m]."""
+    axis = np.linspace(-np.pi, np.pi, n_grid)
+    t2, t3 = np.meshgrid(axis, axis, indexing="ij")
+    q = np.column_stack([np.zeros(t2.size), t2.ravel(), t3.ravel()])
+    g_full = np.array([full.gravity(qi) for qi in q])
+    g_nom = np.array([nominal.gravity(qi) for qi in q])
+    out = []
+    for j in range(3):
+        a, b = g_nom[:, j], g_full[:, j]
+        if np.allclose(a, 0) or np.allclose(b, 0):
+            out.append({"joint": j + 1, "correlation": None, "best_scale": None,
+                        "rms_unexplained_nm": float(rms(b - a))})
+            continue
+        k = float(a @ b / (a @ a))
+        out.append({"joint": j + 1, "correlation": float(np.corrcoef(a, b)[0, 1]),
+                    "best_scale": k, "rms_unexplained_nm": float(rms(b - k * a)),
+                    "rms_gravity_full_nm": float(rms(b))})
+    return out
 
 
 def _slug(label: str) -> str:

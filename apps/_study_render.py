@@ -63,6 +63,14 @@ def _q1(q1: dict) -> list[str]:
 
 def _q1_findings(q1: dict) -> list[str]:
     lines = ["**Findings (computed):**", ""]
+    for model, joints in q1.get("gravity_shape", {}).items():
+        for j in joints:
+            if j["correlation"] is not None:
+                lines.append(f"- gravity shape, {model}, joint {j['joint']}: correlation of Eq. 8's "
+                             f"G0 with Pinocchio's G over the grid = {fmt(j['correlation'])}; even "
+                             f"the best rescaling k·G0 (k = {fmt(j['best_scale'])}) leaves "
+                             f"{fmt(j['rms_unexplained_nm'])} N·m RMS of "
+                             f"{fmt(j['rms_gravity_full_nm'])} N·m unexplained")
     for model, summary in q1["trajectory"].items():
         for j in summary["joints"]:
             ratio = (j["rms_error_nm"] / j["rms_tau_full_nm"]) if j["rms_tau_full_nm"] else None
