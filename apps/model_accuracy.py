@@ -65,8 +65,6 @@ def plant_model_settings():
 
 def standard_trajectory():
     """(t, q, q̇, q̈) of the standard scenario's joint reference."""
-    import _study_closed_loop as cl
-
     ref = cl.standard_reference()
     return ref.t_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2
 
@@ -385,6 +383,16 @@ def main(argv=None) -> int:
     return 0
 
 
+def cli(argv=None) -> int:
+    """:func:`main` with bad input reported as a message and exit status 2."""
+    from ama_pin.errors import ConfigError
+
+    try:
+        return main(argv)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
 if __name__ == "__main__":
-    np.set_printoptions(precision=4, suppress=True)
-    raise SystemExit(main())
+    raise SystemExit(cli())
