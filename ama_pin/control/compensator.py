@@ -1,12 +1,18 @@
 """The RBF compensator of the lumped uncertainty f0 (paper Eq. 24–29).
 
-f̂0(x) = Ŵᵀ h(x), x = [q; q̇], a Gaussian RBF network (:class:`ama_pin.rbf.RBFNetwork`, with a
-bias neuron). Sign convention: f0 = M0 q̈ + n0(q, q̇) − τ (see :mod:`ama_pin.control.estimation`).
+f̂0 = Θ q̈ + Ŵᵀ h(x), x = [q; q̇]: a Gaussian RBF network (:class:`ama_pin.rbf.RBFNetwork`, with
+a bias neuron) for the state-dependent part, and a constant symmetric matrix Θ for the ΔM q̈ term
+of Eq. 26 (the paper's nominal M0 is a point-mass model, 2–3× lighter than the arm: an RBF on
+(q, q̇) cannot represent a term proportional to q̈, and an MPC whose inertia is that wrong goes
+unstable against the slew limit; with Θ the controllers use M0 − Θ). Sign convention:
+f0 = M0 q̈ + n0(q, q̇) − τ (see :mod:`ama_pin.control.estimation`).
 
-- **Pre-training** (:func:`fit_compensator`): from logged MPC runs, the measured residual over
-  each control period (finite-differenced q̇) at the mid-period state; centres by farthest-point
-  sampling of the visited states (and of the references), widths from the centre spacing,
-  weights by ridge regression (linear in the weights: one least-squares solve).
+- **Pre-training** (:func:`fit_compensator`): from logged runs, the measured residual with q̈ from
+  a central difference of q̇ over ±``window`` steps (offline, so non-causal smoothing is allowed:
+  it divides the noise on q̈ by ``window``), τ averaged over the same span; centres by
+  farthest-point sampling of the visited states (and of the references), widths from the centre
+  spacing; Ŵ and Θ jointly by ridge regression (linear in both: one least-squares solve; no
+  ridge on Θ), Θ then symmetrised and projected so that 0.5 M0 ≤ M0 − Θ ≤ 5 M0.
 - **Online law** (:meth:`Compensator.learn`): a normalised gradient step (NLMS) on the weights,
   Ŵ ← Π(Ŵ + γ h eᵀ / (ε + hᵀh)), e = f0_meas − Ŵᵀ h, Π the projection onto |Ŵ| ≤ W_max. This is
   gradient descent on ½‖e‖², normalised so that 0 < γ < 2 is stable whatever the scale of h (the
@@ -27,7 +33,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ama_pin.control.estimation import measured_residual
 from ama_pin.control.settings import CompensatorSettings
 from ama_pin.errors import ConfigError, WeightsMismatch
 from ama_pin.model.dynamics import Dynamics
@@ -55,13 +60,17 @@ class Compensator:
     network: RBFNetwork
     settings: CompensatorSettings = field(default_factory=CompensatorSettings)
     meta: dict = field(default_factory=dict)
+    mass_offset: np.ndarray | None = None
 
     def __post_init__(self):
+        if self.mass_offset is not None:
+            self.mass_offset = np.array(self.mass_offset, float).reshape(3, 3)
+            self.mass_offset.setflags(write=False)
         self.reset()
 
     def configured(self, settings: CompensatorSettings) -> "Compensator":
         """A fresh copy with other settings (the pre-trained weights shared read-only)."""
-        return Compensator(self.network, settings, dict(self.meta))
+        return Compensator(self.network, settings, dict(self.meta), self.mass_offset)
 
     def reset(self) -> None:
         """Restore the pre-trained weights (start of a run)."""
@@ -99,6 +108,8 @@ class Compensator:
         meta = dict(self.meta if meta is None else meta)
         arrays = self.network.to_arrays("net_")
         arrays["meta_json"] = np.array(json.dumps(meta, sort_keys=True))
+        arrays["mass_offset"] = (np.zeros((3, 3)) if self.mass_offset is None
+                                 else np.asarray(self.mass_offset))
         tmp = path.with_name(path.name + ".tmp.npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(tmp, **arrays)
@@ -122,6 +133,7 @@ class Compensator:
             with np.load(path, allow_pickle=False) as data:
                 network = RBFNetwork.from_arrays(data, "net_")
                 meta = json.loads(str(data["meta_json"]))
+                theta = np.array(data["mass_offset"], float)
         except (OSError, KeyError, ValueError) as exc:
             raise WeightsMismatch("compensator", f"unreadable weights ({exc}); {hint}",
                                   str(path)) from exc
@@ -129,42 +141,56 @@ class Compensator:
             if meta.get(key) != want:
                 raise WeightsMismatch(f"compensator.meta.{key}", f"weights were trained for "
                                       f"{meta.get(key)!r}, expected {want!r}; {hint}", str(path))
-        return cls(network, settings or CompensatorSettings(), meta)
+        return cls(network, settings or CompensatorSettings(), meta,
+                   theta if np.any(theta) else None)
 
 
 @dataclass(frozen=True)
 class TrainingSet:
-    """Mid-period states X (N, 6) [rad, rad/s] and measured residuals F (N, 3) [N·m]."""
+    """States X (N, 6) [rad, rad/s], accelerations A (N, 3) [rad/s²], residuals F (N, 3) [N·m]."""
 
     x: np.ndarray
+    ddq: np.ndarray
     f0: np.ndarray
 
 
-def training_set(logs, nominal: Dynamics, dt_s: float | None = None) -> TrainingSet:
-    """Measured residuals of logged runs (measured q, q̇ and the torque sent).
+def training_set(logs, nominal: Dynamics, dt_s: float | None = None, window: int = 3) -> TrainingSet:
+    """Measured residuals f0 = M0 q̈ + n0 − τ of logged runs (measured q, q̇, torque sent).
+
+    q̈_k = (q̇_{k+w} − q̇_{k−w}) / (2 w T) and τ̄_k = mean(τ_{k−w} … τ_{k+w−1}) (the torques held
+    over that span), for k = w … N−1−w.
 
     Args:
-        logs: :class:`ama_pin.loop.RunLog` objects (≥ 2 steps each).
+        logs: :class:`ama_pin.loop.RunLog` objects.
         nominal: the controller's model (defines f0).
         dt_s: control period [s] (default: from the logs' time stamps).
+        window: w ≥ 1.
     """
-    xs, fs = [], []
+    if window < 1:
+        raise ConfigError("window", f"must be ≥ 1, got {window}")
+    xs, accs, fs = [], [], []
     for log in logs:
-        x = np.hstack([log.q_meas_rad, log.dq_meas_rad_s])
+        q, dq, tau = log.q_meas_rad, log.dq_meas_rad_s, log.tau_sent_nm
+        if len(q) <= 2 * window:
+            continue
         dt = dt_s or float(np.median(np.diff(log.t_s)))
-        for k in range(len(x) - 1):
-            x_bar, f0 = measured_residual(nominal, x[k], x[k + 1], log.tau_sent_nm[k], dt)
-            xs.append(x_bar)
-            fs.append(f0)
+        k = np.arange(window, len(q) - window)
+        ddq = (dq[k + window] - dq[k - window]) / (2 * window * dt)
+        csum = np.vstack([np.zeros(3), np.cumsum(tau, axis=0)])
+        tau_bar = (csum[k + window] - csum[k - window]) / (2 * window)
+        f0 = np.array([nominal.inverse_dynamics(q[i], dq[i], a) for i, a in zip(k, ddq)]) - tau_bar
+        xs.append(np.hstack([q[k], dq[k]]))
+        accs.append(ddq)
+        fs.append(f0)
     if not xs:
-        raise ConfigError("logs", "no logged steps to train the compensator on")
-    return TrainingSet(np.array(xs), np.array(fs))
+        raise ConfigError("logs", f"no run with more than {2 * window} steps to train on")
+    return TrainingSet(np.vstack(xs), np.vstack(accs), np.vstack(fs))
 
 
 def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80,
-                    width_factor: float = 1.5, ridge: float = 1e-3,
-                    settings: CompensatorSettings | None = None, meta: dict | None = None,
-                    dt_s: float | None = None) -> Compensator:
+                    width_factor: float = 1.5, ridge: float = 1e-3, fit_inertia: bool = True,
+                    window: int = 3, settings: CompensatorSettings | None = None,
+                    meta: dict | None = None, dt_s: float | None = None) -> Compensator:
     """Pre-train the compensator on logged runs (paper: "(state, control) data from MPC runs").
 
     Args:
@@ -175,11 +201,13 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         n_centres: number of Gaussian neurons.
         width_factor: width b = factor × mean distance from a centre to its nearest neighbour.
         ridge: Tikhonov weight of the least-squares fit (relative to mean(diag hᵀh)).
+        fit_inertia: also fit Θ (the ΔM q̈ term); False leaves Θ = 0 (the paper's pure RBF).
+        window: half-width of the central difference giving q̈ [steps].
         settings: online settings of the returned compensator.
         meta: metadata stored with the weights (add hashes of what they were trained for).
         dt_s: control period [s] (default: from the logs).
     """
-    data = training_set(logs, nominal, dt_s)
+    data = training_set(logs, nominal, dt_s, window)
     refs = [np.hstack([r.q_rad, r.dq_rad_s]) for r in reference_list]
     pool = np.vstack([data.x] + refs)
     lo, hi = pool.min(axis=0), pool.max(axis=0)
@@ -193,13 +221,37 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
     net = RBFNetwork(centres, np.full(len(centres), np.log(width)),
                      np.zeros((len(centres) + 1, 3)), offset, scale, bias=True)
     h = net.hidden(data.x)
-    gram = h.T @ h
-    reg = ridge * np.trace(gram) / len(gram)
-    net.weights = np.linalg.solve(gram + reg * np.eye(len(gram)), h.T @ data.f0)
-    rms = float(np.sqrt(np.mean((h @ net.weights - data.f0) ** 2)))
+    n_h = h.shape[1]
+    feats = np.hstack([h, data.ddq]) if fit_inertia else h
+    gram = feats.T @ feats
+    reg = np.zeros(len(gram))
+    reg[:n_h] = ridge * np.trace(gram[:n_h, :n_h]) / n_h
+    sol = np.linalg.solve(gram + np.diag(reg), feats.T @ data.f0)
+    net.weights = sol[:n_h]
+    theta = None
+    if fit_inertia:
+        m0 = nominal.mass_matrix(np.mean(data.x[:, :3], axis=0))
+        theta = project_mass_offset(sol[n_h:].T, m0)
+    pred = h @ net.weights + (0.0 if theta is None else data.ddq @ theta.T)
+    rms = float(np.sqrt(np.mean((pred - data.f0) ** 2)))
     info = {"n_samples": len(data.x), "n_centres": len(centres), "width": width,
-            "fit_rms_nm": rms, "target_rms_nm": float(np.sqrt(np.mean(data.f0 ** 2)))}
-    return Compensator(net, settings or CompensatorSettings(), {**(meta or {}), "fit": info})
+            "fit_rms_nm": rms, "target_rms_nm": float(np.sqrt(np.mean(data.f0 ** 2))),
+            "mass_offset": None if theta is None else np.round(theta, 6).tolist()}
+    return Compensator(net, settings or CompensatorSettings(), {**(meta or {}), "fit": info},
+                       theta)
+
+
+def project_mass_offset(theta: np.ndarray, m0: np.ndarray, lower: float = 0.5,
+                        upper: float = 5.0) -> np.ndarray:
+    """Θ symmetrised, with the eigenvalues of M0^{-1/2} (M0 − Θ) M0^{-1/2} clipped to [lower, upper]."""
+    theta = 0.5 * (theta + theta.T)
+    evals, evecs = np.linalg.eigh(m0)
+    root = evecs @ np.diag(np.sqrt(evals)) @ evecs.T
+    root_inv = np.linalg.inv(root)
+    rel = root_inv @ (m0 - theta) @ root_inv
+    w, v = np.linalg.eigh(0.5 * (rel + rel.T))
+    rel = v @ np.diag(np.clip(w, lower, upper)) @ v.T
+    return m0 - root @ rel @ root
 
 
 def farthest_points(z: np.ndarray, n: int) -> np.ndarray:

@@ -3,6 +3,8 @@
     τ = M0 (q̈_d − k_v ė − k_p e) + C0(q, q̇) q̇ + G0 − f̂0,   e = q − q_d,
     k_p = α² I, k_v = 2α I   (critically damped error dynamics ë + k_v ė + k_p e = 0),
 
+with f̂0 = Θ v + Ŵᵀh(x) + d̂ (:mod:`ama_pin.control.estimation`), v the commanded acceleration,
+i.e. τ = (M0 − Θ) v + C0 q̇ + G0 − Ŵᵀh − d̂
 (the printed "C0(q, q̈)" is a typo for C0(q, q̇)). The law has no notion of the actuator limits,
 so its torque is clipped: first to the slew band u(k−1) ± Δu_max, then to ±u_max (the band always
 intersects the box because u(k−1) is inside it). Steps where a clip acted are reported.
@@ -50,9 +52,11 @@ class CTCController:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
     def law(self, q, dq, q_d, dq_d, ddq_d, f0_hat) -> np.ndarray:
-        """The unconstrained Eq. 27 torque [N·m]."""
+        """The unconstrained Eq. 27 torque [N·m] (f0_hat: the torque part Ŵᵀh + d̂)."""
         v = ddq_d - self.kv * (dq - dq_d) - self.kp * (q - q_d)
-        return self.dynamics.inverse_dynamics(q, dq, v) - f0_hat
+        tau = self.dynamics.inverse_dynamics(q, dq, v) - f0_hat
+        theta = None if self.estimator is None else self.estimator.mass_offset
+        return tau if theta is None else tau - theta @ v
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k."""

@@ -108,10 +108,12 @@ class MPCController:
         dq = self._dq_filt
         info: dict = {}
         tau_extra = np.zeros(3)
+        mass_offset = None
         if self.estimator is not None:
             tau_extra, info = self.estimator.update(q, dq, self._u_prev)
+            mass_offset = self.estimator.mass_offset
         model = prediction_model(self.dynamics, q, dq, self._u_prev, tau_extra,
-                                 self.settings.mpc.dt_s, self._frozen)
+                                 self.settings.mpc.dt_s, self._frozen, mass_offset)
         pred = self.problem.condense(model)
         q_ref, dq_ref, _ = self._reference.window(k, self.settings.mpc.prediction_steps)
         terms = self.problem.qp_terms(pred, model.x0, np.hstack([q_ref, dq_ref]), self._u_prev)
