@@ -137,6 +137,9 @@ def run_q4(nominal: Geometry, ik: RBFIK, reference, settings: IKStudySettings) -
             "signs": signs.tolist(), "branch": branch, "settings": dataclasses.asdict(settings)}
 
 
+FLOOR_MM = 1e-4  # plot floor: the closed form is exact (~1e-13 mm) at ε = 0
+
+
 def plot_q4(result: dict, path_errors, path_curve) -> None:
     """Position error vs geometric error per method; learning curves of the online update."""
     import matplotlib
@@ -147,10 +150,10 @@ def plot_q4(result: dict, path_errors, path_curve) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
     for method in dict.fromkeys(r["method"] for r in result["rows"]):
         rows = [r for r in result["rows"] if r["method"] == method]
-        ax.plot([100 * r["error_rel"] for r in rows], [1e3 * r["rms_m"] for r in rows], "o-",
-                label=method)
+        ax.plot([100 * r["error_rel"] for r in rows],
+                [max(1e3 * r["rms_m"], FLOOR_MM) for r in rows], "o-", label=method)
     ax.set_xlabel("relative length error ε [%]")
-    ax.set_ylabel("RMS position error of the real arm [mm]")
+    ax.set_ylabel(f"RMS position error [mm]\n(< {FLOOR_MM * 1e3:g} µm drawn at {FLOOR_MM * 1e3:g} µm)")
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
