@@ -11,20 +11,26 @@ from __future__ import annotations
 import itertools
 import os
 import time
+from dataclasses import replace
 
 import numpy as np
 
+from ama_pin.errors import RunFailed
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import MotorEmulator
 from ama_pin.hardware.motors import load_motors
 
 DEFAULT_CYCLES = {100: 2000, 500: 5000}
 QUICK_CYCLES = 200
+BENCH_STALE_PERIODS = 5.0
 _channels = itertools.count()
 
 
 def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> dict:
     config = load_motors(motors_path)
+    # timing, not fault detection, is measured: the loosest staleness allowed keeps a run of the
+    # in-process emulator going through the shared machine's stalls (the misses are reported)
+    config = replace(config, safety=replace(config.safety, stale_after_periods=BENCH_STALE_PERIODS))
     channel = f"bench-{os.getpid()}-{next(_channels)}"
     plant = None
     if with_plant:
@@ -66,6 +72,8 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> d
         "round_trip_latency_p99_us": stats["round_trip_latency"]["p99_us"],
         "missed_replies": stats["missed_replies"], "late_replies": stats["late_replies"],
         "frames_sent": stats["frames_sent"],
+        "transactions_per_cycle": backend.transactions_per_cycle,
+        "stale_after_periods": BENCH_STALE_PERIODS,
         "load_average_1min": [load_before, os.getloadavg()[0]],
     }
 
@@ -93,3 +101,53 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
         n = n_cycles or (QUICK_CYCLES if quick else DEFAULT_CYCLES.get(int(rate), 2000))
         out[f"{rate:g}hz"] = _one_rate(rate, n, motors_path, with_plant)
     return out
+
+
+def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: int = 0,
+                    duration_s: float | None = None, watchdog_s: float = 0.1) -> dict:
+    """The same scenario on the simulated backend and over CAN (virtual bus + emulator).
+
+    Both runs use the scenario's plant (payload, friction, wind, drone motion) built from the same
+    seed; over CAN the emulator integrates it in wall-clock time and every torque and state goes
+    through the MIT codec (12-bit torque, 16-bit position, 12-bit velocity). Returns both metric
+    sets, their differences and the CAN loop's timing (or, if the CAN run was stopped — e.g. the
+    emulated motors' watchdog after a host stall of ``watchdog_s`` — why and when).
+    """
+    from ama_pin.hardware.factory import make_can_backend
+    from ama_pin.runner import run_scenario
+    from ama_pin.sim.factory import make_plant
+    from ama_pin.sim.scenario import load_scenario
+
+    scen = load_scenario(scenario)
+    if duration_s is not None:
+        scen = replace(scen, reference=replace(scen.reference, duration_s=duration_s))
+    sim = run_scenario(scen, controller, seed)
+    plant = make_plant(scen, seed)
+    channel = f"compare-{os.getpid()}-{next(_channels)}"
+    backend = make_can_backend(None, "virtual", channel, scen.control_period_s, emulate=True,
+                               plant=plant, install_sigterm=False, watchdog_s=watchdog_s,
+                               stale_after_periods=BENCH_STALE_PERIODS)
+    try:
+        can_run = run_scenario(scen, controller, seed, backend=backend, plant=plant)
+    except RunFailed as exc:
+        return {"scenario": scen.name, "controller": controller, "seed": seed,
+                "sim": {k: v for k, v in sim.metrics.items() if isinstance(v, (int, float))},
+                "can": None, "can_stopped": str(exc), "can_steps": len(exc.log),
+                "can_timing": backend.stats()}
+    keys = [k for k, v in sim.metrics.items() if isinstance(v, (int, float)) and not
+            isinstance(v, bool) and k in can_run.metrics]
+    q_diff = can_run.log.q_true_rad - sim.log.q_true_rad[:len(can_run.log)]
+    return {
+        "scenario": scen.name, "controller": controller, "seed": seed,
+        "sim": {k: sim.metrics[k] for k in keys},
+        "can": {k: can_run.metrics[k] for k in keys},
+        "rms_cartesian_mm": {"sim": sim.metrics["rms_cartesian_m"] * 1e3,
+                             "can": can_run.metrics["rms_cartesian_m"] * 1e3},
+        "joint_trajectory_difference_rad": {"rms": float(np.sqrt(np.mean(q_diff ** 2))),
+                                            "max": float(np.max(np.abs(q_diff)))},
+        "quantisation": {"torque_step_nm": 20 / 4095, "position_step_rad": 25 / 65535,
+                         "velocity_step_rad_s": 60 / 4095},
+        "can_timing": {k: backend.stats()[k] for k in ("period_error", "deadline_misses_per_10k",
+                                                        "skipped_deadlines", "missed_replies",
+                                                        "round_trip_latency")},
+    }

@@ -78,13 +78,16 @@ class CanBackend:
         spin_s: the last part of each wait is polled instead of slept [s].
         install_sigterm: turn SIGTERM into KeyboardInterrupt during the run (main thread only),
             so that the loop deactivates the motors.
+        stale_after_periods: overrides the motors file's staleness threshold (benchmarks of the
+            in-process emulator on a loaded machine).
     """
 
     name = "can"
 
     def __init__(self, config: MotorsConfig, control_period_s: float = 0.01,
                  interface: str | None = None, channel: str | None = None, emulator=None,
-                 spin_s: float = 2e-4, install_sigterm: bool = True):
+                 spin_s: float = 2e-4, install_sigterm: bool = True,
+                 stale_after_periods: float | None = None):
         if not 0.0 < control_period_s <= 1.0:
             raise ValueError(f"control_period_s must be in (0, 1] s, got {control_period_s}")
         self.config = config
@@ -103,7 +106,8 @@ class CanBackend:
                               f"{self.transactions_per_cycle} transaction(s) of "
                               f"{self.reply_timeout_s * 1e3:g} ms do not fit in a "
                               f"{self.control_period_s * 1e3:g} ms period", config.source)
-        self.stale_transactions = max(1, int(round(s.stale_after_periods
+        self.stale_after_periods = stale_after_periods or s.stale_after_periods
+        self.stale_transactions = max(1, int(round(self.stale_after_periods
                                                    * self.transactions_per_cycle)))
         self.torque_limit_nm = config.torque_limit_nm
         self.timing = LoopTiming(self.control_period_s, 0.05 * self.control_period_s)
@@ -290,7 +294,7 @@ class CanBackend:
                 age = now - self._last_rx[i]
                 raise _Fault(f"joint {m.joint} ({m.name}, id 0x{m.can_id:X}): no valid reply to "
                              f"{self._missed_run[i]} commands in a row "
-                             f"({self.config.safety.stale_after_periods:g} periods; last one "
+                             f"({self.stale_after_periods:g} periods; last one "
                              f"{age * 1e3:.1f} ms ago): motor silent or replies late")
 
     def _fail(self, reason: str) -> SafetyStop:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import heapq
 import logging
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 
 log = logging.getLogger(__name__)
 
+GIL_SWITCH_INTERVAL_S = 2e-4
 FAULT_KINDS = ("silent", "late", "corrupt", "truncate", "duplicate", "wrong_id", "status",
                "hot")
 
@@ -143,6 +145,10 @@ class MotorEmulator:
         self._can = can
         self._bus = can.Bus(interface=self.interface, channel=self.channel)
         self._plant_time_s = time.perf_counter()
+        # the emulator shares the GIL with the control loop: a short switch interval bounds how
+        # long a busy controller step can delay a reply (default 5 ms, half a 100 Hz period)
+        self._old_switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._old_switch_interval, GIL_SWITCH_INTERVAL_S))
         self._thread = threading.Thread(target=self._run, name="motor-emulator", daemon=True)
         self._thread.start()
         self._ready.wait(1.0)
@@ -154,6 +160,7 @@ class MotorEmulator:
             self._thread.join(2.0)
             self._thread = None
             self._bus.shutdown()
+            sys.setswitchinterval(self._old_switch_interval)
         if self._error is not None:
             error, self._error = self._error, None
             raise RuntimeError(f"motor emulator crashed: {error!r}") from error
@@ -175,9 +182,12 @@ class MotorEmulator:
                     timeout = min(timeout, max(self._outbox[0][0] - time.perf_counter(), 0.0))
                 msg = self._bus.recv(timeout=timeout)
                 if msg is not None:
-                    self._on_frame(msg)
-                else:  # idle: keep the plant close to now, so that replies go out at once
-                    self._advance(time.perf_counter())
+                    batch = [msg]
+                    while (more := self._bus.recv(timeout=0)) is not None:
+                        batch.append(more)
+                    self._on_batch(batch)
+                else:  # idle: keep the plant close to now (the torques are unchanged)
+                    self._advance(time.perf_counter(), self._motor_torques(*self.plant.state()))
                 self._flush()
                 self._watchdog()
         except Exception as exc:  # reported by stop(): a crashed emulator must fail the test
@@ -199,13 +209,12 @@ class MotorEmulator:
         now = time.perf_counter()
         for st in self.motors:
             if st.enabled and now - st.last_frame_s > self.watchdog_s:
-                self._advance(now)
+                self._advance(now, self._motor_torques(*self.plant.state()))
                 st.enabled, st.status = False, mc.DamiaoStatus.LOST_COMMUNICATION
 
     # -- physics --------------------------------------------------------------------------
-    def _motor_torques(self) -> np.ndarray:
-        """Joint torques [N·m] the motors apply now (MIT law, clamped to the motor's range)."""
-        q, dq = self.plant.state()
+    def _motor_torques(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Joint torques [N·m] the motors apply at state (q, q̇) (MIT law, clamped to range)."""
         tau = np.zeros(len(self.motors))
         for i, st in enumerate(self.motors):
             if not st.enabled:
@@ -216,24 +225,56 @@ class MotorEmulator:
             tau[i] = m.motor_to_joint_torque(float(np.clip(t_m, *m.ranges.torque_nm)))
         return tau
 
-    def _advance(self, now_s: float) -> None:
-        if not any(st.enabled_at_s is not None for st in self.motors):
-            self._plant_time_s = now_s  # never enabled yet: the arm rests at its start pose
+    def _moving(self) -> bool:
+        """False until a motor was first enabled: the arm rests at its start pose until then."""
+        return any(st.enabled_at_s is not None for st in self.motors)
+
+    def _state_now(self, now_s: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's state at ``now_s`` without integrating first (replies go out at once).
+
+        The plant lags by at most a few ms; with ``plant.acceleration`` the state is carried to
+        now by a second-order Taylor step (error ≈ jerk·Δt³/6, far below the 16-bit position
+        step); plants without it are integrated first.
+        """
+        q, dq = self.plant.state()
+        lag = now_s - self._plant_time_s
+        if not self._moving() or lag < self.min_advance_s:
+            return q, dq
+        accel = getattr(self.plant, "acceleration", None)
+        if accel is None:
+            self._advance(now_s, tau)
+            return self.plant.state()
+        ddq = accel(self.plant.t_s, q, dq, tau)
+        return q + dq * lag + 0.5 * ddq * lag * lag, dq + ddq * lag
+
+    def _advance(self, now_s: float, tau: np.ndarray) -> None:
+        """Integrate the plant to ``now_s`` with the joint torques ``tau`` held."""
+        if not self._moving():
+            self._plant_time_s = now_s
             return
         duration = now_s - self._plant_time_s
         if duration >= self.min_advance_s:
-            self.plant.advance(self._motor_torques(), duration)
+            self.plant.advance(tau, duration)
             self._plant_time_s = now_s
 
     # -- frames ---------------------------------------------------------------------------
-    def _on_frame(self, msg) -> None:
+    def _on_batch(self, batch: list) -> None:
+        """Answer every frame that arrived together, then integrate with the old torques."""
+        now = time.perf_counter()
+        q, dq = self.plant.state()
+        tau_before = self._motor_torques(q, dq)
+        q_now, dq_now = self._state_now(now, tau_before)
+        for msg in batch:
+            self._on_frame(msg, now, q_now, dq_now)
+        self._flush()
+        self._advance(now, tau_before)  # the new commands act from now on
+
+    def _on_frame(self, msg, now: float, q: np.ndarray, dq: np.ndarray) -> None:
         if msg.is_error_frame or msg.is_extended_id or msg.arbitration_id not in self._by_id:
             return
         self.frames_received += 1
-        now = time.perf_counter()
         i = self._by_id[msg.arbitration_id]
         st = self.motors[i]
-        self._advance(now)
         st.last_frame_s = now
         kind = mc.special_frame_kind(msg.data)
         if kind == "enable" and st.status in (mc.DamiaoStatus.DISABLED, mc.DamiaoStatus.ENABLED):
@@ -246,7 +287,7 @@ class MotorEmulator:
             st.status = mc.DamiaoStatus.ENABLED if st.enabled else mc.DamiaoStatus.DISABLED
         elif kind is None and len(msg.data) == 8:
             st.command = mc.decode_command(bytes(msg.data), st.config.ranges)
-        self._reply(i, now)
+        self._reply(i, now, q, dq)
 
     def _active_faults(self, i: int, now: float) -> list[tuple[int, EmulatorFault]]:
         st = self.motors[i]
@@ -255,10 +296,9 @@ class MotorEmulator:
         return [(k, f) for k, f in enumerate(self.faults)
                 if f.joint == st.config.joint and now - st.enabled_at_s >= f.after_s]
 
-    def _reply(self, i: int, now: float) -> None:
+    def _reply(self, i: int, now: float, q: np.ndarray, dq: np.ndarray) -> None:
         st, m = self.motors[i], self.motors[i].config
-        q, dq = self.plant.state()
-        tau_joint = self._motor_torques()[i]
+        tau_joint = self._motor_torques(q, dq)[i]
         status, temp_mos, d0_id = st.status, st.temperature_mos_c, m.can_id
         delay, copies, mutate = self.latency_s, 1, None
         for k, fault in self._active_faults(i, now):

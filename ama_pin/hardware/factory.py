@@ -14,7 +14,8 @@ from ama_pin.hardware.motors import load_motors
 def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
                      channel: str | None = None, control_period_s: float = 0.01,
                      emulate: bool = False, plant=None, *, latency_s: float = 2e-4,
-                     faults: tuple[EmulatorFault, ...] = (), **backend_options) -> Backend:
+                     faults: tuple[EmulatorFault, ...] = (), watchdog_s: float = 0.1,
+                     **backend_options) -> Backend:
     """A :class:`CanBackend` for the motors in ``motors_path`` (default ``urdf/motors.toml``).
 
     Args:
@@ -27,6 +28,8 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
             required with ``emulate``.
         latency_s: emulator reply latency [s].
         faults: emulator faults to inject (tests).
+        watchdog_s: the emulated motors disable themselves (status 0xD, lost communication)
+            after this long without a frame [s] (Damiao TIMEOUT register).
         **backend_options: passed to :class:`CanBackend` (``spin_s``, ``install_sigterm``).
 
     Raises:
@@ -43,6 +46,7 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
             raise ConfigError("plant", "--emulate needs a plant to drive the emulated motors",
                               "argument")
         emulator = MotorEmulator(config, plant, channel=channel or config.bus.channel,
-                                 interface=interface, latency_s=latency_s, faults=faults)
+                                 interface=interface, latency_s=latency_s, faults=faults,
+                                 watchdog_s=watchdog_s)
     return CanBackend(config, control_period_s, interface=interface, channel=channel,
                       emulator=emulator, **backend_options)
