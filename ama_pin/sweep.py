@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -234,55 +235,60 @@ def run_sweep(fn: Callable[[Any], dict], specs: Sequence[Any], *, out_path: str 
     start = time.perf_counter()
     ref = JobRef.of(fn)
     ids = [job_id(fn, s) for s in specs]
-    todo_by_id = {}
+    wanted = set(ids)
     done: dict[str, JobRecord] = {}
     if out_path is not None and resume:
-        old = read_records(out_path)
-        done = {i: r for i, r in old.items() if i in set(ids) and (r.ok or not retry_failed)}
+        done = {i: r for i, r in read_records(out_path).items()
+                if i in wanted and (r.ok or not retry_failed)}
+    todo: dict[str, bytes] = {}
     for jid, spec in zip(ids, specs):
-        if jid not in done and jid not in todo_by_id:
-            todo_by_id[jid] = pickle.dumps(spec)
-    n_reused = len({i for i in ids if i in done})
+        if jid not in done and jid not in todo:
+            todo[jid] = pickle.dumps(spec)
+    n_reused = len(wanted & done.keys())
+    jobs = list(todo.items())
     if scheduler is not None:
-        mode, n_workers, execute = "dask", _dask_workers(scheduler), _run_dask
+        mode, n_workers = "dask", _dask_workers(scheduler)
+        execute = functools.partial(_run_dask, scheduler=scheduler)
     elif workers == 0:
         mode, n_workers, execute = "serial", 1, _run_serial
     else:
         n_workers = workers if workers is not None else (os.cpu_count() or 1)
         if n_workers < 0:
             raise ConfigError("workers", f"expected ≥ 0, got {n_workers}", "argument")
-        mode, execute = "processes", _run_processes
-    out = None
-    if out_path is not None:
-        Path(out_path).parent.mkdir(parents=True, exist_ok=True)
-        out = open(out_path, "a", encoding="utf-8")
-        if out.tell() > 0 and not Path(out_path).read_bytes().endswith(b"\n"):
-            out.write("\n")  # end a line cut short by an interruption
-    bar = progress(total=len(todo_by_id), desc=desc, quiet=quiet)
-    try:
-        def on_record(raw: dict) -> None:
-            rec = JobRecord(**raw)
-            done[rec.job_id] = rec
-            if out is not None:
-                out.write(rec.to_json() + "\n")
-                out.flush()
-            bar.update(1)
+        mode = "processes"
+        execute = functools.partial(_run_processes, n_workers=max(1, min(n_workers, len(jobs))))
+    out = _open_jsonl(out_path) if out_path is not None else None
+    bar = progress(total=len(jobs), desc=desc, quiet=quiet)
 
-        jobs = list(todo_by_id.items())
+    def on_record(raw: dict) -> None:
+        rec = JobRecord(**raw)
+        done[rec.job_id] = rec
+        if out is not None:
+            out.write(rec.to_json() + "\n")
+            out.flush()
+        bar.update(1)
+
+    try:
         if jobs:
-            if mode == "dask":
-                execute(ref, jobs, on_record, scheduler)
-            elif mode == "processes":
-                execute(ref, jobs, on_record, n_workers)
-            else:
-                execute(ref, jobs, on_record)
+            execute(ref, jobs, on_record)
     finally:
         bar.close()
         if out is not None:
             out.close()
     records = [done[i] for i in ids]
-    return SweepSummary(records, len(todo_by_id), n_reused, sum(not r.ok for r in records),
+    return SweepSummary(records, len(jobs), n_reused, sum(not r.ok for r in records),
                         time.perf_counter() - start, mode, n_workers)
+
+
+def _open_jsonl(path: str | Path):
+    """Open the results file for appending; end a line cut short by an interruption."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cut_short = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
+    out = open(path, "a", encoding="utf-8")
+    if cut_short:
+        out.write("\n")
+    return out
 
 
 def _run_serial(ref: JobRef, jobs: Iterable[tuple[str, bytes]], on_record) -> None:
