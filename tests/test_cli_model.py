@@ -118,3 +118,19 @@ def test_info_text_output(capsys):
     assert main(["info"]) == 0
     out = capsys.readouterr().out
     assert "alpha_prev_deg" in out and "worst-case gravity" in out
+
+
+def test_description_of_another_robot_exits_2(capsys, tmp_path):
+    """A valid description that is not the AMA's positioning arm → exit 2 naming the field:
+    the 6-DOF UR5 (arm.actuated_joints), a θ offset that breaks the closed forms (kinematics.table)."""
+    from pathlib import Path
+
+    from ama_pin.model.description import DEFAULT_DESCRIPTION
+
+    ur5 = Path(__file__).parent / "model" / "data" / "ur5_mdh.toml"
+    _fails(capsys, ["fk", "0", "0", "0", "--description", str(ur5)], "arm.actuated_joints")
+    text = DEFAULT_DESCRIPTION.read_text(encoding="utf-8")
+    assert "[0.0, 0.4318, 0.15, 0.0]" in text
+    offset = tmp_path / "offset.toml"
+    offset.write_text(text.replace("[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.4318, 0.15, 10.0]"), encoding="utf-8")
+    _fails(capsys, ["info", "--description", str(offset)], "kinematics.table")

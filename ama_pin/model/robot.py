@@ -12,7 +12,8 @@ import pinocchio as pin
 
 from ama_pin.config import check_number
 from ama_pin.model.description import ArmDescription, load_arm_description
-from ama_pin.model.kinematics import Geometry
+from ama_pin.errors import ConfigError
+from ama_pin.model.kinematics import Geometry, wrist_position, wrist_position_closed_form
 from ama_pin.model.urdf_writer import urdf_from_description
 
 WRIST_FRAME = "link4"  # origin of frames 4, 5, 6 = the wrist centre
@@ -106,14 +107,34 @@ def lock_joints(model_full: pin.Model, n_actuated: int, locked_rad) -> pin.Model
 
 
 def build_arm(description: ArmDescription) -> Arm:
-    """Build the URDF and the Pinocchio models of a description."""
+    """Build the URDF and the Pinocchio models of a description.
+
+    Raises:
+        ConfigError: if the description is not a PUMA-type positioning arm (MDH, 3 actuated
+            joints, wrist centre = origin of frame 4), for which the closed forms hold — checked
+            by comparing them with Pinocchio's FK.
+    """
+    src = description.source
+    if description.convention != "mdh":
+        raise ConfigError("arm.convention", "the AMA model needs the MDH table of the positioning "
+                          f"arm, got {description.convention!r}", src)
+    if description.actuated_joints != 3 or description.n_joints < 4:
+        raise ConfigError("arm.actuated_joints", "the AMA model needs 3 actuated joints and a wrist "
+                          f"(≥ 4 rows), got {description.actuated_joints} of {description.n_joints}", src)
     urdf = urdf_from_description(description)
     model_full = pin.buildModelFromXML(urdf)
     model_full.gravity.linear[:] = (0.0, 0.0, -description.gravity_m_s2)
     model = lock_joints(model_full, description.actuated_joints, description.locked_joints_rad)
     rows = description.rows
     geometry = Geometry(a2=rows[2].a_m, a3=rows[3].a_m, d3=rows[2].d_m, d4=rows[3].d_m)
-    return Arm(description, urdf, model_full, model, model.getFrameId(WRIST_FRAME), geometry)
+    arm = Arm(description, urdf, model_full, model, model.getFrameId(WRIST_FRAME), geometry)
+    probes = np.array([[0.3, -0.7, 1.1], [-2.0, 0.4, -0.9], [1.2, 2.5, 0.2]])
+    if any(np.abs(wrist_position(arm, q) - wrist_position_closed_form(geometry, q)).max() > 1e-9
+           for q in probes):
+        raise ConfigError("kinematics.table", "not a PUMA-type positioning arm (rows 1-4 must be "
+                          "(0,0,0), (−90°,0,0), (0,a2,d3), (−90°,a3,d4) with zero offsets): the "
+                          "closed-form FK, β, γ and IK would not hold", src)
+    return arm
 
 
 @lru_cache(maxsize=4)
