@@ -12,9 +12,12 @@ Used by the arm description, the scenarios and the motors file alike::
 from __future__ import annotations
 
 import math
+import numbers
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ama_pin.errors import ConfigError
 
@@ -157,7 +160,7 @@ class Fields:
 def check_number(value: Any, field: str, source: str | None = None, *, positive: bool = False,
                  nonnegative: bool = False) -> float:
     """``value`` as a finite float, else a :class:`ConfigError` naming ``field``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):  # numpy scalars too
         raise ConfigError(field, f"expected a number, got {value!r}", source)
     value = float(value)
     if not math.isfinite(value):

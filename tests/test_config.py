@@ -94,3 +94,11 @@ def test_load_toml_errors(tmp_path):
     good = tmp_path / "good.toml"
     good.write_text("[a]\nb = 1\n", encoding="utf-8")
     assert load_toml(good) == {"a": {"b": 1}}
+
+
+def test_numpy_scalars_are_numbers_but_bools_are_not():
+    """check_number accepts numpy ints/floats (API callers), rejects Python and numpy bools."""
+    import numpy as np
+
+    assert check_number(np.int64(3), "f") == 3.0 and check_number(np.float32(0.5), "f") == 0.5
+    assert _error(lambda: check_number(np.True_, "f")).field == "f"
