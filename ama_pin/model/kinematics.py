@@ -8,6 +8,11 @@ row over the (θ2, θ3) plane (rows = the three θ3 bands cut by β = 0, columns
 ⑤ (β > 0, γ > 0) is RD, ④⑥ (β > 0, γ < 0) LU, ②⑧ (β < 0, γ > 0) RU, the corners (β < 0, γ < 0)
 LD. Hence the label is ``("R" if γ > 0 else "L") + ("D" if β·γ > 0 else "U")``: sign γ tells the
 shoulder side; the elbow flag flips with the shoulder side, as for the PUMA's lefty/righty arm.
+
+Geometric meaning (z-up base frame, tested in tests/model/test_kinematics.py): "R" ⇔ the wrist
+centre lies in front of the shoulder along x1 (γ is its signed reach in the arm plane); "D" ⇔ the
+elbow lies above the shoulder–wrist chord. Both read naturally ("right arm, elbow down") with z
+pointing down, i.e. for the arm seen hanging beneath the drone.
 """
 
 from __future__ import annotations
