@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ama_pin.errors import AmaError
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.sim.base_motion import HOVER_POSITION_M
 from ama_pin.sim.drone import MOUNT_XYZ_M
@@ -30,7 +31,7 @@ MOUNT_IN_DRONE = pin.SE3(np.eye(3), np.asarray(MOUNT_XYZ_M, float))
 DEFAULT_BASE_POSE = np.array([*HOVER_POSITION_M, 0.0, 0.0, 0.0, 1.0])
 
 
-class IrisNotFound(FileNotFoundError):
+class IrisNotFound(AmaError, FileNotFoundError):
     """example-robot-data is installed without the iris quadrotor description."""
 
 
@@ -75,7 +76,7 @@ class AerialModel:
     wrist_frame_id: int
 
     def configuration(self, base_pose: np.ndarray | None, q_arm_rad: np.ndarray) -> np.ndarray:
-        """The display configuration for a drone base pose (7,) (None: hover) and arm q (3,) [rad]."""
+        """Display configuration of a drone base pose (7,) (None: hover) and arm q (3,) [rad]."""
         pose = DEFAULT_BASE_POSE if base_pose is None else np.asarray(base_pose, float)
         quat = pose[3:7] / np.linalg.norm(pose[3:7])
         locked = np.asarray(self.arm.description.locked_joints_rad, float)

@@ -22,12 +22,15 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
+
+from ama_pin.errors import AmaError
 
 LOOPBACK = "127.0.0.1"
 _PARENT_POLL_S = 0.5
 
 
-class ServerError(RuntimeError):
+class ServerError(AmaError, RuntimeError):
     """The meshcat server did not start (or answer) as expected."""
 
 
@@ -100,7 +103,7 @@ class MeshcatServer:
     web_url: str = field(default="", init=False)
     zmq_url: str = field(default="", init=False)
     process: subprocess.Popen | None = field(default=None, init=False, repr=False)
-    visualizer: object = field(default=None, init=False, repr=False)
+    visualizer: Any = field(default=None, init=False, repr=False)
 
     def __enter__(self) -> "MeshcatServer":
         self.start()
@@ -123,8 +126,7 @@ class MeshcatServer:
         try:
             self.zmq_url = self._read_line("zmq_url")
             self.web_url = self._read_line("web_url")
-            window = _QuietWindow(self.zmq_url, self.web_url)
-            self.visualizer = meshcat.Visualizer(window=window)
+            self.visualizer = meshcat.Visualizer(window=_connect(self.zmq_url, self.web_url))
         except BaseException:
             self.stop()
             raise
@@ -156,7 +158,9 @@ class MeshcatServer:
         return int(window.zmq_socket.recv().decode("utf-8"))
 
     def wait_for_browser(self, timeout_s: float | None) -> bool:
-        """Block until a browser is connected (True) or ``timeout_s`` passed (False; None: forever)."""
+        """Block until a browser is connected (True) or ``timeout_s`` [s] passed (False).
+
+        ``timeout_s=None`` waits forever."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while self.clients() == 0:
             if deadline is not None and time.monotonic() > deadline:
@@ -183,18 +187,17 @@ class MeshcatServer:
             proc.stdout.close()
 
 
-class _QuietWindow:
-    """A ``meshcat.visualizer.ViewerWindow`` connected to an existing server without printing."""
+def _connect(zmq_url: str, web_url: str):
+    """A ``meshcat.visualizer.ViewerWindow`` on a running server (its constructor would print
+    the URL and ask the server for it again)."""
+    from meshcat.visualizer import ViewerWindow
 
-    def __new__(cls, zmq_url: str, web_url: str):
-        from meshcat.visualizer import ViewerWindow
-
-        window = ViewerWindow.__new__(ViewerWindow)
-        window.server_proc = None
-        window.zmq_url = zmq_url
-        window.web_url = web_url
-        window.connect_zmq()
-        return window
+    window = ViewerWindow.__new__(ViewerWindow)
+    window.server_proc = None
+    window.zmq_url = zmq_url
+    window.web_url = web_url
+    window.connect_zmq()
+    return window
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -113,7 +113,8 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
     points = control_points_m if control_points_m is not None else control_points_of(scenario)
     return RunView(
         name=name, t_s=np.asarray(log.t_s, float)[:n],
-        q_ref_rad=np.asarray(ref.q_rad, float)[:n], dq_ref_rad_s=np.asarray(ref.dq_rad_s, float)[:n],
+        q_ref_rad=np.asarray(ref.q_rad, float)[:n],
+        dq_ref_rad_s=np.asarray(ref.dq_rad_s, float)[:n],
         q_rad=q, dq_rad_s=np.asarray(log.dq_true_rad_s, float)[:n],
         wrist_ref_m=np.asarray(ref.wrist_m, float)[:n], wrist_m=wrist,
         tau_cmd_nm=np.asarray(log.tau_cmd_nm, float)[:n],

@@ -88,7 +88,7 @@ class RunScene:
         return self.aerial.configuration(base, self.view.q_rad[k])
 
     def show_sample(self, k: int, viewer=None) -> None:
-        """Place robot and arm-base frame at sample ``k`` (on ``viewer``: e.g. an animation frame)."""
+        """Place robot and arm-base frame at sample ``k`` (on ``viewer``: an animation frame)."""
         q = self.configuration(k)
         target = self.visualizer if viewer is None else viewer
         self.pin_viz.viewer = target

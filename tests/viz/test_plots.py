@@ -32,10 +32,11 @@ def test_write_run_figures_writes_the_five_pngs(synthetic_result, tmp_path):
 def test_joint_figures_plot_reference_and_actual(synthetic_result):
     """Fig. 12/13 lines are the reference and actual joint angles/rates, ylabels in rad, rad/s."""
     view = run_view(synthetic_result)
-    for build, ref, act, unit in ((plots.fig12_joint_angles, synthetic_result.reference.q_rad,
-                                   synthetic_result.log.q_true_rad, "[rad]"),
-                                  (plots.fig13_joint_velocities, synthetic_result.reference.dq_rad_s,
-                                   synthetic_result.log.dq_true_rad_s, "[rad/s]")):
+    reference, log = synthetic_result.reference, synthetic_result.log
+    for build, ref, act, unit in ((plots.fig12_joint_angles, reference.q_rad, log.q_true_rad,
+                                   "[rad]"),
+                                  (plots.fig13_joint_velocities, reference.dq_rad_s,
+                                   log.dq_true_rad_s, "[rad/s]")):
         fig = build({"mpc": view})
         axes = fig.axes
         assert len(axes) == 3

@@ -102,7 +102,8 @@ def test_trace_and_reference_points_are_the_run(recorded, synthetic_result):
     ref = points(f"/meshcat/{scene.names.reference_path}")
     np.testing.assert_allclose(ref, synthetic_result.reference.wrist_m, atol=1e-6)
     trace = np.concatenate([points(f"/meshcat/{p}") for p in scene.names.trace])
-    np.testing.assert_allclose(trace[[0, -1]], synthetic_result.log.wrist_true_m[[0, -1]], atol=1e-6)
+    np.testing.assert_allclose(trace[[0, -1]], synthetic_result.log.wrist_true_m[[0, -1]],
+                               atol=1e-6)
 
 
 def _track(animation, path, prop):
@@ -197,7 +198,8 @@ def test_trace_leaving_the_branch_is_named_and_red(synthetic_result):
     assert len(names) == 3 and names[0] == f"{branch}_0" and names[2] == f"{branch}_2"
     assert not names[1].startswith(branch)
     objects = _objects(commands)
-    colors = [objects[f"/meshcat/{p}"]["object"]["materials"][0]["color"] for p in scene.names.trace]
+    colors = [objects[f"/meshcat/{p}"]["object"]["materials"][0]["color"]
+              for p in scene.names.trace]
     assert colors == [TRACE_COLOR, OFF_BRANCH_COLOR, TRACE_COLOR]
 
 
