@@ -142,16 +142,11 @@ def test_html_is_self_contained_and_offline(html_page, exported):
     print(f"HTML {path.stat().st_size / 1e6:.2f} MB, export {export_s:.2f} s")
 
 
-def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, synthetic_result):
-    """The page's scene tree holds the arm links, the drone, the reference with its branch in the
-    name, the control points, the trace and the three singular surfaces."""
-    page, _ = html_page
-    names = set(page.evaluate(TREE_JS))
+def _assert_scene_parts(names: set[str], branch: str) -> None:
     robot = f"/meshcat/{ROOT}/robot/visuals"
     for geometry in ("base_link_0", "link2_0", "link3_0", WRIST_GEOMETRY, "iris__base_link_0"):
         assert f"{robot}/{geometry}/<object>" in names
     base = f"/meshcat/{ROOT}/arm_base"
-    branch = synthetic_result.reference.branch
     assert f"{base}/reference_{branch}/path/<object>" in names
     assert f"{base}/reference_{branch}/control_points/P3/<object>" in names
     assert any(n.startswith(f"{base}/trace/{branch}_") and n.endswith("<object>") for n in names)
@@ -159,13 +154,24 @@ def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, synthe
         assert f"{base}/singular/{surface}/<object>" in names
 
 
+def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, synthetic_result):
+    """The page's scene tree holds the arm links, the drone, the reference with its branch in the
+    name, the control points, the trace and the three singular surfaces."""
+    page, _ = html_page
+    _assert_scene_parts(set(page.evaluate(TREE_JS)), synthetic_result.reference.branch)
+
+
+def _sample_of_frame(result, frame: int) -> int:
+    """Frame j shows the last sample at or before t = j / fps."""
+    return int(np.searchsorted(result.log.t_s, frame / FPS + 1e-9, side="right")) - 1
+
+
 @pytest.mark.parametrize("frame", [0, 17, 45])
 def test_link_position_in_page_equals_pinocchio(html_page, synthetic_result, frame):
     """Seeking the animator to frame j puts the wrist and upper-arm link where Pinocchio does."""
     page, _ = html_page
     page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({frame} / {FPS}); }}")
-    # frame j shows the last sample at or before t = j / fps
-    k = int(np.searchsorted(synthetic_result.log.t_s, frame / FPS + 1e-9, side="right")) - 1
+    k = _sample_of_frame(synthetic_result, frame)
     np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
                                _expected_wrist(synthetic_result, k), atol=1e-5)
     # the upper-arm tube's full placement: world ∘ mount ∘ frame link2 ∘ its URDF visual origin
@@ -238,7 +244,8 @@ def _server_children(parent_pid: int) -> list[int]:
 
 def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, proc):
     """The live viewer (loopback URL) shows the scene, ends with the wrist at the last sample,
-    and after the command exits its server process is gone and its port closed."""
+    its replay animation places the wrist like Pinocchio, and after the command exits its
+    server process is gone and its port closed."""
     player, url = _start_live("30", 0.5)
     try:
         assert url.startswith("http://127.0.0.1:")
@@ -254,8 +261,14 @@ def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, pro
                 break
             time.sleep(0.1)
         np.testing.assert_allclose(got, expected, atol=1e-5)
-        names = set(page.evaluate(TREE_JS))
-        assert f"/meshcat/{ROOT}/arm_base/singular/gamma0_cylinder/<object>" in names
+        _assert_scene_parts(set(page.evaluate(TREE_JS)), synthetic_result.reference.branch)
+        # the replay animation (loaded paused): press play, pause, drag the slider to frame 17
+        page.evaluate(f"() => {{ viewer.animator.play(); viewer.animator.pause(); "
+                      f"viewer.animator.seek(17 / {FPS}); }}")
+        np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
+                                   _expected_wrist(synthetic_result,
+                                                   _sample_of_frame(synthetic_result, 17)),
+                                   atol=1e-5)
         out, _ = player.communicate(timeout=20)
         assert player.returncode == 0
         info = json.loads(out.strip().splitlines()[-1])
