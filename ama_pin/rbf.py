@@ -15,6 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+_EXP_FLOOR = -700.0
+
+
 @dataclass
 class RBFNetwork:
     """A Gaussian RBF network with a linear output layer.
@@ -50,7 +53,10 @@ class RBFNetwork:
         z = np.atleast_2d(x if normalised else self.normalise(x))
         sq = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ self.centres.T
               + np.sum(self.centres * self.centres, axis=1)[None, :])
-        h = np.exp(-np.maximum(sq, 0.0) * (0.5 * np.exp(-2.0 * self.log_widths))[None, :])
+        # exponents below −700 give h < 1e-304 either way; clipping them avoids libm's slow
+        # underflow path (40× slower than a normal exp on this machine)
+        arg = np.maximum(sq, 0.0) * (-0.5 * np.exp(-2.0 * self.log_widths))[None, :]
+        h = np.exp(np.maximum(arg, _EXP_FLOOR, out=arg), out=arg)
         if self.bias:
             h = np.hstack([h, np.ones((h.shape[0], 1))])
         return h
@@ -60,6 +66,37 @@ class RBFNetwork:
         x = np.asarray(x, float)
         out = self.hidden(x) @ self.weights
         return out[0] if x.ndim == 1 else out
+
+    def predict_batched(self, x: np.ndarray, chunk: int = 256, dtype=np.float64) -> np.ndarray:
+        """:meth:`predict` for large batches (N, d) → (N, n_out), in cache-sized chunks.
+
+        Same numbers as :meth:`predict` (to rounding) in float64; the distance, exponent and product
+        run in place on two reused (chunk, m) buffers instead of allocating N × m arrays.
+        ``dtype=np.float32`` halves the memory traffic for a guess that is refined afterwards
+        (its error is ~1e-7 relative to Σ|w h|, i.e. larger than float64's by ~1e9).
+        """
+        z = np.atleast_2d(self.normalise(x)).astype(dtype)
+        m = self.n_centres
+        neg_a = (-0.5 * np.exp(-2.0 * self.log_widths)).astype(dtype)
+        centres = self.centres.astype(dtype)
+        w, out = self.weights[:m].astype(dtype), np.empty((z.shape[0], self.weights.shape[1]), dtype)
+        buf, tmp = np.empty((chunk, m), dtype), np.empty((chunk, m), dtype)
+        for start in range(0, z.shape[0], chunk):
+            zc = z[start:start + chunk]
+            b, t = buf[: len(zc)], tmp[: len(zc)]
+            np.subtract(zc[:, :1], centres[:, 0], out=b)
+            np.multiply(b, b, out=b)
+            for k in range(1, z.shape[1]):
+                np.subtract(zc[:, k:k + 1], centres[:, k], out=t)
+                np.multiply(t, t, out=t)
+                b += t
+            b *= neg_a
+            np.maximum(b, _EXP_FLOOR, out=b)
+            np.exp(b, out=b)
+            np.matmul(b, w, out=out[start:start + len(zc)])
+        if self.bias:
+            out += self.weights[m].astype(dtype)
+        return out.astype(np.float64)
 
     def gradients(self, x: np.ndarray, residual: np.ndarray,
                   h: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -58,10 +58,11 @@ def solve_ik(geom: Geometry, p_m: np.ndarray, branch: str, method: str = "refine
         return analytic_ik_branch(geom, p, branch)
     if method not in METHODS:
         raise ConfigError("method", f"expected one of {list(METHODS)}, got {method!r}", "argument")
-    if modules is None:  # first version: the closed form stands in for the RBF modules
-        q = analytic_ik_branch(geom, p, branch)
-    else:
-        q = modules.predict(p, branch)
+    if modules is None:
+        from ama_pin.planning.ik_rbf import load_rbf_ik
+
+        modules = load_rbf_ik()
+    q = modules.predict(p, branch)
     if method == "rbf":
         return q
     return refine_closed_form(geom, q, p, settings)[0]

@@ -8,7 +8,9 @@ Two input kinds:
 
 Outputs are offsets around a branch centre c (a fixed (3,) vector per module), wrapped to
 [−π, π): y = wrap(θ − c) with θ1 replaced by θ1 − α for ``"rhoz"``. The centre sits opposite the
-largest gap of the training angles, so no training output lies near the wrap.
+largest gap of the training angles, so no training output lies near the wrap. With ``"xyz"`` θ1
+covers the whole circle on every branch (there is no gap), so it is output as (cos θ1, sin θ1)
+and recovered by atan2: four outputs instead of three.
 """
 
 from __future__ import annotations
@@ -55,13 +57,18 @@ def to_offsets(q_rad: np.ndarray, p_m: np.ndarray, centre_rad: np.ndarray, kind:
     q = np.array(np.atleast_2d(q_rad), dtype=float)
     if kind == "rhoz":
         q[:, 0] -= azimuth(p_m)
-    return wrap_angle(q - centre_rad)
+        return wrap_angle(q - centre_rad)
+    off = wrap_angle(q[:, 1:] - centre_rad[1:])
+    return np.column_stack([np.cos(q[:, 0]), np.sin(q[:, 0]), off])
 
 
 def from_offsets(y: np.ndarray, p_m: np.ndarray, centre_rad: np.ndarray, kind: str) -> np.ndarray:
     """Wrapped offsets (N, 3) → joint angles (N, 3) [rad], θ1 wrapped to [−π, π)."""
-    q = np.array(np.atleast_2d(y), dtype=float) + centre_rad
+    y = np.array(np.atleast_2d(y), dtype=float)
     if kind == "rhoz":
+        q = y + centre_rad
         q[:, 0] += azimuth(p_m)
+    else:
+        q = np.column_stack([np.arctan2(y[:, 1], y[:, 0]), y[:, 2:] + centre_rad[1:]])
     q[:, 0] = wrap_angle(q[:, 0])
     return q

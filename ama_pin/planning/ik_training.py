@@ -22,8 +22,9 @@ import numpy as np
 from scipy import linalg
 
 from ama_pin.model.kinematics import Geometry, wrist_position_closed_form
+from ama_pin.planning.analytic_ik import wrap_angle
 from ama_pin.planning.ik_features import (check_input_kind, circular_centre, features,
-                                          to_offsets)
+                                          from_offsets, to_offsets)
 from ama_pin.planning.singular import branch_region_samples
 from ama_pin.planning.workspace import singular_clearance_m
 from ama_pin.rbf import RBFNetwork, grid_centres
@@ -49,13 +50,13 @@ class TrainSettings:
 
     input_kind: str = "rhoz"
     n_samples: int = 6000
-    n_centres: int = 500
+    n_centres: int = 700
     width_factor: float = 2.0
     ridge: float = 1e-12
     max_iterations: int = 30
     patience: int = 5
-    lr_centres: float = 2e-3
-    lr_log_widths: float = 1e-2
+    lr_centres: float = 1e-2
+    lr_log_widths: float = 3e-2
     train_clearance_m: float = 0.01
     eval_clearance_m: float = 0.02
     seed: int = 0
@@ -117,7 +118,7 @@ def make_branch_data(geom: Geometry, branch: str, settings: TrainSettings,
                       centre)
 
 
-def initial_network(x_train: np.ndarray, settings: TrainSettings) -> RBFNetwork:
+def initial_network(x_train: np.ndarray, settings: TrainSettings, n_out: int = 3) -> RBFNetwork:
     """Centres on a grid over the normalised input box, kept where training data lies nearby."""
     lo, hi = x_train.min(axis=0), x_train.max(axis=0)
     offset, scale = 0.5 * (lo + hi), 0.5 * (hi - lo)
@@ -135,7 +136,7 @@ def initial_network(x_train: np.ndarray, settings: TrainSettings) -> RBFNetwork:
             break
         per_axis += 1
     log_b = np.full(len(centres), np.log(settings.width_factor * spacing))
-    return RBFNetwork(centres, log_b, np.zeros((len(centres) + 1, 3)), offset, scale, bias=True)
+    return RBFNetwork(centres, log_b, np.zeros((len(centres) + 1, n_out)), offset, scale, bias=True)
 
 
 def solve_weights(h: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
@@ -148,6 +149,13 @@ def solve_weights(h: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
                                 check_finite=False)
     except linalg.LinAlgError:
         return np.linalg.lstsq(h, y, rcond=None)[0]
+
+
+def joint_rms(net: RBFNetwork, data: BranchData, mask: np.ndarray, kind: str) -> float:
+    """RMS [rad] of the wrapped joint-angle error of ``net`` on the masked test split."""
+    p, q = data.p["test"][mask], data.q["test"][mask]
+    q_hat = from_offsets(net.predict(data.x["test"][mask]), p, data.centre_rad, kind)
+    return rms(wrap_angle(q_hat - q))
 
 
 def rms(err: np.ndarray) -> float:
@@ -170,7 +178,7 @@ def train_module(geom: Geometry, branch: str, settings: TrainSettings = TrainSet
     rng = np.random.default_rng([settings.seed, ["LU", "LD", "RU", "RD"].index(branch)])
     data = make_branch_data(geom, branch, settings, rng)
     xt, yt = data.x["train"], data.y["train"]
-    net = initial_network(xt, settings)
+    net = initial_network(xt, settings, yt.shape[1])
     adam = {"c": [np.zeros_like(net.centres), np.zeros_like(net.centres)],
             "b": [np.zeros_like(net.log_widths), np.zeros_like(net.log_widths)]}
     result = TrainResult(net.copy(), data.centre_rad)
@@ -187,8 +195,7 @@ def train_module(geom: Geometry, branch: str, settings: TrainSettings = TrainSet
         if on_iteration is not None:
             on_iteration(it, train_rms, val_rms)
         if it == 0:
-            result.ls_only_test_rms_rad = rms(
-                data.y["test"][test_mask] - net.predict(data.x["test"][test_mask]))
+            result.ls_only_test_rms_rad = joint_rms(net, data, test_mask, settings.input_kind)
         if val_rms < best_val * (1 - 1e-4):
             best_val, wait = val_rms, 0
             result.network, result.best_iteration = net.copy(), it
@@ -202,7 +209,7 @@ def train_module(geom: Geometry, branch: str, settings: TrainSettings = TrainSet
         net.centres = net.centres - _adam(adam["c"], g_c, settings.lr_centres, it + 1)
         net.log_widths = net.log_widths - _adam(adam["b"], g_b, settings.lr_log_widths, it + 1)
     best = result.network
-    result.test_rms_rad = rms(data.y["test"][test_mask] - best.predict(data.x["test"][test_mask]))
+    result.test_rms_rad = joint_rms(best, data, test_mask, settings.input_kind)
     result.n_test = int(test_mask.sum())
     best.meta.update(branch=branch, input_kind=settings.input_kind)
     result.seconds = time.perf_counter() - start

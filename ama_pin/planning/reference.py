@@ -141,6 +141,10 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     t, p = samples.t_s, samples.p_m
     check_path_clear(geom, t, p, singular_margin_m)
 
+    if modules is None and method != "analytic":
+        from ama_pin.planning.ik_rbf import load_rbf_ik
+
+        modules = load_rbf_ik(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)
     jumps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
     labels = np.asarray(branch_of(geom, q))

@@ -1,0 +1,58 @@
+"""``ama ik X Y Z``: position IK of the wrist centre on one or all four branches."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.cli._common import add_json_flag, finite_float, print_json
+
+
+def register(subparsers) -> None:
+    """Add ``ama ik X Y Z [--branch LU|LD|RU|RD|all] [--method rbf|refined|analytic] [--json]``."""
+    parser = subparsers.add_parser(
+        "ik", help="inverse kinematics of the wrist centre (multi-module RBF, refined, closed form)",
+        description="Joint angles that put the wrist centre at (X, Y, Z) [m] in the arm base "
+        "frame, on one branch or all four. Unreachable targets exit with status 2.")
+    for axis in "xyz":
+        number = finite_float(axis.upper())
+        number.__name__ = "number"
+        parser.add_argument(axis, metavar=axis.upper(), type=number, help=f"target {axis} [m]")
+    parser.add_argument("--branch", choices=("LU", "LD", "RU", "RD", "all"), default="all",
+                        help="branch (default: all)")
+    parser.add_argument("--method", choices=("rbf", "refined", "analytic"), default="refined",
+                        help="raw RBF module, RBF + Newton refinement (default), or closed form")
+    parser.add_argument("--description", metavar="FILE", default=None,
+                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Solve and print; residuals by the Pinocchio FK."""
+    from ama_pin.model.kinematics import BRANCHES, wrist_position
+    from ama_pin.model.robot import load_arm
+    from ama_pin.planning.ik import check_reachable, solve_ik
+
+    arm = load_arm(args.description)
+    target = np.array([args.x, args.y, args.z])
+    check_reachable(arm.geometry, target)
+    modules = None
+    if args.method != "analytic":
+        from ama_pin.planning.ik_rbf import load_rbf_ik
+
+        modules = load_rbf_ik(arm)
+    branches = BRANCHES if args.branch == "all" else (args.branch,)
+    solutions = []
+    for b in branches:
+        q = solve_ik(arm.geometry, target, b, method=args.method, modules=modules)[0]
+        solutions.append({"branch": b, "q_rad": q,
+                          "residual_m": float(np.linalg.norm(wrist_position(arm, q) - target))})
+    out = {"target_m": target, "method": args.method, "solutions": solutions}
+    if args.json:
+        print_json(out)
+        return 0
+    print(f"target {target.tolist()} m, method {args.method}")
+    for s in solutions:
+        q = ", ".join(f"{v:+.6f}" for v in s["q_rad"])
+        print(f"  {s['branch']}: q = ({q}) rad   residual {s['residual_m']:.2e} m")
+    return 0

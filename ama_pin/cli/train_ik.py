@@ -1,0 +1,97 @@
+"""``ama train-ik``: retrain the four RBF IK modules and print the paper's Table 4 beside ours."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from ama_pin.cli._common import add_json_flag, print_json, progress
+
+
+def register(subparsers) -> None:
+    """Add ``ama train-ik [--input rhoz|xyz|both] [--out FILE] [--figure FILE] [--json]``."""
+    parser = subparsers.add_parser(
+        "train-ik", help="train the multi-module RBF IK (writes ama_pin/data/ik_weights.npz)",
+        description="Train one RBF module per branch by variable projection (gradient steps on "
+        "centres and widths, least-squares output weights), early stopping on validation, and "
+        "print Table 4 with the paper's numbers.")
+    parser.add_argument("--input", choices=("rhoz", "xyz", "both"), default="both",
+                        help="network input: (ρ, z) after removing the azimuth (shipped), the "
+                        "paper's (x, y, z), or both (the (ρ, z) modules are saved; default)")
+    parser.add_argument("--out", metavar="FILE", default=None,
+                        help="weights file (default: the package's ama_pin/data/ik_weights.npz)")
+    parser.add_argument("--figure", metavar="FILE", default=None,
+                        help="write the training curves (paper Fig. 9) as PNG")
+    parser.add_argument("--quick", action="store_true",
+                        help="a small training (seconds) for smoke tests, not for shipping")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--description", metavar="FILE", default=None,
+                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_json_flag(parser)
+    parser.set_defaults(func=run)
+
+
+QUICK = {"n_samples": 1200, "n_centres": 120, "max_iterations": 8}
+
+
+def run(args) -> int:
+    """Train, save, print Table 4."""
+    from ama_pin.model.robot import load_arm
+    from ama_pin.planning.ik_rbf import WEIGHTS_PATH
+    from ama_pin.planning.ik_training import TrainSettings, table4_row, train_rbf_ik
+
+    arm = load_arm(args.description)
+    base = TrainSettings(seed=args.seed)
+    if args.quick:
+        base = replace(base, **QUICK)
+    kinds = ["rhoz", "xyz"] if args.input == "both" else [args.input]
+    rows, histories, seconds, saved = {}, {}, {}, None
+    for kind in kinds:
+        settings = replace(base, input_kind=kind)
+        bar = progress(total=4 * (settings.max_iterations + 1), desc=f"train-ik ({kind})",
+                       quiet=args.json)
+
+        def tick(branch, it, tr, va, bar=bar):
+            bar.set_postfix_str(f"{branch} it {it} val {va:.2e} rad")
+            bar.update(1)
+
+        start = time.perf_counter()
+        ik, results = train_rbf_ik(arm, settings, on_iteration=tick)
+        seconds[kind] = time.perf_counter() - start
+        bar.close()
+        rows[kind] = {b: table4_row(b, r) for b, r in results.items()}
+        for b, r in results.items():
+            h = histories.setdefault(b, {})
+            if kind == kinds[0]:
+                h.update(train=r.history_train_rms, val=r.history_val_rms, best=r.best_iteration)
+            else:
+                h[f"{kind}_val"] = r.history_val_rms
+        if saved is None:
+            saved = ik.save(args.out or WEIGHTS_PATH)
+    figure = None
+    if args.figure:
+        from ama_pin.viz.singular_plots import plot_training
+
+        figure = str(plot_training(histories, args.figure))
+    out = {"weights": str(saved), "saved_input": kinds[0], "train_seconds": seconds,
+           "table4": rows, "figure": figure}
+    if args.json:
+        print_json(out)
+        return 0
+    print_table4(rows, seconds)
+    print(f"wrote {saved}" + (f" and {figure}" if figure else ""))
+    return 0
+
+
+def print_table4(rows: dict, seconds: dict) -> None:
+    """Table 4: per module, our iterations and test RMS per input kind, beside the paper's."""
+    kinds = list(rows)
+    head = "module  " + "  ".join(f"{k + ' it.':>9} {k + ' RMS [rad]':>15}" for k in kinds)
+    print(head + "   paper it.  paper RMS [rad]")
+    for b in ("LD", "LU", "RD", "RU"):
+        cells = "  ".join(f"{rows[k][b]['iterations']:>9d} {rows[k][b]['test_rms_rad']:>15.4e}"
+                          for k in kinds)
+        p = rows[kinds[0]][b]
+        print(f"RBF {b}  {cells}   {p['paper_iterations']:>9d}  {p['paper_test_rms_rad']:.4e}")
+    print("training time: " + ", ".join(f"{k} {s:.1f} s" for k, s in seconds.items())
+          + f" (test RMS outside a 2 cm band around the singular surfaces)")

@@ -1,0 +1,84 @@
+"""Benchmark of the multi-module IK: accuracy, branch preservation and speed, one run.
+
+All timings are medians of repeated runs in the same process, so their ratios are fair even on a
+shared machine; absolute numbers depend on the load.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ama_pin.model.kinematics import BRANCHES
+
+
+def _median_time_s(fn, repeats: int) -> float:
+    fn()  # warm-up (allocations, caches)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, repeats: int = 7,
+                 n_loop: int = 2000, arm=None, ik=None) -> dict:
+    """Measure the RBF IK against the closed form on random reachable targets.
+
+    Args:
+        n_targets: random targets, uniform in the workspace volume, at least ``band_m`` from every
+            singular surface.
+        seed: random seed.
+        band_m: the excluded band around the singular surfaces [m] (the issue: 2 cm).
+        repeats: timing repetitions (median reported).
+        n_loop: targets for the per-target Python loop (its time is scaled to ``n_targets``).
+        arm, ik: the arm and the RBF modules (default: the package's).
+
+    Returns:
+        A JSON-able dict: raw RBF RMS per module, refined residuals, branch preservation, timings
+        and same-run ratios.
+    """
+    from ama_pin.model.robot import load_arm
+    from ama_pin.planning.analytic_ik import analytic_ik, wrap_angle
+    from ama_pin.planning.ik_batch import branches_preserved, solve_all_branches
+    from ama_pin.planning.ik_rbf import load_rbf_ik
+    from ama_pin.planning.workspace import sample_workspace
+
+    arm = arm if arm is not None else load_arm()
+    ik = ik if ik is not None else load_rbf_ik(arm)
+    geom = arm.geometry
+    p = sample_workspace(geom, n_targets, np.random.default_rng(seed), band_m)
+    exact = analytic_ik(geom, p, BRANCHES).q_rad
+    raw_rms = {b: float(np.sqrt(np.mean(wrap_angle(ik.predict(p, b) - exact[:, j]) ** 2)))
+               for j, b in enumerate(BRANCHES)}
+    raw_max = {b: float(np.max(np.abs(wrap_angle(ik.predict(p, b) - exact[:, j]))))
+               for j, b in enumerate(BRANCHES)}
+    q, res = solve_all_branches(ik, geom, p)
+    kept = branches_preserved(geom, q)
+    same = np.abs(wrap_angle(q - exact)).max()
+
+    t_batch = _median_time_s(lambda: solve_all_branches(ik, geom, p), repeats)
+    t_closed = _median_time_s(lambda: analytic_ik(geom, p, BRANCHES), repeats)
+    sub = p[:n_loop]
+    t_loop = _median_time_s(lambda: [analytic_ik(geom, x, BRANCHES) for x in sub], 1) * (
+        n_targets / len(sub))
+    return {
+        "n_targets": n_targets, "seed": seed, "band_m": band_m, "input_kind": ik.input_kind,
+        "n_centres": {b: ik.modules[b].n_centres for b in BRANCHES},
+        "raw_rbf_rms_rad": raw_rms, "raw_rbf_max_abs_rad": raw_max,
+        "refined_residual_max_m": float(res.max()),
+        "refined_residual_median_m": float(np.median(res)),
+        "refined_max_joint_diff_to_closed_form_rad": float(same),
+        "branch_preserved_fraction": {b: float(kept[:, j].mean()) for j, b in enumerate(BRANCHES)},
+        "time_batched_rbf_refined_all4_s": t_batch,
+        "time_closed_form_vectorised_all4_s": t_closed,
+        "time_closed_form_python_loop_all4_s": t_loop,
+        "time_python_loop_measured_on_targets": len(sub),
+        "ratio_batched_to_closed_form_vectorised": t_batch / t_closed,
+        "ratio_python_loop_to_batched": t_loop / t_batch,
+        "roboticstoolbox": "not installed: Puma560().ikine_a comparison skipped",
+        "targets": {"raw_rbf_rms_rad": 1e-4, "refined_residual_m": 1e-12,
+                    "branch_preserved_fraction": 1.0, "time_all4_s": 0.05},
+    }

@@ -1,0 +1,44 @@
+"""Benchmark the multi-module RBF IK and write docs/results/ik_benchmark.json.
+
+    python apps/ik_benchmark.py [--targets 10000] [--seed 0] [--out docs/results/ik_benchmark.json]
+
+Also runs the geometric-error demonstration (online RLS update on a perturbed arm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ama_pin.cli._common import to_jsonable
+from ama_pin.model.robot import load_arm
+from ama_pin.model.urdf_writer import write_text_atomic
+from ama_pin.planning.ik_bench import benchmark_ik
+from ama_pin.planning.ik_online import geometric_error_demo
+from ama_pin.planning.ik_rbf import load_rbf_ik
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--targets", type=int, default=10000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=str(ROOT / "docs" / "results" / "ik_benchmark.json"))
+    args = parser.parse_args(argv)
+    arm = load_arm()
+    ik = load_rbf_ik(arm)
+    result = benchmark_ik(args.targets, args.seed, arm=arm, ik=ik)
+    result["geometric_error_demo"] = geometric_error_demo(ik, arm.geometry, seed=args.seed)
+    result["weights_table4"] = ik.meta.get("table4")
+    text = json.dumps(to_jsonable(result), indent=2) + "\n"
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(Path(args.out), text)
+    sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
