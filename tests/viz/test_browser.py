@@ -297,3 +297,29 @@ def test_live_viewer_ctrl_c_ends_the_server(proc):
     assert player.returncode != 0
     assert not proc.alive(servers[0])
     assert not _port_open(url)
+
+
+def test_iris_mesh_is_rendered_from_example_robot_data(html_page):
+    """The drone body in the page is example-robot-data's iris.stl: as many vertices as 3 × the
+    STL's triangle count; the four propellers (Collada) loaded as meshes too."""
+    import struct
+
+    from ama_pin.viz.aerial_model import iris_urdf_path
+
+    page, _ = html_page
+    stl = iris_urdf_path()[1] / "example-robot-data/robots/iris_description/meshes/iris.stl"
+    triangles = struct.unpack("<I", stl.read_bytes()[80:84])[0]
+    counts = page.evaluate(f"""() => {{
+        const find = {NODE_JS};
+        const vertices = (path) => {{
+            let n = 0;
+            find(path).object.traverse((o) => {{
+                if (o.isMesh) n += o.geometry.attributes.position.count; }});
+            return n;
+        }};
+        const robot = ["meshcat", "{ROOT}", "robot", "visuals"];
+        return [vertices(robot.concat(["iris__base_link_0", "<object>"]))].concat(
+            [0, 1, 2, 3].map((i) => vertices(robot.concat([`iris__rotor_${{i}}_0`, "<object>"]))));
+    }}""")
+    assert counts[0] == 3 * triangles
+    assert all(c > 100 for c in counts[1:]), counts
