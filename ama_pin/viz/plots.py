@@ -15,14 +15,14 @@ Wrist coordinates are in the arm base frame (the frame the controller tracks in)
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from ama_pin.model.robot import load_arm
+from ama_pin.model.urdf_writer import write_bytes_atomic
 from ama_pin.viz.run_view import RunView, run_view
 
 FIGURES = ("fig10_control_outputs", "fig11_tracking_3d", "fig12_joint_angles",
@@ -42,18 +42,10 @@ def _figure(rows: int, cols: int = 1, height_in: float = 2.2, width_in: float = 
 
 
 def _save(fig, path: Path) -> Path:
-    """Save a figure as PNG atomically (temporary file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", dpi=DPI)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; figures are for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Save a figure as PNG atomically."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI)
+    return write_bytes_atomic(path, buffer.getvalue())
 
 
 def _title(views: Mapping[str, RunView], what: str) -> str:

@@ -282,9 +282,7 @@ def export_run_html(result: Any, path: str | Path, fps: int = ANIMATION_FPS,
         scene = build_run_scene(vis, result, control_points_m=control_points_m)
         vis.set_animation(scene.animation(fps), play=True, repetitions=1)
         html = vis.static_html()
-    written = write_text_atomic(path, html)
-    written.chmod(0o644)  # write_text_atomic's temporary file is private (mkstemp)
-    return written
+    return write_text_atomic(path, html)
 
 
 def _hold(hold_s: float | None, played_s: float, say: Callable[[str], None]) -> None:

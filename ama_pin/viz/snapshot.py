@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from pathlib import Path
+
+from ama_pin.model.urdf_writer import write_bytes_atomic
 
 CHROMIUM = os.environ.get("AMA_CHROMIUM", "/usr/bin/chromium")  # Debian's; override by env
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
@@ -42,8 +43,6 @@ def snapshot_html(html: str | Path, png: str | Path, time_s: float | None = None
     """
     from playwright.sync_api import sync_playwright
 
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium, args=list(CHROMIUM_FLAGS))
         try:
@@ -53,18 +52,10 @@ def snapshot_html(html: str | Path, png: str | Path, time_s: float | None = None
             seek = "viewer.animator.duration" if time_s is None else repr(float(time_s))
             page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({seek}); }}")
             page.wait_for_timeout(500)  # a few frames for the meshes to finish decoding
-            fd, tmp = tempfile.mkstemp(dir=png.parent, prefix=f".{png.name}.", suffix=".png")
-            os.close(fd)
-            try:
-                page.locator("canvas").first.screenshot(path=tmp)
-                os.chmod(tmp, 0o644)
-                os.replace(tmp, png)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            image = page.locator("canvas").first.screenshot()
         finally:
             browser.close()
-    return png
+    return write_bytes_atomic(png, image)
 
 
 def main(argv: list[str] | None = None) -> int:
