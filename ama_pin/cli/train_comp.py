@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ama_pin.cli._common import add_json_flag, print_json, progress
 from ama_pin.errors import ConfigError
+from ama_pin.sim.training import DEFAULT_ROUNDS, DEFAULT_WINDOW
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -34,9 +35,12 @@ def register(subparsers) -> None:
         "ama_pin/data/compensator_<scenario>.npz with the hash of the scenario and the arm.")
     p.add_argument("--scenario", default="standard", help="built-in scenario (default standard)")
     p.add_argument("--seeds", default="100-109", type=str, help="training seeds (default 100-109)")
-    p.add_argument("--rounds", type=int, default=2,
-                   help="1 = plain-MPC episodes only; r > 1 adds MPC+RBF rounds with the "
-                   "previous weights (default 2)")
+    p.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS,
+                   help="1 = plain-MPC episodes only (the paper); r > 1 adds MPC+RBF rounds "
+                   f"with the previous weights (default {DEFAULT_ROUNDS})")
+    p.add_argument("--window", type=int, default=DEFAULT_WINDOW,
+                   help="fit each round on the last N rounds' episodes "
+                   f"(default {DEFAULT_WINDOW}; 0 = all)")
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -53,9 +57,10 @@ def run(args) -> int:
             bar.set_postfix(round=ep["round"], seed=ep["seed"],
                             rms_mm=f"{ep['rms_cartesian_m'] * 1e3:.2f}")
 
-        _, report = train_compensator(args.scenario, seeds, args.rounds, on_episode=on_episode)
+        _, report = train_compensator(args.scenario, seeds, args.rounds, on_episode=on_episode,
+                                      window=args.window or None)
     summary = {"scenario": args.scenario, "path": str(report.path), "seeds": list(report.seeds),
-               "rounds": report.rounds, "episodes": list(report.episodes), "fit": report.fit}
+               "rounds": report.rounds, "window": args.window or None, "episodes": list(report.episodes), "fit": report.fit}
     if args.json:
         print_json(summary)
     else:
