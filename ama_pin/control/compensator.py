@@ -11,8 +11,9 @@ f0 = M0 q̈ + n0(q, q̇) − τ (see :mod:`ama_pin.control.estimation`).
   a central difference of q̇ over ±``window`` steps (offline, so non-causal smoothing is allowed:
   it divides the noise on q̈ by ``window``), τ averaged over the same span; centres by
   farthest-point sampling of the visited states (and of the references), widths from the centre
-  spacing; Ŵ and Θ jointly by ridge regression (linear in both: one least-squares solve; no
-  ridge on Θ), Θ then symmetrised and projected so that 0.5 M0 ≤ M0 − Θ ≤ 5 M0.
+  spacing (per centre); Ŵ and Θ jointly by weighted ridge regression (linear in both: one
+  least-squares solve; no ridge on Θ; samples weighted by their closeness to the reference), Θ
+  then symmetrised and projected so that 0.5 M0 ≤ M0 − Θ ≤ 5 M0.
 - **Online law** (:meth:`Compensator.learn`): a normalised gradient step (NLMS) on the weights,
   Ŵ ← Π(Ŵ + γ h eᵀ / (ε + hᵀh)), e = f0_meas − Ŵᵀ h, Π the projection onto |Ŵ| ≤ W_max. This is
   gradient descent on ½‖e‖², normalised so that 0 < γ < 2 is stable whatever the scale of h (the
@@ -75,6 +76,16 @@ class Compensator:
     def reset(self) -> None:
         """Restore the pre-trained weights (start of a run)."""
         self._online = self.network.copy()
+        net = self._online
+        self._inv_2b2 = 0.5 * np.exp(-2.0 * net.log_widths)
+
+    def _hidden(self, x: np.ndarray) -> np.ndarray:
+        """h(x) (m [+1],) for one input: the network's ``hidden`` without its batch overhead."""
+        net = self._online
+        z = (x - net.input_offset) / net.input_scale
+        diff = net.centres - z
+        h = np.exp(-np.einsum("ij,ij->i", diff, diff) * self._inv_2b2)
+        return np.append(h, 1.0) if net.bias else h
 
     @property
     def weights(self) -> np.ndarray:
@@ -84,11 +95,11 @@ class Compensator:
     def predict(self, x: np.ndarray) -> np.ndarray:
         """f̂0 at x = [q; q̇] (6,) → (3,) [N·m], clipped to the output limit."""
         lim = self.settings.output_limit_nm
-        return np.clip(self._online.hidden(x)[0] @ self._online.weights, -lim, lim)
+        return np.clip(self._hidden(x) @ self._online.weights, -lim, lim)
 
     def learn(self, x: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
         """One online step on a measured residual at x; returns the estimate at x before it."""
-        h = self._online.hidden(x)[0]
+        h = self._hidden(x)
         raw = h @ self._online.weights
         gain = self.settings.online_gain
         if gain > 0.0:
@@ -189,7 +200,8 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None, window: int
 
 def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80,
                     width_factor: float = 1.5, ridge: float = 1e-3, fit_inertia: bool = True,
-                    window: int = 3, settings: CompensatorSettings | None = None,
+                    window: int = 3, locality: tuple[float, float] = (0.05, 0.5),
+                    settings: CompensatorSettings | None = None,
                     meta: dict | None = None, dt_s: float | None = None) -> Compensator:
     """Pre-train the compensator on logged runs (paper: "(state, control) data from MPC runs").
 
@@ -199,10 +211,15 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
             centres too, so the network covers the reference where a run strayed); may be empty.
         nominal: the controller's model.
         n_centres: number of Gaussian neurons.
-        width_factor: width b = factor × mean distance from a centre to its nearest neighbour.
+        width_factor: width b_j = factor × distance from centre j to its nearest neighbour
+            (clipped to 0.5–2 × the median of those distances).
         ridge: Tikhonov weight of the least-squares fit (relative to mean(diag hᵀh)).
         fit_inertia: also fit Θ (the ΔM q̈ term); False leaves Θ = 0 (the paper's pure RBF).
         window: half-width of the central difference giving q̈ [steps].
+        locality: (σ_q [rad], σ_q̇ [rad/s]): with references, each sample is weighted by
+            exp(−½ d²), d² = Σ (Δq/σ_q)² + Σ (Δq̇/σ_q̇)² to the nearest reference state, so the
+            fit (Θ above all: the inertia error is local) is that of the region the controllers
+            track in; samples of runs that strayed far count little.
         settings: online settings of the returned compensator.
         meta: metadata stored with the weights (add hashes of what they were trained for).
         dt_s: control period [s] (default: from the logs).
@@ -213,32 +230,56 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
     lo, hi = pool.min(axis=0), pool.max(axis=0)
     offset = 0.5 * (lo + hi)
     scale = np.maximum(0.5 * (hi - lo), 1e-3) * 1.1
-    z = (pool - offset) / scale
-    centres = farthest_points(z, min(n_centres, len(z)))
+    z_data = (data.x - offset) / scale
+    if refs:
+        # half of the centres along the references (where the controllers will be), the rest
+        # where the data went
+        z_ref = (np.vstack(refs) - offset) / scale
+        seed_centres = farthest_points(z_ref, min(n_centres // 2, len(z_ref)))
+        centres = farthest_points(z_data, n_centres - len(seed_centres), seed_centres)
+    else:
+        centres = farthest_points(z_data, min(n_centres, len(z_data)))
     d2 = np.sum((centres[:, None, :] - centres[None, :, :]) ** 2, axis=2)
     np.fill_diagonal(d2, np.inf)
-    width = width_factor * float(np.mean(np.sqrt(d2.min(axis=1))))
-    net = RBFNetwork(centres, np.full(len(centres), np.log(width)),
-                     np.zeros((len(centres) + 1, 3)), offset, scale, bias=True)
+    nearest = np.sqrt(d2.min(axis=1))
+    med = float(np.median(nearest))
+    widths = width_factor * np.clip(nearest, 0.5 * med, 2.0 * med)
+    net = RBFNetwork(centres, np.log(widths), np.zeros((len(centres) + 1, 3)), offset, scale,
+                     bias=True)
     h = net.hidden(data.x)
     n_h = h.shape[1]
     feats = np.hstack([h, data.ddq]) if fit_inertia else h
-    gram = feats.T @ feats
+    weight = (np.ones(len(data.x)) if not refs
+              else sample_weights(data.x, np.vstack(refs), locality))
+    gram = feats.T @ (weight[:, None] * feats)
     reg = np.zeros(len(gram))
     reg[:n_h] = ridge * np.trace(gram[:n_h, :n_h]) / n_h
-    sol = np.linalg.solve(gram + np.diag(reg), feats.T @ data.f0)
+    sol = np.linalg.solve(gram + np.diag(reg), feats.T @ (weight[:, None] * data.f0))
     net.weights = sol[:n_h]
     theta = None
     if fit_inertia:
         m0 = nominal.mass_matrix(np.mean(data.x[:, :3], axis=0))
         theta = project_mass_offset(sol[n_h:].T, m0)
     pred = h @ net.weights + (0.0 if theta is None else data.ddq @ theta.T)
-    rms = float(np.sqrt(np.mean((pred - data.f0) ** 2)))
-    info = {"n_samples": len(data.x), "n_centres": len(centres), "width": width,
+    rms = float(np.sqrt(np.average(np.mean((pred - data.f0) ** 2, axis=1), weights=weight)))
+    info = {"n_samples": len(data.x), "effective_samples": float(weight.sum()), "n_centres": len(centres), "width_median": width_factor * med,
             "fit_rms_nm": rms, "target_rms_nm": float(np.sqrt(np.mean(data.f0 ** 2))),
             "mass_offset": None if theta is None else np.round(theta, 6).tolist()}
     return Compensator(net, settings or CompensatorSettings(), {**(meta or {}), "fit": info},
                        theta)
+
+
+def sample_weights(x: np.ndarray, ref_states: np.ndarray, locality: tuple[float, float],
+                   chunk: int = 2048) -> np.ndarray:
+    """exp(−½ d²) with d the scaled distance of each state (N, 6) to the nearest reference state."""
+    scale = np.array([locality[0]] * 3 + [locality[1]] * 3)
+    r = ref_states / scale
+    out = np.empty(len(x))
+    for i in range(0, len(x), chunk):
+        z = x[i:i + chunk] / scale
+        d2 = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ r.T + np.sum(r * r, axis=1)[None, :])
+        out[i:i + chunk] = np.exp(-0.5 * np.maximum(d2.min(axis=1), 0.0))
+    return out
 
 
 def project_mass_offset(theta: np.ndarray, m0: np.ndarray, lower: float = 0.5,
@@ -254,14 +295,27 @@ def project_mass_offset(theta: np.ndarray, m0: np.ndarray, lower: float = 0.5,
     return m0 - root @ rel @ root
 
 
-def farthest_points(z: np.ndarray, n: int) -> np.ndarray:
-    """n rows of z spread out by greedy farthest-point sampling (deterministic, from the mean)."""
-    first = int(np.argmin(np.sum((z - z.mean(axis=0)) ** 2, axis=1)))
-    chosen = [first]
-    dist = np.sum((z - z[first]) ** 2, axis=1)
-    for _ in range(n - 1):
-        nxt = int(np.argmax(dist))
-        chosen.append(nxt)
+def farthest_points(z: np.ndarray, n: int, chosen: np.ndarray | None = None) -> np.ndarray:
+    """Greedy farthest-point sampling of rows of z (deterministic).
+
+    Args:
+        z: candidates (N, d).
+        n: number of rows to pick (≤ N).
+        chosen: points already picked (k, d): the result is ``chosen`` followed by n new rows
+            (without it, the first row is the one nearest the mean).
+
+    Returns:
+        (k + n, d) points.
+    """
+    picked = [] if chosen is None else list(chosen)
+    if chosen is None or len(chosen) == 0:
+        dist = np.full(len(z), np.inf)
+    else:
+        dist = np.min(np.sum((z[:, None, :] - chosen[None, :, :]) ** 2, axis=2), axis=1)
+    for i in range(min(n, len(z))):
+        nxt = int(np.argmin(np.sum((z - z.mean(axis=0)) ** 2, axis=1))) if not picked \
+            else int(np.argmax(dist))
+        picked.append(z[nxt].copy())
         dist = np.minimum(dist, np.sum((z - z[nxt]) ** 2, axis=1))
-    return z[chosen].copy()
+    return np.array(picked)
 

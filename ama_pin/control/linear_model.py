@@ -50,12 +50,13 @@ class DiscreteModel:
 
 @dataclass(frozen=True)
 class Linearisation:
-    """q̈ ≈ ddq + ddq_dq δq + ddq_dv δq̇ + minv δτ about one point."""
+    """q̈ ≈ ddq + ddq_dq δq + ddq_dv δq̇ + minv δτ about one point (mass = minv⁻¹)."""
 
     ddq: np.ndarray
     ddq_dq: np.ndarray
     ddq_dv: np.ndarray
     minv: np.ndarray
+    mass: np.ndarray
 
 
 def linearise(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> Linearisation:
@@ -66,15 +67,18 @@ def linearise(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, tau: np.ndarray
     """
     if isinstance(dynamics, FullDynamics):
         ddq_dq, ddq_dv, minv = pin.computeABADerivatives(dynamics.model, dynamics.data, q, dq, tau)
-        return Linearisation(dynamics.data.ddq.copy(), ddq_dq.copy(), ddq_dv.copy(),
-                             0.5 * (minv + minv.T))
+        minv = 0.5 * (minv + minv.T)
+        return Linearisation(dynamics.data.ddq.copy(), ddq_dq.copy(), ddq_dv.copy(), minv,
+                             np.linalg.inv(minv))
     if isinstance(dynamics, NominalDynamics):
         par = dynamics.params
-        m_inv = 1.0 / np.diag(dynamics.mass_matrix(q))
+        mass = dynamics.mass_matrix(q)
+        m_inv = 1.0 / np.diag(mass)
         grav = np.array(par.mass_kg) * par.gravity_m_s2 * np.array(par.lever_m)
         # G0 = −m g a sin q  ⇒  ∂q̈/∂q = −M0⁻¹ ∂G0/∂q = diag(m g a cos q / M0)
         return Linearisation(dynamics.forward_dynamics(q, dq, tau),
-                             np.diag(grav * np.cos(q) * m_inv), np.zeros((3, 3)), np.diag(m_inv))
+                             np.diag(grav * np.cos(q) * m_inv), np.zeros((3, 3)), np.diag(m_inv),
+                             mass)
     return _linearise_fd(dynamics, q, dq, tau)
 
 
@@ -86,7 +90,8 @@ def _linearise_fd(dynamics: Dynamics, q, dq, tau) -> Linearisation:
         return np.stack([(f(e) - f(-e)) / (2 * _FD_STEP) for e in eye], axis=1)
 
     return Linearisation(fd(q, dq, tau), jac(lambda e: fd(q + e, dq, tau)),
-                         jac(lambda e: fd(q, dq + e, tau)), jac(lambda e: fd(q, dq, tau + e)))
+                         jac(lambda e: fd(q, dq + e, tau)), jac(lambda e: fd(q, dq, tau + e)),
+                         dynamics.mass_matrix(q))
 
 
 def discretise(lin: Linearisation, x0: np.ndarray, u0: np.ndarray, dt_s: float) -> DiscreteModel:
@@ -116,11 +121,11 @@ def with_mass_offset(lin: Linearisation, mass_offset: np.ndarray) -> Linearisati
     the Jacobians scale the same way (the ∂M/∂q (q̈' − q̈) term is dropped: it is zero for the
     constant nominal M0 and second order otherwise).
     """
-    mass = np.linalg.inv(lin.minv)
-    minv_eff = np.linalg.inv(mass - mass_offset)
+    mass_eff = lin.mass - mass_offset
+    minv_eff = np.linalg.inv(mass_eff)
     minv_eff = 0.5 * (minv_eff + minv_eff.T)
-    s = minv_eff @ mass
-    return Linearisation(s @ lin.ddq, s @ lin.ddq_dq, s @ lin.ddq_dv, minv_eff)
+    s = minv_eff @ lin.mass
+    return Linearisation(s @ lin.ddq, s @ lin.ddq_dq, s @ lin.ddq_dv, minv_eff, mass_eff)
 
 
 def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
@@ -143,5 +148,5 @@ def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: 
         lin = with_mass_offset(lin, mass_offset)
     if frozen:
         zero = np.zeros_like(lin.ddq_dq)
-        lin = Linearisation(lin.ddq, zero, zero, lin.minv)
+        lin = Linearisation(lin.ddq, zero, zero, lin.minv, lin.mass)
     return discretise(lin, np.concatenate([q, dq]), u_prev, dt_s)

@@ -65,7 +65,7 @@ class CompensatorSettings:
             learns from [Hz] (the finite-differenced acceleration is noisy).
     """
 
-    online_gain: float = 0.02
+    online_gain: float = 0.2
     output_limit_nm: float = 8.0
     weight_limit: float = 20.0
     residual_filter_hz: float = 8.0

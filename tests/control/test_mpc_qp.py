@@ -1,0 +1,90 @@
+"""The QP workspace against a brute-force active-set solve and the KKT conditions."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+
+import numpy as np
+
+from ama_pin.control.linear_model import prediction_model
+from ama_pin.control.mpc_problem import MPCProblem, QPTerms
+from ama_pin.control.mpc_qp import QPWorkspace
+from ama_pin.control.settings import LimitSettings, MPCSettings
+
+
+def brute_force_qp(h, g, c, lo, up):
+    """Minimum of ½xᵀHx + gᵀx s.t. lo ≤ Cx ≤ up by enumerating every active set (small cases)."""
+    best, best_x = np.inf, None
+    n = len(g)
+    for k in range(0, n + 1):
+        for active in itertools.combinations(range(len(c)), k):
+            for sides in itertools.product((0, 1), repeat=k):
+                a = c[list(active)]
+                b = np.array([(lo, up)[s][i] for i, s in zip(active, sides)])
+                kkt = np.block([[h, a.T], [a, np.zeros((k, k))]])
+                try:
+                    sol = np.linalg.solve(kkt, np.concatenate([-g, b]))
+                except np.linalg.LinAlgError:
+                    continue
+                x = sol[:n]
+                if np.all(c @ x >= lo - 1e-9) and np.all(c @ x <= up + 1e-9):
+                    val = 0.5 * x @ h @ x + g @ x
+                    if val < best - 1e-12:
+                        best, best_x = val, x
+    return best_x
+
+
+def test_small_qp_matches_enumeration():
+    """Random 3-variable QPs with 5 two-sided inequalities: ProxQP equals the enumerated optimum."""
+    rng = np.random.default_rng(4)
+    c = rng.standard_normal((5, 3))
+    ws = QPWorkspace(c, max_iter=1000, eps_abs=1e-10)
+    for _ in range(6):
+        a = rng.standard_normal((3, 3))
+        h = a @ a.T + 0.5 * np.eye(3)
+        g = 3.0 * rng.standard_normal(3)
+        lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
+        sol = ws.solve(QPTerms(h, g, lo, up))
+        assert sol.ok
+        np.testing.assert_allclose(sol.x, brute_force_qp(h, g, c, lo, up), atol=1e-6)
+
+
+def test_mpc_qp_satisfies_kkt_with_active_limits(full_dyn, kit):
+    """The MPC's QP at a state far from a fast reference: primal feasible, stationary, complementary."""
+    settings = MPCSettings()
+    problem = MPCProblem(settings, LimitSettings(torque_limit_nm=2.0))
+    q, dq = kit.Q0, np.array([0.5, -0.3, 0.2])
+    u_prev = np.clip(full_dyn.gravity(q), -1.9, 1.9)
+    model = prediction_model(full_dyn, q, dq, u_prev, np.zeros(3), settings.dt_s)
+    pred = problem.condense(model)
+    x_ref = np.tile(np.concatenate([q + 0.4, np.zeros(3)]), (settings.prediction_steps, 1))
+    terms = problem.qp_terms(pred, model.x0, x_ref, u_prev)
+    ws = QPWorkspace(problem.constraint_matrix, max_iter=1000, eps_abs=1e-10)
+    sol = ws.solve(terms)
+    assert sol.ok
+    c, x = problem.constraint_matrix, sol.x
+    cx = c @ x
+    assert np.all(cx >= terms.lower - 1e-8) and np.all(cx <= terms.upper + 1e-8)
+    z = np.array(ws._qp.results.z)           # proxsuite: z > 0 at the upper bound, < 0 at the lower
+    np.testing.assert_allclose(terms.hessian @ x + terms.gradient + c.T @ z, 0.0, atol=1e-6)
+    at_up, at_lo = cx >= terms.upper - 1e-7, cx <= terms.lower + 1e-7
+    assert np.all(z[~(at_up | at_lo)] == 0.0) or np.abs(z[~(at_up | at_lo)]).max() < 1e-7
+    assert np.all(z[at_up] >= -1e-7) and np.all(z[at_lo] <= 1e-7)
+    assert np.any(at_up | at_lo)           # the case does exercise active constraints
+
+
+def test_warm_started_solves_agree_with_cold(full_dyn, kit):
+    """Solving a perturbed QP warm (after a first solve) gives the cold-start solution."""
+    settings = replace(MPCSettings(), eps_abs=1e-10)
+    problem = MPCProblem(settings, LimitSettings())
+    q = kit.Q0
+    u_prev = full_dyn.gravity(q)
+    warm = QPWorkspace(problem.constraint_matrix, max_iter=1000, eps_abs=1e-10)
+    for shift in (0.05, 0.06, 0.2):
+        model = prediction_model(full_dyn, q, np.zeros(3), u_prev, np.zeros(3), settings.dt_s)
+        pred = problem.condense(model)
+        x_ref = np.tile(np.concatenate([q + shift, np.zeros(3)]), (settings.prediction_steps, 1))
+        terms = problem.qp_terms(pred, model.x0, x_ref, u_prev)
+        cold = QPWorkspace(problem.constraint_matrix, max_iter=1000, eps_abs=1e-10).solve(terms)
+        np.testing.assert_allclose(warm.solve(terms).x, cold.x, atol=1e-6)
