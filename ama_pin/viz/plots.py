@@ -29,8 +29,10 @@ FIGURES = ("fig10_control_outputs", "fig11_tracking_3d", "fig12_joint_angles",
            "fig13_joint_velocities", "fig17_axis_tracking")
 JOINTS = ("θ1", "θ2", "θ3")
 AXES = ("x", "y", "z")
-REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "label": "reference"}
+REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2, "label": "reference",
+                   "zorder": 3}  # dashed on top: the runs show through
 DPI = 120
+ERROR_FLOOR = 1e-6  # errors below this are drawn at it on the log-scale error rows
 
 
 def _figure(rows: int, cols: int = 1, height_in: float = 2.2, width_in: float = 7.0, **kw):
@@ -89,8 +91,11 @@ def fig10_control_outputs(views: Mapping[str, RunView]):
     return fig
 
 
-def _time_series(views: Mapping[str, RunView], ref_of, act_of, names, unit: str, what: str):
-    fig, axes = _figure(len(names))
+def _time_series(views: Mapping[str, RunView], ref_of, act_of, names, unit: str, what: str,
+                 error_row: bool = False):
+    """One row per component (reference vs each run); with ``error_row`` a last row with the
+    norm of the error of each run (log scale)."""
+    fig, axes = _figure(len(names) + int(error_row))
     first = next(iter(views.values()))
     for i, name in enumerate(names):
         ax = axes[i, 0]
@@ -99,6 +104,14 @@ def _time_series(views: Mapping[str, RunView], ref_of, act_of, names, unit: str,
             ax.plot(v.t_s, act_of(v)[:, i], color=f"C{j}", linewidth=1.2, label=label)
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(alpha=0.3)
+    if error_row:
+        ax = axes[-1, 0]
+        for j, (label, v) in enumerate(views.items()):
+            error = np.linalg.norm(act_of(v) - ref_of(v), axis=1)
+            ax.semilogy(v.t_s, np.maximum(error, ERROR_FLOOR), color=f"C{j}", linewidth=1.2,
+                        label=label)
+        ax.set_ylabel(f"|error| [{unit}]")
+        ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(loc="best", fontsize="small")
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(_title(views, what))
@@ -143,9 +156,10 @@ def fig13_joint_velocities(views: Mapping[str, RunView]):
 
 
 def fig17_axis_tracking(views: Mapping[str, RunView]):
-    """x, y, z of the wrist centre [m] in the arm base frame, reference vs each run."""
+    """x, y, z of the wrist centre [m] in the arm base frame, reference vs each run, and the
+    Cartesian error norm of each run (a fourth row, log scale: not in the paper)."""
     return _time_series(views, lambda v: v.wrist_ref_m, lambda v: v.wrist_m, AXES, "m",
-                        "Fig. 17 wrist-centre tracking per axis (arm base frame)")
+                        "Fig. 17 wrist-centre tracking per axis (arm base frame)", error_row=True)
 
 
 def _builders():

@@ -50,9 +50,15 @@ def test_joint_figures_plot_reference_and_actual(synthetic_result):
 
 
 def test_axis_figure_plots_wrist_coordinates(synthetic_result):
-    """Fig. 17 shows x, y, z [m] of the reference and of the actual wrist centre."""
+    """Fig. 17 shows x, y, z [m] of the reference and of the actual wrist centre, and the norm
+    of their difference."""
     fig = plots.fig17_axis_tracking({"actual": run_view(synthetic_result)})
-    for i, ax in enumerate(fig.axes):
+    assert len(fig.axes) == 4
+    error = np.linalg.norm(synthetic_result.log.wrist_true_m - synthetic_result.reference.wrist_m,
+                           axis=1)
+    np.testing.assert_allclose(_lines(fig.axes[3])["actual"].get_ydata(), np.maximum(error, plots.ERROR_FLOOR))
+    assert fig.axes[3].get_ylabel() == "|error| [m]"
+    for i, ax in enumerate(fig.axes[:3]):
         lines = _lines(ax)
         np.testing.assert_array_equal(lines["reference"].get_ydata(),
                                       synthetic_result.reference.wrist_m[:, i])
