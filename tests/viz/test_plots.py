@@ -56,7 +56,8 @@ def test_axis_figure_plots_wrist_coordinates(synthetic_result):
     assert len(fig.axes) == 4
     error = np.linalg.norm(synthetic_result.log.wrist_true_m - synthetic_result.reference.wrist_m,
                            axis=1)
-    np.testing.assert_allclose(_lines(fig.axes[3])["actual"].get_ydata(), np.maximum(error, plots.ERROR_FLOOR))
+    np.testing.assert_allclose(_lines(fig.axes[3])["actual"].get_ydata(),
+                               np.maximum(error, plots.ERROR_FLOOR))
     assert fig.axes[3].get_ylabel() == "|error| [m]"
     for i, ax in enumerate(fig.axes[:3]):
         lines = _lines(ax)
