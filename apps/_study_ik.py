@@ -1,16 +1,17 @@
-"""Study Q4: inverse kinematics when the real arm's lengths differ from the nominal geometry.
+"""Study Q4: inverse kinematics when the real arm's geometry differs from the nominal one.
 
-The planner knows the nominal lengths (a2, a3, d3, d4); the real arm has lengths off by a
-relative error ε (each length × (1 + ε s_k), fixed seeded signs s_k = ±1). Three IK methods are
-compared on targets the real arm can reach, by the position error of the real arm at the
-returned joint angles, |FK_real(q) − p*|:
+The planner knows the nominal geometry; the real arm differs by H2's
+:class:`~ama_pin.planning.ik_online.GeometricPerturbation` (link-length errors and joint-zero
+offsets), scaled by a factor s (s = 1: H2's documented default, ±2 mm on every length and
+±0.5° on every joint zero). Three IK methods are compared on targets the real arm reaches, by
+the real arm's position error at the returned encoder angles, |FK_real(q̂) − p*|:
 
 - the closed form of the nominal geometry (``solve_ik(..., method="analytic")``);
-- the RBF IK module of the branch, trained on the nominal geometry (H2's ``RBFIK``);
-- the same module after online updates: a stream of measured pairs (p_meas, q) taken while the
-  arm moves in the task region (p_meas = FK_real(q) + measurement noise), each one a normalised
-  LMS step on the module's output weights (the RBF IK is data-driven, so it can learn the real
-  arm; the closed form cannot).
+- the RBF IK module of the branch, trained on the nominal geometry (H2's shipped ``RBFIK``);
+- the same module after online updates: H2's :class:`~ama_pin.planning.ik_online.OnlineRLS`
+  fed with measured pairs (encoder q, p_meas = FK_real(q) + sensor noise) taken while the arm
+  moves in the task region (the RBF IK is data-driven and can learn the real arm; the closed
+  form of the nominal geometry cannot).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import numpy as np
 
 from ama_pin.model.kinematics import Geometry, branch_of, wrist_position_closed_form
 from ama_pin.planning.ik import solve_ik
-from ama_pin.planning.ik_features import features, to_offsets
+from ama_pin.planning.ik_features import features
+from ama_pin.planning.ik_online import GeometricPerturbation, OnlineRLS
 from ama_pin.planning.ik_rbf import RBFIK
 from ama_pin.planning.workspace import singular_clearance_m
 
@@ -32,19 +34,19 @@ class IKStudySettings:
     """Settings of Q4.
 
     Attributes:
-        errors_rel: relative length errors ε to test.
-        n_online: measured pairs streamed into the online update.
-        online_gain: NLMS step γ (0 < γ < 2).
-        noise_m: σ of the wrist-position measurement [m].
+        error_scales: factors s on H2's default geometric perturbation.
+        n_online: measured pairs fed to the online update.
+        block: pairs per RLS update.
+        noise_m: σ of the wrist-position measurement, per axis [m].
         joint_spread_rad: task region = reference configurations ± this (uniform, per joint).
         n_test: held-out targets in the task region (besides the reference path's points).
-        clearance_m: targets and measurements at least this far from singular surfaces [m].
-        seed: signs of the length errors, samples, noise.
+        clearance_m: configurations at least this far from singular surfaces [m].
+        seed: samples and noise.
     """
 
-    errors_rel: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.03, 0.05)
-    n_online: int = 3000
-    online_gain: float = 0.2
+    error_scales: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
+    n_online: int = 2000
+    block: int = 50
     noise_m: float = 5e-4
     joint_spread_rad: float = 0.2
     n_test: int = 500
@@ -52,89 +54,81 @@ class IKStudySettings:
     seed: int = 11
 
 
-def perturbed_geometry(geom: Geometry, error_rel: float, signs: np.ndarray) -> Geometry:
-    """The real arm: every length × (1 + error_rel · sign)."""
-    return Geometry(*(v * (1 + error_rel * s) for v, s in
-                      zip((geom.a2, geom.a3, geom.d3, geom.d4), signs)))
+def scaled_perturbation(scale: float) -> GeometricPerturbation:
+    """H2's default perturbation × ``scale`` (lengths and joint offsets)."""
+    base = GeometricPerturbation()
+    return GeometricPerturbation(base.d_a2_m * scale, base.d_a3_m * scale, base.d_d3_m * scale,
+                                 base.d_d4_m * scale,
+                                 tuple(v * scale for v in base.joint_offset_rad))
 
 
-def task_configurations(real: Geometry, q_ref: np.ndarray, branch: str, n: int, spread_rad: float,
+def task_configurations(geom: Geometry, q_ref: np.ndarray, branch: str, n: int, spread_rad: float,
                         clearance_m: float, rng: np.random.Generator) -> np.ndarray:
-    """n configurations near the reference (± spread), on ``branch`` of the real arm, clear of
-    its singular surfaces."""
+    """n encoder configurations near the reference (± spread) on ``branch``, clear of the
+    singular surfaces of ``geom``."""
     out, have = [], 0
     while have < n:
         q = q_ref[rng.integers(0, len(q_ref), 2 * n)] + rng.uniform(-spread_rad, spread_rad, (2 * n, 3))
-        p = wrist_position_closed_form(real, q)
-        ok = (np.asarray(branch_of(real, q)) == branch) & (singular_clearance_m(real, p) >= clearance_m)
+        p = wrist_position_closed_form(geom, q)
+        ok = (np.asarray(branch_of(geom, q)) == branch) & (singular_clearance_m(geom, p) >= clearance_m)
         out.append(q[ok])
         have += int(ok.sum())
     return np.concatenate(out)[:n]
 
 
-def online_update(ik: RBFIK, branch: str, p_meas: np.ndarray, q: np.ndarray, gain: float,
-                  curve_every: int = 0, evaluate=None) -> tuple[RBFIK, list[tuple[int, float]]]:
-    """Stream (p_meas, q) pairs into NLMS steps on the branch module's output weights.
+def branch_inputs(geom: Geometry, ik: RBFIK, branch: str, n: int, clearance_m: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """Module inputs over the whole branch region (the RLS prior's domain, as in H2's demo)."""
+    from ama_pin.planning.singular import branch_region_samples
 
-    W ← W + γ hᵀ (y − h W) / (hᵀ h + δ), y = the module's output encoding of q at p_meas.
-
-    Returns:
-        (a new RBFIK with the updated module — ``ik`` is not changed, learning curve
-        [(n_updates, evaluate(ik_now))] every ``curve_every`` updates).
-    """
-    net = ik.modules[branch].copy()
-    new = dataclasses.replace(ik, modules={**ik.modules, branch: net})
-    x = features(p_meas, ik.input_kind)
-    y = to_offsets(q, p_meas, ik.centres_rad[branch], ik.input_kind)
-    curve = [(0, evaluate(new))] if evaluate and curve_every else []
-    for k in range(len(x)):
-        h = net.hidden(x[k:k + 1])
-        err = y[k:k + 1] - h @ net.weights
-        net.weights = net.weights + gain * h.T @ err / (float(np.sum(h * h)) + 1e-9)
-        if evaluate and curve_every and (k + 1) % curve_every == 0:
-            curve.append((k + 1, evaluate(new)))
-    return new, curve
+    q = branch_region_samples(geom, branch, 4 * n, rng)
+    p = wrist_position_closed_form(geom, q)
+    return features(p[singular_clearance_m(geom, p) >= clearance_m][:n], ik.input_kind)
 
 
-def position_errors(real: Geometry, q: np.ndarray, p_target: np.ndarray) -> dict:
+def position_errors(nominal: Geometry, pert: GeometricPerturbation, q: np.ndarray,
+                    p_target: np.ndarray) -> dict:
     """RMS and max of |FK_real(q) − p*| [m]."""
-    err = np.linalg.norm(wrist_position_closed_form(real, q) - p_target, axis=1)
+    err = np.linalg.norm(pert.real_fk(nominal, q) - p_target, axis=1)
     return {"rms_m": float(np.sqrt(np.mean(err**2))), "max_m": float(np.max(err))}
 
 
 def run_q4(nominal: Geometry, ik: RBFIK, reference, settings: IKStudySettings) -> dict:
-    """Q4 over the error levels; returns rows (one per ε and method) and learning curves."""
+    """Q4 over the error scales; returns rows (one per scale and method) and learning curves."""
     rng = np.random.default_rng(settings.seed)
-    signs = rng.choice([-1.0, 1.0], 4)
     branch = reference.branch
     rows, curves = [], {}
-    for eps in settings.errors_rel:
-        real = perturbed_geometry(nominal, eps, signs)
-        q_test = task_configurations(real, reference.q_rad, branch, settings.n_test,
-                                     settings.joint_spread_rad, settings.clearance_m, rng)
-        path_q = reference.q_rad[np.asarray(branch_of(real, reference.q_rad)) == branch]
-        targets = wrist_position_closed_form(real, np.concatenate([path_q, q_test]))
-        q_meas = task_configurations(real, reference.q_rad, branch, settings.n_online,
-                                     settings.joint_spread_rad, settings.clearance_m, rng)
-        p_meas = wrist_position_closed_form(real, q_meas) + rng.normal(0, settings.noise_m,
-                                                                        q_meas.shape)
+    for scale in settings.error_scales:
+        pert = scaled_perturbation(scale)
 
-        def evaluate(model: RBFIK) -> float:
-            return position_errors(real, model.predict(targets, branch), targets)["rms_m"]
+        def sample(n):
+            return task_configurations(nominal, reference.q_rad, branch, n,
+                                       settings.joint_spread_rad, settings.clearance_m, rng)
 
-        updated, curve = online_update(ik, branch, p_meas, q_meas, settings.online_gain,
-                                       max(1, settings.n_online // 20), evaluate)
-        curves[eps] = curve
+        q_test = np.concatenate([reference.q_rad, sample(settings.n_test)])
+        targets = pert.real_fk(nominal, q_test)
+        q_meas = sample(settings.n_online)
+        p_meas = pert.real_fk(nominal, q_meas) + rng.normal(0, settings.noise_m, q_meas.shape)
+        ref_inputs = branch_inputs(nominal, ik, branch, 3000, settings.clearance_m, rng)
+        rls = OnlineRLS(ik.modules[branch], ik.centres_rad[branch], ik.input_kind, ref_inputs)
+        curve = [(0, position_errors(nominal, pert, rls.predict(targets), targets)["rms_m"])]
+        for start in range(0, settings.n_online, settings.block):
+            rls.update(q_meas[start:start + settings.block], p_meas[start:start + settings.block])
+            curve.append((rls.n_observed,
+                          position_errors(nominal, pert, rls.predict(targets), targets)["rms_m"]))
+        curves[scale] = curve
         methods = {
             "closed form (nominal geometry)": solve_ik(nominal, targets, branch, "analytic"),
             "RBF IK (trained on nominal)": ik.predict(targets, branch),
-            f"RBF IK + {settings.n_online} online updates": updated.predict(targets, branch),
+            f"RBF IK + online RLS ({rls.n_observed} pairs)": rls.predict(targets),
         }
         for method, q in methods.items():
-            rows.append({"error_rel": eps, "method": method, "n_targets": len(targets),
-                         **position_errors(real, q, targets)})
-    return {"rows": rows, "curves": {str(k): v for k, v in curves.items()},
-            "signs": signs.tolist(), "branch": branch, "settings": dataclasses.asdict(settings)}
+            rows.append({"error_scale": scale, "d_length_mm": 1e3 * abs(pert.d_a2_m),
+                         "d_joint_deg": float(np.degrees(abs(pert.joint_offset_rad[0]))),
+                         "method": method, "n_targets": len(targets),
+                         **position_errors(nominal, pert, q, targets)})
+    return {"rows": rows, "curves": {str(k): v for k, v in curves.items()}, "branch": branch,
+            "settings": dataclasses.asdict(settings)}
 
 
 FLOOR_MM = 1e-4  # plot floor: the closed form is exact (~1e-13 mm) at ε = 0
@@ -150,9 +144,9 @@ def plot_q4(result: dict, path_errors, path_curve) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
     for method in dict.fromkeys(r["method"] for r in result["rows"]):
         rows = [r for r in result["rows"] if r["method"] == method]
-        ax.plot([100 * r["error_rel"] for r in rows],
+        ax.plot([r["error_scale"] for r in rows],
                 [max(1e3 * r["rms_m"], FLOOR_MM) for r in rows], "o-", label=method)
-    ax.set_xlabel("relative length error ε [%]")
+    ax.set_xlabel("geometric error s (× 2 mm on each length, × 0.5° on each joint zero)")
     ax.set_ylabel(f"RMS position error [mm]\n(< {FLOOR_MM * 1e3:g} µm drawn at {FLOOR_MM * 1e3:g} µm)")
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
@@ -161,10 +155,10 @@ def plot_q4(result: dict, path_errors, path_curve) -> None:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6.4, 3.8), constrained_layout=True)
-    for eps, curve in result["curves"].items():
-        if curve:
+    for scale, curve in result["curves"].items():
+        if curve and float(scale) > 0:
             n, e = zip(*curve)
-            ax.plot(n, 1e3 * np.array(e), label=f"ε = {100 * float(eps):.1f} %")
+            ax.plot(n, 1e3 * np.array(e), label=f"s = {float(scale):g}")
     ax.set_xlabel("online updates (measured pairs)")
     ax.set_ylabel("RMS position error [mm]")
     ax.set_yscale("log")

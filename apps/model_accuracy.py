@@ -336,25 +336,26 @@ def part_q4(args, out: Path) -> dict:
     ik, provenance = rbf_ik_for(reference.branch, args.quick)
     settings = q4.IKStudySettings()
     if args.quick:
-        settings = q4.IKStudySettings(errors_rel=(0.0, 0.02), n_online=300, n_test=100)
+        settings = q4.IKStudySettings(error_scales=(0.0, 1.0), n_online=300, n_test=100)
     result = q4.run_q4(load_arm().geometry, ik, reference, settings)
     q4.plot_q4(result, out / "q4_ik_error.png", out / "q4_online_curve.png")
     write_csv(out / "q4_ik.csv", result["rows"])
     s = settings
     result.update({
-        "columns": [("error_rel", "length error ε"), ("method", "IK method"),
+        "columns": [("error_scale", "error scale s"), ("d_length_mm", "|Δ length| [mm]"),
+                    ("d_joint_deg", "|Δ joint zero| [deg]"), ("method", "IK method"),
                     ("n_targets", "targets"), ("rms_m", "RMS position error [m]"),
                     ("max_m", "max position error [m]")],
         "figures": [("q4_ik_error.png", "RMS position error of the real arm vs the length error"),
                     ("q4_online_curve.png", "online learning curves (RMS error vs updates)")],
-        "intro": [f"Branch {result['branch']} of the standard reference. The real arm's lengths "
-                  f"(a2, a3, d3, d4) are × (1 + ε·s), s = {result['signs']} (seeded). Targets: "
-                  f"the standard path's points and {s.n_test} held-out points of the task region "
-                  f"(reference configurations ± {s.joint_spread_rad} rad), ≥ {s.clearance_m} m "
-                  f"from singular surfaces. Online updates: {s.n_online} measured pairs "
-                  f"(p = FK_real(q) + N(0, {s.noise_m} m) noise) from the same region, one NLMS "
-                  f"step (γ = {s.online_gain}) each on the module's output weights. RBF IK: "
-                  f"{provenance}."]})
+        "intro": [f"Branch {result['branch']} of the standard reference. The real arm = H2's "
+                  "GeometricPerturbation × s (s = 1: a2 +2, a3 −2, d3 +2, d4 −2 mm; joint zeros "
+                  "+0.5°, −0.5°, +0.5°). Targets: the standard path's encoder configurations and "
+                  f"{s.n_test} held-out ones of the task region (reference configurations ± "
+                  f"{s.joint_spread_rad} rad, ≥ {s.clearance_m} m from singular surfaces), mapped "
+                  f"through the real FK. Online updates: H2's OnlineRLS on {s.n_online} measured "
+                  f"pairs (encoder q, p = FK_real(q) + N(0, ({s.noise_m} m)²) per axis) from the "
+                  f"same region, in blocks of {s.block}. RBF IK: {provenance}."]})
     return result
 
 
