@@ -69,6 +69,13 @@ class Compensator:
             self.mass_offset.setflags(write=False)
         self.reset()
 
+    @classmethod
+    def empty(cls, settings: CompensatorSettings | None = None) -> "Compensator":
+        """No neurons, a zero bias and Θ = 0: an online bias estimate only (to bootstrap data)."""
+        net = RBFNetwork(np.zeros((0, 6)), np.zeros(0), np.zeros((1, 3)), np.zeros(6),
+                         np.ones(6), bias=True)
+        return cls(net, settings or CompensatorSettings(), {"empty": True})
+
     def configured(self, settings: CompensatorSettings) -> "Compensator":
         """A fresh copy with other settings (the pre-trained weights shared read-only)."""
         return Compensator(self.network, settings, dict(self.meta), self.mass_offset)

@@ -1,0 +1,127 @@
+"""The RBF compensator: fit on a known synthetic f0, online law, bounds, save/load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ama_pin.control.compensator import Compensator, fit_compensator, project_mass_offset
+from ama_pin.control.estimation import measured_residual
+from ama_pin.control.settings import CompensatorSettings
+from ama_pin.errors import WeightsMismatch
+from ama_pin.loop import RunLog
+from ama_pin.rbf import RBFNetwork
+
+THETA_TRUE = np.array([[-0.08, 0.01, 0.0], [0.01, -0.05, -0.02], [0.0, -0.02, -0.03]])
+
+
+def f0_state(x):
+    """A smooth state-dependent part of a synthetic f0 [N·m]."""
+    q, dq = x[..., :3], x[..., 3:]
+    return np.stack([0.3 * np.sin(q[..., 0]) + 0.1 * dq[..., 0],
+                     1.5 * np.cos(q[..., 1] + q[..., 2]) - 0.05 * dq[..., 1],
+                     0.8 * np.sin(q[..., 2]) + 0.2 * np.tanh(dq[..., 2] / 0.5)], axis=-1)
+
+
+def synthetic_log(nominal, seed, n=400, dt=0.01):
+    """A log along a smooth path whose torque satisfies M0 q̈ + n0 − τ = Θ q̈ + f0_state(x).
+
+    The torque logged at step k is the one required at the middle of period k (it is held over
+    the period), the states are those at the sampling instants.
+    """
+    rng = np.random.default_rng(seed)
+    amp, freq, ph = rng.uniform(0.2, 0.5, 3), rng.uniform(0.3, 1.2, 3), rng.uniform(0, 6, 3)
+
+    def path(t):
+        w = 2 * np.pi * freq
+        s, c = np.sin(w * t[:, None] + ph), np.cos(w * t[:, None] + ph)
+        return 0.3 + amp * s, amp * w * c, -amp * w**2 * s
+
+    t = np.arange(n) * dt
+    q, dq, _ = path(t)
+    qm, dqm, ddqm = path(t + dt / 2)
+    xm = np.hstack([qm, dqm])
+    tau = np.array([nominal.inverse_dynamics(qm[k], dqm[k], ddqm[k]) for k in range(n)]) \
+        - ddqm @ THETA_TRUE.T - f0_state(xm)
+    z = np.zeros((n, 3))
+    return RunLog(t, q, dq, q, dq, z, tau, tau, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+
+
+def test_fit_recovers_a_known_f0_and_inertia_error(nominal_dyn):
+    """Fitted on noise-free synthetic runs, the compensator predicts f0 at unseen states and finds Θ."""
+    logs = [synthetic_log(nominal_dyn, s) for s in range(6)]
+    comp = fit_compensator(logs, [], nominal_dyn, n_centres=120, ridge=1e-6, window=1)
+    np.testing.assert_allclose(comp.mass_offset, THETA_TRUE, atol=0.01)
+    def rel_err(x):
+        err = np.array([comp.predict(xi) for xi in x]) - f0_state(x)
+        return np.sqrt(np.mean(err**2)) / np.sqrt(np.mean(f0_state(x) ** 2))
+
+    seen = np.hstack([logs[0].q_meas_rad, logs[0].dq_meas_rad_s])
+    between = 0.5 * (seen[20:380:5] + seen[21:381:5])      # states between the samples
+    assert rel_err(between) < 0.05
+    other = synthetic_log(nominal_dyn, 99)                    # a path never seen
+    assert rel_err(np.hstack([other.q_meas_rad, other.dq_meas_rad_s])[20:380:5]) < 0.2
+
+
+def test_measured_residual_is_the_missing_torque(nominal_dyn):
+    """For a plant M0 q̈ + n0 = τ + d with a constant d, the one-period residual equals d."""
+    d = np.array([0.2, -0.7, 0.4])
+    q, dq, tau = np.array([0.1, -0.4, 0.6]), np.array([0.3, 0.0, -0.2]), np.array([0.5, 1.0, -0.3])
+    ddq = nominal_dyn.forward_dynamics(q, dq, tau + d)
+    # constant acceleration over a short period: the residual at the mid-period state differs
+    # from d only by G0's change over the half period (O(dt))
+    dt = 1e-5
+    x0 = np.concatenate([q, dq])
+    x1 = np.concatenate([q + dq * dt + 0.5 * ddq * dt**2, dq + ddq * dt])
+    _, acc, f0 = measured_residual(nominal_dyn, x0, x1, tau, dt)
+    np.testing.assert_allclose(acc, ddq, atol=1e-9)
+    np.testing.assert_allclose(f0, d, atol=1e-4)
+
+
+def _tiny_compensator(gain, limit=8.0):
+    net = RBFNetwork(np.zeros((1, 6)), np.zeros(1), np.zeros((2, 3)), np.zeros(6), np.ones(6),
+                     bias=True)
+    return Compensator(net, CompensatorSettings(online_gain=gain, output_limit_nm=limit))
+
+
+def test_online_law_converges_geometrically_at_a_fixed_state():
+    """At one state, NLMS leaves the error × (1 − γ) per step (the stability margin 0 < γ < 2)."""
+    comp = _tiny_compensator(0.3)
+    x, target = np.full(6, 0.2), np.array([1.0, -2.0, 0.5])
+    errs = []
+    for _ in range(10):
+        errs.append(np.abs(target - comp.learn(x, target)))
+    ratio = errs[-1] / errs[-2]
+    np.testing.assert_allclose(ratio, 0.7, rtol=1e-6)
+    comp.reset()
+    np.testing.assert_allclose(comp.predict(x), 0.0)          # reset restores the pre-trained net
+
+
+def test_output_is_bounded():
+    """However large the residuals it learns, |f̂0| stays within the output limit."""
+    comp = _tiny_compensator(1.0, limit=2.0)
+    for _ in range(50):
+        comp.learn(np.zeros(6), np.array([50.0, -50.0, 10.0]))
+    assert np.all(np.abs(comp.predict(np.zeros(6))) <= 2.0)
+
+
+def test_mass_offset_projection_keeps_the_inertia_positive(nominal_dyn):
+    """An absurd Θ is projected so that M0 − Θ stays between 0.5 M0 and 5 M0 (eigenvalues)."""
+    m0 = nominal_dyn.mass_matrix(np.zeros(3))
+    theta = project_mass_offset(np.diag([1.0, -5.0, 0.0]), m0)
+    rel = np.linalg.eigvals(np.linalg.solve(m0, m0 - theta)).real
+    assert rel.min() >= 0.5 - 1e-9 and rel.max() <= 5.0 + 1e-9
+
+
+def test_save_load_round_trip_and_mismatch(tmp_path, nominal_dyn):
+    """Saved weights load back identical; other metadata or a missing file raise WeightsMismatch."""
+    comp = fit_compensator([synthetic_log(nominal_dyn, 1)], [], nominal_dyn, n_centres=20)
+    path = comp.save(tmp_path / "c.npz", {"scenario_sha256": "abc"})
+    back = Compensator.load(path, {"scenario_sha256": "abc"})
+    x = np.array([0.3, 0.2, 0.1, 0.0, 0.1, -0.1])
+    np.testing.assert_allclose(back.predict(x), comp.predict(x))
+    np.testing.assert_allclose(back.mass_offset, comp.mass_offset)
+    with pytest.raises(WeightsMismatch, match="train-comp"):
+        Compensator.load(path, {"scenario_sha256": "other"})
+    with pytest.raises(WeightsMismatch, match="train-comp"):
+        Compensator.load(tmp_path / "missing.npz")
