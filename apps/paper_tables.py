@@ -1,7 +1,7 @@
 """Reproduce the paper's Tables 5 and 6 on our standard scenario, beside the paper's numbers.
 
-    python apps/paper_tables.py                 # standard + stress, seeds 0 1 2, all controllers
-    python apps/paper_tables.py --scenarios standard,full-model,stress
+    python apps/paper_tables.py                 # standard, full-model, stress; seeds 0 1 2; all controllers
+    python apps/paper_tables.py --scenarios standard --controllers mpc,mpc+rbf
 
 Runs every controller on each scenario for the measured seeds (the compensators were pre-trained
 on seeds 100–109: `ama train-comp`), and writes docs/results/paper_tables.md and .json: mean and
@@ -179,7 +179,7 @@ def targets_lines(name: str, per: dict) -> list[str]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="standard,stress")
+    parser.add_argument("--scenarios", default="standard,full-model,stress")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--out", default=str(OUT), help="output path without suffix")

@@ -91,14 +91,14 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
 def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
     """SIGTERM during the loop: the backend is stopped, exit 1 with the reason, no outputs."""
     out = tmp_path / "out"
-    path = _scenario_file(tmp_path, "5.0")
+    path = _scenario_file(tmp_path, "20.0")  # ~2000 steps: still running when the signal comes
     proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
                              "--controller", "mpc", "--out", str(out), "--no-figures"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stderr.readline()
         assert line.startswith("running"), line
-        time.sleep(0.4)
+        time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:

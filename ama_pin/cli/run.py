@@ -191,11 +191,14 @@ def run(args) -> int:
     backend = _make_backend(args, scenario, plant)
     with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
                   quiet=args.json) as bar, sigterm_as_interrupt():
-        if not args.json:
-            print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
-                  f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
+        def on_step(k: int) -> None:
+            if k == 0 and not args.json:  # the loop is running
+                print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
+                      f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
+            bar.update(1)
+
         result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=lambda k: bar.update(1), plant=plant)
+                              on_step=on_step, plant=plant)
     out_dir = Path(args.out)
     paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
                                  not args.no_figures)
