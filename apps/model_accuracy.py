@@ -44,6 +44,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="Dask scheduler address: run the sweeps on that cluster")
     parser.add_argument("--resume", action="store_true",
                         help="reuse the runs already recorded in OUT/runs.jsonl")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="with --resume, run again the runs recorded as failed")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory")
     parser.add_argument("--only", default="q1,q2,q3,q4,timing",
                         help="comma-separated parts to run (default: all)")
@@ -128,7 +130,8 @@ CELL_COLUMNS = [("label", "controller"), ("value", "value"), ("n_runs", "runs"),
 def sweep(args, out: Path, specs, desc: str):
     """Run closed-loop specs through the sweep engine into OUT/runs.jsonl."""
     return run_sweep(cl.closed_loop_job, specs, out_path=out / "runs.jsonl", workers=args.workers,
-                     scheduler=args.scheduler, resume=True, desc=desc)
+                     scheduler=args.scheduler, resume=True, retry_failed=args.retry_failed,
+                     desc=desc)
 
 
 def sweep_stats(summary) -> dict:
@@ -201,9 +204,9 @@ def q3_axes(quick: bool):
         return lambda v: {"overrides": ((path, v),)}
 
     axes = [
-        ("payload", "Payload [kg]", override("plant.payload_kg"), [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]),
+        ("payload", "Payload [kg]", override("plant.payload_kg"), [0.0, 0.1, 0.3, 0.5]),
         ("mass_error", "Link-mass scale of the plant (1 = nominal)",
-         override("plant.link_mass_scale"), [0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3]),
+         override("plant.link_mass_scale"), [0.7, 0.85, 1.0, 1.15, 1.3]),
         ("wind", "Wind amplitude × standard", lambda v: {"wind_scale": v}, [0.0, 1.0, 2.0, 4.0]),
         ("sway", "Drone-sway amplitude × standard", lambda v: {"sway_scale": v}, [0.0, 1.0, 2.0, 4.0]),
         ("friction", "Friction × standard", lambda v: {"friction_scale": v}, [0.0, 1.0, 2.0, 4.0]),
