@@ -11,6 +11,8 @@ Scene tree (meshcat paths, all under ``/meshcat/ama``)::
         singular/beta0_outer_sphere    β = 0, |p| = reach max (transparent)
         singular/beta0_inner_sphere    β = 0, |p| = reach min (transparent)
         singular/gamma0_cylinder       γ = 0, ρ = d3 around the base axis (transparent)
+        branch_now/<LU|LD|RU|RD>       a halo round the wrist per branch; only the branch the arm
+                                       is on at the current time is visible
 
 ``<BR>`` is the branch (LU / LD / RU / RD): the reference's, and for the trace the branch the
 actual configuration is on (a trace stretch on another branch than the reference is drawn red).
@@ -30,6 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ama_pin.model.kinematics import BRANCHES
 from ama_pin.model.urdf_writer import write_text_atomic
 from ama_pin.viz.aerial_model import AerialModel, load_aerial_model
 from ama_pin.viz.run_view import RunView, run_view
@@ -42,6 +45,8 @@ OFF_BRANCH_COLOR = 0xD62728  # red: the trace left the reference's branch
 CONTROL_POINT_COLOR = 0x2CA02C
 SINGULAR_COLOR = {"beta0_outer_sphere": (0x9467BD, 0.08), "beta0_inner_sphere": (0x17BECF, 0.35),
                   "gamma0_cylinder": (0xE377C2, 0.25)}
+BRANCH_COLOR = {"LU": 0x1F77B4, "LD": 0x17BECF, "RU": 0xFF7F0E, "RD": 0xD62728}
+BRANCH_HALO_RADIUS_M = 0.045
 CONTROL_POINT_RADIUS_M = 0.015
 BEAD_SIZE_M = 0.006
 CAMERA_OFFSET_M = (1.05, -1.3, 0.4)  # camera position relative to its target, world axes [m]
@@ -58,6 +63,11 @@ class SceneNames:
     control_polygon: str | None
     trace: tuple[str, ...]
     singular: tuple[str, ...]
+    branch_now: str
+
+    def branch_marker(self, branch: str) -> str:
+        """Path of the halo shown round the wrist while the arm is on ``branch``."""
+        return f"{self.branch_now}/{branch}"
 
     def geometry(self, name: str) -> str:
         """Path of a Pinocchio geometry object (e.g. ``"link4_0"``)."""
@@ -98,6 +108,14 @@ class RunScene:
             self.pin_viz.viewer = self.visualizer
         arm_base = self.aerial.frame_placements(q, [self.aerial.arm_base_frame_id])[0]
         target[self.names.arm_base].set_transform(arm_base.homogeneous)
+        target[self.names.branch_now].set_transform(_translation(self.view.wrist_m[k]))
+        for branch in BRANCHES:
+            node = target[self.names.branch_marker(branch)]
+            visible = bool(self.view.branch_actual[k] == branch)
+            if viewer is None:
+                node.set_property("visible", visible)
+            else:  # an animation frame: the property's three.js track type is needed
+                node.set_property("visible", "boolean", visible)
 
     def animation(self, fps: int = ANIMATION_FPS):
         """A ``meshcat.animation.Animation`` of the run: frame j shows sample
@@ -206,6 +224,18 @@ def _draw_singular_surfaces(vis, base: str, aerial: AerialModel) -> tuple[str, .
     return tuple(names)
 
 
+def _draw_branch_halos(vis, base: str) -> str:
+    """A translucent halo round the wrist per branch; only the current branch's is visible."""
+    import meshcat.geometry as mg
+
+    group = f"{base}/branch_now"
+    for branch in BRANCHES:
+        material = mg.MeshLambertMaterial(color=BRANCH_COLOR[branch], transparent=True,
+                                          opacity=0.45, depthWrite=False)
+        vis[f"{group}/{branch}"].set_object(mg.Sphere(BRANCH_HALO_RADIUS_M), material)
+    return group
+
+
 def _translation(p) -> np.ndarray:
     matrix = np.eye(4)
     matrix[:3, 3] = p
@@ -249,7 +279,7 @@ def build_run_scene(vis, result: Any, aerial: AerialModel | None = None,
     reference_m = np.asarray(result.reference.wrist_m, float)
     path, points, polygon = _draw_reference(vis, base, view, reference_m)
     names = SceneNames(robot, base, path, points, polygon, _draw_trace(vis, base, view),
-                       _draw_singular_surfaces(vis, base, aerial))
+                       _draw_singular_surfaces(vis, base, aerial), _draw_branch_halos(vis, base))
     scene = RunScene(view, aerial, names, vis, pin_viz)
     scene.show_sample(0)
     q0 = scene.configuration(0)

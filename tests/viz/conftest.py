@@ -65,7 +65,10 @@ def solve_ik(arm, targets: np.ndarray, q0: np.ndarray) -> np.ndarray:
 
 
 def make_synthetic_result(duration_s: float = 2.0, dt_s: float = 0.01, sway: bool = True,
-                          lag_s: float = 0.08) -> SyntheticResult:
+                          lag_s: float = 0.08,
+                          elbow_flip: tuple[int, int] | None = None) -> SyntheticResult:
+    """A synthetic run; ``elbow_flip=(k0, k1)`` sets θ3 = 0 on samples k0…k1−1 (sign β flips:
+    the actual motion visits another branch there)."""
     arm = load_arm()
     t = np.arange(0.0, duration_s + dt_s / 2, dt_s)
     s = 0.5 - 0.5 * np.cos(np.pi * t / duration_s)
@@ -80,6 +83,8 @@ def make_synthetic_result(duration_s: float = 2.0, dt_s: float = 0.01, sway: boo
     alpha = dt_s / (lag_s + dt_s)
     for k in range(1, len(t)):
         q[k] = q[k - 1] + alpha * (q_ref[k] - q[k - 1])
+    if elbow_flip is not None:
+        q[elbow_flip[0]:elbow_flip[1], 2] = 0.0
     dq = np.gradient(q, dt_s, axis=0)
     data = arm.model.createData()
     wrist = np.array([wrist_position(arm, qk, data) for qk in q])
@@ -106,6 +111,12 @@ def make_synthetic_result(duration_s: float = 2.0, dt_s: float = 0.01, sway: boo
 def synthetic_result() -> SyntheticResult:
     """A 2 s synthetic run with base sway."""
     return make_synthetic_result()
+
+
+@pytest.fixture(scope="session")
+def flipping_result() -> SyntheticResult:
+    """The synthetic run with the elbow flipped (another branch) on samples 80…119."""
+    return make_synthetic_result(elbow_flip=(80, 120))
 
 
 def _hex_addr(text: str) -> tuple[str, int]:

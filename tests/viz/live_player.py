@@ -17,7 +17,8 @@ from ama_pin.viz.scene import play_live  # noqa: E402
 
 def main() -> int:
     wait = None if sys.argv[1] == "none" else float(sys.argv[1])
-    info = play_live(make_synthetic_result(), wait_for_browser_s=wait, hold_s=float(sys.argv[2]),
+    info = play_live(make_synthetic_result(elbow_flip=(80, 120)), wait_for_browser_s=wait,
+                     hold_s=float(sys.argv[2]),
                      out=lambda text: print(text, flush=True))
     print(json.dumps(info), flush=True)
     return 0

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.model.kinematics import wrist_position
+from ama_pin.model.kinematics import branch_of, wrist_position
 from ama_pin.model.robot import load_arm
 from ama_pin.viz.aerial_model import MOUNT_IN_DRONE
 from ama_pin.viz.scene import ROOT, export_run_html
@@ -89,11 +89,17 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def exported(synthetic_result, tmp_path_factory):
+def run(flipping_result):
+    """The synthetic run with an elbow flip (samples 80…119 on another branch)."""
+    return flipping_result
+
+
+@pytest.fixture(scope="module")
+def exported(run, tmp_path_factory):
     """The exported HTML file of the synthetic run and how long the export took [s]."""
     path = tmp_path_factory.mktemp("html") / "run.html"
     t0 = time.perf_counter()
-    export_run_html(synthetic_result, path, fps=FPS)
+    export_run_html(run, path, fps=FPS)
     return path, time.perf_counter() - t0
 
 
@@ -154,11 +160,11 @@ def _assert_scene_parts(names: set[str], branch: str) -> None:
         assert f"{base}/singular/{surface}/<object>" in names
 
 
-def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, synthetic_result):
+def test_scene_holds_arm_reference_trace_and_singular_surfaces(html_page, run):
     """The page's scene tree holds the arm links, the drone, the reference with its branch in the
     name, the control points, the trace and the three singular surfaces."""
     page, _ = html_page
-    _assert_scene_parts(set(page.evaluate(TREE_JS)), synthetic_result.reference.branch)
+    _assert_scene_parts(set(page.evaluate(TREE_JS)), run.reference.branch)
 
 
 def _sample_of_frame(result, frame: int) -> int:
@@ -167,35 +173,52 @@ def _sample_of_frame(result, frame: int) -> int:
 
 
 @pytest.mark.parametrize("frame", [0, 17, 45])
-def test_link_position_in_page_equals_pinocchio(html_page, synthetic_result, frame):
+def test_link_position_in_page_equals_pinocchio(html_page, run, frame):
     """Seeking the animator to frame j puts the wrist and upper-arm link where Pinocchio does."""
     page, _ = html_page
     page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({frame} / {FPS}); }}")
-    k = _sample_of_frame(synthetic_result, frame)
+    k = _sample_of_frame(run, frame)
     np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
-                               _expected_wrist(synthetic_result, k), atol=1e-5)
+                               _expected_wrist(run, k), atol=1e-5)
     # the upper-arm tube's full placement: world ∘ mount ∘ frame link2 ∘ its URDF visual origin
     arm = load_arm()
     data = arm.model.createData()
-    pin.framesForwardKinematics(arm.model, data, synthetic_result.log.q_true_rad[k])
-    base = pin.XYZQUATToSE3(synthetic_result.base_poses[k]) * MOUNT_IN_DRONE
+    pin.framesForwardKinematics(arm.model, data, run.log.q_true_rad[k])
+    base = pin.XYZQUATToSE3(run.base_poses[k]) * MOUNT_IN_DRONE
     visual = pin.SE3(pin.rpy.rpyToMatrix(0, np.pi / 2, 0), np.array([0.2159, 0, 0]))
     expected = (base * data.oMf[arm.model.getFrameId("link2")] * visual).homogeneous
     np.testing.assert_allclose(_page_pose(page, ["meshcat", ROOT, "robot", "visuals", "link2_0"]),
                                expected, atol=1e-5)
 
 
-def test_animation_plays_to_its_end(html_page, synthetic_result):
+@pytest.mark.parametrize("frame", [20, 30])  # before / inside the elbow flip
+def test_branch_halo_in_page_is_the_current_branch(html_page, run, frame):
+    """After seeking, exactly the halo of the shown configuration's branch is visible."""
+    page, _ = html_page
+    page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({frame} / {FPS}); }}")
+    visible = page.evaluate(f"""() => {{
+        const find = {NODE_JS};
+        const group = find(["meshcat", "{ROOT}", "arm_base", "branch_now"]);
+        return Object.fromEntries(Object.entries(group.children).map(
+            ([name, node]) => [name, node.object.visible]));
+    }}""")
+    k = _sample_of_frame(run, frame)
+    shown = str(branch_of(load_arm().geometry, run.log.q_true_rad[k]))
+    assert visible == {b: b == shown for b in ("LU", "LD", "RU", "RD")}
+    assert (shown == run.reference.branch) == (frame == 20)
+
+
+def test_animation_plays_to_its_end(html_page, run):
     """Played from the start, the animation stops by itself at its duration with the wrist at
     the run's last sample."""
     page, _ = html_page
     duration = page.evaluate("() => viewer.animator.duration")
-    assert duration == pytest.approx(synthetic_result.log.t_s[-1], abs=1.0 / FPS)
+    assert duration == pytest.approx(run.log.t_s[-1], abs=1.0 / FPS)
     page.evaluate("() => { viewer.animator.reset(); viewer.animator.play(); }")
     page.wait_for_function("() => !viewer.animator.playing", timeout=(duration + 15) * 1000)
     assert page.evaluate("() => viewer.animator.time") >= duration - 1.0 / FPS
     np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
-                               _expected_wrist(synthetic_result, -1), atol=1e-5)
+                               _expected_wrist(run, -1), atol=1e-5)
 
 
 def _pixel_std(png: bytes) -> float:
@@ -242,7 +265,7 @@ def _server_children(parent_pid: int) -> list[int]:
     return found
 
 
-def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, proc):
+def test_live_viewer_plays_the_run_and_shuts_down(browser, run, proc):
     """The live viewer (loopback URL) shows the scene, ends with the wrist at the last sample,
     its replay animation places the wrist like Pinocchio, and after the command exits its
     server process is gone and its port closed."""
@@ -253,7 +276,7 @@ def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, pro
         page.goto(url)
         page.wait_for_function("() => window.viewer && viewer.animator.duration > 0",
                                timeout=30_000)
-        expected = _expected_wrist(synthetic_result, -1)
+        expected = _expected_wrist(run, -1)
         deadline = time.monotonic() + 5.0
         while True:
             got = _page_pose(page, _wrist_path())[:3, 3]
@@ -261,13 +284,13 @@ def test_live_viewer_plays_the_run_and_shuts_down(browser, synthetic_result, pro
                 break
             time.sleep(0.1)
         np.testing.assert_allclose(got, expected, atol=1e-5)
-        _assert_scene_parts(set(page.evaluate(TREE_JS)), synthetic_result.reference.branch)
+        _assert_scene_parts(set(page.evaluate(TREE_JS)), run.reference.branch)
         # the replay animation (loaded paused): press play, pause, drag the slider to frame 17
         page.evaluate(f"() => {{ viewer.animator.play(); viewer.animator.pause(); "
                       f"viewer.animator.seek(17 / {FPS}); }}")
         np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
-                                   _expected_wrist(synthetic_result,
-                                                   _sample_of_frame(synthetic_result, 17)),
+                                   _expected_wrist(run,
+                                                   _sample_of_frame(run, 17)),
                                    atol=1e-5)
         out, _ = player.communicate(timeout=20)
         assert player.returncode == 0

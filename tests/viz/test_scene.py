@@ -180,19 +180,15 @@ def _record(result):
     return scene, window.commands
 
 
-def test_trace_leaving_the_branch_is_named_and_red(synthetic_result):
+def test_trace_leaving_the_branch_is_named_and_red(synthetic_result, flipping_result):
     """A stretch where the elbow flips (sign β changes: the run has β < 0, θ3 = 0 gives
     β = d4 > 0) becomes its own trace piece, named with its branch, in the off-branch colour."""
-    import dataclasses
-
     from ama_pin.viz.scene import OFF_BRANCH_COLOR, TRACE_COLOR
 
-    q = synthetic_result.log.q_true_rad.copy()
     g = load_arm().geometry
+    q = synthetic_result.log.q_true_rad
     assert np.all(g.d4 * np.cos(q[:, 2]) + g.a3 * np.sin(q[:, 2]) < 0)
-    q[80:120, 2] = 0.0
-    log = dataclasses.replace(synthetic_result.log, q_true_rad=q)
-    scene, commands = _record(dataclasses.replace(synthetic_result, log=log))
+    scene, commands = _record(flipping_result)
     names = [p.rsplit("/", 1)[1] for p in scene.names.trace]
     branch = synthetic_result.reference.branch
     assert len(names) == 3 and names[0] == f"{branch}_0" and names[2] == f"{branch}_2"
@@ -201,6 +197,28 @@ def test_trace_leaving_the_branch_is_named_and_red(synthetic_result):
     colors = [objects[f"/meshcat/{p}"]["object"]["materials"][0]["color"]
               for p in scene.names.trace]
     assert colors == [TRACE_COLOR, OFF_BRANCH_COLOR, TRACE_COLOR]
+
+
+def test_branch_halo_shows_the_current_branch(flipping_result):
+    """In every animation frame exactly one branch halo is visible: the branch (from sign β,
+    sign γ) of the configuration shown; it sits on the wrist centre."""
+    q = flipping_result.log.q_true_rad
+    scene, _ = _record(flipping_result)
+    animation = scene.animation(30).lower()
+    g = load_arm().geometry
+    samples = animation_samples(scene.view, 30)
+    beta = g.d4 * np.cos(q[samples, 2]) + g.a3 * np.sin(q[samples, 2])
+    gamma = (g.a2 * np.cos(q[samples, 1]) + g.a3 * np.cos(q[samples, 1] + q[samples, 2])
+             - g.d4 * np.sin(q[samples, 1] + q[samples, 2]))
+    expected = [("R" if gm > 0 else "L") + ("D" if b * gm > 0 else "U")
+                for b, gm in zip(beta, gamma)]
+    assert len(set(expected)) == 2
+    for branch in ("LU", "LD", "RU", "RD"):
+        keys = _track(animation, f"/meshcat/{scene.names.branch_marker(branch)}", "visible")
+        assert [key["value"] for key in keys] == [e == branch for e in expected]
+    position = _track(animation, f"/meshcat/{scene.names.branch_now}", "position")
+    np.testing.assert_allclose([key["value"] for key in position],
+                               scene.view.wrist_m[samples], atol=1e-12)
 
 
 def test_stopped_run_without_base_motion_hovers_and_ends_early(synthetic_result):
