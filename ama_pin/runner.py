@@ -124,8 +124,9 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
-        plant: the plant to use (default: built from the scenario and seed); its holding torque
-            gives u(−1) even with another backend.
+        plant: the plant the backend moves (default: built from the scenario and seed; with
+            another backend and no plant, one is built only for the holding torque u(−1) and
+            ``base_poses`` is None).
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
@@ -142,6 +143,7 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                           f"{', '.join(CONTROLLERS)}", "argument")
     arm = arm or load_arm()
     reference = make_reference(scenario, arm)
+    plant_runs = backend is None or plant is not None  # the plant is what the backend moves
     plant = plant or make_plant(scenario, seed, arm)
     backend = backend or make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
@@ -157,7 +159,7 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         log = run_closed_loop(backend, ctrl, reference, u_start,
                               np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
                               on_step)
-    base_poses = np.array([plant.base_motion.at(float(t)).q for t in log.t_s])
+    base_poses = plant.base_motion.at_many(log.t_s).q if plant_runs and len(log) else None
     metrics = compute_metrics(reference, log)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name})

@@ -80,12 +80,14 @@ def test_bad_scenario_value_exits_2_naming_the_field(tmp_path, capsys):
 
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
-    """Unknown controller, unknown scenario, measured training seeds: exit 2."""
+    """Unknown controller/scenario, measured training seeds, CAN options on sim: exit 2."""
     assert main(["run", "--controller", "pid"]) == 2
     assert main(["run", "--scenario", "nope", "--out", str(tmp_path)]) == 2
     assert main(["train-comp", "--seeds", "0-3"]) == 2
     assert "measured" in capsys.readouterr().err
     assert main(["train-comp", "--seeds", "x"]) == 2
+    assert main(["run", "--emulate", "--out", str(tmp_path / "o")]) == 2  # needs --backend can
+    assert not (tmp_path / "o").exists()
 
 
 def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):

@@ -198,7 +198,8 @@ def run(args) -> int:
             bar.update(1)
 
         result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step, plant=plant)
+                              on_step=on_step,
+                              plant=plant if args.backend == "sim" or args.emulate else None)
     out_dir = Path(args.out)
     paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
                                  not args.no_figures)
