@@ -130,8 +130,8 @@ CELL_COLUMNS = [("label", "controller"), ("value", "value"), ("n_runs", "runs"),
 def sweep(args, out: Path, specs, desc: str):
     """Run closed-loop specs through the sweep engine into OUT/runs.jsonl."""
     return run_sweep(cl.closed_loop_job, specs, out_path=out / "runs.jsonl", workers=args.workers,
-                     scheduler=args.scheduler, resume=True, retry_failed=args.retry_failed,
-                     desc=desc)
+                     scheduler=args.scheduler, resume=args.resume,
+                     retry_failed=args.retry_failed, desc=desc)
 
 
 def sweep_stats(summary) -> dict:
@@ -362,6 +362,30 @@ def part_q4(args, out: Path) -> dict:
     return result
 
 
+def compact_runs(path: Path) -> None:
+    """Keep one line per job id (the latest) in a runs file that reruns appended to."""
+    from ama_pin.model.urdf_writer import write_text_atomic
+    from ama_pin.sweep import read_records
+
+    if path.exists():
+        records = read_records(path)
+        write_text_atomic(path, "".join(r.to_json() + "\n" for r in records.values()))
+
+
+def previous_results(out: Path, parts: set[str], quick: bool) -> dict:
+    """The parts of OUT/results.json that this call does not rerun (``--only``), so that the
+    report keeps them; nothing when every part runs or the old file is of the other mode."""
+    import json
+
+    path = out / "results.json"
+    if parts >= PARTS.keys() or not path.exists():
+        return {}
+    old = json.loads(path.read_text())
+    if old.get("meta", {}).get("quick") != quick:
+        return {}
+    return {k: v for k, v in old.items() if k in PARTS and k not in parts}
+
+
 PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4, "timing": part_timing}
 
 
@@ -371,16 +395,20 @@ def main(argv=None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
-    if not args.resume and (out / "runs.jsonl").exists():
-        (out / "runs.jsonl").unlink()  # a fresh study; --resume keeps the finished runs
     started = time.perf_counter()
-    results = {"meta": {"command": " ".join(["python", "apps/model_accuracy.py", *(argv or sys.argv[1:])]),
-                        "quick": args.quick, "python": platform.python_version(),
-                        "machine": platform.machine(), "date": time.strftime("%Y-%m-%d %H:%M %Z")}}
+    command = " ".join(["python", "apps/model_accuracy.py", *(argv if argv is not None else sys.argv[1:])])
+    results = previous_results(out, parts, args.quick)
+    results["meta"] = {"command": command, "quick": args.quick,
+                       "python": platform.python_version(), "machine": platform.machine(),
+                       "date": time.strftime("%Y-%m-%d %H:%M %Z")}
     for name, part in PARTS.items():
         if name in parts:
+            part_started = time.perf_counter()
             results[name] = part(args, out)
+            results[name]["generated"] = {"command": command, "date": results["meta"]["date"],
+                                          "wall_s": time.perf_counter() - part_started}
     results["meta"]["wall_s"] = time.perf_counter() - started
+    compact_runs(out / "runs.jsonl")
     write_json(out / "results.json", results)
     render.write_report(results, out / "report.md")
     print(f"wrote {out / 'report.md'} ({results['meta']['wall_s']:.1f} s)")
