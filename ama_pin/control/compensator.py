@@ -104,9 +104,21 @@ class Compensator:
         lim = self.settings.output_limit_nm
         return np.clip(self._hidden(x) @ self._online.weights, -lim, lim)
 
-    def learn(self, x: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
-        """One online step on a measured residual at x; returns the estimate at x before it."""
-        h = self._hidden(x)
+    def learn_and_predict(self, x_learn: np.ndarray, f0_meas: np.ndarray,
+                          x_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`learn` at ``x_learn`` then :meth:`predict` at ``x_now``, sharing one evaluation
+        of the hidden layer. Returns (estimate at x_learn before the step, estimate at x_now)."""
+        net = self._online
+        z = (np.stack([x_learn, x_now]) - net.input_offset) / net.input_scale
+        diff = net.centres[None, :, :] - z[:, None, :]
+        h = np.exp(-np.einsum("kij,kij->ki", diff, diff) * self._inv_2b2)
+        if net.bias:
+            h = np.hstack([h, np.ones((2, 1))])
+        before = self._step(h[0], f0_meas)
+        lim = self.settings.output_limit_nm
+        return before, np.clip(h[1] @ net.weights, -lim, lim)
+
+    def _step(self, h: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
         raw = h @ self._online.weights
         gain = self.settings.online_gain
         if gain > 0.0:
@@ -116,6 +128,10 @@ class Compensator:
             np.clip(w, -self.settings.weight_limit, self.settings.weight_limit, out=w)
         lim = self.settings.output_limit_nm
         return np.clip(raw, -lim, lim)
+
+    def learn(self, x: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
+        """One online step on a measured residual at x; returns the estimate at x before it."""
+        return self._step(self._hidden(x), f0_meas)
 
     def save(self, path: str | Path, meta: dict | None = None) -> Path:
         """Write the pre-trained network and ``meta`` (default: ``self.meta``) to an npz file.

@@ -99,8 +99,7 @@ class UncertaintyEstimator:
             theta = self.compensator.mass_offset
             if theta is not None:
                 target = f0_meas - theta @ ddq
-            rbf_bar = self.compensator.learn(x_bar, target)
-            rbf_now = self.compensator.predict(x_now)
+            rbf_bar, rbf_now = self.compensator.learn_and_predict(x_bar, target, x_now)
         if self.observer is not None:
             dob = self.observer.update(target - rbf_bar)
         total = np.clip(rbf_now + dob, -self.total_limit_nm, self.total_limit_nm)

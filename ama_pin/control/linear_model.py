@@ -114,23 +114,31 @@ def discretise(lin: Linearisation, x0: np.ndarray, u0: np.ndarray, dt_s: float) 
     return DiscreteModel(ad, bd, drift, x0, u0)
 
 
-def with_mass_offset(lin: Linearisation, mass_offset: np.ndarray) -> Linearisation:
+def with_mass_offset(lin: Linearisation, mass_offset: np.ndarray,
+                     cache: dict | None = None) -> Linearisation:
     """The linearisation of M_eff q̈ + n = τ with M_eff = M − Θ, from that of M q̈ + n = τ.
 
     M q̈ = τ − n gives the torque-space terms; q̈' = M_eff⁻¹ (τ − n) = S q̈ with S = M_eff⁻¹ M, and
     the Jacobians scale the same way (the ∂M/∂q (q̈' − q̈) term is dropped: it is zero for the
-    constant nominal M0 and second order otherwise).
+    constant nominal M0 and second order otherwise). ``cache`` (a dict the caller keeps) reuses
+    the last inverse while M and Θ do not change (the nominal model's M0 is constant).
     """
-    mass_eff = lin.mass - mass_offset
-    minv_eff = np.linalg.inv(mass_eff)
-    minv_eff = 0.5 * (minv_eff + minv_eff.T)
-    s = minv_eff @ lin.mass
+    key = (lin.mass.tobytes(), mass_offset.tobytes())
+    if cache is not None and cache.get("key") == key:
+        mass_eff, minv_eff, s = cache["value"]
+    else:
+        mass_eff = lin.mass - mass_offset
+        minv_eff = np.linalg.inv(mass_eff)
+        minv_eff = 0.5 * (minv_eff + minv_eff.T)
+        s = minv_eff @ lin.mass
+        if cache is not None:
+            cache["key"], cache["value"] = key, (mass_eff, minv_eff, s)
     return Linearisation(s @ lin.ddq, s @ lin.ddq_dq, s @ lin.ddq_dv, minv_eff, mass_eff)
 
 
 def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
                      tau_extra: np.ndarray, dt_s: float, frozen: bool = False,
-                     mass_offset: np.ndarray | None = None) -> DiscreteModel:
+                     mass_offset: np.ndarray | None = None, cache: dict | None = None) -> DiscreteModel:
     """The discrete prediction model about (q, q̇, u(k−1)) with a known extra torque [N·m].
 
     Args:
@@ -141,11 +149,12 @@ def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: 
         frozen: drop the state Jacobians (paper Eq. 18: C q̇ + G frozen at the current state,
             A the double integrator); M⁻¹ is kept.
         mass_offset: Θ [kg·m²]: the model's inertia becomes M − Θ (learned inertia error).
+        cache: see :func:`with_mass_offset`.
     """
     q, dq, u_prev = (np.asarray(v, float) for v in (q, dq, u_prev))
     lin = linearise(dynamics, q, dq, u_prev + tau_extra)
     if mass_offset is not None:
-        lin = with_mass_offset(lin, mass_offset)
+        lin = with_mass_offset(lin, mass_offset, cache)
     if frozen:
         zero = np.zeros_like(lin.ddq_dq)
         lin = Linearisation(lin.ddq, zero, zero, lin.minv, lin.mass)

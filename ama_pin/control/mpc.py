@@ -95,6 +95,8 @@ class MPCController:
             raise ConfigError("mpc.dt_s", f"{self.settings.mpc.dt_s} s ≠ reference period "
                               f"{reference.dt_s} s")
         self._reference = reference
+        self._x_ref = np.hstack([reference.q_rad, reference.dq_rad_s])
+        self._cache: dict = {}
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
@@ -113,10 +115,11 @@ class MPCController:
             tau_extra, info = self.estimator.update(q, dq, self._u_prev)
             mass_offset = self.estimator.mass_offset
         model = prediction_model(self.dynamics, q, dq, self._u_prev, tau_extra,
-                                 self.settings.mpc.dt_s, self._frozen, mass_offset)
+                                 self.settings.mpc.dt_s, self._frozen, mass_offset, self._cache)
         pred = self.problem.condense(model)
-        q_ref, dq_ref, _ = self._reference.window(k, self.settings.mpc.prediction_steps)
-        terms = self.problem.qp_terms(pred, model.x0, np.hstack([q_ref, dq_ref]), self._u_prev)
+        idx = np.minimum(np.arange(k + 1, k + 1 + self.settings.mpc.prediction_steps),
+                         len(self._x_ref) - 1)          # JointReference.window's convention
+        terms = self.problem.qp_terms(pred, model.x0, self._x_ref[idx], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
             du = sol.x[:3] * self._du_max

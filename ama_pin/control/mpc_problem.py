@@ -88,11 +88,20 @@ class MPCProblem:
         count = np.clip(j + 1 - starts[None, :], 0, lens[None, :]).astype(float)
         eye = np.eye(n_joints)
         du_max = limits.slew_limit_nm
-        #: (3 Np, 3 n_blocks): u(j) − u(k−1) for the scaled moves
+        #: (3 Np, 3 n_blocks): u(j) − u(k−1) for the scaled moves, every step j
         self.move_sum = np.kron(count, eye) * du_max
+        if settings.torque_rows == "block_ends":
+            steps = ends - 1
+        elif settings.torque_rows == "every_step":
+            steps = np.arange(n_p)
+        else:
+            raise ConfigError("mpc.torque_rows", f"expected 'block_ends' or 'every_step', got "
+                              f"{settings.torque_rows!r}")
+        self._n_torque_rows = 3 * len(steps)
+        torque_rows = self.move_sum.reshape(n_p, 3, -1)[steps].reshape(self._n_torque_rows, -1)
         #: first step's Δu from v [N·m]
         self.first_move = np.kron(np.eye(1, self.n_blocks), eye) * du_max
-        self.constraint_matrix = np.vstack([self.move_sum, np.eye(self.n_var)])
+        self.constraint_matrix = np.vstack([torque_rows, np.eye(self.n_var)])
         w_state = np.concatenate([settings.weight_q, settings.weight_dq])
         self._q_diag = np.tile(w_state, n_p)
         self._q_sqrt = np.sqrt(self._q_diag)[:, None]
@@ -101,7 +110,7 @@ class MPCProblem:
 
     @property
     def n_constraints(self) -> int:
-        """Rows of the constraint matrix: 3 Np torque rows + 3 n_blocks slew rows."""
+        """Rows of the constraint matrix: torque rows + 3 n_blocks slew rows."""
         return self.constraint_matrix.shape[0]
 
     def condense(self, model: DiscreteModel) -> Prediction:
@@ -131,13 +140,13 @@ class MPCProblem:
         scale = self.n_var / np.trace(hessian)
         hessian *= scale
         gradient *= scale
-        n_p = self.settings.prediction_steps
+        n_t = self._n_torque_rows
         lower = np.empty(self.n_constraints)
         upper = np.empty(self.n_constraints)
-        lower[: 3 * n_p].reshape(n_p, 3)[:] = -self._u_max - u_prev
-        upper[: 3 * n_p].reshape(n_p, 3)[:] = self._u_max - u_prev
-        lower[3 * n_p:] = -1.0
-        upper[3 * n_p:] = 1.0
+        lower[:n_t].reshape(-1, 3)[:] = -self._u_max - u_prev
+        upper[:n_t].reshape(-1, 3)[:] = self._u_max - u_prev
+        lower[n_t:] = -1.0
+        upper[n_t:] = 1.0
         return QPTerms(hessian, gradient, lower, upper)
 
     def cost(self, pred: Prediction, x0, x_ref, v) -> float:

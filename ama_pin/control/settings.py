@@ -39,6 +39,10 @@ class MPCSettings:
             [Hz]; 0 disables it.
         linearisation: "jacobian" (∂q̈/∂q, ∂q̈/∂q̇ of the model in A) or "frozen" (the paper's
             Eq. 18: A = double integrator, the nonlinear terms frozen at the current state).
+        torque_rows: "block_ends" (the torque limit as rows at the last step of each move block:
+            Δu is constant within a block, so u is affine in the step there and these rows bound u
+            on every step of the horizon — the same feasible set, ~5× faster to solve) or
+            "every_step" (one row per step and joint, 3 Np rows).
     """
 
     dt_s: float = 0.01
@@ -51,6 +55,7 @@ class MPCSettings:
     eps_abs: float = 1.0e-7
     velocity_filter_hz: float = 0.0
     linearisation: str = "jacobian"
+    torque_rows: str = "block_ends"
 
 
 @dataclass(frozen=True)
