@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--window", type=int, default=DEFAULT_WINDOW,
                    help="fit each round on the last N rounds' episodes "
                    f"(default {DEFAULT_WINDOW}; 0 = all)")
+    p.add_argument("--bootstrap", action="store_true",
+                   help="round 1 runs MPC with an empty compensator (online bias only) instead "
+                   "of plain MPC (converges a round earlier)")
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -58,9 +61,10 @@ def run(args) -> int:
                             rms_mm=f"{ep['rms_cartesian_m'] * 1e3:.2f}")
 
         _, report = train_compensator(args.scenario, seeds, args.rounds, on_episode=on_episode,
-                                      window=args.window or None)
+                                      window=args.window or None, bootstrap=args.bootstrap)
     summary = {"scenario": args.scenario, "path": str(report.path), "seeds": list(report.seeds),
-               "rounds": report.rounds, "window": args.window or None, "episodes": list(report.episodes), "fit": report.fit}
+               "rounds": report.rounds, "window": args.window or None,
+               "bootstrap": args.bootstrap, "episodes": list(report.episodes), "fit": report.fit}
     if args.json:
         print_json(summary)
     else:

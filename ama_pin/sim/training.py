@@ -23,8 +23,8 @@ from ama_pin.sim.weights import compensator_meta, compensator_path
 
 MEASURED_SEEDS = (0, 1, 2)
 DEFAULT_TRAINING_SEEDS = tuple(range(100, 110))
-DEFAULT_ROUNDS = 6   # measured: episode RMS by round 426 → 65 → 24 → 5.2 → 1.3 → 0.9 mm
-DEFAULT_WINDOW = 2   # fit on the last two rounds (all rounds: 1.96 mm after round 6)
+DEFAULT_ROUNDS = 4   # measured (4 seeds): episode RMS by round 426 → 40 → 0.68 → 0.50 mm
+DEFAULT_WINDOW = 2   # fit on the last two rounds (earlier, all rounds: 1.96 mm after round 6)
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ def check_training_seeds(seeds) -> tuple[int, ...]:
 def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, rounds: int = 1,
                       save: bool = True, arm: Arm | None = None,
                       on_episode: Callable[[dict], None] | None = None, scenario=None,
-                      window: int | None = None):
+                      window: int | None = None, bootstrap: bool = False):
     """Train the compensator of built-in scenario ``name``; returns (Compensator, TrainingReport).
 
     Args:
@@ -77,6 +77,8 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
             weights' metadata still name ``name``).
         window: fit each round on the episodes of the last ``window`` rounds only (None: all),
             so the centres concentrate where the improved controller actually goes.
+        bootstrap: round 1 runs MPC with H3's empty compensator (an online bias estimate only,
+            ``Compensator.empty``) instead of plain MPC.
     """
     from ama_pin.control.compensator import fit_compensator
     from ama_pin.runner import controller_dynamics, controller_settings, run_scenario
@@ -94,7 +96,10 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
     meta = compensator_meta(name, arm)
     if window is not None and window < 1:
         raise ConfigError("--window", f"expected ≥ 1, got {window}", "argument")
-    logs, refs, episodes, comp = [], [], [], None
+    from ama_pin.control.compensator import Compensator
+
+    logs, refs, episodes = [], [], []
+    comp = Compensator.empty(settings.compensator) if bootstrap else None
     for r in range(1, rounds + 1):
         controller = "mpc" if comp is None else "mpc+rbf"
         for seed in seeds:
