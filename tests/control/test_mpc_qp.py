@@ -92,15 +92,15 @@ def test_warm_started_solves_agree_with_cold(full_dyn, kit):
 
 def test_block_end_torque_rows_give_the_every_step_solution(full_dyn, kit):
     """With the torque limit active, the block-end rows and one row per step give the same optimum."""
-    q, dq = kit.Q0, np.array([0.5, -0.3, 0.2])
-    u_prev = np.clip(full_dyn.gravity(q), -1.9, 1.9)
+    q, dq = kit.Q0, np.zeros(3)
+    u_prev = np.full(3, -1.9)
     sols = []
     for rows in ("block_ends", "every_step"):
         settings = replace(MPCSettings(), torque_rows=rows)
         problem = MPCProblem(settings, LimitSettings(torque_limit_nm=2.0))
         model = prediction_model(full_dyn, q, dq, u_prev, np.zeros(3), settings.dt_s)
         pred = problem.condense(model)
-        x_ref = np.tile(np.concatenate([q + 0.4, np.zeros(3)]), (settings.prediction_steps, 1))
+        x_ref = np.tile(np.concatenate([q - 0.4, np.zeros(3)]), (settings.prediction_steps, 1))
         terms = problem.qp_terms(pred, model.x0, x_ref, u_prev)
         sol = QPWorkspace(problem.constraint_matrix, max_iter=1000, eps_abs=1e-10).solve(terms)
         assert sol.ok
