@@ -3,11 +3,14 @@
 Measures, on the standard scenario: the controller's step time (dynamics, compensator and QP
 included; median / p99 / max, pooled over the runs), the wall time of the 5 s closed-loop run
 (500 control steps, 5,000 RK4 plant steps) and how it splits between plant and controller, and
-the real-time budget ratio: control period (10 ms) / step time.
+the real-time budget ratio: control period (10 ms) / step time. On a shared machine the wall
+times include other processes' load: the 1-minute load average before the runs and the process
+CPU time of each run are reported beside them.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -42,13 +45,16 @@ def benchmark_control(quick: bool = False, scenario: str = "standard",
     controllers = controllers or ("mpc+rbf", "mpc")
     seeds = seeds or ((0,) if quick else (0, 1, 2))
     out: dict = {"scenario": s.name, "seeds": list(seeds), "control_period_s": s.control_period_s,
-                 "targets": {"step_median_us": 300, "step_p99_us": 1000, "run_wall_s": 2.0}}
+                 "targets": {"step_median_us": 300, "step_p99_us": 1000, "run_wall_s": 2.0},
+                 "load_average_1min_before": os.getloadavg()[0], "cpus": os.cpu_count()}
     for name in controllers:
-        steps, walls, plant_walls, rms = [], [], [], []
+        steps, walls, plant_walls, rms, cpus = [], [], [], [], []
         t0 = time.perf_counter()
         try:
             for seed in seeds:
+                c0 = time.process_time()
                 r = run_scenario(s, name, seed)
+                cpus.append(time.process_time() - c0)
                 steps.append(r.log.step_time_s)
                 walls.append(r.log.wall_s)
                 plant_walls.append(r.log.backend_stats.get("plant_wall_s", float("nan")))
@@ -64,10 +70,12 @@ def benchmark_control(quick: bool = False, scenario: str = "standard",
             "budget_ratio_median": s.control_period_s * 1e6 / stats["median"],
             "budget_ratio_p99": s.control_period_s * 1e6 / stats["p99"],
             "run_wall_s": {"median": float(np.median(walls)), "max": float(np.max(walls))},
+            "run_cpu_s_median": float(np.median(cpus)),
             "run_plant_s_median": float(np.median(plant_walls)),
             "run_controller_s_median": float(np.median(ctrl_s)),
             "control_steps_per_run": int(len(pooled) / len(seeds)),
             "rms_cartesian_m": rms,
             "bench_s": time.perf_counter() - t0,
         }
+    out["load_average_1min_after"] = os.getloadavg()[0]
     return out
