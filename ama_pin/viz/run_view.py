@@ -91,10 +91,16 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
         result: a run result (see the module docstring).
         arm: the arm (default: ``load_arm()``), for the wrist trace of logs without one.
         control_points_m: (K, 3) Bézier control points [m]; default: from ``result.scenario``.
+
+    Raises:
+        ValueError: the log has no samples (a run stopped before its first step).
     """
     arm = arm if arm is not None else load_arm()
     ref, log = result.reference, result.log
     n = min(len(log.t_s), len(ref.t_s))
+    if n == 0:
+        raise ValueError(f"the run has no control steps to show (status {log.status!r}: "
+                         f"{log.reason or 'no reason given'})")
     q = np.asarray(log.q_true_rad, float)[:n]
     wrist = np.asarray(log.wrist_true_m, float)[:n]
     missing = ~np.all(np.isfinite(wrist), axis=1)

@@ -98,7 +98,13 @@ class RunScene:
         return self.aerial.configuration(base, self.view.q_rad[k])
 
     def show_sample(self, k: int, viewer=None) -> None:
-        """Place robot and arm-base frame at sample ``k`` (on ``viewer``: an animation frame)."""
+        """Place robot, arm-base frame and branch halo at sample ``k``.
+
+        Args:
+            k: sample index.
+            viewer: None for the connected Visualizer, else a meshcat animation frame
+                (``Animation.at_frame(...)``), whose ``set_property`` also takes the track type.
+        """
         q = self.configuration(k)
         target = self.visualizer if viewer is None else viewer
         self.pin_viz.viewer = target

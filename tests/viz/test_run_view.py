@@ -43,3 +43,16 @@ def test_control_points_found_on_the_scenario(synthetic_result):
     np.testing.assert_array_equal(control_points_of(synthetic_result.scenario),
                                   synthetic_result.scenario.reference.control_points_m)
     assert control_points_of(object()) is None
+
+
+def test_run_without_steps_is_refused_with_its_reason(synthetic_result):
+    """A log with no samples cannot be shown: the error says so and gives the stop reason."""
+    import pytest
+
+    log = synthetic_result.log
+    empty = dataclasses.replace(log, **{f.name: getattr(log, f.name)[:0]
+                                        for f in dataclasses.fields(log)
+                                        if isinstance(getattr(log, f.name), np.ndarray)},
+                                status="stopped", reason="motor 2 silent")
+    with pytest.raises(ValueError, match="motor 2 silent"):
+        run_view(dataclasses.replace(synthetic_result, log=empty))
