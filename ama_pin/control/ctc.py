@@ -18,7 +18,7 @@ from ama_pin.backend import Measurement
 from ama_pin.control.controller import ControlOutput
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.mpc import ControlStats
-from ama_pin.control.settings import ControllerSettings
+from ama_pin.control.settings import ControllerSettings, first_order_gain
 from ama_pin.model.dynamics import Dynamics
 from ama_pin.planning.reference import JointReference
 
@@ -42,12 +42,15 @@ class CTCController:
         self._u_max = self.settings.limits.torque_limit_nm
         self._du_max = self.settings.limits.slew_limit_nm
         self.stats = ControlStats()
+        self._vel_gain = first_order_gain(self.settings.ctc_velocity_filter_hz,
+                                          self.settings.mpc.dt_s)
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1)."""
         self._reference = reference
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self.stats = ControlStats()
+        self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
@@ -65,6 +68,8 @@ class CTCController:
         f0_hat = np.zeros(3)
         if self.estimator is not None:
             f0_hat, info = self.estimator.update(q, dq, self._u_prev)
+        self._dq_filt += self._vel_gain * (dq - self._dq_filt)
+        dq = self._dq_filt
         ref = self._reference
         i = min(k, len(ref) - 1)
         tau_raw = self.law(q, dq, ref.q_rad[i], ref.dq_rad_s[i], ref.ddq_rad_s2[i], f0_hat)

@@ -29,7 +29,7 @@ class MPCSettings:
         prediction_steps: Np.
         move_blocks: lengths of the blocks of steps over which Δu is held constant; their sum is
             the span of the free moves (≤ Np). ``(1,) * Nc`` is the paper's plain control horizon
-            Nc (Δu = 0 after Nc steps). Default: 6 blocks of 5 steps over Np = 30.
+            Nc (Δu = 0 after Nc steps). Default: 7 blocks (5, 5, 5, 5, 10, 10, 20) over Np = 60.
         weight_q: Q on the joint-position error, per joint [1/rad²].
         weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
         weight_du: R on each Δu step, per joint [1/(N·m)²].
@@ -46,8 +46,8 @@ class MPCSettings:
     """
 
     dt_s: float = 0.01
-    prediction_steps: int = 30
-    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 5, 5)
+    prediction_steps: int = 60
+    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 10, 10, 20)
     weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
     weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
     weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
@@ -97,6 +97,8 @@ class ControllerSettings:
         limits: the actuator limits (Eq. 22).
         mpc: MPC horizons and weights.
         ctc_alpha_rad_s: α of the CTC law (Eq. 27): k_p = α² I, k_v = 2α I [rad/s].
+        ctc_velocity_filter_hz: cut-off of the first-order filter on the q̇ the CTC law
+            differentiates against (k_v ė) [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
     """
@@ -104,6 +106,7 @@ class ControllerSettings:
     limits: LimitSettings = field(default_factory=LimitSettings)
     mpc: MPCSettings = field(default_factory=MPCSettings)
     ctc_alpha_rad_s: float = 15.0
+    ctc_velocity_filter_hz: float = 20.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
 
