@@ -5,6 +5,8 @@ Errors are taken at the control instants, true state (simulation) minus referenc
 - ``rms_cartesian_m`` — √(mean_k ‖p_k − p_ref,k‖²), the RMS of the Euclidean wrist-centre error
   (paper Table 5); ``rms_axis_m`` — per axis x, y, z (paper Table 8).
 - ``rms_joint_rad``, ``rms_joint_vel_rad_s`` — per joint, of q − q_ref and q̇ − q̇_ref (Table 6).
+- ``rms_cartesian_last_1s_m`` — the Cartesian RMS over the last second (has a run recovered?);
+  ``max_abs_joint_vel_rad_s`` — max_k |q̇| per joint (a run that diverges spins up).
 - ``max_abs_torque_nm`` — max_k |u_k| per joint; ``max_abs_torque_step_nm`` — max_k |u_k − u_{k−1}|
   per joint, with u_{−1} the start torque.
 - ``constraint_violations`` — steps where the controller's output broke either limit (the loop
@@ -56,14 +58,18 @@ def compute_metrics(reference: JointReference, log: RunLog) -> dict:
     u_max = np.asarray(log.torque_limit_nm, float)
     step_us = np.asarray(log.step_time_s, float) * 1e6
     err_norm = np.linalg.norm(e_p, axis=1)
+    dt = float(np.median(np.diff(log.t_s))) if n > 1 else 1.0
+    last = err_norm[-max(1, int(round(1.0 / dt))):]
     return {
         "n_steps": n,
         "status": log.status,
         "rms_cartesian_m": float(np.sqrt(np.mean(err_norm**2))),
         "rms_axis_m": _rms(e_p).tolist(),
         "max_cartesian_error_m": float(np.max(err_norm)),
+        "rms_cartesian_last_1s_m": float(np.sqrt(np.mean(last**2))),
         "rms_joint_rad": _rms(e_q).tolist(),
         "rms_joint_vel_rad_s": _rms(e_dq).tolist(),
+        "max_abs_joint_vel_rad_s": np.max(np.abs(log.dq_true_rad_s), axis=0).tolist(),
         "max_abs_torque_nm": np.max(np.abs(u), axis=0).tolist(),
         "max_abs_torque_step_nm": np.max(np.abs(du), axis=0).tolist(),
         "constraint_violations": int(np.sum(log.violation)),

@@ -36,6 +36,8 @@ PAPER = {  # the paper's Tables 5 and 6 (NOTES.md)
                 "rms_joint_vel_rad_s": (0.0099134, 0.019756, 0.021185)},
 }
 TARGETS_MM = {"mpc+rbf": 2.0, "mpc+rbf+dob": 0.5}
+VELOCITY_LIMIT = 10.0  # rad/s, the arm description's joint velocity limit
+RECOVERED_MM = 50.0    # last-second RMS below this: the run came back to the path (our threshold)
 
 
 def run_all(scenarios, controllers, seeds) -> dict:
@@ -66,6 +68,7 @@ def summarise(runs: list[dict]) -> dict:
 
     out = {}
     for key in ("rms_cartesian_m", "rms_joint_rad", "rms_joint_vel_rad_s", "rms_axis_m",
+                "rms_cartesian_last_1s_m", "max_abs_joint_vel_rad_s",
                 "max_abs_torque_nm", "max_abs_torque_step_nm", "slew_saturation_fraction",
                 "torque_saturation_fraction", "wall_s"):
         values = stack(key)
@@ -160,6 +163,16 @@ def targets_lines(name: str, per: dict) -> list[str]:
         sat = {c: r["summary"]["slew_saturation_fraction"]["mean"] for c, r in ran.items()}
         lines.append("- slew limit saturated on (mean % of joint-steps): " +
                      ", ".join(f"{c} {v * 100:.1f} %" for c, v in sat.items()))
+        lines.append(f"- no divergence (every run: \\|q̇\\| ≤ {VELOCITY_LIMIT} rad/s and last-second "
+                     f"RMS ≤ {RECOVERED_MM} mm) — per controller, last-second RMS worst [mm], "
+                     "max \\|q̇\\| [rad/s]:")
+        for ctrl, r in ran.items():
+            s = r["summary"]
+            last = s["rms_cartesian_last_1s_m"]["worst"]
+            vel = float(np.max(s["max_abs_joint_vel_rad_s"]["worst"]))
+            ok = last * 1e3 <= RECOVERED_MM and vel <= VELOCITY_LIMIT
+            lines.append(f"  - {ctrl}: {_mm(last)} mm, {vel:.1f} rad/s — "
+                         f"{'**met**' if ok else '**missed**'}")
         return lines
     for ctrl, limit_mm in TARGETS_MM.items():
         w = worst(ctrl)

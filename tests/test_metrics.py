@@ -34,6 +34,8 @@ def test_cartesian_rms_is_the_rms_of_the_euclidean_error():
     assert m["rms_cartesian_m"] == pytest.approx(2.5)
     assert m["rms_axis_m"] == pytest.approx([1.5, 2.0, 0.0])
     assert m["max_cartesian_error_m"] == pytest.approx(4.0)
+    # the last second holds all 4 samples (dt = 0.01 s): the same RMS
+    assert m["rms_cartesian_last_1s_m"] == pytest.approx(2.5)
 
 
 def test_joint_rms_per_joint():
@@ -45,6 +47,7 @@ def test_joint_rms_per_joint():
     m = compute_metrics(_reference(), _log(q_true_rad=q, dq_true_rad_s=dq))
     assert m["rms_joint_rad"] == pytest.approx([1.0, 0.0, 0.0])
     assert m["rms_joint_vel_rad_s"] == pytest.approx([0.0, 0.0, 1.0])
+    assert m["max_abs_joint_vel_rad_s"] == pytest.approx([0.0, 0.0, 2.0])
 
 
 def test_torque_maxima_steps_and_saturation():
