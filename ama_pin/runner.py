@@ -91,6 +91,7 @@ def controller_settings(scenario: Scenario, arm: Arm):
 
 
 def _replace_dotted(obj, path: list[str], value, key: str):
+    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
     field = f"controller.settings.{key}"
     names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
     if path[0] not in names:
@@ -99,10 +100,21 @@ def _replace_dotted(obj, path: list[str], value, key: str):
     current = getattr(obj, path[0])
     if len(path) > 1:
         return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
-    if is_dataclass(current) or type(value) is not type(current) and not (
-            isinstance(current, float) and isinstance(value, int)):
-        raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
-    return replace(obj, **{path[0]: float(value) if isinstance(current, float) else value})
+    return replace(obj, **{path[0]: _coerce(current, value, field)})
+
+
+def _coerce(current, value, field: str):
+    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if isinstance(current, float) and number(value):
+        return float(value)
+    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
+        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
+    if type(value) is type(current) and not is_dataclass(current):
+        return value
+    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
 def start_torque(scenario: Scenario, plant: Plant, dynamics: Dynamics, q0: np.ndarray) -> np.ndarray:
