@@ -138,3 +138,12 @@ def test_unknown_controller_is_a_config_error():
     """An unknown controller name is bad input."""
     with pytest.raises(ConfigError, match="controller"):
         run_scenario(short(), "pid", seed=0)
+
+
+def test_stress_limits_hold_with_the_shipped_weights():
+    """1 s of the stress scenario (nominal-gravity start) with the shipped weights: limits hold."""
+    for controller in ("mpc", "mpc+rbf+dob"):
+        r = run_scenario(short(load_scenario("stress"), duration_s=1.0), controller, seed=0)
+        assert r.metrics["constraint_violations"] == 0 and r.metrics["qp_failures"] == 0
+        assert max(r.metrics["max_abs_torque_step_nm"]) <= 0.05 + 1e-12
+        assert max(r.metrics["max_abs_torque_nm"]) <= 10.0
