@@ -103,14 +103,57 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
     return out
 
 
+class _CodecRoundTrip:
+    """A simulated backend whose torques and measurements pass through the MIT codec: the
+    protocol's quantisation alone, without the bus timing."""
+
+    def __init__(self, inner, config):
+        self.inner, self.config = inner, config
+        self.name = "sim+codec"
+        self.control_period_s = inner.control_period_s
+
+    def _quantise_meas(self, meas):
+        from ama_pin.backend import Measurement
+        from ama_pin.hardware import mit_codec as mc
+
+        q, dq = np.array(meas.q_rad, float), np.array(meas.dq_rad_s, float)
+        for i, m in enumerate(self.config.motors):
+            r = mc.MitReply(m.can_id, m.joint_to_motor_position(q[i]),
+                            m.direction * m.gear_ratio * dq[i], 0.0, status=1)
+            back = mc.decode_reply(mc.encode_reply(r, m.ranges, m.protocol), m.ranges, m.protocol)
+            q[i], dq[i], _ = m.motor_to_joint(back.position_rad, back.velocity_rad_s, 0.0)
+        return Measurement(meas.t_s, q, dq, meas.tau_nm, meas.truth)
+
+    def start(self, q_start_rad, tau_hold_nm):
+        return self._quantise_meas(self.inner.start(q_start_rad, tau_hold_nm))
+
+    def step(self, tau_nm):
+        from ama_pin.hardware import mit_codec as mc
+
+        tau = np.array(tau_nm, float)
+        for i, m in enumerate(self.config.motors):
+            limit = m.torque_limit_nm / m.gear_ratio
+            cmd = mc.MitCommand(torque_nm=float(np.clip(m.joint_to_motor_torque(tau[i]), -limit, limit)))
+            back = mc.decode_command(mc.encode_command(cmd, m.ranges), m.ranges)
+            tau[i] = m.motor_to_joint_torque(back.torque_nm)
+        return self._quantise_meas(self.inner.step(tau))
+
+    def stop(self, reason):
+        self.inner.stop(reason)
+
+    def stats(self):
+        return self.inner.stats()
+
+
 def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: int = 0,
                     duration_s: float | None = None, watchdog_s: float = 0.1) -> dict:
     """The same scenario on the simulated backend and over CAN (virtual bus + emulator).
 
     Both runs use the scenario's plant (payload, friction, wind, drone motion) built from the same
     seed; over CAN the emulator integrates it in wall-clock time and every torque and state goes
-    through the MIT codec (12-bit torque, 16-bit position, 12-bit velocity). Returns both metric
-    sets, their differences and the CAN loop's timing (or, if the CAN run was stopped — e.g. the
+    through the MIT codec (12-bit torque, 16-bit position, 12-bit velocity). A third run passes
+    the simulated backend's torques and measurements through the codec only (quantisation without
+    bus timing), to separate the two effects. Returns the metric sets, their differences and the CAN loop's timing (or, if the CAN run was stopped — e.g. the
     emulated motors' watchdog after a host stall of ``watchdog_s`` — why and when).
     """
     from ama_pin.hardware.factory import make_can_backend
@@ -122,6 +165,11 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
     if duration_s is not None:
         scen = replace(scen, reference=replace(scen.reference, duration_s=duration_s))
     sim = run_scenario(scen, controller, seed)
+    from ama_pin.sim.factory import make_sim_backend
+
+    plant_q = make_plant(scen, seed)
+    codec = run_scenario(scen, controller, seed, plant=plant_q, backend=_CodecRoundTrip(
+        make_sim_backend(scen, plant_q, seed), load_motors()))
     plant = make_plant(scen, seed)
     channel = f"compare-{os.getpid()}-{next(_channels)}"
     backend = make_can_backend(None, "virtual", channel, scen.control_period_s, emulate=True,
@@ -137,14 +185,20 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
     keys = [k for k, v in sim.metrics.items() if isinstance(v, (int, float)) and not
             isinstance(v, bool) and k in can_run.metrics]
     q_diff = can_run.log.q_true_rad - sim.log.q_true_rad[:len(can_run.log)]
+    q_diff_codec = codec.log.q_true_rad - sim.log.q_true_rad
     return {
         "scenario": scen.name, "controller": controller, "seed": seed,
         "sim": {k: sim.metrics[k] for k in keys},
         "can": {k: can_run.metrics[k] for k in keys},
+        "sim_codec": {k: codec.metrics[k] for k in keys},
         "rms_cartesian_mm": {"sim": sim.metrics["rms_cartesian_m"] * 1e3,
+                             "sim_codec": codec.metrics["rms_cartesian_m"] * 1e3,
                              "can": can_run.metrics["rms_cartesian_m"] * 1e3},
-        "joint_trajectory_difference_rad": {"rms": float(np.sqrt(np.mean(q_diff ** 2))),
-                                            "max": float(np.max(np.abs(q_diff)))},
+        "joint_trajectory_difference_rad": {
+            "can_vs_sim": {"rms": float(np.sqrt(np.mean(q_diff ** 2))),
+                           "max": float(np.max(np.abs(q_diff)))},
+            "codec_only_vs_sim": {"rms": float(np.sqrt(np.mean(q_diff_codec ** 2))),
+                                  "max": float(np.max(np.abs(q_diff_codec)))}},
         "quantisation": {"torque_step_nm": 20 / 4095, "position_step_rad": 25 / 65535,
                          "velocity_step_rad_s": 60 / 4095},
         "can_timing": {k: backend.stats()[k] for k in ("period_error", "deadline_misses_per_10k",

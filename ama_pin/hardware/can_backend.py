@@ -27,8 +27,8 @@ then raises :class:`~ama_pin.errors.SafetyStop`:
 
 - no valid reply from a motor to the commands of ``stale_after_periods`` periods (silent, late);
 - a reply on a motor's reply id naming another id (wrong id), or a malformed/truncated frame;
-- two replies of one motor to one command in 3 transactions in a row (duplicated frames, two
-  nodes with the same id; a single doubled reply may be a late one and only the newer is kept);
+- more replies from a motor than commands sent to it (by more than 1: duplicated frames, two
+  nodes with the same id; a backlog of late replies never exceeds one reply per command);
 - a status other than "enabled" (Damiao nibble), a Katz error code, a temperature too high;
 - a joint outside its position limits, or an implausible position jump (corrupted frame).
 
@@ -58,7 +58,7 @@ log = logging.getLogger(__name__)
 LIMP_WARNING = ("motors disabled: the arm is now LIMP and falls under gravity — support it "
                 "before the next run")
 CONFIGURE_TIMEOUT_S = 0.05
-DUPLICATE_TRANSACTIONS = 3
+DUPLICATE_EXCESS = 1  # replies beyond one per command that stop the run (when exceeded)
 
 
 class _Fault(Exception):
@@ -112,7 +112,8 @@ class CanBackend:
         self.torque_limit_nm = config.torque_limit_nm
         self.timing = LoopTiming(self.control_period_s, 0.05 * self.control_period_s)
         self.counters = {"frames_sent": 0, "frames_received": 0, "error_frames": 0,
-                         "foreign_frames": 0, "late_replies": 0, "missed_replies": 0, "duplicate_replies": 0,
+                         "foreign_frames": 0, "late_replies": 0, "missed_replies": 0,
+                         "duplicate_replies": 0,
                          "skipped_deadlines": 0}
         self._routes = {m.reply_key: i for i, m in enumerate(self.motors)}
         self._reply_ids = {m.reply_id for m in self.motors}
@@ -129,7 +130,8 @@ class CanBackend:
         self._tau_meas = np.zeros(len(self.motors))
         self._last_rx = np.zeros(len(self.motors))
         self._have_q = np.zeros(len(self.motors), bool)
-        self._doubled_run = [0] * len(self.motors)
+        self._commands = [0] * len(self.motors)  # frames sent to each motor (each gets a reply)
+        self._replies = [0] * len(self.motors)   # replies received from each motor
         self._missed_run = [0] * len(self.motors)
         self._old_sigterm = None
         self.last_status: list[dict] = [{} for _ in self.motors]
@@ -189,21 +191,31 @@ class CanBackend:
             raise _Fault(f"joint {m.joint} ({m.name}): malformed reply ({exc})") from None
 
     def _drain(self) -> None:
-        """Read what arrived between transactions: late replies and foreign frames (ignored)."""
+        """Read what arrived between transactions: late replies (counted, never used)."""
         while (msg := self._bus.recv(timeout=0)) is not None:
             self.counters["frames_received"] += 1
-            if not msg.is_error_frame and msg.arbitration_id in self._reply_ids:
+            routed = self._route(msg)
+            if routed is not None:
                 self.counters["late_replies"] += 1
-            elif msg.is_error_frame:
-                self.counters["error_frames"] += 1
-            else:
-                self.counters["foreign_frames"] += 1
+                self._count_reply(routed[0])
+
+    def _count_reply(self, index: int) -> None:
+        """Every command gets one reply; more replies than commands is a duplicating source."""
+        self._replies[index] += 1
+        excess = self._replies[index] - self._commands[index]
+        if excess > DUPLICATE_EXCESS:
+            m = self.motors[index]
+            raise _Fault(f"joint {m.joint} ({m.name}, id 0x{m.can_id:X}) answered more often than "
+                         f"it was asked ({self._replies[index]} replies to {self._commands[index]} "
+                         "commands): duplicated frames, or two motors with the same id")
 
     def _transaction(self, frames: list[bytes], timeout_s: float) -> dict[int, tuple[mc.MitReply, float]]:
         """Send one frame per motor, collect at most one reply each until ``timeout_s``."""
         self._drain()
         wall_sent = time.time()  # the clock of msg.timestamp (virtual bus; socketcan kernel stamp)
         t_sent = [self._send(m, data) for m, data in zip(self.motors, frames)]
+        for i in range(len(self.motors)):
+            self._commands[i] += 1
         replies: dict[int, tuple[mc.MitReply, float]] = {}
         doubled: set[int] = set()
         end = t_sent[0] + timeout_s
@@ -222,31 +234,17 @@ class CanBackend:
             if routed is None:
                 continue
             index, reply = routed
+            self._count_reply(index)
             if msg.timestamp < wall_sent:  # on the bus before our command: a late reply
                 self.counters["late_replies"] += 1
                 continue
             if index in replies:  # keep the newer one; the older may answer an earlier command
-                doubled.add(index)
+                self.counters["duplicate_replies"] += 1
             else:
                 self.timing.record_latency(t_rx - t_sent[index])
             replies[index] = (reply, t_rx)
         self.counters["missed_replies"] += len(self.motors) - len(replies)
-        self._check_duplicates(doubled)
         return replies
-
-    def _check_duplicates(self, doubled: set[int]) -> None:
-        """Two replies to one command in ``DUPLICATE_TRANSACTIONS`` transactions in a row → fault.
-
-        One doubled reply can be a late answer to the previous command; a motor that answers
-        twice again and again is a duplicated frame source or two motors with the same id.
-        """
-        self.counters["duplicate_replies"] += len(doubled)
-        for i, m in enumerate(self.motors):
-            self._doubled_run[i] = self._doubled_run[i] + 1 if i in doubled else 0
-            if self._doubled_run[i] >= DUPLICATE_TRANSACTIONS:
-                raise _Fault(f"joint {m.joint} ({m.name}, id 0x{m.can_id:X}) answered twice to one "
-                             f"command in {DUPLICATE_TRANSACTIONS} transactions in a row "
-                             "(duplicated frames, or two motors with the same id)")
 
     # -- checks ---------------------------------------------------------------------------
     def _check_reply(self, i: int, reply: mc.MitReply, expect_enabled: bool) -> None:

@@ -108,7 +108,7 @@ class MotorEmulator:
 
     def __init__(self, config: MotorsConfig, plant=None, channel=None, interface: str = "virtual",
                  latency_s: float = 2e-4, faults: tuple[EmulatorFault, ...] = (),
-                 watchdog_s: float = 0.1, min_advance_s: float = 2e-4,
+                 watchdog_s: float = 0.25, min_advance_s: float = 2e-4,
                  idle_advance_s: float = 2e-3):
         self.config = config
         self.plant = plant if plant is not None else StaticPlant(len(config.motors))
@@ -132,6 +132,12 @@ class MotorEmulator:
         self.fault_onset_wall_s: dict[int, float] = {}
         self.frames_received = 0
         self.frames_sent = 0
+        #: longest time a frame waited on the bus before the emulator read it [s] (starvation)
+        self.max_frame_delay_s = 0.0
+        #: longest time a reply was sent after it was due [s] (starvation)
+        self.max_reply_delay_s = 0.0
+        #: longest time the emulator's thread woke up later than it asked to [s] (starvation)
+        self.max_stall_s = 0.0
 
     # -- lifecycle ------------------------------------------------------------------------
     def start(self, q_start_rad=None) -> None:
@@ -180,7 +186,9 @@ class MotorEmulator:
                 timeout = self.idle_advance_s
                 if self._outbox:
                     timeout = min(timeout, max(self._outbox[0][0] - time.perf_counter(), 0.0))
+                asked = time.perf_counter()
                 msg = self._bus.recv(timeout=timeout)
+                self.max_stall_s = max(self.max_stall_s, time.perf_counter() - asked - timeout)
                 if msg is not None:
                     batch = [msg]
                     while (more := self._bus.recv(timeout=0)) is not None:
@@ -197,7 +205,8 @@ class MotorEmulator:
     def _flush(self) -> None:
         now = time.perf_counter()
         while self._outbox and self._outbox[0][0] <= now:
-            _, _, arb_id, data = heapq.heappop(self._outbox)
+            due, _, arb_id, data = heapq.heappop(self._outbox)
+            self.max_reply_delay_s = max(self.max_reply_delay_s, now - due)
             self._bus.send(self._can.Message(arbitration_id=arb_id, data=data, is_extended_id=False))
             self.frames_sent += 1
 
@@ -261,12 +270,15 @@ class MotorEmulator:
     def _on_batch(self, batch: list) -> None:
         """Answer every frame that arrived together, then integrate with the old torques."""
         now = time.perf_counter()
+        self.max_frame_delay_s = max(self.max_frame_delay_s, time.time() - batch[0].timestamp)
         q, dq = self.plant.state()
         tau_before = self._motor_torques(q, dq)
         q_now, dq_now = self._state_now(now, tau_before)
         for msg in batch:
             self._on_frame(msg, now, q_now, dq_now)
-        self._flush()
+        if self._outbox and self._outbox[0][0] - time.perf_counter() < 1e-3:
+            time.sleep(max(self._outbox[0][0] - time.perf_counter(), 0.0))
+        self._flush()  # the replies go out before the (slower) integration
         self._advance(now, tau_before)  # the new commands act from now on
 
     def _on_frame(self, msg, now: float, q: np.ndarray, dq: np.ndarray) -> None:

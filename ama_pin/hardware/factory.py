@@ -14,7 +14,7 @@ from ama_pin.hardware.motors import load_motors
 def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
                      channel: str | None = None, control_period_s: float = 0.01,
                      emulate: bool = False, plant=None, *, latency_s: float = 2e-4,
-                     faults: tuple[EmulatorFault, ...] = (), watchdog_s: float = 0.1,
+                     faults: tuple[EmulatorFault, ...] = (), watchdog_s: float = 0.25,
                      **backend_options) -> Backend:
     """A :class:`CanBackend` for the motors in ``motors_path`` (default ``urdf/motors.toml``).
 

@@ -23,6 +23,7 @@ from ama_pin.planning.reference import JointReference
 from ama_pin.sim.plant import Plant
 
 Q0 = np.array([0.0, -0.4, 0.6])
+TEST_REPLY_TIMEOUT_S = 0.004
 _channels = itertools.count()
 
 
@@ -32,6 +33,9 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tup
     text = DEFAULT_MOTORS.read_text()
     text = text.replace('interface = "socketcan"', 'interface = "virtual"')
     text = text.replace('channel = "can0"', f'channel = "{channel}"')
+    # the emulator is a thread of the test process on a shared machine: give it 4 ms to answer
+    # (2 × 4 ms still fit in the 10 ms period; real motors answer in about 0.2–1 ms)
+    text = text.replace("reply_timeout_s = 0.0015", f"reply_timeout_s = {TEST_REPLY_TIMEOUT_S}")
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
@@ -135,37 +139,64 @@ class CanRun:
         return [f for f in self.frames if f.arbitration_id in ids]
 
 
-def starved(run: CanRun, fault_joint: int | None = None) -> bool:
-    """The run went stale on a motor that had no fault: the shared machine starved the process.
+def starved(run: "CanRun") -> bool:
+    """Whether the shared machine starved this run (the emulator is a thread of this process).
 
-    (The emulator is a thread of the test process; with a load average above the core count it
-    can miss 2 periods. A stale stop of the faulty joint after its fault acted is not starvation.)
+    True when the loop itself slipped (a sample more than half a period late, a skipped
+    deadline) or the emulator read a frame, or sent a reply, later than a real motor's reply
+    would have been missed (the reply timeout) — something a motor's firmware never does.
     """
-    reason = str(run.error) if run.error is not None else ""
-    if "no valid reply" not in reason:
+    if run is None:
         return False
-    if fault_joint is None or not run.emulator.fault_onset_wall_s:
-        return True
-    return f"joint {fault_joint} " not in reason
+    stats = run.backend.stats()
+    host = ((stats["period_error"]["max_us"] or 0.0) > 0.5 * run.period_s * 1e6
+            or stats["skipped_deadlines"] > 0)
+    emu = run.emulator
+    device = emu is not None and (max(emu.max_frame_delay_s + emu.max_reply_delay_s,
+                                      emu.max_stall_s) > 0.5 * TEST_REPLY_TIMEOUT_S)
+    return host or device
+
+
+def _timing_note(run) -> str:
+    if run is None:
+        return "no run"
+    stats, emu = run.backend.stats(), run.emulator
+    return (f"host max period error {stats['period_error']['max_us']} µs, skipped "
+            f"{stats['skipped_deadlines']}; emulator frame delay {emu.max_frame_delay_s * 1e3:.2f} ms, "
+            f"reply delay {emu.max_reply_delay_s * 1e3:.2f} ms, stall {emu.max_stall_s * 1e3:.2f} ms")
+
+
+LAST_RUN: list = [None]
+
+
+def retry_if_starved(check, attempts: int = 4):
+    """Run ``check()`` (a run plus its assertions); repeat it if it failed on a starved run.
+
+    A failure on a run that was not starved is raised at once: the retry only covers the
+    machine, never the code under test.
+    """
+    for attempt in range(attempts):
+        LAST_RUN[0] = None
+        try:
+            return check()
+        except AssertionError as exc:
+            if attempt == attempts - 1 or not starved(LAST_RUN[0]):
+                raise AssertionError(f"{exc}\n[timing of that run: {_timing_note(LAST_RUN[0])}]") from exc
+            print(f"\nretrying: the shared machine starved the run ({str(exc)[:200]})")
 
 
 def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s=0.01,
-                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0,
-                 attempts: int = 3) -> CanRun:
-    """Run the real loop over the virtual bus against the emulator (retried if starved)."""
-    fault_joint = faults[0].joint if faults else None
-    for attempt in range(attempts):
-        make = controller if callable(controller) and not hasattr(controller, "step") else None
-        run = _run_once(motors_path, channel, make() if make else controller, duration_s,
-                        period_s, faults, plant, torque_limit_nm, slew_limit_nm)
-        if not starved(run, fault_joint) or attempt == attempts - 1:
-            return run
-        print(f"\nretrying: the machine starved the test process ({run.error})")
-        channel = f"{channel}-retry{attempt + 1}"
-        text = Path(motors_path).read_text().replace(f'channel = "{run.config.bus.channel}"',
-                                                     f'channel = "{channel}"')
-        motors_path = Path(motors_path).with_name(f"{channel}.toml")
-        motors_path.write_text(text)
+                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0) -> "CanRun":
+    """Run the real loop over the virtual bus against the emulator, on a fresh channel."""
+    channel = f"{channel}-{next(_channels)}"
+    text = Path(motors_path).read_text()
+    old_channel = load_motors(motors_path).bus.channel
+    motors_path = Path(motors_path).with_name(f"{channel}.toml")
+    motors_path.write_text(text.replace(f'channel = "{old_channel}"', f'channel = "{channel}"'))
+    make = controller if callable(controller) and not hasattr(controller, "step") else None
+    run = _run_once(motors_path, channel, make() if make else controller, duration_s, period_s,
+                    faults, plant, torque_limit_nm, slew_limit_nm)
+    LAST_RUN[0] = run
     return run
 
 
@@ -197,7 +228,7 @@ def kit():
     """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
     return SimpleNamespace(Q0=Q0, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
-                           sine_reference=sine_reference)
+                           sine_reference=sine_reference, retry=retry_if_starved)
 
 
 @pytest.fixture

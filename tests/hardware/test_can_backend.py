@@ -57,10 +57,14 @@ def test_katz_replies_routed_by_d0(kit, motors_file):
     path, channel = motors_file(replace=AK_REPLACE)
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
-    run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S)
-    assert run.error is None, repr(run.error)
-    ref = kit.sine_reference(0.2, PERIOD_S).q_rad[:len(run.log)]
-    assert np.max(np.abs(run.log.q_meas_rad - ref)) < 0.1  # each joint follows its own reference
+
+    def check():
+        run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        ref = kit.sine_reference(0.2, PERIOD_S).q_rad[:len(run.log)]
+        assert np.max(np.abs(run.log.q_meas_rad - ref)) < 0.1  # each joint follows its own ref.
+
+    kit.retry(check)
 
 
 def test_katz_unknown_d0_is_wrong_id(kit, motors_file):
@@ -128,11 +132,11 @@ def test_fixed_rate_no_drift(kit, motors_file):
         t0 = backend._t0
         for _ in range(50):
             backend.step(np.zeros(3))
-        elapsed = time.perf_counter() - t0
         backend.stop("end")
     stats = backend.stats()
     slots = 50 + stats["skipped_deadlines"]
-    assert elapsed == pytest.approx(slots * PERIOD_S, abs=0.5 * PERIOD_S)
+    last_sample = backend.timing.sample_times_s[-1] - t0  # when the 50th sample went out
+    assert slots * PERIOD_S <= last_sample < (slots + 0.5) * PERIOD_S
     assert stats["cycles"] == 50 and stats["period_error"]["median_us"] < 0.5 * PERIOD_S * 1e6
 
 

@@ -47,5 +47,4 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 1, err
-    assert "beyond its limits" in err or "no valid reply" in err
-    assert "LIMP" in err
+    assert "safety stop" in err and "LIMP" in err  # the reason itself: tests/hardware/test_faults.py

@@ -97,7 +97,7 @@ def test_stale_motor_stops(kit, motors_file, label, fault, reason):
 IMMEDIATE_CASES = [
     ("corrupt", dict(kind="corrupt", joint=1), r"joint 1 .*(beyond its limits|implausible)"),
     ("truncated", dict(kind="truncate", joint=3), r"joint 3 .*malformed reply"),
-    ("duplicated", dict(kind="duplicate", joint=1), r"joint 1 .*answered twice"),
+    ("duplicated", dict(kind="duplicate", joint=1), r"joint 1 .*answered more often than it was asked"),
     ("wrong_id", dict(kind="wrong_id", joint=2), r"wrong id"),
     ("over_current", dict(kind="status", joint=1, status=0xA), r"joint 1 .*over_current"),
     ("over_temperature", dict(kind="status", joint=2, status=0xB), r"mos_over_temperature"),
