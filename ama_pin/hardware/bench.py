@@ -22,15 +22,12 @@ from ama_pin.hardware.motors import load_motors
 
 DEFAULT_CYCLES = {100: 2000, 500: 5000}
 QUICK_CYCLES = 200
-BENCH_STALE_PERIODS = 5.0
+BENCH_STALE_PERIODS = 50.0  # timing is measured, not fault detection: run through stalls
 _channels = itertools.count()
 
 
 def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> dict:
     config = load_motors(motors_path)
-    # timing, not fault detection, is measured: the loosest staleness allowed keeps a run of the
-    # in-process emulator going through the shared machine's stalls (the misses are reported)
-    config = replace(config, safety=replace(config.safety, stale_after_periods=BENCH_STALE_PERIODS))
     channel = f"bench-{os.getpid()}-{next(_channels)}"
     plant = None
     if with_plant:
@@ -41,7 +38,8 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> d
     q0 = np.array([0.0, -0.4, 0.6])
     emulator = MotorEmulator(config, plant, channel=channel, interface="virtual")
     backend = CanBackend(config, 1.0 / rate_hz, interface="virtual", channel=channel,
-                         emulator=emulator, install_sigterm=False)
+                         emulator=emulator, install_sigterm=False,
+                         stale_after_periods=BENCH_STALE_PERIODS)
     tau = plant.holding_torque(q0) if plant is not None else np.zeros(3)
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
