@@ -111,9 +111,9 @@ class Compensator:
         net = self._online
         z = (np.stack([x_learn, x_now]) - net.input_offset) / net.input_scale
         diff = net.centres[None, :, :] - z[:, None, :]
-        h = np.exp(-np.einsum("kij,kij->ki", diff, diff) * self._inv_2b2)
-        if net.bias:
-            h = np.hstack([h, np.ones((2, 1))])
+        m = net.n_centres
+        h = np.ones((2, m + 1)) if net.bias else np.empty((2, m))
+        np.exp(-np.einsum("kij,kij->ki", diff, diff) * self._inv_2b2, out=h[:, :m])
         before = self._step(h[0], f0_meas)
         lim = self.settings.output_limit_nm
         return before, np.clip(h[1] @ net.weights, -lim, lim)

@@ -26,6 +26,8 @@ import pinocchio as pin
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
 
 _SERIES_TERMS = 5
+_EYE6 = np.eye(6)
+_EYE6.setflags(write=False)
 _FD_STEP = 1e-6
 
 
@@ -97,9 +99,9 @@ def _linearise_fd(dynamics: Dynamics, q, dq, tau) -> Linearisation:
 def discretise(lin: Linearisation, x0: np.ndarray, u0: np.ndarray, dt_s: float) -> DiscreteModel:
     """Zero-order-hold discretisation of the linearised model over ``dt_s`` [s]."""
     n = len(u0)
-    eye = np.eye(2 * n)
+    eye = _EYE6 if n == 3 else np.eye(2 * n)
     ac = np.zeros((2 * n, 2 * n))
-    ac[:n, n:] = np.eye(n)
+    ac[:n, n:] = eye[:n, :n]
     ac[n:, :n] = lin.ddq_dq
     ac[n:, n:] = lin.ddq_dv
     at = ac * dt_s

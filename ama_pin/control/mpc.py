@@ -48,11 +48,12 @@ class ControlStats:
 
     def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool) -> None:
         """Add one step."""
+        n_du, n_u = int(du_at_limit.sum()), int(u_at_limit.sum())
         self.steps += 1
         self.qp_failures += int(failed)
-        self.du_limit_joint_steps += int(np.sum(du_at_limit))
-        self.u_limit_joint_steps += int(np.sum(u_at_limit))
-        self.limited_steps += int(np.any(du_at_limit) or np.any(u_at_limit))
+        self.du_limit_joint_steps += n_du
+        self.u_limit_joint_steps += n_u
+        self.limited_steps += int(n_du + n_u > 0)
 
     @property
     def slew_saturation_fraction(self) -> float:
