@@ -48,7 +48,7 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> d
     try:
         for _ in range(n_cycles):
             backend.step(tau)
-    except Exception as exc:  # a safety stop under load is a result to report, not a crash
+    except RunFailed as exc:  # a safety stop under load is a result to report, not a crash
         status = f"stopped: {exc}"
     finally:
         backend.stop("benchmark done")
@@ -144,7 +144,8 @@ class _CodecRoundTrip:
 
 
 def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: int = 0,
-                    duration_s: float | None = None, watchdog_s: float = 0.1) -> dict:
+                    duration_s: float | None = None, watchdog_s: float = 0.1,
+                    motors_path=None) -> dict:
     """The same scenario on the simulated backend and over CAN (virtual bus + emulator).
 
     Both runs use the scenario's plant (payload, friction, wind, drone motion) built from the same
@@ -167,10 +168,10 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
 
     plant_q = make_plant(scen, seed)
     codec = run_scenario(scen, controller, seed, plant=plant_q, backend=_CodecRoundTrip(
-        make_sim_backend(scen, plant_q, seed), load_motors()))
+        make_sim_backend(scen, plant_q, seed), load_motors(motors_path)))
     plant = make_plant(scen, seed)
     channel = f"compare-{os.getpid()}-{next(_channels)}"
-    backend = make_can_backend(None, "virtual", channel, scen.control_period_s, emulate=True,
+    backend = make_can_backend(motors_path, "virtual", channel, scen.control_period_s, emulate=True,
                                plant=plant, install_sigterm=False, watchdog_s=watchdog_s,
                                stale_after_periods=BENCH_STALE_PERIODS)
     try:

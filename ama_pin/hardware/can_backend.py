@@ -115,7 +115,6 @@ class CanBackend:
                          "foreign_frames": 0, "late_replies": 0, "missed_replies": 0,
                          "duplicate_replies": 0,
                          "skipped_deadlines": 0}
-        self._routes = {m.reply_key: i for i, m in enumerate(self.motors)}
         self._reply_ids = {m.reply_id for m in self.motors}
         self._bus = None
         self._state = "new"  # new → configured → active → stopped
@@ -155,12 +154,12 @@ class CanBackend:
         self.counters["frames_sent"] += 1
         return t
 
-    def _command_bytes(self, i: int, tau_motor_nm: float, *, kp: float = 0.0, kd: float = 0.0,
-                       q_motor_rad: float = 0.0) -> bytes:
+    def _command_bytes(self, i: int, tau_motor_nm: float) -> bytes:
+        """A pure-torque command (kp = kd = 0) clamped to the joint's limit before packing."""
         m = self.motors[i]
         limit = m.torque_limit_nm / m.gear_ratio
-        tau = min(max(float(tau_motor_nm), -limit), limit)  # the joint limit, before packing
-        return mc.encode_command(mc.MitCommand(q_motor_rad, 0.0, kp, kd, tau), m.ranges)
+        tau = min(max(float(tau_motor_nm), -limit), limit)
+        return mc.encode_command(mc.MitCommand(torque_nm=tau), m.ranges)
 
     # -- receiving ------------------------------------------------------------------------
     def _route(self, msg) -> tuple[int, mc.MitReply] | None:
@@ -174,16 +173,13 @@ class CanBackend:
         data = bytes(msg.data)
         if not data:
             raise _Fault(f"empty reply frame on id 0x{msg.arbitration_id:X}")
-        candidates = [m for m in self.motors if m.reply_id == msg.arbitration_id]
-        for protocol in {m.protocol for m in candidates}:
-            d0 = data[0] & 0xF if protocol == "damiao" else data[0]
-            index = self._routes.get((msg.arbitration_id, d0))
-            if index is not None and self.motors[index].protocol == protocol:
-                break
-        else:
-            expected = ", ".join(f"0x{m.d0_id:X} ({m.name})" for m in candidates)
-            raise _Fault(f"reply on id 0x{msg.arbitration_id:X} names motor id 0x{d0:X}, expected "
-                         f"{expected}: wrong id, it would be credited to the wrong motor")
+        index = self.config.route(msg.arbitration_id, data[0])
+        if index is None:
+            expected = ", ".join(f"0x{m.d0_id:X} ({m.name})" for m in self.motors
+                                 if m.reply_id == msg.arbitration_id)
+            raise _Fault(f"reply on id 0x{msg.arbitration_id:X} names motor id 0x{data[0]:02X} "
+                         f"(D0), expected {expected}: wrong id, it would be credited to the "
+                         "wrong motor")
         m = self.motors[index]
         try:
             return index, mc.decode_reply(data, m.ranges, m.protocol)

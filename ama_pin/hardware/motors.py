@@ -156,6 +156,17 @@ class MotorsConfig:
         """Per-joint torque limits (n,) [N·m]."""
         return np.array([m.torque_limit_nm for m in self.motors])
 
+    def route(self, reply_id: int, d0: int) -> int | None:
+        """Index of the motor a reply belongs to, from its arbitration id and first byte.
+
+        Damiao replies carry the id in D0's low nibble (the high nibble is the status), Katz/AK
+        replies the whole id in D0. None: no configured motor sends such a reply.
+        """
+        for i, m in enumerate(self.motors):
+            if m.reply_id == reply_id and m.d0_id == (d0 & 0xF if m.protocol == "damiao" else d0):
+                return i
+        return None
+
 
 def _pair(f: Fields, key: str, default) -> tuple[float, float]:
     lo, hi = f.vector(key, 2, default=list(default) if default is not None else ...)

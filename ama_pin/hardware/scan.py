@@ -51,7 +51,6 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
         bus = can.Bus(interface=interface, channel=channel, bitrate=config.bus.bitrate)
     except (can.CanError, OSError, ValueError) as exc:
         raise RunFailed(f"cannot open CAN bus {interface}:{channel} ({exc})") from exc
-    routes = {m.reply_key: m for m in config.motors}
     heard: dict[int, tuple[mc.MitReply, float]] = {}
     notes: list[str] = []
     try:
@@ -64,8 +63,8 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
             if msg is None or msg.is_error_frame or not msg.data:
                 continue
             data = bytes(msg.data)
-            motor = (routes.get((msg.arbitration_id, data[0] & 0xF))
-                     or routes.get((msg.arbitration_id, data[0])))
+            index = config.route(msg.arbitration_id, data[0])
+            motor = config.motors[index] if index is not None else None
             if motor is None:
                 notes.append(f"stray frame id 0x{msg.arbitration_id:X}: {data.hex()}")
                 continue

@@ -10,7 +10,7 @@ import pytest
 from ama_pin.backend import Backend
 from ama_pin.errors import RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
-from ama_pin.hardware.can_backend import CanBackend
+from ama_pin.hardware.can_backend import CanBackend, _Fault
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.motors import load_motors
 
@@ -82,7 +82,7 @@ def test_katz_unknown_d0_is_wrong_id(kit, motors_file):
         assert index == 1 and reply.position_rad == pytest.approx(0.5, abs=25 / 65535)
         bad = can.Message(arbitration_id=0, is_extended_id=False,
                           data=_katz_frame(7, 0.5, cfg.motors[1].ranges))
-        with pytest.raises(Exception, match="wrong id"):
+        with pytest.raises(_Fault, match="wrong id"):
             backend._route(bad)
         err = can.Message(arbitration_id=0, is_error_frame=True)
         assert backend._route(err) is None and backend.counters["error_frames"] == 1

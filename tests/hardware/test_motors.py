@@ -81,3 +81,19 @@ def test_joint_motor_mapping_roundtrip(tmp_path):
     assert m.joint_to_motor_position(0.5) == pytest.approx(0.3 - 1.0)
     q, dq, tau = m.motor_to_joint(0.3 - 1.0, -2.0 * 0.7, m.joint_to_motor_torque(4.0))
     assert (q, dq, tau) == pytest.approx((0.5, 0.7, 4.0))
+
+
+def test_route_by_reply_id_and_d0(tmp_path):
+    """Damiao: D0 low nibble (status in the high one); Katz: the whole D0 — ids 1 and 17 differ."""
+    cfg = load_motors()
+    assert cfg.route(0x12, 0x12) == 1          # status 1 (enabled), id 2
+    assert cfg.route(0x12, 0xA2) == 1          # status A (over-current), id 2
+    assert cfg.route(0x12, 0x13) is None       # id 3 on motor 2's reply id: wrong id
+    assert cfg.route(0x00, 0x02) is None       # nobody replies on 0
+    text = BASE
+    for i, new_id in ((1, 0x01), (2, 0x11), (3, 0x03)):
+        text = text.replace(f'profile = "DM-J4310"\ncan_id = 0x0{i}\nreply_id = 0x1{i}',
+                            f'profile = "AK80-6"\ncan_id = 0x{new_id:02X}\nreply_id = 0x00')
+    katz = load_motors(_write(tmp_path, text))
+    assert [m.can_id for m in katz.motors] == [1, 17, 3]
+    assert katz.route(0x00, 17) == 1 and katz.route(0x00, 1) == 0 and katz.route(0x00, 0x21) is None
