@@ -45,7 +45,7 @@ def run(args) -> int:
     if args.quick:
         base = replace(base, **QUICK)
     kinds = ["rhoz", "xyz"] if args.input == "both" else [args.input]
-    rows, histories, seconds, saved = {}, {}, {}, None
+    rows, histories, seconds, cpu_seconds, saved = {}, {}, {}, {}, None
     for kind in kinds:
         settings = replace(base, input_kind=kind)
         bar = progress(total=4 * (settings.max_iterations + 1), desc=f"train-ik ({kind})",
@@ -55,9 +55,10 @@ def run(args) -> int:
             bar.set_postfix_str(f"{branch} it {it} val {va:.2e} rad")
             bar.update(1)
 
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         ik, results = train_rbf_ik(arm, settings, on_iteration=tick)
         seconds[kind] = time.perf_counter() - start
+        cpu_seconds[kind] = time.process_time() - cpu
         bar.close()
         rows[kind] = {b: table4_row(b, r) for b, r in results.items()}
         for b, r in results.items():
@@ -74,16 +75,17 @@ def run(args) -> int:
 
         figure = str(plot_training(histories, args.figure))
     out = {"weights": str(saved), "saved_input": kinds[0], "train_seconds": seconds,
+           "train_cpu_seconds": cpu_seconds,
            "table4": rows, "figure": figure}
     if args.json:
         print_json(out)
         return 0
-    print_table4(rows, seconds)
+    print_table4(rows, seconds, cpu_seconds)
     print(f"wrote {saved}" + (f" and {figure}" if figure else ""))
     return 0
 
 
-def print_table4(rows: dict, seconds: dict) -> None:
+def print_table4(rows: dict, seconds: dict, cpu_seconds: dict) -> None:
     """Table 4: per module, our iterations and test RMS per input kind, beside the paper's."""
     kinds = list(rows)
     head = "module  " + "  ".join(f"{k + ' it.':>9} {k + ' RMS [rad]':>15}" for k in kinds)
@@ -93,5 +95,6 @@ def print_table4(rows: dict, seconds: dict) -> None:
                           for k in kinds)
         p = rows[kinds[0]][b]
         print(f"RBF {b}  {cells}   {p['paper_iterations']:>9d}  {p['paper_test_rms_rad']:.4e}")
-    print("training time: " + ", ".join(f"{k} {s:.1f} s" for k, s in seconds.items())
-          + f" (test RMS outside a 2 cm band around the singular surfaces)")
+    print("training time (wall / CPU of this process): "
+          + ", ".join(f"{k} {s:.1f} s / {cpu_seconds[k]:.1f} s" for k, s in seconds.items())
+          + "; test RMS outside a 2 cm band around the singular surfaces")

@@ -55,8 +55,8 @@ class TrainSettings:
     ridge: float = 1e-12
     max_iterations: int = 30
     patience: int = 5
-    lr_centres: float = 1e-2
-    lr_log_widths: float = 3e-2
+    lr_centres: float = 3e-2
+    lr_log_widths: float = 1e-1
     train_clearance_m: float = 0.01
     eval_clearance_m: float = 0.02
     seed: int = 0

@@ -202,9 +202,8 @@ def branch_region_samples(geom: Geometry, branch: str, n: int, rng: np.random.Ge
                           margin_m: float = 0.0) -> np.ndarray:
     """n configurations (n, 3) [rad] uniform over one branch's joint region, θ1 ∈ (−π, π).
 
-    Rejection sampling on the signs of (β, γ) (as defined by ``branch_of``); ``margin_m`` keeps
-    |β| > margin·(d4/a2)… in length units: |a2·β| and |γ| > margin_m [m] (β is scaled by a2 to a
-    length, so both are distances of the same order).
+    Rejection sampling on the signs of (β, γ) (as defined by ``branch_of``); with
+    ``margin_m`` > 0 both |β| and |γ| (lengths, [m]) must exceed it.
     """
     out, have = [], 0
     while have < n:
