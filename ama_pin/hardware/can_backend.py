@@ -4,8 +4,9 @@ Lifecycle (ros2_control's): :meth:`CanBackend.start` = configure (open the bus, 
 with a disable frame, check ids, status, temperatures, positions inside the limits and near the
 start pose) + activate (zero command, enable, check status, hold torque) → :meth:`step` at the
 control period → :meth:`stop` = deactivate (kp = kd = τ = 0, then disable, then close the bus) on
-the end of the run, on any fault, exception, Ctrl-C or SIGTERM. It never re-enables by itself:
-a stopped backend cannot be started again.
+the end of the run, on any fault, exception, Ctrl-C or SIGTERM (and at interpreter exit if
+nobody called it; Ctrl-C and SIGTERM are ignored while the disable frames go out). It never
+re-enables by itself: a stopped backend cannot be started again.
 
 One control cycle (period P, absolute deadlines t0 + k·P on ``time.perf_counter``), with two
 transactions per cycle (default up to 250 Hz)::
@@ -39,6 +40,7 @@ and never becomes the measurement.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import signal
 import sys
@@ -356,6 +358,7 @@ class CanBackend:
                             "re-enables by itself: make a new backend")
         q_start = np.asarray(q_start_rad, float)
         self._install_sigterm()
+        atexit.register(self._stop_at_exit)  # even a forgotten stop() disables the motors
         try:
             if self.emulator is not None:
                 self.emulator.start(q_start)
@@ -417,15 +420,32 @@ class CanBackend:
         self._state = "stopped"
         self._stop_reason = reason
         self._enabled = False
+        atexit.unregister(self._stop_at_exit)
+        masked = self._mask_signals()  # a second Ctrl-C must not cut the disable frames short
         try:
             if self._bus is not None:
                 self._send_safe_frames()
         finally:
             self._close()
+            self._restore_signals(masked)
             self._restore_sigterm()
             if was_enabled:
                 log.warning("%s (%s)", LIMP_WARNING, reason)
                 print(f"ama: {LIMP_WARNING} (reason: {reason})", file=sys.stderr)
+
+    def _stop_at_exit(self) -> None:
+        self.stop("interpreter exit")
+
+    @staticmethod
+    def _mask_signals() -> dict:
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    @staticmethod
+    def _restore_signals(masked: dict) -> None:
+        for sig, handler in masked.items():
+            signal.signal(sig, handler)
 
     def _send_safe_frames(self) -> None:
         for frames in ([self._command_bytes(i, 0.0) for i in range(len(self.motors))],

@@ -155,3 +155,31 @@ def test_stale_reply_never_becomes_silent_zero(kit, motors_file):
             for _ in range(5):
                 backend.step(np.zeros(3))
     assert backend.stopped
+
+
+def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
+    """A SIGINT arriving while stop() sends the safe frames is ignored: all disables still go out."""
+    import os
+    import signal
+
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    sniffer = kit.Sniffer(channel)
+    with MotorEmulator(cfg, channel=channel) as emu:
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        send = backend._send
+
+        def send_then_interrupt(motor, data):
+            t = send(motor, data)
+            os.kill(os.getpid(), signal.SIGINT)  # delivered at once to the main thread
+            return t
+
+        backend._send = send_then_interrupt
+        backend.stop("test")  # must not raise KeyboardInterrupt
+        time.sleep(0.01)
+    sniffer.close()
+    kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
+    assert kinds[-3:] == ["disable"] * 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
