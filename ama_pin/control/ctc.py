@@ -56,7 +56,13 @@ class CTCController:
 
     def law(self, q, dq, q_d, dq_d, ddq_d, f0_hat) -> np.ndarray:
         """The unconstrained Eq. 27 torque [N·m] (f0_hat: the torque part Ŵᵀh + d̂)."""
-        v = ddq_d - self.kv * (dq - dq_d) - self.kp * (q - q_d)
+        e, de = q - q_d, dq - dq_d
+        lim_e, lim_de = self.settings.ctc_error_limit_rad, self.settings.ctc_rate_error_limit_rad_s
+        if lim_e > 0:
+            e = np.clip(e, -lim_e, lim_e)
+        if lim_de > 0:
+            de = np.clip(de, -lim_de, lim_de)
+        v = ddq_d - self.kv * de - self.kp * e
         tau = self.dynamics.inverse_dynamics(q, dq, v) - f0_hat
         theta = None if self.estimator is None else self.estimator.mass_offset
         return tau if theta is None else tau - theta @ v

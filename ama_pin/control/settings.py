@@ -99,6 +99,10 @@ class ControllerSettings:
         ctc_alpha_rad_s: α of the CTC law (Eq. 27): k_p = α² I, k_v = 2α I [rad/s].
         ctc_velocity_filter_hz: cut-off of the first-order filter on the q̇ the CTC law
             differentiates against (k_v ė) [Hz]; 0 disables it.
+        ctc_error_limit_rad: the CTC's position error is clipped to ± this in the law (a
+            saturated outer loop: a far larger error asks for torques the slew limit cannot
+            deliver, and the clipped law then winds up) [rad]; 0 disables it.
+        ctc_rate_error_limit_rad_s: the same for the velocity error [rad/s]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
     """
@@ -107,6 +111,8 @@ class ControllerSettings:
     mpc: MPCSettings = field(default_factory=MPCSettings)
     ctc_alpha_rad_s: float = 15.0
     ctc_velocity_filter_hz: float = 20.0
+    ctc_error_limit_rad: float = 0.05
+    ctc_rate_error_limit_rad_s: float = 0.5
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
 
