@@ -21,7 +21,8 @@ def constant_reference(q, n=150, dt=0.01):
 
 def test_ctc_law_gives_the_commanded_acceleration_on_an_exact_model(full_dyn, kit):
     """With the plant's own model, ABA of the Eq. 27 torque is q̈_d − k_v ė − k_p e (RNEA vs ABA)."""
-    ctc = CTCController(full_dyn)
+    ctc = CTCController(full_dyn, ControllerSettings(ctc_error_limit_rad=0.0,
+                                                     ctc_rate_error_limit_rad_s=0.0))
     rng = np.random.default_rng(3)
     for _ in range(5):
         q, dq = kit.Q0 + 0.2 * rng.standard_normal(3), rng.standard_normal(3)
@@ -31,6 +32,19 @@ def test_ctc_law_gives_the_commanded_acceleration_on_an_exact_model(full_dyn, ki
         np.testing.assert_allclose(ddq, ddq_d - ctc.kv * (dq - dq_d) - ctc.kp * (q - q_d), atol=1e-9)
     assert np.isclose(ctc.kp, ctc.settings.ctc_alpha_rad_s**2)
     assert np.isclose(ctc.kv, 2 * ctc.settings.ctc_alpha_rad_s)
+
+
+def test_ctc_outer_loop_saturates_large_errors(full_dyn, kit):
+    """Errors beyond the limits command the acceleration of the clipped error (no wind-up)."""
+    ctc = CTCController(full_dyn)
+    lim_e, lim_de = ctc.settings.ctc_error_limit_rad, ctc.settings.ctc_rate_error_limit_rad_s
+    q, dq = kit.Q0, np.array([2.0, -3.0, 0.1])
+    q_d = q - np.array([1.0, -0.5, 0.01])
+    tau = ctc.law(q, dq, q_d, np.zeros(3), np.zeros(3), np.zeros(3))
+    ddq = pin.aba(full_dyn.model, full_dyn.model.createData(), q, dq, tau)
+    e = np.clip(q - q_d, -lim_e, lim_e)
+    de = np.clip(dq, -lim_de, lim_de)
+    np.testing.assert_allclose(ddq, -ctc.kv * de - ctc.kp * e, atol=1e-9)
 
 
 def test_ctc_error_follows_the_sampled_error_dynamics(full_dyn, kit):
