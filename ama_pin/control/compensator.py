@@ -188,7 +188,8 @@ class TrainingSet:
     f0: np.ndarray
 
 
-def training_set(logs, nominal: Dynamics, dt_s: float | None = None, window: int = 3) -> TrainingSet:
+def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
+                 window: int = 3) -> TrainingSet:
     """Measured residuals f0 = M0 q̈ + n0 − τ of logged runs (measured q, q̇, torque sent).
 
     q̈_k = (q̇_{k+w} − q̇_{k−w}) / (2 w T) and τ̄_k = mean(τ_{k−w} … τ_{k+w−1}) (the torques held
@@ -285,7 +286,8 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         theta = project_mass_offset(sol[n_h:].T, m0)
     pred = h @ net.weights + (0.0 if theta is None else data.ddq @ theta.T)
     rms = float(np.sqrt(np.average(np.mean((pred - data.f0) ** 2, axis=1), weights=weight)))
-    info = {"n_samples": len(data.x), "effective_samples": float(weight.sum()), "n_centres": len(centres), "width_median": width_factor * med,
+    info = {"n_samples": len(data.x), "effective_samples": float(weight.sum()),
+            "n_centres": len(centres), "width_median": width_factor * med,
             "fit_rms_nm": rms, "target_rms_nm": float(np.sqrt(np.mean(data.f0 ** 2))),
             "mass_offset": None if theta is None else np.round(theta, 6).tolist()}
     return Compensator(net, settings or CompensatorSettings(), {**(meta or {}), "fit": info},
@@ -307,7 +309,7 @@ def sample_weights(x: np.ndarray, ref_states: np.ndarray, locality: tuple[float,
 
 def project_mass_offset(theta: np.ndarray, m0: np.ndarray, lower: float = 0.5,
                         upper: float = 5.0) -> np.ndarray:
-    """Θ symmetrised, with the eigenvalues of M0^{-1/2} (M0 − Θ) M0^{-1/2} clipped to [lower, upper]."""
+    """Θ symmetrised, the eigenvalues of M0^{-1/2} (M0 − Θ) M0^{-1/2} clipped to [lower, upper]."""
     theta = 0.5 * (theta + theta.T)
     evals, evecs = np.linalg.eigh(m0)
     root = evecs @ np.diag(np.sqrt(evals)) @ evecs.T

@@ -41,7 +41,8 @@ if TYPE_CHECKING:
 
 
 def measured_residual(dynamics: Dynamics, x_prev: np.ndarray, x_now: np.ndarray,
-                      tau_prev: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      tau_prev: np.ndarray, dt_s: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x̄ (6,), q̈ (3,), f0_meas (3,) [N·m]) over one period; x = [q; q̇] [rad, rad/s]."""
     x_bar = 0.5 * (x_prev + x_now)
     n = len(tau_prev)
@@ -81,7 +82,8 @@ class UncertaintyEstimator:
         if self.observer is not None:
             self.observer.reset()
 
-    def update(self, q: np.ndarray, dq: np.ndarray, tau_prev: np.ndarray) -> tuple[np.ndarray, dict]:
+    def update(self, q: np.ndarray, dq: np.ndarray,
+               tau_prev: np.ndarray) -> tuple[np.ndarray, dict]:
         """Learn from the last period (torque ``tau_prev`` held) and estimate f0 at (q, q̇).
 
         Returns:

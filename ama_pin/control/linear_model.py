@@ -12,8 +12,9 @@ discretised exactly for a torque held over T (zero-order hold):
     B_d = Ψ B_c,  c_d = Ψ f0,
 
 with e^{A_c T} and Ψ from their power series (‖A_c T‖ ≪ 1 at T = 0.01 s: 5 terms leave a
-relative error below 1e-12 for the arm's gravity stiffness; the tests compare with scipy's expm). Deviations
-δx = x − x0, δu = u − u0 make u(k−1) part of the model (the fix of printed Eq. 18).
+relative error below 1e-12 for the arm's gravity stiffness; the tests compare with scipy's
+expm). Deviations δx = x − x0, δu = u − u0 make u(k−1) part of the model (the fix of printed
+Eq. 18).
 """
 
 from __future__ import annotations
@@ -140,7 +141,8 @@ def with_mass_offset(lin: Linearisation, mass_offset: np.ndarray,
 
 def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
                      tau_extra: np.ndarray, dt_s: float, frozen: bool = False,
-                     mass_offset: np.ndarray | None = None, cache: dict | None = None) -> DiscreteModel:
+                     mass_offset: np.ndarray | None = None,
+                     cache: dict | None = None) -> DiscreteModel:
     """The discrete prediction model about (q, q̇, u(k−1)) with a known extra torque [N·m].
 
     Args:

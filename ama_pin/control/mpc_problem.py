@@ -13,7 +13,8 @@ with P_i = A_dⁱ, E_m = Σ_{i<m} P_i. Summing over a block [s_b, e_b) gives the
 (F_m = 0 for m ≤ 0). Both Γ and the free response E_k c_d are fixed linear combinations of
 Y_i = P_i [B_d Δu_max, c_d], i = 0 … Np: each step computes Y by doubling (log₂ Np batched
 products) and then Γ and the free response with one matrix product each, by maps precomputed
-once (no Python loop over the horizon). The constraint matrix does not depend on the state and is built once:
+once (no Python loop over the horizon). The constraint matrix does not depend on the state
+and is built once:
 u(j) = u(k−1) + Σ_b count(j, b) Δu_max v_b for j = 0 … Np−1 (every step of the horizon), and
 the identity rows for |v_b| ≤ 1.
 """
@@ -105,7 +106,8 @@ class MPCProblem:
         w_state = np.concatenate([settings.weight_q, settings.weight_dq])
         self._q_diag = np.tile(w_state, n_p)
         self._q_sqrt = np.sqrt(self._q_diag)[:, None]
-        self._r_diag = np.repeat(lens, n_joints) * np.tile(settings.weight_du, self.n_blocks) * du_max**2
+        self._r_diag = (np.repeat(lens, n_joints) * np.tile(settings.weight_du, self.n_blocks)
+                        * du_max**2)
         self._u_max = limits.torque_limit_nm
 
     @property

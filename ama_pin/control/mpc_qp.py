@@ -68,7 +68,8 @@ class QPWorkspace:
         status = qp.results.info.status
         ok = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         if ok and not self._warm:
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            guess = proxsuite.proxqp.InitialGuess
+            qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
             self._warm = True
         elif not ok and self._warm:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS

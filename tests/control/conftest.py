@@ -36,7 +36,8 @@ class QuickBackend:
     def _meas(self):
         q = self.q + self.noise[0] * self.rng.standard_normal(3)
         dq = self.dq + self.noise[1] * self.rng.standard_normal(3)
-        return Measurement(self.t, q, dq, truth={"q_rad": self.q.copy(), "dq_rad_s": self.dq.copy()})
+        truth = {"q_rad": self.q.copy(), "dq_rad_s": self.dq.copy()}
+        return Measurement(self.t, q, dq, truth=truth)
 
     def start(self, q_start_rad, tau_hold_nm):
         self.q, self.dq, self.t = np.array(q_start_rad, float), np.zeros(3), 0.0
@@ -51,8 +52,10 @@ class QuickBackend:
         for _ in range(self.substeps):
             t, q, dq = self.t, self.q, self.dq
             k1q, k1v = dq, self._acc(t, q, dq, tau_nm)
-            k2q, k2v = dq + h / 2 * k1v, self._acc(t + h / 2, q + h / 2 * k1q, dq + h / 2 * k1v, tau_nm)
-            k3q, k3v = dq + h / 2 * k2v, self._acc(t + h / 2, q + h / 2 * k2q, dq + h / 2 * k2v, tau_nm)
+            k2q = dq + h / 2 * k1v
+            k2v = self._acc(t + h / 2, q + h / 2 * k1q, dq + h / 2 * k1v, tau_nm)
+            k3q = dq + h / 2 * k2v
+            k3v = self._acc(t + h / 2, q + h / 2 * k2q, dq + h / 2 * k2v, tau_nm)
             k4q, k4v = dq + h * k3v, self._acc(t + h, q + h * k3q, dq + h * k3v, tau_nm)
             self.q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
             self.dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)

@@ -52,7 +52,8 @@ def test_pretrained_compensator_beats_plain_mpc(kit, trained, nominal_dyn, loade
 def test_factory_names_and_errors(nominal_dyn, arm):
     """Every listed name builds a Controller; unknown names and missing weights are ConfigErrors."""
     for name in CONTROLLERS:
-        assert isinstance(make_controller(name, nominal_dyn, arm, None, Compensator.empty()), Controller)
+        ctl = make_controller(name, nominal_dyn, arm, None, Compensator.empty())
+        assert isinstance(ctl, Controller)
     with pytest.raises(ConfigError, match="unknown controller"):
         make_controller("pid", nominal_dyn, arm)
     with pytest.raises(ConfigError, match="train-comp"):

@@ -26,10 +26,12 @@ def test_ctc_law_gives_the_commanded_acceleration_on_an_exact_model(full_dyn, ki
     rng = np.random.default_rng(3)
     for _ in range(5):
         q, dq = kit.Q0 + 0.2 * rng.standard_normal(3), rng.standard_normal(3)
-        q_d, dq_d, ddq_d = q + 0.01 * rng.standard_normal(3), rng.standard_normal(3), rng.standard_normal(3)
+        q_d = q + 0.01 * rng.standard_normal(3)
+        dq_d, ddq_d = rng.standard_normal(3), rng.standard_normal(3)
         tau = ctc.law(q, dq, q_d, dq_d, ddq_d, np.zeros(3))
         ddq = pin.aba(full_dyn.model, full_dyn.model.createData(), q, dq, tau)
-        np.testing.assert_allclose(ddq, ddq_d - ctc.kv * (dq - dq_d) - ctc.kp * (q - q_d), atol=1e-9)
+        v = ddq_d - ctc.kv * (dq - dq_d) - ctc.kp * (q - q_d)
+        np.testing.assert_allclose(ddq, v, atol=1e-9)
     assert np.isclose(ctc.kp, ctc.settings.ctc_alpha_rad_s**2)
     assert np.isclose(ctc.kv, 2 * ctc.settings.ctc_alpha_rad_s)
 

@@ -69,12 +69,17 @@ def test_pinocchio_linearisation_matches_finite_differences(full_dyn, kit):
     """∂q̈/∂q, ∂q̈/∂q̇ and M⁻¹ from the ABA derivatives equal central differences of ABA."""
     q, dq, tau = kit.Q0, np.array([0.3, -0.2, 0.5]), np.array([0.2, 3.0, 1.0])
     lin = linearise(full_dyn, q, dq, tau)
-    eps = 1e-6
+    eps, data = 1e-6, full_dyn.model.createData()
+
+    def fd(qq, vv):
+        return pin.aba(full_dyn.model, data, qq, vv, tau)
+
     for j in range(3):
         e = np.eye(3)[j] * eps
-        fd = lambda qq, vv, tt: pin.aba(full_dyn.model, full_dyn.model.createData(), qq, vv, tt)
-        np.testing.assert_allclose(lin.ddq_dq[:, j], (fd(q + e, dq, tau) - fd(q - e, dq, tau)) / (2 * eps), atol=1e-6)
-        np.testing.assert_allclose(lin.ddq_dv[:, j], (fd(q, dq + e, tau) - fd(q, dq - e, tau)) / (2 * eps), atol=1e-6)
+        d_q = (fd(q + e, dq) - fd(q - e, dq)) / (2 * eps)
+        d_v = (fd(q, dq + e) - fd(q, dq - e)) / (2 * eps)
+        np.testing.assert_allclose(lin.ddq_dq[:, j], d_q, atol=1e-6)
+        np.testing.assert_allclose(lin.ddq_dv[:, j], d_v, atol=1e-6)
     np.testing.assert_allclose(lin.minv, np.linalg.inv(full_dyn.mass_matrix(q)), atol=1e-9)
 
 
@@ -86,7 +91,8 @@ def test_nominal_linearisation_matches_finite_differences(nominal_dyn, kit):
     for j in range(3):
         e = np.eye(3)[j] * eps
         fd = nominal_dyn.forward_dynamics
-        np.testing.assert_allclose(lin.ddq_dq[:, j], (fd(q + e, dq, tau) - fd(q - e, dq, tau)) / (2 * eps), atol=1e-6)
+        d_q = (fd(q + e, dq, tau) - fd(q - e, dq, tau)) / (2 * eps)
+        np.testing.assert_allclose(lin.ddq_dq[:, j], d_q, atol=1e-6)
 
 
 def test_incremental_model_is_exact_for_a_linear_plant():
