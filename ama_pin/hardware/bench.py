@@ -26,7 +26,8 @@ BENCH_STALE_PERIODS = 50.0  # timing is measured, not fault detection: run throu
 _channels = itertools.count()
 
 
-def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> dict:
+def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool,
+              realtime_priority: int | None) -> dict:
     config = load_motors(motors_path)
     channel = f"bench-{os.getpid()}-{next(_channels)}"
     plant = None
@@ -39,7 +40,8 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> d
     emulator = MotorEmulator(config, plant, channel=channel, interface="virtual")
     backend = CanBackend(config, 1.0 / rate_hz, interface="virtual", channel=channel,
                          emulator=emulator, install_sigterm=False,
-                         stale_after_periods=BENCH_STALE_PERIODS)
+                         stale_after_periods=BENCH_STALE_PERIODS,
+                         realtime_priority=realtime_priority)
     tau = plant.holding_torque(q0) if plant is not None else np.zeros(3)
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -72,12 +74,14 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool) -> d
         "frames_sent": stats["frames_sent"],
         "transactions_per_cycle": backend.transactions_per_cycle,
         "stale_after_periods": BENCH_STALE_PERIODS,
+        "realtime_priority": realtime_priority, "sched_fifo": backend.realtime,
         "load_average_1min": [load_before, os.getloadavg()[0]],
     }
 
 
 def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, quick: bool = False,
-                   motors_path=None, with_plant: bool = False) -> dict:
+                   motors_path=None, with_plant: bool = False,
+                   realtime_priority: int | None = None) -> dict:
     """Loop timing over the virtual bus against the emulator.
 
     Args:
@@ -86,6 +90,7 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
         quick: a smoke run.
         motors_path: motors file (default ``urdf/motors.toml``; the bus is always virtual here).
         with_plant: drive the emulator with the Pinocchio plant instead of a static arm.
+        realtime_priority: run the loop (and the emulator thread) under SCHED_FIFO (root only).
 
     Returns:
         JSON-able: per rate the median / p99 / max period error [µs] (sample sent − deadline),
@@ -97,7 +102,7 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
            "shared machine: numbers include other processes' load"}
     for rate in rates:
         n = n_cycles or (QUICK_CYCLES if quick else DEFAULT_CYCLES.get(int(rate), 2000))
-        out[f"{rate:g}hz"] = _one_rate(rate, n, motors_path, with_plant)
+        out[f"{rate:g}hz"] = _one_rate(rate, n, motors_path, with_plant, realtime_priority)
     return out
 
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import atexit
 import logging
+import os
 import signal
 import sys
 import threading
@@ -82,6 +83,9 @@ class CanBackend:
             so that the loop deactivates the motors.
         stale_after_periods: overrides the motors file's staleness threshold (benchmarks of the
             in-process emulator on a loaded machine).
+        realtime_priority: run the loop thread (and threads it starts, the emulator) under
+            SCHED_FIFO at this priority (1–99) from start to stop; needs root or CAP_SYS_NICE —
+            without it a warning is logged and the run goes on at normal priority.
     """
 
     name = "can"
@@ -89,7 +93,8 @@ class CanBackend:
     def __init__(self, config: MotorsConfig, control_period_s: float = 0.01,
                  interface: str | None = None, channel: str | None = None, emulator=None,
                  spin_s: float = 2e-4, install_sigterm: bool = True,
-                 stale_after_periods: float | None = None):
+                 stale_after_periods: float | None = None,
+                 realtime_priority: int | None = None):
         if not 0.0 < control_period_s <= 1.0:
             raise ValueError(f"control_period_s must be in (0, 1] s, got {control_period_s}")
         self.config = config
@@ -100,6 +105,9 @@ class CanBackend:
         self.emulator = emulator
         self.spin_s = spin_s
         self.install_sigterm = install_sigterm
+        self.realtime_priority = realtime_priority or config.loop.realtime_priority or None
+        self.realtime = False  # whether SCHED_FIFO was granted
+        self._old_sched = None
         s = config.safety
         self.transactions_per_cycle = config.loop.resolve(self.control_period_s)
         self.reply_timeout_s = s.reply_timeout_s
@@ -359,6 +367,7 @@ class CanBackend:
         q_start = np.asarray(q_start_rad, float)
         self._install_sigterm()
         atexit.register(self._stop_at_exit)  # even a forgotten stop() disables the motors
+        self._enter_realtime()
         try:
             if self.emulator is not None:
                 self.emulator.start(q_start)
@@ -429,6 +438,7 @@ class CanBackend:
             self._close()
             self._restore_signals(masked)
             self._restore_sigterm()
+            self._leave_realtime()
             if was_enabled:
                 log.warning("%s (%s)", LIMP_WARNING, reason)
                 print(f"ama: {LIMP_WARNING} (reason: {reason})", file=sys.stderr)
@@ -469,6 +479,27 @@ class CanBackend:
             except RuntimeError as exc:
                 log.error("emulator stop failed: %s", exc)
 
+    def _enter_realtime(self) -> None:
+        if self.realtime_priority is None or not hasattr(os, "sched_setscheduler"):
+            return
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+            self._old_sched = old
+            self.realtime = True
+        except (PermissionError, OSError) as exc:
+            log.warning("SCHED_FIFO %d refused (%s): running at normal priority",
+                        self.realtime_priority, exc)
+
+    def _leave_realtime(self) -> None:
+        if self._old_sched is not None:
+            policy, param = self._old_sched
+            self._old_sched = None
+            try:
+                os.sched_setscheduler(0, policy, param)
+            except OSError as exc:
+                log.error("could not restore the scheduling policy: %s", exc)
+
     def _install_sigterm(self) -> None:
         if not self.install_sigterm or threading.current_thread() is not threading.main_thread():
             return
@@ -491,5 +522,6 @@ class CanBackend:
     def stats(self) -> dict:
         """Timing (period error, jitter, deadline misses, latency) and frame counters."""
         return {"backend": self.name, "interface": self.interface, "channel": str(self.channel),
-                "control_steps": self._k, **self.timing.summary(), **self.counters,
+                "control_steps": self._k, "sched_fifo": self.realtime,
+                **self.timing.summary(), **self.counters,
                 "motor_status": self.last_status, "stop_reason": self._stop_reason}

@@ -103,7 +103,7 @@ class MotorEmulator:
         min_advance_s: plant advances shorter than this are deferred (frames of one
             transaction arrive microseconds apart) [s].
         idle_advance_s: while no frame arrives, the plant is advanced to the present this often,
-            so that a frame only needs a short integration before its reply [s].
+            so that the Taylor step a reply is computed with stays short [s].
     """
 
     def __init__(self, config: MotorsConfig, plant=None, channel=None, interface: str = "virtual",

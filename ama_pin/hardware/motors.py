@@ -47,9 +47,12 @@ class LoopConfig:
             the new torque at the deadline and use its reply as the measurement (half the bus
             load; the torque takes effect up to one period later); 0 — automatic: 2 for periods
             ≥ 4 ms (≤ 250 Hz), else 1.
+        realtime_priority: SCHED_FIFO priority (1–99) of the loop from start to stop; 0 = normal
+            scheduling (needs root or CAP_SYS_NICE; refused → a warning, normal priority).
     """
 
     transactions_per_cycle: int = 0
+    realtime_priority: int = 0
 
     def resolve(self, control_period_s: float) -> int:
         """The number of transactions per cycle at this control period."""
@@ -264,7 +267,11 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
                 max_position_step_rad=s.float("max_position_step_rad", d.max_position_step_rad,
                                               positive=True))
         with f.sub("loop", {}) as lp:
-            loop = LoopConfig(transactions_per_cycle=lp.int("transactions_per_cycle", 0, minimum=0))
+            loop = LoopConfig(transactions_per_cycle=lp.int("transactions_per_cycle", 0, minimum=0),
+                              realtime_priority=lp.int("realtime_priority", 0, minimum=0))
+        if loop.realtime_priority > 99:
+            raise ConfigError("loop.realtime_priority",
+                              f"expected 0 (off) or 1–99, got {loop.realtime_priority}", source)
         if loop.transactions_per_cycle > 2:
             raise ConfigError("loop.transactions_per_cycle",
                               f"expected 0 (auto), 1 or 2, got {loop.transactions_per_cycle}", source)
