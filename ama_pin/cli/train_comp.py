@@ -42,8 +42,8 @@ def register(subparsers) -> None:
                    help="fit each round on the last N rounds' episodes "
                    f"(default {DEFAULT_WINDOW}; 0 = all)")
     p.add_argument("--bootstrap", action="store_true",
-                   help="round 1 runs MPC with an empty compensator (online bias only) instead "
-                   "of plain MPC (converges a round earlier)")
+                   help="round 1 runs H3's bootstrap (MPC+RBF+DOB, empty compensator, gentler "
+                   "weights) instead of plain MPC; with --rounds 1 a fifth of the episodes")
     add_json_flag(p)
     p.set_defaults(func=run)
 

@@ -77,8 +77,10 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
             weights' metadata still name ``name``).
         window: fit each round on the episodes of the last ``window`` rounds only (None: all),
             so the centres concentrate where the improved controller actually goes.
-        bootstrap: round 1 runs MPC with H3's empty compensator (an online bias estimate only,
-            ``Compensator.empty``) instead of plain MPC.
+        bootstrap: round 1 runs H3's bootstrap instead of plain MPC: MPC + RBF + DOB with the
+            empty compensator (an online bias, ``Compensator.empty``) and
+            ``control.bootstrap.bootstrap_settings`` (docs/controllers.md); one such round is
+            about as good as four plain-MPC-started rounds.
     """
     from ama_pin.control.compensator import fit_compensator
     from ama_pin.runner import controller_dynamics, controller_settings, run_scenario
@@ -98,13 +100,19 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
         raise ConfigError("--window", f"expected ≥ 1, got {window}", "argument")
     from ama_pin.control.compensator import Compensator
 
-    logs, refs, episodes = [], [], []
-    comp = Compensator.empty(settings.compensator) if bootstrap else None
+    logs, refs, episodes, comp = [], [], [], None
     for r in range(1, rounds + 1):
-        controller = "mpc" if comp is None else "mpc+rbf"
+        run_settings = settings
+        if r == 1 and bootstrap:  # H3's recipe: MPC + DOB + an online bias, gentler weights
+            from ama_pin.control.bootstrap import bootstrap_settings
+
+            controller, comp = "mpc+rbf+dob", Compensator.empty(settings.compensator)
+            run_settings = bootstrap_settings(settings)
+        else:
+            controller = "mpc" if comp is None else "mpc+rbf"
         for seed in seeds:
             result = run_scenario(scenario, controller, seed, arm=arm, compensator=comp,
-                                  settings=settings)
+                                  settings=run_settings)
             logs.append((r, result.log))
             refs.append(result.reference)
             episode = {"round": r, "seed": seed, "controller": controller,
