@@ -147,3 +147,14 @@ def test_stress_limits_hold_with_the_shipped_weights():
         assert r.metrics["constraint_violations"] == 0 and r.metrics["qp_failures"] == 0
         assert max(r.metrics["max_abs_torque_step_nm"]) <= 0.05 + 1e-12
         assert max(r.metrics["max_abs_torque_nm"]) <= 10.0
+
+
+def test_training_rounds_use_the_previous_weights():
+    """Bootstrap round 1 runs MPC+RBF+DOB on an empty compensator, round 2 MPC+RBF on round 1's fit."""
+    from ama_pin.sim.training import train_compensator
+
+    comp, report = train_compensator("standard", seeds=(100, 101), rounds=2, save=False,
+                                     scenario=short(duration_s=0.3), bootstrap=True, window=1)
+    assert [e["controller"] for e in report.episodes] == ["mpc+rbf+dob"] * 2 + ["mpc+rbf"] * 2
+    assert [e["round"] for e in report.episodes] == [1, 1, 2, 2]
+    assert comp.meta["rounds"] == 2 and comp.meta["window"] == 1
