@@ -150,11 +150,12 @@ class _CodecRoundTrip:
 
 def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: int = 0,
                     duration_s: float | None = None, watchdog_s: float = 0.1,
-                    motors_path=None) -> dict:
+                    motors_path=None, realtime_priority: int | None = None) -> dict:
     """The same scenario on the simulated backend and over CAN (virtual bus + emulator).
 
     Both runs use the scenario's plant (payload, friction, wind, drone motion) built from the same
-    seed; over CAN the emulator integrates it in wall-clock time and every torque and state goes
+    seed; over CAN the emulator integrates it in wall-clock time, adds the scenario's encoder
+    noise (another draw of it) and every torque and state goes
     through the MIT codec (12-bit torque, 16-bit position, 12-bit velocity). A third run passes
     the simulated backend's torques and measurements through the codec only (quantisation without
     bus timing), to separate the two effects. Returns the metric sets, their differences and the CAN loop's timing (or, if the CAN run was stopped — e.g. the
@@ -178,7 +179,10 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
     channel = f"compare-{os.getpid()}-{next(_channels)}"
     backend = make_can_backend(motors_path, "virtual", channel, scen.control_period_s, emulate=True,
                                plant=plant, install_sigterm=False, watchdog_s=watchdog_s,
-                               stale_after_periods=BENCH_STALE_PERIODS)
+                               encoder_noise=(scen.noise.q_sigma_rad, scen.noise.dq_sigma_rad_s),
+                               seed=seed,
+                               stale_after_periods=BENCH_STALE_PERIODS,
+                               realtime_priority=realtime_priority)
     try:
         can_run = run_scenario(scen, controller, seed, backend=backend, plant=plant)
     except RunFailed as exc:
@@ -205,7 +209,8 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
                                   "max": float(np.max(np.abs(q_diff_codec)))}},
         "quantisation": {"torque_step_nm": 20 / 4095, "position_step_rad": 25 / 65535,
                          "velocity_step_rad_s": 60 / 4095},
-        "can_timing": {k: backend.stats()[k] for k in ("period_error", "deadline_misses_per_10k",
+        "can_timing": {k: backend.stats()[k] for k in ("sched_fifo", "period_error",
+                                                        "deadline_misses_per_10k",
                                                         "skipped_deadlines", "missed_replies",
                                                         "round_trip_latency")},
     }

@@ -104,12 +104,16 @@ class MotorEmulator:
             transaction arrive microseconds apart) [s].
         idle_advance_s: while no frame arrives, the plant is advanced to the present this often,
             so that the Taylor step a reply is computed with stays short [s].
+        encoder_noise: (σ_q [rad], σ_q̇ [rad/s]) white Gaussian noise on the reported joint
+            state, before quantisation (the scenario's encoder noise).
+        seed: seed of the noise generator.
     """
 
     def __init__(self, config: MotorsConfig, plant=None, channel=None, interface: str = "virtual",
                  latency_s: float = 2e-4, faults: tuple[EmulatorFault, ...] = (),
                  watchdog_s: float = 0.25, min_advance_s: float = 2e-4,
-                 idle_advance_s: float = 2e-3):
+                 idle_advance_s: float = 2e-3, encoder_noise: tuple[float, float] = (0.0, 0.0),
+                 seed: int = 0):
         self.config = config
         self.plant = plant if plant is not None else StaticPlant(len(config.motors))
         self.channel = channel if channel is not None else config.bus.channel
@@ -119,6 +123,8 @@ class MotorEmulator:
         self.watchdog_s = watchdog_s
         self.min_advance_s = min_advance_s
         self.idle_advance_s = idle_advance_s
+        self.encoder_noise = tuple(float(v) for v in encoder_noise)
+        self._rng = np.random.default_rng(seed)
         self.motors = [_MotorState(m) for m in config.motors]
         self._by_id = {m.can_id: i for i, m in enumerate(config.motors)}
         self._outbox: list = []
@@ -274,6 +280,10 @@ class MotorEmulator:
         q, dq = self.plant.state()
         tau_before = self._motor_torques(q, dq)
         q_now, dq_now = self._state_now(now, tau_before)
+        if any(self.encoder_noise):
+            n = len(self.motors)
+            q_now = q_now + self.encoder_noise[0] * self._rng.standard_normal(n)
+            dq_now = dq_now + self.encoder_noise[1] * self._rng.standard_normal(n)
         for msg in batch:
             self._on_frame(msg, now, q_now, dq_now)
         if self._outbox and self._outbox[0][0] - time.perf_counter() < 1e-3:

@@ -15,6 +15,7 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
                      channel: str | None = None, control_period_s: float = 0.01,
                      emulate: bool = False, plant=None, *, latency_s: float = 2e-4,
                      faults: tuple[EmulatorFault, ...] = (), watchdog_s: float = 0.25,
+                     encoder_noise: tuple[float, float] = (0.0, 0.0), seed: int = 0,
                      **backend_options) -> Backend:
     """A :class:`CanBackend` for the motors in ``motors_path`` (default ``urdf/motors.toml``).
 
@@ -30,6 +31,8 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
         faults: emulator faults to inject (tests).
         watchdog_s: the emulated motors disable themselves (status 0xD, lost communication)
             after this long without a frame [s] (Damiao TIMEOUT register).
+        encoder_noise: (σ_q [rad], σ_q̇ [rad/s]) noise the emulated encoders add (the scenario's
+            ``noise`` table), and ``seed`` its generator's seed.
         **backend_options: passed to :class:`CanBackend` (``spin_s``, ``install_sigterm``).
 
     Raises:
@@ -47,6 +50,6 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
                               "argument")
         emulator = MotorEmulator(config, plant, channel=channel or config.bus.channel,
                                  interface=interface, latency_s=latency_s, faults=faults,
-                                 watchdog_s=watchdog_s)
+                                 watchdog_s=watchdog_s, encoder_noise=encoder_noise, seed=seed)
     return CanBackend(config, control_period_s, interface=interface, channel=channel,
                       emulator=emulator, **backend_options)

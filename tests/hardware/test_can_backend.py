@@ -183,3 +183,24 @@ def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
     kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
     assert kinds[-3:] == ["disable"] * 3
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_emulator_encoder_noise(kit, motors_file):
+    """Emulated encoders with σ_q = 0.01 rad: 200 replies at rest scatter with std ≈ 0.01 rad."""
+    import can
+
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    m = cfg.motors[0]
+    with MotorEmulator(cfg, channel=channel, encoder_noise=(0.01, 0.0), seed=3):
+        bus = can.Bus(interface="virtual", channel=channel)
+        q = []
+        try:
+            for _ in range(200):
+                bus.send(can.Message(arbitration_id=m.can_id, data=mc.EXIT_MOTOR_MODE,
+                                     is_extended_id=False))
+                msg = bus.recv(timeout=0.5)
+                q.append(mc.decode_reply(bytes(msg.data), m.ranges, "damiao").position_rad)
+        finally:
+            bus.shutdown()
+    assert np.std(q) == pytest.approx(0.01, rel=0.2) and abs(np.mean(q)) < 0.003
