@@ -1,18 +1,41 @@
-"""Batched IK on all four branches at once: RBF guesses + a fixed number of Newton steps.
+"""Batched IK on all four branches at once: local RBF guesses + a fixed number of Newton steps.
 
-The speed path of the multi-module IK: the (ρ, z) features are computed once for every branch,
-each module is evaluated densely on the whole batch, and the Newton steps run on the N × 4
-stack with the closed-form FK and Jacobian sharing their trigonometry and an explicit 3 × 3
-inverse (adjugate / determinant). ``ama_pin.planning.refine`` is the general (branch-guarded)
-refinement; this one checks the branch afterwards instead of during the steps.
+The speed path of the multi-module IK.
+
+RBF part (:class:`LocalTables`): a Gaussian is negligible beyond a few widths, so each target is
+evaluated only against the centres that can matter for it. The (ρ, z) input box is cut into
+cells; for every cell and module a fixed neighbour table is built once (at first use): centre j
+is kept if its Gaussian, scaled by its largest output weight, can exceed ``tolerance / m`` (m the
+number of centres) somewhere in the cell. Each dropped term is below tolerance / m for every
+output, so the truncated sum differs from the full one by at most ``tolerance`` [rad] per output
+(a bound, not an estimate; the tests compare with the full evaluation). Per cell the exponents of
+all four modules are one small matrix product: with δ = u − u_cell (u = (ρ, z) [m]),
+
+    −‖(u − o)/s − c_j‖² / (2 b_j²) = [δρ², δz², δρ, δz, 1] · A_j,
+
+A_j precomputed; then one ``exp`` on the (n_cell, K_cell) block and one product per module with
+its kept output weights. Cell-relative coordinates keep every term of order the cut-off exponent,
+so the rounding stays near 1e-14 relative. float64 throughout.
+
+Newton part (:func:`newton_batch`): the four branches are one (4N, 3) stack; the closed-form FK
+and the Newton step share their trigonometry, and the step is solved in closed form: rotating
+the error by −θ1 turns the Jacobian into [[−d3, ∂r/∂θ2, ∂r/∂θ3], [r, 0, 0], [0, ∂z/∂θ2, ∂z/∂θ3]]
+(exactly J, re-expressed), i.e. one division and a 2 × 2 solve.
+``ama_pin.planning.refine`` is the general (branch-guarded) refinement; this one checks the
+branch afterwards instead of during the steps.
 """
 
 from __future__ import annotations
 
+import hashlib
+from dataclasses import dataclass
+
 import numpy as np
 
 from ama_pin.model.kinematics import Geometry, branch_of
-from ama_pin.planning.ik_features import features, from_offsets
+from ama_pin.planning.analytic_ik import wrap_angle
+
+_EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
 
 
 def fk_and_jacobian(geom: Geometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -33,14 +56,42 @@ def fk_and_jacobian(geom: Geometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return p, jac
 
 
-def solve3(jac: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x = J⁻¹ b for stacks (M, 3, 3), (M, 3), by Cramer's rule (no LAPACK call per matrix)."""
-    c0 = np.cross(jac[:, :, 1], jac[:, :, 2])
-    c1 = np.cross(jac[:, :, 2], jac[:, :, 0])
-    c2 = np.cross(jac[:, :, 0], jac[:, :, 1])
-    det = np.einsum("ij,ij->i", jac[:, :, 0], c0)
-    return np.column_stack([np.einsum("ij,ij->i", c0, b), np.einsum("ij,ij->i", c1, b),
-                            np.einsum("ij,ij->i", c2, b)]) / det[:, None]
+def _fk_terms(geom: Geometry, q: np.ndarray):
+    """(c1, s1, c2, s2, r, pz) of configurations (M, 3): the shared trigonometry."""
+    t1, t2 = q[:, 0], q[:, 1]
+    t23 = t2 + q[:, 2]
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    c23, s23 = np.cos(t23), np.sin(t23)
+    r = geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23
+    pz = -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23
+    return c1, s1, c2, s2, r, pz
+
+
+def _error(geom: Geometry, target: np.ndarray, c1, s1, r, pz) -> tuple[np.ndarray, ...]:
+    """Position error p* − p(q) as (ex, ey, ez) [m]."""
+    return (target[:, 0] - (c1 * r - geom.d3 * s1), target[:, 1] - (s1 * r + geom.d3 * c1),
+            target[:, 2] - pz)
+
+
+def _newton_step(geom: Geometry, q: np.ndarray, target: np.ndarray) -> None:
+    """One full Newton step q ← q + J⁻¹ (p* − p(q)) in place (closed-form solve, see module doc)."""
+    c1, s1, c2, s2, r, pz = _fk_terms(geom, q)
+    ex, ey, ez = _error(geom, target, c1, s1, r, pz)
+    e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
+    dq1 = e_perp / r
+    dr3 = pz + geom.a2 * s2          # ∂r/∂θ3 ; ∂r/∂θ2 = pz, ∂z/∂θ2 = −r, ∂z/∂θ3 = a2 c2 − r
+    dz3 = geom.a2 * c2 - r
+    b1 = e_par + geom.d3 * dq1
+    det = pz * dz3 + r * dr3
+    q[:, 0] += dq1
+    q[:, 1] += (dz3 * b1 - dr3 * ez) / det
+    q[:, 2] += (pz * ez + r * b1) / det
+
+
+def _residual(geom: Geometry, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    c1, s1, _c2, _s2, r, pz = _fk_terms(geom, q)
+    ex, ey, ez = _error(geom, target, c1, s1, r, pz)
+    return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iterations: int = 2,
@@ -49,35 +100,211 @@ def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iteration
     the entries whose residual is still above ``tolerance_m``. Returns (q, residual (M,) [m])."""
     q = np.array(q0, dtype=float)
     for _ in range(iterations):
-        p, jac = fk_and_jacobian(geom, q)
-        q += solve3(jac, p_target - p)
-    p, _ = fk_and_jacobian(geom, q)
-    res = np.linalg.norm(p - p_target, axis=1)
+        _newton_step(geom, q, p_target)
+    res = _residual(geom, q, p_target)
     for _ in range(extra_iterations):
         idx = np.flatnonzero(res > tolerance_m)
         if idx.size == 0:
             break
-        p, jac = fk_and_jacobian(geom, q[idx])
-        q[idx] += solve3(jac, p_target[idx] - p)
-        res[idx] = np.linalg.norm(fk_and_jacobian(geom, q[idx])[0] - p_target[idx], axis=1)
+        qi, ti = q[idx], p_target[idx]
+        _newton_step(geom, qi, ti)
+        q[idx] = qi
+        res[idx] = _residual(geom, qi, ti)
     return q, res
+
+
+@dataclass(frozen=True)
+class LocalTables:
+    """Per-cell neighbour tables of several RBF modules on the (ρ, z) input (see module doc).
+
+    Attributes:
+        branches: module labels, in the order of the outputs.
+        lower_m: (2,) lower corner of the cell grid in (ρ, z) [m]; ``cell_m``: (2,) cell size [m].
+        shape: cells along ρ and z.
+        cell_index: (nρ·nz,) index into the tables, −1 for cells with no table (outside the
+            workspace; their targets fall back to the full evaluation).
+        centres_m: (n_tables, 2) cell centres in (ρ, z) [m].
+        coeffs: per table (5, K) exponent coefficients of all modules side by side.
+        splits: per table the column boundaries of the modules (len(branches) + 1,).
+        weights: per table and module the kept output weights (K_b, 3).
+        floor: per table whether an exponent can fall below −700 (then it is clipped).
+        bias: (B, 3) constant output of each module; ``tolerance_rad``: the truncation bound.
+        fingerprint: hash of the modules' parameters the tables were built from.
+    """
+
+    branches: tuple[str, ...]
+    lower_m: np.ndarray
+    cell_m: np.ndarray
+    shape: tuple[int, int]
+    cell_index: np.ndarray
+    centres_m: np.ndarray
+    coeffs: list
+    splits: list
+    weights: list
+    floor: list
+    bias: np.ndarray
+    tolerance_rad: float
+    fingerprint: str
+
+    @property
+    def mean_kept(self) -> float:
+        """Mean number of Gaussians kept per cell and module."""
+        return float(np.mean([c.shape[1] for c in self.coeffs]) / len(self.branches))
+
+    def cells_of(self, u: np.ndarray) -> np.ndarray:
+        """Table index (N,) of inputs u = (ρ, z) (N, 2) [m]; −1 → no table."""
+        ij = np.floor((u - self.lower_m) / self.cell_m).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < self.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < self.shape[1])
+        flat = np.where(ok, ij[:, 0] * self.shape[1] + ij[:, 1], 0)
+        return np.where(ok, self.cell_index[flat], -1)
+
+    def evaluate(self, u: np.ndarray, modules: dict | None = None) -> np.ndarray:
+        """Network outputs (N, B, 3) of all modules at inputs u = (ρ, z) (N, 2) [m].
+
+        ``modules`` ({branch: RBFNetwork}) is needed only for inputs outside every table cell
+        (unreachable targets), which are evaluated densely.
+        """
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        n, nb = len(u), len(self.branches)
+        out = np.empty((n, nb, 3))
+        cell = self.cells_of(u)
+        order = np.argsort(cell, kind="stable")
+        cs = cell[order]
+        bounds = np.flatnonzero(np.diff(cs)) + 1
+        starts = np.concatenate([[0], bounds])
+        ends = np.concatenate([bounds, [n]])
+        d = u[order] - self.centres_m[np.maximum(cs, 0)]
+        feats = np.column_stack([d[:, 0] * d[:, 0], d[:, 1] * d[:, 1], d[:, 0], d[:, 1],
+                                 np.ones(n)])
+        res = np.empty((n, nb, 3))
+        for a, b in zip(starts, ends):
+            t = cs[a]
+            if t < 0:
+                if modules is None:
+                    raise ValueError("inputs outside the tables need the modules")
+                for k, br in enumerate(self.branches):
+                    res[a:b, k] = modules[br].predict(u[order[a:b]])
+                continue
+            h = feats[a:b] @ self.coeffs[t]
+            if self.floor[t]:
+                np.maximum(h, _EXP_FLOOR, out=h)
+            np.exp(h, out=h)
+            sp = self.splits[t]
+            for k in range(nb):
+                np.matmul(h[:, sp[k]:sp[k + 1]], self.weights[t][k], out=res[a:b, k])
+        res[cs >= 0] += self.bias[None, :, :]
+        out[order] = res
+        return out
+
+
+def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU", "RD"),
+                       cells: tuple[int, int] = (10, 20), tolerance_rad: float = 1e-9) -> LocalTables:
+    """Neighbour tables of the (ρ, z) modules on a ``cells`` grid over the reachable (ρ, z) box.
+
+    The box is ρ ∈ [d3, reach_max], z ∈ [−reach_max, reach_max]; a cell gets a table if it meets
+    the reachable set (ρ ≥ d3, reach_min ≤ √(ρ² + z²) ≤ reach_max). Unreachable inputs fall back
+    to the full evaluation.
+
+    Args:
+        modules: {branch: RBFNetwork} with 2-D (ρ, z) input and a bias row.
+        geom: arm lengths (the box and the reachable set).
+        branches: which modules, in output order.
+        cells: cells along ρ and z.
+        tolerance_rad: bound on |truncated − full| per output [rad].
+    """
+    nets = [modules[b] for b in branches]
+    lo = np.array([geom.d3, -geom.reach_max_m])
+    hi = np.array([geom.reach_max_m, geom.reach_max_m])
+    shape = (int(cells[0]), int(cells[1]))
+    cell = (hi - lo) / np.array(shape)
+    half = 0.5 * cell
+    ii, jj = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    centres_all = lo + (np.stack([ii.ravel(), jj.ravel()], axis=1) + 0.5) * cell
+    # a cell (ρ ≥ d3 throughout) meets the annulus iff its nearest point is inside the outer
+    # sphere and its farthest point outside the inner one (the distance is continuous on it)
+    near = np.maximum(np.abs(centres_all) - half, 0.0)
+    far = np.abs(centres_all) + half
+    keep = (np.hypot(*near.T) <= geom.reach_max_m) & (np.hypot(*far.T) >= geom.reach_min_m)
+    cell_index = np.full(len(centres_all), -1, dtype=np.int64)
+    cell_index[keep] = np.arange(int(keep.sum()))
+    centres = centres_all[keep]
+    per_net = []
+    for net in nets:
+        m = net.n_centres
+        raw = net.input_offset + net.input_scale * net.centres           # (m, 2) [m]
+        inv_b2 = np.exp(-2.0 * net.log_widths)
+        w_max = np.abs(net.weights[:m]).max(axis=1)
+        # keep j where max_cell |w_j| exp(−dist²/(2 b_j²)) > tol/m  ⇔  dist² < 2 b_j² ln(|w_j| m / tol)
+        radius2 = 2.0 * np.log(np.maximum(w_max * m / tolerance_rad, 1.0)) / inv_b2
+        per_net.append((raw, inv_b2, radius2, net.input_scale, net.weights[:m], net.weights[m]))
+    coeffs, splits, weights, floors = [], [], [], []
+    for uc in centres:
+        cols, split, wts, floor = [], [0], [], False
+        for raw, inv_b2, radius2, s, w, _bias in per_net:
+            dc = raw - uc                                                # (m, 2) [m]
+            gap = np.maximum(np.abs(dc) - half, 0.0) / s                 # normalised
+            reach = (np.abs(dc) + half) / s                             # farthest point
+            kept = np.flatnonzero(np.sum(gap * gap, axis=1) < radius2)
+            dck, ak = dc[kept], inv_b2[kept]
+            isq = 1.0 / (s * s)
+            # −a/2 Σ_k (δ_k − D_k)²/s_k² = −a/2 [δρ²/sρ² + δz²/sz² − 2 δ·D/s² + |D/s|²]
+            cols.append(np.stack([-0.5 * ak * isq[0], -0.5 * ak * isq[1], ak * dck[:, 0] * isq[0],
+                                  ak * dck[:, 1] * isq[1],
+                                  -0.5 * ak * np.sum(dck * dck * isq, axis=1)]))
+            floor |= bool(np.any(-0.5 * ak * np.sum(reach[kept] ** 2, axis=1) < _EXP_FLOOR))
+            wts.append(np.ascontiguousarray(w[kept]))
+            split.append(split[-1] + len(kept))
+        coeffs.append(np.ascontiguousarray(np.concatenate(cols, axis=1)))
+        splits.append(split)
+        weights.append(wts)
+        floors.append(floor)
+    bias = np.stack([p[5] for p in per_net])
+    return LocalTables(tuple(branches), lo, cell, shape, cell_index, centres, coeffs, splits,
+                       weights, floors, bias, float(tolerance_rad), modules_fingerprint(modules, branches))
+
+
+_TABLES: dict[tuple[int, str], LocalTables] = {}
+
+
+def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> LocalTables:
+    """The (cached) :class:`LocalTables` of ``ik``'s modules; rebuilt if their parameters change."""
+    key = (id(ik), ",".join(branches))
+    tables = _TABLES.get(key)
+    if tables is None or tables.fingerprint != modules_fingerprint(ik.modules, branches):
+        tables = _TABLES[key] = build_local_tables(ik.modules, geom, branches)
+    return tables
 
 
 def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray, iterations: int = 2,
                        branches=("LU", "LD", "RU", "RD")) -> tuple[np.ndarray, np.ndarray]:
-    """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m])."""
+    """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m]).
+
+    (ρ, z) modules use the local (truncated) evaluation; (x, y, z) modules the dense one.
+    """
     p = np.atleast_2d(np.asarray(p_m, dtype=float))
-    x = features(p, ik.input_kind)
-    guesses = [from_offsets(ik.modules[b].predict_batched(x), p, ik.centres_rad[b],
-                            ik.input_kind) for b in branches]
-    q0 = np.concatenate(guesses)
-    q, res = newton_batch(geom, q0, np.tile(p, (len(branches), 1)), iterations)
-    n = len(p)
-    return (q.reshape(len(branches), n, 3).transpose(1, 0, 2),
-            res.reshape(len(branches), n).T)
+    n, nb = len(p), len(branches)
+    if ik.input_kind == "rhoz":
+        u = np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
+        q0 = local_tables(ik, geom, branches).evaluate(u, ik.modules)
+        q0 += np.stack([ik.centres_rad[b] for b in branches])[None]
+        q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
+    else:
+        q0 = np.stack([ik.predict(p, b) for b in branches], axis=1)
+    q, res = newton_batch(geom, q0.reshape(n * nb, 3), np.repeat(p, nb, axis=0), iterations)
+    return q.reshape(n, nb, 3), res.reshape(n, nb)
 
 
 def branches_preserved(geom: Geometry, q: np.ndarray, branches=("LU", "LD", "RU", "RD")) -> np.ndarray:
     """(N, B) bool: the solution in column b carries label b."""
     labels = np.asarray(branch_of(geom, q.reshape(-1, 3))).reshape(q.shape[:2])
     return labels == np.array(branches)[None, :]
+
+
+def modules_fingerprint(modules: dict, branches) -> str:
+    """sha1 of the parameters of the given modules (detects in-place changes)."""
+    h = hashlib.sha1()
+    for b in branches:
+        n = modules[b]
+        for a in (n.centres, n.log_widths, n.weights, n.input_offset, n.input_scale):
+            h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()

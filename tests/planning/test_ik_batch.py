@@ -1,0 +1,80 @@
+"""The batched IK speed path: truncated (local) RBF evaluation and the closed-form Newton step."""
+
+import numpy as np
+import pytest
+
+from ama_pin.model.kinematics import wrist_position_closed_form
+from ama_pin.planning.ik_batch import (_newton_step, build_local_tables, fk_and_jacobian,
+                                       local_tables, newton_batch)
+from ama_pin.planning.ik_rbf import load_rbf_ik
+from ama_pin.planning.workspace import sample_workspace
+from ama_pin.rbf import RBFNetwork
+
+
+def _rhoz(p):
+    return np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
+
+
+def _random_module(rng, geom, m=300):
+    """A (ρ, z) module with random centres, widths and large, cancelling weights."""
+    offset = np.array([0.5 * (geom.d3 + geom.reach_max_m), 0.0])
+    scale = np.array([0.5 * (geom.reach_max_m - geom.d3), geom.reach_max_m])
+    centres = rng.uniform(-1.1, 1.1, (m, 2))
+    log_b = np.log(rng.uniform(0.03, 0.3, m))
+    weights = rng.normal(scale=rng.choice([1e-3, 1.0, 300.0], (m + 1, 1)), size=(m + 1, 3))
+    return RBFNetwork(centres, log_b, weights, offset, scale, bias=True)
+
+
+@pytest.mark.parametrize("tolerance", [1e-5, 1e-9])
+def test_local_evaluation_equals_full_within_its_bound(geom, rng, tolerance):
+    """Truncated evaluation differs from the full sum by at most the stated tolerance per output."""
+    mods = {b: _random_module(rng, geom) for b in ("LU", "LD", "RU", "RD")}
+    tables = build_local_tables(mods, geom, tolerance_rad=tolerance)
+    assert tables.mean_kept < 0.7 * 300  # the truncation really drops centres
+    u = _rhoz(sample_workspace(geom, 3000, rng))
+    local = tables.evaluate(u, mods)
+    full = np.stack([mods[b].predict(u) for b in tables.branches], axis=1)
+    assert np.abs(local - full).max() <= tolerance + 1e-10
+
+
+def test_shipped_modules_local_equals_full(arm, rng):
+    """For the shipped modules the local evaluation matches the dense one to 1e-9 rad."""
+    ik = load_rbf_ik(arm)
+    tables = local_tables(ik, arm.geometry)
+    p = sample_workspace(arm.geometry, 3000, rng)
+    u = _rhoz(p)
+    full = np.stack([ik.modules[b].predict(u) for b in tables.branches], axis=1)
+    assert np.abs(tables.evaluate(u, ik.modules) - full).max() <= 1e-9
+
+
+def test_unreachable_inputs_fall_back_to_full_evaluation(geom, rng):
+    """Inputs outside every table cell are evaluated densely, not dropped."""
+    mods = {b: _random_module(rng, geom, 50) for b in ("LU", "LD", "RU", "RD")}
+    tables = build_local_tables(mods, geom)
+    u = np.array([[0.05, 0.0], [1.5, 0.3], [0.3, -2.0]])
+    assert np.all(tables.cells_of(u) < 0)
+    full = np.stack([mods[b].predict(u) for b in tables.branches], axis=1)
+    np.testing.assert_allclose(tables.evaluate(u, mods), full, atol=1e-12)
+
+
+def test_closed_form_newton_step_equals_generic_solve(geom, rng):
+    """The rotated closed-form Newton step equals q + J⁻¹(p* − p(q)) with J from fk_and_jacobian."""
+    q = rng.uniform(-np.pi, np.pi, (500, 3))
+    target = wrist_position_closed_form(geom, q + rng.normal(scale=1e-2, size=q.shape))
+    p, jac = fk_and_jacobian(geom, q)
+    expected = q + np.linalg.solve(jac, (target - p)[..., None])[..., 0]
+    got = q.copy()
+    _newton_step(geom, got, target)
+    ok = np.abs(np.linalg.det(jac)) > 1e-3
+    np.testing.assert_allclose(got[ok], expected[ok], atol=1e-9)
+
+
+def test_newton_batch_converges_to_machine_precision(geom, rng):
+    """From guesses 1e-3 rad off, the batch Newton reaches ≤ 1e-13 m residual on the closed-form FK."""
+    p = sample_workspace(geom, 2000, rng, 0.02)
+    from ama_pin.planning.analytic_ik import analytic_ik
+
+    exact = analytic_ik(geom, p).q_rad.reshape(-1, 3)
+    q, res = newton_batch(geom, exact + rng.uniform(-1e-3, 1e-3, exact.shape), np.repeat(p, 4, 0))
+    assert res.max() <= 1e-12
+    assert np.abs(wrist_position_closed_form(geom, q) - np.repeat(p, 4, 0)).max() <= 1e-12
