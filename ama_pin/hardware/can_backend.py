@@ -83,6 +83,7 @@ class CanBackend:
             so that the loop deactivates the motors.
         stale_after_periods: overrides the motors file's staleness threshold (benchmarks of the
             in-process emulator on a loaded machine).
+        reply_timeout_s: overrides the motors file's reply window [s].
         realtime_priority: run the loop thread (and threads it starts, the emulator) under
             SCHED_FIFO at this priority (1–99) from start to stop; needs root or CAP_SYS_NICE —
             without it a warning is logged and the run goes on at normal priority.
@@ -94,7 +95,7 @@ class CanBackend:
                  interface: str | None = None, channel: str | None = None, emulator=None,
                  spin_s: float = 2e-4, install_sigterm: bool = True,
                  stale_after_periods: float | None = None,
-                 realtime_priority: int | None = None):
+                 realtime_priority: int | None = None, reply_timeout_s: float | None = None):
         if not 0.0 < control_period_s <= 1.0:
             raise ValueError(f"control_period_s must be in (0, 1] s, got {control_period_s}")
         self.config = config
@@ -110,7 +111,7 @@ class CanBackend:
         self._old_sched = None
         s = config.safety
         self.transactions_per_cycle = config.loop.resolve(self.control_period_s)
-        self.reply_timeout_s = s.reply_timeout_s
+        self.reply_timeout_s = reply_timeout_s or s.reply_timeout_s
         if self.transactions_per_cycle * self.reply_timeout_s >= self.control_period_s:
             raise ConfigError("safety.reply_timeout_s",
                               f"{self.transactions_per_cycle} transaction(s) of "
@@ -523,5 +524,8 @@ class CanBackend:
         """Timing (period error, jitter, deadline misses, latency) and frame counters."""
         return {"backend": self.name, "interface": self.interface, "channel": str(self.channel),
                 "control_steps": self._k, "sched_fifo": self.realtime,
+                "transactions_per_cycle": self.transactions_per_cycle,
+                "reply_timeout_s": self.reply_timeout_s,
+                "stale_after_periods": self.stale_after_periods,
                 **self.timing.summary(), **self.counters,
                 "motor_status": self.last_status, "stop_reason": self._stop_reason}

@@ -10,6 +10,9 @@ from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.motors import load_motors
 
+EMULATOR_REPLY_TIMEOUT_S = 4e-3
+EMULATOR_STALE_PERIODS = 3.0
+
 
 def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
                      channel: str | None = None, control_period_s: float = 0.01,
@@ -24,7 +27,9 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
         interface: python-can interface, overriding the file's ("socketcan", "virtual").
         channel: CAN channel, overriding the file's.
         control_period_s: control period [s].
-        emulate: run the motor emulator on the same (virtual) channel, driven by ``plant``.
+        emulate: run the motor emulator on the same (virtual) channel, driven by ``plant``; the
+            reply window widens to min(4 ms, 0.8 period / transactions) and the staleness
+            threshold to 3 periods (unless given): the emulator is a thread of this process.
         plant: the emulated arm (``reset``/``advance``/``state``, e.g. ``ama_pin.sim.plant.Plant``);
             required with ``emulate``.
         latency_s: emulator reply latency [s].
@@ -48,6 +53,16 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
         if plant is None:
             raise ConfigError("plant", "--emulate needs a plant to drive the emulated motors",
                               "argument")
+        # the emulated motors are a thread of this process, not firmware: on a busy machine they
+        # answer late far more often than motors do, so give them a wider reply window and one
+        # more period before they count as stale (stats() shows the values used)
+        period_s = float(control_period_s)
+        tx = config.loop.resolve(period_s)
+        backend_options.setdefault("reply_timeout_s", max(config.safety.reply_timeout_s,
+                                                          min(EMULATOR_REPLY_TIMEOUT_S,
+                                                              0.8 * period_s / tx)))
+        backend_options.setdefault("stale_after_periods",
+                                   max(config.safety.stale_after_periods, EMULATOR_STALE_PERIODS))
         emulator = MotorEmulator(config, plant, channel=channel or config.bus.channel,
                                  interface=interface, latency_s=latency_s, faults=faults,
                                  watchdog_s=watchdog_s, encoder_noise=encoder_noise, seed=seed)

@@ -206,8 +206,11 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
 
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
+    safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
     backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
-                               plant=plant, faults=tuple(faults))
+                               plant=plant, faults=tuple(faults),
+                               stale_after_periods=safety.stale_after_periods,
+                               reply_timeout_s=safety.reply_timeout_s)
     sniffer = Sniffer(channel)
     reference = sine_reference(duration_s, period_s)
     tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])

@@ -97,3 +97,16 @@ def test_route_by_reply_id_and_d0(tmp_path):
     katz = load_motors(_write(tmp_path, text))
     assert [m.can_id for m in katz.motors] == [1, 17, 3]
     assert katz.route(0x00, 17) == 1 and katz.route(0x00, 1) == 0 and katz.route(0x00, 0x21) is None
+
+
+def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
+    """--emulate: 4 ms reply window and 3-period staleness; a real bus keeps the file's values."""
+    from ama_pin.hardware.factory import make_can_backend
+
+    path = _write(tmp_path, BASE.replace('interface = "socketcan"', 'interface = "virtual"'))
+    emulated = make_can_backend(path, "virtual", "unused", 0.01, emulate=True, plant=object())
+    real = make_can_backend(path, "virtual", "unused", 0.01, emulate=False)
+    assert (emulated.reply_timeout_s, emulated.stale_after_periods) == (0.004, 3.0)
+    assert (real.reply_timeout_s, real.stale_after_periods) == (0.0015, 2.0)
+    assert real.transactions_per_cycle == 2
+    assert make_can_backend(path, "virtual", "unused", 0.002).transactions_per_cycle == 1
