@@ -224,7 +224,6 @@ class CanBackend:
         for i in range(len(self.motors)):
             self._commands[i] += 1
         replies: dict[int, tuple[mc.MitReply, float]] = {}
-        doubled: set[int] = set()
         end = t_sent[0] + timeout_s
         while True:
             remaining = end - time.perf_counter()
