@@ -292,13 +292,18 @@ def part_timing(args, out: Path) -> dict:
                      "failed": summary.n_failed, "wall_s": summary.wall_s,
                      "runs_per_s": summary.n_run / summary.wall_s if summary.n_run else None,
                      "median_run_s": float(np.median([r.wall_s for r in summary.records if r.ok])),
-                     "measured": True, "reused": summary.n_reused})
+                     "measured": True if not summary.n_reused
+                     else f"partly: {summary.n_reused} runs reused from runs_scale.jsonl",
+                     **{k: v for k, v in cl.cell_stats(summary.records).items()
+                        if k in ("rms_median_m", "rms_p95_m", "constraint_violations",
+                                 "qp_failures")}})
     write_csv(out / "timing.csv", rows)
     return {"rows": rows, "speedup_2_over_1": speedup, "columns": [
         ("workers", "worker processes"), ("runs", "runs"), ("wall_s", "wall time [s]"),
         ("runs_per_s", "runs/s"), ("median_run_s", "median run [s]"),
         ("speedup_vs_1", "speed-up vs 1"), ("estimate_1000_runs_s", "1,000 runs (estimate) [s]"),
-        ("measured", "measured")],
+        ("measured", "measured"), ("rms_median_m", "median RMS [m]"),
+        ("rms_p95_m", "p95 RMS [m]"), ("constraint_violations", "violations")],
         "intro": [f"{n} closed-loop runs of the standard scenario ({duration:g} s each, MPC + RBF), "
                   "first with 1 worker process, then with 2, side by side in the same session "
                   "(spawn process pool; the wall time includes starting the workers). The "
