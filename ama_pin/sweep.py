@@ -304,7 +304,10 @@ Note on reproducibility: a seeded job gives the same result in every mode up to 
 Long floating-point computations (a closed-loop run) can differ in the last bits between two
 processes — even two of the same mode — because SIMD reductions depend on memory alignment,
 which differs from process to process; compare such results with a relative tolerance
-(~1e-12), not bit for bit."""
+(~1e-12), not bit for bit. The BLAS thread count changes summation orders too: a job that
+must give the same result serially (in a process with several BLAS threads) should limit them
+itself (e.g. ``ama_pin.sim.threads.limit_blas_threads(1)``); an unstable computation amplifies
+such differences far beyond round-off."""
 
 
 @contextlib.contextmanager

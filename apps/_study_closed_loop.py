@@ -93,9 +93,14 @@ def build_scenario(spec: RunSpec):
 def closed_loop_job(spec: RunSpec) -> dict:
     """Run one spec; return its metrics (JSON-able) and the run's wall time [s]."""
     from ama_pin.runner import run_scenario
+    from ama_pin.sim.threads import limit_blas_threads
 
     start = time.perf_counter()
-    result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed)
+    # One BLAS thread for the whole run (controller set-up included), wherever it runs: the
+    # thread count changes the summation order, and an unstable run (plain MPC on the nominal
+    # model) amplifies those last bits to ~1e-5 in 0.5 s.
+    with limit_blas_threads(1):
+        result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed)
     metrics, timing = {}, {"run_wall_s": time.perf_counter() - start}
     for key, value in result.metrics.items():
         if np.isscalar(value) or isinstance(value, (list, tuple)):
