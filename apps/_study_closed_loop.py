@@ -34,7 +34,6 @@ class RunSpec:
         sway_scale: factor on every drone-sway amplitude of the scenario.
         friction_scale: factor on the viscous and Coulomb friction of the scenario.
         control_points_m: Bézier control points replacing the scenario's (None: keep).
-        tag: free label of the sweep cell (not used by the run; part of the job id).
     """
 
     scenario: str = "standard"
@@ -45,7 +44,6 @@ class RunSpec:
     sway_scale: float = 1.0
     friction_scale: float = 1.0
     control_points_m: tuple[tuple[float, float, float], ...] | None = None
-    tag: str = ""
 
 
 def replace_path(obj: Any, path: str, value: Any, _full: str | None = None) -> Any:

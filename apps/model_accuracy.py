@@ -130,8 +130,8 @@ CELL_COLUMNS = [("label", "controller"), ("value", "value"), ("n_runs", "runs"),
 def sweep(args, out: Path, specs, desc: str):
     """Run closed-loop specs through the sweep engine into OUT/runs.jsonl."""
     return run_sweep(cl.closed_loop_job, specs, out_path=out / "runs.jsonl", workers=args.workers,
-                     scheduler=args.scheduler, resume=args.resume,
-                     retry_failed=args.retry_failed, desc=desc)
+                     scheduler=args.scheduler, resume=True, retry_failed=args.retry_failed,
+                     desc=desc)  # a fresh study starts an empty file (main); equal specs run once
 
 
 def sweep_stats(summary) -> dict:
@@ -144,11 +144,13 @@ def sweep_stats(summary) -> dict:
 QUICK_DURATION_S = 1.0
 
 
-def run_spec(args, scenario: str, controller: str, seed: int, tag: str, overrides=(), **fields):
-    """A :class:`RunSpec`; with ``--quick`` the run lasts QUICK_DURATION_S (the same path, faster)."""
+def run_spec(args, scenario: str, controller: str, seed: int, overrides=(), **fields):
+    """A :class:`RunSpec`; with ``--quick`` the run lasts QUICK_DURATION_S (the same path, faster).
+
+    Equal specs are one job: Q3's cells at the standard values reuse Q2's runs of the same seed."""
     if args.quick:
         overrides = (("reference.duration_s", QUICK_DURATION_S), *overrides)
-    return cl.RunSpec(scenario, controller, seed, tuple(overrides), tag=tag, **fields)
+    return cl.RunSpec(scenario, controller, seed, tuple(overrides), **fields)
 
 
 def failure_notes(rows: list[dict]) -> list[str]:
@@ -171,7 +173,7 @@ def seeds(args) -> list[int]:
 def part_q2(args, out: Path) -> dict:
     """Q2: the four model × compensator rows plus CTC + RBF on the standard scenario."""
     n_seeds = 1 if args.quick else 5
-    cells = [(label, [run_spec(args, scenario, controller, seed, "q2") for seed in range(n_seeds)])
+    cells = [(label, [run_spec(args, scenario, controller, seed) for seed in range(n_seeds)])
              for label, scenario, controller in Q2_ROWS]
     summary = sweep(args, out, [s for _, specs in cells for s in specs], "Q2")
     rows, k = [], 0
@@ -224,13 +226,13 @@ def part_q3(args, out: Path) -> dict:
         for value in values:
             for label, scenario, controller in configs:
                 cells.append((key, value, label, [
-                    run_spec(args, scenario, controller, seed, f"q3-{key}", **build(value))
+                    run_spec(args, scenario, controller, seed, **build(value))
                     for seed in seeds(args)]))
     n_paths = 1 if args.quick else 20
     paths, rejected = cl.random_paths(n_paths, seed=7, template=cl.build_scenario(cl.RunSpec()))
     for label, scenario, controller in configs:
         cells.append(("monte_carlo", "random paths", label, [
-            run_spec(args, scenario, controller, i, "q3-mc", control_points_m=p)
+            run_spec(args, scenario, controller, i, control_points_m=p)
             for i, p in enumerate(paths)]))
     summary = sweep(args, out, [s for *_, specs in cells for s in specs], "Q3")
     by_axis: dict[str, list] = {}
@@ -268,7 +270,7 @@ def part_timing(args, out: Path) -> dict:
     """The scale target: n standard runs with 1 and with 2 worker processes, side by side."""
     n = args.timing_runs or (2 if args.quick else 40)
     duration = QUICK_DURATION_S if args.quick else cl.build_scenario(cl.RunSpec()).reference.duration_s
-    specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + i, "timing") for i in range(n)]
+    specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + i) for i in range(n)]
     rows = []
     for workers in (1, 2):
         summary = run_sweep(cl.closed_loop_job, specs, workers=workers, resume=False,
@@ -283,7 +285,7 @@ def part_timing(args, out: Path) -> dict:
         row["estimate_1000_runs_s"] = 1000 * row["wall_s"] / n
         row["measured"] = False
     if args.scale_runs:
-        big = [run_spec(args, "standard", "mpc+rbf", 20_000 + i, "scale")
+        big = [run_spec(args, "standard", "mpc+rbf", 20_000 + i)
                for i in range(args.scale_runs)]
         summary = run_sweep(cl.closed_loop_job, big, out_path=out / "runs_scale.jsonl",
                             workers=args.workers, scheduler=args.scheduler, resume=args.resume,
@@ -400,6 +402,8 @@ def main(argv=None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
+    if not args.resume and parts & {"q2", "q3"} and (out / "runs.jsonl").exists():
+        (out / "runs.jsonl").unlink()  # a fresh study; --resume keeps the finished runs
     started = time.perf_counter()
     command = " ".join(["python", "apps/model_accuracy.py", *(argv if argv is not None else sys.argv[1:])])
     results = previous_results(out, parts, args.quick)

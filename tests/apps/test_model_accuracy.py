@@ -49,8 +49,8 @@ def test_quick_closed_loop_rows_hold_no_violation_and_every_run_is_recorded(quic
     assert all(bool(r["failures"]) == (r["n_failed"] > 0) for r in rows)
     assert rows[0]["n_failed"] == 0 and rows[0]["rms_median_m"] > 0
     lines = (quick_out / "runs.jsonl").read_text().splitlines()
-    n_jobs = results["q2"]["sweep"]["n_jobs"] + results["q3"]["sweep"]["n_jobs"]
-    assert len(lines) == n_jobs
+    n_run = results["q2"]["sweep"]["n_run"] + results["q3"]["sweep"]["n_run"]
+    assert len(lines) == n_run == len({json.loads(line)["job_id"] for line in lines})
 
 
 def test_resume_reruns_nothing(quick_out):
