@@ -69,6 +69,9 @@ class BaselineMPCSettings:
     :class:`MPCSettings` for the controller "mpc"; the rest (dt_s, QP tolerances,
     linearisation, torque rows) is shared.
 
+    Defaults: Np = 35 (0.35 s) in 6 blocks (5, 5, 5, 5, 5, 10); Q, R and the filter as the
+    compensated MPCs' (the sweep found them immaterial for the plain MPC).
+
     Attributes:
         prediction_steps: Np.
         move_blocks: Δu blocks (see :class:`MPCSettings`).
@@ -78,8 +81,8 @@ class BaselineMPCSettings:
         velocity_filter_hz: cut-off of the filter on the measured q̇ [Hz]; 0 disables it.
     """
 
-    prediction_steps: int = 60
-    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 10, 10, 20)
+    prediction_steps: int = 35
+    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 5, 10)
     weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
     weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
     weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
