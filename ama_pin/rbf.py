@@ -51,15 +51,23 @@ class RBFNetwork:
     def hidden(self, x: np.ndarray, normalised: bool = False) -> np.ndarray:
         """Hidden-layer outputs h (N, m) (+ a column of ones with ``bias``) for inputs (N, d)."""
         z = np.atleast_2d(x if normalised else self.normalise(x))
-        sq = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ self.centres.T
-              + np.sum(self.centres * self.centres, axis=1)[None, :])
+        m = self.n_centres
+        # one (N, m [+1]) buffer, every pass in place: fresh N × m temporaries cost more than the
+        # arithmetic (page faults)
+        out = np.empty((z.shape[0], m + 1 if self.bias else m))
+        arg = out[:, :m]
+        np.matmul(z, -2.0 * self.centres.T, out=arg)
+        arg += np.sum(z * z, axis=1)[:, None]
+        arg += np.sum(self.centres * self.centres, axis=1)[None, :]
+        np.maximum(arg, 0.0, out=arg)
+        arg *= (-0.5 * np.exp(-2.0 * self.log_widths))[None, :]
         # exponents below −700 give h < 1e-304 either way; clipping them avoids libm's slow
         # underflow path (40× slower than a normal exp on this machine)
-        arg = np.maximum(sq, 0.0) * (-0.5 * np.exp(-2.0 * self.log_widths))[None, :]
-        h = np.exp(np.maximum(arg, _EXP_FLOOR, out=arg), out=arg)
+        np.maximum(arg, _EXP_FLOOR, out=arg)
+        np.exp(arg, out=arg)
         if self.bias:
-            h = np.hstack([h, np.ones((h.shape[0], 1))])
-        return h
+            out[:, m] = 1.0
+        return out
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """Network output (N, n_out) for raw inputs (N, d); a single input (d,) gives (n_out,)."""
@@ -117,12 +125,16 @@ class RBFNetwork:
         w = self.weights[: self.n_centres]
         h = h_full[:, : self.n_centres]
         # dE/dh_j = −Σ_k r_k W_jk ; dh_j/dc_j = h_j (z − c_j)/b_j² ; dh_j/dlog b_j = h_j ‖z − c_j‖²/b_j²
-        s = -(residual @ w.T) * h / n                      # (N, m)
+        s = residual @ w.T                                 # (N, m), in place from here on
+        s *= h
+        s *= -1.0 / n
         inv_b2 = np.exp(-2.0 * self.log_widths)
         g_c = (s.T @ z - s.sum(axis=0)[:, None] * self.centres) * inv_b2[:, None]
-        sq = (np.sum(z * z, axis=1)[:, None] - 2.0 * z @ self.centres.T
-              + np.sum(self.centres * self.centres, axis=1)[None, :])
-        g_lb = np.sum(s * np.maximum(sq, 0.0), axis=0) * inv_b2
+        sq = z @ (-2.0 * self.centres.T)
+        sq += np.sum(z * z, axis=1)[:, None]
+        sq += np.sum(self.centres * self.centres, axis=1)[None, :]
+        np.maximum(sq, 0.0, out=sq)
+        g_lb = np.einsum("ij,ij->j", s, sq) * inv_b2
         return g_w, g_c, g_lb
 
     def copy(self) -> "RBFNetwork":

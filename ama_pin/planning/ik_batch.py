@@ -56,61 +56,104 @@ def fk_and_jacobian(geom: Geometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return p, jac
 
 
-def _fk_terms(geom: Geometry, q: np.ndarray):
-    """(c1, s1, c2, s2, r, pz) of configurations (M, 3): the shared trigonometry."""
-    t1, t2 = q[:, 0], q[:, 1]
-    t23 = t2 + q[:, 2]
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    c23, s23 = np.cos(t23), np.sin(t23)
-    r = geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23
-    pz = -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23
-    return c1, s1, c2, s2, r, pz
+_SMALL_STEP_RAD = 1e-3
+"""Below this a step's sine and cosine come from their Taylor series (errors < 1e-17)."""
 
 
-def _error(geom: Geometry, target: np.ndarray, c1, s1, r, pz) -> tuple[np.ndarray, ...]:
-    """Position error p* − p(q) as (ex, ey, ez) [m]."""
-    return (target[:, 0] - (c1 * r - geom.d3 * s1), target[:, 1] - (s1 * r + geom.d3 * c1),
-            target[:, 2] - pz)
+def _trig(q: np.ndarray) -> list[np.ndarray]:
+    """[c1, s1, c2, s2, c23, s23] of configurations given as rows q (3, M)."""
+    t23 = q[1] + q[2]
+    return [np.cos(q[0]), np.sin(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(t23), np.sin(t23)]
 
 
-def _newton_step(geom: Geometry, q: np.ndarray, target: np.ndarray) -> None:
-    """One full Newton step q ← q + J⁻¹ (p* − p(q)) in place (closed-form solve, see module doc)."""
-    c1, s1, c2, s2, r, pz = _fk_terms(geom, q)
-    ex, ey, ez = _error(geom, target, c1, s1, r, pz)
+def _advance(trig: list[np.ndarray], q: np.ndarray, dq: tuple) -> list[np.ndarray]:
+    """The trigonometry of q (already advanced by dq) from that of q − dq, without sin/cos.
+
+    cos(θ + δ) = c cos δ − s sin δ, sin(θ + δ) = s cos δ + c sin δ with cos δ = 1 − δ²/2 + δ⁴/24
+    and sin δ = δ − δ³/6 (truncation < 1.4e-21 and 8.4e-18 for |δ| ≤ 1e-3); entries with a
+    larger step are recomputed exactly.
+    """
+    out = []
+    for k, d in enumerate((dq[0], dq[1], dq[1] + dq[2])):
+        c, s = trig[2 * k], trig[2 * k + 1]
+        d2 = d * d
+        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
+        sd = d * (1.0 - d2 * (1.0 / 6.0))
+        out += [c * cd - s * sd, s * cd + c * sd]
+    big = np.flatnonzero((np.abs(dq[0]) > _SMALL_STEP_RAD) | (np.abs(dq[1]) > _SMALL_STEP_RAD)
+                         | (np.abs(dq[1] + dq[2]) > _SMALL_STEP_RAD))
+    if big.size:
+        for arr, exact in zip(out, _trig(q[:, big])):
+            arr[big] = exact
+    return out
+
+
+def _r_pz(geom: Geometry, trig: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """In-plane radius r = γ and height pz of the wrist centre [m]."""
+    _c1, _s1, c2, s2, c23, s23 = trig
+    return (geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23,
+            -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23)
+
+
+def _error(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Position error p* − p(q) as (ex, ey, ez, r, pz) [m]; ``target`` as rows (3, M)."""
+    c1, s1 = trig[0], trig[1]
+    r, pz = _r_pz(geom, trig)
+    return (target[0] - (c1 * r - geom.d3 * s1), target[1] - (s1 * r + geom.d3 * c1),
+            target[2] - pz, r, pz)
+
+
+def _newton_step(geom: Geometry, q: np.ndarray, target: np.ndarray,
+                 trig: list[np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+    """One full Newton step q ← q + J⁻¹ (p* − p(q)) in place on rows q, target (3, M) (closed-form
+    solve, see the module docstring); ``trig`` of q if known. Returns the step (dq1, dq2, dq3)."""
+    trig = _trig(q) if trig is None else trig
+    c1, s1, c2, s2 = trig[:4]
+    ex, ey, ez, r, pz = _error(geom, target, trig)
     e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
     dq1 = e_perp / r
     dr3 = pz + geom.a2 * s2          # ∂r/∂θ3 ; ∂r/∂θ2 = pz, ∂z/∂θ2 = −r, ∂z/∂θ3 = a2 c2 − r
     dz3 = geom.a2 * c2 - r
     b1 = e_par + geom.d3 * dq1
-    det = pz * dz3 + r * dr3
-    q[:, 0] += dq1
-    q[:, 1] += (dz3 * b1 - dr3 * ez) / det
-    q[:, 2] += (pz * ez + r * b1) / det
+    inv_det = 1.0 / (pz * dz3 + r * dr3)
+    dq2 = (dz3 * b1 - dr3 * ez) * inv_det
+    dq3 = (pz * ez + r * b1) * inv_det
+    q[0] += dq1
+    q[1] += dq2
+    q[2] += dq3
+    return dq1, dq2, dq3
 
 
-def _residual(geom: Geometry, q: np.ndarray, target: np.ndarray) -> np.ndarray:
-    c1, s1, _c2, _s2, r, pz = _fk_terms(geom, q)
-    ex, ey, ez = _error(geom, target, c1, s1, r, pz)
+def _residual(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> np.ndarray:
+    ex, ey, ez, _r, _pz = _error(geom, target, trig)
     return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iterations: int = 2,
                  tolerance_m: float = 1e-13, extra_iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Newton steps for stacks (M, 3): ``iterations`` on all, then up to ``extra_iterations`` on
-    the entries whose residual is still above ``tolerance_m``. Returns (q, residual (M,) [m])."""
-    q = np.array(q0, dtype=float)
+    the entries whose residual is still above ``tolerance_m``. Returns (q, residual (M,) [m]).
+
+    Internally on rows (3, M) (contiguous per coordinate); sin/cos are evaluated once, at the
+    guess, and carried through the small steps by angle addition (:func:`_advance`). The
+    returned residual is that of the carried trigonometry (within ~1e-15 m of the FK at q; the
+    tests check the FK directly).
+    """
+    q = np.array(np.asarray(q0, dtype=float).T, order="C")
+    target = np.ascontiguousarray(np.asarray(p_target, dtype=float).T)
+    trig = _trig(q)
     for _ in range(iterations):
-        _newton_step(geom, q, p_target)
-    res = _residual(geom, q, p_target)
+        trig = _advance(trig, q, _newton_step(geom, q, target, trig))
+    res = _residual(geom, target, trig)
     for _ in range(extra_iterations):
         idx = np.flatnonzero(res > tolerance_m)
         if idx.size == 0:
             break
-        qi, ti = q[idx], p_target[idx]
+        qi, ti = q[:, idx], target[:, idx]
         _newton_step(geom, qi, ti)
-        q[idx] = qi
-        res[idx] = _residual(geom, qi, ti)
-    return q, res
+        q[:, idx] = qi
+        res[idx] = _residual(geom, ti, _trig(qi))
+    return q.T, res
 
 
 @dataclass(frozen=True)
@@ -166,39 +209,42 @@ class LocalTables:
         """
         u = np.atleast_2d(np.asarray(u, dtype=float))
         n, nb = len(u), len(self.branches)
-        out = np.empty((n, nb, 3))
         cell = self.cells_of(u)
         order = np.argsort(cell, kind="stable")
         cs = cell[order]
-        bounds = np.flatnonzero(np.diff(cs)) + 1
-        starts = np.concatenate([[0], bounds])
-        ends = np.concatenate([bounds, [n]])
+        starts = np.flatnonzero(np.diff(cs, prepend=-2))
+        ends = np.append(starts[1:], n)
         d = u[order] - self.centres_m[np.maximum(cs, 0)]
         feats = np.column_stack([d[:, 0] * d[:, 0], d[:, 1] * d[:, 1], d[:, 0], d[:, 1],
                                  np.ones(n)])
-        res = np.empty((n, nb, 3))
+        res = np.empty((nb, n, 3))          # module-major: every product writes a contiguous block
+        fallback = None
         for a, b in zip(starts, ends):
             t = cs[a]
             if t < 0:
-                if modules is None:
-                    raise ValueError("inputs outside the tables need the modules")
-                for k, br in enumerate(self.branches):
-                    res[a:b, k] = modules[br].predict(u[order[a:b]])
+                fallback = (a, b)
                 continue
             h = feats[a:b] @ self.coeffs[t]
             if self.floor[t]:
                 np.maximum(h, _EXP_FLOOR, out=h)
             np.exp(h, out=h)
-            sp = self.splits[t]
+            sp, w = self.splits[t], self.weights[t]
             for k in range(nb):
-                np.matmul(h[:, sp[k]:sp[k + 1]], self.weights[t][k], out=res[a:b, k])
-        res[cs >= 0] += self.bias[None, :, :]
-        out[order] = res
+                np.matmul(h[:, sp[k]:sp[k + 1]], w[k], out=res[k, a:b])
+        res += self.bias[:, None, :]
+        if fallback is not None:
+            if modules is None:
+                raise ValueError("inputs outside the tables need the modules")
+            a, b = fallback
+            for k, br in enumerate(self.branches):
+                res[k, a:b] = modules[br].predict(u[order[a:b]])
+        out = np.empty((n, nb, 3))
+        out[order] = res.transpose(1, 0, 2)
         return out
 
 
 def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU", "RD"),
-                       cells: tuple[int, int] = (10, 20), tolerance_rad: float = 1e-9) -> LocalTables:
+                       cells: tuple[int, int] = (14, 28), tolerance_rad: float = 1e-6) -> LocalTables:
     """Neighbour tables of the (ρ, z) modules on a ``cells`` grid over the reachable (ρ, z) box.
 
     The box is ρ ∈ [d3, reach_max], z ∈ [−reach_max, reach_max]; a cell gets a table if it meets

@@ -23,8 +23,8 @@ def _median_time_s(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
-def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, repeats: int = 7,
-                 n_loop: int = 2000, arm=None, ik=None) -> dict:
+def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, repeats: int = 9,
+                 n_loop: int = 2000, arm=None, ik=None, quick: bool = False) -> dict:
     """Measure the RBF IK against the closed form on random reachable targets.
 
     Args:
@@ -35,6 +35,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         repeats: timing repetitions (median reported).
         n_loop: targets for the per-target Python loop (its time is scaled to ``n_targets``).
         arm, ik: the arm and the RBF modules (default: the package's).
+        quick: 2,000 targets, 3 repeats, 200 loop targets (a smoke run, not the reported numbers).
 
     Returns:
         A JSON-able dict: raw RBF RMS per module, refined residuals, branch preservation, timings
@@ -42,10 +43,14 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
     """
     from ama_pin.model.robot import load_arm
     from ama_pin.planning.analytic_ik import analytic_ik, wrap_angle
-    from ama_pin.planning.ik_batch import branches_preserved, solve_all_branches
+    from ama_pin.planning.ik_batch import (branches_preserved, local_tables, newton_batch,
+                                           solve_all_branches)
+    from ama_pin.planning.ik_features import features
     from ama_pin.planning.ik_rbf import load_rbf_ik
     from ama_pin.planning.workspace import sample_workspace
 
+    if quick:
+        n_targets, repeats, n_loop = 2000, 3, 200
     arm = arm if arm is not None else load_arm()
     ik = ik if ik is not None else load_rbf_ik(arm)
     geom = arm.geometry
@@ -61,6 +66,22 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
 
     t_batch = _median_time_s(lambda: solve_all_branches(ik, geom, p), repeats)
     t_closed = _median_time_s(lambda: analytic_ik(geom, p, BRANCHES), repeats)
+    # the parts, and the dense evaluation the local one replaces (same run)
+    x = features(p, ik.input_kind)
+    t_dense = _median_time_s(lambda: [ik.modules[b].predict_batched(x) for b in BRANCHES], repeats)
+    breakdown = {"time_dense_rbf_all4_s": t_dense}
+    if ik.input_kind == "rhoz":
+        tables = local_tables(ik, geom)
+        t_local = _median_time_s(lambda: tables.evaluate(x, ik.modules), repeats)
+        q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
+        t_newton = _median_time_s(lambda: newton_batch(geom, q0, np.repeat(p, 4, axis=0)), repeats)
+        breakdown.update(time_local_rbf_all4_s=t_local, time_newton_all4_s=t_newton,
+                         local_mean_kept_per_target_and_module=tables.mean_kept,
+                         local_tolerance_rad=tables.tolerance_rad,
+                         local_max_abs_diff_to_dense_rad=float(np.abs(
+                             tables.evaluate(x, ik.modules) - np.stack(
+                                 [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()),
+                         dense_over_local_rbf=t_dense / t_local)
     sub = p[:n_loop]
     t_loop = _median_time_s(lambda: [analytic_ik(geom, x, BRANCHES) for x in sub], 1) * (
         n_targets / len(sub))
@@ -78,6 +99,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         "time_python_loop_measured_on_targets": len(sub),
         "ratio_batched_to_closed_form_vectorised": t_batch / t_closed,
         "ratio_python_loop_to_batched": t_loop / t_batch,
+        "timing_repeats": repeats, "breakdown": breakdown,
         "roboticstoolbox": "not installed: Puma560().ikine_a comparison skipped",
         "targets": {"raw_rbf_rms_rad": 1e-4, "refined_residual_m": 1e-12,
                     "branch_preserved_fraction": 1.0, "time_all4_s": 0.05},

@@ -57,7 +57,7 @@ class TrainSettings:
     patience: int = 5
     lr_centres: float = 3e-2
     lr_log_widths: float = 1e-1
-    train_clearance_m: float = 0.01
+    train_clearance_m: float = 0.015
     eval_clearance_m: float = 0.02
     seed: int = 0
 

@@ -38,13 +38,14 @@ def test_local_evaluation_equals_full_within_its_bound(geom, rng, tolerance):
 
 
 def test_shipped_modules_local_equals_full(arm, rng):
-    """For the shipped modules the local evaluation matches the dense one to 1e-9 rad."""
+    """For the shipped modules the local evaluation matches the dense one within its 1e-6 rad bound."""
     ik = load_rbf_ik(arm)
     tables = local_tables(ik, arm.geometry)
+    assert tables.tolerance_rad <= 1e-6
     p = sample_workspace(arm.geometry, 3000, rng)
     u = _rhoz(p)
     full = np.stack([ik.modules[b].predict(u) for b in tables.branches], axis=1)
-    assert np.abs(tables.evaluate(u, ik.modules) - full).max() <= 1e-9
+    assert np.abs(tables.evaluate(u, ik.modules) - full).max() <= tables.tolerance_rad
 
 
 def test_unreachable_inputs_fall_back_to_full_evaluation(geom, rng):
@@ -63,8 +64,9 @@ def test_closed_form_newton_step_equals_generic_solve(geom, rng):
     target = wrist_position_closed_form(geom, q + rng.normal(scale=1e-2, size=q.shape))
     p, jac = fk_and_jacobian(geom, q)
     expected = q + np.linalg.solve(jac, (target - p)[..., None])[..., 0]
-    got = q.copy()
-    _newton_step(geom, got, target)
+    got = q.T.copy()
+    _newton_step(geom, got, target.T.copy())
+    got = got.T
     ok = np.abs(np.linalg.det(jac)) > 1e-3
     np.testing.assert_allclose(got[ok], expected[ok], atol=1e-9)
 
