@@ -69,8 +69,9 @@ class BaselineMPCSettings:
     :class:`MPCSettings` for the controller "mpc"; the rest (dt_s, QP tolerances,
     linearisation, torque rows) is shared.
 
-    Defaults: Np = 35 (0.35 s) in 6 blocks (5, 5, 5, 5, 5, 10); Q, R and the filter as the
-    compensated MPCs' (the sweep found them immaterial for the plain MPC).
+    Defaults: Np = 35 (0.35 s) in 6 blocks (5, 5, 5, 5, 5, 10), Q_q̇ = 10 (the compensated MPCs'
+    100 saturated the slew limit on 10.4 % of one sweep run's joint-steps); Q_q, R and the filter
+    as the compensated MPCs' (the sweep found them immaterial for the plain MPC).
 
     Attributes:
         prediction_steps: Np.
@@ -84,7 +85,7 @@ class BaselineMPCSettings:
     prediction_steps: int = 35
     move_blocks: tuple[int, ...] = (5, 5, 5, 5, 5, 10)
     weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
-    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    weight_dq: tuple[float, float, float] = (1.0e1, 1.0e1, 1.0e1)
     weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
     velocity_filter_hz: float = 0.0
 
