@@ -9,15 +9,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
-from ama_pin.cli._common import to_jsonable
-from ama_pin.model.robot import load_arm
-from ama_pin.model.urdf_writer import write_text_atomic
-from ama_pin.planning.ik_bench import benchmark_ik
-from ama_pin.planning.ik_online import geometric_error_demo
-from ama_pin.planning.ik_rbf import load_rbf_ik
+# one BLAS thread (set before numpy loads): on the shared 2-core machine a second BLAS thread per
+# process only contends with the other sessions' work; the timings are of the single-threaded path
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from ama_pin.cli._common import to_jsonable  # noqa: E402
+from ama_pin.model.robot import load_arm  # noqa: E402
+from ama_pin.model.urdf_writer import write_text_atomic  # noqa: E402
+from ama_pin.planning.ik_bench import benchmark_ik  # noqa: E402
+from ama_pin.planning.ik_online import geometric_error_demo  # noqa: E402
+from ama_pin.planning.ik_rbf import load_rbf_ik  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -30,7 +35,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     arm = load_arm()
     ik = load_rbf_ik(arm)
+    load_before = os.getloadavg()
     result = benchmark_ik(args.targets, args.seed, arm=arm, ik=ik)
+    result["machine"] = {"cpus": os.cpu_count(), "load_average_1min_before_after":
+                         [load_before[0], os.getloadavg()[0]],
+                         "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
     result["geometric_error_demo"] = geometric_error_demo(ik, arm.geometry, seed=args.seed)
     result["weights_table4"] = ik.meta.get("table4")
     text = json.dumps(to_jsonable(result), indent=2) + "\n"

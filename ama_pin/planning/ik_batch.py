@@ -4,11 +4,11 @@ The speed path of the multi-module IK.
 
 RBF part (:class:`LocalTables`): a Gaussian is negligible beyond a few widths, so each target is
 evaluated only against the centres that can matter for it. The (ρ, z) input box is cut into
-cells; for every cell and module a fixed neighbour table is built once (at first use): centre j
-is kept if its Gaussian, scaled by its largest output weight, can exceed ``tolerance / m`` (m the
-number of centres) somewhere in the cell. Each dropped term is below tolerance / m for every
-output, so the truncated sum differs from the full one by at most ``tolerance`` [rad] per output
-(a bound, not an estimate; the tests compare with the full evaluation). Per cell the exponents of
+cells; for every cell and module a fixed neighbour table is built once (at first use). For each
+centre j, β_j = max_k |W_jk| · max over the cell of exp(−dist²/(2 b_j²)) bounds its term in every
+output anywhere in the cell; the centres with the smallest β_j are dropped as long as their sum
+stays ≤ ``tolerance``. So the truncated sum differs from the full one by at most ``tolerance``
+[rad] per output, for every input in the cell (a bound, not an estimate; the tests compare with the full evaluation). Per cell the exponents of
 all four modules are one small matrix product: with δ = u − u_cell (u = (ρ, z) [m]),
 
     −‖(u − o)/s − c_j‖² / (2 b_j²) = [δρ², δz², δρ, δz, 1] · A_j,
@@ -280,17 +280,20 @@ def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU"
         raw = net.input_offset + net.input_scale * net.centres           # (m, 2) [m]
         inv_b2 = np.exp(-2.0 * net.log_widths)
         w_max = np.abs(net.weights[:m]).max(axis=1)
-        # keep j where max_cell |w_j| exp(−dist²/(2 b_j²)) > tol/m  ⇔  dist² < 2 b_j² ln(|w_j| m / tol)
-        radius2 = 2.0 * np.log(np.maximum(w_max * m / tolerance_rad, 1.0)) / inv_b2
-        per_net.append((raw, inv_b2, radius2, net.input_scale, net.weights[:m], net.weights[m]))
+        per_net.append((raw, inv_b2, w_max, net.input_scale, net.weights[:m], net.weights[m]))
     coeffs, splits, weights, floors = [], [], [], []
     for uc in centres:
         cols, split, wts, floor = [], [0], [], False
-        for raw, inv_b2, radius2, s, w, _bias in per_net:
+        for raw, inv_b2, w_max, s, w, _bias in per_net:
             dc = raw - uc                                                # (m, 2) [m]
             gap = np.maximum(np.abs(dc) - half, 0.0) / s                 # normalised
             reach = (np.abs(dc) + half) / s                             # farthest point
-            kept = np.flatnonzero(np.sum(gap * gap, axis=1) < radius2)
+            # largest possible |w_j h_j| anywhere in the cell; drop the smallest ones while their
+            # sum stays within the tolerance (a bound on the truncation error of every output)
+            bound = w_max * np.exp(-0.5 * inv_b2 * np.sum(gap * gap, axis=1))
+            order = np.argsort(bound)
+            n_drop = int(np.searchsorted(np.cumsum(bound[order]), tolerance_rad, side="right"))
+            kept = np.sort(order[n_drop:])
             dck, ak = dc[kept], inv_b2[kept]
             isq = 1.0 / (s * s)
             # −a/2 Σ_k (δ_k − D_k)²/s_k² = −a/2 [δρ²/sρ² + δz²/sz² − 2 δ·D/s² + |D/s|²]
