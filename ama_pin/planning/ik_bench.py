@@ -13,6 +13,20 @@ import numpy as np
 from ama_pin.model.kinematics import BRANCHES
 
 
+def _interleaved_medians_s(fns: dict, repeats: int) -> dict:
+    """Median wall time [s] of each callable, run round-robin (one warm-up each) so that a load
+    change on the shared machine hits all of them alike."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - start)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
 def _median_time_s(fn, repeats: int) -> float:
     fn()  # warm-up (allocations, caches)
     times = []
@@ -41,6 +55,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         A JSON-able dict: raw RBF RMS per module, refined residuals, branch preservation, timings
         and same-run ratios.
     """
+    from ama_pin.model.kinematics import wrist_position_closed_form
     from ama_pin.model.robot import load_arm
     from ama_pin.planning.analytic_ik import analytic_ik, wrap_angle
     from ama_pin.planning.ik_batch import (branches_preserved, local_tables, newton_batch,
@@ -60,28 +75,37 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
                for j, b in enumerate(BRANCHES)}
     raw_max = {b: float(np.max(np.abs(wrap_angle(ik.predict(p, b) - exact[:, j]))))
                for j, b in enumerate(BRANCHES)}
-    q, res = solve_all_branches(ik, geom, p)
+    q, res_newton = solve_all_branches(ik, geom, p)
+    # the residual of the returned angles through the FK itself (not the solver's own number)
+    res = np.linalg.norm(wrist_position_closed_form(geom, q.reshape(-1, 3))
+                         - np.repeat(p, len(BRANCHES), axis=0), axis=1)
     kept = branches_preserved(geom, q)
     same = np.abs(wrap_angle(q - exact)).max()
 
-    t_batch = _median_time_s(lambda: solve_all_branches(ik, geom, p), repeats)
-    t_closed = _median_time_s(lambda: analytic_ik(geom, p, BRANCHES), repeats)
-    # the parts, and the dense evaluation the local one replaces (same run)
+    # timings round-robin in one run: the whole path, its parts, the dense evaluation the local
+    # one replaces, and the vectorised closed form
     x = features(p, ik.input_kind)
-    t_dense = _median_time_s(lambda: [ik.modules[b].predict_batched(x) for b in BRANCHES], repeats)
-    breakdown = {"time_dense_rbf_all4_s": t_dense}
+    fns = {"batch": lambda: solve_all_branches(ik, geom, p),
+           "closed": lambda: analytic_ik(geom, p, BRANCHES),
+           "dense": lambda: [ik.modules[b].predict_batched(x) for b in BRANCHES]}
+    breakdown = {}
     if ik.input_kind == "rhoz":
         tables = local_tables(ik, geom)
-        t_local = _median_time_s(lambda: tables.evaluate(x, ik.modules), repeats)
         q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
-        t_newton = _median_time_s(lambda: newton_batch(geom, q0, np.repeat(p, 4, axis=0)), repeats)
-        breakdown.update(time_local_rbf_all4_s=t_local, time_newton_all4_s=t_newton,
-                         local_mean_kept_per_target_and_module=tables.mean_kept,
+        p_rep = np.repeat(p, 4, axis=0)
+        fns["local"] = lambda: tables.evaluate(x, ik.modules)
+        fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
+        breakdown.update(local_mean_kept_per_target_and_module=tables.mean_kept,
                          local_tolerance_rad=tables.tolerance_rad,
                          local_max_abs_diff_to_dense_rad=float(np.abs(
                              tables.evaluate(x, ik.modules) - np.stack(
-                                 [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()),
-                         dense_over_local_rbf=t_dense / t_local)
+                                 [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()))
+    t = _interleaved_medians_s(fns, repeats)
+    t_batch, t_closed = t["batch"], t["closed"]
+    breakdown["time_dense_rbf_all4_s"] = t["dense"]
+    if "local" in t:
+        breakdown.update(time_local_rbf_all4_s=t["local"], time_newton_all4_s=t["newton"],
+                         dense_over_local_rbf=t["dense"] / t["local"])
     sub = p[:n_loop]
     t_loop = _median_time_s(lambda: [analytic_ik(geom, x, BRANCHES) for x in sub], 1) * (
         n_targets / len(sub))
@@ -90,6 +114,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         "n_centres": {b: ik.modules[b].n_centres for b in BRANCHES},
         "raw_rbf_rms_rad": raw_rms, "raw_rbf_max_abs_rad": raw_max,
         "refined_residual_max_m": float(res.max()),
+        "refined_residual_reported_by_solver_max_m": float(res_newton.max()),
         "refined_residual_median_m": float(np.median(res)),
         "refined_max_joint_diff_to_closed_form_rad": float(same),
         "branch_preserved_fraction": {b: float(kept[:, j].mean()) for j, b in enumerate(BRANCHES)},
