@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from ama_pin.control.controller import Controller
-from ama_pin.control.settings import ControllerSettings, plain_mpc_settings
+from ama_pin.control.settings import ControllerSettings
 from ama_pin.errors import ConfigError
 from ama_pin.model.dynamics import Dynamics
 
@@ -31,10 +31,7 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
         name: one of :data:`CONTROLLERS`.
         dynamics: the controller's model (e.g. the paper's nominal model).
         arm: the arm (its torque limit is used when ``settings`` is None).
-        settings: controller settings (default: :func:`default_settings`); the plain "mpc"
-            runs with ``settings.mpc_baseline`` applied over ``settings.mpc``
-            (:func:`~ama_pin.control.settings.plain_mpc_settings`), the others with
-            ``settings.mpc``.
+        settings: controller settings (default: :func:`default_settings`).
         compensator: the pre-trained RBF compensator (required by the "+rbf" controllers; it is
             copied, so runs never share online-updated weights).
 
@@ -49,7 +46,7 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
     if name == "mpc":
-        return MPCController(dynamics, plain_mpc_settings(settings), None, name)
+        return MPCController(dynamics, settings, None, name)
     if compensator is None:
         raise ConfigError("controller", f"{name!r} needs a pre-trained compensator "
                           "(run `ama train-comp`)", "argument")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -59,44 +59,6 @@ class MPCSettings:
 
 
 @dataclass(frozen=True)
-class BaselineMPCSettings:
-    """The plain MPC's own horizon, blocks, weights and velocity filter (no estimator).
-
-    The compensated MPCs are tuned for a model whose error the estimator removes; the plain MPC
-    has no integral action, and its prediction of the drift the model error causes grows like
-    the horizon squared, so it gets settings of its own (the sweep in docs/controllers.md,
-    "Why plain MPC drifts under model error"). These fields replace the same fields of
-    :class:`MPCSettings` for the controller "mpc"; the rest (dt_s, QP tolerances,
-    linearisation, torque rows) is shared.
-
-    Defaults: Np = 35 (0.35 s) in 6 blocks (5, 5, 5, 5, 5, 10), Q_q̇ = 10 (the compensated MPCs'
-    100 saturated the slew limit on 10.4 % of one sweep run's joint-steps); Q_q, R and the filter
-    as the compensated MPCs' (the sweep found them immaterial for the plain MPC).
-
-    Attributes:
-        prediction_steps: Np.
-        move_blocks: Δu blocks (see :class:`MPCSettings`).
-        weight_q: Q on the joint-position error, per joint [1/rad²].
-        weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
-        weight_du: R on each Δu step, per joint [1/(N·m)²].
-        velocity_filter_hz: cut-off of the filter on the measured q̇ [Hz]; 0 disables it.
-    """
-
-    prediction_steps: int = 35
-    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 5, 10)
-    weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
-    weight_dq: tuple[float, float, float] = (1.0e1, 1.0e1, 1.0e1)
-    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
-    velocity_filter_hz: float = 0.0
-
-    def apply(self, mpc: MPCSettings) -> MPCSettings:
-        """``mpc`` with this baseline's horizon, blocks, weights and filter."""
-        return replace(mpc, prediction_steps=self.prediction_steps, move_blocks=self.move_blocks,
-                       weight_q=self.weight_q, weight_dq=self.weight_dq, weight_du=self.weight_du,
-                       velocity_filter_hz=self.velocity_filter_hz)
-
-
-@dataclass(frozen=True)
 class CompensatorSettings:
     """The RBF compensator of f0 (paper Eq. 24–29) and its online law.
 
@@ -133,9 +95,7 @@ class ControllerSettings:
 
     Attributes:
         limits: the actuator limits (Eq. 22).
-        mpc: MPC horizons and weights of the compensated MPCs ("mpc+rbf", "mpc+rbf+dob").
-        mpc_baseline: the plain MPC's ("mpc") horizon, blocks, weights and velocity filter,
-            applied over ``mpc`` (:func:`plain_mpc_settings`); None → plain MPC uses ``mpc``.
+        mpc: MPC horizons and weights.
         ctc_alpha_rad_s: α of the CTC law (Eq. 27): k_p = α² I, k_v = 2α I [rad/s].
         ctc_velocity_filter_hz: cut-off of the first-order filter on the q̇ the CTC law
             differentiates against (k_v ė) [Hz]; 0 disables it.
@@ -149,20 +109,12 @@ class ControllerSettings:
 
     limits: LimitSettings = field(default_factory=LimitSettings)
     mpc: MPCSettings = field(default_factory=MPCSettings)
-    mpc_baseline: BaselineMPCSettings | None = field(default_factory=BaselineMPCSettings)
     ctc_alpha_rad_s: float = 15.0
     ctc_velocity_filter_hz: float = 20.0
     ctc_error_limit_rad: float = 0.05
     ctc_rate_error_limit_rad_s: float = 0.5
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
-
-
-def plain_mpc_settings(settings: ControllerSettings) -> ControllerSettings:
-    """The settings the plain MPC runs with: ``settings.mpc`` with ``mpc_baseline`` applied."""
-    if settings.mpc_baseline is None:
-        return settings
-    return replace(settings, mpc=settings.mpc_baseline.apply(settings.mpc))
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:
