@@ -61,12 +61,12 @@ def test_shipped_weights_refined_reach_target_on_every_branch(arm, rng):
 
 
 def test_shipped_weights_raw_accuracy(arm, rng):
-    """The shipped raw modules are within 1e-3 rad RMS of the closed form outside the 2 cm band."""
+    """The shipped raw modules meet the issue's 1e-4 rad RMS against the closed form outside the 2 cm band."""
     ik = load_rbf_ik(arm)
     p = sample_workspace(arm.geometry, 2000, rng, 0.02)
     exact = analytic_ik(arm.geometry, p).q_rad
     for j, b in enumerate(BRANCHES):
-        assert np.sqrt(np.mean(wrap_angle(ik.predict(p, b) - exact[:, j]) ** 2)) < 1e-3
+        assert np.sqrt(np.mean(wrap_angle(ik.predict(p, b) - exact[:, j]) ** 2)) <= 1e-4
 
 
 def test_weights_hash_mismatch_is_reported(arm, tmp_path):
