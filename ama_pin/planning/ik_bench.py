@@ -95,7 +95,11 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         p_rep = np.repeat(p, 4, axis=0)
         fns["local"] = lambda: tables.evaluate(x, ik.modules)
         fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
-        breakdown.update(local_mean_kept_per_target_and_module=tables.mean_kept,
+        cells = tables.cells_of(x)
+        kept = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
+        breakdown.update(local_mean_kept_per_cell_and_module=tables.mean_kept,
+                         local_mean_kept_per_target_and_module=float(
+                             kept[cells[cells >= 0]].mean()),
                          local_tolerance_rad=tables.tolerance_rad,
                          local_max_abs_diff_to_dense_rad=float(np.abs(
                              tables.evaluate(x, ik.modules) - np.stack(
