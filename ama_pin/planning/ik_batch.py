@@ -141,6 +141,13 @@ def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iteration
     """
     q = np.array(np.asarray(q0, dtype=float).T, order="C")
     target = np.ascontiguousarray(np.asarray(p_target, dtype=float).T)
+    with np.errstate(divide="ignore", invalid="ignore"):  # unreachable targets → NaN, not warnings
+        res = _newton_iterations(geom, q, target, iterations, tolerance_m, extra_iterations)
+    return q.T, res
+
+
+def _newton_iterations(geom: Geometry, q: np.ndarray, target: np.ndarray, iterations: int,
+                       tolerance_m: float, extra_iterations: int) -> np.ndarray:
     trig = _trig(q)
     for _ in range(iterations):
         trig = _advance(trig, q, _newton_step(geom, q, target, trig))
@@ -153,7 +160,7 @@ def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iteration
         _newton_step(geom, qi, ti)
         q[:, idx] = qi
         res[idx] = _residual(geom, ti, _trig(qi))
-    return q.T, res
+    return res
 
 
 @dataclass(frozen=True)
@@ -173,6 +180,7 @@ class LocalTables:
         floor: per table whether an exponent can fall below −700 (then it is clipped).
         bias: (B, 3) constant output of each module; ``tolerance_rad``: the truncation bound.
         fingerprint: hash of the modules' parameters the tables were built from.
+        modules: {branch: RBFNetwork} the tables were built from (for inputs outside every cell).
     """
 
     branches: tuple[str, ...]
@@ -188,6 +196,7 @@ class LocalTables:
     bias: np.ndarray
     tolerance_rad: float
     fingerprint: str
+    modules: dict
 
     @property
     def mean_kept(self) -> float:
@@ -201,11 +210,10 @@ class LocalTables:
         flat = np.where(ok, ij[:, 0] * self.shape[1] + ij[:, 1], 0)
         return np.where(ok, self.cell_index[flat], -1)
 
-    def evaluate(self, u: np.ndarray, modules: dict | None = None) -> np.ndarray:
+    def evaluate(self, u: np.ndarray) -> np.ndarray:
         """Network outputs (N, B, 3) of all modules at inputs u = (ρ, z) (N, 2) [m].
 
-        ``modules`` ({branch: RBFNetwork}) is needed only for inputs outside every table cell
-        (unreachable targets), which are evaluated densely.
+        Inputs outside every table cell (unreachable targets) are evaluated densely.
         """
         u = np.atleast_2d(np.asarray(u, dtype=float))
         n, nb = len(u), len(self.branches)
@@ -233,11 +241,9 @@ class LocalTables:
                 np.matmul(h[:, sp[k]:sp[k + 1]], w[k], out=res[k, a:b])
         res += self.bias[:, None, :]
         if fallback is not None:
-            if modules is None:
-                raise ValueError("inputs outside the tables need the modules")
             a, b = fallback
             for k, br in enumerate(self.branches):
-                res[k, a:b] = modules[br].predict(u[order[a:b]])
+                res[k, a:b] = self.modules[br].predict(u[order[a:b]])
         out = np.empty((n, nb, 3))
         out[order] = res.transpose(1, 0, 2)
         return out
@@ -309,10 +315,12 @@ def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU"
         floors.append(floor)
     bias = np.stack([p[5] for p in per_net])
     return LocalTables(tuple(branches), lo, cell, shape, cell_index, centres, coeffs, splits,
-                       weights, floors, bias, float(tolerance_rad), modules_fingerprint(modules, branches))
+                       weights, floors, bias, float(tolerance_rad),
+                       modules_fingerprint(modules, branches), {b: modules[b] for b in branches})
 
 
 _TABLES: dict[tuple[int, str], LocalTables] = {}
+_TABLES_KEPT = 2  # tables are ~18 MB each: keep the most recently built ones only
 
 
 def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> LocalTables:
@@ -320,6 +328,9 @@ def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> Local
     key = (id(ik), ",".join(branches))
     tables = _TABLES.get(key)
     if tables is None or tables.fingerprint != modules_fingerprint(ik.modules, branches):
+        _TABLES.pop(key, None)
+        while len(_TABLES) >= _TABLES_KEPT:
+            _TABLES.pop(next(iter(_TABLES)))
         tables = _TABLES[key] = build_local_tables(ik.modules, geom, branches)
     return tables
 
@@ -334,7 +345,7 @@ def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray, iterations: int = 2,
     n, nb = len(p), len(branches)
     if ik.input_kind == "rhoz":
         u = np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
-        q0 = local_tables(ik, geom, branches).evaluate(u, ik.modules)
+        q0 = local_tables(ik, geom, branches).evaluate(u)
         q0 += np.stack([ik.centres_rad[b] for b in branches])[None]
         q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
     else:

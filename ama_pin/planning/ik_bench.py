@@ -93,7 +93,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         tables = local_tables(ik, geom)
         q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
         p_rep = np.repeat(p, 4, axis=0)
-        fns["local"] = lambda: tables.evaluate(x, ik.modules)
+        fns["local"] = lambda: tables.evaluate(x)
         fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
         cells = tables.cells_of(x)
         kept = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
@@ -102,7 +102,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
                              kept[cells[cells >= 0]].mean()),
                          local_tolerance_rad=tables.tolerance_rad,
                          local_max_abs_diff_to_dense_rad=float(np.abs(
-                             tables.evaluate(x, ik.modules) - np.stack(
+                             tables.evaluate(x) - np.stack(
                                  [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()))
     t = _interleaved_medians_s(fns, repeats)
     t_batch, t_closed = t["batch"], t["closed"]

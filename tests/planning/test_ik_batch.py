@@ -32,7 +32,7 @@ def test_local_evaluation_equals_full_within_its_bound(geom, rng, tolerance):
     tables = build_local_tables(mods, geom, tolerance_rad=tolerance)
     assert tables.mean_kept < 0.7 * 300  # the truncation really drops centres
     u = _rhoz(sample_workspace(geom, 3000, rng))
-    local = tables.evaluate(u, mods)
+    local = tables.evaluate(u)
     full = np.stack([mods[b].predict(u) for b in tables.branches], axis=1)
     assert np.abs(local - full).max() <= tolerance + 1e-10
 
@@ -45,7 +45,7 @@ def test_shipped_modules_local_equals_full(arm, rng):
     p = sample_workspace(arm.geometry, 3000, rng)
     u = _rhoz(p)
     full = np.stack([ik.modules[b].predict(u) for b in tables.branches], axis=1)
-    assert np.abs(tables.evaluate(u, ik.modules) - full).max() <= tables.tolerance_rad
+    assert np.abs(tables.evaluate(u) - full).max() <= tables.tolerance_rad
 
 
 def test_unreachable_inputs_fall_back_to_full_evaluation(geom, rng):
@@ -55,7 +55,7 @@ def test_unreachable_inputs_fall_back_to_full_evaluation(geom, rng):
     u = np.array([[0.05, 0.0], [1.5, 0.3], [0.3, -2.0]])
     assert np.all(tables.cells_of(u) < 0)
     full = np.stack([mods[b].predict(u) for b in tables.branches], axis=1)
-    np.testing.assert_allclose(tables.evaluate(u, mods), full, atol=1e-12)
+    np.testing.assert_allclose(tables.evaluate(u), full, atol=1e-12)
 
 
 def test_closed_form_newton_step_equals_generic_solve(geom, rng):
@@ -80,3 +80,17 @@ def test_newton_batch_converges_to_machine_precision(geom, rng):
     q, res = newton_batch(geom, exact + rng.uniform(-1e-3, 1e-3, exact.shape), np.repeat(p, 4, 0))
     assert res.max() <= 1e-12
     assert np.abs(wrist_position_closed_form(geom, q) - np.repeat(p, 4, 0)).max() <= 1e-12
+
+
+def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
+    """Changing a module's weights in place rebuilds the cached tables (no stale guesses)."""
+    from ama_pin.planning.ik_rbf import RBFIK
+
+    mods = {b: _random_module(rng, geom, 60) for b in ("LU", "LD", "RU", "RD")}
+    ik = RBFIK(mods, {b: np.zeros(3) for b in mods}, "rhoz")
+    u = _rhoz(sample_workspace(geom, 200, rng))
+    before = local_tables(ik, geom).evaluate(u)
+    mods["RU"].weights[-1] += 0.25  # the bias row
+    after = local_tables(ik, geom).evaluate(u)
+    np.testing.assert_allclose(after[:, 2] - before[:, 2], 0.25, atol=1e-9)
+    np.testing.assert_allclose(after[:, [0, 1, 3]], before[:, [0, 1, 3]], atol=1e-12)
