@@ -8,8 +8,9 @@ cells; for every cell and module a fixed neighbour table is built once (at first
 centre j, β_j = max_k |W_jk| · max over the cell of exp(−dist²/(2 b_j²)) bounds its term in every
 output anywhere in the cell; the centres with the smallest β_j are dropped as long as their sum
 stays ≤ ``tolerance``. So the truncated sum differs from the full one by at most ``tolerance``
-[rad] per output, for every input in the cell (a bound, not an estimate; the tests compare with the full evaluation). Per cell the exponents of
-all four modules are one small matrix product: with δ = u − u_cell (u = (ρ, z) [m]),
+[rad] per output, for every input in the cell (a bound, not an estimate; the tests compare with
+the full evaluation). Per cell the exponents of all four modules are one small matrix product:
+with δ = u − u_cell (u = (ρ, z) [m]),
 
     −‖(u − o)/s − c_j‖² / (2 b_j²) = [δρ², δz², δρ, δz, 1] · A_j,
 
@@ -17,12 +18,12 @@ A_j precomputed; then one ``exp`` on the (n_cell, K_cell) block and one product 
 its kept output weights. Cell-relative coordinates keep every term of order the cut-off exponent,
 so the rounding stays near 1e-14 relative. float64 throughout.
 
-Newton part (:func:`newton_batch`): the four branches are one (4N, 3) stack; the closed-form FK
-and the Newton step share their trigonometry, and the step is solved in closed form: rotating
-the error by −θ1 turns the Jacobian into [[−d3, ∂r/∂θ2, ∂r/∂θ3], [r, 0, 0], [0, ∂z/∂θ2, ∂z/∂θ3]]
-(exactly J, re-expressed), i.e. one division and a 2 × 2 solve.
-``ama_pin.planning.refine`` is the general (branch-guarded) refinement; this one checks the
-branch afterwards instead of during the steps.
+Newton part (:func:`newton_batch`): the four branches are one stack, run as contiguous rows
+(3, 4N). The step is solved in closed form: rotating the error by −θ1 turns the Jacobian into
+[[−d3, ∂r/∂θ2, ∂r/∂θ3], [r, 0, 0], [0, ∂z/∂θ2, ∂z/∂θ3]] (exactly J, re-expressed), i.e. one
+division and a 2 × 2 solve. sin/cos are evaluated once at the guess and carried through the
+(small) steps by angle addition. ``ama_pin.planning.refine`` is the general (branch-guarded)
+refinement; this one checks the branch afterwards instead of during the steps.
 """
 
 from __future__ import annotations
@@ -319,13 +320,13 @@ def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU"
                        modules_fingerprint(modules, branches), {b: modules[b] for b in branches})
 
 
-_TABLES: dict[tuple[int, str], LocalTables] = {}
+_TABLES: dict[tuple, LocalTables] = {}
 _TABLES_KEPT = 2  # tables are ~18 MB each: keep the most recently built ones only
 
 
 def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> LocalTables:
     """The (cached) :class:`LocalTables` of ``ik``'s modules; rebuilt if their parameters change."""
-    key = (id(ik), ",".join(branches))
+    key = (id(ik), geom, tuple(branches))
     tables = _TABLES.get(key)
     if tables is None or tables.fingerprint != modules_fingerprint(ik.modules, branches):
         _TABLES.pop(key, None)
