@@ -402,8 +402,11 @@ def main(argv=None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
-    if not args.resume and parts & {"q2", "q3"} and (out / "runs.jsonl").exists():
-        (out / "runs.jsonl").unlink()  # a fresh study; --resume keeps the finished runs
+    if not args.resume:  # a fresh study; --resume keeps the finished runs
+        for name, fresh in (("runs.jsonl", parts & {"q2", "q3"}),
+                            ("runs_scale.jsonl", "timing" in parts and args.scale_runs)):
+            if fresh and (out / name).exists():
+                (out / name).unlink()
     started = time.perf_counter()
     command = " ".join(["python", "apps/model_accuracy.py", *(argv if argv is not None else sys.argv[1:])])
     results = previous_results(out, parts, args.quick)
