@@ -251,7 +251,7 @@ class LocalTables:
 
 
 def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU", "RD"),
-                       cells: tuple[int, int] = (14, 28), tolerance_rad: float = 1e-6) -> LocalTables:
+                       cells: tuple[int, int] = (12, 24), tolerance_rad: float = 1e-6) -> LocalTables:
     """Neighbour tables of the (ρ, z) modules on a ``cells`` grid over the reachable (ρ, z) box.
 
     The box is ρ ∈ [d3, reach_max], z ∈ [−reach_max, reach_max]; a cell gets a table if it meets

@@ -96,10 +96,10 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         fns["local"] = lambda: tables.evaluate(x)
         fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
         cells = tables.cells_of(x)
-        kept = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
+        kept_per_table = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
         breakdown.update(local_mean_kept_per_cell_and_module=tables.mean_kept,
                          local_mean_kept_per_target_and_module=float(
-                             kept[cells[cells >= 0]].mean()),
+                             kept_per_table[cells[cells >= 0]].mean()),
                          local_tolerance_rad=tables.tolerance_rad,
                          local_max_abs_diff_to_dense_rad=float(np.abs(
                              tables.evaluate(x) - np.stack(

@@ -94,3 +94,14 @@ def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
     after = local_tables(ik, geom).evaluate(u)
     np.testing.assert_allclose(after[:, 2] - before[:, 2], 0.25, atol=1e-9)
     np.testing.assert_allclose(after[:, [0, 1, 3]], before[:, [0, 1, 3]], atol=1e-12)
+
+
+def test_quick_benchmark_reports_the_targets(arm):
+    """`benchmark_ik(quick=True)` (what `ama bench --quick` runs) meets residual and branch targets."""
+    from ama_pin.planning.ik_bench import benchmark_ik
+
+    r = benchmark_ik(quick=True, arm=arm)
+    assert r["n_targets"] == 2000
+    assert r["refined_residual_max_m"] <= 1e-12
+    assert min(r["branch_preserved_fraction"].values()) == 1.0
+    assert r["breakdown"]["local_max_abs_diff_to_dense_rad"] <= r["breakdown"]["local_tolerance_rad"]
