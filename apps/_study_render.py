@@ -21,7 +21,8 @@ def write_report(results: dict, path: Path) -> None:
     if meta.get("quick"):
         lines += ["", "> **--quick run**: small grids and sweeps, a smoke test — not the "
                   "report's numbers."]
-    for key, section in (("q1", _q1), ("q2", _q2), ("q3", _q3), ("q4", _q4), ("timing", _timing)):
+    for key, section in (("q1", _q1), ("q2", _q2), ("q3", _q3), ("q4", _q4), ("timing", _timing),
+                         ("scale", _scale)):
         if key in results:
             gen = results[key].get("generated")
             lines += ["", *section(results[key])]
@@ -108,3 +109,8 @@ def _q4(q4: dict) -> list[str]:
 def _timing(t: dict) -> list[str]:
     return ["## Running at scale: timings", "", *t.get("intro", []), "",
             md_table(t["rows"], t["columns"]), "", *t.get("notes", [])]
+
+
+def _scale(s: dict) -> list[str]:
+    return [f"## Running at scale: {s['title']}", "", *s.get("intro", []), "",
+            md_table(s["rows"], s["columns"]), ""]

@@ -12,6 +12,7 @@ Built on the library's public API only (see docs/studies.md).
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import sys
 import time
@@ -47,13 +48,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume, run again the runs recorded as failed")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory")
-    parser.add_argument("--only", default="q1,q2,q3,q4,timing",
-                        help="comma-separated parts to run (default: all)")
+    parser.add_argument("--only", default="q1,q2,q3,q4,timing,scale",
+                        help="comma-separated parts to run (default: all; 'scale' only with "
+                             "--scale-runs)")
     parser.add_argument("--timing-runs", type=int, default=None,
                         help="runs of the 1-vs-2-worker speed-up measurement (default 40)")
     parser.add_argument("--scale-runs", type=int, default=0,
-                        help="also run this many standard runs (e.g. 1000) with --workers and "
-                             "measure the wall time (default 0: estimate only)")
+                        help="part 'scale': run this many standard runs (e.g. 1000) with "
+                             "--workers and measure the wall time (default 0: skip it)")
     return parser.parse_args(argv)
 
 
@@ -266,54 +268,88 @@ def part_q3(args, out: Path) -> dict:
                       "(seed = path index). Median / 95th percentile / max over the runs of a cell."]}
 
 
+TIMING_ROUNDS = 2
+
+
 def part_timing(args, out: Path) -> dict:
-    """The scale target: n standard runs with 1 and with 2 worker processes, side by side."""
+    """The speed-up target: n standard runs with 1 and with 2 worker processes, interleaved in
+    rounds (1, 2, 1, 2: a drift of the shared machine's load hits both alike)."""
     n = args.timing_runs or (2 if args.quick else 40)
-    duration = QUICK_DURATION_S if args.quick else cl.build_scenario(cl.RunSpec()).reference.duration_s
-    specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + i) for i in range(n)]
+    per_round = max(1, n // TIMING_ROUNDS)
+    rounds = []
+    for k in range(TIMING_ROUNDS):
+        specs = [run_spec(args, "standard", "mpc+rbf", 10_000 + k * per_round + i)
+                 for i in range(per_round)]
+        for workers in (1, 2):
+            summary = run_sweep(cl.closed_loop_job, specs, workers=workers, resume=False,
+                                desc=f"timing round {k + 1} ×{workers}")
+            rounds.append({"round": k + 1, "workers": workers, "runs": per_round,
+                           "failed": summary.n_failed, "wall_s": summary.wall_s,
+                           "median_run_s": float(np.median([r.wall_s for r in summary.records])),
+                           "load_average_1min": os.getloadavg()[0]})
     rows = []
     for workers in (1, 2):
-        summary = run_sweep(cl.closed_loop_job, specs, workers=workers, resume=False,
-                            desc=f"timing ×{workers}")
-        walls = [r.wall_s for r in summary.records if r.ok]
-        rows.append({"workers": workers, "runs": n, "failed": summary.n_failed,
-                     "wall_s": summary.wall_s, "runs_per_s": n / summary.wall_s,
-                     "median_run_s": float(np.median(walls)) if walls else None})
-    speedup = rows[0]["wall_s"] / rows[1]["wall_s"]
+        mine = [r for r in rounds if r["workers"] == workers]
+        wall = sum(r["wall_s"] for r in mine)
+        runs = sum(r["runs"] for r in mine)
+        rows.append({"workers": workers, "runs": runs, "wall_s": wall, "runs_per_s": runs / wall,
+                     "median_run_s": float(np.median([r["median_run_s"] for r in mine])),
+                     "estimate_1000_runs_s": 1000 * wall / runs})
     for row in rows:
         row["speedup_vs_1"] = rows[0]["wall_s"] / row["wall_s"]
-        row["estimate_1000_runs_s"] = 1000 * row["wall_s"] / n
-        row["measured"] = False
-    if args.scale_runs:
-        big = [run_spec(args, "standard", "mpc+rbf", 20_000 + i)
-               for i in range(args.scale_runs)]
-        summary = run_sweep(cl.closed_loop_job, big, out_path=out / "runs_scale.jsonl",
-                            workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                            desc=f"{args.scale_runs} runs")
-        rows.append({"workers": summary.workers, "runs": args.scale_runs,
-                     "failed": summary.n_failed, "wall_s": summary.wall_s,
-                     "runs_per_s": summary.n_run / summary.wall_s if summary.n_run else None,
-                     "median_run_s": float(np.median([r.wall_s for r in summary.records if r.ok])),
-                     "measured": True if not summary.n_reused
-                     else f"partly: {summary.n_reused} runs reused from runs_scale.jsonl",
-                     **{k: v for k, v in cl.cell_stats(summary.records).items()
-                        if k in ("rms_median_m", "rms_p95_m", "constraint_violations",
-                                 "qp_failures")}})
-    write_csv(out / "timing.csv", rows)
-    return {"rows": rows, "speedup_2_over_1": speedup, "columns": [
+    speedup = rows[1]["speedup_vs_1"]
+    per_round_speedups = [a["wall_s"] / b["wall_s"] for a, b in zip(rounds[::2], rounds[1::2])]
+    speedups_text = ", ".join(f"{x:.2f}×" for x in per_round_speedups)
+    loads_text = ", ".join(f"{r['load_average_1min']:.1f}" for r in rounds)
+    write_csv(out / "timing.csv", rounds)
+    duration = QUICK_DURATION_S if args.quick else cl.build_scenario(cl.RunSpec()).reference.duration_s
+    return {"rows": rows, "rounds": rounds, "speedup_2_over_1": speedup, "columns": [
         ("workers", "worker processes"), ("runs", "runs"), ("wall_s", "wall time [s]"),
         ("runs_per_s", "runs/s"), ("median_run_s", "median run [s]"),
-        ("speedup_vs_1", "speed-up vs 1"), ("estimate_1000_runs_s", "1,000 runs (estimate) [s]"),
-        ("measured", "measured"), ("rms_median_m", "median RMS [m]"),
-        ("rms_p95_m", "p95 RMS [m]"), ("constraint_violations", "violations")],
-        "intro": [f"{n} closed-loop runs of the standard scenario ({duration:g} s each, MPC + RBF), "
-                  "first with 1 worker process, then with 2, side by side in the same session "
-                  "(spawn process pool; the wall time includes starting the workers). The "
-                  "'1,000 runs' column is an ESTIMATE (1000 × wall time / runs) unless the row "
-                  "says measured."],
-        "notes": [f"Speed-up of 2 processes over 1: {speedup:.2f}×. Caveat: this 2-core machine "
-                  "was shared with six other helpers' work while this was measured, so both "
-                  "timings include contention; on an idle machine expect a speed-up closer to 2."]}
+        ("speedup_vs_1", "speed-up vs 1"),
+        ("estimate_1000_runs_s", "1,000 runs, ESTIMATE [s]")],
+        "intro": [f"{runs} closed-loop runs of the standard scenario ({duration:g} s each, "
+                  f"MPC + RBF) with 1 and with 2 worker processes, in {TIMING_ROUNDS} interleaved "
+                  "rounds (1, 2, 1, 2) in the same session (spawn process pool; the wall time "
+                  "includes starting the workers). The last column is an estimate "
+                  "(1000 × wall time / runs); the measured 1,000-run sweep is the next section."],
+        "notes": [f"Speed-up of 2 processes over 1: {speedup:.2f}× (per round: {speedups_text}; "
+                  f"1-min load average after each sweep: {loads_text}). "
+                  "Caveat: this 2-core machine was shared with six other helpers' work, so the "
+                  "timings include their load; on an idle machine expect close to 2×."]}
+
+
+def part_scale(args, out: Path) -> dict:
+    """The scale target, measured: ``--scale-runs`` standard runs with ``--workers``."""
+    n = args.scale_runs
+    specs = [run_spec(args, "standard", "mpc+rbf", 20_000 + i) for i in range(n)]
+    load_before = os.getloadavg()[0]
+    summary = run_sweep(cl.closed_loop_job, specs, out_path=out / "runs_scale.jsonl",
+                        workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                        desc=f"{n} runs")
+    walls = [r.wall_s for r in summary.records if r.ok]
+    row = {"runs": n, "mode": summary.mode, "workers": summary.workers,
+           "failed": summary.n_failed, "wall_s": summary.wall_s,
+           "runs_per_s": summary.n_run / summary.wall_s if summary.n_run else None,
+           "median_run_s": float(np.median(walls)) if walls else None,
+           "busy_fraction": sum(walls) / (summary.wall_s * summary.workers) if summary.n_run else None,
+           "measured": "yes" if not summary.n_reused
+           else f"partly: {summary.n_reused} runs reused from runs_scale.jsonl",
+           "load_average_1min": [load_before, os.getloadavg()[0]],
+           **{k: v for k, v in cl.cell_stats(summary.records).items()
+              if k in ("rms_median_m", "rms_p95_m", "rms_max_m", "constraint_violations",
+                       "qp_failures")}}
+    duration = QUICK_DURATION_S if args.quick else cl.build_scenario(cl.RunSpec()).reference.duration_s
+    return {"rows": [row], "title": f"{n:,} closed-loop runs, measured", "columns": [
+        ("runs", "runs"), ("mode", "mode"), ("workers", "workers"), ("wall_s", "wall time [s]"),
+        ("runs_per_s", "runs/s"), ("median_run_s", "median run [s]"),
+        ("busy_fraction", "workers busy"), ("failed", "failed"), ("measured", "measured"),
+        ("rms_median_m", "median RMS [m]"), ("rms_p95_m", "p95 RMS [m]"),
+        ("rms_max_m", "max RMS [m]"), ("constraint_violations", "violations"),
+        ("qp_failures", "QP failures")],
+        "intro": [f"{n:,} runs of the standard scenario ({duration:g} s each, MPC + RBF, seeds "
+                  f"20000+), records in runs_scale.jsonl. 1-min load average before/after: "
+                  f"{load_before:.1f} / {row['load_average_1min'][1]:.1f} (2 cores, shared)."]}
 
 
 def rbf_ik_for(branch: str, quick: bool):
@@ -385,7 +421,7 @@ def previous_results(out: Path, parts: set[str], quick: bool) -> dict:
     import json
 
     path = out / "results.json"
-    if parts >= PARTS.keys() or not path.exists():
+    if parts >= PARTS.keys() - {"scale"} or not path.exists():
         return {}
     old = json.loads(path.read_text())
     if old.get("meta", {}).get("quick") != quick:
@@ -393,7 +429,8 @@ def previous_results(out: Path, parts: set[str], quick: bool) -> dict:
     return {k: v for k, v in old.items() if k in PARTS and k not in parts}
 
 
-PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4, "timing": part_timing}
+PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4, "timing": part_timing,
+         "scale": part_scale}
 
 
 def main(argv=None) -> int:
@@ -402,9 +439,11 @@ def main(argv=None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     parts = {p.strip() for p in args.only.split(",") if p.strip()}
+    if not args.scale_runs:
+        parts.discard("scale")
     if not args.resume:  # a fresh study; --resume keeps the finished runs
         for name, fresh in (("runs.jsonl", parts & {"q2", "q3"}),
-                            ("runs_scale.jsonl", "timing" in parts and args.scale_runs)):
+                            ("runs_scale.jsonl", "scale" in parts)):
             if fresh and (out / name).exists():
                 (out / name).unlink()
     started = time.perf_counter()
