@@ -117,7 +117,8 @@ def _coerce(current, value, field: str):
     raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
-def start_torque(scenario: Scenario, plant: Plant, dynamics: Dynamics, q0: np.ndarray) -> np.ndarray:
+def start_torque(scenario: Scenario, plant: Plant, dynamics: Dynamics,
+                 q0: np.ndarray) -> np.ndarray:
     """u(−1): the true holding torque of the loaded plant, or the controller model's gravity."""
     if scenario.controller.start_torque == "nominal-gravity":
         return np.asarray(dynamics.gravity(q0), float)

@@ -1,8 +1,9 @@
 """``ama run``: one closed-loop run — the standard scenario in simulation by default.
 
-Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``, ``metrics.json``,
-the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``. Every file is written
-atomically (temporary file + rename): an interrupted run leaves no half-written output.
+Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
+``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
+Every file is written atomically (temporary file + rename): an interrupted run leaves no
+half-written output.
 Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
 """
 
@@ -116,7 +117,8 @@ def _csv_text(arrays: dict[str, np.ndarray], n: int) -> str:
     return buf.getvalue()
 
 
-def write_outputs(result, out_dir: Path, html: Path | None, figures: bool) -> tuple[dict, list[str]]:
+def write_outputs(result, out_dir: Path, html: Path | None,
+                  figures: bool) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
     from ama_pin.model.urdf_writer import write_text_atomic
 
@@ -158,19 +160,24 @@ def _make_backend(args, scenario, plant):
                             plant if args.emulate else None)
 
 
-def _summary(metrics: dict, paths: dict, notes: list[str]) -> str:
-    lines = [f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
-             f"{metrics['backend']}: {metrics['n_steps']} steps, {metrics['wall_s']:.2f} s wall",
-             f"  Cartesian RMS      {metrics['rms_cartesian_m'] * 1e3:.3f} mm "
-             f"(x/y/z {', '.join(f'{v * 1e3:.3f}' for v in metrics['rms_axis_m'])} mm)",
-             f"  joint RMS          {', '.join(f'{v:.3g}' for v in metrics['rms_joint_rad'])} rad",
-             f"  joint-velocity RMS {', '.join(f'{v:.3g}' for v in metrics['rms_joint_vel_rad_s'])} rad/s",
-             f"  max |u|            {', '.join(f'{v:.3f}' for v in metrics['max_abs_torque_nm'])} N·m; "
-             f"max |Δu| {', '.join(f'{v:.4f}' for v in metrics['max_abs_torque_step_nm'])} N·m",
-             f"  violations {metrics['constraint_violations']}, QP failures {metrics['qp_failures']}, "
-             f"|Δu| on its limit {metrics['slew_saturation_fraction'] * 100:.1f} % of joint-steps",
-             f"  control step median {metrics['control_step_us']['median']:.0f} µs, "
-             f"p99 {metrics['control_step_us']['p99']:.0f} µs, max {metrics['control_step_us']['max']:.0f} µs"]
+def _join(values, fmt: str, scale: float = 1.0) -> str:
+    return ", ".join(format(v * scale, fmt) for v in values)
+
+
+def _summary(m: dict, paths: dict, notes: list[str]) -> str:
+    step = m["control_step_us"]
+    lines = [f"{m['scenario']} · {m['controller']} · seed {m['seed']} · {m['backend']}: "
+             f"{m['n_steps']} steps, {m['wall_s']:.2f} s wall",
+             f"  Cartesian RMS      {m['rms_cartesian_m'] * 1e3:.3f} mm "
+             f"(x/y/z {_join(m['rms_axis_m'], '.3f', 1e3)} mm)",
+             f"  joint RMS          {_join(m['rms_joint_rad'], '.3g')} rad",
+             f"  joint-velocity RMS {_join(m['rms_joint_vel_rad_s'], '.3g')} rad/s",
+             f"  max |u|            {_join(m['max_abs_torque_nm'], '.3f')} N·m; "
+             f"max |Δu| {_join(m['max_abs_torque_step_nm'], '.4f')} N·m",
+             f"  violations {m['constraint_violations']}, QP failures {m['qp_failures']}, "
+             f"|Δu| on its limit {m['slew_saturation_fraction'] * 100:.1f} % of joint-steps",
+             f"  control step median {step['median']:.0f} µs, p99 {step['p99']:.0f} µs, "
+             f"max {step['max']:.0f} µs"]
     for kind, path in paths.items():
         shown = path if not isinstance(path, list) else ", ".join(str(p) for p in path)
         lines.append(f"  {kind}: {shown}")

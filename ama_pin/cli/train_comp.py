@@ -1,4 +1,4 @@
-"""``ama train-comp``: pre-train the RBF compensator on episodes with other seeds than the measured."""
+"""``ama train-comp``: pre-train the RBF compensator on episodes with training seeds."""
 
 from __future__ import annotations
 

@@ -60,7 +60,8 @@ class SimBackend:
         q_meas = q + self.noise.q_sigma_rad * self._rng.standard_normal(n)
         dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
         truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
-        return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(), truth)
+        return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(),
+                           truth)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
         """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""

@@ -128,7 +128,8 @@ class SwayComponent:
 @dataclass(frozen=True)
 class SwayingBase(_Motion):
     """Sum of sinusoids on roll/pitch/yaw (ZYX Euler: R = Rz(yaw)·Ry(pitch)·Rx(roll)) and x/y/z
-    translation about the hover position (sways of the standard scenario: roll, pitch, lateral y)."""
+    translation about the hover position (the standard scenario sways in roll, pitch, lateral y).
+    """
 
     components: tuple[SwayComponent, ...]
     position_m: tuple[float, float, float] = HOVER_POSITION_M

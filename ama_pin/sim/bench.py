@@ -25,7 +25,8 @@ def _stats_us(samples_s) -> dict:
 
 
 def benchmark_control(quick: bool = False, scenario: str = "standard",
-                      controllers: tuple[str, ...] | None = None, seeds: tuple[int, ...] | None = None) -> dict:
+                      controllers: tuple[str, ...] | None = None,
+                      seeds: tuple[int, ...] | None = None) -> dict:
     """Step-time and closed-loop wall-time numbers of the controllers on ``scenario``.
 
     Args:

@@ -32,7 +32,8 @@ def iris_urdf_path() -> Path:
     dist = importlib.metadata.distribution("example-robot-data")
     path = Path(str(dist.locate_file(IRIS_URDF_IN_DISTRIBUTION)))
     if not path.is_file():
-        raise FileNotFoundError(f"example-robot-data {dist.version} has no {IRIS_URDF_IN_DISTRIBUTION}")
+        raise FileNotFoundError(f"example-robot-data {dist.version} has no "
+                                f"{IRIS_URDF_IN_DISTRIBUTION}")
     return path
 
 

@@ -115,7 +115,8 @@ class Plant:
         times = t0 + 0.5 * h * np.arange(2 * n_steps + 1)
         base = self.base_motion.at_many(times)
         bq, bv, ba = base.q, base.v, base.a
-        tau_ext = tau + (self.wind.many(times) if self.wind is not None else np.zeros((len(times), 1)))
+        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), 1))
+        tau_ext = tau + wind
         q, dq, acc = self._q, self._dq, self._acc
         for i in range(n_steps):
             j0, j1, j2 = 2 * i, 2 * i + 1, 2 * i + 2

@@ -53,7 +53,7 @@ class ControllerSpec:
         model: "nominal" (the paper's Eq. 8 with the description's nominal parameters) or
             "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
         compensator: name of the pre-trained compensator weights
-            (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario of that name).
+            (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
         start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
             "nominal-gravity" (the controller model's gravity at q0).
         settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
@@ -172,7 +172,7 @@ class Scenario:
 
 
 def scenario_hash(scenario: Scenario) -> str:
-    """SHA-256 of everything that shapes the dynamics and the data (not name, description, source)."""
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key)
@@ -221,7 +221,8 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
     with top.sub("reference") as f:
         points = f.matrix("control_points_m", 3)
         if len(points) < 2:
-            raise f.error("control_points_m", f"expected at least 2 control points, got {len(points)}")
+            raise f.error("control_points_m",
+                          f"expected at least 2 control points, got {len(points)}")
         duration = f.float("duration_s", positive=True)
         steps = duration / period
         if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:

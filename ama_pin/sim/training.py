@@ -128,4 +128,5 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
     path = None
     if save:
         path = comp.save(compensator_path(name))
-    return comp, TrainingReport(path, seeds, rounds, tuple(episodes), dict(comp.meta.get("fit", {})))
+    fit = dict(comp.meta.get("fit", {}))
+    return comp, TrainingReport(path, seeds, rounds, tuple(episodes), fit)
