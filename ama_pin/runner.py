@@ -166,6 +166,10 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         compensator = load_compensator(scenario.controller.compensator, arm)
     ctrl = make_controller(controller, dynamics, arm, settings,
                            compensator if controller in COMPENSATED else None)
+    if backend.name != "sim":  # on hardware, repeated QP failures stop the arm
+        from ama_pin.hardware.guard import QpFailureGuard
+
+        ctrl = QpFailureGuard(ctrl)
     u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
     limits = settings.limits
     with limit_blas_threads(1):
@@ -175,5 +179,5 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     base_poses = plant.base_motion.at_many(log.t_s).q if plant_runs and len(log) else None
     metrics = compute_metrics(reference, log)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name})
+                    "backend": backend.name, "backend_stats": log.backend_stats})
     return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed))

@@ -155,9 +155,12 @@ def _make_backend(args, scenario, plant):
         return None
     from ama_pin.hardware.factory import make_can_backend
 
+    noise = scenario.noise
     return make_can_backend(args.motors, args.interface, args.channel,
                             scenario.control_period_s, args.emulate,
-                            plant if args.emulate else None)
+                            plant if args.emulate else None,
+                            encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
+                            seed=args.seed)
 
 
 def _join(values, fmt: str, scale: float = 1.0) -> str:
