@@ -15,6 +15,12 @@ with e^{A_c T} and Ψ from their power series (‖A_c T‖ ≪ 1 at T = 0.01 s: 
 relative error below 1e-12 for the arm's gravity stiffness; the tests compare with scipy's
 expm). Deviations δx = x − x0, δu = u − u0 make u(k−1) part of the model (the fix of printed
 Eq. 18).
+
+:class:`PredictionModelBuilder` is the per-step form the MPC uses: for the paper's nominal model
+(constant diagonal M0, C0 = 0) with a constant inertia offset Θ it precomputes M_eff⁻¹ and
+S = M_eff⁻¹ M0 once and evaluates the same series in 3×3 blocks (A_c² = diag(J, J), so every
+power of A_c T is block-diagonal or block-anti-diagonal in K = J T²); other models take the
+general path (:func:`prediction_model`).
 """
 
 from __future__ import annotations
@@ -163,3 +169,92 @@ def prediction_model(dynamics: Dynamics, q: np.ndarray, dq: np.ndarray, u_prev: 
         zero = np.zeros_like(lin.ddq_dq)
         lin = Linearisation(lin.ddq, zero, zero, lin.minv, lin.mass)
     return discretise(lin, np.concatenate([q, dq]), u_prev, dt_s)
+
+
+class PredictionModelBuilder:
+    """:func:`prediction_model` for a fixed model, period, mode and inertia offset, per step.
+
+    For :class:`NominalDynamics` the constant parts (M_eff⁻¹ = (M0 − Θ)⁻¹, S = M_eff⁻¹ M0,
+    m g a / M0) are computed once, and with J = ∂q̈/∂q (ddq_dv = 0 for C0 = 0), K = J T² the
+    series of :func:`discretise` is, block by block (same 5 terms),
+
+        Ψ_qq = Ψ_q̇q̇ = T (I + K/3! + K²/5!),   Ψ_qq̇ = T² (I/2! + K/4! + K²/6!),
+        Ψ_q̇q = K/2! + K²/4! + K³/6!,            A_d = I + A_c Ψ,  B_d = Ψ[:, q̇] M_eff⁻¹.
+
+    Any other model is passed to :func:`prediction_model`.
+
+    Args:
+        dynamics: the controller's model.
+        dt_s: period T [s].
+        frozen: see :func:`prediction_model`.
+        mass_offset: Θ (3, 3) [kg·m²] or None.
+    """
+
+    def __init__(self, dynamics: Dynamics, dt_s: float, frozen: bool = False,
+                 mass_offset: np.ndarray | None = None):
+        self.dynamics, self.dt_s, self.frozen = dynamics, float(dt_s), frozen
+        self.mass_offset = mass_offset
+        self._cache: dict = {}
+        self._nominal = isinstance(dynamics, NominalDynamics)
+        if not self._nominal:
+            return
+        mass = dynamics.mass_matrix(np.zeros(3))
+        m_diag = np.diag(mass).copy()
+        if mass_offset is None:
+            self._minv = np.diag(1.0 / m_diag)
+            self._s = None
+        else:
+            minv = np.linalg.inv(mass - mass_offset)
+            self._minv = 0.5 * (minv + minv.T)
+            self._s = self._minv @ mass
+        self._m_diag = m_diag
+        self._grav = np.array(dynamics.params.mass_kg) * dynamics.params.gravity_m_s2 \
+            * np.array(dynamics.params.lever_m)
+        self._grav_over_m = self._grav / m_diag
+
+    def build(self, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
+              tau_extra: np.ndarray, mass_offset: np.ndarray | None = None) -> DiscreteModel:
+        """The discrete model about (q, q̇, u(k−1)) with the known torque ``tau_extra`` [N·m].
+
+        ``mass_offset`` must be the Θ the builder was made with (a different one takes the
+        general path).
+        """
+        if not self._nominal or mass_offset is not self.mass_offset:
+            return prediction_model(self.dynamics, q, dq, u_prev, tau_extra, self.dt_s,
+                                    self.frozen, mass_offset, self._cache)
+        t = self.dt_s
+        sin_q, cos_q = np.sin(q), np.cos(q)
+        # forward dynamics of M0 q̈ − m g a sin q = τ, then S (the inertia offset)
+        ddq = (u_prev + tau_extra + self._grav * sin_q) / self._m_diag
+        jac_diag = self._grav_over_m * cos_q
+        s = self._s
+        if s is None:
+            jac = np.diag(jac_diag)
+        else:
+            ddq = s.dot(ddq)
+            jac = s * jac_diag
+        if self.frozen:
+            jac = np.zeros((3, 3))
+        k1 = jac * (t * t)
+        k2 = k1.dot(k1)
+        k3 = k2.dot(k1)
+        eye = _EYE6[:3, :3]
+        psi_qq = (eye + k1 * (1.0 / 6.0) + k2 * (1.0 / 120.0)) * t
+        psi_qv = (eye * 0.5 + k1 * (1.0 / 24.0) + k2 * (1.0 / 720.0)) * (t * t)
+        psi_vq = k1 * 0.5 + k2 * (1.0 / 24.0) + k3 * (1.0 / 720.0)
+        ad = np.empty((6, 6))
+        ad[:3, :3] = psi_vq
+        ad[:3, :3] += eye
+        ad[:3, 3:] = psi_qq
+        ad[3:, :3] = jac.dot(psi_qq)
+        ad[3:, 3:] = jac.dot(psi_qv)
+        ad[3:, 3:] += eye
+        bd = np.empty((6, 3))
+        bd[:3] = psi_qv.dot(self._minv)
+        bd[3:] = psi_qq.dot(self._minv)
+        drift = np.empty(6)
+        drift[:3] = psi_qq.dot(dq) + psi_qv.dot(ddq)
+        drift[3:] = psi_vq.dot(dq) + psi_qq.dot(ddq)
+        x0 = np.empty(6)
+        x0[:3], x0[3:] = q, dq
+        return DiscreteModel(ad, bd, drift, x0, u_prev)

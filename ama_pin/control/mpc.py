@@ -16,7 +16,7 @@ import numpy as np
 from ama_pin.backend import Measurement
 from ama_pin.control.controller import ControlOutput
 from ama_pin.control.estimation import UncertaintyEstimator
-from ama_pin.control.linear_model import prediction_model
+from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import ControllerSettings, first_order_gain
@@ -78,7 +78,7 @@ class MPCController:
         self.dynamics, self.estimator, self.name = dynamics, estimator, name
         self.problem = MPCProblem(self.settings.mpc, self.settings.limits)
         self.qp = QPWorkspace(self.problem.constraint_matrix, self.settings.mpc.max_iter,
-                              self.settings.mpc.eps_abs)
+                              self.settings.mpc.eps_abs, shortcut=True)
         self._u_max = self.settings.limits.torque_limit_nm
         self._du_max = self.settings.limits.slew_limit_nm
         self._vel_gain = first_order_gain(self.settings.mpc.velocity_filter_hz,
@@ -89,6 +89,11 @@ class MPCController:
             raise ConfigError("mpc.linearisation", f"expected 'jacobian' or 'frozen', got "
                               f"{self.settings.mpc.linearisation!r}")
         self._frozen = self.settings.mpc.linearisation == "frozen"
+        self._model = PredictionModelBuilder(
+            dynamics, self.settings.mpc.dt_s, self._frozen,
+            None if estimator is None else estimator.mass_offset)
+        self._no_extra = np.zeros(3)
+        self._no_extra.setflags(write=False)
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
@@ -96,8 +101,10 @@ class MPCController:
             raise ConfigError("mpc.dt_s", f"{self.settings.mpc.dt_s} s ≠ reference period "
                               f"{reference.dt_s} s")
         self._reference = reference
-        self._x_ref = np.hstack([reference.q_rad, reference.dq_rad_s])
-        self._cache: dict = {}
+        x_ref = np.hstack([reference.q_rad, reference.dq_rad_s])
+        # padded with the last state: row k + 1 … k + Np is JointReference.window's convention
+        n_p = self.settings.mpc.prediction_steps
+        self._x_ref = np.vstack([x_ref, np.repeat(x_ref[-1:], n_p + 1, axis=0)])
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
@@ -110,17 +117,15 @@ class MPCController:
         self._dq_filt += self._vel_gain * (np.asarray(meas.dq_rad_s, float) - self._dq_filt)
         dq = self._dq_filt
         info: dict = {}
-        tau_extra = np.zeros(3)
+        tau_extra = self._no_extra
         mass_offset = None
         if self.estimator is not None:
             tau_extra, info = self.estimator.update(q, dq, self._u_prev)
             mass_offset = self.estimator.mass_offset
-        model = prediction_model(self.dynamics, q, dq, self._u_prev, tau_extra,
-                                 self.settings.mpc.dt_s, self._frozen, mass_offset, self._cache)
-        pred = self.problem.condense(model)
-        idx = np.minimum(np.arange(k + 1, k + 1 + self.settings.mpc.prediction_steps),
-                         len(self._x_ref) - 1)          # JointReference.window's convention
-        terms = self.problem.qp_terms(pred, model.x0, self._x_ref[idx], self._u_prev)
+        model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
+        n_p = self.settings.mpc.prediction_steps
+        start = min(k + 1, len(self._x_ref) - n_p)
+        terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
             du = sol.x[:3] * self._du_max

@@ -10,10 +10,12 @@ with P_i = A_dⁱ, E_m = Σ_{i<m} P_i. Summing over a block [s_b, e_b) gives the
 
     Γ(k, b) = (F_{k−s_b} − F_{k−e_b}) B_d Δu_max,   F_m = Σ_{n=1..m} E_n = Σ_{i<m} (m − i) P_i,
 
-(F_m = 0 for m ≤ 0). Both Γ and the free response E_k c_d are fixed linear combinations of
-Y_i = P_i [B_d Δu_max, c_d], i = 0 … Np: each step computes Y by doubling (log₂ Np batched
-products) and then Γ and the free response with one matrix product each, by maps precomputed
-once (no Python loop over the horizon). The constraint matrix does not depend on the state
+(F_m = 0 for m ≤ 0). With Y_i = P_i [B_d Δu_max, c_d], i = 0 … Np − 1 (computed by doubling:
+log₂ Np batched products), E_m Y = Σ_{i<m} Y_i and F_m Y = Σ_{n=1..m} E_n Y are two cumulative
+sums, Γ(k, b) = F_{k−s_b} Y − F_{k−e_b} Y is one gather with index arrays precomputed once, and
+the free response is E_k c_d (no Python loop over the horizon). For the QP the rows are scaled
+by √Q before the sums (:meth:`MPCProblem.terms`, into buffers allocated once), so that
+H = Γ_sᵀ Γ_s + R and g = Γ_sᵀ e_s. The constraint matrix does not depend on the state
 and is built once:
 u(j) = u(k−1) + Σ_b count(j, b) Δu_max v_b for j = 0 … Np−1 (every step of the horizon), and
 the identity rows for |v_b| ≤ 1.
@@ -78,13 +80,15 @@ class MPCProblem:
         self.n_blocks = len(lens)
         self.n_var = n_joints * self.n_blocks
         k = np.arange(1, n_p + 1)[:, None]
-        i = np.arange(n_p + 1)
-        hi = np.clip(k - starts[None, :], 0, n_p)[..., None]          # (Np, nb, 1)
-        lo = np.clip(k - ends[None, :], 0, n_p)[..., None]
-        # F_m = Σ_i max(m − i, 0) P_i  ⇒  Γ(k, b) = Σ_i G[(k, b), i] Y_i
-        self._gamma_map = (np.maximum(hi - i, 0) - np.maximum(lo - i, 0)).reshape(-1, n_p + 1) \
-            .astype(float)
-        self._free_map = (i[None, :] < k).astype(float)                # E_k = Σ_{i<k} P_i
+        # Γ(k, b) = F_{hi} Y − F_{lo} Y: a gather along the step axis of the F Y table
+        self._hi = np.clip(k - starts[None, :], 0, n_p).ravel()          # (Np nb,), (k, b)
+        self._lo = np.clip(k - ends[None, :], 0, n_p).ravel()
+        nx, nu = 2 * n_joints, n_joints
+        # tables laid out (state, step, column): the doubling products are single 2-D GEMMs
+        # and Γ comes out with rows (state, k) and columns (b, joint)
+        self._y = np.empty((nx, n_p, nu + 1))                            # Y_i, i < Np
+        self._ey = np.zeros((nx, n_p + 1, nu + 1))                       # E_m Y
+        self._fy = np.zeros((nx, n_p + 1, nu + 1))                       # F_m Y
         j = np.arange(n_p)[:, None]
         count = np.clip(j + 1 - starts[None, :], 0, lens[None, :]).astype(float)
         eye = np.eye(n_joints)
@@ -109,25 +113,50 @@ class MPCProblem:
         self._r_diag = (np.repeat(lens, n_joints) * np.tile(settings.weight_du, self.n_blocks)
                         * du_max**2)
         self._u_max = limits.torque_limit_nm
+        self._q_sqrt_state = np.sqrt(w_state)[:, None, None]
+        self._q_sqrt_rows = np.sqrt(w_state)[:, None]
+        self._hessian = np.empty((self.n_var, self.n_var))
+        self._gradient = np.empty(self.n_var)
+        self._err = np.empty((2 * n_joints, n_p))
+        self._lower = np.empty(self.n_constraints)
+        self._upper = np.empty(self.n_constraints)
+        self._lower[self._n_torque_rows:] = -1.0
+        self._upper[self._n_torque_rows:] = 1.0
+        self._diag = np.arange(self.n_var) * (self.n_var + 1)
 
     @property
     def n_constraints(self) -> int:
         """Rows of the constraint matrix: torque rows + 3 n_blocks slew rows."""
         return self.constraint_matrix.shape[0]
 
-    def condense(self, model: DiscreteModel) -> Prediction:
-        """The condensed prediction of a discrete model (vectorised over the horizon)."""
+    def _condensed(self, model: DiscreteModel, scaled: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(free (6, Np), Γ (6 Np, 3 n_blocks)) with rows ordered (state, k), not (k, state);
+        rows scaled by √Q when ``scaled``. The arrays are views of buffers reused by the next
+        call.
+        """
         n_p = self.settings.prediction_steps
         nx, nu = model.bd.shape
-        y0 = np.empty((nx, nu + 1))
-        y0[:, :nu] = model.bd * self.limits.slew_limit_nm
-        y0[:, nu] = model.drift
-        y = _powers_times(model.ad, y0, n_p)                       # (Np+1, 6, 4)
-        blocks = self._gamma_map @ y[:, :, :nu].reshape(n_p + 1, nx * nu)
-        gamma = blocks.reshape(n_p, self.n_blocks, nx, nu).transpose(0, 2, 1, 3) \
-            .reshape(n_p * nx, self.n_var)
-        free = self._free_map @ y[:, :, nu]                        # (Np, 6)
-        return Prediction(free, gamma)
+        y = self._y
+        y[:, 0, :nu] = model.bd
+        y[:, 0, :nu] *= self.limits.slew_limit_nm
+        y[:, 0, nu] = model.drift
+        _powers_times(model.ad, y.reshape(nx, -1), nu + 1)
+        if scaled:
+            y *= self._q_sqrt_state
+        ey, fy = self._ey, self._fy
+        np.cumsum(y, axis=1, out=ey[:, 1:])
+        np.cumsum(ey[:, 1:], axis=1, out=fy[:, 1:])
+        fb = fy[:, :, :nu]
+        gamma = np.take(fb, self._hi, axis=1)
+        gamma -= np.take(fb, self._lo, axis=1)                         # (6, Np nb, 3)
+        return ey[:, 1:, nu], gamma.reshape(nx * n_p, self.n_var)
+
+    def condense(self, model: DiscreteModel) -> Prediction:
+        """The condensed prediction of a discrete model (vectorised over the horizon)."""
+        free, gamma = self._condensed(model, scaled=False)
+        n_p, nx = self.settings.prediction_steps, model.bd.shape[0]
+        gamma = gamma.reshape(nx, n_p, self.n_var).transpose(1, 0, 2).reshape(-1, self.n_var)
+        return Prediction(free.T.copy(), gamma)
 
     def qp_terms(self, pred: Prediction, x0: np.ndarray, x_ref: np.ndarray,
                  u_prev: np.ndarray) -> QPTerms:
@@ -142,14 +171,36 @@ class MPCProblem:
         scale = self.n_var / np.trace(hessian)
         hessian *= scale
         gradient *= scale
-        n_t = self._n_torque_rows
-        lower = np.empty(self.n_constraints)
-        upper = np.empty(self.n_constraints)
-        lower[:n_t].reshape(-1, 3)[:] = -self._u_max - u_prev
-        upper[:n_t].reshape(-1, 3)[:] = self._u_max - u_prev
-        lower[n_t:] = -1.0
-        upper[n_t:] = 1.0
+        lower, upper = self._bounds(u_prev)
+        return QPTerms(hessian, gradient, lower.copy(), upper.copy())
+
+    def terms(self, model: DiscreteModel, x_ref: np.ndarray, u_prev: np.ndarray) -> QPTerms:
+        """:meth:`condense` then :meth:`qp_terms` (same values), into buffers allocated once.
+
+        The rows are scaled by √Q inside the condensing; the returned arrays are overwritten
+        by the next call.
+        """
+        free_s, gamma_s = self._condensed(model, scaled=True)
+        err = self._err                                                 # (6, Np)
+        np.subtract(model.x0[:, None], x_ref.T, out=err)
+        err *= self._q_sqrt_rows
+        err += free_s
+        hessian, gradient = self._hessian, self._gradient
+        np.matmul(gamma_s.T, gamma_s, out=hessian)
+        hessian.flat[self._diag] += self._r_diag
+        np.matmul(gamma_s.T, err.reshape(-1), out=gradient)
+        scale = self.n_var / np.trace(hessian)
+        hessian *= scale
+        gradient *= scale
+        lower, upper = self._bounds(u_prev)
         return QPTerms(hessian, gradient, lower, upper)
+
+    def _bounds(self, u_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """l, u of the constraint rows (buffers; only the torque rows change)."""
+        n_t = self._n_torque_rows
+        np.subtract(-self._u_max, u_prev, out=self._lower[:n_t].reshape(-1, 3))
+        np.subtract(self._u_max, u_prev, out=self._upper[:n_t].reshape(-1, 3))
+        return self._lower, self._upper
 
     def cost(self, pred: Prediction, x0, x_ref, v) -> float:
         """The MPC cost Σ‖X − X_ref‖²_Q + Σ‖ΔU‖²_R of scaled moves ``v`` (for tests)."""
@@ -157,17 +208,17 @@ class MPCProblem:
         return float(err @ (self._q_diag * err) + v @ (self._r_diag * v))
 
 
-def _powers_times(a: np.ndarray, y0: np.ndarray, n: int) -> np.ndarray:
-    """A⁰ y0 … Aⁿ y0 (n+1, d, m) by doubling: log₂ n batched products."""
-    out = np.empty((n + 1,) + y0.shape)
-    out[0] = y0
+def _powers_times(a: np.ndarray, y: np.ndarray, width: int) -> None:
+    """Columns [i w, (i+1) w) of y (d, n w) become Aⁱ times the first w columns, i = 1 … n − 1,
+    by doubling: log₂ n products, each one 2-D matrix product."""
+    n = y.shape[1] // width
     have, a_pow = 1, a
-    while have <= n:
-        cnt = min(have, n + 1 - have)
-        np.matmul(a_pow, out[:cnt], out=out[have:have + cnt])
+    while have < n:
+        cnt = min(have, n - have)
+        np.matmul(a_pow, y[:, :cnt * width], out=y[:, have * width:(have + cnt) * width])
         have *= 2
-        a_pow = a_pow @ a_pow
-    return out
+        if have < n:
+            a_pow = a_pow @ a_pow
 
 
 def _validate(settings: MPCSettings, limits: LimitSettings) -> None:

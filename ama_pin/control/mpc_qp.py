@@ -7,6 +7,12 @@ C is fixed (:attr:`MPCProblem.constraint_matrix`), so each cycle only H, g, l, u
 duals; the blocked moves change little from one step to the next). proxsuite 0.8.0 segfaults if
 ``WARM_START_WITH_PREVIOUS_RESULT`` is set before the first ``solve()``, so it is set after it.
 After a failed solve the next one starts cold.
+
+Shortcut (``shortcut=True``, the MPC's default): H is positive definite (R > 0), so when the
+unconstrained minimiser v = −H⁻¹ g (one dense solve) satisfies l ≤ C v ≤ u it is the QP's
+unique solution (KKT with zero multipliers) and ProxQP is not called; otherwise ProxQP solves
+the constrained problem. The shortcut's solution is exact where ProxQP's is within its
+tolerance of it.
 """
 
 from __future__ import annotations
@@ -43,9 +49,11 @@ class QPWorkspace:
         constraint_matrix: C (n_in, n).
         max_iter: iteration limit (reaching it is a failure).
         eps_abs: absolute tolerance.
+        shortcut: return the unconstrained minimiser when it is feasible (see the module).
     """
 
-    def __init__(self, constraint_matrix: np.ndarray, max_iter: int = 200, eps_abs: float = 1e-7):
+    def __init__(self, constraint_matrix: np.ndarray, max_iter: int = 200, eps_abs: float = 1e-7,
+                 shortcut: bool = False):
         n_in, n = constraint_matrix.shape
         self._c = np.ascontiguousarray(constraint_matrix, float)
         self._qp = proxsuite.proxqp.dense.QP(n, 0, n_in)
@@ -55,9 +63,15 @@ class QPWorkspace:
         self._qp.settings.verbose = False
         self._initialised = False
         self._warm = False
+        self._shortcut = shortcut
 
     def solve(self, terms: QPTerms) -> QPSolution:
         """Solve the QP with new H, g, l, u (C unchanged)."""
+        if self._shortcut:
+            x = np.linalg.solve(terms.hessian, -terms.gradient)
+            cx = self._c.dot(x)
+            if np.all(cx >= terms.lower) and np.all(cx <= terms.upper):
+                return QPSolution(x, True, 0, "UNCONSTRAINED")
         qp = self._qp
         if not self._initialised:
             qp.init(terms.hessian, terms.gradient, None, None, self._c, terms.lower, terms.upper)
