@@ -85,6 +85,12 @@ class Compensator:
         self._online = self.network.copy()
         net = self._online
         self._inv_2b2 = 0.5 * np.exp(-2.0 * net.log_widths)
+        # per-step buffers of :meth:`learn_and_predict` (two inputs: learn at x̄, predict at x)
+        m = net.n_centres
+        self._z = np.empty((2, net.centres.shape[1]))
+        self._diff = np.empty((2, m, net.centres.shape[1]))
+        self._h = np.ones((2, m + 1)) if net.bias else np.empty((2, m))
+        self._dw = np.empty_like(net.weights)
 
     def _hidden(self, x: np.ndarray) -> np.ndarray:
         """h(x) (m [+1],) for one input: the network's ``hidden`` without its batch overhead."""
@@ -107,25 +113,35 @@ class Compensator:
     def learn_and_predict(self, x_learn: np.ndarray, f0_meas: np.ndarray,
                           x_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`learn` at ``x_learn`` then :meth:`predict` at ``x_now``, sharing one evaluation
-        of the hidden layer. Returns (estimate at x_learn before the step, estimate at x_now)."""
+        of the hidden layer (into buffers allocated by :meth:`reset`). Returns (estimate at
+        x_learn before the step, estimate at x_now)."""
         net = self._online
-        z = (np.stack([x_learn, x_now]) - net.input_offset) / net.input_scale
-        diff = net.centres[None, :, :] - z[:, None, :]
+        z, diff, h = self._z, self._diff, self._h
+        z[0], z[1] = x_learn, x_now
+        z -= net.input_offset
+        z /= net.input_scale
+        np.subtract(net.centres, z[:, None, :], out=diff)
         m = net.n_centres
-        h = np.ones((2, m + 1)) if net.bias else np.empty((2, m))
-        np.exp(-np.einsum("kij,kij->ki", diff, diff) * self._inv_2b2, out=h[:, :m])
+        d2 = np.einsum("kij,kij->ki", diff, diff)
+        d2 *= self._inv_2b2
+        np.negative(d2, out=d2)
+        np.exp(d2, out=h[:, :m])
         before = self._step(h[0], f0_meas)
         lim = self.settings.output_limit_nm
-        return before, np.clip(h[1] @ net.weights, -lim, lim)
+        return before, np.clip(h[1].dot(net.weights), -lim, lim)
 
     def _step(self, h: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
-        raw = h @ self._online.weights
+        w = self._online.weights
+        raw = h.dot(w)
         gain = self.settings.online_gain
         if gain > 0.0:
-            err = np.asarray(f0_meas, float) - raw
-            w = self._online.weights
-            w += np.outer(h, err) * (gain / (_NLMS_EPS + h @ h))
-            np.clip(w, -self.settings.weight_limit, self.settings.weight_limit, out=w)
+            err = f0_meas - raw
+            err *= gain / (_NLMS_EPS + h.dot(h))
+            dw = self._dw if self._dw.shape == w.shape else np.empty_like(w)
+            np.multiply(h[:, None], err[None, :], out=dw)
+            w += dw
+            lim_w = self.settings.weight_limit
+            np.clip(w, -lim_w, lim_w, out=w)
         lim = self.settings.output_limit_nm
         return np.clip(raw, -lim, lim)
 

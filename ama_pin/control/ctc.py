@@ -42,8 +42,10 @@ class CTCController:
         self._u_max = self.settings.limits.torque_limit_nm
         self._du_max = self.settings.limits.slew_limit_nm
         self.stats = ControlStats()
-        self._vel_gain = first_order_gain(self.settings.ctc_velocity_filter_hz,
-                                          self.settings.mpc.dt_s)
+        dt_s = self.settings.mpc.dt_s
+        self._vel_gain = first_order_gain(self.settings.ctc_velocity_filter_hz, dt_s)
+        self._est_gain = first_order_gain(self.settings.ctc_estimate_filter_hz, dt_s)
+        self._tau_gain = first_order_gain(self.settings.ctc_torque_filter_hz, dt_s)
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1)."""
@@ -51,6 +53,8 @@ class CTCController:
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self.stats = ControlStats()
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
+        self._f0_filt: np.ndarray | None = None
+        self._tau_filt = self._u_prev.copy()
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
@@ -74,11 +78,19 @@ class CTCController:
         f0_hat = np.zeros(3)
         if self.estimator is not None:
             f0_hat, info = self.estimator.update(q, dq, self._u_prev)
+            if self._est_gain < 1.0:
+                if self._f0_filt is None:
+                    self._f0_filt = f0_hat.copy()
+                self._f0_filt += self._est_gain * (f0_hat - self._f0_filt)
+                f0_hat = self._f0_filt.copy()
         self._dq_filt += self._vel_gain * (dq - self._dq_filt)
         dq = self._dq_filt
         ref = self._reference
         i = min(k, len(ref) - 1)
         tau_raw = self.law(q, dq, ref.q_rad[i], ref.dq_rad_s[i], ref.ddq_rad_s2[i], f0_hat)
+        if self._tau_gain < 1.0:
+            self._tau_filt += self._tau_gain * (tau_raw - self._tau_filt)
+            tau_raw = self._tau_filt.copy()
         tau = np.clip(tau_raw, self._u_prev - self._du_max, self._u_prev + self._du_max)
         tau = np.clip(tau, -self._u_max, self._u_max)
         du_at = np.abs(tau - self._u_prev) >= self._du_max * (1.0 - 1e-9)

@@ -89,21 +89,22 @@ class UncertaintyEstimator:
         Returns:
             (f̂ (3,) [N·m], info with "f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm").
         """
-        x_now = np.concatenate([q, dq]).astype(float)
+        n = len(q)
+        x_now = np.empty(2 * n)
+        x_now[:n], x_now[n:] = q, dq
         x_bar, ddq, f0_meas = measured_residual(self.dynamics, self._x_prev, x_now, tau_prev,
                                                 self.dt_s)
         self._x_prev = x_now
-        rbf_now = np.zeros(3)
-        dob = np.zeros(3)
-        rbf_bar = np.zeros(3)
         target = f0_meas
         if self.compensator is not None:
             theta = self.compensator.mass_offset
             if theta is not None:
-                target = f0_meas - theta @ ddq
+                target = f0_meas - theta.dot(ddq)
             rbf_bar, rbf_now = self.compensator.learn_and_predict(x_bar, target, x_now)
-        if self.observer is not None:
-            dob = self.observer.update(target - rbf_bar)
-        total = np.clip(rbf_now + dob, -self.total_limit_nm, self.total_limit_nm)
+        else:
+            rbf_bar = rbf_now = np.zeros(n)
+        dob = self.observer.update(target - rbf_bar) if self.observer is not None else np.zeros(n)
+        total = rbf_now + dob
+        np.clip(total, -self.total_limit_nm, self.total_limit_nm, out=total)
         return total, {"f0_hat_nm": total, "f0_rbf_nm": rbf_now, "f0_dob_nm": dob,
                        "f0_meas_nm": f0_meas}

@@ -103,6 +103,11 @@ class ControllerSettings:
             saturated outer loop: a far larger error asks for torques the slew limit cannot
             deliver, and the clipped law then winds up) [rad]; 0 disables it.
         ctc_rate_error_limit_rad_s: the same for the velocity error [rad/s]; 0 disables it.
+        ctc_estimate_filter_hz: cut-off of a first-order filter on the f̂ the CTC law subtracts
+            (the online RBF estimate follows the noise of the finite-differenced q̇) [Hz];
+            0 disables it.
+        ctc_torque_filter_hz: cut-off of a first-order filter on the CTC law's torque before the
+            slew and torque clips (encoder noise through k_p, k_v and M0 − Θ) [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
     """
@@ -113,6 +118,8 @@ class ControllerSettings:
     ctc_velocity_filter_hz: float = 20.0
     ctc_error_limit_rad: float = 0.05
     ctc_rate_error_limit_rad_s: float = 0.5
+    ctc_estimate_filter_hz: float = 0.0
+    ctc_torque_filter_hz: float = 7.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
 
