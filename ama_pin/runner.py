@@ -164,15 +164,15 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     if controller in COMPENSATED and compensator is None:
         from ama_pin.sim.weights import load_compensator
         compensator = load_compensator(scenario.controller.compensator, arm)
-    ctrl = make_controller(controller, dynamics, arm, settings,
-                           compensator if controller in COMPENSATED else None)
-    if backend.name != "sim":  # on hardware, repeated QP failures stop the arm
-        from ama_pin.hardware.guard import QpFailureGuard
+    with limit_blas_threads(1):  # also while building the controller: same bits every run
+        ctrl = make_controller(controller, dynamics, arm, settings,
+                               compensator if controller in COMPENSATED else None)
+        if backend.name != "sim":  # on hardware, repeated QP failures stop the arm
+            from ama_pin.hardware.guard import QpFailureGuard
 
-        ctrl = QpFailureGuard(ctrl)
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
-    limits = settings.limits
-    with limit_blas_threads(1):
+            ctrl = QpFailureGuard(ctrl)
+        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+        limits = settings.limits
         log = run_closed_loop(backend, ctrl, reference, u_start,
                               np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
                               on_step)
