@@ -85,6 +85,7 @@ class Compensator:
         self._online = self.network.copy()
         net = self._online
         self._inv_2b2 = 0.5 * np.exp(-2.0 * net.log_widths)
+        self._neg_inv_2b2 = -self._inv_2b2
         # per-step buffers of :meth:`learn_and_predict` (two inputs: learn at x̄, predict at x)
         m = net.n_centres
         self._z = np.empty((2, net.centres.shape[1]))
@@ -123,8 +124,7 @@ class Compensator:
         np.subtract(net.centres, z[:, None, :], out=diff)
         m = net.n_centres
         d2 = np.einsum("kij,kij->ki", diff, diff)
-        d2 *= self._inv_2b2
-        np.negative(d2, out=d2)
+        d2 *= self._neg_inv_2b2
         np.exp(d2, out=h[:, :m])
         before = self._step(h[0], f0_meas)
         lim = self.settings.output_limit_nm
@@ -141,7 +141,8 @@ class Compensator:
             np.multiply(h[:, None], err[None, :], out=dw)
             w += dw
             lim_w = self.settings.weight_limit
-            np.clip(w, -lim_w, lim_w, out=w)
+            np.minimum(w, lim_w, out=w)                 # = np.clip, two cheaper calls
+            np.maximum(w, -lim_w, out=w)
         lim = self.settings.output_limit_nm
         return np.clip(raw, -lim, lim)
 

@@ -45,7 +45,7 @@ class CTCController:
         dt_s = self.settings.mpc.dt_s
         self._vel_gain = first_order_gain(self.settings.ctc_velocity_filter_hz, dt_s)
         self._est_gain = first_order_gain(self.settings.ctc_estimate_filter_hz, dt_s)
-        self._tau_gain = first_order_gain(self.settings.ctc_torque_filter_hz, dt_s)
+        self._fb_gain = first_order_gain(self.settings.ctc_feedback_filter_hz, dt_s)
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1)."""
@@ -54,12 +54,18 @@ class CTCController:
         self.stats = ControlStats()
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self._f0_filt: np.ndarray | None = None
-        self._tau_filt = self._u_prev.copy()
+        self._fb_filt: np.ndarray | None = None
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
     def law(self, q, dq, q_d, dq_d, ddq_d, f0_hat) -> np.ndarray:
         """The unconstrained Eq. 27 torque [N·m] (f0_hat: the torque part Ŵᵀh + d̂)."""
+        feedforward, feedback = self.law_parts(q, dq, q_d, dq_d, ddq_d, f0_hat)
+        return feedforward + feedback
+
+    def law_parts(self, q, dq, q_d, dq_d, ddq_d, f0_hat) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 27 split into the reference feed-forward (M0 − Θ) q̈_d + C0 q̇ + G0 and the part
+        the noise drives, (M0 − Θ)(−k_v ė − k_p e) − f̂ [N·m]; their sum is :meth:`law`."""
         e, de = q - q_d, dq - dq_d
         lim_e, lim_de = self.settings.ctc_error_limit_rad, self.settings.ctc_rate_error_limit_rad_s
         if lim_e > 0:
@@ -67,9 +73,13 @@ class CTCController:
         if lim_de > 0:
             de = np.clip(de, -lim_de, lim_de)
         v = ddq_d - self.kv * de - self.kp * e
-        tau = self.dynamics.inverse_dynamics(q, dq, v) - f0_hat
+        feedforward = self.dynamics.inverse_dynamics(q, dq, ddq_d)
+        feedback = self.dynamics.inverse_dynamics(q, dq, v) - feedforward - f0_hat
         theta = None if self.estimator is None else self.estimator.mass_offset
-        return tau if theta is None else tau - theta @ v
+        if theta is not None:
+            feedforward = feedforward - theta @ ddq_d
+            feedback = feedback - theta @ (v - ddq_d)
+        return feedforward, feedback
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k."""
@@ -87,10 +97,14 @@ class CTCController:
         dq = self._dq_filt
         ref = self._reference
         i = min(k, len(ref) - 1)
-        tau_raw = self.law(q, dq, ref.q_rad[i], ref.dq_rad_s[i], ref.ddq_rad_s2[i], f0_hat)
-        if self._tau_gain < 1.0:
-            self._tau_filt += self._tau_gain * (tau_raw - self._tau_filt)
-            tau_raw = self._tau_filt.copy()
+        feedforward, feedback = self.law_parts(q, dq, ref.q_rad[i], ref.dq_rad_s[i],
+                                               ref.ddq_rad_s2[i], f0_hat)
+        if self._fb_gain < 1.0:
+            if self._fb_filt is None:
+                self._fb_filt = feedback.copy()
+            self._fb_filt += self._fb_gain * (feedback - self._fb_filt)
+            feedback = self._fb_filt.copy()
+        tau_raw = feedforward + feedback
         tau = np.clip(tau_raw, self._u_prev - self._du_max, self._u_prev + self._du_max)
         tau = np.clip(tau, -self._u_max, self._u_max)
         du_at = np.abs(tau - self._u_prev) >= self._du_max * (1.0 - 1e-9)

@@ -179,7 +179,9 @@ class PredictionModelBuilder:
     series of :func:`discretise` is, block by block (same 5 terms),
 
         Ψ_qq = Ψ_q̇q̇ = T (I + K/3! + K²/5!),   Ψ_qq̇ = T² (I/2! + K/4! + K²/6!),
-        Ψ_q̇q = K/2! + K²/4! + K³/6!,            A_d = I + A_c Ψ,  B_d = Ψ[:, q̇] M_eff⁻¹.
+        Ψ_q̇q = K/2! + K²/4! + K³/6!,            A_d = I + A_c Ψ,  B_d = Ψ[:, q̇] M_eff⁻¹,
+
+    all four blocks from one product of [I K K² K³] with a constant coefficient matrix.
 
     Any other model is passed to :func:`prediction_model`.
 
@@ -211,6 +213,21 @@ class PredictionModelBuilder:
         self._grav = np.array(dynamics.params.mass_kg) * dynamics.params.gravity_m_s2 \
             * np.array(dynamics.params.lever_m)
         self._grav_over_m = self._grav / m_diag
+        t = self.dt_s
+        # [Ψ_qq Ψ_qq̇ | Ψ_q̇q Ψ_q̇q̇] = [I K K² K³] · (coefficients ⊗ I), Ψ_q̇q̇ = Ψ_qq
+        coef = np.array([[t, 0.0, t / 6.0, 0.0, t / 120.0, 0.0],            # Ψ_qq
+                         [t * t / 2.0, 0.0, t * t / 24.0, 0.0, t * t / 720.0, 0.0]])  # Ψ_qq̇
+        coef_vq = np.array([0.0, 0.5, 1.0 / 24.0, 1.0 / 720.0])              # Ψ_q̇q
+        blocks = np.zeros((4, 4))          # rows: powers K⁰ … K³; columns: qq, qq̇, q̇q, q̇q̇
+        blocks[:3, 0] = coef[0, [0, 2, 4]]
+        blocks[:3, 1] = coef[1, [0, 2, 4]]
+        blocks[:, 2] = coef_vq
+        blocks[:3, 3] = coef[0, [0, 2, 4]]
+        self._series = np.kron(blocks, np.eye(3))                           # (12, 12)
+        self._powers = np.zeros((3, 12))
+        self._powers[:, :3] = np.eye(3)
+        self._e_top = np.hstack([np.eye(3), np.zeros((3, 3))])
+        self._e_bottom = np.hstack([np.zeros((3, 3)), np.eye(3)])
 
     def build(self, q: np.ndarray, dq: np.ndarray, u_prev: np.ndarray,
               tau_extra: np.ndarray, mass_offset: np.ndarray | None = None) -> DiscreteModel:
@@ -223,38 +240,32 @@ class PredictionModelBuilder:
             return prediction_model(self.dynamics, q, dq, u_prev, tau_extra, self.dt_s,
                                     self.frozen, mass_offset, self._cache)
         t = self.dt_s
-        sin_q, cos_q = np.sin(q), np.cos(q)
         # forward dynamics of M0 q̈ − m g a sin q = τ, then S (the inertia offset)
-        ddq = (u_prev + tau_extra + self._grav * sin_q) / self._m_diag
-        jac_diag = self._grav_over_m * cos_q
+        ddq = (u_prev + tau_extra + self._grav * np.sin(q)) / self._m_diag
         s = self._s
-        if s is None:
-            jac = np.diag(jac_diag)
-        else:
-            ddq = s.dot(ddq)
-            jac = s * jac_diag
+        powers = self._powers
         if self.frozen:
             jac = np.zeros((3, 3))
-        k1 = jac * (t * t)
-        k2 = k1.dot(k1)
-        k3 = k2.dot(k1)
-        eye = _EYE6[:3, :3]
-        psi_qq = (eye + k1 * (1.0 / 6.0) + k2 * (1.0 / 120.0)) * t
-        psi_qv = (eye * 0.5 + k1 * (1.0 / 24.0) + k2 * (1.0 / 720.0)) * (t * t)
-        psi_vq = k1 * 0.5 + k2 * (1.0 / 24.0) + k3 * (1.0 / 720.0)
+        elif s is None:
+            jac = np.diag(self._grav_over_m * np.cos(q))
+        else:
+            jac = s * (self._grav_over_m * np.cos(q))
+        if s is not None:
+            ddq = s.dot(ddq)
+        k1 = powers[:, 3:6]
+        np.multiply(jac, t * t, out=k1)
+        powers[:, 6:9] = k1.dot(k1)
+        powers[:, 9:12] = powers[:, 6:9].dot(k1)
+        psi = powers.dot(self._series)          # (3, 12): [Ψ_qq Ψ_qq̇ | Ψ_q̇q Ψ_q̇q̇]
         ad = np.empty((6, 6))
-        ad[:3, :3] = psi_vq
-        ad[:3, :3] += eye
-        ad[:3, 3:] = psi_qq
-        ad[3:, :3] = jac.dot(psi_qq)
-        ad[3:, 3:] = jac.dot(psi_qv)
-        ad[3:, 3:] += eye
+        np.add(psi[:, 6:], self._e_top, out=ad[:3])            # I + Ψ_q̇·  (A_c Ψ, q rows)
+        np.add(jac.dot(psi[:, :6]), self._e_bottom, out=ad[3:])  # I + J Ψ_q·
         bd = np.empty((6, 3))
-        bd[:3] = psi_qv.dot(self._minv)
-        bd[3:] = psi_qq.dot(self._minv)
-        drift = np.empty(6)
-        drift[:3] = psi_qq.dot(dq) + psi_qv.dot(ddq)
-        drift[3:] = psi_vq.dot(dq) + psi_qq.dot(ddq)
+        np.matmul(psi[:, 3:6], self._minv, out=bd[:3])
+        np.matmul(psi[:, 9:12], self._minv, out=bd[3:])
         x0 = np.empty(6)
         x0[:3], x0[3:] = q, dq
+        v = np.empty(6)
+        v[:3], v[3:] = dq, ddq
+        drift = psi.reshape(3, 2, 6).dot(v).T.ravel()         # Ψ [q̇; q̈]
         return DiscreteModel(ad, bd, drift, x0, u_prev)

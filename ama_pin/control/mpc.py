@@ -48,7 +48,7 @@ class ControlStats:
 
     def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool) -> None:
         """Add one step."""
-        n_du, n_u = int(du_at_limit.sum()), int(u_at_limit.sum())
+        n_du, n_u = np.count_nonzero(du_at_limit), np.count_nonzero(u_at_limit)
         self.steps += 1
         self.qp_failures += int(failed)
         self.du_limit_joint_steps += n_du
@@ -128,9 +128,12 @@ class MPCController:
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
-            du = sol.x[:3] * self._du_max
-            tau = np.clip(self._u_prev + np.clip(du, -self._du_max, self._du_max),
-                          -self._u_max, self._u_max)
+            tau = sol.x[:3] * self._du_max           # Δu(0), then u = clip(u(k−1) + clip(Δu))
+            np.minimum(tau, self._du_max, out=tau)
+            np.maximum(tau, -self._du_max, out=tau)
+            tau += self._u_prev
+            np.minimum(tau, self._u_max, out=tau)
+            np.maximum(tau, -self._u_max, out=tau)
         else:
             tau = np.clip(self._u_prev, -self._u_max, self._u_max)
         du_at = np.abs(tau - self._u_prev) >= _AT_LIMIT * self._du_max

@@ -11,9 +11,10 @@ with P_i = A_dⁱ, E_m = Σ_{i<m} P_i. Summing over a block [s_b, e_b) gives the
     Γ(k, b) = (F_{k−s_b} − F_{k−e_b}) B_d Δu_max,   F_m = Σ_{n=1..m} E_n = Σ_{i<m} (m − i) P_i,
 
 (F_m = 0 for m ≤ 0). With Y_i = P_i [B_d Δu_max, c_d], i = 0 … Np − 1 (computed by doubling:
-log₂ Np batched products), E_m Y = Σ_{i<m} Y_i and F_m Y = Σ_{n=1..m} E_n Y are two cumulative
-sums, Γ(k, b) = F_{k−s_b} Y − F_{k−e_b} Y is one gather with index arrays precomputed once, and
-the free response is E_k c_d (no Python loop over the horizon). For the QP the rows are scaled
+log₂ Np products), F_m Y = Σ_{i<m} (m − i) Y_i is one product with a constant (Np+1, Np)
+matrix, Γ(k, b) = F_{k−s_b} Y − F_{k−e_b} Y is a difference of two gathers with index arrays
+precomputed once, and the free response E_k c_d = Σ_{i<k} P_i c_d is a cumulative sum (no Python
+loop over the horizon). For the QP the rows are scaled
 by √Q before the sums (:meth:`MPCProblem.terms`, into buffers allocated once), so that
 H = Γ_sᵀ Γ_s + R and g = Γ_sᵀ e_s. The constraint matrix does not depend on the state
 and is built once:
@@ -80,15 +81,20 @@ class MPCProblem:
         self.n_blocks = len(lens)
         self.n_var = n_joints * self.n_blocks
         k = np.arange(1, n_p + 1)[:, None]
-        # Γ(k, b) = F_{hi} Y − F_{lo} Y: a gather along the step axis of the F Y table
-        self._hi = np.clip(k - starts[None, :], 0, n_p).ravel()          # (Np nb,), (k, b)
-        self._lo = np.clip(k - ends[None, :], 0, n_p).ravel()
         nx, nu = 2 * n_joints, n_joints
         # tables laid out (state, step, column): the doubling products are single 2-D GEMMs
         # and Γ comes out with rows (state, k) and columns (b, joint)
         self._y = np.empty((nx, n_p, nu + 1))                            # Y_i, i < Np
-        self._ey = np.zeros((nx, n_p + 1, nu + 1))                       # E_m Y
-        self._fy = np.zeros((nx, n_p + 1, nu + 1))                       # F_m Y
+        self._fy = np.empty((nx, n_p + 1, nu + 1))                       # F_m Y, m ≤ Np
+        self._free = np.empty((nx, n_p))                                 # E_k c_d, k = 1 … Np
+        m = np.arange(n_p + 1)[:, None]
+        self._f_weights = np.maximum(m - np.arange(n_p)[None, :], 0).astype(float)
+        # Γ(k, b) = F_{hi} Y − F_{lo} Y: flat column indices into fy viewed as (6, (Np+1)·4)
+        cols = np.arange(nu)[None, :]
+        hi = np.clip(k - starts[None, :], 0, n_p).reshape(-1, 1)        # (Np nb, 1), (k, b)
+        lo = np.clip(k - ends[None, :], 0, n_p).reshape(-1, 1)
+        self._hi_cols = (hi * (nu + 1) + cols).ravel()                   # ((k, b), joint)
+        self._lo_cols = (lo * (nu + 1) + cols).ravel()
         j = np.arange(n_p)[:, None]
         count = np.clip(j + 1 - starts[None, :], 0, lens[None, :]).astype(float)
         eye = np.eye(n_joints)
@@ -143,13 +149,13 @@ class MPCProblem:
         _powers_times(model.ad, y.reshape(nx, -1), nu + 1)
         if scaled:
             y *= self._q_sqrt_state
-        ey, fy = self._ey, self._fy
-        np.cumsum(y, axis=1, out=ey[:, 1:])
-        np.cumsum(ey[:, 1:], axis=1, out=fy[:, 1:])
-        fb = fy[:, :, :nu]
-        gamma = np.take(fb, self._hi, axis=1)
-        gamma -= np.take(fb, self._lo, axis=1)                         # (6, Np nb, 3)
-        return ey[:, 1:, nu], gamma.reshape(nx * n_p, self.n_var)
+        fy = self._fy
+        np.matmul(self._f_weights, y, out=fy)
+        free = np.cumsum(y[:, :, nu], axis=1, out=self._free)
+        table = fy.reshape(nx, -1)
+        gamma = np.take(table, self._hi_cols, axis=1)
+        gamma -= np.take(table, self._lo_cols, axis=1)                 # (6, Np nb 3)
+        return free, gamma.reshape(nx * n_p, self.n_var)
 
     def condense(self, model: DiscreteModel) -> Prediction:
         """The condensed prediction of a discrete model (vectorised over the horizon)."""
@@ -189,7 +195,7 @@ class MPCProblem:
         np.matmul(gamma_s.T, gamma_s, out=hessian)
         hessian.flat[self._diag] += self._r_diag
         np.matmul(gamma_s.T, err.reshape(-1), out=gradient)
-        scale = self.n_var / np.trace(hessian)
+        scale = self.n_var / hessian.trace()
         hessian *= scale
         gradient *= scale
         lower, upper = self._bounds(u_prev)

@@ -10,8 +10,8 @@ After a failed solve the next one starts cold.
 
 Shortcut (``shortcut=True``, the MPC's default): H is positive definite (R > 0), so when the
 unconstrained minimiser v = −H⁻¹ g (one dense solve) satisfies l ≤ C v ≤ u it is the QP's
-unique solution (KKT with zero multipliers) and ProxQP is not called; otherwise ProxQP solves
-the constrained problem. The shortcut's solution is exact where ProxQP's is within its
+unique solution (KKT with zero multipliers) and ProxQP is not called (the solve is LAPACK's
+Cholesky ``dposv``); otherwise ProxQP solves the constrained problem. The shortcut's solution is exact where ProxQP's is within its
 tolerance of it.
 """
 
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
+from scipy.linalg import lapack
 
 from ama_pin.control.mpc_problem import QPTerms
 
@@ -68,10 +69,11 @@ class QPWorkspace:
     def solve(self, terms: QPTerms) -> QPSolution:
         """Solve the QP with new H, g, l, u (C unchanged)."""
         if self._shortcut:
-            x = np.linalg.solve(terms.hessian, -terms.gradient)
-            cx = self._c.dot(x)
-            if np.all(cx >= terms.lower) and np.all(cx <= terms.upper):
-                return QPSolution(x, True, 0, "UNCONSTRAINED")
+            _, x, info = lapack.dposv(terms.hessian, -terms.gradient)
+            if info == 0:
+                cx = self._c.dot(x)
+                if (cx >= terms.lower).all() and (cx <= terms.upper).all():
+                    return QPSolution(x, True, 0, "UNCONSTRAINED")
         qp = self._qp
         if not self._initialised:
             qp.init(terms.hessian, terms.gradient, None, None, self._c, terms.lower, terms.upper)

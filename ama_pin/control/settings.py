@@ -106,8 +106,10 @@ class ControllerSettings:
         ctc_estimate_filter_hz: cut-off of a first-order filter on the f̂ the CTC law subtracts
             (the online RBF estimate follows the noise of the finite-differenced q̇) [Hz];
             0 disables it.
-        ctc_torque_filter_hz: cut-off of a first-order filter on the CTC law's torque before the
-            slew and torque clips (encoder noise through k_p, k_v and M0 − Θ) [Hz]; 0 disables it.
+        ctc_feedback_filter_hz: cut-off of a first-order filter on the noise-driven part of the
+            CTC torque, (M0 − Θ)(−k_v ė − k_p e) − f̂, before the slew and torque clips (encoder
+            noise through k_p, k_v and the inertia; the reference feed-forward is not filtered)
+            [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
     """
@@ -119,7 +121,7 @@ class ControllerSettings:
     ctc_error_limit_rad: float = 0.05
     ctc_rate_error_limit_rad_s: float = 0.5
     ctc_estimate_filter_hz: float = 0.0
-    ctc_torque_filter_hz: float = 7.0
+    ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
 
