@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ama_pin.backend import Measurement
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
@@ -52,7 +53,7 @@ def test_ctc_outer_loop_saturates_large_errors(full_dyn, kit):
 def test_ctc_error_follows_the_sampled_error_dynamics(full_dyn, kit):
     """On the exact model the joint error obeys the sampled ë + k_v ė + k_p e = 0 (torque held 10 ms)."""
     ref = constant_reference(kit.Q0)
-    ctc = CTCController(full_dyn)
+    ctc = CTCController(full_dyn, ControllerSettings(ctc_feedback_filter_hz=0.0))  # the bare law
     e0 = np.array([1e-3, -1e-3, 5e-4])
     backend = kit.QuickBackend(full_dyn)
     backend.start(kit.Q0 + e0, None)
@@ -68,6 +69,27 @@ def test_ctc_error_follows_the_sampled_error_dynamics(full_dyn, kit):
         meas = backend.step(out.tau_nm)
         np.testing.assert_allclose(meas.q_rad - kit.Q0, e, atol=2e-5)
     assert np.abs(e).max() < 0.05 * np.abs(e0).max()
+
+
+def test_ctc_feedback_filter_is_a_first_order_lag_of_the_feedback_only(full_dyn, kit):
+    """After a jump of the measured error the feedback part approaches the law's with ratio e^{−2π f T}; the feed-forward is unfiltered."""
+    f_hz = 7.0
+    ctc = CTCController(full_dyn, ControllerSettings(ctc_feedback_filter_hz=f_hz))
+    ref = constant_reference(kit.Q0)
+    zero = np.zeros(3)
+    meas_a = Measurement(0.0, kit.Q0 + np.array([2e-4, -1e-4, 1e-4]), zero)
+    meas_b = Measurement(0.0, kit.Q0 + np.array([-1e-4, 2e-4, 0.0]), zero)
+    ctc.reset(ref, meas_a, full_dyn.gravity(meas_a.q_rad))
+    ff_a, fb_a = ctc.law_parts(meas_a.q_rad, zero, kit.Q0, zero, zero, zero)
+    ff_b, fb_b = ctc.law_parts(meas_b.q_rad, zero, kit.Q0, zero, zero, zero)
+    np.testing.assert_allclose(ctc.step(0, meas_a).info["tau_unclipped_nm"], ff_a + fb_a,
+                               atol=1e-12)
+    ratio = np.exp(-2 * np.pi * f_hz * 0.01)
+    for n in range(1, 6):
+        out = ctc.step(n, meas_b)
+        assert not out.info["du_at_limit"].any()
+        np.testing.assert_allclose(out.info["tau_unclipped_nm"],
+                                   ff_b + fb_b + ratio**n * (fb_a - fb_b), atol=1e-12)
 
 
 def test_ctc_keeps_both_limits_and_reports_clipping(full_dyn, kit):
