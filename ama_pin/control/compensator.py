@@ -43,6 +43,14 @@ DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 _NLMS_EPS = 1e-6
 
 
+def _clip_in_place(x: np.ndarray, limit: float) -> np.ndarray:
+    """x clipped to [−limit, limit] in place (= np.clip; two ufunc calls are cheaper on small
+    arrays)."""
+    np.minimum(x, limit, out=x)
+    np.maximum(x, -limit, out=x)
+    return x
+
+
 def compensator_path(name: str) -> Path:
     """Where the shipped weights for ``name`` (e.g. a scenario name) live."""
     return DATA_DIR / f"compensator_{name}.npz"
@@ -128,7 +136,7 @@ class Compensator:
         np.exp(d2, out=h[:, :m])
         before = self._step(h[0], f0_meas)
         lim = self.settings.output_limit_nm
-        return before, np.clip(h[1].dot(net.weights), -lim, lim)
+        return before, _clip_in_place(h[1].dot(net.weights), lim)
 
     def _step(self, h: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
         w = self._online.weights
@@ -141,10 +149,9 @@ class Compensator:
             np.multiply(h[:, None], err[None, :], out=dw)
             w += dw
             lim_w = self.settings.weight_limit
-            np.minimum(w, lim_w, out=w)                 # = np.clip, two cheaper calls
-            np.maximum(w, -lim_w, out=w)
+            _clip_in_place(w, lim_w)
         lim = self.settings.output_limit_nm
-        return np.clip(raw, -lim, lim)
+        return _clip_in_place(raw, lim)
 
     def learn(self, x: np.ndarray, f0_meas: np.ndarray) -> np.ndarray:
         """One online step on a measured residual at x; returns the estimate at x before it."""
