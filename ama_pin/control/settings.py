@@ -66,14 +66,11 @@ class CompensatorSettings:
         online_gain: normalised-gradient (NLMS) step γ of the online weight update (0 = frozen).
         output_limit_nm: |f̂0_i| ≤ this [N·m] (the estimate is clipped).
         weight_limit: the online law projects each weight into [−limit, limit] [N·m].
-        residual_filter_hz: cut-off of the first-order filter on the measured f0 the online law
-            learns from [Hz] (the finite-differenced acceleration is noisy).
     """
 
     online_gain: float = 0.2
     output_limit_nm: float = 8.0
     weight_limit: float = 20.0
-    residual_filter_hz: float = 8.0
 
 
 @dataclass(frozen=True)
