@@ -114,11 +114,11 @@ class ControllerSettings:
     limits: LimitSettings = field(default_factory=LimitSettings)
     mpc: MPCSettings = field(default_factory=MPCSettings)
     ctc_alpha_rad_s: float = 15.0
-    ctc_velocity_filter_hz: float = 0.0
+    ctc_velocity_filter_hz: float = 20.0
     ctc_error_limit_rad: float = 0.05
     ctc_rate_error_limit_rad_s: float = 0.5
     ctc_estimate_filter_hz: float = 0.0
-    ctc_feedback_filter_hz: float = 7.0
+    ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
 
