@@ -35,14 +35,6 @@ class JointReference:
     def __len__(self) -> int:
         return len(self.t_s)
 
-    def window(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Samples k+1 … k+n of (q, dq, ddq), the last sample repeated past the end.
-
-        This is what a predictive controller needs at step k for a horizon of n steps.
-        """
-        idx = np.minimum(np.arange(k + 1, k + 1 + n), len(self.t_s) - 1)
-        return self.q_rad[idx], self.dq_rad_s[idx], self.ddq_rad_s2[idx]
-
 
 DEFAULT_BRANCH = "RD"
 """Branch of ``make_joint_reference(branch=None)``: the physically elbow-up solution (elbow above
