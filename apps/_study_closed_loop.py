@@ -2,8 +2,8 @@
 
 A run is a :class:`RunSpec`: a built-in scenario, field overrides applied with
 ``dataclasses.replace`` (dotted paths into the frozen nested scenario), a controller name and a
-seed. :func:`closed_loop_job` runs it through ``ama_pin.runner.run_scenario`` and returns the
-metrics; :func:`ama_pin.sweep.run_sweep` runs many of them (serially, in processes or on Dask).
+seed. :func:`closed_loop_job` runs it through ``ama_pin.runs.runner.run_scenario`` and returns the
+metrics; :func:`ama_pin.runs.sweep.run_sweep` runs many of them (serially, in processes or on Dask).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 METRIC_KEYS = ("rms_cartesian_m", "constraint_violations", "qp_failures")
 
@@ -67,7 +67,7 @@ def _tuples(value):
 
 def build_scenario(spec: RunSpec):
     """The scenario of a spec: the built-in one with the overrides applied."""
-    from ama_pin.sim.scenario import load_scenario
+    from ama_pin.runs.scenario import load_scenario
 
     scenario = load_scenario(spec.scenario)
     for path, value in spec.overrides:
@@ -90,8 +90,8 @@ def build_scenario(spec: RunSpec):
 
 def closed_loop_job(spec: RunSpec) -> dict:
     """Run one spec; return its metrics (JSON-able) and the run's wall time [s]."""
-    from ama_pin.runner import run_scenario
-    from ama_pin.sim.threads import limit_blas_threads
+    from ama_pin.runs.runner import run_scenario
+    from ama_pin.core.threads import limit_blas_threads
 
     start = time.perf_counter()
     # One BLAS thread for the whole run (controller set-up included), wherever it runs: the
@@ -114,7 +114,7 @@ def _is_timing(key: str) -> bool:
 
 def reference_of(scenario):
     """The joint reference a scenario's runs track (the runner's, from H2's planner)."""
-    from ama_pin.runner import make_reference
+    from ama_pin.runs.runner import make_reference
 
     return make_reference(scenario)
 
@@ -153,7 +153,7 @@ def random_paths(n_paths: int, seed: int, template, box_margin_m: float = 0.1,
     Returns:
         (paths, n_rejected): paths as tuples of 4 (x, y, z) tuples [m].
     """
-    from ama_pin.errors import ConfigError as _ConfigError
+    from ama_pin.core.errors import ConfigError as _ConfigError
 
     rng = np.random.default_rng(seed)
     pts = np.array(template.reference.control_points_m)

@@ -1,14 +1,14 @@
 """Study Q4: inverse kinematics when the real arm's geometry differs from the nominal one.
 
 The planner knows the nominal geometry; the real arm differs by H2's
-:class:`~ama_pin.planning.ik_online.GeometricPerturbation` (link-length errors and joint-zero
+:class:`~ama_pin.planning.ik.online.GeometricPerturbation` (link-length errors and joint-zero
 offsets), scaled by a factor s (s = 1: H2's documented default, ±2 mm on every length and
 ±0.5° on every joint zero). Three IK methods are compared on targets the real arm reaches, by
 the real arm's position error at the returned encoder angles, |FK_real(q̂) − p*|:
 
 - the closed form of the nominal geometry (``solve_ik(..., method="analytic")``);
 - the RBF IK module of the branch, trained on the nominal geometry (H2's shipped ``RBFIK``);
-- the same module after online updates: H2's :class:`~ama_pin.planning.ik_online.OnlineRLS`
+- the same module after online updates: H2's :class:`~ama_pin.planning.ik.online.OnlineRLS`
   fed with measured pairs (encoder q, p_meas = FK_real(q) + sensor noise) taken while the arm
   moves in the task region (the RBF IK is data-driven and can learn the real arm; the closed
   form of the nominal geometry cannot).
@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ama_pin.model.kinematics import Geometry, branch_of, wrist_position_closed_form
-from ama_pin.planning.ik import solve_ik
-from ama_pin.planning.ik_features import features
-from ama_pin.planning.ik_online import GeometricPerturbation, OnlineRLS
-from ama_pin.planning.ik_rbf import RBFIK
+from ama_pin.planning.ik.solve import solve_ik
+from ama_pin.planning.ik.features import features
+from ama_pin.planning.ik.online import GeometricPerturbation, OnlineRLS
+from ama_pin.planning.ik.rbf_ik import RBFIK
 from ama_pin.planning.workspace import singular_clearance_m
 
 

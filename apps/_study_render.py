@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from _study_report import fmt, md_table
+from apps._study_report import fmt, md_table
 
-from ama_pin.model.urdf_writer import write_text_atomic
+from ama_pin.core.io import write_text_atomic
 
 
 def write_report(results: dict, path: Path) -> None:

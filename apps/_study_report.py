@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-from ama_pin.cli._common import to_jsonable
-from ama_pin.model.urdf_writer import write_text_atomic
+from ama_pin.core.io import to_jsonable
+from ama_pin.core.io import write_text_atomic
 
 
 def write_json(path: Path, obj: Any) -> None:

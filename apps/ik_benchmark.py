@@ -1,6 +1,6 @@
 """Benchmark the multi-module RBF IK and write docs/results/ik_benchmark.json.
 
-    python apps/ik_benchmark.py [--targets 10000] [--seed 0] [--out docs/results/ik_benchmark.json]
+    python -m apps.ik_benchmark [--targets 10000] [--seed 0] [--out docs/results/ik_benchmark.json]
 
 Also runs the geometric-error demonstration (online RLS update on a perturbed arm).
 """
@@ -17,12 +17,12 @@ from pathlib import Path
 # process only contends with the other sessions' work; the timings are of the single-threaded path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from ama_pin.cli._common import to_jsonable  # noqa: E402
-from ama_pin.model.robot import load_arm  # noqa: E402
-from ama_pin.model.urdf_writer import write_text_atomic  # noqa: E402
-from ama_pin.planning.ik_bench import benchmark_ik  # noqa: E402
-from ama_pin.planning.ik_online import geometric_error_demo  # noqa: E402
-from ama_pin.planning.ik_rbf import load_rbf_ik  # noqa: E402
+from ama_pin.core.io import to_jsonable
+from ama_pin.model.robot import load_arm
+from ama_pin.core.io import write_text_atomic
+from ama_pin.runs.bench_ik import benchmark_ik
+from ama_pin.planning.ik.online import geometric_error_demo
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 
 ROOT = Path(__file__).resolve().parent.parent
 

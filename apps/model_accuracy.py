@@ -1,10 +1,10 @@
 """Model-accuracy studies: the paper's nominal model (Eq. 8) against the full Pinocchio dynamics.
 
-    python apps/model_accuracy.py [--quick] [--workers N] [--scheduler ADDR] [--resume] [--out DIR]
+    python -m apps.model_accuracy [--quick] [--workers N] [--scheduler ADDR] [--resume] [--out DIR]
 
 Writes ``report.md``, PNG figures, ``results.json`` and one CSV per table into ``--out``
 (default ``docs/results/model_accuracy``). Q1 (model error over the joint space) needs only the
-model layer; Q2–Q3 run closed-loop sweeps through :func:`ama_pin.sweep.run_sweep` (the records
+model layer; Q2–Q3 run closed-loop sweeps through :func:`ama_pin.runs.sweep.run_sweep` (the records
 go to ``runs.jsonl`` as they finish; ``--resume`` reuses them); Q4 compares IK methods.
 Built on the library's public API only (see docs/studies.md).
 """
@@ -20,16 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # the _study_* helpers beside this file
+from apps import _study_closed_loop as cl
+from apps import _study_model_error as q1
+from apps import _study_render as render
+from apps._study_report import write_csv, write_json
 
-import _study_closed_loop as cl  # noqa: E402
-import _study_model_error as q1  # noqa: E402
-import _study_render as render  # noqa: E402
-from _study_report import write_csv, write_json  # noqa: E402
-
-from ama_pin.model.dynamics import FullDynamics, NominalDynamics  # noqa: E402
-from ama_pin.model.robot import load_arm  # noqa: E402
-from ama_pin.sweep import run_sweep  # noqa: E402
+from ama_pin.model.dynamics import FullDynamics, NominalDynamics
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.sweep import run_sweep
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "model_accuracy"
 
@@ -61,7 +59,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def plant_model_settings():
     """Payload [kg] and link-mass scale of the standard scenario's plant."""
-    from ama_pin.sim.scenario import load_scenario
+    from ama_pin.runs.scenario import load_scenario
 
     plant = load_scenario("standard").plant
     return float(plant.payload_kg), float(plant.link_mass_scale)
@@ -355,9 +353,9 @@ def part_scale(args, out: Path) -> dict:
 def rbf_ik_for(branch: str, quick: bool):
     """H2's shipped RBF IK when its weights exist for this arm, else one module trained now
     with H2's ``train_module`` (smaller with ``--quick``); returns (RBFIK, provenance text)."""
-    from ama_pin.errors import WeightsMismatch
-    from ama_pin.planning.ik_rbf import RBFIK, load_rbf_ik
-    from ama_pin.planning.ik_training import TrainSettings, train_module
+    from ama_pin.core.errors import WeightsMismatch
+    from ama_pin.planning.ik.rbf_ik import RBFIK, load_rbf_ik
+    from ama_pin.planning.ik.training import TrainSettings, train_module
 
     if not quick:
         try:
@@ -376,7 +374,7 @@ def rbf_ik_for(branch: str, quick: bool):
 
 def part_q4(args, out: Path) -> dict:
     """Q4: IK position error of the real arm vs the geometric error, three methods."""
-    import _study_ik as q4
+    from apps import _study_ik as q4
 
     reference = cl.standard_reference()
     ik, provenance = rbf_ik_for(reference.branch, args.quick)
@@ -407,8 +405,8 @@ def part_q4(args, out: Path) -> dict:
 
 def compact_runs(path: Path) -> None:
     """Keep one line per job id (the latest) in a runs file that reruns appended to."""
-    from ama_pin.model.urdf_writer import write_text_atomic
-    from ama_pin.sweep import read_records
+    from ama_pin.core.io import write_text_atomic
+    from ama_pin.runs.sweep import read_records
 
     if path.exists():
         records = read_records(path)
@@ -447,7 +445,7 @@ def main(argv=None) -> int:
             if fresh and (out / name).exists():
                 (out / name).unlink()
     started = time.perf_counter()
-    command = " ".join(["python", "apps/model_accuracy.py", *(argv if argv is not None else sys.argv[1:])])
+    command = " ".join(["python", "-m", "apps.model_accuracy", *(argv if argv is not None else sys.argv[1:])])
     results = previous_results(out, parts, args.quick)
     results["meta"] = {"command": command, "quick": args.quick,
                        "python": platform.python_version(), "machine": platform.machine(),
@@ -468,7 +466,7 @@ def main(argv=None) -> int:
 
 def cli(argv=None) -> int:
     """:func:`main` with bad input reported as a message and exit status 2."""
-    from ama_pin.errors import ConfigError
+    from ama_pin.core.errors import ConfigError
 
     try:
         return main(argv)

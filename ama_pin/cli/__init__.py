@@ -5,8 +5,8 @@ Each subcommand lives in its own module of this package and exposes
 ``func(args) -> int``. Modules are discovered at start-up (names starting with ``_`` are helpers),
 so a new command is a new file.
 
-Exit status: 0 success, 2 bad input (:class:`~ama_pin.errors.ConfigError`), 1 a run that failed or
-was stopped for safety (:class:`~ama_pin.errors.RunFailed`), 130 interrupted.
+Exit status: 0 success, 2 bad input (:class:`~ama_pin.core.errors.ConfigError`), 1 a run that failed or
+was stopped for safety (:class:`~ama_pin.core.errors.RunFailed`), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import pkgutil
 import sys
 
 from ama_pin import __version__
-from ama_pin.errors import ConfigError, RunFailed
+from ama_pin.core.errors import ConfigError, RunFailed
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,15 +1,15 @@
-"""Helpers shared by the subcommands: JSON output, progress bars, argument types."""
+"""Helpers shared by the subcommands: the --json flag, JSON output, argument types."""
 
 from __future__ import annotations
 
 import json
 import math
 import sys
-from typing import Any, Iterable
+from typing import Any
 
-import numpy as np
 
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.io import to_jsonable
 
 
 def add_json_flag(parser) -> None:
@@ -17,38 +17,10 @@ def add_json_flag(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Numpy arrays/scalars → lists/floats, recursively; non-finite floats → None."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        value = float(obj)
-        return value if math.isfinite(value) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
 def print_json(obj: Any) -> None:
     """Print ``obj`` as one JSON object on stdout."""
     json.dump(to_jsonable(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
-
-
-def progress(iterable: Iterable | None = None, *, total: int | None = None, desc: str = "",
-             quiet: bool = False):
-    """A tqdm progress bar on stderr, shown only on a terminal and when not ``quiet``."""
-    from tqdm import tqdm
-
-    disable = quiet or not sys.stderr.isatty()
-    return tqdm(iterable, total=total, desc=desc, disable=disable, file=sys.stderr,
-                dynamic_ncols=True, leave=False)
 
 
 def finite_float(field: str):

@@ -2,11 +2,11 @@
 
 Sections (each a library function returning a JSON-able dict of measured numbers):
 
-- ``ik`` — :func:`ama_pin.planning.ik_bench.benchmark_ik`: RBF IK accuracy, refinement residual,
+- ``ik`` — :func:`ama_pin.runs.bench_ik.benchmark_ik`: RBF IK accuracy, refinement residual,
   batched four-branch time vs the vectorised closed form and a per-target loop.
-- ``control`` — :func:`ama_pin.sim.bench.benchmark_control`: control-step time of MPC + RBF
+- ``control`` — :func:`ama_pin.runs.bench_control.benchmark_control`: control-step time of MPC + RBF
   (median / p99 / max), a 5 s closed-loop run's wall time, the real-time budget ratio.
-- ``can`` — :func:`ama_pin.hardware.bench.benchmark_loop`: the fixed-rate loop over the virtual
+- ``can`` — :func:`ama_pin.runs.bench_can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
@@ -20,12 +20,12 @@ import platform
 import time
 
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 SECTIONS = {
-    "ik": ("ama_pin.planning.ik_bench", "benchmark_ik"),
-    "control": ("ama_pin.sim.bench", "benchmark_control"),
-    "can": ("ama_pin.hardware.bench", "benchmark_loop"),
+    "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
+    "control": ("ama_pin.runs.bench_control", "benchmark_control"),
+    "can": ("ama_pin.runs.bench_can", "benchmark_loop"),
 }
 
 

@@ -30,7 +30,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ama_pin.errors import ConfigError
+    from ama_pin.core.errors import ConfigError
     from ama_pin.hardware.motors import load_motors
     from ama_pin.hardware.scan import scan_motors
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.cli.fk import add_description_arg, add_joint_args, add_vector_arg, joint_angles, load_arm_arg
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 
 def register(subparsers) -> None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.cli._common import add_json_flag, finite_float, print_json
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 
 def _number(field: str):

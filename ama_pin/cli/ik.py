@@ -31,14 +31,14 @@ def run(args) -> int:
     """Solve and print; residuals by the Pinocchio FK."""
     from ama_pin.model.kinematics import BRANCHES, wrist_position
     from ama_pin.model.robot import load_arm
-    from ama_pin.planning.ik import check_reachable, solve_ik
+    from ama_pin.planning.ik.solve import check_reachable, solve_ik
 
     arm = load_arm(args.description)
     target = np.array([args.x, args.y, args.z])
     check_reachable(arm.geometry, target)
     modules = None
     if args.method != "analytic":
-        from ama_pin.planning.ik_rbf import load_rbf_ik
+        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 
         modules = load_rbf_ik(arm)
     branches = BRANCHES if args.branch == "all" else (args.branch,)

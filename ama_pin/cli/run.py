@@ -9,19 +9,16 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 
 from __future__ import annotations
 
-import io
-import json
-import os
 import signal
 import sys
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 
-from ama_pin.cli._common import add_json_flag, print_json, progress, to_jsonable
-from ama_pin.errors import ConfigError
+from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.core.progress import progress
+from ama_pin.runs.outputs import write_run_data
+from ama_pin.core.errors import ConfigError
 
 CONTROLLER_CHOICES = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 
@@ -67,69 +64,10 @@ def sigterm_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-def write_bytes_atomic(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def timeseries_arrays(result) -> dict[str, np.ndarray]:
-    """The run's arrays (log, reference, base poses) by name, for NPZ/CSV."""
-    log, ref = result.log, result.reference
-    n = len(log)
-    arrays = {name: np.asarray(getattr(log, name)) for name in (
-        "t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
-        "tau_cmd_nm", "tau_sent_nm", "qp_failed", "violation", "step_time_s")}
-    arrays.update({"q_ref_rad": ref.q_rad[:n], "dq_ref_rad_s": ref.dq_rad_s[:n],
-                   "ddq_ref_rad_s2": ref.ddq_rad_s2[:n], "wrist_ref_m": ref.wrist_m[:n]})
-    if result.base_poses is not None:
-        arrays["base_pose_xyz_quat"] = np.asarray(result.base_poses)
-    for key, value in log.info.items():
-        value = np.asarray(value)
-        if value.dtype.kind in "biuf" and len(value) == n:
-            arrays[f"info_{key}"] = value
-    arrays["tau_start_nm"] = np.asarray(log.tau_start_nm)
-    return arrays
-
-
-def _csv_text(arrays: dict[str, np.ndarray], n: int) -> str:
-    columns, names = [], []
-    for key, value in arrays.items():
-        if value.ndim == 0 or len(value) != n or value.ndim > 2:
-            continue
-        value = value.reshape(n, -1).astype(float)
-        columns.append(value)
-        names += [key] if value.shape[1] == 1 else [f"{key}[{j}]" for j in range(value.shape[1])]
-    buf = io.StringIO()
-    np.savetxt(buf, np.hstack(columns), delimiter=",", header=",".join(names), comments="",
-               fmt="%.9g")
-    return buf.getvalue()
-
-
 def write_outputs(result, out_dir: Path, html: Path | None,
                   figures: bool) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
-    from ama_pin.model.urdf_writer import write_text_atomic
-
-    arrays = timeseries_arrays(result)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    paths = {"timeseries_npz": write_bytes_atomic(out_dir / "timeseries.npz", buf.getvalue()),
-             "timeseries_csv": write_text_atomic(out_dir / "timeseries.csv",
-                                                 _csv_text(arrays, len(result.log))),
-             "metrics_json": write_text_atomic(out_dir / "metrics.json", json.dumps(
-                 to_jsonable(result.metrics), indent=2) + "\n")}
+    paths = write_run_data(result, out_dir)
     notes = []
     if figures:
         try:
@@ -190,9 +128,9 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
 
 def run(args) -> int:
     """Run the scenario, write the outputs, print where they are."""
-    from ama_pin.runner import run_scenario
-    from ama_pin.sim.factory import make_plant
-    from ama_pin.sim.scenario import load_scenario
+    from ama_pin.runs.runner import run_scenario
+    from ama_pin.runs.build import make_plant
+    from ama_pin.runs.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.seed < 0:

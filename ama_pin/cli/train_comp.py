@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from ama_pin.cli._common import add_json_flag, print_json, progress
-from ama_pin.errors import ConfigError
-from ama_pin.sim.training import DEFAULT_ROUNDS, DEFAULT_WINDOW
+from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.core.progress import progress
+from ama_pin.core.errors import ConfigError
+from ama_pin.runs.training import DEFAULT_ROUNDS, DEFAULT_WINDOW
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -50,7 +51,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Train, save, report."""
-    from ama_pin.sim.training import check_training_seeds, train_compensator
+    from ama_pin.runs.training import check_training_seeds, train_compensator
 
     seeds = check_training_seeds(parse_seeds(args.seeds))
     with progress(total=len(seeds) * args.rounds, desc=f"train-comp {args.scenario}",

@@ -5,7 +5,8 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from ama_pin.cli._common import add_json_flag, print_json, progress
+from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.core.progress import progress
 
 
 def register(subparsers) -> None:
@@ -37,8 +38,8 @@ QUICK = {"n_samples": 1200, "n_centres": 120, "max_iterations": 8}
 def run(args) -> int:
     """Train, save, print Table 4."""
     from ama_pin.model.robot import load_arm
-    from ama_pin.planning.ik_rbf import WEIGHTS_PATH
-    from ama_pin.planning.ik_training import TrainSettings, table4_row, train_rbf_ik
+    from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH
+    from ama_pin.planning.ik.training import TrainSettings, table4_row, train_rbf_ik
 
     arm = load_arm(args.description)
     base = TrainSettings(seed=args.seed)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 
 def register(subparsers) -> None:
@@ -17,7 +17,7 @@ def register(subparsers) -> None:
     parser.add_argument("--description", metavar="FILE", default=None,
                         help="arm description TOML (default: urdf/ama_arm.toml)")
     parser.add_argument("--output", metavar="FILE", default=None,
-                        help="URDF to write (default: urdf/ama.urdf for the default description, "
+                        help="URDF to write (default: ./ama.urdf for the default description, "
                         "else the description's path with the suffix .urdf)")
     add_json_flag(parser)
     parser.set_defaults(func=run)
@@ -25,14 +25,15 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Generate and write the URDF; print where it went."""
-    from ama_pin.model.description import DEFAULT_URDF, load_arm_description
-    from ama_pin.model.urdf_writer import urdf_from_description, write_text_atomic
+    from ama_pin.model.description import load_arm_description
+    from ama_pin.core.io import write_text_atomic
+    from ama_pin.model.urdf_writer import urdf_from_description
 
     desc = load_arm_description(args.description)
     if args.output is not None:
         output = Path(args.output)
     elif args.description is None:
-        output = DEFAULT_URDF
+        output = Path("ama.urdf")  # the package's own copy is read-only data
     else:
         output = Path(args.description).with_suffix(".urdf")
     text = urdf_from_description(desc)

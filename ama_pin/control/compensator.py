@@ -1,6 +1,6 @@
 """The RBF compensator of the lumped uncertainty f0 (paper Eq. 24–29).
 
-f̂0 = Θ q̈ + Ŵᵀ h(x), x = [q; q̇]: a Gaussian RBF network (:class:`ama_pin.rbf.RBFNetwork`, with
+f̂0 = Θ q̈ + Ŵᵀ h(x), x = [q; q̇]: a Gaussian RBF network (:class:`ama_pin.core.rbf.RBFNetwork`, with
 a bias neuron) for the state-dependent part, and a constant symmetric matrix Θ for the ΔM q̈ term
 of Eq. 26 (the paper's nominal M0 is a point-mass model, 2–3× lighter than the arm: an RBF on
 (q, q̇) cannot represent a term proportional to q̈, and an MPC whose inertia is that wrong goes
@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.control.settings import CompensatorSettings
-from ama_pin.errors import ConfigError, WeightsMismatch
+from ama_pin.core.errors import ConfigError, WeightsMismatch
+from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.dynamics import Dynamics
-from ama_pin.rbf import RBFNetwork
+from ama_pin.core.rbf import RBFNetwork
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 _NLMS_EPS = 1e-6
 
 
@@ -49,11 +49,6 @@ def _clip_in_place(x: np.ndarray, limit: float) -> np.ndarray:
     np.minimum(x, limit, out=x)
     np.maximum(x, -limit, out=x)
     return x
-
-
-def compensator_path(name: str) -> Path:
-    """Where the shipped weights for ``name`` (e.g. a scenario name) live."""
-    return DATA_DIR / f"compensator_{name}.npz"
 
 
 @dataclass
@@ -160,7 +155,7 @@ class Compensator:
     def save(self, path: str | Path, meta: dict | None = None) -> Path:
         """Write the pre-trained network and ``meta`` (default: ``self.meta``) to an npz file.
 
-        Written to a temporary file and renamed (atomic, like ``write_text_atomic`` for text).
+        Written atomically (:func:`ama_pin.core.io.save_npz_atomic`).
         """
         path = Path(path)
         meta = dict(self.meta if meta is None else meta)
@@ -168,10 +163,7 @@ class Compensator:
         arrays["meta_json"] = np.array(json.dumps(meta, sort_keys=True))
         arrays["mass_offset"] = (np.zeros((3, 3)) if self.mass_offset is None
                                  else np.asarray(self.mass_offset))
-        tmp = path.with_name(path.name + ".tmp.npz")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(tmp, **arrays)
-        tmp.replace(path)
+        save_npz_atomic(path, arrays, compressed=False)
         self.meta = meta
         return path
 
@@ -220,7 +212,7 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
     over that span), for k = w … N−1−w.
 
     Args:
-        logs: :class:`ama_pin.loop.RunLog` objects.
+        logs: :class:`ama_pin.runs.loop.RunLog` objects.
         nominal: the controller's model (defines f0).
         dt_s: control period [s] (default: from the logs' time stamps).
         window: w ≥ 1.

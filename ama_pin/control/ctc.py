@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ama_pin.backend import Measurement
-from ama_pin.control.controller import ControlOutput
+from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import ControlOutput
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.mpc import ControlStats
 from ama_pin.control.settings import ControllerSettings, first_order_gain
 from ama_pin.model.dynamics import Dynamics
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 
 
 class CTCController:

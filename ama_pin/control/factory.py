@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from ama_pin.control.controller import Controller
+from ama_pin.core.protocols import Controller
 from ama_pin.control.settings import ControllerSettings
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.dynamics import Dynamics
 
 CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")

@@ -13,16 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ama_pin.backend import Measurement
-from ama_pin.control.controller import ControlOutput
+from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import ControlOutput
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import ControllerSettings, first_order_gain
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.dynamics import Dynamics
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 
 _AT_LIMIT = 1.0 - 1e-4  # |Δu| ≥ this · Δu_max counts as sitting on the slew limit
 

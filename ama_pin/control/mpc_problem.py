@@ -30,7 +30,7 @@ import numpy as np
 
 from ama_pin.control.linear_model import DiscreteModel
 from ama_pin.control.settings import LimitSettings, MPCSettings
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ sent at the deadline and its reply is the measurement (the torque then acts up t
 later than in simulation).
 
 Every reply is routed by (arbitration id, id in D0) and checked; a fault stops the arm safely and
-then raises :class:`~ama_pin.errors.SafetyStop`:
+then raises :class:`~ama_pin.core.errors.SafetyStop`:
 
 - no valid reply from a motor to the commands of ``stale_after_periods`` periods (silent, late);
 - a reply on a motor's reply id naming another id (wrong id), or a malformed/truncated frame;
@@ -50,8 +50,8 @@ import time
 
 import numpy as np
 
-from ama_pin.backend import Measurement
-from ama_pin.errors import ConfigError, RunFailed, SafetyStop
+from ama_pin.core.protocols import Measurement
+from ama_pin.core.errors import ConfigError, RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 from ama_pin.hardware.timing import LoopTiming, wait_until

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ama_pin.backend import Backend
-from ama_pin.errors import ConfigError
+from ama_pin.core.protocols import Backend
+from ama_pin.core.errors import ConfigError
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.motors import load_motors

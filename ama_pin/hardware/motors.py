@@ -1,8 +1,8 @@
 """The motors file (``urdf/motors.toml``): bus, joint ↔ motor mapping, ids, ranges, limits, safety.
 
-Read strictly with :class:`ama_pin.config.Fields`; every inconsistency (duplicate ids, a torque
+Read strictly with :class:`ama_pin.core.config.Fields`; every inconsistency (duplicate ids, a torque
 limit above the motor's range, a position limit the 16-bit position cannot represent, a joint
-mapped twice or not at all) is a :class:`~ama_pin.errors.ConfigError` raised before any bus is
+mapped twice or not at all) is a :class:`~ama_pin.core.errors.ConfigError` raised before any bus is
 opened.
 
 Joint ↔ motor mapping (joint side: the arm's q, τ; motor side: the shaft as the motor reports it)::
@@ -18,13 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ama_pin.config import Fields, load_toml
-from ama_pin.errors import ConfigError
+from ama_pin.core.config import Fields, load_toml
+from ama_pin.core.errors import ConfigError
 from ama_pin.hardware.mit_codec import MitRanges
 from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
-from ama_pin.model.description import URDF_DIR
+from ama_pin.core.resources import DEFAULT_MOTORS
 
-DEFAULT_MOTORS = URDF_DIR / "motors.toml"
 INTERFACES = ("socketcan", "virtual")
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass
 
-from ama_pin.errors import RunFailed
+from ama_pin.core.errors import RunFailed
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorsConfig
 

@@ -13,13 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ama_pin.config import Fields, load_toml
-from ama_pin.errors import ConfigError
+from ama_pin.core.config import Fields, load_toml
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import DEFAULT_DESCRIPTION
 
-#: The repository's ``urdf/`` folder (the package is installed in editable mode).
-URDF_DIR = Path(__file__).resolve().parents[2] / "urdf"
-DEFAULT_DESCRIPTION = URDF_DIR / "ama_arm.toml"
-DEFAULT_URDF = URDF_DIR / "ama.urdf"
 
 SHAPES = ("cylinder", "rod", "sphere", "custom")
 

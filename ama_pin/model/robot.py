@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ama_pin.config import check_number
+from ama_pin.core.config import check_number
 from ama_pin.model.description import ArmDescription, load_arm_description
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.kinematics import Geometry, wrist_position, wrist_position_closed_form
 from ama_pin.model.urdf_writer import urdf_from_description
 

@@ -18,7 +18,7 @@ from math import comb
 
 import numpy as np
 
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 _SMOOTHSTEP = {  # coefficients of s(τ) in increasing powers of τ
     "quintic": np.array([0.0, 0.0, 0.0, 10.0, -15.0, 6.0]),

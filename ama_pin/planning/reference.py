@@ -1,39 +1,11 @@
 """Joint references: the upper layer's output, the lower layer's input."""
 
 from __future__ import annotations
+from ama_pin.core.protocols import JointReference
 
 from dataclasses import dataclass
 
 import numpy as np
-
-
-@dataclass(frozen=True)
-class JointReference:
-    """A joint-space reference sampled at the control period.
-
-    Attributes:
-        t_s: sample times (N,) [s], t_s[0] = 0, uniform step ``dt_s``.
-        q_rad: joint positions (N, 3) [rad], continuous (no 2π jumps) on one branch.
-        dq_rad_s: joint velocities (N, 3) [rad/s].
-        ddq_rad_s2: joint accelerations (N, 3) [rad/s²].
-        wrist_m: the Cartesian wrist-centre reference (N, 3) [m] in the arm base frame.
-        branch: the IK branch the reference stays on: "LU", "LD", "RU" or "RD".
-    """
-
-    t_s: np.ndarray
-    q_rad: np.ndarray
-    dq_rad_s: np.ndarray
-    ddq_rad_s2: np.ndarray
-    wrist_m: np.ndarray
-    branch: str
-
-    @property
-    def dt_s(self) -> float:
-        """The sample period [s]."""
-        return float(self.t_s[1] - self.t_s[0])
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
 
 DEFAULT_BRANCH = "RD"
@@ -90,7 +62,7 @@ def check_path_clear(geom, t_s: np.ndarray, p_m: np.ndarray, margin_m: float) ->
     (|p| = reach_min_m, reach_max_m) and the γ = 0 cylinder (ρ = d3); a path that stays clear of
     them cannot cross det J = 0.
     """
-    from ama_pin.errors import UnreachableTarget
+    from ama_pin.core.errors import UnreachableTarget
 
     norm = np.linalg.norm(p_m, axis=1)
     rho = np.hypot(p_m[:, 0], p_m[:, 1])
@@ -116,12 +88,12 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
                           singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M,
                           modules=None) -> ReferenceBuild:
     """Like :func:`make_joint_reference`, returning the analytic and numeric derivatives too."""
-    from ama_pin.errors import ConfigError, UnreachableTarget
+    from ama_pin.core.errors import ConfigError, UnreachableTarget
     from ama_pin.model.kinematics import branch_of
     from ama_pin.model.robot import load_arm
     from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
-    from ama_pin.planning.ik import check_branch, solve_ik
-    from ama_pin.planning.jacobian import jacobian_closed_form, jacobian_drift
+    from ama_pin.planning.ik.solve import check_branch, solve_ik
+    from ama_pin.planning.ik.jacobian import jacobian_closed_form, jacobian_drift
 
     arm = arm if arm is not None else load_arm()
     geom = arm.geometry
@@ -134,7 +106,7 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
-        from ama_pin.planning.ik_rbf import load_rbf_ik
+        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 
         modules = load_rbf_ik(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)

@@ -1,4 +1,4 @@
-"""SimBackend: the :class:`~ama_pin.backend.Backend` protocol on the simulated plant."""
+"""SimBackend: the :class:`~ama_pin.core.protocols.Backend` protocol on the simulated plant."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ama_pin.backend import Measurement
+from ama_pin.core.protocols import Measurement
 from ama_pin.sim.plant import Plant
 
 

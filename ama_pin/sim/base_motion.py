@@ -14,9 +14,10 @@ from typing import Protocol
 
 import numpy as np
 
+from ama_pin.model.aerial import HOVER_POSITION_M
+
 AXES = ("roll", "pitch", "yaw", "x", "y", "z")
 ROTATION_AXES = AXES[:3]
-HOVER_POSITION_M = (0.0, 0.0, 1.5)  # world position of the iris base link at rest [m]
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The simulated arm: full Pinocchio dynamics of the loaded arm beneath a moving drone base.
 
-Equation of motion (floating-base model of :mod:`ama_pin.sim.drone`, base block b, arm block a)::
+Equation of motion (floating-base model of :mod:`ama_pin.model.aerial`, base block b, arm block a)::
 
     [M_bb M_ba] [a_b]   [h_b]   [f_b]
     [M_ab M_aa] [q̈  ] + [h_a] = [τ + d(t) − τ_f(q̇)]
@@ -26,7 +26,7 @@ from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
-from ama_pin.sim.drone import mount_arm_on_drone
+from ama_pin.model.aerial import mount_arm_on_drone
 
 
 class Plant:

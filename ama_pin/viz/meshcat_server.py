@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from ama_pin.errors import AmaError
+from ama_pin.core.errors import AmaError
 
 LOOPBACK = "127.0.0.1"
 _PARENT_POLL_S = 0.5

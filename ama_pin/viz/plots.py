@@ -21,8 +21,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ama_pin.model.robot import load_arm
-from ama_pin.model.urdf_writer import write_bytes_atomic
+from ama_pin.core.io import write_bytes_atomic
 from ama_pin.viz.run_view import RunView, run_view
 
 FIGURES = ("fig10_control_outputs", "fig11_tracking_3d", "fig12_joint_angles",
@@ -182,7 +181,7 @@ def write_run_figures(result: Any, out_dir: str | Path) -> list[Path]:
     Returns:
         The paths written, in the order of :data:`FIGURES`.
     """
-    view = run_view(result, load_arm())
+    view = run_view(result)
     label = getattr(result, "controller", None) or "actual"
     return _write({str(label): view}, out_dir, "")
 
@@ -202,6 +201,5 @@ def write_comparison_figures(results: Mapping[str, Any], out_dir: str | Path) ->
     """
     if not results:
         raise ValueError("write_comparison_figures needs at least one run")
-    arm = load_arm()
-    views = {str(name): run_view(result, arm) for name, result in results.items()}
+    views = {str(name): run_view(result) for name, result in results.items()}
     return _write(views, out_dir, "_comparison")

@@ -1,8 +1,8 @@
 """What the viewer and the figures need from a run, read once from a run result.
 
-A run result (``ama_pin.runner.RunResult``, or anything with the same fields) has
+A run result (``ama_pin.runs.runner.RunResult``, or anything with the same fields) has
 ``.reference`` (:class:`~ama_pin.planning.reference.JointReference`), ``.log``
-(:class:`~ama_pin.loop.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
+(:class:`~ama_pin.runs.loop.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
 ``name``) and ``.metrics`` (dict). :class:`RunView` aligns reference and log sample by sample
 (a stopped run is shorter than its reference) and fills the wrist trace from the joint angles
 where the backend did not report it (hardware).
@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
+from ama_pin.model.kinematics import branch_of
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.runs.loop import wrist_trace_m
 
 # Where a scenario may keep the Bézier control points of its path (first match wins).
 _CONTROL_POINT_ATTRS = (("reference", "control_points_m"), ("control_points_m",))
@@ -89,24 +90,21 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
 
     Args:
         result: a run result (see the module docstring).
-        arm: the arm (default: ``load_arm()``), for the wrist trace of logs without one.
+        arm: the arm (default: the run's ``result.arm``, else ``load_arm()``), for the wrist
+            trace of logs without one.
         control_points_m: (K, 3) Bézier control points [m]; default: from ``result.scenario``.
 
     Raises:
         ValueError: the log has no samples (a run stopped before its first step).
     """
-    arm = arm if arm is not None else load_arm()
+    arm = arm if arm is not None else getattr(result, "arm", None) or load_arm()
     ref, log = result.reference, result.log
     n = min(len(log.t_s), len(ref.t_s))
     if n == 0:
         raise ValueError(f"the run has no control steps to show (status {log.status!r}: "
                          f"{log.reason or 'no reason given'})")
     q = np.asarray(log.q_true_rad, float)[:n]
-    wrist = np.asarray(log.wrist_true_m, float)[:n]
-    missing = ~np.all(np.isfinite(wrist), axis=1)
-    if np.any(missing):
-        wrist = wrist.copy()
-        wrist[missing] = wrist_position_closed_form(arm.geometry, q[missing])
+    wrist = wrist_trace_m(log, arm.geometry)[:n]
     base = getattr(result, "base_poses", None)
     base = None if base is None else np.asarray(base, float)[:n]
     if base is not None and len(base) < n:

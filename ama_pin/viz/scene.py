@@ -33,8 +33,8 @@ from typing import Any, Callable
 import numpy as np
 
 from ama_pin.model.kinematics import BRANCHES
-from ama_pin.model.urdf_writer import write_text_atomic
-from ama_pin.viz.aerial_model import AerialModel, load_aerial_model
+from ama_pin.core.io import write_text_atomic
+from ama_pin.model.aerial import AerialModel, load_aerial_model
 from ama_pin.viz.run_view import RunView, run_view
 
 ROOT = "ama"

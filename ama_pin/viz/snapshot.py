@@ -16,7 +16,7 @@ import os
 import sys
 from pathlib import Path
 
-from ama_pin.model.urdf_writer import write_bytes_atomic
+from ama_pin.core.io import write_bytes_atomic
 
 CHROMIUM = os.environ.get("AMA_CHROMIUM", "/usr/bin/chromium")  # Debian's; override by env
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",

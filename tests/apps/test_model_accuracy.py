@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-APP = ROOT / "apps" / "model_accuracy.py"
+APP_MODULE = "apps.model_accuracy"
 
 
 def _run(*argv: str) -> None:
-    proc = subprocess.run([sys.executable, str(APP), *argv], cwd=ROOT, capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", APP_MODULE, *argv], cwd=ROOT, capture_output=True,
                           text=True, timeout=150)
     assert proc.returncode == 0, proc.stderr[-3000:]
 

@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "apps"))
+from apps import _study_model_error as q1
 
-import _study_model_error as q1  # noqa: E402
-
-from ama_pin.model.dynamics import FullDynamics, NominalDynamics  # noqa: E402
-from ama_pin.model.robot import load_arm  # noqa: E402
+from ama_pin.model.dynamics import FullDynamics, NominalDynamics
+from ama_pin.model.robot import load_arm
 
 
 def _models():

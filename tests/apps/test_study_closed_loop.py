@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "apps"))
+from apps import _study_closed_loop as cl
 
-import _study_closed_loop as cl  # noqa: E402
-
-from ama_pin.errors import ConfigError  # noqa: E402
-from ama_pin.sim.scenario import load_scenario  # noqa: E402
-from ama_pin.sweep import run_sweep  # noqa: E402
+from ama_pin.core.errors import ConfigError
+from ama_pin.runs.scenario import load_scenario
+from ama_pin.runs.sweep import run_sweep
 
 
 def test_overrides_and_scales_change_only_what_they_name():

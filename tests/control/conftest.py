@@ -11,11 +11,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ama_pin.backend import Measurement
-from ama_pin.loop import run_closed_loop
+from ama_pin.core.protocols import Measurement
+from ama_pin.runs.loop import run_closed_loop
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 from ama_pin.model.robot import load_arm
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 
 DT_S = 0.01
 Q0 = np.array([0.4, -0.6, 0.9])
@@ -82,7 +82,7 @@ def quintic_reference(q0, q1, duration_s, hold_s=0.3, dt_s=DT_S) -> JointReferen
 
 
 def run(controller, backend, reference, tau0, limits=(10.0, 0.05)):
-    """Closed loop through ama_pin.loop."""
+    """Closed loop through ama_pin.runs.loop."""
     return run_closed_loop(backend, controller, reference, tau0, np.full(3, limits[0]),
                            np.full(3, limits[1]))
 

@@ -7,9 +7,9 @@ import pytest
 
 from ama_pin.control.bootstrap import bootstrap_settings
 from ama_pin.control.compensator import Compensator, fit_compensator
-from ama_pin.control.controller import Controller
+from ama_pin.core.protocols import Controller
 from ama_pin.control.factory import CONTROLLERS, make_controller
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 
 
 def wind(phase):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ama_pin.backend import Measurement
+from ama_pin.core.protocols import Measurement
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.factory import make_controller
 from ama_pin.control.settings import CompensatorSettings, ControllerSettings, DOBSettings
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 
 
 def constant_reference(q, n=150, dt=0.01):

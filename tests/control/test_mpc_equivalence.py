@@ -16,7 +16,7 @@ import pytest
 from ama_pin.control.factory import make_controller
 from ama_pin.control.linear_model import PredictionModelBuilder, prediction_model
 from ama_pin.control.settings import ControllerSettings
-from ama_pin.sim.weights import load_compensator
+from ama_pin.runs.weights import load_compensator
 
 NLMS_EPS = 1e-6          # the NLMS denominator ε + hᵀh (docs/controllers.md)
 SERIES_TERMS = 5         # Ψ = T Σ_{j ≤ 5} (A T)^j / (j + 1)!  (the documented truncation)
@@ -112,8 +112,8 @@ class ReferenceMPCRBF:
 
 def test_optimised_step_equals_the_straightforward_controller(arm):
     """Standard scenario, 1 s from a mid-run state: both give the same torque to ≤ 1e-9 N·m."""
-    from ama_pin import runner
-    from ama_pin.sim.scenario import load_scenario
+    from ama_pin.runs import runner
+    from ama_pin.runs.scenario import load_scenario
 
     scenario = load_scenario("standard")
     reference = runner.make_reference(scenario, arm)

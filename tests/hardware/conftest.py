@@ -13,13 +13,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ama_pin.control.controller import ControlOutput
+from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
-from ama_pin.hardware.motors import DEFAULT_MOTORS, load_motors
-from ama_pin.loop import run_closed_loop
+from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.hardware.motors import load_motors
+from ama_pin.runs.loop import run_closed_loop
 from ama_pin.model.dynamics import FullDynamics
 from ama_pin.model.robot import load_arm
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 from ama_pin.sim.plant import Plant
 
 Q0 = np.array([0.0, -0.4, 0.6])

@@ -7,8 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from ama_pin.backend import Backend
-from ama_pin.errors import RunFailed, SafetyStop
+from ama_pin.core.protocols import Backend
+from ama_pin.core.errors import RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend, _Fault
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator

@@ -5,13 +5,13 @@ import json
 import pytest
 
 from ama_pin.cli import main
-from ama_pin.runner import make_reference
-from ama_pin.sim.scenario import load_scenario
+from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.runs.runner import make_reference
+from ama_pin.runs.scenario import load_scenario
+
 
 def _short_scenario(tmp_path, duration_s=0.5):
-    from importlib.resources import files
-
-    text = (files("ama_pin") / "scenarios" / "standard.toml").read_text()
+    text = (SCENARIO_DIR / "standard.toml").read_text()
     text = text.replace('name = "standard"', 'name = "standard-short"')
     text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
     path = tmp_path / "short.toml"

@@ -12,12 +12,12 @@ import time
 import numpy as np
 import pytest
 
-from ama_pin.errors import ConfigError, RunFailed, SafetyStop
+from ama_pin.core.errors import ConfigError, RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.factory import make_can_backend
-from ama_pin.hardware.guard import QpFailureGuard
+from ama_pin.control.guard import QpFailureGuard
 from ama_pin.hardware.motors import load_motors
 
 PERIOD_S = 0.01

@@ -2,8 +2,9 @@
 
 import pytest
 
-from ama_pin.errors import ConfigError
-from ama_pin.hardware.motors import DEFAULT_MOTORS, load_motors
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.hardware.motors import load_motors
 
 BASE = DEFAULT_MOTORS.read_text()
 

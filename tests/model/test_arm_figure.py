@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ama_pin.model.arm_figure import link_poses, plot_arm
+from ama_pin.viz.arm_figure import link_poses, plot_arm
 from ama_pin.model.kinematics import wrist_position_closed_form
 from ama_pin.model.robot import load_arm
 

@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from ama_pin.errors import ConfigError
-from ama_pin.model.description import DEFAULT_DESCRIPTION, check_inertia, load_arm_description
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import DEFAULT_DESCRIPTION
+from ama_pin.model.description import check_inertia, load_arm_description
 
 TEXT = DEFAULT_DESCRIPTION.read_text(encoding="utf-8")
 

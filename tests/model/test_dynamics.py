@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 from ama_pin.model import kinematics as kin
 from ama_pin.model.description import load_arm_description
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics, NominalParameters

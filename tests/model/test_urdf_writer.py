@@ -12,9 +12,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.model.description import DEFAULT_DESCRIPTION, DEFAULT_URDF, load_arm_description
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, DEFAULT_URDF
+from ama_pin.model.description import load_arm_description
 from ama_pin.model.urdf_writer import (joint_origins, matrix_to_rpy, rot_x, rot_z, trans,
-                                       urdf_from_description, write_text_atomic)
+                                       urdf_from_description)
 
 DATA = Path(__file__).parent / "data"
 
@@ -167,16 +168,6 @@ def test_ur5_cross_check_fails_for_a_wrong_dh_table(tmp_path):
     pos, rot = _pose_error(UR5_BASE @ _frame_pose(ours, ours.createData(), q, "flange"),
                            _frame_pose(reference, reference.createData(), q, "tool0"))
     assert pos > 1e-3 or rot > 1e-3
-
-
-def test_write_text_atomic_leaves_the_old_file_on_error(tmp_path):
-    """A failing write keeps the previous content and leaves no temporary file behind."""
-    path = tmp_path / "out.urdf"
-    write_text_atomic(path, "old\n")
-    with pytest.raises(UnicodeEncodeError):
-        write_text_atomic(path, "new\n" * 1000 + "\ud800")  # a lone surrogate fails mid-write
-    assert path.read_text() == "old\n"
-    assert [p.name for p in tmp_path.iterdir()] == ["out.urdf"]
 
 
 def test_cli_urdf_bad_description_exits_2(tmp_path, capsys):

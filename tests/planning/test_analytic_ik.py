@@ -5,9 +5,9 @@ import pytest
 
 from ama_pin.model.kinematics import (BRANCHES, beta, branch_of, gamma, position_jacobian,
                                       wrist_position, wrist_position_closed_form)
-from ama_pin.planning.analytic_ik import analytic_ik, branch_signs
-from ama_pin.planning.jacobian import jacobian_closed_form, jacobian_drift
-from ama_pin.planning.refine import refine_closed_form, refine_pinocchio
+from ama_pin.planning.ik.analytic import analytic_ik, branch_signs
+from ama_pin.planning.ik.jacobian import jacobian_closed_form, jacobian_drift
+from ama_pin.planning.ik.refine import refine_closed_form, refine_pinocchio
 
 
 def _random_q(rng, n, geom, margin=0.05):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ama_pin.errors import ConfigError
+from ama_pin.core.errors import ConfigError
 from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
 
 

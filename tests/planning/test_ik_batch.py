@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from ama_pin.model.kinematics import wrist_position_closed_form
-from ama_pin.planning.ik_batch import (_newton_step, build_local_tables, fk_and_jacobian,
+from ama_pin.planning.ik.batch import (_newton_step, build_local_tables, fk_and_jacobian,
                                        local_tables, newton_batch)
-from ama_pin.planning.ik_rbf import load_rbf_ik
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 from ama_pin.planning.workspace import sample_workspace
-from ama_pin.rbf import RBFNetwork
+from ama_pin.core.rbf import RBFNetwork
 
 
 def _rhoz(p):
@@ -74,7 +74,7 @@ def test_closed_form_newton_step_equals_generic_solve(geom, rng):
 def test_newton_batch_converges_to_machine_precision(geom, rng):
     """From guesses 1e-3 rad off, the batch Newton reaches ≤ 1e-13 m residual on the closed-form FK."""
     p = sample_workspace(geom, 2000, rng, 0.02)
-    from ama_pin.planning.analytic_ik import analytic_ik
+    from ama_pin.planning.ik.analytic import analytic_ik
 
     exact = analytic_ik(geom, p).q_rad.reshape(-1, 3)
     q, res = newton_batch(geom, exact + rng.uniform(-1e-3, 1e-3, exact.shape), np.repeat(p, 4, 0))
@@ -84,7 +84,7 @@ def test_newton_batch_converges_to_machine_precision(geom, rng):
 
 def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
     """Changing a module's weights in place rebuilds the cached tables (no stale guesses)."""
-    from ama_pin.planning.ik_rbf import RBFIK
+    from ama_pin.planning.ik.rbf_ik import RBFIK
 
     mods = {b: _random_module(rng, geom, 60) for b in ("LU", "LD", "RU", "RD")}
     ik = RBFIK(mods, {b: np.zeros(3) for b in mods}, "rhoz")
@@ -98,7 +98,7 @@ def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
 
 def test_quick_benchmark_reports_the_targets(arm):
     """`benchmark_ik(quick=True)` (what `ama bench --quick` runs) meets residual and branch targets."""
-    from ama_pin.planning.ik_bench import benchmark_ik
+    from ama_pin.runs.bench_ik import benchmark_ik
 
     r = benchmark_ik(quick=True, arm=arm)
     assert r["n_targets"] == 2000

@@ -5,14 +5,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ama_pin.errors import WeightsMismatch
+from ama_pin.core.errors import WeightsMismatch
 from ama_pin.model.kinematics import BRANCHES, branch_of, wrist_position_closed_form
-from ama_pin.planning.analytic_ik import analytic_ik, wrap_angle
-from ama_pin.planning.ik_batch import branches_preserved, solve_all_branches
-from ama_pin.planning.ik_features import features, from_offsets, to_offsets
-from ama_pin.planning.ik_online import GeometricPerturbation, OnlineRLS
-from ama_pin.planning.ik_rbf import RBFIK, WEIGHTS_PATH, kinematics_sha256, load_rbf_ik
-from ama_pin.planning.ik_training import TrainSettings, train_module
+from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
+from ama_pin.planning.ik.batch import branches_preserved, solve_all_branches
+from ama_pin.planning.ik.features import features, from_offsets, to_offsets
+from ama_pin.planning.ik.online import GeometricPerturbation, OnlineRLS
+from ama_pin.planning.ik.rbf_ik import RBFIK, WEIGHTS_PATH, kinematics_sha256, load_rbf_ik
+from ama_pin.planning.ik.training import TrainSettings, train_module
 from ama_pin.planning.workspace import sample_workspace
 
 SMALL = TrainSettings(n_samples=1500, n_centres=150, max_iterations=6)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from ama_pin.errors import ConfigError, UnreachableTarget
+from ama_pin.core.errors import ConfigError, UnreachableTarget
 from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
-from ama_pin.planning.jacobian import jacobian_closed_form
+from ama_pin.planning.ik.jacobian import jacobian_closed_form
 from ama_pin.planning.reference import DEFAULT_BRANCH, build_joint_reference, make_joint_reference
 
 

@@ -68,7 +68,7 @@ def test_sign_label_equals_region_label_for_random_q(geom, rng):
 def test_each_branch_covers_the_workspace(geom, rng):
     """Every branch's joint region maps onto the same workspace (paper §4.1): each solves all targets."""
     from ama_pin.model.kinematics import wrist_position_closed_form
-    from ama_pin.planning.analytic_ik import analytic_ik
+    from ama_pin.planning.ik.analytic import analytic_ik
 
     for b in BRANCHES:
         p = wrist_position_closed_form(geom, branch_region_samples(geom, b, 300, rng, 0.02))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ama_pin.backend import Backend
+from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.sim.backend import EncoderNoise, SimBackend
 from ama_pin.sim.plant import Plant

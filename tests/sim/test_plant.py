@@ -9,7 +9,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.sim.base_motion import (ConstantAccelerationBase, StaticBase, SwayComponent,
                                      SwayingBase)
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
-from ama_pin.sim.drone import iris_urdf_path, mount_arm_on_drone
+from ama_pin.model.aerial import iris_urdf_path, mount_arm_on_drone
 from ama_pin.sim.plant import Plant
 
 Q = np.array([0.3, -0.5, 0.8])

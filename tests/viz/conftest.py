@@ -2,7 +2,7 @@
 
 The reference is a cubic Bézier of the wrist centre solved for the joint angles by Newton steps on
 Pinocchio's FK (not the project's IK); the "actual" run lags it through a first-order filter; the
-drone base sways in roll. This stands in for ``ama_pin.runner.RunResult`` (same field names).
+drone base sways in roll. This stands in for ``ama_pin.runs.runner.RunResult`` (same field names).
 """
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.loop import RunLog
+from ama_pin.runs.loop import RunLog
 from ama_pin.model.kinematics import branch_of, position_jacobian, wrist_position
 from ama_pin.model.robot import load_arm
-from ama_pin.planning.reference import JointReference
+from ama_pin.core.protocols import JointReference
 
 CONTROL_POINTS_M = np.array([[0.30, -0.35, -0.45], [0.45, -0.10, -0.60],
                              [0.35, 0.25, -0.55], [0.15, 0.35, -0.40]])

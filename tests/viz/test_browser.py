@@ -22,7 +22,7 @@ import pytest
 
 from ama_pin.model.kinematics import branch_of, wrist_position
 from ama_pin.model.robot import load_arm
-from ama_pin.viz.aerial_model import MOUNT_IN_DRONE
+from ama_pin.model.aerial import MOUNT_IN_DRONE
 from ama_pin.viz.scene import ROOT, export_run_html
 from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS
 
@@ -327,10 +327,10 @@ def test_iris_mesh_is_rendered_from_example_robot_data(html_page):
     STL's triangle count; the four propellers (Collada) loaded as meshes too."""
     import struct
 
-    from ama_pin.viz.aerial_model import iris_urdf_path
+    from ama_pin.model.aerial import iris_package_dir
 
     page, _ = html_page
-    stl = iris_urdf_path()[1] / "example-robot-data/robots/iris_description/meshes/iris.stl"
+    stl = iris_package_dir() / "example-robot-data/robots/iris_description/meshes/iris.stl"
     triangles = struct.unpack("<I", stl.read_bytes()[80:84])[0]
     counts = page.evaluate(f"""() => {{
         const find = {NODE_JS};

@@ -8,7 +8,7 @@ import sys
 sys.modules["meshcat"] = None          # importing meshcat now raises ImportError
 sys.modules["playwright"] = None
 import ama_pin.viz.scene, ama_pin.viz.meshcat_server, ama_pin.viz.snapshot, ama_pin.viz.plots
-import ama_pin.viz.aerial_model, ama_pin.viz.run_view
+import ama_pin.model.aerial, ama_pin.viz.run_view
 try:
     import meshcat
 except ImportError:

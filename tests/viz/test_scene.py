@@ -16,7 +16,7 @@ import umsgpack  # noqa: E402  (meshcat's dependency)
 
 from ama_pin.model.kinematics import wrist_position, wrist_position_closed_form  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
-from ama_pin.viz.aerial_model import MOUNT_IN_DRONE, load_aerial_model  # noqa: E402
+from ama_pin.model.aerial import MOUNT_IN_DRONE, load_aerial_model  # noqa: E402
 from ama_pin.viz.meshcat_server import MeshcatServer  # noqa: E402
 from ama_pin.viz.scene import ROOT, animation_samples, build_run_scene  # noqa: E402
 
@@ -226,7 +226,7 @@ def test_stopped_run_without_base_motion_hovers_and_ends_early(synthetic_result)
     arm base sits at the hover pose ∘ mount."""
     import dataclasses
 
-    from ama_pin.viz.aerial_model import DEFAULT_BASE_POSE
+    from ama_pin.model.aerial import DEFAULT_BASE_POSE
 
     log = synthetic_result.log
     short = dataclasses.replace(log, **{f.name: getattr(log, f.name)[:40]

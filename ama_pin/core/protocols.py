@@ -1,0 +1,133 @@
+"""The contracts between the layers: what flows from the planner to the controller to the backend.
+
+- :class:`JointReference` — the upper layer's output, the lower layer's input.
+- :class:`Measurement` — what a backend measured at one control instant.
+- :class:`Controller` / :class:`ControlOutput` — state + reference in, joint torque out.
+- :class:`Backend` — what the control loop talks to, simulated or real.
+
+The Backend protocol:
+
+The same loop (:func:`ama_pin.runs.loop.run_closed_loop`) drives a :class:`SimBackend`
+(``ama_pin.sim.backend``, Pinocchio plant) or a ``CanBackend`` (``ama_pin.hardware``, MIT-mode
+motors over python-can). Nothing upstream knows which one runs.
+
+Contract:
+
+- ``start(q_start_rad, tau_hold_nm)`` brings the backend up (configure + activate on hardware)
+  and returns the first measurement at t = 0. On hardware it checks that the arm is near
+  ``q_start_rad``; ``tau_hold_nm`` is the torque the motors hold the pose with.
+- ``step(tau_nm)`` applies the joint torque [N·m] for one control period (the backend clamps to
+  its own limits once more, whatever the controller did) and returns the measurement at the next
+  control instant. A fault raises :class:`ama_pin.core.errors.SafetyStop` *after* the backend has
+  made itself safe.
+- ``stop(reason)`` makes the arm safe (zero torque, motors disabled); idempotent; never raises.
+- ``stats()`` returns JSON-able timing statistics (period jitter, deadline misses, latency).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the backend measured at one control instant.
+
+    Attributes:
+        t_s: time since the start of the run [s].
+        q_rad: measured joint positions (3,) [rad] (with encoder noise in simulation).
+        dq_rad_s: measured joint velocities (3,) [rad/s].
+        tau_nm: measured (or applied) joint torque (3,) [N·m], if the backend reports it.
+        truth: simulation only — noise-free state and extras (e.g. ``{"q_rad": ..., "wrist_m": ...}``)
+            for logging and metrics; never read by a controller.
+    """
+
+    t_s: float
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+    tau_nm: np.ndarray | None = None
+    truth: dict = field(default_factory=dict)
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """A simulated or real arm, stepped at the control period."""
+
+    name: str
+    control_period_s: float
+
+    def start(self, q_start_rad: np.ndarray, tau_hold_nm: np.ndarray) -> Measurement:
+        """Bring the arm up and return the measurement at t = 0."""
+
+    def step(self, tau_nm: np.ndarray) -> Measurement:
+        """Apply ``tau_nm`` for one control period; return the next measurement."""
+
+    def stop(self, reason: str) -> None:
+        """Make the arm safe (zero torque, disabled). Idempotent, never raises."""
+
+    def stats(self) -> dict:
+        """JSON-able timing statistics of the run so far."""
+
+
+@dataclass(frozen=True)
+class JointReference:
+    """A joint-space reference sampled at the control period.
+
+    Attributes:
+        t_s: sample times (N,) [s], t_s[0] = 0, uniform step ``dt_s``.
+        q_rad: joint positions (N, 3) [rad], continuous (no 2π jumps) on one branch.
+        dq_rad_s: joint velocities (N, 3) [rad/s].
+        ddq_rad_s2: joint accelerations (N, 3) [rad/s²].
+        wrist_m: the Cartesian wrist-centre reference (N, 3) [m] in the arm base frame.
+        branch: the IK branch the reference stays on: "LU", "LD", "RU" or "RD".
+    """
+
+    t_s: np.ndarray
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+    ddq_rad_s2: np.ndarray
+    wrist_m: np.ndarray
+    branch: str
+
+    @property
+    def dt_s(self) -> float:
+        """The sample period [s]."""
+        return float(self.t_s[1] - self.t_s[0])
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass
+class ControlOutput:
+    """One control step's result.
+
+    Attributes:
+        tau_nm: joint torque to apply (3,) [N·m]; must satisfy |u| ≤ u_max and
+            |u − u_prev| ≤ Δu_max (the loop checks and counts violations).
+        qp_failed: the QP did not return a usable solution this step (the torque is then a safe
+            fallback, e.g. the previous torque held inside the limits).
+        info: extras to log, e.g. ``{"f0_hat_nm": ..., "qp_iters": ...}`` (JSON-able or arrays).
+    """
+
+    tau_nm: np.ndarray
+    qp_failed: bool = False
+    info: dict = field(default_factory=dict)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A joint-torque controller. ``reset`` once per run, then ``step`` every control period."""
+
+    name: str
+
+    def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
+        """Start a run on ``reference`` from measurement ``meas``; ``tau_prev_nm`` = u(−1) [N·m]."""
+
+    def step(self, k: int, meas: Measurement) -> ControlOutput:
+        """Torque for control step k (time k·dt) given the measurement at that instant."""

@@ -1,0 +1,52 @@
+"""Where ama-pin finds its files: package data, the user's files and the user cache.
+
+One home for every path the library reads or writes by default:
+
+- **Package data** (read-only, installed with the package): the default arm description, its
+  URDF and motors file (``ama_pin/data/arm/``), the built-in scenarios
+  (``ama_pin/data/scenarios/``) and the shipped weights (``ama_pin/data/*.npz``). The top-level
+  ``urdf/`` folder of the repository holds the user-facing copy of the arm files; a test keeps the
+  two identical.
+- **The user cache** (``$AMA_CACHE_DIR``, else ``$XDG_CACHE_HOME/ama-pin``, else
+  ``~/.cache/ama-pin``): everything trained or compiled for anything other than the shipped
+  configuration. Nothing is ever written into the package.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["PACKAGE_DATA", "ARM_DIR", "SCENARIO_DIR", "DEFAULT_DESCRIPTION", "DEFAULT_URDF",
+           "DEFAULT_MOTORS", "shipped_weights_path", "user_cache_dir", "CACHE_ENV"]
+
+PACKAGE_DATA = Path(__file__).resolve().parent.parent / "data"
+"""The package's read-only data folder."""
+
+ARM_DIR = PACKAGE_DATA / "arm"
+"""The default arm: description TOML, generated URDF, motors file."""
+
+SCENARIO_DIR = PACKAGE_DATA / "scenarios"
+"""The built-in scenarios (``<name>.toml``)."""
+
+DEFAULT_DESCRIPTION = ARM_DIR / "ama_arm.toml"
+DEFAULT_URDF = ARM_DIR / "ama.urdf"
+DEFAULT_MOTORS = ARM_DIR / "motors.toml"
+
+CACHE_ENV = "AMA_CACHE_DIR"
+"""Environment variable that overrides the user cache folder."""
+
+
+def shipped_weights_path(filename: str) -> Path:
+    """The path of a shipped (read-only) weights file, e.g. ``"ik_weights.npz"``."""
+    return PACKAGE_DATA / filename
+
+
+def user_cache_dir() -> Path:
+    """The user cache folder (not created here): ``$AMA_CACHE_DIR``, else the platform's."""
+    override = os.environ.get(CACHE_ENV)
+    if override:
+        return Path(override).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "ama-pin"

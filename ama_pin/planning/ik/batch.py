@@ -1,0 +1,379 @@
+"""Batched IK on all four branches at once: local RBF guesses + a fixed number of Newton steps.
+
+The speed path of the multi-module IK.
+
+RBF part (:class:`LocalTables`): a Gaussian is negligible beyond a few widths, so each target is
+evaluated only against the centres that can matter for it. The (ρ, z) input box is cut into
+cells; for every cell and module a fixed neighbour table is built once (at first use). For each
+centre j, β_j = max_k |W_jk| · max over the cell of exp(−dist²/(2 b_j²)) bounds its term in every
+output anywhere in the cell; the centres with the smallest β_j are dropped as long as their sum
+stays ≤ ``tolerance``. So the truncated sum differs from the full one by at most ``tolerance``
+[rad] per output, for every input in the cell (a bound, not an estimate; the tests compare with
+the full evaluation). Per cell the exponents of all four modules are one small matrix product:
+with δ = u − u_cell (u = (ρ, z) [m]),
+
+    −‖(u − o)/s − c_j‖² / (2 b_j²) = [δρ², δz², δρ, δz, 1] · A_j,
+
+A_j precomputed; then one ``exp`` on the (n_cell, K_cell) block and one product per module with
+its kept output weights. Cell-relative coordinates keep every term of order the cut-off exponent,
+so the rounding stays near 1e-14 relative. float64 throughout.
+
+Newton part (:func:`newton_batch`): the four branches are one stack, run as contiguous rows
+(3, 4N). The step is solved in closed form: rotating the error by −θ1 turns the Jacobian into
+[[−d3, ∂r/∂θ2, ∂r/∂θ3], [r, 0, 0], [0, ∂z/∂θ2, ∂z/∂θ3]] (exactly J, re-expressed), i.e. one
+division and a 2 × 2 solve. sin/cos are evaluated once at the guess and carried through the
+(small) steps by angle addition. ``ama_pin.planning.ik.refine`` is the general (branch-guarded)
+refinement; this one checks the branch afterwards instead of during the steps.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ama_pin.model.kinematics import Geometry, branch_of
+from ama_pin.planning.ik.analytic import wrap_angle
+
+_EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
+
+
+def fk_and_jacobian(geom: Geometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form wrist position (M, 3) and Jacobian (M, 3, 3) of configurations (M, 3)."""
+    t1, t2, t23 = q[:, 0], q[:, 1], q[:, 1] + q[:, 2]
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    c23, s23 = np.cos(t23), np.sin(t23)
+    r = geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23
+    pz = -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23
+    p = np.column_stack([c1 * r - geom.d3 * s1, s1 * r + geom.d3 * c1, pz])
+    dr3 = pz + geom.a2 * s2
+    jac = np.empty((len(q), 3, 3))
+    jac[:, 0, 0] = -s1 * r - geom.d3 * c1
+    jac[:, 1, 0] = c1 * r - geom.d3 * s1
+    jac[:, 2, 0] = 0.0
+    jac[:, 0, 1], jac[:, 1, 1], jac[:, 2, 1] = c1 * pz, s1 * pz, -r
+    jac[:, 0, 2], jac[:, 1, 2], jac[:, 2, 2] = c1 * dr3, s1 * dr3, geom.a2 * c2 - r
+    return p, jac
+
+
+_NEWTON_CHUNK = 8192
+"""Configurations per chunk of the batch Newton."""
+
+_SMALL_STEP_RAD = 1e-3
+"""Below this a step's sine and cosine come from their Taylor series (errors < 1e-17)."""
+
+
+def _trig(q: np.ndarray) -> list[np.ndarray]:
+    """[c1, s1, c2, s2, c23, s23] of configurations given as rows q (3, M)."""
+    t23 = q[1] + q[2]
+    return [np.cos(q[0]), np.sin(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(t23), np.sin(t23)]
+
+
+def _advance(trig: list[np.ndarray], q: np.ndarray, dq: tuple) -> list[np.ndarray]:
+    """The trigonometry of q (already advanced by dq) from that of q − dq, without sin/cos.
+
+    cos(θ + δ) = c cos δ − s sin δ, sin(θ + δ) = s cos δ + c sin δ with cos δ = 1 − δ²/2 + δ⁴/24
+    and sin δ = δ − δ³/6 (truncation < 1.4e-21 and 8.4e-18 for |δ| ≤ 1e-3); entries with a
+    larger step are recomputed exactly.
+    """
+    out = []
+    for k, d in enumerate((dq[0], dq[1], dq[1] + dq[2])):
+        c, s = trig[2 * k], trig[2 * k + 1]
+        d2 = d * d
+        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
+        sd = d * (1.0 - d2 * (1.0 / 6.0))
+        out += [c * cd - s * sd, s * cd + c * sd]
+    big = np.flatnonzero((np.abs(dq[0]) > _SMALL_STEP_RAD) | (np.abs(dq[1]) > _SMALL_STEP_RAD)
+                         | (np.abs(dq[1] + dq[2]) > _SMALL_STEP_RAD))
+    if big.size:
+        for arr, exact in zip(out, _trig(q[:, big])):
+            arr[big] = exact
+    return out
+
+
+def _r_pz(geom: Geometry, trig: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """In-plane radius r = γ and height pz of the wrist centre [m]."""
+    _c1, _s1, c2, s2, c23, s23 = trig
+    return (geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23,
+            -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23)
+
+
+def _error(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Position error p* − p(q) as (ex, ey, ez, r, pz) [m]; ``target`` as rows (3, M)."""
+    c1, s1 = trig[0], trig[1]
+    r, pz = _r_pz(geom, trig)
+    return (target[0] - (c1 * r - geom.d3 * s1), target[1] - (s1 * r + geom.d3 * c1),
+            target[2] - pz, r, pz)
+
+
+def _newton_step(geom: Geometry, q: np.ndarray, target: np.ndarray,
+                 trig: list[np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+    """One full Newton step q ← q + J⁻¹ (p* − p(q)) in place on rows q, target (3, M) (closed-form
+    solve, see the module docstring); ``trig`` of q if known. Returns the step (dq1, dq2, dq3)."""
+    trig = _trig(q) if trig is None else trig
+    c1, s1, c2, s2 = trig[:4]
+    ex, ey, ez, r, pz = _error(geom, target, trig)
+    e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
+    dq1 = e_perp / r
+    dr3 = pz + geom.a2 * s2          # ∂r/∂θ3 ; ∂r/∂θ2 = pz, ∂z/∂θ2 = −r, ∂z/∂θ3 = a2 c2 − r
+    dz3 = geom.a2 * c2 - r
+    b1 = e_par + geom.d3 * dq1
+    inv_det = 1.0 / (pz * dz3 + r * dr3)
+    dq2 = (dz3 * b1 - dr3 * ez) * inv_det
+    dq3 = (pz * ez + r * b1) * inv_det
+    q[0] += dq1
+    q[1] += dq2
+    q[2] += dq3
+    return dq1, dq2, dq3
+
+
+def _residual(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> np.ndarray:
+    ex, ey, ez, _r, _pz = _error(geom, target, trig)
+    return np.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iterations: int = 2,
+                 tolerance_m: float = 1e-13, extra_iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Newton steps for stacks (M, 3): ``iterations`` on all, then up to ``extra_iterations`` on
+    the entries whose residual is still above ``tolerance_m``. Returns (q, residual (M,) [m]).
+
+    Internally on rows (3, M) (contiguous per coordinate); sin/cos are evaluated once, at the
+    guess, and carried through the small steps by angle addition (:func:`_advance`). The
+    returned residual is that of the carried trigonometry (within ~1e-15 m of the FK at q; the
+    tests check the FK directly).
+    """
+    q = np.array(np.asarray(q0, dtype=float).T, order="C")
+    target = np.ascontiguousarray(np.asarray(p_target, dtype=float).T)
+    res = np.empty(q.shape[1])
+    with np.errstate(divide="ignore", invalid="ignore"):  # unreachable targets → NaN, not warnings
+        # column chunks: the temporaries stay small (no page faults), ~20 % faster than one pass
+        for a in range(0, q.shape[1], _NEWTON_CHUNK):
+            b = a + _NEWTON_CHUNK
+            res[a:b] = _newton_iterations(geom, q[:, a:b], target[:, a:b], iterations,
+                                          tolerance_m, extra_iterations)
+    return q.T, res
+
+
+def _newton_iterations(geom: Geometry, q: np.ndarray, target: np.ndarray, iterations: int,
+                       tolerance_m: float, extra_iterations: int) -> np.ndarray:
+    trig = _trig(q)
+    for _ in range(iterations):
+        trig = _advance(trig, q, _newton_step(geom, q, target, trig))
+    res = _residual(geom, target, trig)
+    for _ in range(extra_iterations):
+        idx = np.flatnonzero(res > tolerance_m)
+        if idx.size == 0:
+            break
+        qi, ti = q[:, idx], target[:, idx]
+        _newton_step(geom, qi, ti)
+        q[:, idx] = qi
+        res[idx] = _residual(geom, ti, _trig(qi))
+    return res
+
+
+@dataclass(frozen=True)
+class LocalTables:
+    """Per-cell neighbour tables of several RBF modules on the (ρ, z) input (see module doc).
+
+    Attributes:
+        branches: module labels, in the order of the outputs.
+        lower_m: (2,) lower corner of the cell grid in (ρ, z) [m]; ``cell_m``: (2,) cell size [m].
+        shape: cells along ρ and z.
+        cell_index: (nρ·nz,) index into the tables, −1 for cells with no table (outside the
+            workspace; their targets fall back to the full evaluation).
+        centres_m: (n_tables, 2) cell centres in (ρ, z) [m].
+        coeffs: per table (5, K) exponent coefficients of all modules side by side.
+        splits: per table the column boundaries of the modules (len(branches) + 1,).
+        weights: per table and module the kept output weights (K_b, 3).
+        floor: per table whether an exponent can fall below −700 (then it is clipped).
+        bias: (B, 3) constant output of each module; ``tolerance_rad``: the truncation bound.
+        fingerprint: hash of the modules' parameters the tables were built from.
+        modules: {branch: RBFNetwork} the tables were built from (for inputs outside every cell).
+    """
+
+    branches: tuple[str, ...]
+    lower_m: np.ndarray
+    cell_m: np.ndarray
+    shape: tuple[int, int]
+    cell_index: np.ndarray
+    centres_m: np.ndarray
+    coeffs: list
+    splits: list
+    weights: list
+    floor: list
+    bias: np.ndarray
+    tolerance_rad: float
+    fingerprint: str
+    modules: dict
+
+    @property
+    def mean_kept(self) -> float:
+        """Mean number of Gaussians kept per cell and module."""
+        return float(np.mean([c.shape[1] for c in self.coeffs]) / len(self.branches))
+
+    def cells_of(self, u: np.ndarray) -> np.ndarray:
+        """Table index (N,) of inputs u = (ρ, z) (N, 2) [m]; −1 → no table."""
+        ij = np.floor((u - self.lower_m) / self.cell_m).astype(np.int64)
+        ok = (ij[:, 0] >= 0) & (ij[:, 0] < self.shape[0]) & (ij[:, 1] >= 0) & (ij[:, 1] < self.shape[1])
+        flat = np.where(ok, ij[:, 0] * self.shape[1] + ij[:, 1], 0)
+        return np.where(ok, self.cell_index[flat], -1)
+
+    def evaluate(self, u: np.ndarray) -> np.ndarray:
+        """Network outputs (N, B, 3) of all modules at inputs u = (ρ, z) (N, 2) [m].
+
+        Inputs outside every table cell (unreachable targets) are evaluated densely.
+        """
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        n, nb = len(u), len(self.branches)
+        cell = self.cells_of(u)
+        order = np.argsort(cell, kind="stable")
+        cs = cell[order]
+        starts = np.flatnonzero(np.diff(cs, prepend=-2))
+        ends = np.append(starts[1:], n)
+        d = u[order] - self.centres_m[np.maximum(cs, 0)]
+        feats = np.column_stack([d[:, 0] * d[:, 0], d[:, 1] * d[:, 1], d[:, 0], d[:, 1],
+                                 np.ones(n)])
+        res = np.empty((nb, n, 3))          # module-major: every product writes a contiguous block
+        fallback = None
+        for a, b in zip(starts, ends):
+            t = cs[a]
+            if t < 0:
+                fallback = (a, b)
+                continue
+            h = feats[a:b] @ self.coeffs[t]
+            if self.floor[t]:
+                np.maximum(h, _EXP_FLOOR, out=h)
+            np.exp(h, out=h)
+            sp, w = self.splits[t], self.weights[t]
+            for k in range(nb):
+                np.matmul(h[:, sp[k]:sp[k + 1]], w[k], out=res[k, a:b])
+        res += self.bias[:, None, :]
+        if fallback is not None:
+            a, b = fallback
+            for k, br in enumerate(self.branches):
+                res[k, a:b] = self.modules[br].predict(u[order[a:b]])
+        out = np.empty((n, nb, 3))
+        out[order] = res.transpose(1, 0, 2)
+        return out
+
+
+def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU", "RD"),
+                       cells: tuple[int, int] = (12, 24), tolerance_rad: float = 1e-6) -> LocalTables:
+    """Neighbour tables of the (ρ, z) modules on a ``cells`` grid over the reachable (ρ, z) box.
+
+    The box is ρ ∈ [d3, reach_max], z ∈ [−reach_max, reach_max]; a cell gets a table if it meets
+    the reachable set (ρ ≥ d3, reach_min ≤ √(ρ² + z²) ≤ reach_max). Unreachable inputs fall back
+    to the full evaluation.
+
+    Args:
+        modules: {branch: RBFNetwork} with 2-D (ρ, z) input and a bias row.
+        geom: arm lengths (the box and the reachable set).
+        branches: which modules, in output order.
+        cells: cells along ρ and z.
+        tolerance_rad: bound on |truncated − full| per output [rad].
+    """
+    nets = [modules[b] for b in branches]
+    lo = np.array([geom.d3, -geom.reach_max_m])
+    hi = np.array([geom.reach_max_m, geom.reach_max_m])
+    shape = (int(cells[0]), int(cells[1]))
+    cell = (hi - lo) / np.array(shape)
+    half = 0.5 * cell
+    ii, jj = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    centres_all = lo + (np.stack([ii.ravel(), jj.ravel()], axis=1) + 0.5) * cell
+    # a cell (ρ ≥ d3 throughout) meets the annulus iff its nearest point is inside the outer
+    # sphere and its farthest point outside the inner one (the distance is continuous on it)
+    near = np.maximum(np.abs(centres_all) - half, 0.0)
+    far = np.abs(centres_all) + half
+    keep = (np.hypot(*near.T) <= geom.reach_max_m) & (np.hypot(*far.T) >= geom.reach_min_m)
+    cell_index = np.full(len(centres_all), -1, dtype=np.int64)
+    cell_index[keep] = np.arange(int(keep.sum()))
+    centres = centres_all[keep]
+    per_net = []
+    for net in nets:
+        m = net.n_centres
+        raw = net.input_offset + net.input_scale * net.centres           # (m, 2) [m]
+        inv_b2 = np.exp(-2.0 * net.log_widths)
+        w_max = np.abs(net.weights[:m]).max(axis=1)
+        per_net.append((raw, inv_b2, w_max, net.input_scale, net.weights[:m], net.weights[m]))
+    coeffs, splits, weights, floors = [], [], [], []
+    for uc in centres:
+        cols, split, wts, floor = [], [0], [], False
+        for raw, inv_b2, w_max, s, w, _bias in per_net:
+            dc = raw - uc                                                # (m, 2) [m]
+            gap = np.maximum(np.abs(dc) - half, 0.0) / s                 # normalised
+            reach = (np.abs(dc) + half) / s                             # farthest point
+            # largest possible |w_j h_j| anywhere in the cell; drop the smallest ones while their
+            # sum stays within the tolerance (a bound on the truncation error of every output)
+            bound = w_max * np.exp(-0.5 * inv_b2 * np.sum(gap * gap, axis=1))
+            order = np.argsort(bound)
+            n_drop = int(np.searchsorted(np.cumsum(bound[order]), tolerance_rad, side="right"))
+            kept = np.sort(order[n_drop:])
+            dck, ak = dc[kept], inv_b2[kept]
+            isq = 1.0 / (s * s)
+            # −a/2 Σ_k (δ_k − D_k)²/s_k² = −a/2 [δρ²/sρ² + δz²/sz² − 2 δ·D/s² + |D/s|²]
+            cols.append(np.stack([-0.5 * ak * isq[0], -0.5 * ak * isq[1], ak * dck[:, 0] * isq[0],
+                                  ak * dck[:, 1] * isq[1],
+                                  -0.5 * ak * np.sum(dck * dck * isq, axis=1)]))
+            floor |= bool(np.any(-0.5 * ak * np.sum(reach[kept] ** 2, axis=1) < _EXP_FLOOR))
+            wts.append(np.ascontiguousarray(w[kept]))
+            split.append(split[-1] + len(kept))
+        coeffs.append(np.ascontiguousarray(np.concatenate(cols, axis=1)))
+        splits.append(split)
+        weights.append(wts)
+        floors.append(floor)
+    bias = np.stack([p[5] for p in per_net])
+    return LocalTables(tuple(branches), lo, cell, shape, cell_index, centres, coeffs, splits,
+                       weights, floors, bias, float(tolerance_rad),
+                       modules_fingerprint(modules, branches), {b: modules[b] for b in branches})
+
+
+_TABLES: dict[tuple, LocalTables] = {}
+_TABLES_KEPT = 2  # tables are ~18 MB each: keep the most recently built ones only
+
+
+def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> LocalTables:
+    """The (cached) :class:`LocalTables` of ``ik``'s modules; rebuilt if their parameters change."""
+    key = (id(ik), geom, tuple(branches))
+    tables = _TABLES.get(key)
+    if tables is None or tables.fingerprint != modules_fingerprint(ik.modules, branches):
+        _TABLES.pop(key, None)
+        while len(_TABLES) >= _TABLES_KEPT:
+            _TABLES.pop(next(iter(_TABLES)))
+        tables = _TABLES[key] = build_local_tables(ik.modules, geom, branches)
+    return tables
+
+
+def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray, iterations: int = 2,
+                       branches=("LU", "LD", "RU", "RD")) -> tuple[np.ndarray, np.ndarray]:
+    """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m]).
+
+    (ρ, z) modules use the local (truncated) evaluation; (x, y, z) modules the dense one.
+    """
+    p = np.atleast_2d(np.asarray(p_m, dtype=float))
+    n, nb = len(p), len(branches)
+    if ik.input_kind == "rhoz":
+        u = np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
+        q0 = local_tables(ik, geom, branches).evaluate(u)
+        q0 += np.stack([ik.centres_rad[b] for b in branches])[None]
+        q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
+    else:
+        q0 = np.stack([ik.predict(p, b) for b in branches], axis=1)
+    q, res = newton_batch(geom, q0.reshape(n * nb, 3), np.repeat(p, nb, axis=0), iterations)
+    return q.reshape(n, nb, 3), res.reshape(n, nb)
+
+
+def branches_preserved(geom: Geometry, q: np.ndarray, branches=("LU", "LD", "RU", "RD")) -> np.ndarray:
+    """(N, B) bool: the solution in column b carries label b."""
+    labels = np.asarray(branch_of(geom, q.reshape(-1, 3))).reshape(q.shape[:2])
+    return labels == np.array(branches)[None, :]
+
+
+def modules_fingerprint(modules: dict, branches) -> str:
+    """sha1 of the parameters of the given modules (detects in-place changes)."""
+    h = hashlib.sha1()
+    for b in branches:
+        n = modules[b]
+        for a in (n.centres, n.log_widths, n.weights, n.input_offset, n.input_scale):
+            h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()

@@ -1,0 +1,135 @@
+"""Benchmark of the multi-module IK: accuracy, branch preservation and speed, one run.
+
+All timings are medians of repeated runs in the same process, so their ratios are fair even on a
+shared machine; absolute numbers depend on the load.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ama_pin.model.kinematics import BRANCHES
+
+
+def _interleaved_medians_s(fns: dict, repeats: int) -> dict:
+    """Median wall time [s] of each callable, run round-robin (one warm-up each) so that a load
+    change on the shared machine hits all of them alike."""
+    for fn in fns.values():
+        fn()
+    times = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - start)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def _median_time_s(fn, repeats: int) -> float:
+    fn()  # warm-up (allocations, caches)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, repeats: int = 9,
+                 n_loop: int = 2000, arm=None, ik=None, quick: bool = False) -> dict:
+    """Measure the RBF IK against the closed form on random reachable targets.
+
+    Args:
+        n_targets: random targets, uniform in the workspace volume, at least ``band_m`` from every
+            singular surface.
+        seed: random seed.
+        band_m: the excluded band around the singular surfaces [m] (the issue: 2 cm).
+        repeats: timing repetitions (median reported).
+        n_loop: targets for the per-target Python loop (its time is scaled to ``n_targets``).
+        arm, ik: the arm and the RBF modules (default: the package's).
+        quick: 2,000 targets, 3 repeats, 200 loop targets (a smoke run, not the reported numbers).
+
+    Returns:
+        A JSON-able dict: raw RBF RMS per module, refined residuals, branch preservation, timings
+        and same-run ratios.
+    """
+    from ama_pin.model.kinematics import wrist_position_closed_form
+    from ama_pin.model.robot import load_arm
+    from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
+    from ama_pin.planning.ik.batch import (branches_preserved, local_tables, newton_batch,
+                                           solve_all_branches)
+    from ama_pin.planning.ik.features import features
+    from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+    from ama_pin.planning.workspace import sample_workspace
+
+    if quick:
+        n_targets, repeats, n_loop = 2000, 3, 200
+    arm = arm if arm is not None else load_arm()
+    ik = ik if ik is not None else load_rbf_ik(arm)
+    geom = arm.geometry
+    p = sample_workspace(geom, n_targets, np.random.default_rng(seed), band_m)
+    exact = analytic_ik(geom, p, BRANCHES).q_rad
+    raw_rms = {b: float(np.sqrt(np.mean(wrap_angle(ik.predict(p, b) - exact[:, j]) ** 2)))
+               for j, b in enumerate(BRANCHES)}
+    raw_max = {b: float(np.max(np.abs(wrap_angle(ik.predict(p, b) - exact[:, j]))))
+               for j, b in enumerate(BRANCHES)}
+    q, res_newton = solve_all_branches(ik, geom, p)
+    # the residual of the returned angles through the FK itself (not the solver's own number)
+    res = np.linalg.norm(wrist_position_closed_form(geom, q.reshape(-1, 3))
+                         - np.repeat(p, len(BRANCHES), axis=0), axis=1)
+    kept = branches_preserved(geom, q)
+    same = np.abs(wrap_angle(q - exact)).max()
+
+    # timings round-robin in one run: the whole path, its parts, the dense evaluation the local
+    # one replaces, and the vectorised closed form
+    x = features(p, ik.input_kind)
+    fns = {"batch": lambda: solve_all_branches(ik, geom, p),
+           "closed": lambda: analytic_ik(geom, p, BRANCHES),
+           "dense": lambda: [ik.modules[b].predict_batched(x) for b in BRANCHES]}
+    breakdown = {}
+    if ik.input_kind == "rhoz":
+        tables = local_tables(ik, geom)
+        q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
+        p_rep = np.repeat(p, 4, axis=0)
+        fns["local"] = lambda: tables.evaluate(x)
+        fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
+        cells = tables.cells_of(x)
+        kept_per_table = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
+        breakdown.update(local_mean_kept_per_cell_and_module=tables.mean_kept,
+                         local_mean_kept_per_target_and_module=float(
+                             kept_per_table[cells[cells >= 0]].mean()),
+                         local_tolerance_rad=tables.tolerance_rad,
+                         local_max_abs_diff_to_dense_rad=float(np.abs(
+                             tables.evaluate(x) - np.stack(
+                                 [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()))
+    t = _interleaved_medians_s(fns, repeats)
+    t_batch, t_closed = t["batch"], t["closed"]
+    breakdown["time_dense_rbf_all4_s"] = t["dense"]
+    if "local" in t:
+        breakdown.update(time_local_rbf_all4_s=t["local"], time_newton_all4_s=t["newton"],
+                         dense_over_local_rbf=t["dense"] / t["local"])
+    sub = p[:n_loop]
+    t_loop = _median_time_s(lambda: [analytic_ik(geom, x, BRANCHES) for x in sub], 1) * (
+        n_targets / len(sub))
+    return {
+        "n_targets": n_targets, "seed": seed, "band_m": band_m, "input_kind": ik.input_kind,
+        "n_centres": {b: ik.modules[b].n_centres for b in BRANCHES},
+        "raw_rbf_rms_rad": raw_rms, "raw_rbf_max_abs_rad": raw_max,
+        "refined_residual_max_m": float(res.max()),
+        "refined_residual_reported_by_solver_max_m": float(res_newton.max()),
+        "refined_residual_median_m": float(np.median(res)),
+        "refined_max_joint_diff_to_closed_form_rad": float(same),
+        "branch_preserved_fraction": {b: float(kept[:, j].mean()) for j, b in enumerate(BRANCHES)},
+        "time_batched_rbf_refined_all4_s": t_batch,
+        "time_closed_form_vectorised_all4_s": t_closed,
+        "time_closed_form_python_loop_all4_s": t_loop,
+        "time_python_loop_measured_on_targets": len(sub),
+        "ratio_batched_to_closed_form_vectorised": t_batch / t_closed,
+        "ratio_python_loop_to_batched": t_loop / t_batch,
+        "timing_repeats": repeats, "breakdown": breakdown,
+        "roboticstoolbox": "not installed: Puma560().ikine_a comparison skipped",
+        "targets": {"raw_rbf_rms_rad": 1e-4, "refined_residual_m": 1e-12,
+                    "branch_preserved_fraction": 1.0, "time_all4_s": 0.05},
+    }

@@ -1,0 +1,58 @@
+"""Build the plant and the simulated backend of a scenario for one seed.
+
+The seed fixes the wind phases (``numpy.random.default_rng([seed, 1])``), the sway phases
+(``default_rng([seed, 2])``) and the encoder-noise samples (the backend's ``default_rng(seed)``):
+separate streams, so changing one effect of a scenario does not reshuffle the others.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.sim.backend import EncoderNoise, SimBackend
+from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
+from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.plant import Plant
+from ama_pin.runs.scenario import Scenario
+
+WIND_STREAM, SWAY_STREAM = 1, 2
+
+
+def _rng(seed: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng([int(seed), stream])
+
+
+def make_wind(scenario: Scenario, seed: int, n_joints: int = 3) -> SinusoidalTorques | None:
+    """The scenario's joint wind torques with phases from ``seed`` (None without wind)."""
+    if not scenario.wind:
+        return None
+    return SinusoidalTorques.seeded([w.amplitude_nm for w in scenario.wind],
+                                    [w.frequency_hz for w in scenario.wind], n_joints,
+                                    _rng(seed, WIND_STREAM))
+
+
+def make_base_motion(scenario: Scenario, seed: int):
+    """The scenario's drone sway with phases from ``seed`` (a static base without sway)."""
+    if not scenario.sway:
+        return StaticBase()
+    phases = _rng(seed, SWAY_STREAM).uniform(0.0, 2.0 * np.pi, size=len(scenario.sway))
+    return SwayingBase(tuple(SwayComponent(s.axis, s.amplitude, s.frequency_hz, float(p))
+                             for s, p in zip(scenario.sway, phases)))
+
+
+def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
+    """The plant of ``scenario`` (payload, masses, friction, wind, sway) for ``seed``."""
+    arm = arm or load_arm()
+    spec = scenario.plant
+    friction = JointFriction(spec.friction.viscous_nm_s_rad, spec.friction.coulomb_nm,
+                             spec.friction.coulomb_smoothing_rad_s)
+    return Plant(arm, spec.payload_kg, spec.link_mass_scale, friction,
+                 make_wind(scenario, seed, arm.model.nv), make_base_motion(scenario, seed),
+                 spec.step_s)
+
+
+def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
+    """The simulated backend on ``plant`` with the scenario's encoder noise."""
+    noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
+    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed))

@@ -1,0 +1,76 @@
+"""Metrics of one closed-loop run: the paper's Tables 5–6 and the limits' bookkeeping.
+
+Errors are taken at the control instants, true state (simulation) minus reference sample k:
+
+- ``rms_cartesian_m`` — √(mean_k ‖p_k − p_ref,k‖²), the RMS of the Euclidean wrist-centre error
+  (paper Table 5); ``rms_axis_m`` — per axis x, y, z (paper Table 8).
+- ``rms_joint_rad``, ``rms_joint_vel_rad_s`` — per joint, of q − q_ref and q̇ − q̇_ref (Table 6).
+- ``rms_cartesian_last_1s_m`` — the Cartesian RMS over the last second (has a run recovered?);
+  ``max_abs_joint_vel_rad_s`` — max_k |q̇| per joint (a run that diverges spins up).
+- ``max_abs_torque_nm`` — max_k |u_k| per joint; ``max_abs_torque_step_nm`` — max_k |u_k − u_{k−1}|
+  per joint, with u_{−1} the start torque.
+- ``constraint_violations`` — steps where the controller's output broke either limit (the loop
+  counted them before clamping); ``qp_failures`` — steps flagged by the controller.
+- ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
+  (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max.
+- ``control_step_us`` — median, 99th percentile and max of the controller's step time [µs];
+  ``wall_s`` — wall time of the whole loop [s].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.runs.loop import RunLog, wrist_trace_m
+from ama_pin.core.protocols import JointReference
+
+AT_LIMIT = 1.0 - 1e-4
+
+
+def _rms(x: np.ndarray, axis=0) -> np.ndarray:
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
+    """The metrics of ``log`` against ``reference`` (see the module docstring); JSON-able.
+
+    ``geometry`` is the run's arm geometry (``Arm.geometry``), for the wrist trace of a log
+    whose backend reported none (:func:`~ama_pin.runs.loop.wrist_trace_m`).
+    """
+    n = len(log)
+    if n == 0:
+        raise ValueError("the log has no steps")
+    if n > len(reference):
+        raise ValueError(f"log has {n} steps, the reference only {len(reference)} samples")
+    e_p = wrist_trace_m(log, geometry) - reference.wrist_m[:n]
+    e_q = log.q_true_rad - reference.q_rad[:n]
+    e_dq = log.dq_true_rad_s - reference.dq_rad_s[:n]
+    u = np.asarray(log.tau_sent_nm, float)
+    du = np.diff(np.vstack([np.asarray(log.tau_start_nm, float)[None, :], u]), axis=0)
+    slew = np.asarray(log.slew_limit_nm, float)
+    u_max = np.asarray(log.torque_limit_nm, float)
+    step_us = np.asarray(log.step_time_s, float) * 1e6
+    err_norm = np.linalg.norm(e_p, axis=1)
+    dt = float(np.median(np.diff(log.t_s))) if n > 1 else 1.0
+    last = err_norm[-max(1, int(round(1.0 / dt))):]
+    return {
+        "n_steps": n,
+        "status": log.status,
+        "rms_cartesian_m": float(np.sqrt(np.mean(err_norm**2))),
+        "rms_axis_m": _rms(e_p).tolist(),
+        "max_cartesian_error_m": float(np.max(err_norm)),
+        "rms_cartesian_last_1s_m": float(np.sqrt(np.mean(last**2))),
+        "rms_joint_rad": _rms(e_q).tolist(),
+        "rms_joint_vel_rad_s": _rms(e_dq).tolist(),
+        "max_abs_joint_vel_rad_s": np.max(np.abs(log.dq_true_rad_s), axis=0).tolist(),
+        "max_abs_torque_nm": np.max(np.abs(u), axis=0).tolist(),
+        "max_abs_torque_step_nm": np.max(np.abs(du), axis=0).tolist(),
+        "constraint_violations": int(np.sum(log.violation)),
+        "qp_failures": int(np.sum(log.qp_failed)),
+        "slew_saturation_fraction": float(np.mean(np.abs(du) >= AT_LIMIT * slew)),
+        "torque_saturation_fraction": float(np.mean(np.abs(u) >= AT_LIMIT * u_max)),
+        "control_step_us": {"median": float(np.median(step_us)),
+                            "p99": float(np.percentile(step_us, 99)),
+                            "max": float(np.max(step_us))},
+        "wall_s": float(log.wall_s),
+    }

@@ -1,0 +1,183 @@
+"""One closed-loop run of a scenario: reference, plant, backend, controller, loop, metrics.
+
+    result = run_scenario(load_scenario("standard"), controller="mpc+rbf", seed=0)
+    result.metrics["rms_cartesian_m"]
+
+The seed sets the wind and sway phases and the encoder noise (:mod:`ama_pin.runs.build`).
+Compensated controllers use the pre-trained weights named by the scenario
+(``[controller] compensator``), trained on other seeds (``ama train-comp``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, is_dataclass, replace
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+
+from ama_pin.core.protocols import Backend
+from ama_pin.core.errors import ConfigError
+from ama_pin.runs.loop import RunLog, run_closed_loop
+from ama_pin.runs.metrics import compute_metrics
+from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.core.protocols import JointReference
+from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.sim.plant import Plant
+from ama_pin.runs.scenario import Scenario
+from ama_pin.core.threads import limit_blas_threads
+
+COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced.
+
+    Attributes:
+        scenario: the scenario run.
+        reference: the joint reference tracked.
+        log: the loop's time series.
+        metrics: :func:`ama_pin.runs.metrics.compute_metrics` of the run (plus controller, seed).
+        base_poses: (N, 7) drone base pose at each control instant (xyz + quat xyzw, world), or
+            None when no simulated plant ran.
+        controller: the controller's name.
+        seed: the disturbance seed.
+    """
+
+    scenario: Scenario
+    reference: JointReference
+    log: RunLog
+    metrics: dict
+    base_poses: np.ndarray | None
+    controller: str = ""
+    seed: int = 0
+
+
+@lru_cache(maxsize=8)
+def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
+    from ama_pin.planning.reference import make_joint_reference
+
+    arm = load_arm(arm_key)
+    return make_joint_reference(np.array(points), duration_s, dt_s,
+                                branch=None if branch == "auto" else branch, arm=arm)
+
+
+def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference:
+    """The scenario's joint reference (H2's ``make_joint_reference``; cached, read-only arrays)."""
+    arm_key = None if arm is None else arm.description.source
+    ref = scenario.reference
+    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
+                             ref.branch, arm_key)
+
+
+def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
+    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
+    if scenario.controller.model == "full":
+        return FullDynamics(arm.model, name="full")
+    return NominalDynamics.from_description(arm.description)
+
+
+def controller_settings(scenario: Scenario, arm: Arm):
+    """H3's default settings with the scenario's ``[controller.settings]`` overrides applied."""
+    from ama_pin.control.factory import default_settings
+
+    settings = default_settings(arm)
+    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
+    for key, value in scenario.controller.settings:
+        settings = _replace_dotted(settings, key.split("."), value, key)
+    return settings
+
+
+def _replace_dotted(obj, path: list[str], value, key: str):
+    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
+    field = f"controller.settings.{key}"
+    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
+    if path[0] not in names:
+        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
+                          "scenario")
+    current = getattr(obj, path[0])
+    if len(path) > 1:
+        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
+    return replace(obj, **{path[0]: _coerce(current, value, field)})
+
+
+def _coerce(current, value, field: str):
+    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if isinstance(current, float) and number(value):
+        return float(value)
+    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
+        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
+    if type(value) is type(current) and not is_dataclass(current):
+        return value
+    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
+
+
+def start_torque(scenario: Scenario, plant: Plant, dynamics: Dynamics,
+                 q0: np.ndarray) -> np.ndarray:
+    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity."""
+    if scenario.controller.start_torque == "nominal-gravity":
+        return np.asarray(dynamics.gravity(q0), float)
+    return plant.holding_torque(q0)
+
+
+def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
+                 backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
+                 *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
+                 settings=None) -> RunResult:
+    """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
+
+    Args:
+        scenario: the scenario (:func:`~ama_pin.runs.scenario.load_scenario`).
+        controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
+        seed: wind/sway phases and encoder noise.
+        backend: another backend (e.g. CAN); default: the simulated one of the scenario.
+        on_step: called with k after each control step.
+        plant: the plant the backend moves (default: built from the scenario and seed; with
+            another backend and no plant, one is built only for the holding torque u(−1) and
+            ``base_poses`` is None).
+        arm: the arm (default: the package's).
+        compensator: a compensator in place of the scenario's pre-trained weights.
+        settings: controller settings in place of the scenario's.
+
+    Raises:
+        ConfigError: unknown controller, bad settings, missing/mismatched weights
+            (``WeightsMismatch``), unreachable reference.
+        RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
+    """
+    from ama_pin.control.factory import CONTROLLERS, make_controller
+
+    if controller not in CONTROLLERS:
+        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
+                          f"{', '.join(CONTROLLERS)}", "argument")
+    arm = arm or load_arm()
+    reference = make_reference(scenario, arm)
+    plant_runs = backend is None or plant is not None  # the plant is what the backend moves
+    plant = plant or make_plant(scenario, seed, arm)
+    backend = backend or make_sim_backend(scenario, plant, seed)
+    dynamics = controller_dynamics(scenario, arm)
+    settings = settings or controller_settings(scenario, arm)
+    if controller in COMPENSATED and compensator is None:
+        from ama_pin.runs.weights import load_compensator
+        compensator = load_compensator(scenario.controller.compensator, arm)
+    with limit_blas_threads(1):  # also while building the controller: same bits every run
+        ctrl = make_controller(controller, dynamics, arm, settings,
+                               compensator if controller in COMPENSATED else None)
+        if backend.name != "sim":  # on hardware, repeated QP failures stop the arm
+            from ama_pin.control.guard import QpFailureGuard
+
+            ctrl = QpFailureGuard(ctrl)
+        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+        limits = settings.limits
+        log = run_closed_loop(backend, ctrl, reference, u_start,
+                              np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
+                              on_step)
+    base_poses = plant.base_motion.at_many(log.t_s).q if plant_runs and len(log) else None
+    metrics = compute_metrics(reference, log, arm.geometry)
+    metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
+                    "backend": backend.name, "backend_stats": log.backend_stats})
+    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed))

@@ -1,0 +1,288 @@
+"""Scenarios: typed TOML files that say everything a closed-loop run depends on.
+
+A scenario fixes the reference (Bézier control points, duration, branch), the controllers' model,
+the plant's model error (payload, link-mass scale), friction, wind, drone sway, encoder noise and
+the start torque u(−1). Only the *phases* of the wind and sway and the noise samples come from the
+run's seed. Built-ins live in ``ama_pin/data/scenarios/<name>.toml`` (``standard``, ``full-model``,
+``stress``); docs/simulation.md writes them out in full.
+
+Every value is checked (:class:`ama_pin.core.config.Fields`): a bad or unknown key raises
+:class:`~ama_pin.core.errors.ConfigError` naming the field (CLI exit 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ama_pin.core.config import Fields, load_toml
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.sim.base_motion import AXES, ROTATION_AXES
+
+BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
+CONTROLLER_MODELS = ("nominal", "full")
+START_TORQUES = ("holding", "nominal-gravity")
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """The wrist-centre path and its timing.
+
+    Attributes:
+        control_points_m: Bézier control points P0…Pn in the arm base frame [m].
+        duration_s: duration of the path [s].
+        branch: IK branch "LU"/"LD"/"RU"/"RD", or "auto" (elbow-up IK of P0, documented
+            shoulder side: ``make_joint_reference(branch=None)``).
+    """
+
+    control_points_m: tuple[tuple[float, float, float], ...]
+    duration_s: float
+    branch: str = "auto"
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What the controllers know.
+
+    Attributes:
+        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters) or
+            "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
+        compensator: name of the pre-trained compensator weights
+            (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
+        start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
+            "nominal-gravity" (the controller model's gravity at q0).
+        settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
+            ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
+    """
+
+    model: str = "nominal"
+    compensator: str = "standard"
+    start_torque: str = "holding"
+    settings: tuple[tuple[str, object], ...] = ()
+
+
+@dataclass(frozen=True)
+class FrictionSpec:
+    """Joint friction of the plant, τ_f = b q̇ + c tanh(q̇/ε).
+
+    Attributes:
+        viscous_nm_s_rad: b [N·m·s/rad].
+        coulomb_nm: c [N·m].
+        coulomb_smoothing_rad_s: ε [rad/s].
+    """
+
+    viscous_nm_s_rad: float = 0.0
+    coulomb_nm: float = 0.0
+    coulomb_smoothing_rad_s: float = 0.01
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """The simulated arm.
+
+    Attributes:
+        payload_kg: point mass at the wrist centre [kg].
+        link_mass_scale: factor on every link mass and inertia.
+        friction: joint friction.
+        step_s: integration step (RK4) [s].
+    """
+
+    payload_kg: float = 0.0
+    link_mass_scale: float = 1.0
+    friction: FrictionSpec = field(default_factory=FrictionSpec)
+    step_s: float = 0.001
+
+
+@dataclass(frozen=True)
+class WindComponent:
+    """One sinusoid of the joint wind torque, A·sin(2π f t + φ_i) on every joint i (φ_i seeded).
+
+    Attributes:
+        amplitude_nm: A [N·m].
+        frequency_hz: f [Hz].
+    """
+
+    amplitude_nm: float
+    frequency_hz: float
+
+
+@dataclass(frozen=True)
+class SwaySpec:
+    """One sinusoid of the drone base motion, A·sin(2π f t + φ) (φ seeded).
+
+    Attributes:
+        axis: "roll", "pitch", "yaw" (base frame, ZYX Euler) or "x", "y", "z" (world).
+        amplitude: A, [rad] for rotations, [m] for translations (the TOML gives
+            ``amplitude_deg`` or ``amplitude_m``).
+        frequency_hz: f [Hz].
+    """
+
+    axis: str
+    amplitude: float
+    frequency_hz: float
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Encoder noise (white, Gaussian).
+
+    Attributes:
+        q_sigma_rad: σ on q [rad].
+        dq_sigma_rad_s: σ on q̇ [rad/s].
+    """
+
+    q_sigma_rad: float = 0.0
+    dq_sigma_rad_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete closed-loop scenario (see the module docstring).
+
+    Attributes:
+        name: short name (the built-in's file stem).
+        description: one line for humans.
+        control_period_s: controller period T [s].
+        reference, controller, plant, noise: see their types.
+        wind: sinusoids of the joint wind torque.
+        sway: sinusoids of the drone base motion.
+        source: the file it was read from ("" if built in code).
+    """
+
+    name: str
+    description: str
+    control_period_s: float
+    reference: ReferenceSpec
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    plant: PlantSpec = field(default_factory=PlantSpec)
+    wind: tuple[WindComponent, ...] = ()
+    sway: tuple[SwaySpec, ...] = ()
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    source: str = ""
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps (samples of the reference)."""
+        return int(round(self.reference.duration_s / self.control_period_s)) + 1
+
+
+def scenario_hash(scenario: Scenario) -> str:
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
+    data = dataclasses.asdict(scenario)
+    for key in ("name", "description", "source"):
+        data.pop(key)
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the built-in scenarios."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """The file of a built-in name or a path; neither → :class:`ConfigError`."""
+    text = str(name_or_path)
+    builtin = SCENARIO_DIR / f"{text}.toml"
+    if "/" not in text and not text.endswith(".toml") and builtin.is_file():
+        return builtin
+    path = Path(text)
+    if path.is_file():
+        return path
+    raise ConfigError("scenario", f"{text!r} is neither a built-in scenario "
+                      f"({', '.join(builtin_scenarios())}) nor a file", "argument")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read and validate a scenario (a built-in name or a TOML file)."""
+    path = resolve_scenario_path(name_or_path)
+    src = str(path)
+    with Fields(load_toml(path), "", src) as top:
+        with top.sub("scenario") as f:
+            name = f.str("name", path.stem)
+            description = f.str("description", "")
+            period = f.float("control_period_s", positive=True)
+        reference = _read_reference(top, src, period)
+        controller = _read_controller(top)
+        plant = _read_plant(top, period)
+        wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
+        sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
+        with top.sub("noise") as f:
+            noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
+                              f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
+    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src)
+
+
+def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
+    with top.sub("reference") as f:
+        points = f.matrix("control_points_m", 3)
+        if len(points) < 2:
+            raise f.error("control_points_m",
+                          f"expected at least 2 control points, got {len(points)}")
+        duration = f.float("duration_s", positive=True)
+        steps = duration / period
+        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+            raise f.error("duration_s", f"must be a whole number (≥ 1) of control periods "
+                          f"({period} s), got {duration} s")
+        branch = f.str("branch", "auto", choices=BRANCH_CHOICES)
+    return ReferenceSpec(points, duration, branch)
+
+
+def _read_controller(top: Fields) -> ControllerSpec:
+    with top.sub("controller") as f:
+        model = f.str("model", "nominal", choices=CONTROLLER_MODELS)
+        compensator = f.str("compensator", "standard")
+        start = f.str("start_torque", "holding", choices=START_TORQUES)
+        settings_table = f.raw("settings", {}, expected="a table")
+        if not isinstance(settings_table, dict):
+            raise f.error("settings", "expected a table of controller settings")
+    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))))
+
+
+def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """Nested tables → (dotted key, value) pairs, lists → tuples (hashable, frozen)."""
+    out = []
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out += _flatten(value, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", _freeze(value)))
+    return out
+
+
+def _freeze(value):
+    return tuple(_freeze(v) for v in value) if isinstance(value, list) else value
+
+
+def _read_plant(top: Fields, period: float) -> PlantSpec:
+    with top.sub("plant") as f:
+        payload = f.float("payload_kg", 0.0, nonnegative=True)
+        scale = f.float("link_mass_scale", 1.0, positive=True)
+        step = f.float("step_s", 0.001, positive=True)
+        if step > period + 1e-12:
+            raise f.error("step_s", f"must not exceed the control period ({period} s), got {step}")
+        with f.sub("friction") as g:
+            friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
+                                    g.float("coulomb_nm", 0.0, nonnegative=True),
+                                    g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
+    return PlantSpec(payload, scale, friction, step)
+
+
+def _read_wind(table, prefix: str, src: str) -> WindComponent:
+    with Fields(table, prefix, src) as f:
+        return WindComponent(f.float("amplitude_nm", nonnegative=True),
+                             f.float("frequency_hz", nonnegative=True))
+
+
+def _read_sway(table, prefix: str, src: str) -> SwaySpec:
+    with Fields(table, prefix, src) as f:
+        axis = f.str("axis", choices=AXES)
+        if axis in ROTATION_AXES:
+            amplitude = math.radians(f.float("amplitude_deg", nonnegative=True))
+        else:
+            amplitude = f.float("amplitude_m", nonnegative=True)
+        return SwaySpec(axis, amplitude, f.float("frequency_hz", nonnegative=True))

@@ -1,0 +1,111 @@
+"""`ama run` and `ama train-comp` end to end on a short scenario file; exit codes; SIGTERM."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from ama_pin.cli import main
+from ama_pin.core.resources import SCENARIO_DIR
+
+STANDARD_POINTS = """control_points_m = [
+    [0.45, 0.20, -0.30],
+    [0.60, 0.45, -0.10],
+    [0.30, 0.55, -0.05],
+    [0.20, 0.40, -0.40],
+]"""
+SHORT_POINTS = """control_points_m = [
+    [0.45, 0.20, -0.30],
+    [0.46, 0.20, -0.30],
+    [0.47, 0.21, -0.30],
+    [0.47, 0.22, -0.30],
+]"""
+
+
+def _scenario_file(tmp_path, duration="0.5", extra=("", "")):
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    text = text.replace(STANDARD_POINTS, SHORT_POINTS).replace("duration_s = 5.0", f"duration_s = {duration}")
+    text = text.replace(*extra) if extra[0] else text
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    return path
+
+
+def test_run_writes_timeseries_metrics_and_prints_one_json(tmp_path, capsys):
+    """A 0.5 s run exits 0, writes NPZ/CSV/metrics atomically and prints one JSON object."""
+    out = tmp_path / "out"
+    rc = main(["run", "--scenario", str(_scenario_file(tmp_path)), "--controller", "mpc",
+               "--out", str(out), "--json", "--no-figures"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["constraint_violations"] == 0 and printed["controller"] == "mpc"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["rms_cartesian_m"] == pytest.approx(printed["rms_cartesian_m"])
+    with np.load(out / "timeseries.npz") as data:
+        assert data["t_s"].shape == (51,) and data["q_true_rad"].shape == (51, 3)
+        assert data["base_pose_xyz_quat"].shape == (51, 7)
+        rms = np.sqrt(np.mean(np.sum((data["wrist_true_m"] - data["wrist_ref_m"]) ** 2, axis=1)))
+        assert rms == pytest.approx(metrics["rms_cartesian_m"])
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t_s" and "tau_sent_nm[2]" in header
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_run_with_figures_and_scene(tmp_path, capsys):
+    """With figures on, the figures and the offline scene are written (or a note says why not)."""
+    out = tmp_path / "out"
+    rc = main(["run", "--scenario", str(_scenario_file(tmp_path, "0.2")), "--controller", "mpc",
+               "--out", str(out), "--json"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    outputs = printed["outputs"]
+    if "figures" in outputs:
+        assert all(os.path.getsize(p) > 1000 for p in outputs["figures"])
+    if "scene_html" in outputs:
+        assert "<html" in (out / "scene.html").read_text()[:2000].lower()
+    assert ("figures" in outputs and "scene_html" in outputs) or printed["notes"]
+
+
+def test_bad_scenario_value_exits_2_naming_the_field(tmp_path, capsys):
+    """A negative payload in the scenario file exits 2 and names plant.payload_kg."""
+    path = _scenario_file(tmp_path, extra=("payload_kg = 0.3", "payload_kg = -1"))
+    assert main(["run", "--scenario", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "plant.payload_kg" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    """Unknown controller/scenario, measured training seeds, CAN options on sim: exit 2."""
+    assert main(["run", "--controller", "pid"]) == 2
+    assert main(["run", "--scenario", "nope", "--out", str(tmp_path)]) == 2
+    assert main(["train-comp", "--seeds", "0-3"]) == 2
+    assert "measured" in capsys.readouterr().err
+    assert main(["train-comp", "--seeds", "x"]) == 2
+    assert main(["run", "--emulate", "--out", str(tmp_path / "o")]) == 2  # needs --backend can
+    assert not (tmp_path / "o").exists()
+
+
+def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
+    """SIGTERM during the loop: the backend is stopped, exit 1 with the reason, no outputs."""
+    out = tmp_path / "out"
+    path = _scenario_file(tmp_path, "20.0")  # ~2000 steps: still running when the signal comes
+    proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
+                             "--controller", "mpc", "--out", str(out), "--no-figures"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()
+        assert line.startswith("running"), line
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert "interrupted" in err
+    assert not (out / "metrics.json").exists()

@@ -1,0 +1,104 @@
+"""Strict TOML reading (ama_pin.core.config): typed getters, unknown keys, errors naming the field."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from ama_pin.core.config import Fields, check_number, check_vector, load_toml
+from ama_pin.core.errors import ConfigError
+
+
+def _error(fn) -> ConfigError:
+    with pytest.raises(ConfigError) as info:
+        fn()
+    return info.value
+
+
+def test_typed_getters_return_values_and_defaults():
+    """str/float/int/bool/vector/matrix return typed values; defaults apply only when missing."""
+    table = {"s": "a", "x": 2, "n": 3, "b": True, "v": [1, 2.5], "m": [[1, 2], [3, 4]]}
+    with Fields(table, "t") as f:
+        assert f.str("s", choices=("a", "b")) == "a"
+        assert f.float("x") == 2.0 and isinstance(f.float("x"), float)
+        assert f.int("n", minimum=1) == 3 and f.bool("b") is True
+        assert f.vector("v", 2) == (1.0, 2.5) and f.matrix("m", 2) == ((1.0, 2.0), (3.0, 4.0))
+        assert f.float("missing", 1.5) == 1.5 and f.vector("none", 2, (0.0, 1.0)) == (0.0, 1.0)
+
+
+def test_unknown_key_is_reported_with_its_dotted_path():
+    """check_unknown: a key never read → ConfigError 't.extra'; has() marks a key as known."""
+    fields = Fields({"a": 1, "extra": 2, "opt": 3}, "t")
+    fields.int("a")
+    assert fields.has("opt")
+    assert _error(fields.check_unknown).field == "t.extra"
+
+
+def test_unknown_key_in_with_block():
+    """The context manager checks unknown keys when the block ends without an error."""
+    def read():
+        with Fields({"a": 1, "b": 2}, "top", "f.toml") as f:
+            f.int("a")
+    err = _error(read)
+    assert err.field == "top.b" and err.source == "f.toml" and "expected one of: a" in str(err)
+
+
+@pytest.mark.parametrize("table, getter, field", [
+    ({}, lambda f: f.float("x"), "t.x"),
+    ({"x": "1"}, lambda f: f.float("x"), "t.x"),
+    ({"x": True}, lambda f: f.float("x"), "t.x"),
+    ({"x": math.inf}, lambda f: f.float("x"), "t.x"),
+    ({"x": -1.0}, lambda f: f.float("x", positive=True), "t.x"),
+    ({"x": 1.5}, lambda f: f.int("x"), "t.x"),
+    ({"x": 0}, lambda f: f.int("x", minimum=1), "t.x"),
+    ({"x": "c"}, lambda f: f.str("x", choices=("a", "b")), "t.x"),
+    ({"x": 1}, lambda f: f.bool("x"), "t.x"),
+    ({"x": [1, 2]}, lambda f: f.vector("x", 3), "t.x"),
+    ({"x": [1, math.nan]}, lambda f: f.vector("x"), "t.x[1]"),
+    ({"x": [[1, 2], [3]]}, lambda f: f.matrix("x", 2), "t.x[1]"),
+    ({"x": []}, lambda f: f.matrix("x", 2), "t.x"),
+    ({"x": [1]}, lambda f: f.tables("x"), "t.x"),
+    ({"x": 3}, lambda f: f.sub("x"), "t.x"),
+])
+def test_bad_values_name_the_field(table, getter, field):
+    """Missing, wrong type, non-finite, out of range, wrong length → ConfigError naming the field."""
+    assert _error(lambda: getter(Fields(table, "t"))).field == field
+
+
+def test_sub_tables_get_dotted_prefixes():
+    """Nested tables report 'outer.inner.key'."""
+    def read():
+        with Fields({"inner": {"k": "x"}}, "outer") as f:
+            with f.sub("inner") as g:
+                g.float("k")
+    assert _error(read).field == "outer.inner.k"
+
+
+def test_check_number_and_vector():
+    """check_number rejects bools and nan; check_vector checks each entry and the length."""
+    assert check_number(3, "f") == 3.0
+    assert _error(lambda: check_number(False, "f")).field == "f"
+    assert _error(lambda: check_number(float("nan"), "f")).field == "f"
+    assert check_vector([1, 2], "v", length=2) == (1.0, 2.0)
+    assert _error(lambda: check_vector([1, -2], "v", nonnegative=True)).field == "v[1]"
+
+
+def test_load_toml_errors(tmp_path):
+    """A missing file and a syntax error are ConfigErrors on field 'file' with the path."""
+    err = _error(lambda: load_toml(tmp_path / "nope.toml"))
+    assert err.field == "file" and "nope.toml" in str(err)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("x = [1,\n", encoding="utf-8")
+    assert _error(lambda: load_toml(bad)).field == "file"
+    good = tmp_path / "good.toml"
+    good.write_text("[a]\nb = 1\n", encoding="utf-8")
+    assert load_toml(good) == {"a": {"b": 1}}
+
+
+def test_numpy_scalars_are_numbers_but_bools_are_not():
+    """check_number accepts numpy ints/floats (API callers), rejects Python and numpy bools."""
+    import numpy as np
+
+    assert check_number(np.int64(3), "f") == 3.0 and check_number(np.float32(0.5), "f") == 0.5
+    assert _error(lambda: check_number(np.True_, "f")).field == "f"

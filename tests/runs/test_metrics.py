@@ -1,0 +1,89 @@
+"""compute_metrics on hand-made logs whose metrics are computable by hand."""
+
+import numpy as np
+import pytest
+
+from ama_pin.runs.loop import RunLog
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.metrics import compute_metrics
+from ama_pin.core.protocols import JointReference
+
+GEOMETRY = load_arm().geometry
+
+N = 4
+
+
+def _reference():
+    t = np.arange(N) * 0.01
+    z = np.zeros((N, 3))
+    return JointReference(t, z.copy(), z.copy(), z.copy(), z.copy(), "RD")
+
+
+def _log(**over):
+    z = np.zeros((N, 3))
+    fields = dict(t_s=np.arange(N) * 0.01, q_meas_rad=z, dq_meas_rad_s=z, q_true_rad=z,
+                  dq_true_rad_s=z, wrist_true_m=z, tau_cmd_nm=z, tau_sent_nm=z,
+                  qp_failed=np.zeros(N, bool), violation=np.zeros(N, bool),
+                  step_time_s=np.full(N, 1e-4), tau_start_nm=np.zeros(3),
+                  torque_limit_nm=np.full(3, 10.0), slew_limit_nm=np.full(3, 0.05), wall_s=0.5)
+    fields.update(over)
+    return RunLog(**fields)
+
+
+def test_cartesian_rms_is_the_rms_of_the_euclidean_error():
+    """Wrist errors of length 3, 4, 0, 0 m (a 3-4-5 split) → RMS √((9+16)/4) = 2.5 m; per axis too."""
+    wrist = np.array([[3.0, 0, 0], [0, 4.0, 0], [0, 0, 0], [0, 0, 0]])
+    m = compute_metrics(_reference(), _log(wrist_true_m=wrist), GEOMETRY)
+    assert m["rms_cartesian_m"] == pytest.approx(2.5)
+    assert m["rms_axis_m"] == pytest.approx([1.5, 2.0, 0.0])
+    assert m["max_cartesian_error_m"] == pytest.approx(4.0)
+    # the last second holds all 4 samples (dt = 0.01 s): the same RMS
+    assert m["rms_cartesian_last_1s_m"] == pytest.approx(2.5)
+
+
+def test_joint_rms_per_joint():
+    """q error (1, 1, −1, −1) on joint 1 → RMS 1; q̇ error 2 on joint 3 at one of 4 steps → 1."""
+    q = np.zeros((N, 3))
+    q[:, 0] = [1, 1, -1, -1]
+    dq = np.zeros((N, 3))
+    dq[1, 2] = 2.0
+    m = compute_metrics(_reference(), _log(q_true_rad=q, dq_true_rad_s=dq), GEOMETRY)
+    assert m["rms_joint_rad"] == pytest.approx([1.0, 0.0, 0.0])
+    assert m["rms_joint_vel_rad_s"] == pytest.approx([0.0, 0.0, 1.0])
+    assert m["max_abs_joint_vel_rad_s"] == pytest.approx([0.0, 0.0, 2.0])
+
+
+def test_torque_maxima_steps_and_saturation():
+    """Torques ramping by the slew limit from u(−1) = 1 on joint 1: max |u|, |Δu| and saturation 1/3."""
+    u = np.zeros((N, 3))
+    u[:, 0] = 1.0 + 0.05 * np.arange(1, N + 1)  # every step on the limit (joint 1 only)
+    u[:, 1] = -10.0                              # on the torque limit (first step jumps: -10)
+    m = compute_metrics(_reference(), _log(tau_sent_nm=u, tau_start_nm=np.array([1.0, -10.0, 0.0])), GEOMETRY)
+    assert m["max_abs_torque_nm"] == pytest.approx([1.2, 10.0, 0.0])
+    assert m["max_abs_torque_step_nm"] == pytest.approx([0.05, 0.0, 0.0])
+    assert m["slew_saturation_fraction"] == pytest.approx(1 / 3)
+    assert m["torque_saturation_fraction"] == pytest.approx(1 / 3)
+
+
+def test_counts_and_timing():
+    """Violations and QP failures are counted; step-time statistics are in µs."""
+    m = compute_metrics(_reference(), _log(
+        violation=np.array([True, False, True, False]), qp_failed=np.array([False, True, False, False]),
+        step_time_s=np.array([1e-4, 2e-4, 3e-4, 1e-3])), GEOMETRY)
+    assert (m["constraint_violations"], m["qp_failures"]) == (2, 1)
+    assert m["control_step_us"]["median"] == pytest.approx(250.0)
+    assert m["control_step_us"]["max"] == pytest.approx(1000.0)
+    assert 300.0 < m["control_step_us"]["p99"] <= 1000.0
+    assert m["wall_s"] == 0.5
+
+
+def test_missing_wrist_truth_falls_back_to_forward_kinematics():
+    """Without a wrist truth (hardware), the wrist comes from FK of q: zero error at q = q_ref."""
+    from ama_pin.model.kinematics import wrist_position_closed_form
+    from ama_pin.model.robot import load_arm
+
+    ref = _reference()
+    p = wrist_position_closed_form(load_arm().geometry, ref.q_rad)
+    ref = JointReference(ref.t_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2, p, "RD")
+    m = compute_metrics(ref, _log(wrist_true_m=np.full((N, 3), np.nan)), GEOMETRY)
+    assert m["rms_cartesian_m"] == pytest.approx(0.0, abs=1e-12)
