@@ -1,0 +1,62 @@
+"""One interrupt mechanism for the whole process: SIGTERM behaves as Ctrl-C, and critical
+sections (the disable frames of a safe stop) are not cut short by either.
+
+- :func:`sigterm_as_interrupt` — within the block, SIGTERM raises :class:`KeyboardInterrupt`,
+  so every layer (the loop's safe stop, the CLI's exit status 130) handles one signal path.
+  Nested uses are harmless; outside the main thread it does nothing.
+- :func:`signals_deferred` — within the block, SIGINT and SIGTERM are held and re-delivered
+  (as KeyboardInterrupt) when it ends: a second Ctrl-C cannot interrupt the stop sequence.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+__all__ = ["sigterm_as_interrupt", "signals_deferred", "INTERRUPT_EXIT_STATUS"]
+
+INTERRUPT_EXIT_STATUS = 130
+"""Exit status of a command stopped by Ctrl-C or SIGTERM, whatever phase it was in."""
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+@contextmanager
+def sigterm_as_interrupt():
+    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
+    if not _main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextmanager
+def signals_deferred():
+    """Hold SIGINT/SIGTERM during the block; one that arrived is raised when it ends."""
+    if not _main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum, frame):
+        pending.append(signum)
+
+    previous = {sig: signal.signal(sig, hold) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if pending:
+            raise KeyboardInterrupt(signal.Signals(pending[0]).name)
