@@ -113,7 +113,7 @@ def _is_timing(key: str) -> bool:
 
 
 def reference_of(scenario):
-    """The joint reference a scenario's runs track (the runner's, from H2's planner)."""
+    """The joint reference a scenario's runs track (the runner's, from the planner)."""
     from ama_pin.runs.runner import make_reference
 
     return make_reference(scenario)

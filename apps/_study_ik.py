@@ -1,14 +1,14 @@
 """Study Q4: inverse kinematics when the real arm's geometry differs from the nominal one.
 
-The planner knows the nominal geometry; the real arm differs by H2's
+The planner knows the nominal geometry; the real arm differs by the documented
 :class:`~ama_pin.planning.ik.online.GeometricPerturbation` (link-length errors and joint-zero
-offsets), scaled by a factor s (s = 1: H2's documented default, ±2 mm on every length and
+offsets), scaled by a factor s (s = 1: the documented default, ±2 mm on every length and
 ±0.5° on every joint zero). Three IK methods are compared on targets the real arm reaches, by
 the real arm's position error at the returned encoder angles, |FK_real(q̂) − p*|:
 
 - the closed form of the nominal geometry (``solve_ik(..., method="analytic")``);
-- the RBF IK module of the branch, trained on the nominal geometry (H2's shipped ``RBFIK``);
-- the same module after online updates: H2's :class:`~ama_pin.planning.ik.online.OnlineRLS`
+- the RBF IK module of the branch, trained on the nominal geometry (the shipped ``RBFIK``);
+- the same module after online updates: the upper layer's :class:`~ama_pin.planning.ik.online.OnlineRLS`
   fed with measured pairs (encoder q, p_meas = FK_real(q) + sensor noise) taken while the arm
   moves in the task region (the RBF IK is data-driven and can learn the real arm; the closed
   form of the nominal geometry cannot).
@@ -34,7 +34,7 @@ class IKStudySettings:
     """Settings of Q4.
 
     Attributes:
-        error_scales: factors s on H2's default geometric perturbation.
+        error_scales: factors s on the default geometric perturbation.
         n_online: measured pairs fed to the online update.
         block: pairs per RLS update.
         noise_m: σ of the wrist-position measurement, per axis [m].
@@ -55,7 +55,7 @@ class IKStudySettings:
 
 
 def scaled_perturbation(scale: float) -> GeometricPerturbation:
-    """H2's default perturbation × ``scale`` (lengths and joint offsets)."""
+    """the default perturbation × ``scale`` (lengths and joint offsets)."""
     base = GeometricPerturbation()
     return GeometricPerturbation(base.d_a2_m * scale, base.d_a3_m * scale, base.d_d3_m * scale,
                                  base.d_d4_m * scale,
@@ -78,7 +78,7 @@ def task_configurations(geom: Geometry, q_ref: np.ndarray, branch: str, n: int, 
 
 def branch_inputs(geom: Geometry, ik: RBFIK, branch: str, n: int, clearance_m: float,
                   rng: np.random.Generator) -> np.ndarray:
-    """Module inputs over the whole branch region (the RLS prior's domain, as in H2's demo)."""
+    """Module inputs over the whole branch region (the RLS prior's domain, as in the upper-layer demo)."""
     from ama_pin.planning.singular import branch_region_samples
 
     q = branch_region_samples(geom, branch, 4 * n, rng)

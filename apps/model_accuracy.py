@@ -351,8 +351,8 @@ def part_scale(args, out: Path) -> dict:
 
 
 def rbf_ik_for(branch: str, quick: bool):
-    """H2's shipped RBF IK when its weights exist for this arm, else one module trained now
-    with H2's ``train_module`` (smaller with ``--quick``); returns (RBFIK, provenance text)."""
+    """the shipped RBF IK when its weights exist for this arm, else one module trained now
+    with the IK trainer's ``train_module`` (smaller with ``--quick``); returns (RBFIK, provenance text)."""
     from ama_pin.core.errors import WeightsMismatch
     from ama_pin.planning.ik.rbf_ik import RBFIK, load_rbf_ik
     from ama_pin.planning.ik.training import TrainSettings, train_module
@@ -392,12 +392,12 @@ def part_q4(args, out: Path) -> dict:
                     ("max_m", "max position error [m]")],
         "figures": [("q4_ik_error.png", "RMS position error of the real arm vs the length error"),
                     ("q4_online_curve.png", "online learning curves (RMS error vs updates)")],
-        "intro": [f"Branch {result['branch']} of the standard reference. The real arm = H2's "
+        "intro": [f"Branch {result['branch']} of the standard reference. The real arm = the upper layer's "
                   "GeometricPerturbation × s (s = 1: a2 +2, a3 −2, d3 +2, d4 −2 mm; joint zeros "
                   "+0.5°, −0.5°, +0.5°). Targets: the standard path's encoder configurations and "
                   f"{s.n_test} held-out ones of the task region (reference configurations ± "
                   f"{s.joint_spread_rad} rad, ≥ {s.clearance_m} m from singular surfaces), mapped "
-                  f"through the real FK. Online updates: H2's OnlineRLS on {s.n_online} measured "
+                  f"through the real FK. Online updates: the planner's OnlineRLS on {s.n_online} measured "
                   f"pairs (encoder q, p = FK_real(q) + N(0, ({s.noise_m} m)²) per axis) from the "
                   f"same region, in blocks of {s.block}. RBF IK: {provenance}."]})
     return result

@@ -152,7 +152,7 @@ def targets_lines(name: str, per: dict) -> list[str]:
         res = per.get(ctrl, {})
         return res["summary"][key]["mean"] if "summary" in res else None
 
-    lines = ["### Targets (issue 4)", ""]
+    lines = ["### Targets", ""]
     ran = {c: r for c, r in per.items() if "summary" in r}
     if not ran:
         return lines + ["- no controller ran"]

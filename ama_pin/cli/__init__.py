@@ -2,22 +2,25 @@
 
 Each subcommand lives in its own module of this package and exposes
 ``register(subparsers) -> None``, which adds its parser and sets ``func`` to a callable
-``func(args) -> int``. Modules are discovered at start-up (names starting with ``_`` are helpers),
-so a new command is a new file.
+``func(args) -> int``. The table :data:`~ama_pin.cli._commands.COMMANDS` names them; only the
+module of the command being run is imported (``ama --help`` imports none), so a command's heavy
+imports stay at the top of its own module.
 
-Exit status: 0 success, 2 bad input (:class:`~ama_pin.core.errors.ConfigError`), 1 a run that failed or
-was stopped for safety (:class:`~ama_pin.core.errors.RunFailed`), 130 interrupted.
+Exit status: 0 success, 2 bad input (:class:`~ama_pin.core.errors.ConfigError`), 1 a run that
+failed or was stopped for safety (:class:`~ama_pin.core.errors.RunFailed`), 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import pkgutil
 import sys
 
 from ama_pin import __version__
+from ama_pin.cli._commands import COMMANDS
 from ama_pin.core.errors import ConfigError, RunFailed
+
+__all__ = ["main", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,8 +31,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every discovered subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser: every subcommand fully registered, or only ``command`` (the others listed
+    by name and help, their modules not imported)."""
     parser = _Parser(
         prog="ama",
         description="Model-based trajectory tracking for an aerial manipulator arm "
@@ -37,17 +41,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"ama-pin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-        if info.name.startswith("_"):
-            continue
-        module = importlib.import_module(f"{__name__}.{info.name}")
-        module.register(sub)
+    for name, (module_name, help_text) in COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(f"{__name__}.{module_name}").register(sub)
+        else:
+            sub.add_parser(name, help=help_text)
     return parser
+
+
+def _command_of(argv: list[str]) -> str:
+    """The subcommand named in ``argv`` ("" when none: then no module is imported)."""
+    return next((a for a in argv if not a.startswith("-")), "")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``ama`` command line; returns the exit status (callable in-process)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a bad argument (2)

@@ -7,7 +7,6 @@ import math
 import sys
 from typing import Any
 
-
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
 

@@ -19,6 +19,7 @@ import importlib
 import platform
 import time
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 
@@ -31,7 +32,7 @@ SECTIONS = {
 
 def register(sub) -> None:
     parser = sub.add_parser(
-        "bench", help="measure IK, control-step and CAN-loop timings and accuracies",
+        "bench", help=command_help("bench"),
         description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", default=",".join(SECTIONS), metavar="LIST",
                         help=f"comma-separated sections to run (default: all of {', '.join(SECTIONS)})")

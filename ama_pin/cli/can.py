@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import sys
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.core.errors import ConfigError
+from ama_pin.hardware.emulator import MotorEmulator
+from ama_pin.hardware.motors import load_motors
+from ama_pin.hardware.scan import scan_motors
 
 
 def register(subparsers) -> None:
     """Add ``ama can scan [--interface --channel --motors --emulate] [--json]``."""
-    parser = subparsers.add_parser("can", help="CAN bus tools for the joint motors (scan)",
+    parser = subparsers.add_parser("can", help=command_help("can"),
                                    description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="can_command", metavar="ACTION")
     scan = sub.add_parser("scan", help="list the motors that answer, with ids, status, temperatures",
@@ -30,9 +35,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ama_pin.core.errors import ConfigError
-    from ama_pin.hardware.motors import load_motors
-    from ama_pin.hardware.scan import scan_motors
 
     config = load_motors(args.motors)
     interface = args.interface or config.bus.interface
@@ -41,7 +43,6 @@ def run(args) -> int:
         if interface != "virtual":
             raise ConfigError("--emulate", "the emulator runs on --interface virtual only",
                               "argument")
-        from ama_pin.hardware.emulator import MotorEmulator
 
         emulator = MotorEmulator(config, channel=args.channel or config.bus.channel)
         emulator.start()

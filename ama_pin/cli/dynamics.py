@@ -4,15 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.cli.fk import add_description_arg, add_joint_args, add_vector_arg, joint_angles, load_arm_arg
+from ama_pin.cli.fk import (
+    add_description_arg,
+    add_joint_args,
+    add_vector_arg,
+    joint_angles,
+    load_arm_arg,
+)
 from ama_pin.core.errors import ConfigError
+from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 
 
 def register(subparsers) -> None:
     """Add the ``dynamics`` subcommand."""
     parser = subparsers.add_parser(
-        "dynamics", help="mass matrix, nonlinear effects and gravity at a state",
+        "dynamics", help=command_help("dynamics"),
         description="Joint-space dynamics M(q) q̈ + C(q, q̇) q̇ + G(q) = τ of the 3-DOF arm at "
         "(q, q̇): the full rigid-body model (Pinocchio CRBA / nonLinearEffects / "
         "computeGeneralizedGravity) or the paper's nominal model (Eq. 8).")
@@ -27,7 +35,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Print M, C q̇ + G and G."""
-    from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 
     arm = load_arm_arg(args)
     q = joint_angles(args, arm)

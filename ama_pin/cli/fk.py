@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, finite_float, print_json
 from ama_pin.core.errors import ConfigError
+from ama_pin.model import kinematics as kin
+from ama_pin.model.robot import load_arm
 
 
 def _number(field: str):
@@ -49,7 +52,6 @@ def joint_angles(args, arm) -> np.ndarray:
 
 def load_arm_arg(args):
     """The arm of ``--description`` (a bad file → ConfigError → exit 2)."""
-    from ama_pin.model.robot import load_arm
 
     return load_arm(args.description)
 
@@ -57,7 +59,7 @@ def load_arm_arg(args):
 def register(subparsers) -> None:
     """Add ``ama fk Q1 Q2 Q3 [--description FILE] [--json]``."""
     parser = subparsers.add_parser(
-        "fk", help="forward kinematics of the wrist centre",
+        "fk", help=command_help("fk"),
         description="Wrist-centre position (Pinocchio), β, γ, det J = a2·β·γ and the branch "
         "(LU/LD/RU/RD) of a configuration of the 3-DOF arm (wrist locked at 0, π/4, 0).")
     add_joint_args(parser)
@@ -68,7 +70,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Print the forward kinematics of (Q1, Q2, Q3)."""
-    from ama_pin.model import kinematics as kin
 
     arm = load_arm_arg(args)
     q = joint_angles(args, arm)

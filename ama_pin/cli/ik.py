@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, finite_float, print_json
+from ama_pin.model.kinematics import BRANCHES, wrist_position
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.ik.solve import check_reachable, solve_ik
 
 
 def register(subparsers) -> None:
     """Add ``ama ik X Y Z [--branch LU|LD|RU|RD|all] [--method rbf|refined|analytic] [--json]``."""
     parser = subparsers.add_parser(
-        "ik", help="inverse kinematics of the wrist centre (multi-module RBF, refined, closed form)",
+        "ik", help=command_help("ik"),
         description="Joint angles that put the wrist centre at (X, Y, Z) [m] in the arm base "
         "frame, on one branch or all four. Unreachable targets exit with status 2.")
     for axis in "xyz":
@@ -29,16 +34,12 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Solve and print; residuals by the Pinocchio FK."""
-    from ama_pin.model.kinematics import BRANCHES, wrist_position
-    from ama_pin.model.robot import load_arm
-    from ama_pin.planning.ik.solve import check_reachable, solve_ik
 
     arm = load_arm(args.description)
     target = np.array([args.x, args.y, args.z])
     check_reachable(arm.geometry, target)
     modules = None
     if args.method != "analytic":
-        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 
         modules = load_rbf_ik(arm)
     branches = BRANCHES if args.branch == "all" else (args.branch,)

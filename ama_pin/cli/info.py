@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import math
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.cli.fk import add_description_arg, load_arm_arg
+from ama_pin.model.dynamics import NominalParameters
+from ama_pin.model.gravity import SIZING_CASES, worst_case_gravity_torque
 
 
 def register(subparsers) -> None:
     """Add ``ama info [--description FILE] [--json]``."""
     parser = subparsers.add_parser(
-        "info", help="the arm: DH table, masses, limits, worst-case gravity torques",
+        "info", help=command_help("info"),
         description="Summarise the arm description: the DH table, the bodies and link masses, "
         "the joint limits, the paper's nominal-model parameters and the worst-case gravity "
         "torque per joint (bare arm, +0.3 kg at the wrist, and +0.3 kg with masses × 1.15).")
@@ -22,8 +25,6 @@ def register(subparsers) -> None:
 
 def arm_summary(arm) -> dict:
     """A JSON-able summary of an :class:`~ama_pin.model.robot.Arm`."""
-    from ama_pin.model.dynamics import NominalParameters
-    from ama_pin.model.gravity import SIZING_CASES, worst_case_gravity_torque
 
     desc, geom = arm.description, arm.geometry
     lim = desc.limits

@@ -14,24 +14,30 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.core.progress import progress
-from ama_pin.runs.outputs import write_run_data
+from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.progress import progress
+from ama_pin.hardware.factory import make_can_backend
+from ama_pin.runs.build import make_plant
+from ama_pin.runs.outputs import write_run_data
+from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.scenario import load_scenario
+from ama_pin.viz.plots import write_run_figures
+from ama_pin.viz.scene import export_run_html, play_live
 
-CONTROLLER_CHOICES = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 
 
 def register(subparsers) -> None:
     """Add ``ama run``."""
     p = subparsers.add_parser(
-        "run", help="run a scenario in closed loop (default: the standard scenario, MPC + RBF)",
+        "run", help=command_help("run"),
         description="Track the scenario's wrist path with a controller on the simulated plant "
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
                    help="built-in scenario (standard, full-model, stress) or a TOML file")
-    p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLER_CHOICES)
+    p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
@@ -68,21 +74,10 @@ def write_outputs(result, out_dir: Path, html: Path | None,
                   figures: bool) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
     paths = write_run_data(result, out_dir)
-    notes = []
     if figures:
-        try:
-            from ama_pin.viz.plots import write_run_figures
-        except ImportError as exc:
-            notes.append(f"figures skipped (ama_pin.viz.plots unavailable: {exc})")
-        else:
-            paths["figures"] = write_run_figures(result, out_dir)
-        try:
-            from ama_pin.viz.scene import export_run_html
-        except ImportError as exc:
-            notes.append(f"scene skipped (ama_pin.viz.scene unavailable: {exc})")
-        else:
-            paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
-    return paths, notes
+        paths["figures"] = write_run_figures(result, out_dir)
+        paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
+    return paths, []
 
 
 def _make_backend(args, scenario, plant):
@@ -91,8 +86,6 @@ def _make_backend(args, scenario, plant):
             raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
                               "--backend can", "argument")
         return None
-    from ama_pin.hardware.factory import make_can_backend
-
     noise = scenario.noise
     return make_can_backend(args.motors, args.interface, args.channel,
                             scenario.control_period_s, args.emulate,
@@ -128,14 +121,11 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
 
 def run(args) -> int:
     """Run the scenario, write the outputs, print where they are."""
-    from ama_pin.runs.runner import run_scenario
-    from ama_pin.runs.build import make_plant
-    from ama_pin.runs.scenario import load_scenario
-
     scenario = load_scenario(args.scenario)
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
-    plant = make_plant(scenario, args.seed)
+    # the plant is what the simulator or the motor emulator moves; real motors need none
+    plant = make_plant(scenario, args.seed) if args.backend == "sim" or args.emulate else None
     backend = _make_backend(args, scenario, plant)
     with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
                   quiet=args.json) as bar, sigterm_as_interrupt():
@@ -146,14 +136,12 @@ def run(args) -> int:
             bar.update(1)
 
         result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step,
-                              plant=plant if args.backend == "sim" or args.emulate else None)
+                              on_step=on_step, plant=plant)
     out_dir = Path(args.out)
     paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
                                  not args.no_figures)
     live = None
     if args.viz:
-        from ama_pin.viz.scene import play_live
         with sigterm_as_interrupt():
             live = play_live(result)
     if args.json:

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.singular import beta_zero_theta3, physical_configuration, region_map
+from ama_pin.viz.singular_plots import plot_regions, plot_workspaces
 
 
 def register(subparsers) -> None:
     """Add ``ama singular [--plot FILE] [--workspace FILE] [--description FILE] [--json]``."""
     parser = subparsers.add_parser(
-        "singular", help="singular trajectory lines and branch regions (paper Figs 5 and 8)",
+        "singular", help=command_help("singular"),
         description="β = 0 lines and γ = 0 curves in the (θ2, θ3) plane, the nine regions they "
         "cut, their merge into four branches by 2π shifts (paper Table 3).")
     parser.add_argument("--plot", metavar="FILE", help="write Figure 5 (regions and lines) as PNG")
@@ -22,7 +26,6 @@ def register(subparsers) -> None:
 
 def summary(arm) -> dict:
     """The JSON-able summary of the lines, regions and branches of ``arm``."""
-    from ama_pin.planning.singular import beta_zero_theta3, physical_configuration, region_map
 
     geom = arm.geometry
     rmap = region_map(geom)
@@ -50,17 +53,14 @@ def summary(arm) -> dict:
 
 def run(args) -> int:
     """Print the summary; write the figures asked for."""
-    from ama_pin.model.robot import load_arm
 
     arm = load_arm(args.description)
     out = summary(arm)
     written = []
     if args.plot:
-        from ama_pin.viz.singular_plots import plot_regions
 
         written.append(str(plot_regions(arm.geometry, args.plot)))
     if args.workspace:
-        from ama_pin.viz.singular_plots import plot_workspaces
 
         written.append(str(plot_workspaces(arm.geometry, args.workspace)))
     out["figures"] = written

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.core.progress import progress
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.training import DEFAULT_ROUNDS, DEFAULT_WINDOW
+from ama_pin.core.progress import progress
+from ama_pin.runs.training import (
+    DEFAULT_ROUNDS,
+    DEFAULT_WINDOW,
+    check_training_seeds,
+    train_compensator,
+)
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -30,7 +36,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 def register(subparsers) -> None:
     """Add ``ama train-comp``."""
     p = subparsers.add_parser(
-        "train-comp", help="pre-train the RBF compensator (episodes with seeds ≠ 0, 1, 2)",
+        "train-comp", help=command_help("train-comp"),
         description="Run closed-loop episodes of a built-in scenario with training seeds "
         "(never the measured seeds 0, 1, 2), fit the RBF compensator and save "
         "ama_pin/data/compensator_<scenario>.npz with the hash of the scenario and the arm.")
@@ -43,7 +49,7 @@ def register(subparsers) -> None:
                    help="fit each round on the last N rounds' episodes "
                    f"(default {DEFAULT_WINDOW}; 0 = all)")
     p.add_argument("--bootstrap", action="store_true",
-                   help="round 1 runs H3's bootstrap (MPC+RBF+DOB, empty compensator, gentler "
+                   help="round 1 runs the bootstrap (MPC+RBF+DOB, empty compensator, gentler "
                    "weights) instead of plain MPC; with --rounds 1 a fifth of the episodes")
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -51,7 +57,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Train, save, report."""
-    from ama_pin.runs.training import check_training_seeds, train_compensator
 
     seeds = check_training_seeds(parse_seeds(args.seeds))
     with progress(total=len(seeds) * args.rounds, desc=f"train-comp {args.scenario}",

@@ -5,14 +5,19 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.core.progress import progress
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH
+from ama_pin.planning.ik.training import TrainSettings, table4_row, train_rbf_ik
+from ama_pin.viz.singular_plots import plot_training
 
 
 def register(subparsers) -> None:
     """Add ``ama train-ik [--input rhoz|xyz|both] [--out FILE] [--figure FILE] [--json]``."""
     parser = subparsers.add_parser(
-        "train-ik", help="train the multi-module RBF IK (writes ama_pin/data/ik_weights.npz)",
+        "train-ik", help=command_help("train-ik"),
         description="Train one RBF module per branch by variable projection (gradient steps on "
         "centres and widths, least-squares output weights), early stopping on validation, and "
         "print Table 4 with the paper's numbers.")
@@ -37,9 +42,6 @@ QUICK = {"n_samples": 1200, "n_centres": 120, "max_iterations": 8}
 
 def run(args) -> int:
     """Train, save, print Table 4."""
-    from ama_pin.model.robot import load_arm
-    from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH
-    from ama_pin.planning.ik.training import TrainSettings, table4_row, train_rbf_ik
 
     arm = load_arm(args.description)
     base = TrainSettings(seed=args.seed)
@@ -72,7 +74,6 @@ def run(args) -> int:
             saved = ik.save(args.out or WEIGHTS_PATH)
     figure = None
     if args.figure:
-        from ama_pin.viz.singular_plots import plot_training
 
         figure = str(plot_training(histories, args.figure))
     out = {"weights": str(saved), "saved_input": kinds[0], "train_seconds": seconds,

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.io import write_text_atomic
+from ama_pin.model.description import load_arm_description
+from ama_pin.model.urdf_writer import urdf_from_description
 
 
 def register(subparsers) -> None:
     """Add ``ama urdf [--description FILE] [--output FILE] [--json]``."""
     parser = subparsers.add_parser(
-        "urdf", help="write the URDF of the arm description",
+        "urdf", help=command_help("urdf"),
         description="Write the URDF generated from an arm description TOML file. The file is "
         "written atomically: on any error the previous file is left as it was.")
     parser.add_argument("--description", metavar="FILE", default=None,
@@ -25,9 +29,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Generate and write the URDF; print where it went."""
-    from ama_pin.model.description import load_arm_description
-    from ama_pin.core.io import write_text_atomic
-    from ama_pin.model.urdf_writer import urdf_from_description
 
     desc = load_arm_description(args.description)
     if args.output is not None:

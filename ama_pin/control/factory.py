@@ -6,12 +6,19 @@ from dataclasses import replace
 
 import numpy as np
 
-from ama_pin.core.protocols import Controller
+from ama_pin.control.ctc import CTCController
+from ama_pin.control.dob import DisturbanceObserver
+from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.mpc import MPCController
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.protocols import Controller
 from ama_pin.model.dynamics import Dynamics
 
 CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+"""Every controller of the family, by name (the CLI's choices come from here)."""
+COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+"""The controllers that need a pre-trained RBF compensator."""
 
 
 def default_settings(arm=None) -> ControllerSettings:
@@ -38,14 +45,12 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     Raises:
         ConfigError: unknown name, or a compensated controller without a compensator.
     """
-    from ama_pin.control.estimation import UncertaintyEstimator
-    from ama_pin.control.mpc import MPCController
 
     settings = settings or default_settings(arm)
     if name not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
-    if name == "mpc":
+    if name not in COMPENSATED:
         return MPCController(dynamics, settings, None, name)
     if compensator is None:
         raise ConfigError("controller", f"{name!r} needs a pre-trained compensator "
@@ -53,10 +58,8 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     comp = compensator.configured(settings.compensator)
     observer = None
     if name == "mpc+rbf+dob":
-        from ama_pin.control.dob import DisturbanceObserver
         observer = DisturbanceObserver(settings.dob, settings.mpc.dt_s)
     estimator = UncertaintyEstimator(dynamics, settings.mpc.dt_s, comp, observer)
     if name == "ctc+rbf":
-        from ama_pin.control.ctc import CTCController
         return CTCController(dynamics, settings, estimator, name)
     return MPCController(dynamics, settings, estimator, name)

@@ -19,12 +19,11 @@ from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
-from ama_pin.control.settings import ControllerSettings, first_order_gain
+from ama_pin.control.settings import AT_LIMIT, ControllerSettings, first_order_gain
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.dynamics import Dynamics
 from ama_pin.core.protocols import JointReference
 
-_AT_LIMIT = 1.0 - 1e-4  # |Δu| ≥ this · Δu_max counts as sitting on the slew limit
 
 
 @dataclass
@@ -136,7 +135,7 @@ class MPCController:
             np.maximum(tau, -self._u_max, out=tau)
         else:
             tau = np.clip(self._u_prev, -self._u_max, self._u_max)
-        du_at = np.abs(tau - self._u_prev) >= _AT_LIMIT * self._du_max
+        du_at = np.abs(tau - self._u_prev) >= AT_LIMIT * self._du_max
         u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-6)
         self.stats.count(du_at, u_at, not sol.ok)
         info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": sol.iterations,

@@ -7,6 +7,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+AT_LIMIT = 1.0 - 1e-4
+"""|Δu| ≥ AT_LIMIT · Δu_max (or |u| ≥ AT_LIMIT · u_max) counts as sitting on that limit: the
+controllers' saturation flags and the run metrics' saturation fractions use this one threshold."""
+
+
 @dataclass(frozen=True)
 class LimitSettings:
     """The actuator limits of paper Eq. 22, per joint.

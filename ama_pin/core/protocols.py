@@ -22,6 +22,8 @@ Contract:
   made itself safe.
 - ``stop(reason)`` makes the arm safe (zero torque, motors disabled); idempotent; never raises.
 - ``stats()`` returns JSON-able timing statistics (period jitter, deadline misses, latency).
+- ``qp_failure_limit`` (optional attribute): consecutive failed QPs after which the runner
+  stops the run (``None``: never, as in simulation); a backend without it counts as hardware.
 """
 
 from __future__ import annotations

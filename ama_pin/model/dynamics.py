@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ama_pin.model.description import ArmDescription
-from ama_pin.model.urdf_writer import combine_inertials
+from ama_pin.model.urdf_writer import combine_inertials, joint_origins, rot_z
 
 
 @runtime_checkable
@@ -140,8 +140,6 @@ class NominalParameters:
 def _express_in_link(desc: ArmDescription, bodies, link: int):
     """Bodies of links ≥ ``link`` moved into the frame of ``link`` at the locked wrist angles."""
     from dataclasses import replace
-
-    from ama_pin.model.urdf_writer import joint_origins, rot_z
 
     origins, _ = joint_origins(desc.rows, desc.convention)
     frames = {link: np.eye(4)}

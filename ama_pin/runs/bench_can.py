@@ -16,9 +16,17 @@ from dataclasses import replace
 import numpy as np
 
 from ama_pin.core.errors import RunFailed
+from ama_pin.core.protocols import Measurement
+from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import MotorEmulator
+from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.scenario import load_scenario
+from ama_pin.sim.plant import Plant
 
 DEFAULT_CYCLES = {100: 2000, 500: 5000}
 QUICK_CYCLES = 200
@@ -32,8 +40,6 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool,
     channel = f"bench-{os.getpid()}-{next(_channels)}"
     plant = None
     if with_plant:
-        from ama_pin.model.robot import load_arm
-        from ama_pin.sim.plant import Plant
 
         plant = Plant(load_arm())
     q0 = np.array([0.0, -0.4, 0.6])
@@ -116,8 +122,6 @@ class _CodecRoundTrip:
         self.control_period_s = inner.control_period_s
 
     def _quantise_meas(self, meas):
-        from ama_pin.core.protocols import Measurement
-        from ama_pin.hardware import mit_codec as mc
 
         q, dq = np.array(meas.q_rad, float), np.array(meas.dq_rad_s, float)
         for i, m in enumerate(self.config.motors):
@@ -131,7 +135,6 @@ class _CodecRoundTrip:
         return self._quantise_meas(self.inner.start(q_start_rad, tau_hold_nm))
 
     def step(self, tau_nm):
-        from ama_pin.hardware import mit_codec as mc
 
         tau = np.array(tau_nm, float)
         for i, m in enumerate(self.config.motors):
@@ -161,16 +164,11 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
     bus timing), to separate the two effects. Returns the metric sets, their differences and the CAN loop's timing (or, if the CAN run was stopped — e.g. the
     emulated motors' watchdog after a host stall of ``watchdog_s`` — why and when).
     """
-    from ama_pin.hardware.factory import make_can_backend
-    from ama_pin.runs.runner import run_scenario
-    from ama_pin.runs.build import make_plant
-    from ama_pin.runs.scenario import load_scenario
 
     scen = load_scenario(scenario)
     if duration_s is not None:
         scen = replace(scen, reference=replace(scen.reference, duration_s=duration_s))
     sim = run_scenario(scen, controller, seed)
-    from ama_pin.runs.build import make_sim_backend
 
     plant_q = make_plant(scen, seed)
     codec = run_scenario(scen, controller, seed, plant=plant_q, backend=_CodecRoundTrip(

@@ -16,6 +16,8 @@ import time
 import numpy as np
 
 from ama_pin.core.errors import WeightsMismatch
+from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.scenario import load_scenario
 
 
 def _stats_us(samples_s) -> dict:
@@ -39,8 +41,6 @@ def benchmark_control(quick: bool = False, scenario: str = "standard",
         JSON-able dict: per controller the pooled step-time statistics [µs], the run wall times
         [s] (median, max), plant and controller shares, the budget ratios, and the targets.
     """
-    from ama_pin.runs.runner import run_scenario
-    from ama_pin.runs.scenario import load_scenario
 
     s = load_scenario(scenario)
     controllers = controllers or ("mpc+rbf", "mpc")

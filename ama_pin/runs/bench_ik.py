@@ -10,7 +10,18 @@ import time
 
 import numpy as np
 
-from ama_pin.model.kinematics import BRANCHES
+from ama_pin.model.kinematics import BRANCHES, wrist_position_closed_form
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
+from ama_pin.planning.ik.batch import (
+    branches_preserved,
+    local_tables,
+    newton_batch,
+    solve_all_branches,
+)
+from ama_pin.planning.ik.features import features
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.workspace import sample_workspace
 
 
 def _interleaved_medians_s(fns: dict, repeats: int) -> dict:
@@ -55,14 +66,6 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         A JSON-able dict: raw RBF RMS per module, refined residuals, branch preservation, timings
         and same-run ratios.
     """
-    from ama_pin.model.kinematics import wrist_position_closed_form
-    from ama_pin.model.robot import load_arm
-    from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
-    from ama_pin.planning.ik.batch import (branches_preserved, local_tables, newton_batch,
-                                           solve_all_branches)
-    from ama_pin.planning.ik.features import features
-    from ama_pin.planning.ik.rbf_ik import load_rbf_ik
-    from ama_pin.planning.workspace import sample_workspace
 
     if quick:
         n_targets, repeats, n_loop = 2000, 3, 200

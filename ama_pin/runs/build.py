@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.runs.scenario import Scenario
 from ama_pin.sim.backend import EncoderNoise, SimBackend
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.plant import Plant
-from ama_pin.runs.scenario import Scenario
 
 WIND_STREAM, SWAY_STREAM = 1, 2
 

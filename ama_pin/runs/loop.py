@@ -15,11 +15,9 @@ from typing import Callable
 
 import numpy as np
 
-from ama_pin.core.protocols import Backend, Measurement
-from ama_pin.core.protocols import Controller
 from ama_pin.core.errors import RunFailed, SafetyStop
+from ama_pin.core.protocols import Backend, Controller, JointReference, Measurement
 from ama_pin.model.kinematics import wrist_position_closed_form
-from ama_pin.core.protocols import JointReference
 
 
 @dataclass

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ama_pin.runs.loop import RunLog, wrist_trace_m
 from ama_pin.core.protocols import JointReference
+from ama_pin.control.settings import AT_LIMIT
+from ama_pin.runs.loop import RunLog, wrist_trace_m
 
-AT_LIMIT = 1.0 - 1e-4
 
 
 def _rms(x: np.ndarray, axis=0) -> np.ndarray:

@@ -16,19 +16,24 @@ from typing import Callable
 
 import numpy as np
 
-from ama_pin.core.protocols import Backend
+from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
+from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.loop import RunLog, run_closed_loop
-from ama_pin.runs.metrics import compute_metrics
+from ama_pin.core.protocols import Backend, JointReference
+from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.core.protocols import JointReference
+from ama_pin.planning.reference import make_joint_reference
 from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.sim.plant import Plant
+from ama_pin.runs.loop import RunLog, run_closed_loop
+from ama_pin.runs.metrics import compute_metrics
 from ama_pin.runs.scenario import Scenario
-from ama_pin.core.threads import limit_blas_threads
+from ama_pin.runs.weights import load_compensator
+from ama_pin.sim.plant import Plant
 
-COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+QP_FAILURE_LIMIT_DEFAULT = 3
+"""Consecutive failed QPs that stop a run on a backend that does not declare its own
+``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
 
 
 @dataclass
@@ -44,6 +49,7 @@ class RunResult:
             None when no simulated plant ran.
         controller: the controller's name.
         seed: the disturbance seed.
+        arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
     """
 
     scenario: Scenario
@@ -53,11 +59,11 @@ class RunResult:
     base_poses: np.ndarray | None
     controller: str = ""
     seed: int = 0
+    arm: Arm | None = None
 
 
 @lru_cache(maxsize=8)
 def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
-    from ama_pin.planning.reference import make_joint_reference
 
     arm = load_arm(arm_key)
     return make_joint_reference(np.array(points), duration_s, dt_s,
@@ -65,7 +71,7 @@ def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReferen
 
 
 def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference:
-    """The scenario's joint reference (H2's ``make_joint_reference``; cached, read-only arrays)."""
+    """The scenario's joint reference (the planner's ``make_joint_reference``; cached, read-only arrays)."""
     arm_key = None if arm is None else arm.description.source
     ref = scenario.reference
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
@@ -80,8 +86,7 @@ def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
 
 
 def controller_settings(scenario: Scenario, arm: Arm):
-    """H3's default settings with the scenario's ``[controller.settings]`` overrides applied."""
-    from ama_pin.control.factory import default_settings
+    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
 
     settings = default_settings(arm)
     settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
@@ -117,10 +122,11 @@ def _coerce(current, value, field: str):
     raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
-def start_torque(scenario: Scenario, plant: Plant, dynamics: Dynamics,
+def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
                  q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity."""
-    if scenario.controller.start_torque == "nominal-gravity":
+    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
+    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
         return np.asarray(dynamics.gravity(q0), float)
     return plant.holding_torque(q0)
 
@@ -137,9 +143,9 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
-        plant: the plant the backend moves (default: built from the scenario and seed; with
-            another backend and no plant, one is built only for the holding torque u(−1) and
-            ``base_poses`` is None).
+        plant: the plant the backend moves (default: built from the scenario and seed when no
+            backend is given). With a backend and no plant (real motors) the start torque is
+            the controller model's gravity and ``base_poses`` is None.
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
@@ -149,35 +155,32 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             (``WeightsMismatch``), unreachable reference.
         RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
     """
-    from ama_pin.control.factory import CONTROLLERS, make_controller
 
     if controller not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
     arm = arm or load_arm()
     reference = make_reference(scenario, arm)
-    plant_runs = backend is None or plant is not None  # the plant is what the backend moves
-    plant = plant or make_plant(scenario, seed, arm)
-    backend = backend or make_sim_backend(scenario, plant, seed)
+    if backend is None:
+        plant = plant or make_plant(scenario, seed, arm)
+        backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
     if controller in COMPENSATED and compensator is None:
-        from ama_pin.runs.weights import load_compensator
         compensator = load_compensator(scenario.controller.compensator, arm)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
         ctrl = make_controller(controller, dynamics, arm, settings,
                                compensator if controller in COMPENSATED else None)
-        if backend.name != "sim":  # on hardware, repeated QP failures stop the arm
-            from ama_pin.control.guard import QpFailureGuard
-
-            ctrl = QpFailureGuard(ctrl)
+        qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
+        if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
+            ctrl = QpFailureGuard(ctrl, qp_limit)
         u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
         limits = settings.limits
         log = run_closed_loop(backend, ctrl, reference, u_start,
                               np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
                               on_step)
-    base_poses = plant.base_motion.at_many(log.t_s).q if plant_runs and len(log) else None
+    base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
     metrics = compute_metrics(reference, log, arm.geometry)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed))
+    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)

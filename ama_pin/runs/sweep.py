@@ -41,9 +41,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
+from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
 from ama_pin.core.progress import progress
-from ama_pin.core.errors import ConfigError
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"

@@ -2,7 +2,7 @@
 
 The paper pre-trains its RBF on (state, control) data from MPC runs. Here: episodes of the
 built-in scenario with *other* seeds than the measured ones (other wind/sway phases and noise;
-seeds 0, 1, 2 are reserved for measurement and refused), logged, then H3's
+seeds 0, 1, 2 are reserved for measurement and refused), logged, then the
 :func:`~ama_pin.control.compensator.fit_compensator` fits the network. Optionally more rounds:
 round r > 1 runs MPC + RBF with the weights of round r − 1 (so the data cover the states near the
 reference that a poorly tracking plain MPC never visits) and refits on the episodes of the last
@@ -16,8 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from ama_pin.control.bootstrap import bootstrap_settings
+from ama_pin.control.compensator import Compensator, fit_compensator
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.runs.runner import controller_dynamics, controller_settings, run_scenario
 from ama_pin.runs.scenario import builtin_scenarios, load_scenario
 from ama_pin.runs.weights import compensator_meta, compensator_path
 
@@ -77,13 +80,11 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
             weights' metadata still name ``name``).
         window: fit each round on the episodes of the last ``window`` rounds only (None: all),
             so the centres concentrate where the improved controller actually goes.
-        bootstrap: round 1 runs H3's bootstrap instead of plain MPC: MPC + RBF + DOB with the
+        bootstrap: round 1 runs the bootstrap instead of plain MPC: MPC + RBF + DOB with the
             empty compensator (an online bias, ``Compensator.empty``) and
             ``control.bootstrap.bootstrap_settings`` (docs/controllers.md); one such round is
             about as good as four plain-MPC-started rounds.
     """
-    from ama_pin.control.compensator import fit_compensator
-    from ama_pin.runs.runner import controller_dynamics, controller_settings, run_scenario
 
     if name not in builtin_scenarios():
         raise ConfigError("--scenario", f"weights are trained for built-in scenarios only "
@@ -98,13 +99,11 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
     meta = compensator_meta(name, arm)
     if window is not None and window < 1:
         raise ConfigError("--window", f"expected ≥ 1, got {window}", "argument")
-    from ama_pin.control.compensator import Compensator
 
     logs, refs, episodes, comp = [], [], [], None
     for r in range(1, rounds + 1):
         run_settings = settings
-        if r == 1 and bootstrap:  # H3's recipe: MPC + DOB + an online bias, gentler weights
-            from ama_pin.control.bootstrap import bootstrap_settings
+        if r == 1 and bootstrap:  # the bootstrap recipe: MPC + DOB + an online bias, gentler weights
 
             controller, comp = "mpc+rbf+dob", Compensator.empty(settings.compensator)
             run_settings = bootstrap_settings(settings)

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ama_pin.control.compensator import Compensator
+from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
 from ama_pin.model.robot import Arm
 from ama_pin.runs.scenario import load_scenario, scenario_hash
-
 
 
 def compensator_path(name: str) -> Path:
@@ -34,8 +35,6 @@ def load_compensator(name: str, arm: Arm):
     Raises:
         WeightsMismatch: missing file, or trained for another scenario version / arm.
     """
-    from ama_pin.control.compensator import Compensator
-    from ama_pin.core.errors import WeightsMismatch
 
     path = compensator_path(name)
     if not path.is_file():

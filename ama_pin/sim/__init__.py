@@ -1,1 +1,4 @@
-"""Simulation: Pinocchio plant (with drone base motion), disturbances, scenarios, SimBackend."""
+"""Simulation backend: the Pinocchio plant (arm under the drone, prescribed base motion),
+disturbances and :class:`~ama_pin.sim.backend.SimBackend`. Never imports what drives it."""
+
+__all__ = ["backend", "base_motion", "disturbance", "plant"]

@@ -36,6 +36,7 @@ class SimBackend:
     """
 
     name = "sim"
+    qp_failure_limit = None  # a simulated run records QP failures and goes on
 
     def __init__(self, plant: Plant, dt_s: float, noise: EncoderNoise | None = None,
                  seed: int = 0, torque_limit_nm=None):

@@ -1,1 +1,4 @@
-"""Visualisation: meshcat scene and HTML export (optional import), matplotlib figures."""
+"""Visualisation: meshcat scene and HTML export (meshcat imported lazily), matplotlib figures."""
+
+__all__ = ["arm_figure", "meshcat_server", "plots", "run_view", "scene", "singular_plots",
+           "snapshot"]

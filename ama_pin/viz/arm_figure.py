@@ -8,6 +8,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from ama_pin.core.io import write_bytes_atomic
+from ama_pin.model.kinematics import wrist_position
+
 if TYPE_CHECKING:
     from ama_pin.model.robot import Arm
 
@@ -51,9 +54,6 @@ def plot_arm(arm: "Arm", path: str | Path, q_rad=SAMPLE_POSE_RAD) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ama_pin.model.kinematics import wrist_position
-    from ama_pin.core.io import write_bytes_atomic
 
     poses = link_poses(arm, q_rad)
     segments = _segments(arm, poses)

@@ -32,9 +32,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ama_pin.model.kinematics import BRANCHES
 from ama_pin.core.io import write_text_atomic
 from ama_pin.model.aerial import AerialModel, load_aerial_model
+from ama_pin.model.kinematics import BRANCHES
+from ama_pin.viz.meshcat_server import MeshcatServer
 from ama_pin.viz.run_view import RunView, run_view
 
 ROOT = "ama"
@@ -311,7 +312,6 @@ def export_run_html(result: Any, path: str | Path, fps: int = ANIMATION_FPS,
     Returns:
         The path written.
     """
-    from ama_pin.viz.meshcat_server import MeshcatServer
 
     with MeshcatServer() as server:
         vis = server.visualizer
@@ -360,7 +360,6 @@ def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float |
         ``{"url", "server_pid", "browser_connected", "frames", "played_s"}`` (played_s: wall
         time of the play [s]).
     """
-    from ama_pin.viz.meshcat_server import MeshcatServer
 
     say = out if out is not None else (lambda text: print(text, file=sys.stderr, flush=True))
     with MeshcatServer(http_port=http_port) as server:

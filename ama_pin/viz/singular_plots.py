@@ -10,6 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
+from ama_pin.planning.singular import (
+    beta_zero_theta3,
+    branch_region_samples,
+    gamma_zero_theta3,
+    region_map,
+)
 
 BRANCH_COLOURS = {"LU": "#4e79a7", "LD": "#f28e2b", "RU": "#59a14f", "RD": "#e15759"}
 _CIRCLED = "①②③④⑤⑥⑦⑧⑨"
@@ -33,8 +39,6 @@ def _broken(x: np.ndarray, y: np.ndarray, jump: float = np.pi) -> tuple[np.ndarr
 def plot_regions(geom: Geometry, path: str | Path, n: int = 721) -> Path:
     """Figure 5: regions ①…⑨ coloured by branch, the β = 0 lines and γ = 0 curves on top."""
     from matplotlib.colors import ListedColormap
-
-    from ama_pin.planning.singular import beta_zero_theta3, gamma_zero_theta3, region_map
 
     plt = _pyplot()
     rmap = region_map(geom, n)
@@ -66,7 +70,6 @@ def plot_regions(geom: Geometry, path: str | Path, n: int = 721) -> Path:
 def plot_workspaces(geom: Geometry, path: str | Path, n_per_branch: int = 4000,
                     seed: int = 0) -> Path:
     """Figure 8: each branch's joint region (θ1 ∈ (−π, π)) mapped through FK onto the workspace."""
-    from ama_pin.planning.singular import branch_region_samples
 
     plt = _pyplot()
     rng = np.random.default_rng(seed)

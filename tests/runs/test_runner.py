@@ -28,7 +28,7 @@ def mpc_run():
 
 
 def test_result_contract(mpc_run):
-    """One log row per reference sample, base poses (N, 7) unit quaternions, the metrics of issue 4."""
+    """One log row per reference sample, base poses (N, 7) unit quaternions, the documented metrics."""
     r = mpc_run
     n = len(r.reference)
     assert n == 51 and len(r.log) == n and r.log.status == "completed"

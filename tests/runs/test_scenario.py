@@ -1,4 +1,4 @@
-"""Scenario files: the built-ins say what issue 4 says; bad input names the field."""
+"""Scenario files: the built-ins carry the documented numbers; bad input names the field."""
 
 import dataclasses
 import math
@@ -13,7 +13,7 @@ from ama_pin.core.resources import SCENARIO_DIR
 
 
 def test_standard_scenario_is_the_issue_definition():
-    """The standard scenario carries exactly the numbers of issue 4."""
+    """The standard scenario carries exactly the documented numbers (docs/simulation.md)."""
     s = load_scenario("standard")
     assert s.reference.control_points_m == ((0.45, 0.20, -0.30), (0.60, 0.45, -0.10),
                                             (0.30, 0.55, -0.05), (0.20, 0.40, -0.40))

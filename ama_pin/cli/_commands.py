@@ -1,0 +1,29 @@
+"""The subcommands of ``ama``: name → (module of this package, one-line help).
+
+The table lets ``ama`` import only the module of the command it runs (``ama --help`` imports
+none): a new command is a new module plus one line here. Each module's ``register`` takes its
+help from this table, and a test checks that every module is listed.
+"""
+
+from __future__ import annotations
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    "bench": ("bench", "measure IK, control-step and CAN-loop timings and accuracies"),
+    "can": ("can", "CAN bus tools for the joint motors (scan)"),
+    "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
+    "fk": ("fk", "forward kinematics of the wrist centre"),
+    "ik": ("ik", "inverse kinematics of the wrist centre (multi-module RBF, refined, closed "
+           "form)"),
+    "info": ("info", "the arm: DH table, masses, limits, worst-case gravity torques"),
+    "run": ("run", "run a scenario in closed loop (default: the standard scenario, MPC + RBF)"),
+    "singular": ("singular", "singular trajectory lines and branch regions (paper Figs 5 and 8)"),
+    "train-comp": ("train_comp", "pre-train the RBF compensator (episodes with seeds ≠ 0, 1, "
+                   "2)"),
+    "train-ik": ("train_ik", "train the multi-module RBF IK (writes ama_pin/data/ik_weights.npz)"),
+    "urdf": ("urdf", "write the URDF of the arm description"),
+}
+
+
+def command_help(name: str) -> str:
+    """The one-line help of command ``name``."""
+    return COMMANDS[name][1]

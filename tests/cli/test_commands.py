@@ -1,0 +1,40 @@
+"""The subcommand table: every command module is listed, and ``ama`` imports only the module of
+the command it runs."""
+
+import json
+import pkgutil
+import subprocess
+import sys
+
+import ama_pin.cli as cli
+from ama_pin.cli._commands import COMMANDS
+
+
+def test_every_command_module_is_in_the_table_and_back():
+    """Each non-underscore module of ama_pin.cli is a COMMANDS entry, and each entry a module."""
+    modules = {m.name for m in pkgutil.iter_modules(cli.__path__) if not m.name.startswith("_")}
+    assert modules == {module for module, _ in COMMANDS.values()}
+
+
+def test_full_parser_registers_every_command_with_the_table_help():
+    """With every module imported, each subparser carries the table's help text."""
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    helps = {c.dest: c.help for c in sub._choices_actions}
+    assert helps == {name: text for name, (_, text) in COMMANDS.items()}
+
+
+def _loaded_cli_modules(*argv: str) -> set[str]:
+    code = ("import sys, json\nfrom ama_pin.cli import main\n"
+            "try:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            "print(json.dumps(sorted(m for m in sys.modules if m.startswith('ama_pin.cli.'))))")
+    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                         timeout=120).stdout.strip().splitlines()[-1]
+    return set(json.loads(out))
+
+
+def test_help_imports_no_command_and_a_command_imports_only_its_own():
+    """`ama --help` loads no command module; `ama fk --help` loads cli.fk and no other."""
+    commands = {f"ama_pin.cli.{module}" for module, _ in COMMANDS.values()}
+    assert not (_loaded_cli_modules("--help") & commands)
+    assert _loaded_cli_modules("fk", "--help") & commands == {"ama_pin.cli.fk"}
