@@ -108,8 +108,10 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
              f"  joint-velocity RMS {_join(m['rms_joint_vel_rad_s'], '.3g')} rad/s",
              f"  max |u|            {_join(m['max_abs_torque_nm'], '.3f')} N·m; "
              f"max |Δu| {_join(m['max_abs_torque_step_nm'], '.4f')} N·m",
-             f"  violations {m['constraint_violations']}, QP failures {m['qp_failures']}, "
-             f"|Δu| on its limit {m['slew_saturation_fraction'] * 100:.1f} % of joint-steps",
+             f"  violations {m['constraint_violations']} (own command), loop-clipped steps "
+             f"{m['clipped_steps']}, QP failures {m['qp_failures']}",
+             f"  limits active: |Δu| {m['slew_limited_step_fraction'] * 100:.1f} %, "
+             f"|u| {m['torque_limited_step_fraction'] * 100:.1f} % of steps",
              f"  control step median {step['median']:.0f} µs, p99 {step['p99']:.0f} µs, "
              f"max {step['max']:.0f} µs"]
     for kind, path in paths.items():

@@ -113,4 +113,4 @@ class CTCController:
         info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": 0,
                      "tau_unclipped_nm": tau_raw, "limited_steps": self.stats.limited_steps})
         self._u_prev = tau
-        return ControlOutput(tau, info=info)
+        return ControlOutput(tau, info=info, tau_unclipped_nm=tau_raw)

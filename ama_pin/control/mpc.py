@@ -3,7 +3,9 @@
 Each step: measured state → (optional) lumped-uncertainty estimate τ_e → prediction model
 linearised and discretised about (q, q̇, u(k−1)) with τ_e as a known torque → condensed QP over
 the blocked moves → u(k) = u(k−1) + Δu*(0). Both limits are QP constraints on every step of the
-horizon, so the torque obeys them by construction; if the QP fails, the previous torque is held
+horizon, so the QP's own command u(k−1) + Δu*(0) obeys them (to the solver's tolerance; it is
+reported as ``ControlOutput.tau_unclipped_nm`` and the loop counts a violation on it); the torque
+returned is that command clipped into the limits. If the QP fails, the previous torque is held
 (inside the limits) and the failure is counted.
 """
 
@@ -127,6 +129,7 @@ class MPCController:
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
+            tau_own = sol.x[:3] * self._du_max + self._u_prev   # the QP's u(k−1) + Δu*(0)
             tau = sol.x[:3] * self._du_max           # Δu(0), then u = clip(u(k−1) + clip(Δu))
             np.minimum(tau, self._du_max, out=tau)
             np.maximum(tau, -self._du_max, out=tau)
@@ -135,6 +138,7 @@ class MPCController:
             np.maximum(tau, -self._u_max, out=tau)
         else:
             tau = np.clip(self._u_prev, -self._u_max, self._u_max)
+            tau_own = tau.copy()
         du_at = np.abs(tau - self._u_prev) >= AT_LIMIT * self._du_max
         u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-6)
         self.stats.count(du_at, u_at, not sol.ok)
@@ -142,4 +146,4 @@ class MPCController:
                      "qp_failures": self.stats.qp_failures,
                      "limited_steps": self.stats.limited_steps})
         self._u_prev = tau
-        return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info)
+        return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info, tau_unclipped_nm=tau_own)

@@ -110,8 +110,11 @@ class ControlOutput:
     """One control step's result.
 
     Attributes:
-        tau_nm: joint torque to apply (3,) [N·m]; must satisfy |u| ≤ u_max and
-            |u − u_prev| ≤ Δu_max (the loop checks and counts violations).
+        tau_nm: joint torque to apply (3,) [N·m], after any clip inside the controller.
+        tau_unclipped_nm: the controller's own command before any clip inside it (3,) [N·m]:
+            the QP's solution u(k−1) + Δu*(0), or a control law's output. The loop counts a
+            *violation* when this breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max (None: the same
+            as ``tau_nm``); the loop's own clip of ``tau_nm`` is counted separately.
         qp_failed: the QP did not return a usable solution this step (the torque is then a safe
             fallback, e.g. the previous torque held inside the limits).
         info: extras to log, e.g. ``{"f0_hat_nm": ..., "qp_iters": ...}`` (JSON-able or arrays).
@@ -120,6 +123,7 @@ class ControlOutput:
     tau_nm: np.ndarray
     qp_failed: bool = False
     info: dict = field(default_factory=dict)
+    tau_unclipped_nm: np.ndarray | None = None
 
 
 @runtime_checkable

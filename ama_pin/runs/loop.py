@@ -1,8 +1,11 @@
 """The control loop: one loop for every backend, with the safety net around it.
 
 Each control step: measurement → controller → check and clamp → backend. The loop never trusts
-the controller: it counts any output outside |u| ≤ u_max or |u − u_prev| ≤ Δu_max as a
-constraint violation, then clamps it before it reaches the backend. Any exception (a controller
+the controller: it counts a **violation** when the controller's *own* command (the QP's solution
+or the law's output before any clip inside the controller, ``ControlOutput.tau_unclipped_nm``)
+breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than :data:`VIOLATION_TOL_NM`; then, as a
+last line, it clamps the torque the controller returned and counts the steps where that clamp
+changed it (``clipped``). Any exception (a controller
 bug, a backend fault, Ctrl-C) stops the backend safely first and is re-raised as
 :class:`~ama_pin.core.errors.RunFailed` carrying the log of the steps that ran.
 """
@@ -29,8 +32,10 @@ class RunLog:
         q_meas_rad, dq_meas_rad_s: what the controller saw.
         q_true_rad, dq_true_rad_s: the true state (simulation) or the measurement (hardware).
         wrist_true_m: true wrist-centre position [m], when the backend reports it (else NaN).
-        tau_cmd_nm: torque the controller asked for; tau_sent_nm: after the loop's clamp [N·m].
-        qp_failed: (N,) bool; violation: (N,) bool (controller output outside a limit).
+        tau_cmd_nm: torque the controller returned; tau_sent_nm: after the loop's clamp [N·m].
+        tau_own_nm: the controller's own command before its internal clip [N·m].
+        qp_failed: (N,) bool; violation: (N,) bool (the controller's own command outside a
+            limit); clipped: (N,) bool (the loop's clamp changed the returned torque).
         step_time_s: (N,) wall time of the controller's step [s].
         info: per-step controller extras stacked (e.g. ``f0_hat_nm``).
         status: "completed" or "stopped"; reason: why it stopped.
@@ -51,6 +56,8 @@ class RunLog:
     qp_failed: np.ndarray
     violation: np.ndarray
     step_time_s: np.ndarray
+    tau_own_nm: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    clipped: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     info: dict = field(default_factory=dict)
     status: str = "completed"
     reason: str = ""
@@ -62,6 +69,18 @@ class RunLog:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+
+VIOLATION_TOL_NM = 1e-6
+"""A command breaks a limit when it exceeds it by more than this [N·m]: 20 ppm of the slew limit,
+above the QP solver's tolerance (eps_abs 1e-7 on the Δu/Δu_max-scaled problem, 5e-9 N·m)."""
+
+
+def outside_limits(tau_nm, u_prev_nm, u_max_nm, du_max_nm, tol_nm: float = VIOLATION_TOL_NM
+                   ) -> bool:
+    """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``."""
+    return bool(np.any(np.abs(tau_nm) > u_max_nm + tol_nm)
+                or np.any(np.abs(tau_nm - u_prev_nm) > du_max_nm + tol_nm))
 
 
 def wrist_trace_m(log: RunLog, geometry) -> np.ndarray:
@@ -76,6 +95,7 @@ def wrist_trace_m(log: RunLog, geometry) -> np.ndarray:
     return wrist
 
 
+_BOOL_ROWS = ("qp_failed", "violation", "clipped")
 _NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
                 "slew_limit_nm", "wall_s")
 
@@ -91,7 +111,8 @@ class _Recorder:
         self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
         self.t0 = time.perf_counter()
 
-    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info) -> None:
+    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info,
+            tau_own=None, clipped=False) -> None:
         truth = meas.truth
         row = {
             "t_s": meas.t_s, "q_meas_rad": meas.q_rad, "dq_meas_rad_s": meas.dq_rad_s,
@@ -100,16 +121,17 @@ class _Recorder:
             "wrist_true_m": truth.get("wrist_m", np.full(3, np.nan)),
             "tau_cmd_nm": tau_cmd, "tau_sent_nm": tau_sent, "qp_failed": qp_failed,
             "violation": violation, "step_time_s": dt,
+            "tau_own_nm": tau_cmd if tau_own is None else tau_own, "clipped": clipped,
         }
         for key, value in row.items():
             self.rows.setdefault(key, []).append(np.array(value, dtype=float if key not in
-                                                          ("qp_failed", "violation") else bool))
+                                                          _BOOL_ROWS else bool))
         for key, value in info.items():
             if isinstance(value, (int, float, np.ndarray, np.floating, bool)):
                 self.info.setdefault(key, []).append(np.asarray(value))
 
     def log(self, status: str, reason: str, stats: dict) -> RunLog:
-        empty = {"t_s": (0,), "qp_failed": (0,), "violation": (0,), "step_time_s": (0,)}
+        empty = {"t_s": (0,), "step_time_s": (0,), **{k: (0,) for k in _BOOL_ROWS}}
         arrays = {}
         for key in RunLog.__dataclass_fields__:
             if key in _NOT_STACKED:
@@ -118,7 +140,7 @@ class _Recorder:
                 arrays[key] = np.stack(self.rows[key])
             else:
                 arrays[key] = np.zeros(empty.get(key, (0, 3)),
-                                       dtype=bool if key in ("qp_failed", "violation") else float)
+                                       dtype=bool if key in _BOOL_ROWS else float)
         n = len(arrays["t_s"])
         info = {k: np.stack(v) for k, v in self.info.items() if len(v) == n}
         return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
@@ -169,11 +191,13 @@ def run_closed_loop(
             tau_cmd = np.asarray(out.tau_nm, float)
             if not np.all(np.isfinite(tau_cmd)):
                 raise RunFailed(f"controller returned a non-finite torque {tau_cmd} at step {k}")
-            tol = 1e-9
-            violation = bool(np.any(np.abs(tau_cmd) > u_max + tol)
-                             or np.any(np.abs(tau_cmd - u_prev) > du_max + tol))
+            own = out.tau_unclipped_nm
+            tau_own = tau_cmd if own is None else np.asarray(own, float)
+            violation = outside_limits(tau_own, u_prev, u_max, du_max)
             tau_sent = np.clip(np.clip(tau_cmd, u_prev - du_max, u_prev + du_max), -u_max, u_max)
-            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info)
+            clipped = bool(np.any(tau_sent != tau_cmd))
+            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info, tau_own,
+                    clipped)
             meas = backend.step(tau_sent)
             u_prev = tau_sent
             if on_step is not None:

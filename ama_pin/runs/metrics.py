@@ -9,10 +9,13 @@ Errors are taken at the control instants, true state (simulation) minus referenc
   ``max_abs_joint_vel_rad_s`` — max_k |q̇| per joint (a run that diverges spins up).
 - ``max_abs_torque_nm`` — max_k |u_k| per joint; ``max_abs_torque_step_nm`` — max_k |u_k − u_{k−1}|
   per joint, with u_{−1} the start torque.
-- ``constraint_violations`` — steps where the controller's output broke either limit (the loop
-  counted them before clamping); ``qp_failures`` — steps flagged by the controller.
+- ``constraint_violations`` — steps where the controller's own command (before any clip inside
+  the controller) broke either limit; ``clipped_steps`` — steps where the loop's last-line clamp
+  changed the torque the controller returned; ``qp_failures`` — steps flagged by the controller.
 - ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
-  (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max.
+  (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max;
+  ``slew_limited_step_fraction``, ``torque_limited_step_fraction`` — fraction of *steps* with any
+  joint on that limit (the limit was active on that step).
 - ``control_step_us`` — median, 99th percentile and max of the controller's step time [µs];
   ``wall_s`` — wall time of the whole loop [s].
 """
@@ -66,9 +69,14 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
         "max_abs_torque_nm": np.max(np.abs(u), axis=0).tolist(),
         "max_abs_torque_step_nm": np.max(np.abs(du), axis=0).tolist(),
         "constraint_violations": int(np.sum(log.violation)),
+        "clipped_steps": int(np.sum(log.clipped)),
         "qp_failures": int(np.sum(log.qp_failed)),
         "slew_saturation_fraction": float(np.mean(np.abs(du) >= AT_LIMIT * slew)),
         "torque_saturation_fraction": float(np.mean(np.abs(u) >= AT_LIMIT * u_max)),
+        "slew_limited_step_fraction": float(np.mean(np.any(np.abs(du) >= AT_LIMIT * slew,
+                                                           axis=1))),
+        "torque_limited_step_fraction": float(np.mean(np.any(np.abs(u) >= AT_LIMIT * u_max,
+                                                             axis=1))),
         "control_step_us": {"median": float(np.median(step_us)),
                             "p99": float(np.percentile(step_us, 99)),
                             "max": float(np.max(step_us))},

@@ -23,7 +23,8 @@ def timeseries_arrays(result) -> dict[str, np.ndarray]:
     n = len(log)
     arrays = {name: np.asarray(getattr(log, name)) for name in (
         "t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
-        "tau_cmd_nm", "tau_sent_nm", "qp_failed", "violation", "step_time_s")}
+        "tau_cmd_nm", "tau_sent_nm", "tau_own_nm", "qp_failed", "violation", "clipped",
+        "step_time_s")}
     arrays.update({"q_ref_rad": ref.q_rad[:n], "dq_ref_rad_s": ref.dq_rad_s[:n],
                    "ddq_ref_rad_s2": ref.ddq_rad_s2[:n], "wrist_ref_m": ref.wrist_m[:n]})
     if result.base_poses is not None:

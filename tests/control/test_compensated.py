@@ -40,7 +40,9 @@ def test_pretrained_compensator_beats_plain_mpc(kit, trained, nominal_dyn, loade
     for name in ("mpc", "mpc+rbf", "mpc+rbf+dob", "ctc+rbf"):
         ctl = make_controller(name, nominal_dyn, None, None, comp)
         log = kit.run(ctl, kit.QuickBackend(loaded_dyn, wind(0.0)), ref, tau0)
-        assert not log.violation.any() and not log.qp_failed.any()
+        assert not log.qp_failed.any() and not log.clipped.any()
+        if name != "ctc+rbf":  # the CTC law knows no limits: its own command may break them
+            assert not log.violation.any()
         err[name] = rms_joint(log, ref)
         if name != "mpc":
             assert log.info["f0_hat_nm"].shape == (len(ref), 3)
@@ -55,6 +57,6 @@ def test_factory_names_and_errors(nominal_dyn, arm):
         ctl = make_controller(name, nominal_dyn, arm, None, Compensator.empty())
         assert isinstance(ctl, Controller)
     with pytest.raises(ConfigError, match="unknown controller"):
-        make_controller("pid", nominal_dyn, arm)
+        make_controller("lqr", nominal_dyn, arm)
     with pytest.raises(ConfigError, match="train-comp"):
         make_controller("mpc+rbf", nominal_dyn, arm)

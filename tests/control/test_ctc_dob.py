@@ -93,13 +93,15 @@ def test_ctc_feedback_filter_is_a_first_order_lag_of_the_feedback_only(full_dyn,
 
 
 def test_ctc_keeps_both_limits_and_reports_clipping(full_dyn, kit):
-    """A far too fast reference: CTC + RBF obeys both limits at every step and reports the clipping."""
+    """A far too fast reference: the CTC law's own command breaks the limits (counted as
+    violations), its clipped torque obeys both at every step (the loop never clips) and the
+    clipping is reported."""
     ctl = make_controller("ctc+rbf", full_dyn, None, None, Compensator.empty())
     ref = kit.quintic_reference(kit.Q0, kit.Q0 + np.array([1.0, -1.0, 1.0]), 0.3, hold_s=0.5)
     tau0 = full_dyn.gravity(kit.Q0)
     log = kit.run(ctl, kit.QuickBackend(full_dyn), ref, tau0)
     tau = np.vstack([tau0, log.tau_cmd_nm])
-    assert not log.violation.any()
+    assert log.violation.mean() > 0.3 and not log.clipped.any()
     assert np.abs(np.diff(tau, axis=0)).max() <= 0.05 + 1e-12 and np.abs(tau).max() <= 10.0
     assert log.info["du_at_limit"].mean() > 0.3 and ctl.stats.limited_steps > 0
 
