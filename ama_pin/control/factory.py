@@ -1,4 +1,4 @@
-"""Build a controller by name: "mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob"."""
+"""Build a controller by name: "mpc", "ofmpc", "pid", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob"."""
 
 from __future__ import annotations
 
@@ -10,12 +10,14 @@ from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.mpc import MPCController
+from ama_pin.control.ofmpc import make_offset_free_mpc
+from ama_pin.control.pid import PIDController
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Controller
 from ama_pin.model.dynamics import Dynamics
 
-CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+CONTROLLERS = ("mpc", "ofmpc", "pid", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 """Every controller of the family, by name (the CLI's choices come from here)."""
 COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 """The controllers that need a pre-trained RBF compensator."""
@@ -50,6 +52,10 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     if name not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
+    if name == "ofmpc":
+        return make_offset_free_mpc(dynamics, settings, name)
+    if name == "pid":
+        return PIDController(dynamics, settings, name)
     if name not in COMPENSATED:
         return MPCController(dynamics, settings, None, name)
     if compensator is None:

@@ -92,6 +92,38 @@ class DOBSettings:
 
 
 @dataclass(frozen=True)
+class OffsetFreeSettings:
+    """The disturbance estimate of the offset-free MPC (``ofmpc``, :mod:`ama_pin.control.ofmpc`).
+
+    Attributes:
+        bandwidth_hz: pole of the disturbance observer [Hz] (chosen on seeds 10–12 of the
+            ``full-model`` scenario, docs/controllers.md).
+        output_limit_nm: |d̂_i| ≤ this [N·m] (the whole torque range: the observer carries all of
+            the model error, gravity included).
+    """
+
+    bandwidth_hz: float = 4.0
+    output_limit_nm: float = 10.0
+
+
+@dataclass(frozen=True)
+class PIDSettings:
+    """PID with gravity compensation (``pid``, :mod:`ama_pin.control.pid`).
+
+    The gains come from a rule on the controller's model, not from runs: per joint i, with J_i the
+    model's inertia M_ii at the start pose, the closed loop J s³ + K_d s² + K_p s + K_i of the
+    double integrator has a triple pole at −ω: K_p = 3 J ω², K_d = 3 J ω, K_i = J ω³.
+
+    Attributes:
+        bandwidth_rad_s: ω [rad/s].
+        velocity_filter_hz: first-order filter on the measured q̇ in the D term [Hz]; 0 disables it.
+    """
+
+    bandwidth_rad_s: float = 10.0
+    velocity_filter_hz: float = 20.0
+
+
+@dataclass(frozen=True)
 class ControllerSettings:
     """Everything a controller needs besides the model and the compensator weights.
 
@@ -114,6 +146,8 @@ class ControllerSettings:
             [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
+        ofmpc: the offset-free MPC's disturbance observer.
+        pid: PID with gravity compensation.
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -126,6 +160,8 @@ class ControllerSettings:
     ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
+    ofmpc: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
+    pid: PIDSettings = field(default_factory=PIDSettings)
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

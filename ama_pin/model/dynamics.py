@@ -5,7 +5,10 @@
 - :class:`NominalDynamics` — the paper's simplified Lagrangian (Eq. 8): constant diagonal inertia,
   no Coriolis/centrifugal coupling, one pendulum gravity term per joint.
 
-Controllers take either through the :class:`Dynamics` protocol.
+- :class:`VerticalNominalDynamics` — the same model in the paper's own angle convention: each
+  lump's angle from the upward vertical (h_i = a_i cos φ_i), φ mapped from the joint angles.
+
+Controllers take any of them through the :class:`Dynamics` protocol.
 """
 
 from __future__ import annotations
@@ -123,18 +126,67 @@ class NominalParameters:
         of link frame i in both conventions of the writer. Joint 1's axis is vertical in the base
         frame, so a_1 = 0; for the others a_i = r_i.
         """
-        n = desc.actuated_joints
-        masses, radii = [], []
-        for i in range(1, n + 1):
-            links = range(i, desc.n_joints + 1) if i == n else (i,)
-            bodies = [b for b in desc.bodies if b.link in links]
-            if i == n and desc.n_joints > n:
-                bodies = _express_in_link(desc, bodies, n)
-            mass, com, _ = combine_inertials(bodies)
-            masses.append(mass)
-            radii.append(float(np.hypot(com[0], com[1])))
+        lumps = _lumps(desc)
+        masses = [mass for mass, _ in lumps]
+        radii = [float(np.hypot(com[0], com[1])) for _, com in lumps]
         levers = [0.0] + radii[1:]
         return cls(tuple(masses), tuple(radii), tuple(levers), desc.gravity_m_s2)
+
+
+def _lumps(desc: ArmDescription) -> list[tuple[float, np.ndarray]]:
+    """(mass [kg], COM in link frame i [m]) of the body moved by each actuated joint i."""
+    n = desc.actuated_joints
+    out = []
+    for i in range(1, n + 1):
+        links = range(i, desc.n_joints + 1) if i == n else (i,)
+        bodies = [b for b in desc.bodies if b.link in links]
+        if i == n and desc.n_joints > n:
+            bodies = _express_in_link(desc, bodies, n)
+        mass, com, _ = combine_inertials(bodies)
+        out.append((mass, com))
+    return out
+
+
+def link_frames(desc: ArmDescription, q_rad) -> list[np.ndarray]:
+    """Base → link-frame i transforms (4 × 4) of the actuated joints at ``q_rad`` (the URDF
+    writer's joint origins; joint i turns about the z axis of link frame i)."""
+    origins, _ = joint_origins(desc.rows, desc.convention)
+    frames, t = [], np.eye(4)
+    for i, qi in enumerate(np.asarray(q_rad, float)):
+        t = t @ origins[i] @ rot_z(float(qi))
+        frames.append(t)
+    return frames
+
+
+def vertical_angle_map(desc: ArmDescription) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's angle convention on this arm: φ = S q + φ0, φ_i the angle of lump i from the
+    upward vertical about joint axis i (its height above the axis is r_i cos φ_i).
+
+    S_ij = ±1 when axis j is parallel (same/opposite direction) to axis i, else 0 — turning a
+    parallel axis turns lump i about axis i, and a vertical axis does not change any height.
+    φ0 from the lumps' COMs at q = 0. Joints with a vertical axis get S_ii = 1, φ0_i = 0 (their
+    lever a_i is 0). Returns (S (n, n), φ0 (n,) [rad]).
+    """
+    lumps = _lumps(desc)
+    n = len(lumps)
+    frames = link_frames(desc, np.zeros(n))
+    up = np.array([0.0, 0.0, 1.0])
+    axes = [t[:3, 2] for t in frames]
+    s_map, phi0 = np.zeros((n, n)), np.zeros(n)
+    for i, (t, (_, com)) in enumerate(zip(frames, lumps)):
+        a = axes[i]
+        if abs(a @ up) > 1.0 - 1e-9:  # vertical axis: no gravity lever
+            s_map[i, i] = 1.0
+            continue
+        e1 = up - (up @ a) * a
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(a, e1)
+        p = t[:3, :3] @ np.array([com[0], com[1], 0.0])
+        phi0[i] = np.arctan2(p @ e2, p @ e1)
+        for j in range(i + 1):
+            if abs(abs(axes[j] @ a) - 1.0) < 1e-9:
+                s_map[i, j] = float(np.sign(axes[j] @ a))
+    return s_map, phi0
 
 
 def _express_in_link(desc: ArmDescription, bodies, link: int):
@@ -182,6 +234,61 @@ class NominalDynamics:
 
     def gravity(self, q):
         return -self._grav * np.sin(np.asarray(q, float))
+
+    def nonlinear_effects(self, q, dq):
+        return self.gravity(q)
+
+    def coriolis_matrix(self, q, dq):
+        return np.zeros((3, 3))
+
+    def forward_dynamics(self, q, dq, tau):
+        return (np.asarray(tau, float) - self.gravity(q)) / self._m_diag
+
+    def inverse_dynamics(self, q, dq, ddq):
+        return self._m_diag * np.asarray(ddq, float) + self.gravity(q)
+
+
+class VerticalNominalDynamics:
+    """The paper's nominal model in its own angle convention (Eq. 5: lump heights a_i cos φ_i).
+
+    M0 and C0 as :class:`NominalDynamics`; G0_i = −m_i g a_i sin φ_i, φ = S q + φ0 the angle of
+    lump i from the upward vertical (:func:`vertical_angle_map`). Each lump is still an
+    independent pendulum on its own joint (no gravity of lump 3 on joint 2): the paper's model,
+    read with the paper's zeros instead of Craig's. (Not a subclass of :class:`NominalDynamics`:
+    the MPC's closed-form linearisation of that class assumes G0 ∝ sin q.)
+
+    Args:
+        params: the lumped parameters.
+        angle_map: S (3, 3).
+        angle_offset_rad: φ0 (3,) [rad].
+    """
+
+    name = "nominal-vertical"
+
+    def __init__(self, params: NominalParameters, angle_map: np.ndarray,
+                 angle_offset_rad: np.ndarray):
+        self.params = params
+        self._literal = NominalDynamics(params)
+        self._m_diag = self._literal._m_diag
+        self.angle_map = np.array(angle_map, float)
+        self.angle_offset_rad = np.array(angle_offset_rad, float)
+        self._grav_s = self._literal._grav * np.diag(self.angle_map)
+
+    @classmethod
+    def from_description(cls, desc: ArmDescription) -> "VerticalNominalDynamics":
+        """The vertical-angle nominal model of an arm description."""
+        s_map, phi0 = vertical_angle_map(desc)
+        return cls(NominalParameters.from_description(desc), s_map, phi0)
+
+    def angles_from_vertical(self, q) -> np.ndarray:
+        """φ (3,) [rad] of the lumps at joint angles ``q``."""
+        return self.angle_map @ np.asarray(q, float) + self.angle_offset_rad
+
+    def mass_matrix(self, q):
+        return self._literal.mass_matrix(q)
+
+    def gravity(self, q):
+        return -self._grav_s * np.sin(self.angles_from_vertical(q))
 
     def nonlinear_effects(self, q, dq):
         return self.gravity(q)

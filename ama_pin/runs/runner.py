@@ -21,7 +21,8 @@ from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, JointReference
 from ama_pin.core.threads import limit_blas_threads
-from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
+from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
+                                    VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.reference import make_joint_reference
 from ama_pin.runs.build import make_plant, make_sim_backend
@@ -79,9 +80,12 @@ def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
+    """The controllers' model: the paper's nominal model (either reading of its angles) or the
+    full model of the nominal arm."""
     if scenario.controller.model == "full":
         return FullDynamics(arm.model, name="full")
+    if scenario.controller.model == "nominal-vertical":
+        return VerticalNominalDynamics.from_description(arm.description)
     return NominalDynamics.from_description(arm.description)
 
 

@@ -25,7 +25,7 @@ from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 
 BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
-CONTROLLER_MODELS = ("nominal", "full")
+CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full")
 START_TORQUES = ("holding", "nominal-gravity")
 
 
@@ -50,7 +50,9 @@ class ControllerSpec:
     """What the controllers know.
 
     Attributes:
-        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters) or
+        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters, read
+            literally on the joint angles), "nominal-vertical" (the same model in the paper's
+            angle convention: each lump's angle from the vertical, docs/assumptions.md) or
             "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
         compensator: name of the pre-trained compensator weights
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
