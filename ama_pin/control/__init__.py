@@ -1,5 +1,6 @@
-"""Lower layer: MPC on the manipulator dynamics, RBF compensation, computed torque, the QP-failure
+"""Lower layer: MPC on the manipulator dynamics (plain and offset-free), RBF compensation, computed
+torque, PID, the QP-failure
 guard. Controllers follow :class:`ama_pin.core.protocols.Controller`."""
 
 __all__ = ["bootstrap", "compensator", "ctc", "dob", "estimation", "factory", "guard",
-           "linear_model", "mpc", "mpc_problem", "mpc_qp", "settings"]
+           "linear_model", "mpc", "mpc_problem", "mpc_qp", "ofmpc", "pid", "settings"]

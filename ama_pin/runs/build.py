@@ -11,6 +11,7 @@ import numpy as np
 
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.scenario import Scenario
+from ama_pin.sim.actuator import Actuator
 from ama_pin.sim.backend import EncoderNoise, SimBackend
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
@@ -53,6 +54,9 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
-    """The simulated backend on ``plant`` with the scenario's encoder noise."""
+    """The simulated backend on ``plant`` with the scenario's encoder noise, input delay and
+    torque gain."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
-    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed))
+    actuator = Actuator(scenario.control_period_s, scenario.plant.input_delay_s,
+                        scenario.plant.torque_gain)
+    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed), actuator=actuator)

@@ -90,12 +90,15 @@ def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
 
 
 def controller_settings(scenario: Scenario, arm: Arm):
-    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
+    """The default settings with the scenario's ``[controller.settings]`` overrides applied
+    (and the online gain 0 when ``[controller] online_learning = false``)."""
 
     settings = default_settings(arm)
     settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
+    if not scenario.controller.online_learning:  # pre-trained weights frozen
+        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0))
     return settings
 
 

@@ -60,12 +60,15 @@ class ControllerSpec:
             "nominal-gravity" (the controller model's gravity at q0).
         settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
             ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
+        online_learning: False freezes the compensator's pre-trained weights (no online
+            update); the disturbance observers still run.
     """
 
     model: str = "nominal"
     compensator: str = "standard"
     start_torque: str = "holding"
     settings: tuple[tuple[str, object], ...] = ()
+    online_learning: bool = True
 
 
 @dataclass(frozen=True)
@@ -92,12 +95,18 @@ class PlantSpec:
         link_mass_scale: factor on every link mass and inertia.
         friction: joint friction.
         step_s: integration step (RK4) [s].
+        input_delay_s: the torque commanded at t reaches the joints at t + delay [s] (a
+            transport/computation delay; the motors hold u(−1) until the first command arrives).
+        torque_gain: the joints receive ``torque_gain`` × the commanded torque (an error of the
+            motors' torque constant; 1 = exact).
     """
 
     payload_kg: float = 0.0
     link_mass_scale: float = 1.0
     friction: FrictionSpec = field(default_factory=FrictionSpec)
     step_s: float = 0.001
+    input_delay_s: float = 0.0
+    torque_gain: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -173,11 +182,22 @@ class Scenario:
         return int(round(self.reference.duration_s / self.control_period_s)) + 1
 
 
+_HASH_OMITTED_AT_DEFAULT = (("controller", "online_learning"), ("plant", "input_delay_s"),
+                            ("plant", "torque_gain"))
+"""Keys added after weights were shipped: left out of the hash at their default value, so a
+scenario that does not use them hashes as before (and its weights stay valid)."""
+
+
 def scenario_hash(scenario: Scenario) -> str:
     """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key)
+    for table, key in _HASH_OMITTED_AT_DEFAULT:
+        default = {f.name: f.default for f in dataclasses.fields(
+            ControllerSpec if table == "controller" else PlantSpec)}[key]
+        if data[table][key] == default:
+            data[table].pop(key)
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -242,7 +262,9 @@ def _read_controller(top: Fields) -> ControllerSpec:
         settings_table = f.raw("settings", {}, expected="a table")
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
-    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))))
+        online = f.bool("online_learning", True)
+    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
+                          online)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
@@ -267,11 +289,13 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
         step = f.float("step_s", 0.001, positive=True)
         if step > period + 1e-12:
             raise f.error("step_s", f"must not exceed the control period ({period} s), got {step}")
+        delay = f.float("input_delay_s", 0.0, nonnegative=True)
+        gain = f.float("torque_gain", 1.0, positive=True)
         with f.sub("friction") as g:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step)
+    return PlantSpec(payload, scale, friction, step, delay, gain)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

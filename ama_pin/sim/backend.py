@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ama_pin.core.protocols import Measurement
+from ama_pin.sim.actuator import Actuator
 from ama_pin.sim.plant import Plant
 
 
@@ -33,13 +34,15 @@ class SimBackend:
         noise: encoder noise on the measurement (default: none).
         seed: seed of the noise generator.
         torque_limit_nm: the "motor" clamps torques to ±this (3,) [N·m] (default: the arm's).
+        actuator: input delay and torque gain between the clamped command and the joints
+            (default: none, the command reaches the joints at once and exactly).
     """
 
     name = "sim"
     qp_failure_limit = None  # a simulated run records QP failures and goes on
 
     def __init__(self, plant: Plant, dt_s: float, noise: EncoderNoise | None = None,
-                 seed: int = 0, torque_limit_nm=None):
+                 seed: int = 0, torque_limit_nm=None, actuator: Actuator | None = None):
         if dt_s <= 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         self.plant = plant
@@ -54,6 +57,7 @@ class SimBackend:
         self._stop_reason = ""
         self._plant_wall_s = 0.0
         self._tau = np.zeros(plant.n)
+        self.actuator = actuator or Actuator(self.control_period_s)
 
     def _measure(self) -> Measurement:
         q, dq = self.plant.state()
@@ -74,6 +78,7 @@ class SimBackend:
         self._stopped = False
         self._stop_reason = ""
         self._plant_wall_s = 0.0
+        self.actuator.reset(self._tau)
         return self._measure()
 
     def step(self, tau_nm) -> Measurement:
@@ -82,7 +87,8 @@ class SimBackend:
             raise RuntimeError(f"SimBackend.step after stop ({self._stop_reason or 'not started'})")
         self._tau = np.clip(np.asarray(tau_nm, float), -self.torque_limit_nm, self.torque_limit_nm)
         t0 = time.perf_counter()
-        self.plant.advance(self._tau, self.control_period_s)
+        for tau, duration_s in self.actuator.segments(self._tau):
+            self.plant.advance(tau, duration_s)
         self._plant_wall_s += time.perf_counter() - t0
         self._k += 1
         return self._measure()

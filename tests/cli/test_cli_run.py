@@ -81,7 +81,7 @@ def test_bad_scenario_value_exits_2_naming_the_field(tmp_path, capsys):
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
     """Unknown controller/scenario, measured training seeds, CAN options on sim: exit 2."""
-    assert main(["run", "--controller", "pid"]) == 2
+    assert main(["run", "--controller", "lqr"]) == 2
     assert main(["run", "--scenario", "nope", "--out", str(tmp_path)]) == 2
     assert main(["train-comp", "--seeds", "0-3"]) == 2
     assert "measured" in capsys.readouterr().err
