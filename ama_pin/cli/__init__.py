@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 
 from ama_pin import __version__
@@ -54,8 +55,30 @@ def _command_of(argv: list[str]) -> str:
     return next((a for a in argv if not a.startswith("-")), "")
 
 
+class _StderrHandler(logging.Handler):
+    """Library warnings on the terminal as ``ama: <message>`` (``sys.stderr`` looked up at each
+    record, so an in-process caller that swaps it sees them)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(f"ama: {self.format(record)}\n")
+        except Exception:  # noqa: BLE001 - logging's contract: report, never raise
+            self.handleError(record)
+
+
+def _configure_logging() -> None:
+    """WARNING and above from the ``ama_pin`` loggers go to stderr (once per process)."""
+    logger = logging.getLogger("ama_pin")
+    if any(isinstance(h, _StderrHandler) for h in logger.handlers):
+        return
+    logger.addHandler(_StderrHandler(logging.WARNING))
+    if logger.getEffectiveLevel() > logging.WARNING:
+        logger.setLevel(logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the ``ama`` command line; returns the exit status (callable in-process)."""
+    _configure_logging()
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_command_of(argv))
     try:

@@ -9,15 +9,14 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 
 from __future__ import annotations
 
-import signal
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant
@@ -51,23 +50,6 @@ def register(subparsers) -> None:
                    help="--backend can: emulate the motors on the virtual bus, driven by the plant")
     add_json_flag(p)
     p.set_defaults(func=run)
-
-
-@contextmanager
-def sigterm_as_interrupt():
-    """Within the block, SIGTERM raises KeyboardInterrupt (the loop then stops the backend)."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def write_outputs(result, out_dir: Path, html: Path | None,

@@ -5,7 +5,14 @@ sections (the disable frames of a safe stop) are not cut short by either.
   so every layer (the loop's safe stop, the CLI's exit status 130) handles one signal path.
   Nested uses are harmless; outside the main thread it does nothing.
 - :func:`signals_deferred` — within the block, SIGINT and SIGTERM are held and re-delivered
-  (as KeyboardInterrupt) when it ends: a second Ctrl-C cannot interrupt the stop sequence.
+  (as KeyboardInterrupt) when it ends: a second Ctrl-C cannot interrupt the critical section,
+  and is not lost either.
+- :func:`signals_ignored` — within the block, SIGINT and SIGTERM are ignored (plain masking,
+  nothing is re-delivered): for a sequence that must never raise, such as a backend's safe
+  stop (zero torque, disable, close), which is itself the answer to the interrupt.
+
+Outside the main thread each of them does nothing (Python handles signals in the main thread
+only).
 """
 
 from __future__ import annotations
@@ -14,7 +21,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["sigterm_as_interrupt", "signals_deferred", "INTERRUPT_EXIT_STATUS"]
+__all__ = ["sigterm_as_interrupt", "signals_deferred", "signals_ignored", "INTERRUPT_EXIT_STATUS"]
 
 INTERRUPT_EXIT_STATUS = 130
 """Exit status of a command stopped by Ctrl-C or SIGTERM, whatever phase it was in."""
@@ -60,3 +67,17 @@ def signals_deferred():
             signal.signal(sig, handler)
         if pending:
             raise KeyboardInterrupt(signal.Signals(pending[0]).name)
+
+
+@contextmanager
+def signals_ignored():
+    """Ignore SIGINT/SIGTERM during the block (main thread only); never raises on its own."""
+    if not _main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -1,4 +1,23 @@
-"""Hardware: MIT-mode CAN codec, motors file, CanBackend on python-can, motor emulator.
+"""Hardware: the three MIT-mode joint motors over CAN behind the Backend protocol.
 
-Nothing here imports python-can at package import time.
+Modules, lowest first:
+
+- :mod:`~ama_pin.hardware.mit_codec` — MIT-mode frames (command/reply packing, special frames,
+  Damiao status codes);
+- :mod:`~ama_pin.hardware.profiles`, :mod:`~ama_pin.hardware.motors` — motor profiles and the
+  motors file (ids, ranges, limits, safety thresholds);
+- :mod:`~ama_pin.hardware.transport` — the python-can bus (standard ids, bounded reads);
+- :mod:`~ama_pin.hardware.routing` — which motor a received frame is from, decoded;
+- :mod:`~ama_pin.hardware.safety` — the fault rules as a state machine, testable without a bus;
+- :mod:`~ama_pin.hardware.timing` — absolute deadlines, loop statistics, SCHED_FIFO;
+- :mod:`~ama_pin.hardware.can_backend` — :class:`CanBackend`: lifecycle and fixed-rate cycle;
+- :mod:`~ama_pin.hardware.emulator` — motors answering on a virtual bus, fault injection;
+- :mod:`~ama_pin.hardware.factory`, :mod:`~ama_pin.hardware.scan` — a backend from a motors
+  file; a bus scan.
+
+Importing the package imports none of its modules, and none of them imports python-can before a
+bus is opened: the library works without it.
 """
+
+__all__ = ["can_backend", "emulator", "factory", "mit_codec", "motors", "profiles", "routing",
+           "safety", "scan", "timing", "transport"]

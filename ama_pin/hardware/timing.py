@@ -1,10 +1,24 @@
-"""Fixed-rate scheduling and loop-timing statistics (absolute deadlines on ``time.perf_counter``)."""
+"""Fixed-rate scheduling and loop-timing statistics (absolute deadlines on ``time.perf_counter``).
+
+- :func:`wait_until` — sleep, then poll, until an absolute deadline;
+- :class:`DeadlineGrid` — the deadlines t0 + k·P of a fixed-rate loop (no drift, no bursts);
+- :class:`LoopTiming` — period error, jitter, deadline misses, round-trip latency;
+- :func:`sched_fifo` — run the block under SCHED_FIFO (Linux real-time scheduling) if granted.
+"""
 
 from __future__ import annotations
 
+import logging
+import math
+import os
 import time
+from contextlib import contextmanager
 
 import numpy as np
+
+__all__ = ["wait_until", "DeadlineGrid", "LoopTiming", "sched_fifo"]
+
+log = logging.getLogger(__name__)
 
 
 def wait_until(deadline_s: float, spin_s: float = 2e-4) -> float:
@@ -77,3 +91,69 @@ class LoopTiming:
             "overruns": self.overruns,
             "round_trip_latency": _percentiles_us(self.latency_s),
         }
+
+
+class DeadlineGrid:
+    """The deadlines t0 + k·P of a fixed-rate loop.
+
+    A deadline asked for after it passed is an overrun (counted in ``timing.overruns``); one
+    more than half a period late skips to the next future slot of the grid (counted in
+    :attr:`skipped`) instead of firing a burst of catch-up cycles.
+
+    Args:
+        period_s: control period P [s].
+        timing: the statistics that count the overruns.
+    """
+
+    def __init__(self, period_s: float, timing: LoopTiming):
+        self.period_s = period_s
+        self.timing = timing
+        self.t0_s = 0.0
+        self.slot = 0
+        self.skipped = 0
+
+    def start(self, t0_s: float) -> None:
+        """Put the grid's origin at ``t0_s`` (``perf_counter`` time) [s]."""
+        self.t0_s, self.slot = t0_s, 0
+
+    def next(self, now_s: float | None = None) -> float:
+        """The next deadline on the grid, seen at ``now_s`` (default: now) [s]."""
+        period = self.period_s
+        self.slot += 1
+        deadline = self.t0_s + self.slot * period
+        now = time.perf_counter() if now_s is None else now_s
+        if now > deadline:
+            self.timing.overruns += 1
+            if now > deadline + 0.5 * period:
+                skip = int(math.ceil((now - deadline) / period - 0.5))
+                self.slot += skip
+                self.skipped += skip
+                deadline += skip * period
+        return deadline
+
+
+@contextmanager
+def sched_fifo(priority: int | None):
+    """Run the block (and threads started in it) under SCHED_FIFO at ``priority`` (1–99).
+
+    Yields whether it was granted: without root or CAP_SYS_NICE (or off Linux, or with
+    ``priority`` None) a warning is logged and the block runs at normal priority. The previous
+    policy is restored at the end (a failure to restore is logged, never raised).
+    """
+    if priority is None or not hasattr(os, "sched_setscheduler"):
+        yield False
+        return
+    try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        log.warning("SCHED_FIFO %d refused (%s): running at normal priority", priority, exc)
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        try:
+            os.sched_setscheduler(0, *old)
+        except OSError as exc:
+            log.error("could not restore the scheduling policy: %s", exc)

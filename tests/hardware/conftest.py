@@ -15,6 +15,7 @@ import pytest
 
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.factory import make_can_backend
 from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.hardware.motors import load_motors
 from ama_pin.runs.loop import run_closed_loop
@@ -203,8 +204,6 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
 
 def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
               torque_limit_nm, slew_limit_nm) -> CanRun:
-    from ama_pin.hardware.factory import make_can_backend
-
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
     safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import logging
+import os
+import signal
 import time
 
+import can
 import numpy as np
 import pytest
 
 from ama_pin.core.protocols import Backend
 from ama_pin.core.errors import RunFailed, SafetyStop
 from ama_pin.hardware import mit_codec as mc
-from ama_pin.hardware.can_backend import CanBackend, _Fault
+from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.motors import load_motors
+from ama_pin.hardware.routing import ReplyRouter
+from ama_pin.hardware.safety import SafetyFault, SafetyMonitor
 
 PERIOD_S = 0.01
 
@@ -67,29 +73,25 @@ def test_katz_replies_routed_by_d0(kit, motors_file):
     kit.retry(check)
 
 
-def test_katz_unknown_d0_is_wrong_id(kit, motors_file):
+def test_katz_unknown_d0_is_wrong_id(motors_file):
     """A reply on the shared id 0 naming motor 7 stops the run (never credited to another)."""
-    import can
-
-    path, channel = motors_file(replace=AK_REPLACE)
+    path, _ = motors_file(replace=AK_REPLACE)
     cfg = load_motors(path)
-    backend = CanBackend(cfg, PERIOD_S)
-    backend._open_bus()
-    try:
-        msg = can.Message(arbitration_id=0, is_extended_id=False,
-                          data=_katz_frame(2, 0.5, cfg.motors[1].ranges))
-        index, reply = backend._route(msg)
-        assert index == 1 and reply.position_rad == pytest.approx(0.5, abs=25 / 65535)
-        bad = can.Message(arbitration_id=0, is_extended_id=False,
-                          data=_katz_frame(7, 0.5, cfg.motors[1].ranges))
-        with pytest.raises(_Fault, match="wrong id"):
-            backend._route(bad)
-        err = can.Message(arbitration_id=0, is_error_frame=True)
-        assert backend._route(err) is None and backend.counters["error_frames"] == 1
-        ext = can.Message(arbitration_id=0x12, is_extended_id=True, data=bytes(8))
-        assert backend._route(ext) is None and backend.counters["foreign_frames"] == 1
-    finally:
-        backend.stop("test")
+    router, safety = ReplyRouter(cfg), SafetyMonitor(cfg)
+    safety.commands_sent()
+    msg = can.Message(arbitration_id=0, is_extended_id=False,
+                      data=_katz_frame(2, 0.5, cfg.motors[1].ranges))
+    routed = router.route(msg)
+    assert routed.index == 1 and routed.reply.position_rad == pytest.approx(0.5, abs=25 / 65535)
+    safety.on_frame(routed)
+    bad = can.Message(arbitration_id=0, is_extended_id=False,
+                      data=_katz_frame(7, 0.5, cfg.motors[1].ranges))
+    with pytest.raises(SafetyFault, match="wrong id"):
+        safety.on_frame(router.route(bad))
+    err = can.Message(arbitration_id=0, is_error_frame=True)
+    assert router.route(err) is None and router.counters["error_frames"] == 1
+    ext = can.Message(arbitration_id=0x12, is_extended_id=True, data=bytes(8))
+    assert router.route(ext) is None and router.counters["foreign_frames"] == 1
 
 
 def test_never_restarts(kit, motors_file):
@@ -109,8 +111,26 @@ def test_never_restarts(kit, motors_file):
     assert backend.stats()["stop_reason"] == "done"
 
 
-def test_limp_warning(kit, motors_file, capsys):
-    """Stopping an enabled arm tells the user it goes limp."""
+def test_limp_warning(kit, motors_file, caplog):
+    """Enabling warns that a stop leaves the arm limp; stopping an enabled arm says it is limp,
+    with the reason (WARNING records of the backend's logger, no print)."""
+    path, channel = motors_file()
+    cfg = load_motors(path)
+    with MotorEmulator(cfg, channel=channel) as emu, \
+            caplog.at_level(logging.WARNING, logger="ama_pin.hardware"):
+        emu.plant.reset(kit.Q0)
+        backend = CanBackend(cfg, PERIOD_S)
+        backend.start(kit.Q0, np.zeros(3))
+        backend.stop("end of run")
+    records = [r for r in caplog.records if r.name == "ama_pin.hardware.can_backend"]
+    assert [r.levelno for r in records] == [logging.WARNING] * 2
+    assert "enabling the joint motors" in records[0].getMessage()
+    assert "LIMP" in records[1].getMessage() and "end of run" in records[1].getMessage()
+
+
+def test_no_print_from_the_backend(kit, motors_file, capsys, monkeypatch):
+    """The backend reports through logging only: nothing is printed to stdout or stderr."""
+    monkeypatch.setattr(logging.getLogger("ama_pin"), "handlers", [])  # the CLI's, if installed
     path, channel = motors_file()
     cfg = load_motors(path)
     with MotorEmulator(cfg, channel=channel) as emu:
@@ -118,7 +138,9 @@ def test_limp_warning(kit, motors_file, capsys):
         backend = CanBackend(cfg, PERIOD_S)
         backend.start(kit.Q0, np.zeros(3))
         backend.stop("end of run")
-    assert "LIMP" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert "LIMP" not in captured.err + captured.out
+    assert "enabling" not in captured.err + captured.out
 
 
 def test_fixed_rate_no_drift(kit, motors_file):
@@ -129,7 +151,7 @@ def test_fixed_rate_no_drift(kit, motors_file):
         emu.plant.reset(kit.Q0)
         backend = CanBackend(cfg, PERIOD_S)
         backend.start(kit.Q0, np.zeros(3))
-        t0 = backend._t0
+        t0 = backend.deadlines.t0_s
         for _ in range(50):
             backend.step(np.zeros(3))
         backend.stop("end")
@@ -159,9 +181,6 @@ def test_stale_reply_never_becomes_silent_zero(kit, motors_file):
 
 def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
     """A SIGINT arriving while stop() sends the safe frames is ignored: all disables still go out."""
-    import os
-    import signal
-
     path, channel = motors_file()
     cfg = load_motors(path)
     sniffer = kit.Sniffer(channel)
@@ -169,14 +188,14 @@ def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
         emu.plant.reset(kit.Q0)
         backend = CanBackend(cfg, PERIOD_S)
         backend.start(kit.Q0, np.zeros(3))
-        send = backend._send
+        send = backend.transport.send
 
-        def send_then_interrupt(motor, data):
-            t = send(motor, data)
+        def send_then_interrupt(can_id, data):
+            t = send(can_id, data)
             os.kill(os.getpid(), signal.SIGINT)  # delivered at once to the main thread
             return t
 
-        backend._send = send_then_interrupt
+        backend.transport.send = send_then_interrupt
         backend.stop("test")  # must not raise KeyboardInterrupt
         time.sleep(0.01)
     sniffer.close()
@@ -187,8 +206,6 @@ def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
 
 def test_emulator_encoder_noise(kit, motors_file):
     """Emulated encoders with σ_q = 0.01 rad: 200 replies at rest scatter with std ≈ 0.01 rad."""
-    import can
-
     path, channel = motors_file()
     cfg = load_motors(path)
     m = cfg.motors[0]

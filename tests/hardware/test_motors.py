@@ -4,6 +4,7 @@ import pytest
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
 
 BASE = DEFAULT_MOTORS.read_text()
@@ -102,8 +103,6 @@ def test_route_by_reply_id_and_d0(tmp_path):
 
 def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
     """--emulate: 4 ms reply window and 3-period staleness; a real bus keeps the file's values."""
-    from ama_pin.hardware.factory import make_can_backend
-
     path = _write(tmp_path, BASE.replace('interface = "socketcan"', 'interface = "virtual"'))
     emulated = make_can_backend(path, "virtual", "unused", 0.01, emulate=True, plant=object())
     real = make_can_backend(path, "virtual", "unused", 0.01, emulate=False)

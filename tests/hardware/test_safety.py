@@ -1,0 +1,242 @@
+"""The safety state machine without a bus: hand-made decoded replies in, SafetyFault out.
+
+Each rule of ama_pin.hardware.safety has a test here that fails if the rule is removed (the
+fault-injection tests of test_faults.py check the same rules end to end over the virtual bus).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.motors import load_motors
+from ama_pin.hardware.routing import Routed
+from ama_pin.hardware.safety import (ARMED, DISARMED, DUPLICATE_EXCESS, TRIPPED, SafetyFault,
+                                     SafetyMonitor, torque_frame)
+
+Q0 = np.array([0.0, -0.4, 0.6])
+DISABLED, ENABLED = int(mc.DamiaoStatus.DISABLED), int(mc.DamiaoStatus.ENABLED)
+
+
+@pytest.fixture
+def config():
+    """The shipped motors file: three Damiao DM-J4310, limits ±2π rad, 80 °C, 0.5 rad jumps."""
+    return load_motors(DEFAULT_MOTORS)
+
+
+def reply(q_rad=0.0, status=DISABLED, error_code=None, mos_c=30.0, rotor_c=30.0, motor_id=1):
+    """A decoded Damiao-style reply (motor side; gear ratio 1, no offset: motor = joint)."""
+    return mc.MitReply(motor_id=motor_id, position_rad=q_rad, velocity_rad_s=0.1, torque_nm=0.2,
+                       status=status, error_code=error_code, temperature_mos_c=mos_c,
+                       temperature_rotor_c=rotor_c)
+
+
+def all_replies(q=Q0, t_rx_s=1.0, **kw):
+    """One reply per motor at joint positions ``q``, received at ``t_rx_s``."""
+    return {i: (reply(q_rad=float(qi), motor_id=i + 1, **kw), t_rx_s) for i, qi in enumerate(q)}
+
+
+def routed_reply(i: int, **kw) -> Routed:
+    return Routed("reply", 0x11 + i, i + 1, i, reply(motor_id=i + 1, **kw))
+
+
+def armed(config, stale_transactions=2) -> SafetyMonitor:
+    """A monitor past configure (arm at Q0) and armed (motors must say enabled)."""
+    monitor = SafetyMonitor(config, stale_transactions)
+    monitor.commands_sent()
+    monitor.check_configure(all_replies(), Q0, now_s=1.0)
+    monitor.arm()
+    return monitor
+
+
+# -- states ------------------------------------------------------------------------------------
+def test_states_disarmed_armed_tripped(config):
+    """disarmed → arm() → armed; a fault → tripped, and every later event raises again."""
+    monitor = SafetyMonitor(config)
+    assert monitor.state == DISARMED
+    monitor.arm()
+    assert monitor.state == ARMED
+    with pytest.raises(SafetyFault):
+        monitor.check_reply(0, reply(status=DISABLED))
+    assert monitor.state == TRIPPED and "status 'disabled'" in monitor.reason
+    for event in (monitor.arm, monitor.commands_sent,
+                  lambda: monitor.check_reply(0, reply(status=ENABLED)),
+                  lambda: monitor.on_frame(routed_reply(0, status=ENABLED)),
+                  lambda: monitor.end_transaction({}, 2.0)):
+        with pytest.raises(SafetyFault, match="already tripped"):
+            event()
+    assert monitor.state == TRIPPED  # it never re-arms
+
+
+def test_valid_reply_becomes_the_reading_and_a_missing_one_keeps_it(config):
+    """A reply that passes updates q, q̇, τ; a missed reply leaves the last valid reading."""
+    monitor = armed(config, stale_transactions=3)
+    monitor.end_transaction(all_replies(q=Q0 + 0.1, status=ENABLED), now_s=1.01)
+    assert monitor.q_rad == pytest.approx(Q0 + 0.1)
+    assert monitor.dq_rad_s == pytest.approx([0.1] * 3) and monitor.tau_nm == pytest.approx([0.2] * 3)
+    monitor.end_transaction({0: (reply(q_rad=0.3, status=ENABLED), 1.02)}, now_s=1.02)
+    assert monitor.q_rad == pytest.approx([0.3, Q0[1] + 0.1, Q0[2] + 0.1])  # never a silent 0.0
+
+
+# -- frame rules -------------------------------------------------------------------------------
+def test_empty_frame_is_a_fault(config):
+    """An empty frame on one of our reply ids trips the monitor."""
+    with pytest.raises(SafetyFault, match="empty reply frame on id 0x12"):
+        SafetyMonitor(config).on_frame(Routed("empty", 0x12))
+
+
+def test_wrong_id_is_a_fault(config):
+    """A reply on 0x12 whose D0 names motor 3 is a wrong id (names the expected id)."""
+    with pytest.raises(SafetyFault, match=r"names motor id 0x03 .*expected 0x2 \(shoulder_pitch\)"
+                                          r".*wrong id"):
+        SafetyMonitor(config).on_frame(Routed("wrong_id", 0x12, 0x03))
+
+
+def test_malformed_reply_is_a_fault(config):
+    """A reply that does not decode trips the monitor, naming the joint and the decoder's reason."""
+    with pytest.raises(SafetyFault, match=r"joint 3 \(elbow\): malformed reply \(too short\)"):
+        SafetyMonitor(config).on_frame(Routed("malformed", 0x13, 0x03, 2, detail="too short"))
+
+
+def test_duplicated_replies_are_a_fault(config):
+    """One reply beyond the commands sent is tolerated (a late one); one more trips."""
+    monitor = SafetyMonitor(config)
+    monitor.commands_sent()
+    for _ in range(1 + DUPLICATE_EXCESS):
+        monitor.on_frame(routed_reply(1))
+    assert monitor.state == DISARMED
+    with pytest.raises(SafetyFault, match=r"joint 2 .*answered more often than it was asked "
+                                          r"\(3 replies to 1 commands\)"):
+        monitor.on_frame(routed_reply(1))
+
+
+def test_replies_up_to_the_commands_are_fine(config):
+    """As many replies as commands, spread over transactions, never trip the count rule."""
+    monitor = SafetyMonitor(config)
+    for _ in range(5):
+        monitor.commands_sent()
+        for i in range(3):
+            monitor.on_frame(routed_reply(i))
+    assert monitor.state == DISARMED and monitor.replies == [5, 5, 5]
+
+
+# -- reply rules -------------------------------------------------------------------------------
+def test_enabled_motor_while_disarmed_is_a_fault(config):
+    """Before arm() (configure, zero command) a motor must report "disabled"."""
+    with pytest.raises(SafetyFault, match=r"joint 1 .*status 'enabled' \(expected 'disabled'\)"):
+        SafetyMonitor(config).check_reply(0, reply(status=ENABLED))
+
+
+@pytest.mark.parametrize("status,name", [(0xA, "over_current"), (0xD, "lost_communication"),
+                                         (DISABLED, "disabled")])
+def test_fault_status_while_armed_is_a_fault(config, status, name):
+    """Armed, any status but "enabled" (a fault nibble, or a motor that disabled itself) trips."""
+    monitor = armed(config)
+    with pytest.raises(SafetyFault, match=rf"joint 2 .*motor reports status '{name}'"):
+        monitor.check_reply(1, reply(q_rad=Q0[1], status=status))
+
+
+def test_katz_error_code_is_a_fault(config):
+    """A Katz/AK reply (no status) with a non-zero error code trips; error code 0 passes."""
+    monitor = SafetyMonitor(config)
+    monitor.check_reply(0, reply(status=None, error_code=0))
+    with pytest.raises(SafetyFault, match="motor reports error code 0x05"):
+        monitor.check_reply(0, reply(status=None, error_code=5))
+
+
+@pytest.mark.parametrize("kw,label", [(dict(mos_c=81.0), "MOS"), (dict(rotor_c=95.0), "rotor")])
+def test_hot_motor_is_a_fault(config, kw, label):
+    """A MOS or rotor temperature above max_temperature_c (80 °C) trips; 80 °C itself passes."""
+    monitor = SafetyMonitor(config)
+    monitor.check_reply(2, reply(mos_c=80.0, rotor_c=80.0))
+    with pytest.raises(SafetyFault, match=rf"joint 3 .*{label} temperature \d+ °C above 80 °C"):
+        monitor.check_reply(2, reply(**kw))
+
+
+def test_joint_beyond_its_limits_is_a_fault(config):
+    """A joint position outside position_limits_rad trips (on the joint side of the mapping)."""
+    motors = list(config.motors)
+    motors[2] = replace(motors[2], position_limits_rad=(0.3, 0.7), gear_ratio=2.0)
+    monitor = SafetyMonitor(replace(config, motors=tuple(motors)))
+    monitor.check_reply(2, reply(q_rad=1.3))  # motor 1.3 rad = joint 0.65 rad: inside
+    with pytest.raises(SafetyFault, match=r"joint 3 .*position 0\.710 rad beyond its limits "
+                                          r"\[0\.300, 0\.700\]"):
+        monitor.check_reply(2, reply(q_rad=1.42))
+
+
+def test_implausible_jump_is_a_fault(config):
+    """Two consecutive readings of a joint more than max_position_step_rad apart trip."""
+    monitor = SafetyMonitor(config)
+    monitor.check_reply(0, reply(q_rad=0.0))
+    monitor.check_reply(0, reply(q_rad=0.45))  # 0.45 < 0.5: plausible
+    with pytest.raises(SafetyFault, match=r"joint 1 .*implausible jump 0\.450 → 1\.000 rad"):
+        monitor.check_reply(0, reply(q_rad=1.0))
+
+
+def test_first_reading_has_no_jump(config):
+    """The first reply of a joint is not compared with the initial zeros."""
+    SafetyMonitor(config).check_reply(0, reply(q_rad=2.0))
+
+
+# -- staleness ---------------------------------------------------------------------------------
+def test_stale_motor_is_a_fault(config):
+    """A motor missing stale_transactions replies in a row trips, naming the joint and the age."""
+    monitor = armed(config, stale_transactions=2)
+    others = {i: (reply(q_rad=Q0[i], status=ENABLED), 1.01) for i in (0, 2)}
+    monitor.end_transaction(others, now_s=1.01)  # joint 2 missed 1
+    with pytest.raises(SafetyFault, match=r"joint 2 .*no valid reply to 2 commands in a row "
+                                          r"\(2 periods; last one 20\.0 ms ago\)"):
+        monitor.end_transaction(others, now_s=1.02)
+
+
+def test_one_answer_resets_the_stale_count(config):
+    """Missed, answered, missed: never two misses in a row, never stale."""
+    monitor = armed(config, stale_transactions=2)
+    every = all_replies(status=ENABLED)
+    others = {i: every[i] for i in (0, 2)}
+    for _ in range(5):
+        monitor.end_transaction(others, now_s=1.0)
+        monitor.end_transaction(every, now_s=1.0)
+    assert monitor.state == ARMED
+
+
+# -- configure ---------------------------------------------------------------------------------
+def test_motor_that_did_not_answer_configure_is_a_fault(config):
+    """At configure every motor must have answered the ping."""
+    replies = all_replies()
+    del replies[1]
+    with pytest.raises(SafetyFault, match=r"joint 2 \(shoulder_pitch\) did not answer on can0 "
+                                          r"\(command id 0x2, reply id 0x12\)"):
+        SafetyMonitor(config).check_configure(replies, Q0, 1.0, "can0")
+
+
+def test_arm_away_from_the_start_pose_is_a_fault(config):
+    """At configure a joint farther than start_tolerance_rad (0.1 rad) from the start pose trips."""
+    SafetyMonitor(config).check_configure(all_replies(q=Q0 + 0.09), Q0, 1.0)
+    with pytest.raises(SafetyFault, match=r"joint 2 at -0\.250 rad, start pose -0\.400 rad "
+                                          r".*move the arm to the start pose"):
+        SafetyMonitor(config).check_configure(all_replies(q=Q0 + [0.0, 0.15, 0.0]), Q0, 1.0)
+
+
+def test_configure_replies_are_checked(config):
+    """The configure pings' replies pass the reply rules too (here: a motor already enabled)."""
+    replies = all_replies()
+    replies[0] = (reply(q_rad=Q0[0], status=ENABLED), 1.0)
+    with pytest.raises(SafetyFault, match="status 'enabled'"):
+        SafetyMonitor(config).check_configure(replies, Q0, 1.0)
+
+
+# -- command side ------------------------------------------------------------------------------
+def test_torque_frame_is_clamped_to_the_joint_limit(config):
+    """25 N·m on a 10 N·m joint goes out as +10 N·m (never wrapped), kp = kd = 0."""
+    m = config.motors[0]
+    for tau, expected in ((25.0, 10.0), (-25.0, -10.0)):
+        cmd = mc.decode_command(torque_frame(m, tau), m.ranges)
+        assert cmd.torque_nm == pytest.approx(expected, abs=1e-9) and cmd.kp == cmd.kd == 0.0
+    geared = replace(m, gear_ratio=2.0)  # 10 N·m at the joint = 5 N·m at the motor
+    cmd = mc.decode_command(torque_frame(geared, 8.0), geared.ranges)
+    assert cmd.torque_nm == pytest.approx(5.0, abs=20 / 4095)
