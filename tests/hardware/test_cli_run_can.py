@@ -1,4 +1,4 @@
-"""``ama run --backend can --interface virtual --emulate`` end to end (H4's CLI, our backend)."""
+"""``ama run --backend can --interface virtual --emulate`` end to end: the CLI over the CAN backend."""
 
 import json
 
