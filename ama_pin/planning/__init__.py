@@ -1,1 +1,5 @@
-"""Upper layer: Bézier paths, singular trajectory lines, multi-module RBF IK, joint references."""
+"""Upper layer: Bézier paths, singular trajectory lines, multi-module RBF IK, joint references.
+
+Imports nothing at package import; the modules are loaded on use."""
+
+__all__ = ["bezier", "ik", "reference", "singular", "workspace"]

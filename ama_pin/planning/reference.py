@@ -1,12 +1,19 @@
 """Joint references: the upper layer's output, the lower layer's input."""
 
 from __future__ import annotations
-from ama_pin.core.protocols import JointReference
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from ama_pin.core.errors import ConfigError, UnreachableTarget
+from ama_pin.core.protocols import JointReference
+from ama_pin.model.kinematics import (branch_of, position_jacobian_closed_form,
+                                      position_jacobian_drift_closed_form)
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.ik.solve import check_branch, solve_ik
 
 DEFAULT_BRANCH = "RD"
 """Branch of ``make_joint_reference(branch=None)``: the physically elbow-up solution (elbow above
@@ -62,8 +69,6 @@ def check_path_clear(geom, t_s: np.ndarray, p_m: np.ndarray, margin_m: float) ->
     (|p| = reach_min_m, reach_max_m) and the γ = 0 cylinder (ρ = d3); a path that stays clear of
     them cannot cross det J = 0.
     """
-    from ama_pin.core.errors import UnreachableTarget
-
     norm = np.linalg.norm(p_m, axis=1)
     rho = np.hypot(p_m[:, 0], p_m[:, 1])
     checks = [
@@ -88,13 +93,6 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
                           singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M,
                           modules=None) -> ReferenceBuild:
     """Like :func:`make_joint_reference`, returning the analytic and numeric derivatives too."""
-    from ama_pin.core.errors import ConfigError, UnreachableTarget
-    from ama_pin.model.kinematics import branch_of
-    from ama_pin.model.robot import load_arm
-    from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
-    from ama_pin.planning.ik.solve import check_branch, solve_ik
-    from ama_pin.planning.ik.jacobian import jacobian_closed_form, jacobian_drift
-
     arm = arm if arm is not None else load_arm()
     geom = arm.geometry
     branch = check_branch(DEFAULT_BRANCH if branch is None else branch)
@@ -106,8 +104,6 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
-        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
-
         modules = load_rbf_ik(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)
     jumps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
@@ -118,9 +114,10 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
         raise UnreachableTarget("control_points_m", f"IK leaves branch {branch} or jumps at "
                                 f"t = {t[i]:.3f} s, point {np.round(p[i], 5).tolist()} m", "argument")
 
-    jac = jacobian_closed_form(geom, q)
+    jac = position_jacobian_closed_form(geom, q)
     dq_a = np.linalg.solve(jac, samples.v_m_s[..., None])[..., 0]
-    ddq_a = np.linalg.solve(jac, (samples.a_m_s2 - jacobian_drift(geom, q, dq_a))[..., None])[..., 0]
+    drift = position_jacobian_drift_closed_form(geom, q, dq_a)
+    ddq_a = np.linalg.solve(jac, (samples.a_m_s2 - drift)[..., None])[..., 0]
     dq_n = np.gradient(q, dt_s, axis=0, edge_order=2)
     ddq_n = np.empty_like(q)
     ddq_n[1:-1] = (q[2:] - 2.0 * q[1:-1] + q[:-2]) / dt_s**2

@@ -1,6 +1,6 @@
 """Singular trajectory lines in the (θ2, θ3) plane, the nine regions they cut, the four branches.
 
-Closed forms (``../shared/paper/NOTES.md``; det J = a2·β·γ):
+Closed forms (docs/model.md, docs/upper-layer.md; det J = a2·β·γ):
 
 - β = d4 c3 + a3 s3 = 0: two horizontal lines θ3 = atan2(d4, −a3) (1.6178 rad, elbow folded)
   and θ3 = atan2(d4, −a3) − π (−1.5238 rad, elbow stretched).
@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+import pinocchio as pin
+from scipy import ndimage
 
 from ama_pin.model.kinematics import Geometry, beta, branch_of, gamma
 
@@ -119,8 +121,6 @@ def _sign_code(geom: Geometry, t: np.ndarray) -> np.ndarray:
 
 
 def _components(code: np.ndarray) -> tuple[np.ndarray, int]:
-    from scipy import ndimage
-
     comp = np.zeros(code.shape, dtype=int)
     count = 0
     for k in range(4):
@@ -224,8 +224,6 @@ def physical_configuration(arm, q_rad: np.ndarray) -> tuple[str, str]:
     or below the shoulder–wrist line (larger z0 than the line at the elbow). z0 is "up": the
     model's gravity is −z0.
     """
-    import pinocchio as pin
-
     model, data = arm.model, arm.model.createData()
     pin.forwardKinematics(model, data, np.asarray(q_rad, dtype=float))
     pin.updateFramePlacements(model, data)

@@ -14,13 +14,14 @@ from ama_pin.model.kinematics import BRANCHES, wrist_position_closed_form
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
 from ama_pin.planning.ik.batch import (
+    BATCH_REFINE,
     branches_preserved,
     local_tables,
-    newton_batch,
     solve_all_branches,
 )
 from ama_pin.planning.ik.features import features
 from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.ik.refine import refine_closed_form
 from ama_pin.planning.workspace import sample_workspace
 
 
@@ -56,7 +57,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         n_targets: random targets, uniform in the workspace volume, at least ``band_m`` from every
             singular surface.
         seed: random seed.
-        band_m: the excluded band around the singular surfaces [m] (the issue: 2 cm).
+        band_m: the excluded band around the singular surfaces [m] (default 2 cm).
         repeats: timing repetitions (median reported).
         n_loop: targets for the per-target Python loop (its time is scaled to ``n_targets``).
         arm, ik: the arm and the RBF modules (default: the package's).
@@ -97,7 +98,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
         p_rep = np.repeat(p, 4, axis=0)
         fns["local"] = lambda: tables.evaluate(x)
-        fns["newton"] = lambda: newton_batch(geom, q0, p_rep)
+        fns["newton"] = lambda: refine_closed_form(geom, q0, p_rep, BATCH_REFINE)
         cells = tables.cells_of(x)
         kept_per_table = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
         breakdown.update(local_mean_kept_per_cell_and_module=tables.mean_kept,

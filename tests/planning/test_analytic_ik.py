@@ -1,13 +1,13 @@
-"""Closed-form IK: four solutions, residuals, branch labels, Jacobian and refinement vs Pinocchio."""
+"""Closed-form IK: four solutions, residuals, branch labels; the closed-form Jacobian vs Pinocchio."""
 
 import numpy as np
 import pytest
 
 from ama_pin.model.kinematics import (BRANCHES, beta, branch_of, gamma, position_jacobian,
-                                      wrist_position, wrist_position_closed_form)
+                                      position_jacobian_closed_form,
+                                      position_jacobian_drift_closed_form, wrist_position,
+                                      wrist_position_closed_form)
 from ama_pin.planning.ik.analytic import analytic_ik, branch_signs
-from ama_pin.planning.ik.jacobian import jacobian_closed_form, jacobian_drift
-from ama_pin.planning.ik.refine import refine_closed_form, refine_pinocchio
 
 
 def _random_q(rng, n, geom, margin=0.05):
@@ -58,24 +58,11 @@ def test_unreachable_targets_are_nan(geom):
 def test_closed_form_jacobian_matches_pinocchio(arm, rng):
     """The vectorised closed-form Jacobian equals Pinocchio's, and J̇q̇ its finite difference."""
     q = rng.uniform(-np.pi, np.pi, (20, 3))
-    jac = jacobian_closed_form(arm.geometry, q)
+    jac = position_jacobian_closed_form(arm.geometry, q)
     for qi, ji in zip(q, jac):
         np.testing.assert_allclose(ji, position_jacobian(arm, qi), atol=1e-13)
     dq, h = rng.normal(size=(20, 3)), 1e-5
     p = lambda x: wrist_position_closed_form(arm.geometry, x)  # noqa: E731
     acc = (p(q + h * dq) - 2 * p(q) + p(q - h * dq)) / h**2      # = J̇ q̇ when q̈ = 0
-    np.testing.assert_allclose(jacobian_drift(arm.geometry, q, dq), acc, atol=1e-4)
-
-
-def test_refinement_reaches_target_and_keeps_branch(arm, rng):
-    """Newton refinement from a perturbed guess converges (≤ 1e-12 m) without changing branch."""
-    geom = arm.geometry
-    q = _random_q(rng, 500, geom, margin=0.2)
-    p = wrist_position_closed_form(geom, q)
-    q0 = q + rng.normal(scale=0.02, size=q.shape)
-    keep = branch_of(geom, q0) == branch_of(geom, q)
-    qr, res = refine_closed_form(geom, q0[keep], p[keep])
-    assert res.max() < 1e-12
-    assert np.all(branch_of(geom, qr) == branch_of(geom, q[keep]))
-    qp, rp = refine_pinocchio(arm, q0[0], p[0])
-    assert rp < 1e-12 and np.allclose(qp, qr[0], atol=1e-9)
+    np.testing.assert_allclose(position_jacobian_drift_closed_form(arm.geometry, q, dq), acc,
+                               atol=1e-4)

@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from ama_pin.model.kinematics import wrist_position_closed_form
-from ama_pin.planning.ik.batch import (_newton_step, build_local_tables, fk_and_jacobian,
-                                       local_tables, newton_batch)
-from ama_pin.planning.ik.rbf_ik import load_rbf_ik
-from ama_pin.planning.workspace import sample_workspace
 from ama_pin.core.rbf import RBFNetwork
+from ama_pin.model.kinematics import wrist_position_closed_form
+from ama_pin.planning.ik.analytic import analytic_ik
+from ama_pin.planning.ik.batch import BATCH_REFINE, build_local_tables, local_tables
+from ama_pin.planning.ik.rbf_ik import RBFIK, load_rbf_ik
+from ama_pin.planning.ik.refine import refine_closed_form
+from ama_pin.planning.workspace import sample_workspace
 
 
 def _rhoz(p):
@@ -58,34 +59,18 @@ def test_unreachable_inputs_fall_back_to_full_evaluation(geom, rng):
     np.testing.assert_allclose(tables.evaluate(u), full, atol=1e-12)
 
 
-def test_closed_form_newton_step_equals_generic_solve(geom, rng):
-    """The rotated closed-form Newton step equals q + J⁻¹(p* − p(q)) with J from fk_and_jacobian."""
-    q = rng.uniform(-np.pi, np.pi, (500, 3))
-    target = wrist_position_closed_form(geom, q + rng.normal(scale=1e-2, size=q.shape))
-    p, jac = fk_and_jacobian(geom, q)
-    expected = q + np.linalg.solve(jac, (target - p)[..., None])[..., 0]
-    got = q.T.copy()
-    _newton_step(geom, got, target.T.copy())
-    got = got.T
-    ok = np.abs(np.linalg.det(jac)) > 1e-3
-    np.testing.assert_allclose(got[ok], expected[ok], atol=1e-9)
-
-
-def test_newton_batch_converges_to_machine_precision(geom, rng):
-    """From guesses 1e-3 rad off, the batch Newton reaches ≤ 1e-13 m residual on the closed-form FK."""
+def test_batch_newton_converges_to_machine_precision(geom, rng):
+    """From guesses 1e-3 rad off, the batch settings reach ≤ 1e-12 m on the closed-form FK."""
     p = sample_workspace(geom, 2000, rng, 0.02)
-    from ama_pin.planning.ik.analytic import analytic_ik
-
     exact = analytic_ik(geom, p).q_rad.reshape(-1, 3)
-    q, res = newton_batch(geom, exact + rng.uniform(-1e-3, 1e-3, exact.shape), np.repeat(p, 4, 0))
+    guess = exact + rng.uniform(-1e-3, 1e-3, exact.shape)
+    q, res = refine_closed_form(geom, guess, np.repeat(p, 4, 0), BATCH_REFINE)
     assert res.max() <= 1e-12
     assert np.abs(wrist_position_closed_form(geom, q) - np.repeat(p, 4, 0)).max() <= 1e-12
 
 
 def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
     """Changing a module's weights in place rebuilds the cached tables (no stale guesses)."""
-    from ama_pin.planning.ik.rbf_ik import RBFIK
-
     mods = {b: _random_module(rng, geom, 60) for b in ("LU", "LD", "RU", "RD")}
     ik = RBFIK(mods, {b: np.zeros(3) for b in mods}, "rhoz")
     u = _rhoz(sample_workspace(geom, 200, rng))

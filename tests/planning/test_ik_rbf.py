@@ -61,7 +61,7 @@ def test_shipped_weights_refined_reach_target_on_every_branch(arm, rng):
 
 
 def test_shipped_weights_raw_accuracy(arm, rng):
-    """The shipped raw modules meet the issue's 1e-4 rad RMS against the closed form outside the 2 cm band."""
+    """The shipped raw modules meet the 1e-4 rad RMS target against the closed form outside the 2 cm band."""
     ik = load_rbf_ik(arm)
     p = sample_workspace(arm.geometry, 2000, rng, 0.02)
     exact = analytic_ik(arm.geometry, p).q_rad

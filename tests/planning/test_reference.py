@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from ama_pin.core.errors import ConfigError, UnreachableTarget
-from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
-from ama_pin.planning.ik.jacobian import jacobian_closed_form
+from ama_pin.model.kinematics import (branch_of, position_jacobian_closed_form,
+                                      wrist_position_closed_form)
 from ama_pin.planning.reference import DEFAULT_BRANCH, build_joint_reference, make_joint_reference
 
 
@@ -25,7 +25,7 @@ def test_standard_reference_tracks_path_on_one_branch(arm, standard_points, bran
 def test_numeric_derivatives_agree_with_jacobian(arm, standard_points):
     """Numerical q̇, q̈ satisfy J q̇ = ṗ and J q̈ + J̇ q̇ = p̈ to finite-difference accuracy."""
     b = build_joint_reference(standard_points, 5.0, 0.01, arm=arm, method="analytic")
-    jac = jacobian_closed_form(arm.geometry, b.reference.q_rad)
+    jac = position_jacobian_closed_form(arm.geometry, b.reference.q_rad)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", jac, b.dq_analytic_rad_s), b.v_m_s, atol=1e-12)
     err = b.derivative_error()
     assert err["dq_max_abs_rad_s"] < 1e-3 * err["dq_peak_rad_s"]

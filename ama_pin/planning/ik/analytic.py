@@ -1,4 +1,4 @@
-"""Closed-form position IK of the positioning arm (Craig §4.7, ``../shared/paper/NOTES.md``).
+"""Closed-form position IK of the positioning arm (Craig §4.7; docs/upper-layer.md).
 
     θ1  = atan2(py, px) − atan2(d3, σγ·√(px² + py² − d3²))
     K   = (px² + py² + pz² − a2² − a3² − d3² − d4²) / (2 a2)

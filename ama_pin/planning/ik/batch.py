@@ -18,12 +18,9 @@ A_j precomputed; then one ``exp`` on the (n_cell, K_cell) block and one product 
 its kept output weights. Cell-relative coordinates keep every term of order the cut-off exponent,
 so the rounding stays near 1e-14 relative. float64 throughout.
 
-Newton part (:func:`newton_batch`): the four branches are one stack, run as contiguous rows
-(3, 4N). The step is solved in closed form: rotating the error by −θ1 turns the Jacobian into
-[[−d3, ∂r/∂θ2, ∂r/∂θ3], [r, 0, 0], [0, ∂z/∂θ2, ∂z/∂θ3]] (exactly J, re-expressed), i.e. one
-division and a 2 × 2 solve. sin/cos are evaluated once at the guess and carried through the
-(small) steps by angle addition. ``ama_pin.planning.ik.refine`` is the general (branch-guarded)
-refinement; this one checks the branch afterwards instead of during the steps.
+Newton part: the four branches are one stack (4N, 3), refined by
+:func:`ama_pin.planning.ik.refine.refine_closed_form` with :data:`BATCH_REFINE` (its speed path:
+a fixed number of steps on all, the branch checked afterwards instead of during the steps).
 """
 
 from __future__ import annotations
@@ -33,143 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ama_pin.model.kinematics import Geometry, branch_of
+from ama_pin.model.kinematics import BRANCHES, Geometry, branch_of
 from ama_pin.planning.ik.analytic import wrap_angle
+from ama_pin.planning.ik.refine import RefineSettings, refine_closed_form
 
 _EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
 
-
-def fk_and_jacobian(geom: Geometry, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form wrist position (M, 3) and Jacobian (M, 3, 3) of configurations (M, 3)."""
-    t1, t2, t23 = q[:, 0], q[:, 1], q[:, 1] + q[:, 2]
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    c23, s23 = np.cos(t23), np.sin(t23)
-    r = geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23
-    pz = -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23
-    p = np.column_stack([c1 * r - geom.d3 * s1, s1 * r + geom.d3 * c1, pz])
-    dr3 = pz + geom.a2 * s2
-    jac = np.empty((len(q), 3, 3))
-    jac[:, 0, 0] = -s1 * r - geom.d3 * c1
-    jac[:, 1, 0] = c1 * r - geom.d3 * s1
-    jac[:, 2, 0] = 0.0
-    jac[:, 0, 1], jac[:, 1, 1], jac[:, 2, 1] = c1 * pz, s1 * pz, -r
-    jac[:, 0, 2], jac[:, 1, 2], jac[:, 2, 2] = c1 * dr3, s1 * dr3, geom.a2 * c2 - r
-    return p, jac
-
-
-_NEWTON_CHUNK = 8192
-"""Configurations per chunk of the batch Newton."""
-
-_SMALL_STEP_RAD = 1e-3
-"""Below this a step's sine and cosine come from their Taylor series (errors < 1e-17)."""
-
-
-def _trig(q: np.ndarray) -> list[np.ndarray]:
-    """[c1, s1, c2, s2, c23, s23] of configurations given as rows q (3, M)."""
-    t23 = q[1] + q[2]
-    return [np.cos(q[0]), np.sin(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(t23), np.sin(t23)]
-
-
-def _advance(trig: list[np.ndarray], q: np.ndarray, dq: tuple) -> list[np.ndarray]:
-    """The trigonometry of q (already advanced by dq) from that of q − dq, without sin/cos.
-
-    cos(θ + δ) = c cos δ − s sin δ, sin(θ + δ) = s cos δ + c sin δ with cos δ = 1 − δ²/2 + δ⁴/24
-    and sin δ = δ − δ³/6 (truncation < 1.4e-21 and 8.4e-18 for |δ| ≤ 1e-3); entries with a
-    larger step are recomputed exactly.
-    """
-    out = []
-    for k, d in enumerate((dq[0], dq[1], dq[1] + dq[2])):
-        c, s = trig[2 * k], trig[2 * k + 1]
-        d2 = d * d
-        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
-        sd = d * (1.0 - d2 * (1.0 / 6.0))
-        out += [c * cd - s * sd, s * cd + c * sd]
-    big = np.flatnonzero((np.abs(dq[0]) > _SMALL_STEP_RAD) | (np.abs(dq[1]) > _SMALL_STEP_RAD)
-                         | (np.abs(dq[1] + dq[2]) > _SMALL_STEP_RAD))
-    if big.size:
-        for arr, exact in zip(out, _trig(q[:, big])):
-            arr[big] = exact
-    return out
-
-
-def _r_pz(geom: Geometry, trig: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """In-plane radius r = γ and height pz of the wrist centre [m]."""
-    _c1, _s1, c2, s2, c23, s23 = trig
-    return (geom.a2 * c2 + geom.a3 * c23 - geom.d4 * s23,
-            -geom.a3 * s23 - geom.a2 * s2 - geom.d4 * c23)
-
-
-def _error(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Position error p* − p(q) as (ex, ey, ez, r, pz) [m]; ``target`` as rows (3, M)."""
-    c1, s1 = trig[0], trig[1]
-    r, pz = _r_pz(geom, trig)
-    return (target[0] - (c1 * r - geom.d3 * s1), target[1] - (s1 * r + geom.d3 * c1),
-            target[2] - pz, r, pz)
-
-
-def _newton_step(geom: Geometry, q: np.ndarray, target: np.ndarray,
-                 trig: list[np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
-    """One full Newton step q ← q + J⁻¹ (p* − p(q)) in place on rows q, target (3, M) (closed-form
-    solve, see the module docstring); ``trig`` of q if known. Returns the step (dq1, dq2, dq3)."""
-    trig = _trig(q) if trig is None else trig
-    c1, s1, c2, s2 = trig[:4]
-    ex, ey, ez, r, pz = _error(geom, target, trig)
-    e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
-    dq1 = e_perp / r
-    dr3 = pz + geom.a2 * s2          # ∂r/∂θ3 ; ∂r/∂θ2 = pz, ∂z/∂θ2 = −r, ∂z/∂θ3 = a2 c2 − r
-    dz3 = geom.a2 * c2 - r
-    b1 = e_par + geom.d3 * dq1
-    inv_det = 1.0 / (pz * dz3 + r * dr3)
-    dq2 = (dz3 * b1 - dr3 * ez) * inv_det
-    dq3 = (pz * ez + r * b1) * inv_det
-    q[0] += dq1
-    q[1] += dq2
-    q[2] += dq3
-    return dq1, dq2, dq3
-
-
-def _residual(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> np.ndarray:
-    ex, ey, ez, _r, _pz = _error(geom, target, trig)
-    return np.sqrt(ex * ex + ey * ey + ez * ez)
-
-
-def newton_batch(geom: Geometry, q0: np.ndarray, p_target: np.ndarray, iterations: int = 2,
-                 tolerance_m: float = 1e-13, extra_iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Newton steps for stacks (M, 3): ``iterations`` on all, then up to ``extra_iterations`` on
-    the entries whose residual is still above ``tolerance_m``. Returns (q, residual (M,) [m]).
-
-    Internally on rows (3, M) (contiguous per coordinate); sin/cos are evaluated once, at the
-    guess, and carried through the small steps by angle addition (:func:`_advance`). The
-    returned residual is that of the carried trigonometry (within ~1e-15 m of the FK at q; the
-    tests check the FK directly).
-    """
-    q = np.array(np.asarray(q0, dtype=float).T, order="C")
-    target = np.ascontiguousarray(np.asarray(p_target, dtype=float).T)
-    res = np.empty(q.shape[1])
-    with np.errstate(divide="ignore", invalid="ignore"):  # unreachable targets → NaN, not warnings
-        # column chunks: the temporaries stay small (no page faults), ~20 % faster than one pass
-        for a in range(0, q.shape[1], _NEWTON_CHUNK):
-            b = a + _NEWTON_CHUNK
-            res[a:b] = _newton_iterations(geom, q[:, a:b], target[:, a:b], iterations,
-                                          tolerance_m, extra_iterations)
-    return q.T, res
-
-
-def _newton_iterations(geom: Geometry, q: np.ndarray, target: np.ndarray, iterations: int,
-                       tolerance_m: float, extra_iterations: int) -> np.ndarray:
-    trig = _trig(q)
-    for _ in range(iterations):
-        trig = _advance(trig, q, _newton_step(geom, q, target, trig))
-    res = _residual(geom, target, trig)
-    for _ in range(extra_iterations):
-        idx = np.flatnonzero(res > tolerance_m)
-        if idx.size == 0:
-            break
-        qi, ti = q[:, idx], target[:, idx]
-        _newton_step(geom, qi, ti)
-        q[:, idx] = qi
-        res[idx] = _residual(geom, ti, _trig(qi))
-    return res
+BATCH_REFINE = RefineSettings(max_iterations=5, unchecked_iterations=2, keep_branch=False)
+"""The Newton of :func:`solve_all_branches`: 2 steps on all (the ~1e-4 rad guesses reach
+≤ 1e-13 m), up to 3 more on the entries still above the tolerance; the branch checked after."""
 
 
 @dataclass(frozen=True)
@@ -258,7 +127,7 @@ class LocalTables:
         return out
 
 
-def build_local_tables(modules: dict, geom: Geometry, branches=("LU", "LD", "RU", "RD"),
+def build_local_tables(modules: dict, geom: Geometry, branches=BRANCHES,
                        cells: tuple[int, int] = (12, 24), tolerance_rad: float = 1e-6) -> LocalTables:
     """Neighbour tables of the (ρ, z) modules on a ``cells`` grid over the reachable (ρ, z) box.
 
@@ -332,7 +201,7 @@ _TABLES: dict[tuple, LocalTables] = {}
 _TABLES_KEPT = 2  # tables are ~18 MB each: keep the most recently built ones only
 
 
-def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> LocalTables:
+def local_tables(ik, geom: Geometry, branches=BRANCHES) -> LocalTables:
     """The (cached) :class:`LocalTables` of ``ik``'s modules; rebuilt if their parameters change."""
     key = (id(ik), geom, tuple(branches))
     tables = _TABLES.get(key)
@@ -344,11 +213,13 @@ def local_tables(ik, geom: Geometry, branches=("LU", "LD", "RU", "RD")) -> Local
     return tables
 
 
-def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray, iterations: int = 2,
-                       branches=("LU", "LD", "RU", "RD")) -> tuple[np.ndarray, np.ndarray]:
+def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray,
+                       settings: RefineSettings = BATCH_REFINE,
+                       branches=BRANCHES) -> tuple[np.ndarray, np.ndarray]:
     """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m]).
 
-    (ρ, z) modules use the local (truncated) evaluation; (x, y, z) modules the dense one.
+    (ρ, z) modules use the local (truncated) evaluation; (x, y, z) modules the dense one. The
+    branch is not guarded during the steps: check it with :func:`branches_preserved`.
     """
     p = np.atleast_2d(np.asarray(p_m, dtype=float))
     n, nb = len(p), len(branches)
@@ -359,11 +230,11 @@ def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray, iterations: int = 2,
         q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
     else:
         q0 = np.stack([ik.predict(p, b) for b in branches], axis=1)
-    q, res = newton_batch(geom, q0.reshape(n * nb, 3), np.repeat(p, nb, axis=0), iterations)
+    q, res = refine_closed_form(geom, q0.reshape(n * nb, 3), np.repeat(p, nb, axis=0), settings)
     return q.reshape(n, nb, 3), res.reshape(n, nb)
 
 
-def branches_preserved(geom: Geometry, q: np.ndarray, branches=("LU", "LD", "RU", "RD")) -> np.ndarray:
+def branches_preserved(geom: Geometry, q: np.ndarray, branches=BRANCHES) -> np.ndarray:
     """(N, B) bool: the solution in column b carries label b."""
     labels = np.asarray(branch_of(geom, q.reshape(-1, 3))).reshape(q.shape[:2])
     return labels == np.array(branches)[None, :]

@@ -18,9 +18,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ama_pin.model.kinematics import Geometry, wrist_position_closed_form
-from ama_pin.planning.ik.features import features, from_offsets, to_offsets
 from ama_pin.core.rbf import RBFNetwork
+from ama_pin.model.kinematics import Geometry, wrist_position_closed_form
+from ama_pin.planning.ik.analytic import analytic_ik_branch
+from ama_pin.planning.ik.features import features, from_offsets, to_offsets
+from ama_pin.planning.singular import branch_region_samples
+from ama_pin.planning.workspace import singular_clearance_m
 
 
 @dataclass(frozen=True)
@@ -116,10 +119,6 @@ def geometric_error_demo(ik, geom: Geometry, branch: str = "RD", n_pairs: int = 
     Returns:
         A JSON-able dict of medians / RMS [m], the error after each block, and the perturbation.
     """
-    from ama_pin.planning.ik.analytic import analytic_ik_branch
-    from ama_pin.planning.singular import branch_region_samples
-    from ama_pin.planning.workspace import singular_clearance_m
-
     rng = np.random.default_rng(seed)
 
     def configurations(n):

@@ -18,9 +18,10 @@ import numpy as np
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.core.resources import shipped_weights_path
-from ama_pin.model.kinematics import BRANCHES
-from ama_pin.planning.ik.features import features, from_offsets
 from ama_pin.core.rbf import RBFNetwork
+from ama_pin.model.kinematics import BRANCHES
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.features import features, from_offsets
 
 WEIGHTS_PATH = shipped_weights_path("ik_weights.npz")
 
@@ -93,8 +94,6 @@ class RBFIK:
 
 def load_rbf_ik(arm=None, path: str | Path | None = None) -> RBFIK:
     """The shipped (or given) RBF IK, checked against ``arm``'s description (default arm)."""
-    from ama_pin.model.robot import load_arm
-
     arm = arm if arm is not None else load_arm()
     return _load_cached(str(path or WEIGHTS_PATH), kinematics_sha256(arm.description))
 

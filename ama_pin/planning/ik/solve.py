@@ -13,6 +13,7 @@ import numpy as np
 from ama_pin.core.errors import ConfigError, UnreachableTarget
 from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
 from ama_pin.planning.ik.analytic import analytic_ik_branch, reachability_margins
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 from ama_pin.planning.ik.refine import RefineSettings, refine_closed_form
 
 METHODS = ("analytic", "rbf", "refined")
@@ -59,8 +60,6 @@ def solve_ik(geom: Geometry, p_m: np.ndarray, branch: str, method: str = "refine
     if method not in METHODS:
         raise ConfigError("method", f"expected one of {list(METHODS)}, got {method!r}", "argument")
     if modules is None:
-        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
-
         modules = load_rbf_ik()
     q = modules.predict(p, branch)
     if method == "rbf":

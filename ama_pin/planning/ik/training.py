@@ -16,18 +16,20 @@ Early stopping keeps the parameters of the best validation RMS.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy import linalg
+from scipy.spatial import cKDTree
 
-from ama_pin.model.kinematics import Geometry, wrist_position_closed_form
+from ama_pin.core.rbf import RBFNetwork, grid_centres
+from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
 from ama_pin.planning.ik.analytic import wrap_angle
 from ama_pin.planning.ik.features import (check_input_kind, circular_centre, features,
                                           from_offsets, to_offsets)
+from ama_pin.planning.ik.rbf_ik import RBFIK, kinematics_sha256
 from ama_pin.planning.singular import branch_region_samples
 from ama_pin.planning.workspace import singular_clearance_m
-from ama_pin.core.rbf import RBFNetwork, grid_centres
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class TrainSettings:
         patience: stop after this many iterations without a better validation RMS.
         lr_centres, lr_log_widths: Adam step sizes (normalised units).
         train_clearance_m: minimum distance of training targets to singular surfaces [m].
-        eval_clearance_m: test RMS is computed outside this band [m] (the issue: 2 cm).
+        eval_clearance_m: test RMS is computed outside this band [m] (default 2 cm).
         seed: random seed (data, split).
     """
 
@@ -124,8 +126,6 @@ def initial_network(x_train: np.ndarray, settings: TrainSettings, n_out: int = 3
     offset, scale = 0.5 * (lo + hi), 0.5 * (hi - lo)
     z = (x_train - offset) / scale
     d = x_train.shape[1]
-    from scipy.spatial import cKDTree
-
     tree = cKDTree(z)
     per_axis = max(3, int(np.floor(settings.n_centres ** (1.0 / d))))
     while True:  # grow the grid until enough of it lies on the (curved) data domain
@@ -175,7 +175,7 @@ def train_module(geom: Geometry, branch: str, settings: TrainSettings = TrainSet
     """
     check_input_kind(settings.input_kind)
     start = time.perf_counter()
-    rng = np.random.default_rng([settings.seed, ["LU", "LD", "RU", "RD"].index(branch)])
+    rng = np.random.default_rng([settings.seed, BRANCHES.index(branch)])
     data = make_branch_data(geom, branch, settings, rng)
     xt, yt = data.x["train"], data.y["train"]
     net = initial_network(xt, settings, yt.shape[1])
@@ -240,10 +240,6 @@ def train_rbf_ik(arm, settings: TrainSettings = TrainSettings(), branches=("LD",
         branches: which modules to train.
         on_iteration: called as ``on_iteration(branch, iteration, train_rms, val_rms)``.
     """
-    from dataclasses import asdict
-
-    from ama_pin.planning.ik.rbf_ik import RBFIK, kinematics_sha256
-
     results = {}
     for b in branches:
         cb = (lambda it, tr, va, b=b: on_iteration(b, it, tr, va)) if on_iteration else None
