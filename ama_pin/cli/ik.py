@@ -22,7 +22,7 @@ def register(subparsers) -> None:
         number = finite_float(axis.upper())
         number.__name__ = "number"
         parser.add_argument(axis, metavar=axis.upper(), type=number, help=f"target {axis} [m]")
-    parser.add_argument("--branch", choices=("LU", "LD", "RU", "RD", "all"), default="all",
+    parser.add_argument("--branch", choices=(*BRANCHES, "all"), default="all",
                         help="branch (default: all)")
     parser.add_argument("--method", choices=("rbf", "refined", "analytic"), default="refined",
                         help="raw RBF module, RBF + Newton refinement (default), or closed form")

@@ -22,9 +22,10 @@ from pathlib import Path
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 
-BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
+BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "full")
 START_TORQUES = ("holding", "nominal-gravity")
 
