@@ -137,7 +137,7 @@ def test_scenario_controller_settings_override_the_defaults():
 def test_unknown_controller_is_a_config_error():
     """An unknown controller name is bad input."""
     with pytest.raises(ConfigError, match="controller"):
-        run_scenario(short(), "pid", seed=0)
+        run_scenario(short(), "lqr", seed=0)
 
 
 def test_stress_limits_hold_with_the_shipped_weights():
