@@ -79,6 +79,29 @@ def test_violations_are_counted_and_clamped(backend):
     np.testing.assert_allclose(log.tau_sent_nm, sent)
 
 
+def test_violation_is_counted_on_the_controllers_own_command(backend):
+    """A controller that clips its own 1 N·m jump into the limits: the loop clips nothing but
+    counts a violation on every step (on ``tau_unclipped_nm``); clipped steps are counted apart."""
+
+    class _ClipsItself(_Scripted):
+        def step(self, k, meas):
+            own = self.tau_prev + 1.0
+            tau = np.clip(own, self.tau_prev - 0.05, self.tau_prev + 0.05)
+            self.tau_prev = tau
+            return ControlOutput(tau, tau_unclipped_nm=own)
+
+    log = run_closed_loop(backend, _ClipsItself(None), _reference(5), np.zeros(3), **LIMITS)
+    assert log.violation.all() and not log.clipped.any()
+    np.testing.assert_allclose(log.tau_own_nm - log.tau_sent_nm, 0.95)
+    log = run_closed_loop(backend, _Scripted(lambda k, u: u + (k + 1) * 1.0), _reference(5),
+                          np.zeros(3), **LIMITS)
+    assert log.clipped.all()
+    hold = backend.plant.holding_torque(Q0)  # within 1e-6 N·m of a limit is not a violation
+    log = run_closed_loop(backend, _Scripted(lambda k, u: hold + 0.05 + 0.9e-6 if k == 0 else
+                                             hold + 0.05), _reference(3), hold, **LIMITS)
+    assert not log.violation.any() and log.clipped[0]
+
+
 def test_controller_exception_stops_backend_and_raises_run_failed(backend):
     """A bug in the controller at step 3: backend stopped, RunFailed with the 3 steps that ran."""
     ctrl = _Scripted(lambda k, u: u, fail_at=3, fail=ZeroDivisionError("bug"))

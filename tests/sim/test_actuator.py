@@ -1,0 +1,72 @@
+"""The simulated motors' input delay and torque gain, checked against the plant stepped by hand."""
+
+import numpy as np
+import pytest
+
+from ama_pin.model.robot import load_arm
+from ama_pin.sim.actuator import Actuator
+from ama_pin.sim.backend import SimBackend
+from ama_pin.sim.plant import Plant
+
+Q0 = np.array([0.3, -0.5, 0.8])
+T = 0.01
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm()
+
+
+def commands(plant, n=6):
+    """Torques that move the arm: the holding torque plus a different offset every step."""
+    hold = plant.holding_torque(Q0)
+    return hold, [hold + 0.3 * np.sin(np.arange(3) + k) for k in range(n)]
+
+
+def trajectory(backend, hold, cmds):
+    backend.start(Q0, hold)
+    return np.array([backend.step(u).truth["q_rad"] for u in cmds])
+
+
+def test_one_period_of_delay_shifts_the_applied_torque_by_one_step(arm):
+    """Delay T with commands u0, u1, … equals no delay with commands u(−1), u0, u1, …"""
+    plant = Plant(arm, 0.3, 1.15)
+    hold, cmds = commands(plant)
+    delayed = trajectory(SimBackend(plant, T, actuator=Actuator(T, T)), hold, cmds)
+    shifted = trajectory(SimBackend(plant, T), hold, [hold] + cmds[:-1])
+    np.testing.assert_allclose(delayed, shifted, atol=1e-14)
+    undelayed = trajectory(SimBackend(plant, T), hold, cmds)
+    assert np.max(np.abs(undelayed - delayed)) > 1e-6
+
+
+def test_half_a_period_of_delay_splits_each_period(arm):
+    """Delay T/2: each period integrates the previous command for 5 ms, then the new one."""
+    plant = Plant(arm, 0.3, 1.15)
+    hold, cmds = commands(plant)
+    delayed = trajectory(SimBackend(plant, T, actuator=Actuator(T, 0.005)), hold, cmds)
+    ref_plant = Plant(arm, 0.3, 1.15)
+    ref_plant.reset(Q0)
+    expected, prev = [], hold
+    for u in cmds:
+        ref_plant.advance(prev, 0.005)
+        ref_plant.advance(u, 0.005)
+        expected.append(ref_plant.state()[0])
+        prev = u
+    np.testing.assert_allclose(delayed, np.array(expected), atol=1e-14)
+
+
+def test_torque_gain_scales_the_applied_torque(arm):
+    """Gain 0.7: the same motion as commanding 0.7 × the torque with an exact motor."""
+    plant = Plant(arm, 0.3, 1.15)
+    hold, cmds = commands(plant)
+    weak = trajectory(SimBackend(plant, T, actuator=Actuator(T, 0.0, 0.7)), hold, cmds)
+    exact = trajectory(SimBackend(plant, T), hold, [0.7 * u for u in cmds])
+    np.testing.assert_allclose(weak, exact, atol=1e-14)
+
+
+def test_bad_actuator_values_are_refused():
+    """Negative delay or a gain ≤ 0 is a ValueError."""
+    with pytest.raises(ValueError):
+        Actuator(T, -0.001)
+    with pytest.raises(ValueError):
+        Actuator(T, 0.0, 0.0)
