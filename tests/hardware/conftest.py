@@ -29,8 +29,15 @@ TEST_REPLY_TIMEOUT_S = 0.004
 _channels = itertools.count()
 
 
-def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tuple:
-    """A copy of the shipped motors file on a fresh virtual channel; returns (path, channel)."""
+JOINT_LIMIT_NM = 5.0
+"""The joint torque limit of the test motors files: below the codec's ±10 N·m range, so a frame
+that went out unclamped (above the joint limit but inside the codec range) shows."""
+
+
+def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
+                 joint_limit_nm: float = JOINT_LIMIT_NM) -> tuple:
+    """A copy of the shipped motors file on a fresh virtual channel, every joint limited to
+    ``joint_limit_nm`` (after the ``replace`` edits); returns (path, channel)."""
     channel = f"test-can-{next(_channels)}"
     text = DEFAULT_MOTORS.read_text()
     text = text.replace('interface = "socketcan"', 'interface = "virtual"')
@@ -41,6 +48,7 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tup
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
+    text = text.replace("torque_limit_nm = 10.0", f"torque_limit_nm = {joint_limit_nm}")
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
     path = tmp_path / f"{channel}.toml"
@@ -226,12 +234,18 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
                   period_s, extra={"controller": controller})
 
 
+def note_run(backend, emulator, period_s: float = 0.01) -> None:
+    """Record a run made without :func:`run_over_can` for :func:`retry_if_starved`."""
+    LAST_RUN[0] = CanRun(None, None, [], None, emulator, backend, period_s)
+
+
 @pytest.fixture
 def kit():
     """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
-    return SimpleNamespace(Q0=Q0, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
+    return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
-                           sine_reference=sine_reference, retry=retry_if_starved)
+                           sine_reference=sine_reference, retry=retry_if_starved,
+                           note_run=note_run)
 
 
 @pytest.fixture

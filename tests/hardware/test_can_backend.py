@@ -33,7 +33,8 @@ def _katz_frame(motor_id: int, q: float, ranges) -> bytes:
 
 
 def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
-    """Every host frame has an 11-bit id (is_extended_id False); a 25 N·m request goes out as 10."""
+    """Every host frame has an 11-bit id (is_extended_id False); on joints limited to 5 N·m (inside
+    the codec's ±10 N·m) a ±25 N·m request goes out as ±5, and no command frame exceeds 5."""
     path, channel = motors_file()
     cfg = load_motors(path)
     sniffer = kit.Sniffer(channel)
@@ -53,8 +54,11 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
         if mc.special_frame_kind(f.data) is None:
             cmd = mc.decode_command(bytes(f.data), cfg.motors[0].ranges)
             taus.setdefault(f.arbitration_id, []).append(cmd.torque_nm)
-    assert max(taus[1]) == pytest.approx(10.0, abs=1e-9)
-    assert min(taus[2]) == pytest.approx(-10.0, abs=1e-9)
+    lim = kit.JOINT_LIMIT_NM
+    assert all(m.torque_limit_nm == lim for m in cfg.motors)
+    assert all(abs(t) <= lim + 20 / 4095 for ts in taus.values() for t in ts)
+    assert max(taus[1]) == pytest.approx(lim, abs=20 / 4095)
+    assert min(taus[2]) == pytest.approx(-lim, abs=20 / 4095)
     assert max(taus[3]) == pytest.approx(3.0, abs=20 / 4095)
 
 
@@ -147,19 +151,24 @@ def test_fixed_rate_no_drift(kit, motors_file):
     """50 steps at 100 Hz take 50 periods of wall time (absolute deadlines: no accumulated drift)."""
     path, channel = motors_file()
     cfg = load_motors(path)
-    with MotorEmulator(cfg, channel=channel) as emu:
-        emu.plant.reset(kit.Q0)
-        backend = CanBackend(cfg, PERIOD_S)
-        backend.start(kit.Q0, np.zeros(3))
-        t0 = backend.deadlines.t0_s
-        for _ in range(50):
-            backend.step(np.zeros(3))
-        backend.stop("end")
-    stats = backend.stats()
-    slots = 50 + stats["skipped_deadlines"]
-    last_sample = backend.timing.sample_times_s[-1] - t0  # when the 50th sample went out
-    assert slots * PERIOD_S <= last_sample < (slots + 0.5) * PERIOD_S
-    assert stats["cycles"] == 50 and stats["period_error"]["median_us"] < 0.5 * PERIOD_S * 1e6
+
+    def check():
+        with MotorEmulator(cfg, channel=channel) as emu:
+            emu.plant.reset(kit.Q0)
+            backend = CanBackend(cfg, PERIOD_S)
+            backend.start(kit.Q0, np.zeros(3))
+            t0 = backend.deadlines.t0_s
+            for _ in range(50):
+                backend.step(np.zeros(3))
+            backend.stop("end")
+            kit.note_run(backend, emu)
+        stats = backend.stats()
+        slots = 50 + stats["skipped_deadlines"]
+        last_sample = backend.timing.sample_times_s[-1] - t0  # when the 50th sample went out
+        assert slots * PERIOD_S <= last_sample < (slots + 0.5) * PERIOD_S
+        assert stats["cycles"] == 50 and stats["period_error"]["median_us"] < 0.5 * PERIOD_S * 1e6
+
+    kit.retry(check)  # wall-clock bound: repeated only when the shared machine starved the run
 
 
 def test_stale_reply_never_becomes_silent_zero(kit, motors_file):

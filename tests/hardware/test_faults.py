@@ -1,6 +1,8 @@
 """Fault injection on the virtual bus: every fault ends in a safe stop within 2 control periods
-(after the fault is detectable), with a clear reason, no torque beyond the limit in any frame
-sent, and the zero-torque + disable frames last."""
+(after the fault is detectable), with a clear reason, no torque beyond the joint limit (5 N·m,
+below the codec range) in any frame sent, and the zero-torque + disable frames last. The stop-time
+budget is wall-clock: each fault test runs under ``kit.retry`` (repeated only when the shared
+machine starved the run, docs/hardware.md)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.control.guard import QpFailureGuard
+from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware.motors import load_motors
 
 PERIOD_S = 0.01
@@ -65,6 +68,22 @@ def _run_fault(kit, motors_file, fault: EmulatorFault, **kw):
     return run, run.emulator.fault_onset_wall_s[0]
 
 
+def test_commands_above_the_joint_limit_go_out_clamped(kit, motors_file):
+    """A controller asking ±8 N·m (inside the codec's ±10 N·m and the loop's 10 N·m, above the
+    joints' 5 N·m): every sniffed command frame decodes to |τ| ≤ 5 N·m, and some sit on it."""
+
+    class Pushy(kit.PDGravity):
+        def step(self, k, meas):
+            return ControlOutput(tau_nm=np.array([8.0, -8.0, 8.0]) * (-1) ** (k // 3))
+
+    path, channel = motors_file()
+    run = kit.run_over_can(path, channel, controller=Pushy(), duration_s=0.1, period_s=PERIOD_S)
+    taus = [cmd.torque_nm for _, kind, cmd in kit.decoded_host_commands(run) if kind == "command"]
+    lim = kit.JOINT_LIMIT_NM
+    assert taus and max(abs(t) for t in taus) <= lim + 20 / 4095
+    assert sum(abs(abs(t) - lim) < 20 / 4095 for t in taus) >= 3
+
+
 def test_healthy_run_completes_and_disables_last(kit, motors_file):
     """Without faults the PD+gravity run completes, tracks, and still ends with zero + disable."""
     path, channel = motors_file()
@@ -89,9 +108,12 @@ STALE_CASES = [
 @pytest.mark.parametrize("label,fault,reason", STALE_CASES, ids=[c[0] for c in STALE_CASES])
 def test_stale_motor_stops(kit, motors_file, label, fault, reason):
     """A silent motor, or one whose replies come 5 periods late, stops the run once stale."""
-    run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
-    assert isinstance(run.error, SafetyStop)
-    assert_safe_stop(kit, run, reason, onset, detect_periods=STALE_PERIODS, label=label)
+    def check():
+        run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
+        assert isinstance(run.error, SafetyStop)
+        assert_safe_stop(kit, run, reason, onset, detect_periods=STALE_PERIODS, label=label)
+
+    kit.retry(check)
 
 
 IMMEDIATE_CASES = [
@@ -109,9 +131,12 @@ IMMEDIATE_CASES = [
 @pytest.mark.parametrize("label,fault,reason", IMMEDIATE_CASES, ids=[c[0] for c in IMMEDIATE_CASES])
 def test_bad_reply_stops(kit, motors_file, label, fault, reason):
     """Corrupted, truncated, duplicated, wrong-id, fault-status and hot replies stop the run."""
-    run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
-    assert isinstance(run.error, SafetyStop)
-    assert_safe_stop(kit, run, reason, onset, label=label)
+    def check():
+        run, onset = _run_fault(kit, motors_file, EmulatorFault(after_s=FAULT_AFTER_S, **fault))
+        assert isinstance(run.error, SafetyStop)
+        assert_safe_stop(kit, run, reason, onset, label=label)
+
+    kit.retry(check)
 
 
 def test_joint_beyond_position_limit_stops(kit, motors_file):
@@ -123,12 +148,16 @@ def test_joint_beyond_position_limit_stops(kit, motors_file):
         'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]':
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
         'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [0.3, 0.7]'})
-    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
-    m3 = run.config.motors[2]
-    crossings = [f.timestamp for f in run.reply_frames() if f.arbitration_id == m3.reply_id and
-                 mc.decode_reply(bytes(f.data), m3.ranges, "damiao").position_rad > 0.7]
-    assert crossings, "the joint never crossed its limit"
-    assert_safe_stop(kit, run, r"joint 3 .*beyond its limits", crossings[0], label="position_limit")
+    def check():
+        run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+        m3 = run.config.motors[2]
+        crossings = [f.timestamp for f in run.reply_frames() if f.arbitration_id == m3.reply_id
+                     and mc.decode_reply(bytes(f.data), m3.ranges, "damiao").position_rad > 0.7]
+        assert crossings, "the joint never crossed its limit"
+        assert_safe_stop(kit, run, r"joint 3 .*beyond its limits", crossings[0],
+                         label="position_limit")
+
+    kit.retry(check)
 
 
 CONTROLLER_CASES = [
@@ -149,10 +178,13 @@ def test_controller_fault_stops(kit, motors_file, label, misbehave, reason, dete
         inner = kit.Misbehaving(15, **misbehave)
         return QpFailureGuard(inner, max_consecutive=3) if label == "qp_failure" else inner
 
-    run = kit.run_over_can(path, channel, controller=make, duration_s=0.5, period_s=PERIOD_S)
-    controller = run.extra["controller"]
-    inner = getattr(controller, "controller", controller)
-    assert_safe_stop(kit, run, reason, inner.onset_wall_s, detect_periods=detect, label=label)
+    def check():
+        run = kit.run_over_can(path, channel, controller=make, duration_s=0.5, period_s=PERIOD_S)
+        controller = run.extra["controller"]
+        inner = getattr(controller, "controller", controller)
+        assert_safe_stop(kit, run, reason, inner.onset_wall_s, detect_periods=detect, label=label)
+
+    kit.retry(check)
 
 
 def test_sigterm_stops(kit, motors_file):
@@ -167,11 +199,15 @@ def test_sigterm_stops(kit, motors_file):
 
     path, channel = motors_file()
     before = signal.getsignal(signal.SIGTERM)
-    run = kit.run_over_can(path, channel, controller=lambda: Sigterm(15), duration_s=0.5,
-                           period_s=PERIOD_S)
-    assert_safe_stop(kit, run, r"interrupted", run.extra["controller"].onset_wall_s,
-                     label="sigterm")
-    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+
+    def check():
+        run = kit.run_over_can(path, channel, controller=lambda: Sigterm(15), duration_s=0.5,
+                               period_s=PERIOD_S)
+        assert_safe_stop(kit, run, r"interrupted", run.extra["controller"].onset_wall_s,
+                         label="sigterm")
+        assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+
+    kit.retry(check)
 
 
 def test_not_at_start_pose_never_enables(kit, motors_file):
