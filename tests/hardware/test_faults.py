@@ -50,6 +50,7 @@ def assert_safe_stop(kit, run, reason: str, onset_wall_s: float, detect_periods:
     assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
     kinds = [k for _, k, _ in frames]
     assert kinds.count("enable") == n  # enabled once, never re-enabled
+    assert "zero" not in kinds  # never SET_ZERO: it would redefine the encoder zero mid-run
     assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
     t_stop = tail[-1][0].timestamp - onset_wall_s
     budget = (detect_periods + 2.0) * run.period_s
@@ -94,6 +95,8 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     frames = kit.decoded_host_commands(run)
     n = len(run.config.motors)
     assert [k for _, k, _ in frames[-n:]] == ["disable"] * n
+    kinds = [k for _, k, _ in frames]
+    assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
     stats = run.log.backend_stats
     assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
     assert np.max(np.abs(err)) < 0.1

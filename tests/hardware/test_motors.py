@@ -33,9 +33,10 @@ def test_duplicate_can_id_rejected(tmp_path):
 
 
 def test_duplicate_reply_route_rejected(tmp_path):
-    """Two Damiao motors whose replies share reply id and D0 nibble (0x02, 0x12) → ConfigError."""
-    text = BASE.replace("can_id = 0x03\nreply_id = 0x13", "can_id = 0x12\nreply_id = 0x12")
-    with pytest.raises(ConfigError):
+    """Two Damiao motors whose replies share reply id 0x12 and D0 nibble 2 (ids 0x02 and 0x22, no
+    other clash) → the ConfigError of the duplicate route, naming joint 3 and joint 2."""
+    text = BASE.replace("can_id = 0x03\nreply_id = 0x13", "can_id = 0x22\nreply_id = 0x12")
+    with pytest.raises(ConfigError, match=r"duplicate reply id \+ D0 id \(18, 2\) \(also joint 2\)"):
         load_motors(_write(tmp_path, text))
 
 
