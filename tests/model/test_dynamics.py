@@ -13,7 +13,8 @@ import pytest
 from ama_pin.core.errors import ConfigError
 from ama_pin.model import kinematics as kin
 from ama_pin.model.description import load_arm_description
-from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics, NominalParameters
+from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics, NominalParameters,
+                                    VerticalNominalDynamics)
 from ama_pin.model.robot import load_arm, lock_joints
 
 G = 9.81
@@ -231,3 +232,30 @@ def test_nominal_mass_matrix_is_not_shared_state(arm):
     m = nominal.mass_matrix(np.zeros(3))
     m[0, 0] = 99.0
     assert nominal.mass_matrix(np.zeros(3))[0, 0] != 99.0
+
+
+def test_vertical_nominal_model_is_each_lump_as_a_pendulum_from_the_vertical(arm):
+    """The paper's angle convention: G0_3 equals Pinocchio's joint-3 gravity (lump 3 is all that
+    joint 3 carries) and G0_2 the gravity of lump 2 alone (−∂/∂q2 of m2 g z_com2, the COM height
+    from Pinocchio's placement of link 2), at random q; M0 as the literal model's."""
+    vert = VerticalNominalDynamics.from_description(arm.description)
+    full = FullDynamics(arm.model)
+    model, data = arm.model, arm.model.createData()
+    m2 = model.inertias[2].mass
+    lever = model.inertias[2].lever
+
+    def potential_2(q):
+        pin.forwardKinematics(model, data, q)
+        return m2 * arm.description.gravity_m_s2 * (data.oMi[2].act(lever))[2]
+
+    rng = np.random.default_rng(10)
+    for _ in range(5):
+        q = rng.uniform(-math.pi, math.pi, 3)
+        assert vert.gravity(q)[2] == pytest.approx(full.gravity(q)[2], abs=1e-9)
+        h = 1e-6
+        dv = (potential_2(q + [0, h, 0]) - potential_2(q - [0, h, 0])) / (2 * h)
+        assert vert.gravity(q)[1] == pytest.approx(dv, abs=1e-6)
+        assert vert.gravity(q)[0] == 0.0
+        np.testing.assert_allclose(vert.mass_matrix(q),
+                                   NominalDynamics.from_description(arm.description).mass_matrix(q))
+    assert isinstance(vert, Dynamics)

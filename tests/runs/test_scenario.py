@@ -71,6 +71,10 @@ def _write(tmp_path, old, new):
     ("step_s = 0.001", "step_s = 0.02", "plant.step_s"),
     ('model = "nominal"', 'model = "exact"', "controller.model"),
     ("amplitude_nm = 0.1", "amplitude_nm = nan", "wind[0].amplitude_nm"),
+    ("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = -0.01\n#", "plant.input_delay_s"),
+    ("step_s = 0.001 ", "step_s = 0.001\ntorque_gain = 0.0\n#", "plant.torque_gain"),
+    ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
+     "controller.online_learning"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""
@@ -99,3 +103,32 @@ def test_seed_sets_the_phases_and_only_the_phases():
     assert [c.phase_rad for c in b0.components] != [c.phase_rad for c in b1.components]
     plant = make_plant(s, 0)
     assert plant.arm_model.inertias[3].mass > plant.arm.model.inertias[3].mass + 0.3
+
+
+def test_margin_and_learning_keys_are_read_and_hashed_only_when_set(tmp_path):
+    """input_delay_s, torque_gain, online_learning: read; at their defaults the hash is the one
+    the shipped weights carry; any other value changes it."""
+    base = load_scenario("standard")
+    explicit = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                    "step_s = 0.001\ninput_delay_s = 0.0\ntorque_gain = 1.0\n#"))
+    assert scenario_hash(explicit) == scenario_hash(base)
+    delayed = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                   "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"))
+    assert (delayed.plant.input_delay_s, delayed.plant.torque_gain) == (0.01, 0.7)
+    assert scenario_hash(delayed) != scenario_hash(base)
+    frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
+                                                                      online_learning=False))
+    assert scenario_hash(frozen) != scenario_hash(base)
+
+
+def test_online_learning_false_freezes_the_compensator_only():
+    """online_learning = false: the online gain is 0; the observers' settings are untouched."""
+    from ama_pin.model.robot import load_arm
+    from ama_pin.runs.runner import controller_settings
+
+    base = load_scenario("standard")
+    frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
+                                                                      online_learning=False))
+    on, off = controller_settings(base, load_arm()), controller_settings(frozen, load_arm())
+    assert on.compensator.online_gain > 0 and off.compensator.online_gain == 0.0
+    assert (off.dob, off.ofmpc) == (on.dob, on.ofmpc)
