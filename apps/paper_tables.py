@@ -1,218 +1,655 @@
-"""Reproduce the paper's Tables 5 and 6 on our standard scenario, beside the paper's numbers.
+"""The results tables: the fair comparison, held-out paths and plants, realistic sensing, the
+scenario at the limits, both readings of Eq. 8 and the margins — beside the paper's Tables 5–6.
 
-    python -m apps.paper_tables                 # standard, full-model, stress; seeds 0 1 2; all controllers
-    python -m apps.paper_tables --scenarios standard --controllers mpc,mpc+rbf
+    python -m apps.paper_tables                     # everything: docs/results/paper_tables.md
+                                                    # + .json, docs/figures/margins.png, README table
+    python -m apps.paper_tables --seeds 200-204 --margin-seeds 200-201 --out /tmp/t --no-readme
+    python -m apps.paper_tables --sections fair,heldout --workers 2
 
-Runs every controller on each scenario for the measured seeds (the compensators were pre-trained
-on seeds 100–109: `ama train-comp`), and writes docs/results/paper_tables.md and .json: mean and
-worst over the seeds of the Cartesian RMS (Table 5), the joint and joint-velocity RMS (Table 6),
-plus what the paper does not report — slew saturation, constraint violations, QP failures,
-torque maxima and control-step time — and the issue's targets, checked.
+Every controller (``ofmpc`` and ``pid`` — the fair baselines —, the paper's plain ``mpc``, and
+``mpc+rbf``, ``ctc+rbf``, ``mpc+rbf+dob`` each with online learning on and off) runs on the
+held-out seeds (200–219: never trained or chosen on; the weights were trained on 100–109 and
+validated on 50–59, ``python -m apps.ship_weights``), on
+
+- the training path of each built-in scenario (``standard``, ``full-model``, ``aggressive``,
+  ``stress``);
+- held-out variants of ``standard`` made here (:data:`PATH_VARIANTS`, :data:`PLANT_VARIANTS`:
+  other control points, the path reversed, other durations, a heavier payload, heavier links) —
+  the compensators were trained on the training path and plant only;
+- the motors' own sensor (:func:`sensor_variant`: MIT-mode replies, quantised and filtered);
+- the paper's angle convention for Eq. 8 (``[controller] model = "nominal-vertical"``) beside
+  the literal reading, for the controllers that need no weights;
+- input delays and torque-constant errors (:data:`DELAYS_S`, :data:`GAINS`): the margins.
+
+The runs go through :func:`ama_pin.runs.sweep.run_sweep` (a pool of ``--workers`` processes);
+each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
+the package's code, data and weights, so an interrupted run resumes and a changed code reruns.
+Summaries over the seeds: mean, 95th percentile and worst of the Cartesian RMS of the wrist.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ama_pin.core.io import to_jsonable
-from ama_pin.core.progress import progress
-from ama_pin.core.errors import AmaError, WeightsMismatch
-from ama_pin.core.io import write_text_atomic
+from ama_pin.core.errors import AmaError
+from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.runner import run_scenario
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+from ama_pin.runs.sweep import run_sweep
+from ama_pin.runs.training import HELD_OUT_SEEDS
+from ama_pin.runs.weights import compensator_path, load_compensator
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "results" / "paper_tables"
-CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
-SEEDS = (0, 1, 2)
-PAPER = {  # the paper's Tables 5 and 6 (NOTES.md)
+FIGURE = ROOT / "docs" / "figures" / "margins.png"
+README = ROOT / "README.md"
+RUNS = ROOT / "out" / "paper_tables_runs.jsonl"
+COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+ROWS = (("ofmpc", True), ("pid", True), ("mpc", True), ("mpc+rbf", True), ("mpc+rbf", False),
+        ("ctc+rbf", True), ("ctc+rbf", False), ("mpc+rbf+dob", True), ("mpc+rbf+dob", False))
+"""(controller, online learning) in table order: the fair baselines first."""
+PAPER = {  # the paper's Tables 5 and 6
     "mpc": {"rms_cartesian_m": 0.03488, "rms_joint_rad": (0.025439, 0.0078973, 0.022519),
             "rms_joint_vel_rad_s": (0.020767, 0.12112, 0.03774)},
     "mpc+rbf": {"rms_cartesian_m": 0.0096157, "rms_joint_rad": (0.0062576, 0.0038244, 0.0062192),
                 "rms_joint_vel_rad_s": (0.0099134, 0.019756, 0.021185)},
 }
-TARGETS_MM = {"mpc+rbf": 2.0, "mpc+rbf+dob": 0.5}
-VELOCITY_LIMIT = 10.0  # rad/s, the arm description's joint velocity limit
-RECOVERED_MM = 50.0    # last-second RMS below this: the run came back to the path (our threshold)
+OTHER_POINTS_M = ((0.40, 0.30, -0.35), (0.55, 0.05, -0.15), (0.50, 0.35, 0.05),
+                  (0.25, 0.55, -0.25))
+"""A held-out cubic Bézier (not the standard path's points; checked reachable by the planner)."""
+PATH_VARIANTS = {
+    "training": "the training path (standard's Bézier, 5 s)",
+    "reversed": "the training path run backwards (P3 → P0), 5 s",
+    "other-points": "another cubic Bézier, " + ", ".join(
+        "(" + ", ".join(f"{c:.2f}" for c in p) + ")" for p in OTHER_POINTS_M) + " m, 5 s",
+    "fast": "the training path in 3.5 s",
+    "slow": "the training path in 7 s",
+}
+PLANT_VARIANTS = {
+    "payload-0.6kg": "payload 0.6 kg (trained on 0.3 kg)",
+    "links-x1.3": "link masses and inertias × 1.3 (trained on × 1.15)",
+}
+DELAYS_S = (0.0, 0.005, 0.010, 0.020)
+GAINS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+LOST_M = 0.05
+"""A run whose last-second RMS exceeds this has lost the path (our threshold) [m]."""
+METRIC_KEYS = ("rms_cartesian_m", "rms_cartesian_last_1s_m", "rms_joint_rad",
+               "rms_joint_vel_rad_s", "max_abs_torque_nm", "max_abs_torque_step_nm",
+               "constraint_violations", "clipped_steps", "qp_failures",
+               "slew_saturation_fraction", "torque_saturation_fraction",
+               "slew_limited_step_fraction", "torque_limited_step_fraction", "control_step_us")
 
 
-def run_all(scenarios, controllers, seeds) -> dict:
-    """{scenario: {controller: {"runs": [metrics...]} or {"skipped": reason}}}."""
-    results: dict = {}
-    with progress(total=len(scenarios) * len(controllers) * len(seeds), desc="paper tables") as bar:
-        for name in scenarios:
-            scenario = load_scenario(name)
-            results[name] = {}
-            for ctrl in controllers:
-                runs = []
-                try:
-                    for seed in seeds:
-                        runs.append(run_scenario(scenario, ctrl, seed).metrics)
-                        bar.update(1)
-                except WeightsMismatch as exc:
-                    results[name][ctrl] = {"skipped": str(exc)}
-                    bar.update(len(seeds) - len(runs))
-                    continue
-                results[name][ctrl] = {"runs": runs, "summary": summarise(runs)}
-    return results
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run of the tables (a sweep job).
+
+    Attributes:
+        scenario: built-in scenario whose plant, disturbances and weights are used.
+        controller: controller name.
+        seed: disturbance seed (held-out seeds only).
+        online_learning: the compensator's online update on (True) or frozen.
+        path: key of :data:`PATH_VARIANTS`.
+        plant: "trained" or a key of :data:`PLANT_VARIANTS`.
+        sensor: "ideal" or "mit".
+        model: "" (the scenario's controller model) or another (``nominal-vertical``).
+        input_delay_s, torque_gain: the plant's actuator margins.
+        fingerprint: code, data and weights the run belongs to (:func:`fingerprint`).
+    """
+
+    scenario: str
+    controller: str
+    seed: int
+    online_learning: bool = True
+    path: str = "training"
+    plant: str = "trained"
+    sensor: str = "ideal"
+    model: str = ""
+    input_delay_s: float = 0.0
+    torque_gain: float = 1.0
+    fingerprint: str = ""
 
 
-def summarise(runs: list[dict]) -> dict:
-    """Mean and worst over seeds of each metric."""
-    def stack(key):
-        return np.array([r[key] for r in runs], float)
+def fingerprint() -> str:
+    """SHA-256 of the package's code and data (weights included) and of this file."""
+    h = hashlib.sha256()
+    files = sorted(p for p in (ROOT / "ama_pin").rglob("*")
+                   if p.is_file() and p.suffix in (".py", ".toml", ".npz", ".urdf"))
+    for p in files + [Path(__file__).resolve()]:
+        h.update(str(p.relative_to(ROOT)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
 
-    out = {}
-    for key in ("rms_cartesian_m", "rms_joint_rad", "rms_joint_vel_rad_s", "rms_axis_m",
-                "rms_cartesian_last_1s_m", "max_abs_joint_vel_rad_s",
-                "max_abs_torque_nm", "max_abs_torque_step_nm", "slew_saturation_fraction",
-                "torque_saturation_fraction", "wall_s"):
-        values = stack(key)
-        out[key] = {"mean": values.mean(axis=0), "worst": values.max(axis=0)}
-    out["constraint_violations"] = int(sum(r["constraint_violations"] for r in runs))
-    out["qp_failures"] = int(sum(r["qp_failures"] for r in runs))
-    steps = np.array([[r["control_step_us"][k] for k in ("median", "p99", "max")] for r in runs])
+
+def _reversed(points):
+    return tuple(reversed(points))
+
+
+def sensor_variant(scenario):
+    """``scenario`` measured by the motors' MIT-mode replies (the ``hardware`` built-in's sensor:
+    16/12/12-bit codes over the motors file's ranges, the firmware's velocity and torque filters,
+    12-bit torque commands); where this version has no such sensor, the encoder stand-in
+    (:class:`DifferencingEncoder`: no Gaussian noise, the backend quantises q instead)."""
+    if has_sensor_model():
+        return dataclasses.replace(scenario, sensor=load_scenario("hardware").sensor)
+    return dataclasses.replace(scenario, noise=dataclasses.replace(
+        scenario.noise, q_sigma_rad=0.0, dq_sigma_rad_s=0.0))
+
+
+ENCODER_STEP_RAD = 25.0 / 2 ** 16
+"""The stand-in encoder's resolution: a 16-bit position code over ±12.5 rad (the MIT frame's)."""
+
+
+class DifferencingEncoder:
+    """A backend wrapper standing in for the motors' sensor: q quantised to
+    :data:`ENCODER_STEP_RAD` (round to the bin centre), q̇ = (q_k − q_{k−1}) / T from the
+    quantised positions (0 at the start, at rest)."""
+
+    def __init__(self, backend):
+        self._backend = backend
+        self.name = backend.name
+        self.control_period_s = backend.control_period_s
+        self.qp_failure_limit = getattr(backend, "qp_failure_limit", None)
+        self._q_prev = None
+
+    def _quantised(self, m, first: bool):
+        q = (np.floor(np.asarray(m.q_rad) / ENCODER_STEP_RAD) + 0.5) * ENCODER_STEP_RAD
+        dq = np.zeros_like(q) if first else (q - self._q_prev) / self.control_period_s
+        self._q_prev = q
+        return dataclasses.replace(m, q_rad=q, dq_rad_s=dq)
+
+    def start(self, q_start_rad, tau_hold_nm):
+        """Start the wrapped backend; the first measurement quantised, q̇ = 0."""
+        return self._quantised(self._backend.start(q_start_rad, tau_hold_nm), True)
+
+    def step(self, tau_nm):
+        """Step the wrapped backend; the measurement quantised and differenced."""
+        return self._quantised(self._backend.step(tau_nm), False)
+
+    def stop(self, reason: str) -> None:
+        """Stop the wrapped backend."""
+        self._backend.stop(reason)
+
+    @property
+    def stopped(self) -> bool:
+        """Whether the wrapped backend is stopped."""
+        return self._backend.stopped
+
+    def stats(self) -> dict:
+        """The wrapped backend's statistics."""
+        return self._backend.stats()
+
+
+def make_scenario(spec: RunSpec):
+    """The scenario of a spec: the built-in with the spec's variants applied."""
+    s = load_scenario(spec.scenario)
+    ref, plant, ctl = s.reference, s.plant, s.controller
+    if spec.path == "reversed":
+        ref = dataclasses.replace(ref, control_points_m=_reversed(ref.control_points_m))
+    elif spec.path == "other-points":
+        ref = dataclasses.replace(ref, control_points_m=OTHER_POINTS_M)
+    elif spec.path == "fast":
+        ref = dataclasses.replace(ref, duration_s=3.5)
+    elif spec.path == "slow":
+        ref = dataclasses.replace(ref, duration_s=7.0)
+    elif spec.path != "training":
+        raise ValueError(f"unknown path variant {spec.path!r}")
+    if spec.plant == "payload-0.6kg":
+        plant = dataclasses.replace(plant, payload_kg=0.6)
+    elif spec.plant == "links-x1.3":
+        plant = dataclasses.replace(plant, link_mass_scale=1.3)
+    elif spec.plant != "trained":
+        raise ValueError(f"unknown plant variant {spec.plant!r}")
+    plant = dataclasses.replace(plant, input_delay_s=spec.input_delay_s,
+                                torque_gain=spec.torque_gain)
+    ctl = dataclasses.replace(ctl, online_learning=spec.online_learning,
+                              model=spec.model or ctl.model)
+    s = dataclasses.replace(s, reference=ref, plant=plant, controller=ctl)
+    return sensor_variant(s) if spec.sensor == "mit" else s
+
+
+def run_job(spec: RunSpec) -> dict:
+    """Run one spec; the metrics the tables use (a sweep job function)."""
+    arm = load_arm()
+    scenario = make_scenario(spec)
+    compensator = None
+    if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
+        compensator = load_compensator(scenario.controller.compensator, arm)
+    backend = plant = None
+    if spec.sensor == "mit" and not has_sensor_model():  # the stand-in encoder
+        plant = make_plant(scenario, spec.seed, arm)
+        backend = DifferencingEncoder(make_sim_backend(scenario, plant, spec.seed))
+    metrics = run_scenario(scenario, spec.controller, spec.seed, backend, arm=arm, plant=plant,
+                           compensator=compensator).metrics
+    return {k: metrics[k] for k in METRIC_KEYS if k in metrics}
+
+
+def has_sensor_model() -> bool:
+    """True when scenarios can name the motors' sensor (``[sensor] model = "mit"``)."""
+    return "hardware" in builtin_scenarios() and hasattr(load_scenario("hardware"), "sensor")
+
+
+# --- the jobs of each section -------------------------------------------------------------
+
+SECTIONS = ("fair", "heldout", "sensor", "scenarios", "eq8", "margins")
+
+
+def _rows(spec_kw, seeds, rows=ROWS):
+    return [RunSpec(controller=c, online_learning=o, seed=s, **spec_kw) for c, o in rows
+            for s in seeds]
+
+
+def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
+    """The runs of one section (without fingerprint)."""
+    if section == "fair":
+        return _rows({"scenario": "standard"}, seeds)
+    if section == "heldout":
+        specs = []
+        for path in PATH_VARIANTS:
+            if path != "training":
+                specs += _rows({"scenario": "standard", "path": path}, seeds)
+        for plant in PLANT_VARIANTS:
+            specs += _rows({"scenario": "standard", "plant": plant}, seeds)
+        return specs
+    if section == "sensor":
+        return (_rows({"scenario": "standard", "sensor": "mit"}, seeds)
+                + _rows({"scenario": "standard", "sensor": "mit", "path": "reversed"}, seeds)
+                + _rows({"scenario": "full-model", "sensor": "mit"}, seeds)
+                + _rows({"scenario": "aggressive", "sensor": "mit"}, seeds))
+    if section == "scenarios":
+        online = tuple(r for r in ROWS if r[1])
+        return (_rows({"scenario": "full-model"}, seeds) + _rows({"scenario": "aggressive"}, seeds)
+                + _rows({"scenario": "stress"}, seeds, online))
+    if section == "eq8":
+        plain = (("ofmpc", True), ("pid", True), ("mpc", True))
+        return _rows({"scenario": "standard", "model": "nominal-vertical"}, seeds, plain)
+    if section == "margins":
+        online = tuple(r for r in ROWS if r[1])
+        specs = []
+        for d in DELAYS_S[1:]:
+            specs += _rows({"scenario": "standard", "input_delay_s": d}, margin_seeds, online)
+        for g in GAINS:
+            if g != 1.0:
+                specs += _rows({"scenario": "standard", "torque_gain": g}, margin_seeds, online)
+        return specs
+    raise ValueError(section)
+
+
+# --- summaries ----------------------------------------------------------------------------
+
+def summarise(records: list[dict]) -> dict:
+    """Over the seeds of one cell: mean / p95 / worst RMS and the limit counters."""
+    ok = [r for r in records if r is not None]
+    out = {"n": len(records), "failed": len(records) - len(ok)}
+    if not ok:
+        return out
+    rms = np.array([r["rms_cartesian_m"] for r in ok])
+    last = np.array([r["rms_cartesian_last_1s_m"] for r in ok])
+    out.update({
+        "rms_cartesian_m": {"mean": float(rms.mean()), "p95": float(np.percentile(rms, 95)),
+                            "worst": float(rms.max())},
+        "lost": int(np.sum(last > LOST_M)) + out["failed"],
+        "constraint_violations": int(sum(r["constraint_violations"] for r in ok)),
+        "clipped_steps": int(sum(r.get("clipped_steps", 0) for r in ok)),
+        "qp_failures": int(sum(r["qp_failures"] for r in ok)),
+        "runs_with_violations": int(sum(r["constraint_violations"] > 0 for r in ok)),
+    })
+    for key in ("slew_limited_step_fraction", "torque_limited_step_fraction",
+                "slew_saturation_fraction"):
+        if key in ok[0]:
+            v = np.array([r[key] for r in ok])
+            out[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+    for key in ("rms_joint_rad", "rms_joint_vel_rad_s", "max_abs_torque_nm",
+                "max_abs_torque_step_nm"):
+        v = np.array([r[key] for r in ok])
+        out[key] = {"mean": v.mean(axis=0).tolist(), "worst": v.max(axis=0).tolist()}
+    steps = np.array([[r["control_step_us"]["median"], r["control_step_us"]["p99"]] for r in ok])
     out["control_step_us"] = {"median": float(np.median(steps[:, 0])),
-                              "p99": float(np.median(steps[:, 1])), "max": float(steps[:, 2].max())}
+                              "p99": float(np.median(steps[:, 1]))}
     return out
 
 
-def _f(x, digits=5):
-    return f"{x:.{digits}g}"
+def cell_key(spec: RunSpec) -> str:
+    """The table cell of a run: everything but the seed and the fingerprint."""
+    d = dataclasses.asdict(spec)
+    d.pop("seed"), d.pop("fingerprint")
+    return json.dumps(d, sort_keys=True)
 
 
-def _mm(x):
-    return f"{x * 1e3:.3f}"
+def collect(specs, records) -> dict[str, dict]:
+    """{cell key: summary} of the sweep's records."""
+    cells: dict[str, dict] = {}
+    for spec, rec in zip(specs, records):  # a run listed twice counts once
+        cells.setdefault(cell_key(spec), {})[spec.seed] = rec.result if rec.ok else None
+    return {k: summarise(list(v.values())) for k, v in cells.items()}
 
 
-def markdown(results: dict, seeds) -> str:
-    """The tables as Markdown."""
-    lines = ["# The paper's Tables 5 and 6, reproduced on our scenarios", "",
-             "Generated by `python -m apps.paper_tables` — do not edit by hand. Scenarios are "
-             "written out in full in docs/simulation.md; the paper publishes neither its path, nor "
-             "its disturbances, nor its model error, so the comparison is of orders of magnitude, "
-             f"not of digits. Seeds {', '.join(map(str, seeds))} (wind/sway phases, noise); "
-             "compensators pre-trained on seeds 100–109. \"mean / worst\" over the seeds.", ""]
-    for name, per in results.items():
-        lines += [f"## Scenario `{name}`", "", "### Table 5 — Cartesian tracking RMS of the wrist centre",
-                  "", "| controller | ours mean [mm] | ours worst [mm] | paper [mm] |", "|---|---|---|---|"]
-        for ctrl, res in per.items():
-            paper = PAPER.get(ctrl, {}).get("rms_cartesian_m")
-            if "skipped" in res:
-                lines.append(f"| {ctrl} | skipped: {res['skipped']} | | |")
-                continue
-            s = res["summary"]["rms_cartesian_m"]
-            lines.append(f"| {ctrl} | {_mm(s['mean'])} | {_mm(s['worst'])} | "
-                         f"{_mm(paper) if paper else '—'} |")
-        lines += ["", "### Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / worst)", "",
-                  "| controller | joint 1 | joint 2 | joint 3 | velocity 1 | velocity 2 | velocity 3 |",
-                  "|---|---|---|---|---|---|---|"]
-        for ctrl, res in per.items():
-            if "skipped" in res:
-                continue
-            s = res["summary"]
-            cells = [f"{_f(m, 3)} / {_f(w, 3)}" for key in ("rms_joint_rad", "rms_joint_vel_rad_s")
-                     for m, w in zip(s[key]["mean"], s[key]["worst"])]
-            lines.append(f"| {ctrl} (ours) | " + " | ".join(cells) + " |")
-            if ctrl in PAPER:
-                p = PAPER[ctrl]
-                lines.append(f"| {ctrl} (paper) | " + " | ".join(
-                    _f(v) for v in (*p["rms_joint_rad"], *p["rms_joint_vel_rad_s"])) + " |")
-        lines += ["", "### Limits and effort (not in the paper)", "",
-                  "| controller | violations | QP failures | \\|Δu\\| on limit [% joint-steps] mean / worst "
-                  "| max \\|u\\| [N·m] | max \\|Δu\\| [N·m] | step median / p99 [µs] |",
-                  "|---|---|---|---|---|---|---|"]
-        for ctrl, res in per.items():
-            if "skipped" in res:
-                continue
-            s = res["summary"]
-            sat = s["slew_saturation_fraction"]
-            lines.append(
-                f"| {ctrl} | {s['constraint_violations']} | {s['qp_failures']} | "
-                f"{sat['mean'] * 100:.1f} / {sat['worst'] * 100:.1f} | "
-                f"{', '.join(f'{v:.2f}' for v in s['max_abs_torque_nm']['worst'])} | "
-                f"{', '.join(f'{v:.4f}' for v in s['max_abs_torque_step_nm']['worst'])} | "
-                f"{s['control_step_us']['median']:.0f} / {s['control_step_us']['p99']:.0f} |")
-        lines += ["", *targets_lines(name, per), ""]
+def lookup(cells, **kw) -> dict | None:
+    """The summary of the cell with these spec fields (defaults for the others)."""
+    spec = RunSpec(seed=0, **kw)
+    return cells.get(cell_key(spec))
+
+
+# --- Markdown -----------------------------------------------------------------------------
+
+def _mm(x) -> str:
+    if x is None:
+        return "—"
+    return f"{x * 1e3:.3g}" if x * 1e3 < 100 else f"{x * 1e3:.0f}"
+
+
+def _label(ctrl, online) -> str:
+    if ctrl not in COMPENSATED:
+        return ctrl
+    return f"{ctrl}{'' if online else ' (frozen)'}"
+
+
+def _triple(s) -> str:
+    if not s or "rms_cartesian_m" not in s:
+        return "not run" if not s else f"all {s['n']} failed"
+    r = s["rms_cartesian_m"]
+    lost = f" ({s['lost']} lost)" if s.get("lost") else ""
+    return f"{_mm(r['mean'])} / {_mm(r['p95'])} / {_mm(r['worst'])}{lost}"
+
+
+def _pct(s, key) -> str:
+    if not s or key not in s:
+        return "—"
+    return f"{s[key]['mean'] * 100:.1f}"
+
+
+def limits_table(cells, kw, rows=ROWS) -> list[str]:
+    lines = ["| controller | Cartesian RMS [mm] mean / p95 / worst | paper [mm] | violations of "
+             "its own command (runs) | loop clips | QP failures | steps on \\|Δu\\| limit [%] | "
+             "steps on \\|u\\| limit [%] | step median / p99 [µs] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for ctrl, online in rows:
+        s = lookup(cells, controller=ctrl, online_learning=online, **kw)
+        paper = PAPER.get(ctrl, {}).get("rms_cartesian_m") if online else None
+        if not s or "rms_cartesian_m" not in s:
+            lines.append(f"| {_label(ctrl, online)} | {_triple(s)} | | | | | | | |")
+            continue
+        lines.append(
+            f"| {_label(ctrl, online)} | {_triple(s)} | {_mm(paper) if paper else '—'} | "
+            f"{s['constraint_violations']} ({s['runs_with_violations']}) | {s['clipped_steps']} | "
+            f"{s['qp_failures']} | {_pct(s, 'slew_limited_step_fraction')} | "
+            f"{_pct(s, 'torque_limited_step_fraction')} | "
+            f"{s['control_step_us']['median']:.0f} / {s['control_step_us']['p99']:.0f} |")
+    return lines
+
+
+def matrix_table(cells, columns, rows=ROWS) -> list[str]:
+    """Rows = controllers, columns = (title, spec fields); cells mean / p95 / worst [mm]."""
+    lines = ["| controller | " + " | ".join(t for t, _ in columns) + " |",
+             "|---|" + "---|" * len(columns)]
+    for ctrl, online in rows:
+        cells_txt = [_triple(lookup(cells, controller=ctrl, online_learning=online, **kw))
+                     for _, kw in columns]
+        lines.append(f"| {_label(ctrl, online)} | " + " | ".join(cells_txt) + " |")
+    return lines
+
+
+def table6(cells, kw) -> list[str]:
+    lines = ["| controller | joint 1 | joint 2 | joint 3 | velocity 1 | velocity 2 | velocity 3 |",
+             "|---|---|---|---|---|---|---|"]
+    for ctrl, online in ROWS:
+        s = lookup(cells, controller=ctrl, online_learning=online, **kw)
+        if not s or "rms_joint_rad" not in s:
+            continue
+        vals = [f"{m:.3g} / {w:.3g}" for key in ("rms_joint_rad", "rms_joint_vel_rad_s")
+                for m, w in zip(s[key]["mean"], s[key]["worst"])]
+        lines.append(f"| {_label(ctrl, online)} (ours) | " + " | ".join(vals) + " |")
+        if ctrl in PAPER and online:
+            p = PAPER[ctrl]
+            lines.append(f"| {ctrl} (paper) | " + " | ".join(
+                f"{v:.5g}" for v in (*p["rms_joint_rad"], *p["rms_joint_vel_rad_s"])) + " |")
+    return lines
+
+
+SENSOR_TEXT = ("The `hardware` built-in's sensor (`[sensor] model = \"mit\"`: 16-bit position, "
+               "12-bit velocity and torque codes over the motors file's ranges, the firmware's "
+               "velocity and torque filters, 12-bit torque commands) on each scenario; the "
+               "weights are those trained with the ideal sensor.")
+ENCODER_TEXT = ("This version has no model of the motors' sensor (`[sensor] model = \"mit\"`); "
+                "the stand-in: q quantised to 16 bits over ±12.5 rad (3.8e-4 rad, read at the "
+                "bin centre), q̇ = Δq / T from the quantised positions, no Gaussian noise "
+                "(`DifferencingEncoder` in this app). The weights are those trained with the "
+                "ideal sensor.")
+
+
+def markdown(cells, meta) -> str:
+    seeds, mseeds = meta["seeds"], meta["margin_seeds"]
+    lines = ["# Results: the fair comparison, held-out evaluation, realistic sensing, limits, "
+             "margins — beside the paper's Tables 5–6", "",
+             "Generated by `python -m apps.paper_tables` — do not edit by hand. Scenarios: "
+             "docs/simulation.md; the paper publishes neither its path, nor its disturbances, "
+             "nor its model error, so the comparison with its numbers is of orders of magnitude.",
+             "",
+             f"- **Seeds**: held-out seeds {_span(seeds)} ({len(seeds)} per cell; margins "
+             f"{_span(mseeds)}). The weights (`python -m apps.ship_weights`) were trained on "
+             "seeds 100–109 and validated on 50–59; no run here uses a training, selection or "
+             "headline (0–2) seed.",
+             "- **Cells**: Cartesian RMS of the wrist centre over the seeds, **mean / p95 / "
+             f"worst** [mm]; \"lost\" counts runs whose last-second RMS exceeds {LOST_M * 1e3:.0f}"
+             " mm (or that failed).",
+             "- **Rows**: `ofmpc` (MPC + input-disturbance observer, no RBF) and `pid` (PID + "
+             "the model's gravity) are the fair baselines; `mpc` is the paper's plain MPC; the "
+             "compensated controllers run with the shipped weights of the scenario, with the "
+             "online update on and **frozen** (`[controller] online_learning = false`).",
+             "- **Violations** are counted on each controller's own command before any clip; "
+             "\"loop clips\" counts the steps the loop's last-line clamp changed.",
+             f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
+             f"code fingerprint `{meta['fingerprint']}`.", ""]
+    lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
+    lines += limits_table(cells, {"scenario": "standard"}) + [""]
+    lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
+              "The compensators were trained on the training path and plant only.", ""]
+    for key, text in {**PATH_VARIANTS, **PLANT_VARIANTS}.items():
+        lines.append(f"- `{key}`: {text}")
+    lines.append("")
+    cols = [(f"`{p}`", {"scenario": "standard", "path": p}) for p in PATH_VARIANTS]
+    cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in PLANT_VARIANTS]
+    lines += matrix_table(cells, cols) + [""]
+    lines += ["## 3. Realistic sensing — the motors' own sensor", "",
+              SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
+    cols = [("`standard`", {"scenario": "standard", "sensor": "mit"}),
+            ("`standard` reversed", {"scenario": "standard", "sensor": "mit", "path": "reversed"}),
+            ("`full-model`", {"scenario": "full-model", "sensor": "mit"}),
+            ("`aggressive`", {"scenario": "aggressive", "sensor": "mit"})]
+    lines += matrix_table(cells, cols) + ["", "`standard` on this sensor, limits and effort:", ""]
+    lines += limits_table(cells, {"scenario": "standard", "sensor": "mit"}) + [""]
+    lines += ["## 4. The other scenarios — training paths, ideal sensor", ""]
+    for name in ("full-model", "aggressive", "stress"):
+        lines += [f"### `{name}`", ""] + limits_table(cells, {"scenario": name}) + [""]
+    lines += ["## 5. Eq. 8 read two ways — the controllers without weights on `standard`", "",
+              "`nominal`: Eq. 8 literally on the joint angles (G0 ∝ sin q_i); `nominal-vertical`:"
+              " the paper's angle convention (each lump's angle from the vertical). The "
+              "compensated controllers' weights belong to the literal reading (not retrained).", ""]
+    plain = (("ofmpc", True), ("pid", True), ("mpc", True))
+    lines += matrix_table(cells, [("literal (`nominal`)", {"scenario": "standard"}),
+                                  ("angle convention (`nominal-vertical`)",
+                                   {"scenario": "standard", "model": "nominal-vertical"})],
+                          plain) + [""]
+    lines += ["## 6. Margins — `standard`, training path, online learning on", "",
+              f"Seeds {_span(mseeds)} (the 0 ms / × 1.0 column is section 1: seeds "
+              f"{_span(seeds)}). "
+              "Input delay δ: the command reaches the joints δ later. Torque gain g: the joints "
+              "receive g × the command (a torque-constant error). Figure: "
+              "[margins.png](../figures/margins.png).", ""]
+    online = tuple(r for r in ROWS if r[1])
+    lines += ["### Input delay", ""]
+    lines += matrix_table(cells, [(f"{d * 1e3:.0f} ms", _margin_kw(d, 1.0)) for d in DELAYS_S],
+                          online) + [""]
+    lines += ["### Torque-constant gain", ""]
+    lines += matrix_table(cells, [(f"× {g:.1f}", _margin_kw(0.0, g)) for g in GAINS],
+                          online) + [""]
+    lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
+              "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
     return "\n".join(lines) + "\n"
 
 
-def targets_lines(name: str, per: dict) -> list[str]:
-    """The issue's targets for this scenario, checked."""
-    def worst(ctrl, key="rms_cartesian_m"):
-        res = per.get(ctrl, {})
-        return res["summary"][key]["worst"] if "summary" in res else None
+def _margin_kw(delay, gain) -> dict:
+    return {"scenario": "standard", "input_delay_s": delay, "torque_gain": gain}
 
-    def mean(ctrl, key="rms_cartesian_m"):
-        res = per.get(ctrl, {})
-        return res["summary"][key]["mean"] if "summary" in res else None
 
-    lines = ["### Targets", ""]
-    ran = {c: r for c, r in per.items() if "summary" in r}
-    if not ran:
-        return lines + ["- no controller ran"]
-    ok_limits = all(r["summary"]["constraint_violations"] == 0 and r["summary"]["qp_failures"] == 0
-                    for r in ran.values())
-    lines.append(f"- 0 constraint violations and 0 QP failures in every run: "
-                 f"{'**met**' if ok_limits else '**missed**'}")
-    if name != "standard":
-        sat = {c: r["summary"]["slew_saturation_fraction"]["mean"] for c, r in ran.items()}
-        lines.append("- slew limit saturated on (mean % of joint-steps): " +
-                     ", ".join(f"{c} {v * 100:.1f} %" for c, v in sat.items()))
-        lines.append(f"- no divergence (every run back on the path: last-second RMS ≤ {RECOVERED_MM} mm) "
-                     "— per controller, worst seed: last-second RMS, and the peak joint speed of the "
-                     f"start transient (for information; the description's limit is {VELOCITY_LIMIT} rad/s):")
-        for ctrl, r in ran.items():
-            s = r["summary"]
-            last = s["rms_cartesian_last_1s_m"]["worst"]
-            vel = float(np.max(s["max_abs_joint_vel_rad_s"]["worst"]))
-            ok = last * 1e3 <= RECOVERED_MM
-            lines.append(f"  - {ctrl}: {_mm(last)} mm, {vel:.1f} rad/s — "
-                         f"{'**met**' if ok else '**missed**'}")
-        return lines
-    for ctrl, limit_mm in TARGETS_MM.items():
-        w = worst(ctrl)
-        if w is not None:
-            lines.append(f"- {ctrl} Cartesian RMS ≤ {limit_mm} mm (worst seed): {_mm(w)} mm — "
-                         f"{'**met**' if w * 1e3 <= limit_mm else '**missed**'}")
-    if mean("mpc") is not None and mean("mpc+rbf") is not None:
-        ratio = mean("mpc") / mean("mpc+rbf")
-        lines.append(f"- MPC+RBF ≥ 3× better than MPC (mean): {ratio:.1f}× — "
-                     f"{'**met**' if ratio >= 3 else '**missed**'}")
-    for ctrl, r in ran.items():
-        w = r["summary"]["slew_saturation_fraction"]["worst"]
-        lines.append(f"- {ctrl} \\|Δu\\| on its limit ≤ 10 % of joint-steps (worst seed): "
-                     f"{w * 100:.1f} % — {'**met**' if w <= 0.10 else '**missed**'}")
-    return lines
+def _span(seeds) -> str:
+    seeds = list(seeds)
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 2:
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+# --- margins figure and README ------------------------------------------------------------
+
+def margins_figure(cells, path: Path) -> Path:
+    """RMS against input delay and against torque gain, one line per controller (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ctrl, online in ROWS:
+        if not online:
+            continue
+        for ax, xs, kw in ((axes[0], DELAYS_S, lambda x: {"input_delay_s": x}),
+                           (axes[1], GAINS, lambda x: {"torque_gain": x})):
+            mean, worst = [], []
+            for x in xs:
+                s = lookup(cells, scenario="standard", controller=ctrl, **kw(x))
+                ok = s and "rms_cartesian_m" in s
+                mean.append(s["rms_cartesian_m"]["mean"] * 1e3 if ok else np.nan)
+                worst.append(s["rms_cartesian_m"]["worst"] * 1e3 if ok else np.nan)
+            scale = 1e3 if ax is axes[0] else 1.0
+            line, = ax.plot(np.array(xs) * scale, mean, "o-", label=ctrl)
+            ax.plot(np.array(xs) * scale, worst, "v:", color=line.get_color(), alpha=0.6)
+    axes[0].set(xlabel="input delay [ms]", ylabel="Cartesian RMS [mm] (o mean, ▽ worst)",
+                yscale="log", title="input delay")
+    axes[1].set(xlabel="torque gain (plant / controller)", yscale="log",
+                title="torque-constant error")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=8)
+    fig.suptitle("standard scenario, margins (held-out seeds)")
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+README_BEGIN, README_END = "<!-- results-table:begin -->", "<!-- results-table:end -->"
+
+
+def readme_table(cells, meta) -> str:
+    """The README's results table: each controller's training-path number beside its held-out
+    twins (reversed path, other points, heavier payload, MIT sensor)."""
+    cols = [("training path", {"scenario": "standard"}),
+            ("reversed path", {"scenario": "standard", "path": "reversed"}),
+            ("other points", {"scenario": "standard", "path": "other-points"}),
+            ("payload 0.6 kg", {"scenario": "standard", "plant": "payload-0.6kg"})]
+    if meta["sensor"]:
+        cols.append(("MIT sensor", {"scenario": "standard", "sensor": "mit"}))
+    lines = [f"`standard` scenario, held-out seeds {_span(meta['seeds'])}, Cartesian RMS of the "
+             "wrist centre, mean / p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, MPC + RBF "
+             "9.6 mm):", ""]
+    lines += matrix_table(cells, cols)
+    return "\n".join(lines)
+
+
+def update_readme(path: Path, table: str) -> bool:
+    """Replace the text between the README's markers with ``table``; False if no markers."""
+    text = path.read_text(encoding="utf-8")
+    if README_BEGIN not in text or README_END not in text:
+        return False
+    head, rest = text.split(README_BEGIN, 1)
+    _, tail = rest.split(README_END, 1)
+    write_text_atomic(path, f"{head}{README_BEGIN}\n{table}\n{README_END}{tail}")
+    return True
+
+
+# --- command line -------------------------------------------------------------------------
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """"200-219" or "200,201" → seeds."""
+    out = []
+    for part in text.split(","):
+        if "-" in part.strip()[1:]:
+            lo, hi = part.split("-", 1)
+            out += range(int(lo), int(hi) + 1)
+        elif part.strip():
+            out.append(int(part))
+    return tuple(out)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", default="standard,full-model,stress")
-    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
-    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--seeds", default=f"{HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]}",
+                        help="held-out seeds of every cell (default 200-219)")
+    parser.add_argument("--margin-seeds", default="200-209", help="seeds of the margin cells")
+    parser.add_argument("--sections", default=",".join(SECTIONS))
+    parser.add_argument("--workers", type=int, default=2, help="sweep processes (default 2)")
+    parser.add_argument("--runs", default=str(RUNS), help="JSONL of the run records (resumable)")
     parser.add_argument("--out", default=str(OUT), help="output path without suffix")
+    parser.add_argument("--figure", default=str(FIGURE), help="margins figure (PNG)")
+    parser.add_argument("--no-readme", action="store_true", help="leave README.md alone")
     args = parser.parse_args(argv)
-    scenarios = [s for s in args.scenarios.split(",") if s]
-    controllers = [c for c in args.controllers.split(",") if c]
-    seeds = tuple(int(s) for s in args.seeds.split(","))
+    seeds, mseeds = parse_seeds(args.seeds), parse_seeds(args.margin_seeds)
+    reserved = set(seeds) | set(mseeds)
+    if reserved - set(HELD_OUT_SEEDS):
+        print(f"paper_tables: seeds {sorted(reserved - set(HELD_OUT_SEEDS))} are not held-out "
+              f"seeds ({HELD_OUT_SEEDS[0]}–{HELD_OUT_SEEDS[-1]})", file=sys.stderr)
+        return 2
+    sections = [s for s in args.sections.split(",") if s]
+    fp = fingerprint()
+    specs = []
+    for section in sections:
+        specs += [dataclasses.replace(s, fingerprint=fp)
+                  for s in section_specs(section, seeds, mseeds)]
     try:
-        results = run_all(scenarios, controllers, seeds)
+        summary = run_sweep(run_job, specs, out_path=args.runs, workers=args.workers,
+                            desc="paper tables")
     except AmaError as exc:
         print(f"paper_tables: {exc}", file=sys.stderr)
-        return 2 if isinstance(exc, ValueError) else 1
+        return 1
+    cells = collect(specs, summary.records)
+    failures = [r.error.splitlines()[0] for r in summary.records if not r.ok]
+    weights = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:12]
+               for p in sorted(compensator_path("standard").parent.glob("*.npz"))}
+    meta = {"seeds": seeds, "margin_seeds": mseeds, "fingerprint": fp, "weights": weights,
+            "sensor": has_sensor_model(), "sections": sections, "runs": len(specs),
+            "failed_runs": len(failures), "failures": sorted(set(failures))[:20],
+            "sweep_wall_s": summary.wall_s}
     out = Path(args.out)
     write_text_atomic(out.with_suffix(".json"), json.dumps(to_jsonable(
-        {"seeds": seeds, "paper": PAPER, "results": results}), indent=1) + "\n")
-    write_text_atomic(out.with_suffix(".md"), markdown(results, seeds))
-    print(f"wrote {out.with_suffix('.md')} and {out.with_suffix('.json')}")
+        {"meta": meta, "paper": PAPER,
+         "cells": [{"cell": json.loads(k), **v} for k, v in cells.items()]}), indent=1) + "\n")
+    write_text_atomic(out.with_suffix(".md"), markdown(cells, meta))
+    written = [out.with_suffix(".md"), out.with_suffix(".json")]
+    if "margins" in sections:
+        written.append(margins_figure(cells, Path(args.figure)))
+    if not args.no_readme and update_readme(README, readme_table(cells, meta)):
+        written.append(README)
+    print(f"{len(specs)} runs ({summary.n_run} now, {summary.n_reused} reused, "
+          f"{len(failures)} failed) in {summary.wall_s:.0f} s; wrote "
+          + ", ".join(map(str, written)))
     return 0
 
+
+__all__ = ["RunSpec", "run_job", "make_scenario", "section_specs", "summarise", "markdown",
+           "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -25,7 +25,15 @@ from ama_pin.runs.scenario import builtin_scenarios, load_scenario
 from ama_pin.runs.weights import compensator_meta, compensator_path
 
 MEASURED_SEEDS = (0, 1, 2)
+"""Seeds of the headline runs (README, ``ama run``): never trained or chosen on."""
+HELD_OUT_SEEDS = tuple(range(200, 220))
+"""Seeds of the results tables' runs (``apps.paper_tables``): never trained or chosen on."""
+SELECTION_SEEDS = tuple(range(50, 60))
+"""Seeds on which a training recipe is validated and any choice between weights is made."""
 DEFAULT_TRAINING_SEEDS = tuple(range(100, 110))
+"""Seeds of the training episodes (disjoint from all of the above)."""
+RESERVED_SEEDS = {"measured": MEASURED_SEEDS, "held-out": HELD_OUT_SEEDS,
+                  "selection": SELECTION_SEEDS}
 DEFAULT_ROUNDS = 4   # measured (4 seeds): episode RMS by round 426 → 40 → 0.68 → 0.50 mm
 DEFAULT_WINDOW = 2   # fit on the last two rounds (earlier, all rounds: 1.96 mm after round 6)
 
@@ -50,14 +58,17 @@ class TrainingReport:
 
 
 def check_training_seeds(seeds) -> tuple[int, ...]:
-    """The seeds as a tuple; a measured seed (0, 1, 2) or a negative one → ConfigError."""
+    """The seeds as a tuple; a measured, held-out or selection seed (:data:`RESERVED_SEEDS`) or
+    a negative one → ConfigError."""
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ConfigError("--seeds", "expected at least one seed", "argument")
-    bad = sorted(set(seeds) & set(MEASURED_SEEDS))
-    if bad:
-        raise ConfigError("--seeds", f"seeds {bad} are the measured seeds {MEASURED_SEEDS}: "
-                          "training on them would leak the test data", "argument")
+    for kind, reserved in RESERVED_SEEDS.items():
+        bad = sorted(set(seeds) & set(reserved))
+        if bad:
+            raise ConfigError("--seeds", f"seeds {bad} are {kind} seeds ({reserved[0]}–"
+                              f"{reserved[-1]}): training on them would leak the data that "
+                              "judges the weights", "argument")
     if min(seeds) < 0:
         raise ConfigError("--seeds", f"expected seeds ≥ 0, got {min(seeds)}", "argument")
     return seeds

@@ -1,0 +1,244 @@
+"""Regenerate every shipped weights file from the current code and its defaults: one command.
+
+    python -m apps.ship_weights              # retrain, write ama_pin/data/ik_weights.npz and
+                                             # every ama_pin/data/compensator_<name>.npz
+    python -m apps.ship_weights --check      # retrain into a temporary folder and compare byte
+                                             # for byte with the shipped files (exit 1 on a difference)
+    python -m apps.ship_weights --only ik,standard --out /tmp/w   # some files, elsewhere
+
+What it trains, in this order, with single-threaded BLAS throughout (``limit_blas_threads(1)``),
+so that the bytes depend only on the code, the seeds and the defaults:
+
+1. the IK networks: ``train_rbf_ik(arm, TrainSettings())`` — the ``ama train-ik`` defaults
+   ((ρ, z) input, sample seed 0) — written first, so that the compensators' episodes plan their
+   references with them;
+2. for every built-in scenario whose ``[controller] compensator`` names itself (the others borrow
+   a compensator: ``stress`` uses ``standard``'s): ``train_compensator`` with the
+   ``ama train-comp`` defaults (training seeds 100–109, :data:`DEFAULT_ROUNDS` rounds from plain
+   MPC, fit window :data:`DEFAULT_WINDOW`);
+3. a validation of each compensator on the selection seeds 50–59 (MPC + RBF on its scenario),
+   written into its metadata beside the seed plan (training, selection, measured and held-out
+   seeds, disjoint). Nothing here runs a measured (0–2) or held-out (200–219) seed.
+
+The library never writes into the package on its own (``ama train-ik`` / ``ama train-comp`` write
+to the user cache unless told otherwise); this app is the deliberate retraining of the shipped
+files. Timing fields (training wall time) are left out of the metadata, so that two runs of the
+command give the same bytes. Exit status: 0 done / identical, 1 a difference (``--check``),
+2 bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ama_pin.control.factory import default_settings
+from ama_pin.core.errors import AmaError, ConfigError
+from ama_pin.core.progress import progress
+from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
+from ama_pin.core.threads import limit_blas_threads
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
+from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+from ama_pin.runs.training import (
+    DEFAULT_ROUNDS,
+    DEFAULT_TRAINING_SEEDS,
+    DEFAULT_WINDOW,
+    HELD_OUT_SEEDS,
+    MEASURED_SEEDS,
+    SELECTION_SEEDS,
+    train_compensator,
+)
+
+IK_FILE = "ik_weights.npz"
+GENERATED_BY = "python -m apps.ship_weights"
+SEED_PLAN = {"training": DEFAULT_TRAINING_SEEDS, "selection": SELECTION_SEEDS,
+             "measured": MEASURED_SEEDS, "held_out": HELD_OUT_SEEDS}
+"""The seeds of every stage, disjoint (checked at import), written into the metadata."""
+VALIDATION_CONTROLLER = "mpc+rbf"
+
+_all = [s for seeds in SEED_PLAN.values() for s in seeds]
+if len(_all) != len(set(_all)):  # pragma: no cover - a constant, checked once
+    raise RuntimeError(f"the seed plan overlaps: {SEED_PLAN}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ShipConfig:
+    """What the command trains (the defaults: the shipped files).
+
+    Attributes:
+        ik_settings: settings of the IK training.
+        training_seeds, rounds, window: the compensator recipe.
+        selection_seeds: validation seeds of each compensator.
+        duration_s: shorten every scenario to this duration (None: as built in; tests only).
+    """
+
+    ik_settings: TrainSettings = TrainSettings()
+    training_seeds: tuple[int, ...] = DEFAULT_TRAINING_SEEDS
+    rounds: int = DEFAULT_ROUNDS
+    window: int | None = DEFAULT_WINDOW
+    selection_seeds: tuple[int, ...] = SELECTION_SEEDS
+    duration_s: float | None = None
+
+
+def compensator_scenarios() -> list[str]:
+    """Built-in scenarios that own their compensator (``[controller] compensator`` = own name)."""
+    return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n]
+
+
+def shipped_files() -> list[str]:
+    """File names of every shipped weights file this command regenerates."""
+    return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
+
+
+def _without_timing(obj):
+    """``obj`` without its wall-time fields (``seconds``): they differ from run to run."""
+    if isinstance(obj, dict):
+        return {k: _without_timing(v) for k, v in obj.items() if k != "seconds"}
+    return obj
+
+
+def _scenario(name: str, config: ShipConfig):
+    scenario = load_scenario(name)
+    if config.duration_s is not None:
+        scenario = dataclasses.replace(scenario, reference=dataclasses.replace(
+            scenario.reference, duration_s=config.duration_s))
+    return scenario
+
+
+def train_ik(path: Path, config: ShipConfig) -> Path:
+    """Train the IK networks with ``config.ik_settings`` and write them to ``path``."""
+    ik, _ = train_rbf_ik(load_arm(), config.ik_settings)
+    ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY}
+    return ik.save(path)
+
+
+def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_episode=None) -> Path:
+    """Train the compensator of built-in scenario ``name`` by the recipe, validate it on the
+    selection seeds, write it (with the seed plan in its metadata) to ``path``."""
+    arm = load_arm()
+    scenario = _scenario(name, config)
+    comp, report = train_compensator(name, config.training_seeds, config.rounds, save=False,
+                                     arm=arm, on_episode=on_episode, scenario=scenario,
+                                     window=config.window)
+    rms = [run_scenario(scenario, VALIDATION_CONTROLLER, seed, arm=arm,
+                        compensator=comp).metrics["rms_cartesian_m"]
+           for seed in config.selection_seeds]
+    settings = default_settings(arm)
+    meta = {**comp.meta, "generated_by": GENERATED_BY,
+            "seed_plan": {k: list(v) for k, v in SEED_PLAN.items()},
+            "recipe": {"training_seeds": list(config.training_seeds), "rounds": config.rounds,
+                       "window": config.window, "bootstrap": False,
+                       "start": "plain MPC (round 1), MPC + RBF with the previous weights after",
+                       "compensator_settings": dataclasses.asdict(settings.compensator)},
+            "validation": {"controller": VALIDATION_CONTROLLER,
+                           "seeds": list(config.selection_seeds),
+                           "rms_cartesian_m": [float(r) for r in rms],
+                           "rms_cartesian_m_mean": float(np.mean(rms)),
+                           "rms_cartesian_m_worst": float(np.max(rms))},
+            "episodes": [{k: ep[k] for k in ("round", "seed", "controller", "rms_cartesian_m")}
+                         for ep in report.episodes]}
+    return comp.save(path, meta)
+
+
+def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False) -> list[Path]:
+    """Train every shipped file (or those named in ``only``: "ik" or scenario names) into
+    ``out_dir``; returns the paths written."""
+    names = compensator_scenarios()
+    wanted = set(only) if only else {"ik", *names}
+    unknown = wanted - {"ik", *names}
+    if unknown:
+        raise ConfigError("--only", f"unknown {sorted(unknown)}; expected ik or one of "
+                          f"{', '.join(names)}", "argument")
+    out_dir = Path(out_dir)
+    written = []
+    n_episodes = len(config.training_seeds) * config.rounds + len(config.selection_seeds)
+    with limit_blas_threads(1):
+        if "ik" in wanted:
+            written.append(train_ik(out_dir / IK_FILE, config))
+            if not quiet:
+                print(f"wrote {written[-1]}", file=sys.stderr)
+        for name in names:
+            if name not in wanted:
+                continue
+            with progress(total=len(config.training_seeds) * config.rounds,
+                          desc=f"compensator {name} (+{len(config.selection_seeds)} validation "
+                          f"runs; {n_episodes} in all)", quiet=quiet) as bar:
+                written.append(train_shipped_compensator(
+                    name, out_dir / f"compensator_{name}.npz", config,
+                    on_episode=lambda ep: bar.update(1)))
+            if not quiet:
+                print(f"wrote {written[-1]}", file=sys.stderr)
+    return written
+
+
+def compare(new_dir: Path, old_dir: Path, names) -> dict[str, str]:
+    """{file: "identical" | "differs: …" | "missing"} of ``names`` in the two folders."""
+    out = {}
+    for name in names:
+        new, old = Path(new_dir) / name, Path(old_dir) / name
+        if not old.is_file() or not new.is_file():
+            out[name] = "missing"
+        elif new.read_bytes() == old.read_bytes():
+            out[name] = "identical"
+        else:
+            out[name] = "differs: " + _difference(new, old)
+    return out
+
+
+def _difference(new: Path, old: Path) -> str:
+    """Which arrays of two npz files differ (and by how much)."""
+    with np.load(new) as a, np.load(old) as b:
+        keys = sorted(set(a.files) | set(b.files))
+        parts = []
+        for k in keys:
+            if k not in a.files or k not in b.files:
+                parts.append(f"{k} only in one")
+            elif a[k].dtype.kind == "f" and a[k].shape == b[k].shape:
+                d = float(np.max(np.abs(a[k] - b[k]))) if a[k].size else 0.0
+                if d or a[k].tobytes() != b[k].tobytes():
+                    parts.append(f"{k} max |Δ| {d:.3g}")
+            elif a[k].shape != b[k].shape or a[k].tobytes() != b[k].tobytes():
+                parts.append(f"{k}")
+    return ", ".join(parts) or "archive bytes only"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true",
+                        help="retrain into a temporary folder and compare byte for byte with "
+                        "the shipped files; write nothing")
+    parser.add_argument("--only", default="", help="comma-separated: ik and/or scenario names")
+    parser.add_argument("--out", default=None,
+                        help=f"folder to write into (default the package's {PACKAGE_DATA})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    args = parser.parse_args(argv)
+    only = [s for s in args.only.split(",") if s] or None
+    try:
+        if args.check:
+            with tempfile.TemporaryDirectory(prefix="ama-ship-weights-") as tmp:
+                written = build(Path(tmp), only=only, quiet=args.quiet)
+                result = compare(Path(tmp), shipped_weights_path(IK_FILE).parent,
+                                 [p.name for p in written])
+            for name, verdict in result.items():
+                print(f"{name}: {verdict}")
+            return 0 if all(v == "identical" for v in result.values()) else 1
+        out = Path(args.out) if args.out else PACKAGE_DATA
+        build(out, only=only, quiet=args.quiet)
+    except AmaError as exc:
+        print(f"ship_weights: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
+    return 0
+
+
+__all__ = ["ShipConfig", "SEED_PLAN", "build", "compare", "compensator_scenarios",
+           "shipped_files", "main"]
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""The results-table app: held-out variants, the stand-in encoder, summaries, the seed guard."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from apps import paper_tables as pt
+
+from ama_pin.model.kinematics import wrist_position
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.runner import make_reference
+from ama_pin.runs.scenario import load_scenario
+
+
+def test_variants_change_only_what_they_name():
+    """Reversed path starts where the training path ends; other durations change the sample
+    count; plant variants change the plant only; the stored weights' scenario is untouched."""
+    arm = load_arm()
+    base = load_scenario("standard")
+    rev = pt.make_scenario(pt.RunSpec("standard", "mpc+rbf", 200, path="reversed"))
+    assert rev.reference.control_points_m == tuple(reversed(base.reference.control_points_m))
+    q0 = make_reference(rev, arm).q_rad[0]
+    np.testing.assert_allclose(wrist_position(arm, q0), base.reference.control_points_m[-1],
+                               atol=1e-9)
+    fast = pt.make_scenario(pt.RunSpec("standard", "mpc", 200, path="fast"))
+    assert fast.n_steps == 351 and fast.plant == base.plant
+    heavy = pt.make_scenario(pt.RunSpec("standard", "mpc", 200, plant="payload-0.6kg"))
+    assert heavy.plant.payload_kg == 0.6 and heavy.reference == base.reference
+    frozen = pt.make_scenario(pt.RunSpec("standard", "mpc+rbf", 200, online_learning=False,
+                                         input_delay_s=0.01, torque_gain=0.8))
+    assert not frozen.controller.online_learning
+    assert (frozen.plant.input_delay_s, frozen.plant.torque_gain) == (0.01, 0.8)
+    assert frozen.controller.compensator == "standard"
+
+
+class _Fixed:
+    """A backend that reports given positions (the wrapper's input)."""
+
+    name, control_period_s = "fake", 0.01
+
+    def __init__(self, qs):
+        self.qs, self.k, self.stopped = list(qs), 0, False
+
+    def _m(self):
+        from ama_pin.core.protocols import Measurement
+        return Measurement(self.k * 0.01, np.array(self.qs[self.k]), np.full(3, 9.0))
+
+    def start(self, q, tau):
+        self.k = 0
+        return self._m()
+
+    def step(self, tau):
+        self.k += 1
+        return self._m()
+
+
+def test_stand_in_encoder_quantises_and_differences():
+    """q within half a 16-bit step of the truth, on the bin centres; q̇ = Δq/T of those."""
+    step = pt.ENCODER_STEP_RAD
+    qs = [[0.1, -0.2, 0.3], [0.1 + 0.7 * step, -0.2 - 3.2 * step, 0.3 + 10.1 * step]]
+    enc = pt.DifferencingEncoder(_Fixed(qs))
+    m0 = enc.start(qs[0], np.zeros(3))
+    assert np.all(m0.dq_rad_s == 0.0)
+    m1 = enc.step(np.zeros(3))
+    for m, q in ((m0, qs[0]), (m1, qs[1])):
+        assert np.all(np.abs(m.q_rad - q) <= step / 2 + 1e-15)
+        np.testing.assert_allclose((m.q_rad / step - 0.5) % 1.0, 0.0, atol=1e-6)
+    np.testing.assert_allclose(m1.dq_rad_s, (m1.q_rad - m0.q_rad) / 0.01)
+
+
+def _rec(rms, last=1e-4, violations=0):
+    return {"rms_cartesian_m": rms, "rms_cartesian_last_1s_m": last, "constraint_violations":
+            violations, "clipped_steps": 1, "qp_failures": 0, "rms_joint_rad": [rms] * 3,
+            "rms_joint_vel_rad_s": [rms] * 3, "max_abs_torque_nm": [1.0] * 3,
+            "max_abs_torque_step_nm": [0.05] * 3, "control_step_us": {"median": 100.0,
+                                                                       "p99": 200.0}}
+
+
+def test_summary_mean_p95_worst_and_lost_runs():
+    """Mean / p95 / worst of 20 known values (numpy's linear p95), lost and failed counted."""
+    values = [i * 1e-3 for i in range(1, 21)]
+    recs = [_rec(v, last=0.2 if v == 0.02 else 1e-4, violations=int(v == 0.01)) for v in values]
+    s = pt.summarise(recs + [None])
+    assert s["rms_cartesian_m"]["mean"] == pytest.approx(0.0105)
+    assert s["rms_cartesian_m"]["p95"] == pytest.approx(0.01905)
+    assert s["rms_cartesian_m"]["worst"] == pytest.approx(0.02)
+    assert (s["n"], s["failed"], s["lost"]) == (21, 1, 2)
+    assert (s["constraint_violations"], s["runs_with_violations"], s["clipped_steps"]) == (1, 1, 20)
+
+
+def test_held_out_seeds_only(tmp_path, capsys):
+    """A training, selection or headline seed is refused before anything runs (exit 2)."""
+    assert pt.main(["--seeds", "0-2", "--out", str(tmp_path / "t"), "--no-readme"]) == 2
+    assert "not held-out" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_tables_end_to_end_on_one_seed(tmp_path):
+    """One seed of the Eq. 8 section through the sweep: the tables name every row, the JSON
+    holds the cells, a second call reuses every run."""
+    args = ["--sections", "eq8", "--seeds", "200", "--workers", "0", "--runs",
+            str(tmp_path / "runs.jsonl"), "--out", str(tmp_path / "t"), "--no-readme"]
+    assert pt.main(args) == 0
+    md = (tmp_path / "t.md").read_text()
+    assert "angle convention" in md and "| ofmpc |" in md and "| pid |" in md
+    cells = json.loads((tmp_path / "t.json").read_text())["cells"]
+    assert {c["cell"]["controller"] for c in cells} == {"ofmpc", "pid", "mpc"}
+    assert all(c["cell"]["model"] == "nominal-vertical" and c["n"] == 1 for c in cells)
+    lines = (tmp_path / "runs.jsonl").read_text().splitlines()
+    assert pt.main(args) == 0
+    assert (tmp_path / "runs.jsonl").read_text().splitlines() == lines
+
+
+def test_readme_table_between_markers(tmp_path):
+    """The README's table is replaced between its markers only; no markers, nothing written."""
+    path = tmp_path / "README.md"
+    path.write_text(f"head\n{pt.README_BEGIN}\nold\n{pt.README_END}\ntail\n")
+    assert pt.update_readme(path, "new table")
+    assert path.read_text() == f"head\n{pt.README_BEGIN}\nnew table\n{pt.README_END}\ntail\n"
+    path.write_text("no markers\n")
+    assert not pt.update_readme(path, "x") and path.read_text() == "no markers\n"

@@ -1,0 +1,81 @@
+"""The shipped weights are what `python -m apps.ship_weights` makes: metadata name the seeds and
+the code's defaults, and the command gives the same bytes twice (on a shortened configuration)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from apps import ship_weights as sw
+
+from ama_pin.planning.ik.training import TrainSettings
+from ama_pin.core.resources import shipped_weights_path
+from ama_pin.runs.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
+                                   HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS)
+
+QUICK = sw.ShipConfig(ik_settings=TrainSettings(n_samples=1200, n_centres=120, max_iterations=3),
+                      training_seeds=(100, 101), rounds=2, selection_seeds=(50,), duration_s=0.5)
+
+
+def _meta(name):
+    with np.load(shipped_weights_path(name)) as z:
+        return json.loads(str(z["meta_json" if "meta_json" in z.files else "meta"]))
+
+
+def test_seed_plan_is_disjoint_and_the_trainer_refuses_reserved_seeds():
+    """Training, selection, measured and held-out seeds are disjoint; the trainer refuses all
+    but the training seeds' kind."""
+    from ama_pin.core.errors import ConfigError
+    from ama_pin.runs.training import check_training_seeds
+
+    groups = [set(v) for v in sw.SEED_PLAN.values()]
+    assert sum(map(len, groups)) == len(set().union(*groups))
+    for seed in (MEASURED_SEEDS[0], SELECTION_SEEDS[0], HELD_OUT_SEEDS[-1]):
+        with pytest.raises(ConfigError, match="--seeds"):
+            check_training_seeds((100, seed))
+    assert check_training_seeds(DEFAULT_TRAINING_SEEDS) == DEFAULT_TRAINING_SEEDS
+
+
+@pytest.mark.parametrize("name", sw.shipped_files())
+def test_shipped_file_metadata_name_the_seeds_and_the_defaults(name):
+    """Each shipped file says it was made by the command, with the code's default recipe."""
+    meta = _meta(name)
+    assert meta["generated_by"] == sw.GENERATED_BY
+    if name == sw.IK_FILE:
+        assert meta["settings"] == dataclasses.asdict(TrainSettings())
+        return
+    assert meta["seed_plan"] == {k: list(v) for k, v in sw.SEED_PLAN.items()}
+    assert meta["training_seeds"] == list(DEFAULT_TRAINING_SEEDS)
+    assert (meta["rounds"], meta["window"]) == (DEFAULT_ROUNDS, DEFAULT_WINDOW)
+    assert meta["validation"]["seeds"] == list(SELECTION_SEEDS)
+    episode_seeds = {ep["seed"] for ep in meta["episodes"]}
+    assert episode_seeds == set(DEFAULT_TRAINING_SEEDS)
+    assert len(meta["episodes"]) == DEFAULT_ROUNDS * len(DEFAULT_TRAINING_SEEDS)
+
+
+def test_every_owned_compensator_is_shipped():
+    """Every built-in scenario that names its own compensator has a shipped file."""
+    for name in sw.compensator_scenarios():
+        assert shipped_weights_path(f"compensator_{name}.npz").is_file()
+
+
+def test_the_command_gives_the_same_bytes_twice(tmp_path):
+    """Two builds of the shortened configuration in one process write identical files, and the
+    comparison names the arrays of a file that differs."""
+    a = sw.build(tmp_path / "a", QUICK, only=["ik", "standard"], quiet=True)
+    b = sw.build(tmp_path / "b", QUICK, only=["ik", "standard"], quiet=True)
+    names = [p.name for p in a]
+    assert names == [p.name for p in b] == ["ik_weights.npz", "compensator_standard.npz"]
+    assert sw.compare(tmp_path / "a", tmp_path / "b", names) == {n: "identical" for n in names}
+    meta = json.loads(str(np.load(a[1])["meta_json"]))
+    assert meta["training_seeds"] == [100, 101] and meta["validation"]["seeds"] == [50]
+    assert "seconds" not in json.dumps(json.loads(str(np.load(a[0])["meta"])))
+    with np.load(a[1]) as z:
+        arrays = dict(z)
+    arrays["net_weights"] = arrays["net_weights"] + 1e-9
+    np.savez(tmp_path / "b" / names[1], **arrays)
+    verdict = sw.compare(tmp_path / "a", tmp_path / "b", names)[names[1]]
+    assert verdict.startswith("differs") and "net_weights" in verdict
