@@ -206,16 +206,9 @@ def _express_in_link(desc: ArmDescription, bodies, link: int):
     return out
 
 
-class NominalDynamics:
-    """The paper's nominal model (Eq. 8, as corrected in docs/model.md).
-
-    M0 = diag(Σ_{j≥i} m_j r_j²), C0 = 0, G0_i = −m_i g a_i sin(q_i).
-
-    Args:
-        params: the lumped parameters (see :meth:`NominalParameters.from_description`).
-    """
-
-    name = "nominal"
+class _LumpedPendulums:
+    """What both readings of Eq. 8 share: M0 = diag(Σ_{j≥i} m_j r_j²), C0 = 0, n0 = G0(q)
+    (subclasses give G0)."""
 
     def __init__(self, params: NominalParameters):
         self.params = params
@@ -224,16 +217,11 @@ class NominalDynamics:
         self._mass = np.diag(self._m_diag)
         self._grav = np.array(params.mass_kg) * params.gravity_m_s2 * np.array(params.lever_m)
 
-    @classmethod
-    def from_description(cls, desc: ArmDescription) -> "NominalDynamics":
-        """The nominal model of an arm description."""
-        return cls(NominalParameters.from_description(desc))
-
     def mass_matrix(self, q):
         return self._mass.copy()
 
     def gravity(self, q):
-        return -self._grav * np.sin(np.asarray(q, float))
+        raise NotImplementedError
 
     def nonlinear_effects(self, q, dq):
         return self.gravity(q)
@@ -248,14 +236,34 @@ class NominalDynamics:
         return self._m_diag * np.asarray(ddq, float) + self.gravity(q)
 
 
-class VerticalNominalDynamics:
+class NominalDynamics(_LumpedPendulums):
+    """The paper's nominal model (Eq. 8, as corrected in docs/model.md), on the joint angles.
+
+    M0 = diag(Σ_{j≥i} m_j r_j²), C0 = 0, G0_i = −m_i g a_i sin(q_i).
+
+    Args:
+        params: the lumped parameters (see :meth:`NominalParameters.from_description`).
+    """
+
+    name = "nominal"
+
+    @classmethod
+    def from_description(cls, desc: ArmDescription) -> "NominalDynamics":
+        """The nominal model of an arm description."""
+        return cls(NominalParameters.from_description(desc))
+
+    def gravity(self, q):
+        return -self._grav * np.sin(np.asarray(q, float))
+
+
+class VerticalNominalDynamics(_LumpedPendulums):
     """The paper's nominal model in its own angle convention (Eq. 5: lump heights a_i cos φ_i).
 
     M0 and C0 as :class:`NominalDynamics`; G0_i = −m_i g a_i sin φ_i, φ = S q + φ0 the angle of
     lump i from the upward vertical (:func:`vertical_angle_map`). Each lump is still an
     independent pendulum on its own joint (no gravity of lump 3 on joint 2): the paper's model,
-    read with the paper's zeros instead of Craig's. (Not a subclass of :class:`NominalDynamics`:
-    the MPC's closed-form linearisation of that class assumes G0 ∝ sin q.)
+    read with the paper's zeros instead of Craig's. (Not a :class:`NominalDynamics`: the MPC's
+    closed-form linearisation of that class assumes G0 ∝ sin q.)
 
     Args:
         params: the lumped parameters.
@@ -267,12 +275,10 @@ class VerticalNominalDynamics:
 
     def __init__(self, params: NominalParameters, angle_map: np.ndarray,
                  angle_offset_rad: np.ndarray):
-        self.params = params
-        self._literal = NominalDynamics(params)
-        self._m_diag = self._literal._m_diag
+        super().__init__(params)
         self.angle_map = np.array(angle_map, float)
         self.angle_offset_rad = np.array(angle_offset_rad, float)
-        self._grav_s = self._literal._grav * np.diag(self.angle_map)
+        self._grav_s = self._grav * np.diag(self.angle_map)
 
     @classmethod
     def from_description(cls, desc: ArmDescription) -> "VerticalNominalDynamics":
@@ -284,20 +290,5 @@ class VerticalNominalDynamics:
         """φ (3,) [rad] of the lumps at joint angles ``q``."""
         return self.angle_map @ np.asarray(q, float) + self.angle_offset_rad
 
-    def mass_matrix(self, q):
-        return self._literal.mass_matrix(q)
-
     def gravity(self, q):
         return -self._grav_s * np.sin(self.angles_from_vertical(q))
-
-    def nonlinear_effects(self, q, dq):
-        return self.gravity(q)
-
-    def coriolis_matrix(self, q, dq):
-        return np.zeros((3, 3))
-
-    def forward_dynamics(self, q, dq, tau):
-        return (np.asarray(tau, float) - self.gravity(q)) / self._m_diag
-
-    def inverse_dynamics(self, q, dq, ddq):
-        return self._m_diag * np.asarray(ddq, float) + self.gravity(q)

@@ -123,28 +123,22 @@ def test_unknown_controller_setting_is_named(monkeypatch, table):
     assert err.value.field == f"{table}.{BOGUS}"
 
 
-ARM_DATA = load_toml(load_arm().description.source)
-MOTORS_DATA = load_toml(DEFAULT_MOTORS)
+FILE_FORMATS = {
+    "arm": (description_module, load_toml(load_arm().description.source),
+            lambda: description_module.load_arm_description(load_arm().description.source)),
+    "motors": (motors_module, load_toml(DEFAULT_MOTORS),
+               lambda: motors_module.load_motors(DEFAULT_MOTORS)),
+}
 
 
-@pytest.mark.parametrize("table", [""] + file_tables(ARM_DATA))
-def test_unknown_arm_description_key_is_named(monkeypatch, table):
-    """An unknown key at the top level or in any table of the arm description → ConfigError."""
-    data = copy.deepcopy(ARM_DATA)
+@pytest.mark.parametrize("fmt,table", [(fmt, t) for fmt, (_, data, _) in FILE_FORMATS.items()
+                                       for t in [""] + file_tables(data)])
+def test_unknown_key_of_a_file_format_is_named(monkeypatch, fmt, table):
+    """An unknown key at the top level or in any table of the arm description or the motors
+    file → ConfigError naming it."""
+    module, data, loader = FILE_FORMATS[fmt]
+    data = copy.deepcopy(data)
     table_at(data, table)[BOGUS] = 1.0 if table else {"x": 1}
     with pytest.raises(ConfigError) as err:
-        load_patched(monkeypatch, description_module, data,
-                     lambda: description_module.load_arm_description(
-                         load_arm().description.source))
-    assert err.value.field == (f"{table}.{BOGUS}" if table else BOGUS)
-
-
-@pytest.mark.parametrize("table", [""] + file_tables(MOTORS_DATA))
-def test_unknown_motors_key_is_named(monkeypatch, table):
-    """An unknown key at the top level or in any table of the motors file → ConfigError."""
-    data = copy.deepcopy(MOTORS_DATA)
-    table_at(data, table)[BOGUS] = 1.0 if table else {"x": 1}
-    with pytest.raises(ConfigError) as err:
-        load_patched(monkeypatch, motors_module, data,
-                     lambda: motors_module.load_motors(DEFAULT_MOTORS))
+        load_patched(monkeypatch, module, data, loader)
     assert err.value.field == (f"{table}.{BOGUS}" if table else BOGUS)
