@@ -63,6 +63,21 @@ def test_torque_maxima_steps_and_saturation():
     assert m["max_abs_torque_step_nm"] == pytest.approx([0.05, 0.0, 0.0])
     assert m["slew_saturation_fraction"] == pytest.approx(1 / 3)
     assert m["torque_saturation_fraction"] == pytest.approx(1 / 3)
+    assert m["slew_limited_step_fraction"] == pytest.approx(1.0)   # joint 1 on it every step
+    assert m["torque_limited_step_fraction"] == pytest.approx(1.0)  # joint 2 on it every step
+
+
+def test_limited_step_fractions_count_steps_with_any_joint_on_the_limit():
+    """From u(−1) = 0: step 0 Δu₃ = 0.05 (slew-limited); step 1 Δu₃ = 0.05 (1 − 2e-4), below the
+    threshold; step 2 u₁ jumps to 10 (1 − 2e-4) (slew-limited, torque just below); step 3 u₁ = 10
+    (torque-limited, Δu = 0.002): 2 of 4 steps slew-limited, 1 of 4 torque-limited."""
+    u = np.zeros((N, 3))
+    u[:, 2] = 0.05
+    u[1:, 2] += 0.05 * (1 - 2e-4)
+    u[2, 0], u[3, 0] = 10.0 * (1 - 2e-4), 10.0
+    m = compute_metrics(_reference(), _log(tau_sent_nm=u), GEOMETRY)
+    assert m["slew_limited_step_fraction"] == pytest.approx(2 / 4)
+    assert m["torque_limited_step_fraction"] == pytest.approx(1 / 4)
 
 
 def test_counts_and_timing():
@@ -71,10 +86,19 @@ def test_counts_and_timing():
         violation=np.array([True, False, True, False]), qp_failed=np.array([False, True, False, False]),
         step_time_s=np.array([1e-4, 2e-4, 3e-4, 1e-3])), GEOMETRY)
     assert (m["constraint_violations"], m["qp_failures"]) == (2, 1)
+    assert m["clipped_steps"] == 0
     assert m["control_step_us"]["median"] == pytest.approx(250.0)
     assert m["control_step_us"]["max"] == pytest.approx(1000.0)
     assert 300.0 < m["control_step_us"]["p99"] <= 1000.0
     assert m["wall_s"] == 0.5
+
+
+def test_clipped_steps_are_counted_apart_from_violations():
+    """Three steps clipped by the loop, one violation of the own command: 3 and 1."""
+    m = compute_metrics(_reference(), _log(clipped=np.array([True, True, False, True]),
+                                           violation=np.array([False, False, True, False])),
+                        GEOMETRY)
+    assert (m["clipped_steps"], m["constraint_violations"]) == (3, 1)
 
 
 def test_missing_wrist_truth_falls_back_to_forward_kinematics():
