@@ -115,3 +115,92 @@ def test_truncated_replies_rejected():
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
     with pytest.raises(mc.FrameError):
         mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")
+
+
+# Asymmetric bit patterns: every nibble differs, so a swapped byte, a lost shift or an & for an |
+# shows. Fields: p = 0xA1B2, v = 0xC3D, kp = 0x4E5, kd = 0xF06, τ = 0x718.
+P_U, V_U, KP_U, KD_U, T_U = 0xA1B2, 0xC3D, 0x4E5, 0xF06, 0x718
+COMMAND_FRAME = bytes.fromhex("A1B2C3D4E5F06718")
+
+
+def _f(u, lo_hi, bits):
+    return u * (lo_hi[1] - lo_hi[0]) / ((1 << bits) - 1) + lo_hi[0]
+
+
+def test_command_frame_every_field_hand_built():
+    """A1 B2 C3 D4 E5 F0 67 18 decodes field by field to p, v, kp, kd, τ of the layout; encoding
+    those values (half a step up: truncation) gives the same bytes back."""
+    cmd = mc.decode_command(COMMAND_FRAME, DM)
+    expected = (_f(P_U, DM.position_rad, 16), _f(V_U, DM.velocity_rad_s, 12), _f(KP_U, DM.kp, 12),
+                _f(KD_U, DM.kd, 12), _f(T_U, DM.torque_nm, 12))
+    got = (cmd.position_rad, cmd.velocity_rad_s, cmd.kp, cmd.kd, cmd.torque_nm)
+    assert got == pytest.approx(expected, abs=1e-12)
+    half = (0.5 * (DM.position_rad[1] - DM.position_rad[0]) / 65535,
+            0.5 * (DM.velocity_rad_s[1] - DM.velocity_rad_s[0]) / 4095,
+            0.5 * (DM.kp[1] - DM.kp[0]) / 4095, 0.5 * (DM.kd[1] - DM.kd[0]) / 4095,
+            0.5 * (DM.torque_nm[1] - DM.torque_nm[0]) / 4095)
+    up = mc.MitCommand(*(x + h for x, h in zip(expected, half)))
+    assert mc.encode_command(up, DM) == COMMAND_FRAME
+
+
+def test_command_frame_errors_name_the_bytes():
+    """A 7-byte or special frame is not a command: FrameError with the frame's hex."""
+    with pytest.raises(mc.FrameError, match="not an MIT command frame: a1b2c3d4e5f067$"):
+        mc.decode_command(COMMAND_FRAME[:7], DM)
+    with pytest.raises(mc.FrameError, match="fffffffffffffffd"):
+        mc.decode_command(mc.EXIT_MOTOR_MODE, DM)
+
+
+def test_reply_frames_every_field_hand_built():
+    """Damiao 9C A1 B2 C3 D7 18 2D 32 and Katz 07 A1 B2 C3 D7 18 2D 05: id, status, p, v, τ,
+    temperatures and error from their bytes; encoding the decoded reply gives the bytes back."""
+    damiao = bytes.fromhex("9CA1B2C3D7182D32")
+    r = mc.decode_reply(damiao, DM, "damiao")
+    assert (r.status, r.motor_id, r.temperature_mos_c, r.temperature_rotor_c) == (9, 0xC, 45, 50)
+    assert (r.position_rad, r.velocity_rad_s, r.torque_nm) == pytest.approx(
+        (_f(P_U, DM.position_rad, 16), _f(V_U, DM.velocity_rad_s, 12),
+         _f(0x718, DM.torque_nm, 12)), abs=1e-12)
+    assert r.error_code is None
+    katz = bytes.fromhex("07A1B2C3D7182D05")
+    k = mc.decode_reply(katz, AK, "katz")
+    assert (k.motor_id, k.error_code, k.temperature_mos_c, k.status) == (7, 5, 45, None)
+    assert k.temperature_rotor_c is None
+    assert k.torque_nm == pytest.approx(_f(0x718, AK.torque_nm, 12), abs=1e-12)
+    for frame, ranges, protocol, reply in ((damiao, DM, "damiao", r), (katz, AK, "katz", k)):
+        half = 0.5 * (ranges.position_rad[1] - ranges.position_rad[0]) / 65535
+        hv = 0.5 * (ranges.velocity_rad_s[1] - ranges.velocity_rad_s[0]) / 4095
+        ht = 0.5 * (ranges.torque_nm[1] - ranges.torque_nm[0]) / 4095
+        up = mc.MitReply(reply.motor_id, reply.position_rad + half, reply.velocity_rad_s + hv,
+                         reply.torque_nm + ht, reply.status, reply.error_code,
+                         reply.temperature_mos_c, reply.temperature_rotor_c)
+        assert mc.encode_reply(up, ranges, protocol) == frame
+
+
+def test_reply_temperatures_are_rounded_and_clamped_to_a_byte():
+    """44.6 °C → 45, −5 → 0, 300 → 255, None → 0 in the temperature bytes."""
+    def byte6(t_mos, t_rotor=None):
+        r = mc.MitReply(1, 0.0, 0.0, 0.0, 1, None, t_mos, t_rotor)
+        return mc.encode_reply(r, DM, "damiao")[6:]
+
+    assert byte6(44.6, 300.0) == bytes([45, 255])
+    assert byte6(-5.0) == bytes([0, 0])
+    assert byte6(255.4, 254.6) == bytes([255, 255])
+
+
+def test_reply_protocol_and_length_errors():
+    """An unknown protocol is a ValueError naming it; wrong lengths name the bytes received."""
+    r = mc.MitReply(1, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="unknown reply protocol 'can-fd'"):
+        mc.encode_reply(r, DM, "can-fd")
+    with pytest.raises(ValueError, match="unknown reply protocol 'can-fd'"):
+        mc.decode_reply(bytes(8), DM, "can-fd")
+    with pytest.raises(mc.FrameError, match="Damiao reply must have 8 bytes, got 4: 117fff7f"):
+        mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
+    with pytest.raises(mc.FrameError, match="Katz/AK reply must have 6 or 8 bytes, got 7"):
+        mc.decode_reply(bytes(7), AK, "katz")
+
+
+def test_status_names_of_none_and_unknown_codes():
+    """None → "n/a"; a code outside the table → "unknown status 0x5"."""
+    assert mc.status_name(None) == "n/a"
+    assert mc.status_name(0x5) == "unknown status 0x5"
