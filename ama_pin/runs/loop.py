@@ -133,6 +133,7 @@ def run_closed_loop(
     torque_limit_nm: np.ndarray,
     slew_limit_nm: np.ndarray,
     on_step: Callable[[int], None] | None = None,
+    observer: Callable[[int, Measurement, np.ndarray], None] | None = None,
 ) -> RunLog:
     """Run ``controller`` on ``backend`` along ``reference`` (one step per reference sample).
 
@@ -144,6 +145,9 @@ def run_closed_loop(
         torque_limit_nm: |u| ≤ this (3,) [N·m].
         slew_limit_nm: |u(k) − u(k−1)| ≤ this (3,) [N·m per control step].
         on_step: called with k after each step (progress bars).
+        observer: called after each step with (k, the measurement the controller saw, the
+            torque sent [N·m]) — the log's row k; it must not block (a live viewer drops
+            frames instead).
 
     Returns:
         The run's log (``status == "completed"``).
@@ -174,8 +178,10 @@ def run_closed_loop(
                              or np.any(np.abs(tau_cmd - u_prev) > du_max + tol))
             tau_sent = np.clip(np.clip(tau_cmd, u_prev - du_max, u_prev + du_max), -u_max, u_max)
             rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info)
-            meas = backend.step(tau_sent)
+            rec_meas, meas = meas, backend.step(tau_sent)
             u_prev = tau_sent
+            if observer is not None:
+                observer(k, rec_meas, tau_sent)
             if on_step is not None:
                 on_step(k)
     except SafetyStop as exc:

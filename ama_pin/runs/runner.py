@@ -133,7 +133,7 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
 
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
-                 *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
+                 *, observer=None, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
                  settings=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
@@ -143,6 +143,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
+        observer: called with (k, measurement, torque sent) after each step
+            (:func:`~ama_pin.runs.loop.run_closed_loop`; a live viewer's feed).
         plant: the plant the backend moves (default: built from the scenario and seed when no
             backend is given). With a backend and no plant (real motors) the start torque is
             the controller model's gravity and ``base_poses`` is None.
@@ -178,7 +180,7 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         limits = settings.limits
         log = run_closed_loop(backend, ctrl, reference, u_start,
                               np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
-                              on_step)
+                              on_step, observer)
     base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
     metrics = compute_metrics(reference, log, arm.geometry)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),

@@ -8,6 +8,10 @@ This module fixes both:
 - run as ``python -m ama_pin.viz.meshcat_server``, it is the bundled bridge with the HTTP server
   bound to 127.0.0.1, one extra request ``clients`` (how many browsers are connected, without
   blocking like ``wait``), and a watchdog that exits when the parent process is gone;
+- the viewer page (``/static/``) carries the project's additions (:data:`PAGE_SCRIPT`: the time
+  slider works from the first click, a heads-up line with time, branch, β and γ), and beside it
+  the live plot page ``/ama/plots``, fed over the websocket ``/ama/plots/stream`` with what the
+  request ``ama_plot`` carries (JSON messages, kept for pages that connect later);
 - :class:`MeshcatServer` starts that process, hands out a connected ``meshcat.Visualizer`` and
   ends the process on exit (normal end, exception, Ctrl-C).
 
@@ -16,18 +20,36 @@ meshcat is imported only inside functions and in the child process.
 
 from __future__ import annotations
 
+import collections
+import json
 import os
 import re
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ama_pin.core.errors import AmaError
 
 LOOPBACK = "127.0.0.1"
 _PARENT_POLL_S = 0.5
+WEB_DIR = Path(__file__).with_name("web")
+PAGE_SCRIPT = WEB_DIR / "hud.js"
+PLOTS_PAGE = WEB_DIR / "plots.html"
+PLOTS_PATH = "ama/plots"
+PLOT_HISTORY_MESSAGES = 2000  # sample batches kept for a plot page that connects later
+
+
+def with_page_script(html: str) -> str:
+    """A meshcat page (served or exported) with :data:`PAGE_SCRIPT` run after the viewer is
+    made (inserted before the last ``</body>``)."""
+    script = f"<script>\n{PAGE_SCRIPT.read_text(encoding='utf-8')}\n</script>\n"
+    at = html.rfind("</body>")
+    if at < 0:
+        raise ServerError("the meshcat page has no </body> to put the page script before")
+    return html[:at] + script + html[at:]
 
 
 class ServerError(AmaError, RuntimeError):
@@ -35,25 +57,81 @@ class ServerError(AmaError, RuntimeError):
 
 
 def _make_bridge_class():
-    """The bundled ZMQWebSocketBridge with a loopback-only HTTP server and a ``clients`` query."""
+    """The bundled ZMQWebSocketBridge with a loopback-only HTTP server, a ``clients`` query, the
+    page script in the viewer page and the live plot page."""
     import tornado.web
+    import tornado.websocket
     from meshcat.servers import zmqserver as zs
 
     class LoopbackApplication(tornado.web.Application):
         def listen(self, port, address="", **kwargs):  # noqa: ARG002 - address is forced
             return super().listen(port, address=LOOPBACK, **kwargs)
 
+    class ViewerPage(tornado.web.RequestHandler):
+        def get(self, _name=None):
+            self.set_header("Cache-Control", "no-store")
+            html = Path(zs.VIEWER_ROOT, zs.VIEWER_HTML).read_text(encoding="utf-8")
+            self.write(with_page_script(html))
+
+    class PlotsPage(tornado.web.RequestHandler):
+        def get(self):
+            self.set_header("Cache-Control", "no-store")
+            self.write(PLOTS_PAGE.read_text(encoding="utf-8"))
+
+    class PlotStream(tornado.websocket.WebSocketHandler):
+        def initialize(self, bridge):
+            self.bridge = bridge
+
+        def open(self):
+            self.bridge.plot_pool.add(self)
+            for message in self.bridge.plot_messages():
+                self.write_message(message)
+
+        def on_close(self):
+            self.bridge.plot_pool.discard(self)
+
     class LoopbackBridge(zs.ZMQWebSocketBridge):
+        def __init__(self, *args, **kwargs):
+            self.plot_pool = set()
+            self.plot_setup: bytes | None = None
+            self.plot_end: bytes | None = None
+            self.plot_history = collections.deque(maxlen=PLOT_HISTORY_MESSAGES)
+            super().__init__(*args, **kwargs)
+
         def make_app(self):
             return LoopbackApplication([
+                (r"/static/(index\.html)?", ViewerPage),
                 (r"/static/(.*)", zs.StaticFileHandlerNoCache,
                  {"path": zs.VIEWER_ROOT, "default_filename": zs.VIEWER_HTML}),
+                (rf"/{PLOTS_PATH}/?", PlotsPage),
+                (rf"/{PLOTS_PATH}/stream", PlotStream, {"bridge": self}),
                 (r"/", zs.WebSocketHandler, {"bridge": self}),
             ])
+
+        def plot_messages(self) -> list[bytes]:
+            head = [self.plot_setup] if self.plot_setup is not None else []
+            tail = [self.plot_end] if self.plot_end is not None else []
+            return head + list(self.plot_history) + tail
+
+        def handle_plot(self, data: bytes) -> None:
+            kind = json.loads(data).get("type")
+            if kind == "setup":
+                self.plot_setup, self.plot_end = data, None
+                self.plot_history.clear()
+            elif kind == "end":
+                self.plot_end = data
+            else:
+                self.plot_history.append(data)
+            text = data.decode("utf-8")
+            for socket in list(self.plot_pool):
+                socket.write_message(text)
 
         def handle_zmq(self, frames):
             if frames[0] == b"clients":
                 self.zmq_socket.send(str(len(self.websocket_pool)).encode("utf-8"))
+            elif frames[0] == b"ama_plot" and len(frames) == 2:
+                self.handle_plot(frames[1])
+                self.zmq_socket.send(b"ok")
             else:
                 super().handle_zmq(frames)
 
@@ -156,6 +234,17 @@ class MeshcatServer:
         window = self.visualizer.window
         window.zmq_socket.send(b"clients")
         return int(window.zmq_socket.recv().decode("utf-8"))
+
+    @property
+    def plots_url(self) -> str:
+        """The live plot page's URL (``http://127.0.0.1:PORT/ama/plots``)."""
+        return f"http://{LOOPBACK}:{self.http_port_bound}/{PLOTS_PATH}"
+
+    def send_plot(self, message: dict) -> None:
+        """Send one JSON message to the plot pages (``type`` "setup", "samples" or "end")."""
+        socket = self.visualizer.window.zmq_socket
+        socket.send_multipart([b"ama_plot", json.dumps(message, allow_nan=False).encode()])
+        socket.recv()
 
     def wait_for_browser(self, timeout_s: float | None) -> bool:
         """Block until a browser is connected (True) or ``timeout_s`` [s] passed (False).

@@ -13,29 +13,34 @@ Scene tree (meshcat paths, all under ``/meshcat/ama``)::
         singular/gamma0_cylinder       γ = 0, ρ = d3 around the base axis (transparent)
         branch_now/<LU|LD|RU|RD>       a halo round the wrist per branch; only the branch the arm
                                        is on at the current time is visible
+        rotor_discs/rotor_<i>          a translucent disc per rotor: the blur of a spinning prop
+    hud/sample, hud/singular           empty nodes at (k, t [s], 0) and (β [m], γ [m], 0): the
+                                       page's heads-up line reads them (time, step, β, γ)
+
+The propellers (``robot/visuals/iris__rotor_<i>_0``) turn at the hover rate (:func:`hover_rotor_rate`),
+counter-clockwise for rotors 0 and 1, clockwise for 2 and 3 (the iris's propeller meshes).
 
 ``<BR>`` is the branch (LU / LD / RU / RD): the reference's, and for the trace the branch the
 actual configuration is on (a trace stretch on another branch than the reference is drawn red).
 
 :func:`export_run_html` writes the animated scene as one self-contained offline HTML file;
-:func:`play_live` serves it on 127.0.0.1 and plays the run in real time. meshcat is imported
-inside the functions only (the library imports without it).
+:mod:`ama_pin.viz.live` streams the same scene while a run goes on. meshcat is imported inside
+the functions only (the library imports without it).
 """
 
 from __future__ import annotations
 
-import sys
-import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ama_pin.core.io import write_text_atomic
-from ama_pin.model.aerial import AerialModel, load_aerial_model
-from ama_pin.model.kinematics import BRANCHES
-from ama_pin.viz.meshcat_server import MeshcatServer
+from ama_pin.model.aerial import MOUNT_IN_DRONE, AerialModel, load_aerial_model
+from ama_pin.model.kinematics import BRANCHES, beta, gamma
+from ama_pin.viz.meshcat_server import MeshcatServer, with_page_script
 from ama_pin.viz.run_view import RunView, run_view
 
 ROOT = "ama"
@@ -51,6 +56,65 @@ BRANCH_HALO_RADIUS_M = 0.045
 CONTROL_POINT_RADIUS_M = 0.015
 BEAD_SIZE_M = 0.006
 CAMERA_OFFSET_M = (1.05, -1.3, 0.4)  # camera position relative to its target, world axes [m]
+GRAVITY_M_S2 = 9.81
+IRIS_MOTOR_CONSTANT_N_S2 = 5.84e-6  # thrust per rotor = k·ω² (PX4's simulated iris)
+IRIS_MAX_ROTOR_RATE_RAD_S = 1100.0  # the same model's maximum rotor speed
+ROTOR_DISC_RADIUS_M = 0.12          # the iris's 10-inch propellers
+ROTOR_DISC_COLOR = 0x555555
+
+
+def hover_rotor_rate(total_mass_kg: float) -> float:
+    """Rotor speed [rad/s] at which four iris rotors carry ``total_mass_kg``: 4·k·ω² = m·g, at
+    most the rotors' maximum speed."""
+    rate = float(np.sqrt(total_mass_kg * GRAVITY_M_S2 / (4.0 * IRIS_MOTOR_CONSTANT_N_S2)))
+    return min(rate, IRIS_MAX_ROTOR_RATE_RAD_S)
+
+
+@dataclass(frozen=True)
+class Shown:
+    """One displayed instant of a run.
+
+    Attributes:
+        k: control step; t_s: its time [s].
+        base_pose: drone base pose (7,) xyz [m] + quat xyzw, or None (hover).
+        q_rad: arm angles (3,) [rad]; wrist_m: wrist centre in the arm base frame (3,) [m].
+        branch: the branch of ``q_rad``.
+    """
+
+    k: int
+    t_s: float
+    base_pose: np.ndarray | None
+    q_rad: np.ndarray
+    wrist_m: np.ndarray
+    branch: str
+
+
+@dataclass
+class _Rotors:
+    """The propellers of the display model, turned about their axes (on a copy of the visual
+    model: the cached one is not changed)."""
+
+    visual_model: Any
+    ids: tuple[int, ...]
+    placements: tuple[Any, ...]
+    signs: tuple[float, ...]
+    rate_rad_s: float
+
+    @classmethod
+    def of(cls, aerial: AerialModel) -> "_Rotors":
+        visual = aerial.visual_model.copy()
+        ids = tuple(i for i, g in enumerate(visual.geometryObjects) if "rotor" in g.name)
+        placements = tuple(visual.geometryObjects[i].placement.copy() for i in ids)
+        signs = tuple(-1.0 if "_cw" in visual.geometryObjects[i].meshPath else 1.0 for i in ids)
+        return cls(visual, ids, placements, signs, hover_rotor_rate(pin.computeTotalMass(
+            aerial.model)))
+
+    def turn_to(self, t_s: float) -> None:
+        """Place each propeller at its angle at time ``t_s`` [s]."""
+        for i, placement, sign in zip(self.ids, self.placements, self.signs):
+            angle = (sign * self.rate_rad_s * t_s) % (2 * np.pi)
+            turn = pin.SE3(pin.utils.rotate("z", angle), np.zeros(3))
+            self.visual_model.geometryObjects[i].placement = placement * turn
 
 
 @dataclass(frozen=True)
@@ -65,6 +129,8 @@ class SceneNames:
     trace: tuple[str, ...]
     singular: tuple[str, ...]
     branch_now: str
+    hud_sample: str = f"{ROOT}/hud/sample"
+    hud_singular: str = f"{ROOT}/hud/singular"
 
     def branch_marker(self, branch: str) -> str:
         """Path of the halo shown round the wrist while the arm is on ``branch``."""
@@ -85,6 +151,7 @@ class RunScene:
         names: paths of the scene's parts.
         visualizer: the ``meshcat.Visualizer``.
         pin_viz: Pinocchio's ``MeshcatVisualizer`` placing the robot's geometry.
+        rotors: the propellers it turns.
     """
 
     view: RunView
@@ -92,22 +159,38 @@ class RunScene:
     names: SceneNames
     visualizer: Any
     pin_viz: Any
+    rotors: _Rotors
+    _branch_visible: str | None = field(default=None, init=False, repr=False)
 
     def configuration(self, k: int) -> np.ndarray:
         """Display configuration of sample ``k`` (drone base pose + arm angles)."""
         base = None if self.view.base_poses is None else self.view.base_poses[k]
         return self.aerial.configuration(base, self.view.q_rad[k])
 
+    def sample(self, k: int) -> Shown:
+        """Sample ``k`` of the run as a displayed instant."""
+        view = self.view
+        base = None if view.base_poses is None else view.base_poses[k]
+        return Shown(k, float(view.t_s[k]), base, view.q_rad[k], view.wrist_m[k],
+                     str(view.branch_actual[k]))
+
     def show_sample(self, k: int, viewer=None) -> None:
-        """Place robot, arm-base frame and branch halo at sample ``k``.
+        """Place robot, arm-base frame, branch halo and heads-up nodes at sample ``k``.
 
         Args:
             k: sample index.
             viewer: None for the connected Visualizer, else a meshcat animation frame
                 (``Animation.at_frame(...)``), whose ``set_property`` also takes the track type.
         """
-        q = self.configuration(k)
+        self.show(self.sample(k), viewer)
+
+    def show(self, shown: Shown, viewer=None) -> None:
+        """Place robot, arm-base frame, branch halo and heads-up nodes at ``shown`` (see
+        :meth:`show_sample`); on the connected Visualizer the halos' visibility is sent only
+        when the branch changes."""
+        q = self.aerial.configuration(shown.base_pose, shown.q_rad)
         target = self.visualizer if viewer is None else viewer
+        self.rotors.turn_to(shown.t_s)
         self.pin_viz.viewer = target
         try:
             self.pin_viz.display(q)
@@ -115,14 +198,21 @@ class RunScene:
             self.pin_viz.viewer = self.visualizer
         arm_base = self.aerial.frame_placements(q, [self.aerial.arm_base_frame_id])[0]
         target[self.names.arm_base].set_transform(arm_base.homogeneous)
-        target[self.names.branch_now].set_transform(_translation(self.view.wrist_m[k]))
-        for branch in BRANCHES:
-            node = target[self.names.branch_marker(branch)]
-            visible = bool(self.view.branch_actual[k] == branch)
+        target[self.names.branch_now].set_transform(_translation(shown.wrist_m))
+        geom = self.aerial.arm.geometry
+        target[self.names.hud_singular].set_transform(_translation(
+            [float(beta(geom, shown.q_rad)), float(gamma(geom, shown.q_rad)), 0.0]))
+        if viewer is not None or shown.branch != self._branch_visible:
+            for branch in BRANCHES:
+                node = target[self.names.branch_marker(branch)]
+                visible = shown.branch == branch
+                if viewer is None:
+                    node.set_property("visible", visible)
+                else:  # an animation frame: the property's three.js track type is needed
+                    node.set_property("visible", "boolean", visible)
             if viewer is None:
-                node.set_property("visible", visible)
-            else:  # an animation frame: the property's three.js track type is needed
-                node.set_property("visible", "boolean", visible)
+                self._branch_visible = shown.branch
+        target[self.names.hud_sample].set_transform(_translation([shown.k, shown.t_s, 0.0]))
 
     def animation(self, fps: int = ANIMATION_FPS):
         """A ``meshcat.animation.Animation`` of the run: frame j shows sample
@@ -243,6 +333,20 @@ def _draw_branch_halos(vis, base: str) -> str:
     return group
 
 
+def _draw_rotor_discs(vis, base: str, rotors: _Rotors) -> None:
+    """A translucent disc round each propeller (in the arm-base frame, which moves with the
+    drone: the rotors sit at fixed places on the iris)."""
+    import meshcat.geometry as mg
+
+    material = mg.MeshLambertMaterial(color=ROTOR_DISC_COLOR, transparent=True, opacity=0.18,
+                                      depthWrite=False)
+    to_z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])
+    for j, placement in enumerate(rotors.placements):
+        name = f"{base}/rotor_discs/rotor_{j}"
+        vis[name].set_object(mg.Cylinder(0.004, ROTOR_DISC_RADIUS_M), material)
+        vis[name].set_transform((MOUNT_IN_DRONE.inverse() * placement).homogeneous @ to_z)
+
+
 def _translation(p) -> np.ndarray:
     matrix = np.eye(4)
     matrix[:3, 3] = p
@@ -274,20 +378,36 @@ def build_run_scene(vis, result: Any, aerial: AerialModel | None = None,
         aerial: the display model (default: the default arm under the iris).
         control_points_m: (K, 3) Bézier control points [m] (default: from the scenario).
     """
-    from pinocchio.visualize import MeshcatVisualizer
-
     aerial = aerial if aerial is not None else load_aerial_model()
     view = run_view(result, aerial.arm, control_points_m)
-    pin_viz = MeshcatVisualizer(aerial.model, None, aerial.visual_model)
+    return build_view_scene(vis, view, aerial, np.asarray(result.reference.wrist_m, float))
+
+
+def build_view_scene(vis, view: RunView, aerial: AerialModel, reference_m: np.ndarray,
+                     trace: bool = True) -> RunScene:
+    """Load the scene of ``view`` into the meshcat Visualizer ``vis`` (robot at sample 0).
+
+    Args:
+        vis: a connected ``meshcat.Visualizer``.
+        view: the run (or, live, its start).
+        aerial: the display model.
+        reference_m: (M, 3) the whole reference wrist path in the arm base frame [m].
+        trace: draw the view's wrist trace (False: the live viewer grows its own).
+    """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    rotors = _Rotors.of(aerial)
+    pin_viz = MeshcatVisualizer(aerial.model, None, rotors.visual_model)
     pin_viz.initViewer(viewer=vis)
     robot = f"{ROOT}/robot"
     pin_viz.loadViewerModel(rootNodeName=robot)
     base = f"{ROOT}/arm_base"
-    reference_m = np.asarray(result.reference.wrist_m, float)
     path, points, polygon = _draw_reference(vis, base, view, reference_m)
-    names = SceneNames(robot, base, path, points, polygon, _draw_trace(vis, base, view),
+    names = SceneNames(robot, base, path, points, polygon,
+                       _draw_trace(vis, base, view) if trace else (),
                        _draw_singular_surfaces(vis, base, aerial), _draw_branch_halos(vis, base))
-    scene = RunScene(view, aerial, names, vis, pin_viz)
+    _draw_rotor_discs(vis, base, rotors)
+    scene = RunScene(view, aerial, names, vis, pin_viz, rotors)
     scene.show_sample(0)
     q0 = scene.configuration(0)
     arm_base = aerial.frame_placements(q0, [aerial.arm_base_frame_id])[0]
@@ -317,66 +437,5 @@ def export_run_html(result: Any, path: str | Path, fps: int = ANIMATION_FPS,
         vis = server.visualizer
         scene = build_run_scene(vis, result, control_points_m=control_points_m)
         vis.set_animation(scene.animation(fps), play=True, repetitions=1)
-        html = vis.static_html()
+        html = with_page_script(vis.static_html())
     return write_text_atomic(path, html)
-
-
-def _hold(hold_s: float | None, played_s: float, say: Callable[[str], None]) -> None:
-    """Keep the viewer open after the play; Ctrl-C here just closes it."""
-    try:
-        if hold_s is None and sys.stdin is not None and sys.stdin.isatty():
-            say(f"run played ({played_s:.1f} s); press Enter or Ctrl-C to close the viewer")
-            input()
-        elif hold_s:
-            say(f"run played ({played_s:.1f} s); viewer stays open {hold_s:.0f} s (Ctrl-C ends)")
-            time.sleep(hold_s)
-    except (KeyboardInterrupt, EOFError):
-        say("viewer closed")
-
-
-def play_live(result: Any, *, realtime: bool = True, wait_for_browser_s: float | None = 60.0,
-              hold_s: float | None = None, http_port: int | None = None, fps: int = ANIMATION_FPS,
-              control_points_m=None, out: Callable[[str], None] | None = None) -> dict:
-    """Serve the run's scene on 127.0.0.1 and play it in real time; stop the server on return.
-
-    Prints the viewer URL, waits for a browser to connect, streams the run at ``fps`` frames per
-    second of run time, then loads the animation (paused, for replay from the viewer's controls)
-    and keeps the viewer open ``hold_s`` seconds. The server process is ended on every exit
-    path (normal end, exception, Ctrl-C), and dies by itself if this process is killed.
-
-    Args:
-        result: a run result (see :mod:`ama_pin.viz.run_view`).
-        realtime: pace the frames by the run's clock (False: as fast as possible).
-        wait_for_browser_s: how long to wait for a browser before playing anyway [s]
-            (None: forever).
-        hold_s: how long to keep the viewer open after the end of the run [s]; None: until
-            Enter or Ctrl-C when stdin is a terminal, else not at all.
-        http_port: port of the viewer page (None: the first free one from 7000).
-        fps: frames per second of run time [1/s].
-        control_points_m: (K, 3) Bézier control points [m] (default: from the scenario).
-        out: where messages go (default: print to stderr).
-
-    Returns:
-        ``{"url", "server_pid", "browser_connected", "frames", "played_s"}`` (played_s: wall
-        time of the play [s]).
-    """
-
-    say = out if out is not None else (lambda text: print(text, file=sys.stderr, flush=True))
-    with MeshcatServer(http_port=http_port) as server:
-        say(f"meshcat viewer (local only): {server.web_url}")
-        scene = build_run_scene(server.visualizer, result, control_points_m=control_points_m)
-        connected = server.wait_for_browser(wait_for_browser_s)
-        if not connected:
-            say(f"no browser connected within {wait_for_browser_s} s; playing anyway")
-        samples = animation_samples(scene.view, fps)
-        t0 = time.monotonic()
-        for j, k in enumerate(samples):
-            if realtime:
-                time.sleep(max(0.0, t0 + j / fps - time.monotonic()))
-            scene.show_sample(int(k))
-        played_s = time.monotonic() - t0
-        scene.visualizer.set_animation(scene.animation(fps), play=False, repetitions=1)
-        scene.show_sample(int(samples[-1]))  # loading the animation rewound the robot
-        _hold(hold_s, played_s, say)
-        return {"url": server.web_url, "server_pid": server.process.pid,
-                "browser_connected": connected, "frames": len(samples), "played_s": played_s}
