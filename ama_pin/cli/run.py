@@ -4,29 +4,31 @@ Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.cs
 ``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
 Every file is written atomically (temporary file + rename): an interrupted run leaves no
 half-written output.
+With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
+plot page open before the loop starts, the summary prints when the run ends, and the viewer
+stays up until Ctrl-C (or ``--viz-close-after S``).
 Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
 """
 
 from __future__ import annotations
 
-import signal
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
-from ama_pin.runs.build import make_plant
+from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.outputs import write_run_data
 from ama_pin.runs.runner import run_scenario
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
-from ama_pin.viz.scene import export_run_html, play_live
-
+from ama_pin.viz.scene import export_run_html
 
 
 def register(subparsers) -> None:
@@ -42,7 +44,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
-    p.add_argument("--viz", action="store_true", help="play the run live in meshcat (loopback)")
+    add_live_arguments(p)
     p.add_argument("--backend", default="sim", choices=("sim", "can"))
     p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
     p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
@@ -51,23 +53,6 @@ def register(subparsers) -> None:
                    help="--backend can: emulate the motors on the virtual bus, driven by the plant")
     add_json_flag(p)
     p.set_defaults(func=run)
-
-
-@contextmanager
-def sigterm_as_interrupt():
-    """Within the block, SIGTERM raises KeyboardInterrupt (the loop then stops the backend)."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def write_outputs(result, out_dir: Path, html: Path | None,
@@ -120,34 +105,52 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
 
 
 def run(args) -> int:
-    """Run the scenario, write the outputs, print where they are."""
+    """Run the scenario, write the outputs, print where they are (SIGTERM acts as Ctrl-C)."""
+    with sigterm_as_interrupt():
+        return _run(args)
+
+
+def _run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
+    check_live_arguments(args)
     # the plant is what the simulator or the motor emulator moves; real motors need none
     plant = make_plant(scenario, args.seed) if args.backend == "sim" or args.emulate else None
     backend = _make_backend(args, scenario, plant)
-    with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
-                  quiet=args.json) as bar, sigterm_as_interrupt():
-        def on_step(k: int) -> None:
-            if k == 0 and not args.json:  # the loop is running
-                print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
-                      f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
-            bar.update(1)
+    if args.realtime:
+        backend = paced(args, make_sim_backend(scenario, plant, args.seed))
+    title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
+    with live_viewer(args, scenario, plant, title) as live:
+        with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
+                      quiet=args.json) as bar:
+            if live is not None:
+                live.wait_ready()  # the pages are up before the loop starts
 
-        result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step, plant=plant)
-    out_dir = Path(args.out)
-    paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
-                                 not args.no_figures)
-    live = None
-    if args.viz:
-        with sigterm_as_interrupt():
-            live = play_live(result)
-    if args.json:
-        print_json({**result.metrics, "outputs": {k: [str(p) for p in v] if isinstance(v, list)
-                                                  else str(v) for k, v in paths.items()},
-                    "notes": notes, **({"live": live} if live else {})})
-    else:
-        print(_summary(result.metrics, paths, notes))
+            def on_step(k: int) -> None:
+                if k == 0 and not args.json:  # the loop is running
+                    print(f"running {title} ({scenario.n_steps} steps) …", file=sys.stderr,
+                          flush=True)
+                bar.update(1)
+
+            result = run_scenario(scenario, args.controller, args.seed, backend=backend,
+                                  on_step=on_step, plant=plant,
+                                  observer=None if live is None else live.observer)
+        if live is not None:
+            live.finish(result.log)
+        out_dir = Path(args.out)
+        paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
+                                     not args.no_figures)
+        if args.json:
+            print_json({**result.metrics,
+                        "outputs": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
+                                    for k, v in paths.items()},
+                        "notes": notes, **({"live": live.info()} if live else {})})
+        else:
+            print(_summary(result.metrics, paths, notes))
+        sys.stdout.flush()
+        if live is not None:
+            closed = live.hold(args.viz_close_after)
+            print(f"viewer: {closed} ({live.info()['records_dropped']} of "
+                  f"{len(result.log)} step records dropped)", file=sys.stderr, flush=True)
     return 0
