@@ -169,3 +169,40 @@ def proc():
     from types import SimpleNamespace
 
     return SimpleNamespace(listening=listening_sockets, alive=process_alive)
+
+
+def _missing_browser_reason() -> str | None:
+    from ama_pin.viz.snapshot import CHROMIUM
+
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright Python package is not installed (pip install playwright)"
+    from pathlib import Path
+
+    if not Path(CHROMIUM).exists():
+        return f"{CHROMIUM} not found (Debian: apt-get install chromium; or set AMA_CHROMIUM)"
+    return None
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Headless Debian Chromium (Playwright); skipped with the reason when missing, unless
+    AMA_REQUIRE_BROWSER=1 (CI), where that is a failure."""
+    import os
+
+    from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS
+
+    reason = _missing_browser_reason()
+    if reason is not None:
+        if os.environ.get("AMA_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"AMA_REQUIRE_BROWSER=1 but {reason}")
+        pytest.skip(reason)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=list(CHROMIUM_FLAGS))
+        try:
+            yield browser
+        finally:
+            browser.close()

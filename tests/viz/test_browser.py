@@ -1,18 +1,12 @@
-"""The scene in a real browser: headless Debian Chromium driven by Playwright.
+"""The offline scene in a real browser: headless Debian Chromium driven by Playwright.
 
 Skipped with the reason when Playwright or /usr/bin/chromium is missing, unless
-AMA_REQUIRE_BROWSER=1 (CI), where that is a failure. One browser for the module.
+AMA_REQUIRE_BROWSER=1 (CI), where that is a failure. One browser for the session (conftest).
 """
 
 from __future__ import annotations
 
 import io
-import json
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,19 +14,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.model.kinematics import branch_of, wrist_position
+from ama_pin.model.aerial import MOUNT_IN_DRONE, load_aerial_model
+from ama_pin.model.kinematics import beta, branch_of, gamma, wrist_position
 from ama_pin.model.robot import load_arm
-from ama_pin.model.aerial import MOUNT_IN_DRONE
-from ama_pin.viz.scene import ROOT, export_run_html
-from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS
+from ama_pin.viz.scene import IRIS_MOTOR_CONSTANT_N_S2, ROOT, export_run_html
 
 pytestmark = pytest.mark.browser
 
-# Software WebGL that renders (never --use-gl=swiftshader: blank canvas), no background traffic;
-# Playwright gives every launch a fresh temporary profile (its own --user-data-dir).
-FLAGS = list(CHROMIUM_FLAGS)
+# The browser (conftest): software WebGL that renders (never --use-gl=swiftshader: blank
+# canvas), no background traffic, a fresh temporary profile per launch.
 FPS = 30
-LIVE_PLAYER = Path(__file__).with_name("live_player.py")
 WRIST_GEOMETRY = "link4_0"  # the wrist sphere, centred on the wrist centre (frame link4)
 
 NODE_JS = """(path) => {
@@ -59,33 +50,6 @@ TREE_JS = """() => {
     walk(viewer.scene_tree, "");
     return names;
 }"""
-
-
-def _missing_browser_reason() -> str | None:
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return "the playwright Python package is not installed (pip install playwright)"
-    if not Path(CHROMIUM).exists():
-        return f"{CHROMIUM} not found (Debian: apt-get install chromium; or set AMA_CHROMIUM)"
-    return None
-
-
-@pytest.fixture(scope="module")
-def browser():
-    reason = _missing_browser_reason()
-    if reason is not None:
-        if os.environ.get("AMA_REQUIRE_BROWSER") == "1":
-            pytest.fail(f"AMA_REQUIRE_BROWSER=1 but {reason}")
-        pytest.skip(reason)
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        try:
-            yield browser
-        finally:
-            browser.close()
 
 
 @pytest.fixture(scope="module")
@@ -234,94 +198,6 @@ def test_screenshot_is_not_blank(html_page):
     assert _pixel_std(canvas.screenshot()) > 10.0
 
 
-def _start_live(wait: str, hold_s: float) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, str(LIVE_PLAYER), wait, str(hold_s)],
-                            stdout=subprocess.PIPE, text=True)
-    line = proc.stdout.readline()
-    if "http://" not in line:
-        proc.kill()
-        proc.wait()
-        pytest.fail(f"live player printed no URL: {line!r}")
-    return proc, line.split()[-1]
-
-
-def _port_open(url: str) -> bool:
-    port = int(url.rsplit(":", 1)[1].split("/")[0])
-    with socket.socket() as s:
-        return s.connect_ex(("127.0.0.1", port)) == 0
-
-
-def _server_children(parent_pid: int) -> list[int]:
-    """Pids of meshcat servers started by ``parent_pid`` (by command line, /proc)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                cmd = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if b"ama_pin.viz.meshcat_server" in cmd and str(parent_pid).encode() in cmd:
-                found.append(int(entry.name))
-    return found
-
-
-def test_live_viewer_plays_the_run_and_shuts_down(browser, run, proc):
-    """The live viewer (loopback URL) shows the scene, ends with the wrist at the last sample,
-    its replay animation places the wrist like Pinocchio, and after the command exits its
-    server process is gone and its port closed."""
-    player, url = _start_live("30", 0.5)
-    try:
-        assert url.startswith("http://127.0.0.1:")
-        page = browser.new_page(viewport={"width": 640, "height": 480})
-        page.goto(url)
-        page.wait_for_function("() => window.viewer && viewer.animator.duration > 0",
-                               timeout=30_000)
-        expected = _expected_wrist(run, -1)
-        deadline = time.monotonic() + 5.0
-        while True:
-            got = _page_pose(page, _wrist_path())[:3, 3]
-            if np.allclose(got, expected, atol=1e-5) or time.monotonic() > deadline:
-                break
-            time.sleep(0.1)
-        np.testing.assert_allclose(got, expected, atol=1e-5)
-        _assert_scene_parts(set(page.evaluate(TREE_JS)), run.reference.branch)
-        # the replay animation (loaded paused): press play, pause, drag the slider to frame 17
-        page.evaluate(f"() => {{ viewer.animator.play(); viewer.animator.pause(); "
-                      f"viewer.animator.seek(17 / {FPS}); }}")
-        np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
-                                   _expected_wrist(run,
-                                                   _sample_of_frame(run, 17)),
-                                   atol=1e-5)
-        out, _ = player.communicate(timeout=20)
-        assert player.returncode == 0
-        info = json.loads(out.strip().splitlines()[-1])
-        page.close()
-    finally:
-        if player.poll() is None:
-            player.kill()
-            player.wait()
-    assert info["browser_connected"]
-    assert not proc.alive(info["server_pid"])
-    assert not _port_open(url)
-
-
-def test_live_viewer_ctrl_c_ends_the_server(proc):
-    """Ctrl-C (SIGINT) while the live viewer waits for a browser ends it and its server."""
-    player, url = _start_live("none", 0.0)
-    try:
-        servers = _server_children(player.pid)
-        assert len(servers) == 1 and _port_open(url)
-        player.send_signal(signal.SIGINT)
-        player.wait(timeout=10)
-    finally:
-        if player.poll() is None:
-            player.kill()
-            player.wait()
-    assert player.returncode != 0
-    assert not proc.alive(servers[0])
-    assert not _port_open(url)
-
-
 def test_iris_mesh_is_rendered_from_example_robot_data(html_page):
     """The drone body in the page is example-robot-data's iris.stl: as many vertices as 3 × the
     STL's triangle count; the four propellers (Collada) loaded as meshes too."""
@@ -346,3 +222,47 @@ def test_iris_mesh_is_rendered_from_example_robot_data(html_page):
     }}""")
     assert counts[0] == 3 * triangles
     assert all(c > 100 for c in counts[1:]), counts
+
+
+@pytest.mark.parametrize("frame", [12, 40])
+def test_heads_up_line_shows_time_branch_beta_gamma(html_page, run, frame):
+    """After a seek, the heads-up line shows the sample's time, its branch (and the
+    reference's), and β, γ equal to their closed forms d4·c3 + a3·s3 and a2·c2 + a3·c23 − d4·s23
+    of the sample's angles."""
+    page, _ = html_page
+    page.evaluate(f"() => {{ viewer.animator.pause(); viewer.animator.seek({frame} / {FPS}); }}")
+    page.wait_for_timeout(100)  # the line updates on the next animation frame
+    hud = page.evaluate("() => window.amaHud")
+    k = _sample_of_frame(run, frame)
+    q = run.log.q_true_rad[k]
+    geom = load_arm().geometry
+    a2, a3, d4 = geom.a2, geom.a3, geom.d4
+    assert hud["beta_m"] == pytest.approx(d4 * np.cos(q[2]) + a3 * np.sin(q[2]), abs=1e-6)
+    assert hud["gamma_m"] == pytest.approx(a2 * np.cos(q[1]) + a3 * np.cos(q[1] + q[2])
+                                           - d4 * np.sin(q[1] + q[2]), abs=1e-6)
+    assert hud["branch"] == str(branch_of(geom, q))
+    assert hud["reference_branch"] == run.reference.branch
+    assert hud["t_s"] == pytest.approx(run.log.t_s[k], abs=1e-5) and hud["k"] == k
+    text = page.locator("#ama-hud").text_content()
+    assert f"branch {hud['branch']}" in text and "β =" in text and "γ =" in text
+
+
+def test_rotors_turn_at_the_hover_rate(html_page, run):
+    """Each propeller in the page is turned about its axis by ω·t (t: the shown sample's time)
+    relative to the iris body, ω = √(m g / (4 k)) of the display model's mass (ccw for rotors
+    0, 1; cw for 2, 3)."""
+    page, _ = html_page
+    omega = np.sqrt(pin.computeTotalMass(load_aerial_model().model) * 9.81
+                    / (4 * IRIS_MOTOR_CONSTANT_N_S2))
+    omega = min(omega, 1100.0)
+    visuals = ["meshcat", ROOT, "robot", "visuals"]
+    for frame in (7, 23):
+        page.evaluate(f"() => {{ viewer.animator.pause(); "
+                      f"viewer.animator.seek({frame} / {FPS}); }}")
+        body = _page_pose(page, visuals + ["iris__base_link_0"])
+        for i, sign in enumerate((1, 1, -1, -1)):
+            rotor = _page_pose(page, visuals + [f"iris__rotor_{i}_0"])
+            relative = np.linalg.solve(body, rotor)[:3, :3]
+            t_s = run.log.t_s[_sample_of_frame(run, frame)]
+            expected = pin.utils.rotate("z", sign * omega * t_s)
+            np.testing.assert_allclose(relative, expected, atol=2e-5)

@@ -33,7 +33,7 @@
         const halos = find(["meshcat", "ama", "arm_base", "branch_now"]);
         const base = find(["meshcat", "ama", "arm_base"]);
         if (sample && singular && halos && base) {
-            const k = Math.floor(sample.object.position.x + 1e-6), t = sample.object.position.y;
+            const k = Math.round(sample.object.position.x), t = sample.object.position.y;
             const beta = singular.object.position.x, gamma = singular.object.position.y;
             let branch = "?";
             for (const [name, node] of Object.entries(halos.children)) {
