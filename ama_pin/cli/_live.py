@@ -1,4 +1,5 @@
-"""The live-viewer arguments of the run commands (``--viz``, ``--realtime``, ``--viz-close-after``),
+"""The live-viewer arguments of the run commands (``--viz``, ``--viz-wait``, ``--viz-close-after``,
+``--realtime``),
 built once for every command that runs the loop, and the viewer's lifetime around a run.
 
     add_live_arguments(parser)
@@ -33,6 +34,9 @@ def add_live_arguments(parser) -> None:
     parser.add_argument("--viz-close-after", type=finite_float("--viz-close-after"),
                         metavar="S", help="with --viz: close the viewer S seconds after the "
                         "run (default: it stays up until Ctrl-C)")
+    parser.add_argument("--viz-wait", type=finite_float("--viz-wait"), default=0.0, metavar="S",
+                        help="with --viz: wait up to S seconds for a browser to open the scene "
+                        "before the loop starts (default: start at once)")
     parser.add_argument("--realtime", action="store_true",
                         help="--backend sim: pace the run to wall-clock time (default: as fast "
                         "as it goes; the CAN backend always runs at its control rate)")
@@ -40,13 +44,13 @@ def add_live_arguments(parser) -> None:
 
 def check_live_arguments(args) -> None:
     """Raise a ConfigError naming the argument for a combination that makes no sense."""
-    close_after = getattr(args, "viz_close_after", None)
-    if close_after is not None:
-        if not args.viz:
-            raise ConfigError("--viz-close-after", "needs --viz", "argument")
-        if close_after < 0:
-            raise ConfigError("--viz-close-after", f"expected S ≥ 0, got {close_after:g}",
-                              "argument")
+    for flag, value in (("--viz-close-after", args.viz_close_after),
+                        ("--viz-wait", args.viz_wait or None)):
+        if value is not None:
+            if not args.viz:
+                raise ConfigError(flag, "needs --viz", "argument")
+            if value < 0:
+                raise ConfigError(flag, f"expected S ≥ 0, got {value:g}", "argument")
     if args.realtime and getattr(args, "backend", "sim") != "sim":
         raise ConfigError("--realtime", "is for --backend sim (the CAN loop always runs at its "
                           "control rate)", "argument")
@@ -64,6 +68,7 @@ def live_viewer(args, scenario, plant, title: str):
     if not args.viz:
         yield None
         return
-    viewer = LiveViewer(setup_for_run(scenario, plant, title=title))
+    viewer = LiveViewer(setup_for_run(scenario, plant, title=title,
+                                      wait_for_browser_s=args.viz_wait))
     with viewer:
         yield viewer

@@ -80,6 +80,8 @@ class LiveSetup:
         description_path: the arm description (None: the package's).
         torque_limit_nm, slew_limit_nm: (3,) the loop's limits [N·m] (for the plots).
         http_port: port of the pages (None: the first free one from 7000).
+        wait_for_browser_s: before the loop starts, wait up to this long for a browser to open
+            the scene page [s] (0: do not wait).
     """
 
     title: str
@@ -90,10 +92,11 @@ class LiveSetup:
     torque_limit_nm: np.ndarray
     slew_limit_nm: np.ndarray
     http_port: int | None = None
+    wait_for_browser_s: float = 0.0
 
 
 def setup_for_run(scenario: Scenario, plant=None, arm: Arm | None = None, title: str = "",
-                  http_port: int | None = None) -> LiveSetup:
+                  http_port: int | None = None, wait_for_browser_s: float = 0.0) -> LiveSetup:
     """The live setup of a run of ``scenario`` (``plant``: the simulated or emulated arm whose
     base motion is shown; None on real motors)."""
     arm = arm or load_arm()
@@ -102,7 +105,7 @@ def setup_for_run(scenario: Scenario, plant=None, arm: Arm | None = None, title:
                      control_points_of(scenario), getattr(plant, "base_motion", None),
                      None if arm is load_arm() else arm.description.source,
                      np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
-                     http_port)
+                     http_port, float(wait_for_browser_s))
 
 
 def _say(text: str) -> None:
@@ -156,15 +159,20 @@ class LiveViewer:
             pass  # it died at once: wait_ready reports it
 
     def wait_ready(self, timeout_s: float = START_TIMEOUT_S) -> None:
-        """Wait until the scene is loaded and the pages are served; print their URLs.
+        """Wait until the scene is loaded and the pages are served (and, if the setup asks, a
+        browser opened the scene); print the URLs as soon as they are known.
 
         Raises:
             LiveError: the viewer exited or did not get ready in ``timeout_s`` [s].
         """
-        deadline = time.monotonic() + timeout_s
+        deadline = time.monotonic() + timeout_s + self.setup.wait_for_browser_s
         fd = self.process.stdout.fileno()  # raw reads: select() does not see Python's buffer
         text = ""
+        printed = False
         while "ready=" not in text:
+            if not printed and "server_pid=" in text:
+                self._take_urls(text)
+                printed = True
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 raise LiveError(f"the live viewer was not ready within {timeout_s:.0f} s")
@@ -175,6 +183,13 @@ class LiveViewer:
                 raise LiveError(f"the live viewer exited (status {self.process.wait()}) "
                                 "before it was ready")
             text += data.decode("utf-8")
+        if not printed:
+            self._take_urls(text)
+        if "browser=0" in text:
+            self.say(f"no browser opened the scene within {self.setup.wait_for_browser_s:g} s; "
+                     "starting anyway")
+
+    def _take_urls(self, text: str) -> None:
         values = dict(line.partition("=")[::2] for line in text.splitlines() if "=" in line)
         self.scene_url, self.plots_url = values["scene_url"], values["plots_url"]
         self.server_pid = int(values["server_pid"])
@@ -422,6 +437,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"scene_url={server.web_url}", flush=True)
             print(f"plots_url={server.plots_url}", flush=True)
             print(f"server_pid={server.process.pid}", flush=True)
+            if setup.wait_for_browser_s > 0:
+                seen = server.wait_for_browser(setup.wait_for_browser_s)
+                print(f"browser={int(seen)}", flush=True)
             print("ready=1", flush=True)
             stream.run(reader, args.parent_pid)
     except KeyboardInterrupt:
