@@ -106,3 +106,18 @@ def test_non_finite_torque_is_a_failure(backend):
         run_closed_loop(backend, _Scripted(lambda k, u: u * np.nan), _reference(), np.zeros(3),
                         **LIMITS)
     assert backend.sent == [] and backend.stopped
+
+
+def test_observer_sees_each_logged_row():
+    """The observer is called once per step with the log's row k: the measurement the
+    controller saw (its time and true angles) and the torque sent after the clamp."""
+    seen = []
+    backend = _SpyBackend(Plant(load_arm()))
+    log = run_closed_loop(backend, _Scripted(lambda k, u: u + 1.0), _reference(), np.zeros(3),
+                          **LIMITS, observer=lambda k, meas, tau: seen.append(
+                              (k, meas.t_s, meas.truth["q_rad"].copy(), np.array(tau))))
+    assert [s[0] for s in seen] == list(range(len(log)))
+    np.testing.assert_array_equal([s[1] for s in seen], log.t_s)
+    np.testing.assert_array_equal([s[2] for s in seen], log.q_true_rad)
+    np.testing.assert_array_equal([s[3] for s in seen], log.tau_sent_nm)
+    np.testing.assert_array_equal([s[3] for s in seen], backend.sent)  # what reached the arm
