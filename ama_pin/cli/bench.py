@@ -8,6 +8,8 @@ Sections (each a library function returning a JSON-able dict of measured numbers
   (median / p99 / max), a 5 s closed-loop run's wall time, the real-time budget ratio.
 - ``can`` — :func:`ama_pin.runs.bench_can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
+- ``viz`` — :func:`ama_pin.viz.bench_live.benchmark_live_viewer`: that loop at 100 Hz running
+  the standard scenario without and with the live viewer (and a browser on its pages).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
 numbers measured in the same run.
@@ -27,6 +29,7 @@ SECTIONS = {
     "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
     "control": ("ama_pin.runs.bench_control", "benchmark_control"),
     "can": ("ama_pin.runs.bench_can", "benchmark_loop"),
+    "viz": ("ama_pin.viz.bench_live", "benchmark_live_viewer"),
 }
 
 
