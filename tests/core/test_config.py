@@ -102,3 +102,80 @@ def test_numpy_scalars_are_numbers_but_bools_are_not():
 
     assert check_number(np.int64(3), "f") == 3.0 and check_number(np.float32(0.5), "f") == 0.5
     assert _error(lambda: check_number(np.True_, "f")).field == "f"
+
+
+SRC = "f.toml"
+
+
+@pytest.mark.parametrize("table, getter, text", [
+    ({}, lambda f: f.float("x"), "t.x: missing (expected a number)"),
+    ({}, lambda f: f.str("x"), "t.x: missing (expected a string)"),
+    ({}, lambda f: f.str("x", choices=("a", "b")), "t.x: missing (expected one of a, b)"),
+    ({}, lambda f: f.int("x"), "t.x: missing (expected an integer)"),
+    ({}, lambda f: f.bool("x"), "t.x: missing (expected true or false)"),
+    ({}, lambda f: f.vector("x", 3), "t.x: missing (expected a list of 3 numbers)"),
+    ({}, lambda f: f.vector("x"), "t.x: missing (expected a list of N numbers)"),
+    ({}, lambda f: f.matrix("x", 2), "t.x: missing (expected a list of rows of 2 numbers)"),
+    ({}, lambda f: f.tables("x"), "t.x: missing (expected an array of tables)"),
+    ({"x": 1}, lambda f: f.str("x"), "t.x: expected a string, got 1"),
+    ({"x": "c"}, lambda f: f.str("x", choices=("a", "b")), "t.x: expected one of a, b, got 'c'"),
+    ({"x": "1"}, lambda f: f.float("x"), "t.x: expected a number, got '1'"),
+    ({"x": True}, lambda f: f.float("x"), "t.x: expected a number, got True"),
+    ({"x": math.inf}, lambda f: f.float("x"), "t.x: expected a finite number, got inf"),
+    ({"x": 0.0}, lambda f: f.float("x", positive=True), "t.x: expected a number > 0, got 0.0"),
+    ({"x": -1.0}, lambda f: f.float("x", nonnegative=True), "t.x: expected a number ≥ 0, got -1.0"),
+    ({"x": 1.5}, lambda f: f.int("x"), "t.x: expected an integer, got 1.5"),
+    ({"x": True}, lambda f: f.int("x"), "t.x: expected an integer, got True"),
+    ({"x": 0}, lambda f: f.int("x", minimum=1), "t.x: expected an integer ≥ 1, got 0"),
+    ({"x": 1}, lambda f: f.bool("x"), "t.x: expected true or false, got 1"),
+    ({"x": 3}, lambda f: f.vector("x", 2), "t.x: expected a list of 2 numbers, got 3"),
+    ({"x": [1, 2]}, lambda f: f.vector("x", 3), "t.x: expected 3 numbers, got 2"),
+    ({"x": [1, -2]}, lambda f: f.vector("x", 2, positive=True), "t.x[1]: expected a number > 0, got -2.0"),
+    ({"x": [1, -2]}, lambda f: f.vector("x", nonnegative=True), "t.x[1]: expected a number ≥ 0, got -2.0"),
+    ({"x": []}, lambda f: f.matrix("x", 2), "t.x: expected a non-empty list of rows, got []"),
+    ({"x": [[1, 2]]}, lambda f: f.matrix("x", 2, rows=2), "t.x: expected 2 rows, got 1"),
+    ({"x": [[1, 2], [3]]}, lambda f: f.matrix("x", 2), "t.x[1]: expected 2 numbers, got 1"),
+    ({"x": [1]}, lambda f: f.tables("x"), "t.x: expected an array of tables ([[...]])"),
+    ({"x": {"a": 1}}, lambda f: f.tables("x"), "t.x: expected an array of tables ([[...]])"),
+    ({"x": 3}, lambda f: f.sub("x"), "t.x: expected a table, got int"),
+])
+def test_error_text_names_source_field_expected_and_found(table, getter, text):
+    """The whole message: the file, the dotted field, what was expected and what was found."""
+    err = _error(lambda: getter(Fields(table, "t", SRC)))
+    assert str(err) == f"{SRC}: {text}" and err.source == SRC
+
+
+def test_defaults_only_when_missing_and_sub_tables_keep_the_source():
+    """Every getter returns its default for a missing key (and the value when present); a sub
+    table, a missing optional sub table and the top level report the file."""
+    with Fields({"s": "v", "inner": {"k": 1}}, "", SRC) as f:
+        assert f.str("s", "d") == "v" and f.str("none", "d") == "d"
+        assert f.str("c", "a", choices=("a", "b")) == "a"
+        assert f.int("i", 7) == 7 and f.bool("b", False) is False
+        assert f.tables("arr", []) == [] and f.raw("r", None) is None
+        with f.sub("inner") as g:
+            assert (g.prefix, g.source, g.int("k")) == ("inner", SRC, 1)
+        with f.sub("absent", {}) as h:
+            assert h.table == {} and h.prefix == "absent"
+    assert Fields({}, "").source is None
+    err = _error(lambda: Fields([1], "", SRC))
+    assert str(err) == f"{SRC}: file: expected a table, got list"
+    err = _error(lambda: Fields({"a": 1, "b": 2}, "t", SRC).check_unknown())
+    assert str(err) == f"{SRC}: t.a: unknown key (expected one of: )"
+    fields = Fields({"a": 1, "z": 2}, "t", SRC)
+    fields.int("a"), fields.has("b")
+    assert str(_error(fields.check_unknown)) == f"{SRC}: t.z: unknown key (expected one of: a, b)"
+
+
+def test_check_functions_and_load_toml_messages(tmp_path):
+    """check_number / check_vector messages with their source; load_toml names the path."""
+    assert str(_error(lambda: check_number("3", "f", SRC))) == f"{SRC}: f: expected a number, got '3'"
+    assert str(_error(lambda: check_vector((1,), "v", SRC, 2))) == f"{SRC}: v: expected 2 numbers, got 1"
+    assert check_vector((1, 2), "v", positive=True) == (1.0, 2.0)
+    assert check_number(0.0, "f", nonnegative=True) == 0.0
+    missing = tmp_path / "nope.toml"
+    assert str(_error(lambda: load_toml(missing))) == f"{missing}: file: no such file: {missing}"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("x = [1,\n", encoding="utf-8")
+    err = _error(lambda: load_toml(bad))
+    assert err.source == str(bad) and str(err).startswith(f"{bad}: file: not valid TOML (")

@@ -240,3 +240,74 @@ def test_torque_frame_is_clamped_to_the_joint_limit(config):
     geared = replace(m, gear_ratio=2.0)  # 10 N·m at the joint = 5 N·m at the motor
     cmd = mc.decode_command(torque_frame(geared, 8.0), geared.ranges)
     assert cmd.torque_nm == pytest.approx(5.0, abs=20 / 4095)
+
+
+# -- boundaries and bookkeeping (each line of the rules, at its edge) ---------------------------
+def test_limits_jump_and_start_tolerance_are_inclusive(config):
+    """A joint exactly on a position limit, a jump of exactly max_position_step_rad and a start
+    offset of exactly start_tolerance_rad are allowed (the rules trip only beyond them)."""
+    motors = list(config.motors)
+    motors[0] = replace(motors[0], position_limits_rad=(-0.25, 0.5))
+    cfg = replace(config, motors=tuple(motors))
+    monitor = SafetyMonitor(cfg)
+    monitor.check_reply(0, reply(q_rad=-0.25))
+    monitor.check_reply(0, reply(q_rad=0.25))   # a step of 0.5 = max_position_step_rad
+    monitor.check_reply(0, reply(q_rad=0.5))    # on the upper limit
+    assert monitor.state == DISARMED and monitor.q_rad[0] == 0.5
+    edge = replace(config, safety=replace(config.safety, start_tolerance_rad=0.125))
+    q0 = np.array([0.0, -0.5, 0.5])             # binary-exact: |q − q0| is exactly 0.125
+    SafetyMonitor(edge).check_configure(all_replies(q=q0 + [0.125, -0.125, 0.0]), q0, 1.0)
+
+
+def test_last_status_records_every_reply_field(config):
+    """last_status holds the named status, error code and both temperatures of the last reply."""
+    monitor = SafetyMonitor(config)
+    monitor.check_reply(1, reply(q_rad=0.1, mos_c=41.0, rotor_c=39.0))
+    assert monitor.last_status[1] == {"status": "disabled", "error_code": None,
+                                      "temperature_mos_c": 41.0, "temperature_rotor_c": 39.0}
+    assert monitor.last_status[0] == {} and monitor.reason == ""
+
+
+def test_stale_count_defaults_to_one_transaction_and_refuses_zero(config):
+    """Default stale_transactions = 1: a single missed reply trips, with the age since the last
+    received reply (the receive time, not the configure time); 0 is a ValueError."""
+    monitor = SafetyMonitor(config)
+    monitor.commands_sent()
+    monitor.check_configure(all_replies(), Q0, now_s=1.0)
+    monitor.arm()
+    every = {i: (reply(q_rad=Q0[i], status=ENABLED), 1.005) for i in range(3)}
+    monitor.end_transaction(every, now_s=1.006)
+    del every[1]
+    with pytest.raises(SafetyFault, match=r"joint 2 .*no valid reply to 1 commands in a row "
+                                          r"\(2 periods; last one 15\.0 ms ago\): motor silent"):
+        monitor.end_transaction(every, now_s=1.02)
+    with pytest.raises(ValueError, match="stale_transactions must be ≥ 1, got 0"):
+        SafetyMonitor(config, 0)
+    assert SafetyMonitor(config, 3, stale_after_periods=4.5).stale_after_periods == 4.5
+    assert SafetyMonitor(config).stale_after_periods == config.safety.stale_after_periods
+
+
+def test_fault_messages_name_what_was_expected(config):
+    """Wrong id names the expected D0 ids and the consequence; duplicates name the count and the
+    likely causes; a missing configure reply names the bus default and what to check."""
+    monitor = SafetyMonitor(config)
+    with pytest.raises(SafetyFault, match=r"reply on id 0x12 names motor id 0x07 \(D0\), expected "
+                                          r"0x2 \(shoulder_pitch\): wrong id, it would be credited "
+                                          r"to the wrong motor$"):
+        monitor.on_frame(Routed("wrong_id", 0x12, 7, None, None))
+    monitor = SafetyMonitor(config)
+    for _ in range(DUPLICATE_EXCESS):
+        monitor.on_frame(routed_reply(0))
+    with pytest.raises(SafetyFault, match=r"answered more often than it was asked \(\d+ replies to "
+                                          r"0 commands\): duplicated frames, or two motors with "
+                                          r"the same id$"):
+        monitor.on_frame(routed_reply(0))
+    replies = all_replies()
+    del replies[0]
+    with pytest.raises(SafetyFault, match=r"did not answer on the bus \(command id 0x1, reply id "
+                                          r"0x11\): check power, wiring, ids and bit rate$"):
+        SafetyMonitor(config).check_configure(replies, Q0, 1.0)
+    monitor = SafetyMonitor(config)
+    monitor.check_reply(0, reply(q_rad=0.0))
+    with pytest.raises(SafetyFault, match=r"rad in one reply \(corrupted frame\?\)$"):
+        monitor.check_reply(0, reply(q_rad=1.0))

@@ -111,3 +111,76 @@ def test_missing_wrist_truth_falls_back_to_forward_kinematics():
     ref = JointReference(ref.t_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2, p, "RD")
     m = compute_metrics(ref, _log(wrist_true_m=np.full((N, 3), np.nan)), GEOMETRY)
     assert m["rms_cartesian_m"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_errors_are_true_minus_reference():
+    """Reference q = 0.3, q̇ = −0.2 on joint 1; true q = 0.5, q̇ = −0.2: joint RMS 0.2, 0."""
+    ref = _reference()
+    q_ref, dq_ref = np.zeros((N, 3)), np.zeros((N, 3))
+    q_ref[:, 0], dq_ref[:, 0] = 0.3, -0.2
+    ref = JointReference(ref.t_s, q_ref, dq_ref, ref.ddq_rad_s2, ref.wrist_m, "RD")
+    q, dq = q_ref.copy(), dq_ref.copy()
+    q[:, 0] = 0.5
+    m = compute_metrics(ref, _log(q_true_rad=q, dq_true_rad_s=dq), GEOMETRY)
+    assert m["rms_joint_rad"] == pytest.approx([0.2, 0.0, 0.0])
+    assert m["rms_joint_vel_rad_s"] == pytest.approx([0.0, 0.0, 0.0])
+
+
+def test_report_keys_and_bad_logs():
+    """n_steps and status reported; an empty log or one longer than the reference is refused
+    with a message saying which."""
+    m = compute_metrics(_reference(), _log(status="stopped"), GEOMETRY)
+    assert (m["n_steps"], m["status"]) == (N, "stopped")
+    empty = {k: np.zeros((0, 3)) for k in ("q_meas_rad", "dq_meas_rad_s", "q_true_rad",
+                                            "dq_true_rad_s", "wrist_true_m", "tau_cmd_nm",
+                                            "tau_sent_nm")}
+    empty.update(t_s=np.zeros(0), qp_failed=np.zeros(0, bool), violation=np.zeros(0, bool),
+                 step_time_s=np.zeros(0))
+    with pytest.raises(ValueError, match="^the log has no steps$"):
+        compute_metrics(_reference(), _log(**empty), GEOMETRY)
+    z = np.zeros((N + 1, 3))
+    longer = dict(t_s=np.arange(N + 1) * 0.01, q_meas_rad=z, dq_meas_rad_s=z, q_true_rad=z,
+                  dq_true_rad_s=z, wrist_true_m=z, tau_cmd_nm=z, tau_sent_nm=z,
+                  qp_failed=np.zeros(N + 1, bool), violation=np.zeros(N + 1, bool),
+                  step_time_s=np.full(N + 1, 1e-4))
+    with pytest.raises(ValueError, match="^log has 5 steps, the reference only 4 samples$"):
+        compute_metrics(_reference(), _log(**longer), GEOMETRY)
+
+
+def test_single_step_log_and_the_last_second_window():
+    """One step: the last-second RMS is that step's error. 300 steps at 10 ms: the last second is
+    the last 100 steps (errors 0 before, 2 m in them → 2 m; overall √(100·4/300))."""
+    one = {k: v[:1] for k, v in _log().__dict__.items() if isinstance(v, np.ndarray) and
+           v.ndim >= 1 and len(v) == N}
+    wrist = np.array([[0.0, 3.0, 0.0]])
+    m = compute_metrics(_reference(), _log(**{**one, "wrist_true_m": wrist}), GEOMETRY)
+    assert m["n_steps"] == 1 and m["rms_cartesian_last_1s_m"] == pytest.approx(3.0)
+    n = 300
+    t = np.arange(n) * 0.01
+    z = np.zeros((n, 3))
+    ref = JointReference(t, z, z, z, z, "RD")
+    wrist = np.zeros((n, 3))
+    wrist[-100:, 0] = 2.0
+    wrist[-101, 0] = 7.0  # just outside the last second
+    log = _log(t_s=t, q_meas_rad=z, dq_meas_rad_s=z, q_true_rad=z, dq_true_rad_s=z,
+               wrist_true_m=wrist, tau_cmd_nm=z, tau_sent_nm=z, qp_failed=np.zeros(n, bool),
+               violation=np.zeros(n, bool), step_time_s=np.arange(1, n + 1) * 1e-6)
+    m = compute_metrics(ref, log, GEOMETRY)
+    assert m["rms_cartesian_last_1s_m"] == pytest.approx(2.0)
+    assert m["control_step_us"]["p99"] == pytest.approx(np.percentile(np.arange(1, n + 1), 99))
+    assert m["control_step_us"]["median"] == pytest.approx(150.5, rel=1e-12)
+
+
+def test_saturation_thresholds_are_inclusive():
+    """|Δu| and |u| exactly on (1 − 1e-4) of their limit count as on it (≥, not >)."""
+    from ama_pin.control.settings import AT_LIMIT
+
+    u = np.zeros((N, 3))
+    u[0, 0] = AT_LIMIT * 0.05           # Δu exactly at the threshold
+    u[1:, 0] = u[0, 0]
+    u[:, 1] = AT_LIMIT * 10.0           # |u| exactly at the threshold (Δu at step 0: above)
+    m = compute_metrics(_reference(), _log(tau_sent_nm=u), GEOMETRY)
+    assert m["slew_saturation_fraction"] == pytest.approx(2 / 12)
+    assert m["torque_saturation_fraction"] == pytest.approx(4 / 12)
+    assert m["slew_limited_step_fraction"] == pytest.approx(1 / 4)
+    assert m["torque_limited_step_fraction"] == pytest.approx(1.0)
