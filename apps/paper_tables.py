@@ -4,6 +4,7 @@ scenario at the limits, both readings of Eq. 8 and the margins — beside the pa
     python -m apps.paper_tables                     # everything: docs/results/paper_tables.md
                                                     # + .json, docs/figures/margins.png, README table
     python -m apps.paper_tables --seeds 200-204 --margin-seeds 200-201 --out /tmp/t --no-readme
+    python -m apps.paper_tables --no-run        # the tables from the runs recorded so far
     python -m apps.paper_tables --sections fair,heldout --workers 2
 
 Every controller (``ofmpc`` and ``pid`` — the fair baselines —, the paper's plain ``mpc``, and
@@ -45,7 +46,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.runner import run_scenario
 from ama_pin.runs.scenario import builtin_scenarios, load_scenario
-from ama_pin.runs.sweep import run_sweep
+from ama_pin.runs.sweep import job_id, read_records, run_sweep
 from ama_pin.runs.training import HELD_OUT_SEEDS
 from ama_pin.runs.weights import compensator_path, load_compensator
 
@@ -121,11 +122,15 @@ class RunSpec:
 
 
 def fingerprint() -> str:
-    """SHA-256 of the package's code and data (weights included) and of this file."""
+    """SHA-256 of what a run executes and reads: the source of every loaded ``ama_pin`` module
+    (the library imports at module level, so importing the runner loads all a run uses), the
+    package data (weights, scenarios, arm files) and this file."""
     h = hashlib.sha256()
-    files = sorted(p for p in (ROOT / "ama_pin").rglob("*")
-                   if p.is_file() and p.suffix in (".py", ".toml", ".npz", ".urdf"))
-    for p in files + [Path(__file__).resolve()]:
+    package = ROOT / "ama_pin"
+    files = {Path(m.__file__).resolve() for name, m in list(sys.modules.items())
+             if name.split(".")[0] == "ama_pin" and getattr(m, "__file__", None)}
+    files |= {p.resolve() for p in (package / "data").rglob("*") if p.is_file()}
+    for p in sorted(f for f in files if package in f.parents) + [Path(__file__).resolve()]:
         h.update(str(p.relative_to(ROOT)).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
@@ -241,7 +246,8 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "heldout", "sensor", "scenarios", "eq8", "margins")
+SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins")
+"""In run order (the sweep runs its jobs in order): the most important first."""
 
 
 def _rows(spec_kw, seeds, rows=ROWS):
@@ -250,31 +256,30 @@ def _rows(spec_kw, seeds, rows=ROWS):
 
 
 def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
-    """The runs of one section (without fingerprint)."""
+    """The runs of one section (without fingerprint), the most telling first."""
+    online = tuple(r for r in ROWS if r[1])
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
     if section == "heldout":
         specs = []
         for path in PATH_VARIANTS:
-            if path != "training":
+            if path not in ("training", "slow"):
                 specs += _rows({"scenario": "standard", "path": path}, seeds)
         for plant in PLANT_VARIANTS:
             specs += _rows({"scenario": "standard", "plant": plant}, seeds)
-        return specs
+        return specs + _rows({"scenario": "standard", "path": "slow"}, seeds)
+    if section == "scenarios":
+        return (_rows({"scenario": "aggressive"}, seeds) + _rows({"scenario": "full-model"}, seeds)
+                + _rows({"scenario": "stress"}, seeds, online))
     if section == "sensor":
         return (_rows({"scenario": "standard", "sensor": "mit"}, seeds)
-                + _rows({"scenario": "standard", "sensor": "mit", "path": "reversed"}, seeds)
+                + _rows({"scenario": "aggressive", "sensor": "mit"}, seeds)
                 + _rows({"scenario": "full-model", "sensor": "mit"}, seeds)
-                + _rows({"scenario": "aggressive", "sensor": "mit"}, seeds))
-    if section == "scenarios":
-        online = tuple(r for r in ROWS if r[1])
-        return (_rows({"scenario": "full-model"}, seeds) + _rows({"scenario": "aggressive"}, seeds)
-                + _rows({"scenario": "stress"}, seeds, online))
+                + _rows({"scenario": "standard", "sensor": "mit", "path": "reversed"}, seeds))
     if section == "eq8":
         plain = (("ofmpc", True), ("pid", True), ("mpc", True))
         return _rows({"scenario": "standard", "model": "nominal-vertical"}, seeds, plain)
     if section == "margins":
-        online = tuple(r for r in ROWS if r[1])
         specs = []
         for d in DELAYS_S[1:]:
             specs += _rows({"scenario": "standard", "input_delay_s": d}, margin_seeds, online)
@@ -354,12 +359,21 @@ def _label(ctrl, online) -> str:
     return f"{ctrl}{'' if online else ' (frozen)'}"
 
 
-def _triple(s) -> str:
+EXPECTED_N: dict = {}
+"""Seeds per cell of this run, by margin or not ({"cell": n, "margin": n}): cells with fewer
+say how many they have."""
+
+
+def _triple(s, margin: bool = False) -> str:
     if not s or "rms_cartesian_m" not in s:
         return "not run" if not s else f"all {s['n']} failed"
     r = s["rms_cartesian_m"]
-    lost = f" ({s['lost']} lost)" if s.get("lost") else ""
-    return f"{_mm(r['mean'])} / {_mm(r['p95'])} / {_mm(r['worst'])}{lost}"
+    notes = [f"{s['lost']} lost"] if s.get("lost") else []
+    expected = EXPECTED_N.get("margin" if margin else "cell")
+    if expected and s["n"] < expected:
+        notes.append(f"n = {s['n']}")
+    note = f" ({', '.join(notes)})" if notes else ""
+    return f"{_mm(r['mean'])} / {_mm(r['p95'])} / {_mm(r['worst'])}{note}"
 
 
 def _pct(s, key) -> str:
@@ -393,7 +407,8 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     lines = ["| controller | " + " | ".join(t for t, _ in columns) + " |",
              "|---|" + "---|" * len(columns)]
     for ctrl, online in rows:
-        cells_txt = [_triple(lookup(cells, controller=ctrl, online_learning=online, **kw))
+        cells_txt = [_triple(lookup(cells, controller=ctrl, online_learning=online, **kw),
+                             kw.get("input_delay_s", 0.0) > 0 or kw.get("torque_gain", 1.0) != 1.0)
                      for _, kw in columns]
         lines.append(f"| {_label(ctrl, online)} | " + " | ".join(cells_txt) + " |")
     return lines
@@ -598,13 +613,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default=f"{HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]}",
                         help="held-out seeds of every cell (default 200-219)")
-    parser.add_argument("--margin-seeds", default="200-209", help="seeds of the margin cells")
+    parser.add_argument("--margin-seeds", default="200-204", help="seeds of the margin cells")
     parser.add_argument("--sections", default=",".join(SECTIONS))
     parser.add_argument("--workers", type=int, default=2, help="sweep processes (default 2)")
     parser.add_argument("--runs", default=str(RUNS), help="JSONL of the run records (resumable)")
     parser.add_argument("--out", default=str(OUT), help="output path without suffix")
     parser.add_argument("--figure", default=str(FIGURE), help="margins figure (PNG)")
     parser.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+    parser.add_argument("--no-run", action="store_true",
+                        help="run nothing: the tables from the records already in --runs "
+                        "(missing runs are left out and each short cell says its count)")
     args = parser.parse_args(argv)
     seeds, mseeds = parse_seeds(args.seeds), parse_seeds(args.margin_seeds)
     reserved = set(seeds) | set(mseeds)
@@ -618,20 +636,29 @@ def main(argv=None) -> int:
     for section in sections:
         specs += [dataclasses.replace(s, fingerprint=fp)
                   for s in section_specs(section, seeds, mseeds)]
-    try:
-        summary = run_sweep(run_job, specs, out_path=args.runs, workers=args.workers,
-                            desc="paper tables")
-    except AmaError as exc:
-        print(f"paper_tables: {exc}", file=sys.stderr)
-        return 1
-    cells = collect(specs, summary.records)
-    failures = [r.error.splitlines()[0] for r in summary.records if not r.ok]
+    EXPECTED_N.update(cell=len(seeds), margin=len(mseeds))
+    if args.no_run:
+        stored = read_records(args.runs)
+        pairs = [(s, stored[job_id(run_job, s)]) for s in specs if job_id(run_job, s) in stored]
+        specs, records = [p[0] for p in pairs], [p[1] for p in pairs]
+        n_run, n_reused, wall_s = 0, len(records), 0.0
+    else:
+        try:
+            summary = run_sweep(run_job, specs, out_path=args.runs, workers=args.workers,
+                                desc="paper tables")
+        except AmaError as exc:
+            print(f"paper_tables: {exc}", file=sys.stderr)
+            return 1
+        records, n_run, n_reused, wall_s = (summary.records, summary.n_run, summary.n_reused,
+                                            summary.wall_s)
+    cells = collect(specs, records)
+    failures = [r.error.splitlines()[0] for r in records if not r.ok]
     weights = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:12]
                for p in sorted(compensator_path("standard").parent.glob("*.npz"))}
     meta = {"seeds": seeds, "margin_seeds": mseeds, "fingerprint": fp, "weights": weights,
             "sensor": has_sensor_model(), "sections": sections, "runs": len(specs),
             "failed_runs": len(failures), "failures": sorted(set(failures))[:20],
-            "sweep_wall_s": summary.wall_s}
+            "sweep_wall_s": wall_s}
     out = Path(args.out)
     write_text_atomic(out.with_suffix(".json"), json.dumps(to_jsonable(
         {"meta": meta, "paper": PAPER,
@@ -642,8 +669,8 @@ def main(argv=None) -> int:
         written.append(margins_figure(cells, Path(args.figure)))
     if not args.no_readme and update_readme(README, readme_table(cells, meta)):
         written.append(README)
-    print(f"{len(specs)} runs ({summary.n_run} now, {summary.n_reused} reused, "
-          f"{len(failures)} failed) in {summary.wall_s:.0f} s; wrote "
+    print(f"{len(specs)} runs ({n_run} now, {n_reused} reused, "
+          f"{len(failures)} failed) in {wall_s:.0f} s; wrote "
           + ", ".join(map(str, written)))
     return 0
 

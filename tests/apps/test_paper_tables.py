@@ -100,7 +100,8 @@ def test_held_out_seeds_only(tmp_path, capsys):
 
 def test_tables_end_to_end_on_one_seed(tmp_path):
     """One seed of the Eq. 8 section through the sweep: the tables name every row, the JSON
-    holds the cells, a second call reuses every run."""
+    holds the cells, a second call reuses every run, and --no-run builds the tables from the
+    records alone, saying which cells are short."""
     args = ["--sections", "eq8", "--seeds", "200", "--workers", "0", "--runs",
             str(tmp_path / "runs.jsonl"), "--out", str(tmp_path / "t"), "--no-readme"]
     assert pt.main(args) == 0
@@ -112,6 +113,10 @@ def test_tables_end_to_end_on_one_seed(tmp_path):
     lines = (tmp_path / "runs.jsonl").read_text().splitlines()
     assert pt.main(args) == 0
     assert (tmp_path / "runs.jsonl").read_text().splitlines() == lines
+    more = [a if a != "200" else "200,201" for a in args] + ["--no-run"]
+    assert pt.main(more) == 0  # seed 201 never ran: the cells say they hold one seed
+    assert (tmp_path / "runs.jsonl").read_text().splitlines() == lines
+    assert "(n = 1)" in (tmp_path / "t.md").read_text()
 
 
 def test_readme_table_between_markers(tmp_path):
