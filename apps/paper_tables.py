@@ -382,14 +382,15 @@ def _pct(s, key) -> str:
     return f"{s[key]['mean'] * 100:.1f}"
 
 
-def limits_table(cells, kw, rows=ROWS) -> list[str]:
+def limits_table(cells, kw, rows=ROWS, paper_column: bool = False) -> list[str]:
+    """Rows = controllers: RMS, the paper's Table 5 (``paper_column``), limits and effort."""
     lines = ["| controller | Cartesian RMS [mm] mean / p95 / worst | paper [mm] | violations of "
              "its own command (runs) | loop clips | QP failures | steps on \\|Δu\\| limit [%] | "
              "steps on \\|u\\| limit [%] | step median / p99 [µs] |",
              "|---|---|---|---|---|---|---|---|---|"]
     for ctrl, online in rows:
         s = lookup(cells, controller=ctrl, online_learning=online, **kw)
-        paper = PAPER.get(ctrl, {}).get("rms_cartesian_m") if online else None
+        paper = PAPER.get(ctrl, {}).get("rms_cartesian_m") if online and paper_column else None
         if not s or "rms_cartesian_m" not in s:
             lines.append(f"| {_label(ctrl, online)} | {_triple(s)} | | | | | | | |")
             continue
@@ -431,6 +432,15 @@ def table6(cells, kw) -> list[str]:
     return lines
 
 
+SCENARIO_TEXT = {
+    "full-model": "The controllers use the full Pinocchio model of the nominal arm; its own weights.",
+    "aggressive": ("A 6-point path in 4 s with a 0.8 kg payload, full model in the controllers; "
+                   "the torque and the slew limit are each meant to be active on ≥ 5 % of the "
+                   "steps of the best controller (the columns \"steps on … limit\")."),
+    "stress": ("Stronger wind and sway and a start torque 5.8 N·m short of holding (the "
+               "standard weights): the limits must hold; whole-run RMS is dominated by the "
+               "first-second fall. Online learning on only."),
+}
 SENSOR_TEXT = ("The `hardware` built-in's sensor (`[sensor] model = \"mit\"`: 16-bit position, "
                "12-bit velocity and torque codes over the motors file's ranges, the firmware's "
                "velocity and torque filters, 12-bit torque commands) on each scenario; the "
@@ -464,9 +474,9 @@ def markdown(cells, meta) -> str:
              "- **Violations** are counted on each controller's own command before any clip; "
              "\"loop clips\" counts the steps the loop's last-line clamp changed.",
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
-             f"code fingerprint `{meta['fingerprint']}`.", ""]
+             f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
-    lines += limits_table(cells, {"scenario": "standard"}) + [""]
+    lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
               "The compensators were trained on the training path and plant only.", ""]
     for key, text in {**PATH_VARIANTS, **PLANT_VARIANTS}.items():
@@ -484,8 +494,11 @@ def markdown(cells, meta) -> str:
     lines += matrix_table(cells, cols) + ["", "`standard` on this sensor, limits and effort:", ""]
     lines += limits_table(cells, {"scenario": "standard", "sensor": "mit"}) + [""]
     lines += ["## 4. The other scenarios — training paths, ideal sensor", ""]
-    for name in ("full-model", "aggressive", "stress"):
-        lines += [f"### `{name}`", ""] + limits_table(cells, {"scenario": name}) + [""]
+    online = tuple(r for r in ROWS if r[1])
+    for name, text in SCENARIO_TEXT.items():
+        lines += [f"### `{name}`", "", text, ""]
+        lines += limits_table(cells, {"scenario": name}, online if name == "stress" else ROWS)
+        lines.append("")
     lines += ["## 5. Eq. 8 read two ways — the controllers without weights on `standard`", "",
               "`nominal`: Eq. 8 literally on the joint angles (G0 ∝ sin q_i); `nominal-vertical`:"
               " the paper's angle convention (each lump's angle from the vertical). The "
@@ -511,6 +524,15 @@ def markdown(cells, meta) -> str:
     lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
               "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
     return "\n".join(lines) + "\n"
+
+
+def _comparison_lines(meta) -> list[str]:
+    c = meta.get("comparison")
+    if not c:
+        return []
+    return [f"- Checked against the code fingerprint `{c['fingerprint']}`: {c['pairs']} runs "
+            f"repeated, largest relative difference of the Cartesian RMS "
+            f"{c['max_relative_difference']:.2g}."]
 
 
 def _margin_kw(delay, gain) -> dict:
@@ -609,6 +631,25 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     return tuple(out)
 
 
+def compare_runs(specs, records, stored, other_fp) -> dict | None:
+    """Each run against the same spec recorded under ``other_fp``: how many pairs, the largest
+    relative difference of the Cartesian RMS and the spec where it is (None without ``other_fp``)."""
+    if not other_fp:
+        return None
+    worst, where, pairs = 0.0, None, 0
+    for spec, rec in zip(specs, records):
+        twin = stored.get(job_id(run_job, dataclasses.replace(spec, fingerprint=other_fp)))
+        if twin is None or not (rec.ok and twin.ok):
+            continue
+        a, b = rec.result["rms_cartesian_m"], twin.result["rms_cartesian_m"]
+        pairs += 1
+        rel = abs(a - b) / max(abs(b), 1e-12)
+        if rel > worst:
+            worst, where = rel, cell_key(spec) + f" seed {spec.seed}"
+    return {"fingerprint": other_fp, "pairs": pairs, "max_relative_difference": worst,
+            "where": where}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default=f"{HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]}",
@@ -620,6 +661,13 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(OUT), help="output path without suffix")
     parser.add_argument("--figure", default=str(FIGURE), help="margins figure (PNG)")
     parser.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+    parser.add_argument("--fingerprint", default=None,
+                        help="use the runs recorded under this code fingerprint (with --no-run: "
+                        "tables of an earlier code version, e.g. after a verified merge)")
+    parser.add_argument("--compare-with", default=None, metavar="FINGERPRINT",
+                        help="compare every run with the same run recorded under FINGERPRINT "
+                        "(the largest relative difference of the Cartesian RMS goes into the "
+                        "JSON and the tables' header)")
     parser.add_argument("--no-run", action="store_true",
                         help="run nothing: the tables from the records already in --runs "
                         "(missing runs are left out and each short cell says its count)")
@@ -631,7 +679,7 @@ def main(argv=None) -> int:
               f"seeds ({HELD_OUT_SEEDS[0]}–{HELD_OUT_SEEDS[-1]})", file=sys.stderr)
         return 2
     sections = [s for s in args.sections.split(",") if s]
-    fp = fingerprint()
+    fp = args.fingerprint or fingerprint()
     specs = []
     for section in sections:
         specs += [dataclasses.replace(s, fingerprint=fp)
@@ -652,13 +700,14 @@ def main(argv=None) -> int:
         records, n_run, n_reused, wall_s = (summary.records, summary.n_run, summary.n_reused,
                                             summary.wall_s)
     cells = collect(specs, records)
+    comparison = compare_runs(specs, records, read_records(args.runs), args.compare_with)
     failures = [r.error.splitlines()[0] for r in records if not r.ok]
     weights = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:12]
                for p in sorted(compensator_path("standard").parent.glob("*.npz"))}
     meta = {"seeds": seeds, "margin_seeds": mseeds, "fingerprint": fp, "weights": weights,
             "sensor": has_sensor_model(), "sections": sections, "runs": len(specs),
             "failed_runs": len(failures), "failures": sorted(set(failures))[:20],
-            "sweep_wall_s": wall_s}
+            "sweep_wall_s": wall_s, "comparison": comparison}
     out = Path(args.out)
     write_text_atomic(out.with_suffix(".json"), json.dumps(to_jsonable(
         {"meta": meta, "paper": PAPER,
