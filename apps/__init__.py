@@ -4,4 +4,4 @@ benchmarks. Run them from the repository root, e.g. ``python -m apps.paper_table
 The library never imports this package (tests/test_layers.py checks it).
 """
 
-__all__ = ["paper_tables", "model_accuracy", "ik_benchmark"]
+__all__ = ["paper_tables", "ship_weights", "model_accuracy", "ik_benchmark"]

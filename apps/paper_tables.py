@@ -195,26 +195,22 @@ class DifferencingEncoder:
         return self._backend.stats()
 
 
+def _variant(name: str, changes: dict) -> dict:
+    if name not in changes:
+        raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(changes)}")
+    return changes[name]
+
+
 def make_scenario(spec: RunSpec):
     """The scenario of a spec: the built-in with the spec's variants applied."""
     s = load_scenario(spec.scenario)
     ref, plant, ctl = s.reference, s.plant, s.controller
-    if spec.path == "reversed":
-        ref = dataclasses.replace(ref, control_points_m=_reversed(ref.control_points_m))
-    elif spec.path == "other-points":
-        ref = dataclasses.replace(ref, control_points_m=OTHER_POINTS_M)
-    elif spec.path == "fast":
-        ref = dataclasses.replace(ref, duration_s=3.5)
-    elif spec.path == "slow":
-        ref = dataclasses.replace(ref, duration_s=7.0)
-    elif spec.path != "training":
-        raise ValueError(f"unknown path variant {spec.path!r}")
-    if spec.plant == "payload-0.6kg":
-        plant = dataclasses.replace(plant, payload_kg=0.6)
-    elif spec.plant == "links-x1.3":
-        plant = dataclasses.replace(plant, link_mass_scale=1.3)
-    elif spec.plant != "trained":
-        raise ValueError(f"unknown plant variant {spec.plant!r}")
+    ref = dataclasses.replace(ref, **_variant(spec.path, {
+        "training": {}, "reversed": {"control_points_m": _reversed(ref.control_points_m)},
+        "other-points": {"control_points_m": OTHER_POINTS_M}, "fast": {"duration_s": 3.5},
+        "slow": {"duration_s": 7.0}}))
+    plant = dataclasses.replace(plant, **_variant(spec.plant, {
+        "trained": {}, "payload-0.6kg": {"payload_kg": 0.6}, "links-x1.3": {"link_mass_scale": 1.3}}))
     plant = dataclasses.replace(plant, input_delay_s=spec.input_delay_s,
                                 torque_gain=spec.torque_gain)
     ctl = dataclasses.replace(ctl, online_learning=spec.online_learning,
