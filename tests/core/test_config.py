@@ -179,3 +179,14 @@ def test_check_functions_and_load_toml_messages(tmp_path):
     bad.write_text("x = [1,\n", encoding="utf-8")
     err = _error(lambda: load_toml(bad))
     assert err.source == str(bad) and str(err).startswith(f"{bad}: file: not valid TOML (")
+
+
+def test_remaining_defaults_and_messages():
+    """raw() without 'expected' says "a value"; a required sub table that is missing is an error
+    (not an empty table); numbers may be negative unless asked; a non-list vector without a
+    length says N."""
+    assert str(_error(lambda: Fields({}, "t", SRC).raw("x"))) == f"{SRC}: t.x: missing (expected a value)"
+    assert str(_error(lambda: Fields({}, "t", SRC).sub("x"))) == f"{SRC}: t.x: missing (expected a table)"
+    assert Fields({"x": -1.5}, "t").float("x") == -1.5 and check_number(-2, "f") == -2.0
+    assert str(_error(lambda: Fields({"x": 3}, "t", SRC).vector("x"))) == \
+        f"{SRC}: t.x: expected a list of N numbers, got 3"

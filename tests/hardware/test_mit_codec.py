@@ -204,3 +204,13 @@ def test_status_names_of_none_and_unknown_codes():
     """None → "n/a"; a code outside the table → "unknown status 0x5"."""
     assert mc.status_name(None) == "n/a"
     assert mc.status_name(0x5) == "unknown status 0x5"
+
+
+def test_absent_status_and_error_code_encode_as_zero():
+    """A reply without status (Damiao) or error code (Katz) sends 0 in those bits; NaN is refused
+    with a message naming it."""
+    r = mc.MitReply(motor_id=3, position_rad=0.0, velocity_rad_s=0.0, torque_nm=0.0)
+    assert mc.encode_reply(r, DM, "damiao")[0] == 0x03
+    assert mc.encode_reply(r, AK, "katz")[7] == 0x00
+    with pytest.raises(ValueError, match="refusing to pack a non-finite value nan"):
+        mc.float_to_uint(math.nan, -1.0, 1.0, 12)

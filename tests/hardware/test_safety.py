@@ -279,8 +279,8 @@ def test_stale_count_defaults_to_one_transaction_and_refuses_zero(config):
     monitor.end_transaction(every, now_s=1.006)
     del every[1]
     with pytest.raises(SafetyFault, match=r"joint 2 .*no valid reply to 1 commands in a row "
-                                          r"\(2 periods; last one 15\.0 ms ago\): motor silent"):
-        monitor.end_transaction(every, now_s=1.02)
+                                          r"\(2 periods; last one 495\.0 ms ago\): motor silent"):
+        monitor.end_transaction(every, now_s=1.5)
     with pytest.raises(ValueError, match="stale_transactions must be ≥ 1, got 0"):
         SafetyMonitor(config, 0)
     assert SafetyMonitor(config, 3, stale_after_periods=4.5).stale_after_periods == 4.5
@@ -311,3 +311,11 @@ def test_fault_messages_name_what_was_expected(config):
     monitor.check_reply(0, reply(q_rad=0.0))
     with pytest.raises(SafetyFault, match=r"rad in one reply \(corrupted frame\?\)$"):
         monitor.check_reply(0, reply(q_rad=1.0))
+
+
+def test_wrong_id_on_a_shared_reply_id_lists_every_motor_on_it(config):
+    """Motors sharing one reply id (as AK motors share id 0): the message lists them all."""
+    shared = replace(config, motors=tuple(replace(m, reply_id=0x12) for m in config.motors))
+    with pytest.raises(SafetyFault, match=r"expected 0x1 \(shoulder_yaw\), 0x2 \(shoulder_pitch\), "
+                                          r"0x3 \(elbow\): wrong id"):
+        SafetyMonitor(shared).on_frame(Routed("wrong_id", 0x12, 7, None, None))

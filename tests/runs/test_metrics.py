@@ -178,9 +178,25 @@ def test_saturation_thresholds_are_inclusive():
     u = np.zeros((N, 3))
     u[0, 0] = AT_LIMIT * 0.05           # Δu exactly at the threshold
     u[1:, 0] = u[0, 0]
-    u[:, 1] = AT_LIMIT * 10.0           # |u| exactly at the threshold (Δu at step 0: above)
-    m = compute_metrics(_reference(), _log(tau_sent_nm=u), GEOMETRY)
-    assert m["slew_saturation_fraction"] == pytest.approx(2 / 12)
+    u[:, 1] = AT_LIMIT * 10.0           # |u| exactly at the threshold, held from u(−1)
+    start = np.array([0.0, AT_LIMIT * 10.0, 0.0])
+    m = compute_metrics(_reference(), _log(tau_sent_nm=u, tau_start_nm=start), GEOMETRY)
+    assert m["slew_saturation_fraction"] == pytest.approx(1 / 12)
     assert m["torque_saturation_fraction"] == pytest.approx(4 / 12)
     assert m["slew_limited_step_fraction"] == pytest.approx(1 / 4)
     assert m["torque_limited_step_fraction"] == pytest.approx(1.0)
+
+
+def test_last_second_window_of_short_and_coarse_logs():
+    """Two steps 10 ms apart: both are in the last second (RMS of 3 and 4 → √12.5); two steps 1 s
+    apart: only the last one is (4)."""
+    for dt, expected in ((0.01, np.sqrt(12.5)), (1.0, 4.0)):
+        t = np.array([0.0, dt])
+        z = np.zeros((2, 3))
+        ref = JointReference(t, z, z, z, z, "RD")
+        wrist = np.array([[3.0, 0, 0], [4.0, 0, 0]])
+        log = _log(t_s=t, q_meas_rad=z, dq_meas_rad_s=z, q_true_rad=z, dq_true_rad_s=z,
+                   wrist_true_m=wrist, tau_cmd_nm=z, tau_sent_nm=z, qp_failed=np.zeros(2, bool),
+                   violation=np.zeros(2, bool), step_time_s=np.full(2, 1e-4))
+        assert compute_metrics(ref, log, GEOMETRY)["rms_cartesian_last_1s_m"] == \
+            pytest.approx(expected)
