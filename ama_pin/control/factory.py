@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
@@ -50,8 +51,11 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     if name not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
+    # the drone base's torque on the arm, on the nominal arm's Pinocchio model (MPC family)
+    feedforward = (BaseFeedForward(arm.model) if arm is not None and settings.base_feedforward
+                   else None)
     if name not in COMPENSATED:
-        return MPCController(dynamics, settings, None, name)
+        return MPCController(dynamics, settings, None, name, feedforward)
     if compensator is None:
         raise ConfigError("controller", f"{name!r} needs a pre-trained compensator "
                           "(run `ama train-comp`)", "argument")
@@ -62,4 +66,4 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     estimator = UncertaintyEstimator(dynamics, settings.mpc.dt_s, comp, observer)
     if name == "ctc+rbf":
         return CTCController(dynamics, settings, estimator, name)
-    return MPCController(dynamics, settings, estimator, name)
+    return MPCController(dynamics, settings, estimator, name, feedforward)

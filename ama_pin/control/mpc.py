@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ama_pin.core.protocols import Measurement
-from ama_pin.core.protocols import ControlOutput
+from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference
+from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
@@ -69,12 +69,19 @@ class MPCController:
         estimator: lumped-uncertainty estimate added to the model as a known torque (MPC + RBF,
             MPC + RBF + DOB); None for plain MPC.
         name: the controller's name in logs.
+        base_feedforward: the drone base's torque on the arm, added to the model when the
+            measurement carries the base state (None: the base is ignored).
+
+    A :class:`~ama_pin.core.protocols.MovingReference` is read afresh over the horizon at every
+    step (the loop re-plans it before the step); a fixed :class:`JointReference` once, at reset.
     """
 
     def __init__(self, dynamics: Dynamics, settings: ControllerSettings | None = None,
-                 estimator: UncertaintyEstimator | None = None, name: str = "mpc"):
+                 estimator: UncertaintyEstimator | None = None, name: str = "mpc",
+                 base_feedforward: BaseFeedForward | None = None):
         self.settings = settings or ControllerSettings()
         self.dynamics, self.estimator, self.name = dynamics, estimator, name
+        self.base_feedforward = base_feedforward
         self.problem = MPCProblem(self.settings.mpc, self.settings.limits)
         self.qp = QPWorkspace(self.problem.constraint_matrix, self.settings.mpc.max_iter,
                               self.settings.mpc.eps_abs, shortcut=True)
@@ -100,6 +107,8 @@ class MPCController:
             raise ConfigError("mpc.dt_s", f"{self.settings.mpc.dt_s} s ≠ reference period "
                               f"{reference.dt_s} s")
         self._reference = reference
+        self._moving = isinstance(reference, MovingReference)
+        self._tau_base_prev: np.ndarray | None = None
         x_ref = np.hstack([reference.q_rad, reference.dq_rad_s])
         # padded with the last state: row k + 1 … k + Np is JointReference.window's convention
         n_p = self.settings.mpc.prediction_steps
@@ -118,12 +127,24 @@ class MPCController:
         info: dict = {}
         tau_extra = self._no_extra
         mass_offset = None
+        tau_base = self._base_torque(q, dq, meas)
+        u_learn = self._u_prev        # the torque the arm got, less the base's known share
+        if tau_base is not None:
+            info["tau_base_ff_nm"] = tau_base
+            prev = tau_base if self._tau_base_prev is None else self._tau_base_prev
+            u_learn = self._u_prev - 0.5 * (prev + tau_base)
+            self._tau_base_prev = tau_base
         if self.estimator is not None:
-            tau_extra, info = self.estimator.update(q, dq, self._u_prev)
+            tau_extra, info_est = self.estimator.update(q, dq, u_learn)
+            info.update(info_est)
             mass_offset = self.estimator.mass_offset
+        if tau_base is not None:
+            tau_extra = tau_extra - tau_base
         model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
         n_p = self.settings.mpc.prediction_steps
         start = min(k + 1, len(self._x_ref) - n_p)
+        if self._moving:
+            self._refresh_window(start, n_p)
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
@@ -143,3 +164,17 @@ class MPCController:
                      "limited_steps": self.stats.limited_steps})
         self._u_prev = tau
         return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info)
+
+    def _base_torque(self, q, dq, meas: Measurement) -> np.ndarray | None:
+        """τ_b of the measured base state (None without feed-forward or base measurement)."""
+        if self.base_feedforward is None or meas.base is None:
+            return None
+        return self.base_feedforward.torque(q, dq, meas.base)
+
+    def _refresh_window(self, start: int, n_p: int) -> None:
+        """Rows start … start + Np of the moving reference (the last row repeated past the end)."""
+        ref = self._reference
+        rows = np.minimum(np.arange(start, start + n_p), len(ref) - 1)
+        window = self._x_ref[start:start + n_p]
+        window[:, :3] = ref.q_rad[rows]
+        window[:, 3:] = ref.dq_rad_s[rows]

@@ -114,6 +114,10 @@ class ControllerSettings:
             [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
+        base_feedforward: when the measurement carries the drone base's state, add the torque
+            its motion exerts on the arm (gravity in the tilted base, the base's acceleration
+            and rotation; Pinocchio's floating-base RNEA on the nominal arm) to the model
+            (:mod:`ama_pin.control.base_feedforward`).
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -126,6 +130,7 @@ class ControllerSettings:
     ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
+    base_feedforward: bool = True
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

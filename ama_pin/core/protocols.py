@@ -4,6 +4,12 @@
 - :class:`Measurement` — what a backend measured at one control instant.
 - :class:`Controller` / :class:`ControlOutput` — state + reference in, joint torque out.
 - :class:`Backend` — what the control loop talks to, simulated or real.
+- :class:`BaseEstimate` — the drone base's pose, velocity and acceleration at a control instant (the
+  estimate the controller and a moving reference use; ``Measurement.base``).
+- :class:`PoseSample` / :class:`PoseSource` — timestamped drone-pose measurements (a simulated
+  motion-capture sensor, a recorded file or stream; a flight-controller link implements the same).
+- :class:`MovingReference` — a joint reference re-planned at every control step from the
+  measurement (a world-fixed path seen from the moving base).
 
 The Backend protocol:
 
@@ -33,7 +39,57 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend"]
+__all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend", "BaseEstimate",
+           "PoseSample", "PoseSource", "MovingReference"]
+
+
+@dataclass(frozen=True)
+class BaseEstimate:
+    """The drone base (iris base link) at one instant, in Pinocchio's free-flyer convention.
+
+    Attributes:
+        t_s: the instant [s] (run time).
+        pose: (7,) position in the world [m] + quaternion xyzw (world ← base).
+        velocity: (6,) spatial velocity in the base's local frame: linear Rᵀ ṗ [m/s], angular
+            ω [rad/s].
+        acceleration: (6,) its time derivative in the local frame: Rᵀ p̈ − ω × Rᵀ ṗ [m/s²],
+            ω̇ [rad/s²].
+    """
+
+    t_s: float
+    pose: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    """One drone-pose measurement.
+
+    Attributes:
+        t_s: the instant the pose was taken (the sensor's timestamp, run time) [s].
+        pose: (7,) position [m] + quaternion xyzw (world ← base), with the sensor's noise.
+        t_arrival_s: when the sample reached the computer [s] (t_s + the sensor's latency).
+    """
+
+    t_s: float
+    pose: np.ndarray
+    t_arrival_s: float
+
+
+@runtime_checkable
+class PoseSource(Protocol):
+    """Where drone poses come from: a simulated mocap, a recorded file, a live stream.
+
+    ``reset()`` once per run, then ``poll(t_s)`` at each control instant returns the samples that
+    arrived since the last poll, oldest first (the estimator predicts across their latency).
+    """
+
+    def reset(self) -> None:
+        """Start a run (t = 0)."""
+
+    def poll(self, t_s: float) -> list[PoseSample]:
+        """The samples that arrived up to run time ``t_s`` [s] and were not returned before."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +103,8 @@ class Measurement:
         tau_nm: measured (or applied) joint torque (3,) [N·m], if the backend reports it.
         truth: simulation only — noise-free state and extras (e.g. ``{"q_rad": ..., "wrist_m": ...}``)
             for logging and metrics; never read by a controller.
+        base: the estimated drone-base state at ``t_s`` (from a :class:`PoseSource` through the
+            loop's estimator), or None when the run does not measure the drone.
     """
 
     t_s: float
@@ -54,6 +112,7 @@ class Measurement:
     dq_rad_s: np.ndarray
     tau_nm: np.ndarray | None = None
     truth: dict = field(default_factory=dict)
+    base: BaseEstimate | None = None
 
 
 @runtime_checkable
@@ -133,3 +192,33 @@ class Controller(Protocol):
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for control step k (time k·dt) given the measurement at that instant."""
+
+
+@runtime_checkable
+class MovingReference(Protocol):
+    """A joint reference re-planned every control step (e.g. a world-fixed path seen from the
+    moving drone base).
+
+    It offers what a controller reads from a :class:`JointReference` — ``t_s``, ``q_rad``,
+    ``dq_rad_s``, ``ddq_rad_s2``, ``wrist_m`` (N, 3) arrays, ``branch``, ``dt_s``, ``len`` — and
+    the loop calls :meth:`update` with each measured base state *before* the controller's step: rows
+    k … k + horizon then hold the plan made at step k (rows < k keep what was planned at their own
+    step: the base-frame reference that was tracked).
+    """
+
+    t_s: np.ndarray
+    q_rad: np.ndarray
+    dq_rad_s: np.ndarray
+    ddq_rad_s2: np.ndarray
+    wrist_m: np.ndarray
+    branch: str
+
+    @property
+    def dt_s(self) -> float:
+        """The sample period [s]."""
+
+    def __len__(self) -> int:
+        """Number of samples N."""
+
+    def update(self, k: int, base: BaseEstimate) -> None:
+        """Re-plan rows k … k + horizon from the base state measured at step k."""

@@ -10,13 +10,14 @@ bug, a backend fault, Ctrl-C) stops the backend safely first and is re-raised as
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
 from ama_pin.core.errors import RunFailed, SafetyStop
-from ama_pin.core.protocols import Backend, Controller, JointReference, Measurement
+from ama_pin.core.protocols import (Backend, Controller, JointReference, Measurement,
+                                    MovingReference)
 from ama_pin.model.kinematics import wrist_position_closed_form
 
 
@@ -38,6 +39,10 @@ class RunLog:
         tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
         torque_limit_nm, slew_limit_nm: the limits the loop checked (3,) [N·m].
         wall_s: wall time of the whole loop (start to stop) [s].
+        wrist_world_true_m: true wrist centre in the world (simulation; else NaN) [m].
+        base_pose_true: (N, 7) true drone base pose (simulation; else NaN), xyz + quat xyzw.
+        base_pose_est: (N, 7) the estimated base pose the controller got (NaN without a
+            pose source).
     """
 
     t_s: np.ndarray
@@ -59,6 +64,9 @@ class RunLog:
     torque_limit_nm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
     slew_limit_nm: np.ndarray = field(default_factory=lambda: np.full(3, np.inf))
     wall_s: float = float("nan")
+    wrist_world_true_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    base_pose_true: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    base_pose_est: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -98,6 +106,9 @@ class _Recorder:
             "q_true_rad": truth.get("q_rad", meas.q_rad),
             "dq_true_rad_s": truth.get("dq_rad_s", meas.dq_rad_s),
             "wrist_true_m": truth.get("wrist_m", np.full(3, np.nan)),
+            "wrist_world_true_m": truth.get("wrist_world_m", np.full(3, np.nan)),
+            "base_pose_true": truth.get("base_pose", np.full(7, np.nan)),
+            "base_pose_est": np.full(7, np.nan) if meas.base is None else meas.base.pose,
             "tau_cmd_nm": tau_cmd, "tau_sent_nm": tau_sent, "qp_failed": qp_failed,
             "violation": violation, "step_time_s": dt,
         }
@@ -133,6 +144,7 @@ def run_closed_loop(
     torque_limit_nm: np.ndarray,
     slew_limit_nm: np.ndarray,
     on_step: Callable[[int], None] | None = None,
+    base_tracker=None,
 ) -> RunLog:
     """Run ``controller`` on ``backend`` along ``reference`` (one step per reference sample).
 
@@ -144,6 +156,11 @@ def run_closed_loop(
         torque_limit_nm: |u| ≤ this (3,) [N·m].
         slew_limit_nm: |u(k) − u(k−1)| ≤ this (3,) [N·m per control step].
         on_step: called with k after each step (progress bars).
+        base_tracker: where the drone base's state comes from (``at(t_s)`` → BaseEstimate,
+            ``reset()``; :class:`~ama_pin.control.base_estimator.BaseTracker`): each
+            measurement then carries it (``Measurement.base``), and a
+            :class:`~ama_pin.core.protocols.MovingReference` is re-planned from it before the
+            controller's step.
 
     Returns:
         The run's log (``status == "completed"``).
@@ -159,10 +176,19 @@ def run_closed_loop(
     du_max = np.asarray(slew_limit_nm, float)
     u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
     rec = _Recorder(u_prev, u_max, du_max)
+    moving = isinstance(reference, MovingReference)
     try:
+        if base_tracker is not None:
+            base_tracker.reset()
+            if moving:   # the start pose is the plan from the base as measured at t = 0
+                reference.update(0, base_tracker.at(0.0))
         meas = backend.start(reference.q_rad[0], u_prev)
         controller.reset(reference, meas, u_prev.copy())
         for k in range(len(reference)):
+            if base_tracker is not None:
+                meas = replace(meas, base=base_tracker.at(meas.t_s))
+                if moving:
+                    reference.update(k, meas.base)
             t0 = time.perf_counter()
             out = controller.step(k, meas)
             dt = time.perf_counter() - t0

@@ -13,6 +13,11 @@ Errors are taken at the control instants, true state (simulation) minus referenc
   counted them before clamping); ``qp_failures`` — steps flagged by the controller.
 - ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
   (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max.
+- ``rms_cartesian_world_m``, ``rms_axis_world_m``, ``max_cartesian_error_world_m`` — the same
+  errors in the world: the true wrist centre in the world (the plant's true base pose through
+  Pinocchio's frame placements on the floating model) minus the world-fixed path (a base-frame
+  reference is mapped into the world through the hover pose); present when the log has the
+  world wrist (simulation).
 - ``control_step_us`` — median, 99th percentile and max of the controller's step time [µs];
   ``wall_s`` — wall time of the whole loop [s].
 """
@@ -31,11 +36,13 @@ def _rms(x: np.ndarray, axis=0) -> np.ndarray:
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
-def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
+def compute_metrics(reference: JointReference, log: RunLog, geometry,
+                    world_reference_m: np.ndarray | None = None) -> dict:
     """The metrics of ``log`` against ``reference`` (see the module docstring); JSON-able.
 
     ``geometry`` is the run's arm geometry (``Arm.geometry``), for the wrist trace of a log
-    whose backend reported none (:func:`~ama_pin.runs.loop.wrist_trace_m`).
+    whose backend reported none (:func:`~ama_pin.runs.loop.wrist_trace_m`);
+    ``world_reference_m`` (N, 3) the world-fixed wrist path [m] of the world-frame metrics.
     """
     n = len(log)
     if n == 0:
@@ -53,7 +60,7 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
     err_norm = np.linalg.norm(e_p, axis=1)
     dt = float(np.median(np.diff(log.t_s))) if n > 1 else 1.0
     last = err_norm[-max(1, int(round(1.0 / dt))):]
-    return {
+    out = {
         "n_steps": n,
         "status": log.status,
         "rms_cartesian_m": float(np.sqrt(np.mean(err_norm**2))),
@@ -74,3 +81,18 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
                             "max": float(np.max(step_us))},
         "wall_s": float(log.wall_s),
     }
+    out.update(world_metrics(log, world_reference_m))
+    return out
+
+
+def world_metrics(log: RunLog, world_reference_m: np.ndarray | None) -> dict:
+    """The world-frame wrist errors (empty without a world wrist truth or reference)."""
+    n = len(log)
+    world = np.asarray(log.wrist_world_true_m, float)
+    if world_reference_m is None or world.shape != (n, 3) or not np.all(np.isfinite(world)):
+        return {}
+    e_w = world - np.asarray(world_reference_m, float)[:n]
+    norm = np.linalg.norm(e_w, axis=1)
+    return {"rms_cartesian_world_m": float(np.sqrt(np.mean(norm**2))),
+            "rms_axis_world_m": _rms(e_w).tolist(),
+            "max_cartesian_error_world_m": float(np.max(norm))}

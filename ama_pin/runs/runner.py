@@ -16,20 +16,27 @@ from typing import Callable
 
 import numpy as np
 
+from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
 from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.protocols import Backend, JointReference
+from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.reference import make_joint_reference
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.loop import RunLog, run_closed_loop
 from ama_pin.runs.metrics import compute_metrics
 from ama_pin.runs.scenario import Scenario
 from ama_pin.runs.weights import load_compensator
 from ama_pin.sim.plant import Plant
+from ama_pin.sim.pose_sensor import SimulatedPoseSensor
+
+POSE_SENSOR_STREAM = 3
+"""Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.runs.build`)."""
 
 QP_FAILURE_LIMIT_DEFAULT = 3
 """Consecutive failed QPs that stop a run on a backend that does not declare its own
@@ -76,6 +83,32 @@ def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference
     ref = scenario.reference
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
                              ref.branch, arm_key)
+
+
+def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int) -> WorldFixedReference:
+    """The scenario's path fixed in the world (its control points are the arm-base coordinates
+    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
+    ref = scenario.reference
+    branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
+    points = world_path_from_base(np.array(ref.control_points_m))
+    return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
+                               load_rbf_ik(arm), horizon_steps, base_rates=ref.base_rates)
+
+
+def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
+                      source: PoseSource | None = None) -> BaseTracker | None:
+    """The drone-pose measurement of a run: ``source`` (hardware, a file) or the scenario's
+    simulated sensor on the plant's true base; None when the scenario measures no pose."""
+    spec = scenario.pose_sensor
+    if source is None:
+        if spec is None or plant is None:
+            return None
+        source = SimulatedPoseSensor(plant.base_poses_at, spec,
+                                     seed=np.random.SeedSequence([int(seed), POSE_SENSOR_STREAM])
+                                     .generate_state(1)[0])
+    settings = BaseEstimatorSettings() if spec is None else BaseEstimatorSettings(
+        position_sigma_m=spec.position_sigma_m, attitude_sigma_rad=spec.attitude_sigma_rad)
+    return BaseTracker(source, BaseStateEstimator(settings))
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
@@ -134,7 +167,7 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
-                 settings=None) -> RunResult:
+                 settings=None, pose_source: PoseSource | None = None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -149,6 +182,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
+        pose_source: where the drone poses come from (default: the scenario's simulated
+            ``[pose_sensor]`` on the plant, if it has one).
 
     Raises:
         ConfigError: unknown controller, bad settings, missing/mismatched weights
@@ -160,12 +195,21 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
     arm = arm or load_arm()
-    reference = make_reference(scenario, arm)
     if backend is None:
         plant = plant or make_plant(scenario, seed, arm)
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
+    tracker = make_base_tracker(scenario, plant, seed, pose_source)
+    if scenario.reference.frame == "world":
+        if tracker is None:
+            raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
+                              "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
+        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1)
+        tracker.reset()
+        reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
+    else:
+        reference = make_reference(scenario, arm)
     if controller in COMPENSATED and compensator is None:
         compensator = load_compensator(scenario.controller.compensator, arm)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
@@ -178,9 +222,16 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         limits = settings.limits
         log = run_closed_loop(backend, ctrl, reference, u_start,
                               np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
-                              on_step)
-    base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
-    metrics = compute_metrics(reference, log, arm.geometry)
+                              on_step, tracker)
+    base_poses = None
+    if plant is not None and len(log):
+        base_poses = log.base_pose_true
+    if isinstance(reference, MovingReference):
+        world_ref = reference.world_m
+        reference = reference.snapshot()
+    else:
+        world_ref = world_path_from_base(reference.wrist_m)
+    metrics = compute_metrics(reference, log, arm.geometry, world_ref)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats})
     return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)

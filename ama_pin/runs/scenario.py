@@ -23,10 +23,12 @@ from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
+from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
 CONTROLLER_MODELS = ("nominal", "full")
 START_TORQUES = ("holding", "nominal-gravity")
+REFERENCE_FRAMES = ("base", "world")
 
 
 @dataclass(frozen=True)
@@ -38,11 +40,19 @@ class ReferenceSpec:
         duration_s: duration of the path [s].
         branch: IK branch "LU"/"LD"/"RU"/"RD", or "auto" (elbow-up IK of P0, documented
             shoulder side: ``make_joint_reference(branch=None)``).
+        frame: "base" — the path is fixed in the arm's base frame (the paper); "world" — the
+            path is fixed in the world (the control points are the arm-base coordinates at
+            hover) and re-planned each step from the measured drone pose
+            (:mod:`ama_pin.planning.world_reference`).
+        base_rates: world frame only: feed the base's measured velocity and acceleration
+            forward into the reference's q̇, q̈ (false: its pose only).
     """
 
     control_points_m: tuple[tuple[float, float, float], ...]
     duration_s: float
     branch: str = "auto"
+    frame: str = "base"
+    base_rates: bool = True
 
 
 @dataclass(frozen=True)
@@ -90,12 +100,15 @@ class PlantSpec:
         link_mass_scale: factor on every link mass and inertia.
         friction: joint friction.
         step_s: integration step (RK4) [s].
+        two_way_coupling: the arm's reaction wrench moves the drone, held by the drone's own
+            pose loop (:mod:`ama_pin.sim.coupling`); false: the base motion is prescribed.
     """
 
     payload_kg: float = 0.0
     link_mass_scale: float = 1.0
     friction: FrictionSpec = field(default_factory=FrictionSpec)
     step_s: float = 0.001
+    two_way_coupling: bool = False
 
 
 @dataclass(frozen=True)
@@ -151,6 +164,8 @@ class Scenario:
         reference, controller, plant, noise: see their types.
         wind: sinusoids of the joint wind torque.
         sway: sinusoids of the drone base motion.
+        pose_sensor: the drone-pose sensor (``[pose_sensor]``; None: the drone is not measured,
+            except that a world-frame reference gets the default sensor).
         source: the file it was read from ("" if built in code).
     """
 
@@ -164,6 +179,7 @@ class Scenario:
     sway: tuple[SwaySpec, ...] = ()
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
+    pose_sensor: PoseSensorSpec | None = None
 
     @property
     def n_steps(self) -> int:
@@ -176,6 +192,13 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key)
+    # keys added later leave the hash of a scenario that does not use them unchanged
+    if data["pose_sensor"] is None:
+        data.pop("pose_sensor")
+    if data["reference"]["frame"] == "base":
+        del data["reference"]["frame"], data["reference"]["base_rates"]
+    if not data["plant"]["two_way_coupling"]:
+        del data["plant"]["two_way_coupling"]
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -214,7 +237,22 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with top.sub("noise") as f:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
-    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src)
+        pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
+    if pose_sensor is None and reference.frame == "world":
+        pose_sensor = PoseSensorSpec()
+    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
+                    src, pose_sensor)
+
+
+def _read_pose_sensor(top: Fields) -> PoseSensorSpec:
+    default = PoseSensorSpec()
+    with top.sub("pose_sensor") as f:
+        return PoseSensorSpec(
+            f.float("rate_hz", default.rate_hz, positive=True),
+            f.float("latency_s", default.latency_s, nonnegative=True),
+            f.float("position_sigma_m", default.position_sigma_m, positive=True),
+            math.radians(f.float("attitude_sigma_deg", math.degrees(default.attitude_sigma_rad),
+                                 positive=True)))
 
 
 def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
@@ -229,7 +267,11 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
             raise f.error("duration_s", f"must be a whole number (≥ 1) of control periods "
                           f"({period} s), got {duration} s")
         branch = f.str("branch", "auto", choices=BRANCH_CHOICES)
-    return ReferenceSpec(points, duration, branch)
+        frame = f.str("frame", "base", choices=REFERENCE_FRAMES)
+        base_rates = f.bool("base_rates", True)
+        if frame == "base" and not base_rates:
+            raise f.error("base_rates", "applies to frame = \"world\" only")
+    return ReferenceSpec(points, duration, branch, frame, base_rates)
 
 
 def _read_controller(top: Fields) -> ControllerSpec:
@@ -263,13 +305,14 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
         payload = f.float("payload_kg", 0.0, nonnegative=True)
         scale = f.float("link_mass_scale", 1.0, positive=True)
         step = f.float("step_s", 0.001, positive=True)
+        coupling = f.bool("two_way_coupling", False)
         if step > period + 1e-12:
             raise f.error("step_s", f"must not exceed the control period ({period} s), got {step}")
         with f.sub("friction") as g:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step)
+    return PlantSpec(payload, scale, friction, step, coupling)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

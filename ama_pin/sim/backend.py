@@ -60,7 +60,9 @@ class SimBackend:
         n = self.plant.n
         q_meas = q + self.noise.q_sigma_rad * self._rng.standard_normal(n)
         dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
-        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
+        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
+                 "wrist_world_m": self.plant.wrist_position_world(),
+                 "base_pose": self.plant.base_pose()}
         return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(),
                            truth)
 

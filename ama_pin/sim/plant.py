@@ -151,6 +151,10 @@ class Plant:
         """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
         return self.base_motion.at(self.t_s).q.copy()
 
+    def base_poses_at(self, t_s) -> np.ndarray:
+        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees)."""
+        return self.base_motion.at_many(np.atleast_1d(np.asarray(t_s, float))).q
+
     def wrist_position_world(self) -> np.ndarray:
         """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
         qf = np.concatenate([self.base_motion.at(self.t_s).q, self._q])
