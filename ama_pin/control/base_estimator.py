@@ -43,16 +43,17 @@ class BaseEstimatorSettings:
         initial_velocity_sigma: prior σ of the rates at the first sample ([m/s], [rad/s]).
         initial_acceleration_sigma: prior σ of the accelerations ([m/s²], [rad/s²]).
 
-    The defaults of the jerk densities come from the drone's sway, not from the runs: a sinusoid
-    A sin(2π f t) has jerk amplitude A (2π f)³ — 1.2 rad/s³ for 1.5° at 0.6 Hz, 0.16 m/s³ for
-    1 cm at 0.4 Hz — and q ≈ (jerk amplitude)² × 1 s puts the filter's bandwidth above the sway
-    (docs/world-frame.md).
+    The defaults of the jerk densities were chosen against the true base motion, not against
+    tracking runs: on the standard sway (seed 100) with the default sensor, q = 0.005 / 0.2 gave
+    smaller pose, rate and acceleration errors than 10× and 100× larger densities
+    (docs/world-frame.md). For scale: a sinusoid A sin(2π f t) has jerk amplitude A (2π f)³,
+    1.2 rad/s³ for 1.5° at 0.6 Hz, 0.16 m/s³ for 1 cm at 0.4 Hz.
     """
 
     position_sigma_m: float = 5e-4
     attitude_sigma_rad: float = float(np.radians(0.05))
-    jerk_psd_translation: float = 0.05
-    jerk_psd_rotation: float = 2.0
+    jerk_psd_translation: float = 0.005
+    jerk_psd_rotation: float = 0.2
     initial_velocity_sigma: float = 0.1
     initial_acceleration_sigma: float = 1.0
 

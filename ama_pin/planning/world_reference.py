@@ -37,7 +37,7 @@ __all__ = ["hover_arm_base", "world_path_from_base", "WorldFixedReference",
 DEFAULT_REVERSION_HZ = 0.5
 """Natural frequency of the drone's hover loop in the horizon's prediction [Hz] (a multicopter's
 position/attitude loop holds its setpoint with a bandwidth of about a hertz; docs/world-frame.md)."""
-DEFAULT_REVERSION_DAMPING = 0.5
+DEFAULT_REVERSION_DAMPING = 0.2
 """Damping ratio of that loop."""
 
 

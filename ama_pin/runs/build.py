@@ -13,6 +13,7 @@ from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.scenario import Scenario
 from ama_pin.sim.backend import EncoderNoise, SimBackend
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
+from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.plant import Plant
 
@@ -49,7 +50,7 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
                              spec.friction.coulomb_smoothing_rad_s)
     return Plant(arm, spec.payload_kg, spec.link_mass_scale, friction,
                  make_wind(scenario, seed, arm.model.nv), make_base_motion(scenario, seed),
-                 spec.step_s)
+                 spec.step_s, HoverLoopGains() if spec.two_way_coupling else None)
 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:

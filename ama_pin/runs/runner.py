@@ -57,6 +57,8 @@ class RunResult:
         controller: the controller's name.
         seed: the disturbance seed.
         arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
+        world_reference_m: (N, 3) the world-fixed wrist path of the world-frame metrics [m]
+            (a base-frame reference mapped through the hover pose).
     """
 
     scenario: Scenario
@@ -67,6 +69,7 @@ class RunResult:
     controller: str = ""
     seed: int = 0
     arm: Arm | None = None
+    world_reference_m: np.ndarray | None = None
 
 
 @lru_cache(maxsize=8)
@@ -234,4 +237,5 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     metrics = compute_metrics(reference, log, arm.geometry, world_ref)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)
+    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm,
+                     world_ref)

@@ -15,9 +15,14 @@ Coriolis and the base's inertial forces on the arm). M_aa comes from CRBA on the
 The state (q, q̇) is integrated by classical RK4 with step ``step_s`` (1 ms); the torque τ is held
 constant over :meth:`Plant.advance`, the wind d(t) and the base motion are evaluated at each RK4
 stage time.
+
+Optionally (``coupling``) the base is integrated too, held by the drone's hover loop
+(:mod:`ama_pin.sim.coupling`): the arm's reaction wrench then moves the drone.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -25,6 +30,7 @@ import pinocchio as pin
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.coupling import HoverLoop, HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import mount_arm_on_drone
 
@@ -40,11 +46,14 @@ class Plant:
         wind: external joint torques d(t) (default: none).
         base_motion: prescribed drone base motion (default: static hover).
         step_s: integration step [s].
+        coupling: the drone's hover-loop gains for two-way coupling (None: the base motion is
+            prescribed, the arm does not move the drone).
     """
 
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
-                 base_motion: BaseMotion | None = None, step_s: float = 1e-3):
+                 base_motion: BaseMotion | None = None, step_s: float = 1e-3,
+                 coupling: HoverLoopGains | None = None):
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
         self.arm = arm
@@ -67,6 +76,11 @@ class Plant:
         self.t_s = 0.0
         self._q = np.zeros(self.n)
         self._dq = np.zeros(self.n)
+        self.coupling = coupling
+        self._hover: HoverLoop | None = None
+        self._base_q = self.base_motion.at(0.0).q.copy()
+        self._base_v = self.base_motion.at(0.0).v.copy()
+        self._base_history: list[tuple[float, np.ndarray]] = []
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -75,6 +89,11 @@ class Plant:
         self._dq = (np.zeros(self.n) if dq_rad_s is None
                     else np.array(dq_rad_s, dtype=float).reshape(self.n))
         self.t_s = 0.0
+        start = self.base_motion.at(0.0)
+        self._base_q, self._base_v = start.q.copy(), start.v.copy()
+        self._base_history = [(0.0, self._base_q.copy())]
+        if self.coupling is not None:
+            self._hover = HoverLoop(self.model, self._q, self._base_q, self.coupling)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -108,6 +127,8 @@ class Plant:
         """
         if duration_s <= 0:
             return
+        if self.coupling is not None:
+            return self._advance_coupled(np.asarray(tau_nm, float).reshape(self.n), duration_s)
         tau = np.asarray(tau_nm, float).reshape(self.n)
         n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
         h = duration_s / n_steps
@@ -132,6 +153,48 @@ class Plant:
         self._q, self._dq = q, dq
         self.t_s = t0 + n_steps * h
 
+    # -- two-way coupling -----------------------------------------------------------------
+    def _full_acc(self, qf, vf, tau_ext, desired) -> np.ndarray:
+        """v̇ (9,) of the whole floating model: drone wrench from the hover loop, arm torques."""
+        nqb, nb = self._nqb, self._nb
+        wrench = self._hover.wrench(qf[:nqb], vf[:nb], desired)
+        arm_tau = tau_ext - self.friction(vf[nb:])
+        return pin.aba(self.model, self.data, qf, vf, np.concatenate([wrench, arm_tau]))
+
+    def _advance_coupled(self, tau, duration_s: float) -> None:
+        """RK4 on the full state (q on the manifold through ``pin.integrate``)."""
+        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        h = duration_s / n_steps
+        t0 = self.t_s
+        times = t0 + 0.5 * h * np.arange(2 * n_steps + 1)
+        desired = self.base_motion.at_many(times)
+        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), 1))
+        tau_ext = tau + wind
+        nqb, nb = self._nqb, self._nb
+        qf = np.concatenate([self._base_q, self._q])
+        vf = np.concatenate([self._base_v, self._dq])
+        integrate, model = pin.integrate, self.model
+
+        def acc(q, v, j):
+            return self._full_acc(q, v, tau_ext[j], _Desired(desired.q[j], desired.v[j],
+                                                            desired.a[j]))
+
+        for i in range(n_steps):
+            j0, j1, j2 = 2 * i, 2 * i + 1, 2 * i + 2
+            k1v = acc(qf, vf, j0)
+            k2q = vf + 0.5 * h * k1v
+            k2v = acc(integrate(model, qf, 0.5 * h * vf), k2q, j1)
+            k3q = vf + 0.5 * h * k2v
+            k3v = acc(integrate(model, qf, 0.5 * h * k2q), k3q, j1)
+            k4q = vf + h * k3v
+            k4v = acc(integrate(model, qf, h * k3q), k4q, j2)
+            qf = integrate(model, qf, h / 6.0 * (vf + 2 * k2q + 2 * k3q + k4q))
+            vf = vf + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            self._base_history.append((t0 + (i + 1) * h, qf[:nqb].copy()))
+        self._base_q, self._q = qf[:nqb].copy(), qf[nqb:].copy()
+        self._base_v, self._dq = vf[:nb].copy(), vf[nb:].copy()
+        self.t_s = t0 + n_steps * h
+
     # -- derived quantities ---------------------------------------------------------------
     def holding_torque(self, q_rad) -> np.ndarray:
         """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
@@ -149,17 +212,39 @@ class Plant:
 
     def base_pose(self) -> np.ndarray:
         """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
+        if self.coupling is not None:
+            return self._base_q.copy()
         return self.base_motion.at(self.t_s).q.copy()
 
     def base_poses_at(self, t_s) -> np.ndarray:
-        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees)."""
-        return self.base_motion.at_many(np.atleast_1d(np.asarray(t_s, float))).q
+        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees;
+        coupled: interpolated in the integrated history, the prescribed motion before t = 0)."""
+        t = np.atleast_1d(np.asarray(t_s, float))
+        poses = self.base_motion.at_many(t).q
+        if self.coupling is None or len(self._base_history) < 2:
+            return poses
+        times = np.array([h[0] for h in self._base_history])
+        hist = np.array([h[1] for h in self._base_history])
+        later = t >= 0.0
+        for j in range(7):
+            poses[later, j] = np.interp(t[later], times, hist[:, j])
+        poses[later, 3:] /= np.linalg.norm(poses[later, 3:], axis=1, keepdims=True)
+        return poses
 
     def wrist_position_world(self) -> np.ndarray:
         """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
-        qf = np.concatenate([self.base_motion.at(self.t_s).q, self._q])
+        qf = np.concatenate([self.base_pose(), self._q])
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
+
+
+@dataclass(frozen=True)
+class _Desired:
+    """The hover loop's commanded base state at one stage time (q, v, a)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
 
 
 def _solve_sym3(m_upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:

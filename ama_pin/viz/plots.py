@@ -24,6 +24,8 @@ import numpy as np
 from ama_pin.core.io import write_bytes_atomic
 from ama_pin.viz.run_view import RunView, run_view
 
+WORLD_FIGURE = "fig18_world_tracking"
+"""Written beside :data:`FIGURES` when the runs have the wrist's world truth (simulation)."""
 FIGURES = ("fig10_control_outputs", "fig11_tracking_3d", "fig12_joint_angles",
            "fig13_joint_velocities", "fig17_axis_tracking")
 JOINTS = ("θ1", "θ2", "θ3")
@@ -161,6 +163,20 @@ def fig17_axis_tracking(views: Mapping[str, RunView]):
                         "Fig. 17 wrist-centre tracking per axis (arm base frame)", error_row=True)
 
 
+def fig18_world_tracking(views: Mapping[str, RunView]):
+    """x, y, z of the wrist centre [m] in the world, the world-fixed path vs each run, and the
+    error norm in the world beside the one in the arm base frame (dashed). Not in the paper."""
+    fig = _time_series(views, lambda v: v.world_ref_m, lambda v: v.wrist_world_m, AXES, "m",
+                       "wrist centre in the world (solid error: world; dashed: arm base frame)",
+                       error_row=True)
+    ax = fig.axes[-1]
+    for j, (label, v) in enumerate(views.items()):
+        error = np.linalg.norm(v.wrist_m - v.wrist_ref_m, axis=1)
+        ax.semilogy(v.t_s, np.maximum(error, ERROR_FLOOR), color=f"C{j}", linewidth=1.0,
+                    linestyle="--", label=f"{label} (base frame)")
+    return fig
+
+
 def _builders():
     return dict(zip(FIGURES, (fig10_control_outputs, fig11_tracking_3d, fig12_joint_angles,
                               fig13_joint_velocities, fig17_axis_tracking)))
@@ -168,7 +184,10 @@ def _builders():
 
 def _write(views: Mapping[str, RunView], out_dir: str | Path, suffix: str) -> list[Path]:
     out = Path(out_dir)
-    return [_save(build(views), out / f"{name}{suffix}.png") for name, build in _builders().items()]
+    paths = [_save(build(views), out / f"{name}{suffix}.png") for name, build in _builders().items()]
+    if all(v.wrist_world_m is not None for v in views.values()):
+        paths.append(_save(fig18_world_tracking(views), out / f"{WORLD_FIGURE}{suffix}.png"))
+    return paths
 
 
 def write_run_figures(result: Any, out_dir: str | Path) -> list[Path]:

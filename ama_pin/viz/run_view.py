@@ -41,6 +41,8 @@ class RunView:
         torque_limit_nm: (3,) |u| limit [N·m].
         metrics: the run's metrics.
         status: "completed" or "stopped".
+        world_ref_m, wrist_world_m: the world-fixed wrist path and the true wrist centre in
+            the world [m] (simulation), or None.
     """
 
     name: str
@@ -60,6 +62,8 @@ class RunView:
     torque_limit_nm: np.ndarray
     metrics: dict = field(default_factory=dict)
     status: str = "completed"
+    world_ref_m: np.ndarray | None = None
+    wrist_world_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -115,6 +119,12 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
     if controller:
         name = f"{name} · {controller}"
     points = control_points_m if control_points_m is not None else control_points_of(scenario)
+    world_ref = getattr(result, "world_reference_m", None)
+    world = np.asarray(getattr(log, "wrist_world_true_m", np.zeros((0, 3))), float)[:n]
+    if world_ref is None or len(world) < n or not np.all(np.isfinite(world)):
+        world_ref, world = None, None
+    else:
+        world_ref = np.asarray(world_ref, float)[:n]
     return RunView(
         name=name, t_s=np.asarray(log.t_s, float)[:n],
         q_ref_rad=np.asarray(ref.q_rad, float)[:n],
@@ -126,4 +136,5 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
         branch=str(ref.branch), branch_actual=np.asarray(branch_of(arm.geometry, q)).reshape(-1),
         base_poses=base, control_points_m=None if points is None else np.asarray(points, float),
         torque_limit_nm=arm.torque_limit_nm, metrics=dict(getattr(result, "metrics", {}) or {}),
-        status=str(getattr(log, "status", "completed")))
+        status=str(getattr(log, "status", "completed")), world_ref_m=world_ref,
+        wrist_world_m=world)

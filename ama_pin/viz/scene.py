@@ -13,6 +13,9 @@ Scene tree (meshcat paths, all under ``/meshcat/ama``)::
         singular/gamma0_cylinder       γ = 0, ρ = d3 around the base axis (transparent)
         branch_now/<LU|LD|RU|RD>       a halo round the wrist per branch; only the branch the arm
                                        is on at the current time is visible
+    world/reference, world/trace       the world-fixed path (grey) and the wrist's trace in the
+                                       world (orange), when the run has the world truth: they
+                                       stay put while the drone sways
 
 ``<BR>`` is the branch (LU / LD / RU / RD): the reference's, and for the trace the branch the
 actual configuration is on (a trace stretch on another branch than the reference is drawn red).
@@ -43,6 +46,8 @@ ANIMATION_FPS = 30
 REFERENCE_COLOR = 0x1F77B4   # blue
 TRACE_COLOR = 0xFF7F0E       # orange
 OFF_BRANCH_COLOR = 0xD62728  # red: the trace left the reference's branch
+WORLD_REFERENCE_COLOR = 0x7F7F7F  # grey: the world-fixed path (does not move with the drone)
+WORLD_TRACE_COLOR = 0xFF7F0E      # orange: the wrist's trace in the world
 CONTROL_POINT_COLOR = 0x2CA02C
 SINGULAR_COLOR = {"beta0_outer_sphere": (0x9467BD, 0.08), "beta0_inner_sphere": (0x17BECF, 0.35),
                   "gamma0_cylinder": (0xE377C2, 0.25)}
@@ -287,6 +292,9 @@ def build_run_scene(vis, result: Any, aerial: AerialModel | None = None,
     path, points, polygon = _draw_reference(vis, base, view, reference_m)
     names = SceneNames(robot, base, path, points, polygon, _draw_trace(vis, base, view),
                        _draw_singular_surfaces(vis, base, aerial), _draw_branch_halos(vis, base))
+    if view.world_ref_m is not None:   # fixed in the world: not under the moving arm base
+        _draw_path(vis, f"{ROOT}/world/reference", view.world_ref_m, WORLD_REFERENCE_COLOR)
+        _draw_path(vis, f"{ROOT}/world/trace", view.wrist_world_m, WORLD_TRACE_COLOR)
     scene = RunScene(view, aerial, names, vis, pin_viz)
     scene.show_sample(0)
     q0 = scene.configuration(0)
