@@ -70,9 +70,9 @@ class SimulatedPoseSensor:
         self._next = last + 1
         times = idx / spec.rate_hz
         poses = np.array(self.truth(times), float).reshape(len(idx), 7)
-        n = len(idx)
-        poses[:, :3] += spec.position_sigma_m * self._rng.standard_normal((n, 3))
-        noise = spec.attitude_sigma_rad * self._rng.standard_normal((n, 3))
+        draws = self._rng.standard_normal((len(idx), 6))   # 6 per sample: batching-independent
+        poses[:, :3] += spec.position_sigma_m * draws[:, :3]
+        noise = spec.attitude_sigma_rad * draws[:, 3:]
         out = []
         for t, pose, d in zip(times, poses, noise):
             rot = pin.exp3(d) @ pin.Quaternion(pose[6], *pose[3:6]).normalized().matrix()
