@@ -28,6 +28,13 @@ def timeseries_arrays(result) -> dict[str, np.ndarray]:
                    "ddq_ref_rad_s2": ref.ddq_rad_s2[:n], "wrist_ref_m": ref.wrist_m[:n]})
     if result.base_poses is not None:
         arrays["base_pose_xyz_quat"] = np.asarray(result.base_poses)
+    for name in ("wrist_world_true_m", "base_pose_est"):   # world truth, estimated drone pose
+        value = np.asarray(getattr(log, name, np.zeros((0, 3))), float)
+        if len(value) == n and np.all(np.isfinite(value)):
+            arrays[name] = value
+    world_ref = getattr(result, "world_reference_m", None)
+    if world_ref is not None:
+        arrays["wrist_world_ref_m"] = np.asarray(world_ref)[:n]
     for key, value in log.info.items():
         value = np.asarray(value)
         if value.dtype.kind in "biuf" and len(value) == n:
