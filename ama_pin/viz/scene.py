@@ -19,6 +19,9 @@ Scene tree (meshcat paths, all under ``/meshcat/ama``)::
 
 The propellers (``robot/visuals/iris__rotor_<i>_0``) turn at the hover rate (:func:`hover_rotor_rate`),
 counter-clockwise for rotors 0 and 1, clockwise for 2 and 3 (the iris's propeller meshes).
+    world/reference, world/trace       the world-fixed path (grey) and the wrist's trace in the
+                                       world (orange), when the run has the world truth: they
+                                       stay put while the drone sways
 
 ``<BR>`` is the branch (LU / LD / RU / RD): the reference's, and for the trace the branch the
 actual configuration is on (a trace stretch on another branch than the reference is drawn red).
@@ -48,6 +51,8 @@ ANIMATION_FPS = 30
 REFERENCE_COLOR = 0x1F77B4   # blue
 TRACE_COLOR = 0xFF7F0E       # orange
 OFF_BRANCH_COLOR = 0xD62728  # red: the trace left the reference's branch
+WORLD_REFERENCE_COLOR = 0x7F7F7F  # grey: the world-fixed path (does not move with the drone)
+WORLD_TRACE_COLOR = 0xFF7F0E      # orange: the wrist's trace in the world
 CONTROL_POINT_COLOR = 0x2CA02C
 SINGULAR_COLOR = {"beta0_outer_sphere": (0x9467BD, 0.08), "beta0_inner_sphere": (0x17BECF, 0.35),
                   "gamma0_cylinder": (0xE377C2, 0.25)}
@@ -407,6 +412,9 @@ def build_view_scene(vis, view: RunView, aerial: AerialModel, reference_m: np.nd
                        _draw_trace(vis, base, view) if trace else (),
                        _draw_singular_surfaces(vis, base, aerial), _draw_branch_halos(vis, base))
     _draw_rotor_discs(vis, base, rotors)
+    if view.world_ref_m is not None:   # fixed in the world: not under the moving arm base
+        _draw_path(vis, f"{ROOT}/world/reference", view.world_ref_m, WORLD_REFERENCE_COLOR)
+        _draw_path(vis, f"{ROOT}/world/trace", view.wrist_world_m, WORLD_TRACE_COLOR)
     scene = RunScene(view, aerial, names, vis, pin_viz, rotors)
     scene.show_sample(0)
     q0 = scene.configuration(0)
