@@ -1,6 +1,6 @@
 """The foundation every layer stands on: errors, typed TOML reading, the layer contracts
-(protocols), atomic files, where files live (resources), progress bars, signals, BLAS threads and
+(protocols), atomic files, where files live (resources), the artifact store (cache), progress bars, signals, BLAS threads and
 the RBF network both layers use. Imports nothing else of ama-pin."""
 
-__all__ = ["config", "errors", "interrupts", "io", "progress", "protocols", "rbf", "resources",
+__all__ = ["cache", "config", "errors", "interrupts", "io", "progress", "protocols", "rbf", "resources",
            "threads"]

@@ -4,7 +4,8 @@ Errors are sorted by what the user must do about them:
 
 - :class:`ConfigError` — bad input (a file, an argument): fix the input. CLI exit status 2.
 - :class:`RunFailed` — a run that started and was stopped (safety stop, solver failure, fault).
-  CLI exit status 1.
+  CLI exit status 1; :class:`RunInterrupted` (a RunFailed) — stopped by Ctrl-C / SIGTERM, exit
+  status 130 (:data:`ama_pin.core.interrupts.INTERRUPT_EXIT_STATUS`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,10 @@ class UnreachableTarget(ConfigError):
 
 class RunFailed(AmaError, RuntimeError):
     """A run that started was stopped before its end (the reason says why). Exit status 1."""
+
+
+class RunInterrupted(RunFailed):
+    """A run stopped by Ctrl-C or SIGTERM (the backend was stopped first). Exit status 130."""
 
 
 class SafetyStop(RunFailed):

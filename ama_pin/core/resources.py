@@ -9,7 +9,12 @@ One home for every path the library reads or writes by default:
   two identical.
 - **The user cache** (``$AMA_CACHE_DIR``, else ``$XDG_CACHE_HOME/ama-pin``, else
   ``~/.cache/ama-pin``): everything trained or compiled for anything other than the shipped
-  configuration. Nothing is ever written into the package.
+  configuration, one sub-folder per kind (:func:`cache_subdir`: ``ik/``, ``compensator/``,
+  ``numba/``, …; the learned artifacts are managed by :mod:`ama_pin.core.cache`). Nothing is
+  ever written into the package.
+- **The user's files**: an arm description given by path (``--description FILE``), its motors
+  file (``motors.toml`` beside it, :func:`motors_path_for`), a scenario file and the files it
+  names (relative to the scenario, :func:`resolve_relative`).
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ import os
 from pathlib import Path
 
 __all__ = ["PACKAGE_DATA", "ARM_DIR", "SCENARIO_DIR", "DEFAULT_DESCRIPTION", "DEFAULT_URDF",
-           "DEFAULT_MOTORS", "shipped_weights_path", "user_cache_dir", "CACHE_ENV"]
+           "DEFAULT_MOTORS", "shipped_weights_path", "user_cache_dir", "cache_subdir", "CACHE_ENV",
+           "motors_path_for", "resolve_relative"]
 
 PACKAGE_DATA = Path(__file__).resolve().parent.parent / "data"
 """The package's read-only data folder."""
@@ -50,3 +56,25 @@ def user_cache_dir() -> Path:
     xdg = os.environ.get("XDG_CACHE_HOME")
     base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
     return base / "ama-pin"
+
+
+def cache_subdir(kind: str) -> Path:
+    """The user cache's folder for ``kind`` (e.g. ``"numba"``; not created here)."""
+    return user_cache_dir() / kind
+
+
+def motors_path_for(description_path: str | Path | None) -> Path:
+    """The default motors file of an arm: ``motors.toml`` beside its description when there is
+    one, else the package's (the default arm's)."""
+    if description_path is not None:
+        beside = Path(description_path).parent / "motors.toml"
+        if beside.is_file():
+            return beside
+    return DEFAULT_MOTORS
+
+
+def resolve_relative(path: str | Path, relative_to: str | Path) -> Path:
+    """``path`` as written in the file ``relative_to``: absolute, ``~``-expanded, or relative to
+    that file's folder."""
+    path = Path(path).expanduser()
+    return path if path.is_absolute() else Path(relative_to).resolve().parent / path

@@ -7,6 +7,7 @@ file once; the URDF, the Pinocchio model and the nominal model are derived from 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,6 +113,26 @@ class ArmDescription:
     def link_mass_kg(self, link: int) -> float:
         """Total mass of the bodies fixed to ``link`` [kg]."""
         return sum(b.mass_kg for b in self.bodies if b.link == link)
+
+
+def content_sha256(description: ArmDescription) -> str:
+    """SHA-256 of everything in the description that shapes a run: convention, gravity, the DH
+    table, actuated and locked joints, limits and every body's link, mass, centre of mass and
+    inertia. Not the file's comments, names, colours or visual sizes (``description.sha256``
+    hashes the bytes). What the learned compensator of an arm is keyed by.
+    """
+    data = {"convention": description.convention, "gravity_m_s2": description.gravity_m_s2,
+            "rows": [[r.alpha_rad, r.a_m, r.d_m, r.theta_offset_rad] for r in description.rows],
+            "actuated_joints": description.actuated_joints,
+            "locked_joints_rad": list(description.locked_joints_rad),
+            "limits": [list(v) for v in (description.limits.position_lower_rad,
+                                         description.limits.position_upper_rad,
+                                         description.limits.velocity_rad_s,
+                                         description.limits.torque_nm)],
+            "bodies": sorted([b.link, b.mass_kg, list(b.com_m),
+                              np.asarray(b.inertia_kg_m2, float).round(15).tolist()]
+                             for b in description.bodies)}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 
 def load_arm_description(path: str | Path | None = None) -> ArmDescription:

@@ -106,9 +106,9 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
-        from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+        from ama_pin.planning.ik.store import ik_networks
 
-        modules = load_rbf_ik(arm)
+        modules = ik_networks(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)
     jumps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
     labels = np.asarray(branch_of(geom, q))
@@ -136,7 +136,8 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
 def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branch: str | None = None,
                          arm=None, method: str = "refined", derivatives: str = "numerical",
                          time_law: str = "quintic",
-                         singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M) -> JointReference:
+                         singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M,
+                         modules=None) -> JointReference:
     """The joint reference of a Bézier wrist-centre path (the upper layer's output).
 
     The path P(s(t)) (Bézier of the control points, smoothstep time law over ``duration_s``) is
@@ -154,6 +155,8 @@ def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branc
             (q̇ = J⁻¹ ṗ, q̈ = J⁻¹ (p̈ − J̇ q̇)).
         time_law: "quintic" or "septic" smoothstep.
         singular_margin_m: minimum distance to a singular surface [m].
+        modules: the arm's :class:`~ama_pin.planning.ik.rbf_ik.RBFIK` (default: shipped, cached
+            or trained on first use, :func:`~ama_pin.planning.ik.store.ik_networks`).
 
     Raises:
         ConfigError: malformed control points, duration or step.
@@ -161,4 +164,4 @@ def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branc
             (the message names its time and point).
     """
     return build_joint_reference(control_points_m, duration_s, dt_s, branch, arm, method,
-                                 derivatives, time_law, singular_margin_m).reference
+                                 derivatives, time_law, singular_margin_m, modules).reference

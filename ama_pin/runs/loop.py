@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from ama_pin.core.errors import RunFailed, SafetyStop
+from ama_pin.core.errors import RunFailed, RunInterrupted, SafetyStop
 from ama_pin.core.protocols import Backend, Controller, JointReference, Measurement
 from ama_pin.model.kinematics import wrist_position_closed_form
 
@@ -185,7 +185,7 @@ def run_closed_loop(
     except KeyboardInterrupt:
         reason = "interrupted (Ctrl-C / SIGTERM)"
         backend.stop(reason)
-        failed = RunFailed(reason)
+        failed = RunInterrupted(reason)
         failed.log = rec.log("stopped", reason, backend.stats())
         raise failed from None
     except Exception as exc:  # any bug or fault: make the arm safe first, then report it

@@ -1,140 +1,63 @@
-"""One closed-loop run of a scenario: reference, plant, backend, controller, loop, metrics.
+"""One closed-loop run of a scenario, with every learned part found or trained first.
 
-    result = run_scenario(load_scenario("standard"), controller="mpc+rbf", seed=0)
+    from ama_pin.model.robot import load_arm
+    from ama_pin.runs.scenario import load_scenario
+    result = run_scenario(load_scenario("my_path.toml"), "mpc+rbf", seed=0,
+                          arm=load_arm("my_arm.toml"))
     result.metrics["rms_cartesian_m"]
 
+The arm is the one given, else the one the scenario names (``[arm] description``), else the
+package's. The learned parts follow it: the IK networks of its kinematics
+(:func:`~ama_pin.planning.ik.store.ik_networks`) and, for the compensated controllers, the
+compensator of (arm, scenario, settings) (:func:`~ama_pin.runs.training.ensure_compensator`):
+the shipped weights for the default arm and a built-in scenario, else the user cache, else
+trained now (a one-line note on stderr, a progress bar) and cached; ``train=False`` makes a
+missing part a :class:`~ama_pin.core.errors.ConfigError` naming the command that trains it.
 The seed sets the wind and sway phases and the encoder noise (:mod:`ama_pin.runs.build`).
-Compensated controllers use the pre-trained weights named by the scenario
-(``[controller] compensator``), trained on other seeds (``ama train-comp``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
-from functools import lru_cache
 from typing import Callable
 
-import numpy as np
-
-from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
-from ama_pin.control.guard import QpFailureGuard
-from ama_pin.core.errors import ConfigError
-from ama_pin.core.protocols import Backend, JointReference
-from ama_pin.core.threads import limit_blas_threads
-from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.reference import make_joint_reference
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.loop import RunLog, run_closed_loop
-from ama_pin.runs.metrics import compute_metrics
+from ama_pin.control.factory import COMPENSATED
+from ama_pin.core.protocols import Backend
+from ama_pin.model.robot import Arm
+from ama_pin.runs.episode import (
+    QP_FAILURE_LIMIT_DEFAULT,
+    RunResult,
+    check_controller,
+    controller_dynamics,
+    controller_settings,
+    make_reference,
+    run_episode,
+    scenario_arm,
+    start_torque,
+)
 from ama_pin.runs.scenario import Scenario
-from ama_pin.runs.weights import load_compensator
+from ama_pin.runs.training import ensure_compensator
 from ama_pin.sim.plant import Plant
 
-QP_FAILURE_LIMIT_DEFAULT = 3
-"""Consecutive failed QPs that stop a run on a backend that does not declare its own
-``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
+__all__ = ["run_scenario", "RunResult", "QP_FAILURE_LIMIT_DEFAULT", "make_reference",
+           "controller_dynamics", "controller_settings", "start_torque", "scenario_arm",
+           "prepare_learned_parts"]
 
 
-@dataclass
-class RunResult:
-    """Everything one run produced.
-
-    Attributes:
-        scenario: the scenario run.
-        reference: the joint reference tracked.
-        log: the loop's time series.
-        metrics: :func:`ama_pin.runs.metrics.compute_metrics` of the run (plus controller, seed).
-        base_poses: (N, 7) drone base pose at each control instant (xyz + quat xyzw, world), or
-            None when no simulated plant ran.
-        controller: the controller's name.
-        seed: the disturbance seed.
-        arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
-    """
-
-    scenario: Scenario
-    reference: JointReference
-    log: RunLog
-    metrics: dict
-    base_poses: np.ndarray | None
-    controller: str = ""
-    seed: int = 0
-    arm: Arm | None = None
-
-
-@lru_cache(maxsize=8)
-def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
-
-    arm = load_arm(arm_key)
-    return make_joint_reference(np.array(points), duration_s, dt_s,
-                                branch=None if branch == "auto" else branch, arm=arm)
-
-
-def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference:
-    """The scenario's joint reference (the planner's ``make_joint_reference``; cached, read-only arrays)."""
-    arm_key = None if arm is None else arm.description.source
-    ref = scenario.reference
-    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
-                             ref.branch, arm_key)
-
-
-def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
-    if scenario.controller.model == "full":
-        return FullDynamics(arm.model, name="full")
-    return NominalDynamics.from_description(arm.description)
-
-
-def controller_settings(scenario: Scenario, arm: Arm):
-    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
-
-    settings = default_settings(arm)
-    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
-    for key, value in scenario.controller.settings:
-        settings = _replace_dotted(settings, key.split("."), value, key)
-    return settings
-
-
-def _replace_dotted(obj, path: list[str], value, key: str):
-    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
-    field = f"controller.settings.{key}"
-    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
-    if path[0] not in names:
-        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
-                          "scenario")
-    current = getattr(obj, path[0])
-    if len(path) > 1:
-        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
-    return replace(obj, **{path[0]: _coerce(current, value, field)})
-
-
-def _coerce(current, value, field: str):
-    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
-    def number(x):
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-    if isinstance(current, float) and number(value):
-        return float(value)
-    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
-        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
-    if type(value) is type(current) and not is_dataclass(current):
-        return value
-    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
-
-
-def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
-                 q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
-    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
-        return np.asarray(dynamics.gravity(q0), float)
-    return plant.holding_torque(q0)
+def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm, settings=None, *,
+                          train: bool = True, quiet: bool = False):
+    """Find or train what the run of ``controller`` needs on ``arm``: the IK networks (always)
+    and the compensator (compensated controllers); returns the compensator or None."""
+    check_controller(controller)
+    make_reference(scenario, arm, train=train, quiet=quiet)
+    if controller not in COMPENSATED:
+        return None
+    return ensure_compensator(scenario, arm, settings, train=train, quiet=quiet)
 
 
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
-                 settings=None) -> RunResult:
+                 settings=None, train: bool = True, quiet: bool = False) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -146,41 +69,22 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         plant: the plant the backend moves (default: built from the scenario and seed when no
             backend is given). With a backend and no plant (real motors) the start torque is
             the controller model's gravity and ``base_poses`` is None.
-        arm: the arm (default: the package's).
-        compensator: a compensator in place of the scenario's pre-trained weights.
+        arm: the arm (default: the scenario's ``[arm] description``, else the package's).
+        compensator: a compensator in place of the stored one.
         settings: controller settings in place of the scenario's.
+        train: train missing learned parts now (else a ConfigError naming the command).
+        quiet: no progress bars while training.
 
     Raises:
-        ConfigError: unknown controller, bad settings, missing/mismatched weights
-            (``WeightsMismatch``), unreachable reference.
-        RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
+        ConfigError: unknown controller, bad settings, missing (with ``train=False``) or
+            mismatched weights (``WeightsMismatch``), unreachable reference.
+        RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` its
+            :class:`RunResult` marked ``completed: false``); the backend was stopped first.
+            :class:`~ama_pin.core.errors.RunInterrupted` when Ctrl-C / SIGTERM stopped it.
     """
-
-    if controller not in CONTROLLERS:
-        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
-                          f"{', '.join(CONTROLLERS)}", "argument")
-    arm = arm or load_arm()
-    reference = make_reference(scenario, arm)
-    if backend is None:
-        plant = plant or make_plant(scenario, seed, arm)
-        backend = make_sim_backend(scenario, plant, seed)
-    dynamics = controller_dynamics(scenario, arm)
-    settings = settings or controller_settings(scenario, arm)
-    if controller in COMPENSATED and compensator is None:
-        compensator = load_compensator(scenario.controller.compensator, arm)
-    with limit_blas_threads(1):  # also while building the controller: same bits every run
-        ctrl = make_controller(controller, dynamics, arm, settings,
-                               compensator if controller in COMPENSATED else None)
-        qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
-        if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
-            ctrl = QpFailureGuard(ctrl, qp_limit)
-        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
-        limits = settings.limits
-        log = run_closed_loop(backend, ctrl, reference, u_start,
-                              np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
-                              on_step)
-    base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
-    metrics = compute_metrics(reference, log, arm.geometry)
-    metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name, "backend_stats": log.backend_stats})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)
+    arm = arm or scenario_arm(scenario)
+    if compensator is None:
+        compensator = prepare_learned_parts(scenario, controller, arm, settings, train=train,
+                                            quiet=quiet)
+    return run_episode(scenario, controller, seed, backend, on_step, plant=plant, arm=arm,
+                       compensator=compensator, settings=settings, train=train)

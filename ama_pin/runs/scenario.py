@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 
 BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
@@ -152,6 +152,9 @@ class Scenario:
         wind: sinusoids of the joint wind torque.
         sway: sinusoids of the drone base motion.
         source: the file it was read from ("" if built in code).
+        arm_description: the arm description the scenario names (``[arm] description``, a
+            path relative to the scenario file, stored resolved); "" = the default arm (or the
+            one the command is given).
     """
 
     name: str
@@ -164,6 +167,7 @@ class Scenario:
     sway: tuple[SwaySpec, ...] = ()
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
+    arm_description: str = ""
 
     @property
     def n_steps(self) -> int:
@@ -172,9 +176,10 @@ class Scenario:
 
 
 def scenario_hash(scenario: Scenario) -> str:
-    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source,
+    nor the arm's path: learned parts key the arm by its content separately)."""
     data = dataclasses.asdict(scenario)
-    for key in ("name", "description", "source"):
+    for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -214,7 +219,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with top.sub("noise") as f:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
-    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src)
+        with top.sub("arm", {}) as f:
+            arm_path = f.str("description", "")
+    if arm_path:
+        resolved = resolve_relative(arm_path, path)
+        if not resolved.is_file():
+            raise ConfigError("arm.description", f"no arm description file {str(resolved)!r} "
+                              "(a path relative to the scenario file)", src)
+        arm_path = str(resolved)
+    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src,
+                    arm_path)
 
 
 def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:

@@ -7,22 +7,36 @@ seeds 0, 1, 2 are reserved for measurement and refused), logged, then the
 round r > 1 runs MPC + RBF with the weights of round r − 1 (so the data cover the states near the
 reference that a poorly tracking plain MPC never visits) and refits on the episodes of the last
 ``window`` rounds.
-The weights are saved with the hash of the scenario and of the arm description
-(:mod:`ama_pin.runs.weights`).
+The weights are stored under their key (arm, scenario, settings; :mod:`ama_pin.runs.weights`)
+in the user cache — never into the package; an explicit ``out`` path writes elsewhere (that is
+how the shipped weights are deliberately regenerated). :func:`ensure_compensator` finds the
+shipped or cached weights of a run, or trains them on first use.
 """
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 from ama_pin.control.bootstrap import bootstrap_settings
 from ama_pin.control.compensator import Compensator, fit_compensator
+from ama_pin.core.cache import ArtifactStore
 from ama_pin.core.errors import ConfigError
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.runs.runner import controller_dynamics, controller_settings, run_scenario
-from ama_pin.runs.scenario import builtin_scenarios, load_scenario
-from ama_pin.runs.weights import compensator_meta, compensator_path
+from ama_pin.core.progress import progress
+from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.model.robot import Arm
+from ama_pin.runs.episode import (controller_dynamics, controller_settings, make_reference,
+                                  run_episode, scenario_arm)
+from ama_pin.runs.scenario import Scenario, builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.runs.weights import (compensator_key, compensator_path, shipped_compensator_path,
+                                  stored_compensator)
+
+__all__ = ["MEASURED_SEEDS", "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW",
+           "TrainingReport", "check_training_seeds", "train_compensator", "ensure_compensator",
+           "train_comp_command"]
 
 MEASURED_SEEDS = (0, 1, 2)
 DEFAULT_TRAINING_SEEDS = tuple(range(100, 110))
@@ -63,42 +77,65 @@ def check_training_seeds(seeds) -> tuple[int, ...]:
     return seeds
 
 
-def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, rounds: int = 1,
-                      save: bool = True, arm: Arm | None = None,
+def train_comp_command(scenario: Scenario, arm: Arm) -> str:
+    """The command that trains the compensator of ``scenario`` on ``arm``."""
+    builtin = not scenario.source or Path(scenario.source).parent == SCENARIO_DIR
+    command = f"ama train-comp --scenario {scenario.name if builtin else scenario.source}"
+    if arm.description.source != scenario_arm(scenario).description.source:
+        command += f" --description {arm.description.source}"
+    return command
+
+
+def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEEDS,
+                      rounds: int = 1, save: bool = True, arm: Arm | None = None,
                       on_episode: Callable[[dict], None] | None = None, scenario=None,
-                      window: int | None = None, bootstrap: bool = False):
-    """Train the compensator of built-in scenario ``name``; returns (Compensator, TrainingReport).
+                      window: int | None = None, bootstrap: bool = False,
+                      out: str | Path | None = None, store: ArtifactStore | None = None):
+    """Train the compensator of a scenario; returns (Compensator, TrainingReport).
 
     Args:
-        name: built-in scenario whose weights these are.
+        name: built-in scenario name or scenario file whose weights these are.
         seeds: episode seeds (never 0, 1, 2).
         rounds: 1 = plain-MPC episodes only (the paper); more = DAgger-like refinement rounds.
-        save: write ``ama_pin/data/compensator_<name>.npz``.
-        arm: the arm (default: the package's).
+        save: store the weights: under their key in the user cache, or at ``out``.
+        arm: the arm (default: the scenario's, else the package's).
         on_episode: called after each episode with its summary (progress bars).
-        scenario: run this (e.g. shortened) scenario in place of the built-in (tests; the
-            weights' metadata still name ``name``).
+        scenario: run this (e.g. shortened) scenario in place of ``name``'s (tests; the key
+            is then this scenario's).
         window: fit each round on the episodes of the last ``window`` rounds only (None: all),
             so the centres concentrate where the improved controller actually goes.
         bootstrap: round 1 runs the bootstrap instead of plain MPC: MPC + RBF + DOB with the
             empty compensator (an online bias, ``Compensator.empty``) and
             ``control.bootstrap.bootstrap_settings`` (docs/controllers.md); one such round is
             about as good as four plain-MPC-started rounds.
+        out: write the weights to this file instead of the cache (deliberately, e.g. the
+            shipped ``ama_pin/data/compensator_<name>.npz``).
+        store: the artifact store (default: the user cache).
+
+    Raises:
+        ConfigError: bad seeds/rounds/window; saving without ``out`` a key that the shipped
+            (read-only) weights serve.
     """
 
-    if name not in builtin_scenarios():
-        raise ConfigError("--scenario", f"weights are trained for built-in scenarios only "
-                          f"({', '.join(builtin_scenarios())}), got {name!r}", "argument")
     if rounds < 1:
         raise ConfigError("--rounds", f"expected ≥ 1, got {rounds}", "argument")
-    seeds = check_training_seeds(seeds)
-    arm = arm or load_arm()
-    scenario = scenario or load_scenario(name)
-    nominal = controller_dynamics(scenario, arm)
-    settings = controller_settings(scenario, arm)
-    meta = compensator_meta(name, arm)
     if window is not None and window < 1:
         raise ConfigError("--window", f"expected ≥ 1, got {window}", "argument")
+    seeds = check_training_seeds(seeds)
+    scenario = scenario or load_scenario(name)
+    arm = arm or scenario_arm(scenario)
+    settings = controller_settings(scenario, arm)
+    key = compensator_key(scenario, arm, settings)
+    if save and out is None and shipped_compensator_path(key, scenario) is not None:
+        shipped = compensator_path(scenario.controller.compensator)
+        raise ConfigError("--out", f"scenario {scenario.name!r} on the default arm uses the "
+                          f"shipped, read-only weights {shipped.name}; to regenerate them "
+                          f"deliberately pass --out {shipped}", "argument")
+    nominal = controller_dynamics(scenario, arm)
+    meta = {"scenario": str(name) if scenario.name in builtin_scenarios() else scenario.name,
+            "scenario_sha256": scenario_hash(scenario), "arm_sha256": arm.description.sha256,
+            "artifact_key": key.as_dict()}
+    make_reference(scenario, arm)  # the arm's IK networks first (trained now if missing)
 
     logs, refs, episodes, comp = [], [], [], None
     for r in range(1, rounds + 1):
@@ -110,8 +147,8 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
         else:
             controller = "mpc" if comp is None else "mpc+rbf"
         for seed in seeds:
-            result = run_scenario(scenario, controller, seed, arm=arm, compensator=comp,
-                                  settings=run_settings)
+            result = run_episode(scenario, controller, seed, arm=arm, compensator=comp,
+                                 settings=run_settings)
             logs.append((r, result.log))
             refs.append(result.reference)
             episode = {"round": r, "seed": seed, "controller": controller,
@@ -126,6 +163,50 @@ def train_compensator(name: str = "standard", seeds=DEFAULT_TRAINING_SEEDS, roun
                                dt_s=scenario.control_period_s)
     path = None
     if save:
-        path = comp.save(compensator_path(name))
+        path = comp.save(out) if out is not None else (store or ArtifactStore()).save(key, comp.save)
     fit = dict(comp.meta.get("fit", {}))
     return comp, TrainingReport(path, seeds, rounds, tuple(episodes), fit)
+
+
+FIRST_USE_EPISODE_SECONDS = 0.15
+"""About how long one training episode takes per simulated second here [s/s] (a 5 s episode
+≈ 0.5–1 s on a lightly loaded 2-core machine): the first-use note's estimate."""
+
+
+def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bool = True,
+                       store: ArtifactStore | None = None, quiet: bool = False,
+                       note: Callable[[str], None] | None = None):
+    """The compensator of (arm, scenario, settings): shipped, cached, or trained now with the
+    ``ama train-comp`` defaults (seeds 100–109, 4 rounds, window 2) and cached.
+
+    Raises:
+        ConfigError: none stored and ``train`` is False (the message names the command).
+    """
+    comp, key = stored_compensator(scenario, arm, settings, store)
+    if comp is not None:
+        return comp
+    if settings is not None and settings != controller_settings(scenario, arm):
+        raise ConfigError("settings", "no compensator stored for these controller settings; "
+                          "pass a compensator or train one with train_compensator", "argument")
+    command = train_comp_command(scenario, arm)
+    if not train:
+        raise ConfigError("compensator", f"no compensator for {key.describe()} (scenario "
+                          f"{scenario.name!r}, arm {arm.description.source}): run `{command}` "
+                          "(or drop --no-train)", "cache")
+    n = len(DEFAULT_TRAINING_SEEDS) * DEFAULT_ROUNDS
+    estimate = n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
+    (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
+                      f"{key.hashes[0][1][:8]}…: training {n} episodes "
+                      f"(`{command}`), ~{estimate:.0f} s")
+    start = time.perf_counter()
+    with progress(total=n, desc="train compensator", quiet=quiet) as bar:
+        comp, report = train_compensator(scenario.source or scenario.name, DEFAULT_TRAINING_SEEDS,
+                                         DEFAULT_ROUNDS, arm=arm, scenario=scenario,
+                                         window=DEFAULT_WINDOW, store=store,
+                                         on_episode=lambda ep: bar.update(1))
+    comp.meta["train_wall_s"] = time.perf_counter() - start
+    return comp
+
+
+def _stderr(text: str) -> None:
+    print(f"ama: {text}", file=sys.stderr, flush=True)

@@ -1,36 +1,53 @@
-"""Where the pre-trained compensator weights live and what they must belong to.
+"""Where the compensator weights of (arm, scenario, controller settings) live, and what they
+must belong to.
 
-``ama_pin/data/compensator_<name>.npz`` holds the weights trained (``ama train-comp``) on the
-built-in scenario ``<name>``. Their metadata carries the SHA-256 of that scenario
-(:func:`~ama_pin.runs.scenario.scenario_hash`) and of the arm description; loading checks both,
-so weights trained for another arm or another version of the scenario raise
-:class:`~ama_pin.core.errors.WeightsMismatch` (which tells the user to retrain).
+A compensator depends on the arm (its content, :func:`~ama_pin.model.description.content_sha256`:
+geometry, masses, inertias, limits — not comments or colours), on the scenario
+(:func:`~ama_pin.runs.scenario.scenario_hash`: path, timing, plant, disturbances) and on the
+controller settings it was trained under (:func:`settings_sha256`). Its key is these three
+hashes (:func:`compensator_key`).
+
+- **Shipped** (read-only package data): ``ama_pin/data/compensator_<name>.npz``, trained
+  (``ama train-comp --scenario <name> --out …``) on the built-in scenario ``<name>`` and the
+  default arm. Used when the key is that of the built-in scenario named by the scenario's
+  ``[controller] compensator``, on the default arm, with the default settings; their metadata
+  carry the built-in's and the arm file's SHA-256, checked on load
+  (:class:`~ama_pin.core.errors.WeightsMismatch` tells the user to retrain).
+- **Cached** (the user cache, :mod:`ama_pin.core.cache`): ``compensator/<arm>-<scenario>-<settings>.npz``
+  for every other key; trained on first use (:func:`ama_pin.runs.training.ensure_compensator`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from ama_pin.control.compensator import Compensator
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
-from ama_pin.model.robot import Arm
-from ama_pin.runs.scenario import load_scenario, scenario_hash
+from ama_pin.model.description import content_sha256
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.runs.episode import controller_settings
+from ama_pin.runs.scenario import Scenario, builtin_scenarios, load_scenario, scenario_hash
+
+__all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
+           "compensator_key", "shipped_compensator_path", "stored_compensator"]
 
 
 def compensator_path(name: str) -> Path:
-    """The weights file of the compensator trained on built-in scenario ``name``."""
+    """The shipped weights file of the compensator trained on built-in scenario ``name``."""
     return shipped_weights_path(f"compensator_{name}.npz")
 
 
 def compensator_meta(name: str, arm: Arm) -> dict[str, str]:
-    """What the weights of ``name`` must have been trained for (built-in scenario + arm)."""
+    """What the shipped weights of ``name`` must have been trained for (built-in + arm file)."""
     return {"scenario": name, "scenario_sha256": scenario_hash(load_scenario(name)),
             "arm_sha256": arm.description.sha256}
 
 
 def load_compensator(name: str, arm: Arm):
-    """The pre-trained compensator of built-in scenario ``name``, checked against its metadata.
+    """The shipped compensator of built-in scenario ``name``, checked against its metadata.
 
     Raises:
         WeightsMismatch: missing file, or trained for another scenario version / arm.
@@ -41,3 +58,48 @@ def load_compensator(name: str, arm: Arm):
         raise WeightsMismatch("compensator", f"no pre-trained weights {path.name}; run "
                               f"`ama train-comp --scenario {name}`", str(path))
     return Compensator.load(path, compensator_meta(name, arm))
+
+
+def settings_sha256(settings) -> str:
+    """SHA-256 of the controller settings (every field of the settings dataclass)."""
+    return sha256_of(dataclasses.asdict(settings))
+
+
+def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:
+    """The key of the compensator of (arm, scenario, settings); settings default to the
+    scenario's on that arm (:func:`~ama_pin.runs.episode.controller_settings`)."""
+    settings = settings or controller_settings(scenario, arm)
+    return ArtifactKey("compensator", (("arm", content_sha256(arm.description)),
+                                       ("scenario", scenario_hash(scenario)),
+                                       ("settings", settings_sha256(settings))))
+
+
+def shipped_compensator_path(key: ArtifactKey, scenario: Scenario) -> Path | None:
+    """The shipped weights that serve ``key`` (the built-in scenario the scenario names, on the
+    default arm, with its default settings), or None."""
+    name = scenario.controller.compensator
+    if name not in builtin_scenarios() or not compensator_path(name).is_file():
+        return None
+    return compensator_path(name) if key == _shipped_key(name) else None
+
+
+def _shipped_key(name: str) -> ArtifactKey:
+    return compensator_key(load_scenario(name), load_arm())
+
+
+def stored_compensator(scenario: Scenario, arm: Arm, settings=None,
+                       store: ArtifactStore | None = None) -> tuple[Compensator | None, ArtifactKey]:
+    """The shipped or cached compensator of (arm, scenario, settings) and its key; (None, key)
+    when none is stored.
+
+    Raises:
+        WeightsMismatch: a stored file that does not belong to the key.
+    """
+    key = compensator_key(scenario, arm, settings)
+    shipped = shipped_compensator_path(key, scenario)
+    if shipped is not None:
+        return load_compensator(scenario.controller.compensator, load_arm()), key
+    path = (store or ArtifactStore()).find(key)
+    if path is None:
+        return None, key
+    return Compensator.load(path), key

@@ -1,0 +1,219 @@
+"""One closed-loop episode with every learned part given: reference, plant, backend,
+controller, loop, metrics.
+
+:func:`run_episode` is the machinery under :func:`ama_pin.runs.runner.run_scenario` (which finds
+or trains the learned parts first) and under the compensator training (which brings its own
+compensator). The seed sets the wind and sway phases and the encoder noise
+(:mod:`ama_pin.runs.build`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, is_dataclass, replace
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+
+from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
+from ama_pin.control.guard import QpFailureGuard
+from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.core.protocols import Backend, JointReference
+from ama_pin.core.threads import limit_blas_threads
+from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.planning.reference import make_joint_reference
+from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.runs.loop import RunLog, run_closed_loop
+from ama_pin.runs.metrics import compute_metrics
+from ama_pin.planning.ik.store import ik_networks
+from ama_pin.runs.scenario import Scenario
+from ama_pin.sim.plant import Plant
+
+__all__ = ["RunResult", "QP_FAILURE_LIMIT_DEFAULT", "scenario_arm", "make_reference",
+           "controller_dynamics", "controller_settings", "start_torque", "run_episode",
+           "check_controller"]
+
+QP_FAILURE_LIMIT_DEFAULT = 3
+"""Consecutive failed QPs that stop a run on a backend that does not declare its own
+``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
+
+
+@dataclass
+class RunResult:
+    """Everything one run produced.
+
+    Attributes:
+        scenario: the scenario run.
+        reference: the joint reference tracked.
+        log: the loop's time series.
+        metrics: :func:`ama_pin.runs.metrics.compute_metrics` of the run (plus controller, seed).
+        base_poses: (N, 7) drone base pose at each control instant (xyz + quat xyzw, world), or
+            None when no simulated plant ran.
+        controller: the controller's name.
+        seed: the disturbance seed.
+        arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
+    """
+
+    scenario: Scenario
+    reference: JointReference
+    log: RunLog
+    metrics: dict
+    base_poses: np.ndarray | None
+    controller: str = ""
+    seed: int = 0
+    arm: Arm | None = None
+
+
+def scenario_arm(scenario: Scenario) -> Arm:
+    """The arm a scenario names (``[arm] description``), else the package's default arm."""
+    return load_arm(scenario.arm_description or None)
+
+
+@lru_cache(maxsize=8)
+def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
+    arm = load_arm(arm_key)
+    return make_joint_reference(np.array(points), duration_s, dt_s,
+                                branch=None if branch == "auto" else branch, arm=arm,
+                                modules=ik_networks(arm, train=False))
+
+
+def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = True,
+                   quiet: bool = False) -> JointReference:
+    """The scenario's joint reference on ``arm`` (default: the scenario's): the planner's
+    ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
+    is False; then a missing training is a ConfigError); cached, read-only arrays."""
+    arm = arm or scenario_arm(scenario)
+    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
+    ref = scenario.reference
+    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
+                             ref.branch, arm.description.source)
+
+
+def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
+    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
+    if scenario.controller.model == "full":
+        return FullDynamics(arm.model, name="full")
+    return NominalDynamics.from_description(arm.description)
+
+
+def controller_settings(scenario: Scenario, arm: Arm):
+    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
+
+    settings = default_settings(arm)
+    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
+    for key, value in scenario.controller.settings:
+        settings = _replace_dotted(settings, key.split("."), value, key)
+    return settings
+
+
+def _replace_dotted(obj, path: list[str], value, key: str):
+    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
+    field = f"controller.settings.{key}"
+    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
+    if path[0] not in names:
+        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
+                          "scenario")
+    current = getattr(obj, path[0])
+    if len(path) > 1:
+        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
+    return replace(obj, **{path[0]: _coerce(current, value, field)})
+
+
+def _coerce(current, value, field: str):
+    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if isinstance(current, float) and number(value):
+        return float(value)
+    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
+        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
+    if type(value) is type(current) and not is_dataclass(current):
+        return value
+    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
+
+
+def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
+                 q0: np.ndarray) -> np.ndarray:
+    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
+    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
+        return np.asarray(dynamics.gravity(q0), float)
+    return plant.holding_torque(q0)
+
+
+def check_controller(controller: str) -> str:
+    """``controller`` if it is one of :data:`~ama_pin.control.factory.CONTROLLERS`."""
+    if controller not in CONTROLLERS:
+        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
+                          f"{', '.join(CONTROLLERS)}", "argument")
+    return controller
+
+
+def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
+                backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
+                *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
+                settings=None, train: bool = True) -> RunResult:
+    """Run ``controller`` on ``scenario`` with disturbance seed ``seed`` and the given
+    compensator (required by the compensated controllers).
+
+    Args:
+        scenario: the scenario (:func:`~ama_pin.runs.scenario.load_scenario`).
+        controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
+        seed: wind/sway phases and encoder noise.
+        backend: another backend (e.g. CAN); default: the simulated one of the scenario.
+        on_step: called with k after each control step.
+        plant: the plant the backend moves (default: built from the scenario and seed when no
+            backend is given). With a backend and no plant (real motors) the start torque is
+            the controller model's gravity and ``base_poses`` is None.
+        arm: the arm (default: the scenario's, else the package's).
+        compensator: the compensator of a compensated controller.
+        settings: controller settings in place of the scenario's.
+        train: train the arm's IK networks if none are stored (else a ConfigError).
+
+    Raises:
+        ConfigError: unknown controller, bad settings, no compensator for a compensated
+            controller, unreachable reference.
+        RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
+    """
+
+    check_controller(controller)
+    arm = arm or scenario_arm(scenario)
+    reference = make_reference(scenario, arm, train=train)
+    if backend is None:
+        plant = plant or make_plant(scenario, seed, arm)
+        backend = make_sim_backend(scenario, plant, seed)
+    dynamics = controller_dynamics(scenario, arm)
+    settings = settings or controller_settings(scenario, arm)
+    if controller in COMPENSATED and compensator is None:
+        raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
+                          "or trains it)", "argument")
+    with limit_blas_threads(1):  # also while building the controller: same bits every run
+        ctrl = make_controller(controller, dynamics, arm, settings,
+                               compensator if controller in COMPENSATED else None)
+        qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
+        if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
+            ctrl = QpFailureGuard(ctrl, qp_limit)
+        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+        limits = settings.limits
+        try:
+            log = run_closed_loop(backend, ctrl, reference, u_start,
+                                  np.full(3, limits.torque_limit_nm),
+                                  np.full(3, limits.slew_limit_nm), on_step)
+        except RunFailed as exc:  # what ran up to the stop, for the outputs (exc.result)
+            log = getattr(exc, "log", None)
+            exc.result = (_result(scenario, reference, log, plant, arm, controller, seed, backend)
+                          if log is not None and len(log) else None)
+            raise
+    return _result(scenario, reference, log, plant, arm, controller, seed, backend)
+
+
+def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, backend) -> RunResult:
+    """The result of ``log`` (completed or not: ``metrics["completed"]`` and the reason)."""
+    base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
+    metrics = compute_metrics(reference, log, arm.geometry)
+    metrics.update({"completed": log.status == "completed", "reason": log.reason,
+                    "scenario": scenario.name, "controller": controller, "seed": int(seed),
+                    "backend": backend.name, "backend_stats": log.backend_stats})
+    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)
