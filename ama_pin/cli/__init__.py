@@ -18,7 +18,8 @@ import sys
 
 from ama_pin import __version__
 from ama_pin.cli._commands import COMMANDS
-from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.core.errors import ConfigError, RunFailed, RunInterrupted
+from ama_pin.core.interrupts import INTERRUPT_EXIT_STATUS
 
 __all__ = ["main", "build_parser"]
 
@@ -70,12 +71,15 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"ama {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except RunInterrupted as exc:
+        print(f"ama {args.command}: {exc}", file=sys.stderr)
+        return INTERRUPT_EXIT_STATUS
     except RunFailed as exc:
         print(f"ama {args.command}: run failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"ama {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPT_EXIT_STATUS
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "measure IK, control-step and CAN-loop timings and accuracies"),
+    "cache": ("cache", "the user cache of learned parts (IK networks, compensators): list, path, "
+              "clear"),
     "can": ("can", "CAN bus tools for the joint motors (scan)"),
     "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
     "fk": ("fk", "forward kinematics of the wrist centre"),
@@ -17,9 +19,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("info", "the arm: DH table, masses, limits, worst-case gravity torques"),
     "run": ("run", "run a scenario in closed loop (default: the standard scenario, MPC + RBF)"),
     "singular": ("singular", "singular trajectory lines and branch regions (paper Figs 5 and 8)"),
-    "train-comp": ("train_comp", "pre-train the RBF compensator (episodes with seeds ≠ 0, 1, "
-                   "2)"),
-    "train-ik": ("train_ik", "train the multi-module RBF IK (writes ama_pin/data/ik_weights.npz)"),
+    "train-comp": ("train_comp", "pre-train the RBF compensator of an arm and scenario "
+                   "(episodes with seeds ≠ 0, 1, 2; into the user cache)"),
+    "train-ik": ("train_ik", "train the multi-module RBF IK of an arm (into the user cache)"),
     "urdf": ("urdf", "write the URDF of the arm description"),
 }
 

@@ -1,4 +1,6 @@
-"""Helpers shared by the subcommands: the --json flag, JSON output, argument types."""
+"""Helpers shared by the subcommands: the arm arguments (``--description``, ``--no-train``), the
+``--json`` flag, JSON output, argument types. Built once here, used by every command (light:
+argparse only; loading the arm is :mod:`ama_pin.cli._arm`)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,20 @@ from typing import Any
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
+
+
+def add_arm_arguments(parser, *, learned: bool = False) -> None:
+    """Add ``--description FILE`` (the arm; default: the scenario's ``[arm] description``, else
+    the package's default arm) and, for commands that use learned parts (IK networks,
+    compensator), ``--no-train`` (a missing part is an error naming the command that trains it,
+    instead of training it now)."""
+    parser.add_argument("--description", metavar="FILE", default=None,
+                        help="arm description TOML (default: the scenario's [arm], else the "
+                        "package's default arm, a copy of urdf/ama_arm.toml)")
+    if learned:
+        parser.add_argument("--no-train", action="store_true",
+                            help="do not train missing IK networks / compensator on first use: "
+                            "exit 2 naming the command that trains them")
 
 
 def add_json_flag(parser) -> None:

@@ -19,9 +19,11 @@ import importlib
 import platform
 import time
 
+from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
+from ama_pin.planning.ik.store import ik_networks
 
 SECTIONS = {
     "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
@@ -38,6 +40,7 @@ def register(sub) -> None:
                         help=f"comma-separated sections to run (default: all of {', '.join(SECTIONS)})")
     parser.add_argument("--quick", action="store_true",
                         help="smaller sample counts (a smoke run, not the reported numbers)")
+    add_arm_arguments(parser, learned=True)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -54,11 +57,14 @@ def _sections(text: str) -> list[str]:
 def run(args) -> int:
     report = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or
                           platform.machine()}}
-    for name in _sections(args.only):
+    sections = _sections(args.only)
+    arm = load_arm_arg(args)
+    report["arm"] = arm.description.source
+    for name in sections:
         module_name, func_name = SECTIONS[name]
         func = getattr(importlib.import_module(module_name), func_name)
         t0 = time.perf_counter()
-        result = func(quick=args.quick)
+        result = func(quick=args.quick, **_arm_options(name, args, arm))
         result["bench_wall_s"] = time.perf_counter() - t0
         report[name] = result
         if not args.json:
@@ -66,6 +72,15 @@ def run(args) -> int:
     if args.json:
         print_json(report)
     return 0
+
+
+def _arm_options(section: str, args, arm) -> dict:
+    """The arm's pieces each section takes (its IK networks, its motors file)."""
+    if section == "ik":
+        return {"arm": arm, "ik": ik_networks(arm, train=may_train(args), quiet=args.json)}
+    if section == "control":
+        return {"arm": arm, "train": may_train(args)}
+    return {"arm": arm, "motors_path": motors_arg(args, arm)}
 
 
 def _print_section(name: str, result: dict, indent: str = "  ") -> None:

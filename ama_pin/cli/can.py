@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import sys
 
+from ama_pin.cli._arm import load_arm_arg, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.hardware.emulator import MotorEmulator
 from ama_pin.hardware.motors import load_motors
@@ -25,10 +26,12 @@ def register(subparsers) -> None:
                           description=__doc__.split("\n\n")[1])
     scan.add_argument("--interface", help="python-can interface (default: the motors file's)")
     scan.add_argument("--channel", help="CAN channel (default: the motors file's)")
-    scan.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    scan.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
+                      "the arm description, else the package's, a copy of urdf/motors.toml)")
     scan.add_argument("--timeout", type=float, default=0.05, help="wait for replies [s]")
     scan.add_argument("--emulate", action="store_true",
                       help="answer with the motor emulator on the virtual bus (a demo)")
+    add_arm_arguments(scan)
     add_json_flag(scan)
     scan.set_defaults(func=run)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
@@ -36,7 +39,8 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
 
-    config = load_motors(args.motors)
+    arm = load_arm_arg(args)
+    config = load_motors(motors_arg(args, arm), n_joints=arm.model.nv)
     interface = args.interface or config.bus.interface
     emulator = None
     if args.emulate:

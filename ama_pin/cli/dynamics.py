@@ -5,14 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.cli.fk import (
-    add_description_arg,
-    add_joint_args,
-    add_vector_arg,
-    joint_angles,
-    load_arm_arg,
-)
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._arm import load_arm_arg
+from ama_pin.cli.fk import add_joint_args, add_vector_arg, joint_angles
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 
@@ -28,7 +23,7 @@ def register(subparsers) -> None:
     add_vector_arg(parser, "--dq", ("D1", "D2", "D3"), "joint velocities [rad/s] (default 0)")
     parser.add_argument("--model", choices=("full", "nominal"), default="full",
                         help="full (Pinocchio, default) or nominal (paper Eq. 8)")
-    add_description_arg(parser)
+    add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 

@@ -1,6 +1,6 @@
 """``ama fk Q1 Q2 Q3``: wrist-centre position, β, γ, det J and branch of a configuration.
 
-Also holds the argument helpers the model commands share (``--description``, joint angles).
+Also holds the joint-angle argument helpers the model commands share.
 """
 
 from __future__ import annotations
@@ -8,22 +8,16 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, finite_float, print_json
+from ama_pin.cli._arm import load_arm_arg
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.model import kinematics as kin
-from ama_pin.model.robot import load_arm
 
 
 def _number(field: str):
     parse = finite_float(field)
     parse.__name__ = "number"  # argparse: "argument Q1: invalid number value: 'x'"
     return parse
-
-
-def add_description_arg(parser) -> None:
-    """Add ``--description FILE`` (default: urdf/ama_arm.toml)."""
-    parser.add_argument("--description", metavar="FILE", default=None,
-                        help="arm description TOML (default: urdf/ama_arm.toml)")
 
 
 def add_joint_args(parser, what: str = "joint angle") -> None:
@@ -50,12 +44,6 @@ def joint_angles(args, arm) -> np.ndarray:
     return q
 
 
-def load_arm_arg(args):
-    """The arm of ``--description`` (a bad file → ConfigError → exit 2)."""
-
-    return load_arm(args.description)
-
-
 def register(subparsers) -> None:
     """Add ``ama fk Q1 Q2 Q3 [--description FILE] [--json]``."""
     parser = subparsers.add_parser(
@@ -63,7 +51,7 @@ def register(subparsers) -> None:
         description="Wrist-centre position (Pinocchio), β, γ, det J = a2·β·γ and the branch "
         "(LU/LD/RU/RD) of a configuration of the 3-DOF arm (wrist locked at 0, π/4, 0).")
     add_joint_args(parser)
-    add_description_arg(parser)
+    add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 

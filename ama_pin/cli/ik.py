@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, finite_float, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.model.kinematics import BRANCHES, wrist_position
-from ama_pin.model.robot import load_arm
-from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.cli._arm import load_arm_arg, may_train
+from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.ik.solve import check_reachable, solve_ik
 
 
@@ -26,8 +26,7 @@ def register(subparsers) -> None:
                         help="branch (default: all)")
     parser.add_argument("--method", choices=("rbf", "refined", "analytic"), default="refined",
                         help="raw RBF module, RBF + Newton refinement (default), or closed form")
-    parser.add_argument("--description", metavar="FILE", default=None,
-                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_arm_arguments(parser, learned=True)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -35,13 +34,13 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Solve and print; residuals by the Pinocchio FK."""
 
-    arm = load_arm(args.description)
+    arm = load_arm_arg(args)
     target = np.array([args.x, args.y, args.z])
     check_reachable(arm.geometry, target)
     modules = None
     if args.method != "analytic":
 
-        modules = load_rbf_ik(arm)
+        modules = ik_networks(arm, train=may_train(args), quiet=args.json)
     branches = BRANCHES if args.branch == "all" else (args.branch,)
     solutions = []
     for b in branches:

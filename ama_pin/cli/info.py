@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.cli.fk import add_description_arg, load_arm_arg
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._arm import load_arm_arg
 from ama_pin.model.dynamics import NominalParameters
 from ama_pin.model.gravity import SIZING_CASES, worst_case_gravity_torque
 
@@ -18,7 +18,7 @@ def register(subparsers) -> None:
         description="Summarise the arm description: the DH table, the bodies and link masses, "
         "the joint limits, the paper's nominal-model parameters and the worst-case gravity "
         "torque per joint (bare arm, +0.3 kg at the wrist, and +0.3 kg with masses × 1.15).")
-    add_description_arg(parser)
+    add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 

@@ -2,27 +2,31 @@
 
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
 ``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
-Every file is written atomically (temporary file + rename): an interrupted run leaves no
-half-written output.
-Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
+The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
+written into a temporary sibling and swapped in as a set; a failed or interrupted run still
+leaves its metrics and time series up to the stop, marked ``"completed": false``.
+The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
+parts are trained on first use (``--no-train``: exit 2 naming the command instead).
+Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed),
+130 interrupted (in any phase).
 """
 
 from __future__ import annotations
 
-import signal
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 
+from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.control.factory import CONTROLLERS
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant
-from ama_pin.runs.outputs import write_run_data
-from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.outputs import RunOutputs
+from ama_pin.runs.runner import prepare_learned_parts, run_scenario
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html, play_live
@@ -46,48 +50,43 @@ def register(subparsers) -> None:
     p.add_argument("--backend", default="sim", choices=("sim", "can"))
     p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
     p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
+                   "the arm description, else the package's, a copy of urdf/motors.toml)")
     p.add_argument("--emulate", action="store_true",
                    help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-@contextmanager
-def sigterm_as_interrupt():
-    """Within the block, SIGTERM raises KeyboardInterrupt (the loop then stops the backend)."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread: leave signals alone
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def write_outputs(result, out_dir: Path, html: Path | None,
-                  figures: bool) -> tuple[dict, list[str]]:
-    """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
-    paths = write_run_data(result, out_dir)
+def write_outputs(result, outputs: RunOutputs, figures: bool) -> tuple[dict, list[str]]:
+    """Write time series, metrics, figures and scene into ``outputs``; returns (final paths by
+    kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
+    paths = outputs.write_data(result)
     if figures:
-        paths["figures"] = write_run_figures(result, out_dir)
-        paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
+        print_phase("writing figures")
+        with outputs.phase("figures"):
+            paths["figures"] = [outputs.final(p) for p in
+                                write_run_figures(result, outputs.staging)]
+        print_phase("writing the 3-D scene")
+        with outputs.phase("scene"):
+            paths["scene_html"] = outputs.final(export_run_html(result, outputs.html_staging))
     return paths, []
 
 
-def _make_backend(args, scenario, plant):
+def print_phase(text: str) -> None:
+    """One line on stderr naming the phase that starts (tests and users see where it is)."""
+    print(f"ama run: {text} …", file=sys.stderr, flush=True)
+
+
+def _make_backend(args, scenario, plant, arm):
     if args.backend == "sim":
         if args.emulate or args.interface or args.channel or args.motors:
             raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
                               "--backend can", "argument")
         return None
     noise = scenario.noise
-    return make_can_backend(args.motors, args.interface, args.channel,
+    return make_can_backend(motors_arg(args, arm), args.interface, args.channel,
                             scenario.control_period_s, args.emulate,
                             plant if args.emulate else None,
                             encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
@@ -124,22 +123,32 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
-    # the plant is what the simulator or the motor emulator moves; real motors need none
-    plant = make_plant(scenario, args.seed) if args.backend == "sim" or args.emulate else None
-    backend = _make_backend(args, scenario, plant)
-    with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
-                  quiet=args.json) as bar, sigterm_as_interrupt():
-        def on_step(k: int) -> None:
-            if k == 0 and not args.json:  # the loop is running
-                print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
-                      f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
-            bar.update(1)
+    with RunOutputs.prepare(args.out, args.html) as outputs, sigterm_as_interrupt():
+        arm = load_arm_arg(args, scenario)
+        compensator = prepare_learned_parts(scenario, args.controller, arm, train=may_train(args),
+                                            quiet=args.json)
+        # the plant is what the simulator or the motor emulator moves; real motors need none
+        plant = (make_plant(scenario, args.seed, arm)
+                 if args.backend == "sim" or args.emulate else None)
+        backend = _make_backend(args, scenario, plant, arm)
+        with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
+                      quiet=args.json) as bar:
+            def on_step(k: int) -> None:
+                if k == 0 and not args.json:  # the loop is running
+                    print(f"running {scenario.name} · {args.controller} · seed {args.seed} · "
+                          f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr,
+                          flush=True)
+                bar.update(1)
 
-        result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step, plant=plant)
-    out_dir = Path(args.out)
-    paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
-                                 not args.no_figures)
+            try:
+                result = run_scenario(scenario, args.controller, args.seed, backend=backend,
+                                      on_step=on_step, plant=plant, arm=arm,
+                                      compensator=compensator)
+            except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
+                if getattr(exc, "result", None) is not None:
+                    outputs.write_data(exc.result)
+                raise
+        paths, notes = write_outputs(result, outputs, not args.no_figures)
     live = None
     if args.viz:
         with sigterm_as_interrupt():

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.model.robot import load_arm
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._arm import load_arm_arg
 from ama_pin.planning.singular import beta_zero_theta3, physical_configuration, region_map
 from ama_pin.viz.singular_plots import plot_regions, plot_workspaces
 
@@ -18,8 +18,7 @@ def register(subparsers) -> None:
     parser.add_argument("--plot", metavar="FILE", help="write Figure 5 (regions and lines) as PNG")
     parser.add_argument("--workspace", metavar="FILE",
                         help="write Figure 8 (each branch's region mapped onto the workspace)")
-    parser.add_argument("--description", metavar="FILE", default=None,
-                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -54,7 +53,7 @@ def summary(arm) -> dict:
 def run(args) -> int:
     """Print the summary; write the figures asked for."""
 
-    arm = load_arm(args.description)
+    arm = load_arm_arg(args)
     out = summary(arm)
     written = []
     if args.plot:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._arm import load_arm_arg
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
+from ama_pin.runs.scenario import load_scenario
 from ama_pin.runs.training import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
@@ -37,10 +39,16 @@ def register(subparsers) -> None:
     """Add ``ama train-comp``."""
     p = subparsers.add_parser(
         "train-comp", help=command_help("train-comp"),
-        description="Run closed-loop episodes of a built-in scenario with training seeds "
-        "(never the measured seeds 0, 1, 2), fit the RBF compensator and save "
-        "ama_pin/data/compensator_<scenario>.npz with the hash of the scenario and the arm.")
-    p.add_argument("--scenario", default="standard", help="built-in scenario (default standard)")
+        description="Run closed-loop episodes of a scenario with training seeds (never the "
+        "measured seeds 0, 1, 2), fit the RBF compensator and store it in the user cache under "
+        "its key (the hashes of the arm, the scenario and the controller settings); "
+        "`ama run` then finds it.")
+    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                   help="built-in scenario (standard, full-model, stress) or a TOML file")
+    add_arm_arguments(p)
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the weights here instead of the user cache (e.g. to regenerate "
+                   "the shipped ama_pin/data/compensator_<name>.npz deliberately)")
     p.add_argument("--seeds", default="100-109", type=str, help="training seeds (default 100-109)")
     p.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS,
                    help="1 = plain-MPC episodes only (the paper); r > 1 adds MPC+RBF rounds "
@@ -59,22 +67,27 @@ def run(args) -> int:
     """Train, save, report."""
 
     seeds = check_training_seeds(parse_seeds(args.seeds))
-    with progress(total=len(seeds) * args.rounds, desc=f"train-comp {args.scenario}",
+    scenario = load_scenario(args.scenario)
+    arm = load_arm_arg(args, scenario)
+    with progress(total=len(seeds) * args.rounds, desc=f"train-comp {scenario.name}",
                   quiet=args.json) as bar:
         def on_episode(ep):
             bar.update(1)
             bar.set_postfix(round=ep["round"], seed=ep["seed"],
                             rms_mm=f"{ep['rms_cartesian_m'] * 1e3:.2f}")
 
-        _, report = train_compensator(args.scenario, seeds, args.rounds, on_episode=on_episode,
-                                      window=args.window or None, bootstrap=args.bootstrap)
-    summary = {"scenario": args.scenario, "path": str(report.path), "seeds": list(report.seeds),
+        _, report = train_compensator(args.scenario, seeds, args.rounds, arm=arm,
+                                      on_episode=on_episode, scenario=scenario,
+                                      window=args.window or None, bootstrap=args.bootstrap,
+                                      out=args.out)
+    summary = {"scenario": scenario.name, "arm": arm.description.source,
+               "path": str(report.path), "seeds": list(report.seeds),
                "rounds": report.rounds, "window": args.window or None,
                "bootstrap": args.bootstrap, "episodes": list(report.episodes), "fit": report.fit}
     if args.json:
         print_json(summary)
     else:
-        print(f"compensator for {args.scenario!r} trained on seeds {args.seeds} "
+        print(f"compensator for {scenario.name!r} on {arm.description.source} trained on seeds {args.seeds} "
               f"({report.rounds} round(s), {len(report.episodes)} episodes): {report.path}")
         for key, value in report.fit.items():
             print(f"  {key}: {value}")

@@ -6,10 +6,13 @@ import time
 from dataclasses import replace
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._arm import load_arm_arg
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.core.cache import ArtifactStore
+from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.model.robot import load_arm
-from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH
+from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, kinematics_sha256
+from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.training import TrainSettings, table4_row, train_rbf_ik
 from ama_pin.viz.singular_plots import plot_training
 
@@ -25,14 +28,14 @@ def register(subparsers) -> None:
                         help="network input: (ρ, z) after removing the azimuth (shipped), the "
                         "paper's (x, y, z), or both (the (ρ, z) modules are saved; default)")
     parser.add_argument("--out", metavar="FILE", default=None,
-                        help="weights file (default: the package's ama_pin/data/ik_weights.npz)")
+                        help="weights file (default: the user cache's ik/<kinematics hash>.npz; "
+                        "the package's shipped file is read-only unless named here)")
     parser.add_argument("--figure", metavar="FILE", default=None,
                         help="write the training curves (paper Fig. 9) as PNG")
     parser.add_argument("--quick", action="store_true",
                         help="a small training (seconds) for smoke tests, not for shipping")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--description", metavar="FILE", default=None,
-                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -43,7 +46,11 @@ QUICK = {"n_samples": 1200, "n_centres": 120, "max_iterations": 8}
 def run(args) -> int:
     """Train, save, print Table 4."""
 
-    arm = load_arm(args.description)
+    arm = load_arm_arg(args)
+    if args.out is None and kinematics_sha256(arm.description) == shipped_kinematics_sha256():
+        raise ConfigError("--out", "this arm has the default arm's kinematics, served by the "
+                          f"shipped, read-only {WEIGHTS_PATH.name}; to regenerate it "
+                          f"deliberately pass --out {WEIGHTS_PATH}", "argument")
     base = TrainSettings(seed=args.seed)
     if args.quick:
         base = replace(base, **QUICK)
@@ -71,7 +78,8 @@ def run(args) -> int:
             else:
                 h[f"{kind}_val"] = r.history_val_rms
         if saved is None:
-            saved = ik.save(args.out or WEIGHTS_PATH)
+            saved = (ik.save(args.out) if args.out is not None
+                     else ArtifactStore().save(ik_key(arm.description), ik.save))
     figure = None
     if args.figure:
 

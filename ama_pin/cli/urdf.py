@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import write_text_atomic
 from ama_pin.model.description import load_arm_description
@@ -18,8 +18,7 @@ def register(subparsers) -> None:
         "urdf", help=command_help("urdf"),
         description="Write the URDF generated from an arm description TOML file. The file is "
         "written atomically: on any error the previous file is left as it was.")
-    parser.add_argument("--description", metavar="FILE", default=None,
-                        help="arm description TOML (default: urdf/ama_arm.toml)")
+    add_arm_arguments(parser)
     parser.add_argument("--output", metavar="FILE", default=None,
                         help="URDF to write (default: ./ama.urdf for the default description, "
                         "else the description's path with the suffix .urdf)")

@@ -35,13 +35,13 @@ _channels = itertools.count()
 
 
 def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool,
-              realtime_priority: int | None) -> dict:
+              realtime_priority: int | None, arm=None) -> dict:
     config = load_motors(motors_path)
     channel = f"bench-{os.getpid()}-{next(_channels)}"
     plant = None
     if with_plant:
 
-        plant = Plant(load_arm())
+        plant = Plant(arm or load_arm())
     q0 = np.array([0.0, -0.4, 0.6])
     emulator = MotorEmulator(config, plant, channel=channel, interface="virtual")
     backend = CanBackend(config, 1.0 / rate_hz, interface="virtual", channel=channel,
@@ -87,7 +87,7 @@ def _one_rate(rate_hz: float, n_cycles: int, motors_path, with_plant: bool,
 
 def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, quick: bool = False,
                    motors_path=None, with_plant: bool = False,
-                   realtime_priority: int | None = None) -> dict:
+                   realtime_priority: int | None = None, arm=None) -> dict:
     """Loop timing over the virtual bus against the emulator.
 
     Args:
@@ -95,6 +95,7 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
         n_cycles: cycles per rate (default 2000 at 100 Hz, 5000 at 500 Hz; 200 with ``quick``).
         quick: a smoke run.
         motors_path: motors file (default ``urdf/motors.toml``; the bus is always virtual here).
+        arm: the arm the emulator's plant is (``with_plant``; default: the package's).
         with_plant: drive the emulator with the Pinocchio plant instead of a static arm.
         realtime_priority: run the loop (and the emulator thread) under SCHED_FIFO (root only).
 
@@ -108,7 +109,7 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
            "shared machine: numbers include other processes' load"}
     for rate in rates:
         n = n_cycles or (QUICK_CYCLES if quick else DEFAULT_CYCLES.get(int(rate), 2000))
-        out[f"{rate:g}hz"] = _one_rate(rate, n, motors_path, with_plant, realtime_priority)
+        out[f"{rate:g}hz"] = _one_rate(rate, n, motors_path, with_plant, realtime_priority, arm)
     return out
 
 

@@ -28,7 +28,8 @@ def _stats_us(samples_s) -> dict:
 
 def benchmark_control(quick: bool = False, scenario: str = "standard",
                       controllers: tuple[str, ...] | None = None,
-                      seeds: tuple[int, ...] | None = None) -> dict:
+                      seeds: tuple[int, ...] | None = None, arm=None,
+                      train: bool = True) -> dict:
     """Step-time and closed-loop wall-time numbers of the controllers on ``scenario``.
 
     Args:
@@ -36,6 +37,8 @@ def benchmark_control(quick: bool = False, scenario: str = "standard",
         scenario: built-in scenario name.
         controllers: controllers to time (default: MPC + RBF, and plain MPC for comparison).
         seeds: disturbance seeds (default 0 / 0, 1, 2).
+        arm: the arm (default: the scenario's, else the package's); its learned parts are found
+            or trained first (``train``), outside the timed runs.
 
     Returns:
         JSON-able dict: per controller the pooled step-time statistics [µs], the run wall times
@@ -54,7 +57,7 @@ def benchmark_control(quick: bool = False, scenario: str = "standard",
         try:
             for seed in seeds:
                 c0 = time.process_time()
-                r = run_scenario(s, name, seed)
+                r = run_scenario(s, name, seed, arm=arm, train=train)
                 cpus.append(time.process_time() - c0)
                 steps.append(r.log.step_time_s)
                 walls.append(r.log.wall_s)

@@ -36,7 +36,7 @@ from ama_pin.runs.weights import (compensator_key, compensator_path, shipped_com
 
 __all__ = ["MEASURED_SEEDS", "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW",
            "TrainingReport", "check_training_seeds", "train_compensator", "ensure_compensator",
-           "train_comp_command"]
+           "train_comp_command", "FIRST_USE_RECIPE"]
 
 MEASURED_SEEDS = (0, 1, 2)
 DEFAULT_TRAINING_SEEDS = tuple(range(100, 110))
@@ -168,6 +168,10 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
     return comp, TrainingReport(path, seeds, rounds, tuple(episodes), fit)
 
 
+FIRST_USE_RECIPE = {"seeds": DEFAULT_TRAINING_SEEDS, "rounds": DEFAULT_ROUNDS,
+                    "window": DEFAULT_WINDOW}
+"""The training a first use runs: the ``ama train-comp`` defaults (those of the shipped weights)."""
+
 FIRST_USE_EPISODE_SECONDS = 0.15
 """About how long one training episode takes per simulated second here [s/s] (a 5 s episode
 ≈ 0.5–1 s on a lightly loaded 2-core machine): the first-use note's estimate."""
@@ -176,8 +180,9 @@ FIRST_USE_EPISODE_SECONDS = 0.15
 def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bool = True,
                        store: ArtifactStore | None = None, quiet: bool = False,
                        note: Callable[[str], None] | None = None):
-    """The compensator of (arm, scenario, settings): shipped, cached, or trained now with the
-    ``ama train-comp`` defaults (seeds 100–109, 4 rounds, window 2) and cached.
+    """The compensator of (arm, scenario, settings): shipped, cached, or trained now
+    (:data:`FIRST_USE_RECIPE`: the ``ama train-comp`` defaults, seeds 100–109, 4 rounds,
+    window 2) and cached.
 
     Raises:
         ConfigError: none stored and ``train`` is False (the message names the command).
@@ -193,17 +198,18 @@ def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bo
         raise ConfigError("compensator", f"no compensator for {key.describe()} (scenario "
                           f"{scenario.name!r}, arm {arm.description.source}): run `{command}` "
                           "(or drop --no-train)", "cache")
-    n = len(DEFAULT_TRAINING_SEEDS) * DEFAULT_ROUNDS
+    recipe = FIRST_USE_RECIPE
+    n = len(recipe["seeds"]) * recipe["rounds"]
     estimate = n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
     (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
                       f"{key.hashes[0][1][:8]}…: training {n} episodes "
                       f"(`{command}`), ~{estimate:.0f} s")
     start = time.perf_counter()
     with progress(total=n, desc="train compensator", quiet=quiet) as bar:
-        comp, report = train_compensator(scenario.source or scenario.name, DEFAULT_TRAINING_SEEDS,
-                                         DEFAULT_ROUNDS, arm=arm, scenario=scenario,
-                                         window=DEFAULT_WINDOW, store=store,
-                                         on_episode=lambda ep: bar.update(1))
+        comp, _ = train_compensator(scenario.source or scenario.name, recipe["seeds"],
+                                    recipe["rounds"], arm=arm, scenario=scenario,
+                                    window=recipe["window"], store=store,
+                                    on_episode=lambda ep: bar.update(1))
     comp.meta["train_wall_s"] = time.perf_counter() - start
     return comp
 

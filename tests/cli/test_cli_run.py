@@ -90,8 +90,9 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
-    """SIGTERM during the loop: the backend is stopped, exit 1 with the reason, no outputs."""
+def test_sigterm_during_a_run_stops_it_with_exit_130_and_partial_outputs(tmp_path):
+    """SIGTERM during the loop: the backend is stopped, exit 130 with the reason, and the steps
+    that ran are on disk, marked completed: false."""
     out = tmp_path / "out"
     path = _scenario_file(tmp_path, "20.0")  # ~2000 steps: still running when the signal comes
     proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
@@ -106,6 +107,9 @@ def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 1, err
+    assert proc.returncode == 130, err
     assert "interrupted" in err
-    assert not (out / "metrics.json").exists()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False and "interrupted" in metrics["reason"]
+    with np.load(out / "timeseries.npz") as data:
+        assert 0 < data["t_s"].shape[0] == metrics["n_steps"] < 2001

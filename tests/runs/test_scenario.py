@@ -9,7 +9,7 @@ import pytest
 from ama_pin.core.errors import ConfigError
 from ama_pin.runs.build import make_base_motion, make_plant, make_wind
 from ama_pin.runs.scenario import builtin_scenarios, load_scenario, scenario_hash
-from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 
 
 def test_standard_scenario_is_the_issue_definition():
@@ -99,3 +99,20 @@ def test_seed_sets_the_phases_and_only_the_phases():
     assert [c.phase_rad for c in b0.components] != [c.phase_rad for c in b1.components]
     plant = make_plant(s, 0)
     assert plant.arm_model.inertias[3].mass > plant.arm.model.inertias[3].mass + 0.3
+
+
+def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
+    """[arm] description is resolved against the scenario's folder; a missing file or an
+    unknown key in [arm] is a ConfigError naming the field."""
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "mine.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    path = tmp_path / "s.toml"
+    path.write_text('[arm]\ndescription = "arms/mine.toml"\n\n' + text)
+    assert load_scenario(path).arm_description == str((tmp_path / "arms" / "mine.toml").resolve())
+    path.write_text('[arm]\ndescription = "arms/missing.toml"\n\n' + text)
+    with pytest.raises(ConfigError, match="arm.description"):
+        load_scenario(path)
+    path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
+    with pytest.raises(ConfigError, match="arm.mass"):
+        load_scenario(path)

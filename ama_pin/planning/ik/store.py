@@ -28,11 +28,15 @@ from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256, l
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 
 __all__ = ["ik_key", "shipped_kinematics_sha256", "ik_networks", "train_and_store_ik",
-           "FIRST_USE_SECONDS_ESTIMATE", "train_ik_command"]
+           "FIRST_USE_SECONDS_ESTIMATE", "FIRST_USE_SETTINGS", "train_ik_command"]
 
 FIRST_USE_SECONDS_ESTIMATE = 40
 """About how long the full training of the four modules takes here [s] (31–37 s measured on a
 lightly loaded 2-core machine; docs/upper-layer.md): the estimate the first-use note prints."""
+
+
+FIRST_USE_SETTINGS = TrainSettings()
+"""The training a first use runs: the full size of the shipped weights (docs/upper-layer.md)."""
 
 
 def ik_key(description) -> ArtifactKey:
@@ -84,7 +88,7 @@ def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
                           "cache")
     (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({arm.description.source}): training "
                       f"4 modules, ~{FIRST_USE_SECONDS_ESTIMATE} s")
-    ik, _ = train_and_store_ik(arm, TrainSettings(), store, quiet=quiet)
+    ik, _ = train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)
     return ik
 
 

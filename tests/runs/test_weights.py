@@ -1,0 +1,114 @@
+"""Cache keys: each change invalidates exactly the learned parts that depend on it."""
+
+from dataclasses import replace
+
+import pytest
+
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import kinematics_sha256
+from ama_pin.runs.episode import controller_settings
+from ama_pin.runs.scenario import load_scenario
+from ama_pin.runs.weights import compensator_key, shipped_compensator_path
+
+DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
+
+
+def _arm(tmp_path, name, old=None, new=None):
+    text = DEFAULT_TEXT if old is None else DEFAULT_TEXT.replace(old, new, 1)
+    assert old is None or text != DEFAULT_TEXT
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return load_arm(path)
+
+
+def _scenario(tmp_path, name, old=None, new=None):
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    text = text if old is None else text.replace(old, new, 1)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return load_scenario(path)
+
+
+@pytest.fixture
+def base(tmp_path):
+    arm, scenario = _arm(tmp_path, "copy"), _scenario(tmp_path, "copy")
+    return arm, scenario, ik_key(arm.description), compensator_key(scenario, arm)
+
+
+def test_a_copy_of_the_default_arm_and_scenario_has_the_shipped_keys(base):
+    """A byte copy elsewhere keys like the package's files: the shipped weights serve it."""
+    arm, scenario, ik, comp = base
+    assert kinematics_sha256(arm.description) == shipped_kinematics_sha256()
+    assert comp == compensator_key(load_scenario("standard"), load_arm())
+    assert shipped_compensator_path(comp, scenario) is not None
+
+
+def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
+    """a2 0.4318 → 0.40 m: new IK key, new compensator key; the shipped weights no longer serve."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "a2", "[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.40, 0.15, 0.0]")
+    assert ik_key(arm.description) != ik
+    new = compensator_key(scenario, arm)
+    assert new != comp and new.hashes[1:2] == comp.hashes[1:2]  # the scenario part is the same
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_a_mass_changes_the_compensator_only(tmp_path, base):
+    """A motor 0.30 → 0.35 kg: the IK key stays, the compensator's arm hash changes."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "mass", "mass_kg = 0.30", "mass_kg = 0.35")
+    assert ik_key(arm.description) == ik
+    new = compensator_key(scenario, arm)
+    assert new.hashes[0] != comp.hashes[0] and new.hashes[1:] == comp.hashes[1:]
+
+
+def test_a_colour_or_comment_changes_nothing(tmp_path, base):
+    """Cosmetic edits (a colour, a comment) keep every key: no retraining for them."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "colour", "color = [0.15, 0.15, 0.18, 1.0]", "color = [1, 0, 0, 1.0]")
+    arm2 = _arm(tmp_path, "comment", "# The arm, described once.", "# My copy.")
+    for a in (arm, arm2):
+        assert ik_key(a.description) == ik and compensator_key(scenario, a) == comp
+
+
+def test_the_scenario_path_changes_the_compensator_only(tmp_path, base):
+    """Another control point: the compensator's scenario hash changes, arm and IK do not."""
+    arm, _, ik, comp = base
+    scenario = _scenario(tmp_path, "path", "[0.30, 0.55, -0.05]", "[0.30, 0.50, -0.05]")
+    new = compensator_key(scenario, arm)
+    assert new.hashes[1] != comp.hashes[1]
+    assert new.hashes[0] == comp.hashes[0] and new.hashes[2] == comp.hashes[2]
+    assert ik_key(arm.description) == ik
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_a_controller_setting_changes_the_compensator_settings_hash(base):
+    """weight_du ×2 (given as settings): only the settings part of the key changes."""
+    arm, scenario, ik, comp = base
+    settings = controller_settings(scenario, arm)
+    changed = replace(settings, mpc=replace(settings.mpc, weight_du=(200.0, 200.0, 200.0)))
+    new = compensator_key(scenario, arm, changed)
+    assert new.hashes[:2] == comp.hashes[:2] and new.hashes[2] != comp.hashes[2]
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, base):
+    """[controller.settings.mpc] in the file: both the scenario hash and the settings hash."""
+    arm, _, _, comp = base
+    scenario = _scenario(tmp_path, "set", "[plant]\n",
+                         "[controller.settings.mpc]\nweight_du = [200.0, 200.0, 200.0]\n\n[plant]\n")
+    new = compensator_key(scenario, arm)
+    assert new.hashes[0] == comp.hashes[0]
+    assert new.hashes[1] != comp.hashes[1] and new.hashes[2] != comp.hashes[2]
+
+
+def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
+    """Naming the (same) arm in the scenario keeps the key: the arm is keyed by its content."""
+    arm, _, _, comp = base
+    (tmp_path / "arm.toml").write_text(DEFAULT_TEXT)
+    scenario = _scenario(tmp_path, "named", "[scenario]", '[arm]\ndescription = "arm.toml"\n\n'
+                         "[scenario]")
+    assert scenario.arm_description == str((tmp_path / "arm.toml").resolve())
+    assert compensator_key(scenario, arm) == comp
