@@ -64,12 +64,12 @@ def write_outputs(result, outputs: RunOutputs, figures: bool) -> tuple[dict, lis
     kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
     paths = outputs.write_data(result)
     if figures:
-        print_phase("writing figures")
         with outputs.phase("figures"):
+            print_phase("writing figures")
             paths["figures"] = [outputs.final(p) for p in
                                 write_run_figures(result, outputs.staging)]
-        print_phase("writing the 3-D scene")
         with outputs.phase("scene"):
+            print_phase("writing the 3-D scene")
             paths["scene_html"] = outputs.final(export_run_html(result, outputs.html_staging))
     return paths, []
 

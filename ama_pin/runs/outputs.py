@@ -220,12 +220,17 @@ def _relative_inside(path: Path, folder: Path) -> Path | None:
 
 
 def _check_file_writable(path: Path, field: str) -> None:
-    """A file can be written at ``path`` (its nearest existing ancestor is a writable folder)."""
+    """A file can be written at ``path``: a probe file is created (and removed) in its nearest
+    existing ancestor folder (permission bits alone say nothing for root or for /proc)."""
     if path.is_dir():
         raise ConfigError(field, f"{path} is a folder, expected a file path", "argument")
     ancestor = path.absolute().parent
     while not ancestor.exists():
         ancestor = ancestor.parent
-    if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
-        raise ConfigError(field, f"cannot write {path} ({ancestor} is not a writable folder)",
-                          "argument")
+    try:
+        fd, probe = tempfile.mkstemp(dir=ancestor, prefix=".ama-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(field, f"cannot write {path} ({ancestor}: {exc.strerror or exc})",
+                          "argument") from None
