@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 from ama_pin.core.protocols import JointReference
+from ama_pin.planning.ik.store import ik_networks
 
 from dataclasses import dataclass
 
@@ -106,8 +107,6 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
-        from ama_pin.planning.ik.store import ik_networks
-
         modules = ik_networks(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)
     jumps = np.max(np.abs(np.diff(q, axis=0)), axis=1)

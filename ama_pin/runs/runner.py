@@ -23,6 +23,7 @@ from typing import Callable
 from ama_pin.control.factory import COMPENSATED
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import Arm
+from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.episode import (
     QP_FAILURE_LIMIT_DEFAULT,
     RunResult,
@@ -40,7 +41,7 @@ from ama_pin.sim.plant import Plant
 
 __all__ = ["run_scenario", "RunResult", "QP_FAILURE_LIMIT_DEFAULT", "make_reference",
            "controller_dynamics", "controller_settings", "start_torque", "scenario_arm",
-           "prepare_learned_parts"]
+           "prepare_learned_parts", "make_plant", "make_sim_backend"]
 
 
 def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm, settings=None, *,

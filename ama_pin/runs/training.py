@@ -30,7 +30,7 @@ from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.model.robot import Arm
 from ama_pin.runs.episode import (controller_dynamics, controller_settings, make_reference,
                                   run_episode, scenario_arm)
-from ama_pin.runs.scenario import Scenario, builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.runs.scenario import Scenario, load_scenario, scenario_hash
 from ama_pin.runs.weights import (compensator_key, compensator_path, shipped_compensator_path,
                                   stored_compensator)
 
@@ -132,7 +132,7 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
                           f"shipped, read-only weights {shipped.name}; to regenerate them "
                           f"deliberately pass --out {shipped}", "argument")
     nominal = controller_dynamics(scenario, arm)
-    meta = {"scenario": str(name) if scenario.name in builtin_scenarios() else scenario.name,
+    meta = {"scenario": str(name),
             "scenario_sha256": scenario_hash(scenario), "arm_sha256": arm.description.sha256,
             "artifact_key": key.as_dict()}
     make_reference(scenario, arm)  # the arm's IK networks first (trained now if missing)

@@ -1,0 +1,81 @@
+"""The package installs anywhere: a wheel built from the source, installed (not editable) into a
+fresh virtual environment, runs `ama info` and a short `ama run` from an unrelated folder with
+an empty cache, and its shipped weights stay byte-identical."""
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = """[scenario]
+name = "short"
+control_period_s = 0.01
+
+[reference]
+control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.22, -0.30]]
+duration_s = 0.3
+
+[controller]
+[plant]
+[plant.friction]
+[noise]
+"""
+
+
+def _sh(*cmd, cwd, env=None, timeout=300):
+    done = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    assert done.returncode == 0, f"{cmd}: {done.stdout[-2000:]}\n{done.stderr[-4000:]}"
+    return done.stdout
+
+
+@pytest.mark.slow
+def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
+    """Build → install the wheel (numpy, Pinocchio… from the system site) → `ama info` and a
+    0.3 s `ama run` (MPC + RBF, shipped weights) from a temporary folder: exit 0, outputs
+    written there, the package imported from the venv, nothing written into the package."""
+    pytest.importorskip("wheel", reason="building the wheel needs the 'wheel' package (dev extra)")
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(ROOT / "ama_pin", src / "ama_pin",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    _sh(sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation", "-q",
+        "-w", tmp_path / "dist", cwd=src)
+    wheel = next((tmp_path / "dist").glob("ama_pin-*.whl"))
+    venv = tmp_path / "venv"
+    _sh(sys.executable, "-m", "venv", "--system-site-packages", venv, cwd=tmp_path)
+    py = venv / "bin" / "python"
+    _sh(py, "-m", "pip", "install", "-q", "--no-deps", "--no-index", wheel, cwd=tmp_path)
+
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env.update(AMA_CACHE_DIR=str(tmp_path / "cache"), PYTHONNOUSERSITE="1")
+    where = _sh(py, "-c", "import ama_pin; print(ama_pin.__file__)", cwd=work, env=env)
+    package = Path(where.strip()).parent
+    assert package.is_relative_to(venv), f"ama_pin imported from {where}, not the venv"
+    shipped = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+               for p in (package / "data").glob("*.npz")}
+    assert set(shipped) >= {"ik_weights.npz", "compensator_standard.npz"}
+
+    ama = venv / "bin" / "ama"
+    info = json.loads(_sh(ama, "info", "--json", cwd=work, env=env))
+    assert Path(info["description"]).parent == package / "data" / "arm"
+    (work / "short.toml").write_text(SHORT)
+    printed = json.loads(_sh(ama, "run", "--scenario", "short.toml", "--controller", "mpc",
+                             "--no-figures", "--json", cwd=work, env=env))
+    assert printed["completed"] is True and printed["constraint_violations"] == 0
+    assert (work / "out" / "metrics.json").is_file()
+    printed = json.loads(_sh(ama, "run", "--controller", "mpc+rbf", "--no-figures", "--no-train",
+                             "--json", "--out", "std", cwd=work, env=env, timeout=600))
+    assert printed["scenario"] == "standard" and printed["rms_cartesian_m"] < 3e-3
+    assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in (package / "data").glob("*.npz")} == shipped
