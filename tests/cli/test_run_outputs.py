@@ -51,6 +51,19 @@ def _run(tmp_path, *extra, out=None, duration=0.3):
                  "--out", str(out), *extra])
 
 
+def _raise_at_step(monkeypatch, n: int, exc: BaseException) -> None:
+    """The simulated backend raises ``exc`` in its n-th step (the real loop handles it)."""
+    original, calls = SimBackend.step, []
+
+    def step(self, tau):
+        calls.append(1)
+        if len(calls) == n:
+            raise exc
+        return original(self, tau)
+
+    monkeypatch.setattr(SimBackend, "step", step)
+
+
 def _no_staging_left(parent: Path) -> bool:
     return not [p for p in parent.iterdir() if p.name.startswith(".")]
 
@@ -104,15 +117,7 @@ def test_a_failed_run_writes_what_ran_marked_incomplete(tmp_path, capsys, monkey
     """A fault at step 10: exit 1, and metrics + time series of the 10 steps, completed: false."""
     out = tmp_path / "out"
     _previous_run(out)
-    original, calls = SimBackend.step, []
-
-    def failing(self, tau):
-        calls.append(1)
-        if len(calls) == 10:
-            raise RuntimeError("encoder fault")
-        return original(self, tau)
-
-    monkeypatch.setattr(SimBackend, "step", failing)
+    _raise_at_step(monkeypatch, 10, RuntimeError("encoder fault"))
     assert _run(tmp_path) == 1
     assert "encoder fault" in capsys.readouterr().err
     metrics = json.loads((out / "metrics.json").read_text())
@@ -127,15 +132,7 @@ def test_interrupt_in_the_simulation_exits_130_with_a_marked_folder(tmp_path, mo
     """Ctrl-C at step 5: exit 130; the folder holds this run's 5 steps, completed: false."""
     out = tmp_path / "out"
     _previous_run(out)
-    original, calls = SimBackend.step, []
-
-    def interrupted(self, tau):
-        calls.append(1)
-        if len(calls) == 5:
-            raise KeyboardInterrupt
-        return original(self, tau)
-
-    monkeypatch.setattr(SimBackend, "step", interrupted)
+    _raise_at_step(monkeypatch, 5, KeyboardInterrupt())
     assert _run(tmp_path) == INTERRUPT_EXIT_STATUS
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]
