@@ -3,7 +3,10 @@ sections (the disable frames of a safe stop) are not cut short by either.
 
 - :func:`sigterm_as_interrupt` — within the block, SIGTERM raises :class:`KeyboardInterrupt`,
   so every layer (the loop's safe stop, the CLI's exit status 130) handles one signal path.
-  Nested uses are harmless; outside the main thread it does nothing.
+  Nested uses are harmless; outside the main thread it does nothing. Within it, every SIGINT and
+  SIGTERM is also counted (:func:`interrupts_received`): a KeyboardInterrupt that lands in a
+  finalizer or weakref callback is swallowed by Python ("Exception ignored in …"), and the count
+  lets the caller notice it at the end of a phase.
 - :func:`signals_deferred` — within the block, SIGINT and SIGTERM are held and re-delivered
   (as KeyboardInterrupt) when it ends: a second Ctrl-C cannot interrupt the stop sequence.
 """
@@ -14,7 +17,8 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["sigterm_as_interrupt", "signals_deferred", "INTERRUPT_EXIT_STATUS"]
+__all__ = ["sigterm_as_interrupt", "signals_deferred", "INTERRUPT_EXIT_STATUS",
+           "interrupts_received"]
 
 INTERRUPT_EXIT_STATUS = 130
 """Exit status of a command stopped by Ctrl-C or SIGTERM, whatever phase it was in."""
@@ -24,7 +28,16 @@ def _main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+_RECEIVED: list[int] = []
+
+
+def interrupts_received() -> int:
+    """How many SIGINT/SIGTERM arrived within :func:`sigterm_as_interrupt` blocks so far."""
+    return len(_RECEIVED)
+
+
 def _raise_interrupt(signum, frame):
+    _RECEIVED.append(signum)
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
@@ -34,11 +47,12 @@ def sigterm_as_interrupt():
     if not _main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 @contextmanager

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.interrupts import signals_deferred
+from ama_pin.core.interrupts import interrupts_received, signals_deferred
 from ama_pin.core.io import save_npz_atomic, write_json_atomic, write_text_atomic
 
 __all__ = ["timeseries_arrays", "timeseries_csv_text", "write_run_data", "RunOutputs",
@@ -162,9 +162,13 @@ class RunOutputs:
     @contextmanager
     def phase(self, name: str):
         """A phase after the data (figures, scene): an exception or interrupt in it marks the
-        outputs incomplete (``metrics.json``) before it goes on."""
+        outputs incomplete (``metrics.json``) before it goes on. A signal whose
+        KeyboardInterrupt Python swallowed (it landed in a finalizer) counts too."""
+        seen = interrupts_received()
         try:
             yield
+            if interrupts_received() > seen:
+                raise KeyboardInterrupt("a signal arrived during the phase")
         except BaseException as exc:
             why = "interrupted (Ctrl-C / SIGTERM)" if isinstance(exc, KeyboardInterrupt) \
                 else f"{type(exc).__name__}: {exc}"
