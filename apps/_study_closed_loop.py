@@ -90,15 +90,22 @@ def build_scenario(spec: RunSpec):
 
 def closed_loop_job(spec: RunSpec) -> dict:
     """Run one spec; return its metrics (JSON-able) and the run's wall time [s]."""
-    from ama_pin.runs.runner import run_scenario
+    from ama_pin.runs.runner import prepare_learned_parts, run_scenario, scenario_arm
+    from ama_pin.runs.scenario import load_scenario
     from ama_pin.core.threads import limit_blas_threads
 
     start = time.perf_counter()
     # One BLAS thread for the whole run (controller set-up included), wherever it runs: the
     # thread count changes the summation order, and an unstable run (plain MPC on the nominal
     # model) amplifies those last bits to ~1e-5 in 0.5 s.
+    # The controller is the base scenario's (its learned compensator too, the shipped weights for
+    # a built-in): the overrides vary the plant and the path the controller meets, not what it
+    # was trained on.
+    base = load_scenario(spec.scenario)
+    compensator = prepare_learned_parts(base, spec.controller, scenario_arm(base))
     with limit_blas_threads(1):
-        result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed)
+        result = run_scenario(build_scenario(spec), controller=spec.controller, seed=spec.seed,
+                              compensator=compensator)
     metrics, timing = {}, {"run_wall_s": time.perf_counter() - start}
     for key, value in result.metrics.items():
         if np.isscalar(value) or isinstance(value, (list, tuple)):
