@@ -2,33 +2,38 @@
 
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
 ``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
-Every file is written atomically (temporary file + rename): an interrupted run leaves no
-half-written output.
+The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
+written into a temporary sibling and swapped in as a set; a failed or interrupted run still
+leaves its metrics and time series up to the stop, marked ``"completed": false``.
+The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
+parts are trained on first use (``--no-train``: exit 2 naming the command instead).
 With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
 plot page open before the loop starts, the summary prints when the run ends, and the viewer
 stays up until Ctrl-C (or ``--viz-close-after S``).
-Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
+Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed),
+130 interrupted (in any phase).
 """
 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.outputs import write_run_data
-from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.outputs import RunOutputs
+from ama_pin.runs.runner import prepare_learned_parts, run_scenario
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
+
 
 
 def register(subparsers) -> None:
@@ -48,31 +53,43 @@ def register(subparsers) -> None:
     p.add_argument("--backend", default="sim", choices=("sim", "can"))
     p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
     p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
+                   "the arm description, else the package's, a copy of urdf/motors.toml)")
     p.add_argument("--emulate", action="store_true",
                    help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-def write_outputs(result, out_dir: Path, html: Path | None,
-                  figures: bool) -> tuple[dict, list[str]]:
-    """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
-    paths = write_run_data(result, out_dir)
+def write_outputs(result, outputs: RunOutputs, figures: bool) -> tuple[dict, list[str]]:
+    """Write time series, metrics, figures and scene into ``outputs``; returns (final paths by
+    kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
+    paths = outputs.write_data(result)
     if figures:
-        paths["figures"] = write_run_figures(result, out_dir)
-        paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
+        with outputs.phase("figures"):
+            print_phase("writing figures")
+            paths["figures"] = [outputs.final(p) for p in
+                                write_run_figures(result, outputs.staging)]
+        with outputs.phase("scene"):
+            print_phase("writing the 3-D scene")
+            paths["scene_html"] = outputs.final(export_run_html(result, outputs.html_staging))
     return paths, []
 
 
-def _make_backend(args, scenario, plant):
+def print_phase(text: str) -> None:
+    """One line on stderr naming the phase that starts (tests and users see where it is)."""
+    print(f"ama run: {text} …", file=sys.stderr, flush=True)
+
+
+def _make_backend(args, scenario, plant, arm):
     if args.backend == "sim":
         if args.emulate or args.interface or args.channel or args.motors:
             raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
                               "--backend can", "argument")
         return None
     noise = scenario.noise
-    return make_can_backend(args.motors, args.interface, args.channel,
+    return make_can_backend(motors_arg(args, arm), args.interface, args.channel,
                             scenario.control_period_s, args.emulate,
                             plant if args.emulate else None,
                             encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
@@ -115,42 +132,52 @@ def _run(args) -> int:
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
-    # the plant is what the simulator or the motor emulator moves; real motors need none
-    plant = make_plant(scenario, args.seed) if args.backend == "sim" or args.emulate else None
-    backend = _make_backend(args, scenario, plant)
-    if args.realtime:
-        backend = paced(args, make_sim_backend(scenario, plant, args.seed))
-    title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
-    with live_viewer(args, scenario, plant, title) as live:
-        with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
-                      quiet=args.json) as bar:
+    with RunOutputs.prepare(args.out, args.html) as outputs:
+        arm = load_arm_arg(args, scenario)
+        compensator = prepare_learned_parts(scenario, args.controller, arm, train=may_train(args),
+                                            quiet=args.json)
+        # the plant is what the simulator or the motor emulator moves; real motors need none
+        plant = (make_plant(scenario, args.seed, arm)
+                 if args.backend == "sim" or args.emulate else None)
+        backend = _make_backend(args, scenario, plant, arm)
+        if args.realtime:
+            backend = paced(args, make_sim_backend(scenario, plant, args.seed))
+        title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
+        with live_viewer(args, scenario, plant, title) as live:
+            with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
+                          quiet=args.json) as bar:
+                if live is not None:
+                    live.wait_ready()  # the pages are up before the loop starts
+
+                def on_step(k: int) -> None:
+                    if k == 0 and not args.json:  # the loop is running
+                        print(f"running {title} ({scenario.n_steps} steps) …", file=sys.stderr,
+                              flush=True)
+                    bar.update(1)
+
+                try:
+                    result = run_scenario(scenario, args.controller, args.seed, backend=backend,
+                                          on_step=on_step, plant=plant, arm=arm,
+                                          compensator=compensator,
+                                          observer=None if live is None else live.observer)
+                except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
+                    if getattr(exc, "result", None) is not None:
+                        outputs.write_data(exc.result)
+                    raise
             if live is not None:
-                live.wait_ready()  # the pages are up before the loop starts
-
-            def on_step(k: int) -> None:
-                if k == 0 and not args.json:  # the loop is running
-                    print(f"running {title} ({scenario.n_steps} steps) …", file=sys.stderr,
-                          flush=True)
-                bar.update(1)
-
-            result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                                  on_step=on_step, plant=plant,
-                                  observer=None if live is None else live.observer)
-        if live is not None:
-            live.finish(result.log)
-        out_dir = Path(args.out)
-        paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
-                                     not args.no_figures)
-        if args.json:
-            print_json({**result.metrics,
-                        "outputs": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
-                                    for k, v in paths.items()},
-                        "notes": notes, **({"live": live.info()} if live else {})})
-        else:
-            print(_summary(result.metrics, paths, notes))
-        sys.stdout.flush()
-        if live is not None:
-            closed = live.hold(args.viz_close_after)
-            print(f"viewer: {closed} ({live.info()['records_dropped']} of "
-                  f"{len(result.log)} step records dropped)", file=sys.stderr, flush=True)
+                live.finish(result.log)
+            paths, notes = write_outputs(result, outputs, not args.no_figures)
+            outputs.commit()  # the folder is final before the summary (and the viewer's hold)
+            if args.json:
+                print_json({**result.metrics,
+                            "outputs": {k: [str(p) for p in v] if isinstance(v, list) else str(v)
+                                        for k, v in paths.items()},
+                            "notes": notes, **({"live": live.info()} if live else {})})
+            else:
+                print(_summary(result.metrics, paths, notes))
+            sys.stdout.flush()
+            if live is not None:
+                closed = live.hold(args.viz_close_after)
+                print(f"viewer: {closed} ({live.info()['records_dropped']} of "
+                      f"{len(result.log)} step records dropped)", file=sys.stderr, flush=True)
     return 0

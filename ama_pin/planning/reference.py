@@ -12,7 +12,7 @@ from ama_pin.model.kinematics import (branch_of, position_jacobian_closed_form,
                                       position_jacobian_drift_closed_form)
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
-from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.ik.solve import check_branch, solve_ik
 
 DEFAULT_BRANCH = "RD"
@@ -104,7 +104,7 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
-        modules = load_rbf_ik(arm)
+        modules = ik_networks(arm)
     q = np.unwrap(solve_ik(geom, p, branch, method=method, modules=modules), axis=0)
     jumps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
     labels = np.asarray(branch_of(geom, q))
@@ -133,7 +133,8 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
 def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branch: str | None = None,
                          arm=None, method: str = "refined", derivatives: str = "numerical",
                          time_law: str = "quintic",
-                         singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M) -> JointReference:
+                         singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M,
+                         modules=None) -> JointReference:
     """The joint reference of a Bézier wrist-centre path (the upper layer's output).
 
     The path P(s(t)) (Bézier of the control points, smoothstep time law over ``duration_s``) is
@@ -151,6 +152,8 @@ def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branc
             (q̇ = J⁻¹ ṗ, q̈ = J⁻¹ (p̈ − J̇ q̇)).
         time_law: "quintic" or "septic" smoothstep.
         singular_margin_m: minimum distance to a singular surface [m].
+        modules: the arm's :class:`~ama_pin.planning.ik.rbf_ik.RBFIK` (default: shipped, cached
+            or trained on first use, :func:`~ama_pin.planning.ik.store.ik_networks`).
 
     Raises:
         ConfigError: malformed control points, duration or step.
@@ -158,4 +161,4 @@ def make_joint_reference(control_points_m, duration_s: float, dt_s: float, branc
             (the message names its time and point).
     """
     return build_joint_reference(control_points_m, duration_s, dt_s, branch, arm, method,
-                                 derivatives, time_law, singular_margin_m).reference
+                                 derivatives, time_law, singular_margin_m, modules).reference

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
 from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
@@ -168,6 +168,9 @@ class Scenario:
         pose_sensor: the drone-pose sensor (``[pose_sensor]``; None: the drone is not measured,
             except that a world-frame reference gets the default sensor).
         source: the file it was read from ("" if built in code).
+        arm_description: the arm description the scenario names (``[arm] description``, a
+            path relative to the scenario file, stored resolved); "" = the default arm (or the
+            one the command is given).
     """
 
     name: str
@@ -181,6 +184,7 @@ class Scenario:
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
     pose_sensor: PoseSensorSpec | None = None
+    arm_description: str = ""
 
     @property
     def n_steps(self) -> int:
@@ -189,9 +193,10 @@ class Scenario:
 
 
 def scenario_hash(scenario: Scenario) -> str:
-    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source,
+    nor the arm's path: learned parts key the arm by its content separately)."""
     data = dataclasses.asdict(scenario)
-    for key in ("name", "description", "source"):
+    for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
     # keys added later leave the hash of a scenario that does not use them unchanged
     if data["pose_sensor"] is None:
@@ -239,10 +244,18 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
         pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
+        with top.sub("arm", {}) as f:
+            arm_path = f.str("description", "")
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
+    if arm_path:
+        resolved = resolve_relative(arm_path, path)
+        if not resolved.is_file():
+            raise ConfigError("arm.description", f"no arm description file {str(resolved)!r} "
+                              "(a path relative to the scenario file)", src)
+        arm_path = str(resolved)
     return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
-                    src, pose_sensor)
+                    src, pose_sensor=pose_sensor, arm_description=arm_path)
 
 
 def _read_pose_sensor(top: Fields) -> PoseSensorSpec:
