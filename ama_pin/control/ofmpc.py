@@ -43,6 +43,8 @@ def offset_free_observer(dynamics: Dynamics, settings: ControllerSettings) -> Un
 
 
 def make_offset_free_mpc(dynamics: Dynamics, settings: ControllerSettings,
-                         name: str = "ofmpc") -> MPCController:
-    """The MPC of :mod:`ama_pin.control.mpc` with the disturbance estimate in its prediction."""
-    return MPCController(dynamics, settings, offset_free_observer(dynamics, settings), name)
+                         name: str = "ofmpc", base_feedforward=None) -> MPCController:
+    """The MPC of :mod:`ama_pin.control.mpc` with the disturbance estimate in its prediction
+    (and, like every MPC of the family, the drone base's feed-forward when given)."""
+    return MPCController(dynamics, settings, offset_free_observer(dynamics, settings), name,
+                         base_feedforward)

@@ -21,13 +21,15 @@ from pathlib import Path
 
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
 from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
+from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full")
 START_TORQUES = ("holding", "nominal-gravity")
+REFERENCE_FRAMES = ("base", "world")
 
 
 @dataclass(frozen=True)
@@ -39,11 +41,19 @@ class ReferenceSpec:
         duration_s: duration of the path [s].
         branch: IK branch "LU"/"LD"/"RU"/"RD", or "auto" (elbow-up IK of P0, documented
             shoulder side: ``make_joint_reference(branch=None)``).
+        frame: "base" — the path is fixed in the arm's base frame (the paper); "world" — the
+            path is fixed in the world (the control points are the arm-base coordinates at
+            hover) and re-planned each step from the measured drone pose
+            (:mod:`ama_pin.planning.world_reference`).
+        base_rates: world frame only: feed the base's measured velocity and acceleration
+            forward into the reference's q̇, q̈ (false: its pose only).
     """
 
     control_points_m: tuple[tuple[float, float, float], ...]
     duration_s: float
     branch: str = "auto"
+    frame: str = "base"
+    base_rates: bool = True
 
 
 @dataclass(frozen=True)
@@ -100,12 +110,15 @@ class PlantSpec:
             transport/computation delay; the motors hold u(−1) until the first command arrives).
         torque_gain: the joints receive ``torque_gain`` × the commanded torque (an error of the
             motors' torque constant; 1 = exact).
+        two_way_coupling: the arm's reaction wrench moves the drone, held by the drone's own
+            pose loop (:mod:`ama_pin.sim.coupling`); false: the base motion is prescribed.
     """
 
     payload_kg: float = 0.0
     link_mass_scale: float = 1.0
     friction: FrictionSpec = field(default_factory=FrictionSpec)
     step_s: float = 0.001
+    two_way_coupling: bool = False
     input_delay_s: float = 0.0
     torque_gain: float = 1.0
 
@@ -163,7 +176,12 @@ class Scenario:
         reference, controller, plant, noise: see their types.
         wind: sinusoids of the joint wind torque.
         sway: sinusoids of the drone base motion.
+        pose_sensor: the drone-pose sensor (``[pose_sensor]``; None: the drone is not measured,
+            except that a world-frame reference gets the default sensor).
         source: the file it was read from ("" if built in code).
+        arm_description: the arm description the scenario names (``[arm] description``, a
+            path relative to the scenario file, stored resolved); "" = the default arm (or the
+            one the command is given).
     """
 
     name: str
@@ -176,6 +194,8 @@ class Scenario:
     sway: tuple[SwaySpec, ...] = ()
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
+    pose_sensor: PoseSensorSpec | None = None
+    arm_description: str = ""
 
     @property
     def n_steps(self) -> int:
@@ -189,16 +209,34 @@ _HASH_OMITTED_AT_DEFAULT = (("controller", "online_learning"), ("plant", "input_
 scenario that does not use them hashes as before (and its weights stay valid)."""
 
 
+def training_scenario(scenario: Scenario) -> Scenario:
+    """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
+    gain and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
+    the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
+    weights as the nominal run."""
+    return dataclasses.replace(
+        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0),
+        controller=dataclasses.replace(scenario.controller, online_learning=True))
+
+
 def scenario_hash(scenario: Scenario) -> str:
-    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source,
+    nor the arm's path: learned parts key the arm by its content separately)."""
     data = dataclasses.asdict(scenario)
-    for key in ("name", "description", "source"):
+    for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
     for table, key in _HASH_OMITTED_AT_DEFAULT:
         default = {f.name: f.default for f in dataclasses.fields(
             ControllerSpec if table == "controller" else PlantSpec)}[key]
         if data[table][key] == default:
             data[table].pop(key)
+    # keys added later leave the hash of a scenario that does not use them unchanged
+    if data["pose_sensor"] is None:
+        data.pop("pose_sensor")
+    if data["reference"]["frame"] == "base":
+        del data["reference"]["frame"], data["reference"]["base_rates"]
+    if not data["plant"]["two_way_coupling"]:
+        del data["plant"]["two_way_coupling"]
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -237,7 +275,30 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with top.sub("noise") as f:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
-    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src)
+        pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
+        with top.sub("arm", {}) as f:
+            arm_path = f.str("description", "")
+    if pose_sensor is None and reference.frame == "world":
+        pose_sensor = PoseSensorSpec()
+    if arm_path:
+        resolved = resolve_relative(arm_path, path)
+        if not resolved.is_file():
+            raise ConfigError("arm.description", f"no arm description file {str(resolved)!r} "
+                              "(a path relative to the scenario file)", src)
+        arm_path = str(resolved)
+    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
+                    src, pose_sensor=pose_sensor, arm_description=arm_path)
+
+
+def _read_pose_sensor(top: Fields) -> PoseSensorSpec:
+    default = PoseSensorSpec()
+    with top.sub("pose_sensor") as f:
+        return PoseSensorSpec(
+            f.float("rate_hz", default.rate_hz, positive=True),
+            f.float("latency_s", default.latency_s, nonnegative=True),
+            f.float("position_sigma_m", default.position_sigma_m, positive=True),
+            math.radians(f.float("attitude_sigma_deg", math.degrees(default.attitude_sigma_rad),
+                                 positive=True)))
 
 
 def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
@@ -252,7 +313,11 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
             raise f.error("duration_s", f"must be a whole number (≥ 1) of control periods "
                           f"({period} s), got {duration} s")
         branch = f.str("branch", "auto", choices=BRANCH_CHOICES)
-    return ReferenceSpec(points, duration, branch)
+        frame = f.str("frame", "base", choices=REFERENCE_FRAMES)
+        base_rates = f.bool("base_rates", True)
+        if frame == "base" and not base_rates:
+            raise f.error("base_rates", "applies to frame = \"world\" only")
+    return ReferenceSpec(points, duration, branch, frame, base_rates)
 
 
 def _read_controller(top: Fields) -> ControllerSpec:
@@ -288,6 +353,7 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
         payload = f.float("payload_kg", 0.0, nonnegative=True)
         scale = f.float("link_mass_scale", 1.0, positive=True)
         step = f.float("step_s", 0.001, positive=True)
+        coupling = f.bool("two_way_coupling", False)
         if step > period + 1e-12:
             raise f.error("step_s", f"must not exceed the control period ({period} s), got {step}")
         delay = f.float("input_delay_s", 0.0, nonnegative=True)
@@ -296,7 +362,7 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step, delay, gain)
+    return PlantSpec(payload, scale, friction, step, coupling, delay, gain)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:
