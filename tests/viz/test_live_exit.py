@@ -124,8 +124,8 @@ def test_fault_stop_ends_the_viewer(tmp_path):
 
 @pytest.mark.parametrize("phase, sig, status", [
     ("start", signal.SIGINT, 130),   # while the viewer builds the scene
-    ("loop", signal.SIGINT, 1),      # the loop stops the arm: a stopped run
-    ("loop", signal.SIGTERM, 1),
+    ("loop", signal.SIGINT, 130),    # the loop stops the arm, then the interrupt status
+    ("loop", signal.SIGTERM, 130),
     ("hold", signal.SIGINT, 0),      # Ctrl-C is how the held viewer is closed
 ])
 def test_signal_in_each_phase_ends_the_viewer(tmp_path, phase, sig, status):
