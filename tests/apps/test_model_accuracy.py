@@ -40,12 +40,13 @@ def test_quick_writes_report_json_csv_and_figures(quick_out):
 
 
 def test_quick_closed_loop_rows_hold_no_violation_and_every_run_is_recorded(quick_out):
-    """Q2 has the five controller rows, no constraint violation, a reason for every failed run,
+    """Q2 has the five controller rows, no constraint violation by an MPC, a reason for every failed run,
     and one JSONL line per run."""
     results = json.loads((quick_out / "results.json").read_text())
     rows = results["q2"]["rows"]
     assert [r["controller"] for r in rows] == ["mpc", "mpc+rbf", "mpc", "mpc+rbf", "ctc+rbf"]
-    assert all(r["constraint_violations"] == 0 for r in rows)
+    # the MPCs' own command keeps the limits; the CTC law's does not (counted, clipped inside)
+    assert all(r["constraint_violations"] == 0 for r in rows if r["controller"] != "ctc+rbf")
     assert all(bool(r["failures"]) == (r["n_failed"] > 0) for r in rows)
     assert rows[0]["n_failed"] == 0 and rows[0]["rms_median_m"] > 0
     lines = (quick_out / "runs.jsonl").read_text().splitlines()
