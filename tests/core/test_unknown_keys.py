@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import types
 import typing
 
 import pytest
@@ -18,7 +19,7 @@ import pytest
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.config import load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import DEFAULT_MOTORS, SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, DEFAULT_MOTORS, SCENARIO_DIR
 from ama_pin.hardware import motors as motors_module
 from ama_pin.model import description as description_module
 from ama_pin.model.robot import load_arm
@@ -37,6 +38,9 @@ def dataclass_tables(cls, prefix: str = "") -> list[tuple[str, bool]]:
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
         path = f"{prefix}{f.name}"
+        optional = [a for a in typing.get_args(hint) if dataclasses.is_dataclass(a)]
+        if typing.get_origin(hint) in (typing.Union, types.UnionType) and optional:
+            hint = optional[0]  # an optional table, e.g. [pose_sensor]
         if dataclasses.is_dataclass(hint):
             out.append((path, False))
             out += dataclass_tables(hint, f"{path}.")
@@ -78,10 +82,12 @@ def scenario_with_every_table() -> dict:
     data["controller"]["settings"] = {
         name: {} for name, _ in dataclass_tables(ControllerSettings)}
     data["controller"]["settings"]["mpc"]["prediction_steps"] = 60
+    data.setdefault("pose_sensor", {"rate_hz": 200.0})
+    data.setdefault("arm", {"description": str(DEFAULT_DESCRIPTION)})
     return data
 
 
-SCENARIO_TABLES = sorted({SCENARIO_SCALARS_TABLE} | {
+SCENARIO_TABLES = sorted({SCENARIO_SCALARS_TABLE, "arm"} | {  # [arm] holds a path, not a dataclass
     p for p, _ in dataclass_tables(Scenario) if not p.startswith("controller.settings")})
 SETTINGS_TABLES = ["controller.settings"] + [
     f"controller.settings.{p}" for p, _ in dataclass_tables(ControllerSettings)]
