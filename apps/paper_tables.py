@@ -242,7 +242,7 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins")
+SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins", "slow")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -252,7 +252,8 @@ def _rows(spec_kw, seeds, rows=ROWS):
 
 
 def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
-    """The runs of one section (without fingerprint), the most telling first."""
+    """The runs of one section (without fingerprint), the most telling first. Online learning
+    on and off on ``standard`` (training path and held-out variants); elsewhere on only."""
     online = tuple(r for r in ROWS if r[1])
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
@@ -263,15 +264,15 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
                 specs += _rows({"scenario": "standard", "path": path}, seeds)
         for plant in PLANT_VARIANTS:
             specs += _rows({"scenario": "standard", "plant": plant}, seeds)
-        return specs + _rows({"scenario": "standard", "path": "slow"}, seeds)
+        return specs
     if section == "scenarios":
-        return (_rows({"scenario": "aggressive"}, seeds) + _rows({"scenario": "full-model"}, seeds)
-                + _rows({"scenario": "stress"}, seeds, online))
+        names = ["aggressive", "full-model", "stress"] + (["world"] if "world" in
+                                                           builtin_scenarios() else [])
+        return [s for n in names for s in _rows({"scenario": n}, seeds, online)]
     if section == "sensor":
-        return (_rows({"scenario": "standard", "sensor": "mit"}, seeds)
-                + _rows({"scenario": "aggressive", "sensor": "mit"}, seeds)
-                + _rows({"scenario": "full-model", "sensor": "mit"}, seeds)
-                + _rows({"scenario": "standard", "sensor": "mit", "path": "reversed"}, seeds))
+        return [s for n in ("standard", "aggressive", "full-model")
+                for s in _rows({"scenario": n, "sensor": "mit"}, seeds,
+                               ROWS if n == "standard" else online)]
     if section == "eq8":
         plain = (("ofmpc", True), ("pid", True), ("mpc", True))
         return _rows({"scenario": "standard", "model": "nominal-vertical"}, seeds, plain)
@@ -283,6 +284,8 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
             if g != 1.0:
                 specs += _rows({"scenario": "standard", "torque_gain": g}, margin_seeds, online)
         return specs
+    if section == "slow":
+        return _rows({"scenario": "standard", "path": "slow"}, seeds)
     raise ValueError(section)
 
 
@@ -335,10 +338,15 @@ def collect(specs, records) -> dict[str, dict]:
     return {k: summarise(list(v.values())) for k, v in cells.items()}
 
 
+PLANNED: set = set()
+"""Cell keys this run asked for: a planned cell without runs reads "not run", another "—"."""
+
+
 def lookup(cells, **kw) -> dict | None:
-    """The summary of the cell with these spec fields (defaults for the others)."""
-    spec = RunSpec(seed=0, **kw)
-    return cells.get(cell_key(spec))
+    """The summary of the cell with these spec fields (defaults for the others); ``{}`` for a
+    planned cell without runs, None for a cell not in the plan."""
+    key = cell_key(RunSpec(seed=0, **kw))
+    return cells.get(key, {} if key in PLANNED else None)
 
 
 # --- Markdown -----------------------------------------------------------------------------
@@ -361,7 +369,9 @@ say how many they have."""
 
 
 def _triple(s, margin: bool = False) -> str:
-    if not s or "rms_cartesian_m" not in s:
+    if s is None:
+        return "—"
+    if "rms_cartesian_m" not in s:
         return "not run" if not s else f"all {s['n']} failed"
     r = s["rms_cartesian_m"]
     notes = [f"{s['lost']} lost"] if s.get("lost") else []
@@ -433,6 +443,8 @@ SCENARIO_TEXT = {
     "aggressive": ("A 6-point path in 4 s with a 0.8 kg payload, full model in the controllers; "
                    "the torque and the slew limit are each meant to be active on ≥ 5 % of the "
                    "steps of the best controller (the columns \"steps on … limit\")."),
+    "world": ("The standard path fixed in the world, re-planned each step from the drone's "
+              "measured pose; its own weights. Online learning on only."),
     "stress": ("Stronger wind and sway and a start torque 5.8 N·m short of holding (the "
                "standard weights): the limits must hold; whole-run RMS is dominated by the "
                "first-second fall. Online learning on only."),
@@ -483,17 +495,19 @@ def markdown(cells, meta) -> str:
     lines += matrix_table(cells, cols) + [""]
     lines += ["## 3. Realistic sensing — the motors' own sensor", "",
               SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
-    cols = [("`standard`", {"scenario": "standard", "sensor": "mit"}),
-            ("`standard` reversed", {"scenario": "standard", "sensor": "mit", "path": "reversed"}),
+    cols = [("`standard`, ideal sensor", {"scenario": "standard"}),
+            ("`standard`", {"scenario": "standard", "sensor": "mit"}),
             ("`full-model`", {"scenario": "full-model", "sensor": "mit"}),
             ("`aggressive`", {"scenario": "aggressive", "sensor": "mit"})]
     lines += matrix_table(cells, cols) + ["", "`standard` on this sensor, limits and effort:", ""]
     lines += limits_table(cells, {"scenario": "standard", "sensor": "mit"}) + [""]
-    lines += ["## 4. The other scenarios — training paths, ideal sensor", ""]
+    lines += ["## 4. The other scenarios — training paths, ideal sensor, online learning on", ""]
     online = tuple(r for r in ROWS if r[1])
     for name, text in SCENARIO_TEXT.items():
         lines += [f"### `{name}`", "", text, ""]
-        lines += limits_table(cells, {"scenario": name}, online if name == "stress" else ROWS)
+        if name == "world" and "world" not in builtin_scenarios():
+            continue
+        lines += limits_table(cells, {"scenario": name}, online)
         lines.append("")
     lines += ["## 5. Eq. 8 read two ways — the controllers without weights on `standard`", "",
               "`nominal`: Eq. 8 literally on the joint angles (G0 ∝ sin q_i); `nominal-vertical`:"
@@ -681,6 +695,7 @@ def main(argv=None) -> int:
         specs += [dataclasses.replace(s, fingerprint=fp)
                   for s in section_specs(section, seeds, mseeds)]
     EXPECTED_N.update(cell=len(seeds), margin=len(mseeds))
+    PLANNED.update(cell_key(s) for s in specs)
     if args.no_run:
         stored = read_records(args.runs)
         pairs = [(s, stored[job_id(run_job, s)]) for s in specs if job_id(run_job, s) in stored]
