@@ -242,7 +242,7 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins", "slow")
+SECTIONS = ("fair", "heldout", "scenarios", "eq8", "margins", "sensor", "slow", "world")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -266,9 +266,10 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
             specs += _rows({"scenario": "standard", "plant": plant}, seeds)
         return specs
     if section == "scenarios":
-        names = ["aggressive", "full-model", "stress"] + (["world"] if "world" in
-                                                           builtin_scenarios() else [])
-        return [s for n in names for s in _rows({"scenario": n}, seeds, online)]
+        return [s for n in ("aggressive", "full-model", "stress")
+                for s in _rows({"scenario": n}, seeds, online)]
+    if section == "world":
+        return _rows({"scenario": "world"}, seeds, online) if "world" in builtin_scenarios() else []
     if section == "sensor":
         return [s for n in ("standard", "aggressive", "full-model")
                 for s in _rows({"scenario": n, "sensor": "mit"}, seeds,
@@ -481,6 +482,10 @@ def markdown(cells, meta) -> str:
              "online update on and **frozen** (`[controller] online_learning = false`).",
              "- **Violations** are counted on each controller's own command before any clip; "
              "\"loop clips\" counts the steps the loop's last-line clamp changed.",
+             "- **Steps on a limit**: share of control steps with any joint's \\|Δu\\| (or "
+             "\\|u\\|) on its limit, mean over the seeds. Step times come from 2 worker "
+             "processes on a shared 2-core machine: medians indicative, p99 mostly the "
+             "scheduler.",
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
              f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
