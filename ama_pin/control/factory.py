@@ -9,6 +9,7 @@ import numpy as np
 from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.kernels import CompiledEstimator, _check_kernel
 from ama_pin.control.mpc import MPCController
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.errors import ConfigError
@@ -60,6 +61,9 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     if name == "mpc+rbf+dob":
         observer = DisturbanceObserver(settings.dob, settings.mpc.dt_s)
     estimator = UncertaintyEstimator(dynamics, settings.mpc.dt_s, comp, observer)
+    _check_kernel(settings.kernel)
+    if settings.kernel == "compiled":
+        estimator = CompiledEstimator(estimator)
     if name == "ctc+rbf":
         return CTCController(dynamics, settings, estimator, name)
     return MPCController(dynamics, settings, estimator, name)

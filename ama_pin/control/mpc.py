@@ -16,6 +16,7 @@ import numpy as np
 from ama_pin.core.protocols import Measurement
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.kernels import CompiledMPC, _check_kernel
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
@@ -93,6 +94,8 @@ class MPCController:
             None if estimator is None else estimator.mass_offset)
         self._no_extra = np.zeros(3)
         self._no_extra.setflags(write=False)
+        _check_kernel(self.settings.kernel)
+        self._compiled = CompiledMPC(self) if self.settings.kernel == "compiled" else None
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
@@ -107,11 +110,14 @@ class MPCController:
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
+        self.qp.reset()  # no warm start from an earlier run: a reused controller = a fresh one
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k from the measurement at t = k·T."""
+        if self._compiled is not None:
+            return self._step_compiled(k, meas)
         q = np.asarray(meas.q_rad, float)
         self._dq_filt += self._vel_gain * (np.asarray(meas.dq_rad_s, float) - self._dq_filt)
         dq = self._dq_filt
@@ -143,3 +149,27 @@ class MPCController:
                      "limited_steps": self.stats.limited_steps})
         self._u_prev = tau
         return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info)
+
+    def _step_compiled(self, k: int, meas: Measurement) -> ControlOutput:
+        """:meth:`step` through the compiled kernels (the same arithmetic, see
+        :mod:`ama_pin.control.kernels`)."""
+        q = np.asarray(meas.q_rad, float)
+        dq_meas = np.asarray(meas.dq_rad_s, float)
+        self._dq_filt += self._vel_gain * (dq_meas - self._dq_filt)
+        dq = self._dq_filt
+        info: dict = {}
+        tau_extra = self._no_extra
+        mass_offset = None
+        if self.estimator is not None:
+            tau_extra, info = self.estimator.update(q, dq, self._u_prev)
+            mass_offset = self.estimator.mass_offset
+        n_p = self.settings.mpc.prediction_steps
+        start = min(k + 1, len(self._x_ref) - n_p)
+        ok, iters, tau, tau_raw, du_at, u_at = self._compiled.step(
+            q, dq, self._u_prev, tau_extra, self._x_ref, start, mass_offset)
+        self.stats.count(du_at, u_at, not ok)
+        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": iters,
+                     "qp_failures": self.stats.qp_failures,
+                     "limited_steps": self.stats.limited_steps})
+        self._u_prev = tau
+        return ControlOutput(tau.copy(), qp_failed=not ok, info=info)

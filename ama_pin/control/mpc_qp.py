@@ -21,9 +21,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
-from scipy.linalg import lapack
 
 from ama_pin.control.mpc_problem import QPTerms
+
+
+_POLISH_ROUNDS = 10
+"""Active-set corrections of the polish (rows added where violated, dropped where λ < 0)."""
+_ACTIVE_DUAL = 1e-8
+"""|z| above this marks an active row in the polish (duals of the unit-scaled problem are
+1e-5 … 1 where a limit binds)."""
 
 
 @dataclass(frozen=True)
@@ -55,31 +61,44 @@ class QPWorkspace:
 
     def __init__(self, constraint_matrix: np.ndarray, max_iter: int = 200, eps_abs: float = 1e-7,
                  shortcut: bool = False):
-        n_in, n = constraint_matrix.shape
         self._c = np.ascontiguousarray(constraint_matrix, float)
+        self._max_iter, self._eps_abs = max_iter, eps_abs
+        self._shortcut = shortcut
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous solves: a new ProxQP, started cold (no warm start)."""
+        n_in, n = self._c.shape
         self._qp = proxsuite.proxqp.dense.QP(n, 0, n_in)
-        self._qp.settings.eps_abs = eps_abs
+        self._qp.settings.eps_abs = self._eps_abs
         self._qp.settings.eps_rel = 0.0
-        self._qp.settings.max_iter = max_iter
+        self._qp.settings.max_iter = self._max_iter
         self._qp.settings.verbose = False
         self._initialised = False
         self._warm = False
-        self._shortcut = shortcut
 
     def solve(self, terms: QPTerms) -> QPSolution:
         """Solve the QP with new H, g, l, u (C unchanged)."""
         if self._shortcut:
-            _, x, info = lapack.dposv(terms.hessian, -terms.gradient)
-            if info == 0:
+            try:  # H is positive definite (R > 0): the solve fails only on a broken H
+                x = np.linalg.solve(terms.hessian, -terms.gradient)
+            except np.linalg.LinAlgError:
+                x = None
+            if x is not None:
                 cx = self._c.dot(x)
                 if (cx >= terms.lower).all() and (cx <= terms.upper).all():
                     return QPSolution(x, True, 0, "UNCONSTRAINED")
+        return self.solve_qp(terms.hessian, terms.gradient, terms.lower, terms.upper)
+
+    def solve_qp(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray) -> QPSolution:
+        """ProxQP on the constrained problem (no shortcut), warm-started as described."""
         qp = self._qp
         if not self._initialised:
-            qp.init(terms.hessian, terms.gradient, None, None, self._c, terms.lower, terms.upper)
+            qp.init(hessian, gradient, None, None, self._c, lower, upper)
             self._initialised = True
         else:
-            qp.update(H=terms.hessian, g=terms.gradient, l=terms.lower, u=terms.upper)
+            qp.update(H=hessian, g=gradient, l=lower, u=upper)
         qp.solve()
         status = qp.results.info.status
         ok = status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -90,4 +109,51 @@ class QPWorkspace:
         elif not ok and self._warm:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
             self._warm = False
-        return QPSolution(np.array(qp.results.x), bool(ok), int(qp.results.info.iter), status.name)
+        x = np.array(qp.results.x)
+        if ok and self._shortcut:
+            x = self._polish(hessian, gradient, lower, upper, x, np.asarray(qp.results.z))
+        return QPSolution(x, bool(ok), int(qp.results.info.iter), status.name)
+
+    def _polish(self, hessian, gradient, lower, upper, x, z) -> np.ndarray:
+        """The exact minimiser on ProxQP's active set (one KKT solve), when it checks out.
+
+        ProxQP stops within its tolerance, so its answer depends on where it stopped (on the
+        iteration count, a discontinuous function of H, g): with the active rows A (|z| > 1e-8;
+        the warm start leaves decaying duals of 1e-300 … 1e-9 on rows that left the set) at
+        their bounds b, [H Aᵀ; A 0] [v; λ] = [−g; b] gives the QP's exact solution if v is
+        feasible and λ has the duals' signs; if not, violated rows join the set and rows with
+        the wrong sign leave it (a few rounds); failing that ProxQP's v is kept.
+        """
+        n = len(x)
+        sign = np.where(np.abs(z) > _ACTIVE_DUAL, np.sign(z), 0.0)   # +1 upper, −1 lower bound
+        tol = 1e-9
+        for _ in range(_POLISH_ROUNDS):
+            active = np.flatnonzero(sign)
+            m = len(active)
+            a = self._c[active]
+            kkt = np.zeros((n + m, n + m))
+            kkt[:n, :n] = hessian
+            kkt[:n, n:] = a.T
+            kkt[n:, :n] = a
+            rhs = np.concatenate([-gradient, np.where(sign[active] > 0, upper[active],
+                                                      lower[active])])
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+            except np.linalg.LinAlgError:
+                return x
+            v, lam = sol[:n], sol[n:] * sign[active]        # lam ≥ 0 on a correct active set
+            cv = self._c.dot(v)
+            over, under = cv > upper + tol, cv < lower - tol
+            wrong = lam < -tol
+            if not (over.any() or under.any() or wrong.any()):
+                return v
+            sign[over], sign[under] = 1.0, -1.0
+            sign[active[wrong]] = 0.0
+        return x
+        v, lam = sol[:n], sol[n:]
+        cv = self._c.dot(v)
+        tol = 1e-9
+        if (np.all(cv >= lower - tol) and np.all(cv <= upper + tol)
+                and np.all(lam * np.sign(z[active]) >= -tol)):
+            return v
+        return x

@@ -114,6 +114,8 @@ class ControllerSettings:
             [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
+        kernel: "python" (the numpy step, the oracle; the default) or "compiled" (the same
+            step as numba kernels, :mod:`ama_pin.control.kernels`; needs numba).
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -126,6 +128,7 @@ class ControllerSettings:
     ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
+    kernel: str = "python"
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

@@ -1,0 +1,388 @@
+"""Source of the compiled control-step kernels (plain Python on arrays and floats).
+
+Nothing here imports numba: :mod:`ama_pin.control.kernels` compiles these functions with
+``numba.njit`` on first use (helpers first, so that the kernels call the compiled helpers).
+Every function works on preallocated arrays and scalars only — no Python objects, no BLAS
+(numba's ``np.dot`` would pull in scipy) — and follows the equations of docs/controllers.md in
+the same order as the Python step of :class:`ama_pin.control.mpc.MPCController`, so that the
+two agree to rounding.
+
+Kernels:
+
+- :func:`estimate` — the lumped-uncertainty estimate of one step: the measured residual over the
+  last period (nominal inverse dynamics inside, or given), Θ, the RBF hidden layer at x̄ and x,
+  the NLMS update of Ŵ with its projection, the observer, the clipped sum.
+- :func:`mpc_step` — linearisation (nominal model inside, or given), the zero-order-hold series,
+  the condensed prediction, H and g (unit-scaled), the torque bounds, the exact unconstrained
+  minimiser (Cholesky) and its feasibility check; when it is feasible also :func:`finish`.
+- :func:`finish` — u = clip(u(k−1) + clip(Δu)), the on-the-limit flags.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+NLMS_EPS = 1e-6
+"""ε of the NLMS denominator ε + hᵀh (the compensator's ``_NLMS_EPS``)."""
+
+
+def clip3(x, lim):
+    """x clipped to [−lim, lim] in place (any length)."""
+    for i in range(x.shape[0]):
+        if x[i] > lim:
+            x[i] = lim
+        elif x[i] < -lim:
+            x[i] = -lim
+
+
+def rbf_hidden(x, centres, neg_inv_2b2, offset, scale, bias, h):
+    """h(x) into ``h`` (m [+1],): exp(−‖c_j − z‖² / (2 b_j²)), z = (x − offset) / scale."""
+    m, d = centres.shape
+    z = np.empty(d)
+    for i in range(d):
+        z[i] = (x[i] - offset[i]) / scale[i]
+    for j in range(m):
+        acc = 0.0
+        for i in range(d):
+            diff = centres[j, i] - z[i]
+            acc += diff * diff
+        h[j] = math.exp(acc * neg_inv_2b2[j])
+    if bias:
+        h[m] = 1.0
+
+
+def estimate(x_now, x_prev, u_prev, f0_given, use_given, m_diag, grav, dt, theta, has_theta,
+             has_comp, centres, neg_inv_2b2, offset, scale, bias, weights, par, dob_est, out):
+    """One step of :class:`ama_pin.control.estimation.UncertaintyEstimator.update`.
+
+    Args:
+        x_now, x_prev: (6,) states [rad, rad/s]; ``x_prev`` is overwritten by ``x_now``.
+        u_prev: (3,) torque held over the last period [N·m].
+        f0_given, use_given: the model's inverse dynamics at (x̄, q̈) minus τ when the model is
+            not the nominal one (computed by the caller with Pinocchio); else from ``m_diag`` and
+            ``grav`` (M0 q̈ − m g a sin q − τ).
+        theta: (3, 3) Θ; has_theta: whether to use it.
+        has_comp: whether there is an RBF compensator (else its terms are 0).
+        centres, neg_inv_2b2, offset, scale, bias: the network; weights: Ŵ (updated in place).
+        par: [online gain γ, weight limit, output limit, observer gain λ (< 0: no observer),
+            observer limit, total limit].
+        dob_est: (3,) observer state d̂ (updated in place).
+        out: (4, 3) → rows f̂ (total), Ŵᵀh(x), d̂, f0_meas [N·m].
+    """
+    x_bar = np.empty(6)
+    ddq = np.empty(3)
+    for i in range(6):
+        x_bar[i] = 0.5 * (x_prev[i] + x_now[i])
+    for i in range(3):
+        ddq[i] = (x_now[3 + i] - x_prev[3 + i]) / dt
+    f0 = out[3]
+    if use_given:
+        for i in range(3):
+            f0[i] = f0_given[i]
+    else:
+        for i in range(3):
+            f0[i] = (m_diag[i] * ddq[i] + (-grav[i] * math.sin(x_bar[i]))) - u_prev[i]
+    target = np.empty(3)
+    for i in range(3):
+        target[i] = f0[i]
+    if has_theta:
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += theta[i, j] * ddq[j]
+            target[i] = f0[i] - acc
+    rbf_bar = np.zeros(3)
+    rbf_now = out[1]
+    rbf_now[:] = 0.0
+    if has_comp:
+        n_h = weights.shape[0]
+        h0 = np.empty(n_h)
+        h1 = np.empty(n_h)
+        rbf_hidden(x_bar, centres, neg_inv_2b2, offset, scale, bias, h0)
+        rbf_hidden(x_now, centres, neg_inv_2b2, offset, scale, bias, h1)
+        for c in range(3):
+            acc = 0.0
+            for j in range(n_h):
+                acc += h0[j] * weights[j, c]
+            rbf_bar[c] = acc
+        gain = par[0]
+        if gain > 0.0:
+            hh = 0.0
+            for j in range(n_h):
+                hh += h0[j] * h0[j]
+            err = np.empty(3)
+            for c in range(3):
+                err[c] = (target[c] - rbf_bar[c]) * (gain / (NLMS_EPS + hh))
+            lim_w = par[1]
+            for j in range(n_h):
+                for c in range(3):
+                    w = weights[j, c] + h0[j] * err[c]
+                    if w > lim_w:
+                        w = lim_w
+                    elif w < -lim_w:
+                        w = -lim_w
+                    weights[j, c] = w
+        clip3(rbf_bar, par[2])
+        for c in range(3):
+            acc = 0.0
+            for j in range(n_h):
+                acc += h1[j] * weights[j, c]
+            rbf_now[c] = acc
+        clip3(rbf_now, par[2])
+    dob = out[2]
+    if par[3] >= 0.0:
+        for i in range(3):
+            dob_est[i] = dob_est[i] + par[3] * ((target[i] - rbf_bar[i]) - dob_est[i])
+        clip3(dob_est, par[4])
+        for i in range(3):
+            dob[i] = dob_est[i]
+    else:
+        dob[:] = 0.0
+    total = out[0]
+    for i in range(3):
+        total[i] = rbf_now[i] + dob[i]
+    clip3(total, par[5])
+    for i in range(6):
+        x_prev[i] = x_now[i]
+
+
+def finish(v, ok, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at):
+    """u(k) from the scaled first move v[:3] (or u(k−1) held when not ``ok``), the flags.
+
+    ``tau_raw`` gets the controller's own command before the clips, u(k−1) + v₀ Δu_max.
+    """
+    for i in range(3):
+        if ok:
+            raw = v[i] * du_max
+            tau_raw[i] = raw + u_prev[i]
+            du = raw
+            if du > du_max:
+                du = du_max
+            elif du < -du_max:
+                du = -du_max
+            t = du + u_prev[i]
+        else:
+            t = u_prev[i]
+            tau_raw[i] = t
+        if t > u_max:
+            t = u_max
+        elif t < -u_max:
+            t = -u_max
+        tau[i] = t
+        du_at[i] = abs(t - u_prev[i]) >= at_limit * du_max
+        u_at[i] = abs(t) >= u_max * (1.0 - 1e-6)
+
+
+def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_mat, lin_ddq,
+             lin_jq, lin_jqd, minv, dt, x_ref, start, q_sqrt, r_diag, starts, ends, cmat,
+             n_torque, du_max, u_max, at_limit, ws, y, fy, gam, err, hess, grad, lower, upper,
+             chol, v, tau, tau_raw, du_at, u_at):
+    """One MPC step up to the QP; returns 1 when the unconstrained minimiser was feasible (then
+    ``tau``, ``du_at``, ``u_at`` are set), 0 when the caller must solve the QP (``hess``, ``grad``,
+    ``lower``, ``upper`` hold its terms).
+
+    Args:
+        q, dq, u_prev, tau_extra: the linearisation point and the known extra torque f̂ [N·m].
+        nominal: linearise the nominal model here (M0 diagonal, G0 = −m g a sin q, with
+            S = M_eff⁻¹ M0 when ``has_s``); else the caller's ``lin_*`` and ``minv`` are used.
+        frozen: drop the state Jacobians (the paper's Eq. 18).
+        m_diag, grav, s_mat: the nominal model's M0 diagonal, m g a and S.
+        lin_ddq, lin_jq, lin_jqd, minv: q̈0, ∂q̈/∂q, ∂q̈/∂q̇, M⁻¹ (``minv`` is used in both cases).
+        dt: period T [s].
+        x_ref: (N + Np + 1, 6) padded reference states; rows start … start + Np − 1 are used.
+        q_sqrt: (6,) √Q per state; r_diag: (n_var,) R̄ of the scaled moves.
+        starts, ends: (n_blocks,) move blocks [s_b, e_b).
+        cmat: (n_in, n_var) constraint matrix; n_torque: its torque rows.
+        du_max, u_max, at_limit: the limits and the on-the-limit threshold.
+        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4); gam: (n_var, 6, Np);
+            err: (6, Np); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
+    """
+    n_p = y.shape[0]
+    n_var = hess.shape[0]
+    n_blocks = starts.shape[0]
+    # -- linearisation -------------------------------------------------------------------
+    ddq = np.empty(3)
+    jq = ws[0, :3, :3]
+    jqd = ws[0, 3:, :3]
+    if nominal:
+        d0 = np.empty(3)
+        for i in range(3):
+            d0[i] = (u_prev[i] + tau_extra[i] + grav[i] * math.sin(q[i])) / m_diag[i]
+        for i in range(3):
+            for j in range(3):
+                jq[i, j] = 0.0
+                jqd[i, j] = 0.0
+        if has_s:
+            for i in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc += s_mat[i, j] * d0[j]
+                ddq[i] = acc
+            if not frozen:
+                for j in range(3):
+                    cj = (grav[j] / m_diag[j]) * math.cos(q[j])
+                    for i in range(3):
+                        jq[i, j] = s_mat[i, j] * cj
+        else:
+            for i in range(3):
+                ddq[i] = d0[i]
+            if not frozen:
+                for i in range(3):
+                    jq[i, i] = (grav[i] / m_diag[i]) * math.cos(q[i])
+    else:
+        for i in range(3):
+            ddq[i] = lin_ddq[i]
+            for j in range(3):
+                jq[i, j] = 0.0 if frozen else lin_jq[i, j]
+                jqd[i, j] = 0.0 if frozen else lin_jqd[i, j]
+    # -- zero-order hold: Ψ = T Σ (A T)^j / (j+1)! (Horner), A_d = I + A_c Ψ -----------------
+    ac = ws[1]
+    for i in range(6):
+        for j in range(6):
+            ac[i, j] = 0.0
+    for i in range(3):
+        ac[i, 3 + i] = 1.0
+        for j in range(3):
+            ac[3 + i, j] = jq[i, j]
+            ac[3 + i, 3 + j] = jqd[i, j]
+    at = ws[2]
+    series = ws[3]
+    tmp = ws[4]
+    for i in range(6):
+        for j in range(6):
+            at[i, j] = ac[i, j] * dt
+            series[i, j] = (1.0 if i == j else 0.0) + at[i, j] / 6.0
+    for jt in range(4, 0, -1):
+        for i in range(6):
+            for j in range(6):
+                acc = 0.0
+                for l in range(6):
+                    acc += at[i, l] * series[l, j]
+                tmp[i, j] = acc
+        f = 1.0 / (jt + 1)
+        for i in range(6):
+            for j in range(6):
+                series[i, j] = (1.0 if i == j else 0.0) + tmp[i, j] * f
+    psi = series
+    for i in range(6):
+        for j in range(6):
+            psi[i, j] = series[i, j] * dt
+    ad = ws[5]
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for l in range(6):
+                acc += ac[i, l] * psi[l, j]
+            ad[i, j] = (1.0 if i == j else 0.0) + acc
+    # Y_0 = [B_d Δu_max, c_d], B_d = Ψ[:, q̇] M⁻¹, c_d = Ψ [q̇; q̈]
+    for i in range(6):
+        for c in range(3):
+            acc = 0.0
+            for l in range(3):
+                acc += psi[i, 3 + l] * minv[l, c]
+            y[0, i, c] = acc * du_max
+        acc = 0.0
+        for l in range(3):
+            acc += psi[i, l] * dq[l]
+        for l in range(3):
+            acc += psi[i, 3 + l] * ddq[l]
+        y[0, i, 3] = acc
+    # -- condensing: Y_i = A_d Y_{i−1}; F_m Y = Σ_{n ≤ m} E_n, E_m = Σ_{i<m} Y_i ---------------
+    for k in range(1, n_p):
+        for i in range(6):
+            for c in range(4):
+                acc = 0.0
+                for l in range(6):
+                    acc += ad[i, l] * y[k - 1, l, c]
+                y[k, i, c] = acc
+    for k in range(n_p):
+        for i in range(6):
+            for c in range(4):
+                y[k, i, c] *= q_sqrt[i]
+    e = ws[6, :, :4]
+    for i in range(6):
+        for c in range(4):
+            e[i, c] = 0.0
+            fy[0, i, c] = 0.0
+    for m in range(1, n_p + 1):
+        for i in range(6):
+            for c in range(4):
+                e[i, c] += y[m - 1, i, c]
+                fy[m, i, c] = fy[m - 1, i, c] + e[i, c]
+        for i in range(6):                      # err = √Q (x0 − x_ref) + free (free = E_k c_d)
+            x0 = q[i] if i < 3 else dq[i - 3]
+            err[i, m - 1] = (x0 - x_ref[start + m - 1, i]) * q_sqrt[i] + e[i, 3]
+    for b in range(n_blocks):
+        for k in range(1, n_p + 1):
+            hi = min(max(k - starts[b], 0), n_p)
+            lo = min(max(k - ends[b], 0), n_p)
+            for i in range(6):
+                for j in range(3):
+                    gam[b * 3 + j, i, k - 1] = fy[hi, i, j] - fy[lo, i, j]
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e (rows of block b are zero before its start) ---------------------
+    for c1 in range(n_var):
+        b1 = c1 // 3
+        for c2 in range(c1, n_var):
+            k0 = max(starts[b1], starts[c2 // 3])
+            acc = 0.0
+            for i in range(6):
+                for kk in range(k0, n_p):
+                    acc += gam[c1, i, kk] * gam[c2, i, kk]
+            hess[c1, c2] = acc
+            hess[c2, c1] = acc
+        hess[c1, c1] += r_diag[c1]
+        acc = 0.0
+        k0 = starts[b1]
+        for i in range(6):
+            for kk in range(k0, n_p):
+                acc += gam[c1, i, kk] * err[i, kk]
+        grad[c1] = acc
+    tr = 0.0
+    for c in range(n_var):
+        tr += hess[c, c]
+    scale = n_var / tr
+    for c1 in range(n_var):
+        grad[c1] *= scale
+        for c2 in range(n_var):
+            hess[c1, c2] *= scale
+    for r in range(n_torque):
+        j = r % 3
+        lower[r] = -u_max - u_prev[j]
+        upper[r] = u_max - u_prev[j]
+    for r in range(n_torque, lower.shape[0]):
+        lower[r] = -1.0
+        upper[r] = 1.0
+    # -- the exact unconstrained minimiser v = −H⁻¹ g (Cholesky) and its feasibility ----------
+    for j in range(n_var):
+        acc = hess[j, j]
+        for l in range(j):
+            acc -= chol[j, l] * chol[j, l]
+        if not acc > 0.0:
+            return 0
+        d = math.sqrt(acc)
+        chol[j, j] = d
+        for i in range(j + 1, n_var):
+            acc = hess[i, j]
+            for l in range(j):
+                acc -= chol[i, l] * chol[j, l]
+            chol[i, j] = acc / d
+    for i in range(n_var):                     # L w = −g
+        acc = -grad[i]
+        for l in range(i):
+            acc -= chol[i, l] * v[l]
+        v[i] = acc / chol[i, i]
+    for i in range(n_var - 1, -1, -1):         # Lᵀ v = w
+        acc = v[i]
+        for l in range(i + 1, n_var):
+            acc -= chol[l, i] * v[l]
+        v[i] = acc / chol[i, i]
+    for r in range(cmat.shape[0]):
+        acc = 0.0
+        for c in range(n_var):
+            acc += cmat[r, c] * v[c]
+        if not (acc >= lower[r] and acc <= upper[r]):
+            return 0
+    finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
+    return 1

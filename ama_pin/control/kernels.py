@@ -1,0 +1,250 @@
+"""The compiled control step: ``kernel = "compiled"`` in the controller settings.
+
+The Python step of :class:`~ama_pin.control.mpc.MPCController` (and of the estimator) stays the
+oracle; this module runs the same arithmetic as numba-compiled kernels
+(:mod:`ama_pin.control._kernel_src`) on buffers allocated once per controller:
+
+- :class:`CompiledEstimator` — the measured residual, Θ, the RBF at x̄ and x, the NLMS update
+  and its projection, the observer, the clipped sum: one kernel call per step. For a model other
+  than the nominal one the residual's inverse dynamics is Pinocchio's, called before the kernel.
+- :class:`CompiledMPC` — linearisation, zero-order hold, condensing, H and g, the exact
+  unconstrained shortcut, its constraint check, the clipping and the on-the-limit flags: one
+  kernel call per step. When the shortcut is infeasible, the QP terms it left in its buffers go
+  to the controller's proxsuite workspace (created once, warm-started) and a second small kernel
+  clips the result. For a model other than the nominal one the linearisation is Pinocchio's
+  (``computeABADerivatives`` in :func:`~ama_pin.control.linear_model.linearise`), before the
+  kernel.
+
+numba is an optional dependency, imported on first use only; the compiled code is cached in
+``<user cache>/numba`` (``NUMBA_CACHE_DIR``, set before numba loads unless the user set it), so
+a second process loads it instead of recompiling. Without numba, ``kernel = "compiled"`` raises
+a :class:`~ama_pin.core.errors.ConfigError` that says so.
+"""
+
+from __future__ import annotations
+
+import os
+import types
+from functools import lru_cache
+
+import numpy as np
+
+from ama_pin.control import _kernel_src
+from ama_pin.control.linear_model import linearise, with_mass_offset
+from ama_pin.control.settings import AT_LIMIT
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import user_cache_dir
+from ama_pin.model.dynamics import NominalDynamics
+
+__all__ = ["KERNELS", "load_kernels", "numba_available", "CompiledEstimator", "CompiledMPC"]
+
+KERNELS = ("python", "compiled")
+"""The values of ``ControllerSettings.kernel``."""
+
+_HELPERS = ("clip3", "rbf_hidden", "finish")
+_KERNELS = ("estimate", "mpc_step")
+
+
+def numba_available() -> bool:
+    """Whether numba can be imported (without importing it)."""
+    import importlib.util
+    return importlib.util.find_spec("numba") is not None
+
+
+@lru_cache(maxsize=1)
+def load_kernels() -> types.SimpleNamespace:
+    """The compiled kernels (compiled on first call, or loaded from the on-disk cache).
+
+    Raises:
+        ConfigError: numba is not installed.
+    """
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(user_cache_dir() / "numba"))
+    try:
+        import numba
+    except ImportError as exc:
+        raise ConfigError("controller.settings.kernel", "kernel = 'compiled' needs numba "
+                          "(pip install numba, or the package's dependencies); use kernel = "
+                          f"'python' without it ({exc})", "settings") from exc
+    src = _kernel_src
+    out = {}
+    # helpers first: the kernels then resolve them as compiled functions from the module globals
+    for name in _HELPERS + _KERNELS:
+        func = getattr(src, name)
+        func = getattr(func, "py_func", func)
+        jitted = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+        setattr(src, name, jitted)
+        out[name] = jitted
+    return types.SimpleNamespace(**out)
+
+
+def _check_kernel(kernel: str) -> None:
+    if kernel not in KERNELS:
+        raise ConfigError("controller.settings.kernel", f"expected one of {', '.join(KERNELS)}, "
+                          f"got {kernel!r}", "settings")
+
+
+class CompiledEstimator:
+    """:class:`~ama_pin.control.estimation.UncertaintyEstimator` with a compiled ``update``.
+
+    Shares the estimator's compensator and observer: the online weights and the observer state
+    are updated in place, so ``compensator.weights`` and ``observer.estimate`` read the same as
+    with the Python step.
+    """
+
+    def __init__(self, estimator):
+        self._k = load_kernels()
+        self.inner = estimator
+        self.dynamics, self.dt_s = estimator.dynamics, float(estimator.dt_s)
+        self.compensator, self.observer = estimator.compensator, estimator.observer
+        self._nominal = isinstance(self.dynamics, NominalDynamics)
+        if self._nominal:
+            par = self.dynamics.params
+            self._m_diag = np.diag(self.dynamics.mass_matrix(np.zeros(3))).copy()
+            self._grav = np.array(par.mass_kg) * par.gravity_m_s2 * np.array(par.lever_m)
+        else:
+            self._m_diag, self._grav = np.ones(3), np.zeros(3)
+        theta = self.mass_offset
+        self._theta = np.zeros((3, 3)) if theta is None else np.ascontiguousarray(theta, float)
+        self._par = np.empty(6)
+        self._out = np.zeros((4, 3))
+        self._x_now = np.empty(6)
+        self._x_prev = np.zeros(6)
+        self._f0 = np.zeros(3)
+        self._dob = np.zeros(3)
+        self._empty2 = np.zeros((0, 6))
+        self._empty1 = np.zeros(0)
+        self._w = np.zeros((0, 3))
+
+    @property
+    def mass_offset(self):
+        """Θ (3, 3) [kg·m²] or None (as the estimator's)."""
+        return self.inner.mass_offset
+
+    def reset(self, q, dq, tau_prev) -> None:
+        """Start a run (pre-trained weights restored, observer zeroed)."""
+        self.inner.reset(q, dq, tau_prev)
+        self._x_prev[:3], self._x_prev[3:] = q, dq
+        comp, obs = self.compensator, self.observer
+        par = self._par
+        par[:] = (0.0, 0.0, 0.0, -1.0, 0.0, self.inner.total_limit_nm)
+        if comp is not None:
+            par[0] = comp.settings.online_gain
+            par[1] = comp.settings.weight_limit
+            par[2] = comp.settings.output_limit_nm
+            net = comp._online
+            self._net = (np.ascontiguousarray(net.centres, float),
+                         np.ascontiguousarray(comp._neg_inv_2b2, float),
+                         np.asarray(net.input_offset, float), np.asarray(net.input_scale, float),
+                         bool(net.bias))
+            self._w = comp.weights                       # updated in place by the kernel
+            if not self._w.flags.c_contiguous:
+                raise ValueError("compensator weights must be C-contiguous")
+        else:
+            self._net = (self._empty2, self._empty1, np.zeros(6), np.ones(6), False)
+            self._w = np.zeros((0, 3))
+        if obs is not None:
+            par[3] = obs.gain
+            par[4] = obs.settings.output_limit_nm
+            obs.estimate = np.zeros(3)
+            self._dob = obs.estimate                     # updated in place by the kernel
+
+    def update(self, q, dq, tau_prev):
+        """As :meth:`UncertaintyEstimator.update`: (f̂ (3,), info)."""
+        x_now = self._x_now
+        x_now[:3], x_now[3:] = q, dq
+        use_given = not self._nominal
+        if use_given:
+            x_bar = 0.5 * (self._x_prev + x_now)
+            ddq = (x_now[3:] - self._x_prev[3:]) / self.dt_s
+            self._f0 = self.dynamics.inverse_dynamics(x_bar[:3], x_bar[3:], ddq) - tau_prev
+        centres, neg, off, scale, bias = self._net
+        out = self._out
+        self._k.estimate(x_now, self._x_prev, np.asarray(tau_prev, float), self._f0, use_given,
+                         self._m_diag, self._grav, self.dt_s, self._theta,
+                         self.mass_offset is not None, self.compensator is not None, centres,
+                         neg, off, scale, bias, self._w, self._par, self._dob, out)
+        total, rbf, dob, f0 = out.copy()
+        return total, {"f0_hat_nm": total, "f0_rbf_nm": rbf, "f0_dob_nm": dob,
+                       "f0_meas_nm": f0}
+
+
+class CompiledMPC:
+    """The buffers and the per-step calls of the compiled MPC step of one controller.
+
+    Args:
+        ctl: the :class:`~ama_pin.control.mpc.MPCController` (its problem, model builder,
+            QP workspace and limits).
+    """
+
+    def __init__(self, ctl):
+        self._k = load_kernels()
+        problem, builder = ctl.problem, ctl._model
+        s = ctl.settings.mpc
+        n_p, n_var = s.prediction_steps, problem.n_var
+        lens = np.asarray(s.move_blocks, np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        self.ends = (self.starts + lens).astype(np.int64)
+        self.cmat = np.ascontiguousarray(problem.constraint_matrix, float)
+        self.n_torque = int(problem._n_torque_rows)
+        self.q_sqrt = np.sqrt(np.concatenate([s.weight_q, s.weight_dq])).astype(float)
+        self.r_diag = np.ascontiguousarray(problem._r_diag, float)
+        self.nominal = bool(builder._nominal)
+        self.frozen = bool(builder.frozen)
+        self.dt_s = float(builder.dt_s)
+        self.ctl = ctl
+        if builder._nominal:
+            self.m_diag = np.asarray(builder._m_diag, float)
+            self.grav = np.asarray(builder._grav, float)
+            self.minv = np.ascontiguousarray(builder._minv, float)
+            self.has_s = builder._s is not None
+            self.s_mat = (np.ascontiguousarray(builder._s, float) if self.has_s
+                          else np.eye(3))
+        else:
+            self.m_diag, self.grav, self.s_mat = np.ones(3), np.zeros(3), np.eye(3)
+            self.minv = np.eye(3)
+            self.has_s = False
+        self.du_max = float(ctl._du_max)
+        self.u_max = float(ctl._u_max)
+        n_in = self.cmat.shape[0]
+        self.ws = np.zeros((7, 6, 6))
+        self.y = np.zeros((n_p, 6, 4))
+        self.fy = np.zeros((n_p + 1, 6, 4))
+        self.gam = np.zeros((n_var, 6, n_p))
+        self.err = np.zeros((6, n_p))
+        self.hess = np.zeros((n_var, n_var))
+        self.chol = np.zeros((n_var, n_var))
+        self.grad = np.zeros(n_var)
+        self.v = np.zeros(n_var)
+        self.lower = np.zeros(n_in)
+        self.upper = np.zeros(n_in)
+        self.tau = np.zeros(3)
+        self.tau_raw = np.zeros(3)
+        self.du_at = np.zeros(3, np.bool_)
+        self.u_at = np.zeros(3, np.bool_)
+        self._zero3 = np.zeros(3)
+        self._zero33 = np.zeros((3, 3))
+
+    def step(self, q, dq, u_prev, tau_extra, x_ref, start, mass_offset):
+        """One step; returns (ok, qp iterations, τ, τ before clipping, Δu flags, u flags)."""
+        k = self._k
+        if self.nominal:
+            ddq, jq, jqd, minv = self._zero3, self._zero33, self._zero33, self.minv
+        else:
+            lin = linearise(self.ctl.dynamics, q, dq, u_prev + tau_extra)
+            if mass_offset is not None:
+                lin = with_mass_offset(lin, mass_offset, self.ctl._model._cache)
+            ddq, jq, jqd, minv = lin.ddq, lin.ddq_dq, lin.ddq_dv, np.ascontiguousarray(lin.minv)
+        shortcut = k.mpc_step(q, dq, u_prev, tau_extra, self.nominal, self.frozen, self.has_s,
+                              self.m_diag, self.grav, self.s_mat, ddq, jq, jqd, minv, self.dt_s,
+                              x_ref, start, self.q_sqrt, self.r_diag, self.starts, self.ends,
+                              self.cmat, self.n_torque, self.du_max, self.u_max, AT_LIMIT,
+                              self.ws, self.y, self.fy, self.gam, self.err, self.hess, self.grad,
+                              self.lower, self.upper, self.chol, self.v, self.tau, self.tau_raw,
+                              self.du_at, self.u_at)
+        iters, ok = 0, True
+        if not shortcut:
+            sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper)
+            ok, iters = sol.ok, sol.iterations
+            k.finish(sol.x, ok, u_prev, self.du_max, self.u_max, AT_LIMIT, self.tau,
+                     self.tau_raw, self.du_at, self.u_at)
+        return ok, iters, self.tau.copy(), self.tau_raw.copy(), self.du_at.copy(), self.u_at.copy()
