@@ -19,6 +19,8 @@ stage time.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -27,6 +29,10 @@ from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import mount_arm_on_drone
+
+
+SAMPLE_PERIODS = 100
+"""Control periods of base motion and wind sampled ahead in one vectorised call."""
 
 
 class Plant:
@@ -67,6 +73,7 @@ class Plant:
         self.t_s = 0.0
         self._q = np.zeros(self.n)
         self._dq = np.zeros(self.n)
+        self._samples = None
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -75,6 +82,7 @@ class Plant:
         self._dq = (np.zeros(self.n) if dq_rad_s is None
                     else np.array(dq_rad_s, dtype=float).reshape(self.n))
         self.t_s = 0.0
+        self._samples = None
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -99,6 +107,125 @@ class Plant:
         base = self.base_motion.at(t_s)
         tau = np.asarray(tau_nm, float) + (self.wind(t_s) if self.wind is not None else 0.0)
         return self._acc(np.asarray(q, float), np.asarray(dq, float), tau, base.q, base.v, base.a)
+
+    def advance(self, tau_nm, duration_s: float) -> None:
+        """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant (classical RK4).
+
+        The duration is divided into ceil(duration_s / step_s) equal steps h; the base motion and
+        the wind are evaluated at the stage times t0 + j·h/2, sampled ahead for
+        :data:`SAMPLE_PERIODS` periods in one vectorised call (:meth:`_stage_inputs`). The RK4
+        glue runs on Python floats (3 joints), with Pinocchio's RNEA and CRBA on preallocated
+        configuration, velocity and acceleration vectors: the same arithmetic as
+        :class:`ReferencePlant` without the per-stage arrays.
+        """
+        if duration_s <= 0:
+            return
+        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        h = duration_s / n_steps
+        if self.n != 3 or type(self.friction) is not JointFriction:
+            return ReferencePlant.advance(self, tau_nm, duration_s)
+        t0 = self.t_s
+        bq, bv, ba, wind = self._stage_inputs(t0, n_steps, h)
+        tau = np.asarray(tau_nm, float).reshape(3)
+        ext = (wind + tau).tolist()
+        model, data = self.model, self.data
+        rnea, crba = pin.rnea, pin.crba
+        qf, vf, af = self._qf, self._vf, self._af
+        nqb, nb = self._nqb, self._nb
+        qa, va = qf[nqb:], vf[nb:]
+        fb = self.friction
+        b_visc, c_coul, eps = fb.viscous_nm_s_rad, fb.coulomb_nm, fb.smoothing_rad_s
+        tanh = math.tanh
+
+        def acc(j, q0, q1, q2, v0, v1, v2):
+            qf[:nqb] = bq[j]
+            qa[0], qa[1], qa[2] = q0, q1, q2
+            vf[:nb] = bv[j]
+            va[0], va[1], va[2] = v0, v1, v2
+            af[:nb] = ba[j]
+            r = rnea(model, data, qf, vf, af)[nb:].tolist()
+            (a, b, c), (_, d, e), (_, _, f) = crba(model, data, qf)[nb:, nb:].tolist()
+            tx = ext[j]
+            r0 = tx[0] - r[0] - (b_visc * v0 + c_coul * tanh(v0 / eps))
+            r1 = tx[1] - r[1] - (b_visc * v1 + c_coul * tanh(v1 / eps))
+            r2 = tx[2] - r[2] - (b_visc * v2 + c_coul * tanh(v2 / eps))
+            c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+            c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+            det = a * c00 + b * c01 + c * c02
+            return ((c00 * r0 + c01 * r1 + c02 * r2) / det, (c01 * r0 + c11 * r1 + c12 * r2) / det,
+                    (c02 * r0 + c12 * r1 + c22 * r2) / det)
+
+        q0, q1, q2 = self._q.tolist()
+        v0, v1, v2 = self._dq.tolist()
+        hh, h6 = 0.5 * h, h / 6.0
+        for i in range(n_steps):
+            j0, j1, j2 = 2 * i, 2 * i + 1, 2 * i + 2
+            a0, a1, a2 = acc(j0, q0, q1, q2, v0, v1, v2)                     # k1 (q̇ = v)
+            b0, b1, b2 = v0 + hh * a0, v1 + hh * a1, v2 + hh * a2           # k2q
+            c0, c1, c2 = acc(j1, q0 + hh * v0, q1 + hh * v1, q2 + hh * v2, b0, b1, b2)
+            d0, d1, d2 = v0 + hh * c0, v1 + hh * c1, v2 + hh * c2           # k3q
+            e0, e1, e2 = acc(j1, q0 + hh * b0, q1 + hh * b1, q2 + hh * b2, d0, d1, d2)
+            g0, g1, g2 = v0 + h * e0, v1 + h * e1, v2 + h * e2              # k4q
+            k0, k1, k2 = acc(j2, q0 + h * d0, q1 + h * d1, q2 + h * d2, g0, g1, g2)
+            q0 = q0 + h6 * (v0 + 2 * b0 + 2 * d0 + g0)
+            q1 = q1 + h6 * (v1 + 2 * b1 + 2 * d1 + g1)
+            q2 = q2 + h6 * (v2 + 2 * b2 + 2 * d2 + g2)
+            v0 = v0 + h6 * (a0 + 2 * c0 + 2 * e0 + k0)
+            v1 = v1 + h6 * (a1 + 2 * c1 + 2 * e1 + k1)
+            v2 = v2 + h6 * (a2 + 2 * c2 + 2 * e2 + k2)
+        self._q = np.array((q0, q1, q2))
+        self._dq = np.array((v0, v1, v2))
+        self.t_s = t0 + n_steps * h
+
+    def _stage_inputs(self, t0: float, n_steps: int, h: float):
+        """Base q, v, a and wind at the 2 n + 1 stage times of the period starting at ``t0``
+        (views into arrays sampled for :data:`SAMPLE_PERIODS` periods ahead)."""
+        key = (n_steps, h)
+        cache = self._samples
+        if cache is not None and cache[0] == key:
+            period = n_steps * h
+            p = int(round((t0 - cache[1]) / period))
+            if 0 <= p < cache[2] and abs(cache[1] + p * period - t0) <= 1e-9 * max(1.0, t0):
+                j = 2 * n_steps * p
+                sl = slice(j, j + 2 * n_steps + 1)
+                return cache[3][sl], cache[4][sl], cache[5][sl], cache[6][sl]
+        times = t0 + 0.5 * h * np.arange(2 * n_steps * SAMPLE_PERIODS + 1)
+        base = self.base_motion.at_many(times)
+        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
+        self._samples = (key, t0, SAMPLE_PERIODS, base.q, base.v, base.a, wind)
+        sl = slice(0, 2 * n_steps + 1)
+        return base.q[sl], base.v[sl], base.a[sl], wind[sl]
+
+    # -- derived quantities ---------------------------------------------------------------
+    def holding_torque(self, q_rad) -> np.ndarray:
+        """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
+        its pose of t = 0 (gravity of the loaded arm in the tilted base; friction is zero at
+        rest; wind and base acceleration are excluded) [N·m]."""
+        base = self.base_motion.at(0.0)
+        q = np.asarray(q_rad, float).reshape(self.n)
+        qf = np.concatenate([base.q, q])
+        return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
+                        self._zero_acc)[self._nb:].copy()
+
+    def wrist_position(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the arm base frame (the tracking frame) [m]."""
+        return wrist_position(self.arm, self._q)
+
+    def base_pose(self) -> np.ndarray:
+        """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
+        return self.base_motion.at(self.t_s).q.copy()
+
+    def wrist_position_world(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
+        qf = np.concatenate([self.base_motion.at(self.t_s).q, self._q])
+        pin.framesForwardKinematics(self.model, self.data, qf)
+        return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
+
+
+
+class ReferencePlant(Plant):
+    """The plant as first written (the oracle of :class:`Plant`'s lean RK4): base motion and
+    wind sampled per period, numpy arithmetic on each stage. Same physics, slower."""
 
     def advance(self, tau_nm, duration_s: float) -> None:
         """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant (classical RK4).
@@ -132,30 +259,6 @@ class Plant:
         self._q, self._dq = q, dq
         self.t_s = t0 + n_steps * h
 
-    # -- derived quantities ---------------------------------------------------------------
-    def holding_torque(self, q_rad) -> np.ndarray:
-        """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
-        its pose of t = 0 (gravity of the loaded arm in the tilted base; friction is zero at
-        rest; wind and base acceleration are excluded) [N·m]."""
-        base = self.base_motion.at(0.0)
-        q = np.asarray(q_rad, float).reshape(self.n)
-        qf = np.concatenate([base.q, q])
-        return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
-                        self._zero_acc)[self._nb:].copy()
-
-    def wrist_position(self) -> np.ndarray:
-        """Wrist-centre position (3,) in the arm base frame (the tracking frame) [m]."""
-        return wrist_position(self.arm, self._q)
-
-    def base_pose(self) -> np.ndarray:
-        """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
-        return self.base_motion.at(self.t_s).q.copy()
-
-    def wrist_position_world(self) -> np.ndarray:
-        """Wrist-centre position (3,) in the world frame [m] (the drone's motion included)."""
-        qf = np.concatenate([self.base_motion.at(self.t_s).q, self._q])
-        pin.framesForwardKinematics(self.model, self.data, qf)
-        return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
 
 
 def _solve_sym3(m_upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
