@@ -196,12 +196,13 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         starts, ends: (n_blocks,) move blocks [s_b, e_b).
         cmat: (n_in, n_var) constraint matrix; n_torque: its torque rows.
         du_max, u_max, at_limit: the limits and the on-the-limit threshold.
-        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4); gam: (n_var, 6, Np);
+        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4); gam: (n_var, 6 Np);
             err: (6, Np); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
     """
     n_p = y.shape[0]
     n_var = hess.shape[0]
     n_blocks = starts.shape[0]
+    err_flat = err.reshape(6 * n_p)
     # -- linearisation -------------------------------------------------------------------
     ddq = np.empty(3)
     jq = ws[0, :3, :3]
@@ -320,24 +321,23 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
             lo = min(max(k - ends[b], 0), n_p)
             for i in range(6):
                 for j in range(3):
-                    gam[b * 3 + j, i, k - 1] = fy[hi, i, j] - fy[lo, i, j]
-    # -- H = Γᵀ Γ + R̄, g = Γᵀ e (rows of block b are zero before its start) ---------------------
+                    gam[b * 3 + j, i * n_p + k - 1] = fy[hi, i, j] - fy[lo, i, j]
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e: full-length dot products (they vectorise; the zero rows of a
+    # block before its start cost less than a loop that skips them) ----------------------------
+    n_rows = gam.shape[1]
     for c1 in range(n_var):
-        b1 = c1 // 3
+        a = gam[c1]
         for c2 in range(c1, n_var):
-            k0 = max(starts[b1], starts[c2 // 3])
+            b = gam[c2]
             acc = 0.0
-            for i in range(6):
-                for kk in range(k0, n_p):
-                    acc += gam[c1, i, kk] * gam[c2, i, kk]
+            for t in range(n_rows):
+                acc += a[t] * b[t]
             hess[c1, c2] = acc
             hess[c2, c1] = acc
         hess[c1, c1] += r_diag[c1]
         acc = 0.0
-        k0 = starts[b1]
-        for i in range(6):
-            for kk in range(k0, n_p):
-                acc += gam[c1, i, kk] * err[i, kk]
+        for t in range(n_rows):
+            acc += a[t] * err_flat[t]
         grad[c1] = acc
     tr = 0.0
     for c in range(n_var):

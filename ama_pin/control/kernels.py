@@ -67,11 +67,13 @@ def load_kernels() -> types.SimpleNamespace:
                           f"'python' without it ({exc})", "settings") from exc
     src = _kernel_src
     out = {}
-    # helpers first: the kernels then resolve them as compiled functions from the module globals
+    # helpers first: the kernels then resolve them as compiled functions from the module globals;
+    # reassociation lets the sums vectorise (results change by rounding only; no nnan/ninf)
     for name in _HELPERS + _KERNELS:
         func = getattr(src, name)
         func = getattr(func, "py_func", func)
-        jitted = numba.njit(cache=True, nogil=True, error_model="numpy")(func)
+        jitted = numba.njit(cache=True, nogil=True, error_model="numpy",
+                            fastmath={"reassoc", "contract", "nsz"})(func)
         setattr(src, name, jitted)
         out[name] = jitted
     return types.SimpleNamespace(**out)
@@ -209,7 +211,7 @@ class CompiledMPC:
         self.ws = np.zeros((7, 6, 6))
         self.y = np.zeros((n_p, 6, 4))
         self.fy = np.zeros((n_p + 1, 6, 4))
-        self.gam = np.zeros((n_var, 6, n_p))
+        self.gam = np.zeros((n_var, 6 * n_p))
         self.err = np.zeros((6, n_p))
         self.hess = np.zeros((n_var, n_var))
         self.chol = np.zeros((n_var, n_var))

@@ -81,48 +81,76 @@ _NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "to
 
 
 class _Recorder:
-    """Collects one row per step and stacks them into a :class:`RunLog`."""
+    """Collects one row per step into arrays preallocated for ``n_steps`` rows (grown if a run
+    is longer) and hands them out as a :class:`RunLog`."""
 
-    def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None):
-        self.rows: dict[str, list] = {}
-        self.info: dict[str, list] = {}
+    _BOOL = ("qp_failed", "violation")
+
+    def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None,
+                 n_steps: int = 0):
         self.extras = {"tau_start_nm": tau_start_nm, "torque_limit_nm": torque_limit_nm,
                        "slew_limit_nm": slew_limit_nm}
         self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
+        self.cap = max(int(n_steps), 1)
+        self.n = 0
+        self.arrays: dict[str, np.ndarray] = {}
+        self.info: dict[str, np.ndarray] = {}
         self.t0 = time.perf_counter()
+
+    def _put(self, store: dict, key: str, value, dtype) -> None:
+        arr = store.get(key)
+        if arr is None:
+            value = np.asarray(value, dtype=dtype)
+            arr = store[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
+            if self.n and store is self.info:  # appeared late: not stacked (as before)
+                store[key] = None
+                return
+        elif len(arr) <= self.n:
+            grown = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
+            grown[:len(arr)] = arr
+            arr = store[key] = grown
+        arr[self.n] = value
 
     def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info) -> None:
         truth = meas.truth
-        row = {
-            "t_s": meas.t_s, "q_meas_rad": meas.q_rad, "dq_meas_rad_s": meas.dq_rad_s,
-            "q_true_rad": truth.get("q_rad", meas.q_rad),
-            "dq_true_rad_s": truth.get("dq_rad_s", meas.dq_rad_s),
-            "wrist_true_m": truth.get("wrist_m", np.full(3, np.nan)),
-            "tau_cmd_nm": tau_cmd, "tau_sent_nm": tau_sent, "qp_failed": qp_failed,
-            "violation": violation, "step_time_s": dt,
-        }
-        for key, value in row.items():
-            self.rows.setdefault(key, []).append(np.array(value, dtype=float if key not in
-                                                          ("qp_failed", "violation") else bool))
+        row = (("t_s", meas.t_s), ("q_meas_rad", meas.q_rad), ("dq_meas_rad_s", meas.dq_rad_s),
+               ("q_true_rad", truth.get("q_rad", meas.q_rad)),
+               ("dq_true_rad_s", truth.get("dq_rad_s", meas.dq_rad_s)),
+               ("wrist_true_m", truth.get("wrist_m", _NAN3)),
+               ("tau_cmd_nm", tau_cmd), ("tau_sent_nm", tau_sent), ("qp_failed", qp_failed),
+               ("violation", violation), ("step_time_s", dt))
+        arrays = self.arrays
+        for key, value in row:
+            self._put(arrays, key, value, bool if key in self._BOOL else float)
         for key, value in info.items():
             if isinstance(value, (int, float, np.ndarray, np.floating, bool)):
-                self.info.setdefault(key, []).append(np.asarray(value))
+                if key in self.info and self.info[key] is None:
+                    continue
+                self._put(self.info, key, value, None)
+        for key, arr in self.info.items():      # a key missing on this step is not stacked
+            if arr is not None and key not in info:
+                self.info[key] = None
+        self.n += 1
 
     def log(self, status: str, reason: str, stats: dict) -> RunLog:
         empty = {"t_s": (0,), "qp_failed": (0,), "violation": (0,), "step_time_s": (0,)}
+        n = self.n
         arrays = {}
         for key in RunLog.__dataclass_fields__:
             if key in _NOT_STACKED:
                 continue
-            if key in self.rows:
-                arrays[key] = np.stack(self.rows[key])
+            if key in self.arrays:
+                arrays[key] = self.arrays[key][:n].copy()
             else:
                 arrays[key] = np.zeros(empty.get(key, (0, 3)),
-                                       dtype=bool if key in ("qp_failed", "violation") else float)
-        n = len(arrays["t_s"])
-        info = {k: np.stack(v) for k, v in self.info.items() if len(v) == n}
+                                       dtype=bool if key in self._BOOL else float)
+        info = {k: v[:n].copy() for k, v in self.info.items() if v is not None}
         return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
                       **self.extras, wall_s=time.perf_counter() - self.t0)
+
+
+_NAN3 = np.full(3, np.nan)
+_NAN3.setflags(write=False)
 
 
 def run_closed_loop(
@@ -158,7 +186,7 @@ def run_closed_loop(
     u_max = np.asarray(torque_limit_nm, float)
     du_max = np.asarray(slew_limit_nm, float)
     u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
-    rec = _Recorder(u_prev, u_max, du_max)
+    rec = _Recorder(u_prev, u_max, du_max, len(reference))
     try:
         meas = backend.start(reference.q_rad[0], u_prev)
         controller.reset(reference, meas, u_prev.copy())

@@ -11,6 +11,11 @@ from ama_pin.core.protocols import Measurement
 from ama_pin.sim.plant import Plant
 
 
+NOISE_BLOCK = 1024
+"""Measurements whose encoder noise is drawn in one call (the same numbers as one call per
+measurement: numpy's generator fills arrays from its stream in order)."""
+
+
 @dataclass(frozen=True)
 class EncoderNoise:
     """Gaussian, white encoder noise on the measured state.
@@ -49,17 +54,28 @@ class SimBackend:
         self.torque_limit_nm = (plant.arm.torque_limit_nm if torque_limit_nm is None
                                 else np.asarray(torque_limit_nm, float))
         self._rng = np.random.default_rng(seed)
+        self._noise_block = np.zeros((0, 2, plant.n))
+        self._noise_i = 0
         self._k = 0
         self._stopped = True
         self._stop_reason = ""
         self._plant_wall_s = 0.0
         self._tau = np.zeros(plant.n)
 
+    def _noise(self) -> np.ndarray:
+        """The next measurement's standard-normal draws (2, n): the generator's stream in
+        order (q then q̇, step by step), drawn :data:`NOISE_BLOCK` measurements at a time."""
+        if self._noise_i >= len(self._noise_block):
+            self._noise_block = self._rng.standard_normal((NOISE_BLOCK, 2, self.plant.n))
+            self._noise_i = 0
+        self._noise_i += 1
+        return self._noise_block[self._noise_i - 1]
+
     def _measure(self) -> Measurement:
         q, dq = self.plant.state()
-        n = self.plant.n
-        q_meas = q + self.noise.q_sigma_rad * self._rng.standard_normal(n)
-        dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
+        z = self._noise()
+        q_meas = q + self.noise.q_sigma_rad * z[0]
+        dq_meas = dq + self.noise.dq_sigma_rad_s * z[1]
         truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
         return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(),
                            truth)
@@ -68,6 +84,8 @@ class SimBackend:
         """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""
         self.plant.reset(q_start_rad)
         self._rng = np.random.default_rng(self.seed)
+        self._noise_block = np.zeros((0, 2, self.plant.n))
+        self._noise_i = 0
         self._k = 0
         self._tau = np.clip(np.asarray(tau_hold_nm, float), -self.torque_limit_nm,
                             self.torque_limit_nm)
