@@ -78,7 +78,7 @@ class MPCController:
         self.dynamics, self.estimator, self.name = dynamics, estimator, name
         self.problem = MPCProblem(self.settings.mpc, self.settings.limits)
         self.qp = QPWorkspace(self.problem.constraint_matrix, self.settings.mpc.max_iter,
-                              self.settings.mpc.eps_abs, shortcut=True)
+                              self.settings.mpc.eps_abs, shortcut=True, polish=True)
         self._u_max = self.settings.limits.torque_limit_nm
         self._du_max = self.settings.limits.slew_limit_nm
         self._vel_gain = first_order_gain(self.settings.mpc.velocity_filter_hz,

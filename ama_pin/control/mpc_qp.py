@@ -9,10 +9,18 @@ duals; the blocked moves change little from one step to the next). proxsuite 0.8
 After a failed solve the next one starts cold.
 
 Shortcut (``shortcut=True``, the MPC's default): H is positive definite (R > 0), so when the
-unconstrained minimiser v = −H⁻¹ g (one dense solve) satisfies l ≤ C v ≤ u it is the QP's
-unique solution (KKT with zero multipliers) and ProxQP is not called (the solve is LAPACK's
-Cholesky ``dposv``); otherwise ProxQP solves the constrained problem. The shortcut's solution is exact where ProxQP's is within its
-tolerance of it.
+unconstrained minimiser v = −H⁻¹ g (one dense solve, numpy's LAPACK ``gesv``: no scipy on the
+run path) satisfies l ≤ C v ≤ u it is the QP's unique solution (KKT with zero multipliers) and
+ProxQP is not called; otherwise ProxQP solves the constrained problem.
+
+Polish (``polish=True``, the MPC's default): ProxQP stops within its tolerance, so its answer
+depends on where it stopped — the iteration count, a discontinuous function of H and g. The
+exact minimiser on ProxQP's active set (one KKT solve, checked for feasibility and the duals'
+signs) replaces it; the MPC's torques then no longer depend on the solver's stopping point (the
+compiled and the Python step agree to rounding on every step, not only on the shortcut's).
+
+:meth:`QPWorkspace.reset` (the MPC calls it at the start of every run) drops the warm start:
+a new ProxQP is created, so a reused controller's run is the same as a fresh one's.
 """
 
 from __future__ import annotations
@@ -27,6 +35,8 @@ from ama_pin.control.mpc_problem import QPTerms
 
 _POLISH_ROUNDS = 10
 """Active-set corrections of the polish (rows added where violated, dropped where λ < 0)."""
+_TIGHT_EPS = 1e-12
+"""Tolerance of the cold re-solve when the polish fails (a few steps in a thousand)."""
 _ACTIVE_DUAL = 1e-8
 """|z| above this marks an active row in the polish (duals of the unit-scaled problem are
 1e-5 … 1 where a limit binds)."""
@@ -57,13 +67,15 @@ class QPWorkspace:
         max_iter: iteration limit (reaching it is a failure).
         eps_abs: absolute tolerance.
         shortcut: return the unconstrained minimiser when it is feasible (see the module).
+        polish: replace ProxQP's answer by the exact minimiser on its active set
+            (:meth:`_polish`; the MPC's default).
     """
 
     def __init__(self, constraint_matrix: np.ndarray, max_iter: int = 200, eps_abs: float = 1e-7,
-                 shortcut: bool = False):
+                 shortcut: bool = False, polish: bool = False):
         self._c = np.ascontiguousarray(constraint_matrix, float)
         self._max_iter, self._eps_abs = max_iter, eps_abs
-        self._shortcut = shortcut
+        self._shortcut, self._polish_on = shortcut, polish
         self.reset()
 
     def reset(self) -> None:
@@ -110,11 +122,28 @@ class QPWorkspace:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
             self._warm = False
         x = np.array(qp.results.x)
-        if ok and self._shortcut:
-            x = self._polish(hessian, gradient, lower, upper, x, np.asarray(qp.results.z))
+        if ok and self._polish_on:
+            polished = self._polish(hessian, gradient, lower, upper, np.asarray(qp.results.z))
+            if polished is None:       # degenerate or cycling active set: solve to 1e-12, cold
+                polished = self._tight(hessian, gradient, lower, upper)
+            x = x if polished is None else polished
         return QPSolution(x, bool(ok), int(qp.results.info.iter), status.name)
 
-    def _polish(self, hessian, gradient, lower, upper, x, z) -> np.ndarray:
+    def _tight(self, hessian, gradient, lower, upper) -> np.ndarray | None:
+        """A cold ProxQP solve to 1e-12 (independent of the warm start and of the stopping point
+        to ~1e-11), polished when its active set checks out; None if it fails."""
+        n_in, n = self._c.shape
+        qp = proxsuite.proxqp.dense.QP(n, 0, n_in)
+        qp.settings.eps_abs, qp.settings.eps_rel = _TIGHT_EPS, 0.0
+        qp.settings.max_iter, qp.settings.verbose = 100 * self._max_iter, False
+        qp.init(hessian, gradient, None, None, self._c, lower, upper)
+        qp.solve()
+        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            return None
+        polished = self._polish(hessian, gradient, lower, upper, np.asarray(qp.results.z))
+        return np.array(qp.results.x) if polished is None else polished
+
+    def _polish(self, hessian, gradient, lower, upper, z) -> np.ndarray | None:
         """The exact minimiser on ProxQP's active set (one KKT solve), when it checks out.
 
         ProxQP stops within its tolerance, so its answer depends on where it stopped (on the
@@ -122,9 +151,10 @@ class QPWorkspace:
         the warm start leaves decaying duals of 1e-300 … 1e-9 on rows that left the set) at
         their bounds b, [H Aᵀ; A 0] [v; λ] = [−g; b] gives the QP's exact solution if v is
         feasible and λ has the duals' signs; if not, violated rows join the set and rows with
-        the wrong sign leave it (a few rounds); failing that ProxQP's v is kept.
+        the wrong sign leave it (a few rounds); failing that (dependent active rows, cycling)
+        None.
         """
-        n = len(x)
+        n = len(gradient)
         sign = np.where(np.abs(z) > _ACTIVE_DUAL, np.sign(z), 0.0)   # +1 upper, −1 lower bound
         tol = 1e-9
         for _ in range(_POLISH_ROUNDS):
@@ -140,7 +170,7 @@ class QPWorkspace:
             try:
                 sol = np.linalg.solve(kkt, rhs)
             except np.linalg.LinAlgError:
-                return x
+                return None
             v, lam = sol[:n], sol[n:] * sign[active]        # lam ≥ 0 on a correct active set
             cv = self._c.dot(v)
             over, under = cv > upper + tol, cv < lower - tol
@@ -149,7 +179,7 @@ class QPWorkspace:
                 return v
             sign[over], sign[under] = 1.0, -1.0
             sign[active[wrong]] = 0.0
-        return x
+        return None
         v, lam = sol[:n], sol[n:]
         cv = self._c.dot(v)
         tol = 1e-9

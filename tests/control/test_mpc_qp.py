@@ -11,6 +11,13 @@ from ama_pin.control.linear_model import prediction_model
 from ama_pin.control.mpc_problem import MPCProblem, QPTerms
 from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import LimitSettings, MPCSettings
+from ama_pin.control.factory import make_controller
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.runs.loop import run_closed_loop
+from ama_pin.runs.runner import (controller_dynamics, controller_settings, make_reference,
+                                 start_torque)
+from ama_pin.runs.scenario import load_scenario
 
 
 def brute_force_qp(h, g, c, lo, up):
@@ -109,3 +116,46 @@ def test_block_end_torque_rows_give_the_every_step_solution(full_dyn, kit):
         sols.append(sol.x)
     assert np.abs(torques).max() > 2.0 - 1e-6                     # the limit is active
     np.testing.assert_allclose(sols[0], sols[1], atol=1e-6)
+
+
+def test_polish_gives_the_exact_optimum_where_proxqp_stops_early():
+    """With a loose tolerance ProxQP is off by ~1e-4; the polished answer is the enumerated
+    optimum to rounding (and the unpolished one is not)."""
+    rng = np.random.default_rng(7)
+    c = rng.standard_normal((5, 3))
+    loose = QPWorkspace(c, max_iter=1000, eps_abs=1e-3)
+    polished = QPWorkspace(c, max_iter=1000, eps_abs=1e-3, polish=True)
+    worst_raw = worst_pol = 0.0
+    active_cases = 0
+    for _ in range(8):
+        a = rng.standard_normal((3, 3))
+        h = a @ a.T + 0.5 * np.eye(3)
+        g = 3.0 * rng.standard_normal(3)
+        lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
+        exact = brute_force_qp(h, g, c, lo, up)
+        active_cases += int(np.any(np.isclose(c @ exact, lo) | np.isclose(c @ exact, up)))
+        raw = loose.solve(QPTerms(h, g, lo, up))
+        pol = polished.solve(QPTerms(h, g, lo, up))
+        assert raw.ok and pol.ok
+        worst_raw = max(worst_raw, np.abs(raw.x - exact).max())
+        worst_pol = max(worst_pol, np.abs(pol.x - exact).max())
+    assert active_cases >= 4
+    assert worst_pol < 1e-12 < 1e-7 < worst_raw
+
+
+def test_a_reused_mpc_runs_like_a_fresh_one():
+    """reset() drops the QP warm start: two runs of one controller give the same torques."""
+    arm = load_arm()
+    scenario = load_scenario("stress")        # the QP is active on most steps
+    scenario = replace(scenario, reference=replace(scenario.reference, duration_s=1.5))
+    ctl = make_controller("mpc", controller_dynamics(scenario, arm), arm,
+                          controller_settings(scenario, arm))
+    ref = make_reference(scenario, arm)
+    logs = []
+    for _ in range(2):
+        plant = make_plant(scenario, 0, arm)
+        u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
+        logs.append(run_closed_loop(make_sim_backend(scenario, plant, 0), ctl, ref, u0,
+                                    np.full(3, 10.0), np.full(3, 0.05)))
+    assert np.count_nonzero(logs[0].info["qp_iters"]) > 50
+    np.testing.assert_array_equal(logs[1].tau_cmd_nm, logs[0].tau_cmd_nm)

@@ -1,0 +1,131 @@
+"""The compiled control step against the Python step (the oracle), over whole runs.
+
+Both steps compute the same equations (docs/controllers.md); the compiled one in numba kernels
+with another summation order, so they agree to rounding, not bit for bit. The QP polish makes the
+MPC's answer independent of where ProxQP stopped, so the agreement holds on the QP steps too.
+Full 5 s runs on the standard scenario, 2 s on the others (the kernels' paths are the same).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from ama_pin.control import kernels  # noqa: E402
+from ama_pin.control.factory import CONTROLLERS, make_controller  # noqa: E402
+from ama_pin.core.errors import ConfigError  # noqa: E402
+from ama_pin.model.robot import load_arm  # noqa: E402
+from ama_pin.runs.build import make_plant, make_sim_backend  # noqa: E402
+from ama_pin.runs.loop import run_closed_loop  # noqa: E402
+from ama_pin.runs.runner import (controller_dynamics, controller_settings, make_reference,  # noqa: E402
+                                 run_scenario, start_torque)
+from ama_pin.runs.scenario import builtin_scenarios, load_scenario  # noqa: E402
+from ama_pin.runs.weights import load_compensator  # noqa: E402
+
+TOL_NM = 1e-9
+
+
+def _shortened(scenario, duration_s):
+    return replace(scenario, reference=replace(scenario.reference, duration_s=duration_s))
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm()
+
+
+@pytest.mark.parametrize("scenario_name", builtin_scenarios())
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, controller):
+    """Every controller on every built-in scenario: torques, estimates and QP outcomes agree."""
+    scenario = load_scenario(scenario_name)
+    if scenario_name != "standard":
+        scenario = _shortened(scenario, 2.0)
+    settings = controller_settings(scenario, arm)
+    comp = load_compensator(scenario.controller.compensator, arm) if "+rbf" in controller else None
+    runs = {k: run_scenario(scenario, controller, 0, settings=replace(settings, kernel=k),
+                            compensator=comp)
+            for k in ("python", "compiled")}
+    py, cc = runs["python"].log, runs["compiled"].log
+    assert len(py) == len(cc) == scenario.n_steps
+    np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=TOL_NM)
+    np.testing.assert_array_equal(cc.qp_failed, py.qp_failed)
+    for key in ("f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm"):
+        if key in py.info:
+            np.testing.assert_allclose(cc.info[key], py.info[key], rtol=0, atol=1e-8, err_msg=key)
+    if controller.startswith("mpc"):
+        np.testing.assert_array_equal(cc.info["du_at_limit"], py.info["du_at_limit"])
+        # both took the shortcut on the same steps (the kernel's check is the Python one's)
+        np.testing.assert_array_equal(cc.info["qp_iters"] == 0, py.info["qp_iters"] == 0)
+
+
+def test_compiled_weights_follow_the_python_online_law(arm):
+    """After a run the compiled estimator's online weights are the Python ones (in place)."""
+    scenario = _shortened(load_scenario("standard"), 1.0)
+    settings = controller_settings(scenario, arm)
+    comp = load_compensator("standard", arm)
+    weights = {}
+    for kernel in ("python", "compiled"):
+        ctl = make_controller("mpc+rbf", controller_dynamics(scenario, arm), arm,
+                              replace(settings, kernel=kernel), comp)
+        ref = make_reference(scenario, arm)
+        plant = make_plant(scenario, 0, arm)
+        backend = make_sim_backend(scenario, plant, 0)
+        u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
+        run_closed_loop(backend, ctl, ref, u0, np.full(3, 10.0), np.full(3, 0.05))
+        weights[kernel] = ctl.estimator.compensator.weights.copy()
+    assert not np.allclose(weights["python"], comp.network.weights)   # the law did move them
+    np.testing.assert_allclose(weights["compiled"], weights["python"], rtol=0, atol=1e-10)
+
+
+def test_unknown_kernel_is_a_config_error(arm):
+    scenario = load_scenario("standard")
+    settings = replace(controller_settings(scenario, arm), kernel="fortran")
+    with pytest.raises(ConfigError, match="kernel"):
+        make_controller("mpc", controller_dynamics(scenario, arm), arm, settings)
+
+
+def test_missing_numba_fails_clearly_and_python_still_runs(arm, monkeypatch):
+    """Without numba, kernel = "compiled" raises a ConfigError naming numba; "python" works."""
+    scenario = load_scenario("standard")
+    settings = controller_settings(scenario, arm)
+    dyn = controller_dynamics(scenario, arm)
+    kernels.load_kernels.cache_clear()
+    monkeypatch.setitem(sys.modules, "numba", None)      # import numba → ImportError
+    try:
+        with pytest.raises(ConfigError, match="numba"):
+            make_controller("mpc", dyn, arm, replace(settings, kernel="compiled"))
+        make_controller("mpc", dyn, arm, replace(settings, kernel="python"))
+    finally:
+        monkeypatch.undo()
+        kernels.load_kernels.cache_clear()
+
+
+_CACHE_PROBE = """
+import numpy as np
+from ama_pin.control import kernels
+k = kernels.load_kernels()
+out = np.zeros((4, 3))
+k.estimate(np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3), False, np.ones(3), np.ones(3), 0.01,
+           np.zeros((3, 3)), False, False, np.zeros((0, 6)), np.zeros(0), np.zeros(6), np.ones(6),
+           False, np.zeros((0, 3)), np.zeros(6), np.zeros(3), out)
+print(sum(k.estimate.stats.cache_hits.values()), sum(k.estimate.stats.cache_misses.values()))
+"""
+
+
+def test_numba_cache_lives_in_the_user_cache_folder(tmp_path):
+    """A first process compiles into <user cache>/numba; a second one loads from there."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["AMA_CACHE_DIR"] = str(tmp_path)
+    runs = [subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, capture_output=True,
+                           text=True, check=True).stdout.split() for _ in range(2)]
+    assert runs[0] == ["0", "1"]            # compiled (a miss) ...
+    assert runs[1] == ["1", "0"]            # ... and loaded by the next process
+    assert list((tmp_path / "numba").rglob("*.nbi"))
