@@ -159,3 +159,5 @@ def test_a_reused_mpc_runs_like_a_fresh_one():
                                     np.full(3, 10.0), np.full(3, 0.05)))
     assert np.count_nonzero(logs[0].info["qp_iters"]) > 50
     np.testing.assert_array_equal(logs[1].tau_cmd_nm, logs[0].tau_cmd_nm)
+    # the polish hides the warm start from the torques; the solver's iterations show it
+    np.testing.assert_array_equal(logs[1].info["qp_iters"], logs[0].info["qp_iters"])

@@ -55,3 +55,25 @@ def test_stop_is_idempotent_and_blocks_steps(plant):
     assert backend.stats()["stop_reason"] == "test"
     with pytest.raises(RuntimeError):
         backend.step(np.zeros(3))
+
+
+def test_noise_drawn_in_blocks_is_the_per_measurement_stream():
+    """The encoder noise of a run is the generator's stream in order, q then q̇ each step, as if
+    drawn one measurement at a time (the block draw changes no seed's numbers)."""
+    import numpy as np
+
+    from ama_pin.model.robot import load_arm
+    from ama_pin.sim.backend import NOISE_BLOCK, EncoderNoise, SimBackend
+    from ama_pin.sim.plant import Plant
+
+    plant = Plant(load_arm())
+    backend = SimBackend(plant, 0.01, EncoderNoise(1e-3, 1e-2), seed=11)
+    q0 = np.array([0.2, -0.4, 0.6])
+    n = NOISE_BLOCK + 5                          # across a block boundary
+    got = [backend.start(q0, np.zeros(3))]
+    plant.advance = lambda tau, dt: None         # a frozen plant: the measurement is noise
+    got += [backend.step(np.zeros(3)) for _ in range(n - 1)]
+    rng = np.random.default_rng(11)
+    for m in got:
+        np.testing.assert_array_equal(m.q_rad, q0 + 1e-3 * rng.standard_normal(3))
+        np.testing.assert_array_equal(m.dq_rad_s, 1e-2 * rng.standard_normal(3))

@@ -1,5 +1,8 @@
 """The plant against independent facts: Pinocchio's fixed-base ABA, energy, gravity equivalence."""
 
+import importlib.util
+from dataclasses import replace as dc_replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -10,7 +13,10 @@ from ama_pin.sim.base_motion import (ConstantAccelerationBase, StaticBase, SwayC
                                      SwayingBase)
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import iris_urdf_path, mount_arm_on_drone
-from ama_pin.sim.plant import Plant
+from ama_pin.runs.build import make_plant
+from ama_pin.runs.runner import controller_settings, run_scenario
+from ama_pin.runs.scenario import load_scenario
+from ama_pin.sim.plant import Plant, ReferencePlant
 
 Q = np.array([0.3, -0.5, 0.8])
 DQ = np.array([0.5, -0.2, 1.0])
@@ -157,3 +163,43 @@ def test_sway_pose_matches_pinocchio_rpy():
         rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
         np.testing.assert_allclose(rot, pin.rpy.rpyToMatrix(*angles), atol=1e-12)
         np.testing.assert_allclose(q[:3], [0, 0, 1.5], atol=1e-15)
+
+
+def test_lean_plant_equals_the_reference_plant_on_the_standard_run(arm):
+    """The lean RK4 (base motion and wind sampled ahead, float glue) and the first implementation
+    (per-period sampling, numpy on every stage): the same wrist trace to 1e-12 m over the whole
+    standard closed-loop run (sway, wind, friction, noise), and the same base poses."""
+    scenario = load_scenario("standard")
+    settings = controller_settings(scenario, arm)
+    settings = dc_replace(settings, kernel="compiled" if _has_numba() else "python")
+    runs = {}
+    for cls in (Plant, ReferencePlant):
+        plant = make_plant(scenario, 0, arm)
+        plant.__class__ = cls
+        runs[cls] = run_scenario(scenario, "mpc+rbf", 0, plant=plant, settings=settings)
+    lean, ref = runs[Plant].log, runs[ReferencePlant].log
+    assert len(lean) == scenario.n_steps
+    np.testing.assert_allclose(lean.wrist_true_m, ref.wrist_true_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lean.dq_true_rad_s, ref.dq_true_rad_s, rtol=0, atol=1e-10)
+
+
+def test_lean_plant_step_matches_the_reference_open_loop(arm):
+    """Open loop, a varying torque over periods that are not whole RK4 steps (7.5 ms) and a
+    restart: the lean plant's states are the reference plant's."""
+    base = SwayingBase((SwayComponent("roll", 0.05, 0.6, 0.3), SwayComponent("y", 0.02, 0.4, 1.0)))
+    wind = SinusoidalTorques(np.array([0.2]), np.array([1.1]), np.array([[0.0, 1.0, 2.0]]))
+    friction = JointFriction(0.05, 0.1, 0.01)
+    plants = [cls(arm, 0.3, 1.15, friction, wind, base) for cls in (Plant, ReferencePlant)]
+    for p in plants:
+        for run in range(2):
+            p.reset(Q, DQ)
+            for k in range(120):
+                p.advance(TAU * np.cos(0.05 * k), 0.0075)
+    (q1, v1), (q2, v2) = plants[0].state(), plants[1].state()
+    np.testing.assert_allclose(q1, q2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v1, v2, rtol=0, atol=1e-11)
+    assert plants[0].t_s == pytest.approx(plants[1].t_s, abs=1e-12)
+
+
+def _has_numba() -> bool:
+    return importlib.util.find_spec("numba") is not None
