@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from ama_pin.core.errors import ConfigError
 
 
 AT_LIMIT = 1.0 - 1e-4
@@ -129,6 +131,47 @@ class ControllerSettings:
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
     kernel: str = "python"
+
+
+REFERENCE_PERIOD_S = 0.01
+"""The control period the defaults are tuned for (the paper's 100 Hz)."""
+
+
+def for_control_period(settings: ControllerSettings, dt_s: float,
+                       reference_period_s: float = REFERENCE_PERIOD_S) -> ControllerSettings:
+    """``settings`` (tuned at ``reference_period_s``) carried to the control period ``dt_s``.
+
+    With r = reference_period_s / dt_s (500 Hz: 5, 1 kHz: 10) the same physical controller:
+
+    - the horizon and the move blocks keep their length in time: Np · r steps, each block r
+      times longer (the number of QP variables is unchanged);
+    - the slew limit keeps its rate: Δu_max / r per step (0.05 N·m per 10 ms = 5 N·m/s);
+    - the cost keeps its continuous-time meaning, ∫ eᵀQe dt + ∫ u̇ᵀR u̇ dt: Q per step / r,
+      R per step × r (Σ Δu² R over r times more, r times smaller steps);
+    - the NLMS gain keeps its time constant T/γ: γ / r.
+
+    Filters and the observer are specified in Hz and need nothing. ``dt_s`` must divide the
+    reference period into a whole number of steps.
+
+    Raises:
+        ConfigError: r is not a whole number ≥ 1 (within 1e-9).
+    """
+    ratio = reference_period_s / dt_s
+    r = int(round(ratio))
+    if r < 1 or abs(ratio - r) > 1e-9 * ratio:
+        raise ConfigError("control_period_s", f"expected {reference_period_s} s divided by a "
+                          f"whole number (0.01, 0.005, 0.002, 0.001 …), got {dt_s}", "scenario")
+    mpc = replace(settings.mpc, dt_s=float(dt_s))
+    if r == 1:
+        return replace(settings, mpc=mpc)
+    mpc = replace(mpc, prediction_steps=mpc.prediction_steps * r,
+                  move_blocks=tuple(int(b) * r for b in mpc.move_blocks),
+                  weight_q=tuple(w / r for w in mpc.weight_q),
+                  weight_dq=tuple(w / r for w in mpc.weight_dq),
+                  weight_du=tuple(w * r for w in mpc.weight_du))
+    limits = replace(settings.limits, slew_limit_nm=settings.limits.slew_limit_nm / r)
+    comp = replace(settings.compensator, online_gain=settings.compensator.online_gain / r)
+    return replace(settings, mpc=mpc, limits=limits, compensator=comp)
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

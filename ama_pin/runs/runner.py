@@ -18,6 +18,7 @@ import numpy as np
 
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
 from ama_pin.control.guard import QpFailureGuard
+from ama_pin.control.settings import for_control_period
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, JointReference
 from ama_pin.core.threads import limit_blas_threads
@@ -86,10 +87,12 @@ def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
 
 
 def controller_settings(scenario: Scenario, arm: Arm):
-    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
+    """The default settings carried to the scenario's control period
+    (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
+    limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
+    ``[controller.settings]`` overrides applied (in the scenario's own steps)."""
 
-    settings = default_settings(arm)
-    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
+    settings = for_control_period(default_settings(arm), scenario.control_period_s)
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
     return settings
