@@ -4,8 +4,12 @@ Sections (each a library function returning a JSON-able dict of measured numbers
 
 - ``ik`` — :func:`ama_pin.runs.bench_ik.benchmark_ik`: RBF IK accuracy, refinement residual,
   batched four-branch time vs the vectorised closed form and a per-target loop.
-- ``control`` — :func:`ama_pin.runs.bench_control.benchmark_control`: control-step time of MPC + RBF
-  (median / p99 / max), a 5 s closed-loop run's wall time, the real-time budget ratio.
+- ``control`` — :func:`ama_pin.runs.bench_control.benchmark_control`: the old path (numpy step,
+  reference plant) and the new one (compiled step, lean plant) side by side: MPC + RBF step time
+  (median / p99), 5 s run wall and CPU time, ratios; import time, first-run penalty, cold
+  ``ama run``; 500 Hz and 1 kHz control; a sweep on two workers.
+- ``peers`` (with ``--peers``) — :func:`ama_pin.runs.bench_peers.benchmark_peers`: Crocoddyl's
+  FDDP MPC on the same arm, horizon and reference, beside ours (optional extra ``peers``).
 - ``can`` — :func:`ama_pin.runs.bench_can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
 
@@ -22,20 +26,29 @@ import time
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.io import to_jsonable, write_json_atomic
 
 SECTIONS = {
     "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
     "control": ("ama_pin.runs.bench_control", "benchmark_control"),
     "can": ("ama_pin.runs.bench_can", "benchmark_loop"),
+    "peers": ("ama_pin.runs.bench_peers", "benchmark_peers"),
 }
+DEFAULT_SECTIONS = ("ik", "control", "can")
 
 
 def register(sub) -> None:
     parser = sub.add_parser(
         "bench", help=command_help("bench"),
         description=__doc__.split("\n\n")[0])
-    parser.add_argument("--only", default=",".join(SECTIONS), metavar="LIST",
-                        help=f"comma-separated sections to run (default: all of {', '.join(SECTIONS)})")
+    parser.add_argument("--only", default=",".join(DEFAULT_SECTIONS), metavar="LIST",
+                        help="comma-separated sections to run (default: "
+                             f"{', '.join(DEFAULT_SECTIONS)}; also: peers)")
+    parser.add_argument("--peers", action="store_true",
+                        help="also time Crocoddyl's FDDP MPC beside ours (extra 'peers')")
+    parser.add_argument("--out", metavar="FILE",
+                        help="also write the JSON report to FILE (atomically), e.g. "
+                             "docs/results/bench.json")
     parser.add_argument("--quick", action="store_true",
                         help="smaller sample counts (a smoke run, not the reported numbers)")
     add_json_flag(parser)
@@ -53,8 +66,12 @@ def _sections(text: str) -> list[str]:
 
 def run(args) -> int:
     report = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or
-                          platform.machine()}}
-    for name in _sections(args.only):
+                          platform.machine(), "command": "ama bench " + " ".join(
+                              a for a in _argv_of(args))}}
+    names = _sections(args.only)
+    if args.peers and "peers" not in names:
+        names.append("peers")
+    for name in names:
         module_name, func_name = SECTIONS[name]
         func = getattr(importlib.import_module(module_name), func_name)
         t0 = time.perf_counter()
@@ -63,6 +80,8 @@ def run(args) -> int:
         report[name] = result
         if not args.json:
             _print_section(name, result)
+    if args.out:
+        write_json_atomic(args.out, to_jsonable(report))
     if args.json:
         print_json(report)
     return 0
@@ -82,3 +101,10 @@ def _print_section(name: str, result: dict, indent: str = "  ") -> None:
                 print(f"{indent}{prefix}{key}: {value}")
 
     walk(result, "")
+
+
+def _argv_of(args) -> list[str]:
+    """The options this report was made with (recorded in the report)."""
+    out = [f"--only {args.only}"]
+    out += ["--peers"] * bool(args.peers) + ["--quick"] * bool(args.quick)
+    return out

@@ -10,6 +10,7 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 from __future__ import annotations
 
 import signal
+from dataclasses import replace
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,7 +23,8 @@ from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant
 from ama_pin.runs.outputs import write_run_data
-from ama_pin.runs.runner import run_scenario
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.runner import controller_settings, run_scenario
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html, play_live
@@ -42,6 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--kernel", choices=("python", "compiled"),
+                   help="control step: numpy (the default) or the numba-compiled kernels "
+                        "(default: the scenario's [controller.settings] kernel)")
     p.add_argument("--viz", action="store_true", help="play the run live in meshcat (loopback)")
     p.add_argument("--backend", default="sim", choices=("sim", "can"))
     p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
@@ -135,8 +140,11 @@ def run(args) -> int:
                       f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
             bar.update(1)
 
+        settings = None
+        if args.kernel:
+            settings = replace(controller_settings(scenario, load_arm()), kernel=args.kernel)
         result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step, plant=plant)
+                              on_step=on_step, plant=plant, settings=settings)
     out_dir = Path(args.out)
     paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
                                  not args.no_figures)

@@ -1,23 +1,44 @@
 """Benchmark of the control loop in simulation (the ``control`` section of ``ama bench``).
 
-Measures, on the standard scenario: the controller's step time (dynamics, compensator and QP
-included; median / p99 / max, pooled over the runs), the wall time of the 5 s closed-loop run
-(500 control steps, 5,000 RK4 plant steps) and how it splits between plant and controller, and
-the real-time budget ratio: control period (10 ms) / step time. On a shared machine the wall
-times include other processes' load: the 1-minute load average before the runs and the process
-CPU time of each run are reported beside them.
+The old path and the new path side by side, alternating run by run in one process (on a shared
+machine only the ratios of numbers measured together mean much; the 1-minute load average
+before and after and each run's process CPU time are reported beside the wall times):
+
+- **old**: ``kernel = "python"`` (the numpy step, the oracle) on :class:`ReferencePlant` (the
+  first plant: base motion sampled per period, numpy on every RK4 stage);
+- **new**: ``kernel = "compiled"`` (numba kernels) on the lean :class:`Plant`.
+
+Measured on the standard scenario: the MPC + RBF step time (median / p99 / max, pooled over the
+runs), the 5 s run's wall and CPU time, plant and controller shares, the ratios old / new; the
+startup cost in fresh processes (import time, the kernels' load from the numba cache, the
+first-run penalty, a cold ``ama run --no-figures`` with each kernel); MPC + RBF at 500 Hz and
+1 kHz (:func:`~ama_pin.control.settings.for_control_period`); and a sweep of closed-loop runs on
+two worker processes (:mod:`ama_pin.runs.sweep`), extrapolated to 1,000 runs.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ama_pin.core.errors import WeightsMismatch
-from ama_pin.runs.runner import run_scenario
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.build import make_plant
+from ama_pin.runs.runner import controller_settings, run_scenario
 from ama_pin.runs.scenario import load_scenario
+from ama_pin.runs.sweep import run_sweep
+from ama_pin.sim.plant import ReferencePlant
+
+TARGETS = {"step_median_us": 60, "step_p99_us": 200, "step_ratio_min": 4.0, "run_wall_s": 0.30,
+           "run_ratio_min": 2.5, "cold_run_s": 1.2, "sweep_1000_runs_2_workers_s": 120}
+PATHS = {"old": ("python", ReferencePlant), "new": ("compiled", None)}
 
 
 def _stats_us(samples_s) -> dict:
@@ -26,57 +47,194 @@ def _stats_us(samples_s) -> dict:
             "max": float(np.max(us))}
 
 
-def benchmark_control(quick: bool = False, scenario: str = "standard",
-                      controllers: tuple[str, ...] | None = None,
-                      seeds: tuple[int, ...] | None = None) -> dict:
-    """Step-time and closed-loop wall-time numbers of the controllers on ``scenario``.
+def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm):
+    settings = replace(controller_settings(scenario, arm), kernel=kernel)
+    plant = make_plant(scenario, seed, arm)
+    if plant_cls is not None:
+        plant.__class__ = plant_cls
+    c0, t0 = time.process_time(), time.perf_counter()
+    result = run_scenario(scenario, controller, seed, plant=plant, arm=arm, settings=settings)
+    return result, time.perf_counter() - t0, time.process_time() - c0
 
-    Args:
-        quick: one run per controller (a smoke run) instead of three.
-        scenario: built-in scenario name.
-        controllers: controllers to time (default: MPC + RBF, and plain MPC for comparison).
-        seeds: disturbance seeds (default 0 / 0, 1, 2).
 
-    Returns:
-        JSON-able dict: per controller the pooled step-time statistics [µs], the run wall times
-        [s] (median, max), plant and controller shares, the budget ratios, and the targets.
-    """
+def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
+                  seeds=(0, 1, 2), repeats: int = 2) -> dict:
+    """Old and new path alternating (after one warm-up run of each): step and run numbers."""
+    arm = load_arm()
+    s = load_scenario(scenario_name)
+    for kernel, cls in PATHS.values():                 # warm-up: imports, numba cache, caches
+        _one_run(s, controller, seeds[0], kernel, cls, arm)
+    acc = {name: {"steps": [], "walls": [], "cpus": [], "plant": [], "ctrl": [], "rms": []}
+           for name in PATHS}
+    for _ in range(repeats):
+        for seed in seeds:
+            for name, (kernel, cls) in PATHS.items():
+                r, wall, cpu = _one_run(s, controller, seed, kernel, cls, arm)
+                a = acc[name]
+                a["steps"].append(r.log.step_time_s)
+                a["walls"].append(wall)
+                a["cpus"].append(cpu)
+                a["plant"].append(r.log.backend_stats.get("plant_wall_s", float("nan")))
+                a["ctrl"].append(float(np.sum(r.log.step_time_s)))
+                a["rms"].append(r.metrics["rms_cartesian_m"])
+    out: dict = {}
+    for name, a in acc.items():
+        out[name] = {"kernel": PATHS[name][0],
+                     "plant": "reference" if PATHS[name][1] is ReferencePlant else "lean",
+                     "control_step_us": _stats_us(np.concatenate(a["steps"])),
+                     "run_wall_s": {"median": float(np.median(a["walls"])),
+                                    "min": float(np.min(a["walls"]))},
+                     "run_cpu_s_median": float(np.median(a["cpus"])),
+                     "run_plant_s_median": float(np.median(a["plant"])),
+                     "run_controller_s_median": float(np.median(a["ctrl"])),
+                     "rms_cartesian_m": sorted(set(round(x, 12) for x in a["rms"]))}
+    old, new = out["old"], out["new"]
+    out["ratio_old_over_new"] = {
+        "step_median": old["control_step_us"]["median"] / new["control_step_us"]["median"],
+        "step_p99": old["control_step_us"]["p99"] / new["control_step_us"]["p99"],
+        "run_wall_median": old["run_wall_s"]["median"] / new["run_wall_s"]["median"],
+        "run_cpu_median": old["run_cpu_s_median"] / new["run_cpu_s_median"],
+        "plant_median": old["run_plant_s_median"] / new["run_plant_s_median"]}
+    out["runs_per_path"] = len(acc["new"]["walls"])
+    return out
 
-    s = load_scenario(scenario)
-    controllers = controllers or ("mpc+rbf", "mpc")
-    seeds = seeds or ((0,) if quick else (0, 1, 2))
-    out: dict = {"scenario": s.name, "seeds": list(seeds), "control_period_s": s.control_period_s,
-                 "targets": {"step_median_us": 300, "step_p99_us": 1000, "run_wall_s": 2.0},
-                 "load_average_1min_before": os.getloadavg()[0], "cpus": os.cpu_count()}
-    for name in controllers:
-        steps, walls, plant_walls, rms, cpus = [], [], [], [], []
-        t0 = time.perf_counter()
-        try:
-            for seed in seeds:
-                c0 = time.process_time()
-                r = run_scenario(s, name, seed)
-                cpus.append(time.process_time() - c0)
-                steps.append(r.log.step_time_s)
-                walls.append(r.log.wall_s)
-                plant_walls.append(r.log.backend_stats.get("plant_wall_s", float("nan")))
-                rms.append(r.metrics["rms_cartesian_m"])
-        except WeightsMismatch as exc:
-            out[name] = {"skipped": str(exc)}
-            continue
-        pooled = np.concatenate(steps)
-        stats = _stats_us(pooled)
-        ctrl_s = [float(np.sum(x)) for x in steps]
-        out[name] = {
-            "control_step_us": stats,
-            "budget_ratio_median": s.control_period_s * 1e6 / stats["median"],
-            "budget_ratio_p99": s.control_period_s * 1e6 / stats["p99"],
-            "run_wall_s": {"median": float(np.median(walls)), "max": float(np.max(walls))},
-            "run_cpu_s_median": float(np.median(cpus)),
-            "run_plant_s_median": float(np.median(plant_walls)),
-            "run_controller_s_median": float(np.median(ctrl_s)),
-            "control_steps_per_run": int(len(pooled) / len(seeds)),
-            "rms_cartesian_m": rms,
-            "bench_s": time.perf_counter() - t0,
+
+_STARTUP_PROBE = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import ama_pin.runs.runner as runner
+from ama_pin.runs.scenario import load_scenario
+t_import = time.perf_counter() - t0
+from dataclasses import replace
+from ama_pin.model.robot import load_arm
+kernel = sys.argv[1]
+t1 = time.perf_counter()
+if kernel == "compiled":
+    from ama_pin.control import kernels
+    kernels.load_kernels()
+t_kernels = time.perf_counter() - t1
+s = load_scenario("standard"); arm = load_arm()
+settings = replace(runner.controller_settings(s, arm), kernel=kernel)
+walls = []
+for _ in range(3):
+    t = time.perf_counter(); runner.run_scenario(s, "mpc+rbf", 0, settings=settings)
+    walls.append(time.perf_counter() - t)
+print(json.dumps({"import_s": t_import, "kernel_load_s": t_kernels, "run_walls_s": walls}))
+"""
+
+
+def _child_cpu_s() -> float:
+    import resource
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def startup(repeats: int = 3) -> dict:
+    """Fresh processes: import time, kernel load, first-run penalty, cold ``ama run``."""
+    env = dict(os.environ)
+    out: dict = {}
+    for kernel in ("python", "compiled"):
+        probes = []
+        for _ in range(repeats):
+            res = subprocess.run([sys.executable, "-c", _STARTUP_PROBE, kernel], env=env,
+                                 capture_output=True, text=True, check=True)
+            probes.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        first = [p["run_walls_s"][0] for p in probes]
+        later = [min(p["run_walls_s"][1:]) for p in probes]
+        cold_wall, cold_cpu = [], []
+        with tempfile.TemporaryDirectory() as tmp:
+            for _ in range(repeats):
+                c0, t0 = _child_cpu_s(), time.perf_counter()
+                subprocess.run([sys.executable, "-m", "ama_pin", "run", "--no-figures", "--kernel",
+                                kernel, "--out", tmp], env=env, capture_output=True, check=True)
+                cold_wall.append(time.perf_counter() - t0)
+                cold_cpu.append(_child_cpu_s() - c0)
+        out[kernel] = {
+            "import_runner_s_median": float(np.median([p["import_s"] for p in probes])),
+            "kernel_load_s_median": float(np.median([p["kernel_load_s"] for p in probes])),
+            "first_run_s_median": float(np.median(first)),
+            "later_run_s_median": float(np.median(later)),
+            "first_run_penalty": float(np.median(first) / np.median(later)),
+            "cold_ama_run_no_figures_wall_s": {"median": float(np.median(cold_wall)),
+                                               "min": float(np.min(cold_wall))},
+            "cold_ama_run_no_figures_cpu_s_median": float(np.median(cold_cpu)),
         }
+    return out
+
+
+def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
+                  seed: int = 0) -> dict:
+    """MPC + RBF (compiled) on the standard scenario at other control periods."""
+    arm = load_arm()
+    base = load_scenario("standard")
+    out = {}
+    for period in periods_s:
+        s = replace(base, control_period_s=period)
+        r, wall, cpu = _one_run(s, controller, seed, "compiled", None, arm)
+        settings = controller_settings(s, arm)
+        log = r.log
+        du = np.abs(np.diff(np.vstack([log.tau_start_nm, log.tau_sent_nm]), axis=0))
+        out[f"{1.0 / period:.0f}_hz"] = {
+            "control_period_s": period, "steps": len(log),
+            "prediction_steps": settings.mpc.prediction_steps,
+            "horizon_s": settings.mpc.prediction_steps * period,
+            "slew_limit_nm_per_step": settings.limits.slew_limit_nm,
+            "rms_cartesian_m": r.metrics["rms_cartesian_m"],
+            "control_step_us": _stats_us(log.step_time_s),
+            "budget_ratio_median": period * 1e6 / float(np.median(log.step_time_s * 1e6)),
+            "violations": int(np.sum(log.violation)), "qp_failures": int(np.sum(log.qp_failed)),
+            "max_abs_du_nm": float(du.max()), "max_abs_u_nm": float(np.abs(log.tau_sent_nm).max()),
+            "run_wall_s": wall, "run_cpu_s": cpu}
+    return out
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One closed-loop run of a sweep (the job spec)."""
+
+    scenario: str
+    controller: str
+    seed: int
+    kernel: str
+
+
+def sweep_job(spec: SweepRun) -> dict:
+    """Run one scenario (the sweep's job function): its RMS and wall time."""
+    arm = load_arm()
+    s = load_scenario(spec.scenario)
+    t0 = time.perf_counter()
+    r = run_scenario(s, spec.controller, spec.seed,
+                     settings=replace(controller_settings(s, arm), kernel=spec.kernel))
+    return {"rms_cartesian_m": r.metrics["rms_cartesian_m"], "wall_s": time.perf_counter() - t0}
+
+
+def sweep(n_runs: int = 40, workers: int = 2, kernel: str = "compiled") -> dict:
+    """``n_runs`` 5 s standard MPC + RBF runs (seeds 1000 …) on ``workers`` processes."""
+    specs = [SweepRun("standard", "mpc+rbf", 1000 + i, kernel) for i in range(n_runs)]
+    t0 = time.perf_counter()
+    res = run_sweep(sweep_job, specs, workers=workers, resume=False)
+    wall = time.perf_counter() - t0
+    ok = [r for r in res.records if r.ok]
+    per_run = [r.result["wall_s"] for r in ok]
+    return {"runs": n_runs, "ok": len(ok), "workers": workers, "kernel": kernel, "wall_s": wall,
+            "run_wall_s_median": float(np.median(per_run)) if per_run else float("nan"),
+            "extrapolated_1000_runs_s": wall / n_runs * 1000,
+            "note": "measured on n_runs and scaled linearly to 1,000 (pool start-up included)"}
+
+
+def benchmark_control(quick: bool = False) -> dict:
+    """The control section of ``ama bench`` (see the module docstring)."""
+    out: dict = {"targets": TARGETS, "load_average_1min_before": os.getloadavg()[0],
+                 "cpus": os.cpu_count()}
+    try:
+        t0 = time.perf_counter()
+        out["paths"] = compare_paths(seeds=(0,) if quick else (0, 1, 2),
+                                     repeats=1 if quick else 2)
+        out["paths"]["bench_s"] = time.perf_counter() - t0
+        out["startup"] = startup(repeats=1 if quick else 3)
+        out["rates"] = control_rates()
+        out["sweep"] = sweep(n_runs=6 if quick else 40)
+    except WeightsMismatch as exc:
+        out["skipped"] = str(exc)
     out["load_average_1min_after"] = os.getloadavg()[0]
     return out

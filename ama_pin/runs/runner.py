@@ -137,7 +137,7 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
-                 settings=None) -> RunResult:
+                 settings=None, controller_object=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -152,6 +152,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
+        controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
+            the named one (a peer in a benchmark); ``settings`` still give the loop's limits.
 
     Raises:
         ConfigError: unknown controller, bad settings, missing/mismatched weights
@@ -169,11 +171,14 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
-    if controller in COMPENSATED and compensator is None:
+    if controller in COMPENSATED and compensator is None and controller_object is None:
         compensator = load_compensator(scenario.controller.compensator, arm)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
-        ctrl = make_controller(controller, dynamics, arm, settings,
-                               compensator if controller in COMPENSATED else None)
+        if controller_object is not None:
+            ctrl, controller = controller_object, getattr(controller_object, "name", controller)
+        else:
+            ctrl = make_controller(controller, dynamics, arm, settings,
+                                   compensator if controller in COMPENSATED else None)
         qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
