@@ -116,8 +116,6 @@ class MPCController:
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k from the measurement at t = k·T."""
-        if self._compiled is not None:
-            return self._step_compiled(k, meas)
         q = np.asarray(meas.q_rad, float)
         self._dq_filt += self._vel_gain * (np.asarray(meas.dq_rad_s, float) - self._dq_filt)
         dq = self._dq_filt
@@ -127,9 +125,24 @@ class MPCController:
         if self.estimator is not None:
             tau_extra, info = self.estimator.update(q, dq, self._u_prev)
             mass_offset = self.estimator.mass_offset
-        model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
         n_p = self.settings.mpc.prediction_steps
         start = min(k + 1, len(self._x_ref) - n_p)
+        if self._compiled is not None:      # the same arithmetic in numba kernels
+            ok, iters, tau, _, du_at, u_at = self._compiled.step(
+                q, dq, self._u_prev, tau_extra, self._x_ref, start, mass_offset)
+        else:
+            ok, iters, tau, du_at, u_at = self._step_python(q, dq, tau_extra, mass_offset, start)
+        self.stats.count(du_at, u_at, not ok)
+        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": iters,
+                     "qp_failures": self.stats.qp_failures,
+                     "limited_steps": self.stats.limited_steps})
+        self._u_prev = tau
+        return ControlOutput(tau.copy(), qp_failed=not ok, info=info)
+
+    def _step_python(self, q, dq, tau_extra, mass_offset, start):
+        """The numpy step (the oracle): (ok, iterations, τ, Δu flags, u flags)."""
+        model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
+        n_p = self.settings.mpc.prediction_steps
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
@@ -143,33 +156,4 @@ class MPCController:
             tau = np.clip(self._u_prev, -self._u_max, self._u_max)
         du_at = np.abs(tau - self._u_prev) >= AT_LIMIT * self._du_max
         u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-6)
-        self.stats.count(du_at, u_at, not sol.ok)
-        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": sol.iterations,
-                     "qp_failures": self.stats.qp_failures,
-                     "limited_steps": self.stats.limited_steps})
-        self._u_prev = tau
-        return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info)
-
-    def _step_compiled(self, k: int, meas: Measurement) -> ControlOutput:
-        """:meth:`step` through the compiled kernels (the same arithmetic, see
-        :mod:`ama_pin.control.kernels`)."""
-        q = np.asarray(meas.q_rad, float)
-        dq_meas = np.asarray(meas.dq_rad_s, float)
-        self._dq_filt += self._vel_gain * (dq_meas - self._dq_filt)
-        dq = self._dq_filt
-        info: dict = {}
-        tau_extra = self._no_extra
-        mass_offset = None
-        if self.estimator is not None:
-            tau_extra, info = self.estimator.update(q, dq, self._u_prev)
-            mass_offset = self.estimator.mass_offset
-        n_p = self.settings.mpc.prediction_steps
-        start = min(k + 1, len(self._x_ref) - n_p)
-        ok, iters, tau, tau_raw, du_at, u_at = self._compiled.step(
-            q, dq, self._u_prev, tau_extra, self._x_ref, start, mass_offset)
-        self.stats.count(du_at, u_at, not ok)
-        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": iters,
-                     "qp_failures": self.stats.qp_failures,
-                     "limited_steps": self.stats.limited_steps})
-        self._u_prev = tau
-        return ControlOutput(tau.copy(), qp_failed=not ok, info=info)
+        return sol.ok, sol.iterations, tau, du_at, u_at

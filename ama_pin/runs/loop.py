@@ -91,7 +91,7 @@ class _Recorder:
         self.extras = {"tau_start_nm": tau_start_nm, "torque_limit_nm": torque_limit_nm,
                        "slew_limit_nm": slew_limit_nm}
         self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
-        self.cap = max(int(n_steps), 1)
+        self.cap = max(min(int(n_steps), _FIRST_CAPACITY), 1)
         self.n = 0
         self.arrays: dict[str, np.ndarray] = {}
         self.info: dict[str, np.ndarray] = {}
@@ -149,6 +149,8 @@ class _Recorder:
                       **self.extras, wall_s=time.perf_counter() - self.t0)
 
 
+_FIRST_CAPACITY = 4096
+"""Rows allocated at the first step (a longer run doubles them as it goes)."""
 _NAN3 = np.full(3, np.nan)
 _NAN3.setflags(write=False)
 

@@ -74,6 +74,7 @@ class Plant:
         self._q = np.zeros(self.n)
         self._dq = np.zeros(self.n)
         self._samples = None
+        self._last_key = None
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -83,6 +84,7 @@ class Plant:
                     else np.array(dq_rad_s, dtype=float).reshape(self.n))
         self.t_s = 0.0
         self._samples = None
+        self._last_key = None
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -189,10 +191,14 @@ class Plant:
                 j = 2 * n_steps * p
                 sl = slice(j, j + 2 * n_steps + 1)
                 return cache[3][sl], cache[4][sl], cache[5][sl], cache[6][sl]
-        times = t0 + 0.5 * h * np.arange(2 * n_steps * SAMPLE_PERIODS + 1)
+        # sample ahead only for a steady period (the same one as last call): a caller with
+        # varying durations (the motor emulator, in wall-clock time) gets this period only
+        periods = SAMPLE_PERIODS if key == self._last_key else 1
+        self._last_key = key
+        times = t0 + 0.5 * h * np.arange(2 * n_steps * periods + 1)
         base = self.base_motion.at_many(times)
         wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
-        self._samples = (key, t0, SAMPLE_PERIODS, base.q, base.v, base.a, wind)
+        self._samples = (key, t0, periods, base.q, base.v, base.a, wind)
         sl = slice(0, 2 * n_steps + 1)
         return base.q[sl], base.v[sl], base.a[sl], wind[sl]
 
