@@ -12,6 +12,8 @@ Sections (each a library function returning a JSON-able dict of measured numbers
   FDDP MPC on the same arm, horizon and reference, beside ours (optional extra ``peers``).
 - ``can`` — :func:`ama_pin.runs.bench_can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
+- ``viz`` — :func:`ama_pin.viz.bench_live.benchmark_live_viewer`: that loop at 100 Hz running
+  the standard scenario without and with the live viewer (and a browser on its pages).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
 numbers measured in the same run.
@@ -23,18 +25,21 @@ import importlib
 import platform
 import time
 
+from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable, write_json_atomic
+from ama_pin.planning.ik.store import ik_networks
 
 SECTIONS = {
     "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
     "control": ("ama_pin.runs.bench_control", "benchmark_control"),
     "can": ("ama_pin.runs.bench_can", "benchmark_loop"),
+    "viz": ("ama_pin.viz.bench_live", "benchmark_live_viewer"),
     "peers": ("ama_pin.runs.bench_peers", "benchmark_peers"),
 }
-DEFAULT_SECTIONS = ("ik", "control", "can")
+DEFAULT_SECTIONS = ("ik", "control", "can", "viz")
 
 
 def register(sub) -> None:
@@ -51,6 +56,7 @@ def register(sub) -> None:
                              "docs/results/bench.json")
     parser.add_argument("--quick", action="store_true",
                         help="smaller sample counts (a smoke run, not the reported numbers)")
+    add_arm_arguments(parser, learned=True)
     add_json_flag(parser)
     parser.set_defaults(func=run)
 
@@ -71,11 +77,13 @@ def run(args) -> int:
     names = _sections(args.only)
     if args.peers and "peers" not in names:
         names.append("peers")
+    arm = load_arm_arg(args)
+    report["arm"] = arm.description.source
     for name in names:
         module_name, func_name = SECTIONS[name]
         func = getattr(importlib.import_module(module_name), func_name)
         t0 = time.perf_counter()
-        result = func(quick=args.quick)
+        result = func(quick=args.quick, **_arm_options(name, args, arm))
         result["bench_wall_s"] = time.perf_counter() - t0
         report[name] = result
         if not args.json:
@@ -85,6 +93,18 @@ def run(args) -> int:
     if args.json:
         print_json(report)
     return 0
+
+
+def _arm_options(section: str, args, arm) -> dict:
+    """The arm's pieces each section takes (its IK networks, its motors file); the live-viewer
+    and peer sections run the package's arm on the standard scenario and take none."""
+    if section == "ik":
+        return {"arm": arm, "ik": ik_networks(arm, train=may_train(args), quiet=args.json)}
+    if section == "control":
+        return {"arm": arm, "train": may_train(args)}
+    if section == "can":
+        return {"arm": arm, "motors_path": motors_arg(args, arm)}
+    return {}
 
 
 def _print_section(name: str, result: dict, indent: str = "  ") -> None:

@@ -180,10 +180,3 @@ class QPWorkspace:
             sign[over], sign[under] = 1.0, -1.0
             sign[active[wrong]] = 0.0
         return None
-        v, lam = sol[:n], sol[n:]
-        cv = self._c.dot(v)
-        tol = 1e-9
-        if (np.all(cv >= lower - tol) and np.all(cv <= upper + tol)
-                and np.all(lam * np.sign(z[active]) >= -tol)):
-            return v
-        return x

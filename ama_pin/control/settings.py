@@ -117,7 +117,13 @@ class ControllerSettings:
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
         kernel: "python" (the numpy step, the oracle; the default) or "compiled" (the same
-            step as numba kernels, :mod:`ama_pin.control.kernels`; needs numba).
+            step as numba kernels, :mod:`ama_pin.control.kernels`; needs numba). The base
+            feed-forward and a moving reference's re-planned rows enter before the kernel, so
+            both kernels support them.
+        base_feedforward: when the measurement carries the drone base's state, add the torque
+            its motion exerts on the arm (gravity in the tilted base, the base's acceleration
+            and rotation; Pinocchio's floating-base RNEA on the nominal arm) to the model
+            (:mod:`ama_pin.control.base_feedforward`).
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -131,6 +137,7 @@ class ControllerSettings:
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
     kernel: str = "python"
+    base_feedforward: bool = True
 
 
 REFERENCE_PERIOD_S = 0.01

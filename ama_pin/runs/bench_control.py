@@ -31,7 +31,7 @@ import numpy as np
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.model.robot import load_arm
 from ama_pin.runs.build import make_plant
-from ama_pin.runs.runner import controller_settings, run_scenario
+from ama_pin.runs.runner import controller_settings, run_scenario, scenario_arm
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.runs.sweep import run_sweep
 from ama_pin.sim.plant import ReferencePlant
@@ -47,29 +47,33 @@ def _stats_us(samples_s) -> dict:
             "max": float(np.max(us))}
 
 
-def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm):
+def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm,
+             train: bool = True):
     settings = replace(controller_settings(scenario, arm), kernel=kernel)
     plant = make_plant(scenario, seed, arm)
     if plant_cls is not None:
         plant.__class__ = plant_cls
     c0, t0 = time.process_time(), time.perf_counter()
-    result = run_scenario(scenario, controller, seed, plant=plant, arm=arm, settings=settings)
+    result = run_scenario(scenario, controller, seed, plant=plant, arm=arm, settings=settings,
+                          train=train)
     return result, time.perf_counter() - t0, time.process_time() - c0
 
 
 def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
-                  seeds=(0, 1, 2), repeats: int = 2) -> dict:
-    """Old and new path alternating (after one warm-up run of each): step and run numbers."""
-    arm = load_arm()
+                  seeds=(0, 1, 2), repeats: int = 2, arm=None, train: bool = True) -> dict:
+    """Old and new path alternating (after one warm-up run of each): step and run numbers.
+    ``arm``: default the scenario's, else the package's; its learned parts are found or trained
+    (``train``) in the warm-up, outside the timed runs."""
     s = load_scenario(scenario_name)
+    arm = arm or scenario_arm(s)
     for kernel, cls in PATHS.values():                 # warm-up: imports, numba cache, caches
-        _one_run(s, controller, seeds[0], kernel, cls, arm)
+        _one_run(s, controller, seeds[0], kernel, cls, arm, train)
     acc = {name: {"steps": [], "walls": [], "cpus": [], "plant": [], "ctrl": [], "rms": []}
            for name in PATHS}
     for _ in range(repeats):
         for seed in seeds:
             for name, (kernel, cls) in PATHS.items():
-                r, wall, cpu = _one_run(s, controller, seed, kernel, cls, arm)
+                r, wall, cpu = _one_run(s, controller, seed, kernel, cls, arm, train)
                 a = acc[name]
                 a["steps"].append(r.log.step_time_s)
                 a["walls"].append(wall)
@@ -163,14 +167,14 @@ def startup(repeats: int = 3) -> dict:
 
 
 def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
-                  seed: int = 0) -> dict:
+                  seed: int = 0, arm=None, train: bool = True) -> dict:
     """MPC + RBF (compiled) on the standard scenario at other control periods."""
-    arm = load_arm()
     base = load_scenario("standard")
+    arm = arm or scenario_arm(base)
     out = {}
     for period in periods_s:
         s = replace(base, control_period_s=period)
-        r, wall, cpu = _one_run(s, controller, seed, "compiled", None, arm)
+        r, wall, cpu = _one_run(s, controller, seed, "compiled", None, arm, train)
         settings = controller_settings(s, arm)
         log = r.log
         du = np.abs(np.diff(np.vstack([log.tau_start_nm, log.tau_sent_nm]), axis=0))
@@ -222,17 +226,22 @@ def sweep(n_runs: int = 40, workers: int = 2, kernel: str = "compiled") -> dict:
             "note": "measured on n_runs and scaled linearly to 1,000 (pool start-up included)"}
 
 
-def benchmark_control(quick: bool = False) -> dict:
-    """The control section of ``ama bench`` (see the module docstring)."""
+def benchmark_control(quick: bool = False, arm=None, train: bool = True) -> dict:
+    """The control section of ``ama bench`` (see the module docstring).
+
+    ``arm`` (default: the package's) runs the in-process sections (paths, rates); its learned
+    parts are found or trained first (``train``). The fresh-process startup probes and the
+    sweep run the package's arm.
+    """
     out: dict = {"targets": TARGETS, "load_average_1min_before": os.getloadavg()[0],
                  "cpus": os.cpu_count()}
     try:
         t0 = time.perf_counter()
         out["paths"] = compare_paths(seeds=(0,) if quick else (0, 1, 2),
-                                     repeats=1 if quick else 2)
+                                     repeats=1 if quick else 2, arm=arm, train=train)
         out["paths"]["bench_s"] = time.perf_counter() - t0
         out["startup"] = startup(repeats=1 if quick else 3)
-        out["rates"] = control_rates()
+        out["rates"] = control_rates(arm=arm, train=train)
         out["sweep"] = sweep(n_runs=6 if quick else 40)
     except WeightsMismatch as exc:
         out["skipped"] = str(exc)

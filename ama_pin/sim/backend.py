@@ -76,7 +76,9 @@ class SimBackend:
         z = self._noise()
         q_meas = q + self.noise.q_sigma_rad * z[0]
         dq_meas = dq + self.noise.dq_sigma_rad_s * z[1]
-        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
+        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
+                 "wrist_world_m": self.plant.wrist_position_world(),
+                 "base_pose": self.plant.base_pose()}
         return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(),
                            truth)
 

@@ -16,6 +16,7 @@ from ama_pin.model.aerial import iris_urdf_path, mount_arm_on_drone
 from ama_pin.runs.build import make_plant
 from ama_pin.runs.runner import controller_settings, run_scenario
 from ama_pin.runs.scenario import load_scenario
+from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.plant import Plant, ReferencePlant
 
 Q = np.array([0.3, -0.5, 0.8])
@@ -181,6 +182,30 @@ def test_lean_plant_equals_the_reference_plant_on_the_standard_run(arm):
     assert len(lean) == scenario.n_steps
     np.testing.assert_allclose(lean.wrist_true_m, ref.wrist_true_m, rtol=0, atol=1e-12)
     np.testing.assert_allclose(lean.dq_true_rad_s, ref.dq_true_rad_s, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(lean.wrist_world_true_m, ref.wrist_world_true_m, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(lean.base_pose_true, ref.base_pose_true)
+
+
+def test_both_plants_integrate_two_way_coupling_alike(arm):
+    """With the hover loop coupled in, the lean plant takes the general floating-base RK4 as the
+    reference plant does: the same arm and base states; the arm's reaction moves the drone off
+    its commanded pose, and the world wrist is the forward kinematics at the integrated base."""
+    base = SwayingBase((SwayComponent("roll", 0.05, 0.6, 0.3),))
+    plants = [cls(arm, 0.3, 1.15, JointFriction(0.05, 0.1, 0.01), None, base,
+                  coupling=HoverLoopGains()) for cls in (Plant, ReferencePlant)]
+    for p in plants:
+        p.reset(Q)
+        for k in range(40):
+            p.advance(TAU * np.cos(0.05 * k), 0.01)
+    lean, ref = plants
+    np.testing.assert_array_equal(lean.state()[0], ref.state()[0])
+    np.testing.assert_array_equal(lean.base_pose(), ref.base_pose())
+    assert np.linalg.norm(lean.base_pose()[:3] - base.at(lean.t_s).q[:3]) > 1e-5
+    m = mount_arm_on_drone(lean.arm_model)
+    data = m.model.createData()
+    pin.framesForwardKinematics(m.model, data, np.concatenate([lean.base_pose(), lean.state()[0]]))
+    np.testing.assert_allclose(lean.wrist_position_world(), data.oMf[m.wrist_frame_id].translation,
+                               rtol=0, atol=1e-12)
 
 
 def test_lean_plant_step_matches_the_reference_open_loop(arm):
