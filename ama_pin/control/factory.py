@@ -1,4 +1,4 @@
-"""Build a controller by name: "mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob"."""
+"""Build a controller by name: "mpc", "ofmpc", "pid", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob"."""
 
 from __future__ import annotations
 
@@ -12,12 +12,14 @@ from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.kernels import CompiledEstimator, _check_kernel
 from ama_pin.control.mpc import MPCController
+from ama_pin.control.ofmpc import make_offset_free_mpc
+from ama_pin.control.pid import PIDController
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Controller
 from ama_pin.model.dynamics import Dynamics
 
-CONTROLLERS = ("mpc", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+CONTROLLERS = ("mpc", "ofmpc", "pid", "mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 """Every controller of the family, by name (the CLI's choices come from here)."""
 COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
 """The controllers that need a pre-trained RBF compensator."""
@@ -55,6 +57,10 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
     # the drone base's torque on the arm, on the nominal arm's Pinocchio model (MPC family)
     feedforward = (BaseFeedForward(arm.model) if arm is not None and settings.base_feedforward
                    else None)
+    if name == "ofmpc":
+        return make_offset_free_mpc(dynamics, settings, name, feedforward)
+    if name == "pid":
+        return PIDController(dynamics, settings, name)
     if name not in COMPENSATED:
         return MPCController(dynamics, settings, None, name, feedforward)
     if compensator is None:

@@ -22,7 +22,8 @@ from ama_pin.control.settings import for_control_period
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
 from ama_pin.core.threads import limit_blas_threads
-from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
+from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
+                                    VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
@@ -129,9 +130,12 @@ def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
+    """The controllers' model: the paper's nominal model (either reading of its angles) or the
+    full model of the nominal arm."""
     if scenario.controller.model == "full":
         return FullDynamics(arm.model, name="full")
+    if scenario.controller.model == "nominal-vertical":
+        return VerticalNominalDynamics.from_description(arm.description)
     return NominalDynamics.from_description(arm.description)
 
 
@@ -139,11 +143,14 @@ def controller_settings(scenario: Scenario, arm: Arm):
     """The default settings carried to the scenario's control period
     (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
     limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
-    ``[controller.settings]`` overrides applied (in the scenario's own steps)."""
+    ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
+    gain 0 when ``[controller] online_learning = false``."""
 
     settings = for_control_period(default_settings(arm), scenario.control_period_s)
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
+    if not scenario.controller.online_learning:  # pre-trained weights frozen
+        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0))
     return settings
 
 

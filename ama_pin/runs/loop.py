@@ -1,8 +1,11 @@
 """The control loop: one loop for every backend, with the safety net around it.
 
 Each control step: measurement → controller → check and clamp → backend. The loop never trusts
-the controller: it counts any output outside |u| ≤ u_max or |u − u_prev| ≤ Δu_max as a
-constraint violation, then clamps it before it reaches the backend. Any exception (a controller
+the controller: it counts a **violation** when the controller's *own* command (the QP's solution
+or the law's output before any clip inside the controller, ``ControlOutput.tau_unclipped_nm``)
+breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than :data:`VIOLATION_TOL_NM`; then, as a
+last line, it clamps the torque the controller returned and counts the steps where that clamp
+changed it (``clipped``). Any exception (a controller
 bug, a backend fault, Ctrl-C) stops the backend safely first and is re-raised as
 :class:`~ama_pin.core.errors.RunFailed` carrying the log of the steps that ran.
 """
@@ -30,8 +33,10 @@ class RunLog:
         q_meas_rad, dq_meas_rad_s: what the controller saw.
         q_true_rad, dq_true_rad_s: the true state (simulation) or the measurement (hardware).
         wrist_true_m: true wrist-centre position [m], when the backend reports it (else NaN).
-        tau_cmd_nm: torque the controller asked for; tau_sent_nm: after the loop's clamp [N·m].
-        qp_failed: (N,) bool; violation: (N,) bool (controller output outside a limit).
+        tau_cmd_nm: torque the controller returned; tau_sent_nm: after the loop's clamp [N·m].
+        tau_own_nm: the controller's own command before its internal clip [N·m].
+        qp_failed: (N,) bool; violation: (N,) bool (the controller's own command outside a
+            limit); clipped: (N,) bool (the loop's clamp changed the returned torque).
         step_time_s: (N,) wall time of the controller's step [s].
         info: per-step controller extras stacked (e.g. ``f0_hat_nm``).
         status: "completed" or "stopped"; reason: why it stopped.
@@ -56,6 +61,8 @@ class RunLog:
     qp_failed: np.ndarray
     violation: np.ndarray
     step_time_s: np.ndarray
+    tau_own_nm: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    clipped: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     info: dict = field(default_factory=dict)
     status: str = "completed"
     reason: str = ""
@@ -72,6 +79,18 @@ class RunLog:
         return len(self.t_s)
 
 
+VIOLATION_TOL_NM = 1e-6
+"""A command breaks a limit when it exceeds it by more than this [N·m]: 20 ppm of the slew limit,
+above the QP solver's tolerance (eps_abs 1e-7 on the Δu/Δu_max-scaled problem, 5e-9 N·m)."""
+
+
+def outside_limits(tau_nm, u_prev_nm, u_max_nm, du_max_nm, tol_nm: float = VIOLATION_TOL_NM
+                   ) -> bool:
+    """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``."""
+    return bool(np.any(np.abs(tau_nm) > u_max_nm + tol_nm)
+                or np.any(np.abs(tau_nm - u_prev_nm) > du_max_nm + tol_nm))
+
+
 def wrist_trace_m(log: RunLog, geometry) -> np.ndarray:
     """The true wrist positions of ``log`` (N, 3) [m]; where the backend reported none (hardware),
     the closed-form FK of the logged joint angles on ``geometry`` (the run's arm)."""
@@ -84,6 +103,7 @@ def wrist_trace_m(log: RunLog, geometry) -> np.ndarray:
     return wrist
 
 
+_BOOL_ROWS = ("qp_failed", "violation", "clipped")
 _NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
                 "slew_limit_nm", "wall_s")
 
@@ -91,8 +111,6 @@ _NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "to
 class _Recorder:
     """Collects one row per step into arrays preallocated for ``n_steps`` rows (grown if a run
     is longer) and hands them out as a :class:`RunLog`."""
-
-    _BOOL = ("qp_failed", "violation")
 
     def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None,
                  n_steps: int = 0):
@@ -119,7 +137,8 @@ class _Recorder:
             arr = store[key] = grown
         arr[self.n] = value
 
-    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info) -> None:
+    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info,
+            tau_own=None, clipped=False) -> None:
         truth = meas.truth
         row = (("t_s", meas.t_s), ("q_meas_rad", meas.q_rad), ("dq_meas_rad_s", meas.dq_rad_s),
                ("q_true_rad", truth.get("q_rad", meas.q_rad)),
@@ -129,10 +148,11 @@ class _Recorder:
                ("base_pose_true", truth.get("base_pose", _NAN7)),
                ("base_pose_est", _NAN7 if meas.base is None else meas.base.pose),
                ("tau_cmd_nm", tau_cmd), ("tau_sent_nm", tau_sent), ("qp_failed", qp_failed),
-               ("violation", violation), ("step_time_s", dt))
+               ("violation", violation), ("step_time_s", dt),
+               ("tau_own_nm", tau_cmd if tau_own is None else tau_own), ("clipped", clipped))
         arrays = self.arrays
         for key, value in row:
-            self._put(arrays, key, value, bool if key in self._BOOL else float)
+            self._put(arrays, key, value, bool if key in _BOOL_ROWS else float)
         for key, value in info.items():
             if isinstance(value, (int, float, np.ndarray, np.floating, bool)):
                 if key in self.info and self.info[key] is None:
@@ -144,7 +164,7 @@ class _Recorder:
         self.n += 1
 
     def log(self, status: str, reason: str, stats: dict) -> RunLog:
-        empty = {"t_s": (0,), "qp_failed": (0,), "violation": (0,), "step_time_s": (0,),
+        empty = {"t_s": (0,), "step_time_s": (0,), **{k: (0,) for k in _BOOL_ROWS},
                  "base_pose_true": (0, 7), "base_pose_est": (0, 7)}
         n = self.n
         arrays = {}
@@ -155,7 +175,7 @@ class _Recorder:
                 arrays[key] = self.arrays[key][:n].copy()
             else:
                 arrays[key] = np.zeros(empty.get(key, (0, 3)),
-                                       dtype=bool if key in self._BOOL else float)
+                                       dtype=bool if key in _BOOL_ROWS else float)
         info = {k: v[:n].copy() for k, v in self.info.items() if v is not None}
         return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
                       **self.extras, wall_s=time.perf_counter() - self.t0)
@@ -232,11 +252,13 @@ def run_closed_loop(
             tau_cmd = np.asarray(out.tau_nm, float)
             if not np.all(np.isfinite(tau_cmd)):
                 raise RunFailed(f"controller returned a non-finite torque {tau_cmd} at step {k}")
-            tol = 1e-9
-            violation = bool(np.any(np.abs(tau_cmd) > u_max + tol)
-                             or np.any(np.abs(tau_cmd - u_prev) > du_max + tol))
+            own = out.tau_unclipped_nm
+            tau_own = tau_cmd if own is None else np.asarray(own, float)
+            violation = outside_limits(tau_own, u_prev, u_max, du_max)
             tau_sent = np.clip(np.clip(tau_cmd, u_prev - du_max, u_prev + du_max), -u_max, u_max)
-            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info)
+            clipped = bool(np.any(tau_sent != tau_cmd))
+            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info, tau_own,
+                    clipped)
             rec_meas, meas = meas, backend.step(tau_sent)
             u_prev = tau_sent
             if observer is not None:

@@ -27,7 +27,7 @@ from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
-CONTROLLER_MODELS = ("nominal", "full")
+CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full")
 START_TORQUES = ("holding", "nominal-gravity")
 REFERENCE_FRAMES = ("base", "world")
 
@@ -61,7 +61,9 @@ class ControllerSpec:
     """What the controllers know.
 
     Attributes:
-        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters) or
+        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters, read
+            literally on the joint angles), "nominal-vertical" (the same model in the paper's
+            angle convention: each lump's angle from the vertical, docs/assumptions.md) or
             "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
         compensator: name of the pre-trained compensator weights
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
@@ -69,12 +71,15 @@ class ControllerSpec:
             "nominal-gravity" (the controller model's gravity at q0).
         settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
             ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
+        online_learning: False freezes the compensator's pre-trained weights (no online
+            update); the disturbance observers still run.
     """
 
     model: str = "nominal"
     compensator: str = "standard"
     start_torque: str = "holding"
     settings: tuple[tuple[str, object], ...] = ()
+    online_learning: bool = True
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,10 @@ class PlantSpec:
         link_mass_scale: factor on every link mass and inertia.
         friction: joint friction.
         step_s: integration step (RK4) [s].
+        input_delay_s: the torque commanded at t reaches the joints at t + delay [s] (a
+            transport/computation delay; the motors hold u(−1) until the first command arrives).
+        torque_gain: the joints receive ``torque_gain`` × the commanded torque (an error of the
+            motors' torque constant; 1 = exact).
         two_way_coupling: the arm's reaction wrench moves the drone, held by the drone's own
             pose loop (:mod:`ama_pin.sim.coupling`); false: the base motion is prescribed.
     """
@@ -110,6 +119,8 @@ class PlantSpec:
     friction: FrictionSpec = field(default_factory=FrictionSpec)
     step_s: float = 0.001
     two_way_coupling: bool = False
+    input_delay_s: float = 0.0
+    torque_gain: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -192,12 +203,33 @@ class Scenario:
         return int(round(self.reference.duration_s / self.control_period_s)) + 1
 
 
+_HASH_OMITTED_AT_DEFAULT = (("controller", "online_learning"), ("plant", "input_delay_s"),
+                            ("plant", "torque_gain"))
+"""Keys added after weights were shipped: left out of the hash at their default value, so a
+scenario that does not use them hashes as before (and its weights stay valid)."""
+
+
+def training_scenario(scenario: Scenario) -> Scenario:
+    """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
+    gain and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
+    the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
+    weights as the nominal run."""
+    return dataclasses.replace(
+        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0),
+        controller=dataclasses.replace(scenario.controller, online_learning=True))
+
+
 def scenario_hash(scenario: Scenario) -> str:
     """SHA-256 of all that shapes the dynamics and the data (not name, description, source,
     nor the arm's path: learned parts key the arm by its content separately)."""
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
+    for table, key in _HASH_OMITTED_AT_DEFAULT:
+        default = {f.name: f.default for f in dataclasses.fields(
+            ControllerSpec if table == "controller" else PlantSpec)}[key]
+        if data[table][key] == default:
+            data[table].pop(key)
     # keys added later leave the hash of a scenario that does not use them unchanged
     if data["pose_sensor"] is None:
         data.pop("pose_sensor")
@@ -296,7 +328,9 @@ def _read_controller(top: Fields) -> ControllerSpec:
         settings_table = f.raw("settings", {}, expected="a table")
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
-    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))))
+        online = f.bool("online_learning", True)
+    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
+                          online)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
@@ -322,11 +356,13 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
         coupling = f.bool("two_way_coupling", False)
         if step > period + 1e-12:
             raise f.error("step_s", f"must not exceed the control period ({period} s), got {step}")
+        delay = f.float("input_delay_s", 0.0, nonnegative=True)
+        gain = f.float("torque_gain", 1.0, positive=True)
         with f.sub("friction") as g:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step, coupling)
+    return PlantSpec(payload, scale, friction, step, coupling, delay, gain)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

@@ -56,6 +56,9 @@ def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, con
     py, cc = runs["python"].log, runs["compiled"].log
     assert len(py) == len(cc) == scenario.n_steps
     np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=TOL_NM)
+    # the controller's own command (before its clips), on which the loop counts violations
+    np.testing.assert_allclose(cc.tau_own_nm, py.tau_own_nm, rtol=0, atol=TOL_NM)
+    np.testing.assert_array_equal(cc.violation, py.violation)
     np.testing.assert_array_equal(cc.qp_failed, py.qp_failed)
     for key in ("f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm"):
         if key in py.info:
