@@ -1,6 +1,7 @@
 """The foundation every layer stands on: errors, typed TOML reading, the layer contracts
-(protocols), atomic files, where files live (resources), progress bars, signals, BLAS threads and
-the RBF network both layers use. Imports nothing else of ama-pin."""
+(protocols), atomic files, where files live (resources), progress bars, POSIX signals
+(interrupts), BLAS threads, the firmware's fixed-point packing and filter (signals) and the RBF
+network both layers use. Imports nothing else of ama-pin."""
 
 __all__ = ["config", "errors", "interrupts", "io", "progress", "protocols", "rbf", "resources",
-           "threads"]
+           "signals", "threads"]

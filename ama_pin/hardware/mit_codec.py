@@ -9,16 +9,24 @@ firmware that CubeMars AK (V1/V2) and Damiao DM-J43xx motors follow::
              D3 v[11:4]  D4 v[3:0]|t[11:8]  D5 t[7:0]  D6 temperature  D7 error / rotor temp
 
 A value x in [lo, hi] maps to ``u = int((x − lo)·(2^bits − 1)/(hi − lo))`` (truncation, as the
-firmware's ``float_to_uint``) and back with ``x = u·(hi − lo)/(2^bits − 1) + lo``. The firmware
-does not clamp, so an out-of-range value would wrap (+10.5 N·m on ±10 N·m → about −9.5 N·m):
-:func:`float_to_uint` clamps to [lo, hi] first, always, and refuses NaN.
+firmware's ``float_to_uint``; :mod:`ama_pin.core.signals`). The firmware does not clamp, so an
+out-of-range value wraps (+10.5 N·m on ±10 N·m → about −9.5 N·m): :func:`float_to_uint` clamps
+to [lo, hi] first, always, and refuses NaN.
+
+Decoding: the firmware decodes a command with ``x = u·(hi − lo)/(2^bits − 1) + lo``, the bottom
+of the code's bin (:func:`decode_command` does the same: it is what the motor applies). A reply
+was packed by truncation in the motor, so :func:`decode_reply` decodes it at the bin centre,
+``x = (u + ½)·(hi − lo)/(2^bits − 1) + lo``: decoding at the bottom would make every reading ½
+step low (−7.3 mrad/s on every velocity of a ±30 rad/s range) — a bias, not noise.
+:func:`encode_reply` (the emulator's side) can wrap instead of clamping, as the firmware does.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import IntEnum
+
+from ama_pin.core.signals import code_to_bottom, code_to_centre, pack_truncate
 
 #: Special frames: seven 0xFF bytes then the code.
 ENTER_MOTOR_MODE = bytes([0xFF] * 7 + [0xFC])
@@ -105,15 +113,12 @@ class FrameError(ValueError):
 
 def float_to_uint(x: float, lo: float, hi: float, bits: int) -> int:
     """Pack ``x`` into an unsigned ``bits``-bit integer over [lo, hi], clamped first (never wraps)."""
-    if not math.isfinite(x):
-        raise ValueError(f"refusing to pack a non-finite value {x}")
-    x = min(max(float(x), lo), hi)
-    return int((x - lo) * ((1 << bits) - 1) / (hi - lo))
+    return pack_truncate(x, lo, hi, bits)
 
 
 def uint_to_float(u: int, lo: float, hi: float, bits: int) -> float:
-    """Unpack a ``bits``-bit integer over [lo, hi]."""
-    return u * (hi - lo) / ((1 << bits) - 1) + lo
+    """Unpack a ``bits``-bit integer over [lo, hi] as the firmware does (bottom of the bin)."""
+    return code_to_bottom(u, lo, hi, bits)
 
 
 def encode_command(cmd: MitCommand, ranges: MitRanges) -> bytes:
@@ -155,11 +160,15 @@ def _temperature_byte(value: float | None) -> int:
     return int(min(max(round(value), 0), 255))
 
 
-def encode_reply(reply: MitReply, ranges: MitRanges, protocol: str) -> bytes:
-    """The data bytes a motor sends back ("damiao": 8 bytes; "katz": 8 bytes with temp + error)."""
-    p = float_to_uint(reply.position_rad, *ranges.position_rad, POSITION_BITS)
-    v = float_to_uint(reply.velocity_rad_s, *ranges.velocity_rad_s, VELOCITY_BITS)
-    t = float_to_uint(reply.torque_nm, *ranges.torque_nm, TORQUE_BITS)
+def encode_reply(reply: MitReply, ranges: MitRanges, protocol: str, wrap: bool = False) -> bytes:
+    """The data bytes a motor sends back ("damiao": 8 bytes; "katz": 8 bytes with temp + error).
+
+    ``wrap``: a value beyond its range wraps to the other end, as in the firmware (default:
+    clamped).
+    """
+    p = pack_truncate(reply.position_rad, *ranges.position_rad, POSITION_BITS, wrap)
+    v = pack_truncate(reply.velocity_rad_s, *ranges.velocity_rad_s, VELOCITY_BITS, wrap)
+    t = pack_truncate(reply.torque_nm, *ranges.torque_nm, TORQUE_BITS, wrap)
     if protocol == "damiao":
         d0 = ((int(reply.status or 0) & 0xF) << 4) | (reply.motor_id & 0xF)
         d6, d7 = _temperature_byte(reply.temperature_mos_c), _temperature_byte(reply.temperature_rotor_c)
@@ -175,6 +184,7 @@ def decode_reply(data: bytes, ranges: MitRanges, protocol: str) -> MitReply:
     """Decode a state reply; raises :class:`FrameError` for a frame of the wrong length.
 
     Damiao replies must have 8 bytes; Katz/AK replies 6 (state only) or 8 (+ temperature, error).
+    Position, velocity and torque are decoded at the centre of their bin (the motor truncated).
     """
     data = bytes(data)
     if protocol == "damiao" and len(data) != 8:
@@ -186,9 +196,9 @@ def decode_reply(data: bytes, ranges: MitRanges, protocol: str) -> MitReply:
     p = (data[1] << 8) | data[2]
     v = (data[3] << 4) | (data[4] >> 4)
     t = ((data[4] & 0xF) << 8) | data[5]
-    state = dict(position_rad=uint_to_float(p, *ranges.position_rad, POSITION_BITS),
-                 velocity_rad_s=uint_to_float(v, *ranges.velocity_rad_s, VELOCITY_BITS),
-                 torque_nm=uint_to_float(t, *ranges.torque_nm, TORQUE_BITS))
+    state = dict(position_rad=code_to_centre(p, *ranges.position_rad, POSITION_BITS),
+                 velocity_rad_s=code_to_centre(v, *ranges.velocity_rad_s, VELOCITY_BITS),
+                 torque_nm=code_to_centre(t, *ranges.torque_nm, TORQUE_BITS))
     if protocol == "damiao":
         return MitReply(motor_id=data[0] & 0xF, status=data[0] >> 4,
                         temperature_mos_c=float(data[6]), temperature_rotor_c=float(data[7]),

@@ -1,6 +1,7 @@
 """MIT-mode codec against the protocol's byte layout (hand-computed frames)."""
 
 import math
+import numpy as np
 
 import pytest
 
@@ -69,13 +70,14 @@ def test_special_frames():
 
 
 def test_damiao_reply_hand_built():
-    """A3 80 00 80 08 00 5A 3C: status A (over-current), id 3, p/v/τ one step above 0, 90/60 °C."""
+    """A3 80 00 80 08 00 5A 3C: status A (over-current), id 3, p/v/τ one step above 0, 90/60 °C;
+    decoded at the bin centre, (u + ½)·span/(2^bits − 1) + lo."""
     r = mc.decode_reply(bytes.fromhex("A38000800800 5A3C".replace(" ", "")), DM, "damiao")
     assert (r.status, r.motor_id) == (0xA, 3)
     assert mc.status_name(r.status) == "over_current"
-    assert r.position_rad == pytest.approx(32768 * 25 / 65535 - 12.5, abs=1e-12)
-    assert r.velocity_rad_s == pytest.approx(2048 * 60 / 4095 - 30, abs=1e-12)
-    assert r.torque_nm == pytest.approx(2048 * 20 / 4095 - 10, abs=1e-12)
+    assert r.position_rad == pytest.approx(32768.5 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r.velocity_rad_s == pytest.approx(2048.5 * 60 / 4095 - 30, abs=1e-12)
+    assert r.torque_nm == pytest.approx(2048.5 * 20 / 4095 - 10, abs=1e-12)
     assert (r.temperature_mos_c, r.temperature_rotor_c) == (90.0, 60.0)
 
 
@@ -102,9 +104,9 @@ def test_katz_reply_six_and_eight_bytes():
     six = bytes.fromhex("057FFF7FF7FF")
     r6 = mc.decode_reply(six, AK, "katz")
     assert r6.motor_id == 5 and r6.temperature_mos_c is None and r6.status is None
-    assert r6.position_rad == pytest.approx(32767 * 25 / 65535 - 12.5, abs=1e-12)
-    assert r6.velocity_rad_s == pytest.approx(2047 * 152 / 4095 - 76, abs=1e-12)
-    assert r6.torque_nm == pytest.approx(2047 * 24 / 4095 - 12, abs=1e-12)
+    assert r6.position_rad == pytest.approx(32767.5 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r6.velocity_rad_s == pytest.approx(2047.5 * 152 / 4095 - 76, abs=1e-12)
+    assert r6.torque_nm == pytest.approx(2047.5 * 24 / 4095 - 12, abs=1e-12)
     r8 = mc.decode_reply(six + bytes([41, 0]), AK, "katz")
     assert (r8.temperature_mos_c, r8.error_code) == (41.0, 0)
 
@@ -115,3 +117,30 @@ def test_truncated_replies_rejected():
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
     with pytest.raises(mc.FrameError):
         mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")
+
+
+def test_reply_decoding_is_unbiased_for_truncated_packing():
+    """Values packed by truncation (the firmware) decode with zero mean error at the bin centre;
+    the firmware's bottom-of-bin formula is ½ step low (−7.3 mrad/s on ±30 rad/s)."""
+    rng = np.random.default_rng(5)
+    v = rng.uniform(-29.0, 29.0, 4000)
+    centre, bottom = [], []
+    for x in v:
+        r = mc.MitReply(motor_id=1, position_rad=0.0, velocity_rad_s=float(x), torque_nm=0.0)
+        data = mc.encode_reply(r, DM, "damiao")
+        centre.append(mc.decode_reply(data, DM, "damiao").velocity_rad_s - x)
+        u = (data[3] << 4) | (data[4] >> 4)
+        bottom.append(mc.uint_to_float(u, -30.0, 30.0, 12) - x)
+    step = 60.0 / 4095
+    assert abs(np.mean(centre)) < 0.03 * step
+    assert np.mean(bottom) == pytest.approx(-0.5 * step, rel=0.05)
+    assert np.max(np.abs(centre)) <= 0.5 * step + 1e-12
+
+
+def test_reply_wraps_beyond_range_like_firmware():
+    """With wrap=True (the firmware) a velocity 2 rad/s above +VMAX reads near −VMAX + 2."""
+    r = mc.MitReply(motor_id=1, position_rad=0.0, velocity_rad_s=32.0, torque_nm=0.0)
+    wrapped = mc.decode_reply(mc.encode_reply(r, DM, "damiao", wrap=True), DM, "damiao")
+    assert wrapped.velocity_rad_s == pytest.approx(-28.0, abs=0.03)
+    clamped = mc.decode_reply(mc.encode_reply(r, DM, "damiao"), DM, "damiao")
+    assert clamped.velocity_rad_s == pytest.approx(30.0, abs=1e-9)
