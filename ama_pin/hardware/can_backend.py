@@ -43,18 +43,24 @@ import atexit
 import logging
 import time
 from contextlib import ExitStack
+from dataclasses import replace
 
 import numpy as np
 
 from ama_pin.core.errors import ConfigError, RunFailed, SafetyStop
 from ama_pin.core.interrupts import sigterm_as_interrupt, signals_ignored
 from ama_pin.core.protocols import Measurement
+from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.buslock import BusLock
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
+from ama_pin.hardware.registers import RegisterClient, RegisterTimeout, register_problems
 from ama_pin.hardware.routing import ReplyRouter
-from ama_pin.hardware.safety import SafetyFault, SafetyMonitor, torque_frame
-from ama_pin.hardware.timing import DeadlineGrid, LoopTiming, sched_fifo, wait_until
-from ama_pin.hardware.transport import CanTransport
+from ama_pin.hardware.safety import (SafetyFault, SafetyMonitor, clamp_torque, damped_frame,
+                                     torque_frame)
+from ama_pin.hardware.timing import (DeadlineGrid, LoopTiming, process_tuning, sched_fifo,
+                                     wait_until)
+from ama_pin.hardware.transport import CAN_ERR_BUSOFF, CanBuses, error_class_text
 
 __all__ = ["CanBackend", "LIMP_WARNING", "ENABLE_WARNING", "CONFIGURE_TIMEOUT_S"]
 
@@ -92,6 +98,9 @@ class CanBackend:
         realtime_priority: run the loop thread (and threads it starts, the emulator) under
             SCHED_FIFO at this priority (1–99) from start to stop; needs root or CAP_SYS_NICE —
             without it a warning is logged and the run goes on at normal priority.
+        bus_wrapper: applied to each opened python-can bus (tests: a bus that refuses sends).
+        motor_timeout_s: overrides the motors file's watchdog written to the motors [s].
+        lock: hold a lock file per channel from start to stop (the bus tools refuse meanwhile).
     """
 
     name = "can"
@@ -100,14 +109,17 @@ class CanBackend:
                  interface: str | None = None, channel: str | None = None, emulator=None,
                  spin_s: float = 2e-4, install_sigterm: bool = True,
                  stale_after_periods: float | None = None,
-                 realtime_priority: int | None = None, reply_timeout_s: float | None = None):
+                 realtime_priority: int | None = None, reply_timeout_s: float | None = None,
+                 bus_wrapper=None, lock: bool = True, motor_timeout_s: float | None = None):
         if not 0.0 < control_period_s <= 1.0:
             raise ValueError(f"control_period_s must be in (0, 1] s, got {control_period_s}")
+        self.interface = interface or config.bus.interface
+        self.channel = channel or config.bus.channel
+        config = replace(config, bus=replace(config.bus, interface=self.interface,
+                                             channel=self.channel))
         self.config = config
         self.motors: tuple[MotorConfig, ...] = config.motors
         self.control_period_s = float(control_period_s)
-        self.interface = interface or config.bus.interface
-        self.channel = channel or config.bus.channel
         self.emulator = emulator
         self.spin_s = spin_s
         self.install_sigterm = install_sigterm
@@ -125,18 +137,30 @@ class CanBackend:
         stale_transactions = max(1, int(round(self.stale_after_periods
                                               * self.transactions_per_cycle)))
         self.torque_limit_nm = config.torque_limit_nm
+        self.motor_timeout_s = (s.motor_timeout(self.control_period_s) if motor_timeout_s is None
+                                else float(motor_timeout_s))
         self.timing = LoopTiming(self.control_period_s, 0.05 * self.control_period_s)
         self.deadlines = DeadlineGrid(self.control_period_s, self.timing)
-        self.transport = CanTransport(self.interface, self.channel, config.bus.bitrate,
-                                      send_timeout_s=self.reply_timeout_s)
-        self.router = ReplyRouter(config)
-        self.safety = SafetyMonitor(config, stale_transactions, self.stale_after_periods)
+        self.transport = CanBuses(self.interface, config.channels, config.bus.bitrate,
+                                  send_timeout_s=self.reply_timeout_s, bus_wrapper=bus_wrapper)
+        self.routers = {c: ReplyRouter(config, c) for c in self.transport.buses}
+        window = max(1, int(np.ceil(s.torque_tracking_window_s / self.control_period_s
+                                    * self.transactions_per_cycle - 1e-9)))
+        self.safety = SafetyMonitor(config, stale_transactions, self.stale_after_periods,
+                                    torque_window_transactions=window)
         self.replies = {"late_replies": 0, "missed_replies": 0, "duplicate_replies": 0}
+        self.torque_clamps = 0  # joint-steps whose command the backend clamped to the limit
+        self.registers: dict[int, dict] = {}  # joint → registers read at configure
+        self.gravity_nm = None  # callable q → joint gravity torque, for the damped stop
+        self.tuning: dict = {}
+        self._lock = BusLock(self.interface, config.channels) if lock else None
+        self._stop_notes: list[str] = []
         self._state = "new"  # new → configured → active → stopped
         self._enabled = False
         self._stop_reason = ""
         self._k = 0
         self._tau_motor = np.zeros(len(self.motors))
+        self._tau_joint = np.zeros(len(self.motors))
         self._scope = ExitStack()  # SIGTERM handler and SCHED_FIFO, from start to stop
 
     @property
@@ -151,20 +175,50 @@ class CanBackend:
 
     @property
     def counters(self) -> dict:
-        """Frame counters: sent, received, error, foreign, late, missed, duplicate; skipped
-        deadlines."""
+        """Frame counters: sent, received, refused sends, error, foreign, late, missed,
+        duplicate; skipped deadlines; torque clamps."""
+        routed = {k: sum(r.counters[k] for r in self.routers.values())
+                  for k in ("error_frames", "foreign_frames")}
         return {"frames_sent": self.transport.frames_sent,
-                "frames_received": self.transport.frames_received, **self.router.counters,
-                **self.replies, "skipped_deadlines": self.deadlines.skipped}
+                "frames_received": self.transport.frames_received,
+                "send_failures": self.transport.send_failures, **routed,
+                **self.replies, "skipped_deadlines": self.deadlines.skipped,
+                "torque_clamps": self.torque_clamps}
+
+    def set_gravity_model(self, gravity_nm) -> None:
+        """The joint gravity torque as a function of q (``dynamics.gravity``): the feed-forward
+        of the damped stop (``stop = "damped"`` in the motors file)."""
+        self.gravity_nm = gravity_nm
+
+    def frame_records(self) -> list:
+        """Every frame sent, refused and received (time-ordered
+        :class:`~ama_pin.hardware.transport.FrameRecord` tuples), for the run's log."""
+        return self.transport.records()
+
+    def _error_class(self) -> int:
+        out = 0
+        for r in self.routers.values():
+            out |= r.last_error_class
+        return out
 
     # -- transactions -----------------------------------------------------------------------
     def _receive(self, timeout_s: float):
-        """(frame, routed or None, receive time) of the next frame, or None after the timeout."""
-        msg = self.transport.recv(timeout_s)
-        if msg is None:
+        """(frame, routed or None, receive time) of the next frame, or None after the timeout.
+
+        Raises:
+            SafetyFault: an error frame reports bus-off.
+        """
+        got = self.transport.recv(timeout_s)
+        if got is None:
             return None
+        channel, msg = got
         t_rx = time.perf_counter()
-        return msg, self.router.route(msg), t_rx
+        routed = self.routers[channel].route(msg)
+        if msg.is_error_frame and msg.arbitration_id & CAN_ERR_BUSOFF:
+            raise self.safety._trip(f"CAN controller reports bus-off on {channel} (error frame "
+                                    f"class 0x{msg.arbitration_id:X}: "
+                                    f"{error_class_text(msg.arbitration_id)})")
+        return msg, routed, t_rx
 
     def _drain(self) -> None:
         """Read what arrived between transactions: late replies (counted, never used)."""
@@ -173,12 +227,15 @@ class CanBackend:
                 self.replies["late_replies"] += 1
                 self.safety.on_frame(got[1])  # wrong id, malformed, one reply too many
 
-    def _transaction(self, frames: list[bytes], timeout_s: float) -> dict[int, tuple[mc.MitReply, float]]:
-        """Send one frame per motor, collect at most one reply each until ``timeout_s``."""
+    def _transaction(self, frames: list[bytes], timeout_s: float,
+                     tau_joint_nm=None) -> dict[int, tuple[mc.MitReply, float]]:
+        """Send one frame per motor, collect at most one reply each until ``timeout_s``
+        (``tau_joint_nm``: the joint torques the frames command, for torque tracking)."""
         self._drain()
         wall_sent = time.time()  # the clock of msg.timestamp (virtual bus; socketcan kernel stamp)
-        t_sent = [self.transport.send(m.can_id, data) for m, data in zip(self.motors, frames)]
-        self.safety.commands_sent()
+        t_sent = [self.transport.send(self.config.channel_of(m), m.can_id, data)
+                  for m, data in zip(self.motors, frames)]
+        self.safety.commands_sent(tau_joint_nm)
         replies: dict[int, tuple[mc.MitReply, float]] = {}
         end = t_sent[0] + timeout_s
         while True:
@@ -201,21 +258,24 @@ class CanBackend:
                 self.replies["duplicate_replies"] += 1
             else:
                 self.timing.record_latency(t_rx - t_sent[routed.index])
-            replies[routed.index] = (routed.reply, t_rx)
+            replies[routed.index] = (routed.reply, t_rx, msg.timestamp)
         self.replies["missed_replies"] += len(self.motors) - len(replies)
         return replies
 
-    def _exchange(self, frames: list[bytes], timeout_s: float) -> None:
+    def _exchange(self, frames: list[bytes], timeout_s: float, tau_joint_nm=None) -> None:
         """One transaction whose replies are checked and become the joints' readings."""
-        replies = self._transaction(frames, timeout_s)
+        replies = self._transaction(frames, timeout_s, tau_joint_nm)
         self.safety.end_transaction(replies, time.perf_counter())
 
     def _torque_frames(self, tau_motor_nm) -> list[bytes]:
         return [torque_frame(m, t) for m, t in zip(self.motors, tau_motor_nm)]
 
     def _set_torque(self, tau_joint_nm: np.ndarray) -> None:
-        """Clamp joint torques to the limits and map them to the motors."""
+        """Clamp joint torques to the limits (each clamp counted) and map them to the motors."""
+        tau_joint_nm = np.asarray(tau_joint_nm, float)
+        self.torque_clamps += int(np.sum(np.abs(tau_joint_nm) > self.torque_limit_nm + 1e-9))
         tau = np.clip(tau_joint_nm, -self.torque_limit_nm, self.torque_limit_nm)
+        self._tau_joint = tau
         self._tau_motor = np.array([m.joint_to_motor_torque(t) for m, t in zip(self.motors, tau)])
 
     def _measurement(self) -> Measurement:
@@ -224,10 +284,10 @@ class CanBackend:
                            s.tau_nm.copy())
 
     def _fail(self, reason: str) -> SafetyStop:
-        """Make the arm safe, then return the SafetyStop to raise."""
+        """A motor-side fault: make the arm safe at once (limp), then return the SafetyStop."""
         t_s = self._k * self.control_period_s if self._state == "active" else None
-        self.stop(reason)
-        return SafetyStop(reason, t_s)
+        self._stop(reason, damped=False)
+        return SafetyStop(self._stop_reason, t_s)
 
     # -- lifecycle ------------------------------------------------------------------------
     def _configure(self, q_start_rad: np.ndarray) -> None:
@@ -237,7 +297,36 @@ class CanBackend:
         replies = self._transaction([mc.EXIT_MOTOR_MODE] * n, CONFIGURE_TIMEOUT_S)
         self.safety.check_configure(replies, q_start_rad, time.perf_counter(),
                                     self.transport.label)
+        if self.config.safety.check_registers:
+            self._check_registers()
         self._state = "configured"
+
+    def _check_registers(self) -> None:
+        """Damiao: read the ranges, mode, watchdog and filter of every motor; refuse what
+        differs from the motors file; write TIMEOUT = ``motor_timeout_s`` and read it back."""
+        client = RegisterClient(self.config, self.transport)
+        code = dr.timeout_code(self.motor_timeout_s)
+        problems: list[str] = []
+        for m in self.motors:
+            if m.protocol != "damiao":
+                continue  # Katz/AK firmware: no register access in MIT mode (set by hand)
+            try:
+                values = client.read_all(m)
+                problems += register_problems(m, values, self.config.source or "the motors file")
+                values["TIMEOUT_WRITTEN"] = code
+                client.write(m, dr.Register.TIMEOUT, code)
+                back = client.read(m, dr.Register.TIMEOUT)
+            except RegisterTimeout as exc:
+                raise self.safety._trip(f"{exc}: check the firmware supports register access "
+                                        "(or set check_registers = false and set the ranges, "
+                                        "mode and TIMEOUT by hand)") from None
+            values["TIMEOUT_READ_BACK"] = back
+            if int(back) != code:
+                problems.append(f"joint {m.joint} ({m.name}): register TIMEOUT (9) reads back "
+                                f"{back} after writing {code} ({self.motor_timeout_s * 1e3:g} "
+                                "ms): the motor's watchdog is not set — check the firmware")
+            self.registers[m.joint] = values
+        self.safety.check_registers(problems)
 
     def _activate(self, tau_hold_nm: np.ndarray) -> Measurement:
         """Zero command, enable (every motor must say enabled), then the holding torque."""
@@ -250,7 +339,8 @@ class CanBackend:
         self._state = "active"
         self._set_torque(tau_hold_nm)
         self.deadlines.start(time.perf_counter())
-        self._exchange(self._torque_frames(self._tau_motor), self.reply_timeout_s)
+        self._exchange(self._torque_frames(self._tau_motor), self.reply_timeout_s,
+                       self._tau_joint)
         return self._measurement()
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
@@ -268,6 +358,16 @@ class CanBackend:
         if self.install_sigterm:
             self._scope.enter_context(sigterm_as_interrupt())
         atexit.register(self._stop_at_exit)  # even a forgotten stop() disables the motors
+        try:
+            if self._lock is not None:
+                self._lock.acquire()
+                self._scope.callback(self._lock.release)
+        except RunFailed as exc:
+            self.stop(str(exc))
+            raise
+        loop = self.config.loop
+        self.tuning = self._scope.enter_context(process_tuning(loop.cpu_affinity, loop.gc_freeze,
+                                                               loop.mlock))
         self.realtime = self._scope.enter_context(sched_fifo(self.realtime_priority))
         try:
             if self.emulator is not None:
@@ -291,25 +391,32 @@ class CanBackend:
         frames = self._torque_frames(self._tau_motor)
         try:
             if self.transactions_per_cycle == 2:
-                self._exchange(frames, self.reply_timeout_s)  # apply now
+                self._exchange(frames, self.reply_timeout_s, self._tau_joint)  # apply now
             self._k += 1
             deadline = self.deadlines.next()
             woke = wait_until(deadline, self.spin_s)
             self.timing.record_tick(deadline, woke)
-            self._exchange(frames, self.reply_timeout_s)  # sample (+ apply)
+            self._exchange(frames, self.reply_timeout_s, self._tau_joint)  # sample (+ apply)
         except SafetyFault as exc:
             raise self._fail(str(exc)) from None
-        except self.transport.can_error as exc:
+        except self.transport.errors as exc:
             raise self._fail(f"CAN error while streaming: {exc}") from None
         return self._measurement()
 
     def stop(self, reason: str) -> None:
-        """kp = kd = τ = 0 to every motor, then disable them, then close the bus. Never raises.
+        """Stop the arm for ``reason`` (a host-side stop: end of run, QP failure, exception,
+        Ctrl-C); never raises, idempotent.
 
-        Ctrl-C and SIGTERM are ignored while it runs (a second Ctrl-C must not cut the disable
-        frames short); the SIGTERM handler and the scheduling policy of :meth:`start` are
-        restored at the end.
+        With ``stop = "damped"`` in the motors file an enabled arm first gets kd > 0 and the
+        gravity feed-forward for ``damped_duration_s``; then (always) kp = kd = τ = 0 to every
+        motor, then disable, each retried on a refusing bus for a bounded time, then the buses
+        close. Ctrl-C and SIGTERM are ignored while it runs (a second Ctrl-C must not cut the
+        disable frames short); the SIGTERM handler, the scheduling policy and the bus lock of
+        :meth:`start` are released at the end.
         """
+        self._stop(reason, damped=self.config.safety.stop == "damped")
+
+    def _stop(self, reason: str, damped: bool) -> None:
         if self._state == "stopped":
             return
         was_enabled = self._enabled
@@ -321,25 +428,75 @@ class CanBackend:
             with signals_ignored():
                 try:
                     if self.transport.is_open:
+                        if damped and was_enabled:
+                            self._damped_stop()
                         self._send_safe_frames()
                 finally:
                     self._close()
         finally:
+            self._stop_reason = reason + self._bus_note()
             self._leave_scope()  # after the masks: SIGTERM back to what it was before start()
             if was_enabled:
-                log.warning("%s (reason: %s)", LIMP_WARNING, reason)
+                log.warning("%s (reason: %s)", LIMP_WARNING, self._stop_reason)
+
+    def _bus_note(self) -> str:
+        """What the bus showed ("; bus: 3 error frames (bus-off), 2 sends refused"), or ""."""
+        counters = self.counters
+        parts = []
+        if counters["error_frames"]:
+            kinds = error_class_text(self._error_class())
+            parts.append(f"{counters['error_frames']} error frame(s)"
+                         + (f" ({kinds})" if kinds else ""))
+        if counters["send_failures"]:
+            parts.append(f"{counters['send_failures']} send(s) refused by the bus")
+        parts += self._stop_notes
+        return f"; bus: {', '.join(parts)}" if parts else ""
+
+    def _damped_stop(self) -> None:
+        """kd = ``damped_kd`` and the gravity feed-forward for ``damped_duration_s`` (host-side
+        stops); a motor-side fault meanwhile ends it at once (limp)."""
+        s = self.config.safety
+        self.safety.stand_down()
+        n_cycles = max(1, int(round(s.damped_duration_s / self.control_period_s)))
+        start = time.perf_counter()
+        try:
+            for k in range(n_cycles):
+                q = self.safety.q_rad
+                g = (np.asarray(self.gravity_nm(q), float) if self.gravity_nm is not None
+                     else np.zeros(len(self.motors)))
+                frames = []
+                for m, g_j, dq_j in zip(self.motors, g, self.safety.dq_rad_s):
+                    tau_m = m.joint_to_motor_torque(g_j)
+                    # the firmware adds kd·(0 − v): keep |τ_ff| + kd·|v| within the limit
+                    room = m.torque_limit_nm / m.gear_ratio - s.damped_kd * abs(
+                        m.direction * m.gear_ratio * dq_j)
+                    tau_m = float(np.clip(tau_m, -max(room, 0.0), max(room, 0.0)))
+                    frames.append(damped_frame(m, clamp_torque(m, tau_m), s.damped_kd))
+                self._exchange(frames, self.reply_timeout_s)
+                wait_until(start + (k + 1) * self.control_period_s, self.spin_s)
+        except SafetyFault as exc:
+            self._stop_notes.append(f"damped stop cut short: {exc}")
+            log.error("damped stop cut short (going limp): %s", exc)
+        except self.transport.errors as exc:
+            self._stop_notes.append(f"damped stop cut short by the bus: {exc}")
+            log.error("damped stop cut short by the bus (going limp): %s", exc)
+        except Exception as exc:  # noqa: BLE001 - a stop never raises; the limp frames follow
+            self._stop_notes.append(f"damped stop failed: {type(exc).__name__}: {exc}")
+            log.error("damped stop failed (going limp): %s", exc)
 
     def _stop_at_exit(self) -> None:
         self.stop("interpreter exit")
 
     def _send_safe_frames(self) -> None:
+        """Zero torque then disable to every motor, each round retried on a refusing bus."""
         n = len(self.motors)
-        for frames in (self._torque_frames(np.zeros(n)), [mc.EXIT_MOTOR_MODE] * n):
-            for m, data in zip(self.motors, frames):
-                try:
-                    self.transport.send(m.can_id, data)
-                except self.transport.errors as exc:
-                    log.error("could not send the safe frame to joint %d: %s", m.joint, exc)
+        for what, frames in (("zero-torque", self._torque_frames(np.zeros(n))),
+                             ("disable", [mc.EXIT_MOTOR_MODE] * n)):
+            _, unsent = self.transport.send_must(
+                [(self.config.channel_of(m), m.can_id, data) for m, data in zip(self.motors, frames)],
+                what)
+            if unsent:
+                self._stop_notes.append(f"{unsent} {what} frame(s) never went out")
 
     def _close(self) -> None:
         self.transport.shutdown()
@@ -363,7 +520,10 @@ class CanBackend:
     def stats(self) -> dict:
         """Timing (period error, jitter, deadline misses, latency) and frame counters."""
         return {"backend": self.name, "interface": self.interface, "channel": str(self.channel),
-                "control_steps": self._k, "sched_fifo": self.realtime,
+                "channels": list(self.transport.buses), "control_steps": self._k,
+                "sched_fifo": self.realtime, "process_tuning": self.tuning,
+                "motor_timeout_s": self.motor_timeout_s,
+                "registers": {str(j): v for j, v in self.registers.items()},
                 "transactions_per_cycle": self.transactions_per_cycle,
                 "reply_timeout_s": self.reply_timeout_s,
                 "stale_after_periods": self.stale_after_periods,

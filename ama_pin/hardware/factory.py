@@ -12,14 +12,15 @@ from ama_pin.hardware.motors import load_motors
 
 EMULATOR_REPLY_TIMEOUT_S = 4e-3
 EMULATOR_STALE_PERIODS = 3.0
+EMULATOR_MOTOR_TIMEOUT_S = 0.25
 
 
 def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
                      channel: str | None = None, control_period_s: float = 0.01,
                      emulate: bool = False, plant=None, *, latency_s: float = 2e-4,
-                     faults: tuple[EmulatorFault, ...] = (), watchdog_s: float = 0.25,
+                     faults: tuple[EmulatorFault, ...] = (), watchdog_s: float | None = None,
                      encoder_noise: tuple[float, float] = (0.0, 0.0), seed: int = 0,
-                     **backend_options) -> Backend:
+                     emulator_options: dict | None = None, **backend_options) -> Backend:
     """A :class:`CanBackend` for the motors in ``motors_path`` (default ``urdf/motors.toml``).
 
     Args:
@@ -28,17 +29,21 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
         channel: CAN channel, overriding the file's.
         control_period_s: control period [s].
         emulate: run the motor emulator on the same (virtual) channel, driven by ``plant``; the
-            reply window widens to min(4 ms, 0.8 period / transactions) and the staleness
-            threshold to 3 periods (unless given): the emulator is a thread of this process.
+            reply window widens to min(4 ms, 0.8 period / transactions), the staleness
+            threshold to 3 periods and the motors' watchdog (TIMEOUT) to 0.25 s (unless given):
+            the emulator is a thread of this process.
         plant: the emulated arm (``reset``/``advance``/``state``, e.g. ``ama_pin.sim.plant.Plant``);
             required with ``emulate``.
         latency_s: emulator reply latency [s].
         faults: emulator faults to inject (tests).
-        watchdog_s: the emulated motors disable themselves (status 0xD, lost communication)
-            after this long without a frame [s] (Damiao TIMEOUT register).
+        watchdog_s: a fixed watchdog of the emulated motors [s] instead of their TIMEOUT
+            register (which the backend writes at configure; None: the register).
         encoder_noise: (σ_q [rad], σ_q̇ [rad/s]) noise the emulated encoders add (the scenario's
             ``noise`` table), and ``seed`` its generator's seed.
-        **backend_options: passed to :class:`CanBackend` (``spin_s``, ``install_sigterm``).
+        emulator_options: more :class:`MotorEmulator` options (``firmware``, ``registers``,
+            ``bus_timing``, filters …).
+        **backend_options: passed to :class:`CanBackend` (``spin_s``, ``install_sigterm``,
+            ``bus_wrapper`` …).
 
     Raises:
         ConfigError: a bad motors file, ``emulate`` on a real interface, or no plant to emulate.
@@ -63,8 +68,13 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
                                                               0.8 * period_s / tx)))
         backend_options.setdefault("stale_after_periods",
                                    max(config.safety.stale_after_periods, EMULATOR_STALE_PERIODS))
+        if config.safety.motor_timeout(period_s) > 0:  # the emulated watchdog, as wide
+            backend_options.setdefault("motor_timeout_s",
+                                       max(config.safety.motor_timeout(period_s),
+                                           EMULATOR_MOTOR_TIMEOUT_S))
         emulator = MotorEmulator(config, plant, channel=channel or config.bus.channel,
                                  interface=interface, latency_s=latency_s, faults=faults,
-                                 watchdog_s=watchdog_s, encoder_noise=encoder_noise, seed=seed)
+                                 watchdog_s=watchdog_s, encoder_noise=encoder_noise, seed=seed,
+                                 **(emulator_options or {}))
     return CanBackend(config, control_period_s, interface=interface, channel=channel,
                       emulator=emulator, **backend_options)

@@ -25,6 +25,13 @@ from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
 from ama_pin.core.resources import DEFAULT_MOTORS
 
 INTERFACES = ("socketcan", "virtual")
+STOP_MODES = ("limp", "damped")
+DAMIAO_MAX_ESC_ID = 0xF
+"""Damiao ESC ids stay in 1…15: D0 of a reply is ``esc_id | status << 4``, not masked, so a
+larger id aliases the status nibble (a disabled motor 0x11 would read "enabled")."""
+DEFAULT_MOTOR_TIMEOUT_PERIODS = 5
+"""The motors' own watchdog (Damiao TIMEOUT) when the file gives no ``motor_timeout_s``:
+this many control periods."""
 
 
 @dataclass(frozen=True)
@@ -48,10 +55,19 @@ class LoopConfig:
             ≥ 4 ms (≤ 250 Hz), else 1.
         realtime_priority: SCHED_FIFO priority (1–99) of the loop from start to stop; 0 = normal
             scheduling (needs root or CAP_SYS_NICE; refused → a warning, normal priority).
+        cpu_affinity: CPUs the loop's process runs on from start to stop (e.g. ``[3]``, a core
+            isolated with ``isolcpus``); empty = any.
+        gc_freeze: collect, then ``gc.freeze()`` and disable the cyclic collector from start to
+            stop (no collector pause inside a cycle).
+        mlock: lock the process's memory (``mlockall``) from start to stop (no page faults in a
+            cycle; needs CAP_IPC_LOCK or a high ``ulimit -l``, else a warning).
     """
 
     transactions_per_cycle: int = 0
     realtime_priority: int = 0
+    cpu_affinity: tuple[int, ...] = ()
+    gc_freeze: bool = True
+    mlock: bool = False
 
     def resolve(self, control_period_s: float) -> int:
         """The number of transactions per cycle at this control period."""
@@ -74,6 +90,26 @@ class SafetyConfig:
             command).
         max_position_step_rad: two consecutive replies of one joint further apart than this are
             implausible (a corrupted frame) and stop the run [rad].
+        motor_timeout_s: the motors' own watchdog, written to Damiao TIMEOUT (register 9) at
+            configure and read back [s]; None = :data:`DEFAULT_MOTOR_TIMEOUT_PERIODS` control
+            periods; 0 (off, the factory value) only with ``allow_no_motor_watchdog``.
+        allow_no_motor_watchdog: accept ``motor_timeout_s = 0`` (a hung host then leaves the
+            last torque applied for ever).
+        check_registers: Damiao: read PMAX/VMAX/TMAX, CTRL_MODE, TIMEOUT, V_BW at configure,
+            refuse a range or mode that differs, write TIMEOUT.
+        torque_tracking_tolerance_nm: a joint whose measured torque differs from the command by
+            more than this on every reply of ``torque_tracking_window_s`` stops the run (a motor
+            ignoring its setpoints: wrong control mode) [N·m, joint side].
+        torque_tracking_window_s: the window of that check [s].
+        velocity_margin: a reported |velocity| above this fraction of the velocity range is a
+            wrapped reply (the firmware wraps beyond ±VMAX) and stops the run.
+        max_velocity_mismatch_rad_s: the reported velocity may differ from Δq/Δt of two
+            consecutive replies by at most this [rad/s, joint side].
+        stop: "limp" — every stop disables at once; "damped" — a host-side stop (QP failure,
+            exception, Ctrl-C) first sends kd = ``damped_kd`` and the gravity feed-forward for
+            ``damped_duration_s``, then disables (motor-side faults still go limp at once).
+        damped_kd: damping of the damped stop [N·m·s/rad, motor side].
+        damped_duration_s: length of the damped stop [s].
     """
 
     max_temperature_c: float = 80.0
@@ -81,6 +117,22 @@ class SafetyConfig:
     stale_after_periods: float = 2.0
     reply_timeout_s: float = 1.5e-3
     max_position_step_rad: float = 0.5
+    motor_timeout_s: float | None = None
+    allow_no_motor_watchdog: bool = False
+    check_registers: bool = True
+    torque_tracking_tolerance_nm: float = 0.5
+    torque_tracking_window_s: float = 0.05
+    velocity_margin: float = 0.9
+    max_velocity_mismatch_rad_s: float = 5.0
+    stop: str = "limp"
+    damped_kd: float = 0.5
+    damped_duration_s: float = 0.5
+
+    def motor_timeout(self, control_period_s: float) -> float:
+        """The motors' watchdog [s] to write (TIMEOUT): the file's, else a few periods."""
+        if self.motor_timeout_s is not None:
+            return self.motor_timeout_s
+        return DEFAULT_MOTOR_TIMEOUT_PERIODS * control_period_s
 
 
 @dataclass(frozen=True)
@@ -100,6 +152,7 @@ class MotorConfig:
         gear_ratio: joint reduction outside the motor (≥ 1 slows the joint).
         position_limits_rad: (lo, hi) joint limits [rad]; beyond them the run stops.
         torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing).
+        channel: the CAN channel of this motor (one bus per motor; default the ``[bus]`` one).
     """
 
     joint: int
@@ -114,6 +167,7 @@ class MotorConfig:
     gear_ratio: float
     position_limits_rad: tuple[float, float]
     torque_limit_nm: float
+    channel: str = ""
 
     @property
     def reply_key(self) -> tuple[int, int]:
@@ -158,13 +212,25 @@ class MotorsConfig:
         """Per-joint torque limits (n,) [N·m]."""
         return np.array([m.torque_limit_nm for m in self.motors])
 
-    def route(self, reply_id: int, d0: int) -> int | None:
-        """Index of the motor a reply belongs to, from its arbitration id and first byte.
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The distinct CAN channels of the motors, in joint order."""
+        return tuple(dict.fromkeys(m.channel or self.bus.channel for m in self.motors))
+
+    def channel_of(self, motor: MotorConfig) -> str:
+        """The channel ``motor`` is on."""
+        return motor.channel or self.bus.channel
+
+    def route(self, reply_id: int, d0: int, channel: str | None = None) -> int | None:
+        """Index of the motor a reply belongs to, from its arbitration id and first byte (and
+        the channel it came on, when the motors are on several buses).
 
         Damiao replies carry the id in D0's low nibble (the high nibble is the status), Katz/AK
         replies the whole id in D0. None: no configured motor sends such a reply.
         """
         for i, m in enumerate(self.motors):
+            if channel is not None and self.channel_of(m) != channel:
+                continue
             if m.reply_id == reply_id and m.d0_id == (d0 & 0xF if m.protocol == "damiao" else d0):
                 return i
         return None
@@ -188,6 +254,10 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
         for key, value in (("can_id", can_id), ("reply_id", reply_id)):
             if value > 0x7FF:
                 raise f.error(key, f"expected a standard 11-bit id ≤ 0x7FF, got 0x{value:X}")
+        if profile.protocol == "damiao" and can_id > DAMIAO_MAX_ESC_ID:
+            raise f.error("can_id", f"Damiao ESC ids must be 1…15, got 0x{can_id:X}: D0 of a "
+                          "reply is the id with the status in its high nibble, so a larger id "
+                          "aliases the status (re-id the motor: ama can set-id)")
         base = profile.ranges
         ranges = MitRanges(position_rad=_pair(f, "position_range_rad", base.position_rad),
                            velocity_rad_s=_pair(f, "velocity_range_rad_s", base.velocity_rad_s),
@@ -202,7 +272,8 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
             zero_offset_rad=f.float("zero_offset_rad", 0.0),
             gear_ratio=f.float("gear_ratio", 1.0, positive=True),
             position_limits_rad=_pair(f, "position_limits_rad", None),
-            torque_limit_nm=f.float("torque_limit_nm", positive=True))
+            torque_limit_nm=f.float("torque_limit_nm", positive=True),
+            channel=f.str("channel", ""))
         _check_motor_ranges(motor, f)
     return motor
 
@@ -223,21 +294,25 @@ def _check_motor_ranges(m: MotorConfig, f: Fields) -> None:
                       f"[{p_lo:g}, {p_hi:g}] rad (the 16-bit position would wrap)")
 
 
-def _check_ids(motors: list[MotorConfig], n_joints: int, source: str) -> None:
+def _check_ids(motors: list[MotorConfig], n_joints: int, source: str, bus_channel: str) -> None:
     joints = sorted(m.joint for m in motors)
     if joints != list(range(1, n_joints + 1)):
         raise ConfigError("motors", f"expected exactly one motor per joint 1..{n_joints}, got "
                           f"joints {joints}", source)
     seen: dict = {}
     for m in motors:
-        for key, what in ((("cmd", m.can_id), "can_id"), (("reply", m.reply_key), "reply id + D0 id")):
+        channel = m.channel or bus_channel  # ids only clash on the same bus
+        for key, what in ((("cmd", channel, m.can_id), "can_id"),
+                          (("reply", channel, m.reply_key), "reply id + D0 id")):
             if key in seen:
                 raise ConfigError(f"motors[joint {m.joint}].{what.split()[0]}",
-                                  f"duplicate {what} {key[1]} (also joint {seen[key]}): replies "
-                                  "would be credited to the wrong motor", source)
+                                  f"duplicate {what} {key[2]} on channel {channel} (also joint "
+                                  f"{seen[key]}): replies would be credited to the wrong motor",
+                                  source)
             seen[key] = m.joint
-    command_ids = {m.can_id for m in motors}
     for m in motors:
+        channel = m.channel or bus_channel
+        command_ids = {o.can_id for o in motors if (o.channel or bus_channel) == channel}
         if m.reply_id in command_ids:
             raise ConfigError(f"motors[joint {m.joint}].reply_id",
                               f"reply id 0x{m.reply_id:X} is also a command id", source)
@@ -264,10 +339,38 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
                 stale_after_periods=s.float("stale_after_periods", d.stale_after_periods, positive=True),
                 reply_timeout_s=s.float("reply_timeout_s", d.reply_timeout_s, positive=True),
                 max_position_step_rad=s.float("max_position_step_rad", d.max_position_step_rad,
-                                              positive=True))
+                                              positive=True),
+                motor_timeout_s=(s.float("motor_timeout_s", nonnegative=True)
+                                 if s.has("motor_timeout_s") else None),
+                allow_no_motor_watchdog=s.bool("allow_no_motor_watchdog", False),
+                check_registers=s.bool("check_registers", True),
+                torque_tracking_tolerance_nm=s.float("torque_tracking_tolerance_nm",
+                                                     d.torque_tracking_tolerance_nm, positive=True),
+                torque_tracking_window_s=s.float("torque_tracking_window_s",
+                                                 d.torque_tracking_window_s, positive=True),
+                velocity_margin=s.float("velocity_margin", d.velocity_margin, positive=True),
+                max_velocity_mismatch_rad_s=s.float("max_velocity_mismatch_rad_s",
+                                                    d.max_velocity_mismatch_rad_s, positive=True),
+                stop=s.str("stop", "limp", choices=STOP_MODES),
+                damped_kd=s.float("damped_kd", d.damped_kd, positive=True),
+                damped_duration_s=s.float("damped_duration_s", d.damped_duration_s,
+                                          positive=True))
+            if safety.motor_timeout_s == 0 and not safety.allow_no_motor_watchdog:
+                raise s.error("motor_timeout_s", "0 switches the motors' own watchdog off (a "
+                              "hung or powered-off host would leave the last torque applied for "
+                              "ever); give a few control periods, or set "
+                              "allow_no_motor_watchdog = true to accept that")
+            if not 0 < safety.velocity_margin <= 1:
+                raise s.error("velocity_margin", f"expected a fraction in (0, 1], got "
+                              f"{safety.velocity_margin}")
         with f.sub("loop", {}) as lp:
+            affinity = lp.vector("cpu_affinity", default=[])
+            if any(c != int(c) or c < 0 for c in affinity):
+                raise lp.error("cpu_affinity", f"expected CPU numbers ≥ 0, got {list(affinity)}")
             loop = LoopConfig(transactions_per_cycle=lp.int("transactions_per_cycle", 0, minimum=0),
-                              realtime_priority=lp.int("realtime_priority", 0, minimum=0))
+                              realtime_priority=lp.int("realtime_priority", 0, minimum=0),
+                              cpu_affinity=tuple(int(c) for c in affinity),
+                              gc_freeze=lp.bool("gc_freeze", True), mlock=lp.bool("mlock", False))
         if loop.realtime_priority > 99:
             raise ConfigError("loop.realtime_priority",
                               f"expected 0 (off) or 1–99, got {loop.realtime_priority}", source)
@@ -278,6 +381,6 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
             raise ConfigError("safety.stale_after_periods",
                               f"expected 1–5 periods, got {safety.stale_after_periods}", source)
         motors = [_read_motor(t, f"motors[{i}]", source) for i, t in enumerate(f.tables("motors"))]
-    _check_ids(motors, n_joints, source)
+    _check_ids(motors, n_joints, source, bus.channel)
     return MotorsConfig(bus=bus, safety=safety, motors=tuple(sorted(motors, key=lambda m: m.joint)),
                         source=source, loop=loop)

@@ -54,17 +54,26 @@ class ReplyRouter:
 
     Attributes:
         counters: ``error_frames`` and ``foreign_frames`` seen (frames routed to None).
+
+    Args:
+        config: the motors file.
+        channel: route only the motors on this channel (one router per bus); None: all.
     """
 
-    def __init__(self, config: MotorsConfig):
+    def __init__(self, config: MotorsConfig, channel: str | None = None):
         self.config = config
-        self._reply_ids = {m.reply_id for m in config.motors}
+        self.channel = channel
+        self._reply_ids = {m.reply_id for m in config.motors
+                           if channel is None or config.channel_of(m) == channel}
         self.counters = {"error_frames": 0, "foreign_frames": 0}
+        #: the last error frame's arbitration id (socketcan error class: 0x40 bus-off …)
+        self.last_error_class = 0
 
     def route(self, msg) -> Routed | None:
         """Classify a received frame (a ``can.Message``); None for frames to ignore."""
         if msg.is_error_frame:
             self.counters["error_frames"] += 1
+            self.last_error_class |= int(msg.arbitration_id)
             return None
         if msg.is_extended_id or msg.is_remote_frame or msg.arbitration_id not in self._reply_ids:
             self.counters["foreign_frames"] += 1
@@ -75,7 +84,7 @@ class ReplyRouter:
         """Route and decode the data of a frame on one of our reply ids."""
         if not data:
             return Routed("empty", arbitration_id)
-        index = self.config.route(arbitration_id, data[0])
+        index = self.config.route(arbitration_id, data[0], self.channel)
         if index is None:
             return Routed("wrong_id", arbitration_id, data[0])
         m = self.config.motors[index]

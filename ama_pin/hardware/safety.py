@@ -22,9 +22,18 @@ Rules (each one a :class:`SafetyFault`):
   temperature above ``safety.max_temperature_c``;
 - a joint outside its position limits, or a jump larger than ``safety.max_position_step_rad``
   between two consecutive readings (a corrupted frame);
+- a reported velocity beyond ``safety.velocity_margin`` of the velocity range, or one that
+  differs from Δq/Δt of two consecutive readings by more than
+  ``safety.max_velocity_mismatch_rad_s`` (the firmware wraps a velocity beyond ±VMAX to the other
+  end of the range: such a reply must not reach the controller);
+- armed: a measured torque that differs from the command by more than
+  ``safety.torque_tracking_tolerance_nm`` on every reply of ``torque_window_transactions``
+  transactions in a row (a motor that ignores its setpoints: wrong control mode);
 - no valid reply from a motor to ``stale_transactions`` commands in a row (stale: silent, late);
-- at configure: a motor that did not answer, or a joint farther than
-  ``safety.start_tolerance_rad`` from the start pose.
+- at configure: a motor that did not answer, a joint farther than
+  ``safety.start_tolerance_rad`` from the start pose, or a register problem
+  (:func:`~ama_pin.hardware.registers.register_problems`: a range or a control mode that differs
+  from the motors file, a TIMEOUT that did not read back).
 
 Only a reply that passed every check updates the joint's reading (:attr:`SafetyMonitor.q_rad`
 …): a motor that missed a reply keeps its last valid reading, never a silent 0.0.
@@ -41,9 +50,12 @@ from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 from ama_pin.hardware.routing import Routed
 
 __all__ = ["SafetyFault", "SafetyMonitor", "DUPLICATE_EXCESS", "DISARMED", "ARMED", "TRIPPED",
-           "torque_frame"]
+           "torque_frame", "damped_frame", "clamp_torque"]
 
 DUPLICATE_EXCESS = 1  # replies beyond one per command that stop the run (when exceeded)
+MIN_VELOCITY_CHECK_S = 2e-3
+"""Shortest time between two readings for the Δq/Δt velocity check [s] (the frames' stamps
+jitter by a fraction of a millisecond)."""
 DISARMED, ARMED, TRIPPED = "disarmed", "armed", "tripped"
 
 
@@ -51,11 +63,23 @@ class SafetyFault(Exception):
     """A broken safety rule (the backend turns it into SafetyStop after stopping the arm)."""
 
 
+def clamp_torque(motor: MotorConfig, tau_motor_nm: float) -> float:
+    """``tau_motor_nm`` clamped to the joint's torque limit (motor side) [N·m]."""
+    limit = motor.torque_limit_nm / motor.gear_ratio
+    return min(max(float(tau_motor_nm), -limit), limit)
+
+
 def torque_frame(motor: MotorConfig, tau_motor_nm: float) -> bytes:
     """A pure-torque command (kp = kd = 0), clamped to the joint's torque limit before packing."""
-    limit = motor.torque_limit_nm / motor.gear_ratio
-    tau = min(max(float(tau_motor_nm), -limit), limit)
-    return mc.encode_command(mc.MitCommand(torque_nm=tau), motor.ranges)
+    return mc.encode_command(mc.MitCommand(torque_nm=clamp_torque(motor, tau_motor_nm)),
+                             motor.ranges)
+
+
+def damped_frame(motor: MotorConfig, tau_motor_nm: float, kd: float) -> bytes:
+    """The damped stop's command: v_des = 0, kp = 0, damping ``kd`` [N·m·s/rad, motor side] and
+    the feed-forward ``tau_motor_nm`` (clamped to the limit)."""
+    return mc.encode_command(mc.MitCommand(kd=kd, torque_nm=clamp_torque(motor, tau_motor_nm)),
+                             motor.ranges)
 
 
 def _who(m: MotorConfig) -> str:
@@ -69,6 +93,8 @@ class SafetyMonitor:
         config: the motors file (limits, thresholds, ids).
         stale_transactions: replies missed in a row that make a motor stale (≥ 1).
         stale_after_periods: the same threshold in control periods (for the message).
+        torque_window_transactions: replies in a row whose torque must all miss the command
+            for the torque-tracking rule to trip (≥ 1).
 
     Attributes:
         state: :data:`DISARMED`, :data:`ARMED` or :data:`TRIPPED`.
@@ -76,10 +102,11 @@ class SafetyMonitor:
         q_rad, dq_rad_s, tau_nm: each joint's last valid reading (joint side) [rad, rad/s, N·m].
         last_status: each motor's last reported status, error code and temperatures.
         commands, replies: frames sent to / replies received from each motor.
+        tau_commanded_nm: the joint torque last commanded to each motor (torque tracking).
     """
 
     def __init__(self, config: MotorsConfig, stale_transactions: int = 1,
-                 stale_after_periods: float | None = None):
+                 stale_after_periods: float | None = None, torque_window_transactions: int = 5):
         if stale_transactions < 1:
             raise ValueError(f"stale_transactions must be ≥ 1, got {stale_transactions}")
         self.config = config
@@ -99,6 +126,11 @@ class SafetyMonitor:
         self.commands = [0] * n
         self.replies = [0] * n
         self.last_status: list[dict] = [{} for _ in self.motors]
+        self.torque_window_transactions = max(1, int(torque_window_transactions))
+        self.tau_commanded_nm = np.zeros(n)
+        self._tracking = False
+        self._torque_misses = [0] * n
+        self._last_reading_s = np.full(n, np.nan)
 
     # -- state ------------------------------------------------------------------------------
     def _trip(self, reason: str) -> SafetyFault:
@@ -114,12 +146,27 @@ class SafetyMonitor:
         self._check_live()
         self.state = ARMED
 
+    def stand_down(self) -> None:
+        """A stop in progress (damped stop): no more torque tracking; the rules still apply."""
+        self._tracking = False
+        self.tau_commanded_nm[:] = 0.0
+
     # -- events -----------------------------------------------------------------------------
-    def commands_sent(self) -> None:
-        """One command went to every motor (each owes one reply)."""
+    def commands_sent(self, tau_joint_nm=None) -> None:
+        """One command went to every motor (each owes one reply); ``tau_joint_nm``: the joint
+        torques it commands (pure-torque frames; None for special frames: no tracking)."""
         self._check_live()
         for i in range(len(self.motors)):
             self.commands[i] += 1
+        self._tracking = tau_joint_nm is not None and self.state == ARMED
+        if tau_joint_nm is not None:
+            self.tau_commanded_nm = np.asarray(tau_joint_nm, float).copy()
+
+    def check_registers(self, problems: list[str]) -> None:
+        """Configure: the register problems of the motors (:func:`register_problems`)."""
+        self._check_live()
+        if problems:
+            raise self._trip("; ".join(problems))
 
     def on_frame(self, routed: Routed) -> None:
         """A frame on one of our reply ids (late ones included): id, format and count rules."""
@@ -142,9 +189,10 @@ class SafetyMonitor:
                              f"({self.replies[i]} replies to {self.commands[i]} commands): "
                              "duplicated frames, or two motors with the same id")
 
-    def check_reply(self, i: int, reply: mc.MitReply) -> None:
-        """Status, error code, temperatures, limits and jump of motor ``i``'s reply; a reply
-        that passes becomes the joint's reading."""
+    def check_reply(self, i: int, reply: mc.MitReply, t_rx_s: float | None = None) -> None:
+        """Status, error code, temperatures, limits, jump, velocity and torque tracking of motor
+        ``i``'s reply received at ``t_rx_s`` [s]; a reply that passes becomes the joint's
+        reading."""
         self._check_live()
         m = self.motors[i]
         safety = self.config.safety
@@ -173,21 +221,61 @@ class SafetyMonitor:
         if self._have_q[i] and abs(q - self.q_rad[i]) > safety.max_position_step_rad:
             raise self._trip(f"{_who(m)}: implausible jump {self.q_rad[i]:.3f} → {q:.3f} rad in "
                              "one reply (corrupted frame?)")
+        self._check_velocity(i, m, reply, q, dq, t_rx_s)
+        self._check_torque(i, m, tau)
         self.q_rad[i], self.dq_rad_s[i], self.tau_nm[i] = q, dq, tau
         self._have_q[i] = True
+        if t_rx_s is not None:
+            self._last_reading_s[i] = t_rx_s
 
-    def end_transaction(self, replies: Mapping[int, tuple[mc.MitReply, float]],
-                        now_s: float) -> None:
-        """The replies of one transaction (index → (reply, receive time [s])): check each, then
-        check that no motor is stale.
+    def _check_velocity(self, i: int, m: MotorConfig, reply: mc.MitReply, q: float, dq: float,
+                        t_rx_s: float | None) -> None:
+        """|v| within the range margin, and v consistent with Δq/Δt (a wrapped velocity)."""
+        safety = self.config.safety
+        lo, hi = m.ranges.velocity_rad_s
+        v = reply.velocity_rad_s
+        if not lo * safety.velocity_margin <= v <= hi * safety.velocity_margin:
+            raise self._trip(f"{_who(m)}: velocity {v:.2f} rad/s beyond {safety.velocity_margin:g}"
+                             f" of its range [{lo:g}, {hi:g}] rad/s (the firmware wraps beyond "
+                             "±VMAX: an overspeed or a wrapped reply)")
+        t_prev = self._last_reading_s[i]
+        if t_rx_s is None or not self._have_q[i] or not np.isfinite(t_prev):
+            return
+        dt = t_rx_s - t_prev
+        if dt < MIN_VELOCITY_CHECK_S:  # too short a baseline for Δq/Δt against stamp jitter
+            return
+        v_fd = (q - self.q_rad[i]) / dt
+        tolerance = safety.max_velocity_mismatch_rad_s + 0.5 * abs(v_fd)
+        if abs(dq - v_fd) > tolerance:
+            raise self._trip(f"{_who(m)}: velocity {dq:.2f} rad/s inconsistent with the position "
+                             f"change ({v_fd:.2f} rad/s over {dt * 1e3:.1f} ms; tolerance "
+                             f"{tolerance:.2g} rad/s): a wrapped reply")
+
+    def _check_torque(self, i: int, m: MotorConfig, tau_measured: float) -> None:
+        """Armed, streaming torque: the measured torque follows the command."""
+        if not self._tracking:
+            self._torque_misses[i] = 0
+            return
+        tol = self.config.safety.torque_tracking_tolerance_nm
+        error = tau_measured - self.tau_commanded_nm[i]
+        self._torque_misses[i] = self._torque_misses[i] + 1 if abs(error) > tol else 0
+        if self._torque_misses[i] >= self.torque_window_transactions:
+            raise self._trip(f"{_who(m)}: measured torque {tau_measured:+.2f} N·m does not "
+                             f"follow the command {self.tau_commanded_nm[i]:+.2f} N·m (off by more "
+                             f"than {tol:g} N·m on {self._torque_misses[i]} replies in a row): the "
+                             "motor ignores its setpoints — is it in MIT mode (CTRL_MODE)?")
+
+    def end_transaction(self, replies: Mapping[int, tuple], now_s: float) -> None:
+        """The replies of one transaction (index → (reply, receive time [s][, the frame's bus
+        time stamp [s], used for Δq/Δt])): check each, then check that no motor is stale.
 
         A motor is stale when it has not answered in time to the commands of the last
         ``stale_transactions`` transactions (counted in transactions: a host that was itself
         descheduled sent no commands and does not make the motors stale).
         """
         self._check_live()
-        for i, (reply, t_rx) in replies.items():
-            self.check_reply(i, reply)
+        for i, (reply, t_rx, *stamp) in replies.items():
+            self.check_reply(i, reply, stamp[0] if stamp else t_rx)
             self._last_rx_s[i] = t_rx
         for i, m in enumerate(self.motors):
             self._missed_run[i] = 0 if i in replies else self._missed_run[i] + 1
@@ -208,8 +296,8 @@ class SafetyMonitor:
                                  f"id 0x{m.can_id:X}, reply id 0x{m.reply_id:X}): check power, "
                                  "wiring, ids and bit rate")
         self._last_rx_s[:] = now_s
-        for i, (reply, _) in replies.items():
-            self.check_reply(i, reply)
+        for i, (reply, t_rx, *stamp) in replies.items():
+            self.check_reply(i, reply, stamp[0] if stamp else t_rx)
         tol = self.config.safety.start_tolerance_rad
         q_start = np.asarray(q_start_rad, float)
         far = np.abs(self.q_rad - q_start) > tol

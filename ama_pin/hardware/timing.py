@@ -3,11 +3,15 @@
 - :func:`wait_until` — sleep, then poll, until an absolute deadline;
 - :class:`DeadlineGrid` — the deadlines t0 + k·P of a fixed-rate loop (no drift, no bursts);
 - :class:`LoopTiming` — period error, jitter, deadline misses, round-trip latency;
-- :func:`sched_fifo` — run the block under SCHED_FIFO (Linux real-time scheduling) if granted.
+- :func:`sched_fifo` — run the block under SCHED_FIFO (Linux real-time scheduling) if granted;
+- :func:`process_tuning` — CPU affinity, a frozen garbage collector and locked memory for a block.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import gc
 import logging
 import math
 import os
@@ -16,7 +20,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-__all__ = ["wait_until", "DeadlineGrid", "LoopTiming", "sched_fifo"]
+__all__ = ["wait_until", "DeadlineGrid", "LoopTiming", "sched_fifo", "process_tuning"]
 
 log = logging.getLogger(__name__)
 
@@ -157,3 +161,61 @@ def sched_fifo(priority: int | None):
             os.sched_setscheduler(0, *old)
         except OSError as exc:
             log.error("could not restore the scheduling policy: %s", exc)
+
+
+_MCL_CURRENT, _MCL_FUTURE = 1, 2
+
+
+def _libc():
+    name = ctypes.util.find_library("c")
+    return ctypes.CDLL(name, use_errno=True) if name else None
+
+
+@contextmanager
+def process_tuning(cpu_affinity=(), gc_freeze: bool = False, mlock: bool = False):
+    """Run the block pinned to ``cpu_affinity`` (CPU numbers; empty = unchanged), with the cyclic
+    garbage collector collected, frozen and disabled (``gc_freeze``: no collector pause inside a
+    cycle), and with the process's memory locked (``mlock``: ``mlockall``, no page faults).
+
+    Yields what was granted, e.g. ``{"cpu_affinity": [3], "gc_frozen": True, "mlocked": False}``;
+    a refusal (no permission, no such CPU) is a warning, never an error. Everything is restored at
+    the end.
+    """
+    granted = {"cpu_affinity": None, "gc_frozen": False, "mlocked": False}
+    old_affinity = None
+    if cpu_affinity and hasattr(os, "sched_setaffinity"):
+        try:
+            old_affinity = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, set(cpu_affinity))
+            granted["cpu_affinity"] = sorted(cpu_affinity)
+        except (OSError, ValueError) as exc:
+            log.warning("CPU affinity %s refused (%s): running on any CPU", list(cpu_affinity), exc)
+            old_affinity = None
+    was_enabled = gc.isenabled()
+    if gc_freeze:
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        granted["gc_frozen"] = True
+    libc = _libc() if mlock else None
+    if mlock:
+        if libc is not None and libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
+            granted["mlocked"] = True
+        else:
+            err = ctypes.get_errno() if libc is not None else 0
+            log.warning("mlockall refused (%s): memory not locked (needs CAP_IPC_LOCK or "
+                        "ulimit -l unlimited)", os.strerror(err) if err else "no libc")
+    try:
+        yield granted
+    finally:
+        if granted["mlocked"]:
+            libc.munlockall()
+        if gc_freeze:
+            gc.unfreeze()
+            if was_enabled:
+                gc.enable()
+        if old_affinity is not None:
+            try:
+                os.sched_setaffinity(0, old_affinity)
+            except OSError as exc:
+                log.error("could not restore the CPU affinity: %s", exc)

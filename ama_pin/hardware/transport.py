@@ -18,7 +18,8 @@ import time
 
 from ama_pin.core.errors import RunFailed
 
-__all__ = ["CanTransport", "MAX_STANDARD_ID", "BUS_SETUP_HINT"]
+__all__ = ["CanTransport", "CanBuses", "FrameRecord", "MAX_STANDARD_ID", "BUS_SETUP_HINT",
+           "SAFE_FRAME_RETRY_S", "MAX_FRAME_RECORDS", "CAN_ERR_BUSOFF", "error_class_text"]
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +27,32 @@ MAX_STANDARD_ID = 0x7FF
 """The largest 11-bit (standard) arbitration id."""
 
 BUS_SETUP_HINT = "on the Pi: ip link set can0 up type can bitrate 1000000 restart-ms 100"
+
+SAFE_FRAME_RETRY_S = 0.05
+"""How long a frame that must go out (zero torque, disable) is retried when the bus refuses it
+(socketcan raises ENOBUFS at once on a full queue or a bus-off) [s]."""
+
+MAX_FRAME_RECORDS = 1_000_000
+"""Frames kept in a transport's record (for the run's log); later ones are counted, not kept."""
+
+CAN_ERR_BUSOFF = 0x40
+"""The bus-off bit of a socketcan error frame's class (its arbitration id)."""
+
+_ERROR_CLASSES = {0x1: "TX timeout", 0x2: "lost arbitration", 0x4: "controller problem",
+                  0x8: "protocol violation", 0x10: "transceiver status", 0x20: "no ACK",
+                  CAN_ERR_BUSOFF: "bus-off", 0x80: "bus error", 0x100: "controller restarted"}
+
+
+def error_class_text(error_class: int) -> str:
+    """The socketcan error classes set in ``error_class`` ("bus-off, no ACK"), "" for none."""
+    return ", ".join(text for bit, text in _ERROR_CLASSES.items() if error_class & bit)
+
+
+class FrameRecord(tuple):
+    """One frame on the bus: (wall time [s], channel, "tx"/"rx"/"tx-failed", arbitration id,
+    data bytes, is error frame)."""
+
+    __slots__ = ()
 
 
 class _NeverRaised(Exception):
@@ -44,17 +71,27 @@ class CanTransport:
     Attributes:
         frames_sent: frames handed to the bus.
         frames_received: frames read from the bus (any id, error frames included).
+        send_failures: sends the bus refused (ENOBUFS, bus-off …).
         can_error: ``can.CanError`` once the bus is open (catch it around ``send``/``recv``).
+        records: every frame sent, refused and received (:class:`FrameRecord`, up to
+            :data:`MAX_FRAME_RECORDS`), for the run's log; None when not recording.
+        bus_wrapper: optional callable applied to the opened python-can bus (tests: a bus that
+            refuses sends).
     """
 
-    def __init__(self, interface: str, channel, bitrate: int, send_timeout_s: float):
+    def __init__(self, interface: str, channel, bitrate: int, send_timeout_s: float,
+                 bus_wrapper=None, record: bool = True):
         self.interface = interface
         self.channel = channel
         self.bitrate = bitrate
         self.send_timeout_s = send_timeout_s
+        self.bus_wrapper = bus_wrapper
         self.frames_sent = 0
         self.frames_received = 0
+        self.send_failures = 0
         self.can_error: type[Exception] = _NeverRaised
+        self.records: list[FrameRecord] | None = [] if record else None
+        self.records_dropped = 0
         self._can = None
         self._bus = None
 
@@ -89,6 +126,17 @@ class CanTransport:
         except (can.CanError, OSError, ValueError) as exc:
             raise RunFailed(f"cannot open CAN bus {self.label} ({exc}); "
                             f"{BUS_SETUP_HINT}") from exc
+        if self.bus_wrapper is not None:
+            self._bus = self.bus_wrapper(self._bus)
+
+    def _record(self, direction: str, can_id: int, data, is_error: bool = False) -> None:
+        if self.records is None:
+            return
+        if len(self.records) >= MAX_FRAME_RECORDS:
+            self.records_dropped += 1
+            return
+        self.records.append(FrameRecord((time.time(), str(self.channel), direction, int(can_id),
+                                         bytes(data), bool(is_error))))
 
     def send(self, can_id: int, data: bytes) -> float:
         """Send one standard-id frame; returns when it was handed over (``perf_counter``) [s].
@@ -101,8 +149,14 @@ class CanTransport:
             raise ValueError(f"CAN id 0x{can_id:X} is not a standard 11-bit id")
         msg = self._can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         t = time.perf_counter()
-        self._bus.send(msg, timeout=self.send_timeout_s)
+        try:
+            self._bus.send(msg, timeout=self.send_timeout_s)
+        except self.errors:
+            self.send_failures += 1
+            self._record("tx-failed", can_id, data)
+            raise
         self.frames_sent += 1
+        self._record("tx", can_id, data)
         return t
 
     def recv(self, timeout_s: float):
@@ -111,6 +165,7 @@ class CanTransport:
         msg = self._bus.recv(timeout=max(float(timeout_s), 0.0))
         if msg is not None:
             self.frames_received += 1
+            self._record("rx", msg.arbitration_id, msg.data, msg.is_error_frame)
         return msg
 
     def shutdown(self) -> None:
@@ -122,3 +177,123 @@ class CanTransport:
             bus.shutdown()
         except self.errors as exc:
             log.error("bus shutdown failed: %s", exc)
+
+
+class CanBuses:
+    """One :class:`CanTransport` per channel (one bus per motor, or all on one): sends go to a
+    channel's bus, reads poll every bus, so the transactions on the buses run in parallel.
+
+    Args:
+        channels: the channels, in order.
+        interface, bitrate, send_timeout_s, bus_wrapper: as :class:`CanTransport`.
+    """
+
+    def __init__(self, interface: str, channels, bitrate: int, send_timeout_s: float,
+                 bus_wrapper=None):
+        self.interface = interface
+        self.buses = {str(c): CanTransport(interface, c, bitrate, send_timeout_s, bus_wrapper)
+                      for c in channels}
+
+    @property
+    def label(self) -> str:
+        """``interface:channel[,channel…]``, for messages."""
+        return f"{self.interface}:{','.join(self.buses)}"
+
+    @property
+    def is_open(self) -> bool:
+        """Whether any bus is open."""
+        return any(b.is_open for b in self.buses.values())
+
+    @property
+    def errors(self) -> tuple[type[Exception], ...]:
+        """What a send may raise."""
+        first = next(iter(self.buses.values()))
+        return first.errors
+
+    @property
+    def can_error(self) -> type[Exception]:
+        """``can.CanError`` once open."""
+        return next(iter(self.buses.values())).can_error
+
+    def open(self) -> None:
+        """Open every bus (a failure closes those already open, then raises RunFailed)."""
+        try:
+            for bus in self.buses.values():
+                bus.open()
+        except BaseException:
+            self.shutdown()
+            raise
+
+    def send(self, channel: str, can_id: int, data: bytes) -> float:
+        """Send on ``channel``'s bus (see :meth:`CanTransport.send`)."""
+        return self.buses[str(channel)].send(can_id, data)
+
+    def recv(self, timeout_s: float):
+        """(channel, frame) of the next frame on any bus, or None after ``timeout_s`` [s]."""
+        if len(self.buses) == 1:
+            (channel, bus), = self.buses.items()
+            msg = bus.recv(timeout_s)
+            return None if msg is None else (channel, msg)
+        end = time.perf_counter() + max(float(timeout_s), 0.0)
+        while True:
+            for channel, bus in self.buses.items():
+                msg = bus.recv(0.0)
+                if msg is not None:
+                    return channel, msg
+            if time.perf_counter() >= end:
+                return None
+            time.sleep(5e-5)
+
+    def send_must(self, frames: list[tuple[str, int, bytes]], what: str,
+                  budget_s: float = SAFE_FRAME_RETRY_S) -> tuple[list[str], int]:
+        """Send frames that must go out (zero torque, disable), retrying each one the bus refuses
+        for up to ``budget_s`` [s] together; every failure is logged. Returns (the failures'
+        texts, the number of frames that never went out)."""
+        pending = list(frames)
+        failures: list[str] = []
+        deadline = time.perf_counter() + budget_s
+        backoff_s = 5e-4
+        while pending:
+            still = []
+            for channel, can_id, data in pending:
+                bus = self.buses[str(channel)]
+                if not bus.is_open:
+                    continue
+                try:
+                    bus.send(can_id, data)
+                except bus.errors as exc:
+                    text = f"{what} frame to id 0x{can_id:X} on {channel} refused: {exc}"
+                    log.error(text)
+                    failures.append(text)
+                    still.append((channel, can_id, data))
+            pending = still
+            if not pending or time.perf_counter() + backoff_s > deadline:
+                break
+            time.sleep(backoff_s)
+            backoff_s = min(2 * backoff_s, 0.01)
+        for channel, can_id, _ in pending:
+            log.error("%s frame to id 0x%X on %s never went out (retried %.0f ms)", what, can_id,
+                      channel, budget_s * 1e3)
+        return failures, len(pending)
+
+    @property
+    def frames_sent(self) -> int:
+        return sum(b.frames_sent for b in self.buses.values())
+
+    @property
+    def frames_received(self) -> int:
+        return sum(b.frames_received for b in self.buses.values())
+
+    @property
+    def send_failures(self) -> int:
+        return sum(b.send_failures for b in self.buses.values())
+
+    def records(self) -> list[FrameRecord]:
+        """Every bus's frame records, in time order."""
+        out = [r for b in self.buses.values() for r in (b.records or ())]
+        return sorted(out, key=lambda r: r[0])
+
+    def shutdown(self) -> None:
+        """Close every bus (never raises)."""
+        for bus in self.buses.values():
+            bus.shutdown()

@@ -78,7 +78,7 @@ def test_valid_reply_becomes_the_reading_and_a_missing_one_keeps_it(config):
     monitor.end_transaction(all_replies(q=Q0 + 0.1, status=ENABLED), now_s=1.01)
     assert monitor.q_rad == pytest.approx(Q0 + 0.1)
     assert monitor.dq_rad_s == pytest.approx([0.1] * 3) and monitor.tau_nm == pytest.approx([0.2] * 3)
-    monitor.end_transaction({0: (reply(q_rad=0.3, status=ENABLED), 1.02)}, now_s=1.02)
+    monitor.end_transaction({0: (reply(q_rad=0.3, status=ENABLED), 3.0)}, now_s=3.0)
     assert monitor.q_rad == pytest.approx([0.3, Q0[1] + 0.1, Q0[2] + 0.1])  # never a silent 0.0
 
 
