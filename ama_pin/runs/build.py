@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.hardware.motors import load_motors
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.scenario import Scenario
 from ama_pin.sim.backend import EncoderNoise, SimBackend
+from ama_pin.sim.sensor import IdealSensor, MitSensor, MotorChannel
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.plant import Plant
@@ -52,7 +55,19 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
                  spec.step_s)
 
 
+def make_sensor(scenario: Scenario):
+    """The scenario's simulated sensor: ideal, or the MIT-mode motors of its motors file."""
+    spec = scenario.sensor
+    if spec.model == "ideal":
+        return IdealSensor()
+    config = load_motors(spec.motors or DEFAULT_MOTORS)
+    channels = [MotorChannel(m.direction * m.gear_ratio, m.zero_offset_rad, m.ranges.position_rad,
+                             m.ranges.velocity_rad_s, m.ranges.torque_nm) for m in config.motors]
+    return MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz)
+
+
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
-    """The simulated backend on ``plant`` with the scenario's encoder noise."""
+    """The simulated backend on ``plant`` with the scenario's encoder noise and sensor."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
-    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed))
+    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed),
+                      sensor=make_sensor(scenario))

@@ -27,6 +27,7 @@ from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
 CONTROLLER_MODELS = ("nominal", "full")
 START_TORQUES = ("holding", "nominal-gravity")
+SENSOR_MODELS = ("ideal", "mit")
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,27 @@ class NoiseSpec:
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """What measures the joints in simulation (and applies the torque).
+
+    Attributes:
+        model: "ideal" (the true state plus the encoder noise) or "mit" (the joint motors'
+            MIT-mode replies: 16/12/12-bit codes over the motors file's ranges, truncated and
+            wrapped by the firmware, decoded at the bin centre; the velocity and torque through
+            first-order filters; the commanded torque through the 12-bit code), so that a
+            simulation predicts a CAN run.
+        motors: the motors file whose ranges the "mit" sensor uses ("" = the shipped one).
+        velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
+        torque_filter_hz: bandwidth of the reported torque's filter [Hz].
+    """
+
+    model: str = "ideal"
+    motors: str = ""
+    velocity_filter_hz: float = 0.0
+    torque_filter_hz: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete closed-loop scenario (see the module docstring).
 
@@ -152,6 +174,7 @@ class Scenario:
         wind: sinusoids of the joint wind torque.
         sway: sinusoids of the drone base motion.
         source: the file it was read from ("" if built in code).
+        sensor: the simulated sensor (``[sensor]``; default ideal).
     """
 
     name: str
@@ -164,6 +187,7 @@ class Scenario:
     sway: tuple[SwaySpec, ...] = ()
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
+    sensor: SensorSpec = field(default_factory=SensorSpec)
 
     @property
     def n_steps(self) -> int:
@@ -176,6 +200,8 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key)
+    if scenario.sensor == SensorSpec():  # the ideal sensor: hashes as before it existed
+        data.pop("sensor")
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -214,7 +240,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with top.sub("noise") as f:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
-    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise, src)
+        with top.sub("sensor", {}) as f:
+            sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
+                                f.str("motors", ""),
+                                f.float("velocity_filter_hz", 0.0, nonnegative=True),
+                                f.float("torque_filter_hz", 0.0, nonnegative=True))
+    return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
+                    src, sensor)
 
 
 def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:

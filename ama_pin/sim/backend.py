@@ -9,6 +9,7 @@ import numpy as np
 
 from ama_pin.core.protocols import Measurement
 from ama_pin.sim.plant import Plant
+from ama_pin.sim.sensor import IdealSensor
 
 
 @dataclass(frozen=True)
@@ -33,13 +34,15 @@ class SimBackend:
         noise: encoder noise on the measurement (default: none).
         seed: seed of the noise generator.
         torque_limit_nm: the "motor" clamps torques to ±this (3,) [N·m] (default: the arm's).
+        sensor: what measures and actuates (:mod:`ama_pin.sim.sensor`): ideal (default) or
+            the MIT-mode motors' quantised, filtered replies and quantised torque.
     """
 
     name = "sim"
     qp_failure_limit = None  # a simulated run records QP failures and goes on
 
     def __init__(self, plant: Plant, dt_s: float, noise: EncoderNoise | None = None,
-                 seed: int = 0, torque_limit_nm=None):
+                 seed: int = 0, torque_limit_nm=None, sensor=None):
         if dt_s <= 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
         self.plant = plant
@@ -48,11 +51,13 @@ class SimBackend:
         self.seed = seed
         self.torque_limit_nm = (plant.arm.torque_limit_nm if torque_limit_nm is None
                                 else np.asarray(torque_limit_nm, float))
+        self.sensor = sensor or IdealSensor()
         self._rng = np.random.default_rng(seed)
         self._k = 0
         self._stopped = True
         self._stop_reason = ""
         self._plant_wall_s = 0.0
+        self._clamps = 0
         self._tau = np.zeros(plant.n)
 
     def _measure(self) -> Measurement:
@@ -60,27 +65,32 @@ class SimBackend:
         n = self.plant.n
         q_meas = q + self.noise.q_sigma_rad * self._rng.standard_normal(n)
         dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
+        t_s = self._k * self.control_period_s
+        q_meas, dq_meas, tau_meas = self.sensor.measure(t_s, q_meas, dq_meas, self._tau)
         truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
-        return Measurement(self._k * self.control_period_s, q_meas, dq_meas, self._tau.copy(),
-                           truth)
+        return Measurement(t_s, q_meas, dq_meas, tau_meas, truth)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
         """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""
         self.plant.reset(q_start_rad)
         self._rng = np.random.default_rng(self.seed)
         self._k = 0
-        self._tau = np.clip(np.asarray(tau_hold_nm, float), -self.torque_limit_nm,
-                            self.torque_limit_nm)
+        self._tau = self.sensor.command(np.clip(np.asarray(tau_hold_nm, float),
+                                                -self.torque_limit_nm, self.torque_limit_nm))
+        self.sensor.reset(0.0, np.asarray(q_start_rad, float), np.zeros(self.plant.n), self._tau)
         self._stopped = False
         self._stop_reason = ""
         self._plant_wall_s = 0.0
+        self._clamps = 0
         return self._measure()
 
     def step(self, tau_nm) -> Measurement:
         """Hold ``tau_nm`` (clamped to the motor limit) for one control period."""
         if self._stopped:
             raise RuntimeError(f"SimBackend.step after stop ({self._stop_reason or 'not started'})")
-        self._tau = np.clip(np.asarray(tau_nm, float), -self.torque_limit_nm, self.torque_limit_nm)
+        tau = np.asarray(tau_nm, float)
+        self._clamps += int(np.sum(np.abs(tau) > self.torque_limit_nm + 1e-9))
+        self._tau = self.sensor.command(np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm))
         t0 = time.perf_counter()
         self.plant.advance(self._tau, self.control_period_s)
         self._plant_wall_s += time.perf_counter() - t0
@@ -100,8 +110,9 @@ class SimBackend:
         return self._stopped
 
     def stats(self) -> dict:
-        """Steps run, plant integration wall time [s], stop reason."""
+        """Steps run, plant integration wall time [s], sensor, torque clamps, stop reason."""
         return {"backend": self.name, "control_steps": self._k,
                 "plant_steps_per_control_step": int(np.ceil(self.control_period_s
                                                              / self.plant.step_s - 1e-9)),
-                "plant_wall_s": self._plant_wall_s, "stop_reason": self._stop_reason}
+                "plant_wall_s": self._plant_wall_s, "sensor": self.sensor.name,
+                "torque_clamps": self._clamps, "stop_reason": self._stop_reason}
