@@ -9,11 +9,12 @@ from __future__ import annotations
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "measure IK, control-step and CAN-loop timings and accuracies"),
-    "can": ("can", "CAN bus tools for the joint motors (scan)"),
+    "can": ("can", "CAN bus tools for the joint motors (scan, registers, ids, watchdog, clear)"),
     "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
     "fk": ("fk", "forward kinematics of the wrist centre"),
     "ik": ("ik", "inverse kinematics of the wrist centre (multi-module RBF, refined, closed "
            "form)"),
+    "log": ("log", "summarise a run's MCAP log (ama log show out/run.mcap)"),
     "info": ("info", "the arm: DH table, masses, limits, worst-case gravity torques"),
     "run": ("run", "run a scenario in closed loop (default: the standard scenario, MPC + RBF)"),
     "singular": ("singular", "singular trajectory lines and branch regions (paper Figs 5 and 8)"),

@@ -1,9 +1,11 @@
 """``ama run``: one closed-loop run — the standard scenario in simulation by default.
 
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
-``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
-Every file is written atomically (temporary file + rename): an interrupted run leaves no
-half-written output.
+``metrics.json``, the log ``run.mcap`` (time series, CAN frames, stop reason), the figures (Figs.
+10–13, 17) and the offline meshcat scene ``scene.html``. Every file is written atomically
+(temporary file + rename): an interrupted run leaves no half-written output. A run that was
+stopped (fault, Ctrl-C, SIGTERM) still writes its time series, metrics (``completed: false``) and
+MCAP log up to the stop, then exits 1.
 Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed).
 """
 
@@ -15,11 +17,12 @@ from pathlib import Path
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.control.factory import CONTROLLERS
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant
+from ama_pin.runs.mcap_log import MCAP_NAME, write_run_mcap
 from ama_pin.runs.outputs import write_run_data
 from ama_pin.runs.runner import run_scenario
 from ama_pin.runs.scenario import load_scenario
@@ -53,9 +56,12 @@ def register(subparsers) -> None:
 
 
 def write_outputs(result, out_dir: Path, html: Path | None,
-                  figures: bool) -> tuple[dict, list[str]]:
-    """Write time series, metrics, figures and scene; returns (paths by kind, notes)."""
+                  figures: bool, backend=None) -> tuple[dict, list[str]]:
+    """Write time series, metrics, the MCAP log, figures and scene; returns (paths by kind,
+    notes). ``backend``: the CAN backend, whose frames go into the log."""
     paths = write_run_data(result, out_dir)
+    frames = backend.frame_records() if hasattr(backend, "frame_records") else None
+    paths["mcap_log"] = write_run_mcap(out_dir / MCAP_NAME, result, frames)
     if figures:
         paths["figures"] = write_run_figures(result, out_dir)
         paths["scene_html"] = export_run_html(result, html or out_dir / "scene.html")
@@ -117,11 +123,19 @@ def run(args) -> int:
                       f"{args.backend} ({scenario.n_steps} steps) …", file=sys.stderr, flush=True)
             bar.update(1)
 
-        result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                              on_step=on_step, plant=plant)
+        try:
+            result = run_scenario(scenario, args.controller, args.seed, backend=backend,
+                                  on_step=on_step, plant=plant)
+        except RunFailed as exc:  # the log up to the stop is the most valuable data of the day
+            stopped = getattr(exc, "result", None)
+            if stopped is not None:
+                paths, _ = write_outputs(stopped, Path(args.out), None, False, backend)
+                print(f"stopped run: {len(stopped.log)} steps written to "
+                      f"{', '.join(str(p) for p in paths.values())}", file=sys.stderr)
+            raise
     out_dir = Path(args.out)
     paths, notes = write_outputs(result, out_dir, Path(args.html) if args.html else None,
-                                 not args.no_figures)
+                                 not args.no_figures, backend)
     live = None
     if args.viz:
         with sigterm_as_interrupt():

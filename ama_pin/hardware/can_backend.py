@@ -153,6 +153,7 @@ class CanBackend:
         self.registers: dict[int, dict] = {}  # joint → registers read at configure
         self.gravity_nm = None  # callable q → joint gravity torque, for the damped stop
         self.tuning: dict = {}
+        self.t0_wall_s: float | None = None  # wall time of t = 0 (the run's log)
         self._lock = BusLock(self.interface, config.channels) if lock else None
         self._stop_notes: list[str] = []
         self._state = "new"  # new → configured → active → stopped
@@ -339,6 +340,7 @@ class CanBackend:
         self._state = "active"
         self._set_torque(tau_hold_nm)
         self.deadlines.start(time.perf_counter())
+        self.t0_wall_s = time.time()
         self._exchange(self._torque_frames(self._tau_motor), self.reply_timeout_s,
                        self._tau_joint)
         return self._measurement()
@@ -522,7 +524,7 @@ class CanBackend:
         return {"backend": self.name, "interface": self.interface, "channel": str(self.channel),
                 "channels": list(self.transport.buses), "control_steps": self._k,
                 "sched_fifo": self.realtime, "process_tuning": self.tuning,
-                "motor_timeout_s": self.motor_timeout_s,
+                "motor_timeout_s": self.motor_timeout_s, "t0_wall_s": self.t0_wall_s,
                 "registers": {str(j): v for j, v in self.registers.items()},
                 "transactions_per_cycle": self.transactions_per_cycle,
                 "reply_timeout_s": self.reply_timeout_s,

@@ -11,6 +11,9 @@ Errors are taken at the control instants, true state (simulation) minus referenc
   per joint, with u_{−1} the start torque.
 - ``constraint_violations`` — steps where the controller's output broke either limit (the loop
   counted them before clamping); ``qp_failures`` — steps flagged by the controller.
+- ``backend_torque_clamps`` — joint-steps whose torque the backend itself had to clamp to its
+  (motors file) limit: with one set of limits this never happens, so each is a fault;
+  ``faults`` — constraint violations + QP failures + backend clamps.
 - ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
   (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max.
 - ``control_step_us`` — median, 99th percentile and max of the controller's step time [µs];
@@ -67,6 +70,9 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry) -> dict:
         "max_abs_torque_step_nm": np.max(np.abs(du), axis=0).tolist(),
         "constraint_violations": int(np.sum(log.violation)),
         "qp_failures": int(np.sum(log.qp_failed)),
+        "backend_torque_clamps": int(log.backend_stats.get("torque_clamps", 0)),
+        "faults": int(np.sum(log.violation)) + int(np.sum(log.qp_failed))
+        + int(log.backend_stats.get("torque_clamps", 0)),
         "slew_saturation_fraction": float(np.mean(np.abs(du) >= AT_LIMIT * slew)),
         "torque_saturation_fraction": float(np.mean(np.abs(u) >= AT_LIMIT * u_max)),
         "control_step_us": {"median": float(np.median(step_us)),

@@ -18,7 +18,7 @@ import numpy as np
 
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
 from ama_pin.control.guard import QpFailureGuard
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.protocols import Backend, JointReference
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
@@ -131,6 +131,37 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
     return plant.holding_torque(q0)
 
 
+def planning_torque_limit_nm(settings, backend: Backend) -> float:
+    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
+    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
+    limit = float(settings.limits.torque_limit_nm)
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    if backend_limit is not None:
+        limit = min(limit, float(np.min(np.asarray(backend_limit, float))))
+    return limit
+
+
+def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
+    """Refuse a run whose holding torque at the start pose already exceeds a limit.
+
+    Raises:
+        ConfigError: naming the joint, the torque and both limits (exit 2).
+    """
+    over = np.abs(u_start) > limit_nm + 1e-9
+    if not np.any(over):
+        return
+    j = int(np.argmax(over))
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
+              if backend_limit is not None else "")
+    raise ConfigError("torque_limit_nm",
+                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
+                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
+                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
+                      "saturate from the first step", getattr(getattr(backend, "config", None),
+                                                              "source", "") or "scenario")
+
+
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
@@ -150,10 +181,16 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
 
+    The controllers plan within the smaller of the arm's and the backend's torque limits
+    (:func:`planning_torque_limit_nm`), and a holding torque above it is refused before the
+    backend starts.
+
     Raises:
         ConfigError: unknown controller, bad settings, missing/mismatched weights
-            (``WeightsMismatch``), unreachable reference.
-        RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
+            (``WeightsMismatch``), unreachable reference, a holding torque above the limit.
+        RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` the
+            :class:`RunResult` of those steps when there were any); the backend was stopped
+            first.
     """
 
     if controller not in CONTROLLERS:
@@ -166,6 +203,13 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
+    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
+    if limit_nm < settings.limits.torque_limit_nm:
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    check_holding_torque(u_start, limit_nm, settings, backend)
+    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
+        backend.set_gravity_model(dynamics.gravity)
     if controller in COMPENSATED and compensator is None:
         compensator = load_compensator(scenario.controller.compensator, arm)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
@@ -174,13 +218,24 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
-        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
         limits = settings.limits
-        log = run_closed_loop(backend, ctrl, reference, u_start,
-                              np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
-                              on_step)
+        try:
+            log = run_closed_loop(backend, ctrl, reference, u_start,
+                                  np.full(3, limits.torque_limit_nm),
+                                  np.full(3, limits.slew_limit_nm), on_step)
+        except RunFailed as exc:  # the steps up to the stop are a result too (metrics, log)
+            partial = getattr(exc, "log", None)
+            if partial is not None and len(partial):
+                exc.result = _result(scenario, reference, partial, plant, arm, controller, seed,
+                                     backend)
+            raise
+    return _result(scenario, reference, log, plant, arm, controller, seed, backend)
+
+
+def _result(scenario, reference, log, plant, arm, controller, seed, backend) -> RunResult:
     base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
     metrics = compute_metrics(reference, log, arm.geometry)
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name, "backend_stats": log.backend_stats})
+                    "backend": backend.name, "backend_stats": log.backend_stats,
+                    "completed": log.status == "completed", "stop_reason": log.reason})
     return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)
