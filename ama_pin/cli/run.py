@@ -18,6 +18,7 @@ from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.core.io import write_json_atomic
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
@@ -59,7 +60,10 @@ def write_outputs(result, out_dir: Path, html: Path | None,
                   figures: bool, backend=None) -> tuple[dict, list[str]]:
     """Write time series, metrics, the MCAP log, figures and scene; returns (paths by kind,
     notes). ``backend``: the CAN backend, whose frames go into the log."""
-    paths = write_run_data(result, out_dir)
+    if len(result.log):
+        paths = write_run_data(result, out_dir)
+    else:  # stopped before the first step: the metrics (reason) and the log of the frames
+        paths = {"metrics_json": write_json_atomic(out_dir / "metrics.json", result.metrics)}
     frames = backend.frame_records() if hasattr(backend, "frame_records") else None
     paths["mcap_log"] = write_run_mcap(out_dir / MCAP_NAME, result, frames)
     if figures:
@@ -129,6 +133,7 @@ def run(args) -> int:
         except RunFailed as exc:  # the log up to the stop is the most valuable data of the day
             stopped = getattr(exc, "result", None)
             if stopped is not None:
+                stopped.metrics["completed"] = False
                 paths, _ = write_outputs(stopped, Path(args.out), None, False, backend)
                 print(f"stopped run: {len(stopped.log)} steps written to "
                       f"{', '.join(str(p) for p in paths.values())}", file=sys.stderr)

@@ -225,7 +225,7 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                                   np.full(3, limits.slew_limit_nm), on_step)
         except RunFailed as exc:  # the steps up to the stop are a result too (metrics, log)
             partial = getattr(exc, "log", None)
-            if partial is not None and len(partial):
+            if partial is not None:
                 exc.result = _result(scenario, reference, partial, plant, arm, controller, seed,
                                      backend)
             raise
@@ -234,7 +234,9 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
 
 def _result(scenario, reference, log, plant, arm, controller, seed, backend) -> RunResult:
     base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
-    metrics = compute_metrics(reference, log, arm.geometry)
+    # a run stopped before its first step (at configure) has its stop reason and frames only
+    metrics = (compute_metrics(reference, log, arm.geometry) if len(log)
+               else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats,
                     "completed": log.status == "completed", "stop_reason": log.reason})

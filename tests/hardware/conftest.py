@@ -188,7 +188,8 @@ def retry_if_starved(check, attempts: int = 4):
 
 
 def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s=0.01,
-                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0) -> "CanRun":
+                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0,
+                 emulator_options=None, **backend_options) -> "CanRun":
     """Run the real loop over the virtual bus against the emulator, on a fresh channel."""
     channel = f"{channel}-{next(_channels)}"
     text = Path(motors_path).read_text()
@@ -197,20 +198,24 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
     motors_path.write_text(text.replace(f'channel = "{old_channel}"', f'channel = "{channel}"'))
     make = controller if callable(controller) and not hasattr(controller, "step") else None
     run = _run_once(motors_path, channel, make() if make else controller, duration_s, period_s,
-                    faults, plant, torque_limit_nm, slew_limit_nm)
+                    faults, plant, torque_limit_nm, slew_limit_nm, emulator_options,
+                    backend_options)
     LAST_RUN[0] = run
     return run
 
 
 def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
-              torque_limit_nm, slew_limit_nm) -> CanRun:
+              torque_limit_nm, slew_limit_nm, emulator_options=None, backend_options=None) -> CanRun:
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
     safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
     backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
                                plant=plant, faults=tuple(faults),
                                stale_after_periods=safety.stale_after_periods,
-                               reply_timeout_s=safety.reply_timeout_s)
+                               reply_timeout_s=safety.reply_timeout_s,
+                               emulator_options=emulator_options, **(backend_options or {}))
+    if hasattr(controller, "set_gravity_model") or hasattr(backend, "set_gravity_model"):
+        backend.set_gravity_model(FullDynamics(load_arm().model).gravity)
     sniffer = Sniffer(channel)
     reference = sine_reference(duration_s, period_s)
     tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])
@@ -222,8 +227,9 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
         error = exc
     time.sleep(0.01)  # let the emulator's last replies reach the sniffer
     sniffer.close()
-    return CanRun(log, error, sniffer.frames, load_motors(motors_path), backend.emulator, backend,
-                  period_s, extra={"controller": controller})
+    return CanRun(log if log is not None else getattr(error, "log", None), error, sniffer.frames,
+                  load_motors(motors_path), backend.emulator, backend, period_s,
+                  extra={"controller": controller, "reference": reference})
 
 
 @pytest.fixture

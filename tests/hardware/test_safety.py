@@ -240,3 +240,67 @@ def test_torque_frame_is_clamped_to_the_joint_limit(config):
     geared = replace(m, gear_ratio=2.0)  # 10 N·m at the joint = 5 N·m at the motor
     cmd = mc.decode_command(torque_frame(geared, 8.0), geared.ranges)
     assert cmd.torque_nm == pytest.approx(5.0, abs=20 / 4095)
+
+
+# -- torque tracking, velocity plausibility, registers -----------------------------------------
+def _reply_at(q, dq=0.0, tau=0.0, motor_id=1):
+    return mc.MitReply(motor_id=motor_id, position_rad=q, velocity_rad_s=dq, torque_nm=tau,
+                       status=ENABLED, temperature_mos_c=30.0, temperature_rotor_c=30.0)
+
+
+def _stream(monitor, tau_cmd, tau_meas, n, t0=2.0, dt=0.005):
+    """n transactions commanding ``tau_cmd`` while every motor reports ``tau_meas``."""
+    for k in range(n):
+        monitor.commands_sent(np.full(3, tau_cmd))
+        t = t0 + k * dt
+        monitor.end_transaction({i: (_reply_at(float(Q0[i]), tau=tau_meas, motor_id=i + 1), t)
+                                 for i in range(3)}, now_s=t)
+
+
+def test_torque_tracking_trips_after_its_window(config):
+    """A motor reporting 0 N·m while 3 N·m are commanded trips after exactly the window's
+    replies in a row (not before); one that follows within the tolerance never does."""
+    monitor = SafetyMonitor(config, 2, torque_window_transactions=5)
+    monitor.commands_sent()
+    monitor.check_configure(all_replies(), Q0, now_s=1.0)
+    monitor.arm()
+    _stream(monitor, 3.0, 2.8, 20)  # follows within 0.5 N·m
+    _stream(monitor, 3.0, 0.0, 4, t0=3.0)
+    with pytest.raises(SafetyFault, match=r"does not follow the command .*MIT mode"):
+        _stream(monitor, 3.0, 0.0, 1, t0=4.0)
+
+
+def test_torque_tracking_off_for_special_frames(config):
+    """Enable frames command no torque: a motor reporting torque then is no tracking fault."""
+    monitor = SafetyMonitor(config, 2, torque_window_transactions=1)
+    monitor.commands_sent()
+    monitor.check_configure(all_replies(), Q0, now_s=1.0)
+    monitor.arm()
+    monitor.commands_sent()  # the enable frames: no torque commanded
+    monitor.end_transaction({i: (_reply_at(float(Q0[i]), tau=4.0, motor_id=i + 1), 1.1)
+                             for i in range(3)}, now_s=1.1)
+
+
+def test_velocity_beyond_range_margin_is_a_wrapped_reply(config):
+    """|v| above 0.9 of ±30 rad/s trips (the firmware wraps beyond ±VMAX)."""
+    monitor = armed(config)
+    with pytest.raises(SafetyFault, match=r"velocity 28.00 rad/s beyond 0.9 of its range"):
+        monitor.check_reply(0, _reply_at(0.0, dq=28.0), 1.5)
+
+
+def test_velocity_inconsistent_with_position_change_trips(config):
+    """q still, v = −19.5 rad/s (a +40 rad/s overspeed wrapped): inconsistent with Δq/Δt."""
+    monitor = armed(config)
+    monitor.check_reply(0, _reply_at(0.0, dq=0.5), 2.000)
+    monitor.check_reply(0, _reply_at(0.0025, dq=0.5), 2.005)  # consistent: 0.5 rad/s
+    with pytest.raises(SafetyFault, match="inconsistent with the position change"):
+        monitor.check_reply(0, _reply_at(0.005, dq=-19.5), 2.010)
+
+
+def test_register_problems_stop_before_enable(config):
+    """Register problems at configure trip the monitor with their text (no arming after)."""
+    monitor = SafetyMonitor(config)
+    with pytest.raises(SafetyFault, match="CTRL_MODE"):
+        monitor.check_registers(["joint 1: register CTRL_MODE (10) = 2"])
+    with pytest.raises(SafetyFault, match="already tripped"):
+        monitor.arm()
