@@ -1,41 +1,244 @@
-"""``ama can scan``: list the joint motors that answer on a CAN bus (ids, status, temperatures).
+"""``ama can``: CAN bus tools for the joint motors.
 
-The scan sends each motor of the motors file a disable frame (always safe: a disabled motor is
-limp — do not scan a bus whose arm is running). Exit status 1 if a configured motor is missing.
+- ``scan`` — list the motors that answer (ids, status, temperatures). Each motor is sent a
+  disable frame (always safe: a disabled motor is limp — do not scan a bus whose arm is running).
+  Exit status 1 if a configured motor is missing.
+- ``read-registers`` — Damiao: ESC_ID, MST_ID, TIMEOUT, CTRL_MODE, PMAX/VMAX/TMAX, V_BW of each
+  motor, compared with the motors file.
+- ``set-id``, ``set-timeout`` — Damiao: write ESC_ID/MST_ID or TIMEOUT of one motor (``--store``
+  keeps them over a power cycle); ``clear`` — clear a latched fault (FF×7 FB; the motor is then
+  disarmed). These change a motor: each needs ``--yes``.
+
+Every tool refuses while a run holds the bus (its lock file, see ama_pin.hardware.buslock).
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.hardware import damiao_registers as dr
+from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.buslock import BusLock
 from ama_pin.hardware.emulator import MotorEmulator
-from ama_pin.hardware.motors import load_motors
+from ama_pin.hardware.motors import DAMIAO_MAX_ESC_ID, MotorsConfig, load_motors
+from ama_pin.hardware.registers import (CONFIG_REGISTERS, RegisterClient, RegisterTimeout,
+                                        register_problems)
 from ama_pin.hardware.scan import scan_motors
+from ama_pin.hardware.transport import CanBuses
+
+_ALL_REGISTERS = (dr.Register.ESC_ID, dr.Register.MST_ID) + CONFIG_REGISTERS
+
+
+def _add_bus_arguments(p, emulate_help: str) -> None:
+    p.add_argument("--interface", help="python-can interface (default: the motors file's)")
+    p.add_argument("--channel", help="CAN channel (default: the motors file's)")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--emulate", action="store_true", help=emulate_help)
+    add_json_flag(p)
 
 
 def register(subparsers) -> None:
-    """Add ``ama can scan [--interface --channel --motors --emulate] [--json]``."""
-    parser = subparsers.add_parser("can", help=command_help("can"),
-                                   description=__doc__.split("\n\n")[0])
+    """Add ``ama can scan | read-registers | set-id | set-timeout | clear``."""
+    parts = __doc__.split("\n\n")
+    parser = subparsers.add_parser("can", help=command_help("can"), description=parts[0])
     sub = parser.add_subparsers(dest="can_command", metavar="ACTION")
     scan = sub.add_parser("scan", help="list the motors that answer, with ids, status, temperatures",
-                          description=__doc__.split("\n\n")[1])
-    scan.add_argument("--interface", help="python-can interface (default: the motors file's)")
-    scan.add_argument("--channel", help="CAN channel (default: the motors file's)")
-    scan.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+                          description=parts[1].split("\n")[0])
+    _add_bus_arguments(scan, "answer with the motor emulator on the virtual bus (a demo)")
     scan.add_argument("--timeout", type=float, default=0.05, help="wait for replies [s]")
-    scan.add_argument("--emulate", action="store_true",
-                      help="answer with the motor emulator on the virtual bus (a demo)")
-    add_json_flag(scan)
     scan.set_defaults(func=run)
+    regs = sub.add_parser("read-registers", help="read the Damiao registers of every motor")
+    _add_bus_arguments(regs, "read the emulator's registers (a demo)")
+    regs.set_defaults(func=run_read_registers)
+    set_id = sub.add_parser("set-id", help="write a motor's ESC id (command id) and master id")
+    _add_bus_arguments(set_id, "re-id an emulated motor (a demo)")
+    set_id.add_argument("--joint", type=int, required=True, help="the motor of this joint (1–3)")
+    set_id.add_argument("--esc-id", type=lambda t: int(t, 0), required=True,
+                        help="new ESC (command) id, 1…15")
+    set_id.add_argument("--master-id", type=lambda t: int(t, 0), required=True,
+                        help="new master (reply) id")
+    set_id.add_argument("--store", action="store_true", help="store to flash (survives power)")
+    set_id.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    set_id.set_defaults(func=run_set_id)
+    set_to = sub.add_parser("set-timeout", help="write a motor's watchdog (TIMEOUT, register 9)")
+    _add_bus_arguments(set_to, "on an emulated motor (a demo)")
+    set_to.add_argument("--joint", type=int, help="one joint (default: every Damiao motor)")
+    set_to.add_argument("--timeout-s", type=float, required=True,
+                        help="watchdog [s] (50 µs units; 0 switches it off)")
+    set_to.add_argument("--store", action="store_true", help="store to flash (survives power)")
+    set_to.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    set_to.set_defaults(func=run_set_timeout)
+    clear = sub.add_parser("clear", help="clear a latched fault (the motor is then disarmed)")
+    _add_bus_arguments(clear, "on emulated motors (a demo)")
+    clear.add_argument("--joint", type=int, help="one joint (default: every motor)")
+    clear.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    clear.set_defaults(func=run_clear)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
 
 
-def run(args) -> int:
+class _Session:
+    """The bus(es) of a motors file, locked against a running run, optionally emulated."""
 
+    def __init__(self, args):
+        self.config: MotorsConfig = load_motors(args.motors)
+        self.interface = args.interface or self.config.bus.interface
+        self.channel = args.channel or self.config.bus.channel
+        if args.channel:
+            self.config = replace(self.config, bus=replace(self.config.bus, channel=args.channel))
+        if args.emulate and self.interface != "virtual":
+            raise ConfigError("--emulate", "the emulator runs on --interface virtual only",
+                              "argument")
+        self.emulate = args.emulate
+        self.lock = BusLock(self.interface, self.config.channels)
+
+    def __enter__(self) -> "_Session":
+        self.lock.acquire()  # BusBusy (exit 1) while a run holds the bus
+        self.emulator = MotorEmulator(self.config, channel=self.channel) if self.emulate else None
+        if self.emulator is not None:
+            self.emulator.start()
+        self.buses = CanBuses(self.interface, self.config.channels, self.config.bus.bitrate, 0.01)
+        try:
+            self.buses.open()
+        except BaseException:
+            self.__exit__()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if getattr(self, "buses", None) is not None:
+            self.buses.shutdown()
+        if getattr(self, "emulator", None) is not None:
+            self.emulator.stop()
+        self.lock.release()
+
+
+def _motors(config: MotorsConfig, joint: int | None, damiao_only: bool):
+    motors = [m for m in config.motors if joint is None or m.joint == joint]
+    if joint is not None and not motors:
+        raise ConfigError("--joint", f"no motor for joint {joint} in {config.source}", "argument")
+    if damiao_only:
+        katz = [m for m in motors if m.protocol != "damiao"]
+        if joint is not None and katz:
+            raise ConfigError("--joint", f"joint {joint} is a {katz[0].profile} (Katz firmware): "
+                              "no register access in MIT mode — use the vendor's tool",
+                              "argument")
+        motors = [m for m in motors if m.protocol == "damiao"]
+    return motors
+
+
+def _confirm(args, what: str) -> None:
+    if not args.yes:
+        raise ConfigError("--yes", f"this would {what}; pass --yes to do it", "argument")
+
+
+def run_read_registers(args) -> int:
+    out = []
+    with _Session(args) as s:
+        client = RegisterClient(s.config, s.buses)
+        for m in _motors(s.config, None, damiao_only=True):
+            try:
+                values = client.read_all(m, _ALL_REGISTERS)
+            except RegisterTimeout as exc:
+                raise RunFailed(str(exc)) from None
+            out.append({"joint": m.joint, "name": m.name, "registers": values,
+                        "timeout_s": int(values["TIMEOUT"]) * dr.TIMEOUT_UNIT_S,
+                        "problems": register_problems(m, values, s.config.source)})
+    if args.json:
+        print_json({"motors": out})
+    else:
+        for r in out:
+            regs = r["registers"]
+            print(f"joint {r['joint']} {r['name']:15s} ESC_ID 0x{int(regs['ESC_ID']):X} MST_ID "
+                  f"0x{int(regs['MST_ID']):X} CTRL_MODE {int(regs['CTRL_MODE'])} PMAX "
+                  f"{regs['PMAX']:g} VMAX {regs['VMAX']:g} TMAX {regs['TMAX']:g} V_BW "
+                  f"{regs['V_BW']:g} TIMEOUT {int(regs['TIMEOUT'])} "
+                  f"({r['timeout_s'] * 1e3:g} ms{', OFF' if not int(regs['TIMEOUT']) else ''})")
+            for p in r["problems"]:
+                print(f"  problem: {p}", file=sys.stderr)
+    return 1 if any(r["problems"] for r in out) else 0
+
+
+def run_set_id(args) -> int:
+    if not 1 <= args.esc_id <= DAMIAO_MAX_ESC_ID:
+        raise ConfigError("--esc-id", f"Damiao ESC ids must be 1…15 (a larger id aliases the "
+                          f"status nibble), got {args.esc_id}", "argument")
+    if not 0 <= args.master_id <= 0x7FF or args.master_id == args.esc_id:
+        raise ConfigError("--master-id", f"expected an 11-bit id other than the ESC id, got "
+                          f"{args.master_id}", "argument")
+    _confirm(args, f"re-id joint {args.joint}'s motor to ESC 0x{args.esc_id:X} / master "
+                   f"0x{args.master_id:X}")
+    with _Session(args) as s:
+        m, = _motors(s.config, args.joint, damiao_only=True)
+        client = RegisterClient(s.config, s.buses)
+        try:
+            client.write(m, dr.Register.ESC_ID, args.esc_id)  # answered on the old master id
+            moved = replace(m, can_id=args.esc_id)
+            client.write(moved, dr.Register.MST_ID, args.master_id, also_reply_id=args.master_id)
+            if args.store:  # the motor now answers under its new ids
+                client.store(replace(moved, reply_id=args.master_id))
+        except RegisterTimeout as exc:
+            raise RunFailed(str(exc)) from None
+    result = {"joint": m.joint, "esc_id": args.esc_id, "master_id": args.master_id,
+              "stored": args.store}
+    if args.json:
+        print_json(result)
+    else:
+        print(f"joint {m.joint} ({m.name}): ESC id 0x{args.esc_id:X}, master id "
+              f"0x{args.master_id:X}{' (stored)' if args.store else ' (not stored: lost at power off)'}"
+              f"; update can_id/reply_id in the motors file")
+    return 0
+
+
+def run_set_timeout(args) -> int:
+    if args.timeout_s < 0:
+        raise ConfigError("--timeout-s", f"expected ≥ 0, got {args.timeout_s}", "argument")
+    code = dr.timeout_code(args.timeout_s)
+    _confirm(args, f"set TIMEOUT = {code} ({args.timeout_s * 1e3:g} ms"
+                   f"{', the watchdog OFF' if code == 0 else ''})")
+    done = []
+    with _Session(args) as s:
+        client = RegisterClient(s.config, s.buses)
+        for m in _motors(s.config, args.joint, damiao_only=True):
+            try:
+                client.write(m, dr.Register.TIMEOUT, code)
+                if args.store:
+                    client.store(m)
+                back = int(client.read(m, dr.Register.TIMEOUT))
+            except RegisterTimeout as exc:
+                raise RunFailed(str(exc)) from None
+            if back != code:
+                raise RunFailed(f"joint {m.joint}: TIMEOUT reads back {back}, wrote {code}")
+            done.append({"joint": m.joint, "timeout": back, "stored": args.store})
+    if args.json:
+        print_json({"motors": done})
+    else:
+        for d in done:
+            print(f"joint {d['joint']}: TIMEOUT {d['timeout']} ({d['timeout'] * 50e-3:g} ms)"
+                  f"{' stored' if d['stored'] else ''}")
+    return 0
+
+
+def run_clear(args) -> int:
+    _confirm(args, "clear the motors' latched faults (they are disarmed)")
+    results = []
+    with _Session(args) as s:
+        for m in _motors(s.config, args.joint, damiao_only=False):
+            s.buses.send(s.config.channel_of(m), m.can_id, mc.CLEAR_ERROR)
+            results.append({"joint": m.joint, "sent": "clear_error"})
+    if args.json:
+        print_json({"motors": results})
+    else:
+        for r in results:
+            print(f"joint {r['joint']}: clear error sent (the motor is disarmed; run "
+                  "`ama can scan` to see its status)")
+    return 0
+
+
+def run(args) -> int:
     config = load_motors(args.motors)
     interface = args.interface or config.bus.interface
     emulator = None
@@ -47,7 +250,8 @@ def run(args) -> int:
         emulator = MotorEmulator(config, channel=args.channel or config.bus.channel)
         emulator.start()
     try:
-        results, notes = scan_motors(config, interface, args.channel, args.timeout)
+        with BusLock(interface, [args.channel] if args.channel else config.channels):
+            results, notes = scan_motors(config, interface, args.channel, args.timeout)
     finally:
         if emulator is not None:
             emulator.stop()

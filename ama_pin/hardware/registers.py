@@ -49,9 +49,9 @@ class RegisterClient:
         self.on_other = on_other
 
     def _request(self, motor: MotorConfig, data: bytes, op: int, register: int,
-                 esc_id: int | None = None, reply_id: int | None = None):
-        esc_id = motor.can_id if esc_id is None else esc_id
-        reply_id = motor.reply_id if reply_id is None else reply_id
+                 also_reply_id: int | None = None):
+        esc_id = motor.can_id
+        reply_ids = {motor.reply_id} | ({also_reply_id} if also_reply_id is not None else set())
         channel = self.config.channel_of(motor)
         self.buses.send(channel, dr.REGISTER_ID, data)
         end = time.perf_counter() + self.timeout_s
@@ -60,7 +60,7 @@ class RegisterClient:
             if got is None:
                 break
             ch, msg = got
-            if (ch == channel and not msg.is_error_frame and msg.arbitration_id == reply_id
+            if (ch == channel and not msg.is_error_frame and msg.arbitration_id in reply_ids
                     and not msg.is_extended_id):
                 reply = dr.decode_register_reply(bytes(msg.data), esc_id, op, register)
                 if reply is not None:
@@ -75,10 +75,11 @@ class RegisterClient:
         """The value of ``register`` of ``motor``."""
         return self._request(motor, dr.encode_read(motor.can_id, register), dr.Op.READ, register)
 
-    def write(self, motor: MotorConfig, register: int, value):
-        """Write ``register`` (volatile until :meth:`store`); returns the value echoed."""
+    def write(self, motor: MotorConfig, register: int, value, also_reply_id: int | None = None):
+        """Write ``register`` (volatile until :meth:`store`); returns the value echoed (the answer
+        may also come on ``also_reply_id``: a new master id)."""
         return self._request(motor, dr.encode_write(motor.can_id, register, value), dr.Op.WRITE,
-                             register)
+                             register, also_reply_id)
 
     def store(self, motor: MotorConfig) -> None:
         """Store every register of ``motor`` to flash."""

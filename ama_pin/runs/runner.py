@@ -204,10 +204,10 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    if limit_nm < settings.limits.torque_limit_nm:
-        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
     u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
     check_holding_torque(u_start, limit_nm, settings, backend)
+    if limit_nm < settings.limits.torque_limit_nm:
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
     if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
         backend.set_gravity_model(dynamics.gravity)
     if controller in COMPENSATED and compensator is None:

@@ -1,6 +1,7 @@
 """``ama run --backend can --interface virtual --emulate`` end to end: the CLI over the CAN backend."""
 
 import json
+import re
 
 import pytest
 
@@ -48,3 +49,62 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1, err
     assert "safety stop" in err and "LIMP" in err  # the reason itself: tests/hardware/test_faults.py
+
+
+def _read_mcap(path):
+    """(topic → count, the final status message), read with mcap's own reader."""
+    from mcap.reader import make_reader
+
+    counts, status = {}, None
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/ama/run/status":
+                status = json.loads(message.data)
+    return counts, status
+
+
+def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
+    """A safety stop mid-run: exit 1, and metrics.json (completed false), the time series and
+    run.mcap up to the stop are on disk; mcap's reader and `ama log show` read them."""
+    scenario_path = _short_scenario(tmp_path, duration_s=1.0)
+    q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
+    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+                                         f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
+                                         f"{q0[0] + 0.005:.4f}]"})
+    out = tmp_path / "out"
+    code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
+                 "can", "--interface", "virtual", "--channel", channel, "--motors", str(path),
+                 "--emulate", "--no-figures", "--out", str(out)])
+    assert code == 1, capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False and metrics["status"] == "stopped"
+    assert "beyond its limits" in metrics["stop_reason"]
+    counts, status = _read_mcap(out / "run.mcap")
+    assert status["status"] == "stopped" and "beyond its limits" in status["reason"]
+    assert counts["/ama/joint_states"] == metrics["n_steps"] > 0
+    assert counts["/ama/can/frames"] > 6 * metrics["n_steps"]
+    capsys.readouterr()
+    assert main(["log", "show", str(out / "run.mcap"), "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["status"] == "stopped" and shown["n_steps"] == metrics["n_steps"]
+    assert shown["can_frames"]["tx"] == counts["/ama/can/frames"] - shown["can_frames"]["rx"]
+
+
+def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_path, capsys):
+    """A 5 N·m limit on joint 2 where the start pose needs more: exit 2 before any bus opens,
+    naming the joint, the torque and both limits."""
+    scenario = _short_scenario(tmp_path)
+    old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
+           'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
+           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0')
+    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 10.0",
+                                                          "torque_limit_nm = 5.0")})
+    code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
+                 "--interface", "virtual", "--channel", channel, "--motors", str(path),
+                 "--emulate", "--no-figures", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert re.search(r"joint 2 needs 5\.\d+ N·m .* limit 5 N·m \(arm/controller 10 N·m, "
+                     r"motors file 5 N·m\)", err), err
+    assert "enabling" not in err
