@@ -200,7 +200,7 @@ class MotorEmulator:
                                  if torque_filter_hz is None else torque_filter_hz)
         self.bus_timing = firmware if bus_timing is None else bus_timing
         self.bitrate = config.bus.bitrate
-        self._bus_free_s = 0.0
+        self._bus_free_s: dict[str, float] = {}  # per channel: when its bus is free again
         self.min_advance_s = min_advance_s
         self.idle_advance_s = idle_advance_s
         self.encoder_noise = tuple(float(v) for v in encoder_noise)
@@ -330,13 +330,14 @@ class MotorEmulator:
         self._seq += 1
         heapq.heappush(self._outbox, (due_s, self._seq, channel, arb_id, data, error))
 
-    def _bus_slot(self, ready_s: float, arb_id: int, data: bytes) -> float:
-        """When a frame ready at ``ready_s`` has been delivered, with bus timing: after the bus
-        is free and the frame's own length (the bus is then busy until that time)."""
+    def _bus_slot(self, channel: str, ready_s: float, arb_id: int, data: bytes) -> float:
+        """When a frame ready at ``ready_s`` has been delivered on ``channel``, with bus timing:
+        after that bus is free and the frame's own length (the bus is busy until then)."""
         if not self.bus_timing:
             return ready_s
-        end = max(ready_s, self._bus_free_s) + frame_time_s(arb_id, data, self.bitrate)
-        self._bus_free_s = end
+        end = (max(ready_s, self._bus_free_s.get(channel, 0.0))
+               + frame_time_s(arb_id, data, self.bitrate))
+        self._bus_free_s[channel] = end
         return end
 
     def _watchdog(self) -> None:
@@ -409,7 +410,8 @@ class MotorEmulator:
             dq_now = dq_now + self.encoder_noise[1] * self._rng.standard_normal(n)
         # with bus timing: the host's frames of the burst take the bus first (lower ids win
         # arbitration), then each reply once its motor turned around and the bus is free
-        ends = [self._bus_slot(now, msg.arbitration_id, bytes(msg.data)) for _, msg in batch]
+        ends = [self._bus_slot(channel, now, msg.arbitration_id, bytes(msg.data))
+                for channel, msg in batch]
         for (channel, msg), end in zip(batch, ends):
             self._on_frame(channel, msg, now, end, q_now, dq_now)
         if self._outbox and self._outbox[0][0] - time.perf_counter() < 1e-3:
@@ -469,7 +471,7 @@ class MotorEmulator:
             value = 0
         answer = dr.encode_register_reply(req.esc_id, req.op, req.register, value)
         ready = rx_end + self.latency_s
-        self._queue_at(self._bus_slot(ready, reply_id, answer), channel, reply_id, answer)
+        self._queue_at(self._bus_slot(channel, ready, reply_id, answer), channel, reply_id, answer)
 
     def _active_faults(self, i: int, now: float) -> list[tuple[int, EmulatorFault]]:
         st = self.motors[i]
@@ -551,5 +553,5 @@ class MotorEmulator:
             if delay > self.latency_s:  # a late reply: it does not hold the bus meanwhile
                 due = rx_end + delay
             else:
-                due = self._bus_slot(rx_end + delay, st.reply_id, data)
+                due = self._bus_slot(channel, rx_end + delay, st.reply_id, data)
             self._queue_at(due, channel, st.reply_id, data)

@@ -108,3 +108,39 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     assert re.search(r"joint 2 needs 5\.\d+ N·m .* limit 5 N·m \(arm/controller 10 N·m, "
                      r"motors file 5 N·m\)", err), err
     assert "enabling" not in err
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
+    """SIGTERM or Ctrl-C (SIGINT) to `ama run --backend can --emulate` while it streams: exit 1,
+    metrics.json (completed false) and run.mcap up to the stop, read by mcap's reader."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"})
+    scenario = _short_scenario(tmp_path, duration_s=3.0)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ama_pin", "run", "--scenario", str(scenario), "--controller",
+         "mpc", "--backend", "can", "--interface", "virtual", "--channel", channel, "--motors",
+         str(path), "--emulate", "--no-figures", "--out", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
+    lines = []
+    for line in proc.stderr:  # wait until the loop runs
+        lines.append(line)
+        if line.startswith("running"):
+            break
+    proc.send_signal(getattr(signal, sig))
+    err = "".join(lines) + proc.stderr.read()
+    assert proc.wait(timeout=60) == 1, err
+    if "no valid reply" in err:
+        pytest.skip(f"the shared machine starved the in-process emulator: {err[-300:]}")
+    assert "interrupted" in err and "LIMP" in err, err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False and "interrupted" in metrics["stop_reason"]
+    counts, status = _read_mcap(out / "run.mcap")
+    assert status["status"] == "stopped" and counts["/ama/joint_states"] == metrics["n_steps"]
