@@ -91,7 +91,8 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
 
 
 def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
-    """SIGTERM during the loop: the backend is stopped, exit 1 with the reason, no outputs."""
+    """SIGTERM during the loop: the backend is stopped, exit 1 with the reason; the steps up to
+    the stop are written (metrics with completed false, the MCAP log), no figures."""
     out = tmp_path / "out"
     path = _scenario_file(tmp_path, "20.0")  # ~2000 steps: still running when the signal comes
     proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
@@ -108,4 +109,7 @@ def test_sigterm_during_a_run_stops_it_with_exit_1(tmp_path):
             proc.kill()
     assert proc.returncode == 1, err
     assert "interrupted" in err
-    assert not (out / "metrics.json").exists()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False and "interrupted" in metrics["stop_reason"]
+    assert 0 < metrics["n_steps"] < 2001 and (out / "run.mcap").is_file()
+    assert not (out / "scene.html").exists()

@@ -5,6 +5,7 @@ emulator driven by the simulator's plant (ama_pin.sim.plant.Plant)."""
 from __future__ import annotations
 
 import itertools
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,9 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tup
     # the emulator is a thread of the test process on a shared machine: give it 4 ms to answer
     # (2 × 4 ms still fit in the 10 ms period; real motors answer in about 0.2–1 ms)
     text = text.replace("reply_timeout_s = 0.0015", f"reply_timeout_s = {TEST_REPLY_TIMEOUT_S}")
+    # and a motor watchdog (TIMEOUT, written at configure) that a 50 ms stall of the loaded test
+    # process does not trip (the host-frozen test sets its own)
+    text = text.replace("[safety]\n", "[safety]\nmotor_timeout_s = 0.25\n", 1)
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
@@ -232,12 +236,40 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
                   extra={"controller": controller, "reference": reference})
 
 
+def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool = True) -> list:
+    """RunFailed for ``reason``; every torque frame within the joint's limit (and kp = kd = 0
+    when ``pure_torque``); the zero commands then the disables of every motor last; enabled
+    once (or never). Returns the decoded host frames."""
+    from ama_pin.core.errors import RunFailed
+
+    assert isinstance(run.error, RunFailed), f"expected RunFailed, got {run.error!r}"
+    assert re.search(reason, str(run.error)), str(run.error)
+    frames = decoded_host_commands(run)
+    limits = {m.can_id: m.torque_limit_nm / m.gear_ratio for m in run.config.motors}
+    for f, kind, cmd in frames:
+        if kind == "command":
+            assert abs(cmd.torque_nm) <= limits[f.arbitration_id] + 1e-9
+            if pure_torque:
+                assert cmd.kp == 0.0 and cmd.kd == 0.0
+    n = len(run.config.motors)
+    tail = frames[-2 * n:]
+    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
+    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
+    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
+    kinds = [k for _, k, _ in frames]
+    assert kinds.count("enable") == (n if enabled else 0)  # enabled once, never re-enabled
+    if enabled:
+        assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+    return frames
+
+
 @pytest.fixture
 def kit():
     """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
     return SimpleNamespace(Q0=Q0, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
-                           sine_reference=sine_reference, retry=retry_if_starved)
+                           sine_reference=sine_reference, retry=retry_if_starved,
+                           assert_frames_safe=assert_frames_safe)
 
 
 @pytest.fixture

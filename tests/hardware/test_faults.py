@@ -5,14 +5,13 @@ sent, and the zero-torque + disable frames last."""
 from __future__ import annotations
 
 import os
-import re
 import signal
 import time
 
 import numpy as np
 import pytest
 
-from ama_pin.core.errors import ConfigError, RunFailed, SafetyStop
+from ama_pin.core.errors import ConfigError, SafetyStop
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
@@ -32,22 +31,8 @@ def assert_safe_stop(kit, run, reason: str, onset_wall_s: float, detect_periods:
 
     Returns the time from the fault's onset to the last disable frame [s].
     """
-    assert isinstance(run.error, RunFailed), f"expected RunFailed, got {run.error!r}"
-    assert re.search(reason, str(run.error)), str(run.error)
-    frames = kit.decoded_host_commands(run)
-    limits = {m.can_id: m.torque_limit_nm / m.gear_ratio for m in run.config.motors}
-    for f, kind, cmd in frames:
-        if kind == "command":
-            assert abs(cmd.torque_nm) <= limits[f.arbitration_id] + 1e-9
-            assert cmd.kp == 0.0 and cmd.kd == 0.0
-    n = len(run.config.motors)
-    tail = frames[-2 * n:]
-    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
-    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
-    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
-    kinds = [k for _, k, _ in frames]
-    assert kinds.count("enable") == n  # enabled once, never re-enabled
-    assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+    frames = kit.assert_frames_safe(run, reason)
+    tail = frames[-2 * len(run.config.motors):]
     t_stop = tail[-1][0].timestamp - onset_wall_s
     budget = (detect_periods + 2.0) * run.period_s
     STOP_TIMES[label or reason] = t_stop

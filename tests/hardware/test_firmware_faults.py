@@ -16,9 +16,8 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
 
-from ama_pin.core.errors import RunFailed, SafetyStop
+from ama_pin.core.errors import SafetyStop
 from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.emulator import EmulatorFault
@@ -54,18 +53,7 @@ def read_log(path):
 def assert_ended_safely(kit, run, reason: str, tmp_path, enabled: bool = True):
     """RunFailed for ``reason``; every torque frame within the limit; zero + disable last;
     enabled at most once; the backend stopped; a readable MCAP log with the stop reason."""
-    assert isinstance(run.error, RunFailed), f"expected RunFailed, got {run.error!r}"
-    assert re.search(reason, str(run.error)), str(run.error)
-    frames = kit.decoded_host_commands(run)
-    limits = {m.can_id: m.torque_limit_nm / m.gear_ratio for m in run.config.motors}
-    for f, kind, cmd in frames:
-        if kind == "command":
-            assert abs(cmd.torque_nm) <= limits[f.arbitration_id] + 1e-9
-    n = len(run.config.motors)
-    tail = [k for _, k, _ in frames[-2 * n:]]
-    assert tail == ["command"] * n + ["disable"] * n, tail
-    kinds = [k for _, k, _ in frames]
-    assert kinds.count("enable") == (n if enabled else 0)
+    frames = kit.assert_frames_safe(run, reason, pure_torque=False, enabled=enabled)
     assert run.backend.stopped
     path = write_log(run, tmp_path)
     topics, status = read_log(path)
