@@ -16,20 +16,27 @@ from typing import Callable
 
 import numpy as np
 
+from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
 from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import ConfigError, RunFailed
-from ama_pin.core.protocols import Backend, JointReference
+from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.reference import make_joint_reference
+from ama_pin.planning.ik.rbf_ik import load_rbf_ik
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.loop import RunLog, run_closed_loop
 from ama_pin.runs.metrics import compute_metrics
 from ama_pin.runs.scenario import Scenario
 from ama_pin.runs.weights import load_compensator
 from ama_pin.sim.plant import Plant
+from ama_pin.sim.pose_sensor import SimulatedPoseSensor
+
+POSE_SENSOR_STREAM = 3
+"""Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.runs.build`)."""
 
 QP_FAILURE_LIMIT_DEFAULT = 3
 """Consecutive failed QPs that stop a run on a backend that does not declare its own
@@ -50,6 +57,8 @@ class RunResult:
         controller: the controller's name.
         seed: the disturbance seed.
         arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
+        world_reference_m: (N, 3) the world-fixed wrist path of the world-frame metrics [m]
+            (a base-frame reference mapped through the hover pose).
     """
 
     scenario: Scenario
@@ -60,6 +69,7 @@ class RunResult:
     controller: str = ""
     seed: int = 0
     arm: Arm | None = None
+    world_reference_m: np.ndarray | None = None
 
 
 @lru_cache(maxsize=8)
@@ -76,6 +86,32 @@ def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference
     ref = scenario.reference
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
                              ref.branch, arm_key)
+
+
+def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int) -> WorldFixedReference:
+    """The scenario's path fixed in the world (its control points are the arm-base coordinates
+    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
+    ref = scenario.reference
+    branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
+    points = world_path_from_base(np.array(ref.control_points_m))
+    return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
+                               load_rbf_ik(arm), horizon_steps, base_rates=ref.base_rates)
+
+
+def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
+                      source: PoseSource | None = None) -> BaseTracker | None:
+    """The drone-pose measurement of a run: ``source`` (hardware, a file) or the scenario's
+    simulated sensor on the plant's true base; None when the scenario measures no pose."""
+    spec = scenario.pose_sensor
+    if source is None:
+        if spec is None or plant is None:
+            return None
+        source = SimulatedPoseSensor(plant.base_poses_at, spec,
+                                     seed=np.random.SeedSequence([int(seed), POSE_SENSOR_STREAM])
+                                     .generate_state(1)[0])
+    settings = BaseEstimatorSettings() if spec is None else BaseEstimatorSettings(
+        position_sigma_m=spec.position_sigma_m, attitude_sigma_rad=spec.attitude_sigma_rad)
+    return BaseTracker(source, BaseStateEstimator(settings))
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
@@ -164,8 +200,9 @@ def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend
 
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
-                 *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
-                 settings=None) -> RunResult:
+                 *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
+                 compensator=None, settings=None,
+                 pose_source: PoseSource | None = None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -174,12 +211,16 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
+        observer: called with (k, measurement, torque sent) after each step
+            (:func:`~ama_pin.runs.loop.run_closed_loop`; a live viewer's feed).
         plant: the plant the backend moves (default: built from the scenario and seed when no
             backend is given). With a backend and no plant (real motors) the start torque is
             the controller model's gravity and ``base_poses`` is None.
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
+        pose_source: where the drone poses come from (default: the scenario's simulated
+            ``[pose_sensor]`` on the plant, if it has one).
 
     The controllers plan within the smaller of the arm's and the backend's torque limits
     (:func:`planning_torque_limit_nm`), and a holding torque above it is refused before the
@@ -197,12 +238,21 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
     arm = arm or load_arm()
-    reference = make_reference(scenario, arm)
     if backend is None:
         plant = plant or make_plant(scenario, seed, arm)
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
+    tracker = make_base_tracker(scenario, plant, seed, pose_source)
+    if scenario.reference.frame == "world":
+        if tracker is None:
+            raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
+                              "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
+        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1)
+        tracker.reset()
+        reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
+    else:
+        reference = make_reference(scenario, arm)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
     u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
     check_holding_torque(u_start, limit_nm, settings, backend)
@@ -222,7 +272,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         try:
             log = run_closed_loop(backend, ctrl, reference, u_start,
                                   np.full(3, limits.torque_limit_nm),
-                                  np.full(3, limits.slew_limit_nm), on_step)
+                                  np.full(3, limits.slew_limit_nm), on_step, observer=observer,
+                                  base_tracker=tracker)
         except RunFailed as exc:  # the steps up to the stop are a result too (metrics, log)
             partial = getattr(exc, "log", None)
             if partial is not None:
@@ -233,11 +284,19 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
 
 
 def _result(scenario, reference, log, plant, arm, controller, seed, backend) -> RunResult:
-    base_poses = plant.base_motion.at_many(log.t_s).q if plant is not None and len(log) else None
+    base_poses = None
+    if plant is not None and len(log):
+        base_poses = log.base_pose_true
+    if isinstance(reference, MovingReference):
+        world_ref = reference.world_m
+        reference = reference.snapshot()
+    else:
+        world_ref = world_path_from_base(reference.wrist_m)
     # a run stopped before its first step (at configure) has its stop reason and frames only
-    metrics = (compute_metrics(reference, log, arm.geometry) if len(log)
+    metrics = (compute_metrics(reference, log, arm.geometry, world_ref) if len(log)
                else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats,
                     "completed": log.status == "completed", "stop_reason": log.reason})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm)
+    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm,
+                     world_ref)

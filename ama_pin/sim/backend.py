@@ -67,7 +67,9 @@ class SimBackend:
         dq_meas = dq + self.noise.dq_sigma_rad_s * self._rng.standard_normal(n)
         t_s = self._k * self.control_period_s
         q_meas, dq_meas, tau_meas = self.sensor.measure(t_s, q_meas, dq_meas, self._tau)
-        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position()}
+        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
+                 "wrist_world_m": self.plant.wrist_position_world(),
+                 "base_pose": self.plant.base_pose()}
         return Measurement(t_s, q_meas, dq_meas, tau_meas, truth)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
