@@ -17,8 +17,9 @@ from __future__ import annotations
 import sys
 from dataclasses import replace
 
+from ama_pin.cli._arm import load_arm_arg, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
@@ -36,9 +37,11 @@ _ALL_REGISTERS = (dr.Register.ESC_ID, dr.Register.MST_ID) + CONFIG_REGISTERS
 def _add_bus_arguments(p, emulate_help: str) -> None:
     p.add_argument("--interface", help="python-can interface (default: the motors file's)")
     p.add_argument("--channel", help="CAN channel (default: the motors file's)")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
+                   "the arm description, else the package's, a copy of urdf/motors.toml)")
     p.add_argument("--emulate", action="store_true", help=emulate_help)
     add_json_flag(p)
+    add_arm_arguments(p)
 
 
 def register(subparsers) -> None:
@@ -84,7 +87,8 @@ class _Session:
     """The bus(es) of a motors file, locked against a running run, optionally emulated."""
 
     def __init__(self, args):
-        self.config: MotorsConfig = load_motors(args.motors)
+        arm = load_arm_arg(args)
+        self.config: MotorsConfig = load_motors(motors_arg(args, arm), n_joints=arm.model.nv)
         self.interface = args.interface or self.config.bus.interface
         self.channel = args.channel or self.config.bus.channel
         if args.channel:
@@ -239,7 +243,8 @@ def run_clear(args) -> int:
 
 
 def run(args) -> int:
-    config = load_motors(args.motors)
+    arm = load_arm_arg(args)
+    config = load_motors(motors_arg(args, arm), n_joints=arm.model.nv)
     interface = args.interface or config.bus.interface
     emulator = None
     if args.emulate:

@@ -1,207 +1,64 @@
-"""One closed-loop run of a scenario: reference, plant, backend, controller, loop, metrics.
+"""One closed-loop run of a scenario, with every learned part found or trained first.
 
-    result = run_scenario(load_scenario("standard"), controller="mpc+rbf", seed=0)
+    from ama_pin.model.robot import load_arm
+    from ama_pin.runs.scenario import load_scenario
+    result = run_scenario(load_scenario("my_path.toml"), "mpc+rbf", seed=0,
+                          arm=load_arm("my_arm.toml"))
     result.metrics["rms_cartesian_m"]
 
+The arm is the one given, else the one the scenario names (``[arm] description``), else the
+package's. The learned parts follow it: the IK networks of its kinematics
+(:func:`~ama_pin.planning.ik.store.ik_networks`) and, for the compensated controllers, the
+compensator of (arm, scenario, settings) (:func:`~ama_pin.runs.training.ensure_compensator`):
+the shipped weights for the default arm and a built-in scenario, else the user cache, else
+trained now (a one-line note on stderr, a progress bar) and cached; ``train=False`` makes a
+missing part a :class:`~ama_pin.core.errors.ConfigError` naming the command that trains it.
 The seed sets the wind and sway phases and the encoder noise (:mod:`ama_pin.runs.build`).
-Compensated controllers use the pre-trained weights named by the scenario
-(``[controller] compensator``), trained on other seeds (``ama train-comp``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
-from functools import lru_cache
 from typing import Callable
 
-import numpy as np
-
-from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
-from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
-from ama_pin.control.guard import QpFailureGuard
-from ama_pin.core.errors import ConfigError, RunFailed
-from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
-from ama_pin.core.threads import limit_blas_threads
-from ama_pin.model.dynamics import Dynamics, FullDynamics, NominalDynamics
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.ik.rbf_ik import load_rbf_ik
-from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
-from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
+from ama_pin.control.factory import COMPENSATED
+from ama_pin.core.protocols import Backend, PoseSource
+from ama_pin.model.robot import Arm
 from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.loop import RunLog, run_closed_loop
-from ama_pin.runs.metrics import compute_metrics
+from ama_pin.runs.episode import (
+    QP_FAILURE_LIMIT_DEFAULT,
+    RunResult,
+    check_controller,
+    controller_dynamics,
+    controller_settings,
+    make_reference,
+    run_episode,
+    scenario_arm,
+    start_torque,
+)
 from ama_pin.runs.scenario import Scenario
-from ama_pin.runs.weights import load_compensator
+from ama_pin.runs.training import ensure_compensator
 from ama_pin.sim.plant import Plant
-from ama_pin.sim.pose_sensor import SimulatedPoseSensor
 
-POSE_SENSOR_STREAM = 3
-"""Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.runs.build`)."""
-
-QP_FAILURE_LIMIT_DEFAULT = 3
-"""Consecutive failed QPs that stop a run on a backend that does not declare its own
-``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
+__all__ = ["run_scenario", "RunResult", "QP_FAILURE_LIMIT_DEFAULT", "make_reference",
+           "controller_dynamics", "controller_settings", "start_torque", "scenario_arm",
+           "prepare_learned_parts", "make_plant", "make_sim_backend"]
 
 
-@dataclass
-class RunResult:
-    """Everything one run produced.
-
-    Attributes:
-        scenario: the scenario run.
-        reference: the joint reference tracked.
-        log: the loop's time series.
-        metrics: :func:`ama_pin.runs.metrics.compute_metrics` of the run (plus controller, seed).
-        base_poses: (N, 7) drone base pose at each control instant (xyz + quat xyzw, world), or
-            None when no simulated plant ran.
-        controller: the controller's name.
-        seed: the disturbance seed.
-        arm: the arm the run used (its geometry for the wrist trace, its limits for figures).
-        world_reference_m: (N, 3) the world-fixed wrist path of the world-frame metrics [m]
-            (a base-frame reference mapped through the hover pose).
-    """
-
-    scenario: Scenario
-    reference: JointReference
-    log: RunLog
-    metrics: dict
-    base_poses: np.ndarray | None
-    controller: str = ""
-    seed: int = 0
-    arm: Arm | None = None
-    world_reference_m: np.ndarray | None = None
-
-
-@lru_cache(maxsize=8)
-def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
-
-    arm = load_arm(arm_key)
-    return make_joint_reference(np.array(points), duration_s, dt_s,
-                                branch=None if branch == "auto" else branch, arm=arm)
-
-
-def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference:
-    """The scenario's joint reference (the planner's ``make_joint_reference``; cached, read-only arrays)."""
-    arm_key = None if arm is None else arm.description.source
-    ref = scenario.reference
-    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
-                             ref.branch, arm_key)
-
-
-def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int) -> WorldFixedReference:
-    """The scenario's path fixed in the world (its control points are the arm-base coordinates
-    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
-    ref = scenario.reference
-    branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
-    points = world_path_from_base(np.array(ref.control_points_m))
-    return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
-                               load_rbf_ik(arm), horizon_steps, base_rates=ref.base_rates)
-
-
-def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
-                      source: PoseSource | None = None) -> BaseTracker | None:
-    """The drone-pose measurement of a run: ``source`` (hardware, a file) or the scenario's
-    simulated sensor on the plant's true base; None when the scenario measures no pose."""
-    spec = scenario.pose_sensor
-    if source is None:
-        if spec is None or plant is None:
-            return None
-        source = SimulatedPoseSensor(plant.base_poses_at, spec,
-                                     seed=np.random.SeedSequence([int(seed), POSE_SENSOR_STREAM])
-                                     .generate_state(1)[0])
-    settings = BaseEstimatorSettings() if spec is None else BaseEstimatorSettings(
-        position_sigma_m=spec.position_sigma_m, attitude_sigma_rad=spec.attitude_sigma_rad)
-    return BaseTracker(source, BaseStateEstimator(settings))
-
-
-def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
-    if scenario.controller.model == "full":
-        return FullDynamics(arm.model, name="full")
-    return NominalDynamics.from_description(arm.description)
-
-
-def controller_settings(scenario: Scenario, arm: Arm):
-    """the default settings with the scenario's ``[controller.settings]`` overrides applied."""
-
-    settings = default_settings(arm)
-    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
-    for key, value in scenario.controller.settings:
-        settings = _replace_dotted(settings, key.split("."), value, key)
-    return settings
-
-
-def _replace_dotted(obj, path: list[str], value, key: str):
-    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
-    field = f"controller.settings.{key}"
-    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
-    if path[0] not in names:
-        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
-                          "scenario")
-    current = getattr(obj, path[0])
-    if len(path) > 1:
-        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
-    return replace(obj, **{path[0]: _coerce(current, value, field)})
-
-
-def _coerce(current, value, field: str):
-    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
-    def number(x):
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-    if isinstance(current, float) and number(value):
-        return float(value)
-    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
-        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
-    if type(value) is type(current) and not is_dataclass(current):
-        return value
-    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
-
-
-def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
-                 q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
-    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
-        return np.asarray(dynamics.gravity(q0), float)
-    return plant.holding_torque(q0)
-
-
-def planning_torque_limit_nm(settings, backend: Backend) -> float:
-    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
-    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
-    limit = float(settings.limits.torque_limit_nm)
-    backend_limit = getattr(backend, "torque_limit_nm", None)
-    if backend_limit is not None:
-        limit = min(limit, float(np.min(np.asarray(backend_limit, float))))
-    return limit
-
-
-def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
-    """Refuse a run whose holding torque at the start pose already exceeds a limit.
-
-    Raises:
-        ConfigError: naming the joint, the torque and both limits (exit 2).
-    """
-    over = np.abs(u_start) > limit_nm + 1e-9
-    if not np.any(over):
-        return
-    j = int(np.argmax(over))
-    backend_limit = getattr(backend, "torque_limit_nm", None)
-    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
-              if backend_limit is not None else "")
-    raise ConfigError("torque_limit_nm",
-                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
-                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
-                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
-                      "saturate from the first step", getattr(getattr(backend, "config", None),
-                                                              "source", "") or "scenario")
+def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm, settings=None, *,
+                          train: bool = True, quiet: bool = False):
+    """Find or train what the run of ``controller`` needs on ``arm``: the IK networks (always)
+    and the compensator (compensated controllers); returns the compensator or None."""
+    check_controller(controller)
+    make_reference(scenario, arm, train=train, quiet=quiet)
+    if controller not in COMPENSATED:
+        return None
+    return ensure_compensator(scenario, arm, settings, train=train, quiet=quiet)
 
 
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
-                 compensator=None, settings=None,
+                 compensator=None, settings=None, train: bool = True, quiet: bool = False,
                  pose_source: PoseSource | None = None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
@@ -211,92 +68,29 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
-        observer: called with (k, measurement, torque sent) after each step
-            (:func:`~ama_pin.runs.loop.run_closed_loop`; a live viewer's feed).
+        observer: called with (k, measurement, torque sent) after each step (a live feed).
         plant: the plant the backend moves (default: built from the scenario and seed when no
             backend is given). With a backend and no plant (real motors) the start torque is
             the controller model's gravity and ``base_poses`` is None.
-        arm: the arm (default: the package's).
-        compensator: a compensator in place of the scenario's pre-trained weights.
+        arm: the arm (default: the scenario's ``[arm] description``, else the package's).
+        compensator: a compensator in place of the stored one.
         settings: controller settings in place of the scenario's.
+        train: train missing learned parts now (else a ConfigError naming the command).
+        quiet: no progress bars while training.
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
 
-    The controllers plan within the smaller of the arm's and the backend's torque limits
-    (:func:`planning_torque_limit_nm`), and a holding torque above it is refused before the
-    backend starts.
-
     Raises:
-        ConfigError: unknown controller, bad settings, missing/mismatched weights
-            (``WeightsMismatch``), unreachable reference, a holding torque above the limit.
-        RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` the
-            :class:`RunResult` of those steps when there were any); the backend was stopped
-            first.
+        ConfigError: unknown controller, bad settings, missing (with ``train=False``) or
+            mismatched weights (``WeightsMismatch``), unreachable reference.
+        RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` its
+            :class:`RunResult` marked ``completed: false``); the backend was stopped first.
+            :class:`~ama_pin.core.errors.RunInterrupted` when Ctrl-C / SIGTERM stopped it.
     """
-
-    if controller not in CONTROLLERS:
-        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
-                          f"{', '.join(CONTROLLERS)}", "argument")
-    arm = arm or load_arm()
-    if backend is None:
-        plant = plant or make_plant(scenario, seed, arm)
-        backend = make_sim_backend(scenario, plant, seed)
-    dynamics = controller_dynamics(scenario, arm)
-    settings = settings or controller_settings(scenario, arm)
-    tracker = make_base_tracker(scenario, plant, seed, pose_source)
-    if scenario.reference.frame == "world":
-        if tracker is None:
-            raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
-                              "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
-        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1)
-        tracker.reset()
-        reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
-    else:
-        reference = make_reference(scenario, arm)
-    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
-    check_holding_torque(u_start, limit_nm, settings, backend)
-    if limit_nm < settings.limits.torque_limit_nm:
-        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
-    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
-        backend.set_gravity_model(dynamics.gravity)
-    if controller in COMPENSATED and compensator is None:
-        compensator = load_compensator(scenario.controller.compensator, arm)
-    with limit_blas_threads(1):  # also while building the controller: same bits every run
-        ctrl = make_controller(controller, dynamics, arm, settings,
-                               compensator if controller in COMPENSATED else None)
-        qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
-        if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
-            ctrl = QpFailureGuard(ctrl, qp_limit)
-        limits = settings.limits
-        try:
-            log = run_closed_loop(backend, ctrl, reference, u_start,
-                                  np.full(3, limits.torque_limit_nm),
-                                  np.full(3, limits.slew_limit_nm), on_step, observer=observer,
-                                  base_tracker=tracker)
-        except RunFailed as exc:  # the steps up to the stop are a result too (metrics, log)
-            partial = getattr(exc, "log", None)
-            if partial is not None:
-                exc.result = _result(scenario, reference, partial, plant, arm, controller, seed,
-                                     backend)
-            raise
-    return _result(scenario, reference, log, plant, arm, controller, seed, backend)
-
-
-def _result(scenario, reference, log, plant, arm, controller, seed, backend) -> RunResult:
-    base_poses = None
-    if plant is not None and len(log):
-        base_poses = log.base_pose_true
-    if isinstance(reference, MovingReference):
-        world_ref = reference.world_m
-        reference = reference.snapshot()
-    else:
-        world_ref = world_path_from_base(reference.wrist_m)
-    # a run stopped before its first step (at configure) has its stop reason and frames only
-    metrics = (compute_metrics(reference, log, arm.geometry, world_ref) if len(log)
-               else {"n_steps": 0, "status": log.status, "faults": 0})
-    metrics.update({"scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name, "backend_stats": log.backend_stats,
-                    "completed": log.status == "completed", "stop_reason": log.reason})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm,
-                     world_ref)
+    arm = arm or scenario_arm(scenario)
+    if compensator is None:
+        compensator = prepare_learned_parts(scenario, controller, arm, settings, train=train,
+                                            quiet=quiet)
+    return run_episode(scenario, controller, seed, backend, on_step, observer=observer,
+                       plant=plant, arm=arm, compensator=compensator, settings=settings,
+                       train=train, pose_source=pose_source)

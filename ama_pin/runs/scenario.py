@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
 from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
@@ -29,8 +29,8 @@ from ama_pin.sim.pose_sensor import PoseSensorSpec
 BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "full")
 START_TORQUES = ("holding", "nominal-gravity")
-REFERENCE_FRAMES = ("base", "world")
 SENSOR_MODELS = ("ideal", "mit")
+REFERENCE_FRAMES = ("base", "world")
 
 
 @dataclass(frozen=True)
@@ -165,7 +165,8 @@ class SensorSpec:
             wrapped by the firmware, decoded at the bin centre; the velocity and torque through
             first-order filters; the commanded torque through the 12-bit code), so that a
             simulation predicts a CAN run.
-        motors: the motors file whose ranges the "mit" sensor uses ("" = the shipped one).
+        motors: the motors file whose ranges the "mit" sensor uses (a path relative to the
+            scenario file, stored resolved; "" = the shipped one).
         velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
         torque_filter_hz: bandwidth of the reported torque's filter [Hz].
     """
@@ -190,7 +191,10 @@ class Scenario:
         pose_sensor: the drone-pose sensor (``[pose_sensor]``; None: the drone is not measured,
             except that a world-frame reference gets the default sensor).
         source: the file it was read from ("" if built in code).
-        sensor: the simulated sensor (``[sensor]``; default ideal).
+        arm_description: the arm description the scenario names (``[arm] description``, a
+            path relative to the scenario file, stored resolved); "" = the default arm (or the
+            one the command is given).
+        sensor: the simulated joint sensor (``[sensor]``; default ideal).
     """
 
     name: str
@@ -204,6 +208,7 @@ class Scenario:
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     source: str = ""
     pose_sensor: PoseSensorSpec | None = None
+    arm_description: str = ""
     sensor: SensorSpec = field(default_factory=SensorSpec)
 
     @property
@@ -213,9 +218,10 @@ class Scenario:
 
 
 def scenario_hash(scenario: Scenario) -> str:
-    """SHA-256 of all that shapes the dynamics and the data (not name, description, source)."""
+    """SHA-256 of all that shapes the dynamics and the data (not name, description, source,
+    nor the arm's path: learned parts key the arm by its content separately)."""
     data = dataclasses.asdict(scenario)
-    for key in ("name", "description", "source"):
+    for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
     if scenario.sensor == SensorSpec():  # the ideal sensor: hashes as before it existed
         data.pop("sensor")
@@ -264,16 +270,26 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         with top.sub("noise") as f:
             noise = NoiseSpec(f.float("q_sigma_rad", 0.0, nonnegative=True),
                               f.float("dq_sigma_rad_s", 0.0, nonnegative=True))
+        pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
+        with top.sub("arm", {}) as f:
+            arm_path = f.str("description", "")
         with top.sub("sensor", {}) as f:
             sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
                                 f.str("motors", ""),
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
                                 f.float("torque_filter_hz", 0.0, nonnegative=True))
-        pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
+    if sensor.motors:  # relative to the scenario file, stored resolved
+        sensor = dataclasses.replace(sensor, motors=str(resolve_relative(sensor.motors, path)))
+    if arm_path:
+        resolved = resolve_relative(arm_path, path)
+        if not resolved.is_file():
+            raise ConfigError("arm.description", f"no arm description file {str(resolved)!r} "
+                              "(a path relative to the scenario file)", src)
+        arm_path = str(resolved)
     return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
-                    src, pose_sensor, sensor)
+                    src, pose_sensor=pose_sensor, arm_description=arm_path, sensor=sensor)
 
 
 def _read_pose_sensor(top: Fields) -> PoseSensorSpec:

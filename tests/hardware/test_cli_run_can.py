@@ -79,7 +79,7 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     assert code == 1, capsys.readouterr().err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["status"] == "stopped"
-    assert "beyond its limits" in metrics["stop_reason"]
+    assert "beyond its limits" in metrics["reason"]
     counts, status = _read_mcap(out / "run.mcap")
     assert status["status"] == "stopped" and "beyond its limits" in status["reason"]
     assert counts["/ama/joint_states"] == metrics["n_steps"] > 0
@@ -112,8 +112,9 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
 
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
 def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
-    """SIGTERM or Ctrl-C (SIGINT) to `ama run --backend can --emulate` while it streams: exit 1,
-    metrics.json (completed false) and run.mcap up to the stop, read by mcap's reader."""
+    """SIGTERM or Ctrl-C (SIGINT) to `ama run --backend can --emulate` while it streams: exit 130
+    (interrupted), metrics.json (completed false) and run.mcap up to the stop, read by mcap's
+    reader."""
     import os
     import signal
     import subprocess
@@ -136,11 +137,11 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
             break
     proc.send_signal(getattr(signal, sig))
     err = "".join(lines) + proc.stderr.read()
-    assert proc.wait(timeout=60) == 1, err
+    assert proc.wait(timeout=60) == 130, err
     if "no valid reply" in err:
         pytest.skip(f"the shared machine starved the in-process emulator: {err[-300:]}")
     assert "interrupted" in err and "LIMP" in err, err
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["completed"] is False and "interrupted" in metrics["stop_reason"]
+    assert metrics["completed"] is False and "interrupted" in metrics["reason"]
     counts, status = _read_mcap(out / "run.mcap")
     assert status["status"] == "stopped" and counts["/ama/joint_states"] == metrics["n_steps"]
