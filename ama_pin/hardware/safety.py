@@ -41,6 +41,7 @@ Only a reply that passed every check updates the joint's reading (:attr:`SafetyM
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -64,9 +65,20 @@ class SafetyFault(Exception):
 
 
 def clamp_torque(motor: MotorConfig, tau_motor_nm: float) -> float:
-    """``tau_motor_nm`` clamped to the joint's torque limit (motor side) [N·m]."""
+    """``tau_motor_nm`` clamped to the joint's torque limit (motor side) [N·m], such that the
+    firmware's decoding of its truncated 12-bit code stays within the limit too.
+
+    Truncation floors towards the bottom of the range: −5 N·m on ±10 N·m packs to 1023 and
+    decodes to −5.0037 N·m, beyond a 5 N·m limit; such a value is raised to the middle of the
+    lowest code that decodes within the limit (a fraction of a step)."""
     limit = motor.torque_limit_nm / motor.gear_ratio
-    return min(max(float(tau_motor_nm), -limit), limit)
+    tau = min(max(float(tau_motor_nm), -limit), limit)
+    lo, hi = motor.ranges.torque_nm
+    q = (hi - lo) / ((1 << mc.TORQUE_BITS) - 1)
+    lowest_code = math.ceil((-limit - lo) / q - 1e-9)
+    if math.floor((tau - lo) / q) < lowest_code:
+        tau = lo + (lowest_code + 0.5) * q
+    return tau
 
 
 def torque_frame(motor: MotorConfig, tau_motor_nm: float) -> bytes:

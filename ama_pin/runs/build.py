@@ -13,6 +13,7 @@ from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.hardware.motors import load_motors
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.scenario import Scenario
+from ama_pin.sim.actuator import Actuator
 from ama_pin.sim.backend import EncoderNoise, SimBackend
 from ama_pin.sim.sensor import IdealSensor, MitSensor, MotorChannel
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
@@ -68,7 +69,10 @@ def make_sensor(scenario: Scenario):
 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
-    """The simulated backend on ``plant`` with the scenario's encoder noise and sensor."""
+    """The simulated backend on ``plant`` with the scenario's encoder noise, input delay, torque
+    gain and sensor."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
-    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed),
+    actuator = Actuator(scenario.control_period_s, scenario.plant.input_delay_s,
+                        scenario.plant.torque_gain)
+    return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed), actuator=actuator,
                       sensor=make_sensor(scenario))

@@ -30,7 +30,7 @@ from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.model.robot import Arm
 from ama_pin.runs.episode import (controller_dynamics, controller_settings, make_reference,
                                   run_episode, scenario_arm)
-from ama_pin.runs.scenario import Scenario, load_scenario, scenario_hash
+from ama_pin.runs.scenario import Scenario, load_scenario, scenario_hash, training_scenario
 from ama_pin.runs.weights import (compensator_key, compensator_path, shipped_compensator_path,
                                   stored_compensator)
 
@@ -122,7 +122,7 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
     if window is not None and window < 1:
         raise ConfigError("--window", f"expected ≥ 1, got {window}", "argument")
     seeds = check_training_seeds(seeds)
-    scenario = scenario or load_scenario(name)
+    scenario = training_scenario(scenario or load_scenario(name))  # no delay/gain, online
     arm = arm or scenario_arm(scenario)
     settings = controller_settings(scenario, arm)
     key = compensator_key(scenario, arm, settings)

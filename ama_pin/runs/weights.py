@@ -29,7 +29,8 @@ from ama_pin.core.resources import shipped_weights_path
 from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.episode import controller_settings
-from ama_pin.runs.scenario import Scenario, builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.runs.scenario import (Scenario, builtin_scenarios, load_scenario, scenario_hash,
+                                  training_scenario)
 
 __all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
            "compensator_key", "shipped_compensator_path", "stored_compensator"]
@@ -67,8 +68,17 @@ def settings_sha256(settings) -> str:
 
 def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:
     """The key of the compensator of (arm, scenario, settings); settings default to the
-    scenario's on that arm (:func:`~ama_pin.runs.episode.controller_settings`)."""
-    settings = settings or controller_settings(scenario, arm)
+    scenario's on that arm (:func:`~ama_pin.runs.episode.controller_settings`). The scenario's
+    evaluation-only keys (input delay, torque gain, online learning) are not part of it
+    (:func:`~ama_pin.runs.scenario.training_scenario`)."""
+    view = training_scenario(scenario)
+    if settings is None:
+        settings = controller_settings(view, arm)
+    elif not scenario.controller.online_learning:  # frozen: the weights of the online run
+        online = controller_settings(view, arm).compensator.online_gain
+        settings = dataclasses.replace(settings, compensator=dataclasses.replace(
+            settings.compensator, online_gain=online))
+    scenario = view
     return ArtifactKey("compensator", (("arm", content_sha256(arm.description)),
                                        ("scenario", scenario_hash(scenario)),
                                        ("settings", settings_sha256(settings))))

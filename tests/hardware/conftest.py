@@ -30,8 +30,15 @@ TEST_REPLY_TIMEOUT_S = 0.004
 _channels = itertools.count()
 
 
-def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tuple:
-    """A copy of the shipped motors file on a fresh virtual channel; returns (path, channel)."""
+JOINT_LIMIT_NM = 5.0
+"""The joint torque limit of the test motors files: below the codec's ±10 N·m range, so a frame
+that went out unclamped (above the joint limit but inside the codec range) shows."""
+
+
+def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
+                 joint_limit_nm: float = JOINT_LIMIT_NM) -> tuple:
+    """A copy of the shipped motors file on a fresh virtual channel, every joint limited to
+    ``joint_limit_nm`` (after the ``replace`` edits); returns (path, channel)."""
     channel = f"test-can-{next(_channels)}"
     text = DEFAULT_MOTORS.read_text()
     text = text.replace('interface = "socketcan"', 'interface = "virtual"')
@@ -45,6 +52,7 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "") -> tup
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
+    text = text.replace("torque_limit_nm = 10.0", f"torque_limit_nm = {joint_limit_nm}")
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
     path = tmp_path / f"{channel}.toml"
@@ -258,18 +266,24 @@ def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool
     assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
     kinds = [k for _, k, _ in frames]
     assert kinds.count("enable") == (n if enabled else 0)  # enabled once, never re-enabled
+    assert "zero" not in kinds  # never SET_ZERO: it would redefine the encoder zero mid-run
     if enabled:
         assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
     return frames
 
 
+def note_run(backend, emulator, period_s: float = 0.01) -> None:
+    """Record a run made without :func:`run_over_can` for :func:`retry_if_starved`."""
+    LAST_RUN[0] = CanRun(None, None, [], None, emulator, backend, period_s)
+
+
 @pytest.fixture
 def kit():
     """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
-    return SimpleNamespace(Q0=Q0, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
+    return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
                            sine_reference=sine_reference, retry=retry_if_starved,
-                           assert_frames_safe=assert_frames_safe)
+                           assert_frames_safe=assert_frames_safe, note_run=note_run)
 
 
 @pytest.fixture

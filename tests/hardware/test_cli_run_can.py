@@ -22,7 +22,8 @@ def _short_scenario(tmp_path, duration_s=0.5):
 
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
     """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
-    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"})
+    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
+                                joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path)
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -42,7 +43,8 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     lo, hi = q0[0] - 0.005, q0[0] + 0.005
     path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
-                                         f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"})
+                                         f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"},
+                                joint_limit_nm=10.0)
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
                  "can", "--interface", "virtual", "--channel", channel, "--motors", str(path),
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out")])
@@ -71,7 +73,8 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
                                          f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
-                                         f"{q0[0] + 0.005:.4f}]"})
+                                         f"{q0[0] + 0.005:.4f}]"},
+                                joint_limit_nm=10.0)
     out = tmp_path / "out"
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
                  "can", "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -121,7 +124,8 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
     import sys
     from pathlib import Path
 
-    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"})
+    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
+                                joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path, duration_s=3.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

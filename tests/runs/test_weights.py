@@ -112,3 +112,28 @@ def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
                          "[scenario]")
     assert scenario.arm_description == str((tmp_path / "arm.toml").resolve())
     assert compensator_key(scenario, arm) == comp
+
+
+def test_shipped_weights_refuse_another_arm(tmp_path):
+    """The shipped standard weights carry the packaged arm's SHA-256; asked for an arm one gram
+    heavier they raise WeightsMismatch on arm_sha256 (retrain)."""
+    from ama_pin.core.errors import WeightsMismatch
+    from ama_pin.runs.weights import load_compensator
+
+    assert load_compensator("standard", load_arm()).meta["arm_sha256"] == \
+        load_arm().description.sha256
+    heavier = _arm(tmp_path, "heavier", "mass_kg = 0.20", "mass_kg = 0.201")
+    with pytest.raises(WeightsMismatch) as err:
+        load_compensator("standard", heavier)
+    assert err.value.field == "compensator.meta.arm_sha256" and "train-comp" in str(err.value)
+
+
+def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
+    """Input delay, torque gain and online_learning = false are conditions of the evaluation,
+    not of the training: the key (and so the shipped weights) stays; a payload change does not."""
+    arm, _, _, comp = base
+    for old, new in (("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"),
+                     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = false')):
+        assert compensator_key(_scenario(tmp_path, "eval", old, new), arm) == comp
+    assert compensator_key(_scenario(tmp_path, "payload", "payload_kg = 0.3", "payload_kg = 0.4"),
+                           arm) != comp
