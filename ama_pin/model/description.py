@@ -77,6 +77,22 @@ class JointLimits:
 
 
 @dataclass(frozen=True)
+class Friction:
+    """Joint friction of the actuated joints, τ_f = b q̇ + c tanh(q̇/ε) (an identified
+    description carries it; the rigid-body models do not use it).
+
+    Attributes:
+        viscous_nm_s_rad: b per actuated joint [N·m·s/rad].
+        coulomb_nm: c per actuated joint [N·m].
+        smoothing_rad_s: ε [rad/s].
+    """
+
+    viscous_nm_s_rad: tuple[float, ...]
+    coulomb_nm: tuple[float, ...]
+    smoothing_rad_s: float
+
+
+@dataclass(frozen=True)
 class ArmDescription:
     """The validated arm description.
 
@@ -91,6 +107,7 @@ class ArmDescription:
         bodies: rigid parts, with inertials and visual geometry.
         source: the file it was read from.
         sha256: hash of the file's bytes (identifies what trained weights belong to).
+        friction: the optional ``[friction]`` table (None without it).
     """
 
     name: str
@@ -103,6 +120,7 @@ class ArmDescription:
     bodies: tuple[Body, ...]
     source: str
     sha256: str
+    friction: Friction | None = None
 
     @property
     def n_joints(self) -> int:
@@ -153,6 +171,12 @@ def load_arm_description(path: str | Path | None = None) -> ArmDescription:
                                   f"expected > position_lower_rad[{i}] = {lo}, got {hi}", src)
         bodies = tuple(_read_body(t, f"bodies[{i}]", src, n)
                        for i, t in enumerate(top.tables("bodies")))
+        friction = None
+        if "friction" in top.table:
+            with top.sub("friction") as f:
+                friction = Friction(f.vector("viscous_nm_s_rad", n_act, nonnegative=True),
+                                    f.vector("coulomb_nm", n_act, nonnegative=True),
+                                    f.float("coulomb_smoothing_rad_s", positive=True))
     names = [b.name for b in bodies]
     for i, name_i in enumerate(names):
         if names.index(name_i) != i:
@@ -165,6 +189,7 @@ def load_arm_description(path: str | Path | None = None) -> ArmDescription:
         name=name, convention=convention, gravity_m_s2=gravity, rows=rows, actuated_joints=n_act,
         locked_joints_rad=tuple(math.radians(v) for v in locked_deg), limits=limits,
         bodies=bodies, source=src, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        friction=friction,
     )
 
 

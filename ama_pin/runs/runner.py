@@ -79,9 +79,17 @@ def make_reference(scenario: Scenario, arm: Arm | None = None) -> JointReference
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model or the full model of the nominal arm."""
+    """The controllers' model: the paper's nominal model, the full model of the nominal arm, or
+    the full model of the identified arm description (which must share the arm's kinematics)."""
     if scenario.controller.model == "full":
         return FullDynamics(arm.model, name="full")
+    if scenario.controller.model == "identified":
+        identified = load_arm(scenario.controller.identified_description)
+        if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
+                                                   != arm.description.locked_joints_rad):
+            raise ConfigError("controller.identified_description", "the identified description's "
+                              "kinematics differ from the run's arm", scenario.source or "scenario")
+        return FullDynamics(identified.model, name="identified")
     return NominalDynamics.from_description(arm.description)
 
 
@@ -134,7 +142,7 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, plant: Plant | None = None, arm: Arm | None = None, compensator=None,
-                 settings=None) -> RunResult:
+                 settings=None, reference: JointReference | None = None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -149,6 +157,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         arm: the arm (default: the package's).
         compensator: a compensator in place of the scenario's pre-trained weights.
         settings: controller settings in place of the scenario's.
+        reference: a joint reference in place of the scenario's path (e.g. an excitation
+            trajectory, ``ama excite``).
 
     Raises:
         ConfigError: unknown controller, bad settings, missing/mismatched weights
@@ -160,7 +170,7 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
     arm = arm or load_arm()
-    reference = make_reference(scenario, arm)
+    reference = reference if reference is not None else make_reference(scenario, arm)
     if backend is None:
         plant = plant or make_plant(scenario, seed, arm)
         backend = make_sim_backend(scenario, plant, seed)

@@ -25,7 +25,7 @@ from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 
 BRANCH_CHOICES = ("auto", "LU", "LD", "RU", "RD")
-CONTROLLER_MODELS = ("nominal", "full")
+CONTROLLER_MODELS = ("nominal", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 
 
@@ -50,20 +50,24 @@ class ControllerSpec:
     """What the controllers know.
 
     Attributes:
-        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters) or
-            "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
+        model: "nominal" (the paper's Eq. 8 with the description's nominal parameters),
+            "full" (Pinocchio model of the nominal arm: no payload, masses × 1) or
+            "identified" (Pinocchio model of the arm description written by ``ama identify``).
         compensator: name of the pre-trained compensator weights
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
         start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
             "nominal-gravity" (the controller model's gravity at q0).
         settings: overrides of the controller settings as (dotted field, value) pairs, e.g.
             ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
+        identified_description: with ``model = "identified"``, the identified arm description
+            (``identified_description`` in the file, relative to the scenario file), else "".
     """
 
     model: str = "nominal"
     compensator: str = "standard"
     start_torque: str = "holding"
     settings: tuple[tuple[str, object], ...] = ()
+    identified_description: str = ""
 
 
 @dataclass(frozen=True)
@@ -207,7 +211,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             description = f.str("description", "")
             period = f.float("control_period_s", positive=True)
         reference = _read_reference(top, src, period)
-        controller = _read_controller(top)
+        controller = _read_controller(top, path)
         plant = _read_plant(top, period)
         wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
         sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
@@ -232,7 +236,7 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
     return ReferenceSpec(points, duration, branch)
 
 
-def _read_controller(top: Fields) -> ControllerSpec:
+def _read_controller(top: Fields, path: Path) -> ControllerSpec:
     with top.sub("controller") as f:
         model = f.str("model", "nominal", choices=CONTROLLER_MODELS)
         compensator = f.str("compensator", "standard")
@@ -240,7 +244,18 @@ def _read_controller(top: Fields) -> ControllerSpec:
         settings_table = f.raw("settings", {}, expected="a table")
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
-    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))))
+        identified = f.str("identified_description", "")
+        if model == "identified":
+            if not identified:
+                raise f.error("identified_description", 'expected the identified arm description '
+                              '(`ama identify … --out ARM.toml`) with model = "identified"')
+            identified = str((path.parent / identified).resolve())
+            if not Path(identified).is_file():
+                raise f.error("identified_description", f"no such file: {identified}")
+        elif identified:
+            raise f.error("identified_description", 'only with model = "identified"')
+    return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
+                          identified)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
