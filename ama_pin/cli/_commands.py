@@ -11,9 +11,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "measure IK, control-step and CAN-loop timings and accuracies"),
     "can": ("can", "CAN bus tools for the joint motors (scan)"),
     "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
+    "excite": ("excite", "run an identification excitation in closed loop and log it"),
     "fk": ("fk", "forward kinematics of the wrist centre"),
     "ik": ("ik", "inverse kinematics of the wrist centre (multi-module RBF, refined, closed "
            "form)"),
+    "identify": ("identify", "identify inertial parameters, payload and friction from logs "
+                 "→ an arm description"),
     "info": ("info", "the arm: DH table, masses, limits, worst-case gravity torques"),
     "run": ("run", "run a scenario in closed loop (default: the standard scenario, MPC + RBF)"),
     "singular": ("singular", "singular trajectory lines and branch regions (paper Figs 5 and 8)"),

@@ -180,6 +180,8 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source"):
         data.pop(key)
+    if not data["controller"]["identified_description"]:  # hashes stay those of before the key
+        data["controller"].pop("identified_description")
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 

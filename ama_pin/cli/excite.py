@@ -1,0 +1,103 @@
+"""``ama excite``: an identification excitation through the same closed loop as ``ama run``.
+
+Designs the Fourier excitation at the start pose (default: the start of the scenario's path),
+tracks it with the scenario's controller on the simulated plant (default) or on CAN motors
+(``--backend can``, every safety rule of the hardware layer), and writes the run's log
+``DIR/excitation.npz`` for ``ama identify``. Exit status: 0 done, 2 bad input, 1 the run failed
+or was stopped (the reason is printed).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ama_pin.cli._commands import command_help
+from ama_pin.cli._common import add_json_flag, finite_float, print_json
+from ama_pin.cli.run import _make_backend, sigterm_as_interrupt
+from ama_pin.control.factory import CONTROLLERS
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.progress import progress
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.excitation import ExcitationSettings
+from ama_pin.runs.build import make_plant
+from ama_pin.runs.excite import EXCITATION_CONTROLLER, run_excitation, write_excitation_log
+from ama_pin.runs.scenario import load_scenario
+
+
+def register(subparsers) -> None:
+    """Add ``ama excite``."""
+    p = subparsers.add_parser(
+        "excite", help=command_help("excite"),
+        description="Run an identification excitation (a finite Fourier series optimised for "
+        "the regressor's condition number, at rest at both ends) in closed loop and write its "
+        "log for `ama identify`.")
+    p.add_argument("--duration", type=finite_float("--duration"), default=20.0, metavar="S",
+                   help="seconds, a whole number of excitation periods (default 20)")
+    p.add_argument("--period", type=finite_float("--period"), default=10.0, metavar="S",
+                   help="period of the Fourier series [s] (default 10)")
+    p.add_argument("--out", default="out/excite", metavar="DIR",
+                   help="output folder (default: out/excite/)")
+    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                   help="the plant, disturbances, noise and controller model (default standard)")
+    p.add_argument("--description", metavar="FILE", help="arm description (default: the package's)")
+    p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
+    p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
+    p.add_argument("--excitation-seed", type=int, default=0,
+                   help="random start of the coefficient optimisation")
+    p.add_argument("--start", type=finite_float("--start"), nargs=3, metavar=("Q1", "Q2", "Q3"),
+                   help="start (and end) pose [rad] (default: the scenario path's start; on "
+                   "hardware the arm must be there)")
+    p.add_argument("--backend", default="sim", choices=("sim", "can"))
+    p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
+    p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--emulate", action="store_true",
+                   help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Design, run and log the excitation."""
+    scenario = load_scenario(args.scenario)
+    if args.seed < 0 or args.excitation_seed < 0:
+        raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
+    if args.duration <= 0 or args.period <= 0:
+        raise ConfigError("--duration", "expected a positive duration and period", "argument")
+    arm = load_arm(args.description)
+    settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
+                       coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)
+    plant = (make_plant(scenario, args.seed, arm) if args.backend == "sim" or args.emulate
+             else None)
+    backend = _make_backend(args, scenario, plant)
+    steps = int(round(args.duration / scenario.control_period_s)) + 1
+    if not args.json:
+        print("designing the excitation …", file=sys.stderr, flush=True)
+    with progress(total=steps, desc="excite", quiet=args.json) as bar, sigterm_as_interrupt():
+        run_ = run_excitation(scenario, args.duration, args.seed, args.controller, settings,
+                              backend=backend, plant=plant, arm=arm,
+                              q_start_rad=None if args.start is None else np.array(args.start),
+                              on_step=lambda k: bar.update(1))
+    log_path = write_excitation_log(run_, Path(args.out))
+    m = run_.result.metrics
+    ref = run_.result.reference
+    summary = {"log": str(log_path), "duration_s": args.duration, "period_s": args.period,
+               "condition": run_.excitation.condition, "controller": args.controller,
+               "scenario": scenario.name, "seed": args.seed, "backend": m["backend"],
+               "max_abs_joint_vel_rad_s": np.abs(ref.dq_rad_s).max(axis=0).tolist(),
+               "max_abs_joint_amplitude_rad": np.abs(ref.q_rad - ref.q_rad[0]).max(axis=0).tolist(),
+               "rms_joint_rad": m["rms_joint_rad"], "max_abs_torque_nm": m["max_abs_torque_nm"],
+               "constraint_violations": m["constraint_violations"], "qp_failures": m["qp_failures"]}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"excitation {args.duration:g} s (period {args.period:g} s, condition number "
+              f"{summary['condition']:.0f}) · {args.controller} · {m['backend']}: joint RMS "
+              f"{', '.join(f'{v:.2g}' for v in m['rms_joint_rad'])} rad, max |u| "
+              f"{', '.join(f'{v:.2f}' for v in m['max_abs_torque_nm'])} N·m, violations "
+              f"{m['constraint_violations']}\n  log: {log_path}")
+    return 0

@@ -1,0 +1,97 @@
+"""``ama excite``: run an identification excitation through the normal closed loop, log it.
+
+The excitation (:mod:`ama_pin.planning.excitation`) is a :class:`JointReference` like any
+path's: :func:`ama_pin.runs.runner.run_scenario` tracks it with the scenario's controller on the
+simulated plant or on any backend (CAN: every safety rule of the hardware layer applies). The
+log (:func:`excitation_log_arrays`) holds what identification needs — time, measured joint
+angles, the torque sent — and, from a simulated plant, the drone base's pose, velocity and
+acceleration at the control instants and the true state (for checks only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ama_pin.core.io import save_npz_atomic
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.planning.excitation import (ExcitationSettings, FourierExcitation,
+                                         design_excitation, excitation_reference)
+from ama_pin.runs.build import make_plant
+from ama_pin.runs.outputs import timeseries_arrays
+from ama_pin.runs.runner import RunResult, make_reference, run_scenario
+from ama_pin.runs.scenario import Scenario
+from ama_pin.sim.plant import Plant
+
+__all__ = ["ExcitationRun", "run_excitation", "excitation_log_arrays", "write_excitation_log",
+           "EXCITATION_CONTROLLER", "LOG_NAME"]
+
+EXCITATION_CONTROLLER = "mpc+rbf+dob"
+"""The controller that tracks the excitation by default: the disturbance observer gives the
+integral action a trajectory far from the compensator's training path needs."""
+LOG_NAME = "excitation.npz"
+
+
+@dataclass
+class ExcitationRun:
+    """One excitation run.
+
+    Attributes:
+        result: the closed-loop run (its reference is the excitation).
+        excitation: the Fourier series.
+        plant: the simulated plant (None on real motors).
+    """
+
+    result: RunResult
+    excitation: FourierExcitation
+    plant: Plant | None
+
+
+def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
+                   controller: str = EXCITATION_CONTROLLER,
+                   settings: ExcitationSettings | None = None, *, backend=None,
+                   plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
+                   on_step=None) -> ExcitationRun:
+    """Design the excitation at ``q_start_rad`` (default: the start of the scenario's path) and
+    run it for ``duration_s`` (a whole number of periods) with disturbance seed ``seed``.
+
+    Raises:
+        ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
+        RunFailed / SafetyStop: as :func:`run_scenario`.
+    """
+    arm = arm or load_arm()
+    settings = settings or ExcitationSettings()
+    q0 = (make_reference(scenario, arm).q_rad[0] if q_start_rad is None
+          else np.asarray(q_start_rad, float))
+    excitation = design_excitation(arm, q0, settings)
+    reference = excitation_reference(arm, excitation, duration_s, scenario.control_period_s)
+    if backend is None and plant is None:
+        plant = make_plant(scenario, seed, arm)
+    run = replace(scenario, reference=replace(scenario.reference, duration_s=duration_s))
+    result = run_scenario(run, controller, seed, backend=backend, on_step=on_step, plant=plant,
+                          arm=arm, reference=reference)
+    return ExcitationRun(result, excitation, plant)
+
+
+def excitation_log_arrays(run: ExcitationRun) -> dict[str, np.ndarray]:
+    """The log of an excitation run: the run's time series (:func:`timeseries_arrays`), the
+    excitation's coefficients and, with a simulated plant, the base's velocity and acceleration
+    (free-flyer convention, local frame) at the control instants."""
+    arrays = timeseries_arrays(run.result)
+    exc = run.excitation
+    arrays.update({"excitation_q0_rad": exc.q0_rad, "excitation_period_s": np.array(exc.period_s),
+                   "excitation_sin_coef_rad": exc.sin_coef_rad,
+                   "excitation_cos_coef_rad": exc.cos_coef_rad,
+                   "description_sha256": np.array(run.result.arm.description.sha256)})
+    if run.plant is not None and len(run.result.log):
+        base = run.plant.base_motion.at_many(run.result.log.t_s)
+        arrays.update({"base_pose_xyz_quat": base.q, "base_velocity": base.v,
+                       "base_acceleration": base.a})
+    return arrays
+
+
+def write_excitation_log(run: ExcitationRun, out_dir: str | Path) -> Path:
+    """Write ``DIR/excitation.npz`` atomically; returns its path."""
+    return save_npz_atomic(Path(out_dir) / LOG_NAME, excitation_log_arrays(run))

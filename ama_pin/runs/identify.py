@@ -1,0 +1,337 @@
+"""``ama identify``: least squares on logged runs → an identified arm description.
+
+Steps (docs/identify.md):
+
+1. :func:`read_log` — the one function that reads a log (``.npz`` of ``ama excite`` or
+   ``ama run``; an MCAP reader goes here too).
+2. :func:`joint_derivatives` — q, q̇, q̈ from the encoder angles by a zero-phase Butterworth
+   low-pass (``scipy.signal.filtfilt``, order 4, cut-off ``cutoff_hz``) and central differences;
+   the torque passes through the same filter, so the filter's lag and attenuation are the same on
+   both sides of τ = Y π.
+3. The stacked regressor (with the base motion when the log carries it), friction columns, the
+   base-parameter fit (prior-free) and the physically consistent structured fit
+   (:mod:`ama_pin.model.identification`).
+4. Validation on held-out data: the last log, or the last ``holdout_fraction`` of a single log.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import butter, filtfilt
+
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.io import write_text_atomic
+from ama_pin.model.description import Friction
+from ama_pin.model.description_writer import description_toml
+from ama_pin.model.dynamics import NominalDynamics
+from ama_pin.model.identification import (PAYLOAD_RADIUS_M, Regressor, base_parameters,
+                                          fit_structured, friction_columns, inertial_parameters,
+                                          payload_parameters, physically_consistent,
+                                          weighted_least_squares)
+from ama_pin.model.robot import Arm, load_arm
+
+__all__ = ["IdentificationLog", "read_log", "IdentifySettings", "joint_derivatives", "Samples",
+           "prepare", "Identification", "identify", "validation_rms", "identified_bodies",
+           "write_identified_description", "identify_logs"]
+
+
+@dataclass(frozen=True)
+class IdentificationLog:
+    """What identification reads from a run's log.
+
+    Attributes:
+        t_s: (N,) control instants [s] (uniform).
+        q_rad: (N, 3) measured joint angles [rad].
+        tau_nm: (N, 3) torque sent; τ_k is held over [t_k, t_{k+1}) [N·m].
+        base_q, base_v, base_a: (N, 7), (N, 6), (N, 6) the drone base's motion, or None.
+        source: the file.
+    """
+
+    t_s: np.ndarray
+    q_rad: np.ndarray
+    tau_nm: np.ndarray
+    base_q: np.ndarray | None
+    base_v: np.ndarray | None
+    base_a: np.ndarray | None
+    source: str
+
+
+def read_log(path: str | Path) -> IdentificationLog:
+    """Read a run's log (``.npz`` of ``ama excite`` / ``ama run``).
+
+    Raises:
+        ConfigError: a missing file, an unknown format or a log without the needed arrays.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("LOG", f"no such file: {path}", "argument")
+    if path.suffix != ".npz":
+        raise ConfigError("LOG", f"expected an .npz log (ama excite / ama run), got {path.name}",
+                          "argument")
+    with np.load(path) as data:
+        missing = [k for k in ("t_s", "q_meas_rad", "tau_sent_nm") if k not in data]
+        if missing:
+            raise ConfigError("LOG", f"{path}: missing arrays {missing}", "argument")
+        has_base = all(k in data for k in ("base_pose_xyz_quat", "base_velocity",
+                                           "base_acceleration"))
+        base = [np.asarray(data[k], float) for k in ("base_pose_xyz_quat", "base_velocity",
+                                                      "base_acceleration")] if has_base else [None] * 3
+        t, q, tau = (np.asarray(data[k], float) for k in ("t_s", "q_meas_rad", "tau_sent_nm"))
+    if len(t) < 50:
+        raise ConfigError("LOG", f"{path}: {len(t)} samples, expected at least 50", "argument")
+    return IdentificationLog(t, q, tau, *base, str(path))
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """Settings of the identification (docs/identify.md gives the reasons for the defaults).
+
+    Attributes:
+        cutoff_hz: cut-off of the zero-phase low-pass on q and τ [Hz].
+        filter_order: Butterworth order (filtfilt doubles it).
+        trim_s: dropped at both ends of each log (filter transients) [s].
+        coulomb_smoothing_rad_s: ε of the friction model tanh(q̇/ε) [rad/s].
+        holdout_fraction: with one log, the last part held out for validation.
+        base_motion: use the logged base motion in the regressor (False: assume a static base).
+    """
+
+    cutoff_hz: float = 4.0
+    filter_order: int = 4
+    trim_s: float = 0.5
+    coulomb_smoothing_rad_s: float = 0.01
+    holdout_fraction: float = 0.25
+    base_motion: bool = True
+
+
+def _lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int) -> np.ndarray:
+    nyquist = 0.5 / dt_s
+    if not 0 < cutoff_hz < nyquist:
+        raise ConfigError("cutoff_hz", f"expected a cut-off in (0, {nyquist:g}) Hz, got "
+                          f"{cutoff_hz}", "argument")
+    b, a = butter(order, cutoff_hz / nyquist)
+    return filtfilt(b, a, x, axis=0)
+
+
+def joint_derivatives(t_s: np.ndarray, q_rad: np.ndarray, cutoff_hz: float = 4.0,
+                      order: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, q̇, q̈) (N, n) from sampled encoder angles: zero-phase low-pass, central differences."""
+    dt = float(t_s[1] - t_s[0])
+    qf = _lowpass(np.asarray(q_rad, float), dt, cutoff_hz, order)
+    dq = np.gradient(qf, dt, axis=0, edge_order=2)
+    ddq = np.gradient(dq, dt, axis=0, edge_order=2)
+    return qf, dq, ddq
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Filtered samples ready for the regressor (arrays (N, ·); base arrays or None)."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    tau: np.ndarray
+    base_q: np.ndarray | None
+    base_v: np.ndarray | None
+    base_a: np.ndarray | None
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def part(self, index) -> "Samples":
+        """The samples at ``index`` (a slice or an index array)."""
+        pick = (lambda a: None if a is None else a[index])
+        return Samples(*(pick(getattr(self, f)) for f in
+                         ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")))
+
+    @staticmethod
+    def join(parts: list["Samples"]) -> "Samples":
+        """Concatenate (the base arrays only if every part has them)."""
+        def cat(name):
+            arrays = [getattr(p, name) for p in parts]
+            return None if any(a is None for a in arrays) else np.concatenate(arrays)
+        return Samples(*(cat(f) for f in ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")))
+
+
+def prepare(log: IdentificationLog, settings: IdentifySettings) -> Samples:
+    """Filter one log (:func:`joint_derivatives`; τ at the centre of the differences, filtered
+    alike) and drop ``trim_s`` at both ends."""
+    dt = float(log.t_s[1] - log.t_s[0])
+    q, dq, ddq = joint_derivatives(log.t_s, log.q_rad, settings.cutoff_hz, settings.filter_order)
+    tau = log.tau_nm.copy()
+    tau[1:] = 0.5 * (log.tau_nm[1:] + log.tau_nm[:-1])  # held torques on both sides of t_k
+    tau = _lowpass(tau, dt, settings.cutoff_hz, settings.filter_order)
+    k = int(round(settings.trim_s / dt))
+    keep = slice(k, len(q) - k)
+    use_base = settings.base_motion and log.base_q is not None
+    base = [b[keep] if use_base else None for b in (log.base_q, log.base_v, log.base_a)]
+    return Samples(q[keep], dq[keep], ddq[keep], tau[keep], *base)
+
+
+@dataclass
+class Identification:
+    """The result of :func:`identify` (see the module docstring)."""
+
+    arm: Arm
+    settings: IdentifySettings
+    basis: object
+    base_fit: object
+    structured: object
+    pi_description: np.ndarray
+    pi_payload_unit: np.ndarray
+    base_offset_note: str
+    n_samples: int
+
+    def rigid_parameters(self) -> np.ndarray:
+        """The identified π (physically consistent)."""
+        return self.structured.pi
+
+
+def _matrices(reg: Regressor, s: Samples, eps: float):
+    y = reg.stacked(s.q, s.dq, s.ddq, s.base_q, s.base_v, s.base_a)
+    return y, friction_columns(s.dq, eps), s.tau.reshape(-1)
+
+
+def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identification:
+    """Base-parameter and structured fits on ``train``."""
+    reg = Regressor(arm.model)
+    basis = base_parameters(arm.model)
+    y, fr, tau = _matrices(reg, train, settings.coulomb_smoothing_rad_s)
+    pi_desc = inertial_parameters(arm.model)
+    wrist = arm.model.frames[arm.wrist_frame_id]
+    pi_pay = np.zeros_like(pi_desc)
+    j = wrist.parentJoint
+    pi_pay[10 * (j - 1):10 * j] = payload_parameters(wrist.placement)
+    y_i, y_d = y[:, basis.independent], y[:, basis.dependent]
+    # with a moving base, Y_d ≠ Y_i K: the dependent parameters' extra torque is taken at the
+    # description's values (exact without base motion, second order in the error otherwise)
+    offset = (y_d - y_i @ basis.combination) @ pi_desc[basis.dependent]
+    base_fit = weighted_least_squares(np.hstack([y_i, fr]), tau - offset)
+    structured = fit_structured(y, fr, tau, pi_desc, pi_pay)
+    note = ("floating-base regressor with the logged base motion" if train.base_q is not None
+            else "static base assumed (the log carries no base motion)")
+    return Identification(arm, settings, basis, base_fit, structured, pi_desc, pi_pay, note,
+                          len(train))
+
+
+def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
+    """Torque-prediction RMS per joint [N·m] on ``s``: the identified (structured) model, the
+    base-parameter model, the description's full model and the paper's nominal model."""
+    reg = Regressor(ident.arm.model)
+    y, fr, tau = _matrices(reg, s, ident.settings.coulomb_smoothing_rad_s)
+    st, basis = ident.structured, ident.basis
+    friction = np.concatenate([st.viscous_nm_s_rad, st.coulomb_nm])
+    offset = (y[:, basis.dependent] - y[:, basis.independent] @ basis.combination) \
+        @ ident.pi_description[basis.dependent]
+    nominal = NominalDynamics.from_description(ident.arm.description)
+    tau_nominal = np.concatenate([nominal.inverse_dynamics(s.q[k], s.dq[k], s.ddq[k])
+                                  for k in range(len(s))])
+    predictions = {
+        "identified": y @ st.pi + fr @ friction,
+        "base_parameters": np.hstack([y[:, basis.independent], fr]) @ ident.base_fit.values + offset,
+        "description": y @ ident.pi_description,
+        "nominal": tau_nominal,
+    }
+    return {k: np.sqrt(np.mean((p - tau).reshape(-1, 3) ** 2, axis=0)).tolist()
+            for k, p in predictions.items()}
+
+
+def identified_bodies(ident: Identification):
+    """The description's bodies with masses × s, plus the payload sphere on the wrist link."""
+    desc = ident.arm.description
+    s = ident.structured.mass_scale
+    bodies = [replace(b, mass_kg=b.mass_kg * s, inertia_kg_m2=b.inertia_kg_m2 * s)
+              for b in desc.bodies]
+    wrist_link = desc.actuated_joints + 1
+    m_p = ident.structured.payload_kg
+    template = next(b for b in desc.bodies if b.shape == "sphere")
+    payload = replace(template, name="identified_payload", link=wrist_link, shape="sphere",
+                      mass_kg=m_p, com_m=(0.0, 0.0, 0.0),
+                      inertia_kg_m2=0.4 * m_p * PAYLOAD_RADIUS_M**2 * np.eye(3),
+                      visual={"radius_m": PAYLOAD_RADIUS_M}, color=(0.9, 0.1, 0.1, 1.0))
+    return tuple(bodies + [payload])
+
+
+def write_identified_description(ident: Identification, path: str | Path, logs=()) -> Path:
+    """Write the identified arm description (TOML) atomically."""
+    st = ident.structured
+    friction = Friction(tuple(st.viscous_nm_s_rad), tuple(st.coulomb_nm),
+                        ident.settings.coulomb_smoothing_rad_s)
+    header = "\n".join([
+        f"Identified by `ama identify` from {', '.join(Path(p).name for p in logs) or 'logs'}.",
+        f"Base description: {Path(ident.arm.description.source).name} "
+        f"(sha256 {ident.arm.description.sha256[:16]}).",
+        f"Mass scale s = {st.mass_scale:.5f} ± {st.std[0]:.5f} on every body of the description;",
+        f"payload {st.payload_kg:.5f} ± {st.std[1]:.5f} kg at the wrist centre "
+        f"(sphere, radius {PAYLOAD_RADIUS_M} m).",
+        f"Regressor: {ident.base_offset_note}; {ident.n_samples} samples.",
+        "docs/identify.md explains the fit; standard deviations assume white residuals."])
+    text = description_toml(ident.arm.description, identified_bodies(ident), friction, header)
+    return write_text_atomic(path, text)
+
+
+def split_logs(logs: list[IdentificationLog], settings: IdentifySettings):
+    """(training samples, held-out samples, how it was split)."""
+    prepared = [prepare(log, settings) for log in logs]
+    if len(prepared) >= 2:
+        return (Samples.join(prepared[:-1]), prepared[-1],
+                f"held out: the last log ({Path(logs[-1].source).name})")
+    only = prepared[0]
+    if not 0 < settings.holdout_fraction < 1:
+        raise ConfigError("holdout_fraction", f"expected a fraction in (0, 1), got "
+                          f"{settings.holdout_fraction}", "argument")
+    cut = int(round(len(only) * (1 - settings.holdout_fraction)))
+    return (only.part(slice(0, cut)), only.part(slice(cut, None)),
+            f"held out: the last {settings.holdout_fraction:.0%} of {Path(logs[0].source).name}")
+
+
+def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = None,
+                  settings: IdentifySettings | None = None) -> dict:
+    """Identify from the logs at ``paths``, validate, write the description; a JSON-able report.
+
+    Raises:
+        ConfigError: unreadable logs, bad settings, an inconsistent result.
+    """
+    settings = settings or IdentifySettings()
+    arm = arm or load_arm()
+    logs = [read_log(p) for p in paths]
+    if not logs:
+        raise ConfigError("LOG", "expected at least one log", "argument")
+    train, held_out, split = split_logs(logs, settings)
+    ident = identify(train, arm, settings)
+    problems = physically_consistent(ident.rigid_parameters())
+    if problems:
+        raise ConfigError("identification", "; ".join(problems), "result")
+    st, bf, basis = ident.structured, ident.base_fit, ident.basis
+    written = str(write_identified_description(ident, out_path, paths)) if out_path else None
+    expressions = basis.expressions()
+    n_base = basis.rank
+    report = {
+        "logs": [str(p) for p in paths], "split": split, "regressor": ident.base_offset_note,
+        "n_training_samples": len(train), "n_validation_samples": len(held_out),
+        "settings": settings.__dict__,
+        "structured": {
+            "mass_scale": {"value": st.mass_scale, "std": float(st.std[0])},
+            "payload_kg": {"value": st.payload_kg, "std": float(st.std[1])},
+            "viscous_nm_s_rad": {"value": st.viscous_nm_s_rad.tolist(), "std": st.std[2:5].tolist()},
+            "coulomb_nm": {"value": st.coulomb_nm.tolist(), "std": st.std[5:8].tolist()},
+            "active_bounds": list(st.fit.active_bounds),
+            "condition": st.fit.condition,
+        },
+        "base_parameters": [{"expression": e, "value": float(v), "std": float(s)}
+                            for e, v, s in zip(expressions, bf.values[:n_base], bf.std[:n_base])],
+        "base_friction": {"viscous_nm_s_rad": {"value": bf.values[n_base:n_base + 3].tolist(),
+                                               "std": bf.std[n_base:n_base + 3].tolist()},
+                          "coulomb_nm": {"value": bf.values[n_base + 3:].tolist(),
+                                         "std": bf.std[n_base + 3:].tolist()}},
+        "unidentifiable": basis.unidentifiable(),
+        "inertial_parameters": [{"name": n, "value": float(v), "std": float(s)} for n, v, s in
+                                zip(basis.names, st.pi, st.pi_std)],
+        "training_residual_rms_nm": {"identified": st.fit.residual_rms_nm.tolist(),
+                                     "base_parameters": bf.residual_rms_nm.tolist()},
+        "validation_torque_rms_nm": validation_rms(ident, held_out),
+        "description_out": written,
+    }
+    return report
