@@ -21,7 +21,8 @@ def write_report(results: dict, path: Path) -> None:
     if meta.get("quick"):
         lines += ["", "> **--quick run**: small grids and sweeps, a smoke test — not the "
                   "report's numbers."]
-    for key, section in (("q1", _q1), ("q2", _q2), ("q3", _q3), ("q4", _q4), ("timing", _timing),
+    for key, section in (("identify", _table_section), ("q1", _q1), ("q2", _q2), ("q3", _q3),
+                         ("q4", _q4), ("q5", _table_section), ("timing", _timing),
                          ("scale", _scale)):
         if key in results:
             gen = results[key].get("generated")
@@ -56,6 +57,13 @@ def _q1(q1: dict) -> list[str]:
         ("rms_tau_full_nm", "RMS τ_full [N·m]"), ("rms_inertia_diagonal_nm", "inertia diag."),
         ("rms_inertia_coupling_nm", "coupling"), ("rms_coriolis_centrifugal_nm", "Coriolis"),
         ("rms_gravity_nm", "gravity"), ("dominant_term", "dominant")]), ""]
+    if q1.get("model_comparison"):
+        lines += ["Along the standard trajectory, the RMS torque error against the plant of "
+                  "each model the controllers can use (the identified one from the study's "
+                  "excitation, section *Identification*):", "",
+                  md_table(q1["model_comparison"], [("model", "controller model"),
+                                                    ("joint", "joint"),
+                                                    ("rms_error_nm", "RMS error [N·m]")]), ""]
     lines += _q1_findings(q1)
     for name in q1["figures"]:
         kind = name.split("_")[1]
@@ -114,3 +122,10 @@ def _timing(t: dict) -> list[str]:
 def _scale(s: dict) -> list[str]:
     return [f"## Running at scale: {s['title']}", "", *s.get("intro", []), "",
             md_table(s["rows"], s["columns"]), ""]
+
+
+def _table_section(part: dict) -> list[str]:
+    """A section of title, intro, one table, notes and figures."""
+    return [f"## {part['title']}", "", *part.get("intro", []), "",
+            md_table(part["rows"], part["columns"]), "", *part.get("notes", []), "",
+            *[line for name, cap in part.get("figures", []) for line in _figure(name, cap)]]

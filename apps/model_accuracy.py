@@ -12,6 +12,7 @@ Built on the library's public API only (see docs/studies.md).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import sys
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from apps import _study_closed_loop as cl
+from apps import _study_identify as q5
 from apps import _study_model_error as q1
 from apps import _study_render as render
 from apps._study_report import write_csv, write_json
@@ -46,7 +48,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume, run again the runs recorded as failed")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory")
-    parser.add_argument("--only", default="q1,q2,q3,q4,timing,scale",
+    parser.add_argument("--only", default="identify,q1,q2,q3,q4,q5,timing,scale",
                         help="comma-separated parts to run (default: all; 'scale' only with "
                              "--scale-runs)")
     parser.add_argument("--timing-runs", type=int, default=None,
@@ -71,6 +73,99 @@ def standard_trajectory():
     return ref.t_s, ref.q_rad, ref.dq_rad_s, ref.ddq_rad_s2
 
 
+def identify_spec(args) -> "q5.IdentSpec":
+    """The excitation that identifies the standard plant for Q1–Q3 (10 s in --quick)."""
+    return q5.IdentSpec(duration_s=10.0, max_iterations=3) if args.quick else q5.IdentSpec()
+
+
+def identified_scenario(args, out: Path) -> str:
+    """The scenario file whose controllers use the identified model (made by part identify)."""
+    path = out / "identified.toml"
+    if not path.exists():
+        part_identify(args, out)
+    return str(path)
+
+
+def part_identify(args, out: Path) -> dict:
+    """Identify the standard plant from one excitation: the identified model of Q1–Q3."""
+    spec = identify_spec(args)
+    _, err = q5.identified_arm(out, spec)
+    rows = [{"quantity": "payload [kg]", "truth": load_scenario_plant().payload_kg,
+             "identified": err["payload_kg"], "relative_error": err["payload_error"]},
+            {"quantity": "link-mass scale", "truth": load_scenario_plant().link_mass_scale,
+             "identified": err["mass_scale"], "relative_error": err["mass_scale_error"]},
+            {"quantity": "viscous friction, worst joint", "truth": None, "identified": None,
+             "relative_error": err["viscous_error_max"]},
+            {"quantity": "Coulomb friction, worst joint", "truth": None, "identified": None,
+             "relative_error": err["coulomb_error_max"]}]
+    for model, rms_nm in err["validation_torque_rms_nm"].items():
+        rows.append({"quantity": f"held-out torque RMS, {model} [N·m] (per joint)",
+                     "truth": None, "identified": ", ".join(f"{v:.3g}" for v in rms_nm),
+                     "relative_error": None})
+    return {"title": "Identification of the standard plant", "rows": rows, "errors": err,
+            "columns": [("quantity", "quantity"), ("truth", "plant"),
+                        ("identified", "identified"), ("relative_error", "relative error")],
+            "intro": [f"One {spec.duration_s:g} s excitation (`ama excite`'s design) on the "
+                      f"standard scenario, disturbance seed {spec.seed}, identified by `ama "
+                      "identify`'s library functions; the last quarter of the log held out. "
+                      "The identified description (`identified_arm.toml`) is the "
+                      "\"identified\" model of Q1–Q3 (scenario `identified.toml`)."]}
+
+
+def load_scenario_plant():
+    """The standard scenario's plant spec (the truth the identification is scored against)."""
+    from ama_pin.runs.scenario import load_scenario
+
+    return load_scenario("standard").plant
+
+
+def part_q5(args, out: Path) -> dict:
+    """Q5: identification error against encoder noise, wind, excitation length, quantisation."""
+    base = identify_spec(args)
+    if args.quick:
+        axes = [("quantisation", "MIT sensor quantisation", "quantise", [True])]
+    else:
+        axes = [("noise", "encoder noise × standard", "noise_scale", [0.0, 1.0, 4.0, 16.0]),
+                ("wind", "wind × standard", "wind_scale", [0.0, 1.0, 2.0, 4.0]),
+                ("duration", "excitation length [s]", "duration_s", [10.0, 20.0, 40.0]),
+                ("quantisation", "MIT sensor quantisation", "quantise", [False, True])]
+    n_seeds = 1 if args.quick else 2
+    cells = [(key, title, value, [dataclasses.replace(base, **{name: value}, seed=base.seed + i)
+                                  for i in range(n_seeds)])
+             for key, title, name, values in axes for value in values]
+    summary = run_sweep(q5.identification_job, [s for *_, specs in cells for s in specs],
+                        out_path=out / "runs_identify.jsonl", workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume,
+                        retry_failed=args.retry_failed, desc="Q5")
+    rows, k = [], 0
+    for key, title, value, specs in cells:
+        records = [r for r in summary.records[k:k + len(specs)] if r.ok]
+        k += len(specs)
+        worst = (lambda name: max(r.result[name] for r in records) if records else None)  # noqa: E731
+        rows.append({"axis": title, "value": value, "runs": len(specs), "ok": len(records),
+                     "payload_error": worst("payload_error"),
+                     "mass_scale_error": worst("mass_scale_error"),
+                     "viscous_error_max": worst("viscous_error_max"),
+                     "coulomb_error_max": worst("coulomb_error_max"),
+                     "validation_ratio_description": worst("validation_ratio_description"),
+                     "validation_ratio_nominal": worst("validation_ratio_nominal")})
+    write_csv(out / "q5_identification.csv", rows)
+    return {"title": "Q5 — How does identification error grow?", "rows": rows,
+            "sweep": sweep_stats(summary), "columns": [
+                ("axis", "factor"), ("value", "value"), ("ok", "runs"),
+                ("payload_error", "payload error"), ("mass_scale_error", "mass-scale error"),
+                ("viscous_error_max", "viscous error (worst joint)"),
+                ("coulomb_error_max", "Coulomb error (worst joint)"),
+                ("validation_ratio_description", "held-out RMS / description's"),
+                ("validation_ratio_nominal", "held-out RMS / nominal's")],
+            "intro": [f"One factor at a time around a {base.duration_s:g} s excitation on the "
+                      f"standard scenario, {n_seeds} seed(s) per cell (seeds {base.seed}+), the "
+                      "worst over the seeds; errors relative to the plant's truth; the held-out "
+                      "ratios pool the three joints (RMS over joints of the per-joint RMS). "
+                      "Quantisation: the logged angles on the 16-bit grid of ±12.5 rad and the "
+                      "torques on the 12-bit grid of ±10 N·m (the MIT frames), truncating."]}
+
+
 def part_q1(args, out: Path) -> dict:
     """Q1: the nominal model's torque error over the joint space and along the trajectory."""
     arm = load_arm()
@@ -93,7 +188,25 @@ def part_q1(args, out: Path) -> dict:
         rows += q1_rows(model, "standard trajectory", summary)
     write_csv(out / "q1_model_error.csv", rows)
     result["rows"] = rows
+    result["model_comparison"] = model_comparison(args, out, trajectory,
+                                                  models[list(models)[1]], nominal, arm)
     return result
+
+
+def model_comparison(args, out: Path, trajectory, plant, nominal, arm) -> list[dict]:
+    """RMS torque error against the plant along the trajectory of the nominal, the full
+    (description) and the identified model, per joint."""
+    identified = FullDynamics(load_arm(out / "identified_arm.toml").model) if (
+        identified_scenario(args, out)) else None
+    _, q, dq, ddq = trajectory
+    truth = np.array([plant.inverse_dynamics(*x) for x in zip(q, dq, ddq)])
+    rows = []
+    for name, model in (("nominal (Eq. 8)", nominal), ("full (description)", FullDynamics(arm.model)),
+                        ("identified", identified)):
+        tau = np.array([model.inverse_dynamics(*x) for x in zip(q, dq, ddq)])
+        for j, value in enumerate(np.sqrt(np.mean((tau - truth) ** 2, axis=0))):
+            rows.append({"model": name, "joint": j + 1, "rms_error_nm": float(value)})
+    return rows
 
 
 def q1_rows(model: str, condition: str, summary: dict) -> list[dict]:
@@ -170,14 +283,20 @@ def seeds(args) -> list[int]:
     return [0] if args.quick else [0, 1, 2]
 
 
+def with_identified(args, out: Path, rows):
+    """The rows plus plain MPC on the identified model."""
+    return (*rows, ("MPC, identified model", identified_scenario(args, out), "mpc"))
+
+
 def part_q2(args, out: Path) -> dict:
-    """Q2: the four model × compensator rows plus CTC + RBF on the standard scenario."""
+    """Q2: the four model × compensator rows, CTC + RBF, and MPC on the identified model."""
     n_seeds = 1 if args.quick else 5
+    q2_rows = with_identified(args, out, Q2_ROWS)
     cells = [(label, [run_spec(args, scenario, controller, seed) for seed in range(n_seeds)])
-             for label, scenario, controller in Q2_ROWS]
+             for label, scenario, controller in q2_rows]
     summary = sweep(args, out, [s for _, specs in cells for s in specs], "Q2")
     rows, k = [], 0
-    for (label, scenario, controller), (_, specs) in zip(Q2_ROWS, cells):
+    for (label, scenario, controller), (_, specs) in zip(q2_rows, cells):
         records = summary.records[k:k + len(specs)]
         k += len(specs)
         rows.append({"label": label, "scenario": scenario, "controller": controller,
@@ -220,7 +339,7 @@ def q3_axes(quick: bool):
 
 def part_q3(args, out: Path) -> dict:
     """Q3: one-factor sweeps around the standard scenario, and Monte Carlo over random paths."""
-    configs = Q3_CONFIGS[1:2] if args.quick else Q3_CONFIGS
+    configs = Q3_CONFIGS[1:2] if args.quick else with_identified(args, out, Q3_CONFIGS)
     cells = []  # (axis key, value, config label, specs)
     for key, _title, build, values in q3_axes(args.quick):
         for value in values:
@@ -427,8 +546,8 @@ def previous_results(out: Path, parts: set[str], quick: bool) -> dict:
     return {k: v for k, v in old.items() if k in PARTS and k not in parts}
 
 
-PARTS = {"q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4, "timing": part_timing,
-         "scale": part_scale}
+PARTS = {"identify": part_identify, "q1": part_q1, "q2": part_q2, "q3": part_q3, "q4": part_q4,
+         "q5": part_q5, "timing": part_timing, "scale": part_scale}
 
 
 def main(argv=None) -> int:

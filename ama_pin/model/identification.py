@@ -305,8 +305,10 @@ def link_inertials(pi: np.ndarray) -> list[tuple[float, np.ndarray, np.ndarray]]
     """(mass [kg], COM (3,) [m], inertia about the COM (3, 3) [kg·m²]) of each body of π."""
     out = []
     for j in range(len(pi) // 10):
-        inertia = pin.Inertia.FromDynamicParameters(np.asarray(pi[10 * j:10 * j + 10], float))
-        out.append((float(inertia.mass), inertia.lever.copy(), inertia.inertia.copy()))
+        m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = np.asarray(pi[10 * j:10 * j + 10], float)
+        com = np.array([hx, hy, hz]) / m if m != 0 else np.zeros(3)
+        at_origin = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        out.append((float(m), com, at_origin - m * (com @ com * np.eye(3) - np.outer(com, com))))
     return out
 
 

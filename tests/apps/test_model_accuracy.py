@@ -30,7 +30,8 @@ def quick_out(tmp_path_factory) -> Path:
 def test_quick_writes_report_json_csv_and_figures(quick_out):
     """report.md, results.json and the CSVs exist; every figure the report links to exists."""
     report = (quick_out / "report.md").read_text()
-    for section in ("## Q1", "## Q2", "## Q3", "## Q4", "## Running at scale"):
+    for section in ("## Identification", "## Q1", "## Q2", "## Q3", "## Q4", "## Q5",
+                    "## Running at scale"):
         assert section in report
     links = re.findall(r"\]\(([^)]+\.png)\)", report)
     assert links and all((quick_out / name).is_file() for name in links)
@@ -40,11 +41,12 @@ def test_quick_writes_report_json_csv_and_figures(quick_out):
 
 
 def test_quick_closed_loop_rows_hold_no_violation_and_every_run_is_recorded(quick_out):
-    """Q2 has the five controller rows, no constraint violation, a reason for every failed run,
-    and one JSONL line per run."""
+    """Q2 has the five controller rows and MPC on the identified model, no constraint violation,
+    a reason for every failed run, and one JSONL line per run."""
     results = json.loads((quick_out / "results.json").read_text())
     rows = results["q2"]["rows"]
-    assert [r["controller"] for r in rows] == ["mpc", "mpc+rbf", "mpc", "mpc+rbf", "ctc+rbf"]
+    assert [r["controller"] for r in rows] == ["mpc", "mpc+rbf", "mpc", "mpc+rbf", "ctc+rbf",
+                                                  "mpc"]
     assert all(r["constraint_violations"] == 0 for r in rows)
     assert all(bool(r["failures"]) == (r["n_failed"] > 0) for r in rows)
     assert rows[0]["n_failed"] == 0 and rows[0]["rms_median_m"] > 0
