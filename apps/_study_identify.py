@@ -30,12 +30,14 @@ class IdentSpec:
     """One identification cell.
 
     Attributes:
-        duration_s: excitation length [s] (whole periods of 10 s).
+        duration_s: excitation length [s] (whole periods).
         noise_scale: factor on the encoder noise of the standard scenario.
         wind_scale: factor on its wind.
         quantise: apply the MIT sensor's quantisation to the logged q and τ.
         seed: disturbance seed.
         max_iterations: of the excitation's optimiser.
+        period_s: period of the excitation [s].
+        harmonics: of the excitation.
     """
 
     duration_s: float = 20.0
@@ -44,6 +46,8 @@ class IdentSpec:
     quantise: bool = False
     seed: int = IDENTIFY_SEED
     max_iterations: int = 40
+    period_s: float = 10.0
+    harmonics: int = 5
 
 
 def quantised(x: np.ndarray, full_range: float, bits: int) -> np.ndarray:
@@ -65,7 +69,10 @@ def excitation_log(spec: IdentSpec):
         noise, q_sigma_rad=noise.q_sigma_rad * spec.noise_scale,
         dq_sigma_rad_s=noise.dq_sigma_rad_s * spec.noise_scale))
     run = run_excitation(scenario, spec.duration_s, spec.seed,
-                         settings=ExcitationSettings(max_iterations=spec.max_iterations))
+                         settings=ExcitationSettings(max_iterations=spec.max_iterations,
+                                                     period_s=spec.period_s,
+                                                     harmonics=spec.harmonics,
+                                                     samples=200 if spec.harmonics > 3 else 60))
     a = excitation_log_arrays(run)
     q, tau = a["q_meas_rad"], a["tau_sent_nm"]
     if spec.quantise:

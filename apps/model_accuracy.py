@@ -74,8 +74,9 @@ def standard_trajectory():
 
 
 def identify_spec(args) -> "q5.IdentSpec":
-    """The excitation that identifies the standard plant for Q1–Q3 (10 s in --quick)."""
-    return q5.IdentSpec(duration_s=10.0, max_iterations=3) if args.quick else q5.IdentSpec()
+    """The excitation that identifies the standard plant for Q1–Q3 (a 4 s one in --quick)."""
+    return (q5.IdentSpec(duration_s=4.0, period_s=4.0, harmonics=3, max_iterations=2)
+            if args.quick else q5.IdentSpec())
 
 
 def identified_scenario(args, out: Path) -> str:

@@ -17,7 +17,8 @@ import numpy as np
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, finite_float, print_json
-from ama_pin.cli.run import _make_backend, sigterm_as_interrupt
+from ama_pin.cli.run import _make_backend
+from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
