@@ -34,7 +34,8 @@ from ama_pin.model.dynamics import FullDynamics
 from ama_pin.model.identification import Regressor, base_parameters, friction_columns
 from ama_pin.model.kinematics import beta, branch_of, gamma, wrist_position_closed_form
 
-__all__ = ["ExcitationSettings", "FourierExcitation", "design_excitation", "excitation_reference"]
+__all__ = ["ExcitationSettings", "FourierExcitation", "design_excitation", "check_duration",
+           "excitation_reference"]
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,24 @@ def _shrink_to_feasible(objective: _Objective, x: np.ndarray) -> np.ndarray:
     return x * 0.0
 
 
+def check_duration(duration_s: float, period_s: float, dt_s: float) -> int:
+    """The number of control steps of an excitation of ``duration_s``.
+
+    Raises:
+        ConfigError: a duration that is not a whole number (≥ 1) of periods (the series would
+            not end at rest) or not a whole number of control periods.
+    """
+    periods = duration_s / period_s
+    steps = duration_s / dt_s
+    if periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6:
+        raise ConfigError("duration", f"expected a whole number (≥ 1) of excitation periods "
+                          f"({period_s:g} s), got {duration_s:g} s", "argument")
+    if abs(steps - round(steps)) > 1e-6:
+        raise ConfigError("duration", f"expected a whole number of control periods ({dt_s} s), "
+                          f"got {duration_s} s", "argument")
+    return int(round(steps))
+
+
 def excitation_reference(arm, excitation: FourierExcitation, duration_s: float,
                          dt_s: float) -> JointReference:
     """The excitation sampled at the control period as a :class:`JointReference`.
@@ -214,15 +233,8 @@ def excitation_reference(arm, excitation: FourierExcitation, duration_s: float,
         ConfigError: a duration that is not a whole number of periods (the series would not end
             at rest) or not a whole number of control periods.
     """
-    periods = duration_s / excitation.period_s
-    steps = duration_s / dt_s
-    if periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6:
-        raise ConfigError("duration", f"expected a whole number (≥ 1) of excitation periods "
-                          f"({excitation.period_s:g} s), got {duration_s:g} s", "argument")
-    if abs(steps - round(steps)) > 1e-6:
-        raise ConfigError("duration", f"expected a whole number of control periods ({dt_s} s), "
-                          f"got {duration_s} s", "argument")
-    t = np.arange(int(round(steps)) + 1) * dt_s
+    steps = check_duration(duration_s, excitation.period_s, dt_s)
+    t = np.arange(steps + 1) * dt_s
     q, dq, ddq = excitation.evaluate(t)
     wrist = wrist_position_closed_form(arm.geometry, q)
     arrays = [np.ascontiguousarray(a) for a in (t, q, dq, ddq, wrist)]

@@ -17,7 +17,7 @@ import numpy as np
 
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.excitation import (ExcitationSettings, FourierExcitation,
+from ama_pin.planning.excitation import (ExcitationSettings, FourierExcitation, check_duration,
                                          design_excitation, excitation_reference)
 from ama_pin.runs.build import make_plant
 from ama_pin.runs.outputs import timeseries_arrays
@@ -63,6 +63,7 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
     """
     arm = arm or load_arm()
     settings = settings or ExcitationSettings()
+    check_duration(duration_s, settings.period_s, scenario.control_period_s)  # before the design
     q0 = (make_reference(scenario, arm).q_rad[0] if q_start_rad is None
           else np.asarray(q_start_rad, float))
     excitation = design_excitation(arm, q0, settings)

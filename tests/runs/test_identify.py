@@ -121,3 +121,18 @@ def test_identified_model_settings_are_checked(tmp_path, lines, field):
     with pytest.raises(ConfigError) as info:
         load_scenario(_identified_scenario(tmp_path, lines))
     assert field in info.value.field
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["excite", "--duration", "15"], "whole number"),
+    (["excite", "--backend", "sim", "--emulate"], "--backend can"),
+    (["identify", "none.npz", "--out", "x.toml"], "no such file"),
+])
+def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_path, monkeypatch):
+    """ama excite / identify refuse bad input with exit 2 before any run, nothing written."""
+    from ama_pin.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
