@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ama_pin.cli._arm import load_arm_arg, may_train
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, finite_float, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.cli.run import _make_backend
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.model.robot import load_arm
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.runs.build import make_plant
 from ama_pin.runs.excite import EXCITATION_CONTROLLER, run_excitation, write_excitation_log
@@ -44,7 +44,6 @@ def register(subparsers) -> None:
                    help="output folder (default: out/excite/)")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
                    help="the plant, disturbances, noise and controller model (default standard)")
-    p.add_argument("--description", metavar="FILE", help="arm description (default: the package's)")
     p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--excitation-seed", type=int, default=0,
@@ -55,9 +54,11 @@ def register(subparsers) -> None:
     p.add_argument("--backend", default="sim", choices=("sim", "can"))
     p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
     p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default urdf/motors.toml)")
+    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
+                   "the arm description, else the package's)")
     p.add_argument("--emulate", action="store_true",
                    help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -69,12 +70,12 @@ def run(args) -> int:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
     if args.duration <= 0 or args.period <= 0:
         raise ConfigError("--duration", "expected a positive duration and period", "argument")
-    arm = load_arm(args.description)
+    arm = load_arm_arg(args, scenario)
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
                        coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)
     plant = (make_plant(scenario, args.seed, arm) if args.backend == "sim" or args.emulate
              else None)
-    backend = _make_backend(args, scenario, plant)
+    backend = _make_backend(args, scenario, plant, arm)
     steps = int(round(args.duration / scenario.control_period_s)) + 1
     if not args.json:
         print("designing the excitation …", file=sys.stderr, flush=True)
@@ -82,7 +83,7 @@ def run(args) -> int:
         run_ = run_excitation(scenario, args.duration, args.seed, args.controller, settings,
                               backend=backend, plant=plant, arm=arm,
                               q_start_rad=None if args.start is None else np.array(args.start),
-                              on_step=lambda k: bar.update(1))
+                              on_step=lambda k: bar.update(1), train=may_train(args))
     log_path = write_excitation_log(run_, Path(args.out))
     m = run_.result.metrics
     ref = run_.result.reference

@@ -7,9 +7,9 @@ log) against the description's full model and the paper's nominal model.
 
 from __future__ import annotations
 
+from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_json_flag, finite_float, print_json
-from ama_pin.model.robot import load_arm
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.runs.identify import IdentifySettings, identify_logs
 
 
@@ -22,7 +22,6 @@ def register(subparsers) -> None:
     p.add_argument("logs", nargs="+", metavar="LOG", help="logs (.npz of ama excite / ama run); "
                    "with several, the last is held out for validation")
     p.add_argument("--out", required=True, metavar="ARM.toml", help="identified description")
-    p.add_argument("--description", metavar="FILE", help="the arm description the logs ran on")
     p.add_argument("--cutoff", type=finite_float("--cutoff"), default=IdentifySettings.cutoff_hz,
                    metavar="HZ", help="zero-phase low-pass cut-off on q and τ (default 4 Hz)")
     p.add_argument("--coulomb-smoothing", type=finite_float("--coulomb-smoothing"),
@@ -33,6 +32,7 @@ def register(subparsers) -> None:
                    help="with one log: the last part held out (default 0.25)")
     p.add_argument("--static-base", action="store_true",
                    help="ignore the logged base motion (assume the drone base static)")
+    add_arm_arguments(p)  # the arm the logs ran on
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -46,7 +46,7 @@ def run(args) -> int:
     settings = IdentifySettings(cutoff_hz=args.cutoff,
                                 coulomb_smoothing_rad_s=args.coulomb_smoothing,
                                 holdout_fraction=args.holdout, base_motion=not args.static_base)
-    report = identify_logs(args.logs, args.out, load_arm(args.description), settings)
+    report = identify_logs(args.logs, args.out, load_arm_arg(args), settings)
     if args.json:
         print_json(report)
         return 0

@@ -10,7 +10,7 @@ acceleration at the control instants and the true state (for checks only).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +53,7 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
                    controller: str = EXCITATION_CONTROLLER,
                    settings: ExcitationSettings | None = None, *, backend=None,
                    plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
-                   on_step=None) -> ExcitationRun:
+                   on_step=None, train: bool = True) -> ExcitationRun:
     """Design the excitation at ``q_start_rad`` (default: the start of the scenario's path) and
     run it for ``duration_s`` (a whole number of periods) with disturbance seed ``seed``.
 
@@ -70,9 +70,9 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
     reference = excitation_reference(arm, excitation, duration_s, scenario.control_period_s)
     if backend is None and plant is None:
         plant = make_plant(scenario, seed, arm)
-    run = replace(scenario, reference=replace(scenario.reference, duration_s=duration_s))
-    result = run_scenario(run, controller, seed, backend=backend, on_step=on_step, plant=plant,
-                          arm=arm, reference=reference)
+    # the scenario itself (its path included) keys the IK networks and the compensator
+    result = run_scenario(scenario, controller, seed, backend=backend, on_step=on_step, plant=plant,
+                          arm=arm, reference=reference, train=train, quiet=True)
     return ExcitationRun(result, excitation, plant)
 
 
