@@ -129,12 +129,20 @@ def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model (either reading of its angles) or the
-    full model of the nominal arm."""
+    """The controllers' model: the paper's nominal model (either reading of its angles), the
+    full model of the nominal arm, or the full model of the identified arm description (which
+    must share the arm's kinematics)."""
     if scenario.controller.model == "full":
         return FullDynamics(arm.model, name="full")
     if scenario.controller.model == "nominal-vertical":
         return VerticalNominalDynamics.from_description(arm.description)
+    if scenario.controller.model == "identified":
+        identified = load_arm(scenario.controller.identified_description)
+        if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
+                                                   != arm.description.locked_joints_rad):
+            raise ConfigError("controller.identified_description", "the identified description's "
+                              "kinematics differ from the run's arm", scenario.source or "scenario")
+        return FullDynamics(identified.model, name="identified")
     return NominalDynamics.from_description(arm.description)
 
 
@@ -199,7 +207,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                 backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                 *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
                 compensator=None, settings=None, train: bool = True,
-                pose_source: PoseSource | None = None) -> RunResult:
+                pose_source: PoseSource | None = None,
+                reference: JointReference | None = None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed`` and the given
     compensator (required by the compensated controllers).
 
@@ -220,6 +229,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         train: train the arm's IK networks if none are stored (else a ConfigError).
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
+        reference: a joint reference in place of the scenario's path (e.g. an excitation,
+            ``ama excite``; base frame).
 
     Raises:
         ConfigError: unknown controller, bad settings, no compensator for a compensated
@@ -235,7 +246,9 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
     tracker = make_base_tracker(scenario, plant, seed, pose_source)
-    if scenario.reference.frame == "world":
+    if reference is not None:
+        pass
+    elif scenario.reference.frame == "world":
         if tracker is None:
             raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
                               "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
