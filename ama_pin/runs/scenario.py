@@ -27,7 +27,7 @@ from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
-CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full")
+CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
@@ -64,8 +64,9 @@ class ControllerSpec:
     Attributes:
         model: "nominal" (the paper's Eq. 8 with the description's nominal parameters, read
             literally on the joint angles), "nominal-vertical" (the same model in the paper's
-            angle convention: each lump's angle from the vertical, docs/assumptions.md) or
-            "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
+            angle convention: each lump's angle from the vertical, docs/assumptions.md),
+            "full" (Pinocchio model of the nominal arm: no payload, masses × 1) or
+            "identified" (Pinocchio model of the arm description written by ``ama identify``).
         compensator: name of the pre-trained compensator weights
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
         start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
@@ -74,6 +75,8 @@ class ControllerSpec:
             ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
         online_learning: False freezes the compensator's pre-trained weights (no online
             update); the disturbance observers still run.
+        identified_description: with ``model = "identified"``, the identified arm description
+            (``identified_description`` in the file, relative to the scenario file), else "".
     """
 
     model: str = "nominal"
@@ -81,6 +84,7 @@ class ControllerSpec:
     start_torque: str = "holding"
     settings: tuple[tuple[str, object], ...] = ()
     online_learning: bool = True
+    identified_description: str = ""
 
 
 @dataclass(frozen=True)
@@ -258,6 +262,8 @@ def scenario_hash(scenario: Scenario) -> str:
         if data[table][key] == default:
             data[table].pop(key)
     # keys added later leave the hash of a scenario that does not use them unchanged
+    if not data["controller"]["identified_description"]:
+        data["controller"].pop("identified_description")
     if data["pose_sensor"] is None:
         data.pop("pose_sensor")
     if data["reference"]["frame"] == "base":
@@ -295,7 +301,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             description = f.str("description", "")
             period = f.float("control_period_s", positive=True)
         reference = _read_reference(top, src, period)
-        controller = _read_controller(top)
+        controller = _read_controller(top, path)
         plant = _read_plant(top, period)
         wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
         sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
@@ -354,7 +360,7 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
     return ReferenceSpec(points, duration, branch, frame, base_rates)
 
 
-def _read_controller(top: Fields) -> ControllerSpec:
+def _read_controller(top: Fields, path: Path) -> ControllerSpec:
     with top.sub("controller") as f:
         model = f.str("model", "nominal", choices=CONTROLLER_MODELS)
         compensator = f.str("compensator", "standard")
@@ -363,8 +369,18 @@ def _read_controller(top: Fields) -> ControllerSpec:
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
         online = f.bool("online_learning", True)
+        identified = f.str("identified_description", "")
+        if model == "identified":
+            if not identified:
+                raise f.error("identified_description", 'expected the identified arm description '
+                              '(`ama identify … --out ARM.toml`) with model = "identified"')
+            identified = str(resolve_relative(identified, path))
+            if not Path(identified).is_file():
+                raise f.error("identified_description", f"no such file: {identified}")
+        elif identified:
+            raise f.error("identified_description", 'only with model = "identified"')
     return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
-                          online)
+                          online_learning=online, identified_description=identified)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:
