@@ -1,10 +1,11 @@
 """``ama run``: one closed-loop run — the standard scenario in simulation by default.
 
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
-``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
+``metrics.json``, the log ``run.mcap`` (time series, CAN frames, stop reason;
+``ama log show``), the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
 The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
 written into a temporary sibling and swapped in as a set; a failed or interrupted run still
-leaves its metrics and time series up to the stop, marked ``"completed": false``.
+leaves its metrics, time series and MCAP log up to the stop, marked ``"completed": false``.
 The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
 parts are trained on first use (``--no-train``: exit 2 naming the command instead).
 With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
@@ -44,7 +45,8 @@ def register(subparsers) -> None:
         description="Track the scenario's wrist path with a controller on the simulated plant "
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="built-in scenario (standard, full-model, stress) or a TOML file")
+                   help="built-in scenario (standard, full-model, stress, hardware) or a TOML "
+                   "file")
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
@@ -66,10 +68,16 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def write_outputs(result, outputs: RunOutputs, figures: bool) -> tuple[dict, list[str]]:
+def _frames(backend):
+    """The CAN frames the backend sent and received (None on the simulator), for the log."""
+    return backend.frame_records() if hasattr(backend, "frame_records") else None
+
+
+def write_outputs(result, outputs: RunOutputs, figures: bool,
+                  frames=None) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene into ``outputs``; returns (final paths by
     kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
-    paths = outputs.write_data(result)
+    paths = outputs.write_data(result, frames)
     if figures:
         with outputs.phase("figures"):
             print_phase("writing figures")
@@ -170,11 +178,11 @@ def _run(args) -> int:
                                           observer=None if live is None else live.observer)
                 except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
                     if getattr(exc, "result", None) is not None:
-                        outputs.write_data(exc.result)
+                        outputs.write_data(exc.result, _frames(backend))
                     raise
             if live is not None:
                 live.finish(result.log)
-            paths, notes = write_outputs(result, outputs, not args.no_figures)
+            paths, notes = write_outputs(result, outputs, not args.no_figures, _frames(backend))
             outputs.commit()  # the folder is final before the summary (and the viewer's hold)
             if args.json:
                 print_json({**result.metrics,

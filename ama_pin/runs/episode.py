@@ -130,12 +130,20 @@ def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model (either reading of its angles) or the
-    full model of the nominal arm."""
+    """The controllers' model: the paper's nominal model (either reading of its angles), the
+    full model of the nominal arm, or the full model of the identified arm description (which
+    must share the arm's kinematics)."""
     if scenario.controller.model == "full":
         return FullDynamics(arm.model, name="full")
     if scenario.controller.model == "nominal-vertical":
         return VerticalNominalDynamics.from_description(arm.description)
+    if scenario.controller.model == "identified":
+        identified = load_arm(scenario.controller.identified_description)
+        if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
+                                                   != arm.description.locked_joints_rad):
+            raise ConfigError("controller.identified_description", "the identified description's "
+                              "kinematics differ from the run's arm", scenario.source or "scenario")
+        return FullDynamics(identified.model, name="identified")
     return NominalDynamics.from_description(arm.description)
 
 
@@ -190,6 +198,37 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
     return plant.holding_torque(q0)
 
 
+def planning_torque_limit_nm(settings, backend: Backend) -> float:
+    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
+    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
+    limit = float(settings.limits.torque_limit_nm)
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    if backend_limit is not None:
+        limit = min(limit, float(np.min(np.asarray(backend_limit, float))))
+    return limit
+
+
+def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
+    """Refuse a run whose holding torque at the start pose already exceeds a limit.
+
+    Raises:
+        ConfigError: naming the joint, the torque and both limits (exit 2).
+    """
+    over = np.abs(u_start) > limit_nm + 1e-9
+    if not np.any(over):
+        return
+    j = int(np.argmax(over))
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
+              if backend_limit is not None else "")
+    raise ConfigError("torque_limit_nm",
+                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
+                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
+                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
+                      "saturate from the first step", getattr(getattr(backend, "config", None),
+                                                              "source", "") or "scenario")
+
+
 def check_controller(controller: str) -> str:
     """``controller`` if it is one of :data:`~ama_pin.control.factory.CONTROLLERS`."""
     if controller not in CONTROLLERS:
@@ -202,7 +241,9 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                 backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                 *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
                 compensator=None, settings=None, train: bool = True,
-                pose_source: PoseSource | None = None, controller_object=None) -> RunResult:
+                pose_source: PoseSource | None = None,
+                reference: JointReference | None = None,
+                controller_object=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed`` and the given
     compensator (required by the compensated controllers).
 
@@ -223,6 +264,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         train: train the arm's IK networks if none are stored (else a ConfigError).
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
+        reference: a joint reference in place of the scenario's path (e.g. an excitation,
+            ``ama excite``; base frame).
         controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
             the named one (a peer in a benchmark; its ``name``, if it has one, names the run);
             ``settings`` still give the loop's limits.
@@ -241,7 +284,9 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
     tracker = make_base_tracker(scenario, plant, seed, pose_source)
-    if scenario.reference.frame == "world":
+    if reference is not None:
+        pass
+    elif scenario.reference.frame == "world":
         if tracker is None:
             raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
                               "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
@@ -251,6 +296,13 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
     else:
         reference = make_reference(scenario, arm, train=train)
+    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
+    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    check_holding_torque(u_start, limit_nm, settings, backend)
+    if limit_nm < settings.limits.torque_limit_nm:
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
+        backend.set_gravity_model(dynamics.gravity)
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
                           "or trains it)", "argument")
@@ -263,7 +315,6 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
-        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
         limits = settings.limits
         try:
             log = run_closed_loop(backend, ctrl, reference, u_start,
@@ -273,7 +324,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         except RunFailed as exc:  # what ran up to the stop, for the outputs (exc.result)
             log = getattr(exc, "log", None)
             exc.result = (_result(scenario, reference, log, plant, arm, controller, seed, backend)
-                          if log is not None and len(log) else None)
+                          if log is not None else None)
             raise
     return _result(scenario, reference, log, plant, arm, controller, seed, backend)
 
@@ -286,7 +337,9 @@ def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, back
         reference = reference.snapshot()
     else:
         world_ref = world_path_from_base(reference.wrist_m)
-    metrics = compute_metrics(reference, log, arm.geometry, world_ref)
+    # a run stopped before its first step (at configure) has its reason and CAN frames only
+    metrics = (compute_metrics(reference, log, arm.geometry, world_ref) if len(log)
+               else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
                     "scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats})

@@ -21,7 +21,7 @@ from __future__ import annotations
 from typing import Callable
 
 from ama_pin.control.factory import COMPENSATED
-from ama_pin.core.protocols import Backend, PoseSource
+from ama_pin.core.protocols import Backend, JointReference, PoseSource
 from ama_pin.model.robot import Arm
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.episode import (
@@ -59,7 +59,9 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
                  *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
                  compensator=None, settings=None, train: bool = True, quiet: bool = False,
-                 pose_source: PoseSource | None = None, controller_object=None) -> RunResult:
+                 pose_source: PoseSource | None = None,
+                 reference: JointReference | None = None,
+                 controller_object=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -79,6 +81,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         quiet: no progress bars while training.
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
+        reference: a joint reference in place of the scenario's path (e.g. an excitation
+            trajectory, ``ama excite``).
         controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
             the named one (a peer in a benchmark; no compensator is looked for); ``settings``
             still give the loop's limits.
@@ -96,4 +100,5 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                                             quiet=quiet)
     return run_episode(scenario, controller, seed, backend, on_step, observer=observer,
                        plant=plant, arm=arm, compensator=compensator, settings=settings,
-                       train=train, pose_source=pose_source, controller_object=controller_object)
+                       train=train, pose_source=pose_source, reference=reference,
+                       controller_object=controller_object)

@@ -27,8 +27,9 @@ from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
-CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full")
+CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
+SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
 
 
@@ -63,8 +64,9 @@ class ControllerSpec:
     Attributes:
         model: "nominal" (the paper's Eq. 8 with the description's nominal parameters, read
             literally on the joint angles), "nominal-vertical" (the same model in the paper's
-            angle convention: each lump's angle from the vertical, docs/assumptions.md) or
-            "full" (Pinocchio model of the nominal arm: no payload, masses × 1).
+            angle convention: each lump's angle from the vertical, docs/assumptions.md),
+            "full" (Pinocchio model of the nominal arm: no payload, masses × 1) or
+            "identified" (Pinocchio model of the arm description written by ``ama identify``).
         compensator: name of the pre-trained compensator weights
             (``ama_pin/data/compensator_<name>.npz``, trained on the built-in scenario ``<name>``).
         start_torque: u(−1): "holding" (the torque that truly holds the loaded plant at q0) or
@@ -73,6 +75,8 @@ class ControllerSpec:
             ``("mpc.weight_du", (100.0, 100.0, 100.0))`` from ``[controller.settings.mpc]``.
         online_learning: False freezes the compensator's pre-trained weights (no online
             update); the disturbance observers still run.
+        identified_description: with ``model = "identified"``, the identified arm description
+            (``identified_description`` in the file, relative to the scenario file), else "".
     """
 
     model: str = "nominal"
@@ -80,6 +84,7 @@ class ControllerSpec:
     start_torque: str = "holding"
     settings: tuple[tuple[str, object], ...] = ()
     online_learning: bool = True
+    identified_description: str = ""
 
 
 @dataclass(frozen=True)
@@ -166,6 +171,28 @@ class NoiseSpec:
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """What measures the joints in simulation (and applies the torque).
+
+    Attributes:
+        model: "ideal" (the true state plus the encoder noise) or "mit" (the joint motors'
+            MIT-mode replies: 16/12/12-bit codes over the motors file's ranges, truncated and
+            wrapped by the firmware, decoded at the bin centre; the velocity and torque through
+            first-order filters; the commanded torque through the 12-bit code), so that a
+            simulation predicts a CAN run.
+        motors: the motors file whose ranges the "mit" sensor uses (a path relative to the
+            scenario file, stored resolved; "" = the shipped one).
+        velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
+        torque_filter_hz: bandwidth of the reported torque's filter [Hz].
+    """
+
+    model: str = "ideal"
+    motors: str = ""
+    velocity_filter_hz: float = 0.0
+    torque_filter_hz: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete closed-loop scenario (see the module docstring).
 
@@ -182,6 +209,7 @@ class Scenario:
         arm_description: the arm description the scenario names (``[arm] description``, a
             path relative to the scenario file, stored resolved); "" = the default arm (or the
             one the command is given).
+        sensor: the simulated joint sensor (``[sensor]``; default ideal).
     """
 
     name: str
@@ -196,6 +224,7 @@ class Scenario:
     source: str = ""
     pose_sensor: PoseSensorSpec | None = None
     arm_description: str = ""
+    sensor: SensorSpec = field(default_factory=SensorSpec)
 
     @property
     def n_steps(self) -> int:
@@ -225,12 +254,16 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
+    if scenario.sensor == SensorSpec():  # the ideal sensor: hashes as before it existed
+        data.pop("sensor")
     for table, key in _HASH_OMITTED_AT_DEFAULT:
         default = {f.name: f.default for f in dataclasses.fields(
             ControllerSpec if table == "controller" else PlantSpec)}[key]
         if data[table][key] == default:
             data[table].pop(key)
     # keys added later leave the hash of a scenario that does not use them unchanged
+    if not data["controller"]["identified_description"]:
+        data["controller"].pop("identified_description")
     if data["pose_sensor"] is None:
         data.pop("pose_sensor")
     if data["reference"]["frame"] == "base":
@@ -268,7 +301,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             description = f.str("description", "")
             period = f.float("control_period_s", positive=True)
         reference = _read_reference(top, src, period)
-        controller = _read_controller(top)
+        controller = _read_controller(top, path)
         plant = _read_plant(top, period)
         wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
         sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
@@ -278,8 +311,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
         with top.sub("arm", {}) as f:
             arm_path = f.str("description", "")
+        with top.sub("sensor", {}) as f:
+            sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
+                                f.str("motors", ""),
+                                f.float("velocity_filter_hz", 0.0, nonnegative=True),
+                                f.float("torque_filter_hz", 0.0, nonnegative=True))
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
+    if sensor.motors:  # relative to the scenario file, stored resolved
+        sensor = dataclasses.replace(sensor, motors=str(resolve_relative(sensor.motors, path)))
     if arm_path:
         resolved = resolve_relative(arm_path, path)
         if not resolved.is_file():
@@ -287,7 +327,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                               "(a path relative to the scenario file)", src)
         arm_path = str(resolved)
     return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
-                    src, pose_sensor=pose_sensor, arm_description=arm_path)
+                    src, pose_sensor=pose_sensor, arm_description=arm_path, sensor=sensor)
 
 
 def _read_pose_sensor(top: Fields) -> PoseSensorSpec:
@@ -320,7 +360,7 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
     return ReferenceSpec(points, duration, branch, frame, base_rates)
 
 
-def _read_controller(top: Fields) -> ControllerSpec:
+def _read_controller(top: Fields, path: Path) -> ControllerSpec:
     with top.sub("controller") as f:
         model = f.str("model", "nominal", choices=CONTROLLER_MODELS)
         compensator = f.str("compensator", "standard")
@@ -329,8 +369,18 @@ def _read_controller(top: Fields) -> ControllerSpec:
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
         online = f.bool("online_learning", True)
+        identified = f.str("identified_description", "")
+        if model == "identified":
+            if not identified:
+                raise f.error("identified_description", 'expected the identified arm description '
+                              '(`ama identify … --out ARM.toml`) with model = "identified"')
+            identified = str(resolve_relative(identified, path))
+            if not Path(identified).is_file():
+                raise f.error("identified_description", f"no such file: {identified}")
+        elif identified:
+            raise f.error("identified_description", 'only with model = "identified"')
     return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
-                          online)
+                          online_learning=online, identified_description=identified)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:

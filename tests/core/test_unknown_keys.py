@@ -84,6 +84,7 @@ def scenario_with_every_table() -> dict:
     data["controller"]["settings"]["mpc"]["prediction_steps"] = 60
     data.setdefault("pose_sensor", {"rate_hz": 200.0})
     data.setdefault("arm", {"description": str(DEFAULT_DESCRIPTION)})
+    data.setdefault("sensor", {"model": "ideal"})
     return data
 
 
