@@ -1,5 +1,5 @@
 """Helpers shared by the subcommands: the arm arguments (``--description``, ``--no-train``), the
-``--json`` flag, JSON output, argument types. Built once here, used by every command (light:
+backend and bus arguments, the ``--json`` flag, JSON output, argument types. Built once here, used by every command (light:
 argparse only; loading the arm is :mod:`ama_pin.cli._arm`)."""
 
 from __future__ import annotations
@@ -25,6 +25,20 @@ def add_arm_arguments(parser, *, learned: bool = False) -> None:
         parser.add_argument("--no-train", action="store_true",
                             help="do not train missing IK networks / compensator on first use: "
                             "exit 2 naming the command that trains them")
+
+
+def add_backend_arguments(parser) -> None:
+    """Add the backend choice and the CAN bus arguments shared by the commands that move the
+    arm (``--backend sim|can``, ``--interface``, ``--channel``, ``--motors``, ``--emulate``)."""
+    parser.add_argument("--backend", default="sim", choices=("sim", "can"))
+    parser.add_argument("--interface",
+                        help="python-can interface (socketcan, virtual); --backend can")
+    parser.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
+    parser.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml "
+                        "beside the arm description, else the package's, a copy of "
+                        "urdf/motors.toml)")
+    parser.add_argument("--emulate", action="store_true", help="--backend can: emulate the "
+                        "motors on the virtual bus, driven by the plant")
 
 
 def add_json_flag(parser) -> None:

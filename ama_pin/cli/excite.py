@@ -17,11 +17,17 @@ import numpy as np
 
 from ama_pin.cli._arm import load_arm_arg, may_train
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
+from ama_pin.cli._common import (
+    add_arm_arguments,
+    add_backend_arguments,
+    add_json_flag,
+    finite_float,
+    print_json,
+)
 from ama_pin.cli.run import _make_backend
-from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.runs.build import make_plant
@@ -51,13 +57,7 @@ def register(subparsers) -> None:
     p.add_argument("--start", type=finite_float("--start"), nargs=3, metavar=("Q1", "Q2", "Q3"),
                    help="start (and end) pose [rad] (default: the scenario path's start; on "
                    "hardware the arm must be there)")
-    p.add_argument("--backend", default="sim", choices=("sim", "can"))
-    p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
-    p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
-                   "the arm description, else the package's)")
-    p.add_argument("--emulate", action="store_true",
-                   help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_backend_arguments(p)
     add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)

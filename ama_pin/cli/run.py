@@ -17,12 +17,13 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 
 from __future__ import annotations
 
-from dataclasses import replace
 import sys
+from dataclasses import replace
 
 from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
+                                   print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
@@ -35,7 +36,6 @@ from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
-
 
 
 def register(subparsers) -> None:
@@ -56,13 +56,7 @@ def register(subparsers) -> None:
                    help="control step: numpy (the default) or the numba-compiled kernels "
                         "(default: the scenario's [controller.settings] kernel)")
     add_live_arguments(p)
-    p.add_argument("--backend", default="sim", choices=("sim", "can"))
-    p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
-    p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
-                   "the arm description, else the package's, a copy of urdf/motors.toml)")
-    p.add_argument("--emulate", action="store_true",
-                   help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_backend_arguments(p)
     add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
