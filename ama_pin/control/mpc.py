@@ -18,6 +18,7 @@ import numpy as np
 from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.estimation import UncertaintyEstimator
+from ama_pin.control.kernels import CompiledMPC, _check_kernel
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
@@ -86,7 +87,7 @@ class MPCController:
         self.base_feedforward = base_feedforward
         self.problem = MPCProblem(self.settings.mpc, self.settings.limits)
         self.qp = QPWorkspace(self.problem.constraint_matrix, self.settings.mpc.max_iter,
-                              self.settings.mpc.eps_abs, shortcut=True)
+                              self.settings.mpc.eps_abs, shortcut=True, polish=True)
         self._u_max = self.settings.limits.torque_limit_nm
         self._du_max = self.settings.limits.slew_limit_nm
         self._vel_gain = first_order_gain(self.settings.mpc.velocity_filter_hz,
@@ -102,6 +103,8 @@ class MPCController:
             None if estimator is None else estimator.mass_offset)
         self._no_extra = np.zeros(3)
         self._no_extra.setflags(write=False)
+        _check_kernel(self.settings.kernel)
+        self._compiled = CompiledMPC(self) if self.settings.kernel == "compiled" else None
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
@@ -118,6 +121,7 @@ class MPCController:
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
+        self.qp.reset()  # no warm start from an earlier run: a reused controller = a fresh one
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
@@ -142,11 +146,30 @@ class MPCController:
             mass_offset = self.estimator.mass_offset
         if tau_base is not None:
             tau_extra = tau_extra - tau_base
-        model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
         n_p = self.settings.mpc.prediction_steps
         start = min(k + 1, len(self._x_ref) - n_p)
         if self._moving:
             self._refresh_window(start, n_p)
+        if self._compiled is not None:      # the same arithmetic in numba kernels
+            ok, iters, tau, tau_own, du_at, u_at = self._compiled.step(
+                q, dq, self._u_prev, tau_extra, self._x_ref, start, mass_offset)
+            if not ok:                      # the held torque, as the Python step reports it
+                tau_own = tau.copy()
+        else:
+            ok, iters, tau, tau_own, du_at, u_at = self._step_python(q, dq, tau_extra,
+                                                                     mass_offset, start)
+        self.stats.count(du_at, u_at, not ok)
+        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": iters,
+                     "qp_failures": self.stats.qp_failures,
+                     "limited_steps": self.stats.limited_steps})
+        self._u_prev = tau
+        return ControlOutput(tau.copy(), qp_failed=not ok, info=info, tau_unclipped_nm=tau_own)
+
+    def _step_python(self, q, dq, tau_extra, mass_offset, start):
+        """The numpy step (the oracle): (ok, iterations, τ, the QP's own command before the
+        clips, Δu flags, u flags)."""
+        model = self._model.build(q, dq, self._u_prev, tau_extra, mass_offset)
+        n_p = self.settings.mpc.prediction_steps
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
         if sol.ok:
@@ -162,12 +185,7 @@ class MPCController:
             tau_own = tau.copy()
         du_at = np.abs(tau - self._u_prev) >= AT_LIMIT * self._du_max
         u_at = np.abs(tau) >= self._u_max * (1.0 - 1e-6)
-        self.stats.count(du_at, u_at, not sol.ok)
-        info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": sol.iterations,
-                     "qp_failures": self.stats.qp_failures,
-                     "limited_steps": self.stats.limited_steps})
-        self._u_prev = tau
-        return ControlOutput(tau.copy(), qp_failed=not sol.ok, info=info, tau_unclipped_nm=tau_own)
+        return sol.ok, sol.iterations, tau, tau_own, du_at, u_at
 
     def _base_torque(self, q, dq, meas: Measurement) -> np.ndarray | None:
         """τ_b of the measured base state (None without feed-forward or base measurement)."""

@@ -31,8 +31,8 @@ from ama_pin.model.robot import Arm
 from ama_pin.runs.episode import (controller_dynamics, controller_settings, make_reference,
                                   run_episode, scenario_arm)
 from ama_pin.runs.scenario import Scenario, load_scenario, scenario_hash, training_scenario
-from ama_pin.runs.weights import (compensator_key, compensator_path, shipped_compensator_path,
-                                  stored_compensator)
+from ama_pin.runs.weights import (compensator_key, compensator_path, settings_sha256,
+                                  shipped_compensator_path, stored_compensator)
 
 __all__ = ["MEASURED_SEEDS", "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW",
            "TrainingReport", "check_training_seeds", "train_compensator", "ensure_compensator",
@@ -201,7 +201,8 @@ def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bo
     comp, key = stored_compensator(scenario, arm, settings, store)
     if comp is not None:
         return comp
-    if settings is not None and settings != controller_settings(scenario, arm):
+    if settings is not None and (settings_sha256(settings)
+                                 != settings_sha256(controller_settings(scenario, arm))):
         raise ConfigError("settings", "no compensator stored for these controller settings; "
                           "pass a compensator or train one with train_compensator", "argument")
     command = train_comp_command(scenario, arm)

@@ -62,8 +62,11 @@ def load_compensator(name: str, arm: Arm):
 
 
 def settings_sha256(settings) -> str:
-    """SHA-256 of the controller settings (every field of the settings dataclass)."""
-    return sha256_of(dataclasses.asdict(settings))
+    """SHA-256 of the controller settings (every field of the settings dataclass but
+    ``kernel``: the compiled step computes what the Python one does, so both share weights)."""
+    fields = dataclasses.asdict(settings)
+    fields.pop("kernel", None)
+    return sha256_of(fields)
 
 
 def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:

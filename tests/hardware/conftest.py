@@ -5,6 +5,7 @@ emulator driven by the simulator's plant (ama_pin.sim.plant.Plant)."""
 from __future__ import annotations
 
 import itertools
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,9 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
     # the emulator is a thread of the test process on a shared machine: give it 4 ms to answer
     # (2 × 4 ms still fit in the 10 ms period; real motors answer in about 0.2–1 ms)
     text = text.replace("reply_timeout_s = 0.0015", f"reply_timeout_s = {TEST_REPLY_TIMEOUT_S}")
+    # and a motor watchdog (TIMEOUT, written at configure) that a 50 ms stall of the loaded test
+    # process does not trip (the host-frozen test sets its own)
+    text = text.replace("[safety]\n", "[safety]\nmotor_timeout_s = 0.25\n", 1)
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
@@ -196,7 +200,8 @@ def retry_if_starved(check, attempts: int = 4):
 
 
 def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s=0.01,
-                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0) -> "CanRun":
+                 faults=(), plant=None, torque_limit_nm=10.0, slew_limit_nm=10.0,
+                 emulator_options=None, **backend_options) -> "CanRun":
     """Run the real loop over the virtual bus against the emulator, on a fresh channel."""
     channel = f"{channel}-{next(_channels)}"
     text = Path(motors_path).read_text()
@@ -205,20 +210,24 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
     motors_path.write_text(text.replace(f'channel = "{old_channel}"', f'channel = "{channel}"'))
     make = controller if callable(controller) and not hasattr(controller, "step") else None
     run = _run_once(motors_path, channel, make() if make else controller, duration_s, period_s,
-                    faults, plant, torque_limit_nm, slew_limit_nm)
+                    faults, plant, torque_limit_nm, slew_limit_nm, emulator_options,
+                    backend_options)
     LAST_RUN[0] = run
     return run
 
 
 def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
-              torque_limit_nm, slew_limit_nm) -> CanRun:
+              torque_limit_nm, slew_limit_nm, emulator_options=None, backend_options=None) -> CanRun:
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
     safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
     backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
                                plant=plant, faults=tuple(faults),
                                stale_after_periods=safety.stale_after_periods,
-                               reply_timeout_s=safety.reply_timeout_s)
+                               reply_timeout_s=safety.reply_timeout_s,
+                               emulator_options=emulator_options, **(backend_options or {}))
+    if hasattr(controller, "set_gravity_model") or hasattr(backend, "set_gravity_model"):
+        backend.set_gravity_model(FullDynamics(load_arm().model).gravity)
     sniffer = Sniffer(channel)
     reference = sine_reference(duration_s, period_s)
     tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])
@@ -230,8 +239,37 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
         error = exc
     time.sleep(0.01)  # let the emulator's last replies reach the sniffer
     sniffer.close()
-    return CanRun(log, error, sniffer.frames, load_motors(motors_path), backend.emulator, backend,
-                  period_s, extra={"controller": controller})
+    return CanRun(log if log is not None else getattr(error, "log", None), error, sniffer.frames,
+                  load_motors(motors_path), backend.emulator, backend, period_s,
+                  extra={"controller": controller, "reference": reference})
+
+
+def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool = True) -> list:
+    """RunFailed for ``reason``; every torque frame within the joint's limit (and kp = kd = 0
+    when ``pure_torque``); the zero commands then the disables of every motor last; enabled
+    once (or never). Returns the decoded host frames."""
+    from ama_pin.core.errors import RunFailed
+
+    assert isinstance(run.error, RunFailed), f"expected RunFailed, got {run.error!r}"
+    assert re.search(reason, str(run.error)), str(run.error)
+    frames = decoded_host_commands(run)
+    limits = {m.can_id: m.torque_limit_nm / m.gear_ratio for m in run.config.motors}
+    for f, kind, cmd in frames:
+        if kind == "command":
+            assert abs(cmd.torque_nm) <= limits[f.arbitration_id] + 1e-9
+            if pure_torque:
+                assert cmd.kp == 0.0 and cmd.kd == 0.0
+    n = len(run.config.motors)
+    tail = frames[-2 * n:]
+    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
+    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
+    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
+    kinds = [k for _, k, _ in frames]
+    assert kinds.count("enable") == (n if enabled else 0)  # enabled once, never re-enabled
+    assert "zero" not in kinds  # never SET_ZERO: it would redefine the encoder zero mid-run
+    if enabled:
+        assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+    return frames
 
 
 def note_run(backend, emulator, period_s: float = 0.01) -> None:
@@ -245,7 +283,7 @@ def kit():
     return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
                            sine_reference=sine_reference, retry=retry_if_starved,
-                           note_run=note_run)
+                           assert_frames_safe=assert_frames_safe, note_run=note_run)
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 """MIT-mode codec against the protocol's byte layout (hand-computed frames)."""
 
 import math
+import numpy as np
 
 import pytest
 
@@ -69,13 +70,14 @@ def test_special_frames():
 
 
 def test_damiao_reply_hand_built():
-    """A3 80 00 80 08 00 5A 3C: status A (over-current), id 3, p/v/τ one step above 0, 90/60 °C."""
+    """A3 80 00 80 08 00 5A 3C: status A (over-current), id 3, p/v/τ one step above 0, 90/60 °C;
+    decoded at the bin centre, (u + ½)·span/(2^bits − 1) + lo."""
     r = mc.decode_reply(bytes.fromhex("A38000800800 5A3C".replace(" ", "")), DM, "damiao")
     assert (r.status, r.motor_id) == (0xA, 3)
     assert mc.status_name(r.status) == "over_current"
-    assert r.position_rad == pytest.approx(32768 * 25 / 65535 - 12.5, abs=1e-12)
-    assert r.velocity_rad_s == pytest.approx(2048 * 60 / 4095 - 30, abs=1e-12)
-    assert r.torque_nm == pytest.approx(2048 * 20 / 4095 - 10, abs=1e-12)
+    assert r.position_rad == pytest.approx(32768.5 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r.velocity_rad_s == pytest.approx(2048.5 * 60 / 4095 - 30, abs=1e-12)
+    assert r.torque_nm == pytest.approx(2048.5 * 20 / 4095 - 10, abs=1e-12)
     assert (r.temperature_mos_c, r.temperature_rotor_c) == (90.0, 60.0)
 
 
@@ -102,9 +104,9 @@ def test_katz_reply_six_and_eight_bytes():
     six = bytes.fromhex("057FFF7FF7FF")
     r6 = mc.decode_reply(six, AK, "katz")
     assert r6.motor_id == 5 and r6.temperature_mos_c is None and r6.status is None
-    assert r6.position_rad == pytest.approx(32767 * 25 / 65535 - 12.5, abs=1e-12)
-    assert r6.velocity_rad_s == pytest.approx(2047 * 152 / 4095 - 76, abs=1e-12)
-    assert r6.torque_nm == pytest.approx(2047 * 24 / 4095 - 12, abs=1e-12)
+    assert r6.position_rad == pytest.approx(32767.5 * 25 / 65535 - 12.5, abs=1e-12)
+    assert r6.velocity_rad_s == pytest.approx(2047.5 * 152 / 4095 - 76, abs=1e-12)
+    assert r6.torque_nm == pytest.approx(2047.5 * 24 / 4095 - 12, abs=1e-12)
     r8 = mc.decode_reply(six + bytes([41, 0]), AK, "katz")
     assert (r8.temperature_mos_c, r8.error_code) == (41.0, 0)
 
@@ -115,6 +117,33 @@ def test_truncated_replies_rejected():
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
     with pytest.raises(mc.FrameError):
         mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")
+
+
+def test_reply_decoding_is_unbiased_for_truncated_packing():
+    """Values packed by truncation (the firmware) decode with zero mean error at the bin centre;
+    the firmware's bottom-of-bin formula is ½ step low (−7.3 mrad/s on ±30 rad/s)."""
+    rng = np.random.default_rng(5)
+    v = rng.uniform(-29.0, 29.0, 4000)
+    centre, bottom = [], []
+    for x in v:
+        r = mc.MitReply(motor_id=1, position_rad=0.0, velocity_rad_s=float(x), torque_nm=0.0)
+        data = mc.encode_reply(r, DM, "damiao")
+        centre.append(mc.decode_reply(data, DM, "damiao").velocity_rad_s - x)
+        u = (data[3] << 4) | (data[4] >> 4)
+        bottom.append(mc.uint_to_float(u, -30.0, 30.0, 12) - x)
+    step = 60.0 / 4095
+    assert abs(np.mean(centre)) < 0.03 * step
+    assert np.mean(bottom) == pytest.approx(-0.5 * step, rel=0.05)
+    assert np.max(np.abs(centre)) <= 0.5 * step + 1e-12
+
+
+def test_reply_wraps_beyond_range_like_firmware():
+    """With wrap=True (the firmware) a velocity 2 rad/s above +VMAX reads near −VMAX + 2."""
+    r = mc.MitReply(motor_id=1, position_rad=0.0, velocity_rad_s=32.0, torque_nm=0.0)
+    wrapped = mc.decode_reply(mc.encode_reply(r, DM, "damiao", wrap=True), DM, "damiao")
+    assert wrapped.velocity_rad_s == pytest.approx(-28.0, abs=0.03)
+    clamped = mc.decode_reply(mc.encode_reply(r, DM, "damiao"), DM, "damiao")
+    assert clamped.velocity_rad_s == pytest.approx(30.0, abs=1e-9)
 
 
 # Asymmetric bit patterns: every nibble differs, so a swapped byte, a lost shift or an & for an |
@@ -151,29 +180,29 @@ def test_command_frame_errors_name_the_bytes():
         mc.decode_command(mc.EXIT_MOTOR_MODE, DM)
 
 
+def _centre(u, lo_hi, bits):
+    """The bin centre of code ``u``: how a reply (packed by truncation) is decoded."""
+    return (u + 0.5) * (lo_hi[1] - lo_hi[0]) / ((1 << bits) - 1) + lo_hi[0]
+
+
 def test_reply_frames_every_field_hand_built():
-    """Damiao 9C A1 B2 C3 D7 18 2D 32 and Katz 07 A1 B2 C3 D7 18 2D 05: id, status, p, v, τ,
-    temperatures and error from their bytes; encoding the decoded reply gives the bytes back."""
+    """Damiao 9C A1 B2 C3 D7 18 2D 32 and Katz 07 A1 B2 C3 D7 18 2D 05: id, status, p, v, τ
+    (at their bin centres), temperatures and error from their bytes; encoding the decoded reply
+    gives the bytes back."""
     damiao = bytes.fromhex("9CA1B2C3D7182D32")
     r = mc.decode_reply(damiao, DM, "damiao")
     assert (r.status, r.motor_id, r.temperature_mos_c, r.temperature_rotor_c) == (9, 0xC, 45, 50)
     assert (r.position_rad, r.velocity_rad_s, r.torque_nm) == pytest.approx(
-        (_f(P_U, DM.position_rad, 16), _f(V_U, DM.velocity_rad_s, 12),
-         _f(0x718, DM.torque_nm, 12)), abs=1e-12)
+        (_centre(P_U, DM.position_rad, 16), _centre(V_U, DM.velocity_rad_s, 12),
+         _centre(0x718, DM.torque_nm, 12)), abs=1e-12)
     assert r.error_code is None
     katz = bytes.fromhex("07A1B2C3D7182D05")
     k = mc.decode_reply(katz, AK, "katz")
     assert (k.motor_id, k.error_code, k.temperature_mos_c, k.status) == (7, 5, 45, None)
     assert k.temperature_rotor_c is None
-    assert k.torque_nm == pytest.approx(_f(0x718, AK.torque_nm, 12), abs=1e-12)
+    assert k.torque_nm == pytest.approx(_centre(0x718, AK.torque_nm, 12), abs=1e-12)
     for frame, ranges, protocol, reply in ((damiao, DM, "damiao", r), (katz, AK, "katz", k)):
-        half = 0.5 * (ranges.position_rad[1] - ranges.position_rad[0]) / 65535
-        hv = 0.5 * (ranges.velocity_rad_s[1] - ranges.velocity_rad_s[0]) / 4095
-        ht = 0.5 * (ranges.torque_nm[1] - ranges.torque_nm[0]) / 4095
-        up = mc.MitReply(reply.motor_id, reply.position_rad + half, reply.velocity_rad_s + hv,
-                         reply.torque_nm + ht, reply.status, reply.error_code,
-                         reply.temperature_mos_c, reply.temperature_rotor_c)
-        assert mc.encode_reply(up, ranges, protocol) == frame
+        assert mc.encode_reply(reply, ranges, protocol) == frame  # the centre packs to its code
 
 
 def test_reply_temperatures_are_rounded_and_clamped_to_a_byte():
