@@ -242,7 +242,7 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "heldout", "scenarios", "eq8", "margins", "sensor", "slow", "world")
+SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins", "slow", "builtins")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -268,8 +268,9 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     if section == "scenarios":
         return [s for n in ("aggressive", "full-model", "stress")
                 for s in _rows({"scenario": n}, seeds, online)]
-    if section == "world":
-        return _rows({"scenario": "world"}, seeds, online) if "world" in builtin_scenarios() else []
+    if section == "builtins":  # the built-ins with their own weights beyond the above
+        return [s for n in ("hardware", "world") if n in builtin_scenarios()
+                for s in _rows({"scenario": n}, seeds, online)]
     if section == "sensor":
         return [s for n in ("standard", "aggressive", "full-model")
                 for s in _rows({"scenario": n, "sensor": "mit"}, seeds,
@@ -446,14 +447,19 @@ SCENARIO_TEXT = {
                    "steps of the best controller (the columns \"steps on … limit\")."),
     "world": ("The standard path fixed in the world, re-planned each step from the drone's "
               "measured pose; its own weights. Online learning on only."),
+    "hardware": ("`standard` measured and actuated by the motors' MIT-mode sensor; its own "
+                 "weights, trained on that sensor."),
     "stress": ("Stronger wind and sway and a start torque 5.8 N·m short of holding (the "
                "standard weights): the limits must hold; whole-run RMS is dominated by the "
                "first-second fall. Online learning on only."),
 }
 SENSOR_TEXT = ("The `hardware` built-in's sensor (`[sensor] model = \"mit\"`: 16-bit position, "
                "12-bit velocity and torque codes over the motors file's ranges, the firmware's "
-               "velocity and torque filters, 12-bit torque commands) on each scenario; the "
-               "weights are those trained with the ideal sensor.")
+               "velocity and torque filters, 12-bit torque commands) on each scenario, with the "
+               "weights trained on the ideal sensor — except the `hardware` column: the built-in "
+               "that is `standard` measured by this sensor, with its own weights trained on it. "
+               "The controllers estimate nothing more than on the ideal sensor: their default "
+               "q̇ filters (MPCs none, CTC and PID 20 Hz).")
 ENCODER_TEXT = ("This version has no model of the motors' sensor (`[sensor] model = \"mit\"`); "
                 "the stand-in: q quantised to 16 bits over ±12.5 rad (3.8e-4 rad, read at the "
                 "bin centre), q̇ = Δq / T from the quantised positions, no Gaussian noise "
@@ -502,6 +508,7 @@ def markdown(cells, meta) -> str:
               SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
     cols = [("`standard`, ideal sensor", {"scenario": "standard"}),
             ("`standard`", {"scenario": "standard", "sensor": "mit"}),
+            ("`hardware` (its own weights, trained on this sensor)", {"scenario": "hardware"}),
             ("`full-model`", {"scenario": "full-model", "sensor": "mit"}),
             ("`aggressive`", {"scenario": "aggressive", "sensor": "mit"})]
     lines += matrix_table(cells, cols) + ["", "`standard` on this sensor, limits and effort:", ""]
@@ -510,7 +517,7 @@ def markdown(cells, meta) -> str:
     online = tuple(r for r in ROWS if r[1])
     for name, text in SCENARIO_TEXT.items():
         lines += [f"### `{name}`", "", text, ""]
-        if name == "world" and "world" not in builtin_scenarios():
+        if name not in builtin_scenarios():
             continue
         lines += limits_table(cells, {"scenario": name}, online)
         lines.append("")
@@ -669,7 +676,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default=f"{HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]}",
                         help="held-out seeds of every cell (default 200-219)")
-    parser.add_argument("--margin-seeds", default="200-204", help="seeds of the margin cells")
+    parser.add_argument("--margin-seeds", default="200-202", help="seeds of the margin cells")
     parser.add_argument("--sections", default=",".join(SECTIONS))
     parser.add_argument("--workers", type=int, default=2, help="sweep processes (default 2)")
     parser.add_argument("--runs", default=str(RUNS), help="JSONL of the run records (resumable)")
