@@ -242,7 +242,7 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "heldout", "scenarios", "sensor", "eq8", "margins", "slow", "builtins")
+SECTIONS = ("fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -262,19 +262,17 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
         for path in PATH_VARIANTS:
             if path not in ("training", "slow"):
                 specs += _rows({"scenario": "standard", "path": path}, seeds)
-        for plant in PLANT_VARIANTS:
-            specs += _rows({"scenario": "standard", "plant": plant}, seeds)
-        return specs
+        return specs + _rows({"scenario": "standard", "plant": "payload-0.6kg"}, seeds)
     if section == "scenarios":
         return [s for n in ("aggressive", "full-model", "stress")
                 for s in _rows({"scenario": n}, seeds, online)]
-    if section == "builtins":  # the built-ins with their own weights beyond the above
-        return [s for n in ("hardware", "world") if n in builtin_scenarios()
-                for s in _rows({"scenario": n}, seeds, online)]
+    if section == "builtins":  # the built-in with its own weights not covered above
+        return _rows({"scenario": "world"}, seeds, online) if "world" in builtin_scenarios() else []
     if section == "sensor":
-        return [s for n in ("standard", "aggressive", "full-model")
-                for s in _rows({"scenario": n, "sensor": "mit"}, seeds,
-                               ROWS if n == "standard" else online)]
+        return (_rows({"scenario": "standard", "sensor": "mit"}, seeds)
+                + (_rows({"scenario": "hardware"}, seeds, online)
+                   if "hardware" in builtin_scenarios() else [])
+                + _rows({"scenario": "aggressive", "sensor": "mit"}, seeds, online))
     if section == "eq8":
         plain = (("ofmpc", True), ("pid", True), ("mpc", True))
         return _rows({"scenario": "standard", "model": "nominal-vertical"}, seeds, plain)
@@ -286,8 +284,10 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
             if g != 1.0:
                 specs += _rows({"scenario": "standard", "torque_gain": g}, margin_seeds, online)
         return specs
-    if section == "slow":
-        return _rows({"scenario": "standard", "path": "slow"}, seeds)
+    if section == "more":  # more held-out cells, after the rest
+        return (_rows({"scenario": "standard", "plant": "links-x1.3"}, seeds)
+                + _rows({"scenario": "standard", "path": "slow"}, seeds)
+                + _rows({"scenario": "full-model", "sensor": "mit"}, seeds, online))
     raise ValueError(section)
 
 
