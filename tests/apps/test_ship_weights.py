@@ -67,20 +67,16 @@ def _arrays(path):
         return {k: z[k] for k in z.files if k not in ("meta", "meta_json")}
 
 
-def test_the_command_gives_the_same_weights_twice(tmp_path):
-    """Two builds of the shortened configuration: the IK file byte for byte, the compensator to
-    round-off (its closed-loop episodes go through ProxQP, whose warm-started answers depend on
-    the heap in their last bits: docs/simulation.md), the metadata without wall times; and the
-    comparison names the arrays of a file that differs."""
+def test_the_command_gives_the_same_bytes_twice(tmp_path):
+    """Two builds of the shortened configuration write identical files (no wall times in the
+    metadata, the MPC's QP answer independent of the solver's warm state), and the comparison
+    names the arrays of a file that differs."""
     a = sw.build(tmp_path / "a", QUICK, only=["ik", "standard"], quiet=True)
     b = sw.build(tmp_path / "b", QUICK, only=["ik", "standard"], quiet=True)
     names = [p.name for p in a]
     assert names == [p.name for p in b] == ["ik_weights.npz", "compensator_standard.npz"]
-    assert sw.compare(tmp_path / "a", tmp_path / "b", names)["ik_weights.npz"] == "identical"
-    ca, cb = _arrays(a[1]), _arrays(b[1])
-    assert ca.keys() == cb.keys()
-    for key in ca:
-        np.testing.assert_allclose(ca[key], cb[key], rtol=1e-6, atol=1e-9, err_msg=key)
+    assert sw.compare(tmp_path / "a", tmp_path / "b", names) == {n: "identical" for n in names}
+    ca = _arrays(a[1])
     meta = json.loads(str(np.load(a[1])["meta_json"]))
     assert meta["training_seeds"] == [100, 101] and meta["validation"]["seeds"] == [50]
     assert "seconds" not in json.dumps(json.loads(str(np.load(a[0])["meta"])))
