@@ -37,9 +37,13 @@ def register(subparsers) -> None:
         "the regressor's condition number, at rest at both ends) in closed loop and write its "
         "log for `ama identify`.")
     p.add_argument("--duration", type=finite_float("--duration"), default=20.0, metavar="S",
-                   help="seconds, a whole number of excitation periods (default 20)")
+                   help="seconds: a whole number of excitation periods plus the friction sweep "
+                   "(default 20)")
     p.add_argument("--period", type=finite_float("--period"), default=10.0, metavar="S",
                    help="period of the Fourier series [s] (default 10)")
+    p.add_argument("--sweep", type=finite_float("--sweep"), default=ExcitationSettings.sweep_s,
+                   metavar="S", help="the friction sweep at the end (constant-velocity passes "
+                   "of every joint in both directions) [s] (default 10; 0: none)")
     p.add_argument("--out", default="out/excite", metavar="DIR",
                    help="output folder (default: out/excite/)")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
@@ -68,10 +72,13 @@ def run(args) -> int:
     scenario = load_scenario(args.scenario)
     if args.seed < 0 or args.excitation_seed < 0:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
+    if args.sweep < 0:
+        raise ConfigError("--sweep", f"expected a sweep ≥ 0 s, got {args.sweep}", "argument")
     if args.duration <= 0 or args.period <= 0:
         raise ConfigError("--duration", "expected a positive duration and period", "argument")
     arm = load_arm_arg(args, scenario)
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
+                       sweep_s=args.sweep,
                        coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)
     plant = (make_plant(scenario, args.seed, arm) if args.backend == "sim" or args.emulate
              else None)

@@ -205,6 +205,9 @@ class LinearFit:
         residual_rms_nm: RMS of the residual per joint (n,) [N·m].
         condition: condition number of the weighted, column-scaled A.
         active_bounds: the bound constraints active at the solution (names), if any.
+        std_white: the standard deviations under the white-residual assumption (equal to
+            ``std`` when the fit was asked for no correlation lag).
+        correlation_lag: samples of residual correlation counted in ``std`` (0: white).
     """
 
     values: np.ndarray
@@ -214,16 +217,25 @@ class LinearFit:
     residual_rms_nm: np.ndarray
     condition: float
     active_bounds: tuple[int, ...] = field(default_factory=tuple)
+    std_white: np.ndarray | None = None
+    correlation_lag: int = 0
 
 
 def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
-                           lower: np.ndarray | None = None) -> LinearFit:
+                           lower: np.ndarray | None = None, lag: int = 0) -> LinearFit:
     """Two-step weighted least squares of stacked joint rows (rows 3k + i = joint i).
 
     An ordinary fit gives each joint's residual σ_i; the rows are then weighted by 1/σ_i and
     refitted (joint 1 carries much smaller torques than joint 2: unweighted, joint 2's noise
     would dominate). ``lower`` (p,) bounds the solution from below (None: unbounded; −inf
     entries: free) — a bounded fit with scipy's ``lsq_linear``.
+
+    The standard deviations: σ²(AᵀWA)⁻¹ assumes white residuals. Logged residuals are not
+    white — the wind is a sum of slow sinusoids, and the low-pass filter correlates neighbouring
+    samples — so with ``lag`` > 0 the covariance is the Newey–West (Bartlett-kernel) sandwich
+    (AᵀWA)⁻¹ S (AᵀWA)⁻¹, S summing the score products g_k g_{k±l}ᵀ of the samples up to ``lag``
+    samples apart (g_k = the weighted rows of sample k times their residuals): standard
+    deviations that count the residuals' correlation instead of assuming it away.
     """
     a, b = np.asarray(a, float), np.asarray(b, float)
     x = _solve(a, b, lower)
@@ -236,11 +248,22 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
     dof = max(1, len(bw) - a.shape[1])
     s2 = float(np.sum((bw - aw @ x) ** 2) / dof)
     scale = np.maximum(np.linalg.norm(aw, axis=0), 1e-300)
-    cov = s2 * np.linalg.pinv((aw / scale).T @ (aw / scale)) / np.outer(scale, scale)
+    bread = np.linalg.pinv((aw / scale).T @ (aw / scale))
+    cov_white = s2 * bread / np.outer(scale, scale)
+    cov = cov_white
+    if lag > 0:
+        ew = (bw - aw @ x).reshape(-1, n_joints)
+        g = np.einsum("kip,ki->kp", (aw / scale).reshape(len(ew), n_joints, -1), ew)
+        meat = g.T @ g
+        for step in range(1, min(lag, len(g) - 1) + 1):
+            c = g[step:].T @ g[:-step]
+            meat += (1.0 - step / (lag + 1)) * (c + c.T)
+        cov = bread @ meat @ bread / np.outer(scale, scale)
     active = () if lower is None else tuple(int(i) for i in np.flatnonzero(
         np.isfinite(lower) & (x <= lower + 1e-12)))
     return LinearFit(x, np.sqrt(np.maximum(np.diag(cov), 0.0)), cov, sigma,
-                     np.sqrt(np.mean(res**2, axis=0)), float(np.linalg.cond(aw / scale)), active)
+                     np.sqrt(np.mean(res**2, axis=0)), float(np.linalg.cond(aw / scale)), active,
+                     np.sqrt(np.maximum(np.diag(cov_white), 0.0)), int(lag))
 
 
 def _solve(a, b, lower):
@@ -279,7 +302,7 @@ class StructuredFit:
 
 def fit_structured(y: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
                    pi_description: np.ndarray, pi_payload_unit: np.ndarray,
-                   n_joints: int = 3) -> StructuredFit:
+                   n_joints: int = 3, lag: int = 0) -> StructuredFit:
     """Fit s ≥ 0, m_p ≥ 0, b ≥ 0, c ≥ 0 to stacked torques ``tau`` (N·n,).
 
     Args:
@@ -288,10 +311,12 @@ def fit_structured(y: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
         tau: stacked joint torques [N·m].
         pi_description: π of the description's arm (10 n,).
         pi_payload_unit: π of a 1-kg payload at the wrist centre (10 n,; zero but body n).
+        lag: residual correlation counted in the standard deviations [samples]
+            (:func:`weighted_least_squares`).
     """
     cols = [y @ pi_description, y @ pi_payload_unit]
     a = np.column_stack(cols + ([friction] if friction is not None else []))
-    fit = weighted_least_squares(a, tau, n_joints, lower=np.zeros(a.shape[1]))
+    fit = weighted_least_squares(a, tau, n_joints, lower=np.zeros(a.shape[1]), lag=lag)
     basis = np.column_stack([pi_description, pi_payload_unit])
     pi = basis @ fit.values[:2]
     pi_std = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", basis, fit.covariance[:2, :2], basis), 0))

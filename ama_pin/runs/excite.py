@@ -17,8 +17,8 @@ import numpy as np
 
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.excitation import (ExcitationSettings, FourierExcitation, check_duration,
-                                         design_excitation, excitation_reference)
+from ama_pin.planning.excitation import (Excitation, ExcitationSettings, check_duration, design,
+                                         excitation_reference)
 from ama_pin.runs.build import make_plant
 from ama_pin.runs.outputs import timeseries_arrays
 from ama_pin.runs.runner import RunResult, make_reference, run_scenario
@@ -40,12 +40,12 @@ class ExcitationRun:
 
     Attributes:
         result: the closed-loop run (its reference is the excitation).
-        excitation: the Fourier series.
+        excitation: the Fourier series and the friction sweep.
         plant: the simulated plant (None on real motors).
     """
 
     result: RunResult
-    excitation: FourierExcitation
+    excitation: Excitation
     plant: Plant | None
 
 
@@ -55,7 +55,8 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
                    plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
                    on_step=None, train: bool = True) -> ExcitationRun:
     """Design the excitation at ``q_start_rad`` (default: the start of the scenario's path) and
-    run it for ``duration_s`` (a whole number of periods) with disturbance seed ``seed``.
+    run it for ``duration_s`` (a whole number of periods plus ``settings.sweep_s`` of friction
+    sweep) with disturbance seed ``seed``.
 
     Raises:
         ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
@@ -63,10 +64,11 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
     """
     arm = arm or load_arm()
     settings = settings or ExcitationSettings()
-    check_duration(duration_s, settings.period_s, scenario.control_period_s)  # before the design
+    check_duration(duration_s, settings.period_s, scenario.control_period_s,
+                   settings.sweep_s)  # before the design
     q0 = (make_reference(scenario, arm).q_rad[0] if q_start_rad is None
           else np.asarray(q_start_rad, float))
-    excitation = design_excitation(arm, q0, settings)
+    excitation = design(arm, q0, duration_s, scenario.control_period_s, settings)
     reference = excitation_reference(arm, excitation, duration_s, scenario.control_period_s)
     if backend is None and plant is None:
         plant = make_plant(scenario, seed, arm)
@@ -82,9 +84,14 @@ def excitation_log_arrays(run: ExcitationRun) -> dict[str, np.ndarray]:
     (free-flyer convention, local frame) at the control instants."""
     arrays = timeseries_arrays(run.result)
     exc = run.excitation
+    sweep = exc.sweep
     arrays.update({"excitation_q0_rad": exc.q0_rad, "excitation_period_s": np.array(exc.period_s),
-                   "excitation_sin_coef_rad": exc.sin_coef_rad,
-                   "excitation_cos_coef_rad": exc.cos_coef_rad,
+                   "excitation_sin_coef_rad": exc.fourier.sin_coef_rad,
+                   "excitation_cos_coef_rad": exc.fourier.cos_coef_rad,
+                   "excitation_fourier_s": np.array(exc.fourier_s),
+                   "sweep_amplitude_rad": (sweep.amplitude_rad if sweep else np.zeros(0)),
+                   "sweep_pass_durations_s": (sweep.pass_durations_s if sweep else np.zeros(0)),
+                   "sweep_ramp_s": np.array(sweep.ramp_s if sweep else 0.0),
                    "description_sha256": np.array(run.result.arm.description.sha256)})
     if run.plant is not None and len(run.result.log):
         base = run.plant.base_motion.at_many(run.result.log.t_s)

@@ -96,6 +96,8 @@ class IdentifySettings:
         coulomb_smoothing_rad_s: ε of the friction model tanh(q̇/ε) [rad/s].
         holdout_fraction: with one log, the last part held out for validation.
         base_motion: use the logged base motion in the regressor (False: assume a static base).
+        correlation_s: residual correlation counted in the standard deviations [s] (Newey–West;
+            the wind and the low-pass make the residuals coloured; 0: white assumed).
     """
 
     cutoff_hz: float = 4.0
@@ -104,6 +106,7 @@ class IdentifySettings:
     coulomb_smoothing_rad_s: float = 0.01
     holdout_fraction: float = 0.25
     base_motion: bool = True
+    correlation_s: float = 2.0
 
 
 def _lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int) -> np.ndarray:
@@ -136,6 +139,7 @@ class Samples:
     base_q: np.ndarray | None
     base_v: np.ndarray | None
     base_a: np.ndarray | None
+    dt_s: float = 0.0  # sample spacing [s] (0: unknown)
 
     def __len__(self) -> int:
         return len(self.q)
@@ -144,7 +148,7 @@ class Samples:
         """The samples at ``index`` (a slice or an index array)."""
         pick = (lambda a: None if a is None else a[index])
         return Samples(*(pick(getattr(self, f)) for f in
-                         ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")))
+                         ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")), self.dt_s)
 
     @staticmethod
     def join(parts: list["Samples"]) -> "Samples":
@@ -152,7 +156,8 @@ class Samples:
         def cat(name):
             arrays = [getattr(p, name) for p in parts]
             return None if any(a is None for a in arrays) else np.concatenate(arrays)
-        return Samples(*(cat(f) for f in ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")))
+        return Samples(*(cat(f) for f in ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")),
+                       parts[0].dt_s)
 
 
 def prepare(log: IdentificationLog, settings: IdentifySettings) -> Samples:
@@ -167,7 +172,7 @@ def prepare(log: IdentificationLog, settings: IdentifySettings) -> Samples:
     keep = slice(k, len(q) - k)
     use_base = settings.base_motion and log.base_q is not None
     base = [b[keep] if use_base else None for b in (log.base_q, log.base_v, log.base_a)]
-    return Samples(q[keep], dq[keep], ddq[keep], tau[keep], *base)
+    return Samples(q[keep], dq[keep], ddq[keep], tau[keep], *base, dt)
 
 
 @dataclass
@@ -208,8 +213,9 @@ def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identifica
     # with a moving base, Y_d ≠ Y_i K: the dependent parameters' extra torque is taken at the
     # description's values (exact without base motion, second order in the error otherwise)
     offset = (y_d - y_i @ basis.combination) @ pi_desc[basis.dependent]
-    base_fit = weighted_least_squares(np.hstack([y_i, fr]), tau - offset)
-    structured = fit_structured(y, fr, tau, pi_desc, pi_pay)
+    lag = int(round(settings.correlation_s / train.dt_s)) if train.dt_s > 0 else 0
+    base_fit = weighted_least_squares(np.hstack([y_i, fr]), tau - offset, lag=lag)
+    structured = fit_structured(y, fr, tau, pi_desc, pi_pay, lag=lag)
     note = ("floating-base regressor with the logged base motion" if train.base_q is not None
             else "static base assumed (the log carries no base motion)")
     return Identification(arm, settings, basis, base_fit, structured, pi_desc, pi_pay, note,
@@ -319,6 +325,8 @@ def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = N
             "coulomb_nm": {"value": st.coulomb_nm.tolist(), "std": st.std[5:8].tolist()},
             "active_bounds": list(st.fit.active_bounds),
             "condition": st.fit.condition,
+            "std_white": st.fit.std_white.tolist(),
+            "std_correlation_lag_samples": st.fit.correlation_lag,
         },
         "base_parameters": [{"expression": e, "value": float(v), "std": float(s)}
                             for e, v, s in zip(expressions, bf.values[:n_base], bf.std[:n_base])],
