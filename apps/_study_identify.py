@@ -30,7 +30,7 @@ class IdentSpec:
     """One identification cell.
 
     Attributes:
-        duration_s: excitation length [s] (whole periods).
+        duration_s: excitation length [s] (whole periods plus the friction sweep).
         noise_scale: factor on the encoder noise of the standard scenario.
         wind_scale: factor on its wind.
         quantise: apply the MIT sensor's quantisation to the logged q and τ.
@@ -38,6 +38,7 @@ class IdentSpec:
         max_iterations: of the excitation's optimiser.
         period_s: period of the excitation [s].
         harmonics: of the excitation.
+        sweep_s: the friction sweep at the end of the excitation [s] (0: none).
     """
 
     duration_s: float = 20.0
@@ -48,6 +49,7 @@ class IdentSpec:
     max_iterations: int = 40
     period_s: float = 10.0
     harmonics: int = 5
+    sweep_s: float = 10.0
 
 
 def quantised(x: np.ndarray, full_range: float, bits: int) -> np.ndarray:
@@ -72,6 +74,7 @@ def excitation_log(spec: IdentSpec):
                          settings=ExcitationSettings(max_iterations=spec.max_iterations,
                                                      period_s=spec.period_s,
                                                      harmonics=spec.harmonics,
+                                                     sweep_s=spec.sweep_s,
                                                      samples=200 if spec.harmonics > 3 else 60))
     a = excitation_log_arrays(run)
     q, tau = a["q_meas_rad"], a["tau_sent_nm"]

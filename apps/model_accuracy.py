@@ -75,7 +75,8 @@ def standard_trajectory():
 
 def identify_spec(args) -> "q5.IdentSpec":
     """The excitation that identifies the standard plant for Q1–Q3 (a 4 s one in --quick)."""
-    return (q5.IdentSpec(duration_s=4.0, period_s=4.0, harmonics=3, max_iterations=2)
+    return (q5.IdentSpec(duration_s=4.0, period_s=4.0, harmonics=3, max_iterations=2,
+                         sweep_s=0.0)
             if args.quick else q5.IdentSpec())
 
 
@@ -128,7 +129,8 @@ def part_q5(args, out: Path) -> dict:
     else:
         axes = [("noise", "encoder noise × standard", "noise_scale", [0.0, 1.0, 4.0, 16.0]),
                 ("wind", "wind × standard", "wind_scale", [0.0, 1.0, 2.0, 4.0]),
-                ("duration", "excitation length [s]", "duration_s", [10.0, 20.0, 40.0]),
+                ("duration", "excitation length [s] (10 s of it the friction sweep)", "duration_s",
+                 [20.0, 30.0, 50.0]),
                 ("quantisation", "MIT sensor quantisation", "quantise", [False, True])]
     n_seeds = 1 if args.quick else 2
     cells = [(key, title, value, [dataclasses.replace(base, **{name: value}, seed=base.seed + i)

@@ -96,6 +96,11 @@ def run(args) -> int:
     ref = run_.result.reference
     summary = {"log": str(log_path), "duration_s": args.duration, "period_s": args.period,
                "condition": run_.excitation.condition, "controller": args.controller,
+               "fourier_s": run_.excitation.fourier_s, "sweep_s": args.sweep,
+               "sweep_amplitude_rad": (run_.excitation.sweep.amplitude_rad.tolist()
+                                       if run_.excitation.sweep else []),
+               "sweep_speeds_rad_s": (np.abs(run_.excitation.sweep.speeds_rad_s).max(axis=0)
+                                      .tolist() if run_.excitation.sweep else []),
                "scenario": scenario.name, "seed": args.seed, "backend": m["backend"],
                "max_abs_joint_vel_rad_s": np.abs(ref.dq_rad_s).max(axis=0).tolist(),
                "max_abs_joint_amplitude_rad": np.abs(ref.q_rad - ref.q_rad[0]).max(axis=0).tolist(),
