@@ -358,7 +358,7 @@ def design_friction_sweep(arm, q0_rad, settings: ExcitationSettings | None = Non
     limits, torque, torque rate); all shrink while a coupled bound (β, γ, wrist height) breaks.
 
     Raises:
-        ConfigError: a sweep too short for its ramps.
+        ConfigError: a sweep too short for its ramps, a speed ratio below 1.
     """
     s = settings or ExcitationSettings()
     if s.sweep_s <= 0:

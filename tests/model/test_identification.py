@@ -133,3 +133,33 @@ def test_physical_consistency_check_catches_each_violation(arm):
     assert "mass" in physically_consistent(neg)[0]
     assert "positive definite" in physically_consistent(body3(1.0, np.diag([1.0, 1.0, -0.1])))[0]
     assert "I1 + I2" in physically_consistent(body3(1.0, np.diag([0.1, 0.1, 0.3])))[0]
+
+
+def test_standard_deviations_count_a_coloured_disturbance():
+    """A wind-like disturbance (slow sinusoids, random phases per joint) on top of white noise:
+    over 150 repetitions the white-residual standard deviations understate the estimates'
+    spread (below 0.6× of it), the Newey–West ones (lag 2 s) do not (between 1× and 3×: on the
+    safe side, the Bartlett window smears the disturbance's spectrum)."""
+    rng = np.random.default_rng(21)
+    dt, n = 0.01, 1500
+    t = np.arange(n) * dt
+    # regressor columns: slow, smooth signals per joint (like an excitation's)
+    a = np.zeros((n, 3, 2))
+    for i in range(3):
+        a[:, i, 0] = np.sin(2 * np.pi * (0.23 + 0.05 * i) * t + i)
+        a[:, i, 1] = np.sign(np.sin(2 * np.pi * 0.11 * t + 0.7 * i))
+    a = a.reshape(3 * n, 2)
+    truth = np.array([0.05, 0.1])
+    estimates, white, hac = [], [], []
+    for _ in range(150):
+        wind = (0.1 * np.sin(2 * np.pi * 0.5 * t[:, None] + rng.uniform(0, 2 * np.pi, 3))
+                + 0.05 * np.sin(2 * np.pi * 1.3 * t[:, None] + rng.uniform(0, 2 * np.pi, 3)))
+        b = a @ truth + wind.reshape(-1) + 0.005 * rng.standard_normal(3 * n)
+        fit = weighted_least_squares(a, b, lag=200)
+        estimates.append(fit.values)
+        white.append(fit.std_white)
+        hac.append(fit.std)
+    spread = np.std(estimates, axis=0)
+    assert np.all(np.mean(white, axis=0) < 0.6 * spread)
+    assert np.all(np.mean(hac, axis=0) > spread)
+    assert np.all(np.mean(hac, axis=0) < 3.0 * spread)

@@ -18,7 +18,7 @@ from ama_pin.runs.scenario import load_scenario
 def excitation(tmp_path_factory):
     scenario = load_scenario("standard")
     run = run_excitation(scenario, 8.0, seed=7, settings=ExcitationSettings(
-        period_s=4.0, harmonics=3, samples=60, max_iterations=2, sweep_s=4.0, sweep_ramp_s=0.4))
+        period_s=4.0, harmonics=3, samples=60, max_iterations=2, sweep_s=4.0, sweep_ramp_s=0.25))
     out = tmp_path_factory.mktemp("excite")
     return run, write_excitation_log(run, out)
 
