@@ -32,7 +32,7 @@ def plot_excitation(log_path: str | Path, png_path: str | Path) -> Path:
     axes[2].set_ylabel("torque sent [N·m]")
     axes[2].set_xlabel("t [s]")
     axes[0].legend(fontsize=8, ncol=3)
-    axes[0].set_title("Excitation: Fourier series per joint, at rest at both ends "
+    axes[0].set_title("Excitation: Fourier series per joint, then the friction sweep "
                       "(black: measured)", fontsize=9)
     for ax in axes:
         ax.grid(alpha=0.3)
