@@ -2,5 +2,5 @@
 torque, PID, the QP-failure
 guard. Controllers follow :class:`ama_pin.core.protocols.Controller`."""
 
-__all__ = ["bootstrap", "compensator", "ctc", "dob", "estimation", "factory", "guard",
+__all__ = ["bootstrap", "compensator", "ctc", "dob", "estimation", "factory", "guard", "kernels",
            "linear_model", "mpc", "mpc_problem", "mpc_qp", "ofmpc", "pid", "settings"]

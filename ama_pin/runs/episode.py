@@ -18,6 +18,7 @@ import numpy as np
 from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
 from ama_pin.control.guard import QpFailureGuard
+from ama_pin.control.settings import for_control_period
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
 from ama_pin.core.threads import limit_blas_threads
@@ -147,11 +148,13 @@ def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
 
 
 def controller_settings(scenario: Scenario, arm: Arm):
-    """The default settings with the scenario's ``[controller.settings]`` overrides applied
-    (and the online gain 0 when ``[controller] online_learning = false``)."""
+    """The default settings carried to the scenario's control period
+    (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
+    limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
+    ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
+    gain 0 when ``[controller] online_learning = false``."""
 
-    settings = default_settings(arm)
-    settings = replace(settings, mpc=replace(settings.mpc, dt_s=scenario.control_period_s))
+    settings = for_control_period(default_settings(arm), scenario.control_period_s)
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
     if not scenario.controller.online_learning:  # pre-trained weights frozen
@@ -195,6 +198,37 @@ def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
     return plant.holding_torque(q0)
 
 
+def planning_torque_limit_nm(settings, backend: Backend) -> float:
+    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
+    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
+    limit = float(settings.limits.torque_limit_nm)
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    if backend_limit is not None:
+        limit = min(limit, float(np.min(np.asarray(backend_limit, float))))
+    return limit
+
+
+def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
+    """Refuse a run whose holding torque at the start pose already exceeds a limit.
+
+    Raises:
+        ConfigError: naming the joint, the torque and both limits (exit 2).
+    """
+    over = np.abs(u_start) > limit_nm + 1e-9
+    if not np.any(over):
+        return
+    j = int(np.argmax(over))
+    backend_limit = getattr(backend, "torque_limit_nm", None)
+    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
+              if backend_limit is not None else "")
+    raise ConfigError("torque_limit_nm",
+                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
+                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
+                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
+                      "saturate from the first step", getattr(getattr(backend, "config", None),
+                                                              "source", "") or "scenario")
+
+
 def check_controller(controller: str) -> str:
     """``controller`` if it is one of :data:`~ama_pin.control.factory.CONTROLLERS`."""
     if controller not in CONTROLLERS:
@@ -208,7 +242,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                 *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
                 compensator=None, settings=None, train: bool = True,
                 pose_source: PoseSource | None = None,
-                reference: JointReference | None = None) -> RunResult:
+                reference: JointReference | None = None,
+                controller_object=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed`` and the given
     compensator (required by the compensated controllers).
 
@@ -231,6 +266,9 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             ``[pose_sensor]`` on the plant, if it has one).
         reference: a joint reference in place of the scenario's path (e.g. an excitation,
             ``ama excite``; base frame).
+        controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
+            the named one (a peer in a benchmark; its ``name``, if it has one, names the run);
+            ``settings`` still give the loop's limits.
 
     Raises:
         ConfigError: unknown controller, bad settings, no compensator for a compensated
@@ -258,16 +296,25 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
     else:
         reference = make_reference(scenario, arm, train=train)
-    if controller in COMPENSATED and compensator is None:
+    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
+    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    check_holding_torque(u_start, limit_nm, settings, backend)
+    if limit_nm < settings.limits.torque_limit_nm:
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
+        backend.set_gravity_model(dynamics.gravity)
+    if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
                           "or trains it)", "argument")
     with limit_blas_threads(1):  # also while building the controller: same bits every run
-        ctrl = make_controller(controller, dynamics, arm, settings,
-                               compensator if controller in COMPENSATED else None)
+        if controller_object is not None:
+            ctrl, controller = controller_object, getattr(controller_object, "name", controller)
+        else:
+            ctrl = make_controller(controller, dynamics, arm, settings,
+                                   compensator if controller in COMPENSATED else None)
         qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
-        u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
         limits = settings.limits
         try:
             log = run_closed_loop(backend, ctrl, reference, u_start,
@@ -277,7 +324,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         except RunFailed as exc:  # what ran up to the stop, for the outputs (exc.result)
             log = getattr(exc, "log", None)
             exc.result = (_result(scenario, reference, log, plant, arm, controller, seed, backend)
-                          if log is not None and len(log) else None)
+                          if log is not None else None)
             raise
     return _result(scenario, reference, log, plant, arm, controller, seed, backend)
 
@@ -290,7 +337,9 @@ def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, back
         reference = reference.snapshot()
     else:
         world_ref = world_path_from_base(reference.wrist_m)
-    metrics = compute_metrics(reference, log, arm.geometry, world_ref)
+    # a run stopped before its first step (at configure) has its reason and CAN frames only
+    metrics = (compute_metrics(reference, log, arm.geometry, world_ref) if len(log)
+               else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
                     "scenario": scenario.name, "controller": controller, "seed": int(seed),
                     "backend": backend.name, "backend_stats": log.backend_stats})

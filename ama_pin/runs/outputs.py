@@ -34,6 +34,7 @@ import numpy as np
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.interrupts import interrupts_received, signals_deferred
 from ama_pin.core.io import save_npz_atomic, write_json_atomic, write_text_atomic
+from ama_pin.runs.mcap_log import MCAP_NAME, write_run_mcap
 
 __all__ = ["timeseries_arrays", "timeseries_csv_text", "write_run_data", "RunOutputs",
            "METRICS_FILE", "DEFAULT_SCENE_NAME"]
@@ -161,9 +162,16 @@ class RunOutputs:
         except ValueError:
             return path
 
-    def write_data(self, result) -> dict[str, Path]:
-        """Time series and metrics of ``result`` into the staging folder; final paths by kind."""
-        paths = write_run_data(result, self.staging)
+    def write_data(self, result, frames=None) -> dict[str, Path]:
+        """Time series, metrics and the MCAP log (with the CAN ``frames``, if any) of
+        ``result`` into the staging folder; final paths by kind. A run stopped before its first
+        step (at configure) leaves its metrics (the reason) and the log of its frames."""
+        if len(result.log):
+            paths = write_run_data(result, self.staging)
+        else:
+            paths = {"metrics_json": write_json_atomic(self.staging / METRICS_FILE,
+                                                       result.metrics)}
+        paths["mcap_log"] = write_run_mcap(self.staging / MCAP_NAME, result, frames)
         self.wrote_data = True
         return {k: self.final(p) for k, p in paths.items()}
 

@@ -29,6 +29,7 @@ from ama_pin.sim.pose_sensor import PoseSensorSpec
 BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
+SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
 
 
@@ -170,6 +171,28 @@ class NoiseSpec:
 
 
 @dataclass(frozen=True)
+class SensorSpec:
+    """What measures the joints in simulation (and applies the torque).
+
+    Attributes:
+        model: "ideal" (the true state plus the encoder noise) or "mit" (the joint motors'
+            MIT-mode replies: 16/12/12-bit codes over the motors file's ranges, truncated and
+            wrapped by the firmware, decoded at the bin centre; the velocity and torque through
+            first-order filters; the commanded torque through the 12-bit code), so that a
+            simulation predicts a CAN run.
+        motors: the motors file whose ranges the "mit" sensor uses (a path relative to the
+            scenario file, stored resolved; "" = the shipped one).
+        velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
+        torque_filter_hz: bandwidth of the reported torque's filter [Hz].
+    """
+
+    model: str = "ideal"
+    motors: str = ""
+    velocity_filter_hz: float = 0.0
+    torque_filter_hz: float = 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A complete closed-loop scenario (see the module docstring).
 
@@ -186,6 +209,7 @@ class Scenario:
         arm_description: the arm description the scenario names (``[arm] description``, a
             path relative to the scenario file, stored resolved); "" = the default arm (or the
             one the command is given).
+        sensor: the simulated joint sensor (``[sensor]``; default ideal).
     """
 
     name: str
@@ -200,6 +224,7 @@ class Scenario:
     source: str = ""
     pose_sensor: PoseSensorSpec | None = None
     arm_description: str = ""
+    sensor: SensorSpec = field(default_factory=SensorSpec)
 
     @property
     def n_steps(self) -> int:
@@ -229,6 +254,8 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
+    if scenario.sensor == SensorSpec():  # the ideal sensor: hashes as before it existed
+        data.pop("sensor")
     for table, key in _HASH_OMITTED_AT_DEFAULT:
         default = {f.name: f.default for f in dataclasses.fields(
             ControllerSpec if table == "controller" else PlantSpec)}[key]
@@ -284,8 +311,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         pose_sensor = _read_pose_sensor(top) if top.has("pose_sensor") else None
         with top.sub("arm", {}) as f:
             arm_path = f.str("description", "")
+        with top.sub("sensor", {}) as f:
+            sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
+                                f.str("motors", ""),
+                                f.float("velocity_filter_hz", 0.0, nonnegative=True),
+                                f.float("torque_filter_hz", 0.0, nonnegative=True))
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
+    if sensor.motors:  # relative to the scenario file, stored resolved
+        sensor = dataclasses.replace(sensor, motors=str(resolve_relative(sensor.motors, path)))
     if arm_path:
         resolved = resolve_relative(arm_path, path)
         if not resolved.is_file():
@@ -293,7 +327,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                               "(a path relative to the scenario file)", src)
         arm_path = str(resolved)
     return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
-                    src, pose_sensor=pose_sensor, arm_description=arm_path)
+                    src, pose_sensor=pose_sensor, arm_description=arm_path, sensor=sensor)
 
 
 def _read_pose_sensor(top: Fields) -> PoseSensorSpec:

@@ -94,6 +94,14 @@ def test_a_controller_setting_changes_the_compensator_settings_hash(base):
     assert shipped_compensator_path(new, scenario) is None
 
 
+def test_the_kernel_is_not_part_of_the_compensator_key(base):
+    """The compiled step computes what the Python one does: the same key, the shipped weights."""
+    arm, scenario, ik, comp = base
+    settings = replace(controller_settings(scenario, arm), kernel="compiled")
+    assert compensator_key(scenario, arm, settings) == comp
+    assert shipped_compensator_path(comp, scenario) is not None
+
+
 def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, base):
     """[controller.settings.mpc] in the file: both the scenario hash and the settings hash."""
     arm, _, _, comp = base
