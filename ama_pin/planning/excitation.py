@@ -21,8 +21,8 @@ the trajectory inside:
 - the wrist centre below the arm base (z ≤ ``wrist_z_max_m``: the arm hangs under the drone).
 
 After the Fourier periods comes a **friction sweep** (:class:`FrictionSweep`, the classical
-friction experiment): every joint makes constant-velocity passes in both directions at a fast
-and a slow speed (ratio ``sweep_speed_ratio``), passes joined by smooth ramps (q̈ continuous),
+friction experiment): every joint makes constant-velocity passes in both directions at fast
+and slow speeds (time shares of ratio ``sweep_speed_ratio``), passes joined by smooth ramps (q̈ continuous),
 all joints at once, at rest at q0 at both ends. The sweep separates the viscous term b·q̇ from
 the Coulomb term c·sign(q̇): the Fourier part moves slowly (its speed is bounded by the torque
 rate of the gravity torque), the sweep gives each joint long stretches of constant, larger
@@ -352,8 +352,8 @@ def design_friction_sweep(arm, q0_rad, settings: ExcitationSettings | None = Non
                           objective: "_Objective | None" = None) -> FrictionSweep | None:
     """The friction sweep at ``q0_rad`` filling ``settings.sweep_s`` (None if 0).
 
-    The passes' durations follow :data:`SWEEP_PASSES` (the same speed for the passes of a
-    level, the slow level ``sweep_speed_ratio`` times slower). Each joint starts at ``amplitude_max_rad`` and
+    The passes' durations follow :data:`SWEEP_PASSES`: two ramps each plus a share of the
+    rest ∝ |displacement| × ``sweep_speed_ratio`` for the slow level. Each joint starts at ``amplitude_max_rad`` and
     its amplitude shrinks by 10 % while one of its own bounds breaks (velocity, amplitude,
     limits, torque, torque rate); all shrink while a coupled bound (β, γ, wrist height) breaks.
 
@@ -363,13 +363,15 @@ def design_friction_sweep(arm, q0_rad, settings: ExcitationSettings | None = Non
     s = settings or ExcitationSettings()
     if s.sweep_s <= 0:
         return None
-    # a pass of duration T with ramps r covers v (T − r): equal speeds within a level need
-    # T − r ∝ |displacement| × (the level's slowness)
+    # each pass: its two ramps plus a share of the remaining time ∝ |displacement| × (the
+    # level's slowness); a pass of duration T covers v (T − ramp), so the cruise speeds differ
+    # a little within a level (the short passes are slower): more distinct speeds
     weight = np.array([abs(d) * (s.sweep_speed_ratio if level else 1.0)
                        for d, level in SWEEP_PASSES])
     ramp = s.sweep_ramp_s
-    durations = ramp + (s.sweep_s - ramp * len(SWEEP_PASSES)) * weight / weight.sum()
-    if ramp <= 0 or s.sweep_speed_ratio < 1 or np.any(durations < 2 * ramp):
+    ramps = 2 * ramp * len(SWEEP_PASSES)
+    durations = 2 * ramp + (s.sweep_s - ramps) * weight / weight.sum()
+    if ramp <= 0 or s.sweep_speed_ratio < 1 or s.sweep_s <= ramps:
         raise ConfigError("sweep", f"expected a positive ramp, a speed ratio ≥ 1 and a sweep "
                           f"long enough for its passes' ramps, got {s.sweep_s} s with ramps of "
                           f"{ramp} s, ratio {s.sweep_speed_ratio}", "argument")

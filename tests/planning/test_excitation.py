@@ -78,8 +78,8 @@ def swept():
 
 def test_friction_sweep_passes_at_two_constant_speeds_both_ways_and_ends_at_rest(swept):
     """The sweep after the Fourier periods: every joint moves; each joint has stretches of
-    constant speed in both directions at the fast and at the slow level (ratio
-    ``sweep_speed_ratio``); at rest at q0 at its end; q̇, q̈ match finite differences."""
+    constant speed (the passes' speeds) in both directions over a range of speeds; at rest
+    at q0 at its end; q̇, q̈ match finite differences."""
     sweep = swept.sweep
     assert swept.duration_s == pytest.approx(12.0) and sweep.duration_s == pytest.approx(8.0)
     assert np.all(sweep.amplitude_rad > 0.02)
@@ -89,8 +89,11 @@ def test_friction_sweep_passes_at_two_constant_speeds_both_ways_and_ends_at_rest
     assert np.abs(ddq[[0, -1]]).max() < 1e-9
     for j in range(3):
         cruise = (np.abs(ddq[:, j]) < 1e-12) & (np.abs(dq[:, j]) > 1e-9)  # constant speed
-        speeds = np.round(dq[cruise, j] / np.abs(dq[:, j]).max(), 6)
-        assert set(np.unique(speeds)) == {-1.0, -0.5, 0.5, 1.0}
+        speeds = set(np.unique(np.round(dq[cruise, j], 9)))
+        assert speeds == set(np.round(sweep.speeds_rad_s[:, j], 9))
+        v = sweep.speeds_rad_s[:, j]
+        assert (v > 0).sum() == 2 and (v < 0).sum() == 2  # both directions
+        assert np.abs(v).max() > 1.5 * np.abs(v).min()  # a range of speeds
     h = 1e-5
     tm = swept.fourier_s + np.linspace(0.1, 7.9, 13)
     qp, qm = swept.evaluate(tm + h)[0], swept.evaluate(tm - h)[0]
