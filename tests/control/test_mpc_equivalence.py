@@ -110,23 +110,18 @@ class ReferenceMPCRBF:
         return self.u_prev.copy()
 
 
-def test_optimised_step_equals_the_straightforward_controller(arm):
-    """Standard scenario, 1 s from a mid-run state: both give the same torque to ≤ 1e-9 N·m."""
+def _compare_from(start, scenario, reference, nominal, settings, comp, arm, steps=100):
+    """Run MPC + RBF to ``start``, reset it and the straightforward controller there, and return
+    the largest torque difference over ``steps`` steps, or None if a limit binds in that window
+    (the straightforward controller solves the unconstrained problem only)."""
     from ama_pin.runs import runner
-    from ama_pin.runs.scenario import load_scenario
 
-    scenario = load_scenario("standard")
-    reference = runner.make_reference(scenario, arm)
     plant = runner.make_plant(scenario, 0, arm)
     backend = runner.make_sim_backend(scenario, plant, 0)
-    nominal = runner.controller_dynamics(scenario, arm)
-    settings = runner.controller_settings(scenario, arm)
-    comp = load_compensator(scenario.controller.compensator, arm)
     ctl = make_controller("mpc+rbf", nominal, arm, settings, comp)
     u = runner.start_torque(scenario, plant, nominal, reference.q_rad[0])
     meas = backend.start(reference.q_rad[0], u)
     ctl.reset(reference, meas, u)
-    start = 150                       # past the start transient, where no limit binds
     for k in range(start):
         u = ctl.step(k, meas).tau_nm
         meas = backend.step(u)
@@ -134,10 +129,32 @@ def test_optimised_step_equals_the_straightforward_controller(arm):
     ctl.reset(reference, meas, u)     # both from the pre-trained weights and this state
     ref_ctl.reset(reference, meas, u)
     worst = 0.0
-    for k in range(start, start + 100):
-        tau = ctl.step(k, meas).tau_nm
-        worst = max(worst, float(np.max(np.abs(tau - ref_ctl.step(k, meas)))))
-        meas = backend.step(tau)
+    for k in range(start, start + steps):
+        out = ctl.step(k, meas)
+        if out.info["qp_iters"] != 0:  # ProxQP ran: a limit binds here
+            return None
+        worst = max(worst, float(np.max(np.abs(out.tau_nm - ref_ctl.step(k, meas)))))
+        meas = backend.step(out.tau_nm)
+    return worst
+
+
+def test_optimised_step_equals_the_straightforward_controller(arm):
+    """Standard scenario, 1 s from a mid-run state where no limit binds (the first such window
+    from 1.5 s on, in steps of 0.5 s): both give the same torque to ≤ 1e-9 N·m."""
+    from ama_pin.runs import runner
+    from ama_pin.runs.scenario import load_scenario
+
+    scenario = load_scenario("standard")
+    reference = runner.make_reference(scenario, arm)
+    nominal = runner.controller_dynamics(scenario, arm)
+    settings = runner.controller_settings(scenario, arm)
+    comp = load_compensator(scenario.controller.compensator, arm)
+    for start in range(150, len(reference.t_s) - 100, 50):
+        worst = _compare_from(start, scenario, reference, nominal, settings, comp, arm)
+        if worst is not None:
+            break
+    else:
+        pytest.fail("no 1 s window without an active limit on the standard run")
     assert worst <= 1e-9
 
 
