@@ -28,34 +28,11 @@ from ama_pin.core.protocols import BaseEstimate, JointReference
 from ama_pin.model.aerial import DEFAULT_BASE_POSE, MOUNT_IN_DRONE
 from ama_pin.model.kinematics import (branch_of, position_jacobian_closed_form,
                                       position_jacobian_drift_closed_form)
+from ama_pin.planning.base_prediction import make_base_prediction, world_rates
 from ama_pin.planning.bezier import BezierCurve, TimeLaw, sample_path
 from ama_pin.planning.ik.solve import check_reachable, solve_ik
 
-__all__ = ["hover_arm_base", "world_path_from_base", "WorldFixedReference",
-           "DEFAULT_REVERSION_HZ", "DEFAULT_REVERSION_DAMPING"]
-
-DEFAULT_REVERSION_HZ = 0.5
-"""Natural frequency of the drone's hover loop in the horizon's prediction [Hz] (a multicopter's
-position/attitude loop holds its setpoint with a bandwidth of about a hertz; docs/world-frame.md)."""
-DEFAULT_REVERSION_DAMPING = 0.2
-"""Damping ratio of that loop."""
-
-
-def _damped_free_response(d0: np.ndarray, r0: np.ndarray, tau: np.ndarray, omega_n: float,
-                          zeta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x(τ), ẋ(τ), ẍ(τ) (n, m) of ẍ = −ω² x − 2ζω ẋ from x(0) = d0, ẋ(0) = r0 (m,) (ζ < 1;
-    ω = 0: constant velocity)."""
-    t = tau[:, None]
-    if omega_n <= 0:
-        return d0 + r0 * t, np.broadcast_to(r0, (len(tau), len(r0))).copy(), np.zeros_like(d0 + t)
-    wd = omega_n * np.sqrt(1.0 - zeta**2)
-    decay, c, s = np.exp(-zeta * omega_n * t), np.cos(wd * t), np.sin(wd * t)
-    b = (r0 + zeta * omega_n * d0) / wd
-    x = decay * (d0 * c + b * s)
-    dx = decay * ((-zeta * omega_n * d0 + wd * b) * c + (-zeta * omega_n * b - wd * d0) * s)
-    ddx = -omega_n**2 * x - 2.0 * zeta * omega_n * dx
-    return x, dx, ddx
-
+__all__ = ["hover_arm_base", "world_path_from_base", "WorldFixedReference"]
 
 def hover_arm_base(mount: pin.SE3 = MOUNT_IN_DRONE) -> pin.SE3:
     """Placement of the arm base in the world when the drone hovers still (world ← arm base)."""
@@ -69,16 +46,6 @@ def world_path_from_base(p_base_m: np.ndarray, mount: pin.SE3 = MOUNT_IN_DRONE) 
     return np.asarray(p_base_m, float) @ pose.rotation.T + pose.translation
 
 
-def _world_rates(base: BaseEstimate) -> tuple[np.ndarray, ...]:
-    """(p, R, ṗ, p̈, ω, ω̇) of the base in the world from a free-flyer state."""
-    pose = np.asarray(base.pose, float)
-    rot = pin.Quaternion(pose[6], pose[3], pose[4], pose[5]).normalized().matrix()
-    v, a = np.asarray(base.velocity, float), np.asarray(base.acceleration, float)
-    v_lin, omega = v[:3], v[3:]
-    return (pose[:3], rot, rot @ v_lin, rot @ (a[:3] + np.cross(omega, v_lin)), rot @ omega,
-            rot @ a[3:])
-
-
 class WorldFixedReference:
     """A world-fixed wrist path tracked from the moving base (a MovingReference).
 
@@ -89,22 +56,24 @@ class WorldFixedReference:
         branch: the IK branch the plan stays on.
         modules: the RBF IK modules (:func:`~ama_pin.planning.ik.rbf_ik.load_rbf_ik`).
         horizon_steps: rows re-planned per step (the MPC's prediction horizon + 1).
-        reversion_hz, reversion_damping: the hover loop of :meth:`predicted_base`.
+        prediction: the base over the horizon, "fitted" (an oscillator per axis fitted online
+            to the measured base states) or "hover-loop" (one fixed oscillator back to hover),
+            or a prediction object (:mod:`ama_pin.planning.base_prediction`).
         base_rates: feed the base's velocity and acceleration forward into q̇, q̈ (False: only
             its pose; the reference's rates are then those of the path seen from a still base).
         mount: arm base in the drone base-link frame.
     """
 
     def __init__(self, arm, control_points_world_m, duration_s: float, dt_s: float, branch: str,
-                 modules, horizon_steps: int = 61, reversion_hz: float = DEFAULT_REVERSION_HZ,
-                 reversion_damping: float = DEFAULT_REVERSION_DAMPING,
+                 modules, horizon_steps: int = 61, prediction="fitted",
                  base_rates: bool = True, time_law: str = "quintic",
                  mount: pin.SE3 = MOUNT_IN_DRONE):
         samples = sample_path(BezierCurve(control_points_world_m), TimeLaw(duration_s, time_law),
                               dt_s)
         self.geometry, self.branch, self.modules = arm.geometry, branch, modules
         self.horizon_steps = int(horizon_steps)
-        self.reversion_hz, self.reversion_damping = float(reversion_hz), float(reversion_damping)
+        self.prediction = (make_base_prediction(prediction) if isinstance(prediction, str)
+                           else prediction)
         self.base_rates, self.mount = bool(base_rates), mount
         self.t_s = samples.t_s
         self.world_m, self.world_v_m_s, self.world_a_m_s2 = samples.p_m, samples.v_m_s, samples.a_m_s2
@@ -124,7 +93,11 @@ class WorldFixedReference:
         return len(self.t_s)
 
     def update(self, k: int, base: BaseEstimate) -> None:
-        """Re-plan rows k … k + horizon from the base state measured at step k."""
+        """Re-plan rows k … k + horizon from the base state measured at step k (k = 0 starts a
+        run: the prediction forgets earlier runs)."""
+        if k == 0:
+            self.prediction.reset()
+        self.prediction.observe(base)
         self._plan(k, min(k + self.horizon_steps, len(self)), base)
 
     def snapshot(self) -> JointReference:
@@ -140,23 +113,19 @@ class WorldFixedReference:
         """The base predicted from ``base`` to each row's time: (p, R, ṗ, p̈, ω, ω̇) in the world,
         arrays with a leading axis of len(rows).
 
-        The drone holds its hover setpoint: its deviation from it (position offset δp, attitude
-        δθ = log(R R_hoverᵀ)) is predicted as the free response of the hover loop, a damped
-        oscillator δ̈ = −ω_n² δ − 2ζ ω_n δ̇ (``reversion_hz``, ``reversion_damping``) from the
-        measured deviation and rate. ``base_rates=False`` keeps the measured pose on every row
-        with zero rates.
+        The base's deviation from its hover setpoint (position offset δp, attitude
+        δθ = log(R R_hoverᵀ)) is predicted by ``self.prediction`` (an oscillator per axis from
+        the measured deviation and rate, :mod:`ama_pin.planning.base_prediction`).
+        ``base_rates=False`` keeps the measured pose on every row with zero rates.
         """
-        p_b, rot_b, dp_b, _, omega, _ = _world_rates(base)
+        p_b, rot_b = world_rates(base)[:2]
         n = len(rows)
         if not self.base_rates:
             z = np.zeros((n, 3))
             return np.tile(p_b, (n, 1)), np.tile(rot_b, (n, 1, 1)), z, z, z, z
         tau = np.maximum(self.t_s[rows] - base.t_s, 0.0)
         hover = pin.XYZQUATToSE3(DEFAULT_BASE_POSE)
-        d0 = np.concatenate([p_b - hover.translation, pin.log3(rot_b @ hover.rotation.T)])
-        r0 = np.concatenate([dp_b, omega])
-        d, dd, ddd = _damped_free_response(d0, r0, tau, 2.0 * np.pi * self.reversion_hz,
-                                           self.reversion_damping)
+        d, dd, ddd = self.prediction.deviation(base, tau)
         rots = np.array([pin.exp3(x) @ hover.rotation for x in d[:, 3:]])
         return (hover.translation + d[:, :3], rots, dd[:, :3], ddd[:, :3], dd[:, 3:],
                 ddd[:, 3:])

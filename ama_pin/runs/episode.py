@@ -240,7 +240,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
 
     check_controller(controller)
     arm = arm or scenario_arm(scenario)
-    if backend is None:
+    simulated = backend is None
+    if simulated:
         plant = plant or make_plant(scenario, seed, arm)
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
@@ -256,6 +257,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                                          train=train)
         tracker.reset()
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
+        if simulated:   # the arm was holding its start point in the world before t = 0
+            backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
     else:
         reference = make_reference(scenario, arm, train=train)
     if controller in COMPENSATED and compensator is None:

@@ -36,6 +36,11 @@ class SimBackend:
         torque_limit_nm: the "motor" clamps torques to ±this (3,) [N·m] (default: the arm's).
         actuator: input delay and torque gain between the clamped command and the joints
             (default: none, the command reaches the joints at once and exactly).
+
+    Attributes:
+        start_velocity_rad_s: the joint velocity the plant starts with at :meth:`start` (None:
+            at rest). A world-fixed run sets it to its reference's q̇(0): the arm was holding
+            its start point in the world, as the drone sways, before the run began.
     """
 
     name = "sim"
@@ -58,6 +63,7 @@ class SimBackend:
         self._plant_wall_s = 0.0
         self._tau = np.zeros(plant.n)
         self.actuator = actuator or Actuator(self.control_period_s)
+        self.start_velocity_rad_s: np.ndarray | None = None
 
     def _measure(self) -> Measurement:
         q, dq = self.plant.state()
@@ -71,8 +77,9 @@ class SimBackend:
                            truth)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
-        """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""
-        self.plant.reset(q_start_rad)
+        """Reset the plant at ``q_start_rad`` (t = 0; at rest, or at ``start_velocity_rad_s``)
+        and return the first measurement."""
+        self.plant.reset(q_start_rad, self.start_velocity_rad_s)
         self._rng = np.random.default_rng(self.seed)
         self._k = 0
         self._tau = np.clip(np.asarray(tau_hold_nm, float), -self.torque_limit_nm,
