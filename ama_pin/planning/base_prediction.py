@@ -116,8 +116,9 @@ class FittedOscillatorPrediction(HoverLoopPrediction):
 
     def __init__(self, hz: float = DEFAULT_REVERSION_HZ, damping: float = DEFAULT_REVERSION_DAMPING,
                  window_s: float = 2.5, prior_samples: float = 1.0, min_hz: float = 0.1,
-                 max_hz: float = 3.0, max_damping: float = 0.9):
+                 max_hz: float = 3.0, max_damping: float = 0.9, rate_filter_hz: float = 0.0):
         super().__init__(hz, damping)
+        self.rate_filter_hz = float(rate_filter_hz)
         self.window_s, self.prior_samples = float(window_s), float(prior_samples)
         self.min_hz, self.max_hz, self.max_damping = float(min_hz), float(max_hz), float(max_damping)
         self.reset()
@@ -126,13 +127,21 @@ class FittedOscillatorPrediction(HoverLoopPrediction):
         """Start a run: forget the measured states."""
         self._t: list[float] = []
         self._states: list[np.ndarray] = []       # rows [δ, δ̇, δ̈] (3, 6)
+        self._rate: np.ndarray | None = None      # δ̇ through the rate filter
 
     def observe(self, base: BaseEstimate) -> None:
         """Add a measured base state (a repeated or older instant is ignored)."""
         if self._t and base.t_s <= self._t[-1] + 1e-12:
             return
+        dev, rate, acc = base_deviation(base)
+        if self._rate is None or self.rate_filter_hz <= 0:
+            self._rate = rate
+        else:
+            h = float(base.t_s) - self._t[-1]
+            alpha = 1.0 - np.exp(-2.0 * np.pi * self.rate_filter_hz * h)
+            self._rate = self._rate + alpha * (rate - self._rate)
         self._t.append(float(base.t_s))
-        self._states.append(np.stack(base_deviation(base)))
+        self._states.append(np.stack([dev, rate, acc]))
         while self._t[0] < self._t[-1] - self.window_s:
             self._t.pop(0)
             self._states.pop(0)
@@ -158,6 +167,17 @@ class FittedOscillatorPrediction(HoverLoopPrediction):
             zeta[i] = np.clip(c / (2.0 * omega_n[i]), 0.0, self.max_damping)
             d_eq[i] = b / omega_n[i]**2
         return omega_n, zeta, d_eq
+
+    def deviation(self, base: BaseEstimate, tau_s: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """δ, δ̇, δ̈ (n, 6) predicted ``tau_s`` (n,) [s] after ``base`` (its rate through the
+        rate filter when that is on and ``base`` was observed last)."""
+        d0, r0, _ = base_deviation(base)
+        if self._rate is not None and self._t and abs(self._t[-1] - base.t_s) < 1e-12:
+            r0 = self._rate
+        omega_n, zeta, d_eq = self.parameters()
+        x, dx, ddx = oscillator_free_response(d0 - d_eq, r0, tau_s, omega_n, zeta)
+        return x + d_eq, dx, ddx
 
 
 BASE_PREDICTIONS = ("fitted", "hover-loop")

@@ -24,6 +24,7 @@ from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
@@ -107,9 +108,10 @@ def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int, *,
     ref = scenario.reference
     branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
     points = world_path_from_base(np.array(ref.control_points_m))
+    prediction = FittedOscillatorPrediction(rate_filter_hz=ref.base_rate_filter_hz)
     return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
                                ik_networks(arm, train=train), horizon_steps,
-                               base_rates=ref.base_rates)
+                               prediction=prediction, base_rates=ref.base_rates)
 
 
 def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,

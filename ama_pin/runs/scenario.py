@@ -47,6 +47,10 @@ class ReferenceSpec:
             (:mod:`ama_pin.planning.world_reference`).
         base_rates: world frame only: feed the base's measured velocity and acceleration
             forward into the reference's q̇, q̈ (false: its pose only).
+        base_rate_filter_hz: world frame only: cut-off of a first-order low-pass on the
+            measured base rates that start the horizon's prediction [Hz]; 0 = off (the
+            default). With two-way coupling the arm's own reaction reaches those rates: the
+            filter keeps that loop below the arm's bandwidth (docs/world-frame.md).
     """
 
     control_points_m: tuple[tuple[float, float, float], ...]
@@ -54,6 +58,7 @@ class ReferenceSpec:
     branch: str = "auto"
     frame: str = "base"
     base_rates: bool = True
+    base_rate_filter_hz: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -241,6 +246,8 @@ def scenario_hash(scenario: Scenario) -> str:
         data.pop("pose_sensor")
     if data["reference"]["frame"] == "base":
         del data["reference"]["frame"], data["reference"]["base_rates"]
+    if not data["reference"].get("base_rate_filter_hz"):
+        data["reference"].pop("base_rate_filter_hz", None)
     if not data["plant"]["two_way_coupling"]:
         del data["plant"]["two_way_coupling"]
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
@@ -323,7 +330,13 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
         base_rates = f.bool("base_rates", True)
         if frame == "base" and not base_rates:
             raise f.error("base_rates", "applies to frame = \"world\" only")
-    return ReferenceSpec(points, duration, branch, frame, base_rates)
+        rate_filter_hz = f.float("base_rate_filter_hz", 0.0)
+        if not (rate_filter_hz >= 0.0 and math.isfinite(rate_filter_hz)):
+            raise f.error("base_rate_filter_hz", f"expected a cut-off ≥ 0 Hz (0 = off), got "
+                          f"{rate_filter_hz}")
+        if frame == "base" and rate_filter_hz:
+            raise f.error("base_rate_filter_hz", "applies to frame = \"world\" only")
+    return ReferenceSpec(points, duration, branch, frame, base_rates, rate_filter_hz)
 
 
 def _read_controller(top: Fields, path: Path) -> ControllerSpec:
