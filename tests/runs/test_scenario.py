@@ -75,6 +75,7 @@ def _write(tmp_path, old, new):
     ("step_s = 0.001 ", "step_s = 0.001\ntorque_gain = 0.0\n#", "plant.torque_gain"),
     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
      "controller.online_learning"),
+    ('branch = "auto"', 'branch = "auto"\nbase_rate_filter_hz = 1.0', "reference.base_rate_filter_hz"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""

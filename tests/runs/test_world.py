@@ -6,10 +6,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+import ama_pin.runs.episode as episode
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
+from ama_pin.planning.base_prediction import HoverLoopPrediction
 from ama_pin.runs.build import make_base_motion
 from ama_pin.runs.runner import controller_settings, run_scenario
-from ama_pin.runs.scenario import load_scenario, scenario_hash
+from ama_pin.runs.scenario import SCENARIO_DIR, load_scenario, scenario_hash
 from ama_pin.runs.weights import load_compensator
 
 SEED = 20
@@ -35,7 +38,11 @@ def runs():
     no_ff = dataclasses.replace(world, reference=dataclasses.replace(world.reference,
                                                                      base_rates=False))
     no_ff_settings = dataclasses.replace(controller_settings(world, arm), base_feedforward=False)
+    with pytest.MonkeyPatch.context() as mp:   # the fixed hover loop in place of the fit
+        mp.setattr(episode, "FittedOscillatorPrediction", lambda **_: HoverLoopPrediction())
+        hover = run_scenario(world, "mpc+rbf+dob", SEED, compensator=comp)
     return {
+        "world_hover_loop": hover,
         "base": run_scenario(_short("standard"), "mpc+rbf+dob", SEED, compensator=comp),
         "world": run_scenario(world, "mpc+rbf+dob", SEED, compensator=comp),
         "world_no_ff": run_scenario(no_ff, "mpc+rbf+dob", SEED, compensator=comp,
@@ -66,6 +73,39 @@ def test_feedforward_of_the_base_motion_matters(runs):
     for the error: the world error grows."""
     assert (runs["world_no_ff"].metrics["rms_cartesian_world_m"]
             > 1.3 * runs["world"].metrics["rms_cartesian_world_m"])
+
+
+def test_fitted_base_prediction_beats_the_fixed_hover_loop(runs):
+    """The horizon's base from the oscillator fitted online tracks better in the world than the
+    fixed hover-loop prediction (1.4 vs 2.0 mm on this short run)."""
+    assert (runs["world"].metrics["rms_cartesian_world_m"]
+            < 0.85 * runs["world_hover_loop"].metrics["rms_cartesian_world_m"])
+
+
+def test_world_run_starts_holding_the_world_point(runs):
+    """A simulated world-fixed run starts with the arm at its reference's q̇(0) (holding the
+    start point in the world as the drone sways); a base-frame run starts at rest."""
+    w = runs["world"]
+    assert np.linalg.norm(w.reference.dq_rad_s[0]) > 1e-2
+    np.testing.assert_allclose(w.log.dq_true_rad_s[0], w.reference.dq_rad_s[0], atol=1e-12)
+    np.testing.assert_array_equal(runs["base"].log.dq_true_rad_s[0], np.zeros(3))
+
+
+def test_base_rate_filter_key_is_checked(tmp_path):
+    """[reference] base_rate_filter_hz: read, ≥ 0; at 0 (default) the world hash is unchanged."""
+    world = load_scenario("world")
+    text = (SCENARIO_DIR / "world.toml").read_text()
+    path = tmp_path / "w.toml"
+    path.write_text(text.replace('frame = "world"', 'frame = "world"\nbase_rate_filter_hz = 1.0'))
+    assert load_scenario(path).reference.base_rate_filter_hz == 1.0
+    path.write_text(text.replace('frame = "world"', 'frame = "world"\nbase_rate_filter_hz = -1'))
+    with pytest.raises(ConfigError, match="base_rate_filter_hz"):
+        load_scenario(path)
+    filtered = dataclasses.replace(world, reference=dataclasses.replace(
+        world.reference, base_rate_filter_hz=1.0))
+    assert scenario_hash(filtered) != scenario_hash(world)
+    assert scenario_hash(dataclasses.replace(world, reference=dataclasses.replace(
+        world.reference, base_rate_filter_hz=0.0))) == scenario_hash(world)
 
 
 def test_new_keys_leave_old_scenarios_hashes():
