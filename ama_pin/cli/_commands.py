@@ -11,7 +11,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("bench", "measure IK, control-step and CAN-loop timings and accuracies"),
     "cache": ("cache", "the user cache of learned parts (IK networks, compensators): list, path, "
               "clear"),
-    "can": ("can", "CAN bus tools for the joint motors (scan)"),
+    "can": ("can", "CAN bus tools for the joint motors (scan, registers, ids, watchdog, clear)"),
     "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
     "excite": ("excite", "run an identification excitation in closed loop and log it"),
     "fk": ("fk", "forward kinematics of the wrist centre"),
@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("identify", "identify inertial parameters, payload and friction from logs "
                  "→ an arm description"),
     "info": ("info", "the arm: DH table, masses, limits, worst-case gravity torques"),
+    "log": ("log", "summarise a run's MCAP log (ama log show out/run.mcap)"),
     "run": ("run", "run a scenario in closed loop (default: the standard scenario, MPC + RBF)"),
     "singular": ("singular", "singular trajectory lines and branch regions (paper Figs 5 and 8)"),
     "train-comp": ("train_comp", "pre-train the RBF compensator of an arm and scenario "

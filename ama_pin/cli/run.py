@@ -1,10 +1,11 @@
 """``ama run``: one closed-loop run — the standard scenario in simulation by default.
 
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
-``metrics.json``, the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
+``metrics.json``, the log ``run.mcap`` (time series, CAN frames, stop reason;
+``ama log show``), the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
 The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
 written into a temporary sibling and swapped in as a set; a failed or interrupted run still
-leaves its metrics and time series up to the stop, marked ``"completed": false``.
+leaves its metrics, time series and MCAP log up to the stop, marked ``"completed": false``.
 The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
 parts are trained on first use (``--no-train``: exit 2 naming the command instead).
 With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
@@ -17,10 +18,12 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
+                                   print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
@@ -29,11 +32,10 @@ from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.outputs import RunOutputs
-from ama_pin.runs.runner import prepare_learned_parts, run_scenario
+from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_scenario
 from ama_pin.runs.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
-
 
 
 def register(subparsers) -> None:
@@ -43,29 +45,33 @@ def register(subparsers) -> None:
         description="Track the scenario's wrist path with a controller on the simulated plant "
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="built-in scenario (standard, full-model, stress) or a TOML file")
+                   help="built-in scenario (standard, full-model, stress, hardware) or a TOML "
+                   "file")
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--kernel", choices=("python", "compiled"),
+                   help="control step: numpy (the default) or the numba-compiled kernels "
+                        "(default: the scenario's [controller.settings] kernel)")
     add_live_arguments(p)
-    p.add_argument("--backend", default="sim", choices=("sim", "can"))
-    p.add_argument("--interface", help="python-can interface (socketcan, virtual); --backend can")
-    p.add_argument("--channel", help="CAN channel (e.g. can0); --backend can")
-    p.add_argument("--motors", metavar="FILE", help="motors file (default: motors.toml beside "
-                   "the arm description, else the package's, a copy of urdf/motors.toml)")
-    p.add_argument("--emulate", action="store_true",
-                   help="--backend can: emulate the motors on the virtual bus, driven by the plant")
+    add_backend_arguments(p)
     add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-def write_outputs(result, outputs: RunOutputs, figures: bool) -> tuple[dict, list[str]]:
+def _frames(backend):
+    """The CAN frames the backend sent and received (None on the simulator), for the log."""
+    return backend.frame_records() if hasattr(backend, "frame_records") else None
+
+
+def write_outputs(result, outputs: RunOutputs, figures: bool,
+                  frames=None) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene into ``outputs``; returns (final paths by
     kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
-    paths = outputs.write_data(result)
+    paths = outputs.write_data(result, frames)
     if figures:
         with outputs.phase("figures"):
             print_phase("writing figures")
@@ -136,8 +142,10 @@ def _run(args) -> int:
     check_live_arguments(args)
     with RunOutputs.prepare(args.out, args.html) as outputs:
         arm = load_arm_arg(args, scenario)
-        compensator = prepare_learned_parts(scenario, args.controller, arm, train=may_train(args),
-                                            quiet=args.json)
+        settings = (replace(controller_settings(scenario, arm), kernel=args.kernel)
+                    if args.kernel else None)
+        compensator = prepare_learned_parts(scenario, args.controller, arm, settings,
+                                            train=may_train(args), quiet=args.json)
         # the plant is what the simulator or the motor emulator moves; real motors need none
         plant = (make_plant(scenario, args.seed, arm)
                  if args.backend == "sim" or args.emulate else None)
@@ -160,15 +168,15 @@ def _run(args) -> int:
                 try:
                     result = run_scenario(scenario, args.controller, args.seed, backend=backend,
                                           on_step=on_step, plant=plant, arm=arm,
-                                          compensator=compensator,
+                                          compensator=compensator, settings=settings,
                                           observer=None if live is None else live.observer)
                 except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
                     if getattr(exc, "result", None) is not None:
-                        outputs.write_data(exc.result)
+                        outputs.write_data(exc.result, _frames(backend))
                     raise
             if live is not None:
                 live.finish(result.log)
-            paths, notes = write_outputs(result, outputs, not args.no_figures)
+            paths, notes = write_outputs(result, outputs, not args.no_figures, _frames(backend))
             outputs.commit()  # the folder is final before the summary (and the viewer's hold)
             if args.json:
                 print_json({**result.metrics,

@@ -12,6 +12,9 @@ Errors are taken at the control instants, true state (simulation) minus referenc
 - ``constraint_violations`` — steps where the controller's own command (before any clip inside
   the controller) broke either limit; ``clipped_steps`` — steps where the loop's last-line clamp
   changed the torque the controller returned; ``qp_failures`` — steps flagged by the controller.
+- ``backend_torque_clamps`` — joint-steps whose torque the backend itself had to clamp to its
+  (motors file) limit: with one set of limits this never happens, so each is a fault;
+  ``faults`` — constraint violations + QP failures + backend clamps.
 - ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
   (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max;
   ``slew_limited_step_fraction``, ``torque_limited_step_fraction`` — fraction of *steps* with any
@@ -78,6 +81,9 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
         "constraint_violations": int(np.sum(log.violation)),
         "clipped_steps": int(np.sum(log.clipped)),
         "qp_failures": int(np.sum(log.qp_failed)),
+        "backend_torque_clamps": int(log.backend_stats.get("torque_clamps", 0)),
+        "faults": int(np.sum(log.violation)) + int(np.sum(log.qp_failed))
+        + int(log.backend_stats.get("torque_clamps", 0)),
         "slew_saturation_fraction": float(np.mean(np.abs(du) >= AT_LIMIT * slew)),
         "torque_saturation_fraction": float(np.mean(np.abs(u) >= AT_LIMIT * u_max)),
         "slew_limited_step_fraction": float(np.mean(np.any(np.abs(du) >= AT_LIMIT * slew,

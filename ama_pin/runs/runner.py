@@ -60,7 +60,8 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
                  compensator=None, settings=None, train: bool = True, quiet: bool = False,
                  pose_source: PoseSource | None = None,
-                 reference: JointReference | None = None) -> RunResult:
+                 reference: JointReference | None = None,
+                 controller_object=None) -> RunResult:
     """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
 
     Args:
@@ -82,6 +83,9 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             ``[pose_sensor]`` on the plant, if it has one).
         reference: a joint reference in place of the scenario's path (e.g. an excitation
             trajectory, ``ama excite``).
+        controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
+            the named one (a peer in a benchmark; no compensator is looked for); ``settings``
+            still give the loop's limits.
 
     Raises:
         ConfigError: unknown controller, bad settings, missing (with ``train=False``) or
@@ -91,9 +95,10 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             :class:`~ama_pin.core.errors.RunInterrupted` when Ctrl-C / SIGTERM stopped it.
     """
     arm = arm or scenario_arm(scenario)
-    if compensator is None:
+    if compensator is None and controller_object is None:
         compensator = prepare_learned_parts(scenario, controller, arm, settings, train=train,
                                             quiet=quiet)
     return run_episode(scenario, controller, seed, backend, on_step, observer=observer,
                        plant=plant, arm=arm, compensator=compensator, settings=settings,
-                       train=train, pose_source=pose_source, reference=reference)
+                       train=train, pose_source=pose_source, reference=reference,
+                       controller_object=controller_object)

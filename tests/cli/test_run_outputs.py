@@ -106,7 +106,8 @@ def test_a_new_run_replaces_the_previous_outputs_as_a_set(tmp_path, capsys):
     out = tmp_path / "out"
     _previous_run(out)
     assert _run(tmp_path, "--no-figures", "--json") == 0
-    assert sorted(os.listdir(out)) == ["metrics.json", "timeseries.csv", "timeseries.npz"]
+    assert sorted(os.listdir(out)) == ["metrics.json", "run.mcap", "timeseries.csv",
+                                       "timeseries.npz"]
     assert json.loads((out / "metrics.json").read_text())["completed"] is True
     assert _no_staging_left(tmp_path)
     printed = json.loads(capsys.readouterr().out)
@@ -136,7 +137,8 @@ def test_interrupt_in_the_simulation_exits_130_with_a_marked_folder(tmp_path, mo
     assert _run(tmp_path) == INTERRUPT_EXIT_STATUS
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]
-    assert sorted(os.listdir(out)) == ["metrics.json", "timeseries.csv", "timeseries.npz"]
+    assert sorted(os.listdir(out)) == ["metrics.json", "run.mcap", "timeseries.csv",
+                                       "timeseries.npz"]
 
 
 @pytest.mark.parametrize("phase, target", [("figures", "write_run_figures"),

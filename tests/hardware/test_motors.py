@@ -33,10 +33,21 @@ def test_duplicate_can_id_rejected(tmp_path):
 
 
 def test_duplicate_reply_route_rejected(tmp_path):
-    """Two Damiao motors whose replies share reply id 0x12 and D0 nibble 2 (ids 0x02 and 0x22, no
-    other clash) → the ConfigError of the duplicate route, naming joint 3 and joint 2."""
+    """Two AK80-6 (Katz) motors whose replies share reply id 0 and D0 byte 0x02 (command ids
+    0x002 and 0x102, no other clash) → the ConfigError of the duplicate route, naming joint 3
+    and joint 2."""
+    text = BASE.replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for j, (cmd, reply) in enumerate(((0x01, 0x0), (0x02, 0x0), (0x102, 0x0)), start=1):
+        text = text.replace(f"can_id = 0x0{j}\nreply_id = 0x1{j}",
+                            f"can_id = 0x{cmd:X}\nreply_id = 0x{reply:X}")
+    with pytest.raises(ConfigError, match=r"duplicate reply id \+ D0 id \(0, 2\) .*\(also joint 2\)"):
+        load_motors(_write(tmp_path, text))
+
+
+def test_damiao_ids_above_15_rejected(tmp_path):
+    """A Damiao ESC id 0x22 would alias the status nibble (D0 = id | status << 4): refused."""
     text = BASE.replace("can_id = 0x03\nreply_id = 0x13", "can_id = 0x22\nreply_id = 0x12")
-    with pytest.raises(ConfigError, match=r"duplicate reply id \+ D0 id \(18, 2\) \(also joint 2\)"):
+    with pytest.raises(ConfigError, match=r"can_id.*1…15, got 0x22"):
         load_motors(_write(tmp_path, text))
 
 
