@@ -1,8 +1,8 @@
 """Motor profiles: the MIT ranges and reply format of the supported joint motors.
 
-Ranges from the vendors' manuals and open drivers (typical firmware defaults; docs/hardware.md; re-check against
-the vendor manual and, on Damiao, against the motor's PMAX/VMAX/TMAX registers 21/22/23). Every
-range can be overridden per motor in the motors file.
+Ranges from the vendors' manuals and open drivers (typical firmware defaults, docs/hardware.md;
+re-check against the vendor manual and, on Damiao, against the motor's PMAX/VMAX/TMAX registers
+21/22/23). Every range can be overridden per motor in the motors file.
 """
 
 from __future__ import annotations
