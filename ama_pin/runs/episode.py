@@ -25,6 +25,7 @@ from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
+from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
@@ -108,9 +109,10 @@ def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int, *,
     ref = scenario.reference
     branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
     points = world_path_from_base(np.array(ref.control_points_m))
+    prediction = FittedOscillatorPrediction(rate_filter_hz=ref.base_rate_filter_hz)
     return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
                                ik_networks(arm, train=train), horizon_steps,
-                               base_rates=ref.base_rates)
+                               prediction=prediction, base_rates=ref.base_rates)
 
 
 def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
@@ -278,7 +280,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
 
     check_controller(controller)
     arm = arm or scenario_arm(scenario)
-    if backend is None:
+    simulated = backend is None
+    if simulated:
         plant = plant or make_plant(scenario, seed, arm)
         backend = make_sim_backend(scenario, plant, seed)
     dynamics = controller_dynamics(scenario, arm)
@@ -294,6 +297,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                                          train=train)
         tracker.reset()
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
+        if simulated:   # the arm was holding its start point in the world before t = 0
+            backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
     else:
         reference = make_reference(scenario, arm, train=train)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within

@@ -44,6 +44,11 @@ class SimBackend:
             (default: none, the command reaches the joints at once and exactly).
         sensor: what measures and actuates (:mod:`ama_pin.sim.sensor`): ideal (default) or
             the MIT-mode motors' quantised, filtered replies and quantised torque.
+
+    Attributes:
+        start_velocity_rad_s: the joint velocity the plant starts with at :meth:`start` (None:
+            at rest). A world-fixed run sets it to its reference's q̇(0): the arm was holding
+            its start point in the world, as the drone sways, before the run began.
     """
 
     name = "sim"
@@ -71,6 +76,7 @@ class SimBackend:
         self._clamps = 0
         self._tau = np.zeros(plant.n)
         self.actuator = actuator or Actuator(self.control_period_s)
+        self.start_velocity_rad_s: np.ndarray | None = None
 
     def _noise(self) -> np.ndarray:
         """The next measurement's standard-normal draws (2, n): the generator's stream in
@@ -94,8 +100,9 @@ class SimBackend:
         return Measurement(t_s, q_meas, dq_meas, tau_meas, truth)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
-        """Reset the plant at rest at ``q_start_rad`` (t = 0) and return the first measurement."""
-        self.plant.reset(q_start_rad)
+        """Reset the plant at ``q_start_rad`` (t = 0; at rest, or at ``start_velocity_rad_s``)
+        and return the first measurement."""
+        self.plant.reset(q_start_rad, self.start_velocity_rad_s)
         self._rng = np.random.default_rng(self.seed)
         self._noise_block = np.zeros((0, 2, self.plant.n))
         self._noise_i = 0
