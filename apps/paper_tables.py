@@ -516,9 +516,11 @@ def markdown(cells, meta) -> str:
     lines += ["## 4. The other scenarios — training paths, ideal sensor, online learning on", ""]
     online = tuple(r for r in ROWS if r[1])
     for name, text in SCENARIO_TEXT.items():
-        lines += [f"### `{name}`", "", text, ""]
-        if name not in builtin_scenarios():
+        if name not in builtin_scenarios() or not any(
+                json.loads(k)["scenario"] == name and json.loads(k)["sensor"] == "ideal"
+                for k in PLANNED):
             continue
+        lines += [f"### `{name}`", "", text, ""]
         lines += limits_table(cells, {"scenario": name}, online)
         lines.append("")
     lines += ["## 5. Eq. 8 read two ways — the controllers without weights on `standard`", "",
