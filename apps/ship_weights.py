@@ -68,6 +68,21 @@ if len(_all) != len(set(_all)):  # pragma: no cover - a constant, checked once
     raise RuntimeError(f"the seed plan overlaps: {SEED_PLAN}")
 
 
+ROUNDS_BY_SCENARIO = {"hardware": 6}
+"""Scenarios whose compensator takes more rounds than the default: ``hardware`` (the motors'
+quantised, filtered sensor) tracked at 1.5 mm on training seeds 100–101 after 4 rounds and at
+0.63–0.67 mm after 6 (chosen on the training seeds only)."""
+
+NOT_REGENERATED = {
+    "world": "retrained from scratch on the current world-fixed reference, the compensator "
+             "validates with MPC + RBF (2.0 mm on the selection seeds) but makes MPC + RBF + DOB "
+             "worse (6.2 / 13.2 mm on seeds 10 / 11); the shipped file was trained (4 rounds, "
+             "seeds 100–109) before the reference's base prediction changed and is kept until "
+             "the trainer handles the moving reference",
+}
+"""Shipped compensators this command does not (yet) reproduce, with the reason."""
+
+
 @dataclasses.dataclass(frozen=True)
 class ShipConfig:
     """What the command trains (the defaults: the shipped files).
@@ -88,13 +103,22 @@ class ShipConfig:
 
 
 def compensator_scenarios() -> list[str]:
-    """Built-in scenarios that own their compensator (``[controller] compensator`` = own name)."""
-    return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n]
+    """Built-in scenarios that own their compensator (``[controller] compensator`` = own name)
+    and whose file this command regenerates (all but :data:`NOT_REGENERATED`)."""
+    return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n
+            and n not in NOT_REGENERATED]
 
 
 def shipped_files() -> list[str]:
     """File names of every shipped weights file this command regenerates."""
     return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
+
+
+def rounds_for(name: str, config: "ShipConfig") -> int:
+    """The recipe's rounds for built-in ``name`` (the default unless listed)."""
+    if config.rounds != DEFAULT_ROUNDS:  # an explicit recipe (tests) wins
+        return config.rounds
+    return ROUNDS_BY_SCENARIO.get(name, config.rounds)
 
 
 def _without_timing(obj):
@@ -124,7 +148,8 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     selection seeds, write it (with the seed plan in its metadata) to ``path``."""
     arm = load_arm()
     scenario = _scenario(name, config)
-    comp, report = train_compensator(name, config.training_seeds, config.rounds, save=False,
+    rounds = rounds_for(name, config)
+    comp, report = train_compensator(name, config.training_seeds, rounds, save=False,
                                      arm=arm, on_episode=on_episode, scenario=scenario,
                                      window=config.window)
     rms = [run_scenario(scenario, VALIDATION_CONTROLLER, seed, arm=arm,
@@ -133,7 +158,7 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     settings = default_settings(arm)
     meta = {**comp.meta, "generated_by": GENERATED_BY,
             "seed_plan": {k: list(v) for k, v in SEED_PLAN.items()},
-            "recipe": {"training_seeds": list(config.training_seeds), "rounds": config.rounds,
+            "recipe": {"training_seeds": list(config.training_seeds), "rounds": rounds,
                        "window": config.window, "bootstrap": False,
                        "start": "plain MPC (round 1), MPC + RBF with the previous weights after",
                        "compensator_settings": dataclasses.asdict(settings.compensator)},
@@ -167,7 +192,7 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
         for name in names:
             if name not in wanted:
                 continue
-            with progress(total=len(config.training_seeds) * config.rounds,
+            with progress(total=len(config.training_seeds) * rounds_for(name, config),
                           desc=f"compensator {name} (+{len(config.selection_seeds)} validation "
                           f"runs; {n_episodes} in all)", quiet=quiet) as bar:
                 written.append(train_shipped_compensator(

@@ -49,11 +49,12 @@ def test_shipped_file_metadata_name_the_seeds_and_the_defaults(name):
         return
     assert meta["seed_plan"] == {k: list(v) for k, v in sw.SEED_PLAN.items()}
     assert meta["training_seeds"] == list(DEFAULT_TRAINING_SEEDS)
-    assert (meta["rounds"], meta["window"]) == (DEFAULT_ROUNDS, DEFAULT_WINDOW)
+    rounds = sw.ROUNDS_BY_SCENARIO.get(name[len("compensator_"):-len(".npz")], DEFAULT_ROUNDS)
+    assert (meta["rounds"], meta["window"]) == (rounds, DEFAULT_WINDOW)
     assert meta["validation"]["seeds"] == list(SELECTION_SEEDS)
     episode_seeds = {ep["seed"] for ep in meta["episodes"]}
     assert episode_seeds == set(DEFAULT_TRAINING_SEEDS)
-    assert len(meta["episodes"]) == DEFAULT_ROUNDS * len(DEFAULT_TRAINING_SEEDS)
+    assert len(meta["episodes"]) == rounds * len(DEFAULT_TRAINING_SEEDS)
 
 
 def test_every_owned_compensator_is_shipped():
