@@ -156,3 +156,13 @@ def test_every_package_declares_all(package):
     names = {t.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
              if isinstance(t, ast.Name)}
     assert "__all__" in names, f"ama_pin/{package}/__init__.py has no __all__"
+
+
+def test_architecture_page_lists_every_module():
+    """docs/architecture.md names every module of the library (regenerate it with
+    ``python -m apps.architecture_doc`` when a module is added)."""
+    page = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    missing = [str(p.relative_to(PACKAGE)) for p in sorted(PACKAGE.rglob("*.py"))
+               if not (p.name == "__init__.py" and p.parent != PACKAGE)
+               and f"`{p.relative_to(PACKAGE)}`" not in page]
+    assert not missing, missing
