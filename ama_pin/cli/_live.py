@@ -62,13 +62,13 @@ def paced(args, backend):
 
 
 @contextmanager
-def live_viewer(args, scenario, plant, title: str):
+def live_viewer(args, scenario, plant, title: str, *, arm=None, reference=None):
     """The live viewer with ``--viz`` (started now, closed when the block ends on any path),
-    else None."""
+    else None; it shows ``arm`` (the run's) tracking ``reference`` (default: the scenario's)."""
     if not args.viz:
         yield None
         return
-    viewer = LiveViewer(setup_for_run(scenario, plant, title=title,
-                                      wait_for_browser_s=args.viz_wait))
+    viewer = LiveViewer(setup_for_run(scenario, plant, arm=arm, title=title,
+                                      wait_for_browser_s=args.viz_wait, reference=reference))
     with viewer:
         yield viewer

@@ -17,6 +17,7 @@ import numpy as np
 
 from ama_pin.cli._arm import load_arm_arg, may_train
 from ama_pin.cli._commands import command_help
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.cli._common import (
     add_arm_arguments,
     add_backend_arguments,
@@ -30,8 +31,9 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
-from ama_pin.runs.build import make_plant
-from ama_pin.runs.excite import EXCITATION_CONTROLLER, run_excitation, write_excitation_log
+from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.runs.excite import (EXCITATION_CONTROLLER, prepare_excitation, run_excitation,
+                                 write_excitation_log)
 from ama_pin.runs.scenario import load_scenario
 
 
@@ -62,6 +64,7 @@ def register(subparsers) -> None:
                    help="start (and end) pose [rad] (default: the scenario path's start; on "
                    "hardware the arm must be there)")
     add_backend_arguments(p)
+    add_live_arguments(p)
     add_arm_arguments(p, learned=True)
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -76,6 +79,7 @@ def run(args) -> int:
         raise ConfigError("--sweep", f"expected a sweep ≥ 0 s, got {args.sweep}", "argument")
     if args.duration <= 0 or args.period <= 0:
         raise ConfigError("--duration", "expected a positive duration and period", "argument")
+    check_live_arguments(args)
     arm = load_arm_arg(args, scenario)
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
                        sweep_s=args.sweep,
@@ -83,15 +87,36 @@ def run(args) -> int:
     plant = (make_plant(scenario, args.seed, arm) if args.backend == "sim" or args.emulate
              else None)
     backend = _make_backend(args, scenario, plant, arm)
+    if args.realtime:
+        backend = paced(args, make_sim_backend(scenario, plant, args.seed))
     steps = int(round(args.duration / scenario.control_period_s)) + 1
     if not args.json:
         print("designing the excitation …", file=sys.stderr, flush=True)
-    with progress(total=steps, desc="excite", quiet=args.json) as bar, sigterm_as_interrupt():
-        run_ = run_excitation(scenario, args.duration, args.seed, args.controller, settings,
-                              backend=backend, plant=plant, arm=arm,
-                              q_start_rad=None if args.start is None else np.array(args.start),
-                              on_step=lambda k: bar.update(1), train=may_train(args))
-    log_path = write_excitation_log(run_, Path(args.out))
+    with sigterm_as_interrupt():
+        prepared = prepare_excitation(
+            scenario, args.duration, settings, arm=arm,
+            q_start_rad=None if args.start is None else np.array(args.start))
+        title = f"excitation · {scenario.name} · {args.controller} · {args.backend}"
+        with live_viewer(args, scenario, plant, title, arm=arm, reference=prepared[1]) as live:
+            with progress(total=steps, desc="excite", quiet=args.json) as bar:
+                if live is not None:
+                    live.wait_ready()  # the pages are up before the loop starts
+                run_ = run_excitation(scenario, args.duration, args.seed, args.controller,
+                                      settings, backend=backend, plant=plant, arm=arm,
+                                      on_step=lambda k: bar.update(1), train=may_train(args),
+                                      prepared=prepared,
+                                      observer=None if live is None else live.observer)
+            if live is not None:
+                live.finish(run_.result.log)
+            log_path = write_excitation_log(run_, Path(args.out))
+            _report(args, run_, log_path, scenario)
+            if live is not None:
+                live.hold(args.viz_close_after)
+    return 0
+
+
+def _report(args, run_, log_path, scenario) -> None:
+    """Print the excitation's summary (text or ``--json``)."""
     m = run_.result.metrics
     ref = run_.result.reference
     summary = {"log": str(log_path), "duration_s": args.duration, "period_s": args.period,
@@ -114,4 +139,4 @@ def run(args) -> int:
               f"{', '.join(f'{v:.2g}' for v in m['rms_joint_rad'])} rad, max |u| "
               f"{', '.join(f'{v:.2f}' for v in m['max_abs_torque_nm'])} N·m, violations "
               f"{m['constraint_violations']}\n  log: {log_path}")
-    return 0
+    sys.stdout.flush()

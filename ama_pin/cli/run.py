@@ -153,7 +153,7 @@ def _run(args) -> int:
         if args.realtime:
             backend = paced(args, make_sim_backend(scenario, plant, args.seed))
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
-        with live_viewer(args, scenario, plant, title) as live:
+        with live_viewer(args, scenario, plant, title, arm=arm) as live:
             with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
                           quiet=args.json) as bar:
                 if live is not None:

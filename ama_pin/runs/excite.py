@@ -49,18 +49,15 @@ class ExcitationRun:
     plant: Plant | None
 
 
-def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
-                   controller: str = EXCITATION_CONTROLLER,
-                   settings: ExcitationSettings | None = None, *, backend=None,
-                   plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
-                   on_step=None, train: bool = True) -> ExcitationRun:
-    """Design the excitation at ``q_start_rad`` (default: the start of the scenario's path) and
-    run it for ``duration_s`` (a whole number of periods plus ``settings.sweep_s`` of friction
-    sweep) with disturbance seed ``seed``.
+def prepare_excitation(scenario: Scenario, duration_s: float = 20.0,
+                       settings: ExcitationSettings | None = None, *, arm: Arm | None = None,
+                       q_start_rad=None):
+    """Design the excitation at ``q_start_rad`` (default: the start of the scenario's path) for
+    ``duration_s`` (a whole number of periods plus ``settings.sweep_s`` of friction sweep);
+    returns (the excitation, its joint reference at the scenario's control period).
 
     Raises:
         ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
-        RunFailed / SafetyStop: as :func:`run_scenario`.
     """
     arm = arm or load_arm()
     settings = settings or ExcitationSettings()
@@ -69,12 +66,33 @@ def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
     q0 = (make_reference(scenario, arm).q_rad[0] if q_start_rad is None
           else np.asarray(q_start_rad, float))
     excitation = design(arm, q0, duration_s, scenario.control_period_s, settings)
-    reference = excitation_reference(arm, excitation, duration_s, scenario.control_period_s)
+    return excitation, excitation_reference(arm, excitation, duration_s,
+                                            scenario.control_period_s)
+
+
+def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
+                   controller: str = EXCITATION_CONTROLLER,
+                   settings: ExcitationSettings | None = None, *, backend=None,
+                   plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
+                   on_step=None, train: bool = True, prepared=None,
+                   observer=None) -> ExcitationRun:
+    """Design the excitation (:func:`prepare_excitation`, unless ``prepared`` gives its result)
+    and run it with disturbance seed ``seed``; ``observer`` is the loop's per-step hook (a live
+    viewer's feed).
+
+    Raises:
+        ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
+        RunFailed / SafetyStop: as :func:`run_scenario`.
+    """
+    arm = arm or load_arm()
+    excitation, reference = prepared or prepare_excitation(scenario, duration_s, settings,
+                                                           arm=arm, q_start_rad=q_start_rad)
     if backend is None and plant is None:
         plant = make_plant(scenario, seed, arm)
     # the scenario itself (its path included) keys the IK networks and the compensator
     result = run_scenario(scenario, controller, seed, backend=backend, on_step=on_step, plant=plant,
-                          arm=arm, reference=reference, train=train, quiet=True)
+                          arm=arm, reference=reference, train=train, quiet=True,
+                          observer=observer)
     return ExcitationRun(result, excitation, plant)
 
 

@@ -96,13 +96,18 @@ class LiveSetup:
 
 
 def setup_for_run(scenario: Scenario, plant=None, arm: Arm | None = None, title: str = "",
-                  http_port: int | None = None, wait_for_browser_s: float = 0.0) -> LiveSetup:
-    """The live setup of a run of ``scenario`` (``plant``: the simulated or emulated arm whose
-    base motion is shown; None on real motors)."""
+                  http_port: int | None = None, wait_for_browser_s: float = 0.0,
+                  reference: JointReference | None = None) -> LiveSetup:
+    """The live setup of a run of ``scenario`` on ``arm`` (default: the package's; ``plant``:
+    the simulated or emulated arm whose base motion is shown, None on real motors;
+    ``reference``: the joint reference the loop tracks, default the scenario's path — an
+    excitation passes its own, and then no Bézier control points are drawn)."""
     arm = arm or load_arm()
     limits = controller_settings(scenario, arm).limits
-    return LiveSetup(title or scenario.name, make_reference(scenario, arm),
-                     control_points_of(scenario), getattr(plant, "base_motion", None),
+    points = control_points_of(scenario) if reference is None else None
+    return LiveSetup(title or scenario.name,
+                     make_reference(scenario, arm) if reference is None else reference,
+                     points, getattr(plant, "base_motion", None),
                      None if arm is load_arm() else arm.description.source,
                      np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
                      http_port, float(wait_for_browser_s))

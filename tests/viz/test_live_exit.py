@@ -155,3 +155,29 @@ def test_killed_command_leaves_no_viewer(tmp_path):
     run.proc.kill()
     run.proc.wait()
     _gone(pids, port)
+
+
+def test_excite_viz_shows_the_excitation_live_and_leaves_nothing(tmp_path):
+    """`ama excite --viz`: the viewer starts before the loop (its URLs are printed), the log is
+    written, and when the command ends no viewer or server is left and the port is closed."""
+    proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "excite", "--duration", "2",
+                             "--period", "2", "--sweep", "0", "--viz", "--viz-close-after", "0",
+                             "--out", str(tmp_path / "exc"), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stderr[-2000:]
+    urls = [line for line in stderr.splitlines() if "http://127.0.0.1:" in line]
+    assert len(urls) == 2, stderr[-2000:]
+    port = int(urls[0].split("http://127.0.0.1:")[1].split("/")[0])
+    assert (tmp_path / "exc" / "excitation.npz").is_file()
+    assert not _port_open(port)
+    orphans = [e.name for e in Path("/proc").iterdir() if e.name.isdigit()
+               and f"--parent-pid {proc.pid}".encode() in _cmdline(e)]
+    assert not orphans, orphans
+
+
+def _cmdline(entry: Path) -> bytes:
+    try:
+        return (entry / "cmdline").read_bytes().replace(b"\0", b" ")
+    except OSError:
+        return b""
