@@ -197,8 +197,11 @@ def test_sigint_in_a_real_phase_leaves_no_child_process(tmp_path, phase, marker)
             seen.append(line)
             if marker in line:
                 break
-        if phase == "scene":
-            time.sleep(1.0)  # the meshcat server child is starting or running by now
+        if phase == "scene":  # signal while the scene's meshcat server child runs
+            deadline = time.monotonic() + 30.0
+            while (not _children_of(proc.pid) and proc.poll() is None
+                   and time.monotonic() < deadline):
+                time.sleep(0.02)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
