@@ -50,7 +50,8 @@ def _raise_interrupt(signum, frame):
 
 @contextmanager
 def sigterm_as_interrupt():
-    """Within the block, SIGTERM raises KeyboardInterrupt (main thread only)."""
+    """Within the block, SIGINT and SIGTERM raise KeyboardInterrupt, counted by
+    :func:`interrupts_received` (main thread only)."""
     if not _main_thread():
         yield
         return

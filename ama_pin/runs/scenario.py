@@ -237,10 +237,23 @@ class Scenario:
         return int(round(self.reference.duration_s / self.control_period_s)) + 1
 
 
-_HASH_OMITTED_AT_DEFAULT = (("controller", "online_learning"), ("plant", "input_delay_s"),
-                            ("plant", "torque_gain"))
-"""Keys added after weights were shipped: left out of the hash at their default value, so a
-scenario that does not use them hashes as before (and its weights stay valid)."""
+_HASH_OMITTED_AT_DEFAULT = (
+    "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
+    "controller.online_learning", "controller.identified_description",
+    "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling")
+"""Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
+at their default value, so a scenario that does not use them hashes as before and its weights
+stay valid. A new key goes into the hash, or here."""
+
+_HASH_OMITTED_WITH = {"reference.frame": ("base_rates",)}
+"""Keys of the same table that go with one above: ``base_rates`` only means something in a
+world-frame reference (the reader refuses it with ``frame = "base"``)."""
+
+
+def _field_default(obj, name: str):
+    """The dataclass default of field ``name`` of ``obj``."""
+    field_ = {f.name: f for f in dataclasses.fields(obj)}[name]
+    return field_.default_factory() if field_.default is dataclasses.MISSING else field_.default
 
 
 def training_scenario(scenario: Scenario) -> Scenario:
@@ -259,24 +272,14 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
-    if scenario.sensor == SensorSpec():  # the ideal sensor: hashes as before it existed
-        data.pop("sensor")
-    for table, key in _HASH_OMITTED_AT_DEFAULT:
-        default = {f.name: f.default for f in dataclasses.fields(
-            ControllerSpec if table == "controller" else PlantSpec)}[key]
-        if data[table][key] == default:
-            data[table].pop(key)
-    # keys added later leave the hash of a scenario that does not use them unchanged
-    if not data["controller"]["identified_description"]:
-        data["controller"].pop("identified_description")
-    if data["pose_sensor"] is None:
-        data.pop("pose_sensor")
-    if data["reference"]["frame"] == "base":
-        del data["reference"]["frame"], data["reference"]["base_rates"]
-    if not data["reference"].get("base_rate_filter_hz"):
-        data["reference"].pop("base_rate_filter_hz", None)
-    if not data["plant"]["two_way_coupling"]:
-        del data["plant"]["two_way_coupling"]
+    for path in _HASH_OMITTED_AT_DEFAULT:
+        *parents, key = path.split(".")
+        obj, table = scenario, data
+        for name in parents:
+            obj, table = getattr(obj, name), table[name]
+        if getattr(obj, key) == _field_default(obj, key):
+            for name in (key, *_HASH_OMITTED_WITH.get(path, ())):
+                table.pop(name)
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
