@@ -34,6 +34,11 @@ from ama_pin.hardware.transport import CanBuses
 _ALL_REGISTERS = (dr.Register.ESC_ID, dr.Register.MST_ID) + CONFIG_REGISTERS
 
 
+def _add_confirm_argument(p) -> None:
+    """``--yes``: the confirmation every command that changes a motor requires."""
+    p.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+
+
 def _add_bus_arguments(p, emulate_help: str) -> None:
     p.add_argument("--interface", help="python-can interface (default: the motors file's)")
     p.add_argument("--channel", help="CAN channel (default: the motors file's)")
@@ -65,7 +70,7 @@ def register(subparsers) -> None:
     set_id.add_argument("--master-id", type=lambda t: int(t, 0), required=True,
                         help="new master (reply) id")
     set_id.add_argument("--store", action="store_true", help="store to flash (survives power)")
-    set_id.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    _add_confirm_argument(set_id)
     set_id.set_defaults(func=run_set_id)
     set_to = sub.add_parser("set-timeout", help="write a motor's watchdog (TIMEOUT, register 9)")
     _add_bus_arguments(set_to, "on an emulated motor (a demo)")
@@ -73,12 +78,12 @@ def register(subparsers) -> None:
     set_to.add_argument("--timeout-s", type=float, required=True,
                         help="watchdog [s] (50 µs units; 0 switches it off)")
     set_to.add_argument("--store", action="store_true", help="store to flash (survives power)")
-    set_to.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    _add_confirm_argument(set_to)
     set_to.set_defaults(func=run_set_timeout)
     clear = sub.add_parser("clear", help="clear a latched fault (the motor is then disarmed)")
     _add_bus_arguments(clear, "on emulated motors (a demo)")
     clear.add_argument("--joint", type=int, help="one joint (default: every motor)")
-    clear.add_argument("--yes", action="store_true", help="confirm: this changes the motor")
+    _add_confirm_argument(clear)
     clear.set_defaults(func=run_clear)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
 
