@@ -71,9 +71,10 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
     assert Path(info["description"]).parent == package / "data" / "arm"
     (work / "short.toml").write_text(SHORT)
     printed = json.loads(_sh(ama, "run", "--scenario", "short.toml", "--controller", "mpc",
-                             "--no-figures", "--json", cwd=work, env=env))
-    assert printed["completed"] is True and printed["constraint_violations"] == 0
-    assert (work / "out" / "metrics.json").is_file()
+                             "--json", cwd=work, env=env))  # with figures and the scene: the
+    assert printed["completed"] is True and printed["constraint_violations"] == 0  # whole job
+    for name in ("metrics.json", "run.mcap", "fig10_control_outputs.png", "scene.html"):
+        assert (work / "out" / name).is_file(), name
     printed = json.loads(_sh(ama, "run", "--controller", "mpc+rbf", "--no-figures", "--no-train",
                              "--json", "--out", "std", cwd=work, env=env, timeout=600))
     assert printed["scenario"] == "standard" and printed["rms_cartesian_m"] < 3e-3
