@@ -10,6 +10,7 @@ from __future__ import annotations
 from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
+from ama_pin.core.errors import ConfigError
 from ama_pin.runs.identify import IdentifySettings, identify_logs
 
 
@@ -30,6 +31,10 @@ def register(subparsers) -> None:
     p.add_argument("--holdout", type=finite_float("--holdout"),
                    default=IdentifySettings.holdout_fraction, metavar="FRACTION",
                    help="with one log: the last part held out (default 0.25)")
+    p.add_argument("--disturbance-tones", type=int, default=IdentifySettings.disturbance_tones,
+                   metavar="N", help="at most N narrowband disturbance torques (the wind: "
+                   "sinusoids found in the residual) fitted alongside the parameters (default "
+                   f"{IdentifySettings.disturbance_tones}; 0: none, the residual treated as noise)")
     p.add_argument("--static-base", action="store_true",
                    help="ignore the logged base motion (assume the drone base static)")
     add_arm_arguments(p)  # the arm the logs ran on
@@ -45,7 +50,11 @@ def run(args) -> int:
     """Identify, write the description, print the parameters and the validation."""
     settings = IdentifySettings(cutoff_hz=args.cutoff,
                                 coulomb_smoothing_rad_s=args.coulomb_smoothing,
-                                holdout_fraction=args.holdout, base_motion=not args.static_base)
+                                holdout_fraction=args.holdout, base_motion=not args.static_base,
+                                disturbance_tones=args.disturbance_tones)
+    if args.disturbance_tones < 0:
+        raise ConfigError("--disturbance-tones", f"expected N ≥ 0, got {args.disturbance_tones}",
+                          "argument")
     report = identify_logs(args.logs, args.out, load_arm_arg(args), settings)
     if args.json:
         print_json(report)
@@ -57,6 +66,7 @@ def run(args) -> int:
           f"payload {st['payload_kg']['value']:.4f} ± {st['payload_kg']['std']:.4f} kg")
     print(f"  viscous {_fmt(st['viscous_nm_s_rad']['value'])} N·m·s/rad, "
           f"Coulomb {_fmt(st['coulomb_nm']['value'])} N·m")
+    print(f"  disturbance tones fitted: {_fmt(report['disturbance_tones_hz']) or 'none'} Hz")
     for key in ("identified", "base_parameters", "description", "nominal"):
         print(f"  held-out torque RMS, {key:<16} {_fmt(val[key])} N·m")
     print(f"  description: {report['description_out']}")

@@ -43,7 +43,8 @@ from ama_pin.model.aerial import mount_arm_on_drone
 __all__ = ["PARAMETER_NAMES", "inertial_parameters", "parameter_names", "Regressor",
            "friction_columns", "BaseParameters", "base_parameters", "LinearFit",
            "weighted_least_squares", "StructuredFit", "fit_structured", "link_inertials",
-           "physically_consistent", "PAYLOAD_RADIUS_M", "payload_parameters"]
+           "physically_consistent", "PAYLOAD_RADIUS_M", "payload_parameters", "tone_columns",
+           "strongest_tone"]
 
 PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 """Names of the 10 inertial parameters of one body (Pinocchio's order)."""
@@ -302,7 +303,8 @@ class StructuredFit:
 
 def fit_structured(y: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
                    pi_description: np.ndarray, pi_payload_unit: np.ndarray,
-                   n_joints: int = 3, lag: int = 0) -> StructuredFit:
+                   n_joints: int = 3, lag: int = 0,
+                   nuisance: np.ndarray | None = None) -> StructuredFit:
     """Fit s ≥ 0, m_p ≥ 0, b ≥ 0, c ≥ 0 to stacked torques ``tau`` (N·n,).
 
     Args:
@@ -313,15 +315,21 @@ def fit_structured(y: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
         pi_payload_unit: π of a 1-kg payload at the wrist centre (10 n,; zero but body n).
         lag: residual correlation counted in the standard deviations [samples]
             (:func:`weighted_least_squares`).
+        nuisance: extra free columns fitted alongside (N·n, k) (the disturbance tones of
+            :func:`tone_columns`), or None; their coefficients end ``fit.values``.
     """
     cols = [y @ pi_description, y @ pi_payload_unit]
     a = np.column_stack(cols + ([friction] if friction is not None else []))
-    fit = weighted_least_squares(a, tau, n_joints, lower=np.zeros(a.shape[1]), lag=lag)
+    lower = np.zeros(a.shape[1])
+    if nuisance is not None and nuisance.shape[1]:
+        a = np.hstack([a, nuisance])
+        lower = np.concatenate([lower, np.full(nuisance.shape[1], -np.inf)])
+    fit = weighted_least_squares(a, tau, n_joints, lower=lower, lag=lag)
     basis = np.column_stack([pi_description, pi_payload_unit])
     pi = basis @ fit.values[:2]
     pi_std = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", basis, fit.covariance[:2, :2], basis), 0))
     n = n_joints
-    fr = fit.values[2:] if friction is not None else np.zeros(2 * n)
+    fr = fit.values[2:2 + 2 * n] if friction is not None else np.zeros(2 * n)
     return StructuredFit(float(fit.values[0]), float(fit.values[1]), fr[:n].copy(),
                          fr[n:].copy(), fit.std, fit, pi, pi_std)
 
@@ -354,3 +362,79 @@ def physically_consistent(pi: np.ndarray, tol: float = 1e-12) -> list[str]:
         elif moments[0] + moments[1] < moments[2] * (1 - 1e-9):
             problems.append(f"body {j}: moments {moments} violate I1 + I2 ≥ I3")
     return problems
+
+
+def tone_columns(t_s: np.ndarray, segment: np.ndarray, frequencies_hz, n_joints: int = 3
+                 ) -> np.ndarray:
+    """Columns of narrowband disturbance torques (N·n, 2·n·S·K), rows stacked as in
+    :meth:`Regressor.stacked`: for each frequency f_k, each log s (``segment``) and each joint i,
+    sin(2π f_k t) and cos(2π f_k t) on joint i's rows of log s (zero elsewhere) — a sinusoid of
+    free amplitude and phase per joint and log (the wind's phases differ from run to run).
+
+    Args:
+        t_s: (N,) time of each sample in its log [s].
+        segment: (N,) index of the log of each sample.
+        frequencies_hz: (K,) [Hz].
+    """
+    t = np.asarray(t_s, float)
+    segment = np.asarray(segment)
+    logs = np.unique(segment)
+    cols = []
+    for f in np.atleast_1d(np.asarray(frequencies_hz, float)):
+        phase = 2.0 * np.pi * f * t
+        for s in logs:
+            inside = segment == s
+            for wave in (np.sin(phase), np.cos(phase)):
+                w = np.where(inside, wave, 0.0)
+                for i in range(n_joints):
+                    col = np.zeros((len(t), n_joints))
+                    col[:, i] = w
+                    cols.append(col.reshape(-1))
+    return np.column_stack(cols) if cols else np.zeros((len(t) * n_joints, 0))
+
+
+def _tone_energy(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, f_hz: float) -> float:
+    """Σ over logs and joints of the residual's energy explained by a sinusoid at ``f_hz``."""
+    total = 0.0
+    for s in np.unique(segment):
+        inside = segment == s
+        a = np.column_stack([np.sin(2 * np.pi * f_hz * t_s[inside]),
+                             np.cos(2 * np.pi * f_hz * t_s[inside])])
+        coef = np.linalg.lstsq(a, residual[inside], rcond=None)[0]
+        total += float(np.sum((a @ coef) ** 2))
+    return total
+
+
+def strongest_tone(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, dt_s: float,
+                   band_hz: tuple[float, float], threshold: float, padding: int = 8
+                   ) -> float | None:
+    """The frequency [Hz] of the strongest narrowband component of ``residual`` (N, n) in
+    ``band_hz``, or None when there is none.
+
+    The power spectrum of every log and joint (Hann window, zero-padded ``padding``×) is summed;
+    its largest value in the band counts as a tone when it is at least ``threshold`` × the band's
+    median (a sinusoid's power grows with the log's length, a broadband residual's does not).
+    The peak is refined to the frequency whose sinusoids (free amplitude and phase per log and
+    joint) explain the most residual energy, within one grid step of it.
+    """
+    r = np.asarray(residual, float)
+    t, segment = np.asarray(t_s, float), np.asarray(segment)
+    logs = np.unique(segment)
+    longest = max(int(np.sum(segment == s)) for s in logs)
+    nfft = int(2 ** np.ceil(np.log2(padding * longest)))
+    freq = np.fft.rfftfreq(nfft, dt_s)
+    power = np.zeros(len(freq))
+    for s in logs:
+        x = r[segment == s]
+        x = (x - x.mean(axis=0)) * np.hanning(len(x))[:, None]
+        power += np.sum(np.abs(np.fft.rfft(x, n=nfft, axis=0)) ** 2, axis=1)
+    band = (freq >= band_hz[0]) & (freq <= band_hz[1])
+    if not np.any(band):
+        return None
+    k = np.flatnonzero(band)[np.argmax(power[band])]
+    if power[k] < threshold * np.median(power[band]):
+        return None
+    step = freq[1] - freq[0]
+    grid = np.linspace(freq[k] - step, freq[k] + step, 21)
+    energies = [_tone_energy(r, t, segment, f) for f in grid]
+    return float(grid[int(np.argmax(energies))])

@@ -16,7 +16,7 @@ Steps (docs/identify.md):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +30,13 @@ from ama_pin.model.dynamics import NominalDynamics
 from ama_pin.model.identification import (PAYLOAD_RADIUS_M, Regressor, base_parameters,
                                           fit_structured, friction_columns, inertial_parameters,
                                           payload_parameters, physically_consistent,
-                                          weighted_least_squares)
+                                          strongest_tone, tone_columns, weighted_least_squares,
+                                          LinearFit)
 from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["IdentificationLog", "read_log", "IdentifySettings", "joint_derivatives", "Samples",
-           "prepare", "Identification", "identify", "validation_rms", "identified_bodies",
-           "write_identified_description", "identify_logs"]
+           "prepare", "Identification", "find_disturbance_tones", "identify", "validation_rms",
+           "identified_bodies", "write_identified_description", "identify_logs"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,13 @@ class IdentifySettings:
         base_motion: use the logged base motion in the regressor (False: assume a static base).
         correlation_s: residual correlation counted in the standard deviations [s] (Newey–West;
             the wind and the low-pass make the residuals coloured; 0: white assumed).
+        disturbance_tones: at most this many narrowband disturbance torques (sinusoids of
+            unknown frequency, amplitude and phase per joint and log: the wind) are found in the
+            residual and fitted alongside the parameters (0: none; docs/identify.md).
+        tone_threshold: a residual spectral peak counts as a tone when its power is at least
+            this multiple of the median power in the search band.
+        tone_min_hz: lowest tone frequency searched [Hz] (slower disturbances cannot be told
+            from a drift on a log of a few seconds; the highest is ``cutoff_hz``).
     """
 
     cutoff_hz: float = 4.0
@@ -107,6 +115,9 @@ class IdentifySettings:
     holdout_fraction: float = 0.25
     base_motion: bool = True
     correlation_s: float = 2.0
+    disturbance_tones: int = 4
+    tone_threshold: float = 50.0
+    tone_min_hz: float = 0.2
 
 
 def _lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int) -> np.ndarray:
@@ -140,6 +151,9 @@ class Samples:
     base_v: np.ndarray | None
     base_a: np.ndarray | None
     dt_s: float = 0.0  # sample spacing [s] (0: unknown)
+    t_s: np.ndarray | None = None  # (N,) time of each sample in its log [s]
+    segment: np.ndarray | None = None  # (N,) index of the log each sample comes from
+    friction: np.ndarray | None = None  # (N, n, 2n) friction columns, low-passed like τ
 
     def __len__(self) -> int:
         return len(self.q)
@@ -148,7 +162,8 @@ class Samples:
         """The samples at ``index`` (a slice or an index array)."""
         pick = (lambda a: None if a is None else a[index])
         return Samples(*(pick(getattr(self, f)) for f in
-                         ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")), self.dt_s)
+                         ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")), self.dt_s,
+                       pick(self.t_s), pick(self.segment), pick(self.friction))
 
     @staticmethod
     def join(parts: list["Samples"]) -> "Samples":
@@ -156,8 +171,13 @@ class Samples:
         def cat(name):
             arrays = [getattr(p, name) for p in parts]
             return None if any(a is None for a in arrays) else np.concatenate(arrays)
+        segments, first = [], 0  # every part's logs keep their own indices
+        for p in parts:
+            seg = np.zeros(len(p), int) if p.segment is None else np.asarray(p.segment, int)
+            segments.append(seg + first)
+            first += int(seg.max()) + 1 if len(seg) else 1
         return Samples(*(cat(f) for f in ("q", "dq", "ddq", "tau", "base_q", "base_v", "base_a")),
-                       parts[0].dt_s)
+                       parts[0].dt_s, cat("t_s"), np.concatenate(segments), cat("friction"))
 
 
 def prepare(log: IdentificationLog, settings: IdentifySettings) -> Samples:
@@ -168,11 +188,21 @@ def prepare(log: IdentificationLog, settings: IdentifySettings) -> Samples:
     tau = log.tau_nm.copy()
     tau[1:] = 0.5 * (log.tau_nm[1:] + log.tau_nm[:-1])  # held torques on both sides of t_k
     tau = _lowpass(tau, dt, settings.cutoff_hz, settings.filter_order)
+    # every column must be the low-pass of its value at the true state, like τ: the viscous
+    # column q̇ is (q̇ of the filtered angles), but the Coulomb column tanh(q̇/ε) is a step at each
+    # reversal — of the filtered velocity it stays a step while the filtered torque's is smoothed,
+    # an error of opposite signs on both sides of the reversal that the viscous column would
+    # absorb. So the Coulomb columns pass through the same low-pass.
+    n = q.shape[1]
+    friction = friction_columns(dq, settings.coulomb_smoothing_rad_s).reshape(len(q), n, 2 * n)
+    friction[:, :, n:] = _lowpass(friction[:, :, n:].reshape(len(q), -1), dt, settings.cutoff_hz,
+                                  settings.filter_order).reshape(len(q), n, n)
     k = int(round(settings.trim_s / dt))
     keep = slice(k, len(q) - k)
     use_base = settings.base_motion and log.base_q is not None
     base = [b[keep] if use_base else None for b in (log.base_q, log.base_v, log.base_a)]
-    return Samples(q[keep], dq[keep], ddq[keep], tau[keep], *base, dt)
+    return Samples(q[keep], dq[keep], ddq[keep], tau[keep], *base, dt, log.t_s[keep],
+                   np.zeros(len(q[keep]), int), friction[keep])
 
 
 @dataclass
@@ -188,6 +218,7 @@ class Identification:
     pi_payload_unit: np.ndarray
     base_offset_note: str
     n_samples: int
+    disturbance_tones_hz: list = field(default_factory=list)
 
     def rigid_parameters(self) -> np.ndarray:
         """The identified π (physically consistent)."""
@@ -196,11 +227,42 @@ class Identification:
 
 def _matrices(reg: Regressor, s: Samples, eps: float):
     y = reg.stacked(s.q, s.dq, s.ddq, s.base_q, s.base_v, s.base_a)
-    return y, friction_columns(s.dq, eps), s.tau.reshape(-1)
+    fr = (friction_columns(s.dq, eps) if s.friction is None
+          else s.friction.reshape(-1, s.friction.shape[2]))
+    return y, fr, s.tau.reshape(-1)
+
+
+def find_disturbance_tones(a: np.ndarray, tau: np.ndarray, lower: np.ndarray, train: Samples,
+                           settings: IdentifySettings, lag: int, n: int = 3
+                           ) -> tuple[list[float], LinearFit]:
+    """The narrowband disturbance torques in the residual of the fit ``a x ≈ tau`` (x ≥
+    ``lower``), strongest first: find the residual's strongest tone, add its sinusoids
+    (:func:`tone_columns`) to the fit, refit, repeat — at most ``settings.disturbance_tones``
+    times, until no tone stands ``settings.tone_threshold`` × above the residual's median
+    spectrum. Returns (frequencies [Hz], the last fit)."""
+    freqs: list[float] = []
+    fit = weighted_least_squares(a, tau, n, lower=lower, lag=0)
+    if settings.disturbance_tones <= 0 or train.t_s is None or train.segment is None:
+        return freqs, fit
+    band = (settings.tone_min_hz, settings.cutoff_hz)
+    for _ in range(settings.disturbance_tones):
+        extra = tone_columns(train.t_s, train.segment, freqs, n)
+        aa = np.hstack([a, extra])
+        residual = ((tau - aa @ fit.values).reshape(-1, n)) / fit.joint_sigma_nm
+        f = strongest_tone(residual, train.t_s, train.segment, train.dt_s, band,
+                           settings.tone_threshold)
+        if f is None or any(abs(f - g) < 0.5 / (train.dt_s * len(train)) for g in freqs):
+            break
+        freqs.append(f)
+        extra = tone_columns(train.t_s, train.segment, freqs, n)
+        fit = weighted_least_squares(np.hstack([a, extra]), tau, n, lower=np.concatenate(
+            [lower, np.full(extra.shape[1], -np.inf)]), lag=0)
+    return freqs, fit
 
 
 def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identification:
-    """Base-parameter and structured fits on ``train``."""
+    """Base-parameter and structured fits on ``train``, with the disturbance tones found in the
+    structured fit's residual (:func:`find_disturbance_tones`) fitted alongside both."""
     reg = Regressor(arm.model)
     basis = base_parameters(arm.model)
     y, fr, tau = _matrices(reg, train, settings.coulomb_smoothing_rad_s)
@@ -214,12 +276,17 @@ def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identifica
     # description's values (exact without base motion, second order in the error otherwise)
     offset = (y_d - y_i @ basis.combination) @ pi_desc[basis.dependent]
     lag = int(round(settings.correlation_s / train.dt_s)) if train.dt_s > 0 else 0
-    base_fit = weighted_least_squares(np.hstack([y_i, fr]), tau - offset, lag=lag)
-    structured = fit_structured(y, fr, tau, pi_desc, pi_pay, lag=lag)
+    structured_a = np.column_stack([y @ pi_desc, y @ pi_pay, fr])
+    tones, _ = find_disturbance_tones(structured_a, tau, np.zeros(structured_a.shape[1]), train,
+                                      settings, lag)
+    nuisance = (tone_columns(train.t_s, train.segment, tones) if tones
+                else np.zeros((len(tau), 0)))
+    base_fit = weighted_least_squares(np.hstack([y_i, fr, nuisance]), tau - offset, lag=lag)
+    structured = fit_structured(y, fr, tau, pi_desc, pi_pay, lag=lag, nuisance=nuisance)
     note = ("floating-base regressor with the logged base motion" if train.base_q is not None
             else "static base assumed (the log carries no base motion)")
     return Identification(arm, settings, basis, base_fit, structured, pi_desc, pi_pay, note,
-                          len(train))
+                          len(train), tones)
 
 
 def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
@@ -236,7 +303,8 @@ def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
                                   for k in range(len(s))])
     predictions = {
         "identified": y @ st.pi + fr @ friction,
-        "base_parameters": np.hstack([y[:, basis.independent], fr]) @ ident.base_fit.values + offset,
+        "base_parameters": np.hstack([y[:, basis.independent], fr])
+        @ ident.base_fit.values[:basis.rank + fr.shape[1]] + offset,
         "description": y @ ident.pi_description,
         "nominal": tau_nominal,
     }
@@ -325,15 +393,16 @@ def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = N
             "coulomb_nm": {"value": st.coulomb_nm.tolist(), "std": st.std[5:8].tolist()},
             "active_bounds": list(st.fit.active_bounds),
             "condition": st.fit.condition,
-            "std_white": st.fit.std_white.tolist(),
+            "std_white": st.fit.std_white[:8].tolist(),
             "std_correlation_lag_samples": st.fit.correlation_lag,
         },
         "base_parameters": [{"expression": e, "value": float(v), "std": float(s)}
                             for e, v, s in zip(expressions, bf.values[:n_base], bf.std[:n_base])],
         "base_friction": {"viscous_nm_s_rad": {"value": bf.values[n_base:n_base + 3].tolist(),
                                                "std": bf.std[n_base:n_base + 3].tolist()},
-                          "coulomb_nm": {"value": bf.values[n_base + 3:].tolist(),
-                                         "std": bf.std[n_base + 3:].tolist()}},
+                          "coulomb_nm": {"value": bf.values[n_base + 3:n_base + 6].tolist(),
+                                         "std": bf.std[n_base + 3:n_base + 6].tolist()}},
+        "disturbance_tones_hz": ident.disturbance_tones_hz,
         "unidentifiable": basis.unidentifiable(),
         "inertial_parameters": [{"name": n, "value": float(v), "std": float(s)} for n, v, s in
                                 zip(basis.names, st.pi, st.pi_std)],

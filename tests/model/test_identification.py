@@ -8,7 +8,7 @@ from ama_pin.model.aerial import mount_arm_on_drone
 from ama_pin.model.identification import (Regressor, base_parameters, fit_structured,
                                           friction_columns, inertial_parameters,
                                           payload_parameters, physically_consistent,
-                                          weighted_least_squares)
+                                          strongest_tone, tone_columns, weighted_least_squares)
 from ama_pin.model.robot import load_arm
 
 
@@ -163,3 +163,24 @@ def test_standard_deviations_count_a_coloured_disturbance():
     assert np.all(np.mean(white, axis=0) < 0.6 * spread)
     assert np.all(np.mean(hac, axis=0) > spread)
     assert np.all(np.mean(hac, axis=0) < 3.0 * spread)
+
+
+def test_strongest_tone_finds_a_sinusoid_and_nothing_in_white_noise():
+    """Two logs of white noise plus a 0.1-amplitude sinusoid at 0.73 Hz (other phases per joint
+    and log): the frequency comes out to 1e-3 Hz; white noise alone gives no tone; the tone's
+    columns fitted by least squares remove it from the residual (amplitude and phase free per
+    joint and log)."""
+    rng = np.random.default_rng(2)
+    dt, n = 0.01, 1200
+    t = np.tile(np.arange(n) * dt, 2)
+    segment = np.repeat([0, 1], n)
+    noise = 0.02 * rng.standard_normal((2 * n, 3))
+    tone = 0.1 * np.sin(2 * np.pi * 0.73 * t[:, None] + rng.uniform(0, 2 * np.pi, (2, 3))[segment])
+    f = strongest_tone(noise + tone, t, segment, dt, (0.2, 4.0), 50.0)
+    assert f == pytest.approx(0.73, abs=1e-3)
+    assert strongest_tone(noise, t, segment, dt, (0.2, 4.0), 50.0) is None
+    cols = tone_columns(t, segment, [f])
+    assert cols.shape == (6 * n, 12)
+    b = (noise + tone).reshape(-1)
+    res = b - cols @ np.linalg.lstsq(cols, b, rcond=None)[0]
+    assert np.std(res) == pytest.approx(0.02, rel=0.05)

@@ -2,6 +2,7 @@
 identified description usable as a controller model."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.signal import butter, filtfilt
 
@@ -9,8 +10,11 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.model.description import load_arm_description
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.excitation import ExcitationSettings
-from ama_pin.runs.excite import excitation_log_arrays, run_excitation, write_excitation_log
-from ama_pin.runs.identify import (IdentifySettings, identify_logs, joint_derivatives, read_log)
+from ama_pin.runs.build import make_wind
+from ama_pin.runs.excite import (excitation_log_arrays, prepare_excitation, run_excitation,
+                                 write_excitation_log)
+from ama_pin.runs.identify import (IdentificationLog, IdentifySettings, identify, identify_logs,
+                                   joint_derivatives, read_log, split_logs)
 from ama_pin.runs.scenario import load_scenario
 
 
@@ -136,3 +140,41 @@ def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_pat
     assert main(argv) == 2
     assert needle in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def _synthetic_log(excitation, plant, wind, rng, q_sigma_rad, dt_s=0.01, fine=5):
+    """A log along ``excitation`` (open loop): the torque that makes ``plant`` (a Pinocchio
+    model) follow it exactly (rnea) plus the standard friction, minus the wind, held over each
+    control period (its mean over the period); encoder noise on the angles."""
+    tf = np.arange(int(round(excitation.duration_s / dt_s)) * fine + 1) * dt_s / fine
+    q, dq, ddq = excitation.evaluate(tf)
+    data = plant.createData()
+    tau = np.array([pin.rnea(plant, data, q[k], dq[k], ddq[k]) for k in range(len(tf))])
+    tau += 0.05 * dq + 0.1 * np.tanh(dq / 0.01) - wind.many(tf)
+    n = len(tf) // fine
+    held = np.vstack([tau[:n * fine].reshape(n, fine, 3).mean(axis=1), tau[-1:]])
+    return IdentificationLog(tf[::fine], q[::fine] + q_sigma_rad * rng.standard_normal((n + 1, 3)),
+                             held, None, None, None, "synthetic")
+
+
+def test_friction_identified_under_the_standard_wind():
+    """On a short synthetic excitation of the standard plant (0.3 kg, links ×1.15, viscous 0.05
+    N·m·s/rad, Coulomb 0.1 N·m) with the standard wind (0.1 N·m at 0.5 Hz + 0.05 N·m at 1.3 Hz,
+    random phases per joint) and encoder noise: the wind's two tones are found (to 0.01 Hz) and
+    fitted, and every friction coefficient comes within 10 %, the payload within 2 %. Fitted as
+    white noise (no tones), the wind puts a viscous coefficient more than 20 % off."""
+    arm = load_arm()
+    scenario = load_scenario("standard")
+    excitation, _ = prepare_excitation(scenario, 14.0, ExcitationSettings(
+        period_s=4.0, harmonics=3, samples=60, max_iterations=2), arm=arm)  # 4 s + 10 s sweep
+    log = _synthetic_log(excitation, arm.with_payload(0.3, 1.15), make_wind(scenario, 31),
+                         np.random.default_rng(4), 2e-4)
+    train, _, _ = split_logs([log, log], IdentifySettings())  # train on one, the other held out
+    ident = identify(train, arm, IdentifySettings())
+    assert sorted(ident.disturbance_tones_hz) == pytest.approx([0.5, 1.3], abs=0.01)
+    st = ident.structured
+    assert np.all(np.abs(st.viscous_nm_s_rad / 0.05 - 1) < 0.1), st.viscous_nm_s_rad
+    assert np.all(np.abs(st.coulomb_nm / 0.1 - 1) < 0.1), st.coulomb_nm
+    assert st.payload_kg == pytest.approx(0.3, rel=0.02)
+    white = identify(train, arm, IdentifySettings(disturbance_tones=0)).structured
+    assert np.max(np.abs(white.viscous_nm_s_rad / 0.05 - 1)) > 0.2
