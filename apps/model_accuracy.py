@@ -51,6 +51,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--only", default="identify,q1,q2,q3,q4,q5,timing,scale",
                         help="comma-separated parts to run (default: all; 'scale' only with "
                              "--scale-runs)")
+    parser.add_argument("--q5-reduced", action="store_true",
+                        help="Q5 at reduced size: one seed per cell, wind 0/1/4×, encoder noise "
+                             "1/16×, 20 s only, quantised or not (the full Q5 runs 2 seeds of "
+                             "13 cells)")
     parser.add_argument("--timing-runs", type=int, default=None,
                         help="runs of the 1-vs-2-worker speed-up measurement (default 40)")
     parser.add_argument("--scale-runs", type=int, default=0,
@@ -126,13 +130,17 @@ def part_q5(args, out: Path) -> dict:
     base = identify_spec(args)
     if args.quick:
         axes = [("quantisation", "MIT sensor quantisation", "quantise", [True])]
+    elif args.q5_reduced:
+        axes = [("noise", "encoder noise × standard", "noise_scale", [1.0, 16.0]),
+                ("wind", "wind × standard", "wind_scale", [0.0, 1.0, 4.0]),
+                ("quantisation", "MIT sensor quantisation", "quantise", [False, True])]
     else:
         axes = [("noise", "encoder noise × standard", "noise_scale", [0.0, 1.0, 4.0, 16.0]),
                 ("wind", "wind × standard", "wind_scale", [0.0, 1.0, 2.0, 4.0]),
                 ("duration", "excitation length [s] (10 s of it the friction sweep)", "duration_s",
                  [20.0, 30.0, 50.0]),
                 ("quantisation", "MIT sensor quantisation", "quantise", [False, True])]
-    n_seeds = 1 if args.quick else 2
+    n_seeds = 1 if args.quick or args.q5_reduced else 2
     cells = [(key, title, value, [dataclasses.replace(base, **{name: value}, seed=base.seed + i)
                                   for i in range(n_seeds)])
              for key, title, name, values in axes for value in values]
@@ -166,7 +174,9 @@ def part_q5(args, out: Path) -> dict:
                       "worst over the seeds; errors relative to the plant's truth; the held-out "
                       "ratios pool the three joints (RMS over joints of the per-joint RMS). "
                       "Quantisation: the logged angles on the 16-bit grid of ±12.5 rad and the "
-                      "torques on the 12-bit grid of ±10 N·m (the MIT frames), truncating."]}
+                      "torques on the 12-bit grid of ±10 N·m (the MIT frames), truncating."
+                      + (" Reduced size (`--q5-reduced`): one seed, no excitation-length axis."
+                         if args.q5_reduced and not args.quick else "")]}
 
 
 def part_q1(args, out: Path) -> dict:

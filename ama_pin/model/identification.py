@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import qr
-from scipy.optimize import lsq_linear
+from scipy.optimize import lsq_linear, minimize_scalar
 
 from ama_pin.model.aerial import mount_arm_on_drone
 
@@ -415,7 +415,8 @@ def strongest_tone(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, d
     its largest value in the band counts as a tone when it is at least ``threshold`` × the band's
     median (a sinusoid's power grows with the log's length, a broadband residual's does not).
     The peak is refined to the frequency whose sinusoids (free amplitude and phase per log and
-    joint) explain the most residual energy, within one grid step of it.
+    joint) explain the most residual energy, within one grid step of it (a grid of 21, then a
+    bounded scalar search to 1e-6 Hz).
     """
     r = np.asarray(residual, float)
     t, segment = np.asarray(t_s, float), np.asarray(segment)
@@ -436,5 +437,8 @@ def strongest_tone(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, d
         return None
     step = freq[1] - freq[0]
     grid = np.linspace(freq[k] - step, freq[k] + step, 21)
-    energies = [_tone_energy(r, t, segment, f) for f in grid]
-    return float(grid[int(np.argmax(energies))])
+    best = grid[int(np.argmax([_tone_energy(r, t, segment, f) for f in grid]))]
+    fine = minimize_scalar(lambda f: -_tone_energy(r, t, segment, f),
+                           bounds=(best - 0.1 * step, best + 0.1 * step), method="bounded",
+                           options={"xatol": 1e-6})
+    return float(fine.x)
