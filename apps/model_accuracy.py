@@ -85,11 +85,19 @@ def identify_spec(args) -> "q5.IdentSpec":
 
 
 def identified_scenario(args, out: Path) -> str:
-    """The scenario file whose controllers use the identified model (made by part identify)."""
+    """The scenario file whose controllers use the identified model (made by part identify),
+    relative to the working directory when inside it (the runs' records name no machine's
+    folders)."""
     path = out / "identified.toml"
     if not path.exists():
         part_identify(args, out)
-    return str(path)
+    resolved, here = path.resolve(), Path.cwd().resolve()
+    return str(resolved.relative_to(here)) if resolved.is_relative_to(here) else str(resolved)
+
+
+def scenario_label(scenario: str) -> str:
+    """A scenario as the tables name it: a built-in's name, a file's name."""
+    return Path(scenario).name if scenario.endswith(".toml") else scenario
 
 
 def part_identify(args, out: Path) -> dict:
@@ -312,8 +320,9 @@ def part_q2(args, out: Path) -> dict:
     for (label, scenario, controller), (_, specs) in zip(q2_rows, cells):
         records = summary.records[k:k + len(specs)]
         k += len(specs)
-        rows.append({"label": label, "scenario": scenario, "controller": controller,
-                     **cl.cell_stats(records), **cl.mean_metrics(records)})
+        rows.append({"label": label, "scenario": scenario_label(scenario),
+                     "controller": controller, **cl.cell_stats(records),
+                     **cl.mean_metrics(records)})
     write_csv(out / "q2_closed_loop.csv", rows)
     cl.plot_rows(rows, out / "q2_closed_loop.png")
     return {"rows": rows, "n_seeds": n_seeds, "sweep": sweep_stats(summary),
