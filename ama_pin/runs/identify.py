@@ -233,7 +233,7 @@ def _matrices(reg: Regressor, s: Samples, eps: float):
 
 
 def find_disturbance_tones(a: np.ndarray, tau: np.ndarray, lower: np.ndarray, train: Samples,
-                           settings: IdentifySettings, lag: int, n: int = 3
+                           settings: IdentifySettings, n: int = 3
                            ) -> tuple[list[float], LinearFit]:
     """The narrowband disturbance torques in the residual of the fit ``a x ≈ tau`` (x ≥
     ``lower``), strongest first: find the residual's strongest tone, add its sinusoids
@@ -278,7 +278,7 @@ def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identifica
     lag = int(round(settings.correlation_s / train.dt_s)) if train.dt_s > 0 else 0
     structured_a = np.column_stack([y @ pi_desc, y @ pi_pay, fr])
     tones, _ = find_disturbance_tones(structured_a, tau, np.zeros(structured_a.shape[1]), train,
-                                      settings, lag)
+                                      settings)
     nuisance = (tone_columns(train.t_s, train.segment, tones) if tones
                 else np.zeros((len(tau), 0)))
     base_fit = weighted_least_squares(np.hstack([y_i, fr, nuisance]), tau - offset, lag=lag)
