@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 from scipy.signal import butter, filtfilt
 
 from ama_pin.core.errors import ConfigError
@@ -232,6 +233,32 @@ def _matrices(reg: Regressor, s: Samples, eps: float):
     return y, fr, s.tau.reshape(-1)
 
 
+def _refine_tones(a: np.ndarray, tau: np.ndarray, train: Samples, freqs: list[float],
+                  sigma_nm: np.ndarray, n: int) -> list[float]:
+    """Each tone's frequency moved (within ±0.5 / log length) to where the whole fit — the
+    parameters refitted with all the tones — leaves the least weighted residual, one tone at a
+    time, twice over (the spectral peak of a residual is pulled by what the parameters absorbed
+    of the disturbance; the joint fit is not)."""
+    weights = np.tile(1.0 / sigma_nm, len(tau) // n)
+    aw, bw = a * weights[:, None], tau * weights
+    longest = max(float(np.ptp(train.t_s[train.segment == g])) for g in np.unique(train.segment))
+    half = 0.5 / max(longest, 1e-9)
+
+    def rss(trial):
+        cols = np.hstack([aw, tone_columns(train.t_s, train.segment, trial, n) * weights[:, None]])
+        x = np.linalg.lstsq(cols, bw, rcond=None)[0]
+        return float(np.sum((bw - cols @ x) ** 2))
+
+    freqs = list(freqs)
+    for _ in range(2):
+        for i, f0 in enumerate(list(freqs)):
+            best = minimize_scalar(lambda f: rss(freqs[:i] + [f] + freqs[i + 1:]),
+                                   bounds=(f0 - half, f0 + half), method="bounded",
+                                   options={"xatol": 1e-6})
+            freqs[i] = float(best.x)
+    return freqs
+
+
 def find_disturbance_tones(a: np.ndarray, tau: np.ndarray, lower: np.ndarray, train: Samples,
                            settings: IdentifySettings, n: int = 3
                            ) -> tuple[list[float], LinearFit]:
@@ -254,6 +281,7 @@ def find_disturbance_tones(a: np.ndarray, tau: np.ndarray, lower: np.ndarray, tr
         if f is None or any(abs(f - g) < 0.5 / (train.dt_s * len(train)) for g in freqs):
             break
         freqs.append(f)
+        freqs = _refine_tones(a, tau, train, freqs, fit.joint_sigma_nm, n)
         extra = tone_columns(train.t_s, train.segment, freqs, n)
         fit = weighted_least_squares(np.hstack([a, extra]), tau, n, lower=np.concatenate(
             [lower, np.full(extra.shape[1], -np.inf)]), lag=0)
