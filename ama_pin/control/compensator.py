@@ -211,6 +211,13 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
     q̈_k = (q̇_{k+w} − q̇_{k−w}) / (2 w T) and τ̄_k = mean(τ_{k−w} … τ_{k+w−1}) (the torques held
     over that span), for k = w … N−1−w.
 
+    A run whose controller fed the drone base's motion forward (``log.info["tau_base_ff_nm"]``,
+    τ_b of :mod:`ama_pin.control.base_feedforward`, logged per step) learns online from u − τ_b,
+    τ_b averaged over the period (:meth:`ama_pin.control.mpc.MPCController.step`); its residual
+    here is taken the same way, τ_i − ½ (τ_b,i + τ_b,i+1) for the torque τ_i held over period i,
+    so that the pre-trained network and the observer see the same f0 as online, not the base's
+    torque a second time.
+
     Args:
         logs: :class:`ama_pin.runs.loop.RunLog` objects.
         nominal: the controller's model (defines f0).
@@ -224,6 +231,7 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
         q, dq, tau = log.q_meas_rad, log.dq_meas_rad_s, log.tau_sent_nm
         if len(q) <= 2 * window:
             continue
+        tau = tau - _period_base_torque(getattr(log, "info", {}), len(tau))
         dt = dt_s or float(np.median(np.diff(log.t_s)))
         k = np.arange(window, len(q) - window)
         ddq = (dq[k + window] - dq[k - window]) / (2 * window * dt)
@@ -236,6 +244,18 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
     if not xs:
         raise ConfigError("logs", f"no run with more than {2 * window} steps to train on")
     return TrainingSet(np.vstack(xs), np.vstack(accs), np.vstack(fs))
+
+
+def _period_base_torque(info: dict, n: int) -> np.ndarray | float:
+    """½ (τ_b,i + τ_b,i+1) per period i (the last period: τ_b,N−1) of a run's logged base
+    feed-forward, (n, 3) [N·m]; 0 for a run without one."""
+    tau_b = info.get("tau_base_ff_nm") if info else None
+    if tau_b is None:
+        return 0.0
+    tau_b = np.asarray(tau_b, float)
+    if tau_b.shape != (n, 3):
+        raise ConfigError("logs", f"tau_base_ff_nm has shape {tau_b.shape}, expected ({n}, 3)")
+    return 0.5 * (tau_b + np.vstack([tau_b[1:], tau_b[-1:]]))
 
 
 def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80,

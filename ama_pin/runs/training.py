@@ -138,7 +138,14 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
     settings = controller_settings(scenario, arm)
     key = compensator_key(scenario, arm, settings)
     if save and out is None and shipped_compensator_path(key, scenario) is not None:
-        shipped = compensator_path(scenario.controller.compensator)
+        lender = scenario.controller.compensator
+        shipped = compensator_path(lender)
+        if lender != scenario.name:   # borrowed: this scenario's episodes are not the lender's
+            raise ConfigError("--out", f"scenario {scenario.name!r} on the default arm uses "
+                              f"{lender!r}'s shipped, read-only weights {shipped.name}; they are "
+                              f"trained on {lender!r} (`python -m apps.ship_weights --only "
+                              f"{lender}`); to train {scenario.name!r}'s own pass --out FILE",
+                              "argument")
         raise ConfigError("--out", f"scenario {scenario.name!r} on the default arm uses the "
                           f"shipped, read-only weights {shipped.name}; to regenerate them "
                           f"deliberately pass --out {shipped}", "argument")

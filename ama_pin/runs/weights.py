@@ -33,7 +33,7 @@ from ama_pin.runs.scenario import (Scenario, builtin_scenarios, load_scenario, s
                                   training_scenario)
 
 __all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
-           "compensator_key", "shipped_compensator_path", "stored_compensator"]
+           "compensator_key", "shipped_compensator_path", "borrows_shipped", "stored_compensator"]
 
 
 def compensator_path(name: str) -> Path:
@@ -88,16 +88,39 @@ def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:
 
 
 def shipped_compensator_path(key: ArtifactKey, scenario: Scenario) -> Path | None:
-    """The shipped weights that serve ``key`` (the built-in scenario the scenario names, on the
-    default arm, with its default settings), or None."""
+    """The shipped weights that serve ``key``, or None: those of the built-in scenario that the
+    scenario's ``[controller] compensator`` names, when ``key`` is that built-in's own key (on
+    the default arm, with its default settings), or when the scenario is another built-in,
+    unvaried, that borrows them (``stress`` and ``world`` name ``standard``: the same model
+    error) with the same controller settings as the lender's."""
     name = scenario.controller.compensator
     if name not in builtin_scenarios() or not compensator_path(name).is_file():
         return None
-    return compensator_path(name) if key == _shipped_key(name) else None
+    lender = _shipped_key(name)
+    if key == lender or borrows_shipped(key, scenario.name, lender):
+        return compensator_path(name)
+    return None
+
+
+def borrows_shipped(key: ArtifactKey, name: str, lender: ArtifactKey) -> bool:
+    """Whether ``key`` is that of built-in scenario ``name`` as shipped (default arm and
+    settings), ``name`` names another built-in's compensator, and the lender's key ``lender``
+    has the same arm and controller settings."""
+    if name not in builtin_scenarios():
+        return False
+    builtin = load_scenario(name)
+    if builtin.controller.compensator == name or key != _shipped_key_of(builtin):
+        return False
+    mine, theirs = dict(key.hashes), dict(lender.hashes)
+    return all(mine[part] == theirs[part] for part in ("arm", "settings"))
 
 
 def _shipped_key(name: str) -> ArtifactKey:
-    return compensator_key(load_scenario(name), load_arm())
+    return _shipped_key_of(load_scenario(name))
+
+
+def _shipped_key_of(scenario: Scenario) -> ArtifactKey:
+    return compensator_key(scenario, load_arm())
 
 
 def stored_compensator(scenario: Scenario, arm: Arm, settings=None,

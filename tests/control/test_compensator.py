@@ -23,11 +23,15 @@ def f0_state(x):
                      0.8 * np.sin(q[..., 2]) + 0.2 * np.tanh(dq[..., 2] / 0.5)], axis=-1)
 
 
-def synthetic_log(nominal, seed, n=400, dt=0.01):
+def synthetic_log(nominal, seed, n=400, dt=0.01, base_inertia=None):
     """A log along a smooth path whose torque satisfies M0 q̈ + n0 − τ = Θ q̈ + f0_state(x).
 
     The torque logged at step k is the one required at the middle of period k (it is held over
-    the period), the states are those at the sampling instants.
+    the period), the states are those at the sampling instants. With ``base_inertia`` (3, 3) the
+    run had a moving base whose torque τ_b = base_inertia q̈ + τ_c (τ_c a constant tilt) the
+    controller fed forward: the motors supplied τ + τ_b, and τ_b at the sampling instants is in
+    ``info["tau_base_ff_nm"]`` — the torque of a base whose acceleration the arm answers, as an
+    arm holding a world-fixed point under a swaying drone does, so τ_b is correlated with q̈.
     """
     rng = np.random.default_rng(seed)
     amp, freq, ph = rng.uniform(0.2, 0.5, 3), rng.uniform(0.3, 1.2, 3), rng.uniform(0, 6, 3)
@@ -44,7 +48,13 @@ def synthetic_log(nominal, seed, n=400, dt=0.01):
     tau = np.array([nominal.inverse_dynamics(qm[k], dqm[k], ddqm[k]) for k in range(n)]) \
         - ddqm @ THETA_TRUE.T - f0_state(xm)
     z = np.zeros((n, 3))
-    return RunLog(t, q, dq, q, dq, z, tau, tau, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+    info = {}
+    if base_inertia is not None:
+        tilt = np.array([0.05, -0.08, 0.02])
+        tau = tau + ddqm @ base_inertia.T + tilt
+        info["tau_base_ff_nm"] = path(t)[2] @ base_inertia.T + tilt
+    return RunLog(t, q, dq, q, dq, z, tau, tau, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n),
+                  info=info)
 
 
 def test_fit_recovers_a_known_f0_and_inertia_error(nominal_dyn):
@@ -61,6 +71,21 @@ def test_fit_recovers_a_known_f0_and_inertia_error(nominal_dyn):
     assert rel_err(between) < 0.05
     other = synthetic_log(nominal_dyn, 99)                    # a path never seen
     assert rel_err(np.hstack([other.q_meas_rad, other.dq_meas_rad_s])[20:380:5]) < 0.2
+
+
+def test_fit_leaves_out_the_base_torque_that_was_fed_forward(nominal_dyn):
+    """The residual of a run with the base's torque fed forward is taken without it, as the
+    controller learns online (u − τ_b): Θ and f0 come out as without a moving base. Taken with
+    τ_b in it, the base's q̈-correlated torque would be read as an inertia error (Θ off by the
+    base's 0.15 kg·m² on the diagonal)."""
+    base_inertia = np.diag([0.15, 0.15, 0.15])
+    logs = [synthetic_log(nominal_dyn, s, base_inertia=base_inertia) for s in range(6)]
+    assert np.ptp(logs[0].info["tau_base_ff_nm"]) > 0.05     # the base torque is there
+    comp = fit_compensator(logs, [], nominal_dyn, n_centres=120, ridge=1e-6, window=1)
+    np.testing.assert_allclose(comp.mass_offset, THETA_TRUE, atol=0.01)
+    seen = np.hstack([logs[0].q_meas_rad, logs[0].dq_meas_rad_s])[20:380:5]
+    err = np.array([comp.predict(x) for x in seen]) - f0_state(seen)
+    assert np.sqrt(np.mean(err**2)) < 0.05 * np.sqrt(np.mean(f0_state(seen) ** 2))
 
 
 def test_measured_residual_is_the_missing_torque(nominal_dyn):
