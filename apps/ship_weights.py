@@ -73,15 +73,6 @@ ROUNDS_BY_SCENARIO = {"hardware": 6}
 quantised, filtered sensor) tracked at 1.5 mm on training seeds 100–101 after 4 rounds and at
 0.63–0.67 mm after 6 (chosen on the training seeds only)."""
 
-NOT_REGENERATED = {
-    "world": "retrained from scratch on the current world-fixed reference, the compensator "
-             "validates with MPC + RBF (2.0 mm on the selection seeds) but makes MPC + RBF + DOB "
-             "worse (6.2 / 13.2 mm on seeds 10 / 11); the shipped file was trained (4 rounds, "
-             "seeds 100–109) before the reference's base prediction changed and is kept until "
-             "the trainer handles the moving reference",
-}
-"""Shipped compensators this command does not (yet) reproduce, with the reason."""
-
 
 @dataclasses.dataclass(frozen=True)
 class ShipConfig:
@@ -103,10 +94,10 @@ class ShipConfig:
 
 
 def compensator_scenarios() -> list[str]:
-    """Built-in scenarios that own their compensator (``[controller] compensator`` = own name)
-    and whose file this command regenerates (all but :data:`NOT_REGENERATED`)."""
-    return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n
-            and n not in NOT_REGENERATED]
+    """Built-in scenarios that own their compensator (``[controller] compensator`` = own name):
+    the files this command regenerates, every shipped compensator (the other built-ins borrow
+    one of them)."""
+    return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n]
 
 
 def shipped_files() -> list[str]:

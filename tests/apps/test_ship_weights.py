@@ -63,6 +63,18 @@ def test_every_owned_compensator_is_shipped():
         assert shipped_weights_path(f"compensator_{name}.npz").is_file()
 
 
+def test_every_shipped_weights_file_is_one_the_command_regenerates():
+    """No weights file ships that the command does not make (none kept from an earlier
+    training), and every built-in runs on one it makes (its own or the one it borrows)."""
+    from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+
+    folder = shipped_weights_path(sw.IK_FILE).parent
+    assert sorted(p.name for p in folder.glob("*.npz")) == sorted(sw.shipped_files())
+    owned = set(sw.compensator_scenarios())
+    for name in builtin_scenarios():
+        assert load_scenario(name).controller.compensator in owned, name
+
+
 def _arrays(path):
     with np.load(path) as z:
         return {k: z[k] for k in z.files if k not in ("meta", "meta_json")}

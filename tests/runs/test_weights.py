@@ -9,8 +9,9 @@ from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
 from ama_pin.runs.episode import controller_settings
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.weights import compensator_key, shipped_compensator_path
+from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+from ama_pin.runs.weights import (borrows_shipped, compensator_key, compensator_path,
+                                  shipped_compensator_path, stored_compensator)
 
 DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
 
@@ -145,3 +146,32 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
         assert compensator_key(_scenario(tmp_path, "eval", old, new), arm) == comp
     assert compensator_key(_scenario(tmp_path, "payload", "payload_kg = 0.3", "payload_kg = 0.4"),
                            arm) != comp
+
+
+BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n]
+
+
+def test_some_built_in_borrows_a_compensator():
+    """The borrowing below is exercised: stress names standard's compensator."""
+    assert "stress" in BORROWERS
+
+
+@pytest.mark.parametrize("name", BORROWERS)
+def test_a_built_in_borrows_the_compensator_it_names(name):
+    """A built-in whose ``[controller] compensator`` names another built-in runs on that one's
+    shipped file (same arm, same controller settings), checked against the lender's hash; varied,
+    or with other controller settings, it does not (its own weights, trained on first use)."""
+    arm, scenario = load_arm(), load_scenario(name)
+    lender = scenario.controller.compensator
+    key = compensator_key(scenario, arm)
+    assert key != compensator_key(load_scenario(lender), arm)      # not the lender's own key
+    assert shipped_compensator_path(key, scenario) == compensator_path(lender)
+    comp, _ = stored_compensator(scenario, arm)
+    assert comp.meta["scenario"] == lender
+    shorter = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
+    assert shipped_compensator_path(compensator_key(shorter, arm), shorter) is None
+    other = controller_settings(scenario, arm)
+    other = replace(other, compensator=replace(other.compensator, online_gain=0.1))
+    lender_other = compensator_key(load_scenario(lender), arm, other)
+    assert not borrows_shipped(key, name, lender_other)
+    assert borrows_shipped(key, name, compensator_key(load_scenario(lender), arm))
