@@ -9,8 +9,9 @@ reference run (the arm that does not know the drone moves). Writes ``results.jso
 ``world_rms.csv`` and ``world_rms.png`` into ``--out`` (default
 ``docs/results/world_tracking``). Seeds default to 10–12 (never the measured 0–2 for tuning;
 the report's numbers say which seeds they are). ``--quick``: a 2 × 2 grid, one seed, 2 s runs.
-Every sensor variant runs with the ``world`` scenario's own compensator (the shipped weights):
-the sensor changes what the controller is told, not what it was trained on.
+Every sensor variant runs with the compensator the ``world`` scenario names (the standard
+scenario's shipped weights): the sensor changes what the controller is told, not what it was
+trained on.
 Built on the library's public API only.
 """
 

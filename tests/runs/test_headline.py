@@ -5,8 +5,9 @@ under 1 mm with 0 QP failures and 0 violations of their own command, plain MPC a
 no integral action); ``ofmpc`` ≤ 3 mm on ``full-model`` and under its documented 30 mm on
 ``standard`` (where the paper's M0 is ~3× too light for an observer-only MPC); on ``aggressive``
 MPC + RBF + DOB with the torque and slew limits each active on ≥ 5 % of the steps and 0
-violations. And the check that can fail: with the QP's slew rows made inert, the MPC's own
-command breaks the slew limit and the loop counts it.
+violations; on ``world`` MPC + RBF + DOB within 2 mm in the world frame. And the check that can
+fail: with the QP's slew rows made inert, the MPC's own command breaks the slew limit and the
+loop counts it.
 """
 
 from __future__ import annotations
@@ -54,6 +55,15 @@ def test_aggressive_reaches_both_limits_without_violation():
     m = metrics("aggressive", "mpc+rbf+dob")
     assert m["torque_limited_step_fraction"] >= 0.05
     assert m["slew_limited_step_fraction"] >= 0.05
+    assert m["constraint_violations"] == 0 and m["qp_failures"] == 0
+
+
+def test_world_path_held_within_two_millimetres():
+    """world: MPC + RBF + DOB on the compensator the scenario names holds the world-fixed path
+    to ≤ 2 mm world-frame RMS (docs/world-frame.md: 1.35 mm on seed 0), 0 violations of its own
+    command, 0 QP failures."""
+    m = metrics("world", "mpc+rbf+dob")
+    assert m["rms_cartesian_world_m"] <= 2e-3
     assert m["constraint_violations"] == 0 and m["qp_failures"] == 0
 
 
