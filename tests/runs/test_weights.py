@@ -175,3 +175,15 @@ def test_a_built_in_borrows_the_compensator_it_names(name):
     lender_other = compensator_key(load_scenario(lender), arm, other)
     assert not borrows_shipped(key, name, lender_other)
     assert borrows_shipped(key, name, compensator_key(load_scenario(lender), arm))
+
+
+def test_training_a_borrower_into_the_cache_is_refused():
+    """`ama train-comp --scenario world` without --out would shadow nothing (the key is served by
+    standard's file): refused before any episode, naming the lender's file and --out."""
+    from ama_pin.core.errors import ConfigError
+    from ama_pin.runs.training import train_compensator
+
+    with pytest.raises(ConfigError) as err:
+        train_compensator("world", seeds=(100,), save=True)
+    assert err.value.field == "--out"
+    assert "borrows" in str(err.value) and "compensator_standard.npz" in str(err.value)
