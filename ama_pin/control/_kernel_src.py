@@ -16,6 +16,8 @@ Kernels:
   the condensed prediction, H and g (unit-scaled), the torque bounds, the exact unconstrained
   minimiser (Cholesky) and its feasibility check; when it is feasible also :func:`finish`.
 - :func:`finish` — u = clip(u(k−1) + clip(Δu)), the on-the-limit flags.
+- :func:`state_estimate` — one step of the joint-state Kalman filter
+  (:class:`ama_pin.control.state_estimator.JointStateEstimator.update`).
 """
 
 from __future__ import annotations
@@ -386,3 +388,45 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
             return 0
     finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
     return 1
+
+
+def state_estimate(x, gain, dt, lag, q_meas, dq_meas, u_prev, extra, use_given, acc_given, minv,
+                   grav, out):
+    """One step of :meth:`ama_pin.control.state_estimator.JointStateEstimator.update`.
+
+    Args:
+        x: (3, 3) the estimate, rows joints, columns q, q̇, d (updated in place).
+        gain: (3, 3, 2) the steady-state gains per joint.
+        dt, lag: T [s] and the reported velocity's time constant [s].
+        q_meas, dq_meas: (3,) the measurement.
+        u_prev, extra: (3,) the torque held and the controller's model torque τ_x [N·m].
+        use_given, acc_given: the model acceleration computed by the caller (a model other than
+            the nominal one); else a = minv (u + τ_x + m g a sin q̂) (nominal n0 = −m g a sin q).
+        minv: (3, 3) (M0 − Θ)⁻¹ of the nominal model; grav: (3,) m g a.
+        out: (2, 3) → rows q̂, q̇̂.
+    """
+    acc = np.empty(3)
+    if use_given:
+        for i in range(3):
+            acc[i] = acc_given[i]
+    else:
+        rhs = np.empty(3)
+        for i in range(3):
+            rhs[i] = (u_prev[i] + extra[i]) - (-grav[i] * math.sin(x[i, 0]))
+        for i in range(3):
+            s = 0.0
+            for j in range(3):
+                s += minv[i, j] * rhs[j]
+            acc[i] = s
+    half = 0.5 * dt * dt
+    for j in range(3):
+        pq = x[j, 0] + dt * x[j, 1] + half * x[j, 2] + half * acc[j]
+        pv = x[j, 1] + dt * x[j, 2] + dt * acc[j]
+        pd = x[j, 2]
+        iq = q_meas[j] - pq
+        iv = (dq_meas[j] + lag * acc[j]) - (pv - lag * pd)
+        x[j, 0] = pq + (gain[j, 0, 0] * iq + gain[j, 0, 1] * iv)
+        x[j, 1] = pv + (gain[j, 1, 0] * iq + gain[j, 1, 1] * iv)
+        x[j, 2] = pd + (gain[j, 2, 0] * iq + gain[j, 2, 1] * iv)
+        out[0, j] = x[j, 0]
+        out[1, j] = x[j, 1]

@@ -28,7 +28,8 @@ import pinocchio as pin
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import BaseEstimate, PoseSample, PoseSource
 
-__all__ = ["BaseEstimatorSettings", "BaseStateEstimator", "BaseTracker"]
+__all__ = ["BaseEstimatorSettings", "BaseStateEstimator", "BaseTracker",
+           "constant_acceleration_transition", "white_jerk_noise"]
 
 
 @dataclass(frozen=True)
@@ -65,11 +66,13 @@ class BaseEstimatorSettings:
                 raise ConfigError(f"pose_sensor.{name}", f"must be > 0, got {value}")
 
 
-def _transition(h: float) -> np.ndarray:
+def constant_acceleration_transition(h: float) -> np.ndarray:
+    """F of the constant-acceleration model [p, ṗ, p̈] over ``h`` [s]."""
     return np.array([[1.0, h, 0.5 * h * h], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
 
 
-def _process_noise(q: float, h: float) -> np.ndarray:
+def white_jerk_noise(q: float, h: float) -> np.ndarray:
+    """Q of the constant-acceleration model over ``h`` [s] with white jerk of density ``q``."""
     h2, h3 = h * h, h * h * h
     return q * np.array([[h2 * h3 / 20, h2 * h2 / 8, h3 / 6], [h2 * h2 / 8, h3 / 3, h2 / 2],
                          [h3 / 6, h2 / 2, h]])
@@ -106,14 +109,14 @@ class BaseStateEstimator:
     def _predict(self, h: float) -> None:
         if h <= 0:
             return
-        f = _transition(h)
+        f = constant_acceleration_transition(h)
         s = self.settings
         self._trans = self._trans @ f.T
-        self._p_trans = f @ self._p_trans @ f.T + _process_noise(s.jerk_psd_translation, h)
+        self._p_trans = f @ self._p_trans @ f.T + white_jerk_noise(s.jerk_psd_translation, h)
         omega, domega = self._rates[:, 0], self._rates[:, 1]
         self._rot = pin.exp3(omega * h + 0.5 * h * h * domega) @ self._rot
         self._rates = np.stack([omega + h * domega, domega], axis=1)
-        self._p_rot = f @ self._p_rot @ f.T + _process_noise(s.jerk_psd_rotation, h)
+        self._p_rot = f @ self._p_rot @ f.T + white_jerk_noise(s.jerk_psd_rotation, h)
 
     @staticmethod
     def _gain(cov: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -149,7 +152,7 @@ class BaseStateEstimator:
         if self.t_s is None:
             raise RuntimeError("BaseStateEstimator.estimate before the first pose sample")
         h = float(t_s) - self.t_s
-        p, dp, ddp = (self._trans @ _transition(h).T).T
+        p, dp, ddp = (self._trans @ constant_acceleration_transition(h).T).T
         omega_w = self._rates[:, 0] + h * self._rates[:, 1]
         domega_w = self._rates[:, 1]
         rot = pin.exp3(self._rates[:, 0] * h + 0.5 * h * h * domega_w) @ self._rot

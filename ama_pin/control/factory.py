@@ -15,6 +15,7 @@ from ama_pin.control.mpc import MPCController
 from ama_pin.control.ofmpc import make_offset_free_mpc
 from ama_pin.control.pid import PIDController
 from ama_pin.control.settings import ControllerSettings
+from ama_pin.control.state_estimator import SensorNoise, with_state_estimator
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Controller
 from ama_pin.model.dynamics import Dynamics
@@ -35,8 +36,10 @@ def default_settings(arm=None) -> ControllerSettings:
 
 
 def make_controller(name: str, dynamics: Dynamics, arm=None,
-                    settings: ControllerSettings | None = None, compensator=None) -> Controller:
-    """A controller of the family.
+                    settings: ControllerSettings | None = None, compensator=None,
+                    sensor_noise: SensorNoise | None = None) -> Controller:
+    """A controller of the family, behind the joint-state estimator its settings ask for
+    (``settings.state_estimator``, :mod:`ama_pin.control.state_estimator`).
 
     Args:
         name: one of :data:`CONTROLLERS`.
@@ -45,12 +48,19 @@ def make_controller(name: str, dynamics: Dynamics, arm=None,
         settings: controller settings (default: :func:`default_settings`).
         compensator: the pre-trained RBF compensator (required by the "+rbf" controllers; it is
             copied, so runs never share online-updated weights).
+        sensor_noise: the joint sensor's noise (needed by ``state_estimator.kind = "kalman"``).
 
     Raises:
-        ConfigError: unknown name, or a compensated controller without a compensator.
+        ConfigError: unknown name, a compensated controller without a compensator, or a
+            Kalman state estimator without the sensor's noise.
     """
-
     settings = settings or default_settings(arm)
+    return with_state_estimator(_make_controller(name, dynamics, arm, settings, compensator),
+                                settings, sensor_noise)
+
+
+def _make_controller(name: str, dynamics: Dynamics, arm, settings: ControllerSettings,
+                     compensator) -> Controller:
     if name not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")

@@ -36,13 +36,14 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import user_cache_dir
 from ama_pin.model.dynamics import NominalDynamics
 
-__all__ = ["KERNELS", "load_kernels", "numba_available", "CompiledEstimator", "CompiledMPC"]
+__all__ = ["KERNELS", "load_kernels", "numba_available", "CompiledEstimator", "CompiledMPC",
+           "CompiledStateEstimator"]
 
 KERNELS = ("python", "compiled")
 """The values of ``ControllerSettings.kernel``."""
 
 _HELPERS = ("clip3", "rbf_hidden", "finish")
-_KERNELS = ("estimate", "mpc_step")
+_KERNELS = ("estimate", "mpc_step", "state_estimate")
 
 
 def numba_available() -> bool:
@@ -168,6 +169,46 @@ class CompiledEstimator:
         total, rbf, dob, f0 = out.copy()
         return total, {"f0_hat_nm": total, "f0_rbf_nm": rbf, "f0_dob_nm": dob,
                        "f0_meas_nm": f0}
+
+
+class CompiledStateEstimator:
+    """:class:`~ama_pin.control.state_estimator.JointStateEstimator` with a compiled ``update``
+    (the filter's gains and state are the estimator's: ``inner.x`` is updated in place)."""
+
+    def __init__(self, estimator):
+        self._k = load_kernels()
+        self.inner = estimator
+        self._nominal = isinstance(estimator.dynamics, NominalDynamics)
+        if self._nominal:
+            dyn = estimator.dynamics
+            mass = dyn.mass_matrix(np.zeros(3))
+            if estimator.mass_offset is not None:
+                mass = mass - estimator.mass_offset
+            self._minv = np.ascontiguousarray(np.linalg.inv(mass))
+            self._grav = np.array(dyn.params.mass_kg) * dyn.params.gravity_m_s2 * np.array(
+                dyn.params.lever_m)
+        else:
+            self._minv, self._grav = np.eye(3), np.zeros(3)
+        self._gain = np.ascontiguousarray(estimator.gain, float)
+        self._lag = float(estimator.noise.velocity_lag_s)
+        self._acc = np.zeros(3)
+        self._out = np.zeros((2, 3))
+
+    def reset(self, q_rad, dq_rad_s) -> None:
+        """As :meth:`JointStateEstimator.reset`."""
+        self.inner.reset(q_rad, dq_rad_s)
+        self.inner.x = np.ascontiguousarray(self.inner.x)
+
+    def update(self, q_meas, dq_meas, tau_held_nm, tau_model_nm):
+        """As :meth:`JointStateEstimator.update`: (q̂, q̇̂)."""
+        inner = self.inner
+        if not self._nominal:
+            self._acc = inner.model_acceleration(tau_held_nm, tau_model_nm)
+        self._k.state_estimate(inner.x, self._gain, inner.dt_s, self._lag,
+                               np.asarray(q_meas, float), np.asarray(dq_meas, float),
+                               np.asarray(tau_held_nm, float), np.asarray(tau_model_nm, float),
+                               not self._nominal, self._acc, self._minv, self._grav, self._out)
+        return self._out[0].copy(), self._out[1].copy()
 
 
 class CompiledMPC:

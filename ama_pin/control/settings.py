@@ -125,6 +125,29 @@ class PIDSettings:
     velocity_filter_hz: float = 20.0
 
 
+STATE_ESTIMATORS = ("none", "kalman")
+"""The values of ``StateEstimatorSettings.kind``."""
+
+
+@dataclass(frozen=True)
+class StateEstimatorSettings:
+    """The joint-state estimator in front of every controller (:mod:`ama_pin.control.state_estimator`).
+
+    Attributes:
+        kind: "none" (the controllers see the decoded measurement, the default) or "kalman"
+            (a steady-state Kalman filter per joint on (q, q̇, model-acceleration error) driven
+            by the controller's own model acceleration; the measurement noise comes from the
+            sensor, not from here).
+        jerk_psd: white-noise spectral density of the rate of change of the model's
+            acceleration error [(rad/s³)²·s] — how fast what the controller's model (with its
+            compensation) misses may change. Chosen against the plant's true state on training
+            seeds, not on tracking (docs/controllers.md).
+    """
+
+    kind: str = "none"
+    jerk_psd: float = 100.0
+
+
 @dataclass(frozen=True)
 class ControllerSettings:
     """Everything a controller needs besides the model and the compensator weights.
@@ -158,6 +181,7 @@ class ControllerSettings:
             (:mod:`ama_pin.control.base_feedforward`).
         ofmpc: the offset-free MPC's disturbance observer.
         pid: PID with gravity compensation.
+        state_estimator: the joint-state estimator in front of the controller (default none).
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -174,6 +198,7 @@ class ControllerSettings:
     base_feedforward: bool = True
     ofmpc: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
     pid: PIDSettings = field(default_factory=PIDSettings)
+    state_estimator: StateEstimatorSettings = field(default_factory=StateEstimatorSettings)
 
 
 REFERENCE_PERIOD_S = 0.01

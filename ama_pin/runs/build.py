@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.resources import DEFAULT_MOTORS
+from ama_pin.core.signals import quantum
 from ama_pin.hardware.motors import load_motors
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.runs.scenario import Scenario
 from ama_pin.sim.actuator import Actuator
 from ama_pin.sim.backend import EncoderNoise, SimBackend
-from ama_pin.sim.sensor import IdealSensor, MitSensor, MotorChannel
+from ama_pin.sim.sensor import (POSITION_BITS, VELOCITY_BITS, IdealSensor, MitSensor,
+                                MotorChannel)
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
@@ -66,6 +69,29 @@ def make_sensor(scenario: Scenario):
     channels = [MotorChannel(m.direction * m.gear_ratio, m.zero_offset_rad, m.ranges.position_rad,
                              m.ranges.velocity_rad_s, m.ranges.torque_nm) for m in config.motors]
     return MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz)
+
+
+def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
+    """What the joint-state estimator knows of the sensor: the quantisation steps of the motors
+    (the backend's motors file on CAN, else the scenario's ``[sensor]``; none for the ideal
+    sensor), the scenario's ``[noise]`` and the velocity filter's bandwidth; None when nothing
+    is quantised and there is no noise (the estimator then refuses: it has nothing to filter)."""
+    spec, noise = scenario.sensor, scenario.noise
+    config = getattr(backend, "config", None)
+    motors = getattr(config, "motors", None)
+    if motors is None and spec.model == "mit":
+        motors = load_motors(spec.motors or DEFAULT_MOTORS).motors
+    if motors is not None:
+        q_steps = [quantum(*m.ranges.position_rad, POSITION_BITS) / m.gear_ratio for m in motors]
+        v_steps = [quantum(*m.ranges.velocity_rad_s, VELOCITY_BITS) / m.gear_ratio
+                   for m in motors]
+    else:
+        q_steps = v_steps = [0.0, 0.0, 0.0]
+    if min(q_steps) == 0.0 and noise.q_sigma_rad == 0.0 or (min(v_steps) == 0.0
+                                                          and noise.dq_sigma_rad_s == 0.0):
+        return None
+    return SensorNoise.of_sensor(q_steps, v_steps, noise.q_sigma_rad, noise.dq_sigma_rad_s,
+                                 spec.velocity_filter_hz)
 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:

@@ -29,7 +29,7 @@ from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
-from ama_pin.runs.build import make_plant, make_sim_backend
+from ama_pin.runs.build import make_plant, make_sim_backend, sensor_noise
 from ama_pin.runs.loop import RunLog, run_closed_loop
 from ama_pin.runs.metrics import compute_metrics
 from ama_pin.runs.scenario import Scenario
@@ -154,9 +154,13 @@ def controller_settings(scenario: Scenario, arm: Arm):
     (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
     limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
     ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
-    gain 0 when ``[controller] online_learning = false``."""
+    gain 0 when ``[controller] online_learning = false``, and the joint-state estimator of
+    ``[controller] state_estimator``."""
 
     settings = for_control_period(default_settings(arm), scenario.control_period_s)
+    if scenario.controller.state_estimator != "none":
+        settings = replace(settings, state_estimator=replace(
+            settings.state_estimator, kind=scenario.controller.state_estimator))
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
     if not scenario.controller.online_learning:  # pre-trained weights frozen
@@ -316,7 +320,8 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             ctrl, controller = controller_object, getattr(controller_object, "name", controller)
         else:
             ctrl = make_controller(controller, dynamics, arm, settings,
-                                   compensator if controller in COMPENSATED else None)
+                                   compensator if controller in COMPENSATED else None,
+                                   sensor_noise(scenario, backend))
         qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ama_pin.control.settings import STATE_ESTIMATORS
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
@@ -31,6 +32,7 @@ CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
+
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,9 @@ class ControllerSpec:
             update); the disturbance observers still run.
         identified_description: with ``model = "identified"``, the identified arm description
             (``identified_description`` in the file, relative to the scenario file), else "".
+        state_estimator: the joint-state estimator in front of the controllers: "none" (they
+            see the measurement) or "kalman" (:mod:`ama_pin.control.state_estimator`; its
+            process noise in ``[controller.settings.state_estimator]``).
     """
 
     model: str = "nominal"
@@ -90,6 +95,7 @@ class ControllerSpec:
     settings: tuple[tuple[str, object], ...] = ()
     online_learning: bool = True
     identified_description: str = ""
+    state_estimator: str = "none"
 
 
 @dataclass(frozen=True)
@@ -240,6 +246,7 @@ class Scenario:
 _HASH_OMITTED_AT_DEFAULT = (
     "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
     "controller.online_learning", "controller.identified_description",
+    "controller.state_estimator",
     "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
@@ -385,6 +392,7 @@ def _read_controller(top: Fields, path: Path) -> ControllerSpec:
         if not isinstance(settings_table, dict):
             raise f.error("settings", "expected a table of controller settings")
         online = f.bool("online_learning", True)
+        state_estimator = f.str("state_estimator", "none", choices=STATE_ESTIMATORS)
         identified = f.str("identified_description", "")
         if model == "identified":
             if not identified:
@@ -396,7 +404,8 @@ def _read_controller(top: Fields, path: Path) -> ControllerSpec:
         elif identified:
             raise f.error("identified_description", 'only with model = "identified"')
     return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
-                          online_learning=online, identified_description=identified)
+                          online_learning=online, identified_description=identified,
+                          state_estimator=state_estimator)
 
 
 def _flatten(table: dict, prefix: str = "") -> list[tuple[str, object]]:

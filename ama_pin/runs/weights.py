@@ -23,6 +23,7 @@ import dataclasses
 from pathlib import Path
 
 from ama_pin.control.compensator import Compensator
+from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
@@ -61,11 +62,22 @@ def load_compensator(name: str, arm: Arm):
     return Compensator.load(path, compensator_meta(name, arm))
 
 
+SETTINGS_OMITTED_AT_DEFAULT = ("state_estimator",)
+"""Controller-settings fields added after weights were shipped: left out of the settings hash at
+their default, so the settings of every existing scenario hash as before."""
+_DEFAULT_SETTINGS = ControllerSettings()
+
+
 def settings_sha256(settings) -> str:
     """SHA-256 of the controller settings (every field of the settings dataclass but
-    ``kernel``: the compiled step computes what the Python one does, so both share weights)."""
+    ``kernel``: the compiled step computes what the Python one does, so both share weights;
+    fields added after weights were shipped, :data:`SETTINGS_OMITTED_AT_DEFAULT`, only when they
+    differ from their default)."""
     fields = dataclasses.asdict(settings)
     fields.pop("kernel", None)
+    for name in SETTINGS_OMITTED_AT_DEFAULT:
+        if getattr(settings, name, None) == getattr(_DEFAULT_SETTINGS, name):
+            fields.pop(name, None)
     return sha256_of(fields)
 
 

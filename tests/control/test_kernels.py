@@ -69,6 +69,26 @@ def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, con
         np.testing.assert_array_equal(cc.info["qp_iters"] == 0, py.info["qp_iters"] == 0)
 
 
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_compiled_state_estimator_equals_the_python_one(arm, controller):
+    """The joint-state Kalman filter in front of every controller (the MIT sensor, 2 s):
+    torques and estimates of both kernels agree."""
+    scenario = _shortened(load_scenario("hardware"), 2.0)
+    scenario = replace(scenario, controller=replace(scenario.controller, state_estimator="kalman"))
+    settings = controller_settings(scenario, arm)
+    assert settings.state_estimator.kind == "kalman"
+    comp = load_compensator("hardware", arm) if "+rbf" in controller else None
+    runs = {k: run_scenario(scenario, controller, 0, settings=replace(settings, kernel=k),
+                            compensator=comp)
+            for k in ("python", "compiled")}
+    py, cc = runs["python"].log, runs["compiled"].log
+    np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=TOL_NM)
+    np.testing.assert_allclose(cc.tau_own_nm, py.tau_own_nm, rtol=0, atol=TOL_NM)
+    for key in ("q_est_rad", "dq_est_rad_s"):
+        np.testing.assert_allclose(cc.info[key], py.info[key], rtol=0, atol=1e-11, err_msg=key)
+    assert not np.allclose(py.info["dq_est_rad_s"], py.dq_meas_rad_s)   # the filter ran
+
+
 def test_compiled_weights_follow_the_python_online_law(arm):
     """After a run the compiled estimator's online weights are the Python ones (in place)."""
     scenario = _shortened(load_scenario("standard"), 1.0)
