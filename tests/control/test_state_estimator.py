@@ -167,3 +167,24 @@ def test_wrapper_passes_the_estimate_and_the_controllers_attributes():
                           sensor_noise=sensor_noise(scenario))
     assert isinstance(ctl, StateEstimatingController)
     assert ctl.name == "ofmpc" and ctl.estimator is ctl.controller.estimator
+
+
+def test_sensor_noise_follows_the_backends_motors_file():
+    """On CAN the steps are the backend's motors' (here ±60 rad/s: twice the velocity step) and
+    the gear ratio divides them onto the joint side; the lag is the scenario's V_BW."""
+    from types import SimpleNamespace
+
+    from ama_pin.hardware.motors import load_motors
+    motors = load_motors().motors
+    wide = [replace(m, ranges=replace(m.ranges, velocity_rad_s=(-60.0, 60.0))) for m in motors]
+    wide[2] = replace(wide[2], gear_ratio=2.0)
+    backend = SimpleNamespace(config=SimpleNamespace(motors=tuple(wide)))
+    scenario = load_scenario("hardware")
+    noise = sensor_noise(scenario, backend)
+    step = 120.0 / 4095
+    assert noise.velocity_sigma_rad_s[0] == pytest.approx(np.sqrt(step**2 / 12 + 2e-3**2))
+    assert noise.velocity_sigma_rad_s[2] == pytest.approx(np.sqrt((step / 2)**2 / 12 + 2e-3**2))
+    assert noise.velocity_lag_s == pytest.approx(1 / (2 * np.pi * 200.0))
+    # the ideal sensor on a CAN backend: the motors' steps all the same
+    ideal = replace(scenario, sensor=replace(scenario.sensor, model="ideal"))
+    assert sensor_noise(ideal, backend).velocity_sigma_rad_s == noise.velocity_sigma_rad_s

@@ -1,16 +1,20 @@
 """Cache keys: each change invalidates exactly the learned parts that depend on it."""
 
+import dataclasses
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from ama_pin.core.cache import sha256_of
+from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
 from ama_pin.runs.episode import controller_settings
 from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.weights import compensator_key, shipped_compensator_path
+from ama_pin.runs.weights import compensator_key, settings_sha256, shipped_compensator_path
 
 DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
 
@@ -92,6 +96,36 @@ def test_a_controller_setting_changes_the_compensator_settings_hash(base):
     new = compensator_key(scenario, arm, changed)
     assert new.hashes[:2] == comp.hashes[:2] and new.hashes[2] != comp.hashes[2]
     assert shipped_compensator_path(new, scenario) is None
+
+
+def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
+    """``[controller] state_estimator``: "none" written out gives the shipped key (scenario and
+    settings hashes as before the key existed); "kalman" changes both the scenario and the
+    settings part, so its compensator is another one."""
+    arm, scenario, ik, comp = base
+    src = Path(scenario.source).read_text()
+    marker = 'start_torque = "holding"'
+    assert marker in src
+    for kind in ("none", "kalman"):
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(src.replace(marker, f'{marker}\nstate_estimator = "{kind}"', 1))
+        variant = load_scenario(path)
+        assert variant.controller.state_estimator == kind
+        key = compensator_key(variant, arm)
+        if kind == "none":
+            assert key == comp
+        else:
+            assert key.hashes[0] == comp.hashes[0]
+            assert key.hashes[1] != comp.hashes[1] and key.hashes[2] != comp.hashes[2]
+            assert controller_settings(variant, arm).state_estimator.kind == "kalman"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace(marker, f'{marker}\nstate_estimator = "particle"', 1))
+    with pytest.raises(ConfigError, match="state_estimator"):
+        load_scenario(bad)
+    default = controller_settings(scenario, arm)
+    fields = dataclasses.asdict(default)
+    fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
+    assert settings_sha256(default) == sha256_of(fields)
 
 
 def test_the_kernel_is_not_part_of_the_compensator_key(base):
