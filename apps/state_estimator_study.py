@@ -6,8 +6,10 @@
 For each controller and seed, two runs that differ only in ``state_estimator.kind`` ("none",
 "kalman"), both with the scenario's compensator (the one its own settings find: shipped, cached
 or trained now): the Cartesian RMS, and on the "kalman" run the RMS of the estimated and of the
-measured q and q̇ against the plant's true state. Prints one row per (controller, estimator),
-mean over the seeds; ``--json`` prints every number. Exit 2 on bad arguments.
+measured q and q̇ against the plant's true state. ``--truth`` adds a third run whose controller
+is fed the plant's true q and q̇ (a study wrapper, not in the library: the ceiling of any state
+estimator). Prints one row per (controller, estimator), mean over the seeds; ``--json`` prints
+every number. Exit 2 on bad arguments.
 """
 
 from __future__ import annotations
@@ -19,12 +21,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from ama_pin.control.factory import CONTROLLERS
+from ama_pin.control.factory import CONTROLLERS, make_controller
 from ama_pin.control.settings import STATE_ESTIMATORS
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_scenario
+from ama_pin.runs.runner import (controller_dynamics, controller_settings, prepare_learned_parts,
+                                 run_scenario)
 from ama_pin.runs.scenario import load_scenario
 
 
@@ -45,23 +48,48 @@ def _rms(a, b) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
-def study(scenario_name: str, controllers, seeds, quiet: bool = False) -> dict:
-    """{controller: {kind: {"rms_cartesian_m": [...], (kalman) "q_est_rms_rad", …}}}."""
+class TrueState:
+    """A controller fed the plant's true state (``Measurement.truth``) in place of the sensor's."""
+
+    def __init__(self, controller):
+        self.controller, self.name = controller, controller.name
+
+    def reset(self, reference, meas, tau_prev_nm):
+        self.controller.reset(reference, self._true(meas), tau_prev_nm)
+
+    def step(self, k, meas):
+        return self.controller.step(k, self._true(meas))
+
+    @staticmethod
+    def _true(meas):
+        return replace(meas, q_rad=meas.truth["q_rad"], dq_rad_s=meas.truth["dq_rad_s"])
+
+
+def study(scenario_name: str, controllers, seeds, quiet: bool = False,
+          truth: bool = False) -> dict:
+    """{controller: {kind: {"rms_cartesian_m": [...], (kalman) "q_est_rms", …}}}, kinds
+    "none", "kalman" (and "truth")."""
     scenario = load_scenario(scenario_name)
     arm = load_arm(scenario.arm_description or None)
     base = controller_settings(scenario, arm)
     out: dict = {}
-    with progress(total=len(controllers) * len(STATE_ESTIMATORS) * len(seeds),
+    kinds = STATE_ESTIMATORS + (("truth",) if truth else ())
+    dynamics = controller_dynamics(scenario, arm)
+    with progress(total=len(controllers) * len(kinds) * len(seeds),
                   desc="estimator study", quiet=quiet) as bar:
         for ctl in controllers:
             comp = prepare_learned_parts(scenario, ctl, arm, quiet=True)
             out[ctl] = {}
-            for kind in STATE_ESTIMATORS:
-                settings = replace(base, state_estimator=replace(base.state_estimator, kind=kind))
+            for kind in kinds:
+                settings = replace(base, state_estimator=replace(
+                    base.state_estimator, kind="none" if kind == "truth" else kind))
                 rows: dict = {"rms_cartesian_m": []}
                 for seed in seeds:
+                    ready = (TrueState(make_controller(ctl, dynamics, arm, settings, comp))
+                             if kind == "truth" else None)
                     log_result = run_scenario(scenario, ctl, seed, settings=settings,
-                                              compensator=comp, quiet=True)
+                                              compensator=comp, quiet=True,
+                                              controller_object=ready)
                     log = log_result.log
                     rows["rms_cartesian_m"].append(log_result.metrics["rms_cartesian_m"])
                     if "dq_est_rad_s" in log.info:
@@ -81,6 +109,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="hardware")
     parser.add_argument("--seeds", default="50-59")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--truth", action="store_true",
+                        help="also feed the controllers the plant's true state (the ceiling)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -89,7 +119,8 @@ def main(argv=None) -> int:
         if unknown:
             raise ConfigError("--controllers", f"unknown {unknown}; expected some of "
                               f"{', '.join(CONTROLLERS)}", "argument")
-        result = study(args.scenario, controllers, parse_seeds(args.seeds), quiet=args.json)
+        result = study(args.scenario, controllers, parse_seeds(args.seeds), quiet=args.json,
+                       truth=args.truth)
     except AmaError as exc:
         print(f"state_estimator_study: {exc}", file=sys.stderr)
         return 2
