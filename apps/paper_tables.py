@@ -40,11 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.model.robot import load_arm
 from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.runner import run_scenario
+from ama_pin.runs.runner import controller_settings, run_scenario
 from ama_pin.runs.scenario import builtin_scenarios, load_scenario
 from ama_pin.runs.sweep import job_id, read_records, run_sweep
 from ama_pin.runs.training import HELD_OUT_SEEDS
@@ -56,6 +57,9 @@ FIGURE = ROOT / "docs" / "figures" / "margins.png"
 README = ROOT / "README.md"
 RUNS = ROOT / "out" / "paper_tables_runs.jsonl"
 COMPENSATED = ("mpc+rbf", "ctc+rbf", "mpc+rbf+dob")
+KERNEL = "compiled" if numba_available() else "python"
+"""The control step the runs use: the compiled kernels where numba is installed (equal to the
+Python step within 1e-9 N·m, checked by the suite over whole runs), else the Python one."""
 ROWS = (("ofmpc", True), ("pid", True), ("mpc", True), ("mpc+rbf", True), ("mpc+rbf", False),
         ("ctc+rbf", True), ("ctc+rbf", False), ("mpc+rbf+dob", True), ("mpc+rbf+dob", False))
 """(controller, online learning) in table order: the fair baselines first."""
@@ -230,8 +234,9 @@ def run_job(spec: RunSpec) -> dict:
     if spec.sensor == "mit" and not has_sensor_model():  # the stand-in encoder
         plant = make_plant(scenario, spec.seed, arm)
         backend = DifferencingEncoder(make_sim_backend(scenario, plant, spec.seed))
+    settings = dataclasses.replace(controller_settings(scenario, arm), kernel=KERNEL)
     metrics = run_scenario(scenario, spec.controller, spec.seed, backend, arm=arm, plant=plant,
-                           compensator=compensator).metrics
+                           compensator=compensator, settings=settings).metrics
     return {k: metrics[k] for k in METRIC_KEYS if k in metrics}
 
 
@@ -730,7 +735,7 @@ def main(argv=None) -> int:
     weights = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:12]
                for p in sorted(compensator_path("standard").parent.glob("*.npz"))}
     meta = {"seeds": seeds, "margin_seeds": mseeds, "fingerprint": fp, "weights": weights,
-            "sensor": has_sensor_model(), "sections": sections, "runs": len(specs),
+            "sensor": has_sensor_model(), "kernel": KERNEL, "sections": sections, "runs": len(specs),
             "failed_runs": len(failures), "failures": sorted(set(failures))[:20],
             "sweep_wall_s": wall_s, "comparison": comparison}
     out = Path(args.out)

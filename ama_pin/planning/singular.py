@@ -23,7 +23,6 @@ from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
-from scipy import ndimage
 
 from ama_pin.model.kinematics import Geometry, beta, branch_of, gamma
 
@@ -123,6 +122,8 @@ def _sign_code(geom: Geometry, t: np.ndarray) -> np.ndarray:
 def _components(code: np.ndarray) -> tuple[np.ndarray, int]:
     comp = np.zeros(code.shape, dtype=int)
     count = 0
+    from scipy import ndimage  # the singular-line map only: kept off the run path's imports
+
     for k in range(4):
         lab, n = ndimage.label(code == k)
         comp[lab > 0] = lab[lab > 0] + count

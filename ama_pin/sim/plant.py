@@ -87,6 +87,7 @@ class Plant:
         self._hover: HoverLoop | None = None
         self._base_q = self.base_motion.at(0.0).q.copy()
         self._base_v = self.base_motion.at(0.0).v.copy()
+        self._base_now = self._base_q.copy()  # prescribed pose at t_s (the last stage sample)
         self._base_history: list[tuple[float, np.ndarray]] = []
 
     # -- state ----------------------------------------------------------------------------
@@ -100,6 +101,7 @@ class Plant:
         self._last_key = None
         start = self.base_motion.at(0.0)
         self._base_q, self._base_v = start.q.copy(), start.v.copy()
+        self._base_now = self._base_q.copy()
         self._base_history = [(0.0, self._base_q.copy())]
         if self.coupling is not None:
             self._hover = HoverLoop(self.model, self._q, self._base_q, self.coupling)
@@ -198,6 +200,7 @@ class Plant:
             v2 = v2 + h6 * (a2 + 2 * c2 + 2 * e2 + k2)
         self._q = np.array((q0, q1, q2))
         self._dq = np.array((v0, v1, v2))
+        self._base_now = bq[2 * n_steps].copy()
         self.t_s = t0 + n_steps * h
 
     def _stage_inputs(self, t0: float, n_steps: int, h: float):
@@ -281,10 +284,11 @@ class Plant:
         return wrist_position(self.arm, self._q)
 
     def base_pose(self) -> np.ndarray:
-        """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw."""
+        """Pose (7,) of the drone base in the world now: xyz [m] + quaternion xyzw (prescribed:
+        the base motion at the last RK4 stage, i.e. at ``t_s``, sampled with the stages)."""
         if self.coupling is not None:
             return self._base_q.copy()
-        return self.base_motion.at(self.t_s).q.copy()
+        return self._base_now.copy()
 
     def base_poses_at(self, t_s) -> np.ndarray:
         """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees;
@@ -344,6 +348,7 @@ class ReferencePlant(Plant):
             q = q + h / 6.0 * (dq + 2 * k2q + 2 * k3q + k4q)
             dq = dq + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
         self._q, self._dq = q, dq
+        self._base_now = bq[-1].copy()
         self.t_s = t0 + n_steps * h
 
 

@@ -183,7 +183,12 @@ def test_lean_plant_equals_the_reference_plant_on_the_standard_run(arm):
     np.testing.assert_allclose(lean.wrist_true_m, ref.wrist_true_m, rtol=0, atol=1e-12)
     np.testing.assert_allclose(lean.dq_true_rad_s, ref.dq_true_rad_s, rtol=0, atol=1e-10)
     np.testing.assert_allclose(lean.wrist_world_true_m, ref.wrist_world_true_m, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(lean.base_pose_true, ref.base_pose_true)
+    np.testing.assert_allclose(lean.base_pose_true, ref.base_pose_true, rtol=0, atol=1e-12)
+    # the pose each plant reports (read from its stage samples) is the prescribed motion at t_k
+    motion = make_plant(scenario, 0, arm).base_motion
+    truth = motion.at_many(np.arange(len(lean)) * scenario.control_period_s).q
+    for log in (lean, ref):
+        np.testing.assert_allclose(log.base_pose_true, truth, rtol=0, atol=1e-12)
 
 
 def test_both_plants_integrate_two_way_coupling_alike(arm):

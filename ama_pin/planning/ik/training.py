@@ -19,8 +19,6 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import linalg
-from scipy.spatial import cKDTree
 
 from ama_pin.core.rbf import RBFNetwork, grid_centres
 from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
@@ -126,6 +124,8 @@ def initial_network(x_train: np.ndarray, settings: TrainSettings, n_out: int = 3
     offset, scale = 0.5 * (lo + hi), 0.5 * (hi - lo)
     z = (x_train - offset) / scale
     d = x_train.shape[1]
+    from scipy.spatial import cKDTree  # training only: kept off the run path's imports
+
     tree = cKDTree(z)
     per_axis = max(3, int(np.floor(settings.n_centres ** (1.0 / d))))
     while True:  # grow the grid until enough of it lies on the (curved) data domain
@@ -141,6 +141,8 @@ def initial_network(x_train: np.ndarray, settings: TrainSettings, n_out: int = 3
 
 def solve_weights(h: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
     """Ridge least squares (HᵀH + λ·mean diag·I) W = HᵀY by Cholesky (lstsq if that fails)."""
+    from scipy import linalg  # training only: kept off the run path's imports
+
     gram = h.T @ h
     lam = ridge * float(np.mean(np.diag(gram)))
     gram[np.diag_indices_from(gram)] += lam
