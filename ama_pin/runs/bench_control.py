@@ -13,7 +13,8 @@ runs), the 5 s run's wall and CPU time, plant and controller shares, the ratios 
 startup cost in fresh processes (import time, the kernels' load from the numba cache, the
 first-run penalty, a cold ``ama run --no-figures`` with each kernel); MPC + RBF at 500 Hz and
 1 kHz (:func:`~ama_pin.control.settings.for_control_period`); and a sweep of closed-loop runs on
-two worker processes (:mod:`ama_pin.runs.sweep`), extrapolated to 1,000 runs.
+two worker processes (:mod:`ama_pin.runs.sweep`): 1,000 runs measured (``--quick``: 6, scaled
+linearly to 1,000 with the pool's start-up, an upper bound).
 """
 
 from __future__ import annotations
@@ -223,7 +224,8 @@ def sweep(n_runs: int = 40, workers: int = 2, kernel: str = "compiled") -> dict:
     return {"runs": n_runs, "ok": len(ok), "workers": workers, "kernel": kernel, "wall_s": wall,
             "run_wall_s_median": float(np.median(per_run)) if per_run else float("nan"),
             "extrapolated_1000_runs_s": wall / n_runs * 1000,
-            "note": "measured on n_runs and scaled linearly to 1,000 (pool start-up included)"}
+            "note": ("1,000 runs measured (pool start-up included)" if n_runs == 1000 else
+                     "measured on n_runs and scaled linearly to 1,000 (pool start-up included)")}
 
 
 def benchmark_control(quick: bool = False, arm=None, train: bool = True) -> dict:
@@ -242,7 +244,7 @@ def benchmark_control(quick: bool = False, arm=None, train: bool = True) -> dict
         out["paths"]["bench_s"] = time.perf_counter() - t0
         out["startup"] = startup(repeats=1 if quick else 3)
         out["rates"] = control_rates(arm=arm, train=train)
-        out["sweep"] = sweep(n_runs=6 if quick else 40)
+        out["sweep"] = sweep(n_runs=6 if quick else 1000)
     except WeightsMismatch as exc:
         out["skipped"] = str(exc)
     out["load_average_1min_after"] = os.getloadavg()[0]
