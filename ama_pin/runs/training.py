@@ -184,8 +184,9 @@ FIRST_USE_RECIPE = {"seeds": DEFAULT_TRAINING_SEEDS, "rounds": DEFAULT_ROUNDS,
 """The training a first use runs: the ``ama train-comp`` defaults (those of the shipped weights)."""
 
 FIRST_USE_EPISODE_SECONDS = 0.15
-"""About how long one training episode takes per simulated second here [s/s] (a 5 s episode
-≈ 0.5–1 s on a lightly loaded 2-core machine): the first-use note's estimate."""
+"""About how long one training episode takes per simulated second at 100 Hz control here [s/s]
+(a 5 s episode ≈ 0.5–1 s on a lightly loaded 2-core machine; proportional to the control rate):
+the first-use note's estimate."""
 
 
 def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bool = True,
@@ -212,7 +213,8 @@ def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bo
                           "(or drop --no-train)", "cache")
     recipe = FIRST_USE_RECIPE
     n = len(recipe["seeds"]) * recipe["rounds"]
-    estimate = n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
+    estimate = (n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
+                * 0.01 / scenario.control_period_s)
     (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
                       f"{key.hashes[0][1][:8]}…: training {n} episodes "
                       f"(`{command}`), ~{estimate:.0f} s")
