@@ -30,6 +30,12 @@ from ama_pin.runs.scenario import builtin_scenarios, load_scenario  # noqa: E402
 from ama_pin.runs.weights import load_compensator  # noqa: E402
 
 TOL_NM = 1e-9
+AMPLIFYING_TOL_NM = {("ctc+rbf", "world"): 1e-8}
+"""Runs whose closed loop amplifies the kernels' rounding: CTC + RBF on the 2 s world run (the
+path 2.5× faster, no base feed-forward in the CTC, the standard compensator) rides its limits, and
+a difference of 1e-17 N·m at the start grows about ×10 per 0.3 s to 1.2e-9 N·m in its own command
+at 2 s (the same steps on a limit in both; with the world scenario's earlier own compensator it
+stayed at 1e-14); a wrong kernel differs by far more."""
 
 
 def _shortened(scenario, duration_s):
@@ -55,9 +61,10 @@ def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, con
             for k in ("python", "compiled")}
     py, cc = runs["python"].log, runs["compiled"].log
     assert len(py) == len(cc) == scenario.n_steps
-    np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=TOL_NM)
+    tol = AMPLIFYING_TOL_NM.get((controller, scenario_name), TOL_NM)
+    np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=tol)
     # the controller's own command (before its clips), on which the loop counts violations
-    np.testing.assert_allclose(cc.tau_own_nm, py.tau_own_nm, rtol=0, atol=TOL_NM)
+    np.testing.assert_allclose(cc.tau_own_nm, py.tau_own_nm, rtol=0, atol=tol)
     np.testing.assert_array_equal(cc.violation, py.violation)
     np.testing.assert_array_equal(cc.qp_failed, py.qp_failed)
     for key in ("f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm"):
