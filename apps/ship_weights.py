@@ -68,10 +68,9 @@ if len(_all) != len(set(_all)):  # pragma: no cover - a constant, checked once
     raise RuntimeError(f"the seed plan overlaps: {SEED_PLAN}")
 
 
-ROUNDS_BY_SCENARIO = {"hardware": 6}
-"""Scenarios whose compensator takes more rounds than the default: ``hardware`` (the motors'
-quantised, filtered sensor) tracked at 1.5 mm on training seeds 100–101 after 4 rounds and at
-0.63–0.67 mm after 6 (chosen on the training seeds only)."""
+ROUNDS_BY_SCENARIO: dict[str, int] = {}
+"""Scenarios whose compensator takes more rounds than the default (none today: ``hardware``, which
+took 6, now borrows ``standard``'s file)."""
 
 
 @dataclasses.dataclass(frozen=True)

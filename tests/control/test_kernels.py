@@ -84,7 +84,7 @@ def test_compiled_state_estimator_equals_the_python_one(arm, controller):
     scenario = replace(scenario, controller=replace(scenario.controller, state_estimator="kalman"))
     settings = controller_settings(scenario, arm)
     assert settings.state_estimator.kind == "kalman"
-    comp = load_compensator("hardware", arm) if "+rbf" in controller else None
+    comp = load_compensator(scenario.controller.compensator, arm) if "+rbf" in controller else None
     runs = {k: run_scenario(scenario, controller, 0, settings=replace(settings, kernel=k),
                             compensator=comp)
             for k in ("python", "compiled")}

@@ -139,7 +139,7 @@ def test_estimate_against_the_plant_true_state(controller):
     scenario = load_scenario("hardware")
     scenario = replace(scenario, reference=replace(scenario.reference, duration_s=2.0),
                        controller=replace(scenario.controller, state_estimator="kalman"))
-    comp = load_compensator("hardware", arm) if "+rbf" in controller else None
+    comp = load_compensator(scenario.controller.compensator, arm) if "+rbf" in controller else None
     result = run_scenario(scenario, controller, 3, compensator=comp, quiet=True, train=False)
     log = result.log
     assert log.info["dq_est_rad_s"].shape == log.dq_true_rad_s.shape
