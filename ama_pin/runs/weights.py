@@ -23,6 +23,7 @@ import dataclasses
 from pathlib import Path
 
 from ama_pin.control.compensator import Compensator
+from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
@@ -33,7 +34,7 @@ from ama_pin.runs.scenario import (Scenario, builtin_scenarios, load_scenario, s
                                   training_scenario)
 
 __all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
-           "compensator_key", "shipped_compensator_path", "stored_compensator"]
+           "compensator_key", "shipped_compensator_path", "borrows_shipped", "stored_compensator"]
 
 
 def compensator_path(name: str) -> Path:
@@ -61,11 +62,22 @@ def load_compensator(name: str, arm: Arm):
     return Compensator.load(path, compensator_meta(name, arm))
 
 
+SETTINGS_OMITTED_AT_DEFAULT = ("state_estimator",)
+"""Controller-settings fields added after weights were shipped: left out of the settings hash at
+their default, so the settings of every existing scenario hash as before."""
+_DEFAULT_SETTINGS = ControllerSettings()
+
+
 def settings_sha256(settings) -> str:
     """SHA-256 of the controller settings (every field of the settings dataclass but
-    ``kernel``: the compiled step computes what the Python one does, so both share weights)."""
+    ``kernel``: the compiled step computes what the Python one does, so both share weights;
+    fields added after weights were shipped, :data:`SETTINGS_OMITTED_AT_DEFAULT`, only when they
+    differ from their default)."""
     fields = dataclasses.asdict(settings)
     fields.pop("kernel", None)
+    for name in SETTINGS_OMITTED_AT_DEFAULT:
+        if getattr(settings, name, None) == getattr(_DEFAULT_SETTINGS, name):
+            fields.pop(name, None)
     return sha256_of(fields)
 
 
@@ -88,16 +100,39 @@ def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:
 
 
 def shipped_compensator_path(key: ArtifactKey, scenario: Scenario) -> Path | None:
-    """The shipped weights that serve ``key`` (the built-in scenario the scenario names, on the
-    default arm, with its default settings), or None."""
+    """The shipped weights that serve ``key``, or None: those of the built-in scenario that the
+    scenario's ``[controller] compensator`` names, when ``key`` is that built-in's own key (on
+    the default arm, with its default settings), or when the scenario is another built-in,
+    unvaried, that borrows them (``stress`` and ``world`` name ``standard``: the same model
+    error) with the same controller settings as the lender's."""
     name = scenario.controller.compensator
     if name not in builtin_scenarios() or not compensator_path(name).is_file():
         return None
-    return compensator_path(name) if key == _shipped_key(name) else None
+    lender = _shipped_key(name)
+    if key == lender or borrows_shipped(key, scenario.name, lender):
+        return compensator_path(name)
+    return None
+
+
+def borrows_shipped(key: ArtifactKey, name: str, lender: ArtifactKey) -> bool:
+    """Whether ``key`` is that of built-in scenario ``name`` as shipped (default arm and
+    settings), ``name`` names another built-in's compensator, and the lender's key ``lender``
+    has the same arm and controller settings."""
+    if name not in builtin_scenarios():
+        return False
+    builtin = load_scenario(name)
+    if builtin.controller.compensator == name or key != _shipped_key_of(builtin):
+        return False
+    mine, theirs = dict(key.hashes), dict(lender.hashes)
+    return all(mine[part] == theirs[part] for part in ("arm", "settings"))
 
 
 def _shipped_key(name: str) -> ArtifactKey:
-    return compensator_key(load_scenario(name), load_arm())
+    return _shipped_key_of(load_scenario(name))
+
+
+def _shipped_key_of(scenario: Scenario) -> ArtifactKey:
+    return compensator_key(scenario, load_arm())
 
 
 def stored_compensator(scenario: Scenario, arm: Arm, settings=None,

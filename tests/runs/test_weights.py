@@ -1,16 +1,21 @@
 """Cache keys: each change invalidates exactly the learned parts that depend on it."""
 
+import dataclasses
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from ama_pin.core.cache import sha256_of
+from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
 from ama_pin.runs.episode import controller_settings
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.weights import compensator_key, shipped_compensator_path
+from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+from ama_pin.runs.weights import (borrows_shipped, compensator_key, compensator_path,
+                                  settings_sha256, shipped_compensator_path, stored_compensator)
 
 DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
 
@@ -94,6 +99,36 @@ def test_a_controller_setting_changes_the_compensator_settings_hash(base):
     assert shipped_compensator_path(new, scenario) is None
 
 
+def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
+    """``[controller] state_estimator``: "none" written out gives the shipped key (scenario and
+    settings hashes as before the key existed); "kalman" changes both the scenario and the
+    settings part, so its compensator is another one."""
+    arm, scenario, ik, comp = base
+    src = Path(scenario.source).read_text()
+    marker = 'start_torque = "holding"'
+    assert marker in src
+    for kind in ("none", "kalman"):
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(src.replace(marker, f'{marker}\nstate_estimator = "{kind}"', 1))
+        variant = load_scenario(path)
+        assert variant.controller.state_estimator == kind
+        key = compensator_key(variant, arm)
+        if kind == "none":
+            assert key == comp
+        else:
+            assert key.hashes[0] == comp.hashes[0]
+            assert key.hashes[1] != comp.hashes[1] and key.hashes[2] != comp.hashes[2]
+            assert controller_settings(variant, arm).state_estimator.kind == "kalman"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace(marker, f'{marker}\nstate_estimator = "particle"', 1))
+    with pytest.raises(ConfigError, match="state_estimator"):
+        load_scenario(bad)
+    default = controller_settings(scenario, arm)
+    fields = dataclasses.asdict(default)
+    fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
+    assert settings_sha256(default) == sha256_of(fields)
+
+
 def test_the_kernel_is_not_part_of_the_compensator_key(base):
     """The compiled step computes what the Python one does: the same key, the shipped weights."""
     arm, scenario, ik, comp = base
@@ -145,3 +180,44 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
         assert compensator_key(_scenario(tmp_path, "eval", old, new), arm) == comp
     assert compensator_key(_scenario(tmp_path, "payload", "payload_kg = 0.3", "payload_kg = 0.4"),
                            arm) != comp
+
+
+BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n]
+
+
+def test_some_built_in_borrows_a_compensator():
+    """The borrowing below is exercised: stress names standard's compensator."""
+    assert "stress" in BORROWERS
+
+
+@pytest.mark.parametrize("name", BORROWERS)
+def test_a_built_in_borrows_the_compensator_it_names(name):
+    """A built-in whose ``[controller] compensator`` names another built-in runs on that one's
+    shipped file (same arm, same controller settings), checked against the lender's hash; varied,
+    or with other controller settings, it does not (its own weights, trained on first use)."""
+    arm, scenario = load_arm(), load_scenario(name)
+    lender = scenario.controller.compensator
+    key = compensator_key(scenario, arm)
+    assert key != compensator_key(load_scenario(lender), arm)      # not the lender's own key
+    assert shipped_compensator_path(key, scenario) == compensator_path(lender)
+    comp, _ = stored_compensator(scenario, arm)
+    assert comp.meta["scenario"] == lender
+    shorter = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
+    assert shipped_compensator_path(compensator_key(shorter, arm), shorter) is None
+    other = controller_settings(scenario, arm)
+    other = replace(other, compensator=replace(other.compensator, online_gain=0.1))
+    lender_other = compensator_key(load_scenario(lender), arm, other)
+    assert not borrows_shipped(key, name, lender_other)
+    assert borrows_shipped(key, name, compensator_key(load_scenario(lender), arm))
+
+
+def test_training_a_borrower_into_the_cache_is_refused():
+    """`ama train-comp --scenario world` without --out would shadow nothing (the key is served by
+    standard's file): refused before any episode, naming the lender's file and --out."""
+    from ama_pin.core.errors import ConfigError
+    from ama_pin.runs.training import train_compensator
+
+    with pytest.raises(ConfigError) as err:
+        train_compensator("world", seeds=(100,), save=True)
+    assert err.value.field == "--out"
+    assert "borrows" in str(err.value) and "compensator_standard.npz" in str(err.value)
