@@ -369,7 +369,8 @@ def write_identified_description(ident: Identification, path: str | Path, logs=(
         f"payload {st.payload_kg:.5f} ± {st.std[1]:.5f} kg at the wrist centre "
         f"(sphere, radius {PAYLOAD_RADIUS_M} m).",
         f"Regressor: {ident.base_offset_note}; {ident.n_samples} samples.",
-        "docs/identify.md explains the fit; standard deviations assume white residuals."])
+        "docs/identify.md explains the fit; standard deviations: Newey–West, residuals "
+        f"correlated up to {st.fit.correlation_lag} samples (0: white)."])
     text = description_toml(ident.arm.description, identified_bodies(ident), friction, header)
     return write_text_atomic(path, text)
 
