@@ -258,9 +258,16 @@ def _period_base_torque(info: dict, n: int) -> np.ndarray | float:
     return 0.5 * (tau_b + np.vstack([tau_b[1:], tau_b[-1:]]))
 
 
+DIFFERENCE_HALF_WIDTH_S = 0.03
+"""Half-width of the central difference that gives the fit its q̈ [s] (3 steps at 100 Hz): in
+time, not in steps, so that a faster control rate does not divide the span — and multiply the
+velocity noise on q̈ — by its rate (at 500 Hz, 3 steps left ~5× the noise on q̈ in the
+regressor, and the errors-in-variables bias turned Θ's sign: MPC + RBF lost the path)."""
+
+
 def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80,
                     width_factor: float = 1.5, ridge: float = 1e-3, fit_inertia: bool = True,
-                    window: int = 3, locality: tuple[float, float] = (0.05, 0.5),
+                    window: int | None = None, locality: tuple[float, float] = (0.05, 0.5),
                     settings: CompensatorSettings | None = None,
                     meta: dict | None = None, dt_s: float | None = None) -> Compensator:
     """Pre-train the compensator on logged runs (paper: "(state, control) data from MPC runs").
@@ -275,7 +282,8 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
             (clipped to 0.5–2 × the median of those distances).
         ridge: Tikhonov weight of the least-squares fit (relative to mean(diag hᵀh)).
         fit_inertia: also fit Θ (the ΔM q̈ term); False leaves Θ = 0 (the paper's pure RBF).
-        window: half-width of the central difference giving q̈ [steps].
+        window: half-width of the central difference giving q̈ [steps] (None:
+            :data:`DIFFERENCE_HALF_WIDTH_S` at the control period).
         locality: (σ_q [rad], σ_q̇ [rad/s]): with references, each sample is weighted by
             exp(−½ d²), d² = Σ (Δq/σ_q)² + Σ (Δq̇/σ_q̇)² to the nearest reference state, so the
             fit (Θ above all: the inertia error is local) is that of the region the controllers
@@ -284,6 +292,10 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         meta: metadata stored with the weights (add hashes of what they were trained for).
         dt_s: control period [s] (default: from the logs).
     """
+    if window is None:
+        dt = dt_s or next((float(np.median(np.diff(log.t_s))) for log in logs
+                           if len(log.t_s) > 1), 0.01)
+        window = max(1, int(round(DIFFERENCE_HALF_WIDTH_S / dt)))
     data = training_set(logs, nominal, dt_s, window)
     refs = [np.hstack([r.q_rad, r.dq_rad_s]) for r in reference_list]
     pool = np.vstack([data.x] + refs)

@@ -23,7 +23,8 @@ def f0_state(x):
                      0.8 * np.sin(q[..., 2]) + 0.2 * np.tanh(dq[..., 2] / 0.5)], axis=-1)
 
 
-def synthetic_log(nominal, seed, n=400, dt=0.01, base_inertia=None):
+def synthetic_log(nominal, seed, n=400, dt=0.01, base_inertia=None, freq_scale=1.0,
+                  dq_noise=0.0):
     """A log along a smooth path whose torque satisfies M0 q̈ + n0 − τ = Θ q̈ + f0_state(x).
 
     The torque logged at step k is the one required at the middle of period k (it is held over
@@ -35,6 +36,7 @@ def synthetic_log(nominal, seed, n=400, dt=0.01, base_inertia=None):
     """
     rng = np.random.default_rng(seed)
     amp, freq, ph = rng.uniform(0.2, 0.5, 3), rng.uniform(0.3, 1.2, 3), rng.uniform(0, 6, 3)
+    freq = freq * freq_scale
 
     def path(t):
         w = 2 * np.pi * freq
@@ -53,8 +55,9 @@ def synthetic_log(nominal, seed, n=400, dt=0.01, base_inertia=None):
         tilt = np.array([0.05, -0.08, 0.02])
         tau = tau + ddqm @ base_inertia.T + tilt
         info["tau_base_ff_nm"] = path(t)[2] @ base_inertia.T + tilt
-    return RunLog(t, q, dq, q, dq, z, tau, tau, np.zeros(n, bool), np.zeros(n, bool), np.zeros(n),
-                  info=info)
+    dq_meas = dq + dq_noise * rng.standard_normal(dq.shape)
+    return RunLog(t, q, dq_meas, q, dq, z, tau, tau, np.zeros(n, bool), np.zeros(n, bool),
+                  np.zeros(n), info=info)
 
 
 def test_fit_recovers_a_known_f0_and_inertia_error(nominal_dyn):
@@ -86,6 +89,19 @@ def test_fit_leaves_out_the_base_torque_that_was_fed_forward(nominal_dyn):
     seen = np.hstack([logs[0].q_meas_rad, logs[0].dq_meas_rad_s])[20:380:5]
     err = np.array([comp.predict(x) for x in seen]) - f0_state(seen)
     assert np.sqrt(np.mean(err**2)) < 0.05 * np.sqrt(np.mean(f0_state(seen) ** 2))
+
+
+def test_the_fit_differentiates_over_a_span_in_time_not_in_steps(nominal_dyn):
+    """At 500 Hz with velocity noise (5 mrad/s) the fit's q̈ comes from a central difference
+    over ±30 ms (15 steps), as at 100 Hz (3 steps): Θ within 0.01 of the truth. Over ±3 steps
+    the noise on q̈ is 5× larger and the errors-in-variables bias takes Θ₂₂ from −0.05 to ≈ 0
+    (measured 0.054 off): what made MPC + RBF lose the path at 500 Hz."""
+    logs = [synthetic_log(nominal_dyn, s, n=1000, dt=0.002, dq_noise=5e-3) for s in range(4)]
+    comp = fit_compensator(logs, [], nominal_dyn, n_centres=40, ridge=1e-6, dt_s=0.002)
+    np.testing.assert_allclose(comp.mass_offset, THETA_TRUE, atol=0.01)
+    steps = fit_compensator(logs, [], nominal_dyn, n_centres=40, ridge=1e-6, window=3,
+                            dt_s=0.002)
+    assert np.abs(steps.mass_offset - THETA_TRUE).max() > 0.03
 
 
 def test_measured_residual_is_the_missing_torque(nominal_dyn):
