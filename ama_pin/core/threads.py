@@ -20,32 +20,38 @@ _GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads
             "openblas_get_num_threads64_", "openblas_get_num_threads")
 
 
-@lru_cache(maxsize=1)
 def _openblas_libraries() -> tuple:
-    """(get, set) function pairs of the loaded OpenBLAS libraries."""
+    """(get, set) function pairs of the OpenBLAS libraries loaded now (the maps are read on
+    every call: a library loaded later — scipy's own OpenBLAS, imported where training needs it —
+    is found by the next call)."""
     try:
         with open("/proc/self/maps", encoding="utf-8") as fh:
             paths = sorted({line.split()[-1] for line in fh if "openblas" in line.lower()
                             and line.split()[-1].startswith("/")})
     except OSError:
         return ()
-    pairs = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        get = next((getattr(lib, n) for n in _GETTERS if hasattr(lib, n)), None)
-        set_ = next((getattr(lib, n) for n in _SETTERS if hasattr(lib, n)), None)
-        if get is not None and set_ is not None:
-            get.restype = ctypes.c_int
-            pairs.append((get, set_))
-    return tuple(pairs)
+    return tuple(p for p in map(_library_pair, paths) if p is not None)
+
+
+@lru_cache(maxsize=None)
+def _library_pair(path: str):
+    """(get, set) of the OpenBLAS at ``path``, or None."""
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError:
+        return None
+    get = next((getattr(lib, n) for n in _GETTERS if hasattr(lib, n)), None)
+    set_ = next((getattr(lib, n) for n in _SETTERS if hasattr(lib, n)), None)
+    if get is None or set_ is None:
+        return None
+    get.restype = ctypes.c_int
+    return get, set_
 
 
 @contextmanager
 def limit_blas_threads(n_threads: int = 1):
-    """Within the block, every loaded OpenBLAS uses at most ``n_threads`` threads."""
+    """Within the block, every OpenBLAS loaded when it starts uses at most ``n_threads``
+    threads (one loaded inside the block is not limited: import what the block needs first)."""
     import numpy  # noqa: F401  (make sure numpy's OpenBLAS is loaded before looking)
 
     pairs = _openblas_libraries()

@@ -98,3 +98,37 @@ def test_online_rls_learns_perturbed_arm(arm, small_module, rng):
     rls.update(q[:1000], p[:1000])
     after = err(rls.predict(p[1000:]))
     assert after < before / 3
+
+
+_BLAS_PROBE = r"""
+import json
+from ama_pin.core.threads import _openblas_libraries
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
+seen = []
+def probe(branch, it, tr, va):
+    seen.append([get() for get, _ in _openblas_libraries()])
+train_rbf_ik(load_arm(), TrainSettings(n_samples=400, n_centres=40, max_iterations=1),
+             branches=("LU",), on_iteration=probe)
+after = [get() for get, _ in _openblas_libraries()]
+print(json.dumps({"during": seen, "after": after, "n_libs": len(_openblas_libraries())}))
+"""
+
+
+def test_ik_training_runs_every_openblas_single_threaded():
+    """The IK networks depend on the summation order of their gradient steps, so training runs
+    BLAS single-threaded — scipy's own OpenBLAS included, which a fresh process loads only when
+    training imports scipy (loaded inside the limit, it kept its threads: `apps.ship_weights
+    --check` then found different IK weights). A fresh process with 2 OpenBLAS threads."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="2")
+    res = subprocess.run([sys.executable, "-c", _BLAS_PROBE], env=env, capture_output=True,
+                         text=True, check=True, timeout=300)
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["n_libs"] >= 2                       # numpy's and scipy's
+    assert out["during"] and all(n == 1 for step in out["during"] for n in step)
+    assert all(n == 2 for n in out["after"])        # restored afterwards

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ama_pin.core.rbf import RBFNetwork, grid_centres
+from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
 from ama_pin.planning.ik.analytic import wrap_angle
 from ama_pin.planning.ik.features import (check_input_kind, circular_centre, features,
@@ -241,11 +242,19 @@ def train_rbf_ik(arm, settings: TrainSettings = TrainSettings(), branches=("LD",
         settings: settings shared by the modules.
         branches: which modules to train.
         on_iteration: called as ``on_iteration(branch, iteration, train_rms, val_rms)``.
+
+    BLAS runs single-threaded throughout (the gradient steps are sensitive to summation order,
+    so the networks then depend only on the arguments): scipy — imported here, off the run
+    path — is loaded first, so that its own OpenBLAS is among the libraries limited.
     """
+    import scipy.linalg  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
     results = {}
-    for b in branches:
-        cb = (lambda it, tr, va, b=b: on_iteration(b, it, tr, va)) if on_iteration else None
-        results[b] = train_module(arm.geometry, b, settings, cb)
+    with limit_blas_threads(1):
+        for b in branches:
+            cb = (lambda it, tr, va, b=b: on_iteration(b, it, tr, va)) if on_iteration else None
+            results[b] = train_module(arm.geometry, b, settings, cb)
     meta = {"kinematics_sha256": kinematics_sha256(arm.description),
             "description_sha256": arm.description.sha256,
             "settings": asdict(settings),
