@@ -68,11 +68,6 @@ if len(_all) != len(set(_all)):  # pragma: no cover - a constant, checked once
     raise RuntimeError(f"the seed plan overlaps: {SEED_PLAN}")
 
 
-ROUNDS_BY_SCENARIO: dict[str, int] = {}
-"""Scenarios whose compensator takes more rounds than the default (none today: ``hardware``, which
-took 6, now borrows ``standard``'s file)."""
-
-
 @dataclasses.dataclass(frozen=True)
 class ShipConfig:
     """What the command trains (the defaults: the shipped files).
@@ -104,13 +99,6 @@ def shipped_files() -> list[str]:
     return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
 
 
-def rounds_for(name: str, config: "ShipConfig") -> int:
-    """The recipe's rounds for built-in ``name`` (the default unless listed)."""
-    if config.rounds != DEFAULT_ROUNDS:  # an explicit recipe (tests) wins
-        return config.rounds
-    return ROUNDS_BY_SCENARIO.get(name, config.rounds)
-
-
 def _without_timing(obj):
     """``obj`` without its wall-time fields (``seconds``): they differ from run to run."""
     if isinstance(obj, dict):
@@ -138,7 +126,7 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     selection seeds, write it (with the seed plan in its metadata) to ``path``."""
     arm = load_arm()
     scenario = _scenario(name, config)
-    rounds = rounds_for(name, config)
+    rounds = config.rounds
     comp, report = train_compensator(name, config.training_seeds, rounds, save=False,
                                      arm=arm, on_episode=on_episode, scenario=scenario,
                                      window=config.window)
@@ -182,7 +170,7 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
         for name in names:
             if name not in wanted:
                 continue
-            with progress(total=len(config.training_seeds) * rounds_for(name, config),
+            with progress(total=len(config.training_seeds) * config.rounds,
                           desc=f"compensator {name} (+{len(config.selection_seeds)} validation "
                           f"runs; {n_episodes} in all)", quiet=quiet) as bar:
                 written.append(train_shipped_compensator(

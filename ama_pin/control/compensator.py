@@ -204,8 +204,15 @@ class TrainingSet:
     f0: np.ndarray
 
 
+DIFFERENCE_HALF_WIDTH_S = 0.03
+"""Half-width of the central difference that gives the fit its q̈ [s] (3 steps at 100 Hz): in
+time, not in steps, so that a faster control rate does not divide the span — and multiply the
+velocity noise on q̈ — by its rate (at 500 Hz, 3 steps left ~5× the noise on q̈ in the
+regressor, and the errors-in-variables bias turned Θ's sign: MPC + RBF lost the path)."""
+
+
 def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
-                 window: int = 3) -> TrainingSet:
+                 window: int | None = None) -> TrainingSet:
     """Measured residuals f0 = M0 q̈ + n0 − τ of logged runs (measured q, q̇, torque sent).
 
     q̈_k = (q̇_{k+w} − q̇_{k−w}) / (2 w T) and τ̄_k = mean(τ_{k−w} … τ_{k+w−1}) (the torques held
@@ -222,27 +229,31 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
         logs: :class:`ama_pin.runs.loop.RunLog` objects.
         nominal: the controller's model (defines f0).
         dt_s: control period [s] (default: from the logs' time stamps).
-        window: w ≥ 1.
+        window: w ≥ 1 (None: :data:`DIFFERENCE_HALF_WIDTH_S` at the control period).
     """
-    if window < 1:
+    if window is not None and window < 1:
         raise ConfigError("window", f"must be ≥ 1, got {window}")
     xs, accs, fs = [], [], []
     for log in logs:
         q, dq, tau = log.q_meas_rad, log.dq_meas_rad_s, log.tau_sent_nm
-        if len(q) <= 2 * window:
+        if len(q) < 2:
+            continue
+        dt = dt_s or float(np.median(np.diff(log.t_s)))
+        w = window or max(1, int(round(DIFFERENCE_HALF_WIDTH_S / dt)))
+        if len(q) <= 2 * w:
             continue
         tau = tau - _period_base_torque(getattr(log, "info", {}), len(tau))
-        dt = dt_s or float(np.median(np.diff(log.t_s)))
-        k = np.arange(window, len(q) - window)
-        ddq = (dq[k + window] - dq[k - window]) / (2 * window * dt)
+        k = np.arange(w, len(q) - w)
+        ddq = (dq[k + w] - dq[k - w]) / (2 * w * dt)
         csum = np.vstack([np.zeros(3), np.cumsum(tau, axis=0)])
-        tau_bar = (csum[k + window] - csum[k - window]) / (2 * window)
+        tau_bar = (csum[k + w] - csum[k - w]) / (2 * w)
         f0 = np.array([nominal.inverse_dynamics(q[i], dq[i], a) for i, a in zip(k, ddq)]) - tau_bar
         xs.append(np.hstack([q[k], dq[k]]))
         accs.append(ddq)
         fs.append(f0)
     if not xs:
-        raise ConfigError("logs", f"no run with more than {2 * window} steps to train on")
+        raise ConfigError("logs", "no run long enough to train on (more than twice the "
+                          "difference's half-width in steps)")
     return TrainingSet(np.vstack(xs), np.vstack(accs), np.vstack(fs))
 
 
@@ -256,13 +267,6 @@ def _period_base_torque(info: dict, n: int) -> np.ndarray | float:
     if tau_b.shape != (n, 3):
         raise ConfigError("logs", f"tau_base_ff_nm has shape {tau_b.shape}, expected ({n}, 3)")
     return 0.5 * (tau_b + np.vstack([tau_b[1:], tau_b[-1:]]))
-
-
-DIFFERENCE_HALF_WIDTH_S = 0.03
-"""Half-width of the central difference that gives the fit its q̈ [s] (3 steps at 100 Hz): in
-time, not in steps, so that a faster control rate does not divide the span — and multiply the
-velocity noise on q̈ — by its rate (at 500 Hz, 3 steps left ~5× the noise on q̈ in the
-regressor, and the errors-in-variables bias turned Θ's sign: MPC + RBF lost the path)."""
 
 
 def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80,
@@ -292,10 +296,6 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         meta: metadata stored with the weights (add hashes of what they were trained for).
         dt_s: control period [s] (default: from the logs).
     """
-    if window is None:
-        dt = dt_s or next((float(np.median(np.diff(log.t_s))) for log in logs
-                           if len(log.t_s) > 1), 0.01)
-        window = max(1, int(round(DIFFERENCE_HALF_WIDTH_S / dt)))
     data = training_set(logs, nominal, dt_s, window)
     refs = [np.hstack([r.q_rad, r.dq_rad_s]) for r in reference_list]
     pool = np.vstack([data.x] + refs)

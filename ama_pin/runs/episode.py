@@ -255,7 +255,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
 
     Args:
         scenario: the scenario (:func:`~ama_pin.runs.scenario.load_scenario`).
-        controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
+        controller: a name of :data:`~ama_pin.control.factory.CONTROLLERS`.
         seed: wind/sway phases and encoder noise.
         backend: another backend (e.g. CAN); default: the simulated one of the scenario.
         on_step: called with k after each control step.
@@ -291,9 +291,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     dynamics = controller_dynamics(scenario, arm)
     settings = settings or controller_settings(scenario, arm)
     tracker = make_base_tracker(scenario, plant, seed, pose_source)
-    if reference is not None:
-        pass
-    elif scenario.reference.frame == "world":
+    if reference is None and scenario.reference.frame == "world":
         if tracker is None:
             raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
                               "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
@@ -303,7 +301,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
         if simulated:   # the arm was holding its start point in the world before t = 0
             backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
-    else:
+    elif reference is None:
         reference = make_reference(scenario, arm, train=train)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
     u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])

@@ -62,30 +62,14 @@ def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
                  pose_source: PoseSource | None = None,
                  reference: JointReference | None = None,
                  controller_object=None) -> RunResult:
-    """Run ``controller`` on ``scenario`` with disturbance seed ``seed``.
+    """Run ``controller`` on ``scenario`` with disturbance seed ``seed``: the learned parts found
+    (or trained), then :func:`~ama_pin.runs.episode.run_episode`, whose arguments these are,
+    with two of its own:
 
     Args:
-        scenario: the scenario (:func:`~ama_pin.runs.scenario.load_scenario`).
-        controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
-        seed: wind/sway phases and encoder noise.
-        backend: another backend (e.g. CAN); default: the simulated one of the scenario.
-        on_step: called with k after each control step.
-        observer: called with (k, measurement, torque sent) after each step (a live feed).
-        plant: the plant the backend moves (default: built from the scenario and seed when no
-            backend is given). With a backend and no plant (real motors) the start torque is
-            the controller model's gravity and ``base_poses`` is None.
-        arm: the arm (default: the scenario's ``[arm] description``, else the package's).
-        compensator: a compensator in place of the stored one.
-        settings: controller settings in place of the scenario's.
-        train: train missing learned parts now (else a ConfigError naming the command).
+        compensator: a compensator in place of the stored one (None: the scenario's, found in
+            the shipped weights or the cache, or trained now when ``train``).
         quiet: no progress bars while training.
-        pose_source: where the drone poses come from (default: the scenario's simulated
-            ``[pose_sensor]`` on the plant, if it has one).
-        reference: a joint reference in place of the scenario's path (e.g. an excitation
-            trajectory, ``ama excite``).
-        controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
-            the named one (a peer in a benchmark; no compensator is looked for); ``settings``
-            still give the loop's limits.
 
     Raises:
         ConfigError: unknown controller, bad settings, missing (with ``train=False``) or

@@ -49,7 +49,7 @@ def test_shipped_file_metadata_name_the_seeds_and_the_defaults(name):
         return
     assert meta["seed_plan"] == {k: list(v) for k, v in sw.SEED_PLAN.items()}
     assert meta["training_seeds"] == list(DEFAULT_TRAINING_SEEDS)
-    rounds = sw.ROUNDS_BY_SCENARIO.get(name[len("compensator_"):-len(".npz")], DEFAULT_ROUNDS)
+    rounds = DEFAULT_ROUNDS
     assert (meta["rounds"], meta["window"]) == (rounds, DEFAULT_WINDOW)
     assert meta["validation"]["seeds"] == list(SELECTION_SEEDS)
     episode_seeds = {ep["seed"] for ep in meta["episodes"]}

@@ -125,6 +125,8 @@ def test_ik_training_runs_every_openblas_single_threaded():
     import subprocess
     import sys
 
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one CPU: OpenBLAS runs single-threaded anyway")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="2")
     res = subprocess.run([sys.executable, "-c", _BLAS_PROBE], env=env, capture_output=True,
                          text=True, check=True, timeout=300)
