@@ -15,6 +15,8 @@ Kernels:
 - :func:`mpc_step` — linearisation (nominal model inside, or given), the zero-order-hold series,
   the condensed prediction, H and g (unit-scaled), the torque bounds, the exact unconstrained
   minimiser (Cholesky) and its feasibility check; when it is feasible also :func:`finish`.
+- :func:`polish` — the exact minimiser on ProxQP's active set when the shortcut is infeasible
+  (:meth:`ama_pin.control.mpc_qp.QPWorkspace._polish`'s rounds and KKT solves).
 - :func:`finish` — u = clip(u(k−1) + clip(Δu)), the on-the-limit flags.
 - :func:`state_estimate` — one step of the joint-state Kalman filter
   (:class:`ama_pin.control.state_estimator.JointStateEstimator.update`).
@@ -388,6 +390,112 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
             return 0
     finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
     return 1
+
+
+def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, idx, kkt, piv,
+           sol, x):
+    """The exact minimiser on ProxQP's active set, as :meth:`QPWorkspace._polish`; returns 1 and
+    the minimiser in ``x`` when it checks out, 0 when it does not (dependent rows, cycling).
+
+    Each round solves the KKT system [H Aᵀ; A 0] [v; λ] = [−g; b] of the active rows A at their
+    bounds b by LU with partial pivoting (the Python polish's LAPACK ``gesv``, the same pivots),
+    then adds violated rows and drops rows whose λ has the wrong sign; the tolerances and the
+    number of rounds are the Python polish's.
+
+    Args:
+        hess, grad: H (n, n), g (n,); cmat, lower, upper: the constraints.
+        z: (n_in,) ProxQP's duals; active_dual, tol, rounds: |z| above which a row starts active,
+            the feasibility and sign tolerance, the number of rounds.
+        sign, idx, kkt, piv, sol: scratch (n_in,), (n_in,) int, (n + n_in, n + n_in),
+            (n + n_in,) int, (n + n_in,).
+        x: (n,) the result.
+    """
+    n = grad.shape[0]
+    n_in = cmat.shape[0]
+    for r in range(n_in):
+        sign[r] = 1.0 if z[r] > active_dual else (-1.0 if z[r] < -active_dual else 0.0)
+    for _ in range(rounds):
+        m = 0
+        for r in range(n_in):
+            if sign[r] != 0.0:
+                idx[m] = r
+                m += 1
+        nk = n + m
+        for i in range(nk):
+            for j in range(nk):
+                kkt[i, j] = 0.0
+        for i in range(n):
+            for j in range(n):
+                kkt[i, j] = hess[i, j]
+            sol[i] = -grad[i]
+        for k in range(m):
+            r = idx[k]
+            for j in range(n):
+                kkt[n + k, j] = cmat[r, j]
+                kkt[j, n + k] = cmat[r, j]
+            sol[n + k] = upper[r] if sign[r] > 0.0 else lower[r]
+        for c in range(nk):                     # LU, partial pivoting (row swaps in place)
+            p = c
+            big = abs(kkt[c, c])
+            for i in range(c + 1, nk):
+                if abs(kkt[i, c]) > big:
+                    big = abs(kkt[i, c])
+                    p = i
+            if big == 0.0:
+                return 0
+            piv[c] = p
+            if p != c:
+                for j in range(nk):
+                    t = kkt[c, j]
+                    kkt[c, j] = kkt[p, j]
+                    kkt[p, j] = t
+            inv = 1.0 / kkt[c, c]
+            for i in range(c + 1, nk):
+                kkt[i, c] *= inv
+            for i in range(c + 1, nk):
+                f = kkt[i, c]
+                if f != 0.0:
+                    for j in range(c + 1, nk):
+                        kkt[i, j] -= f * kkt[c, j]
+        for c in range(nk):                     # the same swaps on the right-hand side
+            p = piv[c]
+            if p != c:
+                t = sol[c]
+                sol[c] = sol[p]
+                sol[p] = t
+        for i in range(nk):                     # L y = P rhs (unit diagonal), U s = y
+            acc = sol[i]
+            for l in range(i):
+                acc -= kkt[i, l] * sol[l]
+            sol[i] = acc
+        for i in range(nk - 1, -1, -1):
+            acc = sol[i]
+            for l in range(i + 1, nk):
+                acc -= kkt[i, l] * sol[l]
+            sol[i] = acc / kkt[i, i]
+        for i in range(n):
+            x[i] = sol[i]
+        done = True
+        for k in range(m):                     # λ ≥ 0 on a correct active set
+            sol[n + k] *= sign[idx[k]]
+            if sol[n + k] < -tol:
+                done = False
+        for r in range(n_in):
+            acc = 0.0
+            for i in range(n):
+                acc += cmat[r, i] * x[i]
+            if acc > upper[r] + tol:
+                sign[r] = 1.0
+                done = False
+            elif acc < lower[r] - tol:
+                sign[r] = -1.0
+                done = False
+        if done:
+            return 1
+        for k in range(m):                     # rows with the wrong sign leave the set
+            if sol[n + k] < -tol:
+                sign[idx[k]] = 0.0
+    return 0
 
 
 def state_estimate(x, gain, dt, lag, q_meas, dq_meas, u_prev, extra, use_given, acc_given, minv,

@@ -10,8 +10,8 @@ oracle; this module runs the same arithmetic as numba-compiled kernels
 - :class:`CompiledMPC` — linearisation, zero-order hold, condensing, H and g, the exact
   unconstrained shortcut, its constraint check, the clipping and the on-the-limit flags: one
   kernel call per step. When the shortcut is infeasible, the QP terms it left in its buffers go
-  to the controller's proxsuite workspace (created once, warm-started) and a second small kernel
-  clips the result. For a model other than the nominal one the linearisation is Pinocchio's
+  to the controller's proxsuite workspace (created once, warm-started); a second kernel polishes
+  its answer, a third clips the result. For a model other than the nominal one the linearisation is Pinocchio's
   (``computeABADerivatives`` in :func:`~ama_pin.control.linear_model.linearise`), before the
   kernel.
 
@@ -31,19 +31,20 @@ import numpy as np
 
 from ama_pin.control import _kernel_src
 from ama_pin.control.linear_model import linearise, with_mass_offset
+from ama_pin.control.mpc_qp import ACTIVE_DUAL, POLISH_ROUNDS, POLISH_TOL
 from ama_pin.control.settings import AT_LIMIT
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import user_cache_dir
 from ama_pin.model.dynamics import NominalDynamics
 
 __all__ = ["KERNELS", "load_kernels", "numba_available", "CompiledEstimator", "CompiledMPC",
-           "CompiledStateEstimator"]
+           "CompiledPolish", "CompiledStateEstimator"]
 
 KERNELS = ("python", "compiled")
 """The values of ``ControllerSettings.kernel``."""
 
 _HELPERS = ("clip3", "rbf_hidden", "finish")
-_KERNELS = ("estimate", "mpc_step", "state_estimate")
+_KERNELS = ("estimate", "mpc_step", "polish", "state_estimate")
 
 
 def numba_available() -> bool:
@@ -211,6 +212,36 @@ class CompiledStateEstimator:
         return self._out[0].copy(), self._out[1].copy()
 
 
+class CompiledPolish:
+    """:meth:`~ama_pin.control.mpc_qp.QPWorkspace._polish` compiled, with its scratch buffers.
+
+    Args:
+        constraint_matrix: C (n_in, n).
+    """
+
+    def __init__(self, constraint_matrix: np.ndarray):
+        self._k = load_kernels()
+        self.cmat = np.ascontiguousarray(constraint_matrix, float)
+        n_in, n = self.cmat.shape
+        self._sign = np.zeros(n_in)
+        self._idx = np.zeros(n_in, np.int64)
+        self._kkt = np.zeros((n + n_in, n + n_in))
+        self._piv = np.zeros(n + n_in, np.int64)
+        self._sol = np.zeros(n + n_in)
+
+    def __call__(self, hessian, gradient, lower, upper, z) -> np.ndarray | None:
+        """The exact minimiser (n,) on the active set that ProxQP's duals ``z`` (n_in,) start
+        from, or None when it does not check out (as the Python polish)."""
+        x = np.empty(len(gradient))
+        ok = self._k.polish(np.ascontiguousarray(hessian, float),
+                            np.ascontiguousarray(gradient, float), self.cmat,
+                            np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
+                            np.ascontiguousarray(z, float), ACTIVE_DUAL, POLISH_TOL,
+                            POLISH_ROUNDS, self._sign, self._idx, self._kkt, self._piv,
+                            self._sol, x)
+        return x if ok else None
+
+
 class CompiledMPC:
     """The buffers and the per-step calls of the compiled MPC step of one controller.
 
@@ -266,6 +297,11 @@ class CompiledMPC:
         self.u_at = np.zeros(3, np.bool_)
         self._zero3 = np.zeros(3)
         self._zero33 = np.zeros((3, 3))
+        self.polish = CompiledPolish(self.cmat)
+
+    def _polish(self, z):
+        """The compiled polish of the QP in the buffers, from ProxQP's duals ``z``."""
+        return self.polish(self.hess, self.grad, self.lower, self.upper, z)
 
     def step(self, q, dq, u_prev, tau_extra, x_ref, start, mass_offset):
         """One step; returns (ok, qp iterations, τ, τ before clipping, Δu flags, u flags)."""
@@ -286,7 +322,8 @@ class CompiledMPC:
                               self.du_at, self.u_at)
         iters, ok = 0, True
         if not shortcut:
-            sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper)
+            sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper,
+                                       self._polish)
             ok, iters = sol.ok, sol.iterations
             k.finish(sol.x, ok, u_prev, self.du_max, self.u_max, AT_LIMIT, self.tau,
                      self.tau_raw, self.du_at, self.u_at)

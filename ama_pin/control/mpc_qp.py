@@ -17,7 +17,9 @@ Polish (``polish=True``, the MPC's default): ProxQP stops within its tolerance, 
 depends on where it stopped — the iteration count, a discontinuous function of H and g. The
 exact minimiser on ProxQP's active set (one KKT solve, checked for feasibility and the duals'
 signs) replaces it; the MPC's torques then no longer depend on the solver's stopping point (the
-compiled and the Python step agree to rounding on every step, not only on the shortcut's).
+compiled and the Python step agree to rounding on every step, not only on the shortcut's). The
+compiled step passes its own polish (the same rounds on its Cholesky factor of H,
+:func:`ama_pin.control._kernel_src.polish`) to :meth:`QPWorkspace.solve_qp`.
 
 :meth:`QPWorkspace.reset` (the MPC calls it at the start of every run) drops the warm start:
 a new ProxQP is created, so a reused controller's run is the same as a fresh one's.
@@ -33,11 +35,13 @@ import proxsuite
 from ama_pin.control.mpc_problem import QPTerms
 
 
-_POLISH_ROUNDS = 10
+POLISH_ROUNDS = 10
 """Active-set corrections of the polish (rows added where violated, dropped where λ < 0)."""
+POLISH_TOL = 1e-9
+"""Feasibility and dual-sign tolerance of the polish's check (unit-scaled rows and duals)."""
 _TIGHT_EPS = 1e-12
 """Tolerance of the cold re-solve when the polish fails (a few steps in a thousand)."""
-_ACTIVE_DUAL = 1e-8
+ACTIVE_DUAL = 1e-8
 """|z| above this marks an active row in the polish (duals of the unit-scaled problem are
 1e-5 … 1 where a limit binds)."""
 
@@ -103,8 +107,11 @@ class QPWorkspace:
         return self.solve_qp(terms.hessian, terms.gradient, terms.lower, terms.upper)
 
     def solve_qp(self, hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray,
-                 upper: np.ndarray) -> QPSolution:
-        """ProxQP on the constrained problem (no shortcut), warm-started as described."""
+                 upper: np.ndarray, polish=None) -> QPSolution:
+        """ProxQP on the constrained problem (no shortcut), warm-started as described.
+
+        ``polish``: used instead of :meth:`_polish`, called with ProxQP's duals z (n_in,) and
+        returning the polished solution (n,) or None (the compiled step's)."""
         qp = self._qp
         if not self._initialised:
             qp.init(hessian, gradient, None, None, self._c, lower, upper)
@@ -123,7 +130,9 @@ class QPWorkspace:
             self._warm = False
         x = np.array(qp.results.x)
         if ok and self._polish_on:
-            polished = self._polish(hessian, gradient, lower, upper, np.asarray(qp.results.z))
+            z = np.asarray(qp.results.z)
+            polished = (self._polish(hessian, gradient, lower, upper, z) if polish is None
+                        else polish(z))
             if polished is None:       # degenerate or cycling active set: solve to 1e-12, cold
                 polished = self._tight(hessian, gradient, lower, upper)
             x = x if polished is None else polished
@@ -155,9 +164,9 @@ class QPWorkspace:
         None.
         """
         n = len(gradient)
-        sign = np.where(np.abs(z) > _ACTIVE_DUAL, np.sign(z), 0.0)   # +1 upper, −1 lower bound
-        tol = 1e-9
-        for _ in range(_POLISH_ROUNDS):
+        sign = np.where(np.abs(z) > ACTIVE_DUAL, np.sign(z), 0.0)   # +1 upper, −1 lower bound
+        tol = POLISH_TOL
+        for _ in range(POLISH_ROUNDS):
             active = np.flatnonzero(sign)
             m = len(active)
             a = self._c[active]

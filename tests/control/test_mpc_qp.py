@@ -161,3 +161,36 @@ def test_a_reused_mpc_runs_like_a_fresh_one():
     np.testing.assert_array_equal(logs[1].tau_cmd_nm, logs[0].tau_cmd_nm)
     # the polish hides the warm start from the torques; the solver's iterations show it
     np.testing.assert_array_equal(logs[1].info["qp_iters"], logs[0].info["qp_iters"])
+
+
+def test_compiled_polish_is_the_python_polish_and_recovers_a_wrong_active_set():
+    """The compiled polish (LU on the KKT system, in numba) gives the enumerated optimum from
+    ProxQP's duals, as the numpy polish does; from no active row at all, or from every row
+    active with the wrong sign, its rounds still reach the optimum."""
+    import pytest
+    pytest.importorskip("numba")
+    from ama_pin.control.kernels import CompiledPolish
+
+    rng = np.random.default_rng(11)
+    c = rng.standard_normal((5, 3))
+    loose = QPWorkspace(c, max_iter=1000, eps_abs=1e-3)
+    compiled = CompiledPolish(c)
+    recovered = active_cases = 0
+    for _ in range(10):
+        a = rng.standard_normal((3, 3))
+        h = a @ a.T + 0.5 * np.eye(3)
+        g = 3.0 * rng.standard_normal(3)
+        lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
+        exact = brute_force_qp(h, g, c, lo, up)
+        active_cases += int(np.any(np.isclose(c @ exact, lo) | np.isclose(c @ exact, up)))
+        assert loose.solve(QPTerms(h, g, lo, up)).ok
+        z = np.array(loose._qp.results.z)
+        x = compiled(h, g, lo, up, z)
+        np.testing.assert_allclose(x, exact, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(x, loose._polish(h, g, lo, up, z), rtol=0, atol=1e-13)
+        for start in (np.zeros(5), -np.sign(c @ exact - 0.5 * (lo + up))):
+            x = compiled(h, g, lo, up, start)
+            if x is not None:
+                np.testing.assert_allclose(x, exact, rtol=0, atol=1e-12)
+                recovered += 1
+    assert active_cases >= 4 and recovered >= 10          # most wrong starts recover
