@@ -9,7 +9,11 @@ before and after and each run's process CPU time are reported beside the wall ti
 - **new**: ``kernel = "compiled"`` (numba kernels) on the lean :class:`Plant`.
 
 Measured on the standard scenario: the MPC + RBF step time (median / p99 / max, pooled over the
-runs), the 5 s run's wall and CPU time, plant and controller shares, the ratios old / new; the
+runs) in the simulation loop and with the controller alone (each run's measurements played back
+to a fresh controller by :class:`ReplayBackend`: the same inputs, the same torques, checked bit
+for bit, but no simulated plant between the steps evicting the controller's caches — what a
+controller on its own core next to real motors sees), the 5 s run's wall and CPU time, plant and
+controller shares, the ratios old / new; the
 startup cost in fresh processes (import time, the kernels' load from the numba cache, the
 first-run penalty, a cold ``ama run --no-figures`` with each kernel); MPC + RBF at 500 Hz and
 1 kHz (:func:`~ama_pin.control.settings.for_control_period`); and a sweep of closed-loop runs on
@@ -48,16 +52,56 @@ def _stats_us(samples_s) -> dict:
             "max": float(np.max(us))}
 
 
+class ReplayBackend:
+    """A backend that plays back recorded measurements (``step`` ignores the torque): the
+    controller runs alone in the loop, on exactly the inputs it saw in the recorded run.
+
+    Args:
+        measurements: the measurement the controller saw at each step k = 0 … N − 1.
+        control_period_s: the control period [s].
+    """
+
+    name = "replay"
+
+    def __init__(self, measurements: list, control_period_s: float):
+        self._meas, self.control_period_s, self._k = measurements, control_period_s, 0
+
+    def start(self, q_start_rad, tau_hold_nm):
+        self._k = 0
+        return self._meas[0]
+
+    def step(self, tau_nm):
+        self._k = min(self._k + 1, len(self._meas) - 1)
+        return self._meas[self._k]
+
+    def stop(self, reason: str) -> None:
+        pass
+
+    def stats(self) -> dict:
+        return {}
+
+
 def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm,
-             train: bool = True):
+             train: bool = True, replay: bool = False):
+    """One timed run; with ``replay`` also the run played back to the controller alone (its
+    log, or None)."""
     settings = replace(controller_settings(scenario, arm), kernel=kernel)
     plant = make_plant(scenario, seed, arm)
     if plant_cls is not None:
         plant.__class__ = plant_cls
+    seen: list = []
+    observer = (lambda k, meas, tau: seen.append(meas)) if replay else None
     c0, t0 = time.process_time(), time.perf_counter()
     result = run_scenario(scenario, controller, seed, plant=plant, arm=arm, settings=settings,
-                          train=train)
-    return result, time.perf_counter() - t0, time.process_time() - c0
+                          train=train, observer=observer)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    alone = None
+    if replay:
+        alone = run_scenario(scenario, controller, seed,
+                             ReplayBackend(seen, scenario.control_period_s),
+                             plant=make_plant(scenario, seed, arm), arm=arm, settings=settings,
+                             train=train).log
+    return result, wall, cpu, alone
 
 
 def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
@@ -69,14 +113,17 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
     arm = arm or scenario_arm(s)
     for kernel, cls in PATHS.values():                 # warm-up: imports, numba cache, caches
         _one_run(s, controller, seeds[0], kernel, cls, arm, train)
-    acc = {name: {"steps": [], "walls": [], "cpus": [], "plant": [], "ctrl": [], "rms": []}
-           for name in PATHS}
+    acc = {name: {"steps": [], "alone": [], "faithful": True, "walls": [], "cpus": [],
+                  "plant": [], "ctrl": [], "rms": []} for name in PATHS}
     for _ in range(repeats):
         for seed in seeds:
             for name, (kernel, cls) in PATHS.items():
-                r, wall, cpu = _one_run(s, controller, seed, kernel, cls, arm, train)
+                r, wall, cpu, alone = _one_run(s, controller, seed, kernel, cls, arm, train,
+                                               replay=True)
                 a = acc[name]
                 a["steps"].append(r.log.step_time_s)
+                a["alone"].append(alone.step_time_s)
+                a["faithful"] &= bool(np.array_equal(alone.tau_cmd_nm, r.log.tau_cmd_nm))
                 a["walls"].append(wall)
                 a["cpus"].append(cpu)
                 a["plant"].append(r.log.backend_stats.get("plant_wall_s", float("nan")))
@@ -87,6 +134,8 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
         out[name] = {"kernel": PATHS[name][0],
                      "plant": "reference" if PATHS[name][1] is ReferencePlant else "lean",
                      "control_step_us": _stats_us(np.concatenate(a["steps"])),
+                     "control_step_alone_us": _stats_us(np.concatenate(a["alone"])),
+                     "replay_same_torques": a["faithful"],
                      "run_wall_s": {"median": float(np.median(a["walls"])),
                                     "min": float(np.min(a["walls"]))},
                      "run_cpu_s_median": float(np.median(a["cpus"])),
@@ -97,6 +146,9 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
     out["ratio_old_over_new"] = {
         "step_median": old["control_step_us"]["median"] / new["control_step_us"]["median"],
         "step_p99": old["control_step_us"]["p99"] / new["control_step_us"]["p99"],
+        "step_alone_median": (old["control_step_alone_us"]["median"]
+                              / new["control_step_alone_us"]["median"]),
+        "step_alone_p99": old["control_step_alone_us"]["p99"] / new["control_step_alone_us"]["p99"],
         "run_wall_median": old["run_wall_s"]["median"] / new["run_wall_s"]["median"],
         "run_cpu_median": old["run_cpu_s_median"] / new["run_cpu_s_median"],
         "plant_median": old["run_plant_s_median"] / new["run_plant_s_median"]}
@@ -175,7 +227,7 @@ def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
     out = {}
     for period in periods_s:
         s = replace(base, control_period_s=period)
-        r, wall, cpu = _one_run(s, controller, seed, "compiled", None, arm, train)
+        r, wall, cpu, _ = _one_run(s, controller, seed, "compiled", None, arm, train)
         settings = controller_settings(s, arm)
         log = r.log
         du = np.abs(np.diff(np.vstack([log.tau_start_nm, log.tau_sent_nm]), axis=0))
