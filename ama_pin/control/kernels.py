@@ -24,6 +24,7 @@ a :class:`~ama_pin.core.errors.ConfigError` that says so.
 from __future__ import annotations
 
 import os
+import sys
 import types
 from functools import lru_cache
 
@@ -53,6 +54,24 @@ def numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
+def _import_array_math_without_scipy_linalg() -> None:
+    """numba's array-math registry, imported while ``scipy.linalg`` is hidden.
+
+    On import, ``numba.np.arraymath`` imports ``scipy.linalg`` (0.2 s here, a third of the
+    compiled path's start-up) only to choose how it compiles ``np.vdot`` (BLAS or a plain loop);
+    the kernels use no BLAS. Hidden, that check finds no BLAS and nothing else changes: numba's
+    linear-algebra functions still import scipy when one is compiled, and when scipy.linalg is
+    already imported (training imports it) the registry is imported as usual.
+    """
+    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+    sys.modules["scipy.linalg"] = None          # import scipy.linalg… → ImportError
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        del sys.modules["scipy.linalg"]
+
+
 @lru_cache(maxsize=1)
 def load_kernels() -> types.SimpleNamespace:
     """The compiled kernels (compiled on first call, or loaded from the on-disk cache).
@@ -67,6 +86,7 @@ def load_kernels() -> types.SimpleNamespace:
         raise ConfigError("controller.settings.kernel", "kernel = 'compiled' needs numba "
                           "(pip install numba, or the package's dependencies); use kernel = "
                           f"'python' without it ({exc})", "settings") from exc
+    _import_array_math_without_scipy_linalg()
     src = _kernel_src
     out = {}
     # helpers first: the kernels then resolve them as compiled functions from the module globals;

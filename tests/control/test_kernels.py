@@ -159,3 +159,27 @@ def test_numba_cache_lives_in_the_user_cache_folder(tmp_path):
     assert runs[0] == ["0", "1"]            # compiled (a miss) ...
     assert runs[1] == ["1", "0"]            # ... and loaded by the next process
     assert list((tmp_path / "numba").rglob("*.nbi"))
+
+
+_SCIPY_PROBE = r"""
+import sys
+import numpy as np
+from ama_pin.control import kernels
+kernels.load_kernels().clip3(np.zeros(3), 1.0)     # numba's registries load on the first call
+print("scipy.linalg" in sys.modules)
+import numba
+@numba.njit
+def solve(a, b):
+    return np.linalg.solve(a, b)
+print(float(solve(np.array([[2.0, 0.0], [0.0, 4.0]]), np.array([2.0, 2.0]))[1]))
+import scipy.linalg
+print(float(scipy.linalg.solve(np.eye(2) * 2.0, np.ones(2))[0]))
+"""
+
+
+def test_kernels_load_without_scipy_linalg_and_leave_it_working():
+    """Loading the kernels does not import scipy.linalg (numba's registry would, for BLAS the
+    kernels do not use); afterwards numba's linear algebra and scipy.linalg both still work."""
+    out = subprocess.run([sys.executable, "-c", _SCIPY_PROBE], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "0.5", "0.5"]
