@@ -189,7 +189,17 @@ def test_stale_reply_never_becomes_silent_zero(kit, motors_file):
 
 
 def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
-    """A SIGINT arriving while stop() sends the safe frames is ignored: all disables still go out."""
+    """A SIGINT arriving while stop() sends the safe frames is ignored: all disables still go out.
+    (Python's own Ctrl-C handler is installed for the test: a suite started in the background
+    inherits SIGINT ignored.)"""
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _second_ctrl_c_during_stop(kit, motors_file)
+    finally:
+        signal.signal(signal.SIGINT, inherited)
+
+
+def _second_ctrl_c_during_stop(kit, motors_file):
     path, channel = motors_file()
     cfg = load_motors(path)
     sniffer = kit.Sniffer(channel)
@@ -197,16 +207,22 @@ def test_second_ctrl_c_cannot_cut_the_disable_frames(kit, motors_file):
         emu.plant.reset(kit.Q0)
         backend = CanBackend(cfg, PERIOD_S)
         backend.start(kit.Q0, np.zeros(3))
-        send = backend.transport.send
+        send_must = backend.transport.send_must   # what the stop sends its rounds with
+        rounds = []
 
-        def send_then_interrupt(can_id, data):
-            t = send(can_id, data)
+        def send_must_then_interrupt(frames, what):
+            out = send_must(frames, what)
+            rounds.append(what)
             os.kill(os.getpid(), signal.SIGINT)  # delivered at once to the main thread
-            return t
+            return out
 
-        backend.transport.send = send_then_interrupt
-        backend.stop("test")  # must not raise KeyboardInterrupt
+        backend.transport.send_must = send_must_then_interrupt
+        try:
+            backend.stop("test")
+        except KeyboardInterrupt:
+            pytest.fail("a Ctrl-C during the stop interrupted it")
         time.sleep(0.01)
+    assert rounds == ["zero-torque", "disable"]          # a Ctrl-C after each round
     sniffer.close()
     kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
     assert kinds[-3:] == ["disable"] * 3
