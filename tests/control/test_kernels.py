@@ -183,3 +183,21 @@ def test_kernels_load_without_scipy_linalg_and_leave_it_working():
     out = subprocess.run([sys.executable, "-c", _SCIPY_PROBE], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "0.5", "0.5"]
+
+
+def test_finish_clips_into_both_limits_and_flags_them():
+    """The compiled clip of u(k) = u(k−1) + Δu against closed forms: the slew limit first, then
+    the torque limit; a failed QP holds u(k−1) inside the torque limit; the raw command is kept."""
+    from ama_pin.control.settings import AT_LIMIT
+    k = kernels.load_kernels()
+    du_max, u_max = 0.05, 2.0
+    u_prev = np.array([1.99, -1.0, 0.3])
+    v = np.array([1.0, -3.0, 2.0])               # +0.05 (over u_max), −0.15 and +0.1 (Δu_max)
+    tau, raw = np.zeros(3), np.zeros(3)
+    du_at, u_at = np.zeros(3, np.bool_), np.zeros(3, np.bool_)
+    k.finish(v, True, u_prev, du_max, u_max, AT_LIMIT, tau, raw, du_at, u_at)
+    np.testing.assert_allclose(tau, [2.0, -1.05, 0.35], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(raw, u_prev + v * du_max, rtol=0, atol=1e-15)
+    assert list(u_at) == [True, False, False] and list(du_at) == [False, True, True]
+    k.finish(v, False, np.array([2.5, -2.5, 0.3]), du_max, u_max, AT_LIMIT, tau, raw, du_at, u_at)
+    np.testing.assert_array_equal(tau, [2.0, -2.0, 0.3])
