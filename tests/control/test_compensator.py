@@ -166,3 +166,22 @@ def test_save_load_round_trip_and_mismatch(tmp_path, nominal_dyn):
         Compensator.load(path, {"scenario_sha256": "other"})
     with pytest.raises(WeightsMismatch, match="train-comp"):
         Compensator.load(tmp_path / "missing.npz")
+
+
+def test_with_references_half_the_centres_sit_on_them(nominal_dyn):
+    """Given the runs' references, n_centres // 2 centres are reference states (farthest-point
+    picks among them, in the network's normalised inputs) and the rest come from the data; the
+    network has n_centres in all."""
+    from ama_pin.core.protocols import JointReference
+
+    log = synthetic_log(nominal_dyn, 3)
+    t = np.arange(300) * 0.01
+    q = np.stack([0.2 + 0.3 * np.sin(t), 0.4 * np.cos(t), 0.1 + 0.0 * t], axis=1)
+    dq = np.gradient(q, 0.01, axis=0)
+    ref = JointReference(t, q, dq, np.gradient(dq, 0.01, axis=0), np.zeros((300, 3)), "LU")
+    comp = fit_compensator([log], [ref], nominal_dyn, n_centres=30, ridge=1e-6, window=1)
+    net = comp.network
+    assert len(net.centres) == 30
+    z_ref = (np.hstack([q, dq]) - net.input_offset) / net.input_scale
+    dist = np.min(np.linalg.norm(net.centres[:, None, :] - z_ref[None], axis=2), axis=1)
+    assert np.sum(dist < 1e-12) == 15
