@@ -235,7 +235,11 @@ class Plant:
         return pin.aba(self.model, self.data, qf, vf, np.concatenate([wrench, arm_tau]))
 
     def _advance_coupled(self, tau, duration_s: float) -> None:
-        """RK4 on the full state (q on the manifold through ``pin.integrate``)."""
+        """RK4 on the full state, on the manifold: Runge–Kutta–Munthe-Kaas, each stage's
+        configuration q0 ⊕ Θ_i (``pin.integrate``) and its velocity mapped back to the tangent
+        space at q0 through dexp⁻¹ (``Jexp6(Θ_i)⁻¹`` on the base's twist; the arm's joints are
+        Euclidean). Summing the stages' twists without that map, as classical RK4 in a vector
+        space does, is only second order in the base's rotation."""
         n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
         h = duration_s / n_steps
         t0 = self.t_s
@@ -252,16 +256,27 @@ class Plant:
             return self._full_acc(q, v, tau_ext[j], _Desired(desired.q[j], desired.v[j],
                                                             desired.a[j]))
 
+        def tangent(theta, v):          # Θ̇ of q0 ⊕ Θ moving at v
+            out = v.copy()
+            out[:nb] = np.linalg.solve(pin.Jexp6(theta[:nb]), v[:nb])
+            return out
+
         for i in range(n_steps):
             j0, j1, j2 = 2 * i, 2 * i + 1, 2 * i + 2
             k1v = acc(qf, vf, j0)
-            k2q = vf + 0.5 * h * k1v
-            k2v = acc(integrate(model, qf, 0.5 * h * vf), k2q, j1)
-            k3q = vf + 0.5 * h * k2v
-            k3v = acc(integrate(model, qf, 0.5 * h * k2q), k3q, j1)
-            k4q = vf + h * k3v
-            k4v = acc(integrate(model, qf, h * k3q), k4q, j2)
-            qf = integrate(model, qf, h / 6.0 * (vf + 2 * k2q + 2 * k3q + k4q))
+            th2 = 0.5 * h * vf
+            v2 = vf + 0.5 * h * k1v
+            k2v = acc(integrate(model, qf, th2), v2, j1)
+            d2 = tangent(th2, v2)
+            th3 = 0.5 * h * d2
+            v3 = vf + 0.5 * h * k2v
+            k3v = acc(integrate(model, qf, th3), v3, j1)
+            d3 = tangent(th3, v3)
+            th4 = h * d3
+            v4 = vf + h * k3v
+            k4v = acc(integrate(model, qf, th4), v4, j2)
+            d4 = tangent(th4, v4)
+            qf = integrate(model, qf, h / 6.0 * (vf + 2 * d2 + 2 * d3 + d4))
             vf = vf + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
             self._base_history.append((t0 + (i + 1) * h, qf[:nqb].copy()))
         self._base_q, self._q = qf[:nqb].copy(), qf[nqb:].copy()

@@ -233,3 +233,22 @@ def test_lean_plant_step_matches_the_reference_open_loop(arm):
 
 def _has_numba() -> bool:
     return importlib.util.find_spec("numba") is not None
+
+
+@pytest.mark.parametrize("coupled", [False, True])
+def test_rk4_converges_at_fourth_order(arm, coupled):
+    """Halving the integration step shrinks the change of the state after 0.2 s by ~2⁴ = 16
+    (classical RK4), with the drone prescribed and with two-way coupling: an independent check
+    of each integrator's stages (the two plants share the coupled one). Viscous friction only:
+    the tanh Coulomb term is too stiff at rest for these steps to be in RK4's asymptotic range."""
+    base = SwayingBase((SwayComponent("roll", 0.05, 0.6, 0.3),))
+    finals = []
+    for step in (0.002, 0.001, 0.0005):
+        p = Plant(arm, 0.3, 1.15, JointFriction(0.05), None, base, step_s=step,   # smooth
+                  coupling=HoverLoopGains() if coupled else None)
+        p.reset(Q)
+        p.advance(TAU, 0.2)
+        q, dq = p.state()
+        finals.append(np.concatenate([q, dq, p.base_pose() if coupled else []]))
+    ratio = np.linalg.norm(finals[0] - finals[1]) / np.linalg.norm(finals[1] - finals[2])
+    assert 13.0 < ratio < 20.0       # a second-order stage gives ~4 (the coupled one did: 5.5)
