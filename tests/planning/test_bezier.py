@@ -20,6 +20,7 @@ def test_cubic_matches_corrected_eq10(standard_points):
     """The cubic equals the corrected Eq. 10 (third term 3 s² (1 − s) P2)."""
     P = standard_points
     curve = BezierCurve(P)
+    assert curve.order == 3
     for s in (0.0, 0.2, 0.7, 1.0):
         eq10 = (1 - s) ** 3 * P[0] + 3 * s * (1 - s) ** 2 * P[1] + 3 * s**2 * (1 - s) * P[2] + s**3 * P[3]
         np.testing.assert_allclose(curve.position(s), eq10, atol=1e-15)
