@@ -28,6 +28,8 @@ def test_numeric_derivatives_agree_with_jacobian(arm, standard_points):
     jac = position_jacobian_closed_form(arm.geometry, b.reference.q_rad)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", jac, b.dq_analytic_rad_s), b.v_m_s, atol=1e-12)
     err = b.derivative_error()
+    ev = np.abs(b.dq_numeric_rad_s - b.dq_analytic_rad_s)
+    assert err["dq_max_abs_rad_s"] == ev.max() and err["dq_peak_rad_s"] > 0.1
     assert err["dq_max_abs_rad_s"] < 1e-3 * err["dq_peak_rad_s"]
     assert err["ddq_rms_rad_s2"] < 1e-2 * err["ddq_peak_rad_s2"]
     np.testing.assert_allclose(b.dq_analytic_rad_s[[0, -1]], 0.0, atol=1e-12)

@@ -52,6 +52,7 @@ def test_nine_regions_merge_into_four_as_in_table3(geom):
     for r in rmap.regions:
         assert r.label == TABLE3_LABELS[r.number]
         assert tuple(int(s > 0) for s in r.shift) == TABLE3_SHIFTS[r.number]
+        assert all(s in (0.0, 2 * np.pi) for s in r.shift)      # whole turns of the torus
     assert abs(sum(r.area_fraction for r in rmap.regions) - 1.0) < 1e-12
 
 
