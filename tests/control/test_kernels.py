@@ -201,3 +201,23 @@ def test_finish_clips_into_both_limits_and_flags_them():
     assert list(u_at) == [True, False, False] and list(du_at) == [False, True, True]
     k.finish(v, False, np.array([2.5, -2.5, 0.3]), du_max, u_max, AT_LIMIT, tau, raw, du_at, u_at)
     np.testing.assert_array_equal(tau, [2.0, -2.0, 0.3])
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_the_kernel_setting_picks_the_kernels(arm, controller):
+    """kernel = "compiled" builds the compiled MPC step and estimator, "python" neither (the
+    whole-run comparison above cannot tell a swapped choice: it compares the two with each
+    other)."""
+    scenario = load_scenario("standard")
+    settings = controller_settings(scenario, arm)
+    comp = load_compensator("standard", arm) if "+rbf" in controller else None
+    for kernel in ("python", "compiled"):
+        ctl = make_controller(controller, controller_dynamics(scenario, arm), arm,
+                              replace(settings, kernel=kernel), comp)
+        compiled = kernel == "compiled"
+        if hasattr(ctl, "_compiled"):                          # the MPC family
+            assert (ctl._compiled is not None) == compiled
+        estimator = getattr(ctl, "estimator", None)
+        if estimator is not None:
+            assert isinstance(estimator, kernels.CompiledEstimator) == compiled
+        assert hasattr(ctl, "_compiled") or estimator is not None or controller == "pid"
