@@ -6,6 +6,7 @@ import itertools
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from ama_pin.control.linear_model import prediction_model
 from ama_pin.control.mpc_problem import MPCProblem, QPTerms
@@ -42,19 +43,35 @@ def brute_force_qp(h, g, c, lo, up):
     return best_x
 
 
-def test_small_qp_matches_enumeration():
-    """Random 3-variable QPs with 5 two-sided inequalities: ProxQP equals the enumerated optimum."""
-    rng = np.random.default_rng(4)
+def random_small_qps(seed: int, n_cases: int):
+    """Random 3-variable QPs with 5 two-sided inequalities sharing one C: (C, a list of
+    (H, g, lo, up, the enumerated optimum))."""
+    rng = np.random.default_rng(seed)
     c = rng.standard_normal((5, 3))
-    ws = QPWorkspace(c, max_iter=1000, eps_abs=1e-10)
-    for _ in range(6):
+    cases = []
+    for _ in range(n_cases):
         a = rng.standard_normal((3, 3))
         h = a @ a.T + 0.5 * np.eye(3)
         g = 3.0 * rng.standard_normal(3)
         lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
+        cases.append((h, g, lo, up, brute_force_qp(h, g, c, lo, up)))
+    return c, cases
+
+
+def n_with_active_rows(c, cases) -> int:
+    """How many of the cases have a row of C on a bound at the optimum."""
+    return sum(int(np.any(np.isclose(c @ x, lo) | np.isclose(c @ x, up)))
+               for _, _, lo, up, x in cases)
+
+
+def test_small_qp_matches_enumeration():
+    """Random 3-variable QPs with 5 two-sided inequalities: ProxQP equals the enumerated optimum."""
+    c, cases = random_small_qps(4, 6)
+    ws = QPWorkspace(c, max_iter=1000, eps_abs=1e-10)
+    for h, g, lo, up, exact in cases:
         sol = ws.solve(QPTerms(h, g, lo, up))
         assert sol.ok
-        np.testing.assert_allclose(sol.x, brute_force_qp(h, g, c, lo, up), atol=1e-6)
+        np.testing.assert_allclose(sol.x, exact, atol=1e-6)
 
 
 def test_mpc_qp_satisfies_kkt_with_active_limits(full_dyn, kit):
@@ -121,25 +138,17 @@ def test_block_end_torque_rows_give_the_every_step_solution(full_dyn, kit):
 def test_polish_gives_the_exact_optimum_where_proxqp_stops_early():
     """With a loose tolerance ProxQP is off by ~1e-4; the polished answer is the enumerated
     optimum to rounding (and the unpolished one is not)."""
-    rng = np.random.default_rng(7)
-    c = rng.standard_normal((5, 3))
+    c, cases = random_small_qps(7, 8)
     loose = QPWorkspace(c, max_iter=1000, eps_abs=1e-3)
     polished = QPWorkspace(c, max_iter=1000, eps_abs=1e-3, polish=True)
     worst_raw = worst_pol = 0.0
-    active_cases = 0
-    for _ in range(8):
-        a = rng.standard_normal((3, 3))
-        h = a @ a.T + 0.5 * np.eye(3)
-        g = 3.0 * rng.standard_normal(3)
-        lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
-        exact = brute_force_qp(h, g, c, lo, up)
-        active_cases += int(np.any(np.isclose(c @ exact, lo) | np.isclose(c @ exact, up)))
+    for h, g, lo, up, exact in cases:
         raw = loose.solve(QPTerms(h, g, lo, up))
         pol = polished.solve(QPTerms(h, g, lo, up))
         assert raw.ok and pol.ok
         worst_raw = max(worst_raw, np.abs(raw.x - exact).max())
         worst_pol = max(worst_pol, np.abs(pol.x - exact).max())
-    assert active_cases >= 4
+    assert n_with_active_rows(c, cases) >= 4
     assert worst_pol < 1e-12 < 1e-7 < worst_raw
 
 
@@ -167,22 +176,14 @@ def test_compiled_polish_is_the_python_polish_and_recovers_a_wrong_active_set():
     """The compiled polish (LU on the KKT system, in numba) gives the enumerated optimum from
     ProxQP's duals, as the numpy polish does; from no active row at all, or from every row
     active with the wrong sign, its rounds still reach the optimum."""
-    import pytest
     pytest.importorskip("numba")
     from ama_pin.control.kernels import CompiledPolish
 
-    rng = np.random.default_rng(11)
-    c = rng.standard_normal((5, 3))
+    c, cases = random_small_qps(11, 10)
     loose = QPWorkspace(c, max_iter=1000, eps_abs=1e-3)
     compiled = CompiledPolish(c)
-    recovered = active_cases = 0
-    for _ in range(10):
-        a = rng.standard_normal((3, 3))
-        h = a @ a.T + 0.5 * np.eye(3)
-        g = 3.0 * rng.standard_normal(3)
-        lo, up = -rng.uniform(0.1, 1.0, 5), rng.uniform(0.1, 1.0, 5)
-        exact = brute_force_qp(h, g, c, lo, up)
-        active_cases += int(np.any(np.isclose(c @ exact, lo) | np.isclose(c @ exact, up)))
+    recovered = 0
+    for h, g, lo, up, exact in cases:
         assert loose.solve(QPTerms(h, g, lo, up)).ok
         z = np.array(loose._qp.results.z)
         x = compiled(h, g, lo, up, z)
@@ -193,4 +194,4 @@ def test_compiled_polish_is_the_python_polish_and_recovers_a_wrong_active_set():
             if x is not None:
                 np.testing.assert_allclose(x, exact, rtol=0, atol=1e-12)
                 recovered += 1
-    assert active_cases >= 4 and recovered >= 10          # most wrong starts recover
+    assert n_with_active_rows(c, cases) >= 4 and recovered >= 10   # most wrong starts recover
