@@ -86,6 +86,7 @@ def test_counts_and_timing():
         violation=np.array([True, False, True, False]), qp_failed=np.array([False, True, False, False]),
         step_time_s=np.array([1e-4, 2e-4, 3e-4, 1e-3])), GEOMETRY)
     assert (m["constraint_violations"], m["qp_failures"]) == (2, 1)
+    assert m["faults"] == 3                    # violations + QP failures + backend clamps (0)
     assert m["clipped_steps"] == 0
     assert m["control_step_us"]["median"] == pytest.approx(250.0)
     assert m["control_step_us"]["max"] == pytest.approx(1000.0)
