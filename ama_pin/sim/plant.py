@@ -17,7 +17,9 @@ constant over :meth:`Plant.advance`, the wind d(t) and the base motion are evalu
 stage time.
 
 Optionally (``coupling``) the base is integrated too, held by the drone's hover loop
-(:mod:`ama_pin.sim.coupling`): the arm's reaction wrench then moves the drone.
+(:mod:`ama_pin.sim.coupling`): the arm's reaction wrench then moves the drone. The whole
+floating state is then integrated by RK4 on the manifold (Runge–Kutta–Munthe-Kaas on the base's
+SE(3), :meth:`Plant._advance_coupled`).
 """
 
 from __future__ import annotations
