@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import time
 from pathlib import Path
 
@@ -35,12 +36,22 @@ PROFILE = ""  # plain JSON channels (no ROS 2 profile)
 JOINT_NAMES = ["joint1", "joint2", "joint3"]
 
 
-def _point(p) -> dict:
-    return {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}
+def _xyz(row) -> dict:
+    return {"x": row[0], "y": row[1], "z": row[2]}
 
 
-def _floats(v) -> list:
-    return [float(x) if np.isfinite(x) else None for x in np.asarray(v, float).ravel()]
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def _rows(a) -> list:
+    """The rows of ``a`` (N, …) as lists of floats, non-finite values as None (JSON has no NaN):
+    one conversion per array, not per message."""
+    a = np.asarray(a, float)
+    rows = a.reshape(len(a), -1).tolist()
+    if not np.isfinite(a).all():
+        rows = [[x if math.isfinite(x) else None for x in row] for row in rows]
+    return rows
 
 
 def write_run_mcap(path: str | Path, result, frames=None, t0_wall_s: float | None = None) -> Path:
@@ -69,32 +80,42 @@ def write_run_mcap(path: str | Path, result, frames=None, t0_wall_s: float | Non
         "backend": stats.get("backend", ""), "status": log.status, "reason": log.reason,
         "control_period_s": result.scenario.control_period_s, "t0_wall_s": t0_wall_s}.items()})
 
-    def put(channel, t_ns: int, msg: dict, seq: int) -> None:
+    def put(channel, t_ns: int, msg: dict, seq: int, plain: bool = False) -> None:
+        """``plain``: ``msg`` holds only JSON types already (no numpy, no NaN)."""
         msg = {"timestamp": timestamp(t_ns), **msg}
         writer.add_message(ids[channel.topic], log_time=t_ns, publish_time=t_ns,
-                           data=json.dumps(to_jsonable(msg)).encode(), sequence=seq)
+                           data=json.dumps(msg if plain else to_jsonable(msg)).encode(),
+                           sequence=seq)
 
     wrist = wrist_trace_m(log, result.arm.geometry) if n and result.arm is not None else None
     t0_ns = int(round(t0_wall_s * 1e9))
-    for k in range(n):
-        t_s = float(log.t_s[k])
-        t_ns = t0_ns + int(round(t_s * 1e9))
-        put(JOINT_STATE, t_ns, {"t_s": t_s, "name": JOINT_NAMES,
-                                "position_rad": _floats(log.q_meas_rad[k]),
-                                "velocity_rad_s": _floats(log.dq_meas_rad_s[k]),
-                                "position_true_rad": _floats(log.q_true_rad[k]),
-                                "velocity_true_rad_s": _floats(log.dq_true_rad_s[k])}, k)
-        put(JOINT_REFERENCE, t_ns, {"t_s": t_s, "position_rad": _floats(ref.q_rad[k]),
-                                    "velocity_rad_s": _floats(ref.dq_rad_s[k]),
-                                    "acceleration_rad_s2": _floats(ref.ddq_rad_s2[k])}, k)
-        put(JOINT_TORQUE, t_ns, {"t_s": t_s, "commanded_nm": _floats(log.tau_cmd_nm[k]),
-                                 "sent_nm": _floats(log.tau_sent_nm[k]),
-                                 "qp_failed": bool(log.qp_failed[k]),
-                                 "violation": bool(log.violation[k])}, k)
+    if n:
+        q_meas, dq_meas = _rows(log.q_meas_rad[:n]), _rows(log.dq_meas_rad_s[:n])
+        q_true, dq_true = _rows(log.q_true_rad[:n]), _rows(log.dq_true_rad_s[:n])
+        q_ref, dq_ref = _rows(ref.q_rad[:n]), _rows(ref.dq_rad_s[:n])
+        ddq_ref = _rows(ref.ddq_rad_s2[:n])
+        tau_cmd, tau_sent = _rows(log.tau_cmd_nm[:n]), _rows(log.tau_sent_nm[:n])
+        qp_failed, violation = np.asarray(log.qp_failed).tolist(), np.asarray(log.violation).tolist()
+        t_list = np.asarray(log.t_s, float).tolist()
         if wrist is not None:
-            put(WRIST, t_ns, {"t_s": t_s, "position_m": _point(wrist[k]),
-                              "reference_m": _point(ref.wrist_m[k]),
-                              "error_m": float(np.linalg.norm(wrist[k] - ref.wrist_m[k]))}, k)
+            wrist_rows, wref_rows = _rows(wrist[:n]), _rows(ref.wrist_m[:n])
+            err = [float(np.linalg.norm(d)) for d in wrist[:n] - ref.wrist_m[:n]]
+    for k in range(n):
+        t_s = t_list[k]
+        t_ns = t0_ns + int(round(t_s * 1e9))
+        put(JOINT_STATE, t_ns, {"t_s": t_s, "name": JOINT_NAMES, "position_rad": q_meas[k],
+                                "velocity_rad_s": dq_meas[k], "position_true_rad": q_true[k],
+                                "velocity_true_rad_s": dq_true[k]}, k, plain=True)
+        put(JOINT_REFERENCE, t_ns, {"t_s": t_s, "position_rad": q_ref[k],
+                                    "velocity_rad_s": dq_ref[k],
+                                    "acceleration_rad_s2": ddq_ref[k]}, k, plain=True)
+        put(JOINT_TORQUE, t_ns, {"t_s": t_s, "commanded_nm": tau_cmd[k],
+                                 "sent_nm": tau_sent[k], "qp_failed": bool(qp_failed[k]),
+                                 "violation": bool(violation[k])}, k, plain=True)
+        if wrist is not None:
+            put(WRIST, t_ns, {"t_s": t_s, "position_m": _xyz(wrist_rows[k]),
+                              "reference_m": _xyz(wref_rows[k]), "error_m": err[k]}, k,
+                plain=_finite(err[k]))
     last_ns = t0_ns + (int(round(float(log.t_s[-1]) * 1e9)) if n else 0)
     for seq, (t_wall, channel, direction, can_id, data, is_error) in enumerate(frames or ()):
         t_ns = int(round(t_wall * 1e9))
