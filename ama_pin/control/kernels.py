@@ -11,9 +11,9 @@ oracle; this module runs the same arithmetic as numba-compiled kernels
   unconstrained shortcut, its constraint check, the clipping and the on-the-limit flags: one
   kernel call per step. When the shortcut is infeasible, the QP terms it left in its buffers go
   to the controller's proxsuite workspace (created once, warm-started); a second kernel polishes
-  its answer, a third clips the result. For a model other than the nominal one the linearisation is Pinocchio's
-  (``computeABADerivatives`` in :func:`~ama_pin.control.linear_model.linearise`), before the
-  kernel.
+  its answer, a third clips the result. For a model other than the nominal one the
+  linearisation is Pinocchio's (``computeABADerivatives`` in
+  :func:`~ama_pin.control.linear_model.linearise`), before the kernel.
 
 numba is an optional dependency, imported on first use only; the compiled code is cached in
 ``<user cache>/numba`` (``NUMBA_CACHE_DIR``, set before numba loads unless the user set it), so
@@ -317,11 +317,11 @@ class CompiledMPC:
         self.u_at = np.zeros(3, np.bool_)
         self._zero3 = np.zeros(3)
         self._zero33 = np.zeros((3, 3))
-        self.polish = CompiledPolish(self.cmat)
+        self._polisher = CompiledPolish(self.cmat)
 
     def _polish(self, z):
         """The compiled polish of the QP in the buffers, from ProxQP's duals ``z``."""
-        return self.polish(self.hess, self.grad, self.lower, self.upper, z)
+        return self._polisher(self.hess, self.grad, self.lower, self.upper, z)
 
     def step(self, q, dq, u_prev, tau_extra, x_ref, start, mass_offset):
         """One step; returns (ok, qp iterations, τ, τ before clipping, Δu flags, u flags)."""

@@ -18,7 +18,7 @@ depends on where it stopped — the iteration count, a discontinuous function of
 exact minimiser on ProxQP's active set (one KKT solve, checked for feasibility and the duals'
 signs) replaces it; the MPC's torques then no longer depend on the solver's stopping point (the
 compiled and the Python step agree to rounding on every step, not only on the shortcut's). The
-compiled step passes its own polish (the same rounds on its Cholesky factor of H,
+compiled step passes its own polish (the same rounds and KKT solves, compiled:
 :func:`ama_pin.control._kernel_src.polish`) to :meth:`QPWorkspace.solve_qp`.
 
 :meth:`QPWorkspace.reset` (the MPC calls it at the start of every run) drops the warm start:

@@ -95,7 +95,8 @@ def write_run_mcap(path: str | Path, result, frames=None, t0_wall_s: float | Non
         q_ref, dq_ref = _rows(ref.q_rad[:n]), _rows(ref.dq_rad_s[:n])
         ddq_ref = _rows(ref.ddq_rad_s2[:n])
         tau_cmd, tau_sent = _rows(log.tau_cmd_nm[:n]), _rows(log.tau_sent_nm[:n])
-        qp_failed, violation = np.asarray(log.qp_failed).tolist(), np.asarray(log.violation).tolist()
+        qp_failed = np.asarray(log.qp_failed, bool).tolist()     # Python bools
+        violation = np.asarray(log.violation, bool).tolist()
         t_list = np.asarray(log.t_s, float).tolist()
         if wrist is not None:
             wrist_rows, wref_rows = _rows(wrist[:n]), _rows(ref.wrist_m[:n])
@@ -110,8 +111,8 @@ def write_run_mcap(path: str | Path, result, frames=None, t0_wall_s: float | Non
                                     "velocity_rad_s": dq_ref[k],
                                     "acceleration_rad_s2": ddq_ref[k]}, k, plain=True)
         put(JOINT_TORQUE, t_ns, {"t_s": t_s, "commanded_nm": tau_cmd[k],
-                                 "sent_nm": tau_sent[k], "qp_failed": bool(qp_failed[k]),
-                                 "violation": bool(violation[k])}, k, plain=True)
+                                 "sent_nm": tau_sent[k], "qp_failed": qp_failed[k],
+                                 "violation": violation[k]}, k, plain=True)
         if wrist is not None:
             put(WRIST, t_ns, {"t_s": t_s, "position_m": _xyz(wrist_rows[k]),
                               "reference_m": _xyz(wref_rows[k]), "error_m": err[k]}, k,
