@@ -62,8 +62,8 @@ def quantised(x: np.ndarray, full_range: float, bits: int) -> np.ndarray:
 def excitation_log(spec: IdentSpec):
     """(IdentificationLog, scenario) of one excitation run of the spec."""
     from ama_pin.planning.excitation import ExcitationSettings
-    from ama_pin.runs.excite import excitation_log_arrays, run_excitation
-    from ama_pin.runs.identify import IdentificationLog
+    from ama_pin.experiment.excite import excitation_log_arrays, run_excitation
+    from ama_pin.learned.identify import IdentificationLog
 
     scenario = cl.build_scenario(cl.RunSpec(wind_scale=spec.wind_scale))
     noise = scenario.noise
@@ -88,7 +88,7 @@ def excitation_log(spec: IdentSpec):
 def identify_log(log, arm=None):
     """(Identification, validation RMS) on one log, its last quarter held out."""
     from ama_pin.model.robot import load_arm
-    from ama_pin.runs.identify import IdentifySettings, identify, split_logs, validation_rms
+    from ama_pin.learned.identify import IdentifySettings, identify, split_logs, validation_rms
 
     arm = arm or load_arm()
     settings = IdentifySettings()
@@ -129,7 +129,7 @@ def identified_arm(out: Path, spec: IdentSpec) -> tuple[Path, dict]:
     ``identified.toml`` (standard, controllers on the identified model) into ``out``."""
     from ama_pin.core.io import write_text_atomic
     from ama_pin.core.resources import SCENARIO_DIR
-    from ama_pin.runs.identify import write_identified_description
+    from ama_pin.learned.identify import write_identified_description
 
     log, scenario = excitation_log(spec)
     ident, validation = identify_log(log)

@@ -20,7 +20,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from ama_pin.core.io import to_jsonable
 from ama_pin.model.robot import load_arm
 from ama_pin.core.io import write_text_atomic
-from ama_pin.runs.bench_ik import benchmark_ik
+from ama_pin.bench.ik import benchmark_ik
 from ama_pin.planning.ik.online import geometric_error_demo
 from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 

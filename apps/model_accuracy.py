@@ -4,7 +4,7 @@
 
 Writes ``report.md``, PNG figures, ``results.json`` and one CSV per table into ``--out``
 (default ``docs/results/model_accuracy``). Q1 (model error over the joint space) needs only the
-model layer; Q2–Q3 run closed-loop sweeps through :func:`ama_pin.runs.sweep.run_sweep` (the records
+model layer; Q2–Q3 run closed-loop sweeps through :func:`ama_pin.experiment.sweep.run_sweep` (the records
 go to ``runs.jsonl`` as they finish; ``--resume`` reuses them); Q4 compares IK methods.
 Built on the library's public API only (see docs/studies.md).
 """
@@ -29,7 +29,7 @@ from apps._study_report import write_csv, write_json
 
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.sweep import run_sweep
+from ama_pin.experiment.sweep import run_sweep
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "model_accuracy"
 
@@ -65,7 +65,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def plant_model_settings():
     """Payload [kg] and link-mass scale of the standard scenario's plant."""
-    from ama_pin.runs.scenario import load_scenario
+    from ama_pin.experiment.scenario import load_scenario
 
     plant = load_scenario("standard").plant
     return float(plant.payload_kg), float(plant.link_mass_scale)
@@ -128,7 +128,7 @@ def part_identify(args, out: Path) -> dict:
 
 def load_scenario_plant():
     """The standard scenario's plant spec (the truth the identification is scored against)."""
-    from ama_pin.runs.scenario import load_scenario
+    from ama_pin.experiment.scenario import load_scenario
 
     return load_scenario("standard").plant
 
@@ -547,7 +547,7 @@ def part_q4(args, out: Path) -> dict:
 def compact_runs(path: Path) -> None:
     """Keep one line per job id (the latest) in a runs file that reruns appended to."""
     from ama_pin.core.io import write_text_atomic
-    from ama_pin.runs.sweep import read_records
+    from ama_pin.experiment.sweep import read_records
 
     if path.exists():
         records = read_records(path)

@@ -22,7 +22,7 @@ validated on 50–59, ``python -m apps.ship_weights``), on
   the literal reading, for the controllers that need no weights;
 - input delays and torque-constant errors (:data:`DELAYS_S`, :data:`GAINS`): the margins.
 
-The runs go through :func:`ama_pin.runs.sweep.run_sweep` (a pool of ``--workers`` processes);
+The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
 the package's code, data and weights, so an interrupted run resumes and a changed code reruns.
 Summaries over the seeds: mean, 95th percentile and worst of the Cartesian RMS of the wrist.
@@ -44,12 +44,12 @@ from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.runner import controller_settings, run_scenario
-from ama_pin.runs.scenario import builtin_scenarios, load_scenario
-from ama_pin.runs.sweep import job_id, read_records, run_sweep
-from ama_pin.runs.training import HELD_OUT_SEEDS
-from ama_pin.runs.weights import compensator_path, load_compensator
+from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.sweep import job_id, read_records, run_sweep
+from ama_pin.experiment.training import HELD_OUT_SEEDS
+from ama_pin.experiment.weights import compensator_path, load_compensator
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "results" / "paper_tables"

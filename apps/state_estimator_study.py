@@ -26,9 +26,9 @@ from ama_pin.control.settings import STATE_ESTIMATORS
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.runner import (controller_dynamics, controller_settings, prepare_learned_parts,
+from ama_pin.experiment.runner import (controller_dynamics, controller_settings, prepare_learned_parts,
                                  run_scenario)
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.scenario import load_scenario
 
 
 def parse_seeds(text: str) -> list[int]:

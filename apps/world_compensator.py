@@ -27,12 +27,12 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.runner import run_scenario
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
+from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
                                    HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS,
                                    train_compensator)
-from ama_pin.runs.weights import load_compensator
+from ama_pin.experiment.weights import load_compensator
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "world_tracking"
 CONTROLLERS = ("mpc+rbf+dob", "mpc+rbf")

@@ -27,9 +27,9 @@ import numpy as np
 
 from apps._study_report import write_csv, write_json
 
-from ama_pin.runs.runner import prepare_learned_parts, run_scenario, scenario_arm
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.sweep import run_sweep
+from ama_pin.experiment.runner import prepare_learned_parts, run_scenario, scenario_arm
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.sweep import run_sweep
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "world_tracking"
 LATENCIES_S = (0.0, 0.005, 0.01, 0.02)

@@ -3,7 +3,8 @@ every function-local import of ama-pin is one of the few listed here with its re
 
 Layers, lowest first (a module may import its own package and any lower layer):
 
-    core → model → planning | control → sim | hardware → runs → viz → cli
+    core → model → planning | control → sim | hardware → records | learned → experiment → viz
+    → bench → cli
 
 ``planning`` and ``control`` are peers and do not import each other (the joint reference they
 share is a protocol of ``core``); so are ``sim`` and ``hardware`` (the motor emulator drives the
@@ -20,8 +21,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "ama_pin"
 
 LAYERS = {"core": 0, "model": 1, "planning": 2, "control": 2, "sim": 3, "hardware": 3,
-          "runs": 4, "viz": 5, "cli": 6}
-TOP_LEVEL = {"ama_pin": 7, "ama_pin.__main__": 7}  # the package itself and ``python -m``
+          "records": 4, "learned": 4, "experiment": 5, "viz": 6, "bench": 7, "cli": 8}
+TOP_LEVEL = {"ama_pin": 9, "ama_pin.__main__": 9}  # the package itself and ``python -m``
 
 # Function-local imports of ama-pin modules that stay local, each with the reason:
 # (importing module, imported module) → why it is deferred.

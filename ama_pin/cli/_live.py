@@ -20,7 +20,7 @@ from contextlib import contextmanager
 
 from ama_pin.cli._common import finite_float
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.pacing import RealtimeBackend
+from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.viz.live import LiveViewer, setup_for_run
 
 __all__ = ["add_live_arguments", "check_live_arguments", "paced", "live_viewer"]

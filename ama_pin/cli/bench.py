@@ -2,17 +2,17 @@
 
 Sections (each a library function returning a JSON-able dict of measured numbers):
 
-- ``ik`` — :func:`ama_pin.runs.bench_ik.benchmark_ik`: RBF IK accuracy, refinement residual,
+- ``ik`` — :func:`ama_pin.bench.ik.benchmark_ik`: RBF IK accuracy, refinement residual,
   batched four-branch time vs the vectorised closed form and a per-target loop.
-- ``control`` — :func:`ama_pin.runs.bench_control.benchmark_control`: the old path (numpy step,
+- ``control`` — :func:`ama_pin.bench.control.benchmark_control`: the old path (numpy step,
   reference plant) and the new one (compiled step, lean plant) side by side: MPC + RBF step time
   (median / p99), 5 s run wall and CPU time, ratios; import time, first-run penalty, cold
   ``ama run``; 500 Hz and 1 kHz control; a sweep on two workers.
-- ``peers`` (with ``--peers``) — :func:`ama_pin.runs.bench_peers.benchmark_peers`: Crocoddyl's
+- ``peers`` (with ``--peers``) — :func:`ama_pin.bench.peers.benchmark_peers`: Crocoddyl's
   FDDP MPC on the same arm, horizon and reference, beside ours (optional extra ``peers``).
-- ``can`` — :func:`ama_pin.runs.bench_can.benchmark_loop`: the fixed-rate loop over the virtual
+- ``can`` — :func:`ama_pin.bench.can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
-- ``viz`` — :func:`ama_pin.viz.bench_live.benchmark_live_viewer`: that loop at 100 Hz running
+- ``viz`` — :func:`ama_pin.bench.live_viewer.benchmark_live_viewer`: that loop at 100 Hz running
   the standard scenario without and with the live viewer (and a browser on its pages).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
@@ -33,11 +33,11 @@ from ama_pin.core.io import to_jsonable, write_json_atomic
 from ama_pin.planning.ik.store import ik_networks
 
 SECTIONS = {
-    "ik": ("ama_pin.runs.bench_ik", "benchmark_ik"),
-    "control": ("ama_pin.runs.bench_control", "benchmark_control"),
-    "can": ("ama_pin.runs.bench_can", "benchmark_loop"),
-    "viz": ("ama_pin.viz.bench_live", "benchmark_live_viewer"),
-    "peers": ("ama_pin.runs.bench_peers", "benchmark_peers"),
+    "ik": ("ama_pin.bench.ik", "benchmark_ik"),
+    "control": ("ama_pin.bench.control", "benchmark_control"),
+    "can": ("ama_pin.bench.can", "benchmark_loop"),
+    "viz": ("ama_pin.bench.live_viewer", "benchmark_live_viewer"),
+    "peers": ("ama_pin.bench.peers", "benchmark_peers"),
 }
 DEFAULT_SECTIONS = ("ik", "control", "can", "viz")
 

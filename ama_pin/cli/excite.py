@@ -31,10 +31,10 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.excite import (EXCITATION_CONTROLLER, prepare_excitation, run_excitation,
+from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, prepare_excitation, run_excitation,
                                  write_excitation_log)
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.scenario import load_scenario
 
 
 def register(subparsers) -> None:

@@ -11,7 +11,7 @@ from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.identify import IdentifySettings, identify_logs
+from ama_pin.learned.identify import IdentifySettings, identify_logs
 
 
 def register(subparsers) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.mcap_log import summarise_mcap
+from ama_pin.records.mcap_log import summarise_mcap
 
 
 def register(subparsers) -> None:

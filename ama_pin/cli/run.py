@@ -3,7 +3,7 @@
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
 ``metrics.json``, the log ``run.mcap`` (time series, CAN frames, stop reason;
 ``ama log show``), the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
-The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
+The folder rules are :class:`ama_pin.records.outputs.RunOutputs`: checked before anything runs,
 written into a temporary sibling and swapped in as a set; a failed or interrupted run still
 leaves its metrics, time series and MCAP log up to the stop, marked ``"completed": false``.
 The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
@@ -30,10 +30,10 @@ from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.hardware.factory import make_can_backend
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.outputs import RunOutputs
-from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_scenario
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.records.outputs import RunOutputs
+from ama_pin.experiment.runner import controller_settings, prepare_learned_parts, run_scenario
+from ama_pin.experiment.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 

@@ -7,8 +7,8 @@ from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.training import (
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
     check_training_seeds,

@@ -13,7 +13,7 @@
 
 The Backend protocol:
 
-The same loop (:func:`ama_pin.runs.loop.run_closed_loop`) drives a :class:`SimBackend`
+The same loop (:func:`ama_pin.experiment.loop.run_closed_loop`) drives a :class:`SimBackend`
 (``ama_pin.sim.backend``, Pinocchio plant) or a ``CanBackend`` (``ama_pin.hardware``, MIT-mode
 motors over python-can). Nothing upstream knows which one runs.
 

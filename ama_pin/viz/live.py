@@ -46,8 +46,8 @@ from ama_pin.core.protocols import JointReference
 from ama_pin.model.aerial import load_aerial_model
 from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.runs.runner import controller_settings, make_reference
-from ama_pin.runs.scenario import Scenario
+from ama_pin.experiment.runner import controller_settings, make_reference
+from ama_pin.experiment.scenario import Scenario
 from ama_pin.viz.live_feed import FeedReader, FeedWriter, Records
 from ama_pin.viz.meshcat_server import MeshcatServer
 from ama_pin.viz.run_view import RunView, control_points_of

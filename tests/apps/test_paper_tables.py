@@ -11,8 +11,8 @@ from apps import paper_tables as pt
 
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.runner import make_reference
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.runner import make_reference
+from ama_pin.experiment.scenario import load_scenario
 
 
 def test_variants_change_only_what_they_name():

@@ -13,7 +13,7 @@ from apps import ship_weights as sw
 
 from ama_pin.planning.ik.training import TrainSettings
 from ama_pin.core.resources import shipped_weights_path
-from ama_pin.runs.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
+from ama_pin.experiment.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
                                    HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS)
 
 QUICK = sw.ShipConfig(ik_settings=TrainSettings(n_samples=1200, n_centres=120, max_iterations=3),
@@ -29,7 +29,7 @@ def test_seed_plan_is_disjoint_and_the_trainer_refuses_reserved_seeds():
     """Training, selection, measured and held-out seeds are disjoint; the trainer refuses all
     but the training seeds' kind."""
     from ama_pin.core.errors import ConfigError
-    from ama_pin.runs.training import check_training_seeds
+    from ama_pin.experiment.training import check_training_seeds
 
     groups = [set(v) for v in sw.SEED_PLAN.values()]
     assert sum(map(len, groups)) == len(set().union(*groups))
@@ -66,7 +66,7 @@ def test_every_owned_compensator_is_shipped():
 def test_every_shipped_weights_file_is_one_the_command_regenerates():
     """No weights file ships that the command does not make (none kept from an earlier
     training), and every built-in runs on one it makes (its own or the one it borrows)."""
-    from ama_pin.runs.scenario import builtin_scenarios, load_scenario
+    from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 
     folder = shipped_weights_path(sw.IK_FILE).parent
     assert sorted(p.name for p in folder.glob("*.npz")) == sorted(sw.shipped_files())

@@ -8,8 +8,8 @@ import pytest
 from apps import _study_closed_loop as cl
 
 from ama_pin.core.errors import ConfigError
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.sweep import run_sweep
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.sweep import run_sweep
 
 
 def test_overrides_and_scales_change_only_what_they_name():

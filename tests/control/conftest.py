@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ama_pin.core.protocols import Measurement
-from ama_pin.runs.loop import run_closed_loop
+from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 from ama_pin.model.robot import load_arm
 from ama_pin.core.protocols import JointReference
@@ -82,7 +82,7 @@ def quintic_reference(q0, q1, duration_s, hold_s=0.3, dt_s=DT_S) -> JointReferen
 
 
 def run(controller, backend, reference, tau0, limits=(10.0, 0.05)):
-    """Closed loop through ama_pin.runs.loop."""
+    """Closed loop through ama_pin.experiment.loop."""
     return run_closed_loop(backend, controller, reference, tau0, np.full(3, limits[0]),
                            np.full(3, limits[1]))
 

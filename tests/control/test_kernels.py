@@ -22,12 +22,12 @@ from ama_pin.control import kernels  # noqa: E402
 from ama_pin.control.factory import CONTROLLERS, make_controller  # noqa: E402
 from ama_pin.core.errors import ConfigError  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
-from ama_pin.runs.build import make_plant, make_sim_backend  # noqa: E402
-from ama_pin.runs.loop import run_closed_loop  # noqa: E402
-from ama_pin.runs.runner import (controller_dynamics, controller_settings, make_reference,  # noqa: E402
+from ama_pin.experiment.build import make_plant, make_sim_backend  # noqa: E402
+from ama_pin.experiment.loop import run_closed_loop  # noqa: E402
+from ama_pin.experiment.runner import (controller_dynamics, controller_settings, make_reference,  # noqa: E402
                                  run_scenario, start_torque)
-from ama_pin.runs.scenario import builtin_scenarios, load_scenario  # noqa: E402
-from ama_pin.runs.weights import load_compensator  # noqa: E402
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario  # noqa: E402
+from ama_pin.experiment.weights import load_compensator  # noqa: E402
 
 TOL_NM = 1e-9
 AMPLIFYING_TOL_NM = {("ctc+rbf", "world"): 1e-8}

@@ -16,7 +16,7 @@ import pytest
 from ama_pin.control.factory import make_controller
 from ama_pin.control.linear_model import PredictionModelBuilder, prediction_model
 from ama_pin.control.settings import ControllerSettings
-from ama_pin.runs.weights import load_compensator
+from ama_pin.experiment.weights import load_compensator
 
 NLMS_EPS = 1e-6          # the NLMS denominator ε + hᵀh (docs/controllers.md)
 SERIES_TERMS = 5         # Ψ = T Σ_{j ≤ 5} (A T)^j / (j + 1)!  (the documented truncation)
@@ -114,7 +114,7 @@ def _compare_from(start, scenario, reference, nominal, settings, comp, arm, step
     """Run MPC + RBF to ``start``, reset it and the straightforward controller there, and return
     the largest torque difference over ``steps`` steps, or None if a limit binds in that window
     (the straightforward controller solves the unconstrained problem only)."""
-    from ama_pin.runs import runner
+    from ama_pin.experiment import runner
 
     plant = runner.make_plant(scenario, 0, arm)
     backend = runner.make_sim_backend(scenario, plant, 0)
@@ -141,8 +141,8 @@ def _compare_from(start, scenario, reference, nominal, settings, comp, arm, step
 def test_optimised_step_equals_the_straightforward_controller(arm):
     """Standard scenario, 1 s from a mid-run state where no limit binds (the first such window
     from 1.5 s on, in steps of 0.5 s): both give the same torque to ≤ 1e-9 N·m."""
-    from ama_pin.runs import runner
-    from ama_pin.runs.scenario import load_scenario
+    from ama_pin.experiment import runner
+    from ama_pin.experiment.scenario import load_scenario
 
     scenario = load_scenario("standard")
     reference = runner.make_reference(scenario, arm)

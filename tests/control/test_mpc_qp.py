@@ -14,11 +14,11 @@ from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import LimitSettings, MPCSettings
 from ama_pin.control.factory import make_controller
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.loop import run_closed_loop
-from ama_pin.runs.runner import (controller_dynamics, controller_settings, make_reference,
+from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.loop import run_closed_loop
+from ama_pin.experiment.runner import (controller_dynamics, controller_settings, make_reference,
                                  start_torque)
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.scenario import load_scenario
 
 
 def brute_force_qp(h, g, c, lo, up):

@@ -13,10 +13,10 @@ from ama_pin.control.state_estimator import (JointStateEstimator, SensorNoise,
                                              StateEstimatingController, steady_state_gain)
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.build import sensor_noise
-from ama_pin.runs.runner import controller_settings, run_scenario
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.weights import load_compensator
+from ama_pin.experiment.build import sensor_noise
+from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.weights import load_compensator
 
 T = 0.01
 
@@ -113,7 +113,7 @@ def test_sensor_noise_from_the_scenario():
 def test_bad_settings_are_config_errors():
     arm = load_arm()
     scenario = load_scenario("hardware")
-    from ama_pin.runs.runner import controller_dynamics
+    from ama_pin.experiment.runner import controller_dynamics
     dyn = controller_dynamics(scenario, arm)
     settings = ControllerSettings(state_estimator=StateEstimatorSettings("particle"))
     with pytest.raises(ConfigError, match="state_estimator"):
@@ -162,7 +162,7 @@ def test_wrapper_passes_the_estimate_and_the_controllers_attributes():
                                           state_estimator="kalman"))
     settings = controller_settings(scenario, arm)
     assert settings.state_estimator.kind == "kalman"
-    from ama_pin.runs.runner import controller_dynamics
+    from ama_pin.experiment.runner import controller_dynamics
     ctl = make_controller("ofmpc", controller_dynamics(scenario, arm), arm, settings,
                           sensor_noise=sensor_noise(scenario))
     assert isinstance(ctl, StateEstimatingController)

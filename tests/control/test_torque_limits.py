@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ama_pin.control.factory import CONTROLLERS
-from ama_pin.runs.runner import controller_settings, run_scenario, scenario_arm
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.runner import controller_settings, run_scenario, scenario_arm
+from ama_pin.experiment.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Unknown keys are rejected in every table of every TOML format, naming the key.
 
 The tables come from the formats' own structure, not from a hand-written list: for scenarios,
-from the :class:`~ama_pin.runs.scenario.Scenario` dataclass tree (a dataclass field is a table, a
+from the :class:`~ama_pin.experiment.scenario.Scenario` dataclass tree (a dataclass field is a table, a
 tuple of dataclasses an array of tables) and, for ``[controller.settings]``, from the
 :class:`~ama_pin.control.settings.ControllerSettings` tree; for the arm description and the motors
 file, from every table of the shipped file. A new table is covered without touching this file.
@@ -23,9 +23,9 @@ from ama_pin.core.resources import DEFAULT_DESCRIPTION, DEFAULT_MOTORS, SCENARIO
 from ama_pin.hardware import motors as motors_module
 from ama_pin.model import description as description_module
 from ama_pin.model.robot import load_arm
-from ama_pin.runs import scenario as scenario_module
-from ama_pin.runs.runner import controller_settings
-from ama_pin.runs.scenario import Scenario
+from ama_pin.experiment import scenario as scenario_module
+from ama_pin.experiment.runner import controller_settings
+from ama_pin.experiment.scenario import Scenario
 
 BOGUS = "bogus_key_xyz"
 SCENARIO_SCALARS_TABLE = "scenario"  # name, description, control_period_s live in [scenario]

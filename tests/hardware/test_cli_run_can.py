@@ -7,8 +7,8 @@ import pytest
 
 from ama_pin.cli import main
 from ama_pin.core.resources import SCENARIO_DIR
-from ama_pin.runs.runner import make_reference
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.experiment.runner import make_reference
+from ama_pin.experiment.scenario import load_scenario
 
 
 def _short_scenario(tmp_path, duration_s=0.5):

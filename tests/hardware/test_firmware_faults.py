@@ -22,7 +22,7 @@ from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.emulator import EmulatorFault
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.mcap_log import write_run_mcap
+from ama_pin.records.mcap_log import write_run_mcap
 
 PERIOD_S = 0.01
 

@@ -6,7 +6,7 @@ from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
 from ama_pin.model.dynamics import FullDynamics
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.loop import run_closed_loop
+from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.sim.plant import Plant
 
 

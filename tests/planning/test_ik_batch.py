@@ -83,7 +83,7 @@ def test_tables_follow_in_place_changes_of_the_weights(geom, rng):
 
 def test_quick_benchmark_reports_the_targets(arm):
     """`benchmark_ik(quick=True)` (what `ama bench --quick` runs) meets residual and branch targets."""
-    from ama_pin.runs.bench_ik import benchmark_ik
+    from ama_pin.bench.ik import benchmark_ik
 
     r = benchmark_ik(quick=True, arm=arm)
     assert r["n_targets"] == 2000

@@ -2,7 +2,7 @@
 
 The reference is a cubic Bézier of the wrist centre solved for the joint angles by Newton steps on
 Pinocchio's FK (not the project's IK); the "actual" run lags it through a first-order filter; the
-drone base sways in roll. This stands in for ``ama_pin.runs.runner.RunResult`` (same field names).
+drone base sways in roll. This stands in for ``ama_pin.experiment.runner.RunResult`` (same field names).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.runs.loop import RunLog
+from ama_pin.experiment.loop import RunLog
 from ama_pin.model.kinematics import branch_of, position_jacobian, wrist_position
 from ama_pin.model.robot import load_arm
 from ama_pin.core.protocols import JointReference

@@ -1,0 +1,3 @@
+"""Benchmarks beside the library (``ama bench``): IK, control, CAN loop, live viewer, peers."""
+
+__all__ = ["can", "control", "ik", "live_viewer", "peers"]

@@ -1,0 +1,30 @@
+"""The benchmark's controller-alone timing: a run's measurements played back to a fresh
+controller give the same torques, bit for bit (so the timed steps are the run's own steps)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ama_pin.model.robot import load_arm
+from ama_pin.bench.control import ReplayBackend
+from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.scenario import load_scenario
+
+
+def test_played_back_measurements_give_the_runs_torques():
+    arm = load_arm()
+    scenario = load_scenario("standard")
+    scenario = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
+    seen = []
+    run = run_scenario(scenario, "mpc+rbf", 0, observer=lambda k, meas, tau: seen.append(meas),
+                       arm=arm)
+    assert len(seen) == scenario.n_steps
+    alone = run_scenario(scenario, "mpc+rbf", 0, ReplayBackend(seen, scenario.control_period_s),
+                         plant=make_plant(scenario, 0, arm), arm=arm)
+    np.testing.assert_array_equal(alone.log.tau_cmd_nm, run.log.tau_cmd_nm)
+    # another run's measurements give other torques: the comparison can tell them apart
+    other = run_scenario(scenario, "mpc+rbf", 1, arm=arm)
+    assert not np.array_equal(other.log.tau_cmd_nm, run.log.tau_cmd_nm)

@@ -1,0 +1,152 @@
+"""Scenario files: the built-ins carry the documented numbers; bad input names the field."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from ama_pin.core.errors import ConfigError
+from ama_pin.experiment.build import make_base_motion, make_plant, make_wind
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+
+
+def test_standard_scenario_is_the_issue_definition():
+    """The standard scenario carries exactly the documented numbers (docs/simulation.md)."""
+    s = load_scenario("standard")
+    assert s.reference.control_points_m == ((0.45, 0.20, -0.30), (0.60, 0.45, -0.10),
+                                            (0.30, 0.55, -0.05), (0.20, 0.40, -0.40))
+    assert (s.reference.duration_s, s.control_period_s, s.reference.branch) == (5.0, 0.01, "auto")
+    assert (s.controller.model, s.controller.start_torque) == ("nominal", "holding")
+    assert (s.plant.payload_kg, s.plant.link_mass_scale, s.plant.step_s) == (0.3, 1.15, 0.001)
+    assert (s.plant.friction.viscous_nm_s_rad, s.plant.friction.coulomb_nm) == (0.05, 0.1)
+    assert [(w.amplitude_nm, w.frequency_hz) for w in s.wind] == [(0.1, 0.5), (0.05, 1.3)]
+    assert [(w.axis, w.frequency_hz) for w in s.sway] == [("roll", 0.6), ("pitch", 0.9), ("y", 0.4)]
+    np.testing.assert_allclose([w.amplitude for w in s.sway], [math.radians(1.5), math.radians(1.0), 0.01])
+    assert (s.noise.q_sigma_rad, s.noise.dq_sigma_rad_s) == (2e-4, 2e-3)
+
+
+def test_full_model_and_stress_differ_only_where_the_issue_says():
+    """full-model changes only the controllers' model; stress the wind, sway and start torque."""
+    std, full, stress = (load_scenario(n) for n in ("standard", "full-model", "stress"))
+    assert set(builtin_scenarios()) >= {"standard", "full-model", "stress"}
+    assert full.controller.model == "full" and full.plant == std.plant and full.sway == std.sway
+    assert stress.controller.start_torque == "nominal-gravity"
+    assert [(w.amplitude_nm, w.frequency_hz) for w in stress.wind] == [(0.3, 0.7), (0.15, 1.9)]
+    assert [s.frequency_hz for s in stress.sway] == [0.8, 1.1, 0.5]
+    np.testing.assert_allclose([w.amplitude for w in stress.sway],
+                               [math.radians(3.0), math.radians(2.0), 0.02])
+    assert stress.plant == std.plant and stress.reference == std.reference
+
+
+def test_scenarios_are_frozen_and_replaceable():
+    """Scenarios are frozen; dataclasses.replace makes a variant with another hash."""
+    s = load_scenario("standard")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.name = "x"
+    heavier = dataclasses.replace(s, plant=dataclasses.replace(s.plant, payload_kg=0.5))
+    assert heavier.plant.payload_kg == 0.5 and s.plant.payload_kg == 0.3
+    assert scenario_hash(heavier) != scenario_hash(s)
+    assert scenario_hash(dataclasses.replace(s, name="other")) == scenario_hash(s)
+
+
+def _write(tmp_path, old, new):
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    assert old in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ("payload_kg = 0.3", "payload_kg = -0.3", "plant.payload_kg"),
+    ("link_mass_scale = 1.15", "link_mass_scale = 0", "plant.link_mass_scale"),
+    ("viscous_nm_s_rad = 0.05", "viscous_nm_s_rad = \"a lot\"", "plant.friction.viscous_nm_s_rad"),
+    ("duration_s = 5.0", "duration_s = 5.005", "reference.duration_s"),
+    ('branch = "auto"', 'branch = "XX"', "reference.branch"),
+    ('axis = "y"', 'axis = "w"', "sway[2].axis"),
+    ("amplitude_deg = 1.5", "amplitude_m = 1.5", "sway[0].amplitude_deg"),
+    ("q_sigma_rad = 2e-4", "q_sigma = 2e-4", "noise.q_sigma"),
+    ("step_s = 0.001", "step_s = 0.02", "plant.step_s"),
+    ('model = "nominal"', 'model = "exact"', "controller.model"),
+    ("amplitude_nm = 0.1", "amplitude_nm = nan", "wind[0].amplitude_nm"),
+    ("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = -0.01\n#", "plant.input_delay_s"),
+    ("step_s = 0.001 ", "step_s = 0.001\ntorque_gain = 0.0\n#", "plant.torque_gain"),
+    ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
+     "controller.online_learning"),
+    ('branch = "auto"', 'branch = "auto"\nbase_rate_filter_hz = 1.0', "reference.base_rate_filter_hz"),
+])
+def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
+    """A bad or unknown value raises ConfigError whose field names it."""
+    with pytest.raises(ConfigError) as err:
+        load_scenario(_write(tmp_path, old, new))
+    assert err.value.field == field
+
+
+def test_unknown_scenario_name_lists_the_builtins():
+    """A name that is neither built in nor a file is a ConfigError listing the built-ins."""
+    with pytest.raises(ConfigError, match="standard"):
+        load_scenario("no-such-scenario")
+
+
+def test_seed_sets_the_phases_and_only_the_phases():
+    """Different seeds give different wind/sway phases with the same amplitudes; the same seed repeats."""
+    s = load_scenario("standard")
+    w0, w0b, w1 = make_wind(s, 0), make_wind(s, 0), make_wind(s, 1)
+    np.testing.assert_array_equal(w0.phases_rad, w0b.phases_rad)
+    assert not np.allclose(w0.phases_rad, w1.phases_rad)
+    np.testing.assert_array_equal(w0.amplitudes_nm, w1.amplitudes_nm)
+    t = np.linspace(0, 5, 2001)
+    peak = max(np.max(np.abs(w1(ti))) for ti in t)
+    assert 0.1 < peak <= 0.15 + 1e-12
+    b0, b1 = make_base_motion(s, 0), make_base_motion(s, 1)
+    assert [c.phase_rad for c in b0.components] != [c.phase_rad for c in b1.components]
+    plant = make_plant(s, 0)
+    assert plant.arm_model.inertias[3].mass > plant.arm.model.inertias[3].mass + 0.3
+
+
+def test_margin_and_learning_keys_are_read_and_hashed_only_when_set(tmp_path):
+    """input_delay_s, torque_gain, online_learning: read; at their defaults the hash is the one
+    the shipped weights carry; any other value changes it."""
+    base = load_scenario("standard")
+    explicit = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                    "step_s = 0.001\ninput_delay_s = 0.0\ntorque_gain = 1.0\n#"))
+    assert scenario_hash(explicit) == scenario_hash(base)
+    delayed = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                   "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"))
+    assert (delayed.plant.input_delay_s, delayed.plant.torque_gain) == (0.01, 0.7)
+    assert scenario_hash(delayed) != scenario_hash(base)
+    frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
+                                                                      online_learning=False))
+    assert scenario_hash(frozen) != scenario_hash(base)
+
+
+def test_online_learning_false_freezes_the_compensator_only():
+    """online_learning = false: the online gain is 0; the observers' settings are untouched."""
+    from ama_pin.model.robot import load_arm
+    from ama_pin.experiment.runner import controller_settings
+
+    base = load_scenario("standard")
+    frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
+                                                                      online_learning=False))
+    on, off = controller_settings(base, load_arm()), controller_settings(frozen, load_arm())
+    assert on.compensator.online_gain > 0 and off.compensator.online_gain == 0.0
+    assert (off.dob, off.ofmpc) == (on.dob, on.ofmpc)
+
+
+def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
+    """[arm] description is resolved against the scenario's folder; a missing file or an
+    unknown key in [arm] is a ConfigError naming the field."""
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "mine.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    path = tmp_path / "s.toml"
+    path.write_text('[arm]\ndescription = "arms/mine.toml"\n\n' + text)
+    assert load_scenario(path).arm_description == str((tmp_path / "arms" / "mine.toml").resolve())
+    path.write_text('[arm]\ndescription = "arms/missing.toml"\n\n' + text)
+    with pytest.raises(ConfigError, match="arm.description"):
+        load_scenario(path)
+    path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
+    with pytest.raises(ConfigError, match="arm.mass"):
+        load_scenario(path)

@@ -1,0 +1,223 @@
+"""Cache keys: each change invalidates exactly the learned parts that depend on it."""
+
+import dataclasses
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from ama_pin.core.cache import sha256_of
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import kinematics_sha256
+from ama_pin.experiment.episode import controller_settings
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.weights import (borrows_shipped, compensator_key, compensator_path,
+                                  settings_sha256, shipped_compensator_path, stored_compensator)
+
+DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
+
+
+def _arm(tmp_path, name, old=None, new=None):
+    text = DEFAULT_TEXT if old is None else DEFAULT_TEXT.replace(old, new, 1)
+    assert old is None or text != DEFAULT_TEXT
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return load_arm(path)
+
+
+def _scenario(tmp_path, name, old=None, new=None):
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    text = text if old is None else text.replace(old, new, 1)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return load_scenario(path)
+
+
+@pytest.fixture
+def base(tmp_path):
+    arm, scenario = _arm(tmp_path, "copy"), _scenario(tmp_path, "copy")
+    return arm, scenario, ik_key(arm.description), compensator_key(scenario, arm)
+
+
+def test_a_copy_of_the_default_arm_and_scenario_has_the_shipped_keys(base):
+    """A byte copy elsewhere keys like the package's files: the shipped weights serve it."""
+    arm, scenario, ik, comp = base
+    assert kinematics_sha256(arm.description) == shipped_kinematics_sha256()
+    assert comp == compensator_key(load_scenario("standard"), load_arm())
+    assert shipped_compensator_path(comp, scenario) is not None
+
+
+def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
+    """a2 0.4318 → 0.40 m: new IK key, new compensator key; the shipped weights no longer serve."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "a2", "[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.40, 0.15, 0.0]")
+    assert ik_key(arm.description) != ik
+    new = compensator_key(scenario, arm)
+    assert new != comp and new.hashes[1:2] == comp.hashes[1:2]  # the scenario part is the same
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_a_mass_changes_the_compensator_only(tmp_path, base):
+    """A motor 0.30 → 0.35 kg: the IK key stays, the compensator's arm hash changes."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "mass", "mass_kg = 0.30", "mass_kg = 0.35")
+    assert ik_key(arm.description) == ik
+    new = compensator_key(scenario, arm)
+    assert new.hashes[0] != comp.hashes[0] and new.hashes[1:] == comp.hashes[1:]
+
+
+def test_a_colour_or_comment_changes_nothing(tmp_path, base):
+    """Cosmetic edits (a colour, a comment) keep every key: no retraining for them."""
+    _, scenario, ik, comp = base
+    arm = _arm(tmp_path, "colour", "color = [0.15, 0.15, 0.18, 1.0]", "color = [1, 0, 0, 1.0]")
+    arm2 = _arm(tmp_path, "comment", "# The arm, described once.", "# My copy.")
+    for a in (arm, arm2):
+        assert ik_key(a.description) == ik and compensator_key(scenario, a) == comp
+
+
+def test_the_scenario_path_changes_the_compensator_only(tmp_path, base):
+    """Another control point: the compensator's scenario hash changes, arm and IK do not."""
+    arm, _, ik, comp = base
+    scenario = _scenario(tmp_path, "path", "[0.30, 0.55, -0.05]", "[0.30, 0.50, -0.05]")
+    new = compensator_key(scenario, arm)
+    assert new.hashes[1] != comp.hashes[1]
+    assert new.hashes[0] == comp.hashes[0] and new.hashes[2] == comp.hashes[2]
+    assert ik_key(arm.description) == ik
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_a_controller_setting_changes_the_compensator_settings_hash(base):
+    """weight_du ×2 (given as settings): only the settings part of the key changes."""
+    arm, scenario, ik, comp = base
+    settings = controller_settings(scenario, arm)
+    changed = replace(settings, mpc=replace(settings.mpc, weight_du=(200.0, 200.0, 200.0)))
+    new = compensator_key(scenario, arm, changed)
+    assert new.hashes[:2] == comp.hashes[:2] and new.hashes[2] != comp.hashes[2]
+    assert shipped_compensator_path(new, scenario) is None
+
+
+def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
+    """``[controller] state_estimator``: "none" written out gives the shipped key (scenario and
+    settings hashes as before the key existed); "kalman" changes both the scenario and the
+    settings part, so its compensator is another one."""
+    arm, scenario, ik, comp = base
+    src = Path(scenario.source).read_text()
+    marker = 'start_torque = "holding"'
+    assert marker in src
+    for kind in ("none", "kalman"):
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(src.replace(marker, f'{marker}\nstate_estimator = "{kind}"', 1))
+        variant = load_scenario(path)
+        assert variant.controller.state_estimator == kind
+        key = compensator_key(variant, arm)
+        if kind == "none":
+            assert key == comp
+        else:
+            assert key.hashes[0] == comp.hashes[0]
+            assert key.hashes[1] != comp.hashes[1] and key.hashes[2] != comp.hashes[2]
+            assert controller_settings(variant, arm).state_estimator.kind == "kalman"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.replace(marker, f'{marker}\nstate_estimator = "particle"', 1))
+    with pytest.raises(ConfigError, match="state_estimator"):
+        load_scenario(bad)
+    default = controller_settings(scenario, arm)
+    fields = dataclasses.asdict(default)
+    fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
+    assert settings_sha256(default) == sha256_of(fields)
+
+
+def test_the_kernel_is_not_part_of_the_compensator_key(base):
+    """The compiled step computes what the Python one does: the same key, the shipped weights."""
+    arm, scenario, ik, comp = base
+    settings = replace(controller_settings(scenario, arm), kernel="compiled")
+    assert compensator_key(scenario, arm, settings) == comp
+    assert shipped_compensator_path(comp, scenario) is not None
+
+
+def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, base):
+    """[controller.settings.mpc] in the file: both the scenario hash and the settings hash."""
+    arm, _, _, comp = base
+    scenario = _scenario(tmp_path, "set", "[plant]\n",
+                         "[controller.settings.mpc]\nweight_du = [200.0, 200.0, 200.0]\n\n[plant]\n")
+    new = compensator_key(scenario, arm)
+    assert new.hashes[0] == comp.hashes[0]
+    assert new.hashes[1] != comp.hashes[1] and new.hashes[2] != comp.hashes[2]
+
+
+def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
+    """Naming the (same) arm in the scenario keeps the key: the arm is keyed by its content."""
+    arm, _, _, comp = base
+    (tmp_path / "arm.toml").write_text(DEFAULT_TEXT)
+    scenario = _scenario(tmp_path, "named", "[scenario]", '[arm]\ndescription = "arm.toml"\n\n'
+                         "[scenario]")
+    assert scenario.arm_description == str((tmp_path / "arm.toml").resolve())
+    assert compensator_key(scenario, arm) == comp
+
+
+def test_shipped_weights_refuse_another_arm(tmp_path):
+    """The shipped standard weights carry the packaged arm's SHA-256; asked for an arm one gram
+    heavier they raise WeightsMismatch on arm_sha256 (retrain)."""
+    from ama_pin.core.errors import WeightsMismatch
+    from ama_pin.experiment.weights import load_compensator
+
+    assert load_compensator("standard", load_arm()).meta["arm_sha256"] == \
+        load_arm().description.sha256
+    heavier = _arm(tmp_path, "heavier", "mass_kg = 0.20", "mass_kg = 0.201")
+    with pytest.raises(WeightsMismatch) as err:
+        load_compensator("standard", heavier)
+    assert err.value.field == "compensator.meta.arm_sha256" and "train-comp" in str(err.value)
+
+
+def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
+    """Input delay, torque gain and online_learning = false are conditions of the evaluation,
+    not of the training: the key (and so the shipped weights) stays; a payload change does not."""
+    arm, _, _, comp = base
+    for old, new in (("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"),
+                     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = false')):
+        assert compensator_key(_scenario(tmp_path, "eval", old, new), arm) == comp
+    assert compensator_key(_scenario(tmp_path, "payload", "payload_kg = 0.3", "payload_kg = 0.4"),
+                           arm) != comp
+
+
+BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n]
+
+
+def test_some_built_in_borrows_a_compensator():
+    """The borrowing below is exercised: stress names standard's compensator."""
+    assert "stress" in BORROWERS
+
+
+@pytest.mark.parametrize("name", BORROWERS)
+def test_a_built_in_borrows_the_compensator_it_names(name):
+    """A built-in whose ``[controller] compensator`` names another built-in runs on that one's
+    shipped file (same arm, same controller settings), checked against the lender's hash; varied,
+    or with other controller settings, it does not (its own weights, trained on first use)."""
+    arm, scenario = load_arm(), load_scenario(name)
+    lender = scenario.controller.compensator
+    key = compensator_key(scenario, arm)
+    assert key != compensator_key(load_scenario(lender), arm)      # not the lender's own key
+    assert shipped_compensator_path(key, scenario) == compensator_path(lender)
+    comp, _ = stored_compensator(scenario, arm)
+    assert comp.meta["scenario"] == lender
+    shorter = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
+    assert shipped_compensator_path(compensator_key(shorter, arm), shorter) is None
+    other = controller_settings(scenario, arm)
+    other = replace(other, compensator=replace(other.compensator, online_gain=0.1))
+    lender_other = compensator_key(load_scenario(lender), arm, other)
+    assert not borrows_shipped(key, name, lender_other)
+    assert borrows_shipped(key, name, compensator_key(load_scenario(lender), arm))
+
+
+def test_training_a_borrower_into_the_cache_is_refused():
+    """`ama train-comp --scenario world` without --out would shadow nothing (the key is served by
+    standard's file): refused before any episode, naming the lender's file and --out."""
+    from ama_pin.core.errors import ConfigError
+    from ama_pin.experiment.training import train_compensator
+
+    with pytest.raises(ConfigError) as err:
+        train_compensator("world", seeds=(100,), save=True)
+    assert err.value.field == "--out"
+    assert "borrows" in str(err.value) and "compensator_standard.npz" in str(err.value)

@@ -1,0 +1,180 @@
+"""Identification from logs: the q̈ estimate against the plant's true q̈, the log reader, the
+identified description usable as a controller model."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.signal import butter, filtfilt
+
+from ama_pin.core.errors import ConfigError
+from ama_pin.model.description import load_arm_description
+from ama_pin.model.robot import load_arm
+from ama_pin.planning.excitation import ExcitationSettings
+from ama_pin.experiment.build import make_wind
+from ama_pin.experiment.excite import (excitation_log_arrays, prepare_excitation, run_excitation,
+                                 write_excitation_log)
+from ama_pin.learned.identify import (IdentificationLog, IdentifySettings, identify, identify_logs,
+                                   joint_derivatives, read_log, split_logs)
+from ama_pin.experiment.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def excitation(tmp_path_factory):
+    scenario = load_scenario("standard")
+    run = run_excitation(scenario, 8.0, seed=7, settings=ExcitationSettings(
+        period_s=4.0, harmonics=3, samples=60, max_iterations=2, sweep_s=4.0, sweep_ramp_s=0.25))
+    out = tmp_path_factory.mktemp("excite")
+    return run, write_excitation_log(run, out)
+
+
+def test_acceleration_estimate_matches_the_plants_true_acceleration(excitation):
+    """q̈ from the noisy encoder angles (zero-phase 4 Hz low-pass) against the plant's true q̈
+    at the logged true states and torques, low-passed alike (the true q̈ jumps with each held
+    torque): RMS error below 10 % of the RMS of q̈ for every joint."""
+    run, _ = excitation
+    log, plant = run.result.log, run.plant
+    t = log.t_s
+    true = np.array([plant.acceleration(t[k], log.q_true_rad[k], log.dq_true_rad_s[k],
+                                        0.5 * (log.tau_sent_nm[k] + log.tau_sent_nm[max(k - 1, 0)]))
+                     for k in range(len(t))])
+    _, _, ddq = joint_derivatives(t, log.q_meas_rad, 4.0)
+    b, a = butter(4, 4.0 / 50.0)
+    true_smooth = filtfilt(b, a, true, axis=0)
+    inner = slice(50, -50)
+    for j in range(3):
+        scale = np.sqrt(np.mean(true[inner, j] ** 2))
+        assert np.sqrt(np.mean((ddq[inner, j] - true_smooth[inner, j]) ** 2)) < 0.1 * scale
+
+
+def test_identify_writes_a_consistent_description_that_validates(excitation, tmp_path):
+    """ama identify's library call: a loadable description (every inertia checked by the
+    reader), the payload of the standard plant within 15 % on this short log, and the held-out
+    torque error far below the nominal model's."""
+    _, path = excitation
+    out = tmp_path / "arm.toml"
+    report = identify_logs([path], out, settings=IdentifySettings())
+    desc = load_arm_description(out)
+    assert any(b.name == "identified_payload" for b in desc.bodies)
+    assert desc.friction is not None
+    assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
+    val = report["validation_torque_rms_nm"]
+    assert np.sqrt(np.mean(np.square(val["identified"]))) < 0.2 * np.sqrt(np.mean(np.square(val["nominal"])))
+    assert all(p["std"] >= 0 for p in report["inertial_parameters"])
+    load_arm(out)  # builds
+
+
+def test_read_log_refuses_bad_input(tmp_path):
+    """A missing file, a wrong suffix and a log without the needed arrays → ConfigError."""
+    with pytest.raises(ConfigError, match="no such file"):
+        read_log(tmp_path / "none.npz")
+    (tmp_path / "x.csv").write_text("1")
+    with pytest.raises(ConfigError, match="npz"):
+        read_log(tmp_path / "x.csv")
+    np.savez(tmp_path / "bad.npz", t_s=np.arange(100.0))
+    with pytest.raises(ConfigError, match="missing"):
+        read_log(tmp_path / "bad.npz")
+
+
+def test_excitation_log_carries_the_base_motion(excitation):
+    """The simulated log holds the base's pose, velocity and acceleration per control step."""
+    run, _ = excitation
+    arrays = excitation_log_arrays(run)
+    n = len(arrays["t_s"])
+    assert arrays["base_velocity"].shape == (n, 6) and arrays["base_acceleration"].shape == (n, 6)
+    assert np.abs(arrays["base_acceleration"]).max() > 0
+
+
+def _identified_scenario(tmp_path, controller_lines: str):
+    from ama_pin.core.resources import SCENARIO_DIR
+
+    text = (SCENARIO_DIR / "standard.toml").read_text().replace(
+        'model = "nominal"', controller_lines).replace("duration_s = 5.0", "duration_s = 0.5")
+    path = tmp_path / "identified.toml"
+    path.write_text(text)
+    return path
+
+
+def test_identified_model_in_a_scenario(excitation, tmp_path):
+    """`model = "identified"` with the description beside the scenario file runs the plain MPC
+    on FullDynamics of that description; the CLI writes the same file."""
+    from ama_pin.cli import main
+    from ama_pin.experiment.runner import controller_dynamics, run_scenario
+
+    _, path = excitation
+    assert main(["identify", str(path), "--out", str(tmp_path / "arm.toml")]) == 0
+    scenario = load_scenario(_identified_scenario(
+        tmp_path, 'model = "identified"\nidentified_description = "arm.toml"'))
+    dyn = controller_dynamics(scenario, load_arm())
+    assert dyn.name == "identified"
+    plant_like = load_arm(tmp_path / "arm.toml").model
+    assert dyn.model.inertias[3].mass == pytest.approx(plant_like.inertias[3].mass)
+    assert dyn.model.inertias[3].mass > load_arm().model.inertias[3].mass + 0.2  # the payload
+    result = run_scenario(scenario, "mpc", 0)
+    assert result.metrics["constraint_violations"] == 0
+
+
+@pytest.mark.parametrize("lines, field", [
+    ('model = "identified"', "identified_description"),
+    ('model = "full"\nidentified_description = "arm.toml"', "identified_description"),
+    ('model = "identified"\nidentified_description = "none.toml"', "identified_description"),
+    ('model = "nominal"\nidentified_descripton = "arm.toml"', "identified_descripton"),
+])
+def test_identified_model_settings_are_checked(tmp_path, lines, field):
+    """Missing, misplaced, missing-file and misspelt keys → ConfigError naming the field."""
+    (tmp_path / "arm.toml").write_text("")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_identified_scenario(tmp_path, lines))
+    assert field in info.value.field
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["excite", "--duration", "15"], "whole number"),
+    (["excite", "--backend", "sim", "--emulate"], "--backend can"),
+    (["identify", "none.npz", "--out", "x.toml"], "no such file"),
+])
+def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_path, monkeypatch):
+    """ama excite / identify refuse bad input with exit 2 before any run, nothing written."""
+    from ama_pin.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def _synthetic_log(excitation, plant, wind, rng, q_sigma_rad, dt_s=0.01, fine=5):
+    """A log along ``excitation`` (open loop): the torque that makes ``plant`` (a Pinocchio
+    model) follow it exactly (rnea) plus the standard friction, minus the wind, held over each
+    control period (its mean over the period); encoder noise on the angles."""
+    tf = np.arange(int(round(excitation.duration_s / dt_s)) * fine + 1) * dt_s / fine
+    q, dq, ddq = excitation.evaluate(tf)
+    data = plant.createData()
+    tau = np.array([pin.rnea(plant, data, q[k], dq[k], ddq[k]) for k in range(len(tf))])
+    tau += 0.05 * dq + 0.1 * np.tanh(dq / 0.01) - wind.many(tf)
+    n = len(tf) // fine
+    held = np.vstack([tau[:n * fine].reshape(n, fine, 3).mean(axis=1), tau[-1:]])
+    return IdentificationLog(tf[::fine], q[::fine] + q_sigma_rad * rng.standard_normal((n + 1, 3)),
+                             held, None, None, None, "synthetic")
+
+
+def test_friction_identified_under_the_standard_wind():
+    """On a short synthetic excitation of the standard plant (0.3 kg, links ×1.15, viscous 0.05
+    N·m·s/rad, Coulomb 0.1 N·m) with the standard wind (0.1 N·m at 0.5 Hz + 0.05 N·m at 1.3 Hz,
+    random phases per joint) and encoder noise: the wind's two tones are found (to 0.01 Hz) and
+    fitted, and every friction coefficient comes within 10 %, the payload within 2 %. Fitted as
+    white noise (no tones), the wind puts a viscous coefficient more than 20 % off."""
+    arm = load_arm()
+    scenario = load_scenario("standard")
+    excitation, _ = prepare_excitation(scenario, 14.0, ExcitationSettings(
+        period_s=4.0, harmonics=3, samples=60, max_iterations=2), arm=arm)  # 4 s + 10 s sweep
+    log = _synthetic_log(excitation, arm.with_payload(0.3, 1.15), make_wind(scenario, 31),
+                         np.random.default_rng(4), 2e-4)
+    train, _, _ = split_logs([log, log], IdentifySettings())  # train on one, the other held out
+    ident = identify(train, arm, IdentifySettings())
+    assert sorted(ident.disturbance_tones_hz) == pytest.approx([0.5, 1.3], abs=0.01)
+    st = ident.structured
+    assert np.all(np.abs(st.viscous_nm_s_rad / 0.05 - 1) < 0.1), st.viscous_nm_s_rad
+    assert np.all(np.abs(st.coulomb_nm / 0.1 - 1) < 0.1), st.coulomb_nm
+    assert st.payload_kg == pytest.approx(0.3, rel=0.02)
+    white = identify(train, arm, IdentifySettings(disturbance_tones=0)).structured
+    assert np.max(np.abs(white.viscous_nm_s_rad / 0.05 - 1)) > 0.2
