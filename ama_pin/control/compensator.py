@@ -226,7 +226,7 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
     torque a second time.
 
     Args:
-        logs: :class:`ama_pin.experiment.loop.RunLog` objects.
+        logs: :class:`ama_pin.records.run_log.RunLog` objects.
         nominal: the controller's model (defines f0).
         dt_s: control period [s] (default: from the logs' time stamps).
         window: w ≥ 1 (None: :data:`DIFFERENCE_HALF_WIDTH_S` at the control period).

@@ -30,7 +30,8 @@ from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
-from ama_pin.experiment.loop import RunLog, run_closed_loop
+from ama_pin.experiment.loop import run_closed_loop
+from ama_pin.records.run_log import RunLog
 from ama_pin.experiment.metrics import compute_metrics
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.sim.plant import Plant

@@ -34,7 +34,7 @@ import numpy as np
 
 from ama_pin.core.protocols import JointReference
 from ama_pin.control.settings import AT_LIMIT
-from ama_pin.experiment.loop import RunLog, wrist_trace_m
+from ama_pin.records.run_log import RunLog, wrist_trace_m
 
 
 
@@ -47,7 +47,7 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
     """The metrics of ``log`` against ``reference`` (see the module docstring); JSON-able.
 
     ``geometry`` is the run's arm geometry (``Arm.geometry``), for the wrist trace of a log
-    whose backend reported none (:func:`~ama_pin.experiment.loop.wrist_trace_m`);
+    whose backend reported none (:func:`~ama_pin.records.run_log.wrist_trace_m`);
     ``world_reference_m`` (N, 3) the world-fixed wrist path [m] of the world-frame metrics.
     """
     n = len(log)

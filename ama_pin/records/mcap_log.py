@@ -27,7 +27,7 @@ from ama_pin.core.io import to_jsonable, write_bytes_atomic
 from ama_pin.records.log_channels import (CAN_FRAME, CHANNELS, JOINT_REFERENCE, JOINT_STATE,
                                        JOINT_TORQUE, MESSAGE_ENCODING, RUN_STATUS, SCHEMA_ENCODING,
                                        WRIST, timestamp)
-from ama_pin.experiment.loop import wrist_trace_m
+from ama_pin.records.run_log import wrist_trace_m
 
 __all__ = ["write_run_mcap", "summarise_mcap", "MCAP_NAME", "PROFILE"]
 

@@ -2,7 +2,7 @@
 
 A run result (``ama_pin.experiment.runner.RunResult``, or anything with the same fields) has
 ``.reference`` (:class:`~ama_pin.planning.reference.JointReference`), ``.log``
-(:class:`~ama_pin.experiment.loop.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
+(:class:`~ama_pin.records.run_log.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
 ``name``) and ``.metrics`` (dict). :class:`RunView` aligns reference and log sample by sample
 (a stopped run is shorter than its reference) and fills the wrist trace from the joint angles
 where the backend did not report it (hardware).
@@ -17,7 +17,7 @@ import numpy as np
 
 from ama_pin.model.kinematics import branch_of
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.loop import wrist_trace_m
+from ama_pin.records.run_log import wrist_trace_m
 
 # Where a scenario may keep the Bézier control points of its path (first match wins).
 _CONTROL_POINT_ATTRS = (("reference", "control_points_m"), ("control_points_m",))

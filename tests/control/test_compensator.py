@@ -9,7 +9,7 @@ from ama_pin.control.compensator import Compensator, fit_compensator, project_ma
 from ama_pin.control.estimation import measured_residual
 from ama_pin.control.settings import CompensatorSettings
 from ama_pin.core.errors import WeightsMismatch
-from ama_pin.experiment.loop import RunLog
+from ama_pin.records.run_log import RunLog
 from ama_pin.core.rbf import RBFNetwork
 
 THETA_TRUE = np.array([[-0.08, 0.01, 0.0], [0.01, -0.05, -0.02], [0.0, -0.02, -0.03]])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ama_pin.experiment.loop import RunLog
+from ama_pin.records.run_log import RunLog
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.metrics import compute_metrics
 from ama_pin.core.protocols import JointReference

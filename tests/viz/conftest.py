@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ama_pin.experiment.loop import RunLog
+from ama_pin.records.run_log import RunLog
 from ama_pin.model.kinematics import branch_of, position_jacobian, wrist_position
 from ama_pin.model.robot import load_arm
 from ama_pin.core.protocols import JointReference
