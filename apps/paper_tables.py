@@ -43,6 +43,7 @@ import numpy as np
 from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
+from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.build import make_plant, make_sim_backend
 from ama_pin.experiment.runner import controller_settings, run_scenario
@@ -159,7 +160,7 @@ ENCODER_STEP_RAD = 25.0 / 2 ** 16
 """The stand-in encoder's resolution: a 16-bit position code over ±12.5 rad (the MIT frame's)."""
 
 
-class DifferencingEncoder:
+class DifferencingEncoder(Backend):
     """A backend wrapper standing in for the motors' sensor: q quantised to
     :data:`ENCODER_STEP_RAD` (round to the bin centre), q̇ = (q_k − q_{k−1}) / T from the
     quantised positions (0 at the start, at rest)."""
@@ -168,7 +169,7 @@ class DifferencingEncoder:
         self._backend = backend
         self.name = backend.name
         self.control_period_s = backend.control_period_s
-        self.qp_failure_limit = getattr(backend, "qp_failure_limit", None)
+        self.qp_failure_limit = backend.qp_failure_limit
         self._q_prev = None
 
     def _quantised(self, m, first: bool):

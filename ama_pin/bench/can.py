@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ama_pin.core.errors import RunFailed
-from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import Backend, Measurement
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import MotorEmulator
@@ -113,7 +113,7 @@ def benchmark_loop(rate_hz: float | None = None, n_cycles: int | None = None, qu
     return out
 
 
-class _CodecRoundTrip:
+class _CodecRoundTrip(Backend):
     """A simulated backend whose torques and measurements pass through the MIT codec: the
     protocol's quantisation alone, without the bus timing."""
 
@@ -121,6 +121,7 @@ class _CodecRoundTrip:
         self.inner, self.config = inner, config
         self.name = "sim+codec"
         self.control_period_s = inner.control_period_s
+        self.motors, self.limits_source = config.motors, config.source or ""
 
     def _quantise_meas(self, meas):
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ama_pin.core.errors import WeightsMismatch
+from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.build import make_plant
 from ama_pin.experiment.runner import controller_settings, run_scenario, scenario_arm
@@ -52,7 +53,7 @@ def _stats_us(samples_s) -> dict:
             "max": float(np.max(us))}
 
 
-class ReplayBackend:
+class ReplayBackend(Backend):
     """A backend that plays back recorded measurements (``step`` ignores the torque): the
     controller runs alone in the loop, on exactly the inputs it saw in the recorded run.
 

@@ -64,7 +64,7 @@ def register(subparsers) -> None:
 
 def _frames(backend):
     """The CAN frames the backend sent and received (None on the simulator), for the log."""
-    return backend.frame_records() if hasattr(backend, "frame_records") else None
+    return None if backend is None else backend.frame_records()
 
 
 def write_outputs(result, outputs: RunOutputs, figures: bool,

@@ -11,7 +11,7 @@
 - :class:`MovingReference` — a joint reference re-planned at every control step from the
   measurement (a world-fixed path seen from the moving base).
 
-The Backend protocol:
+The Backend contract:
 
 The same loop (:func:`ama_pin.experiment.loop.run_closed_loop`) drives a :class:`SimBackend`
 (``ama_pin.sim.backend``, Pinocchio plant) or a ``CanBackend`` (``ama_pin.hardware``, MIT-mode
@@ -28,19 +28,23 @@ Contract:
   made itself safe.
 - ``stop(reason)`` makes the arm safe (zero torque, motors disabled); idempotent; never raises.
 - ``stats()`` returns JSON-able timing statistics (period jitter, deadline misses, latency).
-- ``qp_failure_limit`` (optional attribute): consecutive failed QPs after which the runner
-  stops the run (``None``: never, as in simulation); a backend without it counts as hardware.
+- the other members (:class:`Backend`'s attributes and ``set_gravity_model``,
+  ``frame_records``) have defaults: a backend overrides what it has. A backend without its own
+  ``qp_failure_limit`` counts as hardware. :class:`ama_pin.sim.mock.MockBackend` is the smallest
+  one, for tests and examples.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from abc import ABC, abstractmethod
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend", "BaseEstimate",
-           "PoseSample", "PoseSource", "MovingReference"]
+__all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend",
+           "QP_FAILURE_LIMIT_HARDWARE", "BaseEstimate", "PoseSample", "PoseSource",
+           "MovingReference"]
 
 
 @dataclass(frozen=True)
@@ -115,24 +119,60 @@ class Measurement:
     base: BaseEstimate | None = None
 
 
-@runtime_checkable
-class Backend(Protocol):
-    """A simulated or real arm, stepped at the control period."""
+QP_FAILURE_LIMIT_HARDWARE = 3
+"""Consecutive failed QPs that stop a run on a backend that does not set its own
+:attr:`Backend.qp_failure_limit` (any backend but the simulator is treated as real hardware)."""
 
-    name: str
+
+class Backend(ABC):
+    """A simulated or real arm, stepped at the control period.
+
+    Subclasses implement :meth:`start`, :meth:`step`, :meth:`stop` and :meth:`stats`, and set
+    ``name`` and ``control_period_s``; every other member has a default that a backend
+    overrides when it has the thing (own torque limits, motors, a CAN log, a damped stop).
+
+    Attributes:
+        name: the backend's name in the metrics ("sim", "can", …).
+        control_period_s: the control period [s].
+        qp_failure_limit: consecutive failed QPs after which the run stops (None: never, as in
+            simulation; default :data:`QP_FAILURE_LIMIT_HARDWARE`).
+        torque_limit_nm: the backend's own joint torque limits (3,) [N·m] (None: none of its
+            own; the run then plans within the controllers' limit).
+        motors: the motors' configurations (their ranges quantise the measurement; None on a
+            backend without motors files).
+        limits_source: the file the backend's limits come from, for error messages ("": none).
+    """
+
+    name: str = "backend"
     control_period_s: float
+    qp_failure_limit: int | None = QP_FAILURE_LIMIT_HARDWARE
+    torque_limit_nm: np.ndarray | None = None
+    motors: tuple | None = None
+    limits_source: str = ""
 
+    @abstractmethod
     def start(self, q_start_rad: np.ndarray, tau_hold_nm: np.ndarray) -> Measurement:
         """Bring the arm up and return the measurement at t = 0."""
 
+    @abstractmethod
     def step(self, tau_nm: np.ndarray) -> Measurement:
         """Apply ``tau_nm`` for one control period; return the next measurement."""
 
+    @abstractmethod
     def stop(self, reason: str) -> None:
         """Make the arm safe (zero torque, disabled). Idempotent, never raises."""
 
+    @abstractmethod
     def stats(self) -> dict:
         """JSON-able timing statistics of the run so far."""
+
+    def set_gravity_model(self, gravity_nm: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Give the backend the controllers' gravity torque g(q) [N·m] (a damped stop's
+        feed-forward); the default ignores it."""
+
+    def frame_records(self) -> list | None:
+        """The CAN frames sent and received so far, for the run's log (None: no bus)."""
+        return None
 
 
 @dataclass(frozen=True)

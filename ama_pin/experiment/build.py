@@ -77,8 +77,7 @@ def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
     sensor), the scenario's ``[noise]`` and the velocity filter's bandwidth; None when nothing
     is quantised and there is no noise (the estimator then refuses: it has nothing to filter)."""
     spec, noise = scenario.sensor, scenario.noise
-    config = getattr(backend, "config", None)
-    motors = getattr(config, "motors", None)
+    motors = None if backend is None else backend.motors
     if motors is None and spec.model == "mit":
         motors = load_motors(spec.motors or DEFAULT_MOTORS).motors
     if motors is not None:

@@ -20,7 +20,8 @@ from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, 
 from ama_pin.control.guard import QpFailureGuard
 from ama_pin.control.settings import for_control_period
 from ama_pin.core.errors import ConfigError, RunFailed
-from ama_pin.core.protocols import Backend, JointReference, MovingReference, PoseSource
+from ama_pin.core.protocols import (QP_FAILURE_LIMIT_HARDWARE, Backend, JointReference,
+                                    MovingReference, PoseSource)
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
@@ -44,7 +45,7 @@ __all__ = ["RunResult", "QP_FAILURE_LIMIT_DEFAULT", "scenario_arm", "make_refere
 POSE_SENSOR_STREAM = 3
 """Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.experiment.build`)."""
 
-QP_FAILURE_LIMIT_DEFAULT = 3
+QP_FAILURE_LIMIT_DEFAULT = QP_FAILURE_LIMIT_HARDWARE
 """Consecutive failed QPs that stop a run on a backend that does not declare its own
 ``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
 
@@ -209,9 +210,8 @@ def planning_torque_limit_nm(settings, backend: Backend) -> float:
     """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
     backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
     limit = float(settings.limits.torque_limit_nm)
-    backend_limit = getattr(backend, "torque_limit_nm", None)
-    if backend_limit is not None:
-        limit = min(limit, float(np.min(np.asarray(backend_limit, float))))
+    if backend.torque_limit_nm is not None:
+        limit = min(limit, float(np.min(np.asarray(backend.torque_limit_nm, float))))
     return limit
 
 
@@ -225,15 +225,14 @@ def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend
     if not np.any(over):
         return
     j = int(np.argmax(over))
-    backend_limit = getattr(backend, "torque_limit_nm", None)
+    backend_limit = backend.torque_limit_nm
     motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
               if backend_limit is not None else "")
     raise ConfigError("torque_limit_nm",
                       f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
                       f"above the torque limit {limit_nm:g} N·m (arm/controller "
                       f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
-                      "saturate from the first step", getattr(getattr(backend, "config", None),
-                                                              "source", "") or "scenario")
+                      "saturate from the first step", backend.limits_source or "scenario")
 
 
 def check_controller(controller: str) -> str:
@@ -309,8 +308,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     check_holding_torque(u_start, limit_nm, settings, backend)
     if limit_nm < settings.limits.torque_limit_nm:
         settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
-    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
-        backend.set_gravity_model(dynamics.gravity)
+    backend.set_gravity_model(dynamics.gravity)  # the damped stop's feed-forward
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
                           "or trains it)", "argument")
@@ -321,7 +319,7 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
             ctrl = make_controller(controller, dynamics, arm, settings,
                                    compensator if controller in COMPENSATED else None,
                                    sensor_noise(scenario, backend))
-        qp_limit = getattr(backend, "qp_failure_limit", QP_FAILURE_LIMIT_DEFAULT)
+        qp_limit = backend.qp_failure_limit
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
         limits = settings.limits

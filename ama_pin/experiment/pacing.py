@@ -17,8 +17,9 @@ from ama_pin.hardware.timing import wait_until
 __all__ = ["RealtimeBackend"]
 
 
-class RealtimeBackend:
-    """``backend`` paced to the wall clock (every other attribute is the wrapped backend's).
+class RealtimeBackend(Backend):
+    """``backend`` paced to the wall clock (every other member of the contract is the wrapped
+    backend's).
 
     Args:
         backend: the backend to pace (normally :class:`~ama_pin.sim.backend.SimBackend`).
@@ -35,8 +36,47 @@ class RealtimeBackend:
         self._k = 0
         self.late_steps = 0  # steps whose deadline had passed when they were asked for
 
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
+    @property
+    def name(self) -> str:
+        """The wrapped backend's name."""
+        return self.inner.name
+
+    @property
+    def control_period_s(self) -> float:
+        """The wrapped backend's control period [s]."""
+        return self.inner.control_period_s
+
+    @property
+    def qp_failure_limit(self) -> int | None:
+        """The wrapped backend's limit of consecutive failed QPs."""
+        return self.inner.qp_failure_limit
+
+    @property
+    def torque_limit_nm(self):
+        """The wrapped backend's torque limits [N·m] (or None)."""
+        return self.inner.torque_limit_nm
+
+    @property
+    def motors(self):
+        """The wrapped backend's motors (or None)."""
+        return self.inner.motors
+
+    @property
+    def limits_source(self) -> str:
+        """Where the wrapped backend's limits come from."""
+        return self.inner.limits_source
+
+    def set_gravity_model(self, gravity_nm) -> None:
+        """Hand g(q) to the wrapped backend."""
+        self.inner.set_gravity_model(gravity_nm)
+
+    def frame_records(self):
+        """The wrapped backend's CAN frames (or None)."""
+        return self.inner.frame_records()
+
+    def stop(self, reason: str) -> None:
+        """Stop the wrapped backend."""
+        self.inner.stop(reason)
 
     def start(self, q_start_rad, tau_hold_nm) -> Measurement:
         """Start the wrapped backend; the wall clock of step 0 starts now."""

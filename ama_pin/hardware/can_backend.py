@@ -49,7 +49,7 @@ import numpy as np
 
 from ama_pin.core.errors import ConfigError, RunFailed, SafetyStop
 from ama_pin.core.interrupts import sigterm_as_interrupt, signals_ignored
-from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import Backend, Measurement
 from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.buslock import BusLock
@@ -73,7 +73,7 @@ ENABLE_WARNING = ("enabling the joint motors; on any stop they are disabled and 
 CONFIGURE_TIMEOUT_S = 0.05
 
 
-class CanBackend:
+class CanBackend(Backend):
     """MIT-mode torque streaming to the joint motors over python-can.
 
     Composed of a :class:`~ama_pin.hardware.transport.CanTransport` (the bus), a
@@ -185,6 +185,11 @@ class CanBackend:
                 "send_failures": self.transport.send_failures, **routed,
                 **self.replies, "skipped_deadlines": self.deadlines.skipped,
                 "torque_clamps": self.torque_clamps}
+
+    @property
+    def limits_source(self) -> str:
+        """The motors file the limits come from ("" when built in code)."""
+        return self.config.source or ""
 
     def set_gravity_model(self, gravity_nm) -> None:
         """The joint gravity torque as a function of q (``dynamics.gravity``): the feed-forward

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import Backend, Measurement
 from ama_pin.sim.actuator import Actuator
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.sensor import IdealSensor
@@ -31,7 +31,7 @@ class EncoderNoise:
     dq_sigma_rad_s: float = 0.0
 
 
-class SimBackend:
+class SimBackend(Backend):
     """The simulated arm, stepped at the control period.
 
     Args:

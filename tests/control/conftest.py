@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from ama_pin.core.protocols import Measurement
+from ama_pin.core.protocols import Backend, Measurement
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 from ama_pin.model.robot import load_arm
@@ -21,7 +21,7 @@ DT_S = 0.01
 Q0 = np.array([0.4, -0.6, 0.9])
 
 
-class QuickBackend:
+class QuickBackend(Backend):
     """Backend protocol over an RK4 integration of ``dynamics`` (1 kHz, torque held)."""
 
     name = "quick"
