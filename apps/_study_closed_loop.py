@@ -2,7 +2,7 @@
 
 A run is a :class:`RunSpec`: a built-in scenario, field overrides applied with
 ``dataclasses.replace`` (dotted paths into the frozen nested scenario), a controller name and a
-seed. :func:`closed_loop_job` runs it through ``ama_pin.experiment.runner.run_scenario`` and returns the
+seed. :func:`closed_loop_job` runs it through ``ama_pin.experiment.assemble.run_scenario`` and returns the
 metrics; :func:`ama_pin.experiment.sweep.run_sweep` runs many of them (serially, in processes or on Dask).
 """
 
@@ -90,7 +90,8 @@ def build_scenario(spec: RunSpec):
 
 def closed_loop_job(spec: RunSpec) -> dict:
     """Run one spec; return its metrics (JSON-able) and the run's wall time [s]."""
-    from ama_pin.experiment.runner import prepare_learned_parts, run_scenario, scenario_arm
+    from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+    from ama_pin.experiment.setup import scenario_arm
     from ama_pin.experiment.scenario import load_scenario
     from ama_pin.core.threads import limit_blas_threads
 
@@ -121,7 +122,7 @@ def _is_timing(key: str) -> bool:
 
 def reference_of(scenario):
     """The joint reference a scenario's runs track (the runner's, from the planner)."""
-    from ama_pin.experiment.runner import make_reference
+    from ama_pin.experiment.setup import make_reference
 
     return make_reference(scenario)
 

@@ -46,7 +46,8 @@ from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.build import make_plant, make_sim_backend
-from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.training import HELD_OUT_SEEDS

@@ -44,7 +44,7 @@ from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
-from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,

@@ -26,8 +26,8 @@ from ama_pin.control.settings import STATE_ESTIMATORS
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.runner import (controller_dynamics, controller_settings, prepare_learned_parts,
-                                 run_scenario)
+from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+from ama_pin.experiment.setup import controller_dynamics, controller_settings
 from ama_pin.experiment.scenario import load_scenario
 
 

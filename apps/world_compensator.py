@@ -27,7 +27,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
                                    HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS,

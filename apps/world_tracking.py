@@ -27,7 +27,8 @@ import numpy as np
 
 from apps._study_report import write_csv, write_json
 
-from ama_pin.experiment.runner import prepare_learned_parts, run_scenario, scenario_arm
+from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+from ama_pin.experiment.setup import scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
 

@@ -37,7 +37,8 @@ from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.build import make_plant
-from ama_pin.experiment.runner import controller_settings, run_scenario, scenario_arm
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
 from ama_pin.sim.plant import ReferencePlant
@@ -160,22 +161,19 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
 _STARTUP_PROBE = r"""
 import json, sys, time
 t0 = time.perf_counter()
-import ama_pin.experiment.runner as runner
+import ama_pin.experiment.assemble as assemble
 from ama_pin.experiment.scenario import load_scenario
 t_import = time.perf_counter() - t0
-from dataclasses import replace
-from ama_pin.model.robot import load_arm
 kernel = sys.argv[1]
 t1 = time.perf_counter()
 if kernel == "compiled":
     from ama_pin.control import kernels
     kernels.load_kernels()
 t_kernels = time.perf_counter() - t1
-s = load_scenario("standard"); arm = load_arm()
-settings = replace(runner.controller_settings(s, arm), kernel=kernel)
+s = load_scenario("standard")
 walls = []
 for _ in range(3):
-    t = time.perf_counter(); runner.run_scenario(s, "mpc+rbf", 0, settings=settings)
+    t = time.perf_counter(); assemble.run_scenario(s, "mpc+rbf", 0, kernel=kernel)
     walls.append(time.perf_counter() - t)
 print(json.dumps({"import_s": t_import, "kernel_load_s": t_kernels, "run_walls_s": walls}))
 """

@@ -23,7 +23,7 @@ import numpy as np
 from ama_pin.core.errors import RunFailed
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.experiment.build import make_plant
-from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.viz.live import LiveViewer, setup_for_run
 from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS

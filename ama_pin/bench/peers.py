@@ -29,7 +29,8 @@ import numpy as np
 
 from ama_pin.core.protocols import ControlOutput, JointReference, Measurement
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario
 
 

@@ -5,18 +5,27 @@ else the package's default arm. The arguments are built by
 from __future__ import annotations
 
 from ama_pin.core.resources import motors_path_for
+from ama_pin.experiment.setup import scenario_arm
 from ama_pin.model.robot import Arm, load_arm
 
-__all__ = ["load_arm_arg", "motors_arg", "may_train"]
+__all__ = ["description_arm", "load_arm_arg", "motors_arg", "may_train"]
+
+
+def description_arm(args) -> Arm | None:
+    """The arm of ``--description`` (a bad file → ConfigError → exit 2), or None when it was not
+    given (the library then takes the scenario's)."""
+    path = getattr(args, "description", None)
+    return None if path is None else load_arm(path)
 
 
 def load_arm_arg(args, scenario=None) -> Arm:
-    """The arm of ``--description``, else the one ``scenario`` names, else the default (a bad
-    file → ConfigError → exit 2). ``--description`` wins over the scenario's ``[arm]``."""
-    path = getattr(args, "description", None)
-    if path is None and scenario is not None and scenario.arm_description:
-        path = scenario.arm_description
-    return load_arm(path)
+    """The arm of ``--description``, else the one ``scenario`` names
+    (:func:`~ama_pin.experiment.setup.scenario_arm`), else the default. ``--description`` wins
+    over the scenario's ``[arm]``."""
+    arm = description_arm(args)
+    if arm is not None:
+        return arm
+    return scenario_arm(scenario) if scenario is not None else load_arm()
 
 
 def motors_arg(args, arm: Arm | None = None):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.cli._arm import load_arm_arg, may_train
+from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.cli._common import (
@@ -25,15 +26,13 @@ from ama_pin.cli._common import (
     finite_float,
     print_json,
 )
-from ama_pin.cli.run import _make_backend
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
-from ama_pin.experiment.build import make_plant, make_sim_backend
-from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, prepare_excitation, run_excitation,
-                                 write_excitation_log)
+from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, excitation_setup,
+                                       prepare_excitation, run_excitation, write_excitation_log)
 from ama_pin.experiment.scenario import load_scenario
 
 
@@ -84,11 +83,7 @@ def run(args) -> int:
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
                        sweep_s=args.sweep,
                        coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)
-    plant = (make_plant(scenario, args.seed, arm) if args.backend == "sim" or args.emulate
-             else None)
-    backend = _make_backend(args, scenario, plant, arm)
-    if args.realtime:
-        backend = paced(args, make_sim_backend(scenario, plant, args.seed))
+    backend = backend_arg(args, scenario)
     steps = int(round(args.duration / scenario.control_period_s)) + 1
     if not args.json:
         print("designing the excitation …", file=sys.stderr, flush=True)
@@ -96,15 +91,18 @@ def run(args) -> int:
         prepared = prepare_excitation(
             scenario, args.duration, settings, arm=arm,
             q_start_rad=None if args.start is None else np.array(args.start))
+        setup = excitation_setup(scenario, prepared[1], args.seed, args.controller, arm=arm,
+                                 backend=backend, plant=plant_arg(args),
+                                 wrap_backend=lambda b: paced(args, b), train=may_train(args))
         title = f"excitation · {scenario.name} · {args.controller} · {args.backend}"
-        with live_viewer(args, scenario, plant, title, arm=arm, reference=prepared[1]) as live:
+        with live_viewer(args, scenario, setup.plant, title, arm=arm,
+                         reference=prepared[1]) as live:
             with progress(total=steps, desc="excite", quiet=args.json) as bar:
                 if live is not None:
                     live.wait_ready()  # the pages are up before the loop starts
                 run_ = run_excitation(scenario, args.duration, args.seed, args.controller,
-                                      settings, backend=backend, plant=plant, arm=arm,
-                                      on_step=lambda k: bar.update(1), train=may_train(args),
-                                      prepared=prepared,
+                                      settings, arm=arm, on_step=lambda k: bar.update(1),
+                                      prepared=prepared, setup=setup,
                                       observer=None if live is None else live.observer)
             if live is not None:
                 live.finish(run_.result.log)

@@ -18,9 +18,9 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 
-from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
+from ama_pin.cli._arm import description_arm, may_train
+from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
                                    print_json)
@@ -29,10 +29,9 @@ from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
-from ama_pin.hardware.factory import make_can_backend
-from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.assemble import assemble
+from ama_pin.experiment.episode import run_episode
 from ama_pin.records.outputs import RunOutputs
-from ama_pin.experiment.runner import controller_settings, prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
@@ -88,20 +87,6 @@ def print_phase(text: str) -> None:
     print(f"ama run: {text} …", file=sys.stderr, flush=True)
 
 
-def _make_backend(args, scenario, plant, arm):
-    if args.backend == "sim":
-        if args.emulate or args.interface or args.channel or args.motors:
-            raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
-                              "--backend can", "argument")
-        return None
-    noise = scenario.noise
-    return make_can_backend(motors_arg(args, arm), args.interface, args.channel,
-                            scenario.control_period_s, args.emulate,
-                            plant if args.emulate else None,
-                            encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
-                            seed=args.seed)
-
-
 def _join(values, fmt: str, scale: float = 1.0) -> str:
     return ", ".join(format(v * scale, fmt) for v in values)
 
@@ -141,17 +126,11 @@ def _run(args) -> int:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
     with RunOutputs.prepare(args.out, args.html) as outputs:
-        arm = load_arm_arg(args, scenario)
-        settings = (replace(controller_settings(scenario, arm), kernel=args.kernel)
-                    if args.kernel else None)
-        compensator = prepare_learned_parts(scenario, args.controller, arm, settings,
-                                            train=may_train(args), quiet=args.json)
-        # the plant is what the simulator or the motor emulator moves; real motors need none
-        plant = (make_plant(scenario, args.seed, arm)
-                 if args.backend == "sim" or args.emulate else None)
-        backend = _make_backend(args, scenario, plant, arm)
-        if args.realtime:
-            backend = paced(args, make_sim_backend(scenario, plant, args.seed))
+        setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
+                         backend=backend_arg(args, scenario), plant=plant_arg(args),
+                         wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
+                         train=may_train(args), quiet=args.json)
+        plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
         with live_viewer(args, scenario, plant, title, arm=arm) as live:
             with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
@@ -166,10 +145,8 @@ def _run(args) -> int:
                     bar.update(1)
 
                 try:
-                    result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                                          on_step=on_step, plant=plant, arm=arm,
-                                          compensator=compensator, settings=settings,
-                                          observer=None if live is None else live.observer)
+                    result = run_episode(setup, on_step,
+                                         observer=None if live is None else live.observer)
                 except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
                     if getattr(exc, "result", None) is not None:
                         outputs.write_data(exc.result, _frames(backend))

@@ -1,53 +1,33 @@
-"""One closed-loop episode with every learned part given: reference, plant, backend,
-controller, loop, metrics.
+"""One closed-loop episode of a resolved run: the controller built, the loop, the metrics.
 
-:func:`run_episode` is the machinery under :func:`ama_pin.experiment.runner.run_scenario` (which finds
-or trains the learned parts first) and under the compensator training (which brings its own
-compensator). The seed sets the wind and sway phases and the encoder noise
-(:mod:`ama_pin.experiment.build`).
+:func:`run_episode` takes one :class:`~ama_pin.experiment.setup.RunSetup` (from
+:func:`~ama_pin.experiment.assemble.assemble`, which finds or trains the learned parts first, or
+from :func:`~ama_pin.experiment.setup.resolve_setup`, as the compensator training does with its
+own compensator) and derives nothing from the scenario itself.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass, replace
-from functools import lru_cache
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
-from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
+from ama_pin.control.factory import make_controller
 from ama_pin.control.guard import QpFailureGuard
-from ama_pin.control.settings import for_control_period
-from ama_pin.core.errors import ConfigError, RunFailed
-from ama_pin.core.protocols import (QP_FAILURE_LIMIT_HARDWARE, Backend, JointReference,
-                                    MovingReference, PoseSource)
+from ama_pin.core.errors import RunFailed
+from ama_pin.core.protocols import JointReference, MovingReference
 from ama_pin.core.threads import limit_blas_threads
-from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
-                                    VerticalNominalDynamics)
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.planning.base_prediction import FittedOscillatorPrediction
-from ama_pin.planning.ik.store import ik_networks
-from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
-from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
-from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
+from ama_pin.experiment.build import sensor_noise
 from ama_pin.experiment.loop import run_closed_loop
-from ama_pin.records.run_log import RunLog
 from ama_pin.experiment.metrics import compute_metrics
 from ama_pin.experiment.scenario import Scenario
-from ama_pin.sim.plant import Plant
-from ama_pin.sim.pose_sensor import SimulatedPoseSensor
+from ama_pin.experiment.setup import RunSetup
+from ama_pin.model.robot import Arm
+from ama_pin.planning.world_reference import world_path_from_base
+from ama_pin.records.run_log import RunLog
 
-__all__ = ["RunResult", "QP_FAILURE_LIMIT_DEFAULT", "scenario_arm", "make_reference",
-           "controller_dynamics", "controller_settings", "start_torque", "run_episode",
-           "check_controller", "make_world_reference", "make_base_tracker"]
-
-POSE_SENSOR_STREAM = 3
-"""Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.experiment.build`)."""
-
-QP_FAILURE_LIMIT_DEFAULT = QP_FAILURE_LIMIT_HARDWARE
-"""Consecutive failed QPs that stop a run on a backend that does not declare its own
-``qp_failure_limit`` (any backend but the simulator is treated as real hardware)."""
+__all__ = ["RunResult", "run_episode"]
 
 
 @dataclass
@@ -79,265 +59,49 @@ class RunResult:
     world_reference_m: np.ndarray | None = None
 
 
-def scenario_arm(scenario: Scenario) -> Arm:
-    """The arm a scenario names (``[arm] description``), else the package's default arm."""
-    return load_arm(scenario.arm_description or None)
-
-
-@lru_cache(maxsize=8)
-def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
-    arm = load_arm(arm_key)
-    return make_joint_reference(np.array(points), duration_s, dt_s,
-                                branch=None if branch == "auto" else branch, arm=arm,
-                                modules=ik_networks(arm, train=False))
-
-
-def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = True,
-                   quiet: bool = False) -> JointReference:
-    """The scenario's joint reference on ``arm`` (default: the scenario's): the planner's
-    ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
-    is False; then a missing training is a ConfigError); cached, read-only arrays."""
-    arm = arm or scenario_arm(scenario)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
-    ref = scenario.reference
-    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
-                             ref.branch, arm.description.source)
-
-
-def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int, *,
-                         train: bool = True) -> WorldFixedReference:
-    """The scenario's path fixed in the world (its control points are the arm-base coordinates
-    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
-    ref = scenario.reference
-    branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
-    points = world_path_from_base(np.array(ref.control_points_m))
-    prediction = FittedOscillatorPrediction(rate_filter_hz=ref.base_rate_filter_hz)
-    return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
-                               ik_networks(arm, train=train), horizon_steps,
-                               prediction=prediction, base_rates=ref.base_rates)
-
-
-def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
-                      source: PoseSource | None = None) -> BaseTracker | None:
-    """The drone-pose measurement of a run: ``source`` (hardware, a file) or the scenario's
-    simulated sensor on the plant's true base; None when the scenario measures no pose."""
-    spec = scenario.pose_sensor
-    if source is None:
-        if spec is None or plant is None:
-            return None
-        source = SimulatedPoseSensor(plant.base_poses_at, spec,
-                                     seed=np.random.SeedSequence([int(seed), POSE_SENSOR_STREAM])
-                                     .generate_state(1)[0])
-    settings = BaseEstimatorSettings() if spec is None else BaseEstimatorSettings(
-        position_sigma_m=spec.position_sigma_m, attitude_sigma_rad=spec.attitude_sigma_rad)
-    return BaseTracker(source, BaseStateEstimator(settings))
-
-
-def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model (either reading of its angles), the
-    full model of the nominal arm, or the full model of the identified arm description (which
-    must share the arm's kinematics)."""
-    if scenario.controller.model == "full":
-        return FullDynamics(arm.model, name="full")
-    if scenario.controller.model == "nominal-vertical":
-        return VerticalNominalDynamics.from_description(arm.description)
-    if scenario.controller.model == "identified":
-        identified = load_arm(scenario.controller.identified_description)
-        if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
-                                                   != arm.description.locked_joints_rad):
-            raise ConfigError("controller.identified_description", "the identified description's "
-                              "kinematics differ from the run's arm", scenario.source or "scenario")
-        return FullDynamics(identified.model, name="identified")
-    return NominalDynamics.from_description(arm.description)
-
-
-def controller_settings(scenario: Scenario, arm: Arm):
-    """The default settings carried to the scenario's control period
-    (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
-    limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
-    ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
-    gain 0 when ``[controller] online_learning = false``, and the joint-state estimator of
-    ``[controller] state_estimator``."""
-
-    settings = for_control_period(default_settings(arm), scenario.control_period_s)
-    if scenario.controller.state_estimator != "none":
-        settings = replace(settings, state_estimator=replace(
-            settings.state_estimator, kind=scenario.controller.state_estimator))
-    for key, value in scenario.controller.settings:
-        settings = _replace_dotted(settings, key.split("."), value, key)
-    if not scenario.controller.online_learning:  # pre-trained weights frozen
-        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0))
-    return settings
-
-
-def _replace_dotted(obj, path: list[str], value, key: str):
-    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
-    field = f"controller.settings.{key}"
-    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
-    if path[0] not in names:
-        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
-                          "scenario")
-    current = getattr(obj, path[0])
-    if len(path) > 1:
-        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
-    return replace(obj, **{path[0]: _coerce(current, value, field)})
-
-
-def _coerce(current, value, field: str):
-    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
-    def number(x):
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-    if isinstance(current, float) and number(value):
-        return float(value)
-    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
-        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
-    if type(value) is type(current) and not is_dataclass(current):
-        return value
-    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
-
-
-def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
-                 q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
-    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
-        return np.asarray(dynamics.gravity(q0), float)
-    return plant.holding_torque(q0)
-
-
-def planning_torque_limit_nm(settings, backend: Backend) -> float:
-    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
-    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
-    limit = float(settings.limits.torque_limit_nm)
-    if backend.torque_limit_nm is not None:
-        limit = min(limit, float(np.min(np.asarray(backend.torque_limit_nm, float))))
-    return limit
-
-
-def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
-    """Refuse a run whose holding torque at the start pose already exceeds a limit.
-
-    Raises:
-        ConfigError: naming the joint, the torque and both limits (exit 2).
-    """
-    over = np.abs(u_start) > limit_nm + 1e-9
-    if not np.any(over):
-        return
-    j = int(np.argmax(over))
-    backend_limit = backend.torque_limit_nm
-    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
-              if backend_limit is not None else "")
-    raise ConfigError("torque_limit_nm",
-                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
-                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
-                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
-                      "saturate from the first step", backend.limits_source or "scenario")
-
-
-def check_controller(controller: str) -> str:
-    """``controller`` if it is one of :data:`~ama_pin.control.factory.CONTROLLERS`."""
-    if controller not in CONTROLLERS:
-        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
-                          f"{', '.join(CONTROLLERS)}", "argument")
-    return controller
-
-
-def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
-                backend: Backend | None = None, on_step: Callable[[int], None] | None = None,
-                *, observer=None, plant: Plant | None = None, arm: Arm | None = None,
-                compensator=None, settings=None, train: bool = True,
-                pose_source: PoseSource | None = None,
-                reference: JointReference | None = None,
-                controller_object=None) -> RunResult:
-    """Run ``controller`` on ``scenario`` with disturbance seed ``seed`` and the given
-    compensator (required by the compensated controllers).
+def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *,
+                observer=None) -> RunResult:
+    """Run the resolved ``setup``: its controller built, the loop run on its backend, the
+    metrics computed.
 
     Args:
-        scenario: the scenario (:func:`~ama_pin.experiment.scenario.load_scenario`).
-        controller: a name of :data:`~ama_pin.control.factory.CONTROLLERS`.
-        seed: wind/sway phases and encoder noise.
-        backend: another backend (e.g. CAN); default: the simulated one of the scenario.
+        setup: the run (:func:`~ama_pin.experiment.assemble.assemble`).
         on_step: called with k after each control step.
         observer: called with (k, measurement, torque sent) after each step
             (:func:`~ama_pin.experiment.loop.run_closed_loop`; a live viewer's feed).
-        plant: the plant the backend moves (default: built from the scenario and seed when no
-            backend is given). With a backend and no plant (real motors) the start torque is
-            the controller model's gravity and ``base_poses`` is None.
-        arm: the arm (default: the scenario's, else the package's).
-        compensator: the compensator of a compensated controller.
-        settings: controller settings in place of the scenario's.
-        train: train the arm's IK networks if none are stored (else a ConfigError).
-        pose_source: where the drone poses come from (default: the scenario's simulated
-            ``[pose_sensor]`` on the plant, if it has one).
-        reference: a joint reference in place of the scenario's path (e.g. an excitation,
-            ``ama excite``; base frame).
-        controller_object: a ready :class:`~ama_pin.core.protocols.Controller` run in place of
-            the named one (a peer in a benchmark; its ``name``, if it has one, names the run);
-            ``settings`` still give the loop's limits.
 
     Raises:
-        ConfigError: unknown controller, bad settings, no compensator for a compensated
-            controller, unreachable reference.
-        RunFailed: the run stopped (``exc.log`` holds what ran); the backend was stopped first.
+        ConfigError: bad settings.
+        RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` its
+            :class:`RunResult` marked ``completed: false``); the backend was stopped first.
     """
-
-    check_controller(controller)
-    arm = arm or scenario_arm(scenario)
-    simulated = backend is None
-    if simulated:
-        plant = plant or make_plant(scenario, seed, arm)
-        backend = make_sim_backend(scenario, plant, seed)
-    dynamics = controller_dynamics(scenario, arm)
-    settings = settings or controller_settings(scenario, arm)
-    tracker = make_base_tracker(scenario, plant, seed, pose_source)
-    if reference is None and scenario.reference.frame == "world":
-        if tracker is None:
-            raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
-                              "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
-        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1,
-                                         train=train)
-        tracker.reset()
-        reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
-        if simulated:   # the arm was holding its start point in the world before t = 0
-            backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
-    elif reference is None:
-        reference = make_reference(scenario, arm, train=train)
-    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
-    check_holding_torque(u_start, limit_nm, settings, backend)
-    if limit_nm < settings.limits.torque_limit_nm:
-        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
-    backend.set_gravity_model(dynamics.gravity)  # the damped stop's feed-forward
-    if controller in COMPENSATED and compensator is None and controller_object is None:
-        raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
-                          "or trains it)", "argument")
+    backend, settings = setup.backend, setup.settings
+    backend.set_gravity_model(setup.dynamics.gravity)  # the damped stop's feed-forward
     with limit_blas_threads(1):  # also while building the controller: same bits every run
-        if controller_object is not None:
-            ctrl, controller = controller_object, getattr(controller_object, "name", controller)
+        if setup.controller_object is not None:
+            ctrl = setup.controller_object
         else:
-            ctrl = make_controller(controller, dynamics, arm, settings,
-                                   compensator if controller in COMPENSATED else None,
-                                   sensor_noise(scenario, backend))
+            ctrl = make_controller(setup.controller, setup.dynamics, setup.arm, settings,
+                                   setup.compensator, sensor_noise(setup.scenario, backend))
         qp_limit = backend.qp_failure_limit
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)
         limits = settings.limits
         try:
-            log = run_closed_loop(backend, ctrl, reference, u_start,
+            log = run_closed_loop(backend, ctrl, setup.reference, setup.tau_start_nm,
                                   np.full(3, limits.torque_limit_nm),
                                   np.full(3, limits.slew_limit_nm), on_step,
-                                  observer=observer, base_tracker=tracker)
+                                  observer=observer, base_tracker=setup.tracker)
         except RunFailed as exc:  # what ran up to the stop, for the outputs (exc.result)
             log = getattr(exc, "log", None)
-            exc.result = (_result(scenario, reference, log, plant, arm, controller, seed, backend)
-                          if log is not None else None)
+            exc.result = _result(setup, log) if log is not None else None
             raise
-    return _result(scenario, reference, log, plant, arm, controller, seed, backend)
+    return _result(setup, log)
 
 
-def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, backend) -> RunResult:
+def _result(setup: RunSetup, log: RunLog) -> RunResult:
     """The result of ``log`` (completed or not: ``metrics["completed"]`` and the reason)."""
+    reference, plant = setup.reference, setup.plant
     base_poses = log.base_pose_true if plant is not None and len(log) else None
     if isinstance(reference, MovingReference):
         world_ref = reference.world_m
@@ -345,10 +109,11 @@ def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, back
     else:
         world_ref = world_path_from_base(reference.wrist_m)
     # a run stopped before its first step (at configure) has its reason and CAN frames only
-    metrics = (compute_metrics(reference, log, arm.geometry, world_ref) if len(log)
+    metrics = (compute_metrics(reference, log, setup.arm.geometry, world_ref) if len(log)
                else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
-                    "scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name, "backend_stats": log.backend_stats})
-    return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm,
-                     world_ref)
+                    "scenario": setup.scenario.name, "controller": setup.controller,
+                    "seed": setup.seed, "backend": setup.backend.name,
+                    "backend_stats": log.backend_stats})
+    return RunResult(setup.scenario, reference, log, metrics, base_poses, setup.controller,
+                     setup.seed, setup.arm, world_ref)

@@ -1,7 +1,7 @@
 """``ama excite``: run an identification excitation through the normal closed loop, log it.
 
 The excitation (:mod:`ama_pin.planning.excitation`) is a :class:`JointReference` like any
-path's: :func:`ama_pin.experiment.runner.run_scenario` tracks it with the scenario's controller on the
+path's: :func:`ama_pin.experiment.assemble.run_scenario` tracks it with the scenario's controller on the
 simulated plant or on any backend (CAN: every safety rule of the hardware layer applies). The
 log (:func:`excitation_log_arrays`) holds what identification needs — time, measured joint
 angles, the torque sent — and, from a simulated plant, the drone base's pose, velocity and
@@ -16,16 +16,17 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.core.io import save_npz_atomic
-from ama_pin.model.robot import Arm, load_arm
+from ama_pin.model.robot import Arm
 from ama_pin.planning.excitation import (Excitation, ExcitationSettings, check_duration, design,
                                          excitation_reference)
-from ama_pin.experiment.build import make_plant
-from ama_pin.records.outputs import timeseries_arrays
-from ama_pin.experiment.runner import RunResult, make_reference, run_scenario
+from ama_pin.experiment.assemble import assemble
+from ama_pin.experiment.episode import RunResult, run_episode
 from ama_pin.experiment.scenario import Scenario
+from ama_pin.experiment.setup import RunSetup, make_reference, scenario_arm
+from ama_pin.records.outputs import timeseries_arrays
 from ama_pin.sim.plant import Plant
 
-__all__ = ["ExcitationRun", "run_excitation", "excitation_log_arrays", "write_excitation_log",
+__all__ = ["ExcitationRun", "prepare_excitation", "excitation_setup", "run_excitation", "excitation_log_arrays", "write_excitation_log",
            "EXCITATION_CONTROLLER", "LOG_NAME"]
 
 EXCITATION_CONTROLLER = "mpc+rbf+dob"
@@ -59,7 +60,7 @@ def prepare_excitation(scenario: Scenario, duration_s: float = 20.0,
     Raises:
         ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
     """
-    arm = arm or load_arm()
+    arm = arm or scenario_arm(scenario)
     settings = settings or ExcitationSettings()
     check_duration(duration_s, settings.period_s, scenario.control_period_s,
                    settings.sweep_s)  # before the design
@@ -70,30 +71,35 @@ def prepare_excitation(scenario: Scenario, duration_s: float = 20.0,
                                             scenario.control_period_s)
 
 
+def excitation_setup(scenario: Scenario, reference, seed: int = 0,
+                     controller: str = EXCITATION_CONTROLLER, **parts) -> RunSetup:
+    """The run of the excitation ``reference`` (:func:`prepare_excitation`'s second value):
+    :func:`~ama_pin.experiment.assemble.assemble` with ``parts`` (arm, backend, plant, train, …);
+    the scenario itself (its path included) keys the IK networks and the compensator."""
+    return assemble(scenario, controller, seed, reference=reference, quiet=True, **parts)
+
+
 def run_excitation(scenario: Scenario, duration_s: float = 20.0, seed: int = 0,
                    controller: str = EXCITATION_CONTROLLER,
                    settings: ExcitationSettings | None = None, *, backend=None,
                    plant: Plant | None = None, arm: Arm | None = None, q_start_rad=None,
                    on_step=None, train: bool = True, prepared=None,
-                   observer=None) -> ExcitationRun:
+                   observer=None, setup: RunSetup | None = None) -> ExcitationRun:
     """Design the excitation (:func:`prepare_excitation`, unless ``prepared`` gives its result)
-    and run it with disturbance seed ``seed``; ``observer`` is the loop's per-step hook (a live
-    viewer's feed).
+    and run it with disturbance seed ``seed`` (:func:`excitation_setup`, unless ``setup`` is
+    that already); ``observer`` is the loop's per-step hook (a live viewer's feed).
 
     Raises:
         ConfigError: bad duration or settings, a start pose outside the excitation's bounds.
-        RunFailed / SafetyStop: as :func:`run_scenario`.
+        RunFailed / SafetyStop: as :func:`~ama_pin.experiment.assemble.run_scenario`.
     """
-    arm = arm or load_arm()
+    arm = arm or scenario_arm(scenario)
     excitation, reference = prepared or prepare_excitation(scenario, duration_s, settings,
                                                            arm=arm, q_start_rad=q_start_rad)
-    if backend is None and plant is None:
-        plant = make_plant(scenario, seed, arm)
-    # the scenario itself (its path included) keys the IK networks and the compensator
-    result = run_scenario(scenario, controller, seed, backend=backend, on_step=on_step, plant=plant,
-                          arm=arm, reference=reference, train=train, quiet=True,
-                          observer=observer)
-    return ExcitationRun(result, excitation, plant)
+    setup = setup or excitation_setup(scenario, reference, seed, controller, arm=arm,
+                                      backend=backend, plant=plant, train=train)
+    result = run_episode(setup, on_step, observer=observer)
+    return ExcitationRun(result, excitation, setup.plant)
 
 
 def excitation_log_arrays(run: ExcitationRun) -> dict[str, np.ndarray]:

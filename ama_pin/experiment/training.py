@@ -28,8 +28,9 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.model.robot import Arm
-from ama_pin.experiment.episode import (controller_dynamics, controller_settings, make_reference,
-                                  run_episode, scenario_arm)
+from ama_pin.experiment.episode import run_episode
+from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference,
+                                      resolve_setup, scenario_arm)
 from ama_pin.experiment.scenario import Scenario, load_scenario, scenario_hash, training_scenario
 from ama_pin.experiment.weights import (compensator_key, compensator_path, settings_sha256,
                                   shipped_compensator_path, stored_compensator)
@@ -165,8 +166,8 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
         else:
             controller = "mpc" if comp is None else "mpc+rbf"
         for seed in seeds:
-            result = run_episode(scenario, controller, seed, arm=arm, compensator=comp,
-                                 settings=run_settings)
+            result = run_episode(resolve_setup(scenario, controller, seed, arm, run_settings,
+                                               comp))
             logs.append((r, result.log))
             refs.append(result.reference)
             episode = {"round": r, "seed": seed, "controller": controller,

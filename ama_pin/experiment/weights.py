@@ -29,7 +29,7 @@ from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
 from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.episode import controller_settings
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import (Scenario, builtin_scenarios, load_scenario, scenario_hash,
                                   training_scenario)
 

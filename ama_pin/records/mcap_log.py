@@ -55,7 +55,7 @@ def _rows(a) -> list:
 
 
 def write_run_mcap(path: str | Path, result, frames=None, t0_wall_s: float | None = None) -> Path:
-    """Write the log of ``result`` (a :class:`~ama_pin.experiment.runner.RunResult`, complete or up to
+    """Write the log of ``result`` (a :class:`~ama_pin.experiment.episode.RunResult`, complete or up to
     a stop) with the CAN ``frames`` (:class:`~ama_pin.hardware.transport.FrameRecord` tuples)
     to ``path`` atomically; returns the path."""
     from mcap.writer import Writer  # lazy: optional dependency

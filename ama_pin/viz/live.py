@@ -46,7 +46,7 @@ from ama_pin.core.protocols import JointReference
 from ama_pin.model.aerial import load_aerial_model
 from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
 from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.runner import controller_settings, make_reference
+from ama_pin.experiment.setup import controller_settings, make_reference
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.viz.live_feed import FeedReader, FeedWriter, Records
 from ama_pin.viz.meshcat_server import MeshcatServer

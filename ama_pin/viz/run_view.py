@@ -1,6 +1,6 @@
 """What the viewer and the figures need from a run, read once from a run result.
 
-A run result (``ama_pin.experiment.runner.RunResult``, or anything with the same fields) has
+A run result (``ama_pin.experiment.episode.RunResult``, or anything with the same fields) has
 ``.reference`` (:class:`~ama_pin.planning.reference.JointReference`), ``.log``
 (:class:`~ama_pin.records.run_log.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
 ``name``) and ``.metrics`` (dict). :class:`RunView` aligns reference and log sample by sample

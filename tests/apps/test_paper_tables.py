@@ -9,9 +9,10 @@ import pytest
 
 from apps import paper_tables as pt
 
+from ama_pin.core.protocols import Backend
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.runner import make_reference
+from ama_pin.experiment.setup import make_reference
 from ama_pin.experiment.scenario import load_scenario
 
 
@@ -36,7 +37,7 @@ def test_variants_change_only_what_they_name():
     assert frozen.controller.compensator == "standard"
 
 
-class _Fixed:
+class _Fixed(Backend):
     """A backend that reports given positions (the wrapper's input)."""
 
     name, control_period_s = "fake", 0.01
@@ -55,6 +56,12 @@ class _Fixed:
     def step(self, tau):
         self.k += 1
         return self._m()
+
+    def stop(self, reason):
+        self.stopped = True
+
+    def stats(self):
+        return {}
 
 
 def test_stand_in_encoder_quantises_and_differences():

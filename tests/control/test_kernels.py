@@ -24,8 +24,8 @@ from ama_pin.core.errors import ConfigError  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
 from ama_pin.experiment.build import make_plant, make_sim_backend  # noqa: E402
 from ama_pin.experiment.loop import run_closed_loop  # noqa: E402
-from ama_pin.experiment.runner import (controller_dynamics, controller_settings, make_reference,  # noqa: E402
-                                 run_scenario, start_torque)
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference, start_torque)
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario  # noqa: E402
 from ama_pin.experiment.weights import load_compensator  # noqa: E402
 

@@ -14,7 +14,8 @@ from ama_pin.control.state_estimator import (JointStateEstimator, SensorNoise,
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.build import sensor_noise
-from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.weights import load_compensator
 
@@ -113,7 +114,7 @@ def test_sensor_noise_from_the_scenario():
 def test_bad_settings_are_config_errors():
     arm = load_arm()
     scenario = load_scenario("hardware")
-    from ama_pin.experiment.runner import controller_dynamics
+    from ama_pin.experiment.setup import controller_dynamics
     dyn = controller_dynamics(scenario, arm)
     settings = ControllerSettings(state_estimator=StateEstimatorSettings("particle"))
     with pytest.raises(ConfigError, match="state_estimator"):
@@ -162,7 +163,7 @@ def test_wrapper_passes_the_estimate_and_the_controllers_attributes():
                                           state_estimator="kalman"))
     settings = controller_settings(scenario, arm)
     assert settings.state_estimator.kind == "kalman"
-    from ama_pin.experiment.runner import controller_dynamics
+    from ama_pin.experiment.setup import controller_dynamics
     ctl = make_controller("ofmpc", controller_dynamics(scenario, arm), arm, settings,
                           sensor_noise=sensor_noise(scenario))
     assert isinstance(ctl, StateEstimatingController)
@@ -172,13 +173,13 @@ def test_wrapper_passes_the_estimate_and_the_controllers_attributes():
 def test_sensor_noise_follows_the_backends_motors_file():
     """On CAN the steps are the backend's motors' (here ±60 rad/s: twice the velocity step) and
     the gear ratio divides them onto the joint side; the lag is the scenario's V_BW."""
-    from types import SimpleNamespace
-
     from ama_pin.hardware.motors import load_motors
+    from ama_pin.sim.mock import MockBackend
     motors = load_motors().motors
     wide = [replace(m, ranges=replace(m.ranges, velocity_rad_s=(-60.0, 60.0))) for m in motors]
     wide[2] = replace(wide[2], gear_ratio=2.0)
-    backend = SimpleNamespace(config=SimpleNamespace(motors=tuple(wide)))
+    backend = MockBackend()
+    backend.motors = tuple(wide)
     scenario = load_scenario("hardware")
     noise = sensor_noise(scenario, backend)
     step = 120.0 / 4095

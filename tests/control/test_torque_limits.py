@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from ama_pin.control.factory import CONTROLLERS
-from ama_pin.experiment.runner import controller_settings, run_scenario, scenario_arm
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 
 

@@ -24,7 +24,7 @@ from ama_pin.hardware import motors as motors_module
 from ama_pin.model import description as description_module
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment import scenario as scenario_module
-from ama_pin.experiment.runner import controller_settings
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import Scenario
 
 BOGUS = "bogus_key_xyz"

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from ama_pin.control.mpc_problem import MPCProblem
-from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 
 pytestmark = pytest.mark.slow

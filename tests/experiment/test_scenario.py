@@ -125,7 +125,7 @@ def test_margin_and_learning_keys_are_read_and_hashed_only_when_set(tmp_path):
 def test_online_learning_false_freezes_the_compensator_only():
     """online_learning = false: the online gain is 0; the observers' settings are untouched."""
     from ama_pin.model.robot import load_arm
-    from ama_pin.experiment.runner import controller_settings
+    from ama_pin.experiment.setup import controller_settings
 
     base = load_scenario("standard")
     frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,

@@ -12,7 +12,7 @@ from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
-from ama_pin.experiment.episode import controller_settings
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.weights import (borrows_shipped, compensator_key, compensator_path,
                                   settings_sha256, shipped_compensator_path, stored_compensator)

@@ -6,12 +6,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-import ama_pin.experiment.episode as episode
+import ama_pin.experiment.setup as run_setup
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.base_prediction import HoverLoopPrediction
 from ama_pin.experiment.build import make_base_motion
-from ama_pin.experiment.runner import controller_settings, run_scenario
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import SCENARIO_DIR, load_scenario, scenario_hash
 from ama_pin.experiment.weights import load_compensator
 
@@ -39,7 +40,7 @@ def runs():
                                                                      base_rates=False))
     no_ff_settings = dataclasses.replace(controller_settings(world, arm), base_feedforward=False)
     with pytest.MonkeyPatch.context() as mp:   # the fixed hover loop in place of the fit
-        mp.setattr(episode, "FittedOscillatorPrediction", lambda **_: HoverLoopPrediction())
+        mp.setattr(run_setup, "FittedOscillatorPrediction", lambda **_: HoverLoopPrediction())
         hover = run_scenario(world, "mpc+rbf+dob", SEED, compensator=comp)
     return {
         "world_hover_loop": hover,

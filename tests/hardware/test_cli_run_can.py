@@ -7,7 +7,7 @@ import pytest
 
 from ama_pin.cli import main
 from ama_pin.core.resources import SCENARIO_DIR
-from ama_pin.experiment.runner import make_reference
+from ama_pin.experiment.setup import make_reference
 from ama_pin.experiment.scenario import load_scenario
 
 

@@ -98,7 +98,8 @@ def test_identified_model_in_a_scenario(excitation, tmp_path):
     """`model = "identified"` with the description beside the scenario file runs the plain MPC
     on FullDynamics of that description; the CLI writes the same file."""
     from ama_pin.cli import main
-    from ama_pin.experiment.runner import controller_dynamics, run_scenario
+    from ama_pin.experiment.assemble import run_scenario
+    from ama_pin.experiment.setup import controller_dynamics
 
     _, path = excitation
     assert main(["identify", str(path), "--out", str(tmp_path / "arm.toml")]) == 0

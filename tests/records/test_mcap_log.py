@@ -11,7 +11,7 @@ import pytest
 
 from ama_pin.records.log_channels import JOINT_REFERENCE, JOINT_STATE, JOINT_TORQUE, WRIST
 from ama_pin.records.mcap_log import write_run_mcap
-from ama_pin.experiment.runner import run_scenario
+from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 
 pytest.importorskip("mcap")

@@ -2,7 +2,7 @@
 
 The reference is a cubic Bézier of the wrist centre solved for the joint angles by Newton steps on
 Pinocchio's FK (not the project's IK); the "actual" run lags it through a first-order filter; the
-drone base sways in roll. This stands in for ``ama_pin.experiment.runner.RunResult`` (same field names).
+drone base sways in roll. This stands in for ``ama_pin.experiment.episode.RunResult`` (same field names).
 """
 
 from __future__ import annotations

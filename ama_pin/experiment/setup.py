@@ -1,0 +1,333 @@
+"""A run resolved once: :class:`RunSetup`, and the rules that derive its parts from a scenario.
+
+Every part a run needs — the arm, the controller settings and model, the joint reference, the
+plant and the backend, the drone-pose tracker, the start torque and the learned parts — is
+decided here, once, by :func:`resolve_setup` (the learned parts given) or
+:func:`ama_pin.experiment.assemble.assemble` (the learned parts found or trained first). The loop
+(:func:`ama_pin.experiment.episode.run_episode`), the metrics, the records and the CLI read the
+:class:`RunSetup` and never re-derive it. The seed sets the wind and sway phases and the encoder
+noise (:mod:`ama_pin.experiment.build`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, is_dataclass, replace
+from functools import lru_cache
+from typing import Callable, Union
+
+import numpy as np
+
+from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
+from ama_pin.control.compensator import Compensator
+from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings
+from ama_pin.control.settings import ControllerSettings, for_control_period
+from ama_pin.core.errors import ConfigError
+from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
+from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.scenario import Scenario
+from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
+                                    VerticalNominalDynamics)
+from ama_pin.model.robot import Arm, load_arm
+from ama_pin.planning.base_prediction import FittedOscillatorPrediction
+from ama_pin.planning.ik.store import ik_networks
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
+from ama_pin.sim.plant import Plant
+from ama_pin.sim.pose_sensor import SimulatedPoseSensor
+
+__all__ = ["RunSetup", "BackendFactory", "resolve_setup", "scenario_arm", "make_reference",
+           "make_world_reference", "make_base_tracker", "controller_dynamics",
+           "controller_settings", "start_torque", "planning_torque_limit_nm",
+           "check_holding_torque", "check_controller"]
+
+POSE_SENSOR_STREAM = 3
+"""Seed stream of the simulated pose sensor's noise (wind 1, sway 2: :mod:`ama_pin.experiment.build`)."""
+
+
+BackendFactory = Callable[[Union[Plant, None], Arm], Backend]
+"""Builds a run's backend from the plant the run resolved (None on real motors) and its arm:
+how a caller hands over a backend that needs the simulated plant (the motor emulator's)."""
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """Everything one run needs, resolved once (:func:`resolve_setup`).
+
+    Attributes:
+        scenario: the scenario run.
+        controller: the controller's name (a peer's own name when ``controller_object`` runs).
+        seed: the disturbance seed (wind and sway phases, encoder noise).
+        arm: the arm (its geometry for the wrist trace, its limits for the figures).
+        settings: the controller settings, their torque limit already the smaller of the
+            controllers' and the backend's.
+        dynamics: the controllers' model.
+        reference: the joint reference tracked (a world-fixed one is re-planned every step).
+        plant: the simulated plant the backend moves (None on real motors).
+        backend: what the loop talks to.
+        simulated: whether the backend is the scenario's own simulator on ``plant``.
+        tracker: the drone-pose measurement (None when the run measures no pose).
+        tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
+        compensator: the learned compensator of a compensated controller (else None).
+        controller_object: a ready controller run in place of the named one (else None).
+    """
+
+    scenario: Scenario
+    controller: str
+    seed: int
+    arm: Arm
+    settings: ControllerSettings
+    dynamics: Dynamics
+    reference: JointReference
+    plant: Plant | None
+    backend: Backend
+    simulated: bool
+    tracker: BaseTracker | None
+    tau_start_nm: np.ndarray
+    compensator: Compensator | None = None
+    controller_object: Controller | None = None
+
+
+def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
+                  settings: ControllerSettings, compensator: Compensator | None = None, *,
+                  backend: Backend | BackendFactory | None = None,
+                  plant: Plant | None | bool = None,
+                  wrap_backend: Callable[[Backend], Backend] | None = None,
+                  pose_source: PoseSource | None = None,
+                  reference: JointReference | None = None,
+                  controller_object: Controller | None = None,
+                  train: bool = True, quiet: bool = False) -> RunSetup:
+    """The :class:`RunSetup` of ``controller`` on ``scenario`` with the learned parts given.
+
+    Args:
+        scenario: the scenario (:func:`~ama_pin.experiment.scenario.load_scenario`).
+        controller: a name of :data:`~ama_pin.control.factory.CONTROLLERS`.
+        seed: wind/sway phases and encoder noise.
+        arm: the arm.
+        settings: the controller settings (:func:`controller_settings`, or the caller's).
+        compensator: the compensator of a compensated controller.
+        backend: None (the scenario's simulator on the plant), a backend (e.g. real CAN
+            motors), or a :data:`BackendFactory` called with the plant (the motor emulator's).
+        plant: the plant (None: built from the scenario and seed when the run is simulated or
+            the backend is a factory; False: none, real motors). With a backend and no plant
+            the start torque is the controller model's gravity.
+        wrap_backend: wraps the backend before the run (e.g. wall-clock pacing).
+        pose_source: where the drone poses come from (default: the scenario's simulated
+            ``[pose_sensor]`` on the plant, if it has one).
+        reference: a joint reference in place of the scenario's path (an excitation; base
+            frame).
+        controller_object: a ready controller run in place of the named one (a peer in a
+            benchmark; its ``name``, if it has one, names the run); ``settings`` still give
+            the loop's limits.
+        train: train the arm's IK networks if none are stored (else a ConfigError).
+        quiet: no progress bar while training them.
+
+    Raises:
+        ConfigError: unknown controller, no compensator for a compensated controller, a
+            world-fixed reference without a pose, an unreachable reference, a start pose whose
+            holding torque exceeds a limit.
+    """
+    check_controller(controller)
+    simulated = backend is None
+    if plant is False:
+        plant = None
+    elif plant is None and (simulated or (callable(backend) and not isinstance(backend, Backend))):
+        plant = make_plant(scenario, seed, arm)
+    if simulated:
+        backend = make_sim_backend(scenario, plant, seed)
+    elif not isinstance(backend, Backend):
+        backend = backend(plant, arm)
+    dynamics = controller_dynamics(scenario, arm)
+    tracker = make_base_tracker(scenario, plant, seed, pose_source)
+    if reference is None and scenario.reference.frame == "world":
+        if tracker is None:
+            raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
+                              "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
+        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1,
+                                         train=train)
+        tracker.reset()
+        reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
+        if simulated:   # the arm was holding its start point in the world before t = 0
+            backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
+    elif reference is None:
+        reference = make_reference(scenario, arm, train=train, quiet=quiet)
+    if wrap_backend is not None:
+        backend = wrap_backend(backend)
+    limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
+    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    check_holding_torque(u_start, limit_nm, settings, backend)
+    if limit_nm < settings.limits.torque_limit_nm:
+        settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    if controller in COMPENSATED and compensator is None and controller_object is None:
+        raise ConfigError("compensator", f"{controller} needs a compensator (assemble finds "
+                          "or trains it)", "argument")
+    if controller_object is not None:
+        controller = getattr(controller_object, "name", controller)
+    u_start = np.array(u_start, float)
+    u_start.setflags(write=False)
+    return RunSetup(scenario, controller, int(seed), arm, settings, dynamics, reference, plant,
+                    backend, simulated, tracker, u_start,
+                    compensator if controller in COMPENSATED else None, controller_object)
+
+
+def scenario_arm(scenario: Scenario) -> Arm:
+    """The arm a scenario names (``[arm] description``), else the package's default arm."""
+    return load_arm(scenario.arm_description or None)
+
+
+@lru_cache(maxsize=8)
+def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
+    arm = load_arm(arm_key)
+    return make_joint_reference(np.array(points), duration_s, dt_s,
+                                branch=None if branch == "auto" else branch, arm=arm,
+                                modules=ik_networks(arm, train=False))
+
+
+def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = True,
+                   quiet: bool = False) -> JointReference:
+    """The scenario's joint reference on ``arm`` (default: the scenario's): the planner's
+    ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
+    is False; then a missing training is a ConfigError); cached, read-only arrays."""
+    arm = arm or scenario_arm(scenario)
+    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
+    ref = scenario.reference
+    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
+                             ref.branch, arm.description.source)
+
+
+def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int, *,
+                         train: bool = True) -> WorldFixedReference:
+    """The scenario's path fixed in the world (its control points are the arm-base coordinates
+    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
+    ref = scenario.reference
+    branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
+    points = world_path_from_base(np.array(ref.control_points_m))
+    prediction = FittedOscillatorPrediction(rate_filter_hz=ref.base_rate_filter_hz)
+    return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
+                               ik_networks(arm, train=train), horizon_steps,
+                               prediction=prediction, base_rates=ref.base_rates)
+
+
+def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
+                      source: PoseSource | None = None) -> BaseTracker | None:
+    """The drone-pose measurement of a run: ``source`` (hardware, a file) or the scenario's
+    simulated sensor on the plant's true base; None when the scenario measures no pose."""
+    spec = scenario.pose_sensor
+    if source is None:
+        if spec is None or plant is None:
+            return None
+        source = SimulatedPoseSensor(plant.base_poses_at, spec,
+                                     seed=np.random.SeedSequence([int(seed), POSE_SENSOR_STREAM])
+                                     .generate_state(1)[0])
+    settings = BaseEstimatorSettings() if spec is None else BaseEstimatorSettings(
+        position_sigma_m=spec.position_sigma_m, attitude_sigma_rad=spec.attitude_sigma_rad)
+    return BaseTracker(source, BaseStateEstimator(settings))
+
+
+def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
+    """The controllers' model: the paper's nominal model (either reading of its angles), the
+    full model of the nominal arm, or the full model of the identified arm description (which
+    must share the arm's kinematics)."""
+    if scenario.controller.model == "full":
+        return FullDynamics(arm.model, name="full")
+    if scenario.controller.model == "nominal-vertical":
+        return VerticalNominalDynamics.from_description(arm.description)
+    if scenario.controller.model == "identified":
+        identified = load_arm(scenario.controller.identified_description)
+        if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
+                                                   != arm.description.locked_joints_rad):
+            raise ConfigError("controller.identified_description", "the identified description's "
+                              "kinematics differ from the run's arm", scenario.source or "scenario")
+        return FullDynamics(identified.model, name="identified")
+    return NominalDynamics.from_description(arm.description)
+
+
+def controller_settings(scenario: Scenario, arm: Arm):
+    """The default settings carried to the scenario's control period
+    (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
+    limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
+    ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
+    gain 0 when ``[controller] online_learning = false``, and the joint-state estimator of
+    ``[controller] state_estimator``."""
+
+    settings = for_control_period(default_settings(arm), scenario.control_period_s)
+    if scenario.controller.state_estimator != "none":
+        settings = replace(settings, state_estimator=replace(
+            settings.state_estimator, kind=scenario.controller.state_estimator))
+    for key, value in scenario.controller.settings:
+        settings = _replace_dotted(settings, key.split("."), value, key)
+    if not scenario.controller.online_learning:  # pre-trained weights frozen
+        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0))
+    return settings
+
+
+def _replace_dotted(obj, path: list[str], value, key: str):
+    """``obj`` with the field at ``path`` set to ``value`` (nested dataclasses rebuilt)."""
+    field = f"controller.settings.{key}"
+    names = {f.name for f in fields(obj)} if is_dataclass(obj) else set()
+    if path[0] not in names:
+        raise ConfigError(field, f"unknown setting (expected one of: {', '.join(sorted(names))})",
+                          "scenario")
+    current = getattr(obj, path[0])
+    if len(path) > 1:
+        return replace(obj, **{path[0]: _replace_dotted(current, path[1:], value, key)})
+    return replace(obj, **{path[0]: _coerce(current, value, field)})
+
+
+def _coerce(current, value, field: str):
+    """``value`` in the type of the default ``current`` (int → float, lists of numbers)."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if isinstance(current, float) and number(value):
+        return float(value)
+    if isinstance(current, tuple) and isinstance(value, tuple) and all(map(number, value)):
+        return tuple(float(v) if any(isinstance(c, float) for c in current) else v for v in value)
+    if type(value) is type(current) and not is_dataclass(current):
+        return value
+    raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
+
+
+def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
+                 q0: np.ndarray) -> np.ndarray:
+    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
+    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    if scenario.controller.start_torque == "nominal-gravity" or plant is None:
+        return np.asarray(dynamics.gravity(q0), float)
+    return plant.holding_torque(q0)
+
+
+def planning_torque_limit_nm(settings, backend: Backend) -> float:
+    """One set of limits: the smaller of the controllers' (the arm's) torque limit and the
+    backend's (the motors file's joint limits, which already include the gear ratio) [N·m]."""
+    limit = float(settings.limits.torque_limit_nm)
+    if backend.torque_limit_nm is not None:
+        limit = min(limit, float(np.min(np.asarray(backend.torque_limit_nm, float))))
+    return limit
+
+
+def check_holding_torque(u_start: np.ndarray, limit_nm: float, settings, backend: Backend) -> None:
+    """Refuse a run whose holding torque at the start pose already exceeds a limit.
+
+    Raises:
+        ConfigError: naming the joint, the torque and both limits (exit 2).
+    """
+    over = np.abs(u_start) > limit_nm + 1e-9
+    if not np.any(over):
+        return
+    j = int(np.argmax(over))
+    backend_limit = backend.torque_limit_nm
+    motors = (f", motors file {float(np.asarray(backend_limit)[j]):g} N·m"
+              if backend_limit is not None else "")
+    raise ConfigError("torque_limit_nm",
+                      f"joint {j + 1} needs {abs(u_start[j]):.3f} N·m to hold the start pose, "
+                      f"above the torque limit {limit_nm:g} N·m (arm/controller "
+                      f"{float(settings.limits.torque_limit_nm):g} N·m{motors}): the run would "
+                      "saturate from the first step", backend.limits_source or "scenario")
+
+
+def check_controller(controller: str) -> str:
+    """``controller`` if it is one of :data:`~ama_pin.control.factory.CONTROLLERS`."""
+    if controller not in CONTROLLERS:
+        raise ConfigError("controller", f"unknown controller {controller!r}; expected one of "
+                          f"{', '.join(CONTROLLERS)}", "argument")
+    return controller
