@@ -5,7 +5,7 @@
 Every Python call and return inside ``ama_pin`` is seen through :func:`sys.setprofile`. The
 stack of library modules (consecutive frames of one module collapsed) changes when a call enters
 another module or a return leaves one; each distinct change (the module stack before and after)
-is counted once, so the thousands of identical control steps count as one pass through the loop
+is counted once (calls made while a module is being imported are left out), so the thousands of identical control steps count as one pass through the loop
 while a value derived twice along two different paths counts twice. Over those changes:
 
 - **hops**: calls into another module;
@@ -15,7 +15,9 @@ while a value derived twice along two different paths counts twice. Over those c
   left before;
 - **entries** per module: how often the run came into it.
 
-With ``--packages`` a room is a package (``ama_pin.control``) rather than a module.
+With ``--packages`` a room is a package (``ama_pin.control``) rather than a module. With
+``--top`` only the top of the house is followed (the modules of the layers above ``sim/`` and
+``hardware/``: the run's own machinery); calls into the lower layers are not rooms then.
 
 The run writes its outputs (no figures) into a temporary folder and ends with ``metrics.json``.
 """
@@ -35,10 +37,18 @@ import ama_pin
 
 PACKAGE = Path(ama_pin.__file__).resolve().parent
 
-# Layer of each package (lowest first); the package itself and ``python -m`` sit on top.
+# Layer of each package (lowest first; tests/test_layers.py); the package itself sits on top.
 LAYERS = {"core": 0, "model": 1, "planning": 2, "control": 2, "sim": 3, "hardware": 3,
-          "runs": 4, "learned": 4, "experiment": 5, "records": 6, "bench": 7,
-          "viz": 8, "cli": 9}
+          "records": 4, "learned": 4, "experiment": 5, "viz": 6, "bench": 7, "cli": 8}
+
+# The modules of the former ``runs/`` package, on the floor of the room each one moved to, so that
+# a tree from before the move is counted on the same floors as one after it.
+FORMER_RUNS = {"outputs": "records", "mcap_log": "records", "log_channels": "records",
+               "identify": "learned", "bench_can": "bench", "bench_control": "bench",
+               "bench_ik": "bench", "bench_peers": "bench"}
+
+TOP_LAYER = 4
+"""The lowest layer of the top of the house (records, learned, experiment, viz, bench, cli)."""
 
 
 def module_of(filename: str) -> str | None:
@@ -55,14 +65,19 @@ def module_of(filename: str) -> str | None:
 def layer_of(module: str) -> int:
     """The layer of a module (its package's; the top level above all)."""
     parts = module.split(".")
-    return LAYERS.get(parts[1], max(LAYERS.values()) + 1) if len(parts) > 1 else 99
+    if len(parts) < 2:
+        return max(LAYERS.values()) + 1
+    if parts[1] == "runs":
+        return LAYERS[FORMER_RUNS.get(parts[2] if len(parts) > 2 else "", "experiment")]
+    return LAYERS.get(parts[1], max(LAYERS.values()) + 1)
 
 
 class RoomTracer:
     """Collects the distinct changes of the library's module stack (see the module docstring)."""
 
-    def __init__(self, packages: bool = False) -> None:
+    def __init__(self, packages: bool = False, top: bool = False) -> None:
         self.packages = packages  # rooms are packages (``ama_pin.runs``), not modules
+        self.top = top  # only the top of the house is seen (the layers above sim/hardware)
         self.stack: list[str] = []  # one entry per library frame (modules, uncollapsed)
         self.seen: set[tuple[tuple[str, ...], tuple[str, ...]]] = set()
         self.hops = 0
@@ -72,6 +87,7 @@ class RoomTracer:
         self.left: set[str] = set()
         self.current: str | None = None
         self.path: list[str] = []
+        self.importing = 0  # depth of module bodies being executed (imports are not counted)
 
     @staticmethod
     def _collapsed(stack: list[str]) -> tuple[str, ...]:
@@ -104,8 +120,11 @@ class RoomTracer:
     def __call__(self, frame, event, arg):
         if event not in ("call", "return"):
             return
+        if frame.f_code.co_name == "<module>":  # a module being imported: not the run's calls
+            self.importing += 1 if event == "call" else -1
+            return
         module = module_of(frame.f_code.co_filename)
-        if module is None or frame.f_code.co_name == "<module>":  # not imports: calls
+        if module is None or self.importing or (self.top and layer_of(module) < TOP_LAYER):
             return
         if self.packages:
             module = ".".join(module.split(".")[:2])
@@ -124,13 +143,13 @@ class RoomTracer:
                 "entries": dict(self.entries.most_common())}
 
 
-def trace_run(argv: list[str], packages: bool = False) -> dict:
+def trace_run(argv: list[str], packages: bool = False, top: bool = False) -> dict:
     """Trace ``ama run`` with ``argv`` (outputs into a temporary folder, no figures); rooms are
-    modules, or packages when ``packages``."""
+    modules, or packages when ``packages``; only the top of the house when ``top``."""
     from ama_pin.cli import main
 
     with tempfile.TemporaryDirectory() as tmp:
-        tracer = RoomTracer(packages)
+        tracer = RoomTracer(packages, top)
         with contextlib.redirect_stdout(io.StringIO()):
             sys.setprofile(tracer)
             try:
@@ -148,10 +167,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="standard")
     parser.add_argument("--controller", default="mpc+rbf")
     parser.add_argument("--packages", action="store_true", help="rooms are packages, not modules")
+    parser.add_argument("--top", action="store_true",
+                        help="follow only the top of the house (layers above sim/hardware)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     out = trace_run(["--scenario", args.scenario, "--controller", args.controller],
-                    args.packages)
+                    args.packages, args.top)
     if args.json:
         print(json.dumps(out, indent=1))
     else:
