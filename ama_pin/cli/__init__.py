@@ -19,6 +19,7 @@ import sys
 
 from ama_pin import __version__
 from ama_pin.cli._commands import COMMANDS
+from ama_pin.cli._errors import cli_message
 from ama_pin.core.errors import ConfigError, RunFailed, RunInterrupted
 from ama_pin.core.interrupts import INTERRUPT_EXIT_STATUS
 
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except ConfigError as exc:
-        print(f"ama {args.command}: error: {exc}", file=sys.stderr)
+        print(f"ama {args.command}: error: {cli_message(exc)}", file=sys.stderr)
         return 2
     except RunInterrupted as exc:
         print(f"ama {args.command}: {exc}", file=sys.stderr)

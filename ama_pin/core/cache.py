@@ -124,8 +124,8 @@ class ArtifactStore:
         found = read_key(path)
         if found != key.as_dict():
             raise WeightsMismatch(f"cache.{key.kind}", f"{path} holds the key {found}, expected "
-                                  f"{key.as_dict()}; remove it (`ama cache clear --kind "
-                                  f"{key.kind}`) and run again", str(path))
+                                  f"{key.as_dict()}; remove it (ArtifactStore.clear("
+                                  f"{key.kind!r}), or `ama cache clear`) and run again", str(path))
         return path
 
     def save(self, key: ArtifactKey, write: Callable[[Path], object]) -> Path:

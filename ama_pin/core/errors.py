@@ -3,6 +3,10 @@
 Errors are sorted by what the user must do about them:
 
 - :class:`ConfigError` — bad input (a file, an argument): fix the input. CLI exit status 2.
+  The field is the library's own name (an argument such as ``out_dir``, a setting such as
+  ``[controller] model``); the command line translates argument names into its flags.
+  :class:`MissingLearnedPart` (a ConfigError) — a learned part is stored nowhere and training
+  was not allowed (``train=False``).
 - :class:`RunFailed` — a run that started and was stopped (safety stop, solver failure, fault).
   CLI exit status 1; :class:`RunInterrupted` (a RunFailed) — stopped by Ctrl-C / SIGTERM, exit
   status 130 (:data:`ama_pin.core.interrupts.INTERRUPT_EXIT_STATUS`).
@@ -26,9 +30,29 @@ class ConfigError(AmaError, ValueError):
 
     def __init__(self, field: str, message: str, source: str | None = None):
         self.field = field
+        self.message = message
         self.source = source
         where = f"{source}: " if source else ""
         super().__init__(f"{where}{field}: {message}")
+
+
+class MissingLearnedPart(ConfigError):
+    """A learned part (IK networks, a compensator) is neither shipped nor cached, and the caller
+    did not allow training it now (``train=False``).
+
+    Args:
+        part: ``"ik"`` or ``"compensator"``.
+        what: which one is missing (its key, the scenario, the arm).
+        remedy: how to get it, in the library's terms (a function to call).
+        scenario: the scenario it belongs to: a built-in's name or a file (None for IK).
+        description: the arm description file it belongs to (None: the scenario's arm).
+    """
+
+    def __init__(self, part: str, what: str, remedy: str, *, scenario: str | None = None,
+                 description: str | None = None):
+        self.part, self.what, self.remedy = part, what, remedy
+        self.scenario, self.description = scenario, description
+        super().__init__(part, f"{what}: {remedy}", "cache")
 
 
 class WeightsMismatch(ConfigError):

@@ -397,7 +397,7 @@ def _read_controller(top: Fields, path: Path) -> ControllerSpec:
         if model == "identified":
             if not identified:
                 raise f.error("identified_description", 'expected the identified arm description '
-                              '(`ama identify … --out ARM.toml`) with model = "identified"')
+                              '(written by identification) with model = "identified"')
             identified = str(resolve_relative(identified, path))
             if not Path(identified).is_file():
                 raise f.error("identified_description", f"no such file: {identified}")

@@ -57,8 +57,8 @@ def load_compensator(name: str, arm: Arm):
 
     path = compensator_path(name)
     if not path.is_file():
-        raise WeightsMismatch("compensator", f"no pre-trained weights {path.name}; run "
-                              f"`ama train-comp --scenario {name}`", str(path))
+        raise WeightsMismatch("compensator", f"no pre-trained weights {path.name}; train them with "
+                              f"train_compensator({name!r}, out=…)", str(path))
     return Compensator.load(path, compensator_meta(name, arm))
 
 

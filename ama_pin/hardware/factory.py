@@ -53,10 +53,10 @@ def make_can_backend(motors_path: str | Path | None = None, interface: str | Non
     emulator = None
     if emulate:
         if interface != "virtual":
-            raise ConfigError("--emulate", f"the emulator runs on the virtual bus only, not on "
-                              f"{interface!r} (use --interface virtual)", "argument")
+            raise ConfigError("emulate", f"the emulator runs on the virtual bus only, not on "
+                              f"{interface!r} (use interface='virtual')", "argument")
         if plant is None:
-            raise ConfigError("plant", "--emulate needs a plant to drive the emulated motors",
+            raise ConfigError("plant", "emulate=True needs a plant to drive the emulated motors",
                               "argument")
         # the emulated motors are a thread of this process, not firmware: on a busy machine they
         # answer late far more often than motors do, so give them a wider reply window and one

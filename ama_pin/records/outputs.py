@@ -6,7 +6,7 @@ viewer's (:mod:`ama_pin.viz`); the CLI writes them through a :class:`RunOutputs`
 
 - **Checked before anything runs** (:meth:`RunOutputs.prepare`): the output folder must be
   creatable and writable, and if it exists, be empty or a previous run's folder (it holds
-  ``metrics.json``) — a folder of other files is refused, never replaced; ``--html`` must be a
+  ``metrics.json``) — a folder of other files is refused, never replaced; ``html`` must be a
   writable file path. Any failure is a :class:`~ama_pin.core.errors.ConfigError` (exit 2),
   with nothing moved.
 - **Replaced as a set**: everything is written into a hidden temporary sibling folder, then
@@ -124,22 +124,22 @@ class RunOutputs:
         """Check ``out_dir`` (and ``html``) and create the staging folder.
 
         Raises:
-            ConfigError: ``--out`` not a folder, a folder of other files, or not writable;
-                ``--html`` a folder or not writable. Nothing is created then.
+            ConfigError: ``out_dir`` not a folder, a folder of other files, or not writable;
+                ``html`` a folder or not writable. Nothing is created then.
         """
         out_dir = Path(out_dir)
         if out_dir.exists() and not out_dir.is_dir():
-            raise ConfigError("--out", f"{out_dir} exists and is not a folder", "argument")
+            raise ConfigError("out_dir", f"{out_dir} exists and is not a folder", "argument")
         if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / METRICS_FILE).is_file():
-            raise ConfigError("--out", f"{out_dir} holds files that are not a run's outputs (no "
+            raise ConfigError("out_dir", f"{out_dir} holds files that are not a run's outputs (no "
                               f"{METRICS_FILE}); it would be replaced as a whole: choose an "
                               "empty or new folder", "argument")
         html_path = Path(html) if html is not None else out_dir / DEFAULT_SCENE_NAME
         inside = _relative_inside(html_path, out_dir)
         if inside is None:
-            _check_file_writable(html_path, "--html")
+            _check_file_writable(html_path, "html")
         elif str(inside) in ("", "."):
-            raise ConfigError("--html", f"{html_path} is the output folder itself", "argument")
+            raise ConfigError("html", f"{html_path} is the output folder itself", "argument")
         parent = out_dir.absolute().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -149,7 +149,7 @@ class RunOutputs:
             os.umask(umask)
             os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes 0700: an ordinary folder
         except OSError as exc:
-            raise ConfigError("--out", f"cannot write into {parent} ({exc.strerror or exc})",
+            raise ConfigError("out_dir", f"cannot write into {parent} ({exc.strerror or exc})",
                               "argument") from None
         html_staging = staging / inside if inside is not None else html_path
         return cls(out_dir, staging, html_path, html_staging)

@@ -34,7 +34,7 @@ def test_seed_plan_is_disjoint_and_the_trainer_refuses_reserved_seeds():
     groups = [set(v) for v in sw.SEED_PLAN.values()]
     assert sum(map(len, groups)) == len(set().union(*groups))
     for seed in (MEASURED_SEEDS[0], SELECTION_SEEDS[0], HELD_OUT_SEEDS[-1]):
-        with pytest.raises(ConfigError, match="--seeds"):
+        with pytest.raises(ConfigError, match="seeds"):
             check_training_seeds((100, seed))
     assert check_training_seeds(DEFAULT_TRAINING_SEEDS) == DEFAULT_TRAINING_SEEDS
 

@@ -116,7 +116,7 @@ def test_weights_for_another_scenario_version_are_refused(tmp_path, monkeypatch)
     comp.save(weights.compensator_path("standard"), stale)
     with pytest.raises(WeightsMismatch, match="train-comp"):
         weights.load_compensator("standard", arm)
-    with pytest.raises(WeightsMismatch, match="train-comp"):
+    with pytest.raises(WeightsMismatch, match="train_compensator"):
         weights.load_compensator("stress-missing", arm)
 
 

@@ -219,5 +219,5 @@ def test_training_a_borrower_into_the_cache_is_refused():
 
     with pytest.raises(ConfigError) as err:
         train_compensator("world", seeds=(100,), save=True)
-    assert err.value.field == "--out"
+    assert err.value.field == "out"
     assert "borrows" in str(err.value) and "compensator_standard.npz" in str(err.value)

@@ -22,13 +22,13 @@ from typing import Callable
 import numpy as np
 
 from ama_pin.core.cache import ArtifactKey, ArtifactStore
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import MissingLearnedPart
 from ama_pin.core.progress import progress
 from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256, load_rbf_ik
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 
 __all__ = ["ik_key", "shipped_kinematics_sha256", "ik_networks", "train_and_store_ik",
-           "FIRST_USE_SECONDS_ESTIMATE", "FIRST_USE_SETTINGS", "train_ik_command"]
+           "FIRST_USE_SECONDS_ESTIMATE", "FIRST_USE_SETTINGS"]
 
 FIRST_USE_SECONDS_ESTIMATE = 40
 """About how long the full training of the four modules takes here [s] (31–37 s measured on a
@@ -53,25 +53,20 @@ def shipped_kinematics_sha256() -> str:
         return str(json.loads(str(data["meta"])).get("kinematics_sha256", ""))
 
 
-def train_ik_command(description) -> str:
-    """The command that trains the IK networks of ``description``."""
-    return f"ama train-ik --description {description.source}"
-
-
 def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
                 quiet: bool = False, note: Callable[[str], None] | None = None) -> RBFIK:
     """The IK networks of ``arm``: shipped, cached, or trained now and cached.
 
     Args:
         arm: the :class:`~ama_pin.model.robot.Arm`.
-        train: train what is missing (else a ConfigError naming ``ama train-ik``).
+        train: train what is missing (else a MissingLearnedPart naming the function that does).
         store: the artifact store (default: the user cache).
         quiet: no progress bar.
         note: where the one-line note on a first-use training goes (default: stderr).
 
     Raises:
-        ConfigError: none stored and ``train`` is False; WeightsMismatch: a cached file whose key
-            differs from its name.
+        MissingLearnedPart: none stored and ``train`` is False; WeightsMismatch: a cached file
+            whose key differs from its name.
     """
     sha = kinematics_sha256(arm.description)
     if sha == shipped_kinematics_sha256():
@@ -82,10 +77,10 @@ def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
     if path is not None:
         return _load(str(path), sha, path.stat().st_mtime_ns)
     if not train:
-        raise ConfigError("ik", f"no IK networks for arm kinematics {sha[:12]}… "
-                          f"({arm.description.source}) in {store.root}: run "
-                          f"`{train_ik_command(arm.description)}` (or drop --no-train)",
-                          "cache")
+        raise MissingLearnedPart("ik", f"no IK networks for arm kinematics {sha[:12]}… "
+                                 f"({arm.description.source}) in {store.root}",
+                                 "train them with train_and_store_ik(arm, settings) (or pass "
+                                 "train=True)", description=str(arm.description.source))
     (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({arm.description.source}): training "
                       f"4 modules, ~{FIRST_USE_SECONDS_ESTIMATE} s")
     ik, _ = train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)
