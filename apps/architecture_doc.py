@@ -13,24 +13,44 @@ Data flows one way, and so do the imports (tests/test_layers.py checks every imp
 library, function-local ones included):
 
     core ──► model ──► planning ─┐
-                   └─► control ──┴─► sim | hardware ──► runs ──► viz ──► cli
+                   └─► control ──┴─► sim | hardware ──► records | learned ──► experiment ──► viz ──► bench ──► cli
                                                          (apps/ sits on top and is never imported)
 
 | layer | what lives there | may import |
 |---|---|---|
-| `core/` | errors, strict TOML reading, the layer contracts (`JointReference`, `Measurement`, `Controller`, `Backend`, pose sources), atomic files, where files live (package data, user cache), the artifact cache, progress bars, signals, BLAS threads, the RBF network | nothing of ama-pin |
-| `model/` | arm description → URDF → Pinocchio; kinematics; full, nominal and identified dynamics; the drone with the arm beneath it; identification | core |
-| `planning/` | the upper layer: Bézier paths, singular lines, IK (closed form, RBF modules, refinement), joint references, world-fixed references, excitation trajectories | core, model |
+| `core/` | errors, strict TOML reading, the layer contracts (`JointReference`, `Measurement`, `Controller`, the `Backend` base class, pose sources), atomic files, where files live (package data, user cache), the artifact cache, progress bars, signals, BLAS threads, the RBF network | nothing of ama-pin |
+| `model/` | arm description → URDF → Pinocchio; kinematics; full, nominal and identified dynamics; the drone with the arm beneath it; identification's regressor | core |
+| `planning/` | the upper layer: Bézier paths, singular lines, IK (closed form, RBF modules, refinement, their store), joint references, world-fixed references, excitation trajectories | core, model |
 | `control/` | the lower layer: MPC (Python and compiled steps), offset-free MPC, PID, RBF compensator, CTC, observers, base-pose estimation and feed-forward | core, model |
-| `sim/`, `hardware/` | the two backends: the Pinocchio plant under the drone; the CAN motors (transport, routing, safety state machine, emulator) — neither imports what drives it | core, model, planning/control |
-| `runs/` | experiments: scenarios, the loop, the runner that takes any backend, metrics, outputs, weights store, training, identification, sweeps, benchmarks, logs | all below |
+| `sim/`, `hardware/` | the backends: the Pinocchio plant under the drone, the shipped mock backend; the CAN motors (transport, routing, safety state machine, emulator) — neither imports what drives it | core, model, planning/control |
+| `records/` | the record of a run (`RunLog`) and its file formats: the output folder, the MCAP log and its channels | all below |
+| `learned/` | identification of the arm's dynamic parameters from logs | all below |
+| `experiment/` | a run: the scenario, the `RunSetup` resolved once (`setup.py`, `assemble.py`), the plant and backend built from the scenario, the loop, the episode, metrics, pacing, sweeps, the compensator's store and training, excitation runs | all below |
 | `viz/` | meshcat scene (offline and live), figures, plot page | all below |
-| `cli/` | one module per `ama` command, loaded only when that command runs | all below |
+| `bench/` | the benchmarks of `ama bench` (IK, control, CAN loop, live viewer, peers), beside the experiment code | all below |
+| `cli/` | one module per `ama` command, loaded only when that command runs; the library's errors said as flags | all below |
 
 `planning` and `control` are peers and never import each other (the joint reference they share is
-a `core` protocol); so are `sim` and `hardware` (the motor emulator drives the plant it is handed).
-Optional dependencies (python-can, meshcat, numba, crocoddyl, mcap, Playwright) are imported
-inside the functions that need them, so the library imports without them.
+a `core` protocol); so are `sim` and `hardware` (the motor emulator drives the plant it is handed),
+and `records` and `learned`. Optional dependencies (python-can, meshcat, numba, crocoddyl, mcap,
+Playwright) are imported inside the functions that need them, so the library imports without them.
+
+A run is resolved once: `experiment.assemble.assemble(scenario, controller, seed, …)` finds or
+trains the learned parts and `experiment.setup.resolve_setup` returns a frozen `RunSetup`
+(settings, dynamics, reference, plant, backend, pose tracker, start torque, compensator);
+`experiment.episode.run_episode(setup)` runs it. `ama run`, `ama excite`, the training, the
+benchmarks and the apps all go through it.
+
+### Where the former `runs/` modules went
+
+| before | now |
+|---|---|
+| `runs/scenario.py`, `build.py`, `loop.py`, `metrics.py`, `pacing.py`, `sweep.py`, `training.py`, `excite.py`, `weights.py` | `experiment/` (same names) |
+| `runs/episode.py` | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it) |
+| `runs/runner.py` | `experiment/assemble.py` (`assemble`, `prepare_learned_parts`, `run_scenario`) |
+| `runs/outputs.py`, `mcap_log.py`, `log_channels.py` | `records/` (same names); `RunLog` and `wrist_trace_m` from `runs/loop.py` → `records/run_log.py` |
+| `runs/identify.py` | `learned/identify.py` |
+| `runs/bench_can.py`, `bench_control.py`, `bench_ik.py`, `bench_peers.py`; `viz/bench_live.py` | `bench/can.py`, `control.py`, `ik.py`, `peers.py`; `bench/live_viewer.py` |
 
 ## Modules
 
