@@ -149,14 +149,36 @@ def test_optional_dependencies_are_imported_lazily():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("package", sorted(LAYERS))
-def test_every_package_declares_all(package):
-    """Every package's ``__init__`` says what it exports (``__all__``)."""
-    init = PACKAGE / package / "__init__.py"
+def _declared_all(init: Path) -> list[str] | None:
+    """The literal ``__all__`` of a module (None when it has none)."""
     tree = ast.parse(init.read_text(encoding="utf-8"))
-    names = {t.id for node in tree.body if isinstance(node, ast.Assign) for t in node.targets
-             if isinstance(t, ast.Name)}
-    assert "__all__" in names, f"ama_pin/{package}/__init__.py has no __all__"
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__"
+                                                for t in node.targets):
+            return list(ast.literal_eval(node.value))
+    return None
+
+
+PACKAGES = sorted(str(p.parent.relative_to(PACKAGE)) for p in PACKAGE.rglob("__init__.py")
+                  if p.parent != PACKAGE and p.parent.name != "data")
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_package_exports_its_public_modules(package):
+    """Every package's ``__all__`` is its public API: exactly its modules and subpackages whose
+    names do not start with ``_`` (``cli`` exports its entry points: names it defines)."""
+    folder = PACKAGE / package
+    declared = _declared_all(folder / "__init__.py")
+    assert declared is not None, f"ama_pin/{package}/__init__.py has no __all__"
+    if package == "cli":
+        tree = ast.parse((folder / "__init__.py").read_text(encoding="utf-8"))
+        defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+        assert set(declared) <= defined, sorted(set(declared) - defined)
+        return
+    public = {p.stem for p in folder.glob("*.py") if not p.stem.startswith("_")} - {"__init__"}
+    public |= {p.name for p in folder.iterdir() if (p / "__init__.py").is_file()}
+    assert sorted(declared) == sorted(public), (sorted(public - set(declared)),
+                                                sorted(set(declared) - public))
 
 
 def test_architecture_page_lists_every_module():

@@ -2,5 +2,5 @@
 run of a scenario, its metrics, real-time pacing, sweeps, training of the compensator and
 excitation runs."""
 
-__all__ = ["build", "episode", "excite", "loop", "metrics", "pacing", "runner", "scenario",
-           "sweep", "training", "weights"]
+__all__ = ["assemble", "build", "episode", "excite", "loop", "metrics", "pacing", "scenario",
+           "setup", "sweep", "training", "weights"]

@@ -19,5 +19,6 @@ Importing the package imports none of its modules, and none of them imports pyth
 bus is opened: the library works without it.
 """
 
-__all__ = ["can_backend", "emulator", "factory", "mit_codec", "motors", "profiles", "routing",
-           "safety", "scan", "timing", "transport"]
+__all__ = ["bus_timing", "buslock", "can_backend", "damiao_registers", "emulator", "factory",
+           "mit_codec", "motors", "pose_stream", "profiles", "registers", "routing", "safety",
+           "scan", "timing", "transport"]

@@ -2,4 +2,5 @@
 
 Imports nothing at package import; the modules are loaded on use."""
 
-__all__ = ["bezier", "ik", "reference", "singular", "workspace"]
+__all__ = ["base_prediction", "bezier", "excitation", "ik", "reference", "singular", "workspace",
+           "world_reference"]

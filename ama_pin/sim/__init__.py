@@ -1,4 +1,5 @@
 """Simulation backend: the Pinocchio plant (arm under the drone, prescribed base motion),
 disturbances and :class:`~ama_pin.sim.backend.SimBackend`. Never imports what drives it."""
 
-__all__ = ["actuator", "mock", "backend", "base_motion", "disturbance", "plant"]
+__all__ = ["actuator", "backend", "base_motion", "coupling", "disturbance", "mock", "plant",
+           "pose_sensor", "sensor"]

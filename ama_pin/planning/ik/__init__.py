@@ -4,4 +4,5 @@ one entry point ``solve.solve_ik``.
 
 Imports nothing at package import; the modules are loaded on use."""
 
-__all__ = ["analytic", "batch", "features", "online", "rbf_ik", "refine", "solve", "training"]
+__all__ = ["analytic", "batch", "features", "online", "rbf_ik", "refine", "solve", "store",
+           "training"]
