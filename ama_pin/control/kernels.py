@@ -38,8 +38,8 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import user_cache_dir
 from ama_pin.model.dynamics import NominalDynamics
 
-__all__ = ["KERNELS", "load_kernels", "numba_available", "CompiledEstimator", "CompiledMPC",
-           "CompiledPolish", "CompiledStateEstimator"]
+__all__ = ["KERNELS", "check_kernel", "load_kernels", "numba_available", "CompiledEstimator",
+           "CompiledMPC", "CompiledPolish", "CompiledStateEstimator"]
 
 KERNELS = ("python", "compiled")
 """The values of ``ControllerSettings.kernel``."""
@@ -101,7 +101,8 @@ def load_kernels() -> types.SimpleNamespace:
     return types.SimpleNamespace(**out)
 
 
-def _check_kernel(kernel: str) -> None:
+def check_kernel(kernel: str) -> None:
+    """Refuse a ``kernel`` setting that is not one of :data:`KERNELS` (ConfigError)."""
     if kernel not in KERNELS:
         raise ConfigError("controller.settings.kernel", f"expected one of {', '.join(KERNELS)}, "
                           f"got {kernel!r}", "settings")

@@ -18,7 +18,7 @@ import numpy as np
 from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.estimation import UncertaintyEstimator
-from ama_pin.control.kernels import CompiledMPC, _check_kernel
+from ama_pin.control.kernels import CompiledMPC, check_kernel
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
@@ -103,7 +103,7 @@ class MPCController:
             None if estimator is None else estimator.mass_offset)
         self._no_extra = np.zeros(3)
         self._no_extra.setflags(write=False)
-        _check_kernel(self.settings.kernel)
+        check_kernel(self.settings.kernel)
         self._compiled = CompiledMPC(self) if self.settings.kernel == "compiled" else None
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
