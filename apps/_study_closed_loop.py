@@ -25,7 +25,7 @@ class RunSpec:
     """One closed-loop run.
 
     Attributes:
-        scenario: built-in scenario name ("standard", "full-model", "stress") or a TOML path.
+        scenario: a built-in scenario name (``builtin_scenarios()``) or a TOML path.
         controller: "mpc", "mpc+rbf", "ctc+rbf" or "mpc+rbf+dob".
         seed: noise / disturbance seed.
         overrides: ((dotted field path, value), …) of scalar fields, applied to the scenario in

@@ -11,6 +11,7 @@ from typing import Any
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
+from ama_pin.core.resources import builtin_scenarios
 
 
 def add_arm_arguments(parser, *, learned: bool = False) -> None:
@@ -25,6 +26,15 @@ def add_arm_arguments(parser, *, learned: bool = False) -> None:
         parser.add_argument("--no-train", action="store_true",
                             help="do not train missing IK networks / compensator on first use: "
                             "exit 2 naming the command that trains them")
+
+
+def add_scenario_argument(parser, what: str = "") -> None:
+    """Add ``--scenario NAME|FILE`` (default ``standard``): a built-in scenario (named from the
+    registry, :func:`~ama_pin.core.resources.builtin_scenarios`) or a TOML file; ``what`` says
+    what the command takes from it."""
+    parser.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                        help=f"{what + ': ' if what else ''}built-in scenario "
+                        f"({', '.join(builtin_scenarios())}) or a TOML file (default standard)")
 
 
 def add_backend_arguments(parser) -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 __all__ = ["PACKAGE_DATA", "ARM_DIR", "SCENARIO_DIR", "DEFAULT_DESCRIPTION", "DEFAULT_URDF",
            "DEFAULT_MOTORS", "shipped_weights_path", "user_cache_dir", "cache_subdir", "CACHE_ENV",
-           "motors_path_for", "resolve_relative"]
+           "motors_path_for", "resolve_relative", "builtin_scenarios"]
 
 PACKAGE_DATA = Path(__file__).resolve().parent.parent / "data"
 """The package's read-only data folder."""
@@ -34,6 +34,14 @@ ARM_DIR = PACKAGE_DATA / "arm"
 
 SCENARIO_DIR = PACKAGE_DATA / "scenarios"
 """The built-in scenarios (``<name>.toml``)."""
+
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the built-in scenarios, sorted: the one registry (the files of
+    :data:`SCENARIO_DIR`), read by the loader, the weights store and the commands' help."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
 
 DEFAULT_DESCRIPTION = ARM_DIR / "ama_arm.toml"
 DEFAULT_URDF = ARM_DIR / "ama.urdf"

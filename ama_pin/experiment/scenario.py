@@ -22,7 +22,7 @@ from pathlib import Path
 from ama_pin.control.settings import STATE_ESTIMATORS
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import SCENARIO_DIR, resolve_relative
+from ama_pin.core.resources import SCENARIO_DIR, builtin_scenarios, resolve_relative
 from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
@@ -288,11 +288,6 @@ def scenario_hash(scenario: Scenario) -> str:
             for name in (key, *_HASH_OMITTED_WITH.get(path, ())):
                 table.pop(name)
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
-
-
-def builtin_scenarios() -> list[str]:
-    """Names of the built-in scenarios."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
