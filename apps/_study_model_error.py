@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ama_pin.core.rms import rms as core_rms
 from ama_pin.model.dynamics import Dynamics
 
 TERMS = ("inertia_diagonal", "inertia_coupling", "coriolis_centrifugal", "gravity")
@@ -95,7 +96,7 @@ def grid_error(full: Dynamics, nominal: Dynamics, condition: MotionCondition,
 
 def rms(x: np.ndarray, axis=None) -> np.ndarray:
     """Root mean square; below 1e-12 (round-off of a term that is zero) reported as 0."""
-    value = np.sqrt(np.mean(np.square(x), axis=axis))
+    value = core_rms(x, axis=axis)
     return np.where(value < 1e-12, 0.0, value)
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ama_pin.core.errors import RunFailed
 from ama_pin.core.protocols import Backend, Measurement
+from ama_pin.core.rms import rms
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import MotorEmulator
@@ -203,9 +204,9 @@ def compare_sim_can(scenario: str = "standard", controller: str = "mpc", seed: i
                              "sim_codec": codec.metrics["rms_cartesian_m"] * 1e3,
                              "can": can_run.metrics["rms_cartesian_m"] * 1e3},
         "joint_trajectory_difference_rad": {
-            "can_vs_sim": {"rms": float(np.sqrt(np.mean(q_diff ** 2))),
+            "can_vs_sim": {"rms": rms(q_diff),
                            "max": float(np.max(np.abs(q_diff)))},
-            "codec_only_vs_sim": {"rms": float(np.sqrt(np.mean(q_diff_codec ** 2))),
+            "codec_only_vs_sim": {"rms": rms(q_diff_codec),
                                   "max": float(np.max(np.abs(q_diff_codec)))}},
         "quantisation": {"torque_step_nm": 20 / 4095, "position_step_rad": 25 / 65535,
                          "velocity_step_rad_s": 60 / 4095},

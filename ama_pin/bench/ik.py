@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from ama_pin.core.rms import rms
 from ama_pin.model.kinematics import BRANCHES, wrist_position_closed_form
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
@@ -75,7 +76,7 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
     geom = arm.geometry
     p = sample_workspace(geom, n_targets, np.random.default_rng(seed), band_m)
     exact = analytic_ik(geom, p, BRANCHES).q_rad
-    raw_rms = {b: float(np.sqrt(np.mean(wrap_angle(ik.predict(p, b) - exact[:, j]) ** 2)))
+    raw_rms = {b: rms(wrap_angle(ik.predict(p, b) - exact[:, j]))
                for j, b in enumerate(BRANCHES)}
     raw_max = {b: float(np.max(np.abs(wrap_angle(ik.predict(p, b) - exact[:, j]))))
                for j, b in enumerate(BRANCHES)}

@@ -39,6 +39,7 @@ from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.dynamics import Dynamics
 from ama_pin.core.rbf import RBFNetwork
+from ama_pin.core.rms import rms
 
 _NLMS_EPS = 1e-6
 
@@ -333,10 +334,10 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         m0 = nominal.mass_matrix(np.mean(data.x[:, :3], axis=0))
         theta = project_mass_offset(sol[n_h:].T, m0)
     pred = h @ net.weights + (0.0 if theta is None else data.ddq @ theta.T)
-    rms = float(np.sqrt(np.average(np.mean((pred - data.f0) ** 2, axis=1), weights=weight)))
+    fit_rms = float(np.sqrt(np.average(np.mean((pred - data.f0) ** 2, axis=1), weights=weight)))
     info = {"n_samples": len(data.x), "effective_samples": float(weight.sum()),
             "n_centres": len(centres), "width_median": width_factor * med,
-            "fit_rms_nm": rms, "target_rms_nm": float(np.sqrt(np.mean(data.f0 ** 2))),
+            "fit_rms_nm": fit_rms, "target_rms_nm": rms(data.f0),
             "mass_offset": None if theta is None else np.round(theta, 6).tolist()}
     return Compensator(net, settings or CompensatorSettings(), {**(meta or {}), "fit": info},
                        theta)

@@ -4,4 +4,4 @@ bars, POSIX signals (interrupts), BLAS threads, the firmware's fixed-point packi
 (signals) and the RBF network both layers use. Imports nothing else of ama-pin."""
 
 __all__ = ["cache", "config", "errors", "interrupts", "io", "progress", "protocols", "rbf",
-           "resources", "signals", "threads"]
+           "resources", "rms", "signals", "threads"]

@@ -33,13 +33,10 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.core.protocols import JointReference
+from ama_pin.core.rms import rms
 from ama_pin.control.settings import AT_LIMIT
 from ama_pin.records.run_log import RunLog, wrist_trace_m
 
-
-
-def _rms(x: np.ndarray, axis=0) -> np.ndarray:
-    return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
 def compute_metrics(reference: JointReference, log: RunLog, geometry,
@@ -69,12 +66,12 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
     out = {
         "n_steps": n,
         "status": log.status,
-        "rms_cartesian_m": float(np.sqrt(np.mean(err_norm**2))),
-        "rms_axis_m": _rms(e_p).tolist(),
+        "rms_cartesian_m": rms(err_norm),
+        "rms_axis_m": rms(e_p, axis=0).tolist(),
         "max_cartesian_error_m": float(np.max(err_norm)),
-        "rms_cartesian_last_1s_m": float(np.sqrt(np.mean(last**2))),
-        "rms_joint_rad": _rms(e_q).tolist(),
-        "rms_joint_vel_rad_s": _rms(e_dq).tolist(),
+        "rms_cartesian_last_1s_m": rms(last),
+        "rms_joint_rad": rms(e_q, axis=0).tolist(),
+        "rms_joint_vel_rad_s": rms(e_dq, axis=0).tolist(),
         "max_abs_joint_vel_rad_s": np.max(np.abs(log.dq_true_rad_s), axis=0).tolist(),
         "max_abs_torque_nm": np.max(np.abs(u), axis=0).tolist(),
         "max_abs_torque_step_nm": np.max(np.abs(du), axis=0).tolist(),
@@ -107,6 +104,6 @@ def world_metrics(log: RunLog, world_reference_m: np.ndarray | None) -> dict:
         return {}
     e_w = world - np.asarray(world_reference_m, float)[:n]
     norm = np.linalg.norm(e_w, axis=1)
-    return {"rms_cartesian_world_m": float(np.sqrt(np.mean(norm**2))),
-            "rms_axis_world_m": _rms(e_w).tolist(),
+    return {"rms_cartesian_world_m": rms(norm),
+            "rms_axis_world_m": rms(e_w, axis=0).tolist(),
             "max_cartesian_error_world_m": float(np.max(norm))}

@@ -25,6 +25,7 @@ from scipy.signal import butter, filtfilt
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import write_text_atomic
+from ama_pin.core.rms import rms
 from ama_pin.model.description import Friction
 from ama_pin.model.description_writer import description_toml
 from ama_pin.model.dynamics import NominalDynamics
@@ -336,7 +337,7 @@ def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
         "description": y @ ident.pi_description,
         "nominal": tau_nominal,
     }
-    return {k: np.sqrt(np.mean((p - tau).reshape(-1, 3) ** 2, axis=0)).tolist()
+    return {k: rms((p - tau).reshape(-1, 3), axis=0).tolist()
             for k, p in predictions.items()}
 
 

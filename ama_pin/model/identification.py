@@ -38,6 +38,7 @@ import pinocchio as pin
 from scipy.linalg import qr
 from scipy.optimize import lsq_linear, minimize_scalar
 
+from ama_pin.core.rms import rms
 from ama_pin.model.aerial import mount_arm_on_drone
 
 __all__ = ["PARAMETER_NAMES", "inertial_parameters", "parameter_names", "Regressor",
@@ -241,7 +242,7 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
     a, b = np.asarray(a, float), np.asarray(b, float)
     x = _solve(a, b, lower)
     res = (b - a @ x).reshape(-1, n_joints)
-    sigma = np.maximum(np.sqrt(np.mean(res**2, axis=0)), 1e-12)
+    sigma = np.maximum(rms(res, axis=0), 1e-12)
     weights = np.tile(1.0 / sigma, len(res))
     aw, bw = a * weights[:, None], b * weights
     x = _solve(aw, bw, lower)
@@ -263,7 +264,7 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
     active = () if lower is None else tuple(int(i) for i in np.flatnonzero(
         np.isfinite(lower) & (x <= lower + 1e-12)))
     return LinearFit(x, np.sqrt(np.maximum(np.diag(cov), 0.0)), cov, sigma,
-                     np.sqrt(np.mean(res**2, axis=0)), float(np.linalg.cond(aw / scale)), active,
+                     rms(res, axis=0), float(np.linalg.cond(aw / scale)), active,
                      np.sqrt(np.maximum(np.diag(cov_white), 0.0)), int(lag))
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from ama_pin.core.errors import ConfigError, UnreachableTarget
 from ama_pin.core.protocols import JointReference
+from ama_pin.core.rms import rms
 from ama_pin.model.kinematics import (branch_of, position_jacobian_closed_form,
                                       position_jacobian_drift_closed_form)
 from ama_pin.model.robot import load_arm
@@ -54,9 +55,9 @@ class ReferenceBuild:
         ev = self.dq_numeric_rad_s - self.dq_analytic_rad_s
         ea = self.ddq_numeric_rad_s2 - self.ddq_analytic_rad_s2
         return {"dq_max_abs_rad_s": float(np.max(np.abs(ev))),
-                "dq_rms_rad_s": float(np.sqrt(np.mean(ev**2))),
+                "dq_rms_rad_s": rms(ev),
                 "ddq_max_abs_rad_s2": float(np.max(np.abs(ea))),
-                "ddq_rms_rad_s2": float(np.sqrt(np.mean(ea**2))),
+                "ddq_rms_rad_s2": rms(ea),
                 "dq_peak_rad_s": float(np.max(np.abs(self.dq_analytic_rad_s))),
                 "ddq_peak_rad_s2": float(np.max(np.abs(self.ddq_analytic_rad_s2)))}
 

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ama_pin.core.rbf import RBFNetwork
+from ama_pin.core.rms import rms
 from ama_pin.model.kinematics import Geometry, wrist_position_closed_form
 from ama_pin.planning.ik.analytic import analytic_ik_branch
 from ama_pin.planning.ik.features import features, from_offsets, to_offsets
@@ -146,10 +147,10 @@ def geometric_error_demo(ik, geom: Geometry, branch: str = "RD", n_pairs: int = 
             "perturbation": {k: (list(v) if isinstance(v, tuple) else v)
                              for k, v in asdict(perturbation).items()},
             "closed_form_nominal_median_m": float(np.median(e_cf)),
-            "closed_form_nominal_rms_m": float(np.sqrt(np.mean(e_cf**2))),
+            "closed_form_nominal_rms_m": rms(e_cf),
             "rbf_before_update_median_m": float(np.median(e_before)),
             "rbf_after_update_median_m": float(np.median(e_after)),
-            "rbf_after_update_rms_m": float(np.sqrt(np.mean(e_after**2))),
+            "rbf_after_update_rms_m": rms(e_after),
             "improvement_median_ratio": float(np.median(e_cf) / np.median(e_after)),
-            "improvement_rms_ratio": float(np.sqrt(np.mean(e_cf**2)) / np.sqrt(np.mean(e_after**2))),
+            "improvement_rms_ratio": rms(e_cf) / rms(e_after),
             "median_error_after_pairs_m": curve}

@@ -22,6 +22,7 @@ import numpy as np
 
 from ama_pin.core.rbf import RBFNetwork, grid_centres
 from ama_pin.core.threads import limit_blas_threads
+from ama_pin.core.rms import rms
 from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_form
 from ama_pin.planning.ik.analytic import wrap_angle
 from ama_pin.planning.ik.features import (check_input_kind, circular_centre, features,
@@ -159,11 +160,6 @@ def joint_rms(net: RBFNetwork, data: BranchData, mask: np.ndarray, kind: str) ->
     p, q = data.p["test"][mask], data.q["test"][mask]
     q_hat = from_offsets(net.predict(data.x["test"][mask]), p, data.centre_rad, kind)
     return rms(wrap_angle(q_hat - q))
-
-
-def rms(err: np.ndarray) -> float:
-    """Root mean square over all entries."""
-    return float(np.sqrt(np.mean(np.square(err))))
 
 
 def train_module(geom: Geometry, branch: str, settings: TrainSettings = TrainSettings(),
