@@ -13,7 +13,10 @@ while a value derived twice along two different paths counts twice. Over those c
   tests/test_layers.py; modules of one package share a layer);
 - **returns**: entries (by call or by return) into a module that the run had already entered and
   left before;
-- **entries** per module: how often the run came into it.
+- **entries** per module: how often the run came into it;
+- **re-entries**: calls into a module that the run had entered and then left for good (it was
+  no longer on the stack): a part derived, put down, and derived again;
+- **zigzags**: climbs followed at once by a call down again from the module climbed into.
 
 With ``--packages`` a room is a package (``ama_pin.control``) rather than a module. With
 ``--top`` only the top of the house is followed (the modules of the layers above ``sim/`` and
@@ -88,6 +91,10 @@ class RoomTracer:
         self.current: str | None = None
         self.path: list[str] = []
         self.importing = 0  # depth of module bodies being executed (imports are not counted)
+        self.reentries = 0
+        self.zigzags = 0
+        self.visited: set[str] = set()
+        self._climbed_into: str | None = None
 
     @staticmethod
     def _collapsed(stack: list[str]) -> tuple[str, ...]:
@@ -110,8 +117,17 @@ class RoomTracer:
             self.left.add(old)
         if is_call:
             self.hops += 1
+            if new in self.visited and new not in before:
+                self.reentries += 1   # entered, left for good, and called into again
+            if old is not None and old == self._climbed_into:
+                self.zigzags += 1     # climbed back up to this module, now down again
+            self._climbed_into = None
         elif old is not None and layer_of(new) > layer_of(old):
             self.climbs += 1
+            self._climbed_into = new
+        else:
+            self._climbed_into = None
+        self.visited.add(new)
         if new in self.left:
             self.returns += 1
         self.entries[new] += 1
@@ -139,7 +155,7 @@ class RoomTracer:
     def summary(self) -> dict:
         """The counts as a plain dict."""
         return {"modules": len(self.entries), "hops": self.hops, "climbs": self.climbs,
-                "returns": self.returns,
+                "returns": self.returns, "reentries": self.reentries, "zigzags": self.zigzags,
                 "entries": dict(self.entries.most_common())}
 
 
@@ -177,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out, indent=1))
     else:
         print(f"modules {out['modules']}, hops {out['hops']}, climbs {out['climbs']}, "
-              f"returns to modules already left {out['returns']}")
+              f"returns to modules already left {out['returns']}, re-entries "
+              f"{out['reentries']}, zigzags {out['zigzags']}")
         for module, n in list(out["entries"].items())[:12]:
             print(f"  {n:4d}  {module}")
     return 0
