@@ -45,9 +45,7 @@ from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import make_plant, make_sim_backend
 from ama_pin.experiment.assemble import run_scenario
-from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.training import HELD_OUT_SEEDS
@@ -232,13 +230,10 @@ def run_job(spec: RunSpec) -> dict:
     compensator = None
     if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
         compensator = load_compensator(scenario.controller.compensator, arm)
-    backend = plant = None
-    if spec.sensor == "mit" and not has_sensor_model():  # the stand-in encoder
-        plant = make_plant(scenario, spec.seed, arm)
-        backend = DifferencingEncoder(make_sim_backend(scenario, plant, spec.seed))
-    settings = dataclasses.replace(controller_settings(scenario, arm), kernel=KERNEL)
-    metrics = run_scenario(scenario, spec.controller, spec.seed, backend, arm=arm, plant=plant,
-                           compensator=compensator, settings=settings).metrics
+    stand_in = spec.sensor == "mit" and not has_sensor_model()  # the stand-in encoder
+    metrics = run_scenario(scenario, spec.controller, spec.seed, arm=arm, kernel=KERNEL,
+                           wrap_backend=DifferencingEncoder if stand_in else None,
+                           compensator=compensator).metrics
     return {k: metrics[k] for k in METRIC_KEYS if k in metrics}
 
 

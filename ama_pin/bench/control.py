@@ -36,8 +36,8 @@ import numpy as np
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import make_plant
-from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.assemble import assemble, run_scenario
+from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
@@ -87,22 +87,19 @@ def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm,
              train: bool = True, replay: bool = False):
     """One timed run; with ``replay`` also the run played back to the controller alone (its
     log, or None)."""
-    settings = replace(controller_settings(scenario, arm), kernel=kernel)
-    plant = make_plant(scenario, seed, arm)
+    setup = assemble(scenario, controller, seed, arm=arm, kernel=kernel, train=train)
     if plant_cls is not None:
-        plant.__class__ = plant_cls
+        setup.plant.__class__ = plant_cls
     seen: list = []
     observer = (lambda k, meas, tau: seen.append(meas)) if replay else None
     c0, t0 = time.process_time(), time.perf_counter()
-    result = run_scenario(scenario, controller, seed, plant=plant, arm=arm, settings=settings,
-                          train=train, observer=observer)
+    result = run_episode(setup, observer=observer)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     alone = None
-    if replay:
+    if replay:  # the controller alone, on the inputs it saw (the plant only for u(−1))
         alone = run_scenario(scenario, controller, seed,
-                             ReplayBackend(seen, scenario.control_period_s),
-                             plant=make_plant(scenario, seed, arm), arm=arm, settings=settings,
-                             train=train).log
+                             lambda plant, arm: ReplayBackend(seen, scenario.control_period_s),
+                             arm=arm, settings=setup.settings, train=train).log
     return result, wall, cpu, alone
 
 
@@ -259,8 +256,7 @@ def sweep_job(spec: SweepRun) -> dict:
     arm = load_arm()
     s = load_scenario(spec.scenario)
     t0 = time.perf_counter()
-    r = run_scenario(s, spec.controller, spec.seed,
-                     settings=replace(controller_settings(s, arm), kernel=spec.kernel))
+    r = run_scenario(s, spec.controller, spec.seed, arm=arm, kernel=spec.kernel)
     return {"rms_cartesian_m": r.metrics["rms_cartesian_m"], "wall_s": time.perf_counter() - t0}
 
 

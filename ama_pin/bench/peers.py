@@ -23,7 +23,6 @@ full nominal arm) and on ``full-model``.
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 
 import numpy as np
 
@@ -140,7 +139,7 @@ def benchmark_peers(quick: bool = False) -> dict:
         for label, (ctl, kernel) in ours.items():
             rms, steps = [], []
             for seed in seeds:
-                r = run_scenario(s, ctl, seed, arm=arm, settings=replace(settings, kernel=kernel))
+                r = run_scenario(s, ctl, seed, arm=arm, kernel=kernel)
                 rms.append(r.metrics["rms_cartesian_m"])
                 steps.append(r.log.step_time_s)
             st = np.concatenate(steps) * 1e6
