@@ -18,7 +18,6 @@ from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import RunFailed
 from ama_pin.core.protocols import JointReference, MovingReference
 from ama_pin.core.threads import limit_blas_threads
-from ama_pin.experiment.build import sensor_noise
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.experiment.metrics import compute_metrics
 from ama_pin.experiment.scenario import Scenario
@@ -82,7 +81,7 @@ def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *
             ctrl = setup.controller_object
         else:
             ctrl = make_controller(setup.controller, setup.dynamics, setup.arm, settings,
-                                   setup.compensator, sensor_noise(setup.scenario, backend))
+                                   setup.compensator, setup.sensor_noise)
         qp_limit = backend.qp_failure_limit
         if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
             ctrl = QpFailureGuard(ctrl, qp_limit)

@@ -21,9 +21,10 @@ from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstim
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings
 from ama_pin.control.settings import ControllerSettings, for_control_period
+from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
-from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
@@ -67,6 +68,8 @@ class RunSetup:
         simulated: whether the backend is the scenario's own simulator on ``plant``.
         tracker: the drone-pose measurement (None when the run measures no pose).
         tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
+        sensor_noise: what the joint-state estimator knows of the sensor (None: nothing to
+            filter; :func:`~ama_pin.experiment.build.sensor_noise`).
         compensator: the learned compensator of a compensated controller (else None).
         controller_object: a ready controller run in place of the named one (else None).
     """
@@ -83,6 +86,7 @@ class RunSetup:
     simulated: bool
     tracker: BaseTracker | None
     tau_start_nm: np.ndarray
+    sensor_noise: SensorNoise | None = None
     compensator: Compensator | None = None
     controller_object: Controller | None = None
 
@@ -165,7 +169,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     u_start = np.array(u_start, float)
     u_start.setflags(write=False)
     return RunSetup(scenario, controller, int(seed), arm, settings, dynamics, reference, plant,
-                    backend, simulated, tracker, u_start,
+                    backend, simulated, tracker, u_start, sensor_noise(scenario, backend),
                     compensator if controller in COMPENSATED else None, controller_object)
 
 
