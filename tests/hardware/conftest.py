@@ -16,6 +16,7 @@ import pytest
 
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.hardware.motors import load_motors
@@ -216,16 +217,51 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
     return run
 
 
+def open_firmware():
+    """The module tests/hardware/open_firmware.py (loaded by path: tests are no package)."""
+    import importlib.util
+    import sys
+
+    name = "ama_pin_tests_open_firmware"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("open_firmware.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+MOTOR_MODEL = ["emulator"]
+"""Which motor model :func:`run_over_can` puts behind the bus (set by the ``motor_model``
+fixture): "emulator" (ama_pin.hardware.emulator) or "open" (open_firmware.OpenFirmwareArm)."""
+
+
+def make_backend(motors_path, channel, period_s, plant, faults=(), emulator_options=None,
+                 model: str | None = None, **backend_options):
+    """A CAN backend on the virtual ``channel`` with the current motor model behind it."""
+    model = model or MOTOR_MODEL[0]
+    safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
+    backend_options = {"stale_after_periods": safety.stale_after_periods,
+                       "reply_timeout_s": safety.reply_timeout_s, **backend_options}
+    if model == "emulator":
+        return make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
+                                plant=plant, faults=tuple(faults),
+                                emulator_options=emulator_options, **backend_options)
+    OpenFirmwareArm = open_firmware().OpenFirmwareArm
+    options = dict(emulator_options or {})
+    device = OpenFirmwareArm(load_motors(motors_path), plant, channel=channel,
+                             faults=tuple(faults), registers=options.pop("registers", None),
+                             ignore_writes=options.pop("ignore_writes", ()))
+    return CanBackend(load_motors(motors_path), period_s, interface="virtual", channel=channel,
+                      emulator=device, **backend_options)
+
+
 def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
               torque_limit_nm, slew_limit_nm, emulator_options=None, backend_options=None) -> CanRun:
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
-    safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
-    backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
-                               plant=plant, faults=tuple(faults),
-                               stale_after_periods=safety.stale_after_periods,
-                               reply_timeout_s=safety.reply_timeout_s,
-                               emulator_options=emulator_options, **(backend_options or {}))
+    backend = make_backend(motors_path, channel, period_s, plant, faults, emulator_options,
+                           **(backend_options or {}))
     if hasattr(controller, "set_gravity_model") or hasattr(backend, "set_gravity_model"):
         backend.set_gravity_model(FullDynamics(load_arm().model).gravity)
     sniffer = Sniffer(channel)
@@ -283,7 +319,17 @@ def kit():
     return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
                            sine_reference=sine_reference, retry=retry_if_starved,
+                           make_backend=make_backend, open_firmware=open_firmware,
                            assert_frames_safe=assert_frames_safe, note_run=note_run)
+
+
+@pytest.fixture(params=["emulator", "open"], ids=["emulator", "open-firmware"])
+def motor_model(request):
+    """Run the test against our emulator, then against the model written from the open
+    drivers (tests/hardware/open_firmware.py): ``kit.run_over_can`` uses it."""
+    MOTOR_MODEL[0] = request.param
+    yield request.param
+    MOTOR_MODEL[0] = "emulator"
 
 
 @pytest.fixture

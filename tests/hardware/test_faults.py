@@ -23,6 +23,7 @@ from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware.motors import load_motors
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 FAULT_AFTER_S = 0.15
 STALE_PERIODS = 2.0
 STOP_TIMES: dict[str, float] = {}

@@ -16,6 +16,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from ama_pin.core.errors import SafetyStop
 from ama_pin.hardware import damiao_registers as dr
@@ -25,6 +26,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.runs.mcap_log import write_run_mcap
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 
 
 def write_log(run, tmp_path):
@@ -93,14 +95,21 @@ def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors
     kit.retry(check)
 
 
-def test_factory_watchdog_is_off_without_a_write(motors_file):
-    """An emulated motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
+def test_factory_watchdog_is_off_without_a_write(kit, motors_file, motor_model):
+    """A motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
     from ama_pin.hardware.emulator import MotorEmulator
     from ama_pin.hardware.motors import load_motors
     import can
 
     path, channel = motors_file()
-    with MotorEmulator(load_motors(path), channel=channel) as emu:
+    config = load_motors(path)
+    if motor_model == "open":
+        from ama_pin.sim.plant import Plant
+
+        device = kit.open_firmware().OpenFirmwareArm(config, Plant(load_arm()), channel=channel)
+    else:
+        device = MotorEmulator(config, channel=channel)
+    with device as emu:
         bus = can.Bus(interface="virtual", channel=channel)
         bus.send(can.Message(arbitration_id=1, data=mc.ENTER_MOTOR_MODE, is_extended_id=False))
         time.sleep(0.3)
