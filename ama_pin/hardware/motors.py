@@ -24,7 +24,9 @@ from ama_pin.hardware.mit_codec import MitRanges
 from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
 from ama_pin.core.resources import DEFAULT_MOTORS
 
-INTERFACES = ("socketcan", "virtual")
+INTERFACES = ("socketcan", "virtual", "udp_multicast")
+"""python-can interfaces a motors file may name: a real bus, the in-process virtual bus, and
+udp_multicast (a bus between processes on one host: the host-death tests)."""
 STOP_MODES = ("limp", "damped")
 DAMIAO_MAX_ESC_ID = 0xF
 """Damiao ESC ids stay in 1…15: D0 of a reply is ``esc_id | status << 4``, not masked, so a

@@ -88,6 +88,7 @@ class _Motor:
         self.last_command_s = self.last_rx_s
         self.enabled_at_s: float | None = None
         self.watchdog_trips: list = []  # (perf time, silence [s])
+        self.host_disable_s: float | None = None  # first disable frame from the host
         self.temperature_c = 35.0
         self.rotor_temperature_c = 30
         self.bus_voltage_v = 24.0
@@ -321,6 +322,8 @@ class OpenFirmwareArm:
                     st.enabled_at_s = now
                 self._moving = True
         elif special == 0xFD:
+            if st.enabled and st.host_disable_s is None:
+                st.host_disable_s = now
             st.enabled = False
             if st.status == STATUS_ENABLED:
                 st.status = STATUS_DISABLED
@@ -411,3 +414,63 @@ class OpenFirmwareArm:
             packed = struct.pack(fmt, int(value) if fmt == "<I" else float(value))
             self._send(reply_id, data[:4] + packed)
             return
+
+
+def _torque_on(st: _Motor) -> bool:
+    return st.enabled and (st.kp != 0.0 or st.kd != 0.0 or st.t_ff != 0.0)
+
+
+def events_of(model: OpenFirmwareArm) -> dict:
+    """What each motor did, in wall time (time.time()): for a test in another process."""
+    offset = time.time() - time.perf_counter()
+    out = {}
+    for st in model.motors:
+        out[str(st.cfg.joint)] = {
+            "enabled": st.enabled, "torque_on": _torque_on(st), "status": st.status,
+            "last_rx_wall_s": st.last_rx_s + offset,
+            "watchdog_trips": [(t + offset, silence) for t, silence in st.watchdog_trips],
+            "timeout_s": int(st.regs[RID_TIMEOUT]) * DAMIAO_TIMEOUT_UNIT_S,
+            "host_disable_wall_s": None if st.host_disable_s is None else st.host_disable_s + offset,
+            "stores": st.stores}
+    return out
+
+
+def main(argv=None) -> int:
+    """Serve the motors of a motors file on a bus until SIGTERM, then write the motors' events
+    as JSON. Prints "ready" once listening and "enabled" once every motor is enabled."""
+    import argparse
+    import json
+    import signal
+    import sys
+
+    from ama_pin.hardware.motors import load_motors
+    from ama_pin.model.robot import load_arm
+    from ama_pin.sim.plant import Plant
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--motors", required=True)
+    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--channel", required=True)
+    ap.add_argument("--q0", required=True, help="start pose [rad], comma-separated")
+    ap.add_argument("--events", required=True, help="JSON file written at SIGTERM")
+    args = ap.parse_args(argv)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    model = OpenFirmwareArm(load_motors(args.motors), Plant(load_arm()), channel=args.channel,
+                            interface=args.interface)
+    model.start([float(v) for v in args.q0.split(",")])
+    print("ready", flush=True)
+    said = False
+    while not stop.wait(0.002):
+        if not said and all(st.enabled for st in model.motors):
+            print("enabled", flush=True)
+            said = True
+    events = events_of(model)
+    model.stop()
+    with open(args.events, "w") as f:
+        json.dump(events, f)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
