@@ -269,3 +269,57 @@ def test_damped_stop_on_a_host_fault(kit, motors_file, tmp_path):
         assert not [c for _, k, c in frames if k == "command" and c.kd > 0]
 
     kit.retry(check)
+
+
+class QueueFullFor:
+    """A python-can bus whose every send fails with ENOBUFS (a full transmit queue) for
+    ``window_s`` from ``arm()`` on."""
+
+    def __init__(self, bus, window_s: float):
+        self.bus, self.window_s, self.until, self.refused = bus, window_s, None, 0
+
+    def arm(self):
+        self.until = time.perf_counter() + self.window_s
+
+    def send(self, msg, timeout=None):
+        if self.until is not None and time.perf_counter() < self.until:
+            import can
+
+            self.refused += 1
+            raise can.CanOperationError("Failed to transmit: [Errno 105] No buffer space available")
+        return self.bus.send(msg, timeout)
+
+    def __getattr__(self, name):
+        return getattr(self.bus, name)
+
+
+@pytest.mark.xfail(reason="stops that retry until every motor confirms come with the runtime "
+                   "work", strict=True)
+def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motors_file):
+    """The controller raises at step 15 and the transmit queue refuses every frame for 100 ms
+    (twice the old give-up time, below the 0.25 s watchdog): the stop keeps retrying, every motor
+    is disabled by the host's frame (not by its watchdog), and the stop reason says which motors
+    confirmed it."""
+    wrapped: list[QueueFullFor] = []
+
+    class Boom(kit.PDGravity):
+        def step(self, k, meas):
+            if k == 15:
+                wrapped[-1].arm()
+                raise ZeroDivisionError("boom")
+            return super().step(k, meas)
+
+    def wrap(bus):
+        wrapped.append(QueueFullFor(bus, 0.1))
+        return wrapped[-1]
+
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, controller=lambda: Boom(), duration_s=0.4,
+                               period_s=PERIOD_S, bus_wrapper=wrap)
+        assert wrapped[-1].refused > 0
+        for st in run.emulator.motors:
+            assert not st.enabled and not st.watchdog_trips, "a motor was left enabled"
+        assert re.search(r"confirm", run.backend.stats()["stop_reason"])
+
+    kit.retry(check)
