@@ -8,6 +8,10 @@ firmware that CubeMars AK (V1/V2) and Damiao DM-J43xx motors follow::
     reply    D0 id (Katz/AK) or status[7:4]|id[3:0] (Damiao)  D1 p[15:8]  D2 p[7:0]
              D3 v[11:4]  D4 v[3:0]|t[11:8]  D5 t[7:0]  D6 temperature  D7 error / rotor temp
 
+Katz/AK replies come in three lengths: 6 bytes (state only, the early firmware), 7 bytes (the
+current Katz firmware: D6 the bus voltage, 8 bits over [0, 40] V,
+:data:`KATZ_BUS_VOLTAGE_RANGE_V`) and 8 bytes (CubeMars: D6 temperature, D7 error code).
+
 A value x in [lo, hi] maps to ``u = int((x − lo)·(2^bits − 1)/(hi − lo))`` (truncation, as the
 firmware's ``float_to_uint``; :mod:`ama_pin.core.signals`). The firmware does not clamp, so an
 out-of-range value wraps (+10.5 N·m on ±10 N·m → about −9.5 N·m): :func:`float_to_uint` clamps
@@ -38,6 +42,9 @@ SPECIAL_FRAMES = {ENTER_MOTOR_MODE: "enable", EXIT_MOTOR_MODE: "disable", SET_ZE
                   CLEAR_ERROR: "clear_error"}
 
 POSITION_BITS, VELOCITY_BITS, KP_BITS, KD_BITS, TORQUE_BITS = 16, 12, 12, 12, 12
+KATZ_BUS_VOLTAGE_RANGE_V = (0.0, 40.0)
+"""The range of the 8-bit bus voltage in D6 of a 7-byte Katz reply [V]."""
+BUS_VOLTAGE_BITS = 8
 
 
 class DamiaoStatus(IntEnum):
@@ -95,6 +102,7 @@ class MitReply:
         error_code: Katz/AK D7 error code if the frame has 8 bytes, else None.
         temperature_mos_c: driver (MOS) temperature [°C] (Katz/AK: its single temperature).
         temperature_rotor_c: rotor temperature [°C] (Damiao only).
+        bus_voltage_v: the supply voltage [V] of a 7-byte Katz reply, else None.
     """
 
     motor_id: int
@@ -105,6 +113,7 @@ class MitReply:
     error_code: int | None = None
     temperature_mos_c: float | None = None
     temperature_rotor_c: float | None = None
+    bus_voltage_v: float | None = None
 
 
 class FrameError(ValueError):
@@ -183,14 +192,15 @@ def encode_reply(reply: MitReply, ranges: MitRanges, protocol: str, wrap: bool =
 def decode_reply(data: bytes, ranges: MitRanges, protocol: str) -> MitReply:
     """Decode a state reply; raises :class:`FrameError` for a frame of the wrong length.
 
-    Damiao replies must have 8 bytes; Katz/AK replies 6 (state only) or 8 (+ temperature, error).
-    Position, velocity and torque are decoded at the centre of their bin (the motor truncated).
+    Damiao replies must have 8 bytes; Katz/AK replies 6 (state only), 7 (+ bus voltage) or 8
+    (+ temperature, error). Position, velocity, torque and voltage are decoded at the centre of
+    their bin (the motor truncated).
     """
     data = bytes(data)
     if protocol == "damiao" and len(data) != 8:
         raise FrameError(f"Damiao reply must have 8 bytes, got {len(data)}: {data.hex()}")
-    if protocol == "katz" and len(data) not in (6, 8):
-        raise FrameError(f"Katz/AK reply must have 6 or 8 bytes, got {len(data)}: {data.hex()}")
+    if protocol == "katz" and len(data) not in (6, 7, 8):
+        raise FrameError(f"Katz/AK reply must have 6, 7 or 8 bytes, got {len(data)}: {data.hex()}")
     if protocol not in ("damiao", "katz"):
         raise ValueError(f"unknown reply protocol {protocol!r} (expected 'damiao' or 'katz')")
     p = (data[1] << 8) | data[2]
@@ -206,6 +216,9 @@ def decode_reply(data: bytes, ranges: MitRanges, protocol: str) -> MitReply:
     if len(data) == 8:
         return MitReply(motor_id=data[0], error_code=data[7], temperature_mos_c=float(data[6]),
                         **state)
+    if len(data) == 7:
+        return MitReply(motor_id=data[0], bus_voltage_v=code_to_centre(
+            data[6], *KATZ_BUS_VOLTAGE_RANGE_V, BUS_VOLTAGE_BITS), **state)
     return MitReply(motor_id=data[0], **state)
 
 

@@ -153,7 +153,8 @@ class MotorConfig:
         zero_offset_rad: motor position at joint zero [rad].
         gear_ratio: joint reduction outside the motor (≥ 1 slows the joint).
         position_limits_rad: (lo, hi) joint limits [rad]; beyond them the run stops.
-        torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing).
+        torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing); default
+            the profile's datasheet peak torque times ``gear_ratio``.
         channel: the CAN channel of this motor (one bus per motor; default the ``[bus]`` one).
     """
 
@@ -265,6 +266,7 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
                            velocity_rad_s=_pair(f, "velocity_range_rad_s", base.velocity_rad_s),
                            torque_nm=_pair(f, "torque_range_nm", base.torque_nm),
                            kp=_pair(f, "kp_range", base.kp), kd=_pair(f, "kd_range", base.kd))
+        gear_ratio = f.float("gear_ratio", 1.0, positive=True)
         direction = f.int("direction", 1, minimum=-1)
         if direction not in (-1, 1):
             raise f.error("direction", f"expected 1 or -1, got {direction}")
@@ -272,9 +274,10 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
             joint=joint, name=name, profile=profile_name, protocol=profile.protocol,
             can_id=can_id, reply_id=reply_id, ranges=ranges, direction=direction,
             zero_offset_rad=f.float("zero_offset_rad", 0.0),
-            gear_ratio=f.float("gear_ratio", 1.0, positive=True),
+            gear_ratio=gear_ratio,
             position_limits_rad=_pair(f, "position_limits_rad", None),
-            torque_limit_nm=f.float("torque_limit_nm", positive=True),
+            torque_limit_nm=f.float("torque_limit_nm", profile.peak_torque_nm * gear_ratio,
+                                    positive=True),
             channel=f.str("channel", ""))
         _check_motor_ranges(motor, f)
     return motor

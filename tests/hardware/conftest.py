@@ -53,7 +53,7 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
-    text = text.replace("torque_limit_nm = 10.0", f"torque_limit_nm = {joint_limit_nm}")
+    text = re.sub(r"torque_limit_nm = 7\.0.*", f"torque_limit_nm = {joint_limit_nm}", text)
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
     path = tmp_path / f"{channel}.toml"
@@ -280,6 +280,19 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
                   extra={"controller": controller, "reference": reference})
 
 
+def sim_run(duration_s: float = 0.4, period_s: float = 0.01, controller=None,
+            joint_limit_nm: float = JOINT_LIMIT_NM):
+    """The same PD+gravity run on the simulated plant with no bus (the sim backend): the
+    trajectory a CAN run must reproduce, up to the bus's latency and the codec's steps."""
+    from ama_pin.sim.backend import SimBackend
+
+    reference = sine_reference(duration_s, period_s)
+    tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])
+    backend = SimBackend(Plant(load_arm()), period_s, torque_limit_nm=np.full(3, joint_limit_nm))
+    return run_closed_loop(backend, controller or PDGravity(), reference, tau_hold,
+                           np.full(3, 10.0), np.full(3, 10.0))
+
+
 def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool = True) -> list:
     """RunFailed for ``reason``; every torque frame within the joint's limit (and kp = kd = 0
     when ``pure_torque``); the zero commands then the disables of every motor last; enabled
@@ -320,6 +333,7 @@ def kit():
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
                            sine_reference=sine_reference, retry=retry_if_starved,
                            make_backend=make_backend, open_firmware=open_firmware,
+                           sim_run=sim_run,
                            assert_frames_safe=assert_frames_safe, note_run=note_run)
 
 

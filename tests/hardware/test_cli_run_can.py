@@ -100,8 +100,8 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     scenario = _short_scenario(tmp_path)
     old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
            'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
-           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0')
-    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 10.0",
+           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 7.0')
+    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 7.0",
                                                           "torque_limit_nm = 5.0")})
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),

@@ -71,11 +71,12 @@ def test_commands_above_the_joint_limit_go_out_clamped(kit, motors_file):
 
 
 def test_healthy_run_completes_and_disables_last(kit, motors_file):
-    """Without faults the PD+gravity run completes, tracks, and still ends with zero + disable."""
+    """Without faults the PD+gravity run completes, follows the same run on the simulated plant
+    within 10 mrad (measured: about 2 mrad, the bus's latency and the codec's steps), and still
+    ends with zero + disable."""
     path, channel = motors_file()
     run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
     assert run.error is None, repr(run.error)
-    err = run.log.q_meas_rad - kit.sine_reference(0.5, PERIOD_S).q_rad[:len(run.log)]  # near the end the reference is back near q0
     assert np.all(np.isfinite(run.log.q_meas_rad))
     frames = kit.decoded_host_commands(run)
     n = len(run.config.motors)
@@ -84,7 +85,10 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
     stats = run.log.backend_stats
     assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
-    assert np.max(np.abs(err)) < 0.1
+    sim = kit.sim_run(0.5, PERIOD_S)
+    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+    print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+    assert np.max(gap) < 0.01
 
 
 STALE_CASES = [
@@ -130,8 +134,8 @@ def test_bad_reply_stops(kit, motors_file, label, fault, reason):
 def test_joint_beyond_position_limit_stops(kit, motors_file):
     """Joint 3 driven past a 0.7 rad limit (reference up to 0.8 rad) stops at the crossing."""
     path, channel = motors_file(replace={
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n":
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n",
+        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 7.0\n\n":
+        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 7.0\n\n",
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
         'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]':
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
@@ -223,7 +227,7 @@ def test_missing_motor_at_configure(kit, motors_file):
 
 @pytest.mark.parametrize("old,new,match", [
     ("can_id = 0x03", "can_id = 0x01", "duplicate can_id"),
-    ("torque_limit_nm = 10.0", "torque_limit_nm = 10.5", "torque range"),
+    ("torque_limit_nm = 7.0", "torque_limit_nm = 10.5", "torque range"),
 ])
 def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match):
     """Duplicate ids or a torque limit above range → ConfigError and no bus on the channel."""
@@ -233,3 +237,24 @@ def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match)
     with pytest.raises(ConfigError, match=match):
         make_can_backend(path, "virtual", channel, PERIOD_S, emulate=True, plant=object())
     assert channel not in virtual.channels
+
+
+def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_model):
+    """Three AK80-6 on the Katz firmware (7-byte replies with the bus voltage in D6, answered
+    before the command is parsed, all on master id 0): the PD+gravity run completes and tracks
+    within a quarter of the reference's amplitude."""
+    if motor_model != "open":
+        pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
+    path, channel = motors_file()
+    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for rid in ("0x11", "0x12", "0x13"):
+        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
+    path.write_text(text)
+    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+    assert run.error is None, repr(run.error)
+    lengths = {len(f.data) for f in run.reply_frames()}
+    assert lengths == {7}
+    sim = kit.sim_run(0.5, PERIOD_S)
+    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+    print(f"\nKatz arm: max |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+    assert np.max(gap) < 0.01

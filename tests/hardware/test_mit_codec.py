@@ -116,7 +116,19 @@ def test_truncated_replies_rejected():
     with pytest.raises(mc.FrameError):
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
     with pytest.raises(mc.FrameError):
-        mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")
+        mc.decode_reply(bytes.fromhex("057FFF7FF7"), AK, "katz")
+
+
+def test_katz_seven_byte_reply_carries_the_bus_voltage():
+    """The Katz firmware's reply (``pack_reply``, DLC 7): D6 = (int)(V_bus · 255/40). A 24.0 V
+    supply packs to 153 (24 · 255/40 = 153.0); decoded at the bin centre: 153.5 · 40/255 V."""
+    frame = bytes.fromhex("037FFF7FF7FF") + bytes([int(24.0 * 255 / 40)])
+    assert frame[6] == 153
+    r = mc.decode_reply(frame, AK, "katz")
+    assert r.motor_id == 3 and r.status is None and r.error_code is None
+    assert r.bus_voltage_v == pytest.approx(153.5 * 40 / 255, abs=1e-12)
+    assert abs(r.bus_voltage_v - 24.0) <= 0.5 * 40 / 255 + 1e-12
+    assert r.position_rad == pytest.approx(32767.5 * 25 / 65535 - 12.5, abs=1e-12)
 
 
 def test_reply_decoding_is_unbiased_for_truncated_packing():
@@ -225,8 +237,8 @@ def test_reply_protocol_and_length_errors():
         mc.decode_reply(bytes(8), DM, "can-fd")
     with pytest.raises(mc.FrameError, match="Damiao reply must have 8 bytes, got 4: 117fff7f"):
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
-    with pytest.raises(mc.FrameError, match="Katz/AK reply must have 6 or 8 bytes, got 7"):
-        mc.decode_reply(bytes(7), AK, "katz")
+    with pytest.raises(mc.FrameError, match="Katz/AK reply must have 6, 7 or 8 bytes, got 5"):
+        mc.decode_reply(bytes(5), AK, "katz")
 
 
 def test_status_names_of_none_and_unknown_codes():

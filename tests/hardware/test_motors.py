@@ -53,7 +53,7 @@ def test_damiao_ids_above_15_rejected(tmp_path):
 
 def test_torque_limit_above_motor_range_rejected(tmp_path):
     """A 12 N·m joint limit on a ±10 N·m DM-J4310 → ConfigError (it would wrap)."""
-    text = BASE.replace("torque_limit_nm = 10.0", "torque_limit_nm = 12.0", 1)
+    text = BASE.replace("torque_limit_nm = 7.0", "torque_limit_nm = 12.0", 1)
     with pytest.raises(ConfigError, match="torque range"):
         load_motors(_write(tmp_path, text))
 
@@ -61,7 +61,7 @@ def test_torque_limit_above_motor_range_rejected(tmp_path):
 def test_gear_ratio_scales_torque_check(tmp_path):
     """With a 2:1 reduction, 18 N·m at the joint is 9 N·m at the motor: accepted."""
     text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]\n"
-                        "torque_limit_nm = 10.0",
+                        "torque_limit_nm = 7.0",
                         "gear_ratio = 2.0\nposition_limits_rad = [-6.0, 6.0]\n"
                         "torque_limit_nm = 18.0", 1)
     cfg = load_motors(_write(tmp_path, text))
