@@ -26,8 +26,8 @@ from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.buslock import BusLock
 from ama_pin.hardware.emulator import MotorEmulator
 from ama_pin.hardware.motors import DAMIAO_MAX_ESC_ID, MotorsConfig, load_motors
-from ama_pin.hardware.registers import (CONFIG_REGISTERS, RegisterClient, RegisterTimeout,
-                                        register_problems)
+from ama_pin.hardware.registers import (CONFIG_REGISTERS, RegisterClient, RegisterMismatch,
+                                        RegisterTimeout, register_problems)
 from ama_pin.hardware.scan import scan_motors
 from ama_pin.hardware.transport import CanBuses
 
@@ -188,8 +188,10 @@ def run_set_id(args) -> int:
             moved = replace(m, can_id=args.esc_id)
             client.write(moved, dr.Register.MST_ID, args.master_id, also_reply_id=args.master_id)
             if args.store:  # the motor now answers under its new ids
-                client.store(replace(moved, reply_id=args.master_id))
-        except RegisterTimeout as exc:
+                client.store_and_confirm(replace(moved, reply_id=args.master_id),
+                                         {dr.Register.ESC_ID: args.esc_id,
+                                          dr.Register.MST_ID: args.master_id})
+        except (RegisterTimeout, RegisterMismatch) as exc:
             raise RunFailed(str(exc)) from None
     result = {"joint": m.joint, "esc_id": args.esc_id, "master_id": args.master_id,
               "stored": args.store}
@@ -215,9 +217,9 @@ def run_set_timeout(args) -> int:
             try:
                 client.write(m, dr.Register.TIMEOUT, code)
                 if args.store:
-                    client.store(m)
+                    client.store_and_confirm(m, {dr.Register.TIMEOUT: code})
                 back = int(client.read(m, dr.Register.TIMEOUT))
-            except RegisterTimeout as exc:
+            except (RegisterTimeout, RegisterMismatch) as exc:
                 raise RunFailed(str(exc)) from None
             if back != code:
                 raise RunFailed(f"joint {m.joint}: TIMEOUT reads back {back}, wrote {code}")

@@ -14,7 +14,7 @@ Firmware-like behaviour (``firmware=True``, the default; each part can be set on
 - replies packed by truncation and *wrapped*, not clamped, beyond a range (``wrap_replies``);
 - the reported velocity and torque through first-order filters (``velocity_filter_hz``, the
   motor's V_BW; ``torque_filter_hz``): they lag the truth, as Damiao's do;
-- registers (0x7FF frames: read, write, store) — MST_ID, ESC_ID, TIMEOUT, CTRL_MODE,
+- registers (0x7FF frames: read, write; a store is not answered) — MST_ID, ESC_ID, TIMEOUT, CTRL_MODE,
   PMAX/VMAX/TMAX, V_BW — at factory values (TIMEOUT 0, MIT mode, the motors file's ranges)
   unless ``registers`` overrides them; ESC_ID/MST_ID writes re-id the motor;
 - the motor's watchdog is the TIMEOUT register: *off* until the host writes it (factory 0), then
@@ -465,10 +465,9 @@ class MotorEmulator:
         reply_id = st.reply_id
         if req.op == dr.Op.WRITE and req.register in st.registers:
             st.registers[req.register] = req.value
-        if req.op in (dr.Op.READ, dr.Op.WRITE):
-            value = st.registers.get(req.register, 0)
-        else:
-            value = 0
+        if req.op not in (dr.Op.READ, dr.Op.WRITE):
+            return  # a store (or refresh) gets no register answer, as in the vendor's driver
+        value = st.registers.get(req.register, 0)
         answer = dr.encode_register_reply(req.esc_id, req.op, req.register, value)
         ready = rx_end + self.latency_s
         self._queue_at(self._bus_slot(channel, ready, reply_id, answer), channel, reply_id, answer)

@@ -7,6 +7,11 @@ PMAX/VMAX/TMAX, CTRL_MODE, TIMEOUT and V_BW of every Damiao motor at configure, 
 or a mode that differs (before any enable frame), writes TIMEOUT = ``motor_timeout_s`` and reads
 it back; ``ama can read-registers | set-id | set-timeout | clear`` use the same client.
 
+Storing to flash follows the vendor's own driver (Damiao's ``save_motor_param``): the motor is
+disabled first, then sent the store frame, and no answer is expected (the firmware sends none).
+:meth:`RegisterClient.store_and_confirm` then reads every stored register back: that read-back,
+not an echo, is the confirmation.
+
 CubeMars AK motors (Katz V1/V2 firmware) have no such register access in MIT mode: their ranges
 and CAN timeout are set with the vendor's tool (docs/hardware.md).
 """
@@ -16,10 +21,11 @@ from __future__ import annotations
 import time
 
 from ama_pin.hardware import damiao_registers as dr
+from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 
 __all__ = ["RegisterClient", "register_problems", "CONFIG_REGISTERS", "REGISTER_TIMEOUT_S",
-           "RegisterTimeout"]
+           "RegisterTimeout", "RegisterMismatch"]
 
 REGISTER_TIMEOUT_S = 0.05
 """How long one register read or write waits for the motor's answer [s]."""
@@ -31,6 +37,10 @@ CONFIG_REGISTERS = (dr.Register.PMAX, dr.Register.VMAX, dr.Register.TMAX, dr.Reg
 
 class RegisterTimeout(Exception):
     """A motor did not answer a register request in time."""
+
+
+class RegisterMismatch(Exception):
+    """A register read back after a store holds another value than was written."""
 
 
 class RegisterClient:
@@ -81,9 +91,51 @@ class RegisterClient:
         return self._request(motor, dr.encode_write(motor.can_id, register, value), dr.Op.WRITE,
                              register, also_reply_id)
 
+    def disable(self, motor: MotorConfig) -> None:
+        """Send ``motor`` a disable frame and wait (bounded) for its state reply, which is read
+        and dropped; a motor that does not answer raises :class:`RegisterTimeout`."""
+        channel = self.config.channel_of(motor)
+        self.buses.send(channel, motor.can_id, mc.EXIT_MOTOR_MODE)
+        end = time.perf_counter() + self.timeout_s
+        while (remaining := end - time.perf_counter()) > 0:
+            got = self.buses.recv(remaining)
+            if got is None:
+                break
+            ch, msg = got
+            data = bytes(msg.data)
+            if (ch == channel and not msg.is_error_frame and msg.arbitration_id == motor.reply_id
+                    and len(data) == 8 and (data[0] & 0xF) == (motor.can_id & 0xF)):
+                return
+            if self.on_other is not None:
+                self.on_other(ch, msg)
+        raise RegisterTimeout(f"joint {motor.joint} ({motor.name}, id 0x{motor.can_id:X}) did not "
+                              f"answer the disable frame within {self.timeout_s * 1e3:.0f} ms on "
+                              f"{channel}")
+
     def store(self, motor: MotorConfig) -> None:
-        """Store every register of ``motor`` to flash."""
-        self._request(motor, dr.encode_store(motor.can_id), dr.Op.STORE, 0)
+        """Disable ``motor``, then store every register to flash (no answer is expected)."""
+        self.disable(motor)
+        self.buses.send(self.config.channel_of(motor), dr.REGISTER_ID, dr.encode_store(motor.can_id))
+
+    def store_and_confirm(self, motor: MotorConfig, expected: dict) -> dict:
+        """:meth:`store`, then read each register of ``expected`` ({register: value}) back.
+
+        Returns {register name: value read}. Raises :class:`RegisterMismatch` naming the first
+        register that reads another value, :class:`RegisterTimeout` if the motor is silent.
+        """
+        self.store(motor)
+        back = {}
+        for register, value in expected.items():
+            got = self.read(motor, register)
+            name = dr.Register(register).name
+            back[name] = got
+            same = (abs(float(got) - float(value)) <= 1e-6 * max(1.0, abs(float(value)))
+                    if dr.REGISTERS.get(int(register)) == "f32" else int(got) == int(value))
+            if not same:
+                raise RegisterMismatch(f"joint {motor.joint} ({motor.name}): register {name} "
+                                       f"({int(register)}) reads back {got} after storing "
+                                       f"{value}: the store did not take — check the firmware")
+        return back
 
     def read_all(self, motor: MotorConfig, registers=CONFIG_REGISTERS) -> dict[str, float | int]:
         """{register name: value} of ``registers``."""

@@ -2,6 +2,8 @@
 guard, and the refusal while a run holds the bus (its lock file)."""
 
 import json
+import re
+import time
 
 import pytest
 
@@ -63,3 +65,60 @@ def test_tools_refuse_while_a_run_holds_the_bus(capsys):
         with pytest.raises(BusBusy):
             BusLock("virtual", ["tools-4"]).acquire()
     assert main(["can", "read-registers", *_bus("tools-4")]) == 0
+
+
+def _open_motors(kit, channel, **options):
+    """The shipped motors on ``channel`` behind the open-firmware model (no --emulate)."""
+    from dataclasses import replace
+
+    from ama_pin.hardware.emulator import StaticPlant
+    from ama_pin.hardware.motors import load_motors
+
+    config = load_motors()
+    config = replace(config, bus=replace(config.bus, interface="virtual", channel=channel))
+    return kit.open_firmware().OpenFirmwareArm(config, StaticPlant(), channel=channel, **options)
+
+
+def test_store_disables_first_expects_no_echo_and_confirms_by_reading_back(kit, capsys):
+    """Against the open-firmware model (no answer to a store; a store while enabled is ignored):
+    motors left enabled, ``set-timeout --store`` exits 0, every motor stored once and none
+    refused a store (each was disabled first), and flash holds 400 (20 ms)."""
+    import can
+
+    with _open_motors(kit, "tools-open-1") as device:
+        bus = can.Bus(interface="virtual", channel="tools-open-1")
+        for can_id in (1, 2, 3):
+            bus.send(can.Message(arbitration_id=can_id, data=bytes([0xFF] * 7 + [0xFC]),
+                                 is_extended_id=False))
+        time.sleep(0.05)
+        bus.shutdown()
+        assert all(st.enabled for st in device.motors)
+        code = main(["can", "set-timeout", "--interface", "virtual", "--channel", "tools-open-1",
+                     "--timeout-s", "0.02", "--store", "--yes", "--json"])
+        captured = capsys.readouterr()
+        assert code == 0, captured.err
+        assert [m["timeout"] for m in json.loads(captured.out)["motors"]] == [400] * 3
+        assert [st.stores for st in device.motors] == [1, 1, 1]
+        assert [st.stores_refused for st in device.motors] == [0, 0, 0]
+        assert [st.flash[9] for st in device.motors] == [400] * 3
+
+
+def test_store_that_does_not_take_is_refused(kit, capsys):
+    """A firmware that answers a TIMEOUT write without taking it: the read-back after the store
+    names the register and both values, exit 1."""
+    with _open_motors(kit, "tools-open-2", ignore_writes={9}):
+        code = main(["can", "set-timeout", "--interface", "virtual", "--channel", "tools-open-2",
+                     "--timeout-s", "0.02", "--store", "--yes"])
+    err = capsys.readouterr().err
+    assert code == 1 and re.search(r"TIMEOUT \(9\) reads back 0 after storing 400", err), err
+
+
+def test_set_id_store_is_confirmed_under_the_new_ids(kit, capsys):
+    """``set-id --store`` on the open firmware: the motor answers under its new ids and its
+    flash holds them."""
+    with _open_motors(kit, "tools-open-3") as device:
+        code = main(["can", "set-id", "--interface", "virtual", "--channel", "tools-open-3",
+                     "--joint", "2", "--esc-id", "5", "--master-id", "0x15", "--store", "--yes"])
+        assert code == 0, capsys.readouterr().err
+        st = device.motors[1]
+        assert (st.flash[8], st.flash[7], st.stores) == (5, 0x15, 1)
