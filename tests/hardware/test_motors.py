@@ -122,3 +122,24 @@ def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
     assert (real.reply_timeout_s, real.stale_after_periods) == (0.0015, 2.0)
     assert real.transactions_per_cycle == 2
     assert make_can_backend(path, "virtual", "unused", 0.002).transactions_per_cycle == 1
+
+
+@pytest.mark.parametrize("profile,ranges,peak_nm", [
+    # the vendor's parameter table (PMAX rad, VMAX rad/s, TMAX N·m; peak torque N·m)
+    ("DM-J4310", (12.5, 30.0, 10.0), 7.0),
+    ("DM-J4340", (12.5, 8.0, 28.0), 27.0),
+    ("DM-J8009", (12.5, 45.0, 54.0), 40.0),
+])
+def test_damiao_profiles_and_the_default_torque_limit_is_the_datasheet_peak(tmp_path, profile,
+                                                                             ranges, peak_nm):
+    """A motor without torque_limit_nm gets the datasheet peak × gear_ratio (2 here), not the
+    codec range; the ranges are the vendor's factory PMAX/VMAX/TMAX."""
+    from ama_pin.hardware.profiles import PROFILES
+
+    text = BASE.replace('profile = "DM-J4310"', f'profile = "{profile}"')
+    text = text.replace("torque_limit_nm = 7.0\n", "")
+    text = text.replace("gear_ratio = 1.0", "gear_ratio = 2.0").replace("[-6.2832, 6.2832]", "[-3.0, 3.0]")
+    cfg = load_motors(_write(tmp_path, text))
+    p = PROFILES[profile].ranges
+    assert (p.position_rad[1], p.velocity_rad_s[1], p.torque_nm[1]) == ranges
+    assert [m.torque_limit_nm for m in cfg.motors] == [2.0 * peak_nm] * 3
