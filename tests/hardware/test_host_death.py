@@ -118,6 +118,12 @@ def _kill(proc):
     proc.wait(60)
 
 
+@pytest.fixture(autouse=True)
+def _no_lock_files_left(monkeypatch, tmp_path):
+    """The runs lock their udp_multicast group under the test's own lock directory."""
+    monkeypatch.setenv("AMA_LOCK_DIR", str(tmp_path))
+
+
 @pytest.mark.parametrize("check_registers", [
     True,
     pytest.param(False, marks=pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)),
