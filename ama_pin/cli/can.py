@@ -1,15 +1,7 @@
 """``ama can``: CAN bus tools for the joint motors.
 
-- ``scan`` — list the motors that answer (ids, status, temperatures). Each motor is sent a
-  disable frame (always safe: a disabled motor is limp — do not scan a bus whose arm is running).
-  Exit status 1 if a configured motor is missing.
-- ``read-registers`` — Damiao: ESC_ID, MST_ID, TIMEOUT, CTRL_MODE, PMAX/VMAX/TMAX, V_BW of each
-  motor, compared with the motors file.
-- ``set-id``, ``set-timeout`` — Damiao: write ESC_ID/MST_ID or TIMEOUT of one motor (``--store``
-  keeps them over a power cycle); ``clear`` — clear a latched fault (FF×7 FB; the motor is then
-  disarmed). These change a motor: each needs ``--yes``.
-
-Every tool refuses while a run holds the bus (its lock file, see ama_pin.hardware.buslock).
+Each subcommand's description (its ``--help``) is in :data:`DESCRIPTIONS`. Every tool refuses
+while a run holds the bus (the system-wide lock, :mod:`ama_pin.hardware.buslock`).
 """
 
 from __future__ import annotations
@@ -33,6 +25,33 @@ from ama_pin.hardware.transport import CanBuses
 
 _ALL_REGISTERS = (dr.Register.ESC_ID, dr.Register.MST_ID) + CONFIG_REGISTERS
 
+_LOCKED = ("Refused while a run holds the bus (any user's run: the lock is system-wide).")
+
+DESCRIPTIONS: dict[str, str] = {
+    "can": "CAN bus tools for the joint motors: find them, read and set their registers, "
+           "clear their faults. " + _LOCKED,
+    "scan": "List the motors that answer: ids, status, position, temperatures and reply "
+            "latency. Each motor is sent a disable frame: a disabled motor is limp, so never "
+            "scan a bus whose arm is running or resting on its motors — support the arm first. "
+            "Exit status 1 if a motor of the motors file does not answer. " + _LOCKED,
+    "read-registers": "Damiao motors: read ESC_ID, MST_ID, TIMEOUT, CTRL_MODE, PMAX/VMAX/TMAX "
+                      "and V_BW of every motor and compare them with the motors file; exit "
+                      "status 1 names each register that differs and the fix. Read-only. "
+                      + _LOCKED,
+    "set-id": "Damiao motors: write one motor's ESC id (its command id, 1…15) and master id "
+              "(its reply id). With --store the motor is disabled, the ids stored to flash and "
+              "read back under the new ids; without it they are lost at power-off. Update "
+              "can_id/reply_id in the motors file afterwards. Needs --yes. " + _LOCKED,
+    "set-timeout": "Damiao motors: write the watchdog (TIMEOUT, register 9, 50 µs units) of one "
+                   "motor or of all: a motor that hears no frame for that long disables itself. "
+                   "0 switches it off (the factory value). With --store the motor is disabled "
+                   "and the value stored to flash, then read back. Needs --yes. " + _LOCKED,
+    "clear": "Clear a latched fault (FF×7 FB) of one motor or of all; the motor is then "
+             "disabled (disarmed): run `ama can scan` to see its status. Needs --yes. "
+             + _LOCKED,
+}
+"""The description of ``ama can`` and of each subcommand (their ``--help``)."""
+
 
 def _add_confirm_argument(p) -> None:
     """``--yes``: the confirmation every command that changes a motor requires."""
@@ -51,18 +70,20 @@ def _add_bus_arguments(p, emulate_help: str) -> None:
 
 def register(subparsers) -> None:
     """Add ``ama can scan | read-registers | set-id | set-timeout | clear``."""
-    parts = __doc__.split("\n\n")
-    parser = subparsers.add_parser("can", help=command_help("can"), description=parts[0])
+    parser = subparsers.add_parser("can", help=command_help("can"),
+                                   description=DESCRIPTIONS["can"])
     sub = parser.add_subparsers(dest="can_command", metavar="ACTION")
     scan = sub.add_parser("scan", help="list the motors that answer, with ids, status, temperatures",
-                          description=parts[1].split("\n")[0])
+                          description=DESCRIPTIONS["scan"])
     _add_bus_arguments(scan, "answer with the motor emulator on the virtual bus (a demo)")
     scan.add_argument("--timeout", type=float, default=0.05, help="wait for replies [s]")
     scan.set_defaults(func=run)
-    regs = sub.add_parser("read-registers", help="read the Damiao registers of every motor")
+    regs = sub.add_parser("read-registers", help="read the Damiao registers of every motor",
+                          description=DESCRIPTIONS["read-registers"])
     _add_bus_arguments(regs, "read the emulator's registers (a demo)")
     regs.set_defaults(func=run_read_registers)
-    set_id = sub.add_parser("set-id", help="write a motor's ESC id (command id) and master id")
+    set_id = sub.add_parser("set-id", help="write a motor's ESC id (command id) and master id",
+                            description=DESCRIPTIONS["set-id"])
     _add_bus_arguments(set_id, "re-id an emulated motor (a demo)")
     set_id.add_argument("--joint", type=int, required=True, help="the motor of this joint (1–3)")
     set_id.add_argument("--esc-id", type=lambda t: int(t, 0), required=True,
@@ -72,7 +93,8 @@ def register(subparsers) -> None:
     set_id.add_argument("--store", action="store_true", help="store to flash (survives power)")
     _add_confirm_argument(set_id)
     set_id.set_defaults(func=run_set_id)
-    set_to = sub.add_parser("set-timeout", help="write a motor's watchdog (TIMEOUT, register 9)")
+    set_to = sub.add_parser("set-timeout", help="write a motor's watchdog (TIMEOUT, register 9)",
+                            description=DESCRIPTIONS["set-timeout"])
     _add_bus_arguments(set_to, "on an emulated motor (a demo)")
     set_to.add_argument("--joint", type=int, help="one joint (default: every Damiao motor)")
     set_to.add_argument("--timeout-s", type=float, required=True,
@@ -80,7 +102,8 @@ def register(subparsers) -> None:
     set_to.add_argument("--store", action="store_true", help="store to flash (survives power)")
     _add_confirm_argument(set_to)
     set_to.set_defaults(func=run_set_timeout)
-    clear = sub.add_parser("clear", help="clear a latched fault (the motor is then disarmed)")
+    clear = sub.add_parser("clear", help="clear a latched fault (the motor is then disarmed)",
+                           description=DESCRIPTIONS["clear"])
     _add_bus_arguments(clear, "on emulated motors (a demo)")
     clear.add_argument("--joint", type=int, help="one joint (default: every motor)")
     _add_confirm_argument(clear)

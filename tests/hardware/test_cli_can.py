@@ -1,6 +1,9 @@
 """``ama can scan`` against the emulator on the virtual bus."""
 
 import json
+import re
+
+import pytest
 
 from ama_pin.cli import main
 from ama_pin.hardware.emulator import MotorEmulator
@@ -39,3 +42,22 @@ def test_scan_emulate_needs_virtual(motors_file):
     path, _ = motors_file()
     assert main(["can", "scan", "--motors", str(path), "--interface", "socketcan",
                  "--emulate"]) == 2
+
+
+@pytest.mark.parametrize("action", [None, "scan", "read-registers", "set-id", "set-timeout",
+                                    "clear"])
+def test_every_can_subcommand_has_a_complete_description(action, capsys):
+    """``ama can [ACTION] --help`` shows a description of whole sentences (none cut off), that
+    says the bus lock refuses it during a run; scan's keeps its safety warning."""
+    argv = ["can"] + ([action] if action else []) + ["--help"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    after_usage = out.split("\n\n", 1)[1]
+    description = " ".join(after_usage.split("\n\n")[0].split())
+    assert not description.startswith(("options:", "positional arguments:")), out
+    assert description.endswith("."), f"cut off: {description!r}"
+    assert len(re.findall(r"\. ", description)) >= 1, description
+    assert "Refused while a run holds the bus" in description
+    if action == "scan":
+        assert "never scan a bus whose arm is running" in description
+        assert "disable frame" in description
