@@ -56,18 +56,27 @@ def _run_fault(kit, motors_file, fault: EmulatorFault, **kw):
 
 def test_commands_above_the_joint_limit_go_out_clamped(kit, motors_file):
     """A controller asking ±8 N·m (inside the codec's ±10 N·m and the loop's 10 N·m, above the
-    joints' 5 N·m): every sniffed command frame decodes to |τ| ≤ 5 N·m, and some sit on it."""
+    joints' 5 N·m): every sniffed command frame decodes to |τ| ≤ 5 N·m, some sit on it, and the
+    run completes (the motors apply what was sent, which the backend expects)."""
 
     class Pushy(kit.PDGravity):
         def step(self, k, meas):
-            return ControlOutput(tau_nm=np.array([8.0, -8.0, 8.0]) * (-1) ** (k // 3))
+            return ControlOutput(tau_nm=np.array([8.0, -8.0, 8.0]) * (-1) ** (k // 10))
 
-    path, channel = motors_file()
-    run = kit.run_over_can(path, channel, controller=Pushy(), duration_s=0.1, period_s=PERIOD_S)
-    taus = [cmd.torque_nm for _, kind, cmd in kit.decoded_host_commands(run) if kind == "command"]
-    lim = kit.JOINT_LIMIT_NM
-    assert taus and max(abs(t) for t in taus) <= lim + 20 / 4095
-    assert sum(abs(abs(t) - lim) < 20 / 4095 for t in taus) >= 3
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, controller=Pushy(), duration_s=0.3, period_s=PERIOD_S)
+        taus = [cmd.torque_nm for _, kind, cmd in kit.decoded_host_commands(run) if kind == "command"]
+        lim = kit.JOINT_LIMIT_NM
+        assert taus and max(abs(t) for t in taus) <= lim + 20 / 4095
+        assert sum(abs(abs(t) - lim) < 20 / 4095 for t in taus) >= 3
+        # the clamped command is what the backend expects the motor to apply: the run completes
+        # (no false "does not follow the command" stop), the clamps counted
+        assert run.error is None, repr(run.error)
+        assert len(run.log) == len(kit.sine_reference(0.3, PERIOD_S).t_s)
+        assert run.backend.torque_clamps >= 2 * len(run.log)  # 3 joints, nearly every step
+
+    kit.retry(check)
 
 
 def test_healthy_run_completes_and_disables_last(kit, motors_file):
