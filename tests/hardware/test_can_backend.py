@@ -63,7 +63,8 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
 
 
 def test_katz_replies_routed_by_d0(kit, motors_file):
-    """AK motors all reply on id 0: a run routes each reply by D0 to its own joint."""
+    """AK motors all reply on id 0: a run routes each reply by D0 to its own joint (it follows
+    the simulated run within 10 mrad)."""
     path, channel = motors_file(replace=AK_REPLACE)
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
@@ -71,8 +72,10 @@ def test_katz_replies_routed_by_d0(kit, motors_file):
     def check():
         run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S)
         assert run.error is None, repr(run.error)
-        ref = kit.sine_reference(0.2, PERIOD_S).q_rad[:len(run.log)]
-        assert np.max(np.abs(run.log.q_meas_rad - ref)) < 0.1  # each joint follows its own ref.
+        # each joint follows the same run on the simulated plant (measured ~2 mrad): a reply
+        # credited to the wrong joint would put it 0.05–0.2 rad off
+        sim = kit.sim_run(0.2, PERIOD_S)
+        assert np.max(np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])) < 0.01
 
     kit.retry(check)
 
@@ -246,3 +249,100 @@ def test_emulator_encoder_noise(kit, motors_file):
         finally:
             bus.shutdown()
     assert np.std(q) == pytest.approx(0.01, rel=0.2) and abs(np.mean(q)) < 0.003
+
+
+class LateReplyBus:
+    """A python-can bus that, once armed, hands the host a frame stamped before the next
+    transaction's commands (a reply the bus delivered late) as that transaction's first frame,
+    and loses that transaction's genuine reply on the same id."""
+
+    def __init__(self, bus):
+        self.bus, self.stale, self.sent, self.drop_id = bus, None, False, None
+
+    def arm(self, msg):
+        self.stale, self.sent, self.drop_id = msg, False, msg.arbitration_id
+
+    def send(self, msg, timeout=None):
+        self.sent = True
+        return self.bus.send(msg, timeout)
+
+    def recv(self, timeout=None):
+        if self.stale is not None and self.sent:
+            msg, self.stale = self.stale, None
+            return msg
+        msg = self.bus.recv(timeout)
+        if (msg is not None and self.stale is None and self.drop_id is not None
+                and msg.arbitration_id == self.drop_id):
+            self.drop_id = None
+            return None
+        return msg
+
+    def __getattr__(self, name):
+        return getattr(self.bus, name)
+
+
+def _started(kit, motors_file, **backend_options):
+    """A started backend (one transaction per cycle) behind the current motor model."""
+    from ama_pin.model.dynamics import FullDynamics
+    from ama_pin.model.robot import load_arm
+    from ama_pin.sim.plant import Plant
+
+    path, channel = motors_file(replace={"transactions_per_cycle = 0": "transactions_per_cycle = 1"})
+    backend = kit.make_backend(path, channel, PERIOD_S, Plant(load_arm()), **backend_options)
+    tau_hold = FullDynamics(load_arm().model).gravity(kit.Q0)
+    return backend, channel, tau_hold, backend.start(kit.Q0, tau_hold)
+
+
+def test_a_late_reply_is_never_a_reading(kit, motors_file, motor_model):
+    """A reply of joint 2 stamped before the commands of a transaction (late, from an earlier
+    one) and 0.2 rad off arrives first in that transaction, whose genuine reply of joint 2 is
+    lost: the late reply is counted, never used — joint 2 keeps its last reading."""
+    wrapped: list[LateReplyBus] = []
+
+    def wrap(bus):
+        wrapped.append(LateReplyBus(bus))
+        return wrapped[-1]
+
+    def check():
+        backend, _, tau_hold, meas = _started(kit, motors_file, bus_wrapper=wrap)
+        kit.note_run(backend, backend.emulator)
+        try:
+            for _ in range(3):
+                meas = backend.step(tau_hold)
+            m = backend.config.motors[1]
+            q_bogus = float(meas.q_rad[1]) + 0.2
+            data = mc.encode_reply(mc.MitReply(2, q_bogus, 0.0, 0.0, status=1,
+                                               temperature_mos_c=30, temperature_rotor_c=30),
+                                   m.ranges, "damiao")
+            late_before = backend.counters["late_replies"]
+            wrapped[-1].arm(can.Message(arbitration_id=m.reply_id, data=data,
+                                        is_extended_id=False, timestamp=time.time() - 0.02))
+            after = backend.step(tau_hold)
+            assert abs(after.q_rad[1] - meas.q_rad[1]) < 0.01, "the late reply became the reading"
+            assert backend.counters["late_replies"] == late_before + 1
+        finally:
+            backend.stop("test")
+
+    kit.retry(check)
+
+
+def test_a_stray_frame_between_transactions_is_checked(kit, motors_file, motor_model):
+    """A frame on joint 2's reply id naming motor 3 arrives while no transaction runs: the next
+    transaction's drain hands it to the safety rules — a SafetyStop for the wrong id, and the
+    backend stopped."""
+    def check():
+        backend, channel, tau_hold, _ = _started(kit, motors_file)
+        kit.note_run(backend, backend.emulator)
+        try:
+            backend.step(tau_hold)
+            stray = can.Bus(interface="virtual", channel=channel)
+            stray.send(can.Message(arbitration_id=0x12, data=bytes([0x13]) + bytes(7),
+                                   is_extended_id=False))
+            stray.shutdown()
+            with pytest.raises(SafetyStop, match="wrong id"):
+                backend.step(tau_hold)
+            assert backend.stopped
+        finally:
+            backend.stop("test")
+
+    kit.retry(check)

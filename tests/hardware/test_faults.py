@@ -93,7 +93,9 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     kinds = [k for _, k, _ in frames]
     assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
     stats = run.log.backend_stats
-    assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
+    assert stats["cycles"] == len(run.log)
+    assert stats["deadline_misses_per_10k"] == pytest.approx(
+        1e4 * stats["deadline_misses"] / stats["cycles"])
     sim = kit.sim_run(0.5, PERIOD_S)
     gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
     print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
