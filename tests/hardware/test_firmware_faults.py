@@ -323,3 +323,22 @@ def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motor
         assert re.search(r"confirm", run.backend.stats()["stop_reason"])
 
     kit.retry(check)
+
+
+def test_timeout_write_that_does_not_take_is_refused_before_enable(kit, motors_file, tmp_path,
+                                                                   motor_model):
+    """A firmware that answers the TIMEOUT write but keeps 0 (the open model's
+    ``ignore_writes``; our emulator takes every write): the read-back names the register and
+    both values, and no enable frame is ever sent — the watchdog would be off."""
+    if motor_model == "emulator":
+        pytest.skip("our emulator takes every register write: the open firmware model covers it")
+
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S,
+                               emulator_options={"ignore_writes": {dr.Register.TIMEOUT}})
+        assert isinstance(run.error, SafetyStop)
+        assert_ended_safely(kit, run, r"joint 1 .*TIMEOUT \(9\) reads back 0 after writing "
+                            r"5000 \(250 ms\)", tmp_path, enabled=False)
+
+    kit.retry(check)
