@@ -21,7 +21,8 @@ def _short_scenario(tmp_path, duration_s=0.5):
 
 
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
-    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
+    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics and
+    tracks as the same run on the simulated plant does."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
                                 joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path)
@@ -29,12 +30,16 @@ def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out"), "--json"])
     captured = capsys.readouterr()
-    if code != 0 and "no valid reply" in captured.err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {captured.err[-300:]}")
     assert code == 0, captured.err
     report = json.loads(captured.out)
     assert (report["backend"], report["status"], report["n_steps"]) == ("can", "completed", 51)
-    assert report["constraint_violations"] == 0 and report["rms_cartesian_m"] < 1.0
+    # the same run on the simulated plant (no bus): the CAN run tracks as well, within 15 %
+    # (measured: 1–4 %, the bus's latency and the codec's steps)
+    assert main(["run", "--scenario", str(scenario), "--controller", "mpc", "--no-figures",
+                 "--out", str(tmp_path / "sim"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert report["constraint_violations"] == 0
+    assert abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"]) <= 0.15 * sim["rms_cartesian_m"]
 
 
 def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
@@ -142,8 +147,6 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
     proc.send_signal(getattr(signal, sig))
     err = "".join(lines) + proc.stderr.read()
     assert proc.wait(timeout=60) == 130, err
-    if "no valid reply" in err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {err[-300:]}")
     assert "interrupted" in err and "LIMP" in err, err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]
