@@ -53,11 +53,13 @@ from ama_pin.core.protocols import Measurement
 from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.buslock import BusLock
+from ama_pin.hardware.disable import disable_until_confirmed
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
 from ama_pin.hardware.registers import RegisterClient, RegisterTimeout, register_problems
 from ama_pin.hardware.routing import ReplyRouter
 from ama_pin.hardware.safety import (SafetyFault, SafetyMonitor, clamp_torque, damped_frame,
                                      torque_frame)
+from ama_pin.hardware.start import StartReport, run_start
 from ama_pin.hardware.timing import (DeadlineGrid, LoopTiming, process_tuning, sched_fifo,
                                      wait_until)
 from ama_pin.hardware.transport import CAN_ERR_BUSOFF, CanBuses, error_class_text
@@ -151,7 +153,12 @@ class CanBackend:
         self.replies = {"late_replies": 0, "missed_replies": 0, "duplicate_replies": 0}
         self.torque_clamps = 0  # joint-steps whose command the backend clamped to the limit
         self.registers: dict[int, dict] = {}  # joint → registers read at configure
-        self.gravity_nm = None  # callable q → joint gravity torque, for the damped stop
+        self.gravity_nm = None  # callable q → joint gravity torque: the start's hold, the damped stop
+        self.gravity_model_name = ""
+        self.reference_q_rad = None  # (N, n) the run's joint reference (the tracking guard)
+        self.start_report = None  # what the hold start did (hardware.start.StartReport)
+        self.watchdog: dict[int, dict] = {}  # joint → TIMEOUT written and read back
+        self.stop_report = None  # which motors confirmed the disable (hardware.disable)
         self.tuning: dict = {}
         self.t0_wall_s: float | None = None  # wall time of t = 0 (the run's log)
         self._lock = BusLock(self.interface, config.channels) if lock else None
@@ -186,10 +193,19 @@ class CanBackend:
                 **self.replies, "skipped_deadlines": self.deadlines.skipped,
                 "torque_clamps": self.torque_clamps}
 
-    def set_gravity_model(self, gravity_nm) -> None:
-        """The joint gravity torque as a function of q (``dynamics.gravity``): the feed-forward
-        of the damped stop (``stop = "damped"`` in the motors file)."""
+    def set_gravity_model(self, gravity_nm, name: str = "") -> None:
+        """The joint gravity torque as a function of q (``dynamics.gravity``) and the model's
+        name: the feed-forward of the start's hold (:mod:`~ama_pin.hardware.start`) and of the
+        damped stop (``stop = "damped"`` in the motors file)."""
         self.gravity_nm = gravity_nm
+        self.gravity_model_name = name
+
+    def set_run_limits(self, reference_q_rad, lower_rad, upper_rad, velocity_rad_s) -> None:
+        """The run's joint reference (N, n) [rad] for the tracking guard, and the arm
+        description's position [rad] and velocity [rad/s] limits (the safety monitor's
+        host-side guards)."""
+        self.reference_q_rad = reference_q_rad
+        self.safety.set_joint_limits(lower_rad, upper_rad, velocity_rad_s)
 
     def frame_records(self) -> list:
         """Every frame sent, refused and received (time-ordered
@@ -296,17 +312,63 @@ class CanBackend:
         self.transport.open()
         n = len(self.motors)
         replies = self._transaction([mc.EXIT_MOTOR_MODE] * n, CONFIGURE_TIMEOUT_S)
+        start = self.config.start
         self.safety.check_configure(replies, q_start_rad, time.perf_counter(),
-                                    self.transport.label)
+                                    self.transport.label,
+                                    check_pose=not (start.hold and start.approach))
         if self.config.safety.check_registers:
             self._check_registers()
+        self._arm_watchdog()
         self._state = "configured"
+
+    def _arm_watchdog(self) -> None:
+        """Write TIMEOUT = ``motor_timeout_s`` to every Damiao motor and read it back, whatever
+        ``check_registers`` says; a motor without a watchdog register (Katz/AK firmware), or one
+        whose register access fails, is refused unless ``allow_no_motor_watchdog``."""
+        allow = self.config.safety.allow_no_motor_watchdog
+        code = dr.timeout_code(self.motor_timeout_s)
+        client = RegisterClient(self.config, self.transport)
+        problems: list[str] = []
+        for m in self.motors:
+            who = f"joint {m.joint} ({m.name}, {m.profile})"
+            if code == 0:
+                self.watchdog[m.joint] = {"armed": False, "why": "motor_timeout_s = 0"}
+                continue
+            if m.protocol != "damiao":
+                self.watchdog[m.joint] = {"armed": False,
+                                          "why": "no watchdog register on this firmware"}
+                if not allow:
+                    problems.append(f"{who}: its firmware has no watchdog register the host can "
+                                    "write: set the CAN timeout with the vendor's tool "
+                                    "(docs/hardware.md), then allow_no_motor_watchdog = true")
+                continue
+            try:
+                client.write(m, dr.Register.TIMEOUT, code)
+                back = int(client.read(m, dr.Register.TIMEOUT))
+            except RegisterTimeout as exc:
+                self.watchdog[m.joint] = {"armed": False, "why": f"register access failed: {exc}"}
+                if not allow:
+                    problems.append(f"{exc}: the motor watchdog (TIMEOUT) cannot be armed — set "
+                                    "it with the vendor's tool (docs/hardware.md), then "
+                                    "allow_no_motor_watchdog = true")
+                continue
+            self.watchdog[m.joint] = {"armed": back == code and back > 0,
+                                      "written_s": code * dr.TIMEOUT_UNIT_S,
+                                      "read_back_s": back * dr.TIMEOUT_UNIT_S}
+            if back != code:
+                problems.append(f"{who}: register TIMEOUT (9) reads back {back} after writing "
+                                f"{code} ({self.motor_timeout_s * 1e3:g} ms): the motor's "
+                                "watchdog is not set — check the firmware")
+        self.safety.check_registers(problems)
+
+    def _watchdog_s(self) -> dict[int, float]:
+        """joint → the watchdog armed on it [s] (read back), for the stop's report."""
+        return {j: w["read_back_s"] for j, w in self.watchdog.items() if w.get("armed")}
 
     def _check_registers(self) -> None:
         """Damiao: read the ranges, mode, watchdog and filter of every motor; refuse what
         differs from the motors file; write TIMEOUT = ``motor_timeout_s`` and read it back."""
         client = RegisterClient(self.config, self.transport)
-        code = dr.timeout_code(self.motor_timeout_s)
         problems: list[str] = []
         for m in self.motors:
             if m.protocol != "damiao":
@@ -314,29 +376,51 @@ class CanBackend:
             try:
                 values = client.read_all(m)
                 problems += register_problems(m, values, self.config.source or "the motors file")
-                values["TIMEOUT_WRITTEN"] = code
-                client.write(m, dr.Register.TIMEOUT, code)
-                back = client.read(m, dr.Register.TIMEOUT)
             except RegisterTimeout as exc:
                 raise self.safety._trip(f"{exc}: check the firmware supports register access "
                                         "(or set check_registers = false and set the ranges, "
                                         "mode and TIMEOUT by hand)") from None
-            values["TIMEOUT_READ_BACK"] = back
-            if int(back) != code:
-                problems.append(f"joint {m.joint} ({m.name}): register TIMEOUT (9) reads back "
-                                f"{back} after writing {code} ({self.motor_timeout_s * 1e3:g} "
-                                "ms): the motor's watchdog is not set — check the firmware")
             self.registers[m.joint] = values
         self.safety.check_registers(problems)
 
-    def _activate(self, tau_hold_nm: np.ndarray) -> Measurement:
-        """Zero command, enable (every motor must say enabled), then the holding torque."""
-        n = len(self.motors)
-        self._exchange(self._torque_frames(np.zeros(n)), CONFIGURE_TIMEOUT_S)
+    def _enable(self, first_frames: list[bytes]) -> None:
+        """The first command (disabled motors), then enable: every motor must say enabled."""
+        self._exchange(first_frames, CONFIGURE_TIMEOUT_S)
         log.warning(ENABLE_WARNING)
         self._enabled = True
         self.safety.arm()
-        self._exchange([mc.ENTER_MOTOR_MODE] * n, CONFIGURE_TIMEOUT_S)
+        self._exchange([mc.ENTER_MOTOR_MODE] * len(self.motors), CONFIGURE_TIMEOUT_S)
+
+    def _hold_start(self, q_start: np.ndarray, tau_hold_nm: np.ndarray) -> np.ndarray:
+        """The MIT hold, approach and ramp of :mod:`~ama_pin.hardware.start`; returns the
+        hand-over torque [N·m]."""
+        t0 = time.perf_counter()
+        ticks = [0]
+
+        def cycle(frames):
+            self._exchange(frames, self.reply_timeout_s)
+            ticks[0] += 1
+            wait_until(t0 + ticks[0] * self.control_period_s, self.spin_s)
+            self.safety.tick(time.monotonic())
+
+        def reading():
+            return self.safety.q_rad.copy(), self.safety.dq_rad_s.copy()
+
+        self.start_report = StartReport(q_measured_rad=[])
+        run_start(self.motors, self.config.start, q_start, tau_hold_nm, self.gravity_nm, cycle,
+                  reading, self.control_period_s, self._enable,
+                  self.gravity_model_name or "the given start torque", self.torque_limit_nm,
+                  self.start_report)
+        return np.asarray(self.start_report.tau_handover_nm, float)
+
+    def _activate(self, q_start: np.ndarray, tau_hold_nm: np.ndarray) -> Measurement:
+        """Enable into the hold start (``[start] hold``), or the direct start: zero command,
+        enable, the holding torque at once; then the first pure-torque transaction."""
+        n = len(self.motors)
+        if self.config.start.hold:
+            tau_hold_nm = self._hold_start(q_start, tau_hold_nm)
+        else:
+            self._enable(self._torque_frames(np.zeros(n)))
         self._state = "active"
         self._set_torque(tau_hold_nm)
         self.deadlines.start(time.perf_counter())
@@ -375,7 +459,7 @@ class CanBackend:
             if self.emulator is not None:
                 self.emulator.start(q_start)
             self._configure(q_start)
-            return self._activate(np.asarray(tau_hold_nm, float))
+            return self._activate(q_start, np.asarray(tau_hold_nm, float))
         except SafetyFault as exc:
             raise self._fail(str(exc)) from None
         except BaseException as exc:
@@ -392,13 +476,18 @@ class CanBackend:
         self._set_torque(tau)
         frames = self._torque_frames(self._tau_motor)
         try:
+            self.safety.tick(time.monotonic())  # a stall of the host before this step
             if self.transactions_per_cycle == 2:
                 self._exchange(frames, self.reply_timeout_s, self._tau_joint)  # apply now
             self._k += 1
             deadline = self.deadlines.next()
             woke = wait_until(deadline, self.spin_s)
             self.timing.record_tick(deadline, woke)
+            self.safety.tick(time.monotonic())  # a stall inside the wait
             self._exchange(frames, self.reply_timeout_s, self._tau_joint)  # sample (+ apply)
+            if self.reference_q_rad is not None:
+                ref = self.reference_q_rad
+                self.safety.check_tracking(ref[min(self._k, len(ref) - 1)])
         except SafetyFault as exc:
             raise self._fail(str(exc)) from None
         except self.transport.errors as exc:
@@ -438,8 +527,12 @@ class CanBackend:
         finally:
             self._stop_reason = reason + self._bus_note()
             self._leave_scope()  # after the masks: SIGTERM back to what it was before start()
-            if was_enabled:
+            if was_enabled and self.stop_report is not None and self.stop_report.all_confirmed:
                 log.warning("%s (reason: %s)", LIMP_WARNING, self._stop_reason)
+            elif was_enabled:
+                log.error("motors NOT all confirmed disabled: %s (reason: %s)",
+                          self.stop_report.text() if self.stop_report else "no disable sent",
+                          self._stop_reason)
 
     def _bus_note(self) -> str:
         """What the bus showed ("; bus: 3 error frames (bus-off), 2 sends refused"), or ""."""
@@ -490,15 +583,20 @@ class CanBackend:
         self.stop("interpreter exit")
 
     def _send_safe_frames(self) -> None:
-        """Zero torque then disable to every motor, each round retried on a refusing bus."""
+        """Zero torque to every motor (retried on a refusing bus), then disable frames until
+        every motor's reply confirms it or ``disable_deadline_s`` passes
+        (:func:`~ama_pin.hardware.disable.disable_until_confirmed`)."""
         n = len(self.motors)
-        for what, frames in (("zero-torque", self._torque_frames(np.zeros(n))),
-                             ("disable", [mc.EXIT_MOTOR_MODE] * n)):
-            _, unsent = self.transport.send_must(
-                [(self.config.channel_of(m), m.can_id, data) for m, data in zip(self.motors, frames)],
-                what)
-            if unsent:
-                self._stop_notes.append(f"{unsent} {what} frame(s) never went out")
+        _, unsent = self.transport.send_must(
+            [(self.config.channel_of(m), m.can_id, data)
+             for m, data in zip(self.motors, self._torque_frames(np.zeros(n)))], "zero-torque")
+        if unsent:
+            self._stop_notes.append(f"{unsent} zero-torque frame(s) never went out")
+        self.stop_report = disable_until_confirmed(
+            self.transport, self.routers, self.config, self._watchdog_s(),
+            self.config.safety.disable_deadline_s)
+        if not self.stop_report.all_confirmed:
+            self._stop_notes.append(self.stop_report.text())
 
     def _close(self) -> None:
         self.transport.shutdown()
@@ -525,6 +623,11 @@ class CanBackend:
                 "channels": list(self.transport.buses), "control_steps": self._k,
                 "sched_fifo": self.realtime, "process_tuning": self.tuning,
                 "motor_timeout_s": self.motor_timeout_s, "t0_wall_s": self.t0_wall_s,
+                "motor_watchdog": ({str(j): w for j, w in self.watchdog.items()}
+                                   or "not armed"),
+                "start": self.start_report.as_dict() if self.start_report else None,
+                "stop": self.stop_report.as_dict() if self.stop_report else None,
+                "max_loop_gap_s": self.safety.max_gap_s,
                 "registers": {str(j): v for j, v in self.registers.items()},
                 "transactions_per_cycle": self.transactions_per_cycle,
                 "reply_timeout_s": self.reply_timeout_s,

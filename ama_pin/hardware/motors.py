@@ -22,6 +22,7 @@ from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.hardware.mit_codec import MitRanges
 from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
+from ama_pin.hardware.start_config import StartConfig, read_start
 from ama_pin.core.resources import DEFAULT_MOTORS
 
 INTERFACES = ("socketcan", "virtual")
@@ -110,6 +111,13 @@ class SafetyConfig:
             ``damped_duration_s``, then disables (motor-side faults still go limp at once).
         damped_kd: damping of the damped stop [N·m·s/rad, motor side].
         damped_duration_s: length of the damped stop [s].
+        max_tracking_error_rad: a joint farther than this from the run's reference on
+            ``tracking_error_steps`` control steps in a row stops the run [rad].
+        tracking_error_steps: that number of steps (≥ 1).
+        max_stall_s: two consecutive loop events (a step's start, its wake-up at the deadline)
+            further apart than this on the monotonic clock stop the run: the host stalled [s].
+        disable_deadline_s: how long a stop keeps sending disable frames to a motor whose
+            reply has not confirmed it [s].
     """
 
     max_temperature_c: float = 80.0
@@ -127,6 +135,10 @@ class SafetyConfig:
     stop: str = "limp"
     damped_kd: float = 0.5
     damped_duration_s: float = 0.5
+    max_tracking_error_rad: float = 0.2
+    tracking_error_steps: int = 5
+    max_stall_s: float = 0.1
+    disable_deadline_s: float = 0.25
 
     def motor_timeout(self, control_period_s: float) -> float:
         """The motors' watchdog [s] to write (TIMEOUT): the file's, else a few periods."""
@@ -206,6 +218,7 @@ class MotorsConfig:
     motors: tuple[MotorConfig, ...]
     source: str = ""
     loop: LoopConfig = LoopConfig()
+    start: StartConfig = StartConfig()
 
     @property
     def torque_limit_nm(self) -> np.ndarray:
@@ -354,7 +367,14 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
                 stop=s.str("stop", "limp", choices=STOP_MODES),
                 damped_kd=s.float("damped_kd", d.damped_kd, positive=True),
                 damped_duration_s=s.float("damped_duration_s", d.damped_duration_s,
-                                          positive=True))
+                                          positive=True),
+                max_tracking_error_rad=s.float("max_tracking_error_rad",
+                                               d.max_tracking_error_rad, positive=True),
+                tracking_error_steps=s.int("tracking_error_steps", d.tracking_error_steps,
+                                           minimum=1),
+                max_stall_s=s.float("max_stall_s", d.max_stall_s, positive=True),
+                disable_deadline_s=s.float("disable_deadline_s", d.disable_deadline_s,
+                                           positive=True))
             if safety.motor_timeout_s == 0 and not safety.allow_no_motor_watchdog:
                 raise s.error("motor_timeout_s", "0 switches the motors' own watchdog off (a "
                               "hung or powered-off host would leave the last torque applied for "
@@ -380,7 +400,9 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
         if not 1.0 <= safety.stale_after_periods <= 5.0:
             raise ConfigError("safety.stale_after_periods",
                               f"expected 1–5 periods, got {safety.stale_after_periods}", source)
+        with f.sub("start", {}) as st:
+            start = read_start(st)
         motors = [_read_motor(t, f"motors[{i}]", source) for i, t in enumerate(f.tables("motors"))]
     _check_ids(motors, n_joints, source, bus.channel)
     return MotorsConfig(bus=bus, safety=safety, motors=tuple(sorted(motors, key=lambda m: m.joint)),
-                        source=source, loop=loop)
+                        source=source, loop=loop, start=start)

@@ -30,6 +30,13 @@ Rules (each one a :class:`SafetyFault`):
   ``safety.torque_tracking_tolerance_nm`` on every reply of ``torque_window_transactions``
   transactions in a row (a motor that ignores its setpoints: wrong control mode);
 - no valid reply from a motor to ``stale_transactions`` commands in a row (stale: silent, late);
+- host side (:meth:`SafetyMonitor.set_joint_limits`, :meth:`SafetyMonitor.check_tracking`,
+  :meth:`SafetyMonitor.tick`): a joint outside the arm description's position limits (the
+  narrower of them and the motors file's), a joint speed above the description's velocity limit,
+  a joint farther than ``safety.max_tracking_error_rad`` from the reference on
+  ``safety.tracking_error_steps`` steps in a row, two loop events further apart than
+  ``safety.max_stall_s`` on the monotonic clock (the host stalled: its torque was stale that
+  long);
 - at configure: a motor that did not answer, a joint farther than
   ``safety.start_tolerance_rad`` from the start pose, or a register problem
   (:func:`~ama_pin.hardware.registers.register_problems`: a range or a control mode that differs
@@ -143,6 +150,51 @@ class SafetyMonitor:
         self._tracking = False
         self._torque_misses = [0] * n
         self._last_reading_s = np.full(n, np.nan)
+        self.position_limits_rad = (np.array([m.position_limits_rad[0] for m in self.motors]),
+                                    np.array([m.position_limits_rad[1] for m in self.motors]))
+        self.velocity_limit_rad_s = np.full(n, np.inf)
+        self._tracking_misses = np.zeros(n, int)
+        self._last_tick_s: float | None = None
+        self.max_gap_s = 0.0
+
+    # -- host-side guards ---------------------------------------------------------------------
+    def set_joint_limits(self, lower_rad, upper_rad, velocity_rad_s) -> None:
+        """The arm description's limits (joint side, (n,) each) [rad, rad/s]: positions are
+        checked against the narrower of these and the motors file's."""
+        self.position_limits_rad = (np.maximum(self.position_limits_rad[0],
+                                               np.asarray(lower_rad, float)),
+                                    np.minimum(self.position_limits_rad[1],
+                                               np.asarray(upper_rad, float)))
+        self.velocity_limit_rad_s = np.asarray(velocity_rad_s, float).copy()
+
+    def check_tracking(self, q_ref_rad) -> None:
+        """The last readings against the reference ``q_ref_rad`` (n,) [rad]: a joint beyond
+        ``max_tracking_error_rad`` on ``tracking_error_steps`` calls in a row trips."""
+        self._check_live()
+        s = self.config.safety
+        err = np.abs(self.q_rad - np.asarray(q_ref_rad, float))
+        self._tracking_misses = np.where(err > s.max_tracking_error_rad,
+                                         self._tracking_misses + 1, 0)
+        if np.any(self._tracking_misses >= s.tracking_error_steps):
+            j = int(np.argmax(self._tracking_misses))
+            raise self._trip(f"{_who(self.motors[j])}: {err[j]:.3f} rad off its reference "
+                             f"{float(np.asarray(q_ref_rad)[j]):.3f} rad on "
+                             f"{self._tracking_misses[j]} steps in a row (max_tracking_error_rad"
+                             f" = {s.max_tracking_error_rad:g} rad)")
+
+    def tick(self, now_monotonic_s: float) -> None:
+        """A loop event at ``now_monotonic_s`` (``time.monotonic``) [s]: further than
+        ``max_stall_s`` from the previous one trips (the host stalled)."""
+        self._check_live()
+        last, self._last_tick_s = self._last_tick_s, float(now_monotonic_s)
+        if last is None:
+            return
+        gap = self._last_tick_s - last
+        self.max_gap_s = max(self.max_gap_s, gap)
+        if gap > self.config.safety.max_stall_s:
+            raise self._trip(f"host loop stalled: {gap * 1e3:.0f} ms between two control events "
+                             f"(max_stall_s = {self.config.safety.max_stall_s * 1e3:g} ms, "
+                             "monotonic clock): the torque was stale that long")
 
     # -- state ------------------------------------------------------------------------------
     def _trip(self, reason: str) -> SafetyFault:
@@ -226,13 +278,16 @@ class SafetyMonitor:
                 raise self._trip(f"{_who(m)}: {label} temperature {temp:.0f} °C above "
                                  f"{safety.max_temperature_c:.0f} °C")
         q, dq, tau = m.motor_to_joint(reply.position_rad, reply.velocity_rad_s, reply.torque_nm)
-        lo, hi = m.position_limits_rad
+        lo, hi = self.position_limits_rad[0][i], self.position_limits_rad[1][i]
         if not lo <= q <= hi:
             raise self._trip(f"{_who(m)}: position {q:.3f} rad beyond its limits "
                              f"[{lo:.3f}, {hi:.3f}] rad")
         if self._have_q[i] and abs(q - self.q_rad[i]) > safety.max_position_step_rad:
             raise self._trip(f"{_who(m)}: implausible jump {self.q_rad[i]:.3f} → {q:.3f} rad in "
                              "one reply (corrupted frame?)")
+        if abs(dq) > self.velocity_limit_rad_s[i]:
+            raise self._trip(f"{_who(m)}: velocity {dq:.2f} rad/s beyond the arm's limit "
+                             f"{self.velocity_limit_rad_s[i]:g} rad/s")
         self._check_velocity(i, m, reply, q, dq, t_rx_s)
         self._check_torque(i, m, tau)
         self.q_rad[i], self.dq_rad_s[i], self.tau_nm[i] = q, dq, tau
@@ -298,9 +353,11 @@ class SafetyMonitor:
                                  f"{age * 1e3:.1f} ms ago): motor silent or replies late")
 
     def check_configure(self, replies: Mapping[int, tuple[mc.MitReply, float]],
-                        q_start_rad, now_s: float, bus: str = "the bus") -> None:
+                        q_start_rad, now_s: float, bus: str = "the bus",
+                        check_pose: bool = True) -> None:
         """The replies to the configure pings: every motor answered, each reply passes
-        :meth:`check_reply`, and every joint is at the start pose (``q_start_rad`` [rad])."""
+        :meth:`check_reply`, and (``check_pose``: hand placement) every joint is at the start
+        pose (``q_start_rad`` [rad])."""
         self._check_live()
         for i, m in enumerate(self.motors):
             if i not in replies:
@@ -310,6 +367,8 @@ class SafetyMonitor:
         self._last_rx_s[:] = now_s
         for i, (reply, t_rx, *stamp) in replies.items():
             self.check_reply(i, reply, stamp[0] if stamp else t_rx)
+        if not check_pose:
+            return
         tol = self.config.safety.start_tolerance_rad
         q_start = np.asarray(q_start_rad, float)
         far = np.abs(self.q_rad - q_start) > tol

@@ -195,10 +195,21 @@ def _coerce(current, value, field: str):
     raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
+def hold_dynamics(scenario: Scenario, arm: Arm, dynamics: Dynamics) -> Dynamics:
+    """The gravity model that holds real motors at the start: the controller's model when it
+    is the identified arm, or when the scenario asks for the controller model's gravity by name
+    (``start_torque = "nominal-gravity"``), else the full model of the arm description — never
+    the paper's nominal model by default."""
+    if scenario.controller.model in ("identified", "full") or (
+            scenario.controller.start_torque == "nominal-gravity"):
+        return dynamics
+    return FullDynamics(arm.model, name="full model of the arm description")
+
+
 def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
                  q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    """u(−1): the true holding torque of the loaded plant, or the gravity of ``dynamics``
+    (asked for by the scenario; on real motors ``dynamics`` is :func:`hold_dynamics`)."""
     if scenario.controller.start_torque == "nominal-gravity" or plant is None:
         return np.asarray(dynamics.gravity(q0), float)
     return plant.holding_torque(q0)
@@ -304,12 +315,15 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     elif reference is None:
         reference = make_reference(scenario, arm, train=train)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    holding = hold_dynamics(scenario, arm, dynamics)
+    u_start = start_torque(scenario, plant, dynamics if plant is not None else holding,
+                           reference.q_rad[0])
     check_holding_torque(u_start, limit_nm, settings, backend)
     if limit_nm < settings.limits.torque_limit_nm:
         settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
-    if hasattr(backend, "set_gravity_model"):  # the damped stop's feed-forward
-        backend.set_gravity_model(dynamics.gravity)
+    if hasattr(backend, "set_gravity_model"):  # the start's hold, the damped stop, the guards
+        backend.set_gravity_model(holding.gravity, holding.name)
+        backend.set_run_limits(reference.q_rad, *arm.position_limits_rad, arm.velocity_limit_rad_s)
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (run_scenario finds "
                           "or trains it)", "argument")

@@ -36,9 +36,11 @@ that went out unclamped (above the joint limit but inside the codec range) shows
 
 
 def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
-                 joint_limit_nm: float = JOINT_LIMIT_NM) -> tuple:
+                 joint_limit_nm: float = JOINT_LIMIT_NM, start: str = "hold = false") -> tuple:
     """A copy of the shipped motors file on a fresh virtual channel, every joint limited to
-    ``joint_limit_nm`` (after the ``replace`` edits); returns (path, channel)."""
+    ``joint_limit_nm`` (after the ``replace`` edits), with ``start`` in its ``[start]`` table
+    (default: the direct start, for the tests of the streaming rules; "" keeps the shipped hold
+    start); returns (path, channel)."""
     channel = f"test-can-{next(_channels)}"
     text = DEFAULT_MOTORS.read_text()
     text = text.replace('interface = "socketcan"', 'interface = "virtual"')
@@ -55,6 +57,8 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
     text = text.replace("torque_limit_nm = 10.0", f"torque_limit_nm = {joint_limit_nm}")
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
+    if start:
+        text = text.replace("[start]\n", "[start]\n" + start + "\n", 1)
     path = tmp_path / f"{channel}.toml"
     path.write_text(text)
     return path, channel
