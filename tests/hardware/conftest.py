@@ -58,7 +58,7 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
     if start:
-        text = text.replace("[start]\n", "[start]\n" + start + "\n", 1)
+        text = text.replace("\nhold = true\n", "\n" + start + "\n", 1)
     path = tmp_path / f"{channel}.toml"
     path.write_text(text)
     return path, channel
@@ -264,15 +264,18 @@ def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool
             if pure_torque:
                 assert cmd.kp == 0.0 and cmd.kd == 0.0
     n = len(run.config.motors)
-    tail = frames[-2 * n:]
-    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
-    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
-    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
     kinds = [k for _, k, _ in frames]
+    last_command = max(i for i, k in enumerate(kinds) if k == "command")
+    zeros, disables = frames[last_command + 1 - n:last_command + 1], frames[last_command + 1:]
+    assert [k for _, k, _ in zeros] == ["command"] * n
+    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in zeros)  # τ = 0 → −2.4 mN·m
+    # then disables only (re-sent to a motor that did not confirm), every motor at least once
+    assert {k for _, k, _ in disables} == {"disable"}
+    assert sorted({f.arbitration_id for f, _, _ in disables}) == sorted(limits)
     assert kinds.count("enable") == (n if enabled else 0)  # enabled once, never re-enabled
     assert "zero" not in kinds  # never SET_ZERO: it would redefine the encoder zero mid-run
     if enabled:
-        assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+        assert max(i for i, k in enumerate(kinds) if k == "enable") < last_command + 1 - n
     return frames
 
 

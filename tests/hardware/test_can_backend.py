@@ -64,7 +64,7 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
 
 def test_katz_replies_routed_by_d0(kit, motors_file):
     """AK motors all reply on id 0: a run routes each reply by D0 to its own joint."""
-    path, channel = motors_file(replace=AK_REPLACE)
+    path, channel = motors_file(replace=AK_REPLACE, safety="allow_no_motor_watchdog = true")
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
 
@@ -210,19 +210,30 @@ def _second_ctrl_c_during_stop(kit, motors_file):
         send_must = backend.transport.send_must   # what the stop sends its rounds with
         rounds = []
 
+        send = backend.transport.send   # what the disable rounds send with
+
         def send_must_then_interrupt(frames, what):
             out = send_must(frames, what)
             rounds.append(what)
             os.kill(os.getpid(), signal.SIGINT)  # delivered at once to the main thread
             return out
 
+        def send_then_interrupt(channel, can_id, data):
+            out = send(channel, can_id, data)
+            if mc.special_frame_kind(data) == "disable":
+                rounds.append("disable")
+                os.kill(os.getpid(), signal.SIGINT)
+            return out
+
         backend.transport.send_must = send_must_then_interrupt
+        backend.transport.send = send_then_interrupt
         try:
             backend.stop("test")
         except KeyboardInterrupt:
             pytest.fail("a Ctrl-C during the stop interrupted it")
         time.sleep(0.01)
-    assert rounds == ["zero-torque", "disable"]          # a Ctrl-C after each round
+    assert rounds == ["zero-torque"] + ["disable"] * 3   # a Ctrl-C after each frame
+    assert backend.stop_report.confirmed == [1, 2, 3]
     sniffer.close()
     kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
     assert kinds[-3:] == ["disable"] * 3

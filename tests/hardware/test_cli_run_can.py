@@ -21,9 +21,10 @@ def _short_scenario(tmp_path, duration_s=0.5):
 
 
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
-    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
+    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics (the
+    uncompensated MPC drifts on the loaded arm: the tracking guard is widened for it)."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
-                                joint_limit_nm=10.0)
+                                joint_limit_nm=10.0, safety="max_tracking_error_rad = 2.0")
     scenario = _short_scenario(tmp_path)
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -42,7 +43,7 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     lo, hi = q0[0] - 0.005, q0[0] + 0.005
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"},
                                 joint_limit_nm=10.0)
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
@@ -71,7 +72,7 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     run.mcap up to the stop are on disk; mcap's reader and `ama log show` read them."""
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
                                          f"{q0[0] + 0.005:.4f}]"},
                                 joint_limit_nm=10.0)
@@ -100,7 +101,7 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     scenario = _short_scenario(tmp_path)
     old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
            'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
-           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0')
+           'position_limits_rad = [-2.0944, 1.0472]\ntorque_limit_nm = 10.0')
     path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 10.0",
                                                           "torque_limit_nm = 5.0")})
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",

@@ -32,11 +32,17 @@ def assert_safe_stop(kit, run, reason: str, onset_wall_s: float, detect_periods:
                      label: str = "") -> float:
     """The run failed for ``reason``; frames within limits; zero + disable last; stop in time.
 
-    Returns the time from the fault's onset to the last disable frame [s].
+    Returns the time from the fault's onset to the first disable frame of the last motor to get
+    one [s] (a motor that does not confirm gets more, until the stop's deadline).
     """
     frames = kit.assert_frames_safe(run, reason)
-    tail = frames[-2 * len(run.config.motors):]
-    t_stop = tail[-1][0].timestamp - onset_wall_s
+    first_disable: dict = {}
+    for f, kind, _ in frames:
+        if kind == "disable":
+            first_disable.setdefault(f.arbitration_id, f.timestamp)
+        elif kind == "command":
+            first_disable.clear()   # only the disables after the last command count
+    t_stop = max(first_disable.values()) - onset_wall_s
     budget = (detect_periods + 2.0) * run.period_s
     STOP_TIMES[label or reason] = t_stop
     print(f"\n[{label or reason}] stop {t_stop * 1e3:.1f} ms after onset (budget "
@@ -129,10 +135,8 @@ def test_bad_reply_stops(kit, motors_file, label, fault, reason):
 def test_joint_beyond_position_limit_stops(kit, motors_file):
     """Joint 3 driven past a 0.7 rad limit (reference up to 0.8 rad) stops at the crossing."""
     path, channel = motors_file(replace={
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n":
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n",
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
-        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]':
+        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-2.0944, 2.0944]':
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
         'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [0.3, 0.7]'})
     def check():

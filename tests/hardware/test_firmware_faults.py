@@ -68,7 +68,8 @@ def assert_ended_safely(kit, run, reason: str, tmp_path, enabled: bool = True):
 def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors_file, tmp_path):
     """The host writes TIMEOUT (register 9) at configure; the emulated motors' watchdog is off
     until then. A host frozen for 4 × TIMEOUT: each motor disables itself (status 0xD) after at
-    least TIMEOUT of silence and before the host wakes; then the host stops on that status."""
+    least TIMEOUT of silence and before the host wakes; then the host stops on its own stall
+    guard (200 ms > max_stall_s) before it sends another torque."""
     timeout_s = 0.05
 
     class Frozen(kit.PDGravity):
@@ -81,14 +82,16 @@ def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors
         path, channel = motors_file()
         run = kit.run_over_can(path, channel, controller=lambda: Frozen(), duration_s=0.4,
                                period_s=PERIOD_S, motor_timeout_s=timeout_s)
-        regs = run.backend.stats()["registers"]
-        assert all(int(r["TIMEOUT_READ_BACK"]) == dr.timeout_code(timeout_s) for r in regs.values())
+        stats = run.backend.stats()
+        regs, watchdog = stats["registers"], stats["motor_watchdog"]
+        assert all(w["armed"] and round(w["read_back_s"] / dr.TIMEOUT_UNIT_S)
+                   == dr.timeout_code(timeout_s) for w in watchdog.values())
         assert all(int(r["TIMEOUT"]) == 0 for r in regs.values())  # factory: off until written
         for st in run.emulator.motors:
             assert st.watchdog_trips, "the motor's watchdog never fired"
             _, silence_s = st.watchdog_trips[0]
             assert timeout_s <= silence_s < 4 * timeout_s
-        assert_ended_safely(kit, run, r"lost_communication", tmp_path)
+        assert_ended_safely(kit, run, r"host loop stalled", tmp_path)
 
     kit.retry(check)
 

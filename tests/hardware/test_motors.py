@@ -60,7 +60,7 @@ def test_torque_limit_above_motor_range_rejected(tmp_path):
 
 def test_gear_ratio_scales_torque_check(tmp_path):
     """With a 2:1 reduction, 18 N·m at the joint is 9 N·m at the motor: accepted."""
-    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]\n"
+    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-1.5708, 1.5708]\n"
                         "torque_limit_nm = 10.0",
                         "gear_ratio = 2.0\nposition_limits_rad = [-6.0, 6.0]\n"
                         "torque_limit_nm = 18.0", 1)
@@ -70,7 +70,7 @@ def test_gear_ratio_scales_torque_check(tmp_path):
 
 def test_position_limits_beyond_encoder_range_rejected(tmp_path):
     """Joint limits mapping outside the ±12.5 rad position field → ConfigError."""
-    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 3.0", 1)
+    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 9.0", 1)  # ±1.5708 rad → ±14.1 rad
     with pytest.raises(ConfigError, match="position range"):
         load_motors(_write(tmp_path, text))
 
@@ -88,7 +88,7 @@ def test_missing_joint_and_unknown_key_rejected(tmp_path):
 def test_joint_motor_mapping_roundtrip(tmp_path):
     """direction −1, offset 0.3, gear 2: q_m = 0.3 − 2 q; the reply maps back to q, q̇, τ."""
     text = BASE.replace("direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n"
-                        "position_limits_rad = [-6.2832, 6.2832]",
+                        "position_limits_rad = [-1.5708, 1.5708]",
                         "direction = -1\nzero_offset_rad = 0.3\ngear_ratio = 2.0\n"
                         "position_limits_rad = [-3.0, 3.0]", 1)
     m = load_motors(_write(tmp_path, text)).motors[0]

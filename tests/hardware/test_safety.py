@@ -24,7 +24,7 @@ DISABLED, ENABLED = int(mc.DamiaoStatus.DISABLED), int(mc.DamiaoStatus.ENABLED)
 
 @pytest.fixture
 def config():
-    """The shipped motors file: three Damiao DM-J4310, limits ±2π rad, 80 °C, 0.5 rad jumps."""
+    """The shipped motors file: three Damiao DM-J4310, joint 1 limited to ±π/2 rad, 80 °C, 0.5 rad jumps."""
     return load_motors(DEFAULT_MOTORS)
 
 
@@ -179,7 +179,7 @@ def test_implausible_jump_is_a_fault(config):
 
 def test_first_reading_has_no_jump(config):
     """The first reply of a joint is not compared with the initial zeros."""
-    SafetyMonitor(config).check_reply(0, reply(q_rad=2.0))
+    SafetyMonitor(config).check_reply(0, reply(q_rad=1.2))
 
 
 # -- staleness ---------------------------------------------------------------------------------
