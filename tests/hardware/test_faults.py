@@ -23,6 +23,7 @@ from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware.motors import load_motors
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 FAULT_AFTER_S = 0.15
 STALE_PERIODS = 2.0
 STOP_TIMES: dict[str, float] = {}
@@ -76,11 +77,12 @@ def test_commands_above_the_joint_limit_go_out_clamped(kit, motors_file):
 
 
 def test_healthy_run_completes_and_disables_last(kit, motors_file):
-    """Without faults the PD+gravity run completes, tracks, and still ends with zero + disable."""
+    """Without faults the PD+gravity run completes, follows the same run on the simulated plant
+    within 10 mrad (measured: about 2 mrad, the bus's latency and the codec's steps), and still
+    ends with zero + disable."""
     path, channel = motors_file()
     run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
     assert run.error is None, repr(run.error)
-    err = run.log.q_meas_rad - kit.sine_reference(0.5, PERIOD_S).q_rad[:len(run.log)]  # near the end the reference is back near q0
     assert np.all(np.isfinite(run.log.q_meas_rad))
     frames = kit.decoded_host_commands(run)
     n = len(run.config.motors)
@@ -89,7 +91,10 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
     stats = run.log.backend_stats
     assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
-    assert np.max(np.abs(err)) < 0.1
+    sim = kit.sim_run(0.5, PERIOD_S)
+    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+    print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+    assert np.max(gap) < 0.01
 
 
 STALE_CASES = [
@@ -226,7 +231,7 @@ def test_missing_motor_at_configure(kit, motors_file):
 
 @pytest.mark.parametrize("old,new,match", [
     ("can_id = 0x03", "can_id = 0x01", "duplicate can_id"),
-    ("torque_limit_nm = 10.0", "torque_limit_nm = 10.5", "torque range"),
+    ("torque_limit_nm = 7.0", "torque_limit_nm = 10.5", "torque range"),
 ])
 def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match):
     """Duplicate ids or a torque limit above range → ConfigError and no bus on the channel."""
@@ -236,3 +241,24 @@ def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match)
     with pytest.raises(ConfigError, match=match):
         make_can_backend(path, "virtual", channel, PERIOD_S, emulate=True, plant=object())
     assert channel not in virtual.channels
+
+
+def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_model):
+    """Three AK80-6 on the Katz firmware (7-byte replies with the bus voltage in D6, answered
+    before the command is parsed, all on master id 0): the PD+gravity run completes and tracks
+    within a quarter of the reference's amplitude."""
+    if motor_model != "open":
+        pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
+    path, channel = motors_file()
+    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for rid in ("0x11", "0x12", "0x13"):
+        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
+    path.write_text(text)
+    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+    assert run.error is None, repr(run.error)
+    lengths = {len(f.data) for f in run.reply_frames()}
+    assert lengths == {7}
+    sim = kit.sim_run(0.5, PERIOD_S)
+    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+    print(f"\nKatz arm: max |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+    assert np.max(gap) < 0.01

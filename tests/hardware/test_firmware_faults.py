@@ -16,6 +16,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from ama_pin.core.errors import SafetyStop
 from ama_pin.hardware import damiao_registers as dr
@@ -25,6 +26,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.runs.mcap_log import write_run_mcap
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 
 
 def write_log(run, tmp_path):
@@ -96,14 +98,21 @@ def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors
     kit.retry(check)
 
 
-def test_factory_watchdog_is_off_without_a_write(motors_file):
-    """An emulated motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
+def test_factory_watchdog_is_off_without_a_write(kit, motors_file, motor_model):
+    """A motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
     from ama_pin.hardware.emulator import MotorEmulator
     from ama_pin.hardware.motors import load_motors
     import can
 
     path, channel = motors_file()
-    with MotorEmulator(load_motors(path), channel=channel) as emu:
+    config = load_motors(path)
+    if motor_model == "open":
+        from ama_pin.sim.plant import Plant
+
+        device = kit.open_firmware().OpenFirmwareArm(config, Plant(load_arm()), channel=channel)
+    else:
+        device = MotorEmulator(config, channel=channel)
+    with device as emu:
         bus = can.Bus(interface="virtual", channel=channel)
         bus.send(can.Message(arbitration_id=1, data=mc.ENTER_MOTOR_MODE, is_extended_id=False))
         time.sleep(0.3)
@@ -261,5 +270,59 @@ def test_damped_stop_on_a_host_fault(kit, motors_file, tmp_path):
                                duration_s=0.4, period_s=PERIOD_S)
         frames = assert_ended_safely(kit, run, r"over_current", tmp_path)
         assert not [c for _, k, c in frames if k == "command" and c.kd > 0]
+
+    kit.retry(check)
+
+
+class QueueFullFor:
+    """A python-can bus whose every send fails with ENOBUFS (a full transmit queue) for
+    ``window_s`` from ``arm()`` on."""
+
+    def __init__(self, bus, window_s: float):
+        self.bus, self.window_s, self.until, self.refused = bus, window_s, None, 0
+
+    def arm(self):
+        self.until = time.perf_counter() + self.window_s
+
+    def send(self, msg, timeout=None):
+        if self.until is not None and time.perf_counter() < self.until:
+            import can
+
+            self.refused += 1
+            raise can.CanOperationError("Failed to transmit: [Errno 105] No buffer space available")
+        return self.bus.send(msg, timeout)
+
+    def __getattr__(self, name):
+        return getattr(self.bus, name)
+
+
+@pytest.mark.xfail(reason="stops that retry until every motor confirms come with the runtime "
+                   "work", strict=True)
+def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motors_file):
+    """The controller raises at step 15 and the transmit queue refuses every frame for 100 ms
+    (twice the old give-up time, below the 0.25 s watchdog): the stop keeps retrying, every motor
+    is disabled by the host's frame (not by its watchdog), and the stop reason says which motors
+    confirmed it."""
+    wrapped: list[QueueFullFor] = []
+
+    class Boom(kit.PDGravity):
+        def step(self, k, meas):
+            if k == 15:
+                wrapped[-1].arm()
+                raise ZeroDivisionError("boom")
+            return super().step(k, meas)
+
+    def wrap(bus):
+        wrapped.append(QueueFullFor(bus, 0.1))
+        return wrapped[-1]
+
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, controller=lambda: Boom(), duration_s=0.4,
+                               period_s=PERIOD_S, bus_wrapper=wrap)
+        assert wrapped[-1].refused > 0
+        for st in run.emulator.motors:
+            assert not st.enabled and not st.watchdog_trips, "a motor was left enabled"
+        assert re.search(r"confirm", run.backend.stats()["stop_reason"])
 
     kit.retry(check)
