@@ -525,7 +525,8 @@ class CanBackend:
                 finally:
                     self._close()
         finally:
-            self._stop_reason = reason + self._bus_note()
+            self._stop_reason = reason + self._bus_note() + (
+                f"; stop: {self.stop_report.text()}" if self.stop_report is not None else "")
             self._leave_scope()  # after the masks: SIGTERM back to what it was before start()
             if was_enabled and self.stop_report is not None and self.stop_report.all_confirmed:
                 log.warning("%s (reason: %s)", LIMP_WARNING, self._stop_reason)
@@ -595,8 +596,6 @@ class CanBackend:
         self.stop_report = disable_until_confirmed(
             self.transport, self.routers, self.config, self._watchdog_s(),
             self.config.safety.disable_deadline_s)
-        if not self.stop_report.all_confirmed:
-            self._stop_notes.append(self.stop_report.text())
 
     def _close(self) -> None:
         self.transport.shutdown()

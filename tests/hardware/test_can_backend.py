@@ -112,7 +112,7 @@ def test_never_restarts(kit, motors_file):
             backend.start(kit.Q0, np.zeros(3))
         with pytest.raises(RunFailed):
             backend.step(np.zeros(3))
-    assert backend.stats()["stop_reason"] == "done"
+    assert backend.stats()["stop_reason"] == "done; stop: joint(s) 1, 2, 3 confirmed disabled"
 
 
 def test_limp_warning(kit, motors_file, caplog):

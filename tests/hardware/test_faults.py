@@ -249,7 +249,8 @@ def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_mod
     within a quarter of the reference's amplitude."""
     if motor_model != "open":
         pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
-    path, channel = motors_file()
+    # Katz firmware: no watchdog register the host can write (its CAN timeout is set by hand)
+    path, channel = motors_file(safety="allow_no_motor_watchdog = true")
     text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
     for rid in ("0x11", "0x12", "0x13"):
         text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")

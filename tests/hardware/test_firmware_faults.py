@@ -296,8 +296,6 @@ class QueueFullFor:
         return getattr(self.bus, name)
 
 
-@pytest.mark.xfail(reason="stops that retry until every motor confirms come with the runtime "
-                   "work", strict=True)
 def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motors_file):
     """The controller raises at step 15 and the transmit queue refuses every frame for 100 ms
     (twice the old give-up time, below the 0.25 s watchdog): the stop keeps retrying, every motor

@@ -33,8 +33,6 @@ from ama_pin.core.resources import DEFAULT_MOTORS, SCENARIO_DIR
 MODEL_SCRIPT = Path(__file__).with_name("open_firmware.py")
 REPO = Path(__file__).resolve().parents[2]
 START_CEILING_S = 180.0  # the host's imports and start-up on a loaded machine: a ceiling
-RUNTIME_PENDING = ("the host-side stall guard, the watchdog armed independently of "
-                   "check_registers and the safe start come with the runtime work")
 
 pytest.importorskip("msgpack")  # python-can's udp_multicast needs it
 
@@ -118,10 +116,8 @@ def _kill(proc):
     proc.wait(60)
 
 
-@pytest.mark.parametrize("check_registers", [
-    True,
-    pytest.param(False, marks=pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)),
-], ids=["check_registers", "no_check_registers"])
+@pytest.mark.parametrize("check_registers", [True, False],
+                         ids=["check_registers", "no_check_registers"])
 def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
     """SIGKILL the host 10 cycles after enable: every motor was still enabled (nobody disabled
     it), its watchdog was armed at ≤ 100 ms and disabled it after the host's last frame."""
@@ -150,7 +146,6 @@ def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
               f"({silence_s * 1e3:.0f} ms after the last frame; TIMEOUT {ev['timeout_s'] * 1e3:g} ms)")
 
 
-@pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)
 def test_host_stall_of_300_ms_ends_the_run(tmp_path):
     """SIGSTOP the host for 300 ms (motor watchdog 0.5 s, so only the host can notice): the run
     ends with exit 1, the reason names the stall, and every motor was disabled by the host."""
@@ -179,7 +174,6 @@ def test_host_stall_of_300_ms_ends_the_run(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)
 def test_default_scenario_never_leaves_its_reference(tmp_path):
     """The README's command on real (here: open-firmware) motors, no --emulate: the arm stays
     within 0.05 rad of its reference on every joint from enable on, or the run is refused before
@@ -187,7 +181,7 @@ def test_default_scenario_never_leaves_its_reference(tmp_path):
     motors, group, env = _bus(tmp_path)
     scenario, q0 = _scenario(tmp_path)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0,
-                                             controller="mpc")
+                                             controller="mpc+rbf")   # `ama run`'s default
     try:
         out, err = host.communicate(timeout=START_CEILING_S + 60)
         events = _finish(model, events_path)

@@ -232,14 +232,17 @@ def test_configure_replies_are_checked(config):
 
 # -- command side ------------------------------------------------------------------------------
 def test_torque_frame_is_clamped_to_the_joint_limit(config):
-    """25 N·m on a 10 N·m joint goes out as +10 N·m (never wrapped), kp = kd = 0."""
+    """25 N·m on a 7 N·m joint (±10 N·m codec) goes out at the limit to one code step, never
+    beyond it and never wrapped, kp = kd = 0."""
     m = config.motors[0]
-    for tau, expected in ((25.0, 10.0), (-25.0, -10.0)):
+    limit = m.torque_limit_nm
+    for tau, sign in ((25.0, 1.0), (-25.0, -1.0)):
         cmd = mc.decode_command(torque_frame(m, tau), m.ranges)
-        assert cmd.torque_nm == pytest.approx(expected, abs=1e-9) and cmd.kp == cmd.kd == 0.0
-    geared = replace(m, gear_ratio=2.0)  # 10 N·m at the joint = 5 N·m at the motor
+        assert cmd.torque_nm == pytest.approx(sign * limit, abs=20 / 4095)
+        assert abs(cmd.torque_nm) <= limit and cmd.kp == cmd.kd == 0.0
+    geared = replace(m, gear_ratio=2.0)  # 7 N·m at the joint = 3.5 N·m at the motor
     cmd = mc.decode_command(torque_frame(geared, 8.0), geared.ranges)
-    assert cmd.torque_nm == pytest.approx(5.0, abs=20 / 4095)
+    assert cmd.torque_nm == pytest.approx(limit / 2.0, abs=20 / 4095)
 
 
 # -- torque tracking, velocity plausibility, registers -----------------------------------------
