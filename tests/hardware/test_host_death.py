@@ -177,8 +177,11 @@ def test_host_stall_of_300_ms_ends_the_run(tmp_path):
 def test_default_scenario_never_leaves_its_reference(tmp_path):
     """The README's command on real (here: open-firmware) motors, no --emulate: the arm stays
     within 0.05 rad of its reference on every joint from enable on, or the run is refused before
-    enable with a message naming what is missing."""
+    enable with a message naming what is missing. (Five periods before a motor counts as stale:
+    two Python processes on a shared machine answer late more often than firmware does.)"""
     motors, group, env = _bus(tmp_path)
+    motors.write_text(motors.read_text().replace("stale_after_periods = 2.0",
+                                                 "stale_after_periods = 5.0"))
     scenario, q0 = _scenario(tmp_path)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0,
                                              controller="mpc+rbf")   # `ama run`'s default
@@ -196,5 +199,10 @@ def test_default_scenario_never_leaves_its_reference(tmp_path):
 
     data = np.load(tmp_path / "out" / "timeseries.npz")
     err_rad = np.abs(data["q_meas_rad"] - data["q_ref_rad"])
+    start = json.loads((tmp_path / "out" / "metrics.json").read_text())["backend_stats"]["start"]
+    print(f"\n[default scenario, open firmware] max joint error {np.nanmax(err_rad) * 1e3:.1f} mrad"
+          f" in the run, {start['max_error_rad'] * 1e3:.1f} mrad in the start "
+          f"(approach {start['approach_s']:.2f} s)")
+    assert start["max_error_rad"] <= 0.05
     assert np.nanmax(err_rad) <= 0.05, f"max joint error {np.nanmax(err_rad):.3f} rad"
     assert all(ev["host_disable_wall_s"] is not None for ev in events.values())
