@@ -73,6 +73,9 @@ LIMP_WARNING = ("motors disabled: the arm is now LIMP and falls under gravity â€
 ENABLE_WARNING = ("enabling the joint motors; on any stop they are disabled and the arm goes "
                   "limp")
 CONFIGURE_TIMEOUT_S = 0.05
+WALL_STEP_S = 1e-3
+"""A difference between the wall and the monotonic time elapsed over one transaction beyond
+this is a step of the wall clock (NTP), taken out of the late-reply test [s]."""
 
 
 class CanBackend:
@@ -250,6 +253,7 @@ class CanBackend:
         (``tau_joint_nm``: the joint torques the frames command, for torque tracking)."""
         self._drain()
         wall_sent = time.time()  # the clock of msg.timestamp (virtual bus; socketcan kernel stamp)
+        mono_sent = time.perf_counter()
         t_sent = [self.transport.send(self.config.channel_of(m), m.can_id, data)
                   for m, data in zip(self.motors, frames)]
         self.safety.commands_sent(tau_joint_nm)
@@ -268,7 +272,11 @@ class CanBackend:
             if routed is None:
                 continue
             self.safety.on_frame(routed)  # wrong id, malformed, one reply too many
-            if msg.timestamp < wall_sent:  # on the bus before our command: a late reply
+            # on the bus before our command: a late reply. The stamp is on the wall clock; a
+            # step of it since the command (NTP) shows as the wall time elapsed minus the
+            # monotonic time elapsed, and is taken out so that it neither fakes nor hides one
+            wall_step = (time.time() - wall_sent) - (t_rx - mono_sent)
+            if msg.timestamp - (wall_step if abs(wall_step) > WALL_STEP_S else 0.0) < wall_sent:
                 self.replies["late_replies"] += 1
                 continue
             if routed.index in replies:  # keep the newer one; the older may answer an earlier command

@@ -257,3 +257,43 @@ def test_emulator_encoder_noise(kit, motors_file):
         finally:
             bus.shutdown()
     assert np.std(q) == pytest.approx(0.01, rel=0.2) and abs(np.mean(q)) < 0.003
+
+
+@pytest.mark.parametrize("step_s", [-5.0, 5.0])
+def test_wall_clock_step_neither_fakes_nor_hides_a_stall(kit, motors_file, monkeypatch, step_s):
+    """The wall clock (NTP) steps by ±5 s inside a transaction (after the command's wall time
+    was taken, before the replies are stamped): no stall is seen (the guard runs on the
+    monotonic clock) and no reply is taken for late (the step is taken out of the stamp test);
+    the run completes."""
+    import time as time_module
+
+    real_time = time_module.time
+    offset = [0.0]
+    armed = [False]
+
+    def stepping_time():
+        now = real_time() + offset[0]
+        if armed[0]:   # the next reading (the command's wall time) is the last one before
+            armed[0], offset[0] = False, step_s
+        return now
+
+    monkeypatch.setattr(time_module, "time", stepping_time)
+
+    class Stepping(kit.PDGravity):
+        def step(self, k, meas):
+            if k == 10:
+                armed[0] = True
+            return super().step(k, meas)
+
+    path, channel = motors_file()
+
+    def check():
+        run = kit.run_over_can(path, channel, controller=lambda: Stepping(), duration_s=0.3,
+                               period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        stats = run.backend.stats()
+        # the stepped transaction's three replies are not late (a loaded machine may make
+        # one reply late now and then, never all three of one transaction)
+        assert stats["max_loop_gap_s"] < 0.1 and stats["late_replies"] < 3
+
+    kit.retry(check)

@@ -397,3 +397,62 @@ def test_clamped_torque_decodes_within_the_limit(config, limit_nm):
         cmd = mc.decode_command(torque_frame(motor, tau), motor.ranges)
         assert abs(cmd.torque_nm) <= limit_nm + 1e-12, (tau, cmd.torque_nm)
         assert abs(cmd.torque_nm) >= limit_nm - 2 * 20 / 4095  # within two steps of the limit
+
+
+# -- host-side guards: tracking error, the description's limits, velocity, loop stall ---------
+def test_tracking_error_trips_after_n_consecutive_steps(config):
+    """A joint beyond max_tracking_error_rad (0.2) trips on the 5th step in a row, not before;
+    one step back within the bound restarts the count."""
+    monitor = armed(config)
+    monitor.q_rad[:] = Q0
+    far = Q0 + np.array([0.0, 0.25, 0.0])   # joint 2 is 0.25 rad off this reference
+    for _ in range(4):
+        monitor.check_tracking(far)
+    monitor.check_tracking(Q0)               # back within: the count restarts
+    for _ in range(4):
+        monitor.check_tracking(far)
+    with pytest.raises(SafetyFault, match=r"joint 2 .*0\.250 rad off its reference .* 5 steps "
+                                          r"in a row \(max_tracking_error_rad = 0\.2 rad\)"):
+        monitor.check_tracking(far)
+    assert monitor.state == TRIPPED
+
+
+def test_description_limits_narrow_the_motors_file(config):
+    """set_joint_limits: joint 3 limited to [0.3, 0.7] by the arm description trips at 0.75 rad
+    although the motors file allows ±2.09 rad; wider description limits change nothing."""
+    monitor = SafetyMonitor(config)
+    monitor.set_joint_limits([-9.0, -9.0, 0.3], [9.0, 9.0, 0.7], [10.0, 10.0, 10.0])
+    np.testing.assert_allclose(monitor.position_limits_rad[0], [-1.5708, -2.0944, 0.3])
+    np.testing.assert_allclose(monitor.position_limits_rad[1], [1.5708, 1.0472, 0.7])
+    monitor.check_reply(2, reply(q_rad=0.6, motor_id=3))
+    with pytest.raises(SafetyFault, match=r"joint 3 .*position 0\.750 rad beyond its limits "
+                                          r"\[0\.300, 0\.700\]"):
+        monitor.check_reply(2, reply(q_rad=0.75, motor_id=3))
+
+
+def test_velocity_beyond_the_description_limit_trips(config):
+    """A reported 2.5 rad/s on a joint whose description allows 2 rad/s trips (the codec's
+    ±30 rad/s range would let it through)."""
+    monitor = SafetyMonitor(config)
+    monitor.set_joint_limits([-9.0] * 3, [9.0] * 3, [2.0, 2.0, 2.0])
+    ok = mc.MitReply(motor_id=1, position_rad=0.0, velocity_rad_s=1.9, torque_nm=0.0,
+                     status=DISABLED, error_code=None, temperature_mos_c=30.0,
+                     temperature_rotor_c=30.0)
+    monitor.check_reply(0, ok)
+    with pytest.raises(SafetyFault, match=r"joint 1 .*velocity 2\.50 rad/s beyond the arm's "
+                                          r"limit 2 rad/s"):
+        monitor.check_reply(0, replace(ok, velocity_rad_s=2.5))
+
+
+def test_loop_stall_beyond_the_bound_trips(config):
+    """Loop events 10 ms apart pass; a gap of 101 ms (> max_stall_s = 100 ms) trips, naming the
+    gap; the gap is measured between the times given (the backend gives time.monotonic)."""
+    monitor = armed(config)
+    t = 1000.0
+    for k in range(10):
+        monitor.tick(t + 0.01 * k)
+    monitor.tick(t + 0.09 + 0.099)           # 99 ms: within
+    with pytest.raises(SafetyFault, match=r"host loop stalled: 101 ms between two control "
+                                          r"events \(max_stall_s = 100 ms"):
+        monitor.tick(t + 0.09 + 0.099 + 0.101)
+    assert monitor.max_gap_s == pytest.approx(0.101)
