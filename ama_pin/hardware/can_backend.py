@@ -64,7 +64,7 @@ from ama_pin.hardware.timing import (DeadlineGrid, LoopTiming, process_tuning, s
                                      wait_until)
 from ama_pin.hardware.transport import CAN_ERR_BUSOFF, CanBuses, error_class_text
 
-__all__ = ["CanBackend", "LIMP_WARNING", "ENABLE_WARNING", "CONFIGURE_TIMEOUT_S"]
+__all__ = ["CanBackend", "stamped_before", "LIMP_WARNING", "ENABLE_WARNING", "CONFIGURE_TIMEOUT_S"]
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +76,18 @@ CONFIGURE_TIMEOUT_S = 0.05
 WALL_STEP_S = 1e-3
 """A difference between the wall and the monotonic time elapsed over one transaction beyond
 this is a step of the wall clock (NTP), taken out of the late-reply test [s]."""
+
+
+def stamped_before(stamp_s: float, wall_sent_s: float, wall_now_s: float,
+                   monotonic_elapsed_s: float) -> bool:
+    """Whether a frame stamped ``stamp_s`` (wall clock: socketcan's kernel stamp, the virtual
+    bus's ``time.time``) was on the bus before the command sent at wall time ``wall_sent_s``:
+    a late reply. A step of the wall clock (NTP) since the command shows as the wall time
+    elapsed (``wall_now_s − wall_sent_s``) minus the monotonic time elapsed; beyond
+    :data:`WALL_STEP_S` it is taken out of the stamp, so that it neither fakes nor hides a late
+    reply [s]."""
+    step = (wall_now_s - wall_sent_s) - monotonic_elapsed_s
+    return stamp_s - (step if abs(step) > WALL_STEP_S else 0.0) < wall_sent_s
 
 
 class CanBackend:
@@ -272,11 +284,7 @@ class CanBackend:
             if routed is None:
                 continue
             self.safety.on_frame(routed)  # wrong id, malformed, one reply too many
-            # on the bus before our command: a late reply. The stamp is on the wall clock; a
-            # step of it since the command (NTP) shows as the wall time elapsed minus the
-            # monotonic time elapsed, and is taken out so that it neither fakes nor hides one
-            wall_step = (time.time() - wall_sent) - (t_rx - mono_sent)
-            if msg.timestamp - (wall_step if abs(wall_step) > WALL_STEP_S else 0.0) < wall_sent:
+            if stamped_before(msg.timestamp, wall_sent, time.time(), t_rx - mono_sent):
                 self.replies["late_replies"] += 1
                 continue
             if routed.index in replies:  # keep the newer one; the older may answer an earlier command

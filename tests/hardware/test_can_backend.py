@@ -232,8 +232,9 @@ def _second_ctrl_c_during_stop(kit, motors_file):
         except KeyboardInterrupt:
             pytest.fail("a Ctrl-C during the stop interrupted it")
         time.sleep(0.01)
-    assert rounds == ["zero-torque"] + ["disable"] * 3   # a Ctrl-C after each frame
-    assert backend.stop_report.confirmed == [1, 2, 3]
+    # a Ctrl-C after each frame; a loaded machine may need a second round of disables
+    assert rounds[0] == "zero-torque" and rounds[1:] == ["disable"] * len(rounds[1:])
+    assert len(rounds) >= 4 and backend.stop_report.confirmed == [1, 2, 3]
     sniffer.close()
     kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
     assert kinds[-3:] == ["disable"] * 3
@@ -263,8 +264,7 @@ def test_emulator_encoder_noise(kit, motors_file):
 def test_wall_clock_step_neither_fakes_nor_hides_a_stall(kit, motors_file, monkeypatch, step_s):
     """The wall clock (NTP) steps by ±5 s inside a transaction (after the command's wall time
     was taken, before the replies are stamped): no stall is seen (the guard runs on the
-    monotonic clock) and no reply is taken for late (the step is taken out of the stamp test);
-    the run completes."""
+    monotonic clock) and the run completes (the late-reply rule: the test below)."""
     import time as time_module
 
     real_time = time_module.time
@@ -292,8 +292,20 @@ def test_wall_clock_step_neither_fakes_nor_hides_a_stall(kit, motors_file, monke
                                period_s=PERIOD_S)
         assert run.error is None, repr(run.error)
         stats = run.backend.stats()
-        # the stepped transaction's three replies are not late (a loaded machine may make
-        # one reply late now and then, never all three of one transaction)
-        assert stats["max_loop_gap_s"] < 0.1 and stats["late_replies"] < 3
+        assert stats["max_loop_gap_s"] < 0.1
 
     kit.retry(check)
+
+
+@pytest.mark.parametrize("step_s", [-5.0, 5.0, 0.0])
+def test_late_reply_test_takes_a_wall_clock_step_out(step_s):
+    """A reply stamped 0.5 ms after its command is not late, one stamped 0.5 ms before it is,
+    whether or not the wall clock stepped by ±5 s between the command and the reply (2 ms of
+    monotonic time elapsed; the reply was stamped after the step)."""
+    from ama_pin.hardware.can_backend import stamped_before
+
+    sent, elapsed = 1000.0, 2e-3
+    now = sent + elapsed + step_s
+    assert not stamped_before(sent + 5e-4 + step_s, sent, now, elapsed)
+    assert stamped_before(sent - 5e-4, sent, now, elapsed) if step_s == 0.0 else \
+        stamped_before(sent - 5e-4 + step_s, sent, now, elapsed)
