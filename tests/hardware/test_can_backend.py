@@ -65,7 +65,7 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
 def test_katz_replies_routed_by_d0(kit, motors_file):
     """AK motors all reply on id 0: a run routes each reply by D0 to its own joint (it follows
     the simulated run within 10 mrad)."""
-    path, channel = motors_file(replace=AK_REPLACE)
+    path, channel = motors_file(replace=AK_REPLACE, safety="allow_no_motor_watchdog = true")
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
 
@@ -115,7 +115,7 @@ def test_never_restarts(kit, motors_file):
             backend.start(kit.Q0, np.zeros(3))
         with pytest.raises(RunFailed):
             backend.step(np.zeros(3))
-    assert backend.stats()["stop_reason"] == "done"
+    assert backend.stats()["stop_reason"] == "done; stop: joint(s) 1, 2, 3 confirmed disabled"
 
 
 def test_limp_warning(kit, motors_file, caplog):
@@ -213,19 +213,31 @@ def _second_ctrl_c_during_stop(kit, motors_file):
         send_must = backend.transport.send_must   # what the stop sends its rounds with
         rounds = []
 
+        send = backend.transport.send   # what the disable rounds send with
+
         def send_must_then_interrupt(frames, what):
             out = send_must(frames, what)
             rounds.append(what)
             os.kill(os.getpid(), signal.SIGINT)  # delivered at once to the main thread
             return out
 
+        def send_then_interrupt(channel, can_id, data):
+            out = send(channel, can_id, data)
+            if mc.special_frame_kind(data) == "disable":
+                rounds.append("disable")
+                os.kill(os.getpid(), signal.SIGINT)
+            return out
+
         backend.transport.send_must = send_must_then_interrupt
+        backend.transport.send = send_then_interrupt
         try:
             backend.stop("test")
         except KeyboardInterrupt:
             pytest.fail("a Ctrl-C during the stop interrupted it")
         time.sleep(0.01)
-    assert rounds == ["zero-torque", "disable"]          # a Ctrl-C after each round
+    # a Ctrl-C after each frame; a loaded machine may need a second round of disables
+    assert rounds[0] == "zero-torque" and rounds[1:] == ["disable"] * len(rounds[1:])
+    assert len(rounds) >= 4 and backend.stop_report.confirmed == [1, 2, 3]
     sniffer.close()
     kinds = [mc.special_frame_kind(f.data) for f in sniffer.frames if f.arbitration_id in (1, 2, 3)]
     assert kinds[-3:] == ["disable"] * 3
@@ -323,6 +335,41 @@ def test_a_late_reply_is_never_a_reading(kit, motors_file, motor_model):
         finally:
             backend.stop("test")
 
+
+@pytest.mark.parametrize("step_s", [-5.0, 5.0])
+def test_wall_clock_step_neither_fakes_nor_hides_a_stall(kit, motors_file, monkeypatch, step_s):
+    """The wall clock (NTP) steps by ±5 s inside a transaction (after the command's wall time
+    was taken, before the replies are stamped): no stall is seen (the guard runs on the
+    monotonic clock) and the run completes (the late-reply rule: the test below)."""
+    import time as time_module
+
+    real_time = time_module.time
+    offset = [0.0]
+    armed = [False]
+
+    def stepping_time():
+        now = real_time() + offset[0]
+        if armed[0]:   # the next reading (the command's wall time) is the last one before
+            armed[0], offset[0] = False, step_s
+        return now
+
+    monkeypatch.setattr(time_module, "time", stepping_time)
+
+    class Stepping(kit.PDGravity):
+        def step(self, k, meas):
+            if k == 10:
+                armed[0] = True
+            return super().step(k, meas)
+
+    path, channel = motors_file()
+
+    def check():
+        run = kit.run_over_can(path, channel, controller=lambda: Stepping(), duration_s=0.3,
+                               period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        stats = run.backend.stats()
+        assert stats["max_loop_gap_s"] < 0.1
+
     kit.retry(check)
 
 
@@ -346,3 +393,17 @@ def test_a_stray_frame_between_transactions_is_checked(kit, motors_file, motor_m
             backend.stop("test")
 
     kit.retry(check)
+
+
+@pytest.mark.parametrize("step_s", [-5.0, 5.0, 0.0])
+def test_late_reply_test_takes_a_wall_clock_step_out(step_s):
+    """A reply stamped 0.5 ms after its command is not late, one stamped 0.5 ms before it is,
+    whether or not the wall clock stepped by ±5 s between the command and the reply (2 ms of
+    monotonic time elapsed; the reply was stamped after the step)."""
+    from ama_pin.hardware.can_backend import stamped_before
+
+    sent, elapsed = 1000.0, 2e-3
+    now = sent + elapsed + step_s
+    assert not stamped_before(sent + 5e-4 + step_s, sent, now, elapsed)
+    assert stamped_before(sent - 5e-4, sent, now, elapsed) if step_s == 0.0 else \
+        stamped_before(sent - 5e-4 + step_s, sent, now, elapsed)

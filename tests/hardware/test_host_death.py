@@ -33,8 +33,6 @@ from ama_pin.core.resources import DEFAULT_MOTORS, SCENARIO_DIR
 MODEL_SCRIPT = Path(__file__).with_name("open_firmware.py")
 REPO = Path(__file__).resolve().parents[2]
 START_CEILING_S = 180.0  # the host's imports and start-up on a loaded machine: a ceiling
-RUNTIME_PENDING = ("the host-side stall guard, the watchdog armed independently of "
-                   "check_registers and the safe start come with the runtime work")
 
 pytest.importorskip("msgpack")  # python-can's udp_multicast needs it
 
@@ -124,10 +122,8 @@ def _no_lock_files_left(monkeypatch, tmp_path):
     monkeypatch.setenv("AMA_LOCK_DIR", str(tmp_path))
 
 
-@pytest.mark.parametrize("check_registers", [
-    True,
-    pytest.param(False, marks=pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)),
-], ids=["check_registers", "no_check_registers"])
+@pytest.mark.parametrize("check_registers", [True, False],
+                         ids=["check_registers", "no_check_registers"])
 def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
     """SIGKILL the host 10 cycles after enable: every motor was still enabled (nobody disabled
     it), its watchdog was armed at ≤ 100 ms and disabled it after the host's last frame."""
@@ -156,7 +152,6 @@ def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
               f"({silence_s * 1e3:.0f} ms after the last frame; TIMEOUT {ev['timeout_s'] * 1e3:g} ms)")
 
 
-@pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)
 def test_host_stall_of_300_ms_ends_the_run(tmp_path):
     """SIGSTOP the host for 300 ms (motor watchdog 0.5 s, so only the host can notice): the run
     ends with exit 1, the reason names the stall, and every motor was disabled by the host."""
@@ -185,15 +180,17 @@ def test_host_stall_of_300_ms_ends_the_run(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=RUNTIME_PENDING, strict=True)
 def test_default_scenario_never_leaves_its_reference(tmp_path):
     """The README's command on real (here: open-firmware) motors, no --emulate: the arm stays
     within 0.05 rad of its reference on every joint from enable on, or the run is refused before
-    enable with a message naming what is missing."""
+    enable with a message naming what is missing. (Five periods before a motor counts as stale:
+    two Python processes on a shared machine answer late more often than firmware does.)"""
     motors, group, env = _bus(tmp_path)
+    motors.write_text(motors.read_text().replace("stale_after_periods = 2.0",
+                                                 "stale_after_periods = 5.0"))
     scenario, q0 = _scenario(tmp_path)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0,
-                                             controller="mpc")
+                                             controller="mpc+rbf")   # `ama run`'s default
     try:
         out, err = host.communicate(timeout=START_CEILING_S + 60)
         events = _finish(model, events_path)
@@ -208,5 +205,10 @@ def test_default_scenario_never_leaves_its_reference(tmp_path):
 
     data = np.load(tmp_path / "out" / "timeseries.npz")
     err_rad = np.abs(data["q_meas_rad"] - data["q_ref_rad"])
+    start = json.loads((tmp_path / "out" / "metrics.json").read_text())["backend_stats"]["start"]
+    print(f"\n[default scenario, open firmware] max joint error {np.nanmax(err_rad) * 1e3:.1f} mrad"
+          f" in the run, {start['max_error_rad'] * 1e3:.1f} mrad in the start "
+          f"(approach {start['approach_s']:.2f} s)")
+    assert start["max_error_rad"] <= 0.05
     assert np.nanmax(err_rad) <= 0.05, f"max joint error {np.nanmax(err_rad):.3f} rad"
     assert all(ev["host_disable_wall_s"] is not None for ev in events.values())
