@@ -283,6 +283,7 @@ class QueueFullFor:
 
     def arm(self):
         self.until = time.perf_counter() + self.window_s
+        self.armed_wall_s = time.time()
 
     def send(self, msg, timeout=None):
         if self.until is not None and time.perf_counter() < self.until:
@@ -322,6 +323,10 @@ def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motor
         for st in run.emulator.motors:
             assert not st.enabled and not st.watchdog_trips, "a motor was left enabled"
         assert re.search(r"confirm", run.backend.stats()["stop_reason"])
+        disables = [f for f, k, _ in kit.decoded_host_commands(run) if k == "disable"]
+        print(f"\n[queue full 100 ms] last disable frame "
+              f"{(disables[-1].timestamp - wrapped[-1].armed_wall_s) * 1e3:.0f} ms after the "
+              f"fault; {wrapped[-1].refused} sends refused")
 
     kit.retry(check)
 
