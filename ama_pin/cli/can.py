@@ -304,6 +304,8 @@ def run(args) -> int:
             temps = f"{r.temperature_mos_c:.0f} °C" if r.temperature_mos_c is not None else "n/a"
             if r.temperature_rotor_c is not None:
                 temps += f" / rotor {r.temperature_rotor_c:.0f} °C"
+            if r.bus_voltage_v is not None:
+                temps += f"  {r.bus_voltage_v:.1f} V"
             print(f"joint {r.joint} {r.name:15s} id 0x{r.can_id:02X} → 0x{r.reply_id:02X}  "
                   f"{r.profile:8s} status {r.status:10s} q {r.position_rad:+.3f} rad  {temps}  "
                   f"{r.latency_ms:.2f} ms")

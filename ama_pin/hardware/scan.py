@@ -29,6 +29,7 @@ class ScanResult:
     position_rad: float | None = None
     temperature_mos_c: float | None = None
     temperature_rotor_c: float | None = None
+    bus_voltage_v: float | None = None
     latency_ms: float | None = None
 
     def as_dict(self) -> dict:
@@ -88,5 +89,5 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
                                   error_code=r.error_code, position_rad=q,
                                   temperature_mos_c=r.temperature_mos_c,
                                   temperature_rotor_c=r.temperature_rotor_c,
-                                  latency_ms=latency * 1e3))
+                                  bus_voltage_v=r.bus_voltage_v, latency_ms=latency * 1e3))
     return results, notes

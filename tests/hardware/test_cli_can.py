@@ -61,3 +61,22 @@ def test_every_can_subcommand_has_a_complete_description(action, capsys):
     if action == "scan":
         assert "never scan a bus whose arm is running" in description
         assert "disable frame" in description
+
+
+def test_scan_reads_the_katz_firmwares_seven_byte_reply(kit, motors_file, capsys):
+    """Three AK80-6 behind the open-firmware model (7-byte replies, D6 = bus voltage, all on
+    master id 0): every motor answers, and the voltage reads back within half a step of the
+    24 V supply (step 40/255 V)."""
+    path, channel = motors_file()
+    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for rid in ("0x11", "0x12", "0x13"):
+        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
+    path.write_text(text)
+    from ama_pin.hardware.emulator import StaticPlant
+
+    with kit.open_firmware().OpenFirmwareArm(load_motors(path), StaticPlant(), channel=channel):
+        code = main(["can", "scan", "--motors", str(path), "--json"])
+    assert code == 0
+    motors = json.loads(capsys.readouterr().out)["motors"]
+    assert [m["answered"] for m in motors] == [True] * 3
+    assert all(abs(m["bus_voltage_v"] - 24.0) <= 0.5 * 40 / 255 + 1e-9 for m in motors)
