@@ -5,7 +5,8 @@ Frame (host → motor), standard id 0x7FF, 8 bytes::
     D0 esc_id[7:0]  D1 esc_id[15:8]  D2 op  D3 register id  D4..D7 value (little-endian)
 
 with op 0x33 read, 0x55 write, 0xAA store all registers to flash, 0xCC refresh state. The motor
-answers on its master id with the same layout (op echoed, the value filled in). The value is 4
+answers a read or a write on its master id with the same layout (op echoed, the value filled in);
+a store gets no answer (the vendor's driver waits for none): confirm it by reading back. The value is 4
 bytes little-endian: float32 for most registers, uint32 for the integer ones (ids, modes,
 timeout, baud codes) — :data:`REGISTERS` says which.
 
