@@ -163,13 +163,15 @@ class OpenFirmwareArm:
         ignore_writes: register ids whose writes the firmware answers without taking the value
             (a firmware without that register: the read-back shows it).
         bus_voltage_v: the supply the Katz motors report in D6 [V].
+        katz_can_timeout_s: the Katz motors' CAN_TIMEOUT (set with the vendor's tool; 0 = none):
+            past it without an MIT command their commands are zeroed [s].
     """
 
     name = "open firmware"
 
     def __init__(self, config, plant, channel=None, interface: str = "virtual", faults=(),
                  registers: dict | None = None, ignore_writes=(), bus_voltage_v: float = 24.0,
-                 **bus_kwargs):
+                 katz_can_timeout_s: float = 0.0, **bus_kwargs):
         self.config = config
         self.plant = plant
         self.channel = channel if channel is not None else config.bus.channel
@@ -177,6 +179,7 @@ class OpenFirmwareArm:
         self.bus_kwargs = bus_kwargs
         self.faults = tuple(faults)
         self.ignore_writes = {int(r) for r in ignore_writes}
+        self.katz_can_timeout_s = float(katz_can_timeout_s)
         self.motors = [_Motor(m, (registers or {}).get(m.joint, {})) for m in config.motors]
         for st in self.motors:
             st.bus_voltage_v = bus_voltage_v
@@ -285,8 +288,11 @@ class OpenFirmwareArm:
 
     def _watchdogs(self, now: float) -> None:
         for st in self.motors:
-            if st.katz:
-                continue  # its CAN_TIMEOUT (set by hand) zeroes the commands; 0 here = none
+            if st.katz:  # CAN_TIMEOUT counts from the last MIT command and zeroes the commands
+                if (self.katz_can_timeout_s > 0 and st.enabled
+                        and now - st.last_command_s > self.katz_can_timeout_s):
+                    st.zero_commands()
+                continue
             timeout_s = int(st.regs[RID_TIMEOUT]) * DAMIAO_TIMEOUT_UNIT_S
             silence = now - st.last_rx_s
             if st.enabled and timeout_s > 0 and silence > timeout_s:

@@ -348,3 +348,4 @@ def test_timeout_write_that_does_not_take_is_refused_before_enable(kit, motors_f
                             r"5000 \(250 ms\)", tmp_path, enabled=False)
 
     kit.retry(check)
+
