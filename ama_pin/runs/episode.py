@@ -197,9 +197,10 @@ def _coerce(current, value, field: str):
 
 def hold_dynamics(scenario: Scenario, arm: Arm, dynamics: Dynamics) -> Dynamics:
     """The gravity model that holds real motors at the start: the controller's model when it
-    is the identified arm, or when the scenario asks for the controller model's gravity by name
-    (``start_torque = "nominal-gravity"``), else the full model of the arm description — never
-    the paper's nominal model by default."""
+    is the identified arm (or the full one), or when the scenario asks for the controller
+    model's gravity by name (``start_torque = "nominal-gravity"``), else the full model of the
+    arm description — never the paper's nominal model by default. (An emulated arm is held
+    with the scenario's plant model, which is its truth.)"""
     if scenario.controller.model in ("identified", "full") or (
             scenario.controller.start_torque == "nominal-gravity"):
         return dynamics
@@ -322,6 +323,10 @@ def run_episode(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,
     if limit_nm < settings.limits.torque_limit_nm:
         settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
     if hasattr(backend, "set_gravity_model"):  # the start's hold, the damped stop, the guards
+        if plant is not None:  # an emulated arm: its model is the scenario's plant, known exactly
+            spec = scenario.plant
+            holding = FullDynamics(arm.with_payload(spec.payload_kg, spec.link_mass_scale),
+                                   name="the scenario's plant model (emulated arm)")
         backend.set_gravity_model(holding.gravity, holding.name)
         backend.set_run_limits(reference.q_rad, *arm.position_limits_rad, arm.velocity_limit_rad_s)
     if controller in COMPENSATED and compensator is None and controller_object is None:
