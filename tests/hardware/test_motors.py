@@ -1,5 +1,6 @@
 """The motors file: strict reading, id and range checks before any bus is opened."""
 
+import numpy as np
 import pytest
 
 from ama_pin.core.errors import ConfigError
@@ -122,3 +123,24 @@ def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
     assert (real.reply_timeout_s, real.stale_after_periods) == (0.0015, 2.0)
     assert real.transactions_per_cycle == 2
     assert make_can_backend(path, "virtual", "unused", 0.002).transactions_per_cycle == 1
+
+
+def test_builtin_scenarios_run_inside_the_shipped_joint_limits():
+    """Every built-in scenario's joint reference stays 0.3 rad inside the shipped motors file's
+    position limits (this arm's range) and below the description's velocity limits."""
+    from ama_pin.core.resources import SCENARIO_DIR
+    from ama_pin.runs.episode import make_reference, scenario_arm
+    from ama_pin.runs.scenario import load_scenario
+
+    motors = load_motors(DEFAULT_MOTORS).motors
+    lo = np.array([m.position_limits_rad[0] for m in motors])
+    hi = np.array([m.position_limits_rad[1] for m in motors])
+    names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    assert len(names) >= 6
+    for name in names:
+        scenario = load_scenario(name)
+        arm = scenario_arm(scenario)
+        ref = make_reference(scenario, arm, train=False)
+        assert np.all(ref.q_rad.min(axis=0) >= lo + 0.3), name
+        assert np.all(ref.q_rad.max(axis=0) <= hi - 0.3), name
+        assert np.all(np.abs(ref.dq_rad_s).max(axis=0) < arm.velocity_limit_rad_s), name
