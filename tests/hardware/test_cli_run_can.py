@@ -84,6 +84,11 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["status"] == "stopped"
     assert "beyond its limits" in metrics["reason"]
+    # which motors confirmed the disable, in the metrics and in the reason
+    assert metrics["backend_stats"]["stop"]["confirmed_disabled"] == [1, 2, 3]
+    assert metrics["backend_stats"]["stop"]["unconfirmed"] == {}
+    assert "joint(s) 1, 2, 3 confirmed disabled" in metrics["reason"]
+    assert metrics["backend_stats"]["motor_watchdog"]["2"]["armed"] is True
     counts, status = _read_mcap(out / "run.mcap")
     assert status["status"] == "stopped" and "beyond its limits" in status["reason"]
     assert counts["/ama/joint_states"] == metrics["n_steps"] > 0
