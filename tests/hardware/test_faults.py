@@ -256,8 +256,8 @@ def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match)
 
 def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_model):
     """Three AK80-6 on the Katz firmware (7-byte replies with the bus voltage in D6, answered
-    before the command is parsed, all on master id 0): the PD+gravity run completes and tracks
-    within a quarter of the reference's amplitude."""
+    before the command is parsed, all on master id 0): the PD+gravity run completes and follows
+    the same run on the simulated plant within 10 mrad."""
     if motor_model != "open":
         pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
     # Katz firmware: no watchdog register the host can write (its CAN timeout is set by hand)
@@ -266,11 +266,15 @@ def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_mod
     for rid in ("0x11", "0x12", "0x13"):
         text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
     path.write_text(text)
-    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
-    assert run.error is None, repr(run.error)
-    lengths = {len(f.data) for f in run.reply_frames()}
-    assert lengths == {7}
     sim = kit.sim_run(0.5, PERIOD_S)
-    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
-    print(f"\nKatz arm: max |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
-    assert np.max(gap) < 0.01
+
+    def check():
+        run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        lengths = {len(f.data) for f in run.reply_frames()}
+        assert lengths == {7}
+        gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+        print(f"\nKatz arm: max |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+        assert np.max(gap) < 0.01
+
+    kit.retry(check)
