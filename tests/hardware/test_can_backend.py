@@ -64,7 +64,7 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
 
 def test_katz_replies_routed_by_d0(kit, motors_file):
     """AK motors all reply on id 0: a run routes each reply by D0 to its own joint (it follows
-    the simulated run within 10 mrad)."""
+    the simulated run within 30 mrad)."""
     path, channel = motors_file(replace=AK_REPLACE, safety="allow_no_motor_watchdog = true")
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
@@ -72,10 +72,10 @@ def test_katz_replies_routed_by_d0(kit, motors_file):
     def check():
         run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S)
         assert run.error is None, repr(run.error)
-        # each joint follows the same run on the simulated plant (measured ~2 mrad): a reply
-        # credited to the wrong joint would put it 0.05–0.2 rad off
+        # each joint follows the same run on the simulated plant (measured 1–14 mrad): a reply
+        # credited to the wrong joint would put it ≥ 0.4 rad off (the start poses differ by that)
         sim = kit.sim_run(0.2, PERIOD_S)
-        assert np.max(np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])) < 0.01
+        assert np.max(np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])) < 0.03
 
     kit.retry(check)
 
