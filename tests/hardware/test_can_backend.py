@@ -335,6 +335,8 @@ def test_a_late_reply_is_never_a_reading(kit, motors_file, motor_model):
         finally:
             backend.stop("test")
 
+    kit.retry(check)
+
 
 @pytest.mark.parametrize("step_s", [-5.0, 5.0])
 def test_wall_clock_step_neither_fakes_nor_hides_a_stall(kit, motors_file, monkeypatch, step_s):
