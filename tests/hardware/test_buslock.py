@@ -123,3 +123,23 @@ def test_the_virtual_bus_locks_in_the_user_cache(tmp_path, monkeypatch):
     with BusLock("virtual", ["x"]):
         with pytest.raises(BusBusy):
             BusLock("virtual", ["x"]).acquire()
+
+
+def test_every_can_tool_is_refused_while_another_process_holds_the_bus(system_lock_dir, capsys):
+    """A run's lock held by another process on socketcan: scan, read-registers, set-timeout and
+    clear all exit 1 naming the holder, before any bus is opened (no such interface here)."""
+    from ama_pin.cli import main
+
+    channel = _channel()
+    system_lock_dir.append(lock_path("socketcan", channel))
+    proc, _ = _holder("socketcan", channel)
+    try:
+        for argv in (["can", "scan"], ["can", "read-registers"],
+                     ["can", "set-timeout", "--timeout-s", "0.02", "--yes"],
+                     ["can", "clear", "--yes"]):
+            assert main([*argv, "--interface", "socketcan", "--channel", channel]) == 1, argv
+            err = capsys.readouterr().err
+            assert f"pid {proc.pid}" in err and "held by another process" in err, err
+    finally:
+        proc.stdin.close()
+        proc.wait(30)
