@@ -23,6 +23,7 @@ from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware.motors import load_motors
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 FAULT_AFTER_S = 0.15
 STALE_PERIODS = 2.0
 STOP_TIMES: dict[str, float] = {}
@@ -32,11 +33,17 @@ def assert_safe_stop(kit, run, reason: str, onset_wall_s: float, detect_periods:
                      label: str = "") -> float:
     """The run failed for ``reason``; frames within limits; zero + disable last; stop in time.
 
-    Returns the time from the fault's onset to the last disable frame [s].
+    Returns the time from the fault's onset to the first disable frame of the last motor to get
+    one [s] (a motor that does not confirm gets more, until the stop's deadline).
     """
     frames = kit.assert_frames_safe(run, reason)
-    tail = frames[-2 * len(run.config.motors):]
-    t_stop = tail[-1][0].timestamp - onset_wall_s
+    first_disable: dict = {}
+    for f, kind, _ in frames:
+        if kind == "disable":
+            first_disable.setdefault(f.arbitration_id, f.timestamp)
+        elif kind == "command":
+            first_disable.clear()   # only the disables after the last command count
+    t_stop = max(first_disable.values()) - onset_wall_s
     budget = (detect_periods + 2.0) * run.period_s
     STOP_TIMES[label or reason] = t_stop
     print(f"\n[{label or reason}] stop {t_stop * 1e3:.1f} ms after onset (budget "
@@ -55,26 +62,38 @@ def _run_fault(kit, motors_file, fault: EmulatorFault, **kw):
 
 def test_commands_above_the_joint_limit_go_out_clamped(kit, motors_file):
     """A controller asking ±8 N·m (inside the codec's ±10 N·m and the loop's 10 N·m, above the
-    joints' 5 N·m): every sniffed command frame decodes to |τ| ≤ 5 N·m, and some sit on it."""
+    joints' 5 N·m): every sniffed command frame decodes to |τ| ≤ 5 N·m, some sit on it, and the
+    run completes (the motors apply what was sent, which the backend expects)."""
 
     class Pushy(kit.PDGravity):
         def step(self, k, meas):
-            return ControlOutput(tau_nm=np.array([8.0, -8.0, 8.0]) * (-1) ** (k // 3))
+            return ControlOutput(tau_nm=np.array([8.0, -8.0, 8.0]) * (-1) ** (k // 10))
 
-    path, channel = motors_file()
-    run = kit.run_over_can(path, channel, controller=Pushy(), duration_s=0.1, period_s=PERIOD_S)
-    taus = [cmd.torque_nm for _, kind, cmd in kit.decoded_host_commands(run) if kind == "command"]
-    lim = kit.JOINT_LIMIT_NM
-    assert taus and max(abs(t) for t in taus) <= lim + 20 / 4095
-    assert sum(abs(abs(t) - lim) < 20 / 4095 for t in taus) >= 3
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, controller=Pushy(), duration_s=0.3, period_s=PERIOD_S)
+        taus = [cmd.torque_nm for _, kind, cmd in kit.decoded_host_commands(run) if kind == "command"]
+        lim = kit.JOINT_LIMIT_NM
+        assert taus and max(abs(t) for t in taus) <= lim + 20 / 4095
+        assert sum(abs(abs(t) - lim) < 20 / 4095 for t in taus) >= 3
+        # the clamped command is what the backend expects the motor to apply: the run completes
+        # (no false "does not follow the command" stop), the clamps counted
+        assert run.error is None, repr(run.error)
+        assert len(run.log) == len(kit.sine_reference(0.3, PERIOD_S).t_s)
+        assert run.backend.torque_clamps >= 2 * len(run.log)  # 3 joints, nearly every step
+
+    kit.retry(check)
 
 
 def test_healthy_run_completes_and_disables_last(kit, motors_file):
-    """Without faults the PD+gravity run completes, tracks, and still ends with zero + disable."""
+    """Without faults the PD+gravity run completes, follows the same run on the simulated plant
+    within 30 mrad (measured: 1–14 mrad, the bus's latency, the codec's steps and the shared
+    machine's timing; a reply credited to another joint is ≥ 0.4 rad off: the start poses differ
+    by that), and still
+    ends with zero + disable."""
     path, channel = motors_file()
     run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
     assert run.error is None, repr(run.error)
-    err = run.log.q_meas_rad - kit.sine_reference(0.5, PERIOD_S).q_rad[:len(run.log)]  # near the end the reference is back near q0
     assert np.all(np.isfinite(run.log.q_meas_rad))
     frames = kit.decoded_host_commands(run)
     n = len(run.config.motors)
@@ -82,8 +101,13 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     kinds = [k for _, k, _ in frames]
     assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
     stats = run.log.backend_stats
-    assert stats["cycles"] == len(run.log) and stats["deadline_misses_per_10k"] is not None
-    assert np.max(np.abs(err)) < 0.1
+    assert stats["cycles"] == len(run.log)
+    assert stats["deadline_misses_per_10k"] == pytest.approx(
+        1e4 * stats["deadline_misses"] / stats["cycles"])
+    sim = kit.sim_run(0.5, PERIOD_S)
+    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+    print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+    assert np.max(gap) < 0.03
 
 
 STALE_CASES = [
@@ -129,10 +153,8 @@ def test_bad_reply_stops(kit, motors_file, label, fault, reason):
 def test_joint_beyond_position_limit_stops(kit, motors_file):
     """Joint 3 driven past a 0.7 rad limit (reference up to 0.8 rad) stops at the crossing."""
     path, channel = motors_file(replace={
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n":
-        "position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0\n\n",
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
-        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]':
+        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-2.0944, 2.0944]':
         'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
         'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [0.3, 0.7]'})
     def check():
@@ -222,7 +244,7 @@ def test_missing_motor_at_configure(kit, motors_file):
 
 @pytest.mark.parametrize("old,new,match", [
     ("can_id = 0x03", "can_id = 0x01", "duplicate can_id"),
-    ("torque_limit_nm = 10.0", "torque_limit_nm = 10.5", "torque range"),
+    ("torque_limit_nm = 7.0", "torque_limit_nm = 10.5", "torque range"),
 ])
 def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match):
     """Duplicate ids or a torque limit above range → ConfigError and no bus on the channel."""
@@ -232,3 +254,29 @@ def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match)
     with pytest.raises(ConfigError, match=match):
         make_can_backend(path, "virtual", channel, PERIOD_S, emulate=True, plant=object())
     assert channel not in virtual.channels
+
+
+def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_model):
+    """Three AK80-6 on the Katz firmware (7-byte replies with the bus voltage in D6, answered
+    before the command is parsed, all on master id 0): the PD+gravity run completes and follows
+    the same run on the simulated plant within 30 mrad (as the healthy Damiao run)."""
+    if motor_model != "open":
+        pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
+    # Katz firmware: no watchdog register the host can write (its CAN timeout is set by hand)
+    path, channel = motors_file(safety="allow_no_motor_watchdog = true")
+    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for rid in ("0x11", "0x12", "0x13"):
+        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
+    path.write_text(text)
+    sim = kit.sim_run(0.5, PERIOD_S)
+
+    def check():
+        run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        lengths = {len(f.data) for f in run.reply_frames()}
+        assert lengths == {7}
+        gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+        print(f"\nKatz arm: max |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+        assert np.max(gap) < 0.03
+
+    kit.retry(check)
