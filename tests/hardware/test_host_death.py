@@ -116,6 +116,12 @@ def _kill(proc):
     proc.wait(60)
 
 
+@pytest.fixture(autouse=True)
+def _no_lock_files_left(monkeypatch, tmp_path):
+    """The runs lock their udp_multicast group under the test's own lock directory."""
+    monkeypatch.setenv("AMA_LOCK_DIR", str(tmp_path))
+
+
 @pytest.mark.parametrize("check_registers", [True, False],
                          ids=["check_registers", "no_check_registers"])
 def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
