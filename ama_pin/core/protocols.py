@@ -29,7 +29,7 @@ Contract:
 - ``stop(reason)`` makes the arm safe (zero torque, motors disabled); idempotent; never raises.
 - ``stats()`` returns JSON-able timing statistics (period jitter, deadline misses, latency).
 - the other members (:class:`Backend`'s attributes and ``set_gravity_model``,
-  ``frame_records``) have defaults: a backend overrides what it has. A backend without its own
+  ``set_run_limits``, ``frame_records``) have defaults: a backend overrides what it has. A backend without its own
   ``qp_failure_limit`` counts as hardware. :class:`ama_pin.sim.mock.MockBackend` is the smallest
   one, for tests and examples.
 """
@@ -166,9 +166,17 @@ class Backend(ABC):
     def stats(self) -> dict:
         """JSON-able timing statistics of the run so far."""
 
-    def set_gravity_model(self, gravity_nm: Callable[[np.ndarray], np.ndarray]) -> None:
-        """Give the backend the controllers' gravity torque g(q) [N·m] (a damped stop's
-        feed-forward); the default ignores it."""
+    def set_gravity_model(self, gravity_nm: Callable[[np.ndarray], np.ndarray],
+                          name: str = "") -> None:
+        """Give the backend the gravity torque g(q) [N·m] it holds the arm with, and the
+        model's name (the start's hold and a damped stop's feed-forward on motors); the default
+        ignores it."""
+
+    def set_run_limits(self, reference_q_rad: np.ndarray, lower_rad, upper_rad,
+                       velocity_rad_s) -> None:
+        """Give the backend the run's joint reference (N, n) [rad] and the arm's position
+        [rad] and velocity [rad/s] limits (host-side guards on motors); the default ignores
+        them."""
 
     def frame_records(self) -> list | None:
         """The CAN frames sent and received so far, for the run's log (None: no bus)."""

@@ -21,20 +21,26 @@ def _short_scenario(tmp_path, duration_s=0.5):
 
 
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
-    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
+    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics and
+    tracks as the same run on the simulated plant does (the uncompensated MPC drifts on the
+    loaded arm: the tracking guard is widened for it)."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
-                                joint_limit_nm=10.0)
+                                joint_limit_nm=10.0, safety="max_tracking_error_rad = 2.0")
     scenario = _short_scenario(tmp_path)
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out"), "--json"])
     captured = capsys.readouterr()
-    if code != 0 and "no valid reply" in captured.err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {captured.err[-300:]}")
     assert code == 0, captured.err
     report = json.loads(captured.out)
     assert (report["backend"], report["status"], report["n_steps"]) == ("can", "completed", 51)
-    assert report["constraint_violations"] == 0 and report["rms_cartesian_m"] < 1.0
+    # the same run on the simulated plant (no bus): the CAN run tracks as well, within 15 %
+    # (measured: 1–4 %, the bus's latency and the codec's steps)
+    assert main(["run", "--scenario", str(scenario), "--controller", "mpc", "--no-figures",
+                 "--out", str(tmp_path / "sim"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert report["constraint_violations"] == 0
+    assert abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"]) <= 0.15 * sim["rms_cartesian_m"]
 
 
 def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
@@ -42,7 +48,7 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     lo, hi = q0[0] - 0.005, q0[0] + 0.005
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"},
                                 joint_limit_nm=10.0)
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
@@ -71,7 +77,7 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     run.mcap up to the stop are on disk; mcap's reader and `ama log show` read them."""
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
                                          f"{q0[0] + 0.005:.4f}]"},
                                 joint_limit_nm=10.0)
@@ -83,6 +89,11 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["status"] == "stopped"
     assert "beyond its limits" in metrics["reason"]
+    # which motors confirmed the disable, in the metrics and in the reason
+    assert metrics["backend_stats"]["stop"]["confirmed_disabled"] == [1, 2, 3]
+    assert metrics["backend_stats"]["stop"]["unconfirmed"] == {}
+    assert "joint(s) 1, 2, 3 confirmed disabled" in metrics["reason"]
+    assert metrics["backend_stats"]["motor_watchdog"]["2"]["armed"] is True
     counts, status = _read_mcap(out / "run.mcap")
     assert status["status"] == "stopped" and "beyond its limits" in status["reason"]
     assert counts["/ama/joint_states"] == metrics["n_steps"] > 0
@@ -100,8 +111,8 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     scenario = _short_scenario(tmp_path)
     old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
            'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
-           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0')
-    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 10.0",
+           'position_limits_rad = [-2.0944, 1.0472]\ntorque_limit_nm = 7.0')
+    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 7.0",
                                                           "torque_limit_nm = 5.0")})
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -142,8 +153,6 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
     proc.send_signal(getattr(signal, sig))
     err = "".join(lines) + proc.stderr.read()
     assert proc.wait(timeout=60) == 130, err
-    if "no valid reply" in err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {err[-300:]}")
     assert "interrupted" in err and "LIMP" in err, err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]

@@ -16,6 +16,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from ama_pin.core.errors import SafetyStop
 from ama_pin.hardware import damiao_registers as dr
@@ -25,6 +26,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.records.mcap_log import write_run_mcap
 
 PERIOD_S = 0.01
+pytestmark = pytest.mark.usefixtures("motor_model")  # our emulator and the open-firmware model
 
 
 def write_log(run, tmp_path):
@@ -68,7 +70,8 @@ def assert_ended_safely(kit, run, reason: str, tmp_path, enabled: bool = True):
 def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors_file, tmp_path):
     """The host writes TIMEOUT (register 9) at configure; the emulated motors' watchdog is off
     until then. A host frozen for 4 × TIMEOUT: each motor disables itself (status 0xD) after at
-    least TIMEOUT of silence and before the host wakes; then the host stops on that status."""
+    least TIMEOUT of silence and before the host wakes; then the host stops on its own stall
+    guard (200 ms > max_stall_s) before it sends another torque."""
     timeout_s = 0.05
 
     class Frozen(kit.PDGravity):
@@ -81,26 +84,35 @@ def test_host_frozen_motor_disables_itself_after_the_timeout_written(kit, motors
         path, channel = motors_file()
         run = kit.run_over_can(path, channel, controller=lambda: Frozen(), duration_s=0.4,
                                period_s=PERIOD_S, motor_timeout_s=timeout_s)
-        regs = run.backend.stats()["registers"]
-        assert all(int(r["TIMEOUT_READ_BACK"]) == dr.timeout_code(timeout_s) for r in regs.values())
+        stats = run.backend.stats()
+        regs, watchdog = stats["registers"], stats["motor_watchdog"]
+        assert all(w["armed"] and round(w["read_back_s"] / dr.TIMEOUT_UNIT_S)
+                   == dr.timeout_code(timeout_s) for w in watchdog.values())
         assert all(int(r["TIMEOUT"]) == 0 for r in regs.values())  # factory: off until written
         for st in run.emulator.motors:
             assert st.watchdog_trips, "the motor's watchdog never fired"
             _, silence_s = st.watchdog_trips[0]
             assert timeout_s <= silence_s < 4 * timeout_s
-        assert_ended_safely(kit, run, r"lost_communication", tmp_path)
+        assert_ended_safely(kit, run, r"host loop stalled", tmp_path)
 
     kit.retry(check)
 
 
-def test_factory_watchdog_is_off_without_a_write(motors_file):
-    """An emulated motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
+def test_factory_watchdog_is_off_without_a_write(kit, motors_file, motor_model):
+    """A motor that nobody wrote TIMEOUT to stays enabled through a long silence."""
     from ama_pin.hardware.emulator import MotorEmulator
     from ama_pin.hardware.motors import load_motors
     import can
 
     path, channel = motors_file()
-    with MotorEmulator(load_motors(path), channel=channel) as emu:
+    config = load_motors(path)
+    if motor_model == "open":
+        from ama_pin.sim.plant import Plant
+
+        device = kit.open_firmware().OpenFirmwareArm(config, Plant(load_arm()), channel=channel)
+    else:
+        device = MotorEmulator(config, channel=channel)
+    with device as emu:
         bus = can.Bus(interface="virtual", channel=channel)
         bus.send(can.Message(arbitration_id=1, data=mc.ENTER_MOTOR_MODE, is_extended_id=False))
         time.sleep(0.3)
@@ -260,3 +272,80 @@ def test_damped_stop_on_a_host_fault(kit, motors_file, tmp_path):
         assert not [c for _, k, c in frames if k == "command" and c.kd > 0]
 
     kit.retry(check)
+
+
+class QueueFullFor:
+    """A python-can bus whose every send fails with ENOBUFS (a full transmit queue) for
+    ``window_s`` from ``arm()`` on."""
+
+    def __init__(self, bus, window_s: float):
+        self.bus, self.window_s, self.until, self.refused = bus, window_s, None, 0
+
+    def arm(self):
+        self.until = time.perf_counter() + self.window_s
+        self.armed_wall_s = time.time()
+
+    def send(self, msg, timeout=None):
+        if self.until is not None and time.perf_counter() < self.until:
+            import can
+
+            self.refused += 1
+            raise can.CanOperationError("Failed to transmit: [Errno 105] No buffer space available")
+        return self.bus.send(msg, timeout)
+
+    def __getattr__(self, name):
+        return getattr(self.bus, name)
+
+
+def test_stop_through_a_full_queue_retries_until_every_motor_confirms(kit, motors_file):
+    """The controller raises at step 15 and the transmit queue refuses every frame for 100 ms
+    (twice the old give-up time, below the 0.25 s watchdog): the stop keeps retrying, every motor
+    is disabled by the host's frame (not by its watchdog), and the stop reason says which motors
+    confirmed it."""
+    wrapped: list[QueueFullFor] = []
+
+    class Boom(kit.PDGravity):
+        def step(self, k, meas):
+            if k == 15:
+                wrapped[-1].arm()
+                raise ZeroDivisionError("boom")
+            return super().step(k, meas)
+
+    def wrap(bus):
+        wrapped.append(QueueFullFor(bus, 0.1))
+        return wrapped[-1]
+
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, controller=lambda: Boom(), duration_s=0.4,
+                               period_s=PERIOD_S, bus_wrapper=wrap)
+        assert wrapped[-1].refused > 0
+        for st in run.emulator.motors:
+            assert not st.enabled and not st.watchdog_trips, "a motor was left enabled"
+        assert re.search(r"confirm", run.backend.stats()["stop_reason"])
+        disables = [f for f, k, _ in kit.decoded_host_commands(run) if k == "disable"]
+        print(f"\n[queue full 100 ms] last disable frame "
+              f"{(disables[-1].timestamp - wrapped[-1].armed_wall_s) * 1e3:.0f} ms after the "
+              f"fault; {wrapped[-1].refused} sends refused")
+
+    kit.retry(check)
+
+
+def test_timeout_write_that_does_not_take_is_refused_before_enable(kit, motors_file, tmp_path,
+                                                                   motor_model):
+    """A firmware that answers the TIMEOUT write but keeps 0 (the open model's
+    ``ignore_writes``; our emulator takes every write): the read-back names the register and
+    both values, and no enable frame is ever sent — the watchdog would be off."""
+    if motor_model == "emulator":
+        pytest.skip("our emulator takes every register write: the open firmware model covers it")
+
+    def check():
+        path, channel = motors_file()
+        run = kit.run_over_can(path, channel, duration_s=0.2, period_s=PERIOD_S,
+                               emulator_options={"ignore_writes": {dr.Register.TIMEOUT}})
+        assert isinstance(run.error, SafetyStop)
+        assert_ended_safely(kit, run, r"joint 1 .*TIMEOUT \(9\) reads back 0 after writing "
+                            r"5000 \(250 ms\)", tmp_path, enabled=False)
+
+    kit.retry(check)
+
