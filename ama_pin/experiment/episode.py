@@ -75,7 +75,10 @@ def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *
             :class:`RunResult` marked ``completed: false``); the backend was stopped first.
     """
     backend, settings = setup.backend, setup.settings
-    backend.set_gravity_model(setup.dynamics.gravity)  # the damped stop's feed-forward
+    # the start's hold, the damped stop and the host-side guards of real motors
+    backend.set_gravity_model(setup.hold_dynamics.gravity, setup.hold_dynamics.name)
+    backend.set_run_limits(setup.reference.q_rad, *setup.arm.position_limits_rad,
+                           setup.arm.velocity_limit_rad_s)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
         if setup.controller_object is not None:
             ctrl = setup.controller_object

@@ -66,9 +66,13 @@ class RealtimeBackend(Backend):
         """Where the wrapped backend's limits come from."""
         return self.inner.limits_source
 
-    def set_gravity_model(self, gravity_nm) -> None:
+    def set_gravity_model(self, gravity_nm, name: str = "") -> None:
         """Hand g(q) to the wrapped backend."""
-        self.inner.set_gravity_model(gravity_nm)
+        self.inner.set_gravity_model(gravity_nm, name)
+
+    def set_run_limits(self, reference_q_rad, lower_rad, upper_rad, velocity_rad_s) -> None:
+        """Hand the run's reference and limits to the wrapped backend."""
+        self.inner.set_run_limits(reference_q_rad, lower_rad, upper_rad, velocity_rad_s)
 
     def frame_records(self):
         """The wrapped backend's CAN frames (or None)."""

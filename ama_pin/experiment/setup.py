@@ -38,7 +38,7 @@ from ama_pin.sim.pose_sensor import SimulatedPoseSensor
 
 __all__ = ["RunSetup", "BackendFactory", "resolve_setup", "scenario_arm", "make_reference",
            "make_world_reference", "make_base_tracker", "controller_dynamics",
-           "controller_settings", "start_torque", "planning_torque_limit_nm",
+           "controller_settings", "hold_dynamics", "start_torque", "planning_torque_limit_nm",
            "check_holding_torque", "check_controller"]
 
 POSE_SENSOR_STREAM = 3
@@ -68,6 +68,9 @@ class RunSetup:
         simulated: whether the backend is the scenario's own simulator on ``plant``.
         tracker: the drone-pose measurement (None when the run measures no pose).
         tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
+        hold_dynamics: the gravity model the backend holds the arm with (the start's hold on
+            motors, the damped stop, the guards; :func:`hold_dynamics`, or the scenario's plant
+            model for an emulated arm).
         sensor_noise: what the joint-state estimator knows of the sensor (None: nothing to
             filter; :func:`~ama_pin.experiment.build.sensor_noise`).
         compensator: the learned compensator of a compensated controller (else None).
@@ -86,6 +89,7 @@ class RunSetup:
     simulated: bool
     tracker: BaseTracker | None
     tau_start_nm: np.ndarray
+    hold_dynamics: Dynamics | None = None
     sensor_noise: SensorNoise | None = None
     compensator: Compensator | None = None
     controller_object: Controller | None = None
@@ -157,10 +161,16 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     if wrap_backend is not None:
         backend = wrap_backend(backend)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    holding = hold_dynamics(scenario, arm, dynamics)
+    u_start = start_torque(scenario, plant, dynamics if plant is not None else holding,
+                           reference.q_rad[0])
     check_holding_torque(u_start, limit_nm, settings, backend)
     if limit_nm < settings.limits.torque_limit_nm:
         settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    if plant is not None and not simulated:  # an emulated arm: its model is the scenario's plant
+        spec = scenario.plant
+        holding = FullDynamics(arm.with_payload(spec.payload_kg, spec.link_mass_scale),
+                               name="the scenario's plant model (emulated arm)")
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (assemble finds "
                           "or trains it)", "argument")
@@ -169,7 +179,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     u_start = np.array(u_start, float)
     u_start.setflags(write=False)
     return RunSetup(scenario, controller, int(seed), arm, settings, dynamics, reference, plant,
-                    backend, simulated, tracker, u_start, sensor_noise(scenario, backend),
+                    backend, simulated, tracker, u_start, holding, sensor_noise(scenario, backend),
                     compensator if controller in COMPENSATED else None, controller_object)
 
 
@@ -291,10 +301,22 @@ def _coerce(current, value, field: str):
     raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
+def hold_dynamics(scenario: Scenario, arm: Arm, dynamics: Dynamics) -> Dynamics:
+    """The gravity model that holds real motors at the start: the controller's model when it
+    is the identified arm (or the full one), or when the scenario asks for the controller
+    model's gravity by name (``start_torque = "nominal-gravity"``), else the full model of the
+    arm description — never the paper's nominal model by default. (An emulated arm is held
+    with the scenario's plant model, which is its truth.)"""
+    if scenario.controller.model in ("identified", "full") or (
+            scenario.controller.start_torque == "nominal-gravity"):
+        return dynamics
+    return FullDynamics(arm.model, name="full model of the arm description")
+
+
 def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
                  q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    """u(−1): the true holding torque of the loaded plant, or the gravity of ``dynamics``
+    (asked for by the scenario; on real motors ``dynamics`` is :func:`hold_dynamics`)."""
     if scenario.controller.start_torque == "nominal-gravity" or plant is None:
         return np.asarray(dynamics.gravity(q0), float)
     return plant.holding_torque(q0)

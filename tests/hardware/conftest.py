@@ -16,6 +16,7 @@ import pytest
 
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
+from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.hardware.motors import load_motors
@@ -36,9 +37,11 @@ that went out unclamped (above the joint limit but inside the codec range) shows
 
 
 def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
-                 joint_limit_nm: float = JOINT_LIMIT_NM) -> tuple:
+                 joint_limit_nm: float = JOINT_LIMIT_NM, start: str = "hold = false") -> tuple:
     """A copy of the shipped motors file on a fresh virtual channel, every joint limited to
-    ``joint_limit_nm`` (after the ``replace`` edits); returns (path, channel)."""
+    ``joint_limit_nm`` (after the ``replace`` edits), with ``start`` in its ``[start]`` table
+    (default: the direct start, for the tests of the streaming rules; "" keeps the shipped hold
+    start); returns (path, channel)."""
     channel = f"test-can-{next(_channels)}"
     text = DEFAULT_MOTORS.read_text()
     text = text.replace('interface = "socketcan"', 'interface = "virtual"')
@@ -52,9 +55,11 @@ def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
     for old, new in (replace or {}).items():
         assert old in text, old
         text = text.replace(old, new, 1)
-    text = text.replace("torque_limit_nm = 10.0", f"torque_limit_nm = {joint_limit_nm}")
+    text = re.sub(r"torque_limit_nm = 7\.0.*", f"torque_limit_nm = {joint_limit_nm}", text)
     if safety:
         text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
+    if start:
+        text = text.replace("\nhold = true\n", "\n" + start + "\n", 1)
     path = tmp_path / f"{channel}.toml"
     path.write_text(text)
     return path, channel
@@ -216,16 +221,51 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
     return run
 
 
+def open_firmware():
+    """The module tests/hardware/open_firmware.py (loaded by path: tests are no package)."""
+    import importlib.util
+    import sys
+
+    name = "ama_pin_tests_open_firmware"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("open_firmware.py"))
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+MOTOR_MODEL = ["emulator"]
+"""Which motor model :func:`run_over_can` puts behind the bus (set by the ``motor_model``
+fixture): "emulator" (ama_pin.hardware.emulator) or "open" (open_firmware.OpenFirmwareArm)."""
+
+
+def make_backend(motors_path, channel, period_s, plant, faults=(), emulator_options=None,
+                 model: str | None = None, **backend_options):
+    """A CAN backend on the virtual ``channel`` with the current motor model behind it."""
+    model = model or MOTOR_MODEL[0]
+    safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
+    backend_options = {"stale_after_periods": safety.stale_after_periods,
+                       "reply_timeout_s": safety.reply_timeout_s, **backend_options}
+    if model == "emulator":
+        return make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
+                                plant=plant, faults=tuple(faults),
+                                emulator_options=emulator_options, **backend_options)
+    OpenFirmwareArm = open_firmware().OpenFirmwareArm
+    options = dict(emulator_options or {})
+    device = OpenFirmwareArm(load_motors(motors_path), plant, channel=channel,
+                             faults=tuple(faults), registers=options.pop("registers", None),
+                             ignore_writes=options.pop("ignore_writes", ()))
+    return CanBackend(load_motors(motors_path), period_s, interface="virtual", channel=channel,
+                      emulator=device, **backend_options)
+
+
 def _run_once(motors_path, channel, controller, duration_s, period_s, faults, plant,
               torque_limit_nm, slew_limit_nm, emulator_options=None, backend_options=None) -> CanRun:
     plant = plant or Plant(load_arm())
     controller = controller or PDGravity()
-    safety = load_motors(motors_path).safety  # the file's thresholds, not the emulate defaults
-    backend = make_can_backend(motors_path, "virtual", channel, period_s, emulate=True,
-                               plant=plant, faults=tuple(faults),
-                               stale_after_periods=safety.stale_after_periods,
-                               reply_timeout_s=safety.reply_timeout_s,
-                               emulator_options=emulator_options, **(backend_options or {}))
+    backend = make_backend(motors_path, channel, period_s, plant, faults, emulator_options,
+                           **(backend_options or {}))
     if hasattr(controller, "set_gravity_model") or hasattr(backend, "set_gravity_model"):
         backend.set_gravity_model(FullDynamics(load_arm().model).gravity)
     sniffer = Sniffer(channel)
@@ -244,6 +284,19 @@ def _run_once(motors_path, channel, controller, duration_s, period_s, faults, pl
                   extra={"controller": controller, "reference": reference})
 
 
+def sim_run(duration_s: float = 0.4, period_s: float = 0.01, controller=None,
+            joint_limit_nm: float = JOINT_LIMIT_NM):
+    """The same PD+gravity run on the simulated plant with no bus (the sim backend): the
+    trajectory a CAN run must reproduce, up to the bus's latency and the codec's steps."""
+    from ama_pin.sim.backend import SimBackend
+
+    reference = sine_reference(duration_s, period_s)
+    tau_hold = FullDynamics(load_arm().model).gravity(reference.q_rad[0])
+    backend = SimBackend(Plant(load_arm()), period_s, torque_limit_nm=np.full(3, joint_limit_nm))
+    return run_closed_loop(backend, controller or PDGravity(), reference, tau_hold,
+                           np.full(3, 10.0), np.full(3, 10.0))
+
+
 def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool = True) -> list:
     """RunFailed for ``reason``; every torque frame within the joint's limit (and kp = kd = 0
     when ``pure_torque``); the zero commands then the disables of every motor last; enabled
@@ -260,15 +313,18 @@ def assert_frames_safe(run, reason: str, pure_torque: bool = True, enabled: bool
             if pure_torque:
                 assert cmd.kp == 0.0 and cmd.kd == 0.0
     n = len(run.config.motors)
-    tail = frames[-2 * n:]
-    assert [k for _, k, _ in tail] == ["command"] * n + ["disable"] * n
-    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in tail[:n])  # τ = 0 → −2.4 mN·m
-    assert sorted(f.arbitration_id for f, _, _ in tail[n:]) == sorted(limits)
     kinds = [k for _, k, _ in frames]
+    last_command = max(i for i, k in enumerate(kinds) if k == "command")
+    zeros, disables = frames[last_command + 1 - n:last_command + 1], frames[last_command + 1:]
+    assert [k for _, k, _ in zeros] == ["command"] * n
+    assert all(abs(c.torque_nm) < 3e-3 for _, _, c in zeros)  # τ = 0 → −2.4 mN·m
+    # then disables only (re-sent to a motor that did not confirm), every motor at least once
+    assert {k for _, k, _ in disables} == {"disable"}
+    assert sorted({f.arbitration_id for f, _, _ in disables}) == sorted(limits)
     assert kinds.count("enable") == (n if enabled else 0)  # enabled once, never re-enabled
     assert "zero" not in kinds  # never SET_ZERO: it would redefine the encoder zero mid-run
     if enabled:
-        assert max(i for i, k in enumerate(kinds) if k == "enable") < len(frames) - 2 * n
+        assert max(i for i, k in enumerate(kinds) if k == "enable") < last_command + 1 - n
     return frames
 
 
@@ -283,7 +339,18 @@ def kit():
     return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
                            run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
                            sine_reference=sine_reference, retry=retry_if_starved,
+                           make_backend=make_backend, open_firmware=open_firmware,
+                           sim_run=sim_run,
                            assert_frames_safe=assert_frames_safe, note_run=note_run)
+
+
+@pytest.fixture(params=["emulator", "open"], ids=["emulator", "open-firmware"])
+def motor_model(request):
+    """Run the test against our emulator, then against the model written from the open
+    drivers (tests/hardware/open_firmware.py): ``kit.run_over_can`` uses it."""
+    MOTOR_MODEL[0] = request.param
+    yield request.param
+    MOTOR_MODEL[0] = "emulator"
 
 
 @pytest.fixture

@@ -1,5 +1,6 @@
 """The motors file: strict reading, id and range checks before any bus is opened."""
 
+import numpy as np
 import pytest
 
 from ama_pin.core.errors import ConfigError
@@ -53,15 +54,15 @@ def test_damiao_ids_above_15_rejected(tmp_path):
 
 def test_torque_limit_above_motor_range_rejected(tmp_path):
     """A 12 N·m joint limit on a ±10 N·m DM-J4310 → ConfigError (it would wrap)."""
-    text = BASE.replace("torque_limit_nm = 10.0", "torque_limit_nm = 12.0", 1)
+    text = BASE.replace("torque_limit_nm = 7.0", "torque_limit_nm = 12.0", 1)
     with pytest.raises(ConfigError, match="torque range"):
         load_motors(_write(tmp_path, text))
 
 
 def test_gear_ratio_scales_torque_check(tmp_path):
     """With a 2:1 reduction, 18 N·m at the joint is 9 N·m at the motor: accepted."""
-    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-6.2832, 6.2832]\n"
-                        "torque_limit_nm = 10.0",
+    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-1.5708, 1.5708]\n"
+                        "torque_limit_nm = 7.0",
                         "gear_ratio = 2.0\nposition_limits_rad = [-6.0, 6.0]\n"
                         "torque_limit_nm = 18.0", 1)
     cfg = load_motors(_write(tmp_path, text))
@@ -70,7 +71,7 @@ def test_gear_ratio_scales_torque_check(tmp_path):
 
 def test_position_limits_beyond_encoder_range_rejected(tmp_path):
     """Joint limits mapping outside the ±12.5 rad position field → ConfigError."""
-    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 3.0", 1)
+    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 9.0", 1)  # ±1.5708 rad → ±14.1 rad
     with pytest.raises(ConfigError, match="position range"):
         load_motors(_write(tmp_path, text))
 
@@ -88,7 +89,7 @@ def test_missing_joint_and_unknown_key_rejected(tmp_path):
 def test_joint_motor_mapping_roundtrip(tmp_path):
     """direction −1, offset 0.3, gear 2: q_m = 0.3 − 2 q; the reply maps back to q, q̇, τ."""
     text = BASE.replace("direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n"
-                        "position_limits_rad = [-6.2832, 6.2832]",
+                        "position_limits_rad = [-1.5708, 1.5708]",
                         "direction = -1\nzero_offset_rad = 0.3\ngear_ratio = 2.0\n"
                         "position_limits_rad = [-3.0, 3.0]", 1)
     m = load_motors(_write(tmp_path, text)).motors[0]
@@ -122,3 +123,45 @@ def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
     assert (real.reply_timeout_s, real.stale_after_periods) == (0.0015, 2.0)
     assert real.transactions_per_cycle == 2
     assert make_can_backend(path, "virtual", "unused", 0.002).transactions_per_cycle == 1
+
+
+@pytest.mark.parametrize("profile,ranges,peak_nm", [
+    # the vendor's parameter table (PMAX rad, VMAX rad/s, TMAX N·m; peak torque N·m)
+    ("DM-J4310", (12.5, 30.0, 10.0), 7.0),
+    ("DM-J4340", (12.5, 8.0, 28.0), 27.0),
+    ("DM-J8009", (12.5, 45.0, 54.0), 40.0),
+])
+def test_damiao_profiles_and_the_default_torque_limit_is_the_datasheet_peak(tmp_path, profile,
+                                                                             ranges, peak_nm):
+    """A motor without torque_limit_nm gets the datasheet peak × gear_ratio (2 here), not the
+    codec range; the ranges are the vendor's factory PMAX/VMAX/TMAX."""
+    from ama_pin.hardware.profiles import PROFILES
+
+    text = BASE.replace('profile = "DM-J4310"', f'profile = "{profile}"')
+    text = text.replace("torque_limit_nm = 7.0\n", "")
+    text = text.replace("gear_ratio = 1.0", "gear_ratio = 2.0").replace("[-6.2832, 6.2832]", "[-3.0, 3.0]")
+    cfg = load_motors(_write(tmp_path, text))
+    p = PROFILES[profile].ranges
+    assert (p.position_rad[1], p.velocity_rad_s[1], p.torque_nm[1]) == ranges
+    assert [m.torque_limit_nm for m in cfg.motors] == [2.0 * peak_nm] * 3
+
+
+def test_builtin_scenarios_run_inside_the_shipped_joint_limits():
+    """Every built-in scenario's joint reference stays 0.3 rad inside the shipped motors file's
+    position limits (this arm's range) and below the description's velocity limits."""
+    from ama_pin.core.resources import SCENARIO_DIR
+    from ama_pin.experiment.setup import make_reference, scenario_arm
+    from ama_pin.experiment.scenario import load_scenario
+
+    motors = load_motors(DEFAULT_MOTORS).motors
+    lo = np.array([m.position_limits_rad[0] for m in motors])
+    hi = np.array([m.position_limits_rad[1] for m in motors])
+    names = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    assert len(names) >= 6
+    for name in names:
+        scenario = load_scenario(name)
+        arm = scenario_arm(scenario)
+        ref = make_reference(scenario, arm, train=False)
+        assert np.all(ref.q_rad.min(axis=0) >= lo + 0.3), name
+        assert np.all(ref.q_rad.max(axis=0) <= hi - 0.3), name
+        assert np.all(np.abs(ref.dq_rad_s).max(axis=0) < arm.velocity_limit_rad_s), name
