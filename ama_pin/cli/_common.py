@@ -1,5 +1,5 @@
 """Helpers shared by the subcommands: the arm arguments (``--description``, ``--no-train``), the
-backend and bus arguments, the ``--json`` flag, JSON output, argument types. Built once here, used by every command (light:
+controllers' model (``--model``), the backend and bus arguments, the ``--json`` flag, JSON output, argument types. Built once here, used by every command (light:
 argparse only; loading the arm is :mod:`ama_pin.cli._arm`)."""
 
 from __future__ import annotations
@@ -26,6 +26,17 @@ def add_arm_arguments(parser, *, learned: bool = False) -> None:
         parser.add_argument("--no-train", action="store_true",
                             help="do not train missing IK networks / compensator on first use: "
                             "exit 2 naming the command that trains them")
+
+
+def add_model_argument(parser, default: str | None = None) -> None:
+    """Add ``--model nominal|nominal-vertical|full|FILE.toml``: the controllers' model — a named
+    model, or an identified arm description (as ``ama identify`` writes it); default: the
+    scenario's ``[controller] model`` (or ``default``)."""
+    parser.add_argument("--model", default=default, metavar="nominal|full|FILE.toml",
+                        help="the controllers' model: nominal (the paper's Eq. 8), "
+                        "nominal-vertical, full (Pinocchio, the description's arm) or an "
+                        "identified arm description FILE.toml (ama identify); default: "
+                        + (default or "the scenario's [controller] model"))
 
 
 def add_scenario_argument(parser, what: str = "") -> None:

@@ -16,7 +16,7 @@ __all__ = ["ARGUMENT_FLAGS", "cli_message", "train_command"]
 
 ARGUMENT_FLAGS = {"out_dir": "--out", "out": "--out", "html": "--html", "seeds": "--seeds",
                   "rounds": "--rounds", "window": "--window", "emulate": "--emulate",
-                  "interface": "--interface"}
+                  "interface": "--interface", "model": "--model"}
 """The flag of each library argument that a command passes through unchanged."""
 
 _ASSIGNMENT = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, ARGUMENT_FLAGS))

@@ -1,15 +1,16 @@
-"""``ama dynamics Q1 Q2 Q3 [--dq D1 D2 D3] [--model full|nominal]``: M, C q̇ + G and G."""
+"""``ama dynamics Q1 Q2 Q3 [--dq D1 D2 D3] [--model full|nominal|FILE.toml]``: M, C q̇ + G and G."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, add_model_argument, print_json
 from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli.fk import add_joint_args, add_vector_arg, joint_angles
 from ama_pin.core.errors import ConfigError
-from ama_pin.model.dynamics import FullDynamics, NominalDynamics
+from ama_pin.experiment.scenario import controller_model_choice
+from ama_pin.experiment.setup import model_dynamics
 
 
 def register(subparsers) -> None:
@@ -21,11 +22,15 @@ def register(subparsers) -> None:
         "computeGeneralizedGravity) or the paper's nominal model (Eq. 8).")
     add_joint_args(parser)
     add_vector_arg(parser, "--dq", ("D1", "D2", "D3"), "joint velocities [rad/s] (default 0)")
-    parser.add_argument("--model", choices=("full", "nominal"), default="full",
-                        help="full (Pinocchio, default) or nominal (paper Eq. 8)")
+    add_model_argument(parser, default="full")
     add_arm_arguments(parser)
     add_json_flag(parser)
     parser.set_defaults(func=run)
+
+
+def _choice(text: str, arm):
+    model, identified = controller_model_choice(text)
+    return model, arm, identified
 
 
 def run(args) -> int:
@@ -39,8 +44,7 @@ def run(args) -> int:
         i = int(np.argmax(np.abs(dq) - limit))
         raise ConfigError("--dq", f"D{i + 1} = {dq[i]:g} rad/s exceeds the velocity limit "
                           f"{limit[i]:g} rad/s", "argument")
-    dyn = FullDynamics(arm.model) if args.model == "full" else \
-        NominalDynamics.from_description(arm.description)
+    dyn = model_dynamics(*_choice(args.model, arm))
     result = {"model": args.model, "q_rad": q, "dq_rad_s": dq, "M": dyn.mass_matrix(q),
               "nle_nm": dyn.nonlinear_effects(q, dq), "gravity_nm": dyn.gravity(q)}
     if args.json:

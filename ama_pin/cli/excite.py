@@ -23,6 +23,7 @@ from ama_pin.cli._common import (
     add_arm_arguments,
     add_backend_arguments,
     add_json_flag,
+    add_model_argument,
     add_scenario_argument,
     finite_float,
     print_json,
@@ -34,7 +35,7 @@ from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, excitation_setup,
                                        prepare_excitation, run_excitation, write_excitation_log)
-from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.scenario import load_scenario, with_controller_model
 
 
 def register(subparsers) -> None:
@@ -56,6 +57,7 @@ def register(subparsers) -> None:
                    help="output folder (default: out/excite/)")
     add_scenario_argument(p, "the plant, disturbances, noise and controller model")
     p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
+    add_model_argument(p)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--excitation-seed", type=int, default=0,
                    help="random start of the coefficient optimisation")
@@ -71,7 +73,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Design, run and log the excitation."""
-    scenario = load_scenario(args.scenario)
+    scenario = with_controller_model(load_scenario(args.scenario), args.model)
     if args.seed < 0 or args.excitation_seed < 0:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
     if args.sweep < 0:

@@ -23,7 +23,7 @@ from ama_pin.cli._arm import description_arm, may_train
 from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
-                                 add_scenario_argument, print_json)
+                                 add_model_argument, add_scenario_argument, print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
@@ -45,6 +45,7 @@ def register(subparsers) -> None:
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     add_scenario_argument(p)
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
+    add_model_argument(p)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
@@ -127,7 +128,7 @@ def _run(args) -> int:
         setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
                          wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
-                         train=may_train(args), quiet=args.json)
+                         train=may_train(args), quiet=args.json, model=args.model)
         plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
         with live_viewer(args, scenario, plant, title, arm=arm) as live:

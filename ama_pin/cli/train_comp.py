@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._arm import load_arm_arg
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, add_scenario_argument, print_json
+from ama_pin.cli._common import (add_arm_arguments, add_json_flag, add_model_argument,
+                                 add_scenario_argument, print_json)
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.scenario import load_scenario, with_controller_model
 from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
@@ -44,6 +45,7 @@ def register(subparsers) -> None:
         "its key (the hashes of the arm, the scenario and the controller settings); "
         "`ama run` then finds it.")
     add_scenario_argument(p, "whose compensator")
+    add_model_argument(p)
     add_arm_arguments(p)
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write the weights here instead of the user cache (e.g. to regenerate "
@@ -66,7 +68,7 @@ def run(args) -> int:
     """Train, save, report."""
 
     seeds = check_training_seeds(parse_seeds(args.seeds))
-    scenario = load_scenario(args.scenario)
+    scenario = with_controller_model(load_scenario(args.scenario), args.model)
     arm = load_arm_arg(args, scenario)
     with progress(total=len(seeds) * args.rounds, desc=f"train-comp {scenario.name}",
                   quiet=args.json) as bar:

@@ -27,7 +27,7 @@ from ama_pin.control.factory import COMPENSATED
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
 from ama_pin.experiment.episode import RunResult, run_episode
-from ama_pin.experiment.scenario import Scenario
+from ama_pin.experiment.scenario import Scenario, with_controller_model
 from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller,
                                       controller_settings, resolve_setup, scenario_arm)
 from ama_pin.experiment.training import ensure_compensator
@@ -45,7 +45,7 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
              settings: ControllerSettings | None = None, kernel: str | None = None,
              compensator: Compensator | None = None, train: bool = True, quiet: bool = False,
              pose_source: PoseSource | None = None, reference: JointReference | None = None,
-             controller_object: Controller | None = None) -> RunSetup:
+             controller_object: Controller | None = None, model: str | None = None) -> RunSetup:
     """The :class:`~ama_pin.experiment.setup.RunSetup` of ``controller`` on ``scenario`` with
     disturbance seed ``seed``: the arm and the settings resolved, the learned parts found (or
     trained), then :func:`~ama_pin.experiment.setup.resolve_setup` (whose arguments the others
@@ -59,6 +59,9 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
         compensator: a compensator in place of the stored one (None: the scenario's, found in
             the shipped weights or the cache, or trained now when ``train``).
         train: train missing learned parts now (else a ConfigError naming the command).
+        model: the controllers' model in place of the scenario's ``[controller] model``: a
+            name or the path of an identified description
+            (:func:`~ama_pin.experiment.scenario.with_controller_model`).
         quiet: no progress bars while training.
 
     Raises:
@@ -66,6 +69,7 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
             mismatched weights (``WeightsMismatch``), unreachable reference.
     """
     check_controller(controller)
+    scenario = with_controller_model(scenario, model)
     arm = arm or scenario_arm(scenario)
     given = settings
     if kernel is not None:

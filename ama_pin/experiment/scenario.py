@@ -16,7 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ama_pin.control.settings import STATE_ESTIMATORS
@@ -28,7 +28,9 @@ from ama_pin.sim.base_motion import AXES, ROTATION_AXES
 from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
-CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
+MODEL_NAMES = ("nominal", "nominal-vertical", "full")
+"""The controllers' models chosen by name; an identified description is chosen by its path."""
+CONTROLLER_MODELS = (*MODEL_NAMES, "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
@@ -378,9 +380,44 @@ def _read_reference(top: Fields, src: str, period: float) -> ReferenceSpec:
     return ReferenceSpec(points, duration, branch, frame, base_rates, rate_filter_hz)
 
 
+def controller_model_choice(choice: str, relative_to: str | Path | None = None,
+                            field: str = "model") -> tuple[str, str]:
+    """(``ControllerSpec.model``, ``identified_description``) of a controller-model choice: a
+    name of :data:`MODEL_NAMES`, or the path of an identified arm description (``*.toml``, as
+    ``ama identify`` writes it; relative to the file ``relative_to``, else to the working
+    folder), which must exist.
+
+    Raises:
+        ConfigError: neither a name nor an existing ``.toml`` file (naming ``field``).
+    """
+    text = str(choice).strip()
+    if text in MODEL_NAMES:
+        return text, ""
+    if not text.endswith(".toml"):
+        raise ConfigError(field, f"expected {', '.join(MODEL_NAMES)} or the path of an identified "
+                          f"arm description (FILE.toml), got {text!r}", "argument")
+    path = (resolve_relative(text, relative_to) if relative_to is not None
+            else Path(text).expanduser().resolve())
+    if not path.is_file():
+        raise ConfigError(field, f"no such file: {path} (an identified arm description, "
+                          "written by ama identify)", "argument")
+    return "identified", str(path)
+
+
+def with_controller_model(scenario: Scenario, choice: str | None,
+                          field: str = "model") -> Scenario:
+    """``scenario`` with the controllers' model of ``choice`` (:func:`controller_model_choice`,
+    a path relative to the working folder); None keeps the scenario's."""
+    if choice is None:
+        return scenario
+    model, identified = controller_model_choice(choice, None, field)
+    return replace(scenario, controller=replace(scenario.controller, model=model,
+                                                identified_description=identified))
+
+
 def _read_controller(top: Fields, path: Path) -> ControllerSpec:
     with top.sub("controller") as f:
-        model = f.str("model", "nominal", choices=CONTROLLER_MODELS)
+        model_text = f.str("model", "nominal")
         compensator = f.str("compensator", "standard")
         start = f.str("start_torque", "holding", choices=START_TORQUES)
         settings_table = f.raw("settings", {}, expected="a table")
@@ -389,15 +426,23 @@ def _read_controller(top: Fields, path: Path) -> ControllerSpec:
         online = f.bool("online_learning", True)
         state_estimator = f.str("state_estimator", "none", choices=STATE_ESTIMATORS)
         identified = f.str("identified_description", "")
-        if model == "identified":
-            if not identified:
-                raise f.error("identified_description", 'expected the identified arm description '
-                              '(written by identification) with model = "identified"')
-            identified = str(resolve_relative(identified, path))
-            if not Path(identified).is_file():
-                raise f.error("identified_description", f"no such file: {identified}")
-        elif identified:
-            raise f.error("identified_description", 'only with model = "identified"')
+        try:
+            if model_text == "identified":  # the older spelling: the file in its own key
+                if not identified:
+                    raise f.error("identified_description", 'expected the identified arm '
+                                  'description (written by identification) with model = '
+                                  '"identified" (or write model = "FILE.toml")')
+                model, identified = controller_model_choice(identified, path,
+                                                            "identified_description")
+            elif identified:
+                raise f.error("identified_description", 'only with model = "identified" (or '
+                              'write model = "FILE.toml")')
+            else:
+                model, identified = controller_model_choice(model_text, path)
+        except ConfigError as exc:
+            if exc.field.startswith("controller."):
+                raise
+            raise f.error(exc.field, exc.message) from None
     return ControllerSpec(model, compensator, start, tuple(sorted(_flatten(settings_table))),
                           online_learning=online, identified_description=identified,
                           state_estimator=state_estimator)

@@ -238,19 +238,36 @@ def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
 
 
 def controller_dynamics(scenario: Scenario, arm: Arm) -> Dynamics:
-    """The controllers' model: the paper's nominal model (either reading of its angles), the
-    full model of the nominal arm, or the full model of the identified arm description (which
-    must share the arm's kinematics)."""
-    if scenario.controller.model == "full":
+    """The controllers' model of the scenario's ``[controller] model`` (:func:`model_dynamics`)."""
+    return model_dynamics(scenario.controller.model, arm,
+                          scenario.controller.identified_description,
+                          scenario.source or "scenario")
+
+
+def model_dynamics(model: str, arm: Arm, identified_description: str = "",
+                   source: str = "argument") -> Dynamics:
+    """The one rule from a model choice to the controllers' dynamics: the paper's nominal
+    model (either reading of its angles), the full model of the nominal arm, or the full model
+    of an identified arm description (which must share the arm's kinematics).
+
+    Args:
+        model: "nominal", "nominal-vertical", "full" or "identified"
+            (:func:`~ama_pin.experiment.scenario.controller_model_choice` maps a path to it).
+        identified_description: the description's file, with ``model = "identified"``.
+
+    Raises:
+        ConfigError: an identified description of other kinematics.
+    """
+    if model == "full":
         return FullDynamics(arm.model, name="full")
-    if scenario.controller.model == "nominal-vertical":
+    if model == "nominal-vertical":
         return VerticalNominalDynamics.from_description(arm.description)
-    if scenario.controller.model == "identified":
-        identified = load_arm(scenario.controller.identified_description)
+    if model == "identified":
+        identified = load_arm(identified_description)
         if identified.geometry != arm.geometry or (identified.description.locked_joints_rad
                                                    != arm.description.locked_joints_rad):
             raise ConfigError("controller.identified_description", "the identified description's "
-                              "kinematics differ from the run's arm", scenario.source or "scenario")
+                              "kinematics differ from the run's arm", source)
         return FullDynamics(identified.model, name="identified")
     return NominalDynamics.from_description(arm.description)
 

@@ -134,3 +134,27 @@ def test_description_of_another_robot_exits_2(capsys, tmp_path):
     offset = tmp_path / "offset.toml"
     offset.write_text(text.replace("[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.4318, 0.15, 10.0]"), encoding="utf-8")
     _fails(capsys, ["info", "--description", str(offset)], "kinematics.table")
+
+
+def test_dynamics_of_an_identified_description_file(capsys, tmp_path):
+    """`ama dynamics --model FILE.toml`: M and G of that file's arm (Pinocchio's CRBA and
+    gravity of the file, a heavier forearm than the package's arm); a bad choice exits 2
+    naming --model."""
+    from ama_pin.core.resources import DEFAULT_DESCRIPTION
+
+    head, tube = DEFAULT_DESCRIPTION.read_text().split('name = "forearm_tube"')
+    path = tmp_path / "heavier.toml"
+    path.write_text(head + 'name = "forearm_tube"' + tube.replace("mass_kg = 0.15",
+                                                                  "mass_kg = 0.40", 1))
+    q = np.array([0.3, -0.8, 1.1])
+    out = _json(capsys, ["dynamics", *map(str, q), "--model", str(path), "--json"])
+    model = load_arm(path).model
+    data = model.createData()
+    np.testing.assert_allclose(out["gravity_nm"], pin.computeGeneralizedGravity(model, data, q),
+                               atol=1e-9)
+    m = pin.crba(model, data, q)
+    np.testing.assert_allclose(out["M"], np.triu(m) + np.triu(m, 1).T, atol=1e-9)
+    default = load_arm().model
+    assert not np.allclose(out["gravity_nm"], pin.computeGeneralizedGravity(
+        default, default.createData(), q), atol=1e-3)
+    _fails(capsys, ["dynamics", "0", "0", "0", "--model", "heavy"], "--model")

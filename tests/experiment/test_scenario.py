@@ -150,3 +150,68 @@ def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
     path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
     with pytest.raises(ConfigError, match="arm.mass"):
         load_scenario(path)
+
+
+def _heavier_arm_file(tmp_path):
+    """A description with a heavier forearm tube (0.15 → 0.40 kg), written beside the test."""
+    text = DEFAULT_DESCRIPTION.read_text()
+    head, tube = text.split('name = "forearm_tube"')
+    tube = tube.replace("mass_kg = 0.15", "mass_kg = 0.40", 1)
+    path = tmp_path / "heavier.toml"
+    path.write_text(head + 'name = "forearm_tube"' + tube)
+    return path
+
+
+def _scenario_with_model(tmp_path, value: str):
+    text = (SCENARIO_DIR / "standard.toml").read_text().replace(
+        'model = "nominal"', f'model = "{value}"')
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path
+
+
+def test_model_as_a_path_is_the_identified_description_of_that_file(tmp_path):
+    """`[controller] model = "FILE.toml"` (relative to the scenario), `with_controller_model`
+    and `assemble(model=…)`: the controllers' gravity is Pinocchio's of that file's arm (a
+    heavier forearm: 0.25 kg more than the package's arm at the elbow's lever), not the
+    description's; a name keeps its meaning."""
+    import pinocchio as pin
+
+    from ama_pin.experiment.assemble import assemble
+    from ama_pin.experiment.scenario import with_controller_model
+    from ama_pin.experiment.setup import controller_dynamics
+    from ama_pin.model.robot import load_arm
+
+    heavier = _heavier_arm_file(tmp_path)
+    q = np.array([0.3, -0.8, 1.1])
+    truth = pin.computeGeneralizedGravity(load_arm(heavier).model,
+                                          load_arm(heavier).model.createData(), q)
+    default = load_arm()
+    base = pin.computeGeneralizedGravity(default.model, default.model.createData(), q)
+    assert np.abs(truth - base).max() > 0.1  # the two arms differ where the test looks
+    from_file = load_scenario(_scenario_with_model(tmp_path, "heavier.toml"))
+    assert from_file.controller.model == "identified"
+    np.testing.assert_allclose(controller_dynamics(from_file, default).gravity(q), truth,
+                               atol=1e-10)
+    overridden = with_controller_model(load_scenario("standard"), str(heavier))
+    np.testing.assert_allclose(controller_dynamics(overridden, default).gravity(q), truth,
+                               atol=1e-10)
+    setup = assemble(load_scenario("standard"), "pid", 0, model=str(heavier), train=False)
+    np.testing.assert_allclose(setup.dynamics.gravity(q), truth, atol=1e-10)
+    full = with_controller_model(load_scenario("standard"), "full")
+    np.testing.assert_allclose(controller_dynamics(full, default).gravity(q), base, atol=1e-10)
+
+
+@pytest.mark.parametrize("value, needle", [("bogus", "FILE.toml"), ("missing.toml", "no such file"),
+                                           ("arm.yaml", "FILE.toml")])
+def test_model_choice_refuses_what_is_neither_a_name_nor_a_description(tmp_path, value, needle):
+    """A model that is no name and no existing .toml file: ConfigError naming the field, in the
+    scenario file and as the command-line choice."""
+    from ama_pin.experiment.scenario import with_controller_model
+
+    with pytest.raises(ConfigError) as info:
+        load_scenario(_scenario_with_model(tmp_path, value))
+    assert info.value.field == "controller.model" and needle in info.value.message
+    with pytest.raises(ConfigError) as info:
+        with_controller_model(load_scenario("standard"), value)
+    assert info.value.field == "model" and needle in info.value.message
