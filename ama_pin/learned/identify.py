@@ -9,8 +9,11 @@ Steps (docs/identify.md):
    the torque passes through the same filter, so the filter's lag and attenuation are the same on
    both sides of τ = Y π.
 3. The stacked regressor (with the base motion when the log carries it), friction columns, the
-   base-parameter fit (prior-free) and the physically consistent structured fit
-   (:mod:`ama_pin.model.identification`).
+   base-parameter fit (prior-free: it says which base parameters the excitation leaves
+   undetermined), and the physically consistent fit of ``settings.fit``: "consistent" (every
+   body's π, log-Cholesky, the description as a prior of weight ``prior_relative_std``;
+   :mod:`ama_pin.model.consistent_fit`) or "scale+payload" (one mass scale and a wrist payload;
+   :func:`~ama_pin.model.identification.fit_structured`).
 4. Validation on held-out data: the last log, or the last ``holdout_fraction`` of a single log.
 """
 
@@ -29,14 +32,21 @@ from ama_pin.core.rms import rms
 from ama_pin.model.description import Friction
 from ama_pin.model.description_writer import description_toml
 from ama_pin.model.dynamics import NominalDynamics
+from ama_pin.model.consistent_fit import (DEFAULT_PRIOR_RELATIVE_STD, ConsistentFit,
+                                          fit_consistent, pseudo_inertia)
+from ama_pin.model.description import Body
 from ama_pin.model.identification import (PAYLOAD_RADIUS_M, Regressor, base_parameters,
                                           fit_structured, friction_columns, inertial_parameters,
-                                          payload_parameters, physically_consistent,
-                                          strongest_tone, tone_columns, weighted_least_squares,
+                                          link_inertials, payload_parameters,
+                                          physically_consistent, strongest_tone, tone_columns,
+                                          unexcited_parameters, weighted_least_squares,
                                           LinearFit)
 from ama_pin.model.robot import Arm, load_arm
 
-__all__ = ["IdentificationLog", "read_log", "IdentifySettings", "joint_derivatives", "Samples",
+FITS = ("consistent", "scale+payload")
+"""The physically consistent fits ``ama identify --fit`` offers (docs/identify.md)."""
+
+__all__ = ["FITS", "IdentificationLog", "read_log", "IdentifySettings", "joint_derivatives", "Samples",
            "prepare", "Identification", "find_disturbance_tones", "identify", "validation_rms",
            "identified_bodies", "write_identified_description", "identify_logs"]
 
@@ -108,6 +118,11 @@ class IdentifySettings:
             this multiple of the median power in the search band.
         tone_min_hz: lowest tone frequency searched [Hz] (slower disturbances cannot be told
             from a drift on a log of a few seconds; the highest is ``cutoff_hz``).
+        fit: "consistent" (every body, the default) or "scale+payload" (:data:`FITS`).
+        prior_relative_std: ρ, the weight of the description as a prior in the consistent fit
+            (:mod:`ama_pin.model.consistent_fit`).
+        unexcited_relative_std: a base parameter whose prior-free standard deviation exceeds
+            this fraction of its size is reported as not seen by the excitation.
     """
 
     cutoff_hz: float = 4.0
@@ -120,6 +135,17 @@ class IdentifySettings:
     disturbance_tones: int = 4
     tone_threshold: float = 50.0
     tone_min_hz: float = 0.2
+    fit: str = "consistent"
+    prior_relative_std: float = DEFAULT_PRIOR_RELATIVE_STD
+    unexcited_relative_std: float = 0.1
+
+    def __post_init__(self):
+        if self.fit not in FITS:
+            raise ConfigError("fit", f"expected one of {', '.join(FITS)}, got {self.fit!r}",
+                              "argument")
+        if not (self.prior_relative_std > 0 and np.isfinite(self.prior_relative_std)):
+            raise ConfigError("prior_relative_std", f"expected a relative standard deviation "
+                              f"> 0, got {self.prior_relative_std}", "argument")
 
 
 def _lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int) -> np.ndarray:
@@ -221,10 +247,22 @@ class Identification:
     base_offset_note: str
     n_samples: int
     disturbance_tones_hz: list = field(default_factory=list)
+    consistent: ConsistentFit | None = None
 
     def rigid_parameters(self) -> np.ndarray:
-        """The identified π (physically consistent)."""
-        return self.structured.pi
+        """The identified π of the chosen fit (physically consistent)."""
+        return self.consistent.pi if self.consistent is not None else self.structured.pi
+
+    def friction(self) -> tuple[np.ndarray, np.ndarray]:
+        """(viscous b [N·m·s/rad], Coulomb c [N·m]) per joint of the chosen fit."""
+        fit = self.consistent if self.consistent is not None else self.structured
+        return fit.viscous_nm_s_rad, fit.coulomb_nm
+
+    def unexcited(self) -> list[dict]:
+        """The base parameters this excitation leaves undetermined
+        (:func:`~ama_pin.model.identification.unexcited_parameters`)."""
+        return unexcited_parameters(self.basis, self.base_fit.std, self.pi_description,
+                                    self.settings.unexcited_relative_std)
 
 
 def _matrices(reg: Regressor, s: Samples, eps: float):
@@ -312,15 +350,18 @@ def identify(train: Samples, arm: Arm, settings: IdentifySettings) -> Identifica
                 else np.zeros((len(tau), 0)))
     base_fit = weighted_least_squares(np.hstack([y_i, fr, nuisance]), tau - offset, lag=lag)
     structured = fit_structured(y, fr, tau, pi_desc, pi_pay, lag=lag, nuisance=nuisance)
+    consistent = (fit_consistent(y, fr, tau, pi_desc, settings.prior_relative_std,
+                                 nuisance=nuisance) if settings.fit == "consistent" else None)
     note = ("floating-base regressor with the logged base motion" if train.base_q is not None
             else "static base assumed (the log carries no base motion)")
     return Identification(arm, settings, basis, base_fit, structured, pi_desc, pi_pay, note,
-                          len(train), tones)
+                          len(train), tones, consistent)
 
 
 def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
-    """Torque-prediction RMS per joint [N·m] on ``s``: the identified (structured) model, the
-    base-parameter model, the description's full model and the paper's nominal model."""
+    """Torque-prediction RMS per joint [N·m] on ``s``: the identified model (the chosen fit),
+    the scale + payload fit, the base-parameter model, the description's full model and the
+    paper's nominal model."""
     reg = Regressor(ident.arm.model)
     y, fr, tau = _matrices(reg, s, ident.settings.coulomb_smoothing_rad_s)
     st, basis = ident.structured, ident.basis
@@ -331,7 +372,8 @@ def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
     tau_nominal = np.concatenate([nominal.inverse_dynamics(s.q[k], s.dq[k], s.ddq[k])
                                   for k in range(len(s))])
     predictions = {
-        "identified": y @ st.pi + fr @ friction,
+        "identified": y @ ident.rigid_parameters() + fr @ np.concatenate(ident.friction()),
+        "scale_payload": y @ st.pi + fr @ friction,
         "base_parameters": np.hstack([y[:, basis.independent], fr])
         @ ident.base_fit.values[:basis.rank + fr.shape[1]] + offset,
         "description": y @ ident.pi_description,
@@ -341,9 +383,20 @@ def validation_rms(ident: Identification, s: Samples) -> dict[str, list[float]]:
             for k, p in predictions.items()}
 
 
-def identified_bodies(ident: Identification):
-    """The description's bodies with masses × s, plus the payload sphere on the wrist link."""
+def identified_bodies(ident: Identification) -> tuple[Body, ...]:
+    """The bodies of the identified description.
+
+    Consistent fit: one ``custom`` body per link j = 1…n with the identified mass, centre of
+    mass and inertia of π_j, the description's bodies of those links kept as pictures (mass 0).
+    The locked wrist links keep the description's bodies (every link needs a mass), and the
+    last link's body is π_n less theirs (the 3-DOF model merges them into body n), the wrist
+    bodies' masses scaled down where that difference would not be consistent (a wrist lighter
+    than the description's). Scale + payload: the description's bodies with masses × s, plus
+    the payload sphere on the wrist link.
+    """
     desc = ident.arm.description
+    if ident.consistent is not None:
+        return _consistent_bodies(desc, ident.consistent.pi)
     s = ident.structured.mass_scale
     bodies = [replace(b, mass_kg=b.mass_kg * s, inertia_kg_m2=b.inertia_kg_m2 * s)
               for b in desc.bodies]
@@ -357,18 +410,63 @@ def identified_bodies(ident: Identification):
     return tuple(bodies + [payload])
 
 
+def _body_parameters(b: Body) -> np.ndarray:
+    """π (10,) of one description body in its link's frame."""
+    import pinocchio as pin
+
+    return pin.Inertia(b.mass_kg, np.asarray(b.com_m, float),
+                       np.asarray(b.inertia_kg_m2, float)).toDynamicParameters()
+
+
+def _consistent_bodies(desc, pi: np.ndarray) -> tuple[Body, ...]:
+    n = desc.actuated_joints
+    pi = np.asarray(pi, float).copy()
+    wrist = [b for b in desc.bodies if b.link > n and b.mass_kg > 0]
+    if wrist:
+        arm = load_arm(desc.source) if desc.source else load_arm()
+        own = sum((_body_parameters(b) for b in desc.bodies if b.link == n and b.mass_kg > 0),
+                  np.zeros(10))
+        pi_wrist = inertial_parameters(arm.model)[10 * (n - 1):] - own  # in link n's frame
+        j_fit, j_wrist = pseudo_inertia(pi[10 * (n - 1):]), pseudo_inertia(pi_wrist)
+        root = np.linalg.cholesky(j_fit)
+        inv = np.linalg.inv(root)
+        largest = float(np.linalg.eigvalsh(inv @ j_wrist @ inv.T)[-1])  # J_fit − λ J_w ≻ 0 ⇔ λ < 1/largest
+        factor = 1.0 if largest < 0.5 else min(1.0, 0.5 / largest)
+        pi[10 * (n - 1):] -= factor * pi_wrist
+        wrist = [replace(b, mass_kg=b.mass_kg * factor, inertia_kg_m2=b.inertia_kg_m2 * factor)
+                 for b in wrist]
+    pictures = [replace(b, mass_kg=0.0, inertia_kg_m2=np.zeros((3, 3)))
+                for b in desc.bodies if b.link <= n or b.mass_kg <= 0]
+    fitted = [Body(f"identified_link{j}", j, "custom", mass, tuple(float(c) for c in com),
+                   0.5 * (inertia + inertia.T), {"radius_m": 0.015}, (0.9, 0.1, 0.1, 0.5))
+              for j, (mass, com, inertia) in enumerate(link_inertials(pi), start=1)]
+    return tuple(pictures + wrist + fitted)
+
+
 def write_identified_description(ident: Identification, path: str | Path, logs=()) -> Path:
     """Write the identified arm description (TOML) atomically."""
     st = ident.structured
-    friction = Friction(tuple(st.viscous_nm_s_rad), tuple(st.coulomb_nm),
+    viscous, coulomb = ident.friction()
+    friction = Friction(tuple(float(v) for v in viscous), tuple(float(c) for c in coulomb),
                         ident.settings.coulomb_smoothing_rad_s)
+    if ident.consistent is not None:
+        fit_lines = [
+            "Every link's mass, centre of mass and inertia fitted on its own (physically "
+            "consistent: log-Cholesky",
+            f"pseudo-inertia), the base description as a prior of relative standard deviation "
+            f"{ident.consistent.prior_relative_std:g};",
+            "the identified_link bodies carry the masses, the description's bodies are kept "
+            "as pictures (mass 0)."]
+    else:
+        fit_lines = [
+            f"Mass scale s = {st.mass_scale:.5f} ± {st.std[0]:.5f} on every body of the "
+            "description;",
+            f"payload {st.payload_kg:.5f} ± {st.std[1]:.5f} kg at the wrist centre "
+            f"(sphere, radius {PAYLOAD_RADIUS_M} m)."]
     header = "\n".join([
         f"Identified by `ama identify` from {', '.join(Path(p).name for p in logs) or 'logs'}.",
         f"Base description: {Path(ident.arm.description.source).name} "
-        f"(sha256 {ident.arm.description.sha256[:16]}).",
-        f"Mass scale s = {st.mass_scale:.5f} ± {st.std[0]:.5f} on every body of the description;",
-        f"payload {st.payload_kg:.5f} ± {st.std[1]:.5f} kg at the wrist centre "
-        f"(sphere, radius {PAYLOAD_RADIUS_M} m).",
+        f"(sha256 {ident.arm.description.sha256[:16]}).", *fit_lines,
         f"Regressor: {ident.base_offset_note}; {ident.n_samples} samples.",
         "docs/identify.md explains the fit; standard deviations: Newey–West, residuals "
         f"correlated up to {st.fit.correlation_lag} samples (0: white)."])
@@ -392,12 +490,20 @@ def split_logs(logs: list[IdentificationLog], settings: IdentifySettings):
 
 
 def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = None,
-                  settings: IdentifySettings | None = None) -> dict:
+                  settings: IdentifySettings | None = None, overwrite: bool = False) -> dict:
     """Identify from the logs at ``paths``, validate, write the description; a JSON-able report.
 
+    Args:
+        out_path: the description to write (None: none). It is the user's file: an existing
+            one is replaced only with ``overwrite``.
+
     Raises:
-        ConfigError: unreadable logs, bad settings, an inconsistent result.
+        ConfigError: unreadable logs, bad settings, an existing ``out_path`` without
+            ``overwrite``, an inconsistent result.
     """
+    if out_path is not None and Path(out_path).exists() and not overwrite:
+        raise ConfigError("out", f"{out_path} exists: expected a new file (or overwrite=True)",
+                          "argument")
     settings = settings or IdentifySettings()
     arm = arm or load_arm()
     logs = [read_log(p) for p in paths]
@@ -412,10 +518,12 @@ def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = N
     written = str(write_identified_description(ident, out_path, paths)) if out_path else None
     expressions = basis.expressions()
     n_base = basis.rank
+    pi = ident.rigid_parameters()
+    pi_std = ident.consistent.pi_std if ident.consistent is not None else st.pi_std
     report = {
         "logs": [str(p) for p in paths], "split": split, "regressor": ident.base_offset_note,
         "n_training_samples": len(train), "n_validation_samples": len(held_out),
-        "settings": settings.__dict__,
+        "settings": settings.__dict__, "fit": settings.fit,
         "structured": {
             "mass_scale": {"value": st.mass_scale, "std": float(st.std[0])},
             "payload_kg": {"value": st.payload_kg, "std": float(st.std[1])},
@@ -434,9 +542,20 @@ def identify_logs(paths, out_path: str | Path | None = None, arm: Arm | None = N
                                          "std": bf.std[n_base + 3:n_base + 6].tolist()}},
         "disturbance_tones_hz": ident.disturbance_tones_hz,
         "unidentifiable": basis.unidentifiable(),
+        "unexcited": ident.unexcited(),
         "inertial_parameters": [{"name": n, "value": float(v), "std": float(s)} for n, v, s in
-                                zip(basis.names, st.pi, st.pi_std)],
-        "training_residual_rms_nm": {"identified": st.fit.residual_rms_nm.tolist(),
+                                zip(basis.names, pi, pi_std)],
+        "bodies": [{"link": j, "mass_kg": m, "com_m": c.tolist(), "inertia_kg_m2": i.tolist()}
+                   for j, (m, c, i) in enumerate(link_inertials(pi), start=1)],
+        "consistent": None if ident.consistent is None else {
+            "prior_relative_std": ident.consistent.prior_relative_std,
+            "viscous_nm_s_rad": {"value": ident.consistent.viscous_nm_s_rad.tolist(),
+                                 "std": ident.consistent.friction_std[:3].tolist()},
+            "coulomb_nm": {"value": ident.consistent.coulomb_nm.tolist(),
+                           "std": ident.consistent.friction_std[3:6].tolist()},
+            "prior_cost": ident.consistent.prior_cost, "converged": ident.consistent.converged},
+        "training_residual_rms_nm": {"identified": (ident.consistent or st.fit).residual_rms_nm
+                                     .tolist(), "scale_payload": st.fit.residual_rms_nm.tolist(),
                                      "base_parameters": bf.residual_rms_nm.tolist()},
         "validation_torque_rms_nm": validation_rms(ident, held_out),
         "description_out": written,

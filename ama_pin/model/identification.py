@@ -22,11 +22,13 @@ Not every combination of π changes a joint torque: :func:`base_parameters` find
 column-pivoted QR of the regressor stacked over random states, the independent columns and
 the combinations β = π_ind + K π_dep that are identifiable (the "base parameters").
 
-The physically consistent fit (:func:`fit_structured`) writes π as a non-negative combination of
-physically consistent bodies — the description's bodies with one common mass scale s and a
-payload sphere of mass m_p at the wrist centre — so every identified body has a positive mass
-and a positive-definite inertia obeying the triangle inequality by construction
-(docs/identify.md states why that structure and what it cannot represent).
+Two physically consistent fits: every body's π on its own, each body's pseudo-inertia
+parametrised by its log-Cholesky factor, the description as a prior
+(:mod:`ama_pin.model.consistent_fit`, the default); and the narrower :func:`fit_structured`,
+π as a non-negative combination of the description's bodies with one common mass scale s and a
+payload sphere of mass m_p at the wrist centre (docs/identify.md states what each can
+represent). :func:`unexcited_parameters` names the base parameters an excitation leaves
+undetermined.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ __all__ = ["PARAMETER_NAMES", "inertial_parameters", "parameter_names", "Regress
            "friction_columns", "BaseParameters", "base_parameters", "LinearFit",
            "weighted_least_squares", "StructuredFit", "fit_structured", "link_inertials",
            "physically_consistent", "PAYLOAD_RADIUS_M", "payload_parameters", "tone_columns",
-           "strongest_tone"]
+           "strongest_tone", "unexcited_parameters", "parameter_scales"]
 
 PARAMETER_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 """Names of the 10 inertial parameters of one body (Pinocchio's order)."""
@@ -443,3 +445,36 @@ def strongest_tone(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, d
                            bounds=(best - 0.1 * step, best + 0.1 * step), method="bounded",
                            options={"xatol": 1e-6})
     return float(fine.x)
+
+
+def parameter_scales(pi_prior: np.ndarray) -> np.ndarray:
+    """The size of each parameter of π (10 n,) for a body like the prior's: m_j for the mass,
+    m_j L_j for a first moment, m_j L_j² for an inertia, L_j = √(tr Σ_j / m_j) the body's
+    radius of gyration about its joint frame (Σ = ∫ r rᵀ dm) [kg, kg·m, kg·m²]."""
+    out = []
+    for p in np.asarray(pi_prior, float).reshape(-1, 10):
+        m = p[0]
+        second_moment = 0.5 * (p[4] + p[6] + p[9])  # tr Σ = ½ tr I
+        length = np.sqrt(max(second_moment / m, 1e-12)) if m > 0 else 1.0
+        out.append(m * np.array([1.0, length, length, length] + [length ** 2] * 6))
+    return np.concatenate(out)
+
+
+def unexcited_parameters(basis: BaseParameters, std: np.ndarray, pi_prior: np.ndarray,
+                         relative_std: float = 0.1) -> list[dict]:
+    """The base parameters the data leave undetermined: each base parameter β_i (of
+    ``basis``) whose standard deviation from the data alone (``std`` (r,), a prior-free fit)
+    exceeds ``relative_std`` × its size: the size of its leading parameter plus those of the
+    dependent ones it lumps, each times its coefficient (:func:`parameter_scales`).
+
+    Returns:
+        ``[{"expression", "std", "relative_std"}]``, worst first; the structurally
+        unidentifiable parameters (:meth:`BaseParameters.unidentifiable`) are not in it.
+    """
+    sizes = parameter_scales(pi_prior)
+    scale = sizes[basis.independent] + np.abs(basis.combination) @ sizes[basis.dependent]
+    rel = np.asarray(std, float)[:basis.rank] / np.maximum(scale, 1e-300)
+    expressions = basis.expressions()
+    out = [{"expression": expressions[i], "std": float(std[i]), "relative_std": float(rel[i])}
+           for i in np.argsort(-rel) if rel[i] > relative_std]
+    return out

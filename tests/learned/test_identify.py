@@ -8,6 +8,7 @@ from scipy.signal import butter, filtfilt
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.description import load_arm_description
+from ama_pin.model.identification import inertial_parameters
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.experiment.build import make_wind
@@ -46,21 +47,32 @@ def test_acceleration_estimate_matches_the_plants_true_acceleration(excitation):
         assert np.sqrt(np.mean((ddq[inner, j] - true_smooth[inner, j]) ** 2)) < 0.1 * scale
 
 
-def test_identify_writes_a_consistent_description_that_validates(excitation, tmp_path):
-    """ama identify's library call: a loadable description (every inertia checked by the
-    reader), the payload of the standard plant within 15 % on this short log, and the held-out
-    torque error far below the nominal model's."""
-    _, path = excitation
+@pytest.mark.parametrize("fit", ["consistent", "scale+payload"])
+def test_identify_writes_a_consistent_description_that_validates(excitation, tmp_path, fit):
+    """ama identify's library call, either fit: a loadable description (every inertia checked
+    by the reader) whose 3-DOF model has the identified π, the held-out torque error far below
+    the nominal model's; scale + payload: the payload of the standard plant within 15 % on this
+    short log; consistent: the plant's gravity within 3 % on the logged configurations."""
+    run, path = excitation
     out = tmp_path / "arm.toml"
-    report = identify_logs([path], out, settings=IdentifySettings())
+    report = identify_logs([path], out, settings=IdentifySettings(fit=fit))
     desc = load_arm_description(out)
-    assert any(b.name == "identified_payload" for b in desc.bodies)
     assert desc.friction is not None
-    assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
     val = report["validation_torque_rms_nm"]
     assert np.sqrt(np.mean(np.square(val["identified"]))) < 0.2 * np.sqrt(np.mean(np.square(val["nominal"])))
     assert all(p["std"] >= 0 for p in report["inertial_parameters"])
-    load_arm(out)  # builds
+    identified = load_arm(out).model
+    np.testing.assert_allclose(inertial_parameters(identified),
+                               [p["value"] for p in report["inertial_parameters"]], atol=1e-9)
+    if fit == "scale+payload":
+        assert any(b.name == "identified_payload" for b in desc.bodies)
+        assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
+        return
+    plant = load_arm().with_payload(0.3, 1.15)
+    for q in run.result.log.q_true_rad[::50]:
+        g_true = pin.computeGeneralizedGravity(plant, plant.createData(), q)
+        g_fit = pin.computeGeneralizedGravity(identified, identified.createData(), q)
+        assert np.linalg.norm(g_fit - g_true) < 0.03 * np.linalg.norm(g_true)
 
 
 def test_read_log_refuses_bad_input(tmp_path):
@@ -177,5 +189,8 @@ def test_friction_identified_under_the_standard_wind():
     assert np.all(np.abs(st.viscous_nm_s_rad / 0.05 - 1) < 0.1), st.viscous_nm_s_rad
     assert np.all(np.abs(st.coulomb_nm / 0.1 - 1) < 0.1), st.coulomb_nm
     assert st.payload_kg == pytest.approx(0.3, rel=0.02)
+    viscous, coulomb = ident.friction()  # the default, consistent fit: the same friction
+    assert np.all(np.abs(viscous / 0.05 - 1) < 0.1), viscous
+    assert np.all(np.abs(coulomb / 0.1 - 1) < 0.1), coulomb
     white = identify(train, arm, IdentifySettings(disturbance_tones=0)).structured
     assert np.max(np.abs(white.viscous_nm_s_rad / 0.05 - 1)) > 0.2
