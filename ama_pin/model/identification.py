@@ -203,7 +203,8 @@ class LinearFit:
 
     Attributes:
         values: x (p,).
-        std: standard deviation of each x (p,) (σ² (AᵀWA)⁻¹, white-residual assumption).
+        std: standard deviation of each x (p,) (σ² (AᵀWA)⁻¹, white-residual assumption); inf
+            for a parameter the data do not determine (a component in A's null space).
         covariance: (p, p).
         joint_sigma_nm: the residual σ of each joint used as weights (n,) [N·m].
         residual_rms_nm: RMS of the residual per joint (n,) [N·m].
@@ -251,9 +252,15 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
     res = (b - a @ x).reshape(-1, n_joints)
     dof = max(1, len(bw) - a.shape[1])
     s2 = float(np.sum((bw - aw @ x) ** 2) / dof)
-    scale = np.maximum(np.linalg.norm(aw, axis=0), 1e-300)
-    bread = np.linalg.pinv((aw / scale).T @ (aw / scale))
+    norms = np.linalg.norm(aw, axis=0)
+    scale = np.where(norms > 0, norms, 1.0)
+    normal = (aw / scale).T @ (aw / scale)
+    bread = np.linalg.pinv(normal)
     cov_white = s2 * bread / np.outer(scale, scale)
+    # a parameter with a component in the data's null space is not determined: infinite std
+    eig, vec = np.linalg.eigh(normal)
+    null = vec[:, eig < 1e-10 * max(eig[-1], 1e-300)]
+    unseen = np.any(np.abs(null) > 1e-6, axis=1) | (norms == 0)
     cov = cov_white
     if lag > 0:
         ew = (bw - aw @ x).reshape(-1, n_joints)
@@ -265,9 +272,10 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
         cov = bread @ meat @ bread / np.outer(scale, scale)
     active = () if lower is None else tuple(int(i) for i in np.flatnonzero(
         np.isfinite(lower) & (x <= lower + 1e-12)))
-    return LinearFit(x, np.sqrt(np.maximum(np.diag(cov), 0.0)), cov, sigma,
-                     rms(res, axis=0), float(np.linalg.cond(aw / scale)), active,
-                     np.sqrt(np.maximum(np.diag(cov_white), 0.0)), int(lag))
+    std, std_white = (np.where(unseen, np.inf, np.sqrt(np.maximum(np.diag(c), 0.0)))
+                      for c in (cov, cov_white))
+    return LinearFit(x, std, cov, sigma, rms(res, axis=0), float(np.linalg.cond(aw / scale)),
+                     active, std_white, int(lag))
 
 
 def _solve(a, b, lower):
