@@ -16,7 +16,8 @@ __all__ = ["ARGUMENT_FLAGS", "cli_message", "train_command"]
 
 ARGUMENT_FLAGS = {"out_dir": "--out", "out": "--out", "html": "--html", "seeds": "--seeds",
                   "rounds": "--rounds", "window": "--window", "emulate": "--emulate",
-                  "interface": "--interface", "model": "--model"}
+                  "interface": "--interface", "model": "--model", "fit": "--fit",
+                  "prior_relative_std": "--prior-std"}
 """The flag of each library argument that a command passes through unchanged."""
 
 _ASSIGNMENT = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, ARGUMENT_FLAGS))

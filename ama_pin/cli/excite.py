@@ -45,6 +45,16 @@ def register(subparsers) -> None:
         description="Run an identification excitation (a finite Fourier series optimised for "
         "the regressor's condition number, at rest at both ends) in closed loop and write its "
         "log for `ama identify`.")
+    add_excitation_arguments(p, "--out")
+    add_arm_arguments(p, learned=True)
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def add_excitation_arguments(p, out_flag: str) -> None:
+    """The excitation's arguments (``ama excite``, ``ama identify --excite``): duration, period,
+    sweep, the log's folder (``out_flag``), scenario, controller and model, seeds, start pose,
+    backend, live viewer."""
     p.add_argument("--duration", type=finite_float("--duration"), default=20.0, metavar="S",
                    help="seconds: a whole number of excitation periods plus the friction sweep "
                    "(default 20)")
@@ -53,8 +63,8 @@ def register(subparsers) -> None:
     p.add_argument("--sweep", type=finite_float("--sweep"), default=ExcitationSettings.sweep_s,
                    metavar="S", help="the friction sweep at the end (constant-velocity passes "
                    "of every joint in both directions) [s] (default 10; 0: none)")
-    p.add_argument("--out", default="out/excite", metavar="DIR",
-                   help="output folder (default: out/excite/)")
+    p.add_argument(out_flag, dest="excite_out", default="out/excite", metavar="DIR",
+                   help="the excitation log's folder (default: out/excite/)")
     add_scenario_argument(p, "the plant, disturbances, noise and controller model")
     p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
     add_model_argument(p)
@@ -66,13 +76,18 @@ def register(subparsers) -> None:
                    "hardware the arm must be there)")
     add_backend_arguments(p)
     add_live_arguments(p)
-    add_arm_arguments(p, learned=True)
-    add_json_flag(p)
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Design, run and log the excitation."""
+    run_, log_path, scenario = excite(args)
+    _report(args, run_, log_path, scenario)
+    return 0
+
+
+def excite(args):
+    """Design, run and log the excitation of the arguments (:func:`add_excitation_arguments`);
+    returns (the run, the log's path, the scenario). Every backend rule is the closed loop's."""
     scenario = with_controller_model(load_scenario(args.scenario), args.model)
     if args.seed < 0 or args.excitation_seed < 0:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
@@ -108,11 +123,10 @@ def run(args) -> int:
                                       observer=None if live is None else live.observer)
             if live is not None:
                 live.finish(run_.result.log)
-            log_path = write_excitation_log(run_, Path(args.out))
-            _report(args, run_, log_path, scenario)
+            log_path = write_excitation_log(run_, Path(args.excite_out))
             if live is not None:
                 live.hold(args.viz_close_after)
-    return 0
+    return run_, log_path, scenario
 
 
 def _report(args, run_, log_path, scenario) -> None:

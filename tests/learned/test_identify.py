@@ -144,6 +144,10 @@ def test_identified_model_settings_are_checked(tmp_path, lines, field):
     (["excite", "--duration", "15"], "whole number"),
     (["excite", "--backend", "sim", "--emulate"], "--backend can"),
     (["identify", "none.npz", "--out", "x.toml"], "no such file"),
+    (["identify", "--out", "x.toml"], "--excite"),
+    (["identify", "--excite", "a.npz", "--out", "x.toml"], "--excite"),
+    (["identify", "--excite", "--out", "x.toml", "--fit", "scale+payload", "--prior-std", "0"],
+     "--prior-std"),
 ])
 def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_path, monkeypatch):
     """ama excite / identify refuse bad input with exit 2 before any run, nothing written."""
@@ -153,6 +157,36 @@ def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_pat
     assert main(argv) == 2
     assert needle in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_identify_excite_fits_the_excitation_it_ran_and_keeps_the_users_file(
+        excitation, tmp_path, monkeypatch, capsys):
+    """`ama identify --excite` hands its excitation arguments to the excitation of `ama excite`
+    (replaced here by one that returns the module's log) and fits that log; a second call
+    refuses the existing --out before any excitation (exit 2, the file unchanged), and --force
+    replaces it."""
+    import ama_pin.cli.identify as command
+    from ama_pin.cli import main
+
+    _, path = excitation
+    seen = []
+
+    def fake_excite(args):
+        seen.append((args.duration, args.period, args.scenario, args.excite_out))
+        return None, path, None
+
+    monkeypatch.setattr(command, "excite", fake_excite)
+    out = tmp_path / "arm.toml"
+    argv = ["identify", "--excite", "--duration", "8", "--period", "4", "--excite-out",
+            str(tmp_path / "log"), "--out", str(out)]
+    assert main(argv) == 0
+    assert seen == [(8.0, 4.0, "standard", str(tmp_path / "log"))]
+    written = out.read_text()
+    assert "identified_link3" in written and "not seen by this excitation" in capsys.readouterr().out
+    out.write_text(written + "# the user's note\n")
+    assert main(argv) == 2 and "exists" in capsys.readouterr().err
+    assert len(seen) == 1 and out.read_text().endswith("# the user's note\n")
+    assert main(argv + ["--force"]) == 0 and out.read_text() == written
 
 
 def _synthetic_log(excitation, plant, wind, rng, q_sigma_rad, dt_s=0.01, fine=5):
