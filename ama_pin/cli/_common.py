@@ -29,14 +29,16 @@ def add_arm_arguments(parser, *, learned: bool = False) -> None:
 
 
 def add_model_argument(parser, default: str | None = None) -> None:
-    """Add ``--model nominal|nominal-vertical|full|FILE.toml``: the controllers' model — a named
-    model, or an identified arm description (as ``ama identify`` writes it); default: the
-    scenario's ``[controller] model`` (or ``default``)."""
-    parser.add_argument("--model", default=default, metavar="nominal|full|FILE.toml",
+    """Add ``--model nominal|nominal-vertical|full|identified|FILE.toml``: the controllers'
+    model — a named model, the stored model identified on the scenario's plant, or an
+    identified arm description (as ``ama identify`` writes it); default: the scenario's
+    ``[controller] model`` (or ``default``)."""
+    parser.add_argument("--model", default=default, metavar="nominal|full|identified|FILE.toml",
                         help="the controllers' model: nominal (the paper's Eq. 8), "
-                        "nominal-vertical, full (Pinocchio, the description's arm) or an "
-                        "identified arm description FILE.toml (ama identify); default: "
-                        + (default or "the scenario's [controller] model"))
+                        "nominal-vertical, full (Pinocchio, the description's arm), identified "
+                        "(identified on the scenario's simulated plant: found in the cache or "
+                        "identified now) or an identified arm description FILE.toml (ama "
+                        "identify); default: " + (default or "the scenario's [controller] model"))
 
 
 def add_scenario_argument(parser, what: str = "") -> None:

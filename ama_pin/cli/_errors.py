@@ -28,6 +28,8 @@ def train_command(exc: MissingLearnedPart) -> str:
     """The ``ama`` command that trains the part ``exc`` reports missing."""
     if exc.part == "ik":
         return f"ama train-ik --description {exc.description}"
+    if exc.part == "identified":
+        return f"ama run --scenario {exc.scenario} --model identified"
     command = f"ama train-comp --scenario {exc.scenario}"
     return command + (f" --description {exc.description}" if exc.description else "")
 

@@ -35,7 +35,8 @@ from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, excitation_setup,
                                        prepare_excitation, run_excitation, write_excitation_log)
-from ama_pin.experiment.scenario import load_scenario, with_controller_model
+from ama_pin.experiment.identified import resolve_model
+from ama_pin.experiment.scenario import load_scenario
 
 
 def register(subparsers) -> None:
@@ -88,7 +89,7 @@ def run(args) -> int:
 def excite(args):
     """Design, run and log the excitation of the arguments (:func:`add_excitation_arguments`);
     returns (the run, the log's path, the scenario). Every backend rule is the closed loop's."""
-    scenario = with_controller_model(load_scenario(args.scenario), args.model)
+    scenario = load_scenario(args.scenario)
     if args.seed < 0 or args.excitation_seed < 0:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
     if args.sweep < 0:
@@ -97,6 +98,8 @@ def excite(args):
         raise ConfigError("--duration", "expected a positive duration and period", "argument")
     check_live_arguments(args)
     arm = load_arm_arg(args, scenario)
+    scenario = resolve_model(scenario, args.model, arm, train=may_train(args), quiet=args.json,
+                             on_hardware=args.backend != "sim")
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
                        sweep_s=args.sweep,
                        coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)

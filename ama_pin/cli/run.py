@@ -31,6 +31,8 @@ from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
+from ama_pin.experiment.identified import resolve_model
+from ama_pin.experiment.setup import scenario_arm
 from ama_pin.records.outputs import RunOutputs
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.viz.plots import write_run_figures
@@ -124,11 +126,15 @@ def _run(args) -> int:
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
+    arm = description_arm(args)
+    scenario = resolve_model(scenario, args.model, arm or scenario_arm(scenario),
+                             train=may_train(args), quiet=args.json,
+                             on_hardware=args.backend != "sim")
     with RunOutputs.prepare(args.out, args.html) as outputs:
-        setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
+        setup = assemble(scenario, args.controller, args.seed, arm=arm,
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
                          wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
-                         train=may_train(args), quiet=args.json, model=args.model)
+                         train=may_train(args), quiet=args.json)
         plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
         with live_viewer(args, scenario, plant, title, arm=arm) as live:

@@ -8,7 +8,8 @@ from ama_pin.cli._common import (add_arm_arguments, add_json_flag, add_model_arg
                                  add_scenario_argument, print_json)
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.experiment.scenario import load_scenario, with_controller_model
+from ama_pin.experiment.identified import resolve_model
+from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
@@ -68,8 +69,9 @@ def run(args) -> int:
     """Train, save, report."""
 
     seeds = check_training_seeds(parse_seeds(args.seeds))
-    scenario = with_controller_model(load_scenario(args.scenario), args.model)
+    scenario = load_scenario(args.scenario)
     arm = load_arm_arg(args, scenario)
+    scenario = resolve_model(scenario, args.model, arm, quiet=args.json)
     with progress(total=len(seeds) * args.rounds, desc=f"train-comp {scenario.name}",
                   quiet=args.json) as bar:
         def on_episode(ep):

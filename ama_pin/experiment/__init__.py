@@ -1,6 +1,6 @@
 """Experiments: the scenario spec, the plant and backend built from it, the control loop, one
 run of a scenario, its metrics, real-time pacing, sweeps, training of the compensator and
-excitation runs."""
+excitation runs, the identified model as a learned part."""
 
-__all__ = ["assemble", "build", "episode", "excite", "loop", "metrics", "pacing", "scenario",
+__all__ = ["assemble", "build", "episode", "excite", "identified", "loop", "metrics", "pacing", "scenario",
            "setup", "sweep", "training", "weights"]

@@ -61,7 +61,8 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
         train: train missing learned parts now (else a ConfigError naming the command).
         model: the controllers' model in place of the scenario's ``[controller] model``: a
             name or the path of an identified description
-            (:func:`~ama_pin.experiment.scenario.with_controller_model`).
+            (:func:`~ama_pin.experiment.scenario.with_controller_model`; the stored identified
+            model is :func:`~ama_pin.experiment.identified.resolve_model`'s, called first).
         quiet: no progress bars while training.
 
     Raises:

@@ -289,6 +289,9 @@ def scenario_hash(scenario: Scenario) -> str:
         if getattr(obj, key) == _field_default(obj, key):
             for name in (key, *_HASH_OMITTED_WITH.get(path, ())):
                 table.pop(name)
+    if scenario.controller.identified_description:  # the file's content, not where it lies
+        data["controller"]["identified_description"] = hashlib.sha256(
+            Path(scenario.controller.identified_description).read_bytes()).hexdigest()
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
