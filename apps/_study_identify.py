@@ -91,7 +91,7 @@ def identify_log(log, arm=None):
     from ama_pin.learned.identify import IdentifySettings, identify, split_logs, validation_rms
 
     arm = arm or load_arm()
-    settings = IdentifySettings()
+    settings = IdentifySettings(fit="scale+payload")  # the study reads its payload and scale
     train, held_out, _ = split_logs([log], settings)
     ident = identify(train, arm, settings)
     return ident, validation_rms(ident, held_out)

@@ -52,3 +52,48 @@ def test_stored_identified_model_is_refused_on_real_motors():
     with pytest.raises(ConfigError) as info:
         resolve_model(load_scenario("standard"), "identified", load_arm(), on_hardware=True)
     assert info.value.field == "model"
+
+
+@pytest.mark.slow
+def test_identify_then_control_on_an_arm_outside_the_family(tmp_path):
+    """The pipeline on a true arm outside the description's family (heavier forearm tube and
+    elbow motor, on the standard plant: links × 1.15, 0.3 kg payload, friction, wind, sway,
+    noise): one 20 s closed-loop excitation, the consistent fit; G(q) within 3 % and M(q) within
+    10 % of Pinocchio's RNEA / CRBA of the true arm on the visited configurations; then ofmpc on
+    the identified model, on that arm, held-out seeds 200–204, mean ≤ 0.6 mm (measured: 0.46 mm
+    with an 8 Hz observer, the setting used here; 0.64 mm at the 4 Hz default), where the
+    description's full model gives more than 1.5 mm."""
+    from pathlib import Path
+
+    from ama_pin.experiment.assemble import run_scenario
+    from ama_pin.experiment.build import make_plant
+    from ama_pin.experiment.excite import run_excitation, write_excitation_log
+    from ama_pin.experiment.setup import controller_settings
+    from ama_pin.learned.identify import identify_logs
+
+    scenario, arm = load_scenario("standard"), load_arm()
+    true_arm = load_arm(Path(__file__).parents[1] / "learned" / "outside_family_arm.toml")
+    run = run_excitation(scenario, 20.0, 0, plant=make_plant(scenario, 0, arm=true_arm))
+    log = write_excitation_log(run, tmp_path)
+    out = tmp_path / "identified.toml"
+    identify_logs([log], out, arm)
+    truth = true_arm.with_payload(scenario.plant.payload_kg, scenario.plant.link_mass_scale)
+    fitted = load_arm(out).model
+    for q in run.result.log.q_true_rad[::20]:
+        g = pin.computeGeneralizedGravity(truth, truth.createData(), q)
+        m = pin.crba(truth, truth.createData(), q)
+        assert np.linalg.norm(pin.computeGeneralizedGravity(fitted, fitted.createData(), q)
+                              - g) < 0.03 * np.linalg.norm(g)
+        m_fit = pin.crba(fitted, fitted.createData(), q)
+        assert np.linalg.norm(np.triu(m_fit) - np.triu(m)) < 0.10 * np.linalg.norm(np.triu(m))
+    base = controller_settings(scenario, arm)
+    settings = dataclasses.replace(base, ofmpc=dataclasses.replace(base.ofmpc, bandwidth_hz=8.0))
+
+    def mean_mm(model):
+        return np.mean([run_scenario(scenario, "ofmpc", seed, model=model, settings=settings,
+                                     plant=make_plant(scenario, seed, arm=true_arm),
+                                     quiet=True).metrics["rms_cartesian_m"] * 1e3
+                        for seed in range(200, 205)])
+
+    assert mean_mm(str(out)) <= 0.6
+    assert mean_mm("full") > 1.5
