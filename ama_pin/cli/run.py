@@ -127,9 +127,10 @@ def _run(args) -> int:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
     arm = description_arm(args)
-    scenario = resolve_model(scenario, args.model, arm or scenario_arm(scenario),
-                             train=may_train(args), quiet=args.json,
-                             on_hardware=args.backend != "sim")
+    if args.model is not None:
+        scenario = resolve_model(scenario, args.model, arm or scenario_arm(scenario),
+                                 train=may_train(args), quiet=args.json,
+                                 on_hardware=args.backend != "sim")
     with RunOutputs.prepare(args.out, args.html) as outputs:
         setup = assemble(scenario, args.controller, args.seed, arm=arm,
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
