@@ -85,13 +85,14 @@ def run(args) -> int:
     if Path(args.out).exists() and not args.force:  # before an excitation of minutes
         raise ConfigError("--out", f"{args.out} exists: expected a new file (or --force)",
                           "argument")
-    logs = list(args.logs)
+    logs, scenario = list(args.logs), None
     if args.excite:
-        _, log_path, _ = excite(args)
+        _, log_path, scenario = excite(args)
         if not args.json:
             print(f"excitation log: {log_path}", file=sys.stderr, flush=True)
         logs = [log_path]
-    report = identify_logs(logs, args.out, load_arm_arg(args), settings, overwrite=args.force)
+    arm = load_arm_arg(args, scenario)  # with --excite, the scenario's arm it ran on
+    report = identify_logs(logs, args.out, arm, settings, overwrite=args.force)
     if args.json:
         print_json(report)
         return 0
