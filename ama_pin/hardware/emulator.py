@@ -50,7 +50,7 @@ from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.bus_timing import frame_time_s
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
-from ama_pin.hardware.transport import CAN_ERR_BUSOFF
+from ama_pin.hardware.transport import CAN_ERR_BUSOFF, bus_options
 
 log = logging.getLogger(__name__)
 
@@ -240,7 +240,8 @@ class MotorEmulator:
         import can  # lazy
 
         self._can = can
-        self._buses = {c: can.Bus(interface=self.interface, channel=c) for c in sorted(self.channels)}
+        self._buses = {c: can.Bus(interface=self.interface, channel=c, **bus_options(self.interface))
+                       for c in sorted(self.channels)}
         self._plant_time_s = time.perf_counter()
         # the emulator shares the GIL with the control loop: a short switch interval bounds how
         # long a busy controller step can delay a reply (default 5 ms, half a 100 Hz period)

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 from ama_pin.core.errors import RunFailed
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorsConfig
+from ama_pin.hardware.transport import bus_options
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
     interface = interface or config.bus.interface
     channel = channel or config.bus.channel
     try:
-        bus = can.Bus(interface=interface, channel=channel, bitrate=config.bus.bitrate)
+        bus = can.Bus(interface=interface, channel=channel, bitrate=config.bus.bitrate,
+                      **bus_options(interface))
     except (can.CanError, OSError, ValueError) as exc:
         raise RunFailed(f"cannot open CAN bus {interface}:{channel} ({exc})") from exc
     heard: dict[int, tuple[mc.MitReply, float]] = {}

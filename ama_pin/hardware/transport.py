@@ -19,6 +19,7 @@ import time
 from ama_pin.core.errors import RunFailed
 
 __all__ = ["CanTransport", "CanBuses", "FrameRecord", "MAX_STANDARD_ID", "BUS_SETUP_HINT",
+           "HOST_ONLY_INTERFACES", "bus_options",
            "SAFE_FRAME_RETRY_S", "MAX_FRAME_RECORDS", "CAN_ERR_BUSOFF", "error_class_text"]
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,18 @@ _ERROR_CLASSES = {0x1: "TX timeout", 0x2: "lost arbitration", 0x4: "controller p
 def error_class_text(error_class: int) -> str:
     """The socketcan error classes set in ``error_class`` ("bus-off, no ACK"), "" for none."""
     return ", ".join(text for bit, text in _ERROR_CLASSES.items() if error_class & bit)
+
+
+
+HOST_ONLY_INTERFACES = {"udp_multicast": {"hop_limit": 0}}
+"""Bus options that keep a bus between processes on this host: python-can's ``udp_multicast``
+with a time to live of 0, which the kernel loops back to the host's own sockets and never
+transmits on a network interface (the default, 1, sends every frame onto the local network)."""
+
+
+def bus_options(interface: str) -> dict:
+    """Extra keyword arguments for ``can.Bus`` on ``interface`` (``HOST_ONLY_INTERFACES``)."""
+    return dict(HOST_ONLY_INTERFACES.get(interface, {}))
 
 
 class FrameRecord(tuple):
@@ -122,7 +135,8 @@ class CanTransport:
         self.can_error = can.CanError
         try:
             self._bus = can.Bus(interface=self.interface, channel=self.channel,
-                                bitrate=self.bitrate, receive_own_messages=False)
+                                bitrate=self.bitrate, receive_own_messages=False,
+                                **bus_options(self.interface))
         except (can.CanError, OSError, ValueError) as exc:
             raise RunFailed(f"cannot open CAN bus {self.label} ({exc}); "
                             f"{BUS_SETUP_HINT}") from exc

@@ -202,7 +202,10 @@ class OpenFirmwareArm:
         if q_start_rad is not None:
             self.plant.reset(np.asarray(q_start_rad, float), np.zeros(len(self.motors)))
         self._can = can
-        self._bus = can.Bus(interface=self.interface, channel=self.channel, **self.bus_kwargs)
+        kwargs = dict(self.bus_kwargs)
+        if self.interface == "udp_multicast":
+            kwargs.setdefault("hop_limit", 0)  # TTL 0: the frames never leave this host
+        self._bus = can.Bus(interface=self.interface, channel=self.channel, **kwargs)
         self._plant_t = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="open-firmware", daemon=True)
         self._thread.start()

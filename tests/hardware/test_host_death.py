@@ -152,9 +152,10 @@ def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
               f"({silence_s * 1e3:.0f} ms after the last frame; TIMEOUT {ev['timeout_s'] * 1e3:g} ms)")
 
 
-def test_host_stall_of_300_ms_ends_the_run(tmp_path):
-    """SIGSTOP the host for 300 ms (motor watchdog 0.5 s, so only the host can notice): the run
-    ends with exit 1, the reason names the stall, and every motor was disabled by the host."""
+def _stall_attempt(tmp_path):
+    """One host SIGSTOPped for 300 ms: (exit status, stderr, the open model's events, SIGCONT's
+    wall time [s])."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
     motors, group, env = _bus(tmp_path, "motor_timeout_s = 0.5")
     scenario, q0 = _scenario(tmp_path, duration_s=2.0)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0)
@@ -170,11 +171,27 @@ def test_host_stall_of_300_ms_ends_the_run(tmp_path):
     finally:
         _kill(host)
         _kill(model)
-    assert host.returncode == 1, err[-2000:]
+    return host.returncode, err, events, resumed_wall_s
+
+
+def test_host_stall_of_300_ms_ends_the_run(tmp_path):
+    """SIGSTOP the host for 300 ms (motor watchdog 0.5 s, so only the host can notice): the run
+    ends with exit 1, the reason names the stall, and every motor was disabled by the host.
+
+    On a starved machine the host may stop on late replies before the SIGSTOP lands; that
+    attempt must still end safely (exit 1, disabled by the host), and the stall is tried again
+    (at most three attempts)."""
+    for attempt in range(3):
+        code, err, events, resumed_wall_s = _stall_attempt(tmp_path / f"attempt{attempt}")
+        assert code == 1, err[-2000:]
+        for joint, ev in events.items():
+            assert ev["host_disable_wall_s"] is not None, f"joint {joint} never disabled by the host"
+            assert not ev["watchdog_trips"]
+        if re.search(r"stall|froze|frozen", err):
+            break
+        assert re.search(r"silent or replies late", err), err[-2000:]  # the only other honest stop
     assert re.search(r"stall|froze|frozen", err), err[-2000:]
     for joint, ev in events.items():
-        assert ev["host_disable_wall_s"] is not None, f"joint {joint} never disabled by the host"
-        assert not ev["watchdog_trips"]
         print(f"\n[SIGSTOP 300 ms, open firmware] joint {joint}: disabled by the host "
               f"{(ev['host_disable_wall_s'] - resumed_wall_s) * 1e3:.0f} ms after SIGCONT")
 
@@ -185,21 +202,29 @@ def test_default_scenario_never_leaves_its_reference(tmp_path):
     within 0.05 rad of its reference on every joint from enable on, or the run is refused before
     enable with a message naming what is missing. (Five periods before a motor counts as stale:
     two Python processes on a shared machine answer late more often than firmware does.)"""
-    motors, group, env = _bus(tmp_path)
-    motors.write_text(motors.read_text().replace("stale_after_periods = 2.0",
-                                                 "stale_after_periods = 5.0"))
-    scenario, q0 = _scenario(tmp_path)
-    model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0,
-                                             controller="mpc+rbf")   # `ama run`'s default
-    try:
-        out, err = host.communicate(timeout=START_CEILING_S + 60)
-        events = _finish(model, events_path)
-    finally:
-        _kill(host)
-        _kill(model)
-    if not lines.wait_for("enabled", 0.0):
-        assert host.returncode != 0 and re.search(r"refus", err), err[-2000:]
-        return
+    for attempt in range(3):
+        out_dir = tmp_path / f"attempt{attempt}"
+        out_dir.mkdir()
+        motors, group, env = _bus(out_dir)
+        motors.write_text(motors.read_text().replace("stale_after_periods = 2.0",
+                                                     "stale_after_periods = 5.0"))
+        scenario, q0 = _scenario(out_dir)
+        model, lines, host, events_path = _start(out_dir, motors, group, env, scenario, q0,
+                                                 controller="mpc+rbf")   # `ama run`'s default
+        try:
+            out, err = host.communicate(timeout=START_CEILING_S + 60)
+            events = _finish(model, events_path)
+        finally:
+            _kill(host)
+            _kill(model)
+        if not lines.wait_for("enabled", 0.0):
+            assert host.returncode != 0 and re.search(r"refus", err), err[-2000:]
+            return
+        # a host starved by a loaded machine (late replies, a stalled loop) stops safely, and
+        # says so: that attempt says nothing about the arm, so it is tried again
+        if host.returncode == 0 or not re.search(r"silent or replies late|stalled", err):
+            break
+    tmp_path = out_dir
     assert host.returncode == 0, err[-2000:]
     import numpy as np
 

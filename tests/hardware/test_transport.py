@@ -74,3 +74,20 @@ def test_hardware_imports_without_python_can():
             "print('can' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False" and len(hw.__all__) >= 10
+
+
+def test_udp_multicast_bus_never_leaves_this_host():
+    """A udp_multicast transport sends with an IPv4 multicast time to live of 0: the kernel
+    loops such frames back to this host's sockets and never puts them on a network interface
+    (python-can's default of 1 would send every frame onto the local network)."""
+    import socket
+
+    pytest.importorskip("msgpack")
+    t = CanTransport("udp_multicast", "239.74.163.7", 1_000_000, 0.01)
+    t.open()
+    try:
+        sock = t._bus._multicast._socket  # python-can's socket: the option as the kernel has it
+        ttl = sock.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL)
+        assert ttl == 0
+    finally:
+        t.shutdown()
