@@ -1,0 +1,193 @@
+"""The simulated arm on MuJoCo: an independent world behind the same plant interface.
+
+:class:`MujocoPlant` offers what :class:`ama_pin.sim.plant.Plant` offers to the simulated backend
+(``reset``, ``advance``, ``state``, ``t_s``, ``holding_torque``, the wrist in the arm base and in
+the world, the drone base pose), but its dynamics are MuJoCo's and nothing else: the model is
+compiled from the arm's generated URDF (:mod:`ama_pin.sim.mujoco_model`), ``mj_step`` integrates
+it with MuJoCo's RK4 at ``step_s``, friction is MuJoCo's joint damping and ``frictionloss``. No
+Pinocchio call and no equation of the Pinocchio plant is used here.
+
+**The prescribed drone base** is a driven 6-DoF base, not a mocap body: MuJoCo gives a mocap body
+no velocity or acceleration, so a mocap-mounted arm would feel the base's tilt (gravity's
+direction) but none of its accelerations. Here the iris rides on a free joint with a huge
+armature A (:data:`~ama_pin.sim.mujoco_model.BASE_ARMATURE`) on its six DoFs, and at every
+MuJoCo stage (the ``mjcb_control`` callback, called inside each of RK4's four evaluations) the
+generalised force on those DoFs is
+
+    f_b = A · a_b(t) + c_b(q, q̇)
+
+with a_b(t) the prescribed acceleration (MuJoCo's free-joint coordinates: world-frame p̈ and the
+local ω̇) and c_b MuJoCo's own bias force on the base (gravity, Coriolis). The base then
+accelerates by a_b(t) − (M_bb a_b + M_ba q̈ + J_bᵀλ)/A: the prescribed motion to ~1e-8 m/s² while
+the arm's reaction (and its friction constraint forces) are carried by the drone, as a
+prescribed motion means. The arm's joints get τ + d(t) (wind) through ``qfrc_applied`` at the
+same stage times.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ama_pin.model.robot import Arm
+from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.mujoco_model import BASE_ARMATURE, build_mujoco_model
+
+__all__ = ["MujocoPlant", "base_state_to_mujoco"]
+
+BASE_NQ, BASE_NV = 7, 6
+
+
+def base_state_to_mujoco(q, v, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A base state in the free-flyer layout of :mod:`ama_pin.sim.base_motion` (q (n, 7) xyz +
+    quat xyzw; v, a (n, 6) in the local frame) → MuJoCo's free joint: qpos (n, 7) xyz + quat wxyz,
+    qvel (n, 6) = (ṗ world, ω local), qacc (n, 6) = (p̈ world, ω̇ local)."""
+    q, v, a = np.atleast_2d(q), np.atleast_2d(v), np.atleast_2d(a)
+    x, y, z, w = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
+    rot = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
+    v_lin, omega = v[:, :3], v[:, 3:]
+    qpos = np.hstack([q[:, :3], w[:, None], q[:, 3:6]])
+    qvel = np.hstack([np.einsum("nij,nj->ni", rot, v_lin), omega])
+    p_ddot = np.einsum("nij,nj->ni", rot, a[:, :3] + np.cross(omega, v_lin))
+    return qpos, qvel, np.hstack([p_ddot, a[:, 3:]])
+
+
+class MujocoPlant:
+    """The loaded arm under the drone, integrated by MuJoCo (see the module docstring).
+
+    Args:
+        arm: the arm (its URDF is what MuJoCo reads).
+        payload_kg: point mass at the wrist centre [kg].
+        mass_scale: factor on every link mass and inertia.
+        friction: viscous → MuJoCo ``damping``, Coulomb → ``frictionloss`` (its smoothing ε has
+            no meaning for MuJoCo's dry friction and is not used).
+        wind: external joint torques d(t) (default: none).
+        base_motion: prescribed drone base motion (default: static hover).
+        step_s: MuJoCo's time step (RK4) [s].
+    """
+
+    engine = "mujoco"
+
+    def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
+                 friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
+                 base_motion: BaseMotion | None = None, step_s: float = 1e-3):
+        import mujoco
+        if step_s <= 0:
+            raise ValueError(f"step_s must be > 0, got {step_s}")
+        self._mj = mujoco
+        self.arm = arm
+        self.friction = friction or JointFriction()
+        self.built = build_mujoco_model(arm, payload_kg, mass_scale,
+                                        self.friction.viscous_nm_s_rad, self.friction.coulomb_nm,
+                                        step_s)
+        self.model = self.built.model
+        self.data = mujoco.MjData(self.model)
+        self.wind = wind
+        self.base_motion = base_motion or StaticBase()
+        self.step_s = float(step_s)
+        self.n = self.model.nv - BASE_NV
+        self.t_s = 0.0
+        self._tau = np.zeros(self.n)
+        self._stage = None  # (t0, half step, base qacc (m, 6), wind (m, n)) of one advance
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self, q_rad, dq_rad_s=None) -> None:
+        """Set the arm state at t = 0 (q [rad], q̇ [rad/s], default at rest), the base on its
+        prescribed pose and velocity of t = 0."""
+        d = self.data
+        self._mj.mj_resetData(self.model, d)
+        start = self.base_motion.at(0.0)
+        qpos, qvel, _ = base_state_to_mujoco(start.q, start.v, start.a)
+        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = qpos[0], qvel[0]
+        d.qpos[BASE_NQ:] = np.asarray(q_rad, float).reshape(self.n)
+        d.qvel[BASE_NV:] = 0.0 if dq_rad_s is None else np.asarray(dq_rad_s, float).reshape(self.n)
+        d.time = 0.0
+        self.t_s = 0.0
+        self._mj.mj_kinematics(self.model, d)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of (q [rad], q̇ [rad/s])."""
+        return self.data.qpos[BASE_NQ:].copy(), self.data.qvel[BASE_NV:].copy()
+
+    # -- dynamics -------------------------------------------------------------------------
+    def _control(self, model, data) -> None:
+        """mjcb_control: the base force of the prescribed motion and the arm's joint torques at
+        the stage time ``data.time``."""
+        t0, half, base_acc, wind = self._stage
+        j = int(round((data.time - t0) / half))
+        data.qfrc_applied[:BASE_NV] = BASE_ARMATURE * base_acc[j] + data.qfrc_bias[:BASE_NV]
+        data.qfrc_applied[BASE_NV:] = self._tau + wind[j]
+
+    def advance(self, tau_nm, duration_s: float) -> None:
+        """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant: ceil(duration /
+        step_s) equal MuJoCo RK4 steps; the base acceleration and the wind are taken at the
+        stage times t0 + j·h/2."""
+        if duration_s <= 0:
+            return
+        mj, m, d = self._mj, self.model, self.data
+        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        h = duration_s / n_steps
+        t0 = self.t_s
+        times = t0 + 0.5 * h * np.arange(2 * n_steps + 1)
+        base = self.base_motion.at_many(times)
+        _, _, base_acc = base_state_to_mujoco(base.q, base.v, base.a)
+        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
+        self._stage = (t0, 0.5 * h, base_acc, wind)
+        self._tau = np.asarray(tau_nm, float).reshape(self.n)
+        m.opt.timestep = h
+        d.time = t0
+        previous = mj.get_mjcb_control()
+        mj.set_mjcb_control(self._control)
+        try:
+            for i in range(n_steps):
+                mj.mj_step(m, d)
+                d.time = t0 + (i + 1) * h  # no drift of the summed steps
+        finally:
+            mj.set_mjcb_control(previous)
+            m.opt.timestep = self.step_s
+        self.t_s = t0 + n_steps * h
+        mj.mj_kinematics(m, d)
+
+    # -- derived quantities ---------------------------------------------------------------
+    def holding_torque(self, q_rad) -> np.ndarray:
+        """The torque that holds the loaded arm at rest at ``q_rad`` with the base static at its
+        pose of t = 0: MuJoCo's bias force (gravity) at zero velocity [N·m]."""
+        d = self._mj.MjData(self.model)
+        start = self.base_motion.at(0.0)
+        qpos, _, _ = base_state_to_mujoco(start.q, start.v, start.a)
+        d.qpos[:BASE_NQ] = qpos[0]
+        d.qpos[BASE_NQ:] = np.asarray(q_rad, float).reshape(self.n)
+        self._mj.mj_forward(self.model, d)
+        return d.qfrc_bias[BASE_NV:].copy()
+
+    def wrist_position(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the arm base frame [m] (MuJoCo's kinematics)."""
+        d, b = self.data, self.built.arm_base_body_id
+        rot = d.xmat[b].reshape(3, 3)
+        return rot.T @ (d.site_xpos[self.built.wrist_site_id] - d.xpos[b])
+
+    def wrist_position_world(self) -> np.ndarray:
+        """Wrist-centre position (3,) in the world frame [m]."""
+        return self.data.site_xpos[self.built.wrist_site_id].copy()
+
+    def base_pose(self) -> np.ndarray:
+        """Pose (7,) of the drone base in the world now, as MuJoCo integrated it: xyz [m] +
+        quaternion xyzw."""
+        q = self.data.qpos
+        return np.array([q[0], q[1], q[2], q[4], q[5], q[6], q[3]])
+
+    def base_poses_at(self, t_s) -> np.ndarray:
+        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s]: the prescribed motion (what
+        a pose sensor sees)."""
+        return self.base_motion.at_many(np.atleast_1d(np.asarray(t_s, float))).q
+
+    def info(self) -> dict:
+        """What the plant is, for the run's metrics (JSON-able)."""
+        m = self.model
+        return {"engine": self.engine, "mujoco_version": self._mj.__version__,
+                "integrator": "RK4", "step_s": self.step_s,
+                "friction": "damping + frictionloss", "base": "free joint, armature "
+                f"{BASE_ARMATURE:g}, prescribed acceleration", "nq": int(m.nq), "nv": int(m.nv)}
