@@ -33,7 +33,7 @@ from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.outputs import RunOutputs
 from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_scenario
-from ama_pin.runs.scenario import load_scenario
+from ama_pin.runs.scenario import PLANT_ENGINES, load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 
@@ -52,6 +52,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--plant", choices=PLANT_ENGINES,
+                   help="what integrates the simulated plant (default: the scenario's [plant] "
+                   "engine, pinocchio)")
     p.add_argument("--kernel", choices=("python", "compiled"),
                    help="control step: numpy (the default) or the numba-compiled kernels "
                         "(default: the scenario's [controller.settings] kernel)")
@@ -137,6 +140,8 @@ def run(args) -> int:
 
 def _run(args) -> int:
     scenario = load_scenario(args.scenario)
+    if args.plant:
+        scenario = replace(scenario, plant=replace(scenario.plant, engine=args.plant))
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)

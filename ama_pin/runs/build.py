@@ -22,6 +22,7 @@ from ama_pin.sim.sensor import (POSITION_BITS, VELOCITY_BITS, IdealSensor, MitSe
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.mujoco_plant import make_mujoco_plant
 from ama_pin.sim.plant import Plant
 
 WIND_STREAM, SWAY_STREAM = 1, 2
@@ -50,11 +51,15 @@ def make_base_motion(scenario: Scenario, seed: int):
 
 
 def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
-    """The plant of ``scenario`` (payload, masses, friction, wind, sway) for ``seed``."""
-    arm = arm or load_arm()
+    """The plant of ``scenario`` (engine, true arm, payload, masses, friction, wind, sway) for
+    ``seed``; ``arm`` is the controllers' arm, the plant's unless ``[plant] description``."""
     spec = scenario.plant
+    arm = load_arm(spec.description) if spec.description else (arm or load_arm())
     friction = JointFriction(spec.friction.viscous_nm_s_rad, spec.friction.coulomb_nm,
                              spec.friction.coulomb_smoothing_rad_s)
+    if spec.engine == "mujoco":
+        return make_mujoco_plant(arm, spec, friction, make_wind(scenario, seed, arm.model.nv),
+                                 make_base_motion(scenario, seed))
     return Plant(arm, spec.payload_kg, spec.link_mass_scale, friction,
                  make_wind(scenario, seed, arm.model.nv), make_base_motion(scenario, seed),
                  spec.step_s, HoverLoopGains() if spec.two_way_coupling else None)

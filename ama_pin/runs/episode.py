@@ -350,6 +350,7 @@ def _result(scenario, reference, log: RunLog, plant, arm, controller, seed, back
                else {"n_steps": 0, "status": log.status, "faults": 0})
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
                     "scenario": scenario.name, "controller": controller, "seed": int(seed),
-                    "backend": backend.name, "backend_stats": log.backend_stats})
+                    "backend": backend.name, "backend_stats": log.backend_stats,
+                    "plant": plant.info() if plant is not None else None})
     return RunResult(scenario, reference, log, metrics, base_poses, controller, int(seed), arm,
                      world_ref)

@@ -32,6 +32,7 @@ CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
 REFERENCE_FRAMES = ("base", "world")
+PLANT_ENGINES = ("pinocchio", "mujoco")
 
 
 
@@ -128,6 +129,11 @@ class PlantSpec:
             motors' torque constant; 1 = exact).
         two_way_coupling: the arm's reaction wrench moves the drone, held by the drone's own
             pose loop (:mod:`ama_pin.sim.coupling`); false: the base motion is prescribed.
+        engine: what integrates the plant: "pinocchio" (:mod:`ama_pin.sim.plant`) or "mujoco"
+            (:mod:`ama_pin.sim.mujoco_plant`, an independent world). Evaluation only: a
+            compensator is trained on the Pinocchio plant.
+        description: the true arm's description file (resolved; relative to the scenario in
+            the file), "" = the controllers' arm.
     """
 
     payload_kg: float = 0.0
@@ -137,6 +143,8 @@ class PlantSpec:
     two_way_coupling: bool = False
     input_delay_s: float = 0.0
     torque_gain: float = 1.0
+    engine: str = "pinocchio"
+    description: str = ""
 
 
 @dataclass(frozen=True)
@@ -247,7 +255,8 @@ _HASH_OMITTED_AT_DEFAULT = (
     "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
     "controller.online_learning", "controller.identified_description",
     "controller.state_estimator",
-    "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling")
+    "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
+    "plant.description")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
 stay valid. A new key goes into the hash, or here."""
@@ -265,11 +274,12 @@ def _field_default(obj, name: str):
 
 def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
-    gain and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
+    gain, the plant's engine and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
     the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
     weights as the nominal run."""
     return dataclasses.replace(
-        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0),
+        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
+                                            engine="pinocchio"),
         controller=dataclasses.replace(scenario.controller, online_learning=True))
 
 
@@ -279,6 +289,9 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
+    if scenario.plant.description:  # the true arm by its content, not its path
+        data["plant"]["description"] = hashlib.sha256(
+            Path(scenario.plant.description).read_bytes()).hexdigest()
     for path in _HASH_OMITTED_AT_DEFAULT:
         *parents, key = path.split(".")
         obj, table = scenario, data
@@ -319,7 +332,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             period = f.float("control_period_s", positive=True)
         reference = _read_reference(top, src, period)
         controller = _read_controller(top, path)
-        plant = _read_plant(top, period)
+        plant = _read_plant(top, period, path)
         wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
         sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
         with top.sub("noise") as f:
@@ -423,8 +436,15 @@ def _freeze(value):
     return tuple(_freeze(v) for v in value) if isinstance(value, list) else value
 
 
-def _read_plant(top: Fields, period: float) -> PlantSpec:
+def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
     with top.sub("plant") as f:
+        engine = f.str("engine", "pinocchio", choices=PLANT_ENGINES)
+        description = f.str("description", "")
+        if description:
+            description = str(resolve_relative(description, path))
+            if not Path(description).is_file():
+                raise f.error("description", f"no arm description file {description!r} (a path "
+                              "relative to the scenario file)")
         payload = f.float("payload_kg", 0.0, nonnegative=True)
         scale = f.float("link_mass_scale", 1.0, positive=True)
         step = f.float("step_s", 0.001, positive=True)
@@ -437,7 +457,10 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step, coupling, delay, gain)
+        if engine == "mujoco" and coupling:
+            raise f.error("two_way_coupling", 'not available with engine = "mujoco" (its drone '
+                          "base is prescribed); use engine = \"pinocchio\"")
+    return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

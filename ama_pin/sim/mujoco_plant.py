@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.mujoco_model import BASE_ARMATURE, build_mujoco_model
 
-__all__ = ["MujocoPlant", "base_state_to_mujoco"]
+__all__ = ["MujocoPlant", "base_state_to_mujoco", "make_mujoco_plant"]
 
 BASE_NQ, BASE_NV = 7, 6
 
@@ -191,3 +192,16 @@ class MujocoPlant:
                 "integrator": "RK4", "step_s": self.step_s,
                 "friction": "damping + frictionloss", "base": "free joint, armature "
                 f"{BASE_ARMATURE:g}, prescribed acceleration", "nq": int(m.nq), "nv": int(m.nv)}
+
+
+def make_mujoco_plant(arm: Arm, spec, friction: JointFriction, wind, base_motion) -> MujocoPlant:
+    """The MuJoCo plant of a scenario's ``[plant]`` table ``spec`` (payload, mass scale, step).
+
+    Raises:
+        ConfigError: with two-way coupling (the MuJoCo base is prescribed).
+    """
+    if spec.two_way_coupling:
+        raise ConfigError("plant.two_way_coupling", 'not available with engine = "mujoco" (its '
+                          'drone base is prescribed); use engine = "pinocchio"', "scenario")
+    return MujocoPlant(arm, spec.payload_kg, spec.link_mass_scale, friction, wind, base_motion,
+                       spec.step_s)

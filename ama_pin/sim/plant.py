@@ -57,6 +57,8 @@ class Plant:
             prescribed, the arm does not move the drone).
     """
 
+    engine = "pinocchio"
+
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
                  base_motion: BaseMotion | None = None, step_s: float = 1e-3,
@@ -295,6 +297,12 @@ class Plant:
         qf = np.concatenate([base.q, q])
         return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
                         self._zero_acc)[self._nb:].copy()
+
+    def info(self) -> dict:
+        """What the plant is, for the run's metrics (JSON-able)."""
+        return {"engine": self.engine, "integrator": "RK4", "step_s": self.step_s,
+                "friction": "viscous + tanh Coulomb",
+                "base": "coupled (hover loop)" if self.coupling is not None else "prescribed"}
 
     def wrist_position(self) -> np.ndarray:
         """Wrist-centre position (3,) in the arm base frame (the tracking frame) [m]."""
