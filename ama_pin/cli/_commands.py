@@ -12,6 +12,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "cache": ("cache", "the user cache of learned parts (IK networks, compensators): list, path, "
               "clear"),
     "can": ("can", "CAN bus tools for the joint motors (scan, registers, ids, watchdog, clear)"),
+    "compare-plants": ("compare_plants", "the Pinocchio and the MuJoCo plant under one open-loop "
+                       "torque profile: how far apart they get"),
     "dynamics": ("dynamics", "mass matrix, nonlinear effects and gravity at a state"),
     "excite": ("excite", "run an identification excitation in closed loop and log it"),
     "fk": ("fk", "forward kinematics of the wrist centre"),
