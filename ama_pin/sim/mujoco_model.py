@@ -38,10 +38,10 @@ from ama_pin.model.robot import Arm
 
 __all__ = ["BASE_ARMATURE", "MujocoArmModel", "build_mujoco_model"]
 
-BASE_ARMATURE = 1e9
+BASE_ARMATURE = 1e11
 """Armature on each of the base's six DoFs [kg, kg·m²]: the prescribed base is a body of (nearly)
 infinite inertia driven along its path; the arm's reaction changes its acceleration by
-~|M_ba q̈| / BASE_ARMATURE (≈ 1e-8 m/s²)."""
+~|M_bb a_b + M_ba q̈| / BASE_ARMATURE (≈ 1e-10 m/s²)."""
 
 ARM_PREFIX = "arm/"
 WRIST_SITE = ARM_PREFIX + "wrist_centre"

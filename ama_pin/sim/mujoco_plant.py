@@ -18,7 +18,7 @@ generalised force on those DoFs is
 
 with a_b(t) the prescribed acceleration (MuJoCo's free-joint coordinates: world-frame p̈ and the
 local ω̇) and c_b MuJoCo's own bias force on the base (gravity, Coriolis). The base then
-accelerates by a_b(t) − (M_bb a_b + M_ba q̈ + J_bᵀλ)/A: the prescribed motion to ~1e-8 m/s² while
+accelerates by a_b(t) − (M_bb a_b + M_ba q̈ + J_bᵀλ)/A: the prescribed motion to ~1e-10 m/s² while
 the arm's reaction (and its friction constraint forces) are carried by the drone, as a
 prescribed motion means. The arm's joints get τ + d(t) (wind) through ``qfrc_applied`` at the
 same stage times.
