@@ -8,7 +8,8 @@ import pytest
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.runs.build import make_base_motion, make_plant, make_wind
-from ama_pin.runs.scenario import builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.runs.scenario import (builtin_scenarios, load_scenario, scenario_hash,
+                                  training_scenario)
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 
 
@@ -76,6 +77,10 @@ def _write(tmp_path, old, new):
     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
      "controller.online_learning"),
     ('branch = "auto"', 'branch = "auto"\nbase_rate_filter_hz = 1.0', "reference.base_rate_filter_hz"),
+    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "bullet"\n#', "plant.engine"),
+    ("step_s = 0.001 ", 'step_s = 0.001\ndescription = "no_such_arm.toml"\n#', "plant.description"),
+    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\ntwo_way_coupling = true\n#',
+     "plant.two_way_coupling"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""
@@ -150,3 +155,23 @@ def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
     path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
     with pytest.raises(ConfigError, match="arm.mass"):
         load_scenario(path)
+
+
+def test_plant_engine_and_true_arm_are_read_and_hashed_as_documented(tmp_path):
+    """engine is evaluation only (not in the compensator's training view, absent from the hash at
+    its default); a true arm is resolved beside the file and hashed by its content."""
+    base = load_scenario("standard")
+    mj = load_scenario(_write(tmp_path, "step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\n#'))
+    assert (base.plant.engine, mj.plant.engine) == ("pinocchio", "mujoco")
+    assert scenario_hash(training_scenario(mj)) == scenario_hash(base)
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    true = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                'step_s = 0.001\ndescription = "arms/true.toml"\n#'))
+    assert true.plant.description == str(tmp_path / "arms" / "true.toml")
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    (moved / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    assert scenario_hash(true) == scenario_hash(dataclasses.replace(
+        true, plant=dataclasses.replace(true.plant, description=str(moved / "true.toml"))))
+    assert scenario_hash(true) != scenario_hash(base)
