@@ -37,6 +37,8 @@ from ama_pin.sim.mujoco_model import BASE_ARMATURE, build_mujoco_model
 __all__ = ["MujocoPlant", "base_state_to_mujoco", "make_mujoco_plant"]
 
 BASE_NQ, BASE_NV = 7, 6
+SAMPLE_PERIODS = 100
+"""Control periods of base motion and wind sampled ahead in one vectorised call."""
 
 
 def base_state_to_mujoco(q, v, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -91,8 +93,12 @@ class MujocoPlant:
         self.step_s = float(step_s)
         self.n = self.model.nv - BASE_NV
         self.t_s = 0.0
-        self._tau = np.zeros(self.n)
-        self._stage = None  # (t0, half step, base qacc (m, 6), wind (m, n)) of one advance
+        self._stage = None  # (t0, half step, base force (m, 6), τ + wind (m, n)) of one advance
+        self._samples = None
+        self._last_key = None
+        self._bias_b = self.data.qfrc_bias[:BASE_NV]        # views into MuJoCo's buffers
+        self._applied_b = self.data.qfrc_applied[:BASE_NV]
+        self._applied_a = self.data.qfrc_applied[BASE_NV:]
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -107,6 +113,7 @@ class MujocoPlant:
         d.qvel[BASE_NV:] = 0.0 if dq_rad_s is None else np.asarray(dq_rad_s, float).reshape(self.n)
         d.time = 0.0
         self.t_s = 0.0
+        self._samples = self._last_key = None
         self._mj.mj_kinematics(self.model, d)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -116,11 +123,32 @@ class MujocoPlant:
     # -- dynamics -------------------------------------------------------------------------
     def _control(self, model, data) -> None:
         """mjcb_control: the base force of the prescribed motion and the arm's joint torques at
-        the stage time ``data.time``."""
-        t0, half, base_acc, wind = self._stage
+        the stage time ``data.time`` (written through views into ``qfrc_applied``)."""
+        t0, half, force, ext = self._stage
         j = int(round((data.time - t0) / half))
-        data.qfrc_applied[:BASE_NV] = BASE_ARMATURE * base_acc[j] + data.qfrc_bias[:BASE_NV]
-        data.qfrc_applied[BASE_NV:] = self._tau + wind[j]
+        np.add(force[j], self._bias_b, out=self._applied_b)
+        self._applied_a[:] = ext[j]
+
+    def _stage_inputs(self, t0: float, n_steps: int, h: float):
+        """A·a_b (base force) and wind at the 2 n + 1 stage times of the period starting at
+        ``t0``: views into arrays sampled :data:`SAMPLE_PERIODS` periods ahead when the period is
+        steady (one vectorised base-motion call instead of one per period)."""
+        key, cache = (n_steps, h), self._samples
+        if cache is not None and cache[0] == key:
+            period = n_steps * h
+            p = int(round((t0 - cache[1]) / period))
+            if 0 <= p < cache[2] and abs(cache[1] + p * period - t0) <= 1e-9 * max(1.0, t0):
+                sl = slice(2 * n_steps * p, 2 * n_steps * (p + 1) + 1)
+                return cache[3][sl], cache[4][sl]
+        periods = SAMPLE_PERIODS if key == self._last_key else 1
+        self._last_key = key
+        times = t0 + 0.5 * h * np.arange(2 * n_steps * periods + 1)
+        base = self.base_motion.at_many(times)
+        _, _, base_acc = base_state_to_mujoco(base.q, base.v, base.a)
+        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
+        self._samples = (key, t0, periods, BASE_ARMATURE * base_acc, wind)
+        sl = slice(0, 2 * n_steps + 1)
+        return self._samples[3][sl], wind[sl]
 
     def advance(self, tau_nm, duration_s: float) -> None:
         """Integrate for ``duration_s`` [s] with ``tau_nm`` [N·m] held constant: ceil(duration /
@@ -132,12 +160,8 @@ class MujocoPlant:
         n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
         h = duration_s / n_steps
         t0 = self.t_s
-        times = t0 + 0.5 * h * np.arange(2 * n_steps + 1)
-        base = self.base_motion.at_many(times)
-        _, _, base_acc = base_state_to_mujoco(base.q, base.v, base.a)
-        wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
-        self._stage = (t0, 0.5 * h, base_acc, wind)
-        self._tau = np.asarray(tau_nm, float).reshape(self.n)
+        force, wind = self._stage_inputs(t0, n_steps, h)
+        self._stage = (t0, 0.5 * h, force, wind + np.asarray(tau_nm, float).reshape(self.n))
         m.opt.timestep = h
         d.time = t0
         previous = mj.get_mjcb_control()
