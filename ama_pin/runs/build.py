@@ -24,6 +24,7 @@ from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.mujoco_plant import make_mujoco_plant
 from ama_pin.sim.plant import Plant
+from ama_pin.sim.velocity_sensor import DifferencedVelocity
 
 WIND_STREAM, SWAY_STREAM = 1, 2
 
@@ -66,14 +67,17 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
 
 
 def make_sensor(scenario: Scenario):
-    """The scenario's simulated sensor: ideal, or the MIT-mode motors of its motors file."""
+    """The scenario's simulated sensor: ideal, or the MIT-mode motors of its motors file; with
+    ``velocity = "difference"`` its velocity is Δq/T of the encoder."""
     spec = scenario.sensor
-    if spec.model == "ideal":
+    if spec.model == "ideal" and spec.velocity == "measured":
         return IdealSensor()
     config = load_motors(spec.motors or DEFAULT_MOTORS)
     channels = [MotorChannel(m.direction * m.gear_ratio, m.zero_offset_rad, m.ranges.position_rad,
                              m.ranges.velocity_rad_s, m.ranges.torque_nm) for m in config.motors]
-    return MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz)
+    sensor = (IdealSensor() if spec.model == "ideal"
+              else MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz))
+    return DifferencedVelocity(sensor, channels) if spec.velocity == "difference" else sensor
 
 
 def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
@@ -101,9 +105,10 @@ def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
     """The simulated backend on ``plant`` with the scenario's encoder noise, input delay, torque
-    gain and sensor."""
+    gain, current-loop lag and sensor."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
     actuator = Actuator(scenario.control_period_s, scenario.plant.input_delay_s,
-                        scenario.plant.torque_gain)
+                        scenario.plant.torque_gain, scenario.plant.actuator_lag_s,
+                        scenario.plant.step_s)
     return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed), actuator=actuator,
                       sensor=make_sensor(scenario))

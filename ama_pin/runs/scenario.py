@@ -31,6 +31,7 @@ BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
+SENSOR_VELOCITIES = ("measured", "difference")
 REFERENCE_FRAMES = ("base", "world")
 PLANT_ENGINES = ("pinocchio", "mujoco")
 
@@ -134,6 +135,8 @@ class PlantSpec:
             compensator is trained on the Pinocchio plant.
         description: the true arm's description file (resolved; relative to the scenario in
             the file), "" = the controllers' arm.
+        actuator_lag_s: time constant of the motors' first-order current loop [s]
+            (``[plant.actuator] lag_s``; 0 = none; evaluation only, like the input delay).
     """
 
     payload_kg: float = 0.0
@@ -145,6 +148,7 @@ class PlantSpec:
     torque_gain: float = 1.0
     engine: str = "pinocchio"
     description: str = ""
+    actuator_lag_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -203,12 +207,15 @@ class SensorSpec:
             scenario file, stored resolved; "" = the shipped one).
         velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
         torque_filter_hz: bandwidth of the reported torque's filter [Hz].
+        velocity: "measured" (the model's velocity) or "difference" (Δq/T of the 16-bit
+            encoder over the motors file's position range, :mod:`ama_pin.sim.velocity_sensor`).
     """
 
     model: str = "ideal"
     motors: str = ""
     velocity_filter_hz: float = 0.0
     torque_filter_hz: float = 0.0
+    velocity: str = "measured"
 
 
 @dataclass(frozen=True)
@@ -252,11 +259,11 @@ class Scenario:
 
 
 _HASH_OMITTED_AT_DEFAULT = (
-    "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
+    "sensor.velocity", "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
     "controller.online_learning", "controller.identified_description",
     "controller.state_estimator",
     "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
-    "plant.description")
+    "plant.description", "plant.actuator_lag_s")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
 stay valid. A new key goes into the hash, or here."""
@@ -274,12 +281,12 @@ def _field_default(obj, name: str):
 
 def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
-    gain, the plant's engine and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
+    gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
     the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
     weights as the nominal run."""
     return dataclasses.replace(
         scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
-                                            engine="pinocchio"),
+                                            engine="pinocchio", actuator_lag_s=0.0),
         controller=dataclasses.replace(scenario.controller, online_learning=True))
 
 
@@ -345,7 +352,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
                                 f.str("motors", ""),
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
-                                f.float("torque_filter_hz", 0.0, nonnegative=True))
+                                f.float("torque_filter_hz", 0.0, nonnegative=True),
+                                f.str("velocity", "measured", choices=SENSOR_VELOCITIES))
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
     if sensor.motors:  # relative to the scenario file, stored resolved
@@ -457,10 +465,13 @@ def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
             friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
                                     g.float("coulomb_nm", 0.0, nonnegative=True),
                                     g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
+        with f.sub("actuator", {}) as g:
+            lag = g.float("lag_s", 0.0, nonnegative=True)
         if engine == "mujoco" and coupling:
             raise f.error("two_way_coupling", 'not available with engine = "mujoco" (its drone '
                           "base is prescribed); use engine = \"pinocchio\"")
-    return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description)
+    return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description,
+                     lag)
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

@@ -20,7 +20,7 @@ import numpy as np
 
 from ama_pin.core.signals import code_to_bottom, code_to_centre, first_order_hold, pack_truncate
 
-__all__ = ["MotorChannel", "IdealSensor", "MitSensor"]
+__all__ = ["MotorChannel", "IdealSensor", "MitSensor", "encoder_reading"]
 
 POSITION_BITS, VELOCITY_BITS, TORQUE_BITS = 16, 12, 12
 
@@ -40,6 +40,16 @@ class MotorChannel:
     position_range_rad: tuple[float, float]
     velocity_range_rad_s: tuple[float, float]
     torque_range_nm: tuple[float, float]
+
+
+def encoder_reading(channel: MotorChannel, q_rad: float) -> float:
+    """The joint angle [rad] a motor's 16-bit position code reports for joint angle ``q_rad``:
+    packed by truncation over the motor's range (wrapping beyond it), decoded at the bin centre."""
+    c = channel
+    q_m = c.offset_rad + c.scale * float(q_rad)
+    q_r = code_to_centre(pack_truncate(q_m, *c.position_range_rad, POSITION_BITS, True),
+                         *c.position_range_rad, POSITION_BITS)
+    return (q_r - c.offset_rad) / c.scale
 
 
 class IdealSensor:
@@ -107,14 +117,11 @@ class MitSensor:
         dq_m, tau_m = self._filter(t_s, dq_rad_s, tau_nm)
         q_out, dq_out, tau_out = [], [], []
         for c, q, v, t in zip(self.channels, q_rad, dq_m, tau_m):
-            q_m = c.offset_rad + c.scale * q
-            q_r = code_to_centre(pack_truncate(q_m, *c.position_range_rad, POSITION_BITS, True),
-                                 *c.position_range_rad, POSITION_BITS)
+            q_out.append(encoder_reading(c, q))
             v_r = code_to_centre(pack_truncate(v, *c.velocity_range_rad_s, VELOCITY_BITS, True),
                                  *c.velocity_range_rad_s, VELOCITY_BITS)
             t_r = code_to_centre(pack_truncate(t, *c.torque_range_nm, TORQUE_BITS, True),
                                  *c.torque_range_nm, TORQUE_BITS)
-            q_out.append((q_r - c.offset_rad) / c.scale)
             dq_out.append(v_r / c.scale)
             tau_out.append(t_r * c.scale)
         return np.array(q_out), np.array(dq_out), np.array(tau_out)

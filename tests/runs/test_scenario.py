@@ -81,6 +81,9 @@ def _write(tmp_path, old, new):
     ("step_s = 0.001 ", 'step_s = 0.001\ndescription = "no_such_arm.toml"\n#', "plant.description"),
     ("step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\ntwo_way_coupling = true\n#',
      "plant.two_way_coupling"),
+    ("[noise]", '[plant.actuator]\nlag_s = -0.002\n[noise]', "plant.actuator.lag_s"),
+    ("[noise]", '[plant.actuator]\nlag = 0.002\n[noise]', "plant.actuator.lag"),
+    ("[noise]", '[sensor]\nvelocity = "estimated"\n[noise]', "sensor.velocity"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""
@@ -175,3 +178,19 @@ def test_plant_engine_and_true_arm_are_read_and_hashed_as_documented(tmp_path):
     assert scenario_hash(true) == scenario_hash(dataclasses.replace(
         true, plant=dataclasses.replace(true.plant, description=str(moved / "true.toml"))))
     assert scenario_hash(true) != scenario_hash(base)
+
+
+def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
+    """[sensor] velocity and [plant.actuator] lag_s read as written; at their defaults the hash
+    is unchanged (shipped weights stay valid); the lag is evaluation only, the velocity not."""
+    base = load_scenario("standard")
+    s = load_scenario(_write(tmp_path, "[noise]", '[plant.actuator]\nlag_s = 0.002\n[sensor]\n'
+                             'velocity = "difference"\n[noise]'))
+    assert (s.plant.actuator_lag_s, s.sensor.velocity) == (0.002, "difference")
+    assert scenario_hash(s) != scenario_hash(base)
+    assert scenario_hash(dataclasses.replace(s, sensor=base.sensor, plant=base.plant)) == \
+        scenario_hash(base)
+    assert training_scenario(s).plant.actuator_lag_s == 0.0
+    assert training_scenario(s).sensor.velocity == "difference"
+    hw = load_scenario("hardware")
+    assert hw.sensor.velocity == "measured"

@@ -70,3 +70,35 @@ def test_bad_actuator_values_are_refused():
         Actuator(T, -0.001)
     with pytest.raises(ValueError):
         Actuator(T, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.004])
+def test_the_current_loop_delivers_the_first_order_impulse(delay_s):
+    """λ τ̇ = g u − τ from τ(0) = g·u(−1): the pieces' impulse over each period is the closed
+    form ∫ τ dt = g u t + (τ₀ − g u) λ (1 − e^(−t/λ)) of a step (1e-12), and τ ends near g u."""
+    lag, gain, u, hold = 0.002, 0.9, np.array([1.0, -2.0, 0.5]), np.array([0.2, 0.0, -0.4])
+    act = Actuator(T, delay_s, gain, lag_s=lag, substep_s=0.001)
+    act.reset(hold)
+    impulse = np.zeros(3)
+    for _ in range(3):
+        pieces = act.segments(u)
+        assert all(d <= 0.001 + 1e-15 for _, d in pieces)
+        assert sum(d for _, d in pieces) == pytest.approx(T)
+        impulse += sum(tau * d for tau, d in pieces)
+    t = 3 * T - delay_s  # the step reaches the joints at delay_s
+    tau0 = gain * hold
+    expected = (tau0 * delay_s + gain * u * t + (tau0 - gain * u) * lag * (1 - np.exp(-t / lag)))
+    np.testing.assert_allclose(impulse, expected, atol=1e-12)
+
+
+def test_a_lagged_actuator_moves_both_engines_alike(arm):
+    """The lag lives in the actuator: the Pinocchio and the MuJoCo plant fed its pieces agree
+    (1e-8 rad), and the lag changes the trajectory (by more than 1e-4 rad)."""
+    mujoco_plant = pytest.importorskip("ama_pin.sim.mujoco_plant")
+    runs = []
+    for plant, lag in ((Plant(arm), 0.002), (mujoco_plant.MujocoPlant(arm), 0.002),
+                       (Plant(arm), 0.0)):
+        hold, cmds = commands(plant)
+        runs.append(trajectory(SimBackend(plant, T, actuator=Actuator(T, lag_s=lag)), hold, cmds))
+    assert np.max(np.abs(runs[0] - runs[1])) < 1e-8
+    assert np.max(np.abs(runs[0] - runs[2])) > 1e-4
