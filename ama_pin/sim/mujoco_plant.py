@@ -222,8 +222,14 @@ def make_mujoco_plant(arm: Arm, spec, friction: JointFriction, wind, base_motion
     """The MuJoCo plant of a scenario's ``[plant]`` table ``spec`` (payload, mass scale, step).
 
     Raises:
-        ConfigError: with two-way coupling (the MuJoCo base is prescribed).
+        ConfigError: without the mujoco package; with two-way coupling (the MuJoCo base is
+            prescribed).
     """
+    try:
+        import mujoco  # noqa: F401  (the optional dependency, named in the error)
+    except ImportError as exc:
+        raise ConfigError("plant.engine", '"mujoco" needs the mujoco package (pip install '
+                          '"ama-pin[mujoco]")', "scenario") from exc
     if spec.two_way_coupling:
         raise ConfigError("plant.two_way_coupling", 'not available with engine = "mujoco" (its '
                           'drone base is prescribed); use engine = "pinocchio"', "scenario")
