@@ -22,6 +22,7 @@ from ama_pin.sim.sensor import (POSITION_BITS, VELOCITY_BITS, IdealSensor, MitSe
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.friction import StribeckFriction
 from ama_pin.sim.mujoco_plant import make_mujoco_plant
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.velocity_sensor import DifferencedVelocity
@@ -56,8 +57,11 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
     ``seed``; ``arm`` is the controllers' arm, the plant's unless ``[plant] description``."""
     spec = scenario.plant
     arm = load_arm(spec.description) if spec.description else (arm or load_arm())
-    friction = JointFriction(spec.friction.viscous_nm_s_rad, spec.friction.coulomb_nm,
-                             spec.friction.coulomb_smoothing_rad_s)
+    fs = spec.friction
+    friction = (JointFriction(fs.viscous_nm_s_rad, fs.coulomb_nm, fs.coulomb_smoothing_rad_s)
+                if fs.model == "tanh" else
+                StribeckFriction(fs.viscous_nm_s_rad, fs.coulomb_nm, fs.static_nm,
+                                 fs.stribeck_velocity_rad_s, fs.coulomb_smoothing_rad_s))
     if spec.engine == "mujoco":
         return make_mujoco_plant(arm, spec, friction, make_wind(scenario, seed, arm.model.nv),
                                  make_base_motion(scenario, seed))

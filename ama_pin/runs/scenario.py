@@ -34,6 +34,7 @@ SENSOR_MODELS = ("ideal", "mit")
 SENSOR_VELOCITIES = ("measured", "difference")
 REFERENCE_FRAMES = ("base", "world")
 PLANT_ENGINES = ("pinocchio", "mujoco")
+FRICTION_MODELS = ("tanh", "stribeck")
 
 
 
@@ -102,17 +103,24 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class FrictionSpec:
-    """Joint friction of the plant, τ_f = b q̇ + c tanh(q̇/ε).
+    """Joint friction of the plant, τ_f = b q̇ + c tanh(q̇/ε), or with ``model = "stribeck"``
+    τ_f = b q̇ + [c + (s − c) exp(−(q̇/v_s)²)] tanh(q̇/ε) (:mod:`ama_pin.sim.friction`).
 
     Attributes:
         viscous_nm_s_rad: b [N·m·s/rad].
         coulomb_nm: c [N·m].
         coulomb_smoothing_rad_s: ε [rad/s].
+        model: "tanh" (the default) or "stribeck".
+        static_nm: s ≥ c, the breakaway level (stribeck only) [N·m].
+        stribeck_velocity_rad_s: v_s > 0 (stribeck only) [rad/s].
     """
 
     viscous_nm_s_rad: float = 0.0
     coulomb_nm: float = 0.0
     coulomb_smoothing_rad_s: float = 0.01
+    model: str = "tanh"
+    static_nm: float = 0.0
+    stribeck_velocity_rad_s: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -263,7 +271,8 @@ _HASH_OMITTED_AT_DEFAULT = (
     "controller.online_learning", "controller.identified_description",
     "controller.state_estimator",
     "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
-    "plant.description", "plant.actuator_lag_s")
+    "plant.description", "plant.actuator_lag_s", "plant.friction.model",
+    "plant.friction.static_nm", "plant.friction.stribeck_velocity_rad_s")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
 stay valid. A new key goes into the hash, or here."""
@@ -462,9 +471,7 @@ def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
         delay = f.float("input_delay_s", 0.0, nonnegative=True)
         gain = f.float("torque_gain", 1.0, positive=True)
         with f.sub("friction") as g:
-            friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
-                                    g.float("coulomb_nm", 0.0, nonnegative=True),
-                                    g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
+            friction = _read_friction(g)
         with f.sub("actuator", {}) as g:
             lag = g.float("lag_s", 0.0, nonnegative=True)
         if engine == "mujoco" and coupling:
@@ -472,6 +479,24 @@ def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
                           "base is prescribed); use engine = \"pinocchio\"")
     return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description,
                      lag)
+
+
+def _read_friction(g: Fields) -> FrictionSpec:
+    viscous = g.float("viscous_nm_s_rad", 0.0, nonnegative=True)
+    coulomb = g.float("coulomb_nm", 0.0, nonnegative=True)
+    smoothing = g.float("coulomb_smoothing_rad_s", 0.01, positive=True)
+    model = g.str("model", "tanh", choices=FRICTION_MODELS)
+    if model == "tanh":
+        for key in ("static_nm", "stribeck_velocity_rad_s"):
+            if g.has(key):
+                raise g.error(key, 'only with model = "stribeck"')
+        return FrictionSpec(viscous, coulomb, smoothing)
+    static = g.float("static_nm", nonnegative=True)
+    if static < coulomb:
+        raise g.error("static_nm", f"expected the breakaway level ≥ coulomb_nm ({coulomb} N·m), "
+                      f"got {static}")
+    return FrictionSpec(viscous, coulomb, smoothing, model, static,
+                        g.float("stribeck_velocity_rad_s", 0.1, positive=True))
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

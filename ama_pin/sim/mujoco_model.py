@@ -21,7 +21,8 @@ the :class:`mujoco.MjSpec` before compiling:
   The base's motion is prescribed through a huge armature on the six free-joint DoFs and the force
   that gives it the prescribed acceleration (:mod:`ama_pin.sim.mujoco_plant`).
 - **Options.** RK4 integrator, time step = the plant's step, contacts off (the Pinocchio plant has
-  none), gravity −g along world z from the description.
+  none), gravity −g along world z from the description, the constraint solver (Newton, the
+  default) run to convergence (:data:`SOLVER_TOLERANCE`).
 
 Visual geometry is kept but weighs nothing (``inertiafromgeom = false``).
 """
@@ -44,6 +45,13 @@ infinite inertia driven along its path; the arm's reaction changes its accelerat
 ~|M_bb a_b + M_ba q̈| / BASE_ARMATURE (≈ 1e-10 m/s²)."""
 
 ARM_PREFIX = "arm/"
+SOLVER_TOLERANCE = 0.0
+"""MuJoCo's constraint-solver tolerance: 0, i.e. Newton runs until its line search makes no
+progress (1–3 iterations here). MuJoCo scales the tolerance by the mean inertia of the system,
+which the base's armature (1e11) dominates: at the default 1e-8 the friction solve stopped
+before its first iteration and returned its warm start (a joint pushed beyond its
+``frictionloss`` stayed put)."""
+
 WRIST_SITE = ARM_PREFIX + "wrist_centre"
 ARM_BASE_BODY = ARM_PREFIX + "base_link"
 DRONE_BODY = IRIS_BASE_LINK
@@ -179,6 +187,7 @@ def build_mujoco_model(arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.
     opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     opt.gravity = [0.0, 0.0, -arm.description.gravity_m_s2]
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    opt.tolerance = SOLVER_TOLERANCE
     model = spec.compile()
     return MujocoArmModel(model, model.site(WRIST_SITE).id, model.body(ARM_BASE_BODY).id,
                           model.body(DRONE_BODY).id, spec.to_xml())

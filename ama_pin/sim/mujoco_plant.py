@@ -32,6 +32,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.friction import StribeckFriction
 from ama_pin.sim.mujoco_model import BASE_ARMATURE, build_mujoco_model
 
 __all__ = ["MujocoPlant", "base_state_to_mujoco", "make_mujoco_plant"]
@@ -66,7 +67,9 @@ class MujocoPlant:
         payload_kg: point mass at the wrist centre [kg].
         mass_scale: factor on every link mass and inertia.
         friction: viscous → MuJoCo ``damping``, Coulomb → ``frictionloss`` (its smoothing ε has
-            no meaning for MuJoCo's dry friction and is not used).
+            no meaning for MuJoCo's dry friction and is not used); a
+            :class:`~ama_pin.sim.friction.StribeckFriction`: ``frictionloss`` = its static
+            level, the drop to the sliding level applied with the joint torques.
         wind: external joint torques d(t) (default: none).
         base_motion: prescribed drone base motion (default: static hover).
         step_s: MuJoCo's time step (RK4) [s].
@@ -75,17 +78,20 @@ class MujocoPlant:
     engine = "mujoco"
 
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
-                 friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
-                 base_motion: BaseMotion | None = None, step_s: float = 1e-3):
+                 friction: JointFriction | StribeckFriction | None = None,
+                 wind: SinusoidalTorques | None = None, base_motion: BaseMotion | None = None,
+                 step_s: float = 1e-3):
         import mujoco
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
         self._mj = mujoco
         self.arm = arm
         self.friction = friction or JointFriction()
+        stribeck = isinstance(self.friction, StribeckFriction)
+        dry_nm = self.friction.static_nm if stribeck else self.friction.coulomb_nm
         self.built = build_mujoco_model(arm, payload_kg, mass_scale,
-                                        self.friction.viscous_nm_s_rad, self.friction.coulomb_nm,
-                                        step_s)
+                                        self.friction.viscous_nm_s_rad, dry_nm, step_s)
+        self._relief = self.friction.relief if stribeck else None
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
         self.wind = wind
@@ -127,7 +133,10 @@ class MujocoPlant:
         t0, half, force, ext = self._stage
         j = int(round((data.time - t0) / half))
         np.add(force[j], self._bias_b, out=self._applied_b)
-        self._applied_a[:] = ext[j]
+        if self._relief is None:
+            self._applied_a[:] = ext[j]
+        else:
+            np.add(ext[j], self._relief(data.qvel[BASE_NV:]), out=self._applied_a)
 
     def _stage_inputs(self, t0: float, n_steps: int, h: float):
         """A·a_b (base force) and wind at the 2 n + 1 stage times of the period starting at
@@ -214,11 +223,12 @@ class MujocoPlant:
         m = self.model
         return {"engine": self.engine, "mujoco_version": self._mj.__version__,
                 "integrator": "RK4", "step_s": self.step_s,
-                "friction": "damping + frictionloss", "base": "free joint, armature "
+                "friction": "damping + frictionloss" + (" + Stribeck relief" if self._relief
+                                                        else ""), "base": "free joint, armature "
                 f"{BASE_ARMATURE:g}, prescribed acceleration", "nq": int(m.nq), "nv": int(m.nv)}
 
 
-def make_mujoco_plant(arm: Arm, spec, friction: JointFriction, wind, base_motion) -> MujocoPlant:
+def make_mujoco_plant(arm: Arm, spec, friction, wind, base_motion) -> MujocoPlant:
     """The MuJoCo plant of a scenario's ``[plant]`` table ``spec`` (payload, mass scale, step).
 
     Raises:

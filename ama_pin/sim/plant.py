@@ -301,7 +301,8 @@ class Plant:
     def info(self) -> dict:
         """What the plant is, for the run's metrics (JSON-able)."""
         return {"engine": self.engine, "integrator": "RK4", "step_s": self.step_s,
-                "friction": "viscous + tanh Coulomb",
+                "friction": ("viscous + tanh Coulomb" if type(self.friction) is JointFriction
+                             else type(self.friction).__name__),
                 "base": "coupled (hover loop)" if self.coupling is not None else "prescribed"}
 
     def wrist_position(self) -> np.ndarray:
