@@ -194,3 +194,27 @@ def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
     assert training_scenario(s).sensor.velocity == "difference"
     hw = load_scenario("hardware")
     assert hw.sensor.velocity == "measured"
+
+
+def test_real_world_is_standard_plus_what_a_real_arm_adds():
+    """real-world: standard's path, controllers and model error, on MuJoCo, with a true arm
+    heavier only in its forearm tube and elbow motor, Stribeck friction, a 2 ms current loop,
+    Δq/T velocity and a second sway tone per axis (docs/simulation.md)."""
+    std, rw = load_scenario("standard"), load_scenario("real-world")
+    assert rw.reference == std.reference and rw.controller == std.controller
+    assert (rw.plant.engine, rw.plant.actuator_lag_s, rw.sensor.velocity) == ("mujoco", 0.002,
+                                                                              "difference")
+    assert (rw.plant.payload_kg, rw.plant.link_mass_scale) == (std.plant.payload_kg,
+                                                               std.plant.link_mass_scale)
+    f = rw.plant.friction
+    assert (f.model, f.coulomb_nm, f.static_nm, f.viscous_nm_s_rad) == ("stribeck", 0.1, 0.15, 0.05)
+    assert sorted((s.axis, s.frequency_hz) for s in rw.sway) == [
+        ("pitch", 0.9), ("pitch", 2.3), ("roll", 0.6), ("roll", 1.7), ("y", 0.4), ("y", 1.1)]
+    from ama_pin.model.description import load_arm_description
+    true, nominal = load_arm_description(rw.plant.description), load_arm_description(
+        DEFAULT_DESCRIPTION)
+    changed = {b.name: (b.mass_kg, c.mass_kg) for b, c in zip(true.bodies, nominal.bodies)
+               if b.mass_kg != c.mass_kg or repr(b) .replace(str(b.mass_kg), "")
+               != repr(c).replace(str(c.mass_kg), "")}
+    assert changed == {"forearm_tube": (0.25, 0.15), "motor3": (0.40, 0.30)}
+    assert true.rows == nominal.rows
