@@ -4,8 +4,11 @@
 (``reset``, ``advance``, ``state``, ``t_s``, ``holding_torque``, the wrist in the arm base and in
 the world, the drone base pose), but its dynamics are MuJoCo's and nothing else: the model is
 compiled from the arm's generated URDF (:mod:`ama_pin.sim.mujoco_model`), ``mj_step`` integrates
-it with MuJoCo's RK4 at ``step_s``, friction is MuJoCo's joint damping and ``frictionloss``. No
-Pinocchio call and no equation of the Pinocchio plant is used here.
+it with MuJoCo's RK4 at ``step_s``, friction is MuJoCo's joint damping and ``frictionloss``
+(solved by its constraint solver; a Stribeck law adds its drop from the breakaway to the sliding
+level as a joint force, :mod:`ama_pin.sim.friction`). No Pinocchio call and no equation of the
+Pinocchio plant is used here (``acceleration``, a Pinocchio-plant helper for tests, is not
+offered).
 
 **The prescribed drone base** is a driven 6-DoF base, not a mocap body: MuJoCo gives a mocap body
 no velocity or acceleration, so a mocap-mounted arm would feel the base's tilt (gravity's
