@@ -209,7 +209,7 @@ def test_real_world_is_standard_plus_what_a_real_arm_adds():
     f = rw.plant.friction
     assert (f.model, f.coulomb_nm, f.static_nm, f.viscous_nm_s_rad) == ("stribeck", 0.1, 0.15, 0.05)
     assert sorted((s.axis, s.frequency_hz) for s in rw.sway) == [
-        ("pitch", 0.9), ("pitch", 2.3), ("roll", 0.6), ("roll", 1.7), ("y", 0.4), ("y", 1.1)]
+        ("pitch", 0.9), ("pitch", 1.3), ("roll", 0.6), ("roll", 1.1), ("y", 0.4), ("y", 0.7)]
     from ama_pin.model.description import load_arm_description
     true, nominal = load_arm_description(rw.plant.description), load_arm_description(
         DEFAULT_DESCRIPTION)
