@@ -45,8 +45,8 @@ def register(subparsers) -> None:
         description="Track the scenario's wrist path with a controller on the simulated plant "
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="built-in scenario (standard, full-model, stress, hardware) or a TOML "
-                   "file")
+                   help="built-in scenario (standard, full-model, stress, hardware, world, "
+                   "aggressive, real-world) or a TOML file")
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")

@@ -29,6 +29,8 @@ same stage times.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from ama_pin.core.errors import ConfigError
@@ -43,6 +45,9 @@ __all__ = ["MujocoPlant", "base_state_to_mujoco", "make_mujoco_plant"]
 BASE_NQ, BASE_NV = 7, 6
 SAMPLE_PERIODS = 100
 """Control periods of base motion and wind sampled ahead in one vectorised call."""
+
+_STEPPING = threading.Lock()
+"""MuJoCo's control callback is one per process: plants in several threads step one at a time."""
 
 
 def base_state_to_mujoco(q, v, a) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -176,15 +181,16 @@ class MujocoPlant:
         self._stage = (t0, 0.5 * h, force, wind + np.asarray(tau_nm, float).reshape(self.n))
         m.opt.timestep = h
         d.time = t0
-        previous = mj.get_mjcb_control()
-        mj.set_mjcb_control(self._control)
-        try:
-            for i in range(n_steps):
-                mj.mj_step(m, d)
-                d.time = t0 + (i + 1) * h  # no drift of the summed steps
-        finally:
-            mj.set_mjcb_control(previous)
-            m.opt.timestep = self.step_s
+        with _STEPPING:
+            previous = mj.get_mjcb_control()
+            mj.set_mjcb_control(self._control)
+            try:
+                for i in range(n_steps):
+                    mj.mj_step(m, d)
+                    d.time = t0 + (i + 1) * h  # no drift of the summed steps
+            finally:
+                mj.set_mjcb_control(previous)
+                m.opt.timestep = self.step_s
         self.t_s = t0 + n_steps * h
         mj.mj_kinematics(m, d)
 
