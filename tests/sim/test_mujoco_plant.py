@@ -147,3 +147,18 @@ def test_mujoco_refuses_two_way_coupling(arm):
         base.plant, engine="mujoco", two_way_coupling=True))
     with pytest.raises(ConfigError, match="plant.two_way_coupling"):
         make_plant(scenario, 0, arm)
+
+
+def test_the_mujoco_plant_imports_no_dynamics_of_ours():
+    """Independence by construction: the MuJoCo plant's modules import neither Pinocchio nor
+    the Pinocchio plant, its coupling or the model layer's dynamics (the arm comes in as its
+    URDF text and description)."""
+    import ast
+    import importlib.util
+    forbidden = {"pinocchio", "ama_pin.sim.plant", "ama_pin.sim.coupling", "ama_pin.model.dynamics",
+                 "ama_pin.model.kinematics", "ama_pin.model.identification"}
+    for name in ("ama_pin.sim.mujoco_plant", "ama_pin.sim.mujoco_model"):
+        tree = ast.parse(open(importlib.util.find_spec(name).origin).read())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert not imported & forbidden, (name, imported & forbidden)
