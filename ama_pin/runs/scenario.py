@@ -290,9 +290,9 @@ def _field_default(obj, name: str):
 
 def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
-    gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
-    the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
-    weights as the nominal run."""
+    gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained
+    controller is *evaluated*; its compensator is the one trained (and keyed) without them, so a
+    margin, a frozen-weights or a MuJoCo run uses the same weights as the nominal run."""
     return dataclasses.replace(
         scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
                                             engine="pinocchio", actuator_lag_s=0.0),

@@ -84,6 +84,10 @@ def _write(tmp_path, old, new):
     ("[noise]", '[plant.actuator]\nlag_s = -0.002\n[noise]', "plant.actuator.lag_s"),
     ("[noise]", '[plant.actuator]\nlag = 0.002\n[noise]', "plant.actuator.lag"),
     ("[noise]", '[sensor]\nvelocity = "estimated"\n[noise]', "sensor.velocity"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "stribeck"\nstatic_nm = 0.05',
+     "plant.friction.static_nm"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nstatic_nm = 0.2', "plant.friction.static_nm"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "lugre"', "plant.friction.model"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""
