@@ -7,8 +7,7 @@ compiled from the arm's generated URDF (:mod:`ama_pin.sim.mujoco_model`), ``mj_s
 it with MuJoCo's RK4 at ``step_s``, friction is MuJoCo's joint damping and ``frictionloss``
 (solved by its constraint solver; a Stribeck law adds its drop from the breakaway to the sliding
 level as a joint force, :mod:`ama_pin.sim.friction`). No Pinocchio call and no equation of the
-Pinocchio plant is used here (``acceleration``, a Pinocchio-plant helper for tests, is not
-offered).
+Pinocchio plant is used here.
 
 **The prescribed drone base** is a driven 6-DoF base, not a mocap body: MuJoCo gives a mocap body
 no velocity or acceleration, so a mocap-mounted arm would feel the base's tilt (gravity's
@@ -110,6 +109,7 @@ class MujocoPlant:
         self._stage = None  # (t0, half step, base force (m, 6), τ + wind (m, n)) of one advance
         self._samples = None
         self._last_key = None
+        self._scratch = mujoco.MjData(self.model)           # for acceleration()
         self._bias_b = self.data.qfrc_bias[:BASE_NV]        # views into MuJoCo's buffers
         self._applied_b = self.data.qfrc_applied[:BASE_NV]
         self._applied_a = self.data.qfrc_applied[BASE_NV:]
@@ -193,6 +193,28 @@ class MujocoPlant:
                 m.opt.timestep = self.step_s
         self.t_s = t0 + n_steps * h
         mj.mj_kinematics(m, d)
+
+    def acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
+        """q̈ [rad/s²] of the arm at time ``t_s`` with joint torque ``tau_nm`` [N·m] applied (and
+        the wind), the base on its prescribed state: MuJoCo's forward dynamics on a scratch
+        ``MjData`` (twice: the first gives the base's bias force), friction constraints
+        included."""
+        mj, m = self._mj, self.model
+        d = self._scratch
+        base = self.base_motion.at(float(t_s))
+        qpos, qvel, qacc = base_state_to_mujoco(base.q, base.v, base.a)
+        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = qpos[0], qvel[0]
+        d.qpos[BASE_NQ:], d.qvel[BASE_NV:] = np.asarray(q, float), np.asarray(dq, float)
+        d.time = float(t_s)
+        wind = self.wind(float(t_s)) if self.wind is not None else 0.0
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[BASE_NV:] = np.asarray(tau_nm, float) + wind
+        if self._relief is not None:
+            d.qfrc_applied[BASE_NV:] += self._relief(d.qvel[BASE_NV:])
+        mj.mj_forward(m, d)
+        d.qfrc_applied[:BASE_NV] = BASE_ARMATURE * qacc[0] + d.qfrc_bias[:BASE_NV]
+        mj.mj_forward(m, d)
+        return d.qacc[BASE_NV:].copy()
 
     # -- derived quantities ---------------------------------------------------------------
     def holding_torque(self, q_rad) -> np.ndarray:

@@ -162,3 +162,17 @@ def test_the_mujoco_plant_imports_no_dynamics_of_ours():
         imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         assert not imported & forbidden, (name, imported & forbidden)
+
+
+def test_the_engines_accelerations_agree_on_a_swaying_base(arm):
+    """q̈(t, q, q̇, τ) with the drone swaying, wind on, no friction: MuJoCo's forward dynamics
+    equals the Pinocchio plant's (1e-8 rad/s²) at several states and times."""
+    wind = SinusoidalTorques(np.array([0.1]), np.array([0.5]), np.array([[0.1, 0.7, 2.0]]))
+    motion = make_base_motion(load_scenario("standard"), 5)
+    plants = [P(arm, 0.3, 1.15, None, wind, motion) for P in (Plant, MujocoPlant)]
+    rng = np.random.default_rng(7)
+    for t in (0.0, 0.37, 1.9):
+        q, dq, tau = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3), rng.uniform(-3, 3, 3)
+        a, b = (p.acceleration(t, q, dq, tau) for p in plants)
+        np.testing.assert_allclose(b, a, atol=1e-8)
+        assert np.max(np.abs(a)) > 0.1
