@@ -18,6 +18,7 @@ Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 from ama_pin.cli._arm import description_arm, may_train
 from ama_pin.cli._backend import backend_arg, plant_arg
@@ -32,7 +33,7 @@ from ama_pin.core.progress import progress
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
 from ama_pin.records.outputs import RunOutputs
-from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.scenario import PLANT_ENGINES, load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 
@@ -49,6 +50,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--plant", choices=PLANT_ENGINES,
+                   help="what integrates the simulated plant (default: the scenario's [plant] "
+                   "engine, pinocchio)")
     p.add_argument("--kernel", choices=("python", "compiled"),
                    help="control step: numpy (the default) or the numba-compiled kernels "
                         "(default: the scenario's [controller.settings] kernel)")
@@ -120,6 +124,8 @@ def run(args) -> int:
 
 def _run(args) -> int:
     scenario = load_scenario(args.scenario)
+    if args.plant:
+        scenario = replace(scenario, plant=replace(scenario.plant, engine=args.plant))
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)

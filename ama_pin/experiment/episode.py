@@ -116,6 +116,7 @@ def _result(setup: RunSetup, log: RunLog) -> RunResult:
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
                     "scenario": setup.scenario.name, "controller": setup.controller,
                     "seed": setup.seed, "backend": setup.backend.name,
-                    "backend_stats": log.backend_stats})
+                    "backend_stats": log.backend_stats,
+                    "plant": plant.info() if plant is not None else None})
     return RunResult(setup.scenario, reference, log, metrics, base_poses, setup.controller,
                      setup.seed, setup.arm, world_ref)

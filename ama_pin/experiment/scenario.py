@@ -31,7 +31,10 @@ BRANCH_CHOICES = ("auto", *BRANCHES)
 CONTROLLER_MODELS = ("nominal", "nominal-vertical", "full", "identified")
 START_TORQUES = ("holding", "nominal-gravity")
 SENSOR_MODELS = ("ideal", "mit")
+SENSOR_VELOCITIES = ("measured", "difference")
 REFERENCE_FRAMES = ("base", "world")
+PLANT_ENGINES = ("pinocchio", "mujoco")
+FRICTION_MODELS = ("tanh", "stribeck")
 
 
 
@@ -100,17 +103,24 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class FrictionSpec:
-    """Joint friction of the plant, τ_f = b q̇ + c tanh(q̇/ε).
+    """Joint friction of the plant, τ_f = b q̇ + c tanh(q̇/ε), or with ``model = "stribeck"``
+    τ_f = b q̇ + [c + (s − c) exp(−(q̇/v_s)²)] tanh(q̇/ε) (:mod:`ama_pin.sim.friction`).
 
     Attributes:
         viscous_nm_s_rad: b [N·m·s/rad].
         coulomb_nm: c [N·m].
         coulomb_smoothing_rad_s: ε [rad/s].
+        model: "tanh" (the default) or "stribeck".
+        static_nm: s ≥ c, the breakaway level (stribeck only) [N·m].
+        stribeck_velocity_rad_s: v_s > 0 (stribeck only) [rad/s].
     """
 
     viscous_nm_s_rad: float = 0.0
     coulomb_nm: float = 0.0
     coulomb_smoothing_rad_s: float = 0.01
+    model: str = "tanh"
+    static_nm: float = 0.0
+    stribeck_velocity_rad_s: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -128,6 +138,13 @@ class PlantSpec:
             motors' torque constant; 1 = exact).
         two_way_coupling: the arm's reaction wrench moves the drone, held by the drone's own
             pose loop (:mod:`ama_pin.sim.coupling`); false: the base motion is prescribed.
+        engine: what integrates the plant: "pinocchio" (:mod:`ama_pin.sim.plant`) or "mujoco"
+            (:mod:`ama_pin.sim.mujoco_plant`, an independent world). Evaluation only: a
+            compensator is trained on the Pinocchio plant.
+        description: the true arm's description file (resolved; relative to the scenario in
+            the file), "" = the controllers' arm.
+        actuator_lag_s: time constant of the motors' first-order current loop [s]
+            (``[plant.actuator] lag_s``; 0 = none; evaluation only, like the input delay).
     """
 
     payload_kg: float = 0.0
@@ -137,6 +154,9 @@ class PlantSpec:
     two_way_coupling: bool = False
     input_delay_s: float = 0.0
     torque_gain: float = 1.0
+    engine: str = "pinocchio"
+    description: str = ""
+    actuator_lag_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -195,12 +215,15 @@ class SensorSpec:
             scenario file, stored resolved; "" = the shipped one).
         velocity_filter_hz: bandwidth of the reported velocity's filter (Damiao V_BW) [Hz].
         torque_filter_hz: bandwidth of the reported torque's filter [Hz].
+        velocity: "measured" (the model's velocity) or "difference" (Δq/T of the 16-bit
+            encoder over the motors file's position range, :mod:`ama_pin.sim.velocity_sensor`).
     """
 
     model: str = "ideal"
     motors: str = ""
     velocity_filter_hz: float = 0.0
     torque_filter_hz: float = 0.0
+    velocity: str = "measured"
 
 
 @dataclass(frozen=True)
@@ -244,10 +267,12 @@ class Scenario:
 
 
 _HASH_OMITTED_AT_DEFAULT = (
-    "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
+    "sensor.velocity", "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
     "controller.online_learning", "controller.identified_description",
     "controller.state_estimator",
-    "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling")
+    "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
+    "plant.description", "plant.actuator_lag_s", "plant.friction.model",
+    "plant.friction.static_nm", "plant.friction.stribeck_velocity_rad_s")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
 stay valid. A new key goes into the hash, or here."""
@@ -265,11 +290,12 @@ def _field_default(obj, name: str):
 
 def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
-    gain and ``online_learning`` say how a trained controller is *evaluated*; its compensator is
-    the one trained (and keyed) without them, so a margin or a frozen-weights run uses the same
-    weights as the nominal run."""
+    gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained
+    controller is *evaluated*; its compensator is the one trained (and keyed) without them, so a
+    margin, a frozen-weights or a MuJoCo run uses the same weights as the nominal run."""
     return dataclasses.replace(
-        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0),
+        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
+                                            engine="pinocchio", actuator_lag_s=0.0),
         controller=dataclasses.replace(scenario.controller, online_learning=True))
 
 
@@ -279,6 +305,9 @@ def scenario_hash(scenario: Scenario) -> str:
     data = dataclasses.asdict(scenario)
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
+    if scenario.plant.description:  # the true arm by its content, not its path
+        data["plant"]["description"] = hashlib.sha256(
+            Path(scenario.plant.description).read_bytes()).hexdigest()
     for path in _HASH_OMITTED_AT_DEFAULT:
         *parents, key = path.split(".")
         obj, table = scenario, data
@@ -314,7 +343,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             period = f.float("control_period_s", positive=True)
         reference = _read_reference(top, src, period)
         controller = _read_controller(top, path)
-        plant = _read_plant(top, period)
+        plant = _read_plant(top, period, path)
         wind = tuple(_read_wind(t, f"wind[{i}]", src) for i, t in enumerate(top.tables("wind", [])))
         sway = tuple(_read_sway(t, f"sway[{i}]", src) for i, t in enumerate(top.tables("sway", [])))
         with top.sub("noise") as f:
@@ -327,7 +356,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             sensor = SensorSpec(f.str("model", "ideal", choices=SENSOR_MODELS),
                                 f.str("motors", ""),
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
-                                f.float("torque_filter_hz", 0.0, nonnegative=True))
+                                f.float("torque_filter_hz", 0.0, nonnegative=True),
+                                f.str("velocity", "measured", choices=SENSOR_VELOCITIES))
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
     if sensor.motors:  # relative to the scenario file, stored resolved
@@ -418,8 +448,15 @@ def _freeze(value):
     return tuple(_freeze(v) for v in value) if isinstance(value, list) else value
 
 
-def _read_plant(top: Fields, period: float) -> PlantSpec:
+def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
     with top.sub("plant") as f:
+        engine = f.str("engine", "pinocchio", choices=PLANT_ENGINES)
+        description = f.str("description", "")
+        if description:
+            description = str(resolve_relative(description, path))
+            if not Path(description).is_file():
+                raise f.error("description", f"no arm description file {description!r} (a path "
+                              "relative to the scenario file)")
         payload = f.float("payload_kg", 0.0, nonnegative=True)
         scale = f.float("link_mass_scale", 1.0, positive=True)
         step = f.float("step_s", 0.001, positive=True)
@@ -429,10 +466,32 @@ def _read_plant(top: Fields, period: float) -> PlantSpec:
         delay = f.float("input_delay_s", 0.0, nonnegative=True)
         gain = f.float("torque_gain", 1.0, positive=True)
         with f.sub("friction") as g:
-            friction = FrictionSpec(g.float("viscous_nm_s_rad", 0.0, nonnegative=True),
-                                    g.float("coulomb_nm", 0.0, nonnegative=True),
-                                    g.float("coulomb_smoothing_rad_s", 0.01, positive=True))
-    return PlantSpec(payload, scale, friction, step, coupling, delay, gain)
+            friction = _read_friction(g)
+        with f.sub("actuator", {}) as g:
+            lag = g.float("lag_s", 0.0, nonnegative=True)
+        if engine == "mujoco" and coupling:
+            raise f.error("two_way_coupling", 'not available with engine = "mujoco" (its drone '
+                          "base is prescribed); use engine = \"pinocchio\"")
+    return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description,
+                     lag)
+
+
+def _read_friction(g: Fields) -> FrictionSpec:
+    viscous = g.float("viscous_nm_s_rad", 0.0, nonnegative=True)
+    coulomb = g.float("coulomb_nm", 0.0, nonnegative=True)
+    smoothing = g.float("coulomb_smoothing_rad_s", 0.01, positive=True)
+    model = g.str("model", "tanh", choices=FRICTION_MODELS)
+    if model == "tanh":
+        for key in ("static_nm", "stribeck_velocity_rad_s"):
+            if g.has(key):
+                raise g.error(key, 'only with model = "stribeck"')
+        return FrictionSpec(viscous, coulomb, smoothing)
+    static = g.float("static_nm", nonnegative=True)
+    if static < coulomb:
+        raise g.error("static_nm", f"expected the breakaway level ≥ coulomb_nm ({coulomb} N·m), "
+                      f"got {static}")
+    return FrictionSpec(viscous, coulomb, smoothing, model, static,
+                        g.float("stribeck_velocity_rad_s", 0.1, positive=True))
 
 
 def _read_wind(table, prefix: str, src: str) -> WindComponent:

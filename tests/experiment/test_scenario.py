@@ -8,7 +8,8 @@ import pytest
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.experiment.build import make_base_motion, make_plant, make_wind
-from ama_pin.experiment.scenario import builtin_scenarios, load_scenario, scenario_hash
+from ama_pin.experiment.scenario import (builtin_scenarios, load_scenario, scenario_hash,
+                                         training_scenario)
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 
 
@@ -76,6 +77,17 @@ def _write(tmp_path, old, new):
     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
      "controller.online_learning"),
     ('branch = "auto"', 'branch = "auto"\nbase_rate_filter_hz = 1.0', "reference.base_rate_filter_hz"),
+    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "bullet"\n#', "plant.engine"),
+    ("step_s = 0.001 ", 'step_s = 0.001\ndescription = "no_such_arm.toml"\n#', "plant.description"),
+    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\ntwo_way_coupling = true\n#',
+     "plant.two_way_coupling"),
+    ("[noise]", '[plant.actuator]\nlag_s = -0.002\n[noise]', "plant.actuator.lag_s"),
+    ("[noise]", '[plant.actuator]\nlag = 0.002\n[noise]', "plant.actuator.lag"),
+    ("[noise]", '[sensor]\nvelocity = "estimated"\n[noise]', "sensor.velocity"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "stribeck"\nstatic_nm = 0.05',
+     "plant.friction.static_nm"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nstatic_nm = 0.2', "plant.friction.static_nm"),
+    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "lugre"', "plant.friction.model"),
 ])
 def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
     """A bad or unknown value raises ConfigError whose field names it."""
@@ -150,3 +162,63 @@ def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
     path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
     with pytest.raises(ConfigError, match="arm.mass"):
         load_scenario(path)
+
+
+def test_plant_engine_and_true_arm_are_read_and_hashed_as_documented(tmp_path):
+    """engine is evaluation only (not in the compensator's training view, absent from the hash at
+    its default); a true arm is resolved beside the file and hashed by its content."""
+    base = load_scenario("standard")
+    mj = load_scenario(_write(tmp_path, "step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\n#'))
+    assert (base.plant.engine, mj.plant.engine) == ("pinocchio", "mujoco")
+    assert scenario_hash(training_scenario(mj)) == scenario_hash(base)
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    true = load_scenario(_write(tmp_path, "step_s = 0.001 ",
+                                'step_s = 0.001\ndescription = "arms/true.toml"\n#'))
+    assert true.plant.description == str(tmp_path / "arms" / "true.toml")
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    (moved / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
+    assert scenario_hash(true) == scenario_hash(dataclasses.replace(
+        true, plant=dataclasses.replace(true.plant, description=str(moved / "true.toml"))))
+    assert scenario_hash(true) != scenario_hash(base)
+
+
+def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
+    """[sensor] velocity and [plant.actuator] lag_s read as written; at their defaults the hash
+    is unchanged (shipped weights stay valid); the lag is evaluation only, the velocity not."""
+    base = load_scenario("standard")
+    s = load_scenario(_write(tmp_path, "[noise]", '[plant.actuator]\nlag_s = 0.002\n[sensor]\n'
+                             'velocity = "difference"\n[noise]'))
+    assert (s.plant.actuator_lag_s, s.sensor.velocity) == (0.002, "difference")
+    assert scenario_hash(s) != scenario_hash(base)
+    assert scenario_hash(dataclasses.replace(s, sensor=base.sensor, plant=base.plant)) == \
+        scenario_hash(base)
+    assert training_scenario(s).plant.actuator_lag_s == 0.0
+    assert training_scenario(s).sensor.velocity == "difference"
+    hw = load_scenario("hardware")
+    assert hw.sensor.velocity == "measured"
+
+
+def test_real_world_is_standard_plus_what_a_real_arm_adds():
+    """real-world: standard's path, controllers and model error, on MuJoCo, with a true arm
+    heavier only in its forearm tube and elbow motor, Stribeck friction, a 2 ms current loop,
+    Δq/T velocity and a second sway tone per axis (docs/simulation.md)."""
+    std, rw = load_scenario("standard"), load_scenario("real-world")
+    assert rw.reference == std.reference and rw.controller == std.controller
+    assert (rw.plant.engine, rw.plant.actuator_lag_s, rw.sensor.velocity) == ("mujoco", 0.002,
+                                                                              "difference")
+    assert (rw.plant.payload_kg, rw.plant.link_mass_scale) == (std.plant.payload_kg,
+                                                               std.plant.link_mass_scale)
+    f = rw.plant.friction
+    assert (f.model, f.coulomb_nm, f.static_nm, f.viscous_nm_s_rad) == ("stribeck", 0.1, 0.15, 0.05)
+    assert sorted((s.axis, s.frequency_hz) for s in rw.sway) == [
+        ("pitch", 0.9), ("pitch", 1.3), ("roll", 0.6), ("roll", 1.1), ("y", 0.4), ("y", 0.7)]
+    from ama_pin.model.description import load_arm_description
+    true, nominal = load_arm_description(rw.plant.description), load_arm_description(
+        DEFAULT_DESCRIPTION)
+    changed = {b.name: (b.mass_kg, c.mass_kg) for b, c in zip(true.bodies, nominal.bodies)
+               if b.mass_kg != c.mass_kg or repr(b) .replace(str(b.mass_kg), "")
+               != repr(c).replace(str(c.mass_kg), "")}
+    assert changed == {"forearm_tube": (0.25, 0.15), "motor3": (0.40, 0.30)}
+    assert true.rows == nominal.rows
