@@ -16,6 +16,12 @@ Every write is atomic (a temporary file in the same folder, then rename).
 
 Shipped weights (``ama_pin/data/*.npz``) are not in the store: they are read-only package data,
 used when the key is the one of the default arm and a built-in scenario.
+
+Every learned part is found and trained by one policy, :func:`find_or_train`: the shipped part
+that serves the key, else the store's, else trained now (a one-line note first) and stored — or,
+when the caller did not allow training, an error naming what trains it. The IK networks
+(:func:`ama_pin.planning.ik.store.ik_networks`) and the compensator
+(:func:`ama_pin.experiment.training.ensure_compensator`) differ only in what they pass to it.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.resources import user_cache_dir
 
 __all__ = ["ArtifactKey", "ArtifactStore", "CacheEntry", "KEY_MEMBER", "SHOWN_HASH_CHARS",
-           "read_key", "sha256_of"]
+           "read_key", "sha256_of", "find_learned", "find_or_train"]
 
 KEY_MEMBER = "artifact_key"
 """Name of the archive member that holds the key (JSON)."""
@@ -190,6 +196,41 @@ class ArtifactStore:
                 shutil.rmtree(folder)
                 removed.append(folder)
         return removed
+
+
+def find_learned(key: ArtifactKey, store: ArtifactStore, *, shipped: Callable[[], object],
+                 load: Callable[[Path], object]):
+    """The learned part of ``key``: ``shipped()`` (the read-only package data serving the key,
+    or None), else the store's file read by ``load``, else None.
+
+    Raises:
+        WeightsMismatch: a stored file that does not hold ``key``.
+    """
+    part = shipped()
+    if part is not None:
+        return part
+    path = store.find(key)
+    return None if path is None else load(path)
+
+
+def find_or_train(key: ArtifactKey, store: ArtifactStore, *, shipped: Callable[[], object],
+                  load: Callable[[Path], object], train: Callable[[], object], allowed: bool,
+                  missing: Callable[[], Exception], note: Callable[[], None],
+                  refuse: Callable[[], Exception | None] | None = None):
+    """The learned part of ``key`` (:func:`find_learned`), else trained now: ``refuse()`` may
+    name a reason it cannot be (raised), ``missing()`` is raised when training is not
+    ``allowed``, else ``note()`` announces the training and ``train()`` returns the part it
+    stored."""
+    part = find_learned(key, store, shipped=shipped, load=load)
+    if part is not None:
+        return part
+    reason = refuse() if refuse is not None else None
+    if reason is not None:
+        raise reason
+    if not allowed:
+        raise missing()
+    note()
+    return train()
 
 
 def sha256_of(data) -> str:

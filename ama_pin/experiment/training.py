@@ -23,7 +23,7 @@ from typing import Callable
 
 from ama_pin.control.bootstrap import bootstrap_settings
 from ama_pin.control.compensator import Compensator, fit_compensator
-from ama_pin.core.cache import ArtifactStore
+from ama_pin.core.cache import ArtifactStore, find_or_train
 from ama_pin.core.errors import ConfigError, MissingLearnedPart
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import SCENARIO_DIR
@@ -32,8 +32,8 @@ from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference,
                                       resolve_setup, scenario_arm)
 from ama_pin.experiment.scenario import Scenario, load_scenario, scenario_hash, training_scenario
-from ama_pin.experiment.weights import (compensator_key, compensator_path, settings_sha256,
-                                  shipped_compensator_path, stored_compensator)
+from ama_pin.experiment.weights import (compensator_key, compensator_path, compensator_sources,
+                                        settings_sha256, shipped_compensator_path)
 
 __all__ = ["MEASURED_SEEDS", "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW",
            "TrainingReport", "check_training_seeds", "train_compensator", "ensure_compensator",
@@ -207,34 +207,43 @@ def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bo
     Raises:
         MissingLearnedPart: none stored and ``train`` is False.
     """
-    comp, key = stored_compensator(scenario, arm, settings, store)
-    if comp is not None:
-        return comp
-    if settings is not None and (settings_sha256(settings)
-                                 != settings_sha256(controller_settings(scenario, arm))):
-        raise ConfigError("settings", "no compensator stored for these controller settings; "
-                          "pass a compensator or train one with train_compensator", "argument")
+    key = compensator_key(scenario, arm, settings)
     name, description = training_source(scenario, arm)
-    if not train:
-        raise MissingLearnedPart("compensator", f"no compensator for {key.describe()} (scenario "
-                                 f"{scenario.name!r}, arm {arm.description.source})",
-                                 f"train it with train_compensator({name!r}, arm=…) (or pass "
-                                 "train=True)", scenario=name, description=description)
     recipe = FIRST_USE_RECIPE
     n = len(recipe["seeds"]) * recipe["rounds"]
-    estimate = (n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
-                * 0.01 / scenario.control_period_s)
-    (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
-                      f"{key.hashes[0][1][:8]}…: training {n} episodes "
-                      f"(train_compensator, the first-use recipe), ~{estimate:.0f} s")
-    start = time.perf_counter()
-    with progress(total=n, desc="train compensator", quiet=quiet) as bar:
-        comp, _ = train_compensator(scenario.source or scenario.name, recipe["seeds"],
-                                    recipe["rounds"], arm=arm, scenario=scenario,
-                                    window=recipe["window"], store=store,
-                                    on_episode=lambda ep: bar.update(1))
-    comp.meta["train_wall_s"] = time.perf_counter() - start
-    return comp
+
+    def refuse():
+        if settings is not None and (settings_sha256(settings)
+                                     != settings_sha256(controller_settings(scenario, arm))):
+            return ConfigError("settings", "no compensator stored for these controller "
+                               "settings; pass a compensator or train one with "
+                               "train_compensator", "argument")
+        return None
+
+    def announce():
+        estimate = (n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
+                    * 0.01 / scenario.control_period_s)
+        (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
+                          f"{key.hashes[0][1][:8]}…: training {n} episodes "
+                          f"(train_compensator, the first-use recipe), ~{estimate:.0f} s")
+
+    def first_use():
+        start = time.perf_counter()
+        with progress(total=n, desc="train compensator", quiet=quiet) as bar:
+            comp, _ = train_compensator(scenario.source or scenario.name, recipe["seeds"],
+                                        recipe["rounds"], arm=arm, scenario=scenario,
+                                        window=recipe["window"], store=store,
+                                        on_episode=lambda ep: bar.update(1))
+        comp.meta["train_wall_s"] = time.perf_counter() - start
+        return comp
+
+    return find_or_train(
+        key, store or ArtifactStore(), **compensator_sources(key, scenario), train=first_use,
+        allowed=train, refuse=refuse, note=announce,
+        missing=lambda: MissingLearnedPart(
+            "compensator", f"no compensator for {key.describe()} (scenario {scenario.name!r}, "
+            f"arm {arm.description.source})", f"train it with train_compensator({name!r}, "
+            "arm=…) (or pass train=True)", scenario=name, description=description))
 
 
 def _stderr(text: str) -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.settings import ControllerSettings
-from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_learned, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
 from ama_pin.model.description import content_sha256
@@ -34,7 +34,8 @@ from ama_pin.experiment.scenario import (Scenario, builtin_scenarios, load_scena
                                   training_scenario)
 
 __all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
-           "compensator_key", "shipped_compensator_path", "borrows_shipped", "stored_compensator"]
+           "compensator_key", "shipped_compensator_path", "borrows_shipped", "stored_compensator",
+           "compensator_sources"]
 
 
 def compensator_path(name: str) -> Path:
@@ -144,10 +145,14 @@ def stored_compensator(scenario: Scenario, arm: Arm, settings=None,
         WeightsMismatch: a stored file that does not belong to the key.
     """
     key = compensator_key(scenario, arm, settings)
-    shipped = shipped_compensator_path(key, scenario)
-    if shipped is not None:
-        return load_compensator(scenario.controller.compensator, load_arm()), key
-    path = (store or ArtifactStore()).find(key)
-    if path is None:
-        return None, key
-    return Compensator.load(path), key
+    return find_learned(key, store or ArtifactStore(), **compensator_sources(key, scenario)), key
+
+
+def compensator_sources(key: ArtifactKey, scenario: Scenario) -> dict:
+    """Where the compensator of ``key`` is found (:func:`~ama_pin.core.cache.find_learned`):
+    the shipped weights that serve it (:func:`shipped_compensator_path`), else a cached file."""
+    def shipped():
+        if shipped_compensator_path(key, scenario) is None:
+            return None
+        return load_compensator(scenario.controller.compensator, load_arm())
+    return {"shipped": shipped, "load": Compensator.load}

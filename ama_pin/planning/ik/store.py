@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from ama_pin.core.cache import ArtifactKey, ArtifactStore
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_or_train
 from ama_pin.core.errors import MissingLearnedPart
 from ama_pin.core.progress import progress
 from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256, load_rbf_ik
@@ -69,22 +69,20 @@ def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
             whose key differs from its name.
     """
     sha = kinematics_sha256(arm.description)
-    if sha == shipped_kinematics_sha256():
-        return load_rbf_ik(arm)
     store = store or ArtifactStore()
-    key = ik_key(arm.description)
-    path = store.find(key)
-    if path is not None:
-        return _load(str(path), sha, path.stat().st_mtime_ns)
-    if not train:
-        raise MissingLearnedPart("ik", f"no IK networks for arm kinematics {sha[:12]}… "
-                                 f"({arm.description.source}) in {store.root}",
-                                 "train them with train_and_store_ik(arm, settings) (or pass "
-                                 "train=True)", description=str(arm.description.source))
-    (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({arm.description.source}): training "
-                      f"4 modules, ~{FIRST_USE_SECONDS_ESTIMATE} s")
-    ik, _ = train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)
-    return ik
+    source = arm.description.source
+    return find_or_train(
+        ik_key(arm.description), store,
+        shipped=lambda: load_rbf_ik(arm) if sha == shipped_kinematics_sha256() else None,
+        load=lambda path: _load(str(path), sha, path.stat().st_mtime_ns),
+        train=lambda: train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)[0],
+        allowed=train,
+        missing=lambda: MissingLearnedPart(
+            "ik", f"no IK networks for arm kinematics {sha[:12]}… ({source}) in {store.root}",
+            "train them with train_and_store_ik(arm, settings) (or pass train=True)",
+            description=str(source)),
+        note=lambda: (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({source}): "
+                                       f"training 4 modules, ~{FIRST_USE_SECONDS_ESTIMATE} s"))
 
 
 def train_and_store_ik(arm, settings: TrainSettings, store: ArtifactStore | None = None, *,
