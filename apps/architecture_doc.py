@@ -18,7 +18,7 @@ library, function-local ones included):
 
 | layer | what lives there | may import |
 |---|---|---|
-| `core/` | errors, strict TOML reading, the layer contracts (`JointReference`, `Measurement`, `Controller`, the `Backend` base class, pose sources), atomic files, where files live (package data, user cache), the artifact cache, progress bars, signals, BLAS threads, the RBF network | nothing of ama-pin |
+| `core/` | errors, strict TOML reading, the layer contracts (`JointReference`, `Measurement`, `Controller`, the `Backend` base class, pose sources), atomic files, where files live (package data, user cache, the built-in scenarios), the artifact cache and the one find-or-train policy of every learned part, progress bars, signals, RMS, BLAS threads, the RBF network | nothing of ama-pin |
 | `model/` | arm description → URDF → Pinocchio; kinematics; full, nominal and identified dynamics; the drone with the arm beneath it; identification's regressor | core |
 | `planning/` | the upper layer: Bézier paths, singular lines, IK (closed form, RBF modules, refinement, their store), joint references, world-fixed references, excitation trajectories | core, model |
 | `control/` | the lower layer: MPC (Python and compiled steps), offset-free MPC, PID, RBF compensator, CTC, observers, base-pose estimation and feed-forward | core, model |

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key, sha256_of
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_or_train, read_key, sha256_of
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 
 A, B = "a" * 64, "b" * 64
@@ -108,3 +108,27 @@ def test_sha256_of_is_order_independent_and_sensitive():
     assert sha256_of({"a": 1, "b": [1.0, 2.0]}) == sha256_of({"b": [1.0, 2.0], "a": 1})
     assert sha256_of({"a": 1}) != sha256_of({"a": 1.0000001})
     assert sha256_of({"x": np.array([1.0, 2.0])}) == sha256_of({"x": [1.0, 2.0]})
+
+
+def test_find_or_train_takes_shipped_then_stored_then_trains(tmp_path):
+    """The policy's order: shipped first (the store is not read), then the store's file, then —
+    only when allowed and not refused — the note and the training; else the caller's errors."""
+    store = ArtifactStore(tmp_path)
+    key = ArtifactKey("demo", (("x", "ab" * 32),))
+    calls = []
+
+    def run(shipped=None, allowed=True, refuse=None):
+        return find_or_train(key, store, shipped=lambda: shipped, load=lambda p: ("stored", p),
+                             train=lambda: calls.append("train") or "trained", allowed=allowed,
+                             missing=lambda: LookupError("missing"),
+                             note=lambda: calls.append("note"), refuse=refuse)
+
+    assert run(shipped="shipped") == "shipped" and calls == []
+    with pytest.raises(LookupError):
+        run(allowed=False)
+    with pytest.raises(ValueError):
+        run(refuse=lambda: ValueError("other settings"))
+    assert calls == []
+    assert run() == "trained" and calls == ["note", "train"]
+    path = store.save(key, lambda p: np.savez(p, a=np.zeros(1)))
+    assert run() == ("stored", path) and calls == ["note", "train"]
