@@ -6,7 +6,8 @@ each 10 ms control period, plus an optional external joint torque d(t) and encod
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -87,11 +88,22 @@ def run(controller, backend, reference, tau0, limits=(10.0, 0.05)):
                            np.full(3, limits[1]))
 
 
+@dataclass(frozen=True)
+class ControlKit:
+    """The helpers of this file, typed (tests cannot import conftest in importlib mode)."""
+
+    Q0: np.ndarray
+    DT_S: float
+    QuickBackend: type
+    quintic_reference: Callable[..., JointReference]
+    run: Callable[..., object]
+    wind: Callable[..., Callable]
+
+
 @pytest.fixture(scope="session")
-def kit():
-    """The quick plant and reference helpers (conftest is not importable in importlib mode)."""
-    return SimpleNamespace(Q0=Q0, DT_S=DT_S, QuickBackend=QuickBackend,
-                           quintic_reference=quintic_reference, run=run, wind=wind)
+def kit() -> ControlKit:
+    """The quick plant and reference helpers."""
+    return ControlKit(Q0, DT_S, QuickBackend, quintic_reference, run, wind)
 
 
 @pytest.fixture(scope="session")

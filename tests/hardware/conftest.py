@@ -9,7 +9,7 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
+from typing import Callable
 
 import numpy as np
 import pytest
@@ -333,15 +333,33 @@ def note_run(backend, emulator, period_s: float = 0.01) -> None:
     LAST_RUN[0] = CanRun(None, None, [], None, emulator, backend, period_s)
 
 
+@dataclass(frozen=True)
+class HardwareKit:
+    """The helpers of this file, typed (tests cannot import conftest under
+    --import-mode=importlib)."""
+
+    Q0: np.ndarray
+    JOINT_LIMIT_NM: float
+    Sniffer: type
+    PDGravity: type
+    Misbehaving: type
+    run_over_can: Callable
+    decoded_host_commands: Callable
+    sine_reference: Callable
+    retry: Callable
+    make_backend: Callable
+    open_firmware: Callable
+    sim_run: Callable
+    assert_frames_safe: Callable
+    note_run: Callable
+
+
 @pytest.fixture
-def kit():
-    """The helpers of this file (tests cannot import conftest under --import-mode=importlib)."""
-    return SimpleNamespace(Q0=Q0, JOINT_LIMIT_NM=JOINT_LIMIT_NM, Sniffer=Sniffer, PDGravity=PDGravity, Misbehaving=Misbehaving,
-                           run_over_can=run_over_can, decoded_host_commands=decoded_host_commands,
-                           sine_reference=sine_reference, retry=retry_if_starved,
-                           make_backend=make_backend, open_firmware=open_firmware,
-                           sim_run=sim_run,
-                           assert_frames_safe=assert_frames_safe, note_run=note_run)
+def kit() -> HardwareKit:
+    """The helpers of this file."""
+    return HardwareKit(Q0, JOINT_LIMIT_NM, Sniffer, PDGravity, Misbehaving, run_over_can,
+                       decoded_host_commands, sine_reference, retry_if_starved, make_backend,
+                       open_firmware, sim_run, assert_frames_safe, note_run)
 
 
 @pytest.fixture(params=["emulator", "open"], ids=["emulator", "open-firmware"])
