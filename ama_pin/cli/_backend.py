@@ -5,18 +5,18 @@ a factory that builds the CAN backend once the run's plant and arm are resolved.
 
 from __future__ import annotations
 
-from ama_pin.cli._arm import motors_arg
 from ama_pin.core.errors import ConfigError
 from ama_pin.experiment.setup import BackendFactory
-from ama_pin.hardware.factory import make_can_backend
+from ama_pin.hardware.factory import can_backend_factory
 
 __all__ = ["backend_arg", "plant_arg"]
 
 
 def backend_arg(args, scenario) -> BackendFactory | None:
-    """None for ``--backend sim``; for ``--backend can`` a factory of the CAN backend on the
-    motors file of ``--motors`` (else beside the arm's description), with the motor emulator
-    moving the run's plant under ``--emulate``.
+    """None for ``--backend sim``; for ``--backend can`` a factory of the CAN backend
+    (:func:`~ama_pin.hardware.factory.can_backend_factory`) on the motors file of ``--motors``
+    (else beside the arm's description), with the motor emulator moving the run's plant under
+    ``--emulate``.
 
     Raises:
         ConfigError: bus arguments given with ``--backend sim``.
@@ -27,14 +27,10 @@ def backend_arg(args, scenario) -> BackendFactory | None:
                               "--backend can", "argument")
         return None
     noise = scenario.noise
-
-    def make(plant, arm):
-        return make_can_backend(motors_arg(args, arm), args.interface, args.channel,
-                                scenario.control_period_s, args.emulate,
-                                plant if args.emulate else None,
-                                encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
-                                seed=args.seed)
-    return make
+    return can_backend_factory(args.motors or None, args.interface, args.channel,
+                               scenario.control_period_s, args.emulate,
+                               encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
+                               seed=args.seed)
 
 
 def plant_arg(args) -> bool | None:

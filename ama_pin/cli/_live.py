@@ -5,10 +5,10 @@ built once for every command that runs the loop, and the viewer's lifetime aroun
     add_live_arguments(parser)
     ...
     check_live_arguments(args)
-    backend = paced(args, backend)                 # --realtime on the simulator
-    with live_viewer(args, scenario, plant, title) as live:   # None without --viz
+    setup = assemble(..., realtime=args.realtime)  # --realtime on the simulator
+    with live_viewer(args, scenario, setup.plant, title) as live:   # None without --viz
         if live: live.wait_ready()                 # URLs printed before the loop starts
-        result = run_scenario(..., observer=live.observer if live else None)
+        result = run_episode(setup, observer=live.observer if live else None)
         if live: live.finish(result.log)
         ...print the summary...
         if live: live.hold(args.viz_close_after)   # until Ctrl-C or the time is up
@@ -20,10 +20,9 @@ from contextlib import contextmanager
 
 from ama_pin.cli._common import finite_float
 from ama_pin.core.errors import ConfigError
-from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.viz.live import LiveViewer, setup_for_run
 
-__all__ = ["add_live_arguments", "check_live_arguments", "paced", "live_viewer"]
+__all__ = ["add_live_arguments", "check_live_arguments", "live_viewer"]
 
 
 def add_live_arguments(parser) -> None:
@@ -54,11 +53,6 @@ def check_live_arguments(args) -> None:
     if args.realtime and getattr(args, "backend", "sim") != "sim":
         raise ConfigError("--realtime", "is for --backend sim (the CAN loop always runs at its "
                           "control rate)", "argument")
-
-
-def paced(args, backend):
-    """``backend`` paced to the wall clock with ``--realtime``, else unchanged."""
-    return RealtimeBackend(backend) if args.realtime else backend
 
 
 @contextmanager

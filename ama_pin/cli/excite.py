@@ -18,7 +18,7 @@ import numpy as np
 from ama_pin.cli._arm import load_arm_arg, may_train
 from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.cli._common import (
     add_arm_arguments,
     add_backend_arguments,
@@ -93,7 +93,7 @@ def run(args) -> int:
             q_start_rad=None if args.start is None else np.array(args.start))
         setup = excitation_setup(scenario, prepared[1], args.seed, args.controller, arm=arm,
                                  backend=backend, plant=plant_arg(args),
-                                 wrap_backend=lambda b: paced(args, b), train=may_train(args))
+                                 realtime=args.realtime, train=may_train(args))
         title = f"excitation · {scenario.name} · {args.controller} · {args.backend}"
         with live_viewer(args, scenario, setup.plant, title, arm=arm,
                          reference=prepared[1]) as live:

@@ -25,7 +25,7 @@ from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
                                  add_scenario_argument, print_json)
-from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
@@ -132,7 +132,7 @@ def _run(args) -> int:
     with RunOutputs.prepare(args.out, args.html) as outputs:
         setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
-                         wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
+                         realtime=args.realtime, kernel=args.kernel,
                          train=may_train(args), quiet=args.json)
         plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"

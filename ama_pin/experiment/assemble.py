@@ -41,7 +41,7 @@ __all__ = ["assemble", "prepare_learned_parts", "run_scenario"]
 def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
              arm: Arm | None = None, backend: Backend | BackendFactory | None = None,
              plant: Plant | None | bool = None,
-             wrap_backend: Callable[[Backend], Backend] | None = None,
+             wrap_backend: Callable[[Backend], Backend] | None = None, realtime: bool = False,
              settings: ControllerSettings | None = None, kernel: str | None = None,
              compensator: Compensator | None = None, train: bool = True, quiet: bool = False,
              pose_source: PoseSource | None = None, reference: JointReference | None = None,
@@ -76,6 +76,7 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
     return resolve_setup(scenario, controller, seed, arm,
                          given or controller_settings(scenario, arm), compensator,
                          backend=backend, plant=plant, wrap_backend=wrap_backend,
+                         realtime=realtime,
                          pose_source=pose_source, reference=reference,
                          controller_object=controller_object, train=train, quiet=quiet)
 

@@ -25,6 +25,7 @@ from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
 from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
+from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
@@ -100,6 +101,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
                   backend: Backend | BackendFactory | None = None,
                   plant: Plant | None | bool = None,
                   wrap_backend: Callable[[Backend], Backend] | None = None,
+                  realtime: bool = False,
                   pose_source: PoseSource | None = None,
                   reference: JointReference | None = None,
                   controller_object: Controller | None = None,
@@ -118,7 +120,10 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         plant: the plant (None: built from the scenario and seed when the run is simulated or
             the backend is a factory; False: none, real motors). With a backend and no plant
             the start torque is the controller model's gravity.
-        wrap_backend: wraps the backend before the run (e.g. wall-clock pacing).
+        wrap_backend: wraps the backend before the run (e.g. a stand-in sensor).
+        realtime: pace the backend to the wall clock
+            (:class:`~ama_pin.experiment.pacing.RealtimeBackend`; what is seen live is what
+            would happen on the arm).
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
         reference: a joint reference in place of the scenario's path (an excitation; base
@@ -160,6 +165,8 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         reference = make_reference(scenario, arm, train=train, quiet=quiet)
     if wrap_backend is not None:
         backend = wrap_backend(backend)
+    if realtime:
+        backend = RealtimeBackend(backend)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
     holding = hold_dynamics(scenario, arm, dynamics)
     u_start = start_torque(scenario, plant, dynamics if plant is not None else holding,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from ama_pin.core.protocols import Backend
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.resources import motors_path_for
 from ama_pin.hardware.can_backend import CanBackend
 from ama_pin.hardware.emulator import EmulatorFault, MotorEmulator
 from ama_pin.hardware.motors import load_motors
@@ -13,6 +14,20 @@ from ama_pin.hardware.motors import load_motors
 EMULATOR_REPLY_TIMEOUT_S = 4e-3
 EMULATOR_STALE_PERIODS = 3.0
 EMULATOR_MOTOR_TIMEOUT_S = 0.25
+
+
+def can_backend_factory(motors_path: str | Path | None, interface: str | None,
+                        channel: str | None, control_period_s: float, emulate: bool = False, *,
+                        encoder_noise: tuple[float, float] = (0.0, 0.0), seed: int = 0):
+    """A factory ``(plant, arm) → CanBackend``: :func:`make_can_backend` once a run has resolved
+    its plant (the one the emulator moves with ``emulate``) and its arm (whose description
+    names the motors file beside it when ``motors_path`` is None)."""
+    def make(plant, arm) -> Backend:
+        path = motors_path or motors_path_for(arm.description.source)
+        return make_can_backend(path, interface, channel, control_period_s, emulate,
+                                plant if emulate else None, encoder_noise=encoder_noise,
+                                seed=seed)
+    return make
 
 
 def make_can_backend(motors_path: str | Path | None = None, interface: str | None = None,
