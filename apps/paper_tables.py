@@ -43,6 +43,7 @@ import numpy as np
 from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
+from ama_pin.core.verdict import LOST_LAST_1S_RMS_M
 from ama_pin.model.robot import load_arm
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.runner import controller_settings, run_scenario
@@ -86,8 +87,8 @@ PLANT_VARIANTS = {
 }
 DELAYS_S = (0.0, 0.005, 0.010, 0.020)
 GAINS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
-LOST_M = 0.05
-"""A run whose last-second RMS exceeds this has lost the path (our threshold) [m]."""
+LOST_M = LOST_LAST_1S_RMS_M
+"""A run whose last-second RMS exceeds this has lost the path (:mod:`ama_pin.core.verdict`) [m]."""
 METRIC_KEYS = ("rms_cartesian_m", "rms_cartesian_last_1s_m", "rms_joint_rad",
                "rms_joint_vel_rad_s", "max_abs_torque_nm", "max_abs_torque_step_nm",
                "constraint_violations", "clipped_steps", "qp_failures",

@@ -11,8 +11,9 @@ parts are trained on first use (``--no-train``: exit 2 naming the command instea
 With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
 plot page open before the loop starts, the summary prints when the run ends, and the viewer
 stays up until Ctrl-C (or ``--viz-close-after S``).
-Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed),
-130 interrupted (in any phase).
+Exit status: 0 done, 2 bad input, 1 the run failed, was stopped, or lost the path (last-second
+RMS above 50 mm, :mod:`ama_pin.core.verdict`; the reason is printed), 130 interrupted (in any
+phase).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
+from ama_pin.core.verdict import LOST_LAST_1S_RMS_M, STATUS_LOST
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.outputs import RunOutputs
@@ -125,6 +127,9 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
     for kind, path in paths.items():
         shown = path if not isinstance(path, list) else ", ".join(str(p) for p in path)
         lines.append(f"  {kind}: {shown}")
+    if m.get("nan_rows"):
+        lines.append("  NaN in the log    " + ", ".join(f"{k} ({v} steps)"
+                                                      for k, v in m["nan_rows"].items()))
     lines += [f"  note: {n}" for n in notes]
     return "\n".join(lines)
 
@@ -190,4 +195,14 @@ def _run(args) -> int:
                 closed = live.hold(args.viz_close_after)
                 print(f"viewer: {closed} ({live.info()['records_dropped']} of "
                       f"{len(result.log)} step records dropped)", file=sys.stderr, flush=True)
-    return 0
+    return _verdict(result.metrics)
+
+
+def _verdict(m: dict) -> int:
+    """Exit status of a run that ran every step: 1, said on stderr, when it lost the path."""
+    if m.get("status") != STATUS_LOST:
+        return 0
+    print(f"ama run: lost the path: Cartesian RMS {m['rms_cartesian_m'] * 1e3:.1f} mm, "
+          f"{m['rms_cartesian_last_1s_m'] * 1e3:.1f} mm over the last second (lost above "
+          f"{LOST_LAST_1S_RMS_M * 1e3:.0f} mm)", file=sys.stderr, flush=True)
+    return 1

@@ -24,18 +24,23 @@ Errors are taken at the control instants, true state (simulation) minus referenc
   Pinocchio's frame placements on the floating model) minus the world-fixed path (a base-frame
   reference is mapped into the world through the hover pose); present when the log has the
   world wrist (simulation).
+- ``status`` — the loop's ("completed" / "stopped"), or "lost" for a completed run whose
+  last-second RMS is above 50 mm (:mod:`ama_pin.core.verdict`); ``nan_rows`` — per logged channel
+  with a NaN, how many steps hold one (absent when none does).
 - ``control_step_us`` — median, 99th percentile and max of the controller's step time [µs];
   ``wall_s`` — wall time of the whole loop [s].
 """
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from ama_pin.core.protocols import JointReference
 from ama_pin.control.settings import AT_LIMIT
+from ama_pin.core.verdict import nan_rows, tracking_status
 from ama_pin.runs.loop import RunLog, wrist_trace_m
-
 
 
 def _rms(x: np.ndarray, axis=0) -> np.ndarray:
@@ -66,13 +71,14 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
     err_norm = np.linalg.norm(e_p, axis=1)
     dt = float(np.median(np.diff(log.t_s))) if n > 1 else 1.0
     last = err_norm[-max(1, int(round(1.0 / dt))):]
+    rms_last = float(np.sqrt(np.mean(last**2)))
     out = {
         "n_steps": n,
-        "status": log.status,
+        "status": tracking_status(log.status, rms_last),
         "rms_cartesian_m": float(np.sqrt(np.mean(err_norm**2))),
         "rms_axis_m": _rms(e_p).tolist(),
         "max_cartesian_error_m": float(np.max(err_norm)),
-        "rms_cartesian_last_1s_m": float(np.sqrt(np.mean(last**2))),
+        "rms_cartesian_last_1s_m": rms_last,
         "rms_joint_rad": _rms(e_q).tolist(),
         "rms_joint_vel_rad_s": _rms(e_dq).tolist(),
         "max_abs_joint_vel_rad_s": np.max(np.abs(log.dq_true_rad_s), axis=0).tolist(),
@@ -96,6 +102,10 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
         "wall_s": float(log.wall_s),
     }
     out.update(world_metrics(log, world_reference_m))
+    nan = nan_rows({f.name: getattr(log, f.name) for f in fields(log)}
+                   | {f"info_{k}": v for k, v in log.info.items()})
+    if nan:
+        out["nan_rows"] = nan
     return out
 
 

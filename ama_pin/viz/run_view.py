@@ -5,7 +5,8 @@ A run result (``ama_pin.runs.runner.RunResult``, or anything with the same field
 (:class:`~ama_pin.runs.loop.RunLog`), ``.base_poses`` ((N, 7) or None), ``.scenario`` (with a
 ``name``) and ``.metrics`` (dict). :class:`RunView` aligns reference and log sample by sample
 (a stopped run is shorter than its reference) and fills the wrist trace from the joint angles
-where the backend did not report it (hardware).
+where the backend did not report it (hardware). A run with NaN in its log is still read: the
+figures leave gaps, the scene holds the last finite configuration.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ class RunView:
         tau_cmd_nm, tau_sent_nm: controller output and the torque sent after the clamp [N·m].
         branch: the reference's IK branch ("LU", "LD", "RU", "RD").
         branch_actual: (N,) branch label of each actual configuration.
-        base_poses: (N, 7) drone base pose (xyz [m] + quat xyzw) per sample, or None.
+        base_poses: (N, 7) drone base pose (xyz [m] + quat xyzw) per sample, or None (hover)
+            when the run has none for some sample (a backend without ground truth logs NaN).
         control_points_m: (K, 3) Bézier control points of the path, or None if unknown.
         torque_limit_nm: (3,) |u| limit [N·m].
         metrics: the run's metrics.
@@ -111,8 +113,8 @@ def run_view(result: Any, arm: Arm | None = None, control_points_m=None) -> RunV
     wrist = wrist_trace_m(log, arm.geometry)[:n]
     base = getattr(result, "base_poses", None)
     base = None if base is None else np.asarray(base, float)[:n]
-    if base is not None and len(base) < n:
-        base = None
+    if base is not None and (len(base) < n or not np.all(np.isfinite(base))):
+        base = None  # no drone pose for every sample (e.g. CAN motors): drawn at hover
     scenario = getattr(result, "scenario", None)
     name = str(getattr(scenario, "name", "run"))
     controller = getattr(result, "controller", None)

@@ -175,9 +175,13 @@ class RunScene:
     def sample(self, k: int) -> Shown:
         """Sample ``k`` of the run as a displayed instant."""
         view = self.view
+        j = _last_finite_sample(view.q_rad, k)  # a NaN configuration (diverged): hold the last
+        if j is None:
+            q, wrist = view.q_ref_rad[k], view.wrist_ref_m[k]
+        else:
+            q, wrist = view.q_rad[j], view.wrist_m[j]
         base = None if view.base_poses is None else view.base_poses[k]
-        return Shown(k, float(view.t_s[k]), base, view.q_rad[k], view.wrist_m[k],
-                     str(view.branch_actual[k]))
+        return Shown(k, float(view.t_s[k]), base, q, wrist, str(view.branch_actual[k]))
 
     def show_sample(self, k: int, viewer=None) -> None:
         """Place robot, arm-base frame, branch halo and heads-up nodes at sample ``k``.
@@ -258,8 +262,17 @@ def _beads(points_m: np.ndarray, color: int):
     return mg.Points(geometry, mg.PointsMaterial(size=BEAD_SIZE_M))
 
 
+def _last_finite_sample(q_rad: np.ndarray, k: int) -> int | None:
+    """The last sample ≤ ``k`` whose joint angles are all finite, or None."""
+    finite = np.flatnonzero(np.all(np.isfinite(q_rad[:k + 1]), axis=1))
+    return int(finite[-1]) if len(finite) else None
+
+
 def _draw_path(vis, name: str, points_m: np.ndarray, color: int) -> None:
-    """A polyline at ``name`` with its samples as beads at ``name``/samples."""
+    """A polyline at ``name`` with its samples as beads at ``name``/samples (samples with a NaN
+    left out)."""
+    points_m = np.asarray(points_m, float)
+    points_m = points_m[np.all(np.isfinite(points_m), axis=1)]
     vis[name].set_object(_line(points_m, color))
     vis[f"{name}/samples"].set_object(_beads(points_m, color))
 
