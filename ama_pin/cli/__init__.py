@@ -20,7 +20,7 @@ import sys
 from ama_pin import __version__
 from ama_pin.cli._commands import COMMANDS
 from ama_pin.core.errors import ConfigError, RunFailed, RunInterrupted
-from ama_pin.core.interrupts import INTERRUPT_EXIT_STATUS
+from ama_pin.core.interrupts import INTERRUPT_EXIT_STATUS, sigterm_as_interrupt
 
 __all__ = ["main", "build_parser"]
 
@@ -78,9 +78,23 @@ def _configure_logging() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the ``ama`` command line; returns the exit status (callable in-process)."""
+    """Run the ``ama`` command line; returns the exit status (callable in-process).
+
+    SIGINT and SIGTERM raise KeyboardInterrupt from the first line on (the handlers are put back
+    on return): an interrupt while the command's modules load, or in any phase, is exit status
+    130 with one line on stderr."""
+    with sigterm_as_interrupt():
+        argv = sys.argv[1:] if argv is None else list(argv)
+        try:
+            return _main(argv)
+        except KeyboardInterrupt:
+            print(" ".join(filter(None, ("ama", _command_of(argv)))) + ": interrupted",
+                  file=sys.stderr)
+            return INTERRUPT_EXIT_STATUS
+
+
+def _main(argv: list[str]) -> int:
     _configure_logging()
-    argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_command_of(argv))
     try:
         args = parser.parse_args(argv)
@@ -100,9 +114,6 @@ def main(argv: list[str] | None = None) -> int:
     except RunFailed as exc:
         print(f"ama {args.command}: run failed: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"ama {args.command}: interrupted", file=sys.stderr)
-        return INTERRUPT_EXIT_STATUS
 
 
 if __name__ == "__main__":  # pragma: no cover

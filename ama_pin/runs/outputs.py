@@ -11,12 +11,16 @@ viewer's (:mod:`ama_pin.viz`); the CLI writes them through a :class:`RunOutputs`
   with nothing moved.
 - **Replaced as a set**: everything is written into a hidden temporary sibling folder, then
   swapped in for the output folder (:meth:`RunOutputs.commit`), so a folder never mixes files
-  of two runs.
+  of two runs. A ``--html`` file outside the folder belongs to the set too: it is replaced by
+  this run's scene, or removed when this run wrote none. Staging folders left by a killed run
+  are removed by the next (:mod:`ama_pin.core.staging`).
 - **Marked when incomplete**: a run that failed or was interrupted still leaves its metrics
   and time series up to the stop (``"completed": false`` and the ``reason`` in
   ``metrics.json``); an interrupt while the figures or the scene are written leaves what was
-  done, with ``"outputs_incomplete": {"phase": …, "reason": …}``. Nothing written at all (the
-  run never started) leaves the previous folder untouched.
+  done, with ``"completed": false`` and ``"outputs_incomplete": {"phase": …, "reason": …}``.
+  A run that failed or was interrupted before its first step (while training, say) leaves a
+  ``metrics.json`` of its own saying so (bad input, a ConfigError, moves nothing) (``"n_steps": 0``, ``"status"`` "failed" or
+  "interrupted"): never the previous run's.
 """
 
 from __future__ import annotations
@@ -31,9 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ama_pin.core.errors import ConfigError
+from ama_pin.core.errors import ConfigError, RunInterrupted
 from ama_pin.core.interrupts import interrupts_received, signals_deferred
 from ama_pin.core.io import save_npz_atomic, write_json_atomic, write_text_atomic
+from ama_pin.core.staging import make_staging, remove_stale_staging
 from ama_pin.runs.mcap_log import MCAP_NAME, write_run_mcap
 
 __all__ = ["timeseries_arrays", "timeseries_csv_text", "write_run_data", "RunOutputs",
@@ -43,6 +48,9 @@ METRICS_FILE = "metrics.json"
 """The file that marks a folder as a run's output folder."""
 
 DEFAULT_SCENE_NAME = "scene.html"
+
+_OUTSIDE_HTML = ".html-outside"
+"""Where a ``--html`` outside the output folder is staged (inside the staging folder)."""
 
 
 def timeseries_arrays(result) -> dict[str, np.ndarray]:
@@ -143,15 +151,13 @@ class RunOutputs:
         parent = out_dir.absolute().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
-            staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out_dir.name or 'out'}.",
-                                            suffix=".tmp"))
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes 0700: an ordinary folder
+            remove_stale_staging(parent, out_dir.name or "out")
+            staging = make_staging(parent, out_dir.name or "out")
         except OSError as exc:
             raise ConfigError("--out", f"cannot write into {parent} ({exc.strerror or exc})",
                               "argument") from None
-        html_staging = staging / inside if inside is not None else html_path
+        html_staging = (staging / inside if inside is not None
+                        else staging / _OUTSIDE_HTML / html_path.name)
         return cls(out_dir, staging, html_path, html_staging)
 
     def final(self, path: Path) -> Path:
@@ -198,22 +204,46 @@ class RunOutputs:
         if metrics_path.is_file():
             metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
             metrics["outputs_incomplete"] = self._incomplete
+            metrics["completed"] = False
             write_json_atomic(metrics_path, metrics)
 
     def commit(self) -> Path:
         """Swap the staging folder in for ``out_dir`` (the previous one is removed); returns
         ``out_dir``. Signals are held meanwhile: an interrupt cannot leave half a swap."""
         with signals_deferred():
+            self._place_outside_html()
             old = None
             if self.out_dir.exists():
-                old = Path(tempfile.mkdtemp(dir=self.staging.parent,
-                                            prefix=f".{self.out_dir.name}.", suffix=".old"))
+                old = make_staging(self.staging.parent, self.out_dir.name, ".old")
                 os.replace(self.out_dir, old / "previous")
             os.replace(self.staging, self.out_dir)
             self.committed = True
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
         return self.out_dir
+
+    def _place_outside_html(self) -> None:
+        """A ``--html`` outside ``out_dir``: this run's scene moved there, or the previous
+        run's removed (it is not this run's)."""
+        if self.html_staging.parent.name != _OUTSIDE_HTML:
+            return
+        if self.html_staging.is_file():
+            self.html.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(self.html_staging, self.html)  # a rename on the same file system
+        elif self.html.is_file():
+            self.html.unlink()
+        shutil.rmtree(self.html_staging.parent, ignore_errors=True)
+
+    def write_stopped_early(self, exc: BaseException) -> None:
+        """A ``metrics.json`` for a run stopped by ``exc`` before it wrote any data."""
+        interrupted = isinstance(exc, (KeyboardInterrupt, RunInterrupted))
+        reason = str(exc) or type(exc).__name__
+        write_json_atomic(self.staging / METRICS_FILE, {
+            "n_steps": 0, "completed": False,
+            "status": "interrupted" if interrupted else "failed",
+            "reason": f"interrupted (Ctrl-C / SIGTERM) before the first step: {reason}"
+            if interrupted else f"stopped before the first step: {reason}"})
+        self.wrote_data = True
 
     def discard(self) -> None:
         """Remove the staging folder (``out_dir`` stays as it was)."""
@@ -225,6 +255,8 @@ class RunOutputs:
     def __exit__(self, exc_type, exc, tb) -> None:
         if self.committed:
             return
+        if exc is not None and not self.wrote_data and not isinstance(exc, ConfigError):
+            self.write_stopped_early(exc)  # bad input (exit 2) moves nothing
         if self.wrote_data:
             self.commit()
         else:

@@ -309,6 +309,8 @@ def _draw_trace(vis, base: str, view: RunView) -> tuple[str, ...]:
     names = []
     for j, (label, start, stop) in enumerate(_branch_runs(view.branch_actual)):
         stop = min(stop + 1, len(view))  # join the stretches
+        if not np.any(np.all(np.isfinite(view.wrist_m[start:stop]), axis=1)):
+            continue  # NaN only (a diverged run): nothing to draw
         color = TRACE_COLOR if label == view.branch else OFF_BRANCH_COLOR
         name = f"{base}/trace/{label}_{j}"
         _draw_path(vis, name, view.wrist_m[start:stop], color)

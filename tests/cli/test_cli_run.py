@@ -39,11 +39,12 @@ def _scenario_file(tmp_path, duration="0.5", extra=("", "")):
 def test_run_writes_timeseries_metrics_and_prints_one_json(tmp_path, capsys):
     """A 0.5 s run exits 0, writes NPZ/CSV/metrics atomically and prints one JSON object."""
     out = tmp_path / "out"
-    rc = main(["run", "--scenario", str(_scenario_file(tmp_path)), "--controller", "mpc",
+    rc = main(["run", "--scenario", str(_scenario_file(tmp_path)), "--controller", "ofmpc",
                "--out", str(out), "--json", "--no-figures"])
     assert rc == 0
     printed = json.loads(capsys.readouterr().out)
-    assert printed["constraint_violations"] == 0 and printed["controller"] == "mpc"
+    assert printed["constraint_violations"] == 0 and printed["controller"] == "ofmpc"
+    assert printed["status"] == "completed"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["rms_cartesian_m"] == pytest.approx(printed["rms_cartesian_m"])
     with np.load(out / "timeseries.npz") as data:
@@ -113,3 +114,41 @@ def test_sigterm_during_a_run_stops_it_with_exit_130_and_partial_outputs(tmp_pat
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]
     with np.load(out / "timeseries.npz") as data:
         assert 0 < data["t_s"].shape[0] == metrics["n_steps"] < 2001
+
+
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (Linux: SigCgt in /proc/PID/status)."""
+    try:
+        status = open(f"/proc/{pid}/status").read()
+    except OSError:
+        return False
+    caught = int(next(line.split()[1] for line in status.splitlines()
+                      if line.startswith("SigCgt:")), 16)
+    return bool(caught >> (signal.SIGTERM - 1) & 1)
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs /proc (Linux)")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_the_modules_load_exits_130_without_a_traceback(tmp_path, sig):
+    """The signal as soon as `python -m ama_pin run` catches SIGTERM: that is before Pinocchio is
+    loaded (its library is not mapped yet), and the signal gives exit 130, one line on stderr, no
+    traceback, and no output folder."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60.0  # a generous ceiling; normally a few ms
+        while not _catches_sigterm(proc.pid) and proc.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.001)
+        maps = open(f"/proc/{proc.pid}/maps").read()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert "pinocchio" not in maps and "numpy" not in maps  # caught before the heavy imports
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert not out.exists()
+

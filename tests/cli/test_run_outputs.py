@@ -144,8 +144,9 @@ def test_interrupt_in_the_simulation_exits_130_with_a_marked_folder(tmp_path, mo
 @pytest.mark.parametrize("phase, target", [("figures", "write_run_figures"),
                                            ("scene", "export_run_html")])
 def test_interrupt_while_writing_figures_or_scene(tmp_path, monkeypatch, phase, target):
-    """Ctrl-C in the figures or the scene: exit 130; the run's data are there (completed: true)
-    with outputs_incomplete naming the phase; nothing of the earlier run is left."""
+    """Ctrl-C in the figures or the scene: exit 130; the run's data are there, completed: false
+    (an output of the set is missing) with outputs_incomplete naming the phase; nothing of the
+    earlier run is left."""
     out = tmp_path / "out"
     _previous_run(out)
 
@@ -157,7 +158,7 @@ def test_interrupt_while_writing_figures_or_scene(tmp_path, monkeypatch, phase, 
         monkeypatch.setattr(run_cli, "write_run_figures", lambda result, folder: [])
     assert _run(tmp_path) == INTERRUPT_EXIT_STATUS
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["completed"] is True
+    assert metrics["completed"] is False and metrics["n_steps"] == 31
     assert metrics["outputs_incomplete"]["phase"] == phase
     assert not (out / "scene.html").exists() and not (out / "fig10_old.png").exists()
     assert _no_staging_left(tmp_path)
@@ -209,7 +210,7 @@ def test_sigint_in_a_real_phase_leaves_no_child_process(tmp_path, phase, marker)
             proc.kill()
     assert proc.returncode == INTERRUPT_EXIT_STATUS, "".join(seen) + err
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["completed"] is True
+    assert metrics["completed"] is False
     # a phase may end between the marker and the signal: then the next one was interrupted
     assert metrics["outputs_incomplete"]["phase"] in (("figures", "scene") if phase == "figures"
                                                       else ("scene",))
@@ -218,3 +219,68 @@ def test_sigint_in_a_real_phase_leaves_no_child_process(tmp_path, phase, marker)
     while _children_of(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _children_of(proc.pid) == []
+
+
+@pytest.mark.parametrize("exc, status, code", [(KeyboardInterrupt(), "interrupted", 130),
+                                               (ValueError("boom"), "failed", None)])
+def test_a_run_stopped_before_its_first_step_leaves_its_own_metrics(tmp_path, monkeypatch,
+                                                                     exc, status, code):
+    """Interrupted (or failing) while the learned parts are prepared: the previous run's
+    metrics.json, scene and figures are gone; metrics.json says this run stopped at 0 steps."""
+    out = tmp_path / "out"
+    _previous_run(out)
+
+    def stop(*args, **kwargs):
+        raise exc
+
+    monkeypatch.setattr(run_cli, "prepare_learned_parts", stop)
+    if code is None:
+        with pytest.raises(ValueError, match="boom"):
+            _run(tmp_path)
+    else:
+        assert _run(tmp_path) == code
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert "earlier" not in metrics and os.listdir(out) == ["metrics.json"]
+    assert (metrics["completed"], metrics["status"], metrics["n_steps"]) == (False, status, 0)
+    assert _no_staging_left(tmp_path)
+
+
+def test_html_outside_out_is_part_of_the_set(tmp_path, monkeypatch):
+    """--html outside --out: a completed run writes it; a run interrupted before the scene
+    removes the previous run's scene there (it would sit beside the new data)."""
+    out, html = tmp_path / "out", tmp_path / "elsewhere" / "view.html"
+    monkeypatch.setattr(run_cli, "write_run_figures", lambda result, folder: [])
+    assert _run(tmp_path, "--html", str(html)) == 0
+    assert "<html" in html.read_text()[:500].lower()
+    assert "view.html" not in os.listdir(out) and not (out / ".html-outside").exists()
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_cli, "write_run_figures", interrupt)
+    assert _run(tmp_path, "--html", str(html)) == INTERRUPT_EXIT_STATUS
+    assert not html.exists()
+    assert json.loads((out / "metrics.json").read_text())["completed"] is False
+
+
+def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path):
+    """A staging folder left by a SIGKILLed `ama run` (its pid is gone) is cleaned up."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    stale = tmp_path / f".out.{proc.pid}.k1ll3d.tmp"
+    stale.mkdir()
+    (stale / "metrics.json").write_text("{}")
+    assert _run(tmp_path, "--no-figures") == 0
+    assert not stale.exists() and _no_staging_left(tmp_path)
+
+
+def test_plain_mpc_on_standard_loses_the_path_exits_1_and_says_so(tmp_path, capsys):
+    """Plain MPC on the standard scenario (no integral action against the payload): exit 1,
+    stderr names the loss with the RMS; metrics and time series are written, status "lost"."""
+    out = tmp_path / "out"
+    assert main(["run", "--controller", "mpc", "--no-figures", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "lost" and metrics["rms_cartesian_last_1s_m"] > 0.05
+    assert "lost the path" in err and f"{metrics['rms_cartesian_m'] * 1e3:.1f} mm" in err
+    assert (out / "timeseries.npz").is_file()

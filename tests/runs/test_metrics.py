@@ -201,3 +201,31 @@ def test_last_second_window_of_short_and_coarse_logs():
                    violation=np.zeros(2, bool), step_time_s=np.full(2, 1e-4))
         assert compute_metrics(ref, log, GEOMETRY)["rms_cartesian_last_1s_m"] == \
             pytest.approx(expected)
+
+
+def test_nan_channels_are_named_with_their_row_count():
+    """A backend without ground truth: true wrist NaN on every row, drone pose NaN on 2 of 4
+    rows → both named with their counts; the Cartesian RMS falls back to the FK (finite)."""
+    base = np.zeros((N, 7))
+    base[[1, 2], 3] = np.nan
+    m = compute_metrics(_reference(), _log(wrist_true_m=np.full((N, 3), np.nan),
+                                           base_pose_true=base), GEOMETRY)
+    assert m["nan_rows"] == {"wrist_true_m": N, "base_pose_true": 2}
+    assert np.isfinite(m["rms_cartesian_m"])
+    assert "nan_rows" not in compute_metrics(_reference(), _log(), GEOMETRY)
+
+
+def test_completed_run_above_50_mm_over_the_last_second_is_lost():
+    """Wrist error 51 mm on every step → "lost"; 49 mm → "completed"; a stopped run stays
+    "stopped" whatever its error."""
+    def wrist(e_m):
+        w = np.zeros((N, 3))
+        w[:, 0] = e_m
+        return w
+
+    assert compute_metrics(_reference(), _log(wrist_true_m=wrist(0.051)), GEOMETRY)["status"] \
+        == "lost"
+    assert compute_metrics(_reference(), _log(wrist_true_m=wrist(0.049)), GEOMETRY)["status"] \
+        == "completed"
+    assert compute_metrics(_reference(), _log(wrist_true_m=wrist(0.5), status="stopped"),
+                           GEOMETRY)["status"] == "stopped"

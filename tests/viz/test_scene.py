@@ -239,3 +239,38 @@ def test_stopped_run_without_base_motion_hovers_and_ends_early(synthetic_result)
     expected = (pin.XYZQUATToSE3(DEFAULT_BASE_POSE) * MOUNT_IN_DRONE).translation
     for key in keys:
         np.testing.assert_allclose(key["value"], expected, atol=1e-12)
+
+
+def test_run_without_ground_truth_or_with_nan_draws_what_it_has(synthetic_result):
+    """A CAN-like run: drone pose and true wrist all NaN, and the joint angles NaN from sample
+    30 on (a diverged run). The animation is built; the arm base sits at hover; from sample 30
+    the wrist is held where Pinocchio's FK of sample 29 puts it; the trace has no NaN point."""
+    import dataclasses
+
+    from ama_pin.model.aerial import DEFAULT_BASE_POSE
+
+    log = synthetic_result.log
+    q = log.q_true_rad.copy()
+    q[30:] = np.nan
+    nan_log = dataclasses.replace(log, q_true_rad=q, wrist_true_m=np.full_like(q, np.nan))
+    result = dataclasses.replace(synthetic_result, log=nan_log,
+                                 base_poses=np.full((len(q), 7), np.nan))
+    scene, commands = _record(result)
+    animation = scene.animation(30).lower()
+    hover = pin.XYZQUATToSE3(DEFAULT_BASE_POSE) * MOUNT_IN_DRONE
+    for key in _track(animation, f"/meshcat/{scene.names.arm_base}", "position"):
+        np.testing.assert_allclose(key["value"], hover.translation, atol=1e-12)
+    arm = load_arm()
+    held = hover.act(wrist_position(arm, log.q_true_rad[29]))
+    samples = animation_samples(scene.view, 30)
+    wrist_keys = _track(animation, f"/meshcat/{scene.names.geometry('link4_0')}", "position")
+    late = [j for j, k in enumerate(samples) if k >= 30]
+    assert late
+    for j in late:
+        np.testing.assert_allclose(wrist_keys[j]["value"], held, atol=1e-9)
+    trace = [np.frombuffer(_objects(commands)[f"/meshcat/{name}"]["object"]["geometries"][0][
+        "data"]["attributes"]["position"]["array"].data, dtype=np.float32).reshape(-1, 3)
+        for name in scene.names.trace]
+    trace = np.concatenate(trace)
+    assert np.all(np.isfinite(trace)) and len(trace) >= 30
+    np.testing.assert_allclose(trace[-1], wrist_position(arm, log.q_true_rad[29]), atol=1e-6)
