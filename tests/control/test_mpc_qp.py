@@ -13,6 +13,7 @@ from ama_pin.control.mpc_problem import MPCProblem, QPTerms
 from ama_pin.control.mpc_qp import QPWorkspace
 from ama_pin.control.settings import LimitSettings, MPCSettings
 from ama_pin.control.factory import make_controller
+from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
 from ama_pin.runs.build import make_plant, make_sim_backend
 from ama_pin.runs.loop import run_closed_loop
@@ -164,12 +165,19 @@ def test_a_reused_mpc_runs_like_a_fresh_one():
     for _ in range(2):
         plant = make_plant(scenario, 0, arm)
         u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
-        logs.append(run_closed_loop(make_sim_backend(scenario, plant, 0), ctl, ref, u0,
-                                    np.full(3, 10.0), np.full(3, 0.05)))
+        with limit_blas_threads(1):  # as every run: a threaded BLAS sums in a varying order
+            logs.append(run_closed_loop(make_sim_backend(scenario, plant, 0), ctl, ref, u0,
+                                        np.full(3, 10.0), np.full(3, 0.05)))
     assert np.count_nonzero(logs[0].info["qp_iters"]) > 50
     np.testing.assert_array_equal(logs[1].tau_cmd_nm, logs[0].tau_cmd_nm)
-    # the polish hides the warm start from the torques; the solver's iterations show it
-    np.testing.assert_array_equal(logs[1].info["qp_iters"], logs[0].info["qp_iters"])
+    # the polish hides the warm start from the torques; the solver's iterations show it. ProxQP
+    # itself is not bitwise repeatable from one process state to the next (with BLAS on one
+    # thread, an identical QP sequence took 15 and 16 iterations at one step in repeated runs):
+    # a count may differ by one, a kept warm start changes the cold first solve by far more
+    first = np.flatnonzero(logs[0].info["qp_iters"])[0]
+    assert logs[0].info["qp_iters"][first] >= 20   # the cold start
+    diff = np.abs(np.asarray(logs[1].info["qp_iters"]) - logs[0].info["qp_iters"])
+    assert diff.max() <= 1 and np.count_nonzero(diff) <= 3
 
 
 def test_compiled_polish_is_the_python_polish_and_recovers_a_wrong_active_set():

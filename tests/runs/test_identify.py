@@ -59,7 +59,16 @@ def test_identify_writes_a_consistent_description_that_validates(excitation, tmp
     assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
     val = report["validation_torque_rms_nm"]
     assert np.sqrt(np.mean(np.square(val["identified"]))) < 0.2 * np.sqrt(np.mean(np.square(val["nominal"])))
-    assert all(p["std"] >= 0 for p in report["inertial_parameters"])
+    # π = s·π_description + m_p·π_payload, and the payload sits on the last body only: every
+    # parameter of the other bodies is s·π_description, so its standard deviation is
+    # |π_i|·σ_s, the same relative spread σ_s / s as the mass scale's
+    scale = report["structured"]["mass_scale"]
+    assert 0 < scale["std"] < 0.1 * scale["value"]
+    others = [p for p in report["inertial_parameters"][:20] if abs(p["value"]) > 1e-9]
+    assert len(others) >= 8
+    for p in others:
+        assert p["std"] / abs(p["value"]) == pytest.approx(scale["std"] / scale["value"],
+                                                           rel=1e-9)
     load_arm(out)  # builds
 
 
