@@ -11,6 +11,17 @@ from typing import Any
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
+from ama_pin.runs.scenario import builtin_scenarios
+
+
+def add_scenario_argument(parser, purpose: str = "") -> None:
+    """Add ``--scenario NAME|FILE`` (default ``standard``); its help names every built-in
+    scenario, read from the package's scenario folder (a new one is listed without an edit
+    here). ``purpose``: what the command takes from the scenario, if worth saying."""
+    names = ", ".join(builtin_scenarios())
+    parser.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                        help=f"{purpose + ': ' if purpose else ''}a built-in scenario ({names}) "
+                        "or a TOML file (default: standard)")
 
 
 def add_arm_arguments(parser, *, learned: bool = False) -> None:

@@ -20,6 +20,7 @@ from ama_pin.cli._commands import command_help
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.cli._common import (
     add_arm_arguments,
+    add_scenario_argument,
     add_backend_arguments,
     add_json_flag,
     finite_float,
@@ -54,8 +55,7 @@ def register(subparsers) -> None:
                    "of every joint in both directions) [s] (default 10; 0: none)")
     p.add_argument("--out", default="out/excite", metavar="DIR",
                    help="output folder (default: out/excite/)")
-    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="the plant, disturbances, noise and controller model (default standard)")
+    add_scenario_argument(p, "the plant, disturbances, noise and controller model")
     p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--excitation-seed", type=int, default=0,

@@ -24,6 +24,7 @@ from dataclasses import replace
 from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
+                                   add_scenario_argument,
                                    print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
@@ -46,9 +47,7 @@ def register(subparsers) -> None:
         "run", help=command_help("run"),
         description="Track the scenario's wrist path with a controller on the simulated plant "
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
-    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="built-in scenario (standard, full-model, stress, hardware) or a TOML "
-                   "file")
+    add_scenario_argument(p)
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._arm import load_arm_arg
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
+from ama_pin.cli._common import (add_arm_arguments, add_json_flag, add_scenario_argument,
+                                   print_json)
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.runs.scenario import load_scenario
@@ -43,8 +44,7 @@ def register(subparsers) -> None:
         "measured seeds 0, 1, 2), fit the RBF compensator and store it in the user cache under "
         "its key (the hashes of the arm, the scenario and the controller settings); "
         "`ama run` then finds it.")
-    p.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                   help="built-in scenario (standard, full-model, stress) or a TOML file")
+    add_scenario_argument(p)
     add_arm_arguments(p)
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write the weights here instead of the user cache (e.g. to regenerate "

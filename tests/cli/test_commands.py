@@ -38,3 +38,21 @@ def test_help_imports_no_command_and_a_command_imports_only_its_own():
     commands = {f"ama_pin.cli.{module}" for module, _ in COMMANDS.values()}
     assert not (_loaded_cli_modules("--help") & commands)
     assert _loaded_cli_modules("fk", "--help") & commands == {"ama_pin.cli.fk"}
+
+
+def test_help_names_every_built_in_scenario_and_controller(monkeypatch, capsys):
+    """`ama run --help` (and train-comp, excite) name every scenario file the package ships and
+    every controller of the factory: a scenario added to the folder shows without an edit."""
+    from ama_pin.control.factory import CONTROLLERS
+    from ama_pin.core.resources import SCENARIO_DIR
+
+    shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    assert len(shipped) >= 6
+    monkeypatch.setenv("COLUMNS", "400")  # argparse wraps at hyphens too ("full-" "model")
+    for command in ("run", "train-comp", "excite"):
+        assert cli.main([command, "--help"]) == 0
+        text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+        missing = [name for name in shipped if name not in text]
+        assert not missing, (command, missing)
+        if command == "run":
+            assert all(c in text for c in CONTROLLERS)
