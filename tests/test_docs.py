@@ -7,6 +7,7 @@ test keeps working when modules move; a doc that names a moved module fails unti
 
 from __future__ import annotations
 
+import fnmatch
 import importlib
 import importlib.util
 import re
@@ -52,7 +53,9 @@ def _code_texts(text: str) -> list[str]:
 def _resolves_as_file(name: str) -> bool:
     """A repository file is ``name`` or ends with ``/name`` (the package prefix may be left out:
     ``runs/metrics.py`` is ``ama_pin/runs/metrics.py``)."""
-    name = name.lstrip("./") if name.startswith("./") else name
+    name = name[2:] if name.startswith("./") else name
+    if "*" in name:  # a glob: some file matches it
+        return any(fnmatch.fnmatch(f, name) or fnmatch.fnmatch(f, "*/" + name) for f in FILES)
     return any(f == name or f.endswith("/" + name) for f in FILES)
 
 
@@ -84,8 +87,8 @@ def _named_paths(text: str) -> set[str]:
     for code in _code_texts(text):
         found.update(_PY_PATH.findall(code))
         found.update(tok.rstrip(".,;:)") for tok in re.split(r"[\s`'\"(),]+", code)
-                     if tok.startswith(_REPO_DIRS) and "*" not in tok and "<" not in tok
-                     and "{" not in tok)
+                     if tok.startswith(_REPO_DIRS) and "<" not in tok and "{" not in tok
+                     and "…" not in tok)
     return found
 
 
@@ -192,6 +195,8 @@ def test_the_checks_can_fail():
     """A stale path, a missing module, an unknown command and an unknown option are caught."""
     assert not _resolves_as_file("ama_pin/loop.py") and not _resolves_as_file("control/controller.py")
     assert _resolves_as_file("core/errors.py") and _resolves_as_file("ama_pin/core/errors.py")
+    assert _resolves_as_file("ama_pin/data/scenarios/*.toml")
+    assert not _resolves_as_file("ama_pin/scenarios/*.toml")
     assert not _resolves_as_module("ama_pin.runs.no_such_module")
     assert not _resolves_as_module("ama_pin.core.errors.NoSuchError")
     assert _resolves_as_module("ama_pin.core.errors.ConfigError")
