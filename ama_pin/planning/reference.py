@@ -87,6 +87,23 @@ def check_path_clear(geom, t_s: np.ndarray, p_m: np.ndarray, margin_m: float) ->
                                     f"{np.round(p_m[i], 5).tolist()} m, is {why}", "argument")
 
 
+def sample_checked_path(control_points_m, duration_s: float, dt_s: float, geom,
+                        time_law: str = "quintic",
+                        singular_margin_m: float = DEFAULT_SINGULAR_MARGIN_M):
+    """The wrist path sampled every ``dt_s`` (:func:`~ama_pin.planning.bezier.sample_path`),
+    checked by geometry alone: inside the workspace and ``singular_margin_m`` [m] clear of the
+    singular surfaces (:func:`check_path_clear`). It needs no IK networks, so a path that can
+    never be tracked is refused before anything is trained.
+
+    Raises:
+        ConfigError: malformed control points, duration or step.
+        UnreachableTarget: a sample outside the workspace or too close to a singular surface.
+    """
+    samples = sample_path(BezierCurve(control_points_m), TimeLaw(duration_s, time_law), dt_s)
+    check_path_clear(geom, samples.t_s, samples.p_m, singular_margin_m)
+    return samples
+
+
 def build_joint_reference(control_points_m, duration_s: float, dt_s: float, branch: str | None = None,
                           arm=None, method: str = "refined", derivatives: str = "numerical",
                           time_law: str = "quintic",
@@ -99,9 +116,9 @@ def build_joint_reference(control_points_m, duration_s: float, dt_s: float, bran
     if derivatives not in ("numerical", "analytic"):
         raise ConfigError("derivatives", f"expected 'numerical' or 'analytic', got {derivatives!r}",
                           "argument")
-    samples = sample_path(BezierCurve(control_points_m), TimeLaw(duration_s, time_law), dt_s)
+    samples = sample_checked_path(control_points_m, duration_s, dt_s, geom, time_law,
+                                  singular_margin_m)
     t, p = samples.t_s, samples.p_m
-    check_path_clear(geom, t, p, singular_margin_m)
 
     if modules is None and method != "analytic":
         modules = ik_networks(arm)

@@ -27,7 +27,7 @@ from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
-from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference, sample_checked_path
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.runs.build import make_plant, make_sim_backend, sensor_noise
 from ama_pin.runs.loop import RunLog, run_closed_loop
@@ -96,8 +96,10 @@ def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = 
     ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
     is False; then a missing training is a ConfigError); cached, read-only arrays."""
     arm = arm or scenario_arm(scenario)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     ref = scenario.reference
+    sample_checked_path(np.array(ref.control_points_m), ref.duration_s,  # geometry first:
+                        scenario.control_period_s, arm.geometry)          # before any training
+    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
                              ref.branch, arm.description.source)
 

@@ -1,0 +1,58 @@
+"""The episode's reference: a path the geometry alone rules out is refused before any IK
+network is trained."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ama_pin.runs.episode as episode
+from ama_pin.core.errors import UnreachableTarget
+from ama_pin.model.robot import load_arm
+from ama_pin.runs.scenario import load_scenario
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "examples"
+
+
+def _path_through(tmp_path, point_m):
+    """docs/examples/my_path.toml (its own arm) with its last control point at ``point_m``."""
+    text = (EXAMPLES / "my_path.toml").read_text()
+    text = text.replace("[0.35, 0.15, -0.35],", f"[{point_m[0]}, {point_m[1]}, {point_m[2]}],")
+    text = text.replace('description = "my_arm.toml"', f'description = "{EXAMPLES / "my_arm.toml"}"')
+    path = tmp_path / "far.toml"
+    path.write_text(text)
+    return load_scenario(path)
+
+
+@pytest.mark.parametrize("where", ["beyond the reach", "inside the shoulder cylinder"])
+def test_unreachable_path_on_a_new_arm_is_refused_before_training(tmp_path, monkeypatch, where):
+    """A path ending 5 cm beyond the stretched arm, or on the base axis (ρ < d3), on an arm with
+    no IK networks: UnreachableTarget naming the workspace, and the IK networks never asked
+    for (training would take tens of seconds)."""
+    arm = load_arm(EXAMPLES / "my_arm.toml")
+    geom = arm.geometry
+    point = ([0.0, 0.0, -(geom.reach_max_m + 0.05)] if where == "beyond the reach"
+             else [0.0, 0.0, -0.5 * (geom.reach_min_m + geom.reach_max_m)])
+    assert np.linalg.norm(point) > geom.reach_max_m or np.hypot(*point[:2]) < geom.d3
+    scenario = _path_through(tmp_path, point)
+    asked = []
+    monkeypatch.setattr(episode, "ik_networks", lambda *a, **k: asked.append(1))
+    with pytest.raises(UnreachableTarget, match="outside the workspace|singular"):
+        episode.make_reference(scenario, arm)
+    assert asked == []
+
+
+def test_a_reachable_path_goes_on_to_the_ik_networks(tmp_path, monkeypatch):
+    """The example path itself passes the geometry and asks for the networks next."""
+    arm = load_arm(EXAMPLES / "my_arm.toml")
+    scenario = load_scenario(EXAMPLES / "my_path.toml")
+
+    class Asked(Exception):
+        pass
+
+    def ask(*args, **kwargs):
+        raise Asked
+
+    monkeypatch.setattr(episode, "ik_networks", ask)
+    with pytest.raises(Asked):
+        episode.make_reference(scenario, arm)
