@@ -28,6 +28,25 @@ duration_s = 0.3
 """
 
 
+def _fresh_venv(venv: Path) -> Path:
+    """A new virtual environment that sees this interpreter's installed packages (numpy,
+    Pinocchio… wherever they are: the system, or the venv the tests run in), with no network:
+    each site-packages folder on ``sys.path`` is added to it as a site dir (so its ``.pth``
+    files, such as cmeel's for Pinocchio, work), after the venv's own (a wheel installed into
+    the venv comes first). ``--system-site-packages`` would see only the base interpreter's
+    packages: inside a venv, not the ones the tests use. Returns the venv's python."""
+    _sh(sys.executable, "-m", "venv", "--without-pip", venv, cwd=venv.parent)
+    py = venv / "bin" / "python"
+    own = _sh(py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])",
+              cwd=venv.parent).strip()
+    outer = [p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")
+             and Path(p).is_dir() and not Path(p).is_relative_to(venv)]
+    assert outer, f"no site-packages on sys.path: {sys.path}"
+    (Path(own) / "_outer_env.pth").write_text(
+        "".join(f"import site; site.addsitedir({p!r})\n" for p in outer))
+    return py
+
+
 def _sh(*cmd, cwd, env=None, timeout=300):
     done = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=timeout)
@@ -37,9 +56,11 @@ def _sh(*cmd, cwd, env=None, timeout=300):
 
 @pytest.mark.slow
 def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
-    """Build → install the wheel (numpy, Pinocchio… from the system site) → `ama info` and a
-    0.3 s `ama run` (MPC + RBF, shipped weights) from a temporary folder: exit 0, outputs
-    written there, the package imported from the venv, nothing written into the package."""
+    """Build → install the wheel into a fresh venv (numpy, Pinocchio… from the environment the
+    tests run in, a venv or not) → `ama info`, a 0.3 s `ama run` with figures and scene, and
+    the standard MPC + RBF run (shipped weights, < 1 mm, no violation) from a temporary folder:
+    exit 0, outputs written there, the package imported from the venv, nothing written into
+    the package."""
     pytest.importorskip("wheel", reason="building the wheel needs the 'wheel' package (dev extra)")
     src = tmp_path / "src"
     src.mkdir()
@@ -51,8 +72,7 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
         "-w", tmp_path / "dist", cwd=src)
     wheel = next((tmp_path / "dist").glob("ama_pin-*.whl"))
     venv = tmp_path / "venv"
-    _sh(sys.executable, "-m", "venv", "--system-site-packages", venv, cwd=tmp_path)
-    py = venv / "bin" / "python"
+    py = _fresh_venv(venv)
     _sh(py, "-m", "pip", "install", "-q", "--no-deps", "--no-index", wheel, cwd=tmp_path)
 
     work = tmp_path / "elsewhere"
@@ -77,6 +97,7 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
         assert (work / "out" / name).is_file(), name
     printed = json.loads(_sh(ama, "run", "--controller", "mpc+rbf", "--no-figures", "--no-train",
                              "--json", "--out", "std", cwd=work, env=env, timeout=600))
-    assert printed["scenario"] == "standard" and printed["rms_cartesian_m"] < 3e-3
+    assert printed["scenario"] == "standard" and printed["status"] == "completed"
+    assert printed["rms_cartesian_m"] < 1e-3 and printed["constraint_violations"] == 0
     assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
             for p in (package / "data").glob("*.npz")} == shipped

@@ -13,10 +13,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 APP_MODULE = "apps.model_accuracy"
 
+pytestmark = pytest.mark.slow  # a study (a minute or more on 2 cores): the second CI step
+
 
 def _run(*argv: str) -> None:
     proc = subprocess.run([sys.executable, "-m", APP_MODULE, *argv], cwd=ROOT, capture_output=True,
-                          text=True, timeout=150)
+                          text=True, timeout=1800)  # a ceiling, not a budget
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 

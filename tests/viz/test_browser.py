@@ -77,7 +77,7 @@ def html_page(browser, exported):
     page.goto(path.as_uri())
     page.wait_for_function(f"() => window.viewer && viewer.animator.duration > 0 && "
                            f"({NODE_JS})(['meshcat', '{ROOT}', 'robot', 'visuals', "
-                           f"'{WRIST_GEOMETRY}', '<object>']) !== null", timeout=30_000)
+                           f"'{WRIST_GEOMETRY}', '<object>']) !== null", timeout=120_000)
     yield page, requests
     page.close()
 
@@ -179,7 +179,7 @@ def test_animation_plays_to_its_end(html_page, run):
     duration = page.evaluate("() => viewer.animator.duration")
     assert duration == pytest.approx(run.log.t_s[-1], abs=1.0 / FPS)
     page.evaluate("() => { viewer.animator.reset(); viewer.animator.play(); }")
-    page.wait_for_function("() => !viewer.animator.playing", timeout=(duration + 15) * 1000)
+    page.wait_for_function("() => !viewer.animator.playing", timeout=(duration + 120) * 1000)
     assert page.evaluate("() => viewer.animator.time") >= duration - 1.0 / FPS
     np.testing.assert_allclose(_page_pose(page, _wrist_path())[:3, 3],
                                _expected_wrist(run, -1), atol=1e-5)

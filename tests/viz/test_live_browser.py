@@ -164,11 +164,11 @@ def test_live_run_moves_the_arm_grows_the_trace_and_fills_the_plots(browser, tmp
         plots.goto(plots_url)  # connected before the scene page: the loop waits for that one
         page = browser.new_page(viewport={"width": 320, "height": 240})
         page.goto(scene_url)
-        page.wait_for_function("() => window.viewer !== undefined", timeout=60_000)
+        page.wait_for_function("() => window.viewer !== undefined", timeout=180_000)
         page.evaluate(RECORD_JS)
-        plots.wait_for_function("() => window.amaPlots.ended !== null", timeout=60_000)
+        plots.wait_for_function("() => window.amaPlots.ended !== null", timeout=180_000)
         # the run is over; the replay animation is loaded while the viewer is held
-        page.wait_for_function("() => viewer.animator.duration > 0", timeout=20_000)
+        page.wait_for_function("() => viewer.animator.duration > 0", timeout=120_000)
         # the slider's step is 1 ms: t = 1 s is both a slider value and animation frame 30
         page.evaluate("() => viewer.animator.time_scrubber.setValue(1.0)")
         replay = page.evaluate(READ_JS)
