@@ -11,10 +11,14 @@ from ama_pin.runs.runner import make_reference
 from ama_pin.runs.scenario import load_scenario
 
 
-def _short_scenario(tmp_path, duration_s=0.5):
+def _short_scenario(tmp_path, duration_s=0.5, trackable=False):
     text = (SCENARIO_DIR / "standard.toml").read_text()
     text = text.replace('name = "standard"', 'name = "standard-short"')
     text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
+    if trackable:  # a path the controllers can track in 0.5 s (the standard one takes 5 s)
+        start = text.index("control_points_m")
+        text = text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], " \
+            "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:]
     path = tmp_path / "short.toml"
     path.write_text(text)
     return path
@@ -24,8 +28,8 @@ def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
     """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
                                 joint_limit_nm=10.0)
-    scenario = _short_scenario(tmp_path)
-    code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
+    scenario = _short_scenario(tmp_path, trackable=True)
+    code = main(["run", "--scenario", str(scenario), "--controller", "ofmpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out"), "--json"])
     captured = capsys.readouterr()
