@@ -58,8 +58,11 @@ def _title(views: Mapping[str, RunView], what: str) -> str:
 
 
 def _padded_range(values: np.ndarray, min_span: float = 0.5) -> tuple[float, float]:
-    """(low, high) of ``values`` widened by 10 % and to at least ``min_span``."""
-    low, high = float(np.min(values)), float(np.max(values))
+    """(low, high) of the finite ``values`` widened by 10 % and to at least ``min_span``
+    (around 0 when none is finite: a log of NaN draws empty axes, not an error)."""
+    finite = np.asarray(values, float)
+    finite = finite[np.isfinite(finite)]
+    low, high = (float(np.min(finite)), float(np.max(finite))) if finite.size else (0.0, 0.0)
     mid, half = 0.5 * (low + high), max(0.55 * (high - low), 0.5 * min_span)
     return mid - half, mid + half
 

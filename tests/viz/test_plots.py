@@ -115,3 +115,20 @@ def test_stopped_run_is_plotted_up_to_its_last_step(synthetic_result, tmp_path):
     fig = plots.fig12_joint_angles({"actual": run_view(result)})
     assert len(_lines(fig.axes[0])["reference"].get_ydata()) == 50
     assert len(plots.write_run_figures(result, tmp_path)) == 5
+
+
+def test_nan_in_the_log_leaves_gaps_not_a_crash(synthetic_result, tmp_path):
+    """Joint angles, rates, torques and wrist NaN from step 30 on, drone pose NaN throughout
+    (a diverged run on a backend without ground truth): the five figures are written and the
+    joint-angle line carries the NaN (a gap) where the log does."""
+    log = synthetic_result.log
+    nan_after = {name: np.where(np.arange(len(log))[:, None] >= 30, np.nan, getattr(log, name))
+                 for name in ("q_true_rad", "dq_true_rad_s", "tau_cmd_nm", "tau_sent_nm")}
+    broken = dataclasses.replace(log, wrist_true_m=np.full_like(log.wrist_true_m, np.nan),
+                                 **nan_after)
+    result = dataclasses.replace(synthetic_result, log=broken,
+                                 base_poses=np.full((len(log), 7), np.nan))
+    assert len(plots.write_run_figures(result, tmp_path)) == 5
+    fig = plots.fig12_joint_angles({"actual": run_view(result)})
+    y = np.asarray(_lines(fig.axes[0])["actual"].get_ydata(), float)
+    assert np.all(np.isfinite(y[:30])) and np.all(np.isnan(y[30:]))

@@ -1,0 +1,42 @@
+"""The README's CAN demo writes every output: a backend without ground truth (no true wrist, no
+drone pose) still gets its figures and its scene, and the NaN channels are named."""
+
+import json
+
+import pytest
+
+pytest.importorskip("meshcat")
+
+from ama_pin.cli import main  # noqa: E402
+from ama_pin.core.resources import SCENARIO_DIR  # noqa: E402
+
+
+def _trackable_short(tmp_path):
+    text = (SCENARIO_DIR / "standard.toml").read_text()
+    start = text.index("control_points_m")
+    text = (text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], "
+            "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:])
+    path = tmp_path / "short.toml"
+    path.write_text(text.replace("duration_s = 5.0", "duration_s = 0.5"))
+    return path
+
+
+def test_can_run_with_figures_and_scene_exits_0_and_names_its_nan_channels(motors_file, tmp_path,
+                                                                            capsys):
+    """`ama run --backend can --interface virtual --emulate` with figures: exit 0, the five
+    figures and scene.html written, completed; the true wrist and the drone pose logged as NaN
+    on every step and named so in metrics.json."""
+    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
+                                joint_limit_nm=10.0)
+    out = tmp_path / "out"
+    code = main(["run", "--scenario", str(_trackable_short(tmp_path)), "--controller", "ofmpc",
+                 "--backend", "can", "--interface", "virtual", "--channel", channel, "--motors",
+                 str(path), "--emulate", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is True and metrics["status"] == "completed"
+    n = metrics["n_steps"]
+    assert metrics["nan_rows"]["wrist_true_m"] == n and metrics["nan_rows"]["base_pose_true"] == n
+    assert "<html" in (out / "scene.html").read_text()[:500].lower()
+    assert len(list(out.glob("fig*.png"))) == 5
