@@ -164,8 +164,8 @@ def _check_command(command: str) -> list[str]:
     tokens = command.split()[1:]
     if "/" in tokens:  # `ama ik / train-ik / singular`: several commands
         return [p for t in tokens if t != "/" for p in _check_command(f"ama {t}")]
-    if not tokens or tokens[0].startswith("-"):
-        return []
+    if not tokens or tokens[0].startswith("-") or tokens[0] in ("…", "..."):
+        return []  # `ama …`: commands in general
     parser, words = _parser_of(tokens[0].split("|")[0]), ["ama"]
     while tokens and not tokens[0].startswith(("-", "[")) and _subparsers(parser):
         choices = _subparsers(parser)
