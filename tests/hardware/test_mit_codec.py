@@ -146,6 +146,23 @@ def test_reply_wraps_beyond_range_like_firmware():
     assert clamped.velocity_rad_s == pytest.approx(30.0, abs=1e-9)
 
 
+
+@pytest.mark.parametrize("field, bits", [("position_rad", 16), ("torque_nm", 12)])
+def test_reply_wrap_applies_to_position_and_torque_too(field, bits):
+    """A value at lo + 2·(hi − lo) packs to floor(2·(2^bits − 1)) = 2^(bits+1) − 2, whose low
+    bits are 2^bits − 2 with wrap=True (the firmware), and clamps to 2^bits − 1 without."""
+    lo, hi = getattr(DM, field)
+    values = {"position_rad": 0.0, "velocity_rad_s": 0.0, "torque_nm": 0.0,
+              field: lo + 2.0 * (hi - lo)}
+    r = mc.MitReply(motor_id=1, **values)
+
+    def raw(data):
+        return (data[1] << 8 | data[2]) if field == "position_rad" else ((data[4] & 0xF) << 8
+                                                                           | data[5])
+    assert raw(mc.encode_reply(r, DM, "damiao", wrap=True)) == (1 << bits) - 2
+    assert raw(mc.encode_reply(r, DM, "damiao")) == (1 << bits) - 1
+
+
 # Asymmetric bit patterns: every nibble differs, so a swapped byte, a lost shift or an & for an |
 # shows. Fields: p = 0xA1B2, v = 0xC3D, kp = 0x4E5, kd = 0xF06, τ = 0x718.
 P_U, V_U, KP_U, KD_U, T_U = 0xA1B2, 0xC3D, 0x4E5, 0xF06, 0x718

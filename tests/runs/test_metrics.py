@@ -229,3 +229,37 @@ def test_completed_run_above_50_mm_over_the_last_second_is_lost():
         == "completed"
     assert compute_metrics(_reference(), _log(wrist_true_m=wrist(0.5), status="stopped"),
                            GEOMETRY)["status"] == "stopped"
+
+
+def test_backend_clamps_are_counted_and_are_faults():
+    """The backend reports 4 clamped joint-steps: backend_torque_clamps 4, faults 2 + 1 + 4 with
+    2 violations and 1 QP failure; a backend that reports none counts 0."""
+    violation = np.array([True, False, True, False])
+    qp_failed = np.array([False, True, False, False])
+    m = compute_metrics(_reference(), _log(violation=violation, qp_failed=qp_failed,
+                                           backend_stats={"torque_clamps": 4, "other": 9}),
+                        GEOMETRY)
+    assert (m["backend_torque_clamps"], m["faults"]) == (4, 7)
+    m = compute_metrics(_reference(), _log(backend_stats={"other": 9}), GEOMETRY)
+    assert (m["backend_torque_clamps"], m["faults"]) == (0, 0)
+
+
+def test_world_metrics_from_the_world_wrist_and_path():
+    """World errors (0, 0, 0.3), (0.4, 0, 0), 0, 0 m (a 3-4-5 split) → RMS 0.25 m, per axis
+    (0.2, 0, 0.15), max 0.4 m; no world truth (NaN, or too short) or no path → no world keys."""
+    path = np.tile([0.1, 0.2, 1.5], (N + 2, 1))   # longer than the log: its first N rows
+    world = path[:N].copy()
+    world[0, 2] += 0.3
+    world[1, 0] += 0.4
+    m = compute_metrics(_reference(), _log(wrist_world_true_m=world), GEOMETRY, path)
+    assert m["rms_cartesian_world_m"] == pytest.approx(0.25, abs=1e-15)
+    assert m["rms_axis_world_m"] == pytest.approx([0.2, 0.0, 0.15], abs=1e-15)
+    assert m["max_cartesian_error_world_m"] == pytest.approx(0.4, abs=1e-15)
+    keys = {"rms_cartesian_world_m", "rms_axis_world_m", "max_cartesian_error_world_m"}
+    nan = world.copy()
+    nan[2, 1] = np.nan
+    for log, ref in ((_log(wrist_world_true_m=world), None),
+                     (_log(wrist_world_true_m=nan), path),
+                     (_log(wrist_world_true_m=world[:N - 1]), path),
+                     (_log(), path)):
+        assert not keys & set(compute_metrics(_reference(), log, GEOMETRY, ref))
