@@ -98,6 +98,7 @@ def test_held_out_seeds_only(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow  # every section of the tables on one seed (a study: ~40 s on 2 cores)
 def test_tables_end_to_end_on_one_seed(tmp_path):
     """One seed of the Eq. 8 section through the sweep: the tables name every row, the JSON
     holds the cells, a second call reuses every run, and --no-run builds the tables from the

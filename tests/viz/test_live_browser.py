@@ -144,6 +144,7 @@ def _root_frame(m: dict, key: str) -> np.ndarray:
     return np.linalg.solve(root, node)
 
 
+@pytest.mark.slow  # a real-time run watched in the browser (30–90 s on 2 cores)
 def test_live_run_moves_the_arm_grows_the_trace_and_fills_the_plots(browser, tmp_path, proc):
     """During `ama run --viz --realtime` the page's wrist and upper-arm link are where the run's
     own log puts them at the step the page shows (base pose ∘ mount ∘ Pinocchio FK), at many
