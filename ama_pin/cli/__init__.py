@@ -83,14 +83,14 @@ def main(argv: list[str] | None = None) -> int:
     SIGINT and SIGTERM raise KeyboardInterrupt from the first line on (the handlers are put back
     on return): an interrupt while the command's modules load, or in any phase, is exit status
     130 with one line on stderr."""
-    with sigterm_as_interrupt():
-        argv = sys.argv[1:] if argv is None else list(argv)
-        try:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        with sigterm_as_interrupt():  # a signal even while it installs lands in the except
             return _main(argv)
-        except KeyboardInterrupt:
-            print(" ".join(filter(None, ("ama", _command_of(argv)))) + ": interrupted",
-                  file=sys.stderr)
-            return INTERRUPT_EXIT_STATUS
+    except KeyboardInterrupt:
+        print(" ".join(filter(None, ("ama", _command_of(argv)))) + ": interrupted",
+              file=sys.stderr)
+        return INTERRUPT_EXIT_STATUS
 
 
 def _main(argv: list[str]) -> int:

@@ -55,8 +55,10 @@ def sigterm_as_interrupt():
     if not _main_thread():
         yield
         return
-    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    previous = {}
+    try:  # a signal that comes while the handlers go in still finds every one put back
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, _raise_interrupt)
         yield
     finally:
         for sig, handler in previous.items():
