@@ -44,7 +44,7 @@ def test_a_run_on_mujoco_names_the_engine_in_its_metrics(tmp_path, capsys, how):
 
 def test_a_run_names_the_pinocchio_engine_by_default(tmp_path, capsys):
     """Without --plant the plant is Pinocchio's, and metrics say so."""
-    assert main(["run", "--scenario", str(_scenario_file(tmp_path)), "--controller", "mpc",
+    assert main(["run", "--scenario", str(_scenario_file(tmp_path)), "--controller", "pid",
                  "--out", str(tmp_path / "out"), "--json", "--no-figures"]) == 0
     capsys.readouterr()
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())

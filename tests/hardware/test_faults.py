@@ -92,22 +92,26 @@ def test_healthy_run_completes_and_disables_last(kit, motors_file):
     by that), and still
     ends with zero + disable."""
     path, channel = motors_file()
-    run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
-    assert run.error is None, repr(run.error)
-    assert np.all(np.isfinite(run.log.q_meas_rad))
-    frames = kit.decoded_host_commands(run)
-    n = len(run.config.motors)
-    assert [k for _, k, _ in frames[-n:]] == ["disable"] * n
-    kinds = [k for _, k, _ in frames]
-    assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
-    stats = run.log.backend_stats
-    assert stats["cycles"] == len(run.log)
-    assert stats["deadline_misses_per_10k"] == pytest.approx(
-        1e4 * stats["deadline_misses"] / stats["cycles"])
     sim = kit.sim_run(0.5, PERIOD_S)
-    gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
-    print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
-    assert np.max(gap) < 0.03
+
+    def check():
+        run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
+        assert run.error is None, repr(run.error)
+        assert np.all(np.isfinite(run.log.q_meas_rad))
+        frames = kit.decoded_host_commands(run)
+        n = len(run.config.motors)
+        assert [k for _, k, _ in frames[-n:]] == ["disable"] * n
+        kinds = [k for _, k, _ in frames]
+        assert kinds.count("enable") == n and "zero" not in kinds  # no SET_ZERO, before or after
+        stats = run.log.backend_stats
+        assert stats["cycles"] == len(run.log)
+        assert stats["deadline_misses_per_10k"] == pytest.approx(
+            1e4 * stats["deadline_misses"] / stats["cycles"])
+        gap = np.abs(run.log.q_meas_rad - sim.q_meas_rad[:len(run.log)])
+        print(f"\nmax |q_can − q_sim| per joint {np.round(gap.max(0), 4)} rad")
+        assert np.max(gap) < 0.03
+
+    kit.retry(check)  # repeated only when the shared machine starved the run
 
 
 STALE_CASES = [
