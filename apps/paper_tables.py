@@ -22,7 +22,7 @@ validated on 50–59, ``python -m apps.ship_weights``), on
   the literal reading, for the controllers that need no weights;
 - input delays and torque-constant errors (:data:`DELAYS_S`, :data:`GAINS`): the margins.
 
-The runs go through :func:`ama_pin.runs.sweep.run_sweep` (a pool of ``--workers`` processes);
+The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
 the package's code, data and weights, so an interrupted run resumes and a changed code reruns.
 Summaries over the seeds: mean, 95th percentile and worst of the Cartesian RMS of the wrist.
@@ -43,14 +43,14 @@ import numpy as np
 from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
+from ama_pin.core.protocols import Backend
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M
 from ama_pin.model.robot import load_arm
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.runner import controller_settings, run_scenario
-from ama_pin.runs.scenario import builtin_scenarios, load_scenario
-from ama_pin.runs.sweep import job_id, read_records, run_sweep
-from ama_pin.runs.training import HELD_OUT_SEEDS
-from ama_pin.runs.weights import compensator_path, load_compensator
+from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.sweep import job_id, read_records, run_sweep
+from ama_pin.experiment.training import HELD_OUT_SEEDS
+from ama_pin.experiment.weights import compensator_path, load_compensator
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "results" / "paper_tables"
@@ -160,7 +160,7 @@ ENCODER_STEP_RAD = 25.0 / 2 ** 16
 """The stand-in encoder's resolution: a 16-bit position code over ±12.5 rad (the MIT frame's)."""
 
 
-class DifferencingEncoder:
+class DifferencingEncoder(Backend):
     """A backend wrapper standing in for the motors' sensor: q quantised to
     :data:`ENCODER_STEP_RAD` (round to the bin centre), q̇ = (q_k − q_{k−1}) / T from the
     quantised positions (0 at the start, at rest)."""
@@ -169,7 +169,7 @@ class DifferencingEncoder:
         self._backend = backend
         self.name = backend.name
         self.control_period_s = backend.control_period_s
-        self.qp_failure_limit = getattr(backend, "qp_failure_limit", None)
+        self.qp_failure_limit = backend.qp_failure_limit
         self._q_prev = None
 
     def _quantised(self, m, first: bool):
@@ -231,13 +231,10 @@ def run_job(spec: RunSpec) -> dict:
     compensator = None
     if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
         compensator = load_compensator(scenario.controller.compensator, arm)
-    backend = plant = None
-    if spec.sensor == "mit" and not has_sensor_model():  # the stand-in encoder
-        plant = make_plant(scenario, spec.seed, arm)
-        backend = DifferencingEncoder(make_sim_backend(scenario, plant, spec.seed))
-    settings = dataclasses.replace(controller_settings(scenario, arm), kernel=KERNEL)
-    metrics = run_scenario(scenario, spec.controller, spec.seed, backend, arm=arm, plant=plant,
-                           compensator=compensator, settings=settings).metrics
+    stand_in = spec.sensor == "mit" and not has_sensor_model()  # the stand-in encoder
+    metrics = run_scenario(scenario, spec.controller, spec.seed, arm=arm, kernel=KERNEL,
+                           wrap_backend=DifferencingEncoder if stand_in else None,
+                           compensator=compensator).metrics
     return {k: metrics[k] for k in METRIC_KEYS if k in metrics}
 
 

@@ -52,7 +52,7 @@ def _code_texts(text: str) -> list[str]:
 
 def _resolves_as_file(name: str) -> bool:
     """A repository file is ``name`` or ends with ``/name`` (the package prefix may be left out:
-    ``runs/metrics.py`` is ``ama_pin/runs/metrics.py``)."""
+    ``experiment/metrics.py`` is ``ama_pin/experiment/metrics.py``)."""
     name = name[2:] if name.startswith("./") else name
     if "*" in name:  # a glob: some file matches it
         return any(fnmatch.fnmatch(f, name) or fnmatch.fnmatch(f, "*/" + name) for f in FILES)
@@ -214,8 +214,8 @@ def test_the_cache_keys_shown_are_those_of_the_example_files():
     (a change to what a key hashes makes the page stale)."""
     from ama_pin.model.robot import load_arm
     from ama_pin.planning.ik.store import ik_key
-    from ama_pin.runs.scenario import load_scenario
-    from ama_pin.runs.weights import compensator_key
+    from ama_pin.experiment.scenario import load_scenario
+    from ama_pin.experiment.weights import compensator_key
 
     examples = ROOT / "docs" / "examples"
     arm = load_arm(examples / "my_arm.toml")

@@ -11,7 +11,7 @@ from typing import Any
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable
-from ama_pin.runs.scenario import builtin_scenarios
+from ama_pin.core.resources import builtin_scenarios
 
 
 def add_scenario_argument(parser, purpose: str = "") -> None:

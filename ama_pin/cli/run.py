@@ -3,7 +3,7 @@
 Writes into ``--out`` (default ``out/``): ``timeseries.npz`` and ``timeseries.csv``,
 ``metrics.json``, the log ``run.mcap`` (time series, CAN frames, stop reason;
 ``ama log show``), the figures (Figs. 10–13, 17) and the offline meshcat scene ``scene.html``.
-The folder rules are :class:`ama_pin.runs.outputs.RunOutputs`: checked before anything runs,
+The folder rules are :class:`ama_pin.records.outputs.RunOutputs`: checked before anything runs,
 written into a temporary sibling and swapped in as a set; a failed or interrupted run still
 leaves its metrics, time series and MCAP log up to the stop, marked ``"completed": false``.
 The arm is ``--description``, else the scenario's ``[arm]``, else the default; missing learned
@@ -21,22 +21,21 @@ from __future__ import annotations
 import sys
 from dataclasses import replace
 
-from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
+from ama_pin.cli._arm import description_arm, may_train
+from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
-                                   add_scenario_argument,
-                                   print_json)
-from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
+                                 add_scenario_argument, print_json)
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M, STATUS_LOST
-from ama_pin.hardware.factory import make_can_backend
-from ama_pin.runs.build import make_plant, make_sim_backend
-from ama_pin.runs.outputs import RunOutputs
-from ama_pin.runs.runner import controller_settings, prepare_learned_parts, run_scenario
-from ama_pin.runs.scenario import PLANT_ENGINES, load_scenario
+from ama_pin.experiment.assemble import assemble
+from ama_pin.experiment.episode import run_episode
+from ama_pin.records.outputs import RunOutputs
+from ama_pin.experiment.scenario import PLANT_ENGINES, load_scenario
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 
@@ -68,7 +67,7 @@ def register(subparsers) -> None:
 
 def _frames(backend):
     """The CAN frames the backend sent and received (None on the simulator), for the log."""
-    return backend.frame_records() if hasattr(backend, "frame_records") else None
+    return None if backend is None else backend.frame_records()
 
 
 def write_outputs(result, outputs: RunOutputs, figures: bool,
@@ -90,20 +89,6 @@ def write_outputs(result, outputs: RunOutputs, figures: bool,
 def print_phase(text: str) -> None:
     """One line on stderr naming the phase that starts (tests and users see where it is)."""
     print(f"ama run: {text} …", file=sys.stderr, flush=True)
-
-
-def _make_backend(args, scenario, plant, arm):
-    if args.backend == "sim":
-        if args.emulate or args.interface or args.channel or args.motors:
-            raise ConfigError("--backend", "--interface/--channel/--motors/--emulate need "
-                              "--backend can", "argument")
-        return None
-    noise = scenario.noise
-    return make_can_backend(motors_arg(args, arm), args.interface, args.channel,
-                            scenario.control_period_s, args.emulate,
-                            plant if args.emulate else None,
-                            encoder_noise=(noise.q_sigma_rad, noise.dq_sigma_rad_s),
-                            seed=args.seed)
 
 
 def _join(values, fmt: str, scale: float = 1.0) -> str:
@@ -150,17 +135,11 @@ def _run(args) -> int:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
     with RunOutputs.prepare(args.out, args.html) as outputs:
-        arm = load_arm_arg(args, scenario)
-        settings = (replace(controller_settings(scenario, arm), kernel=args.kernel)
-                    if args.kernel else None)
-        compensator = prepare_learned_parts(scenario, args.controller, arm, settings,
-                                            train=may_train(args), quiet=args.json)
-        # the plant is what the simulator or the motor emulator moves; real motors need none
-        plant = (make_plant(scenario, args.seed, arm)
-                 if args.backend == "sim" or args.emulate else None)
-        backend = _make_backend(args, scenario, plant, arm)
-        if args.realtime:
-            backend = paced(args, make_sim_backend(scenario, plant, args.seed))
+        setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
+                         backend=backend_arg(args, scenario), plant=plant_arg(args),
+                         realtime=args.realtime, kernel=args.kernel,
+                         train=may_train(args), quiet=args.json)
+        plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
         with live_viewer(args, scenario, plant, title, arm=arm) as live:
             with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
@@ -175,10 +154,8 @@ def _run(args) -> int:
                     bar.update(1)
 
                 try:
-                    result = run_scenario(scenario, args.controller, args.seed, backend=backend,
-                                          on_step=on_step, plant=plant, arm=arm,
-                                          compensator=compensator, settings=settings,
-                                          observer=None if live is None else live.observer)
+                    result = run_episode(setup, on_step,
+                                         observer=None if live is None else live.observer)
                 except RunFailed as exc:  # what ran up to the stop still goes to disk, marked
                     if getattr(exc, "result", None) is not None:
                         outputs.write_data(exc.result, _frames(backend))

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._arm import load_arm_arg
-from ama_pin.cli._common import (add_arm_arguments, add_json_flag, add_scenario_argument,
-                                   print_json)
+from ama_pin.cli._common import add_arm_arguments, add_json_flag, add_scenario_argument, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.runs.scenario import load_scenario
-from ama_pin.runs.training import (
+from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
     check_training_seeds,
@@ -44,7 +43,7 @@ def register(subparsers) -> None:
         "measured seeds 0, 1, 2), fit the RBF compensator and store it in the user cache under "
         "its key (the hashes of the arm, the scenario and the controller settings); "
         "`ama run` then finds it.")
-    add_scenario_argument(p)
+    add_scenario_argument(p, "whose compensator")
     add_arm_arguments(p)
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write the weights here instead of the user cache (e.g. to regenerate "

@@ -225,15 +225,16 @@ def test_sigint_in_a_real_phase_leaves_no_child_process(tmp_path, phase, marker)
                                                (ValueError("boom"), "failed", None)])
 def test_a_run_stopped_before_its_first_step_leaves_its_own_metrics(tmp_path, monkeypatch,
                                                                      exc, status, code):
-    """Interrupted (or failing) while the learned parts are prepared: the previous run's
-    metrics.json, scene and figures are gone; metrics.json says this run stopped at 0 steps."""
+    """Interrupted (or failing) while the run is assembled (its learned parts prepared): the
+    previous run's metrics.json, scene and figures are gone; metrics.json says this run stopped
+    at 0 steps."""
     out = tmp_path / "out"
     _previous_run(out)
 
     def stop(*args, **kwargs):
         raise exc
 
-    monkeypatch.setattr(run_cli, "prepare_learned_parts", stop)
+    monkeypatch.setattr(run_cli, "assemble", stop)
     if code is None:
         with pytest.raises(ValueError, match="boom"):
             _run(tmp_path)

@@ -6,13 +6,14 @@ each 10 ms control period, plus an optional external joint torque d(t) and encod
 
 from __future__ import annotations
 
-from types import SimpleNamespace
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import pytest
 
-from ama_pin.core.protocols import Measurement
-from ama_pin.runs.loop import run_closed_loop
+from ama_pin.core.protocols import Backend, Measurement
+from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.model.dynamics import FullDynamics, NominalDynamics
 from ama_pin.model.robot import load_arm
 from ama_pin.core.protocols import JointReference
@@ -21,7 +22,7 @@ DT_S = 0.01
 Q0 = np.array([0.4, -0.6, 0.9])
 
 
-class QuickBackend:
+class QuickBackend(Backend):
     """Backend protocol over an RK4 integration of ``dynamics`` (1 kHz, torque held)."""
 
     name = "quick"
@@ -82,16 +83,27 @@ def quintic_reference(q0, q1, duration_s, hold_s=0.3, dt_s=DT_S) -> JointReferen
 
 
 def run(controller, backend, reference, tau0, limits=(10.0, 0.05)):
-    """Closed loop through ama_pin.runs.loop."""
+    """Closed loop through ama_pin.experiment.loop."""
     return run_closed_loop(backend, controller, reference, tau0, np.full(3, limits[0]),
                            np.full(3, limits[1]))
 
 
+@dataclass(frozen=True)
+class ControlKit:
+    """The helpers of this file, typed (tests cannot import conftest in importlib mode)."""
+
+    Q0: np.ndarray
+    DT_S: float
+    QuickBackend: type
+    quintic_reference: Callable[..., JointReference]
+    run: Callable[..., object]
+    wind: Callable[..., Callable]
+
+
 @pytest.fixture(scope="session")
-def kit():
-    """The quick plant and reference helpers (conftest is not importable in importlib mode)."""
-    return SimpleNamespace(Q0=Q0, DT_S=DT_S, QuickBackend=QuickBackend,
-                           quintic_reference=quintic_reference, run=run, wind=wind)
+def kit() -> ControlKit:
+    """The quick plant and reference helpers."""
+    return ControlKit(Q0, DT_S, QuickBackend, quintic_reference, run, wind)
 
 
 @pytest.fixture(scope="session")

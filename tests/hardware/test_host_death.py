@@ -81,8 +81,8 @@ def _scenario(tmp_path, name="standard", duration_s=None):
         text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
     path = tmp_path / f"{name}.toml"
     path.write_text(text)
-    from ama_pin.runs.runner import make_reference
-    from ama_pin.runs.scenario import load_scenario
+    from ama_pin.experiment.setup import make_reference
+    from ama_pin.experiment.scenario import load_scenario
 
     return path, make_reference(load_scenario(str(path))).q_rad[0]
 

@@ -150,8 +150,8 @@ def test_builtin_scenarios_run_inside_the_shipped_joint_limits():
     """Every built-in scenario's joint reference stays 0.3 rad inside the shipped motors file's
     position limits (this arm's range) and below the description's velocity limits."""
     from ama_pin.core.resources import SCENARIO_DIR
-    from ama_pin.runs.episode import make_reference, scenario_arm
-    from ama_pin.runs.scenario import load_scenario
+    from ama_pin.experiment.setup import make_reference, scenario_arm
+    from ama_pin.experiment.scenario import load_scenario
 
     motors = load_motors(DEFAULT_MOTORS).motors
     lo = np.array([m.position_limits_rad[0] for m in motors])

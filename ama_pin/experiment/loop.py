@@ -1,0 +1,220 @@
+"""The control loop: one loop for every backend, with the safety net around it.
+
+Each control step: measurement → controller → check and clamp → backend. The loop never trusts
+the controller: it counts a **violation** when the controller's *own* command (the QP's solution
+or the law's output before any clip inside the controller, ``ControlOutput.tau_unclipped_nm``)
+breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than :data:`VIOLATION_TOL_NM`; then, as a
+last line, it clamps the torque the controller returned and counts the steps where that clamp
+changed it (``clipped``). Any exception (a controller
+bug, a backend fault, Ctrl-C) stops the backend safely first and is re-raised as
+:class:`~ama_pin.core.errors.RunFailed` carrying the log of the steps that ran.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from ama_pin.core.errors import RunFailed, RunInterrupted, SafetyStop
+from ama_pin.core.protocols import (Backend, Controller, JointReference, Measurement,
+                                    MovingReference)
+from ama_pin.records.run_log import RunLog
+
+
+VIOLATION_TOL_NM = 1e-6
+"""A command breaks a limit when it exceeds it by more than this [N·m]: 20 ppm of the slew limit,
+above the QP solver's tolerance (eps_abs 1e-7 on the Δu/Δu_max-scaled problem, 5e-9 N·m)."""
+
+
+def outside_limits(tau_nm, u_prev_nm, u_max_nm, du_max_nm, tol_nm: float = VIOLATION_TOL_NM
+                   ) -> bool:
+    """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``."""
+    return bool(np.any(np.abs(tau_nm) > u_max_nm + tol_nm)
+                or np.any(np.abs(tau_nm - u_prev_nm) > du_max_nm + tol_nm))
+
+
+_BOOL_ROWS = ("qp_failed", "violation", "clipped")
+_NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
+                "slew_limit_nm", "wall_s")
+
+
+class _Recorder:
+    """Collects one row per step into arrays preallocated for ``n_steps`` rows (grown if a run
+    is longer) and hands them out as a :class:`RunLog`."""
+
+    def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None,
+                 n_steps: int = 0):
+        self.extras = {"tau_start_nm": tau_start_nm, "torque_limit_nm": torque_limit_nm,
+                       "slew_limit_nm": slew_limit_nm}
+        self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
+        self.cap = max(min(int(n_steps), _FIRST_CAPACITY), 1)
+        self.n = 0
+        self.arrays: dict[str, np.ndarray] = {}
+        self.info: dict[str, np.ndarray] = {}
+        self.t0 = time.perf_counter()
+
+    def _put(self, store: dict, key: str, value, dtype) -> None:
+        arr = store.get(key)
+        if arr is None:
+            value = np.asarray(value, dtype=dtype)
+            arr = store[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
+            if self.n and store is self.info:  # appeared late: not stacked (as before)
+                store[key] = None
+                return
+        elif len(arr) <= self.n:
+            grown = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
+            grown[:len(arr)] = arr
+            arr = store[key] = grown
+        arr[self.n] = value
+
+    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info,
+            tau_own=None, clipped=False) -> None:
+        truth = meas.truth
+        row = (("t_s", meas.t_s), ("q_meas_rad", meas.q_rad), ("dq_meas_rad_s", meas.dq_rad_s),
+               ("q_true_rad", truth.get("q_rad", meas.q_rad)),
+               ("dq_true_rad_s", truth.get("dq_rad_s", meas.dq_rad_s)),
+               ("wrist_true_m", truth.get("wrist_m", _NAN3)),
+               ("wrist_world_true_m", truth.get("wrist_world_m", _NAN3)),
+               ("base_pose_true", truth.get("base_pose", _NAN7)),
+               ("base_pose_est", _NAN7 if meas.base is None else meas.base.pose),
+               ("tau_cmd_nm", tau_cmd), ("tau_sent_nm", tau_sent), ("qp_failed", qp_failed),
+               ("violation", violation), ("step_time_s", dt),
+               ("tau_own_nm", tau_cmd if tau_own is None else tau_own), ("clipped", clipped))
+        arrays = self.arrays
+        for key, value in row:
+            self._put(arrays, key, value, bool if key in _BOOL_ROWS else float)
+        for key, value in info.items():
+            if isinstance(value, (int, float, np.ndarray, np.floating, bool)):
+                if key in self.info and self.info[key] is None:
+                    continue
+                self._put(self.info, key, value, None)
+        for key, arr in self.info.items():      # a key missing on this step is not stacked
+            if arr is not None and key not in info:
+                self.info[key] = None
+        self.n += 1
+
+    def log(self, status: str, reason: str, stats: dict) -> RunLog:
+        empty = {"t_s": (0,), "step_time_s": (0,), **{k: (0,) for k in _BOOL_ROWS},
+                 "base_pose_true": (0, 7), "base_pose_est": (0, 7)}
+        n = self.n
+        arrays = {}
+        for key in RunLog.__dataclass_fields__:
+            if key in _NOT_STACKED:
+                continue
+            if key in self.arrays:
+                arrays[key] = self.arrays[key][:n].copy()
+            else:
+                arrays[key] = np.zeros(empty.get(key, (0, 3)),
+                                       dtype=bool if key in _BOOL_ROWS else float)
+        info = {k: v[:n].copy() for k, v in self.info.items() if v is not None}
+        return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
+                      **self.extras, wall_s=time.perf_counter() - self.t0)
+
+
+_FIRST_CAPACITY = 4096
+"""Rows allocated at the first step (a longer run doubles them as it goes)."""
+_NAN3 = np.full(3, np.nan)
+_NAN3.setflags(write=False)
+_NAN7 = np.full(7, np.nan)
+_NAN7.setflags(write=False)
+
+
+def run_closed_loop(
+    backend: Backend,
+    controller: Controller,
+    reference: JointReference,
+    tau_prev_nm: np.ndarray,
+    torque_limit_nm: np.ndarray,
+    slew_limit_nm: np.ndarray,
+    on_step: Callable[[int], None] | None = None,
+    observer: Callable[[int, Measurement, np.ndarray], None] | None = None,
+    base_tracker=None,
+) -> RunLog:
+    """Run ``controller`` on ``backend`` along ``reference`` (one step per reference sample).
+
+    Args:
+        backend: simulated or real arm.
+        controller: the torque controller.
+        reference: joint reference; its sample period must equal the backend's control period.
+        tau_prev_nm: u(−1), the torque the motors held the start pose with [N·m].
+        torque_limit_nm: |u| ≤ this (3,) [N·m].
+        slew_limit_nm: |u(k) − u(k−1)| ≤ this (3,) [N·m per control step].
+        on_step: called with k after each step (progress bars).
+        observer: called after each step with (k, the measurement the controller saw, the
+            torque sent [N·m]) — the log's row k; it must not block (a live viewer drops
+            frames instead).
+        base_tracker: where the drone base's state comes from (``at(t_s)`` → BaseEstimate,
+            ``reset()``; :class:`~ama_pin.control.base_estimator.BaseTracker`): each
+            measurement then carries it (``Measurement.base``), and a
+            :class:`~ama_pin.core.protocols.MovingReference` is re-planned from it before the
+            controller's step.
+
+    Returns:
+        The run's log (``status == "completed"``).
+
+    Raises:
+        RunFailed: the run was stopped (``exc.log`` holds the steps that ran); the backend has
+            been stopped safely before this is raised.
+    """
+    if abs(reference.dt_s - backend.control_period_s) > 1e-9:
+        raise ValueError(f"reference period {reference.dt_s} s ≠ backend control period "
+                         f"{backend.control_period_s} s")
+    u_max = np.asarray(torque_limit_nm, float)
+    du_max = np.asarray(slew_limit_nm, float)
+    u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
+    rec = _Recorder(u_prev, u_max, du_max, len(reference))
+    moving = isinstance(reference, MovingReference)
+    try:
+        if base_tracker is not None:
+            base_tracker.reset()
+            if moving:   # the start pose is the plan from the base as measured at t = 0
+                reference.update(0, base_tracker.at(0.0))
+        meas = backend.start(reference.q_rad[0], u_prev)
+        controller.reset(reference, meas, u_prev.copy())
+        for k in range(len(reference)):
+            if base_tracker is not None:
+                meas = replace(meas, base=base_tracker.at(meas.t_s))
+                if moving:
+                    reference.update(k, meas.base)
+            t0 = time.perf_counter()
+            out = controller.step(k, meas)
+            dt = time.perf_counter() - t0
+            tau_cmd = np.asarray(out.tau_nm, float)
+            if not np.all(np.isfinite(tau_cmd)):
+                raise RunFailed(f"controller returned a non-finite torque {tau_cmd} at step {k}")
+            own = out.tau_unclipped_nm
+            tau_own = tau_cmd if own is None else np.asarray(own, float)
+            violation = outside_limits(tau_own, u_prev, u_max, du_max)
+            tau_sent = np.clip(np.clip(tau_cmd, u_prev - du_max, u_prev + du_max), -u_max, u_max)
+            clipped = bool(np.any(tau_sent != tau_cmd))
+            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info, tau_own,
+                    clipped)
+            rec_meas, meas = meas, backend.step(tau_sent)
+            u_prev = tau_sent
+            if observer is not None:
+                observer(k, rec_meas, tau_sent)
+            if on_step is not None:
+                on_step(k)
+    except SafetyStop as exc:
+        backend.stop(exc.reason)
+        exc.log = rec.log("stopped", exc.reason, backend.stats())
+        raise
+    except KeyboardInterrupt:
+        reason = "interrupted (Ctrl-C / SIGTERM)"
+        backend.stop(reason)
+        failed = RunInterrupted(reason)
+        failed.log = rec.log("stopped", reason, backend.stats())
+        raise failed from None
+    except Exception as exc:  # any bug or fault: make the arm safe first, then report it
+        reason = f"{type(exc).__name__}: {exc}"
+        backend.stop(reason)
+        failed = exc if isinstance(exc, RunFailed) else RunFailed(reason)
+        failed.log = rec.log("stopped", reason, backend.stats())
+        if failed is exc:
+            raise
+        raise failed from exc
+    backend.stop("end of run")
+    return rec.log("completed", "end of run", backend.stats())
