@@ -22,7 +22,10 @@ from ama_pin.sim.sensor import (POSITION_BITS, VELOCITY_BITS, IdealSensor, MitSe
 from ama_pin.sim.base_motion import StaticBase, SwayComponent, SwayingBase
 from ama_pin.sim.coupling import HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.friction import StribeckFriction
+from ama_pin.sim.mujoco_plant import make_mujoco_plant
 from ama_pin.sim.plant import Plant
+from ama_pin.sim.velocity_sensor import DifferencedVelocity
 
 WIND_STREAM, SWAY_STREAM = 1, 2
 
@@ -50,25 +53,35 @@ def make_base_motion(scenario: Scenario, seed: int):
 
 
 def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
-    """The plant of ``scenario`` (payload, masses, friction, wind, sway) for ``seed``."""
-    arm = arm or load_arm()
+    """The plant of ``scenario`` (engine, true arm, payload, masses, friction, wind, sway) for
+    ``seed``; ``arm`` is the controllers' arm, the plant's unless ``[plant] description``."""
     spec = scenario.plant
-    friction = JointFriction(spec.friction.viscous_nm_s_rad, spec.friction.coulomb_nm,
-                             spec.friction.coulomb_smoothing_rad_s)
+    arm = load_arm(spec.description) if spec.description else (arm or load_arm())
+    fs = spec.friction
+    friction = (JointFriction(fs.viscous_nm_s_rad, fs.coulomb_nm, fs.coulomb_smoothing_rad_s)
+                if fs.model == "tanh" else
+                StribeckFriction(fs.viscous_nm_s_rad, fs.coulomb_nm, fs.static_nm,
+                                 fs.stribeck_velocity_rad_s, fs.coulomb_smoothing_rad_s))
+    if spec.engine == "mujoco":
+        return make_mujoco_plant(arm, spec, friction, make_wind(scenario, seed, arm.model.nv),
+                                 make_base_motion(scenario, seed))
     return Plant(arm, spec.payload_kg, spec.link_mass_scale, friction,
                  make_wind(scenario, seed, arm.model.nv), make_base_motion(scenario, seed),
                  spec.step_s, HoverLoopGains() if spec.two_way_coupling else None)
 
 
 def make_sensor(scenario: Scenario):
-    """The scenario's simulated sensor: ideal, or the MIT-mode motors of its motors file."""
+    """The scenario's simulated sensor: ideal, or the MIT-mode motors of its motors file; with
+    ``velocity = "difference"`` its velocity is Δq/T of the encoder."""
     spec = scenario.sensor
-    if spec.model == "ideal":
+    if spec.model == "ideal" and spec.velocity == "measured":
         return IdealSensor()
     config = load_motors(spec.motors or DEFAULT_MOTORS)
     channels = [MotorChannel(m.direction * m.gear_ratio, m.zero_offset_rad, m.ranges.position_rad,
                              m.ranges.velocity_rad_s, m.ranges.torque_nm) for m in config.motors]
-    return MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz)
+    sensor = (IdealSensor() if spec.model == "ideal"
+              else MitSensor(channels, spec.velocity_filter_hz, spec.torque_filter_hz))
+    return DifferencedVelocity(sensor, channels) if spec.velocity == "difference" else sensor
 
 
 def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
@@ -95,9 +108,10 @@ def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
     """The simulated backend on ``plant`` with the scenario's encoder noise, input delay, torque
-    gain and sensor."""
+    gain, current-loop lag and sensor."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
     actuator = Actuator(scenario.control_period_s, scenario.plant.input_delay_s,
-                        scenario.plant.torque_gain)
+                        scenario.plant.torque_gain, scenario.plant.actuator_lag_s,
+                        scenario.plant.step_s)
     return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed), actuator=actuator,
                       sensor=make_sensor(scenario))

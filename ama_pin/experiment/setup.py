@@ -25,13 +25,14 @@ from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
 from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
+from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
-from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference, sample_checked_path
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.pose_sensor import SimulatedPoseSensor
@@ -100,6 +101,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
                   backend: Backend | BackendFactory | None = None,
                   plant: Plant | None | bool = None,
                   wrap_backend: Callable[[Backend], Backend] | None = None,
+                  realtime: bool = False,
                   pose_source: PoseSource | None = None,
                   reference: JointReference | None = None,
                   controller_object: Controller | None = None,
@@ -118,7 +120,10 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         plant: the plant (None: built from the scenario and seed when the run is simulated or
             the backend is a factory; False: none, real motors). With a backend and no plant
             the start torque is the controller model's gravity.
-        wrap_backend: wraps the backend before the run (e.g. wall-clock pacing).
+        wrap_backend: wraps the backend before the run (e.g. a stand-in sensor).
+        realtime: pace the backend to the wall clock
+            (:class:`~ama_pin.experiment.pacing.RealtimeBackend`; what is seen live is what
+            would happen on the arm).
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
         reference: a joint reference in place of the scenario's path (an excitation; base
@@ -160,6 +165,8 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         reference = make_reference(scenario, arm, train=train, quiet=quiet)
     if wrap_backend is not None:
         backend = wrap_backend(backend)
+    if realtime:
+        backend = RealtimeBackend(backend)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
     holding = hold_dynamics(scenario, arm, dynamics)
     u_start = start_torque(scenario, plant, dynamics if plant is not None else holding,
@@ -202,8 +209,10 @@ def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = 
     ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
     is False; then a missing training is a ConfigError); cached, read-only arrays."""
     arm = arm or scenario_arm(scenario)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     ref = scenario.reference
+    sample_checked_path(np.array(ref.control_points_m), ref.duration_s,  # geometry first:
+                        scenario.control_period_s, arm.geometry)          # before any training
+    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
                              ref.branch, arm.description.source)
 

@@ -67,6 +67,16 @@ def test_identify_writes_a_consistent_description_that_validates(excitation, tmp
     if fit == "scale+payload":
         assert any(b.name == "identified_payload" for b in desc.bodies)
         assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
+        # π = s·π_description + m_p·π_payload, and the payload sits on the last body only: every
+        # parameter of the other bodies is s·π_description, so its standard deviation is
+        # |π_i|·σ_s, the same relative spread σ_s / s as the mass scale's
+        scale = report["structured"]["mass_scale"]
+        assert 0 < scale["std"] < 0.1 * scale["value"]
+        others = [p for p in report["inertial_parameters"][:20] if abs(p["value"]) > 1e-9]
+        assert len(others) >= 8
+        for p in others:
+            assert p["std"] / abs(p["value"]) == pytest.approx(scale["std"] / scale["value"],
+                                                               rel=1e-9)
         return
     plant = load_arm().with_payload(0.3, 1.15)
     for q in run.result.log.q_true_rad[::50]:
