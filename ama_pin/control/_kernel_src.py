@@ -15,8 +15,14 @@ Kernels:
 - :func:`mpc_step` — linearisation (nominal model inside, or given), the zero-order-hold series,
   the condensed prediction, H and g (unit-scaled), the torque bounds, the exact unconstrained
   minimiser (Cholesky) and its feasibility check; when it is feasible also :func:`finish`.
-- :func:`polish` — the exact minimiser on ProxQP's active set when the shortcut is infeasible
-  (:meth:`ama_pin.control.mpc_qp.QPWorkspace._polish`'s rounds and KKT solves).
+- :func:`mpc_step` also tries the warm active set: :func:`active_set` from the previous step's
+  active rows, when the unconstrained minimiser is infeasible; the caller's ProxQP takes over
+  when it does not converge.
+- :func:`control_step` — the fused step on the nominal model: the velocity filter,
+  :func:`estimate` and :func:`mpc_step` in one call.
+- :func:`polish` — the exact minimiser on ProxQP's active set after a ProxQP solve
+  (:meth:`ama_pin.control.mpc_qp.QPWorkspace._polish`'s rounds and KKT solves), and
+  :func:`active_set`, the rounds themselves.
 - :func:`finish` — u = clip(u(k−1) + clip(Δu)), the on-the-limit flags.
 - :func:`state_estimate` — one step of the joint-state Kalman filter
   (:class:`ama_pin.control.state_estimator.JointStateEstimator.update`).
@@ -182,10 +188,16 @@ def finish(v, ok, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at):
 def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_mat, lin_ddq,
              lin_jq, lin_jqd, minv, dt, x_ref, start, q_sqrt, r_diag, starts, ends, cmat,
              n_torque, du_max, u_max, at_limit, ws, y, fy, gam, err, hess, grad, lower, upper,
-             chol, v, tau, tau_raw, du_at, u_at):
-    """One MPC step up to the QP; returns 1 when the unconstrained minimiser was feasible (then
-    ``tau``, ``du_at``, ``u_at`` are set), 0 when the caller must solve the QP (``hess``, ``grad``,
-    ``lower``, ``upper`` hold its terms).
+             chol, v, tau, tau_raw, du_at, u_at, sign, idx, kkt, piv, sol, tol, rounds):
+    """One MPC step; returns 1 when the unconstrained minimiser was feasible, 2 when the warm
+    active set solved the QP (then ``tau``, ``du_at``, ``u_at`` are set), 0 when the caller must
+    solve the QP (``hess``, ``grad``, ``lower``, ``upper`` hold its terms; ``sign`` is zeroed).
+
+    The warm active set is :func:`active_set` started from ``sign`` — the previous step's active
+    rows (+1 upper, −1 lower bound, 0 inactive; updated in place, all 0 after a shortcut step).
+    It is tried only when the unconstrained minimiser is infeasible; what it returns satisfies the
+    QP's KKT conditions to ``tol`` (feasible, λ ≥ 0), so it is the QP's unique minimiser (H is
+    positive definite), the same one the polish of ProxQP's answer finds.
 
     Args:
         q, dq, u_prev, tau_extra: the linearisation point and the known extra torque f̂ [N·m].
@@ -201,7 +213,13 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         cmat: (n_in, n_var) constraint matrix; n_torque: its torque rows.
         du_max, u_max, at_limit: the limits and the on-the-limit threshold.
         ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4); gam: (n_var, 6 Np);
-            err: (6, Np); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
+            err: (Np, 6); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
+        sign, idx, kkt, piv, sol, tol, rounds: the warm active set and :func:`active_set`'s
+            scratch and settings.
+
+    Γ is laid out with columns (step k, state i), so that the rows of block b are zero before
+    column 6 s_b (Γ(k, b) = 0 for k ≤ s_b) and H's entry of blocks b1 ≤ b2 is one contiguous dot
+    product from column 6 s_b2: H on its nonzero structure.
     """
     n_p = y.shape[0]
     n_var = hess.shape[0]
@@ -318,29 +336,29 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
                 fy[m, i, c] = fy[m - 1, i, c] + e[i, c]
         for i in range(6):                      # err = √Q (x0 − x_ref) + free (free = E_k c_d)
             x0 = q[i] if i < 3 else dq[i - 3]
-            err[i, m - 1] = (x0 - x_ref[start + m - 1, i]) * q_sqrt[i] + e[i, 3]
+            err[m - 1, i] = (x0 - x_ref[start + m - 1, i]) * q_sqrt[i] + e[i, 3]
     for b in range(n_blocks):
         for k in range(1, n_p + 1):
             hi = min(max(k - starts[b], 0), n_p)
             lo = min(max(k - ends[b], 0), n_p)
             for i in range(6):
                 for j in range(3):
-                    gam[b * 3 + j, i * n_p + k - 1] = fy[hi, i, j] - fy[lo, i, j]
-    # -- H = Γᵀ Γ + R̄, g = Γᵀ e: full-length dot products (they vectorise; the zero rows of a
-    # block before its start cost less than a loop that skips them) ----------------------------
+                    gam[b * 3 + j, (k - 1) * 6 + i] = fy[hi, i, j] - fy[lo, i, j]
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the dot product of columns c1 ≤ c2
+    # (blocks b1 ≤ b2) starts at 6 s_b2, where the later block's column stops being zero ---------
     n_rows = gam.shape[1]
     for c1 in range(n_var):
         a = gam[c1]
         for c2 in range(c1, n_var):
             b = gam[c2]
             acc = 0.0
-            for t in range(n_rows):
+            for t in range(6 * starts[c2 // 3], n_rows):
                 acc += a[t] * b[t]
             hess[c1, c2] = acc
             hess[c2, c1] = acc
         hess[c1, c1] += r_diag[c1]
         acc = 0.0
-        for t in range(n_rows):
+        for t in range(6 * starts[c1 // 3], n_rows):
             acc += a[t] * err_flat[t]
         grad[c1] = acc
     tr = 0.0
@@ -364,6 +382,7 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         for l in range(j):
             acc -= chol[j, l] * chol[j, l]
         if not acc > 0.0:
+            sign[:] = 0.0
             return 0
         d = math.sqrt(acc)
         chol[j, j] = d
@@ -382,14 +401,66 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         for l in range(i + 1, n_var):
             acc -= chol[l, i] * v[l]
         v[i] = acc / chol[i, i]
+    feasible = True
     for r in range(cmat.shape[0]):
         acc = 0.0
         for c in range(n_var):
             acc += cmat[r, c] * v[c]
         if not (acc >= lower[r] and acc <= upper[r]):
-            return 0
-    finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
-    return 1
+            feasible = False
+            break
+    if feasible:
+        sign[:] = 0.0
+        finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
+        return 1
+    if rounds > 0 and active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt,
+                                 piv, sol, v) > 0:
+        finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
+        return 2
+    sign[:] = 0.0
+    return 0
+
+
+def control_step(q, dq_meas, vel_gain, dq_filt, u_prev, has_est, x_now, x_prev, est_dt, theta,
+                 has_theta, has_comp, centres, neg_inv_2b2, offset, scale, bias, weights, par,
+                 dob_est, est_out, frozen, has_s, m_diag, grav, s_mat, minv, dt, x_ref, start,
+                 q_sqrt, r_diag, starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y,
+                 fy, gam, err, hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at,
+                 sign, idx, kkt, piv, sol, tol, rounds):
+    """The whole MPC (+ RBF, + DOB) step on the nominal model in one call: the velocity filter,
+    :func:`estimate`, :func:`mpc_step` (with its warm active set); returns :func:`mpc_step`'s code.
+
+    Args:
+        q, dq_meas: (3,) the measurement [rad, rad/s]; vel_gain: the velocity filter's gain;
+            dq_filt: (3,) its state (updated in place).
+        u_prev: (3,) u(k−1) [N·m].
+        has_est: whether there is an uncertainty estimator (else f̂ = 0, ``est_out`` zeroed);
+            x_now: (6,) scratch; x_prev … dob_est as :func:`estimate` (its model the nominal
+            one: M0 diagonal ``m_diag``, m g a ``grav``; its period ``est_dt``).
+        est_out: (4, 3) → rows f̂, Ŵᵀh(x), d̂, f0_meas; f̂ is the MPC's known torque.
+        frozen … rounds: as :func:`mpc_step` (nominal model).
+    """
+    for i in range(3):
+        dq_filt[i] += vel_gain * (dq_meas[i] - dq_filt[i])
+    extra = est_out[0]
+    if has_est:
+        for i in range(3):
+            x_now[i] = q[i]
+            x_now[3 + i] = dq_filt[i]
+        estimate(x_now, x_prev, u_prev, extra, False, m_diag, grav, est_dt, theta, has_theta,
+                 has_comp, centres, neg_inv_2b2, offset, scale, bias, weights, par, dob_est,
+                 est_out)
+    else:
+        for r in range(4):
+            for i in range(3):
+                est_out[r, i] = 0.0
+    # the nominal model's q̈ and Jacobians are computed inside: s_mat and minv stand in for the
+    # unused given ones (same array types as the exported mpc_step: compiled once)
+    return mpc_step(q, dq_filt, u_prev, extra, True, frozen, has_s, m_diag, grav, s_mat,
+                    extra, s_mat, s_mat, minv, dt, x_ref, start, q_sqrt, r_diag,
+                    starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y, fy, gam, err,
+                    hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at, sign, idx, kkt,
+                    piv, sol, tol, rounds)
 
 
 def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, idx, kkt, piv,
@@ -397,24 +468,35 @@ def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, id
     """The exact minimiser on ProxQP's active set, as :meth:`QPWorkspace._polish`; returns 1 and
     the minimiser in ``x`` when it checks out, 0 when it does not (dependent rows, cycling).
 
-    Each round solves the KKT system [H Aᵀ; A 0] [v; λ] = [−g; b] of the active rows A at their
-    bounds b by LU with partial pivoting (the Python polish's LAPACK ``gesv``, the same pivots),
-    then adds violated rows and drops rows whose λ has the wrong sign; the tolerances and the
-    number of rounds are the Python polish's.
+    The rows with |z| > ``active_dual`` start active (``sign``: +1 upper, −1 lower bound), then
+    :func:`active_set` runs.
 
     Args:
         hess, grad: H (n, n), g (n,); cmat, lower, upper: the constraints.
         z: (n_in,) ProxQP's duals; active_dual, tol, rounds: |z| above which a row starts active,
             the feasibility and sign tolerance, the number of rounds.
         sign, idx, kkt, piv, sol: scratch (n_in,), (n_in,) int, (n + n_in, n + n_in),
-            (n + n_in,) int, (n + n_in,).
+            (n + n_in,) int, (n + n_in,); ``sign`` ends as the active set found.
         x: (n,) the result.
+    """
+    for r in range(cmat.shape[0]):
+        sign[r] = 1.0 if z[r] > active_dual else (-1.0 if z[r] < -active_dual else 0.0)
+    return active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x)
+
+
+def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x):
+    """The QP's minimiser by active-set rounds from the rows ``sign`` marks; returns the number
+    of rounds (≥ 1) with the minimiser in ``x`` and its active set in ``sign`` when it checks out,
+    0 when it does not within ``rounds`` (dependent rows, cycling).
+
+    Each round solves the KKT system [H Aᵀ; A 0] [v; λ] = [−g; b] of the active rows A at their
+    bounds b by LU with partial pivoting (the Python polish's LAPACK ``gesv``, the same pivots),
+    then adds violated rows and drops rows whose λ has the wrong sign; the tolerances and the
+    number of rounds are the Python polish's.
     """
     n = grad.shape[0]
     n_in = cmat.shape[0]
-    for r in range(n_in):
-        sign[r] = 1.0 if z[r] > active_dual else (-1.0 if z[r] < -active_dual else 0.0)
-    for _ in range(rounds):
+    for rnd in range(rounds):
         m = 0
         for r in range(n_in):
             if sign[r] != 0.0:
@@ -491,7 +573,7 @@ def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, id
                 sign[r] = -1.0
                 done = False
         if done:
-            return 1
+            return rnd + 1
         for k in range(m):                     # rows with the wrong sign leave the set
             if sol[n + k] < -tol:
                 sign[idx[k]] = 0.0

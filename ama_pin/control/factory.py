@@ -10,7 +10,7 @@ from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.ctc import CTCController
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
-from ama_pin.control.kernels import CompiledEstimator, check_kernel
+from ama_pin.control.kernels import CompiledEstimator, use_compiled
 from ama_pin.control.mpc import MPCController
 from ama_pin.control.ofmpc import make_offset_free_mpc
 from ama_pin.control.pid import PIDController
@@ -81,8 +81,7 @@ def _make_controller(name: str, dynamics: Dynamics, arm, settings: ControllerSet
     if name == "mpc+rbf+dob":
         observer = DisturbanceObserver(settings.dob, settings.mpc.dt_s)
     estimator = UncertaintyEstimator(dynamics, settings.mpc.dt_s, comp, observer)
-    check_kernel(settings.kernel)
-    if settings.kernel == "compiled":
+    if use_compiled(settings.kernel):
         estimator = CompiledEstimator(estimator)
     if name == "ctc+rbf":
         return CTCController(dynamics, settings, estimator, name)

@@ -1,24 +1,32 @@
-"""The compiled control step: ``kernel = "compiled"`` in the controller settings.
+"""The compiled control step: ``kernel = "compiled"`` (or ``"auto"``, the default) in the
+controller settings.
 
 The Python step of :class:`~ama_pin.control.mpc.MPCController` (and of the estimator) stays the
-oracle; this module runs the same arithmetic as numba-compiled kernels
+oracle; this module runs the same arithmetic as compiled kernels
 (:mod:`ama_pin.control._kernel_src`) on buffers allocated once per controller:
 
+- :class:`CompiledMPC` — on the nominal model, the whole step in one kernel call
+  (``control_step``: the velocity filter, the uncertainty estimate, linearisation, zero-order
+  hold, condensing, H on its nonzero structure and g, the exact unconstrained shortcut, the warm
+  active set, the clipping and the on-the-limit flags). Otherwise (another model, the base
+  feed-forward) the estimator's and the MPC's kernels are called one after the other, with
+  Pinocchio's linearisation before the MPC's. When the warm active set does not converge, the
+  QP terms left in the buffers go to the controller's proxsuite workspace (created once,
+  warm-started), a kernel polishes its answer and another clips the result; the steps of each
+  kind are counted (``ControlStats``, the ``qp_solver`` info).
 - :class:`CompiledEstimator` — the measured residual, Θ, the RBF at x̄ and x, the NLMS update
-  and its projection, the observer, the clipped sum: one kernel call per step. For a model other
-  than the nominal one the residual's inverse dynamics is Pinocchio's, called before the kernel.
-- :class:`CompiledMPC` — linearisation, zero-order hold, condensing, H and g, the exact
-  unconstrained shortcut, its constraint check, the clipping and the on-the-limit flags: one
-  kernel call per step. When the shortcut is infeasible, the QP terms it left in its buffers go
-  to the controller's proxsuite workspace (created once, warm-started); a second kernel polishes
-  its answer, a third clips the result. For a model other than the nominal one the
-  linearisation is Pinocchio's (``computeABADerivatives`` in
-  :func:`~ama_pin.control.linear_model.linearise`), before the kernel.
+  and its projection, the observer, the clipped sum: one kernel call per step (inside the fused
+  step when the MPC's is fused). For a model other than the nominal one the residual's inverse
+  dynamics is Pinocchio's, called before the kernel.
+- :class:`CompiledStateEstimator` — the joint-state Kalman filter's step.
 
-numba is an optional dependency, imported on first use only; the compiled code is cached in
-``<user cache>/numba`` (``NUMBA_CACHE_DIR``, set before numba loads unless the user set it), so
-a second process loads it instead of recompiling. Without numba, ``kernel = "compiled"`` raises
-a :class:`~ama_pin.core.errors.ConfigError` that says so.
+The kernels come from one extension module compiled ahead of time into the user cache
+(:mod:`ama_pin.control.kernel_module`: built once per machine, imported in well under a
+millisecond, no numba at run time). Where it cannot be built (no C compiler), numba's JIT
+compiles them on first use, cached in ``<user cache>/numba`` (``NUMBA_CACHE_DIR``, set before
+numba loads unless the user set it). ``kernel = "auto"`` uses the compiled step when the module
+is built or numba is installed, else the Python step with a one-line note; ``kernel =
+"compiled"`` without either raises a :class:`~ama_pin.core.errors.ConfigError` that says so.
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ama_pin.control import _kernel_src
+from ama_pin.control import _kernel_src, kernel_module
 from ama_pin.control.linear_model import linearise, with_mass_offset
 from ama_pin.control.mpc_qp import ACTIVE_DUAL, POLISH_ROUNDS, POLISH_TOL
 from ama_pin.control.settings import AT_LIMIT
@@ -38,14 +46,14 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import user_cache_dir
 from ama_pin.model.dynamics import NominalDynamics
 
-__all__ = ["KERNELS", "check_kernel", "load_kernels", "numba_available", "CompiledEstimator",
-           "CompiledMPC", "CompiledPolish", "CompiledStateEstimator"]
+__all__ = ["KERNELS", "check_kernel", "use_compiled", "load_kernels", "numba_available",
+           "CompiledEstimator", "CompiledMPC", "CompiledPolish", "CompiledStateEstimator"]
 
-KERNELS = ("python", "compiled")
-"""The values of ``ControllerSettings.kernel``."""
+KERNELS = ("auto", "python", "compiled")
+"""The values of ``ControllerSettings.kernel``: "auto" is "compiled" where it can run."""
 
-_HELPERS = ("clip3", "rbf_hidden", "finish")
-_KERNELS = ("estimate", "mpc_step", "polish", "state_estimate")
+_HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "estimate", "mpc_step")
+_KERNELS = ("control_step", "polish", "state_estimate")
 
 
 def numba_available() -> bool:
@@ -74,11 +82,21 @@ def _import_array_math_without_scipy_linalg() -> None:
 
 @lru_cache(maxsize=1)
 def load_kernels() -> types.SimpleNamespace:
-    """The compiled kernels (compiled on first call, or loaded from the on-disk cache).
+    """The compiled kernels: the ahead-of-time module from the user cache (built on first use),
+    else numba's JIT (compiled on first call, or loaded from its on-disk cache).
 
     Raises:
-        ConfigError: numba is not installed.
+        ConfigError: neither can run (no numba and no module built).
     """
+    module = kernel_module.load_module()
+    if module is not None:
+        return types.SimpleNamespace(**{name: getattr(module, name)
+                                        for name in kernel_module.SIGNATURES}, source="module")
+    return _jit_kernels()
+
+
+def _jit_kernels() -> types.SimpleNamespace:
+    """The kernels compiled by numba's JIT (cached on disk in ``<user cache>/numba``)."""
     os.environ.setdefault("NUMBA_CACHE_DIR", str(user_cache_dir() / "numba"))
     try:
         import numba
@@ -89,16 +107,14 @@ def load_kernels() -> types.SimpleNamespace:
     _import_array_math_without_scipy_linalg()
     src = _kernel_src
     out = {}
-    # helpers first: the kernels then resolve them as compiled functions from the module globals;
-    # reassociation lets the sums vectorise (results change by rounding only; no nnan/ninf)
+    # helpers first: the kernels then resolve them as compiled functions from the module globals
     for name in _HELPERS + _KERNELS:
         func = getattr(src, name)
         func = getattr(func, "py_func", func)
-        jitted = numba.njit(cache=True, nogil=True, error_model="numpy",
-                            fastmath={"reassoc", "contract", "nsz"})(func)
+        jitted = numba.njit(cache=True, **kernel_module.JIT_OPTIONS)(func)
         setattr(src, name, jitted)
         out[name] = jitted
-    return types.SimpleNamespace(**out)
+    return types.SimpleNamespace(**out, source="jit")
 
 
 def check_kernel(kernel: str) -> None:
@@ -106,6 +122,24 @@ def check_kernel(kernel: str) -> None:
     if kernel not in KERNELS:
         raise ConfigError("controller.settings.kernel", f"expected one of {', '.join(KERNELS)}, "
                           f"got {kernel!r}", "settings")
+
+
+def use_compiled(kernel: str) -> bool:
+    """Whether the ``kernel`` setting runs the compiled step ("auto": when the kernels' module
+    is built or numba is installed; else False, with a one-line note on stderr, once)."""
+    check_kernel(kernel)
+    if kernel != "auto":
+        return kernel == "compiled"
+    return _auto_compiled()
+
+
+@lru_cache(maxsize=1)
+def _auto_compiled() -> bool:
+    if kernel_module.find_module() is not None or numba_available():
+        return True
+    print("ama: numba is not installed: the Python control step runs (pip install numba for "
+          "the compiled one)", file=sys.stderr, flush=True)
+    return False
 
 
 class CompiledEstimator:
@@ -238,17 +272,22 @@ class CompiledPolish:
 
     Args:
         constraint_matrix: C (n_in, n).
+
+    Attributes:
+        sign: (n_in,) the active set the last call ended on (+1 upper, −1 lower, 0 inactive).
+        last_ok: whether the last call checked out.
     """
 
     def __init__(self, constraint_matrix: np.ndarray):
         self._k = load_kernels()
         self.cmat = np.ascontiguousarray(constraint_matrix, float)
         n_in, n = self.cmat.shape
-        self._sign = np.zeros(n_in)
+        self.sign = np.zeros(n_in)
         self._idx = np.zeros(n_in, np.int64)
         self._kkt = np.zeros((n + n_in, n + n_in))
         self._piv = np.zeros(n + n_in, np.int64)
         self._sol = np.zeros(n + n_in)
+        self.last_ok = False
 
     def __call__(self, hessian, gradient, lower, upper, z) -> np.ndarray | None:
         """The exact minimiser (n,) on the active set that ProxQP's duals ``z`` (n_in,) start
@@ -258,9 +297,15 @@ class CompiledPolish:
                             np.ascontiguousarray(gradient, float), self.cmat,
                             np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
                             np.ascontiguousarray(z, float), ACTIVE_DUAL, POLISH_TOL,
-                            POLISH_ROUNDS, self._sign, self._idx, self._kkt, self._piv,
+                            POLISH_ROUNDS, self.sign, self._idx, self._kkt, self._piv,
                             self._sol, x)
+        self.last_ok = bool(ok)
         return x if ok else None
+
+
+SOLVER_NONE, SOLVER_ACTIVE_SET, SOLVER_PROXQP = 0, 1, 2
+"""How a step's QP was solved (``qp_solver`` in the step's info): the unconstrained minimiser
+was feasible (no QP), the warm active set, ProxQP (+ polish)."""
 
 
 class CompiledMPC:
@@ -268,7 +313,12 @@ class CompiledMPC:
 
     Args:
         ctl: the :class:`~ama_pin.control.mpc.MPCController` (its problem, model builder,
-            QP workspace and limits).
+            QP workspace, limits and estimator).
+
+    Attributes:
+        fused: whether :meth:`fused_step` can run (the nominal model, and a compiled estimator
+            on the same model or none); the base feed-forward, when it acts, needs :meth:`step`.
+        warm_rounds: active-set rounds of the warm start (0: ProxQP on every constrained step).
     """
 
     def __init__(self, ctl):
@@ -288,8 +338,8 @@ class CompiledMPC:
         self.dt_s = float(builder.dt_s)
         self.ctl = ctl
         if builder._nominal:
-            self.m_diag = np.asarray(builder._m_diag, float)
-            self.grav = np.asarray(builder._grav, float)
+            self.m_diag = np.ascontiguousarray(builder._m_diag, float)
+            self.grav = np.ascontiguousarray(builder._grav, float)
             self.minv = np.ascontiguousarray(builder._minv, float)
             self.has_s = builder._s is not None
             self.s_mat = (np.ascontiguousarray(builder._s, float) if self.has_s
@@ -305,7 +355,7 @@ class CompiledMPC:
         self.y = np.zeros((n_p, 6, 4))
         self.fy = np.zeros((n_p + 1, 6, 4))
         self.gam = np.zeros((n_var, 6 * n_p))
-        self.err = np.zeros((6, n_p))
+        self.err = np.zeros((n_p, 6))
         self.hess = np.zeros((n_var, n_var))
         self.chol = np.zeros((n_var, n_var))
         self.grad = np.zeros(n_var)
@@ -316,36 +366,90 @@ class CompiledMPC:
         self.tau_raw = np.zeros(3)
         self.du_at = np.zeros(3, np.bool_)
         self.u_at = np.zeros(3, np.bool_)
+        self.sign = np.zeros(n_in)                   # the warm active set
+        self._idx = np.zeros(n_in, np.int64)
+        self._kkt = np.zeros((n_var + n_in, n_var + n_in))
+        self._piv = np.zeros(n_var + n_in, np.int64)
+        self._sol = np.zeros(n_var + n_in)
+        self.warm_rounds = POLISH_ROUNDS
         self._zero3 = np.zeros(3)
         self._zero33 = np.zeros((3, 3))
         self._polisher = CompiledPolish(self.cmat)
+        est = ctl.estimator
+        self._est = est
+        self.fused = self.nominal and (est is None or (
+            isinstance(est, CompiledEstimator) and est._nominal
+            and np.array_equal(est._m_diag, self.m_diag) and np.array_equal(est._grav, self.grav)))
+        self._no_est = None if est is not None else _EmptyEstimate()
+
+    def reset(self) -> None:
+        """Start a run: no warm active set."""
+        self.sign[:] = 0.0
 
     def _polish(self, z):
         """The compiled polish of the QP in the buffers, from ProxQP's duals ``z``."""
         return self._polisher(self.hess, self.grad, self.lower, self.upper, z)
 
+    def _mpc_tail(self, x_ref, start):
+        """The arguments that :func:`mpc_step` and :func:`control_step` share after ``dt``."""
+        return (x_ref, start, self.q_sqrt, self.r_diag, self.starts, self.ends, self.cmat,
+                self.n_torque, self.du_max, self.u_max, AT_LIMIT, self.ws, self.y, self.fy,
+                self.gam, self.err, self.hess, self.grad, self.lower, self.upper, self.chol,
+                self.v, self.tau, self.tau_raw, self.du_at, self.u_at, self.sign, self._idx,
+                self._kkt, self._piv, self._sol, POLISH_TOL, self.warm_rounds)
+
+    def fused_step(self, q, dq_meas, vel_gain, dq_filt, u_prev, x_ref, start):
+        """The whole step in one kernel call (velocity filter, estimate, MPC); returns (ok,
+        iterations, solver); τ, the raw command and the flags are in the buffers, the estimate
+        in the estimator's ``out`` (rows f̂, Ŵᵀh(x), d̂, f0_meas)."""
+        est = self._est if self._est is not None else self._no_est
+        centres, neg, off, scale, bias = est._net
+        code = self._k.control_step(
+            q, dq_meas, vel_gain, dq_filt, u_prev, self._est is not None, est._x_now,
+            est._x_prev, est.dt_s, est._theta, est.mass_offset is not None,
+            est.compensator is not None, centres, neg, off, scale, bias, est._w, est._par,
+            est._dob, est._out, self.frozen, self.has_s, self.m_diag, self.grav, self.s_mat,
+            self.minv, self.dt_s, *self._mpc_tail(x_ref, start))
+        return self._after_kernel(code, u_prev)
+
     def step(self, q, dq, u_prev, tau_extra, x_ref, start, mass_offset):
-        """One step; returns (ok, qp iterations, τ, τ before clipping, Δu flags, u flags)."""
-        k = self._k
+        """One step after the estimate; returns (ok, iterations, solver); τ, the raw command
+        and the flags are in the buffers."""
         if self.nominal:
             ddq, jq, jqd, minv = self._zero3, self._zero33, self._zero33, self.minv
         else:
             lin = linearise(self.ctl.dynamics, q, dq, u_prev + tau_extra)
             if mass_offset is not None:
                 lin = with_mass_offset(lin, mass_offset, self.ctl._model._cache)
-            ddq, jq, jqd, minv = lin.ddq, lin.ddq_dq, lin.ddq_dv, np.ascontiguousarray(lin.minv)
-        shortcut = k.mpc_step(q, dq, u_prev, tau_extra, self.nominal, self.frozen, self.has_s,
-                              self.m_diag, self.grav, self.s_mat, ddq, jq, jqd, minv, self.dt_s,
-                              x_ref, start, self.q_sqrt, self.r_diag, self.starts, self.ends,
-                              self.cmat, self.n_torque, self.du_max, self.u_max, AT_LIMIT,
-                              self.ws, self.y, self.fy, self.gam, self.err, self.hess, self.grad,
-                              self.lower, self.upper, self.chol, self.v, self.tau, self.tau_raw,
-                              self.du_at, self.u_at)
-        iters, ok = 0, True
-        if not shortcut:
-            sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper,
-                                       self._polish)
-            ok, iters = sol.ok, sol.iterations
-            k.finish(sol.x, ok, u_prev, self.du_max, self.u_max, AT_LIMIT, self.tau,
-                     self.tau_raw, self.du_at, self.u_at)
-        return ok, iters, self.tau.copy(), self.tau_raw.copy(), self.du_at.copy(), self.u_at.copy()
+            ddq, jq, jqd, minv = (np.ascontiguousarray(a, float) for a in
+                                  (lin.ddq, lin.ddq_dq, lin.ddq_dv, lin.minv))
+        code = self._k.mpc_step(q, np.ascontiguousarray(dq, float), u_prev,
+                                np.ascontiguousarray(tau_extra, float), self.nominal,
+                                self.frozen, self.has_s, self.m_diag, self.grav, self.s_mat, ddq,
+                                jq, jqd, minv, self.dt_s, *self._mpc_tail(x_ref, start))
+        return self._after_kernel(code, u_prev)
+
+    def _after_kernel(self, code, u_prev):
+        """(ok, iterations, solver) of a kernel's return code; ProxQP (+ the compiled polish)
+        when the kernel handed the QP over."""
+        if code == 1:
+            return True, 0, SOLVER_NONE
+        if code == 2:
+            return True, 1, SOLVER_ACTIVE_SET
+        sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper, self._polish)
+        if sol.ok and self._polisher.last_ok:        # the next step starts from this set
+            self.sign[:] = self._polisher.sign
+        self._k.finish(np.ascontiguousarray(sol.x, float), sol.ok, u_prev, self.du_max,
+                       self.u_max, AT_LIMIT, self.tau, self.tau_raw, self.du_at, self.u_at)
+        return sol.ok, sol.iterations, SOLVER_PROXQP
+
+
+class _EmptyEstimate:
+    """The estimator arguments of the fused step when there is no estimator (unused buffers)."""
+
+    def __init__(self):
+        self._net = (np.zeros((0, 6)), np.zeros(0), np.zeros(6), np.ones(6), False)
+        self._x_now, self._x_prev = np.zeros(6), np.zeros(6)
+        self.dt_s, self._theta, self.mass_offset, self.compensator = 1.0, np.zeros((3, 3)), None, None
+        self._w, self._par, self._dob, self._out = (np.zeros((0, 3)), np.zeros(6), np.zeros(3),
+                                                    np.zeros((4, 3)))

@@ -18,7 +18,8 @@ import numpy as np
 from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.estimation import UncertaintyEstimator
-from ama_pin.control.kernels import CompiledMPC, check_kernel
+from ama_pin.control.kernels import (SOLVER_ACTIVE_SET, SOLVER_NONE, SOLVER_PROXQP, CompiledMPC,
+                                     use_compiled)
 from ama_pin.control.linear_model import PredictionModelBuilder
 from ama_pin.control.mpc_problem import MPCProblem
 from ama_pin.control.mpc_qp import QPWorkspace
@@ -40,6 +41,9 @@ class ControlStats:
         u_limit_joint_steps: joint-steps with |u| on its limit.
         limited_steps: steps where any joint sat on either limit (the reference asked for more
             than the actuators can give).
+        active_set_steps: steps whose QP the warm active set solved (the compiled step).
+        proxqp_steps: steps whose QP went to ProxQP (the Python step's every constrained step;
+            the compiled step's when the warm active set did not converge).
     """
 
     steps: int = 0
@@ -47,12 +51,19 @@ class ControlStats:
     du_limit_joint_steps: int = 0
     u_limit_joint_steps: int = 0
     limited_steps: int = 0
+    active_set_steps: int = 0
+    proxqp_steps: int = 0
 
-    def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool) -> None:
-        """Add one step."""
-        n_du, n_u = np.count_nonzero(du_at_limit), np.count_nonzero(u_at_limit)
+    def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool,
+              solver: int = SOLVER_NONE) -> None:
+        """Add one step (``solver``: how its QP was solved, :data:`~ama_pin.control.kernels`'s
+        ``SOLVER_*``)."""
+        n_du = int(du_at_limit[0]) + int(du_at_limit[1]) + int(du_at_limit[2])
+        n_u = int(u_at_limit[0]) + int(u_at_limit[1]) + int(u_at_limit[2])
         self.steps += 1
         self.qp_failures += int(failed)
+        self.active_set_steps += solver == SOLVER_ACTIVE_SET
+        self.proxqp_steps += solver == SOLVER_PROXQP
         self.du_limit_joint_steps += n_du
         self.u_limit_joint_steps += n_u
         self.limited_steps += int(n_du + n_u > 0)
@@ -103,8 +114,7 @@ class MPCController:
             None if estimator is None else estimator.mass_offset)
         self._no_extra = np.zeros(3)
         self._no_extra.setflags(write=False)
-        check_kernel(self.settings.kernel)
-        self._compiled = CompiledMPC(self) if self.settings.kernel == "compiled" else None
+        self._compiled = CompiledMPC(self) if use_compiled(self.settings.kernel) else None
 
     def reset(self, reference: JointReference, meas: Measurement, tau_prev_nm: np.ndarray) -> None:
         """Start a run; ``tau_prev_nm`` = u(−1) (clipped into the torque limit)."""
@@ -122,11 +132,20 @@ class MPCController:
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
         self.qp.reset()  # no warm start from an earlier run: a reused controller = a fresh one
+        if self._compiled is not None:
+            self._compiled.reset()
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k from the measurement at t = k·T."""
+        n_p = self.settings.mpc.prediction_steps
+        start = min(k + 1, len(self._x_ref) - n_p)
+        if self._moving:
+            self._refresh_window(start, n_p)
+        if self._compiled is not None and self._compiled.fused and (
+                self.base_feedforward is None or meas.base is None):
+            return self._step_fused(meas, start)
         q = np.asarray(meas.q_rad, float)
         self._dq_filt += self._vel_gain * (np.asarray(meas.dq_rad_s, float) - self._dq_filt)
         dq = self._dq_filt
@@ -146,21 +165,40 @@ class MPCController:
             mass_offset = self.estimator.mass_offset
         if tau_base is not None:
             tau_extra = tau_extra - tau_base
-        n_p = self.settings.mpc.prediction_steps
-        start = min(k + 1, len(self._x_ref) - n_p)
-        if self._moving:
-            self._refresh_window(start, n_p)
-        if self._compiled is not None:      # the same arithmetic in numba kernels
-            ok, iters, tau, tau_own, du_at, u_at = self._compiled.step(
-                q, dq, self._u_prev, tau_extra, self._x_ref, start, mass_offset)
+        if self._compiled is not None:      # the same arithmetic in compiled kernels
+            c = self._compiled
+            ok, iters, solver = c.step(np.ascontiguousarray(q), dq, self._u_prev, tau_extra,
+                                       self._x_ref, start, mass_offset)
+            tau, tau_own, du_at, u_at = c.tau.copy(), c.tau_raw.copy(), c.du_at.copy(), c.u_at.copy()
             if not ok:                      # the held torque, as the Python step reports it
                 tau_own = tau.copy()
         else:
             ok, iters, tau, tau_own, du_at, u_at = self._step_python(q, dq, tau_extra,
                                                                      mass_offset, start)
-        self.stats.count(du_at, u_at, not ok)
+            solver = SOLVER_NONE if self._last_unconstrained else SOLVER_PROXQP
+        return self._output(tau, tau_own, du_at, u_at, ok, iters, solver, info)
+
+    def _step_fused(self, meas: Measurement, start: int) -> ControlOutput:
+        """The compiled step in one kernel call (nominal model, no base torque on this step)."""
+        c = self._compiled
+        ok, iters, solver = c.fused_step(
+            np.ascontiguousarray(meas.q_rad, float), np.ascontiguousarray(meas.dq_rad_s, float),
+            self._vel_gain, self._dq_filt, self._u_prev, self._x_ref, start)
+        info: dict = {}
+        if self.estimator is not None:
+            est = self.estimator._out.copy()
+            info = {"f0_hat_nm": est[0], "f0_rbf_nm": est[1], "f0_dob_nm": est[2],
+                    "f0_meas_nm": est[3]}
+        tau, tau_own = c.tau.copy(), c.tau_raw.copy()
+        if not ok:                          # the held torque, as the Python step reports it
+            tau_own = tau.copy()
+        return self._output(tau, tau_own, c.du_at.copy(), c.u_at.copy(), ok, iters, solver, info)
+
+    def _output(self, tau, tau_own, du_at, u_at, ok, iters, solver, info) -> ControlOutput:
+        """Count the step, fill its info, hold u(k) for the next one."""
+        self.stats.count(du_at, u_at, not ok, solver)
         info.update({"du_at_limit": du_at, "u_at_limit": u_at, "qp_iters": iters,
-                     "qp_failures": self.stats.qp_failures,
+                     "qp_solver": solver, "qp_failures": self.stats.qp_failures,
                      "limited_steps": self.stats.limited_steps})
         self._u_prev = tau
         return ControlOutput(tau.copy(), qp_failed=not ok, info=info, tau_unclipped_nm=tau_own)
@@ -172,6 +210,7 @@ class MPCController:
         n_p = self.settings.mpc.prediction_steps
         terms = self.problem.terms(model, self._x_ref[start:start + n_p], self._u_prev)
         sol = self.qp.solve(terms)
+        self._last_unconstrained = sol.status == "UNCONSTRAINED"
         if sol.ok:
             tau_own = sol.x[:3] * self._du_max + self._u_prev   # the QP's u(k−1) + Δu*(0)
             tau = sol.x[:3] * self._du_max           # Δu(0), then u = clip(u(k−1) + clip(Δu))

@@ -171,8 +171,9 @@ class ControllerSettings:
             [Hz]; 0 disables it.
         compensator: RBF compensator settings.
         dob: disturbance observer settings.
-        kernel: "python" (the numpy step, the oracle; the default) or "compiled" (the same
-            step as numba kernels, :mod:`ama_pin.control.kernels`; needs numba). The base
+        kernel: "auto" (the default: "compiled" where it can run, else "python"), "python"
+            (the numpy step, the oracle) or "compiled" (the same step as compiled kernels,
+            :mod:`ama_pin.control.kernels`; needs numba, or its module built). The base
             feed-forward and a moving reference's re-planned rows enter before the kernel, so
             both kernels support them.
         base_feedforward: when the measurement carries the drone base's state, add the torque
@@ -194,7 +195,7 @@ class ControllerSettings:
     ctc_feedback_filter_hz: float = 0.0
     compensator: CompensatorSettings = field(default_factory=CompensatorSettings)
     dob: DOBSettings = field(default_factory=DOBSettings)
-    kernel: str = "python"
+    kernel: str = "auto"
     base_feedforward: bool = True
     ofmpc: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
     pid: PIDSettings = field(default_factory=PIDSettings)

@@ -44,7 +44,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ama_pin.control.base_estimator import constant_acceleration_transition, white_jerk_noise
-from ama_pin.control.kernels import CompiledStateEstimator, check_kernel
+from ama_pin.control.kernels import CompiledStateEstimator, use_compiled
 from ama_pin.control.settings import STATE_ESTIMATORS, StateEstimatorSettings
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import ControlOutput, JointReference, Measurement
@@ -229,7 +229,7 @@ class StateEstimatingController:
 
 def with_state_estimator(controller, settings, noise: SensorNoise | None):
     """``controller`` behind the estimator ``settings.state_estimator`` asks for (itself with
-    "none"); with ``settings.kernel = "compiled"`` the filter's update is the compiled one.
+    "none"); with the compiled kernel (``settings.kernel``) the filter's update is the compiled one.
 
     Raises:
         ConfigError: an unknown kind, or "kalman" without the sensor's noise.
@@ -247,7 +247,6 @@ def with_state_estimator(controller, settings, noise: SensorNoise | None):
     inner_est = getattr(controller, "estimator", None)
     theta = None if inner_est is None else inner_est.mass_offset
     est = JointStateEstimator(controller.dynamics, settings.mpc.dt_s, noise, spec, theta)
-    check_kernel(settings.kernel)
-    if settings.kernel == "compiled":
+    if use_compiled(settings.kernel):
         est = CompiledStateEstimator(est)
     return StateEstimatingController(controller, est)
