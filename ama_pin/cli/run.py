@@ -26,6 +26,7 @@ from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_j
                                  add_scenario_argument, print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
 from ama_pin.control.factory import CONTROLLERS
+from ama_pin.control.kernels import KERNELS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
@@ -49,9 +50,10 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
-    p.add_argument("--kernel", choices=("python", "compiled"),
-                   help="control step: numpy (the default) or the numba-compiled kernels "
-                        "(default: the scenario's [controller.settings] kernel)")
+    p.add_argument("--kernel", choices=KERNELS,
+                   help="control step: auto (compiled where it can run), python (the numpy "
+                        "oracle) or compiled (default: the scenario's [controller.settings] "
+                        "kernel, else auto)")
     add_live_arguments(p)
     add_backend_arguments(p)
     add_arm_arguments(p, learned=True)

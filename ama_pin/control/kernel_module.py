@@ -86,7 +86,8 @@ def module_key() -> str:
     """The hash naming the module: source, signatures, options, versions and CPU (16 hex)."""
     h = hashlib.sha256()
     for part in (Path(_kernel_src.__file__).read_bytes(), repr(SIGNATURES).encode(),
-                 repr(sorted(JIT_OPTIONS.items(), key=str)).encode(), sys.version.encode(),
+                 repr({k: sorted(v) if isinstance(v, set) else v
+                       for k, v in sorted(JIT_OPTIONS.items())}).encode(), sys.version.encode(),
                  platform.machine().encode(), _version("numpy").encode(),
                  _version("numba").encode(), _cpu_id().encode()):
         h.update(part)
@@ -161,11 +162,12 @@ def build_module() -> Path | None:
 def _compile(out_dir: Path) -> Path:
     """numba.pycc on the kernels: thin exported wrappers around the kernels compiled with
     :data:`JIT_OPTIONS` (pycc's own flags have no fastmath)."""
-    import logging
+    import warnings
 
     import numba
-    from numba.pycc import CC
-    logging.getLogger("numba").setLevel(logging.WARNING)
+    with warnings.catch_warnings():         # pycc is "pending deprecation" (the JIT stays)
+        warnings.simplefilter("ignore", numba.NumbaPendingDeprecationWarning)
+        from numba.pycc import CC
     src = _kernel_src
     compiled = {}
     for name in HELPERS:

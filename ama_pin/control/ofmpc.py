@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from ama_pin.control.dob import DisturbanceObserver
 from ama_pin.control.estimation import UncertaintyEstimator
-from ama_pin.control.kernels import CompiledEstimator, check_kernel
+from ama_pin.control.kernels import CompiledEstimator, use_compiled
 from ama_pin.control.mpc import MPCController
 from ama_pin.control.settings import ControllerSettings, DOBSettings
 from ama_pin.model.dynamics import Dynamics
@@ -47,9 +47,9 @@ def make_offset_free_mpc(dynamics: Dynamics, settings: ControllerSettings,
                          name: str = "ofmpc", base_feedforward=None) -> MPCController:
     """The MPC of :mod:`ama_pin.control.mpc` with the disturbance estimate in its prediction
     (and, like every MPC of the family, the drone base's feed-forward when given); with
-    ``kernel = "compiled"`` the observer's update is the compiled estimator's too."""
+    the compiled kernel (``settings.kernel``) the observer's update is the compiled
+    estimator's too."""
     estimator = offset_free_observer(dynamics, settings)
-    check_kernel(settings.kernel)
-    if settings.kernel == "compiled":
+    if use_compiled(settings.kernel):
         estimator = CompiledEstimator(estimator)
     return MPCController(dynamics, settings, estimator, name, base_feedforward)

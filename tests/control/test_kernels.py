@@ -122,26 +122,35 @@ def test_unknown_kernel_is_a_config_error(arm):
         make_controller("mpc", controller_dynamics(scenario, arm), arm, settings)
 
 
-def test_missing_numba_fails_clearly_and_python_still_runs(arm, monkeypatch):
-    """Without numba, kernel = "compiled" raises a ConfigError naming numba; "python" works."""
+def test_missing_numba_fails_clearly_and_python_still_runs(arm, monkeypatch, tmp_path, capsys):
+    """Without numba and without the built module, kernel = "compiled" raises a ConfigError
+    naming numba, "auto" runs the Python step with a one-line note; "python" works."""
     scenario = load_scenario("standard")
     settings = controller_settings(scenario, arm)
     dyn = controller_dynamics(scenario, arm)
     kernels.load_kernels.cache_clear()
+    kernels._auto_compiled.cache_clear()
+    monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path))    # no module built there
     monkeypatch.setitem(sys.modules, "numba", None)      # import numba → ImportError
+    monkeypatch.setattr(kernels, "numba_available", lambda: False)
     try:
         with pytest.raises(ConfigError, match="numba"):
             make_controller("mpc", dyn, arm, replace(settings, kernel="compiled"))
+        ctl = make_controller("mpc+rbf", dyn, arm, replace(settings, kernel="auto"),
+                              load_compensator("standard", arm))
+        assert ctl._compiled is None and not isinstance(ctl.estimator, kernels.CompiledEstimator)
+        assert "numba is not installed" in capsys.readouterr().err
         make_controller("mpc", dyn, arm, replace(settings, kernel="python"))
     finally:
         monkeypatch.undo()
         kernels.load_kernels.cache_clear()
+        kernels._auto_compiled.cache_clear()
 
 
 _CACHE_PROBE = """
 import numpy as np
 from ama_pin.control import kernels
-k = kernels.load_kernels()
+k = kernels._jit_kernels()
 out = np.zeros((4, 3))
 k.estimate(np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3), False, np.ones(3), np.ones(3), 0.01,
            np.zeros((3, 3)), False, False, np.zeros((0, 6)), np.zeros(0), np.zeros(6), np.ones(6),
@@ -151,7 +160,8 @@ print(sum(k.estimate.stats.cache_hits.values()), sum(k.estimate.stats.cache_miss
 
 
 def test_numba_cache_lives_in_the_user_cache_folder(tmp_path):
-    """A first process compiles into <user cache>/numba; a second one loads from there."""
+    """The JIT path (no C compiler for the module): a first process compiles into
+    <user cache>/numba; a second one loads from there."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["AMA_CACHE_DIR"] = str(tmp_path)
     runs = [subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, capture_output=True,
@@ -165,7 +175,7 @@ _SCIPY_PROBE = r"""
 import sys
 import numpy as np
 from ama_pin.control import kernels
-kernels.load_kernels().clip3(np.zeros(3), 1.0)     # numba's registries load on the first call
+kernels._jit_kernels().clip3(np.zeros(3), 1.0)     # numba's registries load on the first call
 print("scipy.linalg" in sys.modules)
 import numba
 @numba.njit
@@ -178,7 +188,7 @@ print(float(scipy.linalg.solve(np.eye(2) * 2.0, np.ones(2))[0]))
 
 
 def test_kernels_load_without_scipy_linalg_and_leave_it_working():
-    """Loading the kernels does not import scipy.linalg (numba's registry would, for BLAS the
+    """Loading the JIT kernels does not import scipy.linalg (numba's registry would, for BLAS the
     kernels do not use); afterwards numba's linear algebra and scipy.linalg both still work."""
     out = subprocess.run([sys.executable, "-c", _SCIPY_PROBE], capture_output=True, text=True,
                          check=True).stdout.split()
@@ -211,13 +221,86 @@ def test_the_kernel_setting_picks_the_kernels(arm, controller):
     scenario = load_scenario("standard")
     settings = controller_settings(scenario, arm)
     comp = load_compensator("standard", arm) if "+rbf" in controller else None
-    for kernel in ("python", "compiled"):
+    for kernel in ("python", "compiled", "auto"):       # numba is installed: auto = compiled
         ctl = make_controller(controller, controller_dynamics(scenario, arm), arm,
                               replace(settings, kernel=kernel), comp)
-        compiled = kernel == "compiled"
+        compiled = kernel != "python"
         if hasattr(ctl, "_compiled"):                          # the MPC family
             assert (ctl._compiled is not None) == compiled
         estimator = getattr(ctl, "estimator", None)
         if estimator is not None:
             assert isinstance(estimator, kernels.CompiledEstimator) == compiled
         assert hasattr(ctl, "_compiled") or estimator is not None or controller == "pid"
+
+
+_MODULE_PROBE = """
+import sys
+sys.modules["numba"] = None                        # the built module needs no numba
+import numpy as np
+from ama_pin.control import kernel_module
+m = kernel_module.load_module(build=False)
+tau, raw = np.zeros(3), np.zeros(3)
+du_at, u_at = np.zeros(3, np.bool_), np.zeros(3, np.bool_)
+m.finish(np.array([1.0, -3.0, 0.5]), True, np.zeros(3), 0.05, 2.0, 0.999, tau, raw, du_at, u_at)
+print(*tau, "llvmlite" in sys.modules)
+"""
+
+
+def test_the_built_module_runs_without_numba():
+    """The kernels' module in the user cache imports and computes with numba hidden (and
+    llvmlite never loaded): Δu = v Δu_max clipped to ±Δu_max (closed form)."""
+    assert kernels.load_kernels().source == "module"        # built (once per session) or found
+    out = subprocess.run([sys.executable, "-c", _MODULE_PROBE], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["0.05", "-0.05", "0.025", "False"]
+
+
+def test_the_module_key_follows_the_kernels_source(monkeypatch, tmp_path):
+    """The key is the same in every process (with numba hidden too); another kernels' source
+    (or CPU) names another module: a stale one is never imported."""
+    from ama_pin.control import _kernel_src, kernel_module
+    key = kernel_module.module_key()
+    probe = ("import sys; sys.modules['numba'] = None; from ama_pin.control import kernel_module; "
+             "print(kernel_module.module_key())")
+    for _ in range(2):                      # string hashing differs between processes
+        assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                              check=True).stdout.strip() == key
+    changed = tmp_path / "src.py"
+    changed.write_text(open(_kernel_src.__file__).read() + "\n# changed\n")
+    monkeypatch.setattr(_kernel_src, "__file__", str(changed))
+    assert kernel_module.module_key() != key
+    monkeypatch.undo()
+    monkeypatch.setattr(kernel_module, "_cpu_id", lambda: "another cpu")
+    assert kernel_module.module_key() != key
+
+
+def test_warm_active_set_and_proxqp_give_the_same_run_and_are_counted(arm):
+    """MPC + RBF on 2 s of `aggressive` (limits active): the warm active set solves the
+    constrained steps; with it off (0 rounds) ProxQP solves them all, to the same torques; the
+    counts add up to the Python step's ProxQP steps."""
+    scenario = _shortened(load_scenario("aggressive"), 2.0)
+    settings = controller_settings(scenario, arm)
+    comp = load_compensator(scenario.controller.compensator, arm)
+    logs, stats = {}, {}
+    for name, kernel, rounds in (("py", "python", None), ("warm", "compiled", None),
+                                 ("proxqp", "compiled", 0)):
+        ctl = make_controller("mpc+rbf", controller_dynamics(scenario, arm), arm,
+                              replace(settings, kernel=kernel), comp)
+        if rounds is not None:
+            ctl._compiled.warm_rounds = rounds
+        ref = make_reference(scenario, arm)
+        plant = make_plant(scenario, 0, arm)
+        backend = make_sim_backend(scenario, plant, 0)
+        u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
+        logs[name] = run_closed_loop(backend, ctl, ref, u0, np.full(3, 10.0), np.full(3, 0.05))
+        stats[name] = ctl.stats
+    n_qp = stats["py"].proxqp_steps
+    assert n_qp > 20 and stats["py"].active_set_steps == 0
+    assert stats["warm"].active_set_steps + stats["warm"].proxqp_steps == n_qp
+    assert stats["warm"].active_set_steps >= 0.9 * n_qp
+    assert stats["proxqp"].proxqp_steps == n_qp and stats["proxqp"].active_set_steps == 0
+    solver = logs["warm"].info["qp_solver"]
+    assert np.count_nonzero(solver == kernels.SOLVER_ACTIVE_SET) == stats["warm"].active_set_steps
+    for name in ("warm", "proxqp"):
+        np.testing.assert_allclose(logs[name].tau_cmd_nm, logs["py"].tau_cmd_nm, rtol=0,
+                                   atol=TOL_NM)

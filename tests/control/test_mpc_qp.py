@@ -194,3 +194,34 @@ def test_compiled_polish_is_the_python_polish_and_recovers_a_wrong_active_set():
                 np.testing.assert_allclose(x, exact, rtol=0, atol=1e-12)
                 recovered += 1
     assert n_with_active_rows(c, cases) >= 4 and recovered >= 10   # most wrong starts recover
+
+
+def test_the_warm_active_set_solves_the_qp_or_hands_it_over():
+    """The active set started from the previous QP's set gives the enumerated optimum of the
+    next QP, or reports 0 (the caller's ProxQP then solves it), never another point; with too
+    few rounds from a wrong start it reports 0."""
+    pytest.importorskip("numba")
+    from ama_pin.control import kernels
+    from ama_pin.control.mpc_qp import ACTIVE_DUAL, POLISH_ROUNDS, POLISH_TOL
+    k = kernels.load_kernels()
+    c, cases = random_small_qps(5, 12)
+    n_in, n = c.shape
+    sign = np.zeros(n_in)
+    idx, piv = np.zeros(n_in, np.int64), np.zeros(n + n_in, np.int64)
+    kkt, sol, x = np.zeros((n + n_in, n + n_in)), np.zeros(n + n_in), np.zeros(n)
+    solved = 0
+    for h, g, lo, up, exact in cases:       # each from the set the one before ended on
+        z = sign.copy()                     # polish's seed from signs ±1 = the same set
+        ok = k.polish(h, g, c, lo, up, z, ACTIVE_DUAL, POLISH_TOL, POLISH_ROUNDS, sign, idx,
+                      kkt, piv, sol, x)
+        if ok:
+            np.testing.assert_allclose(x, exact, rtol=0, atol=1e-12)
+            solved += 1
+        else:
+            sign[:] = 0.0
+    assert solved >= 6                      # unrelated QPs: a poor seed, yet mostly solved
+    h, g, lo, up, exact = next(cs for cs in cases if np.any(np.isclose(c @ cs[4], up)
+                                                            | np.isclose(c @ cs[4], lo)))
+    wrong = np.where(np.isclose(c @ exact, up) | np.isclose(c @ exact, lo), 0.0, 1.0)
+    assert k.polish(h, g, c, lo, up, wrong, ACTIVE_DUAL, POLISH_TOL, 1, sign, idx, kkt, piv,
+                    sol, x) == 0
