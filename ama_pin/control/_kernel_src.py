@@ -217,9 +217,9 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         sign, idx, kkt, piv, sol, tol, rounds: the warm active set and :func:`active_set`'s
             scratch and settings.
 
-    Γ is laid out with columns (step k, state i), so that the rows of block b are zero before
-    column 6 s_b (Γ(k, b) = 0 for k ≤ s_b) and H's entry of blocks b1 ≤ b2 is one contiguous dot
-    product from column 6 s_b2: H on its nonzero structure.
+    Γ is stored transposed, (block b, joint) × (step k, state i): the column of block b is zero
+    before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so H's entry of blocks b1 ≤ b2 is one contiguous
+    dot product from row 6 s_b2: H on its nonzero structure.
     """
     n_p = y.shape[0]
     n_var = hess.shape[0]
@@ -344,22 +344,28 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
             for i in range(6):
                 for j in range(3):
                     gam[b * 3 + j, (k - 1) * 6 + i] = fy[hi, i, j] - fy[lo, i, j]
-    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the dot product of columns c1 ≤ c2
-    # (blocks b1 ≤ b2) starts at 6 s_b2, where the later block's column stops being zero ---------
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the column of Γ of block b is zero
+    # before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so the dot product of columns c1 ≤ c2 (blocks
+    # b1 ≤ b2) runs over the rows from 6 s_b2 on (sliced first: a loop from 0 vectorises, one
+    # from a variable start does not) --------------------------------------------------------
     n_rows = gam.shape[1]
     for c1 in range(n_var):
-        a = gam[c1]
         for c2 in range(c1, n_var):
-            b = gam[c2]
+            t0 = 6 * starts[c2 // 3]
+            col1 = gam[c1, t0:]
+            col2 = gam[c2, t0:]
             acc = 0.0
-            for t in range(6 * starts[c2 // 3], n_rows):
-                acc += a[t] * b[t]
+            for t in range(n_rows - t0):
+                acc += col1[t] * col2[t]
             hess[c1, c2] = acc
             hess[c2, c1] = acc
         hess[c1, c1] += r_diag[c1]
+        t0 = 6 * starts[c1 // 3]
+        col1 = gam[c1, t0:]
+        e_tail = err_flat[t0:]
         acc = 0.0
-        for t in range(6 * starts[c1 // 3], n_rows):
-            acc += a[t] * err_flat[t]
+        for t in range(n_rows - t0):
+            acc += col1[t] * e_tail[t]
         grad[c1] = acc
     tr = 0.0
     for c in range(n_var):
