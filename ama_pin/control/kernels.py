@@ -1,5 +1,4 @@
-"""The compiled control step: ``kernel = "compiled"`` (or ``"auto"``, the default) in the
-controller settings.
+"""The compiled control step: ``kernel = "auto"`` (the default) or ``"compiled"`` in the settings.
 
 The Python step of :class:`~ama_pin.control.mpc.MPCController` (and of the estimator) stays the
 oracle; this module runs the same arithmetic as compiled kernels
