@@ -30,7 +30,7 @@ from pathlib import Path
 from ama_pin.control import _kernel_src
 from ama_pin.core.resources import cache_subdir
 
-__all__ = ["MODULE_NAME", "SIGNATURES", "JIT_OPTIONS", "module_key", "module_dir", "find_module",
+__all__ = ["MODULE_NAME", "KERNELS_DIR_ENV", "SIGNATURES", "JIT_OPTIONS", "module_key", "module_dir", "find_module",
            "load_module", "build_module"]
 
 MODULE_NAME = "ama_pin_kernels"
@@ -95,9 +95,17 @@ def module_key() -> str:
     return h.hexdigest()[:16]
 
 
+KERNELS_DIR_ENV = "AMA_KERNELS_DIR"
+"""Environment variable naming another folder for the modules than ``<user cache>/kernels``
+(the tests keep their learned parts in a private cache but share the compiled kernels: a module
+is named by everything it depends on)."""
+
+
 def module_dir() -> Path:
-    """``<user cache>/kernels/<key>``: where this machine's module lives."""
-    return cache_subdir("kernels") / module_key()
+    """``<user cache>/kernels/<key>`` (or ``$AMA_KERNELS_DIR/<key>``): this machine's module."""
+    override = os.environ.get(KERNELS_DIR_ENV)
+    root = Path(override).expanduser() if override else cache_subdir("kernels")
+    return root / module_key()
 
 
 def find_module() -> Path | None:

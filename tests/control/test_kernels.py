@@ -131,6 +131,7 @@ def test_missing_numba_fails_clearly_and_python_still_runs(arm, monkeypatch, tmp
     kernels.load_kernels.cache_clear()
     kernels._auto_compiled.cache_clear()
     monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path))    # no module built there
+    monkeypatch.setenv("AMA_KERNELS_DIR", str(tmp_path / "kernels"))
     monkeypatch.setitem(sys.modules, "numba", None)      # import numba → ImportError
     monkeypatch.setattr(kernels, "numba_available", lambda: False)
     try:
