@@ -130,7 +130,14 @@ def load_module(build: bool = True) -> types.ModuleType | None:
     path = find_module()
     if path is None and build:
         path = build_module()
-    return None if path is None else _import(path)
+    if path is None:
+        return None
+    try:
+        return _import(path)
+    except (ImportError, OSError) as exc:      # a damaged file: numba's JIT instead
+        print(f"ama: could not import the compiled control step {path} ({exc}); using numba's "
+              "JIT (delete the file to rebuild it)", file=sys.stderr, flush=True)
+        return None
 
 
 def _can_build() -> bool:

@@ -58,12 +58,13 @@ class ControlStats:
               solver: int = SOLVER_NONE) -> None:
         """Add one step (``solver``: how its QP was solved, :data:`~ama_pin.control.kernels`'s
         ``SOLVER_*``)."""
-        n_du = int(du_at_limit[0]) + int(du_at_limit[1]) + int(du_at_limit[2])
-        n_u = int(u_at_limit[0]) + int(u_at_limit[1]) + int(u_at_limit[2])
+        n_du, n_u = sum(du_at_limit.tolist()), sum(u_at_limit.tolist())   # 3 flags: no numpy
         self.steps += 1
         self.qp_failures += int(failed)
-        self.active_set_steps += solver == SOLVER_ACTIVE_SET
-        self.proxqp_steps += solver == SOLVER_PROXQP
+        if solver == SOLVER_ACTIVE_SET:
+            self.active_set_steps += 1
+        elif solver == SOLVER_PROXQP:
+            self.proxqp_steps += 1
         self.du_limit_joint_steps += n_du
         self.u_limit_joint_steps += n_u
         self.limited_steps += int(n_du + n_u > 0)
