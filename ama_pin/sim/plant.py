@@ -20,6 +20,12 @@ Optionally (``coupling``) the base is integrated too, held by the drone's hover 
 (:mod:`ama_pin.sim.coupling`): the arm's reaction wrench then moves the drone. The whole
 floating state is then integrated by RK4 on the manifold (Runge–Kutta–Munthe-Kaas on the base's
 SE(3), :meth:`Plant._advance_coupled`).
+
+Three implementations of the prescribed-base RK4 give the same numbers: the compiled stages
+(:mod:`ama_pin.sim.compiled_plant`: one C++ call per control period, Pinocchio's RNEA and CRBA
+inside; the default where the extension is built), the lean Python RK4 (:meth:`Plant.advance`
+with ``engine="python"``, or where the extension is not built) and :class:`ReferencePlant`, the
+first implementation and the oracle of both.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import pinocchio as pin
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.compiled_plant import CompiledStages, compiled_stages
 from ama_pin.sim.coupling import HoverLoop, HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import mount_arm_on_drone
@@ -40,6 +47,11 @@ from ama_pin.model.aerial import mount_arm_on_drone
 
 SAMPLE_PERIODS = 100
 """Control periods of base motion and wind sampled ahead in one vectorised call."""
+
+ENGINES = ("auto", "compiled", "python")
+"""How :meth:`Plant.advance` integrates a prescribed base: ``auto`` the compiled stages where the
+extension is built (else Python, noted once), ``compiled`` only them (an error where not built),
+``python`` the lean Python RK4."""
 
 
 class Plant:
@@ -55,14 +67,20 @@ class Plant:
         step_s: integration step [s].
         coupling: the drone's hover-loop gains for two-way coupling (None: the base motion is
             prescribed, the arm does not move the drone).
+        engine: the prescribed-base integrator, one of :data:`ENGINES` (the same numbers to
+            round-off; the coupled base always runs in Python).
     """
 
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
                  base_motion: BaseMotion | None = None, step_s: float = 1e-3,
-                 coupling: HoverLoopGains | None = None):
+                 coupling: HoverLoopGains | None = None, engine: str = "auto"):
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        self._engine = engine
+        self._stages: CompiledStages | None | bool = False   # False: not looked up yet
         self.arm = arm
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
         self.mounted = mount_arm_on_drone(self.arm_model)
@@ -147,11 +165,23 @@ class Plant:
             return
         if self.coupling is not None:
             return self._advance_coupled(np.asarray(tau_nm, float).reshape(self.n), duration_s)
-        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        n_steps = max(1, math.ceil(duration_s / self.step_s - 1e-9))
         h = duration_s / n_steps
-        if self.n != 3 or type(self.friction) is not JointFriction:
+        fb = self.friction
+        if type(fb) is not JointFriction:
             return ReferencePlant.advance(self, tau_nm, duration_s)
         t0 = self.t_s
+        stages = self._compiled()
+        if stages is not None:
+            bq, bv, ba, wind = self._stage_inputs(t0, n_steps, h)
+            tau = np.ascontiguousarray(tau_nm, dtype=float).reshape(self.n)
+            stages.advance(self._q, self._dq, tau, bq, bv, ba, wind, h, n_steps,
+                           fb.viscous_nm_s_rad, fb.coulomb_nm, fb.smoothing_rad_s)
+            self._base_now = bq[2 * n_steps].copy()
+            self.t_s = t0 + n_steps * h
+            return None
+        if self.n != 3:
+            return ReferencePlant.advance(self, tau_nm, duration_s)
         bq, bv, ba, wind = self._stage_inputs(t0, n_steps, h)
         tau = np.asarray(tau_nm, float).reshape(3)
         ext = (wind + tau).tolist()
@@ -160,7 +190,6 @@ class Plant:
         qf, vf, af = self._qf, self._vf, self._af
         nqb, nb = self._nqb, self._nb
         qa, va = qf[nqb:], vf[nb:]
-        fb = self.friction
         b_visc, c_coul, eps = fb.viscous_nm_s_rad, fb.coulomb_nm, fb.smoothing_rad_s
         tanh = math.tanh
 
@@ -224,9 +253,26 @@ class Plant:
         times = t0 + 0.5 * h * np.arange(2 * n_steps * periods + 1)
         base = self.base_motion.at_many(times)
         wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
-        self._samples = (key, t0, periods, base.q, base.v, base.a, wind)
+        bq, bv, ba, wind = (np.ascontiguousarray(x, dtype=float)
+                            for x in (base.q, base.v, base.a, wind))
+        self._samples = (key, t0, periods, bq, bv, ba, wind)
         sl = slice(0, 2 * n_steps + 1)
-        return base.q[sl], base.v[sl], base.a[sl], wind[sl]
+        return bq[sl], bv[sl], ba[sl], wind[sl]
+
+    def _compiled(self) -> CompiledStages | None:
+        """The compiled stages of this plant (looked up on first use), or None: Python."""
+        if self._stages is False:
+            self._stages = None if self._engine == "python" else compiled_stages(self.model,
+                                                                                self.n)
+            if self._stages is None and self._engine == "compiled":
+                raise RuntimeError("engine='compiled': the compiled plant is not built or does "
+                                   "not know a joint of this model; use engine='auto'")
+        return self._stages
+
+    @property
+    def engine(self) -> str:
+        """What integrates the prescribed base: ``"compiled"`` or ``"python"``."""
+        return "python" if self._compiled() is None else "compiled"
 
     # -- two-way coupling -----------------------------------------------------------------
     def _full_acc(self, qf, vf, tau_ext, desired) -> np.ndarray:
