@@ -12,6 +12,7 @@ bug, a backend fault, Ctrl-C) stops the backend safely first and is re-raised as
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from typing import Callable
@@ -31,19 +32,37 @@ above the QP solver's tolerance (eps_abs 1e-7 on the Δu/Δu_max-scaled problem,
 
 def outside_limits(tau_nm, u_prev_nm, u_max_nm, du_max_nm, tol_nm: float = VIOLATION_TOL_NM
                    ) -> bool:
-    """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``."""
-    return bool(np.any(np.abs(tau_nm) > u_max_nm + tol_nm)
-                or np.any(np.abs(tau_nm - u_prev_nm) > du_max_nm + tol_nm))
+    """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``
+    (sequences of one length: arrays, or the lists of floats the loop checks in)."""
+    return any(abs(t) > m + tol_nm or abs(t - p) > d + tol_nm
+               for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm))
 
 
+def clamp(tau_nm: list, u_prev_nm: list, u_max_nm: list, du_max_nm: list) -> list:
+    """``tau_nm`` clamped to the slew limit around ``u_prev_nm``, then to ±``u_max_nm`` (lists of
+    floats [N·m]): ``np.clip(np.clip(tau, u_prev − Δu_max, u_prev + Δu_max), −u_max, u_max)``."""
+    return [min(max(min(max(t, p - d), p + d), -m), m)
+            for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm)]
+
+
+_ROWS = ("t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
+         "wrist_world_true_m", "base_pose_true", "base_pose_est", "tau_cmd_nm", "tau_sent_nm",
+         "qp_failed", "violation", "step_time_s", "tau_own_nm", "clipped")
+"""The log's time series, in the order :meth:`_Recorder.add` writes them."""
 _BOOL_ROWS = ("qp_failed", "violation", "clipped")
 _NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
                 "slew_limit_nm", "wall_s")
+_NUMERIC = (int, float, np.ndarray, np.floating, bool)
 
 
 class _Recorder:
     """Collects one row per step into arrays preallocated for ``n_steps`` rows (grown if a run
-    is longer) and hands them out as a :class:`RunLog`."""
+    is longer) and hands them out as a :class:`RunLog`.
+
+    The rows' arrays are made at the first step, with its values' shapes; each later step writes
+    its values into them in one pass. The controller's ``info`` is written the same way while
+    its keys stay those of the step before; a numeric key is stacked only when every step
+    carries it (one missing, or first seen after step 0, and it is dropped)."""
 
     def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None,
                  n_steps: int = 0):
@@ -53,48 +72,68 @@ class _Recorder:
         self.cap = max(min(int(n_steps), _FIRST_CAPACITY), 1)
         self.n = 0
         self.arrays: dict[str, np.ndarray] = {}
-        self.info: dict[str, np.ndarray] = {}
+        self.info: dict[str, np.ndarray | None] = {}
+        self._rows: list[np.ndarray] = []
+        self._info_keys: tuple = ()
+        self._info_rows: list[np.ndarray | None] = []
         self.t0 = time.perf_counter()
 
-    def _put(self, store: dict, key: str, value, dtype) -> None:
-        arr = store.get(key)
-        if arr is None:
-            value = np.asarray(value, dtype=dtype)
-            arr = store[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
-            if self.n and store is self.info:  # appeared late: not stacked (as before)
+    def _grow(self) -> None:
+        """Twice the rows for every array."""
+        def grown(arr):
+            out = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
+            out[:len(arr)] = arr
+            return out
+        self.cap *= 2
+        self.arrays = {k: grown(a) for k, a in self.arrays.items()}
+        self.info = {k: None if a is None else grown(a) for k, a in self.info.items()}
+        self._rows = [self.arrays[k] for k in _ROWS]
+        self._info_rows = [self.info.get(k) for k in self._info_keys]
+
+    def _add_info(self, info: dict) -> None:
+        """The general path: keys new, missing or reordered since the step before."""
+        n, store = self.n, self.info
+        for key, value in info.items():
+            if not isinstance(value, _NUMERIC) or (key in store and store[key] is None):
+                continue
+            if key not in store:
+                if n:                          # appeared late: not stacked
+                    store[key] = None
+                    continue
+                value = np.asarray(value)
+                store[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
+            store[key][n] = value
+        for key, arr in store.items():         # a key missing on this step is not stacked
+            if arr is not None and key not in info:
                 store[key] = None
-                return
-        elif len(arr) <= self.n:
-            grown = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
-            grown[:len(arr)] = arr
-            arr = store[key] = grown
-        arr[self.n] = value
+        self._info_keys = tuple(info)
+        self._info_rows = [store.get(k) for k in self._info_keys]
 
     def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info,
             tau_own=None, clipped=False) -> None:
         truth = meas.truth
-        row = (("t_s", meas.t_s), ("q_meas_rad", meas.q_rad), ("dq_meas_rad_s", meas.dq_rad_s),
-               ("q_true_rad", truth.get("q_rad", meas.q_rad)),
-               ("dq_true_rad_s", truth.get("dq_rad_s", meas.dq_rad_s)),
-               ("wrist_true_m", truth.get("wrist_m", _NAN3)),
-               ("wrist_world_true_m", truth.get("wrist_world_m", _NAN3)),
-               ("base_pose_true", truth.get("base_pose", _NAN7)),
-               ("base_pose_est", _NAN7 if meas.base is None else meas.base.pose),
-               ("tau_cmd_nm", tau_cmd), ("tau_sent_nm", tau_sent), ("qp_failed", qp_failed),
-               ("violation", violation), ("step_time_s", dt),
-               ("tau_own_nm", tau_cmd if tau_own is None else tau_own), ("clipped", clipped))
-        arrays = self.arrays
-        for key, value in row:
-            self._put(arrays, key, value, bool if key in _BOOL_ROWS else float)
-        for key, value in info.items():
-            if isinstance(value, (int, float, np.ndarray, np.floating, bool)):
-                if key in self.info and self.info[key] is None:
-                    continue
-                self._put(self.info, key, value, None)
-        for key, arr in self.info.items():      # a key missing on this step is not stacked
-            if arr is not None and key not in info:
-                self.info[key] = None
-        self.n += 1
+        values = (meas.t_s, meas.q_rad, meas.dq_rad_s, truth.get("q_rad", meas.q_rad),
+                  truth.get("dq_rad_s", meas.dq_rad_s), truth.get("wrist_m", _NAN3),
+                  truth.get("wrist_world_m", _NAN3), truth.get("base_pose", _NAN7),
+                  _NAN7 if meas.base is None else meas.base.pose, tau_cmd, tau_sent, qp_failed,
+                  violation, dt, tau_cmd if tau_own is None else tau_own, clipped)
+        n = self.n
+        if n == 0:
+            for key, value in zip(_ROWS, values):
+                value = np.asarray(value, dtype=bool if key in _BOOL_ROWS else float)
+                self.arrays[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
+            self._rows = [self.arrays[k] for k in _ROWS]
+        elif n >= self.cap:
+            self._grow()
+        for arr, value in zip(self._rows, values):
+            arr[n] = value
+        if n and tuple(info) == self._info_keys:
+            for arr, value in zip(self._info_rows, info.values()):
+                if arr is not None and isinstance(value, _NUMERIC):
+                    arr[n] = value
+        else:
+            self._add_info(info)
+        self.n = n + 1
 
     def log(self, status: str, reason: str, stats: dict) -> RunLog:
         empty = {"t_s": (0,), "step_time_s": (0,), **{k: (0,) for k in _BOOL_ROWS},
@@ -166,6 +205,9 @@ def run_closed_loop(
     du_max = np.asarray(slew_limit_nm, float)
     u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
     rec = _Recorder(u_prev, u_max, du_max, len(reference))
+    # the per-step checks and clamps on Python floats (3 joints: cheaper than numpy calls)
+    u_max_l, du_max_l, prev = u_max.tolist(), du_max.tolist(), u_prev.tolist()
+    isfinite = math.isfinite
     moving = isinstance(reference, MovingReference)
     try:
         if base_tracker is not None:
@@ -183,17 +225,19 @@ def run_closed_loop(
             out = controller.step(k, meas)
             dt = time.perf_counter() - t0
             tau_cmd = np.asarray(out.tau_nm, float)
-            if not np.all(np.isfinite(tau_cmd)):
+            cmd = tau_cmd.tolist()
+            if not all(map(isfinite, cmd)):
                 raise RunFailed(f"controller returned a non-finite torque {tau_cmd} at step {k}")
             own = out.tau_unclipped_nm
             tau_own = tau_cmd if own is None else np.asarray(own, float)
-            violation = outside_limits(tau_own, u_prev, u_max, du_max)
-            tau_sent = np.clip(np.clip(tau_cmd, u_prev - du_max, u_prev + du_max), -u_max, u_max)
-            clipped = bool(np.any(tau_sent != tau_cmd))
+            violation = outside_limits(cmd if own is None else tau_own.tolist(), prev, u_max_l,
+                                       du_max_l)
+            sent = clamp(cmd, prev, u_max_l, du_max_l)
+            tau_sent = np.array(sent)
             rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info, tau_own,
-                    clipped)
+                    sent != cmd)
             rec_meas, meas = meas, backend.step(tau_sent)
-            u_prev = tau_sent
+            prev = sent
             if observer is not None:
                 observer(k, rec_meas, tau_sent)
             if on_step is not None:

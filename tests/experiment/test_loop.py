@@ -144,3 +144,53 @@ def test_observer_sees_each_logged_row():
     np.testing.assert_array_equal([s[2] for s in seen], log.q_true_rad)
     np.testing.assert_array_equal([s[3] for s in seen], log.tau_sent_nm)
     np.testing.assert_array_equal([s[3] for s in seen], backend.sent)  # what reached the arm
+
+
+def test_scalar_checks_equal_numpys_clip_and_comparisons():
+    """The loop's float clamp and limit check agree with numpy's clip and array comparisons on
+    random commands around the limits (the numpy expressions the loop used to run)."""
+    from ama_pin.experiment.loop import VIOLATION_TOL_NM, clamp, outside_limits
+    rng = np.random.default_rng(7)
+    u_max, du_max = np.array([3.0, 5.0, 2.0]), np.array([0.2, 0.5, 0.1])
+    hits = 0
+    for _ in range(2000):
+        prev = np.clip(rng.normal(0, 2, 3), -u_max, u_max)
+        tau = prev + rng.normal(0, 0.4, 3) * rng.choice([0.0, 1.0, 10.0])
+        tau[rng.integers(3)] = prev[0] + rng.choice([1, -1]) * (du_max[0] + VIOLATION_TOL_NM * 0.5)
+        expected = np.clip(np.clip(tau, prev - du_max, prev + du_max), -u_max, u_max)
+        got = clamp(tau.tolist(), prev.tolist(), u_max.tolist(), du_max.tolist())
+        np.testing.assert_array_equal(got, expected)
+        broken = bool(np.any(np.abs(tau) > u_max + VIOLATION_TOL_NM)
+                      or np.any(np.abs(tau - prev) > du_max + VIOLATION_TOL_NM))
+        assert outside_limits(tau.tolist(), prev.tolist(), u_max.tolist(), du_max.tolist()) is broken
+        assert outside_limits(tau, prev, u_max, du_max) is broken
+        hits += broken
+    assert 200 < hits < 1800                       # both answers were exercised
+
+
+def test_info_is_stacked_only_for_keys_every_step_carries(backend):
+    """A numeric info key on every step is stacked row by row (its values in step order, also
+    past the first allocation when the run is longer); one that is missing on some step, first
+    appears late, or is not numeric, is not."""
+    class _Info(_Scripted):
+        def step(self, k, meas):
+            info = {"k": k, "vec": np.full(2, float(k)), "text": "x"}
+            if k != 5:
+                info["gap"] = 1.0
+            if k >= 3:
+                info["late"] = 2.0
+            if k % 2:                                  # the keys' order changes every step
+                info = dict(reversed(list(info.items())))
+            return ControlOutput(np.asarray(self.tau_prev, float), info=info)
+
+    import ama_pin.experiment.loop as loop_module
+    old = loop_module._FIRST_CAPACITY
+    loop_module._FIRST_CAPACITY = 4                  # the arrays grow during the run
+    try:
+        log = run_closed_loop(backend, _Info(None), _reference(12), np.zeros(3), **LIMITS)
+    finally:
+        loop_module._FIRST_CAPACITY = old
+    assert set(log.info) == {"k", "vec"}
+    np.testing.assert_array_equal(log.info["k"], np.arange(12))
+    np.testing.assert_array_equal(log.info["vec"], np.repeat(np.arange(12.0)[:, None], 2, 1))
+    np.testing.assert_array_equal(log.t_s, np.arange(12) * 0.01)
