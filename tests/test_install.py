@@ -37,7 +37,8 @@ def _sh(*cmd, cwd, env=None, timeout=300):
 
 @pytest.mark.slow
 def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
-    """Build → install the wheel (numpy, Pinocchio… from the system site) → `ama info` and a
+    """Build (the compiled plant included) → install the wheel (numpy, Pinocchio… from the
+    system site) → its plant is the compiled one → `ama info` and a
     0.3 s `ama run` (MPC + RBF, shipped weights) from a temporary folder: exit 0, outputs
     written there, the package imported from the venv, nothing written into the package."""
     pytest.importorskip("wheel", reason="building the wheel needs the 'wheel' package (dev extra)")
@@ -46,9 +47,10 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
     shutil.copytree(ROOT / "ama_pin", src / "ama_pin",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.so"))  # built here
+    shutil.copy(ROOT / "setup.py", src / "setup.py")
     _sh(sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation", "-q",
-        "-w", tmp_path / "dist", cwd=src)
+        "-w", tmp_path / "dist", cwd=src, timeout=1200)    # the compiled plant: minutes
     wheel = next((tmp_path / "dist").glob("ama_pin-*.whl"))
     venv = tmp_path / "venv"
     _sh(sys.executable, "-m", "venv", "--system-site-packages", venv, cwd=tmp_path)
@@ -65,6 +67,9 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
     shipped = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
                for p in (package / "data").glob("*.npz")}
     assert set(shipped) >= {"ik_weights.npz", "compensator_standard.npz"}
+    engine = _sh(py, "-c", "from ama_pin.model.robot import load_arm; from ama_pin.sim.plant "
+                 "import Plant; print(Plant(load_arm()).engine)", cwd=work, env=env)
+    assert engine.strip() == "compiled", "the wheel's compiled plant was not built or not loaded"
 
     ama = venv / "bin" / "ama"
     info = json.loads(_sh(ama, "info", "--json", cwd=work, env=env))
