@@ -67,9 +67,9 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
     shipped = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
                for p in (package / "data").glob("*.npz")}
     assert set(shipped) >= {"ik_weights.npz", "compensator_standard.npz"}
-    engine = _sh(py, "-c", "from ama_pin.model.robot import load_arm; from ama_pin.sim.plant "
-                 "import Plant; print(Plant(load_arm()).engine)", cwd=work, env=env)
-    assert engine.strip() == "compiled", "the wheel's compiled plant was not built or not loaded"
+    rk4 = _sh(py, "-c", "from ama_pin.model.robot import load_arm; from ama_pin.sim.plant "
+                 "import Plant; print(Plant(load_arm()).rk4)", cwd=work, env=env)
+    assert rk4.strip() == "compiled", "the wheel's compiled plant was not built or not loaded"
 
     ama = venv / "bin" / "ama"
     info = json.loads(_sh(ama, "info", "--json", cwd=work, env=env))

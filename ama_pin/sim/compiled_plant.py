@@ -26,22 +26,24 @@ JOINT_KINDS = {"JointModelFreeFlyer": 0, "JointModelRX": 1, "JointModelRY": 2,
                "JointModelRevoluteUnaligned": 7}
 """The joints the compiled plant knows, numbered as ``_plant_rk4.cpp``'s ``Kind``."""
 
+try:
+    from ama_pin.sim import _plant_rk4 as _EXTENSION
+    _MISSING = ""
+except ImportError as _exc:         # not built: the Python plant runs
+    _EXTENSION, _MISSING = None, str(_exc)
+
 _noted = False
 
 
 def extension():
     """The compiled module, or None when it is not built (then a one-line note, once)."""
     global _noted
-    try:
-        from ama_pin.sim import _plant_rk4
-    except ImportError as exc:
-        if not _noted:
-            _noted = True
-            print(f"ama: the compiled plant is not built ({exc}); the Python plant runs "
-                  "(slower; reinstall with a C++ compiler: pip install .)", file=sys.stderr,
-                  flush=True)
-        return None
-    return _plant_rk4
+    if _EXTENSION is None and not _noted:
+        _noted = True
+        print(f"ama: the compiled plant is not built ({_MISSING}); the Python plant runs "
+              "(slower; reinstall with a C++ compiler: pip install .)", file=sys.stderr,
+              flush=True)
+    return _EXTENSION
 
 
 def model_arrays(model) -> dict | None:

@@ -24,7 +24,7 @@ SE(3), :meth:`Plant._advance_coupled`).
 Three implementations of the prescribed-base RK4 give the same numbers: the compiled stages
 (:mod:`ama_pin.sim.compiled_plant`: one C++ call per control period, Pinocchio's RNEA and CRBA
 inside; the default where the extension is built), the lean Python RK4 (:meth:`Plant.advance`
-with ``engine="python"``, or where the extension is not built) and :class:`ReferencePlant`, the
+with ``rk4="python"``, or where the extension is not built) and :class:`ReferencePlant`, the
 first implementation and the oracle of both.
 """
 
@@ -48,7 +48,7 @@ from ama_pin.model.aerial import mount_arm_on_drone
 SAMPLE_PERIODS = 100
 """Control periods of base motion and wind sampled ahead in one vectorised call."""
 
-ENGINES = ("auto", "compiled", "python")
+RK4_IMPLEMENTATIONS = ("auto", "compiled", "python")
 """How :meth:`Plant.advance` integrates a prescribed base: ``auto`` the compiled stages where the
 extension is built (else Python, noted once), ``compiled`` only them (an error where not built),
 ``python`` the lean Python RK4."""
@@ -67,19 +67,19 @@ class Plant:
         step_s: integration step [s].
         coupling: the drone's hover-loop gains for two-way coupling (None: the base motion is
             prescribed, the arm does not move the drone).
-        engine: the prescribed-base integrator, one of :data:`ENGINES` (the same numbers to
-            round-off; the coupled base always runs in Python).
+        rk4: the prescribed base's RK4, one of :data:`RK4_IMPLEMENTATIONS` (the same numbers
+            to round-off; the coupled base always runs in Python).
     """
 
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
                  base_motion: BaseMotion | None = None, step_s: float = 1e-3,
-                 coupling: HoverLoopGains | None = None, engine: str = "auto"):
+                 coupling: HoverLoopGains | None = None, rk4: str = "auto"):
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
-        if engine not in ENGINES:
-            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-        self._engine = engine
+        if rk4 not in RK4_IMPLEMENTATIONS:
+            raise ValueError(f"rk4 must be one of {', '.join(RK4_IMPLEMENTATIONS)}, got {rk4!r}")
+        self._rk4 = rk4
         self._stages: CompiledStages | None | bool = False   # False: not looked up yet
         self.arm = arm
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
@@ -262,16 +262,15 @@ class Plant:
     def _compiled(self) -> CompiledStages | None:
         """The compiled stages of this plant (looked up on first use), or None: Python."""
         if self._stages is False:
-            self._stages = None if self._engine == "python" else compiled_stages(self.model,
-                                                                                self.n)
-            if self._stages is None and self._engine == "compiled":
-                raise RuntimeError("engine='compiled': the compiled plant is not built or does "
-                                   "not know a joint of this model; use engine='auto'")
+            self._stages = None if self._rk4 == "python" else compiled_stages(self.model, self.n)
+            if self._stages is None and self._rk4 == "compiled":
+                raise RuntimeError("rk4='compiled': the compiled plant is not built or does "
+                                   "not know a joint of this model; use rk4='auto'")
         return self._stages
 
     @property
-    def engine(self) -> str:
-        """What integrates the prescribed base: ``"compiled"`` or ``"python"``."""
+    def rk4(self) -> str:
+        """Which RK4 integrates the prescribed base: ``"compiled"`` or ``"python"``."""
         return "python" if self._compiled() is None else "compiled"
 
     # -- two-way coupling -----------------------------------------------------------------

@@ -63,10 +63,10 @@ def test_compiled_plant_equals_the_python_plants_on_the_built_in_scenarios(modul
     RK4 and the reference plant reach the same states to round-off."""
     scenario, compiled = _scenario_plant(name)
     lean = make_plant(scenario, 0, scenario_arm(scenario))
-    lean._engine = "python"
+    lean._rk4 = "python"
     ref = make_plant(scenario, 0, scenario_arm(scenario))
     ref.__class__ = ReferencePlant
-    assert compiled.engine == "compiled" and lean.engine == "python"
+    assert compiled.rk4 == "compiled" and lean.rk4 == "python"
     dt = scenario.control_period_s
     for p in (compiled, lean, ref):
         p.reset(Q, DQ)
@@ -85,7 +85,7 @@ def test_compiled_plant_takes_periods_that_are_not_whole_steps(module, arm_plant
     """7.5 ms periods (7.5 RK4 steps of 1 ms → 8 steps of 0.9375 ms) and a restart: the compiled
     plant's states are the reference plant's."""
     plants = [cls(*arm_plant_args) for cls in (Plant, ReferencePlant)]
-    assert plants[0].engine == "compiled"
+    assert plants[0].rk4 == "compiled"
     for p in plants:
         for run in range(2):
             p.reset(Q, DQ)
@@ -108,28 +108,21 @@ def arm_plant_args():
 
 def test_without_the_extension_the_python_plant_runs_after_one_note(monkeypatch, capsys,
                                                                     arm_plant_args):
-    """Where the extension cannot be imported, ``engine="auto"`` integrates in Python (the same
+    """Where the extension cannot be imported, ``rk4="auto"`` integrates in Python (the same
     states as the reference plant) after a one-line note on stderr, given once per process;
-    ``engine="compiled"`` is an error."""
-    import builtins
-    real_import = builtins.__import__
-
-    def no_extension(name, globals=None, locals=None, fromlist=(), level=0):
-        if fromlist and "_plant_rk4" in fromlist:
-            raise ImportError("No module named 'ama_pin.sim._plant_rk4'")
-        return real_import(name, globals, locals, fromlist, level)
-
-    monkeypatch.setattr(builtins, "__import__", no_extension)
+    ``rk4="compiled"`` is an error."""
+    monkeypatch.setattr(compiled_plant, "_EXTENSION", None)
+    monkeypatch.setattr(compiled_plant, "_MISSING", "No module named 'ama_pin.sim._plant_rk4'")
     monkeypatch.setattr(compiled_plant, "_noted", False)
     plants = [Plant(*arm_plant_args), Plant(*arm_plant_args), ReferencePlant(*arm_plant_args)]
     for p in plants:
         p.reset(Q, DQ)
         p.advance(TAU, 0.05)
-    assert plants[0].engine == plants[1].engine == "python"
+    assert plants[0].rk4 == plants[1].rk4 == "python"
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "compiled plant is not built" in err, err
     np.testing.assert_allclose(plants[0].state()[0], plants[2].state()[0], rtol=0, atol=1e-12)
-    with pytest.raises(RuntimeError, match="engine='compiled'"):
-        Plant(*arm_plant_args, engine="compiled").advance(TAU, 0.01)
-    with pytest.raises(ValueError, match="engine must be one of"):
-        Plant(*arm_plant_args, engine="fast")
+    with pytest.raises(RuntimeError, match="rk4='compiled'"):
+        Plant(*arm_plant_args, rk4="compiled").advance(TAU, 0.01)
+    with pytest.raises(ValueError, match="rk4 must be one of"):
+        Plant(*arm_plant_args, rk4="fast")

@@ -236,8 +236,8 @@ def _has_numba() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-@pytest.mark.parametrize("coupled, engine", [(False, "auto"), (False, "python"), (True, "auto")])
-def test_rk4_converges_at_fourth_order(arm, coupled, engine):
+@pytest.mark.parametrize("coupled, rk4", [(False, "auto"), (False, "python"), (True, "auto")])
+def test_rk4_converges_at_fourth_order(arm, coupled, rk4):
     """Halving the integration step shrinks the change of the state after 0.2 s by ~2⁴ = 16
     (classical RK4), with the drone prescribed and with two-way coupling: an independent check
     of each integrator's stages (the two plants share the coupled one; ``auto`` is the compiled
@@ -247,7 +247,7 @@ def test_rk4_converges_at_fourth_order(arm, coupled, engine):
     finals = []
     for step in (0.002, 0.001, 0.0005):
         p = Plant(arm, 0.3, 1.15, JointFriction(0.05), None, base, step_s=step,   # smooth
-                  coupling=HoverLoopGains() if coupled else None, engine=engine)
+                  coupling=HoverLoopGains() if coupled else None, rk4=rk4)
         p.reset(Q)
         p.advance(TAU, 0.2)
         q, dq = p.state()
