@@ -11,8 +11,19 @@ import sys
 from pathlib import Path
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
 
 SOURCE = "ama_pin/sim/_plant_rk4.cpp"
+
+
+class _BuildExt(build_ext):
+    """Adds nanobind's own source at compile time (setup() takes relative paths only); a
+    failure here is caught like any other of the optional extension."""
+
+    def build_extension(self, ext):
+        import nanobind
+        ext.sources = [*ext.sources, str(Path(nanobind.source_dir()) / "nb_combined.cpp")]
+        super().build_extension(ext)
 
 
 def _cmeel_include(marker: str):
@@ -40,7 +51,7 @@ def _plant_extension() -> list:
     robin_map = Path(nanobind.include_dir()).parent / "ext" / "robin_map" / "include"
     return [Extension(
         "ama_pin.sim._plant_rk4",
-        sources=[SOURCE, str(Path(nanobind.source_dir()) / "nb_combined.cpp")],
+        sources=[SOURCE],                 # + nanobind's, added by _BuildExt
         include_dirs=[nanobind.include_dir(), str(robin_map), str(pinocchio),
                       str(eigen / "eigen3")],
         define_macros=[("BOOST_MPL_LIMIT_LIST_SIZE", "30"), ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
@@ -53,4 +64,4 @@ def _plant_extension() -> list:
     )]
 
 
-setup(ext_modules=_plant_extension())
+setup(ext_modules=_plant_extension(), cmdclass={"build_ext": _BuildExt})
