@@ -261,7 +261,9 @@ NB_MODULE(_plant_rk4, m) {
       .def_prop_ro("nq", &ArmStages::nq)
       .def_prop_ro("nv", &ArmStages::nv)
       .def("dynamics", &ArmStages::dynamics, nb::arg("q"), nb::arg("v"), nb::arg("a"))
-      .def("advance", &ArmStages::advance, nb::arg("q"), nb::arg("dq"), nb::arg("tau"),
+      // q and dq are written in place: never a converted copy (a wrong array is a TypeError)
+      .def("advance", &ArmStages::advance, nb::arg("q").noconvert(), nb::arg("dq").noconvert(),
+           nb::arg("tau"),
            nb::arg("base_q"), nb::arg("base_v"), nb::arg("base_a"), nb::arg("wind"), nb::arg("h"),
            nb::arg("n_steps"), nb::arg("b_visc"), nb::arg("c_coul"), nb::arg("eps"));
 }

@@ -155,10 +155,12 @@ class Plant:
 
         The duration is divided into ceil(duration_s / step_s) equal steps h; the base motion and
         the wind are evaluated at the stage times t0 + j·h/2, sampled ahead for
-        :data:`SAMPLE_PERIODS` periods in one vectorised call (:meth:`_stage_inputs`). The RK4
-        glue runs on Python floats (3 joints), with Pinocchio's RNEA and CRBA on preallocated
-        configuration, velocity and acceleration vectors: the same arithmetic as
-        :class:`ReferencePlant` without the per-stage arrays. With two-way ``coupling`` the base
+        :data:`SAMPLE_PERIODS` periods in one vectorised call (:meth:`_stage_inputs`). The
+        compiled stages (:mod:`~ama_pin.sim.compiled_plant`) then run the whole period in one
+        C++ call; the lean Python RK4 runs its glue on Python floats (3 joints), with
+        Pinocchio's RNEA and CRBA on preallocated configuration, velocity and acceleration
+        vectors: both the same arithmetic as :class:`ReferencePlant` without its per-stage
+        arrays. With two-way ``coupling`` the base
         is integrated too: both plants take the same general path (:meth:`_advance_coupled`).
         """
         if duration_s <= 0:

@@ -126,3 +126,22 @@ def test_without_the_extension_the_python_plant_runs_after_one_note(monkeypatch,
         Plant(*arm_plant_args, rk4="compiled").advance(TAU, 0.01)
     with pytest.raises(ValueError, match="rk4 must be one of"):
         Plant(*arm_plant_args, rk4="fast")
+
+
+def test_state_arrays_are_written_in_place_or_refused(module, arm_plant_args):
+    """The compiled RK4 writes q and q̇ into the arrays it is handed; one it could only convert
+    (a strided view, float32) is refused with a TypeError, never integrated into a copy and lost."""
+    plant = Plant(*arm_plant_args)
+    plant.reset(Q, DQ)
+    stages = plant._compiled()
+    bq, bv, ba, wind = plant._stage_inputs(0.0, 10, 1e-3)
+    args = (TAU, bq, bv, ba, wind, 1e-3, 10, 0.05, 0.1, 0.01)
+    q, dq = Q.copy(), DQ.copy()
+    stages.advance(q, dq, *args)
+    plant.advance(TAU, 0.01)
+    np.testing.assert_array_equal((q, dq), plant.state())
+    strided = np.zeros(6)[::2]
+    strided[:] = Q
+    for bad_q in (strided, Q.astype(np.float32)):
+        with pytest.raises(TypeError):
+            stages.advance(bad_q, DQ.copy(), *args)
