@@ -16,6 +16,7 @@ from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
 from ama_pin.planning.ik.batch import (
     BATCH_REFINE,
+    GUESS_TOLERANCE_RAD,
     branches_preserved,
     local_tables,
     solve_all_branches,
@@ -95,26 +96,35 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
            "dense": lambda: [ik.modules[b].predict_batched(x) for b in BRANCHES]}
     breakdown = {}
     if ik.input_kind == "rhoz":
-        tables = local_tables(ik, geom)
+        tables = local_tables(ik, geom)                          # the bounded float64 evaluation
+        guess = local_tables(ik, geom, tolerance_rad=GUESS_TOLERANCE_RAD)  # the batch's float32
         q0 = np.ascontiguousarray(exact.reshape(-1, 3) + 1e-4)
         p_rep = np.repeat(p, 4, axis=0)
-        fns["local"] = lambda: tables.evaluate(x)
+        fns["local"] = lambda: guess.evaluate(x, np.float32)
+        fns["local_float64"] = lambda: tables.evaluate(x)
         fns["newton"] = lambda: refine_closed_form(geom, q0, p_rep, BATCH_REFINE)
         cells = tables.cells_of(x)
         kept_per_table = np.array([c.shape[1] for c in tables.coeffs]) / len(tables.branches)
+        dense = np.stack([ik.modules[b].predict(x) for b in BRANCHES], axis=1)
         breakdown.update(local_mean_kept_per_cell_and_module=tables.mean_kept,
                          local_mean_kept_per_target_and_module=float(
                              kept_per_table[cells[cells >= 0]].mean()),
                          local_tolerance_rad=tables.tolerance_rad,
                          local_max_abs_diff_to_dense_rad=float(np.abs(
-                             tables.evaluate(x) - np.stack(
-                                 [ik.modules[b].predict(x) for b in BRANCHES], axis=1)).max()))
+                             tables.evaluate(x) - dense).max()),
+                         guess_float32_tolerance_rad=guess.tolerance_rad,
+                         guess_float32_mean_kept_per_cell_and_module=guess.mean_kept,
+                         guess_float32_max_abs_diff_to_dense_rad=float(np.abs(
+                             guess.evaluate(x, np.float32) - dense).max()))
     t = _interleaved_medians_s(fns, repeats)
     t_batch, t_closed = t["batch"], t["closed"]
     breakdown["time_dense_rbf_all4_s"] = t["dense"]
     if "local" in t:
-        breakdown.update(time_local_rbf_all4_s=t["local"], time_newton_all4_s=t["newton"],
-                         dense_over_local_rbf=t["dense"] / t["local"])
+        breakdown.update(time_local_rbf_all4_s=t["local"],
+                         time_local_rbf_float64_all4_s=t["local_float64"],
+                         time_newton_all4_s=t["newton"],
+                         dense_over_local_rbf=t["dense"] / t["local"],
+                         local_float64_over_float32=t["local_float64"] / t["local"])
     sub = p[:n_loop]
     t_loop = _median_time_s(lambda: [analytic_ik(geom, x, BRANCHES) for x in sub], 1) * (
         n_targets / len(sub))
@@ -136,5 +146,5 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
         "timing_repeats": repeats, "breakdown": breakdown,
         "roboticstoolbox": "not installed: Puma560().ikine_a comparison skipped",
         "targets": {"raw_rbf_rms_rad": 1e-4, "refined_residual_m": 1e-12,
-                    "branch_preserved_fraction": 1.0, "time_all4_s": 0.05},
+                    "branch_preserved_fraction": 1.0, "time_all4_s": 0.03},
     }

@@ -90,3 +90,40 @@ def test_quick_benchmark_reports_the_targets(arm):
     assert r["refined_residual_max_m"] <= 1e-12
     assert min(r["branch_preserved_fraction"].values()) == 1.0
     assert r["breakdown"]["local_max_abs_diff_to_dense_rad"] <= r["breakdown"]["local_tolerance_rad"]
+
+
+def test_float32_guess_is_close_to_the_dense_float64_network(arm, rng):
+    """The float32 guess tables stay within 2e-4 rad of the dense float64 network (its rounding
+    and truncation), well inside the Newton's reach of 1e-3 rad."""
+    from ama_pin.planning.ik.batch import GUESS_TOLERANCE_RAD
+
+    ik = load_rbf_ik(arm)
+    tables = local_tables(ik, arm.geometry, tolerance_rad=GUESS_TOLERANCE_RAD)
+    u = _rhoz(sample_workspace(arm.geometry, 3000, rng))
+    full = np.stack([ik.modules[b].predict(u) for b in tables.branches], axis=1)
+    guess = tables.evaluate(u, np.float32)
+    assert guess.dtype == np.float64
+    assert np.abs(guess - full).max() <= 2e-4
+
+
+def test_float32_batch_matches_the_closed_form(arm, rng):
+    """From the float32 guesses the batch lands on the closed-form IK of every branch."""
+    from ama_pin.planning.ik.batch import branches_preserved, solve_all_branches
+
+    geom = arm.geometry
+    p = sample_workspace(geom, 3000, rng, 0.02)
+    q, _ = solve_all_branches(load_rbf_ik(arm), geom, p)
+    exact = analytic_ik(geom, p).q_rad
+    assert np.abs(np.angle(np.exp(1j * (q - exact)))).max() <= 1e-10
+    assert branches_preserved(geom, q).all()
+    assert np.abs(wrist_position_closed_form(geom, q.reshape(-1, 3))
+                  - np.repeat(p, 4, 0)).max() <= 1e-13
+
+
+def test_evaluate_rejects_an_unknown_precision(geom, rng):
+    """A precision other than float64/float32 is refused, naming the argument."""
+    from ama_pin.core.errors import ConfigError
+
+    mods = {b: _random_module(rng, geom, 20) for b in ("LU", "LD", "RU", "RD")}
+    with pytest.raises(ConfigError, match="dtype"):
+        build_local_tables(mods, geom).evaluate(np.array([[0.4, 0.1]]), np.float16)

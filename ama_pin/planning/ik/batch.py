@@ -16,7 +16,16 @@ with δ = u − u_cell (u = (ρ, z) [m]),
 
 A_j precomputed; then one ``exp`` on the (n_cell, K_cell) block and one product per module with
 its kept output weights. Cell-relative coordinates keep every term of order the cut-off exponent,
-so the rounding stays near 1e-14 relative. float64 throughout.
+so in float64 the rounding stays near 1e-14 relative.
+
+Two precisions (``evaluate(u, dtype)``): float64, the bounded evaluation above; and float32, the
+guess :func:`solve_all_branches` uses. numpy's float64 ``exp`` is vectorised only with AVX-512
+(on AVX2 it is the scalar libm, ~5 ns per value against ~1.3 ns for float32's SIMD ``exp``), and
+the exponentials are most of the work, so float32 makes the batch as fast on AVX2 as float64 is
+on AVX-512. Its rounding (exponent, ``exp`` and the product with the large, cancelling output
+weights, each in float32) adds up to ~1e-4 rad to the guess — below the guess's own error against
+the closed form (up to ~1e-3 rad), and both are removed by the Newton steps: the refined angles
+are the same to 1e-13 m.
 
 Newton part: the four branches are one stack (4N, 3), refined by
 :func:`ama_pin.planning.ik.refine.refine_closed_form` with :data:`BATCH_REFINE` (its speed path:
@@ -30,11 +39,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ama_pin.core.errors import ConfigError
 from ama_pin.model.kinematics import BRANCHES, Geometry, branch_of
 from ama_pin.planning.ik.analytic import wrap_angle
 from ama_pin.planning.ik.refine import RefineSettings, refine_closed_form
 
 _EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
+
+GUESS_TOLERANCE_RAD = 3e-5
+"""Truncation bound of the float32 guess tables of :func:`solve_all_branches` [rad]: below the
+float32 rounding of the guess (~1e-4 rad), it drops ~15 % of the kept centres."""
 
 BATCH_REFINE = RefineSettings(max_iterations=5, unchecked_iterations=2, keep_branch=False)
 """The Newton of :func:`solve_all_branches`: 2 steps on all (the ~1e-4 rad guesses reach
@@ -55,6 +69,7 @@ class LocalTables:
         coeffs: per table (5, K) exponent coefficients of all modules side by side.
         splits: per table the column boundaries of the modules (len(branches) + 1,).
         weights: per table and module the kept output weights (K_b, 3).
+        coeffs32, weights32: the same in float32 (the float32 evaluation).
         floor: per table whether an exponent can fall below −700 (then it is clipped).
         bias: (B, 3) constant output of each module; ``tolerance_rad``: the truncation bound.
         fingerprint: hash of the modules' parameters the tables were built from.
@@ -70,6 +85,8 @@ class LocalTables:
     coeffs: list
     splits: list
     weights: list
+    coeffs32: list
+    weights32: list
     floor: list
     bias: np.ndarray
     tolerance_rad: float
@@ -88,13 +105,25 @@ class LocalTables:
         flat = np.where(ok, ij[:, 0] * self.shape[1] + ij[:, 1], 0)
         return np.where(ok, self.cell_index[flat], -1)
 
-    def evaluate(self, u: np.ndarray) -> np.ndarray:
+    def evaluate(self, u: np.ndarray, dtype=np.float64) -> np.ndarray:
         """Network outputs (N, B, 3) of all modules at inputs u = (ρ, z) (N, 2) [m].
 
-        Inputs outside every table cell (unreachable targets) are evaluated densely.
+        Args:
+            u: inputs (N, 2) [m].
+            dtype: ``np.float64`` (within ``tolerance_rad`` of the full evaluation) or
+                ``np.float32`` (exponent, ``exp`` and products in float32: ~4× faster where
+                float64's ``exp`` is not vectorised, rounding up to ~1e-4 rad; module doc).
+
+        Inputs outside every table cell (unreachable targets) are evaluated densely in float64.
         """
+        if dtype not in (np.float64, np.float32):
+            raise ConfigError("dtype", f"expected np.float64 or np.float32, got {dtype!r}",
+                              "argument")
+        dtype = np.dtype(dtype)
         u = np.atleast_2d(np.asarray(u, dtype=float))
         n, nb = len(u), len(self.branches)
+        single = dtype == np.float32
+        coeffs, weights = (self.coeffs32, self.weights32) if single else (self.coeffs, self.weights)
         cell = self.cells_of(u)
         order = np.argsort(cell, kind="stable")
         cs = cell[order]
@@ -102,21 +131,22 @@ class LocalTables:
         ends = np.append(starts[1:], n)
         d = u[order] - self.centres_m[np.maximum(cs, 0)]
         feats = np.column_stack([d[:, 0] * d[:, 0], d[:, 1] * d[:, 1], d[:, 0], d[:, 1],
-                                 np.ones(n)])
-        res = np.empty((nb, n, 3))          # module-major: every product writes a contiguous block
+                                 np.ones(n)]).astype(dtype)
+        res = np.empty((nb, n, 3), dtype)   # module-major: every product writes a contiguous block
         fallback = None
         for a, b in zip(starts, ends):
             t = cs[a]
             if t < 0:
                 fallback = (a, b)
                 continue
-            h = feats[a:b] @ self.coeffs[t]
+            h = feats[a:b] @ coeffs[t]
             if self.floor[t]:
                 np.maximum(h, _EXP_FLOOR, out=h)
             np.exp(h, out=h)
-            sp, w = self.splits[t], self.weights[t]
+            sp, w = self.splits[t], weights[t]
             for k in range(nb):
                 np.matmul(h[:, sp[k]:sp[k + 1]], w[k], out=res[k, a:b])
+        res = res.astype(np.float64, copy=False)
         res += self.bias[:, None, :]
         if fallback is not None:
             a, b = fallback
@@ -192,24 +222,28 @@ def build_local_tables(modules: dict, geom: Geometry, branches=BRANCHES,
         weights.append(wts)
         floors.append(floor)
     bias = np.stack([p[5] for p in per_net])
+    coeffs32 = [c.astype(np.float32) for c in coeffs]
+    weights32 = [[w.astype(np.float32) for w in ws] for ws in weights]
     return LocalTables(tuple(branches), lo, cell, shape, cell_index, centres, coeffs, splits,
-                       weights, floors, bias, float(tolerance_rad),
+                       weights, coeffs32, weights32, floors, bias, float(tolerance_rad),
                        modules_fingerprint(modules, branches), {b: modules[b] for b in branches})
 
 
 _TABLES: dict[tuple, LocalTables] = {}
-_TABLES_KEPT = 2  # tables are ~18 MB each: keep the most recently built ones only
+_TABLES_KEPT = 2  # tables are ~20 MB each (both precisions): keep the most recent ones only
 
 
-def local_tables(ik, geom: Geometry, branches=BRANCHES) -> LocalTables:
+def local_tables(ik, geom: Geometry, branches=BRANCHES,
+                 tolerance_rad: float = 1e-6) -> LocalTables:
     """The (cached) :class:`LocalTables` of ``ik``'s modules; rebuilt if their parameters change."""
-    key = (id(ik), geom, tuple(branches))
+    key = (id(ik), geom, tuple(branches), float(tolerance_rad))
     tables = _TABLES.get(key)
     if tables is None or tables.fingerprint != modules_fingerprint(ik.modules, branches):
         _TABLES.pop(key, None)
         while len(_TABLES) >= _TABLES_KEPT:
             _TABLES.pop(next(iter(_TABLES)))
-        tables = _TABLES[key] = build_local_tables(ik.modules, geom, branches)
+        tables = _TABLES[key] = build_local_tables(ik.modules, geom, branches,
+                                                   tolerance_rad=tolerance_rad)
     return tables
 
 
@@ -218,14 +252,16 @@ def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray,
                        branches=BRANCHES) -> tuple[np.ndarray, np.ndarray]:
     """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m]).
 
-    (ρ, z) modules use the local (truncated) evaluation; (x, y, z) modules the dense one. The
-    branch is not guarded during the steps: check it with :func:`branches_preserved`.
+    (ρ, z) modules use the local evaluation in float32 on tables truncated at
+    :data:`GUESS_TOLERANCE_RAD` (module doc); (x, y, z)
+    modules the dense one. The branch is not guarded during the steps: check it with
+    :func:`branches_preserved`.
     """
     p = np.atleast_2d(np.asarray(p_m, dtype=float))
     n, nb = len(p), len(branches)
     if ik.input_kind == "rhoz":
         u = np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
-        q0 = local_tables(ik, geom, branches).evaluate(u)
+        q0 = local_tables(ik, geom, branches, GUESS_TOLERANCE_RAD).evaluate(u, np.float32)
         q0 += np.stack([ik.centres_rad[b] for b in branches])[None]
         q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
     else:
