@@ -36,7 +36,7 @@ import numpy as np
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.assemble import assemble, run_scenario
+from ama_pin.experiment.assemble import assemble, prepare_learned_parts, run_scenario
 from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
@@ -217,12 +217,24 @@ def startup(repeats: int = 3) -> dict:
 
 def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
                   seed: int = 0, arm=None, train: bool = True) -> dict:
-    """MPC + RBF (compiled) on the standard scenario at other control periods."""
+    """MPC + RBF (compiled) on the standard scenario at other control periods.
+
+    Every rate's learned parts (its compensator is keyed by the control period) are found or
+    trained first, all of them before the first timed run; the time that took is reported
+    apart (``learned_parts_s``), never inside a run's wall time.
+    """
     base = load_scenario("standard")
     arm = arm or scenario_arm(base)
+    scenarios = {period: replace(base, control_period_s=period) for period in periods_s}
+    prepared = {}
+    for period, s in scenarios.items():
+        t0 = time.perf_counter()
+        prepare_learned_parts(s, controller, arm, replace(controller_settings(s, arm),
+                                                          kernel="compiled"),
+                              train=train, quiet=True)
+        prepared[period] = time.perf_counter() - t0
     out = {}
-    for period in periods_s:
-        s = replace(base, control_period_s=period)
+    for period, s in scenarios.items():
         r, wall, cpu, _ = _one_run(s, controller, seed, "compiled", None, arm, train)
         settings = controller_settings(s, arm)
         log = r.log
@@ -237,7 +249,9 @@ def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
             "budget_ratio_median": period * 1e6 / float(np.median(log.step_time_s * 1e6)),
             "violations": int(np.sum(log.violation)), "qp_failures": int(np.sum(log.qp_failed)),
             "max_abs_du_nm": float(du.max()), "max_abs_u_nm": float(np.abs(log.tau_sent_nm).max()),
-            "run_wall_s": wall, "run_cpu_s": cpu}
+            "run_wall_s": wall, "run_cpu_s": cpu,
+            "learned_parts_s": prepared[period],
+            "learned_parts_note": "found or trained before the timed runs, not part of them"}
     return out
 
 

@@ -8,23 +8,26 @@ Sections (each a library function returning a JSON-able dict of measured numbers
   reference plant) and the new one (compiled step, lean plant) side by side: MPC + RBF step time
   (median / p99), 5 s run wall and CPU time, ratios; import time, first-run penalty, cold
   ``ama run``; 500 Hz and 1 kHz control; a sweep on two workers.
-- ``peers`` (with ``--peers``) — :func:`ama_pin.bench.peers.benchmark_peers`: Crocoddyl's
-  FDDP MPC on the same arm, horizon and reference, beside ours (optional extra ``peers``).
+- ``peers`` (with ``--peers``) — :func:`ama_pin.bench.peers.benchmark_peers`: our MPC's problem
+  on the nominal model solved by Crocoddyl + mim-solvers' CSQP (and casadi's SQP when
+  installed), the same horizon, blocking and constraints, beside ours (optional extra ``peers``).
 - ``can`` — :func:`ama_pin.bench.can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
 - ``viz`` — :func:`ama_pin.bench.live_viewer.benchmark_live_viewer`: that loop at 100 Hz running
   the standard scenario without and with the live viewer (and a browser on its pages).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
-numbers measured in the same run.
+numbers measured in the same run. The report's ``machine`` names the CPU model, its ISA flags
+(/proc/cpuinfo), numpy's SIMD dispatch and the load average before and after
+(:mod:`ama_pin.bench.machine`).
 """
 
 from __future__ import annotations
 
 import importlib
-import platform
 import time
 
+from ama_pin.bench.machine import machine_record
 from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
@@ -50,7 +53,8 @@ def register(sub) -> None:
                         help="comma-separated sections to run (default: "
                              f"{', '.join(DEFAULT_SECTIONS)}; also: peers)")
     parser.add_argument("--peers", action="store_true",
-                        help="also time Crocoddyl's FDDP MPC beside ours (extra 'peers')")
+                        help="also run the peers (Crocoddyl + mim-solvers' CSQP, casadi's SQP) on our "
+                             "MPC's problem beside ours (extra 'peers')")
     parser.add_argument("--out", metavar="FILE",
                         help="also write the JSON report to FILE (atomically), e.g. "
                              "docs/results/bench.json")
@@ -71,9 +75,8 @@ def _sections(text: str) -> list[str]:
 
 
 def run(args) -> int:
-    report = {"machine": {"python": platform.python_version(), "cpu": platform.processor() or
-                          platform.machine(), "command": "ama bench " + " ".join(
-                              a for a in _argv_of(args))}}
+    report = {"machine": {**machine_record(),
+                          "command": "ama bench " + " ".join(a for a in _argv_of(args))}}
     names = _sections(args.only)
     if args.peers and "peers" not in names:
         names.append("peers")
@@ -88,6 +91,7 @@ def run(args) -> int:
         report[name] = result
         if not args.json:
             _print_section(name, result)
+    report["machine"]["load_average_1_5_15min_after"] = machine_record()["load_average_1_5_15min"]
     if args.out:
         write_json_atomic(args.out, to_jsonable(report))
     if args.json:
