@@ -126,8 +126,8 @@ class CrocoddylCSQPMPC:
     name = "crocoddyl-csqp"
 
     def __init__(self, problem: PeerProblem, base_feedforward: BaseFeedForward | None = None,
-                 termination_tolerance: float = 1e-4, max_iter: int = 20,
-                 eps_abs: float = 1e-5, eps_rel: float = 0.0, max_qp_iters: int = 1000):
+                 termination_tolerance: float = 1e-3, max_iter: int = 20,
+                 eps_abs: float = 1e-4, eps_rel: float = 1e-4, max_qp_iters: int = 100):
         import crocoddyl  # noqa: F401  (first: mim_solvers finds its Boost through it)
         import mim_solvers
 

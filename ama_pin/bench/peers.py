@@ -8,8 +8,9 @@ on the same nominal model (the controller's model of the standard scenario): the
 slew limit as constraints (the state augmented with u), the same drone-base feed-forward:
 
 - ``crocoddyl csqp``: Crocoddyl action models + mim-solvers' CSQP
-  (:mod:`ama_pin.bench.peer_crocoddyl`), KKT tolerance 1e-4 on the scaled problem, ADMM QPs to
-  1e-5, at most 20 SQP iterations, warm-started;
+  (:mod:`ama_pin.bench.peer_crocoddyl`), KKT tolerance 1e-3 on the scaled problem, ADMM QPs to
+  1e-4 absolute and relative (≤ 100 ADMM iterations), at most 20 SQP iterations, warm-started
+  (tighter QP tolerances left steps unconverged at 20 iterations and took 3× longer);
 - casadi's SQP of the same NLP is the second peer, run by ``python -m apps.casadi_peer``
   (apps sit on top of the library and are not imported by it).
 
