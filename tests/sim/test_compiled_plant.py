@@ -5,6 +5,8 @@ that is a failure."""
 
 import os
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -33,7 +35,10 @@ def module():
 
 
 def _scenario_plant(name, **kw):
+    """The scenario's plant on Pinocchio's engine (a MuJoCo scenario's arm, payload, friction and
+    disturbances, integrated by the plant under test)."""
     scenario = load_scenario(name)
+    scenario = replace(scenario, plant=replace(scenario.plant, engine="pinocchio"))
     plant = make_plant(scenario, 0, scenario_arm(scenario))
     return scenario, plant
 
