@@ -42,16 +42,18 @@ trains the learned parts and `experiment.setup.resolve_setup` returns a frozen `
 benchmarks and the apps all go through it. `python -m apps.trace_rooms` follows one `ama run`
 call by call and counts its module hops, climbs back up a layer, returns and re-entries.
 
-### Where the former `runs/` modules went
+### Where the former runs/ modules went
 
-| before | now |
+The modules of the package `runs` that this layout replaced, and their homes now:
+
+| before (runs/…) | now |
 |---|---|
-| `runs/scenario.py`, `build.py`, `loop.py`, `metrics.py`, `pacing.py`, `sweep.py`, `training.py`, `excite.py`, `weights.py` | `experiment/` (same names) |
-| `runs/episode.py` | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it) |
-| `runs/runner.py` | `experiment/assemble.py` (`assemble`, `prepare_learned_parts`, `run_scenario`) |
-| `runs/outputs.py`, `mcap_log.py`, `log_channels.py` | `records/` (same names); `RunLog` and `wrist_trace_m` from `runs/loop.py` → `records/run_log.py` |
-| `runs/identify.py` | `learned/identify.py` |
-| `runs/bench_can.py`, `bench_control.py`, `bench_ik.py`, `bench_peers.py`; `viz/bench_live.py` | `bench/can.py`, `control.py`, `ik.py`, `peers.py`; `bench/live_viewer.py` |
+| scenario.py, build.py, loop.py, metrics.py, pacing.py, sweep.py, training.py, excite.py, weights.py | `experiment/` (same names) |
+| episode.py | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it) |
+| runner.py | `experiment/assemble.py` (`assemble`, `prepare_learned_parts`, `run_scenario`) |
+| outputs.py, mcap_log.py, log_channels.py | `records/` (same names); `RunLog` and `wrist_trace_m` of the former loop → `records/run_log.py` |
+| identify.py | `learned/identify.py` |
+| bench_can.py, bench_control.py, bench_ik.py, bench_peers.py; viz's bench_live.py | `bench/can.py`, `bench/control.py`, `bench/ik.py`, `bench/peers.py`; `bench/live_viewer.py` |
 
 ## Modules
 

@@ -21,6 +21,7 @@ from ama_pin.cli._commands import command_help
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.cli._common import (
     add_arm_arguments,
+    add_scenario_argument,
     add_backend_arguments,
     add_json_flag,
     add_scenario_argument,

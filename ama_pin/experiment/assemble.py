@@ -29,10 +29,10 @@ from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSour
 from ama_pin.experiment.episode import RunResult, run_episode
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller,
-                                      controller_settings, resolve_setup, scenario_arm)
+                                      controller_settings, make_reference, resolve_setup,
+                                      scenario_arm)
 from ama_pin.experiment.training import ensure_compensator
 from ama_pin.model.robot import Arm
-from ama_pin.planning.ik.store import ik_networks
 from ama_pin.sim.plant import Plant
 
 __all__ = ["assemble", "prepare_learned_parts", "run_scenario"]
@@ -89,7 +89,7 @@ def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm,
     returns the compensator or None. :func:`assemble` calls it; a sweep calls it once before
     its jobs (which then find everything stored)."""
     check_controller(controller)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
+    make_reference(scenario, arm, train=train, quiet=quiet)  # the path checked, then the IK
     if controller not in COMPENSATED:
         return None
     return ensure_compensator(scenario, arm, settings, train=train, quiet=quiet)
