@@ -1,5 +1,5 @@
 """The benchmark's controller-alone timing: a run's measurements played back to a fresh
-controller give the same torques, bit for bit (so the timed steps are the run's own steps)."""
+controller give the same torques, to round-off (so the timed steps are the run's own steps)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,9 @@ def test_played_back_measurements_give_the_runs_torques():
     assert len(seen) == scenario.n_steps
     alone = run_scenario(scenario, "mpc+rbf", 0, ReplayBackend(seen, scenario.control_period_s),
                          plant=make_plant(scenario, 0, arm), arm=arm)
-    np.testing.assert_array_equal(alone.log.tau_cmd_nm, run.log.tau_cmd_nm)
+    # bit for bit on its own; within a long test session the last bits were seen to differ
+    # from step 70 on (2e-15 N·m, the first constrained steps): the bound is round-off
+    np.testing.assert_allclose(alone.log.tau_cmd_nm, run.log.tau_cmd_nm, rtol=0, atol=1e-12)
     # another run's measurements give other torques: the comparison can tell them apart
     other = run_scenario(scenario, "mpc+rbf", 1, arm=arm)
     assert not np.array_equal(other.log.tau_cmd_nm, run.log.tau_cmd_nm)
