@@ -28,6 +28,7 @@ from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_j
                                  add_scenario_argument, print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.control.factory import CONTROLLERS
+from ama_pin.control.kernels import KERNELS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
@@ -55,9 +56,10 @@ def register(subparsers) -> None:
     p.add_argument("--plant", choices=PLANT_ENGINES,
                    help="what integrates the simulated plant (default: the scenario's [plant] "
                    "engine, pinocchio)")
-    p.add_argument("--kernel", choices=("python", "compiled"),
-                   help="control step: numpy (the default) or the numba-compiled kernels "
-                        "(default: the scenario's [controller.settings] kernel)")
+    p.add_argument("--kernel", choices=KERNELS,
+                   help="control step: auto (compiled where it can run), python (the numpy "
+                        "oracle) or compiled (default: the scenario's [controller.settings] "
+                        "kernel, else auto)")
     add_live_arguments(p)
     add_backend_arguments(p)
     add_arm_arguments(p, learned=True)

@@ -20,6 +20,12 @@ Optionally (``coupling``) the base is integrated too, held by the drone's hover 
 (:mod:`ama_pin.sim.coupling`): the arm's reaction wrench then moves the drone. The whole
 floating state is then integrated by RK4 on the manifold (Runge–Kutta–Munthe-Kaas on the base's
 SE(3), :meth:`Plant._advance_coupled`).
+
+Three implementations of the prescribed-base RK4 give the same numbers: the compiled stages
+(:mod:`ama_pin.sim.compiled_plant`: one C++ call per control period, Pinocchio's RNEA and CRBA
+inside; the default where the extension is built), the lean Python RK4 (:meth:`Plant.advance`
+with ``rk4="python"``, or where the extension is not built) and :class:`ReferencePlant`, the
+first implementation and the oracle of both.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import pinocchio as pin
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.compiled_plant import CompiledStages, compiled_stages
 from ama_pin.sim.coupling import HoverLoop, HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import mount_arm_on_drone
@@ -40,6 +47,11 @@ from ama_pin.model.aerial import mount_arm_on_drone
 
 SAMPLE_PERIODS = 100
 """Control periods of base motion and wind sampled ahead in one vectorised call."""
+
+RK4_IMPLEMENTATIONS = ("auto", "compiled", "python")
+"""How :meth:`Plant.advance` integrates a prescribed base: ``auto`` the compiled stages where the
+extension is built (else Python, noted once), ``compiled`` only them (an error where not built),
+``python`` the lean Python RK4."""
 
 
 class Plant:
@@ -55,6 +67,8 @@ class Plant:
         step_s: integration step [s].
         coupling: the drone's hover-loop gains for two-way coupling (None: the base motion is
             prescribed, the arm does not move the drone).
+        rk4: the prescribed base's RK4, one of :data:`RK4_IMPLEMENTATIONS` (the same numbers
+            to round-off; the coupled base always runs in Python).
     """
 
     engine = "pinocchio"
@@ -62,9 +76,13 @@ class Plant:
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | None = None, wind: SinusoidalTorques | None = None,
                  base_motion: BaseMotion | None = None, step_s: float = 1e-3,
-                 coupling: HoverLoopGains | None = None):
+                 coupling: HoverLoopGains | None = None, rk4: str = "auto"):
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
+        if rk4 not in RK4_IMPLEMENTATIONS:
+            raise ValueError(f"rk4 must be one of {', '.join(RK4_IMPLEMENTATIONS)}, got {rk4!r}")
+        self._rk4 = rk4
+        self._stages: CompiledStages | None | bool = False   # False: not looked up yet
         self.arm = arm
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
         self.mounted = mount_arm_on_drone(self.arm_model)
@@ -139,21 +157,35 @@ class Plant:
 
         The duration is divided into ceil(duration_s / step_s) equal steps h; the base motion and
         the wind are evaluated at the stage times t0 + j·h/2, sampled ahead for
-        :data:`SAMPLE_PERIODS` periods in one vectorised call (:meth:`_stage_inputs`). The RK4
-        glue runs on Python floats (3 joints), with Pinocchio's RNEA and CRBA on preallocated
-        configuration, velocity and acceleration vectors: the same arithmetic as
-        :class:`ReferencePlant` without the per-stage arrays. With two-way ``coupling`` the base
+        :data:`SAMPLE_PERIODS` periods in one vectorised call (:meth:`_stage_inputs`). The
+        compiled stages (:mod:`~ama_pin.sim.compiled_plant`) then run the whole period in one
+        C++ call; the lean Python RK4 runs its glue on Python floats (3 joints), with
+        Pinocchio's RNEA and CRBA on preallocated configuration, velocity and acceleration
+        vectors: both the same arithmetic as :class:`ReferencePlant` without its per-stage
+        arrays. With two-way ``coupling`` the base
         is integrated too: both plants take the same general path (:meth:`_advance_coupled`).
         """
         if duration_s <= 0:
             return
         if self.coupling is not None:
             return self._advance_coupled(np.asarray(tau_nm, float).reshape(self.n), duration_s)
-        n_steps = max(1, int(np.ceil(duration_s / self.step_s - 1e-9)))
+        n_steps = max(1, math.ceil(duration_s / self.step_s - 1e-9))
         h = duration_s / n_steps
-        if self.n != 3 or type(self.friction) is not JointFriction:
+        fb = self.friction
+        if type(fb) is not JointFriction:
             return ReferencePlant.advance(self, tau_nm, duration_s)
         t0 = self.t_s
+        stages = self._compiled()
+        if stages is not None:
+            bq, bv, ba, wind = self._stage_inputs(t0, n_steps, h)
+            tau = np.ascontiguousarray(tau_nm, dtype=float).reshape(self.n)
+            stages.advance(self._q, self._dq, tau, bq, bv, ba, wind, h, n_steps,
+                           fb.viscous_nm_s_rad, fb.coulomb_nm, fb.smoothing_rad_s)
+            self._base_now = bq[2 * n_steps].copy()
+            self.t_s = t0 + n_steps * h
+            return None
+        if self.n != 3:
+            return ReferencePlant.advance(self, tau_nm, duration_s)
         bq, bv, ba, wind = self._stage_inputs(t0, n_steps, h)
         tau = np.asarray(tau_nm, float).reshape(3)
         ext = (wind + tau).tolist()
@@ -162,7 +194,6 @@ class Plant:
         qf, vf, af = self._qf, self._vf, self._af
         nqb, nb = self._nqb, self._nb
         qa, va = qf[nqb:], vf[nb:]
-        fb = self.friction
         b_visc, c_coul, eps = fb.viscous_nm_s_rad, fb.coulomb_nm, fb.smoothing_rad_s
         tanh = math.tanh
 
@@ -226,9 +257,25 @@ class Plant:
         times = t0 + 0.5 * h * np.arange(2 * n_steps * periods + 1)
         base = self.base_motion.at_many(times)
         wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
-        self._samples = (key, t0, periods, base.q, base.v, base.a, wind)
+        bq, bv, ba, wind = (np.ascontiguousarray(x, dtype=float)
+                            for x in (base.q, base.v, base.a, wind))
+        self._samples = (key, t0, periods, bq, bv, ba, wind)
         sl = slice(0, 2 * n_steps + 1)
-        return base.q[sl], base.v[sl], base.a[sl], wind[sl]
+        return bq[sl], bv[sl], ba[sl], wind[sl]
+
+    def _compiled(self) -> CompiledStages | None:
+        """The compiled stages of this plant (looked up on first use), or None: Python."""
+        if self._stages is False:
+            self._stages = None if self._rk4 == "python" else compiled_stages(self.model, self.n)
+            if self._stages is None and self._rk4 == "compiled":
+                raise RuntimeError("rk4='compiled': the compiled plant is not built or does "
+                                   "not know a joint of this model; use rk4='auto'")
+        return self._stages
+
+    @property
+    def rk4(self) -> str:
+        """Which RK4 integrates the prescribed base: ``"compiled"`` or ``"python"``."""
+        return "python" if self._compiled() is None else "compiled"
 
     # -- two-way coupling -----------------------------------------------------------------
     def _full_acc(self, qf, vf, tau_ext, desired) -> np.ndarray:
