@@ -95,17 +95,34 @@ class DOBSettings:
 
 @dataclass(frozen=True)
 class OffsetFreeSettings:
-    """The disturbance estimate of the offset-free MPC (``ofmpc``, :mod:`ama_pin.control.ofmpc`).
+    """The offset-free MPC (``ofmpc``, :mod:`ama_pin.control.ofmpc`): its disturbance observers
+    and its own MPC weights (the horizons, blocks, limits and QP are ``ControllerSettings.mpc``'s).
 
     Attributes:
-        bandwidth_hz: pole of the disturbance observer [Hz] (chosen on seeds 10–12 of the
-            ``full-model`` scenario, docs/controllers.md).
+        bandwidth_hz: pole of the input-disturbance observer, per joint [Hz].
         output_limit_nm: |d̂_i| ≤ this [N·m] (the whole torque range: the observer carries all of
             the model error, gravity included).
+        bumpless_start: start the estimate at d̂_0 = n0(q0, q̇0) − u(−1), the disturbance with
+            which the model holds the start with the torque held (False: d̂_0 = 0).
+        velocity_disturbance: also estimate an output disturbance on the measured velocity
+            (q̇_meas = q̇ + d_v, from the positions) and feed the controller q̇_meas − d̂_v.
+        velocity_bandwidth_hz: pole of that velocity-disturbance observer, per joint [Hz].
+        weight_q: Q on the joint-position error, per joint [1/rad²].
+        weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
+        weight_du: R on each Δu step, per joint [1/(N·m)²].
+
+    The defaults are those ``ama tune --controller ofmpc`` gives on ``standard`` at the
+    documented budget (docs/controllers.md).
     """
 
-    bandwidth_hz: float = 4.0
+    bandwidth_hz: tuple[float, float, float] = (12.0, 12.0, 12.0)
     output_limit_nm: float = 10.0
+    bumpless_start: bool = True
+    velocity_disturbance: bool = False
+    velocity_bandwidth_hz: tuple[float, float, float] = (5.0, 5.0, 5.0)
+    weight_q: tuple[float, float, float] = (2.0e4, 2.0e4, 2.0e4)
+    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
 
 
 @dataclass(frozen=True)
@@ -179,7 +196,7 @@ class ControllerSettings:
             its motion exerts on the arm (gravity in the tilted base, the base's acceleration
             and rotation; Pinocchio's floating-base RNEA on the nominal arm) to the model
             (:mod:`ama_pin.control.base_feedforward`).
-        ofmpc: the offset-free MPC's disturbance observer.
+        ofmpc: the offset-free MPC's disturbance observers and MPC weights.
         pid: PID with gravity compensation.
         state_estimator: the joint-state estimator in front of the controller (default none).
     """
@@ -215,7 +232,8 @@ def for_control_period(settings: ControllerSettings, dt_s: float,
       times longer (the number of QP variables is unchanged);
     - the slew limit keeps its rate: Δu_max / r per step (0.05 N·m per 10 ms = 5 N·m/s);
     - the cost keeps its continuous-time meaning, ∫ eᵀQe dt + ∫ u̇ᵀR u̇ dt: Q per step / r,
-      R per step × r (Σ Δu² R over r times more, r times smaller steps);
+      R per step × r (Σ Δu² R over r times more, r times smaller steps), the offset-free
+      MPC's own weights alike;
     - the NLMS gain keeps its time constant T/γ: γ / r.
 
     Filters and the observer are specified in Hz and need nothing. ``dt_s`` must divide the
@@ -237,9 +255,12 @@ def for_control_period(settings: ControllerSettings, dt_s: float,
                   weight_q=tuple(w / r for w in mpc.weight_q),
                   weight_dq=tuple(w / r for w in mpc.weight_dq),
                   weight_du=tuple(w * r for w in mpc.weight_du))
+    of = replace(settings.ofmpc, weight_q=tuple(w / r for w in settings.ofmpc.weight_q),
+                 weight_dq=tuple(w / r for w in settings.ofmpc.weight_dq),
+                 weight_du=tuple(w * r for w in settings.ofmpc.weight_du))
     limits = replace(settings.limits, slew_limit_nm=settings.limits.slew_limit_nm / r)
     comp = replace(settings.compensator, online_gain=settings.compensator.online_gain / r)
-    return replace(settings, mpc=mpc, limits=limits, compensator=comp)
+    return replace(settings, mpc=mpc, limits=limits, compensator=comp, ofmpc=of)
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ama_pin.control.factory import make_controller
 from ama_pin.control.pid import pid_gains
-from ama_pin.control.settings import ControllerSettings, first_order_gain
+from ama_pin.control.ofmpc import VelocityDisturbanceObserver
+from ama_pin.control.settings import ControllerSettings, OffsetFreeSettings, for_control_period
 from ama_pin.core.protocols import Measurement
 
 
@@ -36,15 +39,19 @@ def test_ofmpc_removes_the_offset_plain_mpc_keeps(kit, full_dyn, loaded_dyn):
 
 
 def test_ofmpc_observer_is_the_augmented_model_innovation(kit, full_dyn):
-    """d̂_k = d̂_{k−1} + λ (M0/T)(q̇_k − q̇⁻_k), q̇⁻ the augmented model's velocity prediction."""
-    settings = ControllerSettings()
+    """d̂_k = d̂_{k−1} + Λ (M0/T)(q̇_k − q̇⁻_k), q̇⁻ the augmented model's velocity prediction,
+    Λ = diag(1 − e^{−2π f_i T}) with a pole per joint, from d̂_0 = G0(q0) − u(−1) (at rest)."""
+    bandwidths = (3.0, 9.0, 20.0)
+    settings = ControllerSettings(ofmpc=replace(OffsetFreeSettings(), bandwidth_hz=bandwidths))
     ctl = make_controller("ofmpc", full_dyn, None, settings)
     ref = hold_reference(kit, 2.0)
     rng = np.random.default_rng(10)
     q, dq = kit.Q0.copy(), np.zeros(3)
-    tau = full_dyn.gravity(q) + 0.3
+    tau = full_dyn.gravity(q) + np.array([0.3, -0.2, 0.1])
     ctl.reset(ref, Measurement(0.0, q, dq), tau)
-    lam, dt, d_hat = first_order_gain(settings.ofmpc.bandwidth_hz, 0.01), 0.01, np.zeros(3)
+    dt = 0.01
+    lam = 1.0 - np.exp(-2.0 * np.pi * np.array(bandwidths) * dt)
+    d_hat = full_dyn.gravity(q) - tau      # the model holds q0 with u(−1): M0·0 + G0 = u + d
     for k in range(1, 6):
         q_new, dq_new = q + 0.01 * rng.standard_normal(3), dq + 0.05 * rng.standard_normal(3)
         u_prev = ctl._u_prev.copy()
@@ -56,6 +63,79 @@ def test_ofmpc_observer_is_the_augmented_model_innovation(kit, full_dyn):
         d_hat = d_hat + lam * (m0 @ (dq_new - dq_pred)) / dt
         np.testing.assert_allclose(out.info["f0_dob_nm"], d_hat, atol=1e-9)
         q, dq = q_new, dq_new
+
+
+def test_ofmpc_bumpless_start_holds_the_pose_from_the_first_step(kit, nominal_dyn, loaded_dyn):
+    """The paper's nominal model (gravity wrong by several N·m), loaded plant at rest holding its
+    pose with u(−1): with the bumpless start the arm barely moves in the first 0.3 s; from
+    d̂_0 = 0 the model's gravity error makes it sag by far more."""
+    ref = hold_reference(kit, 1.0)
+    tau0 = loaded_dyn.gravity(kit.Q0)
+    assert np.max(np.abs(nominal_dyn.gravity(kit.Q0) - tau0)) > 1.0   # a real model error
+    sag = {}
+    for bumpless in (True, False):
+        of = replace(OffsetFreeSettings(), bumpless_start=bumpless)
+        ctl = make_controller("ofmpc", nominal_dyn, None, ControllerSettings(ofmpc=of))
+        log = kit.run(ctl, kit.QuickBackend(loaded_dyn), ref, tau0)
+        sag[bumpless] = float(np.max(np.abs(log.q_true_rad[:30] - kit.Q0)))
+    assert sag[True] < 1e-3
+    assert sag[False] > 10 * sag[True]
+
+
+def test_ofmpc_runs_with_its_own_weights(full_dyn):
+    """The offset-free MPC's QP weights are ``ofmpc.weight_*``, not the compensated MPC's."""
+    of = replace(OffsetFreeSettings(), weight_q=(1.0, 2.0, 3.0), weight_dq=(4.0, 5.0, 6.0),
+                 weight_du=(7.0, 8.0, 9.0))
+    settings = ControllerSettings(ofmpc=of)
+    ctl = make_controller("ofmpc", full_dyn, None, settings)
+    assert (ctl.settings.mpc.weight_q, ctl.settings.mpc.weight_dq, ctl.settings.mpc.weight_du) \
+        == ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0), (7.0, 8.0, 9.0))
+    assert settings.mpc.weight_q != of.weight_q     # the MPC's own left alone
+    carried = for_control_period(settings, 0.002)   # r = 5: Q / r, R × r
+    np.testing.assert_allclose(carried.ofmpc.weight_q, np.array([1.0, 2.0, 3.0]) / 5)
+    np.testing.assert_allclose(carried.ofmpc.weight_du, np.array([7.0, 8.0, 9.0]) * 5)
+
+
+def test_velocity_disturbance_finds_a_bias_and_the_difference_lag():
+    """d̂_v converges to a constant bias on the measured velocity, and to −T q̈/2 for a velocity
+    from encoder differences under a constant acceleration (that velocity lags by T/2)."""
+    dt, bias, a = 0.01, np.array([0.05, -0.02, 0.01]), np.array([0.5, -1.0, 2.0])
+    obs = VelocityDisturbanceObserver(dt, (5.0, 5.0, 5.0))
+    t = np.arange(400) * dt
+    q = np.outer(np.sin(t), [0.3, 0.2, 0.1])
+    dq = np.outer(np.cos(t), [0.3, 0.2, 0.1])
+    obs.reset(q[0], dq[0] + bias)
+    for k in range(1, len(t)):
+        est = obs.update(q[k], dq[k] + bias)
+    np.testing.assert_allclose(est, bias, atol=2e-4)
+    q = 0.5 * np.outer(t**2, a)                       # constant acceleration a
+    dq_diff = np.vstack([np.zeros(3), np.diff(q, axis=0) / dt])
+    obs.reset(q[1], dq_diff[1])
+    for k in range(2, len(t)):
+        est = obs.update(q[k], dq_diff[k])
+    np.testing.assert_allclose(est, -0.5 * dt * a, rtol=1e-6)
+
+
+def test_ofmpc_with_velocity_disturbance_removes_a_velocity_bias(kit, full_dyn, loaded_dyn):
+    """A constant bias on the measured velocity makes the plain offset-free MPC hold the pose
+    off (it drives the biased q̇ to zero); with the output disturbance estimated it holds it."""
+    bias = np.array([0.02, -0.02, 0.02])
+
+    class Biased(kit.QuickBackend):
+        def _meas(self):
+            m = super()._meas()
+            return Measurement(m.t_s, m.q_rad, m.dq_rad_s + bias, truth=m.truth)
+
+    ref = hold_reference(kit, 4.0)
+    tau0 = loaded_dyn.gravity(kit.Q0)
+    err = {}
+    for on in (False, True):
+        of = replace(OffsetFreeSettings(), velocity_disturbance=on)
+        ctl = make_controller("ofmpc", full_dyn, None, ControllerSettings(ofmpc=of))
+        log = kit.run(ctl, Biased(loaded_dyn), ref, tau0)
+        assert not log.violation.any()
+        err[on] = steady_error_rad(log, ref)
+    assert err[True] < 0.2 * err[False]
 
 
 def test_pid_gains_place_a_triple_pole():
