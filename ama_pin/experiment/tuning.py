@@ -1,0 +1,403 @@
+"""Equal tuning for every controller: the same search, budget and objective for each.
+
+    from ama_pin.experiment.tuning import find_or_tune
+    tuned = find_or_tune(load_scenario("standard"), "ofmpc", trials=40)
+    tuned.settings(base)        # the base settings with the tuned values set
+    tuned.overrides             # (("ofmpc.bandwidth_hz", (12.0, 12.0, 12.0)), …)
+
+**Search.** Each controller's own settings (:data:`SEARCH_SPACES`: observer bandwidths, MPC
+weights and horizon, PID ω and filter, the RBF's online gain, the CTC's α), searched by Optuna's
+TPE sampler with a fixed seed; the first trial is the settings the search starts from (the
+scenario's), so the search never returns worse on the training seeds than what it was given.
+Values are rounded to :data:`SIGNIFICANT_DIGITS` significant digits before they are run.
+
+**Objective** (the same for every controller): the mean over the runs of the Cartesian RMS of the
+wrist [m], where a run that is *lost* (its last-second RMS above :data:`LOST_M`, or stopped) or
+that *breaks a limit* costs :data:`PENALTY_M` instead. The limit rule is the same for every
+controller: what the motors receive (the torque sent, |u| ≤ u_max and |Δu| ≤ Δu_max, and no
+torque clamped by the backend) — not the controller's own command before its clips.
+
+**Seeds.** The search runs on :data:`TRAINING_SEEDS`; the :data:`SELECTED_AMONG` best trials are
+run again on :data:`SELECTION_SEEDS` and the best there is the result. Neither set meets the
+held-out seeds of the results tables (200–219) nor the compensator's bootstrap seeds (100–109).
+
+**Cheap trials.** Every run uses the compiled control step; ``workers`` (≤ 2) runs a trial's seeds
+in parallel processes. The result does not depend on ``workers``.
+
+**An artifact.** The tuned settings are keyed by (arm, scenario, controller, budget) in the
+artifact store (kind ``tuned``, :func:`tuned_key`), listed by ``ama cache list``, never written into
+the package. Compensated controllers are tuned on the compensator of the scenario's own settings
+(the RBF is pre-trained once; the tuned online settings run on it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ama_pin.control.factory import COMPENSATED
+from ama_pin.control.settings import ControllerSettings
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
+from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+from ama_pin.experiment.scenario import Scenario, scenario_hash
+from ama_pin.experiment.setup import controller_settings, scenario_arm
+from ama_pin.model.description import content_sha256
+from ama_pin.model.robot import Arm
+
+__all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
+           "PENALTY_M", "DEFAULT_TRIALS", "TunedSettings", "run_cost", "tune", "tuned_key",
+           "find_tuned", "find_or_tune", "with_overrides"]
+
+TRAINING_SEEDS = (30, 31, 32, 33)
+"""Disturbance seeds the search runs on."""
+SELECTION_SEEDS = (40, 41, 42, 43)
+"""Seeds the best trials are compared on (the result is the best there)."""
+SELECTED_AMONG = 4
+"""How many of the best trials (on the training seeds) are run on the selection seeds."""
+DEFAULT_TRIALS = 40
+"""The documented budget: trials per controller (the shipped defaults were tuned with it)."""
+LOST_M = 0.05
+"""A run whose last-second Cartesian RMS exceeds this has lost the path [m]."""
+PENALTY_M = 0.1
+"""What a lost run, a stopped run or a run breaking a limit costs in the mean [m]."""
+SIGNIFICANT_DIGITS = 3
+"""Tuned values are rounded to this many significant digits."""
+SAMPLER_SEED = 0
+"""The TPE sampler's seed."""
+
+HORIZONS = {40: (4, 4, 4, 4, 6, 8, 10), 60: (5, 5, 5, 5, 10, 10, 20), 80: (6, 6, 6, 6, 14, 14, 28)}
+"""Prediction horizons Np [steps at 100 Hz] the MPC search chooses among, each with its move
+blocks (7 blocks, the default's shape, summing to Np)."""
+
+
+@dataclass(frozen=True)
+class Knob:
+    """One searched setting.
+
+    Attributes:
+        setting: the dotted settings field (``"ofmpc.bandwidth_hz"``; ``"mpc.horizon"`` sets
+            ``mpc.prediction_steps`` and ``mpc.move_blocks`` from :data:`HORIZONS`).
+        low, high: the range (log-uniform) [the field's unit].
+        per_joint: three values searched (else one value, set on the three joints of a
+            per-joint field).
+        choices: a categorical knob's values (``low``/``high`` unused).
+    """
+
+    setting: str
+    low: float = 0.0
+    high: float = 0.0
+    per_joint: bool = False
+    choices: tuple = ()
+
+
+_MPC_WEIGHTS = (Knob("mpc.weight_q", 1e3, 1e7), Knob("mpc.weight_dq", 1.0, 1e4),
+                Knob("mpc.weight_du", 1.0, 1e4), Knob("mpc.horizon", choices=tuple(HORIZONS)))
+_RBF = (Knob("compensator.online_gain", 0.02, 1.0),)
+
+SEARCH_SPACES: dict[str, tuple[Knob, ...]] = {
+    "pid": (Knob("pid.bandwidth_rad_s", 3.0, 40.0), Knob("pid.velocity_filter_hz", 5.0, 60.0)),
+    "ofmpc": (Knob("ofmpc.bandwidth_hz", 2.0, 40.0, per_joint=True),
+              Knob("ofmpc.weight_q", 1e3, 1e7), Knob("ofmpc.weight_dq", 1.0, 1e4),
+              Knob("ofmpc.weight_du", 1.0, 1e4), Knob("mpc.horizon", choices=tuple(HORIZONS))),
+    "mpc+rbf": _MPC_WEIGHTS + _RBF,
+    "mpc+rbf+dob": _MPC_WEIGHTS + _RBF + (Knob("dob.bandwidth_hz", 1.0, 20.0),),
+    "ctc+rbf": (Knob("ctc_alpha_rad_s", 5.0, 40.0), Knob("ctc_velocity_filter_hz", 5.0, 60.0))
+    + _RBF,
+}
+"""Each controller's own settings, the same kind of knobs for each (the paper's plain ``mpc`` is
+kept as the paper's row, not tuned)."""
+TUNABLE = tuple(SEARCH_SPACES)
+"""The controllers ``tune`` accepts."""
+
+
+@dataclass(frozen=True)
+class TunedSettings:
+    """The result of a search.
+
+    Attributes:
+        controller, scenario: what was tuned, on which scenario (its name).
+        trials: the budget.
+        overrides: (dotted setting, value) pairs, as ``[controller.settings]`` takes them.
+        training_cost_m, selection_cost_m: the objective of the result on the training and the
+            selection seeds [m].
+        start_training_cost_m, start_selection_cost_m: the same for the settings the search
+            started from [m].
+    """
+
+    controller: str
+    scenario: str
+    trials: int
+    overrides: tuple[tuple[str, object], ...]
+    training_cost_m: float
+    selection_cost_m: float
+    start_training_cost_m: float
+    start_selection_cost_m: float
+    history: tuple[float, ...] = field(default=(), compare=False)
+
+    def settings(self, base: ControllerSettings) -> ControllerSettings:
+        """``base`` with the tuned values set."""
+        return with_overrides(base, self.overrides)
+
+    def as_dict(self) -> dict:
+        """JSON-able."""
+        return {"controller": self.controller, "scenario": self.scenario, "trials": self.trials,
+                "overrides": {k: v for k, v in self.overrides},
+                "training_cost_m": self.training_cost_m,
+                "selection_cost_m": self.selection_cost_m,
+                "start_training_cost_m": self.start_training_cost_m,
+                "start_selection_cost_m": self.start_selection_cost_m,
+                "history_m": list(self.history)}
+
+    @staticmethod
+    def from_dict(data: dict) -> "TunedSettings":
+        """The inverse of :meth:`as_dict` (lists back to tuples)."""
+        over = tuple((k, tuple(v) if isinstance(v, list) else v)
+                     for k, v in sorted(data["overrides"].items()))
+        return TunedSettings(data["controller"], data["scenario"], int(data["trials"]), over,
+                             float(data["training_cost_m"]), float(data["selection_cost_m"]),
+                             float(data["start_training_cost_m"]),
+                             float(data["start_selection_cost_m"]),
+                             tuple(data.get("history_m", ())))
+
+
+def with_overrides(settings: ControllerSettings, overrides) -> ControllerSettings:
+    """``settings`` with each (dotted field, value) set (``mpc.horizon`` → Np and blocks)."""
+    for key, value in overrides:
+        if key == "mpc.horizon":
+            steps = int(value)
+            settings = replace(settings, mpc=replace(settings.mpc, prediction_steps=steps,
+                                                     move_blocks=HORIZONS[steps]))
+            continue
+        *parents, name = key.split(".")
+        settings = _set(settings, parents, name, value)
+    return settings
+
+
+def _set(obj, parents, name, value):
+    if parents:
+        return replace(obj, **{parents[0]: _set(getattr(obj, parents[0]), parents[1:], name,
+                                                value)})
+    current = getattr(obj, name)
+    if isinstance(current, tuple) and not isinstance(value, tuple):
+        value = (float(value),) * len(current)
+    return replace(obj, **{name: value})
+
+
+def _round(x: float) -> float:
+    if x == 0.0:
+        return 0.0
+    return float(round(x, SIGNIFICANT_DIGITS - 1 - int(math.floor(math.log10(abs(x))))))
+
+
+def _start_values(settings: ControllerSettings, knobs) -> dict:
+    """The knobs' values in ``settings`` (the search's first trial)."""
+    out = {}
+    for knob in knobs:
+        if knob.setting == "mpc.horizon":
+            out[knob.setting] = settings.mpc.prediction_steps
+            continue
+        obj = settings
+        for part in knob.setting.split("."):
+            obj = getattr(obj, part)
+        if knob.per_joint:
+            for i, v in enumerate(obj):
+                out[f"{knob.setting}[{i}]"] = float(v)
+        else:
+            out[knob.setting] = float(obj[0] if isinstance(obj, tuple) else obj)
+    return out
+
+
+def _suggest(trial, knobs) -> tuple[tuple[str, object], ...]:
+    """The overrides of one Optuna trial."""
+    over = []
+    for knob in knobs:
+        if knob.choices:
+            over.append((knob.setting, trial.suggest_categorical(knob.setting, knob.choices)))
+        elif knob.per_joint:
+            over.append((knob.setting, tuple(
+                _round(trial.suggest_float(f"{knob.setting}[{i}]", knob.low, knob.high, log=True))
+                for i in range(3))))
+        else:
+            over.append((knob.setting,
+                         _round(trial.suggest_float(knob.setting, knob.low, knob.high, log=True))))
+    return tuple(over)
+
+
+def run_cost(metrics: dict, settings: ControllerSettings) -> float:
+    """The objective's term of one run [m]: its Cartesian RMS, or :data:`PENALTY_M` when it is
+    lost or when the motors received a torque beyond the limits."""
+    if not metrics.get("completed", False) or "rms_cartesian_m" not in metrics:
+        return PENALTY_M
+    lim = settings.limits
+    breach = (max(metrics["max_abs_torque_nm"]) > lim.torque_limit_nm * (1 + 1e-9)
+              or max(metrics["max_abs_torque_step_nm"]) > lim.slew_limit_nm * (1 + 1e-6)
+              or metrics.get("backend_torque_clamps", 0) > 0)
+    lost = metrics["rms_cartesian_last_1s_m"] > LOST_M
+    cost = float(metrics["rms_cartesian_m"])
+    return PENALTY_M if breach or lost or not np.isfinite(cost) else cost
+
+
+_WORKER: dict = {}
+"""A worker process's run context (set once by :func:`_init_worker`)."""
+
+
+def _init_worker(scenario: Scenario, arm_path: str, compensator) -> None:
+    """A worker's context: the arm reloaded from its file (an Arm does not pickle)."""
+    from ama_pin.model.robot import load_arm
+
+    _WORKER.update(scenario=scenario, arm=load_arm(arm_path), compensator=compensator)
+
+
+def _run_one(job) -> float:
+    """One run's cost: (controller, seed, settings) in the process's context."""
+    controller, seed, settings = job
+    try:
+        result = run_scenario(_WORKER["scenario"], controller, seed, arm=_WORKER["arm"],
+                              settings=settings, compensator=_WORKER["compensator"],
+                              kernel="compiled", train=False, quiet=True)
+    except RunFailed:
+        return PENALTY_M
+    return run_cost(result.metrics, settings)
+
+
+def _check(controller: str, trials: int, workers: int) -> None:
+    if controller not in SEARCH_SPACES:
+        raise ConfigError("controller", f"{controller!r} cannot be tuned; expected one of "
+                          f"{', '.join(TUNABLE)}", "argument")
+    if trials < 1:
+        raise ConfigError("trials", f"expected ≥ 1, got {trials}", "argument")
+    if workers not in (1, 2):
+        raise ConfigError("workers", f"expected 1 or 2 (the machine's cores), got {workers}",
+                          "argument")
+
+
+def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
+         arm: Arm | None = None, workers: int = 1,
+         on_trial: Callable[[int, float], None] | None = None) -> TunedSettings:
+    """Search ``controller``'s settings on ``scenario`` (module docstring).
+
+    Args:
+        trials: the budget (Optuna trials on the training seeds).
+        arm: the arm (default: the scenario's).
+        workers: processes running a trial's seeds (1 or 2).
+        on_trial: called with (trial number, its cost [m]) after each trial.
+
+    Raises:
+        ConfigError: a controller without a search space, ``trials`` < 1, ``workers`` not 1 or 2.
+    """
+    _check(controller, trials, workers)
+    import optuna  # optional: the tuner's own dependency
+
+    arm = arm or scenario_arm(scenario)
+    base = controller_settings(scenario, arm)
+    comp = prepare_learned_parts(scenario, controller, arm, train=True, quiet=True) \
+        if controller in COMPENSATED else None
+    knobs = SEARCH_SPACES[controller]
+    if workers > 1:
+        pool = ProcessPoolExecutor(workers, initializer=_init_worker,
+                                   initargs=(scenario, str(arm.description.source), comp))
+    else:
+        pool = None
+        _WORKER.update(scenario=scenario, arm=arm, compensator=comp)
+
+    def cost(overrides, seeds) -> float:
+        settings = with_overrides(base, overrides)
+        jobs = [(controller, s, settings) for s in seeds]
+        costs = list(pool.map(_run_one, jobs)) if pool is not None else list(map(_run_one, jobs))
+        return float(np.mean(costs))
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(direction="minimize",
+                                sampler=optuna.samplers.TPESampler(seed=SAMPLER_SEED))
+    study.enqueue_trial(_start_values(base, knobs))
+    tried: list[tuple[float, int, tuple]] = []
+    try:
+        def objective(trial):
+            over = _suggest(trial, knobs)
+            value = cost(over, TRAINING_SEEDS)
+            tried.append((value, trial.number, over))
+            if on_trial is not None:
+                on_trial(trial.number, value)
+            return value
+
+        study.optimize(objective, n_trials=trials)
+        ranked = sorted(tried, key=lambda t: (t[0], t[1]))
+        unique, seen = [], set()
+        for entry in ranked:
+            if entry[2] not in seen:
+                seen.add(entry[2])
+                unique.append(entry)
+        finalists = unique[:SELECTED_AMONG]
+        start = next(t for t in tried if t[1] == 0)
+        start_selection = cost(start[2], SELECTION_SEEDS)
+        scored = [(cost(over, SELECTION_SEEDS) if number else start_selection, number, value,
+                   over) for value, number, over in finalists]
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    selection, _, training, over = min(scored, key=lambda s: (s[0], s[1]))
+    return TunedSettings(controller, scenario.name, trials, tuple(sorted(over)), training,
+                         selection, start[0], start_selection,
+                         tuple(t[0] for t in sorted(tried, key=lambda t: t[1])))
+
+
+def tuned_key(scenario: Scenario, controller: str, trials: int, arm: Arm) -> ArtifactKey:
+    """The key of the tuned settings of (arm, scenario, controller, budget); the budget is the
+    number of trials with everything that defines the search (seeds, space, objective)."""
+    budget = {"trials": trials, "training_seeds": TRAINING_SEEDS,
+              "selection_seeds": SELECTION_SEEDS, "selected_among": SELECTED_AMONG,
+              "space": [repr(k) for k in SEARCH_SPACES.get(controller, ())],
+              "horizons": HORIZONS, "lost_m": LOST_M, "penalty_m": PENALTY_M,
+              "digits": SIGNIFICANT_DIGITS, "sampler_seed": SAMPLER_SEED}
+    return ArtifactKey("tuned", (("arm", content_sha256(arm.description)),
+                                 ("scenario", scenario_hash(scenario)),
+                                 ("controller", sha256_of(controller)),
+                                 ("budget", sha256_of(budget))))
+
+
+def _read(path: Path) -> TunedSettings:
+    with np.load(path, allow_pickle=False) as data:
+        return TunedSettings.from_dict(json.loads(str(data["tuned"])))
+
+
+def find_tuned(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
+               arm: Arm | None = None, store: ArtifactStore | None = None) -> TunedSettings | None:
+    """The stored tuned settings of (arm, scenario, controller, budget), or None."""
+    arm = arm or scenario_arm(scenario)
+    path = (store or ArtifactStore()).find(tuned_key(scenario, controller, trials, arm))
+    return None if path is None else _read(path)
+
+
+def find_or_tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
+                 arm: Arm | None = None, store: ArtifactStore | None = None, workers: int = 1,
+                 retune: bool = False, train: bool = True,
+                 on_trial: Callable[[int, float], None] | None = None) -> TunedSettings:
+    """The stored tuned settings, else :func:`tune` now and store them.
+
+    Raises:
+        ConfigError: none stored and ``train`` is False (names ``ama tune``), or as :func:`tune`.
+    """
+    _check(controller, trials, workers)
+    arm = arm or scenario_arm(scenario)
+    store = store or ArtifactStore()
+    if not retune:
+        found = find_tuned(scenario, controller, trials, arm=arm, store=store)
+        if found is not None:
+            return found
+    if not train:
+        raise ConfigError("tuned", f"no tuned settings of {controller!r} on scenario "
+                          f"{scenario.name!r} at {trials} trials; run `ama tune --controller "
+                          f"{controller} --scenario {scenario.name} --trials {trials}`",
+                          "argument")
+    tuned = tune(scenario, controller, trials, arm=arm, workers=workers, on_trial=on_trial)
+    text = json.dumps(tuned.as_dict(), sort_keys=True)
+    store.save(tuned_key(scenario, controller, trials, arm),
+               lambda tmp: np.savez(tmp, tuned=np.array(text)))
+    return tuned
