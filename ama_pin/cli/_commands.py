@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-comp": ("train_comp", "pre-train the RBF compensator of an arm and scenario "
                    "(episodes with seeds ≠ 0, 1, 2; into the user cache)"),
     "train-ik": ("train_ik", "train the multi-module RBF IK of an arm (into the user cache)"),
+    "tune": ("tune", "tune a controller's own settings (the same search, budget and objective "
+             "for every controller; into the user cache)"),
     "urdf": ("urdf", "write the URDF of the arm description"),
 }
 

@@ -2,7 +2,8 @@
 
 The cache (``$AMA_CACHE_DIR``, else the platform's user cache folder, e.g. ``~/.cache/ama-pin``)
 holds what was trained for anything other than the shipped configuration: ``ik/`` (IK networks
-per arm kinematics), ``compensator/`` (per arm, scenario and controller settings), and what
+per arm kinematics), ``compensator/`` (per arm, scenario and controller settings), ``tuned/``
+(tuned controller settings per arm, scenario, controller and budget, ``ama tune``), and what
 other parts compile there. The shipped weights in the package are never listed or touched.
 """
 

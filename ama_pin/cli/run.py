@@ -52,6 +52,12 @@ def register(subparsers) -> None:
     p.add_argument("--kernel", choices=("python", "compiled"),
                    help="control step: numpy (the default) or the numba-compiled kernels "
                         "(default: the scenario's [controller.settings] kernel)")
+    p.add_argument("--tuned", action="store_true",
+                   help="run with the controller's tuned settings of this arm and scenario "
+                   "(`ama tune`; tuned now when none are stored, unless --no-train)")
+    p.add_argument("--trials", type=int, default=None, metavar="N",
+                   help="with --tuned: the tuning budget whose result to use (default: the "
+                   "documented budget)")
     add_live_arguments(p)
     add_backend_arguments(p)
     add_arm_arguments(p, learned=True)
@@ -112,6 +118,18 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
     return "\n".join(lines)
 
 
+def _tuned_parts(args, scenario) -> dict:
+    """The settings (and compensator) of ``--tuned``; nothing without it."""
+    if not args.tuned:
+        if args.trials is not None:
+            raise ConfigError("--trials", "only with --tuned", "argument")
+        return {}
+    from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
+
+    return tuned_run_parts(scenario, args.controller, args.trials or DEFAULT_TRIALS,
+                           arm=description_arm(args), train=may_train(args), quiet=args.json)
+
+
 def run(args) -> int:
     """Run the scenario, write the outputs, print where they are (SIGTERM acts as Ctrl-C)."""
     with sigterm_as_interrupt():
@@ -123,11 +141,12 @@ def _run(args) -> int:
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
+    parts = _tuned_parts(args, scenario)
     with RunOutputs.prepare(args.out, args.html) as outputs:
         setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
                          wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
-                         train=may_train(args), quiet=args.json)
+                         train=may_train(args), quiet=args.json, **parts)
         plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
         with live_viewer(args, scenario, plant, title, arm=arm) as live:

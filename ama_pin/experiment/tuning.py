@@ -53,7 +53,7 @@ from ama_pin.model.robot import Arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
            "PENALTY_M", "DEFAULT_TRIALS", "TunedSettings", "run_cost", "tune", "tuned_key",
-           "find_tuned", "find_or_tune", "with_overrides"]
+           "find_tuned", "find_or_tune", "with_overrides", "tuned_run_parts"]
 
 TRAINING_SEEDS = (30, 31, 32, 33)
 """Disturbance seeds the search runs on."""
@@ -401,3 +401,21 @@ def find_or_tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIA
     store.save(tuned_key(scenario, controller, trials, arm),
                lambda tmp: np.savez(tmp, tuned=np.array(text)))
     return tuned
+
+
+def tuned_run_parts(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
+                    arm: Arm | None = None, train: bool = True, quiet: bool = False) -> dict:
+    """What :func:`~ama_pin.experiment.assemble.assemble` takes to run ``controller`` with its
+    tuned settings: ``settings`` (the scenario's with the tuned values) and, for a compensated
+    controller, the ``compensator`` of the scenario's own settings (the one tuned on).
+
+    Raises:
+        ConfigError: no tuned settings stored and ``train`` is False, or as :func:`tune`.
+    """
+    arm = arm or scenario_arm(scenario)
+    tuned = find_or_tune(scenario, controller, trials, arm=arm, train=train)
+    parts = {"settings": tuned.settings(controller_settings(scenario, arm))}
+    if controller in COMPENSATED:
+        parts["compensator"] = prepare_learned_parts(scenario, controller, arm, train=train,
+                                                     quiet=quiet)
+    return parts

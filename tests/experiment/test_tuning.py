@@ -1,0 +1,115 @@
+"""Equal tuning: the objective's rule, the settings it writes, a seeded search that finds a known
+optimum on the training seeds only, the tuned settings stored under their key and shown by
+`ama cache list`; and (slow) the shipped defaults are what `ama tune` gives."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from ama_pin.cli import main
+from ama_pin.control.settings import ControllerSettings
+from ama_pin.core.cache import ArtifactStore
+from ama_pin.experiment import tuning
+from ama_pin.experiment.scenario import load_scenario
+
+HELD_OUT = set(range(200, 220))
+
+
+def _metrics(rms=1e-3, last=1e-3, u=(1.0, 2.0, 3.0), du=(0.01, 0.02, 0.03), clamps=0,
+             completed=True):
+    return {"completed": completed, "rms_cartesian_m": rms, "rms_cartesian_last_1s_m": last,
+            "max_abs_torque_nm": list(u), "max_abs_torque_step_nm": list(du),
+            "backend_torque_clamps": clamps}
+
+
+def test_run_cost_is_the_rms_unless_lost_or_beyond_what_the_motors_may_receive():
+    """10 N·m and 0.05 N·m per step are the default limits: at them a run costs its RMS; a sent
+    torque or step beyond them, a backend clamp, a last-second RMS over 50 mm or a stopped run
+    cost the stated penalty."""
+    s = ControllerSettings()
+    assert tuning.run_cost(_metrics(), s) == 1e-3
+    assert tuning.run_cost(_metrics(u=(10.0, 0, 0), du=(0.05, 0, 0)), s) == 1e-3
+    for bad in (_metrics(u=(10.01, 0, 0)), _metrics(du=(0.0501, 0, 0)), _metrics(clamps=1),
+                _metrics(last=0.051), _metrics(completed=False)):
+        assert tuning.run_cost(bad, s) == tuning.PENALTY_M == 0.1
+
+
+def test_overrides_set_the_fields_a_scenario_would():
+    """A scalar on a per-joint field sets the three joints; the horizon sets Np and blocks that
+    sum to it; the base settings are not changed."""
+    base = ControllerSettings()
+    s = tuning.with_overrides(base, (("ofmpc.weight_q", 5e3), ("mpc.horizon", 40),
+                                     ("pid.bandwidth_rad_s", 14.0),
+                                     ("ofmpc.bandwidth_hz", (1.0, 2.0, 3.0))))
+    assert s.ofmpc.weight_q == (5e3, 5e3, 5e3) and s.ofmpc.bandwidth_hz == (1.0, 2.0, 3.0)
+    assert s.mpc.prediction_steps == 40 and sum(s.mpc.move_blocks) == 40
+    assert s.pid.bandwidth_rad_s == 14.0
+    assert base == ControllerSettings()
+    for steps, blocks in tuning.HORIZONS.items():
+        assert sum(blocks) == steps and len(blocks) == len(base.mpc.move_blocks)
+
+
+def _bowl(seen):
+    """A known optimum in place of the runs: ω* = 17 rad/s, the filter at 30 Hz."""
+    def cost(job):
+        controller, seed, settings = job
+        seen.append(seed)
+        w, f = settings.pid.bandwidth_rad_s, settings.pid.velocity_filter_hz
+        return 1e-3 * (1.0 + math.log(w / 17.0) ** 2 + 0.1 * math.log(f / 30.0) ** 2)
+    return cost
+
+
+def test_tpe_search_finds_a_known_optimum_on_training_seeds_only(monkeypatch):
+    """On a bowl with its bottom at ω = 17 rad/s the seeded search ends within 15 % of it, never
+    worse than where it started, with the same result twice; the search sees the training seeds,
+    the selection only the selection seeds, neither a held-out seed."""
+    seen: list[int] = []
+    monkeypatch.setattr(tuning, "_run_one", _bowl(seen))
+    scenario = load_scenario("standard")
+    first = tuning.tune(scenario, "pid", 30)
+    w = dict(first.overrides)["pid.bandwidth_rad_s"]
+    assert abs(w / 17.0 - 1.0) < 0.15
+    assert first.training_cost_m <= first.start_training_cost_m
+    assert set(seen) == set(tuning.TRAINING_SEEDS) | set(tuning.SELECTION_SEEDS)
+    assert not set(seen) & HELD_OUT and not set(tuning.TRAINING_SEEDS) & set(tuning.SELECTION_SEEDS)
+    assert tuning.tune(scenario, "pid", 30) == first
+
+
+def test_tuned_settings_are_stored_under_their_key_and_listed(monkeypatch, tmp_path, capsys):
+    """find_or_tune searches once per (arm, scenario, controller, budget): the second call finds
+    the stored result; another budget is another key; `ama cache list` shows the kind."""
+    monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path))
+    calls = []
+    monkeypatch.setattr(tuning, "_run_one", lambda job: calls.append(job) or 2e-3)
+    scenario = load_scenario("standard")
+    a = tuning.find_or_tune(scenario, "pid", 3)
+    n = len(calls)
+    assert tuning.find_or_tune(scenario, "pid", 3) == a and len(calls) == n
+    tuning.find_or_tune(scenario, "pid", 4)
+    assert len(calls) > n
+    assert len(ArtifactStore().entries("tuned")) == 2
+    with pytest.raises(Exception, match="ama tune --controller ofmpc"):
+        tuning.find_or_tune(scenario, "ofmpc", 3, train=False)
+    assert main(["cache", "list", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert "tuned" in json.dumps(listed)
+
+
+def test_cli_refuses_what_cannot_be_tuned(capsys):
+    """The paper's plain MPC is not tuned (it is the paper's row); --trials needs --tuned."""
+    assert main(["tune", "--controller", "mpc"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
+    assert main(["run", "--trials", "5", "--no-figures"]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["ofmpc", "pid"])
+def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
+    """The documented budget on `standard` returns the shipped defaults (~2–4 min each)."""
+    scenario = load_scenario("standard")
+    tuned = tuning.tune(scenario, controller, tuning.DEFAULT_TRIALS, workers=2)
+    defaults = ControllerSettings()
+    assert tuned.settings(defaults) == defaults
