@@ -30,7 +30,7 @@ LOCAL_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {}
 
 # Third-party imports that must stay function-local (optional or heavy dependencies):
 OPTIONAL_DEPENDENCIES = {"can", "meshcat", "playwright", "matplotlib", "dask", "distributed",
-                         "crocoddyl", "numba", "mcap", "foxglove"}
+                         "crocoddyl", "numba", "mcap", "foxglove", "optuna"}
 
 
 def _module_name(path: Path) -> str:
