@@ -7,8 +7,9 @@
 
 **Search.** Each controller's own settings (:data:`SEARCH_SPACES`: observer bandwidths, MPC
 weights and horizon, PID ω and filter, the RBF's online gain, the CTC's α), searched by Optuna's
-TPE sampler with a fixed seed; the first trial is the settings the search starts from (the
-scenario's), so the search never returns worse on the training seeds than what it was given.
+TPE sampler with a fixed seed. The search does not start from the current settings: its result
+is a function of (arm, scenario, controller, budget) alone, so the shipped defaults can be what
+it returns. The scenario's own settings are run on both seed sets beside it, for comparison.
 Values are rounded to :data:`SIGNIFICANT_DIGITS` significant digits before they are run.
 
 **Objective** (the same for every controller): the mean over the runs of the Cartesian RMS of the
@@ -127,8 +128,8 @@ class TunedSettings:
         overrides: (dotted setting, value) pairs, as ``[controller.settings]`` takes them.
         training_cost_m, selection_cost_m: the objective of the result on the training and the
             selection seeds [m].
-        start_training_cost_m, start_selection_cost_m: the same for the settings the search
-            started from [m].
+        start_training_cost_m, start_selection_cost_m: the same for the scenario's own settings
+            (the settings before tuning) [m].
     """
 
     controller: str
@@ -194,24 +195,6 @@ def _round(x: float) -> float:
     if x == 0.0:
         return 0.0
     return float(round(x, SIGNIFICANT_DIGITS - 1 - int(math.floor(math.log10(abs(x))))))
-
-
-def _start_values(settings: ControllerSettings, knobs) -> dict:
-    """The knobs' values in ``settings`` (the search's first trial)."""
-    out = {}
-    for knob in knobs:
-        if knob.setting == "mpc.horizon":
-            out[knob.setting] = settings.mpc.prediction_steps
-            continue
-        obj = settings
-        for part in knob.setting.split("."):
-            obj = getattr(obj, part)
-        if knob.per_joint:
-            for i, v in enumerate(obj):
-                out[f"{knob.setting}[{i}]"] = float(v)
-        else:
-            out[knob.setting] = float(obj[0] if isinstance(obj, tuple) else obj)
-    return out
 
 
 def _suggest(trial, knobs) -> tuple[tuple[str, object], ...]:
@@ -316,7 +299,6 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize",
                                 sampler=optuna.samplers.TPESampler(seed=SAMPLER_SEED))
-    study.enqueue_trial(_start_values(base, knobs))
     tried: list[tuple[float, int, tuple]] = []
     try:
         def objective(trial):
@@ -335,16 +317,15 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
                 seen.add(entry[2])
                 unique.append(entry)
         finalists = unique[:SELECTED_AMONG]
-        start = next(t for t in tried if t[1] == 0)
-        start_selection = cost(start[2], SELECTION_SEEDS)
-        scored = [(cost(over, SELECTION_SEEDS) if number else start_selection, number, value,
-                   over) for value, number, over in finalists]
+        scored = [(cost(over, SELECTION_SEEDS), number, value, over)
+                  for value, number, over in finalists]
+        start = (cost((), TRAINING_SEEDS), cost((), SELECTION_SEEDS))
     finally:
         if pool is not None:
             pool.shutdown()
     selection, _, training, over = min(scored, key=lambda s: (s[0], s[1]))
     return TunedSettings(controller, scenario.name, trials, tuple(sorted(over)), training,
-                         selection, start[0], start_selection,
+                         selection, start[0], start[1],
                          tuple(t[0] for t in sorted(tried, key=lambda t: t[1])))
 
 
