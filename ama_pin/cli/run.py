@@ -33,6 +33,7 @@ from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
 from ama_pin.records.outputs import RunOutputs
 from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 
@@ -124,8 +125,6 @@ def _tuned_parts(args, scenario) -> dict:
         if args.trials is not None:
             raise ConfigError("--trials", "only with --tuned", "argument")
         return {}
-    from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
-
     return tuned_run_parts(scenario, args.controller, args.trials or DEFAULT_TRIALS,
                            arm=description_arm(args), train=may_train(args), quiet=args.json)
 

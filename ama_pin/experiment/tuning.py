@@ -50,7 +50,7 @@ from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
 from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.model.description import content_sha256
-from ama_pin.model.robot import Arm
+from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
            "PENALTY_M", "DEFAULT_TRIALS", "TunedSettings", "run_cost", "tune", "tuned_key",
@@ -233,8 +233,6 @@ _WORKER: dict = {}
 
 def _init_worker(scenario: Scenario, arm_path: str, compensator) -> None:
     """A worker's context: the arm reloaded from its file (an Arm does not pickle)."""
-    from ama_pin.model.robot import load_arm
-
     _WORKER.update(scenario=scenario, arm=load_arm(arm_path), compensator=compensator)
 
 
