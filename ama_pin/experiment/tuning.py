@@ -7,9 +7,11 @@
 
 **Search.** Each controller's own settings (:data:`SEARCH_SPACES`: observer bandwidths, MPC
 weights and horizon, PID ω and filter, the RBF's online gain, the CTC's α), searched by Optuna's
-TPE sampler with a fixed seed. The search does not start from the current settings: its result
-is a function of (arm, scenario, controller, budget) alone, so the shipped defaults can be what
-it returns. The scenario's own settings are run on both seed sets beside it, for comparison.
+TPE sampler with a fixed seed. The first trial is each controller's documented start
+(:data:`START`: its hand-picked settings before any tuning), not the current settings, so the
+result is a function of (arm, scenario, controller, budget) alone and the shipped defaults can be
+what it returns; the search never ends worse on the training seeds than its start. The
+scenario's own settings are run on both seed sets beside it, for comparison.
 Values are rounded to :data:`SIGNIFICANT_DIGITS` significant digits before they are run.
 
 **Objective** (the same for every controller): the mean over the runs of the Cartesian RMS of the
@@ -114,6 +116,21 @@ SEARCH_SPACES: dict[str, tuple[Knob, ...]] = {
 }
 """Each controller's own settings, the same kind of knobs for each (the paper's plain ``mpc`` is
 kept as the paper's row, not tuned)."""
+START: dict[str, dict[str, float]] = {
+    "pid": {"pid.bandwidth_rad_s": 10.0, "pid.velocity_filter_hz": 20.0},
+    "ofmpc": {"ofmpc.bandwidth_hz[0]": 12.0, "ofmpc.bandwidth_hz[1]": 12.0,
+              "ofmpc.bandwidth_hz[2]": 12.0, "ofmpc.weight_q": 2e4, "ofmpc.weight_dq": 1e2,
+              "ofmpc.weight_du": 1e2, "mpc.horizon": 60},
+    "mpc+rbf": {"mpc.weight_q": 1e6, "mpc.weight_dq": 1e2, "mpc.weight_du": 1e2,
+                "mpc.horizon": 60, "compensator.online_gain": 0.2},
+    "mpc+rbf+dob": {"mpc.weight_q": 1e6, "mpc.weight_dq": 1e2, "mpc.weight_du": 1e2,
+                    "mpc.horizon": 60, "compensator.online_gain": 0.2, "dob.bandwidth_hz": 4.0},
+    "ctc+rbf": {"ctc_alpha_rad_s": 15.0, "ctc_velocity_filter_hz": 20.0,
+                "compensator.online_gain": 0.2},
+}
+"""Each search's first trial (Optuna parameter names): the controller's hand-picked settings
+before tuning (ofmpc: 12 Hz and Q_q = 2e4, the values a review found by hand; the others: their
+former defaults)."""
 TUNABLE = tuple(SEARCH_SPACES)
 """The controllers ``tune`` accepts."""
 
@@ -297,6 +314,7 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize",
                                 sampler=optuna.samplers.TPESampler(seed=SAMPLER_SEED))
+    study.enqueue_trial(START[controller])
     tried: list[tuple[float, int, tuple]] = []
     try:
         def objective(trial):
@@ -333,6 +351,7 @@ def tuned_key(scenario: Scenario, controller: str, trials: int, arm: Arm) -> Art
     budget = {"trials": trials, "training_seeds": TRAINING_SEEDS,
               "selection_seeds": SELECTION_SEEDS, "selected_among": SELECTED_AMONG,
               "space": [repr(k) for k in SEARCH_SPACES.get(controller, ())],
+              "start": START.get(controller, {}),
               "horizons": HORIZONS, "lost_m": LOST_M, "penalty_m": PENALTY_M,
               "digits": SIGNIFICANT_DIGITS, "sampler_seed": SAMPLER_SEED}
     return ArtifactKey("tuned", (("arm", content_sha256(arm.description)),

@@ -64,7 +64,8 @@ def _bowl(seen):
 
 def test_tpe_search_finds_a_known_optimum_on_training_seeds_only(monkeypatch):
     """On a bowl with its bottom at ω = 17 rad/s the seeded search ends within 15 % of it, better
-    than the defaults (ω = 10 rad/s, 20 Hz), with the same result twice; the search sees the training seeds,
+    than its documented start (ω = 10 rad/s, 20 Hz) and the defaults, with the same result
+    twice; the search sees the training seeds,
     the selection only the selection seeds, neither a held-out seed."""
     seen: list[int] = []
     monkeypatch.setattr(tuning, "_run_one", _bowl(seen))
@@ -73,6 +74,8 @@ def test_tpe_search_finds_a_known_optimum_on_training_seeds_only(monkeypatch):
     w = dict(first.overrides)["pid.bandwidth_rad_s"]
     assert abs(w / 17.0 - 1.0) < 0.15
     assert first.training_cost_m < first.start_training_cost_m
+    assert first.history[0] == pytest.approx(1e-3 * (1 + math.log(10 / 17) ** 2
+                                                     + 0.1 * math.log(20 / 30) ** 2))
     assert set(seen) == set(tuning.TRAINING_SEEDS) | set(tuning.SELECTION_SEEDS)
     assert not set(seen) & HELD_OUT and not set(tuning.TRAINING_SEEDS) & set(tuning.SELECTION_SEEDS)
     assert tuning.tune(scenario, "pid", 30) == first
