@@ -47,7 +47,9 @@ from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
+from ama_pin.experiment.tuning import DEFAULT_TRIALS, find_tuned
 from ama_pin.experiment.training import HELD_OUT_SEEDS
 from ama_pin.experiment.weights import compensator_path, load_compensator
 
@@ -109,6 +111,8 @@ class RunSpec:
         sensor: "ideal" or "mit".
         model: "" (the scenario's controller model) or another (``nominal-vertical``).
         input_delay_s, torque_gain: the plant's actuator margins.
+        tuned: the controller's tuned settings of the base scenario (``ama tune`` at the
+            documented budget, found in the user cache) in place of its defaults.
         fingerprint: code, data and weights the run belongs to (:func:`fingerprint`).
     """
 
@@ -122,6 +126,7 @@ class RunSpec:
     model: str = ""
     input_delay_s: float = 0.0
     torque_gain: float = 1.0
+    tuned: bool = False
     fingerprint: str = ""
 
 
@@ -231,10 +236,21 @@ def run_job(spec: RunSpec) -> dict:
     if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
         compensator = load_compensator(scenario.controller.compensator, arm)
     stand_in = spec.sensor == "mit" and not has_sensor_model()  # the stand-in encoder
+    settings = tuned_settings(spec, scenario, arm) if spec.tuned else None
     metrics = run_scenario(scenario, spec.controller, spec.seed, arm=arm, kernel=KERNEL,
                            wrap_backend=DifferencingEncoder if stand_in else None,
-                           compensator=compensator).metrics
+                           compensator=compensator, settings=settings).metrics
     return {k: metrics[k] for k in METRIC_KEYS if k in metrics}
+
+
+def tuned_settings(spec: RunSpec, scenario, arm):
+    """The variant's settings with the tuned values of the base scenario (the tuning saw the
+    training path and plant only; the twins vary what it did not)."""
+    tuned = find_tuned(load_scenario(spec.scenario), spec.controller, DEFAULT_TRIALS, arm=arm)
+    if tuned is None:
+        raise AmaError(f"no tuned settings of {spec.controller!r} on {spec.scenario!r}: run "
+                       f"`ama tune --controller {spec.controller} --scenario {spec.scenario}`")
+    return tuned.settings(controller_settings(scenario, arm))
 
 
 def has_sensor_model() -> bool:
@@ -244,7 +260,19 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-SECTIONS = ("fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
+EQUAL_ROWS = tuple((c, True, True) for c in ("pid", "ofmpc", "mpc+rbf", "mpc+rbf+dob",
+                                              "ctc+rbf")) + (("mpc", True, False),)
+"""(controller, online learning, tuned) of the equal-terms table: every controller tuned by the
+same search at the same budget (``ama tune``), the paper's plain MPC as the paper's row."""
+EQUAL_COLUMNS = (("training path", {}), ("reversed path", {"path": "reversed"}),
+                 ("other points", {"path": "other-points"}),
+                 ("payload 0.6 kg", {"plant": "payload-0.6kg"}),
+                 ("delay 10 ms", {"input_delay_s": 0.010}), ("torque × 0.8", {"torque_gain": 0.8}),
+                 ("torque × 1.2", {"torque_gain": 1.2}))
+"""The held-out twins of the equal-terms table (on ``standard``): what the tuning and the
+compensator's training did not see."""
+
+SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -257,6 +285,9 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     """The runs of one section (without fingerprint), the most telling first. Online learning
     on and off on ``standard`` (training path and held-out variants); elsewhere on only."""
     online = tuple(r for r in ROWS if r[1])
+    if section == "equal":
+        return [RunSpec(scenario="standard", controller=c, online_learning=o, tuned=t, seed=s,
+                        **kw) for _, kw in EQUAL_COLUMNS for c, o, t in EQUAL_ROWS for s in seeds]
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
     if section == "heldout":
@@ -425,6 +456,22 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     return lines
 
 
+def equal_table(cells) -> list[str]:
+    """Rows = the tuned controllers and the paper's MPC, columns = the held-out twins."""
+    lines = ["| controller | " + " | ".join(t for t, _ in EQUAL_COLUMNS) + " |",
+             "|---|" + "---|" * len(EQUAL_COLUMNS)]
+    for ctrl, online, tuned in EQUAL_ROWS:
+        label = f"{ctrl} (tuned)" if tuned else f"{ctrl} (the paper's)"
+        txt = [_triple(lookup(cells, scenario="standard", controller=ctrl, online_learning=online,
+                              tuned=tuned, **kw)) for _, kw in EQUAL_COLUMNS]
+        lines.append(f"| {label} | " + " | ".join(txt) + " |")
+    return lines
+
+
+def _equal_planned() -> bool:
+    return any(json.loads(k).get("tuned") for k in PLANNED)
+
+
 def table6(cells, kw) -> list[str]:
     lines = ["| controller | joint 1 | joint 2 | joint 3 | velocity 1 | velocity 2 | velocity 3 |",
              "|---|---|---|---|---|---|---|"]
@@ -496,6 +543,18 @@ def markdown(cells, meta) -> str:
              "scheduler.",
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
              f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
+    if _equal_planned():
+        lines += ["## 0. On equal terms — every controller tuned the same way, held-out twins",
+                  "", "Each controller with the settings `ama tune` gives on `standard` at the "
+                  f"documented budget ({DEFAULT_TRIALS} trials: the same TPE search over its own "
+                  "settings, the same objective and limit rule — what the motors receive —, "
+                  "training seeds 30–33, selection seeds 40–43; docs/controllers.md); the "
+                  "paper's plain MPC as the paper's row. The compensated controllers run on "
+                  "the shipped weights of `standard`. The twins vary what neither the tuning "
+                  "nor the compensator's training saw: the path (reversed, other points), the "
+                  "payload (0.6 kg, trained on 0.3 kg), a 10 ms input delay and a ±20 % torque "
+                  "constant.", ""]
+        lines += equal_table(cells) + [""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
     lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
@@ -617,8 +676,14 @@ README_BEGIN, README_END = "<!-- results-table:begin -->", "<!-- results-table:e
 
 
 def readme_table(cells, meta) -> str:
-    """The README's results table: each controller's training-path number beside its held-out
-    twins (reversed path, other points, heavier payload, MIT sensor)."""
+    """The README's results table: the equal-terms table when it was run, else each
+    controller's training-path number beside its held-out twins (reversed path, other points,
+    heavier payload, MIT sensor)."""
+    if _equal_planned():
+        return "\n".join([f"`standard` scenario, every controller tuned by `ama tune` at the same "
+                          f"budget, held-out seeds {_span(meta['seeds'])}, Cartesian RMS of the "
+                          "wrist centre, mean / p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, "
+                          "MPC + RBF 9.6 mm):", ""] + equal_table(cells))
     cols = [("training path", {"scenario": "standard"}),
             ("reversed path", {"scenario": "standard", "path": "reversed"}),
             ("other points", {"scenario": "standard", "path": "other-points"}),
