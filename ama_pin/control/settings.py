@@ -115,14 +115,14 @@ class OffsetFreeSettings:
     documented budget (docs/controllers.md).
     """
 
-    bandwidth_hz: tuple[float, float, float] = (12.0, 12.0, 12.0)
+    bandwidth_hz: tuple[float, float, float] = (5.54, 35.1, 28.7)
     output_limit_nm: float = 10.0
     bumpless_start: bool = True
     velocity_disturbance: bool = False
     velocity_bandwidth_hz: tuple[float, float, float] = (5.0, 5.0, 5.0)
-    weight_q: tuple[float, float, float] = (2.0e4, 2.0e4, 2.0e4)
-    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
-    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    weight_q: tuple[float, float, float] = (2.93e6, 2.93e6, 2.93e6)
+    weight_dq: tuple[float, float, float] = (6610.0, 6610.0, 6610.0)
+    weight_du: tuple[float, float, float] = (320.0, 320.0, 320.0)
 
 
 @dataclass(frozen=True)
