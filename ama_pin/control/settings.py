@@ -136,10 +136,13 @@ class PIDSettings:
     Attributes:
         bandwidth_rad_s: ω [rad/s].
         velocity_filter_hz: first-order filter on the measured q̇ in the D term [Hz]; 0 disables it.
+
+    The defaults are those ``ama tune --controller pid`` gives on ``standard`` at the documented
+    budget (docs/controllers.md).
     """
 
-    bandwidth_rad_s: float = 10.0
-    velocity_filter_hz: float = 20.0
+    bandwidth_rad_s: float = 28.5
+    velocity_filter_hz: float = 43.1
 
 
 STATE_ESTIMATORS = ("none", "kalman")
