@@ -557,6 +557,10 @@ def markdown(cells, meta) -> str:
         lines += equal_table(cells) + [""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
     lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
+    if not set(meta.get("sections", SECTIONS)) - {"equal", "fair"}:  # sections 0–1 alone
+        lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
+                  "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
+        return "\n".join(lines) + "\n"
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
               "The compensators were trained on the training path and plant only.", ""]
     for key, text in {**PATH_VARIANTS, **PLANT_VARIANTS}.items():
