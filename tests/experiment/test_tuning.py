@@ -108,6 +108,14 @@ def test_cli_refuses_what_cannot_be_tuned(capsys):
     assert main(["run", "--trials", "5", "--no-figures"]) == 2
 
 
+def test_run_tuned_without_stored_settings_names_ama_tune(monkeypatch, tmp_path, capsys):
+    """`ama run --tuned --no-train` with nothing stored: exit 2 and the command that tunes."""
+    monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path))
+    assert main(["run", "--controller", "ofmpc", "--tuned", "--no-train", "--no-figures",
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "ama tune --controller ofmpc --scenario standard --trials 40" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["ofmpc", "pid"])
 def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
