@@ -2,8 +2,8 @@
 
 Bounds (docs/simulation.md, docs/controllers.md): on ``standard`` MPC + RBF and MPC + RBF + DOB
 under 1 mm with 0 QP failures and 0 violations of their own command, plain MPC above 0.1 m (it has
-no integral action); ``ofmpc`` ≤ 3 mm on ``full-model`` and under its documented 30 mm on
-``standard`` (where the paper's M0 is ~3× too light for an observer-only MPC); on ``aggressive``
+no integral action); ``ofmpc`` with its tuned defaults ≤ 3 mm on ``full-model`` and ≤ 4 mm on
+``standard`` (docs/controllers.md: 2.03 mm mean on held-out seeds 200–204); on ``aggressive``
 MPC + RBF + DOB with the torque and slew limits each active on ≥ 5 % of the steps and 0
 violations; on ``world`` MPC + RBF + DOB within 2 mm in the world frame. And the check that can
 fail: with the QP's slew rows made inert, the MPC's own command breaks the slew limit and the
@@ -42,12 +42,12 @@ def test_standard_plain_mpc_drifts():
 
 
 def test_ofmpc_full_model_and_standard_bounds():
-    """The offset-free MPC: ≤ 3 mm on full-model, < 30 mm on standard, 0 violations."""
+    """The offset-free MPC: ≤ 3 mm on full-model, ≤ 4 mm on standard, 0 violations."""
     m = metrics("full-model", "ofmpc")
     assert m["rms_cartesian_m"] <= 3e-3
     assert m["constraint_violations"] == 0 and m["qp_failures"] == 0
     m = metrics("standard", "ofmpc")
-    assert m["rms_cartesian_m"] < 30e-3 and m["constraint_violations"] == 0
+    assert m["rms_cartesian_m"] <= 4e-3 and m["constraint_violations"] == 0
 
 
 def test_aggressive_reaches_both_limits_without_violation():
