@@ -27,6 +27,7 @@ from ama_pin.core.cache import ArtifactStore
 from ama_pin.core.errors import ConfigError, MissingLearnedPart
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import SCENARIO_DIR
+from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import Arm
 from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference,
@@ -176,10 +177,12 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
             if on_episode is not None:
                 on_episode(episode)
         used = [log for rr, log in logs if window is None or rr > r - window]
-        comp = fit_compensator(used, refs[-len(seeds):], nominal, settings=settings.compensator,
-                               meta={**meta, "training_seeds": list(seeds), "rounds": r,
-                                     "window": window},
-                               dt_s=scenario.control_period_s)
+        with limit_blas_threads(1):  # the fit's sums in one order: the same bytes every time
+            comp = fit_compensator(used, refs[-len(seeds):], nominal,
+                                   settings=settings.compensator,
+                                   meta={**meta, "training_seeds": list(seeds), "rounds": r,
+                                         "window": window},
+                                   dt_s=scenario.control_period_s)
     path = None
     if save:
         path = comp.save(out) if out is not None else (store or ArtifactStore()).save(key, comp.save)
