@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import re
 
-from ama_pin.core.errors import ConfigError, MissingLearnedPart
+from ama_pin.core.errors import ConfigError, MissingLearnedPart, MissingTunedSettings
 
 __all__ = ["ARGUMENT_FLAGS", "cli_message", "train_command"]
 
 ARGUMENT_FLAGS = {"out_dir": "--out", "out": "--out", "html": "--html", "seeds": "--seeds",
                   "rounds": "--rounds", "window": "--window", "emulate": "--emulate",
-                  "interface": "--interface"}
+                  "interface": "--interface", "trials": "--trials", "workers": "--workers"}
 """The flag of each library argument that a command passes through unchanged."""
 
 _ASSIGNMENT = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, ARGUMENT_FLAGS))
@@ -27,6 +27,10 @@ def train_command(exc: MissingLearnedPart) -> str:
     """The ``ama`` command that trains the part ``exc`` reports missing."""
     if exc.part == "ik":
         return f"ama train-ik --description {exc.description}"
+    if isinstance(exc, MissingTunedSettings):
+        command = (f"ama tune --controller {exc.controller} --scenario {exc.scenario} "
+                   f"--trials {exc.trials}")
+        return command + (f" --description {exc.description}" if exc.description else "")
     command = f"ama train-comp --scenario {exc.scenario}"
     return command + (f" --description {exc.description}" if exc.description else "")
 

@@ -6,7 +6,8 @@ Errors are sorted by what the user must do about them:
   The field is the library's own name (an argument such as ``out_dir``, a setting such as
   ``[controller] model``); the command line translates argument names into its flags.
   :class:`MissingLearnedPart` (a ConfigError) — a learned part is stored nowhere and training
-  was not allowed (``train=False``).
+  was not allowed (``train=False``); :class:`MissingTunedSettings` (a MissingLearnedPart) — the
+  same for tuned controller settings.
 - :class:`RunFailed` — a run that started and was stopped (safety stop, solver failure, fault).
   CLI exit status 1; :class:`RunInterrupted` (a RunFailed) — stopped by Ctrl-C / SIGTERM, exit
   status 130 (:data:`ama_pin.core.interrupts.INTERRUPT_EXIT_STATUS`).
@@ -53,6 +54,16 @@ class MissingLearnedPart(ConfigError):
         self.part, self.what, self.remedy = part, what, remedy
         self.scenario, self.description = scenario, description
         super().__init__(part, f"{what}: {remedy}", "cache")
+
+
+class MissingTunedSettings(MissingLearnedPart):
+    """No tuned settings of (arm, scenario, controller, budget) are stored and the caller did not
+    allow tuning now; ``controller`` and ``trials`` name the search that makes them."""
+
+    def __init__(self, what: str, remedy: str, *, controller: str, trials: int,
+                 scenario: str | None = None, description: str | None = None):
+        self.controller, self.trials = controller, trials
+        super().__init__("tuned", what, remedy, scenario=scenario, description=description)
 
 
 class WeightsMismatch(ConfigError):

@@ -47,10 +47,11 @@ import numpy as np
 from ama_pin.control.factory import COMPENSATED
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
-from ama_pin.core.errors import ConfigError, RunFailed
+from ama_pin.core.errors import ConfigError, MissingTunedSettings, RunFailed
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
 from ama_pin.experiment.setup import controller_settings, scenario_arm
+from ama_pin.experiment.training import training_source
 from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
 
@@ -380,7 +381,8 @@ def find_or_tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIA
     """The stored tuned settings, else :func:`tune` now and store them.
 
     Raises:
-        ConfigError: none stored and ``train`` is False (names ``ama tune``), or as :func:`tune`.
+        MissingTunedSettings: none stored and ``train`` is False.
+        ConfigError: as :func:`tune`.
     """
     _check(controller, trials, workers)
     arm = arm or scenario_arm(scenario)
@@ -390,10 +392,12 @@ def find_or_tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIA
         if found is not None:
             return found
     if not train:
-        raise ConfigError("tuned", f"no tuned settings of {controller!r} on scenario "
-                          f"{scenario.name!r} at {trials} trials; run `ama tune --controller "
-                          f"{controller} --scenario {scenario.name} --trials {trials}`",
-                          "argument")
+        name, description = training_source(scenario, arm)
+        raise MissingTunedSettings(f"no tuned settings of {controller!r} on scenario "
+                                   f"{scenario.name!r} at {trials} trials",
+                                   f"tune them with find_or_tune(scenario, {controller!r}, "
+                                   f"{trials}) (or pass train=True)", controller=controller,
+                                   trials=trials, scenario=name, description=description)
     tuned = tune(scenario, controller, trials, arm=arm, workers=workers, on_trial=on_trial)
     text = json.dumps(tuned.as_dict(), sort_keys=True)
     store.save(tuned_key(scenario, controller, trials, arm),

@@ -12,6 +12,7 @@ import pytest
 from ama_pin.cli import main
 from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.cache import ArtifactStore
+from ama_pin.core.errors import MissingTunedSettings
 from ama_pin.experiment import tuning
 from ama_pin.experiment.scenario import load_scenario
 
@@ -94,7 +95,7 @@ def test_tuned_settings_are_stored_under_their_key_and_listed(monkeypatch, tmp_p
     tuning.find_or_tune(scenario, "pid", 4)
     assert len(calls) > n
     assert len(ArtifactStore().entries("tuned")) == 2
-    with pytest.raises(Exception, match="ama tune --controller ofmpc"):
+    with pytest.raises(MissingTunedSettings, match="find_or_tune"):
         tuning.find_or_tune(scenario, "ofmpc", 3, train=False)
     assert main(["cache", "list", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
