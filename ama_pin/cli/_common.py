@@ -14,6 +14,16 @@ from ama_pin.core.io import to_jsonable
 from ama_pin.core.resources import builtin_scenarios
 
 
+def add_scenario_argument(parser, purpose: str = "") -> None:
+    """Add ``--scenario NAME|FILE`` (default ``standard``); its help names every built-in
+    scenario, read from the package's scenario folder (a new one is listed without an edit
+    here). ``purpose``: what the command takes from the scenario, if worth saying."""
+    names = ", ".join(builtin_scenarios())
+    parser.add_argument("--scenario", default="standard", metavar="NAME|FILE",
+                        help=f"{purpose + ': ' if purpose else ''}a built-in scenario ({names}) "
+                        "or a TOML file (default: standard)")
+
+
 def add_arm_arguments(parser, *, learned: bool = False) -> None:
     """Add ``--description FILE`` (the arm; default: the scenario's ``[arm] description``, else
     the package's default arm) and, for commands that use learned parts (IK networks,
@@ -26,15 +36,6 @@ def add_arm_arguments(parser, *, learned: bool = False) -> None:
         parser.add_argument("--no-train", action="store_true",
                             help="do not train missing IK networks / compensator on first use: "
                             "exit 2 naming the command that trains them")
-
-
-def add_scenario_argument(parser, what: str = "") -> None:
-    """Add ``--scenario NAME|FILE`` (default ``standard``): a built-in scenario (named from the
-    registry, :func:`~ama_pin.core.resources.builtin_scenarios`) or a TOML file; ``what`` says
-    what the command takes from it."""
-    parser.add_argument("--scenario", default="standard", metavar="NAME|FILE",
-                        help=f"{what + ': ' if what else ''}built-in scenario "
-                        f"({', '.join(builtin_scenarios())}) or a TOML file (default standard)")
 
 
 def add_backend_arguments(parser) -> None:

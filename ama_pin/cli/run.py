@@ -11,28 +11,31 @@ parts are trained on first use (``--no-train``: exit 2 naming the command instea
 With ``--viz`` the run is watched live (:mod:`ama_pin.viz.live`): the meshcat scene and the
 plot page open before the loop starts, the summary prints when the run ends, and the viewer
 stays up until Ctrl-C (or ``--viz-close-after S``).
-Exit status: 0 done, 2 bad input, 1 the run failed or was stopped (the reason is printed),
-130 interrupted (in any phase).
+Exit status: 0 done, 2 bad input, 1 the run failed, was stopped, or lost the path (last-second
+RMS above 50 mm, :mod:`ama_pin.core.verdict`; the reason is printed), 130 interrupted (in any
+phase).
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 from ama_pin.cli._arm import description_arm, may_train
 from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
                                  add_scenario_argument, print_json)
-from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer, paced
+from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.core.errors import ConfigError, RunFailed
 from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.progress import progress
+from ama_pin.core.verdict import LOST_LAST_1S_RMS_M, STATUS_LOST
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
 from ama_pin.records.outputs import RunOutputs
-from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.scenario import PLANT_ENGINES, load_scenario
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
@@ -50,6 +53,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures and the scene")
+    p.add_argument("--plant", choices=PLANT_ENGINES,
+                   help="what integrates the simulated plant (default: the scenario's [plant] "
+                   "engine, pinocchio)")
     p.add_argument("--kernel", choices=("python", "compiled"),
                    help="control step: numpy (the default) or the numba-compiled kernels "
                         "(default: the scenario's [controller.settings] kernel)")
@@ -115,6 +121,9 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
     for kind, path in paths.items():
         shown = path if not isinstance(path, list) else ", ".join(str(p) for p in path)
         lines.append(f"  {kind}: {shown}")
+    if m.get("nan_rows"):
+        lines.append("  NaN in the log    " + ", ".join(f"{k} ({v} steps)"
+                                                      for k, v in m["nan_rows"].items()))
     lines += [f"  note: {n}" for n in notes]
     return "\n".join(lines)
 
@@ -137,6 +146,8 @@ def run(args) -> int:
 
 def _run(args) -> int:
     scenario = load_scenario(args.scenario)
+    if args.plant:
+        scenario = replace(scenario, plant=replace(scenario.plant, engine=args.plant))
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
@@ -144,7 +155,7 @@ def _run(args) -> int:
     with RunOutputs.prepare(args.out, args.html) as outputs:
         setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
-                         wrap_backend=lambda b: paced(args, b), kernel=args.kernel,
+                         realtime=args.realtime, kernel=args.kernel,
                          train=may_train(args), quiet=args.json, **parts)
         plant, arm, backend = setup.plant, setup.arm, setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
@@ -183,4 +194,14 @@ def _run(args) -> int:
                 closed = live.hold(args.viz_close_after)
                 print(f"viewer: {closed} ({live.info()['records_dropped']} of "
                       f"{len(result.log)} step records dropped)", file=sys.stderr, flush=True)
-    return 0
+    return _verdict(result.metrics)
+
+
+def _verdict(m: dict) -> int:
+    """Exit status of a run that ran every step: 1, said on stderr, when it lost the path."""
+    if m.get("status") != STATUS_LOST:
+        return 0
+    print(f"ama run: lost the path: Cartesian RMS {m['rms_cartesian_m'] * 1e3:.1f} mm, "
+          f"{m['rms_cartesian_last_1s_m'] * 1e3:.1f} mm over the last second (lost above "
+          f"{LOST_LAST_1S_RMS_M * 1e3:.0f} mm)", file=sys.stderr, flush=True)
+    return 1

@@ -29,10 +29,10 @@ from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSour
 from ama_pin.experiment.episode import RunResult, run_episode
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller,
-                                      controller_settings, resolve_setup, scenario_arm)
+                                      controller_settings, make_reference, resolve_setup,
+                                      scenario_arm)
 from ama_pin.experiment.training import ensure_compensator
 from ama_pin.model.robot import Arm
-from ama_pin.planning.ik.store import ik_networks
 from ama_pin.sim.plant import Plant
 
 __all__ = ["assemble", "prepare_learned_parts", "run_scenario"]
@@ -41,7 +41,7 @@ __all__ = ["assemble", "prepare_learned_parts", "run_scenario"]
 def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
              arm: Arm | None = None, backend: Backend | BackendFactory | None = None,
              plant: Plant | None | bool = None,
-             wrap_backend: Callable[[Backend], Backend] | None = None,
+             wrap_backend: Callable[[Backend], Backend] | None = None, realtime: bool = False,
              settings: ControllerSettings | None = None, kernel: str | None = None,
              compensator: Compensator | None = None, train: bool = True, quiet: bool = False,
              pose_source: PoseSource | None = None, reference: JointReference | None = None,
@@ -76,6 +76,7 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
     return resolve_setup(scenario, controller, seed, arm,
                          given or controller_settings(scenario, arm), compensator,
                          backend=backend, plant=plant, wrap_backend=wrap_backend,
+                         realtime=realtime,
                          pose_source=pose_source, reference=reference,
                          controller_object=controller_object, train=train, quiet=quiet)
 
@@ -88,7 +89,7 @@ def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm,
     returns the compensator or None. :func:`assemble` calls it; a sweep calls it once before
     its jobs (which then find everything stored)."""
     check_controller(controller)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
+    make_reference(scenario, arm, train=train, quiet=quiet)  # the path checked, then the IK
     if controller not in COMPENSATED:
         return None
     return ensure_compensator(scenario, arm, settings, train=train, quiet=quiet)

@@ -75,7 +75,10 @@ def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *
             :class:`RunResult` marked ``completed: false``); the backend was stopped first.
     """
     backend, settings = setup.backend, setup.settings
-    backend.set_gravity_model(setup.dynamics.gravity)  # the damped stop's feed-forward
+    # the start's hold, the damped stop and the host-side guards of real motors
+    backend.set_gravity_model(setup.hold_dynamics.gravity, setup.hold_dynamics.name)
+    backend.set_run_limits(setup.reference.q_rad, *setup.arm.position_limits_rad,
+                           setup.arm.velocity_limit_rad_s)
     with limit_blas_threads(1):  # also while building the controller: same bits every run
         if setup.controller_object is not None:
             ctrl = setup.controller_object
@@ -113,6 +116,7 @@ def _result(setup: RunSetup, log: RunLog) -> RunResult:
     metrics.update({"completed": log.status == "completed", "reason": log.reason,
                     "scenario": setup.scenario.name, "controller": setup.controller,
                     "seed": setup.seed, "backend": setup.backend.name,
-                    "backend_stats": log.backend_stats})
+                    "backend_stats": log.backend_stats,
+                    "plant": plant.info() if plant is not None else None})
     return RunResult(setup.scenario, reference, log, metrics, base_poses, setup.controller,
                      setup.seed, setup.arm, world_ref)

@@ -25,20 +25,21 @@ from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
 from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
+from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.experiment.scenario import Scenario
 from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.base_prediction import FittedOscillatorPrediction
 from ama_pin.planning.ik.store import ik_networks
-from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference
+from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference, sample_checked_path
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.pose_sensor import SimulatedPoseSensor
 
 __all__ = ["RunSetup", "BackendFactory", "resolve_setup", "scenario_arm", "make_reference",
            "make_world_reference", "make_base_tracker", "controller_dynamics",
-           "controller_settings", "start_torque", "planning_torque_limit_nm",
+           "controller_settings", "hold_dynamics", "start_torque", "planning_torque_limit_nm",
            "check_holding_torque", "check_controller"]
 
 POSE_SENSOR_STREAM = 3
@@ -68,6 +69,9 @@ class RunSetup:
         simulated: whether the backend is the scenario's own simulator on ``plant``.
         tracker: the drone-pose measurement (None when the run measures no pose).
         tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
+        hold_dynamics: the gravity model the backend holds the arm with (the start's hold on
+            motors, the damped stop, the guards; :func:`hold_dynamics`, or the scenario's plant
+            model for an emulated arm).
         sensor_noise: what the joint-state estimator knows of the sensor (None: nothing to
             filter; :func:`~ama_pin.experiment.build.sensor_noise`).
         compensator: the learned compensator of a compensated controller (else None).
@@ -86,6 +90,7 @@ class RunSetup:
     simulated: bool
     tracker: BaseTracker | None
     tau_start_nm: np.ndarray
+    hold_dynamics: Dynamics | None = None
     sensor_noise: SensorNoise | None = None
     compensator: Compensator | None = None
     controller_object: Controller | None = None
@@ -96,6 +101,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
                   backend: Backend | BackendFactory | None = None,
                   plant: Plant | None | bool = None,
                   wrap_backend: Callable[[Backend], Backend] | None = None,
+                  realtime: bool = False,
                   pose_source: PoseSource | None = None,
                   reference: JointReference | None = None,
                   controller_object: Controller | None = None,
@@ -114,7 +120,10 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         plant: the plant (None: built from the scenario and seed when the run is simulated or
             the backend is a factory; False: none, real motors). With a backend and no plant
             the start torque is the controller model's gravity.
-        wrap_backend: wraps the backend before the run (e.g. wall-clock pacing).
+        wrap_backend: wraps the backend before the run (e.g. a stand-in sensor).
+        realtime: pace the backend to the wall clock
+            (:class:`~ama_pin.experiment.pacing.RealtimeBackend`; what is seen live is what
+            would happen on the arm).
         pose_source: where the drone poses come from (default: the scenario's simulated
             ``[pose_sensor]`` on the plant, if it has one).
         reference: a joint reference in place of the scenario's path (an excitation; base
@@ -156,11 +165,19 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         reference = make_reference(scenario, arm, train=train, quiet=quiet)
     if wrap_backend is not None:
         backend = wrap_backend(backend)
+    if realtime:
+        backend = RealtimeBackend(backend)
     limit_nm = planning_torque_limit_nm(settings, backend)  # decided at load, planned within
-    u_start = start_torque(scenario, plant, dynamics, reference.q_rad[0])
+    holding = hold_dynamics(scenario, arm, dynamics)
+    u_start = start_torque(scenario, plant, dynamics if plant is not None else holding,
+                           reference.q_rad[0])
     check_holding_torque(u_start, limit_nm, settings, backend)
     if limit_nm < settings.limits.torque_limit_nm:
         settings = replace(settings, limits=replace(settings.limits, torque_limit_nm=limit_nm))
+    if plant is not None and not simulated:  # an emulated arm: its model is the scenario's plant
+        spec = scenario.plant
+        holding = FullDynamics(arm.with_payload(spec.payload_kg, spec.link_mass_scale),
+                               name="the scenario's plant model (emulated arm)")
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (assemble finds "
                           "or trains it)", "argument")
@@ -169,7 +186,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     u_start = np.array(u_start, float)
     u_start.setflags(write=False)
     return RunSetup(scenario, controller, int(seed), arm, settings, dynamics, reference, plant,
-                    backend, simulated, tracker, u_start, sensor_noise(scenario, backend),
+                    backend, simulated, tracker, u_start, holding, sensor_noise(scenario, backend),
                     compensator if controller in COMPENSATED else None, controller_object)
 
 
@@ -192,8 +209,10 @@ def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = 
     ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
     is False; then a missing training is a ConfigError); cached, read-only arrays."""
     arm = arm or scenario_arm(scenario)
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     ref = scenario.reference
+    sample_checked_path(np.array(ref.control_points_m), ref.duration_s,  # geometry first:
+                        scenario.control_period_s, arm.geometry)          # before any training
+    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
     return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
                              ref.branch, arm.description.source)
 
@@ -291,10 +310,22 @@ def _coerce(current, value, field: str):
     raise ConfigError(field, f"expected a value like {current!r}, got {value!r}", "scenario")
 
 
+def hold_dynamics(scenario: Scenario, arm: Arm, dynamics: Dynamics) -> Dynamics:
+    """The gravity model that holds real motors at the start: the controller's model when it
+    is the identified arm (or the full one), or when the scenario asks for the controller
+    model's gravity by name (``start_torque = "nominal-gravity"``), else the full model of the
+    arm description — never the paper's nominal model by default. (An emulated arm is held
+    with the scenario's plant model, which is its truth.)"""
+    if scenario.controller.model in ("identified", "full") or (
+            scenario.controller.start_torque == "nominal-gravity"):
+        return dynamics
+    return FullDynamics(arm.model, name="full model of the arm description")
+
+
 def start_torque(scenario: Scenario, plant: Plant | None, dynamics: Dynamics,
                  q0: np.ndarray) -> np.ndarray:
-    """u(−1): the true holding torque of the loaded plant, or the controller model's gravity
-    (asked for by the scenario, or on real motors, where no plant model is the truth)."""
+    """u(−1): the true holding torque of the loaded plant, or the gravity of ``dynamics``
+    (asked for by the scenario; on real motors ``dynamics`` is :func:`hold_dynamics`)."""
     if scenario.controller.start_torque == "nominal-gravity" or plant is None:
         return np.asarray(dynamics.gravity(q0), float)
     return plant.holding_torque(q0)

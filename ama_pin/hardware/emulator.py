@@ -14,7 +14,7 @@ Firmware-like behaviour (``firmware=True``, the default; each part can be set on
 - replies packed by truncation and *wrapped*, not clamped, beyond a range (``wrap_replies``);
 - the reported velocity and torque through first-order filters (``velocity_filter_hz``, the
   motor's V_BW; ``torque_filter_hz``): they lag the truth, as Damiao's do;
-- registers (0x7FF frames: read, write, store) — MST_ID, ESC_ID, TIMEOUT, CTRL_MODE,
+- registers (0x7FF frames: read, write; a store is not answered) — MST_ID, ESC_ID, TIMEOUT, CTRL_MODE,
   PMAX/VMAX/TMAX, V_BW — at factory values (TIMEOUT 0, MIT mode, the motors file's ranges)
   unless ``registers`` overrides them; ESC_ID/MST_ID writes re-id the motor;
 - the motor's watchdog is the TIMEOUT register: *off* until the host writes it (factory 0), then
@@ -50,7 +50,7 @@ from ama_pin.hardware import damiao_registers as dr
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.bus_timing import frame_time_s
 from ama_pin.hardware.motors import MotorConfig, MotorsConfig
-from ama_pin.hardware.transport import CAN_ERR_BUSOFF
+from ama_pin.hardware.transport import CAN_ERR_BUSOFF, bus_options
 
 log = logging.getLogger(__name__)
 
@@ -240,7 +240,8 @@ class MotorEmulator:
         import can  # lazy
 
         self._can = can
-        self._buses = {c: can.Bus(interface=self.interface, channel=c) for c in sorted(self.channels)}
+        self._buses = {c: can.Bus(interface=self.interface, channel=c, **bus_options(self.interface))
+                       for c in sorted(self.channels)}
         self._plant_time_s = time.perf_counter()
         # the emulator shares the GIL with the control loop: a short switch interval bounds how
         # long a busy controller step can delay a reply (default 5 ms, half a 100 Hz period)
@@ -465,10 +466,9 @@ class MotorEmulator:
         reply_id = st.reply_id
         if req.op == dr.Op.WRITE and req.register in st.registers:
             st.registers[req.register] = req.value
-        if req.op in (dr.Op.READ, dr.Op.WRITE):
-            value = st.registers.get(req.register, 0)
-        else:
-            value = 0
+        if req.op not in (dr.Op.READ, dr.Op.WRITE):
+            return  # a store (or refresh) gets no register answer, as in the vendor's driver
+        value = st.registers.get(req.register, 0)
         answer = dr.encode_register_reply(req.esc_id, req.op, req.register, value)
         ready = rx_end + self.latency_s
         self._queue_at(self._bus_slot(channel, ready, reply_id, answer), channel, reply_id, answer)

@@ -22,9 +22,12 @@ from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.hardware.mit_codec import MitRanges
 from ama_pin.hardware.profiles import DEFAULT_PROFILE, PROFILES
+from ama_pin.hardware.start_config import StartConfig, read_start
 from ama_pin.core.resources import DEFAULT_MOTORS
 
-INTERFACES = ("socketcan", "virtual")
+INTERFACES = ("socketcan", "virtual", "udp_multicast")
+"""python-can interfaces a motors file may name: a real bus, the in-process virtual bus, and
+udp_multicast (a bus between processes on one host: the host-death tests)."""
 STOP_MODES = ("limp", "damped")
 DAMIAO_MAX_ESC_ID = 0xF
 """Damiao ESC ids stay in 1…15: D0 of a reply is ``esc_id | status << 4``, not masked, so a
@@ -110,6 +113,13 @@ class SafetyConfig:
             ``damped_duration_s``, then disables (motor-side faults still go limp at once).
         damped_kd: damping of the damped stop [N·m·s/rad, motor side].
         damped_duration_s: length of the damped stop [s].
+        max_tracking_error_rad: a joint farther than this from the run's reference on
+            ``tracking_error_steps`` control steps in a row stops the run [rad].
+        tracking_error_steps: that number of steps (≥ 1).
+        max_stall_s: two consecutive loop events (a step's start, its wake-up at the deadline)
+            further apart than this on the monotonic clock stop the run: the host stalled [s].
+        disable_deadline_s: how long a stop keeps sending disable frames to a motor whose
+            reply has not confirmed it [s].
     """
 
     max_temperature_c: float = 80.0
@@ -127,6 +137,10 @@ class SafetyConfig:
     stop: str = "limp"
     damped_kd: float = 0.5
     damped_duration_s: float = 0.5
+    max_tracking_error_rad: float = 0.2
+    tracking_error_steps: int = 5
+    max_stall_s: float = 0.1
+    disable_deadline_s: float = 0.25
 
     def motor_timeout(self, control_period_s: float) -> float:
         """The motors' watchdog [s] to write (TIMEOUT): the file's, else a few periods."""
@@ -151,7 +165,8 @@ class MotorConfig:
         zero_offset_rad: motor position at joint zero [rad].
         gear_ratio: joint reduction outside the motor (≥ 1 slows the joint).
         position_limits_rad: (lo, hi) joint limits [rad]; beyond them the run stops.
-        torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing).
+        torque_limit_nm: |τ_joint| never exceeds this [N·m] (clamped before packing); default
+            the profile's datasheet peak torque times ``gear_ratio``.
         channel: the CAN channel of this motor (one bus per motor; default the ``[bus]`` one).
     """
 
@@ -206,6 +221,7 @@ class MotorsConfig:
     motors: tuple[MotorConfig, ...]
     source: str = ""
     loop: LoopConfig = LoopConfig()
+    start: StartConfig = StartConfig()
 
     @property
     def torque_limit_nm(self) -> np.ndarray:
@@ -263,6 +279,7 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
                            velocity_rad_s=_pair(f, "velocity_range_rad_s", base.velocity_rad_s),
                            torque_nm=_pair(f, "torque_range_nm", base.torque_nm),
                            kp=_pair(f, "kp_range", base.kp), kd=_pair(f, "kd_range", base.kd))
+        gear_ratio = f.float("gear_ratio", 1.0, positive=True)
         direction = f.int("direction", 1, minimum=-1)
         if direction not in (-1, 1):
             raise f.error("direction", f"expected 1 or -1, got {direction}")
@@ -270,9 +287,10 @@ def _read_motor(table: dict, prefix: str, source: str) -> MotorConfig:
             joint=joint, name=name, profile=profile_name, protocol=profile.protocol,
             can_id=can_id, reply_id=reply_id, ranges=ranges, direction=direction,
             zero_offset_rad=f.float("zero_offset_rad", 0.0),
-            gear_ratio=f.float("gear_ratio", 1.0, positive=True),
+            gear_ratio=gear_ratio,
             position_limits_rad=_pair(f, "position_limits_rad", None),
-            torque_limit_nm=f.float("torque_limit_nm", positive=True),
+            torque_limit_nm=f.float("torque_limit_nm", profile.peak_torque_nm * gear_ratio,
+                                    positive=True),
             channel=f.str("channel", ""))
         _check_motor_ranges(motor, f)
     return motor
@@ -354,7 +372,14 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
                 stop=s.str("stop", "limp", choices=STOP_MODES),
                 damped_kd=s.float("damped_kd", d.damped_kd, positive=True),
                 damped_duration_s=s.float("damped_duration_s", d.damped_duration_s,
-                                          positive=True))
+                                          positive=True),
+                max_tracking_error_rad=s.float("max_tracking_error_rad",
+                                               d.max_tracking_error_rad, positive=True),
+                tracking_error_steps=s.int("tracking_error_steps", d.tracking_error_steps,
+                                           minimum=1),
+                max_stall_s=s.float("max_stall_s", d.max_stall_s, positive=True),
+                disable_deadline_s=s.float("disable_deadline_s", d.disable_deadline_s,
+                                           positive=True))
             if safety.motor_timeout_s == 0 and not safety.allow_no_motor_watchdog:
                 raise s.error("motor_timeout_s", "0 switches the motors' own watchdog off (a "
                               "hung or powered-off host would leave the last torque applied for "
@@ -380,7 +405,9 @@ def load_motors(path: str | Path | None = None, n_joints: int = 3) -> MotorsConf
         if not 1.0 <= safety.stale_after_periods <= 5.0:
             raise ConfigError("safety.stale_after_periods",
                               f"expected 1–5 periods, got {safety.stale_after_periods}", source)
+        with f.sub("start", {}) as st:
+            start = read_start(st)
         motors = [_read_motor(t, f"motors[{i}]", source) for i, t in enumerate(f.tables("motors"))]
     _check_ids(motors, n_joints, source, bus.channel)
     return MotorsConfig(bus=bus, safety=safety, motors=tuple(sorted(motors, key=lambda m: m.joint)),
-                        source=source, loop=loop)
+                        source=source, loop=loop, start=start)

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 from ama_pin.core.errors import RunFailed
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.motors import MotorsConfig
+from ama_pin.hardware.transport import bus_options
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class ScanResult:
     position_rad: float | None = None
     temperature_mos_c: float | None = None
     temperature_rotor_c: float | None = None
+    bus_voltage_v: float | None = None
     latency_ms: float | None = None
 
     def as_dict(self) -> dict:
@@ -48,7 +50,8 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
     interface = interface or config.bus.interface
     channel = channel or config.bus.channel
     try:
-        bus = can.Bus(interface=interface, channel=channel, bitrate=config.bus.bitrate)
+        bus = can.Bus(interface=interface, channel=channel, bitrate=config.bus.bitrate,
+                      **bus_options(interface))
     except (can.CanError, OSError, ValueError) as exc:
         raise RunFailed(f"cannot open CAN bus {interface}:{channel} ({exc})") from exc
     heard: dict[int, tuple[mc.MitReply, float]] = {}
@@ -88,5 +91,5 @@ def scan_motors(config: MotorsConfig, interface: str | None = None, channel: str
                                   error_code=r.error_code, position_rad=q,
                                   temperature_mos_c=r.temperature_mos_c,
                                   temperature_rotor_c=r.temperature_rotor_c,
-                                  latency_ms=latency * 1e3))
+                                  bus_voltage_v=r.bus_voltage_v, latency_ms=latency * 1e3))
     return results, notes

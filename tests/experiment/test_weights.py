@@ -126,6 +126,7 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
     default = controller_settings(scenario, arm)
     fields = dataclasses.asdict(default)
     fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
+    fields.pop("ofmpc"), fields.pop("pid")                # never read by the training
     assert settings_sha256(default) == sha256_of(fields)
 
 

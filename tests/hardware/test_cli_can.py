@@ -1,6 +1,9 @@
 """``ama can scan`` against the emulator on the virtual bus."""
 
 import json
+import re
+
+import pytest
 
 from ama_pin.cli import main
 from ama_pin.hardware.emulator import MotorEmulator
@@ -39,3 +42,41 @@ def test_scan_emulate_needs_virtual(motors_file):
     path, _ = motors_file()
     assert main(["can", "scan", "--motors", str(path), "--interface", "socketcan",
                  "--emulate"]) == 2
+
+
+@pytest.mark.parametrize("action", [None, "scan", "read-registers", "set-id", "set-timeout",
+                                    "clear"])
+def test_every_can_subcommand_has_a_complete_description(action, capsys):
+    """``ama can [ACTION] --help`` shows a description of whole sentences (none cut off), that
+    says the bus lock refuses it during a run; scan's keeps its safety warning."""
+    argv = ["can"] + ([action] if action else []) + ["--help"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    after_usage = out.split("\n\n", 1)[1]
+    description = " ".join(after_usage.split("\n\n")[0].split())
+    assert not description.startswith(("options:", "positional arguments:")), out
+    assert description.endswith("."), f"cut off: {description!r}"
+    assert len(re.findall(r"\. ", description)) >= 1, description
+    assert "Refused while a run holds the bus" in description
+    if action == "scan":
+        assert "never scan a bus whose arm is running" in description
+        assert "disable frame" in description
+
+
+def test_scan_reads_the_katz_firmwares_seven_byte_reply(kit, motors_file, capsys):
+    """Three AK80-6 behind the open-firmware model (7-byte replies, D6 = bus voltage, all on
+    master id 0): every motor answers, and the voltage reads back within half a step of the
+    24 V supply (step 40/255 V)."""
+    path, channel = motors_file()
+    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
+    for rid in ("0x11", "0x12", "0x13"):
+        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
+    path.write_text(text)
+    from ama_pin.hardware.emulator import StaticPlant
+
+    with kit.open_firmware().OpenFirmwareArm(load_motors(path), StaticPlant(), channel=channel):
+        code = main(["can", "scan", "--motors", str(path), "--json"])
+    assert code == 0
+    motors = json.loads(capsys.readouterr().out)["motors"]
+    assert [m["answered"] for m in motors] == [True] * 3
+    assert all(abs(m["bus_voltage_v"] - 24.0) <= 0.5 * 40 / 255 + 1e-9 for m in motors)

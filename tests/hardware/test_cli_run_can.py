@@ -11,30 +11,56 @@ from ama_pin.experiment.setup import make_reference
 from ama_pin.experiment.scenario import load_scenario
 
 
-def _short_scenario(tmp_path, duration_s=0.5):
+def _short_scenario(tmp_path, duration_s=0.5, trackable=False):
     text = (SCENARIO_DIR / "standard.toml").read_text()
     text = text.replace('name = "standard"', 'name = "standard-short"')
     text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
+    if trackable:  # a path the controllers can track in 0.5 s (the standard one takes 5 s)
+        start = text.index("control_points_m")
+        text = text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], " \
+            "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:]
     path = tmp_path / "short.toml"
     path.write_text(text)
     return path
 
 
+def _starved(report) -> bool:
+    """Whether the shared machine starved a CAN run (its loop slipped by half a period, or
+    skipped a deadline): such a run says nothing about the code (tests/hardware/conftest.py)."""
+    stats = report.get("backend_stats", {})
+    return (stats.get("skipped_deadlines", 0) > 0
+            or (stats.get("period_error", {}).get("max_us") or 0.0) > 0.5 * 0.01 * 1e6)
+
+
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
-    """A 0.5 s MPC run over CAN frames completes (exit 0) with the CAN backend's metrics."""
+    """A 0.5 s offset-free MPC run over CAN frames on a path it can track in that time completes
+    (exit 0) with the CAN backend's metrics and tracks as the same run on the simulated plant
+    does (within 30 %; a run the shared machine starved is repeated, at most three times)."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
                                 joint_limit_nm=10.0)
-    scenario = _short_scenario(tmp_path)
-    code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
-                 "--interface", "virtual", "--channel", channel, "--motors", str(path),
-                 "--emulate", "--no-figures", "--out", str(tmp_path / "out"), "--json"])
-    captured = capsys.readouterr()
-    if code != 0 and "no valid reply" in captured.err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {captured.err[-300:]}")
+    scenario = _short_scenario(tmp_path, trackable=True)
+    # the same run on the simulated plant (no bus) first
+    assert main(["run", "--scenario", str(scenario), "--controller", "ofmpc", "--no-figures",
+                 "--out", str(tmp_path / "sim"), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    for attempt in range(3):
+        code = main(["run", "--scenario", str(scenario), "--controller", "ofmpc", "--backend",
+                     "can", "--interface", "virtual", "--channel", channel, "--motors", str(path),
+                     "--emulate", "--no-figures", "--out", str(tmp_path / f"out{attempt}"),
+                     "--json"])
+        captured = capsys.readouterr()
+        report = json.loads((tmp_path / f"out{attempt}" / "metrics.json").read_text())
+        close = (code == 0 and abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"])
+                 <= 0.3 * sim["rms_cartesian_m"])
+        if close or not _starved(report):
+            break
     assert code == 0, captured.err
     report = json.loads(captured.out)
     assert (report["backend"], report["status"], report["n_steps"]) == ("can", "completed", 51)
-    assert report["constraint_violations"] == 0 and report["rms_cartesian_m"] < 1.0
+    # the CAN run tracks as well as the simulated one, within 30 % (the bus's latency and the
+    # codec's steps; a loaded machine's late samples add up to ~25 %)
+    assert report["constraint_violations"] == 0
+    assert abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"]) <= 0.3 * sim["rms_cartesian_m"]
 
 
 def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
@@ -42,7 +68,7 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     lo, hi = q0[0] - 0.005, q0[0] + 0.005
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"},
                                 joint_limit_nm=10.0)
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
@@ -71,7 +97,7 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     run.mcap up to the stop are on disk; mcap's reader and `ama log show` read them."""
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
-    path, channel = motors_file(replace={"position_limits_rad = [-6.2832, 6.2832]":
+    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
                                          f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
                                          f"{q0[0] + 0.005:.4f}]"},
                                 joint_limit_nm=10.0)
@@ -83,6 +109,11 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["status"] == "stopped"
     assert "beyond its limits" in metrics["reason"]
+    # which motors confirmed the disable, in the metrics and in the reason
+    assert metrics["backend_stats"]["stop"]["confirmed_disabled"] == [1, 2, 3]
+    assert metrics["backend_stats"]["stop"]["unconfirmed"] == {}
+    assert "joint(s) 1, 2, 3 confirmed disabled" in metrics["reason"]
+    assert metrics["backend_stats"]["motor_watchdog"]["2"]["armed"] is True
     counts, status = _read_mcap(out / "run.mcap")
     assert status["status"] == "stopped" and "beyond its limits" in status["reason"]
     assert counts["/ama/joint_states"] == metrics["n_steps"] > 0
@@ -100,8 +131,8 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     scenario = _short_scenario(tmp_path)
     old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
            'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
-           'position_limits_rad = [-6.2832, 6.2832]\ntorque_limit_nm = 10.0')
-    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 10.0",
+           'position_limits_rad = [-2.0944, 1.0472]\ntorque_limit_nm = 7.0')
+    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 7.0",
                                                           "torque_limit_nm = 5.0")})
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -142,8 +173,6 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
     proc.send_signal(getattr(signal, sig))
     err = "".join(lines) + proc.stderr.read()
     assert proc.wait(timeout=60) == 130, err
-    if "no valid reply" in err:
-        pytest.skip(f"the shared machine starved the in-process emulator: {err[-300:]}")
     assert "interrupted" in err and "LIMP" in err, err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]

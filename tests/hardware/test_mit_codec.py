@@ -116,7 +116,19 @@ def test_truncated_replies_rejected():
     with pytest.raises(mc.FrameError):
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
     with pytest.raises(mc.FrameError):
-        mc.decode_reply(bytes.fromhex("057FFF7FF7FF23"), AK, "katz")
+        mc.decode_reply(bytes.fromhex("057FFF7FF7"), AK, "katz")
+
+
+def test_katz_seven_byte_reply_carries_the_bus_voltage():
+    """The Katz firmware's reply (``pack_reply``, DLC 7): D6 = (int)(V_bus · 255/40). A 24.0 V
+    supply packs to 153 (24 · 255/40 = 153.0); decoded at the bin centre: 153.5 · 40/255 V."""
+    frame = bytes.fromhex("037FFF7FF7FF") + bytes([int(24.0 * 255 / 40)])
+    assert frame[6] == 153
+    r = mc.decode_reply(frame, AK, "katz")
+    assert r.motor_id == 3 and r.status is None and r.error_code is None
+    assert r.bus_voltage_v == pytest.approx(153.5 * 40 / 255, abs=1e-12)
+    assert abs(r.bus_voltage_v - 24.0) <= 0.5 * 40 / 255 + 1e-12
+    assert r.position_rad == pytest.approx(32767.5 * 25 / 65535 - 12.5, abs=1e-12)
 
 
 def test_reply_decoding_is_unbiased_for_truncated_packing():
@@ -144,6 +156,23 @@ def test_reply_wraps_beyond_range_like_firmware():
     assert wrapped.velocity_rad_s == pytest.approx(-28.0, abs=0.03)
     clamped = mc.decode_reply(mc.encode_reply(r, DM, "damiao"), DM, "damiao")
     assert clamped.velocity_rad_s == pytest.approx(30.0, abs=1e-9)
+
+
+
+@pytest.mark.parametrize("field, bits", [("position_rad", 16), ("torque_nm", 12)])
+def test_reply_wrap_applies_to_position_and_torque_too(field, bits):
+    """A value at lo + 2·(hi − lo) packs to floor(2·(2^bits − 1)) = 2^(bits+1) − 2, whose low
+    bits are 2^bits − 2 with wrap=True (the firmware), and clamps to 2^bits − 1 without."""
+    lo, hi = getattr(DM, field)
+    values = {"position_rad": 0.0, "velocity_rad_s": 0.0, "torque_nm": 0.0,
+              field: lo + 2.0 * (hi - lo)}
+    r = mc.MitReply(motor_id=1, **values)
+
+    def raw(data):
+        return (data[1] << 8 | data[2]) if field == "position_rad" else ((data[4] & 0xF) << 8
+                                                                           | data[5])
+    assert raw(mc.encode_reply(r, DM, "damiao", wrap=True)) == (1 << bits) - 2
+    assert raw(mc.encode_reply(r, DM, "damiao")) == (1 << bits) - 1
 
 
 # Asymmetric bit patterns: every nibble differs, so a swapped byte, a lost shift or an & for an |
@@ -225,8 +254,8 @@ def test_reply_protocol_and_length_errors():
         mc.decode_reply(bytes(8), DM, "can-fd")
     with pytest.raises(mc.FrameError, match="Damiao reply must have 8 bytes, got 4: 117fff7f"):
         mc.decode_reply(bytes.fromhex("117FFF7F"), DM, "damiao")
-    with pytest.raises(mc.FrameError, match="Katz/AK reply must have 6 or 8 bytes, got 7"):
-        mc.decode_reply(bytes(7), AK, "katz")
+    with pytest.raises(mc.FrameError, match="Katz/AK reply must have 6, 7 or 8 bytes, got 5"):
+        mc.decode_reply(bytes(5), AK, "katz")
 
 
 def test_status_names_of_none_and_unknown_codes():
