@@ -18,7 +18,8 @@ import pytest
 
 pytest.importorskip("numba")
 
-from ama_pin.control import kernels  # noqa: E402
+from ama_pin.control import kernels
+from ama_pin.control.ofmpc import OffsetFreeObserver  # noqa: E402
 from ama_pin.control.factory import CONTROLLERS, make_controller  # noqa: E402
 from ama_pin.core.errors import ConfigError  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
@@ -216,7 +217,8 @@ def test_finish_clips_into_both_limits_and_flags_them():
 
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_the_kernel_setting_picks_the_kernels(arm, controller):
-    """kernel = "compiled" builds the compiled MPC step and estimator, "python" neither (the
+    """kernel = "compiled" builds the compiled MPC step and estimator (ofmpc: its MPC step; its
+    observer stays in numpy), "python" neither (the
     whole-run comparison above cannot tell a swapped choice: it compares the two with each
     other)."""
     scenario = load_scenario("standard")
@@ -229,7 +231,9 @@ def test_the_kernel_setting_picks_the_kernels(arm, controller):
         if hasattr(ctl, "_compiled"):                          # the MPC family
             assert (ctl._compiled is not None) == compiled
         estimator = getattr(ctl, "estimator", None)
-        if estimator is not None:
+        if controller == "ofmpc":     # its observer stays in numpy (control/ofmpc.py)
+            assert isinstance(estimator, OffsetFreeObserver)
+        elif estimator is not None:
             assert isinstance(estimator, kernels.CompiledEstimator) == compiled
         assert hasattr(ctl, "_compiled") or estimator is not None or controller == "pid"
 
