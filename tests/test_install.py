@@ -56,20 +56,21 @@ def _sh(*cmd, cwd, env=None, timeout=300):
 
 @pytest.mark.slow
 def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
-    """Build → install the wheel into a fresh venv (numpy, Pinocchio… from the environment the
-    tests run in, a venv or not) → `ama info`, a 0.3 s `ama run` with figures and scene, and
-    the standard MPC + RBF run (shipped weights, < 1 mm, no violation) from a temporary folder:
-    exit 0, outputs written there, the package imported from the venv, nothing written into
-    the package."""
+    """Build (the compiled plant included) → install the wheel into a fresh venv (numpy,
+    Pinocchio… from the environment the tests run in, a venv or not) → its plant is the compiled
+    one → `ama info`, a 0.3 s `ama run` with figures and scene, and the standard MPC + RBF run
+    (shipped weights, < 1 mm, no violation) from a temporary folder: exit 0, outputs written
+    there, the package imported from the venv, nothing written into the package."""
     pytest.importorskip("wheel", reason="building the wheel needs the 'wheel' package (dev extra)")
     src = tmp_path / "src"
     src.mkdir()
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, src / name)
     shutil.copytree(ROOT / "ama_pin", src / "ama_pin",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.so"))  # built here
+    shutil.copy(ROOT / "setup.py", src / "setup.py")
     _sh(sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation", "-q",
-        "-w", tmp_path / "dist", cwd=src)
+        "-w", tmp_path / "dist", cwd=src, timeout=1200)    # the compiled plant: minutes
     wheel = next((tmp_path / "dist").glob("ama_pin-*.whl"))
     venv = tmp_path / "venv"
     py = _fresh_venv(venv)
@@ -85,6 +86,9 @@ def test_wheel_installs_into_a_fresh_venv_and_runs_from_anywhere(tmp_path):
     shipped = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
                for p in (package / "data").glob("*.npz")}
     assert set(shipped) >= {"ik_weights.npz", "compensator_standard.npz"}
+    rk4 = _sh(py, "-c", "from ama_pin.model.robot import load_arm; from ama_pin.sim.plant "
+                 "import Plant; print(Plant(load_arm()).rk4)", cwd=work, env=env)
+    assert rk4.strip() == "compiled", "the wheel's compiled plant was not built or not loaded"
 
     ama = venv / "bin" / "ama"
     info = json.loads(_sh(ama, "info", "--json", cwd=work, env=env))

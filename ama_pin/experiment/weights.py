@@ -67,15 +67,20 @@ SETTINGS_OMITTED_AT_DEFAULT = ("state_estimator",)
 """Controller-settings fields added after weights were shipped: left out of the settings hash at
 their default, so the settings of every existing scenario hash as before."""
 _DEFAULT_SETTINGS = ControllerSettings()
+SETTINGS_THE_TRAINING_NEVER_READS = ("kernel", "ofmpc", "pid")
+"""Controller-settings fields outside the settings hash: the compiled step computes what the
+Python one does, and the compensator's training runs only the MPCs with and without the RBF
+(never ``ofmpc`` or ``pid``), so their tuning leaves every compensator's key alone."""
 
 
 def settings_sha256(settings) -> str:
     """SHA-256 of the controller settings (every field of the settings dataclass but
-    ``kernel``: the compiled step computes what the Python one does, so both share weights;
+    :data:`SETTINGS_THE_TRAINING_NEVER_READS`;
     fields added after weights were shipped, :data:`SETTINGS_OMITTED_AT_DEFAULT`, only when they
     differ from their default)."""
     fields = dataclasses.asdict(settings)
-    fields.pop("kernel", None)
+    for name in SETTINGS_THE_TRAINING_NEVER_READS:
+        fields.pop(name, None)
     for name in SETTINGS_OMITTED_AT_DEFAULT:
         if getattr(settings, name, None) == getattr(_DEFAULT_SETTINGS, name):
             fields.pop(name, None)

@@ -1,6 +1,7 @@
-"""The published headline, recomputed: the README's held-out means of MPC + RBF and of the
-offset-free MPC on the standard scenario (seeds 200–219) are run again from the current code
-and compared with docs/results/paper_tables.json to 1e-8 m, and with the README's table."""
+"""The published headline, recomputed: the README's held-out means of MPC + RBF (its shipped
+settings, the paper's reproduction) and of the offset-free MPC (its shipped defaults, the tuned
+ones) on the standard scenario (seeds 200–219) are run again from the current code and compared
+with docs/results/equal_terms.json to 1e-8 m, and with the README."""
 
 from __future__ import annotations
 
@@ -14,10 +15,10 @@ import pytest
 pytestmark = pytest.mark.slow  # 40 closed-loop runs of 5 s (about a minute on 2 cores)
 
 ROOT = Path(__file__).resolve().parents[2]
-RESULTS = ROOT / "docs" / "results" / "paper_tables.json"
+RESULTS = ROOT / "docs" / "results" / "equal_terms.json"
 HEADLINE_CELL = {"scenario": "standard", "path": "training", "plant": "trained",
                  "sensor": "ideal", "model": "", "online_learning": True, "input_delay_s": 0.0,
-                 "torque_gain": 1.0}
+                 "torque_gain": 1.0, "tuned": False}
 
 
 def _published(controller: str) -> tuple[dict, list[int]]:
@@ -50,5 +51,9 @@ def test_readme_held_out_mean_is_what_the_code_gives(controller):
     lost = int(np.sum([r["rms_cartesian_m"] is not None and r["rms_cartesian_last_1s_m"] > LOST_M
                        for r in runs]))
     assert lost == cell["lost"]
-    shown = re.split(r"\s*\|\s*", _readme_row(controller))[2]  # the training-path column
-    assert shown.startswith(f"{float(f'{rms.mean() * 1e3:.3g}'):g} / ")
+    mean_mm = f"{float(f'{rms.mean() * 1e3:.3g}'):g}"
+    if controller == "ofmpc":  # its defaults are its tuned settings: the equal-terms row
+        shown = re.split(r"\s*\|\s*", _readme_row("ofmpc (tuned)"))[2]  # training path
+        assert shown.startswith(f"{mean_mm} / ")
+    else:  # the shipped MPC + RBF: the paper's reproduction
+        assert f"MPC + RBF **{mean_mm} mm**" in (ROOT / "README.md").read_text(encoding="utf-8")
