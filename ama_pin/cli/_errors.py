@@ -16,7 +16,9 @@ __all__ = ["ARGUMENT_FLAGS", "cli_message", "train_command"]
 
 ARGUMENT_FLAGS = {"out_dir": "--out", "out": "--out", "html": "--html", "seeds": "--seeds",
                   "rounds": "--rounds", "window": "--window", "emulate": "--emulate",
-                  "interface": "--interface", "trials": "--trials", "workers": "--workers"}
+                  "interface": "--interface", "model": "--model", "fit": "--fit",
+                  "prior_relative_std": "--prior-std", "trials": "--trials",
+                  "workers": "--workers"}
 """The flag of each library argument that a command passes through unchanged."""
 
 _ASSIGNMENT = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, ARGUMENT_FLAGS))
@@ -27,6 +29,8 @@ def train_command(exc: MissingLearnedPart) -> str:
     """The ``ama`` command that trains the part ``exc`` reports missing."""
     if exc.part == "ik":
         return f"ama train-ik --description {exc.description}"
+    if exc.part == "identified":
+        return f"ama run --scenario {exc.scenario} --model identified"
     if isinstance(exc, MissingTunedSettings):
         command = (f"ama tune --controller {exc.controller} --scenario {exc.scenario} "
                    f"--trials {exc.trials}")

@@ -24,6 +24,7 @@ from ama_pin.cli._common import (
     add_scenario_argument,
     add_backend_arguments,
     add_json_flag,
+    add_model_argument,
     add_scenario_argument,
     finite_float,
     print_json,
@@ -35,6 +36,7 @@ from ama_pin.core.progress import progress
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.experiment.excite import (EXCITATION_CONTROLLER, excitation_setup,
                                        prepare_excitation, run_excitation, write_excitation_log)
+from ama_pin.experiment.identified import resolve_model
 from ama_pin.experiment.scenario import load_scenario
 
 
@@ -45,6 +47,16 @@ def register(subparsers) -> None:
         description="Run an identification excitation (a finite Fourier series optimised for "
         "the regressor's condition number, at rest at both ends) in closed loop and write its "
         "log for `ama identify`.")
+    add_excitation_arguments(p, "--out")
+    add_arm_arguments(p, learned=True)
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def add_excitation_arguments(p, out_flag: str) -> None:
+    """The excitation's arguments (``ama excite``, ``ama identify --excite``): duration, period,
+    sweep, the log's folder (``out_flag``), scenario, controller and model, seeds, start pose,
+    backend, live viewer."""
     p.add_argument("--duration", type=finite_float("--duration"), default=20.0, metavar="S",
                    help="seconds: a whole number of excitation periods plus the friction sweep "
                    "(default 20)")
@@ -53,10 +65,11 @@ def register(subparsers) -> None:
     p.add_argument("--sweep", type=finite_float("--sweep"), default=ExcitationSettings.sweep_s,
                    metavar="S", help="the friction sweep at the end (constant-velocity passes "
                    "of every joint in both directions) [s] (default 10; 0: none)")
-    p.add_argument("--out", default="out/excite", metavar="DIR",
-                   help="output folder (default: out/excite/)")
+    p.add_argument(out_flag, dest="excite_out", default="out/excite", metavar="DIR",
+                   help="the excitation log's folder (default: out/excite/)")
     add_scenario_argument(p, "the plant, disturbances, noise and controller model")
     p.add_argument("--controller", default=EXCITATION_CONTROLLER, choices=CONTROLLERS)
+    add_model_argument(p)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--excitation-seed", type=int, default=0,
                    help="random start of the coefficient optimisation")
@@ -65,13 +78,18 @@ def register(subparsers) -> None:
                    "hardware the arm must be there)")
     add_backend_arguments(p)
     add_live_arguments(p)
-    add_arm_arguments(p, learned=True)
-    add_json_flag(p)
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:
     """Design, run and log the excitation."""
+    run_, log_path, scenario = excite(args)
+    _report(args, run_, log_path, scenario)
+    return 0
+
+
+def excite(args):
+    """Design, run and log the excitation of the arguments (:func:`add_excitation_arguments`);
+    returns (the run, the log's path, the scenario). Every backend rule is the closed loop's."""
     scenario = load_scenario(args.scenario)
     if args.seed < 0 or args.excitation_seed < 0:
         raise ConfigError("--seed", "expected seeds ≥ 0", "argument")
@@ -81,6 +99,8 @@ def run(args) -> int:
         raise ConfigError("--duration", "expected a positive duration and period", "argument")
     check_live_arguments(args)
     arm = load_arm_arg(args, scenario)
+    scenario = resolve_model(scenario, args.model, arm, train=may_train(args), quiet=args.json,
+                             on_hardware=args.backend != "sim")
     settings = replace(ExcitationSettings(), period_s=args.period, seed=args.excitation_seed,
                        sweep_s=args.sweep,
                        coulomb_smoothing_rad_s=scenario.plant.friction.coulomb_smoothing_rad_s)
@@ -107,11 +127,10 @@ def run(args) -> int:
                                       observer=None if live is None else live.observer)
             if live is not None:
                 live.finish(run_.result.log)
-            log_path = write_excitation_log(run_, Path(args.out))
-            _report(args, run_, log_path, scenario)
+            log_path = write_excitation_log(run_, Path(args.excite_out))
             if live is not None:
                 live.hold(args.viz_close_after)
-    return 0
+    return run_, log_path, scenario
 
 
 def _report(args, run_, log_path, scenario) -> None:

@@ -25,7 +25,7 @@ from ama_pin.cli._arm import description_arm, may_train
 from ama_pin.cli._backend import backend_arg, plant_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import (add_arm_arguments, add_backend_arguments, add_json_flag,
-                                 add_scenario_argument, print_json)
+                                 add_model_argument, add_scenario_argument, print_json)
 from ama_pin.cli._live import add_live_arguments, check_live_arguments, live_viewer
 from ama_pin.control.factory import CONTROLLERS
 from ama_pin.control.kernels import KERNELS
@@ -35,6 +35,8 @@ from ama_pin.core.progress import progress
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M, STATUS_LOST
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
+from ama_pin.experiment.identified import resolve_model
+from ama_pin.experiment.setup import scenario_arm
 from ama_pin.records.outputs import RunOutputs
 from ama_pin.experiment.scenario import PLANT_ENGINES, load_scenario
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
@@ -50,6 +52,7 @@ def register(subparsers) -> None:
         "(or on CAN motors) and write time series, metrics, figures and an offline 3-D scene.")
     add_scenario_argument(p)
     p.add_argument("--controller", default="mpc+rbf", choices=CONTROLLERS)
+    add_model_argument(p)
     p.add_argument("--seed", type=int, default=0, help="wind/sway phases and encoder noise")
     p.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     p.add_argument("--html", metavar="FILE", help="offline scene file (default: DIR/scene.html)")
@@ -153,9 +156,14 @@ def _run(args) -> int:
     if args.seed < 0:
         raise ConfigError("--seed", f"expected a seed ≥ 0, got {args.seed}", "argument")
     check_live_arguments(args)
+    arm = description_arm(args)
+    if args.model is not None:
+        scenario = resolve_model(scenario, args.model, arm or scenario_arm(scenario),
+                                 train=may_train(args), quiet=args.json,
+                                 on_hardware=args.backend != "sim")
     parts = _tuned_parts(args, scenario)
     with RunOutputs.prepare(args.out, args.html) as outputs:
-        setup = assemble(scenario, args.controller, args.seed, arm=description_arm(args),
+        setup = assemble(scenario, args.controller, args.seed, arm=arm,
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
                          realtime=args.realtime, kernel=args.kernel,
                          train=may_train(args), quiet=args.json, **parts)

@@ -8,6 +8,7 @@ from scipy.signal import butter, filtfilt
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.description import load_arm_description
+from ama_pin.model.identification import inertial_parameters
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.excitation import ExcitationSettings
 from ama_pin.experiment.build import make_wind
@@ -46,30 +47,42 @@ def test_acceleration_estimate_matches_the_plants_true_acceleration(excitation):
         assert np.sqrt(np.mean((ddq[inner, j] - true_smooth[inner, j]) ** 2)) < 0.1 * scale
 
 
-def test_identify_writes_a_consistent_description_that_validates(excitation, tmp_path):
-    """ama identify's library call: a loadable description (every inertia checked by the
-    reader), the payload of the standard plant within 15 % on this short log, and the held-out
-    torque error far below the nominal model's."""
-    _, path = excitation
+@pytest.mark.parametrize("fit", ["consistent", "scale+payload"])
+def test_identify_writes_a_consistent_description_that_validates(excitation, tmp_path, fit):
+    """ama identify's library call, either fit: a loadable description (every inertia checked
+    by the reader) whose 3-DOF model has the identified π, the held-out torque error far below
+    the nominal model's; scale + payload: the payload of the standard plant within 15 % on this
+    short log; consistent: the plant's gravity within 3 % on the logged configurations."""
+    run, path = excitation
     out = tmp_path / "arm.toml"
-    report = identify_logs([path], out, settings=IdentifySettings())
+    report = identify_logs([path], out, settings=IdentifySettings(fit=fit))
     desc = load_arm_description(out)
-    assert any(b.name == "identified_payload" for b in desc.bodies)
     assert desc.friction is not None
-    assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
     val = report["validation_torque_rms_nm"]
     assert np.sqrt(np.mean(np.square(val["identified"]))) < 0.2 * np.sqrt(np.mean(np.square(val["nominal"])))
-    # π = s·π_description + m_p·π_payload, and the payload sits on the last body only: every
-    # parameter of the other bodies is s·π_description, so its standard deviation is
-    # |π_i|·σ_s, the same relative spread σ_s / s as the mass scale's
-    scale = report["structured"]["mass_scale"]
-    assert 0 < scale["std"] < 0.1 * scale["value"]
-    others = [p for p in report["inertial_parameters"][:20] if abs(p["value"]) > 1e-9]
-    assert len(others) >= 8
-    for p in others:
-        assert p["std"] / abs(p["value"]) == pytest.approx(scale["std"] / scale["value"],
-                                                           rel=1e-9)
-    load_arm(out)  # builds
+    assert all(p["std"] >= 0 for p in report["inertial_parameters"])
+    identified = load_arm(out).model
+    np.testing.assert_allclose(inertial_parameters(identified),
+                               [p["value"] for p in report["inertial_parameters"]], atol=1e-9)
+    if fit == "scale+payload":
+        assert any(b.name == "identified_payload" for b in desc.bodies)
+        assert report["structured"]["payload_kg"]["value"] == pytest.approx(0.3, rel=0.15)
+        # π = s·π_description + m_p·π_payload, and the payload sits on the last body only: every
+        # parameter of the other bodies is s·π_description, so its standard deviation is
+        # |π_i|·σ_s, the same relative spread σ_s / s as the mass scale's
+        scale = report["structured"]["mass_scale"]
+        assert 0 < scale["std"] < 0.1 * scale["value"]
+        others = [p for p in report["inertial_parameters"][:20] if abs(p["value"]) > 1e-9]
+        assert len(others) >= 8
+        for p in others:
+            assert p["std"] / abs(p["value"]) == pytest.approx(scale["std"] / scale["value"],
+                                                               rel=1e-9)
+        return
+    plant = load_arm().with_payload(0.3, 1.15)
+    for q in run.result.log.q_true_rad[::50]:
+        g_true = pin.computeGeneralizedGravity(plant, plant.createData(), q)
+        g_fit = pin.computeGeneralizedGravity(identified, identified.createData(), q)
+        assert np.linalg.norm(g_fit - g_true) < 0.03 * np.linalg.norm(g_true)
 
 
 def test_read_log_refuses_bad_input(tmp_path):
@@ -141,6 +154,10 @@ def test_identified_model_settings_are_checked(tmp_path, lines, field):
     (["excite", "--duration", "15"], "whole number"),
     (["excite", "--backend", "sim", "--emulate"], "--backend can"),
     (["identify", "none.npz", "--out", "x.toml"], "no such file"),
+    (["identify", "--out", "x.toml"], "--excite"),
+    (["identify", "--excite", "a.npz", "--out", "x.toml"], "--excite"),
+    (["identify", "--excite", "--out", "x.toml", "--fit", "scale+payload", "--prior-std", "0"],
+     "--prior-std"),
 ])
 def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_path, monkeypatch):
     """ama excite / identify refuse bad input with exit 2 before any run, nothing written."""
@@ -150,6 +167,36 @@ def test_cli_bad_input_exits_2_naming_the_argument(argv, needle, capsys, tmp_pat
     assert main(argv) == 2
     assert needle in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_identify_excite_fits_the_excitation_it_ran_and_keeps_the_users_file(
+        excitation, tmp_path, monkeypatch, capsys):
+    """`ama identify --excite` hands its excitation arguments to the excitation of `ama excite`
+    (replaced here by one that returns the module's log) and fits that log; a second call
+    refuses the existing --out before any excitation (exit 2, the file unchanged), and --force
+    replaces it."""
+    import ama_pin.cli.identify as command
+    from ama_pin.cli import main
+
+    _, path = excitation
+    seen = []
+
+    def fake_excite(args):
+        seen.append((args.duration, args.period, args.scenario, args.excite_out))
+        return None, path, None
+
+    monkeypatch.setattr(command, "excite", fake_excite)
+    out = tmp_path / "arm.toml"
+    argv = ["identify", "--excite", "--duration", "8", "--period", "4", "--excite-out",
+            str(tmp_path / "log"), "--out", str(out)]
+    assert main(argv) == 0
+    assert seen == [(8.0, 4.0, "standard", str(tmp_path / "log"))]
+    written = out.read_text()
+    assert "identified_link3" in written and "not seen by this excitation" in capsys.readouterr().out
+    out.write_text(written + "# the user's note\n")
+    assert main(argv) == 2 and "exists" in capsys.readouterr().err
+    assert len(seen) == 1 and out.read_text().endswith("# the user's note\n")
+    assert main(argv + ["--force"]) == 0 and out.read_text() == written
 
 
 def _synthetic_log(excitation, plant, wind, rng, q_sigma_rad, dt_s=0.01, fine=5):
@@ -171,7 +218,8 @@ def test_friction_identified_under_the_standard_wind():
     """On a short synthetic excitation of the standard plant (0.3 kg, links ×1.15, viscous 0.05
     N·m·s/rad, Coulomb 0.1 N·m) with the standard wind (0.1 N·m at 0.5 Hz + 0.05 N·m at 1.3 Hz,
     random phases per joint) and encoder noise: the wind's two tones are found (to 0.01 Hz) and
-    fitted, and every friction coefficient comes within 10 %, the payload within 2 %. Fitted as
+    fitted, and every friction coefficient comes within 10 %, the payload within 2 % (the
+    consistent fit: viscous within 15 %, Coulomb within 10 %). Fitted as
     white noise (no tones), the wind puts a viscous coefficient more than 20 % off."""
     arm = load_arm()
     scenario = load_scenario("standard")
@@ -186,5 +234,10 @@ def test_friction_identified_under_the_standard_wind():
     assert np.all(np.abs(st.viscous_nm_s_rad / 0.05 - 1) < 0.1), st.viscous_nm_s_rad
     assert np.all(np.abs(st.coulomb_nm / 0.1 - 1) < 0.1), st.coulomb_nm
     assert st.payload_kg == pytest.approx(0.3, rel=0.02)
+    # the default, consistent fit: 30 inertial parameters beside the friction on a 4 s period
+    # (measured: viscous 2–12 % off, joint 2's trading with its inertia; Coulomb within 10 %)
+    viscous, coulomb = ident.friction()
+    assert np.all(np.abs(viscous / 0.05 - 1) < 0.15), viscous
+    assert np.all(np.abs(coulomb / 0.1 - 1) < 0.1), coulomb
     white = identify(train, arm, IdentifySettings(disturbance_tones=0)).structured
     assert np.max(np.abs(white.viscous_nm_s_rad / 0.05 - 1)) > 0.2
