@@ -126,9 +126,15 @@ def _summary(m: dict, paths: dict, notes: list[str]) -> str:
     for kind, path in paths.items():
         shown = path if not isinstance(path, list) else ", ".join(str(p) for p in path)
         lines.append(f"  {kind}: {shown}")
-    if m.get("nan_rows"):
+    nan_rows = m.get("nan_rows") or {}
+    n_steps = m.get("n_steps", 0)
+    absent = [k for k, v in nan_rows.items() if n_steps and v >= n_steps]
+    partial = {k: v for k, v in nan_rows.items() if k not in absent}
+    if partial:
         lines.append("  NaN in the log    " + ", ".join(f"{k} ({v} steps)"
-                                                      for k, v in m["nan_rows"].items()))
+                                                      for k, v in partial.items()))
+    if absent:   # a channel this run has no source for (e.g. no drone-pose sensor)
+        lines.append("  not measured      " + ", ".join(absent))
     lines += [f"  note: {n}" for n in notes]
     return "\n".join(lines)
 

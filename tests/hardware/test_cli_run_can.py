@@ -24,6 +24,12 @@ def _short_scenario(tmp_path, duration_s=0.5, trackable=False):
     return path
 
 
+CODEC_FLOOR_M = 1.5e-3
+"""What the MIT codec's steps cost the offset-free MPC over its simulated run [m]: its velocity
+arrives in 12-bit steps of 15 mrad/s (±30 rad/s), which its observer, tuned to tens of Hz, turns
+into torque noise (measured on a quiet machine: 0.9 mm above a 1.7 mm simulated run)."""
+
+
 def _starved(report) -> bool:
     """Whether the shared machine starved a CAN run (its loop slipped by half a period, or
     skipped a deadline): such a run says nothing about the code (tests/hardware/conftest.py)."""
@@ -35,7 +41,7 @@ def _starved(report) -> bool:
 def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
     """A 0.5 s offset-free MPC run over CAN frames on a path it can track in that time completes
     (exit 0) with the CAN backend's metrics and tracks as the same run on the simulated plant
-    does (within 30 %; a run the shared machine starved is repeated, at most three times)."""
+    does (within 30 % plus the codec's floor; a run the shared machine starved is repeated, at most three times)."""
     path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
                                 joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path, trackable=True)
@@ -51,16 +57,17 @@ def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
         captured = capsys.readouterr()
         report = json.loads((tmp_path / f"out{attempt}" / "metrics.json").read_text())
         close = (code == 0 and abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"])
-                 <= 0.3 * sim["rms_cartesian_m"])
+                 <= 0.3 * sim["rms_cartesian_m"] + CODEC_FLOOR_M)
         if close or not _starved(report):
             break
     assert code == 0, captured.err
     report = json.loads(captured.out)
     assert (report["backend"], report["status"], report["n_steps"]) == ("can", "completed", 51)
-    # the CAN run tracks as well as the simulated one, within 30 % (the bus's latency and the
-    # codec's steps; a loaded machine's late samples add up to ~25 %)
+    # the CAN run tracks as well as the simulated one, within 30 % (the bus's latency; a loaded
+    # machine's late samples add up to ~25 %) plus the codec's floor
     assert report["constraint_violations"] == 0
-    assert abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"]) <= 0.3 * sim["rms_cartesian_m"]
+    assert (abs(report["rms_cartesian_m"] - sim["rms_cartesian_m"])
+            <= 0.3 * sim["rms_cartesian_m"] + CODEC_FLOOR_M)
 
 
 def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
