@@ -22,8 +22,8 @@ from ama_pin.experiment.scenario import load_scenario
 pytestmark = pytest.mark.slow
 
 
-def metrics(scenario, controller, seed=0):
-    return run_scenario(load_scenario(scenario), controller, seed).metrics
+def metrics(scenario, controller, seed=0, **parts):
+    return run_scenario(load_scenario(scenario), controller, seed, **parts).metrics
 
 
 @pytest.mark.parametrize("controller", ["mpc+rbf", "mpc+rbf+dob"])
@@ -69,8 +69,10 @@ def test_world_path_held_within_two_millimetres():
 
 def test_inert_slew_rows_show_as_violations(monkeypatch):
     """Break the MPC on purpose (its QP's slew rows ±1e3 instead of ±1): its own command now
-    jumps past Δu_max and the loop counts violations; intact, it counts none."""
-    assert metrics("standard", "mpc")["constraint_violations"] == 0
+    jumps past Δu_max and the loop counts violations; intact, it counts none. (The Python step,
+    whose QP is MPCProblem's: the compiled step builds its rows in the kernel and is held to
+    the Python step by tests/control/test_kernels.py.)"""
+    assert metrics("standard", "mpc", kernel="python")["constraint_violations"] == 0
     original = MPCProblem.__init__
 
     def inert_slew_rows(self, *args, **kwargs):
@@ -79,6 +81,6 @@ def test_inert_slew_rows_show_as_violations(monkeypatch):
         self._upper[self._n_torque_rows:] = 1e3
 
     monkeypatch.setattr(MPCProblem, "__init__", inert_slew_rows)
-    m = metrics("standard", "mpc")
+    m = metrics("standard", "mpc", kernel="python")
     assert m["constraint_violations"] > 0
     assert m["clipped_steps"] == 0  # the controller's internal clip still hides it from the loop
