@@ -250,7 +250,10 @@ class ArmStages {
 }  // namespace
 
 NB_MODULE(_plant_rk4, m) {
-  m.doc() = "The plant's RK4 stages in C++ with Pinocchio's RNEA and CRBA (ama_pin.sim.plant_ext).";
+  m.doc() = "The plant's RK4 stages in C++ with Pinocchio's RNEA and CRBA (ama_pin.sim.compiled_plant).";
+  // Stages still held by a plant when the interpreter exits are freed with the process;
+  // nanobind would report each as a leak on stderr at shutdown.
+  nb::set_leak_warnings(false);
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<ArmStages>(m, "ArmStages")
       .def(nb::init<In<-1>, In<-1>, In<-1, 3>, In<-1, 4, 4>, In<-1>, In<-1, 3>, In<-1, 3, 3>,
