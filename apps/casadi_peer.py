@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 
-from ama_pin.bench.peer_problem import AFTER, HOLD, NU, NX, START, PeerProblem
+from ama_pin.bench.peer_problem import HOLD, NU, NX, START, PeerProblem
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.core.errors import AmaError
 from ama_pin.core.protocols import ControlOutput
@@ -109,12 +109,8 @@ class CasadiSQPMPC:
         """One solve; u(k) = u(k−1) + Δu_max v*(0), clipped into the limits."""
         p = self.problem
         n_p = p.horizon
-        q, dq = np.asarray(meas.q_rad, float), np.asarray(meas.dq_rad_s, float)
-        extra = np.zeros(3)
-        if self.base_feedforward is not None and meas.base is not None:
-            extra = -self.base_feedforward.torque(q, dq, meas.base)
-        start = min(k + 1, len(self._x_ref) - n_p)
-        x0 = p.initial_state(q, dq, self._u_prev)
+        x0, start, extra = p.step_inputs(k, meas, len(self._x_ref), self._u_prev,
+                                         self.base_feedforward)
         par = np.concatenate([x0, self._x_ref[start:start + n_p].ravel(), extra])
         args = dict(self._bounds, p=par, x0=self._shifted(x0))
         if self._lam_g is not None:

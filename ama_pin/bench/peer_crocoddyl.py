@@ -173,16 +173,11 @@ class CrocoddylCSQPMPC:
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """One receding-horizon solve; u(k) = u(k−1) + Δu_max v*(0), clipped into the limits."""
         p = self.problem
-        n_p = p.horizon
-        q, dq = np.asarray(meas.q_rad, float), np.asarray(meas.dq_rad_s, float)
-        extra = np.zeros(3)
-        if self.base_feedforward is not None and meas.base is not None:
-            extra = -self.base_feedforward.torque(q, dq, meas.base)
-        start = min(k + 1, len(self._x_ref) - n_p)
+        x0, start, extra = p.step_inputs(k, meas, len(self._x_ref), self._u_prev,
+                                         self.base_feedforward)
         for i, nd in enumerate(self._nodes):
             nd.x_ref = self._x_ref[start + max(i, 1) - 1]
             nd.tau_extra = extra
-        x0 = p.initial_state(q, dq, self._u_prev)
         self._shooting.x0 = x0
         xs = self._xs[1:] + [self._xs[-1]]
         xs[0] = x0

@@ -175,3 +175,16 @@ class PeerProblem:
                       ) -> np.ndarray:
         """x0 = [q, q̇, u(k−1), 0] (12,)."""
         return np.concatenate([q_rad, dq_rad_s, u_prev_nm, np.zeros(3)])
+
+    def step_inputs(self, k: int, meas, n_ref: int, u_prev_nm: np.ndarray, base_feedforward
+                    ) -> tuple[np.ndarray, int, np.ndarray]:
+        """What one receding-horizon solve at step ``k`` starts from, as our MPC sees it:
+        (x0 (12,), the first index of the reference window in a reference of ``n_ref`` samples,
+        the drone base's torque on the arm moved to the command side (3,) [N·m], 0 without
+        ``base_feedforward`` or a base in ``meas``)."""
+        q, dq = np.asarray(meas.q_rad, float), np.asarray(meas.dq_rad_s, float)
+        extra = np.zeros(3)
+        if base_feedforward is not None and meas.base is not None:
+            extra = -base_feedforward.torque(q, dq, meas.base)
+        start = min(k + 1, n_ref - self.horizon)
+        return self.initial_state(q, dq, u_prev_nm), start, extra

@@ -64,22 +64,35 @@ class RegisterClient:
         reply_ids = {motor.reply_id} | ({also_reply_id} if also_reply_id is not None else set())
         channel = self.config.channel_of(motor)
         self.buses.send(channel, dr.REGISTER_ID, data)
+
+        def answer(msg):
+            if msg.arbitration_id in reply_ids and not msg.is_extended_id:
+                return dr.decode_register_reply(bytes(msg.data), esc_id, op, register)
+            return None
+
+        reply = self._await(channel, answer)
+        if reply is not None:
+            return reply.value
+        raise RegisterTimeout(f"joint {motor.joint} ({motor.name}, id 0x{esc_id:X}) did not "
+                              f"answer register {dr.Register(register).name if register in dr.REGISTERS else register} "
+                              f"within {self.timeout_s * 1e3:.0f} ms on {channel}")
+
+    def _await(self, channel, accept):
+        """Receive until ``accept(msg)`` of a non-error frame on ``channel`` is not None (returned)
+        or ``timeout_s`` passes (None); every other frame goes to ``on_other``."""
         end = time.perf_counter() + self.timeout_s
         while (remaining := end - time.perf_counter()) > 0:
             got = self.buses.recv(remaining)
             if got is None:
-                break
+                return None
             ch, msg = got
-            if (ch == channel and not msg.is_error_frame and msg.arbitration_id in reply_ids
-                    and not msg.is_extended_id):
-                reply = dr.decode_register_reply(bytes(msg.data), esc_id, op, register)
-                if reply is not None:
-                    return reply.value
+            if ch == channel and not msg.is_error_frame:
+                found = accept(msg)
+                if found is not None:
+                    return found
             if self.on_other is not None:
                 self.on_other(ch, msg)
-        raise RegisterTimeout(f"joint {motor.joint} ({motor.name}, id 0x{esc_id:X}) did not "
-                              f"answer register {dr.Register(register).name if register in dr.REGISTERS else register} "
-                              f"within {self.timeout_s * 1e3:.0f} ms on {channel}")
+        return None
 
     def read(self, motor: MotorConfig, register: int):
         """The value of ``register`` of ``motor``."""
@@ -96,18 +109,15 @@ class RegisterClient:
         and dropped; a motor that does not answer raises :class:`RegisterTimeout`."""
         channel = self.config.channel_of(motor)
         self.buses.send(channel, motor.can_id, mc.EXIT_MOTOR_MODE)
-        end = time.perf_counter() + self.timeout_s
-        while (remaining := end - time.perf_counter()) > 0:
-            got = self.buses.recv(remaining)
-            if got is None:
-                break
-            ch, msg = got
+
+        def state_reply(msg):
             data = bytes(msg.data)
-            if (ch == channel and not msg.is_error_frame and msg.arbitration_id == motor.reply_id
-                    and len(data) == 8 and (data[0] & 0xF) == (motor.can_id & 0xF)):
-                return
-            if self.on_other is not None:
-                self.on_other(ch, msg)
+            ok = (msg.arbitration_id == motor.reply_id and len(data) == 8
+                  and (data[0] & 0xF) == (motor.can_id & 0xF))
+            return True if ok else None
+
+        if self._await(channel, state_reply):
+            return
         raise RegisterTimeout(f"joint {motor.joint} ({motor.name}, id 0x{motor.can_id:X}) did not "
                               f"answer the disable frame within {self.timeout_s * 1e3:.0f} ms on "
                               f"{channel}")
