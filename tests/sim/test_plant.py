@@ -127,7 +127,7 @@ def test_sway_velocity_and_acceleration_are_derivatives_of_the_pose():
     np.testing.assert_allclose((sp.v - sm.v) / (2 * h), s0.a, atol=1e-6)
 
 
-def test_rk4_converges_at_fourth_order(arm):
+def test_rk4_converges_to_a_fine_solution_at_fourth_order(arm):
     """Halving the step cuts the error after 0.2 s by about 16 (RK4), against a fine solution."""
     sway = SwayingBase((SwayComponent("roll", 0.03, 0.6, 0.3), SwayComponent("y", 0.01, 0.4, 0.5)))
 
@@ -220,7 +220,8 @@ def test_lean_plant_step_matches_the_reference_open_loop(arm):
     base = SwayingBase((SwayComponent("roll", 0.05, 0.6, 0.3), SwayComponent("y", 0.02, 0.4, 1.0)))
     wind = SinusoidalTorques(np.array([0.2]), np.array([1.1]), np.array([[0.0, 1.0, 2.0]]))
     friction = JointFriction(0.05, 0.1, 0.01)
-    plants = [cls(arm, 0.3, 1.15, friction, wind, base) for cls in (Plant, ReferencePlant)]
+    plants = [Plant(arm, 0.3, 1.15, friction, wind, base, rk4="python"),   # the Python oracle
+              ReferencePlant(arm, 0.3, 1.15, friction, wind, base)]          # (compiled: its own test)
     for p in plants:
         for run in range(2):
             p.reset(Q, DQ)
