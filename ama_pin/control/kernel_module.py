@@ -12,6 +12,8 @@ The build needs numba and a C compiler (``cc``, for the module's small C wrapper
 the kernels themselves). It takes ~10–30 s; concurrent processes (sweep workers) wait on one
 file lock and build it once. :func:`load_module` returns None when the module is not built and
 cannot be (no numba, no compiler); the caller then uses numba's JIT (:mod:`ama_pin.control.kernels`).
+A new build deletes the modules of the other keys (:func:`prune_modules`): the folder holds one
+module, not one per past version of the kernels.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from ama_pin.control import _kernel_src
 from ama_pin.core.resources import cache_subdir
 
 __all__ = ["MODULE_NAME", "KERNELS_DIR_ENV", "SIGNATURES", "JIT_OPTIONS", "module_key", "module_dir", "find_module",
-           "load_module", "build_module"]
+           "load_module", "build_module", "prune_modules"]
 
 MODULE_NAME = "ama_pin_kernels"
 """The extension module's name."""
@@ -171,7 +173,30 @@ def build_module() -> Path | None:
             print(f"ama: could not compile the control step ahead of time ({exc}); using "
                   "numba's JIT", file=sys.stderr, flush=True)
             return None
-        return target
+    prune_modules()
+    return target
+
+
+def prune_modules() -> list[Path]:
+    """Delete the modules of other keys beside :func:`module_dir` (older kernels' source, numba
+    or numpy versions: never imported again) with their lock files; the current one stays.
+    A module being built meanwhile (its lock held) is left alone. Returns the folders deleted."""
+    import fcntl
+    current = module_dir()
+    removed = []
+    for old in sorted(current.parent.iterdir()):
+        if old == current or not old.is_dir() or len(old.name) != len(current.name):
+            continue
+        lock_path = current.parent / f"{old.name}.lock"
+        with open(lock_path, "a") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:                        # another process is building that key
+                continue
+            shutil.rmtree(old, ignore_errors=True)
+            lock_path.unlink(missing_ok=True)
+        removed.append(old)
+    return removed
 
 
 def _compile(out_dir: Path) -> Path:

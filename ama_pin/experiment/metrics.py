@@ -12,6 +12,11 @@ Errors are taken at the control instants, true state (simulation) minus referenc
 - ``constraint_violations`` — steps where the controller's own command (before any clip inside
   the controller) broke either limit; ``clipped_steps`` — steps where the loop's last-line clamp
   changed the torque the controller returned; ``qp_failures`` — steps flagged by the controller.
+- ``qp_steps`` — how the MPC's QP was solved, counted over the steps (present when the
+  controller logs ``qp_solver``): ``shortcut`` (the unconstrained minimiser was feasible: no QP),
+  ``active_set`` (the compiled step's warm active set), ``proxqp`` (ProxQP: every constrained step
+  of the Python step, the compiled step's fallback when the warm active set did not converge),
+  ``failures`` (of those, the steps whose QP failed).
 - ``backend_torque_clamps`` — joint-steps whose torque the backend itself had to clamp to its
   (motors file) limit: with one set of limits this never happens, so each is a fault;
   ``faults`` — constraint violations + QP failures + backend clamps.
@@ -39,6 +44,7 @@ import numpy as np
 
 from ama_pin.core.protocols import JointReference
 from ama_pin.core.rms import rms
+from ama_pin.control.kernels import SOLVER_ACTIVE_SET, SOLVER_NONE, SOLVER_PROXQP
 from ama_pin.control.settings import AT_LIMIT
 from ama_pin.core.verdict import nan_rows, tracking_status
 from ama_pin.records.run_log import RunLog, wrist_trace_m
@@ -99,12 +105,25 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
                             "max": float(np.max(step_us))},
         "wall_s": float(log.wall_s),
     }
+    if "qp_solver" in log.info:
+        out["qp_steps"] = qp_counts(log.info["qp_solver"], log.qp_failed)
     out.update(world_metrics(log, world_reference_m))
     nan = nan_rows({f.name: getattr(log, f.name) for f in fields(log)}
                    | {f"info_{k}": v for k, v in log.info.items()})
     if nan:
         out["nan_rows"] = nan
     return out
+
+
+def qp_counts(solver, failed) -> dict:
+    """Steps per way the QP was solved: ``solver`` (N,) the steps' ``qp_solver`` codes
+    (:data:`~ama_pin.control.kernels.SOLVER_NONE` / ``_ACTIVE_SET`` / ``_PROXQP``), ``failed``
+    (N,) the steps' QP-failure flags."""
+    solver = np.asarray(solver).astype(int)
+    return {"shortcut": int(np.count_nonzero(solver == SOLVER_NONE)),
+            "active_set": int(np.count_nonzero(solver == SOLVER_ACTIVE_SET)),
+            "proxqp": int(np.count_nonzero(solver == SOLVER_PROXQP)),
+            "failures": int(np.count_nonzero(np.asarray(failed, bool)))}
 
 
 def world_metrics(log: RunLog, world_reference_m: np.ndarray | None) -> dict:

@@ -25,6 +25,7 @@ from ama_pin.core.errors import ConfigError  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
 from ama_pin.experiment.build import make_plant, make_sim_backend  # noqa: E402
 from ama_pin.experiment.loop import run_closed_loop  # noqa: E402
+from ama_pin.experiment.metrics import qp_counts  # noqa: E402
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference, start_torque)
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario  # noqa: E402
@@ -306,6 +307,42 @@ def test_warm_active_set_and_proxqp_give_the_same_run_and_are_counted(arm):
     assert stats["proxqp"].proxqp_steps == n_qp and stats["proxqp"].active_set_steps == 0
     solver = logs["warm"].info["qp_solver"]
     assert np.count_nonzero(solver == kernels.SOLVER_ACTIVE_SET) == stats["warm"].active_set_steps
+    for name in ("py", "warm", "proxqp"):          # the run's metrics carry the same counts
+        counts = qp_counts(logs[name].info["qp_solver"], logs[name].qp_failed)
+        assert (counts["active_set"], counts["proxqp"], counts["failures"]) == (
+            stats[name].active_set_steps, stats[name].proxqp_steps, stats[name].qp_failures)
+        assert sum(counts[k] for k in ("shortcut", "active_set", "proxqp")) == stats[name].steps
     for name in ("warm", "proxqp"):
         np.testing.assert_allclose(logs[name].tau_cmd_nm, logs["py"].tau_cmd_nm, rtol=0,
                                    atol=TOL_NM)
+
+
+def test_a_new_build_prunes_the_other_keys_modules(monkeypatch, tmp_path):
+    """A build (the compile stubbed) leaves one module in the kernels folder: the other keys'
+    folders and lock files are deleted, one whose lock another process holds (a build under
+    way) is kept, and files that are not modules' folders are left alone."""
+    import fcntl
+
+    from ama_pin.control import kernel_module
+    monkeypatch.setenv(kernel_module.KERNELS_DIR_ENV, str(tmp_path))
+    key = kernel_module.module_key()
+    for old in ("0" * 16, "1" * 16):
+        (tmp_path / old).mkdir()
+        (tmp_path / old / "ama_pin_kernels.so").write_bytes(b"old")
+        (tmp_path / f"{old}.lock").write_text("")
+    (tmp_path / "notes.txt").write_text("mine")
+
+    def fake_compile(out_dir):
+        (out_dir / "ama_pin_kernels.so").write_bytes(b"new")
+        return out_dir / "ama_pin_kernels.so"
+
+    monkeypatch.setattr(kernel_module, "_can_build", lambda: True)
+    monkeypatch.setattr(kernel_module, "_compile", fake_compile)
+    with open(tmp_path / f"{'1' * 16}.lock", "a") as busy:   # "another process" building it
+        fcntl.flock(busy, fcntl.LOCK_EX)
+        built = kernel_module.build_module()
+    assert built == tmp_path / key / "ama_pin_kernels.so" and built.read_bytes() == b"new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [key, f"{key}.lock", "1" * 16, f"{'1' * 16}.lock", "notes.txt"])
+    assert kernel_module.prune_modules() == [tmp_path / ("1" * 16)]   # the lock released
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([key, f"{key}.lock", "notes.txt"])

@@ -263,3 +263,13 @@ def test_world_metrics_from_the_world_wrist_and_path():
                      (_log(wrist_world_true_m=world[:N - 1]), path),
                      (_log(), path)):
         assert not keys & set(compute_metrics(_reference(), log, GEOMETRY, ref))
+
+
+def test_qp_steps_count_how_each_qp_was_solved():
+    """qp_solver codes (0 shortcut, 1 warm active set, 2 ProxQP) = (0, 2, 1, 2) with the last
+    step failed: 1 shortcut, 1 active set, 2 ProxQP, 1 failure; absent without qp_solver."""
+    log = _log(qp_failed=np.array([False, False, False, True]))
+    assert "qp_steps" not in compute_metrics(_reference(), log, GEOMETRY)
+    log.info["qp_solver"] = np.array([0, 2, 1, 2])
+    m = compute_metrics(_reference(), log, GEOMETRY)
+    assert m["qp_steps"] == {"shortcut": 1, "active_set": 1, "proxqp": 2, "failures": 1}
