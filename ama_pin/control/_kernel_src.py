@@ -212,7 +212,7 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         starts, ends: (n_blocks,) move blocks [s_b, e_b).
         cmat: (n_in, n_var) constraint matrix; n_torque: its torque rows.
         du_max, u_max, at_limit: the limits and the on-the-limit threshold.
-        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4); gam: (n_var, 6 Np);
+        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4) (holds F transposed); gam: (n_var, 6 Np);
             err: (Np, 6); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
         sign, idx, kkt, piv, sol, tol, rounds: the warm active set and :func:`active_set`'s
             scratch and settings.
@@ -312,53 +312,84 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         for l in range(3):
             acc += psi[i, 3 + l] * ddq[l]
         y[0, i, 3] = acc
-    # -- condensing: Y_i = A_d Y_{i−1}; F_m Y = Σ_{n ≤ m} E_n, E_m = Σ_{i<m} Y_i ---------------
-    for k in range(1, n_p):
-        for i in range(6):
-            for c in range(4):
-                acc = 0.0
-                for l in range(6):
-                    acc += ad[i, l] * y[k - 1, l, c]
-                y[k, i, c] = acc
-    for k in range(n_p):
-        for i in range(6):
-            for c in range(4):
-                y[k, i, c] *= q_sqrt[i]
+    # -- condensing: Y_i = A_d Y_{i−1}; F_m Y = Σ_{n ≤ m} E_n, E_m = Σ_{i<m} Y_i, all in one pass
+    # over the steps (√Q applied as the rows are summed). F is kept transposed in ``fy``'s
+    # storage, f_t[c, 6 m + i] = (F_m √Q Y)[i, c] for the three move columns c, so that each
+    # column of Γ below is two contiguous slices of it ------------------------------------
     e = ws[6, :, :4]
+    f_t = fy.reshape((4, 6 * (n_p + 1)))
     for i in range(6):
         for c in range(4):
             e[i, c] = 0.0
-            fy[0, i, c] = 0.0
-    for m in range(1, n_p + 1):
+    for c in range(3):
         for i in range(6):
-            for c in range(4):
-                e[i, c] += y[m - 1, i, c]
-                fy[m, i, c] = fy[m - 1, i, c] + e[i, c]
-        for i in range(6):                      # err = √Q (x0 − x_ref) + free (free = E_k c_d)
-            x0 = q[i] if i < 3 else dq[i - 3]
-            err[m - 1, i] = (x0 - x_ref[start + m - 1, i]) * q_sqrt[i] + e[i, 3]
-    for b in range(n_blocks):
-        for k in range(1, n_p + 1):
-            hi = min(max(k - starts[b], 0), n_p)
-            lo = min(max(k - ends[b], 0), n_p)
+            f_t[c, i] = 0.0
+    for m in range(1, n_p + 1):
+        k = m - 1
+        if k > 0:
             for i in range(6):
-                for j in range(3):
-                    gam[b * 3 + j, (k - 1) * 6 + i] = fy[hi, i, j] - fy[lo, i, j]
-    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the column of Γ of block b is zero
-    # before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so the dot product of columns c1 ≤ c2 (blocks
-    # b1 ≤ b2) runs over the rows from 6 s_b2 on (sliced first: a loop from 0 vectorises, one
-    # from a variable start does not) --------------------------------------------------------
+                a0 = a1 = a2 = a3 = 0.0
+                for l in range(6):
+                    w = ad[i, l]
+                    a0 += w * y[k - 1, l, 0]
+                    a1 += w * y[k - 1, l, 1]
+                    a2 += w * y[k - 1, l, 2]
+                    a3 += w * y[k - 1, l, 3]
+                y[k, i, 0], y[k, i, 1], y[k, i, 2], y[k, i, 3] = a0, a1, a2, a3
+        row, prev = 6 * m, 6 * (m - 1)
+        for i in range(6):
+            qs = q_sqrt[i]
+            for c in range(4):
+                e[i, c] += y[k, i, c] * qs
+            for c in range(3):
+                f_t[c, row + i] = f_t[c, prev + i] + e[i, c]
+            x0 = q[i] if i < 3 else dq[i - 3]  # err = √Q (x0 − x_ref) + free (free = E_k c_d)
+            err[k, i] = (x0 - x_ref[start + k, i]) * qs + e[i, 3]
+    # Γ's column (b, j), rows (k, i) for k > s_b: F_{k−s_b} − F_{k−e_b} (F_m = 0 for m ≤ 0);
+    # rows of steps k ≤ s_b are zero and never read
     n_rows = gam.shape[1]
-    for c1 in range(n_var):
-        for c2 in range(c1, n_var):
-            t0 = 6 * starts[c2 // 3]
-            col1 = gam[c1, t0:]
-            col2 = gam[c2, t0:]
-            acc = 0.0
+    for b in range(n_blocks):
+        s6, e6 = 6 * starts[b], 6 * min(ends[b], n_p)
+        for j in range(3):
+            col_head = gam[b * 3 + j, s6:]
+            f_head = f_t[j, 6:6 + n_rows - s6]
+            for t in range(n_rows - s6):
+                col_head[t] = f_head[t]
+            col_tail = gam[b * 3 + j, e6:]
+            f_tail = f_t[j, 6:6 + n_rows - e6]
+            for t in range(n_rows - e6):
+                col_tail[t] -= f_tail[t]
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the column of Γ of block b is zero
+    # before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so the 3 × 3 tile of H of blocks b1 ≤ b2 is
+    # nine dot products over the rows from 6 s_b2 on, taken in one pass over the six columns
+    # (each row loaded once for nine products; sliced first: a loop from 0 vectorises, one from
+    # a variable start does not) -------------------------------------------------------------
+    for b1 in range(n_blocks):
+        for b2 in range(b1, n_blocks):
+            t0 = 6 * starts[b2]
+            r0, r1, r2 = gam[3 * b1, t0:], gam[3 * b1 + 1, t0:], gam[3 * b1 + 2, t0:]
+            p0, p1, p2 = gam[3 * b2, t0:], gam[3 * b2 + 1, t0:], gam[3 * b2 + 2, t0:]
+            a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
             for t in range(n_rows - t0):
-                acc += col1[t] * col2[t]
-            hess[c1, c2] = acc
-            hess[c2, c1] = acc
+                x0, x1, x2 = r0[t], r1[t], r2[t]
+                y0, y1, y2 = p0[t], p1[t], p2[t]
+                a00 += x0 * y0
+                a01 += x0 * y1
+                a02 += x0 * y2
+                a10 += x1 * y0
+                a11 += x1 * y1
+                a12 += x1 * y2
+                a20 += x2 * y0
+                a21 += x2 * y1
+                a22 += x2 * y2
+            c1, c2 = 3 * b1, 3 * b2
+            hess[c1, c2], hess[c1, c2 + 1], hess[c1, c2 + 2] = a00, a01, a02
+            hess[c1 + 1, c2 + 1], hess[c1 + 1, c2 + 2], hess[c1 + 2, c2 + 2] = a11, a12, a22
+            if b2 > b1:                         # the tile's lower half is H's upper part too
+                hess[c1 + 1, c2], hess[c1 + 2, c2], hess[c1 + 2, c2 + 1] = a10, a20, a21
+    for c1 in range(n_var):                     # the lower triangle mirrors the upper one
+        for c2 in range(c1 + 1, n_var):
+            hess[c2, c1] = hess[c1, c2]
         hess[c1, c1] += r_diag[c1]
         t0 = 6 * starts[c1 // 3]
         col1 = gam[c1, t0:]
