@@ -380,10 +380,13 @@ class CompiledMPC:
             isinstance(est, CompiledEstimator) and est._nominal
             and np.array_equal(est._m_diag, self.m_diag) and np.array_equal(est._grav, self.grav)))
         self._no_est = None if est is not None else _EmptyEstimate()
+        self._fused_args = None
 
     def reset(self) -> None:
-        """Start a run: no warm active set."""
+        """Start a run: no warm active set (the fused step's arguments are bound again at its
+        first call: the estimator's reset replaces its weights and observer buffers)."""
         self.sign[:] = 0.0
+        self._fused_args = None
 
     def _polish(self, z):
         """The compiled polish of the QP in the buffers, from ProxQP's duals ``z``."""
@@ -400,16 +403,28 @@ class CompiledMPC:
     def fused_step(self, q, dq_meas, vel_gain, dq_filt, u_prev, x_ref, start):
         """The whole step in one kernel call (velocity filter, estimate, MPC); returns (ok,
         iterations, solver); τ, the raw command and the flags are in the buffers, the estimate
-        in the estimator's ``out`` (rows f̂, Ŵᵀh(x), d̂, f0_meas)."""
+        in the estimator's ``out`` (rows f̂, Ŵᵀh(x), d̂, f0_meas).
+
+        The ~60 arguments other than the measurement, u(k−1) and the window's start are the
+        same buffers on every step of a run: bound once per run (at its first step), so a step
+        passes them as two prepared tuples."""
+        args = self._fused_args
+        if args is None:
+            args = self._fused_args = self._bind_fused(vel_gain, dq_filt, x_ref)
+        head, mid, tail = args
+        code = self._k.control_step(q, dq_meas, *head, u_prev, *mid, start, *tail)
+        return self._after_kernel(code, u_prev)
+
+    def _bind_fused(self, vel_gain, dq_filt, x_ref) -> tuple:
+        """The fixed arguments of :func:`control_step` of this run: (before u(k−1), between
+        u(k−1) and the window's start, after it)."""
         est = self._est if self._est is not None else self._no_est
         centres, neg, off, scale, bias = est._net
-        code = self._k.control_step(
-            q, dq_meas, vel_gain, dq_filt, u_prev, self._est is not None, est._x_now,
-            est._x_prev, est.dt_s, est._theta, est.mass_offset is not None,
-            est.compensator is not None, centres, neg, off, scale, bias, est._w, est._par,
-            est._dob, est._out, self.frozen, self.has_s, self.m_diag, self.grav, self.s_mat,
-            self.minv, self.dt_s, *self._mpc_tail(x_ref, start))
-        return self._after_kernel(code, u_prev)
+        mid = (self._est is not None, est._x_now, est._x_prev, est.dt_s, est._theta,
+               est.mass_offset is not None, est.compensator is not None, centres, neg, off,
+               scale, bias, est._w, est._par, est._dob, est._out, self.frozen, self.has_s,
+               self.m_diag, self.grav, self.s_mat, self.minv, self.dt_s, x_ref)
+        return (float(vel_gain), dq_filt), mid, self._mpc_tail(x_ref, 0)[2:]
 
     def step(self, q, dq, u_prev, tau_extra, x_ref, start, mass_offset):
         """One step after the estimate; returns (ok, iterations, solver); τ, the raw command

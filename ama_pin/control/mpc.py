@@ -132,6 +132,7 @@ class MPCController:
         self._u_prev = np.clip(np.asarray(tau_prev_nm, float), -self._u_max, self._u_max)
         self._dq_filt = np.asarray(meas.dq_rad_s, float).copy()
         self.stats = ControlStats()
+        self._fused_info: dict | None = None
         self.qp.reset()  # no warm start from an earlier run: a reused controller = a fresh one
         if self._compiled is not None:
             self._compiled.reset()
@@ -180,20 +181,32 @@ class MPCController:
         return self._output(tau, tau_own, du_at, u_at, ok, iters, solver, info)
 
     def _step_fused(self, meas: Measurement, start: int) -> ControlOutput:
-        """The compiled step in one kernel call (nominal model, no base torque on this step)."""
+        """The compiled step in one kernel call (nominal model, no base torque on this step).
+
+        No per-step containers: the step's info is one dict per run whose arrays are the
+        kernel's own buffers (the estimate's rows, the on-the-limit flags; rewritten in place
+        by the next step, so a caller that keeps them copies them, as the loop's recorder
+        does), and only its four counters are set here."""
         c = self._compiled
         ok, iters, solver = c.fused_step(
             np.ascontiguousarray(meas.q_rad, float), np.ascontiguousarray(meas.dq_rad_s, float),
             self._vel_gain, self._dq_filt, self._u_prev, self._x_ref, start)
-        info: dict = {}
-        if self.estimator is not None:
-            est = self.estimator._out.copy()
-            info = {"f0_hat_nm": est[0], "f0_rbf_nm": est[1], "f0_dob_nm": est[2],
-                    "f0_meas_nm": est[3]}
-        tau, tau_own = c.tau.copy(), c.tau_raw.copy()
-        if not ok:                          # the held torque, as the Python step reports it
-            tau_own = tau.copy()
-        return self._output(tau, tau_own, c.du_at.copy(), c.u_at.copy(), ok, iters, solver, info)
+        info = self._fused_info
+        if info is None:
+            info = self._fused_info = {}
+            if self.estimator is not None:
+                est = self.estimator._out
+                info.update({"f0_hat_nm": est[0], "f0_rbf_nm": est[1], "f0_dob_nm": est[2],
+                             "f0_meas_nm": est[3]})
+            info.update({"du_at_limit": c.du_at, "u_at_limit": c.u_at})
+        tau = c.tau.copy()
+        tau_own = c.tau_raw.copy() if ok else tau.copy()   # failed: the held torque (as Python)
+        stats = self.stats
+        stats.count(c.du_at, c.u_at, not ok, solver)
+        info["qp_iters"], info["qp_solver"] = iters, solver
+        info["qp_failures"], info["limited_steps"] = stats.qp_failures, stats.limited_steps
+        self._u_prev = tau
+        return ControlOutput(tau.copy(), qp_failed=not ok, info=info, tau_unclipped_nm=tau_own)
 
     def _output(self, tau, tau_own, du_at, u_at, ok, iters, solver, info) -> ControlOutput:
         """Count the step, fill its info, hold u(k) for the next one."""
