@@ -33,6 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ama_pin.control.kernels import SOLVER_ACTIVE_SET, SOLVER_NONE, SOLVER_PROXQP
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
@@ -43,8 +44,13 @@ from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
 from ama_pin.sim.plant import ReferencePlant
 
-TARGETS = {"step_median_us": 60, "step_p99_us": 200, "step_ratio_min": 4.0, "run_wall_s": 0.30,
-           "run_ratio_min": 2.5, "cold_run_s": 1.2, "sweep_1000_runs_2_workers_s": 120}
+TARGETS = {"step_median_new_over_old_max": 0.1, "run_wall_new_over_old_max": 0.17,
+           "cold_run_s_max": 0.8,
+           "cold_run_compiled_over_python_max": 1.0, "sweep_1000_runs_2_workers_s_max": 60,
+           "step_1000_hz_median_us_max": 150}
+"""The fast path's targets (a quiet machine; the ratios are new / old measured in one run). The
+constrained step's QP alone (≤ 25 µs) is measured by replaying recorded QPs, not here; the
+report gives the whole step's time per kind of QP (``control_step_us_by_solver``)."""
 PATHS = {"old": ("python", ReferencePlant), "new": ("compiled", None)}
 
 
@@ -103,6 +109,17 @@ def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm,
     return result, wall, cpu, alone
 
 
+def _by_solver(step_s, solver, failed) -> dict:
+    """The steps counted by how their QP was solved (``qp_steps``, as metrics.json) and the
+    step time of each kind (median / p99 / max [µs])."""
+    from ama_pin.experiment.metrics import qp_counts
+    names = {SOLVER_NONE: "shortcut", SOLVER_ACTIVE_SET: "active_set", SOLVER_PROXQP: "proxqp"}
+    return {"qp_steps": qp_counts(solver, failed),
+            "control_step_us_by_solver": {name: _stats_us(step_s[solver == code])
+                                          for code, name in names.items()
+                                          if np.any(solver == code)}}
+
+
 def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
                   seeds=(0, 1, 2), repeats: int = 2, arm=None, train: bool = True) -> dict:
     """Old and new path alternating (after one warm-up run of each): step and run numbers.
@@ -113,7 +130,8 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
     for kernel, cls in PATHS.values():                 # warm-up: imports, numba cache, caches
         _one_run(s, controller, seeds[0], kernel, cls, arm, train)
     acc = {name: {"steps": [], "alone": [], "faithful": True, "walls": [], "cpus": [],
-                  "plant": [], "ctrl": [], "rms": []} for name in PATHS}
+                  "plant": [], "ctrl": [], "rms": [], "solver": [], "failed": []}
+           for name in PATHS}
     for _ in range(repeats):
         for seed in seeds:
             for name, (kernel, cls) in PATHS.items():
@@ -128,6 +146,8 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
                 a["plant"].append(r.log.backend_stats.get("plant_wall_s", float("nan")))
                 a["ctrl"].append(float(np.sum(r.log.step_time_s)))
                 a["rms"].append(r.metrics["rms_cartesian_m"])
+                a["solver"].append(r.log.info["qp_solver"])
+                a["failed"].append(r.log.qp_failed)
     out: dict = {}
     for name, a in acc.items():
         out[name] = {"kernel": PATHS[name][0],
@@ -140,7 +160,9 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
                      "run_cpu_s_median": float(np.median(a["cpus"])),
                      "run_plant_s_median": float(np.median(a["plant"])),
                      "run_controller_s_median": float(np.median(a["ctrl"])),
-                     "rms_cartesian_m": sorted(set(round(x, 12) for x in a["rms"]))}
+                     "rms_cartesian_m": sorted(set(round(x, 12) for x in a["rms"])),
+                     **_by_solver(np.concatenate(a["steps"]), np.concatenate(a["solver"]),
+                                  np.concatenate(a["failed"]))}
     old, new = out["old"], out["new"]
     out["ratio_old_over_new"] = {
         "step_median": old["control_step_us"]["median"] / new["control_step_us"]["median"],
@@ -248,6 +270,7 @@ def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
             "control_step_us": _stats_us(log.step_time_s),
             "budget_ratio_median": period * 1e6 / float(np.median(log.step_time_s * 1e6)),
             "violations": int(np.sum(log.violation)), "qp_failures": int(np.sum(log.qp_failed)),
+            **_by_solver(log.step_time_s, log.info["qp_solver"], log.qp_failed),
             "max_abs_du_nm": float(du.max()), "max_abs_u_nm": float(np.abs(log.tau_sent_nm).max()),
             "run_wall_s": wall, "run_cpu_s": cpu,
             "learned_parts_s": prepared[period],
@@ -309,4 +332,24 @@ def benchmark_control(quick: bool = False, arm=None, train: bool = True) -> dict
     except WeightsMismatch as exc:
         out["skipped"] = str(exc)
     out["load_average_1min_after"] = os.getloadavg()[0]
+    if "skipped" not in out:
+        out["verdict"] = verdict(out)
     return out
+
+
+def verdict(report: dict) -> dict:
+    """Each target of :data:`TARGETS` against the report's measured figure: {measured, target,
+    met} (a ratio target against the ratio of numbers measured in the same run)."""
+    paths, start, rates = report["paths"], report["startup"], report["rates"]
+    ratio = paths["ratio_old_over_new"]
+    cold = {k: start[k]["cold_ama_run_no_figures_wall_s"]["median"] for k in ("python", "compiled")}
+    measured = {
+        "step_median_new_over_old_max": 1.0 / ratio["step_median"],
+        "run_wall_new_over_old_max": 1.0 / ratio["run_wall_median"],
+        "cold_run_s_max": cold["compiled"],
+        "cold_run_compiled_over_python_max": cold["compiled"] / cold["python"],
+        "sweep_1000_runs_2_workers_s_max": report["sweep"]["extrapolated_1000_runs_s"],
+        "step_1000_hz_median_us_max": rates["1000_hz"]["control_step_us"]["median"],
+    }
+    return {k: {"measured": float(v), "target": TARGETS[k], "met": bool(v <= TARGETS[k])}
+            for k, v in measured.items()}
