@@ -316,35 +316,35 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
     # over the steps (√Q applied as the rows are summed). F is kept transposed in ``fy``'s
     # storage, f_t[c, 6 m + i] = (F_m √Q Y)[i, c] for the three move columns c, so that each
     # column of Γ below is two contiguous slices of it ------------------------------------
-    e = ws[6, :, :4]
     f_t = fy.reshape((4, 6 * (n_p + 1)))
+    for k in range(1, n_p):
+        for i in range(6):
+            a0 = a1 = a2 = a3 = 0.0
+            for l in range(6):
+                w = ad[i, l]
+                a0 += w * y[k - 1, l, 0]
+                a1 += w * y[k - 1, l, 1]
+                a2 += w * y[k - 1, l, 2]
+                a3 += w * y[k - 1, l, 3]
+            y[k, i, 0], y[k, i, 1], y[k, i, 2], y[k, i, 3] = a0, a1, a2, a3
+    # the running sums one state row i at a time (each sum a register, not a memory round trip)
     for i in range(6):
-        for c in range(4):
-            e[i, c] = 0.0
-    for c in range(3):
-        for i in range(6):
-            f_t[c, i] = 0.0
-    for m in range(1, n_p + 1):
-        k = m - 1
-        if k > 0:
-            for i in range(6):
-                a0 = a1 = a2 = a3 = 0.0
-                for l in range(6):
-                    w = ad[i, l]
-                    a0 += w * y[k - 1, l, 0]
-                    a1 += w * y[k - 1, l, 1]
-                    a2 += w * y[k - 1, l, 2]
-                    a3 += w * y[k - 1, l, 3]
-                y[k, i, 0], y[k, i, 1], y[k, i, 2], y[k, i, 3] = a0, a1, a2, a3
-        row, prev = 6 * m, 6 * (m - 1)
-        for i in range(6):
-            qs = q_sqrt[i]
-            for c in range(4):
-                e[i, c] += y[k, i, c] * qs
-            for c in range(3):
-                f_t[c, row + i] = f_t[c, prev + i] + e[i, c]
-            x0 = q[i] if i < 3 else dq[i - 3]  # err = √Q (x0 − x_ref) + free (free = E_k c_d)
-            err[k, i] = (x0 - x_ref[start + k, i]) * qs + e[i, 3]
+        qs = q_sqrt[i]
+        x0 = q[i] if i < 3 else dq[i - 3]
+        e0 = e1 = e2 = e3 = 0.0
+        s0 = s1 = s2 = 0.0
+        f_t[0, i], f_t[1, i], f_t[2, i] = 0.0, 0.0, 0.0
+        for m in range(1, n_p + 1):
+            k = m - 1
+            e0 += y[k, i, 0] * qs
+            e1 += y[k, i, 1] * qs
+            e2 += y[k, i, 2] * qs
+            e3 += y[k, i, 3] * qs
+            s0 += e0
+            s1 += e1
+            s2 += e2
+            f_t[0, 6 * m + i], f_t[1, 6 * m + i], f_t[2, 6 * m + i] = s0, s1, s2
+            err[k, i] = (x0 - x_ref[start + k, i]) * qs + e3   # √Q (x0 − x_ref) + E_k c_d
     # Γ's column (b, j), rows (k, i) for k > s_b: F_{k−s_b} − F_{k−e_b} (F_m = 0 for m ≤ 0);
     # rows of steps k ≤ s_b are zero and never read
     n_rows = gam.shape[1]
