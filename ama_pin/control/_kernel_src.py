@@ -185,9 +185,65 @@ def finish(v, ok, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at):
         u_at[i] = abs(t) >= u_max * (1.0 - 1e-6)
 
 
+def gram_tile(f, x_hi, x_lo, x_sub, y_hi, y_lo, y_sub, n, acc):
+    """acc (9,) += Σ_t x_t y_tᵀ (3 × 3, row-major) over t < n, with x_t = f[:3, x_hi + t] −
+    (f[:3, x_lo + t] if ``x_sub`` else 0) and y_t likewise: one segment of a tile of H = ΓᵀΓ.
+    Row 3 of ``f`` is zero (the "else 0"), so the loop is the same in every case."""
+    xa0, xa1, xa2 = f[0, x_hi:x_hi + n], f[1, x_hi:x_hi + n], f[2, x_hi:x_hi + n]
+    ya0, ya1, ya2 = f[0, y_hi:y_hi + n], f[1, y_hi:y_hi + n], f[2, y_hi:y_hi + n]
+    if x_sub:
+        xb0, xb1, xb2 = f[0, x_lo:x_lo + n], f[1, x_lo:x_lo + n], f[2, x_lo:x_lo + n]
+    else:
+        xb0 = xb1 = xb2 = f[3, 0:n]
+    if y_sub:
+        yb0, yb1, yb2 = f[0, y_lo:y_lo + n], f[1, y_lo:y_lo + n], f[2, y_lo:y_lo + n]
+    else:
+        yb0 = yb1 = yb2 = f[3, 0:n]
+    a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
+    for t in range(n):
+        x0, x1, x2 = xa0[t] - xb0[t], xa1[t] - xb1[t], xa2[t] - xb2[t]
+        y0, y1, y2 = ya0[t] - yb0[t], ya1[t] - yb1[t], ya2[t] - yb2[t]
+        a00 += x0 * y0
+        a01 += x0 * y1
+        a02 += x0 * y2
+        a10 += x1 * y0
+        a11 += x1 * y1
+        a12 += x1 * y2
+        a20 += x2 * y0
+        a21 += x2 * y1
+        a22 += x2 * y2
+    acc[0] += a00
+    acc[1] += a01
+    acc[2] += a02
+    acc[3] += a10
+    acc[4] += a11
+    acc[5] += a12
+    acc[6] += a20
+    acc[7] += a21
+    acc[8] += a22
+
+
+def gram_vec(f, x_hi, x_lo, x_sub, e, n, acc):
+    """acc (3,) += Σ_t x_t e_t over t < n, x_t as in :func:`gram_tile`: one segment of g = Γᵀ e."""
+    xa0, xa1, xa2 = f[0, x_hi:x_hi + n], f[1, x_hi:x_hi + n], f[2, x_hi:x_hi + n]
+    if x_sub:
+        xb0, xb1, xb2 = f[0, x_lo:x_lo + n], f[1, x_lo:x_lo + n], f[2, x_lo:x_lo + n]
+    else:
+        xb0 = xb1 = xb2 = f[3, 0:n]
+    a0 = a1 = a2 = 0.0
+    for t in range(n):
+        et = e[t]
+        a0 += (xa0[t] - xb0[t]) * et
+        a1 += (xa1[t] - xb1[t]) * et
+        a2 += (xa2[t] - xb2[t]) * et
+    acc[0] += a0
+    acc[1] += a1
+    acc[2] += a2
+
+
 def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_mat, lin_ddq,
              lin_jq, lin_jqd, minv, dt, x_ref, start, q_sqrt, r_diag, starts, ends, cmat,
-             n_torque, du_max, u_max, at_limit, ws, y, fy, gam, err, hess, grad, lower, upper,
+             n_torque, du_max, u_max, at_limit, ws, y, fy, err, hess, grad, lower, upper,
              chol, v, tau, tau_raw, du_at, u_at, sign, idx, kkt, piv, sol, tol, rounds):
     """One MPC step; returns 1 when the unconstrained minimiser was feasible, 2 when the warm
     active set solved the QP (then ``tau``, ``du_at``, ``u_at`` are set), 0 when the caller must
@@ -212,14 +268,15 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         starts, ends: (n_blocks,) move blocks [s_b, e_b).
         cmat: (n_in, n_var) constraint matrix; n_torque: its torque rows.
         du_max, u_max, at_limit: the limits and the on-the-limit threshold.
-        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4) (holds F transposed); gam: (n_var, 6 Np);
+        ws: (7, 6, 6) scratch; y: (Np, 6, 4); fy: (Np + 1, 6, 4) (holds F transposed);
             err: (Np, 6); hess, chol: (n_var, n_var); grad, v: (n_var,); lower, upper: (n_in,).
         sign, idx, kkt, piv, sol, tol, rounds: the warm active set and :func:`active_set`'s
             scratch and settings.
 
-    Γ is stored transposed, (block b, joint) × (step k, state i): the column of block b is zero
-    before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so H's entry of blocks b1 ≤ b2 is one contiguous
-    dot product from row 6 s_b2: H on its nonzero structure.
+    Γ is never stored: its column of block b is F shifted by s_b less F shifted by e_b, zero
+    before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so H's 3 × 3 tile of blocks b1 ≤ b2 is a pass
+    over the rows from 6 s_b2 on, reading F (6 (Np + 1) × 3, a seventh of Γ's 6 Np × 21: at
+    Np 600 it stays in the cache the plant's step between two control steps evicts Γ from).
     """
     n_p = y.shape[0]
     n_var = hess.shape[0]
@@ -312,10 +369,10 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         for l in range(3):
             acc += psi[i, 3 + l] * ddq[l]
         y[0, i, 3] = acc
-    # -- condensing: Y_i = A_d Y_{i−1}; F_m Y = Σ_{n ≤ m} E_n, E_m = Σ_{i<m} Y_i, all in one pass
-    # over the steps (√Q applied as the rows are summed). F is kept transposed in ``fy``'s
-    # storage, f_t[c, 6 m + i] = (F_m √Q Y)[i, c] for the three move columns c, so that each
-    # column of Γ below is two contiguous slices of it ------------------------------------
+    # -- condensing: Y_i = A_d Y_{i−1}, then F_m Y = Σ_{n ≤ m} E_n, E_m = Σ_{i<m} Y_i as running
+    # sums (√Q applied as the rows are summed). F is kept transposed in ``fy``'s
+    # storage, f_t[c, 6 m + i] = (F_m √Q Y)[i, c] for the three move columns c (row 3 is kept
+    # zero), so that each column of Γ below is two contiguous slices of it -----------------
     f_t = fy.reshape((4, 6 * (n_p + 1)))
     for k in range(1, n_p):
         for i in range(6):
@@ -345,59 +402,45 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
             s2 += e2
             f_t[0, 6 * m + i], f_t[1, 6 * m + i], f_t[2, 6 * m + i] = s0, s1, s2
             err[k, i] = (x0 - x_ref[start + k, i]) * qs + e3   # √Q (x0 − x_ref) + E_k c_d
-    # Γ's column (b, j), rows (k, i) for k > s_b: F_{k−s_b} − F_{k−e_b} (F_m = 0 for m ≤ 0);
-    # rows of steps k ≤ s_b are zero and never read
-    n_rows = gam.shape[1]
-    for b in range(n_blocks):
-        s6, e6 = 6 * starts[b], 6 * min(ends[b], n_p)
-        for j in range(3):
-            col_head = gam[b * 3 + j, s6:]
-            f_head = f_t[j, 6:6 + n_rows - s6]
-            for t in range(n_rows - s6):
-                col_head[t] = f_head[t]
-            col_tail = gam[b * 3 + j, e6:]
-            f_tail = f_t[j, 6:6 + n_rows - e6]
-            for t in range(n_rows - e6):
-                col_tail[t] -= f_tail[t]
-    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure: the column of Γ of block b is zero
-    # before row 6 s_b (Γ(k, b) = 0 for k ≤ s_b), so the 3 × 3 tile of H of blocks b1 ≤ b2 is
-    # nine dot products over the rows from 6 s_b2 on, taken in one pass over the six columns
-    # (each row loaded once for nine products; sliced first: a loop from 0 vectorises, one from
-    # a variable start does not) -------------------------------------------------------------
+    # -- H = Γᵀ Γ + R̄, g = Γᵀ e on the nonzero structure, Γ read from F on the fly: the column
+    # of block b, joint j, at row t = 6 (k − 1) + i is F_{k−s_b} − F_{k−e_b} (zero for k ≤ s_b,
+    # the second term zero for k ≤ e_b), two shifted slices of f_t's row j. The 3 × 3 tile of
+    # blocks b1 ≤ b2 runs over the rows from 6 s_b2 on, in at most three segments split where a
+    # column's second term starts (:func:`gram_tile`); no Γ is stored (F is 1/7 of its size) ---
+    n_rows = 6 * n_p
+    for t in range(n_rows):
+        f_t[3, t] = 0.0                         # the zero row: "no second term"
+    acc = ws[6, 0]
+    acc9 = ws[6, 1:3].reshape(12)
     for b1 in range(n_blocks):
+        s1, e1 = 6 * starts[b1], 6 * min(ends[b1], n_p)
         for b2 in range(b1, n_blocks):
-            t0 = 6 * starts[b2]
-            r0, r1, r2 = gam[3 * b1, t0:], gam[3 * b1 + 1, t0:], gam[3 * b1 + 2, t0:]
-            p0, p1, p2 = gam[3 * b2, t0:], gam[3 * b2 + 1, t0:], gam[3 * b2 + 2, t0:]
-            a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
-            for t in range(n_rows - t0):
-                x0, x1, x2 = r0[t], r1[t], r2[t]
-                y0, y1, y2 = p0[t], p1[t], p2[t]
-                a00 += x0 * y0
-                a01 += x0 * y1
-                a02 += x0 * y2
-                a10 += x1 * y0
-                a11 += x1 * y1
-                a12 += x1 * y2
-                a20 += x2 * y0
-                a21 += x2 * y1
-                a22 += x2 * y2
+            s2, e2 = 6 * starts[b2], 6 * min(ends[b2], n_p)
+            for r in range(9):
+                acc9[r] = 0.0
+            cuts = (s2, min(max(e1, s2), n_rows), min(max(e2, s2), n_rows), n_rows)
+            for seg in range(3):
+                u, w = cuts[seg], cuts[seg + 1]
+                if w > u:
+                    gram_tile(f_t, u - s1 + 6, u - e1 + 6, u >= e1, u - s2 + 6, u - e2 + 6,
+                              u >= e2, w - u, acc9)
             c1, c2 = 3 * b1, 3 * b2
-            hess[c1, c2], hess[c1, c2 + 1], hess[c1, c2 + 2] = a00, a01, a02
-            hess[c1 + 1, c2 + 1], hess[c1 + 1, c2 + 2], hess[c1 + 2, c2 + 2] = a11, a12, a22
-            if b2 > b1:                         # the tile's lower half is H's upper part too
-                hess[c1 + 1, c2], hess[c1 + 2, c2], hess[c1 + 2, c2 + 1] = a10, a20, a21
+            for j1 in range(3):
+                for j2 in range(3):
+                    if c1 + j1 <= c2 + j2:
+                        hess[c1 + j1, c2 + j2] = acc9[3 * j1 + j2]
+        for j in range(3):
+            acc[j] = 0.0
+        for seg in range(2):                    # g of block b1: rows 6 s_b1 … 6 e_b1 … end
+            u, w = (s1, e1) if seg == 0 else (e1, n_rows)
+            if w > u:
+                gram_vec(f_t, u - s1 + 6, u - e1 + 6, seg == 1, err_flat[u:w], w - u, acc)
+        for j in range(3):
+            grad[3 * b1 + j] = acc[j]
     for c1 in range(n_var):                     # the lower triangle mirrors the upper one
         for c2 in range(c1 + 1, n_var):
             hess[c2, c1] = hess[c1, c2]
         hess[c1, c1] += r_diag[c1]
-        t0 = 6 * starts[c1 // 3]
-        col1 = gam[c1, t0:]
-        e_tail = err_flat[t0:]
-        acc = 0.0
-        for t in range(n_rows - t0):
-            acc += col1[t] * e_tail[t]
-        grad[c1] = acc
     tr = 0.0
     for c in range(n_var):
         tr += hess[c, c]
@@ -462,7 +505,7 @@ def control_step(q, dq_meas, vel_gain, dq_filt, u_prev, has_est, x_now, x_prev, 
                  has_theta, has_comp, centres, neg_inv_2b2, offset, scale, bias, weights, par,
                  dob_est, est_out, frozen, has_s, m_diag, grav, s_mat, minv, dt, x_ref, start,
                  q_sqrt, r_diag, starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y,
-                 fy, gam, err, hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at,
+                 fy, err, hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at,
                  sign, idx, kkt, piv, sol, tol, rounds):
     """The whole MPC (+ RBF, + DOB) step on the nominal model in one call: the velocity filter,
     :func:`estimate`, :func:`mpc_step` (with its warm active set); returns :func:`mpc_step`'s code.
@@ -495,7 +538,7 @@ def control_step(q, dq_meas, vel_gain, dq_filt, u_prev, has_est, x_now, x_prev, 
     # unused given ones (same array types as the exported mpc_step: compiled once)
     return mpc_step(q, dq_filt, u_prev, extra, True, frozen, has_s, m_diag, grav, s_mat,
                     extra, s_mat, s_mat, minv, dt, x_ref, start, q_sqrt, r_diag,
-                    starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y, fy, gam, err,
+                    starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y, fy, err,
                     hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at, sign, idx, kkt,
                     piv, sol, tol, rounds)
 

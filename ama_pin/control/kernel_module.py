@@ -45,7 +45,7 @@ rounding only; no nnan/ninf), numpy's error model (no Python exceptions on a div
 _V, _M, _T, _I, _B = "f8[::1]", "f8[:,::1]", "f8[:,:,::1]", "i8[::1]", "b1[::1]"
 _EST = (f"{_V}, {_V}, f8, {_M}, b1, b1, {_M}, {_V}, {_V}, {_V}, b1, {_M}, {_V}, {_V}, {_M}")
 _MPC_TAIL = (f"{_M}, i8, {_V}, {_V}, {_I}, {_I}, {_M}, i8, f8, f8, f8, {_T}, {_T}, {_T}, "
-             f"{_M}, {_M}, {_M}, {_V}, {_V}, {_V}, {_M}, {_V}, {_V}, {_V}, {_B}, {_B}, "
+             f"{_M}, {_M}, {_V}, {_V}, {_V}, {_M}, {_V}, {_V}, {_V}, {_B}, {_B}, "
              f"{_V}, {_I}, {_M}, {_I}, {_V}, f8, i8")
 SIGNATURES = {
     "estimate": (f"void({_V}, {_V}, {_V}, {_V}, b1, {_V}, {_V}, f8, {_M}, b1, b1, {_M}, "
@@ -62,7 +62,8 @@ SIGNATURES = {
 }
 """numba signatures of the exported kernels (C-contiguous float64 arrays, int64 indices)."""
 
-HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "estimate", "mpc_step")
+HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "gram_tile", "gram_vec", "estimate",
+           "mpc_step")
 """Kernels that other kernels call: compiled first, so that the callers resolve them as compiled
 functions from the source module's globals."""
 

@@ -51,7 +51,7 @@ __all__ = ["KERNELS", "check_kernel", "use_compiled", "load_kernels", "numba_ava
 KERNELS = ("auto", "python", "compiled")
 """The values of ``ControllerSettings.kernel``: "auto" is "compiled" where it can run."""
 
-_HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "estimate", "mpc_step")
+_HELPERS = kernel_module.HELPERS
 _KERNELS = ("control_step", "polish", "state_estimate")
 
 
@@ -353,7 +353,6 @@ class CompiledMPC:
         self.ws = np.zeros((7, 6, 6))
         self.y = np.zeros((n_p, 6, 4))
         self.fy = np.zeros((n_p + 1, 6, 4))
-        self.gam = np.zeros((n_var, 6 * n_p))
         self.err = np.zeros((n_p, 6))
         self.hess = np.zeros((n_var, n_var))
         self.chol = np.zeros((n_var, n_var))
@@ -396,7 +395,7 @@ class CompiledMPC:
         """The arguments that :func:`mpc_step` and :func:`control_step` share after ``dt``."""
         return (x_ref, start, self.q_sqrt, self.r_diag, self.starts, self.ends, self.cmat,
                 self.n_torque, self.du_max, self.u_max, AT_LIMIT, self.ws, self.y, self.fy,
-                self.gam, self.err, self.hess, self.grad, self.lower, self.upper, self.chol,
+                self.err, self.hess, self.grad, self.lower, self.upper, self.chol,
                 self.v, self.tau, self.tau_raw, self.du_at, self.u_at, self.sign, self._idx,
                 self._kkt, self._piv, self._sol, POLISH_TOL, self.warm_rounds)
 
