@@ -225,6 +225,9 @@ class ControlOutput:
         qp_failed: the QP did not return a usable solution this step (the torque is then a safe
             fallback, e.g. the previous torque held inside the limits).
         info: extras to log, e.g. ``{"f0_hat_nm": ..., "qp_iters": ...}`` (JSON-able or arrays).
+            Valid until the controller's next step: a controller may hand out the same dict and
+            arrays every step, rewritten in place (the compiled MPC step does); whoever keeps
+            values across steps copies them (the loop's recorder copies each into its rows).
     """
 
     tau_nm: np.ndarray
