@@ -18,7 +18,9 @@ startup cost in fresh processes (import time, the kernels' load from the numba c
 first-run penalty, a cold ``ama run --no-figures`` with each kernel); MPC + RBF at 500 Hz and
 1 kHz (:func:`~ama_pin.control.settings.for_control_period`); and a sweep of closed-loop runs on
 two worker processes (:mod:`ama_pin.experiment.sweep`): 1,000 runs measured (``--quick``: 6, scaled
-linearly to 1,000 with the pool's start-up, an upper bound).
+linearly to 1,000 with the pool's start-up, an upper bound). Each path and rate also reports how
+its QPs were solved (``qp_steps``, as in metrics.json) and the step time per kind; ``verdict``
+sets every target of :data:`TARGETS` against its measured figure.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import assemble, prepare_learned_parts, run_scenario
 from ama_pin.experiment.episode import run_episode
+from ama_pin.experiment.metrics import qp_counts
 from ama_pin.experiment.setup import controller_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
@@ -112,7 +115,6 @@ def _one_run(scenario, controller: str, seed: int, kernel: str, plant_cls, arm,
 def _by_solver(step_s, solver, failed) -> dict:
     """The steps counted by how their QP was solved (``qp_steps``, as metrics.json) and the
     step time of each kind (median / p99 / max [µs])."""
-    from ama_pin.experiment.metrics import qp_counts
     names = {SOLVER_NONE: "shortcut", SOLVER_ACTIVE_SET: "active_set", SOLVER_PROXQP: "proxqp"}
     return {"qp_steps": qp_counts(solver, failed),
             "control_step_us_by_solver": {name: _stats_us(step_s[solver == code])
