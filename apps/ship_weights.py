@@ -38,14 +38,18 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.control.factory import default_settings
+from ama_pin.core.cache import save_learned
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
+from ama_pin.planning.ik.store import ik_key
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.setup import resolve_settings
+from ama_pin.experiment.weights import compensator_key
 from ama_pin.experiment.training import (
     DEFAULT_ROUNDS,
     DEFAULT_TRAINING_SEEDS,
@@ -116,9 +120,10 @@ def _scenario(name: str, config: ShipConfig):
 
 def train_ik(path: Path, config: ShipConfig) -> Path:
     """Train the IK networks with ``config.ik_settings`` and write them to ``path``."""
-    ik, _ = train_rbf_ik(load_arm(), config.ik_settings)
+    arm = load_arm()
+    ik, _ = train_rbf_ik(arm, config.ik_settings)
     ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY}
-    return ik.save(path)
+    return save_learned(path, ik_key(arm.description), ik.save)
 
 
 def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_episode=None) -> Path:
@@ -133,13 +138,13 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     rms = [run_scenario(scenario, VALIDATION_CONTROLLER, seed, arm=arm,
                         compensator=comp).metrics["rms_cartesian_m"]
            for seed in config.selection_seeds]
-    settings = default_settings(arm)
     meta = {**comp.meta, "generated_by": GENERATED_BY,
             "seed_plan": {k: list(v) for k, v in SEED_PLAN.items()},
             "recipe": {"training_seeds": list(config.training_seeds), "rounds": rounds,
                        "window": config.window, "bootstrap": False,
                        "start": "plain MPC (round 1), MPC + RBF with the previous weights after",
-                       "compensator_settings": dataclasses.asdict(settings.compensator)},
+                       "compensator_settings": dataclasses.asdict(
+                           default_settings(arm).compensator)},
             "validation": {"controller": VALIDATION_CONTROLLER,
                            "seeds": list(config.selection_seeds),
                            "rms_cartesian_m": [float(r) for r in rms],
@@ -147,7 +152,8 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
                            "rms_cartesian_m_worst": float(np.max(rms))},
             "episodes": [{k: ep[k] for k in ("round", "seed", "controller", "rms_cartesian_m")}
                          for ep in report.episodes]}
-    return comp.save(path, meta)
+    return save_learned(path, compensator_key(scenario, arm, resolve_settings(scenario, arm)),
+                        lambda tmp: comp.save(tmp, meta))
 
 
 def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False) -> list[Path]:

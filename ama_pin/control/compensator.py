@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.control.settings import CompensatorSettings
+from ama_pin.core.cache import META_MEMBER, read_meta
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.dynamics import Dynamics
@@ -161,7 +162,7 @@ class Compensator:
         path = Path(path)
         meta = dict(self.meta if meta is None else meta)
         arrays = self.network.to_arrays("net_")
-        arrays["meta_json"] = np.array(json.dumps(meta, sort_keys=True))
+        arrays[META_MEMBER] = np.array(json.dumps(meta, sort_keys=True))
         arrays["mass_offset"] = (np.zeros((3, 3)) if self.mass_offset is None
                                  else np.asarray(self.mass_offset))
         save_npz_atomic(path, arrays, compressed=False)
@@ -183,7 +184,7 @@ class Compensator:
         try:
             with np.load(path, allow_pickle=False) as data:
                 network = RBFNetwork.from_arrays(data, "net_")
-                meta = json.loads(str(data["meta_json"]))
+                meta = read_meta(data)
                 theta = np.array(data["mass_offset"], float)
         except (OSError, KeyError, ValueError) as exc:
             raise WeightsMismatch("compensator", f"unreadable weights ({exc}); {hint}",

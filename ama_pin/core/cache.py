@@ -14,14 +14,22 @@ A different key is a different file, so nothing is silently overwritten; only an
 retraining (``ama train-ik``, ``ama train-comp``) replaces the artifact of the same key.
 Every write is atomic (a temporary file in the same folder, then rename).
 
-Shipped weights (``ama_pin/data/*.npz``) are not in the store: they are read-only package data,
-used when the key is the one of the default arm and a built-in scenario.
+One format for every learned part, shipped or cached: the part's own arrays, its provenance as
+JSON in the member ``meta_json`` (:data:`META_MEMBER`) and its key as JSON in ``artifact_key``
+(:data:`KEY_MEMBER`), written by :meth:`ArtifactStore.save` (or :func:`write_key` for the
+shipped files). One content hash for what a key is made of: :func:`sha256_of`.
 
-Every learned part is found and trained by one policy, :func:`find_or_train`: the shipped part
-that serves the key, else the store's, else trained now (a one-line note first) and stored — or,
-when the caller did not allow training, an error naming what trains it. The IK networks
-(:func:`ama_pin.planning.ik.store.ik_networks`) and the compensator
-(:func:`ama_pin.experiment.training.ensure_compensator`) differ only in what they pass to it.
+Shipped parts (``ama_pin/data/*.npz``) are read-only package data, not in the store; they carry
+their key like any stored part, and serve a run whose key is theirs.
+
+Every learned part is found and trained by one policy, driven by its caller (nothing here calls
+back up): :meth:`ArtifactStore.lookup` gives the shipped file that holds the key, else the
+store's file, else None; on None the caller trains the part now (a one-line note first) and
+stores it — or, when training was not allowed, raises
+:class:`~ama_pin.core.errors.MissingLearnedPart` naming what trains it. The IK networks
+(:func:`ama_pin.planning.ik.store.ik_networks`), the compensator
+(:func:`ama_pin.experiment.training.ensure_compensator`), the tuned settings and the identified
+models differ only in their keys and their training.
 """
 
 from __future__ import annotations
@@ -41,11 +49,14 @@ import numpy as np
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.resources import user_cache_dir
 
-__all__ = ["ArtifactKey", "ArtifactStore", "CacheEntry", "KEY_MEMBER", "SHOWN_HASH_CHARS",
-           "read_key", "sha256_of", "find_learned", "find_or_train"]
+__all__ = ["ArtifactKey", "ArtifactStore", "CacheEntry", "KEY_MEMBER", "META_MEMBER",
+           "SHOWN_HASH_CHARS", "read_key", "read_meta", "save_learned", "write_key", "sha256_of",
+           "file_sha256"]
 
 KEY_MEMBER = "artifact_key"
 """Name of the archive member that holds the key (JSON)."""
+META_MEMBER = "meta_json"
+"""Name of the archive member that holds a learned part's provenance (JSON)."""
 
 SHOWN_HASH_CHARS = 12
 """Characters of each hash in a file name (48 bits: no collision among a user's artifacts)."""
@@ -79,6 +90,11 @@ class ArtifactKey:
     def as_dict(self) -> dict:
         """The key as JSON-able data (stored in the archive)."""
         return {"kind": self.kind, "hashes": {name: digest for name, digest in self.hashes}}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ArtifactKey":
+        """The key of :meth:`as_dict`'s data (hash order as stored: JSON keeps it)."""
+        return cls(str(data["kind"]), tuple((str(n), str(d)) for n, d in data["hashes"].items()))
 
     def describe(self) -> str:
         """One line for messages: ``ik kinematics 289380ea1b2c…``."""
@@ -124,15 +140,17 @@ class ArtifactStore:
         Raises:
             WeightsMismatch: a file is there but holds another key or none (it is not reused).
         """
-        path = self.path(key)
-        if not path.is_file():
-            return None
-        found = read_key(path)
-        if found != key.as_dict():
-            raise WeightsMismatch(f"cache.{key.kind}", f"{path} holds the key {found}, expected "
-                                  f"{key.as_dict()}; remove it (ArtifactStore.clear("
-                                  f"{key.kind!r}), or `ama cache clear`) and run again", str(path))
-        return path
+        return _checked(self.path(key), key)
+
+    def lookup(self, key: ArtifactKey, shipped: Path | None = None) -> Path | None:
+        """The file of the learned part of ``key``: ``shipped`` (the read-only package file that
+        serves the key, as its kind's rule decided from the key it carries, or None) when there
+        is one, else the store's (:meth:`find`), else None.
+
+        Raises:
+            WeightsMismatch: a stored file that does not hold ``key``.
+        """
+        return shipped if shipped is not None else self.find(key)
 
     def save(self, key: ArtifactKey, write: Callable[[Path], object]) -> Path:
         """Store an artifact: ``write(tmp_path)`` writes the ``.npz`` (any format), the store adds
@@ -141,31 +159,7 @@ class ArtifactStore:
         Raises:
             ConfigError: the cache folder cannot be written (names ``$AMA_CACHE_DIR``).
         """
-        path = self.path(key)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.",
-                                            suffix=".npz")
-            os.close(fd)
-        except OSError as exc:
-            raise ConfigError("AMA_CACHE_DIR", f"cannot write the cache folder {path.parent} "
-                              f"({exc.strerror or exc}); set $AMA_CACHE_DIR to a writable "
-                              "folder", "environment") from None
-        tmp = Path(tmp_name)
-        try:
-            write(tmp)
-            with zipfile.ZipFile(tmp, "a") as archive:
-                if f"{KEY_MEMBER}.npy" in archive.namelist():
-                    raise ValueError(f"the artifact already has a member {KEY_MEMBER!r}")
-                with archive.open(f"{KEY_MEMBER}.npy", "w") as member:
-                    np.lib.format.write_array(member, np.array(json.dumps(key.as_dict(),
-                                                                          sort_keys=True)))
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        return path
+        return save_learned(self.path(key), key, write)
 
     def entries(self, kind: str | None = None) -> list[CacheEntry]:
         """Every artifact of the store (of ``kind``), sorted by kind and name."""
@@ -198,39 +192,63 @@ class ArtifactStore:
         return removed
 
 
-def find_learned(key: ArtifactKey, store: ArtifactStore, *, shipped: Callable[[], object],
-                 load: Callable[[Path], object]):
-    """The learned part of ``key``: ``shipped()`` (the read-only package data serving the key,
-    or None), else the store's file read by ``load``, else None.
+def _checked(path: Path, key: ArtifactKey) -> Path | None:
+    """``path`` if it is a file holding ``key``; None when there is no file.
 
     Raises:
-        WeightsMismatch: a stored file that does not hold ``key``.
+        WeightsMismatch: the file holds another key or none (it is not reused).
     """
-    part = shipped()
-    if part is not None:
-        return part
-    path = store.find(key)
-    return None if path is None else load(path)
+    if not path.is_file():
+        return None
+    found = read_key(path)
+    if found != key.as_dict():
+        raise WeightsMismatch(f"cache.{key.kind}", f"{path} holds the key {found}, expected "
+                              f"{key.as_dict()}; remove it (ArtifactStore.clear("
+                              f"{key.kind!r}), or `ama cache clear`) and run again", str(path))
+    return path
 
 
-def find_or_train(key: ArtifactKey, store: ArtifactStore, *, shipped: Callable[[], object],
-                  load: Callable[[Path], object], train: Callable[[], object], allowed: bool,
-                  missing: Callable[[], Exception], note: Callable[[], None],
-                  refuse: Callable[[], Exception | None] | None = None):
-    """The learned part of ``key`` (:func:`find_learned`), else trained now: ``refuse()`` may
-    name a reason it cannot be (raised), ``missing()`` is raised when training is not
-    ``allowed``, else ``note()`` announces the training and ``train()`` returns the part it
-    stored."""
-    part = find_learned(key, store, shipped=shipped, load=load)
-    if part is not None:
-        return part
-    reason = refuse() if refuse is not None else None
-    if reason is not None:
-        raise reason
-    if not allowed:
-        raise missing()
-    note()
-    return train()
+def save_learned(path: Path, key: ArtifactKey, write: Callable[[Path], object]) -> Path:
+    """Write a learned part to ``path`` in the one format: ``write(tmp_path)`` writes the
+    ``.npz`` (the part's arrays and its ``meta_json``), the key member is added
+    (:func:`write_key`) and the file renamed into place atomically. Returns ``path``. How the
+    store saves, and how the shipped parts are written.
+
+    Raises:
+        ConfigError: the folder cannot be written (names ``$AMA_CACHE_DIR``).
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
+        os.close(fd)
+    except OSError as exc:
+        raise ConfigError("AMA_CACHE_DIR", f"cannot write the folder {path.parent} "
+                          f"({exc.strerror or exc}); set $AMA_CACHE_DIR to a writable "
+                          "folder", "environment") from None
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        write_key(tmp, key)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_key(path: Path, key: ArtifactKey) -> Path:
+    """Add the key member to the learned part written at ``path`` (an ``.npz`` without one):
+    what :meth:`ArtifactStore.save` does to every part it stores, and how a shipped part gets
+    its key. Not atomic by itself: write into a temporary file, then rename."""
+    with zipfile.ZipFile(path, "a") as archive:
+        if f"{KEY_MEMBER}.npy" in archive.namelist():
+            raise ValueError(f"the artifact already has a member {KEY_MEMBER!r}")
+        with archive.open(f"{KEY_MEMBER}.npy", "w") as member:
+            np.lib.format.write_array(member, np.array(json.dumps(key.as_dict(),
+                                                                  sort_keys=True)))
+    return path
 
 
 def sha256_of(data) -> str:
@@ -240,12 +258,22 @@ def sha256_of(data) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 hex digest of a file's bytes (a description or scenario file a key names)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _plain(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
         return value.item()
     return str(value)
+
+
+def read_meta(data) -> dict:
+    """The provenance of a learned part from its open archive ``data`` (``np.load``'s)."""
+    return json.loads(str(data[META_MEMBER]))
 
 
 def read_key(path: Path) -> dict:

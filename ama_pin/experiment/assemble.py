@@ -19,7 +19,6 @@ Everything else is :func:`~ama_pin.experiment.setup.resolve_setup`'s.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Callable
 
 from ama_pin.control.compensator import Compensator
@@ -28,11 +27,12 @@ from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
 from ama_pin.experiment.episode import RunResult, run_episode
 from ama_pin.experiment.scenario import Scenario, with_controller_model
-from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller,
-                                      controller_settings, make_reference, resolve_setup,
-                                      scenario_arm)
+from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller, check_path,
+                                      resolve_settings, resolve_setup, scenario_arm)
 from ama_pin.experiment.training import ensure_compensator
 from ama_pin.model.robot import Arm
+from ama_pin.planning.ik.rbf_ik import RBFIK
+from ama_pin.planning.ik.store import ik_networks
 from ama_pin.sim.plant import Plant
 
 __all__ = ["assemble", "prepare_learned_parts", "run_scenario"]
@@ -54,7 +54,7 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
     Args:
         arm: the arm (default: the scenario's, else the package's).
         settings: controller settings in place of the scenario's
-            (:func:`~ama_pin.experiment.setup.controller_settings`).
+            (:func:`~ama_pin.experiment.setup.resolve_settings`).
         kernel: the control step, "python" or "compiled", in place of the settings' ``kernel``.
         compensator: a compensator in place of the stored one (None: the scenario's, found in
             the shipped weights or the cache, or trained now when ``train``).
@@ -72,18 +72,15 @@ def assemble(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0, *,
     check_controller(controller)
     scenario = with_controller_model(scenario, model)
     arm = arm or scenario_arm(scenario)
-    given = settings
-    if kernel is not None:
-        given = replace(given or controller_settings(scenario, arm), kernel=kernel)
-    if compensator is None and controller_object is None:
-        compensator = prepare_learned_parts(scenario, controller, arm, given, train=train,
-                                            quiet=quiet)
-    return resolve_setup(scenario, controller, seed, arm,
-                         given or controller_settings(scenario, arm), compensator,
+    own = resolve_settings(scenario, arm)   # the scenario's own settings, once
+    settings = resolve_settings(scenario, arm, settings or own, kernel)
+    ik, found = _learned_parts(scenario, controller if compensator is None
+                               and controller_object is None else None, arm, settings, own,
+                               train, quiet)
+    return resolve_setup(scenario, controller, seed, arm, settings, compensator or found,
                          backend=backend, plant=plant, wrap_backend=wrap_backend,
-                         realtime=realtime,
-                         pose_source=pose_source, reference=reference,
-                         controller_object=controller_object, train=train, quiet=quiet)
+                         realtime=realtime, pose_source=pose_source, reference=reference,
+                         controller_object=controller_object, train=train, quiet=quiet, ik=ik)
 
 
 def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm,
@@ -91,13 +88,25 @@ def prepare_learned_parts(scenario: Scenario, controller: str, arm: Arm,
                           quiet: bool = False) -> Compensator | None:
     """Find or train what the run of ``controller`` needs on ``arm``: the IK networks (always)
     and the compensator (compensated controllers; of ``settings``, default the scenario's);
-    returns the compensator or None. :func:`assemble` calls it; a sweep calls it once before
-    its jobs (which then find everything stored)."""
+    returns the compensator or None. :func:`assemble` does the same; a sweep calls it once
+    before its jobs (which then find everything stored)."""
     check_controller(controller)
-    make_reference(scenario, arm, train=train, quiet=quiet)  # the path checked, then the IK
+    own = resolve_settings(scenario, arm)
+    return _learned_parts(scenario, controller, arm, settings or own, own, train, quiet)[1]
+
+
+def _learned_parts(scenario: Scenario, controller: str | None, arm: Arm,
+                   settings: ControllerSettings, own: ControllerSettings, train: bool,
+                   quiet: bool) -> tuple[RBFIK, Compensator | None]:
+    """The IK networks of ``arm`` (the path checked first: nothing is trained for a path the
+    arm cannot follow) and the compensator of ``controller`` (None: not looked up, or not a
+    compensated controller)."""
+    check_path(scenario, arm)
+    ik = ik_networks(arm, train=train, quiet=quiet)
     if controller not in COMPENSATED:
-        return None
-    return ensure_compensator(scenario, arm, settings, train=train, quiet=quiet)
+        return ik, None
+    return ik, ensure_compensator(scenario, arm, settings, scenario_settings=own, train=train,
+                                  quiet=quiet)
 
 
 def run_scenario(scenario: Scenario, controller: str = "mpc+rbf", seed: int = 0,

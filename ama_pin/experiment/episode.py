@@ -1,4 +1,4 @@
-"""One closed-loop episode of a resolved run: the controller built, the loop, the metrics.
+"""One closed-loop episode of a resolved run: the loop, the metrics.
 
 :func:`run_episode` takes one :class:`~ama_pin.experiment.setup.RunSetup` (from
 :func:`~ama_pin.experiment.assemble.assemble`, which finds or trains the learned parts first, or
@@ -13,8 +13,6 @@ from typing import Callable
 
 import numpy as np
 
-from ama_pin.control.factory import make_controller
-from ama_pin.control.guard import QpFailureGuard
 from ama_pin.core.errors import RunFailed
 from ama_pin.core.protocols import JointReference, MovingReference
 from ama_pin.core.threads import limit_blas_threads
@@ -60,8 +58,8 @@ class RunResult:
 
 def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *,
                 observer=None) -> RunResult:
-    """Run the resolved ``setup``: its controller built, the loop run on its backend, the
-    metrics computed.
+    """Run the resolved ``setup``: its controller in the loop on its backend, the metrics
+    computed.
 
     Args:
         setup: the run (:func:`~ama_pin.experiment.assemble.assemble`).
@@ -79,18 +77,11 @@ def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *
     backend.set_gravity_model(setup.hold_dynamics.gravity, setup.hold_dynamics.name)
     backend.set_run_limits(setup.reference.q_rad, *setup.arm.position_limits_rad,
                            setup.arm.velocity_limit_rad_s)
-    with limit_blas_threads(1):  # also while building the controller: same bits every run
-        if setup.controller_object is not None:
-            ctrl = setup.controller_object
-        else:
-            ctrl = make_controller(setup.controller, setup.dynamics, setup.arm, settings,
-                                   setup.compensator, setup.sensor_noise)
-        qp_limit = backend.qp_failure_limit
-        if qp_limit is not None:  # on hardware, repeated QP failures stop the arm
-            ctrl = QpFailureGuard(ctrl, qp_limit)
+    with limit_blas_threads(1):  # the same bits every run
         limits = settings.limits
         try:
-            log = run_closed_loop(backend, ctrl, setup.reference, setup.tau_start_nm,
+            log = run_closed_loop(backend, setup.controller_object, setup.reference,
+                                  setup.tau_start_nm,
                                   np.full(3, limits.torque_limit_nm),
                                   np.full(3, limits.slew_limit_nm), on_step,
                                   observer=observer, base_tracker=setup.tracker)

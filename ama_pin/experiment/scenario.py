@@ -13,13 +13,12 @@ Every value is checked (:class:`ama_pin.core.config.Fields`): a bad or unknown k
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ama_pin.control.settings import STATE_ESTIMATORS
+from ama_pin.core.cache import file_sha256, sha256_of
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import SCENARIO_DIR, builtin_scenarios, resolve_relative
@@ -308,8 +307,7 @@ def scenario_hash(scenario: Scenario) -> str:
     for key in ("name", "description", "source", "arm_description"):
         data.pop(key)
     if scenario.plant.description:  # the true arm by its content, not its path
-        data["plant"]["description"] = hashlib.sha256(
-            Path(scenario.plant.description).read_bytes()).hexdigest()
+        data["plant"]["description"] = file_sha256(scenario.plant.description)
     for path in _HASH_OMITTED_AT_DEFAULT:
         *parents, key = path.split(".")
         obj, table = scenario, data
@@ -319,9 +317,9 @@ def scenario_hash(scenario: Scenario) -> str:
             for name in (key, *_HASH_OMITTED_WITH.get(path, ())):
                 table.pop(name)
     if scenario.controller.identified_description:  # the file's content, not where it lies
-        data["controller"]["identified_description"] = hashlib.sha256(
-            Path(scenario.controller.identified_description).read_bytes()).hexdigest()
-    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+        data["controller"]["identified_description"] = file_sha256(
+            scenario.controller.identified_description)
+    return sha256_of(data)
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:

@@ -12,18 +12,19 @@ noise (:mod:`ama_pin.experiment.build`).
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, is_dataclass, replace
-from functools import lru_cache
 from typing import Callable, Union
 
 import numpy as np
 
 from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
 from ama_pin.control.compensator import Compensator
-from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings
+from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings, make_controller
+from ama_pin.control.guard import QpFailureGuard
 from ama_pin.control.settings import ControllerSettings, for_control_period
 from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
+from ama_pin.core.threads import limit_blas_threads
 from ama_pin.experiment.build import make_plant, make_sim_backend, sensor_noise
 from ama_pin.experiment.pacing import RealtimeBackend
 from ama_pin.experiment.scenario import Scenario
@@ -31,15 +32,16 @@ from ama_pin.model.dynamics import (Dynamics, FullDynamics, NominalDynamics,
                                     VerticalNominalDynamics)
 from ama_pin.model.robot import Arm, load_arm
 from ama_pin.planning.base_prediction import FittedOscillatorPrediction
+from ama_pin.planning.ik.rbf_ik import RBFIK
 from ama_pin.planning.ik.store import ik_networks
 from ama_pin.planning.reference import DEFAULT_BRANCH, make_joint_reference, sample_checked_path
 from ama_pin.planning.world_reference import WorldFixedReference, world_path_from_base
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.pose_sensor import SimulatedPoseSensor
 
-__all__ = ["RunSetup", "BackendFactory", "resolve_setup", "scenario_arm", "make_reference",
-           "make_world_reference", "make_base_tracker", "controller_dynamics",
-           "controller_settings", "hold_dynamics", "start_torque", "planning_torque_limit_nm",
+__all__ = ["RunSetup", "BackendFactory", "resolve_setup", "resolve_settings", "scenario_arm",
+           "check_path", "make_reference", "make_world_reference", "make_base_tracker",
+           "controller_dynamics", "controller_settings", "hold_dynamics", "start_torque", "planning_torque_limit_nm",
            "check_holding_torque", "check_controller"]
 
 POSE_SENSOR_STREAM = 3
@@ -75,7 +77,10 @@ class RunSetup:
         sensor_noise: what the joint-state estimator knows of the sensor (None: nothing to
             filter; :func:`~ama_pin.experiment.build.sensor_noise`).
         compensator: the learned compensator of a compensated controller (else None).
-        controller_object: a ready controller run in place of the named one (else None).
+        controller_object: the controller the loop runs: the named one built on ``dynamics``,
+            ``settings``, ``compensator`` and ``sensor_noise`` (behind the QP-failure guard on
+            a backend that asks for one), or the ready one the caller gave. Like the backend it
+            holds a run's state: a setup is run once.
     """
 
     scenario: Scenario
@@ -105,7 +110,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
                   pose_source: PoseSource | None = None,
                   reference: JointReference | None = None,
                   controller_object: Controller | None = None,
-                  train: bool = True, quiet: bool = False) -> RunSetup:
+                  train: bool = True, quiet: bool = False, ik: RBFIK | None = None) -> RunSetup:
     """The :class:`RunSetup` of ``controller`` on ``scenario`` with the learned parts given.
 
     Args:
@@ -113,7 +118,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         controller: a name of :data:`~ama_pin.control.factory.CONTROLLERS`.
         seed: wind/sway phases and encoder noise.
         arm: the arm.
-        settings: the controller settings (:func:`controller_settings`, or the caller's).
+        settings: the controller settings (:func:`resolve_settings`).
         compensator: the compensator of a compensated controller.
         backend: None (the scenario's simulator on the plant), a backend (e.g. real CAN
             motors), or a :data:`BackendFactory` called with the plant (the motor emulator's).
@@ -131,7 +136,8 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         controller_object: a ready controller run in place of the named one (a peer in a
             benchmark; its ``name``, if it has one, names the run); ``settings`` still give
             the loop's limits.
-        train: train the arm's IK networks if none are stored (else a ConfigError).
+        ik: the arm's IK networks (None: found now, :func:`~ama_pin.planning.ik.store.ik_networks`).
+        train: train the arm's IK networks if none are given or stored (else a ConfigError).
         quiet: no progress bar while training them.
 
     Raises:
@@ -156,13 +162,13 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
             raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
                               "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
         reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1,
-                                         train=train)
+                                         ik or ik_networks(arm, train=train, quiet=quiet))
         tracker.reset()
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
         if simulated:   # the arm was holding its start point in the world before t = 0
             backend.start_velocity_rad_s = reference.dq_rad_s[0].copy()
     elif reference is None:
-        reference = make_reference(scenario, arm, train=train, quiet=quiet)
+        reference = make_reference(scenario, arm, ik=ik, train=train, quiet=quiet)
     if wrap_backend is not None:
         backend = wrap_backend(backend)
     if realtime:
@@ -181,12 +187,19 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (assemble finds "
                           "or trains it)", "argument")
+    noise = sensor_noise(scenario, backend)
     if controller_object is not None:
         controller = getattr(controller_object, "name", controller)
+    else:
+        with limit_blas_threads(1):  # the controller's matrices: the same bits every run
+            controller_object = make_controller(controller, dynamics, arm, settings,
+                                                compensator, noise)
+        if backend.qp_failure_limit is not None:  # on hardware, repeated QP failures stop it
+            controller_object = QpFailureGuard(controller_object, backend.qp_failure_limit)
     u_start = np.array(u_start, float)
     u_start.setflags(write=False)
     return RunSetup(scenario, controller, int(seed), arm, settings, dynamics, reference, plant,
-                    backend, simulated, tracker, u_start, holding, sensor_noise(scenario, backend),
+                    backend, simulated, tracker, u_start, holding, noise,
                     compensator if controller in COMPENSATED else None, controller_object)
 
 
@@ -195,39 +208,58 @@ def scenario_arm(scenario: Scenario) -> Arm:
     return load_arm(scenario.arm_description or None)
 
 
-@lru_cache(maxsize=8)
-def _reference_cached(points, duration_s, dt_s, branch, arm_key) -> JointReference:
-    arm = load_arm(arm_key)
-    return make_joint_reference(np.array(points), duration_s, dt_s,
-                                branch=None if branch == "auto" else branch, arm=arm,
-                                modules=ik_networks(arm, train=False))
+def check_path(scenario: Scenario, arm: Arm) -> None:
+    """Refuse a path the arm cannot follow (its geometry: reach, clearance), before anything is
+    trained for it.
 
-
-def make_reference(scenario: Scenario, arm: Arm | None = None, *, train: bool = True,
-                   quiet: bool = False) -> JointReference:
-    """The scenario's joint reference on ``arm`` (default: the scenario's): the planner's
-    ``make_joint_reference`` with the arm's IK networks (trained on first use unless ``train``
-    is False; then a missing training is a ConfigError); cached, read-only arrays."""
-    arm = arm or scenario_arm(scenario)
+    Raises:
+        ConfigError: an unreachable or obstructed path.
+    """
     ref = scenario.reference
-    sample_checked_path(np.array(ref.control_points_m), ref.duration_s,  # geometry first:
-                        scenario.control_period_s, arm.geometry)          # before any training
-    ik_networks(arm, train=train, quiet=quiet)  # shipped, cached, or trained now
-    return _reference_cached(ref.control_points_m, ref.duration_s, scenario.control_period_s,
-                             ref.branch, arm.description.source)
+    sample_checked_path(np.array(ref.control_points_m), ref.duration_s, scenario.control_period_s,
+                        arm.geometry)
 
 
-def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int, *,
-                         train: bool = True) -> WorldFixedReference:
+_REFERENCES: dict[tuple, tuple[RBFIK, JointReference]] = {}
+"""The joint references made (by path, timing, branch and arm file), with the IK they used."""
+
+
+def make_reference(scenario: Scenario, arm: Arm | None = None, *, ik: RBFIK | None = None,
+                   train: bool = True, quiet: bool = False) -> JointReference:
+    """The scenario's joint reference on ``arm`` (default: the scenario's): the planner's
+    ``make_joint_reference`` with the arm's IK networks ``ik`` (None: the path checked first,
+    :func:`check_path`, then the networks found or trained now, unless ``train`` is False: then
+    a missing training is a ConfigError); made once per path, timing and arm, read-only
+    arrays."""
+    arm = arm or scenario_arm(scenario)
+    if ik is None:
+        check_path(scenario, arm)   # geometry first: before any training
+        ik = ik_networks(arm, train=train, quiet=quiet)
+    ref = scenario.reference
+    key = (ref.control_points_m, ref.duration_s, scenario.control_period_s, ref.branch,
+           str(arm.description.source))
+    made = _REFERENCES.get(key)
+    if made is None or made[0] is not ik:
+        if len(_REFERENCES) >= 8:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        made = _REFERENCES[key] = (ik, make_joint_reference(
+            np.array(ref.control_points_m), ref.duration_s, scenario.control_period_s,
+            branch=None if ref.branch == "auto" else ref.branch, arm=arm, modules=ik))
+    return made[1]
+
+
+def make_world_reference(scenario: Scenario, arm: Arm, horizon_steps: int,
+                         ik: RBFIK) -> WorldFixedReference:
     """The scenario's path fixed in the world (its control points are the arm-base coordinates
-    at hover), re-planned from the measured base over ``horizon_steps`` rows per step."""
+    at hover), re-planned from the measured base over ``horizon_steps`` rows per step with the
+    arm's IK networks ``ik``."""
     ref = scenario.reference
     branch = DEFAULT_BRANCH if ref.branch == "auto" else ref.branch
     points = world_path_from_base(np.array(ref.control_points_m))
     prediction = FittedOscillatorPrediction(rate_filter_hz=ref.base_rate_filter_hz)
     return WorldFixedReference(arm, points, ref.duration_s, scenario.control_period_s, branch,
-                               ik_networks(arm, train=train), horizon_steps,
-                               prediction=prediction, base_rates=ref.base_rates)
+                               ik, horizon_steps, prediction=prediction,
+                               base_rates=ref.base_rates)
 
 
 def make_base_tracker(scenario: Scenario, plant: Plant | None, seed: int,
@@ -281,7 +313,17 @@ def model_dynamics(model: str, arm: Arm, identified_description: str = "",
     return NominalDynamics.from_description(arm.description)
 
 
-def controller_settings(scenario: Scenario, arm: Arm):
+def resolve_settings(scenario: Scenario, arm: Arm, settings: ControllerSettings | None = None,
+                     kernel: str | None = None) -> ControllerSettings:
+    """The controller settings of a run, resolved once: ``settings`` (the caller's, e.g. tuned)
+    or the scenario's on ``arm`` (:func:`controller_settings`), with the control step ``kernel``
+    ("python", "compiled", "auto") in place of theirs when given. Every part of the library
+    that needs a run's settings gets them here or from its :class:`RunSetup`."""
+    settings = settings if settings is not None else controller_settings(scenario, arm)
+    return settings if kernel is None else replace(settings, kernel=kernel)
+
+
+def controller_settings(scenario: Scenario, arm: Arm) -> ControllerSettings:
     """The default settings carried to the scenario's control period
     (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
     limit as a rate, Q and R per second, NLMS gain per second), with the scenario's

@@ -23,18 +23,19 @@ from typing import Callable
 
 from ama_pin.control.bootstrap import bootstrap_settings
 from ama_pin.control.compensator import Compensator, fit_compensator
-from ama_pin.core.cache import ArtifactStore, find_or_train
+from ama_pin.control.settings import ControllerSettings
+from ama_pin.core.cache import ArtifactStore
 from ama_pin.core.errors import ConfigError, MissingLearnedPart
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import Arm
 from ama_pin.experiment.episode import run_episode
-from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference,
+from ama_pin.experiment.setup import (controller_dynamics, make_reference, resolve_settings,
                                       resolve_setup, scenario_arm)
 from ama_pin.experiment.scenario import Scenario, load_scenario, scenario_hash, training_scenario
-from ama_pin.experiment.weights import (compensator_key, compensator_path, compensator_sources,
-                                        settings_sha256, shipped_compensator_path)
+from ama_pin.experiment.weights import (compensator_key, compensator_path, find_compensator,
+                                        shipped_compensator_path)
 
 __all__ = ["MEASURED_SEEDS", "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW",
            "TrainingReport", "check_training_seeds", "train_compensator", "ensure_compensator",
@@ -137,9 +138,9 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
     seeds = check_training_seeds(seeds)
     scenario = training_scenario(scenario or load_scenario(name))  # no delay/gain, online
     arm = arm or scenario_arm(scenario)
-    settings = controller_settings(scenario, arm)
+    settings = resolve_settings(scenario, arm)
     key = compensator_key(scenario, arm, settings)
-    if save and out is None and shipped_compensator_path(key, scenario) is not None:
+    if save and out is None and shipped_compensator_path(key, scenario, arm) is not None:
         lender = scenario.controller.compensator
         shipped = compensator_path(lender)
         if lender != scenario.name:   # borrowed: this scenario's episodes are not the lender's
@@ -153,8 +154,7 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
                           f"deliberately pass out={shipped}", "argument")
     nominal = controller_dynamics(scenario, arm)
     meta = {"scenario": str(name),
-            "scenario_sha256": scenario_hash(scenario), "arm_sha256": arm.description.sha256,
-            "artifact_key": key.as_dict()}
+            "scenario_sha256": scenario_hash(scenario), "arm_sha256": arm.description.sha256}
     make_reference(scenario, arm)  # the arm's IK networks first (trained now if missing)
 
     logs, refs, episodes, comp = [], [], [], None
@@ -200,53 +200,54 @@ FIRST_USE_EPISODE_SECONDS = 0.15
 the first-use note's estimate."""
 
 
-def ensure_compensator(scenario: Scenario, arm: Arm, settings=None, *, train: bool = True,
+def ensure_compensator(scenario: Scenario, arm: Arm, settings: ControllerSettings, *,
+                       scenario_settings: ControllerSettings | None = None, train: bool = True,
                        store: ArtifactStore | None = None, quiet: bool = False,
                        note: Callable[[str], None] | None = None):
     """The compensator of (arm, scenario, settings): shipped, cached, or trained now
     (:data:`FIRST_USE_RECIPE`: the ``ama train-comp`` defaults, seeds 100–109, 4 rounds,
-    window 2) and cached.
+    window 2) and cached — the one policy of every learned part (:mod:`ama_pin.core.cache`).
+
+    Args:
+        settings: the run's controller settings.
+        scenario_settings: the scenario's own settings on ``arm``, when the caller has resolved
+            them (default: resolved here).
 
     Raises:
         MissingLearnedPart: none stored and ``train`` is False.
+        ConfigError: none stored for settings other than the scenario's (a first-use training
+            trains the scenario's own).
     """
+    store = store or ArtifactStore()
     key = compensator_key(scenario, arm, settings)
-    name, description = training_source(scenario, arm)
-    recipe = FIRST_USE_RECIPE
-    n = len(recipe["seeds"]) * recipe["rounds"]
-
-    def refuse():
-        if settings is not None and (settings_sha256(settings)
-                                     != settings_sha256(controller_settings(scenario, arm))):
-            return ConfigError("settings", "no compensator stored for these controller "
-                               "settings; pass a compensator or train one with "
-                               "train_compensator", "argument")
-        return None
-
-    def announce():
-        estimate = (n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
-                    * 0.01 / scenario.control_period_s)
-        (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
-                          f"{key.hashes[0][1][:8]}…: training {n} episodes "
-                          f"(train_compensator, the first-use recipe), ~{estimate:.0f} s")
-
-    def first_use():
-        start = time.perf_counter()
-        with progress(total=n, desc="train compensator", quiet=quiet) as bar:
-            comp, _ = train_compensator(scenario.source or scenario.name, recipe["seeds"],
-                                        recipe["rounds"], arm=arm, scenario=scenario,
-                                        window=recipe["window"], store=store,
-                                        on_episode=lambda ep: bar.update(1))
-        comp.meta["train_wall_s"] = time.perf_counter() - start
-        return comp
-
-    return find_or_train(
-        key, store or ArtifactStore(), **compensator_sources(key, scenario), train=first_use,
-        allowed=train, refuse=refuse, note=announce,
-        missing=lambda: MissingLearnedPart(
+    own = compensator_key(scenario, arm, scenario_settings or resolve_settings(scenario, arm))
+    found = find_compensator(key, scenario, arm, store, own)
+    if found is not None:
+        return found
+    if key != own:
+        raise ConfigError("settings", "no compensator stored for these controller settings; "
+                          "pass a compensator or train one with train_compensator", "argument")
+    if not train:
+        name, description = training_source(scenario, arm)
+        raise MissingLearnedPart(
             "compensator", f"no compensator for {key.describe()} (scenario {scenario.name!r}, "
             f"arm {arm.description.source})", f"train it with train_compensator({name!r}, "
-            "arm=…) (or pass train=True)", scenario=name, description=description))
+            "arm=…) (or pass train=True)", scenario=name, description=description)
+    recipe = FIRST_USE_RECIPE
+    n = len(recipe["seeds"]) * recipe["rounds"]
+    estimate = (n * scenario.reference.duration_s * FIRST_USE_EPISODE_SECONDS
+                * 0.01 / scenario.control_period_s)
+    (note or _stderr)(f"no compensator for scenario {scenario.name!r} on arm "
+                      f"{key.hashes[0][1][:8]}…: training {n} episodes "
+                      f"(train_compensator, the first-use recipe), ~{estimate:.0f} s")
+    start = time.perf_counter()
+    with progress(total=n, desc="train compensator", quiet=quiet) as bar:
+        comp, _ = train_compensator(scenario.source or scenario.name, recipe["seeds"],
+                                    recipe["rounds"], arm=arm, scenario=scenario,
+                                    window=recipe["window"], store=store,
+                                    on_episode=lambda ep: bar.update(1))
+    comp.meta["train_wall_s"] = time.perf_counter() - start
+    return comp
 
 
 def _stderr(text: str) -> None:

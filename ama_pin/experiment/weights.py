@@ -5,16 +5,17 @@ A compensator depends on the arm (its content, :func:`~ama_pin.model.description
 geometry, masses, inertias, limits — not comments or colours), on the scenario
 (:func:`~ama_pin.experiment.scenario.scenario_hash`: path, timing, plant, disturbances) and on the
 controller settings it was trained under (:func:`settings_sha256`). Its key is these three
-hashes (:func:`compensator_key`).
+hashes (:func:`compensator_key`), stored in every weights file, shipped or cached
+(:mod:`ama_pin.core.cache`: one format for every learned part).
 
 - **Shipped** (read-only package data): ``ama_pin/data/compensator_<name>.npz``, trained
-  (``ama train-comp --scenario <name> --out …``) on the built-in scenario ``<name>`` and the
-  default arm. Used when the key is that of the built-in scenario named by the scenario's
-  ``[controller] compensator``, on the default arm, with the default settings; their metadata
-  carry the built-in's and the arm file's SHA-256, checked on load
-  (:class:`~ama_pin.core.errors.WeightsMismatch` tells the user to retrain).
-- **Cached** (the user cache, :mod:`ama_pin.core.cache`): ``compensator/<arm>-<scenario>-<settings>.npz``
-  for every other key; trained on first use (:func:`ama_pin.experiment.training.ensure_compensator`).
+  (``apps.ship_weights``) on the built-in scenario ``<name>`` and the default arm with the
+  default settings. They serve a run whose key is the one they carry, or a built-in that borrows
+  them (:func:`shipped_compensator_path`).
+- **Cached** (the user cache): ``compensator/<arm>-<scenario>-<settings>.npz`` for every other
+  key; trained on first use (:func:`ama_pin.experiment.training.ensure_compensator`).
+
+:func:`find_compensator` looks a key up in both, in that order.
 """
 
 from __future__ import annotations
@@ -24,18 +25,17 @@ from pathlib import Path
 
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.settings import ControllerSettings
-from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_learned, sha256_of
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
 from ama_pin.model.description import content_sha256
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.setup import controller_settings
+from ama_pin.model.robot import Arm
+from ama_pin.experiment.setup import resolve_settings
 from ama_pin.experiment.scenario import (Scenario, builtin_scenarios, load_scenario, scenario_hash,
-                                  training_scenario)
+                                         training_scenario)
 
-__all__ = ["compensator_path", "compensator_meta", "load_compensator", "settings_sha256",
-           "compensator_key", "shipped_compensator_path", "borrows_shipped", "stored_compensator",
-           "compensator_sources"]
+__all__ = ["compensator_path", "load_compensator", "settings_sha256", "compensator_key",
+           "shipped_compensator_path", "borrows_shipped", "find_compensator"]
 
 
 def compensator_path(name: str) -> Path:
@@ -43,24 +43,26 @@ def compensator_path(name: str) -> Path:
     return shipped_weights_path(f"compensator_{name}.npz")
 
 
-def compensator_meta(name: str, arm: Arm) -> dict[str, str]:
-    """What the shipped weights of ``name`` must have been trained for (built-in + arm file)."""
-    return {"scenario": name, "scenario_sha256": scenario_hash(load_scenario(name)),
-            "arm_sha256": arm.description.sha256}
-
-
-def load_compensator(name: str, arm: Arm):
-    """The shipped compensator of built-in scenario ``name``, checked against its metadata.
+def load_compensator(name: str, arm: Arm) -> Compensator:
+    """The shipped compensator of built-in scenario ``name``, checked against the key of that
+    built-in on ``arm`` with its settings.
 
     Raises:
-        WeightsMismatch: missing file, or trained for another scenario version / arm.
+        WeightsMismatch: missing file, or trained for another scenario version, arm or settings.
     """
-
     path = compensator_path(name)
     if not path.is_file():
         raise WeightsMismatch("compensator", f"no pre-trained weights {path.name}; train them with "
                               f"train_compensator({name!r}, out=…)", str(path))
-    return Compensator.load(path, compensator_meta(name, arm))
+    scenario = load_scenario(name)
+    key = compensator_key(scenario, arm, resolve_settings(scenario, arm))
+    if shipped_compensator_path(key, scenario, arm) != path:
+        raise WeightsMismatch("compensator", f"{path.name} was trained for another version of "
+                              f"scenario {name!r} or another arm (key "
+                              f"{ArtifactKey.from_dict(read_key(path)).describe()}, this run "
+                              f"{key.describe()}); regenerate it with apps.ship_weights",
+                              str(path))
+    return Compensator.load(path)
 
 
 SETTINGS_OMITTED_AT_DEFAULT = ("state_estimator",)
@@ -87,77 +89,83 @@ def settings_sha256(settings) -> str:
     return sha256_of(fields)
 
 
-def compensator_key(scenario: Scenario, arm: Arm, settings=None) -> ArtifactKey:
-    """The key of the compensator of (arm, scenario, settings); settings default to the
-    scenario's on that arm (:func:`~ama_pin.experiment.episode.controller_settings`). The scenario's
-    evaluation-only keys (input delay, torque gain, online learning) are not part of it
-    (:func:`~ama_pin.experiment.scenario.training_scenario`)."""
+def compensator_key(scenario: Scenario, arm: Arm, settings: ControllerSettings) -> ArtifactKey:
+    """The key of the compensator of (arm, scenario, settings) (the run's settings:
+    :func:`~ama_pin.experiment.setup.resolve_settings`). The scenario's evaluation-only keys
+    (input delay, torque gain, online learning) are not part of it
+    (:func:`~ama_pin.experiment.scenario.training_scenario`): a frozen run is keyed by the
+    online gain it was trained with."""
     view = training_scenario(scenario)
-    if settings is None:
-        settings = controller_settings(view, arm)
-    elif not scenario.controller.online_learning:  # frozen: the weights of the online run
-        online = controller_settings(view, arm).compensator.online_gain
+    if not scenario.controller.online_learning:  # frozen: the weights of the online run
+        online = resolve_settings(view, arm).compensator.online_gain
         settings = dataclasses.replace(settings, compensator=dataclasses.replace(
             settings.compensator, online_gain=online))
-    scenario = view
     return ArtifactKey("compensator", (("arm", content_sha256(arm.description)),
-                                       ("scenario", scenario_hash(scenario)),
+                                       ("scenario", scenario_hash(view)),
                                        ("settings", settings_sha256(settings))))
 
 
-def shipped_compensator_path(key: ArtifactKey, scenario: Scenario) -> Path | None:
-    """The shipped weights that serve ``key``, or None: those of the built-in scenario that the
-    scenario's ``[controller] compensator`` names, when ``key`` is that built-in's own key (on
-    the default arm, with its default settings), or when the scenario is another built-in,
-    unvaried, that borrows them (``stress`` and ``world`` name ``standard``: the same model
-    error) with the same controller settings as the lender's."""
+def shipped_compensator_path(key: ArtifactKey, scenario: Scenario, arm: Arm,
+                             own: ArtifactKey | None = None) -> Path | None:
+    """The shipped weights that serve ``key`` (a run of ``scenario`` on ``arm``), or None.
+
+    They are those of the built-in scenario that the scenario's ``[controller] compensator``
+    names, and serve a run with the scenario's own settings (``own``: the key of those, default
+    derived here) that is that built-in, unvaried, on the arm they carry — whatever settings
+    they were trained under (their key records them; a change of the defaults ships new
+    weights, ``apps.ship_weights``) — or another built-in, unvaried, that borrows them
+    (``stress`` and ``world`` name ``standard``: the same model error) with the same arm and
+    settings as the lender's own (:func:`borrows_shipped`)."""
     name = scenario.controller.compensator
-    if name not in builtin_scenarios() or not compensator_path(name).is_file():
+    path = compensator_path(name)
+    if name not in builtin_scenarios() or not path.is_file():
         return None
-    lender = _shipped_key(name)
-    if key == lender or borrows_shipped(key, scenario.name, lender):
-        return compensator_path(name)
-    return None
+    if key != (own or compensator_key(scenario, arm, resolve_settings(scenario, arm))):
+        return None
+    mine = dict(key.hashes)
+    theirs = dict(ArtifactKey.from_dict(read_key(path)).hashes)
+    if mine["arm"] != theirs["arm"]:
+        return None
+    if name == scenario.name:
+        return path if mine["scenario"] == theirs["scenario"] else None
+    lender = load_scenario(name)
+    return path if borrows_shipped(key, scenario.name, compensator_key(
+        lender, arm, resolve_settings(lender, arm))) else None
 
 
 def borrows_shipped(key: ArtifactKey, name: str, lender: ArtifactKey) -> bool:
-    """Whether ``key`` is that of built-in scenario ``name`` as shipped (default arm and
-    settings), ``name`` names another built-in's compensator, and the lender's key ``lender``
-    has the same arm and controller settings."""
-    if name not in builtin_scenarios():
-        return False
-    builtin = load_scenario(name)
-    if builtin.controller.compensator == name or key != _shipped_key_of(builtin):
-        return False
+    """Whether ``key`` is that of built-in scenario ``name`` unvaried (its own scenario hash),
+    ``name`` names another built-in's compensator, and the lender's key ``lender`` has the same
+    arm and controller settings."""
     mine, theirs = dict(key.hashes), dict(lender.hashes)
-    return all(mine[part] == theirs[part] for part in ("arm", "settings"))
+    return (_unvaried_builtin(name, mine["scenario"]) is not None
+            and all(mine[part] == theirs[part] for part in ("arm", "settings")))
 
 
-def _shipped_key(name: str) -> ArtifactKey:
-    return _shipped_key_of(load_scenario(name))
+def _unvaried_builtin(name: str, scenario_sha256: str) -> Scenario | None:
+    """Built-in scenario ``name`` when it borrows another's compensator and hashes (as trained)
+    to ``scenario_sha256``, else None."""
+    if name not in builtin_scenarios():
+        return None
+    builtin = load_scenario(name)
+    if builtin.controller.compensator == name:
+        return None
+    return builtin if scenario_hash(training_scenario(builtin)) == scenario_sha256 else None
 
 
-def _shipped_key_of(scenario: Scenario) -> ArtifactKey:
-    return compensator_key(scenario, load_arm())
-
-
-def stored_compensator(scenario: Scenario, arm: Arm, settings=None,
-                       store: ArtifactStore | None = None) -> tuple[Compensator | None, ArtifactKey]:
-    """The shipped or cached compensator of (arm, scenario, settings) and its key; (None, key)
-    when none is stored.
+def find_compensator(key: ArtifactKey, scenario: Scenario, arm: Arm,
+                     store: ArtifactStore | None = None,
+                     own: ArtifactKey | None = None) -> Compensator | None:
+    """The shipped or cached compensator of ``key`` (the key of a run of ``scenario`` on
+    ``arm``; ``own``: the key of the scenario's own settings, :func:`shipped_compensator_path`),
+    or None when none is stored.
 
     Raises:
-        WeightsMismatch: a stored file that does not belong to the key.
+        WeightsMismatch: a stored file that does not hold the key.
     """
-    key = compensator_key(scenario, arm, settings)
-    return find_learned(key, store or ArtifactStore(), **compensator_sources(key, scenario)), key
+    shipped = shipped_compensator_path(key, scenario, arm, own)
+    return _load((store or ArtifactStore()).lookup(key, shipped))
 
 
-def compensator_sources(key: ArtifactKey, scenario: Scenario) -> dict:
-    """Where the compensator of ``key`` is found (:func:`~ama_pin.core.cache.find_learned`):
-    the shipped weights that serve it (:func:`shipped_compensator_path`), else a cached file."""
-    def shipped():
-        if shipped_compensator_path(key, scenario) is None:
-            return None
-        return load_compensator(scenario.controller.compensator, load_arm())
-    return {"shipped": shipped, "load": Compensator.load}
+def _load(path: Path | None) -> Compensator | None:
+    return None if path is None else Compensator.load(path)

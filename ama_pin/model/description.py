@@ -6,14 +6,13 @@ file once; the URDF, the Pinocchio model and the nominal model are derived from 
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ama_pin.core.cache import file_sha256, sha256_of
 from ama_pin.core.config import Fields, load_toml
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION
@@ -150,7 +149,7 @@ def content_sha256(description: ArmDescription) -> str:
             "bodies": sorted([b.link, b.mass_kg, list(b.com_m),
                               np.asarray(b.inertia_kg_m2, float).round(15).tolist()]
                              for b in description.bodies)}
-    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+    return sha256_of(data)
 
 
 def load_arm_description(path: str | Path | None = None) -> ArmDescription:
@@ -209,7 +208,7 @@ def load_arm_description(path: str | Path | None = None) -> ArmDescription:
     return ArmDescription(
         name=name, convention=convention, gravity_m_s2=gravity, rows=rows, actuated_joints=n_act,
         locked_joints_rad=tuple(math.radians(v) for v in locked_deg), limits=limits,
-        bodies=bodies, source=src, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        bodies=bodies, source=src, sha256=file_sha256(path),
         friction=friction,
     )
 

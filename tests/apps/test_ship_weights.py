@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from apps import learned_format
 from apps import ship_weights as sw
 
 from ama_pin.planning.ik.training import TrainSettings
@@ -77,7 +78,7 @@ def test_every_shipped_weights_file_is_one_the_command_regenerates():
 
 def _arrays(path):
     with np.load(path) as z:
-        return {k: z[k] for k in z.files if k not in ("meta", "meta_json")}
+        return {k: z[k] for k in z.files if k not in ("meta_json", "artifact_key")}
 
 
 def test_the_command_gives_the_same_bytes_twice(tmp_path):
@@ -92,7 +93,9 @@ def test_the_command_gives_the_same_bytes_twice(tmp_path):
     ca = _arrays(a[1])
     meta = json.loads(str(np.load(a[1])["meta_json"]))
     assert meta["training_seeds"] == [100, 101] and meta["validation"]["seeds"] == [50]
-    assert "seconds" not in json.dumps(json.loads(str(np.load(a[0])["meta"])))
+    assert "seconds" not in json.dumps(json.loads(str(np.load(a[0])["meta_json"])))
+    for path in a:   # the one format of every learned part: the key as its own member
+        assert not learned_format.needs_conversion(path)
     arrays = {**ca, "meta_json": np.array(json.dumps(meta))}
     arrays["net_weights"] = arrays["net_weights"] + 1e-3
     np.savez(tmp_path / "b" / names[1], **arrays)

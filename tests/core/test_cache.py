@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_or_train, read_key, sha256_of
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key, save_learned, sha256_of
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 
 A, B = "a" * 64, "b" * 64
@@ -110,25 +110,27 @@ def test_sha256_of_is_order_independent_and_sensitive():
     assert sha256_of({"x": np.array([1.0, 2.0])}) == sha256_of({"x": [1.0, 2.0]})
 
 
-def test_find_or_train_takes_shipped_then_stored_then_trains(tmp_path):
-    """The policy's order: shipped first (the store is not read), then the store's file, then —
-    only when allowed and not refused — the note and the training; else the caller's errors."""
-    store = ArtifactStore(tmp_path)
+def test_lookup_takes_shipped_then_stored_then_none(tmp_path):
+    """The policy's order: the shipped file that serves the key (the store is not read), else
+    the store's file, else None; a stored file of another key is refused, not reused."""
+    store = ArtifactStore(tmp_path / "store")
     key = ArtifactKey("demo", (("x", "ab" * 32),))
-    calls = []
-
-    def run(shipped=None, allowed=True, refuse=None):
-        return find_or_train(key, store, shipped=lambda: shipped, load=lambda p: ("stored", p),
-                             train=lambda: calls.append("train") or "trained", allowed=allowed,
-                             missing=lambda: LookupError("missing"),
-                             note=lambda: calls.append("note"), refuse=refuse)
-
-    assert run(shipped="shipped") == "shipped" and calls == []
-    with pytest.raises(LookupError):
-        run(allowed=False)
-    with pytest.raises(ValueError):
-        run(refuse=lambda: ValueError("other settings"))
-    assert calls == []
-    assert run() == "trained" and calls == ["note", "train"]
+    shipped = save_learned(tmp_path / "shipped.npz", key, lambda p: np.savez(p, a=np.ones(1)))
+    assert store.lookup(key) is None
+    assert store.lookup(key, shipped) == shipped
     path = store.save(key, lambda p: np.savez(p, a=np.zeros(1)))
-    assert run() == ("stored", path) and calls == ["note", "train"]
+    assert store.lookup(key) == path and store.lookup(key, shipped) == shipped
+    other = ArtifactKey("demo", (("x", "cd" * 32),))
+    store.path(other).write_bytes(path.read_bytes())   # a file under the other key's name
+    with pytest.raises(WeightsMismatch):
+        store.lookup(other)
+
+
+def test_one_format_shipped_and_stored(tmp_path):
+    """A part saved by the store and one written by save_learned hold the same members: the
+    part's arrays, and the key member, readable with read_key and ArtifactKey.from_dict."""
+    key = ArtifactKey("demo", (("x", "ab" * 32), ("y", "cd" * 32)))
+    a = ArtifactStore(tmp_path / "s").save(key, lambda p: np.savez(p, w=np.arange(3.0)))
+    b = save_learned(tmp_path / "b.npz", key, lambda p: np.savez(p, w=np.arange(3.0)))
+    assert sorted(np.load(a).files) == sorted(np.load(b).files) == ["artifact_key", "w"]
+    assert ArtifactKey.from_dict(read_key(a)) == ArtifactKey.from_dict(read_key(b)) == key

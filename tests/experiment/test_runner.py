@@ -102,19 +102,25 @@ def test_training_refuses_the_measured_seeds():
 
 
 def test_weights_for_another_scenario_version_are_refused(tmp_path, monkeypatch):
-    """Weights whose scenario hash differs from the built-in's raise WeightsMismatch."""
+    """Weights whose key names another scenario version than the built-in's raise
+    WeightsMismatch; the ones keyed by the built-in load."""
     import ama_pin.experiment.weights as weights
+    from ama_pin.core.cache import ArtifactKey, save_learned
+    from ama_pin.experiment.setup import resolve_settings
     from ama_pin.model.robot import load_arm
     from ama_pin.experiment.training import train_compensator
 
     monkeypatch.setattr(weights, "shipped_weights_path", lambda name: tmp_path / name)
     comp, _ = train_compensator("standard", seeds=(100,), save=False, scenario=short(duration_s=0.1))
-    arm = load_arm()
-    comp.save(weights.compensator_path("standard"), weights.compensator_meta("standard", arm))
+    arm, scenario = load_arm(), load_scenario("standard")
+    key = weights.compensator_key(scenario, arm, resolve_settings(scenario, arm))
+    save_learned(weights.compensator_path("standard"), key, comp.save)
     assert weights.load_compensator("standard", arm).meta["scenario"] == "standard"
-    stale = {**weights.compensator_meta("standard", arm), "scenario_sha256": "0" * 64}
-    comp.save(weights.compensator_path("standard"), stale)
-    with pytest.raises(WeightsMismatch, match="train-comp"):
+    stale = ArtifactKey("compensator", tuple((n, "0" * 64 if n == "scenario" else d)
+                                             for n, d in key.hashes))
+    weights.compensator_path("standard").unlink()
+    save_learned(weights.compensator_path("standard"), stale, comp.save)
+    with pytest.raises(WeightsMismatch, match="ship_weights"):
         weights.load_compensator("standard", arm)
     with pytest.raises(WeightsMismatch, match="train_compensator"):
         weights.load_compensator("stress-missing", arm)

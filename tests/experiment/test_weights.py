@@ -6,18 +6,24 @@ from pathlib import Path
 
 import pytest
 
-from ama_pin.core.cache import sha256_of
+from ama_pin.core.cache import ArtifactStore, sha256_of
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
-from ama_pin.experiment.setup import controller_settings
+from ama_pin.experiment.setup import controller_settings, resolve_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
-from ama_pin.experiment.weights import (borrows_shipped, compensator_key, compensator_path,
-                                  settings_sha256, shipped_compensator_path, stored_compensator)
+from ama_pin.experiment.weights import (borrows_shipped, compensator_path, find_compensator,
+                                        settings_sha256, shipped_compensator_path)
+from ama_pin.experiment import weights
 
 DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
+
+
+def compensator_key(scenario, arm, settings=None):
+    """The key of a run with ``settings`` (default: the scenario's own on the arm)."""
+    return weights.compensator_key(scenario, arm, settings or resolve_settings(scenario, arm))
 
 
 def _arm(tmp_path, name, old=None, new=None):
@@ -47,7 +53,8 @@ def test_a_copy_of_the_default_arm_and_scenario_has_the_shipped_keys(base):
     arm, scenario, ik, comp = base
     assert kinematics_sha256(arm.description) == shipped_kinematics_sha256()
     assert comp == compensator_key(load_scenario("standard"), load_arm())
-    assert shipped_compensator_path(comp, scenario) is not None
+    assert shipped_compensator_path(comp, scenario, arm) is not None
+    assert shipped_compensator_path(comp, scenario, load_arm()) is not None
 
 
 def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
@@ -57,7 +64,7 @@ def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
     assert ik_key(arm.description) != ik
     new = compensator_key(scenario, arm)
     assert new != comp and new.hashes[1:2] == comp.hashes[1:2]  # the scenario part is the same
-    assert shipped_compensator_path(new, scenario) is None
+    assert shipped_compensator_path(new, scenario, arm) is None
 
 
 def test_a_mass_changes_the_compensator_only(tmp_path, base):
@@ -86,7 +93,7 @@ def test_the_scenario_path_changes_the_compensator_only(tmp_path, base):
     assert new.hashes[1] != comp.hashes[1]
     assert new.hashes[0] == comp.hashes[0] and new.hashes[2] == comp.hashes[2]
     assert ik_key(arm.description) == ik
-    assert shipped_compensator_path(new, scenario) is None
+    assert shipped_compensator_path(new, scenario, arm) is None
 
 
 def test_a_controller_setting_changes_the_compensator_settings_hash(base):
@@ -96,7 +103,7 @@ def test_a_controller_setting_changes_the_compensator_settings_hash(base):
     changed = replace(settings, mpc=replace(settings.mpc, weight_du=(200.0, 200.0, 200.0)))
     new = compensator_key(scenario, arm, changed)
     assert new.hashes[:2] == comp.hashes[:2] and new.hashes[2] != comp.hashes[2]
-    assert shipped_compensator_path(new, scenario) is None
+    assert shipped_compensator_path(new, scenario, arm) is None
 
 
 def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
@@ -135,7 +142,7 @@ def test_the_kernel_is_not_part_of_the_compensator_key(base):
     arm, scenario, ik, comp = base
     settings = replace(controller_settings(scenario, arm), kernel="compiled")
     assert compensator_key(scenario, arm, settings) == comp
-    assert shipped_compensator_path(comp, scenario) is not None
+    assert shipped_compensator_path(comp, scenario, arm) is not None
 
 
 def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, base):
@@ -159,8 +166,8 @@ def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
 
 
 def test_shipped_weights_refuse_another_arm(tmp_path):
-    """The shipped standard weights carry the packaged arm's SHA-256; asked for an arm one gram
-    heavier they raise WeightsMismatch on arm_sha256 (retrain)."""
+    """The shipped standard weights carry the key of the packaged arm's content; asked for an
+    arm one gram heavier they raise WeightsMismatch naming both keys (regenerate them)."""
     from ama_pin.core.errors import WeightsMismatch
     from ama_pin.experiment.weights import load_compensator
 
@@ -169,7 +176,7 @@ def test_shipped_weights_refuse_another_arm(tmp_path):
     heavier = _arm(tmp_path, "heavier", "mass_kg = 0.20", "mass_kg = 0.201")
     with pytest.raises(WeightsMismatch) as err:
         load_compensator("standard", heavier)
-    assert err.value.field == "compensator.meta.arm_sha256" and "train-comp" in str(err.value)
+    assert err.value.field == "compensator" and "ship_weights" in str(err.value)
 
 
 def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
@@ -192,7 +199,7 @@ def test_some_built_in_borrows_a_compensator():
 
 
 @pytest.mark.parametrize("name", BORROWERS)
-def test_a_built_in_borrows_the_compensator_it_names(name):
+def test_a_built_in_borrows_the_compensator_it_names(name, tmp_path):
     """A built-in whose ``[controller] compensator`` names another built-in runs on that one's
     shipped file (same arm, same controller settings), checked against the lender's hash; varied,
     or with other controller settings, it does not (its own weights, trained on first use)."""
@@ -200,11 +207,11 @@ def test_a_built_in_borrows_the_compensator_it_names(name):
     lender = scenario.controller.compensator
     key = compensator_key(scenario, arm)
     assert key != compensator_key(load_scenario(lender), arm)      # not the lender's own key
-    assert shipped_compensator_path(key, scenario) == compensator_path(lender)
-    comp, _ = stored_compensator(scenario, arm)
+    assert shipped_compensator_path(key, scenario, arm) == compensator_path(lender)
+    comp = find_compensator(key, scenario, arm)
     assert comp.meta["scenario"] == lender
     shorter = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
-    assert shipped_compensator_path(compensator_key(shorter, arm), shorter) is None
+    assert shipped_compensator_path(compensator_key(shorter, arm), shorter, arm) is None
     other = controller_settings(scenario, arm)
     other = replace(other, compensator=replace(other.compensator, online_gain=0.1))
     lender_other = compensator_key(load_scenario(lender), arm, other)

@@ -8,13 +8,13 @@ with the hash of the kinematic part of the arm description it was trained for; a
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ama_pin.core.cache import META_MEMBER, read_meta, sha256_of
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.core.resources import shipped_weights_path
@@ -32,11 +32,10 @@ def kinematics_sha256(description) -> str:
     The file hash (``description.sha256``) also changes with masses and colours, which do not
     change the IK; this one changes only with the geometry.
     """
-    text = json.dumps({"convention": description.convention,
-                       "rows": [[float(r.alpha_rad), float(r.a_m), float(r.d_m),
-                                 float(r.theta_offset_rad)] for r in description.rows],
-                       "locked_joints_rad": list(description.locked_joints_rad)}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return sha256_of({"convention": description.convention,
+                      "rows": [[float(r.alpha_rad), float(r.a_m), float(r.d_m),
+                                float(r.theta_offset_rad)] for r in description.rows],
+                      "locked_joints_rad": list(description.locked_joints_rad)})
 
 
 @dataclass
@@ -66,7 +65,8 @@ class RBFIK:
 
     def save(self, path: str | Path) -> Path:
         """Write an ``.npz`` (atomically) with the modules, centres and meta."""
-        arrays = {"input_kind": np.array(self.input_kind), "meta": np.array(json.dumps(self.meta))}
+        arrays = {"input_kind": np.array(self.input_kind),
+                  META_MEMBER: np.array(json.dumps(self.meta))}
         for b, net in self.modules.items():
             arrays.update(net.to_arrays(f"{b}_"))
             arrays[f"{b}_output_centre"] = self.centres_rad[b]
@@ -79,7 +79,7 @@ class RBFIK:
         if not path.exists():
             raise WeightsMismatch("ik_weights", f"{path} does not exist: run `ama train-ik`", str(path))
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
+            meta = read_meta(z)
             kind = str(z["input_kind"])
             branches = [b for b in BRANCHES if f"{b}_centres" in z.files]
             modules = {b: RBFNetwork.from_arrays(z, f"{b}_") for b in branches}

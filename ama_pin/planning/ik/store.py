@@ -12,22 +12,20 @@ command that trains them.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
-from ama_pin.core.cache import ArtifactKey, ArtifactStore, find_or_train
+from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key
 from ama_pin.core.errors import MissingLearnedPart
 from ama_pin.core.progress import progress
-from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256, load_rbf_ik
+from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 
-__all__ = ["ik_key", "shipped_kinematics_sha256", "ik_networks", "train_and_store_ik",
+__all__ = ["ik_key", "shipped_ik_key", "shipped_kinematics_sha256", "ik_networks", "train_and_store_ik",
            "FIRST_USE_SECONDS_ESTIMATE", "FIRST_USE_SETTINGS"]
 
 FIRST_USE_SECONDS_ESTIMATE = 40
@@ -40,22 +38,26 @@ FIRST_USE_SETTINGS = TrainSettings()
 
 
 def ik_key(description) -> ArtifactKey:
-    """The cache key of the IK networks of an arm description: its kinematics hash."""
+    """The key of the IK networks of an arm description: its kinematics hash."""
     return ArtifactKey("ik", (("kinematics", kinematics_sha256(description)),))
 
 
 @lru_cache(maxsize=1)
+def shipped_ik_key() -> ArtifactKey | None:
+    """The key the shipped weights carry (None when there are none)."""
+    return ArtifactKey.from_dict(read_key(WEIGHTS_PATH)) if WEIGHTS_PATH.is_file() else None
+
+
 def shipped_kinematics_sha256() -> str:
     """The kinematics hash the shipped weights were trained for ("" when there are none)."""
-    if not WEIGHTS_PATH.is_file():
-        return ""
-    with np.load(WEIGHTS_PATH, allow_pickle=False) as data:
-        return str(json.loads(str(data["meta"])).get("kinematics_sha256", ""))
+    key = shipped_ik_key()
+    return "" if key is None else dict(key.hashes)["kinematics"]
 
 
 def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
                 quiet: bool = False, note: Callable[[str], None] | None = None) -> RBFIK:
-    """The IK networks of ``arm``: shipped, cached, or trained now and cached.
+    """The IK networks of ``arm``: shipped, cached, or trained now and cached (the one policy
+    of every learned part, :mod:`ama_pin.core.cache`).
 
     Args:
         arm: the :class:`~ama_pin.model.robot.Arm`.
@@ -68,21 +70,20 @@ def ik_networks(arm, *, train: bool = True, store: ArtifactStore | None = None,
         MissingLearnedPart: none stored and ``train`` is False; WeightsMismatch: a cached file
             whose key differs from its name.
     """
-    sha = kinematics_sha256(arm.description)
+    key = ik_key(arm.description)
     store = store or ArtifactStore()
-    source = arm.description.source
-    return find_or_train(
-        ik_key(arm.description), store,
-        shipped=lambda: load_rbf_ik(arm) if sha == shipped_kinematics_sha256() else None,
-        load=lambda path: _load(str(path), sha, path.stat().st_mtime_ns),
-        train=lambda: train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)[0],
-        allowed=train,
-        missing=lambda: MissingLearnedPart(
+    path = store.lookup(key, WEIGHTS_PATH if key == shipped_ik_key() else None)
+    if path is not None:
+        return _load(str(path), path.stat().st_mtime_ns)
+    sha, source = dict(key.hashes)["kinematics"], arm.description.source
+    if not train:
+        raise MissingLearnedPart(
             "ik", f"no IK networks for arm kinematics {sha[:12]}… ({source}) in {store.root}",
             "train them with train_and_store_ik(arm, settings) (or pass train=True)",
-            description=str(source)),
-        note=lambda: (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({source}): "
-                                       f"training 4 modules, ~{FIRST_USE_SECONDS_ESTIMATE} s"))
+            description=str(source))
+    (note or _stderr)(f"no IK networks for arm {sha[:8]}… ({source}): training 4 modules, "
+                      f"~{FIRST_USE_SECONDS_ESTIMATE} s")
+    return train_and_store_ik(arm, FIRST_USE_SETTINGS, store, quiet=quiet)[0]
 
 
 def train_and_store_ik(arm, settings: TrainSettings, store: ArtifactStore | None = None, *,
@@ -107,8 +108,9 @@ def train_and_store_ik(arm, settings: TrainSettings, store: ArtifactStore | None
 
 
 @lru_cache(maxsize=8)
-def _load(path: str, sha: str, mtime_ns: int) -> RBFIK:
-    return RBFIK.load(Path(path), sha)
+def _load(path: str, mtime_ns: int) -> RBFIK:
+    """The networks of a file whose key was checked (one object per file version)."""
+    return RBFIK.load(Path(path))
 
 
 def _stderr(text: str) -> None:
