@@ -149,13 +149,13 @@ class CasadiSQPMPC:
 def _runs(scenario_name: str, seeds, blocked: bool, options: dict) -> dict:
     from ama_pin.experiment.assemble import run_scenario
     from ama_pin.experiment.scenario import load_scenario
-    from ama_pin.experiment.setup import controller_settings
+    from ama_pin.experiment.setup import resolve_settings
     from ama_pin.model.dynamics import NominalDynamics
     from ama_pin.model.robot import load_arm
 
     arm = load_arm()
     scenario = load_scenario(scenario_name)
-    settings = controller_settings(scenario, arm)
+    settings = resolve_settings(scenario, arm)
     problem = PeerProblem.from_settings(NominalDynamics.from_description(arm.description),
                                         settings, blocked=blocked)
     rows: dict = {}

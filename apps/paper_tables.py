@@ -48,7 +48,7 @@ from ama_pin.core.verdict import LOST_LAST_1S_RMS_M
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
-from ama_pin.experiment.setup import controller_settings
+from ama_pin.experiment.setup import resolve_settings
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, find_tuned
 from ama_pin.experiment.training import HELD_OUT_SEEDS
@@ -251,7 +251,7 @@ def tuned_settings(spec: RunSpec, scenario, arm):
     if tuned is None:
         raise AmaError(f"no tuned settings of {spec.controller!r} on {spec.scenario!r}: run "
                        f"`ama tune --controller {spec.controller} --scenario {spec.scenario}`")
-    return tuned.settings(controller_settings(scenario, arm))
+    return tuned.settings(resolve_settings(scenario, arm))
 
 
 def has_sensor_model() -> bool:

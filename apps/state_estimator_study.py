@@ -27,7 +27,7 @@ from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
-from ama_pin.experiment.setup import controller_dynamics, controller_settings
+from ama_pin.experiment.setup import controller_dynamics, resolve_settings
 from ama_pin.experiment.scenario import load_scenario
 
 
@@ -71,7 +71,7 @@ def study(scenario_name: str, controllers, seeds, quiet: bool = False,
     "none", "kalman" (and "truth")."""
     scenario = load_scenario(scenario_name)
     arm = load_arm(scenario.arm_description or None)
-    base = controller_settings(scenario, arm)
+    base = resolve_settings(scenario, arm)
     out: dict = {}
     kinds = STATE_ESTIMATORS + (("truth",) if truth else ())
     dynamics = controller_dynamics(scenario, arm)

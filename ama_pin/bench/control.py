@@ -38,7 +38,7 @@ from ama_pin.core.protocols import Backend
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import assemble, prepare_learned_parts, run_scenario
 from ama_pin.experiment.episode import run_episode
-from ama_pin.experiment.setup import controller_settings, scenario_arm
+from ama_pin.experiment.setup import resolve_settings, scenario_arm
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.sweep import run_sweep
 from ama_pin.sim.plant import ReferencePlant
@@ -229,14 +229,13 @@ def control_rates(periods_s=(0.01, 0.002, 0.001), controller: str = "mpc+rbf",
     prepared = {}
     for period, s in scenarios.items():
         t0 = time.perf_counter()
-        prepare_learned_parts(s, controller, arm, replace(controller_settings(s, arm),
-                                                          kernel="compiled"),
+        prepare_learned_parts(s, controller, arm, resolve_settings(s, arm, kernel="compiled"),
                               train=train, quiet=True)
         prepared[period] = time.perf_counter() - t0
     out = {}
     for period, s in scenarios.items():
         r, wall, cpu, _ = _one_run(s, controller, seed, "compiled", None, arm, train)
-        settings = controller_settings(s, arm)
+        settings = resolve_settings(s, arm)
         log = r.log
         du = np.abs(np.diff(np.vstack([log.tau_start_nm, log.tau_sent_nm]), axis=0))
         out[f"{1.0 / period:.0f}_hz"] = {

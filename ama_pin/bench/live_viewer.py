@@ -23,7 +23,8 @@ import numpy as np
 from ama_pin.core.errors import RunFailed
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.experiment.build import make_plant
-from ama_pin.experiment.assemble import run_scenario
+from ama_pin.experiment.assemble import assemble
+from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.viz.live import LiveViewer, setup_for_run
 from ama_pin.viz.snapshot import CHROMIUM, CHROMIUM_FLAGS
@@ -58,8 +59,9 @@ def _one_run(scenario, controller: str, seed: int, viewer: bool, browser) -> dic
                                stale_after_periods=BENCH_STALE_PERIODS)
     with ExitStack() as stack:
         live = None
+        run = assemble(scenario, controller, seed, backend=backend, plant=plant)
         if viewer:
-            setup = setup_for_run(scenario, plant, title="bench",
+            setup = setup_for_run(run, title="bench",
                                   wait_for_browser_s=30.0 if browser is not None else 0.0)
             live = stack.enter_context(LiveViewer(setup, out=lambda text: None))
             if browser is None:
@@ -71,8 +73,7 @@ def _one_run(scenario, controller: str, seed: int, viewer: bool, browser) -> dic
                     stack.callback(page.close)
                 _open_pages(live, pages)
         try:
-            log = run_scenario(scenario, controller, seed, backend=backend, plant=plant,
-                               observer=None if live is None else live.observer).log
+            log = run_episode(run, observer=None if live is None else live.observer).log
         except RunFailed as exc:  # a safety stop under load is a result to report
             log = exc.log
         info = live.info() if live is not None else {}

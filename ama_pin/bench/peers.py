@@ -34,7 +34,7 @@ from ama_pin.bench.peer_problem import PeerProblem
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import load_scenario
-from ama_pin.experiment.setup import controller_settings
+from ama_pin.experiment.setup import resolve_settings
 from ama_pin.model.dynamics import NominalDynamics
 from ama_pin.model.robot import load_arm
 
@@ -56,7 +56,7 @@ def benchmark_peers(quick: bool = False, scenario_name: str = "standard") -> dic
 
     arm = load_arm()
     scenario = load_scenario(scenario_name)
-    settings = controller_settings(scenario, arm)
+    settings = resolve_settings(scenario, arm)
     dynamics = NominalDynamics.from_description(arm.description)
     problem = PeerProblem.from_settings(dynamics, settings)
     feedforward = BaseFeedForward(arm.model) if settings.base_feedforward else None

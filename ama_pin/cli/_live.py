@@ -6,7 +6,7 @@ built once for every command that runs the loop, and the viewer's lifetime aroun
     ...
     check_live_arguments(args)
     setup = assemble(..., realtime=args.realtime)  # --realtime on the simulator
-    with live_viewer(args, scenario, setup.plant, title) as live:   # None without --viz
+    with live_viewer(args, setup, title) as live:  # None without --viz
         if live: live.wait_ready()                 # URLs printed before the loop starts
         result = run_episode(setup, observer=live.observer if live else None)
         if live: live.finish(result.log)
@@ -56,13 +56,14 @@ def check_live_arguments(args) -> None:
 
 
 @contextmanager
-def live_viewer(args, scenario, plant, title: str, *, arm=None, reference=None):
+def live_viewer(args, setup, title: str, *, draw_path: bool = True):
     """The live viewer with ``--viz`` (started now, closed when the block ends on any path),
-    else None; it shows ``arm`` (the run's) tracking ``reference`` (default: the scenario's)."""
+    else None; it shows the resolved run ``setup`` (a :class:`~ama_pin.experiment.setup.RunSetup`;
+    ``draw_path``: draw the scenario's path, not for an excitation)."""
     if not args.viz:
         yield None
         return
-    viewer = LiveViewer(setup_for_run(scenario, plant, arm=arm, title=title,
-                                      wait_for_browser_s=args.viz_wait, reference=reference))
+    viewer = LiveViewer(setup_for_run(setup, title=title, wait_for_browser_s=args.viz_wait,
+                                      draw_path=draw_path))
     with viewer:
         yield viewer

@@ -116,8 +116,7 @@ def excite(args):
                                  backend=backend, plant=plant_arg(args),
                                  realtime=args.realtime, train=may_train(args))
         title = f"excitation · {scenario.name} · {args.controller} · {args.backend}"
-        with live_viewer(args, scenario, setup.plant, title, arm=arm,
-                         reference=prepared[1]) as live:
+        with live_viewer(args, setup, title, draw_path=False) as live:
             with progress(total=steps, desc="excite", quiet=args.json) as bar:
                 if live is not None:
                     live.wait_ready()  # the pages are up before the loop starts

@@ -173,9 +173,9 @@ def _run(args) -> int:
                          backend=backend_arg(args, scenario), plant=plant_arg(args),
                          realtime=args.realtime, kernel=args.kernel,
                          train=may_train(args), quiet=args.json, **parts)
-        plant, arm, backend = setup.plant, setup.arm, setup.backend
+        backend = setup.backend
         title = f"{scenario.name} · {args.controller} · seed {args.seed} · {args.backend}"
-        with live_viewer(args, scenario, plant, title, arm=arm) as live:
+        with live_viewer(args, setup, title) as live:
             with progress(total=scenario.n_steps, desc=f"{scenario.name} {args.controller}",
                           quiet=args.json) as bar:
                 if live is not None:

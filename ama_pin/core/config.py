@@ -1,4 +1,5 @@
-"""Strict reading of typed TOML files: every key known, every value checked, errors that name the field.
+"""Strict reading of typed TOML files: every key known, every value checked, errors that name the field;
+and the writer of the same files from plain data (:func:`toml_text`, :func:`write_toml`).
 
 Used by the arm description, the scenarios and the motors file alike::
 
@@ -7,6 +8,10 @@ Used by the arm description, the scenarios and the motors file alike::
         name = f.str("name")
         g = f.float("gravity_m_s2", positive=True)
     # leaving the block raises ConfigError for any key that was not read (a misspelt key)
+
+    data = load_toml(path)                 # a file as plain data …
+    data["bus"]["channel"] = "vcan0"       # … changed as data …
+    write_toml(other_path, data)           # … and written back (comments are not kept)
 """
 
 from __future__ import annotations
@@ -27,6 +32,9 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 
+__all__ = ["load_toml", "toml_text", "write_toml", "Fields", "check_number", "check_vector"]
+
+
 def load_toml(path: str | Path) -> dict:
     """Parse a TOML file; a missing file or a syntax error becomes a :class:`ConfigError`."""
     path = Path(path)
@@ -37,6 +45,75 @@ def load_toml(path: str | Path) -> dict:
         raise ConfigError("file", f"no such file: {path}", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("file", f"not valid TOML ({exc})", str(path)) from None
+
+
+def toml_text(data: dict) -> str:
+    """The TOML text of ``data`` (what :func:`load_toml` returns): scalars (str, bool, int,
+    float), arrays of them (nested too), tables (dicts) and arrays of tables (lists of dicts);
+    :func:`load_toml` of the text gives ``data`` back.
+
+    Raises:
+        ConfigError: a value TOML cannot hold (None, another type), naming its key.
+    """
+    lines: list[str] = []
+    _table(data, "", lines)
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def write_toml(path: str | Path, data: dict) -> Path:
+    """Write ``data`` as a TOML file (:func:`toml_text`), atomically; returns the path."""
+    from ama_pin.core.io import write_text_atomic   # core.io imports nothing of this module
+
+    return write_text_atomic(path, toml_text(data))
+
+
+def _is_table(value) -> bool:
+    return isinstance(value, dict)
+
+
+def _is_table_array(value) -> bool:
+    return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
+
+
+def _table(data: dict, prefix: str, lines: list[str]) -> None:
+    """Append the keys of ``data`` (scalars first, then its tables) under ``[prefix]``."""
+    for key, value in data.items():
+        if not (_is_table(value) or _is_table_array(value)):
+            lines.append(f"{_key(key)} = {_value(value, _join(prefix, key))}")
+    for key, value in data.items():
+        name = _join(prefix, _key(key))
+        if _is_table(value):
+            lines += ["", f"[{name}]"]
+            _table(value, name, lines)
+        elif _is_table_array(value):
+            for item in value:
+                lines += ["", f"[[{name}]]"]
+                _table(item, name, lines)
+
+
+def _key(key: str) -> str:
+    bare = key and all(c.isalnum() or c in "-_" for c in key)
+    return key if bare else _string(key)
+
+
+def _string(text: str) -> str:
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{escaped}"'
+
+
+def _value(value, field: str) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return _string(value)
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        x = float(value)
+        return repr(x) if math.isfinite(x) else ("nan" if x != x else ("inf" if x > 0 else "-inf"))
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_value(v, field) for v in value) + "]"
+    raise ConfigError(field, f"TOML cannot hold {value!r}", "argument")
 
 
 def _join(prefix: str, key: str) -> str:

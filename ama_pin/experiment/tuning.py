@@ -50,7 +50,7 @@ from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
 from ama_pin.core.errors import ConfigError, MissingTunedSettings, RunFailed
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
-from ama_pin.experiment.setup import controller_settings, scenario_arm
+from ama_pin.experiment.setup import resolve_settings, scenario_arm
 from ama_pin.experiment.training import training_source
 from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
@@ -295,7 +295,7 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
     import optuna  # optional: the tuner's own dependency
 
     arm = arm or scenario_arm(scenario)
-    base = controller_settings(scenario, arm)
+    base = resolve_settings(scenario, arm)
     comp = prepare_learned_parts(scenario, controller, arm, train=True, quiet=True) \
         if controller in COMPENSATED else None
     knobs = SEARCH_SPACES[controller]
@@ -416,7 +416,7 @@ def tuned_run_parts(scenario: Scenario, controller: str, trials: int = DEFAULT_T
     """
     arm = arm or scenario_arm(scenario)
     tuned = find_or_tune(scenario, controller, trials, arm=arm, train=train)
-    parts = {"settings": tuned.settings(controller_settings(scenario, arm))}
+    parts = {"settings": tuned.settings(resolve_settings(scenario, arm))}
     if controller in COMPENSATED:
         parts["compensator"] = prepare_learned_parts(scenario, controller, arm, train=train,
                                                      quiet=quiet)

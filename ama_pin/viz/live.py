@@ -18,7 +18,7 @@ Three processes, so that the control loop never waits on a viewer:
 when the command dies (the pipe's end of file; its parent's pid changes); the server ends with
 the viewer (it watches its parent too).
 
-    with LiveViewer(setup_for_run(scenario, plant)) as live:
+    with LiveViewer(setup_for_run(run_setup)) as live:   # the run's assemble()d RunSetup
         live.wait_ready()                       # prints the two URLs
         result = run_scenario(..., observer=live.observer)
         live.finish(result.log)
@@ -45,9 +45,8 @@ from ama_pin.core.interrupts import sigterm_as_interrupt
 from ama_pin.core.protocols import JointReference
 from ama_pin.model.aerial import load_aerial_model
 from ama_pin.model.kinematics import branch_of, wrist_position_closed_form
-from ama_pin.model.robot import Arm, load_arm
-from ama_pin.experiment.setup import controller_settings, make_reference
-from ama_pin.experiment.scenario import Scenario
+from ama_pin.model.robot import load_arm
+from ama_pin.experiment.setup import RunSetup
 from ama_pin.viz.live_feed import FeedReader, FeedWriter, Records
 from ama_pin.viz.meshcat_server import MeshcatServer
 from ama_pin.viz.run_view import RunView, control_points_of
@@ -95,20 +94,18 @@ class LiveSetup:
     wait_for_browser_s: float = 0.0
 
 
-def setup_for_run(scenario: Scenario, plant=None, arm: Arm | None = None, title: str = "",
-                  http_port: int | None = None, wait_for_browser_s: float = 0.0,
-                  reference: JointReference | None = None) -> LiveSetup:
-    """The live setup of a run of ``scenario`` on ``arm`` (default: the package's; ``plant``:
-    the simulated or emulated arm whose base motion is shown, None on real motors;
-    ``reference``: the joint reference the loop tracks, default the scenario's path — an
-    excitation passes its own, and then no Bézier control points are drawn)."""
-    arm = arm or load_arm()
-    limits = controller_settings(scenario, arm).limits
-    points = control_points_of(scenario) if reference is None else None
-    return LiveSetup(title or scenario.name,
-                     make_reference(scenario, arm) if reference is None else reference,
-                     points, getattr(plant, "base_motion", None),
-                     None if arm is load_arm() else arm.description.source,
+def setup_for_run(run: RunSetup, title: str = "", http_port: int | None = None,
+                  wait_for_browser_s: float = 0.0, draw_path: bool = True) -> LiveSetup:
+    """The live setup of the resolved run ``run``: its arm tracking its reference, the base
+    motion of its plant (the simulated or emulated arm; none on real motors) and the loop's
+    limits (the run's settings: the smaller of the controllers' and the backend's). With
+    ``draw_path`` the Bézier control points of the scenario's path are drawn (not for an
+    excitation, whose reference is not that path)."""
+    limits = run.settings.limits
+    return LiveSetup(title or run.scenario.name, run.reference,
+                     control_points_of(run.scenario) if draw_path else None,
+                     getattr(run.plant, "base_motion", None),
+                     None if run.arm is load_arm() else run.arm.description.source,
                      np.full(3, limits.torque_limit_nm), np.full(3, limits.slew_limit_nm),
                      http_port, float(wait_for_browser_s))
 

@@ -11,29 +11,19 @@ import numpy as np
 import pytest
 
 from ama_pin.cli import main
-from ama_pin.core.resources import SCENARIO_DIR
+from tests.toml_edit import edited_toml
 
-STANDARD_POINTS = """control_points_m = [
-    [0.45, 0.20, -0.30],
-    [0.60, 0.45, -0.10],
-    [0.30, 0.55, -0.05],
-    [0.20, 0.40, -0.40],
-]"""
-SHORT_POINTS = """control_points_m = [
-    [0.45, 0.20, -0.30],
-    [0.46, 0.20, -0.30],
-    [0.47, 0.21, -0.30],
-    [0.47, 0.22, -0.30],
-]"""
+SHORT_POINTS_M = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30],
+                  [0.47, 0.22, -0.30]]
+"""A short path near the standard one's start, tracked in half a second [m]."""
 
 
-def _scenario_file(tmp_path, duration="0.5", extra=("", "")):
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    text = text.replace(STANDARD_POINTS, SHORT_POINTS).replace("duration_s = 5.0", f"duration_s = {duration}")
-    text = text.replace(*extra) if extra[0] else text
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
+def _scenario_file(tmp_path, duration=0.5, edits=None):
+    """The standard scenario on the short path for ``duration`` [s], with ``edits`` (dotted keys,
+    :func:`tests.toml_edit.edited_toml`)."""
+    return edited_toml("standard", {"reference.control_points_m": SHORT_POINTS_M,
+                                    "reference.duration_s": float(duration), **(edits or {})},
+                       tmp_path / "short.toml")
 
 
 def test_run_writes_timeseries_metrics_and_prints_one_json(tmp_path, capsys):
@@ -60,7 +50,7 @@ def test_run_writes_timeseries_metrics_and_prints_one_json(tmp_path, capsys):
 def test_run_with_figures_and_scene(tmp_path, capsys):
     """With figures on, the figures and the offline scene are written (or a note says why not)."""
     out = tmp_path / "out"
-    rc = main(["run", "--scenario", str(_scenario_file(tmp_path, "0.2")), "--controller", "mpc",
+    rc = main(["run", "--scenario", str(_scenario_file(tmp_path, 0.2)), "--controller", "mpc",
                "--out", str(out), "--json"])
     assert rc == 0
     printed = json.loads(capsys.readouterr().out)
@@ -74,7 +64,7 @@ def test_run_with_figures_and_scene(tmp_path, capsys):
 
 def test_bad_scenario_value_exits_2_naming_the_field(tmp_path, capsys):
     """A negative payload in the scenario file exits 2 and names plant.payload_kg."""
-    path = _scenario_file(tmp_path, extra=("payload_kg = 0.3", "payload_kg = -1"))
+    path = _scenario_file(tmp_path, edits={"plant.payload_kg": -1.0})
     assert main(["run", "--scenario", str(path), "--out", str(tmp_path / "o")]) == 2
     assert "plant.payload_kg" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
@@ -95,7 +85,7 @@ def test_sigterm_during_a_run_stops_it_with_exit_130_and_partial_outputs(tmp_pat
     """SIGTERM during the loop: the backend is stopped, exit 130 with the reason, and the steps
     that ran are on disk, marked completed: false."""
     out = tmp_path / "out"
-    path = _scenario_file(tmp_path, "20.0")  # ~2000 steps: still running when the signal comes
+    path = _scenario_file(tmp_path, 20.0)  # ~2000 steps: still running when the signal comes
     proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
                              "--controller", "mpc", "--out", str(out), "--no-figures"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

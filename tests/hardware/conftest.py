@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 import pytest
 
+from ama_pin.core.config import load_toml, write_toml
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
@@ -36,32 +37,39 @@ JOINT_LIMIT_NM = 5.0
 that went out unclamped (above the joint limit but inside the codec range) shows."""
 
 
-def write_motors(tmp_path, replace: dict | None = None, safety: str = "",
-                 joint_limit_nm: float = JOINT_LIMIT_NM, start: str = "hold = false") -> tuple:
-    """A copy of the shipped motors file on a fresh virtual channel, every joint limited to
-    ``joint_limit_nm`` (after the ``replace`` edits), with ``start`` in its ``[start]`` table
-    (default: the direct start, for the tests of the streaming rules; "" keeps the shipped hold
-    start); returns (path, channel)."""
+AK80_6 = {"profile": "AK80-6", "reply_id": 0x00}
+"""The edits of a motor that make it a CubeMars AK80-6 (replies on master id 0)."""
+
+
+def motors_data() -> dict:
+    """The shipped motors file as plain data (to be changed and written, :func:`write_motors`)."""
+    return load_toml(DEFAULT_MOTORS)
+
+
+def write_motors(tmp_path, *, motors: dict[int, dict] | None = None, safety: dict | None = None,
+                 loop: dict | None = None, start: dict | None = None,
+                 joint_limit_nm: float = JOINT_LIMIT_NM, bus: dict | None = None) -> tuple:
+    """The shipped motors file on a fresh virtual channel, built as data: every joint limited to
+    ``joint_limit_nm``, then ``motors`` ({joint: {key: value}}), ``safety``, ``loop``, ``start``
+    and ``bus`` set in their tables (``start`` default ``{"hold": False}``, the direct start of
+    the tests of the streaming rules; ``{}`` keeps the shipped hold start); returns
+    (path, channel)."""
     channel = f"test-can-{next(_channels)}"
-    text = DEFAULT_MOTORS.read_text()
-    text = text.replace('interface = "socketcan"', 'interface = "virtual"')
-    text = text.replace('channel = "can0"', f'channel = "{channel}"')
+    data = motors_data()
+    data["bus"].update(interface="virtual", channel=channel, **(bus or {}))
     # the emulator is a thread of the test process on a shared machine: give it 4 ms to answer
-    # (2 × 4 ms still fit in the 10 ms period; real motors answer in about 0.2–1 ms)
-    text = text.replace("reply_timeout_s = 0.0015", f"reply_timeout_s = {TEST_REPLY_TIMEOUT_S}")
-    # and a motor watchdog (TIMEOUT, written at configure) that a 50 ms stall of the loaded test
+    # (2 × 4 ms still fit in the 10 ms period; real motors answer in about 0.2–1 ms), and a
+    # motor watchdog (TIMEOUT, written at configure) that a 50 ms stall of the loaded test
     # process does not trip (the host-frozen test sets its own)
-    text = text.replace("[safety]\n", "[safety]\nmotor_timeout_s = 0.25\n", 1)
-    for old, new in (replace or {}).items():
-        assert old in text, old
-        text = text.replace(old, new, 1)
-    text = re.sub(r"torque_limit_nm = 7\.0.*", f"torque_limit_nm = {joint_limit_nm}", text)
-    if safety:
-        text = text.replace("[safety]\n", "[safety]\n" + safety + "\n")
-    if start:
-        text = text.replace("\nhold = true\n", "\n" + start + "\n", 1)
-    path = tmp_path / f"{channel}.toml"
-    path.write_text(text)
+    data["safety"].update(reply_timeout_s=TEST_REPLY_TIMEOUT_S, motor_timeout_s=0.25,
+                          **(safety or {}))
+    for motor in data["motors"]:
+        motor["torque_limit_nm"] = joint_limit_nm
+    for joint, edits in (motors or {}).items():
+        data["motors"][joint - 1].update(edits)
+    data["loop"].update(loop or {})
+    data["start"].update({"hold": False} if start is None else start)
+    path = write_toml(tmp_path / f"{channel}.toml", data)
     return path, channel
 
 
@@ -373,7 +381,7 @@ def motor_model(request):
 
 @pytest.fixture
 def motors_file(tmp_path):
-    """Factory: motors_file(replace=..., safety=...) → (path, channel)."""
+    """Factory: motors_file(motors=..., safety=..., …) → (path, channel) (:func:`write_motors`)."""
     return lambda **kw: write_motors(tmp_path, **kw)
 
 

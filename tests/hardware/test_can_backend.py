@@ -22,8 +22,8 @@ from ama_pin.hardware.safety import SafetyFault, SafetyMonitor
 
 PERIOD_S = 0.01
 
-AK_REPLACE = {f'profile = "DM-J4310"\ncan_id = 0x0{i}\nreply_id = 0x1{i}':
-              f'profile = "AK80-6"\ncan_id = 0x0{i}\nreply_id = 0x00' for i in (1, 2, 3)}
+AK80_6 = {joint: {"profile": "AK80-6", "reply_id": 0x00} for joint in (1, 2, 3)}
+"""Every motor a CubeMars AK80-6 (replies on master id 0)."""
 
 
 def _katz_frame(motor_id: int, q: float, ranges) -> bytes:
@@ -65,7 +65,7 @@ def test_frames_are_standard_ids_and_torque_clamped(kit, motors_file):
 def test_katz_replies_routed_by_d0(kit, motors_file):
     """AK motors all reply on id 0: a run routes each reply by D0 to its own joint (it follows
     the simulated run within 30 mrad)."""
-    path, channel = motors_file(replace=AK_REPLACE, safety="allow_no_motor_watchdog = true")
+    path, channel = motors_file(motors=AK80_6, safety={"allow_no_motor_watchdog": True})
     cfg = load_motors(path)
     assert {m.reply_id for m in cfg.motors} == {0} and cfg.motors[1].protocol == "katz"
 
@@ -82,7 +82,7 @@ def test_katz_replies_routed_by_d0(kit, motors_file):
 
 def test_katz_unknown_d0_is_wrong_id(motors_file):
     """A reply on the shared id 0 naming motor 7 stops the run (never credited to another)."""
-    path, _ = motors_file(replace=AK_REPLACE)
+    path, _ = motors_file(motors=AK80_6)
     cfg = load_motors(path)
     router, safety = ReplyRouter(cfg), SafetyMonitor(cfg)
     safety.commands_sent()
@@ -299,7 +299,7 @@ def _started(kit, motors_file, **backend_options):
     from ama_pin.model.robot import load_arm
     from ama_pin.sim.plant import Plant
 
-    path, channel = motors_file(replace={"transactions_per_cycle = 0": "transactions_per_cycle = 1"})
+    path, channel = motors_file(loop={"transactions_per_cycle": 1})
     backend = kit.make_backend(path, channel, PERIOD_S, Plant(load_arm()), **backend_options)
     tau_hold = FullDynamics(load_arm().model).gravity(kit.Q0)
     return backend, channel, tau_hold, backend.start(kit.Q0, tau_hold)

@@ -67,11 +67,8 @@ def test_scan_reads_the_katz_firmwares_seven_byte_reply(kit, motors_file, capsys
     """Three AK80-6 behind the open-firmware model (7-byte replies, D6 = bus voltage, all on
     master id 0): every motor answers, and the voltage reads back within half a step of the
     24 V supply (step 40/255 V)."""
-    path, channel = motors_file()
-    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
-    for rid in ("0x11", "0x12", "0x13"):
-        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
-    path.write_text(text)
+    path, channel = motors_file(motors={j: {"profile": "AK80-6", "reply_id": 0x00}
+                                        for j in (1, 2, 3)})
     from ama_pin.hardware.emulator import StaticPlant
 
     with kit.open_firmware().OpenFirmwareArm(load_motors(path), StaticPlant(), channel=channel):

@@ -6,22 +6,19 @@ import re
 import pytest
 
 from ama_pin.cli import main
-from ama_pin.core.resources import SCENARIO_DIR
+from tests.toml_edit import edited_toml
 from ama_pin.experiment.setup import make_reference
 from ama_pin.experiment.scenario import load_scenario
 
 
 def _short_scenario(tmp_path, duration_s=0.5, trackable=False):
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    text = text.replace('name = "standard"', 'name = "standard-short"')
-    text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
+    edits = {"scenario.name": "standard-short", "reference.duration_s": duration_s}
     if trackable:  # a path the controllers can track in 0.5 s (the standard one takes 5 s)
-        start = text.index("control_points_m")
-        text = text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], " \
-            "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:]
-    path = tmp_path / "short.toml"
-    path.write_text(text)
-    return path
+        edits["reference.control_points_m"] = TRACKABLE_POINTS_M
+    return edited_toml("standard", edits, tmp_path / "short.toml")
+
+
+TRACKABLE_POINTS_M = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30]]
 
 
 CODEC_FLOOR_M = 1.5e-3
@@ -42,8 +39,7 @@ def test_run_over_emulated_can_completes(motors_file, tmp_path, capsys):
     """A 0.5 s offset-free MPC run over CAN frames on a path it can track in that time completes
     (exit 0) with the CAN backend's metrics and tracks as the same run on the simulated plant
     does (within 30 % plus the codec's floor; a run the shared machine starved is repeated, at most three times)."""
-    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
-                                joint_limit_nm=10.0)
+    path, channel = motors_file(safety={"stale_after_periods": 3.0}, joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path, trackable=True)
     # the same run on the simulated plant (no bus) first
     assert main(["run", "--scenario", str(scenario), "--controller", "ofmpc", "--no-figures",
@@ -75,8 +71,7 @@ def test_run_over_emulated_can_fault_exit_1(motors_file, tmp_path, capsys):
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
     lo, hi = q0[0] - 0.005, q0[0] + 0.005
-    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
-                                         f"position_limits_rad = [{lo:.4f}, {hi:.4f}]"},
+    path, channel = motors_file(motors={1: {"position_limits_rad": [round(lo, 4), round(hi, 4)]}},
                                 joint_limit_nm=10.0)
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
                  "can", "--interface", "virtual", "--channel", channel, "--motors", str(path),
@@ -104,9 +99,8 @@ def test_stopped_run_leaves_its_log_and_metrics(motors_file, tmp_path, capsys):
     run.mcap up to the stop are on disk; mcap's reader and `ama log show` read them."""
     scenario_path = _short_scenario(tmp_path, duration_s=1.0)
     q0 = make_reference(load_scenario(str(scenario_path))).q_rad[0]
-    path, channel = motors_file(replace={"position_limits_rad = [-1.5708, 1.5708]":
-                                         f"position_limits_rad = [{q0[0] - 0.005:.4f}, "
-                                         f"{q0[0] + 0.005:.4f}]"},
+    path, channel = motors_file(motors={1: {"position_limits_rad": [round(q0[0] - 0.005, 4),
+                                                                 round(q0[0] + 0.005, 4)]}},
                                 joint_limit_nm=10.0)
     out = tmp_path / "out"
     code = main(["run", "--scenario", str(scenario_path), "--controller", "mpc", "--backend",
@@ -136,11 +130,7 @@ def test_holding_torque_above_the_motors_limit_refused_at_load(motors_file, tmp_
     """A 5 N·m limit on joint 2 where the start pose needs more: exit 2 before any bus opens,
     naming the joint, the torque and both limits."""
     scenario = _short_scenario(tmp_path)
-    old = ('name = "shoulder_pitch"\nprofile = "DM-J4310"\ncan_id = 0x02\nreply_id = 0x12\n'
-           'direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n'
-           'position_limits_rad = [-2.0944, 1.0472]\ntorque_limit_nm = 7.0')
-    path, channel = motors_file(replace={old: old.replace("torque_limit_nm = 7.0",
-                                                          "torque_limit_nm = 5.0")})
+    path, channel = motors_file(motors={2: {"torque_limit_nm": 5.0}}, joint_limit_nm=7.0)
     code = main(["run", "--scenario", str(scenario), "--controller", "mpc", "--backend", "can",
                  "--interface", "virtual", "--channel", channel, "--motors", str(path),
                  "--emulate", "--no-figures", "--out", str(tmp_path / "out")])
@@ -162,8 +152,7 @@ def test_signal_mid_run_leaves_its_log(motors_file, tmp_path, sig):
     import sys
     from pathlib import Path
 
-    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
-                                joint_limit_nm=10.0)
+    path, channel = motors_file(safety={"stale_after_periods": 3.0}, joint_limit_nm=10.0)
     scenario = _short_scenario(tmp_path, duration_s=3.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}

@@ -8,17 +8,12 @@ import pytest
 pytest.importorskip("meshcat")
 
 from ama_pin.cli import main  # noqa: E402
-from ama_pin.core.resources import SCENARIO_DIR  # noqa: E402
+from tests.toml_edit import edited_toml  # noqa: E402
 
 
 def _trackable_short(tmp_path):
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    start = text.index("control_points_m")
-    text = (text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], "
-            "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:])
-    path = tmp_path / "short.toml"
-    path.write_text(text.replace("duration_s = 5.0", "duration_s = 0.5"))
-    return path
+    return edited_toml("standard", {"reference.duration_s": 0.5, "reference.control_points_m": [
+        [0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30]]}, tmp_path / "short.toml")
 
 
 def test_can_run_with_figures_and_scene_exits_0_and_names_its_nan_channels(motors_file, tmp_path,
@@ -26,8 +21,7 @@ def test_can_run_with_figures_and_scene_exits_0_and_names_its_nan_channels(motor
     """`ama run --backend can --interface virtual --emulate` with figures: every step runs, the
     five figures and scene.html are written, completed; the true wrist and the drone pose are
     logged as NaN on every step and named so in metrics.json."""
-    path, channel = motors_file(replace={"stale_after_periods = 2.0": "stale_after_periods = 3.0"},
-                                joint_limit_nm=10.0)
+    path, channel = motors_file(safety={"stale_after_periods": 3.0}, joint_limit_nm=10.0)
     out = tmp_path / "out"
     for _ in range(3):  # a starved machine can stop the in-process emulator: run again
         code = main(["run", "--scenario", str(_trackable_short(tmp_path)), "--controller",

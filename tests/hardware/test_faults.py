@@ -156,11 +156,7 @@ def test_bad_reply_stops(kit, motors_file, label, fault, reason):
 
 def test_joint_beyond_position_limit_stops(kit, motors_file):
     """Joint 3 driven past a 0.7 rad limit (reference up to 0.8 rad) stops at the crossing."""
-    path, channel = motors_file(replace={
-        'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
-        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [-2.0944, 2.0944]':
-        'name = "elbow"\nprofile = "DM-J4310"\ncan_id = 0x03\nreply_id = 0x13\ndirection = 1\n'
-        'zero_offset_rad = 0.0\ngear_ratio = 1.0\nposition_limits_rad = [0.3, 0.7]'})
+    path, channel = motors_file(motors={3: {"position_limits_rad": [0.3, 0.7]}})
     def check():
         run = kit.run_over_can(path, channel, duration_s=0.5, period_s=PERIOD_S)
         m3 = run.config.motors[2]
@@ -246,15 +242,15 @@ def test_missing_motor_at_configure(kit, motors_file):
         CanBackend(load_motors(path), PERIOD_S).start(kit.Q0, np.zeros(3))
 
 
-@pytest.mark.parametrize("old,new,match", [
-    ("can_id = 0x03", "can_id = 0x01", "duplicate can_id"),
-    ("torque_limit_nm = 7.0", "torque_limit_nm = 10.5", "torque range"),
+@pytest.mark.parametrize("motor,match", [
+    ({3: {"can_id": 0x01}}, "duplicate can_id"),
+    ({1: {"torque_limit_nm": 10.5}}, "torque range"),
 ])
-def test_bad_motors_file_rejected_before_bus_opens(motors_file, old, new, match):
+def test_bad_motors_file_rejected_before_bus_opens(motors_file, motor, match):
     """Duplicate ids or a torque limit above range → ConfigError and no bus on the channel."""
     from can.interfaces import virtual
 
-    path, channel = motors_file(replace={old: new})
+    path, channel = motors_file(motors=motor)
     with pytest.raises(ConfigError, match=match):
         make_can_backend(path, "virtual", channel, PERIOD_S, emulate=True, plant=object())
     assert channel not in virtual.channels
@@ -267,7 +263,7 @@ def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_mod
     if motor_model != "open":
         pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
     # Katz firmware: no watchdog register the host can write (its CAN timeout is set by hand)
-    path, channel = motors_file(safety="allow_no_motor_watchdog = true")
+    path, channel = motors_file(safety={"allow_no_motor_watchdog": True})
     text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
     for rid in ("0x11", "0x12", "0x13"):
         text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")

@@ -252,7 +252,7 @@ def test_damped_stop_on_a_host_fault(kit, motors_file, tmp_path):
     """stop = "damped": an exception in the control step first sends kd > 0 with the gravity
     feed-forward for damped_duration_s (10 cycles), then zero + disable; a motor-side fault
     (over-current) still goes limp at once (no damped frame)."""
-    safety = 'stop = "damped"\ndamped_kd = 0.5\ndamped_duration_s = 0.1'
+    safety = {"stop": "damped", "damped_kd": 0.5, "damped_duration_s": 0.1}
 
     def check():
         path, channel = motors_file(safety=safety)

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import pytest
 
-from ama_pin.core.resources import DEFAULT_MOTORS, SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_MOTORS
+from tests.toml_edit import edited_toml
 
 MODEL_SCRIPT = Path(__file__).with_name("open_firmware.py")
 REPO = Path(__file__).resolve().parents[2]
@@ -59,28 +60,23 @@ class Line:
                 and text in self.lines
 
 
-def _bus(tmp_path, safety: str = ""):
-    """A motors file on a fresh udp_multicast group, and the environment giving its port."""
+def _bus(tmp_path, safety: dict | None = None):
+    """A motors file on a fresh udp_multicast group (``safety`` set in its [safety] table), and
+    the environment giving its port."""
     group = f"239.{random.randint(1, 254)}.{random.randint(1, 254)}.{random.randint(1, 254)}"
-    text = DEFAULT_MOTORS.read_text()
-    text = text.replace('interface = "socketcan"', 'interface = "udp_multicast"')
-    text = text.replace('channel = "can0"', f'channel = "{group}"')
     # two processes on a shared machine: a 4 ms reply window (real motors: 0.2–1 ms)
-    text = text.replace("reply_timeout_s = 0.0015", "reply_timeout_s = 0.004")
-    text = text.replace("[safety]\n", "[safety]\n" + safety + "\n", 1)
-    path = tmp_path / "motors.toml"
-    path.write_text(text)
+    path = edited_toml(DEFAULT_MOTORS, {"bus.interface": "udp_multicast", "bus.channel": group,
+                                        "safety.reply_timeout_s": 0.004,
+                                        **{f"safety.{k}": v for k, v in (safety or {}).items()}},
+                       tmp_path / "motors.toml")
     env = {**os.environ, "PYTHONPATH": str(REPO),
            "CAN_CONFIG": json.dumps({"port": random.randint(40000, 60000)})}
     return path, group, env
 
 
 def _scenario(tmp_path, name="standard", duration_s=None):
-    text = (SCENARIO_DIR / f"{name}.toml").read_text()
-    if duration_s is not None:
-        text = text.replace("duration_s = 5.0", f"duration_s = {duration_s}")
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
+    edits = {} if duration_s is None else {"reference.duration_s": duration_s}
+    path = edited_toml(name, edits, tmp_path / f"{name}.toml")
     from ama_pin.experiment.setup import make_reference
     from ama_pin.experiment.scenario import load_scenario
 
@@ -127,7 +123,7 @@ def _no_lock_files_left(monkeypatch, tmp_path):
 def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
     """SIGKILL the host 10 cycles after enable: every motor was still enabled (nobody disabled
     it), its watchdog was armed at ≤ 100 ms and disabled it after the host's last frame."""
-    motors, group, env = _bus(tmp_path, "" if check_registers else "check_registers = false")
+    motors, group, env = _bus(tmp_path, None if check_registers else {"check_registers": False})
     scenario, q0 = _scenario(tmp_path, duration_s=2.0)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0)
     try:
@@ -156,7 +152,7 @@ def _stall_attempt(tmp_path):
     """One host SIGSTOPped for 300 ms: (exit status, stderr, the open model's events, SIGCONT's
     wall time [s])."""
     tmp_path.mkdir(parents=True, exist_ok=True)
-    motors, group, env = _bus(tmp_path, "motor_timeout_s = 0.5")
+    motors, group, env = _bus(tmp_path, {"motor_timeout_s": 0.5})
     scenario, q0 = _scenario(tmp_path, duration_s=2.0)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0)
     try:
@@ -205,9 +201,7 @@ def test_default_scenario_never_leaves_its_reference(tmp_path):
     for attempt in range(3):
         out_dir = tmp_path / f"attempt{attempt}"
         out_dir.mkdir()
-        motors, group, env = _bus(out_dir)
-        motors.write_text(motors.read_text().replace("stale_after_periods = 2.0",
-                                                     "stale_after_periods = 5.0"))
+        motors, group, env = _bus(out_dir, {"stale_after_periods": 5.0})
         scenario, q0 = _scenario(out_dir)
         model, lines, host, events_path = _start(out_dir, motors, group, env, scenario, q0,
                                                  controller="mpc+rbf")   # `ama run`'s default

@@ -16,11 +16,8 @@ def test_open_katz_firmware_zeroes_its_commands_after_can_timeout(kit, motors_fi
     from ama_pin.hardware.emulator import StaticPlant
     from ama_pin.hardware.motors import load_motors
 
-    path, channel = motors_file()
-    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
-    for rid in ("0x11", "0x12", "0x13"):
-        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
-    path.write_text(text)
+    path, channel = motors_file(motors={j: {"profile": "AK80-6", "reply_id": 0x00}
+                                        for j in (1, 2, 3)})
     config = load_motors(path)
     m = config.motors[0]
     command = mc.encode_command(mc.MitCommand(torque_nm=2.0), m.ranges)

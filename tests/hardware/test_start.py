@@ -78,7 +78,7 @@ def test_hold_start_approaches_and_hands_over(kit, motors_file, motor_model):
     approach bound, ramps kp/kd down to 0 and hands over; the arm stays within 0.05 rad of its
     setpoint from enable to the end of the run."""
     offset = np.array([0.2, -0.2, 0.2])
-    path, channel = motors_file(start="")
+    path, channel = motors_file(start={})
     config = load_motors(path)
     s = config.start
 
@@ -120,7 +120,7 @@ def test_hold_start_refuses_a_model_that_does_not_hold(kit, motors_file, motor_m
     on joint 2 than the full model predicts (> the 0.5 N·m margin): refused before any torque
     streaming, the message names the joint, both torques and what is missing, and every motor
     confirms the disable."""
-    path, channel = motors_file(start="")
+    path, channel = motors_file(start={})
     loaded = Plant(load_arm(), payload_kg=0.3)
 
     def check():
@@ -147,7 +147,7 @@ def test_hold_start_refuses_a_model_that_does_not_hold(kit, motors_file, motor_m
 def test_hand_placement_too_far_is_refused_before_enable(kit, motors_file, motor_model):
     """``approach = false``: an arm 0.3 rad off the first point is refused at configure; no
     enable frame ever went out."""
-    path, channel = motors_file(start="", replace={"approach = true": "approach = false"})
+    path, channel = motors_file(start={"approach": False})
     backend, log, error, _, frames = _run(kit, path, channel, offset=(0.0, 0.0, 0.3))
     assert re.search(r"joint 3 at .* start pose .* move the arm", str(error)), str(error)
     assert "enable" not in [k for _, k, _ in _host_commands(frames, load_motors(path))]
@@ -155,7 +155,7 @@ def test_hand_placement_too_far_is_refused_before_enable(kit, motors_file, motor
 
 def test_pose_beyond_the_approach_bound_is_refused_before_enable(kit, motors_file, motor_model):
     """A joint 1.2 rad from the first point (max_approach_rad = 1.0): refused before enable."""
-    path, channel = motors_file(start="")
+    path, channel = motors_file(start={})
     backend, log, error, _, frames = _run(kit, path, channel, offset=(1.2, 0.0, 0.0))
     assert re.search(r"joint 1 .*1\.\d+ rad from the path's first point .*max_approach_rad",
                      str(error)), str(error)
@@ -167,7 +167,7 @@ def test_watchdog_armed_whatever_check_registers_says(kit, motors_file, motor_mo
                                                       check_registers):
     """TIMEOUT is written and read back at configure with or without the register check: the
     device holds the code of motor_timeout_s, and the stats say what was written and read."""
-    path, channel = motors_file(safety=f"check_registers = {check_registers}")
+    path, channel = motors_file(safety={"check_registers": check_registers == "true"})
     for _ in range(3):   # healthy motors: a late-reply stop is the shared machine starving us
         backend, log, error, _, _ = _run(kit, path, channel, duration_s=0.05)
         if error is None or "silent or replies late" not in str(error):
@@ -183,14 +183,13 @@ def test_watchdog_armed_whatever_check_registers_says(kit, motors_file, motor_mo
 def test_motor_without_watchdog_register_refused_unless_allowed(kit, motors_file):
     """Katz/AK motors (no TIMEOUT the host can write): refused before enable, naming the fix;
     with allow_no_motor_watchdog = true the run goes on and the stats say "not armed"."""
-    ak = {f'profile = "DM-J4310"\ncan_id = 0x0{i}\nreply_id = 0x1{i}':
-          f'profile = "AK80-6"\ncan_id = 0x0{i}\nreply_id = 0x00' for i in (1, 2, 3)}
-    path, channel = motors_file(replace=ak)
+    ak = {joint: {"profile": "AK80-6", "reply_id": 0x00} for joint in (1, 2, 3)}
+    path, channel = motors_file(motors=ak)
     backend, _, error, _, frames = _run(kit, path, channel, duration_s=0.05)
     assert re.search(r"joint 1 .*no watchdog register .* allow_no_motor_watchdog = true",
                      str(error)), str(error)
     assert "enable" not in [k for _, k, _ in _host_commands(frames, load_motors(path))]
-    path, channel = motors_file(replace=ak, safety="allow_no_motor_watchdog = true")
+    path, channel = motors_file(motors=ak, safety={"allow_no_motor_watchdog": True})
     backend, _, error, _, _ = _run(kit, path, channel, duration_s=0.05)
     assert error is None, repr(error)
     assert all(w["armed"] is False for w in backend.stats()["motor_watchdog"].values())

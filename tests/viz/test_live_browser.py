@@ -25,10 +25,10 @@ from ama_pin.model.aerial import MOUNT_IN_DRONE
 from ama_pin.model.kinematics import beta, gamma, wrist_position
 from ama_pin.model.robot import load_arm
 from ama_pin.viz.scene import ROOT
+from tests.toml_edit import edited_toml
 
 pytestmark = pytest.mark.browser
 
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "ama_pin" / "data" / "scenarios"
 REPO = Path(__file__).resolve().parents[2]
 
 READ_JS = f"""() => {{
@@ -94,10 +94,7 @@ window.WebSocket = function (url, protocols) {
 
 
 def _scenario(tmp_path: Path, duration_s: float) -> Path:
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    path = tmp_path / "short.toml"
-    path.write_text(text.replace("duration_s = 5.0", f"duration_s = {duration_s}"))
-    return path
+    return edited_toml("standard", {"reference.duration_s": duration_s}, tmp_path / "short.toml")
 
 
 class _Command:

@@ -20,8 +20,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.toml_edit import edited_toml
+
 REPO = Path(__file__).resolve().parents[2]
-SCENARIO_DIR = REPO / "ama_pin" / "data" / "scenarios"
 FAULT_HELPER = Path(__file__).with_name("live_fault.py")
 
 pytestmark = pytest.mark.slow
@@ -47,14 +48,12 @@ def _port_open(port: int) -> bool:
 
 class _Run:
     def __init__(self, tmp_path: Path, duration_s: float, extra: list[str], fault_step=None):
-        text = (SCENARIO_DIR / "standard.toml").read_text()
         # a short path ofmpc tracks in any duration (a run that lost it exits 1, whatever
         # the viewer did)
-        start = text.index("control_points_m")
-        text = (text[:start] + "control_points_m = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], "
-                "[0.47, 0.21, -0.30]]\n" + text[text.index("\n]\n", start) + 3:])
-        scenario = tmp_path / "s.toml"
-        scenario.write_text(text.replace("duration_s = 5.0", f"duration_s = {duration_s}"))
+        scenario = edited_toml("standard", {
+            "reference.duration_s": duration_s, "reference.control_points_m": [
+                [0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30]]},
+            tmp_path / "s.toml")
         args = ["run", "--scenario", str(scenario), "--controller", "ofmpc", "--out",
                 str(tmp_path / "out"), "--no-figures", "--viz", "--realtime", *extra]
         env = dict(os.environ)
