@@ -11,6 +11,7 @@ from ama_pin.experiment.build import make_base_motion, make_plant, make_wind
 from ama_pin.experiment.scenario import (builtin_scenarios, load_scenario, scenario_hash,
                                          training_scenario)
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+from tests.toml_edit import edited_toml
 
 
 def test_standard_scenario_is_the_issue_definition():
@@ -52,47 +53,42 @@ def test_scenarios_are_frozen_and_replaceable():
     assert scenario_hash(dataclasses.replace(s, name="other")) == scenario_hash(s)
 
 
-def _write(tmp_path, old, new):
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    assert old in text
-    path = tmp_path / "bad.toml"
-    path.write_text(text.replace(old, new))
-    return path
+def _write(tmp_path, edits):
+    """A copy of the standard scenario with ``edits`` (:func:`tests.toml_edit.edited_toml`)."""
+    return edited_toml("standard", edits, tmp_path / "edited.toml")
 
 
-@pytest.mark.parametrize("old, new, field", [
-    ("payload_kg = 0.3", "payload_kg = -0.3", "plant.payload_kg"),
-    ("link_mass_scale = 1.15", "link_mass_scale = 0", "plant.link_mass_scale"),
-    ("viscous_nm_s_rad = 0.05", "viscous_nm_s_rad = \"a lot\"", "plant.friction.viscous_nm_s_rad"),
-    ("duration_s = 5.0", "duration_s = 5.005", "reference.duration_s"),
-    ('branch = "auto"', 'branch = "XX"', "reference.branch"),
-    ('axis = "y"', 'axis = "w"', "sway[2].axis"),
-    ("amplitude_deg = 1.5", "amplitude_m = 1.5", "sway[0].amplitude_deg"),
-    ("q_sigma_rad = 2e-4", "q_sigma = 2e-4", "noise.q_sigma"),
-    ("step_s = 0.001", "step_s = 0.02", "plant.step_s"),
-    ('model = "nominal"', 'model = "exact"', "controller.model"),
-    ("amplitude_nm = 0.1", "amplitude_nm = nan", "wind[0].amplitude_nm"),
-    ("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = -0.01\n#", "plant.input_delay_s"),
-    ("step_s = 0.001 ", "step_s = 0.001\ntorque_gain = 0.0\n#", "plant.torque_gain"),
-    ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = "no"',
-     "controller.online_learning"),
-    ('branch = "auto"', 'branch = "auto"\nbase_rate_filter_hz = 1.0', "reference.base_rate_filter_hz"),
-    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "bullet"\n#', "plant.engine"),
-    ("step_s = 0.001 ", 'step_s = 0.001\ndescription = "no_such_arm.toml"\n#', "plant.description"),
-    ("step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\ntwo_way_coupling = true\n#',
-     "plant.two_way_coupling"),
-    ("[noise]", '[plant.actuator]\nlag_s = -0.002\n[noise]', "plant.actuator.lag_s"),
-    ("[noise]", '[plant.actuator]\nlag = 0.002\n[noise]', "plant.actuator.lag"),
-    ("[noise]", '[sensor]\nvelocity = "estimated"\n[noise]', "sensor.velocity"),
-    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "stribeck"\nstatic_nm = 0.05',
+@pytest.mark.parametrize("edits, field", [
+    ({"plant.payload_kg": -0.3}, "plant.payload_kg"),
+    ({"plant.link_mass_scale": 0}, "plant.link_mass_scale"),
+    ({"plant.friction.viscous_nm_s_rad": "a lot"}, "plant.friction.viscous_nm_s_rad"),
+    ({"reference.duration_s": 5.005}, "reference.duration_s"),
+    ({"reference.branch": "XX"}, "reference.branch"),
+    ({"sway.2.axis": "w"}, "sway[2].axis"),
+    ({"sway.0.amplitude_deg": None, "sway.0.amplitude_m": 1.5}, "sway[0].amplitude_deg"),
+    ({"noise.q_sigma_rad": None, "noise.q_sigma": 2e-4}, "noise.q_sigma"),
+    ({"plant.step_s": 0.02}, "plant.step_s"),
+    ({"controller.model": "exact"}, "controller.model"),
+    ({"wind.0.amplitude_nm": math.nan}, "wind[0].amplitude_nm"),
+    ({"plant.input_delay_s": -0.01}, "plant.input_delay_s"),
+    ({"plant.torque_gain": 0.0}, "plant.torque_gain"),
+    ({"controller.online_learning": "no"}, "controller.online_learning"),
+    ({"reference.base_rate_filter_hz": 1.0}, "reference.base_rate_filter_hz"),
+    ({"plant.engine": "bullet"}, "plant.engine"),
+    ({"plant.description": "no_such_arm.toml"}, "plant.description"),
+    ({"plant.engine": "mujoco", "plant.two_way_coupling": True}, "plant.two_way_coupling"),
+    ({"plant.actuator.lag_s": -0.002}, "plant.actuator.lag_s"),
+    ({"plant.actuator.lag": 0.002}, "plant.actuator.lag"),
+    ({"sensor.velocity": "estimated"}, "sensor.velocity"),
+    ({"plant.friction.model": "stribeck", "plant.friction.static_nm": 0.05},
      "plant.friction.static_nm"),
-    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nstatic_nm = 0.2', "plant.friction.static_nm"),
-    ("coulomb_nm = 0.1", 'coulomb_nm = 0.1\nmodel = "lugre"', "plant.friction.model"),
+    ({"plant.friction.static_nm": 0.2}, "plant.friction.static_nm"),
+    ({"plant.friction.model": "lugre"}, "plant.friction.model"),
 ])
-def test_bad_values_raise_config_error_naming_the_field(tmp_path, old, new, field):
+def test_bad_values_raise_config_error_naming_the_field(tmp_path, edits, field):
     """A bad or unknown value raises ConfigError whose field names it."""
     with pytest.raises(ConfigError) as err:
-        load_scenario(_write(tmp_path, old, new))
+        load_scenario(_write(tmp_path, edits))
     assert err.value.field == field
 
 
@@ -122,11 +118,11 @@ def test_margin_and_learning_keys_are_read_and_hashed_only_when_set(tmp_path):
     """input_delay_s, torque_gain, online_learning: read; at their defaults the hash is the one
     the shipped weights carry; any other value changes it."""
     base = load_scenario("standard")
-    explicit = load_scenario(_write(tmp_path, "step_s = 0.001 ",
-                                    "step_s = 0.001\ninput_delay_s = 0.0\ntorque_gain = 1.0\n#"))
+    explicit = load_scenario(_write(tmp_path, {"plant.input_delay_s": 0.0,
+                                               "plant.torque_gain": 1.0}))
     assert scenario_hash(explicit) == scenario_hash(base)
-    delayed = load_scenario(_write(tmp_path, "step_s = 0.001 ",
-                                   "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"))
+    delayed = load_scenario(_write(tmp_path, {"plant.input_delay_s": 0.01,
+                                              "plant.torque_gain": 0.7}))
     assert (delayed.plant.input_delay_s, delayed.plant.torque_gain) == (0.01, 0.7)
     assert scenario_hash(delayed) != scenario_hash(base)
     frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
@@ -175,11 +171,7 @@ def _heavier_arm_file(tmp_path):
 
 
 def _scenario_with_model(tmp_path, value: str):
-    text = (SCENARIO_DIR / "standard.toml").read_text().replace(
-        'model = "nominal"', f'model = "{value}"')
-    path = tmp_path / "scenario.toml"
-    path.write_text(text)
-    return path
+    return edited_toml("standard", {"controller.model": value}, tmp_path / "scenario.toml")
 
 
 def test_model_as_a_path_is_the_identified_description_of_that_file(tmp_path):
@@ -233,13 +225,12 @@ def test_plant_engine_and_true_arm_are_read_and_hashed_as_documented(tmp_path):
     """engine is evaluation only (not in the compensator's training view, absent from the hash at
     its default); a true arm is resolved beside the file and hashed by its content."""
     base = load_scenario("standard")
-    mj = load_scenario(_write(tmp_path, "step_s = 0.001 ", 'step_s = 0.001\nengine = "mujoco"\n#'))
+    mj = load_scenario(_write(tmp_path, {"plant.engine": "mujoco"}))
     assert (base.plant.engine, mj.plant.engine) == ("pinocchio", "mujoco")
     assert scenario_hash(training_scenario(mj)) == scenario_hash(base)
     (tmp_path / "arms").mkdir()
     (tmp_path / "arms" / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
-    true = load_scenario(_write(tmp_path, "step_s = 0.001 ",
-                                'step_s = 0.001\ndescription = "arms/true.toml"\n#'))
+    true = load_scenario(_write(tmp_path, {"plant.description": "arms/true.toml"}))
     assert true.plant.description == str(tmp_path / "arms" / "true.toml")
     moved = tmp_path / "elsewhere"
     moved.mkdir()
@@ -253,8 +244,8 @@ def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
     """[sensor] velocity and [plant.actuator] lag_s read as written; at their defaults the hash
     is unchanged (shipped weights stay valid); the lag is evaluation only, the velocity not."""
     base = load_scenario("standard")
-    s = load_scenario(_write(tmp_path, "[noise]", '[plant.actuator]\nlag_s = 0.002\n[sensor]\n'
-                             'velocity = "difference"\n[noise]'))
+    s = load_scenario(_write(tmp_path, {"plant.actuator.lag_s": 0.002,
+                                        "sensor.velocity": "difference"}))
     assert (s.plant.actuator_lag_s, s.sensor.velocity) == (0.002, "difference")
     assert scenario_hash(s) != scenario_hash(base)
     assert scenario_hash(dataclasses.replace(s, sensor=base.sensor, plant=base.plant)) == \

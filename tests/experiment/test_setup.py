@@ -10,18 +10,19 @@ import ama_pin.experiment.setup as run_setup
 from ama_pin.core.errors import UnreachableTarget
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.scenario import load_scenario
+from tests.toml_edit import edited_toml
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "examples"
 
 
 def _path_through(tmp_path, point_m):
     """docs/examples/my_path.toml (its own arm) with its last control point at ``point_m``."""
-    text = (EXAMPLES / "my_path.toml").read_text()
-    text = text.replace("[0.35, 0.15, -0.35],", f"[{point_m[0]}, {point_m[1]}, {point_m[2]}],")
-    text = text.replace('description = "my_arm.toml"', f'description = "{EXAMPLES / "my_arm.toml"}"')
-    path = tmp_path / "far.toml"
-    path.write_text(text)
-    return load_scenario(path)
+    source = EXAMPLES / "my_path.toml"
+    points = [list(p) for p in load_scenario(source).reference.control_points_m]
+    points[-1] = [float(x) for x in point_m]
+    return load_scenario(edited_toml(source, {"reference.control_points_m": points,
+                                              "arm.description": str(EXAMPLES / "my_arm.toml")},
+                                     tmp_path / "far.toml"))
 
 
 @pytest.mark.parametrize("where", ["beyond the reach", "inside the shoulder cylinder"])

@@ -2,13 +2,13 @@
 
 import dataclasses
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 
 from ama_pin.core.cache import ArtifactStore, sha256_of
 from ama_pin.core.errors import ConfigError
-from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_DESCRIPTION
+from tests.toml_edit import edited_toml
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.rbf_ik import kinematics_sha256
@@ -34,12 +34,9 @@ def _arm(tmp_path, name, old=None, new=None):
     return load_arm(path)
 
 
-def _scenario(tmp_path, name, old=None, new=None):
-    text = (SCENARIO_DIR / "standard.toml").read_text()
-    text = text if old is None else text.replace(old, new, 1)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return load_scenario(path)
+def _scenario(tmp_path, name, edits=None):
+    """A copy of the standard scenario with ``edits`` (:func:`tests.toml_edit.edited_toml`)."""
+    return load_scenario(edited_toml("standard", edits or {}, tmp_path / f"{name}.toml"))
 
 
 @pytest.fixture
@@ -88,7 +85,10 @@ def test_a_colour_or_comment_changes_nothing(tmp_path, base):
 def test_the_scenario_path_changes_the_compensator_only(tmp_path, base):
     """Another control point: the compensator's scenario hash changes, arm and IK do not."""
     arm, _, ik, comp = base
-    scenario = _scenario(tmp_path, "path", "[0.30, 0.55, -0.05]", "[0.30, 0.50, -0.05]")
+    points = [list(p) for p in load_scenario("standard").reference.control_points_m]
+    assert points[2] == [0.30, 0.55, -0.05]
+    points[2] = [0.30, 0.50, -0.05]
+    scenario = _scenario(tmp_path, "path", {"reference.control_points_m": points})
     new = compensator_key(scenario, arm)
     assert new.hashes[1] != comp.hashes[1]
     assert new.hashes[0] == comp.hashes[0] and new.hashes[2] == comp.hashes[2]
@@ -111,13 +111,8 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
     settings hashes as before the key existed); "kalman" changes both the scenario and the
     settings part, so its compensator is another one."""
     arm, scenario, ik, comp = base
-    src = Path(scenario.source).read_text()
-    marker = 'start_torque = "holding"'
-    assert marker in src
     for kind in ("none", "kalman"):
-        path = tmp_path / f"{kind}.toml"
-        path.write_text(src.replace(marker, f'{marker}\nstate_estimator = "{kind}"', 1))
-        variant = load_scenario(path)
+        variant = _scenario(tmp_path, kind, {"controller.state_estimator": kind})
         assert variant.controller.state_estimator == kind
         key = compensator_key(variant, arm)
         if kind == "none":
@@ -126,10 +121,8 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
             assert key.hashes[0] == comp.hashes[0]
             assert key.hashes[1] != comp.hashes[1] and key.hashes[2] != comp.hashes[2]
             assert controller_settings(variant, arm).state_estimator.kind == "kalman"
-    bad = tmp_path / "bad.toml"
-    bad.write_text(src.replace(marker, f'{marker}\nstate_estimator = "particle"', 1))
     with pytest.raises(ConfigError, match="state_estimator"):
-        load_scenario(bad)
+        _scenario(tmp_path, "bad", {"controller.state_estimator": "particle"})
     default = controller_settings(scenario, arm)
     fields = dataclasses.asdict(default)
     fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
@@ -148,8 +141,8 @@ def test_the_kernel_is_not_part_of_the_compensator_key(base):
 def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, base):
     """[controller.settings.mpc] in the file: both the scenario hash and the settings hash."""
     arm, _, _, comp = base
-    scenario = _scenario(tmp_path, "set", "[plant]\n",
-                         "[controller.settings.mpc]\nweight_du = [200.0, 200.0, 200.0]\n\n[plant]\n")
+    scenario = _scenario(tmp_path, "set",
+                         {"controller.settings.mpc.weight_du": [200.0, 200.0, 200.0]})
     new = compensator_key(scenario, arm)
     assert new.hashes[0] == comp.hashes[0]
     assert new.hashes[1] != comp.hashes[1] and new.hashes[2] != comp.hashes[2]
@@ -159,8 +152,7 @@ def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
     """Naming the (same) arm in the scenario keeps the key: the arm is keyed by its content."""
     arm, _, _, comp = base
     (tmp_path / "arm.toml").write_text(DEFAULT_TEXT)
-    scenario = _scenario(tmp_path, "named", "[scenario]", '[arm]\ndescription = "arm.toml"\n\n'
-                         "[scenario]")
+    scenario = _scenario(tmp_path, "named", {"arm.description": "arm.toml"})
     assert scenario.arm_description == str((tmp_path / "arm.toml").resolve())
     assert compensator_key(scenario, arm) == comp
 
@@ -183,10 +175,10 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
     """Input delay, torque gain and online_learning = false are conditions of the evaluation,
     not of the training: the key (and so the shipped weights) stays; a payload change does not."""
     arm, _, _, comp = base
-    for old, new in (("step_s = 0.001 ", "step_s = 0.001\ninput_delay_s = 0.01\ntorque_gain = 0.7\n#"),
-                     ('start_torque = "holding"', 'start_torque = "holding"\nonline_learning = false')):
-        assert compensator_key(_scenario(tmp_path, "eval", old, new), arm) == comp
-    assert compensator_key(_scenario(tmp_path, "payload", "payload_kg = 0.3", "payload_kg = 0.4"),
+    for edits in ({"plant.input_delay_s": 0.01, "plant.torque_gain": 0.7},
+                  {"controller.online_learning": False}):
+        assert compensator_key(_scenario(tmp_path, "eval", edits), arm) == comp
+    assert compensator_key(_scenario(tmp_path, "payload", {"plant.payload_kg": 0.4}),
                            arm) != comp
 
 
@@ -212,6 +204,8 @@ def test_a_built_in_borrows_the_compensator_it_names(name, tmp_path):
     assert comp.meta["scenario"] == lender
     shorter = replace(scenario, reference=replace(scenario.reference, duration_s=1.0))
     assert shipped_compensator_path(compensator_key(shorter, arm), shorter, arm) is None
+    assert find_compensator(compensator_key(shorter, arm), shorter, arm,
+                            ArtifactStore(tmp_path)) is None   # nothing stored for it
     other = controller_settings(scenario, arm)
     other = replace(other, compensator=replace(other.compensator, online_gain=0.1))
     lender_other = compensator_key(load_scenario(lender), arm, other)

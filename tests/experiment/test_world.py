@@ -13,8 +13,9 @@ from ama_pin.planning.base_prediction import HoverLoopPrediction
 from ama_pin.experiment.build import make_base_motion
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
-from ama_pin.experiment.scenario import SCENARIO_DIR, load_scenario, scenario_hash
+from ama_pin.experiment.scenario import load_scenario, scenario_hash
 from ama_pin.experiment.weights import load_compensator
+from tests.toml_edit import edited_toml
 
 SEED = 20
 DURATION_S = 1.5
@@ -95,11 +96,9 @@ def test_world_run_starts_holding_the_world_point(runs):
 def test_base_rate_filter_key_is_checked(tmp_path):
     """[reference] base_rate_filter_hz: read, ≥ 0; at 0 (default) the world hash is unchanged."""
     world = load_scenario("world")
-    text = (SCENARIO_DIR / "world.toml").read_text()
-    path = tmp_path / "w.toml"
-    path.write_text(text.replace('frame = "world"', 'frame = "world"\nbase_rate_filter_hz = 1.0'))
+    path = edited_toml("world", {"reference.base_rate_filter_hz": 1.0}, tmp_path / "w.toml")
     assert load_scenario(path).reference.base_rate_filter_hz == 1.0
-    path.write_text(text.replace('frame = "world"', 'frame = "world"\nbase_rate_filter_hz = -1'))
+    edited_toml("world", {"reference.base_rate_filter_hz": -1}, path)
     with pytest.raises(ConfigError, match="base_rate_filter_hz"):
         load_scenario(path)
     filtered = dataclasses.replace(world, reference=dataclasses.replace(

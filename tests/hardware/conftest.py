@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from ama_pin.core.config import load_toml, write_toml
+from tests.toml_edit import edited_toml
 from ama_pin.core.protocols import ControlOutput
 from ama_pin.hardware import mit_codec as mc
 from ama_pin.hardware.can_backend import CanBackend
@@ -217,10 +218,8 @@ def run_over_can(motors_path, channel, controller=None, duration_s=0.4, period_s
                  emulator_options=None, **backend_options) -> "CanRun":
     """Run the real loop over the virtual bus against the emulator, on a fresh channel."""
     channel = f"{channel}-{next(_channels)}"
-    text = Path(motors_path).read_text()
-    old_channel = load_motors(motors_path).bus.channel
-    motors_path = Path(motors_path).with_name(f"{channel}.toml")
-    motors_path.write_text(text.replace(f'channel = "{old_channel}"', f'channel = "{channel}"'))
+    motors_path = edited_toml(motors_path, {"bus.channel": channel},
+                              Path(motors_path).with_name(f"{channel}.toml"))
     make = controller if callable(controller) and not hasattr(controller, "step") else None
     run = _run_once(motors_path, channel, make() if make else controller, duration_s, period_s,
                     faults, plant, torque_limit_nm, slew_limit_nm, emulator_options,

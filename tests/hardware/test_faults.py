@@ -263,11 +263,9 @@ def test_katz_arm_behind_the_open_firmware_completes(kit, motors_file, motor_mod
     if motor_model != "open":
         pytest.skip("our emulator sends the 8-byte CubeMars reply (covered by the other tests)")
     # Katz firmware: no watchdog register the host can write (its CAN timeout is set by hand)
-    path, channel = motors_file(safety={"allow_no_motor_watchdog": True})
-    text = path.read_text().replace('profile = "DM-J4310"', 'profile = "AK80-6"')
-    for rid in ("0x11", "0x12", "0x13"):
-        text = text.replace(f"reply_id = {rid}", "reply_id = 0x00")
-    path.write_text(text)
+    path, channel = motors_file(safety={"allow_no_motor_watchdog": True},
+                                motors={j: {"profile": "AK80-6", "reply_id": 0x00}
+                                        for j in (1, 2, 3)})
     sim = kit.sim_run(0.5, PERIOD_S)
 
     def check():

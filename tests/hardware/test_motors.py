@@ -7,14 +7,18 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
+from tests.toml_edit import edited_toml
 
-BASE = DEFAULT_MOTORS.read_text()
+def _write(tmp_path, edits=None, motors=None):
+    """The shipped motors file with ``edits`` (dotted keys, :func:`tests.toml_edit.edited_toml`)
+    and ``motors`` ({joint: {key: value or None}}), built as data."""
+    edits = dict(edits or {})
+    for joint, changes in (motors or {}).items():
+        edits.update({f"motors.{joint - 1}.{k}": v for k, v in changes.items()})
+    return edited_toml(DEFAULT_MOTORS, edits, tmp_path / "motors.toml")
 
 
-def _write(tmp_path, text):
-    path = tmp_path / "motors.toml"
-    path.write_text(text)
-    return path
+AK80_6 = {"profile": "AK80-6", "reply_id": 0x00}
 
 
 def test_default_file_reads():
@@ -28,71 +32,59 @@ def test_default_file_reads():
 
 def test_duplicate_can_id_rejected(tmp_path):
     """Two motors with the same command id → ConfigError naming the id."""
-    text = BASE.replace("can_id = 0x03", "can_id = 0x02")
     with pytest.raises(ConfigError, match="duplicate can_id 2"):
-        load_motors(_write(tmp_path, text))
+        load_motors(_write(tmp_path, motors={3: {"can_id": 0x02}}))
 
 
 def test_duplicate_reply_route_rejected(tmp_path):
     """Two AK80-6 (Katz) motors whose replies share reply id 0 and D0 byte 0x02 (command ids
     0x002 and 0x102, no other clash) → the ConfigError of the duplicate route, naming joint 3
     and joint 2."""
-    text = BASE.replace('profile = "DM-J4310"', 'profile = "AK80-6"')
-    for j, (cmd, reply) in enumerate(((0x01, 0x0), (0x02, 0x0), (0x102, 0x0)), start=1):
-        text = text.replace(f"can_id = 0x0{j}\nreply_id = 0x1{j}",
-                            f"can_id = 0x{cmd:X}\nreply_id = 0x{reply:X}")
+    motors = {j: {**AK80_6, "can_id": cmd} for j, cmd in ((1, 0x01), (2, 0x02), (3, 0x102))}
     with pytest.raises(ConfigError, match=r"duplicate reply id \+ D0 id \(0, 2\) .*\(also joint 2\)"):
-        load_motors(_write(tmp_path, text))
+        load_motors(_write(tmp_path, motors=motors))
 
 
 def test_damiao_ids_above_15_rejected(tmp_path):
     """A Damiao ESC id 0x22 would alias the status nibble (D0 = id | status << 4): refused."""
-    text = BASE.replace("can_id = 0x03\nreply_id = 0x13", "can_id = 0x22\nreply_id = 0x12")
     with pytest.raises(ConfigError, match=r"can_id.*1…15, got 0x22"):
-        load_motors(_write(tmp_path, text))
+        load_motors(_write(tmp_path, motors={3: {"can_id": 0x22, "reply_id": 0x12}}))
 
 
 def test_torque_limit_above_motor_range_rejected(tmp_path):
     """A 12 N·m joint limit on a ±10 N·m DM-J4310 → ConfigError (it would wrap)."""
-    text = BASE.replace("torque_limit_nm = 7.0", "torque_limit_nm = 12.0", 1)
     with pytest.raises(ConfigError, match="torque range"):
-        load_motors(_write(tmp_path, text))
+        load_motors(_write(tmp_path, motors={1: {"torque_limit_nm": 12.0}}))
 
 
 def test_gear_ratio_scales_torque_check(tmp_path):
     """With a 2:1 reduction, 18 N·m at the joint is 9 N·m at the motor: accepted."""
-    text = BASE.replace("gear_ratio = 1.0\nposition_limits_rad = [-1.5708, 1.5708]\n"
-                        "torque_limit_nm = 7.0",
-                        "gear_ratio = 2.0\nposition_limits_rad = [-6.0, 6.0]\n"
-                        "torque_limit_nm = 18.0", 1)
-    cfg = load_motors(_write(tmp_path, text))
+    cfg = load_motors(_write(tmp_path, motors={1: {"gear_ratio": 2.0, "torque_limit_nm": 18.0,
+                                                   "position_limits_rad": [-6.0, 6.0]}}))
     assert cfg.motors[0].joint_to_motor_torque(18.0) == pytest.approx(9.0)
 
 
 def test_position_limits_beyond_encoder_range_rejected(tmp_path):
     """Joint limits mapping outside the ±12.5 rad position field → ConfigError."""
-    text = BASE.replace("gear_ratio = 1.0", "gear_ratio = 9.0", 1)  # ±1.5708 rad → ±14.1 rad
-    with pytest.raises(ConfigError, match="position range"):
-        load_motors(_write(tmp_path, text))
+    with pytest.raises(ConfigError, match="position range"):   # ±1.5708 rad → ±14.1 rad
+        load_motors(_write(tmp_path, motors={1: {"gear_ratio": 9.0}}))
 
 
 def test_missing_joint_and_unknown_key_rejected(tmp_path):
     """A joint without a motor, or a misspelt key, → ConfigError."""
     with pytest.raises(ConfigError, match="one motor per joint"):
-        load_motors(_write(tmp_path, BASE.replace("joint = 3", "joint = 2")))
+        load_motors(_write(tmp_path, motors={3: {"joint": 2}}))
     with pytest.raises(ConfigError, match="unknown key"):
-        load_motors(_write(tmp_path, BASE.replace("gear_ratio = 1.0", "gear_ration = 1.0", 1)))
+        load_motors(_write(tmp_path, motors={1: {"gear_ratio": None, "gear_ration": 1.0}}))
     with pytest.raises(ConfigError, match="11-bit"):
-        load_motors(_write(tmp_path, BASE.replace("can_id = 0x01", "can_id = 0x801")))
+        load_motors(_write(tmp_path, motors={1: {"can_id": 0x801}}))
 
 
 def test_joint_motor_mapping_roundtrip(tmp_path):
     """direction −1, offset 0.3, gear 2: q_m = 0.3 − 2 q; the reply maps back to q, q̇, τ."""
-    text = BASE.replace("direction = 1\nzero_offset_rad = 0.0\ngear_ratio = 1.0\n"
-                        "position_limits_rad = [-1.5708, 1.5708]",
-                        "direction = -1\nzero_offset_rad = 0.3\ngear_ratio = 2.0\n"
-                        "position_limits_rad = [-3.0, 3.0]", 1)
-    m = load_motors(_write(tmp_path, text)).motors[0]
+    m = load_motors(_write(tmp_path, motors={1: {
+        "direction": -1, "zero_offset_rad": 0.3, "gear_ratio": 2.0,
+        "position_limits_rad": [-3.0, 3.0]}})).motors[0]
     assert m.joint_to_motor_position(0.5) == pytest.approx(0.3 - 1.0)
     q, dq, tau = m.motor_to_joint(0.3 - 1.0, -2.0 * 0.7, m.joint_to_motor_torque(4.0))
     assert (q, dq, tau) == pytest.approx((0.5, 0.7, 4.0))
@@ -105,18 +97,15 @@ def test_route_by_reply_id_and_d0(tmp_path):
     assert cfg.route(0x12, 0xA2) == 1          # status A (over-current), id 2
     assert cfg.route(0x12, 0x13) is None       # id 3 on motor 2's reply id: wrong id
     assert cfg.route(0x00, 0x02) is None       # nobody replies on 0
-    text = BASE
-    for i, new_id in ((1, 0x01), (2, 0x11), (3, 0x03)):
-        text = text.replace(f'profile = "DM-J4310"\ncan_id = 0x0{i}\nreply_id = 0x1{i}',
-                            f'profile = "AK80-6"\ncan_id = 0x{new_id:02X}\nreply_id = 0x00')
-    katz = load_motors(_write(tmp_path, text))
+    katz = load_motors(_write(tmp_path, motors={j: {**AK80_6, "can_id": can_id}
+                                                for j, can_id in ((1, 0x01), (2, 0x11), (3, 0x03))}))
     assert [m.can_id for m in katz.motors] == [1, 17, 3]
     assert katz.route(0x00, 17) == 1 and katz.route(0x00, 1) == 0 and katz.route(0x00, 0x21) is None
 
 
 def test_emulate_widens_windows_only_for_the_emulator(tmp_path):
     """--emulate: 4 ms reply window and 3-period staleness; a real bus keeps the file's values."""
-    path = _write(tmp_path, BASE.replace('interface = "socketcan"', 'interface = "virtual"'))
+    path = _write(tmp_path, {"bus.interface": "virtual"})
     emulated = make_can_backend(path, "virtual", "unused", 0.01, emulate=True, plant=object())
     real = make_can_backend(path, "virtual", "unused", 0.01, emulate=False)
     assert (emulated.reply_timeout_s, emulated.stale_after_periods) == (0.004, 3.0)
@@ -137,10 +126,8 @@ def test_damiao_profiles_and_the_default_torque_limit_is_the_datasheet_peak(tmp_
     codec range; the ranges are the vendor's factory PMAX/VMAX/TMAX."""
     from ama_pin.hardware.profiles import PROFILES
 
-    text = BASE.replace('profile = "DM-J4310"', f'profile = "{profile}"')
-    text = text.replace("torque_limit_nm = 7.0\n", "")
-    text = text.replace("gear_ratio = 1.0", "gear_ratio = 2.0").replace("[-6.2832, 6.2832]", "[-3.0, 3.0]")
-    cfg = load_motors(_write(tmp_path, text))
+    cfg = load_motors(_write(tmp_path, motors={j: {"profile": profile, "torque_limit_nm": None,
+                                                   "gear_ratio": 2.0} for j in (1, 2, 3)}))
     p = PROFILES[profile].ranges
     assert (p.position_rad[1], p.velocity_rad_s[1], p.torque_nm[1]) == ranges
     assert [m.torque_limit_nm for m in cfg.motors] == [2.0 * peak_nm] * 3

@@ -8,16 +8,15 @@ from ama_pin.model.dynamics import FullDynamics
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.sim.plant import Plant
+from tests.toml_edit import edited_toml
 
 
 def test_each_motor_on_its_own_bus(kit, motors_file):
     """Motors 1–3 on channels <c>-a/b/c: a PD+gravity run completes; a sniffer on each channel
     sees only its motor's commands and replies, and the backend reports the three channels."""
     path, channel = motors_file()
-    text = path.read_text()
-    for j, name in ((1, "shoulder_yaw"), (2, "shoulder_pitch"), (3, "elbow")):
-        text = text.replace(f'name = "{name}"', f'name = "{name}"\nchannel = "{channel}-{j}"')
-    path.write_text(text)
+    path = edited_toml(path, {f"motors.{j - 1}.channel": f"{channel}-{j}" for j in (1, 2, 3)},
+                       path)
     config = load_motors(path)
     assert config.channels == tuple(f"{channel}-{j}" for j in (1, 2, 3))
     sniffers = [kit.Sniffer(c) for c in config.channels]
