@@ -37,7 +37,8 @@ Playwright) are imported inside the functions that need them, so the library imp
 
 A run is resolved once: `experiment.assemble.assemble(scenario, controller, seed, …)` finds or
 trains the learned parts and `experiment.setup.resolve_setup` returns a frozen `RunSetup`
-(settings, dynamics, reference, plant, backend, pose tracker, start torque, compensator);
+(settings, dynamics, reference, plant, backend, pose tracker, start torque, compensator, the
+controller the loop runs);
 `experiment.episode.run_episode(setup)` runs it. `ama run`, `ama excite`, the training, the
 benchmarks and the apps all go through it. `python -m apps.trace_rooms` follows one `ama run`
 call by call and counts its module hops, climbs back up a layer, returns and re-entries.

@@ -215,11 +215,13 @@ def test_the_cache_keys_shown_are_those_of_the_example_files():
     from ama_pin.model.robot import load_arm
     from ama_pin.planning.ik.store import ik_key
     from ama_pin.experiment.scenario import load_scenario
+    from ama_pin.experiment.setup import resolve_settings
     from ama_pin.experiment.weights import compensator_key
 
     examples = ROOT / "docs" / "examples"
     arm = load_arm(examples / "my_arm.toml")
+    scenario = load_scenario(examples / "my_path.toml")
     page = _text(ROOT / "docs" / "your-arm.md")
     for key in (ik_key(arm.description),
-                compensator_key(load_scenario(examples / "my_path.toml"), arm)):
+                compensator_key(scenario, arm, resolve_settings(scenario, arm))):
         assert f"{key.stem}.npz" in page, key.stem

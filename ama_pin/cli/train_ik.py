@@ -11,7 +11,8 @@ from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.cache import ArtifactStore
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, kinematics_sha256
+from ama_pin.model.description import kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.planning.ik.training import TrainSettings, table4_row, train_rbf_ik
 from ama_pin.viz.singular_plots import plot_training

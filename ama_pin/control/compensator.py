@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ama_pin.control.settings import CompensatorSettings
-from ama_pin.core.cache import META_MEMBER, read_meta
+from ama_pin.core.cache import META_MEMBER
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.model.dynamics import Dynamics
@@ -184,7 +184,7 @@ class Compensator:
         try:
             with np.load(path, allow_pickle=False) as data:
                 network = RBFNetwork.from_arrays(data, "net_")
-                meta = read_meta(data)
+                meta = json.loads(str(data[META_MEMBER]))
                 theta = np.array(data["mass_offset"], float)
         except (OSError, KeyError, ValueError) as exc:
             raise WeightsMismatch("compensator", f"unreadable weights ({exc}); {hint}",

@@ -50,7 +50,7 @@ from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.resources import user_cache_dir
 
 __all__ = ["ArtifactKey", "ArtifactStore", "CacheEntry", "KEY_MEMBER", "META_MEMBER",
-           "SHOWN_HASH_CHARS", "read_key", "read_meta", "save_learned", "write_key", "sha256_of",
+           "SHOWN_HASH_CHARS", "read_key", "save_learned", "write_key", "sha256_of",
            "file_sha256"]
 
 KEY_MEMBER = "artifact_key"
@@ -269,11 +269,6 @@ def _plain(value):
     if isinstance(value, np.generic):
         return value.item()
     return str(value)
-
-
-def read_meta(data) -> dict:
-    """The provenance of a learned part from its open archive ``data`` (``np.load``'s)."""
-    return json.loads(str(data[META_MEMBER]))
 
 
 def read_key(path: Path) -> dict:

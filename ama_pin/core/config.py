@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ama_pin.core.errors import ConfigError
+from ama_pin.core.io import write_text_atomic
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -62,8 +63,6 @@ def toml_text(data: dict) -> str:
 
 def write_toml(path: str | Path, data: dict) -> Path:
     """Write ``data`` as a TOML file (:func:`toml_text`), atomically; returns the path."""
-    from ama_pin.core.io import write_text_atomic   # core.io imports nothing of this module
-
     return write_text_atomic(path, toml_text(data))
 
 

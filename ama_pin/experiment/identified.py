@@ -28,7 +28,6 @@ from ama_pin.core.io import write_text_atomic
 from ama_pin.experiment.excite import run_excitation, write_excitation_log
 from ama_pin.experiment.scenario import Scenario, scenario_hash, with_controller_model
 from ama_pin.learned.identify import IdentifySettings, identify_logs
-from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm
 from ama_pin.planning.excitation import ExcitationSettings
 
@@ -46,7 +45,7 @@ excitation and identification settings) of the excitation controller."""
 
 def identified_key(scenario: Scenario, arm: Arm) -> ArtifactKey:
     """The key of the identified model of (arm, scenario, :data:`RECIPE`)."""
-    return ArtifactKey("identified", (("arm", content_sha256(arm.description)),
+    return ArtifactKey("identified", (("arm", arm.description.content_sha256),
                                       ("scenario", scenario_hash(scenario)),
                                       ("recipe", sha256_of(RECIPE))))
 

@@ -52,7 +52,6 @@ from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
 from ama_pin.experiment.setup import resolve_settings, scenario_arm
 from ama_pin.experiment.training import training_source
-from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
@@ -355,7 +354,7 @@ def tuned_key(scenario: Scenario, controller: str, trials: int, arm: Arm) -> Art
               "start": START.get(controller, {}),
               "horizons": HORIZONS, "lost_m": LOST_M, "penalty_m": PENALTY_M,
               "digits": SIGNIFICANT_DIGITS, "sampler_seed": SAMPLER_SEED}
-    return ArtifactKey("tuned", (("arm", content_sha256(arm.description)),
+    return ArtifactKey("tuned", (("arm", arm.description.content_sha256),
                                  ("scenario", scenario_hash(scenario)),
                                  ("controller", sha256_of(controller)),
                                  ("budget", sha256_of(budget))))

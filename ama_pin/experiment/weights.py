@@ -28,7 +28,6 @@ from ama_pin.control.settings import ControllerSettings
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key, sha256_of
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.resources import shipped_weights_path
-from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm
 from ama_pin.experiment.setup import resolve_settings
 from ama_pin.experiment.scenario import (Scenario, builtin_scenarios, load_scenario, scenario_hash,
@@ -100,7 +99,7 @@ def compensator_key(scenario: Scenario, arm: Arm, settings: ControllerSettings) 
         online = resolve_settings(view, arm).compensator.online_gain
         settings = dataclasses.replace(settings, compensator=dataclasses.replace(
             settings.compensator, online_gain=online))
-    return ArtifactKey("compensator", (("arm", content_sha256(arm.description)),
+    return ArtifactKey("compensator", (("arm", arm.description.content_sha256),
                                        ("scenario", scenario_hash(view)),
                                        ("settings", settings_sha256(settings))))
 

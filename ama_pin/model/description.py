@@ -7,7 +7,7 @@ file once; the URDF, the Pinocchio model and the nominal model are derived from 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -106,8 +106,12 @@ class ArmDescription:
         limits: joint limits.
         bodies: rigid parts, with inertials and visual geometry.
         source: the file it was read from.
-        sha256: hash of the file's bytes (identifies what trained weights belong to).
+        sha256: hash of the file's bytes.
         friction: the optional ``[friction]`` table (None without it).
+        content_sha256: hash of what shapes a run (:func:`content_sha256`), made with the
+            description: what the learned parts of an arm are keyed by.
+        kinematics_sha256: hash of the kinematics alone (:func:`kinematics_sha256`), made with
+            the description: what the IK networks are keyed by.
     """
 
     name: str
@@ -121,6 +125,12 @@ class ArmDescription:
     source: str
     sha256: str
     friction: Friction | None = None
+    content_sha256: str = field(init=False, repr=False, compare=False)
+    kinematics_sha256: str = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "content_sha256", content_sha256(self))
+        object.__setattr__(self, "kinematics_sha256", kinematics_sha256(self))
 
     @property
     def n_joints(self) -> int:
@@ -150,6 +160,18 @@ def content_sha256(description: ArmDescription) -> str:
                               np.asarray(b.inertia_kg_m2, float).round(15).tolist()]
                              for b in description.bodies)}
     return sha256_of(data)
+
+
+def kinematics_sha256(description: ArmDescription) -> str:
+    """SHA-256 of what the IK depends on: the DH rows, the convention and the locked joints.
+
+    The file hash (``description.sha256``) also changes with masses and colours, which do not
+    change the IK; this one changes only with the geometry.
+    """
+    return sha256_of({"convention": description.convention,
+                      "rows": [[float(r.alpha_rad), float(r.a_m), float(r.d_m),
+                                float(r.theta_offset_rad)] for r in description.rows],
+                      "locked_joints_rad": list(description.locked_joints_rad)})
 
 
 def load_arm_description(path: str | Path | None = None) -> ArmDescription:

@@ -11,7 +11,7 @@ from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from tests.toml_edit import edited_toml
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
-from ama_pin.planning.ik.rbf_ik import kinematics_sha256
+from ama_pin.model.description import kinematics_sha256
 from ama_pin.experiment.setup import controller_settings, resolve_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.weights import (borrows_shipped, compensator_path, find_compensator,

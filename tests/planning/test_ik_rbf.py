@@ -11,7 +11,8 @@ from ama_pin.planning.ik.analytic import analytic_ik, wrap_angle
 from ama_pin.planning.ik.batch import branches_preserved, solve_all_branches
 from ama_pin.planning.ik.features import features, from_offsets, to_offsets
 from ama_pin.planning.ik.online import GeometricPerturbation, OnlineRLS
-from ama_pin.planning.ik.rbf_ik import RBFIK, WEIGHTS_PATH, kinematics_sha256, load_rbf_ik
+from ama_pin.model.description import kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import RBFIK, WEIGHTS_PATH, load_rbf_ik
 from ama_pin.planning.ik.training import TrainSettings, train_module
 from ama_pin.planning.workspace import sample_workspace
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ama_pin.core.cache import META_MEMBER, read_meta, sha256_of
+from ama_pin.core.cache import META_MEMBER
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.core.io import save_npz_atomic
 from ama_pin.core.resources import shipped_weights_path
@@ -24,18 +24,6 @@ from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.features import features, from_offsets
 
 WEIGHTS_PATH = shipped_weights_path("ik_weights.npz")
-
-
-def kinematics_sha256(description) -> str:
-    """sha256 of what the IK depends on: the DH rows and the convention of the description.
-
-    The file hash (``description.sha256``) also changes with masses and colours, which do not
-    change the IK; this one changes only with the geometry.
-    """
-    return sha256_of({"convention": description.convention,
-                      "rows": [[float(r.alpha_rad), float(r.a_m), float(r.d_m),
-                                float(r.theta_offset_rad)] for r in description.rows],
-                      "locked_joints_rad": list(description.locked_joints_rad)})
 
 
 @dataclass
@@ -79,7 +67,11 @@ class RBFIK:
         if not path.exists():
             raise WeightsMismatch("ik_weights", f"{path} does not exist: run `ama train-ik`", str(path))
         with np.load(path, allow_pickle=False) as z:
-            meta = read_meta(z)
+            if META_MEMBER not in z.files:
+                raise WeightsMismatch("ik_weights", f"{path} has no {META_MEMBER!r}: not in the "
+                                      "format of the learned parts (written before it?); "
+                                      "remove it (`ama cache clear ik`) and run again", str(path))
+            meta = json.loads(str(z[META_MEMBER]))
             kind = str(z["input_kind"])
             branches = [b for b in BRANCHES if f"{b}_centres" in z.files]
             modules = {b: RBFNetwork.from_arrays(z, f"{b}_") for b in branches}
@@ -95,7 +87,7 @@ class RBFIK:
 def load_rbf_ik(arm=None, path: str | Path | None = None) -> RBFIK:
     """The shipped (or given) RBF IK, checked against ``arm``'s description (default arm)."""
     arm = arm if arm is not None else load_arm()
-    return _load_cached(str(path or WEIGHTS_PATH), kinematics_sha256(arm.description))
+    return _load_cached(str(path or WEIGHTS_PATH), arm.description.kinematics_sha256)
 
 
 _CACHE: dict[tuple[str, str, float], RBFIK] = {}

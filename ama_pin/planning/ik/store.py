@@ -22,7 +22,7 @@ from typing import Callable
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key
 from ama_pin.core.errors import MissingLearnedPart
 from ama_pin.core.progress import progress
-from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK, kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import WEIGHTS_PATH, RBFIK
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 
 __all__ = ["ik_key", "shipped_ik_key", "shipped_kinematics_sha256", "ik_networks", "train_and_store_ik",
@@ -39,7 +39,7 @@ FIRST_USE_SETTINGS = TrainSettings()
 
 def ik_key(description) -> ArtifactKey:
     """The key of the IK networks of an arm description: its kinematics hash."""
-    return ArtifactKey("ik", (("kinematics", kinematics_sha256(description)),))
+    return ArtifactKey("ik", (("kinematics", description.kinematics_sha256),))
 
 
 @lru_cache(maxsize=1)

@@ -27,7 +27,8 @@ from ama_pin.model.kinematics import BRANCHES, Geometry, wrist_position_closed_f
 from ama_pin.planning.ik.analytic import wrap_angle
 from ama_pin.planning.ik.features import (check_input_kind, circular_centre, features,
                                           from_offsets, to_offsets)
-from ama_pin.planning.ik.rbf_ik import RBFIK, kinematics_sha256
+from ama_pin.model.description import kinematics_sha256
+from ama_pin.planning.ik.rbf_ik import RBFIK
 from ama_pin.planning.singular import branch_region_samples
 from ama_pin.planning.workspace import singular_clearance_m
 
