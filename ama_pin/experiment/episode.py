@@ -68,15 +68,10 @@ def run_episode(setup: RunSetup, on_step: Callable[[int], None] | None = None, *
             (:func:`~ama_pin.experiment.loop.run_closed_loop`; a live viewer's feed).
 
     Raises:
-        ConfigError: bad settings.
         RunFailed: the run stopped (``exc.log`` holds what ran, ``exc.result`` its
             :class:`RunResult` marked ``completed: false``); the backend was stopped first.
     """
     backend, settings = setup.backend, setup.settings
-    # the start's hold, the damped stop and the host-side guards of real motors
-    backend.set_gravity_model(setup.hold_dynamics.gravity, setup.hold_dynamics.name)
-    backend.set_run_limits(setup.reference.q_rad, *setup.arm.position_limits_rad,
-                           setup.arm.velocity_limit_rad_s)
     with limit_blas_threads(1):  # the same bits every run
         limits = settings.limits
         try:

@@ -67,7 +67,7 @@ class RunSetup:
         dynamics: the controllers' model.
         reference: the joint reference tracked (a world-fixed one is re-planned every step).
         plant: the simulated plant the backend moves (None on real motors).
-        backend: what the loop talks to.
+        backend: what the loop talks to, told the run's hold model and limits.
         simulated: whether the backend is the scenario's own simulator on ``plant``.
         tracker: the drone-pose measurement (None when the run measures no pose).
         tau_start_nm: u(−1), the torque held before the first step (3,) [N·m].
@@ -143,7 +143,7 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     Raises:
         ConfigError: unknown controller, no compensator for a compensated controller, a
             world-fixed reference without a pose, an unreachable reference, a start pose whose
-            holding torque exceeds a limit.
+            holding torque exceeds a limit, settings the controller refuses.
     """
     check_controller(controller)
     simulated = backend is None
@@ -187,6 +187,9 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
     if controller in COMPENSATED and compensator is None and controller_object is None:
         raise ConfigError("compensator", f"{controller} needs a compensator (assemble finds "
                           "or trains it)", "argument")
+    # the backend told its run: the start's hold, the damped stop and the host-side guards
+    backend.set_gravity_model(holding.gravity, holding.name)
+    backend.set_run_limits(reference.q_rad, *arm.position_limits_rad, arm.velocity_limit_rad_s)
     noise = sensor_noise(scenario, backend)
     if controller_object is not None:
         controller = getattr(controller_object, "name", controller)
