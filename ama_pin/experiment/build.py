@@ -1,7 +1,8 @@
 """Build the plant and the simulated backend of a scenario for one seed.
 
 The seed fixes the wind phases (``numpy.random.default_rng([seed, 1])``), the sway phases
-(``default_rng([seed, 2])``) and the encoder-noise samples (the backend's ``default_rng(seed)``):
+(``default_rng([seed, 2])``), a flown drone's gusts (``default_rng([seed, 3])``) and the
+encoder-noise samples (the backend's ``default_rng(seed)``):
 separate streams, so changing one effect of a scenario does not reshuffle the others.
 """
 
@@ -27,7 +28,7 @@ from ama_pin.sim.mujoco_plant import make_mujoco_plant
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.velocity_sensor import DifferencedVelocity
 
-WIND_STREAM, SWAY_STREAM = 1, 2
+WIND_STREAM, SWAY_STREAM, GUST_STREAM = 1, 2, 3
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:
@@ -64,7 +65,8 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
                                  fs.stribeck_velocity_rad_s, fs.coulomb_smoothing_rad_s))
     if spec.engine == "mujoco":
         return make_mujoco_plant(arm, spec, friction, make_wind(scenario, seed, arm.model.nv),
-                                 make_base_motion(scenario, seed))
+                                 make_base_motion(scenario, seed), scenario.drone,
+                                 [int(seed), GUST_STREAM])
     return Plant(arm, spec.payload_kg, spec.link_mass_scale, friction,
                  make_wind(scenario, seed, arm.model.nv), make_base_motion(scenario, seed),
                  spec.step_s, HoverLoopGains() if spec.two_way_coupling else None)
@@ -91,7 +93,7 @@ def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
     is quantised and there is no noise (the estimator then refuses: it has nothing to filter)."""
     spec, noise = scenario.sensor, scenario.noise
     motors = None if backend is None else backend.motors
-    if motors is None and spec.model == "mit":
+    if motors is None and (spec.model == "mit" or spec.velocity == "difference"):
         motors = load_motors(spec.motors or DEFAULT_MOTORS).motors
     if motors is not None:
         q_steps = [quantum(*m.ranges.position_rad, POSITION_BITS) / m.gear_ratio for m in motors]
@@ -99,11 +101,22 @@ def sensor_noise(scenario: Scenario, backend=None) -> SensorNoise | None:
                    for m in motors]
     else:
         q_steps = v_steps = [0.0, 0.0, 0.0]
+    if spec.velocity == "difference":
+        return differenced_velocity_noise(q_steps, noise.q_sigma_rad, scenario.control_period_s)
     if min(q_steps) == 0.0 and noise.q_sigma_rad == 0.0 or (min(v_steps) == 0.0
                                                           and noise.dq_sigma_rad_s == 0.0):
         return None
     return SensorNoise.of_sensor(q_steps, v_steps, noise.q_sigma_rad, noise.dq_sigma_rad_s,
                                  spec.velocity_filter_hz)
+
+
+def differenced_velocity_noise(q_steps_rad, q_sigma_rad: float, dt_s: float) -> SensorNoise:
+    """What the estimator knows of a Δq/T velocity: the position's σ² = Δq²/12 + σ_q² per joint
+    (quantum Δq [rad], encoder noise σ_q [rad]) and the difference's σ_v = √2 σ_q,total / T
+    [rad/s] (two independent position errors over one period T [s]; the correlation of
+    successive differences is not modelled, which over-weights the velocity slightly)."""
+    q_sigma = [float(np.sqrt(s * s / 12.0 + q_sigma_rad ** 2)) for s in q_steps_rad]
+    return SensorNoise(tuple(q_sigma), tuple(np.sqrt(2.0) * s / dt_s for s in q_sigma))
 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:

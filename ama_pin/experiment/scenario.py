@@ -25,6 +25,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import SCENARIO_DIR, builtin_scenarios, resolve_relative
 from ama_pin.model.kinematics import BRANCHES
 from ama_pin.sim.base_motion import AXES, ROTATION_AXES
+from ama_pin.sim.flown_drone import DRONE_MODELS, FlownDroneSpec, GustSpec
 from ama_pin.sim.pose_sensor import PoseSensorSpec
 
 BRANCH_CHOICES = ("auto", *BRANCHES)
@@ -246,6 +247,8 @@ class Scenario:
             path relative to the scenario file, stored resolved); "" = the default arm (or the
             one the command is given).
         sensor: the simulated joint sensor (``[sensor]``; default ideal).
+        drone: the drone (``[drone]``; default prescribed: the base follows ``sway``; "flown":
+            a free body under its hover loop and gusts, MuJoCo only, :mod:`ama_pin.sim.flown_drone`).
     """
 
     name: str
@@ -261,6 +264,7 @@ class Scenario:
     pose_sensor: PoseSensorSpec | None = None
     arm_description: str = ""
     sensor: SensorSpec = field(default_factory=SensorSpec)
+    drone: FlownDroneSpec = field(default_factory=FlownDroneSpec)
 
     @property
     def n_steps(self) -> int:
@@ -274,7 +278,7 @@ _HASH_OMITTED_AT_DEFAULT = (
     "controller.state_estimator",
     "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
     "plant.description", "plant.actuator_lag_s", "plant.friction.model",
-    "plant.friction.static_nm", "plant.friction.stribeck_velocity_rad_s")
+    "plant.friction.static_nm", "plant.friction.stribeck_velocity_rad_s", "drone")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
 stay valid. A new key goes into the hash, or here."""
@@ -294,9 +298,10 @@ def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
     gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained
     controller is *evaluated*; its compensator is the one trained (and keyed) without them, so a
-    margin, a frozen-weights or a MuJoCo run uses the same weights as the nominal run."""
+    margin, a frozen-weights or a MuJoCo run uses the same weights as the nominal run (a flown
+    drone, MuJoCo's alone, is trained as a static hover)."""
     return dataclasses.replace(
-        scenario, plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
+        scenario, drone=FlownDroneSpec(), plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
                                             engine="pinocchio", actuator_lag_s=0.0),
         controller=dataclasses.replace(scenario.controller, online_learning=True))
 
@@ -363,6 +368,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
                                 f.float("torque_filter_hz", 0.0, nonnegative=True),
                                 f.str("velocity", "measured", choices=SENSOR_VELOCITIES))
+    drone = _read_drone(top, plant, sway)
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
     if sensor.motors:  # relative to the scenario file, stored resolved
@@ -374,7 +380,30 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                               "(a path relative to the scenario file)", src)
         arm_path = str(resolved)
     return Scenario(name, description, period, reference, controller, plant, wind, sway, noise,
-                    src, pose_sensor=pose_sensor, arm_description=arm_path, sensor=sensor)
+                    src, pose_sensor=pose_sensor, arm_description=arm_path, sensor=sensor,
+                    drone=drone)
+
+
+def _read_drone(top: Fields, plant: PlantSpec, sway) -> FlownDroneSpec:
+    """``[drone]`` and ``[drone.gusts]``; a flown drone needs the MuJoCo engine and no sway."""
+    d, g = FlownDroneSpec(), GustSpec()
+    with top.sub("drone", {}) as f:
+        model = f.str("model", d.model, choices=DRONE_MODELS)
+        position = f.float("position_hz", d.position_hz, positive=True)
+        attitude = f.float("attitude_hz", d.attitude_hz, positive=True)
+        damping = f.float("damping", d.damping, positive=True)
+        hover = f.bool("hover", d.hover)
+        with f.sub("gusts", {}) as fg:
+            gusts = GustSpec(fg.float("sigma_m_s", g.sigma_m_s, nonnegative=True),
+                             fg.float("time_constant_s", g.time_constant_s, positive=True),
+                             fg.float("drag_n_s_m", g.drag_n_s_m, nonnegative=True))
+        if model == "flown" and plant.engine != "mujoco":
+            raise f.error("model", '"flown" needs [plant] engine = "mujoco" (on the Pinocchio '
+                          "plant: [plant] two_way_coupling)")
+        if model == "flown" and sway:
+            raise f.error("model", '"flown" moves the drone by its gusts and the arm, not by '
+                          '[[sway]]: remove the [[sway]] tables, or model = "prescribed"')
+    return FlownDroneSpec(model, position, attitude, damping, hover, gusts)
 
 
 def _read_pose_sensor(top: Fields) -> PoseSensorSpec:

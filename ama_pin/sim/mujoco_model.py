@@ -169,9 +169,12 @@ def _iris_spec():
 
 def build_mujoco_model(arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                        viscous_nm_s_rad: float = 0.0, coulomb_nm: float = 0.0,
-                       step_s: float = 1e-3) -> MujocoArmModel:
+                       step_s: float = 1e-3,
+                       base_armature: float = BASE_ARMATURE) -> MujocoArmModel:
     """Compile the MuJoCo model of ``arm`` (payload [kg], mass scale, viscous [N·m·s/rad] and
-    Coulomb [N·m] friction, integration step [s]) beneath the iris (see the module docstring)."""
+    Coulomb [N·m] friction, integration step [s]) beneath the iris (see the module docstring);
+    ``base_armature`` on the drone's six DoFs (0: the drone is a free body of its own inertia,
+    :mod:`ama_pin.sim.flown_drone`)."""
     import mujoco
     spec = _iris_spec()
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -181,7 +184,7 @@ def build_mujoco_model(arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.
     frame.attach_body(arm_spec.body(ARM_BASE_BODY[len(ARM_PREFIX):]), ARM_PREFIX, "")
     for joint in spec.joints:
         if joint.type == mujoco.mjtJoint.mjJNT_FREE:
-            joint.armature = BASE_ARMATURE
+            joint.armature = float(base_armature)
     opt = spec.option
     opt.timestep = float(step_s)
     opt.integrator = mujoco.mjtIntegrator.mjINT_RK4

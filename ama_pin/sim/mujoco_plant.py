@@ -24,6 +24,11 @@ accelerates by a_b(t) − (M_bb a_b + M_ba q̈ + J_bᵀλ)/A: the prescribed mot
 the arm's reaction (and its friction constraint forces) are carried by the drone, as a
 prescribed motion means. The arm's joints get τ + d(t) (wind) through ``qfrc_applied`` at the
 same stage times.
+
+**The flown drone** (``drone`` with ``model = "flown"``, :mod:`ama_pin.sim.flown_drone`): the
+free joint has no armature, the drone and the arm are one free body of their true inertia, and
+the force on the drone's DoFs is its hover controller's wrench plus the gusts' force, evaluated
+at every stage from MuJoCo's state: the arm's reaction moves the drone (two-way coupling).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import Arm
 from ama_pin.sim.base_motion import BaseMotion, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
+from ama_pin.sim.flown_drone import DrydenGusts, FlownDroneSpec, HoverController
 from ama_pin.sim.friction import StribeckFriction
 from ama_pin.sim.mujoco_model import BASE_ARMATURE, build_mujoco_model
 
@@ -80,6 +86,9 @@ class MujocoPlant:
         wind: external joint torques d(t) (default: none).
         base_motion: prescribed drone base motion (default: static hover).
         step_s: MuJoCo's time step (RK4) [s].
+        drone: a flown drone (``model = "flown"``: the base is a free body under its hover
+            controller and gusts; ``base_motion`` must then be static); None: prescribed.
+        gust_seed: seed of the flown drone's gusts.
     """
 
     engine = "mujoco"
@@ -87,7 +96,7 @@ class MujocoPlant:
     def __init__(self, arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.0,
                  friction: JointFriction | StribeckFriction | None = None,
                  wind: SinusoidalTorques | None = None, base_motion: BaseMotion | None = None,
-                 step_s: float = 1e-3):
+                 step_s: float = 1e-3, drone: FlownDroneSpec | None = None, gust_seed=0):
         import mujoco
         if step_s <= 0:
             raise ValueError(f"step_s must be > 0, got {step_s}")
@@ -96,8 +105,10 @@ class MujocoPlant:
         self.friction = friction or JointFriction()
         stribeck = isinstance(self.friction, StribeckFriction)
         dry_nm = self.friction.static_nm if stribeck else self.friction.coulomb_nm
+        self.drone = drone if drone is not None and drone.flown else None
         self.built = build_mujoco_model(arm, payload_kg, mass_scale,
-                                        self.friction.viscous_nm_s_rad, dry_nm, step_s)
+                                        self.friction.viscous_nm_s_rad, dry_nm, step_s,
+                                        0.0 if self.drone else BASE_ARMATURE)
         self._relief = self.friction.relief if stribeck else None
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
@@ -113,6 +124,11 @@ class MujocoPlant:
         self._bias_b = self.data.qfrc_bias[:BASE_NV]        # views into MuJoCo's buffers
         self._applied_b = self.data.qfrc_applied[:BASE_NV]
         self._applied_a = self.data.qfrc_applied[BASE_NV:]
+        self.gusts = (DrydenGusts(self.drone.gusts, self.step_s, gust_seed)
+                      if self.drone and self.drone.gusts.sigma_m_s > 0 else None)
+        self.hover = None
+        self._history_t: list[float] = []
+        self._history_q: list[np.ndarray] = []
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -128,7 +144,30 @@ class MujocoPlant:
         d.time = 0.0
         self.t_s = 0.0
         self._samples = self._last_key = None
+        if self.drone is not None:
+            self._start_flying()
         self._mj.mj_kinematics(self.model, d)
+
+    def _start_flying(self) -> None:
+        """The hover controller's mass and inertia at the start state, the gusts restarted, the
+        pose history begun."""
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_forward(m, d)
+        full = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, full)
+        self.hover = HoverController(self.drone, float(m.body_subtreemass[self.built.drone_body_id]),
+                                     np.diag(full)[3:6], d.qpos[:3].copy())
+        if self.gusts is not None:
+            self.gusts.reset()
+        self._history_t, self._history_q = [0.0], [self.base_pose()]
+
+    def _drone_wrench(self, data) -> np.ndarray:
+        """The hover controller's wrench on the flown drone's DoFs at MuJoCo's current state."""
+        quat = data.qpos[3:7]
+        rot = np.zeros(9)
+        self._mj.mju_quat2Mat(rot, quat)
+        return self.hover.wrench(data.qpos[:3], rot.reshape(3, 3), data.qvel[:3],
+                                 data.qvel[3:6], data.qfrc_bias[:BASE_NV])
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -140,7 +179,10 @@ class MujocoPlant:
         the stage time ``data.time`` (written through views into ``qfrc_applied``)."""
         t0, half, force, ext = self._stage
         j = int(round((data.time - t0) / half))
-        np.add(force[j], self._bias_b, out=self._applied_b)
+        if self.drone is None:
+            np.add(force[j], self._bias_b, out=self._applied_b)
+        else:
+            np.add(force[j], self._drone_wrench(data), out=self._applied_b)
         if self._relief is None:
             self._applied_a[:] = ext[j]
         else:
@@ -160,10 +202,16 @@ class MujocoPlant:
         periods = SAMPLE_PERIODS if key == self._last_key else 1
         self._last_key = key
         times = t0 + 0.5 * h * np.arange(2 * n_steps * periods + 1)
-        base = self.base_motion.at_many(times)
-        _, _, base_acc = base_state_to_mujoco(base.q, base.v, base.a)
+        if self.drone is None:
+            base = self.base_motion.at_many(times)
+            _, _, base_acc = base_state_to_mujoco(base.q, base.v, base.a)
+            base_force = BASE_ARMATURE * base_acc
+        else:
+            base_force = np.zeros((len(times), BASE_NV))
+            if self.gusts is not None:
+                base_force[:, :3] = self.gusts.force(times)
         wind = self.wind.many(times) if self.wind is not None else np.zeros((len(times), self.n))
-        self._samples = (key, t0, periods, BASE_ARMATURE * base_acc, wind)
+        self._samples = (key, t0, periods, base_force, wind)
         sl = slice(0, 2 * n_steps + 1)
         return self._samples[3][sl], wind[sl]
 
@@ -188,6 +236,9 @@ class MujocoPlant:
                 for i in range(n_steps):
                     mj.mj_step(m, d)
                     d.time = t0 + (i + 1) * h  # no drift of the summed steps
+                    if self.drone is not None:
+                        self._history_t.append(d.time)
+                        self._history_q.append(self.base_pose())
             finally:
                 mj.set_mjcb_control(previous)
                 m.opt.timestep = self.step_s
@@ -201,6 +252,8 @@ class MujocoPlant:
         included."""
         mj, m = self._mj, self.model
         d = self._scratch
+        if self.drone is not None:
+            return self._flown_acceleration(t_s, q, dq, tau_nm)
         base = self.base_motion.at(float(t_s))
         qpos, qvel, qacc = base_state_to_mujoco(base.q, base.v, base.a)
         d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = qpos[0], qvel[0]
@@ -213,6 +266,24 @@ class MujocoPlant:
             d.qfrc_applied[BASE_NV:] += self._relief(d.qvel[BASE_NV:])
         mj.mj_forward(m, d)
         d.qfrc_applied[:BASE_NV] = BASE_ARMATURE * qacc[0] + d.qfrc_bias[:BASE_NV]
+        mj.mj_forward(m, d)
+        return d.qacc[BASE_NV:].copy()
+
+    def _flown_acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
+        """q̈ of the arm with the flown drone in its current state (hover wrench and gusts)."""
+        mj, m, d = self._mj, self.model, self._scratch
+        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = self.data.qpos[:BASE_NQ], self.data.qvel[:BASE_NV]
+        d.qpos[BASE_NQ:], d.qvel[BASE_NV:] = np.asarray(q, float), np.asarray(dq, float)
+        d.time = float(t_s)
+        wind = self.wind(float(t_s)) if self.wind is not None else 0.0
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[BASE_NV:] = np.asarray(tau_nm, float) + wind
+        if self._relief is not None:
+            d.qfrc_applied[BASE_NV:] += self._relief(d.qvel[BASE_NV:])
+        mj.mj_forward(m, d)
+        d.qfrc_applied[:BASE_NV] = self._drone_wrench(d)
+        if self.gusts is not None:
+            d.qfrc_applied[:3] += self.gusts.force([max(0.0, float(t_s))])[0]
         mj.mj_forward(m, d)
         return d.qacc[BASE_NV:].copy()
 
@@ -245,9 +316,16 @@ class MujocoPlant:
         return np.array([q[0], q[1], q[2], q[4], q[5], q[6], q[3]])
 
     def base_poses_at(self, t_s) -> np.ndarray:
-        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s]: the prescribed motion (what
-        a pose sensor sees)."""
-        return self.base_motion.at_many(np.atleast_1d(np.asarray(t_s, float))).q
+        """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees):
+        the prescribed motion; a flown drone's integrated poses, linearly interpolated and
+        renormalised (its start pose before t = 0, the latest pose beyond ``t_s``)."""
+        t = np.atleast_1d(np.asarray(t_s, float))
+        if self.drone is None:
+            return self.base_motion.at_many(t).q
+        times, hist = np.asarray(self._history_t), np.asarray(self._history_q)
+        poses = np.column_stack([np.interp(t, times, hist[:, j]) for j in range(7)])
+        poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+        return poses
 
     def info(self) -> dict:
         """What the plant is, for the run's metrics (JSON-able)."""
@@ -255,16 +333,26 @@ class MujocoPlant:
         return {"engine": self.engine, "mujoco_version": self._mj.__version__,
                 "integrator": "RK4", "step_s": self.step_s,
                 "friction": "damping + frictionloss" + (" + Stribeck relief" if self._relief
-                                                        else ""), "base": "free joint, armature "
-                f"{BASE_ARMATURE:g}, prescribed acceleration", "nq": int(m.nq), "nv": int(m.nv)}
+                                                        else ""), "base": self._base_info(),
+                "nq": int(m.nq), "nv": int(m.nv)}
+
+    def _base_info(self) -> str:
+        if self.drone is None:
+            return f"free joint, armature {BASE_ARMATURE:g}, prescribed acceleration"
+        g, d = self.drone.gusts, self.drone
+        return (f"flown: free body, hover loop {d.position_hz:g} Hz / {d.attitude_hz:g} Hz"
+                f"{'' if d.hover else ' (off)'}, gusts σ {g.sigma_m_s:g} m/s, "
+                f"T {g.time_constant_s:g} s, drag {g.drag_n_s_m:g} N·s/m")
 
 
-def make_mujoco_plant(arm: Arm, spec, friction, wind, base_motion) -> MujocoPlant:
-    """The MuJoCo plant of a scenario's ``[plant]`` table ``spec`` (payload, mass scale, step).
+def make_mujoco_plant(arm: Arm, spec, friction, wind, base_motion,
+                      drone: FlownDroneSpec | None = None, gust_seed=0) -> MujocoPlant:
+    """The MuJoCo plant of a scenario's ``[plant]`` table ``spec`` (payload, mass scale, step),
+    with its drone (prescribed ``base_motion``, or ``drone`` flown, its gusts from ``gust_seed``).
 
     Raises:
-        ConfigError: without the mujoco package; with two-way coupling (the MuJoCo base is
-            prescribed).
+        ConfigError: without the mujoco package; with ``two_way_coupling`` (on this engine the
+            drone is coupled when it is flown).
     """
     try:
         import mujoco  # noqa: F401  (the optional dependency, named in the error)
@@ -272,7 +360,8 @@ def make_mujoco_plant(arm: Arm, spec, friction, wind, base_motion) -> MujocoPlan
         raise ConfigError("plant.engine", '"mujoco" needs the mujoco package (pip install '
                           '"ama-pin[mujoco]")', "scenario") from exc
     if spec.two_way_coupling:
-        raise ConfigError("plant.two_way_coupling", 'not available with engine = "mujoco" (its '
-                          'drone base is prescribed); use engine = "pinocchio"', "scenario")
+        raise ConfigError("plant.two_way_coupling", 'not available with engine = "mujoco"; '
+                          'there the arm moves the drone when it is flown ([drone] model = '
+                          '"flown")', "scenario")
     return MujocoPlant(arm, spec.payload_kg, spec.link_mass_scale, friction, wind, base_motion,
-                       spec.step_s)
+                       spec.step_s, drone, gust_seed)
