@@ -368,7 +368,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
                                 f.float("torque_filter_hz", 0.0, nonnegative=True),
                                 f.str("velocity", "measured", choices=SENSOR_VELOCITIES))
-    drone = _read_drone(top, plant, sway)
+        drone = _read_drone(top, plant, sway)
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
     if sensor.motors:  # relative to the scenario file, stored resolved
