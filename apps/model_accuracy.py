@@ -57,6 +57,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                              "13 cells)")
     parser.add_argument("--timing-runs", type=int, default=None,
                         help="runs of the 1-vs-2-worker speed-up measurement (default 40)")
+    parser.add_argument("--engine", choices=("pinocchio", "mujoco"), default=None,
+                        help="what integrates every closed-loop run's plant (default: each "
+                             "scenario's [plant] engine); the compensators stay the ones "
+                             "trained on the Pinocchio plant")
     parser.add_argument("--scale-runs", type=int, default=0,
                         help="part 'scale': run this many standard runs (e.g. 1000) with "
                              "--workers and measure the wall time (default 0: skip it)")
@@ -284,6 +288,8 @@ def run_spec(args, scenario: str, controller: str, seed: int, overrides=(), **fi
     Equal specs are one job: Q3's cells at the standard values reuse Q2's runs of the same seed."""
     if args.quick:
         overrides = (("reference.duration_s", QUICK_DURATION_S), *overrides)
+    if getattr(args, "engine", None):
+        overrides = (("plant.engine", args.engine), *overrides)
     return cl.RunSpec(scenario, controller, seed, tuple(overrides), **fields)
 
 
@@ -487,6 +493,7 @@ def part_scale(args, out: Path) -> dict:
         ("rms_max_m", "max RMS [m]"), ("constraint_violations", "violations"),
         ("qp_failures", "QP failures")],
         "intro": [f"{n:,} runs of the standard scenario ({duration:g} s each, MPC + RBF, seeds "
+                  f"20000+, plant engine: {args.engine or 'the scenario’s'}), "
                   f"20000+), records in runs_scale.jsonl. 1-min load average before/after: "
                   f"{load_before:.1f} / {row['load_average_1min'][1]:.1f} (2 cores, shared)."]}
 
