@@ -189,3 +189,31 @@ def test_sensor_noise_follows_the_backends_motors_file():
     # the ideal sensor on a CAN backend: the motors' steps all the same
     ideal = replace(scenario, sensor=replace(scenario.sensor, model="ideal"))
     assert sensor_noise(ideal, backend).velocity_sigma_rad_s == noise.velocity_sigma_rad_s
+
+
+def test_sensor_noise_of_a_differenced_velocity_is_what_the_sensor_makes():
+    """With ``velocity = "difference"`` the estimator is told the 16-bit position's σ and
+    σ_v = √2 σ_q / T; a differenced sensor fed a joint moving at constant speed (noise drawn
+    as the backend draws it) shows that spread of Δq/T about the true speed (±10 %)."""
+    import dataclasses
+    from ama_pin.experiment.build import make_sensor
+    scenario = load_scenario("real-world")
+    noise = sensor_noise(scenario)
+    step = 25.0 / 65535
+    sq = np.sqrt(step**2 / 12 + 2e-4**2)
+    assert noise.position_sigma_rad == pytest.approx((sq,) * 3)
+    assert noise.velocity_sigma_rad_s == pytest.approx((np.sqrt(2) * sq / T,) * 3)
+    ideal = dataclasses.replace(scenario, sensor=dataclasses.replace(scenario.sensor,
+                                                                     velocity="measured"))
+    assert sensor_noise(ideal).velocity_sigma_rad_s == (2e-3,) * 3
+    sensor = make_sensor(scenario)
+    rng = np.random.default_rng(3)
+    speed = np.array([0.1, -0.23, 0.31])
+    errors = []
+    sensor.reset(0.0, np.zeros(3), np.zeros(3), np.zeros(3))
+    for k in range(3000):                      # inside the encoder's ±12.5 rad
+        q_true = 0.2 + speed * k * T
+        _, dq, _ = sensor.measure(k * T, q_true + rng.normal(0.0, 2e-4, 3), speed, np.zeros(3))
+        if k:
+            errors.append(dq - speed)
+    assert np.std(errors, axis=0) == pytest.approx(noise.velocity_sigma_rad_s, rel=0.10)
