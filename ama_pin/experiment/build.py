@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ama_pin.control.state_estimator import SensorNoise
+from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_MOTORS
 from ama_pin.core.signals import quantum
 from ama_pin.hardware.motors import load_motors
@@ -57,6 +58,8 @@ def make_plant(scenario: Scenario, seed: int, arm: Arm | None = None) -> Plant:
     """The plant of ``scenario`` (engine, true arm, payload, masses, friction, wind, sway) for
     ``seed``; ``arm`` is the controllers' arm, the plant's unless ``[plant] description``."""
     spec = scenario.plant
+    if scenario.drone.flown and spec.engine != "mujoco":
+        raise ConfigError("drone.model", '"flown" needs [plant] engine = "mujoco"', "scenario")
     arm = load_arm(spec.description) if spec.description else (arm or load_arm())
     fs = spec.friction
     friction = (JointFriction(fs.viscous_nm_s_rad, fs.coulomb_nm, fs.coulomb_smoothing_rad_s)

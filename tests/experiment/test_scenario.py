@@ -266,19 +266,22 @@ def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
 
 
 def test_real_world_is_standard_plus_what_a_real_arm_adds():
-    """real-world: standard's path, controllers and model error, on MuJoCo, with a true arm
-    heavier only in its forearm tube and elbow motor, Stribeck friction, a 2 ms current loop,
-    Δq/T velocity and a second sway tone per axis (docs/simulation.md)."""
+    """real-world: standard's path, model and model error, on MuJoCo, with a true arm heavier
+    only in its forearm tube and elbow motor, Stribeck friction, a 2 ms current loop, Δq/T
+    velocity through the Kalman filter, a flown drone in gusts (no sway) and a 100 Hz / 10 ms /
+    1 mm pose sensor (docs/simulation.md)."""
     std, rw = load_scenario("standard"), load_scenario("real-world")
-    assert rw.reference == std.reference and rw.controller == std.controller
+    assert rw.reference == std.reference
+    assert rw.controller == dataclasses.replace(std.controller, state_estimator="kalman")
     assert (rw.plant.engine, rw.plant.actuator_lag_s, rw.sensor.velocity) == ("mujoco", 0.002,
                                                                               "difference")
     assert (rw.plant.payload_kg, rw.plant.link_mass_scale) == (std.plant.payload_kg,
                                                                std.plant.link_mass_scale)
     f = rw.plant.friction
     assert (f.model, f.coulomb_nm, f.static_nm, f.viscous_nm_s_rad) == ("stribeck", 0.1, 0.15, 0.05)
-    assert sorted((s.axis, s.frequency_hz) for s in rw.sway) == [
-        ("pitch", 0.9), ("pitch", 1.3), ("roll", 0.6), ("roll", 1.1), ("y", 0.4), ("y", 0.7)]
+    assert rw.sway == () and rw.drone.flown and rw.drone.gusts.sigma_m_s == 0.75
+    p = rw.pose_sensor
+    assert (p.rate_hz, p.latency_s, p.position_sigma_m) == (100.0, 0.01, 0.001)
     from ama_pin.model.description import load_arm_description
     true, nominal = load_arm_description(rw.plant.description), load_arm_description(
         DEFAULT_DESCRIPTION)

@@ -183,7 +183,18 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
                            arm) != comp
 
 
-BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n]
+BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n
+             and load_scenario(n).controller.state_estimator == "none"]
+"""Built-ins naming another's compensator with the lender's controller settings (real-world's
+Kalman filter makes its settings its own: it trains on first use, checked below)."""
+
+
+def test_real_world_trains_its_own_compensator():
+    """real-world names standard's compensator but filters its velocity (other settings): no
+    shipped file serves its key."""
+    scenario = load_scenario("real-world")
+    key = compensator_key(scenario, load_arm())
+    assert shipped_compensator_path(key, scenario) is None
 
 
 def test_some_built_in_borrows_a_compensator():

@@ -16,6 +16,7 @@ from ama_pin.experiment.build import make_plant
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.setup import scenario_arm
 from ama_pin.sim import compiled_plant
+from ama_pin.sim.flown_drone import FlownDroneSpec
 from ama_pin.sim.plant import Plant, ReferencePlant
 
 Q = np.array([0.3, -0.5, 0.8])
@@ -38,7 +39,8 @@ def _scenario_plant(name, **kw):
     """The scenario's plant on Pinocchio's engine (a MuJoCo scenario's arm, payload, friction and
     disturbances, integrated by the plant under test)."""
     scenario = load_scenario(name)
-    scenario = replace(scenario, plant=replace(scenario.plant, engine="pinocchio"))
+    scenario = replace(scenario, plant=replace(scenario.plant, engine="pinocchio"),
+                       drone=FlownDroneSpec())  # a flown drone is MuJoCo's alone
     plant = make_plant(scenario, 0, scenario_arm(scenario))
     return scenario, plant
 
