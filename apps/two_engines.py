@@ -36,7 +36,6 @@ INGREDIENTS = ("true arm", "Stribeck friction", "2 ms current loop", "Δq/T velo
                "Δq/T velocity + Kalman filter", "flown drone in gusts", "pose sensor")
 DEFAULT_OUT = {"table": Path("docs/results/two_engines"),
                "ablation": Path("docs/results/real_world_ablation")}
-LOST_MM = 50.0
 
 
 def with_ingredients(names) -> "object":
@@ -113,8 +112,7 @@ def prepare(specs) -> None:
 def cell(records) -> dict:
     """mean / p95 / worst of the RMS [mm] and the lost runs of one cell."""
     rms = np.array([r["rms_cartesian_m"] * 1e3 for r in records])
-    lost = sum(1 for r in records if r["status"] != "completed" or r["rms_cartesian_m"] * 1e3 >
-               LOST_MM)
+    lost = sum(1 for r in records if r["status"] != "completed")  # the run's own verdict
     return {"mean_mm": float(rms.mean()), "p95_mm": float(np.percentile(rms, 95)),
             "worst_mm": float(rms.max()), "lost": lost, "runs": len(rms)}
 
