@@ -51,3 +51,14 @@ def test_short_closed_loop_runs_equal_serially_and_in_processes():
         assert a.result["n_steps"] == 51
     m0, m1 = (r.result["metrics"]["rms_cartesian_m"] for r in serial.records)
     assert abs(m0 - m1) > 1e-6 * m0  # the seed matters (noise, wind and sway phases)
+
+
+def test_the_study_runs_on_either_engine():
+    """The model-accuracy study's --engine mujoco puts every closed-loop run's plant on MuJoCo
+    (the scenario each spec builds says so); without it, the scenario's own engine."""
+    from apps import _study_closed_loop as cl
+    from apps import model_accuracy as ma
+    spec = ma.run_spec(ma.parse_args(["--engine", "mujoco"]), "standard", "mpc+rbf", 3)
+    assert cl.build_scenario(spec).plant.engine == "mujoco"
+    plain = ma.run_spec(ma.parse_args([]), "standard", "mpc+rbf", 3)
+    assert cl.build_scenario(plain).plant.engine == "pinocchio"
