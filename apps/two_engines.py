@@ -208,8 +208,11 @@ def write_ablation(records, controllers, seeds, out: Path, meta: dict) -> None:
 
 def _write(out: Path, title: str, lines, data) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
+    reused = (f"; {data['runs_reused']} runs reused from the .jsonl records"
+              if data.get("runs_reused") else "")
     head = [f"# {title}", "", f"Made by `{data['command']}` on {data['date']} "
-            f"({data['wall_s']:.0f} s wall, load average {data['load_average']}).", ""]
+            f"({data['wall_s']:.0f} s wall, load average {data['load_average']} at the start "
+            f"and the end{reused}).", ""]
     out.with_suffix(".md").write_text("\n".join(head + list(lines)) + "\n")
     out.with_suffix(".json").write_text(json.dumps(data, indent=1) + "\n")
 
@@ -242,7 +245,8 @@ def main(argv=None) -> int:
     load.append(round(os.getloadavg()[0], 1))
     meta = {"command": "python -m apps.two_engines " + " ".join(argv or sys.argv[1:]),
             "date": time.strftime("%Y-%m-%d %H:%M %Z"), "wall_s": time.perf_counter() - started,
-            "load_average": load, "seeds": seeds, "failed_jobs": len(failed)}
+            "load_average": load, "seeds": seeds, "failed_jobs": len(failed),
+            "runs_measured": summary.n_run, "runs_reused": summary.n_reused}
     (write_table if args.section == "table" else write_ablation)(records, controllers, seeds,
                                                                  out, meta)
     print(out.with_suffix(".md").read_text())
