@@ -318,9 +318,10 @@ class MujocoPlant:
     def base_poses_at(self, t_s) -> np.ndarray:
         """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees):
         the prescribed motion; a flown drone's integrated poses, linearly interpolated and
-        renormalised (its start pose before t = 0, the latest pose beyond ``t_s``)."""
+        renormalised (its start pose before t = 0, the latest pose beyond ``t_s``; before the
+        first ``reset`` the hover pose)."""
         t = np.atleast_1d(np.asarray(t_s, float))
-        if self.drone is None:
+        if self.drone is None or not self._history_t:
             return self.base_motion.at_many(t).q
         times, hist = np.asarray(self._history_t), np.asarray(self._history_q)
         poses = np.column_stack([np.interp(t, times, hist[:, j]) for j in range(7)])

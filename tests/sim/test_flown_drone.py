@@ -67,7 +67,9 @@ def test_hover_loop_holds_the_drone_and_the_arm_reaction_moves_it(arm):
     hover point; a swing of the arm displaces it (two-way coupling) and the loop brings it
     back within a millimetre."""
     plant = MujocoPlant(arm, 0.3, 1.15, drone=FlownDroneSpec("flown"))
+    before = plant.base_poses_at([-0.1, 0.0])         # a pose sensor polled before the start
     plant.reset(Q0)
+    np.testing.assert_allclose(before, [plant.base_pose()] * 2, atol=1e-12)
     hold = plant.holding_torque(Q0)
     hover = plant.base_pose()[:3].copy()
     for _ in range(100):
