@@ -191,9 +191,9 @@ Kalman filter makes its settings its own: it trains on first use, checked below)
 def test_real_world_trains_its_own_compensator():
     """real-world names standard's compensator but filters its velocity (other settings): no
     shipped file serves its key."""
-    scenario = load_scenario("real-world")
-    key = compensator_key(scenario, load_arm())
-    assert shipped_compensator_path(key, scenario) is None
+    scenario, arm = load_scenario("real-world"), load_arm()
+    key = compensator_key(scenario, arm, resolve_settings(scenario, arm))
+    assert shipped_compensator_path(key, scenario, arm) is None
 
 
 def test_some_built_in_borrows_a_compensator():
