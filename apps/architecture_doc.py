@@ -49,8 +49,8 @@ The modules of the package `runs` that this layout replaced, and their homes now
 
 | before (runs/…) | now |
 |---|---|
-| scenario.py, build.py, loop.py, metrics.py, pacing.py, sweep.py, training.py, excite.py, weights.py | `experiment/` (same names) |
-| episode.py | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it) |
+| scenario.py, loop.py, metrics.py, pacing.py, sweep.py, training.py, excite.py, weights.py | `experiment/` (same names) |
+| episode.py, build.py | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it: settings, reference, plant, sensor, backend) |
 | runner.py | `experiment/assemble.py` (`assemble`, `prepare_learned_parts`, `run_scenario`) |
 | outputs.py, mcap_log.py, log_channels.py | `records/` (same names); `RunLog` and `wrist_trace_m` of the former loop → `records/run_log.py` |
 | identify.py | `learned/identify.py` |

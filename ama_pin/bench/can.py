@@ -24,7 +24,7 @@ from ama_pin.hardware.emulator import MotorEmulator
 from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.setup import make_plant, make_sim_backend
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.sim.plant import Plant

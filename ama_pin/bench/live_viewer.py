@@ -22,7 +22,7 @@ import numpy as np
 
 from ama_pin.core.errors import RunFailed
 from ama_pin.hardware.factory import make_can_backend
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.scenario import load_scenario

@@ -12,7 +12,7 @@ from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, finite_float, print_json
 from ama_pin.core.errors import ConfigError
-from ama_pin.experiment.build import make_base_motion
+from ama_pin.experiment.setup import make_base_motion
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.sim.plant_comparison import compare_plants
 

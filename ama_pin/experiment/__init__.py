@@ -1,7 +1,7 @@
-"""Experiments: the scenario spec, the plant and backend built from it, the control loop, one
+"""Experiments: the scenario spec, a run resolved from it (plant, backend, controller), the control loop, one
 run of a scenario, its metrics, real-time pacing, sweeps, training of the compensator,
 excitation runs, the identified model as a learned part and the equal tuning of every
 controller."""
 
-__all__ = ["assemble", "build", "episode", "excite", "identified", "loop", "metrics", "pacing",
+__all__ = ["assemble", "episode", "excite", "identified", "loop", "metrics", "pacing",
            "scenario", "setup", "sweep", "training", "tuning", "weights"]

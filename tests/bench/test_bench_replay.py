@@ -10,7 +10,7 @@ import pytest
 
 from ama_pin.model.robot import load_arm
 from ama_pin.bench.control import ReplayBackend
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
 

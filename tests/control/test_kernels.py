@@ -23,7 +23,7 @@ from ama_pin.control.ofmpc import OffsetFreeObserver  # noqa: E402
 from ama_pin.control.factory import CONTROLLERS, make_controller  # noqa: E402
 from ama_pin.core.errors import ConfigError  # noqa: E402
 from ama_pin.model.robot import load_arm  # noqa: E402
-from ama_pin.experiment.build import make_plant, make_sim_backend  # noqa: E402
+from ama_pin.experiment.setup import make_plant, make_sim_backend  # noqa: E402
 from ama_pin.experiment.loop import run_closed_loop  # noqa: E402
 from ama_pin.experiment.metrics import qp_counts  # noqa: E402
 from ama_pin.experiment.assemble import run_scenario

@@ -114,10 +114,10 @@ def _compare_from(start, scenario, reference, nominal, settings, comp, arm, step
     """Run MPC + RBF to ``start``, reset it and the straightforward controller there, and return
     the largest torque difference over ``steps`` steps, or None if a limit binds in that window
     (the straightforward controller solves the unconstrained problem only)."""
-    from ama_pin.experiment import build, setup
+    from ama_pin.experiment import setup
 
-    plant = build.make_plant(scenario, 0, arm)
-    backend = build.make_sim_backend(scenario, plant, 0)
+    plant = setup.make_plant(scenario, 0, arm)
+    backend = setup.make_sim_backend(scenario, plant, 0)
     ctl = make_controller("mpc+rbf", nominal, arm, settings, comp)
     u = setup.start_torque(scenario, plant, nominal, reference.q_rad[0])
     meas = backend.start(reference.q_rad[0], u)
@@ -141,7 +141,7 @@ def _compare_from(start, scenario, reference, nominal, settings, comp, arm, step
 def test_optimised_step_equals_the_straightforward_controller(arm):
     """Standard scenario, 1 s from a mid-run state where no limit binds (the first such window
     from 1.5 s on, in steps of 0.5 s): both give the same torque to ≤ 1e-9 N·m."""
-    from ama_pin.experiment import build, setup
+    from ama_pin.experiment import setup
     from ama_pin.experiment.scenario import load_scenario
 
     scenario = load_scenario("standard")

@@ -15,7 +15,7 @@ from ama_pin.control.settings import LimitSettings, MPCSettings
 from ama_pin.control.factory import make_controller
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import make_plant, make_sim_backend
+from ama_pin.experiment.setup import make_plant, make_sim_backend
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference, start_torque)
 from ama_pin.experiment.scenario import load_scenario

@@ -13,7 +13,7 @@ from ama_pin.control.state_estimator import (JointStateEstimator, SensorNoise,
                                              StateEstimatingController, steady_state_gain)
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import sensor_noise
+from ama_pin.experiment.setup import sensor_noise
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario
@@ -196,7 +196,7 @@ def test_sensor_noise_of_a_differenced_velocity_is_what_the_sensor_makes():
     σ_v = √2 σ_q / T; a differenced sensor fed a joint moving at constant speed (noise drawn
     as the backend draws it) shows that spread of Δq/T about the true speed (±10 %)."""
     import dataclasses
-    from ama_pin.experiment.build import make_sensor
+    from ama_pin.experiment.setup import make_sensor
     scenario = load_scenario("real-world")
     noise = sensor_noise(scenario)
     step = 25.0 / 65535

@@ -66,7 +66,7 @@ def test_identify_then_control_on_an_arm_outside_the_family(tmp_path):
     from pathlib import Path
 
     from ama_pin.experiment.assemble import run_scenario
-    from ama_pin.experiment.build import make_plant
+    from ama_pin.experiment.setup import make_plant
     from ama_pin.experiment.excite import run_excitation, write_excitation_log
     from ama_pin.learned.identify import identify_logs
 

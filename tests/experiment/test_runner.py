@@ -8,7 +8,7 @@ import pytest
 from ama_pin.core.errors import ConfigError, WeightsMismatch
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.scenario import (ControllerSpec, FrictionSpec, NoiseSpec, PlantSpec,
                                   load_scenario)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ama_pin.core.errors import ConfigError
-from ama_pin.experiment.build import make_base_motion, make_plant, make_wind
+from ama_pin.experiment.setup import make_base_motion, make_plant, make_wind
 from ama_pin.experiment.scenario import (builtin_scenarios, load_scenario, scenario_hash,
                                          training_scenario)
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR

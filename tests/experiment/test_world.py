@@ -10,7 +10,7 @@ import ama_pin.experiment.setup as run_setup
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.base_prediction import HoverLoopPrediction
-from ama_pin.experiment.build import make_base_motion
+from ama_pin.experiment.setup import make_base_motion
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario, scenario_hash

@@ -11,7 +11,7 @@ from ama_pin.model.description import load_arm_description
 from ama_pin.model.identification import inertial_parameters
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.excitation import ExcitationSettings
-from ama_pin.experiment.build import make_wind
+from ama_pin.experiment.setup import make_wind
 from ama_pin.experiment.excite import (excitation_log_arrays, prepare_excitation, run_excitation,
                                  write_excitation_log)
 from ama_pin.learned.identify import (IdentificationLog, IdentifySettings, identify, identify_logs,

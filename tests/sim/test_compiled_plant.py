@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 from ama_pin.core.resources import builtin_scenarios
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.setup import scenario_arm
 from ama_pin.sim import compiled_plant

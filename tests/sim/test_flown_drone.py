@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from ama_pin.core.errors import ConfigError
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.scenario import load_scenario, scenario_hash, training_scenario
 from ama_pin.model.aerial import mount_arm_on_drone
 from ama_pin.model.robot import load_arm

@@ -9,7 +9,7 @@ import pytest
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.build import make_base_motion, make_plant
+from ama_pin.experiment.setup import make_base_motion, make_plant
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.sim.base_motion import ConstantAccelerationBase, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques

@@ -13,7 +13,7 @@ from ama_pin.sim.base_motion import (ConstantAccelerationBase, StaticBase, SwayC
                                      SwayingBase)
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.model.aerial import iris_urdf_path, mount_arm_on_drone
-from ama_pin.experiment.build import make_plant
+from ama_pin.experiment.setup import make_plant
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario
