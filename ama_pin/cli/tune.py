@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from ama_pin.cli._arm import load_arm_arg
 from ama_pin.cli._commands import command_help
-from ama_pin.cli._common import add_arm_arguments, add_json_flag, add_scenario_argument, print_json
+from ama_pin.cli._common import (add_arm_arguments, add_json_flag, add_model_argument,
+                                 add_scenario_argument, print_json)
 from ama_pin.core.progress import progress
+from ama_pin.experiment.identified import resolve_model
 from ama_pin.experiment.scenario import load_scenario
-from ama_pin.experiment.tuning import (DEFAULT_TRIALS, LOST_M, PENALTY_M, SELECTION_SEEDS,
-                                       TRAINING_SEEDS, TUNABLE, find_or_tune)
+from ama_pin.experiment.tuning import (DEFAULT_TRIALS, LOST_M, MARGIN, PENALTY_M,
+                                       SELECTION_SEEDS, TRAINING_SEEDS, TUNABLE, find_or_tune)
 
 
 def register(subparsers) -> None:
@@ -20,11 +22,15 @@ def register(subparsers) -> None:
         f"finalists on the selection seeds {SELECTION_SEEDS[0]}–{SELECTION_SEEDS[-1]} (never "
         "the held-out 200–219). Objective, the same for every controller: the mean Cartesian "
         f"RMS, a run lost (last-second RMS > {LOST_M * 1e3:.0f} mm) or sending the motors a "
-        f"torque beyond the limits costing {PENALTY_M * 1e3:.0f} mm. The result is stored in "
-        "the user cache under (arm, scenario, controller, trials) and used by `ama run --tuned`.")
+        f"torque beyond the limits costing {PENALTY_M * 1e3:.0f} mm; each seed's margin twin "
+        f"({MARGIN['input_delay_s'] * 1e3:g} ms more input delay, torque constant × "
+        f"{MARGIN['torque_gain']:g}) must survive, else it adds {PENALTY_M * 1e3:.0f} mm. The "
+        "result is stored in the user cache under (arm, scenario with its controllers' model, "
+        "controller, trials) and used by `ama run --tuned` (with the same --model).")
     p.add_argument("--controller", required=True, choices=TUNABLE, help="the controller to tune")
     add_scenario_argument(p, "the scenario tuned on")
     add_arm_arguments(p)
+    add_model_argument(p)
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
                    help=f"the budget: search trials (default {DEFAULT_TRIALS}, the budget of the "
                    "shipped defaults)")
@@ -40,6 +46,8 @@ def run(args) -> int:
     """Find or tune, report."""
     scenario = load_scenario(args.scenario)
     arm = load_arm_arg(args, scenario)
+    if args.model is not None:
+        scenario = resolve_model(scenario, args.model, arm, quiet=args.json)
     with progress(total=args.trials, desc=f"tune {args.controller}", quiet=args.json) as bar:
         def on_trial(number, cost_m):
             bar.update(1)

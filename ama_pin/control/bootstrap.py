@@ -18,16 +18,18 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from ama_pin.control.settings import ControllerSettings
+from ama_pin.control.settings import ControllerSettings, shared_run_settings
 
 
 def bootstrap_settings(base: ControllerSettings | None = None) -> ControllerSettings:
     """``base`` (default settings) with a gentler MPC (Q_q = 1e4, Q_q̇ = 1e3), online gain 0.2
-    and a DOB allowed the whole torque range (it carries all of f0 at first)."""
+    and a DOB allowed the whole torque range (it carries all of f0 at first), in the shared
+    settings and as the compensated controllers' run settings
+    (:func:`~ama_pin.control.settings.shared_run_settings`)."""
     base = base or ControllerSettings()
-    return replace(
+    return shared_run_settings(replace(
         base,
         mpc=replace(base.mpc, weight_q=(1e4,) * 3, weight_dq=(1e3,) * 3),
         compensator=replace(base.compensator, online_gain=0.2),
         dob=replace(base.dob, output_limit_nm=base.limits.torque_limit_nm),
-    )
+    ))

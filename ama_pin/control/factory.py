@@ -14,7 +14,7 @@ from ama_pin.control.kernels import CompiledEstimator, use_compiled
 from ama_pin.control.mpc import MPCController
 from ama_pin.control.ofmpc import make_offset_free_mpc
 from ama_pin.control.pid import PIDController
-from ama_pin.control.settings import ControllerSettings
+from ama_pin.control.settings import ControllerSettings, run_settings
 from ama_pin.control.state_estimator import SensorNoise, with_state_estimator
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Controller
@@ -64,6 +64,7 @@ def _make_controller(name: str, dynamics: Dynamics, arm, settings: ControllerSet
     if name not in CONTROLLERS:
         raise ConfigError("controller", f"unknown controller {name!r}; expected one of "
                           f"{', '.join(CONTROLLERS)}", "argument")
+    settings = run_settings(settings, name)  # its own run settings (ofmpc, the compensated)
     # the drone base's torque on the arm, on the nominal arm's Pinocchio model (MPC family)
     feedforward = (BaseFeedForward(arm.model) if arm is not None and settings.base_feedforward
                    else None)

@@ -37,8 +37,9 @@ with Λ_v from ``velocity_bandwidth_hz``. The controller (observer and MPC) then
 q̇_meas − d̂_v. A velocity from encoder differences, (q_k − q_{k−1})/T, lags the true one by
 T q̈/2: r_v is then exactly −T/2 times the differenced acceleration, and d̂_v its low-pass.
 
-**Own MPC weights**: the MPC runs with ``OffsetFreeSettings.weight_q / weight_dq / weight_du`` in
-place of the compensated MPC's (``settings.mpc``); horizons, blocks, limits and QP are shared.
+**Own MPC weights and horizon**: the MPC runs with ``OffsetFreeSettings.weight_q / weight_dq /
+weight_du``, ``prediction_steps`` and ``move_blocks`` in place of the shared ``settings.mpc``'s;
+limits and QP are shared.
 No compensator, no Θ: the MPC's inertia is the model's own.
 """
 
@@ -50,7 +51,8 @@ import numpy as np
 
 from ama_pin.control.estimation import measured_residual
 from ama_pin.control.mpc import MPCController
-from ama_pin.control.settings import ControllerSettings, OffsetFreeSettings, first_order_gain
+from ama_pin.control.settings import (ControllerSettings, OffsetFreeSettings, first_order_gain,
+                                     run_settings)
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import ControlOutput, JointReference, Measurement
 from ama_pin.model.dynamics import Dynamics
@@ -178,11 +180,9 @@ class VelocityCorrectedController:
 
 
 def offset_free_mpc_settings(settings: ControllerSettings) -> ControllerSettings:
-    """``settings`` with the offset-free MPC's own weights in place of ``settings.mpc``'s."""
-    of = settings.ofmpc
-    mpc = replace(settings.mpc, weight_q=tuple(of.weight_q), weight_dq=tuple(of.weight_dq),
-                  weight_du=tuple(of.weight_du))
-    return replace(settings, mpc=mpc)
+    """``settings`` with the offset-free MPC's own weights and horizon in place of
+    ``settings.mpc``'s (:func:`~ama_pin.control.settings.run_settings`)."""
+    return run_settings(settings, "ofmpc")
 
 
 def make_offset_free_mpc(dynamics: Dynamics, settings: ControllerSettings,

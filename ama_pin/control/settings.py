@@ -110,6 +110,8 @@ class OffsetFreeSettings:
         weight_q: Q on the joint-position error, per joint [1/rad²].
         weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
         weight_du: R on each Δu step, per joint [1/(N·m)²].
+        prediction_steps: its own Np (the shared ``ControllerSettings.mpc`` keeps the paper's).
+        move_blocks: its own move blocks (their sum ≤ ``prediction_steps``).
 
     The defaults are those ``ama tune --controller ofmpc`` gives on ``standard`` at the
     documented budget (docs/controllers.md).
@@ -123,6 +125,60 @@ class OffsetFreeSettings:
     weight_q: tuple[float, float, float] = (2.93e6, 2.93e6, 2.93e6)
     weight_dq: tuple[float, float, float] = (6610.0, 6610.0, 6610.0)
     weight_du: tuple[float, float, float] = (320.0, 320.0, 320.0)
+    prediction_steps: int = 60
+    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 10, 10, 20)
+
+
+@dataclass(frozen=True)
+class CompensatedMPCSettings:
+    """A compensated MPC's own run settings (``mpc+rbf``; ``mpc+rbf+dob`` adds its observer's
+    pole): what ``ama tune`` searches, in place of the shared ``ControllerSettings.mpc`` and
+    ``compensator.online_gain`` when that controller runs (:func:`run_settings`). The shared
+    values stay the paper's: the plain ``mpc`` and the compensator's training run on them
+    (:func:`shared_run_settings`), so tuning these leaves every compensator's key alone.
+
+    Attributes:
+        prediction_steps: Np.
+        move_blocks: the move blocks (their sum ≤ Np).
+        weight_q: Q on the joint-position error, per joint [1/rad²].
+        weight_dq: Q on the joint-velocity error, per joint [s²/rad²].
+        weight_du: R on each Δu step, per joint [1/(N·m)²].
+        online_gain: the RBF's NLMS step γ (0 = frozen).
+    """
+
+    prediction_steps: int = 60
+    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 10, 10, 20)
+    weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
+    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
+    online_gain: float = 0.2
+
+
+@dataclass(frozen=True)
+class CompensatedDOBMPCSettings(CompensatedMPCSettings):
+    """``mpc+rbf+dob``'s own run settings: those of :class:`CompensatedMPCSettings` and
+
+    Attributes:
+        dob_bandwidth_hz: the disturbance observer's pole [Hz] (in place of ``dob.bandwidth_hz``).
+    """
+
+    dob_bandwidth_hz: float = 4.0
+
+
+@dataclass(frozen=True)
+class CompensatedCTCSettings:
+    """``ctc+rbf``'s own run settings, in place of the shared ``ctc_alpha_rad_s``,
+    ``ctc_velocity_filter_hz`` and ``compensator.online_gain`` (as :class:`CompensatedMPCSettings`).
+
+    Attributes:
+        alpha_rad_s: α of the CTC law [rad/s].
+        velocity_filter_hz: the q̇ filter of the CTC law [Hz]; 0 disables it.
+        online_gain: the RBF's NLMS step γ.
+    """
+
+    alpha_rad_s: float = 15.0
+    velocity_filter_hz: float = 20.0
+    online_gain: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -203,6 +259,11 @@ class ControllerSettings:
         ofmpc: the offset-free MPC's disturbance observers and MPC weights.
         pid: PID with gravity compensation.
         state_estimator: the joint-state estimator in front of the controller (default none).
+        mpc_rbf, mpc_rbf_dob, ctc_rbf: the compensated controllers' own run settings
+            (:class:`CompensatedMPCSettings`, :class:`CompensatedCTCSettings`); their defaults
+            are what ``ama tune`` gives on ``standard`` at the documented budget, while ``mpc``,
+            ``compensator``, ``dob`` and ``ctc_*`` keep the paper's settings, the ones the
+            shipped compensators were trained under.
     """
 
     limits: LimitSettings = field(default_factory=LimitSettings)
@@ -220,6 +281,64 @@ class ControllerSettings:
     ofmpc: OffsetFreeSettings = field(default_factory=OffsetFreeSettings)
     pid: PIDSettings = field(default_factory=PIDSettings)
     state_estimator: StateEstimatorSettings = field(default_factory=StateEstimatorSettings)
+    mpc_rbf: CompensatedMPCSettings = field(default_factory=lambda: TUNED_MPC_RBF)
+    mpc_rbf_dob: CompensatedDOBMPCSettings = field(default_factory=lambda: TUNED_MPC_RBF_DOB)
+    ctc_rbf: CompensatedCTCSettings = field(default_factory=lambda: TUNED_CTC_RBF)
+
+
+TUNED_MPC_RBF = CompensatedMPCSettings()
+"""``mpc+rbf``'s shipped run settings: what ``ama tune --controller mpc+rbf`` gives on ``standard``
+at the documented budget."""
+TUNED_MPC_RBF_DOB = CompensatedDOBMPCSettings()
+"""``mpc+rbf+dob``'s shipped run settings (as :data:`TUNED_MPC_RBF`)."""
+TUNED_CTC_RBF = CompensatedCTCSettings()
+"""``ctc+rbf``'s shipped run settings (as :data:`TUNED_MPC_RBF`)."""
+
+
+def run_settings(settings: ControllerSettings, controller: str) -> ControllerSettings:
+    """The settings ``controller`` runs with: for ``ofmpc``, ``mpc+rbf``, ``mpc+rbf+dob`` and
+    ``ctc+rbf`` their own settings (``settings.ofmpc``, ``.mpc_rbf``, ``.mpc_rbf_dob``,
+    ``.ctc_rbf``) written into the shared fields the controllers read (``mpc`` weights and
+    horizon, ``compensator.online_gain``, ``dob.bandwidth_hz``, ``ctc_*``); for the others
+    ``settings`` unchanged. Applying it twice changes nothing more."""
+    if controller == "ofmpc":
+        of = settings.ofmpc
+        return replace(settings, mpc=replace(
+            settings.mpc, weight_q=tuple(of.weight_q), weight_dq=tuple(of.weight_dq),
+            weight_du=tuple(of.weight_du), prediction_steps=int(of.prediction_steps),
+            move_blocks=tuple(of.move_blocks)))
+    if controller == "ctc+rbf":
+        own = settings.ctc_rbf
+        return replace(settings, ctc_alpha_rad_s=own.alpha_rad_s,
+                       ctc_velocity_filter_hz=own.velocity_filter_hz,
+                       compensator=replace(settings.compensator, online_gain=own.online_gain))
+    if controller not in ("mpc+rbf", "mpc+rbf+dob"):
+        return settings
+    own = settings.mpc_rbf if controller == "mpc+rbf" else settings.mpc_rbf_dob
+    out = replace(settings, mpc=replace(
+        settings.mpc, weight_q=tuple(own.weight_q), weight_dq=tuple(own.weight_dq),
+        weight_du=tuple(own.weight_du), prediction_steps=int(own.prediction_steps),
+        move_blocks=tuple(own.move_blocks)),
+        compensator=replace(settings.compensator, online_gain=own.online_gain))
+    if controller == "mpc+rbf+dob":
+        out = replace(out, dob=replace(settings.dob, bandwidth_hz=own.dob_bandwidth_hz))
+    return out
+
+
+def shared_run_settings(settings: ControllerSettings) -> ControllerSettings:
+    """``settings`` with the compensated controllers' own run settings set to the shared ones
+    (``mpc``, ``compensator.online_gain``, ``dob.bandwidth_hz``, ``ctc_*``): they then run as the
+    paper's structure does, on the settings the compensator's training is keyed by (the
+    training runs them so)."""
+    m, gain = settings.mpc, settings.compensator.online_gain
+    shared = dict(prediction_steps=m.prediction_steps, move_blocks=tuple(m.move_blocks),
+                  weight_q=tuple(m.weight_q), weight_dq=tuple(m.weight_dq),
+                  weight_du=tuple(m.weight_du), online_gain=gain)
+    return replace(settings, mpc_rbf=CompensatedMPCSettings(**shared),
+                   mpc_rbf_dob=CompensatedDOBMPCSettings(
+                       **shared, dob_bandwidth_hz=settings.dob.bandwidth_hz),
+                   ctc_rbf=CompensatedCTCSettings(settings.ctc_alpha_rad_s,
+                                                  settings.ctc_velocity_filter_hz, gain))
 
 
 REFERENCE_PERIOD_S = 0.01
@@ -236,9 +355,9 @@ def for_control_period(settings: ControllerSettings, dt_s: float,
       times longer (the number of QP variables is unchanged);
     - the slew limit keeps its rate: Δu_max / r per step (0.05 N·m per 10 ms = 5 N·m/s);
     - the cost keeps its continuous-time meaning, ∫ eᵀQe dt + ∫ u̇ᵀR u̇ dt: Q per step / r,
-      R per step × r (Σ Δu² R over r times more, r times smaller steps), the offset-free
-      MPC's own weights alike;
-    - the NLMS gain keeps its time constant T/γ: γ / r.
+      R per step × r (Σ Δu² R over r times more, r times smaller steps), the own run
+      settings of ``ofmpc`` and the compensated controllers alike (their horizons too);
+    - the NLMS gain keeps its time constant T/γ: γ / r (the own online gains alike).
 
     Filters and the observer are specified in Hz and need nothing. ``dt_s`` must divide the
     reference period into a whole number of steps.
@@ -259,12 +378,26 @@ def for_control_period(settings: ControllerSettings, dt_s: float,
                   weight_q=tuple(w / r for w in mpc.weight_q),
                   weight_dq=tuple(w / r for w in mpc.weight_dq),
                   weight_du=tuple(w * r for w in mpc.weight_du))
-    of = replace(settings.ofmpc, weight_q=tuple(w / r for w in settings.ofmpc.weight_q),
-                 weight_dq=tuple(w / r for w in settings.ofmpc.weight_dq),
-                 weight_du=tuple(w * r for w in settings.ofmpc.weight_du))
     limits = replace(settings.limits, slew_limit_nm=settings.limits.slew_limit_nm / r)
     comp = replace(settings.compensator, online_gain=settings.compensator.online_gain / r)
-    return replace(settings, mpc=mpc, limits=limits, compensator=comp, ofmpc=of)
+    own = {name: _own_for_period(getattr(settings, name), r)
+           for name in ("ofmpc", "mpc_rbf", "mpc_rbf_dob", "ctc_rbf")}
+    return replace(settings, mpc=mpc, limits=limits, compensator=comp, **own)
+
+
+def _own_for_period(own, r: int):
+    """A controller's own run settings carried to r steps per reference period (as
+    :func:`for_control_period` carries the shared ones)."""
+    changes = {}
+    if hasattr(own, "weight_q"):
+        changes.update(weight_q=tuple(w / r for w in own.weight_q),
+                       weight_dq=tuple(w / r for w in own.weight_dq),
+                       weight_du=tuple(w * r for w in own.weight_du),
+                       prediction_steps=own.prediction_steps * r,
+                       move_blocks=tuple(int(b) * r for b in own.move_blocks))
+    if hasattr(own, "online_gain"):
+        changes["online_gain"] = own.online_gain / r
+    return replace(own, **changes)
 
 
 def first_order_gain(cutoff_hz: float, dt_s: float) -> float:

@@ -20,7 +20,7 @@ import numpy as np
 from ama_pin.control.base_estimator import BaseEstimatorSettings, BaseStateEstimator, BaseTracker
 from ama_pin.control.compensator import Compensator
 from ama_pin.control.factory import COMPENSATED, CONTROLLERS, default_settings
-from ama_pin.control.settings import ControllerSettings, for_control_period
+from ama_pin.control.settings import ControllerSettings, for_control_period, run_settings
 from ama_pin.control.state_estimator import SensorNoise
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import Backend, Controller, JointReference, PoseSource
@@ -155,7 +155,8 @@ def resolve_setup(scenario: Scenario, controller: str, seed: int, arm: Arm,
         if tracker is None:
             raise ConfigError("reference.frame", "a world-fixed reference needs the drone's pose "
                               "(a [pose_sensor] on a simulated plant, or a pose source)", "scenario")
-        reference = make_world_reference(scenario, arm, settings.mpc.prediction_steps + 1,
+        horizon = run_settings(settings, controller).mpc.prediction_steps
+        reference = make_world_reference(scenario, arm, horizon + 1,
                                          train=train)
         tracker.reset()
         reference.update(0, tracker.at(0.0))   # the start pose: the plan from the pose at t = 0
@@ -286,8 +287,8 @@ def controller_settings(scenario: Scenario, arm: Arm):
     (:func:`~ama_pin.control.settings.for_control_period`: horizon and blocks in time, slew
     limit as a rate, Q and R per second, NLMS gain per second), with the scenario's
     ``[controller.settings]`` overrides applied (in the scenario's own steps), and the online
-    gain 0 when ``[controller] online_learning = false``, and the joint-state estimator of
-    ``[controller] state_estimator``."""
+    gain 0 (the shared one and every own one) when ``[controller] online_learning = false``, and
+    the joint-state estimator of ``[controller] state_estimator``."""
 
     settings = for_control_period(default_settings(arm), scenario.control_period_s)
     if scenario.controller.state_estimator != "none":
@@ -296,7 +297,9 @@ def controller_settings(scenario: Scenario, arm: Arm):
     for key, value in scenario.controller.settings:
         settings = _replace_dotted(settings, key.split("."), value, key)
     if not scenario.controller.online_learning:  # pre-trained weights frozen
-        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0))
+        settings = replace(settings, compensator=replace(settings.compensator, online_gain=0.0),
+                           **{name: replace(getattr(settings, name), online_gain=0.0)
+                              for name in ("mpc_rbf", "mpc_rbf_dob", "ctc_rbf")})
     return settings
 
 

@@ -23,6 +23,7 @@ from typing import Callable
 
 from ama_pin.control.bootstrap import bootstrap_settings
 from ama_pin.control.compensator import Compensator, fit_compensator
+from ama_pin.control.settings import shared_run_settings
 from ama_pin.core.cache import ArtifactStore, find_or_train
 from ama_pin.core.errors import ConfigError, MissingLearnedPart
 from ama_pin.core.progress import progress
@@ -159,7 +160,7 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
 
     logs, refs, episodes, comp = [], [], [], None
     for r in range(1, rounds + 1):
-        run_settings = settings
+        run_settings = shared_run_settings(settings)  # the settings of the key, not the tuned
         if r == 1 and bootstrap:  # the bootstrap recipe: MPC + DOB + an online bias, gentler weights
 
             controller, comp = "mpc+rbf+dob", Compensator.empty(settings.compensator)

@@ -14,11 +14,16 @@ what it returns; the search never ends worse on the training seeds than its star
 scenario's own settings are run on both seed sets beside it, for comparison.
 Values are rounded to :data:`SIGNIFICANT_DIGITS` significant digits before they are run.
 
-**Objective** (the same for every controller): the mean over the runs of the Cartesian RMS of the
-wrist [m], where a run that is *lost* (its last-second RMS above :data:`LOST_M`, or stopped) or
-that *breaks a limit* costs :data:`PENALTY_M` instead. The limit rule is the same for every
-controller: what the motors receive (the torque sent, |u| ≤ u_max and |Δu| ≤ Δu_max, and no
-torque clamped by the backend) — not the controller's own command before its clips.
+**Objective** (the same for every controller): the mean over the seeds of the Cartesian RMS of
+the wrist [m], where a run that is *lost* (its last-second RMS above :data:`LOST_M`, or stopped)
+or that *breaks a limit* costs :data:`PENALTY_M` instead; and each seed is also run on the
+*margin twin* (:data:`MARGIN`: 5 ms more input delay, the torque constant × 1.1), which must
+survive: a lost or limit-breaking margin run adds :data:`PENALTY_M` to its seed's term (its RMS
+is not optimised). Without the twin the search sits on the edge of stability (a PID at
+ω = 28.5 rad/s, 30 rad/s unstable: 0.65 mm on its training seeds, one held-out seed in 20 lost).
+The limit rule is the same for every controller: what the motors receive (the torque sent,
+|u| ≤ u_max and |Δu| ≤ Δu_max, and no torque clamped by the backend) — not the controller's own
+command before its clips.
 
 **Seeds.** The search runs on :data:`TRAINING_SEEDS`; the :data:`SELECTED_AMONG` best trials are
 run again on :data:`SELECTION_SEEDS` and the best there is the result. Neither set meets the
@@ -29,8 +34,12 @@ in parallel processes. The result does not depend on ``workers``.
 
 **An artifact.** The tuned settings are keyed by (arm, scenario, controller, budget) in the
 artifact store (kind ``tuned``, :func:`tuned_key`), listed by ``ama cache list``, never written into
-the package. Compensated controllers are tuned on the compensator of the scenario's own settings
-(the RBF is pre-trained once; the tuned online settings run on it).
+the package; the scenario includes its controllers' model (``ama tune --model``). Each controller
+is searched in its own settings (``ControllerSettings.pid``, ``.ofmpc``, ``.mpc_rbf``,
+``.mpc_rbf_dob``, ``.ctc_rbf``); the shared ones the compensators are trained under are never
+searched, so compensated controllers are tuned on the compensator of the scenario's own settings
+(the RBF is pre-trained once; the tuned online settings run on it) and tuning leaves its key
+alone.
 """
 
 from __future__ import annotations
@@ -56,7 +65,8 @@ from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
-           "PENALTY_M", "DEFAULT_TRIALS", "TunedSettings", "run_cost", "tune", "tuned_key",
+           "PENALTY_M", "MARGIN", "DEFAULT_TRIALS", "TunedSettings", "failed", "run_cost",
+           "margin_cost", "margin_scenario", "tune", "tuned_key",
            "find_tuned", "find_or_tune", "with_overrides", "tuned_run_parts"]
 
 TRAINING_SEEDS = (30, 31, 32, 33)
@@ -79,6 +89,10 @@ SAMPLER_SEED = 0
 HORIZONS = {40: (4, 4, 4, 4, 6, 8, 10), 60: (5, 5, 5, 5, 10, 10, 20), 80: (6, 6, 6, 6, 14, 14, 28)}
 """Prediction horizons Np [steps at 100 Hz] the MPC search chooses among, each with its move
 blocks (7 blocks, the default's shape, summing to Np)."""
+MARGIN = {"input_delay_s": 0.005, "torque_gain": 1.1}
+"""The margin twin every trial must survive (``[plant]`` keys): a 5 ms input delay with the
+torque constant 10 % high — half the held-out tables' actuator errors (10 ms, ± 20 %), in the
+direction that takes stability margin (more delay, more loop gain)."""
 
 
 @dataclass(frozen=True)
@@ -86,8 +100,8 @@ class Knob:
     """One searched setting.
 
     Attributes:
-        setting: the dotted settings field (``"ofmpc.bandwidth_hz"``; ``"mpc.horizon"`` sets
-            ``mpc.prediction_steps`` and ``mpc.move_blocks`` from :data:`HORIZONS`).
+        setting: the dotted settings field (``"ofmpc.bandwidth_hz"``; ``"X.horizon"`` sets
+            ``X.prediction_steps`` and ``X.move_blocks`` from :data:`HORIZONS`).
         low, high: the range (log-uniform) [the field's unit].
         per_joint: three values searched (else one value, set on the three joints of a
             per-joint field).
@@ -101,37 +115,41 @@ class Knob:
     choices: tuple = ()
 
 
-_MPC_WEIGHTS = (Knob("mpc.weight_q", 1e3, 1e7), Knob("mpc.weight_dq", 1.0, 1e4),
-                Knob("mpc.weight_du", 1.0, 1e4), Knob("mpc.horizon", choices=tuple(HORIZONS)))
-_RBF = (Knob("compensator.online_gain", 0.02, 1.0),)
+def _mpc_weights(own: str) -> tuple[Knob, ...]:
+    return (Knob(f"{own}.weight_q", 1e3, 1e7), Knob(f"{own}.weight_dq", 1.0, 1e4),
+            Knob(f"{own}.weight_du", 1.0, 1e4), Knob(f"{own}.horizon", choices=tuple(HORIZONS)))
+
 
 SEARCH_SPACES: dict[str, tuple[Knob, ...]] = {
     "pid": (Knob("pid.bandwidth_rad_s", 3.0, 40.0), Knob("pid.velocity_filter_hz", 5.0, 60.0)),
-    "ofmpc": (Knob("ofmpc.bandwidth_hz", 2.0, 40.0, per_joint=True),
-              Knob("ofmpc.weight_q", 1e3, 1e7), Knob("ofmpc.weight_dq", 1.0, 1e4),
-              Knob("ofmpc.weight_du", 1.0, 1e4), Knob("mpc.horizon", choices=tuple(HORIZONS))),
-    "mpc+rbf": _MPC_WEIGHTS + _RBF,
-    "mpc+rbf+dob": _MPC_WEIGHTS + _RBF + (Knob("dob.bandwidth_hz", 1.0, 20.0),),
-    "ctc+rbf": (Knob("ctc_alpha_rad_s", 5.0, 40.0), Knob("ctc_velocity_filter_hz", 5.0, 60.0))
-    + _RBF,
+    "ofmpc": (Knob("ofmpc.bandwidth_hz", 2.0, 40.0, per_joint=True),) + _mpc_weights("ofmpc"),
+    "mpc+rbf": _mpc_weights("mpc_rbf") + (Knob("mpc_rbf.online_gain", 0.02, 1.0),),
+    "mpc+rbf+dob": _mpc_weights("mpc_rbf_dob") + (Knob("mpc_rbf_dob.online_gain", 0.02, 1.0),
+                                                  Knob("mpc_rbf_dob.dob_bandwidth_hz", 1.0, 20.0)),
+    "ctc+rbf": (Knob("ctc_rbf.alpha_rad_s", 5.0, 40.0),
+                Knob("ctc_rbf.velocity_filter_hz", 5.0, 60.0),
+                Knob("ctc_rbf.online_gain", 0.02, 1.0)),
 }
-"""Each controller's own settings, the same kind of knobs for each (the paper's plain ``mpc`` is
-kept as the paper's row, not tuned)."""
+"""Each controller's own settings (``ControllerSettings.ofmpc``, ``.pid``, ``.mpc_rbf``,
+``.mpc_rbf_dob``, ``.ctc_rbf``), the same kind of knobs for each; the shared settings the
+compensators are trained under are never searched (the paper's plain ``mpc`` is kept as the
+paper's row, not tuned)."""
+_PAPER_MPC = {"weight_q": 1e6, "weight_dq": 1e2, "weight_du": 1e2, "horizon": 60,
+              "online_gain": 0.2}
 START: dict[str, dict[str, float]] = {
     "pid": {"pid.bandwidth_rad_s": 10.0, "pid.velocity_filter_hz": 20.0},
     "ofmpc": {"ofmpc.bandwidth_hz[0]": 12.0, "ofmpc.bandwidth_hz[1]": 12.0,
               "ofmpc.bandwidth_hz[2]": 12.0, "ofmpc.weight_q": 2e4, "ofmpc.weight_dq": 1e2,
-              "ofmpc.weight_du": 1e2, "mpc.horizon": 60},
-    "mpc+rbf": {"mpc.weight_q": 1e6, "mpc.weight_dq": 1e2, "mpc.weight_du": 1e2,
-                "mpc.horizon": 60, "compensator.online_gain": 0.2},
-    "mpc+rbf+dob": {"mpc.weight_q": 1e6, "mpc.weight_dq": 1e2, "mpc.weight_du": 1e2,
-                    "mpc.horizon": 60, "compensator.online_gain": 0.2, "dob.bandwidth_hz": 4.0},
-    "ctc+rbf": {"ctc_alpha_rad_s": 15.0, "ctc_velocity_filter_hz": 20.0,
-                "compensator.online_gain": 0.2},
+              "ofmpc.weight_du": 1e2, "ofmpc.horizon": 60},
+    "mpc+rbf": {f"mpc_rbf.{k}": v for k, v in _PAPER_MPC.items()},
+    "mpc+rbf+dob": {**{f"mpc_rbf_dob.{k}": v for k, v in _PAPER_MPC.items()},
+                    "mpc_rbf_dob.dob_bandwidth_hz": 4.0},
+    "ctc+rbf": {"ctc_rbf.alpha_rad_s": 15.0, "ctc_rbf.velocity_filter_hz": 20.0,
+                "ctc_rbf.online_gain": 0.2},
 }
 """Each search's first trial (Optuna parameter names): the controller's hand-picked settings
-before tuning (ofmpc: 12 Hz and Q_q = 2e4, the values a review found by hand; the others: their
-former defaults)."""
+before tuning (ofmpc: 12 Hz and Q_q = 2e4, the values a review found by hand; the compensated
+controllers: the paper's settings their compensators are trained under; pid: ω = 10 rad/s)."""
 TUNABLE = tuple(SEARCH_SPACES)
 """The controllers ``tune`` accepts."""
 
@@ -187,14 +205,14 @@ class TunedSettings:
 
 
 def with_overrides(settings: ControllerSettings, overrides) -> ControllerSettings:
-    """``settings`` with each (dotted field, value) set (``mpc.horizon`` → Np and blocks)."""
+    """``settings`` with each (dotted field, value) set (``X.horizon`` → X's Np and blocks)."""
     for key, value in overrides:
-        if key == "mpc.horizon":
-            steps = int(value)
-            settings = replace(settings, mpc=replace(settings.mpc, prediction_steps=steps,
-                                                     move_blocks=HORIZONS[steps]))
-            continue
         *parents, name = key.split(".")
+        if name == "horizon":
+            steps = int(value)
+            settings = _set(settings, parents, "prediction_steps", steps)
+            settings = _set(settings, parents, "move_blocks", HORIZONS[steps])
+            continue
         settings = _set(settings, parents, name, value)
     return settings
 
@@ -231,18 +249,39 @@ def _suggest(trial, knobs) -> tuple[tuple[str, object], ...]:
     return tuple(over)
 
 
-def run_cost(metrics: dict, settings: ControllerSettings) -> float:
-    """The objective's term of one run [m]: its Cartesian RMS, or :data:`PENALTY_M` when it is
-    lost or when the motors received a torque beyond the limits."""
+def failed(metrics: dict, settings: ControllerSettings) -> bool:
+    """Whether a run failed the objective's rule: stopped or not completed, lost (its
+    last-second RMS above :data:`LOST_M`), not finite, or the motors received a torque beyond
+    the limits."""
     if not metrics.get("completed", False) or "rms_cartesian_m" not in metrics:
-        return PENALTY_M
+        return True
     lim = settings.limits
     breach = (max(metrics["max_abs_torque_nm"]) > lim.torque_limit_nm * (1 + 1e-9)
               or max(metrics["max_abs_torque_step_nm"]) > lim.slew_limit_nm * (1 + 1e-6)
               or metrics.get("backend_torque_clamps", 0) > 0)
     lost = metrics["rms_cartesian_last_1s_m"] > LOST_M
-    cost = float(metrics["rms_cartesian_m"])
-    return PENALTY_M if breach or lost or not np.isfinite(cost) else cost
+    return bool(breach or lost or not np.isfinite(float(metrics["rms_cartesian_m"])))
+
+
+def run_cost(metrics: dict, settings: ControllerSettings) -> float:
+    """The objective's term of one run [m]: its Cartesian RMS, or :data:`PENALTY_M` when it
+    :func:`failed`."""
+    return PENALTY_M if failed(metrics, settings) else float(metrics["rms_cartesian_m"])
+
+
+def margin_cost(metrics: dict, settings: ControllerSettings) -> float:
+    """The objective's term of one margin-twin run [m]: 0 when it survives, :data:`PENALTY_M`
+    when it :func:`failed` (the twin gates, its RMS is not optimised)."""
+    return PENALTY_M if failed(metrics, settings) else 0.0
+
+
+def margin_scenario(scenario: Scenario) -> Scenario:
+    """``scenario``'s margin twin: :data:`MARGIN`'s delay added to its input delay, its torque
+    constant multiplied by :data:`MARGIN`'s factor."""
+    plant = replace(scenario.plant,
+                    input_delay_s=scenario.plant.input_delay_s + MARGIN["input_delay_s"],
+                    torque_gain=scenario.plant.torque_gain * MARGIN["torque_gain"])
+    return replace(scenario, plant=plant)
 
 
 _WORKER: dict = {}
@@ -251,19 +290,22 @@ _WORKER: dict = {}
 
 def _init_worker(scenario: Scenario, arm_path: str, compensator) -> None:
     """A worker's context: the arm reloaded from its file (an Arm does not pickle)."""
-    _WORKER.update(scenario=scenario, arm=load_arm(arm_path), compensator=compensator)
+    _WORKER.update(scenario=scenario, margin=margin_scenario(scenario), arm=load_arm(arm_path),
+                   compensator=compensator)
 
 
 def _run_one(job) -> float:
-    """One run's cost: (controller, seed, settings) in the process's context."""
-    controller, seed, settings = job
+    """One run's term: (controller, seed, settings, margin twin or not) in the process's
+    context (:func:`run_cost`, or :func:`margin_cost` on the margin twin)."""
+    controller, seed, settings, margin = job
     try:
-        result = run_scenario(_WORKER["scenario"], controller, seed, arm=_WORKER["arm"],
-                              settings=settings, compensator=_WORKER["compensator"],
-                              kernel="compiled", train=False, quiet=True)
+        result = run_scenario(_WORKER["margin" if margin else "scenario"], controller, seed,
+                              arm=_WORKER["arm"], settings=settings,
+                              compensator=_WORKER["compensator"], kernel="compiled", train=False,
+                              quiet=True)
     except RunFailed:
         return PENALTY_M
-    return run_cost(result.metrics, settings)
+    return (margin_cost if margin else run_cost)(result.metrics, settings)
 
 
 def _check(controller: str, trials: int, workers: int) -> None:
@@ -304,13 +346,14 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
                                    initargs=(scenario, str(arm.description.source), comp))
     else:
         pool = None
-        _WORKER.update(scenario=scenario, arm=arm, compensator=comp)
+        _WORKER.update(scenario=scenario, margin=margin_scenario(scenario), arm=arm,
+                       compensator=comp)
 
     def cost(overrides, seeds) -> float:
         settings = with_overrides(base, overrides)
-        jobs = [(controller, s, settings) for s in seeds]
+        jobs = [(controller, s, settings, m) for m in (False, True) for s in seeds]
         costs = list(pool.map(_run_one, jobs)) if pool is not None else list(map(_run_one, jobs))
-        return float(np.mean(costs))
+        return float(np.sum(costs)) / len(seeds)
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize",
@@ -354,6 +397,7 @@ def tuned_key(scenario: Scenario, controller: str, trials: int, arm: Arm) -> Art
               "space": [repr(k) for k in SEARCH_SPACES.get(controller, ())],
               "start": START.get(controller, {}),
               "horizons": HORIZONS, "lost_m": LOST_M, "penalty_m": PENALTY_M,
+              "margin": MARGIN,
               "digits": SIGNIFICANT_DIGITS, "sampler_seed": SAMPLER_SEED}
     return ArtifactKey("tuned", (("arm", content_sha256(arm.description)),
                                  ("scenario", scenario_hash(scenario)),

@@ -67,10 +67,12 @@ SETTINGS_OMITTED_AT_DEFAULT = ("state_estimator",)
 """Controller-settings fields added after weights were shipped: left out of the settings hash at
 their default, so the settings of every existing scenario hash as before."""
 _DEFAULT_SETTINGS = ControllerSettings()
-SETTINGS_THE_TRAINING_NEVER_READS = ("kernel", "ofmpc", "pid")
+SETTINGS_THE_TRAINING_NEVER_READS = ("kernel", "ofmpc", "pid", "mpc_rbf", "mpc_rbf_dob", "ctc_rbf")
 """Controller-settings fields outside the settings hash: the compiled step computes what the
 Python one does, and the compensator's training runs only the MPCs with and without the RBF
-(never ``ofmpc`` or ``pid``), so their tuning leaves every compensator's key alone."""
+(never ``ofmpc`` or ``pid``) on the shared settings
+(:func:`~ama_pin.control.settings.shared_run_settings`: never on the compensated controllers' own
+run settings), so their tuning leaves every compensator's key alone."""
 
 
 def settings_sha256(settings) -> str:

@@ -42,11 +42,12 @@ def test_overrides_set_the_fields_a_scenario_would():
     """A scalar on a per-joint field sets the three joints; the horizon sets Np and blocks that
     sum to it; the base settings are not changed."""
     base = ControllerSettings()
-    s = tuning.with_overrides(base, (("ofmpc.weight_q", 5e3), ("mpc.horizon", 40),
+    s = tuning.with_overrides(base, (("ofmpc.weight_q", 5e3), ("mpc_rbf.horizon", 40),
                                      ("pid.bandwidth_rad_s", 14.0),
                                      ("ofmpc.bandwidth_hz", (1.0, 2.0, 3.0))))
     assert s.ofmpc.weight_q == (5e3, 5e3, 5e3) and s.ofmpc.bandwidth_hz == (1.0, 2.0, 3.0)
-    assert s.mpc.prediction_steps == 40 and sum(s.mpc.move_blocks) == 40
+    assert s.mpc_rbf.prediction_steps == 40 and sum(s.mpc_rbf.move_blocks) == 40
+    assert s.mpc == base.mpc
     assert s.pid.bandwidth_rad_s == 14.0
     assert base == ControllerSettings()
     for steps, blocks in tuning.HORIZONS.items():
@@ -56,8 +57,10 @@ def test_overrides_set_the_fields_a_scenario_would():
 def _bowl(seen):
     """A known optimum in place of the runs: ω* = 17 rad/s, the filter at 30 Hz."""
     def cost(job):
-        controller, seed, settings = job
+        controller, seed, settings, margin = job
         seen.append(seed)
+        if margin:
+            return 0.0
         w, f = settings.pid.bandwidth_rad_s, settings.pid.velocity_filter_hz
         return 1e-3 * (1.0 + math.log(w / 17.0) ** 2 + 0.1 * math.log(f / 30.0) ** 2)
     return cost
