@@ -127,7 +127,24 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
     fields = dataclasses.asdict(default)
     fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
     fields.pop("ofmpc"), fields.pop("pid")                # never read by the training
+    for own in ("mpc_rbf", "mpc_rbf_dob", "ctc_rbf"):     # nor are the compensated ones' own
+        fields.pop(own)
     assert settings_sha256(default) == sha256_of(fields)
+
+
+def test_the_compensated_controllers_own_settings_leave_the_key_and_the_shipped_weights(base):
+    """Tuning mpc+rbf's, mpc+rbf+dob's or ctc+rbf's own run settings (what ``ama tune``
+    searches) keeps the compensator's key, so the shipped weights still serve; the shared MPC
+    weights they replace when running do change it."""
+    arm, scenario, ik, comp = base
+    settings = controller_settings(scenario, arm)
+    own = replace(settings, mpc_rbf=replace(settings.mpc_rbf, weight_q=(3e5,) * 3),
+                  mpc_rbf_dob=replace(settings.mpc_rbf_dob, dob_bandwidth_hz=9.0),
+                  ctc_rbf=replace(settings.ctc_rbf, alpha_rad_s=21.0))
+    assert compensator_key(scenario, arm, own) == comp
+    assert shipped_compensator_path(compensator_key(scenario, arm, own), scenario) is not None
+    shared = replace(settings, mpc=replace(settings.mpc, weight_q=(3e5,) * 3))
+    assert compensator_key(scenario, arm, shared) != comp
 
 
 def test_the_kernel_is_not_part_of_the_compensator_key(base):
