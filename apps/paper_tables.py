@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import hashlib
 import json
 import sys
@@ -44,10 +45,12 @@ from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.core.protocols import Backend
+from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.assemble import run_scenario
-from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+from ama_pin.experiment.identified import ensure_identified_model
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario, with_controller_model
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, find_tuned
@@ -86,7 +89,13 @@ PATH_VARIANTS = {
 PLANT_VARIANTS = {
     "payload-0.6kg": "payload 0.6 kg (trained on 0.3 kg)",
     "links-x1.3": "link masses and inertias × 1.3 (trained on × 1.15)",
+    "outside-family": "a true arm outside the description's family (heavier forearm tube, "
+                      "0.25 kg, and elbow motor, 0.40 kg: not one scale on every link plus a "
+                      "wrist payload; the identification tests' arm, `real-world`'s)",
+    "mujoco": "the same plant integrated by MuJoCo (`[plant] engine = \"mujoco\"`)",
 }
+OUTSIDE_FAMILY_ARM = SCENARIO_DIR / "arms" / "real_world_arm.toml"
+"""The true arm of the ``outside-family`` plant variant."""
 DELAYS_S = (0.0, 0.005, 0.010, 0.020)
 GAINS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
 LOST_M = LOST_LAST_1S_RMS_M
@@ -109,11 +118,17 @@ class RunSpec:
         online_learning: the compensator's online update on (True) or frozen.
         path: key of :data:`PATH_VARIANTS`.
         plant: "trained" or a key of :data:`PLANT_VARIANTS`.
-        sensor: "ideal" or "mit".
-        model: "" (the scenario's controller model) or another (``nominal-vertical``).
+        sensor: "ideal", "mit" or "difference" (the ideal sensor with the velocity Δq/T of the
+            encoder, ``[sensor] velocity = "difference"``).
+        model: "" (the scenario's controller model), another (``nominal-vertical``), or
+            "identified": the model identified on the base scenario's plant (one 20 s
+            excitation, :func:`~ama_pin.experiment.identified.ensure_identified_model`, stored
+            as a learned part), whatever the variant's plant.
         input_delay_s, torque_gain: the plant's actuator margins.
-        tuned: the controller's tuned settings of the base scenario (``ama tune`` at the
-            documented budget, found in the user cache) in place of its defaults.
+        tuned: the controller's tuned settings of the base scenario on the spec's model
+            (``ama tune [--model identified]`` at the documented budget, found in the user
+            cache) in place of its defaults (on the nominal model the shipped defaults are
+            those).
         fingerprint: code, data and weights the run belongs to (:func:`fingerprint`).
     """
 
@@ -220,13 +235,39 @@ def make_scenario(spec: RunSpec):
         "other-points": {"control_points_m": OTHER_POINTS_M}, "fast": {"duration_s": 3.5},
         "slow": {"duration_s": 7.0}}))
     plant = dataclasses.replace(plant, **_variant(spec.plant, {
-        "trained": {}, "payload-0.6kg": {"payload_kg": 0.6}, "links-x1.3": {"link_mass_scale": 1.3}}))
+        "trained": {}, "payload-0.6kg": {"payload_kg": 0.6}, "links-x1.3": {"link_mass_scale": 1.3},
+        "outside-family": {"description": str(OUTSIDE_FAMILY_ARM)},
+        "mujoco": {"engine": "mujoco"}}))
     plant = dataclasses.replace(plant, input_delay_s=spec.input_delay_s,
                                 torque_gain=spec.torque_gain)
-    ctl = dataclasses.replace(ctl, online_learning=spec.online_learning,
-                              model=spec.model or ctl.model)
+    ctl = dataclasses.replace(ctl, online_learning=spec.online_learning)
+    if spec.model and spec.model != "identified":
+        ctl = dataclasses.replace(ctl, model=spec.model)
     s = dataclasses.replace(s, reference=ref, plant=plant, controller=ctl)
+    if spec.model == "identified":
+        s = with_controller_model(s, str(identified_model(spec.scenario)))
+    if spec.sensor == "difference":
+        s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, velocity="difference"))
     return sensor_variant(s) if spec.sensor == "mit" else s
+
+
+@functools.lru_cache(maxsize=None)
+def identified_model(name: str) -> Path:
+    """The description identified on built-in ``name``'s plant (found in the user cache, else
+    identified now: a 20 s excitation and the consistent fit)."""
+    return ensure_identified_model(load_scenario(name), load_arm(), quiet=True)
+
+
+def base_scenario(spec: RunSpec):
+    """The unvaried scenario of a spec with its controllers' model: what was tuned on and
+    what the compensator was trained on."""
+    s = load_scenario(spec.scenario)
+    if spec.model == "identified":
+        return with_controller_model(s, str(identified_model(spec.scenario)))
+    if spec.model:
+        return dataclasses.replace(s, controller=dataclasses.replace(s.controller,
+                                                                     model=spec.model))
+    return s
 
 
 def run_job(spec: RunSpec) -> dict:
@@ -234,7 +275,10 @@ def run_job(spec: RunSpec) -> dict:
     arm = load_arm()
     scenario = make_scenario(spec)
     compensator = None
-    if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
+    if spec.controller in COMPENSATED and spec.model == "identified":  # trained on that model
+        compensator = prepare_learned_parts(base_scenario(spec), spec.controller, arm,
+                                            train=False, quiet=True)
+    elif spec.controller in COMPENSATED:  # the shipped weights of the training scenario
         compensator = load_compensator(scenario.controller.compensator, arm)
     stand_in = spec.sensor == "mit" and not has_sensor_model()  # the stand-in encoder
     settings = tuned_settings(spec, scenario, arm) if spec.tuned else None
@@ -245,13 +289,27 @@ def run_job(spec: RunSpec) -> dict:
 
 
 def tuned_settings(spec: RunSpec, scenario, arm):
-    """The variant's settings with the tuned values of the base scenario (the tuning saw the
-    training path and plant only; the twins vary what it did not)."""
-    tuned = find_tuned(load_scenario(spec.scenario), spec.controller, DEFAULT_TRIALS, arm=arm)
+    """The variant's settings with the tuned values of the base scenario on the spec's model
+    (the tuning saw the training path and plant only; the twins vary what it did not)."""
+    tuned = find_tuned(base_scenario(spec), spec.controller, DEFAULT_TRIALS, arm=arm)
     if tuned is None:
+        model = f" --model {spec.model}" if spec.model else ""
         raise AmaError(f"no tuned settings of {spec.controller!r} on {spec.scenario!r}: run "
-                       f"`ama tune --controller {spec.controller} --scenario {spec.scenario}`")
+                       f"`ama tune --controller {spec.controller} --scenario {spec.scenario}"
+                       f"{model}`")
     return tuned.settings(controller_settings(scenario, arm))
+
+
+def prepare(specs) -> None:
+    """What the runs of ``specs`` need and workers must not make at once: the identified
+    models, and the compensators trained on them (found in the cache or made now)."""
+    arm = load_arm()
+    done = set()
+    for spec in specs:
+        if spec.model != "identified" or spec.scenario in done:
+            continue
+        done.add(spec.scenario)
+        prepare_learned_parts(base_scenario(spec), "mpc+rbf", arm, quiet=True)  # one for all
 
 
 def has_sensor_model() -> bool:
@@ -261,17 +319,22 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-EQUAL_ROWS = tuple((c, True, True) for c in ("pid", "ofmpc", "mpc+rbf", "mpc+rbf+dob",
-                                              "ctc+rbf")) + (("mpc", True, False),)
-"""(controller, online learning, tuned) of the equal-terms table: every controller tuned by the
-same search at the same budget (``ama tune``), the paper's plain MPC as the paper's row."""
+EQUAL_CONTROLLERS = ("pid", "ofmpc", "mpc+rbf", "mpc+rbf+dob", "ctc+rbf", "mpc")
+"""The equal-terms table's controllers: every one tuned by the same search at the same budget
+(``ama tune``), the paper's plain MPC (not tuned) as the paper's row."""
+EQUAL_ROWS = tuple((c, m) for c in EQUAL_CONTROLLERS for m in ("", "identified"))
+"""(controller, model) of the equal-terms table: each controller on the scenario's (nominal)
+model with its shipped defaults (what ``ama tune`` gives on ``standard``), and on the model
+identified on the plant with the settings ``ama tune --model identified`` gives."""
 EQUAL_COLUMNS = (("training path", {}), ("reversed path", {"path": "reversed"}),
                  ("other points", {"path": "other-points"}),
                  ("payload 0.6 kg", {"plant": "payload-0.6kg"}),
+                 ("arm outside the family", {"plant": "outside-family"}),
+                 ("Δq/T velocity", {"sensor": "difference"}),
                  ("delay 10 ms", {"input_delay_s": 0.010}), ("torque × 0.8", {"torque_gain": 0.8}),
-                 ("torque × 1.2", {"torque_gain": 1.2}))
-"""The held-out twins of the equal-terms table (on ``standard``): what the tuning and the
-compensator's training did not see."""
+                 ("torque × 1.2", {"torque_gain": 1.2}), ("MuJoCo", {"plant": "mujoco"}))
+"""The held-out twins of the equal-terms table (on ``standard``): what neither the tuning, nor
+the compensator's training, nor the identification saw."""
 
 SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
 """In run order (the sweep runs its jobs in order): the most important first."""
@@ -287,8 +350,9 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     on and off on ``standard`` (training path and held-out variants); elsewhere on only."""
     online = tuple(r for r in ROWS if r[1])
     if section == "equal":
-        return [RunSpec(scenario="standard", controller=c, online_learning=o, tuned=t, seed=s,
-                        **kw) for _, kw in EQUAL_COLUMNS for c, o, t in EQUAL_ROWS for s in seeds]
+        return [RunSpec(scenario="standard", controller=c, model=m, tuned=_equal_tuned(c, m),
+                        seed=s, **kw) for _, kw in EQUAL_COLUMNS for c, m in EQUAL_ROWS
+                for s in seeds]
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
     if section == "heldout":
@@ -457,20 +521,26 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     return lines
 
 
+def _equal_tuned(controller: str, model: str) -> bool:
+    """Whether an equal-terms row looks its tuned settings up: on the identified model (on the
+    nominal one the shipped defaults are the tuned settings; the paper's MPC is not tuned)."""
+    return controller != "mpc" and model == "identified"
+
+
 def equal_table(cells) -> list[str]:
-    """Rows = the tuned controllers and the paper's MPC, columns = the held-out twins."""
-    lines = ["| controller | " + " | ".join(t for t, _ in EQUAL_COLUMNS) + " |",
-             "|---|" + "---|" * len(EQUAL_COLUMNS)]
-    for ctrl, online, tuned in EQUAL_ROWS:
-        label = f"{ctrl} (tuned)" if tuned else f"{ctrl} (the paper's)"
-        txt = [_triple(lookup(cells, scenario="standard", controller=ctrl, online_learning=online,
-                              tuned=tuned, **kw)) for _, kw in EQUAL_COLUMNS]
-        lines.append(f"| {label} | " + " | ".join(txt) + " |")
+    """Rows = (controller, model), columns = the held-out twins."""
+    lines = ["| controller | model | " + " | ".join(t for t, _ in EQUAL_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(EQUAL_COLUMNS)]
+    for ctrl, model in EQUAL_ROWS:
+        label = f"{ctrl} (the paper's)" if ctrl == "mpc" else ctrl
+        txt = [_triple(lookup(cells, scenario="standard", controller=ctrl, model=model,
+                              tuned=_equal_tuned(ctrl, model), **kw)) for _, kw in EQUAL_COLUMNS]
+        lines.append(f"| {label} | {model or 'nominal'} | " + " | ".join(txt) + " |")
     return lines
 
 
 def _equal_planned() -> bool:
-    return any(json.loads(k).get("tuned") for k in PLANNED)
+    return any(json.loads(k).get("model") == "identified" for k in PLANNED)
 
 
 def table6(cells, kw) -> list[str]:
@@ -789,6 +859,7 @@ def main(argv=None) -> int:
         n_run, n_reused, wall_s = 0, len(records), 0.0
     else:
         try:
+            prepare(specs)
             summary = run_sweep(run_job, specs, out_path=args.runs, workers=args.workers,
                                 desc="paper tables")
         except AmaError as exc:

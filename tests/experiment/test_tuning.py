@@ -38,6 +38,33 @@ def test_run_cost_is_the_rms_unless_lost_or_beyond_what_the_motors_may_receive()
         assert tuning.run_cost(bad, s) == tuning.PENALTY_M == 0.1
 
 
+def test_every_trial_must_survive_the_margin_twin(monkeypatch):
+    """A seed whose margin twin (5 ms more delay, torque constant × 1.1) is lost adds the
+    penalty; a surviving twin adds nothing whatever its RMS. A bowl whose optimum loses the
+    twin: the search settles where it survives."""
+    scenario = load_scenario("standard")
+    twin = tuning.margin_scenario(scenario)
+    assert twin.plant.input_delay_s == pytest.approx(scenario.plant.input_delay_s + 0.005)
+    assert twin.plant.torque_gain == pytest.approx(scenario.plant.torque_gain * 1.1)
+    s = ControllerSettings()
+    assert tuning.margin_cost(_metrics(rms=0.04, last=0.049), s) == 0.0
+    assert tuning.margin_cost(_metrics(last=0.051), s) == tuning.PENALTY_M
+    assert tuning.margin_cost(_metrics(u=(10.01, 0, 0)), s) == tuning.PENALTY_M
+
+    def cost(job):   # the bowl of _bowl, its bottom at 17 rad/s; the twin lost above 12 rad/s
+        controller, seed, settings, margin = job
+        w = settings.pid.bandwidth_rad_s
+        if margin:
+            return tuning.PENALTY_M if w > 12.0 else 0.0
+        return 1e-3 * (1.0 + math.log(w / 17.0) ** 2)
+
+    monkeypatch.setattr(tuning, "_run_one", cost)
+    result = tuning.tune(scenario, "pid", 30)
+    w = dict(result.overrides)["pid.bandwidth_rad_s"]
+    assert 10.0 <= w <= 12.0
+    assert result.training_cost_m == pytest.approx(1e-3 * (1.0 + math.log(w / 17.0) ** 2))
+
+
 def test_overrides_set_the_fields_a_scenario_would():
     """A scalar on a per-joint field sets the three joints; the horizon sets Np and blocks that
     sum to it; the base settings are not changed."""
@@ -121,10 +148,18 @@ def test_run_tuned_without_stored_settings_names_ama_tune(monkeypatch, tmp_path,
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["ofmpc", "pid"])
+@pytest.mark.parametrize("controller", tuning.TUNABLE)
 def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
-    """The documented budget on `standard` returns the shipped defaults (~2–4 min each)."""
+    """The documented budget on `standard` returns the shipped defaults of every tunable
+    controller (~2–5 min each), and the settings the shipped compensator was trained under are
+    not among what it searches: the compensator's key is the shipped one."""
+    from ama_pin.experiment.setup import controller_settings, scenario_arm
+    from ama_pin.experiment.weights import compensator_key, shipped_compensator_path
+
     scenario = load_scenario("standard")
     tuned = tuning.tune(scenario, controller, tuning.DEFAULT_TRIALS, workers=2)
     defaults = ControllerSettings()
     assert tuned.settings(defaults) == defaults
+    arm = scenario_arm(scenario)
+    settings = tuned.settings(controller_settings(scenario, arm))
+    assert shipped_compensator_path(compensator_key(scenario, arm, settings), scenario) is not None
