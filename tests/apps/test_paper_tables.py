@@ -37,6 +37,39 @@ def test_variants_change_only_what_they_name():
     assert frozen.controller.compensator == "standard"
 
 
+def test_equal_terms_twins_change_only_what_they_name(monkeypatch):
+    """The arm outside the family is the plant's true arm only (the identification tests' arm,
+    the same numbers as tests/learned/outside_family_arm.toml), MuJoCo the plant's engine only,
+    Δq/T the sensor's velocity only; the identified model is the controllers' model only (the
+    description identified on the base scenario's plant, whatever the twin's plant)."""
+    from pathlib import Path
+
+    from ama_pin.core.resources import DEFAULT_DESCRIPTION
+
+    base = load_scenario("standard")
+    arm_file = pt.make_scenario(pt.RunSpec("standard", "ofmpc", 200, plant="outside-family"))
+    assert Path(arm_file.plant.description).name == "real_world_arm.toml"
+    test_arm = Path(__file__).parents[1] / "learned" / "outside_family_arm.toml"
+
+    def numbers(path):
+        return [line for line in Path(path).read_text().splitlines()
+                if line.strip() and not line.startswith("#")]
+    assert numbers(arm_file.plant.description) == numbers(test_arm)
+    assert arm_file.reference == base.reference and arm_file.controller == base.controller
+    muj = pt.make_scenario(pt.RunSpec("standard", "ofmpc", 200, plant="mujoco"))
+    assert muj.plant.engine == "mujoco" and muj.plant.payload_kg == base.plant.payload_kg
+    diff = pt.make_scenario(pt.RunSpec("standard", "ofmpc", 200, sensor="difference"))
+    assert diff.sensor.velocity == "difference" and diff.plant == base.plant
+    monkeypatch.setattr(pt, "identified_model", lambda name: Path(DEFAULT_DESCRIPTION))
+    ident = pt.make_scenario(pt.RunSpec("standard", "ofmpc", 200, model="identified",
+                                        plant="payload-0.6kg"))
+    assert ident.controller.model == "identified"
+    assert Path(ident.controller.identified_description) == Path(DEFAULT_DESCRIPTION)
+    assert ident.plant.payload_kg == 0.6 and ident.reference == base.reference
+    assert pt.base_scenario(pt.RunSpec("standard", "ofmpc", 200, model="identified",
+                                       plant="payload-0.6kg")).plant == base.plant
+
+
 class _Fixed(Backend):
     """A backend that reports given positions (the wrapper's input)."""
 
