@@ -197,8 +197,8 @@ class PIDSettings:
     budget (docs/controllers.md).
     """
 
-    bandwidth_rad_s: float = 28.5
-    velocity_filter_hz: float = 43.1
+    bandwidth_rad_s: float = 16.9
+    velocity_filter_hz: float = 12.0
 
 
 STATE_ESTIMATORS = ("none", "kalman")
@@ -286,12 +286,17 @@ class ControllerSettings:
     ctc_rbf: CompensatedCTCSettings = field(default_factory=lambda: TUNED_CTC_RBF)
 
 
-TUNED_MPC_RBF = CompensatedMPCSettings()
+TUNED_MPC_RBF = CompensatedMPCSettings(
+    prediction_steps=40, move_blocks=(4, 4, 4, 4, 6, 8, 10), weight_q=(3.17e6,) * 3,
+    weight_dq=(145.0,) * 3, weight_du=(1.11,) * 3, online_gain=0.433)
 """``mpc+rbf``'s shipped run settings: what ``ama tune --controller mpc+rbf`` gives on ``standard``
 at the documented budget."""
-TUNED_MPC_RBF_DOB = CompensatedDOBMPCSettings()
+TUNED_MPC_RBF_DOB = CompensatedDOBMPCSettings(
+    prediction_steps=60, move_blocks=(5, 5, 5, 5, 10, 10, 20), weight_q=(5.68e6,) * 3,
+    weight_dq=(18.1,) * 3, weight_du=(5.8,) * 3, online_gain=0.282, dob_bandwidth_hz=4.09)
 """``mpc+rbf+dob``'s shipped run settings (as :data:`TUNED_MPC_RBF`)."""
-TUNED_CTC_RBF = CompensatedCTCSettings()
+TUNED_CTC_RBF = CompensatedCTCSettings(alpha_rad_s=15.4, velocity_filter_hz=37.8,
+                                       online_gain=0.586)
 """``ctc+rbf``'s shipped run settings (as :data:`TUNED_MPC_RBF`)."""
 
 
