@@ -1,7 +1,7 @@
-"""The published headline, recomputed: the README's held-out means of MPC + RBF (its shipped
-settings, the paper's reproduction) and of the offset-free MPC (its shipped defaults, the tuned
-ones) on the standard scenario (seeds 200–219) are run again from the current code and compared
-with docs/results/equal_terms.json to 1e-8 m, and with the README."""
+"""The published headline, recomputed: the README's held-out means of MPC + RBF and of the
+offset-free MPC (their shipped defaults, the tuned ones) on the standard scenario (seeds 200–219)
+are run again from the current code and compared with docs/results/equal_terms.json to 1e-8 m,
+and with the README."""
 
 from __future__ import annotations
 
@@ -29,8 +29,10 @@ def _published(controller: str) -> tuple[dict, list[int]]:
 
 
 def _readme_row(controller: str) -> str:
+    """The README's equal-terms row of ``controller`` on the nominal model."""
     table = (ROOT / "README.md").read_text(encoding="utf-8")
-    rows = [line for line in table.splitlines() if line.startswith(f"| {controller} |")]
+    rows = [line for line in table.splitlines()
+            if line.startswith(f"| {controller} | nominal |")]
     assert len(rows) == 1, rows
     return rows[0]
 
@@ -52,8 +54,7 @@ def test_readme_held_out_mean_is_what_the_code_gives(controller):
                        for r in runs]))
     assert lost == cell["lost"]
     mean_mm = f"{float(f'{rms.mean() * 1e3:.3g}'):g}"
-    if controller == "ofmpc":  # its defaults are its tuned settings: the equal-terms row
-        shown = re.split(r"\s*\|\s*", _readme_row("ofmpc (tuned)"))[2]  # training path
-        assert shown.startswith(f"{mean_mm} / ")
-    else:  # the shipped MPC + RBF: the paper's reproduction
+    shown = re.split(r"\s*\|\s*", _readme_row(controller))[3]  # training path
+    assert shown.startswith(f"{mean_mm} / ")
+    if controller == "mpc+rbf":  # the shipped MPC + RBF in the paper's reproduction, too
         assert f"MPC + RBF **{mean_mm} mm**" in (ROOT / "README.md").read_text(encoding="utf-8")

@@ -132,6 +132,27 @@ def test_tuned_settings_are_stored_under_their_key_and_listed(monkeypatch, tmp_p
     assert "tuned" in json.dumps(listed)
 
 
+def test_ama_tune_model_tunes_on_that_model_under_its_own_key(monkeypatch, tmp_path, capsys):
+    """`ama tune --model full`: the runs see the full model; the result is stored under the
+    scenario with that model (what `ama run --model full --tuned` finds), not the nominal one."""
+    from ama_pin.experiment.scenario import with_controller_model
+
+    monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path))
+    models = []
+
+    def run_one(job):
+        models.append(tuning._WORKER["scenario"].controller.model)
+        return 2e-3
+    monkeypatch.setattr(tuning, "_run_one", run_one)
+    assert main(["tune", "--controller", "pid", "--model", "full", "--trials", "2",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["controller"] == "pid"
+    assert set(models) == {"full"}
+    scenario = load_scenario("standard")
+    assert tuning.find_tuned(with_controller_model(scenario, "full"), "pid", 2) is not None
+    assert tuning.find_tuned(scenario, "pid", 2) is None
+
+
 def test_cli_refuses_what_cannot_be_tuned(capsys):
     """The paper's plain MPC is not tuned (it is the paper's row); --trials needs --tuned."""
     assert main(["tune", "--controller", "mpc"]) == 2
