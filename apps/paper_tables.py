@@ -21,6 +21,10 @@ validated on 50–59, ``python -m apps.ship_weights``), on
 - the paper's angle convention for Eq. 8 (``[controller] model = "nominal-vertical"``) beside
   the literal reading, for the controllers that need no weights;
 - input delays and torque-constant errors (:data:`DELAYS_S`, :data:`GAINS`): the margins.
+- on equal terms (section ``equal``): every controller tuned by ``ama tune`` on the nominal and
+  on the identified model (:data:`EQUAL_ROWS`), on the training path and the held-out twins of
+  :data:`EQUAL_COLUMNS` (other paths, twice the payload, an arm outside the family, Δq/T
+  velocity, a 10 ms delay, ±20 % torque constant, MuJoCo).
 
 The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
@@ -521,6 +525,22 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     return lines
 
 
+_EQUAL_TEXT = {
+    "reversed path": "the training path run backwards",
+    "other points": "another cubic Bézier",
+    "payload 0.6 kg": "twice the payload (all trained, tuned and identified on 0.3 kg)",
+    "arm outside the family": PLANT_VARIANTS["outside-family"],
+    "Δq/T velocity": "the joint velocity from encoder differences (`[sensor] velocity = "
+                     "\"difference\"`), all else as trained",
+    "delay 10 ms": "the command reaches the joints 10 ms late",
+    "torque × 0.8": "the joints receive 0.8 × the command (a torque-constant error)",
+    "torque × 1.2": "1.2 × the command",
+    "MuJoCo": "the same plant integrated by MuJoCo (`[plant] engine = \"mujoco\"`), a world "
+              "we did not write",
+}
+"""What each twin of the equal-terms table varies (the doc's column legend)."""
+
+
 def _equal_tuned(controller: str, model: str) -> bool:
     """Whether an equal-terms row looks its tuned settings up: on the identified model (on the
     nominal one the shipped defaults are the tuned settings; the paper's MPC is not tuned)."""
@@ -603,9 +623,11 @@ def markdown(cells, meta) -> str:
              f"worst** [mm]; \"lost\" counts runs whose last-second RMS exceeds {LOST_M * 1e3:.0f}"
              " mm (or that failed).",
              "- **Rows**: `ofmpc` (MPC + input-disturbance observer, no RBF) and `pid` (PID + "
-             "the model's gravity) are the fair baselines; `mpc` is the paper's plain MPC; the "
-             "compensated controllers run with the shipped weights of the scenario, with the "
-             "online update on and **frozen** (`[controller] online_learning = false`).",
+             "the model's gravity) are the fair baselines; `mpc` is the paper's plain MPC (the "
+             "paper's settings); every other controller runs its shipped defaults (what `ama "
+             "tune` gives on `standard`); the compensated controllers run with the shipped "
+             "weights of the scenario, with the online update on and **frozen** (`[controller] "
+             "online_learning = false`).",
              "- **Violations** are counted on each controller's own command before any clip; "
              "\"loop clips\" counts the steps the loop's last-line clamp changed.",
              "- **Steps on a limit**: share of control steps with any joint's \\|Δu\\| (or "
@@ -615,16 +637,28 @@ def markdown(cells, meta) -> str:
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
              f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
     if _equal_planned():
-        lines += ["## 0. On equal terms — every controller tuned the same way, held-out twins",
-                  "", "Each controller with the settings `ama tune` gives on `standard` at the "
-                  f"documented budget ({DEFAULT_TRIALS} trials: the same TPE search over its own "
-                  "settings, the same objective and limit rule — what the motors receive —, "
+        lines += ["## 0. On equal terms — every controller tuned the same way, on two models, "
+                  "held-out twins", "",
+                  "Every controller tuned by `ama tune` at the same budget "
+                  f"({DEFAULT_TRIALS} trials: the same TPE search over its own settings, the "
+                  "same objective and limit rule — what the motors receive —, each seed's "
+                  "margin twin (5 ms more delay, torque constant × 1.1) required to survive, "
                   "training seeds 30–33, selection seeds 40–43; docs/controllers.md); the "
-                  "paper's plain MPC as the paper's row. The compensated controllers run on "
-                  "the shipped weights of `standard`. The twins vary what neither the tuning "
-                  "nor the compensator's training saw: the path (reversed, other points), the "
-                  "payload (0.6 kg, trained on 0.3 kg), a 10 ms input delay and a ±20 % torque "
-                  "constant.", ""]
+                  "paper's plain MPC (not tuned, the paper's settings) as the paper's row.", "",
+                  "- **Model `nominal`**: the paper's Eq. 8 model, which `standard`'s "
+                  "controllers know; every controller with its shipped defaults (what `ama "
+                  "tune` gives on `standard`); the compensated controllers on the shipped "
+                  "weights of `standard`.",
+                  "- **Model `identified`**: the description identified on `standard`'s plant "
+                  "from one 20 s closed-loop excitation (`ama identify --excite`: every body "
+                  "fitted physically consistent, the description as a prior; docs/identify.md)"
+                  ", stored as a learned part; every controller with the settings `ama tune "
+                  "--model identified` gives; the compensated controllers on a compensator "
+                  "trained on that model (the first-use recipe).",
+                  "- **Columns**: the training path, then twins that vary what neither the "
+                  "tuning, nor the compensator's training, nor the identification saw — "
+                  + "; ".join(f"{t}: {_EQUAL_TEXT[t]}" for t, _ in EQUAL_COLUMNS[1:]) + ".",
+                  ""]
         lines += equal_table(cells) + [""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
     lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
@@ -634,11 +668,12 @@ def markdown(cells, meta) -> str:
         return "\n".join(lines) + "\n"
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
               "The compensators were trained on the training path and plant only.", ""]
-    for key, text in {**PATH_VARIANTS, **PLANT_VARIANTS}.items():
+    section2 = {k: PLANT_VARIANTS[k] for k in ("payload-0.6kg", "links-x1.3")}
+    for key, text in {**PATH_VARIANTS, **section2}.items():
         lines.append(f"- `{key}`: {text}")
     lines.append("")
     cols = [(f"`{p}`", {"scenario": "standard", "path": p}) for p in PATH_VARIANTS]
-    cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in PLANT_VARIANTS]
+    cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in section2]
     lines += matrix_table(cells, cols) + [""]
     lines += ["## 3. Realistic sensing — the motors' own sensor", "",
               SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
@@ -756,9 +791,10 @@ def readme_table(cells, meta) -> str:
     heavier payload, MIT sensor)."""
     if _equal_planned():
         return "\n".join([f"`standard` scenario, every controller tuned by `ama tune` at the same "
-                          f"budget, held-out seeds {_span(meta['seeds'])}, Cartesian RMS of the "
-                          "wrist centre, mean / p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, "
-                          "MPC + RBF 9.6 mm):", ""] + equal_table(cells))
+                          "budget on the model it runs with, held-out seeds "
+                          f"{_span(meta['seeds'])}, Cartesian RMS of the wrist centre, mean / "
+                          "p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, MPC + RBF 9.6 mm):",
+                          ""] + equal_table(cells))
     cols = [("training path", {"scenario": "standard"}),
             ("reversed path", {"scenario": "standard", "path": "reversed"}),
             ("other points", {"scenario": "standard", "path": "other-points"}),
