@@ -33,7 +33,7 @@ def train_command(exc: MissingLearnedPart) -> str:
         return f"ama run --scenario {exc.scenario} --model identified"
     if isinstance(exc, MissingTunedSettings):
         command = (f"ama tune --controller {exc.controller} --scenario {exc.scenario} "
-                   f"--trials {exc.trials}")
+                   f"--trials {exc.trials}" + (f" --model {exc.model}" if exc.model else ""))
         return command + (f" --description {exc.description}" if exc.description else "")
     command = f"ama train-comp --scenario {exc.scenario}"
     return command + (f" --description {exc.description}" if exc.description else "")

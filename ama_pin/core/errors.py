@@ -58,11 +58,13 @@ class MissingLearnedPart(ConfigError):
 
 class MissingTunedSettings(MissingLearnedPart):
     """No tuned settings of (arm, scenario, controller, budget) are stored and the caller did not
-    allow tuning now; ``controller`` and ``trials`` name the search that makes them."""
+    allow tuning now; ``controller``, ``trials`` and ``model`` (the controllers' model, a name or
+    an identified description's path) name the search that makes them."""
 
     def __init__(self, what: str, remedy: str, *, controller: str, trials: int,
-                 scenario: str | None = None, description: str | None = None):
-        self.controller, self.trials = controller, trials
+                 scenario: str | None = None, description: str | None = None,
+                 model: str | None = None):
+        self.controller, self.trials, self.model = controller, trials, model
         super().__init__("tuned", what, remedy, scenario=scenario, description=description)
 
 

@@ -441,7 +441,9 @@ def find_or_tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIA
                                    f"{scenario.name!r} at {trials} trials",
                                    f"tune them with find_or_tune(scenario, {controller!r}, "
                                    f"{trials}) (or pass train=True)", controller=controller,
-                                   trials=trials, scenario=name, description=description)
+                                   trials=trials, scenario=name, description=description,
+                                   model=scenario.controller.identified_description
+                                   or scenario.controller.model)
     tuned = tune(scenario, controller, trials, arm=arm, workers=workers, on_trial=on_trial)
     text = json.dumps(tuned.as_dict(), sort_keys=True)
     store.save(tuned_key(scenario, controller, trials, arm),
