@@ -355,7 +355,7 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     online = tuple(r for r in ROWS if r[1])
     if section == "equal":
         return [RunSpec(scenario="standard", controller=c, model=m, tuned=_equal_tuned(c, m),
-                        seed=s, **kw) for _, kw in EQUAL_COLUMNS for c, m in EQUAL_ROWS
+                        seed=s, **kw) for c, m in EQUAL_ROWS for _, kw in EQUAL_COLUMNS
                 for s in seeds]
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
