@@ -354,9 +354,13 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     on and off on ``standard`` (training path and held-out variants); elsewhere on only."""
     online = tuple(r for r in ROWS if r[1])
     if section == "equal":
+        # every cell's first half of the seeds before any second half (a cut run still covers
+        # every cell), the nominal-model rows first
+        rows = sorted(EQUAL_ROWS, key=lambda r: r[1] == "identified")
+        halves = (tuple(seeds)[:(len(seeds) + 1) // 2], tuple(seeds)[(len(seeds) + 1) // 2:])
         return [RunSpec(scenario="standard", controller=c, model=m, tuned=_equal_tuned(c, m),
-                        seed=s, **kw) for c, m in EQUAL_ROWS for _, kw in EQUAL_COLUMNS
-                for s in seeds]
+                        seed=s, **kw) for half in halves for c, m in rows
+                for _, kw in EQUAL_COLUMNS for s in half]
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
     if section == "heldout":
