@@ -29,6 +29,7 @@ from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference, start_torque)
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario  # noqa: E402
 from ama_pin.experiment.weights import load_compensator  # noqa: E402
+from ama_pin.control.settings import shared_run_settings  # noqa: E402
 
 TOL_NM = 1e-9
 AMPLIFYING_TOL_NM = {("ctc+rbf", "world"): 1e-8}
@@ -37,6 +38,14 @@ path 2.5× faster, no base feed-forward in the CTC, the standard compensator) ri
 a difference of 1e-17 N·m at the start grows about ×10 per 0.3 s to 1.2e-9 N·m in its own command
 at 2 s (the same steps on a limit in both; with the world scenario's earlier own compensator it
 stayed at 1e-14); a wrong kernel differs by far more."""
+ON_SHARED_SETTINGS = {("ctc+rbf", name) for name in builtin_scenarios()} | {
+    ("mpc+rbf+dob", "aggressive")}
+"""Runs compared on the paper's (shared) settings, ``shared_run_settings``, not the controller's
+tuned run settings: with those the loop rides its limits so that rounding grows chaotically —
+CTC + RBF (γ = 0.586) on the 2 s full-model run: 1e-15 N·m at step 21, about ×100 per 0.3 s, 4e-5
+N·m at 2 s and 0.04 N·m by 5 s on standard (with γ = 0.2, 2e-13); MPC + RBF + DOB (R = 5.8) on
+aggressive 9e-4 N·m. The tuned settings run the same kernels with other numbers (every other run
+here, MPC + RBF's Np = 40 among them, compares them at 1e-9 N·m)."""
 
 
 def _shortened(scenario, duration_s):
@@ -56,6 +65,8 @@ def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, con
     if scenario_name != "standard":
         scenario = _shortened(scenario, 2.0)
     settings = controller_settings(scenario, arm)
+    if (controller, scenario_name) in ON_SHARED_SETTINGS:
+        settings = shared_run_settings(settings)
     comp = load_compensator(scenario.controller.compensator, arm) if "+rbf" in controller else None
     runs = {k: run_scenario(scenario, controller, 0, settings=replace(settings, kernel=k),
                             compensator=comp)
