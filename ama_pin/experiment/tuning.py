@@ -59,9 +59,8 @@ from ama_pin.core.cache import ArtifactKey, ArtifactStore, sha256_of
 from ama_pin.core.errors import ConfigError, MissingTunedSettings, RunFailed
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
-from ama_pin.experiment.setup import controller_settings, scenario_arm
+from ama_pin.experiment.setup import resolve_settings, scenario_arm
 from ama_pin.experiment.training import training_source
-from ama_pin.model.description import content_sha256
 from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",
@@ -337,7 +336,7 @@ def tune(scenario: Scenario, controller: str, trials: int = DEFAULT_TRIALS, *,
     import optuna  # optional: the tuner's own dependency
 
     arm = arm or scenario_arm(scenario)
-    base = controller_settings(scenario, arm)
+    base = resolve_settings(scenario, arm)
     comp = prepare_learned_parts(scenario, controller, arm, train=True, quiet=True) \
         if controller in COMPENSATED else None
     knobs = SEARCH_SPACES[controller]
@@ -399,7 +398,7 @@ def tuned_key(scenario: Scenario, controller: str, trials: int, arm: Arm) -> Art
               "horizons": HORIZONS, "lost_m": LOST_M, "penalty_m": PENALTY_M,
               "margin": MARGIN,
               "digits": SIGNIFICANT_DIGITS, "sampler_seed": SAMPLER_SEED}
-    return ArtifactKey("tuned", (("arm", content_sha256(arm.description)),
+    return ArtifactKey("tuned", (("arm", arm.description.content_sha256),
                                  ("scenario", scenario_hash(scenario)),
                                  ("controller", sha256_of(controller)),
                                  ("budget", sha256_of(budget))))
@@ -462,7 +461,7 @@ def tuned_run_parts(scenario: Scenario, controller: str, trials: int = DEFAULT_T
     """
     arm = arm or scenario_arm(scenario)
     tuned = find_or_tune(scenario, controller, trials, arm=arm, train=train)
-    parts = {"settings": tuned.settings(controller_settings(scenario, arm))}
+    parts = {"settings": tuned.settings(resolve_settings(scenario, arm))}
     if controller in COMPENSATED:
         parts["compensator"] = prepare_learned_parts(scenario, controller, arm, train=train,
                                                      quiet=quiet)

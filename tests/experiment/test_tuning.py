@@ -174,7 +174,7 @@ def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
     """The documented budget on `standard` returns the shipped defaults of every tunable
     controller (~2–5 min each), and the settings the shipped compensator was trained under are
     not among what it searches: the compensator's key is the shipped one."""
-    from ama_pin.experiment.setup import controller_settings, scenario_arm
+    from ama_pin.experiment.setup import resolve_settings, scenario_arm
     from ama_pin.experiment.weights import compensator_key, shipped_compensator_path
 
     scenario = load_scenario("standard")
@@ -182,5 +182,6 @@ def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
     defaults = ControllerSettings()
     assert tuned.settings(defaults) == defaults
     arm = scenario_arm(scenario)
-    settings = tuned.settings(controller_settings(scenario, arm))
-    assert shipped_compensator_path(compensator_key(scenario, arm, settings), scenario) is not None
+    settings = tuned.settings(resolve_settings(scenario, arm))
+    assert shipped_compensator_path(compensator_key(scenario, arm, settings), scenario,
+                                    arm) is not None
