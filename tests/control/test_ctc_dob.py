@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 
@@ -120,7 +122,9 @@ def test_observer_removes_the_offset_of_a_constant_torque(full_dyn, kit):
     d = np.array([0.15, -0.4, 0.3])
     ref = constant_reference(kit.Q0, n=250)
     errs = {}
-    settings = ControllerSettings(compensator=CompensatorSettings(online_gain=0.0))
+    base = ControllerSettings()
+    settings = replace(base, compensator=CompensatorSettings(online_gain=0.0),  # the RBF off
+                       mpc_rbf_dob=replace(base.mpc_rbf_dob, online_gain=0.0))
     for name in ("mpc", "mpc+rbf+dob"):
         ctl = make_controller(name, full_dyn, None, settings, Compensator.empty())
         log = kit.run(ctl, kit.QuickBackend(full_dyn, disturbance=lambda t: d), ref,

@@ -15,7 +15,7 @@ import pytest
 
 from ama_pin.control.factory import make_controller
 from ama_pin.control.linear_model import PredictionModelBuilder, prediction_model
-from ama_pin.control.settings import ControllerSettings
+from ama_pin.control.settings import ControllerSettings, shared_run_settings
 from ama_pin.experiment.weights import load_compensator
 
 NLMS_EPS = 1e-6          # the NLMS denominator ε + hᵀh (docs/controllers.md)
@@ -147,7 +147,9 @@ def test_optimised_step_equals_the_straightforward_controller(arm):
     scenario = load_scenario("standard")
     reference = setup.make_reference(scenario, arm)
     nominal = setup.controller_dynamics(scenario, arm)
-    settings = setup.controller_settings(scenario, arm)
+    # the paper's shared settings (the tuned own ones keep a limit active in every window; the
+    # arithmetic compared is the same)
+    settings = shared_run_settings(setup.controller_settings(scenario, arm))
     comp = load_compensator(scenario.controller.compensator, arm)
     for start in range(150, len(reference.t_s) - 100, 50):
         worst = _compare_from(start, scenario, reference, nominal, settings, comp, arm)

@@ -85,6 +85,7 @@ def scenario_with_every_table() -> dict:
     data.setdefault("pose_sensor", {"rate_hz": 200.0})
     data.setdefault("arm", {"description": str(DEFAULT_DESCRIPTION)})
     data.setdefault("sensor", {"model": "ideal"})
+    data.setdefault("drone", {"model": "prescribed", "gusts": {"sigma_m_s": 0.0}})
     return data
 
 
