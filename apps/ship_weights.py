@@ -31,12 +31,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.metadata
+import os
+import platform
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ama_pin.bench.machine import cpuinfo, numpy_simd
 from ama_pin.control.factory import default_settings
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
@@ -99,6 +103,46 @@ def shipped_files() -> list[str]:
     return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
 
 
+ARITHMETIC_LIBRARIES = ("numpy", "scipy", "pin", "proxsuite", "numba", "llvmlite")
+"""Distributions whose version decides the last bits of a training (absent ones are named so)."""
+ARITHMETIC_ENV = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")
+"""Environment variables that change which SIMD kernels numpy and OpenBLAS run."""
+
+
+def arithmetic_platform() -> dict:
+    """What the bytes of a training depend on besides the code, the seeds and the settings: the
+    CPU (its model and SIMD flags choose OpenBLAS's kernels, numpy's dispatch and the compiled
+    control step's vector width), numpy's SIMD dispatch, the Python and library versions and
+    the environment variables that override the kernel choice (JSON-able; no load, no time).
+
+    Two trainings on equal platforms give the same bytes (tests/apps/test_ship_weights.py);
+    on different ones, the tolerance of docs/simulation.md applies."""
+    versions = {}
+    for dist in ARITHMETIC_LIBRARIES:
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = None
+    return {"python": platform.python_version(), "machine": platform.machine(),
+            "cpu": cpuinfo(), "numpy_simd": numpy_simd().get("found", []),
+            "versions": versions, "blas": _blas_builds(), "env": {k: os.environ[k] for k in ARITHMETIC_ENV
+                                          if k in os.environ}}
+
+
+def _blas_builds() -> dict:
+    """The BLAS that numpy and scipy were built with (their wheels each bundle an OpenBLAS)."""
+    import scipy
+
+    out = {}
+    for name, module in (("numpy", np), ("scipy", scipy)):
+        try:
+            blas = module.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        except (TypeError, KeyError):       # an old release without the dict mode
+            blas = {}
+        out[name] = blas.get("openblas configuration") or blas.get("name")
+    return out
+
+
 def _without_timing(obj):
     """``obj`` without its wall-time fields (``seconds``): they differ from run to run."""
     if isinstance(obj, dict):
@@ -117,7 +161,8 @@ def _scenario(name: str, config: ShipConfig):
 def train_ik(path: Path, config: ShipConfig) -> Path:
     """Train the IK networks with ``config.ik_settings`` and write them to ``path``."""
     ik, _ = train_rbf_ik(load_arm(), config.ik_settings)
-    ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY}
+    ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY,
+               "platform": arithmetic_platform()}
     return ik.save(path)
 
 
@@ -134,7 +179,7 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
                         compensator=comp).metrics["rms_cartesian_m"]
            for seed in config.selection_seeds]
     settings = default_settings(arm)
-    meta = {**comp.meta, "generated_by": GENERATED_BY,
+    meta = {**comp.meta, "generated_by": GENERATED_BY, "platform": arithmetic_platform(),
             "seed_plan": {k: list(v) for k, v in SEED_PLAN.items()},
             "recipe": {"training_seeds": list(config.training_seeds), "rounds": rounds,
                        "window": config.window, "bootstrap": False,

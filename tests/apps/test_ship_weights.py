@@ -1,5 +1,7 @@
 """The shipped weights are what `python -m apps.ship_weights` makes: metadata name the seeds and
-the code's defaults, and the command gives the same bytes twice (on a shortened configuration)."""
+the code's defaults, the command gives the same bytes twice (on a shortened configuration, in
+this process and in a fresh one), and (slow) a rebuild of the standard compensator is the
+shipped file byte for byte on the platform that built it."""
 
 from __future__ import annotations
 
@@ -98,3 +100,48 @@ def test_the_command_gives_the_same_bytes_twice(tmp_path):
     np.savez(tmp_path / "b" / names[1], **arrays)
     verdict = sw.compare(tmp_path / "a", tmp_path / "b", names)[names[1]]
     assert verdict.startswith("differs") and "net_weights max |Δ| 0.001" in verdict
+
+
+_FRESH_BUILD = """
+import sys
+from tests.apps.test_ship_weights import QUICK
+from apps import ship_weights as sw
+sw.build(sys.argv[1], QUICK, only=["ik", "standard"], quiet=True)
+"""
+
+
+def test_a_fresh_process_gives_the_same_bytes(tmp_path):
+    """A build in a fresh process — another hash seed (the order of sets and of string-keyed
+    hashes), OpenBLAS asked for 2 threads, another heap and wall clock — writes the bytes of a
+    build in this process: nothing of the process reaches the weights (a time-seeded or
+    unseeded generator, a set iterated into the data, BLAS threads in a sum turn this red)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = sw.build(tmp_path / "here", QUICK, only=["ik", "standard"], quiet=True)
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONHASHSEED="12345", OPENBLAS_NUM_THREADS="2",
+               PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    subprocess.run([sys.executable, "-c", _FRESH_BUILD, str(tmp_path / "fresh")], env=env,
+                   cwd=root, check=True, timeout=600, capture_output=True)
+    names = [p.name for p in here]
+    assert sw.compare(tmp_path / "fresh", tmp_path / "here", names) == {
+        n: "identical" for n in names}
+
+
+@pytest.mark.slow
+def test_a_rebuild_of_the_standard_compensator_is_the_shipped_file(tmp_path):
+    """The standard compensator rebuilt by the shipped recipe (40 training episodes from plain
+    MPC, 10 validation runs, on the shipped IK) is the shipped file byte for byte — on the
+    platform recorded in it (CPU, SIMD dispatch, library versions); elsewhere the bytes differ
+    by rounding (the tolerance of docs/simulation.md) and the test says so and skips."""
+    name = "compensator_standard.npz"
+    recorded = _meta(name).get("platform")
+    if recorded != sw.arithmetic_platform():
+        pytest.skip(f"{name} was built on another platform ({recorded}); "
+                    f"this one is {sw.arithmetic_platform()}")
+    written = sw.build(tmp_path, only=["standard"], quiet=True)
+    assert [p.name for p in written] == [name]
+    assert sw.compare(tmp_path, shipped_weights_path(name).parent, [name]) == {name: "identical"}
