@@ -10,7 +10,18 @@ the current centres and widths, and Adam steps on the centres and log-widths fol
 gradient of the reduced loss ½‖Y − H(c, b) W*(c, b)‖² / N (by the envelope theorem it equals the
 partial gradient at W*, ``RBFNetwork.gradients``). Plain gradient descent on all parameters after
 a least-squares start diverges: the least-squares weights are large and cancel each other.
-Early stopping keeps the parameters of the best validation RMS.
+The parameters of the best validation RMS are kept.
+
+Reproducibility: the networks are a pure function of the settings and of the platform's
+arithmetic (single-threaded BLAS, seeded data, no wall clock), so one platform rebuilds them byte
+for byte. Across platforms they are not: the training is chaotic. A difference in the last bit
+of the targets (or one BLAS kernel for another) grows ~2–3× per Adam iteration — the normal
+equations are near-singular (cond HᵀH ≈ 3e17 at the default ridge, so W carries ~1e-3 of
+rounding), and Adam gives a gradient component at rounding level a step of full size — until,
+after ~15 iterations, the centres stand ~0.5 normalised units apart: a different local solution
+of the same quality (docs/upper-layer.md, measured tolerance). By default the whole iteration
+budget runs (``patience`` = ``max_iterations``): stopping at the first plateau is where such a
+difference turned into one of quality (one ulp: stopped at iteration 5, test RMS 3.6× worse).
 """
 
 from __future__ import annotations
@@ -43,7 +54,8 @@ class TrainSettings:
         width_factor: initial width b = factor × grid spacing (normalised units).
         ridge: Tikhonov weight relative to mean(diag HᵀH) in the least-squares solve.
         max_iterations: variable-projection iterations at most.
-        patience: stop after this many iterations without a better validation RMS.
+        patience: stop after this many iterations without a better validation RMS (the
+            default, = ``max_iterations``, never stops early; see the module docstring).
         lr_centres, lr_log_widths: Adam step sizes (normalised units).
         train_clearance_m: minimum distance of training targets to singular surfaces [m].
         eval_clearance_m: test RMS is computed outside this band [m] (default 2 cm).
@@ -56,7 +68,7 @@ class TrainSettings:
     width_factor: float = 2.0
     ridge: float = 1e-12
     max_iterations: int = 30
-    patience: int = 5
+    patience: int = 30
     lr_centres: float = 3e-2
     lr_log_widths: float = 1e-1
     train_clearance_m: float = 0.015
@@ -142,7 +154,13 @@ def initial_network(x_train: np.ndarray, settings: TrainSettings, n_out: int = 3
 
 
 def solve_weights(h: np.ndarray, y: np.ndarray, ridge: float) -> np.ndarray:
-    """Ridge least squares (HᵀH + λ·mean diag·I) W = HᵀY by Cholesky (lstsq if that fails)."""
+    """Ridge least squares (HᵀH + λ·mean diag·I) W = HᵀY by Cholesky (lstsq if that fails).
+
+    Conditioning at the defaults (LD branch, measured): cond(H) ≈ 5e8, cond(HᵀH) ≈ 3e17, beyond
+    1/ε; the ridge (λ ≈ 5e-11) caps the solved matrix at ≈ 2e14, so a last-bit change of Y
+    moves W by ~3e-3 (its entries reach ~200 and cancel) and H·W by ~5e-9 rad. A 100× ridge
+    gives W ~25 but the same chaotic training and a ~10 % worse test RMS (docs/upper-layer.md).
+    """
     from scipy import linalg  # training only: kept off the run path's imports
 
     gram = h.T @ h
