@@ -20,6 +20,11 @@ so that the bytes depend only on the code, the seeds and the defaults:
    written into its metadata beside the seed plan (training, selection, measured and held-out
    seeds, disjoint). Nothing here runs a measured (0–2) or held-out (200–219) seed.
 
+Each file's metadata also record the platform it was built on (:func:`arithmetic_platform`:
+CPU and SIMD flags, numpy's dispatch, the bundled OpenBLAS builds, library versions): on an
+equal platform a rebuild gives the same bytes; on another, ``--check`` says so beside a
+difference, which is then one of rounding (the tolerance in docs/simulation.md).
+
 The library never writes into the package on its own (``ama train-ik`` / ``ama train-comp`` write
 to the user cache unless told otherwise); this app is the deliberate retraining of the shipped
 files. Timing fields (training wall time) are left out of the metadata, so that two runs of the
@@ -257,6 +262,26 @@ def _difference(new: Path, old: Path) -> str:
     return ", ".join(parts) or "archive bytes only"
 
 
+def recorded_platform(path: Path) -> dict | None:
+    """The platform recorded in a weights file's metadata (None: not recorded)."""
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        key = "meta_json" if "meta_json" in data.files else "meta"
+        return json.loads(str(data[key])).get("platform") if key in data.files else None
+
+
+def platform_note(shipped: Path, verdict: str) -> str:
+    """For a file that differs: whether the ``shipped`` one was built on this platform (then
+    the code changed the arithmetic) or on another (then rounding differences are expected)."""
+    if not verdict.startswith("differs"):
+        return ""
+    if recorded_platform(shipped) == arithmetic_platform():
+        return " (built on this platform: the code's arithmetic changed)"
+    return (" (built on another platform or library versions: rounding differences are "
+            "expected, docs/simulation.md)")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true",
@@ -275,7 +300,8 @@ def main(argv=None) -> int:
                 result = compare(Path(tmp), shipped_weights_path(IK_FILE).parent,
                                  [p.name for p in written])
             for name, verdict in result.items():
-                print(f"{name}: {verdict}")
+                print(f"{name}: {verdict}"
+                      f"{platform_note(shipped_weights_path(name), verdict)}")
             return 0 if all(v == "identical" for v in result.values()) else 1
         out = Path(args.out) if args.out else PACKAGE_DATA
         build(out, only=only, quiet=args.quiet)
@@ -285,8 +311,8 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["ShipConfig", "SEED_PLAN", "build", "compare", "compensator_scenarios",
-           "shipped_files", "main"]
+__all__ = ["ShipConfig", "SEED_PLAN", "arithmetic_platform", "build", "compare",
+           "compensator_scenarios", "platform_note", "recorded_platform", "shipped_files", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

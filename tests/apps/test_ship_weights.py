@@ -102,6 +102,18 @@ def test_the_command_gives_the_same_bytes_twice(tmp_path):
     assert verdict.startswith("differs") and "net_weights max |Δ| 0.001" in verdict
 
 
+def test_check_says_whether_a_differing_file_was_built_on_this_platform(tmp_path):
+    """A difference in a file recorded on this platform is the code's; in one recorded on
+    another (or not recorded), rounding; an identical file gets no note."""
+    here, other = tmp_path / "here.npz", tmp_path / "other.npz"
+    np.savez(here, meta=np.array(json.dumps({"platform": sw.arithmetic_platform()})))
+    np.savez(other, meta=np.array(json.dumps({"platform": {**sw.arithmetic_platform(),
+                                                           "python": "2.7"}})))
+    assert "this platform" in sw.platform_note(here, "differs: w max |Δ| 1e-9")
+    assert "another platform" in sw.platform_note(other, "differs: w max |Δ| 1e-9")
+    assert sw.platform_note(other, "identical") == ""
+
+
 _FRESH_BUILD = """
 import sys
 from tests.apps.test_ship_weights import QUICK
@@ -138,7 +150,7 @@ def test_a_rebuild_of_the_standard_compensator_is_the_shipped_file(tmp_path):
     platform recorded in it (CPU, SIMD dispatch, library versions); elsewhere the bytes differ
     by rounding (the tolerance of docs/simulation.md) and the test says so and skips."""
     name = "compensator_standard.npz"
-    recorded = _meta(name).get("platform")
+    recorded = sw.recorded_platform(shipped_weights_path(name))
     if recorded != sw.arithmetic_platform():
         pytest.skip(f"{name} was built on another platform ({recorded}); "
                     f"this one is {sw.arithmetic_platform()}")
