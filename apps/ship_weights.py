@@ -276,7 +276,10 @@ def platform_note(shipped: Path, verdict: str) -> str:
     the code changed the arithmetic) or on another (then rounding differences are expected)."""
     if not verdict.startswith("differs"):
         return ""
-    if recorded_platform(shipped) == arithmetic_platform():
+    recorded = recorded_platform(shipped)
+    if recorded is None:
+        return " (no platform recorded in the shipped file: the code's or the platform's)"
+    if recorded == arithmetic_platform():
         return " (built on this platform: the code's arithmetic changed)"
     return (" (built on another platform or library versions: rounding differences are "
             "expected, docs/simulation.md)")

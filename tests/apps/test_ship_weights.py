@@ -104,7 +104,7 @@ def test_the_command_gives_the_same_bytes_twice(tmp_path):
 
 def test_check_says_whether_a_differing_file_was_built_on_this_platform(tmp_path):
     """A difference in a file recorded on this platform is the code's; in one recorded on
-    another (or not recorded), rounding; an identical file gets no note."""
+    another, rounding; in one without a record, either; an identical file gets no note."""
     here, other = tmp_path / "here.npz", tmp_path / "other.npz"
     np.savez(here, meta=np.array(json.dumps({"platform": sw.arithmetic_platform()})))
     np.savez(other, meta=np.array(json.dumps({"platform": {**sw.arithmetic_platform(),
@@ -112,6 +112,9 @@ def test_check_says_whether_a_differing_file_was_built_on_this_platform(tmp_path
     assert "this platform" in sw.platform_note(here, "differs: w max |Δ| 1e-9")
     assert "another platform" in sw.platform_note(other, "differs: w max |Δ| 1e-9")
     assert sw.platform_note(other, "identical") == ""
+    bare = tmp_path / "bare.npz"
+    np.savez(bare, meta=np.array(json.dumps({})))
+    assert "no platform recorded" in sw.platform_note(bare, "differs: w max |Δ| 1e-9")
 
 
 _FRESH_BUILD = """
