@@ -6,8 +6,9 @@
                                              # for byte with the shipped files (exit 1 on a difference)
     python -m apps.ship_weights --only ik,standard --out /tmp/w   # some files, elsewhere
 
-What it trains, in this order, with single-threaded BLAS throughout (``limit_blas_threads(1)``),
-so that the bytes depend only on the code, the seeds and the defaults:
+What it trains, in this order, each file in a fresh process of its own and with single-threaded
+BLAS throughout (``limit_blas_threads(1)``), so that the bytes depend only on the code, the
+seeds, the defaults and the platform:
 
 1. the IK networks: ``train_rbf_ik(arm, TrainSettings())`` — the ``ama train-ik`` defaults
    ((ρ, z) input, sample seed 0) — written first, so that the compensators' episodes plan their
@@ -130,8 +131,8 @@ def arithmetic_platform() -> dict:
             versions[dist] = None
     return {"python": platform.python_version(), "machine": platform.machine(),
             "cpu": cpuinfo(), "numpy_simd": numpy_simd().get("found", []),
-            "versions": versions, "blas": _blas_builds(), "env": {k: os.environ[k] for k in ARITHMETIC_ENV
-                                          if k in os.environ}}
+            "versions": versions, "blas": _blas_builds(),
+            "env": {k: os.environ[k] for k in ARITHMETIC_ENV if k in os.environ}}
 
 
 def _blas_builds() -> dict:
@@ -200,35 +201,54 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     return comp.save(path, meta)
 
 
-def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False) -> list[Path]:
+def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False,
+          fresh_process: bool = True) -> list[Path]:
     """Train every shipped file (or those named in ``only``: "ik" or scenario names) into
-    ``out_dir``; returns the paths written."""
+    ``out_dir``, the IK first; returns the paths written.
+
+    With ``fresh_process`` each file is trained in a fresh interpreter of its own (spawned, one
+    at a time), so that its bytes depend on the code, the settings and the platform only — not
+    on what the process ran before: measured, the standard compensator trained after the IK
+    networks in one process differed by 2.3e-10 from the one a fresh process makes (the last
+    bits of numpy's and OpenBLAS's kernels follow the heap's state, e.g. the arrays'
+    alignment). ``fresh_process=False`` trains in this process (tests)."""
     names = compensator_scenarios()
     wanted = set(only) if only else {"ik", *names}
     unknown = wanted - {"ik", *names}
     if unknown:
         raise ConfigError("--only", f"unknown {sorted(unknown)}; expected ik or one of "
                           f"{', '.join(names)}", "argument")
+    parts = (["ik"] if "ik" in wanted else []) + [n for n in names if n in wanted]
     out_dir = Path(out_dir)
+    if not fresh_process:
+        return [build_part(part, out_dir, config, quiet) for part in parts]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     written = []
+    for part in parts:     # in order: the compensators plan on the IK written before them
+        with ProcessPoolExecutor(max_workers=1,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            written.append(pool.submit(build_part, part, out_dir, config, quiet).result())
+    return written
+
+
+def build_part(part: str, out_dir: Path, config: ShipConfig, quiet: bool = False) -> Path:
+    """Train one file ("ik" or a scenario's compensator) into ``out_dir`` in this process,
+    BLAS single-threaded; returns its path."""
     n_episodes = len(config.training_seeds) * config.rounds + len(config.selection_seeds)
     with limit_blas_threads(1):
-        if "ik" in wanted:
-            written.append(train_ik(out_dir / IK_FILE, config))
-            if not quiet:
-                print(f"wrote {written[-1]}", file=sys.stderr)
-        for name in names:
-            if name not in wanted:
-                continue
+        if part == "ik":
+            path = train_ik(Path(out_dir) / IK_FILE, config)
+        else:
             with progress(total=len(config.training_seeds) * config.rounds,
-                          desc=f"compensator {name} (+{len(config.selection_seeds)} validation "
+                          desc=f"compensator {part} (+{len(config.selection_seeds)} validation "
                           f"runs; {n_episodes} in all)", quiet=quiet) as bar:
-                written.append(train_shipped_compensator(
-                    name, out_dir / f"compensator_{name}.npz", config,
-                    on_episode=lambda ep: bar.update(1)))
-            if not quiet:
-                print(f"wrote {written[-1]}", file=sys.stderr)
-    return written
+                path = train_shipped_compensator(part, Path(out_dir) / f"compensator_{part}.npz",
+                                                 config, on_episode=lambda ep: bar.update(1))
+    if not quiet:
+        print(f"wrote {path}", file=sys.stderr)
+    return path
 
 
 def compare(new_dir: Path, old_dir: Path, names) -> dict[str, str]:
@@ -314,7 +334,7 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["ShipConfig", "SEED_PLAN", "arithmetic_platform", "build", "compare",
+__all__ = ["ShipConfig", "SEED_PLAN", "arithmetic_platform", "build", "build_part", "compare",
            "compensator_scenarios", "platform_note", "recorded_platform", "shipped_files", "main"]
 
 if __name__ == "__main__":
