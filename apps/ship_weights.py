@@ -206,12 +206,13 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
     """Train every shipped file (or those named in ``only``: "ik" or scenario names) into
     ``out_dir``, the IK first; returns the paths written.
 
-    With ``fresh_process`` each file is trained in a fresh interpreter of its own (spawned, one
-    at a time), so that its bytes depend on the code, the settings and the platform only — not
-    on what the process ran before: measured, the standard compensator trained after the IK
-    networks in one process differed by 2.3e-10 from the one a fresh process makes (the last
-    bits of numpy's and OpenBLAS's kernels follow the heap's state, e.g. the arrays'
-    alignment). ``fresh_process=False`` trains in this process (tests)."""
+    With ``fresh_process`` each file is trained in a fresh interpreter of its own (one at a
+    time) with a fixed memory layout — address-space randomisation off (Linux's
+    ``ADDR_NO_RANDOMIZE``), ``PYTHONHASHSEED=0``, BLAS loaded single-threaded — so that its bytes depend on the code, the
+    settings and the platform only. Measured (the shortened standard recipe of the tests, 4 + 4
+    fresh processes): with randomisation on, two different results (3 : 1, ~1e-11 apart); off,
+    4 of 4 identical. The addresses decide the arrays' alignment, and some vectorised sum on the
+    run path follows it in its last bits. ``fresh_process=False`` trains in this process."""
     names = compensator_scenarios()
     wanted = set(only) if only else {"ik", *names}
     unknown = wanted - {"ik", *names}
@@ -220,17 +221,56 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
                           f"{', '.join(names)}", "argument")
     parts = (["ik"] if "ik" in wanted else []) + [n for n in names if n in wanted]
     out_dir = Path(out_dir)
-    if not fresh_process:
-        return [build_part(part, out_dir, config, quiet) for part in parts]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    train = build_part if not fresh_process else _build_part_in_fresh_process
+    # in order: the compensators plan on the IK written before them
+    return [train(part, out_dir, config, quiet) for part in parts]
 
-    written = []
-    for part in parts:     # in order: the compensators plan on the IK written before them
-        with ProcessPoolExecutor(max_workers=1,
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
-            written.append(pool.submit(build_part, part, out_dir, config, quiet).result())
-    return written
+
+_CHILD_ENV = {"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+"""A training process's fixed environment: the hash seed, and BLAS loaded single-threaded (the
+thread count a library is loaded with changes the memory layout, even when the training then
+runs on one thread: 2 threads at load gave other last bits)."""
+ADDR_NO_RANDOMIZE = 0x0040000
+"""Linux personality flag: no address-space layout randomisation (kept across ``exec``)."""
+
+
+def _no_address_randomisation() -> None:
+    """In a child before ``exec``: turn address randomisation off where Linux allows it (else,
+    e.g. on another system, nothing: the layout then varies and so may the last bits)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        current = libc.personality(0xFFFFFFFF)
+        if current != -1:
+            libc.personality(current | ADDR_NO_RANDOMIZE)
+    except (OSError, AttributeError):
+        pass
+
+
+_PART_MAIN = ("import pickle, sys\n"
+              "from apps.ship_weights import build_part\n"
+              "print(build_part(*pickle.load(sys.stdin.buffer)))")
+
+
+def _build_part_in_fresh_process(part: str, out_dir: Path, config: ShipConfig,
+                                 quiet: bool) -> Path:
+    """:func:`build_part` in a fresh interpreter with a fixed memory layout (see :func:`build`;
+    its progress on this process's stderr)."""
+    import pickle
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, **_CHILD_ENV,
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")]))}
+    res = subprocess.run([sys.executable, "-c", _PART_MAIN], env=env, stdout=subprocess.PIPE,
+                         input=pickle.dumps((part, str(out_dir), config, quiet)), check=False,
+                         preexec_fn=_no_address_randomisation)
+    if res.returncode != 0:
+        raise RuntimeError(f"training {part!r} failed in its process (exit {res.returncode}; "
+                           "its messages are above)")
+    return Path(res.stdout.decode().strip().splitlines()[-1])
 
 
 def build_part(part: str, out_dir: Path, config: ShipConfig, quiet: bool = False) -> Path:

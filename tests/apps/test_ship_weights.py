@@ -83,11 +83,11 @@ def _arrays(path):
 
 
 def test_the_command_gives_the_same_bytes_twice(tmp_path):
-    """Two builds of the shortened configuration write identical files (no wall times in the
-    metadata, the MPC's QP answer independent of the solver's warm state), and the comparison
-    names the arrays of a file that differs."""
-    a = sw.build(tmp_path / "a", QUICK, only=["ik", "standard"], quiet=True, fresh_process=False)
-    b = sw.build(tmp_path / "b", QUICK, only=["ik", "standard"], quiet=True, fresh_process=False)
+    """Two builds of the shortened configuration (each file in a fresh process) write identical
+    files (no wall times in the metadata, the MPC's QP answer independent of the solver's warm
+    state), and the comparison names the arrays of a file that differs."""
+    a = sw.build(tmp_path / "a", QUICK, only=["ik", "standard"], quiet=True)
+    b = sw.build(tmp_path / "b", QUICK, only=["ik", "standard"], quiet=True)
     names = [p.name for p in a]
     assert names == [p.name for p in b] == ["ik_weights.npz", "compensator_standard.npz"]
     assert sw.compare(tmp_path / "a", tmp_path / "b", names) == {n: "identical" for n in names}
@@ -126,18 +126,16 @@ sw.build(sys.argv[1], QUICK, only=["ik", "standard"], quiet=True)
 
 
 def test_a_fresh_process_gives_the_same_bytes(tmp_path):
-    """The command's build in a fresh process — each file in a spawned interpreter of its own,
-    another hash seed (the order of sets of strings), OpenBLAS asked for 2 threads, another
-    wall clock — writes the bytes of a build in this process: nothing of the process reaches
-    the weights (a time-seeded or unseeded generator, a set iterated into the data, BLAS
-    threads in a sum turn this red)."""
+    """The command run from a fresh process — another hash seed, OpenBLAS asked for 2 threads,
+    another wall clock, another history — writes the bytes of the same command run from this
+    process: nothing of the calling process reaches the weights (a time-seeded or unseeded
+    generator or BLAS threads in a sum turn this red)."""
     import os
     import subprocess
     import sys
     from pathlib import Path
 
-    here = sw.build(tmp_path / "here", QUICK, only=["ik", "standard"], quiet=True,
-                    fresh_process=False)
+    here = sw.build(tmp_path / "here", QUICK, only=["ik", "standard"], quiet=True)
     root = Path(__file__).resolve().parents[2]
     env = dict(os.environ, PYTHONHASHSEED="12345", OPENBLAS_NUM_THREADS="2",
                PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
