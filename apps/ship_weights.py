@@ -48,6 +48,7 @@ import numpy as np
 
 from ama_pin.bench.machine import cpuinfo, numpy_simd
 from ama_pin.control.factory import default_settings
+from ama_pin.control.kernel_module import KERNELS_DIR_ENV
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
@@ -208,7 +209,8 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
 
     With ``fresh_process`` each file is trained in a fresh interpreter of its own (one at a
     time) with a fixed memory layout — address-space randomisation off (Linux's
-    ``ADDR_NO_RANDOMIZE``), ``PYTHONHASHSEED=0``, BLAS loaded single-threaded — so that its bytes depend on the code, the
+    ``ADDR_NO_RANDOMIZE``), ``PYTHONHASHSEED=0``, BLAS loaded single-threaded, a fixed short
+    environment — so that its bytes depend on the code, the
     settings and the platform only. Measured (the shortened standard recipe of the tests, 4 + 4
     fresh processes): with randomisation on, two different results (3 : 1, ~1e-11 apart); off,
     4 of 4 identical. The addresses decide the arrays' alignment, and some vectorised sum on the
@@ -226,6 +228,10 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
     return [train(part, out_dir, config, quiet) for part in parts]
 
 
+_KEPT_ENV = ("PATH", "HOME", "TMPDIR", "LANG", "LC_ALL", "XDG_CACHE_HOME", "AMA_CACHE_DIR",
+             "NUMBA_CACHE_DIR", *ARITHMETIC_ENV)
+"""The only variables a training process inherits (its environment is part of its memory layout:
+the same command from a caller with a longer environment gave other last bits, ~1.5e-11)."""
 _CHILD_ENV = {"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1"}
 """A training process's fixed environment: the hash seed, and BLAS loaded single-threaded (the
@@ -250,8 +256,15 @@ def _no_address_randomisation() -> None:
 
 
 _PART_MAIN = ("import pickle, sys\n"
-              "from apps.ship_weights import build_part\n"
-              "print(build_part(*pickle.load(sys.stdin.buffer)))")
+              "from apps.ship_weights import build_part, ship_config\n"
+              "part, out, config, quiet = pickle.load(sys.stdin.buffer)\n"
+              "print(build_part(part, out, ship_config(config), quiet))")
+
+
+def ship_config(fields: dict) -> ShipConfig:
+    """A :class:`ShipConfig` from ``dataclasses.asdict`` of one (how it reaches a training
+    process: plain values, whatever module the caller's class was defined in)."""
+    return ShipConfig(**{**fields, "ik_settings": TrainSettings(**fields["ik_settings"])})
 
 
 def _build_part_in_fresh_process(part: str, out_dir: Path, config: ShipConfig,
@@ -262,10 +275,10 @@ def _build_part_in_fresh_process(part: str, out_dir: Path, config: ShipConfig,
     import subprocess
 
     root = Path(__file__).resolve().parents[1]
-    env = {**os.environ, **_CHILD_ENV,
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")]))}
+    env = {**{k: os.environ[k] for k in (*_KEPT_ENV, KERNELS_DIR_ENV) if k in os.environ},
+           **_CHILD_ENV, "PYTHONPATH": str(root)}
     res = subprocess.run([sys.executable, "-c", _PART_MAIN], env=env, stdout=subprocess.PIPE,
-                         input=pickle.dumps((part, str(out_dir), config, quiet)), check=False,
+                         input=pickle.dumps((part, str(out_dir), dataclasses.asdict(config), quiet)), check=False,
                          preexec_fn=_no_address_randomisation)
     if res.returncode != 0:
         raise RuntimeError(f"training {part!r} failed in its process (exit {res.returncode}; "

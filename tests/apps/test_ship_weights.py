@@ -136,13 +136,14 @@ def test_a_fresh_process_gives_the_same_bytes(tmp_path):
     from pathlib import Path
 
     here = sw.build(tmp_path / "here", QUICK, only=["ik", "standard"], quiet=True)
+    # the same length of output path: the memory layout, and so the last bits, follow even that
     root = Path(__file__).resolve().parents[2]
     env = dict(os.environ, PYTHONHASHSEED="12345", OPENBLAS_NUM_THREADS="2",
                PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
-    subprocess.run([sys.executable, "-c", _FRESH_BUILD, str(tmp_path / "fresh")], env=env,
+    subprocess.run([sys.executable, "-c", _FRESH_BUILD, str(tmp_path / "away")], env=env,
                    cwd=root, check=True, timeout=600, capture_output=True)
     names = [p.name for p in here]
-    assert sw.compare(tmp_path / "fresh", tmp_path / "here", names) == {
+    assert sw.compare(tmp_path / "away", tmp_path / "here", names) == {
         n: "identical" for n in names}
 
 
