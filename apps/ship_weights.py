@@ -51,7 +51,7 @@ from ama_pin.control.factory import default_settings
 from ama_pin.control.kernel_module import KERNELS_DIR_ENV
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
+from ama_pin.core.resources import PACKAGE_DATA, cache_subdir, shipped_weights_path
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
@@ -228,10 +228,12 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
     return [train(part, out_dir, config, quiet) for part in parts]
 
 
-_KEPT_ENV = ("PATH", "HOME", "TMPDIR", "LANG", "LC_ALL", "XDG_CACHE_HOME", "AMA_CACHE_DIR",
-             "NUMBA_CACHE_DIR", *ARITHMETIC_ENV)
-"""The only variables a training process inherits (its environment is part of its memory layout:
-the same command from a caller with a longer environment gave other last bits, ~1.5e-11)."""
+_KEPT_ENV = ("PATH", "HOME", "TMPDIR", "LANG", "LC_ALL", *ARITHMETIC_ENV)
+"""The only variables a training process inherits, besides the compiled kernels' folder (its
+environment is part of its memory layout: the same command from a caller with a longer
+environment gave other last bits, ~1.5e-11; a test's private cache folder, 2.3e-10). The user
+cache is not among them: the shipped files' trainings read the package's IK and write nothing
+there."""
 _CHILD_ENV = {"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
               "MKL_NUM_THREADS": "1"}
 """A training process's fixed environment: the hash seed, and BLAS loaded single-threaded (the
@@ -255,9 +257,10 @@ def _no_address_randomisation() -> None:
         pass
 
 
-_PART_MAIN = ("import pickle, sys\n"
+_PART_MAIN = ("import pickle, sys, tempfile\n"
               "from apps.ship_weights import build_part, ship_config\n"
-              "part, out, config, quiet = pickle.load(sys.stdin.buffer)\n"
+              "part, config, quiet = pickle.load(sys.stdin.buffer)\n"
+              "out = tempfile.mkdtemp(prefix='ama-ship-part-')\n"
               "print(build_part(part, out, ship_config(config), quiet))")
 
 
@@ -274,16 +277,35 @@ def _build_part_in_fresh_process(part: str, out_dir: Path, config: ShipConfig,
     import pickle
     import subprocess
 
+    import shutil
+
     root = Path(__file__).resolve().parents[1]
-    env = {**{k: os.environ[k] for k in (*_KEPT_ENV, KERNELS_DIR_ENV) if k in os.environ},
-           **_CHILD_ENV, "PYTHONPATH": str(root)}
-    res = subprocess.run([sys.executable, "-c", _PART_MAIN], env=env, stdout=subprocess.PIPE,
-                         input=pickle.dumps((part, str(out_dir), dataclasses.asdict(config), quiet)), check=False,
-                         preexec_fn=_no_address_randomisation)
-    if res.returncode != 0:
-        raise RuntimeError(f"training {part!r} failed in its process (exit {res.returncode}; "
+    env = {**{k: os.environ[k] for k in _KEPT_ENV if k in os.environ}, **_CHILD_ENV,
+           "PYTHONPATH": str(root),
+           KERNELS_DIR_ENV: os.environ.get(KERNELS_DIR_ENV) or str(cache_subdir("kernels"))}
+    # nothing of the caller's (its folders, its cache) reaches the process before it has
+    # trained: it writes into a temporary folder of its own, moved into out_dir here
+    # its three streams are pipes whoever calls (a terminal, a file or a test's capture would
+    # give its buffers other sizes); its messages are passed on as they come
+    child = subprocess.Popen([sys.executable, "-c", _PART_MAIN], env=env, cwd=root,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, preexec_fn=_no_address_randomisation)
+    child.stdin.write(pickle.dumps((part, dataclasses.asdict(config), quiet)))
+    child.stdin.close()
+    for chunk in iter(lambda: child.stderr.read1(4096), b""):
+        sys.stderr.write(chunk.decode(errors="replace"))
+        sys.stderr.flush()
+    out = child.stdout.read().decode()
+    if child.wait() != 0:
+        raise RuntimeError(f"training {part!r} failed in its process (exit {child.returncode}; "
                            "its messages are above)")
-    return Path(res.stdout.decode().strip().splitlines()[-1])
+    made = Path(out.strip().splitlines()[-1])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = Path(shutil.move(str(made), str(Path(out_dir) / made.name)))
+    shutil.rmtree(made.parent, ignore_errors=True)
+    if not quiet:
+        print(f"moved to {target}", file=sys.stderr)
+    return target
 
 
 def build_part(part: str, out_dir: Path, config: ShipConfig, quiet: bool = False) -> Path:
