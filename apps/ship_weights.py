@@ -210,7 +210,7 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
     With ``fresh_process`` each file is trained in a fresh interpreter of its own (one at a
     time) with a fixed memory layout — address-space randomisation off (Linux's
     ``ADDR_NO_RANDOMIZE``), ``PYTHONHASHSEED=0``, BLAS loaded single-threaded, a fixed short
-    environment — so that its bytes depend on the code, the
+    environment, pipes as its streams, its own output folder — so that its bytes depend on the code, the
     settings and the platform only. Measured (the shortened standard recipe of the tests, 4 + 4
     fresh processes): with randomisation on, two different results (3 : 1, ~1e-11 apart); off,
     4 of 4 identical. The addresses decide the arrays' alignment, and some vectorised sum on the
