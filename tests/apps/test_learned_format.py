@@ -62,7 +62,9 @@ def test_conversion_keeps_every_array_bit_identical(path, tmp_path):
         assert arrays and all(a.read(n) == b.read(n) for n in arrays)
     with np.load(new) as b, np.load(path) as c:
         assert json.loads(str(b[META_MEMBER])) == json.loads(str(c[META_MEMBER]))
-        for name in c.files:
+        for name in c.files:   # the provenance compared as JSON above (its text's key order
+            if name == META_MEMBER:  # is the writer's: the converter's or the trainer's)
+                continue
             assert c[name].dtype == b[name].dtype and np.array_equal(c[name], b[name])
 
 
