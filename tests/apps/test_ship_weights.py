@@ -132,7 +132,8 @@ def test_a_fresh_process_gives_the_same_bytes(tmp_path):
     """The command run from a fresh process — another hash seed, OpenBLAS asked for 2 threads,
     another wall clock, another history — writes the bytes of the same command run from this
     process: nothing of the calling process reaches the weights (a time-seeded or unseeded
-    generator or BLAS threads in a sum turn this red)."""
+    generator turns this red; so did the caller's environment before the training process got
+    a fixed one)."""
     import os
     import subprocess
     import sys
