@@ -21,6 +21,10 @@ validated on 50–59, ``python -m apps.ship_weights``), on
 - the paper's angle convention for Eq. 8 (``[controller] model = "nominal-vertical"``) beside
   the literal reading, for the controllers that need no weights;
 - input delays and torque-constant errors (:data:`DELAYS_S`, :data:`GAINS`): the margins.
+- on equal terms (section ``equal``): every controller tuned by ``ama tune`` on the nominal and
+  on the identified model (:data:`EQUAL_ROWS`), on the training path and the held-out twins of
+  :data:`EQUAL_COLUMNS` (other paths, twice the payload, an arm outside the family, Δq/T
+  velocity, a 10 ms delay, ±20 % torque constant, MuJoCo).
 
 The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import hashlib
 import json
 import sys
@@ -44,10 +49,12 @@ from ama_pin.control.kernels import numba_available
 from ama_pin.core.errors import AmaError
 from ama_pin.core.io import to_jsonable, write_bytes_atomic, write_text_atomic
 from ama_pin.core.protocols import Backend
+from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M
 from ama_pin.model.robot import load_arm
-from ama_pin.experiment.assemble import run_scenario
-from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
+from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
+from ama_pin.experiment.identified import ensure_identified_model
+from ama_pin.experiment.scenario import builtin_scenarios, load_scenario, with_controller_model
 from ama_pin.experiment.setup import resolve_settings
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, find_tuned
@@ -86,7 +93,13 @@ PATH_VARIANTS = {
 PLANT_VARIANTS = {
     "payload-0.6kg": "payload 0.6 kg (trained on 0.3 kg)",
     "links-x1.3": "link masses and inertias × 1.3 (trained on × 1.15)",
+    "outside-family": "a true arm outside the description's family (heavier forearm tube, "
+                      "0.25 kg, and elbow motor, 0.40 kg: not one scale on every link plus a "
+                      "wrist payload; the identification tests' arm, `real-world`'s)",
+    "mujoco": "the same plant integrated by MuJoCo (`[plant] engine = \"mujoco\"`)",
 }
+OUTSIDE_FAMILY_ARM = SCENARIO_DIR / "arms" / "real_world_arm.toml"
+"""The true arm of the ``outside-family`` plant variant."""
 DELAYS_S = (0.0, 0.005, 0.010, 0.020)
 GAINS = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
 LOST_M = LOST_LAST_1S_RMS_M
@@ -109,11 +122,17 @@ class RunSpec:
         online_learning: the compensator's online update on (True) or frozen.
         path: key of :data:`PATH_VARIANTS`.
         plant: "trained" or a key of :data:`PLANT_VARIANTS`.
-        sensor: "ideal" or "mit".
-        model: "" (the scenario's controller model) or another (``nominal-vertical``).
+        sensor: "ideal", "mit" or "difference" (the ideal sensor with the velocity Δq/T of the
+            encoder, ``[sensor] velocity = "difference"``).
+        model: "" (the scenario's controller model), another (``nominal-vertical``), or
+            "identified": the model identified on the base scenario's plant (one 20 s
+            excitation, :func:`~ama_pin.experiment.identified.ensure_identified_model`, stored
+            as a learned part), whatever the variant's plant.
         input_delay_s, torque_gain: the plant's actuator margins.
-        tuned: the controller's tuned settings of the base scenario (``ama tune`` at the
-            documented budget, found in the user cache) in place of its defaults.
+        tuned: the controller's tuned settings of the base scenario on the spec's model
+            (``ama tune [--model identified]`` at the documented budget, found in the user
+            cache) in place of its defaults (on the nominal model the shipped defaults are
+            those).
         fingerprint: code, data and weights the run belongs to (:func:`fingerprint`).
     """
 
@@ -220,13 +239,39 @@ def make_scenario(spec: RunSpec):
         "other-points": {"control_points_m": OTHER_POINTS_M}, "fast": {"duration_s": 3.5},
         "slow": {"duration_s": 7.0}}))
     plant = dataclasses.replace(plant, **_variant(spec.plant, {
-        "trained": {}, "payload-0.6kg": {"payload_kg": 0.6}, "links-x1.3": {"link_mass_scale": 1.3}}))
+        "trained": {}, "payload-0.6kg": {"payload_kg": 0.6}, "links-x1.3": {"link_mass_scale": 1.3},
+        "outside-family": {"description": str(OUTSIDE_FAMILY_ARM)},
+        "mujoco": {"engine": "mujoco"}}))
     plant = dataclasses.replace(plant, input_delay_s=spec.input_delay_s,
                                 torque_gain=spec.torque_gain)
-    ctl = dataclasses.replace(ctl, online_learning=spec.online_learning,
-                              model=spec.model or ctl.model)
+    ctl = dataclasses.replace(ctl, online_learning=spec.online_learning)
+    if spec.model and spec.model != "identified":
+        ctl = dataclasses.replace(ctl, model=spec.model)
     s = dataclasses.replace(s, reference=ref, plant=plant, controller=ctl)
+    if spec.model == "identified":
+        s = with_controller_model(s, str(identified_model(spec.scenario)))
+    if spec.sensor == "difference":
+        s = dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, velocity="difference"))
     return sensor_variant(s) if spec.sensor == "mit" else s
+
+
+@functools.lru_cache(maxsize=None)
+def identified_model(name: str) -> Path:
+    """The description identified on built-in ``name``'s plant (found in the user cache, else
+    identified now: a 20 s excitation and the consistent fit)."""
+    return ensure_identified_model(load_scenario(name), load_arm(), quiet=True)
+
+
+def base_scenario(spec: RunSpec):
+    """The unvaried scenario of a spec with its controllers' model: what was tuned on and
+    what the compensator was trained on."""
+    s = load_scenario(spec.scenario)
+    if spec.model == "identified":
+        return with_controller_model(s, str(identified_model(spec.scenario)))
+    if spec.model:
+        return dataclasses.replace(s, controller=dataclasses.replace(s.controller,
+                                                                     model=spec.model))
+    return s
 
 
 def run_job(spec: RunSpec) -> dict:
@@ -234,7 +279,10 @@ def run_job(spec: RunSpec) -> dict:
     arm = load_arm()
     scenario = make_scenario(spec)
     compensator = None
-    if spec.controller in COMPENSATED:  # the shipped weights of the training scenario, always
+    if spec.controller in COMPENSATED and spec.model == "identified":  # trained on that model
+        compensator = prepare_learned_parts(base_scenario(spec), spec.controller, arm,
+                                            train=False, quiet=True)
+    elif spec.controller in COMPENSATED:  # the shipped weights of the training scenario
         compensator = load_compensator(scenario.controller.compensator, arm)
     stand_in = spec.sensor == "mit" and not has_sensor_model()  # the stand-in encoder
     settings = tuned_settings(spec, scenario, arm) if spec.tuned else None
@@ -245,13 +293,27 @@ def run_job(spec: RunSpec) -> dict:
 
 
 def tuned_settings(spec: RunSpec, scenario, arm):
-    """The variant's settings with the tuned values of the base scenario (the tuning saw the
-    training path and plant only; the twins vary what it did not)."""
-    tuned = find_tuned(load_scenario(spec.scenario), spec.controller, DEFAULT_TRIALS, arm=arm)
+    """The variant's settings with the tuned values of the base scenario on the spec's model
+    (the tuning saw the training path and plant only; the twins vary what it did not)."""
+    tuned = find_tuned(base_scenario(spec), spec.controller, DEFAULT_TRIALS, arm=arm)
     if tuned is None:
+        model = f" --model {spec.model}" if spec.model else ""
         raise AmaError(f"no tuned settings of {spec.controller!r} on {spec.scenario!r}: run "
-                       f"`ama tune --controller {spec.controller} --scenario {spec.scenario}`")
+                       f"`ama tune --controller {spec.controller} --scenario {spec.scenario}"
+                       f"{model}`")
     return tuned.settings(resolve_settings(scenario, arm))
+
+
+def prepare(specs) -> None:
+    """What the runs of ``specs`` need and workers must not make at once: the identified
+    models, and the compensators trained on them (found in the cache or made now)."""
+    arm = load_arm()
+    done = set()
+    for spec in specs:
+        if spec.model != "identified" or spec.scenario in done:
+            continue
+        done.add(spec.scenario)
+        prepare_learned_parts(base_scenario(spec), "mpc+rbf", arm, quiet=True)  # one for all
 
 
 def has_sensor_model() -> bool:
@@ -261,17 +323,22 @@ def has_sensor_model() -> bool:
 
 # --- the jobs of each section -------------------------------------------------------------
 
-EQUAL_ROWS = tuple((c, True, True) for c in ("pid", "ofmpc", "mpc+rbf", "mpc+rbf+dob",
-                                              "ctc+rbf")) + (("mpc", True, False),)
-"""(controller, online learning, tuned) of the equal-terms table: every controller tuned by the
-same search at the same budget (``ama tune``), the paper's plain MPC as the paper's row."""
+EQUAL_CONTROLLERS = ("pid", "ofmpc", "mpc+rbf", "mpc+rbf+dob", "ctc+rbf", "mpc")
+"""The equal-terms table's controllers: every one tuned by the same search at the same budget
+(``ama tune``), the paper's plain MPC (not tuned) as the paper's row."""
+EQUAL_ROWS = tuple((c, m) for c in EQUAL_CONTROLLERS for m in ("", "identified"))
+"""(controller, model) of the equal-terms table: each controller on the scenario's (nominal)
+model with its shipped defaults (what ``ama tune`` gives on ``standard``), and on the model
+identified on the plant with the settings ``ama tune --model identified`` gives."""
 EQUAL_COLUMNS = (("training path", {}), ("reversed path", {"path": "reversed"}),
                  ("other points", {"path": "other-points"}),
                  ("payload 0.6 kg", {"plant": "payload-0.6kg"}),
+                 ("arm outside the family", {"plant": "outside-family"}),
+                 ("Δq/T velocity", {"sensor": "difference"}),
                  ("delay 10 ms", {"input_delay_s": 0.010}), ("torque × 0.8", {"torque_gain": 0.8}),
-                 ("torque × 1.2", {"torque_gain": 1.2}))
-"""The held-out twins of the equal-terms table (on ``standard``): what the tuning and the
-compensator's training did not see."""
+                 ("torque × 1.2", {"torque_gain": 1.2}), ("MuJoCo", {"plant": "mujoco"}))
+"""The held-out twins of the equal-terms table (on ``standard``): what neither the tuning, nor
+the compensator's training, nor the identification saw."""
 
 SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
 """In run order (the sweep runs its jobs in order): the most important first."""
@@ -287,8 +354,13 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
     on and off on ``standard`` (training path and held-out variants); elsewhere on only."""
     online = tuple(r for r in ROWS if r[1])
     if section == "equal":
-        return [RunSpec(scenario="standard", controller=c, online_learning=o, tuned=t, seed=s,
-                        **kw) for _, kw in EQUAL_COLUMNS for c, o, t in EQUAL_ROWS for s in seeds]
+        # every cell's first half of the seeds before any second half (a cut run still covers
+        # every cell), the nominal-model rows first
+        rows = sorted(EQUAL_ROWS, key=lambda r: r[1] == "identified")
+        halves = (tuple(seeds)[:(len(seeds) + 1) // 2], tuple(seeds)[(len(seeds) + 1) // 2:])
+        return [RunSpec(scenario="standard", controller=c, model=m, tuned=_equal_tuned(c, m),
+                        seed=s, **kw) for half in halves for c, m in rows
+                for _, kw in EQUAL_COLUMNS for s in half]
     if section == "fair":
         return _rows({"scenario": "standard"}, seeds)
     if section == "heldout":
@@ -457,20 +529,42 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     return lines
 
 
+_EQUAL_TEXT = {
+    "reversed path": "the training path run backwards",
+    "other points": "another cubic Bézier",
+    "payload 0.6 kg": "twice the payload (all trained, tuned and identified on 0.3 kg)",
+    "arm outside the family": PLANT_VARIANTS["outside-family"],
+    "Δq/T velocity": "the joint velocity from encoder differences (`[sensor] velocity = "
+                     "\"difference\"`), all else as trained",
+    "delay 10 ms": "the command reaches the joints 10 ms late",
+    "torque × 0.8": "the joints receive 0.8 × the command (a torque-constant error)",
+    "torque × 1.2": "1.2 × the command",
+    "MuJoCo": "the same plant integrated by MuJoCo (`[plant] engine = \"mujoco\"`), a world "
+              "we did not write",
+}
+"""What each twin of the equal-terms table varies (the doc's column legend)."""
+
+
+def _equal_tuned(controller: str, model: str) -> bool:
+    """Whether an equal-terms row looks its tuned settings up: on the identified model (on the
+    nominal one the shipped defaults are the tuned settings; the paper's MPC is not tuned)."""
+    return controller != "mpc" and model == "identified"
+
+
 def equal_table(cells) -> list[str]:
-    """Rows = the tuned controllers and the paper's MPC, columns = the held-out twins."""
-    lines = ["| controller | " + " | ".join(t for t, _ in EQUAL_COLUMNS) + " |",
-             "|---|" + "---|" * len(EQUAL_COLUMNS)]
-    for ctrl, online, tuned in EQUAL_ROWS:
-        label = f"{ctrl} (tuned)" if tuned else f"{ctrl} (the paper's)"
-        txt = [_triple(lookup(cells, scenario="standard", controller=ctrl, online_learning=online,
-                              tuned=tuned, **kw)) for _, kw in EQUAL_COLUMNS]
-        lines.append(f"| {label} | " + " | ".join(txt) + " |")
+    """Rows = (controller, model), columns = the held-out twins."""
+    lines = ["| controller | model | " + " | ".join(t for t, _ in EQUAL_COLUMNS) + " |",
+             "|---|---|" + "---|" * len(EQUAL_COLUMNS)]
+    for ctrl, model in EQUAL_ROWS:
+        label = f"{ctrl} (the paper's)" if ctrl == "mpc" else ctrl
+        txt = [_triple(lookup(cells, scenario="standard", controller=ctrl, model=model,
+                              tuned=_equal_tuned(ctrl, model), **kw)) for _, kw in EQUAL_COLUMNS]
+        lines.append(f"| {label} | {model or 'nominal'} | " + " | ".join(txt) + " |")
     return lines
 
 
 def _equal_planned() -> bool:
-    return any(json.loads(k).get("tuned") for k in PLANNED)
+    return any(json.loads(k).get("model") == "identified" for k in PLANNED)
 
 
 def table6(cells, kw) -> list[str]:
@@ -533,9 +627,11 @@ def markdown(cells, meta) -> str:
              f"worst** [mm]; \"lost\" counts runs whose last-second RMS exceeds {LOST_M * 1e3:.0f}"
              " mm (or that failed).",
              "- **Rows**: `ofmpc` (MPC + input-disturbance observer, no RBF) and `pid` (PID + "
-             "the model's gravity) are the fair baselines; `mpc` is the paper's plain MPC; the "
-             "compensated controllers run with the shipped weights of the scenario, with the "
-             "online update on and **frozen** (`[controller] online_learning = false`).",
+             "the model's gravity) are the fair baselines; `mpc` is the paper's plain MPC (the "
+             "paper's settings); every other controller runs its shipped defaults (what `ama "
+             "tune` gives on `standard`); the compensated controllers run with the shipped "
+             "weights of the scenario, with the online update on and **frozen** (`[controller] "
+             "online_learning = false`).",
              "- **Violations** are counted on each controller's own command before any clip; "
              "\"loop clips\" counts the steps the loop's last-line clamp changed.",
              "- **Steps on a limit**: share of control steps with any joint's \\|Δu\\| (or "
@@ -545,16 +641,28 @@ def markdown(cells, meta) -> str:
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
              f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
     if _equal_planned():
-        lines += ["## 0. On equal terms — every controller tuned the same way, held-out twins",
-                  "", "Each controller with the settings `ama tune` gives on `standard` at the "
-                  f"documented budget ({DEFAULT_TRIALS} trials: the same TPE search over its own "
-                  "settings, the same objective and limit rule — what the motors receive —, "
+        lines += ["## 0. On equal terms — every controller tuned the same way, on two models, "
+                  "held-out twins", "",
+                  "Every controller tuned by `ama tune` at the same budget "
+                  f"({DEFAULT_TRIALS} trials: the same TPE search over its own settings, the "
+                  "same objective and limit rule — what the motors receive —, each seed's "
+                  "margin twin (5 ms more delay, torque constant × 1.1) required to survive, "
                   "training seeds 30–33, selection seeds 40–43; docs/controllers.md); the "
-                  "paper's plain MPC as the paper's row. The compensated controllers run on "
-                  "the shipped weights of `standard`. The twins vary what neither the tuning "
-                  "nor the compensator's training saw: the path (reversed, other points), the "
-                  "payload (0.6 kg, trained on 0.3 kg), a 10 ms input delay and a ±20 % torque "
-                  "constant.", ""]
+                  "paper's plain MPC (not tuned, the paper's settings) as the paper's row.", "",
+                  "- **Model `nominal`**: the paper's Eq. 8 model, which `standard`'s "
+                  "controllers know; every controller with its shipped defaults (what `ama "
+                  "tune` gives on `standard`); the compensated controllers on the shipped "
+                  "weights of `standard`.",
+                  "- **Model `identified`**: the description identified on `standard`'s plant "
+                  "from one 20 s closed-loop excitation (`ama identify --excite`: every body "
+                  "fitted physically consistent, the description as a prior; docs/identify.md)"
+                  ", stored as a learned part; every controller with the settings `ama tune "
+                  "--model identified` gives; the compensated controllers on a compensator "
+                  "trained on that model (the first-use recipe).",
+                  "- **Columns**: the training path, then twins that vary what neither the "
+                  "tuning, nor the compensator's training, nor the identification saw — "
+                  + "; ".join(f"{t}: {_EQUAL_TEXT[t]}" for t, _ in EQUAL_COLUMNS[1:]) + ".",
+                  ""]
         lines += equal_table(cells) + [""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
     lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
@@ -564,11 +672,12 @@ def markdown(cells, meta) -> str:
         return "\n".join(lines) + "\n"
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
               "The compensators were trained on the training path and plant only.", ""]
-    for key, text in {**PATH_VARIANTS, **PLANT_VARIANTS}.items():
+    section2 = {k: PLANT_VARIANTS[k] for k in ("payload-0.6kg", "links-x1.3")}
+    for key, text in {**PATH_VARIANTS, **section2}.items():
         lines.append(f"- `{key}`: {text}")
     lines.append("")
     cols = [(f"`{p}`", {"scenario": "standard", "path": p}) for p in PATH_VARIANTS]
-    cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in PLANT_VARIANTS]
+    cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in section2]
     lines += matrix_table(cells, cols) + [""]
     lines += ["## 3. Realistic sensing — the motors' own sensor", "",
               SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
@@ -686,9 +795,10 @@ def readme_table(cells, meta) -> str:
     heavier payload, MIT sensor)."""
     if _equal_planned():
         return "\n".join([f"`standard` scenario, every controller tuned by `ama tune` at the same "
-                          f"budget, held-out seeds {_span(meta['seeds'])}, Cartesian RMS of the "
-                          "wrist centre, mean / p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, "
-                          "MPC + RBF 9.6 mm):", ""] + equal_table(cells))
+                          "budget on the model it runs with, held-out seeds "
+                          f"{_span(meta['seeds'])}, Cartesian RMS of the wrist centre, mean / "
+                          "p95 / worst [mm] (paper, Table 5: MPC 34.9 mm, MPC + RBF 9.6 mm):",
+                          ""] + equal_table(cells))
     cols = [("training path", {"scenario": "standard"}),
             ("reversed path", {"scenario": "standard", "path": "reversed"}),
             ("other points", {"scenario": "standard", "path": "other-points"}),
@@ -789,6 +899,7 @@ def main(argv=None) -> int:
         n_run, n_reused, wall_s = 0, len(records), 0.0
     else:
         try:
+            prepare(specs)
             summary = run_sweep(run_job, specs, out_path=args.runs, workers=args.workers,
                                 desc="paper tables")
         except AmaError as exc:
