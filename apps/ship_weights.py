@@ -6,8 +6,9 @@
                                              # for byte with the shipped files (exit 1 on a difference)
     python -m apps.ship_weights --only ik,standard --out /tmp/w   # some files, elsewhere
 
-What it trains, in this order, with single-threaded BLAS throughout (``limit_blas_threads(1)``),
-so that the bytes depend only on the code, the seeds and the defaults:
+What it trains, in this order, each file in a fresh process of its own and with single-threaded
+BLAS throughout (``limit_blas_threads(1)``), so that the bytes depend only on the code, the
+seeds, the defaults and the platform:
 
 1. the IK networks: ``train_rbf_ik(arm, TrainSettings())`` — the ``ama train-ik`` defaults
    ((ρ, z) input, sample seed 0) — written first, so that the compensators' episodes plan their
@@ -20,6 +21,11 @@ so that the bytes depend only on the code, the seeds and the defaults:
    written into its metadata beside the seed plan (training, selection, measured and held-out
    seeds, disjoint). Nothing here runs a measured (0–2) or held-out (200–219) seed.
 
+Each file's metadata also record the platform it was built on (:func:`arithmetic_platform`:
+CPU and SIMD flags, numpy's dispatch, the bundled OpenBLAS builds, library versions): on an
+equal platform a rebuild gives the same bytes; on another, ``--check`` says so beside a
+difference, which is then one of rounding (the tolerance in docs/simulation.md).
+
 The library never writes into the package on its own (``ama train-ik`` / ``ama train-comp`` write
 to the user cache unless told otherwise); this app is the deliberate retraining of the shipped
 files. Timing fields (training wall time) are left out of the metadata, so that two runs of the
@@ -31,17 +37,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.metadata
+import os
+import platform
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ama_pin.bench.machine import cpuinfo, numpy_simd
 from ama_pin.control.factory import default_settings
+from ama_pin.control.kernel_module import KERNELS_DIR_ENV
 from ama_pin.core.cache import save_learned
 from ama_pin.core.errors import AmaError, ConfigError
 from ama_pin.core.progress import progress
-from ama_pin.core.resources import PACKAGE_DATA, shipped_weights_path
+from ama_pin.core.resources import PACKAGE_DATA, cache_subdir, shipped_weights_path
 from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
 from ama_pin.planning.ik.store import ik_key
@@ -103,6 +114,46 @@ def shipped_files() -> list[str]:
     return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
 
 
+ARITHMETIC_LIBRARIES = ("numpy", "scipy", "pin", "proxsuite", "numba", "llvmlite")
+"""Distributions whose version decides the last bits of a training (absent ones are named so)."""
+ARITHMETIC_ENV = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES")
+"""Environment variables that change which SIMD kernels numpy and OpenBLAS run."""
+
+
+def arithmetic_platform() -> dict:
+    """What the bytes of a training depend on besides the code, the seeds and the settings: the
+    CPU (its model and SIMD flags choose OpenBLAS's kernels, numpy's dispatch and the compiled
+    control step's vector width), numpy's SIMD dispatch, the Python and library versions and
+    the environment variables that override the kernel choice (JSON-able; no load, no time).
+
+    Two trainings on equal platforms give the same bytes (tests/apps/test_ship_weights.py);
+    on different ones, the tolerance of docs/simulation.md applies."""
+    versions = {}
+    for dist in ARITHMETIC_LIBRARIES:
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = None
+    return {"python": platform.python_version(), "machine": platform.machine(),
+            "cpu": cpuinfo(), "numpy_simd": numpy_simd().get("found", []),
+            "versions": versions, "blas": _blas_builds(),
+            "env": {k: os.environ[k] for k in ARITHMETIC_ENV if k in os.environ}}
+
+
+def _blas_builds() -> dict:
+    """The BLAS that numpy and scipy were built with (their wheels each bundle an OpenBLAS)."""
+    import scipy
+
+    out = {}
+    for name, module in (("numpy", np), ("scipy", scipy)):
+        try:
+            blas = module.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        except (TypeError, KeyError):       # an old release without the dict mode
+            blas = {}
+        out[name] = blas.get("openblas configuration") or blas.get("name")
+    return out
+
+
 def _without_timing(obj):
     """``obj`` without its wall-time fields (``seconds``): they differ from run to run."""
     if isinstance(obj, dict):
@@ -122,7 +173,8 @@ def train_ik(path: Path, config: ShipConfig) -> Path:
     """Train the IK networks with ``config.ik_settings`` and write them to ``path``."""
     arm = load_arm()
     ik, _ = train_rbf_ik(arm, config.ik_settings)
-    ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY}
+    ik.meta = {**_without_timing(ik.meta), "generated_by": GENERATED_BY,
+               "platform": arithmetic_platform()}
     return save_learned(path, ik_key(arm.description), ik.save)
 
 
@@ -138,7 +190,7 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
     rms = [run_scenario(scenario, VALIDATION_CONTROLLER, seed, arm=arm,
                         compensator=comp).metrics["rms_cartesian_m"]
            for seed in config.selection_seeds]
-    meta = {**comp.meta, "generated_by": GENERATED_BY,
+    meta = {**comp.meta, "generated_by": GENERATED_BY, "platform": arithmetic_platform(),
             "seed_plan": {k: list(v) for k, v in SEED_PLAN.items()},
             "recipe": {"training_seeds": list(config.training_seeds), "rounds": rounds,
                        "window": config.window, "bootstrap": False,
@@ -156,35 +208,128 @@ def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_epis
                         lambda tmp: comp.save(tmp, meta))
 
 
-def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False) -> list[Path]:
+def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bool = False,
+          fresh_process: bool = True) -> list[Path]:
     """Train every shipped file (or those named in ``only``: "ik" or scenario names) into
-    ``out_dir``; returns the paths written."""
+    ``out_dir``, the IK first; returns the paths written.
+
+    With ``fresh_process`` each file is trained in a fresh interpreter of its own (one at a
+    time) with a fixed memory layout — address-space randomisation off (Linux's
+    ``ADDR_NO_RANDOMIZE``), ``PYTHONHASHSEED=0``, BLAS loaded single-threaded, a fixed short
+    environment, pipes as its streams, its own output folder — so that its bytes depend on the code, the
+    settings and the platform only. Measured (the shortened standard recipe of the tests, 4 + 4
+    fresh processes): with randomisation on, two different results (3 : 1, ~1e-11 apart); off,
+    4 of 4 identical. The addresses decide the arrays' alignment, and some vectorised sum on the
+    run path follows it in its last bits. ``fresh_process=False`` trains in this process."""
     names = compensator_scenarios()
     wanted = set(only) if only else {"ik", *names}
     unknown = wanted - {"ik", *names}
     if unknown:
         raise ConfigError("--only", f"unknown {sorted(unknown)}; expected ik or one of "
                           f"{', '.join(names)}", "argument")
+    parts = (["ik"] if "ik" in wanted else []) + [n for n in names if n in wanted]
     out_dir = Path(out_dir)
-    written = []
+    train = build_part if not fresh_process else _build_part_in_fresh_process
+    # in order: the compensators plan on the IK written before them
+    return [train(part, out_dir, config, quiet) for part in parts]
+
+
+_KEPT_ENV = ("PATH", "HOME", "TMPDIR", "LANG", "LC_ALL", *ARITHMETIC_ENV)
+"""The only variables a training process inherits, besides the compiled kernels' folder (its
+environment is part of its memory layout: the same command from a caller with a longer
+environment gave other last bits, ~1.5e-11; a test's private cache folder, 2.3e-10). The user
+cache is not among them: the shipped files' trainings read the package's IK and write nothing
+there."""
+_CHILD_ENV = {"PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+"""A training process's fixed environment: the hash seed, and BLAS loaded single-threaded (the
+thread count a library is loaded with changes the memory layout, even when the training then
+runs on one thread: 2 threads at load gave other last bits)."""
+ADDR_NO_RANDOMIZE = 0x0040000
+"""Linux personality flag: no address-space layout randomisation (kept across ``exec``)."""
+
+
+def _no_address_randomisation() -> None:
+    """In a child before ``exec``: turn address randomisation off where Linux allows it (else,
+    e.g. on another system, nothing: the layout then varies and so may the last bits)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        current = libc.personality(0xFFFFFFFF)
+        if current != -1:
+            libc.personality(current | ADDR_NO_RANDOMIZE)
+    except (OSError, AttributeError):
+        pass
+
+
+_PART_MAIN = ("import pickle, sys, tempfile\n"
+              "from apps.ship_weights import build_part, ship_config\n"
+              "part, config, quiet = pickle.load(sys.stdin.buffer)\n"
+              "out = tempfile.mkdtemp(prefix='ama-ship-part-')\n"
+              "print(build_part(part, out, ship_config(config), quiet))")
+
+
+def ship_config(fields: dict) -> ShipConfig:
+    """A :class:`ShipConfig` from ``dataclasses.asdict`` of one (how it reaches a training
+    process: plain values, whatever module the caller's class was defined in)."""
+    return ShipConfig(**{**fields, "ik_settings": TrainSettings(**fields["ik_settings"])})
+
+
+def _build_part_in_fresh_process(part: str, out_dir: Path, config: ShipConfig,
+                                 quiet: bool) -> Path:
+    """:func:`build_part` in a fresh interpreter with a fixed memory layout (see :func:`build`;
+    its progress on this process's stderr)."""
+    import pickle
+    import subprocess
+
+    import shutil
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**{k: os.environ[k] for k in _KEPT_ENV if k in os.environ}, **_CHILD_ENV,
+           "PYTHONPATH": str(root),
+           KERNELS_DIR_ENV: os.environ.get(KERNELS_DIR_ENV) or str(cache_subdir("kernels"))}
+    # nothing of the caller's (its folders, its cache) reaches the process before it has
+    # trained: it writes into a temporary folder of its own, moved into out_dir here
+    # its three streams are pipes whoever calls (a terminal, a file or a test's capture would
+    # give its buffers other sizes); its messages are passed on as they come
+    child = subprocess.Popen([sys.executable, "-c", _PART_MAIN], env=env, cwd=root,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, preexec_fn=_no_address_randomisation)
+    child.stdin.write(pickle.dumps((part, dataclasses.asdict(config), quiet)))
+    child.stdin.close()
+    for chunk in iter(lambda: child.stderr.read1(4096), b""):
+        sys.stderr.write(chunk.decode(errors="replace"))
+        sys.stderr.flush()
+    out = child.stdout.read().decode()
+    if child.wait() != 0:
+        raise RuntimeError(f"training {part!r} failed in its process (exit {child.returncode}; "
+                           "its messages are above)")
+    made = Path(out.strip().splitlines()[-1])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = Path(shutil.move(str(made), str(Path(out_dir) / made.name)))
+    shutil.rmtree(made.parent, ignore_errors=True)
+    if not quiet:
+        print(f"moved to {target}", file=sys.stderr)
+    return target
+
+
+def build_part(part: str, out_dir: Path, config: ShipConfig, quiet: bool = False) -> Path:
+    """Train one file ("ik" or a scenario's compensator) into ``out_dir`` in this process,
+    BLAS single-threaded; returns its path."""
     n_episodes = len(config.training_seeds) * config.rounds + len(config.selection_seeds)
     with limit_blas_threads(1):
-        if "ik" in wanted:
-            written.append(train_ik(out_dir / IK_FILE, config))
-            if not quiet:
-                print(f"wrote {written[-1]}", file=sys.stderr)
-        for name in names:
-            if name not in wanted:
-                continue
+        if part == "ik":
+            path = train_ik(Path(out_dir) / IK_FILE, config)
+        else:
             with progress(total=len(config.training_seeds) * config.rounds,
-                          desc=f"compensator {name} (+{len(config.selection_seeds)} validation "
+                          desc=f"compensator {part} (+{len(config.selection_seeds)} validation "
                           f"runs; {n_episodes} in all)", quiet=quiet) as bar:
-                written.append(train_shipped_compensator(
-                    name, out_dir / f"compensator_{name}.npz", config,
-                    on_episode=lambda ep: bar.update(1)))
-            if not quiet:
-                print(f"wrote {written[-1]}", file=sys.stderr)
-    return written
+                path = train_shipped_compensator(part, Path(out_dir) / f"compensator_{part}.npz",
+                                                 config, on_episode=lambda ep: bar.update(1))
+    if not quiet:
+        print(f"wrote {path}", file=sys.stderr)
+    return path
 
 
 def compare(new_dir: Path, old_dir: Path, names) -> dict[str, str]:
@@ -218,6 +363,29 @@ def _difference(new: Path, old: Path) -> str:
     return ", ".join(parts) or "archive bytes only"
 
 
+def recorded_platform(path: Path) -> dict | None:
+    """The platform recorded in a weights file's metadata (None: not recorded)."""
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        key = "meta_json" if "meta_json" in data.files else "meta"
+        return json.loads(str(data[key])).get("platform") if key in data.files else None
+
+
+def platform_note(shipped: Path, verdict: str) -> str:
+    """For a file that differs: whether the ``shipped`` one was built on this platform (then
+    the code changed the arithmetic) or on another (then rounding differences are expected)."""
+    if not verdict.startswith("differs"):
+        return ""
+    recorded = recorded_platform(shipped)
+    if recorded is None:
+        return " (no platform recorded in the shipped file: the code's or the platform's)"
+    if recorded == arithmetic_platform():
+        return " (built on this platform: the code's arithmetic changed)"
+    return (" (built on another platform or library versions: rounding differences are "
+            "expected, docs/simulation.md)")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true",
@@ -236,7 +404,8 @@ def main(argv=None) -> int:
                 result = compare(Path(tmp), shipped_weights_path(IK_FILE).parent,
                                  [p.name for p in written])
             for name, verdict in result.items():
-                print(f"{name}: {verdict}")
+                print(f"{name}: {verdict}"
+                      f"{platform_note(shipped_weights_path(name), verdict)}")
             return 0 if all(v == "identical" for v in result.values()) else 1
         out = Path(args.out) if args.out else PACKAGE_DATA
         build(out, only=only, quiet=args.quiet)
@@ -246,8 +415,8 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["ShipConfig", "SEED_PLAN", "build", "compare", "compensator_scenarios",
-           "shipped_files", "main"]
+__all__ = ["ShipConfig", "SEED_PLAN", "arithmetic_platform", "build", "build_part", "compare",
+           "compensator_scenarios", "platform_note", "recorded_platform", "shipped_files", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

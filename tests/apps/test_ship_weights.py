@@ -1,5 +1,7 @@
 """The shipped weights are what `python -m apps.ship_weights` makes: metadata name the seeds and
-the code's defaults, and the command gives the same bytes twice (on a shortened configuration)."""
+the code's defaults, the command gives the same bytes twice (on a shortened configuration, in
+this process and in a fresh one), and (slow) a rebuild of the standard compensator is the
+shipped file byte for byte on the platform that built it."""
 
 from __future__ import annotations
 
@@ -82,9 +84,9 @@ def _arrays(path):
 
 
 def test_the_command_gives_the_same_bytes_twice(tmp_path):
-    """Two builds of the shortened configuration write identical files (no wall times in the
-    metadata, the MPC's QP answer independent of the solver's warm state), and the comparison
-    names the arrays of a file that differs."""
+    """Two builds of the shortened configuration (each file in a fresh process) write identical
+    files (no wall times in the metadata, the MPC's QP answer independent of the solver's warm
+    state), and the comparison names the arrays of a file that differs."""
     a = sw.build(tmp_path / "a", QUICK, only=["ik", "standard"], quiet=True)
     b = sw.build(tmp_path / "b", QUICK, only=["ik", "standard"], quiet=True)
     names = [p.name for p in a]
@@ -101,3 +103,65 @@ def test_the_command_gives_the_same_bytes_twice(tmp_path):
     np.savez(tmp_path / "b" / names[1], **arrays)
     verdict = sw.compare(tmp_path / "a", tmp_path / "b", names)[names[1]]
     assert verdict.startswith("differs") and "net_weights max |Δ| 0.001" in verdict
+
+
+def test_check_says_whether_a_differing_file_was_built_on_this_platform(tmp_path):
+    """A difference in a file recorded on this platform is the code's; in one recorded on
+    another, rounding; in one without a record, either; an identical file gets no note."""
+    here, other = tmp_path / "here.npz", tmp_path / "other.npz"
+    np.savez(here, meta=np.array(json.dumps({"platform": sw.arithmetic_platform()})))
+    np.savez(other, meta=np.array(json.dumps({"platform": {**sw.arithmetic_platform(),
+                                                           "python": "2.7"}})))
+    assert "this platform" in sw.platform_note(here, "differs: w max |Δ| 1e-9")
+    assert "another platform" in sw.platform_note(other, "differs: w max |Δ| 1e-9")
+    assert sw.platform_note(other, "identical") == ""
+    bare = tmp_path / "bare.npz"
+    np.savez(bare, meta=np.array(json.dumps({})))
+    assert "no platform recorded" in sw.platform_note(bare, "differs: w max |Δ| 1e-9")
+
+
+_FRESH_BUILD = """
+import sys
+from tests.apps.test_ship_weights import QUICK
+from apps import ship_weights as sw
+sw.build(sys.argv[1], QUICK, only=["ik", "standard"], quiet=True)
+"""
+
+
+def test_a_fresh_process_gives_the_same_bytes(tmp_path):
+    """The command run from a fresh process — another hash seed, OpenBLAS asked for 2 threads,
+    another wall clock, another history — writes the bytes of the same command run from this
+    process: nothing of the calling process reaches the weights (a time-seeded or unseeded
+    generator turns this red; so did the caller's environment before the training process got
+    a fixed one)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = sw.build(tmp_path / "here", QUICK, only=["ik", "standard"], quiet=True)
+    # the same length of output path: the memory layout, and so the last bits, follow even that
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, PYTHONHASHSEED="12345", OPENBLAS_NUM_THREADS="2",
+               PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    subprocess.run([sys.executable, "-c", _FRESH_BUILD, str(tmp_path / "away")], env=env,
+                   cwd=root, check=True, timeout=600, capture_output=True)
+    names = [p.name for p in here]
+    assert sw.compare(tmp_path / "away", tmp_path / "here", names) == {
+        n: "identical" for n in names}
+
+
+@pytest.mark.slow
+def test_a_rebuild_of_the_standard_compensator_is_the_shipped_file(tmp_path):
+    """The standard compensator rebuilt by the shipped recipe (40 training episodes from plain
+    MPC, 10 validation runs, on the shipped IK) is the shipped file byte for byte — on the
+    platform recorded in it (CPU, SIMD dispatch, library versions); elsewhere the bytes differ
+    by rounding (the tolerance of docs/simulation.md) and the test says so and skips."""
+    name = "compensator_standard.npz"
+    recorded = sw.recorded_platform(shipped_weights_path(name))
+    if recorded != sw.arithmetic_platform():
+        pytest.skip(f"{name} was built on another platform ({recorded}); "
+                    f"this one is {sw.arithmetic_platform()}")
+    written = sw.build(tmp_path, only=["standard"], quiet=True)
+    assert [p.name for p in written] == [name]
+    assert sw.compare(tmp_path, shipped_weights_path(name).parent, [name]) == {name: "identical"}
