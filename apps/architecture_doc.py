@@ -49,7 +49,8 @@ The modules of the package `runs` that this layout replaced, and their homes now
 
 | before (runs/…) | now |
 |---|---|
-| scenario.py, loop.py, metrics.py, pacing.py, sweep.py, training.py, excite.py, weights.py | `experiment/` (same names) |
+| scenario.py, loop.py, metrics.py, pacing.py, sweep.py, excite.py | `experiment/` (same names) |
+| training.py, weights.py | `experiment/compensators.py` (the compensator as a learned part: key, store, training) |
 | episode.py, build.py | `experiment/episode.py` (`run_episode(setup)`) and `experiment/setup.py` (`RunSetup` and the rules that fill it: settings, reference, plant, sensor, backend) |
 | runner.py | `experiment/assemble.py` (`assemble`, `prepare_learned_parts`, `run_scenario`) |
 | outputs.py, mcap_log.py, log_channels.py | `records/` (same names); `RunLog` and `wrist_trace_m` of the former loop → `records/run_log.py` |

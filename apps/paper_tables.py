@@ -58,8 +58,8 @@ from ama_pin.experiment.scenario import builtin_scenarios, load_scenario, with_c
 from ama_pin.experiment.setup import resolve_settings
 from ama_pin.experiment.sweep import job_id, read_records, run_sweep
 from ama_pin.experiment.tuning import DEFAULT_TRIALS, find_tuned
-from ama_pin.experiment.training import HELD_OUT_SEEDS
-from ama_pin.experiment.weights import compensator_path, load_compensator
+from ama_pin.experiment.compensators import HELD_OUT_SEEDS
+from ama_pin.experiment.compensators import compensator_path, load_compensator
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "results" / "paper_tables"

@@ -60,8 +60,8 @@ from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.setup import resolve_settings
-from ama_pin.experiment.weights import compensator_key
-from ama_pin.experiment.training import (
+from ama_pin.experiment.compensators import compensator_key
+from ama_pin.experiment.compensators import (
     DEFAULT_ROUNDS,
     DEFAULT_TRAINING_SEEDS,
     DEFAULT_WINDOW,

@@ -29,10 +29,10 @@ from ama_pin.core.threads import limit_blas_threads
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import load_scenario
-from ama_pin.experiment.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
+from ama_pin.experiment.compensators import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
                                    HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS,
                                    train_compensator)
-from ama_pin.experiment.weights import load_compensator
+from ama_pin.experiment.compensators import load_compensator
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "docs" / "results" / "world_tracking"
 CONTROLLERS = ("mpc+rbf+dob", "mpc+rbf")

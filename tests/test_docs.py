@@ -216,7 +216,7 @@ def test_the_cache_keys_shown_are_those_of_the_example_files():
     from ama_pin.planning.ik.store import ik_key
     from ama_pin.experiment.scenario import load_scenario
     from ama_pin.experiment.setup import resolve_settings
-    from ama_pin.experiment.weights import compensator_key
+    from ama_pin.experiment.compensators import compensator_key
 
     examples = ROOT / "docs" / "examples"
     arm = load_arm(examples / "my_arm.toml")

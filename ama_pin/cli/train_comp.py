@@ -10,7 +10,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.progress import progress
 from ama_pin.experiment.identified import resolve_model
 from ama_pin.experiment.scenario import load_scenario
-from ama_pin.experiment.training import (
+from ama_pin.experiment.compensators import (
     DEFAULT_ROUNDS,
     DEFAULT_WINDOW,
     check_training_seeds,

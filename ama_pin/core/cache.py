@@ -28,7 +28,7 @@ store's file, else None; on None the caller trains the part now (a one-line note
 stores it — or, when training was not allowed, raises
 :class:`~ama_pin.core.errors.MissingLearnedPart` naming what trains it. The IK networks
 (:func:`ama_pin.planning.ik.store.ik_networks`), the compensator
-(:func:`ama_pin.experiment.training.ensure_compensator`), the tuned settings and the identified
+(:func:`ama_pin.experiment.compensators.ensure_compensator`), the tuned settings and the identified
 models differ only in their keys and their training.
 """
 

@@ -10,7 +10,7 @@
 The arm is the one given, else the one the scenario names (``[arm] description``), else the
 package's. The learned parts follow it: the IK networks of its kinematics
 (:func:`~ama_pin.planning.ik.store.ik_networks`) and, for the compensated controllers, the
-compensator of (arm, scenario, settings) (:func:`~ama_pin.experiment.training.ensure_compensator`):
+compensator of (arm, scenario, settings) (:func:`~ama_pin.experiment.compensators.ensure_compensator`):
 the shipped weights for the default arm and a built-in scenario, else the user cache, else
 trained now (a one-line note on stderr, a progress bar) and cached; ``train=False`` makes a
 missing part a :class:`~ama_pin.core.errors.ConfigError` naming the command that trains it.
@@ -29,7 +29,7 @@ from ama_pin.experiment.episode import RunResult, run_episode
 from ama_pin.experiment.scenario import Scenario, with_controller_model
 from ama_pin.experiment.setup import (BackendFactory, RunSetup, check_controller, check_path,
                                       resolve_settings, resolve_setup, scenario_arm)
-from ama_pin.experiment.training import ensure_compensator
+from ama_pin.experiment.compensators import ensure_compensator
 from ama_pin.model.robot import Arm
 from ama_pin.planning.ik.rbf_ik import RBFIK
 from ama_pin.planning.ik.store import ik_networks

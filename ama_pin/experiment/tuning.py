@@ -60,7 +60,7 @@ from ama_pin.core.errors import ConfigError, MissingTunedSettings, RunFailed
 from ama_pin.experiment.assemble import prepare_learned_parts, run_scenario
 from ama_pin.experiment.scenario import Scenario, scenario_hash
 from ama_pin.experiment.setup import resolve_settings, scenario_arm
-from ama_pin.experiment.training import training_source
+from ama_pin.experiment.compensators import training_source
 from ama_pin.model.robot import Arm, load_arm
 
 __all__ = ["Knob", "SEARCH_SPACES", "TUNABLE", "TRAINING_SEEDS", "SELECTION_SEEDS", "LOST_M",

@@ -16,7 +16,7 @@ from apps import ship_weights as sw
 
 from ama_pin.planning.ik.training import TrainSettings
 from ama_pin.core.resources import shipped_weights_path
-from ama_pin.experiment.training import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
+from ama_pin.experiment.compensators import (DEFAULT_ROUNDS, DEFAULT_TRAINING_SEEDS, DEFAULT_WINDOW,
                                    HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS)
 
 QUICK = sw.ShipConfig(ik_settings=TrainSettings(n_samples=1200, n_centres=120, max_iterations=3),
@@ -32,7 +32,7 @@ def test_seed_plan_is_disjoint_and_the_trainer_refuses_reserved_seeds():
     """Training, selection, measured and held-out seeds are disjoint; the trainer refuses all
     but the training seeds' kind."""
     from ama_pin.core.errors import ConfigError
-    from ama_pin.experiment.training import check_training_seeds
+    from ama_pin.experiment.compensators import check_training_seeds
 
     groups = [set(v) for v in sw.SEED_PLAN.values()]
     assert sum(map(len, groups)) == len(set().union(*groups))

@@ -7,7 +7,7 @@ import pytest
 from apps import world_compensator as wc
 
 from ama_pin.core.errors import ConfigError
-from ama_pin.experiment.training import HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS
+from ama_pin.experiment.compensators import HELD_OUT_SEEDS, MEASURED_SEEDS, SELECTION_SEEDS
 
 
 def test_measured_and_held_out_seeds_are_refused():

@@ -8,7 +8,7 @@ import pytest
 
 from ama_pin.cli import main
 from ama_pin.core.resources import DEFAULT_DESCRIPTION, PACKAGE_DATA, SCENARIO_DIR
-from ama_pin.experiment import training
+from ama_pin.experiment import compensators as training
 
 SHORT = """control_points_m = [
     [0.45, 0.20, -0.30],

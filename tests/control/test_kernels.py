@@ -29,7 +29,7 @@ from ama_pin.experiment.metrics import qp_counts  # noqa: E402
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import (controller_dynamics, controller_settings, make_reference, start_torque)
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario  # noqa: E402
-from ama_pin.experiment.weights import load_compensator  # noqa: E402
+from ama_pin.experiment.compensators import load_compensator  # noqa: E402
 from ama_pin.control.settings import shared_run_settings  # noqa: E402
 
 TOL_NM = 1e-9

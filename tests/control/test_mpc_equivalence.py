@@ -16,7 +16,7 @@ import pytest
 from ama_pin.control.factory import make_controller
 from ama_pin.control.linear_model import PredictionModelBuilder, prediction_model
 from ama_pin.control.settings import ControllerSettings, shared_run_settings
-from ama_pin.experiment.weights import load_compensator
+from ama_pin.experiment.compensators import load_compensator
 
 NLMS_EPS = 1e-6          # the NLMS denominator ε + hᵀh (docs/controllers.md)
 SERIES_TERMS = 5         # Ψ = T Σ_{j ≤ 5} (A T)^j / (j + 1)!  (the documented truncation)

@@ -17,7 +17,7 @@ from ama_pin.experiment.setup import sensor_noise
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario
-from ama_pin.experiment.weights import load_compensator
+from ama_pin.experiment.compensators import load_compensator
 
 T = 0.01
 

@@ -82,7 +82,7 @@ def test_exact_model_no_disturbance_tracks_closely():
 
 def test_compensated_run_with_a_small_training():
     """A compensator trained on 2 short episodes (seeds 100, 101) runs mpc+rbf within the limits."""
-    from ama_pin.experiment.training import train_compensator
+    from ama_pin.experiment.compensators import train_compensator
 
     comp, report = train_compensator("standard", seeds=(100, 101), rounds=1, save=False,
                                      scenario=short())
@@ -95,7 +95,7 @@ def test_compensated_run_with_a_small_training():
 
 def test_training_refuses_the_measured_seeds():
     """Seeds 0, 1, 2 are for measurement: training on them is a ConfigError."""
-    from ama_pin.experiment.training import train_compensator
+    from ama_pin.experiment.compensators import train_compensator
 
     with pytest.raises(ConfigError, match="measured"):
         train_compensator("standard", seeds=(100, 1), save=False, scenario=short())
@@ -104,11 +104,11 @@ def test_training_refuses_the_measured_seeds():
 def test_weights_for_another_scenario_version_are_refused(tmp_path, monkeypatch):
     """Weights whose key names another scenario version than the built-in's raise
     WeightsMismatch; the ones keyed by the built-in load."""
-    import ama_pin.experiment.weights as weights
+    import ama_pin.experiment.compensators as weights
     from ama_pin.core.cache import ArtifactKey, save_learned
     from ama_pin.experiment.setup import resolve_settings
     from ama_pin.model.robot import load_arm
-    from ama_pin.experiment.training import train_compensator
+    from ama_pin.experiment.compensators import train_compensator
 
     monkeypatch.setattr(weights, "shipped_weights_path", lambda name: tmp_path / name)
     comp, _ = train_compensator("standard", seeds=(100,), save=False, scenario=short(duration_s=0.1))
@@ -158,7 +158,7 @@ def test_stress_limits_hold_with_the_shipped_weights():
 
 def test_training_rounds_use_the_previous_weights():
     """Bootstrap round 1 runs MPC+RBF+DOB on an empty compensator, round 2 MPC+RBF on round 1's fit."""
-    from ama_pin.experiment.training import train_compensator
+    from ama_pin.experiment.compensators import train_compensator
 
     comp, report = train_compensator("standard", seeds=(100, 101), rounds=2, save=False,
                                      scenario=short(duration_s=0.3), bootstrap=True, window=1)

@@ -175,7 +175,7 @@ def test_shipped_defaults_are_what_ama_tune_gives_on_standard(controller):
     controller (~2–5 min each), and the settings the shipped compensator was trained under are
     not among what it searches: the compensator's key is the shipped one."""
     from ama_pin.experiment.setup import resolve_settings, scenario_arm
-    from ama_pin.experiment.weights import compensator_key, shipped_compensator_path
+    from ama_pin.experiment.compensators import compensator_key, shipped_compensator_path
 
     scenario = load_scenario("standard")
     tuned = tuning.tune(scenario, controller, tuning.DEFAULT_TRIALS, workers=2)

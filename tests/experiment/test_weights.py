@@ -14,9 +14,9 @@ from ama_pin.planning.ik.store import ik_key, shipped_kinematics_sha256
 from ama_pin.model.description import kinematics_sha256
 from ama_pin.experiment.setup import controller_settings, resolve_settings
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
-from ama_pin.experiment.weights import (borrows_shipped, compensator_path, find_compensator,
+from ama_pin.experiment.compensators import (borrows_shipped, compensator_path, find_compensator,
                                         settings_sha256, shipped_compensator_path)
-from ama_pin.experiment import weights
+from ama_pin.experiment import compensators as weights
 
 DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
 
@@ -178,7 +178,7 @@ def test_shipped_weights_refuse_another_arm(tmp_path):
     """The shipped standard weights carry the key of the packaged arm's content; asked for an
     arm one gram heavier they raise WeightsMismatch naming both keys (regenerate them)."""
     from ama_pin.core.errors import WeightsMismatch
-    from ama_pin.experiment.weights import load_compensator
+    from ama_pin.experiment.compensators import load_compensator
 
     assert load_compensator("standard", load_arm()).meta["arm_sha256"] == \
         load_arm().description.sha256
@@ -245,7 +245,7 @@ def test_training_a_borrower_into_the_cache_is_refused():
     """`ama train-comp --scenario world` without --out would shadow nothing (the key is served by
     standard's file): refused before any episode, naming the lender's file and --out."""
     from ama_pin.core.errors import ConfigError
-    from ama_pin.experiment.training import train_compensator
+    from ama_pin.experiment.compensators import train_compensator
 
     with pytest.raises(ConfigError) as err:
         train_compensator("world", seeds=(100,), save=True)

@@ -14,7 +14,7 @@ from ama_pin.experiment.setup import make_base_motion
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.setup import controller_settings
 from ama_pin.experiment.scenario import load_scenario, scenario_hash
-from ama_pin.experiment.weights import load_compensator
+from ama_pin.experiment.compensators import load_compensator
 from tests.toml_edit import edited_toml
 
 SEED = 20
