@@ -225,3 +225,25 @@ def test_the_cache_keys_shown_are_those_of_the_example_files():
     for key in (ik_key(arm.description),
                 compensator_key(scenario, arm, resolve_settings(scenario, arm))):
         assert f"{key.stem}.npz" in page, key.stem
+
+
+MACHINE_PATH = re.compile(r'"/[^"\s]*/ama_pin/')
+"""An absolute path into a checkout of the package, as a JSON string: a folder of the machine
+that wrote a published result."""
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "docs" / "results").glob("*.json")),
+                         ids=lambda p: p.name)
+def test_published_results_name_no_folder_of_the_machine(path):
+    """The published results name the package's files relative to it, never as a folder of the
+    machine that measured them (the bench's arm, for instance)."""
+    assert not MACHINE_PATH.findall(path.read_text(encoding="utf-8"))
+
+
+def test_the_bench_names_the_shipped_arm_relative_to_the_package():
+    from ama_pin.cli.bench import _arm_name
+    from ama_pin.core.resources import DEFAULT_DESCRIPTION
+
+    assert _arm_name(str(DEFAULT_DESCRIPTION)) == "ama_pin/data/arm/ama_arm.toml"
+    assert _arm_name("/home/user/my_arm.toml") == "/home/user/my_arm.toml"
+    assert MACHINE_PATH.findall('"arm": "/work/x/ama_pin/data/arm/ama_arm.toml"')  # can fail

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib
 import time
+from pathlib import Path
 
 from ama_pin.bench.machine import machine_record
 from ama_pin.cli._arm import load_arm_arg, may_train, motors_arg
@@ -33,6 +34,7 @@ from ama_pin.cli._commands import command_help
 from ama_pin.cli._common import add_arm_arguments, add_json_flag, print_json
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import to_jsonable, write_json_atomic
+from ama_pin.core.resources import PACKAGE_DATA
 from ama_pin.planning.ik.store import ik_networks
 
 SECTIONS = {
@@ -74,6 +76,14 @@ def _sections(text: str) -> list[str]:
     return names
 
 
+def _arm_name(source: str) -> str:
+    """The arm's file as the report names it: relative to the package's parent for a shipped
+    description (the report is published; it names no folder of this machine), else as given."""
+    path = Path(source).resolve()
+    root = PACKAGE_DATA.parent.parent
+    return str(path.relative_to(root)) if path.is_relative_to(root) else source
+
+
 def run(args) -> int:
     report = {"machine": {**machine_record(),
                           "command": "ama bench " + " ".join(a for a in _argv_of(args))}}
@@ -81,7 +91,7 @@ def run(args) -> int:
     if args.peers and "peers" not in names:
         names.append("peers")
     arm = load_arm_arg(args)
-    report["arm"] = arm.description.source
+    report["arm"] = _arm_name(arm.description.source)
     for name in names:
         module_name, func_name = SECTIONS[name]
         func = getattr(importlib.import_module(module_name), func_name)
