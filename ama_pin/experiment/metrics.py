@@ -20,6 +20,9 @@ Errors are taken at the control instants, true state (simulation) minus referenc
 - ``backend_torque_clamps`` — joint-steps whose torque the backend itself had to clamp to its
   (motors file) limit: with one set of limits this never happens, so each is a fault;
   ``faults`` — constraint violations + QP failures + backend clamps.
+- ``dropped_replies`` — steps whose motor reply the backend lost, the controller given the
+  previous measurement again (``[sensor] reply_drop`` in simulation; 0 when the backend does not
+  count them).
 - ``slew_saturation_fraction`` — fraction of joint-steps with |Δu| on its limit
   (|Δu| ≥ (1 − 10⁻⁴)·Δu_max); ``torque_saturation_fraction`` — the same for |u| on u_max;
   ``slew_limited_step_fraction``, ``torque_limited_step_fraction`` — fraction of *steps* with any
@@ -92,6 +95,7 @@ def compute_metrics(reference: JointReference, log: RunLog, geometry,
         "clipped_steps": int(np.sum(log.clipped)),
         "qp_failures": int(np.sum(log.qp_failed)),
         "backend_torque_clamps": int(log.backend_stats.get("torque_clamps", 0)),
+        "dropped_replies": int(log.backend_stats.get("dropped_replies", 0)),
         "faults": int(np.sum(log.violation)) + int(np.sum(log.qp_failed))
         + int(log.backend_stats.get("torque_clamps", 0)),
         "slew_saturation_fraction": float(np.mean(np.abs(du) >= AT_LIMIT * slew)),

@@ -147,6 +147,12 @@ class PlantSpec:
             the file), "" = the controllers' arm.
         actuator_lag_s: time constant of the motors' first-order current loop [s]
             (``[plant.actuator] lag_s``; 0 = none; evaluation only, like the input delay).
+        actuator_ripple_fraction: relative amplitude a of the motors' position-dependent torque
+            ripple, τ·(1 + a·sin(n·q)) (``[plant.actuator] ripple_fraction``; 0 = none;
+            evaluation only).
+        actuator_ripple_periods_per_rev: n, the ripple's periods per joint revolution, after
+            the gear (``[plant.actuator] ripple_periods_per_rev``; k per rotor revolution
+            behind a gear of ratio r is n = k·r).
     """
 
     payload_kg: float = 0.0
@@ -159,6 +165,8 @@ class PlantSpec:
     engine: str = "pinocchio"
     description: str = ""
     actuator_lag_s: float = 0.0
+    actuator_ripple_fraction: float = 0.0
+    actuator_ripple_periods_per_rev: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -219,6 +227,9 @@ class SensorSpec:
         torque_filter_hz: bandwidth of the reported torque's filter [Hz].
         velocity: "measured" (the model's velocity) or "difference" (Δq/T of the 16-bit
             encoder over the motors file's position range, :mod:`ama_pin.sim.velocity_sensor`).
+        reply_drop: probability per control step that the motors' reply is lost (0 ≤ p < 1;
+            the controller then gets the previous measurement again; drawn from the seed's
+            own stream).
     """
 
     model: str = "ideal"
@@ -226,6 +237,7 @@ class SensorSpec:
     velocity_filter_hz: float = 0.0
     torque_filter_hz: float = 0.0
     velocity: str = "measured"
+    reply_drop: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -272,11 +284,12 @@ class Scenario:
 
 
 _HASH_OMITTED_AT_DEFAULT = (
-    "sensor.velocity", "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
+    "sensor.velocity", "sensor.reply_drop", "sensor", "pose_sensor", "reference.frame", "reference.base_rate_filter_hz",
     "controller.online_learning", "controller.identified_description",
     "controller.state_estimator",
     "plant.input_delay_s", "plant.torque_gain", "plant.two_way_coupling", "plant.engine",
-    "plant.description", "plant.actuator_lag_s", "plant.friction.model",
+    "plant.description", "plant.actuator_lag_s", "plant.actuator_ripple_fraction",
+    "plant.actuator_ripple_periods_per_rev", "plant.friction.model",
     "plant.friction.static_nm", "plant.friction.stribeck_velocity_rad_s", "drone")
 """Keys added after weights were shipped (dotted paths into the scenario): left out of the hash
 at their default value, so a scenario that does not use them hashes as before and its weights
@@ -295,13 +308,17 @@ def _field_default(obj, name: str):
 
 def training_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` with the evaluation-only keys at their defaults: the input delay, the torque
-    gain, the current-loop lag, the plant's engine and ``online_learning`` say how a trained
+    gain, the current-loop lag, the torque ripple, the dropped replies, the plant's engine and
+    ``online_learning`` say how a trained
     controller is *evaluated*; its compensator is the one trained (and keyed) without them, so a
     margin, a frozen-weights or a MuJoCo run uses the same weights as the nominal run (a flown
     drone, MuJoCo's alone, is trained as a static hover)."""
     return dataclasses.replace(
         scenario, drone=FlownDroneSpec(), plant=dataclasses.replace(scenario.plant, input_delay_s=0.0, torque_gain=1.0,
-                                            engine="pinocchio", actuator_lag_s=0.0),
+                                            engine="pinocchio", actuator_lag_s=0.0,
+                                            actuator_ripple_fraction=0.0,
+                                            actuator_ripple_periods_per_rev=0.0),
+        sensor=dataclasses.replace(scenario.sensor, reply_drop=0.0),
         controller=dataclasses.replace(scenario.controller, online_learning=True))
 
 
@@ -365,7 +382,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                                 f.str("motors", ""),
                                 f.float("velocity_filter_hz", 0.0, nonnegative=True),
                                 f.float("torque_filter_hz", 0.0, nonnegative=True),
-                                f.str("velocity", "measured", choices=SENSOR_VELOCITIES))
+                                f.str("velocity", "measured", choices=SENSOR_VELOCITIES),
+                                _read_reply_drop(f))
         drone = _read_drone(top, plant, sway)
     if pose_sensor is None and reference.frame == "world":
         pose_sensor = PoseSensorSpec()
@@ -544,11 +562,23 @@ def _read_plant(top: Fields, period: float, path: Path) -> PlantSpec:
             friction = _read_friction(g)
         with f.sub("actuator", {}) as g:
             lag = g.float("lag_s", 0.0, nonnegative=True)
+            ripple = g.float("ripple_fraction", 0.0, nonnegative=True)
+            periods = g.float("ripple_periods_per_rev", 0.0, nonnegative=True)
+            if ripple > 0 and periods == 0:
+                raise g.error("ripple_periods_per_rev", "expected > 0 with a ripple_fraction "
+                              f"(a ripple of {ripple} needs its periods per joint revolution)")
         if engine == "mujoco" and coupling:
             raise f.error("two_way_coupling", 'not available with engine = "mujoco" (its drone '
                           "base is prescribed); use engine = \"pinocchio\"")
     return PlantSpec(payload, scale, friction, step, coupling, delay, gain, engine, description,
-                     lag)
+                     lag, ripple, periods)
+
+
+def _read_reply_drop(f: Fields) -> float:
+    p = f.float("reply_drop", 0.0, nonnegative=True)
+    if p >= 1.0:
+        raise f.error("reply_drop", f"expected a probability per step in [0, 1), got {p}")
+    return p
 
 
 def _read_friction(g: Fields) -> FrictionSpec:

@@ -10,7 +10,7 @@ decided here, once, by :func:`resolve_setup` (the learned parts given) or
 The seed fixes, on separate streams so that changing one effect of a scenario does not reshuffle
 the others: the wind phases (``numpy.random.default_rng([seed, 1])``), the sway phases
 (``[seed, 2]``), the simulated pose sensor's noise (``[seed, 3]``), a flown drone's gusts
-(``[seed, 4]``) and the encoder-noise samples (the backend's ``default_rng(seed)``).
+(``[seed, 4]``), the motors' dropped replies (``[seed, 5]``) and the encoder-noise samples (the backend's ``default_rng(seed)``).
 """
 
 from __future__ import annotations
@@ -60,8 +60,9 @@ __all__ = ["RunSetup", "BackendFactory", "make_wind", "make_base_motion", "make_
            "controller_settings", "hold_dynamics", "start_torque", "planning_torque_limit_nm",
            "check_holding_torque", "check_controller"]
 
-WIND_STREAM, SWAY_STREAM, POSE_SENSOR_STREAM, GUST_STREAM = 1, 2, 3, 4
-"""Seed streams of the wind phases, the sway phases, the pose sensor's noise and the gusts."""
+WIND_STREAM, SWAY_STREAM, POSE_SENSOR_STREAM, GUST_STREAM, REPLY_DROP_STREAM = 1, 2, 3, 4, 5
+"""Seed streams of the wind phases, the sway phases, the pose sensor's noise, the gusts and the
+dropped replies."""
 
 
 BackendFactory = Callable[[Union[Plant, None], Arm], Backend]
@@ -161,13 +162,15 @@ def differenced_velocity_noise(q_steps_rad, q_sigma_rad: float, dt_s: float) -> 
 
 def make_sim_backend(scenario: Scenario, plant: Plant, seed: int) -> SimBackend:
     """The simulated backend on ``plant`` with the scenario's encoder noise, input delay, torque
-    gain, current-loop lag and sensor."""
+    gain, current-loop lag, torque ripple, sensor and dropped replies."""
     noise = EncoderNoise(scenario.noise.q_sigma_rad, scenario.noise.dq_sigma_rad_s)
-    actuator = Actuator(scenario.control_period_s, scenario.plant.input_delay_s,
-                        scenario.plant.torque_gain, scenario.plant.actuator_lag_s,
-                        scenario.plant.step_s)
+    spec = scenario.plant
+    actuator = Actuator(scenario.control_period_s, spec.input_delay_s, spec.torque_gain,
+                        spec.actuator_lag_s, spec.step_s, spec.actuator_ripple_fraction,
+                        spec.actuator_ripple_periods_per_rev)
     return SimBackend(plant, scenario.control_period_s, noise, seed=int(seed), actuator=actuator,
-                      sensor=make_sensor(scenario))
+                      sensor=make_sensor(scenario), reply_drop=scenario.sensor.reply_drop,
+                      drop_seed=[int(seed), REPLY_DROP_STREAM])
 
 
 @dataclass(frozen=True)

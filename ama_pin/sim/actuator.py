@@ -26,7 +26,7 @@ __all__ = ["Actuator"]
 
 
 class Actuator:
-    """Input delay δ, torque gain g and current-loop lag λ of the simulated motors.
+    """Input delay δ, torque gain g, current-loop lag λ and torque ripple of the simulated motors.
 
     Args:
         control_period_s: T [s].
@@ -34,15 +34,22 @@ class Actuator:
         torque_gain: g > 0.
         lag_s: λ ≥ 0, time constant of the first-order current loop [s] (0: none).
         substep_s: the longest piece of constant torque handed to the plant with a lag [s].
+        ripple_fraction: a ≥ 0, the ripple's amplitude relative to the torque (0: none).
+        ripple_periods_per_rev: n ≥ 0, the ripple's periods per joint revolution (after the
+            gear; see the module docstring).
     """
 
     def __init__(self, control_period_s: float, input_delay_s: float = 0.0,
-                 torque_gain: float = 1.0, lag_s: float = 0.0, substep_s: float = 1e-3):
+                 torque_gain: float = 1.0, lag_s: float = 0.0, substep_s: float = 1e-3,
+                 ripple_fraction: float = 0.0, ripple_periods_per_rev: float = 0.0):
         if (control_period_s <= 0 or input_delay_s < 0 or torque_gain <= 0 or lag_s < 0
-                or substep_s <= 0):
-            raise ValueError(f"expected T > 0, delay ≥ 0, gain > 0, lag ≥ 0, substep > 0; got "
-                             f"{control_period_s}, {input_delay_s}, {torque_gain}, {lag_s}, "
-                             f"{substep_s}")
+                or substep_s <= 0 or not ripple_fraction >= 0 or not ripple_periods_per_rev >= 0):
+            raise ValueError(f"expected T > 0, delay ≥ 0, gain > 0, lag ≥ 0, substep > 0, "
+                             f"ripple ≥ 0, ripple periods ≥ 0; got {control_period_s}, "
+                             f"{input_delay_s}, {torque_gain}, {lag_s}, {substep_s}, "
+                             f"{ripple_fraction}, {ripple_periods_per_rev}")
+        self.ripple_fraction = float(ripple_fraction)
+        self.ripple_periods_per_rev = float(ripple_periods_per_rev)
         self.lag_s, self.substep_s = float(lag_s), float(substep_s)
         self._tau_now = None
         self.period_s, self.delay_s, self.gain = control_period_s, input_delay_s, torque_gain
@@ -59,9 +66,25 @@ class Actuator:
         self._queue = deque([hold.copy() for _ in range(self._whole + 1)])
         self._tau_now = self.gain * hold
 
-    def segments(self, tau_cmd_nm: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    def segments(self, tau_cmd_nm: np.ndarray, q_rad=None) -> list[tuple[np.ndarray, float]]:
         """The torques the joints see over the period that starts with command ``tau_cmd_nm``,
-        as (torque (3,) [N·m], duration [s]) pieces in time order."""
+        as (torque (3,) [N·m], duration [s]) pieces in time order; ``q_rad`` (3,) [rad], the
+        joint angles at the start of the period, sets the ripple (needed only with one)."""
+        pieces = self._pieces(tau_cmd_nm)
+        if self.ripple_fraction == 0.0:
+            return pieces
+        if q_rad is None:
+            raise ValueError("a torque ripple needs the joint angles q_rad")
+        factor = self.ripple_factor(q_rad)
+        return [(tau * factor, d) for tau, d in pieces]
+
+    def ripple_factor(self, q_rad) -> np.ndarray:
+        """1 + a·sin(n·q) per joint at joint angles ``q_rad`` [rad]."""
+        return 1.0 + self.ripple_fraction * np.sin(self.ripple_periods_per_rev
+                                                   * np.asarray(q_rad, float))
+
+    def _pieces(self, tau_cmd_nm) -> list[tuple[np.ndarray, float]]:
+        """The delayed, scaled and lagged pieces, before the ripple."""
         self._queue.append(np.array(tau_cmd_nm, float))
         current = self._queue[-1 - self._whole]                   # command k − m
         previous = self._queue[-2 - self._whole]                  # command k − m − 1

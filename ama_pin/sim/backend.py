@@ -44,6 +44,11 @@ class SimBackend(Backend):
             (default: none, the command reaches the joints at once and exactly).
         sensor: what measures and actuates (:mod:`ama_pin.sim.sensor`): ideal (default) or
             the MIT-mode motors' quantised, filtered replies and quantised torque.
+        reply_drop: probability per step that the motors' reply is lost, 0 ≤ p < 1 (default
+            0): the step then returns the previous measurement's q, q̇ and τ again (its time and
+            truth are the step's own); the sensor still runs (its filters are the motors').
+        drop_seed: seed of the drop draws (a generator of its own, one uniform per step, so the
+            drops leave the encoder noise unchanged; any ``numpy.random.default_rng`` seed).
 
     Attributes:
         start_velocity_rad_s: the joint velocity the plant starts with at :meth:`start` (None:
@@ -56,9 +61,15 @@ class SimBackend(Backend):
 
     def __init__(self, plant: Plant, dt_s: float, noise: EncoderNoise | None = None,
                  seed: int = 0, torque_limit_nm=None, actuator: Actuator | None = None,
-                 sensor=None):
+                 sensor=None, reply_drop: float = 0.0, drop_seed=0):
         if dt_s <= 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
+        if not 0.0 <= reply_drop < 1.0:
+            raise ValueError(f"reply_drop must be in [0, 1), got {reply_drop}")
+        self.reply_drop, self.drop_seed = float(reply_drop), drop_seed
+        self._drop_rng = np.random.default_rng(drop_seed)
+        self._dropped = 0
+        self._last: tuple | None = None
         self.plant = plant
         self.control_period_s = float(dt_s)
         self.noise = noise or EncoderNoise()
@@ -94,6 +105,12 @@ class SimBackend(Backend):
         dq_meas = dq + self.noise.dq_sigma_rad_s * z[1]
         t_s = self._k * self.control_period_s
         q_meas, dq_meas, tau_meas = self.sensor.measure(t_s, q_meas, dq_meas, self._tau)
+        if self._last is not None and self.reply_drop and self._drop_rng.random() < self.reply_drop:
+            self._dropped += 1
+            q_meas, dq_meas, tau_meas = (a.copy() for a in self._last)
+        else:
+            self._last = (np.array(q_meas, float), np.array(dq_meas, float),
+                          np.array(tau_meas, float))
         truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
                  "wrist_world_m": self.plant.wrist_position_world(),
                  "base_pose": self.plant.base_pose()}
@@ -107,6 +124,9 @@ class SimBackend(Backend):
         self._noise_block = np.zeros((0, 2, self.plant.n))
         self._noise_i = 0
         self._k = 0
+        self._drop_rng = np.random.default_rng(self.drop_seed)
+        self._dropped = 0
+        self._last = None
         self._tau = self.sensor.command(np.clip(np.asarray(tau_hold_nm, float),
                                                 -self.torque_limit_nm, self.torque_limit_nm))
         self.sensor.reset(0.0, np.asarray(q_start_rad, float), np.zeros(self.plant.n), self._tau)
@@ -125,7 +145,8 @@ class SimBackend(Backend):
         self._clamps += int(np.sum(np.abs(tau) > self.torque_limit_nm + 1e-9))
         self._tau = self.sensor.command(np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm))
         t0 = time.perf_counter()
-        for tau, duration_s in self.actuator.segments(self._tau):
+        q_now = self.plant.state()[0] if self.actuator.ripple_fraction else None
+        for tau, duration_s in self.actuator.segments(self._tau, q_now):
             self.plant.advance(tau, duration_s)
         self._plant_wall_s += time.perf_counter() - t0
         self._k += 1
@@ -144,9 +165,11 @@ class SimBackend(Backend):
         return self._stopped
 
     def stats(self) -> dict:
-        """Steps run, plant integration wall time [s], sensor, torque clamps, stop reason."""
+        """Steps run, plant integration wall time [s], sensor, torque clamps, dropped replies,
+        stop reason."""
         return {"backend": self.name, "control_steps": self._k,
                 "plant_steps_per_control_step": int(np.ceil(self.control_period_s
                                                              / self.plant.step_s - 1e-9)),
                 "plant_wall_s": self._plant_wall_s, "sensor": self.sensor.name,
-                "torque_clamps": self._clamps, "stop_reason": self._stop_reason}
+                "torque_clamps": self._clamps, "dropped_replies": self._dropped,
+                "stop_reason": self._stop_reason}

@@ -273,3 +273,11 @@ def test_qp_steps_count_how_each_qp_was_solved():
     log.info["qp_solver"] = np.array([0, 2, 1, 2])
     m = compute_metrics(_reference(), log, GEOMETRY)
     assert m["qp_steps"] == {"shortcut": 1, "active_set": 1, "proxqp": 2, "failures": 1}
+
+
+def test_dropped_replies_are_counted_and_are_not_faults():
+    """The backend reports 3 dropped replies: dropped_replies 3, faults 0; none reported → 0."""
+    m = compute_metrics(_reference(), _log(backend_stats={"dropped_replies": 3}), GEOMETRY)
+    assert (m["dropped_replies"], m["faults"]) == (3, 0)
+    m = compute_metrics(_reference(), _log(backend_stats={"other": 9}), GEOMETRY)
+    assert m["dropped_replies"] == 0

@@ -79,6 +79,11 @@ def _write(tmp_path, edits):
     ({"plant.engine": "mujoco", "plant.two_way_coupling": True}, "plant.two_way_coupling"),
     ({"plant.actuator.lag_s": -0.002}, "plant.actuator.lag_s"),
     ({"plant.actuator.lag": 0.002}, "plant.actuator.lag"),
+    ({"plant.actuator.ripple_fraction": -0.05}, "plant.actuator.ripple_fraction"),
+    ({"plant.actuator.ripple_fraction": 0.05}, "plant.actuator.ripple_periods_per_rev"),
+    ({"plant.actuator.ripple_periods_per_rev": -9}, "plant.actuator.ripple_periods_per_rev"),
+    ({"sensor.reply_drop": -0.1}, "sensor.reply_drop"),
+    ({"sensor.reply_drop": 1.0}, "sensor.reply_drop"),
     ({"sensor.velocity": "estimated"}, "sensor.velocity"),
     ({"plant.friction.model": "stribeck", "plant.friction.static_nm": 0.05},
      "plant.friction.static_nm"),
@@ -254,6 +259,25 @@ def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
     assert training_scenario(s).sensor.velocity == "difference"
     hw = load_scenario("hardware")
     assert hw.sensor.velocity == "measured"
+
+
+def test_ripple_and_reply_drop_are_read_evaluation_only_and_hashed_only_when_set(tmp_path):
+    """[plant.actuator] ripple_* and [sensor] reply_drop read as written; at their defaults the
+    hash is unchanged (also with a non-default sensor); the training scenario drops them."""
+    base = load_scenario("standard")
+    s = load_scenario(_write(tmp_path, {"plant.actuator.ripple_fraction": 0.03,
+                                        "plant.actuator.ripple_periods_per_rev": 72,
+                                        "sensor.reply_drop": 0.01}))
+    assert (s.plant.actuator_ripple_fraction, s.plant.actuator_ripple_periods_per_rev,
+            s.sensor.reply_drop) == (0.03, 72, 0.01)
+    assert scenario_hash(s) != scenario_hash(base)
+    trained = training_scenario(s)
+    assert (trained.plant, trained.sensor) == (training_scenario(base).plant, base.sensor)
+    diff = dataclasses.replace(base.sensor, velocity="difference")
+    assert scenario_hash(dataclasses.replace(base, sensor=diff)) == scenario_hash(
+        dataclasses.replace(base, sensor=dataclasses.replace(diff, reply_drop=0.0)))
+    assert scenario_hash(dataclasses.replace(base, sensor=diff)) != scenario_hash(
+        dataclasses.replace(base, sensor=dataclasses.replace(diff, reply_drop=0.01)))
 
 
 def test_real_world_is_standard_plus_what_a_real_arm_adds():

@@ -57,3 +57,23 @@ def test_a_reachable_path_goes_on_to_the_ik_networks(tmp_path, monkeypatch):
     monkeypatch.setattr(run_setup, "ik_networks", ask)
     with pytest.raises(Asked):
         run_setup.make_reference(scenario, arm)
+
+
+def test_sim_backend_takes_the_ripple_and_the_drops_from_the_scenario(tmp_path):
+    """[plant.actuator] ripple_* reach the actuator; [sensor] reply_drop reaches the backend,
+    its draws on stream 5 of the seed: the count over a run is what default_rng([seed, 5])
+    gives (one draw per step after the first reply)."""
+    scenario = load_scenario(edited_toml("standard", {
+        "plant.actuator.ripple_fraction": 0.02, "plant.actuator.ripple_periods_per_rev": 54,
+        "sensor.reply_drop": 0.3, "wind": None, "sway": None}, tmp_path / "s.toml"))
+    plant = run_setup.make_plant(scenario, 4)
+    backend = run_setup.make_sim_backend(scenario, plant, 4)
+    assert (backend.actuator.ripple_fraction, backend.actuator.ripple_periods_per_rev) == \
+        (0.02, 54)
+    q0 = np.array([0.3, -0.5, 0.8])
+    hold = plant.holding_torque(q0)
+    backend.start(q0, hold)
+    for _ in range(60):
+        backend.step(hold)
+    expected = int(np.sum(np.random.default_rng([4, 5]).random(60) < 0.3))
+    assert backend.stats()["dropped_replies"] == expected

@@ -1,5 +1,7 @@
 """The simulated motors' input delay and torque gain, checked against the plant stepped by hand."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,45 @@ def test_a_lagged_actuator_moves_both_engines_alike(arm):
         runs.append(trajectory(SimBackend(plant, T, actuator=Actuator(T, lag_s=lag)), hold, cmds))
     assert np.max(np.abs(runs[0] - runs[1])) < 1e-8
     assert np.max(np.abs(runs[0] - runs[2])) > 1e-4
+
+
+def test_ripple_scales_a_constant_command_by_the_stated_closed_form():
+    """a = 0.2, n = 4: at q = (π/8, −π/8, 0) the factors are sin(±π/2) → 1.2, 0.8 and 1 exactly;
+    with a delay of half a period and gain 0.9 both pieces carry the same factors."""
+    act = Actuator(T, 0.005, 0.9, ripple_fraction=0.2, ripple_periods_per_rev=4)
+    u = np.array([1.0, 2.0, -3.0])
+    act.reset(u)
+    q = np.array([np.pi / 8, -np.pi / 8, 0.0])
+    pieces = act.segments(u, q)
+    assert [d for _, d in pieces] == pytest.approx([0.005, 0.005])
+    for tau, _ in pieces:
+        np.testing.assert_allclose(tau, 0.9 * u * np.array([1.2, 0.8, 1.0]), rtol=1e-15,
+                                   atol=1e-15)
+    q2 = np.array([0.1, 1.0, -2.0])
+    for tau, _ in act.segments(u, q2):
+        np.testing.assert_allclose(tau, [0.9 * u[j] * (1 + 0.2 * math.sin(4 * q2[j]))
+                                         for j in range(3)], rtol=1e-14)
+    with pytest.raises(ValueError, match="q_rad"):
+        act.segments(u)
+
+
+def test_ripple_reaches_the_joints_at_the_angle_of_the_period_start(arm):
+    """One backend step with a ripple equals the plant advanced by hand with τ·(1 + a sin(n q₀));
+    a zero amplitude changes the trajectory not at all, bit for bit."""
+    plant = Plant(arm, 0.3, 1.15)
+    hold, cmds = commands(plant, 3)
+    a, n = 0.1, 36.0
+    rippled = trajectory(SimBackend(plant, T, actuator=Actuator(
+        T, ripple_fraction=a, ripple_periods_per_rev=n)), hold, cmds)
+    plant.reset(Q0)
+    by_hand = []
+    for u in cmds:
+        q = plant.state()[0]
+        plant.advance(u * (1.0 + a * np.sin(n * q)), T)
+        by_hand.append(plant.state()[0])
+    np.testing.assert_allclose(rippled, by_hand, atol=1e-14)
+    plain = trajectory(SimBackend(plant, T, actuator=Actuator(T, 0.003, 0.9, 0.002)), hold, cmds)
+    zero = trajectory(SimBackend(plant, T, actuator=Actuator(
+        T, 0.003, 0.9, 0.002, ripple_fraction=0.0, ripple_periods_per_rev=n)), hold, cmds)
+    assert np.array_equal(plain, zero)
+    assert np.max(np.abs(rippled - trajectory(SimBackend(plant, T), hold, cmds))) > 1e-7

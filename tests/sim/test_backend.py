@@ -77,3 +77,49 @@ def test_noise_drawn_in_blocks_is_the_per_measurement_stream():
     for m in got:
         np.testing.assert_array_equal(m.q_rad, q0 + 1e-3 * rng.standard_normal(3))
         np.testing.assert_array_equal(m.dq_rad_s, 1e-2 * rng.standard_normal(3))
+
+
+def _measurements(backend, plant, n):
+    hold = plant.holding_torque(Q0)
+    out = [backend.start(Q0, hold)]
+    out += [backend.step(hold) for _ in range(n)]
+    return out
+
+
+def test_dropped_replies_hold_the_previous_measurement_and_follow_their_own_stream(plant):
+    """p = 0.2 over N = 400 steps: each dropped step returns exactly the previous measurement
+    (time and truth its own), the drops are the steps where default_rng(drop_seed) draws
+    below p (one draw per step after the first reply), their count is within 5σ of the
+    binomial p·N and in the stats; the other steps are the undropped run's, bit for bit."""
+    p, n, seed = 0.2, 400, [7, 5]
+    noise = EncoderNoise(2e-4, 2e-3)
+    backend = SimBackend(plant, 0.01, noise, seed=3, reply_drop=p, drop_seed=seed)
+    dropped_run = _measurements(backend, plant, n)
+    clean = _measurements(SimBackend(plant, 0.01, noise, seed=3), plant, n)
+    expected = np.random.default_rng(seed).random(n) < p
+    count = int(np.sum(expected))
+    assert abs(count - p * n) <= 5 * np.sqrt(n * p * (1 - p))
+    assert backend.stats()["dropped_replies"] == count
+    held = dropped_run[0]
+    for k in range(1, n + 1):
+        m, ref = dropped_run[k], clean[k]
+        assert m.t_s == ref.t_s and np.array_equal(m.truth["q_rad"], ref.truth["q_rad"])
+        if expected[k - 1]:
+            for name in ("q_rad", "dq_rad_s", "tau_nm"):
+                assert np.array_equal(getattr(m, name), getattr(held, name))
+        else:
+            for name in ("q_rad", "dq_rad_s", "tau_nm"):
+                assert np.array_equal(getattr(m, name), getattr(ref, name))
+            held = m
+
+
+def test_no_drop_changes_nothing_bit_for_bit(plant):
+    """reply_drop = 0 (whatever the drop seed) gives the default backend's measurements."""
+    noise = EncoderNoise(2e-4, 2e-3)
+    a = _measurements(SimBackend(plant, 0.01, noise, seed=3), plant, 50)
+    b = _measurements(SimBackend(plant, 0.01, noise, seed=3, reply_drop=0.0, drop_seed=[3, 5]),
+                      plant, 50)
+    for x, y in zip(a, b):
+        assert np.array_equal(x.q_rad, y.q_rad) and np.array_equal(x.dq_rad_s, y.dq_rad_s)
+    with pytest.raises(ValueError, match="reply_drop"):
+        SimBackend(plant, 0.01, reply_drop=1.0)
