@@ -11,6 +11,8 @@ from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from ama_pin.model.robot import load_arm
 from ama_pin.experiment.setup import make_base_motion, make_plant
 from ama_pin.experiment.scenario import load_scenario
+from ama_pin.sim.actuator import Actuator
+from ama_pin.sim.backend import SimBackend
 from ama_pin.sim.base_motion import ConstantAccelerationBase, StaticBase
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.mujoco_plant import MujocoPlant
@@ -70,6 +72,22 @@ def test_both_engines_agree_with_wind_and_viscous_friction(arm):
     hold = plants[0].holding_torque(Q)
     runs = [_run(p, Q, lambda t: hold + 0.4 * np.sin(3.0 * t), 100) for p in plants]
     assert np.max(np.abs(runs[0] - runs[1])) < 1e-8
+
+
+def test_both_engines_see_the_same_torque_ripple(arm):
+    """A rippled actuator (a = 0.1, n = 36) before either engine: the two trajectories agree
+    within 1e-8 rad over 0.5 s, and the ripple moved both away from the unrippled run."""
+    runs = []
+    for P, a in ((Plant, 0.1), (MujocoPlant, 0.1), (Plant, 0.0)):
+        plant = P(arm, 0.3, 1.15)
+        hold = plant.holding_torque(Q)
+        backend = SimBackend(plant, 0.01, actuator=Actuator(0.01, ripple_fraction=a,
+                                                            ripple_periods_per_rev=36.0))
+        backend.start(Q, hold)
+        runs.append(np.array([backend.step(hold + 0.4 * np.sin(0.3 * k)).truth["q_rad"]
+                              for k in range(50)]))
+    assert np.max(np.abs(runs[0] - runs[1])) < 1e-8
+    assert np.max(np.abs(runs[0] - runs[2])) > 1e-4
 
 
 def test_the_mujoco_swing_conserves_energy(arm):
