@@ -16,15 +16,13 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import os
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ama_pin.core.cache import KEY_MEMBER, META_MEMBER, ArtifactKey, write_key
+from ama_pin.core.cache import KEY_MEMBER, META_MEMBER, ArtifactKey, save_learned
 from ama_pin.core.resources import PACKAGE_DATA
 
 LEGACY_META = "meta"
@@ -66,10 +64,7 @@ def convert(path: Path, out: Path | None = None) -> Path:
     meta.pop("artifact_key", None)
     buffer = io.BytesIO()
     np.lib.format.write_array(buffer, np.array(json.dumps(meta, sort_keys=True)))
-    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".npz")
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
+    def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w") as dst:
             for info in infos:
                 if info.filename == _npy(KEY_MEMBER):
@@ -79,13 +74,8 @@ def convert(path: Path, out: Path | None = None) -> Path:
                                  buffer.getvalue(), compress_type=info.compress_type)
                 else:
                     dst.writestr(info, members[info.filename], compress_type=info.compress_type)
-        write_key(tmp, key)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return out
+
+    return save_learned(out, key, write)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,7 +58,7 @@ from ama_pin.core.protocols import ControlOutput, JointReference, Measurement
 from ama_pin.model.dynamics import Dynamics
 
 __all__ = ["OffsetFreeObserver", "VelocityDisturbanceObserver", "VelocityCorrectedController",
-           "offset_free_mpc_settings", "make_offset_free_mpc", "joint_gains"]
+           "make_offset_free_mpc", "joint_gains"]
 
 
 def joint_gains(bandwidth_hz, dt_s: float, field: str) -> np.ndarray:
@@ -179,12 +179,6 @@ class VelocityCorrectedController:
         return out
 
 
-def offset_free_mpc_settings(settings: ControllerSettings) -> ControllerSettings:
-    """``settings`` with the offset-free MPC's own weights and horizon in place of
-    ``settings.mpc``'s (:func:`~ama_pin.control.settings.run_settings`)."""
-    return run_settings(settings, "ofmpc")
-
-
 def make_offset_free_mpc(dynamics: Dynamics, settings: ControllerSettings,
                          name: str = "ofmpc", base_feedforward=None):
     """The MPC of :mod:`ama_pin.control.mpc` with its own weights and the disturbance estimate
@@ -192,7 +186,7 @@ def make_offset_free_mpc(dynamics: Dynamics, settings: ControllerSettings,
     given); behind the velocity-disturbance correction when ``ofmpc.velocity_disturbance``.
     With ``kernel = "compiled"`` the MPC's step is compiled; the observer (a few vector
     operations and one inverse-dynamics call) stays in numpy."""
-    own = offset_free_mpc_settings(settings)
+    own = run_settings(settings, "ofmpc")  # its own weights and horizon
     estimator = OffsetFreeObserver(dynamics, own.mpc.dt_s, own.ofmpc)
     mpc = MPCController(dynamics, own, estimator, name, base_feedforward)
     if not own.ofmpc.velocity_disturbance:

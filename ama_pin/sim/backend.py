@@ -105,12 +105,13 @@ class SimBackend(Backend):
         dq_meas = dq + self.noise.dq_sigma_rad_s * z[1]
         t_s = self._k * self.control_period_s
         q_meas, dq_meas, tau_meas = self.sensor.measure(t_s, q_meas, dq_meas, self._tau)
-        if self._last is not None and self.reply_drop and self._drop_rng.random() < self.reply_drop:
-            self._dropped += 1
-            q_meas, dq_meas, tau_meas = (a.copy() for a in self._last)
-        else:
-            self._last = (np.array(q_meas, float), np.array(dq_meas, float),
-                          np.array(tau_meas, float))
+        if self.reply_drop:  # no draw and no copy on the control path without drops
+            if self._last is not None and self._drop_rng.random() < self.reply_drop:
+                self._dropped += 1
+                q_meas, dq_meas, tau_meas = (a.copy() for a in self._last)
+            else:
+                self._last = (np.array(q_meas, float), np.array(dq_meas, float),
+                              np.array(tau_meas, float))
         truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
                  "wrist_world_m": self.plant.wrist_position_world(),
                  "base_pose": self.plant.base_pose()}

@@ -256,23 +256,18 @@ class MujocoPlant:
             return self._flown_acceleration(t_s, q, dq, tau_nm)
         base = self.base_motion.at(float(t_s))
         qpos, qvel, qacc = base_state_to_mujoco(base.q, base.v, base.a)
-        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = qpos[0], qvel[0]
-        d.qpos[BASE_NQ:], d.qvel[BASE_NV:] = np.asarray(q, float), np.asarray(dq, float)
-        d.time = float(t_s)
-        wind = self.wind(float(t_s)) if self.wind is not None else 0.0
-        d.qfrc_applied[:] = 0.0
-        d.qfrc_applied[BASE_NV:] = np.asarray(tau_nm, float) + wind
-        if self._relief is not None:
-            d.qfrc_applied[BASE_NV:] += self._relief(d.qvel[BASE_NV:])
+        self._load_scratch(t_s, qpos[0], qvel[0], q, dq, tau_nm)
         mj.mj_forward(m, d)
         d.qfrc_applied[:BASE_NV] = BASE_ARMATURE * qacc[0] + d.qfrc_bias[:BASE_NV]
         mj.mj_forward(m, d)
         return d.qacc[BASE_NV:].copy()
 
-    def _flown_acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
-        """q̈ of the arm with the flown drone in its current state (hover wrench and gusts)."""
-        mj, m, d = self._mj, self.model, self._scratch
-        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = self.data.qpos[:BASE_NQ], self.data.qvel[:BASE_NV]
+    def _load_scratch(self, t_s: float, base_qpos, base_qvel, q, dq, tau_nm) -> None:
+        """The scratch ``MjData`` at time ``t_s``: the base at (``base_qpos``, ``base_qvel``),
+        the arm at (q, q̇), the joint torques plus the wind and the friction relief applied, no
+        force on the base yet."""
+        d = self._scratch
+        d.qpos[:BASE_NQ], d.qvel[:BASE_NV] = base_qpos, base_qvel
         d.qpos[BASE_NQ:], d.qvel[BASE_NV:] = np.asarray(q, float), np.asarray(dq, float)
         d.time = float(t_s)
         wind = self.wind(float(t_s)) if self.wind is not None else 0.0
@@ -280,6 +275,11 @@ class MujocoPlant:
         d.qfrc_applied[BASE_NV:] = np.asarray(tau_nm, float) + wind
         if self._relief is not None:
             d.qfrc_applied[BASE_NV:] += self._relief(d.qvel[BASE_NV:])
+
+    def _flown_acceleration(self, t_s: float, q, dq, tau_nm) -> np.ndarray:
+        """q̈ of the arm with the flown drone in its current state (hover wrench and gusts)."""
+        mj, m, d = self._mj, self.model, self._scratch
+        self._load_scratch(t_s, self.data.qpos[:BASE_NQ], self.data.qvel[:BASE_NV], q, dq, tau_nm)
         mj.mj_forward(m, d)
         d.qfrc_applied[:BASE_NV] = self._drone_wrench(d)
         if self.gusts is not None:
