@@ -109,4 +109,5 @@ def _check_exists(node: dict | list, key: str | int, where: str, path: str) -> N
         if not 0 <= key < len(node):
             raise KeyPathError(f"{path}: {where} is past the end ({len(node)} entries)")
     elif key not in node:
-        raise KeyPathError(f"{path}: no {where} in the file (its table has {sorted(node)})")
+        raise KeyPathError(f"{path}: {'not' if where == path else f'no {where}'} in the file "
+                           f"(its table has {sorted(node)})")

@@ -10,7 +10,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.experiment.setup import make_base_motion, make_plant, make_wind
 from ama_pin.experiment.scenario import (builtin_scenarios, load_scenario, scenario_hash,
                                          training_scenario)
-from ama_pin.core.resources import DEFAULT_DESCRIPTION, SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from tests.toml_edit import edited_toml
 
 
@@ -53,47 +53,48 @@ def test_scenarios_are_frozen_and_replaceable():
     assert scenario_hash(dataclasses.replace(s, name="other")) == scenario_hash(s)
 
 
-def _write(tmp_path, edits):
-    """A copy of the standard scenario with ``edits`` (:func:`tests.toml_edit.edited_toml`)."""
-    return edited_toml("standard", edits, tmp_path / "edited.toml")
+def _write(tmp_path, edits=None, added=None):
+    """A copy of the standard scenario with ``edits`` of its keys and ``added`` keys
+    (:func:`tests.toml_edit.edited_toml`)."""
+    return edited_toml("standard", edits, tmp_path / "edited.toml", added=added)
 
 
-@pytest.mark.parametrize("edits, field", [
-    ({"plant.payload_kg": -0.3}, "plant.payload_kg"),
-    ({"plant.link_mass_scale": 0}, "plant.link_mass_scale"),
-    ({"plant.friction.viscous_nm_s_rad": "a lot"}, "plant.friction.viscous_nm_s_rad"),
-    ({"reference.duration_s": 5.005}, "reference.duration_s"),
-    ({"reference.branch": "XX"}, "reference.branch"),
-    ({"sway.2.axis": "w"}, "sway[2].axis"),
-    ({"sway.0.amplitude_deg": None, "sway.0.amplitude_m": 1.5}, "sway[0].amplitude_deg"),
-    ({"noise.q_sigma_rad": None, "noise.q_sigma": 2e-4}, "noise.q_sigma"),
-    ({"plant.step_s": 0.02}, "plant.step_s"),
-    ({"controller.model": "exact"}, "controller.model"),
-    ({"wind.0.amplitude_nm": math.nan}, "wind[0].amplitude_nm"),
-    ({"plant.input_delay_s": -0.01}, "plant.input_delay_s"),
-    ({"plant.torque_gain": 0.0}, "plant.torque_gain"),
-    ({"controller.online_learning": "no"}, "controller.online_learning"),
-    ({"reference.base_rate_filter_hz": 1.0}, "reference.base_rate_filter_hz"),
-    ({"plant.engine": "bullet"}, "plant.engine"),
-    ({"plant.description": "no_such_arm.toml"}, "plant.description"),
-    ({"plant.engine": "mujoco", "plant.two_way_coupling": True}, "plant.two_way_coupling"),
-    ({"plant.actuator.lag_s": -0.002}, "plant.actuator.lag_s"),
-    ({"plant.actuator.lag": 0.002}, "plant.actuator.lag"),
-    ({"plant.actuator.ripple_fraction": -0.05}, "plant.actuator.ripple_fraction"),
-    ({"plant.actuator.ripple_fraction": 0.05}, "plant.actuator.ripple_periods_per_rev"),
-    ({"plant.actuator.ripple_periods_per_rev": -9}, "plant.actuator.ripple_periods_per_rev"),
-    ({"sensor.reply_drop": -0.1}, "sensor.reply_drop"),
-    ({"sensor.reply_drop": 1.0}, "sensor.reply_drop"),
-    ({"sensor.velocity": "estimated"}, "sensor.velocity"),
-    ({"plant.friction.model": "stribeck", "plant.friction.static_nm": 0.05},
+@pytest.mark.parametrize("edits, added, field", [
+    ({"plant.payload_kg": -0.3}, {}, "plant.payload_kg"),
+    ({"plant.link_mass_scale": 0}, {}, "plant.link_mass_scale"),
+    ({"plant.friction.viscous_nm_s_rad": "a lot"}, {}, "plant.friction.viscous_nm_s_rad"),
+    ({"reference.duration_s": 5.005}, {}, "reference.duration_s"),
+    ({"reference.branch": "XX"}, {}, "reference.branch"),
+    ({"sway.2.axis": "w"}, {}, "sway[2].axis"),
+    ({"sway.0.amplitude_deg": None}, {"sway.0.amplitude_m": 1.5}, "sway[0].amplitude_deg"),
+    ({"noise.q_sigma_rad": None}, {"noise.q_sigma": 2e-4}, "noise.q_sigma"),
+    ({"plant.step_s": 0.02}, {}, "plant.step_s"),
+    ({"controller.model": "exact"}, {}, "controller.model"),
+    ({"wind.0.amplitude_nm": math.nan}, {}, "wind[0].amplitude_nm"),
+    ({}, {"plant.input_delay_s": -0.01}, "plant.input_delay_s"),
+    ({}, {"plant.torque_gain": 0.0}, "plant.torque_gain"),
+    ({}, {"controller.online_learning": "no"}, "controller.online_learning"),
+    ({}, {"reference.base_rate_filter_hz": 1.0}, "reference.base_rate_filter_hz"),
+    ({}, {"plant.engine": "bullet"}, "plant.engine"),
+    ({}, {"plant.description": "no_such_arm.toml"}, "plant.description"),
+    ({}, {"plant.engine": "mujoco", "plant.two_way_coupling": True}, "plant.two_way_coupling"),
+    ({}, {"plant.actuator.lag_s": -0.002}, "plant.actuator.lag_s"),
+    ({}, {"plant.actuator.lag": 0.002}, "plant.actuator.lag"),
+    ({}, {"plant.actuator.ripple_fraction": -0.05}, "plant.actuator.ripple_fraction"),
+    ({}, {"plant.actuator.ripple_fraction": 0.05}, "plant.actuator.ripple_periods_per_rev"),
+    ({}, {"plant.actuator.ripple_periods_per_rev": -9}, "plant.actuator.ripple_periods_per_rev"),
+    ({}, {"sensor.reply_drop": -0.1}, "sensor.reply_drop"),
+    ({}, {"sensor.reply_drop": 1.0}, "sensor.reply_drop"),
+    ({}, {"sensor.velocity": "estimated"}, "sensor.velocity"),
+    ({}, {"plant.friction.model": "stribeck", "plant.friction.static_nm": 0.05},
      "plant.friction.static_nm"),
-    ({"plant.friction.static_nm": 0.2}, "plant.friction.static_nm"),
-    ({"plant.friction.model": "lugre"}, "plant.friction.model"),
+    ({}, {"plant.friction.static_nm": 0.2}, "plant.friction.static_nm"),
+    ({}, {"plant.friction.model": "lugre"}, "plant.friction.model"),
 ])
-def test_bad_values_raise_config_error_naming_the_field(tmp_path, edits, field):
+def test_bad_values_raise_config_error_naming_the_field(tmp_path, edits, added, field):
     """A bad or unknown value raises ConfigError whose field names it."""
     with pytest.raises(ConfigError) as err:
-        load_scenario(_write(tmp_path, edits))
+        load_scenario(_write(tmp_path, edits, added))
     assert err.value.field == field
 
 
@@ -123,11 +124,11 @@ def test_margin_and_learning_keys_are_read_and_hashed_only_when_set(tmp_path):
     """input_delay_s, torque_gain, online_learning: read; at their defaults the hash is the one
     the shipped weights carry; any other value changes it."""
     base = load_scenario("standard")
-    explicit = load_scenario(_write(tmp_path, {"plant.input_delay_s": 0.0,
-                                               "plant.torque_gain": 1.0}))
+    explicit = load_scenario(_write(tmp_path, added={"plant.input_delay_s": 0.0,
+                                                     "plant.torque_gain": 1.0}))
     assert scenario_hash(explicit) == scenario_hash(base)
-    delayed = load_scenario(_write(tmp_path, {"plant.input_delay_s": 0.01,
-                                              "plant.torque_gain": 0.7}))
+    delayed = load_scenario(_write(tmp_path, added={"plant.input_delay_s": 0.01,
+                                                    "plant.torque_gain": 0.7}))
     assert (delayed.plant.input_delay_s, delayed.plant.torque_gain) == (0.01, 0.7)
     assert scenario_hash(delayed) != scenario_hash(base)
     frozen = dataclasses.replace(base, controller=dataclasses.replace(base.controller,
@@ -153,26 +154,21 @@ def test_a_scenario_names_its_arm_relative_to_its_file(tmp_path):
     unknown key in [arm] is a ConfigError naming the field."""
     (tmp_path / "arms").mkdir()
     (tmp_path / "arms" / "mine.toml").write_text(DEFAULT_DESCRIPTION.read_text())
-    text = (SCENARIO_DIR / "standard.toml").read_text()
     path = tmp_path / "s.toml"
-    path.write_text('[arm]\ndescription = "arms/mine.toml"\n\n' + text)
+    edited_toml("standard", {}, path, added={"arm.description": "arms/mine.toml"})
     assert load_scenario(path).arm_description == str((tmp_path / "arms" / "mine.toml").resolve())
-    path.write_text('[arm]\ndescription = "arms/missing.toml"\n\n' + text)
+    edited_toml("standard", {}, path, added={"arm.description": "arms/missing.toml"})
     with pytest.raises(ConfigError, match="arm.description"):
         load_scenario(path)
-    path.write_text('[arm]\ndescription = "arms/mine.toml"\nmass = 1\n\n' + text)
+    edited_toml("standard", {}, path, added={"arm.description": "arms/mine.toml", "arm.mass": 1})
     with pytest.raises(ConfigError, match="arm.mass"):
         load_scenario(path)
 
 
 def _heavier_arm_file(tmp_path):
     """A description with a heavier forearm tube (0.15 → 0.40 kg), written beside the test."""
-    text = DEFAULT_DESCRIPTION.read_text()
-    head, tube = text.split('name = "forearm_tube"')
-    tube = tube.replace("mass_kg = 0.15", "mass_kg = 0.40", 1)
-    path = tmp_path / "heavier.toml"
-    path.write_text(head + 'name = "forearm_tube"' + tube)
-    return path
+    return edited_toml(DEFAULT_DESCRIPTION, {"bodies.forearm_tube.mass_kg": 0.40},
+                       tmp_path / "heavier.toml")
 
 
 def _scenario_with_model(tmp_path, value: str):
@@ -230,12 +226,12 @@ def test_plant_engine_and_true_arm_are_read_and_hashed_as_documented(tmp_path):
     """engine is evaluation only (not in the compensator's training view, absent from the hash at
     its default); a true arm is resolved beside the file and hashed by its content."""
     base = load_scenario("standard")
-    mj = load_scenario(_write(tmp_path, {"plant.engine": "mujoco"}))
+    mj = load_scenario(_write(tmp_path, added={"plant.engine": "mujoco"}))
     assert (base.plant.engine, mj.plant.engine) == ("pinocchio", "mujoco")
     assert scenario_hash(training_scenario(mj)) == scenario_hash(base)
     (tmp_path / "arms").mkdir()
     (tmp_path / "arms" / "true.toml").write_text(DEFAULT_DESCRIPTION.read_text())
-    true = load_scenario(_write(tmp_path, {"plant.description": "arms/true.toml"}))
+    true = load_scenario(_write(tmp_path, added={"plant.description": "arms/true.toml"}))
     assert true.plant.description == str(tmp_path / "arms" / "true.toml")
     moved = tmp_path / "elsewhere"
     moved.mkdir()
@@ -249,8 +245,8 @@ def test_velocity_and_lag_keys_are_read_and_hashed_only_when_set(tmp_path):
     """[sensor] velocity and [plant.actuator] lag_s read as written; at their defaults the hash
     is unchanged (shipped weights stay valid); the lag is evaluation only, the velocity not."""
     base = load_scenario("standard")
-    s = load_scenario(_write(tmp_path, {"plant.actuator.lag_s": 0.002,
-                                        "sensor.velocity": "difference"}))
+    s = load_scenario(_write(tmp_path, added={"plant.actuator.lag_s": 0.002,
+                                              "sensor.velocity": "difference"}))
     assert (s.plant.actuator_lag_s, s.sensor.velocity) == (0.002, "difference")
     assert scenario_hash(s) != scenario_hash(base)
     assert scenario_hash(dataclasses.replace(s, sensor=base.sensor, plant=base.plant)) == \
@@ -265,9 +261,9 @@ def test_ripple_and_reply_drop_are_read_evaluation_only_and_hashed_only_when_set
     """[plant.actuator] ripple_* and [sensor] reply_drop read as written; at their defaults the
     hash is unchanged (also with a non-default sensor); the training scenario drops them."""
     base = load_scenario("standard")
-    s = load_scenario(_write(tmp_path, {"plant.actuator.ripple_fraction": 0.03,
-                                        "plant.actuator.ripple_periods_per_rev": 72,
-                                        "sensor.reply_drop": 0.01}))
+    s = load_scenario(_write(tmp_path, added={"plant.actuator.ripple_fraction": 0.03,
+                                              "plant.actuator.ripple_periods_per_rev": 72,
+                                              "sensor.reply_drop": 0.01}))
     assert (s.plant.actuator_ripple_fraction, s.plant.actuator_ripple_periods_per_rev,
             s.sensor.reply_drop) == (0.03, 72, 0.01)
     assert scenario_hash(s) != scenario_hash(base)

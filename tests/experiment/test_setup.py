@@ -63,9 +63,10 @@ def test_sim_backend_takes_the_ripple_and_the_drops_from_the_scenario(tmp_path):
     """[plant.actuator] ripple_* reach the actuator; [sensor] reply_drop reaches the backend,
     its draws on stream 5 of the seed: the count over a run is what default_rng([seed, 5])
     gives (one draw per step after the first reply)."""
-    scenario = load_scenario(edited_toml("standard", {
+    scenario = load_scenario(edited_toml("standard", {"wind": None, "sway": None},
+                                         tmp_path / "s.toml", added={
         "plant.actuator.ripple_fraction": 0.02, "plant.actuator.ripple_periods_per_rev": 54,
-        "sensor.reply_drop": 0.3, "wind": None, "sway": None}, tmp_path / "s.toml"))
+        "sensor.reply_drop": 0.3}))
     plant = run_setup.make_plant(scenario, 4)
     backend = run_setup.make_sim_backend(scenario, plant, 4)
     assert (backend.actuator.ripple_fraction, backend.actuator.ripple_periods_per_rev) == \

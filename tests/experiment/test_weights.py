@@ -1,6 +1,7 @@
 """Cache keys: each change invalidates exactly the learned parts that depend on it."""
 
 import dataclasses
+import shutil
 from dataclasses import replace
 
 import pytest
@@ -18,25 +19,26 @@ from ama_pin.experiment.compensators import (borrows_shipped, compensator_path, 
                                         settings_sha256, shipped_compensator_path)
 from ama_pin.experiment import compensators as weights
 
-DEFAULT_TEXT = DEFAULT_DESCRIPTION.read_text()
-
-
 def compensator_key(scenario, arm, settings=None):
     """The key of a run with ``settings`` (default: the scenario's own on the arm)."""
     return weights.compensator_key(scenario, arm, settings or resolve_settings(scenario, arm))
 
 
-def _arm(tmp_path, name, old=None, new=None):
-    text = DEFAULT_TEXT if old is None else DEFAULT_TEXT.replace(old, new, 1)
-    assert old is None or text != DEFAULT_TEXT
+def _arm(tmp_path, name, edits=None):
+    """The package's arm description as ``name``.toml: a byte copy, or with ``edits`` read as data
+    and written back (:func:`tests.toml_edit.edited_toml`)."""
     path = tmp_path / f"{name}.toml"
-    path.write_text(text)
+    if edits is None:
+        shutil.copyfile(DEFAULT_DESCRIPTION, path)
+    else:
+        edited_toml(DEFAULT_DESCRIPTION, edits, path)
     return load_arm(path)
 
 
-def _scenario(tmp_path, name, edits=None):
-    """A copy of the standard scenario with ``edits`` (:func:`tests.toml_edit.edited_toml`)."""
-    return load_scenario(edited_toml("standard", edits or {}, tmp_path / f"{name}.toml"))
+def _scenario(tmp_path, name, edits=None, added=None):
+    """A copy of the standard scenario with ``edits`` of its keys and ``added`` keys
+    (:func:`tests.toml_edit.edited_toml`)."""
+    return load_scenario(edited_toml("standard", edits, tmp_path / f"{name}.toml", added=added))
 
 
 @pytest.fixture
@@ -57,7 +59,7 @@ def test_a_copy_of_the_default_arm_and_scenario_has_the_shipped_keys(base):
 def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
     """a2 0.4318 → 0.40 m: new IK key, new compensator key; the shipped weights no longer serve."""
     _, scenario, ik, comp = base
-    arm = _arm(tmp_path, "a2", "[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.40, 0.15, 0.0]")
+    arm = _arm(tmp_path, "a2", {"kinematics.table.2.1": 0.40})
     assert ik_key(arm.description) != ik
     new = compensator_key(scenario, arm)
     assert new != comp and new.hashes[1:2] == comp.hashes[1:2]  # the scenario part is the same
@@ -67,17 +69,19 @@ def test_a_link_length_changes_the_ik_and_the_compensator(tmp_path, base):
 def test_a_mass_changes_the_compensator_only(tmp_path, base):
     """A motor 0.30 → 0.35 kg: the IK key stays, the compensator's arm hash changes."""
     _, scenario, ik, comp = base
-    arm = _arm(tmp_path, "mass", "mass_kg = 0.30", "mass_kg = 0.35")
+    arm = _arm(tmp_path, "mass", {"bodies.motor1.mass_kg": 0.35})
     assert ik_key(arm.description) == ik
     new = compensator_key(scenario, arm)
     assert new.hashes[0] != comp.hashes[0] and new.hashes[1:] == comp.hashes[1:]
 
 
 def test_a_colour_or_comment_changes_nothing(tmp_path, base):
-    """Cosmetic edits (a colour, a comment) keep every key: no retraining for them."""
+    """Cosmetic edits (a colour; every comment and the layout, gone in a copy written as data)
+    keep every key: no retraining for them."""
     _, scenario, ik, comp = base
-    arm = _arm(tmp_path, "colour", "color = [0.15, 0.15, 0.18, 1.0]", "color = [1, 0, 0, 1.0]")
-    arm2 = _arm(tmp_path, "comment", "# The arm, described once.", "# My copy.")
+    arm = _arm(tmp_path, "colour", {"bodies.motor1.color": [1, 0, 0, 1.0]})
+    arm2 = _arm(tmp_path, "comment", {})
+    assert "#" not in (tmp_path / "comment.toml").read_text()
     for a in (arm, arm2):
         assert ik_key(a.description) == ik and compensator_key(scenario, a) == comp
 
@@ -112,7 +116,7 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
     settings part, so its compensator is another one."""
     arm, scenario, ik, comp = base
     for kind in ("none", "kalman"):
-        variant = _scenario(tmp_path, kind, {"controller.state_estimator": kind})
+        variant = _scenario(tmp_path, kind, added={"controller.state_estimator": kind})
         assert variant.controller.state_estimator == kind
         key = compensator_key(variant, arm)
         if kind == "none":
@@ -122,7 +126,7 @@ def test_the_state_estimator_enters_the_keys_only_when_on(base, tmp_path):
             assert key.hashes[1] != comp.hashes[1] and key.hashes[2] != comp.hashes[2]
             assert controller_settings(variant, arm).state_estimator.kind == "kalman"
     with pytest.raises(ConfigError, match="state_estimator"):
-        _scenario(tmp_path, "bad", {"controller.state_estimator": "particle"})
+        _scenario(tmp_path, "bad", added={"controller.state_estimator": "particle"})
     default = controller_settings(scenario, arm)
     fields = dataclasses.asdict(default)
     fields.pop("kernel"), fields.pop("state_estimator")   # the hash of before the field existed
@@ -159,7 +163,7 @@ def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, 
     """[controller.settings.mpc] in the file: both the scenario hash and the settings hash."""
     arm, _, _, comp = base
     scenario = _scenario(tmp_path, "set",
-                         {"controller.settings.mpc.weight_du": [200.0, 200.0, 200.0]})
+                         added={"controller.settings.mpc.weight_du": [200.0, 200.0, 200.0]})
     new = compensator_key(scenario, arm)
     assert new.hashes[0] == comp.hashes[0]
     assert new.hashes[1] != comp.hashes[1] and new.hashes[2] != comp.hashes[2]
@@ -168,8 +172,8 @@ def test_a_setting_in_the_scenario_file_changes_scenario_and_settings(tmp_path, 
 def test_the_scenario_arm_path_is_not_part_of_the_scenario_hash(tmp_path, base):
     """Naming the (same) arm in the scenario keeps the key: the arm is keyed by its content."""
     arm, _, _, comp = base
-    (tmp_path / "arm.toml").write_text(DEFAULT_TEXT)
-    scenario = _scenario(tmp_path, "named", {"arm.description": "arm.toml"})
+    shutil.copyfile(DEFAULT_DESCRIPTION, tmp_path / "arm.toml")
+    scenario = _scenario(tmp_path, "named", added={"arm.description": "arm.toml"})
     assert scenario.arm_description == str((tmp_path / "arm.toml").resolve())
     assert compensator_key(scenario, arm) == comp
 
@@ -182,7 +186,7 @@ def test_shipped_weights_refuse_another_arm(tmp_path):
 
     assert load_compensator("standard", load_arm()).meta["arm_sha256"] == \
         load_arm().description.sha256
-    heavier = _arm(tmp_path, "heavier", "mass_kg = 0.20", "mass_kg = 0.201")
+    heavier = _arm(tmp_path, "heavier", {"bodies.upper_arm_tube.mass_kg": 0.201})
     with pytest.raises(WeightsMismatch) as err:
         load_compensator("standard", heavier)
     assert err.value.field == "compensator" and "ship_weights" in str(err.value)
@@ -192,9 +196,9 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
     """Input delay, torque gain and online_learning = false are conditions of the evaluation,
     not of the training: the key (and so the shipped weights) stays; a payload change does not."""
     arm, _, _, comp = base
-    for edits in ({"plant.input_delay_s": 0.01, "plant.torque_gain": 0.7},
+    for added in ({"plant.input_delay_s": 0.01, "plant.torque_gain": 0.7},
                   {"controller.online_learning": False}):
-        assert compensator_key(_scenario(tmp_path, "eval", edits), arm) == comp
+        assert compensator_key(_scenario(tmp_path, "eval", added=added), arm) == comp
     assert compensator_key(_scenario(tmp_path, "payload", {"plant.payload_kg": 0.4}),
                            arm) != comp
 

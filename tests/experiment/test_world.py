@@ -96,9 +96,10 @@ def test_world_run_starts_holding_the_world_point(runs):
 def test_base_rate_filter_key_is_checked(tmp_path):
     """[reference] base_rate_filter_hz: read, ≥ 0; at 0 (default) the world hash is unchanged."""
     world = load_scenario("world")
-    path = edited_toml("world", {"reference.base_rate_filter_hz": 1.0}, tmp_path / "w.toml")
+    path = edited_toml("world", {}, tmp_path / "w.toml",
+                       added={"reference.base_rate_filter_hz": 1.0})
     assert load_scenario(path).reference.base_rate_filter_hz == 1.0
-    edited_toml("world", {"reference.base_rate_filter_hz": -1}, path)
+    edited_toml("world", {}, path, added={"reference.base_rate_filter_hz": -1})
     with pytest.raises(ConfigError, match="base_rate_filter_hz"):
         load_scenario(path)
     filtered = dataclasses.replace(world, reference=dataclasses.replace(
