@@ -11,26 +11,21 @@ import pytest
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from ama_pin.model.description import check_inertia, load_arm_description
-
-TEXT = DEFAULT_DESCRIPTION.read_text(encoding="utf-8")
-
-CUSTOM_BODY = """
-[[bodies]]
-name = "custom_part"
-link = 3
-shape = "custom"
-mass_kg = 0.1
-center_m = [0.0, 0.1, 0.0]
-inertia_kg_m2 = {inertia}
-"""
+from tests.toml_edit import edited_toml
 
 
-def _variant(tmp_path, old: str, new: str, *, append: str = ""):
-    """Write the default description with ``old`` replaced by ``new`` (``old`` must occur)."""
-    assert old in TEXT, f"test set-up: {old!r} not in the default description"
-    path = tmp_path / "arm.toml"
-    path.write_text(TEXT.replace(old, new, 1) + append, encoding="utf-8")
-    return path
+def _variant(tmp_path, edits=None, added=None):
+    """The default description with ``edits`` of its keys and ``added`` keys, written as data
+    (:func:`tests.toml_edit.edited_toml`)."""
+    return edited_toml(DEFAULT_DESCRIPTION, edits, tmp_path / "arm.toml", added=added)
+
+
+def _with_custom_body(tmp_path, inertia_kg_m2):
+    """The default description with a tenth body, ``custom_part`` on link 3 (0.1 kg, the given
+    inertia [ixx, iyy, izz, ixy, ixz, iyz] [kg·m²])."""
+    part = {"name": "custom_part", "link": 3, "shape": "custom", "mass_kg": 0.1,
+            "center_m": [0.0, 0.1, 0.0], "inertia_kg_m2": inertia_kg_m2}
+    return _variant(tmp_path, added={"bodies.9": part})
 
 
 def _field_of(path) -> str:
@@ -77,84 +72,85 @@ def test_cylinder_inertia_follows_the_solid_cylinder_formula():
 
 def test_missing_key_names_the_field(tmp_path):
     """Removing gravity_m_s2 → arm.gravity_m_s2."""
-    assert _field_of(_variant(tmp_path, "gravity_m_s2 = 9.81", "")) == "arm.gravity_m_s2"
+    assert _field_of(_variant(tmp_path, {"arm.gravity_m_s2": None})) == "arm.gravity_m_s2"
 
 
 def test_misspelt_key_names_the_field(tmp_path):
     """A misspelt optional key is not silently ignored: colour → bodies[0].colour."""
-    path = _variant(tmp_path, "color = [0.15, 0.15, 0.18, 1.0]", "colour = [0.15, 0.15, 0.18, 1.0]")
+    path = _variant(tmp_path, {"bodies.0.color": None},
+                    added={"bodies.0.colour": [0.15, 0.15, 0.18, 1.0]})
     assert _field_of(path) == "bodies[0].colour"
 
 
 def test_misspelt_required_key_names_the_expected_field(tmp_path):
     """velocity_rad_s spelt velocity_rads → limits.velocity_rad_s is reported missing."""
-    path = _variant(tmp_path, "velocity_rad_s =", "velocity_rads =")
+    path = _variant(tmp_path, {"limits.velocity_rad_s": None},
+                    added={"limits.velocity_rads": [10.0] * 6})
     assert _field_of(path) == "limits.velocity_rad_s"
 
 
 def test_unknown_top_level_table_is_an_error(tmp_path):
     """An extra table [extras] → extras."""
-    path = _variant(tmp_path, "[limits]", "[extras]\nfoo = 1\n\n[limits]")
+    path = _variant(tmp_path, added={"extras.foo": 1})
     assert _field_of(path) == "extras"
 
 
 def test_unknown_key_in_a_table_is_an_error(tmp_path):
     """An unsupported key in [arm] → arm.colour."""
-    path = _variant(tmp_path, 'name = "ama"', 'name = "ama"\ncolour = "red"')
+    path = _variant(tmp_path, added={"arm.colour": "red"})
     assert _field_of(path) == "arm.colour"
 
 
 def test_wrong_row_length_names_the_row(tmp_path):
     """A table row of 3 numbers → kinematics.table[2]."""
-    path = _variant(tmp_path, "[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.4318, 0.15]")
+    path = _variant(tmp_path, {"kinematics.table.2": [0.0, 0.4318, 0.15]})
     assert _field_of(path) == "kinematics.table[2]"
 
 
 def test_wrong_limit_vector_length_names_the_vector(tmp_path):
     """Five torque limits for six joints → limits.torque_nm."""
-    path = _variant(tmp_path, "torque_nm = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]",
-                    "torque_nm = [10.0, 10.0, 10.0, 10.0, 10.0]")
+    path = _variant(tmp_path, {"limits.torque_nm": [10.0] * 5})
     assert _field_of(path) == "limits.torque_nm"
 
 
-@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 def test_non_finite_number_names_the_entry(tmp_path, value):
     """nan / ±inf in the table → kinematics.table[2][1]."""
-    path = _variant(tmp_path, "[0.0, 0.4318, 0.15, 0.0]", f"[0.0, {value}, 0.15, 0.0]")
+    path = _variant(tmp_path, {"kinematics.table.2.1": value})
     assert _field_of(path) == "kinematics.table[2][1]"
 
 
 def test_non_finite_mass_names_the_field(tmp_path):
     """mass_kg = inf → bodies[0].mass_kg."""
-    assert _field_of(_variant(tmp_path, "mass_kg = 0.30", "mass_kg = inf")) == "bodies[0].mass_kg"
+    assert _field_of(_variant(tmp_path, {"bodies.0.mass_kg": math.inf})) == "bodies[0].mass_kg"
 
 
 def test_wrong_type_names_the_field(tmp_path):
     """A string where a number belongs → arm.gravity_m_s2."""
-    path = _variant(tmp_path, "gravity_m_s2 = 9.81", 'gravity_m_s2 = "9.81"')
+    path = _variant(tmp_path, {"arm.gravity_m_s2": "9.81"})
     assert _field_of(path) == "arm.gravity_m_s2"
 
 
 def test_negative_mass_names_the_field(tmp_path):
     """mass_kg = −0.3 → bodies[0].mass_kg."""
-    assert _field_of(_variant(tmp_path, "mass_kg = 0.30", "mass_kg = -0.30")) == "bodies[0].mass_kg"
+    assert _field_of(_variant(tmp_path, {"bodies.0.mass_kg": -0.30})) == "bodies[0].mass_kg"
 
 
 def test_inertia_not_positive_definite_names_the_field(tmp_path):
     """A custom inertia with a negative principal moment → bodies[9].inertia_kg_m2."""
-    path = _variant(tmp_path, "", "", append=CUSTOM_BODY.format(inertia="[1e-4, 1e-4, -1e-4, 0, 0, 0]"))
+    path = _with_custom_body(tmp_path, [1e-4, 1e-4, -1e-4, 0, 0, 0])
     assert _field_of(path) == "bodies[9].inertia_kg_m2"
 
 
 def test_inertia_with_large_products_is_not_positive_definite(tmp_path):
     """Positive diagonal but ixy larger than the diagonal → indefinite → bodies[9].inertia_kg_m2."""
-    path = _variant(tmp_path, "", "", append=CUSTOM_BODY.format(inertia="[1e-4, 1e-4, 1e-4, 3e-4, 0, 0]"))
+    path = _with_custom_body(tmp_path, [1e-4, 1e-4, 1e-4, 3e-4, 0, 0])
     assert _field_of(path) == "bodies[9].inertia_kg_m2"
 
 
 def test_inertia_violating_triangle_inequality_names_the_field(tmp_path):
     """Principal moments (1, 1, 3)·1e-4: positive definite, but I1 + I2 < I3 → error."""
-    path = _variant(tmp_path, "", "", append=CUSTOM_BODY.format(inertia="[1e-4, 1e-4, 3e-4, 0, 0, 0]"))
+    path = _with_custom_body(tmp_path, [1e-4, 1e-4, 3e-4, 0, 0, 0])
     with pytest.raises(ConfigError, match="triangle") as info:
         load_arm_description(path)
     assert info.value.field == "bodies[9].inertia_kg_m2"
@@ -162,7 +158,7 @@ def test_inertia_violating_triangle_inequality_names_the_field(tmp_path):
 
 def test_valid_custom_inertia_is_accepted(tmp_path):
     """A physical custom inertia loads and keeps its products of inertia."""
-    path = _variant(tmp_path, "", "", append=CUSTOM_BODY.format(inertia="[2e-4, 3e-4, 4e-4, 1e-5, 0, 0]"))
+    path = _with_custom_body(tmp_path, [2e-4, 3e-4, 4e-4, 1e-5, 0, 0])
     body = load_arm_description(path).bodies[9]
     assert body.inertia_kg_m2[0, 1] == body.inertia_kg_m2[1, 0] == 1e-5
 
@@ -175,7 +171,7 @@ def test_check_inertia_rejects_inertia_on_a_massless_body():
 
 def test_bad_convention_names_the_choices(tmp_path):
     """convention = "craig" → arm.convention, listing mdh and dh."""
-    path = _variant(tmp_path, 'convention = "mdh"', 'convention = "craig"')
+    path = _variant(tmp_path, {"arm.convention": "craig"})
     with pytest.raises(ConfigError, match="mdh, dh") as info:
         load_arm_description(path)
     assert info.value.field == "arm.convention"
@@ -183,29 +179,29 @@ def test_bad_convention_names_the_choices(tmp_path):
 
 def test_locked_angles_must_match_the_locked_joints(tmp_path):
     """Two locked angles for three locked joints → arm.locked_joints_deg."""
-    path = _variant(tmp_path, "locked_joints_deg = [0.0, 45.0, 0.0]", "locked_joints_deg = [0.0, 45.0]")
+    path = _variant(tmp_path, {"arm.locked_joints_deg": [0.0, 45.0]})
     assert _field_of(path) == "arm.locked_joints_deg"
 
 
 def test_lower_limit_above_upper_limit_is_an_error(tmp_path):
     """position_lower_rad[0] ≥ position_upper_rad[0] → limits.position_upper_rad[0]."""
-    path = _variant(tmp_path, "position_lower_rad = [-6.2832,", "position_lower_rad = [7.0,")
+    path = _variant(tmp_path, {"limits.position_lower_rad.0": 7.0})
     assert _field_of(path) == "limits.position_upper_rad[0]"
 
 
 def test_body_on_a_nonexistent_link_is_an_error(tmp_path):
     """link = 7 on a 6-joint arm → bodies[0].link."""
-    assert _field_of(_variant(tmp_path, "link = 0", "link = 7")) == "bodies[0].link"
+    assert _field_of(_variant(tmp_path, {"bodies.0.link": 7})) == "bodies[0].link"
 
 
 def test_duplicate_body_name_is_an_error(tmp_path):
     """Two bodies called motor1 → bodies[1].name."""
-    assert _field_of(_variant(tmp_path, 'name = "motor2"', 'name = "motor1"')) == "bodies[1].name"
+    assert _field_of(_variant(tmp_path, {"bodies.motor2.name": "motor1"})) == "bodies[1].name"
 
 
 def test_color_out_of_range_is_an_error(tmp_path):
     """An RGBA component above 1 → bodies[0].color."""
-    path = _variant(tmp_path, "color = [0.15, 0.15, 0.18, 1.0]", "color = [0.15, 0.15, 1.8, 1.0]")
+    path = _variant(tmp_path, {"bodies.0.color.2": 1.8})
     assert _field_of(path) == "bodies[0].color"
 
 
