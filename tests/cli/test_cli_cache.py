@@ -7,16 +7,14 @@ import json
 import pytest
 
 from ama_pin.cli import main
-from ama_pin.core.resources import DEFAULT_DESCRIPTION, PACKAGE_DATA, SCENARIO_DIR
+from ama_pin.core.resources import DEFAULT_DESCRIPTION, PACKAGE_DATA
 from ama_pin.experiment import compensators as training
+from tests.toml_edit import edited_toml
 
-SHORT = """control_points_m = [
-    [0.45, 0.20, -0.30],
-    [0.46, 0.20, -0.30],
-    [0.47, 0.21, -0.30],
-    [0.47, 0.22, -0.30],
-]
-duration_s = 0.3"""
+SHORT = {"reference.control_points_m": [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30],
+                                        [0.47, 0.21, -0.30], [0.47, 0.22, -0.30]],
+         "reference.duration_s": 0.3}
+"""The standard scenario's edits for a short run (0.3 s, 2 cm of path)."""
 
 
 def _digests():
@@ -34,19 +32,13 @@ def cache(tmp_path, monkeypatch):
     return tmp_path / "cache"
 
 
-def _files(tmp_path, a2="0.42", mass=None):
-    text = DEFAULT_DESCRIPTION.read_text().replace("[0.0, 0.4318, 0.15, 0.0]",
-                                                   f"[0.0, {a2}, 0.15, 0.0]")
-    if mass:
-        text = text.replace("mass_kg = 0.30", f"mass_kg = {mass}", 1)
-    arm = tmp_path / "arm.toml"
-    arm.write_text(text)
-    std = (SCENARIO_DIR / "standard.toml").read_text()
-    start = std.index("control_points_m")
-    end = std.index("duration_s = 5.0") + len("duration_s = 5.0")
-    scenario = tmp_path / "short.toml"
-    scenario.write_text(std[:start] + SHORT + std[end:])
-    return arm, scenario
+def _files(tmp_path, a2_m=0.42, motor1_mass_kg=None):
+    """An arm (a2 [m], motor 1's mass [kg] if given) and the short standard scenario, as files."""
+    edits = {"kinematics.table.2.1": a2_m}
+    if motor1_mass_kg is not None:
+        edits["bodies.motor1.mass_kg"] = motor1_mass_kg
+    arm = edited_toml(DEFAULT_DESCRIPTION, edits, tmp_path / "arm.toml")
+    return arm, edited_toml("standard", SHORT, tmp_path / "short.toml")
 
 
 def _json(capsys):
@@ -100,7 +92,7 @@ def test_first_use_trains_the_compensator_then_the_cache_serves_it(tmp_path, cac
     second run trains nothing; the shipped files stay byte-identical."""
     monkeypatch.setattr(training, "FIRST_USE_RECIPE", {"seeds": (100,), "rounds": 1,
                                                        "window": None})
-    arm, scenario = _files(tmp_path, a2="0.4318", mass="0.33")
+    arm, scenario = _files(tmp_path, a2_m=0.4318, motor1_mass_kg=0.33)
     args = ["run", "--description", str(arm), "--scenario", str(scenario), "--controller",
             "mpc+rbf", "--no-figures", "--json", "--out", str(tmp_path / "o")]
     assert main(args + ["--no-train"]) == 2
@@ -121,7 +113,7 @@ def test_first_use_trains_the_compensator_then_the_cache_serves_it(tmp_path, cac
 
 def test_train_comp_takes_any_scenario_file_and_refuses_measured_seeds(tmp_path, cache, capsys):
     """`train-comp --scenario FILE` trains into the cache; seeds 0, 1, 2 stay refused."""
-    arm, scenario = _files(tmp_path, a2="0.4318", mass="0.33")
+    arm, scenario = _files(tmp_path, a2_m=0.4318, motor1_mass_kg=0.33)
     assert main(["train-comp", "--scenario", str(scenario), "--description", str(arm),
                  "--seeds", "1-2"]) == 2
     assert "measured" in capsys.readouterr().err

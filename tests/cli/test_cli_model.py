@@ -12,6 +12,7 @@ import pytest
 
 from ama_pin.cli import main
 from ama_pin.model.robot import load_arm
+from tests.toml_edit import edited_toml
 
 
 def _json(capsys, argv) -> dict:
@@ -129,10 +130,8 @@ def test_description_of_another_robot_exits_2(capsys, tmp_path):
 
     ur5 = Path(__file__).parents[1] / "model" / "data" / "ur5_mdh.toml"
     _fails(capsys, ["fk", "0", "0", "0", "--description", str(ur5)], "arm.actuated_joints")
-    text = DEFAULT_DESCRIPTION.read_text(encoding="utf-8")
-    assert "[0.0, 0.4318, 0.15, 0.0]" in text
-    offset = tmp_path / "offset.toml"
-    offset.write_text(text.replace("[0.0, 0.4318, 0.15, 0.0]", "[0.0, 0.4318, 0.15, 10.0]"), encoding="utf-8")
+    offset = edited_toml(DEFAULT_DESCRIPTION, {"kinematics.table.2.3": 10.0},
+                         tmp_path / "offset.toml")
     _fails(capsys, ["info", "--description", str(offset)], "kinematics.table")
 
 
@@ -142,10 +141,8 @@ def test_dynamics_of_an_identified_description_file(capsys, tmp_path):
     naming --model."""
     from ama_pin.core.resources import DEFAULT_DESCRIPTION
 
-    head, tube = DEFAULT_DESCRIPTION.read_text().split('name = "forearm_tube"')
-    path = tmp_path / "heavier.toml"
-    path.write_text(head + 'name = "forearm_tube"' + tube.replace("mass_kg = 0.15",
-                                                                  "mass_kg = 0.40", 1))
+    path = edited_toml(DEFAULT_DESCRIPTION, {"bodies.forearm_tube.mass_kg": 0.40},
+                       tmp_path / "heavier.toml")
     q = np.array([0.3, -0.8, 1.1])
     out = _json(capsys, ["dynamics", *map(str, q), "--model", str(path), "--json"])
     model = load_arm(path).model

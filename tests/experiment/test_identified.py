@@ -2,6 +2,7 @@
 motors, missing without training named, a different plant a different key."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -15,11 +16,13 @@ from ama_pin.experiment.identified import (ensure_identified_model, identified_k
 from ama_pin.experiment.scenario import load_scenario
 from ama_pin.experiment.setup import controller_dynamics
 from ama_pin.model.robot import load_arm
+from tests.toml_edit import edited_toml
 
 
-def _heavier_text() -> str:
-    head, tube = DEFAULT_DESCRIPTION.read_text().split('name = "forearm_tube"')
-    return head + 'name = "forearm_tube"' + tube.replace("mass_kg = 0.15", "mass_kg = 0.40", 1)
+def _heavier_file(tmp_path) -> Path:
+    """The package's arm with a heavier forearm tube (0.15 → 0.40 kg), as a file."""
+    return edited_toml(DEFAULT_DESCRIPTION, {"bodies.forearm_tube.mass_kg": 0.40},
+                       tmp_path / "heavier.toml")
 
 
 def test_stored_identified_model_is_found_by_its_key(tmp_path, monkeypatch):
@@ -29,14 +32,14 @@ def test_stored_identified_model_is_found_by_its_key(tmp_path, monkeypatch):
     without training its missing model is a MissingLearnedPart."""
     monkeypatch.setenv("AMA_CACHE_DIR", str(tmp_path / "cache"))
     arm, scenario = load_arm(), load_scenario("standard")
-    text = _heavier_text()
+    heavier = _heavier_file(tmp_path)
+    text = heavier.read_text()
     ArtifactStore().save(identified_key(scenario, arm),
                          lambda tmp: np.savez(tmp, description_toml=np.array(text)))
     resolved = resolve_model(scenario, "identified", arm, train=False)
     assert resolved.controller.model == "identified"
     q = np.array([0.3, -0.8, 1.1])
-    (tmp_path / "heavier.toml").write_text(text)
-    truth = load_arm(tmp_path / "heavier.toml").model
+    truth = load_arm(heavier).model
     np.testing.assert_allclose(controller_dynamics(resolved, arm).gravity(q),
                                pin.computeGeneralizedGravity(truth, truth.createData(), q),
                                atol=1e-10)

@@ -18,6 +18,7 @@ from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
 from ama_pin.sim.mujoco_plant import MujocoPlant
 from ama_pin.sim.plant import Plant
 from ama_pin.sim.plant_comparison import compare_plants
+from tests.toml_edit import edited_toml
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -139,17 +140,15 @@ def test_the_holding_torque_holds_and_dry_friction_sticks(arm):
 def test_a_true_arm_apart_from_the_controllers_arm_on_both_engines(tmp_path, arm):
     """[plant] description: a forearm three times heavier. Both engines hold the true arm with
     its own gravity (Pinocchio's fixed-base RNEA on the true arm's model), not the controllers'."""
-    text = DEFAULT_DESCRIPTION.read_text()
-    old = 'shape = "rod"\nmass_kg = 0.15'
-    assert text.count(old) == 1
-    (tmp_path / "true.toml").write_text(text.replace(old, 'shape = "rod"\nmass_kg = 0.45'))
-    true_arm = load_arm(tmp_path / "true.toml")
+    true_file = edited_toml(DEFAULT_DESCRIPTION, {"bodies.forearm_tube.mass_kg": 0.45},
+                            tmp_path / "true.toml")
+    true_arm = load_arm(true_file)
     import pinocchio as pin
     model = true_arm.with_payload(0.3, 1.15)
     expected = pin.rnea(model, model.createData(), Q, np.zeros(3), np.zeros(3))
     base = load_scenario("standard")
     scenario = dataclasses.replace(base, sway=(), plant=dataclasses.replace(
-        base.plant, description=str(tmp_path / "true.toml")))
+        base.plant, description=str(true_file)))
     for engine in ("pinocchio", "mujoco"):
         plant = make_plant(dataclasses.replace(
             scenario, plant=dataclasses.replace(scenario.plant, engine=engine)), 0, arm)
