@@ -16,25 +16,18 @@ import pytest
 import ama_pin.cli.run as run_cli
 from ama_pin.cli import main
 from ama_pin.core.interrupts import INTERRUPT_EXIT_STATUS
-from ama_pin.core.resources import SCENARIO_DIR
 from ama_pin.sim.backend import SimBackend
+from tests.toml_edit import edited_toml
 
-SHORT = """control_points_m = [
-    [0.45, 0.20, -0.30],
-    [0.46, 0.20, -0.30],
-    [0.47, 0.21, -0.30],
-    [0.47, 0.22, -0.30],
-]
-duration_s = {duration}"""
+SHORT_POINTS_M = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30],
+                  [0.47, 0.22, -0.30]]
 
 
 def _scenario(tmp_path, duration=0.3):
-    std = (SCENARIO_DIR / "standard.toml").read_text()
-    start = std.index("control_points_m")
-    end = std.index("duration_s = 5.0") + len("duration_s = 5.0")
-    path = tmp_path / "short.toml"
-    path.write_text(std[:start] + SHORT.format(duration=duration) + std[end:])
-    return path
+    """The standard scenario on a 2 cm path lasting ``duration`` [s]."""
+    return edited_toml("standard", {"reference.control_points_m": SHORT_POINTS_M,
+                                    "reference.duration_s": float(duration)},
+                       tmp_path / "short.toml")
 
 
 def _previous_run(folder: Path) -> None:

@@ -106,14 +106,15 @@ def test_excitation_log_carries_the_base_motion(excitation):
     assert np.abs(arrays["base_acceleration"]).max() > 0
 
 
-def _identified_scenario(tmp_path, controller_lines: str):
-    from ama_pin.core.resources import SCENARIO_DIR
+def _identified_scenario(tmp_path, controller: dict):
+    """The standard scenario, 0.5 s, with ``controller`` (keys of [controller]: ``model`` set,
+    any other added)."""
+    from tests.toml_edit import edited_toml
 
-    text = (SCENARIO_DIR / "standard.toml").read_text().replace(
-        'model = "nominal"', controller_lines).replace("duration_s = 5.0", "duration_s = 0.5")
-    path = tmp_path / "identified.toml"
-    path.write_text(text)
-    return path
+    model = {f"controller.{k}": v for k, v in controller.items() if k == "model"}
+    others = {f"controller.{k}": v for k, v in controller.items() if k != "model"}
+    return edited_toml("standard", {"reference.duration_s": 0.5, **model},
+                       tmp_path / "identified.toml", added=others)
 
 
 def test_identified_model_in_a_scenario(excitation, tmp_path):
@@ -126,7 +127,7 @@ def test_identified_model_in_a_scenario(excitation, tmp_path):
     _, path = excitation
     assert main(["identify", str(path), "--out", str(tmp_path / "arm.toml")]) == 0
     scenario = load_scenario(_identified_scenario(
-        tmp_path, 'model = "identified"\nidentified_description = "arm.toml"'))
+        tmp_path, {"model": "identified", "identified_description": "arm.toml"}))
     dyn = controller_dynamics(scenario, load_arm())
     assert dyn.name == "identified"
     plant_like = load_arm(tmp_path / "arm.toml").model
@@ -136,17 +137,17 @@ def test_identified_model_in_a_scenario(excitation, tmp_path):
     assert result.metrics["constraint_violations"] == 0
 
 
-@pytest.mark.parametrize("lines, field", [
-    ('model = "identified"', "identified_description"),
-    ('model = "full"\nidentified_description = "arm.toml"', "identified_description"),
-    ('model = "identified"\nidentified_description = "none.toml"', "identified_description"),
-    ('model = "nominal"\nidentified_descripton = "arm.toml"', "identified_descripton"),
+@pytest.mark.parametrize("controller, field", [
+    ({"model": "identified"}, "identified_description"),
+    ({"model": "full", "identified_description": "arm.toml"}, "identified_description"),
+    ({"model": "identified", "identified_description": "none.toml"}, "identified_description"),
+    ({"identified_descripton": "arm.toml"}, "identified_descripton"),
 ])
-def test_identified_model_settings_are_checked(tmp_path, lines, field):
+def test_identified_model_settings_are_checked(tmp_path, controller, field):
     """Missing, misplaced, missing-file and misspelt keys → ConfigError naming the field."""
     (tmp_path / "arm.toml").write_text("")
     with pytest.raises(ConfigError) as info:
-        load_scenario(_identified_scenario(tmp_path, lines))
+        load_scenario(_identified_scenario(tmp_path, controller))
     assert field in info.value.field
 
 

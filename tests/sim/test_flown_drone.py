@@ -14,6 +14,7 @@ from ama_pin.model.aerial import mount_arm_on_drone
 from ama_pin.model.robot import load_arm
 from ama_pin.sim.flown_drone import DrydenGusts, FlownDroneSpec, GustSpec
 from ama_pin.sim.mujoco_plant import MujocoPlant
+from tests.toml_edit import edited_toml
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -140,26 +141,21 @@ def test_scenario_flown_drone_plant_and_training_key(arm, tmp_path):
     assert scenario_hash(flown) != scenario_hash(dataclasses.replace(flown, drone=FlownDroneSpec()))
 
 
-@pytest.mark.parametrize("extra, field", [
-    ('[drone]\nmodel = "flown"\n', "drone.model"),                    # needs MuJoCo
-    ('[drone]\nmodel = "floating"\n', "drone.model"),
-    ('[drone]\nmodel = "flown"\n[drone.gusts]\nsigma_m_s = -1.0\n', "drone.gusts.sigma_m_s"),
+@pytest.mark.parametrize("drone, field", [
+    ({"drone.model": "flown"}, "drone.model"),                    # needs MuJoCo
+    ({"drone.model": "floating"}, "drone.model"),
+    ({"drone.model": "flown", "drone.gusts.sigma_m_s": -1.0}, "drone.gusts.sigma_m_s"),
 ])
-def test_scenario_refuses_bad_drone_tables(tmp_path, extra, field):
+def test_scenario_refuses_bad_drone_tables(tmp_path, drone, field):
     """A bad [drone] names its field."""
-    src = (load_scenario("standard").source)
-    text = open(src).read() + "\n" + extra
-    path = tmp_path / "s.toml"
-    path.write_text(text)
+    path = edited_toml("standard", {}, tmp_path / "s.toml", added=drone)
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         load_scenario(path)
 
 
 def test_scenario_refuses_a_flown_drone_with_sway(tmp_path):
     """[[sway]] prescribes the drone: with model = "flown" it is an error naming drone.model."""
-    text = open(load_scenario("standard").source).read().replace(
-        "step_s = 0.001", 'step_s = 0.001\nengine = "mujoco"', 1) + '\n[drone]\nmodel = "flown"\n'
-    path = tmp_path / "s.toml"
-    path.write_text(text)
+    path = edited_toml("standard", {}, tmp_path / "s.toml",
+                       added={"plant.engine": "mujoco", "drone.model": "flown"})
     with pytest.raises(ConfigError, match=r"drone\.model.*sway"):
         load_scenario(path)
