@@ -61,14 +61,14 @@ class Line:
 
 
 def _bus(tmp_path, safety: dict | None = None):
-    """A motors file on a fresh udp_multicast group (``safety`` set in its [safety] table), and
-    the environment giving its port."""
+    """A motors file on a fresh udp_multicast group (``safety``: keys added to its [safety]
+    table), and the environment giving its port."""
     group = f"239.{random.randint(1, 254)}.{random.randint(1, 254)}.{random.randint(1, 254)}"
     # two processes on a shared machine: a 4 ms reply window (real motors: 0.2–1 ms)
     path = edited_toml(DEFAULT_MOTORS, {"bus.interface": "udp_multicast", "bus.channel": group,
-                                        "safety.reply_timeout_s": 0.004,
-                                        **{f"safety.{k}": v for k, v in (safety or {}).items()}},
-                       tmp_path / "motors.toml")
+                                        "safety.reply_timeout_s": 0.004},
+                       tmp_path / "motors.toml",
+                       added={f"safety.{k}": v for k, v in (safety or {}).items()})
     env = {**os.environ, "PYTHONPATH": str(REPO),
            "CAN_CONFIG": json.dumps({"port": random.randint(40000, 60000)})}
     return path, group, env

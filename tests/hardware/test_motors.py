@@ -9,13 +9,13 @@ from ama_pin.hardware.factory import make_can_backend
 from ama_pin.hardware.motors import load_motors
 from tests.toml_edit import edited_toml
 
-def _write(tmp_path, edits=None, motors=None):
-    """The shipped motors file with ``edits`` (dotted keys, :func:`tests.toml_edit.edited_toml`)
-    and ``motors`` ({joint: {key: value or None}}), built as data."""
+def _write(tmp_path, edits=None, motors=None, added=None):
+    """The shipped motors file with ``edits`` of its keys (dotted, :func:`tests.toml_edit.edited_toml`),
+    ``motors`` ({joint: {key: value or None}}, keys it has) and ``added`` keys, built as data."""
     edits = dict(edits or {})
     for joint, changes in (motors or {}).items():
         edits.update({f"motors.{joint - 1}.{k}": v for k, v in changes.items()})
-    return edited_toml(DEFAULT_MOTORS, edits, tmp_path / "motors.toml")
+    return edited_toml(DEFAULT_MOTORS, edits, tmp_path / "motors.toml", added=added)
 
 
 AK80_6 = {"profile": "AK80-6", "reply_id": 0x00}
@@ -75,7 +75,8 @@ def test_missing_joint_and_unknown_key_rejected(tmp_path):
     with pytest.raises(ConfigError, match="one motor per joint"):
         load_motors(_write(tmp_path, motors={3: {"joint": 2}}))
     with pytest.raises(ConfigError, match="unknown key"):
-        load_motors(_write(tmp_path, motors={1: {"gear_ratio": None, "gear_ration": 1.0}}))
+        load_motors(_write(tmp_path, motors={1: {"gear_ratio": None}},
+                           added={"motors.0.gear_ration": 1.0}))
     with pytest.raises(ConfigError, match="11-bit"):
         load_motors(_write(tmp_path, motors={1: {"can_id": 0x801}}))
 

@@ -15,8 +15,8 @@ def test_each_motor_on_its_own_bus(kit, motors_file):
     """Motors 1–3 on channels <c>-a/b/c: a PD+gravity run completes; a sniffer on each channel
     sees only its motor's commands and replies, and the backend reports the three channels."""
     path, channel = motors_file()
-    path = edited_toml(path, {f"motors.{j - 1}.channel": f"{channel}-{j}" for j in (1, 2, 3)},
-                       path)
+    path = edited_toml(path, {}, path,
+                       added={f"motors.{j - 1}.channel": f"{channel}-{j}" for j in (1, 2, 3)})
     config = load_motors(path)
     assert config.channels == tuple(f"{channel}-{j}" for j in (1, 2, 3))
     sniffers = [kit.Sniffer(c) for c in config.channels]
