@@ -1,13 +1,21 @@
-"""Strict TOML reading (ama_pin.core.config): typed getters, unknown keys, errors naming the field."""
+"""Strict TOML reading (ama_pin.core.config): typed getters, unknown keys, errors naming the field;
+the writer's text reads back (tomllib) as the data it was given."""
 
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 
 import pytest
 
-from ama_pin.core.config import Fields, check_number, check_vector, load_toml
+from ama_pin.core.config import Fields, check_number, check_vector, load_toml, toml_text
 from ama_pin.core.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+TOML_FILES = sorted([*(ROOT / "ama_pin" / "data").rglob("*.toml"),
+                     *(ROOT / "docs" / "examples").glob("*.toml"),
+                     *(ROOT / "tests" / "model" / "data").glob("*.toml")])
 
 
 def _error(fn) -> ConfigError:
@@ -190,3 +198,27 @@ def test_remaining_defaults_and_messages():
     assert Fields({"x": -1.5}, "t").float("x") == -1.5 and check_number(-2, "f") == -2.0
     assert str(_error(lambda: Fields({"x": 3}, "t", SRC).vector("x"))) == \
         f"{SRC}: t.x: expected a list of N numbers, got 3"
+
+
+@pytest.mark.parametrize("path", TOML_FILES, ids=lambda p: p.name)
+def test_toml_text_of_every_shipped_file_reads_back_as_its_data(path):
+    """Arm descriptions, motors files, scenarios (tables, arrays of tables, nested arrays, hex
+    integers, empty arrays): tomllib reads the written text as the data it came from."""
+    data = load_toml(path)
+    assert tomllib.loads(toml_text(data)) == data
+
+
+def test_toml_text_quotes_what_a_bare_key_or_a_plain_string_cannot_hold():
+    """Keys with dots or spaces, strings with quotes, backslashes and newlines, ±inf, nested
+    tables in arrays of tables and bools read back unchanged; nan reads back as nan."""
+    data = {"a.b": 1, "with space": 'say "hi"\\ C:\\dir\nnext', "x": -math.inf,
+            "t": {"deep": {"flag": True, "rows": [[1, 2.5], []]}},
+            "items": [{"name": "one", "sub": {"k": False}}, {"name": "two"}]}
+    assert tomllib.loads(toml_text(data)) == data
+    assert math.isnan(tomllib.loads(toml_text({"v": math.nan}))["v"])
+
+
+def test_toml_text_refuses_a_value_toml_cannot_hold_naming_its_key():
+    """None (or an object) under t.k → ConfigError naming t.k."""
+    assert _error(lambda: toml_text({"t": {"k": None}})).field == "t.k"
+    assert _error(lambda: toml_text({"t": {"k": [1, object()]}})).field == "t.k"
