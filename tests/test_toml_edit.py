@@ -16,7 +16,8 @@ def _read(path) -> dict:
         return tomllib.load(fh)
 
 
-@pytest.mark.parametrize("source", [DEFAULT_DESCRIPTION, DEFAULT_MOTORS, SCENARIO_DIR / "standard.toml"])
+@pytest.mark.parametrize("source", [DEFAULT_DESCRIPTION, DEFAULT_MOTORS,
+                                    SCENARIO_DIR / "standard.toml"])
 def test_no_edit_gives_the_file_back_as_data(tmp_path, source):
     """Without edits the written file reads (tomllib) as the source does: nothing lost."""
     assert _read(edited_toml(source, {}, tmp_path / "copy.toml")) == _read(source)

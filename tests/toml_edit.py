@@ -13,12 +13,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Union
 
 from ama_pin.core.config import load_toml, write_toml
 from ama_pin.core.resources import SCENARIO_DIR
 
-TomlValue = Union[str, int, float, bool, list, dict]
+TomlValue = str | int | float | bool | list | dict
 """What a TOML key can hold (as :mod:`tomllib` reads it)."""
 
 
@@ -96,7 +95,8 @@ def _key(node: dict | list, name: str, path: str) -> str | int:
         return name
     if name.isdigit():
         return int(name)
-    named = [i for i, item in enumerate(node) if isinstance(item, dict) and item.get("name") == name]
+    named = [i for i, item in enumerate(node)
+             if isinstance(item, dict) and item.get("name") == name]
     if len(named) != 1:
         names = [item.get("name") for item in node if isinstance(item, dict)]
         raise KeyPathError(f"{path}: {len(named)} entries named {name!r} (names: {names})")

@@ -10,8 +10,9 @@ from ama_pin.hardware.motors import load_motors
 from tests.toml_edit import edited_toml
 
 def _write(tmp_path, edits=None, motors=None, added=None):
-    """The shipped motors file with ``edits`` of its keys (dotted, :func:`tests.toml_edit.edited_toml`),
-    ``motors`` ({joint: {key: value or None}}, keys it has) and ``added`` keys, built as data."""
+    """The shipped motors file with ``edits`` of its keys (dotted,
+    :func:`tests.toml_edit.edited_toml`), ``motors`` ({joint: {key: value or None}}, keys it has)
+    and ``added`` keys, built as data."""
     edits = dict(edits or {})
     for joint, changes in (motors or {}).items():
         edits.update({f"motors.{joint - 1}.{k}": v for k, v in changes.items()})

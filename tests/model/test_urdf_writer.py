@@ -161,7 +161,8 @@ def test_ur5_frame_offsets_are_the_urdfs_base_and_tool0_frames():
 def test_ur5_cross_check_fails_for_a_wrong_dh_table(tmp_path):
     """A wrong sign of α5 in the table is caught (the check is not vacuous)."""
     assert math.isclose(load_arm_description(DATA / "ur5_dh.toml").rows[4].alpha_rad, -math.pi / 2)
-    path = edited_toml(DATA / "ur5_dh.toml", {"kinematics.table.4.0": 90.0}, tmp_path / "ur5_bad.toml")
+    path = edited_toml(DATA / "ur5_dh.toml", {"kinematics.table.4.0": 90.0},
+                       tmp_path / "ur5_bad.toml")
     reference = pin.buildModelFromUrdf(str(_ur5_urdf_path()))
     ours = pin.buildModelFromXML(urdf_from_description(load_arm_description(path)))
     q = np.array([0.1, -0.5, 0.7, 0.2, 0.3, -0.4])
