@@ -201,7 +201,7 @@ class PIDSettings:
     velocity_filter_hz: float = 12.0
 
 
-STATE_ESTIMATORS = ("none", "kalman")
+STATE_ESTIMATORS = ("none", "kalman", "kinematic")
 """The values of ``StateEstimatorSettings.kind``."""
 
 
@@ -210,18 +210,22 @@ class StateEstimatorSettings:
     """The joint-state estimator in front of every controller (:mod:`ama_pin.control.state_estimator`).
 
     Attributes:
-        kind: "none" (the controllers see the decoded measurement, the default) or "kalman"
-            (a steady-state Kalman filter per joint on (q, q̇, model-acceleration error) driven
-            by the controller's own model acceleration; the measurement noise comes from the
-            sensor, not from here).
+        kind: "none" (the controllers see the decoded measurement, the default), "kinematic"
+            (see ``jerk_sigma_rad_s3``) or "kalman" (a steady-state Kalman filter per joint on
+            (q, q̇, model-acceleration error) driven by the controller's own model acceleration;
+            the measurement noise comes from the sensor, not from here).
         jerk_psd: white-noise spectral density of the rate of change of the model's
             acceleration error [(rad/s³)²·s] — how fast what the controller's model (with its
             compensation) misses may change. Chosen against the plant's true state on training
             seeds, not on tracking (docs/controllers.md).
+        jerk_sigma_rad_s3: "kinematic" only (a model-free α-β-γ filter per joint on the
+            position alone, :mod:`ama_pin.control.kinematic_filter`): σ of the jerk held over a
+            control period [rad/s³]. Chosen against the plant's true state on training seeds.
     """
 
     kind: str = "none"
     jerk_psd: float = 100.0
+    jerk_sigma_rad_s3: float = 50.0
 
 
 @dataclass(frozen=True)

@@ -229,10 +229,11 @@ class StateEstimatingController:
 
 def with_state_estimator(controller, settings, noise: SensorNoise | None):
     """``controller`` behind the estimator ``settings.state_estimator`` asks for (itself with
-    "none"); with the compiled kernel (``settings.kernel``) the filter's update is the compiled one.
+    "none"); with the compiled kernel (``settings.kernel``) the Kalman filter's update is the
+    compiled one (the kinematic filter's is always Python: the controller's step stays compiled).
 
     Raises:
-        ConfigError: an unknown kind, or "kalman" without the sensor's noise.
+        ConfigError: an unknown kind, or a filter without the sensor's noise.
     """
     spec = settings.state_estimator
     if spec.kind not in STATE_ESTIMATORS:
@@ -241,9 +242,14 @@ def with_state_estimator(controller, settings, noise: SensorNoise | None):
     if spec.kind == "none":
         return controller
     if noise is None:
-        raise ConfigError("controller.state_estimator", "the Kalman filter needs the sensor's "
-                          "noise (the scenario's [sensor] and [noise], or the motors file)",
+        raise ConfigError("controller.state_estimator", f"the {spec.kind} filter needs the "
+                          "sensor's noise (the scenario's [sensor] and [noise], or the motors "
+                          "file)",
                           "scenario")
+    if spec.kind == "kinematic":  # model-free, Python only (a 3 × 3 linear update per joint)
+        from ama_pin.control.kinematic_filter import KinematicStateEstimator  # imports this module
+        return StateEstimatingController(controller, KinematicStateEstimator(
+            settings.mpc.dt_s, noise, spec.jerk_sigma_rad_s3))
     inner_est = getattr(controller, "estimator", None)
     theta = None if inner_est is None else inner_est.mass_offset
     est = JointStateEstimator(controller.dynamics, settings.mpc.dt_s, noise, spec, theta)

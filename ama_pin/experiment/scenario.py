@@ -90,8 +90,9 @@ class ControllerSpec:
         identified_description: with ``model = "identified"``, the identified arm description
             (``identified_description`` in the file, relative to the scenario file), else "".
         state_estimator: the joint-state estimator in front of the controllers: "none" (they
-            see the measurement) or "kalman" (:mod:`ama_pin.control.state_estimator`; its
-            process noise in ``[controller.settings.state_estimator]``).
+            see the measurement), "kalman" (:mod:`ama_pin.control.state_estimator`) or
+            "kinematic" (:mod:`ama_pin.control.kinematic_filter`); their process noise in
+            ``[controller.settings.state_estimator]``.
     """
 
     model: str = "nominal"
