@@ -213,12 +213,42 @@ velocity noise on q̈ — by its rate (at 500 Hz, 3 steps left ~5× the noise on
 regressor, and the errors-in-variables bias turned Θ's sign: MPC + RBF lost the path)."""
 
 
+POSITION_FIT_HALF_WIDTH_S = 0.1
+"""Half-width of the local quadratic fit of the positions that gives the fit its q̇ and q̈ when
+the velocity is the encoder's difference [s] (10 steps at 100 Hz): q̈ from a central difference
+of Δq/T is a second difference of the positions, σ_q̈ = σ_q / (w T²) (0.77 rad/s² for
+σ_q = 0.23 mrad, w = 3 steps), as large as the path's accelerations, and the errors-in-variables
+bias of that regressor took Θ to ≈ 0 (the inertia error lost). A quadratic over ±10 steps has
+σ_q̈ = σ_q √(720 / (N (N² − 1) (N² − 4))) · 2 / T² ≈ 0.06 rad/s² (N = 21)."""
+
+
+def quadratic_fit_kernels(half_width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The least-squares quadratic through 2w + 1 equally spaced samples i = −w … w (w =
+    ``half_width``), at its centre, per unit period T = 1: (slope weights (2w+1,), curvature
+    weights (2w+1,), torque weights (2w,)). q̇ = Σ s_i q_i / T, q̈ = Σ c_i q_i / T²; the torque
+    weights ω_j (j = −w … w − 1, the period from sample j to j + 1) are those of the
+    acceleration held over each period in that q̈ (q̈ = Σ ω_j a_j exactly for piecewise-constant
+    accelerations; Σ ω_j = 1), so τ̄ = Σ ω_j τ_j is the torque that produced it."""
+    i = np.arange(-half_width, half_width + 1, dtype=float)
+    slope = i / np.sum(i * i)
+    centred = i * i - np.mean(i * i)
+    curvature = 2.0 * centred / np.sum(centred * centred)
+    # a unit acceleration over period j moves sample i > j by (i − j − ½) (T = 1)
+    periods = np.arange(-half_width, half_width, dtype=float)
+    lever = np.clip(i[None, :] - periods[:, None] - 0.5, 0.0, None)
+    return slope, curvature, lever @ curvature
+
+
 def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
-                 window: int | None = None) -> TrainingSet:
+                 window: int | None = None, positions_only: bool = False) -> TrainingSet:
     """Measured residuals f0 = M0 q̈ + n0 − τ of logged runs (measured q, q̇, torque sent).
 
     q̈_k = (q̇_{k+w} − q̇_{k−w}) / (2 w T) and τ̄_k = mean(τ_{k−w} … τ_{k+w−1}) (the torques held
-    over that span), for k = w … N−1−w.
+    over that span), for k = w … N−1−w. With ``positions_only`` (a velocity that is the encoder's
+    difference, which holds nothing the positions do not), q̇_k and q̈_k are the slope and
+    curvature of the least-squares quadratic through q_{k−w} … q_{k+w} and τ̄_k the torques
+    weighted as that q̈ weights the periods (:func:`quadratic_fit_kernels`; w from
+    :data:`POSITION_FIT_HALF_WIDTH_S` unless ``window`` is given).
 
     A run whose controller fed the drone base's motion forward (``log.info["tau_base_ff_nm"]``,
     τ_b of :mod:`ama_pin.control.base_feedforward`, logged per step) learns online from u − τ_b,
@@ -231,7 +261,9 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
         logs: :class:`ama_pin.records.run_log.RunLog` objects.
         nominal: the controller's model (defines f0).
         dt_s: control period [s] (default: from the logs' time stamps).
-        window: w ≥ 1 (None: :data:`DIFFERENCE_HALF_WIDTH_S` at the control period).
+        window: w ≥ 1 (None: :data:`DIFFERENCE_HALF_WIDTH_S` at the control period, or
+            :data:`POSITION_FIT_HALF_WIDTH_S` with ``positions_only``).
+        positions_only: q̇ and q̈ from the positions alone (above).
     """
     if window is not None and window < 1:
         raise ConfigError("window", f"must be ≥ 1, got {window}")
@@ -241,14 +273,23 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
         if len(q) < 2:
             continue
         dt = dt_s or float(np.median(np.diff(log.t_s)))
-        w = window or max(1, int(round(DIFFERENCE_HALF_WIDTH_S / dt)))
+        half = POSITION_FIT_HALF_WIDTH_S if positions_only else DIFFERENCE_HALF_WIDTH_S
+        w = window or max(1, int(round(half / dt)))
         if len(q) <= 2 * w:
             continue
         tau = tau - _period_base_torque(getattr(log, "info", {}), len(tau))
         k = np.arange(w, len(q) - w)
-        ddq = (dq[k + w] - dq[k - w]) / (2 * w * dt)
-        csum = np.vstack([np.zeros(3), np.cumsum(tau, axis=0)])
-        tau_bar = (csum[k + w] - csum[k - w]) / (2 * w)
+        if positions_only:
+            slope, curvature, weights = quadratic_fit_kernels(w)
+            span = np.arange(-w, w + 1)
+            dq = np.zeros_like(q)
+            dq[k] = np.einsum("i,kij->kj", slope, q[k[:, None] + span[None, :]]) / dt
+            ddq = np.einsum("i,kij->kj", curvature, q[k[:, None] + span[None, :]]) / (dt * dt)
+            tau_bar = np.einsum("i,kij->kj", weights, tau[k[:, None] + span[None, :-1]])
+        else:
+            ddq = (dq[k + w] - dq[k - w]) / (2 * w * dt)
+            csum = np.vstack([np.zeros(3), np.cumsum(tau, axis=0)])
+            tau_bar = (csum[k + w] - csum[k - w]) / (2 * w)
         f0 = np.array([nominal.inverse_dynamics(q[i], dq[i], a) for i, a in zip(k, ddq)]) - tau_bar
         xs.append(np.hstack([q[k], dq[k]]))
         accs.append(ddq)
@@ -275,7 +316,8 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
                     width_factor: float = 1.5, ridge: float = 1e-3, fit_inertia: bool = True,
                     window: int | None = None, locality: tuple[float, float] = (0.05, 0.5),
                     settings: CompensatorSettings | None = None,
-                    meta: dict | None = None, dt_s: float | None = None) -> Compensator:
+                    meta: dict | None = None, dt_s: float | None = None,
+                    positions_only: bool = False) -> Compensator:
     """Pre-train the compensator on logged runs (paper: "(state, control) data from MPC runs").
 
     Args:
@@ -297,8 +339,10 @@ def fit_compensator(logs, reference_list, nominal: Dynamics, n_centres: int = 80
         settings: online settings of the returned compensator.
         meta: metadata stored with the weights (add hashes of what they were trained for).
         dt_s: control period [s] (default: from the logs).
+        positions_only: q̇ and q̈ from a quadratic fit of the positions (a differenced velocity
+            sensor; :func:`training_set`).
     """
-    data = training_set(logs, nominal, dt_s, window)
+    data = training_set(logs, nominal, dt_s, window, positions_only)
     refs = [np.hstack([r.q_rad, r.dq_rad_s]) for r in reference_list]
     pool = np.vstack([data.x] + refs)
     lo, hi = pool.min(axis=0), pool.max(axis=0)

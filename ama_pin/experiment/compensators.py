@@ -336,7 +336,8 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
                                    settings=settings.compensator,
                                    meta={**meta, "training_seeds": list(seeds), "rounds": r,
                                          "window": window},
-                                   dt_s=scenario.control_period_s)
+                                   dt_s=scenario.control_period_s,
+                                   positions_only=scenario.sensor.velocity == "difference")
     path = None
     if save:
         path = comp.save(out) if out is not None else (store or ArtifactStore()).save(key, comp.save)

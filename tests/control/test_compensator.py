@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from ama_pin.control.compensator import Compensator, fit_compensator, project_mass_offset
+from ama_pin.control.compensator import (Compensator, fit_compensator, project_mass_offset,
+                                         quadratic_fit_kernels)
 from ama_pin.control.estimation import measured_residual
 from ama_pin.control.settings import CompensatorSettings
 from ama_pin.core.errors import WeightsMismatch
@@ -185,3 +188,41 @@ def test_with_references_half_the_centres_sit_on_them(nominal_dyn):
     z_ref = (np.hstack([q, dq]) - net.input_offset) / net.input_scale
     dist = np.min(np.linalg.norm(net.centres[:, None, :] - z_ref[None], axis=2), axis=1)
     assert np.sum(dist < 1e-12) == 15
+
+
+def _differenced(log, sigma_q, seed):
+    """The log as a Δq/T sensor reports it: positions with white noise σ_q [rad], velocity the
+    backward difference of those positions (the first: 0)."""
+    rng = np.random.default_rng(seed)
+    q = log.q_meas_rad + sigma_q * rng.standard_normal(log.q_meas_rad.shape)
+    dq = np.vstack([np.zeros(3), np.diff(q, axis=0) / np.diff(log.t_s)[:, None]])
+    return dataclasses.replace(log, q_meas_rad=q, dq_meas_rad_s=dq)
+
+
+def test_quadratic_fit_kernels_are_exact_for_piecewise_constant_accelerations():
+    """q̈ of the fit weights the accelerations held over the periods by the torque weights ω
+    (Σ ω = 1): for positions integrated exactly from random per-period accelerations, Σ c q / T²
+    is Σ ω a, and a constant acceleration and a ramp come out exact."""
+    slope, curvature, omega = quadratic_fit_kernels(7)
+    assert omega.sum() == pytest.approx(1.0, abs=1e-12)
+    rng = np.random.default_rng(3)
+    dt, v0 = 0.01, 0.4
+    acc = rng.normal(size=14)
+    q = np.concatenate([[0.0], np.cumsum(v0 * dt + dt * dt * (np.cumsum(acc) - 0.5 * acc))])
+    assert curvature @ q / dt ** 2 == pytest.approx(omega @ acc, abs=1e-9)
+    t = (np.arange(15) - 7) * dt
+    assert slope @ (0.2 + v0 * t + 1.5 * t * t) / dt == pytest.approx(v0, abs=1e-12)
+    assert curvature @ (0.2 + v0 * t + 1.5 * t * t) / dt ** 2 == pytest.approx(3.0, abs=1e-9)
+
+
+def test_a_differenced_velocity_is_fitted_from_the_positions(nominal_dyn):
+    """A Δq/T sensor at 100 Hz with σ_q = 0.23 mrad on a slow path (accelerations of a few
+    rad/s²): q̈ from the central difference of Δq/T is a second difference of the positions
+    (σ = σ_q / (3 T²) ≈ 0.77 rad/s²) and the errors-in-variables bias takes Θ to ≈ 0 or past it
+    (≥ 0.05 off); from the quadratic fit of the positions over ±0.1 s Θ is within 0.005."""
+    logs = [_differenced(synthetic_log(nominal_dyn, s, n=1000, freq_scale=0.5), 2.3e-4, s)
+            for s in range(4)]
+    comp = fit_compensator(logs, [], nominal_dyn, n_centres=40, ridge=1e-6, positions_only=True)
+    np.testing.assert_allclose(comp.mass_offset, THETA_TRUE, atol=0.005)
+    raw = fit_compensator(logs, [], nominal_dyn, n_centres=40, ridge=1e-6)
+    assert np.abs(raw.mass_offset - THETA_TRUE).max() > 0.05
