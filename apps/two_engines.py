@@ -55,7 +55,9 @@ def with_ingredients(names) -> "object":
             s = rep(s, sensor=rw.sensor)
         elif name == "Δq/T velocity + Kalman filter":
             s = rep(s, sensor=rw.sensor, controller=rep(
-                s.controller, state_estimator=rw.controller.state_estimator))
+                s.controller, state_estimator=rw.controller.state_estimator,
+                settings=s.controller.settings + tuple(
+                    kv for kv in rw.controller.settings if kv[0].startswith("state_estimator."))))
         elif name == "flown drone in gusts":
             s = rep(s, sway=(), drone=rw.drone)
         elif name == "pose sensor":

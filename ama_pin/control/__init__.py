@@ -3,5 +3,6 @@ torque, PID, the QP-failure
 guard. Controllers follow :class:`ama_pin.core.protocols.Controller`."""
 
 __all__ = ["base_estimator", "base_feedforward", "bootstrap", "compensator", "ctc", "dob",
-           "estimation", "factory", "guard", "kernel_module", "kernels", "linear_model", "mpc", "mpc_problem",
-           "mpc_qp", "ofmpc", "pid", "settings", "state_estimator"]
+           "estimation", "factory", "guard", "kernel_module", "kernels", "kinematic_filter",
+           "linear_model", "mpc", "mpc_problem", "mpc_qp", "ofmpc", "pid", "settings",
+           "state_estimator"]

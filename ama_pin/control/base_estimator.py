@@ -16,6 +16,10 @@ sensor's latency to each control instant.
 The three axes of each part share F, Q, H and R, so they share one 3 × 3 covariance: the filter
 is six scalar Kalman filters run as two (3, 3) state arrays (cheap at 200 Hz). The output is a
 :class:`~ama_pin.core.protocols.BaseEstimate` in Pinocchio's free-flyer convention.
+
+The constant-acceleration building blocks (:func:`constant_acceleration_transition`,
+:func:`white_jerk_noise`, :func:`steady_state_gain`) serve the joint-state filters too
+(:mod:`ama_pin.control.state_estimator`, :mod:`ama_pin.control.kinematic_filter`).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import BaseEstimate, PoseSample, PoseSource
 
 __all__ = ["BaseEstimatorSettings", "BaseStateEstimator", "BaseTracker",
-           "constant_acceleration_transition", "white_jerk_noise"]
+           "constant_acceleration_transition", "white_jerk_noise", "steady_state_gain"]
 
 
 @dataclass(frozen=True)
@@ -190,3 +194,25 @@ class BaseTracker:
         for sample in self.source.poll(t_s):
             self.estimator.add(sample)
         return self.estimator.estimate(t_s)
+
+
+def steady_state_gain(f: np.ndarray, h: np.ndarray, q: np.ndarray, r: np.ndarray,
+                      tol: float = 1e-13, max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P⁻): the steady-state Kalman gain and prior covariance of x⁺ = F x + w, z = H x + v
+    (cov w = Q, cov v = R), by iterating P⁻ ← F (P⁻ − P⁻Hᵀ S⁻¹ H P⁻) Fᵀ + Q to a fixed point.
+
+    Raises:
+        ValueError: no convergence within ``max_iter`` (an undetectable or unstable model).
+    """
+    p = np.array(q, float) + np.eye(len(q))
+    for _ in range(max_iter):
+        s = h @ p @ h.T + r
+        k = np.linalg.solve(s, h @ p).T
+        p_post = p - k @ h @ p
+        p_new = f @ p_post @ f.T + q
+        p_new = 0.5 * (p_new + p_new.T)
+        if np.max(np.abs(p_new - p)) <= tol * max(1.0, np.max(np.abs(p))):
+            p = p_new
+            return np.linalg.solve(h @ p @ h.T + r, h @ p).T, p
+        p = p_new
+    raise ValueError("the Riccati recursion did not converge")

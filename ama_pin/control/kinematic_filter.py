@@ -30,11 +30,15 @@ chosen against the true state on training seeds (docs/controllers.md), not again
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from ama_pin.control.base_estimator import constant_acceleration_transition
-from ama_pin.control.state_estimator import SensorNoise, steady_state_gain
+from ama_pin.control.base_estimator import constant_acceleration_transition, steady_state_gain
 from ama_pin.core.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ama_pin.control.state_estimator import SensorNoise
 
 __all__ = ["piecewise_jerk_noise", "KinematicStateEstimator"]
 

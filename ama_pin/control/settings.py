@@ -225,7 +225,7 @@ class StateEstimatorSettings:
 
     kind: str = "none"
     jerk_psd: float = 100.0
-    jerk_sigma_rad_s3: float = 50.0
+    jerk_sigma_rad_s3: float = 100.0
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ama_pin.control.base_estimator import constant_acceleration_transition, white_jerk_noise
+from ama_pin.control.base_estimator import (constant_acceleration_transition, steady_state_gain,
+                                            white_jerk_noise)
+from ama_pin.control.kinematic_filter import KinematicStateEstimator
 from ama_pin.control.kernels import CompiledStateEstimator, use_compiled
 from ama_pin.control.settings import STATE_ESTIMATORS, StateEstimatorSettings
 from ama_pin.core.errors import ConfigError
@@ -90,28 +92,6 @@ class SensorNoise:
         lag = 1.0 / (2.0 * np.pi * velocity_filter_hz) if velocity_filter_hz > 0 else 0.0
         return cls(sigma(position_steps_rad, q_sigma_rad),
                    sigma(velocity_steps_rad_s, dq_sigma_rad_s), lag)
-
-
-def steady_state_gain(f: np.ndarray, h: np.ndarray, q: np.ndarray, r: np.ndarray,
-                      tol: float = 1e-13, max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
-    """(K, P⁻): the steady-state Kalman gain and prior covariance of x⁺ = F x + w, z = H x + v
-    (cov w = Q, cov v = R), by iterating P⁻ ← F (P⁻ − P⁻Hᵀ S⁻¹ H P⁻) Fᵀ + Q to a fixed point.
-
-    Raises:
-        ValueError: no convergence within ``max_iter`` (an undetectable or unstable model).
-    """
-    p = np.array(q, float) + np.eye(len(q))
-    for _ in range(max_iter):
-        s = h @ p @ h.T + r
-        k = np.linalg.solve(s, h @ p).T
-        p_post = p - k @ h @ p
-        p_new = f @ p_post @ f.T + q
-        p_new = 0.5 * (p_new + p_new.T)
-        if np.max(np.abs(p_new - p)) <= tol * max(1.0, np.max(np.abs(p))):
-            p = p_new
-            return np.linalg.solve(h @ p @ h.T + r, h @ p).T, p
-        p = p_new
-    raise ValueError("the Riccati recursion did not converge")
 
 
 def model_torque(info: dict) -> np.ndarray:
@@ -247,7 +227,6 @@ def with_state_estimator(controller, settings, noise: SensorNoise | None):
                           "file)",
                           "scenario")
     if spec.kind == "kinematic":  # model-free, Python only (a 3 × 3 linear update per joint)
-        from ama_pin.control.kinematic_filter import KinematicStateEstimator  # imports this module
         return StateEstimatingController(controller, KinematicStateEstimator(
             settings.mpc.dt_s, noise, spec.jerk_sigma_rad_s3))
     inner_est = getattr(controller, "estimator", None)

@@ -279,11 +279,13 @@ def test_ripple_and_reply_drop_are_read_evaluation_only_and_hashed_only_when_set
 def test_real_world_is_standard_plus_what_a_real_arm_adds():
     """real-world: standard's path, model and model error, on MuJoCo, with a true arm heavier
     only in its forearm tube and elbow motor, Stribeck friction, a 2 ms current loop, Δq/T
-    velocity through the Kalman filter, a flown drone in gusts (no sway) and a 100 Hz / 10 ms /
+    velocity (the controllers' kinematic filter on the position), a flown drone in gusts (no sway) and a 100 Hz / 10 ms /
     1 mm pose sensor (docs/simulation.md)."""
     std, rw = load_scenario("standard"), load_scenario("real-world")
     assert rw.reference == std.reference
-    assert rw.controller == dataclasses.replace(std.controller, state_estimator="kalman")
+    assert rw.controller == dataclasses.replace(
+        std.controller, state_estimator="kinematic",
+        settings=std.controller.settings + (("state_estimator.jerk_sigma_rad_s3", 100.0),))
     assert (rw.plant.engine, rw.plant.actuator_lag_s, rw.sensor.velocity) == ("mujoco", 0.002,
                                                                               "difference")
     assert (rw.plant.payload_kg, rw.plant.link_mass_scale) == (std.plant.payload_kg,

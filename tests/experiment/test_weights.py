@@ -206,7 +206,7 @@ def test_evaluation_keys_keep_the_compensator_key(tmp_path, base):
 BORROWERS = [n for n in builtin_scenarios() if load_scenario(n).controller.compensator != n
              and load_scenario(n).controller.state_estimator == "none"]
 """Built-ins naming another's compensator with the lender's controller settings (real-world's
-Kalman filter makes its settings its own: it trains on first use, checked below)."""
+joint-state filter makes its settings its own: it trains on first use, checked below)."""
 
 
 def test_real_world_trains_its_own_compensator():
