@@ -28,9 +28,10 @@ TOP_LEVEL = {"ama_pin": 9, "ama_pin.__main__": 9}  # the package itself and ``py
 # (importing module, imported module) → why it is deferred.
 LOCAL_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {}
 
-# Third-party imports that must stay function-local (optional or heavy dependencies):
-OPTIONAL_DEPENDENCIES = {"can", "meshcat", "playwright", "matplotlib", "dask", "distributed",
-                         "crocoddyl", "numba", "mcap", "foxglove", "optuna"}
+# Third-party imports that must stay function-local (optional or heavy dependencies; scipy:
+# ~1 s to import, used by identification and training only):
+OPTIONAL_DEPENDENCIES = {"can", "meshcat", "scipy", "playwright", "matplotlib", "dask",
+                         "distributed", "crocoddyl", "numba", "mcap", "foxglove", "optuna"}
 
 
 def _module_name(path: Path) -> str:

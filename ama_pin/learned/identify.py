@@ -23,8 +23,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.signal import butter, filtfilt
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.io import write_text_atomic
@@ -153,6 +151,7 @@ def _lowpass(x: np.ndarray, dt_s: float, cutoff_hz: float, order: int) -> np.nda
     if not 0 < cutoff_hz < nyquist:
         raise ConfigError("cutoff_hz", f"expected a cut-off in (0, {nyquist:g}) Hz, got "
                           f"{cutoff_hz}", "argument")
+    from scipy.signal import butter, filtfilt  # kept off the run path's imports
     b, a = butter(order, cutoff_hz / nyquist)
     return filtfilt(b, a, x, axis=0)
 
@@ -278,6 +277,7 @@ def _refine_tones(a: np.ndarray, tau: np.ndarray, train: Samples, freqs: list[fl
     parameters refitted with all the tones — leaves the least weighted residual, one tone at a
     time, twice over (the spectral peak of a residual is pulled by what the parameters absorbed
     of the disturbance; the joint fit is not)."""
+    from scipy.optimize import minimize_scalar  # kept off the run path's imports
     weights = np.tile(1.0 / sigma_nm, len(tau) // n)
     aw, bw = a * weights[:, None], tau * weights
     longest = max(float(np.ptp(train.t_s[train.segment == g])) for g in np.unique(train.segment))

@@ -35,8 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import qr
-from scipy.optimize import least_squares
 
 from ama_pin.core.rms import rms
 
@@ -231,6 +229,8 @@ def fit_consistent(y: np.ndarray, friction: np.ndarray | None, tau: np.ndarray,
     sigma = np.maximum(rms((tau - a @ x0).reshape(-1, n_joints), axis=0), 1e-9)
     w = np.tile(1.0 / sigma, len(tau) // n_joints)
     aw, bw = a * w[:, None], tau * w
+    from scipy.linalg import qr  # kept off the run path's imports
+    from scipy.optimize import least_squares
     q, r = qr(aw, mode="economic")
     c = q.T @ bw
     dropped = float(bw @ bw - c @ c)  # the part of |bw|² no parameter can reach

@@ -37,8 +37,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import qr
-from scipy.optimize import lsq_linear, minimize_scalar
 
 from ama_pin.core.rms import rms
 from ama_pin.model.aerial import mount_arm_on_drone
@@ -187,6 +185,7 @@ def base_parameters(model: pin.Model, n_samples: int = 300, seed: int = 0,
     n = model.nv
     q = rng.uniform(-np.pi, np.pi, (n_samples, n))
     w = reg.stacked(q, rng.standard_normal((n_samples, n)), rng.standard_normal((n_samples, n)))
+    from scipy.linalg import qr  # kept off the run path's imports
     _, r, perm = qr(w, mode="economic", pivoting=True)
     diag = np.abs(np.diag(r))
     rank = int(np.sum(diag > tol * diag[0]))
@@ -281,6 +280,7 @@ def weighted_least_squares(a: np.ndarray, b: np.ndarray, n_joints: int = 3,
 def _solve(a, b, lower):
     if lower is None:
         return np.linalg.lstsq(a, b, rcond=None)[0]
+    from scipy.optimize import lsq_linear  # kept off the run path's imports
     scale = np.maximum(np.linalg.norm(a, axis=0), 1e-300)
     lo = np.where(np.isfinite(lower), lower * scale, -np.inf)
     return lsq_linear(a / scale, b, bounds=(lo, np.full(a.shape[1], np.inf)),
@@ -449,6 +449,7 @@ def strongest_tone(residual: np.ndarray, t_s: np.ndarray, segment: np.ndarray, d
     step = freq[1] - freq[0]
     grid = np.linspace(freq[k] - step, freq[k] + step, 21)
     best = grid[int(np.argmax([_tone_energy(r, t, segment, f) for f in grid]))]
+    from scipy.optimize import minimize_scalar  # kept off the run path's imports
     fine = minimize_scalar(lambda f: -_tone_energy(r, t, segment, f),
                            bounds=(best - 0.1 * step, best + 0.1 * step), method="bounded",
                            options={"xatol": 1e-6})

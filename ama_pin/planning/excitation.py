@@ -35,7 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.core.protocols import JointReference
@@ -330,6 +329,7 @@ def design_excitation(arm, q0_rad, settings: ExcitationSettings | None = None) -
     size = objective.n * 2 * (s.harmonics - 1)
     scale = 0.3 / s.harmonics**1.5  # coefficients of order 1 for the optimiser
     x0 = 0.8 * _shrink_to_feasible(objective, rng.normal(0.0, scale, size))  # strictly inside
+    from scipy.optimize import minimize  # kept off the run path's imports
     res = minimize(lambda z: objective(z * scale), x0 / scale, method="L-BFGS-B",
                    options={"maxiter": s.max_iterations, "eps": 1e-5})
     x = res.x * scale if objective(res.x * scale) <= objective(x0) else x0
