@@ -106,13 +106,15 @@ def test_float32_guess_is_close_to_the_dense_float64_network(arm, rng):
     assert np.abs(guess - full).max() <= 2e-4
 
 
-def test_float32_batch_matches_the_closed_form(arm, rng):
-    """From the float32 guesses the batch lands on the closed-form IK of every branch."""
+@pytest.mark.parametrize("compiled", [False, True])
+def test_float32_batch_matches_the_closed_form(arm, rng, compiled):
+    """From the float32 guesses the batch lands on the closed-form IK of every branch, on the
+    numpy path and on the compiled one."""
     from ama_pin.planning.ik.batch import branches_preserved, solve_all_branches
 
     geom = arm.geometry
     p = sample_workspace(geom, 3000, rng, 0.02)
-    q, _ = solve_all_branches(load_rbf_ik(arm), geom, p)
+    q, _ = solve_all_branches(load_rbf_ik(arm), geom, p, compiled=compiled)
     exact = analytic_ik(geom, p).q_rad
     assert np.abs(np.angle(np.exp(1j * (q - exact)))).max() <= 1e-10
     assert branches_preserved(geom, q).all()
@@ -127,3 +129,79 @@ def test_evaluate_rejects_an_unknown_precision(geom, rng):
     mods = {b: _random_module(rng, geom, 20) for b in ("LU", "LD", "RU", "RD")}
     with pytest.raises(ConfigError, match="dtype"):
         build_local_tables(mods, geom).evaluate(np.array([[0.4, 0.1]]), np.float16)
+
+
+def test_exp_nonpositive_matches_math_exp():
+    """The kernels' float32 e^x (plain Python as written, before compilation) is within 3e-7
+    relative of math.exp on [−87, 0]."""
+    import math
+
+    from ama_pin.planning.ik._batch_src import exp_nonpositive
+
+    xs = np.concatenate([np.linspace(-87.0, 0.0, 2001), -np.logspace(-8, 0, 50), [0.0]])
+    got = np.array([float(exp_nonpositive(np.float32(x))) for x in xs])
+    exact = np.array([math.exp(float(np.float32(x))) for x in xs])
+    assert np.abs(got / exact - 1.0).max() <= 3e-7
+
+
+def test_compiled_exp_inside_the_kernel_matches_math_exp():
+    """One centre with exponent c4 = x and weight 1: the compiled sum is e^x within 3e-7
+    relative (the compiled exponent bits of 2^k included)."""
+    import math
+
+    from ama_pin.planning.ik.batch_kernels import load_batch_kernels
+
+    xs = np.linspace(-87.0, 0.0, 397).astype(np.float32)
+    packed = np.zeros(8 * len(xs), np.float32)          # block of one centre per "module"
+    packed[4::8], packed[5::8] = xs, 1.0                # c4 = x, w0 = 1
+    splits = np.arange(len(xs) + 1, dtype=np.int64)[None, :]
+    out = np.zeros((1, len(xs), 3), np.float32)
+    load_batch_kernels().local_rbf(np.zeros((1, 2), np.float32), np.array([0, 1]),
+                                   np.array([0]), splits, packed, out)
+    exact = np.array([math.exp(float(x)) for x in xs])
+    assert np.abs(out[0, :, 0] / exact - 1.0).max() <= 3e-7
+    assert not out[0, :, 1:].any()
+
+
+def test_compiled_guess_is_close_to_the_dense_float64_network(arm, rng):
+    """The compiled float32 guess stays within 2e-4 rad of the dense float64 network (the
+    truncation bound 3e-5 plus float32 rounding), inputs outside every cell evaluated densely."""
+    from ama_pin.planning.ik.batch import GUESS_TOLERANCE_RAD
+
+    ik = load_rbf_ik(arm)
+    tables = local_tables(ik, arm.geometry, tolerance_rad=GUESS_TOLERANCE_RAD)
+    u = np.vstack([_rhoz(sample_workspace(arm.geometry, 3000, rng)), [[0.05, 0.0], [1.5, 0.3]]])
+    full = np.stack([ik.modules[b].predict(u) for b in tables.branches], axis=1)
+    guess = tables.evaluate(u, np.float32, compiled=True)
+    assert guess.dtype == np.float64
+    assert np.abs(guess - full).max() <= 2e-4
+    np.testing.assert_allclose(guess[-2:], full[-2:], atol=1e-12)
+
+
+def test_compiled_newton_equals_the_numpy_newton(geom, rng):
+    """The compiled Newton gives the numpy refiner's angles (to 1e-12 rad) and residuals, and
+    reaches ≤ 1e-12 m on the closed-form FK, from guesses 1e-3 rad off."""
+    from ama_pin.planning.ik.batch_kernels import load_batch_kernels
+
+    p = sample_workspace(geom, 2000, rng, 0.02)
+    target = np.repeat(p, 4, 0)
+    guess = analytic_ik(geom, p).q_rad.reshape(-1, 3) + rng.uniform(-1e-3, 1e-3, (8000, 3))
+    q_np, res_np = refine_closed_form(geom, guess, target, BATCH_REFINE)
+    q, res = np.ascontiguousarray(guess), np.empty(len(guess))
+    load_batch_kernels().refine(q, target, np.array([geom.a2, geom.a3, geom.d3, geom.d4]),
+                                BATCH_REFINE.unchecked_iterations, BATCH_REFINE.max_iterations,
+                                BATCH_REFINE.tolerance_m, res)
+    assert np.abs(q - q_np).max() <= 1e-12
+    assert np.abs(res - res_np).max() <= 1e-13
+    assert np.abs(wrist_position_closed_form(geom, q) - target).max() <= 1e-12
+
+
+def test_compiled_batch_refuses_settings_it_does_not_run(arm):
+    """compiled=True with a branch guard (or damping) is refused, naming the argument."""
+    from ama_pin.core.errors import ConfigError
+    from ama_pin.planning.ik.batch import solve_all_branches
+    from ama_pin.planning.ik.refine import RefineSettings
+
+    with pytest.raises(ConfigError, match="compiled"):
+        solve_all_branches(load_rbf_ik(arm), arm.geometry, np.array([[0.4, 0.2, -0.3]]),
+                           RefineSettings(keep_branch=True), compiled=True)

@@ -42,6 +42,7 @@ import numpy as np
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.kinematics import BRANCHES, Geometry, branch_of
 from ama_pin.planning.ik.analytic import wrap_angle
+from ama_pin.planning.ik.batch_kernels import load_batch_kernels, numba_available
 from ama_pin.planning.ik.refine import RefineSettings, refine_closed_form
 
 _EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
@@ -70,6 +71,9 @@ class LocalTables:
         splits: per table the column boundaries of the modules (len(branches) + 1,).
         weights: per table and module the kept output weights (K_b, 3).
         coeffs32, weights32: the same in float32 (the float32 evaluation).
+        packed: (8 K,) float32, the compiled evaluation's coefficients and weights, one
+            (8, m) block per table and module; ``packed_splits``: (n_tables, B + 1) where the
+            blocks start, in kept centres (:func:`ama_pin.planning.ik._batch_src.local_rbf`).
         floor: per table whether an exponent can fall below −700 (then it is clipped).
         bias: (B, 3) constant output of each module; ``tolerance_rad``: the truncation bound.
         fingerprint: hash of the modules' parameters the tables were built from.
@@ -92,6 +96,8 @@ class LocalTables:
     tolerance_rad: float
     fingerprint: str
     modules: dict
+    packed: np.ndarray
+    packed_splits: np.ndarray
 
     @property
     def mean_kept(self) -> float:
@@ -105,7 +111,7 @@ class LocalTables:
         flat = np.where(ok, ij[:, 0] * self.shape[1] + ij[:, 1], 0)
         return np.where(ok, self.cell_index[flat], -1)
 
-    def evaluate(self, u: np.ndarray, dtype=np.float64) -> np.ndarray:
+    def evaluate(self, u: np.ndarray, dtype=np.float64, compiled: bool = False) -> np.ndarray:
         """Network outputs (N, B, 3) of all modules at inputs u = (ρ, z) (N, 2) [m].
 
         Args:
@@ -113,6 +119,10 @@ class LocalTables:
             dtype: ``np.float64`` (within ``tolerance_rad`` of the full evaluation) or
                 ``np.float32`` (exponent, ``exp`` and products in float32: ~4× faster where
                 float64's ``exp`` is not vectorised, rounding up to ~1e-4 rad; module doc).
+            compiled: the float32 sums by the compiled kernel
+                (:func:`ama_pin.planning.ik._batch_src.local_rbf`, needs numba; ``dtype`` must
+                be float32): exponent, ``exp`` and sums in one vectorised pass on any x86-64,
+                rounding as the numpy float32 path's.
 
         Inputs outside every table cell (unreachable targets) are evaluated densely in float64.
         """
@@ -120,6 +130,9 @@ class LocalTables:
             raise ConfigError("dtype", f"expected np.float64 or np.float32, got {dtype!r}",
                               "argument")
         dtype = np.dtype(dtype)
+        if compiled and dtype != np.float32:
+            raise ConfigError("dtype", f"the compiled evaluation is float32, got {dtype}",
+                              "argument")
         u = np.atleast_2d(np.asarray(u, dtype=float))
         n, nb = len(u), len(self.branches)
         single = dtype == np.float32
@@ -130,6 +143,8 @@ class LocalTables:
         starts = np.flatnonzero(np.diff(cs, prepend=-2))
         ends = np.append(starts[1:], n)
         d = u[order] - self.centres_m[np.maximum(cs, 0)]
+        if compiled:
+            return self._evaluate_compiled(u, order, cs, starts, ends, d)
         feats = np.column_stack([d[:, 0] * d[:, 0], d[:, 1] * d[:, 1], d[:, 0], d[:, 1],
                                  np.ones(n)]).astype(dtype)
         res = np.empty((nb, n, 3), dtype)   # module-major: every product writes a contiguous block
@@ -154,6 +169,26 @@ class LocalTables:
                 res[k, a:b] = self.modules[br].predict(u[order[a:b]])
         out = np.empty((n, nb, 3))
         out[order] = res.transpose(1, 0, 2)
+        return out
+
+    def _evaluate_compiled(self, u, order, cs, starts, ends, d) -> np.ndarray:
+        """:meth:`evaluate` by the compiled kernel, from its sorted inputs."""
+        n, nb = len(u), len(self.branches)
+        res32 = np.zeros((n, nb, 3), np.float32)
+        tabled = cs[starts] >= 0                  # the run without a table (−1) sorts first
+        if np.any(tabled):
+            groups = np.append(starts[tabled], n).astype(np.int64)
+            load_batch_kernels().local_rbf(np.ascontiguousarray(d, np.float32), groups,
+                                           np.ascontiguousarray(cs[starts[tabled]]),
+                                           self.packed_splits, self.packed, res32)
+        res = res32.astype(np.float64)
+        res += self.bias[None]
+        if not tabled[0]:
+            a, b = starts[0], ends[0]
+            for k, br in enumerate(self.branches):
+                res[a:b, k] = self.modules[br].predict(u[order[a:b]])
+        out = np.empty((n, nb, 3))
+        out[order] = res
         return out
 
 
@@ -224,9 +259,15 @@ def build_local_tables(modules: dict, geom: Geometry, branches=BRANCHES,
     bias = np.stack([p[5] for p in per_net])
     coeffs32 = [c.astype(np.float32) for c in coeffs]
     weights32 = [[w.astype(np.float32) for w in ws] for ws in weights]
+    first = np.cumsum([0] + [c.shape[1] for c in coeffs[:-1]])
+    packed_splits = np.ascontiguousarray(np.array(splits, dtype=np.int64) + first[:, None])
+    packed = np.concatenate([np.concatenate([c[:, sp[k]:sp[k + 1]], ws[k].T]).ravel()
+                             for c, sp, ws in zip(coeffs, splits, weights)
+                             for k in range(len(nets))]).astype(np.float32)
     return LocalTables(tuple(branches), lo, cell, shape, cell_index, centres, coeffs, splits,
                        weights, coeffs32, weights32, floors, bias, float(tolerance_rad),
-                       modules_fingerprint(modules, branches), {b: modules[b] for b in branches})
+                       modules_fingerprint(modules, branches), {b: modules[b] for b in branches},
+                       packed, packed_splits)
 
 
 _TABLES: dict[tuple, LocalTables] = {}
@@ -248,25 +289,45 @@ def local_tables(ik, geom: Geometry, branches=BRANCHES,
 
 
 def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray,
-                       settings: RefineSettings = BATCH_REFINE,
-                       branches=BRANCHES) -> tuple[np.ndarray, np.ndarray]:
+                       settings: RefineSettings = BATCH_REFINE, branches=BRANCHES,
+                       compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """RBF + Newton IK of targets (N, 3) on every branch → (q (N, B, 3), residual (N, B) [m]).
 
-    (ρ, z) modules use the local evaluation in float32 on tables truncated at
-    :data:`GUESS_TOLERANCE_RAD` (module doc); (x, y, z)
-    modules the dense one. The branch is not guarded during the steps: check it with
-    :func:`branches_preserved`.
+    (ρ, z) modules use the local evaluation on tables truncated at :data:`GUESS_TOLERANCE_RAD`
+    (module doc); (x, y, z) modules the dense one. The branch is not guarded during the steps:
+    check it with :func:`branches_preserved`.
+
+    Args:
+        compiled: True — the compiled kernels (:mod:`ama_pin.planning.ik.batch_kernels`: the
+            guess in float64, the Newton one entry at a time; needs numba and settings without
+            damping or branch guard); False — numpy (the guess in float32; the oracle); None
+            (default) — compiled where numba is installed and the settings allow it.
     """
+    can = numba_available() and settings.damping == 0.0 and not settings.keep_branch
+    if compiled and not can:
+        raise ConfigError("compiled", "the compiled IK batch needs numba and settings with "
+                          "damping = 0 and keep_branch = False", "argument")
+    use = can if compiled is None else bool(compiled)
     p = np.atleast_2d(np.asarray(p_m, dtype=float))
     n, nb = len(p), len(branches)
     if ik.input_kind == "rhoz":
         u = np.column_stack([np.hypot(p[:, 0], p[:, 1]), p[:, 2]])
-        q0 = local_tables(ik, geom, branches, GUESS_TOLERANCE_RAD).evaluate(u, np.float32)
+        tables = local_tables(ik, geom, branches, GUESS_TOLERANCE_RAD)
+        q0 = tables.evaluate(u, np.float32, compiled=use)
         q0 += np.stack([ik.centres_rad[b] for b in branches])[None]
         q0[:, :, 0] = wrap_angle(q0[:, :, 0] + np.arctan2(p[:, 1], p[:, 0])[:, None])
     else:
         q0 = np.stack([ik.predict(p, b) for b in branches], axis=1)
-    q, res = refine_closed_form(geom, q0.reshape(n * nb, 3), np.repeat(p, nb, axis=0), settings)
+    target = np.repeat(p, nb, axis=0)
+    if not use:
+        q, res = refine_closed_form(geom, q0.reshape(n * nb, 3), target, settings)
+        return q.reshape(n, nb, 3), res.reshape(n, nb)
+    q = np.ascontiguousarray(q0.reshape(n * nb, 3))
+    res = np.empty(n * nb)
+    with np.errstate(all="ignore"):
+        load_batch_kernels().refine(q, target, np.array([geom.a2, geom.a3, geom.d3, geom.d4]),
+                                    settings.unchecked_iterations, settings.max_iterations,
+                                    settings.tolerance_m, res)
     return q.reshape(n, nb, 3), res.reshape(n, nb)
 
 

@@ -93,7 +93,7 @@ def _iterate(geom: Geometry, q: np.ndarray, target: np.ndarray, s: RefineSetting
             dq = _inside_branch(geom, q, dq, signs0)
         q += dq
         trig = _advance(trig, q, dq)
-    res = _residual(geom, target, trig)
+    res = residual_norm(geom, target, trig)
     for _ in range(s.max_iterations - s.unchecked_iterations):
         idx = np.flatnonzero(res > s.tolerance_m)
         if idx.size == 0:
@@ -104,34 +104,48 @@ def _iterate(geom: Geometry, q: np.ndarray, target: np.ndarray, s: RefineSetting
             dq = _inside_branch(geom, qi, dq, signs0[:, idx])
         qi += dq
         q[:, idx] = qi
-        res[idx] = _residual(geom, ti, joint_trig(qi.T))
+        res[idx] = residual_norm(geom, ti, joint_trig(qi.T))
     return res
 
 
-def _error(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Position error p* − p(q) as (ex, ey, ez) [m] and the terms (r, pz, ∂r/∂θ3, ∂pz/∂θ3)."""
+def position_error(geom: Geometry, target, trig) -> tuple:
+    """Position error p* − p(q) as (ex, ey, ez) [m] and the terms (r, pz, ∂r/∂θ3, ∂pz/∂θ3).
+
+    ``target`` is (p*x, p*y, p*z) and ``trig`` :func:`~ama_pin.model.kinematics.joint_trig`'s
+    six terms, arrays (M,) or floats (the compiled batch, :mod:`ama_pin.planning.ik._batch_src`,
+    calls it on floats)."""
     terms = arm_plane_terms(geom, trig)
     px, py, pz = wrist_from_arm_plane(geom, trig, terms[0], terms[1])
     return (target[0] - px, target[1] - py, target[2] - pz, *terms)
 
 
-def _residual(geom: Geometry, target: np.ndarray, trig: list[np.ndarray]) -> np.ndarray:
-    ex, ey, ez = _error(geom, target, trig)[:3]
+def residual_norm(geom: Geometry, target, trig):
+    """|p* − p(q)| [m] (arrays (M,) or floats, as :func:`position_error`)."""
+    ex, ey, ez = position_error(geom, target, trig)[:3]
     return np.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-def _step(geom: Geometry, target: np.ndarray, trig: list[np.ndarray], damping: float) -> np.ndarray:
-    """The Newton step J⁻¹ (p* − p(q)) (3, M) [rad] in the rotated frame (module docstring), or,
-    with ``damping`` > 0, the Levenberg step (JᵀJ + λ² tr(JᵀJ)/3 I)⁻¹ Jᵀ (p* − p(q))."""
+def newton_step(geom: Geometry, target, trig) -> tuple:
+    """The Newton step J⁻¹ (p* − p(q)) as (Δθ1, Δθ2, Δθ3) [rad], solved in the rotated frame
+    (module docstring); arrays (M,) or floats, as :func:`position_error`."""
     c1, s1 = trig[0], trig[1]
-    ex, ey, ez, r, pz, dr3, dz3 = _error(geom, target, trig)
+    ex, ey, ez, r, pz, dr3, dz3 = position_error(geom, target, trig)
     e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
-    if damping > 0.0:
-        return _damped_step(geom, (e_par, e_perp, ez), r, pz, dr3, dz3, damping)
     dq1 = e_perp / r                  # ∂r/∂θ2 = pz, ∂z/∂θ2 = −r
     b1 = e_par + geom.d3 * dq1
     inv_det = 1.0 / (pz * dz3 + r * dr3)
-    return np.stack([dq1, (dz3 * b1 - dr3 * ez) * inv_det, (pz * ez + r * b1) * inv_det])
+    return dq1, (dz3 * b1 - dr3 * ez) * inv_det, (pz * ez + r * b1) * inv_det
+
+
+def _step(geom: Geometry, target: np.ndarray, trig: list[np.ndarray], damping: float) -> np.ndarray:
+    """The Newton step (3, M) [rad] (:func:`newton_step`), or, with ``damping`` > 0, the
+    Levenberg step (JᵀJ + λ² tr(JᵀJ)/3 I)⁻¹ Jᵀ (p* − p(q))."""
+    if damping > 0.0:
+        c1, s1 = trig[0], trig[1]
+        ex, ey, ez, r, pz, dr3, dz3 = position_error(geom, target, trig)
+        e_par, e_perp = c1 * ex + s1 * ey, c1 * ey - s1 * ex
+        return _damped_step(geom, (e_par, e_perp, ez), r, pz, dr3, dz3, damping)
+    return np.stack(newton_step(geom, target, trig))
 
 
 def _damped_step(geom: Geometry, err: tuple, r: np.ndarray, pz: np.ndarray, dr3: np.ndarray,
@@ -164,22 +178,34 @@ def _inside_branch(geom: Geometry, q: np.ndarray, dq: np.ndarray, signs0: np.nda
 
 
 def _advance(trig: list[np.ndarray], q: np.ndarray, dq: np.ndarray) -> list[np.ndarray]:
-    """The trigonometry of q (already advanced by dq) from that of q − dq, without sin/cos.
-
-    cos(θ + δ) = c cos δ − s sin δ, sin(θ + δ) = s cos δ + c sin δ with cos δ = 1 − δ²/2 + δ⁴/24
-    and sin δ = δ − δ³/6 (truncation < 1.4e-21 and 8.4e-18 for |δ| ≤ 1e-3); entries with a
-    larger step are recomputed exactly.
-    """
-    out = []
-    for k, d in enumerate((dq[0], dq[1], dq[1] + dq[2])):
-        c, s = trig[2 * k], trig[2 * k + 1]
-        d2 = d * d
-        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
-        sd = d * (1.0 - d2 * (1.0 / 6.0))
-        out += [c * cd - s * sd, s * cd + c * sd]
+    """The trigonometry of q (already advanced by dq) from that of q − dq (:func:`advance_trig`);
+    entries with a step above :data:`_SMALL_STEP_RAD` are recomputed exactly."""
+    out = list(advance_trig(trig, dq[0], dq[1], dq[2]))
     big = np.flatnonzero((np.abs(dq[0]) > _SMALL_STEP_RAD) | (np.abs(dq[1]) > _SMALL_STEP_RAD)
                          | (np.abs(dq[1] + dq[2]) > _SMALL_STEP_RAD))
     if big.size:
         for arr, exact in zip(out, joint_trig(q[:, big].T)):
             arr[big] = exact
     return out
+
+
+def advance_trig(trig, dq1, dq2, dq3) -> tuple:
+    """The six terms of :func:`~ama_pin.model.kinematics.joint_trig` at q + Δq from those at q,
+    without sin/cos (arrays (M,) or floats; the compiled batch calls it on floats).
+
+    cos(θ + δ) = c cos δ − s sin δ, sin(θ + δ) = s cos δ + c sin δ with cos δ = 1 − δ²/2 + δ⁴/24
+    and sin δ = δ − δ³/6 (truncation < 1.4e-21 and 8.4e-18 for |δ| ≤ 1e-3; larger steps are the
+    caller's to recompute), for δ = Δθ1, Δθ2 and Δθ2 + Δθ3.
+    """
+    c1, s1 = _rotate(trig[0], trig[1], dq1)
+    c2, s2 = _rotate(trig[2], trig[3], dq2)
+    c23, s23 = _rotate(trig[4], trig[5], dq2 + dq3)
+    return c1, s1, c2, s2, c23, s23
+
+
+def _rotate(c, s, d):
+    """(cos(θ + δ), sin(θ + δ)) from c = cos θ, s = sin θ and a small δ [rad] (Taylor of δ)."""
+    d2 = d * d
+    cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
+    sd = d * (1.0 - d2 * (1.0 / 6.0))
+    return c * cd - s * sd, s * cd + c * sd

@@ -1,0 +1,164 @@
+"""Source of the compiled four-branch IK batch (plain Python on arrays and floats).
+
+Nothing here imports numba: :mod:`ama_pin.planning.ik.batch_kernels` compiles these functions
+with ``numba.njit`` on first use, together with the helpers they call — the Newton step, the
+residual and the angle-addition carry of :mod:`ama_pin.planning.ik.refine` and the closed-form
+FK of :mod:`ama_pin.model.kinematics` (each one home, compiled as written there). The numpy
+path of :mod:`ama_pin.planning.ik.batch` stays the oracle: the two agree to rounding.
+
+- :func:`local_rbf` — the truncated RBF sums of :class:`~ama_pin.planning.ik.batch.LocalTables`
+  in float64, one target and module at a time over its cell's kept centres
+  (:func:`module_sums`: exponent, ``exp``, the three weighted sums in one vectorised pass, no
+  (n, K) intermediate).
+- :func:`exp_nonpositive` — e^x for x ≤ 0 by scaling and squaring: pure arithmetic, so the
+  compiler vectorises it on any x86-64 (numpy's float64 ``exp`` is vectorised only with
+  AVX-512; libm's scalar ``exp`` costs ~5 ns a value).
+- :func:`refine` — the batch's Newton (:data:`~ama_pin.planning.ik.batch.BATCH_REFINE`: a fixed
+  number of steps on every entry with the trigonometry carried by angle addition, then steps on
+  the entries still above the tolerance), one entry at a time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from ama_pin.planning.ik.refine import advance_trig, newton_step, residual_norm
+
+Lengths = namedtuple("Lengths", "a2 a3 d3 d4")
+"""The arm lengths [m] as the compiled code reads them (a :class:`Geometry`'s fields)."""
+
+F32 = np.float32
+
+EXP_LOWEST = F32(-87.0)
+"""Exponents below this give e^−87 ≈ 1.6e-38 instead of their (smaller) value: an error of at
+most 1.6e-38 × |w| per term."""
+
+SMALL_STEP_RAD = 1e-3
+"""Steps above this recompute sin/cos instead of carrying them (refine's ``_SMALL_STEP_RAD``)."""
+
+_LOG2E = F32(1.4426950408889634)
+_LN2_HI = F32(0.693359375)                   # ln 2 = _LN2_HI − _LN2_LO (Cody–Waite: k·_LN2_HI
+_LN2_LO = F32(2.12194440e-4)                 # is exact in float32 for |k| ≤ 127)
+_C = tuple(F32(1.0 / f) for f in (1, 1, 2, 6, 24, 120, 720))
+
+
+def pow2i(k):
+    """2^k as float32 for an integer −126 ≤ k ≤ 127 (compiled: the exponent bits set directly)."""
+    return F32(2.0) ** k
+
+
+def exp_nonpositive(x):
+    """e^x in float32 for x ≤ 0 (relative error ≤ 3e-7, about 2.5 float32 ulp).
+
+    e^x = 2^k e^r with k = round(x / ln 2), r = x − k ln 2 ∈ [−ln 2/2, ln 2/2] (ln 2 in two
+    parts), e^r by its Taylor series to r⁶ (truncation 1.3e-7), 2^k from the exponent bits
+    (:func:`pow2i`); x is clipped at :data:`EXP_LOWEST` so that 2^k stays a normal number.
+    """
+    x = max(x, EXP_LOWEST)
+    k = np.int32(x * _LOG2E - F32(0.5))      # truncation toward 0 of a value ≤ 0.5: the rounding
+    kf = F32(k)
+    r = x - kf * _LN2_HI + kf * _LN2_LO
+    e = _C[0] + r * (_C[1] + r * (_C[2] + r * (_C[3] + r * (_C[4] + r * (_C[5] + r * _C[6])))))
+    return e * pow2i(k)
+
+
+def local_rbf(d, groups, tables, splits, packed, out):
+    """The truncated RBF sums (without the bias) of every module at inputs sorted by cell.
+
+    Args:
+        d: (n, 2) inputs minus their cell's centre, (δρ, δz) [m], sorted by cell.
+        groups: (G + 1,) first row of each cell's run of inputs (and n).
+        tables: (G,) the table of each run (≥ 0: runs without a table are not passed).
+        splits: (n_tables, B + 1) first kept centre of each module of each table, counted over
+            all tables side by side.
+        packed: (8 K,) per table and module (centres a..b) the block packed[8a:8b], row-major
+            (8, b − a): the exponent coefficients c0…c4 (the exponent of centre j is
+            [δρ², δz², δρ, δz, 1] · c_j) and the three output weights w0…w2 [rad].
+        out: (n, B, 3) the sums, written [rad].
+    """
+    nb = splits.shape[1] - 1
+    for g in range(tables.shape[0]):
+        t = tables[g]
+        for k in range(nb):
+            a, b = splits[t, k], splits[t, k + 1]
+            block = packed[8 * a:8 * b]
+            for i in range(groups[g], groups[g + 1]):
+                s0, s1, s2 = module_sums(block, b - a, d[i, 0], d[i, 1])
+                out[i, k, 0] = s0
+                out[i, k, 1] = s1
+                out[i, k, 2] = s2
+
+
+def module_sums(block, m, x, z):
+    """Σ_j w_j e^(h_j) for one input (x, z) = (δρ, δz) [m] over one module's m kept centres
+    (``block``: :func:`local_rbf`'s (8, m) rows, flat), h_j = c0_j x² + c1_j z² + c2_j x +
+    c3_j z + c4_j; returns the three sums [rad].
+
+    A function of its own on one contiguous block: compiled apart, its loop vectorises (inlined
+    into :func:`local_rbf`'s loops it does not, ~4× slower).
+    """
+    xx = x * x
+    zz = z * z
+    s0 = F32(0.0)
+    s1 = F32(0.0)
+    s2 = F32(0.0)
+    for j in range(m):
+        e = exp_nonpositive(block[j] * xx + block[m + j] * zz + block[2 * m + j] * x
+                            + block[3 * m + j] * z + block[4 * m + j])
+        s0 += e * block[5 * m + j]
+        s1 += e * block[6 * m + j]
+        s2 += e * block[7 * m + j]
+    return s0, s1, s2
+
+
+def _trig(q1, q2, q3):
+    """(c1, s1, c2, s2, c23, s23) of one configuration [rad] (``joint_trig`` on floats)."""
+    q23 = q2 + q3
+    return (math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2), math.cos(q23),
+            math.sin(q23))
+
+
+def refine(q, target, lengths, unchecked, max_iterations, tolerance_m, res):
+    """Newton steps in place on q (M, 3) [rad] towards targets (M, 3) [m]; residuals → res (M,).
+
+    ``unchecked`` steps on every entry (the trigonometry carried by angle addition unless a step
+    exceeds :data:`SMALL_STEP_RAD`), the residual of the carried trigonometry, then up to
+    ``max_iterations − unchecked`` steps while it is above ``tolerance_m`` (exact sin/cos) — the
+    numpy ``refine_closed_form`` with ``keep_branch=False`` and no damping.
+
+    Args:
+        lengths: (4,) a2, a3, d3, d4 [m].
+    """
+    geom = Lengths(lengths[0], lengths[1], lengths[2], lengths[3])
+    for i in range(q.shape[0]):
+        p = (target[i, 0], target[i, 1], target[i, 2])
+        q1 = q[i, 0]
+        q2 = q[i, 1]
+        q3 = q[i, 2]
+        trig = _trig(q1, q2, q3)
+        for _ in range(unchecked):
+            d1, d2, d3 = newton_step(geom, p, trig)
+            q1 += d1
+            q2 += d2
+            q3 += d3
+            if abs(d1) > SMALL_STEP_RAD or abs(d2) > SMALL_STEP_RAD or abs(d2 + d3) > SMALL_STEP_RAD:
+                trig = _trig(q1, q2, q3)
+            else:
+                trig = advance_trig(trig, d1, d2, d3)
+        r = residual_norm(geom, p, trig)
+        for _ in range(max_iterations - unchecked):
+            if not r > tolerance_m:
+                break
+            d1, d2, d3 = newton_step(geom, p, trig)
+            q1 += d1
+            q2 += d2
+            q3 += d3
+            trig = _trig(q1, q2, q3)
+            r = residual_norm(geom, p, trig)
+        q[i, 0] = q1
+        q[i, 1] = q2
+        q[i, 2] = q3
+        res[i] = r
