@@ -7,12 +7,12 @@ FK of :mod:`ama_pin.model.kinematics` (each one home, compiled as written there)
 path of :mod:`ama_pin.planning.ik.batch` stays the oracle: the two agree to rounding.
 
 - :func:`local_rbf` — the truncated RBF sums of :class:`~ama_pin.planning.ik.batch.LocalTables`
-  in float64, one target and module at a time over its cell's kept centres
+  in float32, one target and module at a time over its cell's kept centres
   (:func:`module_sums`: exponent, ``exp``, the three weighted sums in one vectorised pass, no
   (n, K) intermediate).
-- :func:`exp_nonpositive` — e^x for x ≤ 0 by scaling and squaring: pure arithmetic, so the
-  compiler vectorises it on any x86-64 (numpy's float64 ``exp`` is vectorised only with
-  AVX-512; libm's scalar ``exp`` costs ~5 ns a value).
+- :func:`exp_nonpositive` — e^x in float32 for x ≤ 0 by range reduction, a polynomial and
+  2^k from the exponent bits: pure arithmetic, so the compiler vectorises it on any x86-64
+  (8 lanes on AVX2; libm's scalar ``exp`` costs ~5 ns a value).
 - :func:`refine` — the batch's Newton (:data:`~ama_pin.planning.ik.batch.BATCH_REFINE`: a fixed
   number of steps on every entry with the trigonometry carried by angle addition, then steps on
   the entries still above the tolerance), one entry at a time.

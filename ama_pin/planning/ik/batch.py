@@ -19,17 +19,24 @@ its kept output weights. Cell-relative coordinates keep every term of order the 
 so in float64 the rounding stays near 1e-14 relative.
 
 Two precisions (``evaluate(u, dtype)``): float64, the bounded evaluation above; and float32, the
-guess :func:`solve_all_branches` uses. numpy's float64 ``exp`` is vectorised only with AVX-512
-(on AVX2 it is the scalar libm, ~5 ns per value against ~1.3 ns for float32's SIMD ``exp``), and
-the exponentials are most of the work, so float32 makes the batch as fast on AVX2 as float64 is
-on AVX-512. Its rounding (exponent, ``exp`` and the product with the large, cancelling output
-weights, each in float32) adds up to ~1e-4 rad to the guess — below the guess's own error against
-the closed form (up to ~1e-3 rad), and both are removed by the Newton steps: the refined angles
-are the same to 1e-13 m.
+guess :func:`solve_all_branches` uses. Its rounding (exponent, ``exp`` and the product with the
+large, cancelling output weights, each in float32) adds up to ~1e-4 rad to the guess — below the
+guess's own error against the closed form (up to ~1e-3 rad), and both are removed by the Newton
+steps: the refined angles are the same to 1e-13 m.
 
-Newton part: the four branches are one stack (4N, 3), refined by
-:func:`ama_pin.planning.ik.refine.refine_closed_form` with :data:`BATCH_REFINE` (its speed path:
-a fixed number of steps on all, the branch checked afterwards instead of during the steps).
+Two implementations of the float32 guess: numpy (the oracle: a matrix product for the exponents,
+``exp``, one product per module — numpy's float32 ``exp`` is SIMD on AVX2, its float64 ``exp``
+only with AVX-512) and the compiled kernel (``evaluate(u, np.float32, compiled=True)``,
+:mod:`ama_pin.planning.ik.batch_kernels`): exponent, a vectorised float32 ``exp`` of its own
+and the three weighted sums in one pass per target and module, no (n, K) intermediate, the
+same on any x86-64 (~5× the numpy path's speed on AVX2).
+
+Newton part: the four branches are one stack (4N, 3), refined with :data:`BATCH_REFINE` (a fixed
+number of steps on all, the branch checked afterwards instead of during the steps) by
+:func:`ama_pin.planning.ik.refine.refine_closed_form` or, compiled, one entry at a time on the
+same step functions (:func:`ama_pin.planning.ik._batch_src.refine`). :func:`solve_all_branches`
+runs the compiled kernels where numba is installed (compiled once per process, ~3 s, on first
+use) and numpy otherwise.
 """
 
 from __future__ import annotations
