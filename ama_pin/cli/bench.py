@@ -11,6 +11,10 @@ Sections (each a library function returning a JSON-able dict of measured numbers
 - ``peers`` (with ``--peers``) — :func:`ama_pin.bench.peers.benchmark_peers`: our MPC's problem
   on the nominal model solved by Crocoddyl + mim-solvers' CSQP (and casadi's SQP when
   installed), the same horizon, blocking and constraints, beside ours (optional extra ``peers``).
+- ``cold`` — :func:`ama_pin.bench.cold_start.benchmark_cold_start`: the cold
+  ``ama run --no-figures`` (no other flag, and with ``--kernel python``) in fresh processes
+  beside a bare interpreter, and where the default run's wall time goes (imports, building the
+  run, the loop, the outputs).
 - ``can`` — :func:`ama_pin.bench.can.benchmark_loop`: the fixed-rate loop over the virtual
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
 - ``viz`` — :func:`ama_pin.bench.live_viewer.benchmark_live_viewer`: that loop at 100 Hz running
@@ -43,8 +47,9 @@ SECTIONS = {
     "can": ("ama_pin.bench.can", "benchmark_loop"),
     "viz": ("ama_pin.bench.live_viewer", "benchmark_live_viewer"),
     "peers": ("ama_pin.bench.peers", "benchmark_peers"),
+    "cold": ("ama_pin.bench.cold_start", "benchmark_cold_start"),
 }
-DEFAULT_SECTIONS = ("ik", "control", "can", "viz")
+DEFAULT_SECTIONS = ("ik", "control", "can", "viz", "cold")
 
 
 def register(sub) -> None:
