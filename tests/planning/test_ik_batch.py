@@ -205,3 +205,33 @@ def test_compiled_batch_refuses_settings_it_does_not_run(arm):
     with pytest.raises(ConfigError, match="compiled"):
         solve_all_branches(load_rbf_ik(arm), arm.geometry, np.array([[0.4, 0.2, -0.3]]),
                            RefineSettings(keep_branch=True), compiled=True)
+
+
+def test_sincos_matches_math():
+    """The kernels' branch-free sin/cos (plain Python as written) is within 2.3e-16 of math's
+    on [−20, 20] rad, quadrant edges included."""
+    import math
+
+    from ama_pin.planning.ik._batch_src import sincos
+
+    xs = np.concatenate([np.linspace(-20.0, 20.0, 8001),
+                         np.arange(-12, 13) * (math.pi / 4)])
+    got = np.array([sincos(float(x)) for x in xs])
+    assert np.abs(got[:, 0] - np.sin(xs)).max() <= 2.3e-16
+    assert np.abs(got[:, 1] - np.cos(xs)).max() <= 2.3e-16
+
+
+def test_compiled_residual_at_the_guesses_is_the_fk_residual(geom, rng):
+    """With no Newton step the compiled kernel returns |p* − p(q)| of the guesses through its own
+    sin/cos; it equals the closed-form FK's residual to 1e-15 m for angles anywhere in ±10 rad."""
+    from ama_pin.planning.ik.batch_kernels import load_batch_kernels
+
+    q = rng.uniform(-10.0, 10.0, (5000, 3))
+    target = rng.uniform(-0.8, 0.8, (5000, 3))
+    res = np.empty(len(q))
+    q_in = q.copy()
+    load_batch_kernels().refine(q_in, target, np.array([geom.a2, geom.a3, geom.d3, geom.d4]),
+                                0, 0, 1e-13, res)
+    np.testing.assert_array_equal(q_in, q)
+    fk = np.linalg.norm(wrist_position_closed_form(geom, q) - target, axis=1)
+    assert np.abs(res - fk).max() <= 1e-15

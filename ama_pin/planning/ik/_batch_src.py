@@ -15,7 +15,9 @@ path of :mod:`ama_pin.planning.ik.batch` stays the oracle: the two agree to roun
   (8 lanes on AVX2; libm's scalar ``exp`` costs ~5 ns a value).
 - :func:`refine` — the batch's Newton (:data:`~ama_pin.planning.ik.batch.BATCH_REFINE`: a fixed
   number of steps on every entry with the trigonometry carried by angle addition, then steps on
-  the entries still above the tolerance), one entry at a time.
+  the entries still above the tolerance), one entry at a time; the trigonometry at the guesses
+  comes from :func:`sincos` in one vectorised pass (:func:`joint_trig_rows`), that of the later
+  (few) exact recomputations from libm.
 """
 
 from __future__ import annotations
@@ -114,6 +116,49 @@ def module_sums(block, m, x, z):
     return s0, s1, s2
 
 
+_PIO2_HI = 1.57079632673412561417e+00       # π/2 = _PIO2_HI + _PIO2_LO (fdlibm's split: the
+_PIO2_LO = 6.07710050650619224932e-11       # first 33 bits, so n·_PIO2_HI is exact for |n| < 2^20)
+_S = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+      2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_K = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+      -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+"""fdlibm's minimax coefficients of sin and cos on [−π/4, π/4] (``__kernel_sin``/``__kernel_cos``)."""
+
+
+def sincos(x):
+    """(sin x, cos x) in float64 for |x| ≲ 1e5 [rad], without branches (so a loop of them
+    vectorises; libm's are scalar calls): x = n π/2 + r, |r| ≤ π/4, the polynomials of r, the
+    quadrant n mod 4 choosing and signing them. Error ≤ ~2 ulp (tested against ``math``)."""
+    n = math.floor(x * (2.0 / math.pi) + 0.5)
+    r = (x - n * _PIO2_HI) - n * _PIO2_LO
+    r2 = r * r
+    sr = r + r * r2 * (_S[0] + r2 * (_S[1] + r2 * (_S[2] + r2 * (_S[3] + r2 * (_S[4]
+                                                                          + r2 * _S[5])))))
+    cr = 1.0 - 0.5 * r2 + r2 * r2 * (_K[0] + r2 * (_K[1] + r2 * (_K[2] + r2 * (_K[3] + r2 * (
+        _K[4] + r2 * _K[5])))))
+    k = int(n) & 3
+    swap = (k & 1) == 1
+    sin_abs = cr if swap else sr
+    cos_abs = sr if swap else cr
+    return (sin_abs * (1.0 - 2.0 * ((k >> 1) & 1)),
+            cos_abs * (1.0 - 2.0 * (((k + 1) >> 1) & 1)))
+
+
+def joint_trig_rows(q, trig):
+    """The six terms (c1, s1, c2, s2, c23, s23) of every row of q (M, 3) [rad] into trig (M, 6)
+    by :func:`sincos` (a loop that vectorises)."""
+    for i in range(q.shape[0]):
+        s1, c1 = sincos(q[i, 0])
+        s2, c2 = sincos(q[i, 1])
+        s23, c23 = sincos(q[i, 1] + q[i, 2])
+        trig[i, 0] = c1
+        trig[i, 1] = s1
+        trig[i, 2] = c2
+        trig[i, 3] = s2
+        trig[i, 4] = c23
+        trig[i, 5] = s23
+
+
 def _trig(q1, q2, q3):
     """(c1, s1, c2, s2, c23, s23) of one configuration [rad] (``joint_trig`` on floats)."""
     q23 = q2 + q3
@@ -133,12 +178,14 @@ def refine(q, target, lengths, unchecked, max_iterations, tolerance_m, res):
         lengths: (4,) a2, a3, d3, d4 [m].
     """
     geom = Lengths(lengths[0], lengths[1], lengths[2], lengths[3])
+    start = np.empty((q.shape[0], 6))
+    joint_trig_rows(q, start)                   # at the guesses, vectorised
     for i in range(q.shape[0]):
         p = (target[i, 0], target[i, 1], target[i, 2])
         q1 = q[i, 0]
         q2 = q[i, 1]
         q3 = q[i, 2]
-        trig = _trig(q1, q2, q3)
+        trig = (start[i, 0], start[i, 1], start[i, 2], start[i, 3], start[i, 4], start[i, 5])
         for _ in range(unchecked):
             d1, d2, d3 = newton_step(geom, p, trig)
             q1 += d1

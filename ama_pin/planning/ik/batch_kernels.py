@@ -69,11 +69,13 @@ def load_batch_kernels() -> types.SimpleNamespace:
         patch(_batch_src, "residual_norm", refine.residual_norm)
         patch(_batch_src, "advance_trig", refine.advance_trig)
         patch(_batch_src, "pow2i", _pow2i_intrinsic(numba))
-        for name in ("exp_nonpositive", "_trig"):
+        for name in ("exp_nonpositive", "_trig", "sincos"):
             patch(_batch_src, name, numba.njit(inline="always", **JIT_OPTIONS)(
                 getattr(_batch_src, name)))
         # not inlined: compiled apart, its loop over the centres vectorises
         patch(_batch_src, "module_sums", numba.njit(**JIT_OPTIONS)(_batch_src.module_sums))
+        patch(_batch_src, "joint_trig_rows", numba.njit(**JIT_OPTIONS)(
+            _batch_src.joint_trig_rows))
         kernels = {name: numba.njit(sig, **JIT_OPTIONS)(getattr(_batch_src, name))
                    for name, sig in _SIGNATURES.items()}
     finally:
