@@ -202,3 +202,15 @@ def test_link_inertials_equal_pinocchios_sum_of_the_bodies():
         for body in (b for b in desc.bodies if b.link == i):
             total += pin.Inertia(body.mass_kg, np.asarray(body.com_m), body.inertia_kg_m2)
         assert np.allclose(model.inertias[i].matrix(), total.matrix(), rtol=1e-12, atol=1e-15)
+
+
+def test_names_with_markup_characters_survive_an_xml_parser():
+    """Link and material names with &, <, >, quotes, tab and newline come back unchanged from
+    an XML parser reading the written URDF."""
+    import xml.etree.ElementTree as ET
+
+    from ama_pin.model.urdf_writer import _xml_attribute
+
+    for name in ['a&b<c>d"e\'f', "tab\there", "line\nbreak", "plain_link"]:
+        element = ET.fromstring(f"<link name={_xml_attribute(name)}/>")
+        assert element.get("name") == name
