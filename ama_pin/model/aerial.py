@@ -50,6 +50,10 @@ class IrisNotFound(AmaError, FileNotFoundError):
     """example-robot-data is not installed, or installed without the iris quadrotor."""
 
 
+_IRIS_USUAL_DIR = "cmeel.prefix/share/example-robot-data/robots/iris_description/robots"
+"""Where example-robot-data's wheel puts the iris files (looked at first; else its file list)."""
+
+
 @lru_cache(maxsize=4)
 def iris_urdf_path(filename: str = "iris.urdf") -> Path:
     """Path of ``iris_description/robots/<filename>`` in the installed example-robot-data.
@@ -62,6 +66,9 @@ def iris_urdf_path(filename: str = "iris.urdf") -> Path:
     except importlib.metadata.PackageNotFoundError as exc:
         raise IrisNotFound("example-robot-data is not installed (pip install example-robot-data)"
                            ) from exc
+    usual = Path(dist.locate_file(f"{_IRIS_USUAL_DIR}/{filename}"))
+    if usual.is_file():                 # the wheel's layout: no scan of its file list (~10 ms)
+        return usual
     for file in dist.files or ():
         if file.name == filename and "iris_description" in file.parts:
             return Path(dist.locate_file(file))
