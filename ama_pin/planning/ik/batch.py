@@ -29,13 +29,13 @@ Two implementations of the float32 guess: numpy (the oracle: a matrix product fo
 only with AVX-512) and the compiled kernel (``evaluate(u, np.float32, compiled=True)``,
 :mod:`ama_pin.planning.ik.batch_kernels`): exponent, a vectorised float32 ``exp`` of its own
 and the three weighted sums in one pass per target and module, no (n, K) intermediate, the
-same on any x86-64 (~5× the numpy path's speed on AVX2).
+same on any x86-64 (~6× the numpy path's speed on AVX2).
 
 Newton part: the four branches are one stack (4N, 3), refined with :data:`BATCH_REFINE` (a fixed
 number of steps on all, the branch checked afterwards instead of during the steps) by
 :func:`ama_pin.planning.ik.refine.refine_closed_form` or, compiled, one entry at a time on the
 same step functions (:func:`ama_pin.planning.ik._batch_src.refine`). :func:`solve_all_branches`
-runs the compiled kernels where numba is installed (compiled once per process, ~3 s, on first
+runs the compiled kernels where numba is installed (compiled once per process, 3–7 s, on first
 use) and numpy otherwise.
 """
 

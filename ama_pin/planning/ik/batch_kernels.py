@@ -1,6 +1,6 @@
 """The compiled four-branch IK batch: :mod:`ama_pin.planning.ik._batch_src` under numba.
 
-Compiled once per process on first use (~2–5 s; :func:`load_batch_kernels`), with explicit
+Compiled once per process on first use (3–7 s; :func:`load_batch_kernels`), with explicit
 signatures and the fastmath flags that let the RBF sums vectorise (reassociation and
 contraction: results change by rounding only). The kernels call helpers of two other modules
 (the Newton step of :mod:`ama_pin.planning.ik.refine`, the FK of
