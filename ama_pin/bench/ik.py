@@ -26,7 +26,7 @@ from ama_pin.planning.ik.batch import (
     local_tables,
     solve_all_branches,
 )
-from ama_pin.planning.ik.batch_kernels import load_batch_kernels, numba_available
+from ama_pin.planning.ik.batch_kernels import batch_kernels_or_none, load_batch_kernels
 from ama_pin.planning.ik.features import features
 from ama_pin.planning.ik.rbf_ik import load_rbf_ik
 from ama_pin.planning.ik.refine import refine_closed_form
@@ -82,10 +82,8 @@ def benchmark_ik(n_targets: int = 10000, seed: int = 0, band_m: float = 0.02, re
     ik = ik if ik is not None else load_rbf_ik(arm)
     geom = arm.geometry
     load_before = _load()
-    compiled = numba_available()
     start = time.perf_counter()
-    if compiled:
-        load_batch_kernels()                                     # compiled once, not timed
+    compiled = batch_kernels_or_none() is not None               # compiled once, not timed
     compile_s = time.perf_counter() - start
     p = sample_workspace(geom, n_targets, np.random.default_rng(seed), band_m)
     exact = analytic_ik(geom, p, BRANCHES).q_rad

@@ -235,3 +235,26 @@ def test_compiled_residual_at_the_guesses_is_the_fk_residual(geom, rng):
     np.testing.assert_array_equal(q_in, q)
     fk = np.linalg.norm(wrist_position_closed_form(geom, q) - target, axis=1)
     assert np.abs(res - fk).max() <= 1e-15
+
+
+def test_batch_falls_back_to_numpy_when_the_kernels_cannot_compile(arm, rng, monkeypatch, caplog):
+    """A compile failure of the kernels leaves the default batch on the numpy path, with one
+    warning naming the reason, and the same closed-form answers."""
+    from ama_pin.planning.ik import batch_kernels
+    from ama_pin.planning.ik.batch import solve_all_branches
+
+    def broken():
+        raise RuntimeError("no LLVM here")
+
+    geom = arm.geometry
+    p = sample_workspace(geom, 200, rng, 0.02)
+    monkeypatch.setattr(batch_kernels, "load_batch_kernels", broken)
+    batch_kernels.batch_kernels_or_none.cache_clear()
+    try:
+        with caplog.at_level("WARNING"):
+            q, _ = solve_all_branches(load_rbf_ik(arm), geom, p)
+    finally:
+        batch_kernels.batch_kernels_or_none.cache_clear()
+    assert "no LLVM here" in caplog.text
+    exact = analytic_ik(geom, p).q_rad
+    assert np.abs(np.angle(np.exp(1j * (q - exact)))).max() <= 1e-10

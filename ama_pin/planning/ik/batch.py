@@ -35,8 +35,8 @@ Newton part: the four branches are one stack (4N, 3), refined with :data:`BATCH_
 number of steps on all, the branch checked afterwards instead of during the steps) by
 :func:`ama_pin.planning.ik.refine.refine_closed_form` or, compiled, one entry at a time on the
 same step functions (:func:`ama_pin.planning.ik._batch_src.refine`). :func:`solve_all_branches`
-runs the compiled kernels where numba is installed (compiled once per process, 3–7 s, on first
-use) and numpy otherwise.
+runs the compiled kernels where numba can compile them (once per process, 3–7 s, on first use)
+and numpy otherwise (a compile failure says so in one warning).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ import numpy as np
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.kinematics import BRANCHES, Geometry, branch_of
 from ama_pin.planning.ik.analytic import wrap_angle
-from ama_pin.planning.ik.batch_kernels import load_batch_kernels, numba_available
+from ama_pin.planning.ik.batch_kernels import batch_kernels_or_none, load_batch_kernels
 from ama_pin.planning.ik.refine import RefineSettings, refine_closed_form
 
 _EXP_FLOOR = -700.0  # below ≈ −708 numpy's exp takes libm's slow underflow path
@@ -306,15 +306,17 @@ def solve_all_branches(ik, geom: Geometry, p_m: np.ndarray,
 
     Args:
         compiled: True — the compiled kernels (:mod:`ama_pin.planning.ik.batch_kernels`: the
-            guess in float64, the Newton one entry at a time; needs numba and settings without
-            damping or branch guard); False — numpy (the guess in float32; the oracle); None
-            (default) — compiled where numba is installed and the settings allow it.
+            float32 guess in one pass, the Newton one entry at a time; needs numba and settings
+            without damping or branch guard); False — numpy (the oracle); None (default) —
+            compiled where numba can compile them and the settings allow it, else numpy.
     """
-    can = numba_available() and settings.damping == 0.0 and not settings.keep_branch
-    if compiled and not can:
-        raise ConfigError("compiled", "the compiled IK batch needs numba and settings with "
-                          "damping = 0 and keep_branch = False", "argument")
-    use = can if compiled is None else bool(compiled)
+    plain = settings.damping == 0.0 and not settings.keep_branch
+    if compiled and not plain:
+        raise ConfigError("compiled", "the compiled IK batch runs settings with damping = 0 "
+                          "and keep_branch = False only", "argument")
+    if compiled:
+        load_batch_kernels()                    # ConfigError when numba is missing
+    use = bool(compiled) or (compiled is None and plain and batch_kernels_or_none() is not None)
     p = np.atleast_2d(np.asarray(p_m, dtype=float))
     n, nb = len(p), len(branches)
     if ik.input_kind == "rhoz":

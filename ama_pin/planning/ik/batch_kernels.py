@@ -12,13 +12,16 @@ nothing is cached on disk: an edited helper can never run stale. Only the batch 
 from __future__ import annotations
 
 import importlib.util
+import logging
 import types
 from functools import lru_cache
 
 from ama_pin.core.errors import ConfigError
 from ama_pin.planning.ik import _batch_src, refine
 
-__all__ = ["numba_available", "load_batch_kernels", "JIT_OPTIONS"]
+__all__ = ["numba_available", "load_batch_kernels", "batch_kernels_or_none", "JIT_OPTIONS"]
+
+log = logging.getLogger(__name__)
 
 JIT_OPTIONS = dict(nogil=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz"})
 """numba options of the kernels and their helpers (no nnan/ninf: NaN of unreachable targets
@@ -83,6 +86,20 @@ def load_batch_kernels() -> types.SimpleNamespace:
             for name, func in names.items():
                 setattr(mod, name, func)
     return types.SimpleNamespace(**kernels)
+
+
+@lru_cache(maxsize=1)
+def batch_kernels_or_none() -> types.SimpleNamespace | None:
+    """:func:`load_batch_kernels`, or None (with one warning naming the reason) when numba is
+    missing or cannot compile them here: the caller then runs the numpy path."""
+    if not numba_available():
+        return None
+    try:
+        return load_batch_kernels()
+    except Exception as exc:  # noqa: BLE001 — any compile failure: the numpy path runs instead
+        log.warning("the compiled IK batch could not be compiled (%s: %s); using numpy",
+                    type(exc).__name__, exc)
+        return None
 
 
 def _pow2i_intrinsic(numba):
