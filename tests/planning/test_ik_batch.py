@@ -258,3 +258,13 @@ def test_batch_falls_back_to_numpy_when_the_kernels_cannot_compile(arm, rng, mon
     assert "no LLVM here" in caplog.text
     exact = analytic_ik(geom, p).q_rad
     assert np.abs(np.angle(np.exp(1j * (q - exact)))).max() <= 1e-10
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_batch_of_zero_targets_is_empty(arm, compiled):
+    """No targets give empty (0, 4, 3) angles and (0, 4) residuals on both paths."""
+    from ama_pin.planning.ik.batch import solve_all_branches
+
+    q, res = solve_all_branches(load_rbf_ik(arm), arm.geometry, np.zeros((0, 3)),
+                                compiled=compiled)
+    assert q.shape == (0, 4, 3) and res.shape == (0, 4)

@@ -181,6 +181,8 @@ class LocalTables:
     def _evaluate_compiled(self, u, order, cs, starts, ends, d) -> np.ndarray:
         """:meth:`evaluate` by the compiled kernel, from its sorted inputs."""
         n, nb = len(u), len(self.branches)
+        if n == 0:
+            return np.empty((0, nb, 3))
         res32 = np.zeros((n, nb, 3), np.float32)
         tabled = cs[starts] >= 0                  # the run without a table (−1) sorts first
         if np.any(tabled):
