@@ -143,7 +143,8 @@ def _link_xml(name: str, bodies: list[Body]) -> list[str]:
             f"    <visual name={_xml_attribute(b.name)}>",
             f"      {_origin(frame)}",
             f"      <geometry>{geom}</geometry>",
-            f'      <material name={_xml_attribute(b.name + "_material")}><color rgba="{rgba}"/></material>',
+            f'      <material name={_xml_attribute(b.name + "_material")}>'
+            f'<color rgba="{rgba}"/></material>',
             "    </visual>",
         ]
     lines.append("  </link>")

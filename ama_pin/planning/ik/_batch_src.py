@@ -27,7 +27,7 @@ from collections import namedtuple
 
 import numpy as np
 
-from ama_pin.planning.ik.refine import advance_trig, newton_step, residual_norm
+from ama_pin.planning.ik.refine import SMALL_STEP_RAD, advance_trig, newton_step, residual_norm
 
 Lengths = namedtuple("Lengths", "a2 a3 d3 d4")
 """The arm lengths [m] as the compiled code reads them (a :class:`Geometry`'s fields)."""
@@ -37,9 +37,6 @@ F32 = np.float32
 EXP_LOWEST = F32(-87.0)
 """Exponents below this give e^−87 ≈ 1.6e-38 instead of their (smaller) value: an error of at
 most 1.6e-38 × |w| per term."""
-
-SMALL_STEP_RAD = 1e-3
-"""Steps above this recompute sin/cos instead of carrying them (refine's ``_SMALL_STEP_RAD``)."""
 
 _LOG2E = F32(1.4426950408889634)
 _LN2_HI = F32(0.693359375)                   # ln 2 = _LN2_HI − _LN2_LO (Cody–Waite: k·_LN2_HI
@@ -122,7 +119,8 @@ _S = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579
       2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
 _K = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
       -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
-"""fdlibm's minimax coefficients of sin and cos on [−π/4, π/4] (``__kernel_sin``/``__kernel_cos``)."""
+"""fdlibm's minimax coefficients of sin and cos on [−π/4, π/4] (its ``__kernel_sin`` and
+``__kernel_cos``)."""
 
 
 def sincos(x):
@@ -170,9 +168,10 @@ def refine(q, target, lengths, unchecked, max_iterations, tolerance_m, res):
     """Newton steps in place on q (M, 3) [rad] towards targets (M, 3) [m]; residuals → res (M,).
 
     ``unchecked`` steps on every entry (the trigonometry carried by angle addition unless a step
-    exceeds :data:`SMALL_STEP_RAD`), the residual of the carried trigonometry, then up to
-    ``max_iterations − unchecked`` steps while it is above ``tolerance_m`` (exact sin/cos) — the
-    numpy ``refine_closed_form`` with ``keep_branch=False`` and no damping.
+    exceeds :data:`~ama_pin.planning.ik.refine.SMALL_STEP_RAD`), the residual of the carried
+    trigonometry, then up to ``max_iterations − unchecked`` steps while it is above
+    ``tolerance_m`` (exact sin/cos) — the numpy ``refine_closed_form`` with
+    ``keep_branch=False`` and no damping.
 
     Args:
         lengths: (4,) a2, a3, d3, d4 [m].
@@ -191,7 +190,8 @@ def refine(q, target, lengths, unchecked, max_iterations, tolerance_m, res):
             q1 += d1
             q2 += d2
             q3 += d3
-            if abs(d1) > SMALL_STEP_RAD or abs(d2) > SMALL_STEP_RAD or abs(d2 + d3) > SMALL_STEP_RAD:
+            big = max(abs(d1), abs(d2), abs(d2 + d3)) > SMALL_STEP_RAD
+            if big:
                 trig = _trig(q1, q2, q3)
             else:
                 trig = advance_trig(trig, d1, d2, d3)

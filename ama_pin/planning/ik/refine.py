@@ -32,7 +32,7 @@ from ama_pin.model.kinematics import (Geometry, arm_plane_terms, beta, gamma, jo
 _CHUNK = 8192
 """Configurations per chunk: the temporaries stay small (no page faults), ~20 % faster."""
 
-_SMALL_STEP_RAD = 1e-3
+SMALL_STEP_RAD = 1e-3
 """Below this a step's sine and cosine come from their Taylor series (errors < 1e-17)."""
 
 _MAX_HALVINGS = 30
@@ -179,10 +179,10 @@ def _inside_branch(geom: Geometry, q: np.ndarray, dq: np.ndarray, signs0: np.nda
 
 def _advance(trig: list[np.ndarray], q: np.ndarray, dq: np.ndarray) -> list[np.ndarray]:
     """The trigonometry of q (already advanced by dq) from that of q − dq (:func:`advance_trig`);
-    entries with a step above :data:`_SMALL_STEP_RAD` are recomputed exactly."""
+    entries with a step above :data:`SMALL_STEP_RAD` are recomputed exactly."""
     out = list(advance_trig(trig, dq[0], dq[1], dq[2]))
-    big = np.flatnonzero((np.abs(dq[0]) > _SMALL_STEP_RAD) | (np.abs(dq[1]) > _SMALL_STEP_RAD)
-                         | (np.abs(dq[1] + dq[2]) > _SMALL_STEP_RAD))
+    big = np.flatnonzero((np.abs(dq[0]) > SMALL_STEP_RAD) | (np.abs(dq[1]) > SMALL_STEP_RAD)
+                         | (np.abs(dq[1] + dq[2]) > SMALL_STEP_RAD))
     if big.size:
         for arr, exact in zip(out, joint_trig(q[:, big].T)):
             arr[big] = exact
