@@ -26,7 +26,12 @@ TOP_LEVEL = {"ama_pin": 9, "ama_pin.__main__": 9}  # the package itself and ``py
 
 # Function-local imports of ama-pin modules that stay local, each with the reason:
 # (importing module, imported module) → why it is deferred.
-LOCAL_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {}
+LOCAL_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
+    ("ama_pin.cli.run", "ama_pin.experiment.identified"):
+        "only `ama run --model`: identification's modules stay off the default run (~40 ms)",
+    ("ama_pin.cli.run", "ama_pin.experiment.tuning"):
+        "only `ama run --tuned`: tuning and its process pool stay off the default run",
+}
 
 # Third-party imports that must stay function-local (optional or heavy dependencies; scipy:
 # ~1 s to import, used by identification and training only):

@@ -35,11 +35,9 @@ from ama_pin.core.progress import progress
 from ama_pin.core.verdict import LOST_LAST_1S_RMS_M, STATUS_LOST
 from ama_pin.experiment.assemble import assemble
 from ama_pin.experiment.episode import run_episode
-from ama_pin.experiment.identified import resolve_model
 from ama_pin.experiment.setup import scenario_arm
 from ama_pin.records.outputs import RunOutputs
 from ama_pin.experiment.scenario import PLANT_ENGINES, load_scenario
-from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts
 from ama_pin.viz.plots import write_run_figures
 from ama_pin.viz.scene import export_run_html
 
@@ -145,6 +143,7 @@ def _tuned_parts(args, scenario) -> dict:
         if args.trials is not None:
             raise ConfigError("--trials", "only with --tuned", "argument")
         return {}
+    from ama_pin.experiment.tuning import DEFAULT_TRIALS, tuned_run_parts  # off the default run
     return tuned_run_parts(scenario, args.controller, args.trials or DEFAULT_TRIALS,
                            arm=description_arm(args), train=may_train(args), quiet=args.json)
 
@@ -164,6 +163,7 @@ def _run(args) -> int:
     check_live_arguments(args)
     arm = description_arm(args)
     if args.model is not None:
+        from ama_pin.experiment.identified import resolve_model  # off the default run
         scenario = resolve_model(scenario, args.model, arm or scenario_arm(scenario),
                                  train=may_train(args), quiet=args.json,
                                  on_hardware=args.backend != "sim")
