@@ -31,8 +31,8 @@ def test_compare_plants_refuses_a_bad_duration(capsys):
 def test_a_run_on_mujoco_names_the_engine_in_its_metrics(tmp_path, capsys, how):
     """`--plant mujoco` or `[plant] engine = "mujoco"`: the run tracks (MPC + RBF + DOB on the
     shipped weights, under 1 mm) and metrics.json says "plant": {"engine": "mujoco", …}."""
-    edits = {"plant.engine": "mujoco"} if how == "scenario" else {}
-    args = ["run", "--scenario", str(_scenario_file(tmp_path, edits=edits)), "--controller",
+    added = {"plant.engine": "mujoco"} if how == "scenario" else {}
+    args = ["run", "--scenario", str(_scenario_file(tmp_path, added=added)), "--controller",
             "mpc+rbf+dob", "--out", str(tmp_path / "out"), "--json", "--no-figures"]
     assert main(args + (["--plant", "mujoco"] if how == "flag" else [])) == 0
     capsys.readouterr()

@@ -18,12 +18,12 @@ SHORT_POINTS_M = [[0.45, 0.20, -0.30], [0.46, 0.20, -0.30], [0.47, 0.21, -0.30],
 """A short path near the standard one's start, tracked in half a second [m]."""
 
 
-def _scenario_file(tmp_path, duration=0.5, edits=None):
-    """The standard scenario on the short path for ``duration`` [s], with ``edits`` (dotted keys,
-    :func:`tests.toml_edit.edited_toml`)."""
+def _scenario_file(tmp_path, duration=0.5, edits=None, added=None):
+    """The standard scenario on the short path for ``duration`` [s], with ``edits`` of its keys
+    and ``added`` keys it has not (dotted keys, :func:`tests.toml_edit.edited_toml`)."""
     return edited_toml("standard", {"reference.control_points_m": SHORT_POINTS_M,
                                     "reference.duration_s": float(duration), **(edits or {})},
-                       tmp_path / "short.toml")
+                       tmp_path / "short.toml", added=added)
 
 
 def test_run_writes_timeseries_metrics_and_prints_one_json(tmp_path, capsys):
