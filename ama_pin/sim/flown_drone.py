@@ -30,6 +30,10 @@ DoFs (its own and the arm's weight and velocity terms: the drone's computer know
 joint state), p_d the hover point. Defaults: position loop 1 Hz, attitude loop 5 Hz, ζ = 0.7 (as
 the Pinocchio plant's two-way coupling, :mod:`ama_pin.sim.coupling`). What it does not
 anticipate is the arm's acceleration reaction (M_ba q̈) and the gusts.
+
+The wrench is a flight computer's output: sampled from MuJoCo's state at the start of each
+physics step (``step_s``, 1 kHz by default) and held over the step's four RK4 stages
+(zero-order hold; MuJoCo integrates the physics, gusts included, at every stage).
 """
 
 from __future__ import annotations
@@ -148,27 +152,41 @@ class HoverController:
         wp, wa = 2.0 * np.pi * spec.position_hz, 2.0 * np.pi * spec.attitude_hz
         self.kp, self.kd = wp * wp, 2.0 * spec.damping * wp
         self.kr, self.kw = self.inertia * wa * wa, self.inertia * 2.0 * spec.damping * wa
+        self.hover_list = self.hover.tolist()
+        self.kr_list, self.kw_list = self.kr.tolist(), self.kw.tolist()
 
     def wrench(self, pos, rot, vel_world, omega_body, bias) -> np.ndarray:
         """The generalised force (6,) on the free joint: world force [N] (thrust along the body
-        z axis) and body torque [N·m]; ``rot`` the body's rotation (3, 3), ``bias`` MuJoCo's
-        bias force on the six DoFs. (Written on floats: it runs at every integrator stage.)"""
+        z axis) and body torque [N·m]; ``rot`` the body's rotation (9,) row-major (or (3, 3)),
+        ``bias`` MuJoCo's bias force on the six DoFs. (Written on floats: a flight computer's
+        few dozen operations, once per physics step.)"""
         if not self.spec.hover:
             return np.zeros(6)
         m, kp, kd = self.mass, self.kp, self.kd
-        fx, fy, fz = (float(bias[i]) + m * (kp * (self.hover[i] - pos[i]) - kd * vel_world[i])
-                      for i in range(3))
+        px, py, pz = pos.tolist()
+        vx, vy, vz = vel_world.tolist()
+        b = bias.tolist()
+        hx, hy, hz = self.hover_list
+        fx = b[0] + m * (kp * (hx - px) - kd * vx)
+        fy = b[1] + m * (kp * (hy - py) - kd * vy)
+        fz = b[2] + m * (kp * (hz - pz) - kd * vz)
         norm = (fx * fx + fy * fy + fz * fz) ** 0.5
-        zx, zy, zz = fx / norm, fy / norm, fz / norm
-        ny = (zz * zz + zy * zy) ** 0.5          # y_d = z_d × e_x, normalised
-        yx, yy, yz = 0.0, zz / ny, -zy / ny
-        xx, xy, xz = yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx   # x_d = y_d × z_d
-        rot_d = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
-        e = rot_d.T @ rot
-        e_r = 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
-        b3 = rot[:, 2]
-        thrust = fx * b3[0] + fy * b3[1] + fz * b3[2]
-        out = np.empty(6)
-        out[:3] = thrust * b3
-        out[3:] = bias[3:] - self.kr * e_r - self.kw * omega_body
-        return out
+        zx, zy, zz = fx / norm, fy / norm, fz / norm                # z_d = F_d / |F_d|
+        ny = (zz * zz + zy * zy) ** 0.5                            # y_d = z_d × e_x, normalised
+        yy, yz = zz / ny, -zy / ny                                 # (y_x = 0)
+        xx, xy, xz = yy * zz - yz * zy, yz * zx, -yy * zx          # x_d = y_d × z_d
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = np.ravel(rot).tolist()
+        # e_R = ½ vee(R_dᵀR − RᵀR_d): (R_dᵀR)_ij = (column i of R_d) · (column j of R)
+        e21 = zx * r01 + zy * r11 + zz * r21
+        e12 = yy * r12 + yz * r22
+        e02 = xx * r02 + xy * r12 + xz * r22
+        e20 = zx * r00 + zy * r10 + zz * r20
+        e10 = yy * r10 + yz * r20
+        e01 = xx * r01 + xy * r11 + xz * r21
+        wx, wy, wz = omega_body.tolist()
+        thrust = fx * r02 + fy * r12 + fz * r22                    # F_d · R e_3
+        (kr0, kr1, kr2), (kw0, kw1, kw2) = self.kr_list, self.kw_list
+        return np.array([thrust * r02, thrust * r12, thrust * r22,
+                         b[3] - kr0 * 0.5 * (e21 - e12) - kw0 * wx,
+                         b[4] - kr1 * 0.5 * (e02 - e20) - kw1 * wy,
+                         b[5] - kr2 * 0.5 * (e10 - e01) - kw2 * wz])

@@ -22,7 +22,8 @@ the :class:`mujoco.MjSpec` before compiling:
   that gives it the prescribed acceleration (:mod:`ama_pin.sim.mujoco_plant`).
 - **Options.** RK4 integrator, time step = the plant's step, contacts off (the Pinocchio plant has
   none), gravity −g along world z from the description, the constraint solver (Newton, the
-  default) run to convergence (:data:`SOLVER_TOLERANCE`).
+  default) run to convergence (:data:`SOLVER_TOLERANCE`), its iterations capped where only
+  round-off is left (:data:`SOLVER_ITERATIONS`).
 
 Visual geometry is kept but weighs nothing (``inertiafromgeom = false``).
 """
@@ -51,6 +52,12 @@ progress (1–3 iterations here). MuJoCo scales the tolerance by the mean inerti
 which the base's armature (1e11) dominates: at the default 1e-8 the friction solve stopped
 before its first iteration and returned its warm start (a joint pushed beyond its
 ``frictionloss`` stayed put)."""
+SOLVER_ITERATIONS = 8
+"""The constraint solver's iteration cap (MuJoCo's default 100). With the tolerance at 0, Newton
+converges in 1–4 iterations and then, on some stages, keeps iterating on round-off until the
+cap: 0.1 % of the stages on the prescribed base, 11 % on the flown drone (which cost the flown
+drone 5× its iterations). Capped at 8, the states agree with the uncapped solve to 3e-11 rad
+(prescribed) and 3e-15 rad (flown) over 5 s of arm motion."""
 
 WRIST_SITE = ARM_PREFIX + "wrist_centre"
 ARM_BASE_BODY = ARM_PREFIX + "base_link"
@@ -191,6 +198,7 @@ def build_mujoco_model(arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.
     opt.gravity = [0.0, 0.0, -arm.description.gravity_m_s2]
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     opt.tolerance = SOLVER_TOLERANCE
+    opt.iterations = SOLVER_ITERATIONS
     model = spec.compile()
     return MujocoArmModel(model, model.site(WRIST_SITE).id, model.body(ARM_BASE_BODY).id,
                           model.body(DRONE_BODY).id, spec.to_xml())

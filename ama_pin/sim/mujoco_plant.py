@@ -27,8 +27,10 @@ same stage times.
 
 **The flown drone** (``drone`` with ``model = "flown"``, :mod:`ama_pin.sim.flown_drone`): the
 free joint has no armature, the drone and the arm are one free body of their true inertia, and
-the force on the drone's DoFs is its hover controller's wrench plus the gusts' force, evaluated
-at every stage from MuJoCo's state: the arm's reaction moves the drone (two-way coupling).
+the force on the drone's DoFs is its hover controller's wrench plus the gusts' force: the arm's
+reaction moves the drone (two-way coupling). The hover wrench is sampled from MuJoCo's state at
+the first stage of each ``mj_step`` and held over its four stages (a flight computer at the
+physics rate); the gusts are taken at every stage time.
 """
 
 from __future__ import annotations
@@ -50,6 +52,11 @@ __all__ = ["MujocoPlant", "base_state_to_mujoco", "make_mujoco_plant"]
 BASE_NQ, BASE_NV = 7, 6
 SAMPLE_PERIODS = 100
 """Control periods of base motion and wind sampled ahead in one vectorised call."""
+
+HISTORY_BLOCK = 8192
+"""Rows of the flown drone's pose history allocated at its start (grown by doubling)."""
+_POSE_ORDER = np.array([0, 1, 2, 4, 5, 6, 3])
+"""MuJoCo's free-joint qpos (xyz, quat wxyz) → the pose layout (xyz, quat xyzw)."""
 
 _STEPPING = threading.Lock()
 """MuJoCo's control callback is one per process: plants in several threads step one at a time."""
@@ -127,8 +134,10 @@ class MujocoPlant:
         self.gusts = (DrydenGusts(self.drone.gusts, self.step_s, gust_seed)
                       if self.drone and self.drone.gusts.sigma_m_s > 0 else None)
         self.hover = None
-        self._history_t: list[float] = []
-        self._history_q: list[np.ndarray] = []
+        self._hover_due = False     # the hover wrench is sampled at the next stage (a step's first)
+        self._hover_held = np.zeros(BASE_NV)
+        self._history = np.empty((0, 1 + BASE_NQ))   # rows: t [s], base pose (7,)
+        self._n_history = 0
 
     # -- state ----------------------------------------------------------------------------
     def reset(self, q_rad, dq_rad_s=None) -> None:
@@ -159,14 +168,26 @@ class MujocoPlant:
                                      np.diag(full)[3:6], d.qpos[:3].copy())
         if self.gusts is not None:
             self.gusts.reset()
-        self._history_t, self._history_q = [0.0], [self.base_pose()]
+        self._history = np.empty((HISTORY_BLOCK, 1 + BASE_NQ))
+        self._n_history = 0
+        self._record_pose(0.0)
+
+    def _record_pose(self, t_s: float) -> None:
+        """Append the flown drone's pose now at time ``t_s`` to the history the pose sensor reads
+        (a preallocated array, grown by doubling)."""
+        if self._n_history == len(self._history):
+            self._history = np.vstack([self._history, np.empty_like(self._history)])
+        row = self._history[self._n_history]
+        row[0] = t_s
+        row[1:] = self.data.qpos[_POSE_ORDER]
+        self._n_history += 1
 
     def _drone_wrench(self, data) -> np.ndarray:
         """The hover controller's wrench on the flown drone's DoFs at MuJoCo's current state."""
         quat = data.qpos[3:7]
         rot = np.zeros(9)
         self._mj.mju_quat2Mat(rot, quat)
-        return self.hover.wrench(data.qpos[:3], rot.reshape(3, 3), data.qvel[:3],
+        return self.hover.wrench(data.qpos[:3], rot, data.qvel[:3],
                                  data.qvel[3:6], data.qfrc_bias[:BASE_NV])
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -175,14 +196,19 @@ class MujocoPlant:
 
     # -- dynamics -------------------------------------------------------------------------
     def _control(self, model, data) -> None:
-        """mjcb_control: the base force of the prescribed motion and the arm's joint torques at
-        the stage time ``data.time`` (written through views into ``qfrc_applied``)."""
+        """mjcb_control: the base force of the prescribed motion (or the flown drone's hover
+        wrench, sampled at a step's first stage and held over its four, plus the gusts) and the
+        arm's joint torques at the stage time ``data.time`` (written through views into
+        ``qfrc_applied``)."""
         t0, half, force, ext = self._stage
         j = int(round((data.time - t0) / half))
         if self.drone is None:
             np.add(force[j], self._bias_b, out=self._applied_b)
         else:
-            np.add(force[j], self._drone_wrench(data), out=self._applied_b)
+            if self._hover_due:      # the first stage of mj_step: MuJoCo's state at the step start
+                self._hover_held = self._drone_wrench(data)
+                self._hover_due = False
+            np.add(force[j], self._hover_held, out=self._applied_b)
         if self._relief is None:
             self._applied_a[:] = ext[j]
         else:
@@ -234,11 +260,11 @@ class MujocoPlant:
             mj.set_mjcb_control(self._control)
             try:
                 for i in range(n_steps):
+                    self._hover_due = True
                     mj.mj_step(m, d)
                     d.time = t0 + (i + 1) * h  # no drift of the summed steps
                     if self.drone is not None:
-                        self._history_t.append(d.time)
-                        self._history_q.append(self.base_pose())
+                        self._record_pose(d.time)
             finally:
                 mj.set_mjcb_control(previous)
                 m.opt.timestep = self.step_s
@@ -312,8 +338,7 @@ class MujocoPlant:
     def base_pose(self) -> np.ndarray:
         """Pose (7,) of the drone base in the world now, as MuJoCo integrated it: xyz [m] +
         quaternion xyzw."""
-        q = self.data.qpos
-        return np.array([q[0], q[1], q[2], q[4], q[5], q[6], q[3]])
+        return self.data.qpos[_POSE_ORDER]
 
     def base_poses_at(self, t_s) -> np.ndarray:
         """Poses (n, 7) of the drone base at times ``t_s`` (n,) [s] (what a pose sensor sees):
@@ -321,10 +346,10 @@ class MujocoPlant:
         renormalised (its start pose before t = 0, the latest pose beyond ``t_s``; before the
         first ``reset`` the hover pose)."""
         t = np.atleast_1d(np.asarray(t_s, float))
-        if self.drone is None or not self._history_t:
+        if self.drone is None or not self._n_history:
             return self.base_motion.at_many(t).q
-        times, hist = np.asarray(self._history_t), np.asarray(self._history_q)
-        poses = np.column_stack([np.interp(t, times, hist[:, j]) for j in range(7)])
+        hist = self._history[:self._n_history]
+        poses = np.column_stack([np.interp(t, hist[:, 0], hist[:, 1 + j]) for j in range(7)])
         poses[:, 3:] /= np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
         return poses
 

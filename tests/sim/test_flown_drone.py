@@ -87,6 +87,36 @@ def test_hover_loop_holds_the_drone_and_the_arm_reaction_moves_it(arm):
     assert np.allclose(plant.base_poses_at([plant.t_s])[0], plant.base_pose(), atol=1e-12)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hover_loop_holds_the_drone_in_gusts_within_its_closed_form_compliance(arm, seed):
+    """3 s in real-world's gusts (σ_u 0.75 m/s), the arm held at Q0: the drone strays from its
+    hover point by no more than 1.5 × the position loop's static compliance, max|F| / (m ω_p²)
+    per axis (the impulse response of a ζ = 0.7 loop integrates to 1.09 / ω_p²), and tilts by
+    no more than 1.5 × the tilt that turns the weight into the largest lateral gust force,
+    atan(max|F_xy| / (m g)); the gusts do move it (> 1 mm). A drone that falls, drifts or
+    tumbles fails, whatever computes its wrench."""
+    spec = FlownDroneSpec("flown", gusts=GustSpec(0.75, 1.0, 0.5))
+    plant = MujocoPlant(arm, 0.3, 1.15, drone=spec, gust_seed=seed)
+    plant.reset(Q0)
+    hold, hover = plant.holding_torque(Q0), plant.base_pose()[:3].copy()
+    mass = float(plant.model.body_subtreemass[plant.built.drone_body_id])
+    worst_z = worst_xy = worst_tilt = 0.0
+    for _ in range(300):
+        q, dq = plant.state()
+        plant.advance(hold + 40.0 * (Q0 - q) - 4.0 * dq, 0.01)
+        pose = plant.base_pose()
+        x, y = pose[3], pose[4]
+        worst_tilt = max(worst_tilt, np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1, 1)))
+        worst_z = max(worst_z, abs(pose[2] - hover[2]))
+        worst_xy = max(worst_xy, np.linalg.norm(pose[:2] - hover[:2]))
+    force = plant.gusts.force(np.linspace(0.0, plant.t_s, 3001))
+    compliance = 1.0 / (mass * (2 * np.pi * spec.position_hz) ** 2)     # [m/N]
+    lateral = np.linalg.norm(force[:, :2], axis=1).max()
+    assert worst_z < 1.5 * np.abs(force[:, 2]).max() * compliance
+    assert 1e-3 < worst_xy < 1.5 * lateral * compliance
+    assert worst_tilt < 1.5 * np.arctan(lateral / (mass * arm.description.gravity_m_s2))
+
+
 def test_gusts_have_the_stated_dryden_intensity_and_spectrum():
     """Over 2,000 time constants: the gust speed's σ is σ_u (±10 %), its autocorrelation at
     one time constant e⁻¹ (±0.08), its one-sided PSD at low frequency 4 σ_u² T_g (±35 %), and
