@@ -25,6 +25,13 @@ validated on 50–59, ``python -m apps.ship_weights``), on
   on the identified model (:data:`EQUAL_ROWS`), on the training path and the held-out twins of
   :data:`EQUAL_COLUMNS` (other paths, twice the payload, an arm outside the family, Δq/T
   velocity, a 10 ms delay, ±20 % torque constant, MuJoCo).
+- on MuJoCo (section ``mujoco``): every table's MuJoCo column — the same runs with ``[plant]
+  engine = "mujoco"`` (:data:`MUJOCO_MARGINS` for the margins); a mean more than 2× from our
+  plant's is marked and said why (:data:`MUJOCO_WHY`).
+
+``--reuse-cells FILE`` (a published ``paper_tables.json``) takes every cell this run does not
+plan from FILE: ``--sections mujoco --reuse-cells docs/results/paper_tables.json`` adds the
+MuJoCo columns and leaves every other number as published.
 
 The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
@@ -340,7 +347,15 @@ EQUAL_COLUMNS = (("training path", {}), ("reversed path", {"path": "reversed"}),
 """The held-out twins of the equal-terms table (on ``standard``): what neither the tuning, nor
 the compensator's training, nor the identification saw."""
 
-SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins")
+MUJOCO_MARGINS = ((0.010, 1.0), (0.0, 0.8), (0.0, 1.2))
+"""(input delay [s], torque gain) of the margins run on MuJoCo too."""
+MUJOCO_SCENARIOS = ("full-model", "aggressive", "world", "hardware", "stress")
+"""The other scenarios of section 4 whose tables get a MuJoCo column."""
+MUJOCO_WHY: dict[str, str] = {}
+"""Why a number changes by more than 2× between the engines, per table (the text under it)."""
+
+SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins",
+            "mujoco")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -389,6 +404,19 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
         for g in GAINS:
             if g != 1.0:
                 specs += _rows({"scenario": "standard", "torque_gain": g}, margin_seeds, online)
+        return specs
+    if section == "mujoco":  # every table's MuJoCo column, the most telling first
+        muj = {"plant": "mujoco"}
+        specs = (_rows({"scenario": "standard", **muj}, seeds)
+                 + _rows({"scenario": "standard", "sensor": "mit", **muj}, seeds))
+        for name in MUJOCO_SCENARIOS:
+            if name in builtin_scenarios():
+                specs += _rows({"scenario": name, **muj}, seeds, online)
+        specs += _rows({"scenario": "standard", "model": "nominal-vertical", **muj}, seeds,
+                       (("ofmpc", True), ("pid", True), ("mpc", True)))
+        for delay, gain in MUJOCO_MARGINS:
+            specs += _rows({"scenario": "standard", "input_delay_s": delay, "torque_gain": gain,
+                            **muj}, margin_seeds, online)
         return specs
     if section == "more":  # more held-out cells, after the rest
         return (_rows({"scenario": "standard", "plant": "links-x1.3"}, seeds)
@@ -496,20 +524,67 @@ def _pct(s, key) -> str:
     return f"{s[key]['mean'] * 100:.1f}"
 
 
+def _on_mujoco(kw: dict) -> dict:
+    """The spec fields of ``kw``'s cell on MuJoCo."""
+    return {**kw, "plant": "mujoco"}
+
+
+def _off_mujoco(kw: dict) -> dict | None:
+    """The spec fields of the same cell on our plant (None: ``kw`` is not a MuJoCo cell)."""
+    return {**kw, "plant": "trained"} if kw.get("plant") == "mujoco" else None
+
+
+def _doubled(ours, theirs) -> bool:
+    """Whether two cells' mean RMS differ by more than 2× (either way)."""
+    if not (ours and theirs and "rms_cartesian_m" in ours and "rms_cartesian_m" in theirs):
+        return False
+    a, b = ours["rms_cartesian_m"]["mean"], theirs["rms_cartesian_m"]["mean"]
+    return max(a, b) > 2.0 * min(a, b)
+
+
+def _engine_triple(cells, ctrl, online, kw, margin: bool = False) -> str:
+    """A cell's text; a MuJoCo cell more than 2× from our plant's twin marked ‡."""
+    s = lookup(cells, controller=ctrl, online_learning=online, **kw)
+    base = _off_mujoco(kw)
+    twin = lookup(cells, controller=ctrl, online_learning=online, **base) if base else None
+    return _triple(s, margin) + (" ‡" if _doubled(twin, s) else "")
+
+
+def mujoco_notes(cells, key: str, pairs, rows=ROWS) -> list[str]:
+    """The lines under a table with MuJoCo cells: the means more than 2× apart between the
+    engines (``pairs``: (column title, spec fields on MuJoCo)) and :data:`MUJOCO_WHY` [key]."""
+    found = []
+    for ctrl, online in rows:
+        for title, kw in pairs:
+            s = lookup(cells, controller=ctrl, online_learning=online, **kw)
+            twin = lookup(cells, controller=ctrl, online_learning=online, **_off_mujoco(kw))
+            if _doubled(twin, s):
+                found.append(f"{_label(ctrl, online)}{f' ({title})' if title else ''} "
+                             f"{_mm(twin['rms_cartesian_m']['mean'])} → "
+                             f"{_mm(s['rms_cartesian_m']['mean'])} mm")
+    if not found:
+        return []
+    why = MUJOCO_WHY.get(key, "")
+    return ["", "‡ More than 2× between our plant and MuJoCo (mean): " + "; ".join(found) + "."
+            + (f" {why}" if why else "")]
+
+
 def limits_table(cells, kw, rows=ROWS, paper_column: bool = False) -> list[str]:
-    """Rows = controllers: RMS, the paper's Table 5 (``paper_column``), limits and effort."""
-    lines = ["| controller | Cartesian RMS [mm] mean / p95 / worst | paper [mm] | violations of "
-             "its own command (runs) | loop clips | QP failures | steps on \\|Δu\\| limit [%] | "
-             "steps on \\|u\\| limit [%] | step median / p99 [µs] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    """Rows = controllers: RMS on our plant and on MuJoCo, the paper's Table 5
+    (``paper_column``), limits and effort (on our plant)."""
+    lines = ["| controller | Cartesian RMS [mm] mean / p95 / worst | MuJoCo [mm] | paper [mm] | "
+             "violations of its own command (runs) | loop clips | QP failures | steps on "
+             "\\|Δu\\| limit [%] | steps on \\|u\\| limit [%] | step median / p99 [µs] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for ctrl, online in rows:
         s = lookup(cells, controller=ctrl, online_learning=online, **kw)
         paper = PAPER.get(ctrl, {}).get("rms_cartesian_m") if online and paper_column else None
+        muj = _engine_triple(cells, ctrl, online, _on_mujoco(kw))
         if not s or "rms_cartesian_m" not in s:
-            lines.append(f"| {_label(ctrl, online)} | {_triple(s)} | | | | | | | |")
+            lines.append(f"| {_label(ctrl, online)} | {_triple(s)} | {muj} | | | | | | | |")
             continue
         lines.append(
-            f"| {_label(ctrl, online)} | {_triple(s)} | {_mm(paper) if paper else '—'} | "
+            f"| {_label(ctrl, online)} | {_triple(s)} | {muj} | {_mm(paper) if paper else '—'} | "
             f"{s['constraint_violations']} ({s['runs_with_violations']}) | {s['clipped_steps']} | "
             f"{s['qp_failures']} | {_pct(s, 'slew_limited_step_fraction')} | "
             f"{_pct(s, 'torque_limited_step_fraction')} | "
@@ -522,8 +597,8 @@ def matrix_table(cells, columns, rows=ROWS) -> list[str]:
     lines = ["| controller | " + " | ".join(t for t, _ in columns) + " |",
              "|---|" + "---|" * len(columns)]
     for ctrl, online in rows:
-        cells_txt = [_triple(lookup(cells, controller=ctrl, online_learning=online, **kw),
-                             kw.get("input_delay_s", 0.0) > 0 or kw.get("torque_gain", 1.0) != 1.0)
+        cells_txt = [_engine_triple(cells, ctrl, online, kw, kw.get("input_delay_s", 0.0) > 0
+                                    or kw.get("torque_gain", 1.0) != 1.0)
                      for _, kw in columns]
         lines.append(f"| {_label(ctrl, online)} | " + " | ".join(cells_txt) + " |")
     return lines
@@ -577,6 +652,11 @@ def table6(cells, kw) -> list[str]:
         vals = [f"{m:.3g} / {w:.3g}" for key in ("rms_joint_rad", "rms_joint_vel_rad_s")
                 for m, w in zip(s[key]["mean"], s[key]["worst"])]
         lines.append(f"| {_label(ctrl, online)} (ours) | " + " | ".join(vals) + " |")
+        m = lookup(cells, controller=ctrl, online_learning=online, **_on_mujoco(kw))
+        if m and "rms_joint_rad" in m:
+            lines.append(f"| {_label(ctrl, online)} (ours, MuJoCo) | " + " | ".join(
+                f"{a:.3g} / {w:.3g}" for key in ("rms_joint_rad", "rms_joint_vel_rad_s")
+                for a, w in zip(m[key]["mean"], m[key]["worst"])) + " |")
         if ctrl in PAPER and online:
             p = PAPER[ctrl]
             lines.append(f"| {ctrl} (paper) | " + " | ".join(
@@ -639,7 +719,12 @@ def markdown(cells, meta) -> str:
              "processes on a shared 2-core machine: medians indicative, p99 mostly the "
              "scheduler.",
              f"- Weights: {', '.join(f'`{k}` {v}' for k, v in meta['weights'].items())}; "
-             f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta), ""]
+             f"code fingerprint `{meta['fingerprint']}`.", *_comparison_lines(meta),
+             "- **MuJoCo** columns and rows: the same runs with `[plant] engine = \"mujoco\"` "
+             "(docs/simulation.md: MuJoCo integrates the same arm from its URDF, with its own "
+             "RK4, joint damping and dry friction); the controllers, their models and weights "
+             "are unchanged. ‡ marks a mean more than 2× from our plant's; the text under the "
+             "table says why.", *_reuse_lines(meta), ""]
     if _equal_planned():
         lines += ["## 0. On equal terms — every controller tuned the same way, on two models, "
                   "held-out twins", "",
@@ -665,28 +750,35 @@ def markdown(cells, meta) -> str:
                   ""]
         lines += equal_table(cells) + [""]
     lines += ["## 1. The fair comparison — `standard`, training path, ideal sensor", ""]
-    lines += limits_table(cells, {"scenario": "standard"}, paper_column=True) + [""]
+    lines += limits_table(cells, {"scenario": "standard"}, paper_column=True)
+    lines += mujoco_notes(cells, "fair", [("", {"scenario": "standard", "plant": "mujoco"})])
+    lines += [""]
     if not set(meta.get("sections", SECTIONS)) - {"equal", "fair"}:  # sections 0–1 alone
         lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
                   "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
         return "\n".join(lines) + "\n"
     lines += ["## 2. Held-out paths and plants — `standard`'s weights, ideal sensor", "",
               "The compensators were trained on the training path and plant only.", ""]
-    section2 = {k: PLANT_VARIANTS[k] for k in ("payload-0.6kg", "links-x1.3")}
+    section2 = {k: PLANT_VARIANTS[k] for k in ("payload-0.6kg", "links-x1.3", "mujoco")}
     for key, text in {**PATH_VARIANTS, **section2}.items():
         lines.append(f"- `{key}`: {text}")
     lines.append("")
     cols = [(f"`{p}`", {"scenario": "standard", "path": p}) for p in PATH_VARIANTS]
     cols += [(f"`{p}`", {"scenario": "standard", "plant": p}) for p in section2]
-    lines += matrix_table(cells, cols) + [""]
+    lines += matrix_table(cells, cols)
+    lines += mujoco_notes(cells, "fair", [("", {"scenario": "standard", "plant": "mujoco"})])
+    lines += [""]
     lines += ["## 3. Realistic sensing — the motors' own sensor", "",
               SENSOR_TEXT if meta["sensor"] else ENCODER_TEXT, ""]
     cols = [("`standard`, ideal sensor", {"scenario": "standard"}),
             ("`standard`", {"scenario": "standard", "sensor": "mit"}),
+            ("`standard` on MuJoCo", {"scenario": "standard", "sensor": "mit", "plant": "mujoco"}),
             ("`hardware` (its own weights, trained on this sensor)", {"scenario": "hardware"}),
             ("`full-model`", {"scenario": "full-model", "sensor": "mit"}),
             ("`aggressive`", {"scenario": "aggressive", "sensor": "mit"})]
-    lines += matrix_table(cells, cols) + ["", "`standard` on this sensor, limits and effort:", ""]
+    mit_mujoco = [("", {"scenario": "standard", "sensor": "mit", "plant": "mujoco"})]
+    lines += matrix_table(cells, cols) + mujoco_notes(cells, "sensor", mit_mujoco)
+    lines += ["", "`standard` on this sensor, limits and effort:", ""]
     lines += limits_table(cells, {"scenario": "standard", "sensor": "mit"}) + [""]
     lines += ["## 4. The other scenarios — training paths, ideal sensor, online learning on", ""]
     online = tuple(r for r in ROWS if r[1])
@@ -697,16 +789,21 @@ def markdown(cells, meta) -> str:
             continue
         lines += [f"### `{name}`", "", text, ""]
         lines += limits_table(cells, {"scenario": name}, online)
+        lines += mujoco_notes(cells, name, [("", {"scenario": name, "plant": "mujoco"})], online)
         lines.append("")
     lines += ["## 5. Eq. 8 read two ways — the controllers without weights on `standard`", "",
               "`nominal`: Eq. 8 literally on the joint angles (G0 ∝ sin q_i); `nominal-vertical`:"
               " the paper's angle convention (each lump's angle from the vertical). The "
               "compensated controllers' weights belong to the literal reading (not retrained).", ""]
     plain = (("ofmpc", True), ("pid", True), ("mpc", True))
+    eq8_mujoco = [("literal", {"scenario": "standard", "plant": "mujoco"}),
+                  ("angle convention", {"scenario": "standard", "model": "nominal-vertical",
+                                        "plant": "mujoco"})]
     lines += matrix_table(cells, [("literal (`nominal`)", {"scenario": "standard"}),
                                   ("angle convention (`nominal-vertical`)",
-                                   {"scenario": "standard", "model": "nominal-vertical"})],
-                          plain) + [""]
+                                   {"scenario": "standard", "model": "nominal-vertical"})]
+                          + [(f"{t} on MuJoCo", kw) for t, kw in eq8_mujoco], plain)
+    lines += mujoco_notes(cells, "eq8", eq8_mujoco, plain) + [""]
     lines += ["## 6. Margins — `standard`, training path, online learning on", "",
               f"Seeds {_span(mseeds)} (the 0 ms / × 1.0 column is section 1: seeds "
               f"{_span(seeds)}). "
@@ -715,11 +812,17 @@ def markdown(cells, meta) -> str:
               "[margins.png](../figures/margins.png).", ""]
     online = tuple(r for r in ROWS if r[1])
     lines += ["### Input delay", ""]
-    lines += matrix_table(cells, [(f"{d * 1e3:.0f} ms", _margin_kw(d, 1.0)) for d in DELAYS_S],
-                          online) + [""]
+    delay_mujoco = [(f"{d * 1e3:.0f} ms", _on_mujoco(_margin_kw(d, g)))
+                    for d, g in MUJOCO_MARGINS if g == 1.0]
+    lines += matrix_table(cells, [(f"{d * 1e3:.0f} ms", _margin_kw(d, 1.0)) for d in DELAYS_S]
+                          + [(f"{t} on MuJoCo", kw) for t, kw in delay_mujoco], online)
+    lines += mujoco_notes(cells, "margins", delay_mujoco, online) + [""]
     lines += ["### Torque-constant gain", ""]
-    lines += matrix_table(cells, [(f"× {g:.1f}", _margin_kw(0.0, g)) for g in GAINS],
-                          online) + [""]
+    gain_mujoco = [(f"× {g:.1f}", _on_mujoco(_margin_kw(d, g)))
+                   for d, g in MUJOCO_MARGINS if d == 0.0]
+    lines += matrix_table(cells, [(f"× {g:.1f}", _margin_kw(0.0, g)) for g in GAINS]
+                          + [(f"{t} on MuJoCo", kw) for t, kw in gain_mujoco], online)
+    lines += mujoco_notes(cells, "margins", gain_mujoco, online) + [""]
     lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
               "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
     return "\n".join(lines) + "\n"
@@ -732,6 +835,18 @@ def _comparison_lines(meta) -> list[str]:
     return [f"- Checked against the code fingerprint `{c['fingerprint']}`: {c['pairs']} runs "
             f"repeated, largest relative difference of the Cartesian RMS "
             f"{c['max_relative_difference']:.2g}."]
+
+
+def _reuse_lines(meta) -> list[str]:
+    r = meta.get("reused")
+    if not r:
+        return []
+    return [f"- {r['cells']} cells are those published in `{r['file']}` (code fingerprint "
+            f"`{r['fingerprint']}`, not rerun here); the cells of the sections "
+            f"{', '.join(meta['sections'])} were run at the fingerprint above"
+            + (f"; {r['rerun_cells']} cells of both agree to a relative "
+               f"{r['rerun_max_relative_difference']:.2g} in their mean" if r["rerun_cells"]
+               else "") + "."]
 
 
 def _margin_kw(delay, gain) -> dict:
@@ -856,6 +971,43 @@ def compare_runs(specs, records, stored, other_fp) -> dict | None:
             "where": where}
 
 
+def read_published(path, seeds, margin_seeds) -> dict:
+    """The published tables ``path`` (a ``paper_tables.json``), checked to hold this run's seeds.
+
+    Raises:
+        AmaError: the file's seeds are not this run's (its cells would not be comparable).
+    """
+    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    meta = data["meta"]
+    if (tuple(meta["seeds"]), tuple(meta["margin_seeds"])) != (tuple(seeds), tuple(margin_seeds)):
+        raise AmaError(f"--reuse-cells {path}: its seeds {_span(meta['seeds'])} (margins "
+                       f"{_span(meta['margin_seeds'])}) are not this run's {_span(seeds)} "
+                       f"(margins {_span(margin_seeds)}); pass --seeds and --margin-seeds")
+    return data
+
+
+def reuse_cells(cells: dict, data: dict, path) -> dict:
+    """Add to ``cells`` (and to the plan) every cell of the published tables ``data`` (read from
+    ``path``) that this run did not make; what was reused, and how the cells both hold agree
+    (the largest relative difference of the mean RMS), for the header."""
+    n, overlap, worst = 0, 0, 0.0
+    for cell in data["cells"]:
+        key = json.dumps(cell["cell"], sort_keys=True)
+        summary = {k: v for k, v in cell.items() if k != "cell"}
+        if key not in cells:
+            cells[key] = summary
+            PLANNED.add(key)
+            n += 1
+        elif "rms_cartesian_m" in cells[key] and "rms_cartesian_m" in summary:
+            a, b = cells[key]["rms_cartesian_m"]["mean"], summary["rms_cartesian_m"]["mean"]
+            overlap += 1
+            worst = max(worst, abs(a - b) / max(abs(b), 1e-12))
+    resolved = Path(path).resolve()
+    name = resolved.relative_to(ROOT) if resolved.is_relative_to(ROOT) else Path(path).name
+    return {"file": str(name), "fingerprint": data["meta"]["fingerprint"], "cells": n,
+            "rerun_cells": overlap, "rerun_max_relative_difference": worst}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", default=f"{HELD_OUT_SEEDS[0]}-{HELD_OUT_SEEDS[-1]}",
@@ -874,6 +1026,9 @@ def main(argv=None) -> int:
                         help="compare every run with the same run recorded under FINGERPRINT "
                         "(the largest relative difference of the Cartesian RMS goes into the "
                         "JSON and the tables' header)")
+    parser.add_argument("--reuse-cells", default=None, metavar="FILE",
+                        help="take every cell this run does not plan from FILE (a published "
+                        "paper_tables.json, the same seeds): regenerate some sections only")
     parser.add_argument("--no-run", action="store_true",
                         help="run nothing: the tables from the records already in --runs "
                         "(missing runs are left out and each short cell says its count)")
@@ -885,6 +1040,12 @@ def main(argv=None) -> int:
               f"seeds ({HELD_OUT_SEEDS[0]}–{HELD_OUT_SEEDS[-1]})", file=sys.stderr)
         return 2
     sections = [s for s in args.sections.split(",") if s]
+    try:
+        published = (read_published(args.reuse_cells, seeds, mseeds) if args.reuse_cells
+                     else None)
+    except AmaError as exc:
+        print(f"paper_tables: {exc}", file=sys.stderr)
+        return 2
     fp = args.fingerprint or fingerprint()
     specs = []
     for section in sections:
@@ -908,6 +1069,7 @@ def main(argv=None) -> int:
         records, n_run, n_reused, wall_s = (summary.records, summary.n_run, summary.n_reused,
                                             summary.wall_s)
     cells = collect(specs, records)
+    reused = reuse_cells(cells, published, args.reuse_cells) if published else None
     comparison = compare_runs(specs, records, read_records(args.runs), args.compare_with)
     failures = [r.error.splitlines()[0] for r in records if not r.ok]
     weights = {p.name: hashlib.sha256(p.read_bytes()).hexdigest()[:12]
@@ -915,7 +1077,7 @@ def main(argv=None) -> int:
     meta = {"seeds": seeds, "margin_seeds": mseeds, "fingerprint": fp, "weights": weights,
             "sensor": has_sensor_model(), "kernel": KERNEL, "sections": sections, "runs": len(specs),
             "failed_runs": len(failures), "failures": sorted(set(failures))[:20],
-            "sweep_wall_s": wall_s, "comparison": comparison}
+            "sweep_wall_s": wall_s, "comparison": comparison, "reused": reused}
     out = Path(args.out)
     write_text_atomic(out.with_suffix(".json"), json.dumps(to_jsonable(
         {"meta": meta, "paper": PAPER,
