@@ -1,4 +1,5 @@
-"""Benchmarks beside the library (``ama bench``): IK, control, CAN loop, live viewer, peers."""
+"""Benchmarks beside the library (``ama bench``): IK, control, CAN loop, live viewer, peers,
+MuJoCo."""
 
-__all__ = ["can", "control", "ik", "live_viewer", "machine", "peer_crocoddyl", "peer_problem",
-           "peers"]
+__all__ = ["can", "control", "ik", "live_viewer", "machine", "mujoco", "peer_crocoddyl",
+           "peer_problem", "peers"]

@@ -15,6 +15,9 @@ Sections (each a library function returning a JSON-able dict of measured numbers
   CAN bus against the motor emulator at 100 Hz and 500 Hz (period error, deadline misses).
 - ``viz`` — :func:`ama_pin.bench.live_viewer.benchmark_live_viewer`: that loop at 100 Hz running
   the standard scenario without and with the live viewer (and a browser on its pages).
+- ``mujoco`` — :func:`ama_pin.bench.mujoco.benchmark_mujoco`: a 5 s standard run on MuJoCo
+  (prescribed and flown drone) beside our compiled and lean Python plants, interleaved, medians;
+  MuJoCo over the lean plant against its target (≤ 1.5×).
 
 The machine may be shared and noisy: every section reports medians, and ratios are taken between
 numbers measured in the same run. The report's ``machine`` names the CPU model, its ISA flags
@@ -43,8 +46,9 @@ SECTIONS = {
     "can": ("ama_pin.bench.can", "benchmark_loop"),
     "viz": ("ama_pin.bench.live_viewer", "benchmark_live_viewer"),
     "peers": ("ama_pin.bench.peers", "benchmark_peers"),
+    "mujoco": ("ama_pin.bench.mujoco", "benchmark_mujoco"),
 }
-DEFAULT_SECTIONS = ("ik", "control", "can", "viz")
+DEFAULT_SECTIONS = ("ik", "control", "can", "viz", "mujoco")
 
 
 def register(sub) -> None:
@@ -114,7 +118,7 @@ def _arm_options(section: str, args, arm) -> dict:
     and peer sections run the package's arm on the standard scenario and take none."""
     if section == "ik":
         return {"arm": arm, "ik": ik_networks(arm, train=may_train(args), quiet=args.json)}
-    if section == "control":
+    if section in ("control", "mujoco"):
         return {"arm": arm, "train": may_train(args)}
     if section == "can":
         return {"arm": arm, "motors_path": motors_arg(args, arm)}
