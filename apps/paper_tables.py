@@ -348,11 +348,20 @@ EQUAL_COLUMNS = (("training path", {}), ("reversed path", {"path": "reversed"}),
 the compensator's training, nor the identification saw."""
 
 MUJOCO_MARGINS = ((0.010, 1.0), (0.0, 0.8), (0.0, 1.2))
-"""(input delay [s], torque gain) of the margins run on MuJoCo too."""
+"""(input delay [s], torque gain) of the margins run on MuJoCo too: the equal-terms twins, whose
+cells on our plant hold every seed of a cell (not the margin seeds), as these do."""
 MUJOCO_SCENARIOS = ("full-model", "aggressive", "world", "hardware", "stress")
 """The other scenarios of section 4 whose tables get a MuJoCo column."""
-MUJOCO_WHY: dict[str, str] = {}
-"""Why a number changes by more than 2× between the engines, per table (the text under it)."""
+MUJOCO_WHY: dict[str, str] = {
+    "margins": "CTC + RBF with a 10 ms delay is at its stability edge, where whether a run loses "
+               "the path turns on the last bits of the arithmetic: the MuJoCo run of seed 201 "
+               "gives 11.7 mm with BLAS on one thread (these runs) and 0.89 mm on two; our "
+               "plant's run of seed 200 is lost (45 mm) on two threads. Our plant loses 2 of "
+               "the 5 runs, MuJoCo none, and the lost runs make the mean: the count of runs "
+               "that tip over an edge, not a difference of the engines' dynamics.",
+}
+"""Why a number changes by more than 2× between the engines, per table (the text under it;
+measured when the tables were made)."""
 
 SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins",
             "mujoco")
@@ -414,9 +423,9 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
                 specs += _rows({"scenario": name, **muj}, seeds, online)
         specs += _rows({"scenario": "standard", "model": "nominal-vertical", **muj}, seeds,
                        (("ofmpc", True), ("pid", True), ("mpc", True)))
-        for delay, gain in MUJOCO_MARGINS:
+        for delay, gain in MUJOCO_MARGINS:  # the cell seeds: their twins are the equal twins'
             specs += _rows({"scenario": "standard", "input_delay_s": delay, "torque_gain": gain,
-                            **muj}, margin_seeds, online)
+                            **muj}, seeds, online)
         return specs
     if section == "more":  # more held-out cells, after the rest
         return (_rows({"scenario": "standard", "plant": "links-x1.3"}, seeds)
@@ -806,7 +815,8 @@ def markdown(cells, meta) -> str:
     lines += mujoco_notes(cells, "eq8", eq8_mujoco, plain) + [""]
     lines += ["## 6. Margins — `standard`, training path, online learning on", "",
               f"Seeds {_span(mseeds)} (the 0 ms / × 1.0 column is section 1: seeds "
-              f"{_span(seeds)}). "
+              f"{_span(seeds)}; 10 ms, × 0.8 and × 1.2 are also twins of section 0: seeds "
+              f"{_span(seeds)}, and so are their MuJoCo columns). "
               "Input delay δ: the command reaches the joints δ later. Torque gain g: the joints "
               "receive g × the command (a torque-constant error). Figure: "
               "[margins.png](../figures/margins.png).", ""]
@@ -841,9 +851,11 @@ def _reuse_lines(meta) -> list[str]:
     r = meta.get("reused")
     if not r:
         return []
+    weights = ", ".join(f"`{k}` {v}" for k, v in r.get("weights", {}).items())
     return [f"- {r['cells']} cells are those published in `{r['file']}` (code fingerprint "
-            f"`{r['fingerprint']}`, not rerun here); the cells of the sections "
-            f"{', '.join(meta['sections'])} were run at the fingerprint above"
+            f"`{r['fingerprint']}`{f', weights {weights}' if weights else ''}; not rerun "
+            f"here); the cells of `--sections {','.join(meta['sections'])}` were run at the "
+            "fingerprint and weights above"
             + (f"; {r['rerun_cells']} cells of both agree to a relative "
                f"{r['rerun_max_relative_difference']:.2g} in their mean" if r["rerun_cells"]
                else "") + "."]
@@ -1005,6 +1017,7 @@ def reuse_cells(cells: dict, data: dict, path) -> dict:
     resolved = Path(path).resolve()
     name = resolved.relative_to(ROOT) if resolved.is_relative_to(ROOT) else Path(path).name
     return {"file": str(name), "fingerprint": data["meta"]["fingerprint"], "cells": n,
+            "weights": data["meta"].get("weights", {}),
             "rerun_cells": overlap, "rerun_max_relative_difference": worst}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -168,3 +169,60 @@ def test_readme_table_between_markers(tmp_path):
     assert path.read_text() == f"head\n{pt.README_BEGIN}\nnew table\n{pt.README_END}\ntail\n"
     path.write_text("no markers\n")
     assert not pt.update_readme(path, "x") and path.read_text() == "no markers\n"
+
+
+def test_every_mujoco_cell_has_its_twin_on_our_plant():
+    """Each run of the mujoco section is a cell of another section with only the engine
+    changed, on that cell's seeds: a MuJoCo column always stands beside its own numbers."""
+    seeds, margin = tuple(range(200, 205)), (200, 201)
+    others = {}
+    for section in pt.SECTIONS:
+        if section != "mujoco":
+            for spec in pt.section_specs(section, seeds, margin):
+                others.setdefault(pt.cell_key(spec), set()).add(spec.seed)
+    mujoco = {}
+    for spec in pt.section_specs("mujoco", seeds, margin):
+        assert spec.plant == "mujoco"
+        twin = pt.cell_key(dataclasses.replace(spec, plant="trained"))
+        mujoco.setdefault(twin, set()).add(spec.seed)
+    assert mujoco
+    for twin, got in mujoco.items():
+        assert got == others[twin], twin
+
+
+def test_a_mean_more_than_twice_apart_is_marked_and_listed():
+    """2.1× either way is marked ‡ and listed under the table with both means; 1.9× is not."""
+    cells = {}
+    for ctrl, ours, theirs in (("pid", 1e-3, 2.1e-3), ("ofmpc", 2.1e-3, 1e-3),
+                               ("mpc", 1e-3, 1.9e-3)):
+        for plant, mean in (("trained", ours), ("mujoco", theirs)):
+            key = pt.cell_key(pt.RunSpec("standard", ctrl, 0, plant=plant))
+            cells[key] = pt.summarise([_rec(mean)])
+    pairs = [("", {"scenario": "standard", "plant": "mujoco"})]
+    rows = (("pid", True), ("ofmpc", True), ("mpc", True))
+    text = "\n".join(pt.matrix_table(cells, pairs, rows) + pt.mujoco_notes(cells, "x", pairs, rows))
+    assert "| pid | 2.1 / 2.1 / 2.1 ‡ |" in text and "| ofmpc | 1 / 1 / 1 ‡ |" in text
+    assert "| mpc | 1.9 / 1.9 / 1.9 |" in text
+    assert "pid 1 → 2.1 mm; ofmpc 2.1 → 1 mm." in text
+
+
+def test_reused_cells_fill_only_what_the_run_did_not_make(tmp_path):
+    """A published cell the run made stays the run's (and their agreement is measured); the
+    others are taken and planned; a file of other seeds is refused."""
+    made = pt.cell_key(pt.RunSpec("standard", "pid", 0))
+    other = pt.cell_key(pt.RunSpec("standard", "ofmpc", 0))
+    summary = pt.summarise([_rec(1e-3)])
+    published = {"meta": {"seeds": [200, 201], "margin_seeds": [200], "fingerprint": "f"},
+                 "cells": [{"cell": json.loads(k), **pt.summarise([_rec(v)])}
+                           for k, v in ((made, 1.1e-3), (other, 5e-3))]}
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(published))
+    cells = {made: summary}
+    data = pt.read_published(path, (200, 201), (200,))
+    reused = pt.reuse_cells(cells, data, path)
+    assert cells[made] is summary and cells[other]["rms_cartesian_m"]["mean"] == 5e-3
+    assert other in pt.PLANNED
+    assert (reused["cells"], reused["rerun_cells"]) == (1, 1)
+    assert reused["rerun_max_relative_difference"] == pytest.approx(0.1 / 1.1)
+    with pytest.raises(pt.AmaError, match="seeds"):
+        pt.read_published(path, (200, 201, 202), (200,))
