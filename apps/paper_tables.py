@@ -25,13 +25,13 @@ validated on 50–59, ``python -m apps.ship_weights``), on
   on the identified model (:data:`EQUAL_ROWS`), on the training path and the held-out twins of
   :data:`EQUAL_COLUMNS` (other paths, twice the payload, an arm outside the family, Δq/T
   velocity, a 10 ms delay, ±20 % torque constant, MuJoCo).
-- on MuJoCo (section ``mujoco``): every table's MuJoCo column — the same runs with ``[plant]
+- on MuJoCo (sections ``mujoco-fair`` and ``mujoco``): every table's MuJoCo column — the same runs with ``[plant]
   engine = "mujoco"`` (:data:`MUJOCO_MARGINS` for the margins); a mean more than 2× from our
   plant's is marked and said why (:data:`MUJOCO_WHY`).
 
 ``--reuse-cells FILE`` (a published ``paper_tables.json``) takes every cell this run does not
-plan from FILE: ``--sections mujoco --reuse-cells docs/results/paper_tables.json`` adds the
-MuJoCo columns and leaves every other number as published.
+plan from FILE: ``--sections mujoco-fair,mujoco --reuse-cells docs/results/paper_tables.json``
+adds the MuJoCo columns and leaves every other number as published.
 
 The runs go through :func:`ama_pin.experiment.sweep.run_sweep` (a pool of ``--workers`` processes);
 each record is kept in ``out/paper_tables_runs.jsonl`` under a key that includes a fingerprint of
@@ -364,7 +364,7 @@ MUJOCO_WHY: dict[str, str] = {
 measured when the tables were made)."""
 
 SECTIONS = ("equal", "fair", "eq8", "margins", "heldout", "scenarios", "sensor", "more", "builtins",
-            "mujoco")
+            "mujoco-fair", "mujoco")
 """In run order (the sweep runs its jobs in order): the most important first."""
 
 
@@ -414,10 +414,11 @@ def section_specs(section: str, seeds, margin_seeds) -> list[RunSpec]:
             if g != 1.0:
                 specs += _rows({"scenario": "standard", "torque_gain": g}, margin_seeds, online)
         return specs
-    if section == "mujoco":  # every table's MuJoCo column, the most telling first
+    if section == "mujoco-fair":  # section 1's MuJoCo column (and Table 6's MuJoCo rows)
+        return _rows({"scenario": "standard", "plant": "mujoco"}, seeds)
+    if section == "mujoco":  # every other table's MuJoCo column, the most telling first
         muj = {"plant": "mujoco"}
-        specs = (_rows({"scenario": "standard", **muj}, seeds)
-                 + _rows({"scenario": "standard", "sensor": "mit", **muj}, seeds))
+        specs = _rows({"scenario": "standard", "sensor": "mit", **muj}, seeds)
         for name in MUJOCO_SCENARIOS:
             if name in builtin_scenarios():
                 specs += _rows({"scenario": name, **muj}, seeds, online)
@@ -762,7 +763,7 @@ def markdown(cells, meta) -> str:
     lines += limits_table(cells, {"scenario": "standard"}, paper_column=True)
     lines += mujoco_notes(cells, "fair", [("", {"scenario": "standard", "plant": "mujoco"})])
     lines += [""]
-    if not set(meta.get("sections", SECTIONS)) - {"equal", "fair"}:  # sections 0–1 alone
+    if not set(meta.get("sections", SECTIONS)) - {"equal", "fair", "mujoco-fair"}:  # 0–1 alone
         lines += ["## 7. Table 6 — joint-angle RMS [rad] and joint-velocity RMS [rad/s] (mean / "
                   "worst), `standard`", ""] + table6(cells, {"scenario": "standard"}) + [""]
         return "\n".join(lines) + "\n"

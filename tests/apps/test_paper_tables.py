@@ -176,12 +176,13 @@ def test_every_mujoco_cell_has_its_twin_on_our_plant():
     changed, on that cell's seeds: a MuJoCo column always stands beside its own numbers."""
     seeds, margin = tuple(range(200, 205)), (200, 201)
     others = {}
+    engines = ("mujoco-fair", "mujoco")
     for section in pt.SECTIONS:
-        if section != "mujoco":
+        if section not in engines:
             for spec in pt.section_specs(section, seeds, margin):
                 others.setdefault(pt.cell_key(spec), set()).add(spec.seed)
     mujoco = {}
-    for spec in pt.section_specs("mujoco", seeds, margin):
+    for spec in (s for section in engines for s in pt.section_specs(section, seeds, margin)):
         assert spec.plant == "mujoco"
         twin = pt.cell_key(dataclasses.replace(spec, plant="trained"))
         mujoco.setdefault(twin, set()).add(spec.seed)
