@@ -27,7 +27,7 @@ library, function-local ones included):
 | `learned/` | identification of the arm's dynamic parameters from logs | all below |
 | `experiment/` | a run: the scenario, the `RunSetup` resolved once (`setup.py`, `assemble.py`), the plant and backend built from the scenario, the loop, the episode, metrics, pacing, sweeps, the compensator's store and training, excitation runs, the equal tuning of every controller and its store (`tuning.py`) | all below |
 | `viz/` | meshcat scene (offline and live), figures, plot page | all below |
-| `bench/` | the benchmarks of `ama bench` (IK, control, CAN loop, live viewer, peers), beside the experiment code | all below |
+| `bench/` | the benchmarks of `ama bench` (IK, control, CAN loop, live viewer, peers, MuJoCo), beside the experiment code | all below |
 | `cli/` | one module per `ama` command, loaded only when that command runs; the library's errors said as flags | all below |
 
 `planning` and `control` are peers and never import each other (the joint reference they share is
