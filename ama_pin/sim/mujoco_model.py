@@ -23,7 +23,10 @@ the :class:`mujoco.MjSpec` before compiling:
 - **Options.** RK4 integrator, time step = the plant's step, contacts off (the Pinocchio plant has
   none), gravity −g along world z from the description, the constraint solver (Newton, the
   default) run to convergence (:data:`SOLVER_TOLERANCE`), its iterations capped where only
-  round-off is left (:data:`SOLVER_ITERATIONS`).
+  round-off is left (:data:`SOLVER_ITERATIONS`). MuJoCo's auto-reset is off: by default a
+  non-finite or huge state makes ``mj_step`` put the model back at its home pose and clock 0 and go
+  on with finite numbers; here the divergence stays in the state (as NaN on the Pinocchio plant),
+  so a run that blows up is lost, never silently restarted.
 
 Visual geometry is kept but weighs nothing (``inertiafromgeom = false``).
 """
@@ -197,6 +200,7 @@ def build_mujoco_model(arm: Arm, payload_kg: float = 0.0, mass_scale: float = 1.
     opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     opt.gravity = [0.0, 0.0, -arm.description.gravity_m_s2]
     opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)  # a divergence stays visible
     opt.tolerance = SOLVER_TOLERANCE
     opt.iterations = SOLVER_ITERATIONS
     model = spec.compile()

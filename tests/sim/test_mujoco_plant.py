@@ -193,3 +193,20 @@ def test_the_engines_accelerations_agree_on_a_swaying_base(arm):
         a, b = (p.acceleration(t, q, dq, tau) for p in plants)
         np.testing.assert_allclose(b, a, atol=1e-8)
         assert np.max(np.abs(a)) > 0.1
+
+
+def test_a_diverged_mujoco_run_never_restarts_silently(arm):
+    """A torque far beyond any motor's (1e12 N·m) blows the integration up. MuJoCo's default
+    would reset the state to the model's home pose and go on from t = 0 with finite numbers; the
+    plant instead keeps the divergence: its state is non-finite afterwards, its clock went on, and
+    the next period does not raise (as the Pinocchio plant's NaN, for the run's verdict)."""
+    plant = MujocoPlant(arm)
+    q0 = np.array([0.3, -0.6, 0.9])
+    plant.reset(q0)
+    plant.advance(np.array([1e12, -1e12, 1e12]), 0.01)
+    q, dq = plant.state()
+    assert not np.all(np.isfinite(np.concatenate([q, dq])))
+    assert plant.t_s == pytest.approx(0.01)
+    plant.advance(np.zeros(3), 0.01)
+    assert plant.t_s == pytest.approx(0.02)
+    assert not np.all(np.isfinite(plant.state()[0]))
