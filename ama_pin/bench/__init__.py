@@ -1,5 +1,5 @@
 """Benchmarks beside the library (``ama bench``): IK, control, CAN loop, live viewer, peers,
-cold start."""
+MuJoCo, cold start."""
 
-__all__ = ["can", "cold_start", "control", "ik", "live_viewer", "machine", "peer_crocoddyl",
-           "peer_problem", "peers"]
+__all__ = ["can", "cold_start", "control", "ik", "live_viewer", "machine", "mujoco",
+           "peer_crocoddyl", "peer_problem", "peers"]
