@@ -23,9 +23,9 @@ fixed linear observer x̂ = x⁻ + K (q_m − q⁻), x⁻ = F x̂.
 
 Properties (tests/control/test_kinematic_filter.py): a position that is a polynomial of degree
 ≤ 2 in time is followed with no steady-state error in q or q̇ (F is exact for it), so the
-velocity estimate has no lag on a ramp or a constant acceleration; the lag on a jerk j is the
-filter's, a q̇ error of order j·T²·(1 − α)/γ-ish that the jerk σ trades against noise. σ_j is
-chosen against the true state on training seeds (docs/controllers.md), not against tracking.
+velocity estimate has no lag on a ramp or a constant acceleration; a jerk leaves a constant
+error, smaller the larger σ_j, which trades it against the noise passed through. σ_j is chosen
+against the true state on training seeds (docs/controllers.md), not against tracking.
 """
 
 from __future__ import annotations
