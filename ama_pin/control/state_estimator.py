@@ -43,7 +43,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ama_pin.control.base_estimator import constant_acceleration_transition, white_jerk_noise
+from ama_pin.control.base_estimator import (constant_acceleration_transition, steady_state_gain,
+                                            white_jerk_noise)
+from ama_pin.control.kinematic_filter import KinematicStateEstimator
 from ama_pin.control.kernels import CompiledStateEstimator, use_compiled
 from ama_pin.control.settings import STATE_ESTIMATORS, StateEstimatorSettings
 from ama_pin.core.errors import ConfigError
@@ -90,28 +92,6 @@ class SensorNoise:
         lag = 1.0 / (2.0 * np.pi * velocity_filter_hz) if velocity_filter_hz > 0 else 0.0
         return cls(sigma(position_steps_rad, q_sigma_rad),
                    sigma(velocity_steps_rad_s, dq_sigma_rad_s), lag)
-
-
-def steady_state_gain(f: np.ndarray, h: np.ndarray, q: np.ndarray, r: np.ndarray,
-                      tol: float = 1e-13, max_iter: int = 100_000) -> tuple[np.ndarray, np.ndarray]:
-    """(K, P⁻): the steady-state Kalman gain and prior covariance of x⁺ = F x + w, z = H x + v
-    (cov w = Q, cov v = R), by iterating P⁻ ← F (P⁻ − P⁻Hᵀ S⁻¹ H P⁻) Fᵀ + Q to a fixed point.
-
-    Raises:
-        ValueError: no convergence within ``max_iter`` (an undetectable or unstable model).
-    """
-    p = np.array(q, float) + np.eye(len(q))
-    for _ in range(max_iter):
-        s = h @ p @ h.T + r
-        k = np.linalg.solve(s, h @ p).T
-        p_post = p - k @ h @ p
-        p_new = f @ p_post @ f.T + q
-        p_new = 0.5 * (p_new + p_new.T)
-        if np.max(np.abs(p_new - p)) <= tol * max(1.0, np.max(np.abs(p))):
-            p = p_new
-            return np.linalg.solve(h @ p @ h.T + r, h @ p).T, p
-        p = p_new
-    raise ValueError("the Riccati recursion did not converge")
 
 
 def model_torque(info: dict) -> np.ndarray:
@@ -229,10 +209,11 @@ class StateEstimatingController:
 
 def with_state_estimator(controller, settings, noise: SensorNoise | None):
     """``controller`` behind the estimator ``settings.state_estimator`` asks for (itself with
-    "none"); with the compiled kernel (``settings.kernel``) the filter's update is the compiled one.
+    "none"); with the compiled kernel (``settings.kernel``) the Kalman filter's update is the
+    compiled one (the kinematic filter's is always Python: the controller's step stays compiled).
 
     Raises:
-        ConfigError: an unknown kind, or "kalman" without the sensor's noise.
+        ConfigError: an unknown kind, or a filter without the sensor's noise.
     """
     spec = settings.state_estimator
     if spec.kind not in STATE_ESTIMATORS:
@@ -241,9 +222,13 @@ def with_state_estimator(controller, settings, noise: SensorNoise | None):
     if spec.kind == "none":
         return controller
     if noise is None:
-        raise ConfigError("controller.state_estimator", "the Kalman filter needs the sensor's "
-                          "noise (the scenario's [sensor] and [noise], or the motors file)",
+        raise ConfigError("controller.state_estimator", f"the {spec.kind} filter needs the "
+                          "sensor's noise (the scenario's [sensor] and [noise], or the motors "
+                          "file)",
                           "scenario")
+    if spec.kind == "kinematic":  # model-free, Python only (a 3 × 3 linear update per joint)
+        return StateEstimatingController(controller, KinematicStateEstimator(
+            settings.mpc.dt_s, noise, spec.jerk_sigma_rad_s3))
     inner_est = getattr(controller, "estimator", None)
     theta = None if inner_est is None else inner_est.mass_offset
     est = JointStateEstimator(controller.dynamics, settings.mpc.dt_s, noise, spec, theta)
