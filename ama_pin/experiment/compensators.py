@@ -100,6 +100,12 @@ Python one does, and the compensator's training runs only the MPCs with and with
 run settings), so their tuning leaves every compensator's key alone."""
 
 
+DIFFERENCED_VELOCITY_FIT = "q̇ and q̈ from a quadratic fit of the positions over ±0.1 s"
+"""How a compensator trained on a differenced velocity (``[sensor] velocity = "difference"``) is
+fitted; its name is part of such a compensator's key, so that weights fitted otherwise (from the
+difference of Δq/T) are never found for it. Change the text when that fit changes."""
+
+
 def settings_sha256(settings) -> str:
     """SHA-256 of the controller settings (every field of the settings dataclass but
     :data:`SETTINGS_THE_TRAINING_NEVER_READS`;
@@ -125,9 +131,11 @@ def compensator_key(scenario: Scenario, arm: Arm, settings: ControllerSettings) 
         online = resolve_settings(view, arm).compensator.online_gain
         settings = dataclasses.replace(settings, compensator=dataclasses.replace(
             settings.compensator, online_gain=online))
+    fit = ((("fit", sha256_of(DIFFERENCED_VELOCITY_FIT)),)
+           if view.sensor.velocity == "difference" else ())
     return ArtifactKey("compensator", (("arm", arm.description.content_sha256),
                                        ("scenario", scenario_hash(view)),
-                                       ("settings", settings_sha256(settings))))
+                                       ("settings", settings_sha256(settings))) + fit)
 
 
 def shipped_compensator_path(key: ArtifactKey, scenario: Scenario, arm: Arm,

@@ -255,3 +255,22 @@ def test_training_a_borrower_into_the_cache_is_refused():
         train_compensator("world", seeds=(100,), save=True)
     assert err.value.field == "out"
     assert "borrows" in str(err.value) and "compensator_standard.npz" in str(err.value)
+
+
+def test_weights_fitted_from_a_difference_of_dq_over_t_are_not_found_for_a_differenced_sensor(
+        tmp_path):
+    """A scenario whose velocity is Δq/T is fitted from the positions: weights stored under its
+    key as it was before that fit (arm, scenario, settings) are not found for it; a scenario with
+    a measured velocity keeps that key (the shipped weights' own)."""
+    arm = load_arm()
+    scenario = _scenario(tmp_path, "dq", added={"sensor.velocity": "difference"})
+    key = compensator_key(scenario, arm)
+    old_key = dataclasses.replace(key, hashes=key.hashes[:3])
+    store = ArtifactStore(tmp_path / "cache")
+    comp = find_compensator(compensator_key(load_scenario("standard"), arm),
+                            load_scenario("standard"), arm)
+    store.save(old_key, comp.save)
+    assert store.lookup(old_key, None) is not None          # stored under the fit-less key
+    assert find_compensator(key, scenario, arm, store) is None
+    standard = compensator_key(load_scenario("standard"), arm)
+    assert [name for name, _ in standard.hashes] == ["arm", "scenario", "settings"]
