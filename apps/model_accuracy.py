@@ -319,16 +319,22 @@ def part_q2(args, out: Path) -> dict:
     """Q2: the four model × compensator rows, CTC + RBF, and MPC on the identified model."""
     n_seeds = 1 if args.quick else 5
     q2_rows = with_identified(args, out, Q2_ROWS)
-    cells = [(label, [run_spec(args, scenario, controller, seed) for seed in range(n_seeds)])
-             for label, scenario, controller in q2_rows]
-    summary = sweep(args, out, [s for _, specs in cells for s in specs], "Q2")
-    rows, k = [], 0
-    for (label, scenario, controller), (_, specs) in zip(q2_rows, cells):
-        records = summary.records[k:k + len(specs)]
-        k += len(specs)
+    # beside each row, the same runs on MuJoCo (unless the whole study runs on one --engine)
+    engines = [()] if getattr(args, "engine", None) else [(), (("plant.engine", "mujoco"),)]
+    cells = [[run_spec(args, scenario, controller, seed, engine) for seed in range(n_seeds)]
+             for engine in engines for _, scenario, controller in q2_rows]
+    summary = sweep(args, out, [s for specs in cells for s in specs], "Q2")
+    per_cell = [summary.records[i * n_seeds:(i + 1) * n_seeds] for i in range(len(cells))]
+    rows = []
+    for i, (label, scenario, controller) in enumerate(q2_rows):
+        records = per_cell[i]
         rows.append({"label": label, "scenario": scenario_label(scenario),
                      "controller": controller, **cl.cell_stats(records),
                      **cl.mean_metrics(records)})
+        if len(engines) > 1:
+            mujoco = cl.cell_stats(per_cell[len(q2_rows) + i])
+            rows[-1].update(mujoco_rms_median_m=mujoco["rms_median_m"],
+                            mujoco_n_failed=mujoco["n_failed"])
     write_csv(out / "q2_closed_loop.csv", rows)
     cl.plot_rows(rows, out / "q2_closed_loop.png")
     return {"rows": rows, "n_seeds": n_seeds, "sweep": sweep_stats(summary),
@@ -340,11 +346,16 @@ def part_q2(args, out: Path) -> dict:
         ("mean_max_cartesian_error_m", "mean max error [m]"),
         ("mean_slew_saturation_fraction", "Δu at limit (fraction)"),
         ("constraint_violations", "violations"), ("qp_failures", "QP failures"),
-        ("n_failed", "failed runs")],
+        ("n_failed", "failed runs")] + ([("mujoco_rms_median_m", "MuJoCo: median RMS [m]"),
+                                        ("mujoco_n_failed", "MuJoCo: failed runs")]
+                                       if len(engines) > 1 else []),
         "intro": [f"Standard scenario, {n_seeds} seed(s) per row (noise, wind and sway phases). "
                   "The nominal rows use the built-in `standard` scenario (controller model = Eq. 8), "
                   "the full rows `full-model` (controller model = Pinocchio model of the nominal "
-                  "arm; the plant still carries the 0.3 kg payload and ×1.15 masses)."]}
+                  "arm; the plant still carries the 0.3 kg payload and ×1.15 masses)."
+                  + (" The MuJoCo columns are the same runs (seeds, settings, weights) with "
+                     "`[plant] engine = \"mujoco\"` (docs/simulation.md)."
+                     if len(engines) > 1 else "")]}
 
 
 def q3_axes(quick: bool):
