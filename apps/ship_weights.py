@@ -16,7 +16,10 @@ seeds, the defaults and the platform:
 2. for every built-in scenario whose ``[controller] compensator`` names itself (the others borrow
    a compensator: ``stress`` uses ``standard``'s): ``train_compensator`` with the
    ``ama train-comp`` defaults (training seeds 100–109, :data:`DEFAULT_ROUNDS` rounds from plain
-   MPC, fit window :data:`DEFAULT_WINDOW`);
+   MPC, fit window :data:`DEFAULT_WINDOW`); then the same for the rate variants of
+   :data:`RATE_VARIANTS` (the scenario at another control period, its settings carried there by
+   ``for_control_period``: ``compensator_standard-500hz.npz``, ``compensator_standard-1000hz.npz``,
+   the files the bench's 500 Hz and 1 kHz runs find);
 3. a validation of each compensator on the selection seeds 50–59 (MPC + RBF on its scenario),
    written into its metadata beside the seed plan (training, selection, measured and held-out
    seeds, disjoint). Nothing here runs a measured (0–2) or held-out (200–219) seed.
@@ -60,7 +63,7 @@ from ama_pin.planning.ik.training import TrainSettings, train_rbf_ik
 from ama_pin.experiment.assemble import run_scenario
 from ama_pin.experiment.scenario import builtin_scenarios, load_scenario
 from ama_pin.experiment.setup import resolve_settings
-from ama_pin.experiment.compensators import compensator_key
+from ama_pin.experiment.compensators import compensator_key, compensator_path
 from ama_pin.experiment.compensators import (
     DEFAULT_ROUNDS,
     DEFAULT_TRAINING_SEEDS,
@@ -102,6 +105,11 @@ class ShipConfig:
     duration_s: float | None = None
 
 
+RATE_VARIANTS = {"standard": (0.002, 0.001)}
+"""Built-in scenarios whose compensator also ships at other control periods [s] (500 Hz and
+1 kHz: the bench's rate runs; without them a fresh cache trains them first, ~10–30 min)."""
+
+
 def compensator_scenarios() -> list[str]:
     """Built-in scenarios that own their compensator (``[controller] compensator`` = own name):
     the files this command regenerates, every shipped compensator (the other built-ins borrow
@@ -109,9 +117,23 @@ def compensator_scenarios() -> list[str]:
     return [n for n in builtin_scenarios() if load_scenario(n).controller.compensator == n]
 
 
+def variant_name(name: str, control_period_s: float) -> str:
+    """The part name of built-in ``name``'s compensator at another control period [s] (its
+    file's stem after ``compensator_``: ``standard-500hz``)."""
+    return compensator_path(name, control_period_s).stem.removeprefix("compensator_")
+
+
+def compensator_parts() -> dict[str, tuple[str, float | None]]:
+    """{part name: (built-in scenario, control period [s] or None for its own)} of every
+    shipped compensator, the scenarios' own first, then the rate variants."""
+    own = {n: (n, None) for n in compensator_scenarios()}
+    return {**own, **{variant_name(n, p): (n, p) for n, periods in RATE_VARIANTS.items()
+                      for p in periods if n in own}}
+
+
 def shipped_files() -> list[str]:
     """File names of every shipped weights file this command regenerates."""
-    return [IK_FILE] + [f"compensator_{n}.npz" for n in compensator_scenarios()]
+    return [IK_FILE] + [compensator_path(*spec).name for spec in compensator_parts().values()]
 
 
 ARITHMETIC_LIBRARIES = ("numpy", "scipy", "pin", "proxsuite", "numba", "llvmlite")
@@ -161,8 +183,11 @@ def _without_timing(obj):
     return obj
 
 
-def _scenario(name: str, config: ShipConfig):
+def _scenario(part: str, config: ShipConfig):
+    name, period = compensator_parts()[part]
     scenario = load_scenario(name)
+    if period is not None:
+        scenario = dataclasses.replace(scenario, control_period_s=period)
     if config.duration_s is not None:
         scenario = dataclasses.replace(scenario, reference=dataclasses.replace(
             scenario.reference, duration_s=config.duration_s))
@@ -178,13 +203,14 @@ def train_ik(path: Path, config: ShipConfig) -> Path:
     return save_learned(path, ik_key(arm.description), ik.save)
 
 
-def train_shipped_compensator(name: str, path: Path, config: ShipConfig, on_episode=None) -> Path:
-    """Train the compensator of built-in scenario ``name`` by the recipe, validate it on the
-    selection seeds, write it (with the seed plan in its metadata) to ``path``."""
+def train_shipped_compensator(part: str, path: Path, config: ShipConfig, on_episode=None) -> Path:
+    """Train the compensator ``part`` (a built-in scenario's name or a rate variant,
+    :func:`compensator_parts`) by the recipe, validate it on the selection seeds, write it (with
+    the seed plan in its metadata) to ``path``."""
     arm = load_arm()
-    scenario = _scenario(name, config)
+    scenario = _scenario(part, config)
     rounds = config.rounds
-    comp, report = train_compensator(name, config.training_seeds, rounds, save=False,
+    comp, report = train_compensator(scenario.name, config.training_seeds, rounds, save=False,
                                      arm=arm, on_episode=on_episode, scenario=scenario,
                                      window=config.window)
     rms = [run_scenario(scenario, VALIDATION_CONTROLLER, seed, arm=arm,
@@ -221,7 +247,7 @@ def build(out_dir: Path, config: ShipConfig = ShipConfig(), only=None, quiet: bo
     fresh processes): with randomisation on, two different results (3 : 1, ~1e-11 apart); off,
     4 of 4 identical. The addresses decide the arrays' alignment, and some vectorised sum on the
     run path follows it in its last bits. ``fresh_process=False`` trains in this process."""
-    names = compensator_scenarios()
+    names = list(compensator_parts())
     wanted = set(only) if only else {"ik", *names}
     unknown = wanted - {"ik", *names}
     if unknown:
@@ -325,8 +351,9 @@ def build_part(part: str, out_dir: Path, config: ShipConfig, quiet: bool = False
             with progress(total=len(config.training_seeds) * config.rounds,
                           desc=f"compensator {part} (+{len(config.selection_seeds)} validation "
                           f"runs; {n_episodes} in all)", quiet=quiet) as bar:
-                path = train_shipped_compensator(part, Path(out_dir) / f"compensator_{part}.npz",
-                                                 config, on_episode=lambda ep: bar.update(1))
+                name = compensator_path(*compensator_parts()[part]).name
+                path = train_shipped_compensator(part, Path(out_dir) / name, config,
+                                                 on_episode=lambda ep: bar.update(1))
     if not quiet:
         print(f"wrote {path}", file=sys.stderr)
     return path
@@ -415,8 +442,8 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["ShipConfig", "SEED_PLAN", "arithmetic_platform", "build", "build_part", "compare",
-           "compensator_scenarios", "platform_note", "recorded_platform", "shipped_files", "main"]
+__all__ = ["ShipConfig", "SEED_PLAN", "RATE_VARIANTS", "arithmetic_platform", "build",
+           "build_part", "compare", "compensator_parts", "compensator_scenarios", "variant_name", "platform_note", "recorded_platform", "shipped_files", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -61,9 +61,21 @@ __all__ = ["compensator_path", "load_compensator", "settings_sha256", "compensat
 
 
 
-def compensator_path(name: str) -> Path:
-    """The shipped weights file of the compensator trained on built-in scenario ``name``."""
-    return shipped_weights_path(f"compensator_{name}.npz")
+def compensator_path(name: str, control_period_s: float | None = None) -> Path:
+    """The shipped weights file of the compensator trained on built-in scenario ``name``: at its
+    own control period (``control_period_s`` None) ``compensator_<name>.npz``; at another
+    control period [s] (a shipped rate variant) ``compensator_<name>-<rate>hz.npz``, the rate
+    rounded to whole hertz."""
+    suffix = "" if control_period_s is None else f"-{1.0 / control_period_s:.0f}hz"
+    return shipped_weights_path(f"compensator_{name}{suffix}.npz")
+
+
+def _own_shipped_path(scenario: Scenario) -> Path:
+    """The shipped file of built-in ``scenario.name`` at the scenario's control period (its
+    rate variant when that differs from the built-in's)."""
+    period = scenario.control_period_s
+    return compensator_path(scenario.name, None if period == load_scenario(
+        scenario.name).control_period_s else period)
 
 
 def load_compensator(name: str, arm: Arm) -> Compensator:
@@ -142,8 +154,10 @@ def shipped_compensator_path(key: ArtifactKey, scenario: Scenario, arm: Arm,
     (``stress`` and ``world`` name ``standard``: the same model error) with the same arm and
     settings as the lender's own (:func:`borrows_shipped`)."""
     name = scenario.controller.compensator
-    path = compensator_path(name)
-    if name not in builtin_scenarios() or not path.is_file():
+    if name not in builtin_scenarios():
+        return None
+    path = _own_shipped_path(scenario) if name == scenario.name else compensator_path(name)
+    if not path.is_file():
         return None
     if key != (own or compensator_key(scenario, arm, resolve_settings(scenario, arm))):
         return None
@@ -294,9 +308,9 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
     arm = arm or scenario_arm(scenario)
     settings = resolve_settings(scenario, arm)
     key = compensator_key(scenario, arm, settings)
-    if save and out is None and shipped_compensator_path(key, scenario, arm) is not None:
+    shipped = shipped_compensator_path(key, scenario, arm) if save and out is None else None
+    if shipped is not None:
         lender = scenario.controller.compensator
-        shipped = compensator_path(lender)
         if lender != scenario.name:   # borrowed: this scenario's episodes are not the lender's
             raise ConfigError("out", f"scenario {scenario.name!r} on the default arm borrows "
                               f"the shipped, read-only weights {shipped.name} of scenario "
