@@ -19,7 +19,10 @@ Kernels:
   active rows, when the unconstrained minimiser is infeasible; the caller's ProxQP takes over
   when it does not converge.
 - :func:`control_step` — the fused step on the nominal model: the velocity filter,
-  :func:`estimate` and :func:`mpc_step` in one call.
+  :func:`estimate` and :func:`mpc_step` in one call; :func:`control_step_into` the same, its
+  results written into the recorder's row of the step by :func:`record_step` (the command, the
+  own command, the failure flag, the estimate, the flags, the QP's iterations and solver, the
+  run's counters), u(k−1) advanced in place.
 - :func:`polish` — the exact minimiser on ProxQP's active set after a ProxQP solve
   (:meth:`ama_pin.control.mpc_qp.QPWorkspace._polish`'s rounds and KKT solves), and
   :func:`active_set`, the rounds themselves.
@@ -541,6 +544,84 @@ def control_step(q, dq_meas, vel_gain, dq_filt, u_prev, has_est, x_now, x_prev, 
                     starts, ends, cmat, n_torque, du_max, u_max, at_limit, ws, y, fy, err,
                     hess, grad, lower, upper, chol, v, tau, tau_raw, du_at, u_at, sign, idx, kkt,
                     piv, sol, tol, rounds)
+
+
+def record_step(k, ok, iters, solver, has_est, tau, tau_raw, du_at, u_at, est_out, u_prev,
+                rows_f, rows_b, rows_i, counts):
+    """Step k's results into row k of the recorder's blocks and the run's counters; then
+    u(k−1) ← τ for the next step (the Python step's ``ControlOutput`` and ``ControlStats.count``).
+
+    Args:
+        ok, iters, solver: whether the QP gave a usable answer, its iterations, how it was
+            solved (0 no QP, 1 the warm active set, 2 ProxQP).
+        has_est: whether ``est_out`` (4, 3) (f̂, Ŵᵀh(x), d̂, f0_meas) goes into the row.
+        tau, tau_raw, du_at, u_at: the step's command, own command, on-the-limit flags.
+        u_prev: (3,) u(k−1), overwritten with τ.
+        rows_f: (N, 6 [+ 12]) τ, the own command (τ when not ``ok``: the held torque) [, the
+            estimate's rows]; rows_b: (N, 7) failed, Δu flags, u flags; rows_i: (N, 4)
+            iterations, solver, failed QPs and limited steps so far.
+        counts: (7,) ``ControlStats``'s counters (steps, failures, Δu and u joint-steps on the
+            limit, limited steps, active-set steps, ProxQP steps), updated.
+    """
+    n_du = 0
+    n_u = 0
+    for i in range(3):
+        rows_f[k, i] = tau[i]
+        rows_f[k, 3 + i] = tau_raw[i] if ok else tau[i]
+        rows_b[k, 1 + i] = du_at[i]
+        rows_b[k, 4 + i] = u_at[i]
+        if du_at[i]:
+            n_du += 1
+        if u_at[i]:
+            n_u += 1
+        u_prev[i] = tau[i]
+    if has_est:
+        for r in range(4):
+            for i in range(3):
+                rows_f[k, 6 + 3 * r + i] = est_out[r, i]
+    rows_b[k, 0] = not ok
+    counts[0] += 1
+    if not ok:
+        counts[1] += 1
+    counts[2] += n_du
+    counts[3] += n_u
+    if n_du + n_u > 0:
+        counts[4] += 1
+    if solver == 1:
+        counts[5] += 1
+    elif solver == 2:
+        counts[6] += 1
+    rows_i[k, 0] = iters
+    rows_i[k, 1] = solver
+    rows_i[k, 2] = counts[1]
+    rows_i[k, 3] = counts[4]
+
+
+def control_step_into(k, q, dq_meas, start_max, vel_gain, dq_filt, u_prev, has_est, x_now,
+                      x_prev, est_dt, theta, has_theta, has_comp, centres, neg_inv_2b2, offset,
+                      scale, bias, weights, par, dob_est, est_out, frozen, has_s, m_diag, grav,
+                      s_mat, minv, dt, x_ref, q_sqrt, r_diag, starts, ends, cmat, n_torque,
+                      du_max, u_max, at_limit, ws, y, fy, err, hess, grad, lower, upper, chol, v,
+                      tau, tau_raw, du_at, u_at, sign, idx, kkt, piv, sol, tol, rounds, rows_f,
+                      rows_b, rows_i, counts):
+    """Step k of :func:`control_step` (its window starting at min(k + 1, ``start_max``)), its
+    results written into row k by :func:`record_step` when it needed no ProxQP (code 1 or 2);
+    returns the code (0: the caller solves the QP, then :func:`finish` and :func:`record_step`;
+    −1: row k lies outside the blocks, nothing computed or written).
+    """
+    if k < 0 or k >= rows_f.shape[0] or k >= rows_b.shape[0] or k >= rows_i.shape[0]:
+        return -1
+    start = min(k + 1, start_max)
+    code = control_step(q, dq_meas, vel_gain, dq_filt, u_prev, has_est, x_now, x_prev, est_dt,
+                        theta, has_theta, has_comp, centres, neg_inv_2b2, offset, scale, bias,
+                        weights, par, dob_est, est_out, frozen, has_s, m_diag, grav, s_mat, minv,
+                        dt, x_ref, start, q_sqrt, r_diag, starts, ends, cmat, n_torque, du_max,
+                        u_max, at_limit, ws, y, fy, err, hess, grad, lower, upper, chol, v, tau,
+                        tau_raw, du_at, u_at, sign, idx, kkt, piv, sol, tol, rounds)
+    if code == 1 or code == 2:
+        record_step(k, True, code - 1, code - 1, has_est, tau, tau_raw, du_at, u_at, est_out,
+                    u_prev, rows_f, rows_b, rows_i, counts)
+    return code
 
 
 def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, idx, kkt, piv,

@@ -43,10 +43,12 @@ JIT_OPTIONS = dict(nogil=True, error_model="numpy", fastmath={"reassoc", "contra
 rounding only; no nnan/ninf), numpy's error model (no Python exceptions on a division)."""
 
 _V, _M, _T, _I, _B = "f8[::1]", "f8[:,::1]", "f8[:,:,::1]", "i8[::1]", "b1[::1]"
+_BM, _IM = "b1[:,::1]", "i8[:,::1]"
 _EST = (f"{_V}, {_V}, f8, {_M}, b1, b1, {_M}, {_V}, {_V}, {_V}, b1, {_M}, {_V}, {_V}, {_M}")
 _MPC_TAIL = (f"{_M}, i8, {_V}, {_V}, {_I}, {_I}, {_M}, i8, f8, f8, f8, {_T}, {_T}, {_T}, "
              f"{_M}, {_M}, {_V}, {_V}, {_V}, {_M}, {_V}, {_V}, {_V}, {_B}, {_B}, "
              f"{_V}, {_I}, {_M}, {_I}, {_V}, f8, i8")
+_MPC_TAIL_NO_START = _MPC_TAIL.split(", ", 2)[2]     # x_ref and the window's start left out
 SIGNATURES = {
     "estimate": (f"void({_V}, {_V}, {_V}, {_V}, b1, {_V}, {_V}, f8, {_M}, b1, b1, {_M}, "
                  f"{_V}, {_V}, {_V}, b1, {_M}, {_V}, {_V}, {_M})"),
@@ -54,6 +56,11 @@ SIGNATURES = {
                  f"{_M}, f8, {_MPC_TAIL})"),
     "control_step": (f"i8({_V}, {_V}, f8, {_V}, {_V}, b1, {_EST}, b1, b1, {_V}, {_V}, "
                      f"{_M}, {_M}, f8, {_MPC_TAIL})"),
+    "record_step": (f"void(i8, b1, i8, i8, b1, {_V}, {_V}, {_B}, {_B}, {_M}, {_V}, {_M}, "
+                    f"{_BM}, {_IM}, {_I})"),
+    "control_step_into": (f"i8(i8, {_V}, {_V}, i8, f8, {_V}, {_V}, b1, {_EST}, b1, b1, {_V}, "
+                          f"{_V}, {_M}, {_M}, f8, {_M}, {_MPC_TAIL_NO_START}, {_M}, {_BM}, "
+                          f"{_IM}, {_I})"),
     "polish": (f"i8({_M}, {_V}, {_M}, {_V}, {_V}, {_V}, f8, f8, i8, {_V}, {_I}, {_M}, {_I}, "
                f"{_V}, {_V})"),
     "finish": f"void({_V}, b1, {_V}, f8, f8, f8, {_V}, {_V}, {_B}, {_B})",
@@ -63,7 +70,7 @@ SIGNATURES = {
 """numba signatures of the exported kernels (C-contiguous float64 arrays, int64 indices)."""
 
 HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "gram_tile", "gram_vec", "estimate",
-           "mpc_step")
+           "mpc_step", "control_step", "record_step")
 """Kernels that other kernels call: compiled first, so that the callers resolve them as compiled
 functions from the source module's globals."""
 

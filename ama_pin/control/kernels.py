@@ -52,7 +52,7 @@ KERNELS = ("auto", "python", "compiled")
 """The values of ``ControllerSettings.kernel``: "auto" is "compiled" where it can run."""
 
 _HELPERS = kernel_module.HELPERS
-_KERNELS = ("control_step", "polish", "state_estimate")
+_KERNELS = ("control_step_into", "polish", "state_estimate")
 
 
 def numba_available() -> bool:
@@ -414,6 +414,37 @@ class CompiledMPC:
         code = self._k.control_step(q, dq_meas, *head, u_prev, *mid, start, *tail)
         return self._after_kernel(code, u_prev)
 
+    def bind_rows(self, rows, u_prev, dq_filt, vel_gain, x_ref, start_max, counts):
+        """The fused step writing into the recorder's ``rows``
+        (:class:`~ama_pin.core.protocols.StepRows`, the layout of ``MPCController.row_layout``):
+        returns ``step_into(k, meas)``, which runs step k in one kernel call (the window from
+        min(k + 1, ``start_max``)) and writes its torque, own command, failure flag, estimate,
+        flags, iterations, solver and the counters so far into row k, the counters (``counts``,
+        ``ControlStats``'s) and u(k−1) (``u_prev``, advanced in place); a step the warm active
+        set leaves to ProxQP is solved here and written by the same kernel."""
+        has_est = self._est is not None
+        expected = {"floats": 6 + 12 * has_est, "flags": 7, "counts": 4}
+        for block, width in expected.items():
+            if getattr(rows, block).shape[1] != width:
+                raise ValueError(f"rows.{block} has {getattr(rows, block).shape[1]} columns; "
+                                 f"the compiled step writes {width}")
+        head, mid, tail = self._bind_fused(vel_gain, dq_filt, x_ref)
+        out = (rows.floats, rows.flags, rows.counts, counts)
+        args = (start_max, *head, u_prev, *mid, *tail, *out)
+        kernel, est_out = self._k.control_step_into, mid[15]
+        after = (has_est, self.tau, self.tau_raw, self.du_at, self.u_at, est_out, u_prev, *out)
+        record, solve, as_vector = self._k.record_step, self._solve_qp, np.ascontiguousarray
+
+        def step_into(k, meas):
+            code = kernel(k, as_vector(meas.q_rad, float), as_vector(meas.dq_rad_s, float), *args)
+            if code == 0:                       # the QP to ProxQP, then the same row
+                ok, iters = solve(u_prev)
+                record(k, ok, iters, SOLVER_PROXQP, *after)
+            elif code < 0:
+                raise IndexError(f"step {k} outside the {len(rows.floats)} rows bound")
+
+        return step_into
+
     def _bind_fused(self, vel_gain, dq_filt, x_ref) -> tuple:
         """The fixed arguments of :func:`control_step` of this run: (before u(k−1), between
         u(k−1) and the window's start, after it)."""
@@ -449,12 +480,18 @@ class CompiledMPC:
             return True, 0, SOLVER_NONE
         if code == 2:
             return True, 1, SOLVER_ACTIVE_SET
+        ok, iters = self._solve_qp(u_prev)
+        return ok, iters, SOLVER_PROXQP
+
+    def _solve_qp(self, u_prev):
+        """ProxQP (+ the compiled polish) on the QP in the buffers, then τ and the flags from its
+        answer; returns (ok, iterations)."""
         sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper, self._polish)
         if sol.ok and self._polisher.last_ok:        # the next step starts from this set
             self.sign[:] = self._polisher.sign
         self._k.finish(np.ascontiguousarray(sol.x, float), sol.ok, u_prev, self.du_max,
                        self.u_max, AT_LIMIT, self.tau, self.tau_raw, self.du_at, self.u_at)
-        return sol.ok, sol.iterations, SOLVER_PROXQP
+        return sol.ok, sol.iterations
 
 
 class _EmptyEstimate:

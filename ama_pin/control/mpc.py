@@ -11,11 +11,11 @@ returned is that command clipped into the limits. If the QP fails, the previous 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference
+from ama_pin.core.protocols import ControlOutput, Measurement, MovingReference, StepRows
 from ama_pin.control.base_feedforward import BaseFeedForward
 from ama_pin.control.estimation import UncertaintyEstimator
 from ama_pin.control.kernels import (SOLVER_ACTIVE_SET, SOLVER_NONE, SOLVER_PROXQP, CompiledMPC,
@@ -30,9 +30,9 @@ from ama_pin.core.protocols import JointReference
 
 
 
-@dataclass
 class ControlStats:
-    """Counters of one run (reset by ``reset``).
+    """Counters of one run (reset by ``reset``), held in one int64 array (:attr:`counts`, in the
+    order of :data:`FIELDS`) that the compiled step updates in place.
 
     Attributes:
         steps: control steps taken.
@@ -46,28 +46,43 @@ class ControlStats:
             the compiled step's when the warm active set did not converge).
     """
 
-    steps: int = 0
-    qp_failures: int = 0
-    du_limit_joint_steps: int = 0
-    u_limit_joint_steps: int = 0
-    limited_steps: int = 0
-    active_set_steps: int = 0
-    proxqp_steps: int = 0
+    FIELDS = ("steps", "qp_failures", "du_limit_joint_steps", "u_limit_joint_steps",
+              "limited_steps", "active_set_steps", "proxqp_steps")
+
+    def __init__(self):
+        self.counts = np.zeros(len(self.FIELDS), np.int64)
+
+    steps = property(lambda self: int(self.counts[0]))
+    qp_failures = property(lambda self: int(self.counts[1]))
+    du_limit_joint_steps = property(lambda self: int(self.counts[2]))
+    u_limit_joint_steps = property(lambda self: int(self.counts[3]))
+    limited_steps = property(lambda self: int(self.counts[4]))
+    active_set_steps = property(lambda self: int(self.counts[5]))
+    proxqp_steps = property(lambda self: int(self.counts[6]))
+
+    def __repr__(self) -> str:
+        return f"ControlStats({', '.join(f'{k}={v}' for k, v in self.as_dict().items())})"
+
+    def as_dict(self) -> dict:
+        """{counter: value}."""
+        return dict(zip(self.FIELDS, self.counts.tolist()))
 
     def count(self, du_at_limit: np.ndarray, u_at_limit: np.ndarray, failed: bool,
               solver: int = SOLVER_NONE) -> None:
         """Add one step (``solver``: how its QP was solved, :data:`~ama_pin.control.kernels`'s
         ``SOLVER_*``)."""
         n_du, n_u = sum(du_at_limit.tolist()), sum(u_at_limit.tolist())   # 3 flags: no numpy
-        self.steps += 1
-        self.qp_failures += int(failed)
+        c = self.counts.tolist()
+        c[0] += 1
+        c[1] += int(failed)
         if solver == SOLVER_ACTIVE_SET:
-            self.active_set_steps += 1
+            c[5] += 1
         elif solver == SOLVER_PROXQP:
-            self.proxqp_steps += 1
-        self.du_limit_joint_steps += n_du
-        self.u_limit_joint_steps += n_u
-        self.limited_steps += int(n_du + n_u > 0)
+            c[6] += 1
+        c[2] += n_du
+        c[3] += n_u
+        c[4] += int(n_du + n_u > 0)
+        self.counts[:] = c
 
     @property
     def slew_saturation_fraction(self) -> float:
@@ -138,6 +153,30 @@ class MPCController:
             self._compiled.reset()
         if self.estimator is not None:
             self.estimator.reset(meas.q_rad, meas.dq_rad_s, self._u_prev)
+
+    ESTIMATE_KEYS = ("f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm")
+    """The estimate's info keys (with an estimator), in the order of its rows."""
+
+    def row_layout(self) -> dict | None:
+        """The info layout of this run's rows (:class:`~ama_pin.core.protocols.StepRows`) when
+        every step runs fused (the compiled step on the nominal model, a fixed reference; the
+        base feed-forward then never acts: the loop gives the rows only to a run whose
+        measurements carry no base state), else None (:meth:`step` then)."""
+        if self._compiled is None or not self._compiled.fused or self._moving:
+            return None
+        vec3, flag3 = (float, (3,)), (bool, (3,))
+        keys = self.ESTIMATE_KEYS if self.estimator is not None else ()
+        return {**{key: vec3 for key in keys}, "du_at_limit": flag3, "u_at_limit": flag3,
+                **{key: (int, ()) for key in ("qp_iters", "qp_solver", "qp_failures",
+                                               "limited_steps")}}
+
+    def bind_rows(self, rows: StepRows) -> Callable[[int, Measurement], None]:
+        """The fused step writing into ``rows`` (laid out by :meth:`row_layout`): step k's
+        torque, own command, failure flag and info go into row k, the counters into
+        :attr:`stats`, with no object made per step (the numbers :meth:`step` returns)."""
+        n_p = self.settings.mpc.prediction_steps
+        return self._compiled.bind_rows(rows, self._u_prev, self._dq_filt, self._vel_gain,
+                                        self._x_ref, len(self._x_ref) - n_p, self.stats.counts)
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k from the measurement at t = k·T."""

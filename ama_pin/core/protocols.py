@@ -2,7 +2,8 @@
 
 - :class:`JointReference` — the upper layer's output, the lower layer's input.
 - :class:`Measurement` — what a backend measured at one control instant.
-- :class:`Controller` / :class:`ControlOutput` — state + reference in, joint torque out.
+- :class:`Controller` / :class:`ControlOutput` — state + reference in, joint torque out;
+  :class:`StepRows` — the recorder's arrays that a controller may write its steps into instead.
 - :class:`Backend` — what the control loop talks to, simulated or real.
 - :class:`BaseEstimate` — the drone base's pose, velocity and acceleration at a control instant (the
   estimate the controller and a moving reference use; ``Measurement.base``).
@@ -44,7 +45,7 @@ import numpy as np
 
 __all__ = ["JointReference", "Measurement", "ControlOutput", "Controller", "Backend",
            "QP_FAILURE_LIMIT_HARDWARE", "BaseEstimate", "PoseSample", "PoseSource",
-           "MovingReference"]
+           "MovingReference", "StepRows", "ROW_FLOATS", "ROW_FLAGS"]
 
 
 @dataclass(frozen=True)
@@ -236,6 +237,57 @@ class ControlOutput:
     tau_unclipped_nm: np.ndarray | None = None
 
 
+ROW_FLOATS = ("tau_cmd_nm", "tau_own_nm")
+"""The leading columns of :attr:`StepRows.floats`, three each: the torque the controller returned
+and its own command before its internal clip (``ControlOutput.tau_nm`` / ``tau_unclipped_nm``)."""
+ROW_FLAGS = ("qp_failed",)
+"""The leading column of :attr:`StepRows.flags` (``ControlOutput.qp_failed``)."""
+
+
+@dataclass(frozen=True)
+class StepRows:
+    """The recorder's preallocated arrays that a controller writes each step into, row k for
+    step k, in place of returning a :class:`ControlOutput` (``Controller.bind_rows``): three
+    blocks, one per element type, and where each info key lies in them.
+
+    Attributes:
+        floats: (N, F) float64: columns 0–2 the torque returned, 3–5 the controller's own
+            command [N·m] (:data:`ROW_FLOATS`), then the float info keys.
+        flags: (N, B) bool: column 0 ``qp_failed`` (:data:`ROW_FLAGS`), then the bool info keys.
+        counts: (N, I) int64: the integer info keys.
+        columns: {info key: (block name "floats" | "flags" | "counts", first column, shape of
+            one row's value: () or (w,))}, in the controller's order.
+    """
+
+    floats: np.ndarray
+    flags: np.ndarray
+    counts: np.ndarray
+    columns: dict
+
+    @classmethod
+    def allocate(cls, n_rows: int, layout: dict) -> "StepRows":
+        """Zeroed blocks of ``n_rows`` rows for ``layout`` ({info key: (dtype float | bool |
+        int, shape () or (w,))}, in order: each key's columns follow the previous key's of its
+        type)."""
+        width = {"floats": 3 * len(ROW_FLOATS), "flags": len(ROW_FLAGS), "counts": 0}
+        block_of = {float: "floats", bool: "flags", int: "counts"}
+        columns = {}
+        for key, (dtype, shape) in layout.items():
+            block = block_of[dtype]
+            columns[key] = (block, width[block], tuple(shape))
+            width[block] += int(np.prod(shape, dtype=int))
+        return cls(np.zeros((n_rows, width["floats"])), np.zeros((n_rows, width["flags"]), bool),
+                   np.zeros((n_rows, width["counts"]), np.int64), columns)
+
+    def info(self, n: int) -> dict:
+        """Each info key's first ``n`` rows (copies: (n,) or (n, w))."""
+        out = {}
+        for key, (block, first, shape) in self.columns.items():
+            arr = getattr(self, block)
+            out[key] = (arr[:n, first] if not shape else arr[:n, first:first + shape[0]]).copy()
+        return out
+
+
 @runtime_checkable
 class Controller(Protocol):
     """A joint-torque controller. ``reset`` once per run, then ``step`` every control period."""
@@ -247,6 +299,13 @@ class Controller(Protocol):
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for control step k (time k·dt) given the measurement at that instant."""
+
+    # Optional, for the loop's fast path (a controller without them is stepped by ``step``):
+    #   row_layout() -> dict | None: after ``reset``, the info layout of :meth:`StepRows.allocate`
+    #       when this run's every step can be written into rows, else None;
+    #   bind_rows(rows: StepRows) -> Callable[[int, Measurement], None]: the function that
+    #       writes step k's torque, own command, failure flag and info into row k of ``rows``
+    #       (the same numbers ``step`` would return), valid until the next ``reset`` or bind.
 
 
 @runtime_checkable

@@ -22,6 +22,7 @@ import numpy as np
 from ama_pin.core.errors import RunFailed, RunInterrupted, SafetyStop
 from ama_pin.core.protocols import (Backend, Controller, JointReference, Measurement,
                                     MovingReference)
+from ama_pin.records.recorder import Recorder
 from ama_pin.records.run_log import RunLog
 
 
@@ -43,122 +44,6 @@ def clamp(tau_nm: list, u_prev_nm: list, u_max_nm: list, du_max_nm: list) -> lis
     floats [N·m]): ``np.clip(np.clip(tau, u_prev − Δu_max, u_prev + Δu_max), −u_max, u_max)``."""
     return [min(max(min(max(t, p - d), p + d), -m), m)
             for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm)]
-
-
-_ROWS = ("t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
-         "wrist_world_true_m", "base_pose_true", "base_pose_est", "tau_cmd_nm", "tau_sent_nm",
-         "qp_failed", "violation", "step_time_s", "tau_own_nm", "clipped")
-"""The log's time series, in the order :meth:`_Recorder.add` writes them."""
-_BOOL_ROWS = ("qp_failed", "violation", "clipped")
-_NOT_STACKED = ("info", "status", "reason", "backend_stats", "tau_start_nm", "torque_limit_nm",
-                "slew_limit_nm", "wall_s")
-_NUMERIC = (int, float, np.ndarray, np.floating, bool)
-
-
-class _Recorder:
-    """Collects one row per step into arrays preallocated for ``n_steps`` rows (grown if a run
-    is longer) and hands them out as a :class:`RunLog`.
-
-    The rows' arrays are made at the first step, with its values' shapes; each later step writes
-    its values into them in one pass. The controller's ``info`` is written the same way while
-    its keys stay those of the step before; a numeric key is stacked only when every step
-    carries it (one missing, or first seen after step 0, and it is dropped)."""
-
-    def __init__(self, tau_start_nm=None, torque_limit_nm=None, slew_limit_nm=None,
-                 n_steps: int = 0):
-        self.extras = {"tau_start_nm": tau_start_nm, "torque_limit_nm": torque_limit_nm,
-                       "slew_limit_nm": slew_limit_nm}
-        self.extras = {k: np.array(v, float) for k, v in self.extras.items() if v is not None}
-        self.cap = max(min(int(n_steps), _FIRST_CAPACITY), 1)
-        self.n = 0
-        self.arrays: dict[str, np.ndarray] = {}
-        self.info: dict[str, np.ndarray | None] = {}
-        self._rows: list[np.ndarray] = []
-        self._info_keys: tuple = ()
-        self._info_rows: list[np.ndarray | None] = []
-        self.t0 = time.perf_counter()
-
-    def _grow(self) -> None:
-        """Twice the rows for every array."""
-        def grown(arr):
-            out = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
-            out[:len(arr)] = arr
-            return out
-        self.cap *= 2
-        self.arrays = {k: grown(a) for k, a in self.arrays.items()}
-        self.info = {k: None if a is None else grown(a) for k, a in self.info.items()}
-        self._rows = [self.arrays[k] for k in _ROWS]
-        self._info_rows = [self.info.get(k) for k in self._info_keys]
-
-    def _add_info(self, info: dict) -> None:
-        """The general path: keys new, missing or reordered since the step before."""
-        n, store = self.n, self.info
-        for key, value in info.items():
-            if not isinstance(value, _NUMERIC) or (key in store and store[key] is None):
-                continue
-            if key not in store:
-                if n:                          # appeared late: not stacked
-                    store[key] = None
-                    continue
-                value = np.asarray(value)
-                store[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
-            store[key][n] = value
-        for key, arr in store.items():         # a key missing on this step is not stacked
-            if arr is not None and key not in info:
-                store[key] = None
-        self._info_keys = tuple(info)
-        self._info_rows = [store.get(k) for k in self._info_keys]
-
-    def add(self, meas: Measurement, tau_cmd, tau_sent, qp_failed, violation, dt, info,
-            tau_own=None, clipped=False) -> None:
-        truth = meas.truth
-        values = (meas.t_s, meas.q_rad, meas.dq_rad_s, truth.get("q_rad", meas.q_rad),
-                  truth.get("dq_rad_s", meas.dq_rad_s), truth.get("wrist_m", _NAN3),
-                  truth.get("wrist_world_m", _NAN3), truth.get("base_pose", _NAN7),
-                  _NAN7 if meas.base is None else meas.base.pose, tau_cmd, tau_sent, qp_failed,
-                  violation, dt, tau_cmd if tau_own is None else tau_own, clipped)
-        n = self.n
-        if n == 0:
-            for key, value in zip(_ROWS, values):
-                value = np.asarray(value, dtype=bool if key in _BOOL_ROWS else float)
-                self.arrays[key] = np.zeros((self.cap,) + value.shape, dtype=value.dtype)
-            self._rows = [self.arrays[k] for k in _ROWS]
-        elif n >= self.cap:
-            self._grow()
-        for arr, value in zip(self._rows, values):
-            arr[n] = value
-        if n and tuple(info) == self._info_keys:
-            for arr, value in zip(self._info_rows, info.values()):
-                if arr is not None and isinstance(value, _NUMERIC):
-                    arr[n] = value
-        else:
-            self._add_info(info)
-        self.n = n + 1
-
-    def log(self, status: str, reason: str, stats: dict) -> RunLog:
-        empty = {"t_s": (0,), "step_time_s": (0,), **{k: (0,) for k in _BOOL_ROWS},
-                 "base_pose_true": (0, 7), "base_pose_est": (0, 7)}
-        n = self.n
-        arrays = {}
-        for key in RunLog.__dataclass_fields__:
-            if key in _NOT_STACKED:
-                continue
-            if key in self.arrays:
-                arrays[key] = self.arrays[key][:n].copy()
-            else:
-                arrays[key] = np.zeros(empty.get(key, (0, 3)),
-                                       dtype=bool if key in _BOOL_ROWS else float)
-        info = {k: v[:n].copy() for k, v in self.info.items() if v is not None}
-        return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
-                      **self.extras, wall_s=time.perf_counter() - self.t0)
-
-
-_FIRST_CAPACITY = 4096
-"""Rows allocated at the first step (a longer run doubles them as it goes)."""
-_NAN3 = np.full(3, np.nan)
-_NAN3.setflags(write=False)
-_NAN7 = np.full(7, np.nan)
-_NAN7.setflags(write=False)
 
 
 def run_closed_loop(
@@ -204,7 +89,7 @@ def run_closed_loop(
     u_max = np.asarray(torque_limit_nm, float)
     du_max = np.asarray(slew_limit_nm, float)
     u_prev = np.clip(np.asarray(tau_prev_nm, float), -u_max, u_max)
-    rec = _Recorder(u_prev, u_max, du_max, len(reference))
+    rec = Recorder(u_prev, u_max, du_max, len(reference))
     # the per-step checks and clamps on Python floats (3 joints: cheaper than numpy calls)
     u_max_l, du_max_l, prev = u_max.tolist(), du_max.tolist(), u_prev.tolist()
     isfinite = math.isfinite
@@ -216,26 +101,45 @@ def run_closed_loop(
                 reference.update(0, base_tracker.at(0.0))
         meas = backend.start(reference.q_rad[0], u_prev)
         controller.reset(reference, meas, u_prev.copy())
+        # the fast path: a controller that writes its steps into the recorder's rows (only when
+        # no measurement carries a base state: the controller's layout then holds every step)
+        layout = getattr(controller, "row_layout", None)
+        layout = layout() if layout is not None and base_tracker is None else None
+        step_into = None if layout is None else controller.bind_rows(rec.hold_rows(layout))
         for k in range(len(reference)):
             if base_tracker is not None:
                 meas = replace(meas, base=base_tracker.at(meas.t_s))
                 if moving:
                     reference.update(k, meas.base)
-            t0 = time.perf_counter()
-            out = controller.step(k, meas)
-            dt = time.perf_counter() - t0
-            tau_cmd = np.asarray(out.tau_nm, float)
-            cmd = tau_cmd.tolist()
+            if step_into is not None:
+                if k == rec.cap:                # the rows grow: the controller is bound again
+                    rec.grow()
+                    step_into = controller.bind_rows(rec.rows)
+                t0 = time.perf_counter()
+                step_into(k, meas)
+                dt = time.perf_counter() - t0
+                row = rec.rows.floats[k]
+                cmd, own = row[0:3].tolist(), row[3:6].tolist()
+                out = None
+            else:
+                t0 = time.perf_counter()
+                out = controller.step(k, meas)
+                dt = time.perf_counter() - t0
+                tau_cmd = np.asarray(out.tau_nm, float)
+                cmd = tau_cmd.tolist()
+                tau_own = (tau_cmd if out.tau_unclipped_nm is None
+                           else np.asarray(out.tau_unclipped_nm, float))
+                own = cmd if out.tau_unclipped_nm is None else tau_own.tolist()
             if not all(map(isfinite, cmd)):
-                raise RunFailed(f"controller returned a non-finite torque {tau_cmd} at step {k}")
-            own = out.tau_unclipped_nm
-            tau_own = tau_cmd if own is None else np.asarray(own, float)
-            violation = outside_limits(cmd if own is None else tau_own.tolist(), prev, u_max_l,
-                                       du_max_l)
+                raise RunFailed(f"controller returned a non-finite torque {cmd} at step {k}")
+            violation = outside_limits(own, prev, u_max_l, du_max_l)
             sent = clamp(cmd, prev, u_max_l, du_max_l)
             tau_sent = np.array(sent)
-            rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info, tau_own,
-                    sent != cmd)
+            if out is None:
+                rec.add_sent(meas, tau_sent, violation, dt, sent != cmd)
+            else:
+                rec.add(meas, tau_cmd, tau_sent, out.qp_failed, violation, dt, out.info,
+                        tau_own, sent != cmd)
             rec_meas, meas = meas, backend.step(tau_sent)
             prev = sent
             if observer is not None:

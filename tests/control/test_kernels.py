@@ -366,3 +366,88 @@ def test_a_new_build_prunes_the_other_keys_modules(monkeypatch, tmp_path):
         [key, f"{key}.lock", "1" * 16, f"{'1' * 16}.lock", "notes.txt"])
     assert kernel_module.prune_modules() == [tmp_path / ("1" * 16)]   # the lock released
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([key, f"{key}.lock", "notes.txt"])
+
+
+def _fused_run(arm, scenario, settings, comp, rows: bool, warm_rounds=None):
+    """One MPC + RBF run through the loop: the fused step writing into the recorder's rows, or
+    (``rows`` False) the same controller returning a ControlOutput per step; ``warm_rounds``
+    (not None) the warm active set's rounds (0: every constrained step to ProxQP)."""
+    ctl = make_controller("mpc+rbf", controller_dynamics(scenario, arm), arm, settings, comp)
+    if warm_rounds is not None:
+        ctl._compiled.warm_rounds = warm_rounds
+    if not rows:
+        ctl.row_layout = lambda: None
+    ref = make_reference(scenario, arm)
+    plant = make_plant(scenario, 0, arm)
+    u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
+    log = run_closed_loop(make_sim_backend(scenario, plant, 0), ctl, ref, u0,
+                          np.full(3, 10.0), np.full(3, 0.05))
+    return log, ctl
+
+
+@pytest.mark.parametrize("warm_rounds", [None, 0])
+def test_the_fused_step_writes_the_rows_it_would_return(arm, monkeypatch, warm_rounds):
+    """MPC + RBF on 2 s of `standard` (the fused step: the nominal model; most steps on a limit;
+    with ``warm_rounds`` 0 every constrained step goes to ProxQP and is written after it): the
+    rows the kernel writes (also across the
+    recorder's growth, rows bound again) hold exactly the torques, own commands, flags and info
+    of the per-step ControlOutputs; the counters agree with counts of the logged flags."""
+    from ama_pin.records import recorder
+
+    monkeypatch.setattr(recorder, "FIRST_CAPACITY", 48)     # 201 steps: grown three times
+    scenario = _shortened(load_scenario("standard"), 2.0)
+    settings = replace(controller_settings(scenario, arm), kernel="compiled")
+    comp = load_compensator(scenario.controller.compensator, arm)
+    runs = {rows: _fused_run(arm, scenario, settings, comp, rows, warm_rounds)
+            for rows in (True, False)}
+    (new, ctl), (old, _) = runs[True], runs[False]
+    assert ctl.row_layout() is not None and len(new) == scenario.n_steps
+    for key in ("tau_cmd_nm", "tau_own_nm", "tau_sent_nm", "qp_failed", "violation", "clipped"):
+        np.testing.assert_array_equal(getattr(new, key), getattr(old, key), err_msg=key)
+    assert list(new.info) == list(old.info)
+    # ProxQP's iteration count is not reproducible from run to run in one process (measured:
+    # the first run of a process differs from the later ones on 4 of 201 steps by one
+    # iteration, whichever path runs; its answer, polished, does not): compared elsewhere
+    by_proxqp = old.info["qp_solver"] == kernels.SOLVER_PROXQP
+    for key in old.info:
+        assert new.info[key].dtype == old.info[key].dtype, key
+        a, b = new.info[key], old.info[key]
+        if key == "qp_iters":
+            a, b = a[~by_proxqp], b[~by_proxqp]
+        np.testing.assert_array_equal(a, b, err_msg=key)
+    solver, info = new.info["qp_solver"], new.info
+    if warm_rounds == 0:
+        assert np.count_nonzero(solver == kernels.SOLVER_PROXQP) > 20
+    limited = np.any(info["du_at_limit"] | info["u_at_limit"], axis=1)
+    np.testing.assert_array_equal(info["limited_steps"], np.cumsum(limited))
+    np.testing.assert_array_equal(info["qp_failures"], np.cumsum(new.qp_failed))
+    s = ctl.stats
+    assert s.steps == len(new) and s.limited_steps == int(limited.sum()) > 0
+    assert s.du_limit_joint_steps == int(info["du_at_limit"].sum())
+    assert s.u_limit_joint_steps == int(info["u_at_limit"].sum())
+    assert s.active_set_steps == np.count_nonzero(solver == kernels.SOLVER_ACTIVE_SET)
+    assert s.proxqp_steps == np.count_nonzero(solver == kernels.SOLVER_PROXQP)
+
+
+def test_only_a_fused_run_on_a_fixed_reference_offers_rows(arm):
+    """The fused step offers rows; the Python step, another model (the base feed-forward's
+    Pinocchio linearisation), or a controller without an estimator's rows lay out what they
+    write (no estimate columns for plain MPC)."""
+    scenario = load_scenario("standard")
+    settings = controller_settings(scenario, arm)
+    comp = load_compensator("standard", arm)
+    ref = make_reference(scenario, arm)
+    plant = make_plant(scenario, 0, arm)
+    meas = make_sim_backend(scenario, plant, 0).start(ref.q_rad[0], np.zeros(3))
+
+    def layout(name, kernel, c=None):
+        ctl = make_controller(name, controller_dynamics(scenario, arm), arm,
+                              replace(settings, kernel=kernel), c)
+        ctl.reset(ref, meas, np.zeros(3))
+        return ctl.row_layout()
+
+    assert layout("mpc+rbf", "python", comp) is None
+    rbf = layout("mpc+rbf", "compiled", comp)
+    assert list(rbf)[:4] == ["f0_hat_nm", "f0_rbf_nm", "f0_dob_nm", "f0_meas_nm"]
+    plain = layout("mpc", "compiled")
+    assert "f0_hat_nm" not in plain and set(plain) == set(rbf) - set(list(rbf)[:4])

@@ -7,6 +7,7 @@ from ama_pin.core.protocols import ControlOutput
 from ama_pin.core.errors import RunFailed, SafetyStop
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.model.robot import load_arm
+from ama_pin.records import recorder
 from ama_pin.core.protocols import JointReference
 from ama_pin.sim.backend import SimBackend
 from ama_pin.sim.plant import Plant
@@ -168,7 +169,7 @@ def test_scalar_checks_equal_numpys_clip_and_comparisons():
     assert 200 < hits < 1800                       # both answers were exercised
 
 
-def test_info_is_stacked_only_for_keys_every_step_carries(backend):
+def test_info_is_stacked_only_for_keys_every_step_carries(backend, monkeypatch):
     """A numeric info key on every step is stacked row by row (its values in step order, also
     past the first allocation when the run is longer); one that is missing on some step, first
     appears late, or is not numeric, is not."""
@@ -183,13 +184,8 @@ def test_info_is_stacked_only_for_keys_every_step_carries(backend):
                 info = dict(reversed(list(info.items())))
             return ControlOutput(np.asarray(self.tau_prev, float), info=info)
 
-    import ama_pin.experiment.loop as loop_module
-    old = loop_module._FIRST_CAPACITY
-    loop_module._FIRST_CAPACITY = 4                  # the arrays grow during the run
-    try:
-        log = run_closed_loop(backend, _Info(None), _reference(12), np.zeros(3), **LIMITS)
-    finally:
-        loop_module._FIRST_CAPACITY = old
+    monkeypatch.setattr(recorder, "FIRST_CAPACITY", 4)      # the arrays grow during the run
+    log = run_closed_loop(backend, _Info(None), _reference(12), np.zeros(3), **LIMITS)
     assert set(log.info) == {"k", "vec"}
     np.testing.assert_array_equal(log.info["k"], np.arange(12))
     np.testing.assert_array_equal(log.info["vec"], np.repeat(np.arange(12.0)[:, None], 2, 1))
