@@ -19,6 +19,7 @@ import pytest
 pytest.importorskip("numba")
 
 from ama_pin.control import kernels
+from ama_pin.control.mpc import MPCController  # noqa: E402
 from ama_pin.control.ofmpc import OffsetFreeObserver  # noqa: E402
 from ama_pin.control.factory import CONTROLLERS, make_controller  # noqa: E402
 from ama_pin.core.errors import ConfigError  # noqa: E402
@@ -376,13 +377,22 @@ def _fused_run(arm, scenario, settings, comp, rows: bool, warm_rounds=None):
     if warm_rounds is not None:
         ctl._compiled.warm_rounds = warm_rounds
     if not rows:
-        ctl.row_layout = lambda: None
+        ctl.__class__ = _ReturningOutputs
     ref = make_reference(scenario, arm)
     plant = make_plant(scenario, 0, arm)
     u0 = start_torque(scenario, plant, ctl.dynamics, ref.q_rad[0])
     log = run_closed_loop(make_sim_backend(scenario, plant, 0), ctl, ref, u0,
                           np.full(3, 10.0), np.full(3, 0.05))
+    # which path ran: the per-step fused call binds its arguments at its first step
+    assert (ctl._compiled._fused_args is None) == rows
     return log, ctl
+
+
+class _ReturningOutputs(MPCController):
+    """The MPC without rows: the loop steps it through ``step`` (a ControlOutput per step)."""
+
+    def row_layout(self):
+        return None
 
 
 @pytest.mark.parametrize("warm_rounds", [None, 0])
@@ -392,9 +402,9 @@ def test_the_fused_step_writes_the_rows_it_would_return(arm, monkeypatch, warm_r
     rows the kernel writes (also across the
     recorder's growth, rows bound again) hold exactly the torques, own commands, flags and info
     of the per-step ControlOutputs; the counters agree with counts of the logged flags."""
-    from ama_pin.records import recorder
+    import ama_pin.experiment.loop as loop_module
 
-    monkeypatch.setattr(recorder, "FIRST_CAPACITY", 48)     # 201 steps: grown three times
+    monkeypatch.setattr(loop_module, "_FIRST_CAPACITY", 48)  # 201 steps: grown three times
     scenario = _shortened(load_scenario("standard"), 2.0)
     settings = replace(controller_settings(scenario, arm), kernel="compiled")
     comp = load_compensator(scenario.controller.compensator, arm)

@@ -7,7 +7,7 @@ from ama_pin.core.protocols import ControlOutput
 from ama_pin.core.errors import RunFailed, SafetyStop
 from ama_pin.experiment.loop import run_closed_loop
 from ama_pin.model.robot import load_arm
-from ama_pin.records import recorder
+import ama_pin.experiment.loop as loop_module
 from ama_pin.core.protocols import JointReference
 from ama_pin.sim.backend import SimBackend
 from ama_pin.sim.plant import Plant
@@ -184,7 +184,7 @@ def test_info_is_stacked_only_for_keys_every_step_carries(backend, monkeypatch):
                 info = dict(reversed(list(info.items())))
             return ControlOutput(np.asarray(self.tau_prev, float), info=info)
 
-    monkeypatch.setattr(recorder, "FIRST_CAPACITY", 4)      # the arrays grow during the run
+    monkeypatch.setattr(loop_module, "_FIRST_CAPACITY", 4)   # the arrays grow during the run
     log = run_closed_loop(backend, _Info(None), _reference(12), np.zeros(3), **LIMITS)
     assert set(log.info) == {"k", "vec"}
     np.testing.assert_array_equal(log.info["k"], np.arange(12))
