@@ -165,3 +165,54 @@ def test_a_rebuild_of_the_standard_compensator_is_the_shipped_file(tmp_path):
     written = sw.build(tmp_path, only=["standard"], quiet=True)
     assert [p.name for p in written] == [name]
     assert sw.compare(tmp_path, shipped_weights_path(name).parent, [name]) == {name: "identical"}
+
+
+def _at(period_s, duration_s=None):
+    from ama_pin.experiment.scenario import load_scenario
+
+    s = dataclasses.replace(load_scenario("standard"), control_period_s=period_s)
+    if duration_s is not None:
+        s = dataclasses.replace(s, reference=dataclasses.replace(s.reference,
+                                                                 duration_s=duration_s))
+    return s
+
+
+@pytest.mark.parametrize("period_s, name", [(0.002, "compensator_standard-500hz.npz"),
+                                            (0.001, "compensator_standard-1000hz.npz")])
+def test_the_rate_variants_serve_the_standard_scenario_at_their_period(period_s, name):
+    """The 500 Hz and 1 kHz files ship, are trained on the standard scenario at that control
+    period (their key's scenario hash is that scenario's), and serve it there — not at the
+    scenario's own period nor at another one (200 Hz: trained on first use)."""
+    from ama_pin.core.cache import ArtifactKey, read_key
+    from ama_pin.experiment.compensators import compensator_key, shipped_compensator_path
+    from ama_pin.experiment.scenario import scenario_hash, training_scenario
+    from ama_pin.experiment.setup import resolve_settings
+    from ama_pin.model.robot import load_arm
+
+    assert name in sw.shipped_files()
+    arm, path = load_arm(), shipped_weights_path(name)
+    stored = dict(ArtifactKey.from_dict(read_key(path)).hashes)
+    assert stored["scenario"] == scenario_hash(training_scenario(_at(period_s)))
+    for period, served in ((period_s, path), (0.01, shipped_weights_path(
+            "compensator_standard.npz")), (0.005, None)):
+        s = _at(period)
+        key = compensator_key(s, arm, resolve_settings(s, arm, kernel="compiled"))
+        assert shipped_compensator_path(key, s, arm) == served, period
+    meta = _meta(name)
+    assert meta["fit"]["n_samples"] > 0.9 * len(DEFAULT_TRAINING_SEEDS) * 5.0 / period_s
+
+
+def test_a_rate_variant_is_trained_at_its_period(tmp_path):
+    """``--only standard-500hz`` (the shortened recipe) trains the standard scenario at 500 Hz:
+    the file's key is that scenario's, its fit has the 500 Hz steps' samples."""
+    from ama_pin.core.cache import ArtifactKey, read_key
+    from ama_pin.experiment.scenario import scenario_hash, training_scenario
+
+    written = sw.build(tmp_path, QUICK, only=["standard-500hz"], quiet=True)
+    assert [p.name for p in written] == ["compensator_standard-500hz.npz"]
+    stored = dict(ArtifactKey.from_dict(read_key(written[0])).hashes)
+    assert stored["scenario"] == scenario_hash(training_scenario(_at(0.002, QUICK.duration_s)))
+    with np.load(written[0]) as z:
+        fit = json.loads(str(z["meta_json"]))["fit"]
+    # 2 seeds × 0.5 s at 500 Hz in the last window (2 rounds): ~2 × 2 × 250 samples
+    assert 0.8 * 1000 <= fit["n_samples"] <= 1010
