@@ -234,9 +234,7 @@ class MPCController:
         if info is None:
             info = self._fused_info = {}
             if self.estimator is not None:
-                est = self.estimator._out
-                info.update({"f0_hat_nm": est[0], "f0_rbf_nm": est[1], "f0_dob_nm": est[2],
-                             "f0_meas_nm": est[3]})
+                info.update(zip(self.ESTIMATE_KEYS, self.estimator._out))
             info.update({"du_at_limit": c.du_at, "u_at_limit": c.u_at})
         tau = c.tau.copy()
         tau_own = c.tau_raw.copy() if ok else tau.copy()   # failed: the held torque (as Python)
