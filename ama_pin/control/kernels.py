@@ -415,13 +415,15 @@ class CompiledMPC:
         return self._after_kernel(code, u_prev)
 
     def bind_rows(self, rows, u_prev, dq_filt, vel_gain, x_ref, start_max, counts):
-        """The fused step writing into the recorder's ``rows``
+        """The fused step bound to the recorder's ``rows``
         (:class:`~ama_pin.core.protocols.StepRows`, the layout of ``MPCController.row_layout``):
-        returns ``step_into(k, meas)``, which runs step k in one kernel call (the window from
-        min(k + 1, ``start_max``)) and writes its torque, own command, failure flag, estimate,
-        flags, iterations, solver and the counters so far into row k, the counters (``counts``,
-        ``ControlStats``'s) and u(k−1) (``u_prev``, advanced in place); a step the warm active
-        set leaves to ProxQP is solved here and written by the same kernel."""
+        returns (``kernel``, ``args``, ``fallback``). ``kernel(k, q, q̇, *args)`` runs step k in
+        one call (the window from min(k + 1, ``start_max``)) and writes its torque, own command,
+        failure flag, estimate, flags, iterations, solver and the counters so far into row k,
+        the counters (``counts``, ``ControlStats``'s) and u(k−1) (``u_prev``, advanced in
+        place); it returns a code ≤ 0 when it wrote nothing, and then ``fallback(k, code)``
+        finishes the step: a QP the warm active set left to ProxQP solved and written by the
+        same kernel (code 0), or an ``IndexError`` for a row outside the blocks (code −1)."""
         has_est = self._est is not None
         expected = {"floats": 6 + 12 * has_est, "flags": 7, "counts": 4}
         for block, width in expected.items():
@@ -431,19 +433,16 @@ class CompiledMPC:
         head, mid, tail = self._bind_fused(vel_gain, dq_filt, x_ref)
         out = (rows.floats, rows.flags, rows.counts, counts)
         args = (start_max, *head, u_prev, *mid, *tail, *out)
-        kernel, est_out = self._k.control_step_into, mid[15]
-        after = (has_est, self.tau, self.tau_raw, self.du_at, self.u_at, est_out, u_prev, *out)
-        record, solve, as_vector = self._k.record_step, self._solve_qp, np.ascontiguousarray
+        after = (has_est, self.tau, self.tau_raw, self.du_at, self.u_at, mid[15], u_prev, *out)
+        record, solve = self._k.record_step, self._solve_qp
 
-        def step_into(k, meas):
-            code = kernel(k, as_vector(meas.q_rad, float), as_vector(meas.dq_rad_s, float), *args)
-            if code == 0:                       # the QP to ProxQP, then the same row
-                ok, iters = solve(u_prev)
-                record(k, ok, iters, SOLVER_PROXQP, *after)
-            elif code < 0:
+        def fallback(k, code):
+            if code < 0:
                 raise IndexError(f"step {k} outside the {len(rows.floats)} rows bound")
+            ok, iters = solve(u_prev)
+            record(k, ok, iters, SOLVER_PROXQP, *after)
 
-        return step_into
+        return self._k.control_step_into, args, fallback
 
     def _bind_fused(self, vel_gain, dq_filt, x_ref) -> tuple:
         """The fixed arguments of :func:`control_step` of this run: (before u(k−1), between

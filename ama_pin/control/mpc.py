@@ -175,8 +175,17 @@ class MPCController:
         torque, own command, failure flag and info go into row k, the counters into
         :attr:`stats`, with no object made per step (the numbers :meth:`step` returns)."""
         n_p = self.settings.mpc.prediction_steps
-        return self._compiled.bind_rows(rows, self._u_prev, self._dq_filt, self._vel_gain,
-                                        self._x_ref, len(self._x_ref) - n_p, self.stats.counts)
+        kernel, args, fallback = self._compiled.bind_rows(
+            rows, self._u_prev, self._dq_filt, self._vel_gain, self._x_ref,
+            len(self._x_ref) - n_p, self.stats.counts)
+        as_vector = np.ascontiguousarray
+
+        def step_into(k: int, meas: Measurement) -> None:
+            code = kernel(k, as_vector(meas.q_rad, float), as_vector(meas.dq_rad_s, float), *args)
+            if code <= 0:                       # left to ProxQP (0), or outside the rows (−1)
+                fallback(k, code)
+
+        return step_into
 
     def step(self, k: int, meas: Measurement) -> ControlOutput:
         """Torque for step k from the measurement at t = k·T."""

@@ -71,11 +71,11 @@ def compensator_path(name: str, control_period_s: float | None = None) -> Path:
 
 
 def _own_shipped_path(scenario: Scenario) -> Path:
-    """The shipped file of built-in ``scenario.name`` at the scenario's control period (its
-    rate variant when that differs from the built-in's)."""
-    period = scenario.control_period_s
-    return compensator_path(scenario.name, None if period == load_scenario(
-        scenario.name).control_period_s else period)
+    """The shipped file of built-in ``scenario.name`` at the scenario's control period: its
+    rate variant when one ships for that period, else its own file (which of them serves the
+    scenario, if any, its key's scenario hash decides)."""
+    variant = compensator_path(scenario.name, scenario.control_period_s)
+    return variant if variant.is_file() else compensator_path(scenario.name)
 
 
 def load_compensator(name: str, arm: Arm) -> Compensator:
