@@ -52,7 +52,7 @@ KERNELS = ("auto", "python", "compiled")
 """The values of ``ControllerSettings.kernel``: "auto" is "compiled" where it can run."""
 
 _HELPERS = kernel_module.HELPERS
-_KERNELS = ("control_step", "polish", "state_estimate")
+_KERNELS = ("control_step_into", "polish", "state_estimate")
 
 
 def numba_available() -> bool:
@@ -414,6 +414,36 @@ class CompiledMPC:
         code = self._k.control_step(q, dq_meas, *head, u_prev, *mid, start, *tail)
         return self._after_kernel(code, u_prev)
 
+    def bind_rows(self, rows, u_prev, dq_filt, vel_gain, x_ref, start_max, counts):
+        """The fused step bound to the recorder's ``rows``
+        (:class:`~ama_pin.core.protocols.StepRows`, the layout of ``MPCController.row_layout``):
+        returns (``kernel``, ``args``, ``fallback``). ``kernel(k, q, q̇, *args)`` runs step k in
+        one call (the window from min(k + 1, ``start_max``)) and writes its torque, own command,
+        failure flag, estimate, flags, iterations, solver and the counters so far into row k,
+        the counters (``counts``, ``ControlStats``'s) and u(k−1) (``u_prev``, advanced in
+        place); it returns a code ≤ 0 when it wrote nothing, and then ``fallback(k, code)``
+        finishes the step: a QP the warm active set left to ProxQP solved and written by the
+        same kernel (code 0), or an ``IndexError`` for a row outside the blocks (code −1)."""
+        has_est = self._est is not None
+        expected = {"floats": 6 + 12 * has_est, "flags": 7, "counts": 4}
+        for block, width in expected.items():
+            if getattr(rows, block).shape[1] != width:
+                raise ValueError(f"rows.{block} has {getattr(rows, block).shape[1]} columns; "
+                                 f"the compiled step writes {width}")
+        head, mid, tail = self._bind_fused(vel_gain, dq_filt, x_ref)
+        out = (rows.floats, rows.flags, rows.counts, counts)
+        args = (start_max, *head, u_prev, *mid, *tail, *out)
+        after = (has_est, self.tau, self.tau_raw, self.du_at, self.u_at, mid[15], u_prev, *out)
+        record, solve = self._k.record_step, self._solve_qp
+
+        def fallback(k, code):
+            if code < 0:
+                raise IndexError(f"step {k} outside the {len(rows.floats)} rows bound")
+            ok, iters = solve(u_prev)
+            record(k, ok, iters, SOLVER_PROXQP, *after)
+
+        return self._k.control_step_into, args, fallback
+
     def _bind_fused(self, vel_gain, dq_filt, x_ref) -> tuple:
         """The fixed arguments of :func:`control_step` of this run: (before u(k−1), between
         u(k−1) and the window's start, after it)."""
@@ -449,12 +479,18 @@ class CompiledMPC:
             return True, 0, SOLVER_NONE
         if code == 2:
             return True, 1, SOLVER_ACTIVE_SET
+        ok, iters = self._solve_qp(u_prev)
+        return ok, iters, SOLVER_PROXQP
+
+    def _solve_qp(self, u_prev):
+        """ProxQP (+ the compiled polish) on the QP in the buffers, then τ and the flags from its
+        answer; returns (ok, iterations)."""
         sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper, self._polish)
         if sol.ok and self._polisher.last_ok:        # the next step starts from this set
             self.sign[:] = self._polisher.sign
         self._k.finish(np.ascontiguousarray(sol.x, float), sol.ok, u_prev, self.du_max,
                        self.u_max, AT_LIMIT, self.tau, self.tau_raw, self.du_at, self.u_at)
-        return sol.ok, sol.iterations, SOLVER_PROXQP
+        return sol.ok, sol.iterations
 
 
 class _EmptyEstimate:
