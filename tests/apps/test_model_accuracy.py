@@ -62,5 +62,7 @@ def test_resume_reruns_nothing(quick_out):
     """A second --resume run of Q2 takes every run from runs.jsonl and runs none."""
     _run("--quick", "--resume", "--only", "q2", "--out", str(quick_out))
     results = json.loads((quick_out / "results.json").read_text())
-    assert results["q2"]["sweep"]["n_run"] == 0
-    assert results["q2"]["sweep"]["n_reused"] == len(results["q2"]["rows"])
+    q2 = results["q2"]
+    assert q2["sweep"]["n_run"] == 0
+    # every row's runs on both engines (ours and MuJoCo's columns), each seed once
+    assert q2["sweep"]["n_reused"] == q2["sweep"]["n_jobs"] == 2 * len(q2["rows"]) * q2["n_seeds"]

@@ -60,15 +60,16 @@ class Line:
                 and text in self.lines
 
 
-def _bus(tmp_path, safety: dict | None = None):
-    """A motors file on a fresh udp_multicast group (``safety``: keys added to its [safety]
-    table), and the environment giving its port."""
+def _bus(tmp_path, safety: dict | None = None, safety_added: dict | None = None):
+    """A motors file on a fresh udp_multicast group (``safety``: keys of its [safety] table set,
+    ``safety_added``: keys the shipped table lacks), and the environment giving its port."""
     group = f"239.{random.randint(1, 254)}.{random.randint(1, 254)}.{random.randint(1, 254)}"
     # two processes on a shared machine: a 4 ms reply window (real motors: 0.2–1 ms)
     path = edited_toml(DEFAULT_MOTORS, {"bus.interface": "udp_multicast", "bus.channel": group,
-                                        "safety.reply_timeout_s": 0.004},
+                                        "safety.reply_timeout_s": 0.004,
+                                        **{f"safety.{k}": v for k, v in (safety or {}).items()}},
                        tmp_path / "motors.toml",
-                       added={f"safety.{k}": v for k, v in (safety or {}).items()})
+                       added={f"safety.{k}": v for k, v in (safety_added or {}).items()})
     env = {**os.environ, "PYTHONPATH": str(REPO),
            "CAN_CONFIG": json.dumps({"port": random.randint(40000, 60000)})}
     return path, group, env
@@ -123,7 +124,8 @@ def _no_lock_files_left(monkeypatch, tmp_path):
 def test_sigkilled_host_leaves_no_motor_under_torque(tmp_path, check_registers):
     """SIGKILL the host 10 cycles after enable: every motor was still enabled (nobody disabled
     it), its watchdog was armed at ≤ 100 ms and disabled it after the host's last frame."""
-    motors, group, env = _bus(tmp_path, None if check_registers else {"check_registers": False})
+    motors, group, env = _bus(tmp_path, safety_added=None if check_registers
+                              else {"check_registers": False})
     scenario, q0 = _scenario(tmp_path, duration_s=2.0)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0)
     try:
@@ -152,7 +154,7 @@ def _stall_attempt(tmp_path):
     """One host SIGSTOPped for 300 ms: (exit status, stderr, the open model's events, SIGCONT's
     wall time [s])."""
     tmp_path.mkdir(parents=True, exist_ok=True)
-    motors, group, env = _bus(tmp_path, {"motor_timeout_s": 0.5})
+    motors, group, env = _bus(tmp_path, safety_added={"motor_timeout_s": 0.5})
     scenario, q0 = _scenario(tmp_path, duration_s=2.0)
     model, lines, host, events_path = _start(tmp_path, motors, group, env, scenario, q0)
     try:
