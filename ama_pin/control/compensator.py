@@ -281,11 +281,12 @@ def training_set(logs, nominal: Dynamics, dt_s: float | None = None,
         k = np.arange(w, len(q) - w)
         if positions_only:
             slope, curvature, weights = quadratic_fit_kernels(w)
-            span = np.arange(-w, w + 1)
+            rows = k[:, None] + np.arange(-w, w + 1)[None, :]   # the samples of each fit
+            q_win = q[rows]
             dq = np.zeros_like(q)
-            dq[k] = np.einsum("i,kij->kj", slope, q[k[:, None] + span[None, :]]) / dt
-            ddq = np.einsum("i,kij->kj", curvature, q[k[:, None] + span[None, :]]) / (dt * dt)
-            tau_bar = np.einsum("i,kij->kj", weights, tau[k[:, None] + span[None, :-1]])
+            dq[k] = np.einsum("i,kij->kj", slope, q_win) / dt
+            ddq = np.einsum("i,kij->kj", curvature, q_win) / (dt * dt)
+            tau_bar = np.einsum("i,kij->kj", weights, tau[rows[:, :-1]])
         else:
             ddq = (dq[k + w] - dq[k - w]) / (2 * w * dt)
             csum = np.vstack([np.zeros(3), np.cumsum(tau, axis=0)])

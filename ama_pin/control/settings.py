@@ -146,12 +146,13 @@ class CompensatedMPCSettings:
         online_gain: the RBF's NLMS step γ (0 = frozen).
     """
 
-    prediction_steps: int = 60
-    move_blocks: tuple[int, ...] = (5, 5, 5, 5, 10, 10, 20)
-    weight_q: tuple[float, float, float] = (1.0e6, 1.0e6, 1.0e6)
-    weight_dq: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
-    weight_du: tuple[float, float, float] = (1.0e2, 1.0e2, 1.0e2)
-    online_gain: float = 0.2
+    # untuned, the shared (the paper's) values
+    prediction_steps: int = MPCSettings.prediction_steps
+    move_blocks: tuple[int, ...] = MPCSettings.move_blocks
+    weight_q: tuple[float, float, float] = MPCSettings.weight_q
+    weight_dq: tuple[float, float, float] = MPCSettings.weight_dq
+    weight_du: tuple[float, float, float] = MPCSettings.weight_du
+    online_gain: float = CompensatorSettings.online_gain
 
 
 @dataclass(frozen=True)
@@ -178,7 +179,7 @@ class CompensatedCTCSettings:
 
     alpha_rad_s: float = 15.0
     velocity_filter_hz: float = 20.0
-    online_gain: float = 0.2
+    online_gain: float = CompensatorSettings.online_gain
 
 
 @dataclass(frozen=True)

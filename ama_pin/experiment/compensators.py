@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Callable
 
 from ama_pin.control.bootstrap import bootstrap_settings
-from ama_pin.control.compensator import Compensator, fit_compensator
+from ama_pin.control.compensator import POSITION_FIT_HALF_WIDTH_S, Compensator, fit_compensator
 from ama_pin.control.settings import ControllerSettings, shared_run_settings
 from ama_pin.core.cache import ArtifactKey, ArtifactStore, read_key, sha256_of
 from ama_pin.core.errors import ConfigError, MissingLearnedPart, WeightsMismatch
@@ -57,7 +57,7 @@ __all__ = ["compensator_path", "load_compensator", "settings_sha256", "compensat
            "shipped_compensator_path", "borrows_shipped", "find_compensator", "MEASURED_SEEDS",
            "DEFAULT_TRAINING_SEEDS", "DEFAULT_ROUNDS", "DEFAULT_WINDOW", "TrainingReport",
            "check_training_seeds", "train_compensator", "ensure_compensator", "training_source",
-           "FIRST_USE_RECIPE"]
+           "FIRST_USE_RECIPE", "fits_positions", "DIFFERENCED_VELOCITY_FIT"]
 
 
 
@@ -112,10 +112,18 @@ Python one does, and the compensator's training runs only the MPCs with and with
 run settings), so their tuning leaves every compensator's key alone."""
 
 
-DIFFERENCED_VELOCITY_FIT = "q̇ and q̈ from a quadratic fit of the positions over ±0.1 s"
-"""How a compensator trained on a differenced velocity (``[sensor] velocity = "difference"``) is
-fitted; its name is part of such a compensator's key, so that weights fitted otherwise (from the
-difference of Δq/T) are never found for it. Change the text when that fit changes."""
+DIFFERENCED_VELOCITY_FIT = ("q̇ and q̈ from a quadratic fit of the positions over "
+                            f"±{POSITION_FIT_HALF_WIDTH_S:g} s")
+"""How a compensator trained on a differenced velocity (:func:`fits_positions`) is fitted
+(:func:`~ama_pin.control.compensator.training_set` with ``positions_only``); its name is part of
+such a compensator's key, so that weights fitted otherwise (from the difference of Δq/T) are
+never found for it. Change the text when that fit changes."""
+
+
+def fits_positions(scenario: Scenario) -> bool:
+    """Whether the compensator of ``scenario`` is fitted from the positions alone: its sensor's
+    velocity is the encoder's difference (``[sensor] velocity = "difference"``)."""
+    return scenario.sensor.velocity == "difference"
 
 
 def settings_sha256(settings) -> str:
@@ -143,8 +151,7 @@ def compensator_key(scenario: Scenario, arm: Arm, settings: ControllerSettings) 
         online = resolve_settings(view, arm).compensator.online_gain
         settings = dataclasses.replace(settings, compensator=dataclasses.replace(
             settings.compensator, online_gain=online))
-    fit = ((("fit", sha256_of(DIFFERENCED_VELOCITY_FIT)),)
-           if view.sensor.velocity == "difference" else ())
+    fit = (("fit", sha256_of(DIFFERENCED_VELOCITY_FIT)),) if fits_positions(view) else ()
     return ArtifactKey("compensator", (("arm", arm.description.content_sha256),
                                        ("scenario", scenario_hash(view)),
                                        ("settings", settings_sha256(settings))) + fit)
@@ -359,7 +366,7 @@ def train_compensator(name: str | Path = "standard", seeds=DEFAULT_TRAINING_SEED
                                    meta={**meta, "training_seeds": list(seeds), "rounds": r,
                                          "window": window},
                                    dt_s=scenario.control_period_s,
-                                   positions_only=scenario.sensor.velocity == "difference")
+                                   positions_only=fits_positions(scenario))
     path = None
     if save:
         path = comp.save(out) if out is not None else (store or ArtifactStore()).save(key, comp.save)

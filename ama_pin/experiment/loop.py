@@ -209,9 +209,8 @@ class _Recorder:
             else:
                 arrays[key] = np.zeros(empty.get(key, (0, 3)),
                                        dtype=bool if key in _BOOL_ROWS else float)
-        info = {k: v[:n].copy() for k, v in self.info.items() if v is not None}
-        if self.rows is not None:
-            info = self.rows.info(n)
+        info = (self.rows.info(n) if self.rows is not None else
+                {k: v[:n].copy() for k, v in self.info.items() if v is not None})
         return RunLog(**arrays, info=info, status=status, reason=reason, backend_stats=stats,
                       **self.extras, wall_s=time.perf_counter() - self.t0)
 
