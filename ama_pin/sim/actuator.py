@@ -59,6 +59,8 @@ class Actuator:
         if self._rest_s < 1e-12 * control_period_s:
             self._rest_s = 0.0
         self._queue: deque = deque()
+        self._direct = (self._whole == 0 and self._rest_s == 0.0 and self.lag_s == 0.0
+                        and self.ripple_fraction == 0.0)
 
     def reset(self, tau_hold_nm: np.ndarray) -> None:
         """Start with the motors holding ``tau_hold_nm`` (the commands before the first)."""
@@ -70,6 +72,8 @@ class Actuator:
         """The torques the joints see over the period that starts with command ``tau_cmd_nm``,
         as (torque (3,) [N·m], duration [s]) pieces in time order; ``q_rad`` (3,) [rad], the
         joint angles at the start of the period, sets the ripple (needed only with one)."""
+        if self._direct:            # no delay, no lag, no ripple: the command, scaled
+            return [(self.gain * np.array(tau_cmd_nm, float), self.period_s)]
         pieces = self._pieces(tau_cmd_nm)
         if self.ripple_fraction == 0.0:
             return pieces

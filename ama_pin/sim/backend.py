@@ -31,6 +31,19 @@ class EncoderNoise:
     dq_sigma_rad_s: float = 0.0
 
 
+def _clamp(tau_nm: list, limits: tuple[list, list]) -> tuple[int, list]:
+    """(how many of ``tau_nm`` exceed their limit by more than 1e-9 N·m, ``tau_nm`` clamped to
+    ±limit) on Python floats; ``limits`` = (limit, limit + 1e-9) [N·m]. The numbers of
+    ``np.sum(np.abs(tau) > limit + 1e-9)`` and ``np.clip(tau, -limit, limit)`` (a NaN stays
+    NaN and is not counted)."""
+    over, out = 0, []
+    for t, m, m_tol in zip(tau_nm, *limits):
+        if abs(t) > m_tol:
+            over += 1
+        out.append(min(max(t, -m), m))
+    return over, out
+
+
 class SimBackend(Backend):
     """The simulated arm, stepped at the control period.
 
@@ -75,7 +88,7 @@ class SimBackend(Backend):
         self.noise = noise or EncoderNoise()
         self.seed = seed
         self.torque_limit_nm = (plant.arm.torque_limit_nm if torque_limit_nm is None
-                                else np.asarray(torque_limit_nm, float))
+                                else torque_limit_nm)
         self.sensor = sensor or IdealSensor()
         self._rng = np.random.default_rng(seed)
         self._noise_block = np.zeros((0, 2, plant.n))
@@ -89,11 +102,28 @@ class SimBackend(Backend):
         self.actuator = actuator or Actuator(self.control_period_s)
         self.start_velocity_rad_s: np.ndarray | None = None
 
+    @property
+    def torque_limit_nm(self) -> np.ndarray:
+        """The motor's torque limit (n,) [N·m]: :meth:`step` clamps to ±this."""
+        return self._torque_limit_nm
+
+    @torque_limit_nm.setter
+    def torque_limit_nm(self, value) -> None:
+        limit = np.array(value, float)
+        limit.setflags(write=False)
+        self._torque_limit_nm = limit
+        # the per-step clamp on Python floats (cheaper than numpy calls on n = 3)
+        self._limit_lists = (limit.tolist(), (limit + 1e-9).tolist())
+
     def _noise(self) -> np.ndarray:
-        """The next measurement's standard-normal draws (2, n): the generator's stream in
-        order (q then q̇, step by step), drawn :data:`NOISE_BLOCK` measurements at a time."""
+        """The next measurement's encoder noise (2, n): σ_q and σ_q̇ times the generator's
+        standard-normal stream in order (q then q̇, step by step), drawn and scaled
+        :data:`NOISE_BLOCK` measurements at a time (each number the product σ·z it would be
+        one measurement at a time)."""
         if self._noise_i >= len(self._noise_block):
-            self._noise_block = self._rng.standard_normal((NOISE_BLOCK, 2, self.plant.n))
+            sigma = np.array([self.noise.q_sigma_rad, self.noise.dq_sigma_rad_s])
+            self._noise_block = (self._rng.standard_normal((NOISE_BLOCK, 2, self.plant.n))
+                                 * sigma[None, :, None])
             self._noise_i = 0
         self._noise_i += 1
         return self._noise_block[self._noise_i - 1]
@@ -101,8 +131,8 @@ class SimBackend(Backend):
     def _measure(self) -> Measurement:
         q, dq = self.plant.state()
         z = self._noise()
-        q_meas = q + self.noise.q_sigma_rad * z[0]
-        dq_meas = dq + self.noise.dq_sigma_rad_s * z[1]
+        q_meas = q + z[0]
+        dq_meas = dq + z[1]
         t_s = self._k * self.control_period_s
         q_meas, dq_meas, tau_meas = self.sensor.measure(t_s, q_meas, dq_meas, self._tau)
         if self.reply_drop:  # no draw and no copy on the control path without drops
@@ -112,8 +142,8 @@ class SimBackend(Backend):
             else:
                 self._last = (np.array(q_meas, float), np.array(dq_meas, float),
                               np.array(tau_meas, float))
-        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": self.plant.wrist_position(),
-                 "wrist_world_m": self.plant.wrist_position_world(),
+        wrist, wrist_world = self.plant.wrist_positions()
+        truth = {"q_rad": q, "dq_rad_s": dq, "wrist_m": wrist, "wrist_world_m": wrist_world,
                  "base_pose": self.plant.base_pose()}
         return Measurement(t_s, q_meas, dq_meas, tau_meas, truth)
 
@@ -142,9 +172,9 @@ class SimBackend(Backend):
         """Hold ``tau_nm`` (clamped to the motor limit) for one control period."""
         if self._stopped:
             raise RuntimeError(f"SimBackend.step after stop ({self._stop_reason or 'not started'})")
-        tau = np.asarray(tau_nm, float)
-        self._clamps += int(np.sum(np.abs(tau) > self.torque_limit_nm + 1e-9))
-        self._tau = self.sensor.command(np.clip(tau, -self.torque_limit_nm, self.torque_limit_nm))
+        clamps, clamped = _clamp(np.asarray(tau_nm, float).tolist(), self._limit_lists)
+        self._clamps += clamps
+        self._tau = self.sensor.command(np.array(clamped))
         t0 = time.perf_counter()
         q_now = self.plant.state()[0] if self.actuator.ripple_fraction else None
         for tau, duration_s in self.actuator.segments(self._tau, q_now):

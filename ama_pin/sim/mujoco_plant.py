@@ -335,6 +335,11 @@ class MujocoPlant:
         """Wrist-centre position (3,) in the world frame [m]."""
         return self.data.site_xpos[self.built.wrist_site_id].copy()
 
+    def wrist_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`wrist_position`, :meth:`wrist_position_world`) [m]: MuJoCo's kinematics of
+        the last step, already computed."""
+        return self.wrist_position(), self.wrist_position_world()
+
     def base_pose(self) -> np.ndarray:
         """Pose (7,) of the drone base in the world now, as MuJoCo integrated it: xyz [m] +
         quaternion xyzw."""

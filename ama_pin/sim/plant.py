@@ -86,6 +86,7 @@ class Plant:
         self.arm = arm
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
         self.mounted = mount_arm_on_drone(self.arm_model)
+        self._arm_in_root = _arm_in_root(self.mounted)
         self.model = self.mounted.model
         self.data = self.model.createData()
         self.friction = friction or JointFriction()
@@ -384,6 +385,16 @@ class Plant:
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
 
+    def wrist_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Wrist-centre position (3,) in the arm base frame and in the world [m], from one
+        forward kinematics: the world point is the arm-frame point (:meth:`wrist_position`)
+        carried by the base pose and the fixed placement of the arm's base in the drone's
+        root joint, w = M_base · M_arm · p (:meth:`wrist_position_world`'s point to round-off:
+        the same transforms, multiplied in another order)."""
+        p = wrist_position(self.arm, self._q)
+        pose = self._base_q if self.coupling is not None else self._base_now
+        return p, (pin.XYZQUATToSE3(pose) * self._arm_in_root).act(p)
+
 
 class ReferencePlant(Plant):
     """The plant as first written (the oracle of :class:`Plant`'s lean RK4): base motion and
@@ -432,6 +443,16 @@ class _Desired:
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+
+
+def _arm_in_root(mounted) -> pin.SE3:
+    """Placement of the arm's base (its model's universe, the frame of :meth:`Plant.wrist_position`)
+    in the drone's free-flyer joint: the drone frame it hangs from, then the mount
+    (``pinocchio.appendModel``'s placement)."""
+    frame = mounted.model.frames[mounted.base_frame_id]
+    if frame.parentJoint != 1:
+        raise ValueError(f"the drone frame {frame.name!r} is not on the root joint")
+    return frame.placement * mounted.mount
 
 
 def _solve_sym3(m_upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
