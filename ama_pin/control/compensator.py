@@ -28,8 +28,12 @@ were trained for); :meth:`Compensator.load` refuses a file whose metadata differ
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
+import zipfile
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -174,6 +178,10 @@ class Compensator:
              settings: CompensatorSettings | None = None) -> "Compensator":
         """Read weights; every key of ``expected_meta`` must match the file's metadata.
 
+        The archive is parsed once per content and process (:func:`_read_weights`); every
+        call returns a new compensator (its own metadata and online state) whose pre-trained
+        arrays, shared, are read-only.
+
         Raises:
             WeightsMismatch: missing/corrupt file or metadata mismatch (run ``ama train-comp``).
         """
@@ -182,19 +190,32 @@ class Compensator:
         if not path.is_file():
             raise WeightsMismatch("compensator", f"no weights file {path}; {hint}", str(path))
         try:
-            with np.load(path, allow_pickle=False) as data:
-                network = RBFNetwork.from_arrays(data, "net_")
-                meta = json.loads(str(data[META_MEMBER]))
-                theta = np.array(data["mass_offset"], float)
-        except (OSError, KeyError, ValueError) as exc:
+            network, meta_json, theta = _read_weights(path.read_bytes())
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
             raise WeightsMismatch("compensator", f"unreadable weights ({exc}); {hint}",
                                   str(path)) from exc
+        meta = json.loads(meta_json)
         for key, want in (expected_meta or {}).items():
             if meta.get(key) != want:
                 raise WeightsMismatch(f"compensator.meta.{key}", f"weights were trained for "
                                       f"{meta.get(key)!r}, expected {want!r}; {hint}", str(path))
-        return cls(network, settings or CompensatorSettings(), meta,
-                   theta if np.any(theta) else None)
+        return cls(dataclasses.replace(network, meta=dict(network.meta)),
+                   settings or CompensatorSettings(), meta, theta if np.any(theta) else None)
+
+
+@lru_cache(maxsize=16)
+def _read_weights(content: bytes) -> tuple[RBFNetwork, str, np.ndarray]:
+    """(network, metadata JSON, Θ) of a weights file's bytes, the arrays read-only. Memoised on
+    the bytes themselves (a ~30 kB file read and compared in tens of µs, parsed in
+    milliseconds): equal bytes are the same weights, whatever the file's name or time."""
+    with np.load(io.BytesIO(content), allow_pickle=False) as data:
+        network = RBFNetwork.from_arrays(data, "net_")
+        meta_json = str(data[META_MEMBER])
+        theta = np.array(data["mass_offset"], float)
+    for arr in (network.centres, network.log_widths, network.weights, network.input_offset,
+                network.input_scale, theta):
+        arr.setflags(write=False)
+    return network, meta_json, theta
 
 
 @dataclass(frozen=True)

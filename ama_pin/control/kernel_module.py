@@ -27,6 +27,7 @@ import shutil
 import sys
 import tempfile
 import types
+from functools import lru_cache
 from pathlib import Path
 
 from ama_pin.control import _kernel_src
@@ -75,8 +76,10 @@ HELPERS = ("clip3", "rbf_hidden", "finish", "active_set", "gram_tile", "gram_vec
 functions from the source module's globals."""
 
 
+@lru_cache(maxsize=1)
 def _cpu_id() -> str:
-    """The CPU's model name and feature flags (Linux), else what the platform says."""
+    """The CPU's model name and feature flags (Linux), else what the platform says (read once
+    per process)."""
     try:
         lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
@@ -85,7 +88,10 @@ def _cpu_id() -> str:
     return "\n".join(dict.fromkeys(want))          # the first core's lines (all cores alike)
 
 
+@lru_cache(maxsize=None)
 def _version(dist: str) -> str:
+    """The installed version of distribution ``dist`` ("none"), looked up once per process
+    (importlib.metadata scans the path: 0.3 ms warm, tens of ms cold)."""
     try:
         return importlib.metadata.version(dist)
     except importlib.metadata.PackageNotFoundError:
@@ -93,7 +99,8 @@ def _version(dist: str) -> str:
 
 
 def module_key() -> str:
-    """The hash naming the module: source, signatures, options, versions and CPU (16 hex)."""
+    """The hash naming the module: source, signatures, options, versions and CPU (16 hex; the
+    versions and the CPU are read once per process, the source on every call)."""
     h = hashlib.sha256()
     for part in (Path(_kernel_src.__file__).read_bytes(), repr(SIGNATURES).encode(),
                  repr({k: sorted(v) if isinstance(v, set) else v

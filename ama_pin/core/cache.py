@@ -35,12 +35,14 @@ models differ only in their keys and their training.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
@@ -272,18 +274,26 @@ def _plain(value):
 
 
 def read_key(path: Path) -> dict:
-    """The key stored in the artifact at ``path``.
+    """The key stored in the artifact at ``path`` (a new dict on every call; the archive is
+    parsed once per content and process, :func:`_key_text`).
 
     Raises:
         WeightsMismatch: unreadable, or no key member.
     """
     try:
-        with np.load(path, allow_pickle=False) as data:
-            if KEY_MEMBER not in data.files:
-                raise WeightsMismatch("cache", f"{path} has no {KEY_MEMBER!r}: not written by "
-                                      "the artifact store", str(path))
-            return json.loads(str(data[KEY_MEMBER]))
-    except WeightsMismatch:
-        raise
+        text = _key_text(Path(path).read_bytes())
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise WeightsMismatch("cache", f"unreadable artifact {path} ({exc})", str(path)) from exc
+    if text is None:
+        raise WeightsMismatch("cache", f"{path} has no {KEY_MEMBER!r}: not written by the "
+                              "artifact store", str(path))
+    return json.loads(text)
+
+
+@lru_cache(maxsize=32)
+def _key_text(content: bytes) -> str | None:
+    """The key member's JSON text of an artifact's bytes (None: it has none). Memoised on the
+    bytes themselves: reading a file (~30–150 kB) and comparing it costs tens of µs, parsing the
+    archive milliseconds; equal bytes are the same file, whatever its name or time."""
+    with np.load(io.BytesIO(content), allow_pickle=False) as data:
+        return str(data[KEY_MEMBER]) if KEY_MEMBER in data.files else None

@@ -226,3 +226,44 @@ def test_a_differenced_velocity_is_fitted_from_the_positions(nominal_dyn):
     np.testing.assert_allclose(comp.mass_offset, THETA_TRUE, atol=0.005)
     raw = fit_compensator(logs, [], nominal_dyn, n_centres=40, ridge=1e-6)
     assert np.abs(raw.mass_offset - THETA_TRUE).max() > 0.05
+
+
+def _weights_file(path, scale):
+    """A compensator whose weights are ``scale`` × a fixed pattern, saved at ``path``."""
+    comp = _tiny_compensator(0.5)
+    net = dataclasses.replace(comp.network, weights=scale * np.arange(
+        comp.network.weights.size, dtype=float).reshape(comp.network.weights.shape))
+    return Compensator(net, comp.settings, {"scale": scale}).save(path)
+
+
+def test_loads_of_one_file_are_independent_and_follow_its_bytes(tmp_path):
+    """Two loads of a file are two compensators: online learning and metadata changes of one
+    leave the other and the file's pre-trained weights as they were (those are read-only);
+    a file rewritten in place with the same size and time but other weights loads the new
+    weights (the per-process memo of the parsed file is keyed by its bytes)."""
+    import os
+
+    path = _weights_file(tmp_path / "w.npz", 1.0)
+    a, b = Compensator.load(path), Compensator.load(path)
+    assert a is not b and a.meta == b.meta == {"scale": 1.0}
+    pre = a.weights.copy()
+    for _ in range(5):
+        a.learn(np.full(6, 0.1), np.ones(3))
+    assert not np.array_equal(a.weights, pre)
+    np.testing.assert_array_equal(b.weights, pre)
+    np.testing.assert_array_equal(a.network.weights, pre)
+    with pytest.raises(ValueError):
+        a.network.weights[0, 0] = 1.0
+    a.meta["scale"] = -1.0
+    assert Compensator.load(path).meta == {"scale": 1.0}
+    a.reset()
+    np.testing.assert_array_equal(a.weights, pre)
+    st = os.stat(path)
+    other = _weights_file(tmp_path / "other.npz", 2.0).read_bytes()
+    assert len(other) == st.st_size
+    with open(path, "r+b") as fh:
+        fh.write(other)
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    again = Compensator.load(path)
+    assert again.meta == {"scale": 2.0}
+    np.testing.assert_array_equal(again.weights, 2.0 * pre)

@@ -134,3 +134,33 @@ def test_one_format_shipped_and_stored(tmp_path):
     b = save_learned(tmp_path / "b.npz", key, lambda p: np.savez(p, w=np.arange(3.0)))
     assert sorted(np.load(a).files) == sorted(np.load(b).files) == ["artifact_key", "w"]
     assert ArtifactKey.from_dict(read_key(a)) == ArtifactKey.from_dict(read_key(b)) == key
+
+
+def _same_stat_rewrite(path, content: bytes) -> None:
+    """Rewrite ``path`` in place (same inode) with ``content`` (same size) and give it back its
+    old modification time: only the bytes tell the two versions apart."""
+    import os
+
+    st = os.stat(path)
+    assert len(content) == st.st_size
+    with open(path, "r+b") as fh:
+        fh.write(content)
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(path).st_ino == st.st_ino and os.stat(path).st_mtime_ns == st.st_mtime_ns
+
+
+def test_read_key_follows_the_bytes_not_the_name_size_or_time(tmp_path):
+    """The key read from a file is that of its bytes now: a file rewritten in place with the
+    same size and time but another key reads as the other key (the per-process memo is keyed
+    by content); each call gives a new dict."""
+    one = save_learned(tmp_path / "one.npz", ArtifactKey("ik", (("kinematics", A),)),
+                       _write({"w": np.zeros(2)}))
+    two = save_learned(tmp_path / "two.npz", ArtifactKey("ik", (("kinematics", B),)),
+                       _write({"w": np.zeros(2)}))
+    assert read_key(one)["hashes"] == {"kinematics": A}
+    assert read_key(two)["hashes"] == {"kinematics": B}
+    first = read_key(one)
+    first["hashes"]["kinematics"] = "changed by the caller"
+    assert read_key(one)["hashes"] == {"kinematics": A}
+    _same_stat_rewrite(one, two.read_bytes())
+    assert read_key(one)["hashes"] == {"kinematics": B}
