@@ -34,15 +34,24 @@ def outside_limits(tau_nm, u_prev_nm, u_max_nm, du_max_nm, tol_nm: float = VIOLA
                    ) -> bool:
     """Whether ``tau_nm`` breaks |u| ≤ u_max or |u − u_prev| ≤ Δu_max by more than ``tol_nm``
     (sequences of one length: arrays, or the lists of floats the loop checks in)."""
-    return any(abs(t) > m + tol_nm or abs(t - p) > d + tol_nm
-               for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm))
+    for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm):
+        if abs(t) > m + tol_nm or abs(t - p) > d + tol_nm:
+            return True
+    return False
 
 
 def clamp(tau_nm: list, u_prev_nm: list, u_max_nm: list, du_max_nm: list) -> list:
     """``tau_nm`` clamped to the slew limit around ``u_prev_nm``, then to ±``u_max_nm`` (lists of
-    floats [N·m]): ``np.clip(np.clip(tau, u_prev − Δu_max, u_prev + Δu_max), −u_max, u_max)``."""
-    return [min(max(min(max(t, p - d), p + d), -m), m)
-            for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm)]
+    floats [N·m]): ``np.clip(np.clip(tau, u_prev − Δu_max, u_prev + Δu_max), −u_max, u_max)``
+    (each bound as ``min``/``max`` would take it, in conditional expressions: 3× cheaper)."""
+    out = []
+    for t, p, m, d in zip(tau_nm, u_prev_nm, u_max_nm, du_max_nm):
+        lo, hi = p - d, p + d
+        t = lo if lo > t else t          # max(t, lo)
+        t = hi if hi < t else t          # min(t, hi)
+        t = -m if -m > t else t          # max(t, −m)
+        out.append(m if m < t else t)    # min(t, m)
+    return out
 
 
 _ROWS = ("t_s", "q_meas_rad", "dq_meas_rad_s", "q_true_rad", "dq_true_rad_s", "wrist_true_m",
@@ -289,8 +298,8 @@ def run_closed_loop(
                 t0 = time.perf_counter()
                 step_into(k, meas)
                 dt = time.perf_counter() - t0
-                row = rec.rows.floats[k]
-                cmd, own = row[0:3].tolist(), row[3:6].tolist()
+                row = rec.rows.floats[k, :6].tolist()
+                cmd, own = row[:3], row[3:]
                 out = None
             else:
                 t0 = time.perf_counter()

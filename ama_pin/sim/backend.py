@@ -40,7 +40,8 @@ def _clamp(tau_nm: list, limits: tuple[list, list]) -> tuple[int, list]:
     for t, m, m_tol in zip(tau_nm, *limits):
         if abs(t) > m_tol:
             over += 1
-        out.append(min(max(t, -m), m))
+        t = -m if -m > t else t          # max(t, −m)
+        out.append(m if m < t else t)    # min(t, m)
     return over, out
 
 

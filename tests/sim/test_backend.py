@@ -46,6 +46,30 @@ def test_torque_is_clamped_and_held_for_the_period(plant):
     assert plant.t_s == pytest.approx(0.01)
 
 
+def test_the_motor_clamp_and_its_count_are_numpys(plant):
+    """The step's clamp to ±limit and its count of torques beyond limit + 1e-9 (Python floats)
+    equal ``np.clip`` and ``np.sum(np.abs(τ) > limit + 1e-9)`` bit for bit, NaN, ±0 and
+    the limit ± 1e-9 included; a new limit set on the backend is the one applied."""
+    from ama_pin.sim.backend import _clamp
+    rng = np.random.default_rng(3)
+    backend = SimBackend(plant, 0.01, torque_limit_nm=[3.0, 5.0, 2.0])
+    limit = backend.torque_limit_nm
+    cases = [rng.normal(0, 4, 3) for _ in range(2000)]
+    cases += [np.array([np.nan, -0.0, 0.0]), limit + 1e-9, -limit - 2e-9, limit + 5e-10,
+              np.array([np.inf, -np.inf, 2.0])]
+    for tau in cases:
+        count, clamped = _clamp(tau.tolist(), backend._limit_lists)
+        assert count == int(np.sum(np.abs(tau) > limit + 1e-9))
+        expected = np.clip(tau, -limit, limit)
+        assert np.array_equal(clamped, expected, equal_nan=True)
+        assert np.array_equal(np.signbit(clamped), np.signbit(expected))
+    backend.torque_limit_nm = [1.0, 1.0, 1.0]
+    backend.start(Q0, np.zeros(3))
+    meas = backend.step(np.array([50.0, -2.0, 0.5]))
+    np.testing.assert_array_equal(meas.tau_nm, [1.0, -1.0, 0.5])
+    assert backend.stats()["torque_clamps"] == 2
+
+
 def test_stop_is_idempotent_and_blocks_steps(plant):
     """stop() twice does not raise; step() after stop raises."""
     backend = SimBackend(plant, 0.01)

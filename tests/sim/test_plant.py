@@ -154,6 +154,27 @@ def test_wrist_position_is_in_the_arm_base_frame(arm):
     assert np.linalg.norm(plant.wrist_position_world() - pose[:3] - p_base) > 1e-3
 
 
+@pytest.mark.parametrize("base", ["static", "swaying", "coupled"])
+def test_one_kinematics_gives_both_wrist_truths(arm, base):
+    """``wrist_positions()`` (one forward kinematics) is (``wrist_position()``,
+    ``wrist_position_world()``) to 1e-12 m along a run: on a static base, a base swaying in
+    roll, pitch, yaw and x, y, z, and a base the hover loop flies (two-way coupling); the world
+    point is far from the arm-frame one (the pose is applied)."""
+    sway = SwayingBase(tuple(SwayComponent(axis, amp, f, ph) for axis, amp, f, ph in (
+        ("roll", 0.2, 0.6, 0.3), ("pitch", 0.15, 0.9, 1.0), ("yaw", 0.4, 0.3, 2.0),
+        ("x", 0.05, 0.5, 0.1), ("y", 0.04, 0.4, 0.7), ("z", 0.03, 0.7, 1.3))))
+    plant = Plant(arm, 0.3, 1.15, JointFriction(0.05, 0.1, 0.01), None,
+                  None if base == "static" else sway,
+                  coupling=HoverLoopGains() if base == "coupled" else None)
+    plant.reset(Q, DQ)
+    for k in range(60):
+        plant.advance(TAU * np.cos(0.05 * k), 0.01)
+        p_arm, p_world = plant.wrist_positions()
+        np.testing.assert_allclose(p_arm, plant.wrist_position(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(p_world, plant.wrist_position_world(), rtol=0, atol=1e-12)
+        assert np.linalg.norm(p_world - p_arm) > 1.0
+
+
 def test_sway_pose_matches_pinocchio_rpy():
     """The sway's quaternion is Pinocchio's rpyToMatrix(roll, pitch, yaw) of its angle signals."""
     comps = (SwayComponent("roll", 0.1, 0.6, 0.3), SwayComponent("pitch", 0.07, 0.9, 1.0),
