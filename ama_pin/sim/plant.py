@@ -38,7 +38,7 @@ import pinocchio as pin
 
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
-from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.base_motion import BaseMotion, BaseState, StaticBase
 from ama_pin.sim.compiled_plant import CompiledStages, compiled_stages
 from ama_pin.sim.coupling import HoverLoop, HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
@@ -108,8 +108,9 @@ class Plant:
         self._last_key = None
         self.coupling = coupling
         self._hover: HoverLoop | None = None
-        self._base_q = self.base_motion.at(0.0).q.copy()
-        self._base_v = self.base_motion.at(0.0).v.copy()
+        self._start: tuple | None = None     # (base motion, its state at t = 0)
+        self._base_q = self._start_base().q.copy()
+        self._base_v = self._start_base().v.copy()
         self._base_now = self._base_q.copy()  # prescribed pose at t_s (the last stage sample)
         self._base_history: list[tuple[float, np.ndarray]] = []
 
@@ -122,12 +123,22 @@ class Plant:
         self.t_s = 0.0
         self._samples = None
         self._last_key = None
-        start = self.base_motion.at(0.0)
+        start = self._start_base()
         self._base_q, self._base_v = start.q.copy(), start.v.copy()
         self._base_now = self._base_q.copy()
         self._base_history = [(0.0, self._base_q.copy())]
         if self.coupling is not None:
             self._hover = HoverLoop(self.model, self._q, self._base_q, self.coupling)
+
+    def _start_base(self) -> BaseState:
+        """The base motion's state at t = 0, evaluated once per base motion (a prescribed
+        motion is a frozen value; its arrays are handed out read-only)."""
+        if self._start is None or self._start[0] is not self.base_motion:
+            start = self.base_motion.at(0.0)
+            for arr in (start.q, start.v, start.a):
+                arr.setflags(write=False)
+            self._start = (self.base_motion, start)
+        return self._start[1]
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -340,7 +351,7 @@ class Plant:
         """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
         its pose of t = 0 (gravity of the loaded arm in the tilted base; friction is zero at
         rest; wind and base acceleration are excluded) [N·m]."""
-        base = self.base_motion.at(0.0)
+        base = self._start_base()
         q = np.asarray(q_rad, float).reshape(self.n)
         qf = np.concatenate([base.q, q])
         return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
