@@ -36,7 +36,7 @@ import socket
 import sys
 import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -332,11 +332,11 @@ def _run_processes(ref: JobRef, jobs: list[tuple[str, bytes]], on_record, n_work
             pending = {pool.submit(execute_job, ref, spec_bytes, jid): jid
                        for jid, spec_bytes in jobs}
         try:
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    jid = pending.pop(future)
-                    on_record(_record_of(future, jid))
+            # one waiter on all futures (``wait(pending)`` in a loop installs one on every
+            # pending future per result: quadratic in the jobs, in the process that feeds the
+            # workers)
+            for future in as_completed(list(pending)):
+                on_record(_record_of(future, pending.pop(future)))
         except BaseException:
             for future in pending:
                 future.cancel()
