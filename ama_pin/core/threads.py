@@ -11,6 +11,7 @@ calls OpenBLAS's own ``*_set_num_threads`` on every OpenBLAS the process has loa
 from __future__ import annotations
 
 import ctypes
+import sys
 from contextlib import contextmanager
 from functools import lru_cache
 
@@ -21,16 +22,26 @@ _GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads
 
 
 def _openblas_libraries() -> tuple:
-    """(get, set) function pairs of the OpenBLAS libraries loaded now (the maps are read on
-    every call: a library loaded later — scipy's own OpenBLAS, imported where training needs it —
-    is found by the next call)."""
+    """(get, set) function pairs of the OpenBLAS libraries loaded now. The maps (~1 ms to read)
+    are read again whenever a module was imported since the last call: a library loaded later —
+    scipy's own OpenBLAS, imported where training needs it — comes with an import and is found
+    by the next call."""
+    modules = len(sys.modules)
+    if _found and _found[0] == modules:
+        return _found[1]
     try:
         with open("/proc/self/maps", encoding="utf-8") as fh:
             paths = sorted({line.split()[-1] for line in fh if "openblas" in line.lower()
                             and line.split()[-1].startswith("/")})
     except OSError:
         return ()
-    return tuple(p for p in map(_library_pair, paths) if p is not None)
+    pairs = tuple(p for p in map(_library_pair, paths) if p is not None)
+    _found[:] = [modules, pairs]
+    return pairs
+
+
+_found: list = []
+"""[len(sys.modules), pairs] of the last reading of the maps (:func:`_openblas_libraries`)."""
 
 
 @lru_cache(maxsize=None)

@@ -73,7 +73,8 @@ class Actuator:
         as (torque (3,) [N·m], duration [s]) pieces in time order; ``q_rad`` (3,) [rad], the
         joint angles at the start of the period, sets the ripple (needed only with one)."""
         if self._direct:            # no delay, no lag, no ripple: the command, scaled
-            return [(self.gain * np.array(tau_cmd_nm, float), self.period_s)]
+            tau = np.array(tau_cmd_nm, float)
+            return [(tau if self.gain == 1.0 else self.gain * tau, self.period_s)]
         pieces = self._pieces(tau_cmd_nm)
         if self.ripple_fraction == 0.0:
             return pieces

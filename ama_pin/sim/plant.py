@@ -402,7 +402,9 @@ class Plant:
         carried by the base pose and the fixed placement of the arm's base in the drone's
         root joint, w = M_base · M_arm · p (:meth:`wrist_position_world`'s point to round-off:
         the same transforms, multiplied in another order)."""
-        p = wrist_position(self.arm, self._q)
+        arm = self.arm
+        pin.forwardKinematics(arm.model, arm.data, self._q)        # = wrist_position(arm, q)
+        p = pin.updateFramePlacement(arm.model, arm.data, arm.wrist_frame_id).translation.copy()
         pose = self._base_q if self.coupling is not None else self._base_now
         return p, (pin.XYZQUATToSE3(pose) * self._arm_in_root).act(p)
 
