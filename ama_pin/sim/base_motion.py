@@ -54,24 +54,43 @@ class _Motion:
 
 
 def _zyx(r, p, y):
-    """Rotation matrices (n, 3, 3) R = Rz(y) Ry(p) Rx(r) and quaternions (n, 4) xyzw."""
+    """Rotation matrices (n, 3, 3) R = Rz(y) Ry(p) Rx(r), quaternions (n, 4) xyzw, and
+    (cos r, sin r, cos p, sin p) (n,) each."""
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rot = np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    rot = np.empty((len(cr), 3, 3))         # filled in place: the values of a stack of rows
+    rot[:, 0, 0], rot[:, 0, 1] = cy * cp, cy * sp * sr - sy * cr
+    rot[:, 0, 2] = cy * sp * cr + sy * sr
+    rot[:, 1, 0], rot[:, 1, 1] = sy * cp, sy * sp * sr + cy * cr
+    rot[:, 1, 2] = sy * sp * cr - cy * sr
+    rot[:, 2, 0], rot[:, 2, 1], rot[:, 2, 2] = -sp, cp * sr, cp * cr
     hr, hp, hy = 0.5 * r, 0.5 * p, 0.5 * y
     c1, s1, c2, s2, c3, s3 = np.cos(hr), np.sin(hr), np.cos(hp), np.sin(hp), np.cos(hy), np.sin(hy)
-    quat = np.stack([s1 * c2 * c3 - c1 * s2 * s3, c1 * s2 * c3 + s1 * c2 * s3,
-                     c1 * c2 * s3 - s1 * s2 * c3, c1 * c2 * c3 + s1 * s2 * s3], -1)
-    return rot, quat
+    quat = _columns([s1 * c2 * c3 - c1 * s2 * s3, c1 * s2 * c3 + s1 * c2 * s3,
+                     c1 * c2 * s3 - s1 * s2 * c3, c1 * c2 * c3 + s1 * s2 * s3])
+    return rot, quat, (cr, sr, cp, sp)
+
+
+def _columns(parts) -> np.ndarray:
+    """The (n,) or (n, k) ``parts`` side by side in one (n, Σk) array (= ``np.column_stack``,
+    written into one preallocated array)."""
+    parts = [np.asarray(x) for x in parts]
+    widths = [1 if x.ndim == 1 else x.shape[1] for x in parts]
+    out = np.empty((len(parts[0]), sum(widths)))
+    j = 0
+    for x, w in zip(parts, widths):
+        if x.ndim == 1:
+            out[:, j] = x
+        else:
+            out[:, j:j + w] = x
+        j += w
+    return out
 
 
 def _states(p, dp, ddp, rot, quat, omega, domega) -> BaseState:
     """Local-frame free-flyer states from world translation terms (n, 3) and local ω, ω̇ (n, 3)."""
     v_lin = np.einsum("nji,nj->ni", rot, dp)
     a_lin = np.einsum("nji,nj->ni", rot, ddp) - np.cross(omega, v_lin)
-    return BaseState(np.hstack([p, quat]), np.hstack([v_lin, omega]), np.hstack([a_lin, domega]))
+    return BaseState(_columns([p, quat]), _columns([v_lin, omega]), _columns([a_lin, domega]))
 
 
 @dataclass(frozen=True)
@@ -140,7 +159,8 @@ class SwayingBase(_Motion):
         out = np.zeros((3, len(t), len(AXES)))
         for c in self.components:
             w = 2.0 * np.pi * c.frequency_hz
-            s, co = np.sin(w * t + c.phase_rad), np.cos(w * t + c.phase_rad)
+            arg = w * t + c.phase_rad
+            s, co = np.sin(arg), np.cos(arg)
             j = AXES.index(c.axis)
             out[0, :, j] += c.amplitude * s
             out[1, :, j] += c.amplitude * w * co
@@ -153,13 +173,12 @@ class SwayingBase(_Motion):
         r, p, y = val[:, 0], val[:, 1], val[:, 2]
         dr, dp, dy = d1[:, 0], d1[:, 1], d1[:, 2]
         ddr, ddp, ddy = d2[:, 0], d2[:, 1], d2[:, 2]
-        rot, quat = _zyx(r, p, y)
-        sr, cr, sp, cp = np.sin(r), np.cos(r), np.sin(p), np.cos(p)
-        omega = np.stack([dr - dy * sp, dp * cr + dy * cp * sr, -dp * sr + dy * cp * cr], -1)
-        domega = np.stack([
+        rot, quat, (cr, sr, cp, sp) = _zyx(r, p, y)
+        omega = _columns([dr - dy * sp, dp * cr + dy * cp * sr, -dp * sr + dy * cp * cr])
+        domega = _columns([
             ddr - ddy * sp - dy * dp * cp,
             ddp * cr - dp * dr * sr + ddy * cp * sr - dy * dp * sp * sr + dy * dr * cp * cr,
             -ddp * sr - dp * dr * cr + ddy * cp * cr - dy * dp * sp * cr - dy * dr * cp * sr,
-        ], -1)
+        ])
         pos = np.asarray(self.position_m, float) + val[:, 3:]
         return _states(pos, d1[:, 3:], d2[:, 3:], rot, quat, omega, domega)
