@@ -366,9 +366,10 @@ def make_reference(scenario: Scenario, arm: Arm | None = None, *, ik: RBFIK | No
     if made is None or made[0] is not ik:
         if len(_REFERENCES) >= 8:
             _REFERENCES.pop(next(iter(_REFERENCES)))
-        made = _REFERENCES[key] = (ik, make_joint_reference(
-            np.array(ref.control_points_m), ref.duration_s, scenario.control_period_s,
-            branch=None if ref.branch == "auto" else ref.branch, arm=arm, modules=ik))
+        with limit_blas_threads(1):  # the IK's sums in one order: the same bits every run
+            made = _REFERENCES[key] = (ik, make_joint_reference(
+                np.array(ref.control_points_m), ref.duration_s, scenario.control_period_s,
+                branch=None if ref.branch == "auto" else ref.branch, arm=arm, modules=ik))
     return made[1]
 
 

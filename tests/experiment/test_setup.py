@@ -78,3 +78,28 @@ def test_sim_backend_takes_the_ripple_and_the_drops_from_the_scenario(tmp_path):
         backend.step(hold)
     expected = int(np.sum(np.random.default_rng([4, 5]).random(60) < 0.3))
     assert backend.stats()["dropped_replies"] == expected
+
+
+def test_the_reference_has_the_same_bits_whatever_threads_blas_was_given(monkeypatch):
+    """The run's reference is planned with single-threaded BLAS whatever the caller's OpenBLAS
+    runs with: planned while OpenBLAS may use two threads, it is bit-identical to the one
+    planned single-threaded (with two threads the IK's matrix products sum in another order,
+    so a run's last bits would depend on the host's thread setting)."""
+    threads = pytest.importorskip("ama_pin.core.threads")
+    pairs = threads._openblas_libraries()
+    if not pairs:
+        pytest.skip("no OpenBLAS found in this process")
+    scenario = load_scenario("standard")
+    arm = load_arm()
+
+    def planned(n_threads):
+        monkeypatch.setattr(run_setup, "_REFERENCES", {})
+        with threads.limit_blas_threads(n_threads):
+            if n_threads > 1 and max(get() for get, _ in pairs) < n_threads:
+                pytest.skip("OpenBLAS cannot use two threads here")
+            return run_setup.make_reference(scenario, arm)
+
+    two, one = planned(2), planned(1)
+    for name in ("q_rad", "dq_rad_s", "ddq_rad_s2", "wrist_m"):
+        a, b = getattr(two, name), getattr(one, name)
+        assert np.array_equal(a, b), f"{name}: max |Δ| {np.abs(a - b).max():.2e}"
