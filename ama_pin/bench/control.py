@@ -32,6 +32,7 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -43,7 +44,7 @@ from ama_pin.experiment.assemble import assemble, prepare_learned_parts, run_sce
 from ama_pin.experiment.episode import run_episode
 from ama_pin.experiment.metrics import qp_counts
 from ama_pin.experiment.setup import resolve_settings, scenario_arm
-from ama_pin.experiment.scenario import load_scenario
+from ama_pin.experiment.scenario import Scenario, load_scenario, resolve_scenario_path
 from ama_pin.experiment.sweep import run_sweep
 from ama_pin.sim.plant import ReferencePlant
 
@@ -292,10 +293,23 @@ class SweepRun:
 def sweep_job(spec: SweepRun) -> dict:
     """Run one scenario (the sweep's job function): its RMS and wall time."""
     arm = load_arm()
-    s = load_scenario(spec.scenario)
+    s = job_scenario(spec.scenario)
     t0 = time.perf_counter()
     r = run_scenario(s, spec.controller, spec.seed, arm=arm, kernel=spec.kernel)
     return {"rms_cartesian_m": r.metrics["rms_cartesian_m"], "wall_s": time.perf_counter() - t0}
+
+
+def job_scenario(name_or_path: str) -> Scenario:
+    """The scenario of a sweep job (a built-in name or a file), parsed once per content and
+    worker process: a Scenario is a frozen value of tuples, the jobs share it; the file's
+    bytes, read by every job, are the key."""
+    path = resolve_scenario_path(name_or_path)
+    return _parsed_scenario(str(path), path.read_bytes())
+
+
+@lru_cache(maxsize=8)
+def _parsed_scenario(path: str, content: bytes) -> Scenario:
+    return load_scenario(path)
 
 
 def sweep(n_runs: int = 40, workers: int = 2, kernel: str = "compiled") -> dict:
