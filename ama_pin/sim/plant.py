@@ -87,6 +87,7 @@ class Plant:
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
         self.mounted = mount_arm_on_drone(self.arm_model)
         self._arm_in_root = _arm_in_root(self.mounted)
+        self._wrist_fk = (arm.model, arm.model.createData(), arm.wrist_frame_id)
         self.model = self.mounted.model
         self.data = self.model.createData()
         self.friction = friction or JointFriction()
@@ -402,9 +403,9 @@ class Plant:
         carried by the base pose and the fixed placement of the arm's base in the drone's
         root joint, w = M_base · M_arm · p (:meth:`wrist_position_world`'s point to round-off:
         the same transforms, multiplied in another order)."""
-        arm = self.arm
-        pin.forwardKinematics(arm.model, arm.data, self._q)        # = wrist_position(arm, q)
-        p = pin.updateFramePlacement(arm.model, arm.data, arm.wrist_frame_id).translation.copy()
+        model, data, frame = self._wrist_fk                       # = wrist_position(arm, q)
+        pin.forwardKinematics(model, data, self._q)
+        p = pin.updateFramePlacement(model, data, frame).translation.copy()
         pose = self._base_q if self.coupling is not None else self._base_now
         return p, (pin.XYZQUATToSE3(pose) * self._arm_in_root).act(p)
 
