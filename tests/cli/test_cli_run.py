@@ -85,7 +85,7 @@ def test_sigterm_during_a_run_stops_it_with_exit_130_and_partial_outputs(tmp_pat
     """SIGTERM during the loop: the backend is stopped, exit 130 with the reason, and the steps
     that ran are on disk, marked completed: false."""
     out = tmp_path / "out"
-    path = _scenario_file(tmp_path, 20.0)  # ~2000 steps: still running when the signal comes
+    path = _scenario_file(tmp_path, 60.0)  # 6001 steps (~1 s): still running at the signal
     proc = subprocess.Popen([sys.executable, "-m", "ama_pin", "run", "--scenario", str(path),
                              "--controller", "mpc", "--out", str(out), "--no-figures"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -103,7 +103,7 @@ def test_sigterm_during_a_run_stops_it_with_exit_130_and_partial_outputs(tmp_pat
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and "interrupted" in metrics["reason"]
     with np.load(out / "timeseries.npz") as data:
-        assert 0 < data["t_s"].shape[0] == metrics["n_steps"] < 2001
+        assert 0 < data["t_s"].shape[0] == metrics["n_steps"] < 6001
 
 
 def _catches_sigterm(pid: int) -> bool:
