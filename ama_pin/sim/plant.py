@@ -38,7 +38,7 @@ import pinocchio as pin
 
 from ama_pin.model.kinematics import wrist_position
 from ama_pin.model.robot import Arm
-from ama_pin.sim.base_motion import BaseMotion, StaticBase
+from ama_pin.sim.base_motion import BaseMotion, BaseState, StaticBase
 from ama_pin.sim.compiled_plant import CompiledStages, compiled_stages
 from ama_pin.sim.coupling import HoverLoop, HoverLoopGains
 from ama_pin.sim.disturbance import JointFriction, SinusoidalTorques
@@ -86,6 +86,8 @@ class Plant:
         self.arm = arm
         self.arm_model = arm.with_payload(payload_kg, mass_scale)
         self.mounted = mount_arm_on_drone(self.arm_model)
+        self._arm_in_root = _arm_in_root(self.mounted)
+        self._wrist_fk = (arm.model, arm.model.createData(), arm.wrist_frame_id)
         self.model = self.mounted.model
         self.data = self.model.createData()
         self.friction = friction or JointFriction()
@@ -107,8 +109,9 @@ class Plant:
         self._last_key = None
         self.coupling = coupling
         self._hover: HoverLoop | None = None
-        self._base_q = self.base_motion.at(0.0).q.copy()
-        self._base_v = self.base_motion.at(0.0).v.copy()
+        self._start: tuple | None = None     # (base motion, its state at t = 0)
+        self._base_q = self._start_base().q.copy()
+        self._base_v = self._start_base().v.copy()
         self._base_now = self._base_q.copy()  # prescribed pose at t_s (the last stage sample)
         self._base_history: list[tuple[float, np.ndarray]] = []
 
@@ -121,12 +124,22 @@ class Plant:
         self.t_s = 0.0
         self._samples = None
         self._last_key = None
-        start = self.base_motion.at(0.0)
+        start = self._start_base()
         self._base_q, self._base_v = start.q.copy(), start.v.copy()
         self._base_now = self._base_q.copy()
         self._base_history = [(0.0, self._base_q.copy())]
         if self.coupling is not None:
             self._hover = HoverLoop(self.model, self._q, self._base_q, self.coupling)
+
+    def _start_base(self) -> BaseState:
+        """The base motion's state at t = 0, evaluated once per base motion (a prescribed
+        motion is a frozen value; its arrays are handed out read-only)."""
+        if self._start is None or self._start[0] is not self.base_motion:
+            start = self.base_motion.at(0.0)
+            for arr in (start.q, start.v, start.a):
+                arr.setflags(write=False)
+            self._start = (self.base_motion, start)
+        return self._start[1]
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of (q [rad], q̇ [rad/s])."""
@@ -339,7 +352,7 @@ class Plant:
         """The torque that holds the loaded plant at rest at ``q_rad`` with the base static at
         its pose of t = 0 (gravity of the loaded arm in the tilted base; friction is zero at
         rest; wind and base acceleration are excluded) [N·m]."""
-        base = self.base_motion.at(0.0)
+        base = self._start_base()
         q = np.asarray(q_rad, float).reshape(self.n)
         qf = np.concatenate([base.q, q])
         return pin.rnea(self.model, self.data, qf, np.zeros(self.model.nv),
@@ -383,6 +396,18 @@ class Plant:
         qf = np.concatenate([self.base_pose(), self._q])
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.data.oMf[self.mounted.wrist_frame_id].translation.copy()
+
+    def wrist_positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Wrist-centre position (3,) in the arm base frame and in the world [m], from one
+        forward kinematics: the world point is the arm-frame point (:meth:`wrist_position`)
+        carried by the base pose and the fixed placement of the arm's base in the drone's
+        root joint, w = M_base · M_arm · p (:meth:`wrist_position_world`'s point to round-off:
+        the same transforms, multiplied in another order)."""
+        model, data, frame = self._wrist_fk                       # = wrist_position(arm, q)
+        pin.forwardKinematics(model, data, self._q)
+        p = pin.updateFramePlacement(model, data, frame).translation.copy()
+        pose = self._base_q if self.coupling is not None else self._base_now
+        return p, (pin.XYZQUATToSE3(pose) * self._arm_in_root).act(p)
 
 
 class ReferencePlant(Plant):
@@ -432,6 +457,16 @@ class _Desired:
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+
+
+def _arm_in_root(mounted) -> pin.SE3:
+    """Placement of the arm's base (its model's universe, the frame of :meth:`Plant.wrist_position`)
+    in the drone's free-flyer joint: the drone frame it hangs from, then the mount
+    (``pinocchio.appendModel``'s placement)."""
+    frame = mounted.model.frames[mounted.base_frame_id]
+    if frame.parentJoint != 1:
+        raise ValueError(f"the drone frame {frame.name!r} is not on the root joint")
+    return frame.placement * mounted.mount
 
 
 def _solve_sym3(m_upper: np.ndarray, rhs: np.ndarray) -> np.ndarray:
