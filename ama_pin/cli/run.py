@@ -84,7 +84,8 @@ def write_outputs(result, outputs: RunOutputs, figures: bool,
                   frames=None) -> tuple[dict, list[str]]:
     """Write time series, metrics, figures and scene into ``outputs``; returns (final paths by
     kind, notes). An interrupt in the figures or the scene marks the outputs incomplete."""
-    paths = outputs.write_data(result, frames)
+    with outputs.phase("data"):   # an interrupt held while they were written comes here
+        paths = outputs.write_data(result, frames)
     if figures:
         with outputs.phase("figures"):
             print_phase("writing figures")
@@ -194,9 +195,10 @@ def _run(args) -> int:
                     if getattr(exc, "result", None) is not None:
                         outputs.write_data(exc.result, _frames(backend))
                     raise
+            # the finished run's data first: an interrupt from here on leaves them, marked
+            paths, notes = write_outputs(result, outputs, not args.no_figures, _frames(backend))
             if live is not None:
                 live.finish(result.log)
-            paths, notes = write_outputs(result, outputs, not args.no_figures, _frames(backend))
             outputs.commit()  # the folder is final before the summary (and the viewer's hold)
             if args.json:
                 print_json({**result.metrics,

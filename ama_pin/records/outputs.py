@@ -16,8 +16,9 @@ viewer's (:mod:`ama_pin.viz`); the CLI writes them through a :class:`RunOutputs`
   are removed by the next (:mod:`ama_pin.core.staging`).
 - **Marked when incomplete**: a run that failed or was interrupted still leaves its metrics
   and time series up to the stop (``"completed": false`` and the ``reason`` in
-  ``metrics.json``); an interrupt while the figures or the scene are written leaves what was
-  done, with ``"completed": false`` and ``"outputs_incomplete": {"phase": …, "reason": …}``.
+  ``metrics.json``); an interrupt after the last step leaves the complete data (signals are held
+  while they are written, :meth:`RunOutputs.write_data`) and what else was done, with
+  ``"completed": false`` and ``"outputs_incomplete": {"phase": …, "reason": …}``.
   A run that failed or was interrupted before its first step (while training, say) leaves a
   ``metrics.json`` of its own saying so (bad input, a ConfigError, moves nothing) (``"n_steps": 0``, ``"status"`` "failed" or
   "interrupted"): never the previous run's.
@@ -171,14 +172,19 @@ class RunOutputs:
     def write_data(self, result, frames=None) -> dict[str, Path]:
         """Time series, metrics and the MCAP log (with the CAN ``frames``, if any) of
         ``result`` into the staging folder; final paths by kind. A run stopped before its first
-        step (at configure) leaves its metrics (the reason) and the log of its frames."""
-        if len(result.log):
-            paths = write_run_data(result, self.staging)
-        else:
-            paths = {"metrics_json": write_json_atomic(self.staging / METRICS_FILE,
-                                                       result.metrics)}
-        paths["mcap_log"] = write_run_mcap(self.staging / MCAP_NAME, result, frames)
-        self.wrote_data = True
+        step (at configure) leaves its metrics (the reason) and the log of its frames.
+
+        Signals are held while they are written: a Ctrl-C or SIGTERM meanwhile is raised once
+        the data are complete, so that a run's data are never half there, nor described as a
+        run stopped before its first step."""
+        with signals_deferred():
+            if len(result.log):
+                paths = write_run_data(result, self.staging)
+            else:
+                paths = {"metrics_json": write_json_atomic(self.staging / METRICS_FILE,
+                                                           result.metrics)}
+            paths["mcap_log"] = write_run_mcap(self.staging / MCAP_NAME, result, frames)
+            self.wrote_data = True
         return {k: self.final(p) for k, p in paths.items()}
 
     @contextmanager

@@ -157,6 +157,34 @@ def test_interrupt_while_writing_figures_or_scene(tmp_path, monkeypatch, phase, 
     assert _no_staging_left(tmp_path)
 
 
+@pytest.mark.parametrize("target", ["write_run_data", "write_run_mcap"])
+def test_sigterm_while_the_data_are_written_leaves_the_whole_run_marked(tmp_path, monkeypatch,
+                                                                        target):
+    """SIGTERM lands while the finished run's time series or MCAP log are written: exit 130,
+    and the folder holds the whole run's data (all 31 steps, not "stopped before the first
+    step"), completed: false with outputs_incomplete naming the data phase."""
+    import ama_pin.records.outputs as outputs_module
+
+    original = getattr(outputs_module, target)
+
+    def signalled(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)   # the handler of `ama run` is in place
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(outputs_module, target, signalled)
+    out = tmp_path / "out"
+    _previous_run(out)
+    assert _run(tmp_path, "--no-figures") == INTERRUPT_EXIT_STATUS
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["n_steps"] == 31 and metrics["completed"] is False
+    assert metrics["outputs_incomplete"]["phase"] == "data"
+    assert "interrupted" in metrics["outputs_incomplete"]["reason"]
+    with np.load(out / "timeseries.npz") as data:
+        assert data["t_s"].shape == (31,)
+    assert (out / "run.mcap").stat().st_size > 0
+    assert not (out / "scene.html").exists() and _no_staging_left(tmp_path)
+
+
 def _children_of(pid: int) -> list[str]:
     """Command lines of live processes started for ``pid`` (the meshcat server names its
     parent: ``--parent-pid PID``; it runs in its own session, so its group says nothing)."""
