@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 
 from ama_pin.core.config import check_number
+from ama_pin.core.resources import DEFAULT_DESCRIPTION
 from ama_pin.model.description import ArmDescription, load_arm_description
 from ama_pin.core.errors import ConfigError
 from ama_pin.model.kinematics import Geometry, wrist_position, wrist_position_closed_form
@@ -138,13 +139,19 @@ def build_arm(description: ArmDescription) -> Arm:
 
 
 @lru_cache(maxsize=4)
-def _load_cached(path: str | None) -> Arm:
+def _load_cached(path: str, content: bytes | None) -> Arm:
     return build_arm(load_arm_description(path))
 
 
 def load_arm(description_path: str | Path | None = None) -> Arm:
-    """The arm of a description file (default ``urdf/ama_arm.toml``), built once and cached.
+    """The arm of a description file (default ``urdf/ama_arm.toml``), built once per path and
+    content and cached: a file edited since the last call is built anew.
 
     The returned models are shared: copy them (``pin.Model(m)``) before changing anything.
     """
-    return _load_cached(str(description_path) if description_path is not None else None)
+    path = Path(description_path) if description_path is not None else DEFAULT_DESCRIPTION
+    try:
+        content = path.read_bytes()
+    except OSError:
+        content = None   # the description's loader names what is wrong with the path
+    return _load_cached(str(path), content)
