@@ -401,14 +401,16 @@ def recorded_platform(path: Path) -> dict | None:
 
 def platform_note(shipped: Path, verdict: str) -> str:
     """For a file that differs: whether the ``shipped`` one was built on this platform (then
-    the code changed the arithmetic) or on another (then rounding differences are expected)."""
+    the code changed: its arithmetic, or the allocations before a QP solve, whose memory layout
+    moves ProxQP's last bits) or on another (then rounding differences are expected)."""
     if not verdict.startswith("differs"):
         return ""
     recorded = recorded_platform(shipped)
     if recorded is None:
         return " (no platform recorded in the shipped file: the code's or the platform's)"
     if recorded == arithmetic_platform():
-        return " (built on this platform: the code's arithmetic changed)"
+        return (" (built on this platform: the code changed its arithmetic, or the heap layout "
+                "that ProxQP's last bits follow, docs/simulation.md)")
     return (" (built on another platform or library versions: rounding differences are "
             "expected, docs/simulation.md)")
 

@@ -132,7 +132,8 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
     arm = arm or scenario_arm(s)
     for kernel, cls in PATHS.values():                 # warm-up: imports, numba cache, caches
         _one_run(s, controller, seeds[0], kernel, cls, arm, train)
-    acc = {name: {"steps": [], "alone": [], "faithful": True, "walls": [], "cpus": [],
+    acc = {name: {"steps": [], "alone": [], "faithful": True, "replay_diff": 0.0, "walls": [],
+                  "cpus": [],
                   "plant": [], "ctrl": [], "rms": [], "solver": [], "failed": []}
            for name in PATHS}
     for _ in range(repeats):
@@ -144,6 +145,8 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
                 a["steps"].append(r.log.step_time_s)
                 a["alone"].append(alone.step_time_s)
                 a["faithful"] &= bool(np.array_equal(alone.tau_cmd_nm, r.log.tau_cmd_nm))
+                a["replay_diff"] = max(a["replay_diff"], float(np.max(np.abs(
+                    alone.tau_cmd_nm - r.log.tau_cmd_nm))))
                 a["walls"].append(wall)
                 a["cpus"].append(cpu)
                 a["plant"].append(r.log.backend_stats.get("plant_wall_s", float("nan")))
@@ -158,6 +161,7 @@ def compare_paths(scenario_name: str = "standard", controller: str = "mpc+rbf",
                      "control_step_us": _stats_us(np.concatenate(a["steps"])),
                      "control_step_alone_us": _stats_us(np.concatenate(a["alone"])),
                      "replay_same_torques": a["faithful"],
+                     "replay_max_abs_diff_nm": a["replay_diff"],
                      "run_wall_s": {"median": float(np.median(a["walls"])),
                                     "min": float(np.min(a["walls"]))},
                      "run_cpu_s_median": float(np.median(a["cpus"])),
