@@ -36,6 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ama_pin.bench.qp_replay import record_qps, replay_qps
 from ama_pin.control.kernels import SOLVER_ACTIVE_SET, SOLVER_NONE, SOLVER_PROXQP
 from ama_pin.core.errors import WeightsMismatch
 from ama_pin.core.protocols import Backend
@@ -51,10 +52,10 @@ from ama_pin.sim.plant import ReferencePlant
 TARGETS = {"step_median_new_over_old_max": 0.1, "run_wall_new_over_old_max": 0.17,
            "cold_run_s_max": 0.8,
            "cold_run_compiled_over_python_max": 1.0, "sweep_1000_runs_2_workers_s_max": 60,
-           "step_1000_hz_median_us_max": 150}
+           "step_1000_hz_median_us_max": 150, "constrained_qp_median_us_max": 25}
 """The fast path's targets (a quiet machine; the ratios are new / old measured in one run). The
-constrained step's QP alone (≤ 25 µs) is measured by replaying recorded QPs, not here; the
-report gives the whole step's time per kind of QP (``control_step_us_by_solver``)."""
+constrained step's QP alone is timed on one run's recorded QPs (:mod:`ama_pin.bench.qp_replay`);
+the report also gives the whole step's time per kind of QP (``control_step_us_by_solver``)."""
 PATHS = {"old": ("python", ReferencePlant), "new": ("compiled", None)}
 
 
@@ -347,6 +348,7 @@ def benchmark_control(quick: bool = False, arm=None, train: bool = True) -> dict
         out["paths"]["bench_s"] = time.perf_counter() - t0
         out["startup"] = startup(repeats=1 if quick else 3)
         out["rates"] = control_rates(arm=arm, train=train)
+        out["qp"] = replay_qps(*record_qps(arm=arm, train=train))
         out["sweep"] = sweep(n_runs=6 if quick else 1000)
     except WeightsMismatch as exc:
         out["skipped"] = str(exc)
@@ -369,6 +371,7 @@ def verdict(report: dict) -> dict:
         "cold_run_compiled_over_python_max": cold["compiled"] / cold["python"],
         "sweep_1000_runs_2_workers_s_max": report["sweep"]["extrapolated_1000_runs_s"],
         "step_1000_hz_median_us_max": rates["1000_hz"]["control_step_us"]["median"],
+        "constrained_qp_median_us_max": report["qp"]["active_set_us"]["median"],
     }
     return {k: {"measured": float(v), "target": TARGETS[k], "met": bool(v <= TARGETS[k])}
             for k, v in measured.items()}

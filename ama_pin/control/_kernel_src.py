@@ -646,9 +646,200 @@ def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, id
 
 
 def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x):
+    """The QP's minimiser by active-set rounds from the rows ``sign`` marks: the Schur
+    complement's rounds (:func:`active_set_schur`, ~2× cheaper), and where they do not check out
+    the same rounds on the whole KKT system (:func:`active_set_lu`) from the same start; returns
+    the number of rounds (≥ 1; the fallback's count after the first's ``rounds``) with the
+    minimiser in ``x`` and its active set in ``sign``, or 0 when neither checks out.
+    """
+    seed = sign.copy()
+    done = active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, sol, x)
+    if done > 0:
+        return done
+    sign[:] = seed
+    done = active_set_lu(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x)
+    return rounds + done if done > 0 else 0
+
+
+def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, sol, x):
     """The QP's minimiser by active-set rounds from the rows ``sign`` marks; returns the number
     of rounds (≥ 1) with the minimiser in ``x`` and its active set in ``sign`` when it checks out,
-    0 when it does not within ``rounds`` (dependent rows, cycling).
+    0 when it does not within ``rounds`` (cycling, H not positive definite).
+
+    Each round solves the KKT system [H Aᵀ; A 0] [v; λ] = [−g; b] of the active rows A at their
+    bounds b through the Schur complement on H's Cholesky factor L (computed once per call):
+    W = L⁻¹Aᵀ, (WᵀW) λ = A v₀ − b by Cholesky, v = v₀ − L⁻ᵀ W λ with v₀ = −H⁻¹g; then it adds
+    violated rows and drops rows whose λ has the wrong sign (a row dependent on the active rows
+    before it leaves the set, and the round is spent); the tolerances and the number of rounds
+    are the Python polish's. Each round's answer gets one step of iterative refinement on the KKT
+    residual (the Schur complement loses digits on an ill-conditioned H; refined, the answer
+    agrees with the whole KKT solve to ~1e-13). ``kkt`` holds L, W and the Schur complement's
+    factor, ``sol`` v₀ and λ.
+    """
+    n = grad.shape[0]
+    n_in = cmat.shape[0]
+    y = np.empty(n)
+    t = np.empty(n)
+    dl = np.empty(n_in)
+    for j in range(n):                          # H = L Lᵀ, into kkt[:n, :n]
+        acc = hess[j, j]
+        for l in range(j):
+            acc -= kkt[j, l] * kkt[j, l]
+        if not acc > 0.0:
+            return 0
+        d = math.sqrt(acc)
+        kkt[j, j] = d
+        for i in range(j + 1, n):
+            acc = hess[i, j]
+            for l in range(j):
+                acc -= kkt[i, l] * kkt[j, l]
+            kkt[i, j] = acc / d
+    for i in range(n):                          # v₀ = −H⁻¹ g: L y = −g, Lᵀ v₀ = y
+        acc = -grad[i]
+        for l in range(i):
+            acc -= kkt[i, l] * sol[l]
+        sol[i] = acc / kkt[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = sol[i]
+        for l in range(i + 1, n):
+            acc -= kkt[l, i] * sol[l]
+        sol[i] = acc / kkt[i, i]
+    for rnd in range(rounds):
+        m = 0
+        for r in range(n_in):
+            if sign[r] != 0.0:
+                idx[m] = r
+                m += 1
+        for k in range(m):                      # W[:, k] = L⁻¹ a_rᵀ; rhs_k = a_r v₀ − b_r
+            r = idx[k]
+            c = n + k
+            acc_r = 0.0
+            for i in range(n):
+                acc = cmat[r, i]
+                for l in range(i):
+                    acc -= kkt[i, l] * kkt[l, c]
+                kkt[i, c] = acc / kkt[i, i]
+                acc_r += cmat[r, i] * sol[i]
+            sol[c] = acc_r - (upper[r] if sign[r] > 0.0 else lower[r])
+        dependent = -1
+        for a in range(m):                      # S = WᵀW = A H⁻¹ Aᵀ (lower triangle), S = L_S L_Sᵀ
+            for b in range(a + 1):
+                acc = 0.0
+                for i in range(n):
+                    acc += kkt[i, n + a] * kkt[i, n + b]
+                s_ab = acc
+                for l in range(b):
+                    acc -= kkt[n + a, n + l] * kkt[n + b, n + l]
+                if a == b:
+                    if not acc > 1e-12 * s_ab:  # a row dependent on the ones before it
+                        dependent = a
+                        break
+                    kkt[n + a, n + a] = math.sqrt(acc)
+                else:
+                    kkt[n + a, n + b] = acc / kkt[n + b, n + b]
+            if dependent >= 0:
+                break
+        if dependent >= 0:                      # it leaves the set; the next round goes on
+            sign[idx[dependent]] = 0.0
+            continue
+        for a in range(m):                      # S λ = rhs
+            acc = sol[n + a]
+            for l in range(a):
+                acc -= kkt[n + a, n + l] * sol[n + l]
+            sol[n + a] = acc / kkt[n + a, n + a]
+        for a in range(m - 1, -1, -1):
+            acc = sol[n + a]
+            for l in range(a + 1, m):
+                acc -= kkt[n + l, n + a] * sol[n + l]
+            sol[n + a] = acc / kkt[n + a, n + a]
+        for i in range(n):                      # t = W λ, then Lᵀ y = t, v = v₀ − y
+            acc = 0.0
+            for k in range(m):
+                acc += kkt[i, n + k] * sol[n + k]
+            x[i] = acc
+        for i in range(n - 1, -1, -1):
+            acc = x[i]
+            for l in range(i + 1, n):
+                acc -= kkt[l, i] * x[l]
+            x[i] = acc / kkt[i, i]
+        for i in range(n):
+            x[i] = sol[i] - x[i]
+        # one step of iterative refinement on the KKT residual, with the same factors
+        for i in range(n):                      # r₁ = −g − H v − Aᵀ λ
+            acc = -grad[i]
+            for j in range(n):
+                acc -= hess[i, j] * x[j]
+            for k in range(m):
+                acc -= cmat[idx[k], i] * sol[n + k]
+            y[i] = acc
+        for i in range(n):                      # y = H⁻¹ r₁
+            acc = y[i]
+            for l in range(i):
+                acc -= kkt[i, l] * y[l]
+            y[i] = acc / kkt[i, i]
+        for i in range(n - 1, -1, -1):
+            acc = y[i]
+            for l in range(i + 1, n):
+                acc -= kkt[l, i] * y[l]
+            y[i] = acc / kkt[i, i]
+        for k in range(m):                      # S δλ = A y − r₂, r₂ = b − A v
+            r = idx[k]
+            acc = 0.0
+            for i in range(n):
+                acc += cmat[r, i] * (y[i] + x[i])
+            dl[k] = acc - (upper[r] if sign[r] > 0.0 else lower[r])
+        for a in range(m):
+            acc = dl[a]
+            for l in range(a):
+                acc -= kkt[n + a, n + l] * dl[l]
+            dl[a] = acc / kkt[n + a, n + a]
+        for a in range(m - 1, -1, -1):
+            acc = dl[a]
+            for l in range(a + 1, m):
+                acc -= kkt[n + l, n + a] * dl[l]
+            dl[a] = acc / kkt[n + a, n + a]
+        for i in range(n):                      # δv = y − L⁻ᵀ W δλ
+            acc = 0.0
+            for k in range(m):
+                acc += kkt[i, n + k] * dl[k]
+            t[i] = acc
+        for i in range(n - 1, -1, -1):
+            acc = t[i]
+            for l in range(i + 1, n):
+                acc -= kkt[l, i] * t[l]
+            t[i] = acc / kkt[i, i]
+        for i in range(n):
+            x[i] += y[i] - t[i]
+        for k in range(m):
+            sol[n + k] += dl[k]
+        done = True
+        for k in range(m):                     # λ ≥ 0 on a correct active set
+            sol[n + k] *= sign[idx[k]]
+            if sol[n + k] < -tol:
+                done = False
+        for r in range(n_in):
+            acc = 0.0
+            for i in range(n):
+                acc += cmat[r, i] * x[i]
+            if acc > upper[r] + tol:
+                sign[r] = 1.0
+                done = False
+            elif acc < lower[r] - tol:
+                sign[r] = -1.0
+                done = False
+        if done:
+            return rnd + 1
+        for k in range(m):                     # rows with the wrong sign leave the set
+            if sol[n + k] < -tol:
+                sign[idx[k]] = 0.0
+    return 0
+
+
+def active_set_lu(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x):
+    """:func:`active_set` with each round's KKT system solved whole: the fallback where the
+    Schur complement's rounds do not check out; returns the number of rounds (≥ 1) with the
+    minimiser in ``x`` and its active set in ``sign`` when it checks out, 0 when it does not
+    within ``rounds`` (dependent rows, cycling).
 
     Each round solves the KKT system [H Aᵀ; A 0] [v; λ] = [−g; b] of the active rows A at their
     bounds b by LU with partial pivoting (the Python polish's LAPACK ``gesv``, the same pivots),

@@ -484,7 +484,10 @@ class CompiledMPC:
 
     def _solve_qp(self, u_prev):
         """ProxQP (+ the compiled polish) on the QP in the buffers, then τ and the flags from its
-        answer; returns (ok, iterations)."""
+        answer; returns (ok, iterations). ProxQP starts cold: its last solve, the warm start
+        it would take, is from an earlier hand-over, often many steps back (a stale start took
+        it past 600 iterations to a failure on a QP it solves cold in a few)."""
+        self.ctl.qp.reset()
         sol = self.ctl.qp.solve_qp(self.hess, self.grad, self.lower, self.upper, self._polish)
         if sol.ok and self._polisher.last_ok:        # the next step starts from this set
             self.sign[:] = self._polisher.sign
