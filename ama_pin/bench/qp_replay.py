@@ -12,7 +12,11 @@ The recorded QPs are then replayed in their order, each timed on its own:
 
 Both give the same minimiser where the active set checks out (``max_abs_diff_nm``); the count of
 QPs it did not solve (handed over to ProxQP in a run) is reported beside the times. Times are
-wall times of one call from Python (µs), the dispatch included, on a hot cache.
+wall times of one call from Python (µs) on a hot cache; the Python call's own cost (the arguments
+checked and passed, the result returned: the same call with no round on a negated H, which
+returns at once) is
+measured beside it and reported subtracted too (``active_set_without_the_call_us_median``): the
+fused step calls the active set inside its kernel, without it.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ def replay_qps(problem: dict, qps: list[tuple], repeats: int = 3) -> dict:
     compiled active set and by ProxQP + polish (as the run's, without the shortcut); medians
     over ``repeats`` passes (µs) and the agreement with the recorded answers."""
     cmat = problem["constraint_matrix"]
-    active_us, proxqp_us, unsolved, diff = [], [], 0, 0.0
+    active_us, proxqp_us, call_us, unsolved, diff = [], [], [], 0, 0.0
     for rep in range(repeats):
         polish = CompiledPolish(cmat)
         workspace = QPWorkspace(cmat, problem["max_iter"], problem["eps_abs"], polish=True)
@@ -73,15 +77,26 @@ def replay_qps(problem: dict, qps: list[tuple], repeats: int = 3) -> dict:
                 polish(hess, grad, lower, upper, _bound_rows(cmat, lower, upper, x_rec))
             elif rep == 0:
                 diff = max(diff, float(np.max(np.abs(x - x_rec))))
+            # the same call with no round on an H that is not positive definite: it returns at
+            # once, so its time is the Python call's alone (the arguments, the dispatch, the
+            # result); the active set it leaves is put back
+            kept = polish.sign.copy()
+            t0 = time.perf_counter()
+            polish(-hess, grad, lower, upper, seed_duals, rounds=0)
+            call_us.append((time.perf_counter() - t0) * 1e6)
+            polish.sign[:] = kept
             t0 = time.perf_counter()
             workspace.solve_qp(hess, grad, lower, upper)
             t_p.append(time.perf_counter() - t0)
         active_us.append(np.array(t_a) * 1e6)
         proxqp_us.append(np.array(t_p) * 1e6)
     a, p = np.median(active_us, axis=0), np.median(proxqp_us, axis=0)
+    call = float(np.median(call_us))
     return {"qps": len(qps), "active_set_unsolved": unsolved,
             "active_set_us": {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)),
                               "max": float(a.max())},
+            "python_call_us_median": call,
+            "active_set_without_the_call_us_median": float(np.median(a)) - call,
             "proxqp_polish_us": {"median": float(np.median(p)),
                                  "p90": float(np.percentile(p, 90)), "max": float(p.max())},
             "max_abs_diff_nm": diff,

@@ -288,15 +288,16 @@ class CompiledPolish:
         self._sol = np.zeros(n + n_in)
         self.last_ok = False
 
-    def __call__(self, hessian, gradient, lower, upper, z) -> np.ndarray | None:
+    def __call__(self, hessian, gradient, lower, upper, z,
+                 rounds: int = POLISH_ROUNDS) -> np.ndarray | None:
         """The exact minimiser (n,) on the active set that ProxQP's duals ``z`` (n_in,) start
-        from, or None when it does not check out (as the Python polish)."""
+        from, or None when it does not check out within ``rounds`` (as the Python polish)."""
         x = np.empty(len(gradient))
         ok = self._k.polish(np.ascontiguousarray(hessian, float),
                             np.ascontiguousarray(gradient, float), self.cmat,
                             np.ascontiguousarray(lower, float), np.ascontiguousarray(upper, float),
                             np.ascontiguousarray(z, float), ACTIVE_DUAL, POLISH_TOL,
-                            POLISH_ROUNDS, self.sign, self._idx, self._kkt, self._piv,
+                            rounds, self.sign, self._idx, self._kkt, self._piv,
                             self._sol, x)
         self.last_ok = bool(ok)
         return x if ok else None

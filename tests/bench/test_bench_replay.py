@@ -44,7 +44,7 @@ def test_the_verdict_takes_new_over_old_and_flags_each_target():
                           for k, v in (("python", 1.0), ("compiled", 0.9))},
               "sweep": {"extrapolated_1000_runs_s": 61.0},
               "rates": {"1000_hz": {"control_step_us": {"median": 149.0}}},
-              "qp": {"active_set_us": {"median": 26.0}}}
+              "qp": {"active_set_without_the_call_us_median": 26.0}}
     v = verdict(report)
     assert set(v) == set(TARGETS)
     assert v["step_median_new_over_old_max"]["measured"] == pytest.approx(0.09)

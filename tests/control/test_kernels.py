@@ -324,7 +324,7 @@ def test_warm_active_set_and_proxqp_give_the_same_run_and_are_counted(arm):
     n_qp = stats["py"].proxqp_steps
     assert n_qp > 20 and stats["py"].active_set_steps == 0
     assert stats["warm"].active_set_steps + stats["warm"].proxqp_steps == n_qp
-    assert stats["warm"].active_set_steps >= 0.75 * n_qp     # measured: 166 of 201
+    assert stats["warm"].active_set_steps >= 0.75 * n_qp     # measured: 161 of 201
     assert stats["proxqp"].proxqp_steps == n_qp and stats["proxqp"].active_set_steps == 0
     solver = logs["warm"].info["qp_solver"]
     assert np.count_nonzero(solver == kernels.SOLVER_ACTIVE_SET) == stats["warm"].active_set_steps
