@@ -2,4 +2,4 @@
 MuJoCo, cold start."""
 
 __all__ = ["can", "cold_start", "control", "ik", "live_viewer", "machine", "mujoco",
-           "peer_crocoddyl", "peer_problem", "peers"]
+           "peer_crocoddyl", "peer_problem", "peers", "qp_replay"]

@@ -34,12 +34,15 @@ from ama_pin.experiment.compensators import load_compensator  # noqa: E402
 from ama_pin.control.settings import shared_run_settings  # noqa: E402
 
 TOL_NM = 1e-9
-AMPLIFYING_TOL_NM = {("ctc+rbf", "world"): 1e-8}
+AMPLIFYING_TOL_NM = {("ctc+rbf", "world"): 1e-7}
 """Runs whose closed loop amplifies the kernels' rounding: CTC + RBF on the 2 s world run (the
 path 2.5× faster, no base feed-forward in the CTC, the standard compensator) rides its limits, and
-a difference of 1e-17 N·m at the start grows about ×10 per 0.3 s to 1.2e-9 N·m in its own command
-at 2 s (the same steps on a limit in both; with the world scenario's earlier own compensator it
-stayed at 1e-14); a wrong kernel differs by far more."""
+a difference of 1e-16 N·m at the start grows about ×10 per 0.3 s to 2–4e-8 N·m in its own command
+at 2 s (the same steps on a limit in both; 1.2e-9 with the standard compensator's previous
+build, 1e-14 with the world scenario's earlier own compensator). Its first
+:data:`AMPLIFYING_EXACT_STEPS` steps must still agree to 1e-12 N·m; a wrong kernel differs by
+far more."""
+AMPLIFYING_EXACT_STEPS = 50
 ON_SHARED_SETTINGS = {("ctc+rbf", name) for name in builtin_scenarios()} | {
     ("mpc+rbf+dob", "aggressive")}
 """Runs compared on the paper's (shared) settings, ``shared_run_settings``, not the controller's
@@ -84,6 +87,9 @@ def test_compiled_step_equals_the_python_step_over_a_run(arm, scenario_name, con
     py, cc = runs["python"].log, runs["compiled"].log
     assert len(py) == len(cc) == scenario.n_steps
     tol = AMPLIFYING_TOL_NM.get((controller, scenario_name), TOL_NM)
+    if (controller, scenario_name) in AMPLIFYING_TOL_NM:   # before the amplification shows
+        k = AMPLIFYING_EXACT_STEPS
+        np.testing.assert_allclose(cc.tau_own_nm[:k], py.tau_own_nm[:k], rtol=0, atol=1e-12)
     np.testing.assert_allclose(cc.tau_cmd_nm, py.tau_cmd_nm, rtol=0, atol=tol)
     # the controller's own command (before its clips), on which the loop counts violations
     if (controller, scenario_name) not in RUNAWAY_OWN:
