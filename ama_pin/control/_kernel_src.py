@@ -460,30 +460,13 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         lower[r] = -1.0
         upper[r] = 1.0
     # -- the exact unconstrained minimiser v = −H⁻¹ g (Cholesky) and its feasibility ----------
-    for j in range(n_var):
-        acc = hess[j, j]
-        for l in range(j):
-            acc -= chol[j, l] * chol[j, l]
-        if not acc > 0.0:
-            sign[:] = 0.0
-            return 0
-        d = math.sqrt(acc)
-        chol[j, j] = d
-        for i in range(j + 1, n_var):
-            acc = hess[i, j]
-            for l in range(j):
-                acc -= chol[i, l] * chol[j, l]
-            chol[i, j] = acc / d
-    for i in range(n_var):                     # L w = −g
-        acc = -grad[i]
-        for l in range(i):
-            acc -= chol[i, l] * v[l]
-        v[i] = acc / chol[i, i]
-    for i in range(n_var - 1, -1, -1):         # Lᵀ v = w
-        acc = v[i]
-        for l in range(i + 1, n_var):
-            acc -= chol[l, i] * v[l]
-        v[i] = acc / chol[i, i]
+    if not cholesky_into(hess, chol, n_var):
+        sign[:] = 0.0
+        return 0
+    for i in range(n_var):                     # L w = −g, Lᵀ v = w
+        v[i] = -grad[i]
+    lower_solve(chol, v, n_var)
+    upper_solve(chol, v, n_var)
     feasible = True
     for r in range(cmat.shape[0]):
         acc = 0.0
@@ -645,6 +628,71 @@ def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, id
     return active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x)
 
 
+def cholesky_into(hess, lmat, n):
+    """H = L Lᵀ: L into the lower triangle of ``lmat[:n, :n]``; False (and L unfinished) when H
+    is not positive definite."""
+    for j in range(n):
+        acc = hess[j, j]
+        for l in range(j):
+            acc -= lmat[j, l] * lmat[j, l]
+        if not acc > 0.0:
+            return False
+        d = math.sqrt(acc)
+        lmat[j, j] = d
+        for i in range(j + 1, n):
+            acc = hess[i, j]
+            for l in range(j):
+                acc -= lmat[i, l] * lmat[j, l]
+            lmat[i, j] = acc / d
+    return True
+
+
+def lower_solve(lmat, v, n):
+    """v ← L⁻¹ v in place, L the lower triangle of ``lmat[:n, :n]``."""
+    for i in range(n):
+        acc = v[i]
+        for l in range(i):
+            acc -= lmat[i, l] * v[l]
+        v[i] = acc / lmat[i, i]
+
+
+def upper_solve(lmat, v, n):
+    """v ← L⁻ᵀ v in place, L the lower triangle of ``lmat[:n, :n]``."""
+    for i in range(n - 1, -1, -1):
+        acc = v[i]
+        for l in range(i + 1, n):
+            acc -= lmat[l, i] * v[l]
+        v[i] = acc / lmat[i, i]
+
+
+def round_checks_out(cmat, lower, upper, tol, sign, idx, sol, x, m):
+    """Whether a round's answer (``x``, its multipliers λ in ``sol[n:n + m]`` for the active rows
+    ``idx[:m]``) satisfies the KKT conditions to ``tol``: λ ≥ 0 (after the rows' signs) and every
+    row inside its bounds. When not, the violated rows join the set (``sign``) and the rows whose
+    λ has the wrong sign leave it."""
+    n = x.shape[0]
+    done = True
+    for k in range(m):                     # λ ≥ 0 on a correct active set
+        sol[n + k] *= sign[idx[k]]
+        if sol[n + k] < -tol:
+            done = False
+    for r in range(cmat.shape[0]):
+        acc = 0.0
+        for i in range(n):
+            acc += cmat[r, i] * x[i]
+        if acc > upper[r] + tol:
+            sign[r] = 1.0
+            done = False
+        elif acc < lower[r] - tol:
+            sign[r] = -1.0
+            done = False
+    if not done:
+        for k in range(m):                 # rows with the wrong sign leave the set
+            if sol[n + k] < -tol:
+                sign[idx[k]] = 0.0
+    return done
+
+
 def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x):
     """The QP's minimiser by active-set rounds from the rows ``sign`` marks: the Schur
     complement's rounds (:func:`active_set_schur`, ~2× cheaper), and where they do not check out
@@ -681,29 +729,12 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
     y = np.empty(n)
     t = np.empty(n)
     dl = np.empty(n_in)
-    for j in range(n):                          # H = L Lᵀ, into kkt[:n, :n]
-        acc = hess[j, j]
-        for l in range(j):
-            acc -= kkt[j, l] * kkt[j, l]
-        if not acc > 0.0:
-            return 0
-        d = math.sqrt(acc)
-        kkt[j, j] = d
-        for i in range(j + 1, n):
-            acc = hess[i, j]
-            for l in range(j):
-                acc -= kkt[i, l] * kkt[j, l]
-            kkt[i, j] = acc / d
+    if not cholesky_into(hess, kkt, n):         # H = L Lᵀ, into kkt[:n, :n]
+        return 0
     for i in range(n):                          # v₀ = −H⁻¹ g: L y = −g, Lᵀ v₀ = y
-        acc = -grad[i]
-        for l in range(i):
-            acc -= kkt[i, l] * sol[l]
-        sol[i] = acc / kkt[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = sol[i]
-        for l in range(i + 1, n):
-            acc -= kkt[l, i] * sol[l]
-        sol[i] = acc / kkt[i, i]
+        sol[i] = -grad[i]
+    lower_solve(kkt, sol, n)
+    upper_solve(kkt, sol, n)
     for rnd in range(rounds):
         m = 0
         for r in range(n_in):
@@ -757,11 +788,7 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
             for k in range(m):
                 acc += kkt[i, n + k] * sol[n + k]
             x[i] = acc
-        for i in range(n - 1, -1, -1):
-            acc = x[i]
-            for l in range(i + 1, n):
-                acc -= kkt[l, i] * x[l]
-            x[i] = acc / kkt[i, i]
+        upper_solve(kkt, x, n)
         for i in range(n):
             x[i] = sol[i] - x[i]
         # one step of iterative refinement on the KKT residual, with the same factors
@@ -772,16 +799,8 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
             for k in range(m):
                 acc -= cmat[idx[k], i] * sol[n + k]
             y[i] = acc
-        for i in range(n):                      # y = H⁻¹ r₁
-            acc = y[i]
-            for l in range(i):
-                acc -= kkt[i, l] * y[l]
-            y[i] = acc / kkt[i, i]
-        for i in range(n - 1, -1, -1):
-            acc = y[i]
-            for l in range(i + 1, n):
-                acc -= kkt[l, i] * y[l]
-            y[i] = acc / kkt[i, i]
+        lower_solve(kkt, y, n)                  # y = H⁻¹ r₁
+        upper_solve(kkt, y, n)
         for k in range(m):                      # S δλ = A y − r₂, r₂ = b − A v
             r = idx[k]
             acc = 0.0
@@ -803,35 +822,13 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
             for k in range(m):
                 acc += kkt[i, n + k] * dl[k]
             t[i] = acc
-        for i in range(n - 1, -1, -1):
-            acc = t[i]
-            for l in range(i + 1, n):
-                acc -= kkt[l, i] * t[l]
-            t[i] = acc / kkt[i, i]
+        upper_solve(kkt, t, n)
         for i in range(n):
             x[i] += y[i] - t[i]
         for k in range(m):
             sol[n + k] += dl[k]
-        done = True
-        for k in range(m):                     # λ ≥ 0 on a correct active set
-            sol[n + k] *= sign[idx[k]]
-            if sol[n + k] < -tol:
-                done = False
-        for r in range(n_in):
-            acc = 0.0
-            for i in range(n):
-                acc += cmat[r, i] * x[i]
-            if acc > upper[r] + tol:
-                sign[r] = 1.0
-                done = False
-            elif acc < lower[r] - tol:
-                sign[r] = -1.0
-                done = False
-        if done:
+        if round_checks_out(cmat, lower, upper, tol, sign, idx, sol, x, m):
             return rnd + 1
-        for k in range(m):                     # rows with the wrong sign leave the set
-            if sol[n + k] < -tol:
-                sign[idx[k]] = 0.0
     return 0
 
 
@@ -909,26 +906,8 @@ def active_set_lu(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, p
             sol[i] = acc / kkt[i, i]
         for i in range(n):
             x[i] = sol[i]
-        done = True
-        for k in range(m):                     # λ ≥ 0 on a correct active set
-            sol[n + k] *= sign[idx[k]]
-            if sol[n + k] < -tol:
-                done = False
-        for r in range(n_in):
-            acc = 0.0
-            for i in range(n):
-                acc += cmat[r, i] * x[i]
-            if acc > upper[r] + tol:
-                sign[r] = 1.0
-                done = False
-            elif acc < lower[r] - tol:
-                sign[r] = -1.0
-                done = False
-        if done:
+        if round_checks_out(cmat, lower, upper, tol, sign, idx, sol, x, m):
             return rnd + 1
-        for k in range(m):                     # rows with the wrong sign leave the set
-            if sol[n + k] < -tol:
-                sign[idx[k]] = 0.0
     return 0
 
 
