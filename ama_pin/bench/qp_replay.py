@@ -80,9 +80,9 @@ def replay_qps(problem: dict, qps: list[tuple], repeats: int = 3) -> dict:
             # the same call with no round on an H that is not positive definite: it returns at
             # once, so its time is the Python call's alone (the arguments, the dispatch, the
             # result); the active set it leaves is put back
-            kept = polish.sign.copy()
+            kept, not_definite = polish.sign.copy(), -hess
             t0 = time.perf_counter()
-            polish(-hess, grad, lower, upper, seed_duals, rounds=0)
+            polish(not_definite, grad, lower, upper, seed_duals, rounds=0)
             call_us.append((time.perf_counter() - t0) * 1e6)
             polish.sign[:] = kept
             t0 = time.perf_counter()

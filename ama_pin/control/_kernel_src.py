@@ -479,8 +479,8 @@ def mpc_step(q, dq, u_prev, tau_extra, nominal, frozen, has_s, m_diag, grav, s_m
         sign[:] = 0.0
         finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
         return 1
-    if rounds > 0 and active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt,
-                                 piv, sol, v) > 0:
+    if rounds > 0 and active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, chol,
+                                 True, kkt, piv, sol, v) > 0:   # H's factor and v₀ reused
         finish(v, True, u_prev, du_max, u_max, at_limit, tau, tau_raw, du_at, u_at)
         return 2
     sign[:] = 0.0
@@ -625,7 +625,8 @@ def polish(hess, grad, cmat, lower, upper, z, active_dual, tol, rounds, sign, id
     """
     for r in range(cmat.shape[0]):
         sign[r] = 1.0 if z[r] > active_dual else (-1.0 if z[r] < -active_dual else 0.0)
-    return active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x)
+    return active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, False, kkt, piv,
+                      sol, x)
 
 
 def cholesky_into(hess, lmat, n):
@@ -665,6 +666,41 @@ def upper_solve(lmat, v, n):
         v[i] = acc / lmat[i, i]
 
 
+def collect_active(sign, idx):
+    """The active rows (``sign`` ≠ 0) into ``idx[:m]``, in order; returns m."""
+    m = 0
+    for r in range(sign.shape[0]):
+        if sign[r] != 0.0:
+            idx[m] = r
+            m += 1
+    return m
+
+
+def schur_solve(kkt, n, m, v, off):
+    """v[off:off + m] ← S⁻¹ v[off:off + m] in place, S = L_S L_Sᵀ with L_S the lower triangle of
+    ``kkt[n:n + m, n:n + m]``."""
+    for a in range(m):
+        acc = v[off + a]
+        for l in range(a):
+            acc -= kkt[n + a, n + l] * v[off + l]
+        v[off + a] = acc / kkt[n + a, n + a]
+    for a in range(m - 1, -1, -1):
+        acc = v[off + a]
+        for l in range(a + 1, m):
+            acc -= kkt[n + l, n + a] * v[off + l]
+        v[off + a] = acc / kkt[n + a, n + a]
+
+
+def w_back(lmat, kkt, n, m, lam, off, out):
+    """out ← L⁻ᵀ W λ, W = ``kkt[:n, n:n + m]`` (L⁻¹Aᵀ), λ = ``lam[off:off + m]``."""
+    for i in range(n):
+        acc = 0.0
+        for k in range(m):
+            acc += kkt[i, n + k] * lam[off + k]
+        out[i] = acc
+    upper_solve(lmat, out, n)
+
+
 def round_checks_out(cmat, lower, upper, tol, sign, idx, sol, x, m):
     """Whether a round's answer (``x``, its multipliers λ in ``sol[n:n + m]`` for the active rows
     ``idx[:m]``) satisfies the KKT conditions to ``tol``: λ ≥ 0 (after the rows' signs) and every
@@ -693,15 +729,20 @@ def round_checks_out(cmat, lower, upper, tol, sign, idx, sol, x, m):
     return done
 
 
-def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv, sol, x):
+def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, lmat, factored, kkt, piv,
+               sol, x):
     """The QP's minimiser by active-set rounds from the rows ``sign`` marks: the Schur
     complement's rounds (:func:`active_set_schur`, ~2× cheaper), and where they do not check out
     the same rounds on the whole KKT system (:func:`active_set_lu`) from the same start; returns
     the number of rounds (≥ 1; the fallback's count after the first's ``rounds``) with the
     minimiser in ``x`` and its active set in ``sign``, or 0 when neither checks out.
+
+    ``lmat``: where H's Cholesky factor L is (``factored``: the caller's, with v₀ = −H⁻¹g in
+    ``x``) or is put (``lmat[:n, :n]``; ``kkt`` itself will do).
     """
     seed = sign.copy()
-    done = active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, sol, x)
+    done = active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, lmat,
+                            factored, kkt, sol, x)
     if done > 0:
         return done
     sign[:] = seed
@@ -709,7 +750,8 @@ def active_set(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, piv,
     return rounds + done if done > 0 else 0
 
 
-def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, sol, x):
+def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, lmat, factored,
+                     kkt, sol, x):
     """The QP's minimiser by active-set rounds from the rows ``sign`` marks; returns the number
     of rounds (≥ 1) with the minimiser in ``x`` and its active set in ``sign`` when it checks out,
     0 when it does not within ``rounds`` (cycling, H not positive definite).
@@ -721,26 +763,26 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
     before it leaves the set, and the round is spent); the tolerances and the number of rounds
     are the Python polish's. Each round's answer gets one step of iterative refinement on the KKT
     residual (the Schur complement loses digits on an ill-conditioned H; refined, the answer
-    agrees with the whole KKT solve to ~1e-13). ``kkt`` holds L, W and the Schur complement's
-    factor, ``sol`` v₀ and λ.
+    agrees with the whole KKT solve to ~1e-13). ``lmat`` holds L (see :func:`active_set`),
+    ``kkt[:n, n:]`` W and ``kkt[n:, n:]`` the Schur complement's factor, ``sol`` v₀ and λ.
     """
     n = grad.shape[0]
     n_in = cmat.shape[0]
     y = np.empty(n)
     t = np.empty(n)
     dl = np.empty(n_in)
-    if not cholesky_into(hess, kkt, n):         # H = L Lᵀ, into kkt[:n, :n]
-        return 0
-    for i in range(n):                          # v₀ = −H⁻¹ g: L y = −g, Lᵀ v₀ = y
-        sol[i] = -grad[i]
-    lower_solve(kkt, sol, n)
-    upper_solve(kkt, sol, n)
+    if factored:
+        for i in range(n):
+            sol[i] = x[i]
+    else:
+        if not cholesky_into(hess, lmat, n):    # H = L Lᵀ
+            return 0
+        for i in range(n):                      # v₀ = −H⁻¹ g: L y = −g, Lᵀ v₀ = y
+            sol[i] = -grad[i]
+        lower_solve(lmat, sol, n)
+        upper_solve(lmat, sol, n)
     for rnd in range(rounds):
-        m = 0
-        for r in range(n_in):
-            if sign[r] != 0.0:
-                idx[m] = r
-                m += 1
+        m = collect_active(sign, idx)
         for k in range(m):                      # W[:, k] = L⁻¹ a_rᵀ; rhs_k = a_r v₀ − b_r
             r = idx[k]
             c = n + k
@@ -748,8 +790,8 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
             for i in range(n):
                 acc = cmat[r, i]
                 for l in range(i):
-                    acc -= kkt[i, l] * kkt[l, c]
-                kkt[i, c] = acc / kkt[i, i]
+                    acc -= lmat[i, l] * kkt[l, c]
+                kkt[i, c] = acc / lmat[i, i]
                 acc_r += cmat[r, i] * sol[i]
             sol[c] = acc_r - (upper[r] if sign[r] > 0.0 else lower[r])
         dependent = -1
@@ -773,22 +815,8 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
         if dependent >= 0:                      # it leaves the set; the next round goes on
             sign[idx[dependent]] = 0.0
             continue
-        for a in range(m):                      # S λ = rhs
-            acc = sol[n + a]
-            for l in range(a):
-                acc -= kkt[n + a, n + l] * sol[n + l]
-            sol[n + a] = acc / kkt[n + a, n + a]
-        for a in range(m - 1, -1, -1):
-            acc = sol[n + a]
-            for l in range(a + 1, m):
-                acc -= kkt[n + l, n + a] * sol[n + l]
-            sol[n + a] = acc / kkt[n + a, n + a]
-        for i in range(n):                      # t = W λ, then Lᵀ y = t, v = v₀ − y
-            acc = 0.0
-            for k in range(m):
-                acc += kkt[i, n + k] * sol[n + k]
-            x[i] = acc
-        upper_solve(kkt, x, n)
+        schur_solve(kkt, n, m, sol, n)          # S λ = rhs
+        w_back(lmat, kkt, n, m, sol, n, x)      # v = v₀ − L⁻ᵀ W λ
         for i in range(n):
             x[i] = sol[i] - x[i]
         # one step of iterative refinement on the KKT residual, with the same factors
@@ -799,30 +827,16 @@ def active_set_schur(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt
             for k in range(m):
                 acc -= cmat[idx[k], i] * sol[n + k]
             y[i] = acc
-        lower_solve(kkt, y, n)                  # y = H⁻¹ r₁
-        upper_solve(kkt, y, n)
+        lower_solve(lmat, y, n)                 # y = H⁻¹ r₁
+        upper_solve(lmat, y, n)
         for k in range(m):                      # S δλ = A y − r₂, r₂ = b − A v
             r = idx[k]
             acc = 0.0
             for i in range(n):
                 acc += cmat[r, i] * (y[i] + x[i])
             dl[k] = acc - (upper[r] if sign[r] > 0.0 else lower[r])
-        for a in range(m):
-            acc = dl[a]
-            for l in range(a):
-                acc -= kkt[n + a, n + l] * dl[l]
-            dl[a] = acc / kkt[n + a, n + a]
-        for a in range(m - 1, -1, -1):
-            acc = dl[a]
-            for l in range(a + 1, m):
-                acc -= kkt[n + l, n + a] * dl[l]
-            dl[a] = acc / kkt[n + a, n + a]
-        for i in range(n):                      # δv = y − L⁻ᵀ W δλ
-            acc = 0.0
-            for k in range(m):
-                acc += kkt[i, n + k] * dl[k]
-            t[i] = acc
-        upper_solve(kkt, t, n)
+        schur_solve(kkt, n, m, dl, 0)
+        w_back(lmat, kkt, n, m, dl, 0, t)       # δv = y − L⁻ᵀ W δλ
         for i in range(n):
             x[i] += y[i] - t[i]
         for k in range(m):
@@ -844,13 +858,8 @@ def active_set_lu(hess, grad, cmat, lower, upper, tol, rounds, sign, idx, kkt, p
     number of rounds are the Python polish's.
     """
     n = grad.shape[0]
-    n_in = cmat.shape[0]
     for rnd in range(rounds):
-        m = 0
-        for r in range(n_in):
-            if sign[r] != 0.0:
-                idx[m] = r
-                m += 1
+        m = collect_active(sign, idx)
         nk = n + m
         for i in range(nk):
             for j in range(nk):

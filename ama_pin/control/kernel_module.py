@@ -71,7 +71,7 @@ SIGNATURES = {
 """numba signatures of the exported kernels (C-contiguous float64 arrays, int64 indices)."""
 
 HELPERS = ("clip3", "rbf_hidden", "finish", "cholesky_into", "lower_solve", "upper_solve",
-           "round_checks_out",
+           "collect_active", "schur_solve", "w_back", "round_checks_out",
            "active_set_schur", "active_set_lu", "active_set",
            "gram_tile", "gram_vec", "estimate",
            "mpc_step", "control_step", "record_step")
